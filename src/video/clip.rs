@@ -1,0 +1,219 @@
+//! [`Clip`]: a whole clip decoded, cropped, resampled and stripped of held
+//! frames, ready for training; and [`load_clip`], which builds it.
+//!
+//! Frames are stored as one flat `Vec<u8>` (RGB, `res*res*3` per frame) so a
+//! 53 s clip at 128² is ~17 MB, not the ~200 MB it would be as f32.
+//! Segments mark runs of truly consecutive source frames; training windows
+//! must not cross them.
+
+use std::ops::Range;
+use std::path::Path;
+
+use super::error::VideoError;
+use super::held::{is_held, HELD_THRESHOLD};
+use super::preprocess::{preprocess_image, Preprocess};
+use super::source::{open_source, FrameSource, SourceInfo, SourceKind};
+
+/// A preprocessed clip.
+#[derive(Clone)]
+pub struct Clip {
+    /// Side of every frame in pixels.
+    pub res: u32,
+    /// Kept frames, each `res*res*3` bytes RGB, row-major.
+    pub pixels: Vec<u8>,
+    /// Source frame number of each kept frame.
+    pub numbers: Vec<u32>,
+    /// Segment id of each kept frame (a new id after a numbering gap).
+    pub segments: Vec<u32>,
+    /// Every source frame number read (within the range) -> index of the kept
+    /// frame showing it, sorted by number. Held repeats map to the frame they
+    /// repeat; frames skipped by `stride` map to the last kept frame before them.
+    pub held_to_kept: Vec<(u32, usize)>,
+    /// Where the clip came from.
+    pub source: SourceInfo,
+    /// How it was prepared.
+    pub preprocess: Preprocess,
+}
+
+impl Clip {
+    /// Bytes per frame.
+    pub fn frame_len(&self) -> usize {
+        self.res as usize * self.res as usize * 3
+    }
+
+    /// Number of kept frames.
+    pub fn len(&self) -> usize {
+        self.numbers.len()
+    }
+
+    /// Whether no frame was kept.
+    pub fn is_empty(&self) -> bool {
+        self.numbers.is_empty()
+    }
+
+    /// Kept frame `i` (RGB bytes). Panics if `i >= len()`.
+    pub fn frame(&self, i: usize) -> &[u8] {
+        let n = self.frame_len();
+        &self.pixels[i * n..(i + 1) * n]
+    }
+
+    /// The kept frame that shows source frame `number`, if it was read.
+    pub fn kept_for_number(&self, number: u32) -> Option<usize> {
+        self.held_to_kept.binary_search_by_key(&number, |&(n, _)| n).ok().map(|i| self.held_to_kept[i].1)
+    }
+
+    /// Maximal runs of kept frames with equal segment id.
+    pub fn segment_ranges(&self) -> Vec<Range<usize>> {
+        let mut out = Vec::new();
+        let mut start = 0;
+        for i in 1..=self.segments.len() {
+            if i == self.segments.len() || self.segments[i] != self.segments[start] {
+                out.push(start..i);
+                start = i;
+            }
+        }
+        out
+    }
+
+    /// Kept frame `i` as an image. Panics if `i >= len()`.
+    pub fn to_image(&self, i: usize) -> image::RgbImage {
+        image::RgbImage::from_raw(self.res, self.res, self.frame(i).to_vec()).unwrap_or_else(|| image::RgbImage::new(self.res, self.res))
+    }
+}
+
+/// Summarises instead of dumping megabytes of pixels.
+impl std::fmt::Debug for Clip {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Clip")
+            .field("res", &self.res)
+            .field("frames", &self.len())
+            .field("segments", &self.segment_ranges().len())
+            .field("source_frames", &self.held_to_kept.len())
+            .field("source", &self.source)
+            .field("preprocess", &self.preprocess)
+            .finish_non_exhaustive()
+    }
+}
+
+/// FNV-1a 64 hash of bytes (used as a per-frame fingerprint in model files).
+pub fn fingerprint(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+/// Decode, preprocess and drop held frames. `progress(done, total_or_none)` is
+/// called after every source frame; returning false cancels
+/// (-> [`VideoError::Cancelled`]).
+pub fn load_clip(
+    path: &Path,
+    pre: &Preprocess,
+    detect_held: bool,
+    progress: &mut dyn FnMut(usize, Option<usize>) -> bool,
+) -> Result<Clip, VideoError> {
+    pre.validate()?;
+    let src = open_source(path)?;
+    load_clip_from(src, pre, detect_held.then_some(HELD_THRESHOLD), progress)
+}
+
+/// [`load_clip`] on an already opened source, with an explicit held-frame
+/// threshold (mean absolute difference, 0..255 units; `None` keeps every frame).
+pub fn load_clip_from(
+    mut src: Box<dyn FrameSource>,
+    pre: &Preprocess,
+    held_threshold: Option<f32>,
+    progress: &mut dyn FnMut(usize, Option<usize>) -> bool,
+) -> Result<Clip, VideoError> {
+    pre.validate()?;
+    let info = src.info().clone();
+    let out_of_bounds = |first, last, min, max| VideoError::RangeOutOfBounds { path: info.path.clone(), first, last, min, max };
+    // Videos are numbered 0..count: a bad range is known before decoding.
+    if let (Some((a, b)), Some(n), false) = (pre.range, info.frame_count, info.kind == SourceKind::Folder) {
+        let max = (n as u32).saturating_sub(1);
+        if n == 0 || b > max {
+            return Err(out_of_bounds(a, b, 0, max));
+        }
+    }
+    let total = info.frame_count;
+    let (lo, hi) = pre.range.unwrap_or((0, u32::MAX));
+    let stride = pre.stride.max(1);
+    let mut clip = Clip {
+        res: pre.res,
+        pixels: Vec::new(),
+        numbers: Vec::new(),
+        segments: Vec::new(),
+        held_to_kept: Vec::new(),
+        source: info.clone(),
+        preprocess: pre.clone(),
+    };
+    let flen = clip.frame_len();
+    let (mut seen_min, mut seen_max) = (u32::MAX, 0u32);
+    let mut prev_number: Option<u32> = None;
+    let (mut segment, mut index_in_segment) = (0u32, 0u32);
+    let mut done = 0usize;
+    while let Some(frame) = src.next_frame()? {
+        done += 1;
+        if !progress(done, total) {
+            return Err(VideoError::Cancelled);
+        }
+        let n = frame.number;
+        seen_min = seen_min.min(n);
+        seen_max = seen_max.max(n);
+        if n < lo {
+            continue;
+        }
+        if n > hi {
+            break;
+        }
+        if let Some(p) = prev_number {
+            if n != p.wrapping_add(1) {
+                segment += 1;
+                index_in_segment = 0;
+            }
+        }
+        prev_number = Some(n);
+        let in_segment = index_in_segment;
+        index_in_segment += 1;
+        let last = clip.len().checked_sub(1);
+        if in_segment % stride != 0 {
+            if let Some(k) = last {
+                clip.held_to_kept.push((n, k));
+            }
+            continue;
+        }
+        let buf = preprocess_image(&frame.image, pre);
+        if let Some(k) = last {
+            let same_segment = clip.segments[k] == segment;
+            let held = held_threshold.is_some_and(|t| is_held(clip.frame(k), &buf, t));
+            if same_segment && held {
+                clip.held_to_kept.push((n, k));
+                continue;
+            }
+        }
+        debug_assert_eq!(buf.len(), flen);
+        clip.pixels.extend_from_slice(&buf);
+        clip.numbers.push(n);
+        clip.segments.push(segment);
+        clip.held_to_kept.push((n, clip.numbers.len() - 1));
+    }
+    if let Some((a, b)) = pre.range {
+        if done == 0 || a < seen_min || b > seen_max {
+            return Err(out_of_bounds(a, b, seen_min.min(seen_max), seen_max));
+        }
+    }
+    if clip.is_empty() {
+        return Err(VideoError::NoFrames { path: info.path });
+    }
+    clip.held_to_kept.sort_by_key(|&(n, _)| n);
+    Ok(clip)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fnv1a_known_values() {
+        assert_eq!(fingerprint(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fingerprint(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fingerprint(b"foobar"), 0x8594_4171_f739_67e8);
+    }
+}

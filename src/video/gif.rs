@@ -1,0 +1,69 @@
+//! Reader for animated GIFs, via the image crate's GIF decoder.
+//!
+//! The decoder already composites each frame onto the full canvas (honouring
+//! disposal), so every frame comes out full-size; alpha is dropped (a fully
+//! transparent pixel becomes black), since the model works on RGB.
+
+use std::fs::File;
+use std::io::BufReader;
+use std::path::Path;
+
+use image::codecs::gif::GifDecoder;
+use image::{AnimationDecoder, Frames, ImageDecoder};
+
+use super::error::VideoError;
+use super::source::{FrameSource, SourceFrame, SourceInfo, SourceKind};
+
+/// Frames of an animated GIF, numbered from 0.
+pub struct GifSource {
+    info: SourceInfo,
+    frames: Frames<'static>,
+    first: Option<image::RgbImage>,
+    next: u32,
+}
+
+fn rgba_to_rgb(img: image::RgbaImage) -> image::RgbImage {
+    image::DynamicImage::ImageRgba8(img).to_rgb8()
+}
+
+impl GifSource {
+    /// Opens the file and decodes the first frame (to learn the frame delay).
+    pub fn open(path: &Path) -> Result<Self, VideoError> {
+        let file = File::open(path).map_err(|e| VideoError::io(path, e))?;
+        let decoder = GifDecoder::new(BufReader::new(file)).map_err(|e| VideoError::corrupt(path, None, e))?;
+        let (width, height) = decoder.dimensions();
+        let mut frames = decoder.into_frames();
+        let first = frames
+            .next()
+            .ok_or_else(|| VideoError::corrupt(path, None, "the GIF holds no frames"))?
+            .map_err(|e| VideoError::corrupt(path, Some(0), e))?;
+        let (num, den) = first.delay().numer_denom_ms();
+        let fps = (num > 0).then(|| 1000.0 * f64::from(den) / f64::from(num));
+        Ok(Self {
+            info: SourceInfo { path: path.to_path_buf(), kind: SourceKind::Gif, width, height, frame_count: None, fps },
+            frames,
+            first: Some(rgba_to_rgb(first.into_buffer())),
+            next: 0,
+        })
+    }
+}
+
+impl FrameSource for GifSource {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn next_frame(&mut self) -> Result<Option<SourceFrame>, VideoError> {
+        let image = match self.first.take() {
+            Some(img) => img,
+            None => match self.frames.next() {
+                None => return Ok(None),
+                Some(Err(e)) => return Err(VideoError::corrupt(&self.info.path, Some(self.next), e)),
+                Some(Ok(f)) => rgba_to_rgb(f.into_buffer()),
+            },
+        };
+        let number = self.next;
+        self.next += 1;
+        Ok(Some(SourceFrame { number, image }))
+    }
+}

@@ -1,0 +1,26 @@
+//! Frame sources: read a clip (folder of numbered frames, MP4/H.264 in-process,
+//! GIF, anything else through ffmpeg), crop it to a square, resample it to the
+//! model resolution and drop held (repeated) frames.
+//!
+//! The entry points are [`load_clip`] (whole pipeline -> [`Clip`]) and
+//! [`open_source`] (just the frames, for previews). One reader per file.
+
+mod clip;
+mod error;
+mod ffmpeg;
+mod folder;
+mod gif;
+mod held;
+mod mp4_h264;
+mod preprocess;
+mod source;
+
+pub use clip::{fingerprint, load_clip, load_clip_from, Clip};
+pub use error::VideoError;
+pub use ffmpeg::{ffmpeg_available, ffmpeg_program, FfmpegSource};
+pub use folder::{number_in_name, FolderSource};
+pub use gif::GifSource;
+pub use held::{is_held, mean_abs_diff, HELD_THRESHOLD};
+pub use mp4_h264::Mp4Source;
+pub use preprocess::{axis_weights, crop_rect, preprocess_image, Crop, Preprocess, SUPPORTED_RES};
+pub use source::{open_source, open_source_with, FrameSource, SourceFrame, SourceInfo, SourceKind};
