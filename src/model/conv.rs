@@ -1,0 +1,183 @@
+//! A 3×3 convolution (stride 1, zero padding 1) written as im2col plus one batched matrix
+//! product, so that its backward pass is matrix products too.
+//!
+//! candle's CPU `conv2d` backward (a `conv_transpose2d` for the input and a batch-transposed
+//! `conv2d` for the kernel) measured ~10× slower than the forward here: 4.6 s of a 5.7 s
+//! training step at 128² went to the decoder's convolutions. Nine shifted views of the padded
+//! input, concatenated along channels, turn the layer into one `W (O × 9C) · X (9C × B·HW)`
+//! product, whose gradients are two more. To make that a single plain 2-D product without
+//! transposes, the layer works on *channel-major* tensors `(C, B, H, W)`; the decoder keeps
+//! that layout between its layers.
+
+use candle_core::{CpuStorage, CustomOp1, Layout, Module, Result, Shape, Tensor};
+use candle_nn::{Init, VarBuilder};
+
+/// 3×3 "same" convolution; `weight` is `(out, 9·in)` with column `s·in + c` for shift
+/// `s = 3·ky + kx` and input channel `c`.
+#[derive(Debug, Clone)]
+pub struct Conv3x3 {
+    weight: Tensor,
+    bias: Tensor,
+    in_channels: usize,
+}
+
+impl Conv3x3 {
+    pub fn new(in_channels: usize, out_channels: usize, vb: VarBuilder) -> Result<Self> {
+        let bound = 1.0 / ((9 * in_channels) as f64).sqrt();
+        let weight = vb.get_with_hints((out_channels, 9 * in_channels), "weight", Init::Uniform { lo: -bound, up: bound })?;
+        let bias = vb.get_with_hints(out_channels, "bias", Init::Const(0.0))?;
+        Ok(Self { weight, bias, in_channels })
+    }
+}
+
+/// The nine shifted copies of a channel-major `x` `(C, B, H, W)`, zero padded:
+/// `(9C, B·H·W)`, row `s·C + c` for shift `s = 3·ky + kx`.
+///
+/// A custom op with plain loops: built from candle ops (pads, narrows, a concatenation, or
+/// one `index_select`) the gather and its backward cost 5–10× more than the matrix product
+/// they feed, almost all of it in allocation and scalar strided copies.
+pub fn im2col3x3(x: &Tensor) -> Result<Tensor> {
+    x.contiguous()?.apply_op1(Im2Col)
+}
+
+/// Sums `cols` `(9C, B·H·W)` back onto `(C, B, H, W)`: the adjoint of [`im2col3x3`].
+pub fn col2im3x3(cols: &Tensor, shape: (usize, usize, usize, usize)) -> Result<Tensor> {
+    cols.contiguous()?.apply_op1_no_bwd(&Col2Im { shape })
+}
+
+struct Im2Col;
+struct Col2Im {
+    shape: (usize, usize, usize, usize),
+}
+
+/// Visits every (column-matrix index, source index) pair of the 3×3 im2col.
+fn for_each_tap(c: usize, b: usize, h: usize, w: usize, mut f: impl FnMut(usize, usize)) {
+    let plane = b * h * w;
+    for ky in 0..3 {
+        for kx in 0..3 {
+            let s = 3 * ky + kx;
+            for ch in 0..c {
+                let row = (s * c + ch) * plane;
+                for bi in 0..b {
+                    let src_plane = (ch * b + bi) * h * w;
+                    for i in 0..h {
+                        let si = (i + ky).wrapping_sub(1);
+                        if si >= h {
+                            continue;
+                        }
+                        for j in 0..w {
+                            let sj = (j + kx).wrapping_sub(1);
+                            if sj < w {
+                                f(row + (bi * h + i) * w + j, src_plane + si * w + sj);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn contiguous<'a, T>(v: &'a [T], layout: &Layout) -> Result<&'a [T]> {
+    match layout.contiguous_offsets() {
+        Some((a, b)) => Ok(&v[a..b]),
+        None => candle_core::bail!("im2col: input must be contiguous"),
+    }
+}
+
+impl CustomOp1 for Im2Col {
+    fn name(&self) -> &'static str {
+        "im2col3x3"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (c, b, h, w) = layout.shape().dims4()?;
+        let out_shape = Shape::from((9 * c, b * h * w));
+        fn run<T: Copy + Default>(x: &[T], c: usize, b: usize, h: usize, w: usize) -> Vec<T> {
+            let mut out = vec![T::default(); 9 * c * b * h * w];
+            for_each_tap(c, b, h, w, |o, i| out[o] = x[i]);
+            out
+        }
+        let out = match storage {
+            CpuStorage::F32(v) => CpuStorage::F32(run(contiguous(v, layout)?, c, b, h, w)),
+            CpuStorage::F64(v) => CpuStorage::F64(run(contiguous(v, layout)?, c, b, h, w)),
+            _ => candle_core::bail!("im2col: only f32 and f64 are supported"),
+        };
+        Ok((out, out_shape))
+    }
+
+    fn bwd(&self, arg: &Tensor, _res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
+        Ok(Some(col2im3x3(grad_res, arg.dims4()?)?))
+    }
+}
+
+impl CustomOp1 for Col2Im {
+    fn name(&self) -> &'static str {
+        "col2im3x3"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (c, b, h, w) = self.shape;
+        if layout.shape().dims() != [9 * c, b * h * w] {
+            candle_core::bail!("col2im: columns {:?} do not match {:?}", layout.shape().dims(), self.shape);
+        }
+        fn run<T: Copy + Default + std::ops::AddAssign>(cols: &[T], c: usize, b: usize, h: usize, w: usize) -> Vec<T> {
+            let mut out = vec![T::default(); c * b * h * w];
+            for_each_tap(c, b, h, w, |o, i| out[i] += cols[o]);
+            out
+        }
+        let out = match storage {
+            CpuStorage::F32(v) => CpuStorage::F32(run(contiguous(v, layout)?, c, b, h, w)),
+            CpuStorage::F64(v) => CpuStorage::F64(run(contiguous(v, layout)?, c, b, h, w)),
+            _ => candle_core::bail!("col2im: only f32 and f64 are supported"),
+        };
+        Ok((out, Shape::from(self.shape)))
+    }
+}
+
+impl Module for Conv3x3 {
+    /// Channel-major `(C, B, H, W)` → `(O, B, H, W)`.
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let (c, b, h, w) = x.dims4()?;
+        if c != self.in_channels {
+            candle_core::bail!("conv3x3: expected {} input channels, got {c}", self.in_channels);
+        }
+        let o = self.weight.dim(0)?;
+        let y = self.weight.matmul(&im2col3x3(x)?)?;
+        y.broadcast_add(&self.bias.reshape((o, 1))?)?.reshape((o, b, h, w))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device, Var};
+
+    /// Forward and both gradients agree with candle's own `conv2d` on random data.
+    #[test]
+    fn matches_candle_conv2d_and_its_gradients() -> Result<()> {
+        let dev = Device::Cpu;
+        let (b, c, o, h, w) = (2, 3, 4, 5, 6);
+        let x = Var::from_tensor(&Tensor::randn(0f64, 1.0, (b, c, h, w), &dev)?)?;
+        let k = Var::from_tensor(&Tensor::randn(0f64, 1.0, (o, c, 3, 3), &dev)?)?;
+        let bias = Tensor::randn(0f64, 1.0, o, &dev)?;
+        let reference = x.as_tensor().conv2d(k.as_tensor(), 1, 1, 1, 1)?.broadcast_add(&bias.reshape((1, o, 1, 1))?)?;
+        // Our layout: column s·C + c  ←  kernel[o, c, ky, kx] with s = 3ky + kx.
+        let wk = k.as_tensor().permute((0, 2, 3, 1))?.reshape((o, 9 * c))?;
+        let conv = Conv3x3 { weight: wk, bias, in_channels: c };
+        let ours = conv.forward(&x.as_tensor().transpose(0, 1)?.contiguous()?)?.transpose(0, 1)?;
+        let diff = (&ours - &reference)?.abs()?.max_all()?.to_scalar::<f64>()?;
+        assert!(diff < 1e-10, "forward differs by {diff}");
+        let wts = Tensor::randn(0f64, 1.0, ours.shape(), &dev)?;
+        let g_ref = reference.mul(&wts)?.sum_all()?.backward()?;
+        let g_ours = ours.mul(&wts)?.sum_all()?.backward()?;
+        for var in [&x, &k] {
+            let a = g_ref.get(var.as_tensor()).expect("reference grad");
+            let b = g_ours.get(var.as_tensor()).expect("our grad");
+            let d = (a - b)?.abs()?.max_all()?.to_scalar::<f64>()?;
+            assert!(d < 1e-9, "gradient differs by {d}");
+        }
+        let _ = DType::F64;
+        Ok(())
+    }
+}

@@ -1,0 +1,246 @@
+//! The model file: one self-describing safetensors file.
+//!
+//! Tensors: `pca.mean` (D, f32), `pca.basis` (|Z| × D, f16: half the size, and projection
+//! error well below one grey level), `pca.variances`, `codes` (the training frames' codes,
+//! N × |Z|), `decoder.*` (χ's weights) and, in checkpoints only, `adam.*`. The JSON metadata
+//! under the key `chad` ([`ModelMeta`]) holds the format version, resolution, crop, |Z|, the
+//! decoder shape, the training settings and per-frame fingerprints of the training frames, so
+//! a model can be checked against a clip before it is used. Files are written to a temporary
+//! file beside the target and renamed into place, so a crash never leaves half a model.
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
+use std::path::Path;
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use safetensors::{Dtype, SafeTensors};
+use serde::{Deserialize, Serialize};
+
+use super::init::sorted_vars;
+use super::{Decoder, DecoderConfig, ModelError, Pca};
+use crate::video::{Preprocess, SourceKind};
+
+/// Version of the file layout and metadata; bumped on any incompatible change.
+pub const FORMAT_VERSION: u32 = 1;
+const MAGIC: &str = "chad-model";
+const META_KEY: &str = "chad";
+
+/// What the model was trained from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SourceSummary {
+    /// The source path as given to `chad train`; relative paths are resolved against the
+    /// model file's folder first, then the working directory.
+    pub path: String,
+    pub kind: SourceKind,
+    pub width: u32,
+    pub height: u32,
+    pub frames_read: usize,
+    pub fps: Option<f64>,
+}
+
+/// The metadata of a model file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelMeta {
+    pub format: String,
+    pub version: u32,
+    pub preprocess: Preprocess,
+    pub source: SourceSummary,
+    /// Source frame number of each training frame (held frames removed).
+    pub numbers: Vec<u32>,
+    /// Segment of each training frame (sequences never cross segments).
+    pub segments: Vec<u32>,
+    /// FNV-1a fingerprint of each preprocessed training frame.
+    pub hashes: Vec<u64>,
+    /// Every source frame number read → index of the training frame that shows it.
+    pub held_to_kept: Vec<(u32, usize)>,
+    /// Every `n`-th training frame was held out of training (for evaluation), if set.
+    pub holdout_every: Option<usize>,
+    /// Codes are divided by this before entering the decoder (√ of the top PCA variance).
+    pub z_scale: f32,
+    pub decoder: DecoderConfig,
+    pub training: serde_json::Value,
+}
+
+impl ModelMeta {
+    /// Index of the training frame that shows source frame `number`.
+    pub fn kept_for_number(&self, number: u32) -> Option<usize> {
+        self.held_to_kept.binary_search_by_key(&number, |&(n, _)| n).ok().map(|i| self.held_to_kept[i].1)
+    }
+
+    /// Whether training frame `i` was held out.
+    pub fn is_held_out(&self, i: usize) -> bool {
+        self.holdout_every.is_some_and(|n| n > 1 && i % n == n - 1)
+    }
+
+    /// Frame resolution (square).
+    pub fn res(&self) -> usize {
+        self.preprocess.res as usize
+    }
+}
+
+/// A loaded model: metadata, PCA encoder, training codes and the decoder χ.
+pub struct Model {
+    pub meta: ModelMeta,
+    pub pca: Pca,
+    /// Training codes, N × |Z|, row-major (unscaled PCA coordinates).
+    pub codes: Vec<f32>,
+    pub vars: VarMap,
+    pub decoder: Decoder,
+}
+
+impl Model {
+    /// Builds a model with freshly initialised (unseeded) decoder variables.
+    pub fn new(meta: ModelMeta, pca: Pca, codes: Vec<f32>) -> Result<Self, ModelError> {
+        let vars = VarMap::new();
+        let decoder = Decoder::new(&meta.decoder, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))?;
+        Ok(Self { meta, pca, codes, vars, decoder })
+    }
+
+    /// |Z|.
+    pub fn k(&self) -> usize {
+        self.pca.k()
+    }
+
+    /// Code of training frame `i`.
+    pub fn code(&self, i: usize) -> &[f32] {
+        &self.codes[i * self.k()..(i + 1) * self.k()]
+    }
+
+    /// Full-resolution fields `(B, 2, res, res)` for unscaled codes `(B, |Z|)`.
+    pub fn fields(&self, codes: &[f32]) -> Result<Tensor, ModelError> {
+        let b = codes.len() / self.k();
+        let z = Tensor::from_slice(codes, (b, self.k()), &Device::Cpu)?;
+        let z = (z / f64::from(self.meta.z_scale))?;
+        Ok(candle_core::Module::forward(&self.decoder, &z)?)
+    }
+
+    /// Writes the model (and `extra` tensors, e.g. optimiser state) atomically.
+    pub fn save(&self, path: &Path, extra: &BTreeMap<String, Tensor>) -> Result<(), ModelError> {
+        let mut tensors: BTreeMap<String, (Dtype, Vec<usize>, Vec<u8>)> = BTreeMap::new();
+        let k = self.k();
+        let d = self.pca.dim;
+        tensors.insert("pca.mean".into(), (Dtype::F32, vec![d], f32_bytes(&self.pca.mean)));
+        tensors.insert("pca.basis".into(), (Dtype::F16, vec![k, d], f16_bytes(&self.pca.basis)));
+        tensors.insert("pca.variances".into(), (Dtype::F32, vec![k], f32_bytes(&self.pca.variances)));
+        tensors.insert("codes".into(), (Dtype::F32, vec![self.codes.len() / k.max(1), k], f32_bytes(&self.codes)));
+        for (name, var) in sorted_vars(&self.vars) {
+            tensors.insert(format!("decoder.{name}"), tensor_entry(var.as_tensor())?);
+        }
+        for (name, t) in extra {
+            tensors.insert(name.clone(), tensor_entry(t)?);
+        }
+        let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
+            .iter()
+            .map(|(n, (dt, shape, bytes))| {
+                Ok((
+                    n.clone(),
+                    safetensors::tensor::TensorView::new(*dt, shape.clone(), bytes)
+                        .map_err(|e| ModelError::Data(format!("tensor {n}: {e}")))?,
+                ))
+            })
+            .collect::<Result<_, ModelError>>()?;
+        let meta = serde_json::to_string(&self.meta).map_err(|e| ModelError::Data(format!("metadata: {e}")))?;
+        let bytes = safetensors::tensor::serialize(views, Some(HashMap::from([(META_KEY.to_string(), meta)])))
+            .map_err(|e| ModelError::Data(format!("serialising {}: {e}", path.display())))?;
+        write_atomic(path, &bytes)
+    }
+
+    /// Reads a model file, checking format, version and architecture. Returns the model and
+    /// any tensors not part of it (e.g. `adam.*` in a checkpoint).
+    pub fn load(path: &Path) -> Result<(Self, BTreeMap<String, Tensor>), ModelError> {
+        let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+        let not_model = |why: String| ModelError::NotAModel { path: path.to_path_buf(), why };
+        let incompatible = |why: String| ModelError::Incompatible { path: path.to_path_buf(), why };
+        let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| not_model(format!("not a safetensors file: {e}")))?;
+        let json = header.metadata().as_ref().and_then(|m| m.get(META_KEY)).ok_or_else(|| not_model("no CHAD metadata".into()))?;
+        let value: serde_json::Value = serde_json::from_str(json).map_err(|e| not_model(format!("metadata is not JSON: {e}")))?;
+        if value.get("format").and_then(|v| v.as_str()) != Some(MAGIC) {
+            return Err(not_model("metadata has no `format: chad-model`".into()));
+        }
+        let found = value.get("version").and_then(serde_json::Value::as_u64).unwrap_or(0) as u32;
+        if found != FORMAT_VERSION {
+            return Err(ModelError::WrongVersion { path: path.to_path_buf(), found, expected: FORMAT_VERSION });
+        }
+        let meta: ModelMeta =
+            serde_json::from_value(value).map_err(|e| incompatible(format!("metadata does not match this version: {e}")))?;
+        meta.decoder.validate().map_err(&incompatible)?;
+        let st = SafeTensors::deserialize(&bytes).map_err(|e| not_model(e.to_string()))?;
+        let mut all: BTreeMap<String, Tensor> = BTreeMap::new();
+        for (name, view) in st.tensors() {
+            let values = view_to_f32(&view).map_err(&incompatible)?;
+            all.insert(name.clone(), Tensor::from_vec(values, view.shape(), &Device::Cpu)?);
+        }
+        let mut take = |name: &str| all.remove(name).ok_or_else(|| incompatible(format!("missing tensor `{name}`")));
+        let mean: Vec<f32> = take("pca.mean")?.to_vec1()?;
+        let basis_t = take("pca.basis")?;
+        let variances: Vec<f32> = take("pca.variances")?.to_vec1()?;
+        let codes_t = take("codes")?;
+        let (k, d) = basis_t.dims2()?;
+        let res = meta.res();
+        if d != res * res * 3
+            || mean.len() != d
+            || variances.len() != k
+            || meta.decoder.z_dim != k
+            || codes_t.dims2()? != (meta.numbers.len(), k)
+        {
+            return Err(incompatible(format!("tensor shapes do not match a {res}² model with |Z| = {}", meta.decoder.z_dim)));
+        }
+        let pca = Pca { dim: d, mean, basis: basis_t.flatten_all()?.to_vec1()?, variances };
+        let model = Self::new(meta, pca, codes_t.flatten_all()?.to_vec1()?)?;
+        for (name, var) in sorted_vars(&model.vars) {
+            let t = all
+                .remove(&format!("decoder.{name}"))
+                .ok_or_else(|| incompatible(format!("decoder architecture differs: no weights for `{name}`")))?;
+            if t.dims() != var.dims() {
+                return Err(incompatible(format!("decoder architecture differs: `{name}` is {:?}, expected {:?}", t.dims(), var.dims())));
+            }
+            var.set(&t)?;
+        }
+        if let Some(stray) = all.keys().find(|n| n.starts_with("decoder.")) {
+            return Err(incompatible(format!("decoder architecture differs: unexpected weights `{stray}`")));
+        }
+        Ok((model, all))
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(ModelError::io(path, e));
+    }
+    Ok(())
+}
+
+fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+fn f16_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|&x| half::f16::from_f32(x).to_le_bytes()).collect()
+}
+
+fn tensor_entry(t: &Tensor) -> Result<(Dtype, Vec<usize>, Vec<u8>), ModelError> {
+    let v: Vec<f32> = t.to_dtype(DType::F32)?.flatten_all()?.to_vec1()?;
+    Ok((Dtype::F32, t.dims().to_vec(), f32_bytes(&v)))
+}
+
+fn view_to_f32(view: &safetensors::tensor::TensorView<'_>) -> Result<Vec<f32>, String> {
+    let data = view.data();
+    match view.dtype() {
+        Dtype::F32 => Ok(data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()),
+        Dtype::F16 => Ok(data.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect()),
+        other => Err(format!("unexpected tensor type {other:?}")),
+    }
+}

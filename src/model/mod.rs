@@ -1,0 +1,49 @@
+//! The configuration manifold (paper §3.1–3.2): the PCA encoder, the convolutional decoder χ,
+//! the differentiable warp, training, and the self-describing model file.
+//!
+//! Depends on `video` (for clips and preprocessing settings) and candle; never on a UI.
+
+pub mod adam;
+pub mod conv;
+pub mod decoder;
+pub mod file;
+pub mod init;
+pub mod pca;
+pub mod rng;
+pub mod train;
+pub mod upsample;
+pub mod warp;
+pub mod warp_op;
+
+pub use decoder::{Decoder, DecoderConfig};
+pub use file::{Model, ModelMeta, FORMAT_VERSION};
+pub use pca::Pca;
+
+/// Errors of the model layer.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("tensor computation failed: {0}")]
+    Candle(#[from] candle_core::Error),
+    #[error("{path}: {source}")]
+    Io { path: std::path::PathBuf, source: std::io::Error },
+    #[error("{0}")]
+    Data(String),
+    #[error("{path}: not a CHAD model file ({why})")]
+    NotAModel { path: std::path::PathBuf, why: String },
+    #[error("{path}: model format version {found}, but this build of CHAD reads version {expected}; retrain the model with `chad train`")]
+    WrongVersion { path: std::path::PathBuf, found: u32, expected: u32 },
+    #[error("{path}: {why}")]
+    Incompatible { path: std::path::PathBuf, why: String },
+    #[error(
+        "training diverged: the loss became {value} at step {step}; the last good checkpoint is kept at {checkpoint}. Try a lower --lr"
+    )]
+    NonFinite { step: u64, value: f32, checkpoint: String },
+    #[error("cancelled")]
+    Cancelled,
+}
+
+impl ModelError {
+    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        Self::Io { path: path.to_path_buf(), source }
+    }
+}

@@ -1,0 +1,260 @@
+//! The PCA encoder of the configuration manifold (paper §3.1): a mean frame μ and an
+//! orthonormal basis Z, so that a frame f has the code z = Zᵀ(f − μ).
+//!
+//! Fitting uses a randomised SVD (Halko, Martinsson & Tropp 2011) with power iterations, so
+//! the cost is a few passes of `N × D × (k + p)` products: a 5000-frame 256² clip never has to
+//! be held as f32 (frames stay u8 and are converted a block of rows at a time) and no
+//! `D × D` or `N × N` eigenproblem is solved. The large products run through candle's CPU
+//! matmul (gemm); the small `l × l` eigenproblems through nalgebra in f64.
+
+use candle_core::{Device, Tensor};
+use nalgebra::{DMatrix, SymmetricEigen};
+
+use super::rng::SplitMix64;
+use super::ModelError;
+
+/// Rows of frames converted to f32 at a time while fitting.
+const BLOCK_ROWS: usize = 256;
+/// Extra random directions beyond |Z| (oversampling) and power iterations.
+const OVERSAMPLE: usize = 16;
+const POWER_ITERS: usize = 2;
+
+/// A fitted PCA: `mean` (D), `basis` (k rows of D, orthonormal), `variances` (k, descending).
+#[derive(Debug, Clone)]
+pub struct Pca {
+    pub dim: usize,
+    pub mean: Vec<f32>,
+    pub basis: Vec<f32>,
+    pub variances: Vec<f32>,
+}
+
+impl Pca {
+    /// Number of components |Z|.
+    pub fn k(&self) -> usize {
+        self.variances.len()
+    }
+
+    /// Fit to `n` frames of `dim` bytes each, stored back to back in `frames` (u8, scaled to
+    /// [0, 1]). `k` is clamped to `n − 1` (the rank of centred data), and at least 1.
+    pub fn fit(frames: &[u8], dim: usize, k: usize, seed: u64) -> Result<Self, ModelError> {
+        let n = frames.len() / dim.max(1);
+        if n < 2 || frames.len() != n * dim {
+            return Err(ModelError::Data(format!("PCA needs at least 2 frames of {dim} values, got {} values", frames.len())));
+        }
+        let k = k.clamp(1, n - 1);
+        let l = (k + OVERSAMPLE).min(n);
+        let mean = mean_frame(frames, dim, n);
+        let dev = Device::Cpu;
+        // Y = Aᵀ G, with G an n × l Gaussian matrix.
+        let mut rng = SplitMix64::new(seed ^ 0x5eed_9ca0);
+        let g: Vec<f32> = (0..n * l).map(|_| rng.normal() as f32).collect();
+        let g = Tensor::from_vec(g, (n, l), &dev)?;
+        let mut y = at_times(frames, &mean, dim, n, &g)?;
+        for _ in 0..POWER_ITERS {
+            let q = orthonormalize(&y)?;
+            let aq = a_times(frames, &mean, dim, n, &q)?;
+            y = at_times(frames, &mean, dim, n, &aq)?;
+        }
+        let q = orthonormalize(&y)?; // D × l', orthonormal columns spanning the top row space
+        let b = a_times(frames, &mean, dim, n, &q)?; // n × l'
+        let btb = to_dmatrix(&b.t()?.matmul(&b)?)?;
+        let eig = SymmetricEigen::new(btb);
+        let mut order: Vec<usize> = (0..eig.eigenvalues.len()).collect();
+        order.sort_by(|&i, &j| eig.eigenvalues[j].total_cmp(&eig.eigenvalues[i]));
+        let k = k.min(order.len());
+        let cols = eig.eigenvectors.ncols();
+        let mut w = vec![0f32; cols * k];
+        for (c, &src) in order.iter().take(k).enumerate() {
+            for r in 0..cols {
+                w[r * k + c] = eig.eigenvectors[(r, src)] as f32;
+            }
+        }
+        let w = Tensor::from_vec(w, (cols, k), &dev)?;
+        let basis = q.matmul(&w)?.t()?.contiguous()?; // k × D
+        let variances = order.iter().take(k).map(|&i| (eig.eigenvalues[i].max(0.0) / n as f64) as f32).collect();
+        Ok(Self { dim, mean, basis: basis.flatten_all()?.to_vec1()?, variances })
+    }
+
+    /// z = Zᵀ(f − μ) for one frame of u8 values.
+    pub fn encode_u8(&self, frame: &[u8]) -> Vec<f32> {
+        let centred: Vec<f32> = frame.iter().zip(&self.mean).map(|(&v, &m)| f32::from(v) / 255.0 - m).collect();
+        self.encode_centred(&centred)
+    }
+
+    /// Codes of `n` frames stored back to back.
+    pub fn encode_all(&self, frames: &[u8]) -> Vec<Vec<f32>> {
+        frames.chunks_exact(self.dim).map(|f| self.encode_u8(f)).collect()
+    }
+
+    fn encode_centred(&self, centred: &[f32]) -> Vec<f32> {
+        self.basis.chunks_exact(self.dim).map(|row| dot(row, centred)).collect()
+    }
+
+    /// μ + Z z, in [0, 1] units (not clamped).
+    pub fn decode(&self, z: &[f32]) -> Vec<f32> {
+        let mut out = self.mean.clone();
+        for (row, &c) in self.basis.chunks_exact(self.dim).zip(z) {
+            for (o, &b) in out.iter_mut().zip(row) {
+                *o += c * b;
+            }
+        }
+        out
+    }
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn mean_frame(frames: &[u8], dim: usize, n: usize) -> Vec<f32> {
+    let mut acc = vec![0u64; dim];
+    for f in frames.chunks_exact(dim) {
+        for (a, &v) in acc.iter_mut().zip(f) {
+            *a += u64::from(v);
+        }
+    }
+    acc.into_iter().map(|s| (s as f64 / n as f64 / 255.0) as f32).collect()
+}
+
+/// Rows `r0..r1` of the centred data A as an f32 tensor.
+fn block(frames: &[u8], mean: &[f32], dim: usize, r0: usize, r1: usize) -> Result<Tensor, ModelError> {
+    let mut v = Vec::with_capacity((r1 - r0) * dim);
+    for f in frames[r0 * dim..r1 * dim].chunks_exact(dim) {
+        v.extend(f.iter().zip(mean).map(|(&x, &m)| f32::from(x) / 255.0 - m));
+    }
+    Ok(Tensor::from_vec(v, (r1 - r0, dim), &Device::Cpu)?)
+}
+
+/// A M for M of shape D × l: n × l.
+fn a_times(frames: &[u8], mean: &[f32], dim: usize, n: usize, m: &Tensor) -> Result<Tensor, ModelError> {
+    let mut parts = Vec::new();
+    for r0 in (0..n).step_by(BLOCK_ROWS) {
+        let r1 = (r0 + BLOCK_ROWS).min(n);
+        parts.push(block(frames, mean, dim, r0, r1)?.matmul(m)?);
+    }
+    Ok(Tensor::cat(&parts, 0)?)
+}
+
+/// Aᵀ M for M of shape n × l: D × l.
+fn at_times(frames: &[u8], mean: &[f32], dim: usize, n: usize, m: &Tensor) -> Result<Tensor, ModelError> {
+    let mut acc: Option<Tensor> = None;
+    for r0 in (0..n).step_by(BLOCK_ROWS) {
+        let r1 = (r0 + BLOCK_ROWS).min(n);
+        let part = block(frames, mean, dim, r0, r1)?.t()?.matmul(&m.narrow(0, r0, r1 - r0)?.contiguous()?)?;
+        acc = Some(match acc {
+            Some(a) => (a + part)?,
+            None => part,
+        });
+    }
+    acc.ok_or_else(|| ModelError::Data("PCA of zero frames".into()))
+}
+
+fn to_dmatrix(t: &Tensor) -> Result<DMatrix<f64>, ModelError> {
+    let (r, c) = t.dims2()?;
+    let v: Vec<f32> = t.flatten_all()?.to_vec1()?;
+    Ok(DMatrix::from_row_iterator(r, c, v.into_iter().map(f64::from)))
+}
+
+/// Orthonormal columns spanning the columns of `y` (D × l), by two rounds of
+/// eigen-based Cholesky-QR (Q = Y V Λ^{-1/2}); directions with negligible energy are dropped.
+fn orthonormalize(y: &Tensor) -> Result<Tensor, ModelError> {
+    let mut q = y.clone();
+    for _ in 0..2 {
+        let gram = to_dmatrix(&q.t()?.matmul(&q)?)?;
+        let eig = SymmetricEigen::new(gram);
+        let top = eig.eigenvalues.iter().copied().fold(0.0f64, f64::max);
+        let keep: Vec<usize> =
+            (0..eig.eigenvalues.len()).filter(|&i| eig.eigenvalues[i] > top * 1e-10 && eig.eigenvalues[i] > 0.0).collect();
+        let l = eig.eigenvalues.len();
+        let mut m = vec![0f32; l * keep.len()];
+        for (c, &i) in keep.iter().enumerate() {
+            let s = 1.0 / eig.eigenvalues[i].sqrt();
+            for r in 0..l {
+                m[r * keep.len() + c] = (eig.eigenvectors[(r, i)] * s) as f32;
+            }
+        }
+        q = q.matmul(&Tensor::from_vec(m, (l, keep.len()), &Device::Cpu)?)?;
+    }
+    Ok(q)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Frames that are smooth mixtures of a few patterns plus noise.
+    fn frames(n: usize, dim: usize) -> Vec<u8> {
+        let mut rng = SplitMix64::new(7);
+        let pats: Vec<Vec<f64>> = (0..6).map(|p| (0..dim).map(|d| (d as f64 * (p + 1) as f64 * 0.05).sin()).collect()).collect();
+        let mut out = Vec::with_capacity(n * dim);
+        for _ in 0..n {
+            let coef: Vec<f64> = (0..6).map(|p| rng.normal() / (p + 1) as f64).collect();
+            for d in 0..dim {
+                let v: f64 = 128.0 + 18.0 * pats.iter().zip(&coef).map(|(pt, c)| pt[d] * c).sum::<f64>() + 3.0 * rng.normal();
+                out.push(v.clamp(0.0, 255.0) as u8);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn basis_is_orthonormal_and_sorted() -> Result<(), ModelError> {
+        let (n, dim) = (40, 300);
+        let pca = Pca::fit(&frames(n, dim), dim, 12, 1)?;
+        assert_eq!(pca.k(), 12);
+        let rows: Vec<&[f32]> = pca.basis.chunks_exact(dim).collect();
+        for i in 0..12 {
+            for j in 0..12 {
+                let d = dot(rows[i], rows[j]);
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((d - want).abs() < 1e-4, "<{i},{j}> = {d}");
+            }
+        }
+        assert!(pca.variances.windows(2).all(|w| w[0] >= w[1]));
+        Ok(())
+    }
+
+    #[test]
+    fn reconstruction_error_falls_as_k_grows_and_full_rank_is_exact() -> Result<(), ModelError> {
+        let (n, dim) = (30, 200);
+        let data = frames(n, dim);
+        let err = |k: usize| -> Result<f64, ModelError> {
+            let pca = Pca::fit(&data, dim, k, 3)?;
+            let mut e = 0.0;
+            for f in data.chunks_exact(dim) {
+                let r = pca.decode(&pca.encode_u8(f));
+                e += f.iter().zip(&r).map(|(&a, &b)| (f64::from(a) / 255.0 - f64::from(b)).powi(2)).sum::<f64>();
+            }
+            Ok(e / n as f64)
+        };
+        let errs: Vec<f64> = [1, 3, 6, 15, 29].iter().map(|&k| err(k)).collect::<Result<_, _>>()?;
+        assert!(errs.windows(2).all(|w| w[1] < w[0]), "errors not decreasing: {errs:?}");
+        // k = n - 1 spans the centred data: every training frame reconstructs to rounding level.
+        assert!(errs[4] < 1e-7, "full-rank reconstruction error {}", errs[4]);
+        Ok(())
+    }
+
+    #[test]
+    fn matches_exact_eigendecomposition_of_covariance() -> Result<(), ModelError> {
+        let (n, dim) = (25, 40);
+        let data = frames(n, dim);
+        let pca = Pca::fit(&data, dim, 5, 9)?;
+        // Brute force: eigenvalues of the D × D covariance.
+        let mean = mean_frame(&data, dim, n);
+        let a = DMatrix::from_fn(n, dim, |r, c| f64::from(data[r * dim + c]) / 255.0 - f64::from(mean[c]));
+        let cov = a.transpose() * &a / n as f64;
+        let mut ev: Vec<f64> = SymmetricEigen::new(cov).eigenvalues.iter().copied().collect();
+        ev.sort_by(|x, y| y.total_cmp(x));
+        for (got, want) in pca.variances.iter().zip(&ev) {
+            assert!((f64::from(*got) - want).abs() < 1e-4 * want.max(1e-3), "{got} vs {want}");
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn k_is_clamped_to_frame_count() -> Result<(), ModelError> {
+        let pca = Pca::fit(&frames(5, 50), 50, 200, 0)?;
+        assert_eq!(pca.k(), 4);
+        Ok(())
+    }
+}

@@ -1,0 +1,55 @@
+//! The warp loss (paper §3.2): for a window of consecutive frames f₀…fₙ with fields xᵢ,
+//! the mean L1 error of three reconstructions of fᵢ₊₁:
+//! - pairwise: D(fᵢ, xᵢ₊₁ − xᵢ);
+//! - summed from the first frame: D(f₀, xᵢ₊₁ − x₀);
+//! - composed: the pairwise warps applied one after another starting from f₀.
+//!
+//! The three terms are averaged with equal weight.
+
+use candle_core::{Result, Tensor};
+
+use crate::model::warp_op::warp_fast as warp;
+
+/// The three terms of the loss, each a scalar tensor.
+pub struct LossTerms {
+    pub pairwise: Tensor,
+    pub summed: Tensor,
+    pub composed: Tensor,
+}
+
+impl LossTerms {
+    pub fn total(&self) -> Result<Tensor> {
+        ((&self.pairwise + &self.summed)? + &self.composed)? / 3.0
+    }
+}
+
+/// `frames` `(n, C, H, W)` in [0, 1] and `fields` `(n, 2, H, W)`, n ≥ 2.
+pub fn warp_loss(frames: &Tensor, fields: &Tensor) -> Result<LossTerms> {
+    let n = frames.dim(0)?;
+    if n < 2 {
+        candle_core::bail!("warp loss needs at least 2 frames, got {n}");
+    }
+    let prev = frames.narrow(0, 0, n - 1)?;
+    let next = frames.narrow(0, 1, n - 1)?;
+    let steps = (fields.narrow(0, 1, n - 1)? - fields.narrow(0, 0, n - 1)?)?;
+    let pairwise = (warp(&prev, &steps)? - &next)?.abs()?.mean_all()?;
+    let from_first = fields.narrow(0, 1, n - 1)?.broadcast_sub(&fields.narrow(0, 0, 1)?)?;
+    let summed = (warp(&frames.narrow(0, 0, 1)?, &from_first)? - &next)?.abs()?.mean_all()?;
+    let mut g = frames.narrow(0, 0, 1)?;
+    let mut composed_frames = Vec::with_capacity(n - 1);
+    for i in 0..n - 1 {
+        g = warp(&g, &steps.narrow(0, i, 1)?)?;
+        composed_frames.push(g.clone());
+    }
+    let composed = (Tensor::cat(&composed_frames, 0)? - &next)?.abs()?.mean_all()?;
+    Ok(LossTerms { pairwise, summed, composed })
+}
+
+/// Frames `(n, H, W, 3)` u8 interleaved → `(n, 3, H, W)` f32 in [0, 1].
+pub fn frames_tensor(pixels: &[u8], n: usize, res: usize) -> Result<Tensor> {
+    Tensor::from_slice(pixels, (n, res, res, 3), &candle_core::Device::Cpu)?
+        .to_dtype(candle_core::DType::F32)?
+        .affine(1.0 / 255.0, 0.0)?
+        .permute((0, 3, 1, 2))?
+        .contiguous()
+}

@@ -1,0 +1,302 @@
+//! Training the configuration manifold (paper §3.2, §4.1): fit the PCA, then train χ with
+//! Adam on the warp loss over sequential batches, following the progressive curriculum.
+//!
+//! Checkpoints (the model file plus Adam's moments and the sampler state) are written
+//! atomically every `checkpoint_every` steps, on cancel and at the end, so `resume` continues
+//! bit for bit where training stopped. A non-finite loss stops training before the bad update
+//! is applied and leaves the last good checkpoint in place.
+
+pub mod loss;
+pub mod schedule;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::adam::Adam;
+use super::file::{ModelMeta, SourceSummary, FORMAT_VERSION};
+use super::init::{seed_vars, sorted_vars};
+use super::rng::SplitMix64;
+use super::{DecoderConfig, Model, ModelError, Pca};
+use crate::video::{fingerprint, Clip};
+
+/// Training settings. Defaults are sized for a 2-core CPU (see README).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// |Z|, clamped to the number of training frames − 1.
+    pub z_dim: usize,
+    pub seed: u64,
+    /// Adam's step size. The paper's 1e-5 suits long GPU runs; 1e-3 converges on a CPU in
+    /// minutes here, and the warp loss is bounded (clamped sampling), so it stays stable.
+    pub lr: f64,
+    pub batch: usize,
+    pub start_frames: usize,
+    pub grow_frames: usize,
+    pub epochs_per_stage: usize,
+    pub final_epochs: usize,
+    pub checkpoint_every: u64,
+    /// Hold out every n-th training frame (for evaluation on unseen pairs).
+    pub holdout_every: Option<usize>,
+    /// Field resolution of the decoder (before upsampling).
+    pub field_res: usize,
+    /// Test hook: make the loss non-finite at this step.
+    #[serde(skip)]
+    #[doc(hidden)]
+    pub poison_step: Option<u64>,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            z_dim: 200,
+            seed: 0,
+            lr: 1e-3,
+            batch: 32,
+            start_frames: 100,
+            grow_frames: 100,
+            epochs_per_stage: 10,
+            final_epochs: 30,
+            checkpoint_every: 100,
+            holdout_every: None,
+            field_res: 32,
+            poison_step: None,
+        }
+    }
+}
+
+/// What the progress callback sees after each step.
+#[derive(Debug, Clone)]
+pub struct TrainProgress {
+    pub step: u64,
+    pub total_steps: u64,
+    pub loss: f32,
+    pub active_frames: usize,
+    pub elapsed_secs: f64,
+}
+
+/// The training state saved in checkpoints (in the metadata's `training` value).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainRecord {
+    pub config: TrainConfig,
+    pub step: u64,
+    pub total_steps: u64,
+    pub rng: SplitMix64,
+    pub losses: Vec<f32>,
+    pub wall_secs: f64,
+    pub finished: bool,
+}
+
+/// The checkpoint path that goes with a model path.
+pub fn checkpoint_path(model_path: &Path) -> PathBuf {
+    let mut s = model_path.as_os_str().to_owned();
+    s.push(".ckpt");
+    PathBuf::from(s)
+}
+
+/// Trains a model on `clip` and writes it to `out`. With `resume`, continues from
+/// `out`'s checkpoint, which must come from the same clip and settings. `progress` is called
+/// after every step; returning `false` saves a checkpoint and returns [`ModelError::Cancelled`].
+pub fn train(
+    clip: &Clip,
+    source_path: &str,
+    cfg: &TrainConfig,
+    out: &Path,
+    resume: bool,
+    progress: &mut dyn FnMut(&TrainProgress) -> bool,
+) -> Result<Model, ModelError> {
+    let ckpt = checkpoint_path(out);
+    let (model, mut adam, mut record) = if resume {
+        resume_from(&ckpt, clip, cfg)?
+    } else {
+        let model = fresh_model(clip, source_path, cfg)?;
+        let adam = Adam::new(sorted_vars(&model.vars), cfg.lr)?;
+        let record = TrainRecord {
+            config: cfg.clone(),
+            step: 0,
+            total_steps: 0,
+            rng: SplitMix64::new(cfg.seed ^ 0xba7c4),
+            losses: Vec::new(),
+            wall_secs: 0.0,
+            finished: false,
+        };
+        (model, adam, record)
+    };
+    let mut model = model;
+    let n = clip.len();
+    let stages = schedule::plan(n, cfg.batch, cfg.start_frames, cfg.grow_frames, cfg.epochs_per_stage, cfg.final_epochs);
+    record.total_steps = schedule::total_steps(&stages);
+    let runs = schedule::runs(&model.meta.segments, |i| model.meta.is_held_out(i));
+    if runs.iter().all(|r| r.len() < 2) {
+        return Err(ModelError::Data("no two consecutive training frames: the clip is too short or every frame is a held frame".into()));
+    }
+    let codes = Tensor::from_slice(&model.codes, (n, model.k()), &Device::Cpu)?;
+    let codes = (codes / f64::from(model.meta.z_scale))?;
+    let started = Instant::now();
+    let wall_before = record.wall_secs;
+    let save = |model: &mut Model, adam: &Adam, record: &TrainRecord, path: &Path| -> Result<(), ModelError> {
+        model.meta.training = serde_json::to_value(record).map_err(|e| ModelError::Data(e.to_string()))?;
+        let extra: BTreeMap<String, Tensor> = if record.finished { BTreeMap::new() } else { adam.state() };
+        model.save(path, &extra)
+    };
+    while record.step < record.total_steps {
+        let Some(stage) = schedule::stage_at(&stages, record.step) else { break };
+        // A stage whose active prefix holds no run of 2 frames takes the next valid window.
+        let window = schedule::sample_window(&runs, stage.active, cfg.batch, &mut record.rng)
+            .or_else(|| schedule::sample_window(&runs, n, cfg.batch, &mut record.rng));
+        let Some(window) = window else { break };
+        let frames = loss::frames_tensor(
+            &clip.pixels[window.start * frame_len(clip)..window.end * frame_len(clip)],
+            window.len(),
+            clip.res as usize,
+        )?;
+        let fields = candle_core::Module::forward(&model.decoder, &codes.narrow(0, window.start, window.len())?)?;
+        let total = loss::warp_loss(&frames, &fields)?.total()?;
+        let mut value = total.to_scalar::<f32>()?;
+        if cfg.poison_step == Some(record.step) {
+            value = f32::NAN;
+        }
+        if !value.is_finite() {
+            return Err(ModelError::NonFinite { step: record.step, value, checkpoint: ckpt.display().to_string() });
+        }
+        adam.apply(&total.backward()?)?;
+        record.step += 1;
+        record.losses.push(value);
+        record.wall_secs = wall_before + started.elapsed().as_secs_f64();
+        let keep_going = progress(&TrainProgress {
+            step: record.step,
+            total_steps: record.total_steps,
+            loss: value,
+            active_frames: stage.active,
+            elapsed_secs: record.wall_secs,
+        });
+        if !keep_going {
+            save(&mut model, &adam, &record, &ckpt)?;
+            return Err(ModelError::Cancelled);
+        }
+        if cfg.checkpoint_every > 0 && record.step % cfg.checkpoint_every == 0 && record.step < record.total_steps {
+            save(&mut model, &adam, &record, &ckpt)?;
+        }
+    }
+    record.finished = true;
+    save(&mut model, &adam, &record, out)?;
+    let _ = std::fs::remove_file(&ckpt);
+    Ok(model)
+}
+
+/// PCA + metadata + seeded decoder for a new training run.
+fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Model, ModelError> {
+    let n = clip.len();
+    if n < 2 {
+        return Err(ModelError::Data(format!("{source_path}: training needs at least 2 distinct frames, found {n}")));
+    }
+    let held_out = |i: usize| cfg.holdout_every.is_some_and(|e| e > 1 && i % e == e - 1);
+    let fit_frames: Vec<u8> = (0..n).filter(|&i| !held_out(i)).flat_map(|i| clip.frame(i).iter().copied()).collect();
+    let dim = frame_len(clip);
+    let pca = Pca::fit(&fit_frames, dim, cfg.z_dim, cfg.seed)?;
+    let codes: Vec<f32> = (0..n).flat_map(|i| pca.encode_u8(clip.frame(i))).collect();
+    let res = clip.res as usize;
+    let mut decoder = DecoderConfig::for_res(res, pca.k());
+    if cfg.field_res != decoder.field_res {
+        let blocks = (cfg.field_res / decoder.base_res).max(1).ilog2() as usize;
+        decoder.field_res = cfg.field_res;
+        decoder.channels = decoder.channels.iter().copied().take(blocks + 1).collect();
+        while decoder.channels.len() < blocks + 1 {
+            let last = decoder.channels.last().copied().unwrap_or(32);
+            decoder.channels.push((last * 3 / 4).max(16));
+        }
+        decoder.validate().map_err(ModelError::Data)?;
+    }
+    let meta = ModelMeta {
+        format: "chad-model".into(),
+        version: FORMAT_VERSION,
+        preprocess: clip.preprocess.clone(),
+        source: SourceSummary {
+            path: source_path.to_string(),
+            kind: clip.source.kind,
+            width: clip.source.width,
+            height: clip.source.height,
+            frames_read: clip.held_to_kept.len(),
+            fps: clip.source.fps,
+        },
+        numbers: clip.numbers.clone(),
+        segments: clip.segments.clone(),
+        hashes: (0..n).map(|i| fingerprint(clip.frame(i))).collect(),
+        held_to_kept: clip.held_to_kept.clone(),
+        holdout_every: cfg.holdout_every,
+        z_scale: pca.variances[0].sqrt().max(1e-6),
+        decoder,
+        training: serde_json::Value::Null,
+    };
+    let model = Model::new(meta, pca, codes)?;
+    seed_vars(&model.vars, cfg.seed, &["out."], 0.1)?;
+    Ok(model)
+}
+
+/// Loads a checkpoint and checks it belongs to this clip and these settings.
+fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Adam, TrainRecord), ModelError> {
+    if !ckpt.exists() {
+        return Err(ModelError::Data(format!("--resume: no checkpoint at {}; start without --resume", ckpt.display())));
+    }
+    let (model, extra) = Model::load(ckpt)?;
+    let incompatible = |why: String| ModelError::Incompatible { path: ckpt.to_path_buf(), why };
+    let hashes: Vec<u64> = (0..clip.len()).map(|i| fingerprint(clip.frame(i))).collect();
+    if hashes != model.meta.hashes || clip.preprocess != model.meta.preprocess {
+        return Err(incompatible("the checkpoint was made from another clip or crop".into()));
+    }
+    let record: TrainRecord =
+        serde_json::from_value(model.meta.training.clone()).map_err(|e| incompatible(format!("no training state: {e}")))?;
+    let mut want = cfg.clone();
+    want.poison_step = None;
+    if record.config != want {
+        return Err(incompatible(format!(
+            "the checkpoint was made with other settings ({:?}); resume with the same options",
+            record.config
+        )));
+    }
+    let mut adam = Adam::new(sorted_vars(&model.vars), cfg.lr)?;
+    adam.load_state(&extra, record.step)?;
+    Ok((model, adam, record))
+}
+
+/// Mean L1 of one-step reconstructions D(fᵢ, xᵢ₊₁ − xᵢ) vs fᵢ₊₁ and of the no-warp baseline
+/// fᵢ vs fᵢ₊₁, over consecutive pairs in one segment, split by whether the pair was seen in
+/// training. Returns `(seen, held_out)`, each `(pairs, warp_l1, baseline_l1)`.
+pub fn evaluate_pairs(model: &Model, clip: &Clip) -> Result<[(usize, f64, f64); 2], ModelError> {
+    let res = clip.res as usize;
+    let mut acc = [(0usize, 0f64, 0f64); 2];
+    for i in 0..clip.len().saturating_sub(1) {
+        if model.meta.segments[i] != model.meta.segments[i + 1] {
+            continue;
+        }
+        let unseen = model.meta.is_held_out(i) || model.meta.is_held_out(i + 1);
+        let mut codes = model.code(i).to_vec();
+        codes.extend_from_slice(model.code(i + 1));
+        let fields: Vec<f32> = model.fields(&codes)?.flatten_all()?.to_vec1()?;
+        let hw2 = 2 * res * res;
+        let step: Vec<f32> = fields[hw2..].iter().zip(&fields[..hw2]).map(|(b, a)| b - a).collect();
+        let f0 = crate::interp::planar(clip.frame(i), res);
+        let f1 = crate::interp::planar(clip.frame(i + 1), res);
+        let warped = super::warp::warp_cpu(&f0, 3, res, res, &step);
+        let l1 = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / a.len() as f64;
+        let slot = &mut acc[usize::from(unseen)];
+        slot.0 += 1;
+        slot.1 += l1(&warped, &f1);
+        slot.2 += l1(&f0, &f1);
+    }
+    for slot in &mut acc {
+        if slot.0 > 0 {
+            slot.1 /= slot.0 as f64;
+            slot.2 /= slot.0 as f64;
+        }
+    }
+    Ok(acc)
+}
+
+/// Bytes of one frame of `clip`.
+fn frame_len(clip: &Clip) -> usize {
+    let r = clip.res as usize;
+    r * r * 3
+}
