@@ -1,0 +1,62 @@
+//! `chad info`: a summary of a clip or a model file.
+
+use std::path::Path;
+
+use anyhow::Context;
+
+use chad::model::Model;
+use chad::video;
+
+pub fn run(path: &Path) -> anyhow::Result<()> {
+    if path.is_file() && looks_like_model(path) {
+        let (model, extra) = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
+        let m = &model.meta;
+        println!("CHAD model {} (format version {})", path.display(), m.version);
+        println!(
+            "  resolution  {}² ({:?}, range {:?}, stride {})",
+            m.preprocess.res, m.preprocess.crop, m.preprocess.range, m.preprocess.stride
+        );
+        println!(
+            "  source      {} ({:?}, {}×{}, {} frames read, fps {:?})",
+            m.source.path, m.source.kind, m.source.width, m.source.height, m.source.frames_read, m.source.fps
+        );
+        println!(
+            "  frames      {} distinct training frames (source frames {}..={}), {} segment(s)",
+            m.numbers.len(),
+            m.numbers.first().unwrap_or(&0),
+            m.numbers.last().unwrap_or(&0),
+            m.segments.last().map_or(0, |s| s + 1)
+        );
+        println!("  encoder     PCA, |Z| = {}, top variance {:.4}", model.k(), model.pca.variances.first().unwrap_or(&0.0));
+        println!("  decoder     field {}² → {}², channels {:?}", m.decoder.field_res, m.decoder.res, m.decoder.channels);
+        if let Some(h) = m.holdout_every {
+            println!("  held out    every {h}-th frame");
+        }
+        let t = &m.training;
+        println!(
+            "  training    {} / {} steps, {:.0} s, seed {}, last loss {}",
+            t["step"],
+            t["total_steps"],
+            t["wall_secs"].as_f64().unwrap_or(0.0),
+            t["config"]["seed"],
+            t["losses"].as_array().and_then(|l| l.last()).map_or("-".into(), ToString::to_string)
+        );
+        if !extra.is_empty() {
+            println!("  (a checkpoint: resume with `chad train --resume`)");
+        }
+        return Ok(());
+    }
+    let source = video::open_source(path).with_context(|| format!("opening {}", path.display()))?;
+    let i = source.info();
+    println!("clip {} ({:?})", i.path.display(), i.kind);
+    println!("  size        {}×{}", i.width, i.height);
+    println!("  frames      {}", i.frame_count.map_or("unknown".into(), |n| n.to_string()));
+    println!("  fps         {}", i.fps.map_or("unknown".into(), |f| format!("{f:.3}")));
+    Ok(())
+}
+
+/// A safetensors file starts with an 8-byte header length followed by `{`.
+fn looks_like_model(path: &Path) -> bool {
+    let mut head = [0u8; 9];
+    std::fs::File::open(path).and_then(|mut f| std::io::Read::read_exact(&mut f, &mut head)).is_ok() && head[8] == b'{'
+}

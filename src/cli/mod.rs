@@ -1,0 +1,50 @@
+//! The command line: `chad train`, `chad interpolate`, `chad info`, `chad eval`, `chad bench`.
+//! Each subcommand lives in its own file; this one holds the clap definitions and dispatch.
+//! This is the application edge: errors become `anyhow` with context here and nowhere else.
+
+mod bench;
+mod eval;
+mod info;
+mod interpolate;
+mod train;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+/// CHAD Studio: learn how one character moves from a single video, then animate it from a few
+/// keyframes.
+#[derive(Debug, Parser)]
+#[command(name = "chad", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Learn a configuration manifold (PCA encoder + decoder) from one clip.
+    Train(train::TrainArgs),
+    /// Write the in-between frames from one keyframe to another as PNGs.
+    Interpolate(interpolate::InterpolateArgs),
+    /// Summarise a clip (video, GIF, folder of frames) or a model file.
+    Info {
+        /// A video file, GIF, folder of numbered frames, or a `.chad` model.
+        path: PathBuf,
+    },
+    /// Measure a model's one-step warp error against the no-warp baseline on its clip.
+    Eval(eval::EvalArgs),
+    /// Time training steps and interpolation on synthetic data (and measure memory).
+    Bench(bench::BenchArgs),
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Train(args) => train::run(&args),
+        Command::Interpolate(args) => interpolate::run(&args),
+        Command::Info { path } => info::run(&path),
+        Command::Eval(args) => eval::run(&args),
+        Command::Bench(args) => bench::run(&args),
+    }
+}

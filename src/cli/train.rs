@@ -1,0 +1,184 @@
+//! `chad train`: decode and preprocess a clip, then train and save a model.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use chad::model::train::{train, TrainConfig};
+use chad::video::{self, Crop, Preprocess};
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The clip: a video file (MP4/H.264 built in; other formats through ffmpeg), a GIF, or a
+    /// folder of numbered PNG/JPEG frames.
+    #[arg(long)]
+    pub video: PathBuf,
+    /// Where to write the model (e.g. `actor.chad`). A checkpoint `<MODEL>.ckpt` is kept beside
+    /// it while training runs.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Model resolution: 128 or 256.
+    #[arg(long, default_value_t = 128)]
+    pub res: u32,
+    /// `center` (largest centred square) or `X,Y,SIZE[,MARGIN]` (a square box in source
+    /// pixels, grown by MARGIN on every side).
+    #[arg(long, default_value = "center")]
+    pub crop: String,
+    /// Source frame range `FIRST:LAST` (inclusive).
+    #[arg(long)]
+    pub range: Option<String>,
+    /// Keep every N-th source frame.
+    #[arg(long, default_value_t = 1)]
+    pub stride: u32,
+    /// Keep repeated (held) frames instead of dropping them.
+    #[arg(long)]
+    pub keep_held: bool,
+    /// Size of the code |Z| (clamped to the number of frames − 1).
+    #[arg(long, default_value_t = 200)]
+    pub z: usize,
+    /// Random seed: the same seed, clip and options give the same model.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Frames per batch (sequential).
+    #[arg(long, default_value_t = 32)]
+    pub batch: usize,
+    /// Curriculum: frames in the first stage.
+    #[arg(long, default_value_t = 100)]
+    pub start_frames: usize,
+    /// Curriculum: frames added per stage.
+    #[arg(long, default_value_t = 100)]
+    pub grow_frames: usize,
+    /// Curriculum: epochs per stage before the set grows.
+    #[arg(long, default_value_t = 10)]
+    pub epochs_per_stage: usize,
+    /// Epochs once every frame is in.
+    #[arg(long, default_value_t = 30)]
+    pub final_epochs: usize,
+    /// Write a checkpoint every N steps.
+    #[arg(long, default_value_t = 100)]
+    pub checkpoint_every: u64,
+    /// Hold every N-th frame out of training (to evaluate on unseen pairs with `chad eval`).
+    #[arg(long)]
+    pub holdout_every: Option<usize>,
+    /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
+    #[arg(long, default_value_t = 32)]
+    pub field_res: usize,
+    /// Continue from the checkpoint beside `--out`.
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl TrainArgs {
+    fn preprocess(&self) -> anyhow::Result<Preprocess> {
+        let crop = parse_crop(&self.crop)?;
+        let range = self.range.as_deref().map(parse_range).transpose()?;
+        anyhow::ensure!(self.res == 128 || self.res == 256, "--res must be 128 or 256, got {}", self.res);
+        anyhow::ensure!(self.stride >= 1, "--stride must be at least 1");
+        Ok(Preprocess { crop, res: self.res, range, stride: self.stride })
+    }
+
+    fn config(&self) -> TrainConfig {
+        TrainConfig {
+            z_dim: self.z,
+            seed: self.seed,
+            lr: self.lr,
+            batch: self.batch,
+            start_frames: self.start_frames,
+            grow_frames: self.grow_frames,
+            epochs_per_stage: self.epochs_per_stage,
+            final_epochs: self.final_epochs,
+            checkpoint_every: self.checkpoint_every,
+            holdout_every: self.holdout_every,
+            field_res: self.field_res,
+            poison_step: None,
+        }
+    }
+}
+
+pub fn parse_crop(s: &str) -> anyhow::Result<Crop> {
+    if s == "center" || s == "centre" {
+        return Ok(Crop::Center);
+    }
+    let v: Vec<u32> = s
+        .split(',')
+        .map(|p| p.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--crop `{s}`: expected `center` or X,Y,SIZE[,MARGIN]"))?;
+    match v[..] {
+        [x, y, size] => Ok(Crop::Box { x, y, size, margin: 0 }),
+        [x, y, size, margin] => Ok(Crop::Box { x, y, size, margin }),
+        _ => anyhow::bail!("--crop `{s}`: expected `center` or X,Y,SIZE[,MARGIN]"),
+    }
+}
+
+pub fn parse_range(s: &str) -> anyhow::Result<(u32, u32)> {
+    let (a, b) = s.split_once(':').with_context(|| format!("--range `{s}`: expected FIRST:LAST"))?;
+    let (a, b) = (a.trim().parse::<u32>()?, b.trim().parse::<u32>()?);
+    anyhow::ensure!(a <= b, "--range `{s}`: FIRST must not exceed LAST");
+    Ok((a, b))
+}
+
+/// The source path to store in the model: relative to the model's folder when the clip sits
+/// beside it (so a model and its clip can be moved together), else absolute.
+fn stored_source_path(video: &Path, out: &Path) -> String {
+    let video_abs = std::fs::canonicalize(video).unwrap_or_else(|_| video.to_path_buf());
+    let out_dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    match std::fs::canonicalize(out_dir) {
+        Ok(dir) => video_abs.strip_prefix(&dir).map_or_else(|_| video_abs.display().to_string(), |rel| rel.display().to_string()),
+        Err(_) => video_abs.display().to_string(),
+    }
+}
+
+pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
+    let pre = args.preprocess()?;
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
+    bar.set_style(ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {per_sec} ETA {eta}")?.progress_chars("=> "));
+    bar.set_message("decoding");
+    let clip = video::load_clip(&args.video, &pre, !args.keep_held, &mut |done, total| {
+        if let Some(t) = total {
+            bar.set_length(t as u64);
+        }
+        bar.set_position(done as u64);
+        true
+    })
+    .with_context(|| format!("reading {}", args.video.display()))?;
+    bar.println(format!(
+        "{}: {} frames read, {} distinct after dropping held frames, {} segment(s)",
+        args.video.display(),
+        clip.held_to_kept.len(),
+        clip.len(),
+        clip.segment_ranges().len()
+    ));
+    bar.set_message("fitting PCA");
+    bar.set_style(ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len} ETA {eta}")?.progress_chars("=> "));
+    let cfg = args.config();
+    let source = stored_source_path(&args.video, &args.out);
+    let model = train(&clip, &source, &cfg, &args.out, args.resume, &mut |p| {
+        bar.set_length(p.total_steps);
+        bar.set_position(p.step);
+        bar.set_message(format!("loss {:.5} ({} fr)", p.loss, p.active_frames));
+        true
+    })
+    .with_context(|| format!("training on {}", args.video.display()))?;
+    bar.finish_and_clear();
+    let record: serde_json::Value = model.meta.training.clone();
+    println!(
+        "wrote {} ({} frames at {}², |Z| = {}, {} steps in {:.0} s, final loss {:.5})",
+        args.out.display(),
+        clip.len(),
+        pre.res,
+        model.k(),
+        record["step"],
+        record["wall_secs"].as_f64().unwrap_or(0.0),
+        record["losses"].as_array().and_then(|l| l.last()).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
+    );
+    Ok(())
+}

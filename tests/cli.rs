@@ -1,0 +1,122 @@
+//! End to end through the `chad` binary on a tiny folder of frames: train, then interpolate
+//! writes exactly the requested files; errors exit non-zero and leave no files behind.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+fn chad(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_chad")).args(args).output().expect("run chad")
+}
+
+fn pngs(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames)?;
+    for i in 0..12u32 {
+        let px = common::blob_frame(64, 20.0 + 2.0 * f64::from(i), 30.0);
+        image::RgbImage::from_raw(64, 64, px).expect("image").save(frames.join(format!("shot_{:03}.png", i + 1)))?;
+    }
+    let model = dir.path().join("tiny.chad");
+    let out = chad(&[
+        "train",
+        "--video",
+        frames.to_str().unwrap_or_default(),
+        "--out",
+        model.to_str().unwrap_or_default(),
+        "--z",
+        "8",
+        "--batch",
+        "8",
+        "--start-frames",
+        "12",
+        "--final-epochs",
+        "2",
+        "--field-res",
+        "8",
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(model.exists());
+
+    let info = chad(&["info", model.to_str().unwrap_or_default()]);
+    assert!(info.status.success());
+    assert!(String::from_utf8_lossy(&info.stdout).contains("|Z| = 8"), "{}", String::from_utf8_lossy(&info.stdout));
+
+    let inb = dir.path().join("inb");
+    let out = chad(&[
+        "interpolate",
+        "--model",
+        model.to_str().unwrap_or_default(),
+        "--from",
+        "2",
+        "--to",
+        "9",
+        "--frames",
+        "5",
+        "--out",
+        inb.to_str().unwrap_or_default(),
+    ]);
+    assert!(out.status.success(), "interpolate failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(pngs(&inb), (1..=5).map(|i| format!("frame_{i:04}.png")).collect::<Vec<_>>());
+    let img = image::open(inb.join("frame_0001.png"))?;
+    assert_eq!((img.width(), img.height()), (128, 128));
+
+    // With keys: N + 2 files, the first and last are the keyframes themselves.
+    let withk = dir.path().join("withk");
+    let out = chad(&[
+        "interpolate",
+        "--model",
+        model.to_str().unwrap_or_default(),
+        "--from",
+        "2",
+        "--to",
+        "9",
+        "--frames",
+        "3",
+        "--include-keys",
+        "--prefix",
+        "shot",
+        "--out",
+        withk.to_str().unwrap_or_default(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(pngs(&withk).len(), 5);
+    let pre = chad::video::Preprocess::default();
+    let clip = chad::video::load_clip(&frames, &pre, true, &mut |_, _| true)?;
+    let first = image::open(withk.join("shot_0001.png"))?.to_rgb8().into_raw();
+    let last = image::open(withk.join("shot_0005.png"))?.to_rgb8().into_raw();
+    assert_eq!(first, clip.frame(clip.kept_for_number(2).expect("frame 2")));
+    assert_eq!(last, clip.frame(clip.kept_for_number(9).expect("frame 9")));
+
+    // A keyframe out of range: non-zero exit, a clear message, no files.
+    let bad = dir.path().join("bad");
+    let out = chad(&[
+        "interpolate",
+        "--model",
+        model.to_str().unwrap_or_default(),
+        "--from",
+        "2",
+        "--to",
+        "500",
+        "--frames",
+        "4",
+        "--out",
+        bad.to_str().unwrap_or_default(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("keyframe 500 is out of range"), "{err}");
+    assert!(pngs(&bad).is_empty());
+    Ok(())
+}

@@ -1,0 +1,45 @@
+//! Shared helpers for the integration tests: tiny synthetic clips with a known motion.
+#![allow(dead_code)]
+
+use chad::video::{Clip, Preprocess, SourceInfo, SourceKind};
+
+/// A smooth textured blob centred at `(cx, cy)` on a grey background, `res × res` RGB u8.
+pub fn blob_frame(res: usize, cx: f64, cy: f64) -> Vec<u8> {
+    let mut out = Vec::with_capacity(res * res * 3);
+    for y in 0..res {
+        for x in 0..res {
+            let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+            let env = (-(dx * dx + dy * dy) / (2.0 * 4.5f64.powi(2))).exp();
+            for c in 0..3 {
+                let tex = 0.5 + 0.5 * (0.9 * dx + 0.6 * dy + c as f64).sin() * (0.7 * dy - 0.4 * dx).cos();
+                let v = 0.35 + env * (tex * 0.6);
+                out.push((v * 255.0).round().clamp(0.0, 255.0) as u8);
+            }
+        }
+    }
+    out
+}
+
+/// A clip of `n` frames of the blob moving by `(dx, dy)` pixels per frame from `(x0, y0)`.
+pub fn moving_blob_clip(res: usize, n: usize, start: (f64, f64), step: (f64, f64)) -> Clip {
+    let mut pixels = Vec::new();
+    for i in 0..n {
+        pixels.extend(blob_frame(res, start.0 + step.0 * i as f64, start.1 + step.1 * i as f64));
+    }
+    Clip {
+        res: res as u32,
+        pixels,
+        numbers: (0..n as u32).collect(),
+        segments: vec![0; n],
+        held_to_kept: (0..n).map(|i| (i as u32, i)).collect(),
+        source: SourceInfo {
+            path: "synthetic".into(),
+            kind: SourceKind::Folder,
+            width: res as u32,
+            height: res as u32,
+            frame_count: Some(n),
+            fps: None,
+        },
+        preprocess: Preprocess { res: res as u32, ..Preprocess::default() },
+    }
+}

@@ -1,0 +1,86 @@
+//! The model file: round trip, and clear refusals of other versions, other architectures and
+//! files that are not models.
+
+mod common;
+
+use std::collections::{BTreeMap, HashMap};
+
+use chad::model::train::{train, TrainConfig};
+use chad::model::{Model, ModelError};
+
+fn tiny_model(path: &std::path::Path) -> anyhow::Result<Model> {
+    let clip = common::moving_blob_clip(32, 10, (10.0, 10.0), (1.0, 0.5));
+    let cfg = TrainConfig { z_dim: 6, batch: 8, start_frames: 10, final_epochs: 3, field_res: 8, ..TrainConfig::default() };
+    Ok(train(&clip, "synthetic", &cfg, path, false, &mut |_| true)?)
+}
+
+/// Rewrites a model file with its metadata JSON transformed by `edit`.
+fn rewrite_meta(path: &std::path::Path, edit: impl Fn(&mut serde_json::Value)) -> anyhow::Result<()> {
+    let bytes = std::fs::read(path)?;
+    let st = safetensors::SafeTensors::deserialize(&bytes)?;
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)?;
+    let mut meta: serde_json::Value = serde_json::from_str(&header.metadata().as_ref().expect("metadata")["chad"])?;
+    edit(&mut meta);
+    let tensors: BTreeMap<String, safetensors::tensor::TensorView<'_>> = st.tensors().into_iter().collect();
+    let out = safetensors::tensor::serialize(tensors, Some(HashMap::from([("chad".to_string(), meta.to_string())])))?;
+    std::fs::write(path, out)?;
+    Ok(())
+}
+
+#[test]
+fn round_trip_keeps_everything() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let path = dir.path().join("m.chad");
+    let model = tiny_model(&path)?;
+    let (loaded, extra) = Model::load(&path)?;
+    assert!(extra.is_empty());
+    // Training records hold f32 losses that JSON turns into f64; compare them as f32.
+    let (mut a, mut b) = (loaded.meta.clone(), model.meta.clone());
+    let losses = |m: &chad::model::ModelMeta| -> Vec<f32> {
+        m.training["losses"]
+            .as_array()
+            .map(|l| l.iter().filter_map(serde_json::Value::as_f64).map(|v| v as f32).collect())
+            .unwrap_or_default()
+    };
+    assert_eq!(losses(&a), losses(&b));
+    assert!(!losses(&a).is_empty());
+    a.training = serde_json::Value::Null;
+    b.training = serde_json::Value::Null;
+    assert_eq!(a, b);
+    assert_eq!(loaded.codes, model.codes);
+    assert_eq!(loaded.pca.mean, model.pca.mean);
+    // The basis is stored as f16.
+    for (a, b) in loaded.pca.basis.iter().zip(&model.pca.basis) {
+        assert!((a - b).abs() <= b.abs() * 1e-3 + 1e-6);
+    }
+    let fa: Vec<f32> = model.fields(&model.codes)?.flatten_all()?.to_vec1()?;
+    let fb: Vec<f32> = loaded.fields(&loaded.codes)?.flatten_all()?.to_vec1()?;
+    assert_eq!(fa, fb);
+    Ok(())
+}
+
+#[test]
+fn other_version_architecture_and_garbage_are_refused() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let path = dir.path().join("m.chad");
+    tiny_model(&path)?;
+    let v2 = dir.path().join("v2.chad");
+    std::fs::copy(&path, &v2)?;
+    rewrite_meta(&v2, |m| m["version"] = 99.into())?;
+    match Model::load(&v2) {
+        Err(e @ ModelError::WrongVersion { found: 99, .. }) => assert!(e.to_string().contains("retrain"), "{e}"),
+        other => panic!("expected WrongVersion, got {:?}", other.err()),
+    }
+    let arch = dir.path().join("arch.chad");
+    std::fs::copy(&path, &arch)?;
+    rewrite_meta(&arch, |m| m["decoder"]["channels"][1] = 40.into())?;
+    match Model::load(&arch) {
+        Err(e @ ModelError::Incompatible { .. }) => assert!(e.to_string().contains("architecture differs"), "{e}"),
+        other => panic!("expected Incompatible, got {:?}", other.err()),
+    }
+    let junk = dir.path().join("junk.chad");
+    std::fs::write(&junk, b"definitely not a model")?;
+    assert!(matches!(Model::load(&junk), Err(ModelError::NotAModel { .. })));
+    assert!(matches!(Model::load(&dir.path().join("missing.chad")), Err(ModelError::Io { .. })));
+    Ok(())
+}

@@ -1,0 +1,126 @@
+//! Training on tiny synthetic clips: the loss falls, the learned fields recover a known
+//! motion, a fixed seed reproduces the model, an interrupted run resumes exactly, and a
+//! non-finite loss stops training and keeps the last good checkpoint.
+
+mod common;
+
+use chad::model::train::{checkpoint_path, train, TrainConfig};
+use chad::model::{Model, ModelError};
+
+/// Tiny settings: 32² frames, a 8² field, |Z| = 12.
+fn tiny_config(seed: u64) -> TrainConfig {
+    TrainConfig {
+        z_dim: 12,
+        seed,
+        lr: 2e-3,
+        batch: 12,
+        start_frames: 8,
+        grow_frames: 8,
+        epochs_per_stage: 20,
+        final_epochs: 120,
+        checkpoint_every: 50,
+        holdout_every: None,
+        field_res: 8,
+        poison_step: None,
+    }
+}
+
+fn weights(model: &Model) -> Vec<f32> {
+    chad::model::init::sorted_vars(&model.vars)
+        .iter()
+        .flat_map(|(_, v)| v.as_tensor().flatten_all().and_then(|t| t.to_vec1::<f32>()).expect("weights"))
+        .collect()
+}
+
+#[test]
+fn loss_falls_and_fields_recover_the_known_displacement() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let (res, n) = (32, 16);
+    // The blob moves +0.75 px right and +0.5 px down per frame, so the sampling offset that
+    // explains frame i+1 from frame i is (−0.75, −0.5) on the blob.
+    let step = (0.75, 0.5);
+    let clip = common::moving_blob_clip(res, n, (10.0, 11.0), step);
+    let mut losses = Vec::new();
+    let model = train(&clip, "synthetic", &tiny_config(3), &dir.path().join("m.chad"), false, &mut |p| {
+        losses.push(p.loss);
+        true
+    })?;
+    let first: f32 = losses[..10].iter().sum::<f32>() / 10.0;
+    let last: f32 = losses[losses.len() - 10..].iter().sum::<f32>() / 10.0;
+    assert!(last < 0.6 * first, "loss did not fall enough: {first} -> {last}");
+
+    // Displacement on the blob (pixels where the envelope is strong) for every pair.
+    let fields: Vec<f32> = model.fields(&model.codes)?.flatten_all()?.to_vec1()?;
+    let hw = res * res;
+    let mut err = 0.0f64;
+    let mut count = 0usize;
+    for i in 0..n - 1 {
+        let (cx, cy) = (10.0 + step.0 * (i + 1) as f64, 11.0 + step.1 * (i + 1) as f64);
+        for y in 0..res {
+            for x in 0..res {
+                if (x as f64 - cx).hypot(y as f64 - cy) > 4.0 {
+                    continue;
+                }
+                let p = y * res + x;
+                let ux = fields[(i + 1) * 2 * hw + p] - fields[i * 2 * hw + p];
+                let uy = fields[(i + 1) * 2 * hw + hw + p] - fields[i * 2 * hw + hw + p];
+                err += f64::from(ux + step.0 as f32).hypot(f64::from(uy + step.1 as f32));
+                count += 1;
+            }
+        }
+    }
+    let mean_epe = err / count as f64;
+    // Stated tolerance: mean end-point error under 0.3 px for a 0.9 px motion.
+    assert!(mean_epe < 0.3, "mean end-point error {mean_epe:.3} px");
+    Ok(())
+}
+
+#[test]
+fn same_seed_same_model_and_resume_is_exact() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let clip = common::moving_blob_clip(32, 12, (9.0, 12.0), (1.0, 0.0));
+    let cfg = TrainConfig { final_epochs: 8, epochs_per_stage: 4, checkpoint_every: 7, ..tiny_config(11) };
+    let a = train(&clip, "s", &cfg, &dir.path().join("a.chad"), false, &mut |_| true)?;
+    let b = train(&clip, "s", &cfg, &dir.path().join("b.chad"), false, &mut |_| true)?;
+    assert_eq!(weights(&a), weights(&b), "same seed gave different models");
+    let c = train(&clip, "s", &TrainConfig { seed: 12, ..cfg.clone() }, &dir.path().join("c.chad"), false, &mut |_| true)?;
+    assert_ne!(weights(&a), weights(&c));
+
+    // Interrupt after 10 steps, then resume: the result equals the uninterrupted run.
+    let out = dir.path().join("r.chad");
+    let interrupted = train(&clip, "s", &cfg, &out, false, &mut |p| p.step < 10);
+    assert!(matches!(interrupted, Err(ModelError::Cancelled)), "expected Cancelled");
+    assert!(checkpoint_path(&out).exists() && !out.exists());
+    let resumed = train(&clip, "s", &cfg, &out, true, &mut |_| true)?;
+    assert_eq!(weights(&a), weights(&resumed), "resumed training differs from an uninterrupted run");
+    assert!(!checkpoint_path(&out).exists(), "checkpoint left behind after finishing");
+    let (loaded, _) = Model::load(&out)?;
+    assert_eq!(weights(&loaded), weights(&a));
+
+    // Resuming with other settings or another clip is refused.
+    let _ = train(&clip, "s", &cfg, &out, false, &mut |p| p.step < 3);
+    let other = TrainConfig { lr: 1e-4, ..cfg.clone() };
+    let err = train(&clip, "s", &other, &out, true, &mut |_| true).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(err.contains("other settings"), "{err}");
+    let clip2 = common::moving_blob_clip(32, 12, (9.0, 12.0), (0.0, 1.0));
+    let err = train(&clip2, "s", &cfg, &out, true, &mut |_| true).err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(err.contains("another clip"), "{err}");
+    Ok(())
+}
+
+#[test]
+fn non_finite_loss_stops_and_keeps_last_good_checkpoint() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let clip = common::moving_blob_clip(32, 12, (9.0, 12.0), (1.0, 0.0));
+    let out = dir.path().join("nan.chad");
+    let cfg = TrainConfig { checkpoint_every: 5, poison_step: Some(12), ..tiny_config(5) };
+    let err = train(&clip, "s", &cfg, &out, false, &mut |_| true).err().expect("training must fail");
+    assert!(matches!(err, ModelError::NonFinite { step: 12, .. }), "{err}");
+    assert!(err.to_string().contains("last good checkpoint"), "{err}");
+    assert!(!out.exists(), "a model was written from a diverged run");
+    let (ckpt, extra) = Model::load(&checkpoint_path(&out))?;
+    assert_eq!(ckpt.meta.training["step"], 10);
+    assert!(extra.keys().any(|k| k.starts_with("adam.")));
+    assert!(weights(&ckpt).iter().all(|w| w.is_finite()));
+    Ok(())
+}
