@@ -3,8 +3,9 @@
 //! t-weighted blend of both keyframes warped onto it:
 //! f(t) = (1 − t)·D(f_A, x(t) − x_A) + t·D(f_B, x(t) − x_B).
 //!
-//! In-between k of N stands at t = k/(N + 1). Everything here is inference: plain CPU loops
-//! around the decoder's forward pass.
+//! In-between k of N stands at t = k/(N + 1). [`interpolate`] is the straight line;
+//! [`interpolate_codes`] takes any path (the points z and weights t come from `crate::path`).
+//! Everything here is inference: plain CPU loops around the decoder's forward pass.
 
 use std::path::{Path, PathBuf};
 
@@ -67,28 +68,48 @@ pub fn times(n: usize, include_keys: bool) -> Vec<f32> {
     ks.map(|k| k as f32 / (n + 1) as f32).collect()
 }
 
-/// Frames between keys `a` and `b` at times `ts` (planar f32, model resolution).
+/// Frames between keys `a` and `b` at times `ts` on the straight line (planar f32, model
+/// resolution).
 pub fn interpolate(model: &Model, a: &Key, b: &Key, ts: &[f32]) -> Result<Vec<Vec<f32>>, ModelError> {
-    let res = model.meta.res();
-    let k = model.k();
-    let mut codes = Vec::with_capacity((ts.len() + 2) * k);
-    codes.extend_from_slice(&a.code);
-    codes.extend_from_slice(&b.code);
+    let mut codes = Vec::with_capacity(ts.len() * model.k());
     for &t in ts {
         codes.extend(a.code.iter().zip(&b.code).map(|(&za, &zb)| (1.0 - t) * za + t * zb));
     }
-    let fields: Vec<f32> = model.fields(&codes)?.flatten_all()?.to_vec1()?;
+    interpolate_codes(model, a, b, &codes, ts)
+}
+
+/// Codes decoded per forward pass, so a long segment does not hold every field at once.
+const DECODE_BATCH: usize = 32;
+
+/// Frames between keys `a` and `b` at arbitrary path points: `codes` (one |Z| row per frame,
+/// row-major) with blend weights `ts`: frame i = (1 − tᵢ)·D(f_A, x(zᵢ) − x_A) + tᵢ·D(f_B,
+/// x(zᵢ) − x_B). A weight of exactly 0 or 1 gives that key's own pixels.
+pub fn interpolate_codes(model: &Model, a: &Key, b: &Key, codes: &[f32], ts: &[f32]) -> Result<Vec<Vec<f32>>, ModelError> {
+    let res = model.meta.res();
+    let k = model.k();
+    if codes.len() != ts.len() * k || a.code.len() != k || b.code.len() != k {
+        return Err(ModelError::Data(format!("interpolation: {} codes of |Z| = {k} for {} weights", codes.len() / k.max(1), ts.len())));
+    }
     let fsize = 2 * res * res;
-    let (xa, xb) = (&fields[..fsize], &fields[fsize..2 * fsize]);
+    let keys: Vec<f32> = a.code.iter().chain(&b.code).copied().collect();
+    let key_fields: Vec<f32> = model.fields(&keys)?.flatten_all()?.to_vec1()?;
+    let (xa, xb) = (&key_fields[..fsize], &key_fields[fsize..2 * fsize]);
     let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
     let mut out = Vec::with_capacity(ts.len());
-    for (i, &t) in ts.iter().enumerate() {
-        let xt = &fields[(i + 2) * fsize..(i + 3) * fsize];
-        let ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
-        let ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
-        let wa = warp_cpu(&fa, 3, res, res, &ua);
-        let wb = warp_cpu(&fb, 3, res, res, &ub);
-        out.push(wa.iter().zip(&wb).map(|(p, q)| (1.0 - t) * p + t * q).collect());
+    for (chunk, tchunk) in codes.chunks(DECODE_BATCH * k.max(1)).zip(ts.chunks(DECODE_BATCH)) {
+        let fields: Vec<f32> = model.fields(chunk)?.flatten_all()?.to_vec1()?;
+        for (i, &t) in tchunk.iter().enumerate() {
+            if t == 0.0 || t == 1.0 {
+                out.push(if t == 0.0 { fa.clone() } else { fb.clone() });
+                continue;
+            }
+            let xt = &fields[i * fsize..(i + 1) * fsize];
+            let ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
+            let ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
+            let wa = warp_cpu(&fa, 3, res, res, &ua);
+            let wb = warp_cpu(&fb, 3, res, res, &ub);
+            out.push(wa.iter().zip(&wb).map(|(p, q)| (1.0 - t) * p + t * q).collect());
+        }
     }
     Ok(out)
 }

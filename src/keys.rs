@@ -83,3 +83,18 @@ pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result
         })
         .collect()
 }
+
+/// The model's whole training clip, decoded and checked frame by frame against the model's
+/// fingerprints (needed by detail transfer and evaluation).
+pub fn training_clip(model_path: &Path, model: &Model, explicit: Option<&Path>) -> Result<video::Clip, KeyError> {
+    let path = source_path(model_path, model, explicit)?;
+    let detect_held = model.meta.held_to_kept.len() != model.meta.numbers.len();
+    let clip = video::load_clip(&path, &model.meta.preprocess, detect_held, &mut |_, _| true)?;
+    if let Some(i) = (0..model.meta.hashes.len()).find(|&i| i >= clip.len() || fingerprint(clip.frame(i)) != model.meta.hashes[i]) {
+        return Err(KeyError::WrongClip { path, number: model.meta.numbers[i] });
+    }
+    if clip.len() != model.meta.hashes.len() {
+        return Err(KeyError::WrongClip { path, number: clip.numbers.get(model.meta.hashes.len()).copied().unwrap_or(0) });
+    }
+    Ok(clip)
+}

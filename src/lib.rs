@@ -4,12 +4,16 @@
 //!
 //! Layers, each depending only on those above it: `video` (frame sources and
 //! preprocessing) → `model` (PCA, decoder, warp, training, model file) → `interp`
-//! (in-betweens) → `keys` (keyframes resolved against a model and its clip). The `chad`
-//! binary's `cli` module is the application edge.
+//! (in-betweens) → `path` (motion paths through many keys: linear, spline or along the
+//! training codes, with easing) and `keys` (keyframes resolved against a model and its clip).
+//! The `chad` binary's `cli` module is the application edge.
 
+pub mod inbetween;
 pub mod interp;
 pub mod keys;
 pub mod model;
+pub mod path;
+pub mod synth;
 pub mod video;
 
 /// candle allocates a fresh buffer for every tensor op; glibc's malloc returns large ones to

@@ -44,6 +44,10 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
         "2",
         "--field-res",
         "8",
+        "--gan-epochs",
+        "2",
+        "--gan-batch",
+        "4",
         "--quiet",
     ]);
     assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));

@@ -19,7 +19,7 @@ fn tiny_config(seed: u64) -> TrainConfig {
         epochs_per_stage: 20,
         final_epochs: 120,
         checkpoint_every: 50,
-        holdout_every: None,
+        holdout: Default::default(),
         field_res: 8,
         poison_step: None,
     }

@@ -50,11 +50,11 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     }
 }
 
-fn synthetic_frames(n: usize, res: usize) -> Vec<u8> {
+pub(super) fn synthetic_frames(n: usize, res: usize) -> Vec<u8> {
     (0..n * res * res * 3).map(|i| ((i / 3 % res) * 7 + (i / (3 * res) % res) * 3 + (i / (res * res * 3)) * 5) as u8).collect()
 }
 
-fn random_model(res: usize, n: usize, z: usize) -> anyhow::Result<Model> {
+pub(super) fn random_model(res: usize, n: usize, z: usize) -> anyhow::Result<Model> {
     let frames = synthetic_frames(n, res);
     let pca = Pca::fit(&frames, res * res * 3, z, 1)?;
     let codes: Vec<f32> = pca.encode_all(&frames).concat();
@@ -75,10 +75,11 @@ fn random_model(res: usize, n: usize, z: usize) -> anyhow::Result<Model> {
         segments: vec![0; n],
         hashes: vec![0; n],
         held_to_kept: (0..n).map(|i| (i as u32, i)).collect(),
-        holdout_every: None,
+        holdout: chad::model::holdout::Holdout::default(),
         z_scale: pca.variances[0].sqrt(),
         decoder: DecoderConfig::for_res(res, k),
         training: serde_json::Value::Null,
+        gan: None,
     };
     Ok(Model::new(meta, pca, codes)?)
 }

@@ -8,7 +8,6 @@ use clap::Args;
 
 use chad::keys;
 use chad::model::{train::evaluate_pairs, Model};
-use chad::video::{self, fingerprint};
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -22,11 +21,7 @@ pub struct EvalArgs {
 
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    let path = keys::source_path(&args.model, &model, args.video.as_deref())?;
-    let clip = video::load_clip(&path, &model.meta.preprocess, model.meta.held_to_kept.len() != model.meta.numbers.len(), &mut |_, _| true)
-        .with_context(|| format!("reading {}", path.display()))?;
-    let same = clip.len() == model.meta.hashes.len() && (0..clip.len()).all(|i| fingerprint(clip.frame(i)) == model.meta.hashes[i]);
-    anyhow::ensure!(same, "{} is not the clip this model was trained on", path.display());
+    let clip = keys::training_clip(&args.model, &model, args.video.as_deref())?;
     let [seen, held] = evaluate_pairs(&model, &clip)?;
     println!("pairs            count   warp L1   no-warp L1   ratio");
     for (name, (n, w, b)) in [("seen in training", seen), ("held out", held)] {

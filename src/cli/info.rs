@@ -29,8 +29,8 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
         );
         println!("  encoder     PCA, |Z| = {}, top variance {:.4}", model.k(), model.pca.variances.first().unwrap_or(&0.0));
         println!("  decoder     field {}² → {}², channels {:?}", m.decoder.field_res, m.decoder.res, m.decoder.channels);
-        if let Some(h) = m.holdout_every {
-            println!("  held out    every {h}-th frame");
+        if !m.holdout.is_empty() {
+            println!("  held out    every {:?}-th frame, gaps {:?}", m.holdout.every, m.holdout.gaps);
         }
         let t = &m.training;
         println!(

@@ -1,4 +1,6 @@
-//! `chad interpolate`: in-betweens from one keyframe to another, written as PNGs.
+//! `chad interpolate`: in-betweens from one keyframe to another, or through many keyframes
+//! with output times (`--keys`), along straight, spline or manifold paths with easing;
+//! written as PNGs.
 
 use std::path::PathBuf;
 
@@ -8,6 +10,7 @@ use clap::Args;
 use chad::interp::{self, Keyframe};
 use chad::keys;
 use chad::model::Model;
+use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, PathKind, Segment, TimedKey};
 
 #[derive(Debug, Args)]
 pub struct InterpolateArgs {
@@ -16,22 +19,50 @@ pub struct InterpolateArgs {
     pub model: PathBuf,
     /// First keyframe: a source frame number (the number in the file name for a folder of
     /// frames, the 0-based frame index for a video) or an image file.
-    #[arg(long)]
-    pub from: Keyframe,
+    #[arg(long, requires_all = ["to", "frames"], conflicts_with_all = ["keys", "keys_file"])]
+    pub from: Option<Keyframe>,
     /// Last keyframe, as for --from.
+    #[arg(long, requires = "from")]
+    pub to: Option<Keyframe>,
+    /// Number of in-betweens (keyframes excluded); with --from/--to.
+    #[arg(long, requires = "from")]
+    pub frames: Option<usize>,
+    /// Keyframes with output times, `KEY@TIME,…` (e.g. `12@0,340@24,95@60`): KEY as for
+    /// --from, TIME the output frame index, increasing. Writes every frame from the first
+    /// key's time to the last, keys included (file 1 is the first key's time).
+    #[arg(long, value_delimiter = ',', conflicts_with = "keys_file")]
+    pub keys: Option<Vec<KeyAt>>,
+    /// As --keys, from a file: one `KEY@TIME` per line, `#` starts a comment.
     #[arg(long)]
-    pub to: Keyframe,
-    /// Number of in-betweens (keyframes excluded).
-    #[arg(long)]
-    pub frames: usize,
+    pub keys_file: Option<PathBuf>,
+    /// Path through Z for every segment: `linear` (straight line), `spline` (centripetal
+    /// Catmull–Rom through all keys: no kink at interior keys) or `manifold` (shortest path
+    /// through the training frames' codes, smoothed: stays where the video has data).
+    #[arg(long, default_value = "linear")]
+    pub path: PathKind,
+    /// Timing of every segment: `linear`, `ease-in`, `ease-out` or `ease-in-out`.
+    #[arg(long, default_value = "linear")]
+    pub ease: Ease,
+    /// Manifold paths: how strongly the path is smoothed away from the training codes it
+    /// passes: 0 goes through them (may zig-zag), larger values are smoother and straighter
+    /// (a single corner moves 2S/(1+2S) of the way to its neighbours' midpoint).
+    #[arg(long, default_value_t = path::DEFAULT_SMOOTH)]
+    pub smooth: f64,
+    /// Manifold paths: what the shortest path minimises: `distance` (total length in Z) or
+    /// `squared` (sum of squared hops: many short hops, closer to the training codes).
+    #[arg(long, default_value = "distance")]
+    pub hop_cost: HopCost,
+    /// Manifold paths: neighbours per training code in the graph.
+    #[arg(long, default_value_t = path::DEFAULT_NEIGHBOURS)]
+    pub neighbours: usize,
     /// Output folder (created if needed).
     #[arg(long)]
     pub out: PathBuf,
     /// File-name prefix: files are `<PREFIX>_0001.png`, … in time order.
     #[arg(long, default_value = "frame")]
     pub prefix: String,
-    /// Also write both keyframes (first and last file).
-    #[arg(long)]
+    /// With --from/--to: also write both keyframes (first and last file).
+    #[arg(long, requires = "from")]
     pub include_keys: bool,
     /// The training clip, if it is not where the model file says.
     #[arg(long)]
@@ -39,15 +70,52 @@ pub struct InterpolateArgs {
 }
 
 pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.frames >= 1 || args.include_keys, "--frames must be at least 1");
+    let (spec, trim) = key_spec(args)?;
+    anyhow::ensure!(args.smooth >= 0.0 && args.smooth.is_finite(), "--smooth must be 0 or more");
+    anyhow::ensure!(args.neighbours >= 1, "--neighbours must be at least 1");
+    path::check_times(&spec.iter().map(|k| k.time).collect::<Vec<_>>()).map_err(anyhow::Error::msg)?;
     let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    let keys =
-        keys::resolve(&model, &[args.from.clone(), args.to.clone()], || keys::source_path(&args.model, &model, args.video.as_deref()))
-            .context("resolving keyframes")?;
-    let ts = interp::times(args.frames, args.include_keys);
-    let frames = interp::interpolate(&model, &keys[0], &keys[1], &ts).context("interpolating")?;
+    let wanted: Vec<Keyframe> = spec.iter().map(|k| k.key.clone()).collect();
+    let resolved =
+        keys::resolve(&model, &wanted, || keys::source_path(&args.model, &model, args.video.as_deref())).context("resolving keyframes")?;
+    let timed: Vec<TimedKey> = resolved
+        .into_iter()
+        .zip(&spec)
+        .map(|(key, at)| TimedKey { key, time: at.time, training_index: path::training_index(&model, &at.key) })
+        .collect();
+    let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
+    let opts = ManifoldOptions { neighbours: args.neighbours, smooth: args.smooth, cost: args.hop_cost };
+    let (mut frames, plans) = path::animate(&model, &timed, &segments, &opts).context("interpolating")?;
+    for (i, plan) in plans.iter().enumerate().filter(|(_, p)| !p.via.is_empty()) {
+        println!("segment {}: manifold path through {} training frames", i + 1, plan.via.len());
+    }
+    if trim {
+        frames.pop();
+        frames.remove(0);
+    }
     let written = interp::write_frames(&args.out, &args.prefix, &frames, model.meta.res())
         .with_context(|| format!("writing frames to {}", args.out.display()))?;
     println!("wrote {} frames to {}", written.len(), args.out.display());
     Ok(())
+}
+
+/// The keys with times, and whether to leave the two keys out of the output (the
+/// `--from/--to` form without `--include-keys`).
+fn key_spec(args: &InterpolateArgs) -> anyhow::Result<(Vec<KeyAt>, bool)> {
+    if let Some(keys) = &args.keys {
+        return Ok((keys.clone(), false));
+    }
+    if let Some(file) = &args.keys_file {
+        let text = std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+        let keys = path::parse_keys_file(&text).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+        return Ok((keys, false));
+    }
+    match (&args.from, &args.to, args.frames) {
+        (Some(from), Some(to), Some(n)) => {
+            anyhow::ensure!(n >= 1 || args.include_keys, "--frames must be at least 1");
+            let n = u32::try_from(n).context("--frames is too large")?;
+            Ok((vec![KeyAt { key: from.clone(), time: 0 }, KeyAt { key: to.clone(), time: n + 1 }], !args.include_keys))
+        }
+        _ => anyhow::bail!("give the keyframes: --from A --to B --frames N, --keys KEY@TIME,… or --keys-file FILE"),
+    }
 }

@@ -1,4 +1,5 @@
-//! The command line: `chad train`, `chad interpolate`, `chad info`, `chad eval`, `chad bench`.
+//! The command line: `chad train`, `chad interpolate`, `chad info`, `chad eval`, `chad bench`,
+//! `chad bench-paths`, `chad bench-synth`.
 //! Each subcommand lives in its own file; this one holds the clap definitions and dispatch.
 //! This is the application edge: errors become `anyhow` with context here and nowhere else.
 
@@ -6,6 +7,8 @@ mod bench;
 mod eval;
 mod info;
 mod interpolate;
+mod paths;
+mod synth_bench;
 mod train;
 
 use std::path::PathBuf;
@@ -36,6 +39,10 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Time training steps and interpolation on synthetic data (and measure memory).
     Bench(bench::BenchArgs),
+    /// Compare motion-path kinds on random keyframe pairs of a model's clip (figures).
+    BenchPaths(paths::BenchPathsArgs),
+    /// Compare in-between methods on held-out gaps, and time synthesis stage by stage (figures).
+    BenchSynth(synth_bench::BenchSynthArgs),
 }
 
 /// Runs a parsed command line.
@@ -46,5 +53,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Info { path } => info::run(&path),
         Command::Eval(args) => eval::run(&args),
         Command::Bench(args) => bench::run(&args),
+        Command::BenchPaths(args) => paths::run(&args),
+        Command::BenchSynth(args) => synth_bench::run(&args),
     }
 }

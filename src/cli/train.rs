@@ -1,12 +1,16 @@
 //! `chad train`: decode and preprocess a clip, then train and save a model.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use chad::model::train::{train, TrainConfig};
+use chad::model::gan::train::{train_gan, GanConfig};
+use chad::model::holdout::Holdout;
+use chad::model::train::{checkpoint_path, train, TrainConfig};
+use chad::model::Model;
 use chad::video::{self, Crop, Preprocess};
 
 #[derive(Debug, Args)]
@@ -65,10 +69,33 @@ pub struct TrainArgs {
     /// Hold every N-th frame out of training (to evaluate on unseen pairs with `chad eval`).
     #[arg(long)]
     pub holdout_every: Option<usize>,
+    /// Hold out the inner frames of gaps `A:B,C:D` (training-frame indices, after held frames
+    /// are dropped); A and B stay in and serve as keyframes when evaluating in-betweens.
+    #[arg(long)]
+    pub holdout_gaps: Option<String>,
     /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
     #[arg(long, default_value_t = 32)]
     pub field_res: usize,
-    /// Continue from the checkpoint beside `--out`.
+    /// Skip training the generator γ (then only `--method warp` works).
+    #[arg(long)]
+    pub no_gan: bool,
+    /// Generator training: epochs over the training frames.
+    #[arg(long, default_value_t = 20)]
+    pub gan_epochs: usize,
+    /// Generator training: frames per batch.
+    #[arg(long, default_value_t = 16)]
+    pub gan_batch: usize,
+    /// Generator training: Adam learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub gan_lr: f64,
+    /// Discriminator: SGD learning rate.
+    #[arg(long, default_value_t = 0.02)]
+    pub disc_lr: f64,
+    /// Weight of the generator's L1 reconstruction term (the adversarial term has weight 1).
+    #[arg(long, default_value_t = 100.0)]
+    pub l1_weight: f64,
+    /// Continue from the checkpoint beside `--out` (or train only γ when `--out` holds a
+    /// finished model without one).
     #[arg(long)]
     pub resume: bool,
     /// No progress bar.
@@ -85,8 +112,8 @@ impl TrainArgs {
         Ok(Preprocess { crop, res: self.res, range, stride: self.stride })
     }
 
-    fn config(&self) -> TrainConfig {
-        TrainConfig {
+    fn config(&self) -> anyhow::Result<TrainConfig> {
+        Ok(TrainConfig {
             z_dim: self.z,
             seed: self.seed,
             lr: self.lr,
@@ -96,10 +123,13 @@ impl TrainArgs {
             epochs_per_stage: self.epochs_per_stage,
             final_epochs: self.final_epochs,
             checkpoint_every: self.checkpoint_every,
-            holdout_every: self.holdout_every,
+            holdout: Holdout {
+                every: self.holdout_every,
+                gaps: self.holdout_gaps.as_deref().map(Holdout::parse_gaps).transpose().map_err(anyhow::Error::msg)?.unwrap_or_default(),
+            },
             field_res: self.field_res,
             poison_step: None,
-        }
+        })
     }
 }
 
@@ -159,26 +189,84 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     ));
     bar.set_message("fitting PCA");
     bar.set_style(ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len} ETA {eta}")?.progress_chars("=> "));
-    let cfg = args.config();
+    let cfg = args.config()?;
     let source = stored_source_path(&args.video, &args.out);
-    let model = train(&clip, &source, &cfg, &args.out, args.resume, &mut |p| {
-        bar.set_length(p.total_steps);
-        bar.set_position(p.step);
-        bar.set_message(format!("loss {:.5} ({} fr)", p.loss, p.active_frames));
-        true
-    })
-    .with_context(|| format!("training on {}", args.video.display()))?;
+    // Without a terminal (a log file, CI) the bar is invisible: print a line now and then.
+    let plain = !args.quiet && !std::io::stderr().is_terminal();
+    let ckpt = checkpoint_path(&args.out);
+    // Where to pick up: a GAN checkpoint, a manifold checkpoint, or a finished manifold-only
+    // model at --out (then only γ is left to train).
+    let ckpt_has_gan = args.resume && ckpt.exists() && Model::load(&ckpt).is_ok_and(|(m, _)| m.gan.is_some());
+    let manifold_done = args.resume && !ckpt.exists() && args.out.exists();
+    let mut model = if ckpt_has_gan || manifold_done {
+        let path = if ckpt_has_gan { &ckpt } else { &args.out };
+        let (model, _) = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
+        model
+    } else {
+        let model = train(&clip, &source, &cfg, &args.out, args.resume, &mut |p| {
+            bar.set_length(p.total_steps);
+            bar.set_position(p.step);
+            bar.set_message(format!("loss {:.5} ({} fr)", p.loss, p.active_frames));
+            if plain && (p.step % 50 == 0 || p.step == p.total_steps) {
+                let eta = p.elapsed_secs / p.step as f64 * (p.total_steps - p.step) as f64;
+                eprintln!(
+                    "step {}/{}  loss {:.5}  frames {}  elapsed {:.0} s  ETA {eta:.0} s",
+                    p.step, p.total_steps, p.loss, p.active_frames, p.elapsed_secs
+                );
+            }
+            true
+        })
+        .with_context(|| format!("training on {}", args.video.display()))?;
+        let record = &model.meta.training;
+        bar.println(format!(
+            "manifold: {} frames at {}², |Z| = {}, {} steps in {:.0} s, final loss {:.5}",
+            clip.len(),
+            pre.res,
+            model.k(),
+            record["step"],
+            record["wall_secs"].as_f64().unwrap_or(0.0),
+            record["losses"].as_array().and_then(|l| l.last()).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
+        ));
+        model
+    };
+    if model.meta.hashes.len() != clip.len() {
+        anyhow::bail!("{} was trained on another clip or crop than {}", args.out.display(), args.video.display());
+    }
+    if !args.no_gan && model.meta.gan.as_ref().is_none_or(|g| !g.training["finished"].as_bool().unwrap_or(false)) {
+        let gcfg = GanConfig {
+            seed: args.seed,
+            epochs: args.gan_epochs,
+            batch: args.gan_batch,
+            lr_generator: args.gan_lr,
+            lr_discriminator: args.disc_lr,
+            l1_weight: args.l1_weight,
+            checkpoint_every: args.checkpoint_every,
+            poison_step: None,
+        };
+        bar.reset();
+        train_gan(&mut model, &clip, &gcfg, &args.out, ckpt_has_gan, &mut |p| {
+            bar.set_length(p.total_steps);
+            bar.set_position(p.step);
+            bar.set_message(format!("γ: D {:.3} adv {:.3} L1 {:.4}", p.d_loss, p.g_adversarial, p.g_l1));
+            if plain && (p.step % 50 == 0 || p.step == p.total_steps) {
+                let eta = p.elapsed_secs / p.step as f64 * (p.total_steps - p.step) as f64;
+                eprintln!(
+                    "gan step {}/{}  D {:.4}  adv {:.4}  L1 {:.5}  elapsed {:.0} s  ETA {eta:.0} s",
+                    p.step, p.total_steps, p.d_loss, p.g_adversarial, p.g_l1, p.elapsed_secs
+                );
+            }
+            true
+        })
+        .with_context(|| format!("training the generator on {}", args.video.display()))?;
+    }
     bar.finish_and_clear();
-    let record: serde_json::Value = model.meta.training.clone();
+    let gan_line = model.meta.gan.as_ref().map_or(String::from("no generator"), |g| {
+        format!("generator trained {} steps in {:.0} s", g.training["step"], g.training["wall_secs"].as_f64().unwrap_or(0.0))
+    });
     println!(
-        "wrote {} ({} frames at {}², |Z| = {}, {} steps in {:.0} s, final loss {:.5})",
+        "wrote {} (manifold trained {:.0} s; {gan_line})",
         args.out.display(),
-        clip.len(),
-        pre.res,
-        model.k(),
-        record["step"],
-        record["wall_secs"].as_f64().unwrap_or(0.0),
-        record["losses"].as_array().and_then(|l| l.last()).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
+        model.meta.training["wall_secs"].as_f64().unwrap_or(0.0)
     );
     Ok(())
 }

@@ -10,6 +10,8 @@
 //! that layout between its layers.
 
 use candle_core::{CpuStorage, CustomOp1, Layout, Module, Result, Shape, Tensor};
+
+use super::cpu_slice;
 use candle_nn::{Init, VarBuilder};
 
 /// 3×3 "same" convolution; `weight` is `(out, 9·in)` with column `s·in + c` for shift
@@ -78,13 +80,6 @@ fn for_each_tap(c: usize, b: usize, h: usize, w: usize, mut f: impl FnMut(usize,
     }
 }
 
-fn contiguous<'a, T>(v: &'a [T], layout: &Layout) -> Result<&'a [T]> {
-    match layout.contiguous_offsets() {
-        Some((a, b)) => Ok(&v[a..b]),
-        None => candle_core::bail!("im2col: input must be contiguous"),
-    }
-}
-
 impl CustomOp1 for Im2Col {
     fn name(&self) -> &'static str {
         "im2col3x3"
@@ -99,8 +94,8 @@ impl CustomOp1 for Im2Col {
             out
         }
         let out = match storage {
-            CpuStorage::F32(v) => CpuStorage::F32(run(contiguous(v, layout)?, c, b, h, w)),
-            CpuStorage::F64(v) => CpuStorage::F64(run(contiguous(v, layout)?, c, b, h, w)),
+            CpuStorage::F32(v) => CpuStorage::F32(run(cpu_slice(v, layout, "im2col")?, c, b, h, w)),
+            CpuStorage::F64(v) => CpuStorage::F64(run(cpu_slice(v, layout, "im2col")?, c, b, h, w)),
             _ => candle_core::bail!("im2col: only f32 and f64 are supported"),
         };
         Ok((out, out_shape))
@@ -127,8 +122,8 @@ impl CustomOp1 for Col2Im {
             out
         }
         let out = match storage {
-            CpuStorage::F32(v) => CpuStorage::F32(run(contiguous(v, layout)?, c, b, h, w)),
-            CpuStorage::F64(v) => CpuStorage::F64(run(contiguous(v, layout)?, c, b, h, w)),
+            CpuStorage::F32(v) => CpuStorage::F32(run(cpu_slice(v, layout, "col2im")?, c, b, h, w)),
+            CpuStorage::F64(v) => CpuStorage::F64(run(cpu_slice(v, layout, "col2im")?, c, b, h, w)),
             _ => candle_core::bail!("col2im: only f32 and f64 are supported"),
         };
         Ok((out, Shape::from(self.shape)))

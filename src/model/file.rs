@@ -17,6 +17,8 @@ use candle_nn::{VarBuilder, VarMap};
 use safetensors::{Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 
+use super::gan::{Generator, GeneratorConfig};
+use super::holdout::Holdout;
 use super::init::sorted_vars;
 use super::{Decoder, DecoderConfig, ModelError, Pca};
 use crate::video::{Preprocess, SourceKind};
@@ -54,12 +56,29 @@ pub struct ModelMeta {
     pub hashes: Vec<u64>,
     /// Every source frame number read → index of the training frame that shows it.
     pub held_to_kept: Vec<(u32, usize)>,
-    /// Every `n`-th training frame was held out of training (for evaluation), if set.
-    pub holdout_every: Option<usize>,
+    /// Training frames held out of training (for evaluation).
+    #[serde(default)]
+    pub holdout: Holdout,
     /// Codes are divided by this before entering the decoder (√ of the top PCA variance).
     pub z_scale: f32,
     pub decoder: DecoderConfig,
     pub training: serde_json::Value,
+    /// The generator γ, when one was trained.
+    #[serde(default)]
+    pub gan: Option<GanMeta>,
+}
+
+/// Metadata of the generator γ.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GanMeta {
+    pub config: GeneratorConfig,
+    pub training: serde_json::Value,
+}
+
+/// The generator γ and its variables.
+pub struct GanPart {
+    pub vars: VarMap,
+    pub generator: Generator,
 }
 
 impl ModelMeta {
@@ -70,7 +89,7 @@ impl ModelMeta {
 
     /// Whether training frame `i` was held out.
     pub fn is_held_out(&self, i: usize) -> bool {
-        self.holdout_every.is_some_and(|n| n > 1 && i % n == n - 1)
+        self.holdout.contains(i)
     }
 
     /// Frame resolution (square).
@@ -87,6 +106,8 @@ pub struct Model {
     pub codes: Vec<f32>,
     pub vars: VarMap,
     pub decoder: Decoder,
+    /// γ, when trained.
+    pub gan: Option<GanPart>,
 }
 
 impl Model {
@@ -94,7 +115,7 @@ impl Model {
     pub fn new(meta: ModelMeta, pca: Pca, codes: Vec<f32>) -> Result<Self, ModelError> {
         let vars = VarMap::new();
         let decoder = Decoder::new(&meta.decoder, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))?;
-        Ok(Self { meta, pca, codes, vars, decoder })
+        Ok(Self { meta, pca, codes, vars, decoder, gan: None })
     }
 
     /// |Z|.
@@ -115,6 +136,29 @@ impl Model {
         Ok(candle_core::Module::forward(&self.decoder, &z)?)
     }
 
+    /// Native-resolution fields `(B, 2, field_res, field_res)` for unscaled codes.
+    pub fn low_fields(&self, codes: &[f32]) -> Result<Tensor, ModelError> {
+        let b = codes.len() / self.k();
+        let z = (Tensor::from_slice(codes, (b, self.k()), &Device::Cpu)? / f64::from(self.meta.z_scale))?;
+        Ok(self.decoder.forward_low(&z)?)
+    }
+
+    /// Native-resolution fields of every training frame, computed in chunks.
+    pub fn low_fields_all(&self) -> Result<Tensor, ModelError> {
+        let n = self.codes.len() / self.k().max(1);
+        let parts = (0..n)
+            .step_by(64)
+            .map(|s| self.low_fields(&self.codes[s * self.k()..(s + 64).min(n) * self.k()]))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Tensor::cat(&parts, 0)?)
+    }
+
+    /// Frames γ(x(z)) `(B, 3, res, res)` for unscaled codes, if the model has a generator.
+    pub fn generate(&self, codes: &[f32]) -> Result<Option<Tensor>, ModelError> {
+        let Some(gan) = &self.gan else { return Ok(None) };
+        Ok(Some(candle_core::Module::forward(&gan.generator, &self.low_fields(codes)?)?))
+    }
+
     /// Writes the model (and `extra` tensors, e.g. optimiser state) atomically.
     pub fn save(&self, path: &Path, extra: &BTreeMap<String, Tensor>) -> Result<(), ModelError> {
         let mut tensors: BTreeMap<String, (Dtype, Vec<usize>, Vec<u8>)> = BTreeMap::new();
@@ -126,6 +170,11 @@ impl Model {
         tensors.insert("codes".into(), (Dtype::F32, vec![self.codes.len() / k.max(1), k], f32_bytes(&self.codes)));
         for (name, var) in sorted_vars(&self.vars) {
             tensors.insert(format!("decoder.{name}"), tensor_entry(var.as_tensor())?);
+        }
+        if let Some(gan) = &self.gan {
+            for (name, var) in sorted_vars(&gan.vars) {
+                tensors.insert(format!("generator.{name}"), tensor_entry(var.as_tensor())?);
+            }
         }
         for (name, t) in extra {
             tensors.insert(name.clone(), tensor_entry(t)?);
@@ -187,21 +236,41 @@ impl Model {
             return Err(incompatible(format!("tensor shapes do not match a {res}² model with |Z| = {}", meta.decoder.z_dim)));
         }
         let pca = Pca { dim: d, mean, basis: basis_t.flatten_all()?.to_vec1()?, variances };
-        let model = Self::new(meta, pca, codes_t.flatten_all()?.to_vec1()?)?;
-        for (name, var) in sorted_vars(&model.vars) {
-            let t = all
-                .remove(&format!("decoder.{name}"))
-                .ok_or_else(|| incompatible(format!("decoder architecture differs: no weights for `{name}`")))?;
-            if t.dims() != var.dims() {
-                return Err(incompatible(format!("decoder architecture differs: `{name}` is {:?}, expected {:?}", t.dims(), var.dims())));
-            }
-            var.set(&t)?;
-        }
-        if let Some(stray) = all.keys().find(|n| n.starts_with("decoder.")) {
-            return Err(incompatible(format!("decoder architecture differs: unexpected weights `{stray}`")));
+        let gan_cfg = meta.gan.as_ref().map(|g| g.config.clone());
+        let mut model = Self::new(meta, pca, codes_t.flatten_all()?.to_vec1()?)?;
+        take_weights(&model.vars, &mut all, "decoder", &incompatible)?;
+        if let Some(cfg) = gan_cfg {
+            cfg.validate().map_err(&incompatible)?;
+            let vars = VarMap::new();
+            let generator = Generator::new(&cfg, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))?;
+            take_weights(&vars, &mut all, "generator", &incompatible)?;
+            model.gan = Some(GanPart { vars, generator });
         }
         Ok((model, all))
     }
+}
+
+/// Moves the tensors `<prefix>.<name>` of `all` into the variables of `vars`, refusing missing,
+/// misshapen or unexpected weights.
+fn take_weights(
+    vars: &VarMap,
+    all: &mut BTreeMap<String, Tensor>,
+    prefix: &str,
+    incompatible: &dyn Fn(String) -> ModelError,
+) -> Result<(), ModelError> {
+    for (name, var) in sorted_vars(vars) {
+        let t = all
+            .remove(&format!("{prefix}.{name}"))
+            .ok_or_else(|| incompatible(format!("{prefix} architecture differs: no weights for `{name}`")))?;
+        if t.dims() != var.dims() {
+            return Err(incompatible(format!("{prefix} architecture differs: `{name}` is {:?}, expected {:?}", t.dims(), var.dims())));
+        }
+        var.set(&t)?;
+    }
+    if let Some(stray) = all.keys().find(|n| n.starts_with(&format!("{prefix}."))) {
+        return Err(incompatible(format!("{prefix} architecture differs: unexpected weights `{stray}`")));
+    }
+    Ok(())
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename.

@@ -7,6 +7,8 @@ pub mod adam;
 pub mod conv;
 pub mod decoder;
 pub mod file;
+pub mod gan;
+pub mod holdout;
 pub mod init;
 pub mod pca;
 pub mod rng;
@@ -45,5 +47,14 @@ pub enum ModelError {
 impl ModelError {
     pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
         Self::Io { path: path.to_path_buf(), source }
+    }
+}
+
+/// The elements of a contiguous CPU tensor's storage (for custom ops); `op` names the caller
+/// in the error.
+pub(crate) fn cpu_slice<'a, T>(v: &'a [T], layout: &candle_core::Layout, op: &str) -> candle_core::Result<&'a [T]> {
+    match layout.contiguous_offsets() {
+        Some((a, b)) => Ok(&v[a..b]),
+        None => candle_core::bail!("{op}: input must be contiguous"),
     }
 }

@@ -9,6 +9,8 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 use num_traits::Float;
 
+use super::cpu_slice;
+
 /// Differentiable bilinear warp of `image` `(B, C, H, W)` by `field` `(B, 2, H, W)`; either
 /// may have batch 1 and is then broadcast.
 pub fn warp_fast(image: &Tensor, field: &Tensor) -> Result<Tensor> {
@@ -123,13 +125,6 @@ fn backward<T: Float>(d: Dims, img: &[T], field: &[T], grad: &[T]) -> (Vec<T>, V
     (g_img, g_field)
 }
 
-fn slice<'a, T>(v: &'a [T], l: &Layout) -> Result<&'a [T]> {
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&v[a..b]),
-        None => candle_core::bail!("warp: inputs must be contiguous"),
-    }
-}
-
 impl CustomOp2 for WarpOp {
     fn name(&self) -> &'static str {
         "bilinear-warp"
@@ -138,8 +133,8 @@ impl CustomOp2 for WarpOp {
     fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
         let d = dims(l1.shape(), l2.shape())?;
         let out = match (s1, s2) {
-            (CpuStorage::F32(a), CpuStorage::F32(f)) => CpuStorage::F32(forward(d, slice(a, l1)?, slice(f, l2)?)),
-            (CpuStorage::F64(a), CpuStorage::F64(f)) => CpuStorage::F64(forward(d, slice(a, l1)?, slice(f, l2)?)),
+            (CpuStorage::F32(a), CpuStorage::F32(f)) => CpuStorage::F32(forward(d, cpu_slice(a, l1, "warp")?, cpu_slice(f, l2, "warp")?)),
+            (CpuStorage::F64(a), CpuStorage::F64(f)) => CpuStorage::F64(forward(d, cpu_slice(a, l1, "warp")?, cpu_slice(f, l2, "warp")?)),
             _ => candle_core::bail!("warp: image and field must both be f32 or both f64"),
         };
         Ok((out, Shape::from((d.b, d.c, d.h, d.w))))

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::adam::Adam;
 use super::file::{ModelMeta, SourceSummary, FORMAT_VERSION};
+use super::holdout::Holdout;
 use super::init::{seed_vars, sorted_vars};
 use super::rng::SplitMix64;
 use super::{DecoderConfig, Model, ModelError, Pca};
@@ -38,8 +39,9 @@ pub struct TrainConfig {
     pub epochs_per_stage: usize,
     pub final_epochs: usize,
     pub checkpoint_every: u64,
-    /// Hold out every n-th training frame (for evaluation on unseen pairs).
-    pub holdout_every: Option<usize>,
+    /// Frames left out of training (for evaluation on unseen pairs and in-betweens).
+    #[serde(default)]
+    pub holdout: Holdout,
     /// Field resolution of the decoder (before upsampling).
     pub field_res: usize,
     /// Test hook: make the loss non-finite at this step.
@@ -60,7 +62,7 @@ impl Default for TrainConfig {
             epochs_per_stage: 10,
             final_epochs: 30,
             checkpoint_every: 100,
-            holdout_every: None,
+            holdout: Holdout::default(),
             field_res: 32,
             poison_step: None,
         }
@@ -148,7 +150,7 @@ pub fn train(
             .or_else(|| schedule::sample_window(&runs, n, cfg.batch, &mut record.rng));
         let Some(window) = window else { break };
         let frames = loss::frames_tensor(
-            &clip.pixels[window.start * frame_len(clip)..window.end * frame_len(clip)],
+            &clip.pixels[window.start * clip.frame_len()..window.end * clip.frame_len()],
             window.len(),
             clip.res as usize,
         )?;
@@ -192,9 +194,9 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
     if n < 2 {
         return Err(ModelError::Data(format!("{source_path}: training needs at least 2 distinct frames, found {n}")));
     }
-    let held_out = |i: usize| cfg.holdout_every.is_some_and(|e| e > 1 && i % e == e - 1);
+    let held_out = |i: usize| cfg.holdout.contains(i);
     let fit_frames: Vec<u8> = (0..n).filter(|&i| !held_out(i)).flat_map(|i| clip.frame(i).iter().copied()).collect();
-    let dim = frame_len(clip);
+    let dim = clip.frame_len();
     let pca = Pca::fit(&fit_frames, dim, cfg.z_dim, cfg.seed)?;
     let codes: Vec<f32> = (0..n).flat_map(|i| pca.encode_u8(clip.frame(i))).collect();
     let res = clip.res as usize;
@@ -225,10 +227,11 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
         segments: clip.segments.clone(),
         hashes: (0..n).map(|i| fingerprint(clip.frame(i))).collect(),
         held_to_kept: clip.held_to_kept.clone(),
-        holdout_every: cfg.holdout_every,
+        holdout: cfg.holdout.clone(),
         z_scale: pca.variances[0].sqrt().max(1e-6),
         decoder,
         training: serde_json::Value::Null,
+        gan: None,
     };
     let model = Model::new(meta, pca, codes)?;
     seed_vars(&model.vars, cfg.seed, &["out."], 0.1)?;
@@ -293,10 +296,4 @@ pub fn evaluate_pairs(model: &Model, clip: &Clip) -> Result<[(usize, f64, f64); 
         }
     }
     Ok(acc)
-}
-
-/// Bytes of one frame of `clip`.
-fn frame_len(clip: &Clip) -> usize {
-    let r = clip.res as usize;
-    r * r * 3
 }

@@ -1,0 +1,155 @@
+//! `chad bench-paths`: the figures for motion paths (issue 6), measured outside the test
+//! suite. For random keyframe pairs far apart in the training clip and each path kind, prints
+//! (a) how far the in-betweens' codes are from the training codes (mean nearest-training-code
+//! distance ÷ the median nearest-neighbour distance between training codes: about 1 means "as
+//! close to the data as the data is to itself"), (b) the largest change between consecutive
+//! output frames, keys included (mean abs pixel difference ÷ the clip's 99th percentile of
+//! consecutive training-frame differences: above 1 is a jump the video never makes) and
+//! (c) the in-betweens' sharpness (variance of the Laplacian of the grey image) ÷ the mean
+//! of the two keyframes' (below 1: blur or ghosting).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+
+use chad::interp::{self, Key};
+use chad::keys;
+use chad::model::rng::SplitMix64;
+use chad::model::Model;
+use chad::path::graph::sq_dist;
+use chad::path::{self, Ease, HopCost, ManifoldOptions, PathKind, Segment, TimedKey};
+use chad::video::{self, fingerprint, mean_abs_diff};
+
+#[derive(Debug, Args)]
+pub struct BenchPathsArgs {
+    /// The model file.
+    #[arg(long, default_value = "assets/demo.chad")]
+    pub model: PathBuf,
+    /// The training clip, if it is not where the model file says.
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+    /// Number of random keyframe pairs.
+    #[arg(long, default_value_t = 20)]
+    pub pairs: usize,
+    /// In-betweens per pair.
+    #[arg(long, default_value_t = 32)]
+    pub frames: usize,
+    /// Least distance between the two keys, in source frames.
+    #[arg(long, default_value_t = 100)]
+    pub min_gap: u32,
+    /// Random seed for the pairs.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Manifold smoothing strengths to compare (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "0,1,4")]
+    pub smooth: Vec<f64>,
+    /// Neighbours per training code in the manifold graph.
+    #[arg(long, default_value_t = path::DEFAULT_NEIGHBOURS)]
+    pub neighbours: usize,
+}
+
+pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
+    let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let src = keys::source_path(&args.model, &model, args.video.as_deref())?;
+    let detect_held = model.meta.held_to_kept.len() != model.meta.numbers.len();
+    let clip = video::load_clip(&src, &model.meta.preprocess, detect_held, &mut |_, _| true)
+        .with_context(|| format!("reading {}", src.display()))?;
+    let same = clip.len() == model.meta.hashes.len() && (0..clip.len()).all(|i| fingerprint(clip.frame(i)) == model.meta.hashes[i]);
+    anyhow::ensure!(same, "{} is not the clip this model was trained on", src.display());
+    let (n, k, res) = (clip.len(), model.k(), model.meta.res());
+
+    let t0 = Instant::now();
+    let graph = path::model_graph(&model, args.neighbours);
+    let graph_s = t0.elapsed().as_secs_f64();
+    let nn: Vec<f64> = (0..n).map(|i| nearest(&model, model.code(i), Some(i))).collect();
+    let median_nn = percentile(&nn, 0.5);
+    let steps: Vec<f64> = (1..n)
+        .filter(|&i| clip.segments[i] == clip.segments[i - 1])
+        .map(|i| f64::from(mean_abs_diff(clip.frame(i - 1), clip.frame(i))))
+        .collect();
+    let p99 = percentile(&steps, 0.99);
+    println!(
+        "{}: {n} training frames, |Z| = {k}, {res}²; kNN graph (k = {}) built in {graph_s:.3} s; median NN code distance {median_nn:.2}; \
+         p99 consecutive-frame MAD {p99:.2}",
+        args.model.display(),
+        args.neighbours
+    );
+
+    let mut rng = SplitMix64::new(args.seed);
+    let mut pairs = Vec::new();
+    while pairs.len() < args.pairs {
+        let (a, b) = (rng.below(n), rng.below(n));
+        if clip.numbers[a].abs_diff(clip.numbers[b]) >= args.min_gap {
+            pairs.push((a, b));
+        }
+    }
+    let opts = |smooth: f64, cost: HopCost| ManifoldOptions { neighbours: args.neighbours, smooth, cost };
+    let mut kinds: Vec<(String, PathKind, ManifoldOptions)> = vec![
+        ("linear".into(), PathKind::Linear, ManifoldOptions::default()),
+        ("spline".into(), PathKind::Spline, ManifoldOptions::default()),
+    ];
+    for cost in [HopCost::Distance, HopCost::Squared] {
+        kinds.extend(args.smooth.iter().map(|&s| (format!("manifold {} s={s}", cost.name()), PathKind::Manifold, opts(s, cost))));
+    }
+    println!("{} pairs ≥ {} frames apart, {} in-betweens each (seed {})\n", args.pairs, args.min_gap, args.frames, args.seed);
+    println!("path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   time/pair");
+    let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
+    for (name, kind, opts) in &kinds {
+        let (mut off, mut step_mean, mut step_worst, mut sharp) = (0.0, 0.0, 0f64, 0.0);
+        let t = Instant::now();
+        for &(a, b) in &pairs {
+            let key = |i: usize, time: u32| TimedKey {
+                key: Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() },
+                time,
+                training_index: Some(i),
+            };
+            let keys = [key(a, 0), key(b, last)];
+            let plans = path::plan(&keys, &[Segment { path: *kind, ease: Ease::Linear }], Some(&graph), opts)?;
+            let frames: Vec<Vec<u8>> = path::render(&model, &keys, &plans)?.iter().map(|f| interp::to_image(f, res).into_raw()).collect();
+            let codes = &plans[0].codes;
+            off += codes.chunks(k).map(|z| nearest(&model, z, None)).sum::<f64>() / (codes.len() / k) as f64 / median_nn;
+            let worst = frames.windows(2).map(|w| f64::from(mean_abs_diff(&w[0], &w[1]))).fold(0.0, f64::max) / p99;
+            step_mean += worst;
+            step_worst = step_worst.max(worst);
+            let inb = &frames[1..frames.len() - 1];
+            let keys_sharp = 0.5 * (sharpness(&frames[0], res) + sharpness(&frames[frames.len() - 1], res));
+            sharp += inb.iter().map(|f| sharpness(f, res)).sum::<f64>() / inb.len() as f64 / keys_sharp;
+        }
+        let m = args.pairs as f64;
+        println!(
+            "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>7.2} s",
+            off / m,
+            step_mean / m,
+            sharp / m,
+            t.elapsed().as_secs_f64() / m
+        );
+    }
+    Ok(())
+}
+
+/// Distance from `z` to the nearest training code (other than `skip`).
+fn nearest(model: &Model, z: &[f32], skip: Option<usize>) -> f64 {
+    (0..model.meta.numbers.len()).filter(|&j| Some(j) != skip).map(|j| sq_dist(z, model.code(j))).fold(f64::INFINITY, f64::min).sqrt()
+}
+
+fn percentile(values: &[f64], q: f64) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(((v.len().saturating_sub(1)) as f64 * q).round() as usize).copied().unwrap_or(f64::NAN)
+}
+
+/// Variance of the 4-neighbour Laplacian of the grey image (interior pixels).
+fn sharpness(rgb: &[u8], res: usize) -> f64 {
+    let grey: Vec<f64> = rgb.chunks_exact(3).map(|p| 0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])).collect();
+    let mut lap = Vec::with_capacity(res * res);
+    for y in 1..res.saturating_sub(1) {
+        for x in 1..res - 1 {
+            let p = y * res + x;
+            lap.push(grey[p - 1] + grey[p + 1] + grey[p - res] + grey[p + res] - 4.0 * grey[p]);
+        }
+    }
+    let mean = lap.iter().sum::<f64>() / lap.len().max(1) as f64;
+    lap.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / lap.len().max(1) as f64
+}

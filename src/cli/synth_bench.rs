@@ -1,0 +1,167 @@
+//! `chad bench-synth`: the synthesis figures.
+//! - With `--model` (a model trained with `--holdout-gaps` and a generator): mean PSNR and
+//!   SSIM of the in-betweens of every held-out gap against the true frames, per method
+//!   (crossfade, warp, gan, detail with flow or manifold alignment, several λ).
+//! - With `--timing`: time per in-between, stage by stage, at 128² and 256², on random-weight
+//!   networks (timings do not depend on the weights), and one λ re-blend of a 256² frame.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+
+use chad::inbetween::{synthesize, Align, DetailParams, Method, StageTimes};
+use chad::interp::{planar, Key};
+use chad::keys;
+use chad::model::gan::{Generator, GeneratorConfig};
+use chad::model::Model;
+use chad::synth::{blend, metrics};
+use chad::video::{Clip, Preprocess, SourceInfo, SourceKind};
+
+#[derive(Debug, Args)]
+pub struct BenchSynthArgs {
+    /// A model trained with --holdout-gaps (and a generator) for the quality table.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// The training clip, if it is not where the model file says.
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+    /// λ values to compare for detail transfer.
+    #[arg(long, default_value = "0.01,0.05,0.2,1")]
+    pub lambdas: String,
+    /// Candidates per in-between.
+    #[arg(long, default_value_t = 4)]
+    pub k: usize,
+    /// Time the stages at 128² and 256².
+    #[arg(long)]
+    pub timing: bool,
+}
+
+pub fn run(args: &BenchSynthArgs) -> anyhow::Result<()> {
+    if let Some(path) = &args.model {
+        quality(args, path)?;
+    }
+    if args.timing {
+        for res in [128, 256] {
+            timing(res, args.k)?;
+        }
+    }
+    Ok(())
+}
+
+fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
+    let (model, _) = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
+    anyhow::ensure!(!model.meta.holdout.gaps.is_empty(), "{} was trained without --holdout-gaps", path.display());
+    let clip = keys::training_clip(path, &model, args.video.as_deref())?;
+    let res = model.meta.res();
+    let lambdas: Vec<f32> = args.lambdas.split(',').map(|s| s.trim().parse::<f32>()).collect::<Result<_, _>>()?;
+    let mut variants: Vec<(String, Method, DetailParams)> = vec![
+        ("crossfade".into(), Method::Crossfade, DetailParams::default()),
+        ("warp".into(), Method::Warp, DetailParams::default()),
+        ("gan".into(), Method::Gan, DetailParams::default()),
+    ];
+    for &lambda in &lambdas {
+        variants.push((format!("detail flow λ={lambda}"), Method::Detail, DetailParams { lambda, k: args.k, ..DetailParams::default() }));
+    }
+    let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);
+    variants.push((
+        format!("detail manifold λ={mid}"),
+        Method::Detail,
+        DetailParams { lambda: mid, k: args.k, align: Align::Manifold, ..DetailParams::default() },
+    ));
+    // (variant, gap size) → (sum PSNR, sum SSIM, frames)
+    let mut acc: BTreeMap<(usize, usize), (f64, f64, usize)> = BTreeMap::new();
+    let mut times = StageTimes::default();
+    for &(a, b) in &model.meta.holdout.gaps {
+        let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+        let (ka, kb) = (key(a), key(b));
+        let ts: Vec<f32> = (1..b - a).map(|i| i as f32 / (b - a) as f32).collect();
+        let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+        for (vi, (_, method, params)) in variants.iter().enumerate() {
+            let frames = synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, *method, params, &mut times)?;
+            let slot = acc.entry((vi, b - a)).or_default();
+            for (i, f) in frames.iter().enumerate() {
+                let truth = planar(clip.frame(a + 1 + i), res);
+                slot.0 += metrics::psnr(f, &truth);
+                slot.1 += metrics::ssim(f, &truth, 3, res, res);
+                slot.2 += 1;
+            }
+        }
+    }
+    let sizes: Vec<usize> = {
+        let mut s: Vec<usize> = model.meta.holdout.gaps.iter().map(|&(a, b)| b - a).collect();
+        s.sort_unstable();
+        s.dedup();
+        s
+    };
+    println!(
+        "held-out gaps of {:?} frames ({} gaps), {res}², mean PSNR dB / SSIM of the in-betweens:",
+        sizes,
+        model.meta.holdout.gaps.len()
+    );
+    print!("{:<26}", "method");
+    for s in &sizes {
+        print!("   gap {s:>2}: PSNR   SSIM");
+    }
+    println!();
+    for (vi, (name, _, _)) in variants.iter().enumerate() {
+        print!("{name:<26}");
+        for s in &sizes {
+            let (p, q, n) = acc.get(&(vi, *s)).copied().unwrap_or_default();
+            print!("         {:>6.2} {:>6.4}", p / n.max(1) as f64, q / n.max(1) as f64);
+        }
+        println!();
+    }
+    Ok(())
+}
+
+fn timing(res: usize, k: usize) -> anyhow::Result<()> {
+    let n = 48;
+    let mut model = super::bench::random_model(res, n, 200)?;
+    let gcfg = GeneratorConfig::for_res(model.meta.decoder.field_res, res, model.meta.decoder.field_scale);
+    let vars = candle_nn::VarMap::new();
+    let generator = Generator::new(&gcfg, candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &candle_core::Device::Cpu))?;
+    chad::model::init::seed_vars(&vars, 3, &[], 1.0)?;
+    model.gan = Some(chad::model::file::GanPart { vars, generator });
+    let pixels = super::bench::synthetic_frames(n, res);
+    let clip = Clip {
+        res: res as u32,
+        pixels,
+        numbers: (0..n as u32).collect(),
+        segments: vec![0; n],
+        held_to_kept: (0..n).map(|i| (i as u32, i)).collect(),
+        source: SourceInfo {
+            path: "synthetic".into(),
+            kind: SourceKind::Folder,
+            width: res as u32,
+            height: res as u32,
+            frame_count: Some(n),
+            fps: None,
+        },
+        preprocess: Preprocess { res: res as u32, ..Preprocess::default() },
+    };
+    let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let (ka, kb) = (key(0), key(n - 1));
+    let count = 8;
+    let ts: Vec<f32> = (1..=count).map(|i| i as f32 / (count + 1) as f32).collect();
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let mut warp_times = StageTimes::default();
+    synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, Method::Warp, &DetailParams::default(), &mut warp_times)?;
+    let mut t = StageTimes::default();
+    synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, Method::Detail, &DetailParams { k, ..DetailParams::default() }, &mut t)?;
+    let per = |s: f64| s * 1e3 / count as f64;
+    println!("{res}²: ms per in-between (detail, k = {k}): decoder {:.1}  γ {:.1}  k-NN {:.3}  flow {:.1}  warp {:.1}  path {:.2}  blend {:.1}  | warp method total {:.1}", per(t.decoder), per(t.generator), per(t.knn), per(t.flow), per(t.warp), per(t.path), per(t.blend), per(warp_times.decoder + warp_times.warp));
+    let plan = blend::BlendPlan::new(res, res);
+    let a = planar(clip.frame(1), res);
+    let b = planar(clip.frame(2), res);
+    let spectra = blend::BlendSpectra::new(&plan, &a, &b, 3);
+    let reps = 10;
+    let t0 = Instant::now();
+    for i in 0..reps {
+        std::hint::black_box(spectra.blend(&plan, 0.01 * (i + 1) as f32));
+    }
+    println!("{res}²: one λ re-blend from kept spectra: {:.2} ms", t0.elapsed().as_secs_f64() * 1e3 / reps as f64);
+    Ok(())
+}

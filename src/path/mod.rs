@@ -1,0 +1,285 @@
+//! Motion paths through many keyframes (paper §3.2, generalised from one pair to a sequence):
+//! an ordered list of keys with output times; between consecutive keys a path in Z of one of
+//! three kinds and an easing curve for its timing. The in-betweens of a segment A → B are
+//! f = (1 − t)·D(f_A, x(z) − x_A) + t·D(f_B, x(z) − x_B) with z the path point and t the eased
+//! parameter ([`crate::interp::interpolate_codes`]); the frame at a key's time is the key.
+//!
+//! - [`PathKind::Linear`]: the straight line in Z.
+//! - [`PathKind::Spline`]: a centripetal Catmull–Rom spline through all key codes
+//!   ([`curve`]): the tangent is continuous through interior keys.
+//! - [`PathKind::Manifold`]: the shortest path through the training codes' kNN graph
+//!   ([`graph`]), smoothed ([`resample::smooth`], `smooth`) and resampled by arc length, so it
+//!   stays where the video has data instead of cutting across Z.
+//!
+//! Every kind is resampled by arc length within a segment, so the (eased) parameter is the
+//! fraction of the segment's length travelled: even speed with `linear`, never zero at an
+//! interior key. Path planning works on codes only; [`render`] runs the decoder.
+
+pub mod curve;
+pub mod ease;
+pub mod graph;
+pub mod resample;
+pub mod spec;
+
+use std::borrow::Cow;
+use std::fmt;
+use std::str::FromStr;
+
+pub use ease::Ease;
+pub use graph::KnnGraph;
+pub use spec::{check_times, parse_keys_file, KeyAt};
+
+use crate::interp::{self, Key, Keyframe};
+use crate::model::{Model, ModelError};
+use curve::CatmullRom;
+use resample::Polyline;
+
+/// Default neighbours per training code in the manifold graph.
+pub const DEFAULT_NEIGHBOURS: usize = 8;
+/// Default smoothing of manifold paths (see [`resample::smooth`]).
+pub const DEFAULT_SMOOTH: f64 = 1.0;
+
+/// Errors planning a motion path.
+#[derive(Debug, thiserror::Error)]
+pub enum PathError {
+    #[error("{0}")]
+    Keys(String),
+    #[error(
+        "no path through the training frames from key {from} to key {to}: the kNN graph is not connected there; try more --neighbours"
+    )]
+    Disconnected { from: usize, to: usize },
+    #[error(transparent)]
+    Model(#[from] ModelError),
+}
+
+/// How a segment travels through Z.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PathKind {
+    /// The straight line between the two keys' codes.
+    #[default]
+    Linear,
+    /// A centripetal Catmull–Rom spline through all keys' codes.
+    Spline,
+    /// The shortest path through the training codes, smoothed.
+    Manifold,
+}
+
+impl PathKind {
+    /// All kinds, in the order of their names.
+    pub const ALL: [PathKind; 3] = [PathKind::Linear, PathKind::Spline, PathKind::Manifold];
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            PathKind::Linear => "linear",
+            PathKind::Spline => "spline",
+            PathKind::Manifold => "manifold",
+        }
+    }
+}
+
+impl fmt::Display for PathKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for PathKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        PathKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| format!("unknown path `{s}`: use linear, spline or manifold"))
+    }
+}
+
+/// One segment's choices.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Segment {
+    pub path: PathKind,
+    pub ease: Ease,
+}
+
+/// What a manifold path minimises over the graph's edges (lengths: Euclidean distance in Z).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HopCost {
+    /// Total length: the geodesic; prefers long hops between distant neighbours.
+    #[default]
+    Distance,
+    /// Sum of squared hop lengths: prefers many short hops, so the path stays closer to the
+    /// training codes (on the demo model about half the distance to the data; see README).
+    Squared,
+}
+
+impl HopCost {
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            HopCost::Distance => "distance",
+            HopCost::Squared => "squared",
+        }
+    }
+
+    fn cost(self, length: f64) -> f64 {
+        match self {
+            HopCost::Distance => length,
+            HopCost::Squared => length * length,
+        }
+    }
+}
+
+impl FromStr for HopCost {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [HopCost::Distance, HopCost::Squared]
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| format!("unknown hop cost `{s}`: use distance or squared"))
+    }
+}
+
+/// Settings of manifold paths.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ManifoldOptions {
+    /// Neighbours per training code in the kNN graph.
+    pub neighbours: usize,
+    /// Smoothing strength `s` of [`resample::smooth`]: 0 = through the training codes.
+    pub smooth: f64,
+    /// What the shortest path minimises.
+    pub cost: HopCost,
+}
+
+impl Default for ManifoldOptions {
+    fn default() -> Self {
+        Self { neighbours: DEFAULT_NEIGHBOURS, smooth: DEFAULT_SMOOTH, cost: HopCost::Distance }
+    }
+}
+
+/// A resolved keyframe at an output time; `training_index` is the training frame it is (for
+/// source-frame keys), which is its node in the manifold graph.
+#[derive(Debug, Clone)]
+pub struct TimedKey {
+    pub key: Key,
+    pub time: u32,
+    pub training_index: Option<usize>,
+}
+
+/// The in-betweens of one segment: path codes (row-major, |Z| each) and blend weights.
+#[derive(Debug, Clone, Default)]
+pub struct SegmentPlan {
+    pub codes: Vec<f32>,
+    pub weights: Vec<f32>,
+    /// Manifold paths: the graph nodes visited, ends included (training frame indices; nodes
+    /// ≥ N are keys added to the graph). Empty for other kinds.
+    pub via: Vec<usize>,
+}
+
+/// The training frame a keyframe is, if it is a source frame of `model`.
+pub fn training_index(model: &Model, key: &Keyframe) -> Option<usize> {
+    match key {
+        Keyframe::Frame(n) => model.meta.kept_for_number(*n),
+        Keyframe::Image(_) => None,
+    }
+}
+
+/// The manifold graph of a model's training codes.
+pub fn model_graph(model: &Model, neighbours: usize) -> KnnGraph {
+    KnnGraph::build(&model.codes, model.k(), &model.meta.segments, neighbours)
+}
+
+/// Plans every segment's path codes. `segments` has one entry per pair of consecutive keys;
+/// `graph` is needed when any segment is [`PathKind::Manifold`] (`opts.neighbours` is the
+/// graph's business and unused here).
+pub fn plan(
+    keys: &[TimedKey],
+    segments: &[Segment],
+    graph: Option<&KnnGraph>,
+    opts: &ManifoldOptions,
+) -> Result<Vec<SegmentPlan>, PathError> {
+    check_times(&keys.iter().map(|k| k.time).collect::<Vec<_>>()).map_err(PathError::Keys)?;
+    if segments.len() != keys.len() - 1 {
+        return Err(PathError::Keys(format!("{} keys need {} segments, got {}", keys.len(), keys.len() - 1, segments.len())));
+    }
+    let dim = keys[0].key.code.len();
+    if keys.iter().any(|k| k.key.code.len() != dim) {
+        return Err(PathError::Keys("keyframe codes differ in length".into()));
+    }
+    let points: Vec<Vec<f64>> = keys.iter().map(|k| k.key.code.iter().map(|&v| f64::from(v)).collect()).collect();
+    let spline = segments.iter().any(|s| s.path == PathKind::Spline).then(|| CatmullRom::new(&points, curve::CENTRIPETAL));
+    let nodes = match segments.iter().any(|s| s.path == PathKind::Manifold) {
+        true => Some(key_nodes(keys, graph.ok_or_else(|| PathError::Keys("manifold paths need the training-code graph".into()))?)),
+        false => None,
+    };
+    let mut plans = Vec::with_capacity(segments.len());
+    for (i, seg) in segments.iter().enumerate() {
+        let n = (keys[i + 1].time - keys[i].time - 1) as usize;
+        let mut via = Vec::new();
+        let line = match seg.path {
+            PathKind::Linear => Polyline::new(vec![points[i].clone(), points[i + 1].clone()]),
+            PathKind::Spline => {
+                let s = spline.as_ref().ok_or_else(|| PathError::Keys("internal: spline not built".into()))?;
+                Polyline::new(s.sample_span(i, (4 * n).max(64)))
+            }
+            PathKind::Manifold => {
+                let (g, ids) = nodes.as_ref().ok_or_else(|| PathError::Keys("internal: graph not built".into()))?;
+                let (_, path) = g
+                    .shortest_path_by(ids[i], ids[i + 1], |w| opts.cost.cost(w))
+                    .ok_or(PathError::Disconnected { from: i + 1, to: i + 2 })?;
+                let mut chain: Vec<Vec<f64>> = path.iter().map(|&v| g.code(v).iter().map(|&c| f64::from(c)).collect()).collect();
+                // The ends are the keys themselves (identical for frame keys).
+                let last = chain.len() - 1;
+                chain[0] = points[i].clone();
+                chain[last] = points[i + 1].clone();
+                via = path;
+                let smoothed = resample::smooth(&chain, opts.smooth);
+                Polyline::new(CatmullRom::new(&smoothed, curve::CENTRIPETAL).sample_all(16))
+            }
+        };
+        let mut plan = SegmentPlan { codes: Vec::with_capacity(n * dim), weights: Vec::with_capacity(n), via };
+        for j in 1..=n {
+            let t = seg.ease.apply(j as f64 / (n + 1) as f64);
+            plan.codes.extend(line.at(t).iter().map(|&v| v as f32));
+            plan.weights.push(t as f32);
+        }
+        plans.push(plan);
+    }
+    Ok(plans)
+}
+
+/// The graph with every key that is not a training frame added, and each key's node.
+fn key_nodes<'g>(keys: &[TimedKey], graph: &'g KnnGraph) -> (Cow<'g, KnnGraph>, Vec<usize>) {
+    let mut g = Cow::Borrowed(graph);
+    let ids = keys
+        .iter()
+        .map(|k| match k.training_index {
+            Some(i) if i < graph.len() => i,
+            _ => g.to_mut().add_node(&k.key.code),
+        })
+        .collect();
+    (g, ids)
+}
+
+/// Renders planned segments: every output frame from the first key's time to the last
+/// (planar f32, model resolution), keys included and pixel-exact.
+pub fn render(model: &Model, keys: &[TimedKey], plans: &[SegmentPlan]) -> Result<Vec<Vec<f32>>, PathError> {
+    let res = model.meta.res();
+    let mut frames = Vec::new();
+    if let Some(first) = keys.first() {
+        frames.push(interp::planar(&first.key.pixels, res));
+    }
+    for (pair, plan) in keys.windows(2).zip(plans) {
+        frames.extend(interp::interpolate_codes(model, &pair[0].key, &pair[1].key, &plan.codes, &plan.weights)?);
+        frames.push(interp::planar(&pair[1].key.pixels, res));
+    }
+    Ok(frames)
+}
+
+/// Plans and renders: the graph is built only if a segment needs it.
+pub fn animate(
+    model: &Model,
+    keys: &[TimedKey],
+    segments: &[Segment],
+    opts: &ManifoldOptions,
+) -> Result<(Vec<Vec<f32>>, Vec<SegmentPlan>), PathError> {
+    let graph = segments.iter().any(|s| s.path == PathKind::Manifold).then(|| model_graph(model, opts.neighbours));
+    let plans = plan(keys, segments, graph.as_ref(), opts)?;
+    Ok((render(model, keys, &plans)?, plans))
+}

@@ -1,0 +1,320 @@
+//! Dense optical flow by Dense Inverse Search (DIS; Kroeger, Timofte, Dai & Van Gool, "Fast
+//! Optical Flow using Dense Inverse Search", ECCV 2016).
+//!
+//! Detail transfer (paper §3.3.1) warps nearby real frames onto a generated frame along a
+//! dense flow; the paper used DeepFlow, we use DIS, which is accurate enough for the small,
+//! smooth motions between neighbouring face frames and costs a few milliseconds per 128² pair.
+//!
+//! Coarse to fine over a ×2 area pyramid: at every level, square patches on a grid with
+//! overlap are each aligned by inverse-compositional Lucas–Kanade ([`patch`]), initialised
+//! from the upsampled coarser flow; the patch flows are averaged into a dense field, weighted
+//! by how well each explains each pixel; then a few fixed-point/SOR iterations of a
+//! variational energy (brightness and gradient constancy plus smoothness, [`variational`])
+//! polish it.
+//!
+//! Convention (that of [`crate::model::warp::warp_cpu`]): the flow `u` returned by
+//! [`dis_flow`]`(target, source, …)` is a `2 × h × w` field, channel 0 = x and channel 1 = y
+//! offsets in pixels, such that `target(p) ≈ source(p + u(p))`, i.e.
+//! `warp_cpu(source, c, h, w, &u) ≈ target`. Flow is computed on the grey image (mean of
+//! the channels).
+
+mod patch;
+mod variational;
+
+/// Parameters of [`dis_flow`]. The defaults were tuned on 128² and 256² frames of the demo
+/// face clip (see `tests/flow.rs`): close to OpenCV's "medium" DIS preset, but down to the
+/// full-resolution level.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlowParams {
+    /// Side of the square patches, in pixels.
+    pub patch_size: usize,
+    /// Distance between neighbouring patches (smaller than `patch_size` for overlap).
+    pub stride: usize,
+    /// Gauss–Newton iterations of the inverse search per patch.
+    pub iterations: usize,
+    /// The pyramid is halved while its smaller side stays at least this large.
+    pub min_size: usize,
+    /// Upper bound on the number of pyramid levels (1 = full resolution only).
+    pub max_levels: usize,
+    /// Patches whose structure tensor's smaller eigenvalue, per pixel, is below this (squared
+    /// intensity per pixel², on the [0, 1] scale) are too flat to align and keep their
+    /// initial flow: without it, sensor noise on plain walls yields random flows of pixels.
+    pub min_texture: f32,
+    /// Compare patches after subtracting their means (robust to brightness changes).
+    pub mean_normalization: bool,
+    /// Floor on the photometric error in the densification weights `1 / max(floor, |d|)`
+    /// (the paper's floor of 1 on a 0–255 scale is 1/255 here).
+    pub weight_floor: f32,
+    /// Fixed-point (outer) iterations of the variational refinement per level; 0 disables it.
+    pub variational_iterations: usize,
+    /// SOR sweeps per fixed-point iteration.
+    pub sor_iterations: usize,
+    /// SOR over-relaxation factor, in (0, 2).
+    pub sor_omega: f32,
+    /// Smoothness weight of the variational energy.
+    pub alpha: f32,
+    /// Brightness-constancy weight.
+    pub delta: f32,
+    /// Gradient-constancy weight.
+    pub gamma: f32,
+}
+
+impl Default for FlowParams {
+    fn default() -> Self {
+        Self {
+            patch_size: 8,
+            stride: 4,
+            iterations: 16,
+            min_size: 16,
+            max_levels: 8,
+            min_texture: 1e-5,
+            mean_normalization: true,
+            weight_floor: 1.0 / 255.0,
+            variational_iterations: 10,
+            sor_iterations: 5,
+            sor_omega: 1.9,
+            alpha: 5.0,
+            delta: 5.0,
+            gamma: 10.0,
+        }
+    }
+}
+
+/// A single-channel image, row-major.
+#[derive(Debug, Clone)]
+struct Plane {
+    w: usize,
+    h: usize,
+    data: Vec<f32>,
+}
+
+impl Plane {
+    /// Mean of the channels of a planar `c × h × w` image.
+    fn grey(image: &[f32], c: usize, h: usize, w: usize) -> Self {
+        let hw = h * w;
+        let mut data = vec![0f32; hw];
+        for ch in image.chunks_exact(hw).take(c) {
+            for (d, &v) in data.iter_mut().zip(ch) {
+                *d += v;
+            }
+        }
+        let k = 1.0 / c.max(1) as f32;
+        data.iter_mut().for_each(|d| *d *= k);
+        Self { w, h, data }
+    }
+
+    fn at(&self, x: usize, y: usize) -> f32 {
+        self.data[y * self.w + x]
+    }
+
+    /// Bilinear sample at `(x, y)`, clamped to the image exactly as `warp_cpu` does.
+    fn sample(&self, x: f32, y: f32) -> f32 {
+        let (w, h) = (self.w, self.h);
+        let px = x.clamp(0.0, (w - 1) as f32);
+        let py = y.clamp(0.0, (h - 1) as f32);
+        let x0 = px.floor().clamp(0.0, (w - 2) as f32);
+        let y0 = py.floor().clamp(0.0, (h - 2) as f32);
+        let (wx, wy) = (px - x0, py - y0);
+        let q = y0 as usize * w + x0 as usize;
+        let s = &self.data;
+        let top = (1.0 - wx) * s[q] + wx * s[q + 1];
+        let bottom = (1.0 - wx) * s[q + w] + wx * s[q + w + 1];
+        (1.0 - wy) * top + wy * bottom
+    }
+
+    /// Half size by 2×2 averaging (an odd last row or column is dropped).
+    fn downsample(&self) -> Self {
+        let (w, h) = (self.w / 2, self.h / 2);
+        let mut data = Vec::with_capacity(w * h);
+        for y in 0..h {
+            for x in 0..w {
+                let s = self.at(2 * x, 2 * y) + self.at(2 * x + 1, 2 * y) + self.at(2 * x, 2 * y + 1) + self.at(2 * x + 1, 2 * y + 1);
+                data.push(0.25 * s);
+            }
+        }
+        Self { w, h, data }
+    }
+
+    /// Central differences (one-sided at the borders): `(∂x, ∂y)`.
+    fn gradients(&self) -> (Self, Self) {
+        let (w, h) = (self.w, self.h);
+        let mut gx = vec![0f32; w * h];
+        let mut gy = vec![0f32; w * h];
+        for y in 0..h {
+            let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
+            for x in 0..w {
+                let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
+                gx[y * w + x] = (self.at(xb, y) - self.at(xa, y)) / (xb - xa).max(1) as f32;
+                gy[y * w + x] = (self.at(x, yb) - self.at(x, ya)) / (yb - ya).max(1) as f32;
+            }
+        }
+        (Self { w, h, data: gx }, Self { w, h, data: gy })
+    }
+}
+
+/// A flow field at one pyramid level: `u` = x offsets, `v` = y offsets, row-major.
+#[derive(Debug, Clone)]
+struct Field {
+    w: usize,
+    h: usize,
+    u: Vec<f32>,
+    v: Vec<f32>,
+}
+
+impl Field {
+    fn zeros(w: usize, h: usize) -> Self {
+        Self { w, h, u: vec![0.0; w * h], v: vec![0.0; w * h] }
+    }
+
+    /// Bilinear interpolation of the field at a (clamped) position.
+    fn sample(&self, x: f32, y: f32) -> (f32, f32) {
+        let px = x.clamp(0.0, (self.w - 1) as f32);
+        let py = y.clamp(0.0, (self.h - 1) as f32);
+        let (x0, y0) = (px.floor() as usize, py.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(self.w - 1), (y0 + 1).min(self.h - 1));
+        let (wx, wy) = (px - x0 as f32, py - y0 as f32);
+        let lerp = |f: &[f32]| {
+            let top = (1.0 - wx) * f[y0 * self.w + x0] + wx * f[y0 * self.w + x1];
+            let bottom = (1.0 - wx) * f[y1 * self.w + x0] + wx * f[y1 * self.w + x1];
+            (1.0 - wy) * top + wy * bottom
+        };
+        (lerp(&self.u), lerp(&self.v))
+    }
+
+    /// The field on a level twice as fine (`w × h`), offsets doubled. Coarse pixel `i`
+    /// averages fine pixels `2i` and `2i + 1`, so fine `x` sits at coarse `(x − ½) / 2`.
+    fn upsample(&self, w: usize, h: usize) -> Self {
+        let mut out = Self::zeros(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let (u, v) = self.sample((x as f32 - 0.5) * 0.5, (y as f32 - 0.5) * 0.5);
+                out.u[y * w + x] = 2.0 * u;
+                out.v[y * w + x] = 2.0 * v;
+            }
+        }
+        out
+    }
+}
+
+/// Dense flow `u` (`2 × h × w`, channel 0 = x, 1 = y, in pixels) such that
+/// `warp_cpu(source, c, h, w, &u) ≈ target`, i.e. `target(p) ≈ source(p + u(p))`.
+///
+/// Both images are planar `c × h × w` in [0, 1]; the flow is computed on their channel mean.
+/// Images smaller than 2×2 get a zero field.
+pub fn dis_flow(target: &[f32], source: &[f32], c: usize, h: usize, w: usize, params: &FlowParams) -> Vec<f32> {
+    assert_eq!(target.len(), c * h * w, "dis_flow: target size");
+    assert_eq!(source.len(), c * h * w, "dis_flow: source size");
+    if h < 2 || w < 2 || c == 0 {
+        return vec![0.0; 2 * h * w];
+    }
+    let mut targets = vec![Plane::grey(target, c, h, w)];
+    let mut sources = vec![Plane::grey(source, c, h, w)];
+    let floor = params.min_size.max(2);
+    while targets.len() < params.max_levels.max(1) {
+        let last = &targets[targets.len() - 1];
+        if last.w / 2 < floor || last.h / 2 < floor {
+            break;
+        }
+        let (t, s) = (last.downsample(), sources[sources.len() - 1].downsample());
+        targets.push(t);
+        sources.push(s);
+    }
+    let mut field: Option<Field> = None;
+    for (t, s) in targets.iter().zip(&sources).rev() {
+        let init = match field {
+            Some(f) => f.upsample(t.w, t.h),
+            None => Field::zeros(t.w, t.h),
+        };
+        let mut f = patch::search_level(t, s, &init, params);
+        variational::refine(t, s, &mut f, params);
+        field = Some(f);
+    }
+    match field {
+        Some(f) => [f.u, f.v].concat(),
+        None => vec![0.0; 2 * h * w],
+    }
+}
+
+/// Mean end-point error `‖a(p) − b(p)‖` between two `2 × h × w` fields over the pixels at
+/// least `margin` from every border. NaN when that region is empty.
+pub fn mean_epe(a: &[f32], b: &[f32], h: usize, w: usize, margin: usize) -> f32 {
+    assert_eq!(a.len(), 2 * h * w, "mean_epe: a size");
+    assert_eq!(b.len(), 2 * h * w, "mean_epe: b size");
+    let hw = h * w;
+    let (mut sum, mut n) = (0f64, 0usize);
+    for y in margin..h.saturating_sub(margin) {
+        for x in margin..w.saturating_sub(margin) {
+            let p = y * w + x;
+            let (du, dv) = (a[p] - b[p], a[hw + p] - b[hw + p]);
+            sum += f64::from((du * du + dv * dv).sqrt());
+            n += 1;
+        }
+    }
+    if n == 0 {
+        f32::NAN
+    } else {
+        (sum / n as f64) as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::warp::warp_cpu;
+
+    /// A smooth synthetic texture, `h × w`, values in [0, 1].
+    fn texture(h: usize, w: usize) -> Vec<f32> {
+        let mut out = Vec::with_capacity(h * w);
+        for y in 0..h {
+            for x in 0..w {
+                let (x, y) = (x as f32, y as f32);
+                out.push(0.5 + 0.2 * (0.31 * x + 0.17 * y).sin() + 0.2 * (0.23 * y - 0.11 * x).cos() * (0.05 * x).sin());
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn sample_matches_warp_cpu() {
+        let (h, w) = (9, 13);
+        let img = texture(h, w);
+        let field: Vec<f32> = (0..2 * h * w).map(|i| ((i * 37 % 23) as f32 - 11.0) * 0.3).collect();
+        let warped = warp_cpu(&img, 1, h, w, &field);
+        let plane = Plane { w, h, data: img };
+        for y in 0..h {
+            for x in 0..w {
+                let q = y * w + x;
+                let s = plane.sample(x as f32 + field[q], y as f32 + field[h * w + q]);
+                assert!((s - warped[q]).abs() < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn upsample_doubles_a_constant_field() {
+        let f = Field { w: 4, h: 3, u: vec![1.5; 12], v: vec![-0.5; 12] };
+        let g = f.upsample(8, 6);
+        assert!(g.u.iter().all(|&u| (u - 3.0).abs() < 1e-6) && g.v.iter().all(|&v| (v + 1.0).abs() < 1e-6));
+    }
+
+    #[test]
+    fn mean_epe_of_unit_offsets() {
+        let (h, w) = (4, 5);
+        let a = vec![0.0; 2 * h * w];
+        let mut b = vec![0.0; 2 * h * w];
+        b[..h * w].fill(3.0);
+        b[h * w..].fill(4.0);
+        assert!((mean_epe(&a, &b, h, w, 1) - 5.0).abs() < 1e-6);
+        assert!(mean_epe(&a, &b, h, w, 3).is_nan());
+    }
+
+    #[test]
+    fn recovers_a_translation_of_a_texture() {
+        let (h, w) = (48, 64);
+        let source = texture(h, w);
+        let truth: Vec<f32> = [vec![1.25; h * w], vec![-0.75; h * w]].concat();
+        let target = warp_cpu(&source, 1, h, w, &truth);
+        let u = dis_flow(&target, &source, 1, h, w, &FlowParams::default());
+        assert!(mean_epe(&u, &truth, h, w, 6) < 0.05);
+    }
+}

@@ -1,0 +1,154 @@
+//! The patch stage of DIS (Kroeger et al. 2016, §2.1–2.2): inverse search and densification.
+//!
+//! Each square patch of the *target* on a regular grid finds the translation `u` that
+//! minimises `Σ_x [source(x + u) − target(x)]²` by inverse-compositional Lucas–Kanade: the
+//! linearisation is taken on the template (target) side, so its gradients and the 2×2
+//! Gauss–Newton Hessian are computed once per patch and every iteration only resamples the
+//! source. The overlapping patch flows are then averaged into a dense field, each pixel
+//! weighting patch `i` by `1 / max(floor, |source(x + u_i) − target(x)|)`.
+
+use super::{Field, FlowParams, Plane};
+
+/// Top-left corners of patches of side `ps` covering `0..n` with the given stride; the last
+/// one is flush with the far border so every pixel is covered.
+fn grid(n: usize, ps: usize, stride: usize) -> Vec<usize> {
+    let last = n - ps;
+    let mut out: Vec<usize> = (0..=last).step_by(stride.max(1)).collect();
+    if out.last() != Some(&last) {
+        out.push(last);
+    }
+    out
+}
+
+/// A patch of the target with its precomputed template data.
+struct Template {
+    x0: usize,
+    y0: usize,
+    ps: usize,
+    values: Vec<f32>,
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+}
+
+impl Template {
+    fn new(t: &Plane, tx: &Plane, ty: &Plane, x0: usize, y0: usize, ps: usize, normalise: bool) -> Self {
+        let n = ps * ps;
+        let (mut values, mut gx, mut gy) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        for y in y0..y0 + ps {
+            let row = y * t.w + x0..y * t.w + x0 + ps;
+            values.extend_from_slice(&t.data[row.clone()]);
+            gx.extend_from_slice(&tx.data[row.clone()]);
+            gy.extend_from_slice(&ty.data[row]);
+        }
+        if normalise {
+            // Residuals get their mean removed; so must the template's gradients.
+            let k = 1.0 / n as f32;
+            let (mx, my) = (gx.iter().sum::<f32>() * k, gy.iter().sum::<f32>() * k);
+            gx.iter_mut().for_each(|g| *g -= mx);
+            gy.iter_mut().for_each(|g| *g -= my);
+        }
+        Self { x0, y0, ps, values, gx, gy }
+    }
+
+    /// Residuals `source(x + u) − target(x)` (mean-normalised if the template is) into `r`;
+    /// returns their sum of squares.
+    fn residuals(&self, s: &Plane, u: (f32, f32), normalise: bool, r: &mut [f32]) -> f32 {
+        let mut k = 0;
+        for y in 0..self.ps {
+            let sy = (self.y0 + y) as f32 + u.1;
+            for x in 0..self.ps {
+                r[k] = s.sample((self.x0 + x) as f32 + u.0, sy) - self.values[k];
+                k += 1;
+            }
+        }
+        if normalise {
+            let m = r.iter().sum::<f32>() / r.len() as f32;
+            r.iter_mut().for_each(|v| *v -= m);
+        }
+        r.iter().map(|v| v * v).sum()
+    }
+
+    /// Inverse-compositional Gauss–Newton from `init`; falls back to `init` when the patch
+    /// has no texture, the error grew, or the search ran further than a patch side.
+    fn search(&self, s: &Plane, init: (f32, f32), p: &FlowParams, r: &mut [f32]) -> (f32, f32) {
+        let normalise = p.mean_normalization;
+        let (mut h11, mut h12, mut h22) = (0f64, 0f64, 0f64);
+        for (&gx, &gy) in self.gx.iter().zip(&self.gy) {
+            let (gx, gy) = (f64::from(gx), f64::from(gy));
+            h11 += gx * gx;
+            h12 += gx * gy;
+            h22 += gy * gy;
+        }
+        let det = h11 * h22 - h12 * h12;
+        let (half_trace, n) = (0.5 * (h11 + h22), (self.ps * self.ps) as f64);
+        let lambda_min = half_trace - (half_trace * half_trace - det).max(0.0).sqrt();
+        if lambda_min <= f64::from(p.min_texture) * n || det <= 0.0 {
+            return init;
+        }
+        let e0 = self.residuals(s, init, normalise, r);
+        let mut u = init;
+        for _ in 0..p.iterations {
+            self.residuals(s, u, normalise, r);
+            let (mut b1, mut b2) = (0f64, 0f64);
+            for ((&gx, &gy), &rv) in self.gx.iter().zip(&self.gy).zip(r.iter()) {
+                b1 += f64::from(gx * rv);
+                b2 += f64::from(gy * rv);
+            }
+            let du = ((h22 * b1 - h12 * b2) / det) as f32;
+            let dv = ((h11 * b2 - h12 * b1) / det) as f32;
+            u = (u.0 - du, u.1 - dv);
+            if du * du + dv * dv < 1e-6 {
+                break;
+            }
+        }
+        let e1 = self.residuals(s, u, normalise, r);
+        let limit = self.ps as f32;
+        let worse = e1.is_nan() || e1 > e0;
+        if worse || (u.0 - init.0).abs() > limit || (u.1 - init.1).abs() > limit {
+            return init;
+        }
+        u
+    }
+}
+
+/// One DIS level: inverse search of every grid patch from `init` (sampled at the patch
+/// centre), then densification into a field of the level's size.
+pub(super) fn search_level(t: &Plane, s: &Plane, init: &Field, p: &FlowParams) -> Field {
+    let (w, h) = (t.w, t.h);
+    let ps = p.patch_size.clamp(1, w.min(h));
+    let normalise = p.mean_normalization;
+    let (tx, ty) = t.gradients();
+    let mut num_u = vec![0f32; w * h];
+    let mut num_v = vec![0f32; w * h];
+    let mut den = vec![0f32; w * h];
+    let mut r = vec![0f32; ps * ps];
+    let centre = (ps as f32 - 1.0) * 0.5;
+    let floor = p.weight_floor.max(1e-6);
+    for &y0 in &grid(h, ps, p.stride) {
+        for &x0 in &grid(w, ps, p.stride) {
+            let tpl = Template::new(t, &tx, &ty, x0, y0, ps, normalise);
+            let start = init.sample(x0 as f32 + centre, y0 as f32 + centre);
+            let u = tpl.search(s, start, p, &mut r);
+            tpl.residuals(s, u, normalise, &mut r);
+            let mut k = 0;
+            for y in y0..y0 + ps {
+                for x in x0..x0 + ps {
+                    let wgt = 1.0 / r[k].abs().max(floor);
+                    let q = y * w + x;
+                    num_u[q] += wgt * u.0;
+                    num_v[q] += wgt * u.1;
+                    den[q] += wgt;
+                    k += 1;
+                }
+            }
+        }
+    }
+    let mut out = init.clone();
+    for q in 0..w * h {
+        if den[q] > 0.0 {
+            out.u[q] = num_u[q] / den[q];
+            out.v[q] = num_v[q] / den[q];
+        }
+    }
+    out
+}

@@ -1,0 +1,206 @@
+//! Variational refinement of a dense flow (Kroeger et al. 2016, §2.3, after Brox et al. 2004
+//! and as in OpenCV's `VariationalRefinement`).
+//!
+//! DIS's densified field is piecewise blurry at patch scale; a few iterations of a classic
+//! energy sharpen it. With `I_z = source(x + u) − target(x)` and the increment `du`:
+//!
+//! `E(du) = Σ δ Ψ(n_d (I_z + ∇I·du)²) + γ Ψ(n_x (I_xz + ∇I_x·du)² + n_y (I_yz + ∇I_y·du)²)
+//!        + α Ψ(|∇(u + du)|² + |∇(v + dv)|²)`,
+//!
+//! with the Charbonnier penaliser `Ψ(s²) = √(s² + ε²)` and the normalisations
+//! `n_d = 1 / (|∇I|² + ζ²)` (and likewise for the gradient terms) of Zimmer et al., which make
+//! the weights independent of image contrast. Each fixed-point iteration freezes `Ψ'` at the
+//! current increment, which leaves a linear system solved by a few SOR sweeps.
+
+use super::{Field, FlowParams, Plane};
+
+/// Charbonnier ε (pixels for the smoothness term, normalised units for the data terms).
+const EPS: f32 = 1e-3;
+/// Gradient normalisation ζ, on the [0, 1] intensity scale (≈ 2.5 grey levels).
+const ZETA: f32 = 0.01;
+
+/// `Ψ'(s²)` for the Charbonnier penaliser, as the weight of the squared residual.
+fn psi_prime(s2: f32) -> f32 {
+    0.5 / (s2 + EPS * EPS).sqrt()
+}
+
+/// A normalised motion tensor: the quadratic form `[du dv 1] J [du dv 1]ᵀ` of one data
+/// term's squared residual, stored as `[j11, j12, j22, j13, j23, j33]`.
+type Tensor = [f32; 6];
+
+fn quadratic(j: &Tensor, du: f32, dv: f32) -> f32 {
+    let e = j[0] * du * du + 2.0 * j[1] * du * dv + j[2] * dv * dv + 2.0 * (j[3] * du + j[4] * dv) + j[5];
+    e.max(0.0)
+}
+
+/// Brightness- and gradient-constancy tensors at every pixel, from the target and the source
+/// warped by the current flow (spatial derivatives averaged over both). Pixels whose
+/// `x + u` falls outside the source get zero tensors: clamping would fake their data.
+fn tensors(t: &Plane, s: &Plane, f: &Field) -> (Vec<Tensor>, Vec<Tensor>) {
+    let (w, h) = (t.w, t.h);
+    let mut warped = Vec::with_capacity(w * h);
+    let mut valid = Vec::with_capacity(w * h);
+    for y in 0..h {
+        for x in 0..w {
+            let q = y * w + x;
+            let (sx, sy) = (x as f32 + f.u[q], y as f32 + f.v[q]);
+            warped.push(s.sample(sx, sy));
+            valid.push((0.0..=(w - 1) as f32).contains(&sx) && (0.0..=(h - 1) as f32).contains(&sy));
+        }
+    }
+    let warped = Plane { w, h, data: warped };
+    let (wx, wy) = warped.gradients();
+    let (tx, ty) = t.gradients();
+    let ((wxx, wxy), (_, wyy)) = (wx.gradients(), wy.gradients());
+    let ((txx, txy), (_, tyy)) = (tx.gradients(), ty.gradients());
+    let zeta2 = ZETA * ZETA;
+    let (mut jd, mut jg) = (vec![[0f32; 6]; w * h], vec![[0f32; 6]; w * h]);
+    for q in (0..w * h).filter(|&q| valid[q]) {
+        let avg = |a: &Plane, b: &Plane| 0.5 * (a.data[q] + b.data[q]);
+        let (ix, iy, iz) = (avg(&wx, &tx), avg(&wy, &ty), warped.data[q] - t.data[q]);
+        let (ixx, ixy, iyy) = (avg(&wxx, &txx), avg(&wxy, &txy), avg(&wyy, &tyy));
+        let (ixz, iyz) = (wx.data[q] - tx.data[q], wy.data[q] - ty.data[q]);
+        let nd = 1.0 / (ix * ix + iy * iy + zeta2);
+        jd[q] = [nd * ix * ix, nd * ix * iy, nd * iy * iy, nd * ix * iz, nd * iy * iz, nd * iz * iz];
+        let nx = 1.0 / (ixx * ixx + ixy * ixy + zeta2);
+        let ny = 1.0 / (ixy * ixy + iyy * iyy + zeta2);
+        jg[q] = [
+            nx * ixx * ixx + ny * ixy * ixy,
+            nx * ixx * ixy + ny * ixy * iyy,
+            nx * ixy * ixy + ny * iyy * iyy,
+            nx * ixx * ixz + ny * ixy * iyz,
+            nx * ixy * ixz + ny * iyy * iyz,
+            nx * ixz * ixz + ny * iyz * iyz,
+        ];
+    }
+    (jd, jg)
+}
+
+/// Refines `f` in place by `p.variational_iterations` fixed-point iterations of
+/// `p.sor_iterations` SOR sweeps each. A no-op when either count is 0.
+pub(super) fn refine(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
+    if p.variational_iterations == 0 || p.sor_iterations == 0 {
+        return;
+    }
+    let (w, h) = (t.w, t.h);
+    let n = w * h;
+    let (jd, jg) = tensors(t, s, f);
+    let (mut du, mut dv) = (vec![0f32; n], vec![0f32; n]);
+    let (mut eh, mut ev, mut a12) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+    let (mut cu, mut cv, mut inv_u, mut inv_v) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+    for _ in 0..p.variational_iterations {
+        // One raster pass freezes Ψ' at the current increment: data weights, the smoothness
+        // weights of the edges right of (`eh`) and below (`ev`) each pixel (0 past the
+        // borders), and the frozen parts of `(A + Σ s_n) du = b + Σ s_n (u_n − u) + Σ s_n du_n`.
+        for y in 0..h {
+            for x in 0..w {
+                let q = y * w + x;
+                let (a, b) = (du[q], dv[q]);
+                let wd = p.delta * psi_prime(quadratic(&jd[q], a, b));
+                let wg = p.gamma * psi_prime(quadratic(&jg[q], a, b));
+                let (d, g) = (&jd[q], &jg[q]);
+                let (r, o) = (if x + 1 < w { q + 1 } else { q }, if y + 1 < h { q + w } else { q });
+                let (u0, v0) = (f.u[q] + a, f.v[q] + b);
+                let (ux, uy) = (f.u[r] + du[r] - u0, f.u[o] + du[o] - u0);
+                let (vx, vy) = (f.v[r] + dv[r] - v0, f.v[o] + dv[o] - v0);
+                let sm = p.alpha * psi_prime(ux * ux + uy * uy + vx * vx + vy * vy);
+                eh[q] = if x + 1 < w { sm } else { 0.0 };
+                ev[q] = if y + 1 < h { sm } else { 0.0 };
+                let mut edges = [(r, eh[q]), (o, ev[q]), (q, 0.0), (q, 0.0)];
+                if x > 0 {
+                    edges[2] = (q - 1, eh[q - 1]);
+                }
+                if y > 0 {
+                    edges[3] = (q - w, ev[q - w]);
+                }
+                let (mut sw, mut su, mut sv) = (0f32, 0f32, 0f32);
+                for (k, e) in edges {
+                    sw += e;
+                    su += e * (f.u[k] - f.u[q]);
+                    sv += e * (f.v[k] - f.v[q]);
+                }
+                a12[q] = wd * d[1] + wg * g[1];
+                cu[q] = su - (wd * d[3] + wg * g[3]);
+                cv[q] = sv - (wd * d[4] + wg * g[4]);
+                inv_u[q] = 1.0 / (wd * d[0] + wg * g[0] + sw).max(1e-12);
+                inv_v[q] = 1.0 / (wd * d[2] + wg * g[2] + sw).max(1e-12);
+            }
+        }
+        let sys = System { w, h, eh: &eh, ev: &ev, a12: &a12, cu: &cu, cv: &cv, inv_u: &inv_u, inv_v: &inv_v };
+        for _ in 0..p.sor_iterations {
+            sys.sweep(&mut du, &mut dv, p.sor_omega);
+        }
+    }
+    for q in 0..n {
+        f.u[q] += du[q];
+        f.v[q] += dv[q];
+    }
+}
+
+/// The linear system of one fixed-point iteration:
+/// `du = inv_u · (cu + Σ_n s_n du_n − a12 dv)` and likewise for `dv`.
+struct System<'a> {
+    w: usize,
+    h: usize,
+    eh: &'a [f32],
+    ev: &'a [f32],
+    a12: &'a [f32],
+    cu: &'a [f32],
+    cv: &'a [f32],
+    inv_u: &'a [f32],
+    inv_v: &'a [f32],
+}
+
+impl System<'_> {
+    /// Updates pixel `q` given the weighted sums of its neighbours' increments.
+    #[inline(always)]
+    fn update(&self, q: usize, nu: f32, nv: f32, du: &mut [f32], dv: &mut [f32], omega: f32) {
+        let new_u = (self.cu[q] + nu - self.a12[q] * dv[q]) * self.inv_u[q];
+        du[q] += omega * (new_u - du[q]);
+        let new_v = (self.cv[q] + nv - self.a12[q] * du[q]) * self.inv_v[q];
+        dv[q] += omega * (new_v - dv[q]);
+    }
+
+    /// One in-place Gauss–Seidel sweep with over-relaxation `omega`; interior pixels take a
+    /// branch-free path, border pixels check their neighbours.
+    fn sweep(&self, du: &mut [f32], dv: &mut [f32], omega: f32) {
+        let (w, h, eh, ev) = (self.w, self.h, self.eh, self.ev);
+        let border = |q: usize, x: usize, y: usize, du: &mut [f32], dv: &mut [f32]| {
+            let (mut nu, mut nv) = (0f32, 0f32);
+            let mut add = |o: usize, s: f32| {
+                nu += s * du[o];
+                nv += s * dv[o];
+            };
+            if x > 0 {
+                add(q - 1, eh[q - 1]);
+            }
+            if x + 1 < w {
+                add(q + 1, eh[q]);
+            }
+            if y > 0 {
+                add(q - w, ev[q - w]);
+            }
+            if y + 1 < h {
+                add(q + w, ev[q]);
+            }
+            self.update(q, nu, nv, du, dv, omega);
+        };
+        for y in 0..h {
+            let row = y * w;
+            if y == 0 || y + 1 == h || w < 3 {
+                for x in 0..w {
+                    border(row + x, x, y, du, dv);
+                }
+                continue;
+            }
+            border(row, 0, y, du, dv);
+            for q in row + 1..row + w - 1 {
+                let (l, r, u, d) = (eh[q - 1], eh[q], ev[q - w], ev[q]);
+                let nu = l * du[q - 1] + r * du[q + 1] + u * du[q - w] + d * du[q + w];
+                let nv = l * dv[q - 1] + r * dv[q + 1] + u * dv[q - w] + d * dv[q + w];
+                self.update(q, nu, nv, du, dv, omega);
+            }
+            border(row + w - 1, w - 1, y, du, dv);
+        }
+    }
+}

@@ -1,0 +1,10 @@
+//! Image synthesis (paper §3.3): detail transfer from real frames onto generated in-betweens.
+//!
+//! Pure CPU numerics on planar f32 images (`c × h × w`, values in [0, 1], as produced by
+//! `interp::planar`); no candle, no UI.
+
+pub mod blend;
+pub mod flow;
+pub mod knn;
+pub mod metrics;
+pub mod select;

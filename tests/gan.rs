@@ -1,0 +1,85 @@
+//! The generator γ: a few steps on a tiny clip lower the reconstruction loss; it is saved in
+//! the model file and reloads identically; training resumes exactly; a non-finite loss stops.
+
+mod common;
+
+use chad::model::gan::train::{train_gan, GanConfig};
+use chad::model::train::{checkpoint_path, train, TrainConfig};
+use chad::model::{Model, ModelError};
+
+fn manifold(dir: &std::path::Path) -> anyhow::Result<(chad::video::Clip, Model)> {
+    let clip = common::moving_blob_clip(32, 12, (10.0, 12.0), (1.0, 0.5));
+    let cfg = TrainConfig { z_dim: 8, batch: 12, start_frames: 12, final_epochs: 5, field_res: 8, ..TrainConfig::default() };
+    let model = train(&clip, "synthetic", &cfg, &dir.join("m.chad"), false, &mut |_| true)?;
+    Ok((clip, model))
+}
+
+/// Mean L1 of γ(x(zᵢ)) against fᵢ over the clip.
+fn recon_l1(model: &Model, clip: &chad::video::Clip) -> anyhow::Result<f32> {
+    let out: Vec<f32> = model.generate(&model.codes)?.expect("generator").flatten_all()?.to_vec1()?;
+    let res = clip.res as usize;
+    let mut sum = 0.0f32;
+    for i in 0..clip.len() {
+        let f = chad::interp::planar(clip.frame(i), res);
+        let g = &out[i * 3 * res * res..(i + 1) * 3 * res * res];
+        sum += f.iter().zip(g).map(|(a, b)| (a - b).abs()).sum::<f32>() / f.len() as f32;
+    }
+    Ok(sum / clip.len() as f32)
+}
+
+fn tiny_gan(seed: u64) -> GanConfig {
+    GanConfig { seed, epochs: 40, batch: 6, lr_generator: 3e-3, checkpoint_every: 7, ..GanConfig::default() }
+}
+
+#[test]
+fn generator_learns_saves_and_resumes() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let (clip, mut model) = manifold(dir.path())?;
+    let out = dir.path().join("g.chad");
+    // Interrupt after 9 steps and measure the untrained-ish generator, then resume.
+    let first = train_gan(&mut model, &clip, &tiny_gan(4), &out, false, &mut |p| p.step < 9);
+    assert!(matches!(first, Err(ModelError::Cancelled)));
+    let mut resumed = Model::load(&dir.path().join("m.chad"))?.0;
+    let mut losses = Vec::new();
+    train_gan(&mut resumed, &clip, &tiny_gan(4), &out, true, &mut |p| {
+        losses.push(p.g_l1);
+        true
+    })?;
+    assert!(!checkpoint_path(&out).exists());
+
+    let mut fresh = Model::load(&dir.path().join("m.chad"))?.0;
+    let mut untrained_cfg = tiny_gan(4);
+    untrained_cfg.epochs = 0;
+    train_gan(&mut fresh, &clip, &untrained_cfg, &dir.path().join("u.chad"), false, &mut |_| true)?;
+    let before = recon_l1(&fresh, &clip)?;
+    let after = recon_l1(&resumed, &clip)?;
+    assert!(after < 0.6 * before, "reconstruction L1 {before} -> {after}");
+
+    // An uninterrupted run gives the same generator as the interrupted + resumed one.
+    let mut straight = Model::load(&dir.path().join("m.chad"))?.0;
+    train_gan(&mut straight, &clip, &tiny_gan(4), &dir.path().join("s.chad"), false, &mut |_| true)?;
+    let a: Vec<f32> = straight.generate(&straight.codes)?.expect("γ").flatten_all()?.to_vec1()?;
+    let b: Vec<f32> = resumed.generate(&resumed.codes)?.expect("γ").flatten_all()?.to_vec1()?;
+    assert_eq!(a, b, "resumed GAN training differs from an uninterrupted run");
+
+    // The file holds γ and reloads to the same output.
+    let (loaded, extra) = Model::load(&out)?;
+    assert!(extra.is_empty(), "finished model keeps training state: {:?}", extra.keys().collect::<Vec<_>>());
+    let c: Vec<f32> = loaded.generate(&loaded.codes)?.expect("γ").flatten_all()?.to_vec1()?;
+    assert_eq!(b, c);
+    Ok(())
+}
+
+#[test]
+fn non_finite_gan_loss_stops_with_checkpoint() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let (clip, mut model) = manifold(dir.path())?;
+    let out = dir.path().join("g.chad");
+    let cfg = GanConfig { poison_step: Some(8), ..tiny_gan(1) };
+    let Err(err) = train_gan(&mut model, &clip, &cfg, &out, false, &mut |_| true) else { panic!("training must fail") };
+    assert!(matches!(err, ModelError::NonFinite { step: 8, .. }), "{err}");
+    assert!(!out.exists());
+    let (ckpt, extra) = Model::load(&checkpoint_path(&out))?;
+    assert!(ckpt.gan.is_some() && extra.keys().any(|k| k.starts_with("discriminator.")));
+    Ok(())
+}
