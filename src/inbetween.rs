@@ -13,15 +13,16 @@
 
 use std::time::Instant;
 
-use crate::interp::{planar, Key};
+use crate::interp::{self, planar, Key};
 use crate::model::warp::warp_cpu;
 use crate::model::{Model, ModelError};
 use crate::synth::{blend, flow, knn, select};
 use crate::video::Clip;
 
 /// How in-betweens are made.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Method {
+    #[default]
     Warp,
     Gan,
     Detail,
@@ -48,6 +49,17 @@ pub enum Align {
     Flow,
     /// The manifold's own displacement x(z) − x(z_s).
     Manifold,
+}
+
+impl std::str::FromStr for Align {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "flow" => Ok(Self::Flow),
+            "manifold" => Ok(Self::Manifold),
+            _ => Err(format!("unknown alignment `{s}`: expected flow or manifold")),
+        }
+    }
 }
 
 /// Detail-transfer settings.
@@ -119,28 +131,9 @@ pub fn synthesize(
 ) -> Result<Vec<Vec<f32>>, SynthError> {
     let res = model.meta.res();
     let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
-    let n = codes.len();
     match method {
         Method::Crossfade => Ok(ts.iter().map(|&t| fa.iter().zip(&fb).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect()),
-        Method::Warp => {
-            let mut all = Vec::with_capacity((n + 2) * model.k());
-            for c in std::iter::once(&a.code).chain(std::iter::once(&b.code)).chain(codes) {
-                all.extend_from_slice(c);
-            }
-            let fields = timed(&mut times.decoder, || model.fields(&all).and_then(|f| split(&f, n + 2)))?;
-            Ok(timed(&mut times.warp, || {
-                ts.iter()
-                    .enumerate()
-                    .map(|(i, &t)| {
-                        let xt = &fields[i + 2];
-                        let ua: Vec<f32> = xt.iter().zip(&fields[0]).map(|(p, q)| p - q).collect();
-                        let ub: Vec<f32> = xt.iter().zip(&fields[1]).map(|(p, q)| p - q).collect();
-                        let (wa, wb) = (warp_cpu(&fa, 3, res, res, &ua), warp_cpu(&fb, 3, res, res, &ub));
-                        wa.iter().zip(&wb).map(|(p, q)| (1.0 - t) * p + t * q).collect()
-                    })
-                    .collect()
-            }))
-        }
+        Method::Warp => Ok(timed(&mut times.warp, || interp::interpolate_codes(model, a, b, &codes.concat(), ts))?),
         Method::Gan => generate(model, codes, times),
         Method::Detail => {
             let clip = frames.ok_or(SynthError::NeedsFrames)?;

@@ -83,3 +83,36 @@ fn non_finite_gan_loss_stops_with_checkpoint() -> anyhow::Result<()> {
     assert!(ckpt.gan.is_some() && extra.keys().any(|k| k.starts_with("discriminator.")));
     Ok(())
 }
+
+#[test]
+fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
+    use chad::inbetween::{synthesize, Align, DetailParams, Method, StageTimes, SynthError};
+    use chad::interp::Key;
+    let dir = tempfile::tempdir()?;
+    let (clip, mut model) = manifold(dir.path())?;
+    let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let (a, b) = (key(1), key(8));
+    let ts = [0.3f32, 0.6];
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let mut times = StageTimes::default();
+    let err = synthesize(&model, Some(&clip), &a, &b, &codes, &ts, Method::Gan, &DetailParams::default(), &mut times).err();
+    assert!(matches!(err, Some(SynthError::NoGenerator)), "{err:?}");
+    train_gan(&mut model, &clip, &GanConfig { epochs: 2, ..tiny_gan(2) }, &dir.path().join("g.chad"), false, &mut |_| true)?;
+    let gan = synthesize(&model, Some(&clip), &a, &b, &codes, &ts, Method::Gan, &DetailParams::default(), &mut times)?;
+    for align in [Align::Flow, Align::Manifold] {
+        // λ → ∞: the blend returns the generated frame (clamped to [0, 1]).
+        let params = DetailParams { lambda: f32::INFINITY, k: 3, align, ..DetailParams::default() };
+        let detail = synthesize(&model, Some(&clip), &a, &b, &codes, &ts, Method::Detail, &params, &mut times)?;
+        for (d, g) in detail.iter().zip(&gan) {
+            assert!(d.iter().zip(g).all(|(x, y)| (x - y.clamp(0.0, 1.0)).abs() < 1e-5));
+        }
+        // λ = 0: the result keeps the generated frame's mean but a real frame's detail, so it
+        // differs from γ's frame.
+        let params = DetailParams { lambda: 0.0, ..params };
+        let detail = synthesize(&model, Some(&clip), &a, &b, &codes, &ts, Method::Detail, &params, &mut times)?;
+        let diff: f32 = detail[0].iter().zip(&gan[0]).map(|(x, y)| (x - y).abs()).sum::<f32>() / gan[0].len() as f32;
+        assert!(diff > 1e-3, "λ = 0 left the generated frame unchanged ({diff})");
+    }
+    assert!(synthesize(&model, None, &a, &b, &codes, &ts, Method::Detail, &DetailParams::default(), &mut times).is_err());
+    Ok(())
+}

@@ -262,6 +262,10 @@ fn many_keyframes_through_the_cli_are_the_keys_at_their_times() -> anyhow::Resul
         "2",
         "--field-res",
         "8",
+        "--gan-epochs",
+        "2",
+        "--gan-batch",
+        "4",
         "--quiet",
     ]);
     assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
@@ -303,6 +307,16 @@ fn many_keyframes_through_the_cli_are_the_keys_at_their_times() -> anyhow::Resul
     let posed = chad::video::preprocess_image(&image::open(&pose)?.to_rgb8(), &clip.preprocess);
     assert_eq!(read(&b.join("frame_0004.png"))?, posed);
     assert_eq!(read(&b.join("frame_0010.png"))?, frame(11));
+
+    // Every synthesis method keeps the keys pixel-exact and writes every frame.
+    for method in ["gan", "detail", "crossfade"] {
+        let m = dir.path().join(method);
+        let out = chad(&["interpolate", "--model", &s(&model), "--keys", "2@0,9@4", "--method", method, "--k", "2", "--out", &s(&m)]);
+        assert!(out.status.success(), "{method}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(pngs(&m).len(), 5, "{method}");
+        assert_eq!(read(&m.join("frame_0001.png"))?, frame(2), "{method}");
+        assert_eq!(read(&m.join("frame_0005.png"))?, frame(9), "{method}");
+    }
 
     // Times that do not increase: non-zero exit, a clear message, no files.
     let bad = dir.path().join("bad");

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
+use chad::inbetween::{Align, DetailParams, Method};
 use chad::interp::{self, Keyframe};
 use chad::keys;
 use chad::model::Model;
@@ -50,7 +51,7 @@ pub struct InterpolateArgs {
     pub smooth: f64,
     /// Manifold paths: what the shortest path minimises: `distance` (total length in Z) or
     /// `squared` (sum of squared hops: many short hops, closer to the training codes).
-    #[arg(long, default_value = "distance")]
+    #[arg(long, default_value = "squared")]
     pub hop_cost: HopCost,
     /// Manifold paths: neighbours per training code in the graph.
     #[arg(long, default_value_t = path::DEFAULT_NEIGHBOURS)]
@@ -64,6 +65,27 @@ pub struct InterpolateArgs {
     /// With --from/--to: also write both keyframes (first and last file).
     #[arg(long, requires = "from")]
     pub include_keys: bool,
+    /// How in-betweens are drawn: `warp` (the keyframes warped by the manifold's fields),
+    /// `gan` (the generator's frames), `detail` (the generator's frames with real detail from
+    /// the nearest training frames, blended by --lambda) or `crossfade` (a plain dissolve).
+    #[arg(long, default_value = "warp")]
+    pub method: Method,
+    /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
+    /// detail, large keeps more of the generated frame.
+    #[arg(long, default_value_t = DetailParams::default().lambda)]
+    pub lambda: f32,
+    /// Detail transfer: weight of the data term (candidate vs generated frame) of the path.
+    #[arg(long, default_value_t = 1.0)]
+    pub alpha: f32,
+    /// Detail transfer: weight of the smoothness term (candidate vs previous candidate).
+    #[arg(long, default_value_t = 1.0)]
+    pub beta: f32,
+    /// Detail transfer: candidate training frames per in-between (nearest in Z).
+    #[arg(long, default_value_t = DetailParams::default().k)]
+    pub k: usize,
+    /// Detail transfer: align candidates by optical `flow` or by the `manifold`'s own field.
+    #[arg(long, default_value = "flow")]
+    pub align: Align,
     /// The training clip, if it is not where the model file says.
     #[arg(long)]
     pub video: Option<PathBuf>,
@@ -85,7 +107,16 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         .collect();
     let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
     let opts = ManifoldOptions { neighbours: args.neighbours, smooth: args.smooth, cost: args.hop_cost };
-    let (mut frames, plans) = path::animate(&model, &timed, &segments, &opts).context("interpolating")?;
+    // Detail transfer reads the nearest training frames: decode the whole training clip.
+    let clip = match args.method {
+        Method::Detail => Some(keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?),
+        _ => None,
+    };
+    let detail =
+        DetailParams { k: args.k, alpha: args.alpha, beta: args.beta, lambda: args.lambda, align: args.align, ..DetailParams::default() };
+    anyhow::ensure!(args.lambda >= 0.0 && args.k >= 1, "--lambda must be 0 or more and --k at least 1");
+    let how = path::Render { method: args.method, detail, frames: clip.as_ref() };
+    let (mut frames, plans) = path::animate(&model, &timed, &segments, &opts, &how).context("interpolating")?;
     for (i, plan) in plans.iter().enumerate().filter(|(_, p)| !p.via.is_empty()) {
         println!("segment {}: manifold path through {} training frames", i + 1, plan.via.len());
     }

@@ -107,7 +107,10 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             };
             let keys = [key(a, 0), key(b, last)];
             let plans = path::plan(&keys, &[Segment { path: *kind, ease: Ease::Linear }], Some(&graph), opts)?;
-            let frames: Vec<Vec<u8>> = path::render(&model, &keys, &plans)?.iter().map(|f| interp::to_image(f, res).into_raw()).collect();
+            let frames: Vec<Vec<u8>> = path::render(&model, &keys, &plans, &path::Render::default())?
+                .iter()
+                .map(|f| interp::to_image(f, res).into_raw())
+                .collect();
             let codes = &plans[0].codes;
             off += codes.chunks(k).map(|z| nearest(&model, z, None)).sum::<f64>() / (codes.len() / k) as f64 / median_nn;
             let worst = frames.windows(2).map(|w| f64::from(mean_abs_diff(&w[0], &w[1]))).fold(0.0, f64::max) / p99;

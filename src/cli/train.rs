@@ -80,7 +80,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub no_gan: bool,
     /// Generator training: epochs over the training frames.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 12)]
     pub gan_epochs: usize,
     /// Generator training: frames per batch.
     #[arg(long, default_value_t = 16)]
@@ -88,8 +88,9 @@ pub struct TrainArgs {
     /// Generator training: Adam learning rate.
     #[arg(long, default_value_t = 1e-3)]
     pub gan_lr: f64,
-    /// Discriminator: SGD learning rate.
-    #[arg(long, default_value_t = 0.02)]
+    /// Discriminator: SGD learning rate (plain SGD on a mean BCE moves slowly: at 0.02 the
+    /// demo's discriminator loss stayed at 2·ln 2 for 100 steps).
+    #[arg(long, default_value_t = 0.5)]
     pub disc_lr: f64,
     /// Weight of the generator's L1 reconstruction term (the adversarial term has weight 1).
     #[arg(long, default_value_t = 100.0)]

@@ -29,8 +29,10 @@ pub use ease::Ease;
 pub use graph::KnnGraph;
 pub use spec::{check_times, parse_keys_file, KeyAt};
 
+use crate::inbetween::{synthesize, DetailParams, Method, StageTimes, SynthError};
 use crate::interp::{self, Key, Keyframe};
 use crate::model::{Model, ModelError};
+use crate::video::Clip;
 use curve::CatmullRom;
 use resample::Polyline;
 
@@ -50,6 +52,17 @@ pub enum PathError {
     Disconnected { from: usize, to: usize },
     #[error(transparent)]
     Model(#[from] ModelError),
+    #[error(transparent)]
+    Synth(#[from] SynthError),
+}
+
+/// How the in-betweens of every segment are drawn (see [`crate::inbetween`]).
+#[derive(Debug, Clone, Default)]
+pub struct Render<'a> {
+    pub method: Method,
+    pub detail: DetailParams,
+    /// The model's training clip; needed by [`Method::Detail`].
+    pub frames: Option<&'a Clip>,
 }
 
 /// How a segment travels through Z.
@@ -102,10 +115,11 @@ pub struct Segment {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum HopCost {
     /// Total length: the geodesic; prefers long hops between distant neighbours.
-    #[default]
     Distance,
     /// Sum of squared hop lengths: prefers many short hops, so the path stays closer to the
     /// training codes (on the demo model about half the distance to the data; see README).
+    /// The default, for that reason.
+    #[default]
     Squared,
 }
 
@@ -149,7 +163,7 @@ pub struct ManifoldOptions {
 
 impl Default for ManifoldOptions {
     fn default() -> Self {
-        Self { neighbours: DEFAULT_NEIGHBOURS, smooth: DEFAULT_SMOOTH, cost: HopCost::Distance }
+        Self { neighbours: DEFAULT_NEIGHBOURS, smooth: DEFAULT_SMOOTH, cost: HopCost::Squared }
     }
 }
 
@@ -259,14 +273,27 @@ fn key_nodes<'g>(keys: &[TimedKey], graph: &'g KnnGraph) -> (Cow<'g, KnnGraph>, 
 
 /// Renders planned segments: every output frame from the first key's time to the last
 /// (planar f32, model resolution), keys included and pixel-exact.
-pub fn render(model: &Model, keys: &[TimedKey], plans: &[SegmentPlan]) -> Result<Vec<Vec<f32>>, PathError> {
+pub fn render(model: &Model, keys: &[TimedKey], plans: &[SegmentPlan], how: &Render) -> Result<Vec<Vec<f32>>, PathError> {
     let res = model.meta.res();
+    let k = model.k();
     let mut frames = Vec::new();
     if let Some(first) = keys.first() {
         frames.push(interp::planar(&first.key.pixels, res));
     }
+    let mut times = StageTimes::default();
     for (pair, plan) in keys.windows(2).zip(plans) {
-        frames.extend(interp::interpolate_codes(model, &pair[0].key, &pair[1].key, &plan.codes, &plan.weights)?);
+        let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
+        frames.extend(synthesize(
+            model,
+            how.frames,
+            &pair[0].key,
+            &pair[1].key,
+            &codes,
+            &plan.weights,
+            how.method,
+            &how.detail,
+            &mut times,
+        )?);
         frames.push(interp::planar(&pair[1].key.pixels, res));
     }
     Ok(frames)
@@ -278,8 +305,9 @@ pub fn animate(
     keys: &[TimedKey],
     segments: &[Segment],
     opts: &ManifoldOptions,
+    how: &Render,
 ) -> Result<(Vec<Vec<f32>>, Vec<SegmentPlan>), PathError> {
     let graph = segments.iter().any(|s| s.path == PathKind::Manifold).then(|| model_graph(model, opts.neighbours));
     let plans = plan(keys, segments, graph.as_ref(), opts)?;
-    Ok((render(model, keys, &plans)?, plans))
+    Ok((render(model, keys, &plans, how)?, plans))
 }

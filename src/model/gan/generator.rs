@@ -35,7 +35,7 @@ impl GeneratorConfig {
             c = (c / 2).max(8);
             side *= 2;
         }
-        Self { field_res, res, enc: vec![32, 64, 128], up, field_scale }
+        Self { field_res, res, enc: vec![16, 32, 64], up, field_scale }
     }
 
     pub fn validate(&self) -> std::result::Result<(), String> {

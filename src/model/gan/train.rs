@@ -49,10 +49,10 @@ impl Default for GanConfig {
     fn default() -> Self {
         Self {
             seed: 0,
-            epochs: 20,
+            epochs: 12,
             batch: 16,
             lr_generator: 1e-3,
-            lr_discriminator: 0.02,
+            lr_discriminator: 0.5,
             l1_weight: 100.0,
             checkpoint_every: 100,
             poison_step: None,
@@ -163,7 +163,9 @@ pub fn train_gan(
         (adam, record)
     };
     record.total_steps = (cfg.epochs * train_idx.len().div_ceil(cfg.batch.max(1))) as u64;
-    let fields = model.low_fields_all()?;
+    // The decoder is frozen: cut the fields off its graph, or every step would backpropagate
+    // through (and keep alive) the decoder pass over the whole clip.
+    let fields = model.low_fields_all()?.detach();
     let disc_params = sorted_vars(&disc_vars);
     let started = Instant::now();
     let wall_before = record.wall_secs;
