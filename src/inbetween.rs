@@ -75,7 +75,7 @@ pub struct DetailParams {
 
 impl Default for DetailParams {
     fn default() -> Self {
-        Self { k: 4, alpha: 1.0, beta: 1.0, lambda: 0.05, align: Align::Flow, flow: flow::FlowParams::default() }
+        Self { k: 4, alpha: 1.0, beta: 1.0, lambda: 0.2, align: Align::Manifold, flow: flow::FlowParams::default() }
     }
 }
 

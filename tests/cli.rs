@@ -3,20 +3,7 @@
 
 mod common;
 
-use std::path::Path;
-use std::process::Command;
-
-fn chad(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_chad")).args(args).output().expect("run chad")
-}
-
-fn pngs(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
-        .unwrap_or_default();
-    v.sort();
-    v
-}
+use common::{chad, pngs};
 
 #[test]
 fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {

@@ -1,7 +1,10 @@
 //! Shared helpers for the integration tests: tiny synthetic clips with a known motion.
 #![allow(dead_code)]
 
-use chad::video::{Clip, Preprocess, SourceInfo, SourceKind};
+use std::path::Path;
+use std::process::Command;
+
+use chad::video::Clip;
 
 /// A smooth textured blob centred at `(cx, cy)` on a grey background, `res × res` RGB u8.
 pub fn blob_frame(res: usize, cx: f64, cy: f64) -> Vec<u8> {
@@ -26,20 +29,19 @@ pub fn moving_blob_clip(res: usize, n: usize, start: (f64, f64), step: (f64, f64
     for i in 0..n {
         pixels.extend(blob_frame(res, start.0 + step.0 * i as f64, start.1 + step.1 * i as f64));
     }
-    Clip {
-        res: res as u32,
-        pixels,
-        numbers: (0..n as u32).collect(),
-        segments: vec![0; n],
-        held_to_kept: (0..n).map(|i| (i as u32, i)).collect(),
-        source: SourceInfo {
-            path: "synthetic".into(),
-            kind: SourceKind::Folder,
-            width: res as u32,
-            height: res as u32,
-            frame_count: Some(n),
-            fps: None,
-        },
-        preprocess: Preprocess { res: res as u32, ..Preprocess::default() },
-    }
+    Clip::in_memory(res as u32, pixels, "synthetic")
+}
+
+/// Runs the `chad` binary.
+pub fn chad(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_chad")).args(args).output().expect("run chad")
+}
+
+/// The sorted file names in `dir` (empty when it does not exist).
+pub fn pngs(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
 }

@@ -5,8 +5,9 @@
 
 mod common;
 
+use common::{chad, pngs};
+
 use std::path::Path;
-use std::process::Command;
 
 use chad::interp::Key;
 use chad::model::rng::SplitMix64;
@@ -219,18 +220,6 @@ fn spline_passes_through_every_key_and_is_c1() {
     let two = CatmullRom::new(&pts[..2], CENTRIPETAL);
     let mid: Vec<f64> = pts[0].iter().zip(&pts[1]).map(|(a, b)| 0.5 * (a + b)).collect();
     assert!(distance(&two.eval(0, 0.5), &mid) < 1e-9);
-}
-
-fn chad(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_chad")).args(args).output().expect("run chad")
-}
-
-fn pngs(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
-        .unwrap_or_default();
-    v.sort();
-    v
 }
 
 #[test]

@@ -159,13 +159,7 @@ fn memory(args: &BenchArgs) -> anyhow::Result<()> {
     for i in 0..n {
         pixels.extend_from_slice(src.frame(i % src.len()));
     }
-    let clip = Clip {
-        pixels,
-        numbers: (0..n as u32).collect(),
-        segments: vec![0; n],
-        held_to_kept: (0..n).map(|i| (i as u32, i)).collect(),
-        ..src
-    };
+    let clip = Clip::in_memory(src.res, pixels, "repeated demo frames");
     println!(
         "clip of {n} frames at {}² ({:.0} MiB as u8); peak RSS {:.0} MiB",
         args.res,

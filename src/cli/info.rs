@@ -41,6 +41,17 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
             t["config"]["seed"],
             t["losses"].as_array().and_then(|l| l.last()).map_or("-".into(), ToString::to_string)
         );
+        match &m.gan {
+            Some(g) => println!(
+                "  generator   γ {:?} → {}², {} / {} steps, {:.0} s",
+                g.config.enc,
+                g.config.res,
+                g.training["step"],
+                g.training["total_steps"],
+                g.training["wall_secs"].as_f64().unwrap_or(0.0)
+            ),
+            None => println!("  generator   none (only --method warp and crossfade)"),
+        }
         if !extra.is_empty() {
             println!("  (a checkpoint: resume with `chad train --resume`)");
         }

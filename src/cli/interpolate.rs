@@ -83,8 +83,10 @@ pub struct InterpolateArgs {
     /// Detail transfer: candidate training frames per in-between (nearest in Z).
     #[arg(long, default_value_t = DetailParams::default().k)]
     pub k: usize,
-    /// Detail transfer: align candidates by optical `flow` or by the `manifold`'s own field.
-    #[arg(long, default_value = "flow")]
+    /// Detail transfer: align candidates by the `manifold`'s own field x(z) − x(z_s), or by
+    /// optical `flow` (DIS). The manifold's field measured better on held-out gaps (+2.3 dB
+    /// PSNR on the demo) and is ~20× cheaper.
+    #[arg(long, default_value = "manifold")]
     pub align: Align,
     /// The training clip, if it is not where the model file says.
     #[arg(long)]

@@ -26,9 +26,9 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Learn a configuration manifold (PCA encoder + decoder) from one clip.
+    /// Learn a configuration manifold (PCA encoder + decoder) and a generator from one clip.
     Train(train::TrainArgs),
-    /// Write the in-between frames from one keyframe to another as PNGs.
+    /// Write in-between frames through two or more keyframes as PNGs.
     Interpolate(interpolate::InterpolateArgs),
     /// Summarise a clip (video, GIF, folder of frames) or a model file.
     Info {

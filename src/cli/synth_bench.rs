@@ -18,7 +18,7 @@ use chad::keys;
 use chad::model::gan::{Generator, GeneratorConfig};
 use chad::model::Model;
 use chad::synth::{blend, metrics};
-use chad::video::{Clip, Preprocess, SourceInfo, SourceKind};
+use chad::video::Clip;
 
 #[derive(Debug, Args)]
 pub struct BenchSynthArgs {
@@ -63,7 +63,11 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         ("gan".into(), Method::Gan, DetailParams::default()),
     ];
     for &lambda in &lambdas {
-        variants.push((format!("detail flow λ={lambda}"), Method::Detail, DetailParams { lambda, k: args.k, ..DetailParams::default() }));
+        variants.push((
+            format!("detail flow λ={lambda}"),
+            Method::Detail,
+            DetailParams { lambda, k: args.k, align: Align::Flow, ..DetailParams::default() },
+        ));
     }
     let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);
     variants.push((
@@ -126,22 +130,7 @@ fn timing(res: usize, k: usize) -> anyhow::Result<()> {
     chad::model::init::seed_vars(&vars, 3, &[], 1.0)?;
     model.gan = Some(chad::model::file::GanPart { vars, generator });
     let pixels = super::bench::synthetic_frames(n, res);
-    let clip = Clip {
-        res: res as u32,
-        pixels,
-        numbers: (0..n as u32).collect(),
-        segments: vec![0; n],
-        held_to_kept: (0..n).map(|i| (i as u32, i)).collect(),
-        source: SourceInfo {
-            path: "synthetic".into(),
-            kind: SourceKind::Folder,
-            width: res as u32,
-            height: res as u32,
-            frame_count: Some(n),
-            fps: None,
-        },
-        preprocess: Preprocess { res: res as u32, ..Preprocess::default() },
-    };
+    let clip = Clip::in_memory(res as u32, pixels, "synthetic");
     let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
     let (ka, kb) = (key(0), key(n - 1));
     let count = 8;
@@ -150,7 +139,17 @@ fn timing(res: usize, k: usize) -> anyhow::Result<()> {
     let mut warp_times = StageTimes::default();
     synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, Method::Warp, &DetailParams::default(), &mut warp_times)?;
     let mut t = StageTimes::default();
-    synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, Method::Detail, &DetailParams { k, ..DetailParams::default() }, &mut t)?;
+    synthesize(
+        &model,
+        Some(&clip),
+        &ka,
+        &kb,
+        &codes,
+        &ts,
+        Method::Detail,
+        &DetailParams { k, align: Align::Flow, ..DetailParams::default() },
+        &mut t,
+    )?;
     let per = |s: f64| s * 1e3 / count as f64;
     println!("{res}²: ms per in-between (detail, k = {k}): decoder {:.1}  γ {:.1}  k-NN {:.3}  flow {:.1}  warp {:.1}  path {:.2}  blend {:.1}  | warp method total {:.1}", per(t.decoder), per(t.generator), per(t.knn), per(t.flow), per(t.warp), per(t.path), per(t.blend), per(warp_times.decoder + warp_times.warp));
     let plan = blend::BlendPlan::new(res, res);

@@ -36,6 +36,21 @@ pub struct Clip {
 }
 
 impl Clip {
+    /// A clip of `res²` RGB frames held in memory (generated, or assembled from other clips),
+    /// all consecutive in one segment and numbered from 0.
+    pub fn in_memory(res: u32, pixels: Vec<u8>, name: &str) -> Self {
+        let n = pixels.len() / (res as usize * res as usize * 3).max(1);
+        Self {
+            res,
+            pixels,
+            numbers: (0..n as u32).collect(),
+            segments: vec![0; n],
+            held_to_kept: (0..n).map(|i| (i as u32, i)).collect(),
+            source: SourceInfo { path: name.into(), kind: SourceKind::Folder, width: res, height: res, frame_count: Some(n), fps: None },
+            preprocess: Preprocess { res, ..Preprocess::default() },
+        }
+    }
+
     /// Bytes per frame.
     pub fn frame_len(&self) -> usize {
         self.res as usize * self.res as usize * 3
