@@ -138,6 +138,9 @@ fn timing(res: usize, k: usize) -> anyhow::Result<()> {
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
     let mut warp_times = StageTimes::default();
     synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, Method::Warp, &DetailParams::default(), &mut warp_times)?;
+    // One untimed run first: the first pass pays for allocator and thread-pool warm-up.
+    let params = DetailParams { k, align: Align::Flow, ..DetailParams::default() };
+    synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, Method::Detail, &params, &mut StageTimes::default())?;
     let mut t = StageTimes::default();
     synthesize(
         &model,
