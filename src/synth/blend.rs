@@ -216,16 +216,16 @@ pub fn laplacian(img: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::rng::SplitMix64;
 
-    /// SplitMix64, uniform in [0, 1).
-    struct Rng(u64);
+    /// Uniform in [0, 1), from the crate's seeded generator.
+    struct Rng(SplitMix64);
     impl Rng {
+        fn new(seed: u64) -> Self {
+            Self(SplitMix64::new(seed))
+        }
         fn next(&mut self) -> f32 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+            self.0.uniform() as f32
         }
         fn image(&mut self, n: usize) -> Vec<f32> {
             (0..n).map(|_| self.next()).collect()
@@ -275,7 +275,7 @@ mod tests {
 
     #[test]
     fn laplacian_matches_edge_form() {
-        let mut rng = Rng(1);
+        let mut rng = Rng::new(1);
         for &(h, w) in &SIZES {
             let img = rng.image(2 * h * w);
             let a = laplacian(&img, 2, h, w);
@@ -286,7 +286,7 @@ mod tests {
 
     #[test]
     fn forward_inverse_round_trip() {
-        let mut rng = Rng(2);
+        let mut rng = Rng::new(2);
         for &(h, w) in &SIZES {
             let plan = BlendPlan::new(h, w);
             let img = rng.image(3 * h * w);
@@ -315,7 +315,7 @@ mod tests {
 
     #[test]
     fn residual_at_rounding_level_over_lambda_decades() {
-        let mut rng = Rng(3);
+        let mut rng = Rng::new(3);
         for &(h, w) in &SIZES {
             let c = 3;
             let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
@@ -360,7 +360,7 @@ mod tests {
 
     #[test]
     fn agrees_with_conjugate_gradient() {
-        let mut rng = Rng(4);
+        let mut rng = Rng::new(4);
         let (c, h, w) = (2, 9, 13);
         let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
         for lambda in [1e-2f32, 0.3, 1.0, 7.0, 100.0] {
@@ -373,7 +373,7 @@ mod tests {
 
     #[test]
     fn lambda_zero_returns_source_up_to_constant() {
-        let mut rng = Rng(5);
+        let mut rng = Rng::new(5);
         let (c, h, w) = (3, 9, 13);
         let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
         // λ = 0 and λ → 0⁺: the source shifted, per channel, to the target's mean (continuous at 0).
@@ -389,7 +389,7 @@ mod tests {
 
     #[test]
     fn huge_lambda_returns_target() {
-        let mut rng = Rng(6);
+        let mut rng = Rng::new(6);
         for &(h, w) in &SIZES {
             let (s, t) = (rng.image(3 * h * w), rng.image(3 * h * w));
             assert!(max_diff(&screened_poisson(&s, &t, 3, h, w, 1e8), &t) < 1e-6, "{h}×{w}");
@@ -399,7 +399,7 @@ mod tests {
 
     #[test]
     fn spectra_blend_equals_screened_poisson() {
-        let mut rng = Rng(7);
+        let mut rng = Rng::new(7);
         let (c, h, w) = (3, 11, 7);
         let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
         let plan = BlendPlan::new(h, w);
@@ -414,7 +414,7 @@ mod tests {
     #[test]
     #[ignore]
     fn timing_256x256x3() {
-        let mut rng = Rng(8);
+        let mut rng = Rng::new(8);
         let (c, h, w) = (3, 256, 256);
         let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
         let time = |f: &dyn Fn(f32) -> Vec<f32>| {

@@ -63,16 +63,16 @@ fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::rng::SplitMix64;
 
-    /// SplitMix64, uniform in [-1, 1).
-    struct Rng(u64);
+    /// Uniform in [-1, 1), from the crate's seeded generator.
+    struct Rng(SplitMix64);
     impl Rng {
+        fn new(seed: u64) -> Self {
+            Self(SplitMix64::new(seed))
+        }
         fn next(&mut self) -> f32 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            2.0 * ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32 - 1.0
+            2.0 * self.0.uniform() as f32 - 1.0
         }
         fn vec(&mut self, n: usize) -> Vec<f32> {
             (0..n).map(|_| self.next()).collect()
@@ -101,7 +101,7 @@ mod tests {
 
     #[test]
     fn equals_full_sort_on_random_data() {
-        let mut rng = Rng(21);
+        let mut rng = Rng::new(21);
         for &(n, dim) in &[(300, 16), (257, 7), (50, 1), (1000, 33), (1, 5)] {
             let codes = rng.vec(n * dim);
             for _ in 0..5 {
@@ -116,7 +116,7 @@ mod tests {
 
     #[test]
     fn exclude_predicate() {
-        let mut rng = Rng(22);
+        let mut rng = Rng::new(22);
         let (n, dim) = (200, 12);
         let codes = rng.vec(n * dim);
         let query = codes[37 * dim..38 * dim].to_vec();
@@ -144,7 +144,7 @@ mod tests {
     #[test]
     #[ignore]
     fn timing_5000x400() {
-        let mut rng = Rng(23);
+        let mut rng = Rng::new(23);
         let (n, dim, k) = (5000, 400, 8);
         let codes = rng.vec(n * dim);
         let queries: Vec<Vec<f32>> = (0..50).map(|_| rng.vec(dim)).collect();

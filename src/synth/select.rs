@@ -117,16 +117,16 @@ pub fn select_candidates(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::rng::SplitMix64;
 
-    /// SplitMix64.
-    struct Rng(u64);
+    /// The crate's seeded generator.
+    struct Rng(SplitMix64);
     impl Rng {
+        fn new(seed: u64) -> Self {
+            Self(SplitMix64::new(seed))
+        }
         fn next_u64(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
+            self.0.next_u64()
         }
         fn uniform(&mut self) -> f32 {
             (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
@@ -184,7 +184,7 @@ mod tests {
 
     #[test]
     fn dp_equals_brute_force_on_random_graphs() {
-        let mut rng = Rng(11);
+        let mut rng = Rng::new(11);
         for case in 0..400 {
             let t = 1 + rng.below(6);
             let sizes: Vec<usize> = if case % 3 == 0 {
