@@ -84,7 +84,7 @@ pub struct GanPart {
 impl ModelMeta {
     /// Index of the training frame that shows source frame `number`.
     pub fn kept_for_number(&self, number: u32) -> Option<usize> {
-        self.held_to_kept.binary_search_by_key(&number, |&(n, _)| n).ok().map(|i| self.held_to_kept[i].1)
+        crate::video::kept_for_number(&self.held_to_kept, number)
     }
 
     /// Whether training frame `i` was held out.

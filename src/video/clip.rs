@@ -14,6 +14,12 @@ use super::held::{is_held, HELD_THRESHOLD};
 use super::preprocess::{preprocess_image, Preprocess};
 use super::source::{open_source, FrameSource, SourceInfo, SourceKind};
 
+/// Looks a source frame number up in a sorted `(number, kept index)` map such as
+/// [`Clip::held_to_kept`] (also stored in model files).
+pub fn kept_for_number(map: &[(u32, usize)], number: u32) -> Option<usize> {
+    map.binary_search_by_key(&number, |&(n, _)| n).ok().map(|i| map[i].1)
+}
+
 /// A preprocessed clip.
 #[derive(Clone)]
 pub struct Clip {
@@ -74,7 +80,7 @@ impl Clip {
 
     /// The kept frame that shows source frame `number`, if it was read.
     pub fn kept_for_number(&self, number: u32) -> Option<usize> {
-        self.held_to_kept.binary_search_by_key(&number, |&(n, _)| n).ok().map(|i| self.held_to_kept[i].1)
+        kept_for_number(&self.held_to_kept, number)
     }
 
     /// Maximal runs of kept frames with equal segment id.
