@@ -8,6 +8,7 @@
 //! training codes, with easing) and `keys` (keyframes resolved against a model and its clip).
 //! The `chad` binary's `cli` module is the application edge.
 
+pub mod gpu;
 pub mod inbetween;
 pub mod interp;
 pub mod keys;

@@ -1,0 +1,224 @@
+//! GPU (wgpu compute) versions of the per-frame image operations, with a CPU fallback.
+//!
+//! - [`warp`]: the bilinear backward warp `D(f, u)` of [`crate::model::warp::warp_cpu`], with the field at full
+//!   resolution or at a lower one, upsampled bilinearly in the shader like [`crate::model::upsample::upsample_cpu`].
+//! - [`blend`]: the λ re-blend of [`crate::synth::blend::BlendSpectra::blend`]: the spectra `ŝ, t̂` stay in GPU
+//!   buffers per frame; a λ change is one per-frequency blend kernel and one separable inverse DCT (two matrix
+//!   products with precomputed DCT-III bases), written to an `Rgba8Unorm` storage texture and an `f32` buffer.
+//!
+//! A [`GpuContext`] is built from an application's `(Device, Queue)` ([`GpuContext::from_device`]) or headless
+//! ([`GpuContext::headless`]); its pipelines are built once. [`Backend`] picks the GPU when an adapter exists and
+//! the CPU references otherwise.
+
+pub mod blend;
+pub mod warp;
+
+use std::sync::mpsc;
+
+pub use blend::{BlendPipeline, GpuBlendFrame};
+pub use warp::WarpPipeline;
+
+use crate::synth::blend::{BlendPlan, BlendSpectra};
+
+/// Errors of the GPU path.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    /// No wgpu adapter (no GPU, and no software Vulkan driver such as Mesa's lavapipe).
+    #[error("no GPU adapter found: {0}")]
+    NoAdapter(String),
+    #[error("could not open the GPU device: {0}")]
+    RequestDevice(#[from] wgpu::RequestDeviceError),
+    #[error("waiting for the GPU failed: {0}")]
+    Poll(#[from] wgpu::PollError),
+    #[error("reading a GPU buffer back failed: {0}")]
+    Map(String),
+    #[error("invalid input: {0}")]
+    Input(String),
+}
+
+/// A wgpu device and queue with the compute pipelines of this module, built once.
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub warp: WarpPipeline,
+    pub blend: BlendPipeline,
+    info: String,
+}
+
+impl std::fmt::Debug for GpuContext {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuContext").field("info", &self.info).finish_non_exhaustive()
+    }
+}
+
+impl GpuContext {
+    /// Wraps an existing device and queue (e.g. the egui renderer's) and builds the pipelines on it.
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: impl Into<String>) -> Self {
+        let warp = WarpPipeline::new(&device);
+        let blend = BlendPipeline::new(&device);
+        Self { device, queue, warp, blend, info: info.into() }
+    }
+
+    /// Requests any adapter (any backend, `force_fallback_adapter: false`) and a device with default limits.
+    /// Logs the adapter on stderr once.
+    ///
+    /// # Errors
+    /// [`GpuError::NoAdapter`] when there is none; [`GpuError::RequestDevice`] when the device cannot be opened.
+    pub fn headless() -> Result<Self, GpuError> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        let ai = adapter.get_info();
+        let info = format!("{} ({:?}, {:?}, driver {} {})", ai.name, ai.backend, ai.device_type, ai.driver, ai.driver_info);
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("chad gpu device"),
+            required_limits: wgpu::Limits::default().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))?;
+        eprintln!("chad gpu: using adapter {info}");
+        Ok(Self::from_device(device, queue, info))
+    }
+
+    /// Which adapter this context runs on (name, backend, type, driver), or what [`GpuContext::from_device`] was given.
+    pub fn info(&self) -> &str {
+        &self.info
+    }
+
+    /// [`WarpPipeline::warp`] on this context.
+    ///
+    /// # Errors
+    /// See [`WarpPipeline::warp`].
+    pub fn warp(&self, image: &[f32], c: usize, hw: (usize, usize), field: &[f32], field_hw: (usize, usize)) -> Result<Vec<f32>, GpuError> {
+        self.warp.warp(&self.device, &self.queue, image, c, hw, field, field_hw)
+    }
+}
+
+/// Where the per-frame operations run: a GPU context, or the CPU references.
+#[derive(Debug)]
+pub enum Backend {
+    Gpu(Box<GpuContext>),
+    Cpu,
+}
+
+/// One frame prepared for λ re-blends on a [`Backend`].
+pub enum BlendFrame {
+    Gpu(GpuBlendFrame),
+    Cpu { plan: BlendPlan, spectra: BlendSpectra },
+}
+
+impl std::fmt::Debug for BlendFrame {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Gpu(g) => f.debug_tuple("Gpu").field(g).finish(),
+            Self::Cpu { plan, .. } => f.debug_struct("Cpu").field("plan", plan).finish_non_exhaustive(),
+        }
+    }
+}
+
+impl Backend {
+    /// The GPU when [`GpuContext::headless`] finds an adapter, else the CPU (with a note on stderr).
+    pub fn auto() -> Self {
+        match GpuContext::headless() {
+            Ok(ctx) => Self::Gpu(Box::new(ctx)),
+            Err(e) => {
+                eprintln!("chad gpu: {e}; using the CPU");
+                Self::Cpu
+            }
+        }
+    }
+
+    /// `D(image, field)` for a planar `c × h × w` image and a `2 × fh × fw` field (upsampled bilinearly to
+    /// `h × w` first when smaller).
+    ///
+    /// # Errors
+    /// GPU failures, or sizes that do not match (see [`WarpPipeline::warp`]).
+    pub fn warp(&self, image: &[f32], c: usize, hw: (usize, usize), field: &[f32], field_hw: (usize, usize)) -> Result<Vec<f32>, GpuError> {
+        match self {
+            Self::Gpu(ctx) => ctx.warp(image, c, hw, field, field_hw),
+            Self::Cpu => {
+                warp::check_sizes(image, c, hw, field, field_hw)?;
+                let (h, w) = hw;
+                if field_hw == hw {
+                    Ok(crate::model::warp::warp_cpu(image, c, h, w, field))
+                } else {
+                    let full = crate::model::upsample::upsample_cpu(field, 2, field_hw, hw);
+                    Ok(crate::model::warp::warp_cpu(image, c, h, w, &full))
+                }
+            }
+        }
+    }
+
+    /// Transforms `source` and `target` (planar `c × h × w`) once for later [`Backend::reblend`] calls.
+    ///
+    /// # Errors
+    /// GPU failures or mismatched sizes.
+    pub fn prepare_blend(&self, source: &[f32], target: &[f32], c: usize, hw: (usize, usize)) -> Result<BlendFrame, GpuError> {
+        blend::check_sizes(source, target, c, hw)?;
+        let plan = BlendPlan::new(hw.0, hw.1);
+        match self {
+            Self::Gpu(ctx) => Ok(BlendFrame::Gpu(GpuBlendFrame::new(&ctx.device, &ctx.blend, &plan, source, target, c)?)),
+            Self::Cpu => {
+                let spectra = BlendSpectra::new(&plan, source, target, c);
+                Ok(BlendFrame::Cpu { plan, spectra })
+            }
+        }
+    }
+
+    /// The screened-Poisson blend of a prepared frame at `lambda`, read back as planar `f32` (on the GPU the
+    /// frame's RGBA8 texture is updated too).
+    ///
+    /// # Errors
+    /// GPU failures, a negative or NaN `lambda`, or a frame prepared on another backend.
+    pub fn reblend(&self, frame: &BlendFrame, lambda: f32) -> Result<Vec<f32>, GpuError> {
+        match (self, frame) {
+            (Self::Gpu(ctx), BlendFrame::Gpu(g)) => {
+                g.reblend(&ctx.device, &ctx.queue, &ctx.blend, lambda)?;
+                g.read_result(&ctx.device, &ctx.queue)
+            }
+            (_, BlendFrame::Cpu { plan, spectra }) => {
+                if lambda.is_nan() || lambda < 0.0 {
+                    return Err(GpuError::Input(format!("λ must be ≥ 0, got {lambda}")));
+                }
+                Ok(spectra.blend(plan, lambda))
+            }
+            (Self::Cpu, BlendFrame::Gpu(_)) => Err(GpuError::Input("a GPU blend frame cannot be re-blended on the CPU backend".into())),
+        }
+    }
+}
+
+/// Copies `size` bytes of `src` (which needs `COPY_SRC`) into a mapped staging buffer and returns them.
+pub(crate) fn read_buffer(device: &wgpu::Device, queue: &wgpu::Queue, src: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
+    let staging = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("chad readback staging"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("chad readback encoder") });
+    enc.copy_buffer_to_buffer(src, 0, &staging, 0, size);
+    queue.submit([enc.finish()]);
+    map_and_read(device, &staging)
+}
+
+/// Maps a `MAP_READ` buffer, waits, and copies its contents out.
+pub(crate) fn map_and_read(device: &wgpu::Device, staging: &wgpu::Buffer) -> Result<Vec<u8>, GpuError> {
+    let (tx, rx) = mpsc::channel();
+    staging.map_async(wgpu::MapMode::Read, .., move |r| {
+        let _ = tx.send(r);
+    });
+    device.poll(wgpu::PollType::wait_indefinitely())?;
+    rx.recv().map_err(|e| GpuError::Map(e.to_string()))?.map_err(|e| GpuError::Map(e.to_string()))?;
+    let bytes = staging.get_mapped_range(..).map_err(|e| GpuError::Map(e.to_string()))?.to_vec();
+    staging.unmap();
+    Ok(bytes)
+}
+
+/// Workgroup count covering `n` items with groups of `size`.
+pub(crate) fn groups(n: usize, size: u32) -> u32 {
+    (n as u32).div_ceil(size)
+}

@@ -1,0 +1,174 @@
+//! The bilinear warp `D(f, u)` as one compute kernel (`shaders/warp.wgsl`).
+
+use bytemuck::{Pod, Zeroable};
+use wgpu::util::DeviceExt;
+
+use super::{groups, read_buffer, GpuError};
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct WarpParams {
+    c: u32,
+    h: u32,
+    w: u32,
+    fh: u32,
+    fw: u32,
+    _pad: [u32; 3],
+}
+
+/// The warp compute pipeline, built once per device.
+#[derive(Debug)]
+pub struct WarpPipeline {
+    layout: wgpu::BindGroupLayout,
+    pipeline: wgpu::ComputePipeline,
+}
+
+pub(crate) fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+pub(crate) fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    }
+}
+
+/// Checks the sizes [`WarpPipeline::warp`] and the CPU fallback need.
+pub(crate) fn check_sizes(image: &[f32], c: usize, hw: (usize, usize), field: &[f32], field_hw: (usize, usize)) -> Result<(), GpuError> {
+    let (h, w) = hw;
+    let (fh, fw) = field_hw;
+    if c == 0 || h < 2 || w < 2 {
+        return Err(GpuError::Input(format!("warp: need c ≥ 1 and an image of at least 2×2, got {c}×{h}×{w}")));
+    }
+    if fh == 0 || fw == 0 {
+        return Err(GpuError::Input(format!("warp: empty field size {fh}×{fw}")));
+    }
+    if image.len() != c * h * w {
+        return Err(GpuError::Input(format!("warp: image has {} values, expected {c}×{h}×{w}", image.len())));
+    }
+    if field.len() != 2 * fh * fw {
+        return Err(GpuError::Input(format!("warp: field has {} values, expected 2×{fh}×{fw}", field.len())));
+    }
+    Ok(())
+}
+
+impl WarpPipeline {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("chad warp shader"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/warp.wgsl").into()),
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("chad warp bind group layout"),
+            entries: &[uniform_entry(0), storage_entry(1, true), storage_entry(2, true), storage_entry(3, false)],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("chad warp pipeline layout"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("chad warp pipeline"),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some("main"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        Self { layout, pipeline }
+    }
+
+    /// Warps a planar `c × h × w` image by a `2 × fh × fw` field (x offsets then y offsets, in output pixels) and
+    /// returns the planar result in a new GPU buffer (`STORAGE | COPY_SRC`, `c·h·w` f32 values). A field smaller
+    /// than the image is upsampled bilinearly (half-pixel, edge-clamped) in the shader.
+    ///
+    /// # Errors
+    /// [`GpuError::Input`] when `c = 0`, the image is smaller than 2×2, the field is empty or a length does not match.
+    #[allow(clippy::too_many_arguments)]
+    pub fn warp_to_buffer(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        image: &[f32],
+        c: usize,
+        hw: (usize, usize),
+        field: &[f32],
+        field_hw: (usize, usize),
+    ) -> Result<wgpu::Buffer, GpuError> {
+        check_sizes(image, c, hw, field, field_hw)?;
+        let (h, w) = hw;
+        let params = WarpParams { c: c as u32, h: h as u32, w: w as u32, fh: field_hw.0 as u32, fw: field_hw.1 as u32, _pad: [0; 3] };
+        let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("chad warp params"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let image_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("chad warp image"),
+            contents: bytemuck::cast_slice(image),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let field_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("chad warp field"),
+            contents: bytemuck::cast_slice(field),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let out = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("chad warp output"),
+            size: (image.len() * 4) as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("chad warp bind group"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: params_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: image_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: field_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() },
+            ],
+        });
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("chad warp encoder") });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("chad warp pass"), timestamp_writes: None });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(groups(w, 16), groups(h, 16), 1);
+        }
+        queue.submit([enc.finish()]);
+        Ok(out)
+    }
+
+    /// [`WarpPipeline::warp_to_buffer`], read back as planar `f32` (`c × h × w`).
+    ///
+    /// # Errors
+    /// As [`WarpPipeline::warp_to_buffer`], or a failed read-back.
+    #[allow(clippy::too_many_arguments)]
+    pub fn warp(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        image: &[f32],
+        c: usize,
+        hw: (usize, usize),
+        field: &[f32],
+        field_hw: (usize, usize),
+    ) -> Result<Vec<f32>, GpuError> {
+        let out = self.warp_to_buffer(device, queue, image, c, hw, field, field_hw)?;
+        let bytes = read_buffer(device, queue, &out, (image.len() * 4) as u64)?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+}

@@ -1,0 +1,178 @@
+//! Parity of the GPU path (`chad::gpu`) with the CPU references, on whatever adapter `GpuContext::headless`
+//! finds (Mesa's lavapipe in CI). Without an adapter the tests skip, unless `CI=true`, where they fail.
+
+use std::sync::OnceLock;
+
+use chad::gpu::{Backend, GpuBlendFrame, GpuContext};
+use chad::model::rng::SplitMix64;
+use chad::model::upsample::upsample_cpu;
+use chad::model::warp::warp_cpu;
+use chad::synth::blend::{BlendPlan, BlendSpectra};
+
+/// The shared context, or `None` (after printing why) when there is no adapter outside CI.
+fn ctx() -> Option<&'static GpuContext> {
+    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
+    CTX.get_or_init(|| match GpuContext::headless() {
+        Ok(ctx) => {
+            eprintln!("gpu tests on: {}", ctx.info());
+            Some(ctx)
+        }
+        Err(e) => {
+            if std::env::var("CI").is_ok_and(|v| v == "true") {
+                panic!("CI=true but no GPU adapter: {e}");
+            }
+            eprintln!("skipping: no GPU adapter ({e})");
+            None
+        }
+    })
+    .as_ref()
+}
+
+fn uniform(rng: &mut SplitMix64, n: usize, lo: f32, hi: f32) -> Vec<f32> {
+    (0..n).map(|_| lo + (hi - lo) * rng.uniform() as f32).collect()
+}
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+const SIZES: [(usize, usize); 3] = [(128, 128), (256, 256), (37, 53)];
+const LAMBDAS: [f32; 5] = [1e-3, 1e-1, 1.0, 10.0, 1e3];
+
+#[test]
+fn warp_full_res_field_matches_cpu() {
+    let Some(ctx) = ctx() else { return };
+    let mut rng = SplitMix64::new(11);
+    for (h, w) in SIZES {
+        let c = 3;
+        let img = uniform(&mut rng, c * h * w, 0.0, 1.0);
+        let field = uniform(&mut rng, 2 * h * w, -6.0, 6.0);
+        let gpu = ctx.warp(&img, c, (h, w), &field, (h, w)).expect("gpu warp");
+        let d = max_diff(&gpu, &warp_cpu(&img, c, h, w, &field));
+        eprintln!("warp {h}×{w}: max |gpu − cpu| = {d:e}");
+        assert!(d < 1e-4, "{h}×{w}: max |gpu − cpu| = {d:e}");
+    }
+}
+
+#[test]
+fn warp_low_res_field_matches_upsample_then_warp() {
+    let Some(ctx) = ctx() else { return };
+    let mut rng = SplitMix64::new(12);
+    for ((fh, fw), (h, w)) in [((32, 32), (128, 128)), ((9, 13), (37, 53)), ((16, 16), (256, 256))] {
+        let c = 3;
+        let img = uniform(&mut rng, c * h * w, 0.0, 1.0);
+        let field = uniform(&mut rng, 2 * fh * fw, -6.0, 6.0);
+        let gpu = ctx.warp(&img, c, (h, w), &field, (fh, fw)).expect("gpu warp");
+        let full = upsample_cpu(&field, 2, (fh, fw), (h, w));
+        let d = max_diff(&gpu, &warp_cpu(&img, c, h, w, &full));
+        eprintln!("warp {fh}×{fw} → {h}×{w}: max |gpu − cpu| = {d:e}");
+        assert!(d < 1e-4, "{fh}×{fw} → {h}×{w}: max |gpu − cpu| = {d:e}");
+    }
+}
+
+#[test]
+fn reblend_matches_blend_spectra() {
+    let Some(ctx) = ctx() else { return };
+    let mut rng = SplitMix64::new(13);
+    for (h, w) in SIZES {
+        let c = 3;
+        let s = uniform(&mut rng, c * h * w, 0.0, 1.0);
+        let t = uniform(&mut rng, c * h * w, 0.0, 1.0);
+        let plan = BlendPlan::new(h, w);
+        let spectra = BlendSpectra::new(&plan, &s, &t, c);
+        let frame = GpuBlendFrame::new(&ctx.device, &ctx.blend, &plan, &s, &t, c).expect("gpu frame");
+        for lambda in LAMBDAS.into_iter().chain([0.0, f32::INFINITY]) {
+            frame.reblend(&ctx.device, &ctx.queue, &ctx.blend, lambda).expect("reblend");
+            let gpu = frame.read_result(&ctx.device, &ctx.queue).expect("read back");
+            let d = max_diff(&gpu, &spectra.blend(&plan, lambda));
+            eprintln!("blend {h}×{w}, λ = {lambda}: max |gpu − cpu| = {d:e}");
+            assert!(d < 1e-4, "{h}×{w}, λ = {lambda}: max |gpu − cpu| = {d:e}");
+        }
+    }
+}
+
+#[test]
+fn reblend_texture_is_clamped_result() {
+    let Some(ctx) = ctx() else { return };
+    let mut rng = SplitMix64::new(14);
+    let (c, h, w) = (3, 37, 53);
+    // Sharp source detail on a smooth target overshoots [0, 1] at small λ, so clamping is exercised.
+    let s = uniform(&mut rng, c * h * w, -0.5, 1.5);
+    let t = uniform(&mut rng, c * h * w, 0.2, 0.8);
+    let plan = BlendPlan::new(h, w);
+    let frame = GpuBlendFrame::new(&ctx.device, &ctx.blend, &plan, &s, &t, c).expect("gpu frame");
+    frame.reblend(&ctx.device, &ctx.queue, &ctx.blend, 0.1).expect("reblend");
+    let f = frame.read_result(&ctx.device, &ctx.queue).expect("read back");
+    let rgba = frame.read_texture(&ctx.device, &ctx.queue).expect("texture");
+    assert_eq!(rgba.len(), h * w * 4);
+    for p in 0..h * w {
+        for ch in 0..c {
+            let want = f[ch * h * w + p].clamp(0.0, 1.0) * 255.0;
+            let got = f32::from(rgba[p * 4 + ch]);
+            assert!((got - want).abs() <= 0.6, "pixel {p} channel {ch}: {got} vs {want}");
+        }
+        assert_eq!(rgba[p * 4 + 3], 255);
+    }
+}
+
+#[test]
+fn backends_agree() {
+    let mut rng = SplitMix64::new(15);
+    let (c, h, w) = (3, 37, 53);
+    let img = uniform(&mut rng, c * h * w, 0.0, 1.0);
+    let field = uniform(&mut rng, 2 * 9 * 13, -6.0, 6.0);
+    let t = uniform(&mut rng, c * h * w, 0.0, 1.0);
+    let cpu = Backend::Cpu;
+    let warped = cpu.warp(&img, c, (h, w), &field, (9, 13)).expect("cpu warp");
+    assert_eq!(warped, warp_cpu(&img, c, h, w, &upsample_cpu(&field, 2, (9, 13), (h, w))));
+    let frame = cpu.prepare_blend(&warped, &t, c, (h, w)).expect("cpu frame");
+    let plan = BlendPlan::new(h, w);
+    let want = BlendSpectra::new(&plan, &warped, &t, c).blend(&plan, 1.0);
+    assert_eq!(cpu.reblend(&frame, 1.0).expect("cpu reblend"), want);
+    assert!(cpu.reblend(&frame, -1.0).is_err());
+    assert!(cpu.warp(&img, c, (h, w), &field[1..], (9, 13)).is_err());
+    let Some(_) = ctx() else { return };
+    let gpu = Backend::Gpu(Box::new(GpuContext::headless().expect("adapter")));
+    let gw = gpu.warp(&img, c, (h, w), &field, (9, 13)).expect("gpu warp");
+    assert!(max_diff(&gw, &warped) < 1e-4);
+    let gframe = gpu.prepare_blend(&warped, &t, c, (h, w)).expect("gpu frame");
+    assert!(max_diff(&gpu.reblend(&gframe, 1.0).expect("gpu reblend"), &want) < 1e-4);
+}
+
+/// Latencies at 256×256×3: warp (upload, dispatch, read back) and a λ change → result (blend, inverse DCT,
+/// texture, read back), GPU and CPU. Run with `cargo test --release --test gpu -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing_256() {
+    let Some(ctx) = ctx() else { return };
+    let mut rng = SplitMix64::new(16);
+    let (c, h, w) = (3, 256, 256);
+    let img = uniform(&mut rng, c * h * w, 0.0, 1.0);
+    let field = uniform(&mut rng, 2 * h * w, -6.0, 6.0);
+    let low = uniform(&mut rng, 2 * 32 * 32, -6.0, 6.0);
+    let t = uniform(&mut rng, c * h * w, 0.0, 1.0);
+    let n = 10;
+    let time = |f: &mut dyn FnMut(usize)| {
+        f(0);
+        let t0 = std::time::Instant::now();
+        (0..n).for_each(&mut *f);
+        t0.elapsed() / n as u32
+    };
+    let gpu_warp = time(&mut |_| drop(std::hint::black_box(ctx.warp(&img, c, (h, w), &field, (h, w)).expect("warp"))));
+    let gpu_warp_low = time(&mut |_| drop(std::hint::black_box(ctx.warp(&img, c, (h, w), &low, (32, 32)).expect("warp"))));
+    let cpu_warp = time(&mut |_| drop(std::hint::black_box(warp_cpu(&img, c, h, w, &field))));
+    let plan = BlendPlan::new(h, w);
+    let t0 = std::time::Instant::now();
+    let frame = GpuBlendFrame::new(&ctx.device, &ctx.blend, &plan, &img, &t, c).expect("frame");
+    let gpu_prepare = t0.elapsed();
+    let gpu_reblend = time(&mut |i| {
+        frame.reblend(&ctx.device, &ctx.queue, &ctx.blend, 0.1 * (i + 1) as f32).expect("reblend");
+        drop(std::hint::black_box(frame.read_result(&ctx.device, &ctx.queue).expect("read")));
+    });
+    let spectra = BlendSpectra::new(&plan, &img, &t, c);
+    let cpu_reblend = time(&mut |i| drop(std::hint::black_box(spectra.blend(&plan, 0.1 * (i + 1) as f32))));
+    println!("adapter: {}", ctx.info());
+    println!("256×256×3 warp: gpu {gpu_warp:?} (32² field: {gpu_warp_low:?}), cpu warp_cpu {cpu_warp:?}");
+    println!("256×256×3 λ change → result: gpu {gpu_reblend:?} (frame upload incl. CPU forward DCTs {gpu_prepare:?}), cpu BlendSpectra::blend {cpu_reblend:?}");
+}
