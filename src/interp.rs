@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use image::RgbImage;
 
-use crate::model::warp::warp_cpu;
+use crate::gpu::Backend;
 use crate::model::{Model, ModelError};
 
 /// A keyframe: a frame of the training source, or a picture to project with the PCA.
@@ -85,6 +85,18 @@ const DECODE_BATCH: usize = 32;
 /// row-major) with blend weights `ts`: frame i = (1 − tᵢ)·D(f_A, x(zᵢ) − x_A) + tᵢ·D(f_B,
 /// x(zᵢ) − x_B). A weight of exactly 0 or 1 gives that key's own pixels.
 pub fn interpolate_codes(model: &Model, a: &Key, b: &Key, codes: &[f32], ts: &[f32]) -> Result<Vec<Vec<f32>>, ModelError> {
+    interpolate_codes_on(model, a, b, codes, ts, &Backend::Cpu)
+}
+
+/// [`interpolate_codes`] with the warps on `backend` (the GPU when there is one).
+pub fn interpolate_codes_on(
+    model: &Model,
+    a: &Key,
+    b: &Key,
+    codes: &[f32],
+    ts: &[f32],
+    backend: &Backend,
+) -> Result<Vec<Vec<f32>>, ModelError> {
     let res = model.meta.res();
     let k = model.k();
     if codes.len() != ts.len() * k || a.code.len() != k || b.code.len() != k {
@@ -106,8 +118,9 @@ pub fn interpolate_codes(model: &Model, a: &Key, b: &Key, codes: &[f32], ts: &[f
             let xt = &fields[i * fsize..(i + 1) * fsize];
             let ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
             let ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
-            let wa = warp_cpu(&fa, 3, res, res, &ua);
-            let wb = warp_cpu(&fb, 3, res, res, &ub);
+            let gpu_err = |e: crate::gpu::GpuError| ModelError::Data(format!("GPU warp: {e}"));
+            let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
+            let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
             out.push(wa.iter().zip(&wb).map(|(p, q)| (1.0 - t) * p + t * q).collect());
         }
     }

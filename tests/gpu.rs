@@ -1,6 +1,8 @@
 //! Parity of the GPU path (`chad::gpu`) with the CPU references, on whatever adapter `GpuContext::headless`
 //! finds (Mesa's lavapipe in CI). Without an adapter the tests skip, unless `CI=true`, where they fail.
 
+mod common;
+
 use std::sync::OnceLock;
 
 use chad::gpu::{Backend, GpuBlendFrame, GpuContext};
@@ -175,4 +177,65 @@ fn timing_256() {
     println!("adapter: {}", ctx.info());
     println!("256×256×3 warp: gpu {gpu_warp:?} (32² field: {gpu_warp_low:?}), cpu warp_cpu {cpu_warp:?}");
     println!("256×256×3 λ change → result: gpu {gpu_reblend:?} (frame upload incl. CPU forward DCTs {gpu_prepare:?}), cpu BlendSpectra::blend {cpu_reblend:?}");
+}
+
+/// `chad interpolate --gpu on` writes the same frames as `--gpu off` (the warp is bit-exact).
+#[test]
+fn interpolate_on_the_gpu_matches_the_cpu() -> anyhow::Result<()> {
+    if ctx().is_none() {
+        return Ok(());
+    }
+    let dir = tempfile::tempdir()?;
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames)?;
+    for i in 0..10u32 {
+        let px = common::blob_frame(32, 9.0 + 1.5 * f64::from(i), 14.0);
+        image::RgbImage::from_raw(32, 32, px).expect("image").save(frames.join(format!("f_{i:02}.png")))?;
+    }
+    let model = dir.path().join("m.chad");
+    let s = |p: &std::path::Path| p.to_str().unwrap_or_default().to_string();
+    let out = common::chad(&[
+        "train",
+        "--video",
+        &s(&frames),
+        "--out",
+        &s(&model),
+        "--z",
+        "6",
+        "--batch",
+        "8",
+        "--start-frames",
+        "10",
+        "--final-epochs",
+        "2",
+        "--field-res",
+        "8",
+        "--no-gan",
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for gpu in ["off", "on"] {
+        let o = dir.path().join(gpu);
+        let out = common::chad(&[
+            "interpolate",
+            "--model",
+            &s(&model),
+            "--keys",
+            "1@0,8@5,3@9",
+            "--path",
+            "spline",
+            "--gpu",
+            gpu,
+            "--out",
+            &s(&o),
+        ]);
+        assert!(out.status.success(), "--gpu {gpu}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    let names = common::pngs(&dir.path().join("off"));
+    assert_eq!(names.len(), 10);
+    assert_eq!(names, common::pngs(&dir.path().join("on")));
+    for n in &names {
+        assert_eq!(std::fs::read(dir.path().join("off").join(n))?, std::fs::read(dir.path().join("on").join(n))?, "{n} differs");
+    }
+    Ok(())
 }

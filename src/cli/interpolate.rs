@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
+use chad::gpu::{Backend, GpuContext};
 use chad::inbetween::{Align, DetailParams, Method};
 use chad::interp::{self, Keyframe};
 use chad::keys;
@@ -88,6 +89,11 @@ pub struct InterpolateArgs {
     /// PSNR on the demo) and is ~20× cheaper.
     #[arg(long, default_value = "manifold")]
     pub align: Align,
+    /// Where the warps run: `off` (the CPU), `on` (a GPU adapter, or fail) or `auto` (a GPU
+    /// when an adapter is found, else the CPU). Results are identical. On a machine whose only
+    /// adapter is a software one (lavapipe) the CPU is faster, hence the default.
+    #[arg(long, default_value = "off")]
+    pub gpu: GpuChoice,
     /// The training clip, if it is not where the model file says.
     #[arg(long)]
     pub video: Option<PathBuf>,
@@ -117,7 +123,12 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     let detail =
         DetailParams { k: args.k, alpha: args.alpha, beta: args.beta, lambda: args.lambda, align: args.align, ..DetailParams::default() };
     anyhow::ensure!(args.lambda >= 0.0 && args.k >= 1, "--lambda must be 0 or more and --k at least 1");
-    let how = path::Render { method: args.method, detail, frames: clip.as_ref() };
+    let backend = match args.gpu {
+        GpuChoice::Off => Backend::Cpu,
+        GpuChoice::Auto => Backend::auto(),
+        GpuChoice::On => Backend::Gpu(Box::new(GpuContext::headless().context("--gpu on")?)),
+    };
+    let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend) };
     let (mut frames, plans) = path::animate(&model, &timed, &segments, &opts, &how).context("interpolating")?;
     for (i, plan) in plans.iter().enumerate().filter(|(_, p)| !p.via.is_empty()) {
         println!("segment {}: manifold path through {} training frames", i + 1, plan.via.len());
@@ -151,4 +162,12 @@ fn key_spec(args: &InterpolateArgs) -> anyhow::Result<(Vec<KeyAt>, bool)> {
         }
         _ => anyhow::bail!("give the keyframes: --from A --to B --frames N, --keys KEY@TIME,… or --keys-file FILE"),
     }
+}
+
+/// `--gpu`: where per-pixel work runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum GpuChoice {
+    Auto,
+    On,
+    Off,
 }

@@ -29,6 +29,7 @@ pub use ease::Ease;
 pub use graph::KnnGraph;
 pub use spec::{check_times, parse_keys_file, KeyAt};
 
+use crate::gpu::Backend;
 use crate::inbetween::{synthesize, DetailParams, Method, StageTimes, SynthError};
 use crate::interp::{self, Key, Keyframe};
 use crate::model::{Model, ModelError};
@@ -63,6 +64,8 @@ pub struct Render<'a> {
     pub detail: DetailParams,
     /// The model's training clip; needed by [`Method::Detail`].
     pub frames: Option<&'a Clip>,
+    /// Where the warp method's warps run (`None`: the CPU).
+    pub backend: Option<&'a Backend>,
 }
 
 /// How a segment travels through Z.
@@ -283,17 +286,11 @@ pub fn render(model: &Model, keys: &[TimedKey], plans: &[SegmentPlan], how: &Ren
     let mut times = StageTimes::default();
     for (pair, plan) in keys.windows(2).zip(plans) {
         let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
-        frames.extend(synthesize(
-            model,
-            how.frames,
-            &pair[0].key,
-            &pair[1].key,
-            &codes,
-            &plan.weights,
-            how.method,
-            &how.detail,
-            &mut times,
-        )?);
+        let (a, b) = (&pair[0].key, &pair[1].key);
+        frames.extend(match (how.method, how.backend) {
+            (Method::Warp, Some(backend)) => interp::interpolate_codes_on(model, a, b, &plan.codes, &plan.weights, backend)?,
+            _ => synthesize(model, how.frames, a, b, &codes, &plan.weights, how.method, &how.detail, &mut times)?,
+        });
         frames.push(interp::planar(&pair[1].key.pixels, res));
     }
     Ok(frames)
