@@ -8,12 +8,7 @@ use common::{chad, pngs};
 #[test]
 fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
-    let frames = dir.path().join("frames");
-    std::fs::create_dir(&frames)?;
-    for i in 0..12u32 {
-        let px = common::blob_frame(64, 20.0 + 2.0 * f64::from(i), 30.0);
-        image::RgbImage::from_raw(64, 64, px).expect("image").save(frames.join(format!("shot_{:03}.png", i + 1)))?;
-    }
+    let frames = common::blob_folder(dir.path(), 64, 12, (20.0, 30.0), (2.0, 0.0))?;
     let model = dir.path().join("tiny.chad");
     let out = chad(&[
         "train",

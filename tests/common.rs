@@ -45,3 +45,15 @@ pub fn pngs(dir: &Path) -> Vec<String> {
     v.sort();
     v
 }
+
+/// Writes `n` frames of the moving blob (`res²`, starting at `start`, moving `step` pixels per
+/// frame) as `f_001.png`… into a new folder `parent/frames`, and returns it.
+pub fn blob_folder(parent: &Path, res: usize, n: u32, start: (f64, f64), step: (f64, f64)) -> anyhow::Result<std::path::PathBuf> {
+    let frames = parent.join("frames");
+    std::fs::create_dir(&frames)?;
+    for i in 0..n {
+        let px = blob_frame(res, start.0 + step.0 * f64::from(i), start.1 + step.1 * f64::from(i));
+        image::RgbImage::from_raw(res as u32, res as u32, px).expect("image").save(frames.join(format!("f_{:03}.png", i + 1)))?;
+    }
+    Ok(frames)
+}

@@ -186,12 +186,7 @@ fn interpolate_on_the_gpu_matches_the_cpu() -> anyhow::Result<()> {
         return Ok(());
     }
     let dir = tempfile::tempdir()?;
-    let frames = dir.path().join("frames");
-    std::fs::create_dir(&frames)?;
-    for i in 0..10u32 {
-        let px = common::blob_frame(32, 9.0 + 1.5 * f64::from(i), 14.0);
-        image::RgbImage::from_raw(32, 32, px).expect("image").save(frames.join(format!("f_{i:02}.png")))?;
-    }
+    let frames = common::blob_folder(dir.path(), 32, 10, (9.0, 14.0), (1.5, 0.0))?;
     let model = dir.path().join("m.chad");
     let s = |p: &std::path::Path| p.to_str().unwrap_or_default().to_string();
     let out = common::chad(&[

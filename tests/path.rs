@@ -225,12 +225,7 @@ fn spline_passes_through_every_key_and_is_c1() {
 #[test]
 fn many_keyframes_through_the_cli_are_the_keys_at_their_times() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
-    let frames = dir.path().join("frames");
-    std::fs::create_dir(&frames)?;
-    for i in 0..12u32 {
-        let px = common::blob_frame(32, 8.0 + 1.5 * f64::from(i), 12.0 + 0.5 * f64::from(i));
-        image::RgbImage::from_raw(32, 32, px).expect("image").save(frames.join(format!("f_{:03}.png", i + 1)))?;
-    }
+    let frames = common::blob_folder(dir.path(), 32, 12, (8.0, 12.0), (1.5, 0.5))?;
     let pose = dir.path().join("pose.png");
     image::RgbImage::from_raw(32, 32, common::blob_frame(32, 20.0, 20.0)).expect("image").save(&pose)?;
     let model = dir.path().join("tiny.chad");
