@@ -197,12 +197,13 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let ckpt = checkpoint_path(&args.out);
     // Where to pick up: a GAN checkpoint, a manifold checkpoint, or a finished manifold-only
     // model at --out (then only γ is left to train).
-    let ckpt_has_gan = args.resume && ckpt.exists() && Model::load(&ckpt).is_ok_and(|(m, _)| m.gan.is_some());
+    let gan_ckpt = if args.resume && ckpt.exists() { Model::load(&ckpt).ok().map(|(m, _)| m).filter(|m| m.gan.is_some()) } else { None };
+    let ckpt_has_gan = gan_ckpt.is_some();
     let manifold_done = args.resume && !ckpt.exists() && args.out.exists();
-    let mut model = if ckpt_has_gan || manifold_done {
-        let path = if ckpt_has_gan { &ckpt } else { &args.out };
-        let (model, _) = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
+    let mut model = if let Some(model) = gan_ckpt {
         model
+    } else if manifold_done {
+        Model::load(&args.out).with_context(|| format!("loading {}", args.out.display()))?.0
     } else {
         let model = train(&clip, &source, &cfg, &args.out, args.resume, &mut |p| {
             bar.set_length(p.total_steps);

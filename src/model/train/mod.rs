@@ -270,16 +270,23 @@ fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Ad
 pub fn evaluate_pairs(model: &Model, clip: &Clip) -> Result<[(usize, f64, f64); 2], ModelError> {
     let res = clip.res as usize;
     let mut acc = [(0usize, 0f64, 0f64); 2];
-    for i in 0..clip.len().saturating_sub(1) {
+    let (n, k, hw2) = (clip.len(), model.k(), 2 * res * res);
+    // Fields are decoded a chunk of frames at a time (plus the next chunk's first frame), so
+    // each frame's field is computed once rather than once per pair it is in.
+    const CHUNK: usize = 32;
+    let mut fields: Vec<f32> = Vec::new();
+    for i in 0..n.saturating_sub(1) {
+        if i % CHUNK == 0 {
+            let end = (i + CHUNK + 1).min(n);
+            fields = model.fields(&model.codes[i * k..end * k])?.flatten_all()?.to_vec1()?;
+        }
         if model.meta.segments[i] != model.meta.segments[i + 1] {
             continue;
         }
         let unseen = model.meta.is_held_out(i) || model.meta.is_held_out(i + 1);
-        let mut codes = model.code(i).to_vec();
-        codes.extend_from_slice(model.code(i + 1));
-        let fields: Vec<f32> = model.fields(&codes)?.flatten_all()?.to_vec1()?;
-        let hw2 = 2 * res * res;
-        let step: Vec<f32> = fields[hw2..].iter().zip(&fields[..hw2]).map(|(b, a)| b - a).collect();
+        let j = i % CHUNK;
+        let (x0, x1) = (&fields[j * hw2..(j + 1) * hw2], &fields[(j + 1) * hw2..(j + 2) * hw2]);
+        let step: Vec<f32> = x1.iter().zip(x0).map(|(b, a)| b - a).collect();
         let f0 = crate::interp::planar(clip.frame(i), res);
         let f1 = crate::interp::planar(clip.frame(i + 1), res);
         let warped = super::warp::warp_cpu(&f0, 3, res, res, &step);
