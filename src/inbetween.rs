@@ -20,13 +20,29 @@ use crate::synth::{blend, flow, knn, select};
 use crate::video::Clip;
 
 /// How in-betweens are made.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Method {
     #[default]
     Warp,
     Gan,
     Detail,
     Crossfade,
+}
+
+impl Method {
+    /// All methods, in menu order.
+    pub const ALL: [Method; 4] = [Method::Warp, Method::Gan, Method::Detail, Method::Crossfade];
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Warp => "warp",
+            Self::Gan => "gan",
+            Self::Detail => "detail",
+            Self::Crossfade => "crossfade",
+        }
+    }
 }
 
 impl std::str::FromStr for Method {
@@ -43,7 +59,8 @@ impl std::str::FromStr for Method {
 }
 
 /// How detail-transfer candidates are aligned with the generated frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Align {
     /// Dense optical flow (DIS) from the generated frame to the candidate.
     Flow,
@@ -143,7 +160,11 @@ pub fn synthesize(
     }
 }
 
-fn generate(model: &Model, codes: &[Vec<f32>], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+/// γ's frames for `codes` (planar, one per code).
+///
+/// # Errors
+/// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
+pub fn generate(model: &Model, codes: &[Vec<f32>], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
     let flat: Vec<f32> = codes.concat();
     let t0 = Instant::now();
     let low = model.low_fields(&flat)?;
@@ -164,6 +185,37 @@ fn detail(
     params: &DetailParams,
     times: &mut StageTimes,
 ) -> Result<Vec<Vec<f32>>, SynthError> {
+    let res = model.meta.res();
+    let parts = detail_parts(model, clip, fa, fb, codes, generated, params, times)?;
+    Ok(timed(&mut times.blend, || {
+        let plan = blend::BlendPlan::new(res, res);
+        parts
+            .iter()
+            .map(|(source, target)| {
+                let spectra = blend::BlendSpectra::new(&plan, source, target, 3);
+                spectra.blend(&plan, params.lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
+            })
+            .collect()
+    }))
+}
+
+/// Detail transfer up to the blend: for each in-between, the chosen real frame warped onto
+/// the generated frame (the blend's source) and the generated frame (its target), so that a
+/// caller can keep their spectra and re-blend at any λ. `generated` is γ's output for `codes`.
+///
+/// # Errors
+/// Decoder failures.
+#[allow(clippy::too_many_arguments)]
+pub fn detail_parts(
+    model: &Model,
+    clip: &Clip,
+    fa: &[f32],
+    fb: &[f32],
+    codes: &[Vec<f32>],
+    generated: &[Vec<f32>],
+    params: &DetailParams,
+    times: &mut StageTimes,
+) -> Result<Vec<(Vec<f32>, Vec<f32>)>, SynthError> {
     let res = model.meta.res();
     let k = model.k();
     let neighbours: Vec<Vec<usize>> = timed(&mut times.knn, || {
@@ -193,15 +245,5 @@ fn detail(
         candidates.push(timed(&mut times.warp, || sources.iter().zip(&fields).map(|(src, u)| warp_cpu(src, 3, res, res, u)).collect()));
     }
     let choice = timed(&mut times.path, || select::select_candidates(generated, &candidates, fa, fb, params.alpha, params.beta));
-    Ok(timed(&mut times.blend, || {
-        let plan = blend::BlendPlan::new(res, res);
-        choice
-            .iter()
-            .enumerate()
-            .map(|(i, &j)| {
-                let spectra = blend::BlendSpectra::new(&plan, &candidates[i][j], &generated[i], 3);
-                spectra.blend(&plan, params.lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
-            })
-            .collect()
-    }))
+    Ok(choice.iter().enumerate().map(|(i, &j)| (candidates[i][j].clone(), generated[i].clone())).collect())
 }

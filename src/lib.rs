@@ -8,14 +8,17 @@
 //! training codes, with easing) and `keys` (keyframes resolved against a model and its clip).
 //! The `chad` binary's `cli` module is the application edge.
 
+pub mod editor;
 pub mod gpu;
 pub mod inbetween;
 pub mod interp;
 pub mod keys;
 pub mod model;
 pub mod path;
+pub mod project;
 pub mod synth;
 pub mod video;
+pub mod worker;
 
 /// candle allocates a fresh buffer for every tensor op; glibc's malloc returns large ones to
 /// the kernel and page-faults them back in, which measured as about half of a training step.

@@ -1,9 +1,10 @@
-//! The command line: `chad train`, `chad interpolate`, `chad info`, `chad eval`, `chad bench`,
+//! The command line: `chad` / `chad edit` (the editor), `chad train`, `chad interpolate`, `chad info`, `chad eval`, `chad bench`,
 //! `chad bench-paths`, `chad bench-synth`.
 //! Each subcommand lives in its own file; this one holds the clap definitions and dispatch.
 //! This is the application edge: errors become `anyhow` with context here and nowhere else.
 
 mod bench;
+mod edit;
 mod eval;
 mod info;
 mod interpolate;
@@ -20,12 +21,15 @@ use clap::{Parser, Subcommand};
 #[derive(Debug, Parser)]
 #[command(name = "chad", version, about, long_about = None)]
 pub struct Cli {
+    /// Without a subcommand the editor opens (on the built-in demo).
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Open the editor: a project, a model, or a video to train a model on (default: the demo).
+    Edit(edit::EditArgs),
     /// Learn a configuration manifold (PCA encoder + decoder) and a generator from one clip.
     Train(train::TrainArgs),
     /// Write in-between frames through two or more keyframes as PNGs.
@@ -47,7 +51,8 @@ pub enum Command {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {
+    match cli.command.unwrap_or_else(|| Command::Edit(edit::EditArgs { gpu: "auto".into(), bench_frames: 300, ..Default::default() })) {
+        Command::Edit(args) => edit::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Interpolate(args) => interpolate::run(&args),
         Command::Info { path } => info::run(&path),

@@ -1,16 +1,16 @@
 //! `chad train`: decode and preprocess a clip, then train and save a model.
 
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use chad::model::gan::train::{train_gan, GanConfig};
+use chad::model::gan::train::GanConfig;
 use chad::model::holdout::Holdout;
-use chad::model::train::{checkpoint_path, train, TrainConfig};
-use chad::model::Model;
+use chad::model::pipeline::{stored_source_path, train_model, Phase};
+use chad::model::train::TrainConfig;
 use chad::video::{self, Crop, Preprocess};
 
 #[derive(Debug, Args)]
@@ -157,17 +157,6 @@ pub fn parse_range(s: &str) -> anyhow::Result<(u32, u32)> {
     Ok((a, b))
 }
 
-/// The source path to store in the model: relative to the model's folder when the clip sits
-/// beside it (so a model and its clip can be moved together), else absolute.
-fn stored_source_path(video: &Path, out: &Path) -> String {
-    let video_abs = std::fs::canonicalize(video).unwrap_or_else(|_| video.to_path_buf());
-    let out_dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    match std::fs::canonicalize(out_dir) {
-        Ok(dir) => video_abs.strip_prefix(&dir).map_or_else(|_| video_abs.display().to_string(), |rel| rel.display().to_string()),
-        Err(_) => video_abs.display().to_string(),
-    }
-}
-
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let pre = args.preprocess()?;
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
@@ -192,75 +181,66 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     bar.set_style(ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len} ETA {eta}")?.progress_chars("=> "));
     let cfg = args.config()?;
     let source = stored_source_path(&args.video, &args.out);
-    // Without a terminal (a log file, CI) the bar is invisible: print a line now and then.
     let plain = !args.quiet && !std::io::stderr().is_terminal();
-    let ckpt = checkpoint_path(&args.out);
-    // Where to pick up: a GAN checkpoint, a manifold checkpoint, or a finished manifold-only
-    // model at --out (then only γ is left to train).
-    let gan_ckpt = if args.resume && ckpt.exists() { Model::load(&ckpt).ok().map(|(m, _)| m).filter(|m| m.gan.is_some()) } else { None };
-    let ckpt_has_gan = gan_ckpt.is_some();
-    let manifold_done = args.resume && !ckpt.exists() && args.out.exists();
-    let mut model = if let Some(model) = gan_ckpt {
-        model
-    } else if manifold_done {
-        Model::load(&args.out).with_context(|| format!("loading {}", args.out.display()))?.0
-    } else {
-        let model = train(&clip, &source, &cfg, &args.out, args.resume, &mut |p| {
-            bar.set_length(p.total_steps);
-            bar.set_position(p.step);
-            bar.set_message(format!("loss {:.5} ({} fr)", p.loss, p.active_frames));
-            if plain && (p.step % 50 == 0 || p.step == p.total_steps) {
-                let eta = p.elapsed_secs / p.step as f64 * (p.total_steps - p.step) as f64;
-                eprintln!(
-                    "step {}/{}  loss {:.5}  frames {}  elapsed {:.0} s  ETA {eta:.0} s",
-                    p.step, p.total_steps, p.loss, p.active_frames, p.elapsed_secs
-                );
-            }
-            true
-        })
-        .with_context(|| format!("training on {}", args.video.display()))?;
-        let record = &model.meta.training;
-        bar.println(format!(
-            "manifold: {} frames at {}², |Z| = {}, {} steps in {:.0} s, final loss {:.5}",
-            clip.len(),
-            pre.res,
-            model.k(),
-            record["step"],
-            record["wall_secs"].as_f64().unwrap_or(0.0),
-            record["losses"].as_array().and_then(|l| l.last()).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
-        ));
-        model
+    let gcfg = GanConfig {
+        seed: args.seed,
+        epochs: args.gan_epochs,
+        batch: args.gan_batch,
+        lr_generator: args.gan_lr,
+        lr_discriminator: args.disc_lr,
+        l1_weight: args.l1_weight,
+        checkpoint_every: args.checkpoint_every,
+        poison_step: None,
     };
-    if model.meta.hashes.len() != clip.len() {
-        anyhow::bail!("{} was trained on another clip or crop than {}", args.out.display(), args.video.display());
-    }
-    if !args.no_gan && model.meta.gan.as_ref().is_none_or(|g| !g.training["finished"].as_bool().unwrap_or(false)) {
-        let gcfg = GanConfig {
-            seed: args.seed,
-            epochs: args.gan_epochs,
-            batch: args.gan_batch,
-            lr_generator: args.gan_lr,
-            lr_discriminator: args.disc_lr,
-            l1_weight: args.l1_weight,
-            checkpoint_every: args.checkpoint_every,
-            poison_step: None,
-        };
-        bar.reset();
-        train_gan(&mut model, &clip, &gcfg, &args.out, ckpt_has_gan, &mut |p| {
-            bar.set_length(p.total_steps);
-            bar.set_position(p.step);
-            bar.set_message(format!("γ: D {:.3} adv {:.3} L1 {:.4}", p.d_loss, p.g_adversarial, p.g_l1));
-            if plain && (p.step % 50 == 0 || p.step == p.total_steps) {
-                let eta = p.elapsed_secs / p.step as f64 * (p.total_steps - p.step) as f64;
-                eprintln!(
-                    "gan step {}/{}  D {:.4}  adv {:.4}  L1 {:.5}  elapsed {:.0} s  ETA {eta:.0} s",
-                    p.step, p.total_steps, p.d_loss, p.g_adversarial, p.g_l1, p.elapsed_secs
-                );
+    let mut phase_started = false;
+    let mut in_gan = false;
+    let model = train_model(&clip, &source, &cfg, (!args.no_gan).then_some(&gcfg), &args.out, args.resume, &mut |phase| {
+        let (step, total, elapsed, message, line) = match phase {
+            Phase::Manifold(p) => (
+                p.step,
+                p.total_steps,
+                p.elapsed_secs,
+                format!("loss {:.5} ({} fr)", p.loss, p.active_frames),
+                format!("step {}/{}  loss {:.5}  frames {}", p.step, p.total_steps, p.loss, p.active_frames),
+            ),
+            Phase::Generator(p) => {
+                if !in_gan {
+                    in_gan = true;
+                    phase_started = false;
+                }
+                (
+                    p.step,
+                    p.total_steps,
+                    p.elapsed_secs,
+                    format!("γ: D {:.3} adv {:.3} L1 {:.4}", p.d_loss, p.g_adversarial, p.g_l1),
+                    format!("gan step {}/{}  D {:.4}  adv {:.4}  L1 {:.5}", p.step, p.total_steps, p.d_loss, p.g_adversarial, p.g_l1),
+                )
             }
-            true
-        })
-        .with_context(|| format!("training the generator on {}", args.video.display()))?;
-    }
+        };
+        if !phase_started {
+            bar.reset();
+            phase_started = true;
+        }
+        bar.set_length(total);
+        bar.set_position(step);
+        bar.set_message(message);
+        // Without a terminal (a log file, CI) the bar is invisible: print a line now and then.
+        if plain && (step % 50 == 0 || step == total) {
+            let eta = elapsed / step as f64 * (total - step) as f64;
+            eprintln!("{line}  elapsed {elapsed:.0} s  ETA {eta:.0} s");
+        }
+        true
+    })
+    .with_context(|| format!("training on {}", args.video.display()))?;
+    let record = &model.meta.training;
+    bar.println(format!(
+        "manifold: {} frames at {}², |Z| = {}, {} steps, final loss {:.5}",
+        clip.len(),
+        pre.res,
+        model.k(),
+        record["step"],
+        record["losses"].as_array().and_then(|l| l.last()).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
+    ));
     bar.finish_and_clear();
     let gan_line = model.meta.gan.as_ref().map_or(String::from("no generator"), |g| {
         format!("generator trained {} steps in {:.0} s", g.training["step"], g.training["wall_secs"].as_f64().unwrap_or(0.0))

@@ -110,6 +110,17 @@ pub struct Model {
     pub gan: Option<GanPart>,
 }
 
+impl std::fmt::Debug for Model {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Model")
+            .field("res", &self.meta.res())
+            .field("frames", &self.meta.numbers.len())
+            .field("k", &self.k())
+            .field("generator", &self.gan.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
 impl Model {
     /// Builds a model with freshly initialised (unseeded) decoder variables.
     pub fn new(meta: ModelMeta, pca: Pca, codes: Vec<f32>) -> Result<Self, ModelError> {

@@ -11,6 +11,7 @@ pub mod gan;
 pub mod holdout;
 pub mod init;
 pub mod pca;
+pub mod pipeline;
 pub mod rng;
 pub mod train;
 pub mod upsample;

@@ -12,7 +12,8 @@ use std::fmt;
 use std::str::FromStr;
 
 /// An easing curve for one segment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Ease {
     /// f(u) = u: constant speed, no stop at the keys.
     #[default]

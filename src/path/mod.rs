@@ -69,7 +69,8 @@ pub struct Render<'a> {
 }
 
 /// How a segment travels through Z.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum PathKind {
     /// The straight line between the two keys' codes.
     #[default]

@@ -1,0 +1,45 @@
+//! `chad` (no subcommand) and `chad edit [PATH]`: open the editor window.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use chad::editor::{Automation, BenchKind, EditorOptions};
+
+#[derive(Debug, Args, Default)]
+pub struct EditArgs {
+    /// A project (`.chad` JSON), a model (`.chad`), or a video to train a model on. Without
+    /// one the editor opens the built-in demo.
+    pub path: Option<PathBuf>,
+    /// Wait until the project is on screen, write a screenshot (PNG) here and exit.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// Measure UI frame times while scrubbing, playing, training or changing λ, print them as
+    /// JSON and exit: scrub, play, train or lambda.
+    #[arg(long)]
+    pub bench: Option<BenchKind>,
+    /// Frames to measure with --bench.
+    #[arg(long, default_value_t = 300)]
+    pub bench_frames: usize,
+    /// Warps and blends on the GPU: auto (a real GPU, not a CPU renderer), on, off.
+    #[arg(long, default_value = "auto")]
+    pub gpu: String,
+    /// Keep recent files and the autosave here (default: ~/.config/chad-studio).
+    #[arg(long)]
+    pub config_dir: Option<PathBuf>,
+}
+
+pub fn run(args: &EditArgs) -> anyhow::Result<()> {
+    let gpu = match args.gpu.as_str() {
+        "auto" => None,
+        "on" => Some(true),
+        "off" => Some(false),
+        other => anyhow::bail!("--gpu `{other}`: use auto, on or off"),
+    };
+    let automation = (args.screenshot.is_some() || args.bench.is_some()).then(|| {
+        Automation::new(args.screenshot.clone(), args.bench, args.bench_frames, std::env::temp_dir().join("chad-bench"))
+    });
+    // Scripted runs leave the artist's recent files and autosave alone.
+    let config_dir = if automation.is_some() { args.config_dir.clone() } else { args.config_dir.clone().or_else(chad::editor::config::default_dir) };
+    chad::editor::run(EditorOptions { open: args.path.clone(), config_dir, automation, gpu })
+}

@@ -1,0 +1,276 @@
+//! Actions: what the artist asks for that is not a document edit — files, dialogs, playback,
+//! jobs. Panels push them; [`EditorApp::act`] runs them (never anything slow: files are read by
+//! the worker or are small project files).
+
+use std::path::PathBuf;
+
+use super::dialogs::Pick;
+use super::state::{Dialog, NewModel, Playback};
+use super::EditorApp;
+use crate::model::gan::train::GanConfig;
+use crate::model::train::TrainConfig;
+use crate::project::{sniff, Command, FileKind, Project};
+use crate::video::{Crop, Preprocess};
+use crate::worker::{Cancel, Job, Task, TrainRequest};
+
+/// A request from the UI.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Opens a project, a model (new project around it) or a video (new model dialog).
+    OpenPath(PathBuf),
+    Pick(Pick),
+    Save,
+    SaveAs(PathBuf),
+    /// The model or source file of the project was found elsewhere.
+    Located { model: bool, path: PathBuf },
+    ExportTo(PathBuf),
+    CancelTask(Task),
+    StartTraining,
+    PauseTraining(bool),
+    CancelTraining,
+    UseGpu(bool),
+    PlayPause,
+    Step(i64),
+    Home,
+    End,
+    AddKey,
+    DeleteSelected,
+    RecoverAutosave,
+    OpenDemo,
+    /// A dialog was dismissed.
+    Dismissed,
+}
+
+impl EditorApp {
+    /// Runs an action.
+    pub fn act(&mut self, action: Action) {
+        match action {
+            Action::OpenPath(path) => self.open_path(path),
+            Action::Pick(p) => self.dialogs.pick(p),
+            Action::Save => match self.doc_path.clone() {
+                Some(p) => self.save_to(p),
+                None => self.dialogs.pick(Pick::SaveProject),
+            },
+            Action::SaveAs(p) => self.save_to(p),
+            Action::Located { model, path } => {
+                self.push(if model { Command::SetModel(path) } else { Command::SetSource(path) });
+                // The command lands at the end of this frame; reopen after it.
+                let cmd = self.pending_commands.pop();
+                if let Some(c) = cmd {
+                    self.command(c);
+                }
+                self.reopen();
+            }
+            Action::ExportTo(folder) => self.start_export(folder),
+            Action::CancelTask(task) => {
+                for r in self.ui.running.iter().filter(|r| r.task == task) {
+                    if let Some(c) = &r.cancel {
+                        c.cancel();
+                    }
+                }
+            }
+            Action::StartTraining => self.start_training(),
+            Action::PauseTraining(on) => {
+                self.worker.train_control.pause(on);
+                self.ui.train.paused = on;
+            }
+            Action::CancelTraining => self.worker.train_control.cancel(),
+            Action::UseGpu(on) => {
+                self.ui.use_gpu = on;
+                self.ui.segments.clear();
+                self.ui.status.clear();
+                self.sent = None;
+                self.worker.send(Job::UseGpu(on));
+            }
+            Action::PlayPause => {
+                self.ui.playback = match self.ui.playback {
+                    Playback::Playing { .. } => Playback::Stopped,
+                    Playback::Stopped => {
+                        let from = if self.ui.playhead + 1 >= self.doc.frame_count() { 0 } else { self.ui.playhead };
+                        Playback::Playing { since_secs: self.dialogs.ctx.input(|i| i.time), from_frame: from }
+                    }
+                }
+            }
+            Action::Step(d) => {
+                self.ui.playback = Playback::Stopped;
+                let last = i64::from(self.doc.frame_count().max(1) - 1);
+                self.ui.playhead = (i64::from(self.ui.playhead) + d).clamp(0, last.max(0)) as u32;
+            }
+            Action::Home => {
+                self.ui.playback = Playback::Stopped;
+                self.ui.playhead = 0;
+            }
+            Action::End => {
+                self.ui.playback = Playback::Stopped;
+                self.ui.playhead = self.doc.frame_count() - 1;
+            }
+            Action::AddKey => self.command(Command::AddKey { time: self.ui.playhead, source_frame: self.ui.scrub }),
+            Action::DeleteSelected => {
+                if let Some(id) = self.ui.selected.take() {
+                    self.command(Command::DeleteKey { id });
+                }
+            }
+            Action::RecoverAutosave => match self.config.autosave_path().map(|p| Project::load(&p)) {
+                Some(Ok(p)) => {
+                    self.replace_doc(p, None);
+                    self.ui.tell("recovered the autosaved project");
+                }
+                Some(Err(e)) => self.ui.error(format!("{e:#}"), None),
+                None => {}
+            },
+            Action::Dismissed => {}
+            Action::OpenDemo => {
+                self.replace_doc(super::demo_project(), None);
+            }
+        }
+    }
+
+    fn replace_doc(&mut self, doc: Project, path: Option<PathBuf>) {
+        self.doc = doc;
+        self.doc_path = path;
+        self.history = crate::project::History::default();
+        self.ui.selected = None;
+        self.ui.playhead = 0;
+        self.ui.scrub = self.doc.keys.first().map_or(0, |k| k.source_frame);
+        self.reopen();
+    }
+
+    fn open_path(&mut self, path: PathBuf) {
+        if path.is_dir() || !matches!(sniff(&path), FileKind::Project | FileKind::Model) {
+            // A video or a folder of frames: train a model on it.
+            self.ui.dialog = Dialog::NewModel(Box::new(NewModel {
+                video: path.clone(),
+                first: None,
+                width: 0,
+                height: 0,
+                fps: None,
+                frames: None,
+                box_crop: false,
+                x: 0,
+                y: 0,
+                size: 0,
+                margin: 0,
+                res: 128,
+                quick: true,
+                error: None,
+            }));
+            self.worker.send(Job::Probe { path });
+            return;
+        }
+        match sniff(&path) {
+            FileKind::Project => match Project::load(&path) {
+                Ok(p) => {
+                    self.config.add_recent(&path);
+                    self.replace_doc(p, Some(path));
+                }
+                Err(e) => self.ui.error(format!("{e:#}"), None),
+            },
+            _ => match crate::model::Model::load(&path) {
+                Ok((m, _)) => {
+                    let source = crate::keys::source_path(&path, &m, None).unwrap_or_else(|_| PathBuf::from(&m.meta.source.path));
+                    let fps = m.meta.source.fps.unwrap_or(25.0) as f32;
+                    let mut p = Project::new(source, path.clone(), m.meta.preprocess.clone(), fps);
+                    let (first, last) = (m.meta.held_to_kept.first().map_or(0, |x| x.0), m.meta.held_to_kept.last().map_or(0, |x| x.0));
+                    let b = crate::project::command::Bounds::default();
+                    let _ = crate::project::apply(&mut p, &Command::AddKey { time: 0, source_frame: first }, &b);
+                    let _ = crate::project::apply(&mut p, &Command::AddKey { time: 12, source_frame: first + (last - first) / 4 }, &b);
+                    self.replace_doc(p, None);
+                }
+                Err(e) => self.ui.error(format!("{}: {e:#}", path.display()), None),
+            },
+        }
+    }
+
+    fn save_to(&mut self, path: PathBuf) {
+        let path = if path.extension().is_none() { path.with_extension("chad") } else { path };
+        // Store the clip and model relative to the project when they sit beside it.
+        let mut doc = self.doc.clone();
+        let old = self.doc_path.clone();
+        for p in [&mut doc.source, &mut doc.model] {
+            let abs = doc_resolve(old.as_deref(), p);
+            *p = relative_to(&abs, &path);
+        }
+        match doc.save(&path) {
+            Ok(()) => {
+                self.doc = doc;
+                self.doc_path = Some(path.clone());
+                self.history.mark_saved();
+                self.config.add_recent(&path);
+                self.ui.tell(format!("saved {}", path.display()));
+            }
+            Err(e) => self.ui.error(format!("{e:#}"), None),
+        }
+    }
+
+    fn start_export(&mut self, folder: PathBuf) {
+        let Some(first) = self.doc.keys.first().copied() else {
+            self.ui.error("nothing to export: add keyframes first", None);
+            return;
+        };
+        let cancel = Cancel::default();
+        let mut settings = self.doc.export.clone();
+        settings.folder = Some(folder.clone());
+        if settings != self.doc.export {
+            self.command(Command::SetExport(settings.clone()));
+        }
+        self.ui.progress(Task::Export, 0, 0, "exporting".into());
+        if let Some(r) = self.ui.running.iter_mut().find(|r| r.task == Task::Export) {
+            r.cancel = Some(cancel.clone());
+        }
+        self.worker.send(Job::Export {
+            specs: crate::project::segment_specs(&self.doc),
+            synthesis: self.doc.synthesis,
+            first_frame: first.source_frame,
+            folder,
+            settings,
+            fps: self.doc.fps,
+            cancel,
+        });
+        self.ui.dialog = Dialog::None;
+    }
+
+    fn start_training(&mut self) {
+        let Dialog::NewModel(nm) = &self.ui.dialog else { return };
+        let nm = nm.as_ref().clone();
+        let crop = if nm.box_crop { Crop::Box { x: nm.x, y: nm.y, size: nm.size, margin: nm.margin } } else { Crop::Center };
+        let preprocess = Preprocess { crop, res: nm.res, range: None, stride: 1 };
+        if let Err(e) = preprocess.validate() {
+            self.ui.error(e.to_string(), None);
+            return;
+        }
+        let stem = nm.video.file_stem().map_or("clip".into(), |s| s.to_string_lossy().into_owned());
+        let out = nm.video.with_file_name(format!("{stem}.model.chad"));
+        let mut config = TrainConfig::default();
+        let mut gan = GanConfig::default();
+        if nm.quick {
+            config.final_epochs = 4;
+            config.epochs_per_stage = 2;
+            config.grow_frames = 200;
+            gan.epochs = 2;
+        }
+        let fps = nm.fps.unwrap_or(25.0) as f32;
+        self.replace_doc(Project::new(nm.video.clone(), out.clone(), preprocess.clone(), fps), None);
+        self.ui.notice = None;
+        self.ui.train = super::state::TrainView { running: true, out: Some(out.clone()), ..Default::default() };
+        let resume = crate::model::train::checkpoint_path(&out).exists();
+        self.worker.send(Job::Train(TrainRequest { video: nm.video, preprocess, out, resume, config, gan: Some(gan) }));
+        self.ui.dialog = Dialog::None;
+    }
+}
+
+fn doc_resolve(project_path: Option<&std::path::Path>, p: &std::path::Path) -> PathBuf {
+    match project_path.and_then(std::path::Path::parent) {
+        Some(dir) if p.is_relative() && !dir.as_os_str().is_empty() => dir.join(p),
+        _ => p.to_path_buf(),
+    }
+}
+
+/// `path` relative to the folder of `project` when it lies inside it, else absolute.
+fn relative_to(path: &std::path::Path, project: &std::path::Path) -> PathBuf {
+    let abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    let dir = project.parent().filter(|d| !d.as_os_str().is_empty()).map(|d| std::fs::canonicalize(d).unwrap_or_else(|_| d.to_path_buf()));
+    match dir {
+        Some(d) => abs.strip_prefix(&d).map_or_else(|_| abs.clone(), std::path::Path::to_path_buf),
+        None => abs,
+    }
+}

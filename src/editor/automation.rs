@@ -1,0 +1,215 @@
+//! Scripted runs of the real window: `--screenshot PATH` (wait until the project is on screen,
+//! save a screenshot, exit) and `--bench KIND` (drive the editor for a number of frames and print
+//! the UI frame-time percentiles — the figures of the editor's issue).
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use super::actions::Action;
+use super::EditorApp;
+use crate::inbetween::Method;
+use crate::project::Command;
+
+/// What a benchmark run does while it measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchKind {
+    /// Moves the source viewer one frame per UI frame.
+    Scrub,
+    /// Plays the animation.
+    Play,
+    /// Plays while a (quick) training job runs on the demo clip.
+    Train,
+    /// Switches to detail transfer and changes λ every few frames.
+    Lambda,
+}
+
+impl std::str::FromStr for BenchKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "scrub" => Ok(Self::Scrub),
+            "play" => Ok(Self::Play),
+            "train" => Ok(Self::Train),
+            "lambda" => Ok(Self::Lambda),
+            _ => Err(format!("unknown bench `{s}`: use scrub, play, train or lambda")),
+        }
+    }
+}
+
+/// A scripted run.
+#[derive(Debug, Clone)]
+pub struct Automation {
+    pub screenshot: Option<PathBuf>,
+    pub bench: Option<BenchKind>,
+    /// Frames to measure.
+    pub frames: usize,
+    /// Where a training bench writes its model.
+    pub scratch: PathBuf,
+    started: Instant,
+    ready_frames: usize,
+    measuring: Option<Measure>,
+    shot: Option<Arc<Mutex<Option<Arc<egui::ColorImage>>>>>,
+}
+
+#[derive(Debug, Clone)]
+struct Measure {
+    first_ui: usize,
+    first_lambda: usize,
+    last_frame: Instant,
+    intervals_ms: Vec<f64>,
+    done: usize,
+}
+
+impl Automation {
+    pub fn new(screenshot: Option<PathBuf>, bench: Option<BenchKind>, frames: usize, scratch: PathBuf) -> Self {
+        Self { screenshot, bench, frames, scratch, started: Instant::now(), ready_frames: 0, measuring: None, shot: None }
+    }
+}
+
+/// Nearest-rank percentile of `v` (sorted copy).
+pub fn percentile(v: &[f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let rank = ((p / 100.0) * s.len() as f64).ceil().max(1.0) as usize;
+    s[rank.min(s.len()) - 1]
+}
+
+const READY_TIMEOUT: Duration = Duration::from_secs(300);
+
+/// Runs one frame of the script; returns the script to keep running (or `None` when done).
+pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Option<Automation> {
+    ctx.request_repaint();
+    let ready = app.ui.loaded.is_some() && app.is_idle();
+    if !ready && a.measuring.is_none() && a.started.elapsed() < READY_TIMEOUT {
+        return Some(a);
+    }
+    a.ready_frames += 1;
+    if a.ready_frames < 3 {
+        return Some(a);
+    }
+    if let Some(path) = a.screenshot.clone() {
+        match &a.shot {
+            None => {
+                let slot = Arc::new(Mutex::new(None));
+                let s2 = slot.clone();
+                let c2 = ctx.clone();
+                ctx.request_screenshot(move |img| {
+                    if let Ok(mut g) = s2.lock() {
+                        *g = Some(img);
+                    }
+                    c2.request_repaint();
+                });
+                a.shot = Some(slot);
+                return Some(a);
+            }
+            Some(slot) => {
+                let img = slot.lock().ok().and_then(|mut g| g.take());
+                let Some(img) = img else { return Some(a) };
+                if let Err(e) = save_png(&path, &img) {
+                    eprintln!("error: screenshot: {e}");
+                    std::process::exit(1);
+                }
+                eprintln!("wrote {}", path.display());
+                if a.bench.is_none() {
+                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                    return None;
+                }
+                a.screenshot = None;
+            }
+        }
+    }
+    let kind = a.bench?;
+    let m = match a.measuring.as_mut() {
+        Some(m) => m,
+        None => {
+            start(app, kind, &a);
+            a.measuring = Some(Measure {
+                first_ui: app.ui.timings.ui_ms.len(),
+                first_lambda: app.ui.timings.lambda_ms.len(),
+                last_frame: Instant::now(),
+                intervals_ms: Vec::new(),
+                done: 0,
+            });
+            return Some(a);
+        }
+    };
+    m.intervals_ms.push(m.last_frame.elapsed().as_secs_f64() * 1e3);
+    m.last_frame = Instant::now();
+    m.done += 1;
+    match kind {
+        BenchKind::Scrub => {
+            let (first, last) = app.ui.loaded.as_ref().map_or((0, 0), super::state::Loaded::frame_range);
+            app.ui.scrub = if app.ui.scrub >= last { first } else { app.ui.scrub + 1 };
+        }
+        BenchKind::Lambda if m.done % 15 == 0 => {
+            let mut s = app.doc.synthesis;
+            s.lambda = if s.lambda > 0.5 { 0.1 } else { 1.0 };
+            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
+        }
+        _ => {}
+    }
+    if m.done < a.frames {
+        return Some(a);
+    }
+    let ui_ms = &app.ui.timings.ui_ms[m.first_ui..];
+    let lambda_ms = &app.ui.timings.lambda_ms[m.first_lambda..];
+    println!(
+        "{{\"bench\": \"{kind:?}\", \"frames\": {}, \"ui_ms_p50\": {:.3}, \"ui_ms_p95\": {:.3}, \"interval_ms_p50\": {:.3}, \"interval_ms_p95\": {:.3}, \"lambda_samples\": {}, \"lambda_ms_p50\": {:.3}, \"lambda_ms_p95\": {:.3}, \"backend\": \"{}\", \"training_running\": {}}}",
+        ui_ms.len(),
+        percentile(ui_ms, 50.0),
+        percentile(ui_ms, 95.0),
+        percentile(&m.intervals_ms, 50.0),
+        percentile(&m.intervals_ms, 95.0),
+        lambda_ms.len(),
+        percentile(lambda_ms, 50.0),
+        percentile(lambda_ms, 95.0),
+        app.ui.backend,
+        app.ui.train.running,
+    );
+    app.worker.train_control.cancel();
+    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+    None
+}
+
+fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
+    match kind {
+        BenchKind::Scrub | BenchKind::Lambda => {
+            if kind == BenchKind::Lambda {
+                let mut s = app.doc.synthesis;
+                s.method = Method::Detail;
+                app.push(Command::SetSynthesis { synthesis: s, gesture: None });
+            }
+        }
+        BenchKind::Play => app.act(Action::PlayPause),
+        BenchKind::Train => {
+            let video = app.doc.resolve(app.doc_path.as_deref(), &app.doc.source);
+            let _ = std::fs::create_dir_all(&a.scratch);
+            let out = a.scratch.join("bench.model.chad");
+            let mut config = crate::model::train::TrainConfig::default();
+            config.final_epochs = 50;
+            app.worker.send(crate::worker::Job::Train(crate::worker::TrainRequest {
+                video,
+                preprocess: app.doc.preprocess.clone(),
+                out,
+                resume: false,
+                config,
+                gan: None,
+            }));
+            app.ui.train.running = true;
+            app.act(Action::PlayPause);
+        }
+    }
+}
+
+fn save_png(path: &std::path::Path, img: &egui::ColorImage) -> Result<(), String> {
+    let [w, h] = img.size;
+    let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_array()).collect();
+    let rgba = image::RgbaImage::from_raw(w as u32, h as u32, bytes).ok_or("bad screenshot size")?;
+    let mut png = Vec::new();
+    rgba.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).map_err(|e| e.to_string())?;
+    crate::model::file::write_atomic(path, &png).map_err(|e| format!("{e:#}"))
+}

@@ -1,0 +1,67 @@
+//! The editor's own files in its config folder: recent projects and the autosave.
+//! Without a folder (tests) nothing is read or written.
+
+use std::path::{Path, PathBuf};
+
+use crate::project::Project;
+
+/// Most recent files listed.
+const RECENT: usize = 10;
+
+pub struct Config {
+    dir: Option<PathBuf>,
+    recent: Vec<PathBuf>,
+}
+
+/// The default config folder: `$CHAD_CONFIG_DIR`, else `$XDG_CONFIG_HOME/chad-studio`, else
+/// `~/.config/chad-studio`.
+pub fn default_dir() -> Option<PathBuf> {
+    if let Some(d) = std::env::var_os("CHAD_CONFIG_DIR") {
+        return Some(PathBuf::from(d));
+    }
+    let base = std::env::var_os("XDG_CONFIG_HOME").map(PathBuf::from).or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
+    Some(base.join("chad-studio"))
+}
+
+impl Config {
+    pub fn load(dir: Option<PathBuf>) -> Self {
+        let recent = dir
+            .as_ref()
+            .and_then(|d| std::fs::read_to_string(d.join("recent.json")).ok())
+            .and_then(|t| serde_json::from_str::<Vec<PathBuf>>(&t).ok())
+            .unwrap_or_default();
+        Self { dir, recent }
+    }
+
+    pub fn recent(&self) -> &[PathBuf] {
+        &self.recent
+    }
+
+    /// Puts `path` first in the recent list and writes it.
+    pub fn add_recent(&mut self, path: &Path) {
+        let abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+        self.recent.retain(|p| p != &abs);
+        self.recent.insert(0, abs);
+        self.recent.truncate(RECENT);
+        if let Some(d) = &self.dir {
+            let _ = std::fs::create_dir_all(d);
+            if let Ok(t) = serde_json::to_string_pretty(&self.recent) {
+                let _ = crate::model::file::write_atomic(&d.join("recent.json"), t.as_bytes());
+            }
+        }
+    }
+
+    pub fn autosave_path(&self) -> Option<PathBuf> {
+        self.dir.as_ref().map(|d| d.join("autosave.chad"))
+    }
+
+    /// Writes the document to the autosave file (atomically).
+    pub fn autosave(&self, doc: &Project) -> anyhow::Result<()> {
+        let Some(p) = self.autosave_path() else { return Ok(()) };
+        if let Some(d) = p.parent() {
+            std::fs::create_dir_all(d)?;
+        }
+        doc.save(&p)?;
+        Ok(())
+    }
+}

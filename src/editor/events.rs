@@ -1,0 +1,138 @@
+//! Worker events → UI state.
+
+use super::state::{Fix, Loaded, SegmentFrames, SegmentStatus};
+use super::EditorApp;
+use crate::worker::{Event, LoadError, Task};
+
+/// Applies every event that has arrived.
+pub fn drain(app: &mut EditorApp, ctx: &egui::Context) {
+    while let Ok(event) = app.worker.events.try_recv() {
+        handle(app, ctx, event);
+    }
+}
+
+fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
+    let ui = &mut app.ui;
+    match event {
+        Event::Progress { task, done, total, message } => ui.progress(task, done, total, message),
+        Event::Opened { model, clip, from_checkpoint, .. } => {
+            ui.finish(Task::Open);
+            let loaded = Loaded { model, clip, from_checkpoint };
+            let (first, last) = loaded.frame_range();
+            if !(first..=last).contains(&ui.scrub) {
+                ui.scrub = app.doc.keys.first().map_or(first, |k| k.source_frame).clamp(first, last);
+            }
+            ui.loaded = Some(loaded);
+            ui.segments.clear();
+            ui.status.clear();
+            ui.source_textures.clear();
+            app.sent = None;
+            if from_checkpoint {
+                ui.train.checkpoints += 1;
+            } else if ui.notice.as_ref().is_some_and(|n| n.fix.is_some()) {
+                ui.notice = None;
+            }
+        }
+        Event::OpenFailed(e) => {
+            ui.finish(Task::Open);
+            let fix = match e {
+                LoadError::ModelMissing(_) | LoadError::Model(_) => Some(Fix::LocateModel),
+                LoadError::SourceMissing(_) | LoadError::Source(_) | LoadError::WrongClip(_) => Some(Fix::LocateSource),
+                LoadError::Cancelled => None,
+            };
+            ui.error(e.to_string(), fix);
+        }
+        Event::Segment { key, frames, lambda, millis } => {
+            ui.finish(Task::Render);
+            let n = frames.len();
+            ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda, millis });
+            ui.status.insert(key, SegmentStatus::Ready);
+        }
+        Event::RenderFailed { key, error } => {
+            ui.finish(Task::Render);
+            ui.status.insert(key, SegmentStatus::Failed(error.clone()));
+            ui.error(format!("in-betweens failed: {error}"), None);
+        }
+        Event::Reblended { key, index, frame, lambda, .. } => {
+            if let Some(seg) = ui.segments.get_mut(&key) {
+                let tex = super::textures::upload(ctx, "reblend", &frame);
+                if let Some(slot) = seg.textures.get_mut(index) {
+                    *slot = Some(tex);
+                }
+                let mut frames = seg.frames.as_ref().clone();
+                if let Some(f) = frames.get_mut(index) {
+                    *f = frame;
+                }
+                seg.frames = std::sync::Arc::new(frames);
+            }
+            if let Some((l, at)) = ui.timings.lambda_changed_at {
+                if l == lambda {
+                    ui.timings.lambda_ms.push(at.elapsed().as_secs_f64() * 1e3);
+                    ui.timings.lambda_changed_at = None;
+                }
+            }
+        }
+        Event::Exported { files } => {
+            ui.finish(Task::Export);
+            ui.tell(format!("exported {} files to {}", files.len(), files.first().and_then(|f| f.parent()).map_or(String::new(), |p| p.display().to_string())));
+            ui.last_export = files;
+        }
+        Event::ExportFailed(e) => {
+            ui.finish(Task::Export);
+            ui.error(format!("export failed: {e}"), None);
+        }
+        Event::Probed { path, first, width, height, frames, fps } => {
+            if let super::state::Dialog::NewModel(nm) = &mut ui.dialog {
+                if nm.video == path {
+                    nm.first = Some(first);
+                    nm.width = width;
+                    nm.height = height;
+                    nm.frames = frames;
+                    nm.fps = fps;
+                    nm.size = width.min(height);
+                    nm.x = (width - nm.size) / 2;
+                    nm.y = (height - nm.size) / 2;
+                }
+            }
+        }
+        Event::ProbeFailed { path, error } => {
+            if let super::state::Dialog::NewModel(nm) = &mut ui.dialog {
+                if nm.video == path {
+                    nm.error = Some(error);
+                }
+            }
+        }
+        Event::TrainLoss { generator, step, total, loss } => {
+            let t = &mut ui.train;
+            t.running = true;
+            t.step = step;
+            t.total = total;
+            t.generator = generator;
+            let series = if generator { &mut t.generator_loss } else { &mut t.manifold_loss };
+            series.push([step as f64, f64::from(loss)]);
+        }
+        Event::TrainFinished { model } => {
+            ui.finish(Task::Train);
+            ui.train.running = false;
+            ui.tell(format!("training finished: {}", model.display()));
+            app.reopen();
+        }
+        Event::TrainFailed(e) => {
+            ui.finish(Task::Train);
+            ui.train.running = false;
+            ui.error(format!("training failed: {e}"), None);
+        }
+        Event::Cancelled(task) => {
+            ui.finish(task);
+            if task == Task::Train {
+                ui.train.running = false;
+                ui.tell("training cancelled; the checkpoint is kept: train again to resume");
+            } else {
+                ui.tell("cancelled");
+            }
+        }
+        Event::Backend { gpu, info } => {
+            ui.backend = if gpu { format!("GPU: {info}") } else { "CPU".into() };
+        }
+    }
+}

@@ -1,0 +1,191 @@
+//! The inspector: synthesis settings (method, path, λ, α, β, k), the selected keyframe, the
+//! project's frame rate, the model, and training.
+
+use super::actions::Action;
+use super::dialogs::Pick;
+use super::EditorApp;
+use crate::inbetween::{Align, Method};
+use crate::path::{Ease, PathKind};
+use crate::project::{Command, Synthesis};
+
+pub fn inspector_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
+    egui::Panel::right("inspector").resizable(true).default_size(300.0).show(ui, |ui| {
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            synthesis_ui(app, ui);
+            ui.separator();
+            key_ui(app, ui);
+            ui.separator();
+            model_ui(app, ui);
+            super::train_panel::training_ui(app, ui);
+        });
+    });
+}
+
+/// Emits a synthesis change; drags of one slider share a gesture (one undo step).
+fn set_synthesis(app: &mut EditorApp, s: Synthesis, r: &egui::Response) {
+    if r.drag_started() {
+        app.ui.gesture = Some(app.ui.next_gesture);
+        app.ui.next_gesture += 1;
+    }
+    let gesture = if r.dragged() || r.drag_stopped() { app.ui.gesture } else { None };
+    if s != app.doc.synthesis {
+        app.push(Command::SetSynthesis { synthesis: s, gesture });
+    }
+}
+
+fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
+    ui.heading("In-betweens");
+    let has_gan = app.ui.loaded.as_ref().is_some_and(super::state::Loaded::has_generator);
+    let mut s = app.doc.synthesis;
+    egui::Grid::new("synthesis").num_columns(2).show(ui, |ui| {
+        ui.label("Method");
+        let before = s.method;
+        egui::ComboBox::from_id_salt("method").selected_text(method_label(s.method)).show_ui(ui, |ui| {
+            for m in Method::ALL {
+                let needs_gan = matches!(m, Method::Gan | Method::Detail);
+                ui.add_enabled_ui(has_gan || !needs_gan, |ui| {
+                    ui.selectable_value(&mut s.method, m, method_label(m)).on_disabled_hover_text("this model has no generator");
+                });
+            }
+        });
+        if s.method != before {
+            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
+        }
+        ui.end_row();
+        ui.label("Path");
+        let before = s.path;
+        egui::ComboBox::from_id_salt("path").selected_text(s.path.name()).show_ui(ui, |ui| {
+            for p in PathKind::ALL {
+                ui.selectable_value(&mut s.path, p, p.name());
+            }
+        });
+        if s.path != before {
+            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
+        }
+        ui.end_row();
+        let detail = s.method == Method::Detail;
+        ui.label("λ (structure ↔ detail)");
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.lambda, 0.0..=10.0).logarithmic(true).smallest_positive(0.001));
+        let r = r.on_hover_text("Screened-Poisson weight of the generated frame: 0 = all detail from the real frames, large = the generator's picture");
+        set_synthesis(app, s, &r);
+        ui.end_row();
+        ui.label("α (data)");
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.alpha, 0.0..=10.0));
+        set_synthesis(app, s, &r);
+        ui.end_row();
+        ui.label("β (smoothness)");
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.beta, 0.0..=10.0));
+        set_synthesis(app, s, &r);
+        ui.end_row();
+        ui.label("k (candidates)");
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.k, 1..=8));
+        set_synthesis(app, s, &r);
+        ui.end_row();
+        ui.label("Align");
+        let before = s.align;
+        ui.add_enabled_ui(detail, |ui| {
+            ui.selectable_value(&mut s.align, Align::Manifold, "manifold");
+            ui.selectable_value(&mut s.align, Align::Flow, "optical flow");
+        });
+        if s.align != before {
+            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
+        }
+        ui.end_row();
+    });
+}
+
+fn method_label(m: Method) -> &'static str {
+    match m {
+        Method::Warp => "warp (manifold)",
+        Method::Gan => "generator",
+        Method::Detail => "detail transfer",
+        Method::Crossfade => "cross-fade",
+    }
+}
+
+fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
+    ui.heading("Keyframe");
+    let Some(k) = app.ui.selected.and_then(|id| app.doc.key(id)).copied() else {
+        ui.weak("Click a keyframe on the timeline.");
+        fps_ui(app, ui);
+        return;
+    };
+    let next = app.doc.keys.iter().find(|n| n.time > k.time).map(|n| n.time);
+    let (first, last) = app.ui.loaded.as_ref().map_or((0, u32::MAX), super::state::Loaded::frame_range);
+    egui::Grid::new("key").num_columns(2).show(ui, |ui| {
+        ui.label("At frame");
+        ui.label(k.time.to_string());
+        ui.end_row();
+        ui.label("Source frame");
+        let mut f = k.source_frame;
+        if ui.add(egui::DragValue::new(&mut f).range(first..=last)).changed() {
+            app.push(Command::SetKeySource { id: k.id, source_frame: f });
+        }
+        ui.end_row();
+        if let Some(next) = next {
+            ui.label("In-betweens");
+            let mut n = next - k.time - 1;
+            if ui.add(egui::DragValue::new(&mut n).range(0..=600)).on_hover_text("frames until the next keyframe; later keys move").changed() {
+                app.push(Command::SetInbetweens { id: k.id, inbetweens: n });
+            }
+            ui.end_row();
+            ui.label("Timing");
+            let mut e = k.ease;
+            egui::ComboBox::from_id_salt("ease").selected_text(e.name()).show_ui(ui, |ui| {
+                for c in Ease::ALL {
+                    ui.selectable_value(&mut e, c, c.name());
+                }
+            });
+            if e != k.ease {
+                app.push(Command::SetEase { id: k.id, ease: e });
+            }
+            ui.end_row();
+        }
+    });
+    ui.horizontal(|ui| {
+        if ui.button("Use scrubbed frame").on_hover_text("show the source viewer's frame at this key").clicked() {
+            app.push(Command::SetKeySource { id: k.id, source_frame: app.ui.scrub });
+        }
+        if ui.button("🗑 Delete").on_hover_text(format!("Delete this keyframe ({})", super::shortcuts::label(ui.ctx(), &super::shortcuts::DELETE_KEY))).clicked() {
+            app.push_action(Action::DeleteSelected);
+        }
+    });
+    fps_ui(app, ui);
+}
+
+fn fps_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
+    let mut fps = app.doc.fps;
+    ui.horizontal(|ui| {
+        ui.label("Frame rate");
+        if ui.add(egui::DragValue::new(&mut fps).range(1.0..=120.0).speed(0.1).suffix(" fps")).changed() {
+            app.push(Command::SetFps { fps });
+        }
+    });
+}
+
+fn model_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
+    ui.heading("Model");
+    match &app.ui.loaded {
+        Some(l) => {
+            let m = &l.model.meta;
+            ui.label(format!("{}², {} frames, |Z| = {}", m.res(), m.numbers.len(), l.model.k()));
+            ui.label(if l.has_generator() { "with generator γ" } else { "manifold only (warp and cross-fade)" });
+            if l.from_checkpoint {
+                ui.colored_label(egui::Color32::YELLOW, "preview from a training checkpoint");
+            }
+        }
+        None => {
+            ui.weak("no model loaded");
+        }
+    }
+    ui.weak(app.doc.model.display().to_string());
+    let mut gpu = app.ui.use_gpu;
+    let r = ui.add_enabled(app.ui.gpu_available, egui::Checkbox::new(&mut gpu, "Warp and blend on the GPU"));
+    r.on_hover_text(format!("now: {}", app.ui.backend)).on_disabled_hover_text("no GPU renderer");
+    if gpu != app.ui.use_gpu {
+        app.push_action(Action::UseGpu(gpu));
+    }
+    if ui.add_enabled(!app.ui.train.running, egui::Button::new("Train a model on a video…")).clicked() {
+        app.push_action(Action::Pick(Pick::NewFromVideo));
+    }
+}

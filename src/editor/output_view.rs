@@ -1,0 +1,59 @@
+//! The output viewer: the animation at the playhead (a keyframe or an in-between), with an
+//! optional onion skin of the neighbouring frames, and the transport buttons.
+
+use super::actions::Action;
+use super::shortcuts::{self as sc, label};
+use super::source_view::square;
+use super::state::Playback;
+use super::textures::output_texture;
+use super::EditorApp;
+
+pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
+    let ctx = ui.ctx().clone();
+    let t = app.ui.playhead;
+    let n = app.doc.frame_count();
+    let kind = if app.doc.key_at(t).is_some() { "keyframe" } else { "in-between" };
+    ui.heading(format!("Animation — frame {t} of {n} ({kind})"));
+    let side = square(ui.available_size() - egui::vec2(0.0, 70.0));
+    let current = output_texture(app, &ctx, t);
+    let stale = current.is_none();
+    if let Some(tex) = &current {
+        app.ui.last_output = Some(tex.clone());
+    }
+    let (rect, _) = ui.allocate_exact_size(side, egui::Sense::hover());
+    let uv = egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
+    let painter = ui.painter_at(rect);
+    painter.rect_filled(rect, 0.0, egui::Color32::from_gray(24));
+    if let Some(tex) = current.or_else(|| app.ui.last_output.clone()) {
+        painter.image(tex.id(), rect, uv, egui::Color32::WHITE);
+    }
+    if app.ui.onion {
+        let neighbours = [t.checked_sub(1), (t + 1 < n).then_some(t + 1)];
+        let tints = [egui::Color32::from_rgba_unmultiplied(255, 120, 120, 70), egui::Color32::from_rgba_unmultiplied(120, 200, 255, 70)];
+        for (nb, tint) in neighbours.into_iter().zip(tints) {
+            if let Some(tex) = nb.and_then(|f| output_texture(app, &ctx, f)) {
+                painter.image(tex.id(), rect, uv, tint);
+            }
+        }
+    }
+    if stale && app.doc.keys.len() >= 2 {
+        painter.text(rect.left_top() + egui::vec2(8.0, 8.0), egui::Align2::LEFT_TOP, "computing…", egui::FontId::proportional(14.0), egui::Color32::YELLOW);
+    }
+    ui.horizontal(|ui| {
+        let playing = matches!(app.ui.playback, Playback::Playing { .. });
+        let buttons: [(&str, Action, &egui::KeyboardShortcut, &str); 5] = [
+            ("⏮", Action::Home, &sc::HOME, "First frame"),
+            ("◀", Action::Step(-1), &sc::PREV, "Previous frame"),
+            (if playing { "⏸" } else { "▶" }, Action::PlayPause, &sc::PLAY, if playing { "Pause" } else { "Play" }),
+            ("▶|", Action::Step(1), &sc::NEXT, "Next frame"),
+            ("⏭", Action::End, &sc::END, "Last frame"),
+        ];
+        for (text, action, shortcut, tip) in buttons {
+            if ui.button(text).on_hover_text(format!("{tip} ({})", label(&ctx, shortcut))).clicked() {
+                app.push_action(action);
+            }
+        }
+        ui.checkbox(&mut app.ui.looping, "Loop");
+        ui.checkbox(&mut app.ui.onion, "Onion skin");
+    });
+}

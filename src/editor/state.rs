@@ -1,0 +1,229 @@
+//! Transient editor state — what is on screen and what is running — kept apart from the
+//! document ([`crate::project::Project`]), which only commands change.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::model::Model;
+use crate::project::segments::SegmentKey;
+use crate::video::Clip;
+use crate::worker::{Cancel, Rgba, Task};
+
+/// Playback of the animation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Playback {
+    Stopped,
+    /// Playing since input time `since_secs`, when the playhead was at `from_frame`.
+    Playing { since_secs: f64, from_frame: u32 },
+}
+
+/// The model and clip the worker has loaded.
+#[derive(Clone)]
+pub struct Loaded {
+    pub model: Arc<Model>,
+    pub clip: Arc<Clip>,
+    /// Loaded from a training checkpoint (training still running).
+    pub from_checkpoint: bool,
+}
+
+impl Loaded {
+    /// First and last source frame number keys may show.
+    pub fn frame_range(&self) -> (u32, u32) {
+        let m = &self.model.meta.held_to_kept;
+        (m.first().map_or(0, |p| p.0), m.last().map_or(0, |p| p.0))
+    }
+
+    pub fn has_generator(&self) -> bool {
+        self.model.gan.is_some()
+    }
+}
+
+/// A computed segment as the UI holds it: the worker's images, uploaded lazily.
+pub struct SegmentFrames {
+    pub frames: Arc<Vec<Rgba>>,
+    pub textures: Vec<Option<egui::TextureHandle>>,
+    pub lambda: f32,
+    pub millis: f64,
+}
+
+/// The state of a segment on the timeline.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SegmentStatus {
+    Ready,
+    Computing,
+    Failed(String),
+}
+
+/// A long job shown in the status bar.
+#[derive(Debug, Clone)]
+pub struct Running {
+    pub task: Task,
+    pub done: u64,
+    pub total: u64,
+    pub message: String,
+    pub cancel: Option<Cancel>,
+}
+
+/// A problem the artist can fix by pointing at a file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Fix {
+    LocateModel,
+    LocateSource,
+}
+
+/// The status bar's message.
+#[derive(Debug, Clone)]
+pub struct Notice {
+    pub text: String,
+    pub error: bool,
+    pub fix: Option<Fix>,
+}
+
+/// Training from the editor.
+#[derive(Debug, Clone, Default)]
+pub struct TrainView {
+    pub running: bool,
+    pub paused: bool,
+    /// (step, loss) of χ and of γ's L1.
+    pub manifold_loss: Vec<[f64; 2]>,
+    pub generator_loss: Vec<[f64; 2]>,
+    pub step: u64,
+    pub total: u64,
+    pub generator: bool,
+    pub out: Option<PathBuf>,
+    pub checkpoints: u32,
+}
+
+/// The new-model dialog: a probed video and the crop being chosen.
+#[derive(Debug, Clone)]
+pub struct NewModel {
+    pub video: PathBuf,
+    pub first: Option<Rgba>,
+    pub width: u32,
+    pub height: u32,
+    pub fps: Option<f64>,
+    pub frames: Option<usize>,
+    pub box_crop: bool,
+    pub x: u32,
+    pub y: u32,
+    pub size: u32,
+    pub margin: u32,
+    pub res: u32,
+    pub quick: bool,
+    pub error: Option<String>,
+}
+
+/// Which modal window is open.
+#[derive(Debug, Clone, Default)]
+pub enum Dialog {
+    #[default]
+    None,
+    Export,
+    NewModel(Box<NewModel>),
+    About,
+}
+
+/// Timings the editor keeps for its figures (see `chad edit --bench`).
+#[derive(Debug, Clone, Default)]
+pub struct Timings {
+    /// Time spent in each `ui()` call, milliseconds.
+    pub ui_ms: Vec<f64>,
+    /// λ change in the UI → re-blended frame uploaded, milliseconds.
+    pub lambda_ms: Vec<f64>,
+    pub lambda_changed_at: Option<(f32, Instant)>,
+}
+
+/// Key drag on the timeline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KeyDrag {
+    pub id: crate::project::KeyId,
+    pub time: u32,
+}
+
+/// Everything transient.
+pub struct UiState {
+    pub loaded: Option<Loaded>,
+    pub playhead: u32,
+    /// The source frame being scrubbed (a source frame number).
+    pub scrub: u32,
+    pub playback: Playback,
+    pub looping: bool,
+    pub onion: bool,
+    pub selected: Option<crate::project::KeyId>,
+    pub drag: Option<KeyDrag>,
+    pub segments: HashMap<SegmentKey, SegmentFrames>,
+    pub status: HashMap<SegmentKey, SegmentStatus>,
+    pub source_textures: HashMap<usize, egui::TextureHandle>,
+    /// The last output frame shown (stays while the next one is computed).
+    pub last_output: Option<egui::TextureHandle>,
+    pub running: Vec<Running>,
+    pub notice: Option<Notice>,
+    pub train: TrainView,
+    pub dialog: Dialog,
+    pub timings: Timings,
+    pub backend: String,
+    pub gpu_available: bool,
+    pub use_gpu: bool,
+    pub last_export: Vec<PathBuf>,
+    /// Gesture id of the slider being dragged (one undo step per drag).
+    pub gesture: Option<u64>,
+    pub next_gesture: u64,
+}
+
+impl UiState {
+    pub fn new(use_gpu: bool, gpu_available: bool) -> Self {
+        Self {
+            loaded: None,
+            playhead: 0,
+            scrub: 0,
+            playback: Playback::Stopped,
+            looping: true,
+            onion: false,
+            selected: None,
+            drag: None,
+            segments: HashMap::new(),
+            status: HashMap::new(),
+            source_textures: HashMap::new(),
+            last_output: None,
+            running: Vec::new(),
+            notice: None,
+            train: TrainView::default(),
+            dialog: Dialog::None,
+            timings: Timings::default(),
+            backend: String::new(),
+            gpu_available,
+            use_gpu,
+            last_export: Vec::new(),
+            gesture: None,
+            next_gesture: 1,
+        }
+    }
+
+    /// Sets the message of the status bar.
+    pub fn tell(&mut self, text: impl Into<String>) {
+        self.notice = Some(Notice { text: text.into(), error: false, fix: None });
+    }
+
+    /// Sets an error in the status bar.
+    pub fn error(&mut self, text: impl Into<String>, fix: Option<Fix>) {
+        self.notice = Some(Notice { text: text.into(), error: true, fix });
+    }
+
+    /// Starts or updates the status of a long job.
+    pub fn progress(&mut self, task: Task, done: u64, total: u64, message: String) {
+        match self.running.iter_mut().find(|r| r.task == task) {
+            Some(r) => {
+                r.done = done;
+                r.total = total;
+                r.message = message;
+            }
+            None => self.running.push(Running { task, done, total, message, cancel: None }),
+        }
+    }
+
+    pub fn finish(&mut self, task: Task) {
+        self.running.retain(|r| r.task != task);
+    }
+}

@@ -1,0 +1,51 @@
+//! The status bar: running jobs with progress and cancel, the last message or error (with a
+//! button to fix a missing file), and where warps and blends run.
+
+use super::actions::Action;
+use super::dialogs::Pick;
+use super::state::Fix;
+use super::EditorApp;
+use crate::worker::Task;
+
+fn task_name(t: Task) -> &'static str {
+    match t {
+        Task::Open => "Opening",
+        Task::Render => "In-betweens",
+        Task::Export => "Export",
+        Task::Train => "Training",
+    }
+}
+
+pub fn status_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
+    egui::Panel::bottom("status bar").show(ui, |ui| {
+        ui.horizontal(|ui| {
+            for r in app.ui.running.clone() {
+                ui.label(format!("{}: {}", task_name(r.task), r.message));
+                if r.total > 0 {
+                    ui.add(egui::ProgressBar::new(r.done as f32 / r.total as f32).desired_width(120.0).show_percentage());
+                } else {
+                    ui.add(egui::Spinner::new());
+                }
+                if r.cancel.is_some() && ui.small_button("Cancel").clicked() {
+                    app.push_action(Action::CancelTask(r.task));
+                }
+                ui.separator();
+            }
+            if let Some(n) = app.ui.notice.clone() {
+                let color = if n.error { ui.visuals().error_fg_color } else { ui.visuals().text_color() };
+                ui.colored_label(color, &n.text);
+                match n.fix {
+                    Some(Fix::LocateModel) if ui.button("Locate model…").clicked() => app.push_action(Action::Pick(Pick::LocateModel)),
+                    Some(Fix::LocateSource) if ui.button("Locate clip…").clicked() => app.push_action(Action::Pick(Pick::LocateSource)),
+                    _ => {}
+                }
+                if ui.small_button("✖").on_hover_text("dismiss").clicked() {
+                    app.ui.notice = None;
+                }
+            }
+            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+                ui.weak(&app.ui.backend);
+            });
+        });
+    });
+}

@@ -1,0 +1,111 @@
+//! Training from the editor: the new-model window (crop over a preview of the clip's first
+//! frame, resolution, length) and the training section of the inspector (progress, live loss
+//! plot, pause/resume/cancel).
+
+use super::actions::Action;
+use super::state::Dialog;
+use super::EditorApp;
+
+pub fn training_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
+    let t = &app.ui.train;
+    if !t.running && t.manifold_loss.is_empty() {
+        return;
+    }
+    ui.separator();
+    ui.heading("Training");
+    let phase = if t.generator { "generator γ" } else { "manifold χ" };
+    let frac = if t.total > 0 { t.step as f32 / t.total as f32 } else { 0.0 };
+    ui.add(egui::ProgressBar::new(frac).text(format!("{phase}: step {} of {}", t.step, t.total)));
+    if t.checkpoints > 0 {
+        ui.weak(format!("preview uses checkpoint {}", t.checkpoints));
+    }
+    let manifold: Vec<[f64; 2]> = t.manifold_loss.clone();
+    let generator: Vec<[f64; 2]> = t.generator_loss.clone();
+    egui_plot::Plot::new("loss plot").height(120.0).allow_scroll(false).allow_zoom(false).allow_drag(false).show(ui, |plot| {
+        plot.line(egui_plot::Line::new("warp loss", manifold));
+        if !generator.is_empty() {
+            plot.line(egui_plot::Line::new("γ L1", generator));
+        }
+    });
+    let (running, paused) = (app.ui.train.running, app.ui.train.paused);
+    ui.horizontal(|ui| {
+        if running {
+            if ui.button(if paused { "▶ Resume" } else { "⏸ Pause" }).clicked() {
+                app.push_action(Action::PauseTraining(!paused));
+            }
+            if ui.button("✖ Cancel").on_hover_text("stop and keep the checkpoint; training again resumes").clicked() {
+                app.push_action(Action::CancelTraining);
+            }
+        }
+    });
+}
+
+pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
+    let Dialog::NewModel(mut nm) = app.ui.dialog.clone() else { return };
+    let mut open = true;
+    let mut train = false;
+    egui::Window::new("New model from a video").open(&mut open).collapsible(false).default_width(520.0).show(ctx, |ui| {
+        ui.label(nm.video.display().to_string());
+        if let Some(e) = &nm.error {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+            return;
+        }
+        let Some(first) = nm.first.clone() else {
+            ui.add(egui::Spinner::new());
+            return;
+        };
+        ui.label(format!(
+            "{}×{}{}{}",
+            nm.width,
+            nm.height,
+            nm.frames.map_or(String::new(), |n| format!(", {n} frames")),
+            nm.fps.map_or(String::new(), |f| format!(", {f:.1} fps"))
+        ));
+        // The preview with the crop square drawn over it.
+        let tex = super::textures::upload(ctx, "probe", &first);
+        let scale = 480.0 / first.width as f32;
+        let size = egui::vec2(480.0, first.height as f32 * scale);
+        let r = ui.add(egui::Image::new((tex.id(), size)).sense(egui::Sense::drag()));
+        let img_scale = size.x / nm.width.max(1) as f32;
+        let crop = if nm.box_crop {
+            crate::video::Crop::Box { x: nm.x, y: nm.y, size: nm.size, margin: nm.margin }
+        } else {
+            crate::video::Crop::Center
+        };
+        let (x0, y0, side) = crate::video::crop_rect(&crop, nm.width, nm.height);
+        let sq = egui::Rect::from_min_size(r.rect.min + egui::vec2(x0 as f32, y0 as f32) * img_scale, egui::vec2(side as f32, side as f32) * img_scale);
+        ui.painter().rect_stroke(sq, 0.0, egui::Stroke::new(2.0, egui::Color32::YELLOW), egui::StrokeKind::Inside);
+        if nm.box_crop && r.dragged() {
+            let d = r.drag_delta() / img_scale;
+            nm.x = (nm.x as f32 + d.x).clamp(0.0, nm.width.saturating_sub(nm.size) as f32) as u32;
+            nm.y = (nm.y as f32 + d.y).clamp(0.0, nm.height.saturating_sub(nm.size) as f32) as u32;
+        }
+        ui.horizontal(|ui| {
+            ui.radio_value(&mut nm.box_crop, false, "centre square");
+            ui.radio_value(&mut nm.box_crop, true, "box (drag it on the picture)");
+        });
+        if nm.box_crop {
+            ui.horizontal(|ui| {
+                let max_side = nm.width.min(nm.height).max(1);
+                ui.add(egui::DragValue::new(&mut nm.x).range(0..=nm.width).prefix("x "));
+                ui.add(egui::DragValue::new(&mut nm.y).range(0..=nm.height).prefix("y "));
+                ui.add(egui::DragValue::new(&mut nm.size).range(8..=max_side).prefix("size "));
+                ui.add(egui::DragValue::new(&mut nm.margin).range(0..=max_side / 2).prefix("margin "));
+            });
+        }
+        ui.horizontal(|ui| {
+            ui.label("Resolution");
+            ui.radio_value(&mut nm.res, 128, "128²");
+            ui.radio_value(&mut nm.res, 256, "256²");
+        });
+        ui.horizontal(|ui| {
+            ui.radio_value(&mut nm.quick, true, "quick (minutes: to try the clip)");
+            ui.radio_value(&mut nm.quick, false, "full (best quality; long on a CPU)");
+        });
+        train = ui.button("Train").clicked();
+    });
+    app.ui.dialog = if open { Dialog::NewModel(nm) } else { Dialog::None };
+    if train {
+        app.push_action(Action::StartTraining);
+    }
+}

@@ -1,0 +1,224 @@
+//! Every edit of a [`Project`] is a [`Command`] value applied by [`apply`], the one place
+//! that changes the document. The UI only emits commands; [`super::History`] wraps `apply`
+//! with undo/redo.
+
+use std::path::PathBuf;
+
+use super::{ExportSettings, KeyFrame, KeyId, Project, Synthesis};
+use crate::path::Ease;
+use crate::video::Preprocess;
+
+/// One document edit.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// Puts `source_frame` at output frame `time`: a new key, or the existing key there now
+    /// shows that frame.
+    AddKey { time: u32, source_frame: u32 },
+    /// Retimes a key.
+    MoveKey { id: KeyId, time: u32 },
+    DeleteKey { id: KeyId },
+    /// Changes the source frame a key shows.
+    SetKeySource { id: KeyId, source_frame: u32 },
+    /// Timing of the segment starting at key `id`.
+    SetEase { id: KeyId, ease: Ease },
+    /// Makes the segment starting at key `id` have `inbetweens` frames, shifting every later key.
+    SetInbetweens { id: KeyId, inbetweens: u32 },
+    /// Synthesis settings. Commands with the same `gesture` (one slider drag) undo as one.
+    SetSynthesis { synthesis: Synthesis, gesture: Option<u64> },
+    SetFps { fps: f32 },
+    SetExport(ExportSettings),
+    /// Points the project at a (moved) source clip.
+    SetSource(PathBuf),
+    /// Points the project at a (moved or newly trained) model.
+    SetModel(PathBuf),
+    SetPreprocess(Preprocess),
+}
+
+/// What the document allows that it cannot know alone: the source frames the model knows.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Bounds {
+    /// First and last source frame number a key may show (`None`: not known yet, accept any).
+    pub source_frames: Option<(u32, u32)>,
+}
+
+/// Why a command was refused (the document is unchanged).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CommandError {
+    #[error("source frame {frame} is out of range: the model knows frames {first}..={last}")]
+    FrameOutOfRange { frame: u32, first: u32, last: u32 },
+    #[error("there is no keyframe with id {0}")]
+    NoSuchKey(u64),
+    #[error("output frame {0} already has a keyframe")]
+    TimeTaken(u32),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// What an applied command did, for the UI (e.g. select the key it made).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Outcome {
+    /// The key the command created or changed.
+    pub key: Option<KeyId>,
+    /// Whether the document changed.
+    pub changed: bool,
+}
+
+fn check_frame(bounds: &Bounds, frame: u32) -> Result<(), CommandError> {
+    match bounds.source_frames {
+        Some((first, last)) if frame < first || frame > last => Err(CommandError::FrameOutOfRange { frame, first, last }),
+        _ => Ok(()),
+    }
+}
+
+fn index_of(doc: &Project, id: KeyId) -> Result<usize, CommandError> {
+    doc.keys.iter().position(|k| k.id == id).ok_or(CommandError::NoSuchKey(id.0))
+}
+
+/// Applies `cmd` to `doc`. On error `doc` is unchanged.
+pub fn apply(doc: &mut Project, cmd: &Command, bounds: &Bounds) -> Result<Outcome, CommandError> {
+    let before = doc.clone();
+    let key = apply_inner(doc, cmd, bounds)?;
+    Ok(Outcome { key, changed: *doc != before })
+}
+
+fn apply_inner(doc: &mut Project, cmd: &Command, bounds: &Bounds) -> Result<Option<KeyId>, CommandError> {
+    match cmd {
+        Command::AddKey { time, source_frame } => {
+            check_frame(bounds, *source_frame)?;
+            if let Some(k) = doc.keys.iter_mut().find(|k| k.time == *time) {
+                k.source_frame = *source_frame;
+                return Ok(Some(k.id));
+            }
+            let id = KeyId(doc.next_key_id);
+            doc.next_key_id += 1;
+            let at = doc.keys.partition_point(|k| k.time < *time);
+            doc.keys.insert(at, KeyFrame { id, time: *time, source_frame: *source_frame, ease: Ease::Linear });
+            Ok(Some(id))
+        }
+        Command::MoveKey { id, time } => {
+            let i = index_of(doc, *id)?;
+            if doc.keys.iter().any(|k| k.time == *time && k.id != *id) {
+                return Err(CommandError::TimeTaken(*time));
+            }
+            let mut key = doc.keys.remove(i);
+            key.time = *time;
+            let at = doc.keys.partition_point(|k| k.time < *time);
+            doc.keys.insert(at, key);
+            Ok(Some(*id))
+        }
+        Command::DeleteKey { id } => {
+            let i = index_of(doc, *id)?;
+            doc.keys.remove(i);
+            Ok(None)
+        }
+        Command::SetKeySource { id, source_frame } => {
+            check_frame(bounds, *source_frame)?;
+            let i = index_of(doc, *id)?;
+            doc.keys[i].source_frame = *source_frame;
+            Ok(Some(*id))
+        }
+        Command::SetEase { id, ease } => {
+            let i = index_of(doc, *id)?;
+            doc.keys[i].ease = *ease;
+            Ok(Some(*id))
+        }
+        Command::SetInbetweens { id, inbetweens } => {
+            let i = index_of(doc, *id)?;
+            let Some(next) = doc.keys.get(i + 1).map(|k| k.time) else {
+                return Err(CommandError::Invalid("the last keyframe starts no segment".into()));
+            };
+            let want = doc.keys[i].time.checked_add(inbetweens + 1).ok_or_else(|| CommandError::Invalid("too many in-betweens".into()))?;
+            let shift = i64::from(want) - i64::from(next);
+            for k in &mut doc.keys[i + 1..] {
+                k.time = u32::try_from(i64::from(k.time) + shift).map_err(|_| CommandError::Invalid("too many in-betweens".into()))?;
+            }
+            Ok(Some(*id))
+        }
+        Command::SetSynthesis { synthesis, .. } => {
+            if !(synthesis.lambda.is_finite() && synthesis.lambda >= 0.0) {
+                return Err(CommandError::Invalid(format!("λ must be ≥ 0, got {}", synthesis.lambda)));
+            }
+            if synthesis.k == 0 || !synthesis.alpha.is_finite() || !synthesis.beta.is_finite() {
+                return Err(CommandError::Invalid("k must be ≥ 1 and α, β finite".into()));
+            }
+            doc.synthesis = *synthesis;
+            Ok(None)
+        }
+        Command::SetFps { fps } => {
+            if !(fps.is_finite() && *fps > 0.0 && *fps <= 240.0) {
+                return Err(CommandError::Invalid(format!("frame rate must be in (0, 240], got {fps}")));
+            }
+            doc.fps = *fps;
+            Ok(None)
+        }
+        Command::SetExport(e) => {
+            if e.prefix.contains(['/', '\\']) || e.padding > 9 {
+                return Err(CommandError::Invalid("the prefix must not contain a path separator, and padding is at most 9".into()));
+            }
+            doc.export = e.clone();
+            Ok(None)
+        }
+        Command::SetSource(p) => {
+            doc.source = p.clone();
+            Ok(None)
+        }
+        Command::SetModel(p) => {
+            doc.model = p.clone();
+            Ok(None)
+        }
+        Command::SetPreprocess(p) => {
+            p.validate().map_err(|e| CommandError::Invalid(e.to_string()))?;
+            doc.preprocess = p.clone();
+            Ok(None)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::project::tests::sample;
+
+    const B: Bounds = Bounds { source_frames: Some((0, 100)) };
+
+    fn times(p: &Project) -> Vec<(u32, u32)> {
+        p.keys.iter().map(|k| (k.time, k.source_frame)).collect()
+    }
+
+    #[test]
+    fn add_inserts_in_time_order_or_replaces_the_frame_at_that_time() {
+        let mut p = sample();
+        let out = apply(&mut p, &Command::AddKey { time: 5, source_frame: 20 }, &B).unwrap();
+        assert_eq!(times(&p), vec![(0, 10), (5, 20), (12, 40), (30, 90)]);
+        assert_eq!(out.key, Some(KeyId(4)));
+        let out = apply(&mut p, &Command::AddKey { time: 12, source_frame: 41 }, &B).unwrap();
+        assert_eq!(out.key, Some(KeyId(2)));
+        assert_eq!(times(&p), vec![(0, 10), (5, 20), (12, 41), (30, 90)]);
+    }
+
+    #[test]
+    fn refused_commands_leave_the_document_alone() {
+        let mut p = sample();
+        let before = p.clone();
+        assert_eq!(
+            apply(&mut p, &Command::AddKey { time: 3, source_frame: 101 }, &B),
+            Err(CommandError::FrameOutOfRange { frame: 101, first: 0, last: 100 })
+        );
+        assert_eq!(apply(&mut p, &Command::MoveKey { id: KeyId(1), time: 12 }, &B), Err(CommandError::TimeTaken(12)));
+        assert_eq!(apply(&mut p, &Command::DeleteKey { id: KeyId(9) }, &B), Err(CommandError::NoSuchKey(9)));
+        let mut s = p.synthesis;
+        s.lambda = f32::NAN;
+        assert!(apply(&mut p, &Command::SetSynthesis { synthesis: s, gesture: None }, &B).is_err());
+        assert_eq!(p, before);
+    }
+
+    #[test]
+    fn move_keeps_keys_sorted_and_set_inbetweens_shifts_later_keys() {
+        let mut p = sample();
+        apply(&mut p, &Command::MoveKey { id: KeyId(1), time: 20 }, &B).unwrap();
+        assert_eq!(times(&p), vec![(12, 40), (20, 10), (30, 90)]);
+        apply(&mut p, &Command::SetInbetweens { id: KeyId(2), inbetweens: 3 }, &B).unwrap();
+        assert_eq!(times(&p), vec![(12, 40), (16, 10), (26, 90)]);
+        assert!(apply(&mut p, &Command::SetInbetweens { id: KeyId(3), inbetweens: 3 }, &B).is_err());
+    }
+}

@@ -1,0 +1,291 @@
+//! The editor's document: a project (`.chad`, JSON) names a source clip and a model and holds
+//! the animation — keyframes at output frame times, each showing one source frame — and the
+//! synthesis and export settings. Plain serde data with no UI or job state; every edit goes
+//! through [`command::apply`], which is what gives undo/redo ([`history`]) and headless tests.
+//!
+//! Keys are kept sorted by time with distinct times, so consecutive keys form the segments
+//! whose in-betweens the worker computes ([`segments`]).
+
+pub mod command;
+pub mod history;
+pub mod segments;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::inbetween::{Align, Method};
+use crate::path::{Ease, PathKind};
+use crate::video::Preprocess;
+
+pub use command::{apply, Command, CommandError};
+pub use history::History;
+pub use segments::{segment_specs, SegmentSpec};
+
+/// The `format` field of every project file.
+pub const PROJECT_FORMAT: &str = "chad-project";
+/// Version of the project layout; files of other versions are refused with a clear error.
+pub const PROJECT_VERSION: u32 = 1;
+
+/// A keyframe's stable identity (survives retiming, so selection and undo follow it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct KeyId(pub u64);
+
+/// One keyframe: the source frame `source_frame` shown at output frame `time`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct KeyFrame {
+    pub id: KeyId,
+    /// Output frame index (0-based).
+    pub time: u32,
+    /// Source frame number (0-based index for videos, file-name number for folders).
+    pub source_frame: u32,
+    /// Timing of the segment that starts at this key.
+    #[serde(default)]
+    pub ease: Ease,
+}
+
+/// How in-betweens are synthesised (see [`crate::inbetween`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Synthesis {
+    pub method: Method,
+    pub path: PathKind,
+    /// Detail transfer: screened-Poisson weight of the generated frame (0 = all detail).
+    pub lambda: f32,
+    pub alpha: f32,
+    pub beta: f32,
+    pub k: usize,
+    pub align: Align,
+}
+
+impl Default for Synthesis {
+    fn default() -> Self {
+        let d = crate::inbetween::DetailParams::default();
+        Self { method: Method::Warp, path: PathKind::Linear, lambda: d.lambda, alpha: d.alpha, beta: d.beta, k: d.k, align: d.align }
+    }
+}
+
+/// What an export writes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExportSettings {
+    /// Folder of the PNG sequence (`None`: ask).
+    pub folder: Option<PathBuf>,
+    pub prefix: String,
+    /// Digits of the frame number (zero padded).
+    pub padding: usize,
+    /// Number of the first file.
+    pub start_index: u32,
+    /// Also write `<prefix>.gif` beside the PNGs.
+    pub gif: bool,
+}
+
+impl Default for ExportSettings {
+    fn default() -> Self {
+        Self { folder: None, prefix: "frame_".into(), padding: 4, start_index: 1, gif: false }
+    }
+}
+
+/// The document.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Project {
+    pub format: String,
+    pub version: u32,
+    /// The source clip (relative paths are relative to the project file's folder).
+    pub source: PathBuf,
+    /// The trained model (same rule).
+    pub model: PathBuf,
+    /// Crop and resolution used when training a model from the source.
+    pub preprocess: Preprocess,
+    /// Playback rate of the animation.
+    pub fps: f32,
+    /// Sorted by time; times are distinct.
+    pub keys: Vec<KeyFrame>,
+    pub synthesis: Synthesis,
+    pub export: ExportSettings,
+    /// Next key id to hand out.
+    pub next_key_id: u64,
+}
+
+/// Errors reading or writing a project.
+#[derive(Debug, thiserror::Error)]
+pub enum ProjectError {
+    #[error("{path}: cannot read: {why}")]
+    Read { path: PathBuf, why: String },
+    #[error("{path}: cannot write: {why}")]
+    Write { path: PathBuf, why: String },
+    #[error("{path} is not a CHAD Studio project ({why})")]
+    NotAProject { path: PathBuf, why: String },
+    #[error("{path} is a project of version {found}; this CHAD Studio reads version {PROJECT_VERSION}")]
+    Version { path: PathBuf, found: u32 },
+    #[error("{path}: {why}")]
+    Invalid { path: PathBuf, why: String },
+}
+
+/// What a `.chad` file on disk holds: a project (JSON) or a trained model (safetensors).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileKind {
+    Project,
+    Model,
+    Other,
+}
+
+/// Looks at the first bytes of `path`.
+pub fn sniff(path: &Path) -> FileKind {
+    use std::io::Read;
+    let mut head = [0u8; 16];
+    let n = std::fs::File::open(path).and_then(|mut f| f.read(&mut head)).unwrap_or(0);
+    let text = String::from_utf8_lossy(&head[..n]);
+    if text.trim_start().starts_with('{') {
+        FileKind::Project
+    } else if n >= 9 && head[8] == b'{' {
+        // safetensors: an 8-byte little-endian header length, then the JSON header.
+        FileKind::Model
+    } else {
+        FileKind::Other
+    }
+}
+
+impl Project {
+    /// An empty project on `source` with `model`.
+    pub fn new(source: PathBuf, model: PathBuf, preprocess: Preprocess, fps: f32) -> Self {
+        Self {
+            format: PROJECT_FORMAT.into(),
+            version: PROJECT_VERSION,
+            source,
+            model,
+            preprocess,
+            fps: if fps.is_finite() && fps > 0.0 { fps } else { 25.0 },
+            keys: Vec::new(),
+            synthesis: Synthesis::default(),
+            export: ExportSettings::default(),
+            next_key_id: 1,
+        }
+    }
+
+    /// The key at output frame `time`.
+    pub fn key_at(&self, time: u32) -> Option<&KeyFrame> {
+        self.keys.iter().find(|k| k.time == time)
+    }
+
+    /// The key with `id`.
+    pub fn key(&self, id: KeyId) -> Option<&KeyFrame> {
+        self.keys.iter().find(|k| k.id == id)
+    }
+
+    /// Output frames from 0 to the last key (at least 1).
+    pub fn frame_count(&self) -> u32 {
+        self.keys.last().map_or(1, |k| k.time + 1)
+    }
+
+    /// `path` resolved against the folder of the project file at `project_path`.
+    pub fn resolve(&self, project_path: Option<&Path>, path: &Path) -> PathBuf {
+        match project_path.and_then(Path::parent) {
+            Some(dir) if path.is_relative() && !dir.as_os_str().is_empty() => dir.join(path),
+            _ => path.to_path_buf(),
+        }
+    }
+
+    /// Checks what serde cannot: version, sorted distinct key times, unique ids, sane settings.
+    pub fn validate(&self, path: &Path) -> Result<(), ProjectError> {
+        let invalid = |why: String| ProjectError::Invalid { path: path.to_path_buf(), why };
+        if self.format != PROJECT_FORMAT {
+            return Err(ProjectError::NotAProject { path: path.to_path_buf(), why: format!("format `{}`", self.format) });
+        }
+        if self.version != PROJECT_VERSION {
+            return Err(ProjectError::Version { path: path.to_path_buf(), found: self.version });
+        }
+        if let Some(w) = self.keys.windows(2).find(|w| w[0].time >= w[1].time) {
+            return Err(invalid(format!("keyframes at times {} and {} are out of order", w[0].time, w[1].time)));
+        }
+        let mut ids: Vec<u64> = self.keys.iter().map(|k| k.id.0).collect();
+        ids.sort_unstable();
+        if ids.windows(2).any(|w| w[0] == w[1]) || ids.last().is_some_and(|&m| m >= self.next_key_id) {
+            return Err(invalid("keyframe ids are not unique".into()));
+        }
+        let s = &self.synthesis;
+        if !(s.lambda.is_finite() && s.lambda >= 0.0) || !(self.fps.is_finite() && self.fps > 0.0) || s.k == 0 {
+            return Err(invalid("λ must be ≥ 0, fps > 0 and k ≥ 1".into()));
+        }
+        Ok(())
+    }
+
+    /// Reads and validates a project file.
+    pub fn load(path: &Path) -> Result<Self, ProjectError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ProjectError::Read { path: path.to_path_buf(), why: e.to_string() })?;
+        let value: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| ProjectError::NotAProject { path: path.to_path_buf(), why: e.to_string() })?;
+        match value.get("format").and_then(|f| f.as_str()) {
+            Some(PROJECT_FORMAT) => {}
+            other => {
+                let why = other.map_or("no `format` field".to_string(), |f| format!("format `{f}`"));
+                return Err(ProjectError::NotAProject { path: path.to_path_buf(), why });
+            }
+        }
+        if let Some(v) = value.get("version").and_then(serde_json::Value::as_u64) {
+            if v != u64::from(PROJECT_VERSION) {
+                return Err(ProjectError::Version { path: path.to_path_buf(), found: v as u32 });
+            }
+        }
+        let project: Project =
+            serde_json::from_value(value).map_err(|e| ProjectError::Invalid { path: path.to_path_buf(), why: e.to_string() })?;
+        project.validate(path)?;
+        Ok(project)
+    }
+
+    /// Writes the project atomically (temporary file + rename).
+    pub fn save(&self, path: &Path) -> Result<(), ProjectError> {
+        let text = serde_json::to_string_pretty(self).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: e.to_string() })?;
+        crate::model::file::write_atomic(path, text.as_bytes()).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: format!("{e:#}") })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn sample() -> Project {
+        let mut p = Project::new("clip.mp4".into(), "clip.chad".into(), Preprocess::default(), 25.0);
+        for (i, (t, f)) in [(0, 10), (12, 40), (30, 90)].into_iter().enumerate() {
+            p.keys.push(KeyFrame { id: KeyId(i as u64 + 1), time: t, source_frame: f, ease: Ease::Linear });
+        }
+        p.next_key_id = 4;
+        p
+    }
+
+    #[test]
+    fn save_load_round_trip_is_exact() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.chad");
+        let p = sample();
+        p.save(&path).unwrap();
+        assert_eq!(Project::load(&path).unwrap(), p);
+        assert_eq!(sniff(&path), FileKind::Project);
+        assert!(std::fs::read_dir(dir.path()).unwrap().count() == 1, "no temporary file left behind");
+    }
+
+    #[test]
+    fn other_versions_and_files_are_refused_with_their_own_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.chad");
+        let mut v: serde_json::Value = serde_json::to_value(sample()).unwrap();
+        v["version"] = 7.into();
+        std::fs::write(&path, v.to_string()).unwrap();
+        assert!(matches!(Project::load(&path), Err(ProjectError::Version { found: 7, .. })));
+        std::fs::write(&path, "{\"format\": \"something-else\"}").unwrap();
+        assert!(matches!(Project::load(&path), Err(ProjectError::NotAProject { .. })));
+        std::fs::write(&path, "not json").unwrap();
+        assert!(matches!(Project::load(&path), Err(ProjectError::NotAProject { .. })));
+        let mut bad = sample();
+        bad.keys.swap(0, 1);
+        std::fs::write(&path, serde_json::to_string(&bad).unwrap()).unwrap();
+        let err = Project::load(&path).unwrap_err().to_string();
+        assert!(err.contains("out of order"), "{err}");
+    }
+
+    #[test]
+    fn relative_paths_resolve_against_the_project_folder() {
+        let p = sample();
+        assert_eq!(p.resolve(Some(Path::new("/a/b/p.chad")), &p.source), PathBuf::from("/a/b/clip.mp4"));
+        assert_eq!(p.resolve(None, &p.source), PathBuf::from("clip.mp4"));
+        assert_eq!(p.resolve(Some(Path::new("/a/p.chad")), Path::new("/abs/m.chad")), PathBuf::from("/abs/m.chad"));
+    }
+}

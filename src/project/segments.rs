@@ -1,0 +1,101 @@
+//! The segments of an animation: each pair of consecutive keys, with everything its
+//! in-betweens depend on. A [`SegmentKey`] is the cache key of the worker's results, so an edit
+//! recomputes only the segments whose key changed: retiming a whole run of keys keeps every
+//! segment whose length is unchanged, and λ is not part of it (a λ change is a re-blend).
+
+use super::Project;
+use crate::inbetween::{Align, Method};
+use crate::path::{Ease, PathKind};
+
+/// What a segment's in-betweens depend on (not where it sits in time, not λ).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct SegmentKey {
+    pub from_frame: u32,
+    pub to_frame: u32,
+    pub inbetweens: u32,
+    pub ease: Ease,
+    pub method: Method,
+    pub path: PathKind,
+    /// Spline paths bend towards the keys before and after the segment.
+    pub before: Option<u32>,
+    pub after: Option<u32>,
+    /// Detail transfer only: k, α and β (as bits) and the alignment.
+    pub detail: Option<(usize, u32, u32, Align)>,
+}
+
+/// A segment at its place in the animation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct SegmentSpec {
+    pub key: SegmentKey,
+    /// Output time of the first key; in-between j (1-based) is at `start_time + j`.
+    pub start_time: u32,
+}
+
+impl SegmentSpec {
+    /// Output time of the segment's last key.
+    pub fn end_time(&self) -> u32 {
+        self.start_time + self.key.inbetweens + 1
+    }
+
+    /// Whether `time` is an in-between of this segment (not a key).
+    pub fn contains(&self, time: u32) -> bool {
+        time > self.start_time && time < self.end_time()
+    }
+}
+
+/// The segments of `doc`, in time order.
+pub fn segment_specs(doc: &Project) -> Vec<SegmentSpec> {
+    let s = &doc.synthesis;
+    let keys = &doc.keys;
+    keys.windows(2)
+        .enumerate()
+        .map(|(i, w)| {
+            let spline = s.path == PathKind::Spline;
+            SegmentSpec {
+                start_time: w[0].time,
+                key: SegmentKey {
+                    from_frame: w[0].source_frame,
+                    to_frame: w[1].source_frame,
+                    inbetweens: w[1].time - w[0].time - 1,
+                    ease: w[0].ease,
+                    method: s.method,
+                    path: s.path,
+                    before: if spline && i > 0 { Some(keys[i - 1].source_frame) } else { None },
+                    after: if spline { keys.get(i + 2).map(|k| k.source_frame) } else { None },
+                    detail: (s.method == Method::Detail).then_some((s.k, s.alpha.to_bits(), s.beta.to_bits(), s.align)),
+                },
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::project::command::{apply, Bounds, Command};
+    use crate::project::tests::sample;
+    use crate::project::KeyId;
+
+    #[test]
+    fn an_edit_changes_only_the_segments_it_touches() {
+        let mut p = sample();
+        let before = segment_specs(&p);
+        assert_eq!(before.len(), 2);
+        assert_eq!((before[0].key.inbetweens, before[1].key.inbetweens), (11, 17));
+        apply(&mut p, &Command::SetKeySource { id: KeyId(3), source_frame: 91 }, &Bounds::default()).unwrap();
+        let after = segment_specs(&p);
+        assert_eq!(after[0], before[0]);
+        assert_ne!(after[1].key, before[1].key);
+        // λ is a re-blend, not a new segment.
+        let mut s = p.synthesis;
+        s.lambda = 3.0;
+        apply(&mut p, &Command::SetSynthesis { synthesis: s, gesture: None }, &Bounds::default()).unwrap();
+        assert_eq!(segment_specs(&p), after);
+        // Shifting the last two keys together moves the second segment but keeps its key.
+        apply(&mut p, &Command::SetInbetweens { id: KeyId(1), inbetweens: 5 }, &Bounds::default()).unwrap();
+        let shifted = segment_specs(&p);
+        assert_eq!(shifted[1].key, after[1].key);
+        assert_eq!(shifted[1].start_time, 6);
+        assert!(shifted[1].contains(7) && !shifted[1].contains(6) && !shifted[1].contains(shifted[1].end_time()));
+    }
+}

@@ -1,0 +1,156 @@
+//! What the worker holds for an open project: the model, its training clip (checked frame by
+//! frame against the model's fingerprints, so a model from another clip is refused), the
+//! manifold graph, and the in-betweens computed so far, per segment.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use crate::gpu::{Backend, BlendFrame};
+use crate::inbetween::{self, DetailParams, Method, StageTimes};
+use crate::interp::{self, Key};
+use crate::model::Model;
+use crate::path::{self, KnnGraph, ManifoldOptions, PathKind, Segment, TimedKey};
+use crate::project::segments::SegmentKey;
+use crate::project::Synthesis;
+use crate::video::Clip;
+
+/// One computed segment: its in-betweens (planar f32) and, for detail transfer, each frame's
+/// blend kept for λ changes.
+pub struct SegmentResult {
+    pub frames: Vec<Vec<f32>>,
+    pub blends: Vec<BlendFrame>,
+    /// λ the frames were blended at (detail only).
+    pub lambda: f32,
+}
+
+/// The loaded model with its clip.
+pub struct Session {
+    pub model: Arc<Model>,
+    pub clip: Arc<Clip>,
+    graph: Option<KnnGraph>,
+    pub cache: HashMap<SegmentKey, SegmentResult>,
+}
+
+impl Session {
+    pub fn new(model: Arc<Model>, clip: Arc<Clip>) -> Self {
+        Self { model, clip, graph: None, cache: HashMap::new() }
+    }
+
+    /// The key for a source frame number.
+    pub fn key(&self, number: u32) -> Result<Key, String> {
+        let i = self.model.meta.kept_for_number(number).ok_or_else(|| {
+            let m = &self.model.meta.held_to_kept;
+            format!(
+                "source frame {number} is out of range: the model knows frames {}..={}",
+                m.first().map_or(0, |p| p.0),
+                m.last().map_or(0, |p| p.0)
+            )
+        })?;
+        Ok(Key { pixels: self.clip.frame(i).to_vec(), code: self.model.code(i).to_vec() })
+    }
+
+    fn timed_key(&self, number: u32, time: u32) -> Result<TimedKey, String> {
+        Ok(TimedKey { key: self.key(number)?, time, training_index: self.model.meta.kept_for_number(number) })
+    }
+
+    /// Computes a segment's in-betweens (keys excluded).
+    pub fn render(&mut self, key: &SegmentKey, synthesis: &Synthesis, backend: &Backend) -> Result<SegmentResult, String> {
+        let n = key.inbetweens;
+        // Keys around the segment at their relative times (only spline paths look beyond it).
+        let mut frames = Vec::new();
+        let mut times = Vec::new();
+        let mut first = 0usize;
+        if let Some(b) = key.before {
+            frames.push(b);
+            times.push(0);
+            first = 1;
+        }
+        let t0 = times.last().map_or(0, |t| t + 1);
+        frames.extend([key.from_frame, key.to_frame]);
+        times.extend([t0, t0 + n + 1]);
+        if let Some(a) = key.after {
+            frames.push(a);
+            times.push(t0 + n + 2);
+        }
+        let keys: Vec<TimedKey> = frames.iter().zip(&times).map(|(&f, &t)| self.timed_key(f, t)).collect::<Result<_, _>>()?;
+        let segs = vec![Segment { path: key.path, ease: key.ease }; keys.len() - 1];
+        if key.path == PathKind::Manifold && self.graph.is_none() {
+            self.graph = Some(path::model_graph(&self.model, path::DEFAULT_NEIGHBOURS));
+        }
+        let plans = path::plan(&keys, &segs, self.graph.as_ref(), &ManifoldOptions::default()).map_err(|e| format!("{e:#}"))?;
+        let plan = &plans[first];
+        let (a, b) = (&keys[first].key, &keys[first + 1].key);
+        let k = self.model.k();
+        let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
+        let mut stage = StageTimes::default();
+        let res = self.model.meta.res();
+        match key.method {
+            Method::Warp => {
+                let frames = interp::interpolate_codes_on(&self.model, a, b, &plan.codes, &plan.weights, backend).map_err(|e| format!("{e:#}"))?;
+                Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
+            }
+            Method::Detail => {
+                let generated = inbetween::generate(&self.model, &codes, &mut stage).map_err(|e| format!("{e:#}"))?;
+                let params = DetailParams { k: synthesis.k, alpha: synthesis.alpha, beta: synthesis.beta, lambda: synthesis.lambda, align: synthesis.align, ..DetailParams::default() };
+                let (fa, fb) = (interp::planar(&a.pixels, res), interp::planar(&b.pixels, res));
+                let parts = inbetween::detail_parts(&self.model, &self.clip, &fa, &fb, &codes, &generated, &params, &mut stage)
+                    .map_err(|e| format!("{e:#}"))?;
+                let blends: Vec<BlendFrame> =
+                    parts.iter().map(|(s, t)| backend.prepare_blend(s, t, 3, (res, res))).collect::<Result<_, _>>().map_err(|e| format!("{e:#}"))?;
+                let frames = blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>().map_err(|e| format!("{e:#}"))?;
+                Ok(SegmentResult { frames, blends, lambda: synthesis.lambda })
+            }
+            other => {
+                let frames = inbetween::synthesize(&self.model, Some(&self.clip), a, b, &codes, &plan.weights, other, &DetailParams::default(), &mut stage)
+                    .map_err(|e| format!("{e:#}"))?;
+                Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
+            }
+        }
+    }
+}
+
+/// Loads a model and its training clip. Errors name the file that is missing or wrong.
+pub fn load(model_path: &Path, source_path: &Path, progress: &mut dyn FnMut(usize, Option<usize>) -> bool) -> Result<Session, LoadError> {
+    if !model_path.exists() {
+        return Err(LoadError::ModelMissing(model_path.display().to_string()));
+    }
+    let (model, _) = Model::load(model_path).map_err(|e| LoadError::Model(format!("{}: {e:#}", model_path.display())))?;
+    let clip = load_training_clip(&model, source_path, progress)?;
+    Ok(Session::new(Arc::new(model), Arc::new(clip)))
+}
+
+/// Decodes `source_path` the way `model` was trained and checks every frame's fingerprint.
+pub fn load_training_clip(model: &Model, source_path: &Path, progress: &mut dyn FnMut(usize, Option<usize>) -> bool) -> Result<Clip, LoadError> {
+    if !source_path.exists() {
+        return Err(LoadError::SourceMissing(source_path.display().to_string()));
+    }
+    let detect_held = model.meta.held_to_kept.len() != model.meta.numbers.len();
+    let clip = crate::video::load_clip(source_path, &model.meta.preprocess, detect_held, progress).map_err(|e| match e {
+        crate::video::VideoError::Cancelled => LoadError::Cancelled,
+        e => LoadError::Source(format!("{}: {e:#}", source_path.display())),
+    })?;
+    let same = clip.len() == model.meta.hashes.len()
+        && (0..clip.len()).all(|i| crate::video::fingerprint(clip.frame(i)) == model.meta.hashes[i]);
+    if !same {
+        return Err(LoadError::WrongClip(source_path.display().to_string()));
+    }
+    Ok(clip)
+}
+
+/// Why a project could not be opened.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LoadError {
+    #[error("the model file {0} is missing: point the project to it, or train a model")]
+    ModelMissing(String),
+    #[error("the source clip {0} is missing: point the project to it")]
+    SourceMissing(String),
+    #[error("{0}")]
+    Model(String),
+    #[error("{0}")]
+    Source(String),
+    #[error("{0} is not the clip this model was trained on (its frames differ): point the project to the right clip or model")]
+    WrongClip(String),
+    #[error("cancelled")]
+    Cancelled,
+}

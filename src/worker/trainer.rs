@@ -1,0 +1,126 @@
+//! Training from the editor, on its own thread (`chad-train`) so previews keep coming while it
+//! runs: decode the clip, train χ then γ through [`crate::model::pipeline`], report every
+//! step's loss, pause/resume/cancel through a shared [`TrainControl`], and hand each new
+//! checkpoint to the worker as the preview model.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
+use std::time::{Duration, SystemTime};
+
+use super::{Event, Job, Repaint, Task};
+use crate::model::gan::train::GanConfig;
+use crate::model::pipeline::{stored_source_path, train_model, Phase};
+use crate::model::train::{checkpoint_path, TrainConfig};
+use crate::model::{Model, ModelError};
+use crate::video::{self, Preprocess};
+
+/// What to train.
+#[derive(Debug, Clone)]
+pub struct TrainRequest {
+    pub video: PathBuf,
+    pub preprocess: Preprocess,
+    pub out: PathBuf,
+    /// Continue from the checkpoint beside `out`.
+    pub resume: bool,
+    pub config: TrainConfig,
+    /// `None`: manifold only.
+    pub gan: Option<GanConfig>,
+}
+
+/// Pause/cancel flags shared by the UI and the training thread.
+#[derive(Debug, Clone, Default)]
+pub struct TrainControl {
+    paused: Arc<AtomicBool>,
+    cancelled: Arc<AtomicBool>,
+    running: Arc<AtomicBool>,
+}
+
+impl TrainControl {
+    pub fn pause(&self, on: bool) {
+        self.paused.store(on, Ordering::Relaxed);
+    }
+    pub fn is_paused(&self) -> bool {
+        self.paused.load(Ordering::Relaxed)
+    }
+    pub fn cancel(&self) {
+        self.cancelled.store(true, Ordering::Relaxed);
+    }
+    pub fn is_running(&self) -> bool {
+        self.running.load(Ordering::Relaxed)
+    }
+}
+
+/// Starts the training thread.
+pub fn spawn(req: TrainRequest, control: TrainControl, events: Sender<Event>, jobs: Sender<Job>, repaint: Repaint) -> std::io::Result<()> {
+    if control.running.swap(true, Ordering::SeqCst) {
+        let _ = events.send(Event::TrainFailed("a training job is already running".into()));
+        repaint();
+        return Ok(());
+    }
+    control.cancelled.store(false, Ordering::SeqCst);
+    control.paused.store(false, Ordering::SeqCst);
+    std::thread::Builder::new().name("chad-train".into()).spawn(move || {
+        let emit = |e: Event| {
+            let _ = events.send(e);
+            repaint();
+        };
+        match run(&req, &control, &emit, &jobs) {
+            Ok(()) => emit(Event::TrainFinished { model: req.out.clone() }),
+            Err(TrainError::Cancelled) => emit(Event::Cancelled(Task::Train)),
+            Err(TrainError::Failed(e)) => emit(Event::TrainFailed(e)),
+        }
+        control.running.store(false, Ordering::SeqCst);
+    })?;
+    Ok(())
+}
+
+enum TrainError {
+    Cancelled,
+    Failed(String),
+}
+
+fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &Sender<Job>) -> Result<(), TrainError> {
+    let clip = video::load_clip(&req.video, &req.preprocess, true, &mut |done, total| {
+        if done % 25 == 0 {
+            emit(Event::Progress { task: Task::Train, done: done as u64, total: total.unwrap_or(0) as u64, message: "decoding the clip".into() });
+        }
+        !control.cancelled.load(Ordering::Relaxed)
+    })
+    .map_err(|e| match e {
+        video::VideoError::Cancelled => TrainError::Cancelled,
+        e => TrainError::Failed(format!("{}: {e:#}", req.video.display())),
+    })?;
+    let clip = Arc::new(clip);
+    let source = stored_source_path(&req.video, &req.out);
+    let ckpt = checkpoint_path(&req.out);
+    let mtime = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let mut seen: Option<SystemTime> = mtime(&ckpt);
+    emit(Event::Progress { task: Task::Train, done: 0, total: 0, message: "fitting the PCA".into() });
+    let result = train_model(&clip, &source, &req.config, req.gan.as_ref(), &req.out, req.resume, &mut |phase| {
+        let (generator, step, total, loss, message) = match phase {
+            Phase::Manifold(p) => (false, p.step, p.total_steps, p.loss, format!("manifold: loss {:.5}", p.loss)),
+            Phase::Generator(p) => (true, p.step, p.total_steps, p.g_l1, format!("generator: L1 {:.4}", p.g_l1)),
+        };
+        emit(Event::TrainLoss { generator, step, total, loss });
+        emit(Event::Progress { task: Task::Train, done: step, total, message });
+        // A checkpoint written since the last step becomes the preview model.
+        let now = mtime(&ckpt);
+        if now.is_some() && now != seen {
+            seen = now;
+            if let Ok((model, _)) = Model::load(&ckpt) {
+                let _ = jobs.send(Job::Checkpoint { model: Arc::new(model), clip: clip.clone() });
+            }
+        }
+        while control.is_paused() && !control.cancelled.load(Ordering::Relaxed) {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        !control.cancelled.load(Ordering::Relaxed)
+    });
+    match result {
+        Ok(_) => Ok(()),
+        Err(ModelError::Cancelled) => Err(TrainError::Cancelled),
+        Err(e) => Err(TrainError::Failed(format!("{e:#}"))),
+    }
+}
