@@ -199,6 +199,9 @@ fn detail(
     }))
 }
 
+/// A blend's source (the chosen real frame, warped) and target (the generated frame).
+pub type BlendPair = (Vec<f32>, Vec<f32>);
+
 /// Detail transfer up to the blend: for each in-between, the chosen real frame warped onto
 /// the generated frame (the blend's source) and the generated frame (its target), so that a
 /// caller can keep their spectra and re-blend at any λ. `generated` is γ's output for `codes`.
@@ -215,7 +218,7 @@ pub fn detail_parts(
     generated: &[Vec<f32>],
     params: &DetailParams,
     times: &mut StageTimes,
-) -> Result<Vec<(Vec<f32>, Vec<f32>)>, SynthError> {
+) -> Result<Vec<BlendPair>, SynthError> {
     let res = model.meta.res();
     let k = model.k();
     let neighbours: Vec<Vec<usize>> = timed(&mut times.knn, || {

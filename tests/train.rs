@@ -114,7 +114,7 @@ fn non_finite_loss_stops_and_keeps_last_good_checkpoint() -> anyhow::Result<()> 
     let clip = common::moving_blob_clip(32, 12, (9.0, 12.0), (1.0, 0.0));
     let out = dir.path().join("nan.chad");
     let cfg = TrainConfig { checkpoint_every: 5, poison_step: Some(12), ..tiny_config(5) };
-    let err = train(&clip, "s", &cfg, &out, false, &mut |_| true).err().expect("training must fail");
+    let err = train(&clip, "s", &cfg, &out, false, &mut |_| true).expect_err("training must fail");
     assert!(matches!(err, ModelError::NonFinite { step: 12, .. }), "{err}");
     assert!(err.to_string().contains("last good checkpoint"), "{err}");
     assert!(!out.exists(), "a model was written from a diverged run");

@@ -36,10 +36,10 @@ pub fn run(args: &EditArgs) -> anyhow::Result<()> {
         "off" => Some(false),
         other => anyhow::bail!("--gpu `{other}`: use auto, on or off"),
     };
-    let automation = (args.screenshot.is_some() || args.bench.is_some()).then(|| {
-        Automation::new(args.screenshot.clone(), args.bench, args.bench_frames, std::env::temp_dir().join("chad-bench"))
-    });
+    let automation = (args.screenshot.is_some() || args.bench.is_some())
+        .then(|| Automation::new(args.screenshot.clone(), args.bench, args.bench_frames, std::env::temp_dir().join("chad-bench")));
     // Scripted runs leave the artist's recent files and autosave alone.
-    let config_dir = if automation.is_some() { args.config_dir.clone() } else { args.config_dir.clone().or_else(chad::editor::config::default_dir) };
+    let config_dir =
+        if automation.is_some() { args.config_dir.clone() } else { args.config_dir.clone().or_else(chad::editor::config::default_dir) };
     chad::editor::run(EditorOptions { open: args.path.clone(), config_dir, automation, gpu })
 }

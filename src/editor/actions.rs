@@ -22,7 +22,10 @@ pub enum Action {
     Save,
     SaveAs(PathBuf),
     /// The model or source file of the project was found elsewhere.
-    Located { model: bool, path: PathBuf },
+    Located {
+        model: bool,
+        path: PathBuf,
+    },
     ExportTo(PathBuf),
     CancelTask(Task),
     StartTraining,

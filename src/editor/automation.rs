@@ -189,8 +189,7 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
             let video = app.doc.resolve(app.doc_path.as_deref(), &app.doc.source);
             let _ = std::fs::create_dir_all(&a.scratch);
             let out = a.scratch.join("bench.model.chad");
-            let mut config = crate::model::train::TrainConfig::default();
-            config.final_epochs = 50;
+            let config = crate::model::train::TrainConfig { final_epochs: 50, ..Default::default() };
             app.worker.send(crate::worker::Job::Train(crate::worker::TrainRequest {
                 video,
                 preprocess: app.doc.preprocess.clone(),

@@ -19,7 +19,9 @@ pub fn default_dir() -> Option<PathBuf> {
     if let Some(d) = std::env::var_os("CHAD_CONFIG_DIR") {
         return Some(PathBuf::from(d));
     }
-    let base = std::env::var_os("XDG_CONFIG_HOME").map(PathBuf::from).or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
+    let base = std::env::var_os("XDG_CONFIG_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".config")))?;
     Some(base.join("chad-studio"))
 }
 

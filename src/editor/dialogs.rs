@@ -20,6 +20,9 @@ pub enum Pick {
     NewFromVideo,
 }
 
+/// Turns the chosen path into the action it answers.
+type Answer = fn(PathBuf) -> Action;
+
 /// The picker thread's channel.
 pub struct Dialogs {
     pub ctx: egui::Context,
@@ -46,13 +49,16 @@ impl Dialogs {
             let d = rfd::FileDialog::new();
             let project = |d: rfd::FileDialog| d.add_filter("CHAD project or model", &["chad"]);
             let videos = |d: rfd::FileDialog| d.add_filter("Video or GIF", &["mp4", "m4v", "mov", "mkv", "webm", "avi", "gif"]);
-            let chosen: Option<(PathBuf, fn(PathBuf) -> Action)> = match pick {
-                Pick::Open => project(d).add_filter("Video or GIF", &["mp4", "m4v", "mov", "mkv", "webm", "avi", "gif"]).pick_file().map(|p| (p, Action::OpenPath as fn(PathBuf) -> Action)),
-                Pick::SaveProject => project(d).set_file_name("animation.chad").save_file().map(|p| (p, Action::SaveAs as fn(PathBuf) -> Action)),
-                Pick::LocateModel => project(d).pick_file().map(|p| (p, (|path| Action::Located { model: true, path }) as fn(PathBuf) -> Action)),
-                Pick::LocateSource => videos(d).pick_file().map(|p| (p, (|path| Action::Located { model: false, path }) as fn(PathBuf) -> Action)),
-                Pick::ExportFolder => d.pick_folder().map(|p| (p, (|p| Action::ExportTo(p)) as fn(PathBuf) -> Action)),
-                Pick::NewFromVideo => videos(d).pick_file().map(|p| (p, Action::OpenPath as fn(PathBuf) -> Action)),
+            let chosen: Option<(PathBuf, Answer)> = match pick {
+                Pick::Open => project(d)
+                    .add_filter("Video or GIF", &["mp4", "m4v", "mov", "mkv", "webm", "avi", "gif"])
+                    .pick_file()
+                    .map(|p| (p, Action::OpenPath as Answer)),
+                Pick::SaveProject => project(d).set_file_name("animation.chad").save_file().map(|p| (p, Action::SaveAs as Answer)),
+                Pick::LocateModel => project(d).pick_file().map(|p| (p, (|path| Action::Located { model: true, path }) as Answer)),
+                Pick::LocateSource => videos(d).pick_file().map(|p| (p, (|path| Action::Located { model: false, path }) as Answer)),
+                Pick::ExportFolder => d.pick_folder().map(|p| (p, (|p| Action::ExportTo(p)) as Answer)),
+                Pick::NewFromVideo => videos(d).pick_file().map(|p| (p, Action::OpenPath as Answer)),
             };
             // `None` (dismissed) still closes the picker.
             let _ = tx.send(chosen.map_or(Action::Dismissed, |(p, f)| f(p)));
@@ -98,10 +104,14 @@ fn export_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
     let count = app.doc.frame_count() as usize;
     egui::Window::new("Export PNG sequence").open(&mut open).collapsible(false).resizable(false).show(ctx, |ui| {
         egui::Grid::new("export grid").num_columns(2).show(ui, |ui| {
-            ui.label("Folder");
+            let l = ui.label("Folder");
             ui.horizontal(|ui| {
                 let mut text = e.folder.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
-                if ui.add(egui::TextEdit::singleline(&mut text).hint_text("choose a folder").desired_width(260.0)).changed() {
+                if ui
+                    .add(egui::TextEdit::singleline(&mut text).hint_text("choose a folder").desired_width(260.0))
+                    .labelled_by(l.id)
+                    .changed()
+                {
                     e.folder = (!text.is_empty()).then(|| PathBuf::from(&text));
                 }
                 if ui.button("Browse…").clicked() {
@@ -109,14 +119,14 @@ fn export_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
                 }
             });
             ui.end_row();
-            ui.label("Name prefix");
-            ui.text_edit_singleline(&mut e.prefix);
+            let l = ui.label("Name prefix");
+            ui.text_edit_singleline(&mut e.prefix).labelled_by(l.id);
             ui.end_row();
-            ui.label("Zero padding");
-            ui.add(egui::DragValue::new(&mut e.padding).range(1..=9).suffix(" digits"));
+            let l = ui.label("Zero padding");
+            ui.add(egui::DragValue::new(&mut e.padding).range(1..=9).suffix(" digits")).labelled_by(l.id);
             ui.end_row();
-            ui.label("Start index");
-            ui.add(egui::DragValue::new(&mut e.start_index));
+            let l = ui.label("Start index");
+            ui.add(egui::DragValue::new(&mut e.start_index)).labelled_by(l.id);
             ui.end_row();
             ui.label("GIF");
             ui.checkbox(&mut e.gif, "also write an animated GIF");

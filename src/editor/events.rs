@@ -74,7 +74,11 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
         }
         Event::Exported { files } => {
             ui.finish(Task::Export);
-            ui.tell(format!("exported {} files to {}", files.len(), files.first().and_then(|f| f.parent()).map_or(String::new(), |p| p.display().to_string())));
+            ui.tell(format!(
+                "exported {} files to {}",
+                files.len(),
+                files.first().and_then(|f| f.parent()).map_or(String::new(), |p| p.display().to_string())
+            ));
             ui.last_export = files;
         }
         Event::ExportFailed(e) => {

@@ -38,47 +38,57 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let has_gan = app.ui.loaded.as_ref().is_some_and(super::state::Loaded::has_generator);
     let mut s = app.doc.synthesis;
     egui::Grid::new("synthesis").num_columns(2).show(ui, |ui| {
-        ui.label("Method");
+        let l = ui.label("Method");
         let before = s.method;
-        egui::ComboBox::from_id_salt("method").selected_text(method_label(s.method)).show_ui(ui, |ui| {
-            for m in Method::ALL {
-                let needs_gan = matches!(m, Method::Gan | Method::Detail);
-                ui.add_enabled_ui(has_gan || !needs_gan, |ui| {
-                    ui.selectable_value(&mut s.method, m, method_label(m)).on_disabled_hover_text("this model has no generator");
-                });
-            }
-        });
+        egui::ComboBox::from_id_salt("method")
+            .selected_text(method_label(s.method))
+            .show_ui(ui, |ui| {
+                for m in Method::ALL {
+                    let needs_gan = matches!(m, Method::Gan | Method::Detail);
+                    ui.add_enabled_ui(has_gan || !needs_gan, |ui| {
+                        ui.selectable_value(&mut s.method, m, method_label(m)).on_disabled_hover_text("this model has no generator");
+                    });
+                }
+            })
+            .response
+            .labelled_by(l.id);
         if s.method != before {
             app.push(Command::SetSynthesis { synthesis: s, gesture: None });
         }
         ui.end_row();
-        ui.label("Path");
+        let l = ui.label("Path");
         let before = s.path;
-        egui::ComboBox::from_id_salt("path").selected_text(s.path.name()).show_ui(ui, |ui| {
-            for p in PathKind::ALL {
-                ui.selectable_value(&mut s.path, p, p.name());
-            }
-        });
+        egui::ComboBox::from_id_salt("path")
+            .selected_text(s.path.name())
+            .show_ui(ui, |ui| {
+                for p in PathKind::ALL {
+                    ui.selectable_value(&mut s.path, p, p.name());
+                }
+            })
+            .response
+            .labelled_by(l.id);
         if s.path != before {
             app.push(Command::SetSynthesis { synthesis: s, gesture: None });
         }
         ui.end_row();
         let detail = s.method == Method::Detail;
-        ui.label("λ (structure ↔ detail)");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.lambda, 0.0..=10.0).logarithmic(true).smallest_positive(0.001));
-        let r = r.on_hover_text("Screened-Poisson weight of the generated frame: 0 = all detail from the real frames, large = the generator's picture");
+        ui.label("Detail / structure");
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.lambda, 0.0..=10.0).logarithmic(true).smallest_positive(0.001).text("λ"));
+        let r = r.on_hover_text(
+            "Screened-Poisson weight of the generated frame: 0 = all detail from the real frames, large = the generator's picture",
+        );
         set_synthesis(app, s, &r);
         ui.end_row();
         ui.label("α (data)");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.alpha, 0.0..=10.0));
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.alpha, 0.0..=10.0).text("α"));
         set_synthesis(app, s, &r);
         ui.end_row();
         ui.label("β (smoothness)");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.beta, 0.0..=10.0));
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.beta, 0.0..=10.0).text("β"));
         set_synthesis(app, s, &r);
         ui.end_row();
         ui.label("k (candidates)");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.k, 1..=8));
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.k, 1..=8).text("k"));
         set_synthesis(app, s, &r);
         ui.end_row();
         ui.label("Align");
@@ -116,26 +126,35 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         ui.label("At frame");
         ui.label(k.time.to_string());
         ui.end_row();
-        ui.label("Source frame");
+        let l = ui.label("Source frame");
         let mut f = k.source_frame;
-        if ui.add(egui::DragValue::new(&mut f).range(first..=last)).changed() {
+        if ui.add(egui::DragValue::new(&mut f).range(first..=last)).labelled_by(l.id).changed() {
             app.push(Command::SetKeySource { id: k.id, source_frame: f });
         }
         ui.end_row();
         if let Some(next) = next {
-            ui.label("In-betweens");
+            let l = ui.label("In-betweens");
             let mut n = next - k.time - 1;
-            if ui.add(egui::DragValue::new(&mut n).range(0..=600)).on_hover_text("frames until the next keyframe; later keys move").changed() {
+            if ui
+                .add(egui::DragValue::new(&mut n).range(0..=600))
+                .labelled_by(l.id)
+                .on_hover_text("frames until the next keyframe; later keys move")
+                .changed()
+            {
                 app.push(Command::SetInbetweens { id: k.id, inbetweens: n });
             }
             ui.end_row();
-            ui.label("Timing");
+            let l = ui.label("Timing");
             let mut e = k.ease;
-            egui::ComboBox::from_id_salt("ease").selected_text(e.name()).show_ui(ui, |ui| {
-                for c in Ease::ALL {
-                    ui.selectable_value(&mut e, c, c.name());
-                }
-            });
+            egui::ComboBox::from_id_salt("ease")
+                .selected_text(e.name())
+                .show_ui(ui, |ui| {
+                    for c in Ease::ALL {
+                        ui.selectable_value(&mut e, c, c.name());
+                    }
+                })
+                .response
+                .labelled_by(l.id);
             if e != k.ease {
                 app.push(Command::SetEase { id: k.id, ease: e });
             }
@@ -146,7 +165,11 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         if ui.button("Use scrubbed frame").on_hover_text("show the source viewer's frame at this key").clicked() {
             app.push(Command::SetKeySource { id: k.id, source_frame: app.ui.scrub });
         }
-        if ui.button("🗑 Delete").on_hover_text(format!("Delete this keyframe ({})", super::shortcuts::label(ui.ctx(), &super::shortcuts::DELETE_KEY))).clicked() {
+        if ui
+            .button("Delete")
+            .on_hover_text(format!("Delete this keyframe ({})", super::shortcuts::label(ui.ctx(), &super::shortcuts::DELETE_KEY)))
+            .clicked()
+        {
             app.push_action(Action::DeleteSelected);
         }
     });
@@ -156,8 +179,8 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
 fn fps_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let mut fps = app.doc.fps;
     ui.horizontal(|ui| {
-        ui.label("Frame rate");
-        if ui.add(egui::DragValue::new(&mut fps).range(1.0..=120.0).speed(0.1).suffix(" fps")).changed() {
+        let l = ui.label("Frame rate");
+        if ui.add(egui::DragValue::new(&mut fps).range(1.0..=120.0).speed(0.1).suffix(" fps")).labelled_by(l.id).changed() {
             app.push(Command::SetFps { fps });
         }
     });
@@ -178,7 +201,8 @@ fn model_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             ui.weak("no model loaded");
         }
     }
-    ui.weak(app.doc.model.display().to_string());
+    let name = app.doc.model.file_name().map_or_else(|| app.doc.model.display().to_string(), |n| n.to_string_lossy().into_owned());
+    ui.weak(name).on_hover_text(app.doc.model.display().to_string());
     let mut gpu = app.ui.use_gpu;
     let r = ui.add_enabled(app.ui.gpu_available, egui::Checkbox::new(&mut gpu, "Warp and blend on the GPU"));
     r.on_hover_text(format!("now: {}", app.ui.backend)).on_disabled_hover_text("no GPU renderer");

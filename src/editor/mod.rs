@@ -62,6 +62,7 @@ pub struct EditorApp {
     dirty_since: Option<Instant>,
     pending_commands: Vec<Command>,
     pending_actions: Vec<Action>,
+    title: String,
 }
 
 /// The built-in demo: the shipped clip and model.
@@ -117,7 +118,9 @@ impl EditorApp {
             dirty_since: None,
             pending_commands: Vec::new(),
             pending_actions: Vec::new(),
+            title: String::new(),
         };
+        app.ui.scrub = app.doc.keys.first().map_or(0, |k| k.source_frame);
         match opts.open {
             Some(path) => app.act(Action::OpenPath(path)),
             None => app.reopen(),
@@ -173,6 +176,9 @@ impl EditorApp {
         let model = self.doc.resolve(self.doc_path.as_deref(), &self.doc.model);
         let source = self.doc.resolve(self.doc_path.as_deref(), &self.doc.source);
         self.ui.loaded = None;
+        if self.ui.notice.as_ref().is_some_and(|n| n.fix.is_some()) {
+            self.ui.notice = None;
+        }
         self.ui.segments.clear();
         self.ui.status.clear();
         self.ui.source_textures.clear();
@@ -200,7 +206,11 @@ impl EditorApp {
             self.ui.timings.lambda_changed_at = Some((synthesis.lambda, Instant::now()));
         }
         for s in &specs {
-            let ready = self.ui.segments.get(&s.key).is_some_and(|f| f.lambda == synthesis.lambda || synthesis.method != crate::inbetween::Method::Detail);
+            let ready = self
+                .ui
+                .segments
+                .get(&s.key)
+                .is_some_and(|f| f.lambda == synthesis.lambda || synthesis.method != crate::inbetween::Method::Detail);
             if !ready && s.key.inbetweens > 0 && !matches!(self.ui.status.get(&s.key), Some(state::SegmentStatus::Failed(_))) {
                 self.ui.status.insert(s.key, state::SegmentStatus::Computing);
             }
@@ -265,7 +275,8 @@ impl EditorApp {
         for path in self.dialogs.poll() {
             self.act(path);
         }
-        let dropped: Vec<PathBuf> = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect());
+        let dropped: Vec<PathBuf> =
+            ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()).collect());
         for p in dropped {
             self.act(Action::OpenPath(p));
         }
@@ -298,7 +309,10 @@ impl EditorApp {
             if self.history.is_dirty() { "● " } else { "" },
             self.doc_path.as_ref().and_then(|p| p.file_name()).map_or("Untitled".into(), |n| n.to_string_lossy().into_owned())
         );
-        ctx.send_viewport_cmd(egui::ViewportCommand::Title(title));
+        if self.title != title {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Title(title.clone()));
+            self.title = title;
+        }
         self.ui.timings.ui_ms.push(t0.elapsed().as_secs_f64() * 1e3);
     }
 }
@@ -312,7 +326,10 @@ impl eframe::App for EditorApp {
 /// Opens the editor window and runs it until it is closed.
 pub fn run(opts: EditorOptions) -> anyhow::Result<()> {
     let native = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default().with_inner_size([1280.0, 800.0]).with_min_inner_size([800.0, 560.0]).with_drag_and_drop(true),
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([1280.0, 800.0])
+            .with_min_inner_size([800.0, 560.0])
+            .with_drag_and_drop(true),
         renderer: eframe::Renderer::Wgpu,
         ..eframe::NativeOptions::default()
     };

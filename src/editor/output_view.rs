@@ -37,16 +37,22 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         }
     }
     if stale && app.doc.keys.len() >= 2 {
-        painter.text(rect.left_top() + egui::vec2(8.0, 8.0), egui::Align2::LEFT_TOP, "computing…", egui::FontId::proportional(14.0), egui::Color32::YELLOW);
+        painter.text(
+            rect.left_top() + egui::vec2(8.0, 8.0),
+            egui::Align2::LEFT_TOP,
+            "computing…",
+            egui::FontId::proportional(14.0),
+            egui::Color32::YELLOW,
+        );
     }
     ui.horizontal(|ui| {
         let playing = matches!(app.ui.playback, Playback::Playing { .. });
         let buttons: [(&str, Action, &egui::KeyboardShortcut, &str); 5] = [
-            ("⏮", Action::Home, &sc::HOME, "First frame"),
-            ("◀", Action::Step(-1), &sc::PREV, "Previous frame"),
-            (if playing { "⏸" } else { "▶" }, Action::PlayPause, &sc::PLAY, if playing { "Pause" } else { "Play" }),
-            ("▶|", Action::Step(1), &sc::NEXT, "Next frame"),
-            ("⏭", Action::End, &sc::END, "Last frame"),
+            ("|<", Action::Home, &sc::HOME, "First frame"),
+            ("<", Action::Step(-1), &sc::PREV, "Previous frame"),
+            (if playing { "Pause" } else { "Play" }, Action::PlayPause, &sc::PLAY, if playing { "Pause" } else { "Play" }),
+            (">", Action::Step(1), &sc::NEXT, "Next frame"),
+            (">|", Action::End, &sc::END, "Last frame"),
         ];
         for (text, action, shortcut, tip) in buttons {
             if ui.button(text).on_hover_text(format!("{tip} ({})", label(&ctx, shortcut))).clicked() {

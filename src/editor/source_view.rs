@@ -50,7 +50,12 @@ pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             if let Some(t) = source_frame_texture(&mut app.ui, &ctx, n) {
                 let r = ui.add(egui::Image::new((t.id(), thumb)).sense(egui::Sense::click()));
                 if j == 0 {
-                    ui.painter().rect_stroke(r.rect, 2.0, egui::Stroke::new(2.0, ui.visuals().selection.bg_fill), egui::StrokeKind::Outside);
+                    ui.painter().rect_stroke(
+                        r.rect,
+                        2.0,
+                        egui::Stroke::new(2.0, ui.visuals().selection.bg_fill),
+                        egui::StrokeKind::Outside,
+                    );
                 }
                 if r.on_hover_text(format!("frame {n}")).clicked() {
                     app.ui.scrub = n;
@@ -60,7 +65,7 @@ pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     });
     let at = app.ui.playhead;
     let tip = format!("Put source frame {} on the timeline at frame {at} ({})", app.ui.scrub, label(&ctx, &sc::ADD_KEY));
-    if ui.button("➕ Add keyframe at playhead").on_hover_text(tip).clicked() {
+    if ui.button("Add keyframe at playhead").on_hover_text(tip).clicked() {
         app.push_action(Action::AddKey);
     }
 }

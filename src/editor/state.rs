@@ -16,7 +16,10 @@ use crate::worker::{Cancel, Rgba, Task};
 pub enum Playback {
     Stopped,
     /// Playing since input time `since_secs`, when the playhead was at `from_frame`.
-    Playing { since_secs: f64, from_frame: u32 },
+    Playing {
+        since_secs: f64,
+        from_frame: u32,
+    },
 }
 
 /// The model and clip the worker has loaded.

@@ -39,7 +39,7 @@ pub fn status_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                     Some(Fix::LocateSource) if ui.button("Locate clip…").clicked() => app.push_action(Action::Pick(Pick::LocateSource)),
                     _ => {}
                 }
-                if ui.small_button("✖").on_hover_text("dismiss").clicked() {
+                if ui.small_button("x").on_hover_text("dismiss").clicked() {
                     app.ui.notice = None;
                 }
             }

@@ -44,8 +44,17 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let every = app.doc.fps.round().max(1.0) as u32;
     for f in (0..=ruler.last).step_by(every as usize) {
         let x = ruler.screen_from_frame(f);
-        painter.line_segment([egui::pos2(x, rect.bottom() - 14.0), egui::pos2(x, rect.bottom() - 4.0)], ui.visuals().widgets.noninteractive.fg_stroke);
-        painter.text(egui::pos2(x + 2.0, rect.bottom() - 14.0), egui::Align2::LEFT_BOTTOM, f.to_string(), egui::FontId::monospace(10.0), ui.visuals().weak_text_color());
+        painter.line_segment(
+            [egui::pos2(x, rect.bottom() - 14.0), egui::pos2(x, rect.bottom() - 4.0)],
+            ui.visuals().widgets.noninteractive.fg_stroke,
+        );
+        painter.text(
+            egui::pos2(x + 2.0, rect.bottom() - 14.0),
+            egui::Align2::LEFT_BOTTOM,
+            f.to_string(),
+            egui::FontId::monospace(10.0),
+            ui.visuals().weak_text_color(),
+        );
     }
     // Segments.
     for s in segment_specs(&app.doc) {
@@ -103,7 +112,11 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         if let Some(t) = source_frame_texture(&mut app.ui, &ctx, k.source_frame) {
             painter.image(t.id(), thumb, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
         }
-        let stroke = if selected { egui::Stroke::new(2.5, ui.visuals().selection.bg_fill) } else { egui::Stroke::new(1.0, egui::Color32::from_gray(160)) };
+        let stroke = if selected {
+            egui::Stroke::new(2.5, ui.visuals().selection.bg_fill)
+        } else {
+            egui::Stroke::new(1.0, egui::Color32::from_gray(160))
+        };
         painter.rect_stroke(thumb, 2.0, stroke, egui::StrokeKind::Outside);
         let c = handle.center();
         let d = 7.0;
@@ -113,5 +126,8 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         r.on_hover_text(format!("{label}\ndrag to retime, click to select"));
     }
     let x = ruler.screen_from_frame(app.ui.playhead);
-    painter.line_segment([egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())], egui::Stroke::new(2.0, egui::Color32::from_rgb(230, 70, 70)));
+    painter.line_segment(
+        [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
+        egui::Stroke::new(2.0, egui::Color32::from_rgb(230, 70, 70)),
+    );
 }

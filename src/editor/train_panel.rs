@@ -30,10 +30,10 @@ pub fn training_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let (running, paused) = (app.ui.train.running, app.ui.train.paused);
     ui.horizontal(|ui| {
         if running {
-            if ui.button(if paused { "▶ Resume" } else { "⏸ Pause" }).clicked() {
+            if ui.button(if paused { "Resume" } else { "Pause" }).clicked() {
                 app.push_action(Action::PauseTraining(!paused));
             }
-            if ui.button("✖ Cancel").on_hover_text("stop and keep the checkpoint; training again resumes").clicked() {
+            if ui.button("Cancel").on_hover_text("stop and keep the checkpoint; training again resumes").clicked() {
                 app.push_action(Action::CancelTraining);
             }
         }
@@ -73,7 +73,10 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
             crate::video::Crop::Center
         };
         let (x0, y0, side) = crate::video::crop_rect(&crop, nm.width, nm.height);
-        let sq = egui::Rect::from_min_size(r.rect.min + egui::vec2(x0 as f32, y0 as f32) * img_scale, egui::vec2(side as f32, side as f32) * img_scale);
+        let sq = egui::Rect::from_min_size(
+            r.rect.min + egui::vec2(x0 as f32, y0 as f32) * img_scale,
+            egui::vec2(side as f32, side as f32) * img_scale,
+        );
         ui.painter().rect_stroke(sq, 0.0, egui::Stroke::new(2.0, egui::Color32::YELLOW), egui::StrokeKind::Inside);
         if nm.box_crop && r.dragged() {
             let d = r.drag_delta() / img_scale;

@@ -13,19 +13,41 @@ use crate::video::Preprocess;
 pub enum Command {
     /// Puts `source_frame` at output frame `time`: a new key, or the existing key there now
     /// shows that frame.
-    AddKey { time: u32, source_frame: u32 },
+    AddKey {
+        time: u32,
+        source_frame: u32,
+    },
     /// Retimes a key.
-    MoveKey { id: KeyId, time: u32 },
-    DeleteKey { id: KeyId },
+    MoveKey {
+        id: KeyId,
+        time: u32,
+    },
+    DeleteKey {
+        id: KeyId,
+    },
     /// Changes the source frame a key shows.
-    SetKeySource { id: KeyId, source_frame: u32 },
+    SetKeySource {
+        id: KeyId,
+        source_frame: u32,
+    },
     /// Timing of the segment starting at key `id`.
-    SetEase { id: KeyId, ease: Ease },
+    SetEase {
+        id: KeyId,
+        ease: Ease,
+    },
     /// Makes the segment starting at key `id` have `inbetweens` frames, shifting every later key.
-    SetInbetweens { id: KeyId, inbetweens: u32 },
+    SetInbetweens {
+        id: KeyId,
+        inbetweens: u32,
+    },
     /// Synthesis settings. Commands with the same `gesture` (one slider drag) undo as one.
-    SetSynthesis { synthesis: Synthesis, gesture: Option<u64> },
-    SetFps { fps: f32 },
+    SetSynthesis {
+        synthesis: Synthesis,
+        gesture: Option<u64>,
+    },
+    SetFps {
+        fps: f32,
+    },
     SetExport(ExportSettings),
     /// Points the project at a (moved) source clip.
     SetSource(PathBuf),

@@ -127,7 +127,8 @@ mod tests {
             h.apply(&mut doc, &Command::SetSynthesis { synthesis: s, gesture: Some(1) }, &b).unwrap();
             assert_eq!(doc.synthesis.lambda, l, "step {i}");
         }
-        h.apply(&mut doc, &Command::SetFps { fps: doc.fps }, &b).unwrap();
+        let fps = doc.fps;
+        h.apply(&mut doc, &Command::SetFps { fps }, &b).unwrap();
         assert!(h.undo(&mut doc));
         assert_eq!(doc, original);
         assert!(!h.can_undo());

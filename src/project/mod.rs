@@ -202,7 +202,9 @@ impl Project {
             return Err(invalid("keyframe ids are not unique".into()));
         }
         let s = &self.synthesis;
-        if !(s.lambda.is_finite() && s.lambda >= 0.0) || !(self.fps.is_finite() && self.fps > 0.0) || s.k == 0 {
+        let lambda_ok = s.lambda.is_finite() && s.lambda >= 0.0;
+        let fps_ok = self.fps.is_finite() && self.fps > 0.0;
+        if !lambda_ok || !fps_ok || s.k == 0 {
             return Err(invalid("λ must be ≥ 0, fps > 0 and k ≥ 1".into()));
         }
         Ok(())
@@ -234,7 +236,8 @@ impl Project {
     /// Writes the project atomically (temporary file + rename).
     pub fn save(&self, path: &Path) -> Result<(), ProjectError> {
         let text = serde_json::to_string_pretty(self).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: e.to_string() })?;
-        crate::model::file::write_atomic(path, text.as_bytes()).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: format!("{e:#}") })
+        crate::model::file::write_atomic(path, text.as_bytes())
+            .map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: format!("{e:#}") })
     }
 }
 

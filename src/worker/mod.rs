@@ -73,17 +73,38 @@ impl Cancel {
 #[derive(Debug, Clone)]
 pub enum Job {
     /// Loads a model and its training clip (paths already resolved).
-    Open { model: PathBuf, source: PathBuf, cancel: Cancel },
+    Open {
+        model: PathBuf,
+        source: PathBuf,
+        cancel: Cancel,
+    },
     /// The segments the animation needs now; computes the missing ones, nearest `focus` first.
-    Render { specs: Vec<SegmentSpec>, synthesis: Synthesis, focus: u32 },
+    Render {
+        specs: Vec<SegmentSpec>,
+        synthesis: Synthesis,
+        focus: u32,
+    },
     /// Writes every frame of the animation.
-    Export { specs: Vec<SegmentSpec>, synthesis: Synthesis, first_frame: u32, folder: PathBuf, settings: ExportSettings, fps: f32, cancel: Cancel },
+    Export {
+        specs: Vec<SegmentSpec>,
+        synthesis: Synthesis,
+        first_frame: u32,
+        folder: PathBuf,
+        settings: ExportSettings,
+        fps: f32,
+        cancel: Cancel,
+    },
     /// Reads a video's first frame and facts, for the crop preview of a new model.
-    Probe { path: PathBuf },
+    Probe {
+        path: PathBuf,
+    },
     /// Trains a model (on the `chad-train` thread).
     Train(TrainRequest),
     /// A training checkpoint to use as the preview model (sent by the trainer).
-    Checkpoint { model: Arc<Model>, clip: Arc<Clip> },
+    Checkpoint {
+        model: Arc<Model>,
+        clip: Arc<Clip>,
+    },
     /// Runs warps and blends on the GPU (when there is one) or on the CPU.
     UseGpu(bool),
     Shutdown,
@@ -101,26 +122,72 @@ pub enum Task {
 /// Answers from the worker.
 #[derive(Debug, Clone)]
 pub enum Event {
-    Progress { task: Task, done: u64, total: u64, message: String },
+    Progress {
+        task: Task,
+        done: u64,
+        total: u64,
+        message: String,
+    },
     /// A model and clip are loaded; `first_frame..=last_frame` are the source frames keys may show.
-    Opened { model: Arc<Model>, clip: Arc<Clip>, model_path: PathBuf, from_checkpoint: bool },
+    Opened {
+        model: Arc<Model>,
+        clip: Arc<Clip>,
+        model_path: PathBuf,
+        from_checkpoint: bool,
+    },
     OpenFailed(LoadError),
     /// A segment's in-betweens (in time order), blended at `lambda` (detail).
-    Segment { key: SegmentKey, frames: Arc<Vec<Rgba>>, lambda: f32, millis: f64 },
-    RenderFailed { key: SegmentKey, error: String },
+    Segment {
+        key: SegmentKey,
+        frames: Arc<Vec<Rgba>>,
+        lambda: f32,
+        millis: f64,
+    },
+    RenderFailed {
+        key: SegmentKey,
+        error: String,
+    },
     /// The frame at `index` of segment `key` re-blended at `lambda`, sent before the rest of
     /// the segment so the visible frame changes first; `latency_ms` is from the job's arrival.
-    Reblended { key: SegmentKey, index: usize, frame: Rgba, lambda: f32, latency_ms: f64 },
-    Exported { files: Vec<PathBuf> },
+    Reblended {
+        key: SegmentKey,
+        index: usize,
+        frame: Rgba,
+        lambda: f32,
+        latency_ms: f64,
+    },
+    Exported {
+        files: Vec<PathBuf>,
+    },
     ExportFailed(String),
-    Probed { path: PathBuf, first: Rgba, width: u32, height: u32, frames: Option<usize>, fps: Option<f64> },
-    ProbeFailed { path: PathBuf, error: String },
-    TrainLoss { generator: bool, step: u64, total: u64, loss: f32 },
-    TrainFinished { model: PathBuf },
+    Probed {
+        path: PathBuf,
+        first: Rgba,
+        width: u32,
+        height: u32,
+        frames: Option<usize>,
+        fps: Option<f64>,
+    },
+    ProbeFailed {
+        path: PathBuf,
+        error: String,
+    },
+    TrainLoss {
+        generator: bool,
+        step: u64,
+        total: u64,
+        loss: f32,
+    },
+    TrainFinished {
+        model: PathBuf,
+    },
     TrainFailed(String),
     Cancelled(Task),
     /// Which backend the worker uses now.
-    Backend { gpu: bool, info: String },
+    Backend {
+        gpu: bool,
+        info: String,
+    },
 }
 
 /// The UI's end of the worker.
@@ -233,14 +300,24 @@ impl State {
                 let result = session::load(&model, &source, &mut |done, total| {
                     if last.elapsed().as_millis() > 100 {
                         last = Instant::now();
-                        let _ = tx.send(Event::Progress { task: Task::Open, done: done as u64, total: total.unwrap_or(0) as u64, message: "decoding the clip".into() });
+                        let _ = tx.send(Event::Progress {
+                            task: Task::Open,
+                            done: done as u64,
+                            total: total.unwrap_or(0) as u64,
+                            message: "decoding the clip".into(),
+                        });
                         repaint();
                     }
                     !cancel.is_cancelled()
                 });
                 match result {
                     Ok(s) => {
-                        self.emit(Event::Opened { model: s.model.clone(), clip: s.clip.clone(), model_path: model, from_checkpoint: false });
+                        self.emit(Event::Opened {
+                            model: s.model.clone(),
+                            clip: s.clip.clone(),
+                            model_path: model,
+                            from_checkpoint: false,
+                        });
                         self.session = Some(s);
                     }
                     Err(LoadError::Cancelled) => self.emit(Event::Cancelled(Task::Open)),
@@ -266,11 +343,12 @@ impl State {
                 }
             }
             Job::Probe { path } => match export::probe(&path) {
-                Ok((first, width, height, frames, fps)) => self.emit(Event::Probed { path, first, width, height, frames, fps }),
+                Ok(p) => self.emit(Event::Probed { path, first: p.first, width: p.width, height: p.height, frames: p.frames, fps: p.fps }),
                 Err(error) => self.emit(Event::ProbeFailed { path, error }),
             },
             Job::Train(req) => {
-                if let Err(e) = trainer::spawn(req, self.control.clone(), self.events.clone(), self.self_jobs.clone(), self.repaint.clone()) {
+                if let Err(e) = trainer::spawn(req, self.control.clone(), self.events.clone(), self.self_jobs.clone(), self.repaint.clone())
+                {
                     self.emit(Event::TrainFailed(format!("cannot start the training thread: {e}")));
                 }
             }
@@ -358,7 +436,12 @@ impl State {
             self.emit(Event::Segment { key, frames: images, lambda: synthesis.lambda, millis: t0.elapsed().as_secs_f64() * 1e3 });
             return;
         }
-        self.emit(Event::Progress { task: Task::Render, done: 0, total: u64::from(key.inbetweens), message: "computing in-betweens".into() });
+        self.emit(Event::Progress {
+            task: Task::Render,
+            done: 0,
+            total: u64::from(key.inbetweens),
+            message: "computing in-betweens".into(),
+        });
         let Some(session) = self.session.as_mut() else { return };
         match session.render(&key, &synthesis, backend) {
             Ok(result) => {
@@ -411,13 +494,23 @@ impl State {
                 frames.extend(r.frames.iter().cloned());
             }
             frames.push(crate::interp::planar(&session.key(spec.key.to_frame)?.pixels, res));
-            let _ = self.events.send(Event::Progress { task: Task::Export, done: frames.len() as u64, total: total * 2, message: "rendering".into() });
+            let _ = self.events.send(Event::Progress {
+                task: Task::Export,
+                done: frames.len() as u64,
+                total: total * 2,
+                message: "rendering".into(),
+            });
             (self.repaint)();
         }
         let events = self.events.clone();
         let repaint = self.repaint.clone();
         export::write_sequence(&frames, res, folder, settings, fps, cancel, &mut |done| {
-            let _ = events.send(Event::Progress { task: Task::Export, done: total + done as u64, total: total * 2, message: "writing files".into() });
+            let _ = events.send(Event::Progress {
+                task: Task::Export,
+                done: total + done as u64,
+                total: total * 2,
+                message: "writing files".into(),
+            });
             repaint();
         })
     }

@@ -87,23 +87,45 @@ impl Session {
         let res = self.model.meta.res();
         match key.method {
             Method::Warp => {
-                let frames = interp::interpolate_codes_on(&self.model, a, b, &plan.codes, &plan.weights, backend).map_err(|e| format!("{e:#}"))?;
+                let frames =
+                    interp::interpolate_codes_on(&self.model, a, b, &plan.codes, &plan.weights, backend).map_err(|e| format!("{e:#}"))?;
                 Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
             }
             Method::Detail => {
                 let generated = inbetween::generate(&self.model, &codes, &mut stage).map_err(|e| format!("{e:#}"))?;
-                let params = DetailParams { k: synthesis.k, alpha: synthesis.alpha, beta: synthesis.beta, lambda: synthesis.lambda, align: synthesis.align, ..DetailParams::default() };
+                let params = DetailParams {
+                    k: synthesis.k,
+                    alpha: synthesis.alpha,
+                    beta: synthesis.beta,
+                    lambda: synthesis.lambda,
+                    align: synthesis.align,
+                    ..DetailParams::default()
+                };
                 let (fa, fb) = (interp::planar(&a.pixels, res), interp::planar(&b.pixels, res));
                 let parts = inbetween::detail_parts(&self.model, &self.clip, &fa, &fb, &codes, &generated, &params, &mut stage)
                     .map_err(|e| format!("{e:#}"))?;
-                let blends: Vec<BlendFrame> =
-                    parts.iter().map(|(s, t)| backend.prepare_blend(s, t, 3, (res, res))).collect::<Result<_, _>>().map_err(|e| format!("{e:#}"))?;
-                let frames = blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>().map_err(|e| format!("{e:#}"))?;
+                let blends: Vec<BlendFrame> = parts
+                    .iter()
+                    .map(|(s, t)| backend.prepare_blend(s, t, 3, (res, res)))
+                    .collect::<Result<_, _>>()
+                    .map_err(|e| format!("{e:#}"))?;
+                let frames =
+                    blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>().map_err(|e| format!("{e:#}"))?;
                 Ok(SegmentResult { frames, blends, lambda: synthesis.lambda })
             }
             other => {
-                let frames = inbetween::synthesize(&self.model, Some(&self.clip), a, b, &codes, &plan.weights, other, &DetailParams::default(), &mut stage)
-                    .map_err(|e| format!("{e:#}"))?;
+                let frames = inbetween::synthesize(
+                    &self.model,
+                    Some(&self.clip),
+                    a,
+                    b,
+                    &codes,
+                    &plan.weights,
+                    other,
+                    &DetailParams::default(),
+                    &mut stage,
+                )
+                .map_err(|e| format!("{e:#}"))?;
                 Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
             }
         }
@@ -121,7 +143,11 @@ pub fn load(model_path: &Path, source_path: &Path, progress: &mut dyn FnMut(usiz
 }
 
 /// Decodes `source_path` the way `model` was trained and checks every frame's fingerprint.
-pub fn load_training_clip(model: &Model, source_path: &Path, progress: &mut dyn FnMut(usize, Option<usize>) -> bool) -> Result<Clip, LoadError> {
+pub fn load_training_clip(
+    model: &Model,
+    source_path: &Path,
+    progress: &mut dyn FnMut(usize, Option<usize>) -> bool,
+) -> Result<Clip, LoadError> {
     if !source_path.exists() {
         return Err(LoadError::SourceMissing(source_path.display().to_string()));
     }
@@ -130,8 +156,8 @@ pub fn load_training_clip(model: &Model, source_path: &Path, progress: &mut dyn 
         crate::video::VideoError::Cancelled => LoadError::Cancelled,
         e => LoadError::Source(format!("{}: {e:#}", source_path.display())),
     })?;
-    let same = clip.len() == model.meta.hashes.len()
-        && (0..clip.len()).all(|i| crate::video::fingerprint(clip.frame(i)) == model.meta.hashes[i]);
+    let same =
+        clip.len() == model.meta.hashes.len() && (0..clip.len()).all(|i| crate::video::fingerprint(clip.frame(i)) == model.meta.hashes[i]);
     if !same {
         return Err(LoadError::WrongClip(source_path.display().to_string()));
     }

@@ -84,7 +84,12 @@ enum TrainError {
 fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &Sender<Job>) -> Result<(), TrainError> {
     let clip = video::load_clip(&req.video, &req.preprocess, true, &mut |done, total| {
         if done % 25 == 0 {
-            emit(Event::Progress { task: Task::Train, done: done as u64, total: total.unwrap_or(0) as u64, message: "decoding the clip".into() });
+            emit(Event::Progress {
+                task: Task::Train,
+                done: done as u64,
+                total: total.unwrap_or(0) as u64,
+                message: "decoding the clip".into(),
+            });
         }
         !control.cancelled.load(Ordering::Relaxed)
     })

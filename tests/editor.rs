@@ -1,0 +1,261 @@
+//! The editor driven through egui_kittest (wgpu renderer; lavapipe in CI): keyframes added
+//! with the button and with K, dragged to a new time, undo/redo restoring the document exactly;
+//! the λ slider re-blending the visible frame to what a one-shot blend at the new λ gives
+//! (CPU and GPU backends); export writing exactly the expected files; a missing model reported
+//! with a way to fix it; and a snapshot of the main window.
+// Helpers of the tests: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use chad::editor::{EditorApp, EditorOptions};
+use chad::inbetween::{synthesize, DetailParams, Method, StageTimes};
+use chad::interp::Key;
+use chad::model::gan::train::{train_gan, GanConfig};
+use chad::model::train::{train, TrainConfig};
+use chad::model::Model;
+use chad::project::{Command, ExportSettings, Project, Synthesis};
+use chad::video::Preprocess;
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+
+/// A 128² blob clip (PNG folder) and a tiny model with a generator trained on it, built once
+/// per test binary.
+fn fixture() -> &'static (PathBuf, PathBuf) {
+    static FIXTURE: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
+    FIXTURE.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("chad-editor-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let frames = common::blob_folder(&dir, 128, 10, (40.0, 50.0), (4.0, 3.0)).unwrap();
+        let pre = Preprocess::default();
+        let clip = chad::video::load_clip(&frames, &pre, true, &mut |_, _| true).unwrap();
+        assert_eq!(clip.len(), 10);
+        let out = dir.join("blob.model.chad");
+        let cfg = TrainConfig { z_dim: 6, batch: 10, start_frames: 10, final_epochs: 3, field_res: 8, seed: 3, ..TrainConfig::default() };
+        let source = chad::model::pipeline::stored_source_path(&frames, &out);
+        let mut model = train(&clip, &source, &cfg, &out, false, &mut |_| true).unwrap();
+        let gan = GanConfig { seed: 3, epochs: 1, batch: 5, ..GanConfig::default() };
+        train_gan(&mut model, &clip, &gan, &out, false, &mut |_| true).unwrap();
+        (frames, out)
+    })
+}
+
+/// A project with keys at times 0 and 8 showing source frames 1 and 10.
+fn project() -> Project {
+    let (frames, model) = fixture();
+    let mut p = Project::new(frames.clone(), model.clone(), Preprocess::default(), 12.0);
+    let b = chad::project::command::Bounds::default();
+    chad::project::apply(&mut p, &Command::AddKey { time: 0, source_frame: 1 }, &b).unwrap();
+    chad::project::apply(&mut p, &Command::AddKey { time: 8, source_frame: 10 }, &b).unwrap();
+    p
+}
+
+fn harness(doc: Project, gpu: Option<bool>) -> Harness<'static, EditorApp> {
+    let dir = tempfile::tempdir().unwrap().keep();
+    let path = dir.join("test.chad");
+    doc.save(&path).unwrap();
+    Harness::builder()
+        .with_size(egui::vec2(1200.0, 780.0))
+        .wgpu()
+        .build_eframe(move |cc| EditorApp::new(cc, EditorOptions { open: Some(path), config_dir: None, automation: None, gpu }))
+}
+
+/// Steps the UI until the model is loaded and every segment is on screen.
+fn settle(h: &mut Harness<'_, EditorApp>) {
+    let t0 = Instant::now();
+    loop {
+        h.step();
+        let app = h.state();
+        if let Some(n) = app.ui.notice.as_ref().filter(|n| n.error) {
+            panic!("editor error: {}", n.text);
+        }
+        if app.ui.loaded.is_some() && app.is_idle() {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "the editor did not settle");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    h.run_steps(2);
+}
+
+fn key_rect(h: &Harness<'_, EditorApp>, time: u32, frame: u32) -> egui::Rect {
+    h.get_by_label(&format!("Keyframe at frame {time} (source frame {frame})")).rect()
+}
+
+#[test]
+fn keyframes_add_drag_undo_redo() {
+    let mut h = harness(project(), None);
+    settle(&mut h);
+    let original = h.state().doc.clone();
+    // The button puts the scrubbed source frame at the playhead.
+    h.state_mut().ui.scrub = 5;
+    h.state_mut().ui.playhead = 3;
+    h.get_by_label("Add keyframe at playhead").click();
+    h.run_steps(2);
+    let times: Vec<(u32, u32)> = h.state().doc.keys.iter().map(|k| (k.time, k.source_frame)).collect();
+    assert_eq!(times, vec![(0, 1), (3, 5), (8, 10)]);
+    // So does K.
+    h.state_mut().ui.scrub = 7;
+    h.state_mut().ui.playhead = 12;
+    h.key_press(egui::Key::K);
+    h.run_steps(2);
+    let after_add = h.state().doc.clone();
+    assert_eq!(after_add.keys.iter().map(|k| (k.time, k.source_frame)).collect::<Vec<_>>(), vec![(0, 1), (3, 5), (8, 10), (12, 7)]);
+    // Drag the key at 3 to frame 5: the screen x of a frame follows from two keys' handles.
+    let (a, b) = (key_rect(&h, 0, 1).center(), key_rect(&h, 8, 10).center());
+    let x_of = |f: f32| a.x + (b.x - a.x) * f / 8.0;
+    let from = key_rect(&h, 3, 5).center();
+    let to = egui::pos2(x_of(5.0), from.y);
+    h.drag_at(from);
+    h.run_steps(1);
+    for i in 1..=4 {
+        h.hover_at(from + (to - from) * (i as f32 / 4.0));
+        h.run_steps(1);
+    }
+    h.drop_at(to);
+    h.run_steps(2);
+    let dragged = h.state().doc.clone();
+    assert_eq!(dragged.keys.iter().map(|k| (k.time, k.source_frame)).collect::<Vec<_>>(), vec![(0, 1), (5, 5), (8, 10), (12, 7)]);
+    // Undo three times (Ctrl+Z) → exactly the original; redo (Ctrl+Shift+Z, Ctrl+Y) → exactly the dragged state.
+    for _ in 0..3 {
+        h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+        h.run_steps(1);
+    }
+    assert_eq!(h.state().doc, original);
+    h.key_press_modifiers(egui::Modifiers::COMMAND | egui::Modifiers::SHIFT, egui::Key::Z);
+    h.run_steps(1);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Y);
+    h.run_steps(1);
+    assert_eq!(h.state().doc, after_add);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Y);
+    h.run_steps(1);
+    assert_eq!(h.state().doc, dragged);
+}
+
+/// The in-between at `time` as the UI holds it (RGBA8).
+fn shown(app: &EditorApp, time: u32) -> Vec<u8> {
+    let spec = chad::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(time)).expect("segment");
+    app.ui.segments[&spec.key].frames[(time - spec.start_time - 1) as usize].pixels.clone()
+}
+
+/// Detail transfer of the in-between at `time` of the two-key project, blended from scratch at `lambda`.
+fn reference(doc: &Project, time: u32, lambda: f32) -> Vec<u8> {
+    let (_, model_path) = fixture();
+    let (model, _) = Model::load(model_path).unwrap();
+    let clip = chad::worker::session::load_training_clip(&model, &doc.resolve(None, &doc.source), &mut |_, _| true).unwrap();
+    let key = |n: u32| {
+        let i = model.meta.kept_for_number(n).unwrap();
+        Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() }
+    };
+    let (a, b) = (key(doc.keys[0].source_frame), key(doc.keys[1].source_frame));
+    let n = doc.keys[1].time - doc.keys[0].time - 1;
+    let t = time as f32 / (n + 1) as f32;
+    let code: Vec<f32> = a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect();
+    let s = doc.synthesis;
+    let params = DetailParams { k: s.k, alpha: s.alpha, beta: s.beta, lambda, align: s.align, ..DetailParams::default() };
+    let out = synthesize(&model, Some(&clip), &a, &b, &[code], &[t], Method::Detail, &params, &mut StageTimes::default()).unwrap();
+    chad::worker::Rgba::from_planar(&out[0], 128).pixels
+}
+
+fn max_diff(a: &[u8], b: &[u8]) -> u8 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| x.abs_diff(*y)).max().unwrap_or(0)
+}
+
+#[test]
+fn lambda_slider_reblends_the_visible_frame_on_cpu_and_gpu() {
+    for gpu in [false, true] {
+        let mut doc = project();
+        doc.synthesis = Synthesis { method: Method::Detail, lambda: 0.05, ..Synthesis::default() };
+        let mut h = harness(doc, Some(gpu));
+        settle(&mut h);
+        assert_eq!(h.state().ui.use_gpu, gpu && h.state().ui.gpu_available);
+        h.state_mut().ui.playhead = 4;
+        h.run_steps(1);
+        let before = shown(h.state(), 4);
+        assert!(max_diff(&before, &reference(&h.state().doc, 4, 0.05)) <= 2, "initial blend differs from a one-shot solve");
+        let reblends = h.state().ui.timings.lambda_ms.len();
+        // Drag the slider to its right end (λ = 10).
+        let slider = h.get_by_role_and_label(egui::accesskit::Role::Slider, "λ").rect();
+        h.drag_at(slider.left_center() + egui::vec2(4.0, 0.0));
+        h.run_steps(1);
+        h.drop_at(slider.right_center() + egui::vec2(40.0, 0.0));
+        h.run_steps(1);
+        let lambda = h.state().doc.synthesis.lambda;
+        assert!(lambda > 5.0, "the slider did not move λ ({lambda})");
+        settle(&mut h);
+        let app = h.state();
+        assert!(app.ui.timings.lambda_ms.len() > reblends, "no re-blend of the visible frame arrived");
+        let after = shown(app, 4);
+        assert!(max_diff(&before, &after) > 2, "the visible frame did not change");
+        assert!(max_diff(&after, &reference(&app.doc, 4, lambda)) <= 2, "re-blend differs from a one-shot solve at the new λ (gpu {gpu})");
+        // One drag is one undo step.
+        h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+        h.run_steps(1);
+        assert_eq!(h.state().doc.synthesis.lambda, 0.05);
+    }
+}
+
+#[test]
+fn export_writes_exactly_the_expected_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("out");
+    let mut doc = project();
+    doc.export = ExportSettings { folder: Some(folder.clone()), prefix: "shot_".into(), padding: 3, start_index: 7, gif: false };
+    let mut h = harness(doc, None);
+    settle(&mut h);
+    h.state_mut().ui.dialog = chad::editor::state::Dialog::Export;
+    h.run_steps(2);
+    h.get_by_label("Export").click();
+    h.run_steps(1);
+    settle(&mut h);
+    let want: Vec<String> = (7..16).map(|i| format!("shot_{i:03}.png")).collect();
+    assert_eq!(common::pngs(&folder), want);
+    // The first and last files are the keys' source frames, exactly.
+    let (frames, _) = fixture();
+    for (file, src) in [("shot_007.png", "f_001.png"), ("shot_015.png", "f_010.png")] {
+        let got = image::open(folder.join(file)).unwrap().to_rgb8();
+        let key = image::open(frames.join(src)).unwrap().to_rgb8();
+        assert_eq!(got.as_raw(), key.as_raw(), "{file}");
+    }
+    assert_eq!(h.state().ui.last_export.len(), 9);
+}
+
+#[test]
+fn a_missing_model_is_reported_with_a_fix_and_nothing_is_lost() {
+    let mut doc = project();
+    doc.model = PathBuf::from("/nonexistent/moved.model.chad");
+    let mut h = harness(doc.clone(), None);
+    let t0 = Instant::now();
+    while h.state().ui.notice.is_none() {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(30));
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let n = h.state().ui.notice.clone().unwrap();
+    assert!(n.error && n.text.contains("moved.model.chad") && n.fix == Some(chad::editor::state::Fix::LocateModel), "{n:?}");
+    h.run_steps(2);
+    h.get_by_label("Locate model…");
+    assert_eq!(h.state().doc.keys, doc.keys);
+    // Pointing to the model (what the dialog's answer does) opens it.
+    h.state_mut().act(chad::editor::Action::Located { model: true, path: fixture().1.clone() });
+    settle(&mut h);
+    assert!(h.state().ui.loaded.is_some());
+    assert_eq!(h.state().doc.keys, doc.keys);
+}
+
+#[test]
+fn main_window_snapshot() {
+    let mut h = harness(project(), None);
+    settle(&mut h);
+    // On a keyframe: its pixels are the source frame's, whatever the CPU's floating point.
+    h.state_mut().ui.playhead = 0;
+    h.state_mut().ui.selected = h.state().doc.keys.first().map(|k| k.id);
+    h.run_steps(3);
+    h.snapshot("main_window");
+}
