@@ -137,6 +137,12 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
             return Some(a);
         }
     };
+    if kind == BenchKind::Train && app.ui.train.step == 0 {
+        // Measure while training steps run, not while the clip is decoded.
+        m.first_ui = app.ui.timings.ui_ms.len();
+        m.last_frame = Instant::now();
+        return Some(a);
+    }
     m.intervals_ms.push(m.last_frame.elapsed().as_secs_f64() * 1e3);
     m.last_frame = Instant::now();
     m.done += 1;
