@@ -57,3 +57,33 @@ pub fn blob_folder(parent: &Path, res: usize, n: u32, start: (f64, f64), step: (
     }
     Ok(frames)
 }
+
+/// A 128² blob clip (PNG folder) and a tiny model with a generator trained on it, built once
+/// per test binary.
+pub fn editor_fixture() -> &'static (std::path::PathBuf, std::path::PathBuf) {
+    static FIXTURE: std::sync::OnceLock<(std::path::PathBuf, std::path::PathBuf)> = std::sync::OnceLock::new();
+    FIXTURE.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("chad-editor-fixture-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("editor fixture");
+        let frames = blob_folder(&dir, 128, 10, (40.0, 50.0), (4.0, 3.0)).expect("editor fixture");
+        let pre = chad::video::Preprocess::default();
+        let clip = chad::video::load_clip(&frames, &pre, true, &mut |_, _| true).expect("editor fixture");
+        assert_eq!(clip.len(), 10);
+        let out = dir.join("blob.model.chad");
+        let cfg = chad::model::train::TrainConfig {
+            z_dim: 6,
+            batch: 10,
+            start_frames: 10,
+            final_epochs: 3,
+            field_res: 8,
+            seed: 3,
+            ..chad::model::train::TrainConfig::default()
+        };
+        let source = chad::model::pipeline::stored_source_path(&frames, &out);
+        let mut model = chad::model::train::train(&clip, &source, &cfg, &out, false, &mut |_| true).expect("editor fixture");
+        let gan = chad::model::gan::train::GanConfig { seed: 3, epochs: 1, batch: 5, ..chad::model::gan::train::GanConfig::default() };
+        chad::model::gan::train::train_gan(&mut model, &clip, &gan, &out, false, &mut |_| true).expect("editor fixture");
+        (frames, out)
+    })
+}

@@ -9,40 +9,19 @@
 mod common;
 
 use std::path::PathBuf;
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use chad::editor::{EditorApp, EditorOptions};
 use chad::inbetween::{synthesize, DetailParams, Method, StageTimes};
 use chad::interp::Key;
-use chad::model::gan::train::{train_gan, GanConfig};
-use chad::model::train::{train, TrainConfig};
 use chad::model::Model;
 use chad::project::{Command, ExportSettings, Project, Synthesis};
 use chad::video::Preprocess;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 
-/// A 128² blob clip (PNG folder) and a tiny model with a generator trained on it, built once
-/// per test binary.
 fn fixture() -> &'static (PathBuf, PathBuf) {
-    static FIXTURE: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
-    FIXTURE.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("chad-editor-test-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let frames = common::blob_folder(&dir, 128, 10, (40.0, 50.0), (4.0, 3.0)).unwrap();
-        let pre = Preprocess::default();
-        let clip = chad::video::load_clip(&frames, &pre, true, &mut |_, _| true).unwrap();
-        assert_eq!(clip.len(), 10);
-        let out = dir.join("blob.model.chad");
-        let cfg = TrainConfig { z_dim: 6, batch: 10, start_frames: 10, final_epochs: 3, field_res: 8, seed: 3, ..TrainConfig::default() };
-        let source = chad::model::pipeline::stored_source_path(&frames, &out);
-        let mut model = train(&clip, &source, &cfg, &out, false, &mut |_| true).unwrap();
-        let gan = GanConfig { seed: 3, epochs: 1, batch: 5, ..GanConfig::default() };
-        train_gan(&mut model, &clip, &gan, &out, false, &mut |_| true).unwrap();
-        (frames, out)
-    })
+    common::editor_fixture()
 }
 
 /// A project with keys at times 0 and 8 showing source frames 1 and 10.

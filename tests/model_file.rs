@@ -49,6 +49,8 @@ fn round_trip_keeps_everything() -> anyhow::Result<()> {
     assert_eq!(a, b);
     assert_eq!(loaded.codes, model.codes);
     assert_eq!(loaded.pca.mean, model.pca.mean);
+    // Reading only the header gives the same metadata.
+    assert_eq!(chad::model::ModelMeta::read(&path)?, loaded.meta);
     // The basis is stored as f16.
     for (a, b) in loaded.pca.basis.iter().zip(&model.pca.basis) {
         assert!((a - b).abs() <= b.abs() * 1e-3 + 1e-6);
@@ -81,6 +83,8 @@ fn other_version_architecture_and_garbage_are_refused() -> anyhow::Result<()> {
     let junk = dir.path().join("junk.chad");
     std::fs::write(&junk, b"definitely not a model")?;
     assert!(matches!(Model::load(&junk), Err(ModelError::NotAModel { .. })));
+    assert!(matches!(chad::model::ModelMeta::read(&junk), Err(ModelError::NotAModel { .. })));
+    assert!(matches!(chad::model::ModelMeta::read(&v2), Err(ModelError::WrongVersion { found: 99, .. })));
     assert!(matches!(Model::load(&dir.path().join("missing.chad")), Err(ModelError::Io { .. })));
     Ok(())
 }

@@ -168,12 +168,14 @@ impl EditorApp {
                 }
                 Err(e) => self.ui.error(format!("{e:#}"), None),
             },
-            _ => match crate::model::Model::load(&path) {
-                Ok((m, _)) => {
-                    let source = crate::keys::source_path(&path, &m, None).unwrap_or_else(|_| PathBuf::from(&m.meta.source.path));
-                    let fps = m.meta.source.fps.unwrap_or(25.0) as f32;
-                    let mut p = Project::new(source, path.clone(), m.meta.preprocess.clone(), fps);
-                    let (first, last) = (m.meta.held_to_kept.first().map_or(0, |x| x.0), m.meta.held_to_kept.last().map_or(0, |x| x.0));
+            _ => match crate::model::ModelMeta::read(&path) {
+                Ok(meta) => {
+                    let stored = std::path::Path::new(&meta.source.path);
+                    let beside = path.parent().map(|d| d.join(stored)).filter(|p| p.exists());
+                    let source = beside.unwrap_or_else(|| stored.to_path_buf());
+                    let fps = meta.source.fps.unwrap_or(25.0) as f32;
+                    let mut p = Project::new(source, path.clone(), meta.preprocess.clone(), fps);
+                    let (first, last) = (meta.held_to_kept.first().map_or(0, |x| x.0), meta.held_to_kept.last().map_or(0, |x| x.0));
                     let b = crate::project::command::Bounds::default();
                     let _ = crate::project::apply(&mut p, &Command::AddKey { time: 0, source_frame: first }, &b);
                     let _ = crate::project::apply(&mut p, &Command::AddKey { time: 12, source_frame: first + (last - first) / 4 }, &b);

@@ -214,17 +214,7 @@ impl Model {
         let incompatible = |why: String| ModelError::Incompatible { path: path.to_path_buf(), why };
         let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| not_model(format!("not a safetensors file: {e}")))?;
         let json = header.metadata().as_ref().and_then(|m| m.get(META_KEY)).ok_or_else(|| not_model("no CHAD metadata".into()))?;
-        let value: serde_json::Value = serde_json::from_str(json).map_err(|e| not_model(format!("metadata is not JSON: {e}")))?;
-        if value.get("format").and_then(|v| v.as_str()) != Some(MAGIC) {
-            return Err(not_model("metadata has no `format: chad-model`".into()));
-        }
-        let found = value.get("version").and_then(serde_json::Value::as_u64).unwrap_or(0) as u32;
-        if found != FORMAT_VERSION {
-            return Err(ModelError::WrongVersion { path: path.to_path_buf(), found, expected: FORMAT_VERSION });
-        }
-        let meta: ModelMeta =
-            serde_json::from_value(value).map_err(|e| incompatible(format!("metadata does not match this version: {e}")))?;
-        meta.decoder.validate().map_err(&incompatible)?;
+        let meta = parse_meta(path, json)?;
         let st = SafeTensors::deserialize(&bytes).map_err(|e| not_model(e.to_string()))?;
         let mut all: BTreeMap<String, Tensor> = BTreeMap::new();
         for (name, view) in st.tensors() {
@@ -282,6 +272,47 @@ fn take_weights(
         return Err(incompatible(format!("{prefix} architecture differs: unexpected weights `{stray}`")));
     }
     Ok(())
+}
+
+/// Checks and parses the CHAD metadata string of the model file at `path`.
+fn parse_meta(path: &Path, json: &str) -> Result<ModelMeta, ModelError> {
+    let not_model = |why: String| ModelError::NotAModel { path: path.to_path_buf(), why };
+    let value: serde_json::Value = serde_json::from_str(json).map_err(|e| not_model(format!("metadata is not JSON: {e}")))?;
+    if value.get("format").and_then(|v| v.as_str()) != Some(MAGIC) {
+        return Err(not_model("metadata has no `format: chad-model`".into()));
+    }
+    let found = value.get("version").and_then(serde_json::Value::as_u64).unwrap_or(0) as u32;
+    if found != FORMAT_VERSION {
+        return Err(ModelError::WrongVersion { path: path.to_path_buf(), found, expected: FORMAT_VERSION });
+    }
+    let incompatible = |why: String| ModelError::Incompatible { path: path.to_path_buf(), why };
+    let meta: ModelMeta = serde_json::from_value(value).map_err(|e| incompatible(format!("metadata does not match this version: {e}")))?;
+    meta.decoder.validate().map_err(&incompatible)?;
+    Ok(meta)
+}
+
+impl ModelMeta {
+    /// Reads only the metadata of a model file (its safetensors header), without the tensors.
+    pub fn read(path: &Path) -> Result<Self, ModelError> {
+        use std::io::Read;
+        let not_model = |why: String| ModelError::NotAModel { path: path.to_path_buf(), why };
+        let mut f = std::fs::File::open(path).map_err(|e| ModelError::io(path, e))?;
+        let mut len = [0u8; 8];
+        f.read_exact(&mut len).map_err(|_| not_model("too short for a safetensors file".into()))?;
+        let n = u64::from_le_bytes(len);
+        if n > 100_000_000 {
+            return Err(not_model("not a safetensors file: header length out of range".into()));
+        }
+        let mut header = vec![0u8; n as usize];
+        f.read_exact(&mut header).map_err(|_| not_model("not a safetensors file: truncated header".into()))?;
+        let value: serde_json::Value = serde_json::from_slice(&header).map_err(|e| not_model(format!("not a safetensors file: {e}")))?;
+        let json = value
+            .get("__metadata__")
+            .and_then(|m| m.get(META_KEY))
+            .and_then(|v| v.as_str())
+            .ok_or_else(|| not_model("no CHAD metadata".into()))?;
+        parse_meta(path, json)
+    }
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename.

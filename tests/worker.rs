@@ -1,0 +1,142 @@
+//! The editor's worker on its own, without a window: an edit recomputes only the segment it
+//! touches, and that segment's in-betweens are the straight-line warp interpolation computed
+//! independently; training from the worker reports losses, hands over checkpoints as preview
+//! models, pauses, resumes, cancels with a checkpoint kept, and resumes from it.
+
+mod common;
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use chad::interp::Key;
+use chad::model::Model;
+use chad::project::{segment_specs, Command, Project};
+use chad::worker::{Cancel, Event, Job, Rgba, Task, TrainRequest, Worker};
+
+fn worker() -> Worker {
+    Worker::spawn(None, false, Arc::new(|| {})).expect("worker")
+}
+
+/// Receives events until `done` says so (panics after `secs`).
+fn until(w: &Worker, secs: u64, mut done: impl FnMut(&Event) -> bool) -> Vec<Event> {
+    let t0 = Instant::now();
+    let mut seen = Vec::new();
+    loop {
+        let left = Duration::from_secs(secs).checked_sub(t0.elapsed()).unwrap_or_else(|| panic!("timed out; events: {seen:?}"));
+        let e = w.events.recv_timeout(left).expect("an event");
+        let stop = done(&e);
+        seen.push(e);
+        if stop {
+            return seen;
+        }
+    }
+}
+
+fn project(keys: &[(u32, u32)]) -> Project {
+    let (frames, model) = common::editor_fixture();
+    let mut p = Project::new(frames.clone(), model.clone(), chad::video::Preprocess::default(), 12.0);
+    for &(time, source_frame) in keys {
+        chad::project::apply(&mut p, &Command::AddKey { time, source_frame }, &Default::default()).expect("key");
+    }
+    p
+}
+
+#[test]
+fn an_edit_recomputes_only_the_segment_it_touches() {
+    let (frames, model_path) = common::editor_fixture();
+    let w = worker();
+    w.send(Job::Open { model: model_path.clone(), source: frames.clone(), cancel: Cancel::default() });
+    until(&w, 60, |e| matches!(e, Event::Opened { .. }));
+    let mut doc = project(&[(0, 1), (4, 5), (9, 10)]);
+    let specs = segment_specs(&doc);
+    w.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 0 });
+    let mut got = Vec::new();
+    until(&w, 60, |e| {
+        if let Event::Segment { key, .. } = e {
+            got.push(*key);
+        }
+        got.len() == 2
+    });
+    got.sort_by_key(|k| k.from_frame);
+    assert_eq!(got, vec![specs[0].key, specs[1].key]);
+    // Change the last key's frame: only the second segment comes back.
+    let id = doc.keys[2].id;
+    chad::project::apply(&mut doc, &Command::SetKeySource { id, source_frame: 8 }, &Default::default()).expect("edit");
+    let edited = segment_specs(&doc);
+    w.send(Job::Render { specs: edited.clone(), synthesis: doc.synthesis, focus: 0 });
+    let events = until(&w, 60, |e| matches!(e, Event::Segment { .. }));
+    let Some(Event::Segment { key, frames: shown, .. }) = events.last() else { unreachable!() };
+    assert_eq!(*key, edited[1].key);
+    std::thread::sleep(Duration::from_millis(400));
+    assert!(w.events.try_recv().is_err(), "the untouched segment was recomputed");
+    // The in-betweens are the straight-line warp interpolation of the two keys.
+    let (model, _) = Model::load(model_path).expect("model");
+    let clip = chad::worker::session::load_training_clip(&model, frames, &mut |_, _| true).expect("clip");
+    let key = |n: u32| {
+        let i = model.meta.kept_for_number(n).expect("frame");
+        Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() }
+    };
+    let ts: Vec<f32> = (1..=4).map(|j| j as f32 / 5.0).collect();
+    let want = chad::interp::interpolate(&model, &key(5), &key(8), &ts).expect("interpolate");
+    assert_eq!(shown.len(), 4);
+    for (got, want) in shown.iter().zip(&want) {
+        let want = Rgba::from_planar(want, 128);
+        let diff = got.pixels.iter().zip(&want.pixels).map(|(a, b)| a.abs_diff(*b)).max().unwrap_or(0);
+        assert!(diff <= 1, "in-between differs from the reference by {diff}");
+    }
+}
+
+#[test]
+fn training_reports_previews_pauses_cancels_and_resumes() {
+    let (frames, _) = common::editor_fixture();
+    let dir = tempfile::tempdir().expect("dir");
+    let out = dir.path().join("t.model.chad");
+    let config = chad::model::train::TrainConfig {
+        z_dim: 6,
+        batch: 10,
+        start_frames: 10,
+        final_epochs: 10_000,
+        field_res: 8,
+        checkpoint_every: 2,
+        ..Default::default()
+    };
+    let request = TrainRequest {
+        video: frames.clone(),
+        preprocess: chad::video::Preprocess::default(),
+        out: out.clone(),
+        resume: false,
+        config,
+        gan: None,
+    };
+    let w = worker();
+    w.send(Job::Train(request.clone()));
+    let mut last_step = 0;
+    until(&w, 120, |e| {
+        if let Event::TrainLoss { step, loss, generator: false, .. } = e {
+            assert!(loss.is_finite() && *step > last_step, "steps must increase");
+            last_step = *step;
+        }
+        matches!(e, Event::Opened { from_checkpoint: true, .. })
+    });
+    // Paused: no step for a while; resumed: steps again.
+    w.train_control.pause(true);
+    std::thread::sleep(Duration::from_millis(300));
+    while w.events.try_recv().is_ok() {}
+    std::thread::sleep(Duration::from_millis(600));
+    assert!(!w.events.try_iter().any(|e| matches!(e, Event::TrainLoss { .. })), "training went on while paused");
+    w.train_control.pause(false);
+    until(&w, 60, |e| matches!(e, Event::TrainLoss { .. }));
+    w.train_control.cancel();
+    until(&w, 60, |e| matches!(e, Event::Cancelled(Task::Train)));
+    let ckpt = chad::model::train::checkpoint_path(&out);
+    assert!(ckpt.exists() && !out.exists(), "cancel keeps the checkpoint and writes no model");
+    let (saved, _) = Model::load(&ckpt).expect("checkpoint");
+    let saved_step = saved.meta.training["step"].as_u64().expect("step");
+    // Training again with resume picks up after the checkpoint's step.
+    w.send(Job::Train(TrainRequest { resume: true, ..request }));
+    let events = until(&w, 60, |e| matches!(e, Event::TrainLoss { .. }));
+    let Some(Event::TrainLoss { step, .. }) = events.last() else { unreachable!() };
+    assert_eq!(*step, saved_step + 1);
+    w.train_control.cancel();
+    until(&w, 60, |e| matches!(e, Event::Cancelled(Task::Train)));
+}
