@@ -140,3 +140,21 @@ fn training_reports_previews_pauses_cancels_and_resumes() {
     w.train_control.cancel();
     until(&w, 60, |e| matches!(e, Event::Cancelled(Task::Train)));
 }
+
+#[test]
+fn a_model_from_another_clip_or_a_missing_file_is_refused_by_name() {
+    let (_, model_path) = common::editor_fixture();
+    let dir = tempfile::tempdir().expect("dir");
+    // Same size and count, another motion: every fingerprint differs.
+    let other = common::blob_folder(dir.path(), 128, 10, (60.0, 40.0), (-3.0, 2.0)).expect("frames");
+    let w = worker();
+    w.send(Job::Open { model: model_path.clone(), source: other.clone(), cancel: Cancel::default() });
+    let events = until(&w, 60, |e| matches!(e, Event::OpenFailed(_) | Event::Opened { .. }));
+    match events.last() {
+        Some(Event::OpenFailed(e @ chad::worker::LoadError::WrongClip(_))) => assert!(e.to_string().contains("frames")),
+        other => panic!("expected WrongClip, got {other:?}"),
+    }
+    w.send(Job::Open { model: dir.path().join("gone.chad"), source: other, cancel: Cancel::default() });
+    let events = until(&w, 60, |e| matches!(e, Event::OpenFailed(_) | Event::Opened { .. }));
+    assert!(matches!(events.last(), Some(Event::OpenFailed(chad::worker::LoadError::ModelMissing(p))) if p.ends_with("gone.chad")));
+}
