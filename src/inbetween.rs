@@ -155,7 +155,8 @@ pub fn synthesize(
         Method::Detail => {
             let clip = frames.ok_or(SynthError::NeedsFrames)?;
             let generated = generate(model, codes, times)?;
-            detail(model, clip, &fa, &fb, codes, &generated, params, times)
+            let parts = detail_parts(model, clip, &fa, &fb, codes, &generated, params, times)?;
+            Ok(blend_parts(&parts, res, params.lambda, times))
         }
     }
 }
@@ -174,29 +175,18 @@ pub fn generate(model: &Model, codes: &[Vec<f32>], times: &mut StageTimes) -> Re
     Ok(split(&out, codes.len())?)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn detail(
-    model: &Model,
-    clip: &Clip,
-    fa: &[f32],
-    fb: &[f32],
-    codes: &[Vec<f32>],
-    generated: &[Vec<f32>],
-    params: &DetailParams,
-    times: &mut StageTimes,
-) -> Result<Vec<Vec<f32>>, SynthError> {
-    let res = model.meta.res();
-    let parts = detail_parts(model, clip, fa, fb, codes, generated, params, times)?;
-    Ok(timed(&mut times.blend, || {
+/// Blends each detail pair at λ (one-shot screened-Poisson solves, clamped to [0, 1]).
+fn blend_parts(parts: &[BlendPair], res: usize, lambda: f32, times: &mut StageTimes) -> Vec<Vec<f32>> {
+    timed(&mut times.blend, || {
         let plan = blend::BlendPlan::new(res, res);
         parts
             .iter()
             .map(|(source, target)| {
                 let spectra = blend::BlendSpectra::new(&plan, source, target, 3);
-                spectra.blend(&plan, params.lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
+                spectra.blend(&plan, lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
             })
             .collect()
-    }))
+    })
 }
 
 /// A blend's source (the chosen real frame, warped) and target (the generated frame).

@@ -56,12 +56,7 @@ impl EditorApp {
             },
             Action::SaveAs(p) => self.save_to(p),
             Action::Located { model, path } => {
-                self.push(if model { Command::SetModel(path) } else { Command::SetSource(path) });
-                // The command lands at the end of this frame; reopen after it.
-                let cmd = self.pending_commands.pop();
-                if let Some(c) = cmd {
-                    self.command(c);
-                }
+                self.command(if model { Command::SetModel(path) } else { Command::SetSource(path) });
                 self.reopen();
             }
             Action::ExportTo(folder) => self.start_export(folder),
