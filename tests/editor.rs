@@ -238,3 +238,43 @@ fn main_window_snapshot() {
     h.run_steps(3);
     h.snapshot("main_window");
 }
+
+#[test]
+fn training_from_the_editor_previews_and_opens_the_new_model() {
+    let (frames, _) = fixture();
+    // Train on a copy of the clip so the new model lands in a folder of this test's own.
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    std::fs::create_dir(&clip).unwrap();
+    for e in std::fs::read_dir(frames).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), clip.join(e.file_name())).unwrap();
+    }
+    let mut h = harness(project(), None);
+    settle(&mut h);
+    h.state_mut().act(chad::editor::Action::OpenPath(clip.clone()));
+    let t0 = Instant::now();
+    while !matches!(&h.state().ui.dialog, chad::editor::state::Dialog::NewModel(nm) if nm.first.is_some()) {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(30), "no preview of the clip");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    h.run_steps(2);
+    h.get_by_label("Train").click();
+    h.run_steps(2);
+    assert!(h.state().ui.train.running);
+    // Losses arrive, then the finished model is opened.
+    let t0 = Instant::now();
+    while h.state().ui.train.running || h.state().ui.loaded.is_none() || !h.state().is_idle() {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(300), "training did not finish");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let app = h.state();
+    assert!(!app.ui.train.manifold_loss.is_empty() && !app.ui.train.generator_loss.is_empty());
+    let out = dir.path().join("clip.model.chad");
+    assert_eq!(app.doc.model, out);
+    assert!(out.exists());
+    let loaded = app.ui.loaded.as_ref().unwrap();
+    assert!(!loaded.from_checkpoint && loaded.model.meta.numbers.len() == 10 && loaded.has_generator());
+}

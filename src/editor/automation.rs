@@ -188,6 +188,10 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
                 let mut s = app.doc.synthesis;
                 s.method = Method::Detail;
                 app.push(Command::SetSynthesis { synthesis: s, gesture: None });
+                // Look at an in-between: the middle of the first segment.
+                if let [a, b, ..] = app.doc.keys[..] {
+                    app.ui.playhead = (a.time + b.time) / 2;
+                }
             }
         }
         BenchKind::Play => app.act(Action::PlayPause),

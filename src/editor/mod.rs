@@ -122,7 +122,13 @@ impl EditorApp {
         };
         app.ui.scrub = app.doc.keys.first().map_or(0, |k| k.source_frame);
         match opts.open {
-            Some(path) => app.act(Action::OpenPath(path)),
+            Some(path) => {
+                // A video opens the new-model dialog over the demo.
+                if !matches!(crate::project::sniff(&path), crate::project::FileKind::Project | crate::project::FileKind::Model) {
+                    app.reopen();
+                }
+                app.act(Action::OpenPath(path));
+            }
             None => app.reopen(),
         }
         app

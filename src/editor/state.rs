@@ -170,6 +170,8 @@ pub struct UiState {
     pub gpu_available: bool,
     pub use_gpu: bool,
     pub last_export: Vec<PathBuf>,
+    /// The new-model dialog's preview, uploaded once.
+    pub probe_texture: Option<(PathBuf, egui::TextureHandle)>,
     /// Gesture id of the slider being dragged (one undo step per drag).
     pub gesture: Option<u64>,
     pub next_gesture: u64,
@@ -199,6 +201,7 @@ impl UiState {
             gpu_available,
             use_gpu,
             last_export: Vec::new(),
+            probe_texture: None,
             gesture: None,
             next_gesture: 1,
         }

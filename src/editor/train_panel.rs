@@ -62,7 +62,14 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
             nm.fps.map_or(String::new(), |f| format!(", {f:.1} fps"))
         ));
         // The preview with the crop square drawn over it.
-        let tex = super::textures::upload(ctx, "probe", &first);
+        let tex = match &app.ui.probe_texture {
+            Some((p, t)) if *p == nm.video => t.clone(),
+            _ => {
+                let t = super::textures::upload(ctx, "probe", &first);
+                app.ui.probe_texture = Some((nm.video.clone(), t.clone()));
+                t
+            }
+        };
         let scale = 480.0 / first.width as f32;
         let size = egui::vec2(480.0, first.height as f32 * scale);
         let r = ui.add(egui::Image::new((tex.id(), size)).sense(egui::Sense::drag()));
