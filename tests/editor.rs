@@ -38,10 +38,9 @@ fn harness(doc: Project, gpu: Option<bool>) -> Harness<'static, EditorApp> {
     let dir = tempfile::tempdir().unwrap().keep();
     let path = dir.join("test.chad");
     doc.save(&path).unwrap();
-    Harness::builder()
-        .with_size(egui::vec2(1200.0, 780.0))
-        .wgpu()
-        .build_eframe(move |cc| EditorApp::new(cc, EditorOptions { open: Some(path), config_dir: None, automation: None, gpu }))
+    Harness::builder().with_size(egui::vec2(1200.0, 780.0)).wgpu().build_eframe(move |cc| {
+        EditorApp::new(cc, EditorOptions { open: Some(path), config_dir: None, automation: None, gpu, no_vsync: false })
+    })
 }
 
 /// Steps the UI until the model is loaded and every segment is on screen.

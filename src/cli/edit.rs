@@ -24,6 +24,9 @@ pub struct EditArgs {
     /// Warps and blends on the GPU: auto (a real GPU, not a CPU renderer), on, off.
     #[arg(long, default_value = "auto")]
     pub gpu: String,
+    /// Present frames as fast as they are drawn instead of at the display's rate (for --bench).
+    #[arg(long)]
+    pub no_vsync: bool,
     /// Keep recent files and the autosave here (default: ~/.config/chad-studio).
     #[arg(long)]
     pub config_dir: Option<PathBuf>,
@@ -41,5 +44,5 @@ pub fn run(args: &EditArgs) -> anyhow::Result<()> {
     // Scripted runs leave the artist's recent files and autosave alone.
     let config_dir =
         if automation.is_some() { args.config_dir.clone() } else { args.config_dir.clone().or_else(chad::editor::config::default_dir) };
-    chad::editor::run(EditorOptions { open: args.path.clone(), config_dir, automation, gpu })
+    chad::editor::run(EditorOptions { open: args.path.clone(), config_dir, automation, gpu, no_vsync: args.no_vsync })
 }

@@ -55,6 +55,7 @@ pub struct Automation {
 #[derive(Debug, Clone)]
 struct Measure {
     first_ui: usize,
+    first_cpu: usize,
     first_lambda: usize,
     last_frame: Instant,
     intervals_ms: Vec<f64>,
@@ -129,6 +130,7 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
             start(app, kind, &a);
             a.measuring = Some(Measure {
                 first_ui: app.ui.timings.ui_ms.len(),
+                first_cpu: app.ui.timings.frame_cpu_ms.len(),
                 first_lambda: app.ui.timings.lambda_ms.len(),
                 last_frame: Instant::now(),
                 intervals_ms: Vec::new(),
@@ -140,6 +142,7 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
     if kind == BenchKind::Train && app.ui.train.step == 0 {
         // Measure while training steps run, not while the clip is decoded.
         m.first_ui = app.ui.timings.ui_ms.len();
+        m.first_cpu = app.ui.timings.frame_cpu_ms.len();
         m.last_frame = Instant::now();
         return Some(a);
     }
@@ -163,11 +166,14 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
     }
     let ui_ms = &app.ui.timings.ui_ms[m.first_ui..];
     let lambda_ms = &app.ui.timings.lambda_ms[m.first_lambda..];
+    let cpu_ms = &app.ui.timings.frame_cpu_ms[m.first_cpu.min(app.ui.timings.frame_cpu_ms.len())..];
     println!(
-        "{{\"bench\": \"{kind:?}\", \"frames\": {}, \"ui_ms_p50\": {:.3}, \"ui_ms_p95\": {:.3}, \"interval_ms_p50\": {:.3}, \"interval_ms_p95\": {:.3}, \"lambda_samples\": {}, \"lambda_ms_p50\": {:.3}, \"lambda_ms_p95\": {:.3}, \"backend\": \"{}\", \"training_running\": {}}}",
+        "{{\"bench\": \"{kind:?}\", \"frames\": {}, \"ui_ms_p50\": {:.3}, \"ui_ms_p95\": {:.3}, \"frame_cpu_ms_p50\": {:.3}, \"frame_cpu_ms_p95\": {:.3}, \"interval_ms_p50\": {:.3}, \"interval_ms_p95\": {:.3}, \"lambda_samples\": {}, \"lambda_ms_p50\": {:.3}, \"lambda_ms_p95\": {:.3}, \"backend\": \"{}\", \"training_running\": {}}}",
         ui_ms.len(),
         percentile(ui_ms, 50.0),
         percentile(ui_ms, 95.0),
+        percentile(cpu_ms, 50.0),
+        percentile(cpu_ms, 95.0),
         percentile(&m.intervals_ms, 50.0),
         percentile(&m.intervals_ms, 95.0),
         lambda_ms.len(),

@@ -45,6 +45,8 @@ pub struct EditorOptions {
     pub automation: Option<Automation>,
     /// Run warps and blends on the GPU: `None` = when the renderer's adapter is a real GPU.
     pub gpu: Option<bool>,
+    /// Present frames as fast as they are drawn (benchmarks), not at the display's rate.
+    pub no_vsync: bool,
 }
 
 /// The editor application.
@@ -324,14 +326,18 @@ impl EditorApp {
 }
 
 impl eframe::App for EditorApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        // eframe's CPU time of the previous frame: this ui() plus tessellation and painting.
+        if let Some(cpu) = frame.info().cpu_usage {
+            self.ui.timings.frame_cpu_ms.push(f64::from(cpu) * 1e3);
+        }
         self.frame_ui(ui);
     }
 }
 
 /// Opens the editor window and runs it until it is closed.
 pub fn run(opts: EditorOptions) -> anyhow::Result<()> {
-    let native = eframe::NativeOptions {
+    let mut native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1280.0, 800.0])
             .with_min_inner_size([800.0, 560.0])
@@ -339,6 +345,9 @@ pub fn run(opts: EditorOptions) -> anyhow::Result<()> {
         renderer: eframe::Renderer::Wgpu,
         ..eframe::NativeOptions::default()
     };
+    if opts.no_vsync {
+        native.wgpu_options.surface.present_mode = wgpu::PresentMode::AutoNoVsync;
+    }
     eframe::run_native("CHAD Studio", native, Box::new(move |cc| Ok(Box::new(EditorApp::new(cc, opts)))))
         .map_err(|e| anyhow::anyhow!("the editor window failed: {e}"))
 }

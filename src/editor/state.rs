@@ -135,6 +135,8 @@ pub struct Timings {
     pub ui_ms: Vec<f64>,
     /// λ change in the UI → re-blended frame uploaded, milliseconds.
     pub lambda_ms: Vec<f64>,
+    /// eframe's CPU time per frame (update, tessellation, paint), milliseconds.
+    pub frame_cpu_ms: Vec<f64>,
     pub lambda_changed_at: Option<(f32, Instant)>,
 }
 
