@@ -40,8 +40,9 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let span = (app.doc.frame_count() + 12).max(48);
     let ruler = Ruler { left: rect.left() + 12.0, px_per_frame: (rect.width() - 24.0) / span as f32, last: span - 1 };
     let track_y = rect.top() + 92.0;
-    // Ticks every second of animation, labelled.
-    let every = app.doc.fps.round().max(1.0) as u32;
+    // Ticks every second of animation (every few seconds when they would crowd), labelled.
+    let second = app.doc.fps.round().max(1.0) as u32;
+    let every = second * ((48.0 / (second as f32 * ruler.px_per_frame)).ceil().max(1.0) as u32);
     for f in (0..=ruler.last).step_by(every as usize) {
         let x = ruler.screen_from_frame(f);
         painter.line_segment(
