@@ -152,7 +152,8 @@ fn lambda_slider_reblends_the_visible_frame_on_cpu_and_gpu() {
         doc.synthesis = Synthesis { method: Method::Detail, lambda: 0.05, ..Synthesis::default() };
         let mut h = harness(doc, Some(gpu));
         settle(&mut h);
-        assert_eq!(h.state().ui.use_gpu, gpu && h.state().ui.gpu_available);
+        assert!(h.state().ui.gpu_available, "the kittest wgpu renderer gives the worker a device");
+        assert_eq!(h.state().ui.use_gpu, gpu);
         h.state_mut().ui.playhead = 4;
         h.run_steps(1);
         let before = shown(h.state(), 4);
@@ -170,8 +171,22 @@ fn lambda_slider_reblends_the_visible_frame_on_cpu_and_gpu() {
         let app = h.state();
         assert!(app.ui.timings.lambda_ms.len() > reblends, "no re-blend of the visible frame arrived");
         let after = shown(app, 4);
+        if app.ui.use_gpu {
+            // On the GPU the viewer shows the blend's own texture, registered with the renderer.
+            let spec = chad::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(4)).unwrap();
+            assert_eq!(app.ui.native.get(&spec.key).map(Vec::len), Some(spec.key.inbetweens as usize));
+        }
         assert!(max_diff(&before, &after) > 2, "the visible frame did not change");
         assert!(max_diff(&after, &reference(&app.doc, 4, lambda)) <= 2, "re-blend differs from a one-shot solve at the new λ (gpu {gpu})");
+        // The pixels on screen: the centre of the output viewer shows the centre of the new frame.
+        let rect = h.state().ui.output_rect;
+        let img = h.render().unwrap();
+        let ppp = img.width() as f32 / 1200.0;
+        let on_screen = img.get_pixel((rect.center().x * ppp) as u32, (rect.center().y * ppp) as u32).0;
+        let want = &after[(64 * 128 + 64) * 4..(64 * 128 + 64) * 4 + 3];
+        for c in 0..3 {
+            assert!(on_screen[c].abs_diff(want[c]) <= 6, "screen {on_screen:?} vs frame {want:?} (gpu {gpu})");
+        }
         // One drag is one undo step.
         h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
         h.run_steps(1);

@@ -75,8 +75,7 @@ impl EditorApp {
             Action::CancelTraining => self.worker.train_control.cancel(),
             Action::UseGpu(on) => {
                 self.ui.use_gpu = on;
-                self.ui.segments.clear();
-                self.ui.status.clear();
+                self.ui.clear_segments();
                 self.sent = None;
                 self.worker.send(Job::UseGpu(on));
             }

@@ -23,8 +23,7 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
                 ui.scrub = app.doc.keys.first().map_or(first, |k| k.source_frame).clamp(first, last);
             }
             ui.loaded = Some(loaded);
-            ui.segments.clear();
-            ui.status.clear();
+            ui.clear_segments();
             ui.source_textures.clear();
             app.sent = None;
             if from_checkpoint {
@@ -42,9 +41,13 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             };
             ui.error(e.to_string(), fix);
         }
-        Event::Segment { key, frames, lambda, millis } => {
+        Event::Segment { key, frames, lambda, millis, gpu_views } => {
             ui.finish(Task::Render);
             let n = frames.len();
+            // The same GPU textures come back after a re-blend: register them once.
+            if !gpu_views.is_empty() && ui.native.get(&key).is_none_or(|ids| ids.len() != gpu_views.len()) {
+                ui.native_pending.push((key, gpu_views));
+            }
             ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda, millis });
             ui.status.insert(key, SegmentStatus::Ready);
         }

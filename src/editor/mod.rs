@@ -187,8 +187,7 @@ impl EditorApp {
         if self.ui.notice.as_ref().is_some_and(|n| n.fix.is_some()) {
             self.ui.notice = None;
         }
-        self.ui.segments.clear();
-        self.ui.status.clear();
+        self.ui.clear_segments();
         self.ui.source_textures.clear();
         self.sent = None;
         let cancel = crate::worker::Cancel::default();
@@ -332,7 +331,36 @@ impl eframe::App for EditorApp {
             self.ui.timings.frame_cpu_ms.push(f64::from(cpu) * 1e3);
         }
         self.frame_ui(ui);
+        if let Some(rs) = frame.wgpu_render_state() {
+            sync_native_textures(&mut self.ui, rs, ui.ctx());
+        }
     }
+}
+
+/// Registers the worker's GPU-blended textures with the renderer (and frees replaced ones), so
+/// a re-blend on the GPU reaches the screen without a copy.
+fn sync_native_textures(ui: &mut UiState, rs: &eframe::egui_wgpu::RenderState, ctx: &egui::Context) {
+    if ui.native_pending.is_empty() && ui.native_free.is_empty() {
+        return;
+    }
+    let mut renderer = rs.renderer.write();
+    for id in ui.native_free.drain(..) {
+        renderer.free_texture(&id);
+    }
+    for (key, views) in ui.native_pending.drain(..) {
+        // Only segments still on screen.
+        if !ui.segments.contains_key(&key) {
+            continue;
+        }
+        let ids: Vec<egui::TextureId> =
+            views.iter().map(|v| renderer.register_native_texture(&rs.device, v, wgpu::FilterMode::Linear)).collect();
+        if let Some(old) = ui.native.insert(key, ids) {
+            for id in old {
+                renderer.free_texture(&id);
+            }
+        }
+    }
+    ctx.request_repaint();
 }
 
 /// Opens the editor window and runs it until it is closed.

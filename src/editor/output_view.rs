@@ -21,6 +21,7 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         app.ui.last_output = Some(tex.clone());
     }
     let (rect, _) = ui.allocate_exact_size(side, egui::Sense::hover());
+    app.ui.output_rect = rect;
     let uv = egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 0.0, egui::Color32::from_gray(24));

@@ -162,7 +162,7 @@ pub struct UiState {
     pub status: HashMap<SegmentKey, SegmentStatus>,
     pub source_textures: HashMap<usize, egui::TextureHandle>,
     /// The last output frame shown (stays while the next one is computed).
-    pub last_output: Option<egui::TextureHandle>,
+    pub last_output: Option<super::textures::Shown>,
     pub running: Vec<Running>,
     pub notice: Option<Notice>,
     pub train: TrainView,
@@ -172,6 +172,13 @@ pub struct UiState {
     pub gpu_available: bool,
     pub use_gpu: bool,
     pub last_export: Vec<PathBuf>,
+    /// GPU-blended frames registered with the renderer, per segment (shown without a copy).
+    pub native: HashMap<SegmentKey, Vec<egui::TextureId>>,
+    /// GPU textures to register, and registrations to free, at the end of the frame.
+    pub native_pending: Vec<(SegmentKey, Vec<wgpu::TextureView>)>,
+    pub native_free: Vec<egui::TextureId>,
+    /// Where the output viewer drew its frame last (points).
+    pub output_rect: egui::Rect,
     /// The new-model dialog's preview, uploaded once.
     pub probe_texture: Option<(PathBuf, egui::TextureHandle)>,
     /// Gesture id of the slider being dragged (one undo step per drag).
@@ -204,8 +211,23 @@ impl UiState {
             use_gpu,
             last_export: Vec::new(),
             probe_texture: None,
+            native: HashMap::new(),
+            native_pending: Vec::new(),
+            native_free: Vec::new(),
+            output_rect: egui::Rect::NOTHING,
             gesture: None,
             next_gesture: 1,
+        }
+    }
+
+    /// Forgets every computed segment (their GPU registrations are freed at the end of the frame).
+    pub fn clear_segments(&mut self) {
+        self.segments.clear();
+        self.status.clear();
+        self.native_free.extend(self.native.drain().flat_map(|(_, ids)| ids));
+        self.native_pending.clear();
+        if matches!(self.last_output, Some(super::textures::Shown::Native(_))) {
+            self.last_output = None;
         }
     }
 

@@ -37,18 +37,38 @@ pub fn source_frame_texture(ui: &mut UiState, ctx: &egui::Context, number: u32) 
     source_texture(ui, ctx, kept)
 }
 
-/// What the output shows at `time`: a key's source frame, a computed in-between, or `None`
-/// while it is being computed.
-pub fn output_texture(app: &mut super::EditorApp, ctx: &egui::Context, time: u32) -> Option<egui::TextureHandle> {
+/// A texture on screen: one egui manages (kept alive by the handle) or one registered from the
+/// GPU blend (kept alive by the worker's blend frame).
+#[derive(Clone)]
+pub enum Shown {
+    Managed(egui::TextureHandle),
+    Native(egui::TextureId),
+}
+
+impl Shown {
+    pub fn id(&self) -> egui::TextureId {
+        match self {
+            Self::Managed(t) => t.id(),
+            Self::Native(id) => *id,
+        }
+    }
+}
+
+/// What the output shows at `time`: a key's source frame, a computed in-between (the GPU's own
+/// texture when it was blended there), or `None` while it is being computed.
+pub fn output_texture(app: &mut super::EditorApp, ctx: &egui::Context, time: u32) -> Option<Shown> {
     if let Some(k) = app.doc.key_at(time).copied() {
-        return source_frame_texture(&mut app.ui, ctx, k.source_frame);
+        return source_frame_texture(&mut app.ui, ctx, k.source_frame).map(Shown::Managed);
     }
     let spec = crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(time))?;
-    let seg = app.ui.segments.get_mut(&spec.key)?;
     let i = (time - spec.start_time - 1) as usize;
+    let seg = app.ui.segments.get_mut(&spec.key)?;
+    if let Some(id) = app.ui.native.get(&spec.key).and_then(|ids| ids.get(i)) {
+        return Some(Shown::Native(*id));
+    }
     if seg.textures.get(i)?.is_none() {
         let t = upload(ctx, "inbetween", seg.frames.get(i)?);
         seg.textures[i] = Some(t);
     }
-    seg.textures[i].clone()
+    seg.textures[i].clone().map(Shown::Managed)
 }

@@ -136,12 +136,15 @@ pub enum Event {
         from_checkpoint: bool,
     },
     OpenFailed(LoadError),
-    /// A segment's in-betweens (in time order), blended at `lambda` (detail).
+    /// A segment's in-betweens (in time order), blended at `lambda` (detail). When the blends
+    /// live on the GPU, `gpu_views` are their `Rgba8Unorm` textures, one per frame, which every
+    /// later re-blend rewrites in place (register them with the renderer to show them).
     Segment {
         key: SegmentKey,
         frames: Arc<Vec<Rgba>>,
         lambda: f32,
         millis: f64,
+        gpu_views: Vec<wgpu::TextureView>,
     },
     RenderFailed {
         key: SegmentKey,
@@ -433,7 +436,14 @@ impl State {
             cached.frames = frames;
             cached.lambda = synthesis.lambda;
             let images = Arc::new(cached.frames.iter().map(|f| Rgba::from_planar(f, res)).collect());
-            self.emit(Event::Segment { key, frames: images, lambda: synthesis.lambda, millis: t0.elapsed().as_secs_f64() * 1e3 });
+            let gpu_views = gpu_views(&cached.blends);
+            self.emit(Event::Segment {
+                key,
+                frames: images,
+                lambda: synthesis.lambda,
+                millis: t0.elapsed().as_secs_f64() * 1e3,
+                gpu_views,
+            });
             return;
         }
         self.emit(Event::Progress {
@@ -447,8 +457,9 @@ impl State {
             Ok(result) => {
                 let images = Arc::new(result.frames.iter().map(|f| Rgba::from_planar(f, res)).collect());
                 let lambda = result.lambda;
+                let gpu_views = gpu_views(&result.blends);
                 session.cache.insert(key, result);
-                self.emit(Event::Segment { key, frames: images, lambda, millis: t0.elapsed().as_secs_f64() * 1e3 });
+                self.emit(Event::Segment { key, frames: images, lambda, millis: t0.elapsed().as_secs_f64() * 1e3, gpu_views });
             }
             Err(error) => {
                 // Remember the failure so it is not retried in a loop.
@@ -513,5 +524,21 @@ impl State {
             });
             repaint();
         })
+    }
+}
+
+/// The textures of blends that live on the GPU (all or none).
+fn gpu_views(blends: &[crate::gpu::BlendFrame]) -> Vec<wgpu::TextureView> {
+    let views: Vec<wgpu::TextureView> = blends
+        .iter()
+        .filter_map(|b| match b {
+            crate::gpu::BlendFrame::Gpu(g) => Some(g.texture_view().clone()),
+            crate::gpu::BlendFrame::Cpu { .. } => None,
+        })
+        .collect();
+    if views.len() == blends.len() {
+        views
+    } else {
+        Vec::new()
     }
 }
