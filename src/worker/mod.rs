@@ -220,6 +220,7 @@ impl Worker {
             use_gpu,
             wanted: None,
             reblend_from: None,
+            deferred: None,
             control: control.clone(),
         };
         let thread = std::thread::Builder::new().name("chad-worker".into()).spawn(move || state.run())?;
@@ -254,6 +255,8 @@ struct State {
     wanted: Option<(Vec<SegmentSpec>, Synthesis, u32)>,
     /// When the request that changed λ arrived (for the latency figure).
     reblend_from: Option<Instant>,
+    /// A job that arrived while a re-blend was under way, handled next.
+    deferred: Option<Job>,
     control: TrainControl,
 }
 
@@ -273,7 +276,9 @@ impl State {
         self.emit(Event::Backend { gpu: self.use_gpu && self.gpu.is_some(), info });
         loop {
             // Block only when there is nothing left to render.
-            let job = if self.pending().is_some() {
+            let job = if let Some(j) = self.deferred.take() {
+                Some(j)
+            } else if self.pending().is_some() {
                 match self.jobs.try_recv() {
                     Ok(j) => Some(j),
                     Err(TryRecvError::Empty) => None,
@@ -431,6 +436,12 @@ impl State {
                     let latency_ms = since.elapsed().as_secs_f64() * 1e3;
                     let _ = self.events.send(Event::Reblended { key, index: i, frame, lambda: synthesis.lambda, latency_ms });
                     (self.repaint)();
+                }
+                // A newer request (λ still moving) goes first; this segment is re-blended again
+                // afterwards because its λ stays the old one.
+                if let Ok(job) = self.jobs.try_recv() {
+                    self.deferred = Some(job);
+                    return;
                 }
             }
             cached.frames = frames;
