@@ -13,6 +13,7 @@
 
 use std::time::Instant;
 
+use crate::gpu::Backend;
 use crate::interp::{self, planar, Key};
 use crate::model::warp::warp_cpu;
 use crate::model::{Model, ModelError};
@@ -146,11 +147,28 @@ pub fn synthesize(
     params: &DetailParams,
     times: &mut StageTimes,
 ) -> Result<Vec<Vec<f32>>, SynthError> {
+    synthesize_on(model, frames, a, b, codes, ts, method, params, &Backend::Cpu, times)
+}
+
+/// [`synthesize`] with the warp method's warps on `backend` (the GPU when there is one).
+#[allow(clippy::too_many_arguments)]
+pub fn synthesize_on(
+    model: &Model,
+    frames: Option<&Clip>,
+    a: &Key,
+    b: &Key,
+    codes: &[Vec<f32>],
+    ts: &[f32],
+    method: Method,
+    params: &DetailParams,
+    backend: &Backend,
+    times: &mut StageTimes,
+) -> Result<Vec<Vec<f32>>, SynthError> {
     let res = model.meta.res();
     let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
     match method {
         Method::Crossfade => Ok(ts.iter().map(|&t| fa.iter().zip(&fb).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect()),
-        Method::Warp => Ok(timed(&mut times.warp, || interp::interpolate_codes(model, a, b, &codes.concat(), ts))?),
+        Method::Warp => Ok(timed(&mut times.warp, || interp::interpolate_codes_on(model, a, b, &codes.concat(), ts, backend))?),
         Method::Gan => generate(model, codes, times),
         Method::Detail => {
             let clip = frames.ok_or(SynthError::NeedsFrames)?;

@@ -30,7 +30,7 @@ pub use graph::KnnGraph;
 pub use spec::{check_times, parse_keys_file, KeyAt};
 
 use crate::gpu::Backend;
-use crate::inbetween::{synthesize, DetailParams, Method, StageTimes, SynthError};
+use crate::inbetween::{synthesize_on, DetailParams, Method, StageTimes, SynthError};
 use crate::interp::{self, Key, Keyframe};
 use crate::model::{Model, ModelError};
 use crate::video::Clip;
@@ -288,10 +288,8 @@ pub fn render(model: &Model, keys: &[TimedKey], plans: &[SegmentPlan], how: &Ren
     for (pair, plan) in keys.windows(2).zip(plans) {
         let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
         let (a, b) = (&pair[0].key, &pair[1].key);
-        frames.extend(match (how.method, how.backend) {
-            (Method::Warp, Some(backend)) => interp::interpolate_codes_on(model, a, b, &plan.codes, &plan.weights, backend)?,
-            _ => synthesize(model, how.frames, a, b, &codes, &plan.weights, how.method, &how.detail, &mut times)?,
-        });
+        let backend = how.backend.unwrap_or(&Backend::Cpu);
+        frames.extend(synthesize_on(model, how.frames, a, b, &codes, &plan.weights, how.method, &how.detail, backend, &mut times)?);
         frames.push(interp::planar(&pair[1].key.pixels, res));
     }
     Ok(frames)

@@ -86,11 +86,6 @@ impl Session {
         let mut stage = StageTimes::default();
         let res = self.model.meta.res();
         match key.method {
-            Method::Warp => {
-                let frames =
-                    interp::interpolate_codes_on(&self.model, a, b, &plan.codes, &plan.weights, backend).map_err(|e| format!("{e:#}"))?;
-                Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
-            }
             Method::Detail => {
                 let generated = inbetween::generate(&self.model, &codes, &mut stage).map_err(|e| format!("{e:#}"))?;
                 let params = DetailParams {
@@ -114,7 +109,7 @@ impl Session {
                 Ok(SegmentResult { frames, blends, lambda: synthesis.lambda })
             }
             other => {
-                let frames = inbetween::synthesize(
+                let frames = inbetween::synthesize_on(
                     &self.model,
                     Some(&self.clip),
                     a,
@@ -123,6 +118,7 @@ impl Session {
                     &plan.weights,
                     other,
                     &DetailParams::default(),
+                    backend,
                     &mut stage,
                 )
                 .map_err(|e| format!("{e:#}"))?;
