@@ -23,7 +23,7 @@ fn until(w: &Worker, secs: u64, mut done: impl FnMut(&Event) -> bool) -> Vec<Eve
     let mut seen = Vec::new();
     loop {
         let left = Duration::from_secs(secs).checked_sub(t0.elapsed()).unwrap_or_else(|| panic!("timed out; events: {seen:?}"));
-        let e = w.events.recv_timeout(left).expect("an event");
+        let e = w.events.recv_timeout(left).unwrap_or_else(|_| panic!("timed out; events: {seen:?}"));
         let stop = done(&e);
         seen.push(e);
         if stop {
@@ -119,10 +119,11 @@ fn training_reports_previews_pauses_cancels_and_resumes() {
         matches!(e, Event::Opened { from_checkpoint: true, .. })
     });
     // Paused: no step for a while; resumed: steps again.
+    // (The step in flight when pausing still reports; give it time to finish.)
     w.train_control.pause(true);
-    std::thread::sleep(Duration::from_millis(300));
+    std::thread::sleep(Duration::from_millis(1500));
     while w.events.try_recv().is_ok() {}
-    std::thread::sleep(Duration::from_millis(600));
+    std::thread::sleep(Duration::from_millis(1000));
     assert!(!w.events.try_iter().any(|e| matches!(e, Event::TrainLoss { .. })), "training went on while paused");
     w.train_control.pause(false);
     until(&w, 60, |e| matches!(e, Event::TrainLoss { .. }));

@@ -67,3 +67,35 @@ impl Config {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recent_files_are_deduplicated_capped_and_persisted() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut c = Config::load(Some(dir.path().to_path_buf()));
+        for i in 0..12 {
+            c.add_recent(&dir.path().join(format!("p{i}.chad")));
+        }
+        c.add_recent(&dir.path().join("p5.chad"));
+        assert_eq!(c.recent().len(), RECENT);
+        assert!(c.recent()[0].ends_with("p5.chad"));
+        assert_eq!(c.recent().iter().filter(|p| p.ends_with("p5.chad")).count(), 1);
+        let again = Config::load(Some(dir.path().to_path_buf()));
+        assert_eq!(again.recent(), c.recent());
+    }
+
+    #[test]
+    fn autosave_writes_a_project_that_loads_back_and_no_dir_writes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = Config::load(Some(dir.path().join("cfg")));
+        let doc = super::super::demo_project();
+        c.autosave(&doc).unwrap();
+        assert_eq!(Project::load(&c.autosave_path().unwrap()).unwrap(), doc);
+        let none = Config::load(None);
+        assert!(none.autosave_path().is_none() && none.recent().is_empty());
+        none.autosave(&doc).unwrap();
+    }
+}

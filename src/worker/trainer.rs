@@ -66,12 +66,14 @@ pub fn spawn(req: TrainRequest, control: TrainControl, events: Sender<Event>, jo
             let _ = events.send(e);
             repaint();
         };
-        match run(&req, &control, &emit, &jobs) {
-            Ok(()) => emit(Event::TrainFinished { model: req.out.clone() }),
-            Err(TrainError::Cancelled) => emit(Event::Cancelled(Task::Train)),
-            Err(TrainError::Failed(e)) => emit(Event::TrainFailed(e)),
-        }
+        let last = match run(&req, &control, &emit, &jobs) {
+            Ok(()) => Event::TrainFinished { model: req.out.clone() },
+            Err(TrainError::Cancelled) => Event::Cancelled(Task::Train),
+            Err(TrainError::Failed(e)) => Event::TrainFailed(e),
+        };
+        // Free before telling: whoever hears the news may start the next run at once.
         control.running.store(false, Ordering::SeqCst);
+        emit(last);
     })?;
     Ok(())
 }
