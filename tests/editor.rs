@@ -292,3 +292,53 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
     let loaded = app.ui.loaded.as_ref().unwrap();
     assert!(!loaded.from_checkpoint && loaded.model.meta.numbers.len() == 10 && loaded.has_generator());
 }
+
+#[test]
+fn playback_follows_the_frame_rate_and_loops_and_the_transport_keys_work() {
+    // kittest advances time by 0.25 s a step; at 12 fps that is 3 frames, over 9 frames (keys at 0 and 8).
+    let mut h = harness(project(), None);
+    settle(&mut h);
+    h.key_press(egui::Key::Space);
+    h.step();
+    // (A key press is two events, each its own pass, so play may have started a step earlier.)
+    let mut p = h.state().ui.playhead;
+    assert!(p == 0 || p == 3, "{p}");
+    for _ in 0..5 {
+        h.step();
+        assert_eq!(h.state().ui.playhead, (p + 3) % 9);
+        p = h.state().ui.playhead;
+    }
+    h.key_press(egui::Key::Space);
+    h.step();
+    let stopped = h.state().ui.playhead;
+    h.run_steps(3);
+    assert_eq!(h.state().ui.playhead, stopped, "paused playback moved");
+    h.key_press(egui::Key::Home);
+    h.step();
+    h.key_press(egui::Key::ArrowRight);
+    h.step();
+    assert_eq!(h.state().ui.playhead, 1);
+    h.key_press(egui::Key::End);
+    h.step();
+    assert_eq!(h.state().ui.playhead, 8);
+}
+
+#[test]
+fn save_as_then_open_restores_the_project() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("anim.chad");
+    let mut h = harness(project(), None);
+    settle(&mut h);
+    h.state_mut().act(chad::editor::Action::SaveAs(path.clone()));
+    h.step();
+    let saved = h.state().doc.clone();
+    assert_eq!(Project::load(&path).unwrap(), saved);
+    assert!(!h.state().history.is_dirty() && h.state().doc_path.as_deref() == Some(path.as_path()));
+    // Edit, then open the saved file: the edit is gone, the saved keys are back, and it loads.
+    h.state_mut().command(Command::AddKey { time: 20, source_frame: 4 });
+    assert!(h.state().history.is_dirty());
+    h.state_mut().act(chad::editor::Action::OpenPath(path.clone()));
+    settle(&mut h);
+    assert_eq!(h.state().doc, saved);
+    assert!(h.state().ui.loaded.is_some());
+}
