@@ -38,7 +38,8 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 4.0, ui.visuals().extreme_bg_color);
     let span = (app.doc.frame_count() + 12).max(48);
-    let ruler = Ruler { left: rect.left() + 12.0, px_per_frame: (rect.width() - 24.0) / span as f32, last: span - 1 };
+    // Margins of half a thumbnail, so the first and last keys' pictures stay inside.
+    let ruler = Ruler { left: rect.left() + 32.0, px_per_frame: (rect.width() - 64.0) / span as f32, last: span - 1 };
     let track_y = rect.top() + 92.0;
     // Ticks every second of animation (every few seconds when they would crowd), labelled.
     let second = app.doc.fps.round().max(1.0) as u32;
