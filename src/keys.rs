@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::interp::{Key, Keyframe};
-use crate::model::{Model, ModelError};
+use crate::model::{Model, ModelError, ModelMeta};
 use crate::video::{self, fingerprint, Preprocess};
 
 /// Errors resolving keyframes.
@@ -30,23 +30,23 @@ pub enum KeyError {
 
 /// Where the model's training source is: `explicit` if given, else the stored path resolved
 /// against the model's folder, then against the working directory.
-pub fn source_path(model_path: &Path, model: &Model, explicit: Option<&Path>) -> Result<PathBuf, KeyError> {
+pub fn source_path(model_path: &Path, meta: &ModelMeta, explicit: Option<&Path>) -> Result<PathBuf, KeyError> {
     if let Some(p) = explicit {
         return Ok(p.to_path_buf());
     }
-    let stored = Path::new(&model.meta.source.path);
+    let stored = Path::new(&meta.source.path);
     let beside = model_path.parent().map(|d| d.join(stored));
     beside
         .filter(|p| p.exists())
         .or_else(|| stored.exists().then(|| stored.to_path_buf()))
-        .ok_or_else(|| KeyError::SourceMissing(model.meta.source.path.clone()))
+        .ok_or_else(|| KeyError::SourceMissing(meta.source.path.clone()))
 }
 
 /// Resolves keyframes. Frame numbers need the source (`source`), decoded up to the largest
 /// requested number.
 pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result<PathBuf, KeyError>) -> Result<Vec<Key>, KeyError> {
     let numbers: Vec<u32> = keys.iter().filter_map(|k| if let Keyframe::Frame(n) = k { Some(*n) } else { None }).collect();
-    let (first, last) = (model.meta.held_to_kept.first().map_or(0, |p| p.0), model.meta.held_to_kept.last().map_or(0, |p| p.0));
+    let (first, last) = model.meta.source_range();
     for &number in &numbers {
         if model.meta.kept_for_number(number).is_none() {
             return Err(KeyError::OutOfRange { number, first, last });
@@ -87,9 +87,20 @@ pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result
 /// The model's whole training clip, decoded and checked frame by frame against the model's
 /// fingerprints (needed by detail transfer and evaluation).
 pub fn training_clip(model_path: &Path, model: &Model, explicit: Option<&Path>) -> Result<video::Clip, KeyError> {
-    let path = source_path(model_path, model, explicit)?;
+    let path = source_path(model_path, &model.meta, explicit)?;
+    load_training_clip(model, path, &mut |_, _| true)
+}
+
+/// Decodes `path` the way `model` was trained (crop, resolution, held frames) and checks every
+/// frame's fingerprint: a clip that is not the model's is [`KeyError::WrongClip`]. `progress`
+/// as in [`video::load_clip`] (returning `false` cancels).
+pub fn load_training_clip(
+    model: &Model,
+    path: PathBuf,
+    progress: &mut dyn FnMut(usize, Option<usize>) -> bool,
+) -> Result<video::Clip, KeyError> {
     let detect_held = model.meta.held_to_kept.len() != model.meta.numbers.len();
-    let clip = video::load_clip(&path, &model.meta.preprocess, detect_held, &mut |_, _| true)?;
+    let clip = video::load_clip(&path, &model.meta.preprocess, detect_held, progress)?;
     if let Some(i) = (0..model.meta.hashes.len()).find(|&i| i >= clip.len() || fingerprint(clip.frame(i)) != model.meta.hashes[i]) {
         return Err(KeyError::WrongClip { path, number: model.meta.numbers[i] });
     }

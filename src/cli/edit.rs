@@ -6,7 +6,7 @@ use clap::Args;
 
 use chad::editor::{Automation, BenchKind, EditorOptions};
 
-#[derive(Debug, Args, Default)]
+#[derive(Debug, Args)]
 pub struct EditArgs {
     /// A project (`.chad` JSON), a model (`.chad`), or a video to train a model on. Without
     /// one the editor opens the built-in demo.
@@ -30,6 +30,15 @@ pub struct EditArgs {
     /// Keep recent files and the autosave here (default: ~/.config/chad-studio).
     #[arg(long)]
     pub config_dir: Option<PathBuf>,
+}
+
+impl EditArgs {
+    /// The arguments of a bare `chad edit`, with clap's defaults (what `chad` alone runs).
+    pub fn defaults() -> Self {
+        let cmd = <Self as clap::Args>::augment_args(clap::Command::new("edit"));
+        let matches = cmd.get_matches_from(["edit"]);
+        <Self as clap::FromArgMatches>::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+    }
 }
 
 pub fn run(args: &EditArgs) -> anyhow::Result<()> {

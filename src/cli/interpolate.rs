@@ -106,8 +106,8 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     path::check_times(&spec.iter().map(|k| k.time).collect::<Vec<_>>()).map_err(anyhow::Error::msg)?;
     let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
     let wanted: Vec<Keyframe> = spec.iter().map(|k| k.key.clone()).collect();
-    let resolved =
-        keys::resolve(&model, &wanted, || keys::source_path(&args.model, &model, args.video.as_deref())).context("resolving keyframes")?;
+    let resolved = keys::resolve(&model, &wanted, || keys::source_path(&args.model, &model.meta, args.video.as_deref()))
+        .context("resolving keyframes")?;
     let timed: Vec<TimedKey> = resolved
         .into_iter()
         .zip(&spec)

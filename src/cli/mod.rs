@@ -51,7 +51,7 @@ pub enum Command {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command.unwrap_or_else(|| Command::Edit(edit::EditArgs { gpu: "auto".into(), bench_frames: 300, ..Default::default() })) {
+    match cli.command.unwrap_or_else(|| Command::Edit(edit::EditArgs::defaults())) {
         Command::Edit(args) => edit::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Interpolate(args) => interpolate::run(&args),

@@ -52,7 +52,7 @@ pub struct BenchPathsArgs {
 
 pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
     let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    let src = keys::source_path(&args.model, &model, args.video.as_deref())?;
+    let src = keys::source_path(&args.model, &model.meta, args.video.as_deref())?;
     let detect_held = model.meta.held_to_kept.len() != model.meta.numbers.len();
     let clip = video::load_clip(&src, &model.meta.preprocess, detect_held, &mut |_, _| true)
         .with_context(|| format!("reading {}", src.display()))?;

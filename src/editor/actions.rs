@@ -11,7 +11,7 @@ use crate::model::gan::train::GanConfig;
 use crate::model::train::TrainConfig;
 use crate::project::{sniff, Command, FileKind, Project};
 use crate::video::{Crop, Preprocess};
-use crate::worker::{Cancel, Job, Task, TrainRequest};
+use crate::worker::{Job, Task, TrainRequest};
 
 /// A request from the UI.
 #[derive(Debug, Clone, PartialEq)]
@@ -164,12 +164,11 @@ impl EditorApp {
             },
             _ => match crate::model::ModelMeta::read(&path) {
                 Ok(meta) => {
-                    let stored = std::path::Path::new(&meta.source.path);
-                    let beside = path.parent().map(|d| d.join(stored)).filter(|p| p.exists());
-                    let source = beside.unwrap_or_else(|| stored.to_path_buf());
+                    // A clip not found is reported when the project opens, with a Locate button.
+                    let source = crate::keys::source_path(&path, &meta, None).unwrap_or_else(|_| PathBuf::from(&meta.source.path));
                     let fps = meta.source.fps.unwrap_or(25.0) as f32;
                     let mut p = Project::new(source, path.clone(), meta.preprocess.clone(), fps);
-                    let (first, last) = (meta.held_to_kept.first().map_or(0, |x| x.0), meta.held_to_kept.last().map_or(0, |x| x.0));
+                    let (first, last) = meta.source_range();
                     let b = crate::project::command::Bounds::default();
                     let _ = crate::project::apply(&mut p, &Command::AddKey { time: 0, source_frame: first }, &b);
                     let _ = crate::project::apply(&mut p, &Command::AddKey { time: 12, source_frame: first + (last - first) / 4 }, &b);
@@ -185,10 +184,8 @@ impl EditorApp {
         // Store the clip and model relative to the project when they sit beside it.
         let mut doc = self.doc.clone();
         let old = self.doc_path.clone();
-        for p in [&mut doc.source, &mut doc.model] {
-            let abs = doc_resolve(old.as_deref(), p);
-            *p = relative_to(&abs, &path);
-        }
+        doc.source = relative_to(&self.doc.resolve(old.as_deref(), &self.doc.source), &path);
+        doc.model = relative_to(&self.doc.resolve(old.as_deref(), &self.doc.model), &path);
         match doc.save(&path) {
             Ok(()) => {
                 self.doc = doc;
@@ -206,15 +203,11 @@ impl EditorApp {
             self.ui.error("nothing to export: add keyframes first", None);
             return;
         };
-        let cancel = Cancel::default();
+        let cancel = self.ui.start(Task::Export, "exporting");
         let mut settings = self.doc.export.clone();
         settings.folder = Some(folder.clone());
         if settings != self.doc.export {
             self.command(Command::SetExport(settings.clone()));
-        }
-        self.ui.progress(Task::Export, 0, 0, "exporting".into());
-        if let Some(r) = self.ui.running.iter_mut().find(|r| r.task == Task::Export) {
-            r.cancel = Some(cancel.clone());
         }
         self.worker.send(Job::Export {
             specs: crate::project::segment_specs(&self.doc),
@@ -254,13 +247,6 @@ impl EditorApp {
         let resume = crate::model::train::checkpoint_path(&out).exists();
         self.worker.send(Job::Train(TrainRequest { video: nm.video, preprocess, out, resume, config, gan: Some(gan) }));
         self.ui.dialog = Dialog::None;
-    }
-}
-
-fn doc_resolve(project_path: Option<&std::path::Path>, p: &std::path::Path) -> PathBuf {
-    match project_path.and_then(std::path::Path::parent) {
-        Some(dir) if p.is_relative() && !dir.as_os_str().is_empty() => dir.join(p),
-        _ => p.to_path_buf(),
     }
 }
 

@@ -190,11 +190,7 @@ impl EditorApp {
         self.ui.clear_segments();
         self.ui.source_textures.clear();
         self.sent = None;
-        let cancel = crate::worker::Cancel::default();
-        self.ui.progress(crate::worker::Task::Open, 0, 0, "opening".into());
-        if let Some(r) = self.ui.running.iter_mut().find(|r| r.task == crate::worker::Task::Open) {
-            r.cancel = Some(cancel.clone());
-        }
+        let cancel = self.ui.start(crate::worker::Task::Open, "opening");
         self.worker.send(Job::Open { model, source, cancel });
     }
 
@@ -213,12 +209,7 @@ impl EditorApp {
             self.ui.timings.lambda_changed_at = Some((synthesis.lambda, Instant::now()));
         }
         for s in &specs {
-            let ready = self
-                .ui
-                .segments
-                .get(&s.key)
-                .is_some_and(|f| f.lambda == synthesis.lambda || synthesis.method != crate::inbetween::Method::Detail);
-            if !ready && s.key.inbetweens > 0 && !matches!(self.ui.status.get(&s.key), Some(state::SegmentStatus::Failed(_))) {
+            if !self.segment_settled(&s.key) {
                 self.ui.status.insert(s.key, state::SegmentStatus::Computing);
             }
         }
@@ -226,17 +217,18 @@ impl EditorApp {
         self.sent = Some(now);
     }
 
+    /// Whether a segment needs nothing more: no in-betweens, on screen (at the current λ for
+    /// detail transfer), or failed.
+    fn segment_settled(&self, key: &crate::project::segments::SegmentKey) -> bool {
+        let s = &self.doc.synthesis;
+        key.inbetweens == 0
+            || self.ui.segments.get(key).is_some_and(|f| f.lambda == s.lambda || s.method != crate::inbetween::Method::Detail)
+            || matches!(self.ui.status.get(key), Some(state::SegmentStatus::Failed(_)))
+    }
+
     /// Whether no job is running and every segment the animation needs is on screen.
     pub fn is_idle(&self) -> bool {
-        self.ui.running.is_empty()
-            && !self.ui.train.running
-            && segment_specs(&self.doc).iter().all(|s| {
-                s.key.inbetweens == 0
-                    || self.ui.segments.get(&s.key).is_some_and(|f| {
-                        f.lambda == self.doc.synthesis.lambda || self.doc.synthesis.method != crate::inbetween::Method::Detail
-                    })
-                    || matches!(self.ui.status.get(&s.key), Some(state::SegmentStatus::Failed(_)))
-            })
+        self.ui.running.is_empty() && !self.ui.train.running && segment_specs(&self.doc).iter().all(|s| self.segment_settled(&s.key))
     }
 
     fn advance_playback(&mut self, ctx: &egui::Context) {

@@ -34,8 +34,7 @@ pub struct Loaded {
 impl Loaded {
     /// First and last source frame number keys may show.
     pub fn frame_range(&self) -> (u32, u32) {
-        let m = &self.model.meta.held_to_kept;
-        (m.first().map_or(0, |p| p.0), m.last().map_or(0, |p| p.0))
+        self.model.meta.source_range()
     }
 
     pub fn has_generator(&self) -> bool {
@@ -251,6 +250,14 @@ impl UiState {
             }
             None => self.running.push(Running { task, done, total, message, cancel: None }),
         }
+    }
+
+    /// Shows a job that has just been sent, cancellable through `cancel`; returns its flag.
+    pub fn start(&mut self, task: Task, message: &str) -> Cancel {
+        let cancel = Cancel::default();
+        self.finish(task);
+        self.running.push(Running { task, done: 0, total: 0, message: message.into(), cancel: Some(cancel.clone()) });
+        cancel
     }
 
     pub fn finish(&mut self, task: Task) {

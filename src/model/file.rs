@@ -82,6 +82,11 @@ pub struct GanPart {
 }
 
 impl ModelMeta {
+    /// First and last source frame number the model knows (keys may show any in between).
+    pub fn source_range(&self) -> (u32, u32) {
+        (self.held_to_kept.first().map_or(0, |p| p.0), self.held_to_kept.last().map_or(0, |p| p.0))
+    }
+
     /// Index of the training frame that shows source frame `number`.
     pub fn kept_for_number(&self, number: u32) -> Option<usize> {
         crate::video::kept_for_number(&self.held_to_kept, number)

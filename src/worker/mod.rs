@@ -262,18 +262,31 @@ struct State {
 
 const CPU: Backend = Backend::Cpu;
 
+/// Where warps and blends run: the GPU when there is one and it is wanted, else the CPU.
+fn active(gpu: &Option<Backend>, use_gpu: bool) -> &Backend {
+    match (gpu, use_gpu) {
+        (Some(g), true) => g,
+        _ => &CPU,
+    }
+}
+
 impl State {
     fn emit(&self, e: Event) {
         let _ = self.events.send(e);
         (self.repaint)();
     }
 
-    fn run(mut self) {
-        let info = match self.gpu.as_ref() {
-            Some(Backend::Gpu(g)) => g.info().to_string(),
-            _ => "CPU".into(),
+    /// Tells the UI which backend is in use.
+    fn emit_backend(&self) {
+        let (gpu, info) = match active(&self.gpu, self.use_gpu) {
+            Backend::Gpu(g) => (true, g.info().to_string()),
+            Backend::Cpu => (false, "CPU".to_string()),
         };
-        self.emit(Event::Backend { gpu: self.use_gpu && self.gpu.is_some(), info });
+        self.emit(Event::Backend { gpu, info });
+    }
+
+    fn run(mut self) {
+        self.emit_backend();
         loop {
             // Block only when there is nothing left to render.
             let job = if let Some(j) = self.deferred.take() {
@@ -372,11 +385,7 @@ impl State {
                         s.cache.clear();
                     }
                 }
-                let info = match (&self.gpu, on) {
-                    (Some(Backend::Gpu(g)), true) => g.info().to_string(),
-                    _ => "CPU".into(),
-                };
-                self.emit(Event::Backend { gpu: on && self.gpu.is_some(), info });
+                self.emit_backend();
             }
             Job::Shutdown => {}
         }
@@ -407,10 +416,7 @@ impl State {
     fn render_next(&mut self) {
         let Some(spec) = self.pending() else { return };
         let Some((_, synthesis, focus)) = self.wanted.clone() else { return };
-        let backend = match (&self.gpu, self.use_gpu) {
-            (Some(g), true) => g,
-            _ => &CPU,
-        };
+        let backend = active(&self.gpu, self.use_gpu);
         let Some(session) = self.session.as_mut() else { return };
         let res = session.model.meta.res();
         let t0 = Instant::now();
@@ -491,10 +497,7 @@ impl State {
         fps: f32,
         cancel: &Cancel,
     ) -> Result<Vec<PathBuf>, String> {
-        let backend = match (&self.gpu, self.use_gpu) {
-            (Some(g), true) => g,
-            _ => &CPU,
-        };
+        let backend = active(&self.gpu, self.use_gpu);
         let session = self.session.as_mut().ok_or("no model is loaded")?;
         let res = session.model.meta.res();
         let mut frames: Vec<Vec<f32>> = Vec::new();

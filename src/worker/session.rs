@@ -9,6 +9,7 @@ use std::sync::Arc;
 use crate::gpu::{Backend, BlendFrame};
 use crate::inbetween::{self, DetailParams, Method, StageTimes};
 use crate::interp::{self, Key};
+use crate::keys::KeyError;
 use crate::model::Model;
 use crate::path::{self, KnnGraph, ManifoldOptions, PathKind, Segment, TimedKey};
 use crate::project::segments::SegmentKey;
@@ -40,12 +41,8 @@ impl Session {
     /// The key for a source frame number.
     pub fn key(&self, number: u32) -> Result<Key, String> {
         let i = self.model.meta.kept_for_number(number).ok_or_else(|| {
-            let m = &self.model.meta.held_to_kept;
-            format!(
-                "source frame {number} is out of range: the model knows frames {}..={}",
-                m.first().map_or(0, |p| p.0),
-                m.last().map_or(0, |p| p.0)
-            )
+            let (first, last) = self.model.meta.source_range();
+            format!("source frame {number} is out of range: the model knows frames {first}..={last}")
         })?;
         Ok(Key { pixels: self.clip.frame(i).to_vec(), code: self.model.code(i).to_vec() })
     }
@@ -138,7 +135,8 @@ pub fn load(model_path: &Path, source_path: &Path, progress: &mut dyn FnMut(usiz
     Ok(Session::new(Arc::new(model), Arc::new(clip)))
 }
 
-/// Decodes `source_path` the way `model` was trained and checks every frame's fingerprint.
+/// Decodes `source_path` the way `model` was trained and checks every frame's fingerprint
+/// ([`crate::keys::load_training_clip`]), with the errors the editor tells apart.
 pub fn load_training_clip(
     model: &Model,
     source_path: &Path,
@@ -147,17 +145,11 @@ pub fn load_training_clip(
     if !source_path.exists() {
         return Err(LoadError::SourceMissing(source_path.display().to_string()));
     }
-    let detect_held = model.meta.held_to_kept.len() != model.meta.numbers.len();
-    let clip = crate::video::load_clip(source_path, &model.meta.preprocess, detect_held, progress).map_err(|e| match e {
-        crate::video::VideoError::Cancelled => LoadError::Cancelled,
+    crate::keys::load_training_clip(model, source_path.to_path_buf(), progress).map_err(|e| match e {
+        KeyError::Video(crate::video::VideoError::Cancelled) => LoadError::Cancelled,
+        KeyError::WrongClip { .. } => LoadError::WrongClip(source_path.display().to_string()),
         e => LoadError::Source(format!("{}: {e:#}", source_path.display())),
-    })?;
-    let same =
-        clip.len() == model.meta.hashes.len() && (0..clip.len()).all(|i| crate::video::fingerprint(clip.frame(i)) == model.meta.hashes[i]);
-    if !same {
-        return Err(LoadError::WrongClip(source_path.display().to_string()));
-    }
-    Ok(clip)
+    })
 }
 
 /// Why a project could not be opened.
