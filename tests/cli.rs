@@ -10,28 +10,7 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
     let frames = common::blob_folder(dir.path(), 64, 12, (20.0, 30.0), (2.0, 0.0))?;
     let model = dir.path().join("tiny.chad");
-    let out = chad(&[
-        "train",
-        "--video",
-        frames.to_str().unwrap_or_default(),
-        "--out",
-        model.to_str().unwrap_or_default(),
-        "--z",
-        "8",
-        "--batch",
-        "8",
-        "--start-frames",
-        "12",
-        "--final-epochs",
-        "2",
-        "--field-res",
-        "8",
-        "--gan-epochs",
-        "2",
-        "--gan-batch",
-        "4",
-        "--quiet",
-    ]);
+    let out = common::train_tiny(&frames, &model, 8, 12, true);
     assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
     assert!(model.exists());
 

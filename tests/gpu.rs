@@ -189,25 +189,7 @@ fn interpolate_on_the_gpu_matches_the_cpu() -> anyhow::Result<()> {
     let frames = common::blob_folder(dir.path(), 32, 10, (9.0, 14.0), (1.5, 0.0))?;
     let model = dir.path().join("m.chad");
     let s = |p: &std::path::Path| p.to_str().unwrap_or_default().to_string();
-    let out = common::chad(&[
-        "train",
-        "--video",
-        &s(&frames),
-        "--out",
-        &s(&model),
-        "--z",
-        "6",
-        "--batch",
-        "8",
-        "--start-frames",
-        "10",
-        "--final-epochs",
-        "2",
-        "--field-res",
-        "8",
-        "--no-gan",
-        "--quiet",
-    ]);
+    let out = common::train_tiny(&frames, &model, 6, 10, false);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     for gpu in ["off", "on"] {
         let o = dir.path().join(gpu);

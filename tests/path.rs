@@ -230,28 +230,7 @@ fn many_keyframes_through_the_cli_are_the_keys_at_their_times() -> anyhow::Resul
     image::RgbImage::from_raw(32, 32, common::blob_frame(32, 20.0, 20.0)).expect("image").save(&pose)?;
     let model = dir.path().join("tiny.chad");
     let s = |p: &Path| p.to_str().unwrap_or_default().to_string();
-    let out = chad(&[
-        "train",
-        "--video",
-        &s(&frames),
-        "--out",
-        &s(&model),
-        "--z",
-        "6",
-        "--batch",
-        "8",
-        "--start-frames",
-        "12",
-        "--final-epochs",
-        "2",
-        "--field-res",
-        "8",
-        "--gan-epochs",
-        "2",
-        "--gan-batch",
-        "4",
-        "--quiet",
-    ]);
+    let out = common::train_tiny(&frames, &model, 6, 12, true);
     assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
     let clip = chad::video::load_clip(&frames, &chad::video::Preprocess::default(), true, &mut |_, _| true)?;
     let frame = |n: u32| clip.frame(clip.kept_for_number(n).expect("frame")).to_vec();
