@@ -218,20 +218,6 @@ mod tests {
     use super::*;
     use crate::model::rng::SplitMix64;
 
-    /// Uniform in [0, 1), from the crate's seeded generator.
-    struct Rng(SplitMix64);
-    impl Rng {
-        fn new(seed: u64) -> Self {
-            Self(SplitMix64::new(seed))
-        }
-        fn next(&mut self) -> f32 {
-            self.0.uniform() as f32
-        }
-        fn image(&mut self, n: usize) -> Vec<f32> {
-            (0..n).map(|_| self.next()).collect()
-        }
-    }
-
     /// Independent `L` in f64, accumulated per edge (each grid edge adds its difference to both ends).
     fn laplacian_edges(img: &[f64], c: usize, h: usize, w: usize) -> Vec<f64> {
         let mut out = vec![0.0; img.len()];
@@ -275,9 +261,9 @@ mod tests {
 
     #[test]
     fn laplacian_matches_edge_form() {
-        let mut rng = Rng::new(1);
+        let mut rng = SplitMix64::new(1);
         for &(h, w) in &SIZES {
-            let img = rng.image(2 * h * w);
+            let img = rng.uniform_f32s(2 * h * w, 0.0, 1.0);
             let a = laplacian(&img, 2, h, w);
             let b = laplacian_edges(&to64(&img), 2, h, w);
             assert!(a.iter().zip(&b).all(|(x, y)| (f64::from(*x) - y).abs() < 1e-5), "{h}×{w}");
@@ -286,10 +272,10 @@ mod tests {
 
     #[test]
     fn forward_inverse_round_trip() {
-        let mut rng = Rng::new(2);
+        let mut rng = SplitMix64::new(2);
         for &(h, w) in &SIZES {
             let plan = BlendPlan::new(h, w);
-            let img = rng.image(3 * h * w);
+            let img = rng.uniform_f32s(3 * h * w, 0.0, 1.0);
             let back = plan.inverse(&plan.forward(&img, 3), 3);
             assert!(max_diff(&img, &back) < 1e-6, "{h}×{w}");
         }
@@ -315,10 +301,10 @@ mod tests {
 
     #[test]
     fn residual_at_rounding_level_over_lambda_decades() {
-        let mut rng = Rng::new(3);
+        let mut rng = SplitMix64::new(3);
         for &(h, w) in &SIZES {
             let c = 3;
-            let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
+            let (s, t) = (rng.uniform_f32s(c * h * w, 0.0, 1.0), rng.uniform_f32s(c * h * w, 0.0, 1.0));
             for e in -3..=3 {
                 let lambda = 10f32.powi(e);
                 let f = screened_poisson(&s, &t, c, h, w, lambda);
@@ -360,9 +346,9 @@ mod tests {
 
     #[test]
     fn agrees_with_conjugate_gradient() {
-        let mut rng = Rng::new(4);
+        let mut rng = SplitMix64::new(4);
         let (c, h, w) = (2, 9, 13);
-        let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
+        let (s, t) = (rng.uniform_f32s(c * h * w, 0.0, 1.0), rng.uniform_f32s(c * h * w, 0.0, 1.0));
         for lambda in [1e-2f32, 0.3, 1.0, 7.0, 100.0] {
             let f = screened_poisson(&s, &t, c, h, w, lambda);
             let g = cg_solve(&s, &t, c, h, w, f64::from(lambda));
@@ -373,9 +359,9 @@ mod tests {
 
     #[test]
     fn lambda_zero_returns_source_up_to_constant() {
-        let mut rng = Rng::new(5);
+        let mut rng = SplitMix64::new(5);
         let (c, h, w) = (3, 9, 13);
-        let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
+        let (s, t) = (rng.uniform_f32s(c * h * w, 0.0, 1.0), rng.uniform_f32s(c * h * w, 0.0, 1.0));
         // λ = 0 and λ → 0⁺: the source shifted, per channel, to the target's mean (continuous at 0).
         for f in [screened_poisson(&s, &t, c, h, w, 0.0), screened_poisson(&s, &t, c, h, w, 1e-9)] {
             for ch in 0..c {
@@ -389,9 +375,9 @@ mod tests {
 
     #[test]
     fn huge_lambda_returns_target() {
-        let mut rng = Rng::new(6);
+        let mut rng = SplitMix64::new(6);
         for &(h, w) in &SIZES {
-            let (s, t) = (rng.image(3 * h * w), rng.image(3 * h * w));
+            let (s, t) = (rng.uniform_f32s(3 * h * w, 0.0, 1.0), rng.uniform_f32s(3 * h * w, 0.0, 1.0));
             assert!(max_diff(&screened_poisson(&s, &t, 3, h, w, 1e8), &t) < 1e-6, "{h}×{w}");
             assert!(max_diff(&screened_poisson(&s, &t, 3, h, w, f32::INFINITY), &t) < 1e-6, "{h}×{w}");
         }
@@ -399,9 +385,9 @@ mod tests {
 
     #[test]
     fn spectra_blend_equals_screened_poisson() {
-        let mut rng = Rng::new(7);
+        let mut rng = SplitMix64::new(7);
         let (c, h, w) = (3, 11, 7);
-        let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
+        let (s, t) = (rng.uniform_f32s(c * h * w, 0.0, 1.0), rng.uniform_f32s(c * h * w, 0.0, 1.0));
         let plan = BlendPlan::new(h, w);
         let spectra = BlendSpectra::new(&plan, &s, &t, c);
         for lambda in [0.0f32, 1e-3, 0.5, 2.0, 1e3] {
@@ -414,9 +400,9 @@ mod tests {
     #[test]
     #[ignore]
     fn timing_256x256x3() {
-        let mut rng = Rng::new(8);
+        let mut rng = SplitMix64::new(8);
         let (c, h, w) = (3, 256, 256);
-        let (s, t) = (rng.image(c * h * w), rng.image(c * h * w));
+        let (s, t) = (rng.uniform_f32s(c * h * w, 0.0, 1.0), rng.uniform_f32s(c * h * w, 0.0, 1.0));
         let time = |f: &dyn Fn(f32) -> Vec<f32>| {
             let t0 = std::time::Instant::now();
             (0..20).for_each(|i| drop(std::hint::black_box(f(0.1 * i as f32))));

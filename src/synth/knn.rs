@@ -65,20 +65,6 @@ mod tests {
     use super::*;
     use crate::model::rng::SplitMix64;
 
-    /// Uniform in [-1, 1), from the crate's seeded generator.
-    struct Rng(SplitMix64);
-    impl Rng {
-        fn new(seed: u64) -> Self {
-            Self(SplitMix64::new(seed))
-        }
-        fn next(&mut self) -> f32 {
-            2.0 * self.0.uniform() as f32 - 1.0
-        }
-        fn vec(&mut self, n: usize) -> Vec<f32> {
-            (0..n).map(|_| self.next()).collect()
-        }
-    }
-
     /// Reference: f64 distances of every code, fully sorted (distance, then index).
     fn full_sort(codes: &[f32], dim: usize, query: &[f32], exclude: impl Fn(usize) -> bool) -> Vec<(usize, f64)> {
         let mut v: Vec<(usize, f64)> = codes
@@ -101,11 +87,11 @@ mod tests {
 
     #[test]
     fn equals_full_sort_on_random_data() {
-        let mut rng = Rng::new(21);
+        let mut rng = SplitMix64::new(21);
         for &(n, dim) in &[(300, 16), (257, 7), (50, 1), (1000, 33), (1, 5)] {
-            let codes = rng.vec(n * dim);
+            let codes = rng.uniform_f32s(n * dim, -1.0, 1.0);
             for _ in 0..5 {
-                let query = rng.vec(dim);
+                let query = rng.uniform_f32s(dim, -1.0, 1.0);
                 let want = full_sort(&codes, dim, &query, |_| false);
                 for k in [0, 1, 2, 8, n / 2, n, n + 10] {
                     check(&knn(&codes, dim, &query, k), &want[..k.min(n)]);
@@ -116,9 +102,9 @@ mod tests {
 
     #[test]
     fn exclude_predicate() {
-        let mut rng = Rng::new(22);
+        let mut rng = SplitMix64::new(22);
         let (n, dim) = (200, 12);
-        let codes = rng.vec(n * dim);
+        let codes = rng.uniform_f32s(n * dim, -1.0, 1.0);
         let query = codes[37 * dim..38 * dim].to_vec();
         // The query's own frame is its nearest neighbour unless excluded.
         assert_eq!(knn(&codes, dim, &query, 1), vec![(37, 0.0)]);
@@ -144,10 +130,10 @@ mod tests {
     #[test]
     #[ignore]
     fn timing_5000x400() {
-        let mut rng = Rng::new(23);
+        let mut rng = SplitMix64::new(23);
         let (n, dim, k) = (5000, 400, 8);
-        let codes = rng.vec(n * dim);
-        let queries: Vec<Vec<f32>> = (0..50).map(|_| rng.vec(dim)).collect();
+        let codes = rng.uniform_f32s(n * dim, -1.0, 1.0);
+        let queries: Vec<Vec<f32>> = (0..50).map(|_| rng.uniform_f32s(dim, -1.0, 1.0)).collect();
         let t0 = std::time::Instant::now();
         for q in &queries {
             std::hint::black_box(knn(&codes, dim, q, k));

@@ -119,23 +119,6 @@ mod tests {
     use super::*;
     use crate::model::rng::SplitMix64;
 
-    /// The crate's seeded generator.
-    struct Rng(SplitMix64);
-    impl Rng {
-        fn new(seed: u64) -> Self {
-            Self(SplitMix64::new(seed))
-        }
-        fn next_u64(&mut self) -> u64 {
-            self.0.next_u64()
-        }
-        fn uniform(&mut self) -> f32 {
-            (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-        }
-        fn below(&mut self, n: usize) -> usize {
-            (self.next_u64() % n as u64) as usize
-        }
-    }
-
     fn path_cost(data: &[Vec<f32>], trans: &[Vec<Vec<f32>>], end: &[f32], path: &[usize]) -> f64 {
         let mut c = 0.0;
         let mut prev = 0;
@@ -170,21 +153,21 @@ mod tests {
     /// `(data, trans, end)` tables as taken by [`min_cost_path`].
     type Graph = (Vec<Vec<f32>>, Vec<Vec<Vec<f32>>>, Vec<f32>);
 
-    fn random_graph(rng: &mut Rng, sizes: &[usize]) -> Graph {
-        let data = sizes.iter().map(|&k| (0..k).map(|_| rng.uniform()).collect()).collect();
+    fn random_graph(rng: &mut SplitMix64, sizes: &[usize]) -> Graph {
+        let data = sizes.iter().map(|&k| (0..k).map(|_| rng.uniform_f32()).collect()).collect();
         let trans = (0..sizes.len())
             .map(|i| {
                 let rows = if i == 0 { 1 } else { sizes[i - 1] };
-                (0..rows).map(|_| (0..sizes[i]).map(|_| 2.0 * rng.uniform()).collect()).collect()
+                (0..rows).map(|_| (0..sizes[i]).map(|_| 2.0 * rng.uniform_f32()).collect()).collect()
             })
             .collect();
-        let end = (0..sizes[sizes.len() - 1]).map(|_| rng.uniform()).collect();
+        let end = (0..sizes[sizes.len() - 1]).map(|_| rng.uniform_f32()).collect();
         (data, trans, end)
     }
 
     #[test]
     fn dp_equals_brute_force_on_random_graphs() {
-        let mut rng = Rng::new(11);
+        let mut rng = SplitMix64::new(11);
         for case in 0..400 {
             let t = 1 + rng.below(6);
             let sizes: Vec<usize> = if case % 3 == 0 {
