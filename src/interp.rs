@@ -152,7 +152,8 @@ pub fn write_frames(dir: &Path, prefix: &str, frames: &[Vec<f32>], res: usize) -
     Ok(written)
 }
 
-fn encode_png(img: &RgbImage) -> Result<Vec<u8>, ModelError> {
+/// An RGB image as PNG bytes.
+pub(crate) fn encode_png(img: &RgbImage) -> Result<Vec<u8>, ModelError> {
     let mut bytes = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
         .map_err(|e| ModelError::Data(format!("PNG encoding: {e}")))?;

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use super::{Cancel, Rgba};
-use crate::interp::to_image;
+use crate::interp::{encode_png, to_image};
 use crate::model::file::write_atomic;
 use crate::project::ExportSettings;
 
@@ -13,12 +13,6 @@ use crate::project::ExportSettings;
 pub fn file_names(settings: &ExportSettings, count: usize) -> Vec<String> {
     let p = settings.padding;
     (0..count).map(|i| format!("{}{:0p$}.png", settings.prefix, u64::from(settings.start_index) + i as u64)).collect()
-}
-
-fn encode_png(img: &image::RgbImage) -> Result<Vec<u8>, String> {
-    let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| format!("encoding a PNG: {e}"))?;
-    Ok(bytes)
 }
 
 fn encode_gif(frames: &[Vec<f32>], res: usize, fps: f32) -> Result<Vec<u8>, String> {
@@ -55,7 +49,7 @@ pub fn write_sequence(
                 return Err("cancelled".to_string());
             }
             let path = folder.join(name);
-            let bytes = encode_png(&to_image(frame, res))?;
+            let bytes = encode_png(&to_image(frame, res)).map_err(|e| format!("{e:#}"))?;
             write_atomic(&path, &bytes).map_err(|e| format!("{e:#}"))?;
             written.push(path);
             progress(i + 1);
