@@ -44,24 +44,25 @@ fn blend(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 }
 
-// Along rows: tmp[ch][k][x] = Σ_l f̂[ch][k][l] · B_w[x][l].
+// Is (x, y) inside the frame?
+fn in_frame(x: u32, y: u32) -> bool {
+    return x < params.w && y < params.h;
+}
+
+// Along rows: tmp[ch][k][x] = Σ_l f̂[ch][k][l] · B_w[x][l], one thread per (x, k, ch).
 @compute @workgroup_size(16, 16, 1)
 fn rows(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let x = gid.x;
-    let k = gid.y;
-    let ch = gid.z;
-    let h = params.h;
-    let w = params.w;
-    if (x >= w || k >= h || ch >= params.c) {
+    if (!in_frame(gid.x, gid.y) || gid.z >= params.c) {
         return;
     }
-    let src = ch * h * w + k * w;
-    let b = h * h + x;
+    let w = params.w;
+    let src = (gid.z * params.h + gid.y) * w;
+    let b = params.h * params.h + gid.x;
     var acc = 0.0;
     for (var l = 0u; l < w; l = l + 1u) {
         acc = acc + f_hat[src + l] * basis[b + l * w];
     }
-    tmp[src + x] = acc;
+    tmp[src + gid.x] = acc;
 }
 
 // Along columns, every channel of one pixel: result[ch][y][x] = Σ_k B_h[y][k] · tmp[ch][k][x]; also writes
@@ -70,11 +71,11 @@ fn rows(@builtin(global_invocation_id) gid: vec3<u32>) {
 fn cols(@builtin(global_invocation_id) gid: vec3<u32>) {
     let x = gid.x;
     let y = gid.y;
-    let h = params.h;
-    let w = params.w;
-    if (x >= w || y >= h) {
+    if (!in_frame(x, y)) {
         return;
     }
+    let h = params.h;
+    let w = params.w;
     var px = vec4<f32>(0.0, 0.0, 0.0, 1.0);
     let b = y * h;
     for (var ch = 0u; ch < params.c; ch = ch + 1u) {

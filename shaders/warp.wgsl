@@ -3,15 +3,10 @@
 // `h × w` it is first upsampled bilinearly (half-pixel convention, edge-clamped), as
 // `chad::model::upsample::upsample_cpu` does.
 
+// `image` = (c, h, w, unused), `field` = (fh, fw, unused, unused).
 struct Params {
-    c: u32,
-    h: u32,
-    w: u32,
-    fh: u32,
-    fw: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+    image: vec4<u32>,
+    field: vec4<u32>,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -34,14 +29,14 @@ fn tap(o: u32, n_out: u32, n_in: u32) -> Tap {
 }
 
 fn field_at(comp: u32, i: u32, j: u32) -> f32 {
-    let fh = params.fh;
-    let fw = params.fw;
+    let fh = params.field.x;
+    let fw = params.field.y;
     let base = comp * fh * fw;
-    if (fh == params.h && fw == params.w) {
+    if (fh == params.image.y && fw == params.image.z) {
         return field[base + i * fw + j];
     }
-    let r = tap(i, params.h, fh);
-    let q = tap(j, params.w, fw);
+    let r = tap(i, params.image.y, fh);
+    let q = tap(j, params.image.z, fw);
     let a = (1.0 - q.w) * field[base + r.i0 * fw + q.i0] + q.w * field[base + r.i0 * fw + q.i1];
     let b = (1.0 - q.w) * field[base + r.i1 * fw + q.i0] + q.w * field[base + r.i1 * fw + q.i1];
     return (1.0 - r.w) * a + r.w * b;
@@ -51,8 +46,8 @@ fn field_at(comp: u32, i: u32, j: u32) -> f32 {
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let j = gid.x;
     let i = gid.y;
-    let h = params.h;
-    let w = params.w;
+    let h = params.image.y;
+    let w = params.image.z;
     if (i >= h || j >= w) {
         return;
     }
@@ -65,7 +60,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let wx = px - x0;
     let wy = py - y0;
     let q = u32(y0) * w + u32(x0);
-    for (var ch = 0u; ch < params.c; ch = ch + 1u) {
+    for (var ch = 0u; ch < params.image.x; ch = ch + 1u) {
         let o = ch * hw;
         let top = (1.0 - wx) * image[o + q] + wx * image[o + q + 1u];
         let bottom = (1.0 - wx) * image[o + q + w] + wx * image[o + q + w + 1u];

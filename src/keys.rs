@@ -5,9 +5,35 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::interp::{Key, Keyframe};
 use crate::model::{Model, ModelError, ModelMeta};
 use crate::video::{self, fingerprint, Preprocess};
+
+/// A keyframe: a frame of the training source, or a picture to project with the PCA.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Keyframe {
+    /// A source frame number (file-name number for folders, 0-based index for videos).
+    Frame(u32),
+    /// An image file.
+    Image(PathBuf),
+}
+
+impl std::str::FromStr for Keyframe {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.parse::<u32>() {
+            Ok(n) => Ok(Self::Frame(n)),
+            Err(_) if Path::new(s).extension().is_some() => Ok(Self::Image(PathBuf::from(s))),
+            Err(_) => Err(format!("`{s}` is neither a frame number nor an image file name")),
+        }
+    }
+}
+
+/// A keyframe ready to interpolate: its pixels (u8 RGB, model resolution) and its code.
+#[derive(Debug, Clone)]
+pub struct Key {
+    pub pixels: Vec<u8>,
+    pub code: Vec<f32>,
+}
 
 /// Errors resolving keyframes.
 #[derive(Debug, thiserror::Error)]
@@ -108,4 +134,16 @@ pub fn load_training_clip(
         return Err(KeyError::WrongClip { path, number: clip.numbers.get(model.meta.hashes.len()).copied().unwrap_or(0) });
     }
     Ok(clip)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keyframe_parsing() {
+        assert_eq!("12".parse::<Keyframe>(), Ok(Keyframe::Frame(12)));
+        assert_eq!("a/b.png".parse::<Keyframe>(), Ok(Keyframe::Image("a/b.png".into())));
+        assert!("abc".parse::<Keyframe>().is_err());
+    }
 }

@@ -2,19 +2,32 @@
 //! interpolate between keyframes (Kanji & Levin, "Convolutional Humanoid Animation via
 //! Deformation").
 //!
-//! Layers, each depending only on those above it: `video` (frame sources and
-//! preprocessing) → `model` (PCA, decoder, warp, training, model file) → `interp`
-//! (in-betweens) → `path` (motion paths through many keys: linear, spline or along the
-//! training codes, with easing) and `keys` (keyframes resolved against a model and its clip).
-//! The `chad` binary's `cli` module is the application edge.
+//! Layers, bottom first; each may import only the layers listed before it:
+//! - `fs`: atomic file writes (its own error type). Imports nothing.
+//! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
+//! - `video`: frame sources, crop and resample, held frames → `Clip`. Nothing.
+//! - `model`: PCA, decoder χ, warp, training, generator γ, the model file. `video`, `pixels`, `fs`.
+//! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). Nothing
+//!   (its tests use `model`'s CPU warp and RNG as references).
+//! - `gpu`: the wgpu warp and blend with CPU fallbacks. `model`, `synth`.
+//! - `keys`: keyframes resolved against a model and its clip. `video`, `model`.
+//! - `inbetween`: the in-between methods (warp, gan, detail, crossfade). `keys`, `gpu`,
+//!   `model`, `synth`, `video`, `pixels`.
+//! - `path`: motion paths through many timed keys. `inbetween`, `keys`, `model`, `pixels`.
+//! - `project`: the editor's document, commands and undo. `path`, `inbetween`, `video`, `fs`.
+//! - `worker`: the editor's background thread (typed jobs and events). Everything above.
+//! - `editor`: the eframe app, the only layer that imports egui. `worker`, `project`, and below.
+//!
+//! The `chad` binary's `cli` module is the application edge (clap, `anyhow`).
 
 pub mod editor;
+pub mod fs;
 pub mod gpu;
 pub mod inbetween;
-pub mod interp;
 pub mod keys;
 pub mod model;
 pub mod path;
+pub mod pixels;
 pub mod project;
 pub mod synth;
 pub mod video;

@@ -3,7 +3,17 @@
 
 mod common;
 
+use std::path::Path;
+
 use common::{chad, pngs};
+
+/// `chad interpolate --model MODEL --from A --to B --frames N --out OUT EXTRA…`.
+fn interpolate(model: &Path, (from, to, frames): (&str, &str, &str), out: &Path, extra: &[&str]) -> std::process::Output {
+    let (model, out) = (model.to_str().unwrap_or_default(), out.to_str().unwrap_or_default());
+    let mut args = vec!["interpolate", "--model", model, "--from", from, "--to", to, "--frames", frames, "--out", out];
+    args.extend_from_slice(extra);
+    chad(&args)
+}
 
 #[test]
 fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
@@ -19,19 +29,7 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     assert!(String::from_utf8_lossy(&info.stdout).contains("|Z| = 8"), "{}", String::from_utf8_lossy(&info.stdout));
 
     let inb = dir.path().join("inb");
-    let out = chad(&[
-        "interpolate",
-        "--model",
-        model.to_str().unwrap_or_default(),
-        "--from",
-        "2",
-        "--to",
-        "9",
-        "--frames",
-        "5",
-        "--out",
-        inb.to_str().unwrap_or_default(),
-    ]);
+    let out = interpolate(&model, ("2", "9", "5"), &inb, &[]);
     assert!(out.status.success(), "interpolate failed: {}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(pngs(&inb), (1..=5).map(|i| format!("frame_{i:04}.png")).collect::<Vec<_>>());
     let img = image::open(inb.join("frame_0001.png"))?;
@@ -39,22 +37,7 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
 
     // With keys: N + 2 files, the first and last are the keyframes themselves.
     let withk = dir.path().join("withk");
-    let out = chad(&[
-        "interpolate",
-        "--model",
-        model.to_str().unwrap_or_default(),
-        "--from",
-        "2",
-        "--to",
-        "9",
-        "--frames",
-        "3",
-        "--include-keys",
-        "--prefix",
-        "shot",
-        "--out",
-        withk.to_str().unwrap_or_default(),
-    ]);
+    let out = interpolate(&model, ("2", "9", "3"), &withk, &["--include-keys", "--prefix", "shot"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(pngs(&withk).len(), 5);
     let pre = chad::video::Preprocess::default();
@@ -66,19 +49,7 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
 
     // A keyframe out of range: non-zero exit, a clear message, no files.
     let bad = dir.path().join("bad");
-    let out = chad(&[
-        "interpolate",
-        "--model",
-        model.to_str().unwrap_or_default(),
-        "--from",
-        "2",
-        "--to",
-        "500",
-        "--frames",
-        "4",
-        "--out",
-        bad.to_str().unwrap_or_default(),
-    ]);
+    let out = interpolate(&model, ("2", "500", "4"), &bad, &[]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("keyframe 500 is out of range"), "{err}");

@@ -1,4 +1,6 @@
 //! Shared helpers for the integration tests: tiny synthetic clips with a known motion.
+
+#![allow(clippy::expect_used, reason = "test fixtures: a failed expect is the test failing, with its message")]
 #![allow(dead_code)]
 
 use std::path::Path;

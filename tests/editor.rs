@@ -3,6 +3,8 @@
 //! the λ slider re-blending the visible frame to what a one-shot blend at the new λ gives
 //! (CPU and GPU backends); export writing exactly the expected files; a missing model reported
 //! with a way to fix it; and a snapshot of the main window.
+
+#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
 #![allow(clippy::unwrap_used)]
 
@@ -12,8 +14,8 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use chad::editor::{EditorApp, EditorOptions};
-use chad::inbetween::{synthesize, DetailParams, Method, StageTimes};
-use chad::interp::Key;
+use chad::inbetween::{synthesize, DetailParams, Method, Render, Span, StageTimes};
+use chad::keys::Key;
 use chad::model::Model;
 use chad::project::{Command, ExportSettings, Project, Synthesis};
 use chad::video::Preprocess;
@@ -34,7 +36,7 @@ fn project() -> Project {
     p
 }
 
-fn harness(doc: Project, gpu: Option<bool>) -> Harness<'static, EditorApp> {
+fn harness(doc: &Project, gpu: Option<bool>) -> Harness<'static, EditorApp> {
     let dir = tempfile::tempdir().unwrap().keep();
     let path = dir.join("test.chad");
     doc.save(&path).unwrap();
@@ -67,7 +69,7 @@ fn key_rect(h: &Harness<'_, EditorApp>, time: u32, frame: u32) -> egui::Rect {
 
 #[test]
 fn keyframes_add_drag_undo_redo() {
-    let mut h = harness(project(), None);
+    let mut h = harness(&project(), None);
     settle(&mut h);
     let original = h.state().doc.clone();
     // The button puts the scrubbed source frame at the playhead.
@@ -136,8 +138,9 @@ fn reference(doc: &Project, time: u32, lambda: f32) -> Vec<u8> {
     let code: Vec<f32> = a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect();
     let s = doc.synthesis;
     let params = DetailParams { k: s.k, alpha: s.alpha, beta: s.beta, lambda, align: s.align, ..DetailParams::default() };
-    let out = synthesize(&model, Some(&clip), &a, &b, &[code], &[t], Method::Detail, &params, &mut StageTimes::default()).unwrap();
-    chad::worker::Rgba::from_planar(&out[0], 128).pixels
+    let how = Render { method: Method::Detail, detail: params, frames: Some(&clip), backend: None };
+    let out = synthesize(&model, &how, &Span { a: &a, b: &b, codes: &[code], ts: &[t] }, &mut StageTimes::default()).unwrap();
+    chad::pixels::Rgba::from_planar(&out[0], 128).pixels
 }
 
 fn max_diff(a: &[u8], b: &[u8]) -> u8 {
@@ -150,7 +153,7 @@ fn lambda_slider_reblends_the_visible_frame_on_cpu_and_gpu() {
     for gpu in [false, true] {
         let mut doc = project();
         doc.synthesis = Synthesis { method: Method::Detail, lambda: 0.05, ..Synthesis::default() };
-        let mut h = harness(doc, Some(gpu));
+        let mut h = harness(&doc, Some(gpu));
         settle(&mut h);
         assert!(h.state().ui.gpu_available, "the kittest wgpu renderer gives the worker a device");
         assert_eq!(h.state().ui.use_gpu, gpu);
@@ -200,7 +203,7 @@ fn export_writes_exactly_the_expected_files() {
     let folder = dir.path().join("out");
     let mut doc = project();
     doc.export = ExportSettings { folder: Some(folder.clone()), prefix: "shot_".into(), padding: 3, start_index: 7, gif: false };
-    let mut h = harness(doc, None);
+    let mut h = harness(&doc, None);
     settle(&mut h);
     h.state_mut().ui.dialog = chad::editor::state::Dialog::Export;
     h.run_steps(2);
@@ -223,7 +226,7 @@ fn export_writes_exactly_the_expected_files() {
 fn a_missing_model_is_reported_with_a_fix_and_nothing_is_lost() {
     let mut doc = project();
     doc.model = PathBuf::from("/nonexistent/moved.model.chad");
-    let mut h = harness(doc.clone(), None);
+    let mut h = harness(&doc, None);
     let t0 = Instant::now();
     while h.state().ui.notice.is_none() {
         h.step();
@@ -244,7 +247,7 @@ fn a_missing_model_is_reported_with_a_fix_and_nothing_is_lost() {
 
 #[test]
 fn main_window_snapshot() {
-    let mut h = harness(project(), None);
+    let mut h = harness(&project(), None);
     settle(&mut h);
     // On a keyframe: its pixels are the source frame's, whatever the CPU's floating point.
     h.state_mut().ui.playhead = 0;
@@ -264,9 +267,9 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
         let e = e.unwrap();
         std::fs::copy(e.path(), clip.join(e.file_name())).unwrap();
     }
-    let mut h = harness(project(), None);
+    let mut h = harness(&project(), None);
     settle(&mut h);
-    h.state_mut().act(chad::editor::Action::OpenPath(clip.clone()));
+    h.state_mut().act(chad::editor::Action::OpenPath(clip));
     let t0 = Instant::now();
     while !matches!(&h.state().ui.dialog, chad::editor::state::Dialog::NewModel(nm) if nm.first.is_some()) {
         h.step();
@@ -296,7 +299,7 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
 #[test]
 fn playback_follows_the_frame_rate_and_loops_and_the_transport_keys_work() {
     // kittest advances time by 0.25 s a step; at 12 fps that is 3 frames, over 9 frames (keys at 0 and 8).
-    let mut h = harness(project(), None);
+    let mut h = harness(&project(), None);
     settle(&mut h);
     h.key_press(egui::Key::Space);
     h.step();
@@ -327,7 +330,7 @@ fn playback_follows_the_frame_rate_and_loops_and_the_transport_keys_work() {
 fn save_as_then_open_restores_the_project() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("anim.chad");
-    let mut h = harness(project(), None);
+    let mut h = harness(&project(), None);
     settle(&mut h);
     h.state_mut().act(chad::editor::Action::SaveAs(path.clone()));
     h.step();
@@ -335,9 +338,9 @@ fn save_as_then_open_restores_the_project() {
     assert_eq!(Project::load(&path).unwrap(), saved);
     assert!(!h.state().history.is_dirty() && h.state().doc_path.as_deref() == Some(path.as_path()));
     // Edit, then open the saved file: the edit is gone, the saved keys are back, and it loads.
-    h.state_mut().command(Command::AddKey { time: 20, source_frame: 4 });
+    h.state_mut().command(&Command::AddKey { time: 20, source_frame: 4 });
     assert!(h.state().history.is_dirty());
-    h.state_mut().act(chad::editor::Action::OpenPath(path.clone()));
+    h.state_mut().act(chad::editor::Action::OpenPath(path));
     settle(&mut h);
     assert_eq!(h.state().doc, saved);
     assert!(h.state().ui.loaded.is_some());

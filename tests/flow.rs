@@ -6,11 +6,13 @@
 //! convention `target(p) = source(p + u(p))`. End-point errors are measured over the interior
 //! (a margin of 8 px), since border clamping hides motion near the edges.
 
+#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
+
 use std::path::Path;
 use std::sync::OnceLock;
 
-use chad::interp::planar;
 use chad::model::warp::warp_cpu;
+use chad::pixels::planar;
 use chad::synth::flow::{dis_flow, mean_epe, FlowParams};
 use chad::video::{load_clip, Clip, Preprocess};
 

@@ -1,6 +1,8 @@
 //! The generator γ: a few steps on a tiny clip lower the reconstruction loss; it is saved in
 //! the model file and reloads identically; training resumes exactly; a non-finite loss stops.
 
+#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
+
 mod common;
 
 use chad::model::gan::train::{train_gan, GanConfig};
@@ -20,7 +22,7 @@ fn recon_l1(model: &Model, clip: &chad::video::Clip) -> anyhow::Result<f32> {
     let res = clip.res as usize;
     let mut sum = 0.0f32;
     for i in 0..clip.len() {
-        let f = chad::interp::planar(clip.frame(i), res);
+        let f = chad::pixels::planar(clip.frame(i), res);
         let g = &out[i * 3 * res * res..(i + 1) * 3 * res * res];
         sum += f.iter().zip(g).map(|(a, b)| (a - b).abs()).sum::<f32>() / f.len() as f32;
     }
@@ -86,33 +88,35 @@ fn non_finite_gan_loss_stops_with_checkpoint() -> anyhow::Result<()> {
 
 #[test]
 fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
-    use chad::inbetween::{synthesize, Align, DetailParams, Method, StageTimes, SynthError};
-    use chad::interp::Key;
+    use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes, SynthError};
+    use chad::keys::Key;
     let dir = tempfile::tempdir()?;
     let (clip, mut model) = manifold(dir.path())?;
     let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
     let (a, b) = (key(1), key(8));
     let ts = [0.3f32, 0.6];
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let with = |method: Method, detail: DetailParams| Render { method, detail, frames: Some(&clip), backend: None };
     let mut times = StageTimes::default();
-    let err = synthesize(&model, Some(&clip), &a, &b, &codes, &ts, Method::Gan, &DetailParams::default(), &mut times).err();
+    let err = synthesize(&model, &with(Method::Gan, DetailParams::default()), &span, &mut times).err();
     assert!(matches!(err, Some(SynthError::NoGenerator)), "{err:?}");
     train_gan(&mut model, &clip, &GanConfig { epochs: 2, ..tiny_gan(2) }, &dir.path().join("g.chad"), false, &mut |_| true)?;
-    let gan = synthesize(&model, Some(&clip), &a, &b, &codes, &ts, Method::Gan, &DetailParams::default(), &mut times)?;
+    let gan = synthesize(&model, &with(Method::Gan, DetailParams::default()), &span, &mut times)?;
     for align in [Align::Flow, Align::Manifold] {
         // λ → ∞: the blend returns the generated frame (clamped to [0, 1]).
         let params = DetailParams { lambda: f32::INFINITY, k: 3, align, ..DetailParams::default() };
-        let detail = synthesize(&model, Some(&clip), &a, &b, &codes, &ts, Method::Detail, &params, &mut times)?;
+        let detail = synthesize(&model, &with(Method::Detail, params.clone()), &span, &mut times)?;
         for (d, g) in detail.iter().zip(&gan) {
             assert!(d.iter().zip(g).all(|(x, y)| (x - y.clamp(0.0, 1.0)).abs() < 1e-5));
         }
         // λ = 0: the result keeps the generated frame's mean but a real frame's detail, so it
         // differs from γ's frame.
         let params = DetailParams { lambda: 0.0, ..params };
-        let detail = synthesize(&model, Some(&clip), &a, &b, &codes, &ts, Method::Detail, &params, &mut times)?;
+        let detail = synthesize(&model, &with(Method::Detail, params.clone()), &span, &mut times)?;
         let diff: f32 = detail[0].iter().zip(&gan[0]).map(|(x, y)| (x - y).abs()).sum::<f32>() / gan[0].len() as f32;
         assert!(diff > 1e-3, "λ = 0 left the generated frame unchanged ({diff})");
     }
-    assert!(synthesize(&model, None, &a, &b, &codes, &ts, Method::Detail, &DetailParams::default(), &mut times).is_err());
+    assert!(synthesize(&model, &Render::new(Method::Detail), &span, &mut times).is_err());
     Ok(())
 }

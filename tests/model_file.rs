@@ -1,6 +1,8 @@
 //! The model file: round trip, and clear refusals of other versions, other architectures and
 //! files that are not models.
 
+#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
+
 mod common;
 
 use std::collections::{BTreeMap, HashMap};

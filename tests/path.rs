@@ -9,7 +9,7 @@ use common::{chad, pngs};
 
 use std::path::Path;
 
-use chad::interp::Key;
+use chad::keys::Key;
 use chad::model::rng::SplitMix64;
 use chad::path::curve::{distance, CatmullRom, CENTRIPETAL};
 use chad::path::graph::{dijkstra, KnnGraph};

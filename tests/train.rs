@@ -2,6 +2,8 @@
 //! motion, a fixed seed reproduces the model, an interrupted run resumes exactly, and a
 //! non-finite loss stops training and keeps the last good checkpoint.
 
+#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
+
 mod common;
 
 use chad::model::train::{checkpoint_path, train, TrainConfig};

@@ -3,6 +3,8 @@
 //! (segments, held frames, range/stride), resampling against a brute-force
 //! reference, and each error variant.
 
+#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
+
 use std::path::{Path, PathBuf};
 
 use chad::video::{

@@ -3,15 +3,18 @@
 //! independently; training from the worker reports losses, hands over checkpoints as preview
 //! models, pauses, resumes, cancels with a checkpoint kept, and resumes from it.
 
+#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
+
 mod common;
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use chad::interp::Key;
+use chad::keys::Key;
 use chad::model::Model;
+use chad::pixels::Rgba;
 use chad::project::{segment_specs, Command, Project};
-use chad::worker::{Cancel, Event, Job, Rgba, Task, TrainRequest, Worker};
+use chad::worker::{Cancel, Event, Job, Task, TrainRequest, Worker};
 
 fn worker() -> Worker {
     Worker::spawn(None, false, Arc::new(|| {})).expect("worker")
@@ -77,7 +80,7 @@ fn an_edit_recomputes_only_the_segment_it_touches() {
         Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() }
     };
     let ts: Vec<f32> = (1..=4).map(|j| j as f32 / 5.0).collect();
-    let want = chad::interp::interpolate(&model, &key(5), &key(8), &ts).expect("interpolate");
+    let want = chad::inbetween::warp::interpolate(&model, &key(5), &key(8), &ts).expect("interpolate");
     assert_eq!(shown.len(), 4);
     for (got, want) in shown.iter().zip(&want) {
         let want = Rgba::from_planar(want, 128);

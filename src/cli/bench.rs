@@ -11,7 +11,8 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 
-use chad::interp::{self, Key};
+use chad::inbetween::{self, warp};
+use chad::keys::Key;
 use chad::model::train::{loss, train, TrainConfig};
 use chad::model::{DecoderConfig, Model, Pca};
 use chad::video::{self, Clip, Preprocess};
@@ -125,11 +126,11 @@ fn interp_bench(args: &BenchArgs) -> anyhow::Result<()> {
     let px = synthetic_frames(2, res);
     let key = |i: usize| Key { pixels: px[i * res * res * 3..(i + 1) * res * res * 3].to_vec(), code: model.code(i).to_vec() };
     let (a, b) = (key(0), key(1));
-    let ts = interp::times(30, false);
+    let ts = inbetween::times(30, false);
     let mut ms = Vec::new();
     for rep in 0..=args.reps {
         let t0 = Instant::now();
-        let frames = interp::interpolate(&model, &a, &b, &ts)?;
+        let frames = warp::interpolate(&model, &a, &b, &ts)?;
         assert_eq!(frames.len(), 30);
         if rep > 0 {
             ms.push(t0.elapsed().as_secs_f64() * 1e3);

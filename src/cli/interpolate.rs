@@ -9,10 +9,10 @@ use clap::Args;
 
 use chad::gpu::{Backend, GpuContext};
 use chad::inbetween::{Align, DetailParams, Method};
-use chad::interp::{self, Keyframe};
-use chad::keys;
+use chad::keys::{self, Keyframe};
 use chad::model::Model;
 use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, PathKind, Segment, TimedKey};
+use chad::pixels::{self, SequenceNames};
 
 #[derive(Debug, Args)]
 pub struct InterpolateArgs {
@@ -40,22 +40,22 @@ pub struct InterpolateArgs {
     /// Path through Z for every segment: `linear` (straight line), `spline` (centripetal
     /// Catmull–Rom through all keys: no kink at interior keys) or `manifold` (shortest path
     /// through the training frames' codes, smoothed: stays where the video has data).
-    #[arg(long, default_value = "linear")]
+    #[arg(long, value_enum, default_value_t = PathKind::default())]
     pub path: PathKind,
     /// Timing of every segment: `linear`, `ease-in`, `ease-out` or `ease-in-out`.
-    #[arg(long, default_value = "linear")]
+    #[arg(long, value_enum, default_value_t = Ease::default())]
     pub ease: Ease,
     /// Manifold paths: how strongly the path is smoothed away from the training codes it
     /// passes: 0 goes through them (may zig-zag), larger values are smoother and straighter
     /// (a single corner moves 2S/(1+2S) of the way to its neighbours' midpoint).
-    #[arg(long, default_value_t = path::DEFAULT_SMOOTH)]
+    #[arg(long, default_value_t = ManifoldOptions::default().smooth)]
     pub smooth: f64,
     /// Manifold paths: what the shortest path minimises: `distance` (total length in Z) or
     /// `squared` (sum of squared hops: many short hops, closer to the training codes).
-    #[arg(long, default_value = "squared")]
+    #[arg(long, value_enum, default_value_t = ManifoldOptions::default().cost)]
     pub hop_cost: HopCost,
     /// Manifold paths: neighbours per training code in the graph.
-    #[arg(long, default_value_t = path::DEFAULT_NEIGHBOURS)]
+    #[arg(long, default_value_t = ManifoldOptions::default().neighbours)]
     pub neighbours: usize,
     /// Output folder (created if needed).
     #[arg(long)]
@@ -69,17 +69,17 @@ pub struct InterpolateArgs {
     /// How in-betweens are drawn: `warp` (the keyframes warped by the manifold's fields),
     /// `gan` (the generator's frames), `detail` (the generator's frames with real detail from
     /// the nearest training frames, blended by --lambda) or `crossfade` (a plain dissolve).
-    #[arg(long, default_value = "warp")]
+    #[arg(long, value_enum, default_value_t = Method::default())]
     pub method: Method,
     /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
     /// detail, large keeps more of the generated frame.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
     pub lambda: f32,
     /// Detail transfer: weight of the data term (candidate vs generated frame) of the path.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = DetailParams::default().alpha)]
     pub alpha: f32,
     /// Detail transfer: weight of the smoothness term (candidate vs previous candidate).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = DetailParams::default().beta)]
     pub beta: f32,
     /// Detail transfer: candidate training frames per in-between (nearest in Z).
     #[arg(long, default_value_t = DetailParams::default().k)]
@@ -87,16 +87,28 @@ pub struct InterpolateArgs {
     /// Detail transfer: align candidates by the `manifold`'s own field x(z) − x(z_s), or by
     /// optical `flow` (DIS). The manifold's field measured better on held-out gaps (+2.3 dB
     /// PSNR on the demo) and is ~20× cheaper.
-    #[arg(long, default_value = "manifold")]
+    #[arg(long, value_enum, default_value_t = DetailParams::default().align)]
     pub align: Align,
     /// Where the warps run: `off` (the CPU), `on` (a GPU adapter, or fail) or `auto` (a GPU
     /// when an adapter is found, else the CPU). Results are identical. On a machine whose only
     /// adapter is a software one (lavapipe) the CPU is faster, hence the default.
-    #[arg(long, default_value = "off")]
+    #[arg(long, value_enum, default_value_t = GpuChoice::Off)]
     pub gpu: GpuChoice,
     /// The training clip, if it is not where the model file says.
     #[arg(long)]
     pub video: Option<PathBuf>,
+}
+
+impl InterpolateArgs {
+    /// The detail-transfer settings the flags give.
+    fn detail(&self) -> DetailParams {
+        DetailParams { k: self.k, alpha: self.alpha, beta: self.beta, lambda: self.lambda, align: self.align, ..DetailParams::default() }
+    }
+
+    /// The manifold-path settings the flags give.
+    fn manifold(&self) -> ManifoldOptions {
+        ManifoldOptions { neighbours: self.neighbours, smooth: self.smooth, cost: self.hop_cost }
+    }
 }
 
 pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
@@ -114,14 +126,13 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         .map(|(key, at)| TimedKey { key, time: at.time, training_index: path::training_index(&model, &at.key) })
         .collect();
     let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
-    let opts = ManifoldOptions { neighbours: args.neighbours, smooth: args.smooth, cost: args.hop_cost };
+    let opts = args.manifold();
     // Detail transfer reads the nearest training frames: decode the whole training clip.
     let clip = match args.method {
         Method::Detail => Some(keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?),
         _ => None,
     };
-    let detail =
-        DetailParams { k: args.k, alpha: args.alpha, beta: args.beta, lambda: args.lambda, align: args.align, ..DetailParams::default() };
+    let detail = args.detail();
     anyhow::ensure!(args.lambda >= 0.0 && args.k >= 1, "--lambda must be 0 or more and --k at least 1");
     let backend = match args.gpu {
         GpuChoice::Off => Backend::Cpu,
@@ -137,7 +148,8 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         frames.pop();
         frames.remove(0);
     }
-    let written = interp::write_frames(&args.out, &args.prefix, &frames, model.meta.res())
+    let names = SequenceNames::numbered(&args.prefix, frames.len());
+    let written = pixels::write_sequence(&args.out, &names, &frames, model.meta.res(), &mut |_| true)
         .with_context(|| format!("writing frames to {}", args.out.display()))?;
     println!("wrote {} frames to {}", written.len(), args.out.display());
     Ok(())
@@ -170,4 +182,28 @@ pub enum GpuChoice {
     Auto,
     On,
     Off,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cmd {
+        #[command(flatten)]
+        args: InterpolateArgs,
+    }
+
+    #[test]
+    fn flag_defaults_are_the_library_defaults() {
+        let Cmd { args } = Cmd::parse_from(["chad", "--model", "m.chad", "--out", "out", "--keys", "1@0,2@3"]);
+        let (detail, want) = (args.detail(), DetailParams::default());
+        assert_eq!(
+            (detail.k, detail.alpha, detail.beta, detail.lambda, detail.align),
+            (want.k, want.alpha, want.beta, want.lambda, want.align)
+        );
+        assert_eq!(args.manifold(), ManifoldOptions::default());
+        assert_eq!((args.method, args.path, args.ease), (Method::default(), PathKind::default(), Ease::default()));
+    }
 }

@@ -14,12 +14,12 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use chad::interp::{self, Key};
-use chad::keys;
+use chad::keys::{self, Key};
 use chad::model::rng::SplitMix64;
 use chad::model::Model;
 use chad::path::graph::sq_dist;
 use chad::path::{self, Ease, HopCost, ManifoldOptions, PathKind, Segment, TimedKey};
+use chad::pixels;
 use chad::video::{self, fingerprint, mean_abs_diff};
 
 #[derive(Debug, Args)]
@@ -109,7 +109,7 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             let plans = path::plan(&keys, &[Segment { path: *kind, ease: Ease::Linear }], Some(&graph), opts)?;
             let frames: Vec<Vec<u8>> = path::render(&model, &keys, &plans, &path::Render::default())?
                 .iter()
-                .map(|f| interp::to_image(f, res).into_raw())
+                .map(|f| pixels::to_image(f, res).into_raw())
                 .collect();
             let codes = &plans[0].codes;
             off += codes.chunks(k).map(|z| nearest(&model, z, None)).sum::<f64>() / (codes.len() / k) as f64 / median_nn;

@@ -12,11 +12,11 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use chad::inbetween::{synthesize, Align, DetailParams, Method, StageTimes};
-use chad::interp::{planar, Key};
-use chad::keys;
+use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes};
+use chad::keys::{self, Key};
 use chad::model::gan::{Generator, GeneratorConfig};
 use chad::model::Model;
+use chad::pixels::planar;
 use chad::synth::{blend, metrics};
 use chad::video::Clip;
 
@@ -84,7 +84,8 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         let ts: Vec<f32> = (1..b - a).map(|i| i as f32 / (b - a) as f32).collect();
         let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
         for (vi, (_, method, params)) in variants.iter().enumerate() {
-            let frames = synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, *method, params, &mut times)?;
+            let how = Render { method: *method, detail: params.clone(), frames: Some(&clip), backend: None };
+            let frames = synthesize(&model, &how, &Span { a: &ka, b: &kb, codes: &codes, ts: &ts }, &mut times)?;
             let slot = acc.entry((vi, b - a)).or_default();
             for (i, f) in frames.iter().enumerate() {
                 let truth = planar(clip.frame(a + 1 + i), res);
@@ -136,23 +137,15 @@ fn timing(res: usize, k: usize) -> anyhow::Result<()> {
     let count = 8;
     let ts: Vec<f32> = (1..=count).map(|i| i as f32 / (count + 1) as f32).collect();
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let span = Span { a: &ka, b: &kb, codes: &codes, ts: &ts };
     let mut warp_times = StageTimes::default();
-    synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, Method::Warp, &DetailParams::default(), &mut warp_times)?;
+    synthesize(&model, &Render::new(Method::Warp), &span, &mut warp_times)?;
     // One untimed run first: the first pass pays for allocator and thread-pool warm-up.
-    let params = DetailParams { k, align: Align::Flow, ..DetailParams::default() };
-    synthesize(&model, Some(&clip), &ka, &kb, &codes, &ts, Method::Detail, &params, &mut StageTimes::default())?;
+    let detail = DetailParams { k, align: Align::Flow, ..DetailParams::default() };
+    let how = Render { method: Method::Detail, detail, frames: Some(&clip), backend: None };
+    synthesize(&model, &how, &span, &mut StageTimes::default())?;
     let mut t = StageTimes::default();
-    synthesize(
-        &model,
-        Some(&clip),
-        &ka,
-        &kb,
-        &codes,
-        &ts,
-        Method::Detail,
-        &DetailParams { k, align: Align::Flow, ..DetailParams::default() },
-        &mut t,
-    )?;
+    synthesize(&model, &how, &span, &mut t)?;
     let per = |s: f64| s * 1e3 / count as f64;
     println!("{res}²: ms per in-between (detail, k = {k}): decoder {:.1}  γ {:.1}  k-NN {:.3}  flow {:.1}  warp {:.1}  path {:.2}  blend {:.1}  | warp method total {:.1}", per(t.decoder), per(t.generator), per(t.knn), per(t.flow), per(t.warp), per(t.path), per(t.blend), per(warp_times.decoder + warp_times.warp));
     let plan = blend::BlendPlan::new(res, res);

@@ -24,7 +24,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Model resolution: 128 or 256.
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = Preprocess::default().res)]
     pub res: u32,
     /// `center` (largest centred square) or `X,Y,SIZE[,MARGIN]` (a square box in source
     /// pixels, grown by MARGIN on every side).
@@ -34,37 +34,37 @@ pub struct TrainArgs {
     #[arg(long)]
     pub range: Option<String>,
     /// Keep every N-th source frame.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = Preprocess::default().stride)]
     pub stride: u32,
     /// Keep repeated (held) frames instead of dropping them.
     #[arg(long)]
     pub keep_held: bool,
     /// Size of the code |Z| (clamped to the number of frames − 1).
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = TrainConfig::default().z_dim)]
     pub z: usize,
     /// Random seed: the same seed, clip and options give the same model.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = TrainConfig::default().seed)]
     pub seed: u64,
     /// Adam learning rate.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = TrainConfig::default().lr)]
     pub lr: f64,
     /// Frames per batch (sequential).
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = TrainConfig::default().batch)]
     pub batch: usize,
     /// Curriculum: frames in the first stage.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = TrainConfig::default().start_frames)]
     pub start_frames: usize,
     /// Curriculum: frames added per stage.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = TrainConfig::default().grow_frames)]
     pub grow_frames: usize,
     /// Curriculum: epochs per stage before the set grows.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = TrainConfig::default().epochs_per_stage)]
     pub epochs_per_stage: usize,
     /// Epochs once every frame is in.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = TrainConfig::default().final_epochs)]
     pub final_epochs: usize,
     /// Write a checkpoint every N steps.
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = TrainConfig::default().checkpoint_every)]
     pub checkpoint_every: u64,
     /// Hold every N-th frame out of training (to evaluate on unseen pairs with `chad eval`).
     #[arg(long)]
@@ -74,26 +74,26 @@ pub struct TrainArgs {
     #[arg(long)]
     pub holdout_gaps: Option<String>,
     /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = TrainConfig::default().field_res)]
     pub field_res: usize,
     /// Skip training the generator γ (then only `--method warp` works).
     #[arg(long)]
     pub no_gan: bool,
     /// Generator training: epochs over the training frames.
-    #[arg(long, default_value_t = 12)]
+    #[arg(long, default_value_t = GanConfig::default().epochs)]
     pub gan_epochs: usize,
     /// Generator training: frames per batch.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = GanConfig::default().batch)]
     pub gan_batch: usize,
     /// Generator training: Adam learning rate.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = GanConfig::default().lr_generator)]
     pub gan_lr: f64,
     /// Discriminator: SGD learning rate (plain SGD on a mean BCE moves slowly: at 0.02 the
     /// demo's discriminator loss stayed at 2·ln 2 for 100 steps).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = GanConfig::default().lr_discriminator)]
     pub disc_lr: f64,
     /// Weight of the generator's L1 reconstruction term (the adversarial term has weight 1).
-    #[arg(long, default_value_t = 100.0)]
+    #[arg(long, default_value_t = GanConfig::default().l1_weight)]
     pub l1_weight: f64,
     /// Continue from the checkpoint beside `--out` (or train only γ when `--out` holds a
     /// finished model without one).
@@ -111,6 +111,19 @@ impl TrainArgs {
         anyhow::ensure!(self.res == 128 || self.res == 256, "--res must be 128 or 256, got {}", self.res);
         anyhow::ensure!(self.stride >= 1, "--stride must be at least 1");
         Ok(Preprocess { crop, res: self.res, range, stride: self.stride })
+    }
+
+    fn gan_config(&self) -> GanConfig {
+        GanConfig {
+            seed: self.seed,
+            epochs: self.gan_epochs,
+            batch: self.gan_batch,
+            lr_generator: self.gan_lr,
+            lr_discriminator: self.disc_lr,
+            l1_weight: self.l1_weight,
+            checkpoint_every: self.checkpoint_every,
+            poison_step: None,
+        }
     }
 
     fn config(&self) -> anyhow::Result<TrainConfig> {
@@ -182,16 +195,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let cfg = args.config()?;
     let source = stored_source_path(&args.video, &args.out);
     let plain = !args.quiet && !std::io::stderr().is_terminal();
-    let gcfg = GanConfig {
-        seed: args.seed,
-        epochs: args.gan_epochs,
-        batch: args.gan_batch,
-        lr_generator: args.gan_lr,
-        lr_discriminator: args.disc_lr,
-        l1_weight: args.l1_weight,
-        checkpoint_every: args.checkpoint_every,
-        poison_step: None,
-    };
+    let gcfg = args.gan_config();
     let mut phase_started = false;
     let mut in_gan = false;
     let model = train_model(&clip, &source, &cfg, (!args.no_gan).then_some(&gcfg), &args.out, args.resume, &mut |phase| {
@@ -251,4 +255,24 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         model.meta.training["wall_secs"].as_f64().unwrap_or(0.0)
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cmd {
+        #[command(flatten)]
+        args: TrainArgs,
+    }
+
+    #[test]
+    fn flag_defaults_are_the_library_defaults() {
+        let Cmd { args } = Cmd::parse_from(["chad", "--video", "clip.mp4", "--out", "m.chad"]);
+        assert_eq!(args.config().unwrap(), TrainConfig::default());
+        assert_eq!(args.gan_config(), GanConfig::default());
+        assert_eq!(args.preprocess().unwrap(), Preprocess::default());
+    }
 }

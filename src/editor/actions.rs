@@ -11,7 +11,7 @@ use crate::model::gan::train::GanConfig;
 use crate::model::train::TrainConfig;
 use crate::project::{sniff, Command, FileKind, Project};
 use crate::video::{Crop, Preprocess};
-use crate::worker::{Job, Task, TrainRequest};
+use crate::worker::{ExportJob, Job, Task, TrainRequest};
 
 /// A request from the UI.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,7 +56,7 @@ impl EditorApp {
             },
             Action::SaveAs(p) => self.save_to(p),
             Action::Located { model, path } => {
-                self.command(if model { Command::SetModel(path) } else { Command::SetSource(path) });
+                self.command(&if model { Command::SetModel(path) } else { Command::SetSource(path) });
                 self.reopen();
             }
             Action::ExportTo(folder) => self.start_export(folder),
@@ -101,10 +101,10 @@ impl EditorApp {
                 self.ui.playback = Playback::Stopped;
                 self.ui.playhead = self.doc.frame_count() - 1;
             }
-            Action::AddKey => self.command(Command::AddKey { time: self.ui.playhead, source_frame: self.ui.scrub }),
+            Action::AddKey => self.command(&Command::AddKey { time: self.ui.playhead, source_frame: self.ui.scrub }),
             Action::DeleteSelected => {
                 if let Some(id) = self.ui.selected.take() {
-                    self.command(Command::DeleteKey { id });
+                    self.command(&Command::DeleteKey { id });
                 }
             }
             Action::RecoverAutosave => match self.config.autosave_path().map(|p| Project::load(&p)) {
@@ -207,9 +207,9 @@ impl EditorApp {
         let mut settings = self.doc.export.clone();
         settings.folder = Some(folder.clone());
         if settings != self.doc.export {
-            self.command(Command::SetExport(settings.clone()));
+            self.command(&Command::SetExport(settings.clone()));
         }
-        self.worker.send(Job::Export {
+        self.worker.send(Job::Export(ExportJob {
             specs: crate::project::segment_specs(&self.doc),
             synthesis: self.doc.synthesis,
             first_frame: first.source_frame,
@@ -217,7 +217,7 @@ impl EditorApp {
             settings,
             fps: self.doc.fps,
             cancel,
-        });
+        }));
         self.ui.dialog = Dialog::None;
     }
 

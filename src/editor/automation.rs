@@ -12,7 +12,7 @@ use crate::inbetween::Method;
 use crate::project::Command;
 
 /// What a benchmark run does while it measures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum BenchKind {
     /// Moves the source viewer one frame per UI frame.
     Scrub,
@@ -22,19 +22,6 @@ pub enum BenchKind {
     Train,
     /// Switches to detail transfer and changes λ every few frames.
     Lambda,
-}
-
-impl std::str::FromStr for BenchKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "scrub" => Ok(Self::Scrub),
-            "play" => Ok(Self::Play),
-            "train" => Ok(Self::Train),
-            "lambda" => Ok(Self::Lambda),
-            _ => Err(format!("unknown bench `{s}`: use scrub, play, train or lambda")),
-        }
-    }
 }
 
 /// A scripted run.
@@ -124,20 +111,17 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
         }
     }
     let kind = a.bench?;
-    let m = match a.measuring.as_mut() {
-        Some(m) => m,
-        None => {
-            start(app, kind, &a);
-            a.measuring = Some(Measure {
-                first_ui: app.ui.timings.ui_ms.len(),
-                first_cpu: app.ui.timings.frame_cpu_ms.len(),
-                first_lambda: app.ui.timings.lambda_ms.len(),
-                last_frame: Instant::now(),
-                intervals_ms: Vec::new(),
-                done: 0,
-            });
-            return Some(a);
-        }
+    let Some(m) = a.measuring.as_mut() else {
+        start(app, kind, &a);
+        a.measuring = Some(Measure {
+            first_ui: app.ui.timings.ui_ms.len(),
+            first_cpu: app.ui.timings.frame_cpu_ms.len(),
+            first_lambda: app.ui.timings.lambda_ms.len(),
+            last_frame: Instant::now(),
+            intervals_ms: Vec::new(),
+            done: 0,
+        });
+        return Some(a);
     };
     if kind == BenchKind::Train && app.ui.train.step == 0 {
         // Measure while training steps run, not while the clip is decoded.
@@ -223,8 +207,6 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
 fn save_png(path: &std::path::Path, img: &egui::ColorImage) -> Result<(), String> {
     let [w, h] = img.size;
     let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_array()).collect();
-    let rgba = image::RgbaImage::from_raw(w as u32, h as u32, bytes).ok_or("bad screenshot size")?;
-    let mut png = Vec::new();
-    rgba.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).map_err(|e| e.to_string())?;
-    crate::model::file::write_atomic(path, &png).map_err(|e| format!("{e:#}"))
+    let png = crate::pixels::encode_png(&bytes, w as u32, h as u32, image::ExtendedColorType::Rgba8).map_err(|e| format!("{e:#}"))?;
+    crate::fs::write_atomic(path, &png).map_err(|e| format!("{e:#}"))
 }

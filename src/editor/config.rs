@@ -48,7 +48,7 @@ impl Config {
         if let Some(d) = &self.dir {
             let _ = std::fs::create_dir_all(d);
             if let Ok(t) = serde_json::to_string_pretty(&self.recent) {
-                let _ = crate::model::file::write_atomic(&d.join("recent.json"), t.as_bytes());
+                let _ = crate::fs::write_atomic(&d.join("recent.json"), t.as_bytes());
             }
         }
     }

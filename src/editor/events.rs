@@ -41,14 +41,14 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             };
             ui.error(e.to_string(), fix);
         }
-        Event::Segment { key, frames, lambda, millis, gpu_views } => {
+        Event::Segment { key, frames, lambda, gpu_views } => {
             ui.finish(Task::Render);
             let n = frames.len();
             // The same GPU textures come back after a re-blend: register them once.
             if !gpu_views.is_empty() && ui.native.get(&key).is_none_or(|ids| ids.len() != gpu_views.len()) {
                 ui.native_pending.push((key, gpu_views));
             }
-            ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda, millis });
+            ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda });
             ui.status.insert(key, SegmentStatus::Ready);
         }
         Event::RenderFailed { key, error } => {
@@ -56,7 +56,7 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             ui.status.insert(key, SegmentStatus::Failed(error.clone()));
             ui.error(format!("in-betweens failed: {error}"), None);
         }
-        Event::Reblended { key, index, frame, lambda, .. } => {
+        Event::Reblended { key, index, frame, lambda } => {
             if let Some(seg) = ui.segments.get_mut(&key) {
                 let tex = super::textures::upload(ctx, "reblend", &frame);
                 if let Some(slot) = seg.textures.get_mut(index) {

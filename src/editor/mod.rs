@@ -142,9 +142,9 @@ impl EditorApp {
     }
 
     /// Applies a command through the history; a refused command shows its reason.
-    pub fn command(&mut self, cmd: Command) {
+    pub fn command(&mut self, cmd: &Command) {
         let bounds = self.bounds();
-        match self.history.apply(&mut self.doc, &cmd, &bounds) {
+        match self.history.apply(&mut self.doc, cmd, &bounds) {
             Ok(out) => {
                 if let Some(k) = out.key {
                     self.ui.selected = Some(k);
@@ -201,8 +201,7 @@ impl EditorApp {
         }
         let specs = segment_specs(&self.doc);
         let synthesis = self.doc.synthesis;
-        let now = (specs.clone(), synthesis);
-        if self.sent.as_ref() == Some(&now) {
+        if self.sent.as_ref().is_some_and(|(s, y)| *s == specs && *y == synthesis) {
             return;
         }
         if self.sent.as_ref().is_some_and(|(_, s)| s.lambda != synthesis.lambda) {
@@ -214,7 +213,7 @@ impl EditorApp {
             }
         }
         self.worker.send(Job::Render { specs: specs.clone(), synthesis, focus: self.ui.playhead });
-        self.sent = Some(now);
+        self.sent = Some((specs, synthesis));
     }
 
     /// Whether a segment needs nothing more: no in-betweens, on screen (at the current λ for
@@ -296,7 +295,7 @@ impl EditorApp {
         });
         dialogs::dialog_windows_ui(self, &ctx);
         for cmd in std::mem::take(&mut self.pending_commands) {
-            self.command(cmd);
+            self.command(&cmd);
         }
         for a in std::mem::take(&mut self.pending_actions) {
             self.act(a);

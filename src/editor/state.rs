@@ -7,9 +7,10 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::model::Model;
+use crate::pixels::Rgba;
 use crate::project::segments::SegmentKey;
 use crate::video::Clip;
-use crate::worker::{Cancel, Rgba, Task};
+use crate::worker::{Cancel, Task};
 
 /// Playback of the animation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,7 +48,6 @@ pub struct SegmentFrames {
     pub frames: Arc<Vec<Rgba>>,
     pub textures: Vec<Option<egui::TextureHandle>>,
     pub lambda: f32,
-    pub millis: f64,
 }
 
 /// The state of a segment on the timeline.

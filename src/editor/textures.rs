@@ -1,7 +1,7 @@
 //! Uploading the worker's images as egui textures, lazily and once each.
 
 use super::state::UiState;
-use crate::worker::Rgba;
+use crate::pixels::Rgba;
 
 /// Uploads one image.
 pub fn upload(ctx: &egui::Context, name: &str, img: &Rgba) -> egui::TextureHandle {

@@ -16,7 +16,7 @@ pub mod warp;
 use std::sync::mpsc;
 
 pub use blend::{BlendPipeline, GpuBlendFrame};
-pub use warp::WarpPipeline;
+pub use warp::{WarpInput, WarpPipeline};
 
 use crate::synth::blend::{BlendPlan, BlendSpectra};
 
@@ -94,7 +94,7 @@ impl GpuContext {
     /// # Errors
     /// See [`WarpPipeline::warp`].
     pub fn warp(&self, image: &[f32], c: usize, hw: (usize, usize), field: &[f32], field_hw: (usize, usize)) -> Result<Vec<f32>, GpuError> {
-        self.warp.warp(&self.device, &self.queue, image, c, hw, field, field_hw)
+        self.warp.warp(&self.device, &self.queue, &WarpInput { image, c, hw, field, field_hw })
     }
 }
 
@@ -141,7 +141,7 @@ impl Backend {
         match self {
             Self::Gpu(ctx) => ctx.warp(image, c, hw, field, field_hw),
             Self::Cpu => {
-                warp::check_sizes(image, c, hw, field, field_hw)?;
+                WarpInput { image, c, hw, field, field_hw }.check()?;
                 let (h, w) = hw;
                 if field_hw == hw {
                     Ok(crate::model::warp::warp_cpu(image, c, h, w, field))

@@ -8,12 +8,10 @@ use super::{groups, read_buffer, GpuError};
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 struct WarpParams {
-    c: u32,
-    h: u32,
-    w: u32,
-    fh: u32,
-    fw: u32,
-    _pad: [u32; 3],
+    /// c, h, w, unused.
+    image: [u32; 4],
+    /// fh, fw, unused, unused.
+    field: [u32; 4],
 }
 
 /// The warp compute pipeline, built once per device.
@@ -45,23 +43,37 @@ pub(crate) fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-/// Checks the sizes [`WarpPipeline::warp`] and the CPU fallback need.
-pub(crate) fn check_sizes(image: &[f32], c: usize, hw: (usize, usize), field: &[f32], field_hw: (usize, usize)) -> Result<(), GpuError> {
-    let (h, w) = hw;
-    let (fh, fw) = field_hw;
-    if c == 0 || h < 2 || w < 2 {
-        return Err(GpuError::Input(format!("warp: need c ≥ 1 and an image of at least 2×2, got {c}×{h}×{w}")));
+/// One warp's inputs: a planar `c × h × w` image and a `2 × fh × fw` field (x offsets, then y
+/// offsets, in output pixels); a field smaller than the image is upsampled bilinearly first.
+#[derive(Debug, Clone, Copy)]
+pub struct WarpInput<'a> {
+    pub image: &'a [f32],
+    pub c: usize,
+    pub hw: (usize, usize),
+    pub field: &'a [f32],
+    pub field_hw: (usize, usize),
+}
+
+impl WarpInput<'_> {
+    /// Checks the sizes [`WarpPipeline::warp`] and the CPU fallback need.
+    pub(crate) fn check(&self) -> Result<(), GpuError> {
+        let WarpInput { image, c, hw, field, field_hw } = *self;
+        let (h, w) = hw;
+        let (fh, fw) = field_hw;
+        if c == 0 || h < 2 || w < 2 {
+            return Err(GpuError::Input(format!("warp: need c ≥ 1 and an image of at least 2×2, got {c}×{h}×{w}")));
+        }
+        if fh == 0 || fw == 0 {
+            return Err(GpuError::Input(format!("warp: empty field size {fh}×{fw}")));
+        }
+        if image.len() != c * h * w {
+            return Err(GpuError::Input(format!("warp: image has {} values, expected {c}×{h}×{w}", image.len())));
+        }
+        if field.len() != 2 * fh * fw {
+            return Err(GpuError::Input(format!("warp: field has {} values, expected 2×{fh}×{fw}", field.len())));
+        }
+        Ok(())
     }
-    if fh == 0 || fw == 0 {
-        return Err(GpuError::Input(format!("warp: empty field size {fh}×{fw}")));
-    }
-    if image.len() != c * h * w {
-        return Err(GpuError::Input(format!("warp: image has {} values, expected {c}×{h}×{w}", image.len())));
-    }
-    if field.len() != 2 * fh * fw {
-        return Err(GpuError::Input(format!("warp: field has {} values, expected 2×{fh}×{fw}", field.len())));
-    }
-    Ok(())
 }
 
 impl WarpPipeline {
@@ -96,20 +108,11 @@ impl WarpPipeline {
     ///
     /// # Errors
     /// [`GpuError::Input`] when `c = 0`, the image is smaller than 2×2, the field is empty or a length does not match.
-    #[allow(clippy::too_many_arguments)]
-    pub fn warp_to_buffer(
-        &self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        image: &[f32],
-        c: usize,
-        hw: (usize, usize),
-        field: &[f32],
-        field_hw: (usize, usize),
-    ) -> Result<wgpu::Buffer, GpuError> {
-        check_sizes(image, c, hw, field, field_hw)?;
+    pub fn warp_to_buffer(&self, device: &wgpu::Device, queue: &wgpu::Queue, input: &WarpInput) -> Result<wgpu::Buffer, GpuError> {
+        input.check()?;
+        let WarpInput { image, c, hw, field, field_hw } = *input;
         let (h, w) = hw;
-        let params = WarpParams { c: c as u32, h: h as u32, w: w as u32, fh: field_hw.0 as u32, fw: field_hw.1 as u32, _pad: [0; 3] };
+        let params = WarpParams { image: [c as u32, h as u32, w as u32, 0], field: [field_hw.0 as u32, field_hw.1 as u32, 0, 0] };
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("chad warp params"),
             contents: bytemuck::bytes_of(&params),
@@ -156,19 +159,9 @@ impl WarpPipeline {
     ///
     /// # Errors
     /// As [`WarpPipeline::warp_to_buffer`], or a failed read-back.
-    #[allow(clippy::too_many_arguments)]
-    pub fn warp(
-        &self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        image: &[f32],
-        c: usize,
-        hw: (usize, usize),
-        field: &[f32],
-        field_hw: (usize, usize),
-    ) -> Result<Vec<f32>, GpuError> {
-        let out = self.warp_to_buffer(device, queue, image, c, hw, field, field_hw)?;
-        let bytes = read_buffer(device, queue, &out, (image.len() * 4) as u64)?;
+    pub fn warp(&self, device: &wgpu::Device, queue: &wgpu::Queue, input: &WarpInput) -> Result<Vec<f32>, GpuError> {
+        let out = self.warp_to_buffer(device, queue, input)?;
+        let bytes = read_buffer(device, queue, &out, (input.image.len() * 4) as u64)?;
         Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
 }

@@ -24,6 +24,7 @@ pub struct Conv3x3 {
 }
 
 impl Conv3x3 {
+    #[allow(clippy::needless_pass_by_value, reason = "candle's convention: a module's `new` takes its VarBuilder by value")]
     pub fn new(in_channels: usize, out_channels: usize, vb: VarBuilder) -> Result<Self> {
         let bound = 1.0 / ((9 * in_channels) as f64).sqrt();
         let weight = vb.get_with_hints((out_channels, 9 * in_channels), "weight", Init::Uniform { lo: -bound, up: bound })?;

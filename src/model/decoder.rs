@@ -62,6 +62,7 @@ pub struct Decoder {
 }
 
 impl Decoder {
+    #[allow(clippy::needless_pass_by_value, reason = "candle's convention: a module's `new` takes its VarBuilder by value")]
     pub fn new(cfg: &DecoderConfig, vb: VarBuilder) -> Result<Self> {
         cfg.validate().map_err(candle_core::Error::msg)?;
         let c = &cfg.channels;

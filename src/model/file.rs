@@ -9,7 +9,6 @@
 //! file beside the target and renamed into place, so a crash never leaves half a model.
 
 use std::collections::{BTreeMap, HashMap};
-use std::io::Write;
 use std::path::Path;
 
 use candle_core::{DType, Device, Tensor};
@@ -208,7 +207,7 @@ impl Model {
         let meta = serde_json::to_string(&self.meta).map_err(|e| ModelError::Data(format!("metadata: {e}")))?;
         let bytes = safetensors::tensor::serialize(views, Some(HashMap::from([(META_KEY.to_string(), meta)])))
             .map_err(|e| ModelError::Data(format!("serialising {}: {e}", path.display())))?;
-        write_atomic(path, &bytes)
+        Ok(crate::fs::write_atomic(path, &bytes)?)
     }
 
     /// Reads a model file, checking format, version and architecture. Returns the model and
@@ -318,25 +317,6 @@ impl ModelMeta {
             .ok_or_else(|| not_model("no CHAD metadata".into()))?;
         parse_meta(path, json)
     }
-}
-
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(ModelError::io(path, e));
-    }
-    Ok(())
 }
 
 fn f32_bytes(v: &[f32]) -> Vec<u8> {

@@ -29,6 +29,8 @@ pub enum ModelError {
     Candle(#[from] candle_core::Error),
     #[error("{path}: {source}")]
     Io { path: std::path::PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Write(#[from] crate::fs::FsError),
     #[error("{0}")]
     Data(String),
     #[error("{path}: not a CHAD model file ({why})")]

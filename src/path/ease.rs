@@ -9,10 +9,9 @@
 //! jerk at the interior keys (for segments of equal speed).
 
 use std::fmt;
-use std::str::FromStr;
 
 /// An easing curve for one segment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Ease {
     /// f(u) = u: constant speed, no stop at the keys.
@@ -59,25 +58,18 @@ impl fmt::Display for Ease {
     }
 }
 
-impl FromStr for Ease {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Ease::ALL
-            .into_iter()
-            .find(|e| e.name() == s)
-            .ok_or_else(|| format!("unknown easing `{s}`: use linear, ease-in, ease-out or ease-in-out"))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::ValueEnum;
 
     #[test]
     fn names_round_trip() {
         for e in Ease::ALL {
-            assert_eq!(e.name().parse::<Ease>(), Ok(e));
+            assert_eq!(Ease::from_str(e.name(), false), Ok(e));
+            assert_eq!(serde_json::to_string(&e).unwrap(), format!("\"{}\"", e.name()));
         }
-        assert!("bounce".parse::<Ease>().is_err());
+        assert!(Ease::from_str("bounce", false).is_err());
+        assert_eq!(Ease::value_variants(), &Ease::ALL);
     }
 }

@@ -2,7 +2,7 @@
 //! an ordered list of keys with output times; between consecutive keys a path in Z of one of
 //! three kinds and an easing curve for its timing. The in-betweens of a segment A → B are
 //! f = (1 − t)·D(f_A, x(z) − x_A) + t·D(f_B, x(z) − x_B) with z the path point and t the eased
-//! parameter ([`crate::interp::interpolate_codes`]); the frame at a key's time is the key.
+//! parameter ([`crate::inbetween::warp::along`]); the frame at a key's time is the key.
 //!
 //! - [`PathKind::Linear`]: the straight line in Z.
 //! - [`PathKind::Spline`]: a centripetal Catmull–Rom spline through all key codes
@@ -23,17 +23,16 @@ pub mod spec;
 
 use std::borrow::Cow;
 use std::fmt;
-use std::str::FromStr;
 
 pub use ease::Ease;
 pub use graph::KnnGraph;
 pub use spec::{check_times, parse_keys_file, KeyAt};
 
-use crate::gpu::Backend;
-use crate::inbetween::{synthesize_on, DetailParams, Method, StageTimes, SynthError};
-use crate::interp::{self, Key, Keyframe};
+pub use crate::inbetween::Render;
+use crate::inbetween::{synthesize, Span, StageTimes, SynthError};
+use crate::keys::{Key, Keyframe};
 use crate::model::{Model, ModelError};
-use crate::video::Clip;
+use crate::pixels::planar;
 use curve::CatmullRom;
 use resample::Polyline;
 
@@ -57,19 +56,8 @@ pub enum PathError {
     Synth(#[from] SynthError),
 }
 
-/// How the in-betweens of every segment are drawn (see [`crate::inbetween`]).
-#[derive(Debug, Clone, Default)]
-pub struct Render<'a> {
-    pub method: Method,
-    pub detail: DetailParams,
-    /// The model's training clip; needed by [`Method::Detail`].
-    pub frames: Option<&'a Clip>,
-    /// Where the warp method's warps run (`None`: the CPU).
-    pub backend: Option<&'a Backend>,
-}
-
 /// How a segment travels through Z.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum PathKind {
     /// The straight line between the two keys' codes.
@@ -101,13 +89,6 @@ impl fmt::Display for PathKind {
     }
 }
 
-impl FromStr for PathKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        PathKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| format!("unknown path `{s}`: use linear, spline or manifold"))
-    }
-}
-
 /// One segment's choices.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Segment {
@@ -116,7 +97,8 @@ pub struct Segment {
 }
 
 /// What a manifold path minimises over the graph's edges (lengths: Euclidean distance in Z).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
 pub enum HopCost {
     /// Total length: the geodesic; prefers long hops between distant neighbours.
     Distance,
@@ -141,16 +123,6 @@ impl HopCost {
             HopCost::Distance => length,
             HopCost::Squared => length * length,
         }
-    }
-}
-
-impl FromStr for HopCost {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        [HopCost::Distance, HopCost::Squared]
-            .into_iter()
-            .find(|c| c.name() == s)
-            .ok_or_else(|| format!("unknown hop cost `{s}`: use distance or squared"))
     }
 }
 
@@ -282,15 +254,14 @@ pub fn render(model: &Model, keys: &[TimedKey], plans: &[SegmentPlan], how: &Ren
     let k = model.k();
     let mut frames = Vec::new();
     if let Some(first) = keys.first() {
-        frames.push(interp::planar(&first.key.pixels, res));
+        frames.push(planar(&first.key.pixels, res));
     }
     let mut times = StageTimes::default();
     for (pair, plan) in keys.windows(2).zip(plans) {
         let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
-        let (a, b) = (&pair[0].key, &pair[1].key);
-        let backend = how.backend.unwrap_or(&Backend::Cpu);
-        frames.extend(synthesize_on(model, how.frames, a, b, &codes, &plan.weights, how.method, &how.detail, backend, &mut times)?);
-        frames.push(interp::planar(&pair[1].key.pixels, res));
+        let span = Span { a: &pair[0].key, b: &pair[1].key, codes: &codes, ts: &plan.weights };
+        frames.extend(synthesize(model, how, &span, &mut times)?);
+        frames.push(planar(&pair[1].key.pixels, res));
     }
     Ok(frames)
 }
@@ -306,4 +277,23 @@ pub fn animate(
     let graph = segments.iter().any(|s| s.path == PathKind::Manifold).then(|| model_graph(model, opts.neighbours));
     let plans = plan(keys, segments, graph.as_ref(), opts)?;
     Ok((render(model, keys, &plans, how)?, plans))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    #[test]
+    fn names_are_clap_and_serde_names() {
+        for k in PathKind::ALL {
+            assert_eq!(PathKind::from_str(k.name(), false), Ok(k));
+            assert_eq!(serde_json::to_string(&k).unwrap(), format!("\"{k}\""));
+        }
+        assert_eq!(PathKind::value_variants(), &PathKind::ALL);
+        for c in [HopCost::Distance, HopCost::Squared] {
+            assert_eq!(HopCost::from_str(c.name(), false), Ok(c));
+        }
+        assert!(PathKind::from_str("zigzag", false).is_err());
+    }
 }

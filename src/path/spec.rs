@@ -5,7 +5,7 @@
 
 use std::str::FromStr;
 
-use crate::interp::Keyframe;
+use crate::keys::Keyframe;
 
 /// A keyframe at an output frame time.
 #[derive(Debug, Clone, PartialEq)]

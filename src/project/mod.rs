@@ -236,8 +236,7 @@ impl Project {
     /// Writes the project atomically (temporary file + rename).
     pub fn save(&self, path: &Path) -> Result<(), ProjectError> {
         let text = serde_json::to_string_pretty(self).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: e.to_string() })?;
-        crate::model::file::write_atomic(path, text.as_bytes())
-            .map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: format!("{e:#}") })
+        crate::fs::write_atomic(path, text.as_bytes()).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: format!("{e:#}") })
     }
 }
 

@@ -1,18 +1,23 @@
-//! Export of an animation as a PNG sequence (and optionally a GIF), each file written
-//! atomically; and the probe of a video for the new-model dialog.
+//! Export of an animation: every frame from the first key to the last (cached segments reused,
+//! missing ones rendered), written as a PNG sequence through [`crate::pixels::write_sequence`]
+//! (each file atomic) and optionally a GIF. On an error or a cancel everything written is
+//! removed again, so a folder never holds half an export.
 
 use std::path::{Path, PathBuf};
 
-use super::{Cancel, Rgba};
-use crate::interp::{encode_png, to_image};
-use crate::model::file::write_atomic;
+use super::{active, Cancel, Event, ExportJob, State, Task};
+use crate::pixels::{self, planar, PixelsError, Rgba, SequenceNames};
 use crate::project::ExportSettings;
 
-/// The file names an export writes: `<prefix><number>.png` from `start_index`, zero padded to
-/// `padding` digits (more when the numbers need them).
+/// The naming rule of an export: `<prefix><number>.png` from `start_index`, zero padded to
+/// `padding` digits.
+pub fn names(settings: &ExportSettings) -> SequenceNames {
+    SequenceNames { prefix: settings.prefix.clone(), padding: settings.padding, start: u64::from(settings.start_index) }
+}
+
+/// The file names an export of `count` frames writes.
 pub fn file_names(settings: &ExportSettings, count: usize) -> Vec<String> {
-    let p = settings.padding;
-    (0..count).map(|i| format!("{}{:0p$}.png", settings.prefix, u64::from(settings.start_index) + i as u64)).collect()
+    names(settings).names(count)
 }
 
 fn encode_gif(frames: &[Vec<f32>], res: usize, fps: f32) -> Result<Vec<u8>, String> {
@@ -22,8 +27,7 @@ fn encode_gif(frames: &[Vec<f32>], res: usize, fps: f32) -> Result<Vec<u8>, Stri
         enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(|e| e.to_string())?;
         let delay = image::Delay::from_numer_denom_ms(1000, fps.max(0.1).round() as u32);
         for f in frames {
-            let rgba = Rgba::from_planar(f, res);
-            let img = image::RgbaImage::from_raw(res as u32, res as u32, rgba.pixels).ok_or("GIF frame size")?;
+            let img = Rgba::from_planar(f, res).to_image();
             enc.encode_frame(image::Frame::from_parts(img, 0, 0, delay)).map_err(|e| format!("encoding the GIF: {e}"))?;
         }
     }
@@ -31,7 +35,7 @@ fn encode_gif(frames: &[Vec<f32>], res: usize, fps: f32) -> Result<Vec<u8>, Stri
 }
 
 /// Writes `frames` (planar f32) into `folder`. On error or cancel, the files written so far are
-/// removed again, so a folder never holds half an export. `progress(files_done)`.
+/// removed again. `progress(files_done)`.
 pub fn write_sequence(
     frames: &[Vec<f32>],
     res: usize,
@@ -41,64 +45,63 @@ pub fn write_sequence(
     cancel: &Cancel,
     progress: &mut dyn FnMut(usize),
 ) -> Result<Vec<PathBuf>, String> {
-    std::fs::create_dir_all(folder).map_err(|e| format!("{}: cannot create the folder: {e}", folder.display()))?;
-    let mut written: Vec<PathBuf> = Vec::new();
-    let result = (|| {
-        for (i, (name, frame)) in file_names(settings, frames.len()).iter().zip(frames).enumerate() {
-            if cancel.is_cancelled() {
-                return Err("cancelled".to_string());
-            }
-            let path = folder.join(name);
-            let bytes = encode_png(&to_image(frame, res)).map_err(|e| format!("{e:#}"))?;
-            write_atomic(&path, &bytes).map_err(|e| format!("{e:#}"))?;
-            written.push(path);
-            progress(i + 1);
-        }
-        if settings.gif {
-            let path = folder.join(format!("{}.gif", settings.prefix.trim_end_matches(['_', '-', '.'])));
-            write_atomic(&path, &encode_gif(frames, res, fps)?).map_err(|e| format!("{e:#}"))?;
-            written.push(path);
-        }
-        Ok(())
-    })();
-    match result {
-        Ok(()) => Ok(written),
-        Err(e) => {
-            for p in &written {
-                let _ = std::fs::remove_file(p);
-            }
-            Err(e)
-        }
-    }
-}
-
-/// What the new-model dialog shows of a video.
-#[derive(Debug, Clone)]
-pub struct Probe {
-    /// The first frame, downscaled to at most 640 px wide.
-    pub first: Rgba,
-    pub width: u32,
-    pub height: u32,
-    pub frames: Option<usize>,
-    pub fps: Option<f64>,
-}
-
-/// Reads a video's first frame and facts.
-pub fn probe(path: &Path) -> Result<Probe, String> {
-    let mut src = crate::video::open_source(path).map_err(|e| format!("{e:#}"))?;
-    let info = src.info().clone();
-    let frame = src.next_frame().map_err(|e| format!("{e:#}"))?.ok_or_else(|| format!("{}: the clip has no frames", path.display()))?;
-    let img = frame.image;
-    let (w, h) = img.dimensions();
-    let img = if w > 640 { image::imageops::resize(&img, 640, (h * 640 / w).max(1), image::imageops::FilterType::Triangle) } else { img };
-    let (pw, ph) = img.dimensions();
-    Ok(Probe {
-        first: Rgba::from_rgb(img.as_raw(), pw as usize, ph as usize),
-        width: w,
-        height: h,
-        frames: info.frame_count,
-        fps: info.fps,
+    let mut written = pixels::write_sequence(folder, &names(settings), frames, res, &mut |done| {
+        progress(done);
+        !cancel.is_cancelled()
     })
+    .map_err(|e| match e {
+        PixelsError::Cancelled => "cancelled".to_string(),
+        e => format!("{e:#}"),
+    })?;
+    if settings.gif {
+        let path = folder.join(format!("{}.gif", settings.prefix.trim_end_matches(['_', '-', '.'])));
+        let result = encode_gif(frames, res, fps).and_then(|bytes| crate::fs::write_atomic(&path, &bytes).map_err(|e| format!("{e:#}")));
+        if let Err(e) = result {
+            crate::fs::remove_all(&written);
+            return Err(e);
+        }
+        written.push(path);
+    }
+    Ok(written)
+}
+
+impl State {
+    /// Renders whatever the export needs that is not cached, then writes the files.
+    pub(super) fn export(&mut self, job: &ExportJob) -> Result<Vec<PathBuf>, String> {
+        let backend = active(self.gpu.as_ref(), self.use_gpu);
+        let session = self.session.as_mut().ok_or("no model is loaded")?;
+        let res = session.model.meta.res();
+        let lambda = job.synthesis.lambda;
+        let mut frames: Vec<Vec<f32>> = Vec::new();
+        let total = job.specs.iter().map(|s| u64::from(s.key.inbetweens) + 1).sum::<u64>() + 1;
+        frames.push(planar(&session.key(job.first_frame)?.pixels, res));
+        for spec in &job.specs {
+            if job.cancel.is_cancelled() {
+                return Err("cancelled".into());
+            }
+            let cached = session.cache.get(&spec.key);
+            let fresh =
+                cached.is_none_or(|r| r.frames.len() != spec.key.inbetweens as usize || (!r.blends.is_empty() && r.lambda != lambda));
+            if fresh {
+                let r = session.render(&spec.key, &job.synthesis, backend)?;
+                session.cache.insert(spec.key, r);
+            }
+            if let Some(r) = session.cache.get(&spec.key) {
+                frames.extend(r.frames.iter().cloned());
+            }
+            frames.push(planar(&session.key(spec.key.to_frame)?.pixels, res));
+            let message = "rendering".into();
+            let _ = self.events.send(Event::Progress { task: Task::Export, done: frames.len() as u64, total: total * 2, message });
+            (self.repaint)();
+        }
+        let events = self.events.clone();
+        let repaint = self.repaint.clone();
+        write_sequence(&frames, res, &job.folder, &job.settings, job.fps, &job.cancel, &mut |done| {
+            let message = "writing files".into();
+            let _ = events.send(Event::Progress { task: Task::Export, done: total + done as u64, total: total * 2, message });
+            repaint();
+        })
+    }
 }
 
 #[cfg(test)]

@@ -7,9 +7,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 use crate::gpu::{Backend, BlendFrame};
-use crate::inbetween::{self, DetailParams, Method, StageTimes};
-use crate::interp::{self, Key};
-use crate::keys::KeyError;
+use crate::inbetween::{self, DetailParams, Method, Render, Span, StageTimes};
+use crate::keys::{Key, KeyError};
 use crate::model::Model;
 use crate::path::{self, KnnGraph, ManifoldOptions, PathKind, Segment, TimedKey};
 use crate::project::segments::SegmentKey;
@@ -80,6 +79,7 @@ impl Session {
         let (a, b) = (&keys[first].key, &keys[first + 1].key);
         let k = self.model.k();
         let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
+        let span = Span { a, b, codes: &codes, ts: &plan.weights };
         let mut stage = StageTimes::default();
         let res = self.model.meta.res();
         match key.method {
@@ -93,8 +93,7 @@ impl Session {
                     align: synthesis.align,
                     ..DetailParams::default()
                 };
-                let (fa, fb) = (interp::planar(&a.pixels, res), interp::planar(&b.pixels, res));
-                let parts = inbetween::detail_parts(&self.model, &self.clip, &fa, &fb, &codes, &generated, &params, &mut stage)
+                let parts = inbetween::detail_parts(&self.model, &self.clip, &span, &generated, &params, &mut stage)
                     .map_err(|e| format!("{e:#}"))?;
                 let blends: Vec<BlendFrame> = parts
                     .iter()
@@ -106,19 +105,8 @@ impl Session {
                 Ok(SegmentResult { frames, blends, lambda: synthesis.lambda })
             }
             other => {
-                let frames = inbetween::synthesize_on(
-                    &self.model,
-                    Some(&self.clip),
-                    a,
-                    b,
-                    &codes,
-                    &plan.weights,
-                    other,
-                    &DetailParams::default(),
-                    backend,
-                    &mut stage,
-                )
-                .map_err(|e| format!("{e:#}"))?;
+                let how = Render { frames: Some(&self.clip), backend: Some(backend), ..Render::new(other) };
+                let frames = inbetween::synthesize(&self.model, &how, &span, &mut stage).map_err(|e| format!("{e:#}"))?;
                 Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
             }
         }

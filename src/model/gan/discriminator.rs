@@ -19,6 +19,7 @@ pub struct Discriminator {
 impl Discriminator {
     /// Mirrors γ: the up-block channels in reverse from full resolution to field resolution,
     /// then the encoder's.
+    #[allow(clippy::needless_pass_by_value, reason = "candle's convention: a module's `new` takes its VarBuilder by value")]
     pub fn new(cfg: &GeneratorConfig, vb: VarBuilder) -> Result<Self> {
         let mut chans: Vec<usize> = cfg.up.iter().rev().copied().collect();
         chans.extend(cfg.enc.iter().copied());

@@ -67,6 +67,7 @@ fn lrelu(x: &Tensor) -> Result<Tensor> {
 }
 
 impl Generator {
+    #[allow(clippy::needless_pass_by_value, reason = "candle's convention: a module's `new` takes its VarBuilder by value")]
     pub fn new(cfg: &GeneratorConfig, vb: candle_nn::VarBuilder) -> Result<Self> {
         cfg.validate().map_err(candle_core::Error::msg)?;
         let dev = vb.device().clone();

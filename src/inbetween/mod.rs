@@ -1,0 +1,163 @@
+//! In-between synthesis (paper §3.2–3.3) for one segment from key A to key B, given the codes
+//! of the in-betweens along a path in Z and their blend weights t. One file per method, one
+//! entry point, [`synthesize`]:
+//! - [`warp`]: (1 − t)·D(f_A, x(z) − x(z_A)) + t·D(f_B, x(z) − x(z_B)) (§3.2);
+//! - [`gan`]: the generator's frame γ(x(z)) (§3.3);
+//! - [`detail`]: detail transfer (§3.3.1) from the nearest real frames onto γ's frame;
+//! - [`crossfade`]: (1 − t)·f_A + t·f_B, a baseline.
+//!
+//! Frames are planar f32 (`3 × res × res`, [0, 1]).
+
+pub mod crossfade;
+pub mod detail;
+pub mod gan;
+pub mod warp;
+
+use std::time::Instant;
+
+use crate::gpu::Backend;
+use crate::keys::Key;
+use crate::model::{Model, ModelError};
+use crate::video::Clip;
+
+pub use detail::{detail_parts, Align, BlendPair, DetailParams};
+pub use gan::generate;
+
+/// How in-betweens are made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    #[default]
+    Warp,
+    Gan,
+    Detail,
+    Crossfade,
+}
+
+impl Method {
+    /// All methods, in menu order.
+    pub const ALL: [Method; 4] = [Method::Warp, Method::Gan, Method::Detail, Method::Crossfade];
+
+    /// The command-line (and file) name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Warp => "warp",
+            Self::Gan => "gan",
+            Self::Detail => "detail",
+            Self::Crossfade => "crossfade",
+        }
+    }
+}
+
+/// Wall time per stage, accumulated over calls (seconds).
+#[derive(Debug, Clone, Default)]
+pub struct StageTimes {
+    pub decoder: f64,
+    pub generator: f64,
+    pub knn: f64,
+    pub flow: f64,
+    pub path: f64,
+    pub blend: f64,
+    pub warp: f64,
+}
+
+/// Errors of in-between synthesis.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error("this model has no generator: train one with `chad train --resume` (without --no-gan), or use --method warp")]
+    NoGenerator,
+    #[error("detail transfer needs the model's training frames")]
+    NeedsFrames,
+    #[error(transparent)]
+    Model(#[from] ModelError),
+}
+
+/// How the in-betweens are drawn: the method and its settings, and what it runs on.
+#[derive(Debug, Clone, Default)]
+pub struct Render<'a> {
+    pub method: Method,
+    pub detail: DetailParams,
+    /// The model's training clip; needed by [`Method::Detail`].
+    pub frames: Option<&'a Clip>,
+    /// Where the warp method's warps run (`None`: the CPU).
+    pub backend: Option<&'a Backend>,
+}
+
+impl<'a> Render<'a> {
+    /// `method` with default settings, on the CPU, without the training clip.
+    pub fn new(method: Method) -> Self {
+        Self { method, ..Self::default() }
+    }
+
+    /// The backend the warps run on.
+    pub fn backend(&self) -> &'a Backend {
+        const CPU: &Backend = &Backend::Cpu;
+        self.backend.unwrap_or(CPU)
+    }
+}
+
+/// The in-betweens asked for between two keys: `codes[i]` is the code of in-between i and
+/// `ts[i]` its blend weight between A (0) and B (1).
+#[derive(Debug, Clone, Copy)]
+pub struct Span<'a> {
+    pub a: &'a Key,
+    pub b: &'a Key,
+    pub codes: &'a [Vec<f32>],
+    pub ts: &'a [f32],
+}
+
+/// The in-betweens of one segment, by `how.method`.
+///
+/// # Errors
+/// [`SynthError::NoGenerator`] for `gan`/`detail` on a model without γ,
+/// [`SynthError::NeedsFrames`] for `detail` without the training clip, decoder failures.
+pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+    match how.method {
+        Method::Crossfade => Ok(crossfade::crossfade(model.meta.res(), span)),
+        Method::Warp => Ok(timed(&mut times.warp, || warp::along(model, span, how.backend()))?),
+        Method::Gan => generate(model, span.codes, times),
+        Method::Detail => detail::detail(model, how.frames.ok_or(SynthError::NeedsFrames)?, span, &how.detail, times),
+    }
+}
+
+/// The times of N in-betweens, optionally with both keys: k/(N + 1).
+pub fn times(n: usize, include_keys: bool) -> Vec<f32> {
+    let ks = if include_keys { 0..=n + 1 } else { 1..=n };
+    ks.map(|k| k as f32 / (n + 1) as f32).collect()
+}
+
+/// The rows of a decoded batch, one `Vec` per code.
+fn split(t: &candle_core::Tensor, n: usize) -> Result<Vec<Vec<f32>>, ModelError> {
+    let v: Vec<f32> = t.flatten_all()?.to_vec1()?;
+    let per = v.len() / n.max(1);
+    Ok(v.chunks_exact(per.max(1)).map(<[f32]>::to_vec).collect())
+}
+
+/// Runs `f`, adding its wall time to `slot`.
+fn timed<T>(slot: &mut f64, f: impl FnOnce() -> T) -> T {
+    let t0 = Instant::now();
+    let out = f();
+    *slot += t0.elapsed().as_secs_f64();
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn times_are_k_over_n_plus_one() {
+        assert_eq!(times(3, false), vec![0.25, 0.5, 0.75]);
+        assert_eq!(times(1, true), vec![0.0, 0.5, 1.0]);
+    }
+
+    #[test]
+    fn method_names_are_clap_and_serde_names() {
+        use clap::ValueEnum;
+        for m in Method::ALL {
+            assert_eq!(m.to_possible_value().map(|v| v.get_name().to_string()), Some(m.name().to_string()));
+            assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{}\"", m.name()));
+        }
+        assert_eq!(Method::value_variants(), &Method::ALL);
+    }
+}

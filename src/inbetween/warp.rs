@@ -1,0 +1,65 @@
+//! `warp`: interpolation between keyframes by the manifold (paper §3.2): keyframes are
+//! embedded in Z, a path z(t) gives the fields x(t), and each in-between is the t-weighted
+//! blend of both keyframes warped onto it:
+//! f(t) = (1 − t)·D(f_A, x(t) − x_A) + t·D(f_B, x(t) − x_B).
+//!
+//! In-between k of N stands at t = k/(N + 1). [`interpolate`] is the straight line; [`along`]
+//! takes any path (the points z and weights t come from `crate::path`). Everything here is
+//! inference: plain loops around the decoder's forward pass, the warps on a [`Backend`].
+
+use super::Span;
+use crate::gpu::Backend;
+use crate::keys::Key;
+use crate::model::{Model, ModelError};
+use crate::pixels::planar;
+
+/// Frames between keys `a` and `b` at times `ts` on the straight line (planar f32, model
+/// resolution), warped on the CPU.
+///
+/// # Errors
+/// Decoder failures, or codes of the wrong length.
+pub fn interpolate(model: &Model, a: &Key, b: &Key, ts: &[f32]) -> Result<Vec<Vec<f32>>, ModelError> {
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(&za, &zb)| (1.0 - t) * za + t * zb).collect()).collect();
+    along(model, &Span { a, b, codes: &codes, ts }, &Backend::Cpu)
+}
+
+/// Codes decoded per forward pass, so a long segment does not hold every field at once.
+const DECODE_BATCH: usize = 32;
+
+/// The in-betweens of `span` at arbitrary path points, the warps on `backend`:
+/// frame i = (1 − tᵢ)·D(f_A, x(zᵢ) − x_A) + tᵢ·D(f_B, x(zᵢ) − x_B). A weight of exactly 0 or 1 gives that
+/// key's own pixels.
+///
+/// # Errors
+/// Decoder or GPU failures, or codes of the wrong length.
+pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f32>>, ModelError> {
+    let Span { a, b, codes, ts } = *span;
+    let res = model.meta.res();
+    let k = model.k();
+    if codes.len() != ts.len() || a.code.len() != k || b.code.len() != k || codes.iter().any(|z| z.len() != k) {
+        return Err(ModelError::Data(format!("interpolation: {} codes of |Z| = {k} for {} weights", codes.len(), ts.len())));
+    }
+    let fsize = 2 * res * res;
+    let keys: Vec<f32> = a.code.iter().chain(&b.code).copied().collect();
+    let key_fields: Vec<f32> = model.fields(&keys)?.flatten_all()?.to_vec1()?;
+    let (xa, xb) = (&key_fields[..fsize], &key_fields[fsize..2 * fsize]);
+    let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
+    let mut out = Vec::with_capacity(ts.len());
+    for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
+        let fields: Vec<f32> = model.fields(&chunk.concat())?.flatten_all()?.to_vec1()?;
+        for (i, &t) in tchunk.iter().enumerate() {
+            if t == 0.0 || t == 1.0 {
+                out.push(if t == 0.0 { fa.clone() } else { fb.clone() });
+                continue;
+            }
+            let xt = &fields[i * fsize..(i + 1) * fsize];
+            let ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
+            let ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
+            let gpu_err = |e: crate::gpu::GpuError| ModelError::Data(format!("GPU warp: {e}"));
+            let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
+            let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
+            out.push(wa.iter().zip(&wb).map(|(p, q)| (1.0 - t) * p + t * q).collect());
+        }
+    }
+    Ok(out)
+}
