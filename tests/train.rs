@@ -23,6 +23,7 @@ fn tiny_config(seed: u64) -> TrainConfig {
         checkpoint_every: 50,
         holdout: Default::default(),
         field_res: 8,
+        distill: 0.0,
         poison_step: None,
     }
 }
@@ -51,7 +52,15 @@ fn loss_falls_and_fields_recover_the_known_displacement() -> anyhow::Result<()> 
     let last: f32 = losses[losses.len() - 10..].iter().sum::<f32>() / 10.0;
     assert!(last < 0.6 * first, "loss did not fall enough: {first} -> {last}");
 
-    // Displacement on the blob (pixels where the envelope is strong) for every pair.
+    let mean_epe = blob_epe(&model, res, n, step)?;
+    // Stated tolerance: mean end-point error under 0.3 px for a 0.9 px motion.
+    assert!(mean_epe < 0.3, "mean end-point error {mean_epe:.3} px");
+    Ok(())
+}
+
+/// Mean end-point error of the learned steps on the blob (pixels where the envelope is strong)
+/// against the known motion, over every pair.
+fn blob_epe(model: &Model, res: usize, n: usize, step: (f64, f64)) -> anyhow::Result<f64> {
     let fields: Vec<f32> = model.fields(&model.codes)?.flatten_all()?.to_vec1()?;
     let hw = res * res;
     let mut err = 0.0f64;
@@ -71,9 +80,29 @@ fn loss_falls_and_fields_recover_the_known_displacement() -> anyhow::Result<()> 
             }
         }
     }
-    let mean_epe = err / count as f64;
-    // Stated tolerance: mean end-point error under 0.3 px for a 0.9 px motion.
-    assert!(mean_epe < 0.3, "mean end-point error {mean_epe:.3} px");
+    Ok(err / count as f64)
+}
+
+#[test]
+fn flow_distillation_teaches_the_motion_sooner_and_its_cache_is_reused_then_removed() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let (res, n) = (32, 16);
+    let step = (0.75, 0.5);
+    let clip = common::moving_blob_clip(res, n, (10.0, 11.0), step);
+    // A short run: the warp loss alone has not found the motion yet.
+    let short = TrainConfig { final_epochs: 15, epochs_per_stage: 5, ..tiny_config(3) };
+    let plain = train(&clip, "synthetic", &short, &dir.path().join("p.chad"), false, &mut |_| true)?;
+    let out = dir.path().join("d.chad");
+    let cache = chad::model::train::distill::FlowTargets::cache_path(&out);
+    let mut cached_during = false;
+    let distilled = train(&clip, "synthetic", &TrainConfig { distill: 1.0, ..short }, &out, false, &mut |_| {
+        cached_during |= cache.exists();
+        true
+    })?;
+    let (before, after) = (blob_epe(&plain, res, n, step)?, blob_epe(&distilled, res, n, step)?);
+    assert!(after < 0.7 * before, "distillation did not help: {before:.3} px -> {after:.3} px");
+    assert!(cached_during, "the flow targets were not cached while training");
+    assert!(!cache.exists(), "the cache outlived the finished training");
     Ok(())
 }
 

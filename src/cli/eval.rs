@@ -7,7 +7,11 @@ use anyhow::Context;
 use clap::Args;
 
 use chad::keys;
+use chad::model::warp::warp_cpu;
 use chad::model::{train::evaluate_pairs, Model};
+use chad::pixels::planar;
+use chad::synth::flow::{dis_flow, FlowParams};
+use chad::video::Clip;
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -29,5 +33,30 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             println!("{name:<16} {n:>6}   {w:.5}   {b:.5}      {:.3}", w / b);
         }
     }
+    if held.0 > 0 {
+        let (n, w, b) = flow_pairs(&model, &clip);
+        println!("held out, DIS    {n:>6}   {w:.5}   {b:.5}      {:.3}   (optical flow between the two true frames: the ceiling)", w / b);
+    }
     Ok(())
+}
+
+/// The same one-step L1 on the held-out pairs with DIS flow between the true frames in place
+/// of the learned field: `(pairs, warp L1, no-warp L1)`.
+fn flow_pairs(model: &Model, clip: &Clip) -> (usize, f64, f64) {
+    let res = clip.res as usize;
+    let l1 = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / a.len() as f64;
+    let (mut n, mut w, mut b) = (0, 0.0, 0.0);
+    for i in 0..clip.len().saturating_sub(1) {
+        let unseen = model.meta.is_held_out(i) || model.meta.is_held_out(i + 1);
+        if !unseen || model.meta.segments[i] != model.meta.segments[i + 1] {
+            continue;
+        }
+        let (f0, f1) = (planar(clip.frame(i), res), planar(clip.frame(i + 1), res));
+        // Backward-warping frame i into i + 1 needs the flow from i + 1 to i.
+        let u = dis_flow(&f1, &f0, 3, res, res, &FlowParams::default());
+        n += 1;
+        w += l1(&warp_cpu(&f0, 3, res, res, &u), &f1);
+        b += l1(&f0, &f1);
+    }
+    (n, w / n.max(1) as f64, b / n.max(1) as f64)
 }

@@ -1,11 +1,11 @@
 //! `chad bench-synth`: the synthesis figures.
-//! - With `--model` (a model trained with `--holdout-gaps` and a generator): mean PSNR and
-//!   SSIM of the in-betweens of every held-out gap against the true frames, per method
-//!   (crossfade, warp, gan, detail with flow or manifold alignment, several λ).
+//! - With `--model` (a model trained with `--holdout-gaps`): per gap size, mean PSNR, SSIM and
+//!   sharpness of the in-betweens of every held-out gap against the true frames, per method
+//!   (DIS flow, crossfade, warp; with a generator also gan and detail with flow or manifold
+//!   alignment at several λ), and each method's paired PSNR difference from the flow row.
 //! - With `--timing`: time per in-between, stage by stage, at 128² and 256², on random-weight
 //!   networks (timings do not depend on the weights), and one λ re-blend of a 256² frame.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -51,6 +51,15 @@ pub fn run(args: &BenchSynthArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// One gap's figures for one variant: mean PSNR and SSIM over its in-betweens, and the mean
+/// log of the sharpness ratio (output ÷ true frame).
+#[derive(Debug, Clone, Copy, Default)]
+struct GapScore {
+    psnr: f64,
+    ssim: f64,
+    log_sharp: f64,
+}
+
 fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
     let (model, _) = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
     anyhow::ensure!(!model.meta.holdout.gaps.is_empty(), "{} was trained without --holdout-gaps", path.display());
@@ -58,68 +67,82 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
     let res = model.meta.res();
     let lambdas: Vec<f32> = args.lambdas.split(',').map(|s| s.trim().parse::<f32>()).collect::<Result<_, _>>()?;
     let mut variants: Vec<(String, Method, DetailParams)> = vec![
+        ("flow (DIS, Super SloMo)".into(), Method::Flow, DetailParams::default()),
         ("crossfade".into(), Method::Crossfade, DetailParams::default()),
         ("warp".into(), Method::Warp, DetailParams::default()),
-        ("gan".into(), Method::Gan, DetailParams::default()),
     ];
-    for &lambda in &lambdas {
-        variants.push((
-            format!("detail flow λ={lambda}"),
-            Method::Detail,
-            DetailParams { lambda, k: args.k, align: Align::Flow, ..DetailParams::default() },
-        ));
+    if model.gan.is_some() {
+        variants.push(("gan".into(), Method::Gan, DetailParams::default()));
+        for &lambda in &lambdas {
+            let detail = DetailParams { lambda, k: args.k, align: Align::Flow, ..DetailParams::default() };
+            variants.push((format!("detail flow λ={lambda}"), Method::Detail, detail));
+        }
+        let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);
+        let detail = DetailParams { lambda: mid, k: args.k, align: Align::Manifold, ..DetailParams::default() };
+        variants.push((format!("detail manifold λ={mid}"), Method::Detail, detail));
     }
-    let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);
-    variants.push((
-        format!("detail manifold λ={mid}"),
-        Method::Detail,
-        DetailParams { lambda: mid, k: args.k, align: Align::Manifold, ..DetailParams::default() },
-    ));
-    // (variant, gap size) → (sum PSNR, sum SSIM, frames)
-    let mut acc: BTreeMap<(usize, usize), (f64, f64, usize)> = BTreeMap::new();
+    let gaps = &model.meta.holdout.gaps;
+    // scores[variant][gap]
+    let mut scores = vec![vec![GapScore::default(); gaps.len()]; variants.len()];
     let mut times = StageTimes::default();
-    for &(a, b) in &model.meta.holdout.gaps {
+    for (g, &(a, b)) in gaps.iter().enumerate() {
         let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
         let (ka, kb) = (key(a), key(b));
         let ts: Vec<f32> = (1..b - a).map(|i| i as f32 / (b - a) as f32).collect();
         let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+        let truths: Vec<Vec<f32>> = (a + 1..b).map(|i| planar(clip.frame(i), res)).collect();
         for (vi, (_, method, params)) in variants.iter().enumerate() {
             let how = Render { method: *method, detail: params.clone(), frames: Some(&clip), backend: None };
             let frames = synthesize(&model, &how, &Span { a: &ka, b: &kb, codes: &codes, ts: &ts }, &mut times)?;
-            let slot = acc.entry((vi, b - a)).or_default();
-            for (i, f) in frames.iter().enumerate() {
-                let truth = planar(clip.frame(a + 1 + i), res);
-                slot.0 += metrics::psnr(f, &truth);
-                slot.1 += metrics::ssim(f, &truth, 3, res, res);
-                slot.2 += 1;
+            let n = frames.len().max(1) as f64;
+            let s = &mut scores[vi][g];
+            for (f, truth) in frames.iter().zip(&truths) {
+                s.psnr += metrics::psnr(f, truth) / n;
+                s.ssim += metrics::ssim(f, truth, 3, res, res) / n;
+                s.log_sharp += (metrics::sharpness(f, 3, res, res) / metrics::sharpness(truth, 3, res, res).max(1e-12)).ln() / n;
             }
         }
     }
-    let sizes: Vec<usize> = {
-        let mut s: Vec<usize> = model.meta.holdout.gaps.iter().map(|&(a, b)| b - a).collect();
-        s.sort_unstable();
-        s.dedup();
-        s
-    };
-    println!(
-        "held-out gaps of {:?} frames ({} gaps), {res}², mean PSNR dB / SSIM of the in-betweens:",
-        sizes,
-        model.meta.holdout.gaps.len()
-    );
-    print!("{:<26}", "method");
-    for s in &sizes {
-        print!("   gap {s:>2}: PSNR   SSIM");
-    }
-    println!();
-    for (vi, (name, _, _)) in variants.iter().enumerate() {
-        print!("{name:<26}");
-        for s in &sizes {
-            let (p, q, n) = acc.get(&(vi, *s)).copied().unwrap_or_default();
-            print!("         {:>6.2} {:>6.4}", p / n.max(1) as f64, q / n.max(1) as f64);
-        }
+    let mut sizes: Vec<usize> = gaps.iter().map(|&(a, b)| b - a).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    println!("{} held-out gaps at {res}²; per gap size: mean PSNR (dB), SSIM, sharpness (geometric mean of the", gaps.len());
+    println!("in-betweens' Laplacian variance ÷ the true frames'), and the paired PSNR difference from the flow row");
+    println!("(mean ± standard error over the gaps, and the gaps where the method is better).");
+    for size in sizes {
+        let members: Vec<usize> = (0..gaps.len()).filter(|&g| gaps[g].1 - gaps[g].0 == size).collect();
         println!();
+        println!("gap of {size} frames ({} gaps, {} in-betweens each):", members.len(), size - 1);
+        println!("  {:<26} {:>7} {:>7} {:>7}   {:>16}   {:>5}", "method", "PSNR", "SSIM", "sharp", "ΔPSNR vs flow", "wins");
+        for (vi, (name, _, _)) in variants.iter().enumerate() {
+            let m = members.len() as f64;
+            let mean = |f: &dyn Fn(&GapScore) -> f64| members.iter().map(|&g| f(&scores[vi][g])).sum::<f64>() / m;
+            let diffs: Vec<f64> = members.iter().map(|&g| scores[vi][g].psnr - scores[0][g].psnr).collect();
+            let (d, se) = mean_se(&diffs);
+            let wins = diffs.iter().filter(|&&x| x > 0.0).count();
+            println!(
+                "  {name:<26} {:>7.2} {:>7.4} {:>7.3}   {:>+7.2} ± {:<6.2}   {wins:>2}/{}",
+                mean(&|s| s.psnr),
+                mean(&|s| s.ssim),
+                mean(&|s| s.log_sharp).exp(),
+                d,
+                se,
+                members.len()
+            );
+        }
     }
     Ok(())
+}
+
+/// Mean and standard error of the mean.
+fn mean_se(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 { v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    (mean, (var / n).sqrt())
 }
 
 fn timing(res: usize, k: usize) -> anyhow::Result<()> {

@@ -73,6 +73,10 @@ pub struct TrainArgs {
     /// are dropped); A and B stay in and serve as keyframes when evaluating in-betweens.
     #[arg(long)]
     pub holdout_gaps: Option<String>,
+    /// Weight of the flow-distillation term: DIS flows between consecutive training frames as a
+    /// target for the learned steps (0: the paper's warp loss alone).
+    #[arg(long, default_value_t = TrainConfig::default().distill)]
+    pub distill: f32,
     /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
     #[arg(long, default_value_t = TrainConfig::default().field_res)]
     pub field_res: usize,
@@ -142,6 +146,7 @@ impl TrainArgs {
                 gaps: self.holdout_gaps.as_deref().map(Holdout::parse_gaps).transpose().map_err(anyhow::Error::msg)?.unwrap_or_default(),
             },
             field_res: self.field_res,
+            distill: self.distill,
             poison_step: None,
         })
     }

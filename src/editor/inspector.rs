@@ -109,6 +109,7 @@ fn method_label(m: Method) -> &'static str {
         Method::Warp => "warp (manifold)",
         Method::Gan => "generator",
         Method::Detail => "detail transfer",
+        Method::Flow => "optical flow",
         Method::Crossfade => "cross-fade",
     }
 }

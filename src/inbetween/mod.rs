@@ -4,12 +4,15 @@
 //! - [`warp`]: (1 − t)·D(f_A, x(z) − x(z_A)) + t·D(f_B, x(z) − x(z_B)) (§3.2);
 //! - [`gan`]: the generator's frame γ(x(z)) (§3.3);
 //! - [`detail`]: detail transfer (§3.3.1) from the nearest real frames onto γ's frame;
+//! - [`flow`]: classical optical flow (DIS) between the two keys with Super SloMo's
+//!   intermediate flows, the baseline a learned method has to beat;
 //! - [`crossfade`]: (1 − t)·f_A + t·f_B, a baseline.
 //!
 //! Frames are planar f32 (`3 × res × res`, [0, 1]).
 
 pub mod crossfade;
 pub mod detail;
+pub mod flow;
 pub mod gan;
 pub mod warp;
 
@@ -31,12 +34,13 @@ pub enum Method {
     Warp,
     Gan,
     Detail,
+    Flow,
     Crossfade,
 }
 
 impl Method {
     /// All methods, in menu order.
-    pub const ALL: [Method; 4] = [Method::Warp, Method::Gan, Method::Detail, Method::Crossfade];
+    pub const ALL: [Method; 5] = [Method::Warp, Method::Gan, Method::Detail, Method::Flow, Method::Crossfade];
 
     /// The command-line (and file) name.
     pub fn name(self) -> &'static str {
@@ -44,6 +48,7 @@ impl Method {
             Self::Warp => "warp",
             Self::Gan => "gan",
             Self::Detail => "detail",
+            Self::Flow => "flow",
             Self::Crossfade => "crossfade",
         }
     }
@@ -114,6 +119,10 @@ pub struct Span<'a> {
 pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
     match how.method {
         Method::Crossfade => Ok(crossfade::crossfade(model.meta.res(), span)),
+        Method::Flow => {
+            let frames = timed(&mut times.flow, || flow::flow(model.meta.res(), span, &how.detail.flow, how.backend()));
+            Ok(frames.map_err(|e| ModelError::Data(format!("GPU warp: {e}")))?)
+        }
         Method::Warp => Ok(timed(&mut times.warp, || warp::along(model, span, how.backend()))?),
         Method::Gan => generate(model, span.codes, times),
         Method::Detail => detail::detail(model, how.frames.ok_or(SynthError::NeedsFrames)?, span, &how.detail, times),

@@ -13,6 +13,29 @@ pub fn psnr(a: &[f32], b: &[f32]) -> f64 {
     }
 }
 
+/// Sharpness of a planar `c × h × w` image: the variance of the 5-point Laplacian of its grey
+/// image (Rec. 601 weights for RGB, the channel mean otherwise) over the interior pixels. Blur
+/// and ghosting lower it; compare it with the true frame's (a ratio, so the scale cancels).
+pub fn sharpness(img: &[f32], c: usize, h: usize, w: usize) -> f64 {
+    let hw = h * w;
+    let grey: Vec<f64> = (0..hw)
+        .map(|p| match c {
+            3 => 0.299 * f64::from(img[p]) + 0.587 * f64::from(img[hw + p]) + 0.114 * f64::from(img[2 * hw + p]),
+            _ => (0..c).map(|ch| f64::from(img[ch * hw + p])).sum::<f64>() / c.max(1) as f64,
+        })
+        .collect();
+    let mut lap = Vec::with_capacity(hw);
+    for y in 1..h.saturating_sub(1) {
+        for x in 1..w.saturating_sub(1) {
+            let p = y * w + x;
+            lap.push(grey[p - 1] + grey[p + 1] + grey[p - w] + grey[p + w] - 4.0 * grey[p]);
+        }
+    }
+    let n = lap.len().max(1) as f64;
+    let mean = lap.iter().sum::<f64>() / n;
+    lap.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n
+}
+
 fn gaussian_window() -> [f64; 11] {
     let mut g = [0.0; 11];
     for (i, v) in g.iter_mut().enumerate() {
@@ -69,6 +92,23 @@ pub fn ssim(a: &[f32], b: &[f32], c: usize, h: usize, w: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sharpness_closed_forms() {
+        let (h, w) = (9, 12);
+        // A ramp has a zero Laplacian everywhere: no sharpness.
+        let ramp: Vec<f32> = (0..h * w).map(|p| (p % w) as f32 / w as f32).collect();
+        assert!(sharpness(&ramp, 1, h, w) < 1e-12);
+        // A checkerboard ±a around 0.5: every Laplacian is −8·(±a), so the variance is 64a².
+        let a = 0.1f32;
+        let board: Vec<f32> = (0..h * w).map(|p| if (p / w + p % w) % 2 == 0 { 0.5 + a } else { 0.5 - a }).collect();
+        let want = 64.0 * f64::from(a) * f64::from(a);
+        // The interior is 7 × 10, an even count, so the Laplacians' mean is exactly 0.
+        assert!((sharpness(&board, 1, h, w) - want).abs() < 1e-6 * want, "{}", sharpness(&board, 1, h, w));
+        // Three equal channels weigh to the same grey image.
+        let rgb: Vec<f32> = [board.clone(), board.clone(), board].concat();
+        assert!((sharpness(&rgb, 3, h, w) - want).abs() < 1e-5 * want);
+    }
 
     #[test]
     fn psnr_closed_form_and_ssim_bounds() {

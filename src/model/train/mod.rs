@@ -6,6 +6,7 @@
 //! bit for bit where training stopped. A non-finite loss stops training before the bad update
 //! is applied and leaves the last good checkpoint in place.
 
+pub mod distill;
 pub mod loss;
 pub mod schedule;
 
@@ -44,6 +45,10 @@ pub struct TrainConfig {
     pub holdout: Holdout,
     /// Field resolution of the decoder (before upsampling).
     pub field_res: usize,
+    /// Weight of the flow-distillation term ([`distill`]); 0 trains on the paper's warp loss
+    /// alone.
+    #[serde(default)]
+    pub distill: f32,
     /// Test hook: make the loss non-finite at this step.
     #[serde(skip)]
     #[doc(hidden)]
@@ -64,6 +69,7 @@ impl Default for TrainConfig {
             checkpoint_every: 100,
             holdout: Holdout::default(),
             field_res: 32,
+            distill: 0.0,
             poison_step: None,
         }
     }
@@ -134,6 +140,7 @@ pub fn train(
     if runs.iter().all(|r| r.len() < 2) {
         return Err(ModelError::Data("no two consecutive training frames: the clip is too short or every frame is a held frame".into()));
     }
+    let targets = if cfg.distill > 0.0 { Some(flow_targets(clip, &model, out)?) } else { None };
     let codes = Tensor::from_slice(&model.codes, (n, model.k()), &Device::Cpu)?;
     let codes = (codes / f64::from(model.meta.z_scale))?;
     let started = Instant::now();
@@ -154,8 +161,15 @@ pub fn train(
             window.len(),
             clip.res as usize,
         )?;
-        let fields = candle_core::Module::forward(&model.decoder, &codes.narrow(0, window.start, window.len())?)?;
-        let total = loss::warp_loss(&frames, &fields)?.total()?;
+        let low = model.decoder.forward_low(&codes.narrow(0, window.start, window.len())?)?;
+        let fields = model.decoder.upsample(&low)?;
+        let mut total = loss::warp_loss(&frames, &fields)?.total()?;
+        if let Some(t) = &targets {
+            let (flows, weights) = t.window(window.start, window.len())?;
+            let m = window.len() - 1;
+            let steps = (low.narrow(0, 1, m)? - low.narrow(0, 0, m)?)?;
+            total = (total + (distill::loss(&steps, &flows, &weights)? * f64::from(cfg.distill))?)?;
+        }
         let mut value = total.to_scalar::<f32>()?;
         if cfg.poison_step == Some(record.step) {
             value = f32::NAN;
@@ -185,7 +199,22 @@ pub fn train(
     record.finished = true;
     save(&mut model, &adam, &record, out)?;
     let _ = std::fs::remove_file(&ckpt);
+    let _ = std::fs::remove_file(distill::FlowTargets::cache_path(out));
     Ok(model)
+}
+
+/// The flow targets of the training pairs: from the cache beside `out` when it belongs to this
+/// clip, else computed (both cores) and cached.
+fn flow_targets(clip: &Clip, model: &Model, out: &Path) -> Result<distill::FlowTargets, ModelError> {
+    let field_res = model.meta.decoder.field_res;
+    let cache = distill::FlowTargets::cache_path(out);
+    if let Some(t) = distill::FlowTargets::load(&cache, clip, field_res) {
+        return Ok(t);
+    }
+    let threads = std::thread::available_parallelism().map_or(2, std::num::NonZero::get);
+    let t = distill::FlowTargets::compute(clip, field_res, &|i| !model.meta.is_held_out(i), threads);
+    t.save(&cache, clip)?;
+    Ok(t)
 }
 
 /// PCA + metadata + seeded decoder for a new training run.
