@@ -138,7 +138,7 @@ fn reference(doc: &Project, time: u32, lambda: f32) -> Vec<u8> {
     let code: Vec<f32> = a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect();
     let s = doc.synthesis;
     let params = DetailParams { k: s.k, alpha: s.alpha, beta: s.beta, lambda, align: s.align, ..DetailParams::default() };
-    let how = Render { method: Method::Detail, detail: params, frames: Some(&clip), backend: None };
+    let how = Render { method: Method::Detail, detail: params, frames: Some(&clip), ..Render::default() };
     let out = synthesize(&model, &how, &Span { a: &a, b: &b, codes: &[code], ts: &[t] }, &mut StageTimes::default()).unwrap();
     chad::pixels::Rgba::from_planar(&out[0], 128).pixels
 }

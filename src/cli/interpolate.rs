@@ -139,7 +139,7 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         GpuChoice::Auto => Backend::auto(),
         GpuChoice::On => Backend::Gpu(Box::new(GpuContext::headless().context("--gpu on")?)),
     };
-    let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend) };
+    let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend), warp: Default::default() };
     let (mut frames, plans) = path::animate(&model, &timed, &segments, &opts, &how).context("interpolating")?;
     for (i, plan) in plans.iter().enumerate().filter(|(_, p)| !p.via.is_empty()) {
         println!("segment {}: manifold path through {} training frames", i + 1, plan.via.len());

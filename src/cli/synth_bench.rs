@@ -12,6 +12,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
+use chad::inbetween::warp::WarpOptions;
 use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes};
 use chad::keys::{self, Key};
 use chad::model::gan::{Generator, GeneratorConfig};
@@ -37,6 +38,9 @@ pub struct BenchSynthArgs {
     /// Time the stages at 128² and 256².
     #[arg(long)]
     pub timing: bool,
+    /// Also print every gap's PSNR per method.
+    #[arg(long)]
+    pub per_gap: bool,
 }
 
 pub fn run(args: &BenchSynthArgs) -> anyhow::Result<()> {
@@ -49,6 +53,14 @@ pub fn run(args: &BenchSynthArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// A row of the quality table.
+struct Variant {
+    name: String,
+    method: Method,
+    detail: DetailParams,
+    warp: WarpOptions,
 }
 
 /// One gap's figures for one variant: mean PSNR and SSIM over its in-betweens, and the mean
@@ -66,20 +78,29 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
     let clip = keys::training_clip(path, &model, args.video.as_deref())?;
     let res = model.meta.res();
     let lambdas: Vec<f32> = args.lambdas.split(',').map(|s| s.trim().parse::<f32>()).collect::<Result<_, _>>()?;
-    let mut variants: Vec<(String, Method, DetailParams)> = vec![
-        ("flow (DIS, Super SloMo)".into(), Method::Flow, DetailParams::default()),
-        ("crossfade".into(), Method::Crossfade, DetailParams::default()),
-        ("warp".into(), Method::Warp, DetailParams::default()),
+    let plain =
+        |name: &str, method: Method| Variant { name: name.into(), method, detail: DetailParams::default(), warp: WarpOptions::default() };
+    let mut variants = vec![
+        plain("flow (DIS, Super SloMo)", Method::Flow),
+        plain("crossfade", Method::Crossfade),
+        plain("warp", Method::Warp),
+        Variant { warp: WarpOptions { bicubic: true, ..WarpOptions::default() }, ..plain("warp bicubic", Method::Warp) },
+        Variant { warp: WarpOptions { refine: true, ..WarpOptions::default() }, ..plain("warp + flow", Method::Warp) },
+        Variant {
+            warp: WarpOptions { refine: true, trusted: true, ..WarpOptions::default() },
+            ..plain("warp + trusted flow", Method::Warp)
+        },
+        Variant { warp: WarpOptions { refine: true, trusted: true, bicubic: true }, ..plain("warp + trusted flow, bicubic", Method::Warp) },
     ];
     if model.gan.is_some() {
-        variants.push(("gan".into(), Method::Gan, DetailParams::default()));
+        variants.push(plain("gan", Method::Gan));
         for &lambda in &lambdas {
             let detail = DetailParams { lambda, k: args.k, align: Align::Flow, ..DetailParams::default() };
-            variants.push((format!("detail flow λ={lambda}"), Method::Detail, detail));
+            variants.push(Variant { detail, ..plain(&format!("detail flow λ={lambda}"), Method::Detail) });
         }
         let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);
         let detail = DetailParams { lambda: mid, k: args.k, align: Align::Manifold, ..DetailParams::default() };
-        variants.push((format!("detail manifold λ={mid}"), Method::Detail, detail));
+        variants.push(Variant { detail, ..plain(&format!("detail manifold λ={mid}"), Method::Detail) });
     }
     let gaps = &model.meta.holdout.gaps;
     // scores[variant][gap]
@@ -91,8 +112,8 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         let ts: Vec<f32> = (1..b - a).map(|i| i as f32 / (b - a) as f32).collect();
         let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
         let truths: Vec<Vec<f32>> = (a + 1..b).map(|i| planar(clip.frame(i), res)).collect();
-        for (vi, (_, method, params)) in variants.iter().enumerate() {
-            let how = Render { method: *method, detail: params.clone(), frames: Some(&clip), backend: None };
+        for (vi, v) in variants.iter().enumerate() {
+            let how = Render { method: v.method, detail: v.detail.clone(), frames: Some(&clip), backend: None, warp: v.warp };
             let frames = synthesize(&model, &how, &Span { a: &ka, b: &kb, codes: &codes, ts: &ts }, &mut times)?;
             let n = frames.len().max(1) as f64;
             let s = &mut scores[vi][g];
@@ -102,6 +123,15 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
                 s.log_sharp += (metrics::sharpness(f, 3, res, res) / metrics::sharpness(truth, 3, res, res).max(1e-12)).ln() / n;
             }
         }
+    }
+    if args.per_gap {
+        println!("PSNR per gap (dB):");
+        for (vi, v) in variants.iter().enumerate() {
+            let row: Vec<String> = scores[vi].iter().map(|s| format!("{:6.2}", s.psnr)).collect();
+            println!("  {:<30} {}", v.name, row.join(" "));
+        }
+        let names: Vec<String> = gaps.iter().map(|(a, b)| format!("{a}:{b}")).collect();
+        println!("  {:<30} {}", "gaps", names.join(" "));
     }
     let mut sizes: Vec<usize> = gaps.iter().map(|&(a, b)| b - a).collect();
     sizes.sort_unstable();
@@ -113,15 +143,15 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         let members: Vec<usize> = (0..gaps.len()).filter(|&g| gaps[g].1 - gaps[g].0 == size).collect();
         println!();
         println!("gap of {size} frames ({} gaps, {} in-betweens each):", members.len(), size - 1);
-        println!("  {:<26} {:>7} {:>7} {:>7}   {:>16}   {:>5}", "method", "PSNR", "SSIM", "sharp", "ΔPSNR vs flow", "wins");
-        for (vi, (name, _, _)) in variants.iter().enumerate() {
+        println!("  {:<30} {:>7} {:>7} {:>7}   {:>16}   {:>5}", "method", "PSNR", "SSIM", "sharp", "ΔPSNR vs flow", "wins");
+        for (vi, Variant { name, .. }) in variants.iter().enumerate() {
             let m = members.len() as f64;
             let mean = |f: &dyn Fn(&GapScore) -> f64| members.iter().map(|&g| f(&scores[vi][g])).sum::<f64>() / m;
             let diffs: Vec<f64> = members.iter().map(|&g| scores[vi][g].psnr - scores[0][g].psnr).collect();
             let (d, se) = mean_se(&diffs);
             let wins = diffs.iter().filter(|&&x| x > 0.0).count();
             println!(
-                "  {name:<26} {:>7.2} {:>7.4} {:>7.3}   {:>+7.2} ± {:<6.2}   {wins:>2}/{}",
+                "  {name:<30} {:>7.2} {:>7.4} {:>7.3}   {:>+7.2} ± {:<6.2}   {wins:>2}/{}",
                 mean(&|s| s.psnr),
                 mean(&|s| s.ssim),
                 mean(&|s| s.log_sharp).exp(),
@@ -165,7 +195,7 @@ fn timing(res: usize, k: usize) -> anyhow::Result<()> {
     synthesize(&model, &Render::new(Method::Warp), &span, &mut warp_times)?;
     // One untimed run first: the first pass pays for allocator and thread-pool warm-up.
     let detail = DetailParams { k, align: Align::Flow, ..DetailParams::default() };
-    let how = Render { method: Method::Detail, detail, frames: Some(&clip), backend: None };
+    let how = Render { method: Method::Detail, detail, frames: Some(&clip), ..Render::default() };
     synthesize(&model, &how, &span, &mut StageTimes::default())?;
     let mut t = StageTimes::default();
     synthesize(&model, &how, &span, &mut t)?;

@@ -86,6 +86,8 @@ pub struct Render<'a> {
     pub frames: Option<&'a Clip>,
     /// Where the warp method's warps run (`None`: the CPU).
     pub backend: Option<&'a Backend>,
+    /// `warp`: sampling and flow refinement ([`warp::along_with`]).
+    pub warp: warp::WarpOptions,
 }
 
 impl<'a> Render<'a> {
@@ -123,7 +125,7 @@ pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTim
             let frames = timed(&mut times.flow, || flow::flow(model.meta.res(), span, &how.detail.flow, how.backend()));
             Ok(frames.map_err(|e| ModelError::Data(format!("GPU warp: {e}")))?)
         }
-        Method::Warp => Ok(timed(&mut times.warp, || warp::along(model, span, how.backend()))?),
+        Method::Warp => Ok(timed(&mut times.warp, || warp::along_with(model, span, how.backend(), &how.warp, &how.detail.flow))?),
         Method::Gan => generate(model, span.codes, times),
         Method::Detail => detail::detail(model, how.frames.ok_or(SynthError::NeedsFrames)?, span, &how.detail, times),
     }

@@ -10,8 +10,11 @@
 use super::Span;
 use crate::gpu::Backend;
 use crate::keys::Key;
+use crate::model::train::distill::consistent;
+use crate::model::warp::warp_bicubic_cpu;
 use crate::model::{Model, ModelError};
 use crate::pixels::planar;
+use crate::synth::flow::{dis_flow, FlowParams};
 
 /// Frames between keys `a` and `b` at times `ts` on the straight line (planar f32, model
 /// resolution), warped on the CPU.
@@ -33,6 +36,36 @@ const DECODE_BATCH: usize = 32;
 /// # Errors
 /// Decoder or GPU failures, or codes of the wrong length.
 pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f32>>, ModelError> {
+    along_with(model, span, backend, &WarpOptions::default(), &FlowParams::default())
+}
+
+/// How the warp method resamples and refines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+pub struct WarpOptions {
+    /// Refine the manifold's alignment of the two keys by optical flow (see [`along_with`]).
+    pub refine: bool,
+    /// With `refine`: only where the residual flow passes the forward–backward check.
+    pub trusted: bool,
+    /// Bicubic (Catmull–Rom) sampling of the keys instead of bilinear; on the CPU.
+    pub bicubic: bool,
+}
+
+/// [`along`] with options. With `refine`, the two keys warped onto the in-between by the
+/// manifold, W_A and W_B, still disagree where the field is wrong; the DIS flow r from W_A to
+/// W_B (W_A(p) ≈ W_B(p + r(p))) measures that residual motion, and the two meet part way:
+/// (1 − t)·W_A(p − t·r(p)) + t·W_B(p + (1 − t)·r(p)). The manifold carries the large, nonlinear
+/// motion of long gaps, the flow the residual a short gap leaves. Each key is still resampled
+/// once: the residual shift s is composed with the key's field, u′(p) = s(p) + u(p + s(p)).
+///
+/// # Errors
+/// As [`along`].
+pub fn along_with(
+    model: &Model,
+    span: &Span,
+    backend: &Backend,
+    opts: &WarpOptions,
+    flow: &FlowParams,
+) -> Result<Vec<Vec<f32>>, ModelError> {
     let Span { a, b, codes, ts } = *span;
     let res = model.meta.res();
     let k = model.k();
@@ -44,6 +77,14 @@ pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f3
     let key_fields: Vec<f32> = model.fields(&keys)?.flatten_all()?.to_vec1()?;
     let (xa, xb) = (&key_fields[..fsize], &key_fields[fsize..2 * fsize]);
     let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
+    let gpu_err = |e: crate::gpu::GpuError| ModelError::Data(format!("GPU warp: {e}"));
+    let sample = |img: &[f32], u: &[f32]| -> Result<Vec<f32>, ModelError> {
+        if opts.bicubic {
+            Ok(warp_bicubic_cpu(img, 3, res, res, u).into_iter().map(|v| v.clamp(0.0, 1.0)).collect())
+        } else {
+            backend.warp(img, 3, (res, res), u, (res, res)).map_err(gpu_err)
+        }
+    };
     let mut out = Vec::with_capacity(ts.len());
     for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
         let fields: Vec<f32> = model.fields(&chunk.concat())?.flatten_all()?.to_vec1()?;
@@ -53,11 +94,32 @@ pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f3
                 continue;
             }
             let xt = &fields[i * fsize..(i + 1) * fsize];
-            let ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
-            let ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
-            let gpu_err = |e: crate::gpu::GpuError| ModelError::Data(format!("GPU warp: {e}"));
-            let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
-            let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
+            let mut ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
+            let mut ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
+            if opts.refine {
+                let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
+                let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
+                let mut r = dis_flow(&wa, &wb, 3, res, res, flow);
+                if opts.trusted {
+                    let back = dis_flow(&wb, &wa, 3, res, res, flow);
+                    let ok = consistent(&r, &back, res, res);
+                    let hw = res * res;
+                    for (p, &good) in ok.iter().enumerate() {
+                        if !good {
+                            r[p] = 0.0;
+                            r[hw + p] = 0.0;
+                        }
+                    }
+                }
+                let compose = |u: &[f32], k: f32| -> Result<Vec<f32>, ModelError> {
+                    let shift: Vec<f32> = r.iter().map(|v| k * v).collect();
+                    let moved = backend.warp(u, 2, (res, res), &shift, (res, res)).map_err(gpu_err)?;
+                    Ok(shift.iter().zip(&moved).map(|(s, m)| s + m).collect())
+                };
+                ua = compose(&ua, -t)?;
+                ub = compose(&ub, 1.0 - t)?;
+            }
+            let (wa, wb) = (sample(&fa, &ua)?, sample(&fb, &ub)?);
             out.push(wa.iter().zip(&wb).map(|(p, q)| (1.0 - t) * p + t * q).collect());
         }
     }

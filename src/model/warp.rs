@@ -86,10 +86,82 @@ pub fn warp_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> V
     out
 }
 
+/// Catmull–Rom weights of the four taps around a sample at fraction `s` ∈ [0, 1).
+fn catmull_rom(s: f32) -> [f32; 4] {
+    let (s2, s3) = (s * s, s * s * s);
+    [-0.5 * s3 + s2 - 0.5 * s, 1.5 * s3 - 2.5 * s2 + 1.0, -1.5 * s3 + 2.0 * s2 + 0.5 * s, 0.5 * s3 - 0.5 * s2]
+}
+
+/// [`warp_cpu`] with bicubic (Catmull–Rom) sampling, edge-clamped: sharper than bilinear at
+/// fractional offsets (bilinear sampling low-passes by up to a half-pixel box), exact at
+/// integer offsets and on linear ramps. Inference only (the training loss keeps bilinear).
+pub fn warp_bicubic_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> Vec<f32> {
+    assert_eq!(image.len(), c * h * w, "warp_bicubic_cpu: image size");
+    assert_eq!(field.len(), 2 * h * w, "warp_bicubic_cpu: field size");
+    let hw = h * w;
+    let mut out = vec![0f32; c * hw];
+    let tap = |base: f32, k: isize, n: usize| (base as isize + k).clamp(0, n as isize - 1) as usize;
+    for i in 0..h {
+        for j in 0..w {
+            let p = i * w + j;
+            let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
+            let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
+            let (x0, y0) = (px.floor(), py.floor());
+            let (wx, wy) = (catmull_rom(px - x0), catmull_rom(py - y0));
+            let xs = [-1, 0, 1, 2].map(|k| tap(x0, k, w));
+            let ys = [-1, 0, 1, 2].map(|k| tap(y0, k, h));
+            for ch in 0..c {
+                let s = &image[ch * hw..(ch + 1) * hw];
+                let mut acc = 0.0;
+                for (ky, &y) in ys.iter().enumerate() {
+                    let row = &s[y * w..(y + 1) * w];
+                    acc += wy[ky] * (wx[0] * row[xs[0]] + wx[1] * row[xs[1]] + wx[2] * row[xs[2]] + wx[3] * row[xs[3]]);
+                }
+                out[ch * hw + p] = acc;
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use candle_core::{Device, Var};
+
+    #[test]
+    fn bicubic_is_exact_at_integer_offsets_and_on_ramps_and_sharper_than_bilinear() {
+        let (c, h, w) = (2, 9, 11);
+        let img = ramp(c, h, w);
+        // Integer offsets (inside the frame): both samplers return the shifted pixels.
+        let shift: Vec<f32> = [vec![2.0f32; h * w], vec![-1.0; h * w]].concat();
+        let (cubic, linear) = (warp_bicubic_cpu(&img, c, h, w, &shift), warp_cpu(&img, c, h, w, &shift));
+        for i in 1..h {
+            for j in 0..w - 2 {
+                for ch in 0..c {
+                    let p = ch * h * w + i * w + j;
+                    assert!((cubic[p] - linear[p]).abs() < 1e-6 && (cubic[p] - img[ch * h * w + (i - 1) * w + j + 2]).abs() < 1e-6);
+                }
+            }
+        }
+        // A linear ramp in x is reproduced exactly at a fractional offset, away from the edges.
+        let lin: Vec<f32> = (0..h * w).map(|p| (p % w) as f32 * 0.1).collect();
+        let half: Vec<f32> = [vec![0.3f32; h * w], vec![0.0; h * w]].concat();
+        let out = warp_bicubic_cpu(&lin, 1, h, w, &half);
+        for i in 0..h {
+            for j in 1..w - 3 {
+                assert!((out[i * w + j] - (j as f32 + 0.3) * 0.1).abs() < 1e-5);
+            }
+        }
+        // A one-pixel stripe sampled half a pixel off: bilinear halves its peak, bicubic less.
+        let mut stripe = vec![0f32; h * w];
+        for i in 0..h {
+            stripe[i * w + 5] = 1.0;
+        }
+        let off: Vec<f32> = [vec![0.5f32; h * w], vec![0.0; h * w]].concat();
+        let peak = |v: &[f32]| v.iter().copied().fold(0.0, f32::max);
+        assert!(peak(&warp_bicubic_cpu(&stripe, 1, h, w, &off)) > peak(&warp_cpu(&stripe, 1, h, w, &off)) + 0.05);
+    }
 
     fn ramp(c: usize, h: usize, w: usize) -> Vec<f32> {
         (0..c * h * w).map(|k| ((k * 37 % 101) as f32) / 101.0).collect()

@@ -1,0 +1,48 @@
+//! The warp method's options and the flow baseline on the editor fixture (a blob moving
+//! (4, 3) px a frame, a tiny model that has barely learned the motion): refining the
+//! manifold's alignment by optical flow brings the in-between close to the true frame, and so
+//! does the flow method; bicubic sampling keeps the keys exact.
+
+#![allow(clippy::expect_used, reason = "test helpers: a failed expect is the test failing")]
+
+mod common;
+
+use chad::inbetween::warp::{along_with, WarpOptions};
+use chad::inbetween::{synthesize, Method, Render, Span, StageTimes};
+use chad::keys::Key;
+use chad::model::Model;
+use chad::pixels::planar;
+use chad::synth::flow::FlowParams;
+
+fn mean_abs(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32
+}
+
+#[test]
+fn flow_refinement_and_the_flow_method_find_the_motion_the_tiny_manifold_misses() {
+    let (frames, model_path) = common::editor_fixture();
+    let (model, _) = Model::load(model_path).expect("model");
+    let clip = chad::video::load_clip(frames, &chad::video::Preprocess::default(), true, &mut |_, _| true).expect("clip");
+    let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let (a, b) = (key(2), key(6));
+    let ts = [0.0f32, 0.5, 1.0];
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let truth = planar(clip.frame(4), 128);
+    let cpu = chad::gpu::Backend::Cpu;
+    let flow = FlowParams::default();
+    let plain = along_with(&model, &span, &cpu, &WarpOptions::default(), &flow).expect("plain");
+    let refined = along_with(&model, &span, &cpu, &WarpOptions { refine: true, ..WarpOptions::default() }, &flow).expect("refined");
+    let bicubic = along_with(&model, &span, &cpu, &WarpOptions { refine: true, trusted: false, bicubic: true }, &flow).expect("bicubic");
+    let by_flow = synthesize(&model, &Render::new(Method::Flow), &span, &mut StageTimes::default()).expect("flow");
+    let (e_plain, e_refined, e_bicubic, e_flow) =
+        (mean_abs(&plain[1], &truth), mean_abs(&refined[1], &truth), mean_abs(&bicubic[1], &truth), mean_abs(&by_flow[1], &truth));
+    assert!(e_refined < 0.6 * e_plain, "refinement did not help: {e_plain} -> {e_refined}");
+    assert!(e_bicubic < 0.6 * e_plain, "bicubic refinement did not help: {e_plain} -> {e_bicubic}");
+    assert!(e_flow < 0.6 * e_plain, "the flow method is no better than the tiny manifold: {e_flow} vs {e_plain}");
+    // The keys themselves are returned exactly, whatever the options.
+    for out in [&plain, &refined, &bicubic, &by_flow] {
+        assert_eq!(out[0], planar(&a.pixels, 128));
+        assert_eq!(out[2], planar(&b.pixels, 128));
+    }
+}
