@@ -31,8 +31,8 @@ fn flow_refinement_and_the_flow_method_find_the_motion_the_tiny_manifold_misses(
     let truth = planar(clip.frame(4), 128);
     let cpu = chad::gpu::Backend::Cpu;
     let flow = FlowParams::default();
-    let plain = along_with(&model, &span, &cpu, &WarpOptions::default(), &flow).expect("plain");
-    let refined = along_with(&model, &span, &cpu, &WarpOptions { refine: true, ..WarpOptions::default() }, &flow).expect("refined");
+    let plain = along_with(&model, &span, &cpu, &WarpOptions::PLAIN, &flow).expect("plain");
+    let refined = along_with(&model, &span, &cpu, &WarpOptions { refine: true, ..WarpOptions::PLAIN }, &flow).expect("refined");
     let bicubic = along_with(&model, &span, &cpu, &WarpOptions { refine: true, trusted: false, bicubic: true }, &flow).expect("bicubic");
     let by_flow = synthesize(&model, &Render::new(Method::Flow), &span, &mut StageTimes::default()).expect("flow");
     let (e_plain, e_refined, e_bicubic, e_flow) =

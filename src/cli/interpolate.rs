@@ -8,6 +8,7 @@ use anyhow::Context;
 use clap::Args;
 
 use chad::gpu::{Backend, GpuContext};
+use chad::inbetween::warp::WarpOptions;
 use chad::inbetween::{Align, DetailParams, Method};
 use chad::keys::{self, Keyframe};
 use chad::model::Model;
@@ -71,6 +72,13 @@ pub struct InterpolateArgs {
     /// the nearest training frames, blended by --lambda) or `crossfade` (a plain dissolve).
     #[arg(long, value_enum, default_value_t = Method::default())]
     pub method: Method,
+    /// Warp: refine the manifold's alignment of the two keys by optical flow (DIS between the
+    /// warped keys): right on fast moves the learned field misses; `false` is the paper's warp.
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().refine)]
+    pub refine: bool,
+    /// Warp: bicubic (Catmull–Rom) sampling of the keys, a little sharper (on the CPU).
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().bicubic)]
+    pub bicubic: bool,
     /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
     /// detail, large keeps more of the generated frame.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
@@ -103,6 +111,11 @@ impl InterpolateArgs {
     /// The detail-transfer settings the flags give.
     fn detail(&self) -> DetailParams {
         DetailParams { k: self.k, alpha: self.alpha, beta: self.beta, lambda: self.lambda, align: self.align, ..DetailParams::default() }
+    }
+
+    /// The warp settings the flags give.
+    fn warp(&self) -> WarpOptions {
+        WarpOptions { refine: self.refine, bicubic: self.bicubic, ..WarpOptions::default() }
     }
 
     /// The manifold-path settings the flags give.
@@ -139,7 +152,7 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         GpuChoice::Auto => Backend::auto(),
         GpuChoice::On => Backend::Gpu(Box::new(GpuContext::headless().context("--gpu on")?)),
     };
-    let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend), warp: Default::default() };
+    let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend), warp: args.warp() };
     let (mut frames, plans) = path::animate(&model, &timed, &segments, &opts, &how).context("interpolating")?;
     for (i, plan) in plans.iter().enumerate().filter(|(_, p)| !p.via.is_empty()) {
         println!("segment {}: manifold path through {} training frames", i + 1, plan.via.len());
@@ -204,6 +217,7 @@ mod tests {
             (want.k, want.alpha, want.beta, want.lambda, want.align)
         );
         assert_eq!(args.manifold(), ManifoldOptions::default());
+        assert_eq!(args.warp(), WarpOptions::default());
         assert_eq!((args.method, args.path, args.ease), (Method::default(), PathKind::default(), Ease::default()));
     }
 }

@@ -79,18 +79,15 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
     let res = model.meta.res();
     let lambdas: Vec<f32> = args.lambdas.split(',').map(|s| s.trim().parse::<f32>()).collect::<Result<_, _>>()?;
     let plain =
-        |name: &str, method: Method| Variant { name: name.into(), method, detail: DetailParams::default(), warp: WarpOptions::default() };
+        |name: &str, method: Method| Variant { name: name.into(), method, detail: DetailParams::default(), warp: WarpOptions::PLAIN };
     let mut variants = vec![
         plain("flow (DIS, Super SloMo)", Method::Flow),
         plain("crossfade", Method::Crossfade),
-        plain("warp", Method::Warp),
-        Variant { warp: WarpOptions { bicubic: true, ..WarpOptions::default() }, ..plain("warp bicubic", Method::Warp) },
-        Variant { warp: WarpOptions { refine: true, ..WarpOptions::default() }, ..plain("warp + flow", Method::Warp) },
-        Variant {
-            warp: WarpOptions { refine: true, trusted: true, ..WarpOptions::default() },
-            ..plain("warp + trusted flow", Method::Warp)
-        },
-        Variant { warp: WarpOptions { refine: true, trusted: true, bicubic: true }, ..plain("warp + trusted flow, bicubic", Method::Warp) },
+        plain("warp (paper)", Method::Warp),
+        Variant { warp: WarpOptions { bicubic: true, ..WarpOptions::PLAIN }, ..plain("warp, bicubic", Method::Warp) },
+        Variant { warp: WarpOptions { refine: true, ..WarpOptions::PLAIN }, ..plain("warp + flow (default)", Method::Warp) },
+        Variant { warp: WarpOptions { refine: true, trusted: true, ..WarpOptions::PLAIN }, ..plain("warp + trusted flow", Method::Warp) },
+        Variant { warp: WarpOptions { refine: true, bicubic: true, ..WarpOptions::PLAIN }, ..plain("warp + flow, bicubic", Method::Warp) },
     ];
     if model.gan.is_some() {
         variants.push(plain("gan", Method::Gan));

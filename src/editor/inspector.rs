@@ -71,6 +71,20 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             app.push(Command::SetSynthesis { synthesis: s, gesture: None });
         }
         ui.end_row();
+        let warp = s.method == Method::Warp;
+        ui.label("Warp");
+        let before = s.warp;
+        ui.add_enabled_ui(warp, |ui| {
+            ui.checkbox(&mut s.warp.refine, "refine by optical flow")
+                .on_hover_text("Optical flow corrects what the learned field misses: sharper, right on fast moves (slower to compute)");
+            ui.checkbox(&mut s.warp.bicubic, "bicubic").on_hover_text("Bicubic sampling of the keys: a little sharper");
+        })
+        .response
+        .on_disabled_hover_text("only the warp method warps the keys");
+        if s.warp != before {
+            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
+        }
+        ui.end_row();
         let detail = s.method == Method::Detail;
         ui.label("Detail / structure");
         let r = ui.add_enabled(detail, egui::Slider::new(&mut s.lambda, 0.0..=10.0).logarithmic(true).smallest_positive(0.001).text("λ"));

@@ -39,15 +39,29 @@ pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f3
     along_with(model, span, backend, &WarpOptions::default(), &FlowParams::default())
 }
 
-/// How the warp method resamples and refines.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
+/// How the warp method resamples and refines. The default refines by flow, bilinear: on the
+/// demo's held-out gaps it is the one setting never far below DIS flow (README, method table).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct WarpOptions {
     /// Refine the manifold's alignment of the two keys by optical flow (see [`along_with`]).
     pub refine: bool,
-    /// With `refine`: only where the residual flow passes the forward–backward check.
+    /// With `refine`: follow the residual flow only as far as it passes the forward–backward
+    /// check where it moves pixels (the trusted share of those pixels).
     pub trusted: bool,
     /// Bicubic (Catmull–Rom) sampling of the keys instead of bilinear; on the CPU.
     pub bicubic: bool,
+}
+
+impl Default for WarpOptions {
+    fn default() -> Self {
+        Self { refine: true, trusted: false, bicubic: false }
+    }
+}
+
+impl WarpOptions {
+    /// The paper's warp: no refinement, bilinear.
+    pub const PLAIN: Self = Self { refine: false, trusted: false, bicubic: false };
 }
 
 /// [`along`] with options. With `refine`, the two keys warped onto the in-between by the
@@ -101,15 +115,12 @@ pub fn along_with(
                 let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
                 let mut r = dis_flow(&wa, &wb, 3, res, res, flow);
                 if opts.trusted {
+                    // Scale the whole residual by how self-consistent it is where it moves
+                    // anything: a flow that fails its forward–backward check (a long gap, a
+                    // change of appearance) is not followed. One factor per frame, no seams.
                     let back = dis_flow(&wb, &wa, 3, res, res, flow);
-                    let ok = consistent(&r, &back, res, res);
-                    let hw = res * res;
-                    for (p, &good) in ok.iter().enumerate() {
-                        if !good {
-                            r[p] = 0.0;
-                            r[hw + p] = 0.0;
-                        }
-                    }
+                    let trust = moving_trust(&r, &back, res);
+                    r.iter_mut().for_each(|v| *v *= trust);
                 }
                 let compose = |u: &[f32], k: f32| -> Result<Vec<f32>, ModelError> {
                     let shift: Vec<f32> = r.iter().map(|v| k * v).collect();
@@ -124,4 +135,16 @@ pub fn along_with(
         }
     }
     Ok(out)
+}
+
+/// The share of the pixels that `r` moves by more than half a pixel whose flow passes the
+/// forward–backward check against `back`; 1 when it moves nothing.
+fn moving_trust(r: &[f32], back: &[f32], res: usize) -> f32 {
+    let hw = res * res;
+    let ok = consistent(r, back, res, res);
+    let moving: Vec<usize> = (0..hw).filter(|&p| r[p].hypot(r[hw + p]) > 0.5).collect();
+    if moving.is_empty() {
+        return 1.0;
+    }
+    moving.iter().filter(|&&p| ok[p]).count() as f32 / moving.len() as f32
 }

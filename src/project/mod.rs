@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::inbetween::warp::WarpOptions;
 use crate::inbetween::{Align, Method};
 use crate::path::{Ease, PathKind};
 use crate::video::Preprocess;
@@ -55,12 +56,16 @@ pub struct Synthesis {
     pub beta: f32,
     pub k: usize,
     pub align: Align,
+    /// The warp method's flow refinement and sampling.
+    #[serde(default)]
+    pub warp: WarpOptions,
 }
 
 impl Default for Synthesis {
     fn default() -> Self {
         let d = crate::inbetween::DetailParams::default();
-        Self { method: Method::Warp, path: PathKind::Linear, lambda: d.lambda, alpha: d.alpha, beta: d.beta, k: d.k, align: d.align }
+        let (method, path, warp) = (Method::Warp, PathKind::Linear, WarpOptions::default());
+        Self { method, path, lambda: d.lambda, alpha: d.alpha, beta: d.beta, k: d.k, align: d.align, warp }
     }
 }
 

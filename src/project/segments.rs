@@ -4,6 +4,7 @@
 //! segment whose length is unchanged, and λ is not part of it (a λ change is a re-blend).
 
 use super::Project;
+use crate::inbetween::warp::WarpOptions;
 use crate::inbetween::{Align, Method};
 use crate::path::{Ease, PathKind};
 
@@ -21,6 +22,8 @@ pub struct SegmentKey {
     pub after: Option<u32>,
     /// Detail transfer only: k, α and β (as bits) and the alignment.
     pub detail: Option<(usize, u32, u32, Align)>,
+    /// Warp only: its refinement and sampling.
+    pub warp: Option<WarpOptions>,
 }
 
 /// A segment at its place in the animation.
@@ -63,6 +66,7 @@ pub fn segment_specs(doc: &Project) -> Vec<SegmentSpec> {
                     before: if spline && i > 0 { Some(keys[i - 1].source_frame) } else { None },
                     after: if spline { keys.get(i + 2).map(|k| k.source_frame) } else { None },
                     detail: (s.method == Method::Detail).then_some((s.k, s.alpha.to_bits(), s.beta.to_bits(), s.align)),
+                    warp: (s.method == Method::Warp).then_some(s.warp),
                 },
             }
         })

@@ -105,7 +105,8 @@ impl Session {
                 Ok(SegmentResult { frames, blends, lambda: synthesis.lambda })
             }
             other => {
-                let how = Render { frames: Some(&self.clip), backend: Some(backend), ..Render::new(other) };
+                let warp = key.warp.unwrap_or_default();
+                let how = Render { frames: Some(&self.clip), backend: Some(backend), warp, ..Render::new(other) };
                 let frames = inbetween::synthesize(&self.model, &how, &span, &mut stage).map_err(|e| format!("{e:#}"))?;
                 Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
             }

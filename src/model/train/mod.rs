@@ -69,7 +69,7 @@ impl Default for TrainConfig {
             checkpoint_every: 100,
             holdout: Holdout::default(),
             field_res: 32,
-            distill: 0.0,
+            distill: 0.5,
             poison_step: None,
         }
     }
