@@ -155,3 +155,15 @@ fn non_finite_loss_stops_and_keeps_last_good_checkpoint() -> anyhow::Result<()> 
     assert!(weights(&ckpt).iter().all(|w| w.is_finite()));
     Ok(())
 }
+
+#[test]
+fn a_held_out_gap_past_the_clip_is_refused_by_name() {
+    let dir = tempfile::tempdir().expect("dir");
+    let clip = common::moving_blob_clip(32, 16, (10.0, 11.0), (0.75, 0.5));
+    let holdout = chad::model::holdout::Holdout { every: None, gaps: vec![(4, 8), (12, 20)] };
+    let err = train(&clip, "synthetic", &TrainConfig { holdout, ..tiny_config(1) }, &dir.path().join("m.chad"), false, &mut |_| true)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(err.contains("12:20") && err.contains("16 distinct frames"), "{err}");
+}

@@ -76,6 +76,8 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
     let (model, _) = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
     anyhow::ensure!(!model.meta.holdout.gaps.is_empty(), "{} was trained without --holdout-gaps", path.display());
     let clip = keys::training_clip(path, &model, args.video.as_deref())?;
+    let gaps = &model.meta.holdout.gaps;
+    anyhow::ensure!(gaps.iter().all(|&(_, b)| b < clip.len()), "{}: a held-out gap ends past the clip's last frame", path.display());
     let res = model.meta.res();
     let lambdas: Vec<f32> = args.lambdas.split(',').map(|s| s.trim().parse::<f32>()).collect::<Result<_, _>>()?;
     let plain =
@@ -85,9 +87,12 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         plain("crossfade", Method::Crossfade),
         plain("warp (paper)", Method::Warp),
         Variant { warp: WarpOptions { bicubic: true, ..WarpOptions::PLAIN }, ..plain("warp, bicubic", Method::Warp) },
-        Variant { warp: WarpOptions { refine: true, ..WarpOptions::PLAIN }, ..plain("warp + flow (default)", Method::Warp) },
+        Variant { warp: WarpOptions { refine: true, ..WarpOptions::PLAIN }, ..plain("warp + flow", Method::Warp) },
         Variant { warp: WarpOptions { refine: true, trusted: true, ..WarpOptions::PLAIN }, ..plain("warp + trusted flow", Method::Warp) },
-        Variant { warp: WarpOptions { refine: true, bicubic: true, ..WarpOptions::PLAIN }, ..plain("warp + flow, bicubic", Method::Warp) },
+        Variant {
+            warp: WarpOptions { refine: true, bicubic: true, ..WarpOptions::PLAIN },
+            ..plain("warp + flow, bicubic (default)", Method::Warp)
+        },
     ];
     if model.gan.is_some() {
         variants.push(plain("gan", Method::Gan));
@@ -99,7 +104,6 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         let detail = DetailParams { lambda: mid, k: args.k, align: Align::Manifold, ..DetailParams::default() };
         variants.push(Variant { detail, ..plain(&format!("detail manifold λ={mid}"), Method::Detail) });
     }
-    let gaps = &model.meta.holdout.gaps;
     // scores[variant][gap]
     let mut scores = vec![vec![GapScore::default(); gaps.len()]; variants.len()];
     let mut times = StageTimes::default();

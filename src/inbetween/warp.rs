@@ -39,8 +39,9 @@ pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f3
     along_with(model, span, backend, &WarpOptions::default(), &FlowParams::default())
 }
 
-/// How the warp method resamples and refines. The default refines by flow, bilinear: on the
-/// demo's held-out gaps it is the one setting never far below DIS flow (README, method table).
+/// How the warp method resamples and refines. The default refines by flow and samples
+/// bicubically: on the held-out gaps of the demo and of a second clip it is the setting that is
+/// never far below DIS flow and keeps the most sharpness (README, method table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct WarpOptions {
@@ -55,7 +56,7 @@ pub struct WarpOptions {
 
 impl Default for WarpOptions {
     fn default() -> Self {
-        Self { refine: true, trusted: false, bicubic: false }
+        Self { refine: true, trusted: false, bicubic: true }
     }
 }
 

@@ -223,6 +223,12 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
     if n < 2 {
         return Err(ModelError::Data(format!("{source_path}: training needs at least 2 distinct frames, found {n}")));
     }
+    if let Some(&(a, b)) = cfg.holdout.gaps.iter().find(|&&(_, b)| b >= n) {
+        return Err(ModelError::Data(format!(
+            "held-out gap {a}:{b} ends past the last training frame ({}): the clip has {n} distinct frames after held frames are dropped",
+            n - 1
+        )));
+    }
     let held_out = |i: usize| cfg.holdout.contains(i);
     let fit_frames: Vec<u8> = (0..n).filter(|&i| !held_out(i)).flat_map(|i| clip.frame(i).iter().copied()).collect();
     let dim = clip.frame_len();
