@@ -6,7 +6,9 @@
 //! output frames, keys included (mean abs pixel difference ÷ the clip's 99th percentile of
 //! consecutive training-frame differences: above 1 is a jump the video never makes) and
 //! (c) the in-betweens' sharpness (variance of the Laplacian of the grey image) ÷ the mean
-//! of the two keyframes' (below 1: blur or ghosting).
+//! of the two keyframes' (below 1: blur or ghosting) and (d) the first and last steps (key to
+//! first in-between, last in-between to key) ÷ the clip's mean consecutive-frame difference
+//! (near 1: the motion leaves and reaches the keys at the video's own pace).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -70,9 +72,10 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
         .map(|i| f64::from(mean_abs_diff(clip.frame(i - 1), clip.frame(i))))
         .collect();
     let p99 = percentile(&steps, 0.99);
+    let mean_step = steps.iter().sum::<f64>() / steps.len().max(1) as f64;
     println!(
         "{}: {n} training frames, |Z| = {k}, {res}²; kNN graph (k = {}) built in {graph_s:.3} s; median NN code distance {median_nn:.2}; \
-         p99 consecutive-frame MAD {p99:.2}",
+         p99 consecutive-frame MAD {p99:.2}, mean {mean_step:.2}",
         args.model.display(),
         args.neighbours
     );
@@ -94,10 +97,10 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
         kinds.extend(args.smooth.iter().map(|&s| (format!("manifold {} s={s}", cost.name()), PathKind::Manifold, opts(s, cost))));
     }
     println!("{} pairs ≥ {} frames apart, {} in-betweens each (seed {})\n", args.pairs, args.min_gap, args.frames, args.seed);
-    println!("path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   time/pair");
+    println!("path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   (d) first, last step   time/pair");
     let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
     for (name, kind, opts) in &kinds {
-        let (mut off, mut step_mean, mut step_worst, mut sharp) = (0.0, 0.0, 0f64, 0.0);
+        let (mut off, mut step_mean, mut step_worst, mut sharp, mut ends) = (0.0, 0.0, 0f64, 0.0, (0.0, 0.0));
         let t = Instant::now();
         for &(a, b) in &pairs {
             let key = |i: usize, time: u32| TimedKey {
@@ -116,16 +119,20 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             let worst = frames.windows(2).map(|w| f64::from(mean_abs_diff(&w[0], &w[1]))).fold(0.0, f64::max) / p99;
             step_mean += worst;
             step_worst = step_worst.max(worst);
+            let step = |i: usize| f64::from(mean_abs_diff(&frames[i], &frames[i + 1])) / mean_step;
+            ends = (ends.0 + step(0), ends.1 + step(frames.len() - 2));
             let inb = &frames[1..frames.len() - 1];
             let keys_sharp = 0.5 * (sharpness(&frames[0], res) + sharpness(&frames[frames.len() - 1], res));
             sharp += inb.iter().map(|f| sharpness(f, res)).sum::<f64>() / inb.len() as f64 / keys_sharp;
         }
         let m = args.pairs as f64;
         println!(
-            "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>7.2} s",
+            "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {:>12.2} s",
             off / m,
             step_mean / m,
             sharp / m,
+            ends.0 / m,
+            ends.1 / m,
             t.elapsed().as_secs_f64() / m
         );
     }
