@@ -24,6 +24,7 @@ fn tiny_config(seed: u64) -> TrainConfig {
         holdout: Default::default(),
         field_res: 8,
         distill: 0.0,
+        z_noise: 0.0,
         poison_step: None,
     }
 }

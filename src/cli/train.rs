@@ -77,6 +77,9 @@ pub struct TrainArgs {
     /// target for the learned steps (0: the paper's warp loss alone).
     #[arg(long, default_value_t = TrainConfig::default().distill)]
     pub distill: f32,
+    /// Noise on the codes during training, as a fraction of each component's spread (0: none).
+    #[arg(long, default_value_t = TrainConfig::default().z_noise)]
+    pub z_noise: f32,
     /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
     #[arg(long, default_value_t = TrainConfig::default().field_res)]
     pub field_res: usize,
@@ -147,6 +150,7 @@ impl TrainArgs {
             },
             field_res: self.field_res,
             distill: self.distill,
+            z_noise: self.z_noise,
             poison_step: None,
         })
     }

@@ -49,6 +49,11 @@ pub struct TrainConfig {
     /// alone.
     #[serde(default)]
     pub distill: f32,
+    /// Gaussian noise added to the codes of each batch, as a fraction of each component's
+    /// standard deviation over the training frames (0: none): the decoder sees the
+    /// neighbourhood of each code, not only the code, so unseen codes in between decode well.
+    #[serde(default)]
+    pub z_noise: f32,
     /// Test hook: make the loss non-finite at this step.
     #[serde(skip)]
     #[doc(hidden)]
@@ -70,6 +75,7 @@ impl Default for TrainConfig {
             holdout: Holdout::default(),
             field_res: 32,
             distill: 0.5,
+            z_noise: 0.0,
             poison_step: None,
         }
     }
@@ -143,6 +149,7 @@ pub fn train(
     let targets = if cfg.distill > 0.0 { Some(flow_targets(clip, &model, out)?) } else { None };
     let codes = Tensor::from_slice(&model.codes, (n, model.k()), &Device::Cpu)?;
     let codes = (codes / f64::from(model.meta.z_scale))?;
+    let code_std: Vec<f32> = component_std(&model.codes, model.k(), |i| !model.meta.is_held_out(i));
     let started = Instant::now();
     let wall_before = record.wall_secs;
     let save = |model: &mut Model, adam: &Adam, record: &TrainRecord, path: &Path| -> Result<(), ModelError> {
@@ -161,7 +168,14 @@ pub fn train(
             window.len(),
             clip.res as usize,
         )?;
-        let low = model.decoder.forward_low(&codes.narrow(0, window.start, window.len())?)?;
+        let mut z = codes.narrow(0, window.start, window.len())?;
+        if cfg.z_noise > 0.0 {
+            let k = model.k();
+            let noise: Vec<f32> =
+                (0..window.len() * k).map(|j| record.rng.normal() as f32 * cfg.z_noise * code_std[j % k] / model.meta.z_scale).collect();
+            z = (z + Tensor::from_vec(noise, (window.len(), k), &Device::Cpu)?)?;
+        }
+        let low = model.decoder.forward_low(&z)?;
         let fields = model.decoder.upsample(&low)?;
         let mut total = loss::warp_loss(&frames, &fields)?.total()?;
         if let Some(t) = &targets {
@@ -201,6 +215,18 @@ pub fn train(
     let _ = std::fs::remove_file(&ckpt);
     let _ = std::fs::remove_file(distill::FlowTargets::cache_path(out));
     Ok(model)
+}
+
+/// Standard deviation of each code component over the frames `used`.
+fn component_std(codes: &[f32], k: usize, used: impl Fn(usize) -> bool) -> Vec<f32> {
+    let rows: Vec<&[f32]> = codes.chunks_exact(k.max(1)).enumerate().filter(|(i, _)| used(*i)).map(|(_, r)| r).collect();
+    let n = rows.len().max(1) as f64;
+    (0..k)
+        .map(|j| {
+            let mean = rows.iter().map(|r| f64::from(r[j])).sum::<f64>() / n;
+            (rows.iter().map(|r| (f64::from(r[j]) - mean).powi(2)).sum::<f64>() / n).sqrt() as f32
+        })
+        .collect()
 }
 
 /// The flow targets of the training pairs: from the cache beside `out` when it belongs to this
