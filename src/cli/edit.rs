@@ -22,8 +22,8 @@ pub struct EditArgs {
     #[arg(long, default_value_t = 300)]
     pub bench_frames: usize,
     /// Warps and blends on the GPU: auto (a real GPU, not a CPU renderer), on, off.
-    #[arg(long, default_value = "auto")]
-    pub gpu: String,
+    #[arg(long, value_enum, default_value_t = GpuChoice::Auto)]
+    pub gpu: GpuChoice,
     /// Present frames as fast as they are drawn instead of at the display's rate (for --bench).
     #[arg(long)]
     pub no_vsync: bool,
@@ -32,21 +32,13 @@ pub struct EditArgs {
     pub config_dir: Option<PathBuf>,
 }
 
-impl EditArgs {
-    /// The arguments of a bare `chad edit`, with clap's defaults (what `chad` alone runs).
-    pub fn defaults() -> Self {
-        let cmd = <Self as clap::Args>::augment_args(clap::Command::new("edit"));
-        let matches = cmd.get_matches_from(["edit"]);
-        <Self as clap::FromArgMatches>::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
-    }
-}
+pub use super::interpolate::GpuChoice;
 
 pub fn run(args: &EditArgs) -> anyhow::Result<()> {
-    let gpu = match args.gpu.as_str() {
-        "auto" => None,
-        "on" => Some(true),
-        "off" => Some(false),
-        other => anyhow::bail!("--gpu `{other}`: use auto, on or off"),
+    let gpu = match args.gpu {
+        GpuChoice::Auto => None,
+        GpuChoice::On => Some(true),
+        GpuChoice::Off => Some(false),
     };
     let automation = (args.screenshot.is_some() || args.bench.is_some())
         .then(|| Automation::new(args.screenshot.clone(), args.bench, args.bench_frames, std::env::temp_dir().join("chad-bench")));

@@ -19,11 +19,14 @@ use clap::{Parser, Subcommand};
 /// CHAD Studio: learn how one character moves from a single video, then animate it from a few
 /// keyframes.
 #[derive(Debug, Parser)]
-#[command(name = "chad", version, about, long_about = None)]
+#[command(name = "chad", version, about, long_about = None, args_conflicts_with_subcommands = true)]
 pub struct Cli {
-    /// Without a subcommand the editor opens (on the built-in demo).
+    /// Without a subcommand the editor opens (on the built-in demo), with the options of
+    /// `chad edit`.
     #[command(subcommand)]
     pub command: Option<Command>,
+    #[command(flatten)]
+    pub edit: edit::EditArgs,
 }
 
 #[derive(Debug, Subcommand)]
@@ -51,7 +54,7 @@ pub enum Command {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command.unwrap_or_else(|| Command::Edit(edit::EditArgs::defaults())) {
+    match cli.command.unwrap_or(Command::Edit(cli.edit)) {
         Command::Edit(args) => edit::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Interpolate(args) => interpolate::run(&args),
@@ -60,5 +63,30 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(&args),
         Command::BenchPaths(args) => paths::run(&args),
         Command::BenchSynth(args) => synth_bench::run(&args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn edit_args(args: &[&str]) -> edit::EditArgs {
+        let cli = Cli::parse_from(args);
+        match cli.command.unwrap_or(Command::Edit(cli.edit)) {
+            Command::Edit(e) => e,
+            other => panic!("not the editor: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_editor_options_work_with_and_without_edit() {
+        let bare = edit_args(&["chad", "--screenshot", "shot.png", "--gpu", "off"]);
+        let sub = edit_args(&["chad", "edit", "--screenshot", "shot.png", "--gpu", "off"]);
+        assert_eq!(bare.screenshot, Some(PathBuf::from("shot.png")));
+        assert_eq!((bare.gpu, sub.gpu), (edit::GpuChoice::Off, edit::GpuChoice::Off));
+        assert_eq!(bare.screenshot, sub.screenshot);
+        assert_eq!(edit_args(&["chad", "clip.mp4"]).path, Some(PathBuf::from("clip.mp4")));
+        assert_eq!(edit_args(&["chad"]).gpu, edit::GpuChoice::Auto);
+        assert!(matches!(Cli::parse_from(["chad", "info", "x.mp4"]).command, Some(Command::Info { .. })));
     }
 }
