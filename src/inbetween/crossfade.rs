@@ -2,10 +2,9 @@
 //! beat.
 
 use super::Span;
-use crate::pixels::planar;
 
 /// The dissolve at each of the span's weights.
 pub fn crossfade(res: usize, span: &Span) -> Vec<Vec<f32>> {
-    let (fa, fb) = (planar(&span.a.pixels, res), planar(&span.b.pixels, res));
+    let (fa, fb) = span.planar_keys(res);
     span.ts.iter().map(|&t| fa.iter().zip(&fb).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect()
 }

@@ -109,7 +109,7 @@ pub fn detail_parts(
         };
         candidates.push(timed(&mut times.warp, || sources.iter().zip(&fields).map(|(src, u)| warp_cpu(src, 3, res, res, u)).collect()));
     }
-    let (fa, fb) = (planar(&span.a.pixels, res), planar(&span.b.pixels, res));
+    let (fa, fb) = span.planar_keys(res);
     let choice = timed(&mut times.path, || select::select_candidates(generated, &candidates, &fa, &fb, params.alpha, params.beta));
     Ok(choice.iter().enumerate().map(|(i, &j)| (candidates[i][j].clone(), generated[i].clone())).collect())
 }

@@ -7,7 +7,6 @@
 
 use super::Span;
 use crate::gpu::{Backend, GpuError};
-use crate::pixels::planar;
 use crate::synth::flow::{dis_flow, FlowParams};
 
 /// The flow in-betweens of `span` at its weights, the warps on `backend`. A weight of exactly 0
@@ -16,7 +15,7 @@ use crate::synth::flow::{dis_flow, FlowParams};
 /// # Errors
 /// GPU failures.
 pub fn flow(res: usize, span: &Span, params: &FlowParams, backend: &Backend) -> Result<Vec<Vec<f32>>, GpuError> {
-    let (fa, fb) = (planar(&span.a.pixels, res), planar(&span.b.pixels, res));
+    let (fa, fb) = span.planar_keys(res);
     let f01 = dis_flow(&fa, &fb, 3, res, res, params);
     let f10 = dis_flow(&fb, &fa, 3, res, res, params);
     span.ts
@@ -72,7 +71,7 @@ mod tests {
         };
         let a = Key { pixels: square(10), code: vec![] };
         let b = Key { pixels: square(14), code: vec![] };
-        let truth = planar(&square(12), res);
+        let truth = crate::pixels::planar(&square(12), res);
         let span = Span { a: &a, b: &b, codes: &[], ts: &[0.5] };
         let out = flow(res, &span, &FlowParams::default(), &Backend::Cpu).unwrap();
         let fade = super::super::crossfade::crossfade(res, &span);

@@ -75,6 +75,8 @@ pub enum SynthError {
     NeedsFrames,
     #[error(transparent)]
     Model(#[from] ModelError),
+    #[error("GPU warp: {0}")]
+    Gpu(#[from] crate::gpu::GpuError),
 }
 
 /// How the in-betweens are drawn: the method and its settings, and what it runs on.
@@ -113,6 +115,13 @@ pub struct Span<'a> {
     pub ts: &'a [f32],
 }
 
+impl Span<'_> {
+    /// Both keys' pixels as planar f32 (`3 × res × res`).
+    pub fn planar_keys(&self, res: usize) -> (Vec<f32>, Vec<f32>) {
+        (crate::pixels::planar(&self.a.pixels, res), crate::pixels::planar(&self.b.pixels, res))
+    }
+}
+
 /// The in-betweens of one segment, by `how.method`.
 ///
 /// # Errors
@@ -121,10 +130,7 @@ pub struct Span<'a> {
 pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
     match how.method {
         Method::Crossfade => Ok(crossfade::crossfade(model.meta.res(), span)),
-        Method::Flow => {
-            let frames = timed(&mut times.flow, || flow::flow(model.meta.res(), span, &how.detail.flow, how.backend()));
-            Ok(frames.map_err(|e| ModelError::Data(format!("GPU warp: {e}")))?)
-        }
+        Method::Flow => Ok(timed(&mut times.flow, || flow::flow(model.meta.res(), span, &how.detail.flow, how.backend()))?),
         Method::Warp => Ok(timed(&mut times.warp, || warp::along_with(model, span, how.backend(), &how.warp, &how.detail.flow))?),
         Method::Gan => generate(model, span.codes, times),
         Method::Detail => detail::detail(model, how.frames.ok_or(SynthError::NeedsFrames)?, span, &how.detail, times),
