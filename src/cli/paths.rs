@@ -22,6 +22,7 @@ use chad::model::Model;
 use chad::path::graph::sq_dist;
 use chad::path::{self, Ease, HopCost, ManifoldOptions, PathKind, Segment, TimedKey};
 use chad::pixels;
+use chad::synth::metrics;
 use chad::video::{self, fingerprint, mean_abs_diff};
 
 #[derive(Debug, Args)]
@@ -110,10 +111,8 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             };
             let keys = [key(a, 0), key(b, last)];
             let plans = path::plan(&keys, &[Segment { path: *kind, ease: Ease::Linear }], Some(&graph), opts)?;
-            let frames: Vec<Vec<u8>> = path::render(&model, &keys, &plans, &path::Render::default())?
-                .iter()
-                .map(|f| pixels::to_image(f, res).into_raw())
-                .collect();
+            let planar = path::render(&model, &keys, &plans, &path::Render::default())?;
+            let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
             let codes = &plans[0].codes;
             off += codes.chunks(k).map(|z| nearest(&model, z, None)).sum::<f64>() / (codes.len() / k) as f64 / median_nn;
             let worst = frames.windows(2).map(|w| f64::from(mean_abs_diff(&w[0], &w[1]))).fold(0.0, f64::max) / p99;
@@ -121,9 +120,10 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             step_worst = step_worst.max(worst);
             let step = |i: usize| f64::from(mean_abs_diff(&frames[i], &frames[i + 1])) / mean_step;
             ends = (ends.0 + step(0), ends.1 + step(frames.len() - 2));
-            let inb = &frames[1..frames.len() - 1];
-            let keys_sharp = 0.5 * (sharpness(&frames[0], res) + sharpness(&frames[frames.len() - 1], res));
-            sharp += inb.iter().map(|f| sharpness(f, res)).sum::<f64>() / inb.len() as f64 / keys_sharp;
+            let sharpness = |f: &[f32]| metrics::sharpness(f, 3, res, res);
+            let inb = &planar[1..planar.len() - 1];
+            let keys_sharp = 0.5 * (sharpness(&planar[0]) + sharpness(&planar[planar.len() - 1]));
+            sharp += inb.iter().map(|f| sharpness(f)).sum::<f64>() / inb.len() as f64 / keys_sharp;
         }
         let m = args.pairs as f64;
         println!(
@@ -148,18 +148,4 @@ fn percentile(values: &[f64], q: f64) -> f64 {
     let mut v = values.to_vec();
     v.sort_by(f64::total_cmp);
     v.get(((v.len().saturating_sub(1)) as f64 * q).round() as usize).copied().unwrap_or(f64::NAN)
-}
-
-/// Variance of the 4-neighbour Laplacian of the grey image (interior pixels).
-fn sharpness(rgb: &[u8], res: usize) -> f64 {
-    let grey: Vec<f64> = rgb.chunks_exact(3).map(|p| 0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])).collect();
-    let mut lap = Vec::with_capacity(res * res);
-    for y in 1..res.saturating_sub(1) {
-        for x in 1..res - 1 {
-            let p = y * res + x;
-            lap.push(grey[p - 1] + grey[p + 1] + grey[p - res] + grey[p + res] - 4.0 * grey[p]);
-        }
-    }
-    let mean = lap.iter().sum::<f64>() / lap.len().max(1) as f64;
-    lap.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / lap.len().max(1) as f64
 }

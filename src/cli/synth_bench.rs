@@ -113,15 +113,16 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         let ts: Vec<f32> = (1..b - a).map(|i| i as f32 / (b - a) as f32).collect();
         let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
         let truths: Vec<Vec<f32>> = (a + 1..b).map(|i| planar(clip.frame(i), res)).collect();
+        let truth_sharpness: Vec<f64> = truths.iter().map(|t| metrics::sharpness(t, 3, res, res).max(1e-12)).collect();
         for (vi, v) in variants.iter().enumerate() {
             let how = Render { method: v.method, detail: v.detail.clone(), frames: Some(&clip), backend: None, warp: v.warp };
             let frames = synthesize(&model, &how, &Span { a: &ka, b: &kb, codes: &codes, ts: &ts }, &mut times)?;
             let n = frames.len().max(1) as f64;
             let s = &mut scores[vi][g];
-            for (f, truth) in frames.iter().zip(&truths) {
+            for ((f, truth), sharp) in frames.iter().zip(&truths).zip(&truth_sharpness) {
                 s.psnr += metrics::psnr(f, truth) / n;
                 s.ssim += metrics::ssim(f, truth, 3, res, res) / n;
-                s.log_sharp += (metrics::sharpness(f, 3, res, res) / metrics::sharpness(truth, 3, res, res).max(1e-12)).ln() / n;
+                s.log_sharp += (metrics::sharpness(f, 3, res, res) / sharp).ln() / n;
             }
         }
     }

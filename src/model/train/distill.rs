@@ -116,7 +116,7 @@ impl FlowTargets {
                     })
                 })
                 .collect();
-            handles.into_iter().map(|h| h.join().unwrap_or_default()).collect()
+            handles.into_iter().map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).collect()
         });
         for (i, f, w) in results.into_iter().flatten() {
             flows[i * 2 * cells..(i + 1) * 2 * cells].copy_from_slice(&f);

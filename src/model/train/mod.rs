@@ -149,7 +149,8 @@ pub fn train(
     let targets = if cfg.distill > 0.0 { Some(flow_targets(clip, &model, out)?) } else { None };
     let codes = Tensor::from_slice(&model.codes, (n, model.k()), &Device::Cpu)?;
     let codes = (codes / f64::from(model.meta.z_scale))?;
-    let code_std: Vec<f32> = component_std(&model.codes, model.k(), |i| !model.meta.is_held_out(i));
+    let code_std: Vec<f32> =
+        if cfg.z_noise > 0.0 { component_std(&model.codes, model.k(), |i| !model.meta.is_held_out(i)) } else { Vec::new() };
     let started = Instant::now();
     let wall_before = record.wall_secs;
     let save = |model: &mut Model, adam: &Adam, record: &TrainRecord, path: &Path| -> Result<(), ModelError> {
