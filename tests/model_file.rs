@@ -90,3 +90,66 @@ fn other_version_architecture_and_garbage_are_refused() -> anyhow::Result<()> {
     assert!(matches!(Model::load(&dir.path().join("missing.chad")), Err(ModelError::Io { .. })));
     Ok(())
 }
+
+/// Flips one byte of the file at `at` (counted from the end when negative).
+fn flip_byte(path: &std::path::Path, at: i64) -> anyhow::Result<()> {
+    let mut bytes = std::fs::read(path)?;
+    let i = if at < 0 { bytes.len() - at.unsigned_abs() as usize } else { at as usize };
+    bytes[i] ^= 0x10;
+    std::fs::write(path, bytes)?;
+    Ok(())
+}
+
+#[test]
+fn a_flipped_or_cut_model_file_is_refused_as_damaged_and_an_older_file_without_checksum_loads() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let path = dir.path().join("m.chad");
+    tiny_model(&path)?;
+    // A byte of the last tensor's data (the file ends with tensor bytes).
+    let flipped = dir.path().join("flipped.chad");
+    std::fs::copy(&path, &flipped)?;
+    flip_byte(&flipped, -7)?;
+    match Model::load(&flipped) {
+        Err(e @ ModelError::Damaged { .. }) => {
+            let msg = e.to_string();
+            assert!(msg.contains("flipped.chad") && msg.contains("damaged"), "{msg}");
+        }
+        other => panic!("expected Damaged, got {:?}", other.err()),
+    }
+    // Cut short: the tensors no longer fit the header.
+    let cut = dir.path().join("cut.chad");
+    let bytes = std::fs::read(&path)?;
+    std::fs::write(&cut, &bytes[..bytes.len() - 100])?;
+    assert!(matches!(Model::load(&cut), Err(ModelError::Damaged { .. })), "{:?}", Model::load(&cut).err());
+    // A file written before checksums (metadata only, same tensors) still loads, unchecked.
+    let old = dir.path().join("old.chad");
+    std::fs::copy(&path, &old)?;
+    rewrite_meta(&old, |_| {})?;
+    assert_eq!(Model::load(&old)?.0.codes, Model::load(&path)?.0.codes);
+    Ok(())
+}
+
+#[test]
+fn resuming_from_a_damaged_checkpoint_refuses_keeps_it_and_says_how_to_start_over() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("m.chad");
+    let clip = common::moving_blob_clip(32, 10, (10.0, 10.0), (1.0, 0.5));
+    let cfg = TrainConfig { z_dim: 6, batch: 8, start_frames: 10, final_epochs: 3, field_res: 8, ..TrainConfig::default() };
+    // Cancel after the second step: the checkpoint is written, no model.
+    let mut steps = 0;
+    let r = train(&clip, "synthetic", &cfg, &out, false, &mut |_| {
+        steps += 1;
+        steps < 2
+    });
+    assert!(matches!(r, Err(ModelError::Cancelled)));
+    let ckpt = chad::model::train::checkpoint_path(&out);
+    flip_byte(&ckpt, -3)?;
+    let before = std::fs::read(&ckpt)?;
+    match train(&clip, "synthetic", &cfg, &out, true, &mut |_| true) {
+        Err(e @ ModelError::Damaged { .. }) => assert!(e.to_string().contains("delete it, and training starts over"), "{e}"),
+        other => panic!("expected Damaged, got {:?}", other.err()),
+    }
+    assert_eq!(std::fs::read(&ckpt)?, before, "the damaged checkpoint was changed");
+    assert!(!out.exists());
+    Ok(())
+}

@@ -26,6 +26,9 @@ use crate::video::{Preprocess, SourceKind};
 pub const FORMAT_VERSION: u32 = 1;
 const MAGIC: &str = "chad-model";
 const META_KEY: &str = "chad";
+/// Header key of the checksum of the metadata and every tensor ([`checksum`]); files written
+/// before it existed have none and load unchecked.
+const CHECKSUM_KEY: &str = "chad.checksum";
 
 /// What the model was trained from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -205,7 +208,9 @@ impl Model {
             })
             .collect::<Result<_, ModelError>>()?;
         let meta = serde_json::to_string(&self.meta).map_err(|e| ModelError::Data(format!("metadata: {e}")))?;
-        let bytes = safetensors::tensor::serialize(views, Some(HashMap::from([(META_KEY.to_string(), meta)])))
+        let sum = checksum(&meta, tensors.iter().map(|(n, (dt, shape, bytes))| (n.as_str(), *dt, shape.as_slice(), bytes.as_slice())));
+        let header = HashMap::from([(META_KEY.to_string(), meta), (CHECKSUM_KEY.to_string(), sum)]);
+        let bytes = safetensors::tensor::serialize(views, Some(header))
             .map_err(|e| ModelError::Data(format!("serialising {}: {e}", path.display())))?;
         Ok(crate::fs::write_atomic(path, &bytes)?)
     }
@@ -216,10 +221,27 @@ impl Model {
         let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
         let not_model = |why: String| ModelError::NotAModel { path: path.to_path_buf(), why };
         let incompatible = |why: String| ModelError::Incompatible { path: path.to_path_buf(), why };
-        let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| not_model(format!("not a safetensors file: {e}")))?;
+        let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| match e {
+            // A header that parses but promises more bytes than the file has: cut short.
+            safetensors::SafeTensorError::MetadataIncompleteBuffer => {
+                ModelError::Damaged { path: path.to_path_buf(), why: "it is shorter than its header says".into() }
+            }
+            e => not_model(format!("not a safetensors file: {e}")),
+        })?;
         let json = header.metadata().as_ref().and_then(|m| m.get(META_KEY)).ok_or_else(|| not_model("no CHAD metadata".into()))?;
         let meta = parse_meta(path, json)?;
-        let st = SafeTensors::deserialize(&bytes).map_err(|e| not_model(e.to_string()))?;
+        let st = SafeTensors::deserialize(&bytes).map_err(|e| ModelError::Damaged { path: path.to_path_buf(), why: e.to_string() })?;
+        if let Some(want) = header.metadata().as_ref().and_then(|m| m.get(CHECKSUM_KEY)) {
+            let mut views = st.tensors();
+            views.sort_by(|a, b| a.0.cmp(&b.0));
+            let got = checksum(json, views.iter().map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())));
+            if &got != want {
+                return Err(ModelError::Damaged {
+                    path: path.to_path_buf(),
+                    why: "its contents do not match the checksum written with it".into(),
+                });
+            }
+        }
         let mut all: BTreeMap<String, Tensor> = BTreeMap::new();
         for (name, view) in st.tensors() {
             let values = view_to_f32(&view).map_err(&incompatible)?;
@@ -317,6 +339,21 @@ impl ModelMeta {
             .ok_or_else(|| not_model("no CHAD metadata".into()))?;
         parse_meta(path, json)
     }
+}
+
+/// FNV-1a (64 bit) over the metadata string and every tensor's name, type, shape and bytes, in
+/// name order, as `fnv1a64:<16 hex digits>`: any flipped byte of a model file changes it.
+fn checksum<'a>(meta: &str, tensors: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>) -> String {
+    fn eat(h: u64, bytes: &[u8]) -> u64 {
+        bytes.iter().fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+    }
+    let mut h = eat(0xcbf2_9ce4_8422_2325, meta.as_bytes());
+    for (name, dtype, shape, bytes) in tensors {
+        h = eat(h, name.as_bytes());
+        h = eat(h, format!("{dtype:?}{shape:?}").as_bytes());
+        h = eat(h, bytes);
+    }
+    format!("fnv1a64:{h:016x}")
 }
 
 fn f32_bytes(v: &[f32]) -> Vec<u8> {

@@ -40,6 +40,10 @@ pub enum ModelError {
     #[error("{path}: {why}")]
     Incompatible { path: std::path::PathBuf, why: String },
     #[error(
+        "{path} is damaged ({why}): a byte was changed or the file was cut short after it was written. Restore it from a copy or train it again (a damaged checkpoint: delete it, and training starts over)"
+    )]
+    Damaged { path: std::path::PathBuf, why: String },
+    #[error(
         "training diverged: the loss became {value} at step {step}; the last good checkpoint is kept at {checkpoint}. Try a lower --lr"
     )]
     NonFinite { step: u64, value: f32, checkpoint: String },
