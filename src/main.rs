@@ -5,6 +5,7 @@ mod cli;
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
+    quiet_vulkan_device_select();
     let parsed = cli::Cli::parse();
     match cli::run(parsed) {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -12,5 +13,18 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {err:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// Mesa's implicit Vulkan layer `VK_LAYER_MESA_device_select` connects to a Wayland display
+/// while the adapters are listed, and without a Wayland session libwayland prints
+/// "error: XDG_RUNTIME_DIR is invalid or not set" for every listing, an error that is none: the
+/// layer only reorders GPUs, which wgpu does itself. Outside a Wayland session it is switched
+/// off through its documented `NODEVICE_SELECT=1`, unless the user set that variable. Runs
+/// first in `main`, before any other thread exists.
+fn quiet_vulkan_device_select() {
+    let wayland = std::env::var_os("WAYLAND_DISPLAY").is_some() || std::env::var_os("WAYLAND_SOCKET").is_some();
+    if cfg!(target_os = "linux") && !wayland && std::env::var_os("NODEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
     }
 }

@@ -1,6 +1,7 @@
-//! A real window under Xvfb: `chad edit --screenshot` starts the editor on the built-in demo,
-//! renders until the animation is on screen, writes a screenshot and exits 0; the image must
-//! not be blank. Needs `xvfb-run` (installed by `.ci/run`); without it the test is skipped,
+//! A real window under Xvfb: `chad --screenshot` (the README's usage line, no subcommand)
+//! starts the editor on the built-in demo, renders until the animation is on screen, writes a
+//! screenshot and exits 0; the image must not be blank, and a healthy start prints no `error:`
+//! line (no XDG_RUNTIME_DIR, as in a bare X session). Needs `xvfb-run` (installed by `.ci/run`); without it the test is skipped,
 //! unless `CI=true`.
 // Helpers of the tests: a failed unwrap is a failed test.
 #![allow(clippy::unwrap_used)]
@@ -18,12 +19,16 @@ fn editor_starts_on_the_demo_and_writes_a_screenshot() {
     }
     let dir = tempfile::tempdir().unwrap();
     let shot = dir.path().join("shot.png");
+    let stderr = dir.path().join("stderr.txt");
     let mut child = Command::new("xvfb-run")
         .args(["-a", "-s", "-screen 0 1280x800x24"])
         .arg(env!("CARGO_BIN_EXE_chad"))
-        .args(["edit", "--screenshot"])
+        .arg("--screenshot")
         .arg(&shot)
-        .env("XDG_RUNTIME_DIR", dir.path())
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("WAYLAND_DISPLAY")
+        .env_remove("NODEVICE_SELECT")
+        .stderr(std::fs::File::create(&stderr).unwrap())
         .spawn()
         .expect("start xvfb-run");
     let t0 = std::time::Instant::now();
@@ -37,7 +42,10 @@ fn editor_starts_on_the_demo_and_writes_a_screenshot() {
         }
         std::thread::sleep(Duration::from_millis(100));
     };
-    assert!(status.success(), "chad edit --screenshot failed: {status}");
+    let printed = std::fs::read_to_string(&stderr).unwrap();
+    assert!(status.success(), "chad --screenshot failed: {status}\n{printed}");
+    let errors: Vec<&str> = printed.lines().filter(|l| l.trim_start().to_lowercase().starts_with("error")).collect();
+    assert!(errors.is_empty(), "a healthy start printed errors:\n{}", errors.join("\n"));
     let img = image::open(&shot).expect("a PNG screenshot").to_rgb8();
     assert!(img.width() >= 800 && img.height() >= 500, "{}x{}", img.width(), img.height());
     // Not blank: many distinct colours (the demo's face), not one background.
