@@ -88,7 +88,7 @@ fn non_finite_gan_loss_stops_with_checkpoint() -> anyhow::Result<()> {
 
 #[test]
 fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
-    use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes, SynthError};
+    use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes, Structure, SynthError};
     use chad::keys::Key;
     let dir = tempfile::tempdir()?;
     let (clip, mut model) = manifold(dir.path())?;
@@ -105,7 +105,7 @@ fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
     let gan = synthesize(&model, &with(Method::Gan, DetailParams::default()), &span, &mut times)?;
     for align in [Align::Flow, Align::Manifold] {
         // λ → ∞: the blend returns the generated frame (clamped to [0, 1]).
-        let params = DetailParams { lambda: f32::INFINITY, k: 3, align, ..DetailParams::default() };
+        let params = DetailParams { lambda: f32::INFINITY, k: 3, align, structure: Structure::Gan, ..DetailParams::default() };
         let detail = synthesize(&model, &with(Method::Detail, params.clone()), &span, &mut times)?;
         for (d, g) in detail.iter().zip(&gan) {
             assert!(d.iter().zip(g).all(|(x, y)| (x - y.clamp(0.0, 1.0)).abs() < 1e-5));

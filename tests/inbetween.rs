@@ -7,8 +7,8 @@
 
 mod common;
 
-use chad::inbetween::warp::{along_with, WarpOptions};
-use chad::inbetween::{synthesize, Method, Render, Span, StageTimes};
+use chad::inbetween::warp::{along_with, Sampling, WarpOptions};
+use chad::inbetween::{detail_parts, synthesize, DetailParams, Method, Render, Span, StageTimes, Structure, SynthError};
 use chad::keys::Key;
 use chad::model::Model;
 use chad::pixels::planar;
@@ -33,7 +33,10 @@ fn flow_refinement_and_the_flow_method_find_the_motion_the_tiny_manifold_misses(
     let flow = FlowParams::default();
     let plain = along_with(&model, &span, &cpu, &WarpOptions::PLAIN, &flow).expect("plain");
     let refined = along_with(&model, &span, &cpu, &WarpOptions { refine: true, ..WarpOptions::PLAIN }, &flow).expect("refined");
-    let bicubic = along_with(&model, &span, &cpu, &WarpOptions { refine: true, trusted: false, bicubic: true }, &flow).expect("bicubic");
+    let bicubic = along_with(&model, &span, &cpu, &WarpOptions { refine: true, sampling: Sampling::Bicubic, ..WarpOptions::PLAIN }, &flow)
+        .expect("bicubic");
+    let bspline = along_with(&model, &span, &cpu, &WarpOptions { refine: true, sampling: Sampling::Bspline, ..WarpOptions::PLAIN }, &flow)
+        .expect("bspline");
     let by_flow = synthesize(&model, &Render::new(Method::Flow), &span, &mut StageTimes::default()).expect("flow");
     let (e_plain, e_refined, e_bicubic, e_flow) =
         (mean_abs(&plain[1], &truth), mean_abs(&refined[1], &truth), mean_abs(&bicubic[1], &truth), mean_abs(&by_flow[1], &truth));
@@ -41,8 +44,46 @@ fn flow_refinement_and_the_flow_method_find_the_motion_the_tiny_manifold_misses(
     assert!(e_bicubic < 0.6 * e_plain, "bicubic refinement did not help: {e_plain} -> {e_bicubic}");
     assert!(e_flow < 0.6 * e_plain, "the flow method is no better than the tiny manifold: {e_flow} vs {e_plain}");
     // The keys themselves are returned exactly, whatever the options.
-    for out in [&plain, &refined, &bicubic, &by_flow] {
+    assert!(mean_abs(&bspline[1], &truth) < 0.6 * e_plain, "B-spline refinement did not help");
+    for out in [&plain, &refined, &bicubic, &bspline, &by_flow] {
         assert_eq!(out[0], planar(&a.pixels, 128));
         assert_eq!(out[2], planar(&b.pixels, 128));
     }
+}
+
+#[test]
+fn detail_on_the_warp_structure_takes_the_nearer_keys_detail_and_needs_no_generator() {
+    let (frames, model_path) = common::editor_fixture();
+    let (mut model, _) = Model::load(model_path).expect("model");
+    model.gan = None;
+    let clip = chad::video::load_clip(frames, &chad::video::Preprocess::default(), true, &mut |_, _| true).expect("clip");
+    let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let (a, b) = (key(2), key(6));
+    let ts = [0.25f32, 0.75];
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let parts = chad::inbetween::warp::parts(&model, &span, &chad::gpu::Backend::Cpu, &WarpOptions::default(), &FlowParams::default())
+        .expect("warp parts");
+    // Keys only, no smoothness, no dissolve, no trust mask: the data term alone picks the key
+    // nearer in t (its distance from the blend is t or 1 − t times the keys' difference), and
+    // the pair is that key as the warp placed it over the warp's in-between.
+    let detail = DetailParams { k: 0, beta: 0.0, trust: false, dissolve: 1, structure: Structure::Warp, ..DetailParams::default() };
+    let how = Render { method: Method::Detail, detail: detail.clone(), frames: Some(&clip), ..Render::default() };
+    let pairs = detail_parts(&model, &how, &span, &mut StageTimes::default()).expect("detail on warp without γ");
+    assert_eq!(pairs[0], (parts[0].a.clone(), parts[0].blend()));
+    assert_eq!(pairs[1], (parts[1].b.clone(), parts[1].blend()));
+    // The warp in-between is the warp method's frame.
+    let warp = synthesize(&model, &Render::new(Method::Warp), &span, &mut StageTimes::default()).expect("warp");
+    assert_eq!(pairs[0].1, warp[0]);
+    // λ → ∞ is the structure itself; with neighbours and the defaults it still needs no γ.
+    let how = Render { detail: DetailParams { lambda: f32::INFINITY, ..DetailParams::default() }, ..how };
+    let out = synthesize(&model, &how, &span, &mut StageTimes::default()).expect("detail, defaults");
+    for (o, w) in out.iter().zip(&warp) {
+        assert!(o.iter().zip(w).all(|(x, y)| (x - y).abs() < 1e-5));
+    }
+    // On γ's structure the missing generator is named; without the clip, the clip.
+    let on_gan = Render { detail: DetailParams { structure: Structure::Gan, ..detail }, ..how.clone() };
+    assert!(matches!(synthesize(&model, &on_gan, &span, &mut StageTimes::default()), Err(SynthError::NoGenerator)));
+    let no_clip = Render { frames: None, ..how };
+    assert!(matches!(synthesize(&model, &no_clip, &span, &mut StageTimes::default()), Err(SynthError::NeedsFrames)));
 }

@@ -8,8 +8,8 @@ use anyhow::Context;
 use clap::Args;
 
 use chad::gpu::{Backend, GpuContext};
-use chad::inbetween::warp::WarpOptions;
-use chad::inbetween::{Align, DetailParams, Method};
+use chad::inbetween::warp::{Sampling, WarpOptions};
+use chad::inbetween::{Align, DetailParams, Method, Structure};
 use chad::keys::{self, Keyframe};
 use chad::model::Model;
 use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, PathKind, Segment, TimedKey};
@@ -68,17 +68,24 @@ pub struct InterpolateArgs {
     #[arg(long, requires = "from")]
     pub include_keys: bool,
     /// How in-betweens are drawn: `warp` (the keyframes warped by the manifold's fields),
-    /// `gan` (the generator's frames), `detail` (the generator's frames with real detail from
-    /// the nearest training frames, blended by --lambda) or `crossfade` (a plain dissolve).
+    /// `gan` (the generator's frames), `detail` (the warp's or the generator's frames, see
+    /// --structure, with real detail from the keys and the nearest training frames, blended by
+    /// --lambda), `flow` (optical flow between the keys) or `crossfade` (a plain dissolve).
     #[arg(long, value_enum, default_value_t = Method::default())]
     pub method: Method,
     /// Warp: refine the manifold's alignment of the two keys by optical flow (DIS between the
     /// warped keys): right on fast moves the learned field misses; `false` is the paper's warp.
     #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().refine)]
     pub refine: bool,
-    /// Warp: bicubic (Catmull–Rom) sampling of the keys, a little sharper (on the CPU).
-    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().bicubic)]
-    pub bicubic: bool,
+    /// Warp: how the keys are resampled: `bilinear` (the paper's; on the GPU with --gpu),
+    /// `bicubic` (Catmull–Rom) or `bspline` (cubic B-spline interpolation, the sharpest); the
+    /// last two on the CPU.
+    #[arg(long, value_enum, default_value_t = WarpOptions::default().sampling)]
+    pub sampling: Sampling,
+    /// Warp, with --refine: per-pixel visibility weights for the two keys (from the
+    /// forward–backward check of the flows between them) instead of the (1 − t, t) blend.
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().visibility)]
+    pub visibility: bool,
     /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
     /// detail, large keeps more of the generated frame.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
@@ -97,6 +104,10 @@ pub struct InterpolateArgs {
     /// PSNR on the demo) and is ~20× cheaper.
     #[arg(long, value_enum, default_value_t = DetailParams::default().align)]
     pub align: Align,
+    /// Detail transfer: the frame the detail goes onto, the `warp` in-between (no generator
+    /// needed; the keys as the warp placed them are candidates too) or the generator's (`gan`).
+    #[arg(long, value_enum, default_value_t = DetailParams::default().structure)]
+    pub structure: Structure,
     /// Where the warps run: `off` (the CPU), `on` (a GPU adapter, or fail) or `auto` (a GPU
     /// when an adapter is found, else the CPU). Results are identical. On a machine whose only
     /// adapter is a software one (lavapipe) the CPU is faster, hence the default.
@@ -110,12 +121,20 @@ pub struct InterpolateArgs {
 impl InterpolateArgs {
     /// The detail-transfer settings the flags give.
     fn detail(&self) -> DetailParams {
-        DetailParams { k: self.k, alpha: self.alpha, beta: self.beta, lambda: self.lambda, align: self.align, ..DetailParams::default() }
+        DetailParams {
+            k: self.k,
+            alpha: self.alpha,
+            beta: self.beta,
+            lambda: self.lambda,
+            align: self.align,
+            structure: self.structure,
+            ..DetailParams::default()
+        }
     }
 
     /// The warp settings the flags give.
     fn warp(&self) -> WarpOptions {
-        WarpOptions { refine: self.refine, bicubic: self.bicubic, ..WarpOptions::default() }
+        WarpOptions { refine: self.refine, sampling: self.sampling, visibility: self.visibility, ..WarpOptions::default() }
     }
 
     /// The manifold-path settings the flags give.
@@ -146,7 +165,8 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         _ => None,
     };
     let detail = args.detail();
-    anyhow::ensure!(args.lambda >= 0.0 && args.k >= 1, "--lambda must be 0 or more and --k at least 1");
+    anyhow::ensure!(args.lambda >= 0.0, "--lambda must be 0 or more");
+    anyhow::ensure!(args.k >= 1 || args.structure == Structure::Warp, "--k must be at least 1 on the generator's structure");
     let backend = match args.gpu {
         GpuChoice::Off => Backend::Cpu,
         GpuChoice::Auto => Backend::auto(),
@@ -213,8 +233,8 @@ mod tests {
         let Cmd { args } = Cmd::parse_from(["chad", "--model", "m.chad", "--out", "out", "--keys", "1@0,2@3"]);
         let (detail, want) = (args.detail(), DetailParams::default());
         assert_eq!(
-            (detail.k, detail.alpha, detail.beta, detail.lambda, detail.align),
-            (want.k, want.alpha, want.beta, want.lambda, want.align)
+            (detail.k, detail.alpha, detail.beta, detail.lambda, detail.align, detail.structure),
+            (want.k, want.alpha, want.beta, want.lambda, want.align, want.structure)
         );
         assert_eq!(args.manifold(), ManifoldOptions::default());
         assert_eq!(args.warp(), WarpOptions::default());

@@ -1,8 +1,9 @@
 //! `chad bench-synth`: the synthesis figures.
 //! - With `--model` (a model trained with `--holdout-gaps`): per gap size, mean PSNR, SSIM and
 //!   sharpness of the in-betweens of every held-out gap against the true frames, per method
-//!   (DIS flow, crossfade, warp; with a generator also gan and detail with flow or manifold
-//!   alignment at several λ), and each method's paired PSNR difference from the flow row.
+//!   (DIS flow, crossfade, warp, detail on the warp's structure and its ablations; with a
+//!   generator also gan and detail on γ's frame), and each method's paired PSNR difference from
+//!   the flow row.
 //! - With `--timing`: time per in-between, stage by stage, at 128² and 256², on random-weight
 //!   networks (timings do not depend on the weights), and one λ re-blend of a 256² frame.
 
@@ -12,8 +13,8 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use chad::inbetween::warp::WarpOptions;
-use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes};
+use chad::inbetween::warp::{Sampling, WarpOptions};
+use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes, Structure};
 use chad::keys::{self, Key};
 use chad::model::gan::{Generator, GeneratorConfig};
 use chad::model::Model;
@@ -86,23 +87,40 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         plain("flow (DIS, Super SloMo)", Method::Flow),
         plain("crossfade", Method::Crossfade),
         plain("warp (paper)", Method::Warp),
-        Variant { warp: WarpOptions { bicubic: true, ..WarpOptions::PLAIN }, ..plain("warp, bicubic", Method::Warp) },
+        Variant { warp: WarpOptions { sampling: Sampling::Bicubic, ..WarpOptions::PLAIN }, ..plain("warp, bicubic", Method::Warp) },
         Variant { warp: WarpOptions { refine: true, ..WarpOptions::PLAIN }, ..plain("warp + flow", Method::Warp) },
         Variant { warp: WarpOptions { refine: true, trusted: true, ..WarpOptions::PLAIN }, ..plain("warp + trusted flow", Method::Warp) },
         Variant {
-            warp: WarpOptions { refine: true, bicubic: true, ..WarpOptions::PLAIN },
-            ..plain("warp + flow, bicubic (default)", Method::Warp)
+            warp: WarpOptions { refine: true, sampling: Sampling::Bicubic, ..WarpOptions::PLAIN },
+            ..plain("warp + flow, bicubic", Method::Warp)
         },
+        Variant { warp: WarpOptions::default(), ..plain("warp + flow, B-spline (default)", Method::Warp) },
+        Variant { warp: WarpOptions { visibility: true, ..WarpOptions::default() }, ..plain("  + visibility weights", Method::Warp) },
     ];
+    // Detail transfer on the warp's structure (the default warp), at each λ; then its ablations.
+    let on_warp = |name: String, detail: DetailParams| Variant { detail, warp: WarpOptions::default(), ..plain(&name, Method::Detail) };
+    let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);
+    for &lambda in &lambdas {
+        variants.push(on_warp(format!("detail on warp λ={lambda}"), DetailParams { lambda, k: args.k, ..DetailParams::default() }));
+    }
+    let base = DetailParams { lambda: mid, k: args.k, ..DetailParams::default() };
+    let bicubic = WarpOptions { sampling: Sampling::Bicubic, ..WarpOptions::default() };
+    variants.push(Variant { warp: bicubic, ..on_warp(format!("  bicubic λ={mid}"), base.clone()) });
+    variants.push(on_warp(format!("  keys only (k=0) λ={mid}"), DetailParams { k: 0, ..base.clone() }));
+    variants.push(on_warp(format!("  flow-aligned λ={mid}"), DetailParams { align: Align::Flow, ..base.clone() }));
+    variants.push(on_warp(format!("  no trust mask λ={mid}"), DetailParams { trust: false, ..base.clone() }));
+    variants.push(on_warp(format!("  no dissolve λ={mid}"), DetailParams { dissolve: 1, ..base }));
     if model.gan.is_some() {
         variants.push(plain("gan", Method::Gan));
+        let on_gan = DetailParams { structure: Structure::Gan, k: args.k, ..DetailParams::default() };
         for &lambda in &lambdas {
-            let detail = DetailParams { lambda, k: args.k, align: Align::Flow, ..DetailParams::default() };
-            variants.push(Variant { detail, ..plain(&format!("detail flow λ={lambda}"), Method::Detail) });
+            let detail = DetailParams { lambda, align: Align::Flow, ..on_gan.clone() };
+            variants.push(Variant { detail, ..plain(&format!("detail on gan, flow λ={lambda}"), Method::Detail) });
         }
-        let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);
-        let detail = DetailParams { lambda: mid, k: args.k, align: Align::Manifold, ..DetailParams::default() };
-        variants.push(Variant { detail, ..plain(&format!("detail manifold λ={mid}"), Method::Detail) });
+        let detail = DetailParams { lambda: mid, align: Align::Manifold, ..on_gan.clone() };
+        variants.push(Variant { detail, ..plain(&format!("detail on gan, manifold λ={mid}"), Method::Detail) });
+        let detail = DetailParams { lambda: mid, align: Align::Manifold, trust: false, dissolve: 1, ..on_gan };
+        variants.push(Variant { detail, ..plain(&format!("  paper (no trust/dissolve) λ={mid}"), Method::Detail) });
     }
     // scores[variant][gap]
     let mut scores = vec![vec![GapScore::default(); gaps.len()]; variants.len()];
@@ -196,7 +214,7 @@ fn timing(res: usize, k: usize) -> anyhow::Result<()> {
     let mut warp_times = StageTimes::default();
     synthesize(&model, &Render::new(Method::Warp), &span, &mut warp_times)?;
     // One untimed run first: the first pass pays for allocator and thread-pool warm-up.
-    let detail = DetailParams { k, align: Align::Flow, ..DetailParams::default() };
+    let detail = DetailParams { k, align: Align::Flow, structure: Structure::Gan, ..DetailParams::default() };
     let how = Render { method: Method::Detail, detail, frames: Some(&clip), ..Render::default() };
     synthesize(&model, &how, &span, &mut StageTimes::default())?;
     let mut t = StageTimes::default();

@@ -1,54 +1,97 @@
-//! `detail`: detail transfer (paper §3.3.1). For each in-between: the k nearest training
-//! frames in Z, each warped onto γ's frame (by dense optical flow, or by the manifold's own
-//! field x(z) − x(z_s)); a min-cost path through those candidates from key A to key B
-//! (α·data + β·smoothness); a screened-Poisson blend of the chosen candidate (detail) with γ's
-//! frame (structure), weighted by λ.
+//! `detail`: detail transfer (paper §3.3.1). For each in-between a *structure* frame (the
+//! screened-Poisson target) and candidates that carry real detail: the k nearest training
+//! frames in Z, each aligned onto the structure (by dense optical flow, or by the manifold's
+//! own field x(z) − x(z_s)), and, on the warp's structure, both keys as the warp placed them; a
+//! min-cost path through those candidates from key A to key B (α·data + β·smoothness); where
+//! the chosen candidate changes, its detail dissolves over a few frames instead of switching;
+//! and a screened-Poisson blend of the chosen detail (source) with the structure (target),
+//! weighted by λ. Where a candidate's alignment is not trusted (its low-pass residual from the
+//! structure is large) the source falls back to the structure itself, so no misplaced edge is
+//! transferred there.
 
-use super::{generate, split, timed, Span, StageTimes, SynthError};
+use super::warp::{self, WarpPart};
+use super::{generate, split, timed, Render, Span, StageTimes, SynthError};
 use crate::model::warp::warp_cpu;
 use crate::model::Model;
 use crate::pixels::planar;
 use crate::synth::{blend, flow, knn, select};
 use crate::video::Clip;
 
-/// How detail-transfer candidates are aligned with the generated frame.
+/// How detail-transfer candidates are aligned with the structure frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Align {
-    /// Dense optical flow (DIS) from the generated frame to the candidate.
+    /// Dense optical flow (DIS) from the structure frame to the candidate.
     Flow,
     /// The manifold's own displacement x(z) − x(z_s).
     Manifold,
 }
 
+/// What detail is transferred onto: the screened-Poisson target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Structure {
+    /// The warp in-between (the warp method's frame): real colours and shapes; the keys as the
+    /// warp placed them are candidates too. Needs no generator.
+    #[default]
+    Warp,
+    /// The generator's frame γ(x(z)) (the paper).
+    Gan,
+}
+
+impl Structure {
+    /// The command-line (and file) name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Warp => "warp",
+            Self::Gan => "gan",
+        }
+    }
+}
+
 /// Detail-transfer settings.
 #[derive(Debug, Clone)]
 pub struct DetailParams {
+    /// Nearest training frames per in-between (besides the keys, on the warp's structure).
     pub k: usize,
     pub alpha: f32,
     pub beta: f32,
     pub lambda: f32,
     pub align: Align,
     pub flow: flow::FlowParams,
+    pub structure: Structure,
+    /// Fall back to the structure where a candidate's alignment is not trusted.
+    pub trust: bool,
+    /// Frames over which a change of the chosen candidate dissolves (≤ 1: switch at once).
+    pub dissolve: usize,
 }
 
 impl Default for DetailParams {
     fn default() -> Self {
-        Self { k: 4, alpha: 1.0, beta: 1.0, lambda: 0.2, align: Align::Manifold, flow: flow::FlowParams::default() }
+        Self {
+            k: 4,
+            alpha: 1.0,
+            beta: 1.0,
+            lambda: 0.2,
+            align: Align::Manifold,
+            flow: flow::FlowParams::default(),
+            structure: Structure::Warp,
+            trust: true,
+            dissolve: 4,
+        }
     }
 }
 
-/// A blend's source (the chosen real frame, warped) and target (the generated frame).
+/// A blend's source (the chosen real detail, aligned) and target (the structure frame).
 pub type BlendPair = (Vec<f32>, Vec<f32>);
 
-/// The detail-transfer in-betweens of `span`, blended at `params.lambda`.
+/// The detail-transfer in-betweens of `span`, blended at `how.detail.lambda`.
 ///
 /// # Errors
-/// [`SynthError::NoGenerator`] for a model without γ, decoder failures.
-pub fn detail(model: &Model, clip: &Clip, span: &Span, params: &DetailParams, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
-    let generated = generate(model, span.codes, times)?;
-    let parts = detail_parts(model, clip, span, &generated, params, times)?;
-    Ok(blend_parts(&parts, model.meta.res(), params.lambda, times))
+/// As [`detail_parts`].
+pub fn detail(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+    let parts = detail_parts(model, how, span, times)?;
+    Ok(blend_parts(&parts, model.meta.res(), how.detail.lambda, times))
 }
 
 /// Blends each detail pair at λ (one-shot screened-Poisson solves, clamped to [0, 1]).
@@ -65,51 +108,241 @@ fn blend_parts(parts: &[BlendPair], res: usize, lambda: f32, times: &mut StageTi
     })
 }
 
-/// Detail transfer up to the blend: for each in-between, the chosen real frame warped onto
-/// the generated frame (the blend's source) and the generated frame (its target), so that a
-/// caller can keep their spectra and re-blend at any λ. `generated` is γ's output for
-/// `span.codes`.
+/// Where a candidate's detail comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Source {
+    /// Key A or B as the warp placed it.
+    KeyA,
+    KeyB,
+    /// A training frame aligned onto the structure.
+    Frame(usize),
+}
+
+/// Detail transfer up to the blend: for each in-between, the chosen real detail aligned with
+/// the structure frame (the blend's source) and the structure frame (its target), so that a
+/// caller can keep their spectra and re-blend at any λ. Uses `how.detail`, `how.warp` (the
+/// warp's structure), `how.backend` and the training clip `how.frames`.
 ///
 /// # Errors
-/// Decoder failures.
-pub fn detail_parts(
-    model: &Model,
-    clip: &Clip,
-    span: &Span,
-    generated: &[Vec<f32>],
-    params: &DetailParams,
-    times: &mut StageTimes,
-) -> Result<Vec<BlendPair>, SynthError> {
+/// [`SynthError::NoGenerator`] on γ's structure for a model without γ,
+/// [`SynthError::NeedsFrames`] without the training clip, decoder failures.
+pub fn detail_parts(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<BlendPair>, SynthError> {
+    let clip = how.frames.ok_or(SynthError::NeedsFrames)?;
+    let params = &how.detail;
     let res = model.meta.res();
-    let k = model.k();
-    let codes = span.codes;
-    let neighbours: Vec<Vec<usize>> = timed(&mut times.knn, || {
-        codes
-            .iter()
-            .map(|z| {
-                knn::knn_excluding(&model.codes, k, z, params.k.max(1), |i| model.meta.is_held_out(i)).into_iter().map(|(i, _)| i).collect()
-            })
-            .collect()
-    });
-    let mut candidates: Vec<Vec<Vec<f32>>> = Vec::with_capacity(codes.len());
+    let (targets, keyed): (Vec<Vec<f32>>, Option<Vec<WarpPart>>) = match params.structure {
+        Structure::Gan => (generate(model, span.codes, times)?, None),
+        Structure::Warp => {
+            let parts = timed(&mut times.warp, || warp::parts(model, span, how.backend(), &how.warp, &params.flow))?;
+            (parts.iter().map(WarpPart::blend).collect(), Some(parts))
+        }
+    };
+    let neighbours = nearest(model, span, params, keyed.is_some(), times);
+    // candidates[i]: (where from, aligned image) for in-between i.
+    let mut candidates: Vec<Vec<(Source, Vec<f32>)>> = Vec::with_capacity(targets.len());
     for (i, near) in neighbours.iter().enumerate() {
-        let sources: Vec<Vec<f32>> = near.iter().map(|&s| planar(clip.frame(s), res)).collect();
-        let fields: Vec<Vec<f32>> = match params.align {
-            Align::Flow => {
-                timed(&mut times.flow, || sources.iter().map(|src| flow::dis_flow(&generated[i], src, 3, res, res, &params.flow)).collect())
-            }
-            Align::Manifold => {
-                let mut all = codes[i].clone();
-                for &s in near {
-                    all.extend_from_slice(model.code(s));
-                }
-                let f = timed(&mut times.decoder, || model.fields(&all).and_then(|f| split(&f, near.len() + 1)))?;
-                f[1..].iter().map(|xs| f[0].iter().zip(xs).map(|(p, q)| p - q).collect()).collect()
-            }
-        };
-        candidates.push(timed(&mut times.warp, || sources.iter().zip(&fields).map(|(src, u)| warp_cpu(src, 3, res, res, u)).collect()));
+        let mut c: Vec<(Source, Vec<f32>)> = Vec::with_capacity(near.len() + 2);
+        if let Some(parts) = &keyed {
+            c.push((Source::KeyA, parts[i].a.clone()));
+            c.push((Source::KeyB, parts[i].b.clone()));
+        }
+        let aligned = align_frames(model, clip, near, &span.codes[i], &targets[i], params, times)?;
+        c.extend(near.iter().map(|&s| Source::Frame(s)).zip(aligned));
+        candidates.push(c);
     }
     let (fa, fb) = span.planar_keys(res);
-    let choice = timed(&mut times.path, || select::select_candidates(generated, &candidates, &fa, &fb, params.alpha, params.beta));
-    Ok(choice.iter().enumerate().map(|(i, &j)| (candidates[i][j].clone(), generated[i].clone())).collect())
+    let images: Vec<Vec<Vec<f32>>> = candidates.iter().map(|c| c.iter().map(|(_, img)| img.clone()).collect()).collect();
+    let choice = timed(&mut times.path, || select::select_candidates(&targets, &images, &fa, &fb, params.alpha, params.beta));
+    let chosen: Vec<Source> = choice.iter().zip(&candidates).map(|(&j, c)| c[j].0).collect();
+    let mut out = Vec::with_capacity(targets.len());
+    for (i, target) in targets.iter().enumerate() {
+        let mut source = vec![0.0f32; target.len()];
+        for (from, w) in dissolve_weights(&chosen, i, params.dissolve) {
+            let image = match candidates[i].iter().find(|(s, _)| *s == from) {
+                Some((_, img)) => img.clone(),
+                // A neighbour's choice that is not among this frame's candidates: align it here.
+                // (The keys are candidates of every frame on the warp's structure.)
+                None => match from {
+                    Source::Frame(s) => align_frames(model, clip, &[s], &span.codes[i], target, params, times)?.swap_remove(0),
+                    Source::KeyA | Source::KeyB => target.clone(),
+                },
+            };
+            let image = if params.trust { trusted(&image, target, res) } else { image };
+            source.iter_mut().zip(&image).for_each(|(o, v)| *o += w * v);
+        }
+        out.push((source, target.clone()));
+    }
+    Ok(out)
+}
+
+/// The k nearest training frames in Z of each in-between, held-out frames excluded, and the
+/// keys' own frames too where the keys are candidates already (`keys_included`).
+fn nearest(model: &Model, span: &Span, params: &DetailParams, keys_included: bool, times: &mut StageTimes) -> Vec<Vec<usize>> {
+    let k = model.k();
+    let is_key = |i: usize| keys_included && (model.code(i) == span.a.code.as_slice() || model.code(i) == span.b.code.as_slice());
+    timed(&mut times.knn, || {
+        span.codes
+            .iter()
+            .map(|z| {
+                if params.k == 0 {
+                    return Vec::new();
+                }
+                knn::knn_excluding(&model.codes, k, z, params.k, |i| model.meta.is_held_out(i) || is_key(i))
+                    .into_iter()
+                    .map(|(i, _)| i)
+                    .collect()
+            })
+            .collect()
+    })
+}
+
+/// Training frames `sources` aligned onto `target` (the structure of the in-between with code
+/// `code`), by flow or by the manifold's field.
+fn align_frames(
+    model: &Model,
+    clip: &Clip,
+    sources: &[usize],
+    code: &[f32],
+    target: &[f32],
+    params: &DetailParams,
+    times: &mut StageTimes,
+) -> Result<Vec<Vec<f32>>, SynthError> {
+    if sources.is_empty() {
+        return Ok(Vec::new());
+    }
+    let res = model.meta.res();
+    let images: Vec<Vec<f32>> = sources.iter().map(|&s| planar(clip.frame(s), res)).collect();
+    let fields: Vec<Vec<f32>> = match params.align {
+        Align::Flow => timed(&mut times.flow, || images.iter().map(|src| flow::dis_flow(target, src, 3, res, res, &params.flow)).collect()),
+        Align::Manifold => {
+            let mut all = code.to_vec();
+            for &s in sources {
+                all.extend_from_slice(model.code(s));
+            }
+            let f = timed(&mut times.decoder, || model.fields(&all).and_then(|f| split(&f, sources.len() + 1)))?;
+            f[1..].iter().map(|xs| f[0].iter().zip(xs).map(|(p, q)| p - q).collect()).collect()
+        }
+    };
+    Ok(timed(&mut times.warp, || images.iter().zip(&fields).map(|(src, u)| warp_cpu(src, 3, res, res, u)).collect()))
+}
+
+/// The sources whose detail in-between `i` carries, with their weights (summing to 1): the
+/// share of each chosen source over a window of `width` frames around `i` (clipped at the
+/// segment's ends), so a change of source dissolves over `width` frames.
+fn dissolve_weights(chosen: &[Source], i: usize, width: usize) -> Vec<(Source, f32)> {
+    let width = width.max(1);
+    let lo = i.saturating_sub(width / 2);
+    let hi = (lo + width).min(chosen.len());
+    let lo = hi.saturating_sub(width).min(lo);
+    let mut out: Vec<(Source, f32)> = Vec::new();
+    for s in &chosen[lo..hi] {
+        match out.iter_mut().find(|(o, _)| o == s) {
+            Some((_, w)) => *w += 1.0,
+            None => out.push((*s, 1.0)),
+        }
+    }
+    let n = (hi - lo) as f32;
+    out.iter_mut().for_each(|(_, w)| *w /= n);
+    out
+}
+
+/// Low-pass residual (mean over channels of |G∗c − G∗t|) below which an alignment is trusted
+/// fully, and above which not at all; linear between.
+const TRUST: (f32, f32) = (0.03, 0.08);
+
+/// `candidate` where its alignment with `target` is trusted, `target` where it is not, mixed
+/// smoothly between: the trust is 1 below [`TRUST`]`.0` of low-pass residual and 0 above
+/// [`TRUST`]`.1`, the low pass a Gaussian of about res/64 pixels.
+pub fn trusted(candidate: &[f32], target: &[f32], res: usize) -> Vec<f32> {
+    let hw = res * res;
+    let radius = (res / 64).max(1);
+    let mut residual = vec![0.0f32; hw];
+    for ch in 0..3 {
+        let d: Vec<f32> = candidate[ch * hw..(ch + 1) * hw].iter().zip(&target[ch * hw..(ch + 1) * hw]).map(|(c, t)| c - t).collect();
+        let low = box_blur(&box_blur(&d, res, res, radius), res, res, radius);
+        residual.iter_mut().zip(&low).for_each(|(r, l)| *r += l.abs() / 3.0);
+    }
+    let (lo, hi) = TRUST;
+    let trust: Vec<f32> = residual.iter().map(|r| ((hi - r) / (hi - lo)).clamp(0.0, 1.0)).collect();
+    candidate.iter().zip(target).enumerate().map(|(q, (c, t))| trust[q % hw] * c + (1.0 - trust[q % hw]) * t).collect()
+}
+
+/// Separable box blur of one channel (`h × w`) with radius `r`, the window clipped at the
+/// borders (each output the mean of the pixels inside).
+fn box_blur(img: &[f32], h: usize, w: usize, r: usize) -> Vec<f32> {
+    let pass = |src: &[f32], n: usize, m: usize, at: &dyn Fn(usize, usize) -> usize| -> Vec<f32> {
+        // n lines of m samples; at(line, k) is the index of sample k of a line.
+        let mut out = vec![0.0f32; src.len()];
+        for line in 0..n {
+            let mut prefix = vec![0.0f64; m + 1];
+            for k in 0..m {
+                prefix[k + 1] = prefix[k] + f64::from(src[at(line, k)]);
+            }
+            for k in 0..m {
+                let (a, b) = (k.saturating_sub(r), (k + r + 1).min(m));
+                out[at(line, k)] = ((prefix[b] - prefix[a]) / (b - a) as f64) as f32;
+            }
+        }
+        out
+    };
+    let rows = pass(img, h, w, &|y, x| y * w + x);
+    pass(&rows, w, h, &|x, y| y * w + x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_blur_is_the_brute_force_window_mean() {
+        let (h, w, r) = (5, 7, 2);
+        let img: Vec<f32> = (0..h * w).map(|i| ((i * 37) % 11) as f32).collect();
+        let got = box_blur(&img, h, w, r);
+        for y in 0..h {
+            for x in 0..w {
+                // Separable clipped windows: the mean over rows of the row means.
+                let ys = y.saturating_sub(r)..(y + r + 1).min(h);
+                let xs = x.saturating_sub(r)..(x + r + 1).min(w);
+                let rows: Vec<f32> = ys.map(|yy| xs.clone().map(|xx| img[yy * w + xx]).sum::<f32>() / xs.len() as f32).collect();
+                let want = rows.iter().sum::<f32>() / rows.len() as f32;
+                assert!((got[y * w + x] - want).abs() < 1e-4, "({y}, {x}): {} vs {want}", got[y * w + x]);
+            }
+        }
+    }
+
+    #[test]
+    fn trust_keeps_aligned_detail_and_drops_a_misplaced_patch() {
+        let res = 64;
+        let hw = res * res;
+        // Fine checkerboard detail on grey: the candidate equals the target but for a bright
+        // 16×16 patch (a misaligned object) in one corner.
+        let target: Vec<f32> = (0..3 * hw).map(|q| 0.5 + if (q % res + q / res) % 2 == 0 { 0.02 } else { -0.02 }).collect();
+        let mut candidate = target.clone();
+        for ch in 0..3 {
+            for y in 0..16 {
+                for x in 0..16 {
+                    candidate[ch * hw + y * res + x] = 0.9;
+                }
+            }
+        }
+        let out = trusted(&candidate, &target, res);
+        // Far from the patch: the candidate (= target) exactly; inside it: the target.
+        assert_eq!(out[40 * res + 40], candidate[40 * res + 40]);
+        assert!((out[8 * res + 8] - target[8 * res + 8]).abs() < 1e-6, "patch kept: {}", out[8 * res + 8]);
+    }
+
+    #[test]
+    fn a_change_of_source_dissolves_over_the_window() {
+        let (a, b) = (Source::KeyA, Source::KeyB);
+        let chosen = [a, a, a, a, b, b, b, b];
+        let w = |i: usize| dissolve_weights(&chosen, i, 4).iter().find(|(s, _)| *s == b).map_or(0.0, |(_, w)| *w);
+        let ramp: Vec<f32> = (0..8).map(w).collect();
+        assert_eq!(ramp, vec![0.0, 0.0, 0.0, 0.25, 0.5, 0.75, 1.0, 1.0]);
+        // Weights sum to one everywhere, and width 1 switches at once.
+        for i in 0..8 {
+            let s: f32 = dissolve_weights(&chosen, i, 4).iter().map(|(_, w)| w).sum();
+            assert!((s - 1.0).abs() < 1e-6);
+        }
+        assert_eq!(dissolve_weights(&chosen, 4, 1), vec![(b, 1.0)]);
+    }
 }

@@ -3,7 +3,8 @@
 //! entry point, [`synthesize`]:
 //! - [`warp`]: (1 − t)·D(f_A, x(z) − x(z_A)) + t·D(f_B, x(z) − x(z_B)) (§3.2);
 //! - [`gan`]: the generator's frame γ(x(z)) (§3.3);
-//! - [`detail`]: detail transfer (§3.3.1) from the nearest real frames onto γ's frame;
+//! - [`detail`]: detail transfer (§3.3.1) from the keys and the nearest real frames onto the
+//!   warp's frame (or γ's, as in the paper);
 //! - [`flow`]: classical optical flow (DIS) between the two keys with Super SloMo's
 //!   intermediate flows, the baseline a learned method has to beat;
 //! - [`crossfade`]: (1 − t)·f_A + t·f_B, a baseline.
@@ -23,7 +24,7 @@ use crate::keys::Key;
 use crate::model::{Model, ModelError};
 use crate::video::Clip;
 
-pub use detail::{detail_parts, Align, BlendPair, DetailParams};
+pub use detail::{detail_parts, Align, BlendPair, DetailParams, Structure};
 pub use gan::generate;
 
 /// How in-betweens are made.
@@ -125,7 +126,7 @@ impl Span<'_> {
 /// The in-betweens of one segment, by `how.method`.
 ///
 /// # Errors
-/// [`SynthError::NoGenerator`] for `gan`/`detail` on a model without γ,
+/// [`SynthError::NoGenerator`] for `gan` (and `detail` on γ's structure) on a model without γ,
 /// [`SynthError::NeedsFrames`] for `detail` without the training clip, decoder failures.
 pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
     match how.method {
@@ -133,7 +134,7 @@ pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTim
         Method::Flow => Ok(timed(&mut times.flow, || flow::flow(model.meta.res(), span, &how.detail.flow, how.backend()))?),
         Method::Warp => Ok(timed(&mut times.warp, || warp::along_with(model, span, how.backend(), &how.warp, &how.detail.flow))?),
         Method::Gan => generate(model, span.codes, times),
-        Method::Detail => detail::detail(model, how.frames.ok_or(SynthError::NeedsFrames)?, span, &how.detail, times),
+        Method::Detail => detail::detail(model, how, span, times),
     }
 }
 

@@ -11,7 +11,7 @@ use super::Span;
 use crate::gpu::Backend;
 use crate::keys::Key;
 use crate::model::train::distill::consistent;
-use crate::model::warp::warp_bicubic_cpu;
+use crate::model::warp::{warp_bicubic_cpu, warp_bspline_cpu};
 use crate::model::{Model, ModelError};
 use crate::pixels::planar;
 use crate::synth::flow::{dis_flow, FlowParams};
@@ -39,9 +39,10 @@ pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f3
     along_with(model, span, backend, &WarpOptions::default(), &FlowParams::default())
 }
 
-/// How the warp method resamples and refines. The default refines by flow and samples
-/// bicubically: on the held-out gaps of the demo and of a second clip it is the setting that is
-/// never far below DIS flow and keeps the most sharpness (README, method table).
+/// How the warp method resamples and refines. The default refines by flow and samples by cubic
+/// B-spline interpolation: on the held-out gaps of the demo and of a second clip it is never far
+/// below DIS flow, and B-spline keeps 4–5 points more of the true frames' sharpness than
+/// Catmull–Rom for 0.01–0.04 dB (README, method table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct WarpOptions {
@@ -50,19 +51,48 @@ pub struct WarpOptions {
     /// With `refine`: follow the residual flow only as far as it passes the forward–backward
     /// check where it moves pixels (the trusted share of those pixels).
     pub trusted: bool,
-    /// Bicubic (Catmull–Rom) sampling of the keys instead of bilinear; on the CPU.
-    pub bicubic: bool,
+    /// How the keys are resampled.
+    pub sampling: Sampling,
+    /// With `refine`: per-pixel visibility weights for the two keys instead of the uniform
+    /// (1 − t, t) blend (see [`visibility`]).
+    pub visibility: bool,
 }
 
 impl Default for WarpOptions {
     fn default() -> Self {
-        Self { refine: true, trusted: false, bicubic: true }
+        Self { refine: true, trusted: false, sampling: Sampling::Bspline, visibility: false }
     }
 }
 
 impl WarpOptions {
     /// The paper's warp: no refinement, bilinear.
-    pub const PLAIN: Self = Self { refine: false, trusted: false, bicubic: false };
+    pub const PLAIN: Self = Self { refine: false, trusted: false, sampling: Sampling::Bilinear, visibility: false };
+}
+
+/// How the warp resamples the keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sampling {
+    /// The paper's (and the training loss's); on the warp's backend (GPU or CPU).
+    #[default]
+    Bilinear,
+    /// Catmull–Rom: sharper at fractional offsets; on the CPU.
+    Bicubic,
+    /// Cubic B-spline interpolation (prefiltered): sharper still; on the CPU.
+    Bspline,
+}
+
+impl Sampling {
+    pub const ALL: [Sampling; 3] = [Sampling::Bilinear, Sampling::Bicubic, Sampling::Bspline];
+
+    /// The command-line (and file) name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bilinear => "bilinear",
+            Self::Bicubic => "bicubic",
+            Self::Bspline => "bspline",
+        }
+    }
 }
 
 /// [`along`] with options. With `refine`, the two keys warped onto the in-between by the
@@ -81,6 +111,96 @@ pub fn along_with(
     opts: &WarpOptions,
     flow: &FlowParams,
 ) -> Result<Vec<Vec<f32>>, ModelError> {
+    let mut out = Vec::with_capacity(span.ts.len());
+    for_each_part(model, span, backend, opts, flow, |part| out.push(part.blend()))?;
+    Ok(out)
+}
+
+/// Both keys warped onto one in-between, and its weight t: the in-between is
+/// [`WarpPart::blend`], and each warped key is a real frame aligned with it (detail transfer's
+/// candidates on the warp's structure).
+#[derive(Debug, Clone)]
+pub struct WarpPart {
+    pub a: Vec<f32>,
+    pub b: Vec<f32>,
+    pub t: f32,
+    /// Per-pixel weight of `b` (`res × res`), where visibility weights are on; else t.
+    pub weight_b: Option<Vec<f32>>,
+}
+
+impl WarpPart {
+    /// (1 − w)·a + w·b with w = t or the per-pixel visibility weight; a key's own pixels at
+    /// t = 0 or 1.
+    pub fn blend(&self) -> Vec<f32> {
+        let t = self.t;
+        match &self.weight_b {
+            None => self.a.iter().zip(&self.b).map(|(p, q)| (1.0 - t) * p + t * q).collect(),
+            Some(w) => {
+                let hw = w.len();
+                self.a.iter().zip(&self.b).enumerate().map(|(i, (p, q))| (1.0 - w[i % hw]) * p + w[i % hw] * q).collect()
+            }
+        }
+    }
+}
+
+/// Super SloMo's visibility weights (V₀, V₁) from the forward–backward consistency of the
+/// residual flows between the two warped keys: `ab` from W_A to W_B (W_A(p) ≈ W_B(p + ab(p)))
+/// and `ba` back. Where W_A's content has no consistent match in W_B, W_B does not see it and
+/// gets weight 0 there (and the other way round); where both or neither check pass, the blend
+/// stays (1 − t, t). Returns the per-pixel weight of B, (t·V_B) / ((1 − t)·V_A + t·V_B), the
+/// 0/1 visibilities softened by a 3×3 mean so that no seam appears.
+pub fn visibility(ab: &[f32], ba: &[f32], res: usize, t: f32) -> Vec<f32> {
+    let seen_by_b = consistent(ab, ba, res, res);
+    let seen_by_a = consistent(ba, ab, res, res);
+    let soften = |m: &[bool]| -> Vec<f32> {
+        let r = res as isize;
+        (0..res * res)
+            .map(|p| {
+                let (y, x) = ((p / res) as isize, (p % res) as isize);
+                let (mut s, mut n) = (0.0f32, 0.0f32);
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let (yy, xx) = (y + dy, x + dx);
+                        if (0..r).contains(&yy) && (0..r).contains(&xx) {
+                            s += f32::from(u8::from(m[(yy * r + xx) as usize]));
+                            n += 1.0;
+                        }
+                    }
+                }
+                s / n
+            })
+            .collect()
+    };
+    let (vb, va) = (soften(&seen_by_b), soften(&seen_by_a));
+    va.iter()
+        .zip(&vb)
+        .map(|(&va, &vb)| {
+            let (wa, wb) = ((1.0 - t) * (0.05 + va), t * (0.05 + vb));
+            wb / (wa + wb)
+        })
+        .collect()
+}
+
+/// The [`WarpPart`]s of `span`, in order (see [`along_with`]).
+///
+/// # Errors
+/// As [`along`].
+pub fn parts(model: &Model, span: &Span, backend: &Backend, opts: &WarpOptions, flow: &FlowParams) -> Result<Vec<WarpPart>, ModelError> {
+    let mut out = Vec::with_capacity(span.ts.len());
+    for_each_part(model, span, backend, opts, flow, |part| out.push(part))?;
+    Ok(out)
+}
+
+/// Calls `each` with the [`WarpPart`] of every in-between of `span`, in order, decoding the
+/// fields [`DECODE_BATCH`] at a time.
+fn for_each_part(
+    model: &Model,
+    span: &Span,
+    backend: &Backend,
+    opts: &WarpOptions,
+    flow: &FlowParams,
+    mut each: impl FnMut(WarpPart),
+) -> Result<(), ModelError> {
     let Span { a, b, codes, ts } = *span;
     let res = model.meta.res();
     let k = model.k();
@@ -94,33 +214,37 @@ pub fn along_with(
     let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
     let gpu_err = |e: crate::gpu::GpuError| ModelError::Data(format!("GPU warp: {e}"));
     let sample = |img: &[f32], u: &[f32]| -> Result<Vec<f32>, ModelError> {
-        if opts.bicubic {
-            Ok(warp_bicubic_cpu(img, 3, res, res, u).into_iter().map(|v| v.clamp(0.0, 1.0)).collect())
-        } else {
-            backend.warp(img, 3, (res, res), u, (res, res)).map_err(gpu_err)
+        let clamp = |v: Vec<f32>| v.into_iter().map(|v| v.clamp(0.0, 1.0)).collect();
+        match opts.sampling {
+            Sampling::Bilinear => backend.warp(img, 3, (res, res), u, (res, res)).map_err(gpu_err),
+            Sampling::Bicubic => Ok(clamp(warp_bicubic_cpu(img, 3, res, res, u))),
+            Sampling::Bspline => Ok(clamp(warp_bspline_cpu(img, 3, res, res, u))),
         }
     };
-    let mut out = Vec::with_capacity(ts.len());
     for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
         let fields: Vec<f32> = model.fields(&chunk.concat())?.flatten_all()?.to_vec1()?;
         for (i, &t) in tchunk.iter().enumerate() {
             if t == 0.0 || t == 1.0 {
-                out.push(if t == 0.0 { fa.clone() } else { fb.clone() });
+                each(WarpPart { a: fa.clone(), b: fb.clone(), t, weight_b: None });
                 continue;
             }
             let xt = &fields[i * fsize..(i + 1) * fsize];
             let mut ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
             let mut ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
+            let mut weight_b = None;
             if opts.refine {
                 let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
                 let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
                 let mut r = dis_flow(&wa, &wb, 3, res, res, flow);
-                if opts.trusted {
+                let back = (opts.trusted || opts.visibility).then(|| dis_flow(&wb, &wa, 3, res, res, flow));
+                if let (true, Some(back)) = (opts.visibility, &back) {
+                    weight_b = Some(visibility(&r, back, res, t));
+                }
+                if let (true, Some(back)) = (opts.trusted, &back) {
                     // Scale the whole residual by how self-consistent it is where it moves
                     // anything: a flow that fails its forward–backward check (a long gap, a
                     // change of appearance) is not followed. One factor per frame, no seams.
-                    let back = dis_flow(&wb, &wa, 3, res, res, flow);
-                    let trust = moving_trust(&r, &back, res);
+                    let trust = moving_trust(&r, back, res);
                     r.iter_mut().for_each(|v| *v *= trust);
                 }
                 let compose = |u: &[f32], k: f32| -> Result<Vec<f32>, ModelError> {
@@ -131,11 +255,10 @@ pub fn along_with(
                 ua = compose(&ua, -t)?;
                 ub = compose(&ub, 1.0 - t)?;
             }
-            let (wa, wb) = (sample(&fa, &ua)?, sample(&fb, &ub)?);
-            out.push(wa.iter().zip(&wb).map(|(p, q)| (1.0 - t) * p + t * q).collect());
+            each(WarpPart { a: sample(&fa, &ua)?, b: sample(&fb, &ub)?, t, weight_b });
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 /// The share of the pixels that `r` moves by more than half a pixel whose flow passes the
@@ -148,4 +271,34 @@ fn moving_trust(r: &[f32], back: &[f32], res: usize) -> f32 {
         return 1.0;
     }
     moving.iter().filter(|&&p| ok[p]).count() as f32 / moving.len() as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn visibility_is_t_where_both_keys_see_and_drops_the_key_that_does_not() {
+        let res = 16;
+        let hw = res * res;
+        let still = vec![0.0f32; 2 * hw];
+        for w in visibility(&still, &still, res, 0.3) {
+            assert!((w - 0.3).abs() < 1e-6, "{w}");
+        }
+        // An object at x 4..8 in W_A sits at x 8..12 in W_B over a still background: W_A's
+        // background at 8..12 is covered in W_B (B does not see it: A's weight), W_B's
+        // background at 4..8 was covered in W_A (A does not see it: B's weight).
+        let (mut ab, mut ba) = (still.clone(), still);
+        for y in 0..res {
+            for x in 4..8 {
+                ab[y * res + x] = 4.0;
+                ba[y * res + x + 4] = -4.0;
+            }
+        }
+        let w = visibility(&ab, &ba, res, 0.5);
+        assert!(w[8 * res + 10] < 0.06, "B kept weight where it does not see: {}", w[8 * res + 10]);
+        assert!(w[8 * res + 6] > 0.94, "A kept weight where it does not see: {}", w[8 * res + 6]);
+        assert!((w[8 * res + 14] - 0.5).abs() < 1e-6, "where both see, (1 − t, t): {}", w[8 * res + 14]);
+        assert!((w[8 * res + 1] - 0.5).abs() < 1e-6, "where both see, (1 − t, t): {}", w[8 * res + 1]);
+    }
 }

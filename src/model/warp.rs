@@ -124,10 +124,130 @@ pub fn warp_bicubic_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f3
     out
 }
 
+/// The pole of the cubic B-spline's interpolation prefilter, √3 − 2.
+const BSPLINE_POLE: f32 = -0.267_949_2;
+
+/// Cubic B-spline interpolation coefficients of `line` in place (Unser's recursive prefilter,
+/// mirror boundaries): sampling them with B-spline weights gives back `line` at the integer
+/// positions exactly.
+fn bspline_prefilter(line: &mut [f32]) {
+    let n = line.len();
+    if n < 2 {
+        return;
+    }
+    let z = BSPLINE_POLE;
+    // Gain (1 − z)(1 − 1/z) = 6.
+    line.iter_mut().for_each(|v| *v *= 6.0);
+    // Causal initial value: Σ zᵏ s[k] over the mirrored line, truncated where zᵏ < 1e-7.
+    let horizon = n.min(13);
+    let (mut sum, mut zk) = (line[0], z);
+    for &v in &line[1..horizon] {
+        sum += zk * v;
+        zk *= z;
+    }
+    line[0] = sum;
+    for k in 1..n {
+        line[k] += z * line[k - 1];
+    }
+    line[n - 1] = (z / (z * z - 1.0)) * (line[n - 1] + z * line[n - 2]);
+    for k in (0..n - 1).rev() {
+        line[k] = z * (line[k + 1] - line[k]);
+    }
+}
+
+/// Cubic B-spline weights of the four taps around a sample at fraction `s` ∈ [0, 1).
+fn bspline(s: f32) -> [f32; 4] {
+    let (s2, s3) = (s * s, s * s * s);
+    let t = 1.0 - s;
+    [t * t * t / 6.0, (4.0 - 6.0 * s2 + 3.0 * s3) / 6.0, (1.0 + 3.0 * s + 3.0 * s2 - 3.0 * s3) / 6.0, s3 / 6.0]
+}
+
+/// [`warp_cpu`] with cubic B-spline *interpolation* (prefiltered coefficients, mirror
+/// boundaries): exact at integer offsets like Catmull–Rom but with a much flatter frequency
+/// response, so a subpixel shift keeps nearly all of the image's fine detail. Inference only.
+pub fn warp_bspline_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> Vec<f32> {
+    assert_eq!(image.len(), c * h * w, "warp_bspline_cpu: image size");
+    assert_eq!(field.len(), 2 * h * w, "warp_bspline_cpu: field size");
+    let hw = h * w;
+    let mut coeffs = image.to_vec();
+    let mut column = vec![0f32; h];
+    for ch in 0..c {
+        let plane = &mut coeffs[ch * hw..(ch + 1) * hw];
+        plane.chunks_exact_mut(w).for_each(bspline_prefilter);
+        for x in 0..w {
+            (0..h).for_each(|y| column[y] = plane[y * w + x]);
+            bspline_prefilter(&mut column);
+            (0..h).for_each(|y| plane[y * w + x] = column[y]);
+        }
+    }
+    // Mirror a tap index into 0..n (…, 1, 0, 1, …, n − 2, n − 1, n − 2, …).
+    let mirror = |k: isize, n: usize| -> usize {
+        let n = n as isize;
+        let k = if k < 0 { -k } else { k };
+        (if k >= n { 2 * (n - 1) - k } else { k }).clamp(0, n - 1) as usize
+    };
+    let mut out = vec![0f32; c * hw];
+    for i in 0..h {
+        for j in 0..w {
+            let p = i * w + j;
+            let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
+            let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
+            let (x0, y0) = (px.floor(), py.floor());
+            let (wx, wy) = (bspline(px - x0), bspline(py - y0));
+            let xs = [-1, 0, 1, 2].map(|k| mirror(x0 as isize + k, w));
+            let ys = [-1, 0, 1, 2].map(|k| mirror(y0 as isize + k, h));
+            for ch in 0..c {
+                let s = &coeffs[ch * hw..(ch + 1) * hw];
+                let mut acc = 0.0;
+                for (ky, &y) in ys.iter().enumerate() {
+                    let row = &s[y * w..(y + 1) * w];
+                    acc += wy[ky] * (wx[0] * row[xs[0]] + wx[1] * row[xs[1]] + wx[2] * row[xs[2]] + wx[3] * row[xs[3]]);
+                }
+                out[ch * hw + p] = acc;
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use candle_core::{Device, Var};
+
+    #[test]
+    fn bspline_interpolates_the_pixels_reproduces_cubics_and_is_sharper_than_catmull_rom() {
+        let (c, h, w) = (2, 9, 20);
+        let img = ramp(c, h, w);
+        // Zero field: the pixels themselves, everywhere including the borders.
+        let still = warp_bspline_cpu(&img, c, h, w, &vec![0.0; 2 * h * w]);
+        for (a, b) in still.iter().zip(&img) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+        // A cubic in x is reproduced at a fractional offset, away from the borders.
+        let cubic = |x: f32| 0.001 * x * x * x - 0.02 * x * x + 0.1 * x;
+        let poly: Vec<f32> = (0..h * w).map(|p| cubic((p % w) as f32)).collect();
+        let off: Vec<f32> = [vec![0.37f32; h * w], vec![0.0; h * w]].concat();
+        let out = warp_bspline_cpu(&poly, 1, h, w, &off);
+        for i in 0..h {
+            for j in 6..w - 7 {
+                assert!(
+                    (out[i * w + j] - cubic(j as f32 + 0.37)).abs() < 2e-3,
+                    "x = {j}: {} vs {}",
+                    out[i * w + j],
+                    cubic(j as f32 + 0.37)
+                );
+            }
+        }
+        // A one-pixel stripe half a pixel off: more of its peak survives than with Catmull–Rom.
+        let mut stripe = vec![0f32; h * w];
+        for i in 0..h {
+            stripe[i * w + 5] = 1.0;
+        }
+        let half: Vec<f32> = [vec![0.5f32; h * w], vec![0.0; h * w]].concat();
+        let peak = |v: &[f32]| v.iter().copied().fold(0.0, f32::max);
+        assert!(peak(&warp_bspline_cpu(&stripe, 1, h, w, &half)) > peak(&warp_bicubic_cpu(&stripe, 1, h, w, &half)) + 0.02);
+    }
 
     #[test]
     fn bicubic_is_exact_at_integer_offsets_and_on_ramps_and_sharper_than_bilinear() {

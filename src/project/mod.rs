@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::inbetween::warp::WarpOptions;
-use crate::inbetween::{Align, Method};
+use crate::inbetween::{Align, Method, Structure};
 use crate::path::{Ease, PathKind};
 use crate::video::Preprocess;
 
@@ -56,16 +56,25 @@ pub struct Synthesis {
     pub beta: f32,
     pub k: usize,
     pub align: Align,
-    /// The warp method's flow refinement and sampling.
+    /// Detail transfer: what the detail goes onto (older projects: the generator's frame).
+    #[serde(default = "gan_structure")]
+    pub structure: Structure,
+    /// The warp's flow refinement and sampling (the warp method, and detail transfer on the
+    /// warp's structure).
     #[serde(default)]
     pub warp: WarpOptions,
+}
+
+/// Projects written before the structure was a setting transferred detail onto γ's frame.
+fn gan_structure() -> Structure {
+    Structure::Gan
 }
 
 impl Default for Synthesis {
     fn default() -> Self {
         let d = crate::inbetween::DetailParams::default();
         let (method, path, warp) = (Method::Warp, PathKind::Linear, WarpOptions::default());
-        Self { method, path, lambda: d.lambda, alpha: d.alpha, beta: d.beta, k: d.k, align: d.align, warp }
+        Self { method, path, lambda: d.lambda, alpha: d.alpha, beta: d.beta, k: d.k, align: d.align, structure: d.structure, warp }
     }
 }
 
@@ -94,7 +103,9 @@ impl Default for ExportSettings {
 pub struct Project {
     pub format: String,
     pub version: u32,
-    /// The source clip (relative paths are relative to the project file's folder).
+    /// The source clip. In memory an absolute path (or relative to the working directory);
+    /// in the file relative to the project file's folder when it lies inside it, so a project
+    /// moved with its clip still finds it ([`Project::load`], [`Project::save`]).
     pub source: PathBuf,
     /// The trained model (same rule).
     pub model: PathBuf,
@@ -232,17 +243,37 @@ impl Project {
                 return Err(ProjectError::Version { path: path.to_path_buf(), found: v as u32 });
             }
         }
-        let project: Project =
+        let mut project: Project =
             serde_json::from_value(value).map_err(|e| ProjectError::Invalid { path: path.to_path_buf(), why: e.to_string() })?;
         project.validate(path)?;
+        // Paths in the file are relative to its folder; in memory they are absolute.
+        let dir = absolute(path.parent().unwrap_or(Path::new("")));
+        project.source = dir.join(&project.source);
+        project.model = dir.join(&project.model);
         Ok(project)
     }
 
-    /// Writes the project atomically (temporary file + rename).
+    /// Writes the project atomically (temporary file + rename), with the clip's and the
+    /// model's paths relative to the project file's folder where they lie inside it.
     pub fn save(&self, path: &Path) -> Result<(), ProjectError> {
-        let text = serde_json::to_string_pretty(self).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: e.to_string() })?;
+        let dir = absolute(path.parent().unwrap_or(Path::new("")));
+        let mut file = self.clone();
+        file.source = relative_inside(&absolute(&self.source), &dir);
+        file.model = relative_inside(&absolute(&self.model), &dir);
+        let text = serde_json::to_string_pretty(&file).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: e.to_string() })?;
         crate::fs::write_atomic(path, text.as_bytes()).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: format!("{e:#}") })
     }
+}
+
+/// `path` made absolute against the working directory (not resolving links: a path that does
+/// not exist yet stays as written).
+fn absolute(path: &Path) -> PathBuf {
+    std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf())
+}
+
+/// `path` relative to `dir` when it lies inside it (the project's own folder), else `path`.
+fn relative_inside(path: &Path, dir: &Path) -> PathBuf {
+    path.strip_prefix(dir).map_or_else(|_| path.to_path_buf(), Path::to_path_buf)
 }
 
 #[cfg(test)]
@@ -262,9 +293,14 @@ mod tests {
     fn save_load_round_trip_is_exact() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.chad");
-        let p = sample();
+        let mut p = sample();
+        p.source = dir.path().join("clip.mp4");
+        p.model = PathBuf::from("/elsewhere/clip.chad");
         p.save(&path).unwrap();
         assert_eq!(Project::load(&path).unwrap(), p);
+        // In the file: the clip beside the project relative, the model elsewhere absolute.
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!((v["source"].as_str(), v["model"].as_str()), (Some("clip.mp4"), Some("/elsewhere/clip.chad")));
         assert_eq!(sniff(&path), FileKind::Project);
         assert!(std::fs::read_dir(dir.path()).unwrap().count() == 1, "no temporary file left behind");
     }
@@ -286,6 +322,20 @@ mod tests {
         std::fs::write(&path, serde_json::to_string(&bad).unwrap()).unwrap();
         let err = Project::load(&path).unwrap_err().to_string();
         assert!(err.contains("out of order"), "{err}");
+    }
+
+    #[test]
+    fn a_project_moved_with_its_clip_still_finds_it() {
+        let root = tempfile::tempdir().unwrap();
+        let (a, b) = (root.path().join("a"), root.path().join("b"));
+        std::fs::create_dir_all(a.join("media")).unwrap();
+        let mut p = sample();
+        p.source = a.join("media/clip.mp4");
+        p.model = a.join("media/clip.chad");
+        p.save(&a.join("p.chad")).unwrap();
+        std::fs::rename(&a, &b).unwrap();
+        let moved = Project::load(&b.join("p.chad")).unwrap();
+        assert_eq!((moved.source, moved.model), (b.join("media/clip.mp4"), b.join("media/clip.chad")));
     }
 
     #[test]

@@ -5,7 +5,7 @@
 
 use super::Project;
 use crate::inbetween::warp::WarpOptions;
-use crate::inbetween::{Align, Method};
+use crate::inbetween::{Align, Method, Structure};
 use crate::path::{Ease, PathKind};
 
 /// What a segment's in-betweens depend on (not where it sits in time, not λ).
@@ -20,9 +20,10 @@ pub struct SegmentKey {
     /// Spline paths bend towards the keys before and after the segment.
     pub before: Option<u32>,
     pub after: Option<u32>,
-    /// Detail transfer only: k, α and β (as bits) and the alignment.
-    pub detail: Option<(usize, u32, u32, Align)>,
-    /// Warp only: its refinement and sampling.
+    /// Detail transfer only: k, α and β (as bits), the alignment and the structure.
+    pub detail: Option<(usize, u32, u32, Align, Structure)>,
+    /// The warp's refinement and sampling, where a warp is drawn (the warp method, detail on
+    /// the warp's structure).
     pub warp: Option<WarpOptions>,
 }
 
@@ -65,8 +66,8 @@ pub fn segment_specs(doc: &Project) -> Vec<SegmentSpec> {
                     path: s.path,
                     before: if spline && i > 0 { Some(keys[i - 1].source_frame) } else { None },
                     after: if spline { keys.get(i + 2).map(|k| k.source_frame) } else { None },
-                    detail: (s.method == Method::Detail).then_some((s.k, s.alpha.to_bits(), s.beta.to_bits(), s.align)),
-                    warp: (s.method == Method::Warp).then_some(s.warp),
+                    detail: (s.method == Method::Detail).then_some((s.k, s.alpha.to_bits(), s.beta.to_bits(), s.align, s.structure)),
+                    warp: (s.method == Method::Warp || (s.method == Method::Detail && s.structure == Structure::Warp)).then_some(s.warp),
                 },
             }
         })

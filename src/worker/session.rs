@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
+use super::{Cancel, JobError};
 use crate::gpu::{Backend, BlendFrame};
 use crate::inbetween::{self, DetailParams, Method, Render, Span, StageTimes};
 use crate::keys::{Key, KeyError};
@@ -24,6 +25,9 @@ pub struct SegmentResult {
     pub lambda: f32,
 }
 
+/// In-betweens computed per call between checks of the stop flag.
+pub const CHUNK: usize = 16;
+
 /// The loaded model with its clip.
 pub struct Session {
     pub model: Arc<Model>,
@@ -38,20 +42,22 @@ impl Session {
     }
 
     /// The key for a source frame number.
-    pub fn key(&self, number: u32) -> Result<Key, String> {
+    pub fn key(&self, number: u32) -> Result<Key, JobError> {
         let i = self.model.meta.kept_for_number(number).ok_or_else(|| {
             let (first, last) = self.model.meta.source_range();
-            format!("source frame {number} is out of range: the model knows frames {first}..={last}")
+            JobError::FrameOutOfRange { number, first, last }
         })?;
         Ok(Key { pixels: self.clip.frame(i).to_vec(), code: self.model.code(i).to_vec() })
     }
 
-    fn timed_key(&self, number: u32, time: u32) -> Result<TimedKey, String> {
+    fn timed_key(&self, number: u32, time: u32) -> Result<TimedKey, JobError> {
         Ok(TimedKey { key: self.key(number)?, time, training_index: self.model.meta.kept_for_number(number) })
     }
 
-    /// Computes a segment's in-betweens (keys excluded).
-    pub fn render(&mut self, key: &SegmentKey, synthesis: &Synthesis, backend: &Backend) -> Result<SegmentResult, String> {
+    /// Computes a segment's in-betweens (keys excluded). Methods whose frames are independent
+    /// are computed [`CHUNK`] frames at a time, and `stop` is checked between chunks
+    /// ([`JobError::Cancelled`]); detail transfer plans its path over the whole segment at once.
+    pub fn render(&mut self, key: &SegmentKey, synthesis: &Synthesis, backend: &Backend, stop: &Cancel) -> Result<SegmentResult, JobError> {
         let n = key.inbetweens;
         // Keys around the segment at their relative times (only spline paths look beyond it).
         let mut frames = Vec::new();
@@ -74,7 +80,7 @@ impl Session {
         if key.path == PathKind::Manifold && self.graph.is_none() {
             self.graph = Some(path::model_graph(&self.model, path::DEFAULT_NEIGHBOURS));
         }
-        let plans = path::plan(&keys, &segs, self.graph.as_ref(), &ManifoldOptions::default()).map_err(|e| format!("{e:#}"))?;
+        let plans = path::plan(&keys, &segs, self.graph.as_ref(), &ManifoldOptions::default())?;
         let plan = &plans[first];
         let (a, b) = (&keys[first].key, &keys[first + 1].key);
         let k = self.model.k();
@@ -84,30 +90,38 @@ impl Session {
         let res = self.model.meta.res();
         match key.method {
             Method::Detail => {
-                let generated = inbetween::generate(&self.model, &codes, &mut stage).map_err(|e| format!("{e:#}"))?;
                 let params = DetailParams {
                     k: synthesis.k,
                     alpha: synthesis.alpha,
                     beta: synthesis.beta,
                     lambda: synthesis.lambda,
                     align: synthesis.align,
+                    structure: synthesis.structure,
                     ..DetailParams::default()
                 };
-                let parts = inbetween::detail_parts(&self.model, &self.clip, &span, &generated, &params, &mut stage)
-                    .map_err(|e| format!("{e:#}"))?;
-                let blends: Vec<BlendFrame> = parts
-                    .iter()
-                    .map(|(s, t)| backend.prepare_blend(s, t, 3, (res, res)))
-                    .collect::<Result<_, _>>()
-                    .map_err(|e| format!("{e:#}"))?;
-                let frames =
-                    blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>().map_err(|e| format!("{e:#}"))?;
+                let how = Render {
+                    detail: params,
+                    frames: Some(&self.clip),
+                    backend: Some(backend),
+                    warp: synthesis.warp,
+                    ..Render::new(Method::Detail)
+                };
+                let parts = inbetween::detail_parts(&self.model, &how, &span, &mut stage)?;
+                let blends: Vec<BlendFrame> =
+                    parts.iter().map(|(s, t)| backend.prepare_blend(s, t, 3, (res, res))).collect::<Result<_, _>>()?;
+                let frames = blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>()?;
                 Ok(SegmentResult { frames, blends, lambda: synthesis.lambda })
             }
             other => {
                 let warp = key.warp.unwrap_or_default();
                 let how = Render { frames: Some(&self.clip), backend: Some(backend), warp, ..Render::new(other) };
-                let frames = inbetween::synthesize(&self.model, &how, &span, &mut stage).map_err(|e| format!("{e:#}"))?;
+                let mut frames = Vec::with_capacity(codes.len());
+                for (c, t) in codes.chunks(CHUNK).zip(plan.weights.chunks(CHUNK)) {
+                    if stop.is_cancelled() {
+                        return Err(JobError::Cancelled);
+                    }
+                    frames.extend(inbetween::synthesize(&self.model, &how, &Span { a, b, codes: c, ts: t }, &mut stage)?);
+                }
                 Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
             }
         }
