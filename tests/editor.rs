@@ -14,7 +14,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use chad::editor::{EditorApp, EditorOptions};
-use chad::inbetween::{synthesize, DetailParams, Method, Render, Span, StageTimes};
+use chad::inbetween::{synthesize, DetailParams, Method, Render, Span, StageTimes, Structure};
 use chad::keys::Key;
 use chad::model::Model;
 use chad::project::{Command, ExportSettings, Project, Synthesis};
@@ -133,13 +133,17 @@ fn reference(doc: &Project, time: u32, lambda: f32) -> Vec<u8> {
         Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() }
     };
     let (a, b) = (key(doc.keys[0].source_frame), key(doc.keys[1].source_frame));
+    // The whole segment, as the worker renders it: the candidate path and the dissolves
+    // depend on the neighbouring in-betweens.
     let n = doc.keys[1].time - doc.keys[0].time - 1;
-    let t = time as f32 / (n + 1) as f32;
-    let code: Vec<f32> = a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect();
+    let ts = chad::inbetween::times(n as usize, false);
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
     let s = doc.synthesis;
-    let params = DetailParams { k: s.k, alpha: s.alpha, beta: s.beta, lambda, align: s.align, ..DetailParams::default() };
-    let how = Render { method: Method::Detail, detail: params, frames: Some(&clip), ..Render::default() };
-    let out = synthesize(&model, &how, &Span { a: &a, b: &b, codes: &[code], ts: &[t] }, &mut StageTimes::default()).unwrap();
+    let params =
+        DetailParams { k: s.k, alpha: s.alpha, beta: s.beta, lambda, align: s.align, structure: s.structure, ..DetailParams::default() };
+    let how = Render { method: Method::Detail, detail: params, frames: Some(&clip), warp: s.warp, ..Render::default() };
+    let out = synthesize(&model, &how, &Span { a: &a, b: &b, codes: &codes, ts: &ts }, &mut StageTimes::default()).unwrap();
+    let out = &out[(time - doc.keys[0].time - 1) as usize..];
     chad::pixels::Rgba::from_planar(&out[0], 128).pixels
 }
 
@@ -152,7 +156,9 @@ fn max_diff(a: &[u8], b: &[u8]) -> u8 {
 fn lambda_slider_reblends_the_visible_frame_on_cpu_and_gpu() {
     for gpu in [false, true] {
         let mut doc = project();
-        doc.synthesis = Synthesis { method: Method::Detail, lambda: 0.05, ..Synthesis::default() };
+        // On γ's structure, which differs from the real frames' detail much more than the warp's
+        // (on this fixture the two keys warp onto each other almost exactly), so λ shows.
+        doc.synthesis = Synthesis { method: Method::Detail, lambda: 0.05, structure: Structure::Gan, ..Synthesis::default() };
         let mut h = harness(&doc, Some(gpu));
         settle(&mut h);
         assert!(h.state().ui.gpu_available, "the kittest wgpu renderer gives the worker a device");
@@ -195,6 +201,43 @@ fn lambda_slider_reblends_the_visible_frame_on_cpu_and_gpu() {
         h.run_steps(1);
         assert_eq!(h.state().doc.synthesis.lambda, 0.05);
     }
+}
+
+#[test]
+fn one_drag_of_a_value_and_one_spell_of_typing_are_one_undo_step_each() {
+    use egui::accesskit::Role;
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    let start = h.state().doc.clone();
+    // Drag the frame rate over several frames: many changes, one step.
+    let fps = h.get_by_role_and_label(Role::SpinButton, "Frame rate").rect();
+    h.drag_at(fps.center());
+    h.run_steps(1);
+    for dx in [10.0, 20.0, 30.0, 40.0] {
+        h.hover_at(fps.center() + egui::vec2(dx, 0.0));
+        h.run_steps(1);
+    }
+    h.drop_at(fps.center() + egui::vec2(50.0, 0.0));
+    h.run_steps(1);
+    assert!(h.state().doc.fps > start.fps + 1.0, "the drag did not change the frame rate ({})", h.state().doc.fps);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(1);
+    assert_eq!(h.state().doc, start, "one undo did not restore the frame rate from before the drag");
+    // Type three characters into the export prefix, one frame each, then leave the field.
+    h.state_mut().ui.dialog = chad::editor::state::Dialog::Export;
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::TextInput, "Name prefix").focus();
+    h.run_steps(1);
+    for c in ["a", "b", "c"] {
+        h.get_by_role_and_label(Role::TextInput, "Name prefix").type_text(c);
+        h.run_steps(1);
+    }
+    h.key_press(egui::Key::Enter);
+    h.run_steps(1);
+    assert_eq!(h.state().doc.export.prefix, format!("{}abc", start.export.prefix));
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(1);
+    assert_eq!(h.state().doc, start, "one undo did not remove all the typed characters");
 }
 
 #[test]
@@ -337,11 +380,93 @@ fn save_as_then_open_restores_the_project() {
     let saved = h.state().doc.clone();
     assert_eq!(Project::load(&path).unwrap(), saved);
     assert!(!h.state().history.is_dirty() && h.state().doc_path.as_deref() == Some(path.as_path()));
-    // Edit, then open the saved file: the edit is gone, the saved keys are back, and it loads.
+    // Edit, then open the saved file and discard the edit when asked: the saved keys are
+    // back, and it loads.
     h.state_mut().command(&Command::AddKey { time: 20, source_frame: 4 });
     assert!(h.state().history.is_dirty());
     h.state_mut().act(chad::editor::Action::OpenPath(path));
+    assert!(matches!(h.state().ui.dialog, chad::editor::state::Dialog::Unsaved(_)));
+    h.state_mut().act(chad::editor::Action::LeaveUnsaved { save: false });
     settle(&mut h);
     assert_eq!(h.state().doc, saved);
     assert!(h.state().ui.loaded.is_some());
+}
+
+#[test]
+fn undo_after_save_as_to_another_folder_keeps_the_clip_and_model_found() {
+    // A project folder with its clip and model inside, so the file stores them relative.
+    let root = tempfile::tempdir().unwrap();
+    let (a, b) = (root.path().join("a"), root.path().join("b"));
+    std::fs::create_dir_all(a.join("frames")).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let (frames, model) = fixture();
+    for f in std::fs::read_dir(frames).unwrap() {
+        let f = f.unwrap().path();
+        std::fs::copy(&f, a.join("frames").join(f.file_name().unwrap())).unwrap();
+    }
+    std::fs::copy(model, a.join("m.chad")).unwrap();
+    let mut doc = project();
+    doc.source = a.join("frames");
+    doc.model = a.join("m.chad");
+    doc.save(&a.join("p.chad")).unwrap();
+    let mut h = Harness::builder().with_size(egui::vec2(1200.0, 780.0)).wgpu().build_eframe(|cc| {
+        EditorApp::new(cc, EditorOptions { open: Some(a.join("p.chad")), config_dir: None, automation: None, gpu: None, no_vsync: false })
+    });
+    settle(&mut h);
+    h.state_mut().command(&Command::AddKey { time: 20, source_frame: 4 });
+    h.state_mut().act(chad::editor::Action::SaveAs(b.join("p.chad")));
+    h.step();
+    // Undo the edit made before Save As: the clip and the model are still where they are.
+    h.state_mut().undo();
+    let app = h.state();
+    assert_eq!(app.doc_path.as_deref(), Some(b.join("p.chad").as_path()));
+    for p in [&app.doc.source, &app.doc.model] {
+        assert!(app.doc.resolve(app.doc_path.as_deref(), p).exists(), "{} is not found after Save As + Undo", p.display());
+    }
+    // The file in b points into a (absolute: a is not inside b), and loads to the same paths.
+    let saved = Project::load(&b.join("p.chad")).unwrap();
+    assert_eq!((saved.source, saved.model), (a.join("frames"), a.join("m.chad")));
+}
+
+#[test]
+fn unsaved_edits_are_never_dropped_by_open_or_close_without_asking() {
+    use chad::editor::state::{Dialog, Leave};
+    use chad::editor::Action;
+    let dir = tempfile::tempdir().unwrap();
+    let other_path = dir.path().join("other.chad");
+    let mut other = project();
+    other.fps = 30.0;
+    other.save(&other_path).unwrap();
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    h.state_mut().command(&Command::AddKey { time: 20, source_frame: 4 });
+    let edited = h.state().doc.clone();
+    h.run_steps(1);
+    assert!(h.state().title().starts_with('●'), "the title does not show unsaved edits: {}", h.state().title());
+    // Opening another project asks first; Cancel keeps the edits.
+    h.state_mut().act(Action::OpenPath(other_path.clone()));
+    h.run_steps(2);
+    assert!(matches!(h.state().ui.dialog, Dialog::Unsaved(Leave::Replace(_))));
+    assert_eq!(h.state().doc, edited);
+    h.get_by_label("Cancel").click();
+    h.run_steps(2);
+    assert!(matches!(h.state().ui.dialog, Dialog::None));
+    assert_eq!(h.state().doc, edited);
+    // A close request is cancelled and asks.
+    h.input_mut().viewports.entry(egui::ViewportId::ROOT).or_default().events.push(egui::ViewportEvent::Close);
+    h.step();
+    assert!(matches!(h.state().ui.dialog, Dialog::Unsaved(Leave::Close)));
+    let commands = &h.output().viewport_output[&egui::ViewportId::ROOT].commands;
+    assert!(commands.contains(&egui::ViewportCommand::CancelClose), "{commands:?}");
+    h.get_by_label("Cancel").click();
+    h.run_steps(2);
+    assert_eq!(h.state().doc, edited);
+    // Save, then open: the edits are in the project's file, and the other project is open.
+    let own_file = h.state().doc_path.clone().expect("the harness opened a project file");
+    h.state_mut().act(Action::OpenPath(other_path.clone()));
+    h.run_steps(2);
+    h.get_by_label("Save").click();
+    h.run_steps(2);
+    assert_eq!(h.state().doc, Project::load(&other_path).unwrap());
+    assert_eq!(Project::load(&own_file).unwrap().keys, edited.keys);
 }

@@ -162,3 +162,20 @@ fn a_model_from_another_clip_or_a_missing_file_is_refused_by_name() {
     let events = until(&w, 60, |e| matches!(e, Event::OpenFailed(_) | Event::Opened { .. }));
     assert!(matches!(events.last(), Some(Event::OpenFailed(chad::worker::LoadError::ModelMissing(p))) if p.ends_with("gone.chad")));
 }
+
+#[test]
+fn dropping_the_worker_during_a_long_render_returns_promptly() {
+    let (frames, model_path) = common::editor_fixture();
+    let w = worker();
+    w.send(Job::Open { model: model_path.clone(), source: frames.clone(), cancel: Cancel::default() });
+    until(&w, 60, |e| matches!(e, Event::Opened { .. }));
+    // One segment of 2000 in-betweens: tens of seconds of work.
+    let doc = project(&[(0, 1), (2001, 10)]);
+    w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0 });
+    until(&w, 60, |e| matches!(e, Event::Progress { task: Task::Render, .. }));
+    std::thread::sleep(Duration::from_millis(300));
+    let t0 = Instant::now();
+    drop(w);
+    let took = t0.elapsed();
+    assert!(took < chad::worker::SHUTDOWN_WAIT + Duration::from_millis(400), "closing waited {took:?} for the render");
+}

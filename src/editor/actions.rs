@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use super::dialogs::Pick;
-use super::state::{Dialog, NewModel, Playback};
+use super::state::{Dialog, Leave, NewModel, Playback};
 use super::EditorApp;
 use crate::model::gan::train::GanConfig;
 use crate::model::train::TrainConfig;
@@ -42,6 +42,10 @@ pub enum Action {
     OpenDemo,
     /// A dialog was dismissed.
     Dismissed,
+    /// The answer to "unsaved changes": save first (`true`) or discard them, then go on.
+    LeaveUnsaved {
+        save: bool,
+    },
 }
 
 impl EditorApp {
@@ -116,13 +120,41 @@ impl EditorApp {
                 None => {}
             },
             Action::Dismissed => {}
+            Action::LeaveUnsaved { save } => {
+                let Dialog::Unsaved(leave) = std::mem::take(&mut self.ui.dialog) else { return };
+                if save {
+                    match self.doc_path.clone() {
+                        Some(p) => self.save_to(p),
+                        None => {
+                            self.ui.error("this project has no file yet: use File ▸ Save As…, then try again", None);
+                            return;
+                        }
+                    }
+                    if self.history.is_dirty() {
+                        return; // the save failed and said why; nothing is left
+                    }
+                }
+                match leave {
+                    Leave::Close => self.close_now = true,
+                    Leave::Replace(b) => {
+                        let (doc, path) = *b;
+                        self.history.mark_saved();
+                        self.replace_doc(doc, path);
+                    }
+                }
+            }
             Action::OpenDemo => {
                 self.replace_doc(super::demo_project(), None);
             }
         }
     }
 
+    /// Makes `doc` the document; with unsaved edits it asks first (Save / Discard / Cancel).
     fn replace_doc(&mut self, doc: Project, path: Option<PathBuf>) {
+        if self.history.is_dirty() {
+            self.ui.dialog = Dialog::Unsaved(Leave::Replace(Box::new((doc, path))));
+            return;
+        }
         self.doc = doc;
         self.doc_path = path;
         self.history = crate::project::History::default();
@@ -181,14 +213,10 @@ impl EditorApp {
 
     fn save_to(&mut self, path: PathBuf) {
         let path = if path.extension().is_none() { path.with_extension("chad") } else { path };
-        // Store the clip and model relative to the project when they sit beside it.
-        let mut doc = self.doc.clone();
-        let old = self.doc_path.clone();
-        doc.source = relative_to(&self.doc.resolve(old.as_deref(), &self.doc.source), &path);
-        doc.model = relative_to(&self.doc.resolve(old.as_deref(), &self.doc.model), &path);
-        match doc.save(&path) {
+        // The document keeps absolute paths; the file stores them relative to its folder where
+        // they lie inside it, so neither undo after Save As nor moving the folder breaks them.
+        match self.doc.save(&path) {
             Ok(()) => {
-                self.doc = doc;
                 self.doc_path = Some(path.clone());
                 self.history.mark_saved();
                 self.config.add_recent(&path);
@@ -247,15 +275,5 @@ impl EditorApp {
         let resume = crate::model::train::checkpoint_path(&out).exists();
         self.worker.send(Job::Train(TrainRequest { video: nm.video, preprocess, out, resume, config, gan: Some(gan) }));
         self.ui.dialog = Dialog::None;
-    }
-}
-
-/// `path` relative to the folder of `project` when it lies inside it, else absolute.
-fn relative_to(path: &std::path::Path, project: &std::path::Path) -> PathBuf {
-    let abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
-    let dir = project.parent().filter(|d| !d.as_os_str().is_empty()).map(|d| std::fs::canonicalize(d).unwrap_or_else(|_| d.to_path_buf()));
-    match dir {
-        Some(d) => abs.strip_prefix(&d).map_or_else(|_| abs.clone(), std::path::Path::to_path_buf),
-        None => abs,
     }
 }

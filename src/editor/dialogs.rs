@@ -85,6 +85,7 @@ pub fn dialog_windows_ui(app: &mut EditorApp, ctx: &egui::Context) {
         Dialog::None => {}
         Dialog::Export => export_window_ui(app, ctx),
         Dialog::NewModel(_) => super::train_panel::new_model_window_ui(app, ctx),
+        Dialog::Unsaved(leave) => unsaved_window_ui(app, ctx, &leave),
         Dialog::About => {
             let mut open = true;
             egui::Window::new("About CHAD Studio").open(&mut open).collapsible(false).show(ctx, |ui| {
@@ -98,35 +99,67 @@ pub fn dialog_windows_ui(app: &mut EditorApp, ctx: &egui::Context) {
     }
 }
 
+/// "Unsaved changes": Save (to the project's file), Discard, or Cancel (stay).
+fn unsaved_window_ui(app: &mut EditorApp, ctx: &egui::Context, leave: &super::state::Leave) {
+    let what = match leave {
+        super::state::Leave::Close => "Close the window",
+        super::state::Leave::Replace(_) => "Open the other project",
+    };
+    let name = app.doc_path.as_ref().and_then(|p| p.file_name()).map_or("Untitled".into(), |n| n.to_string_lossy().into_owned());
+    egui::Modal::new(egui::Id::unique("unsaved changes")).show(ctx, |ui| {
+        ui.heading("Unsaved changes");
+        ui.label(format!("{name} has edits that are not saved. {what} anyway?"));
+        ui.horizontal(|ui| {
+            let can_save = app.doc_path.is_some();
+            if ui
+                .add_enabled(can_save, egui::Button::new("Save"))
+                .on_disabled_hover_text("no file yet: cancel, then File ▸ Save As…")
+                .clicked()
+            {
+                app.push_action(Action::LeaveUnsaved { save: true });
+            }
+            if ui.button("Discard").on_hover_text("lose the unsaved edits").clicked() {
+                app.push_action(Action::LeaveUnsaved { save: false });
+            }
+            if ui.button("Cancel").clicked() {
+                app.ui.dialog = Dialog::None;
+            }
+        });
+    });
+}
+
 fn export_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
     let mut open = true;
     let mut e = app.doc.export.clone();
     let count = app.doc.frame_count() as usize;
+    // The gesture of the field being dragged or typed in: its changes undo as one step.
+    let mut gesture = None;
     egui::Window::new("Export PNG sequence").open(&mut open).collapsible(false).resizable(false).show(ctx, |ui| {
         egui::Grid::new("export grid").num_columns(2).show(ui, |ui| {
             let l = ui.label("Folder");
             ui.horizontal(|ui| {
                 let mut text = e.folder.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
-                if ui
-                    .add(egui::TextEdit::singleline(&mut text).hint_text("choose a folder").desired_width(260.0))
-                    .labelled_by(l.id)
-                    .changed()
-                {
+                let r = ui.add(egui::TextEdit::singleline(&mut text).hint_text("choose a folder").desired_width(260.0)).labelled_by(l.id);
+                if r.changed() {
                     e.folder = (!text.is_empty()).then(|| PathBuf::from(&text));
                 }
+                gesture = gesture.or(app.gesture(&r));
                 if ui.button("Browse…").clicked() {
                     app.dialogs.pick(Pick::ExportFolder);
                 }
             });
             ui.end_row();
             let l = ui.label("Name prefix");
-            ui.text_edit_singleline(&mut e.prefix).labelled_by(l.id);
+            let r = ui.text_edit_singleline(&mut e.prefix).labelled_by(l.id);
+            gesture = gesture.or(app.gesture(&r));
             ui.end_row();
             let l = ui.label("Zero padding");
-            ui.add(egui::DragValue::new(&mut e.padding).range(1..=9).suffix(" digits")).labelled_by(l.id);
+            let r = ui.add(egui::DragValue::new(&mut e.padding).range(1..=9).suffix(" digits")).labelled_by(l.id);
+            gesture = gesture.or(app.gesture(&r));
             ui.end_row();
             let l = ui.label("Start index");
-            ui.add(egui::DragValue::new(&mut e.start_index)).labelled_by(l.id);
+            let r = ui.add(egui::DragValue::new(&mut e.start_index)).labelled_by(l.id);
+            gesture = gesture.or(app.gesture(&r));
             ui.end_row();
             ui.label("GIF");
             ui.checkbox(&mut e.gif, "also write an animated GIF");
@@ -142,7 +175,7 @@ fn export_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
         }
     });
     if e != app.doc.export {
-        app.push(Command::SetExport(e));
+        app.push_in(Command::SetExport(e), gesture);
     }
     if !open {
         app.ui.dialog = Dialog::None;

@@ -53,7 +53,7 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
         }
         Event::RenderFailed { key, error } => {
             ui.finish(Task::Render);
-            ui.status.insert(key, SegmentStatus::Failed(error.clone()));
+            ui.status.insert(key, SegmentStatus::Failed(error.to_string()));
             ui.error(format!("in-betweens failed: {error}"), None);
         }
         Event::Reblended { key, index, frame, lambda } => {
@@ -105,7 +105,7 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
         Event::ProbeFailed { path, error } => {
             if let super::state::Dialog::NewModel(nm) = &mut ui.dialog {
                 if nm.video == path {
-                    nm.error = Some(error);
+                    nm.error = Some(error.to_string());
                 }
             }
         }

@@ -4,7 +4,8 @@
 use super::actions::Action;
 use super::dialogs::Pick;
 use super::EditorApp;
-use crate::inbetween::{Align, Method};
+use crate::inbetween::warp::Sampling;
+use crate::inbetween::{Align, Method, Structure};
 use crate::path::{Ease, PathKind};
 use crate::project::{Command, Synthesis};
 
@@ -23,11 +24,7 @@ pub fn inspector_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
 
 /// Emits a synthesis change; drags of one slider share a gesture (one undo step).
 fn set_synthesis(app: &mut EditorApp, s: Synthesis, r: &egui::Response) {
-    if r.drag_started() {
-        app.ui.gesture = Some(app.ui.next_gesture);
-        app.ui.next_gesture += 1;
-    }
-    let gesture = if r.dragged() || r.drag_stopped() { app.ui.gesture } else { None };
+    let gesture = app.gesture(r);
     if s != app.doc.synthesis {
         app.push(Command::SetSynthesis { synthesis: s, gesture });
     }
@@ -44,7 +41,7 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             .selected_text(method_label(s.method))
             .show_ui(ui, |ui| {
                 for m in Method::ALL {
-                    let needs_gan = matches!(m, Method::Gan | Method::Detail);
+                    let needs_gan = m == Method::Gan || (m == Method::Detail && s.structure == Structure::Gan);
                     ui.add_enabled_ui(has_gan || !needs_gan, |ui| {
                         ui.selectable_value(&mut s.method, m, method_label(m)).on_disabled_hover_text("this model has no generator");
                     });
@@ -71,38 +68,73 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             app.push(Command::SetSynthesis { synthesis: s, gesture: None });
         }
         ui.end_row();
-        let warp = s.method == Method::Warp;
+        let detail = s.method == Method::Detail;
+        let warp = s.method == Method::Warp || (detail && s.structure == Structure::Warp);
         ui.label("Warp");
         let before = s.warp;
         ui.add_enabled_ui(warp, |ui| {
             ui.checkbox(&mut s.warp.refine, "refine by optical flow")
                 .on_hover_text("Optical flow corrects what the learned field misses: sharper, right on fast moves (slower to compute)");
-            ui.checkbox(&mut s.warp.bicubic, "bicubic").on_hover_text("Bicubic sampling of the keys: a little sharper");
+            egui::ComboBox::from_id_salt("sampling")
+                .selected_text(s.warp.sampling.name())
+                .show_ui(ui, |ui| {
+                    for m in Sampling::ALL {
+                        ui.selectable_value(&mut s.warp.sampling, m, m.name());
+                    }
+                })
+                .response
+                .on_hover_text("How the keys are resampled: bicubic and B-spline keep more of their fine detail (on the CPU)");
         })
         .response
-        .on_disabled_hover_text("only the warp method warps the keys");
+        .on_disabled_hover_text("only the warp method and detail transfer on the warp warp the keys");
         if s.warp != before {
             app.push(Command::SetSynthesis { synthesis: s, gesture: None });
         }
         ui.end_row();
-        let detail = s.method == Method::Detail;
+        let l = ui.label("Detail onto");
+        let before = s.structure;
+        ui.add_enabled_ui(detail, |ui| {
+            egui::ComboBox::from_id_salt("structure")
+                .selected_text(structure_label(s.structure))
+                .show_ui(ui, |ui| {
+                    ui.selectable_value(&mut s.structure, Structure::Warp, structure_label(Structure::Warp)).on_hover_text(
+                        "the warp in-between: the footage's colours and shapes, sharpened by the keys' and nearest frames' detail",
+                    );
+                    ui.add_enabled_ui(has_gan, |ui| {
+                        ui.selectable_value(&mut s.structure, Structure::Gan, structure_label(Structure::Gan))
+                            .on_disabled_hover_text("this model has no generator");
+                    });
+                })
+                .response
+                .labelled_by(l.id)
+        })
+        .response
+        .on_disabled_hover_text("only detail transfer has a structure frame");
+        if s.structure != before {
+            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
+        }
+        ui.end_row();
         ui.label("Detail / structure");
         let r = ui.add_enabled(detail, egui::Slider::new(&mut s.lambda, 0.0..=10.0).logarithmic(true).smallest_positive(0.001).text("λ"));
-        let r = r.on_hover_text(
-            "Screened-Poisson weight of the generated frame: 0 = all detail from the real frames, large = the generator's picture",
-        );
+        let r = r
+            .on_hover_text(
+                "Screened-Poisson weight of the structure frame: 0 = all detail from the real frames, large = the structure's picture",
+            )
+            .on_disabled_hover_text(ONLY_DETAIL);
         set_synthesis(app, s, &r);
         ui.end_row();
         ui.label("α (data)");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.alpha, 0.0..=10.0).text("α"));
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.alpha, 0.0..=10.0).text("α")).on_disabled_hover_text(ONLY_DETAIL);
         set_synthesis(app, s, &r);
         ui.end_row();
         ui.label("β (smoothness)");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.beta, 0.0..=10.0).text("β"));
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.beta, 0.0..=10.0).text("β")).on_disabled_hover_text(ONLY_DETAIL);
         set_synthesis(app, s, &r);
         ui.end_row();
         ui.label("k (candidates)");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.k, 1..=8).text("k"));
+        // On the warp's structure the keys are candidates already: k = 0 is keys only.
+        let k_min = usize::from(s.structure == Structure::Gan);
+        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.k, k_min..=8).text("k")).on_disabled_hover_text(ONLY_DETAIL);
         set_synthesis(app, s, &r);
         ui.end_row();
         ui.label("Align");
@@ -110,7 +142,9 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         ui.add_enabled_ui(detail, |ui| {
             ui.selectable_value(&mut s.align, Align::Manifold, "manifold");
             ui.selectable_value(&mut s.align, Align::Flow, "optical flow");
-        });
+        })
+        .response
+        .on_disabled_hover_text(ONLY_DETAIL);
         if s.align != before {
             app.push(Command::SetSynthesis { synthesis: s, gesture: None });
         }
@@ -118,7 +152,17 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     });
 }
 
-fn method_label(m: Method) -> &'static str {
+/// Why a detail-transfer control is greyed out.
+const ONLY_DETAIL: &str = "only detail transfer uses this: choose Method ▸ detail transfer";
+
+fn structure_label(s: Structure) -> &'static str {
+    match s {
+        Structure::Warp => "warp in-between",
+        Structure::Gan => "generator's frame",
+    }
+}
+
+pub(super) fn method_label(m: Method) -> &'static str {
     match m {
         Method::Warp => "warp (manifold)",
         Method::Gan => "generator",
@@ -143,20 +187,22 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         ui.end_row();
         let l = ui.label("Source frame");
         let mut f = k.source_frame;
-        if ui.add(egui::DragValue::new(&mut f).range(first..=last)).labelled_by(l.id).changed() {
-            app.push(Command::SetKeySource { id: k.id, source_frame: f });
+        let r = ui.add(egui::DragValue::new(&mut f).range(first..=last)).labelled_by(l.id);
+        let gesture = app.gesture(&r);
+        if f != k.source_frame {
+            app.push_in(Command::SetKeySource { id: k.id, source_frame: f }, gesture);
         }
         ui.end_row();
         if let Some(next) = next {
             let l = ui.label("In-betweens");
             let mut n = next - k.time - 1;
-            if ui
+            let r = ui
                 .add(egui::DragValue::new(&mut n).range(0..=600))
                 .labelled_by(l.id)
-                .on_hover_text("frames until the next keyframe; later keys move")
-                .changed()
-            {
-                app.push(Command::SetInbetweens { id: k.id, inbetweens: n });
+                .on_hover_text("frames until the next keyframe; later keys move");
+            let gesture = app.gesture(&r);
+            if n != next - k.time - 1 {
+                app.push_in(Command::SetInbetweens { id: k.id, inbetweens: n }, gesture);
             }
             ui.end_row();
             let l = ui.label("Timing");
@@ -195,8 +241,10 @@ fn fps_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let mut fps = app.doc.fps;
     ui.horizontal(|ui| {
         let l = ui.label("Frame rate");
-        if ui.add(egui::DragValue::new(&mut fps).range(1.0..=120.0).speed(0.1).suffix(" fps")).labelled_by(l.id).changed() {
-            app.push(Command::SetFps { fps });
+        let r = ui.add(egui::DragValue::new(&mut fps).range(1.0..=120.0).speed(0.1).suffix(" fps")).labelled_by(l.id);
+        let gesture = app.gesture(&r);
+        if fps != app.doc.fps {
+            app.push_in(Command::SetFps { fps }, gesture);
         }
     });
 }

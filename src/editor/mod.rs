@@ -62,9 +62,12 @@ pub struct EditorApp {
     sent: Option<(Vec<SegmentSpec>, Synthesis)>,
     automation: Option<Automation>,
     dirty_since: Option<Instant>,
-    pending_commands: Vec<Command>,
+    /// Commands queued by the panels, each with the gesture it belongs to.
+    pending_commands: Vec<(Command, Option<u64>)>,
     pending_actions: Vec<Action>,
     title: String,
+    /// Set once the user chose to close despite unsaved edits (or had none to lose).
+    pub close_now: bool,
 }
 
 /// The built-in demo: the shipped clip and model.
@@ -119,6 +122,7 @@ impl EditorApp {
             automation: opts.automation.clone(),
             dirty_since: None,
             pending_commands: Vec::new(),
+            close_now: false,
             pending_actions: Vec::new(),
             title: String::new(),
         };
@@ -141,10 +145,20 @@ impl EditorApp {
         Bounds { source_frames: self.ui.loaded.as_ref().map(state::Loaded::frame_range) }
     }
 
+    /// The window title: the project's name, marked `●` while it has unsaved edits.
+    pub fn title(&self) -> &str {
+        &self.title
+    }
+
     /// Applies a command through the history; a refused command shows its reason.
     pub fn command(&mut self, cmd: &Command) {
+        self.command_in(cmd, None);
+    }
+
+    /// [`EditorApp::command`] as part of a gesture (one undo step per gesture).
+    pub fn command_in(&mut self, cmd: &Command, gesture: Option<u64>) {
         let bounds = self.bounds();
-        match self.history.apply(&mut self.doc, cmd, &bounds) {
+        match self.history.apply_in(&mut self.doc, cmd, &bounds, gesture) {
             Ok(out) => {
                 if let Some(k) = out.key {
                     self.ui.selected = Some(k);
@@ -159,7 +173,24 @@ impl EditorApp {
 
     /// Queues a command from inside a panel.
     pub fn push(&mut self, cmd: Command) {
-        self.pending_commands.push(cmd);
+        self.pending_commands.push((cmd, None));
+    }
+
+    /// Queues a command made during a widget's gesture ([`EditorApp::gesture`]): every change
+    /// during one drag of it, or while it has the keyboard focus (typing), is one undo step.
+    pub fn push_in(&mut self, cmd: Command, gesture: Option<u64>) {
+        self.pending_commands.push((cmd, gesture));
+    }
+
+    /// The gesture id of the widget `r`: a new one when a drag starts or the widget takes the
+    /// focus, the same while it is dragged or focused (and on the frame that ends it), none
+    /// for a one-off change (a click).
+    pub fn gesture(&mut self, r: &egui::Response) -> Option<u64> {
+        if r.drag_started() || r.gained_focus() {
+            self.ui.gesture = Some(self.ui.next_gesture);
+            self.ui.next_gesture += 1;
+        }
+        (r.dragged() || r.drag_stopped() || r.has_focus() || r.lost_focus()).then_some(self.ui.gesture).flatten()
     }
 
     /// Queues an action from inside a panel.
@@ -278,6 +309,15 @@ impl EditorApp {
         for p in dropped {
             self.act(Action::OpenPath(p));
         }
+        // Closing with unsaved edits asks first; an answer of Save or Discard closes for real.
+        if ctx.input(|i| i.viewport().close_requested()) && self.history.is_dirty() && !self.close_now && self.automation.is_none() {
+            ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            self.ui.dialog = state::Dialog::Unsaved(state::Leave::Close);
+        }
+        if std::mem::take(&mut self.close_now) {
+            self.history.mark_saved();
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+        }
         shortcuts::handle(self, &ctx);
         self.advance_playback(&ctx);
         if let Some(a) = self.automation.take() {
@@ -294,8 +334,8 @@ impl EditorApp {
             });
         });
         dialogs::dialog_windows_ui(self, &ctx);
-        for cmd in std::mem::take(&mut self.pending_commands) {
-            self.command(&cmd);
+        for (cmd, gesture) in std::mem::take(&mut self.pending_commands) {
+            self.command_in(&cmd, gesture);
         }
         for a in std::mem::take(&mut self.pending_actions) {
             self.act(a);

@@ -125,6 +125,17 @@ pub enum Dialog {
     Export,
     NewModel(Box<NewModel>),
     About,
+    /// The document has unsaved edits and is about to be left: Save / Discard / Cancel.
+    Unsaved(Leave),
+}
+
+/// What waits on the answer to "unsaved changes".
+#[derive(Debug, Clone)]
+pub enum Leave {
+    /// Closing the window.
+    Close,
+    /// Opening another document (and the path it was opened from).
+    Replace(Box<(crate::project::Project, Option<std::path::PathBuf>)>),
 }
 
 /// Timings the editor keeps for its figures (see `chad edit --bench`).

@@ -1,5 +1,5 @@
 //! The status bar: running jobs with progress and cancel, the last message or error (with a
-//! button to fix a missing file), and where warps and blends run.
+//! button to fix a missing file), and the method, path and backend in use.
 
 use super::actions::Action;
 use super::dialogs::Pick;
@@ -44,7 +44,9 @@ pub fn status_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                 }
             }
             ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-                ui.weak(&app.ui.backend);
+                // What the in-betweens on screen are made with, and where.
+                let s = &app.doc.synthesis;
+                ui.weak(format!("{} · {} path · {}", super::inspector::method_label(s.method), s.path.name(), app.ui.backend));
             });
         });
     });

@@ -20,12 +20,19 @@ const LIMIT: usize = 500;
 impl History {
     /// Applies `cmd` to `doc`, recording the change.
     pub fn apply(&mut self, doc: &mut Project, cmd: &Command, bounds: &Bounds) -> Result<Outcome, CommandError> {
+        self.apply_in(doc, cmd, bounds, None)
+    }
+
+    /// [`History::apply`] as part of a gesture: consecutive changes with the same gesture id
+    /// (one drag of a value, one spell of typing in a field) undo as one step. A
+    /// [`Command::SetSynthesis`] may carry its gesture itself.
+    pub fn apply_in(&mut self, doc: &mut Project, cmd: &Command, bounds: &Bounds, gesture: Option<u64>) -> Result<Outcome, CommandError> {
         let before = doc.clone();
         let out = apply(doc, cmd, bounds)?;
         if out.changed {
             let gesture = match cmd {
-                Command::SetSynthesis { gesture, .. } => *gesture,
-                _ => None,
+                Command::SetSynthesis { gesture: Some(g), .. } => Some(*g),
+                _ => gesture,
             };
             let same_gesture = gesture.is_some() && self.undo.last().is_some_and(|(_, g)| *g == gesture);
             if !same_gesture {
@@ -135,5 +142,30 @@ mod tests {
         // A new edit after undo drops the redo stack.
         h.apply(&mut doc, &Command::SetFps { fps: 10.0 }, &b).unwrap();
         assert!(!h.can_redo());
+    }
+
+    #[test]
+    fn any_command_in_one_gesture_is_one_step_and_the_next_gesture_another() {
+        let mut doc = sample();
+        let original = doc.clone();
+        let mut h = History::default();
+        let b = Bounds::default();
+        for fps in [13.0, 14.0, 15.0] {
+            h.apply_in(&mut doc, &Command::SetFps { fps }, &b, Some(7)).unwrap();
+        }
+        let after_first = doc.clone();
+        for fps in [20.0, 21.0] {
+            h.apply_in(&mut doc, &Command::SetFps { fps }, &b, Some(8)).unwrap();
+        }
+        // Without a gesture every change is its own step.
+        h.apply_in(&mut doc, &Command::SetFps { fps: 30.0 }, &b, None).unwrap();
+        h.apply_in(&mut doc, &Command::SetFps { fps: 31.0 }, &b, None).unwrap();
+        assert!(h.undo(&mut doc) && h.undo(&mut doc));
+        assert_eq!(doc.fps, 21.0);
+        assert!(h.undo(&mut doc));
+        assert_eq!(doc, after_first);
+        assert!(h.undo(&mut doc));
+        assert_eq!(doc, original);
+        assert!(!h.can_undo());
     }
 }

@@ -5,8 +5,10 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{active, Cancel, Event, ExportJob, State, Task};
-use crate::pixels::{self, planar, PixelsError, Rgba, SequenceNames};
+use std::sync::Arc;
+
+use super::{active, Cancel, Event, ExportJob, JobError, State, Task};
+use crate::pixels::{self, planar, Rgba, SequenceNames};
 use crate::project::ExportSettings;
 
 /// The naming rule of an export: `<prefix><number>.png` from `start_index`, zero padded to
@@ -20,15 +22,16 @@ pub fn file_names(settings: &ExportSettings, count: usize) -> Vec<String> {
     names(settings).names(count)
 }
 
-fn encode_gif(frames: &[Vec<f32>], res: usize, fps: f32) -> Result<Vec<u8>, String> {
+fn encode_gif(frames: &[Vec<f32>], res: usize, fps: f32) -> Result<Vec<u8>, JobError> {
+    let gif = |e| JobError::Gif(Arc::new(e));
     let mut bytes = Vec::new();
     {
         let mut enc = image::codecs::gif::GifEncoder::new_with_speed(&mut bytes, 10);
-        enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(|e| e.to_string())?;
+        enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(gif)?;
         let delay = image::Delay::from_numer_denom_ms(1000, fps.max(0.1).round() as u32);
         for f in frames {
             let img = Rgba::from_planar(f, res).to_image();
-            enc.encode_frame(image::Frame::from_parts(img, 0, 0, delay)).map_err(|e| format!("encoding the GIF: {e}"))?;
+            enc.encode_frame(image::Frame::from_parts(img, 0, 0, delay)).map_err(gif)?;
         }
     }
     Ok(bytes)
@@ -44,18 +47,14 @@ pub fn write_sequence(
     fps: f32,
     cancel: &Cancel,
     progress: &mut dyn FnMut(usize),
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, JobError> {
     let mut written = pixels::write_sequence(folder, &names(settings), frames, res, &mut |done| {
         progress(done);
         !cancel.is_cancelled()
-    })
-    .map_err(|e| match e {
-        PixelsError::Cancelled => "cancelled".to_string(),
-        e => format!("{e:#}"),
     })?;
     if settings.gif {
         let path = folder.join(format!("{}.gif", settings.prefix.trim_end_matches(['_', '-', '.'])));
-        let result = encode_gif(frames, res, fps).and_then(|bytes| crate::fs::write_atomic(&path, &bytes).map_err(|e| format!("{e:#}")));
+        let result = encode_gif(frames, res, fps).and_then(|bytes| Ok(crate::fs::write_atomic(&path, &bytes)?));
         if let Err(e) = result {
             crate::fs::remove_all(&written);
             return Err(e);
@@ -67,9 +66,9 @@ pub fn write_sequence(
 
 impl State {
     /// Renders whatever the export needs that is not cached, then writes the files.
-    pub(super) fn export(&mut self, job: &ExportJob) -> Result<Vec<PathBuf>, String> {
+    pub(super) fn export(&mut self, job: &ExportJob) -> Result<Vec<PathBuf>, JobError> {
         let backend = active(self.gpu.as_ref(), self.use_gpu);
-        let session = self.session.as_mut().ok_or("no model is loaded")?;
+        let session = self.session.as_mut().ok_or(JobError::NotLoaded)?;
         let res = session.model.meta.res();
         let lambda = job.synthesis.lambda;
         let mut frames: Vec<Vec<f32>> = Vec::new();
@@ -77,13 +76,13 @@ impl State {
         frames.push(planar(&session.key(job.first_frame)?.pixels, res));
         for spec in &job.specs {
             if job.cancel.is_cancelled() {
-                return Err("cancelled".into());
+                return Err(JobError::Cancelled);
             }
             let cached = session.cache.get(&spec.key);
             let fresh =
                 cached.is_none_or(|r| r.frames.len() != spec.key.inbetweens as usize || (!r.blends.is_empty() && r.lambda != lambda));
             if fresh {
-                let r = session.render(&spec.key, &job.synthesis, backend)?;
+                let r = session.render(&spec.key, &job.synthesis, backend, &job.cancel)?;
                 session.cache.insert(spec.key, r);
             }
             if let Some(r) = session.cache.get(&spec.key) {
@@ -129,7 +128,8 @@ mod tests {
             }
         })
         .unwrap_err();
-        assert_eq!((err.as_str(), seen), ("cancelled", 3));
+        assert!(matches!(err, JobError::Cancelled), "{err}");
+        assert_eq!(seen, 3);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
         let s = ExportSettings { gif: true, ..ExportSettings::default() };
         let files = write_sequence(&frames, 4, dir.path(), &s, 25.0, &Cancel::default(), &mut |_| {}).unwrap();

@@ -22,7 +22,7 @@ pub mod types;
 
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::thread::JoinHandle;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use crate::gpu::{Backend, GpuContext};
 use crate::project::segments::SegmentSpec;
@@ -30,15 +30,24 @@ use crate::project::Synthesis;
 
 pub use session::LoadError;
 pub use trainer::{TrainControl, TrainRequest};
-pub use types::{Cancel, Event, ExportJob, Job, Repaint, Task};
+pub use types::{Cancel, Event, ExportJob, Job, JobError, Repaint, Task};
 
 /// The UI's end of the worker.
 pub struct Worker {
     jobs: Sender<Job>,
     pub events: Receiver<Event>,
     thread: Option<JoinHandle<()>>,
+    /// Hears when the worker thread has returned.
+    stopped: Receiver<()>,
+    /// Set when the worker is dropped: a segment render stops at its next batch of frames.
+    stop: Cancel,
     pub train_control: TrainControl,
 }
+
+/// How long closing waits for the worker and the training thread before it leaves them to the
+/// process's exit: a segment in the middle of its render is not worth keeping the window, and
+/// every file they write is atomic, so nothing half-written is left either way.
+pub const SHUTDOWN_WAIT: Duration = Duration::from_millis(800);
 
 impl Worker {
     /// Starts the `chad-worker` thread. `gpu` is a context on the renderer's device, if any.
@@ -46,6 +55,7 @@ impl Worker {
         let (jobs, job_rx) = mpsc::channel();
         let (event_tx, events) = mpsc::channel();
         let control = TrainControl::default();
+        let stop = Cancel::default();
         let state = State {
             jobs: job_rx,
             self_jobs: jobs.clone(),
@@ -57,9 +67,14 @@ impl Worker {
             wanted: None,
             deferred: None,
             control: control.clone(),
+            stop: stop.clone(),
         };
-        let thread = std::thread::Builder::new().name("chad-worker".into()).spawn(move || state.run())?;
-        Ok(Self { jobs, events, thread: Some(thread), train_control: control })
+        let (stopped_tx, stopped) = mpsc::sync_channel(1);
+        let thread = std::thread::Builder::new().name("chad-worker".into()).spawn(move || {
+            state.run();
+            let _ = stopped_tx.send(());
+        })?;
+        Ok(Self { jobs, events, thread: Some(thread), stopped, stop, train_control: control })
     }
 
     /// Queues a job (a worker that has stopped ignores it).
@@ -69,11 +84,20 @@ impl Worker {
 }
 
 impl Drop for Worker {
+    /// Stops the worker (and a training run, which saves its checkpoint at the step in flight),
+    /// waiting at most [`SHUTDOWN_WAIT`]: the window closes promptly whatever is running.
     fn drop(&mut self) {
+        let t0 = Instant::now();
+        self.stop.cancel();
         self.train_control.cancel();
         let _ = self.jobs.send(Job::Shutdown);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
+        if self.stopped.recv_timeout(SHUTDOWN_WAIT).is_ok() {
+            if let Some(t) = self.thread.take() {
+                let _ = t.join();
+            }
+        }
+        while self.train_control.is_running() && t0.elapsed() < SHUTDOWN_WAIT {
+            std::thread::sleep(Duration::from_millis(10));
         }
     }
 }
@@ -99,6 +123,8 @@ struct State {
     /// A job that arrived while a re-blend was under way, handled next.
     deferred: Option<Job>,
     control: TrainControl,
+    /// The worker is shutting down.
+    stop: Cancel,
 }
 
 const CPU: Backend = Backend::Cpu;
@@ -158,6 +184,7 @@ impl State {
             Job::Render { specs, synthesis, focus } => self.wanted = Some(Wanted { specs, synthesis, focus }),
             Job::Export(job) => match self.export(&job) {
                 Ok(files) => self.emit(Event::Exported { files }),
+                Err(JobError::Cancelled) => self.emit(Event::Cancelled(Task::Export)),
                 Err(_) if job.cancel.is_cancelled() => self.emit(Event::Cancelled(Task::Export)),
                 Err(e) => self.emit(Event::ExportFailed(e)),
             },
@@ -168,7 +195,7 @@ impl State {
             Job::Train(req) => {
                 if let Err(e) = trainer::spawn(req, self.control.clone(), self.events.clone(), self.self_jobs.clone(), self.repaint.clone())
                 {
-                    self.emit(Event::TrainFailed(format!("cannot start the training thread: {e}")));
+                    self.emit(Event::TrainFailed(JobError::Thread(std::sync::Arc::new(e))));
                 }
             }
             Job::Checkpoint { model, clip } => {

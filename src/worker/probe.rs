@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use super::JobError;
 use crate::pixels::Rgba;
 
 /// What the new-model dialog shows of a video.
@@ -17,10 +18,11 @@ pub struct Probe {
 }
 
 /// Reads a video's first frame and facts.
-pub fn probe(path: &Path) -> Result<Probe, String> {
-    let mut src = crate::video::open_source(path).map_err(|e| format!("{e:#}"))?;
+pub fn probe(path: &Path) -> Result<Probe, JobError> {
+    let video = |e| JobError::Video { path: path.to_path_buf(), source: std::sync::Arc::new(e) };
+    let mut src = crate::video::open_source(path).map_err(video)?;
     let info = src.info().clone();
-    let frame = src.next_frame().map_err(|e| format!("{e:#}"))?.ok_or_else(|| format!("{}: the clip has no frames", path.display()))?;
+    let frame = src.next_frame().map_err(video)?.ok_or_else(|| JobError::NoFrames { path: path.to_path_buf() })?;
     let img = frame.image;
     let (w, h) = img.dimensions();
     let img = if w > 640 { image::imageops::resize(&img, 640, (h * 640 / w).max(1), image::imageops::FilterType::Triangle) } else { img };

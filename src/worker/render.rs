@@ -52,7 +52,7 @@ impl State {
                 match backend.reblend(&cached.blends[i], lambda) {
                     Ok(f) => frames[i] = f,
                     Err(e) => {
-                        let _ = self.events.send(Event::RenderFailed { key, error: format!("re-blend: {e:#}") });
+                        let _ = self.events.send(Event::RenderFailed { key, error: e.into() });
                         (self.repaint)();
                         return;
                     }
@@ -78,7 +78,7 @@ impl State {
         let message = "computing in-betweens".into();
         self.emit(Event::Progress { task: Task::Render, done: 0, total: u64::from(key.inbetweens), message });
         let Some(session) = self.session.as_mut() else { return };
-        match session.render(&key, &wanted.synthesis, backend) {
+        match session.render(&key, &wanted.synthesis, backend, &self.stop) {
             Ok(result) => {
                 let images = Arc::new(result.frames.iter().map(|f| Rgba::from_planar(f, res)).collect());
                 let lambda = result.lambda;
@@ -86,6 +86,7 @@ impl State {
                 session.cache.insert(key, result);
                 self.emit(Event::Segment { key, frames: images, lambda, gpu_views });
             }
+            Err(super::JobError::Cancelled) => {}
             Err(error) => {
                 // Remember the failure so it is not retried in a loop.
                 session.cache.insert(key, session::SegmentResult { frames: Vec::new(), blends: Vec::new(), lambda });

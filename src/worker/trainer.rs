@@ -9,11 +9,11 @@ use std::sync::mpsc::Sender;
 use std::sync::Arc;
 use std::time::{Duration, SystemTime};
 
-use super::{Event, Job, Repaint, Task};
+use super::{Event, Job, JobError, Repaint, Task};
 use crate::model::gan::train::GanConfig;
 use crate::model::pipeline::{stored_source_path, train_model, Phase};
 use crate::model::train::{checkpoint_path, TrainConfig};
-use crate::model::{Model, ModelError};
+use crate::model::Model;
 use crate::video::{self, Preprocess};
 
 /// What to train.
@@ -55,7 +55,7 @@ impl TrainControl {
 /// Starts the training thread.
 pub fn spawn(req: TrainRequest, control: TrainControl, events: Sender<Event>, jobs: Sender<Job>, repaint: Repaint) -> std::io::Result<()> {
     if control.running.swap(true, Ordering::SeqCst) {
-        let _ = events.send(Event::TrainFailed("a training job is already running".into()));
+        let _ = events.send(Event::TrainFailed(JobError::AlreadyTraining));
         repaint();
         return Ok(());
     }
@@ -68,8 +68,8 @@ pub fn spawn(req: TrainRequest, control: TrainControl, events: Sender<Event>, jo
         };
         let last = match run(&req, &control, &emit, &jobs) {
             Ok(()) => Event::TrainFinished { model: req.out.clone() },
-            Err(TrainError::Cancelled) => Event::Cancelled(Task::Train),
-            Err(TrainError::Failed(e)) => Event::TrainFailed(e),
+            Err(JobError::Cancelled) => Event::Cancelled(Task::Train),
+            Err(e) => Event::TrainFailed(e),
         };
         // Free before telling: whoever hears the news may start the next run at once.
         control.running.store(false, Ordering::SeqCst);
@@ -78,12 +78,7 @@ pub fn spawn(req: TrainRequest, control: TrainControl, events: Sender<Event>, jo
     Ok(())
 }
 
-enum TrainError {
-    Cancelled,
-    Failed(String),
-}
-
-fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &Sender<Job>) -> Result<(), TrainError> {
+fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &Sender<Job>) -> Result<(), JobError> {
     let clip = video::load_clip(&req.video, &req.preprocess, true, &mut |done, total| {
         if done % 25 == 0 {
             emit(Event::Progress {
@@ -96,8 +91,8 @@ fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &
         !control.cancelled.load(Ordering::Relaxed)
     })
     .map_err(|e| match e {
-        video::VideoError::Cancelled => TrainError::Cancelled,
-        e => TrainError::Failed(format!("{}: {e:#}", req.video.display())),
+        video::VideoError::Cancelled => JobError::Cancelled,
+        e => JobError::Video { path: req.video.clone(), source: Arc::new(e) },
     })?;
     let clip = Arc::new(clip);
     let source = stored_source_path(&req.video, &req.out);
@@ -125,9 +120,5 @@ fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &
         }
         !control.cancelled.load(Ordering::Relaxed)
     });
-    match result {
-        Ok(_) => Ok(()),
-        Err(ModelError::Cancelled) => Err(TrainError::Cancelled),
-        Err(e) => Err(TrainError::Failed(format!("{e:#}"))),
-    }
+    result.map(|_| ()).map_err(JobError::from)
 }

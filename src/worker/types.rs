@@ -13,6 +13,80 @@ use crate::project::segments::{SegmentKey, SegmentSpec};
 use crate::project::{ExportSettings, Synthesis};
 use crate::video::Clip;
 
+/// Why a job did not finish, as the editor reports it. Events are cloned, so the library's
+/// errors travel behind an `Arc`; a cancel is its own variant, never a message to compare.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum JobError {
+    #[error("cancelled")]
+    Cancelled,
+    #[error("no model is loaded: open a project or a model first")]
+    NotLoaded,
+    #[error("source frame {number} is out of range: the model knows frames {first}..={last}; choose a frame in that range")]
+    FrameOutOfRange { number: u32, first: u32, last: u32 },
+    #[error("planning the path: {0}")]
+    Path(Arc<crate::path::PathError>),
+    #[error(transparent)]
+    Synth(Arc<crate::inbetween::SynthError>),
+    #[error("GPU: {0}; turn off “Warps and blends on the GPU” to use the CPU")]
+    Gpu(Arc<crate::gpu::GpuError>),
+    #[error(transparent)]
+    Write(Arc<crate::pixels::PixelsError>),
+    #[error("encoding the GIF: {0}")]
+    Gif(Arc<image::ImageError>),
+    #[error("{}: {source}", path.display())]
+    Video { path: PathBuf, source: Arc<crate::video::VideoError> },
+    #[error("{}: the clip has no frames", path.display())]
+    NoFrames { path: PathBuf },
+    #[error(transparent)]
+    Model(Arc<crate::model::ModelError>),
+    #[error("cannot start the training thread: {0}")]
+    Thread(Arc<std::io::Error>),
+    #[error("a training job is already running: wait for it, or cancel it first")]
+    AlreadyTraining,
+}
+
+impl From<crate::path::PathError> for JobError {
+    fn from(e: crate::path::PathError) -> Self {
+        Self::Path(Arc::new(e))
+    }
+}
+
+impl From<crate::inbetween::SynthError> for JobError {
+    fn from(e: crate::inbetween::SynthError) -> Self {
+        Self::Synth(Arc::new(e))
+    }
+}
+
+impl From<crate::gpu::GpuError> for JobError {
+    fn from(e: crate::gpu::GpuError) -> Self {
+        Self::Gpu(Arc::new(e))
+    }
+}
+
+impl From<crate::pixels::PixelsError> for JobError {
+    fn from(e: crate::pixels::PixelsError) -> Self {
+        match e {
+            crate::pixels::PixelsError::Cancelled => Self::Cancelled,
+            e => Self::Write(Arc::new(e)),
+        }
+    }
+}
+
+impl From<crate::fs::FsError> for JobError {
+    fn from(e: crate::fs::FsError) -> Self {
+        Self::Write(Arc::new(e.into()))
+    }
+}
+
+impl From<crate::model::ModelError> for JobError {
+    fn from(e: crate::model::ModelError) -> Self {
+        match e {
+            crate::model::ModelError::Cancelled => Self::Cancelled,
+            e => Self::Model(Arc::new(e)),
+        }
+    }
+}
+
 /// A cancel flag shared between the UI and one job.
 #[derive(Debug, Clone, Default)]
 pub struct Cancel(Arc<AtomicBool>);
@@ -108,7 +182,7 @@ pub enum Event {
     },
     RenderFailed {
         key: SegmentKey,
-        error: String,
+        error: JobError,
     },
     /// The frame at `index` of segment `key` re-blended at `lambda`, sent before the rest of
     /// the segment so the visible frame changes first.
@@ -121,7 +195,7 @@ pub enum Event {
     Exported {
         files: Vec<PathBuf>,
     },
-    ExportFailed(String),
+    ExportFailed(JobError),
     Probed {
         path: PathBuf,
         first: Rgba,
@@ -132,7 +206,7 @@ pub enum Event {
     },
     ProbeFailed {
         path: PathBuf,
-        error: String,
+        error: JobError,
     },
     TrainLoss {
         generator: bool,
@@ -143,7 +217,7 @@ pub enum Event {
     TrainFinished {
         model: PathBuf,
     },
-    TrainFailed(String),
+    TrainFailed(JobError),
     Cancelled(Task),
     /// Which backend the worker uses now.
     Backend {
