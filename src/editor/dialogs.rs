@@ -164,6 +164,10 @@ fn export_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
             ui.label("GIF");
             ui.checkbox(&mut e.gif, "also write an animated GIF");
             ui.end_row();
+            ui.label("MP4");
+            ui.checkbox(&mut e.mp4, "also write an MP4 (H.264, needs ffmpeg)")
+                .on_hover_text("for a video editor: H.264, yuv420p, at the project's frame rate");
+            ui.end_row();
         });
         let names = crate::worker::export::file_names(&e, count);
         ui.weak(format!("{count} files: {} … {}", names.first().map_or("", String::as_str), names.last().map_or("", String::as_str)));

@@ -90,11 +90,14 @@ pub struct ExportSettings {
     pub start_index: u32,
     /// Also write `<prefix>.gif` beside the PNGs.
     pub gif: bool,
+    /// Also write `<prefix>.mp4` (H.264, yuv420p, the project's frame rate; needs ffmpeg).
+    #[serde(default)]
+    pub mp4: bool,
 }
 
 impl Default for ExportSettings {
     fn default() -> Self {
-        Self { folder: None, prefix: "frame_".into(), padding: 4, start_index: 1, gif: false }
+        Self { folder: None, prefix: "frame_".into(), padding: 4, start_index: 1, gif: false, mp4: false }
     }
 }
 

@@ -1,6 +1,6 @@
 //! Export of an animation: every frame from the first key to the last (cached segments reused,
 //! missing ones rendered), written as a PNG sequence through [`crate::pixels::write_sequence`]
-//! (each file atomic) and optionally a GIF. On an error or a cancel everything written is
+//! (each file atomic) and optionally a GIF and an MP4 ([`super::mp4`]). On an error or a cancel everything written is
 //! removed again, so a folder never holds half an export.
 
 use std::path::{Path, PathBuf};
@@ -56,6 +56,14 @@ pub fn write_sequence(
         let path = folder.join(format!("{}.gif", settings.prefix.trim_end_matches(['_', '-', '.'])));
         let result = encode_gif(frames, res, fps).and_then(|bytes| Ok(crate::fs::write_atomic(&path, &bytes)?));
         if let Err(e) = result {
+            crate::fs::remove_all(&written);
+            return Err(e);
+        }
+        written.push(path);
+    }
+    if settings.mp4 {
+        let path = folder.join(format!("{}.mp4", settings.prefix.trim_end_matches(['_', '-', '.'])));
+        if let Err(e) = super::mp4::write_mp4(frames, res, fps, &path, cancel) {
             crate::fs::remove_all(&written);
             return Err(e);
         }

@@ -43,6 +43,8 @@ pub enum JobError {
     Thread(Arc<std::io::Error>),
     #[error("a training job is already running: wait for it, or cancel it first")]
     AlreadyTraining,
+    #[error(transparent)]
+    Mp4(Arc<super::mp4::Mp4Error>),
 }
 
 impl From<crate::path::PathError> for JobError {
@@ -75,6 +77,12 @@ impl From<crate::pixels::PixelsError> for JobError {
 impl From<crate::fs::FsError> for JobError {
     fn from(e: crate::fs::FsError) -> Self {
         Self::Write(Arc::new(e.into()))
+    }
+}
+
+impl From<super::mp4::Mp4Error> for JobError {
+    fn from(e: super::mp4::Mp4Error) -> Self {
+        Self::Mp4(Arc::new(e))
     }
 }
 
