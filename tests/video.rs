@@ -313,10 +313,10 @@ fn error_variants() {
             }
         })
         .expect_err("truncated mp4 must fail");
-    assert!(matches!(err, VideoError::Corrupt { .. }), "{err}");
+    assert!(matches!(err, VideoError::Truncated { .. }), "{err}");
     std::fs::write(&cut, &bytes[..200]).expect("write");
     let err = open_source(&cut).err().expect("fail");
-    assert!(matches!(err, VideoError::Corrupt { .. }), "{err}");
+    assert!(matches!(err, VideoError::Truncated { .. }), "{err}");
 
     let xyz = p.join("clip.xyz");
     std::fs::write(&xyz, b"whatever").expect("write");
@@ -368,4 +368,28 @@ fn demo_matches_ffmpeg() {
     }
     println!("worst mean error vs ffmpeg {worst:.2}; order checked at {checked} neighbour pairs");
     assert!(worst < 3.0);
+}
+
+#[test]
+fn a_cut_short_mp4_is_reported_as_truncated_after_ffmpeg_was_tried() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(fixture("testsrc_bframes.mp4")).unwrap();
+    let cut = dir.path().join("cut.mp4");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    // Without ffmpeg: truncated, from the container itself.
+    let err = chad::video::open_source_with(&cut, "/nonexistent/ffmpeg").err().expect("a cut file must not open");
+    assert!(matches!(err, chad::video::VideoError::Truncated { ffmpeg_tried: false, .. }), "{err}");
+    assert!(err.to_string().contains("truncated") && err.to_string().contains("cut.mp4"), "{err}");
+    // With ffmpeg (CI installs it): tried first, and the message says so.
+    if chad::video::ffmpeg_available("ffmpeg") {
+        let err = chad::video::open_source_with(&cut, "ffmpeg").err();
+        match err {
+            Some(e @ chad::video::VideoError::Truncated { ffmpeg_tried: true, .. }) => {
+                assert!(e.to_string().contains("ffmpeg could not read it either"), "{e}");
+            }
+            // ffmpeg may salvage the frames before the cut; then the clip opens.
+            None => {}
+            Some(other) => panic!("expected Truncated after ffmpeg, got {other}"),
+        }
+    }
 }

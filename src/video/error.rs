@@ -49,6 +49,18 @@ pub enum VideoError {
         /// What the decoder said.
         reason: String,
     },
+    /// The file ends before its own structure says it does (a copy or download cut short).
+    #[error(
+        "{}: the file is truncated: it ends inside an MP4 box, so the copy or download stopped early{}; copy it again from its source",
+        path.display(),
+        if *ffmpeg_tried { " (ffmpeg could not read it either)" } else { "" }
+    )]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// Whether ffmpeg was tried too.
+        ffmpeg_tried: bool,
+    },
     /// The file extension / content is not a format this module reads.
     #[error(
         "{}: unsupported format '{ext}'; use a folder of numbered PNG/JPEG frames, \

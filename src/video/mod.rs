@@ -11,6 +11,7 @@ mod ffmpeg;
 mod folder;
 mod gif;
 mod held;
+mod mp4_boxes;
 mod mp4_h264;
 mod preprocess;
 mod source;

@@ -92,6 +92,14 @@ fn find_video_track(path: &Path, reader: &Mp4Reader<BufReader<File>>) -> Result<
     }
 }
 
+/// One sample through the `mp4` crate, whose reader panics on some inconsistent sample tables
+/// (an `unwrap` on the sample's time, found by fuzzing): that panic becomes an error.
+fn read_sample(reader: &mut Mp4Reader<BufReader<File>>, track: u32, id: u32) -> Result<Option<mp4::Mp4Sample>, String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| reader.read_sample(track, id)))
+        .map_err(|_| "the MP4's sample tables disagree with each other".to_string())?
+        .map_err(|e| e.to_string())
+}
+
 /// Presentation times (decode time + composition offset) of every sample,
 /// computed from the `stts`/`ctts` tables, or by reading each sample's
 /// metadata for fragmented files.
@@ -100,7 +108,7 @@ fn presentation_times(path: &Path, reader: &mut Mp4Reader<BufReader<File>>, id: 
         return Ok(times);
     }
     (1..=n)
-        .map(|s| match reader.read_sample(id, s) {
+        .map(|s| match read_sample(reader, id, s) {
             Ok(Some(smp)) => Ok(smp.start_time as i64 + i64::from(smp.rendering_offset)),
             Ok(None) => Err(VideoError::corrupt(path, Some(s - 1), "sample missing")),
             Err(e) => Err(VideoError::corrupt(path, Some(s - 1), e)),
@@ -113,19 +121,22 @@ fn table_times(track: &Mp4Track, n: u32) -> Option<Vec<i64>> {
     let stbl = &track.trak.mdia.minf.stbl;
     let stts_total: u64 = stbl.stts.entries.iter().map(|e| u64::from(e.sample_count)).sum();
     if track.trafs.is_empty() && stts_total >= u64::from(n) {
+        // Only the n samples there are: a damaged table may claim billions (found by fuzzing).
         let mut dts = Vec::with_capacity(n as usize);
         let mut t: i64 = 0;
-        for e in &stbl.stts.entries {
+        'entries: for e in &stbl.stts.entries {
             for _ in 0..e.sample_count {
+                if dts.len() == n as usize {
+                    break 'entries;
+                }
                 dts.push(t);
-                t += i64::from(e.sample_delta);
+                t = t.saturating_add(i64::from(e.sample_delta));
             }
         }
-        dts.truncate(n as usize);
         if let Some(ctts) = &stbl.ctts {
             let offsets = ctts.entries.iter().flat_map(|e| std::iter::repeat_n(i64::from(e.sample_offset), e.sample_count as usize));
             for (d, off) in dts.iter_mut().zip(offsets) {
-                *d += off;
+                *d = d.saturating_add(off);
             }
         }
         return Some(dts);
@@ -136,10 +147,17 @@ fn table_times(track: &Mp4Track, n: u32) -> Option<Vec<i64>> {
 impl Mp4Source {
     /// Parses the container and sets up the decoder; decodes nothing yet.
     pub(crate) fn open(path: &Path) -> Result<Self, OpenError> {
+        // The parser below hangs on some damaged box trees: check them first.
+        super::mp4_boxes::check_box_tree(path)?;
         let file = File::open(path).map_err(|e| VideoError::io(path, e))?;
         let size = file.metadata().map_err(|e| VideoError::io(path, e))?.len();
-        let mut reader = Mp4Reader::read_header(BufReader::new(file), size)
-            .map_err(|e| VideoError::corrupt(path, None, format!("not a readable MP4 ({e})")))?;
+        let mut reader = Mp4Reader::read_header(BufReader::new(file), size).map_err(|e| match e {
+            // A box whose size runs past the end of the file: the file was cut short.
+            mp4::Error::InvalidData(why) if why.contains("larger size than it") => {
+                VideoError::Truncated { path: path.to_path_buf(), ffmpeg_tried: false }
+            }
+            e => VideoError::corrupt(path, None, format!("not a readable MP4 ({e})")),
+        })?;
         let track_id = find_video_track(path, &reader)?;
         let track = reader.tracks().get(&track_id).ok_or_else(|| VideoError::corrupt(path, None, "video track vanished"))?;
         let Some(avc1) = track.trak.mdia.minf.stbl.stsd.avc1.as_ref() else {
@@ -154,6 +172,11 @@ impl Mp4Source {
         let length_size = usize::from(avcc.length_size_minus_one & 3) + 1;
         let (width, height) = (u32::from(track.width()), u32::from(track.height()));
         let sample_count = track.sample_count();
+        // A sample larger than the file is a damaged size table (the parser would allocate it).
+        let stsz = &track.trak.mdia.minf.stbl.stsz;
+        if u64::from(stsz.sample_size) > size || stsz.sample_sizes.iter().any(|&s| u64::from(s) > size) {
+            return Err(VideoError::corrupt(path, None, "the MP4's sample-size table names samples larger than the file").into());
+        }
         let mdhd = &track.trak.mdia.mdhd;
         let fps = (mdhd.duration > 0 && mdhd.timescale > 0 && sample_count > 0)
             .then(|| f64::from(sample_count) * f64::from(mdhd.timescale) / mdhd.duration as f64);
@@ -235,7 +258,7 @@ impl Mp4Source {
         let id = self.next_sample;
         self.next_sample += 1;
         let frame = self.rank.get(id as usize - 1).copied().unwrap_or(id - 1);
-        let sample = match self.reader.read_sample(self.track_id, id) {
+        let sample = match read_sample(&mut self.reader, self.track_id, id) {
             Ok(Some(s)) => s,
             Ok(None) => return Err(VideoError::corrupt(&self.path(), Some(frame), "sample missing")),
             Err(e) => return Err(VideoError::corrupt(&self.path(), Some(frame), e)),

@@ -108,6 +108,13 @@ fn open_mp4(path: &Path, program: &str, strict: bool) -> Result<Box<dyn FrameSou
     match mp4_h264::Mp4Source::open(path) {
         Ok(src) => Ok(Box::new(src)),
         Err(mp4_h264::OpenError::NotH264(codec)) => open_ffmpeg(path, program, &codec),
+        // A cut-short file goes to ffmpeg even for `.mp4`: it may salvage the frames before
+        // the cut; if not, our diagnosis is the more useful one.
+        Err(mp4_h264::OpenError::Video(VideoError::Truncated { path: p, .. })) => match open_ffmpeg(path, program, "this file") {
+            Ok(src) => Ok(src),
+            Err(VideoError::FfmpegMissing { .. }) => Err(VideoError::Truncated { path: p, ffmpeg_tried: false }),
+            Err(_) => Err(VideoError::Truncated { path: p, ffmpeg_tried: true }),
+        },
         Err(mp4_h264::OpenError::Video(e)) if strict => Err(e),
         Err(mp4_h264::OpenError::Video(e)) => match open_ffmpeg(path, program, "this file") {
             Err(VideoError::FfmpegMissing { .. }) => Err(e),
