@@ -148,10 +148,10 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         println!("PSNR per gap (dB):");
         for (vi, v) in variants.iter().enumerate() {
             let row: Vec<String> = scores[vi].iter().map(|s| format!("{:6.2}", s.psnr)).collect();
-            println!("  {:<30} {}", v.name, row.join(" "));
+            println!("  {:<34} {}", v.name, row.join(" "));
         }
         let names: Vec<String> = gaps.iter().map(|(a, b)| format!("{a}:{b}")).collect();
-        println!("  {:<30} {}", "gaps", names.join(" "));
+        println!("  {:<34} {}", "gaps", names.join(" "));
     }
     let mut sizes: Vec<usize> = gaps.iter().map(|&(a, b)| b - a).collect();
     sizes.sort_unstable();
@@ -163,7 +163,7 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         let members: Vec<usize> = (0..gaps.len()).filter(|&g| gaps[g].1 - gaps[g].0 == size).collect();
         println!();
         println!("gap of {size} frames ({} gaps, {} in-betweens each):", members.len(), size - 1);
-        println!("  {:<30} {:>7} {:>7} {:>7}   {:>16}   {:>5}", "method", "PSNR", "SSIM", "sharp", "ΔPSNR vs flow", "wins");
+        println!("  {:<34} {:>7} {:>7} {:>7}   {:>16}   {:>5}", "method", "PSNR", "SSIM", "sharp", "ΔPSNR vs flow", "wins");
         for (vi, Variant { name, .. }) in variants.iter().enumerate() {
             let m = members.len() as f64;
             let mean = |f: &dyn Fn(&GapScore) -> f64| members.iter().map(|&g| f(&scores[vi][g])).sum::<f64>() / m;
@@ -171,7 +171,7 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
             let (d, se) = mean_se(&diffs);
             let wins = diffs.iter().filter(|&&x| x > 0.0).count();
             println!(
-                "  {name:<30} {:>7.2} {:>7.4} {:>7.3}   {:>+7.2} ± {:<6.2}   {wins:>2}/{}",
+                "  {name:<34} {:>7.2} {:>7.4} {:>7.3}   {:>+7.2} ± {:<6.2}   {wins:>2}/{}",
                 mean(&|s| s.psnr),
                 mean(&|s| s.ssim),
                 mean(&|s| s.log_sharp).exp(),
