@@ -96,6 +96,7 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         },
         Variant { warp: WarpOptions::default(), ..plain("warp + flow, B-spline (default)", Method::Warp) },
         Variant { warp: WarpOptions { visibility: true, ..WarpOptions::default() }, ..plain("  + visibility weights", Method::Warp) },
+        Variant { warp: WarpOptions { pixel_trust: true, ..WarpOptions::default() }, ..plain("  + per-pixel trusted flow", Method::Warp) },
     ];
     // Detail transfer on the warp's structure (the default warp), at each λ; then its ablations.
     let on_warp = |name: String, detail: DetailParams| Variant { detail, warp: WarpOptions::default(), ..plain(&name, Method::Detail) };
@@ -221,6 +222,15 @@ fn timing(res: usize, k: usize) -> anyhow::Result<()> {
     synthesize(&model, &how, &span, &mut t)?;
     let per = |s: f64| s * 1e3 / count as f64;
     println!("{res}²: ms per in-between (detail, k = {k}): decoder {:.1}  γ {:.1}  k-NN {:.3}  flow {:.1}  warp {:.1}  path {:.2}  blend {:.1}  | warp method total {:.1}", per(t.decoder), per(t.generator), per(t.knn), per(t.flow), per(t.warp), per(t.path), per(t.blend), per(warp_times.decoder + warp_times.warp));
+    // The detail default: on the warp's structure (no γ), manifold-aligned neighbours.
+    let on_warp =
+        Render { method: Method::Detail, detail: DetailParams { k, ..DetailParams::default() }, frames: Some(&clip), ..Render::default() };
+    let t0 = Instant::now();
+    synthesize(&model, &on_warp, &span, &mut StageTimes::default())?;
+    println!(
+        "{res}²: ms per in-between, detail on the warp (the default, k = {k}): {:.1}",
+        t0.elapsed().as_secs_f64() * 1e3 / count as f64
+    );
     let plan = blend::BlendPlan::new(res, res);
     let a = planar(clip.frame(1), res);
     let b = planar(clip.frame(2), res);

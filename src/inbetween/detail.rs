@@ -269,7 +269,7 @@ pub fn trusted(candidate: &[f32], target: &[f32], res: usize) -> Vec<f32> {
 
 /// Separable box blur of one channel (`h × w`) with radius `r`, the window clipped at the
 /// borders (each output the mean of the pixels inside).
-fn box_blur(img: &[f32], h: usize, w: usize, r: usize) -> Vec<f32> {
+pub(super) fn box_blur(img: &[f32], h: usize, w: usize, r: usize) -> Vec<f32> {
     let pass = |src: &[f32], n: usize, m: usize, at: &dyn Fn(usize, usize) -> usize| -> Vec<f32> {
         // n lines of m samples; at(line, k) is the index of sample k of a line.
         let mut out = vec![0.0f32; src.len()];

@@ -56,17 +56,20 @@ pub struct WarpOptions {
     /// With `refine`: per-pixel visibility weights for the two keys instead of the uniform
     /// (1 − t, t) blend (see [`visibility`]).
     pub visibility: bool,
+    /// With `refine`: follow the residual flow only where it passes the forward–backward
+    /// check, pixel by pixel (a smoothed mask), instead of everywhere.
+    pub pixel_trust: bool,
 }
 
 impl Default for WarpOptions {
     fn default() -> Self {
-        Self { refine: true, trusted: false, sampling: Sampling::Bspline, visibility: false }
+        Self { refine: true, trusted: false, sampling: Sampling::Bspline, visibility: false, pixel_trust: false }
     }
 }
 
 impl WarpOptions {
     /// The paper's warp: no refinement, bilinear.
-    pub const PLAIN: Self = Self { refine: false, trusted: false, sampling: Sampling::Bilinear, visibility: false };
+    pub const PLAIN: Self = Self { refine: false, trusted: false, sampling: Sampling::Bilinear, visibility: false, pixel_trust: false };
 }
 
 /// How the warp resamples the keys.
@@ -236,7 +239,14 @@ fn for_each_part(
                 let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
                 let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
                 let mut r = dis_flow(&wa, &wb, 3, res, res, flow);
-                let back = (opts.trusted || opts.visibility).then(|| dis_flow(&wb, &wa, 3, res, res, flow));
+                let back = (opts.trusted || opts.visibility || opts.pixel_trust).then(|| dis_flow(&wb, &wa, 3, res, res, flow));
+                if let (true, Some(back)) = (opts.pixel_trust, &back) {
+                    let mask: Vec<f32> = consistent(&r, back, res, res).into_iter().map(|ok| f32::from(u8::from(ok))).collect();
+                    let radius = (res / 32).max(1);
+                    let soft = super::detail::box_blur(&super::detail::box_blur(&mask, res, res, radius), res, res, radius);
+                    let hw = res * res;
+                    r.iter_mut().enumerate().for_each(|(i, v)| *v *= soft[i % hw]);
+                }
                 if let (true, Some(back)) = (opts.visibility, &back) {
                     weight_b = Some(visibility(&r, back, res, t));
                 }
