@@ -177,5 +177,46 @@ fn dropping_the_worker_during_a_long_render_returns_promptly() {
     let t0 = Instant::now();
     drop(w);
     let took = t0.elapsed();
+    println!("worker dropped during a render: {took:?}");
     assert!(took < chad::worker::SHUTDOWN_WAIT + Duration::from_millis(400), "closing waited {took:?} for the render");
+}
+
+#[test]
+fn dropping_the_worker_during_training_stops_it_promptly_and_keeps_a_checkpoint() {
+    let (frames, _) = common::editor_fixture();
+    let dir = tempfile::tempdir().expect("dir");
+    let out = dir.path().join("t.model.chad");
+    let config = chad::model::train::TrainConfig {
+        z_dim: 6,
+        batch: 10,
+        start_frames: 10,
+        final_epochs: 10_000,
+        field_res: 8,
+        checkpoint_every: 1000,
+        distill: 0.0,
+        ..Default::default()
+    };
+    let w = worker();
+    w.send(Job::Train(TrainRequest {
+        video: frames.clone(),
+        preprocess: chad::video::Preprocess::default(),
+        out: out.clone(),
+        resume: false,
+        config,
+        gan: None,
+    }));
+    until(&w, 120, |e| matches!(e, Event::TrainLoss { step: 5, .. }));
+    let t0 = Instant::now();
+    drop(w);
+    let took = t0.elapsed();
+    println!("worker dropped during training: {took:?}");
+    assert!(took < chad::worker::SHUTDOWN_WAIT + Duration::from_millis(400), "closing waited {took:?} for training");
+    // The training thread saves its checkpoint as it stops (a step is milliseconds here).
+    let ckpt = chad::model::train::checkpoint_path(&out);
+    let t1 = Instant::now();
+    while !ckpt.exists() && t1.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(ckpt.exists(), "no checkpoint after the close");
+    assert!(!out.exists(), "a cancelled training wrote a model");
 }
