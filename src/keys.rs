@@ -17,13 +17,18 @@ pub enum Keyframe {
     Image(PathBuf),
 }
 
+/// A keyframe argument that is neither a frame number nor an image file name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}` is neither a frame number nor an image file name")]
+pub struct KeyParseError(pub String);
+
 impl std::str::FromStr for Keyframe {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = KeyParseError;
+    fn from_str(s: &str) -> Result<Self, KeyParseError> {
         match s.parse::<u32>() {
             Ok(n) => Ok(Self::Frame(n)),
             Err(_) if Path::new(s).extension().is_some() => Ok(Self::Image(PathBuf::from(s))),
-            Err(_) => Err(format!("`{s}` is neither a frame number nor an image file name")),
+            Err(_) => Err(KeyParseError(s.to_string())),
         }
     }
 }

@@ -147,7 +147,7 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     let (spec, trim) = key_spec(args)?;
     anyhow::ensure!(args.smooth >= 0.0 && args.smooth.is_finite(), "--smooth must be 0 or more");
     anyhow::ensure!(args.neighbours >= 1, "--neighbours must be at least 1");
-    path::check_times(&spec.iter().map(|k| k.time).collect::<Vec<_>>()).map_err(anyhow::Error::msg)?;
+    path::check_times(&spec.iter().map(|k| k.time).collect::<Vec<_>>())?;
     let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
     let wanted: Vec<Keyframe> = spec.iter().map(|k| k.key.clone()).collect();
     let resolved = keys::resolve(&model, &wanted, || keys::source_path(&args.model, &model.meta, args.video.as_deref()))

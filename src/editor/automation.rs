@@ -204,9 +204,9 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
     }
 }
 
-fn save_png(path: &std::path::Path, img: &egui::ColorImage) -> Result<(), String> {
+fn save_png(path: &std::path::Path, img: &egui::ColorImage) -> Result<(), crate::pixels::PixelsError> {
     let [w, h] = img.size;
     let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_array()).collect();
-    let png = crate::pixels::encode_png(&bytes, w as u32, h as u32, image::ExtendedColorType::Rgba8).map_err(|e| format!("{e:#}"))?;
-    crate::fs::write_atomic(path, &png).map_err(|e| format!("{e:#}"))
+    let png = crate::pixels::encode_png(&bytes, w as u32, h as u32, image::ExtendedColorType::Rgba8)?;
+    Ok(crate::fs::write_atomic(path, &png)?)
 }

@@ -39,13 +39,13 @@ impl DecoderConfig {
     }
 
     /// Checks the shape is buildable.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> std::result::Result<(), super::ShapeError> {
         let blocks = self.channels.len().saturating_sub(1);
         if self.channels.is_empty() || self.base_res << blocks != self.field_res {
-            return Err(format!("decoder: base_res {} · 2^{blocks} != field_res {}", self.base_res, self.field_res));
+            return Err(super::ShapeError(format!("decoder: base_res {} · 2^{blocks} != field_res {}", self.base_res, self.field_res)));
         }
         if self.field_res > self.res || self.z_dim == 0 {
-            return Err(format!("decoder: field_res {} > res {} or z_dim 0", self.field_res, self.res));
+            return Err(super::ShapeError(format!("decoder: field_res {} > res {} or z_dim 0", self.field_res, self.res)));
         }
         Ok(())
     }

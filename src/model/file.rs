@@ -267,7 +267,7 @@ impl Model {
         let mut model = Self::new(meta, pca, codes_t.flatten_all()?.to_vec1()?)?;
         take_weights(&model.vars, &mut all, "decoder", &incompatible)?;
         if let Some(cfg) = gan_cfg {
-            cfg.validate().map_err(&incompatible)?;
+            cfg.validate().map_err(|e| incompatible(e.to_string()))?;
             let vars = VarMap::new();
             let generator = Generator::new(&cfg, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))?;
             take_weights(&vars, &mut all, "generator", &incompatible)?;
@@ -313,7 +313,7 @@ fn parse_meta(path: &Path, json: &str) -> Result<ModelMeta, ModelError> {
     }
     let incompatible = |why: String| ModelError::Incompatible { path: path.to_path_buf(), why };
     let meta: ModelMeta = serde_json::from_value(value).map_err(|e| incompatible(format!("metadata does not match this version: {e}")))?;
-    meta.decoder.validate().map_err(&incompatible)?;
+    meta.decoder.validate().map_err(|e| incompatible(e.to_string()))?;
     Ok(meta)
 }
 

@@ -51,6 +51,11 @@ pub enum ModelError {
     Cancelled,
 }
 
+/// A network shape that cannot be built (decoder or generator settings), with what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct ShapeError(pub String);
+
 impl ModelError {
     pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
         Self::Io { path: path.to_path_buf(), source }

@@ -26,7 +26,7 @@ use std::fmt;
 
 pub use ease::Ease;
 pub use graph::KnnGraph;
-pub use spec::{check_times, parse_keys_file, KeyAt};
+pub use spec::{check_times, parse_keys_file, KeyAt, SpecError};
 
 pub use crate::inbetween::Render;
 use crate::inbetween::{synthesize, Span, StageTimes, SynthError};
@@ -46,6 +46,8 @@ pub const DEFAULT_SMOOTH: f64 = 1.0;
 pub enum PathError {
     #[error("{0}")]
     Keys(String),
+    #[error(transparent)]
+    Spec(#[from] SpecError),
     #[error(
         "no path through the training frames from key {from} to key {to}: the kNN graph is not connected there; try more --neighbours"
     )]
@@ -184,7 +186,7 @@ pub fn plan(
     graph: Option<&KnnGraph>,
     opts: &ManifoldOptions,
 ) -> Result<Vec<SegmentPlan>, PathError> {
-    check_times(&keys.iter().map(|k| k.time).collect::<Vec<_>>()).map_err(PathError::Keys)?;
+    check_times(&keys.iter().map(|k| k.time).collect::<Vec<_>>())?;
     if segments.len() != keys.len() - 1 {
         return Err(PathError::Keys(format!("{} keys need {} segments, got {}", keys.len(), keys.len() - 1, segments.len())));
     }

@@ -38,15 +38,15 @@ impl GeneratorConfig {
         Self { field_res, res, enc: vec![16, 32, 64], up, field_scale }
     }
 
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> std::result::Result<(), crate::model::ShapeError> {
         if self.enc.len() < 2 || self.field_res >> (self.enc.len() - 1) < 2 || self.field_res << self.up.len() != self.res {
-            return Err(format!(
+            return Err(crate::model::ShapeError(format!(
                 "generator: field {} with {} encoder levels and {} up blocks cannot make {}²",
                 self.field_res,
                 self.enc.len(),
                 self.up.len(),
                 self.res
-            ));
+            )));
         }
         Ok(())
     }

@@ -271,7 +271,7 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
             let last = decoder.channels.last().copied().unwrap_or(32);
             decoder.channels.push((last * 3 / 4).max(16));
         }
-        decoder.validate().map_err(ModelError::Data)?;
+        decoder.validate().map_err(|e| ModelError::Data(e.to_string()))?;
     }
     let meta = ModelMeta {
         format: "chad-model".into(),
