@@ -3,8 +3,8 @@
 //! screenshot and exits 0; the image must not be blank, and a healthy start prints no `error:`
 //! line (no XDG_RUNTIME_DIR, as in a bare X session). Needs `xvfb-run` (installed by `.ci/run`); without it the test is skipped,
 //! unless `CI=true`.
-// Helpers of the tests: a failed unwrap is a failed test.
-#![allow(clippy::unwrap_used)]
+// Helpers of the tests: a failed unwrap or expect is a failed test.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::process::Command;
 use std::time::Duration;
