@@ -76,10 +76,10 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             ui.checkbox(&mut s.warp.refine, "refine by optical flow")
                 .on_hover_text("Optical flow corrects what the learned field misses: sharper, right on fast moves (slower to compute)");
             egui::ComboBox::from_id_salt("sampling")
-                .selected_text(s.warp.sampling.name())
+                .selected_text(s.warp.sampling.label())
                 .show_ui(ui, |ui| {
                     for m in Sampling::ALL {
-                        ui.selectable_value(&mut s.warp.sampling, m, m.name());
+                        ui.selectable_value(&mut s.warp.sampling, m, m.label());
                     }
                 })
                 .response

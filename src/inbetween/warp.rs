@@ -96,6 +96,15 @@ impl Sampling {
             Self::Bspline => "bspline",
         }
     }
+
+    /// The name an artist reads in the inspector.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Bilinear => "bilinear",
+            Self::Bicubic => "bicubic",
+            Self::Bspline => "B-spline",
+        }
+    }
 }
 
 /// [`along`] with options. With `refine`, the two keys warped onto the in-between by the
