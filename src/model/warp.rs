@@ -98,20 +98,33 @@ fn catmull_rom(s: f32) -> [f32; 4] {
 pub fn warp_bicubic_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> Vec<f32> {
     assert_eq!(image.len(), c * h * w, "warp_bicubic_cpu: image size");
     assert_eq!(field.len(), 2 * h * w, "warp_bicubic_cpu: field size");
+    let clamp = |k: isize, n: usize| k.clamp(0, n as isize - 1) as usize;
+    sample_4x4(image, (c, h, w), field, catmull_rom, clamp)
+}
+
+/// Samples the planes `(c, h, w)` at p + field(p) (clamped into the frame) with a separable
+/// four-tap kernel: `weights(s)` for the fraction s, `tap(k, n)` maps a tap index that may lie
+/// outside 0..n into it (the border rule).
+fn sample_4x4(
+    planes: &[f32],
+    (c, h, w): (usize, usize, usize),
+    field: &[f32],
+    weights: impl Fn(f32) -> [f32; 4],
+    tap: impl Fn(isize, usize) -> usize,
+) -> Vec<f32> {
     let hw = h * w;
     let mut out = vec![0f32; c * hw];
-    let tap = |base: f32, k: isize, n: usize| (base as isize + k).clamp(0, n as isize - 1) as usize;
     for i in 0..h {
         for j in 0..w {
             let p = i * w + j;
             let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
             let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
             let (x0, y0) = (px.floor(), py.floor());
-            let (wx, wy) = (catmull_rom(px - x0), catmull_rom(py - y0));
-            let xs = [-1, 0, 1, 2].map(|k| tap(x0, k, w));
-            let ys = [-1, 0, 1, 2].map(|k| tap(y0, k, h));
+            let (wx, wy) = (weights(px - x0), weights(py - y0));
+            let xs = [-1, 0, 1, 2].map(|k| tap(x0 as isize + k, w));
+            let ys = [-1, 0, 1, 2].map(|k| tap(y0 as isize + k, h));
             for ch in 0..c {
-                let s = &image[ch * hw..(ch + 1) * hw];
+                let s = &planes[ch * hw..(ch + 1) * hw];
                 let mut acc = 0.0;
                 for (ky, &y) in ys.iter().enumerate() {
                     let row = &s[y * w..(y + 1) * w];
@@ -186,28 +199,7 @@ pub fn warp_bspline_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f3
         let k = if k < 0 { -k } else { k };
         (if k >= n { 2 * (n - 1) - k } else { k }).clamp(0, n - 1) as usize
     };
-    let mut out = vec![0f32; c * hw];
-    for i in 0..h {
-        for j in 0..w {
-            let p = i * w + j;
-            let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
-            let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
-            let (x0, y0) = (px.floor(), py.floor());
-            let (wx, wy) = (bspline(px - x0), bspline(py - y0));
-            let xs = [-1, 0, 1, 2].map(|k| mirror(x0 as isize + k, w));
-            let ys = [-1, 0, 1, 2].map(|k| mirror(y0 as isize + k, h));
-            for ch in 0..c {
-                let s = &coeffs[ch * hw..(ch + 1) * hw];
-                let mut acc = 0.0;
-                for (ky, &y) in ys.iter().enumerate() {
-                    let row = &s[y * w..(y + 1) * w];
-                    acc += wy[ky] * (wx[0] * row[xs[0]] + wx[1] * row[xs[1]] + wx[2] * row[xs[2]] + wx[3] * row[xs[3]]);
-                }
-                out[ch * hw + p] = acc;
-            }
-        }
-    }
-    out
+    sample_4x4(&coeffs, (c, h, w), field, bspline, mirror)
 }
 
 #[cfg(test)]
