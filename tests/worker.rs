@@ -35,6 +35,19 @@ fn until(w: &Worker, secs: u64, mut done: impl FnMut(&Event) -> bool) -> Vec<Eve
     }
 }
 
+/// A tiny network on the fixture that trains for far longer than any test waits.
+fn long_tiny_training(checkpoint_every: u64) -> chad::model::train::TrainConfig {
+    chad::model::train::TrainConfig {
+        z_dim: 6,
+        batch: 10,
+        start_frames: 10,
+        final_epochs: 10_000,
+        field_res: 8,
+        checkpoint_every,
+        ..Default::default()
+    }
+}
+
 fn project(keys: &[(u32, u32)]) -> Project {
     let (frames, model) = common::editor_fixture();
     let mut p = Project::new(frames.clone(), model.clone(), chad::video::Preprocess::default(), 12.0);
@@ -94,15 +107,7 @@ fn training_reports_previews_pauses_cancels_and_resumes() {
     let (frames, _) = common::editor_fixture();
     let dir = tempfile::tempdir().expect("dir");
     let out = dir.path().join("t.model.chad");
-    let config = chad::model::train::TrainConfig {
-        z_dim: 6,
-        batch: 10,
-        start_frames: 10,
-        final_epochs: 10_000,
-        field_res: 8,
-        checkpoint_every: 2,
-        ..Default::default()
-    };
+    let config = long_tiny_training(2);
     let request = TrainRequest {
         video: frames.clone(),
         preprocess: chad::video::Preprocess::default(),
@@ -186,16 +191,7 @@ fn dropping_the_worker_during_training_stops_it_promptly_and_keeps_a_checkpoint(
     let (frames, _) = common::editor_fixture();
     let dir = tempfile::tempdir().expect("dir");
     let out = dir.path().join("t.model.chad");
-    let config = chad::model::train::TrainConfig {
-        z_dim: 6,
-        batch: 10,
-        start_frames: 10,
-        final_epochs: 10_000,
-        field_res: 8,
-        checkpoint_every: 1000,
-        distill: 0.0,
-        ..Default::default()
-    };
+    let config = chad::model::train::TrainConfig { distill: 0.0, ..long_tiny_training(1000) };
     let w = worker();
     w.send(Job::Train(TrainRequest {
         video: frames.clone(),
