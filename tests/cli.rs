@@ -56,3 +56,23 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     assert!(pngs(&bad).is_empty());
     Ok(())
 }
+
+#[test]
+fn bench_json_prints_one_object_per_figure_and_impossible_sizes_are_refused() {
+    let out = chad(&["bench", "interp", "--res", "128", "--reps", "1", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let figures: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("every stdout line is JSON")).collect();
+    assert_eq!(figures.len(), 1, "{text}");
+    let f = &figures[0];
+    assert_eq!(
+        (f["bench"].as_str(), f["figure"].as_str(), f["unit"].as_str(), f["res"].as_u64()),
+        (Some("bench"), Some("interpolate_30"), Some("ms"), Some(128))
+    );
+    assert!(f["value"].as_f64().is_some_and(|v| v > 0.0) && f["threads"].as_u64().is_some_and(|t| t >= 1));
+    let bad = chad(&["bench", "step", "--res", "100"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--res 100"), "{}", String::from_utf8_lossy(&bad.stderr));
+    let bad = chad(&["bench", "memory", "--frames", "1"]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--frames must be at least 2"));
+}

@@ -17,6 +17,8 @@ use chad::model::train::{loss, train, TrainConfig};
 use chad::model::{DecoderConfig, Model, Pca};
 use chad::video::{self, Clip, Preprocess};
 
+use super::report::Report;
+
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum What {
     Step,
@@ -41,13 +43,27 @@ pub struct BenchArgs {
     /// `memory`: number of frames.
     #[arg(long, default_value_t = 5000)]
     pub frames: usize,
+    /// One JSON object per figure on standard output (the prose goes to standard error).
+    #[arg(long)]
+    pub json: bool,
 }
 
 pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        chad::video::SUPPORTED_RES.contains(&(args.res as u32)),
+        "--res {}: the networks are built for {:?} only",
+        args.res,
+        chad::video::SUPPORTED_RES
+    );
+    anyhow::ensure!(args.reps >= 1, "--reps must be at least 1");
+    let out = Report::new("bench", args.json);
     match args.what {
-        What::Step => step(args),
-        What::Interp => interp_bench(args),
-        What::Memory => memory(args),
+        What::Step => step(args, out),
+        What::Interp => interp_bench(args, out),
+        What::Memory => {
+            anyhow::ensure!(args.frames >= 2, "--frames must be at least 2 (a clip to train on)");
+            memory(args, out)
+        }
     }
 }
 
@@ -85,13 +101,14 @@ pub(super) fn random_model(res: usize, n: usize, z: usize) -> anyhow::Result<Mod
     Ok(Model::new(meta, pca, codes)?)
 }
 
-fn stats(label: &str, ms: &mut [f64]) {
+fn stats(out: Report, figure: &str, label: &str, ms: &mut [f64], res: usize) {
     ms.sort_by(f64::total_cmp);
     let median = ms[ms.len() / 2];
-    println!("{label:<28} median {median:>9.1} ms   min {:>9.1} ms   ({} runs)", ms[0], ms.len());
+    out.say(format!("{label:<28} median {median:>9.1} ms   min {:>9.1} ms   ({} runs)", ms[0], ms.len()));
+    out.figure(figure, median, "ms", serde_json::json!({ "res": res, "min": ms[0], "runs": ms.len() }));
 }
 
-fn step(args: &BenchArgs) -> anyhow::Result<()> {
+fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     let (res, batch) = (args.res, 32);
     let model = random_model(res, 64, 200)?;
     let frames = loss::frames_tensor(&synthetic_frames(batch, res), batch, res)?;
@@ -113,14 +130,17 @@ fn step(args: &BenchArgs) -> anyhow::Result<()> {
         }
     }
     let mut tot: Vec<f64> = fwd.iter().zip(&bwd).map(|(a, b)| a + b).collect();
-    println!("training step, batch {batch}, {res}², decoder {:?} field {}²", model.meta.decoder.channels, model.meta.decoder.field_res);
-    stats("forward (decoder + loss)", &mut fwd);
-    stats("backward", &mut bwd);
-    stats("step (excl. Adam update)", &mut tot);
+    out.say(format!(
+        "training step, batch {batch}, {res}², decoder {:?} field {}²",
+        model.meta.decoder.channels, model.meta.decoder.field_res
+    ));
+    stats(out, "step_forward", "forward (decoder + loss)", &mut fwd, res);
+    stats(out, "step_backward", "backward", &mut bwd, res);
+    stats(out, "step", "step (excl. Adam update)", &mut tot, res);
     Ok(())
 }
 
-fn interp_bench(args: &BenchArgs) -> anyhow::Result<()> {
+fn interp_bench(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     let res = args.res;
     let model = random_model(res, 16, 200)?;
     let px = synthetic_frames(2, res);
@@ -136,7 +156,7 @@ fn interp_bench(args: &BenchArgs) -> anyhow::Result<()> {
             ms.push(t0.elapsed().as_secs_f64() * 1e3);
         }
     }
-    stats(&format!("interpolate 30 frames {res}²"), &mut ms);
+    stats(out, "interpolate_30", &format!("interpolate 30 frames {res}²"), &mut ms, res);
     Ok(())
 }
 
@@ -150,10 +170,10 @@ fn peak_rss_mib() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-fn memory(args: &BenchArgs) -> anyhow::Result<()> {
+fn memory(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     let pre = Preprocess { res: args.res as u32, ..Preprocess::default() };
     let src = video::load_clip(&args.video, &pre, false, &mut |_, _| true).with_context(|| format!("reading {}", args.video.display()))?;
-    println!("decoded {} frames; peak RSS {:.0} MiB", src.len(), peak_rss_mib());
+    out.say(format!("decoded {} frames; peak RSS {:.0} MiB", src.len(), peak_rss_mib()));
     let fl = src.frame(0).len();
     let n = args.frames;
     let mut pixels = Vec::with_capacity(n * fl);
@@ -161,31 +181,39 @@ fn memory(args: &BenchArgs) -> anyhow::Result<()> {
         pixels.extend_from_slice(src.frame(i % src.len()));
     }
     let clip = Clip::in_memory(src.res, pixels, "repeated demo frames");
-    println!(
+    out.say(format!(
         "clip of {n} frames at {}² ({:.0} MiB as u8); peak RSS {:.0} MiB",
         args.res,
         clip.pixels.len() as f64 / 1048576.0,
         peak_rss_mib()
-    );
+    ));
     let t0 = Instant::now();
     let cfg = TrainConfig { epochs_per_stage: 0, final_epochs: 0, checkpoint_every: 0, ..TrainConfig::default() };
-    let out = std::env::temp_dir().join(format!("chad-bench-{}.chad", std::process::id()));
+    let scratch = std::env::temp_dir().join(format!("chad-bench-{}.chad", std::process::id()));
     // A plan of zero epochs still fits the PCA; then time a few real steps.
-    train(&clip, "bench", &cfg, &out, false, &mut |_| true)?;
-    println!("PCA of {n} frames: {:.1} s; peak RSS {:.0} MiB", t0.elapsed().as_secs_f64(), peak_rss_mib());
+    train(&clip, "bench", &cfg, &scratch, false, &mut |_| true)?;
+    let pca_s = t0.elapsed().as_secs_f64();
+    out.say(format!("PCA of {n} frames: {pca_s:.1} s; peak RSS {:.0} MiB", peak_rss_mib()));
+    out.figure("pca_time", pca_s, "s", serde_json::json!({ "res": args.res, "frames": n }));
+    out.figure("pca_peak_rss", peak_rss_mib(), "MiB", serde_json::json!({ "res": args.res, "frames": n }));
     let cfg = TrainConfig { start_frames: n, final_epochs: 1, checkpoint_every: 0, ..TrainConfig::default() };
     let t1 = Instant::now();
     let mut steps = 0;
-    let r = train(&clip, "bench", &cfg, &out, false, &mut |_| {
+    let r = train(&clip, "bench", &cfg, &scratch, false, &mut |_| {
         steps += 1;
         steps < args.reps.max(1)
     });
-    let _ = std::fs::remove_file(&out);
-    let _ = std::fs::remove_file(chad::model::train::checkpoint_path(&out));
+    let _ = std::fs::remove_file(&scratch);
+    let _ = std::fs::remove_file(chad::model::train::checkpoint_path(&scratch));
     match r {
         Ok(_) | Err(chad::model::ModelError::Cancelled) => {}
         Err(e) => return Err(e.into()),
     }
-    println!("PCA + {steps} training steps: {:.1} s; peak RSS while training {:.0} MiB", t1.elapsed().as_secs_f64(), peak_rss_mib());
+    out.say(format!(
+        "PCA + {steps} training steps: {:.1} s; peak RSS while training {:.0} MiB",
+        t1.elapsed().as_secs_f64(),
+        peak_rss_mib()
+    ));
+    out.figure("training_peak_rss", peak_rss_mib(), "MiB", serde_json::json!({ "res": args.res, "frames": n, "steps": steps }));
     Ok(())
 }

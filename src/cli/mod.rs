@@ -9,6 +9,7 @@ mod eval;
 mod info;
 mod interpolate;
 mod paths;
+mod report;
 mod synth_bench;
 mod train;
 

@@ -25,6 +25,8 @@ use chad::pixels;
 use chad::synth::metrics;
 use chad::video::{self, fingerprint, mean_abs_diff};
 
+use super::report::Report;
+
 #[derive(Debug, Args)]
 pub struct BenchPathsArgs {
     /// The model file.
@@ -51,9 +53,14 @@ pub struct BenchPathsArgs {
     /// Neighbours per training code in the manifold graph.
     #[arg(long, default_value_t = path::DEFAULT_NEIGHBOURS)]
     pub neighbours: usize,
+    /// One JSON object per figure on standard output (the prose goes to standard error).
+    #[arg(long)]
+    pub json: bool,
 }
 
 pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.pairs >= 1 && args.frames >= 1, "--pairs and --frames must be at least 1");
+    let out = Report::new("bench-paths", args.json);
     let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
     let src = keys::source_path(&args.model, &model.meta, args.video.as_deref())?;
     let detect_held = model.meta.held_to_kept.len() != model.meta.numbers.len();
@@ -74,12 +81,12 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
         .collect();
     let p99 = percentile(&steps, 0.99);
     let mean_step = steps.iter().sum::<f64>() / steps.len().max(1) as f64;
-    println!(
+    out.say(format!(
         "{}: {n} training frames, |Z| = {k}, {res}²; kNN graph (k = {}) built in {graph_s:.3} s; median NN code distance {median_nn:.2}; \
          p99 consecutive-frame MAD {p99:.2}, mean {mean_step:.2}",
         args.model.display(),
         args.neighbours
-    );
+    ));
 
     let mut rng = SplitMix64::new(args.seed);
     let mut pairs = Vec::new();
@@ -97,8 +104,8 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
     for cost in [HopCost::Distance, HopCost::Squared] {
         kinds.extend(args.smooth.iter().map(|&s| (format!("manifold {} s={s}", cost.name()), PathKind::Manifold, opts(s, cost))));
     }
-    println!("{} pairs ≥ {} frames apart, {} in-betweens each (seed {})\n", args.pairs, args.min_gap, args.frames, args.seed);
-    println!("path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   (d) first, last step   time/pair");
+    out.say(format!("{} pairs ≥ {} frames apart, {} in-betweens each (seed {})\n", args.pairs, args.min_gap, args.frames, args.seed));
+    out.say("path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   (d) first, last step   time/pair");
     let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
     for (name, kind, opts) in &kinds {
         let (mut off, mut step_mean, mut step_worst, mut sharp, mut ends) = (0.0, 0.0, 0f64, 0.0, (0.0, 0.0));
@@ -126,15 +133,27 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             sharp += inb.iter().map(|f| sharpness(f)).sum::<f64>() / inb.len() as f64 / keys_sharp;
         }
         let m = args.pairs as f64;
-        println!(
-            "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {:>12.2} s",
+        let secs = t.elapsed().as_secs_f64() / m;
+        out.say(format!(
+            "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {secs:>12.2} s",
             off / m,
             step_mean / m,
             sharp / m,
             ends.0 / m,
             ends.1 / m,
-            t.elapsed().as_secs_f64() / m
-        );
+        ));
+        let at = serde_json::json!({ "res": res, "path": name, "pairs": args.pairs, "frames": args.frames });
+        for (figure, value, unit) in [
+            ("code_to_data", off / m, "× median NN distance"),
+            ("max_step_mean", step_mean / m, "× p99 step"),
+            ("max_step_worst", step_worst, "× p99 step"),
+            ("sharpness", sharp / m, "ratio to keys"),
+            ("first_step", ends.0 / m, "× mean step"),
+            ("last_step", ends.1 / m, "× mean step"),
+            ("time_per_pair", secs, "s"),
+        ] {
+            out.figure(figure, value, unit, at.clone());
+        }
     }
     Ok(())
 }

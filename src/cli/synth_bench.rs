@@ -22,6 +22,8 @@ use chad::pixels::planar;
 use chad::synth::{blend, metrics};
 use chad::video::Clip;
 
+use super::report::Report;
+
 #[derive(Debug, Args)]
 pub struct BenchSynthArgs {
     /// A model trained with --holdout-gaps (and a generator) for the quality table.
@@ -42,15 +44,19 @@ pub struct BenchSynthArgs {
     /// Also print every gap's PSNR per method.
     #[arg(long)]
     pub per_gap: bool,
+    /// One JSON object per figure on standard output (the prose goes to standard error).
+    #[arg(long)]
+    pub json: bool,
 }
 
 pub fn run(args: &BenchSynthArgs) -> anyhow::Result<()> {
+    let out = Report::new("bench-synth", args.json);
     if let Some(path) = &args.model {
-        quality(args, path)?;
+        quality(args, path, out)?;
     }
     if args.timing {
         for res in [128, 256] {
-            timing(res, args.k)?;
+            timing(res, args.k, out)?;
         }
     }
     Ok(())
@@ -73,7 +79,7 @@ struct GapScore {
     log_sharp: f64,
 }
 
-fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
+fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()> {
     let (model, _) = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
     anyhow::ensure!(!model.meta.holdout.gaps.is_empty(), "{} was trained without --holdout-gaps", path.display());
     let clip = keys::training_clip(path, &model, args.video.as_deref())?;
@@ -146,40 +152,43 @@ fn quality(args: &BenchSynthArgs, path: &Path) -> anyhow::Result<()> {
         }
     }
     if args.per_gap {
-        println!("PSNR per gap (dB):");
+        out.say("PSNR per gap (dB):");
         for (vi, v) in variants.iter().enumerate() {
             let row: Vec<String> = scores[vi].iter().map(|s| format!("{:6.2}", s.psnr)).collect();
-            println!("  {:<34} {}", v.name, row.join(" "));
+            out.say(format!("  {:<34} {}", v.name, row.join(" ")));
         }
         let names: Vec<String> = gaps.iter().map(|(a, b)| format!("{a}:{b}")).collect();
-        println!("  {:<34} {}", "gaps", names.join(" "));
+        out.say(format!("  {:<34} {}", "gaps", names.join(" ")));
     }
     let mut sizes: Vec<usize> = gaps.iter().map(|&(a, b)| b - a).collect();
     sizes.sort_unstable();
     sizes.dedup();
-    println!("{} held-out gaps at {res}²; per gap size: mean PSNR (dB), SSIM, sharpness (geometric mean of the", gaps.len());
-    println!("in-betweens' Laplacian variance ÷ the true frames'), and the paired PSNR difference from the flow row");
-    println!("(mean ± standard error over the gaps, and the gaps where the method is better).");
+    out.say(format!("{} held-out gaps at {res}²; per gap size: mean PSNR (dB), SSIM, sharpness (geometric mean of the", gaps.len()));
+    out.say("in-betweens' Laplacian variance ÷ the true frames'), and the paired PSNR difference from the flow row");
+    out.say("(mean ± standard error over the gaps, and the gaps where the method is better).");
     for size in sizes {
         let members: Vec<usize> = (0..gaps.len()).filter(|&g| gaps[g].1 - gaps[g].0 == size).collect();
-        println!();
-        println!("gap of {size} frames ({} gaps, {} in-betweens each):", members.len(), size - 1);
-        println!("  {:<34} {:>7} {:>7} {:>7}   {:>16}   {:>5}", "method", "PSNR", "SSIM", "sharp", "ΔPSNR vs flow", "wins");
+        out.say("");
+        out.say(format!("gap of {size} frames ({} gaps, {} in-betweens each):", members.len(), size - 1));
+        out.say(format!("  {:<34} {:>7} {:>7} {:>7}   {:>16}   {:>5}", "method", "PSNR", "SSIM", "sharp", "ΔPSNR vs flow", "wins"));
         for (vi, Variant { name, .. }) in variants.iter().enumerate() {
             let m = members.len() as f64;
             let mean = |f: &dyn Fn(&GapScore) -> f64| members.iter().map(|&g| f(&scores[vi][g])).sum::<f64>() / m;
             let diffs: Vec<f64> = members.iter().map(|&g| scores[vi][g].psnr - scores[0][g].psnr).collect();
             let (d, se) = mean_se(&diffs);
             let wins = diffs.iter().filter(|&&x| x > 0.0).count();
-            println!(
-                "  {name:<34} {:>7.2} {:>7.4} {:>7.3}   {:>+7.2} ± {:<6.2}   {wins:>2}/{}",
-                mean(&|s| s.psnr),
-                mean(&|s| s.ssim),
-                mean(&|s| s.log_sharp).exp(),
-                d,
-                se,
-                members.len()
-            );
+            let (psnr, ssim, sharp) = (mean(&|s| s.psnr), mean(&|s| s.ssim), mean(&|s| s.log_sharp).exp());
+            out.say(format!("  {name:<34} {psnr:>7.2} {ssim:>7.4} {sharp:>7.3}   {d:>+7.2} ± {se:<6.2}   {wins:>2}/{}", members.len()));
+            let at = serde_json::json!({ "res": res, "gap": size, "gaps": members.len(), "method": name.trim() });
+            out.figure("psnr", psnr, "dB", at.clone());
+            out.figure("ssim", ssim, "", at.clone());
+            out.figure("sharpness", sharp, "ratio", at.clone());
+            let vs = serde_json::json!({ "se": se, "wins": wins });
+            let mut paired = at;
+            if let (Some(p), serde_json::Value::Object(v)) = (paired.as_object_mut(), vs) {
+                p.extend(v);
+            }
+            out.figure("psnr_vs_flow", d, "dB", paired);
         }
     }
     Ok(())
@@ -196,7 +205,7 @@ fn mean_se(v: &[f64]) -> (f64, f64) {
     (mean, (var / n).sqrt())
 }
 
-fn timing(res: usize, k: usize) -> anyhow::Result<()> {
+fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let n = 48;
     let mut model = super::bench::random_model(res, n, 200)?;
     let gcfg = GeneratorConfig::for_res(model.meta.decoder.field_res, res, model.meta.decoder.field_scale);
@@ -221,16 +230,27 @@ fn timing(res: usize, k: usize) -> anyhow::Result<()> {
     let mut t = StageTimes::default();
     synthesize(&model, &how, &span, &mut t)?;
     let per = |s: f64| s * 1e3 / count as f64;
-    println!("{res}²: ms per in-between (detail, k = {k}): decoder {:.1}  γ {:.1}  k-NN {:.3}  flow {:.1}  warp {:.1}  path {:.2}  blend {:.1}  | warp method total {:.1}", per(t.decoder), per(t.generator), per(t.knn), per(t.flow), per(t.warp), per(t.path), per(t.blend), per(warp_times.decoder + warp_times.warp));
+    out.say(format!("{res}²: ms per in-between (detail, k = {k}): decoder {:.1}  γ {:.1}  k-NN {:.3}  flow {:.1}  warp {:.1}  path {:.2}  blend {:.1}  | warp method total {:.1}", per(t.decoder), per(t.generator), per(t.knn), per(t.flow), per(t.warp), per(t.path), per(t.blend), per(warp_times.decoder + warp_times.warp)));
+    for (stage, secs) in [
+        ("decoder", t.decoder),
+        ("generator", t.generator),
+        ("knn", t.knn),
+        ("flow", t.flow),
+        ("warp", t.warp),
+        ("path", t.path),
+        ("blend", t.blend),
+    ] {
+        out.figure("detail_on_gan_stage", per(secs), "ms per in-between", serde_json::json!({ "res": res, "stage": stage, "k": k }));
+    }
+    out.figure("warp_method", per(warp_times.decoder + warp_times.warp), "ms per in-between", serde_json::json!({ "res": res }));
     // The detail default: on the warp's structure (no γ), manifold-aligned neighbours.
     let on_warp =
         Render { method: Method::Detail, detail: DetailParams { k, ..DetailParams::default() }, frames: Some(&clip), ..Render::default() };
     let t0 = Instant::now();
     synthesize(&model, &on_warp, &span, &mut StageTimes::default())?;
-    println!(
-        "{res}²: ms per in-between, detail on the warp (the default, k = {k}): {:.1}",
-        t0.elapsed().as_secs_f64() * 1e3 / count as f64
-    );
+    let on_warp_ms = t0.elapsed().as_secs_f64() * 1e3 / count as f64;
+    out.say(format!("{res}²: ms per in-between, detail on the warp (the default, k = {k}): {on_warp_ms:.1}"));
+    out.figure("detail_on_warp", on_warp_ms, "ms per in-between", serde_json::json!({ "res": res, "k": k }));
     let plan = blend::BlendPlan::new(res, res);
     let a = planar(clip.frame(1), res);
     let b = planar(clip.frame(2), res);
@@ -240,6 +260,8 @@ fn timing(res: usize, k: usize) -> anyhow::Result<()> {
     for i in 0..reps {
         std::hint::black_box(spectra.blend(&plan, 0.01 * (i + 1) as f32));
     }
-    println!("{res}²: one λ re-blend from kept spectra: {:.2} ms", t0.elapsed().as_secs_f64() * 1e3 / reps as f64);
+    let reblend_ms = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;
+    out.say(format!("{res}²: one λ re-blend from kept spectra: {reblend_ms:.2} ms"));
+    out.figure("reblend", reblend_ms, "ms", serde_json::json!({ "res": res }));
     Ok(())
 }
