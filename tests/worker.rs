@@ -48,6 +48,15 @@ fn long_tiny_training(checkpoint_every: u64) -> chad::model::train::TrainConfig 
     }
 }
 
+/// A worker with the editor fixture's model and clip open.
+fn opened_worker() -> Worker {
+    let (frames, model_path) = common::editor_fixture();
+    let w = worker();
+    w.send(Job::Open { model: model_path.clone(), source: frames.clone(), cancel: Cancel::default() });
+    until(&w, 60, |e| matches!(e, Event::Opened { .. }));
+    w
+}
+
 fn project(keys: &[(u32, u32)]) -> Project {
     let (frames, model) = common::editor_fixture();
     let mut p = Project::new(frames.clone(), model.clone(), chad::video::Preprocess::default(), 12.0);
@@ -60,9 +69,7 @@ fn project(keys: &[(u32, u32)]) -> Project {
 #[test]
 fn an_edit_recomputes_only_the_segment_it_touches() {
     let (frames, model_path) = common::editor_fixture();
-    let w = worker();
-    w.send(Job::Open { model: model_path.clone(), source: frames.clone(), cancel: Cancel::default() });
-    until(&w, 60, |e| matches!(e, Event::Opened { .. }));
+    let w = opened_worker();
     let mut doc = project(&[(0, 1), (4, 5), (9, 10)]);
     let specs = segment_specs(&doc);
     w.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 0 });
@@ -170,10 +177,7 @@ fn a_model_from_another_clip_or_a_missing_file_is_refused_by_name() {
 
 #[test]
 fn dropping_the_worker_during_a_long_render_returns_promptly() {
-    let (frames, model_path) = common::editor_fixture();
-    let w = worker();
-    w.send(Job::Open { model: model_path.clone(), source: frames.clone(), cancel: Cancel::default() });
-    until(&w, 60, |e| matches!(e, Event::Opened { .. }));
+    let w = opened_worker();
     // One segment of 2000 in-betweens: tens of seconds of work.
     let doc = project(&[(0, 1), (2001, 10)]);
     w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0 });
