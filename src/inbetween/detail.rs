@@ -138,39 +138,41 @@ pub fn detail_parts(model: &Model, how: &Render, span: &Span, times: &mut StageT
         }
     };
     let neighbours = nearest(model, span, params, keyed.is_some(), times);
-    // candidates[i]: (where from, aligned image) for in-between i.
-    let mut candidates: Vec<Vec<(Source, Vec<f32>)>> = Vec::with_capacity(targets.len());
+    // For in-between i: where each candidate comes from, and the candidate aligned onto it.
+    let mut sources: Vec<Vec<Source>> = Vec::with_capacity(targets.len());
+    let mut images: Vec<Vec<Vec<f32>>> = Vec::with_capacity(targets.len());
+    let mut keyed = keyed.map(Vec::into_iter);
     for (i, near) in neighbours.iter().enumerate() {
-        let mut c: Vec<(Source, Vec<f32>)> = Vec::with_capacity(near.len() + 2);
-        if let Some(parts) = &keyed {
-            c.push((Source::KeyA, parts[i].a.clone()));
-            c.push((Source::KeyB, parts[i].b.clone()));
+        let (mut from, mut imgs) = (Vec::with_capacity(near.len() + 2), Vec::with_capacity(near.len() + 2));
+        if let Some(part) = keyed.as_mut().and_then(Iterator::next) {
+            from.extend([Source::KeyA, Source::KeyB]);
+            imgs.extend([part.a, part.b]);
         }
-        let aligned = align_frames(model, clip, near, &span.codes[i], &targets[i], params, times)?;
-        c.extend(near.iter().map(|&s| Source::Frame(s)).zip(aligned));
-        candidates.push(c);
+        from.extend(near.iter().map(|&s| Source::Frame(s)));
+        imgs.extend(align_frames(model, clip, near, &span.codes[i], &targets[i], params, times)?);
+        sources.push(from);
+        images.push(imgs);
     }
     let (fa, fb) = span.planar_keys(res);
-    let images: Vec<Vec<Vec<f32>>> = candidates.iter().map(|c| c.iter().map(|(_, img)| img.clone()).collect()).collect();
     let choice = timed(&mut times.path, || select::select_candidates(&targets, &images, &fa, &fb, params.alpha, params.beta));
-    let chosen: Vec<Source> = choice.iter().zip(&candidates).map(|(&j, c)| c[j].0).collect();
+    let chosen: Vec<Source> = choice.iter().zip(&sources).map(|(&j, from)| from[j]).collect();
     let mut out = Vec::with_capacity(targets.len());
-    for (i, target) in targets.iter().enumerate() {
+    for (i, target) in targets.into_iter().enumerate() {
         let mut source = vec![0.0f32; target.len()];
         for (from, w) in dissolve_weights(&chosen, i, params.dissolve) {
-            let image = match candidates[i].iter().find(|(s, _)| *s == from) {
-                Some((_, img)) => img.clone(),
+            let found = sources[i].iter().position(|s| *s == from).map(|j| images[i][j].as_slice());
+            let elsewhere = match (found, from) {
+                (Some(_), _) => None,
                 // A neighbour's choice that is not among this frame's candidates: align it here.
+                (None, Source::Frame(s)) => Some(align_frames(model, clip, &[s], &span.codes[i], &target, params, times)?.swap_remove(0)),
                 // (The keys are candidates of every frame on the warp's structure.)
-                None => match from {
-                    Source::Frame(s) => align_frames(model, clip, &[s], &span.codes[i], target, params, times)?.swap_remove(0),
-                    Source::KeyA | Source::KeyB => target.clone(),
-                },
+                (None, Source::KeyA | Source::KeyB) => Some(target.clone()),
             };
-            let image = if params.trust { trusted(&image, target, res) } else { image };
-            source.iter_mut().zip(&image).for_each(|(o, v)| *o += w * v);
+            let image = found.or(elsewhere.as_deref()).unwrap_or(&target);
+            let masked = params.trust.then(|| trusted(image, &target, res));
+            source.iter_mut().zip(masked.as_deref().unwrap_or(image)).for_each(|(o, v)| *o += w * v);
         }
-        out.push((source, target.clone()));
+        out.push((source, target));
     }
     Ok(out)
 }
