@@ -162,28 +162,8 @@ impl WarpPart {
 /// stays (1 − t, t). Returns the per-pixel weight of B, (t·V_B) / ((1 − t)·V_A + t·V_B), the
 /// 0/1 visibilities softened by a 3×3 mean so that no seam appears.
 pub fn visibility(ab: &[f32], ba: &[f32], res: usize, t: f32) -> Vec<f32> {
-    let seen_by_b = consistent(ab, ba, res, res);
-    let seen_by_a = consistent(ba, ab, res, res);
-    let soften = |m: &[bool]| -> Vec<f32> {
-        let r = res as isize;
-        (0..res * res)
-            .map(|p| {
-                let (y, x) = ((p / res) as isize, (p % res) as isize);
-                let (mut s, mut n) = (0.0f32, 0.0f32);
-                for dy in -1..=1 {
-                    for dx in -1..=1 {
-                        let (yy, xx) = (y + dy, x + dx);
-                        if (0..r).contains(&yy) && (0..r).contains(&xx) {
-                            s += f32::from(u8::from(m[(yy * r + xx) as usize]));
-                            n += 1.0;
-                        }
-                    }
-                }
-                s / n
-            })
-            .collect()
-    };
-    let (vb, va) = (soften(&seen_by_b), soften(&seen_by_a));
+    let vb = soft_mask(&consistent(ab, ba, res, res), res, 1);
+    let va = soft_mask(&consistent(ba, ab, res, res), res, 1);
     va.iter()
         .zip(&vb)
         .map(|(&va, &vb)| {
@@ -191,6 +171,12 @@ pub fn visibility(ab: &[f32], ba: &[f32], res: usize, t: f32) -> Vec<f32> {
             wb / (wa + wb)
         })
         .collect()
+}
+
+/// A pass/fail mask (`res × res`) as 0/1, averaged over a clipped square window of `radius`.
+fn soft_mask(mask: &[bool], res: usize, radius: usize) -> Vec<f32> {
+    let ones: Vec<f32> = mask.iter().map(|&ok| f32::from(u8::from(ok))).collect();
+    super::detail::box_blur(&ones, res, res, radius)
 }
 
 /// The [`WarpPart`]s of `span`, in order (see [`along_with`]).
@@ -250,9 +236,8 @@ fn for_each_part(
                 let mut r = dis_flow(&wa, &wb, 3, res, res, flow);
                 let back = (opts.trusted || opts.visibility || opts.pixel_trust).then(|| dis_flow(&wb, &wa, 3, res, res, flow));
                 if let (true, Some(back)) = (opts.pixel_trust, &back) {
-                    let mask: Vec<f32> = consistent(&r, back, res, res).into_iter().map(|ok| f32::from(u8::from(ok))).collect();
                     let radius = (res / 32).max(1);
-                    let soft = super::detail::box_blur(&super::detail::box_blur(&mask, res, res, radius), res, res, radius);
+                    let soft = super::detail::box_blur(&soft_mask(&consistent(&r, back, res, res), res, radius), res, res, radius);
                     let hw = res * res;
                     r.iter_mut().enumerate().for_each(|(i, v)| *v *= soft[i % hw]);
                 }
