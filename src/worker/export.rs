@@ -52,22 +52,28 @@ pub fn write_sequence(
         progress(done);
         !cancel.is_cancelled()
     })?;
-    if settings.gif {
-        let path = folder.join(format!("{}.gif", settings.prefix.trim_end_matches(['_', '-', '.'])));
-        let result = encode_gif(frames, res, fps).and_then(|bytes| Ok(crate::fs::write_atomic(&path, &bytes)?));
-        if let Err(e) = result {
-            crate::fs::remove_all(&written);
-            return Err(e);
+    // The GIF and the MP4 sit beside the PNGs as `<prefix>.gif` / `.mp4`; a failure removes
+    // everything this export wrote.
+    let beside = |ext: &str| folder.join(format!("{}.{ext}", settings.prefix.trim_end_matches(['_', '-', '.'])));
+    let mut also = |path: PathBuf, result: Result<(), JobError>| match result {
+        Ok(()) => {
+            written.push(path);
+            Ok(())
         }
-        written.push(path);
+        Err(e) => {
+            crate::fs::remove_all(&written);
+            Err(e)
+        }
+    };
+    if settings.gif {
+        let path = beside("gif");
+        let result = encode_gif(frames, res, fps).and_then(|bytes| Ok(crate::fs::write_atomic(&path, &bytes)?));
+        also(path, result)?;
     }
     if settings.mp4 {
-        let path = folder.join(format!("{}.mp4", settings.prefix.trim_end_matches(['_', '-', '.'])));
-        if let Err(e) = super::mp4::write_mp4(frames, res, fps, &path, cancel) {
-            crate::fs::remove_all(&written);
-            return Err(e);
-        }
-        written.push(path);
+        let path = beside("mp4");
+        let result = super::mp4::write_mp4(frames, res, fps, &path, cancel);
+        also(path, result)?;
     }
     Ok(written)
 }
