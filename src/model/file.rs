@@ -344,10 +344,8 @@ impl ModelMeta {
 /// FNV-1a (64 bit) over the metadata string and every tensor's name, type, shape and bytes, in
 /// name order, as `fnv1a64:<16 hex digits>`: any flipped byte of a model file changes it.
 fn checksum<'a>(meta: &str, tensors: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>) -> String {
-    fn eat(h: u64, bytes: &[u8]) -> u64 {
-        bytes.iter().fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
-    }
-    let mut h = eat(0xcbf2_9ce4_8422_2325, meta.as_bytes());
+    use crate::video::fnv1a_continue as eat;
+    let mut h = eat(crate::video::FNV1A_BASIS, meta.as_bytes());
     for (name, dtype, shape, bytes) in tensors {
         h = eat(h, name.as_bytes());
         h = eat(h, format!("{dtype:?}{shape:?}").as_bytes());
