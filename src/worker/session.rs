@@ -54,9 +54,11 @@ impl Session {
         Ok(TimedKey { key: self.key(number)?, time, training_index: self.model.meta.kept_for_number(number) })
     }
 
-    /// Computes a segment's in-betweens (keys excluded). Methods whose frames are independent
-    /// are computed [`CHUNK`] frames at a time, and `stop` is checked between chunks
-    /// ([`JobError::Cancelled`]); detail transfer plans its path over the whole segment at once.
+    /// Computes a segment's in-betweens (keys excluded). The methods that spend their time per
+    /// frame (warp, generator) are computed [`CHUNK`] frames at a time, and `stop` is checked
+    /// between chunks ([`JobError::Cancelled`]); flow (whose cost is the two key-to-key flows it
+    /// computes once per call) and cross-fade run in one call, and detail transfer plans its
+    /// path over the whole segment at once.
     pub fn render(&mut self, key: &SegmentKey, synthesis: &Synthesis, backend: &Backend, stop: &Cancel) -> Result<SegmentResult, JobError> {
         let n = key.inbetweens;
         // Keys around the segment at their relative times (only spline paths look beyond it).
@@ -116,7 +118,8 @@ impl Session {
                 let warp = key.warp.unwrap_or_default();
                 let how = Render { frames: Some(&self.clip), backend: Some(backend), warp, ..Render::new(other) };
                 let mut frames = Vec::with_capacity(codes.len());
-                for (c, t) in codes.chunks(CHUNK).zip(plan.weights.chunks(CHUNK)) {
+                let chunk = if matches!(other, Method::Warp | Method::Gan) { CHUNK } else { codes.len().max(1) };
+                for (c, t) in codes.chunks(chunk).zip(plan.weights.chunks(chunk)) {
                     if stop.is_cancelled() {
                         return Err(JobError::Cancelled);
                     }
