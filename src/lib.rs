@@ -10,7 +10,10 @@
 //! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). Nothing
 //!   (its tests use `model`'s CPU warp and RNG as references).
 //! - `gpu`: the wgpu warp and blend with CPU fallbacks. `model`, `synth`.
-//! - `keys`: keyframes resolved against a model and its clip. `video`, `model`.
+//! - `pose`: poses by dragging points: the solver for the code, the posed frame, pose files.
+//!   `model`, `video`, `fs`.
+//! - `keys`: keyframes resolved against a model and its clip (frames, images, poses). `video`,
+//!   `model`, `pose`.
 //! - `inbetween`: the in-between methods (warp, gan, detail, crossfade). `keys`, `gpu`,
 //!   `model`, `synth`, `video`, `pixels`.
 //! - `path`: motion paths through many timed keys. `inbetween`, `keys`, `model`, `pixels`.
@@ -28,6 +31,7 @@ pub mod keys;
 pub mod model;
 pub mod path;
 pub mod pixels;
+pub mod pose;
 pub mod project;
 pub mod synth;
 pub mod video;
