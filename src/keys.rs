@@ -1,11 +1,13 @@
 //! Resolving keyframes against a model: a frame number is looked up in the model's own
 //! training source (decoded only as far as needed and checked against the fingerprints in the
 //! model file, so a model from another clip is refused); an image file is cropped and
-//! resampled like the training frames and projected with the PCA encoder.
+//! resampled like the training frames and projected with the PCA encoder; a pose file (JSON,
+//! `chad pose --save`) is its reference key with handles, solved for its code ([`posed`]).
 
 use std::path::{Path, PathBuf};
 
 use crate::model::{Model, ModelError, ModelMeta};
+use crate::pose::{self, Handle, PoseError, PoseFile, Poser, Solution, SolveParams};
 use crate::video::{self, fingerprint, Preprocess};
 
 /// A keyframe: a frame of the training source, or a picture to project with the PCA.
@@ -15,11 +17,13 @@ pub enum Keyframe {
     Frame(u32),
     /// An image file.
     Image(PathBuf),
+    /// A pose file (`.json`): a reference key and handles.
+    Pose(PathBuf),
 }
 
 /// A keyframe argument that is neither a frame number nor an image file name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("`{0}` is neither a frame number nor an image file name")]
+#[error("`{0}` is neither a frame number, an image file name nor a pose file (.json)")]
 pub struct KeyParseError(pub String);
 
 impl std::str::FromStr for Keyframe {
@@ -27,6 +31,7 @@ impl std::str::FromStr for Keyframe {
     fn from_str(s: &str) -> Result<Self, KeyParseError> {
         match s.parse::<u32>() {
             Ok(n) => Ok(Self::Frame(n)),
+            Err(_) if Path::new(s).extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) => Ok(Self::Pose(PathBuf::from(s))),
             Err(_) if Path::new(s).extension().is_some() => Ok(Self::Image(PathBuf::from(s))),
             Err(_) => Err(KeyParseError(s.to_string())),
         }
@@ -57,6 +62,10 @@ pub enum KeyError {
     Image { path: PathBuf, why: String },
     #[error(transparent)]
     Model(#[from] ModelError),
+    #[error(transparent)]
+    Pose(#[from] PoseError),
+    #[error("{path}: a pose's reference cannot be another pose")]
+    NestedPose { path: PathBuf },
 }
 
 /// Where the model's training source is: `explicit` if given, else the stored path resolved
@@ -76,7 +85,22 @@ pub fn source_path(model_path: &Path, meta: &ModelMeta, explicit: Option<&Path>)
 /// Resolves keyframes. Frame numbers need the source (`source`), decoded up to the largest
 /// requested number.
 pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result<PathBuf, KeyError>) -> Result<Vec<Key>, KeyError> {
-    let numbers: Vec<u32> = keys.iter().filter_map(|k| if let Keyframe::Frame(n) = k { Some(*n) } else { None }).collect();
+    // A pose stands on its reference key: read the pose files first, so that every frame number
+    // (a pose's reference included) is decoded in one pass over the clip.
+    let poses: Vec<Option<(PoseFile, Keyframe)>> = keys
+        .iter()
+        .map(|key| match key {
+            Keyframe::Pose(path) => {
+                let file = PoseFile::load(path)?;
+                let reference = reference_of(&file, path)?;
+                Ok(Some((file, reference)))
+            }
+            _ => Ok(None),
+        })
+        .collect::<Result<_, KeyError>>()?;
+    let plain: Vec<Keyframe> =
+        keys.iter().zip(&poses).map(|(k, p)| p.as_ref().map_or_else(|| k.clone(), |(_, reference)| reference.clone())).collect();
+    let numbers: Vec<u32> = plain.iter().filter_map(|k| if let Keyframe::Frame(n) = k { Some(*n) } else { None }).collect();
     let (first, last) = model.meta.source_range();
     for &number in &numbers {
         if model.meta.kept_for_number(number).is_none() {
@@ -92,27 +116,62 @@ pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result
         }
         None => None,
     };
-    keys.iter()
-        .map(|key| match key {
-            Keyframe::Frame(number) => {
-                let (clip, path) = clip.as_ref().ok_or_else(|| KeyError::SourceMissing(model.meta.source.path.clone()))?;
-                let wrong = || KeyError::WrongClip { path: path.clone(), number: *number };
-                let i = model.meta.kept_for_number(*number).ok_or_else(wrong)?;
-                let j = clip.kept_for_number(*number).ok_or_else(wrong)?;
-                let pixels = clip.frame(j).to_vec();
-                if fingerprint(&pixels) != model.meta.hashes[i] {
-                    return Err(wrong());
+    let poser = if poses.iter().any(Option::is_some) { Some(Poser::new(model)?) } else { None };
+    plain
+        .iter()
+        .zip(&poses)
+        .map(|(key, pose)| {
+            let key = match key {
+                Keyframe::Frame(number) => {
+                    let (clip, path) = clip.as_ref().ok_or_else(|| KeyError::SourceMissing(model.meta.source.path.clone()))?;
+                    let wrong = || KeyError::WrongClip { path: path.clone(), number: *number };
+                    let i = model.meta.kept_for_number(*number).ok_or_else(wrong)?;
+                    let j = clip.kept_for_number(*number).ok_or_else(wrong)?;
+                    let pixels = clip.frame(j).to_vec();
+                    if fingerprint(&pixels) != model.meta.hashes[i] {
+                        return Err(wrong());
+                    }
+                    Key { pixels, code: model.code(i).to_vec() }
                 }
-                Ok(Key { pixels, code: model.code(i).to_vec() })
-            }
-            Keyframe::Image(path) => {
-                let img = image::open(path).map_err(|e| KeyError::Image { path: path.clone(), why: e.to_string() })?.to_rgb8();
-                let pixels = video::preprocess_image(&img, &model.meta.preprocess);
-                let code = model.pca.encode_u8(&pixels);
-                Ok(Key { pixels, code })
+                Keyframe::Image(path) => image_key(model, path)?,
+                Keyframe::Pose(path) => return Err(KeyError::NestedPose { path: path.clone() }),
+            };
+            match (pose, &poser) {
+                (Some((file, _)), Some(poser)) => Ok(posed(poser, &key, &file.handles, &SolveParams::default())?.0),
+                _ => Ok(key),
             }
         })
         .collect()
+}
+
+/// A key from an image file: cropped and resampled like the training frames, then encoded.
+fn image_key(model: &Model, path: &Path) -> Result<Key, KeyError> {
+    let img = image::open(path).map_err(|e| KeyError::Image { path: path.to_path_buf(), why: e.to_string() })?.to_rgb8();
+    let pixels = video::preprocess_image(&img, &model.meta.preprocess);
+    let code = model.pca.encode_u8(&pixels);
+    Ok(Key { pixels, code })
+}
+
+/// A pose file's reference key; a relative image path is taken from the pose file's folder.
+fn reference_of(file: &PoseFile, path: &Path) -> Result<Keyframe, KeyError> {
+    match file.from.parse::<Keyframe>() {
+        Ok(Keyframe::Image(p)) if p.is_relative() => Ok(Keyframe::Image(path.parent().map_or(p.clone(), |d| d.join(&p)))),
+        Ok(Keyframe::Pose(_)) => Err(KeyError::NestedPose { path: path.to_path_buf() }),
+        Ok(k) => Ok(k),
+        Err(e) => Err(PoseError::File { path: path.to_path_buf(), why: format!("its reference key: {e}") }.into()),
+    }
+}
+
+/// The key `reference` posed by `handles` (the handles not yet dragged are left out): its code
+/// solved by `poser`, its pixels the reference warped onto it ([`pose::posed_frame`]).
+///
+/// # Errors
+/// [`PoseError`] for bad handles or a solve that fails.
+pub fn posed(poser: &Poser, reference: &Key, handles: &[Handle], params: &SolveParams) -> Result<(Key, Solution), PoseError> {
+    let model = poser.model();
+    let solution = poser.solve(&reference.code, &pose::active(handles), params)?;
+    let pixels = pose::posed_frame(model, &reference.pixels, &reference.code, &solution.code)?;
+    Ok((Key { pixels, code: solution.code.clone() }, solution))
 }
 
 /// The model's whole training clip, decoded and checked frame by frame against the model's
@@ -149,6 +208,7 @@ mod tests {
     fn keyframe_parsing() {
         assert_eq!("12".parse::<Keyframe>(), Ok(Keyframe::Frame(12)));
         assert_eq!("a/b.png".parse::<Keyframe>(), Ok(Keyframe::Image("a/b.png".into())));
+        assert_eq!("p/up.JSON".parse::<Keyframe>(), Ok(Keyframe::Pose("p/up.JSON".into())));
         assert!("abc".parse::<Keyframe>().is_err());
     }
 }

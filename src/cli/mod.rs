@@ -1,5 +1,5 @@
 //! The command line: `chad` / `chad edit` (the editor), `chad train`, `chad interpolate`, `chad info`, `chad eval`, `chad bench`,
-//! `chad bench-paths`, `chad bench-synth`.
+//! `chad bench-paths`, `chad bench-synth`, `chad pose`, `chad bench-pose`.
 //! Each subcommand lives in its own file; this one holds the clap definitions and dispatch.
 //! This is the application edge: errors become `anyhow` with context here and nowhere else.
 
@@ -9,6 +9,8 @@ mod eval;
 mod info;
 mod interpolate;
 mod paths;
+mod pose;
+mod pose_bench;
 mod report;
 mod synth_bench;
 mod train;
@@ -51,6 +53,10 @@ pub enum Command {
     BenchPaths(paths::BenchPathsArgs),
     /// Compare in-between methods on held-out gaps, and time synthesis stage by stage (figures).
     BenchSynth(synth_bench::BenchSynthArgs),
+    /// Make a keyframe by dragging points of a reference frame (a pose), solved on the manifold.
+    Pose(pose::PoseArgs),
+    /// Measure the pose solver on frame pairs of a model's clip (figures).
+    BenchPose(pose_bench::BenchPoseArgs),
 }
 
 /// Runs a parsed command line.
@@ -64,6 +70,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(&args),
         Command::BenchPaths(args) => paths::run(&args),
         Command::BenchSynth(args) => synth_bench::run(&args),
+        Command::Pose(args) => pose::run(&args),
+        Command::BenchPose(args) => pose_bench::run(&args),
     }
 }
 

@@ -53,26 +53,27 @@ struct Col2Im {
     shape: (usize, usize, usize, usize),
 }
 
-/// Visits every (column-matrix index, source index) pair of the 3×3 im2col.
-fn for_each_tap(c: usize, b: usize, h: usize, w: usize, mut f: impl FnMut(usize, usize)) {
+/// Visits every run of the 3×3 im2col: `f(column-matrix start, source start, length)`, where
+/// the `length` entries from each start correspond one to one (a row of one tap, clipped to the
+/// image), so the callers' inner loops are plain slice copies and sums that vectorise.
+fn for_each_tap(c: usize, b: usize, h: usize, w: usize, mut f: impl FnMut(usize, usize, usize)) {
     let plane = b * h * w;
     for ky in 0..3 {
         for kx in 0..3 {
             let s = 3 * ky + kx;
+            // Output columns j whose source column j + kx − 1 lies inside the row.
+            let (j0, j1) = (usize::from(kx == 0), if kx == 2 { w - 1 } else { w });
+            if j1 <= j0 {
+                continue;
+            }
             for ch in 0..c {
                 let row = (s * c + ch) * plane;
                 for bi in 0..b {
                     let src_plane = (ch * b + bi) * h * w;
                     for i in 0..h {
                         let si = (i + ky).wrapping_sub(1);
-                        if si >= h {
-                            continue;
-                        }
-                        for j in 0..w {
-                            let sj = (j + kx).wrapping_sub(1);
-                            if sj < w {
-                                f(row + (bi * h + i) * w + j, src_plane + si * w + sj);
-                            }
+                        if si < h {
+                            f(row + (bi * h + i) * w + j0, src_plane + si * w + j0 + kx - 1, j1 - j0);
                         }
                     }
                 }
@@ -91,7 +92,7 @@ impl CustomOp1 for Im2Col {
         let out_shape = Shape::from((9 * c, b * h * w));
         fn run<T: Copy + Default>(x: &[T], c: usize, b: usize, h: usize, w: usize) -> Vec<T> {
             let mut out = vec![T::default(); 9 * c * b * h * w];
-            for_each_tap(c, b, h, w, |o, i| out[o] = x[i]);
+            for_each_tap(c, b, h, w, |o, i, n| out[o..o + n].copy_from_slice(&x[i..i + n]));
             out
         }
         let out = match storage {
@@ -119,7 +120,11 @@ impl CustomOp1 for Col2Im {
         }
         fn run<T: Copy + Default + std::ops::AddAssign>(cols: &[T], c: usize, b: usize, h: usize, w: usize) -> Vec<T> {
             let mut out = vec![T::default(); c * b * h * w];
-            for_each_tap(c, b, h, w, |o, i| out[i] += cols[o]);
+            for_each_tap(c, b, h, w, |o, i, n| {
+                for (d, v) in out[i..i + n].iter_mut().zip(&cols[o..o + n]) {
+                    *d += *v;
+                }
+            });
             out
         }
         let out = match storage {
@@ -128,6 +133,16 @@ impl CustomOp1 for Col2Im {
             _ => candle_core::bail!("col2im: only f32 and f64 are supported"),
         };
         Ok((out, Shape::from(self.shape)))
+    }
+}
+
+impl Conv3x3 {
+    /// The gradient with respect to the input of `⟨g, forward(x)⟩`, for cotangents `g`
+    /// `(O, B, H, W)`: `col2im(Wᵀ g)`. The weights are taken as constants (no weight gradient).
+    pub fn vjp_input(&self, g: &Tensor) -> Result<Tensor> {
+        let (o, b, h, w) = g.dims4()?;
+        let cols = self.weight.t()?.matmul(&g.contiguous()?.reshape((o, b * h * w))?)?;
+        col2im3x3(&cols, (self.in_channels, b, h, w))
     }
 }
 

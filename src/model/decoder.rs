@@ -98,6 +98,39 @@ impl Decoder {
         h.apply(&self.out)?.transpose(0, 1)?.contiguous()? * f64::from(self.cfg.field_scale)
     }
 
+    /// Vector–Jacobian products of the low-resolution field at one code: for scaled code `z`
+    /// `(1, z_dim)` and cotangents `g` `(B, 2, field_res, field_res)`: the field
+    /// `forward_low(z)` and `(B, z_dim)` whose row b is `∂⟨g_b, forward_low(z)⟩/∂z`. One forward pass at batch 1, then the
+    /// layers' input gradients for all B cotangents at once; the weights are constants, so
+    /// none of their gradients is computed (candle's autograd would compute them all). With the
+    /// rows of a Jacobian as cotangents this gives that Jacobian (the pose solver).
+    pub fn vjp_low(&self, z: &Tensor, g: &Tensor) -> Result<(Tensor, Tensor)> {
+        let s = self.cfg.base_res;
+        let c0 = self.cfg.channels[0];
+        let slope = |pre: &Tensor| -> Result<Tensor> { Ok(((pre.ge(0.0)?.to_dtype(pre.dtype())? * 0.8)? + 0.2)?) };
+        // Forward at batch 1, keeping each LeakyReLU's slope (C, 1, H, W).
+        let h0 = z.apply(&self.fc)?.reshape((1, c0, s, s))?.transpose(0, 1)?.contiguous()?;
+        let mut slopes = vec![slope(&h0)?];
+        let mut h = candle_nn::ops::leaky_relu(&h0, 0.2)?;
+        for (up, conv) in &self.ups {
+            let pre = up.forward(&h)?.apply(conv)?;
+            slopes.push(slope(&pre)?);
+            h = candle_nn::ops::leaky_relu(&pre, 0.2)?;
+        }
+        let field = (h.apply(&self.out)?.transpose(0, 1)?.contiguous()? * f64::from(self.cfg.field_scale))?;
+        // Backward for the B cotangents, channel-major (C, B, H, W) like the forward.
+        let mut g = (g.transpose(0, 1)?.contiguous()? * f64::from(self.cfg.field_scale))?;
+        g = self.out.vjp_input(&g)?;
+        for ((up, conv), slope) in self.ups.iter().zip(&slopes[1..]).rev() {
+            g = conv.vjp_input(&g.broadcast_mul(slope)?)?;
+            g = up.vjp(&g)?;
+        }
+        let g = g.broadcast_mul(&slopes[0])?;
+        let b = g.dim(1)?;
+        let g = g.transpose(0, 1)?.contiguous()?.reshape((b, c0 * s * s))?;
+        Ok((field, g.matmul(self.fc.weight())?))
+    }
+
     /// Upsamples a low-resolution field to frame size.
     pub fn upsample(&self, low: &Tensor) -> Result<Tensor> {
         self.upsampler.forward(low)
@@ -108,5 +141,41 @@ impl Module for Decoder {
     /// `(B, z_dim)` → `(B, 2, res, res)`, in pixels.
     fn forward(&self, z: &Tensor) -> Result<Tensor> {
         self.upsample(&self.forward_low(z)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device, Var};
+    use candle_nn::VarMap;
+
+    /// The vector–Jacobian products equal candle's autograd gradients, row by row.
+    #[test]
+    fn vjp_matches_autograd() -> Result<()> {
+        let dev = Device::Cpu;
+        let vars = VarMap::new();
+        let cfg = DecoderConfig { z_dim: 5, res: 16, base_res: 2, field_res: 8, channels: vec![8, 4, 4], field_scale: 1.5 };
+        let dec = Decoder::new(&cfg, VarBuilder::from_varmap(&vars, DType::F32, &dev))?;
+        for (name, var) in crate::model::init::sorted_vars(&vars) {
+            // Non-zero biases, so that some LeakyReLU inputs are negative and some positive.
+            if name.ends_with("bias") {
+                var.set(&Tensor::randn(0f32, 0.5, var.shape(), &dev)?)?;
+            }
+        }
+        let z = Var::from_tensor(&Tensor::randn(0f32, 1.0, (1, 5), &dev)?)?;
+        let g = Tensor::randn(0f32, 1.0, (3, 2, 8, 8), &dev)?;
+        let (field, ours) = dec.vjp_low(z.as_tensor(), &g)?;
+        let forward = dec.forward_low(z.as_tensor())?;
+        assert!((&field - &forward)?.abs()?.max_all()?.to_scalar::<f32>()? < 1e-6);
+        for b in 0..3 {
+            let grads = forward.broadcast_mul(&g.narrow(0, b, 1)?)?.sum_all()?.backward()?;
+            let want = grads.get(z.as_tensor()).ok_or_else(|| candle_core::Error::msg("no gradient"))?;
+            let got = ours.narrow(0, b, 1)?;
+            let scale = want.abs()?.max_all()?.to_scalar::<f32>()?.max(1e-3);
+            let d = (got - want)?.abs()?.max_all()?.to_scalar::<f32>()?;
+            assert!(d < 1e-4 * scale, "row {b}: differs by {d} (scale {scale})");
+        }
+        Ok(())
     }
 }

@@ -47,6 +47,19 @@ impl Upsampler {
     }
 }
 
+impl Upsampler {
+    /// The adjoint of [`Upsampler::forward`]: `(N, C, out_h, out_w)` cotangents back to
+    /// `(N, C, h, w)` (the transposed interpolation matrices).
+    pub fn vjp(&self, g: &Tensor) -> Result<Tensor> {
+        let (n, c, oh, ow) = g.dims4()?;
+        let h = self.rows_t.dim(0)?;
+        let w = self.cols_t.dim(0)?;
+        let y = g.transpose(2, 3)?.contiguous()?.reshape((n * c * ow, oh))?.matmul(&self.rows_t.t()?)?;
+        let y = y.reshape((n, c, ow, h))?.transpose(2, 3)?.contiguous()?.reshape((n * c * h, ow))?.matmul(&self.cols_t.t()?)?;
+        y.reshape((n, c, h, w))
+    }
+}
+
 /// CPU reference: upsample one `c × h × w` planar image.
 pub fn upsample_cpu(x: &[f32], c: usize, in_hw: (usize, usize), out_hw: (usize, usize)) -> Vec<f32> {
     let r = bilinear_matrix(out_hw.0, in_hw.0);

@@ -168,7 +168,7 @@ pub struct SegmentPlan {
 pub fn training_index(model: &Model, key: &Keyframe) -> Option<usize> {
     match key {
         Keyframe::Frame(n) => model.meta.kept_for_number(*n),
-        Keyframe::Image(_) => None,
+        Keyframe::Image(_) | Keyframe::Pose(_) => None,
     }
 }
 

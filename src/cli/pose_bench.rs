@@ -1,0 +1,209 @@
+//! `chad bench-pose`: the figures of the pose solver. For random pairs of training frames
+//! (a, b) far apart, the handles are the points of largest motion between them by the
+//! project's DIS flow (forward–backward consistent, spread apart): each drags a's point to its
+//! position in b. Reports, per prior weight, the mean handle error before and after the solve,
+//! the PSNR of the posed frame against the true frame b beside that of a against b (paired:
+//! mean ± s.e. of the difference, wins), the manifold's own ceiling (a warped by b's code), the
+//! posed frame's sharpness relative to b's, and the time per solve.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+
+use chad::keys::{self, Key};
+use chad::model::rng::SplitMix64;
+use chad::model::train::distill::consistent;
+use chad::model::Model;
+use chad::pixels::planar;
+use chad::pose::{self, Handle, Poser, SolveParams};
+use chad::synth::flow::{dis_flow, FlowParams};
+use chad::synth::metrics;
+
+use super::report::Report;
+
+#[derive(Debug, Args)]
+pub struct BenchPoseArgs {
+    /// The model file.
+    #[arg(long, default_value = "assets/demo.chad")]
+    pub model: PathBuf,
+    /// The training clip, if it is not where the model file says.
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+    /// Number of random frame pairs.
+    #[arg(long, default_value_t = 20)]
+    pub pairs: usize,
+    /// Least distance between the two frames, in source frames.
+    #[arg(long, default_value_t = 30)]
+    pub min_gap: u32,
+    /// Handles per pair (the points of largest motion).
+    #[arg(long, default_value_t = 8)]
+    pub handles: usize,
+    /// Prior weights to compare (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "0,0.3,1")]
+    pub priors: Vec<f32>,
+    /// Random seed for the pairs.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// One JSON object per figure on standard output (the prose goes to standard error).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One pair's handles and the frames it is measured on.
+struct Case {
+    a: usize,
+    b: usize,
+    handles: Vec<Handle>,
+}
+
+pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.pairs >= 1, "--pairs must be at least 1");
+    anyhow::ensure!((1..=pose::MAX_HANDLES).contains(&args.handles), "--handles must be 1..={}", pose::MAX_HANDLES);
+    anyhow::ensure!(args.priors.iter().all(|w| *w >= 0.0 && w.is_finite()), "--priors must be 0 or more");
+    let out = Report::new("bench-pose", args.json);
+    let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let clip = keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?;
+    let res = model.meta.res();
+    let train: Vec<usize> = (0..clip.len()).filter(|&i| !model.meta.is_held_out(i)).collect();
+    anyhow::ensure!(train.len() >= 2, "the model has fewer than two training frames");
+    let mut rng = SplitMix64::new(args.seed);
+    let mut cases = Vec::new();
+    let mut tries = 0;
+    while cases.len() < args.pairs {
+        tries += 1;
+        anyhow::ensure!(tries < 100_000, "no {} pairs of training frames are {} source frames apart", args.pairs, args.min_gap);
+        let (a, b) = (train[rng.below(train.len())], train[rng.below(train.len())]);
+        if clip.numbers[a].abs_diff(clip.numbers[b]) < args.min_gap {
+            continue;
+        }
+        let handles = largest_motion(&planar(clip.frame(a), res), &planar(clip.frame(b), res), res, args.handles);
+        if !handles.is_empty() {
+            cases.push(Case { a, b, handles });
+        }
+    }
+    out.say(format!(
+        "{}: {} pairs of training frames ≥ {} source frames apart, {} handles each (largest consistent DIS motion), {res}², seed {}",
+        args.model.display(),
+        args.pairs,
+        args.min_gap,
+        args.handles,
+        args.seed
+    ));
+    let poser = Poser::new(&model)?;
+    let frame = |i: usize| planar(clip.frame(i), res);
+    let f32s = |v: &[u8]| planar(v, res);
+    // What does not depend on the prior: a against b, and a warped by b's own code.
+    let base: Vec<(f64, f64, f64)> = cases
+        .iter()
+        .map(|c| {
+            let ceiling = pose::posed_frame(&model, clip.frame(c.a), model.code(c.a), model.code(c.b))?;
+            let tb = frame(c.b);
+            Ok((metrics::psnr(&frame(c.a), &tb), metrics::psnr(&f32s(&ceiling), &tb), metrics::sharpness(&tb, 3, res, res)))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let a_psnr: Vec<f64> = base.iter().map(|b| b.0).collect();
+    out.say(format!(
+        "frame a against b: {:.2} dB; a warped by b's own code (the manifold's ceiling): {:.2} dB\n",
+        mean(&a_psnr),
+        mean(&base.iter().map(|b| b.1).collect::<Vec<_>>())
+    ));
+    out.say("prior   handle error before → after (px)   posed vs b (dB)   − (a vs b): mean ± s.e.  wins   sharpness   time/solve   failed   work");
+    for &w in &args.priors {
+        let params = SolveParams { prior_weight: w, ..SolveParams::default() };
+        let (mut before, mut after, mut psnr, mut diff, mut sharp, mut secs, mut failed) = (vec![], vec![], vec![], vec![], vec![], 0.0, 0);
+        let mut work = (0.0, 0.0);
+        for (c, base) in cases.iter().zip(&base) {
+            let reference = Key { pixels: clip.frame(c.a).to_vec(), code: model.code(c.a).to_vec() };
+            let t = Instant::now();
+            let solved = keys::posed(&poser, &reference, &c.handles, &params);
+            secs += t.elapsed().as_secs_f64();
+            let (key, solution) = match solved {
+                Ok(s) => s,
+                Err(e) => {
+                    failed += 1;
+                    out.say(format!("  prior {w}, frames {} → {}: {e}", clip.numbers[c.a], clip.numbers[c.b]));
+                    continue;
+                }
+            };
+            work.0 += solution.steps as f64;
+            work.1 += solution.jacobians as f64;
+            let posed = f32s(&key.pixels);
+            let p = metrics::psnr(&posed, &frame(c.b));
+            before.push(f64::from(solution.mean_before()));
+            after.push(f64::from(solution.mean_after()));
+            psnr.push(p);
+            diff.push(p - base.0);
+            sharp.push(metrics::sharpness(&posed, 3, res, res) / base.2);
+        }
+        let m = mean(&diff);
+        let se = (diff.iter().map(|d| (d - m).powi(2)).sum::<f64>() / (diff.len().max(2) - 1) as f64 / diff.len().max(1) as f64).sqrt();
+        let wins = diff.iter().filter(|d| **d > 0.0).count();
+        let ms = secs / cases.len() as f64 * 1e3;
+        let solved = diff.len().max(1) as f64;
+        out.say(format!(
+            "{w:<7} {:>14.2} → {:<5.2}               {:>8.2}          {m:>+6.2} ± {se:.2}  {wins:>3}/{}   {:>7.3}   {ms:>7.1} ms   {failed}   {:.1} steps, {:.1} Jacobians",
+            mean(&before),
+            mean(&after),
+            mean(&psnr),
+            diff.len(),
+            mean(&sharp),
+            work.0 / solved,
+            work.1 / solved,
+        ));
+        let at = serde_json::json!({ "res": res, "prior": w, "pairs": cases.len(), "handles": args.handles });
+        for (figure, value, unit) in [
+            ("handle_error_before", mean(&before), "px"),
+            ("handle_error_after", mean(&after), "px"),
+            ("psnr_posed", mean(&psnr), "dB"),
+            ("psnr_a", mean(&a_psnr), "dB"),
+            ("psnr_gain", m, "dB"),
+            ("psnr_gain_se", se, "dB"),
+            ("wins", wins as f64, "pairs"),
+            ("sharpness", mean(&sharp), "ratio to b"),
+            ("time_per_solve", ms, "ms"),
+            ("failed", f64::from(failed), "pairs"),
+            ("steps", work.0 / solved, "forward passes"),
+            ("jacobians", work.1 / solved, "exact Jacobians"),
+        ] {
+            out.figure(figure, value, unit, at.clone());
+        }
+    }
+    Ok(())
+}
+
+/// The `n` points of largest consistent motion from `a` to `b` (at least a tenth of the frame
+/// apart, 4 px from the border), as handles from their place in `a` to their place in `b`.
+fn largest_motion(a: &[f32], b: &[f32], res: usize, n: usize) -> Vec<Handle> {
+    let params = FlowParams::default();
+    // b(p) ≈ a(p + F(p)): F, on b's pixels, points to where p's content was in a.
+    let f = dis_flow(b, a, 3, res, res, &params);
+    let g = dis_flow(a, b, 3, res, res, &params);
+    let ok = consistent(&f, &g, res, res);
+    let hw = res * res;
+    let margin = 4.0;
+    let max = (res - 1) as f32 - margin;
+    let mut order: Vec<(f32, [f32; 2], [f32; 2])> = (0..hw)
+        .filter(|&p| ok[p])
+        .map(|p| {
+            let to = [(p % res) as f32, (p / res) as f32];
+            let from = [to[0] + f[p], to[1] + f[hw + p]];
+            (f[p].hypot(f[hw + p]), from, to)
+        })
+        .filter(|(_, from, to)| [from[0], from[1], to[0], to[1]].iter().all(|v| (margin..=max).contains(v)))
+        .collect();
+    order.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let spacing = res as f32 / 10.0;
+    let mut picked: Vec<Handle> = Vec::new();
+    for (len, from, to) in order {
+        if picked.len() == n || len < 0.5 {
+            break;
+        }
+        if picked.iter().all(|h| (h.to[0] - to[0]).hypot(h.to[1] - to[1]) >= spacing) {
+            picked.push(Handle::drag(from, to));
+        }
+    }
+    picked
+}
