@@ -107,6 +107,9 @@ impl EditorApp {
             }
             Action::AddKey => self.command(&Command::AddKey { time: self.ui.playhead, source_frame: self.ui.scrub }),
             Action::DeleteSelected => {
+                if super::pose_tool::delete_selected(self) {
+                    return;
+                }
                 if let Some(id) = self.ui.selected.take() {
                     self.command(&Command::DeleteKey { id });
                 }
@@ -227,7 +230,7 @@ impl EditorApp {
     }
 
     fn start_export(&mut self, folder: PathBuf) {
-        let Some(first) = self.doc.keys.first().copied() else {
+        let Some(first) = self.doc.keys.first().map(crate::project::KeyFrame::key_ref) else {
             self.ui.error("nothing to export: add keyframes first", None);
             return;
         };
@@ -240,7 +243,8 @@ impl EditorApp {
         self.worker.send(Job::Export(ExportJob {
             specs: crate::project::segment_specs(&self.doc),
             synthesis: self.doc.synthesis,
-            first_frame: first.source_frame,
+            first,
+            poses: crate::project::pose_table(&self.doc),
             folder,
             settings,
             fps: self.doc.fps,

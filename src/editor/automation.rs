@@ -179,7 +179,7 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
                 s.method = Method::Detail;
                 app.push(Command::SetSynthesis { synthesis: s, gesture: None });
                 // Look at an in-between: the middle of the first segment.
-                if let [a, b, ..] = app.doc.keys[..] {
+                if let [a, b, ..] = &app.doc.keys[..] {
                     app.ui.playhead = (a.time + b.time) / 2;
                 }
             }

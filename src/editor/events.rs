@@ -51,6 +51,23 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda });
             ui.status.insert(key, SegmentStatus::Ready);
         }
+        Event::Posed { key, frame, error_px } => {
+            ui.pose.failed.remove(&key);
+            if let Some(k) = app.doc.keys.iter().find(|k| k.key_ref() == key) {
+                ui.pose.good.insert(k.id, k.pose.clone());
+            }
+            ui.pose.solved.insert(key, (frame, None, error_px));
+        }
+        Event::PoseFailed { key, error } => {
+            ui.pose.failed.insert(key, error.to_string());
+            // Bad handles change no key: the pose goes back to the last handles that solved.
+            let back = app.doc.keys.iter().find(|k| k.key_ref() == key).and_then(|k| Some((k.id, ui.pose.good.get(&k.id)?.clone())));
+            ui.error(format!("The pose could not be solved: {error}"), None);
+            if let Some((id, handles)) = back {
+                let gesture = ui.gesture;
+                app.command_in(&crate::project::Command::SetPose { id, handles, gesture }, gesture);
+            }
+        }
         Event::RenderFailed { key, error } => {
             ui.finish(Task::Render);
             ui.status.insert(key, SegmentStatus::Failed(error.to_string()));

@@ -174,7 +174,7 @@ pub(super) fn method_label(m: Method) -> &'static str {
 
 fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     ui.heading("Keyframe");
-    let Some(k) = app.ui.selected.and_then(|id| app.doc.key(id)).copied() else {
+    let Some(k) = app.ui.selected.and_then(|id| app.doc.key(id)).cloned() else {
         ui.weak("Click a keyframe on the timeline.");
         fps_ui(app, ui);
         return;

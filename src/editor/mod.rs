@@ -14,6 +14,7 @@ pub mod events;
 pub mod inspector;
 pub mod menu;
 pub mod output_view;
+pub mod pose_tool;
 pub mod shortcuts;
 pub mod source_view;
 pub mod state;
@@ -59,7 +60,7 @@ pub struct EditorApp {
     pub(crate) dialogs: dialogs::Dialogs,
     config: config::Config,
     /// What the worker was last asked to render.
-    sent: Option<(Vec<SegmentSpec>, Synthesis)>,
+    sent: Option<(Vec<SegmentSpec>, Synthesis, Vec<(crate::project::KeyRef, Vec<crate::pose::Handle>)>)>,
     automation: Option<Automation>,
     dirty_since: Option<Instant>,
     /// Commands queued by the panels, each with the gesture it belongs to.
@@ -232,10 +233,11 @@ impl EditorApp {
         }
         let specs = segment_specs(&self.doc);
         let synthesis = self.doc.synthesis;
-        if self.sent.as_ref().is_some_and(|(s, y)| *s == specs && *y == synthesis) {
+        let poses = crate::project::pose_table(&self.doc);
+        if self.sent.as_ref().is_some_and(|(s, y, p)| *s == specs && *y == synthesis && *p == poses) {
             return;
         }
-        if self.sent.as_ref().is_some_and(|(_, s)| s.lambda != synthesis.lambda) {
+        if self.sent.as_ref().is_some_and(|(_, s, _)| s.lambda != synthesis.lambda) {
             self.ui.timings.lambda_changed_at = Some((synthesis.lambda, Instant::now()));
         }
         for s in &specs {
@@ -243,8 +245,8 @@ impl EditorApp {
                 self.ui.status.insert(s.key, state::SegmentStatus::Computing);
             }
         }
-        self.worker.send(Job::Render { specs: specs.clone(), synthesis, focus: self.ui.playhead });
-        self.sent = Some((specs, synthesis));
+        self.worker.send(Job::Render { specs: specs.clone(), synthesis, focus: self.ui.playhead, poses: poses.clone() });
+        self.sent = Some((specs, synthesis, poses));
     }
 
     /// Whether a segment needs nothing more: no in-betweens, on screen (at the current λ for

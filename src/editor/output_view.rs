@@ -1,5 +1,6 @@
 //! The output viewer: the animation at the playhead (a keyframe or an in-between), with an
-//! optional onion skin of the neighbouring frames, and the transport buttons.
+//! optional onion skin of the neighbouring frames, the pose tool ([`super::pose_tool`]) and the
+//! transport buttons.
 
 use super::actions::Action;
 use super::shortcuts::{self as sc, label};
@@ -14,6 +15,7 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let n = app.doc.frame_count();
     let kind = if app.doc.key_at(t).is_some() { "keyframe" } else { "in-between" };
     ui.heading(format!("Animation — frame {t} of {n} ({kind})"));
+    super::pose_tool::toolbar(app, ui);
     let side = square(ui.available_size() - egui::vec2(0.0, 70.0));
     let current = output_texture(app, &ctx, t);
     let stale = current.is_none();
@@ -37,7 +39,8 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             }
         }
     }
-    if stale && app.doc.keys.len() >= 2 {
+    super::pose_tool::interact(app, ui, rect);
+    if stale && (app.doc.keys.len() >= 2 || app.doc.key_at(t).is_some_and(crate::project::KeyFrame::is_posed)) {
         painter.text(
             rect.left_top() + egui::vec2(8.0, 8.0),
             egui::Align2::LEFT_TOP,

@@ -194,6 +194,25 @@ pub struct UiState {
     /// Gesture id of the slider being dragged (one undo step per drag).
     pub gesture: Option<u64>,
     pub next_gesture: u64,
+    /// The pose tool (drag points of the key at the playhead).
+    pub pose: PoseTool,
+}
+
+/// The pose tool's state and the solved poses the worker sent.
+#[derive(Default)]
+pub struct PoseTool {
+    /// Whether clicks and drags on the animation viewer edit the key's pose.
+    pub active: bool,
+    /// The handle being dragged: its key, index, and the handles as they are during the drag.
+    pub drag: Option<(crate::project::KeyId, usize, Vec<crate::pose::Handle>)>,
+    /// The selected handle (Delete removes it).
+    pub selected: Option<usize>,
+    /// Solved poses: the frame (uploaded on first use) and the mean remaining handle error.
+    pub solved: HashMap<crate::project::KeyRef, (crate::pixels::Rgba, Option<egui::TextureHandle>, f32)>,
+    /// Poses whose solve failed, with why.
+    pub failed: HashMap<crate::project::KeyRef, String>,
+    /// The last handles of each key that solved (what a failed solve goes back to).
+    pub good: HashMap<crate::project::KeyId, Vec<crate::pose::Handle>>,
 }
 
 impl UiState {
@@ -227,11 +246,14 @@ impl UiState {
             output_rect: egui::Rect::NOTHING,
             gesture: None,
             next_gesture: 1,
+            pose: PoseTool::default(),
         }
     }
 
     /// Forgets every computed segment (their GPU registrations are freed at the end of the frame).
     pub fn clear_segments(&mut self) {
+        self.pose.solved.clear();
+        self.pose.failed.clear();
         self.segments.clear();
         self.status.clear();
         self.native_free.extend(self.native.drain().flat_map(|(_, ids)| ids));

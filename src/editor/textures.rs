@@ -57,8 +57,14 @@ impl Shown {
 /// What the output shows at `time`: a key's source frame, a computed in-between (the GPU's own
 /// texture when it was blended there), or `None` while it is being computed.
 pub fn output_texture(app: &mut super::EditorApp, ctx: &egui::Context, time: u32) -> Option<Shown> {
-    if let Some(k) = app.doc.key_at(time).copied() {
-        return source_frame_texture(&mut app.ui, ctx, k.source_frame).map(Shown::Managed);
+    if let Some(k) = app.doc.key_at(time) {
+        let (r, frame) = (k.key_ref(), k.source_frame);
+        if r.pose == 0 {
+            return source_frame_texture(&mut app.ui, ctx, frame).map(Shown::Managed);
+        }
+        // A posed key: its solved frame (none while it is being solved).
+        let (img, tex, _) = app.ui.pose.solved.get_mut(&r)?;
+        return Some(Shown::Managed(tex.get_or_insert_with(|| upload(ctx, "pose", img)).clone()));
     }
     let spec = crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(time))?;
     let i = (time - spec.start_time - 1) as usize;

@@ -108,7 +108,7 @@ struct Problem<'a> {
 
 impl<'m> Poser<'m> {
     /// Prepares the prior of `model`: its training codes (held-out frames excluded) and the
-    /// median distance from a code to its nearest neighbour (over up to 256 codes).
+    /// median distance from a code to its nearest neighbour (over about 64 codes).
     ///
     /// # Errors
     /// [`PoseError::NoCodes`] for a model without training codes; decoder failures.
@@ -121,7 +121,7 @@ impl<'m> Poser<'m> {
             return Err(PoseError::NoCodes);
         }
         let codes: Vec<f32> = kept.iter().flat_map(|&i| model.code(i).iter().map(move |&c| c * inv)).collect();
-        let step = (kept.len() / 256).max(1);
+        let step = (kept.len() / 64).max(1);
         let mut nn: Vec<f32> = (0..kept.len())
             .step_by(step)
             .filter_map(|a| (0..kept.len()).filter(|&b| b != a).map(|b| sq(&codes[a * k..(a + 1) * k], &codes[b * k..(b + 1) * k])).min_by(f32::total_cmp))

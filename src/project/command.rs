@@ -30,6 +30,13 @@ pub enum Command {
         id: KeyId,
         source_frame: u32,
     },
+    /// The handles of key `id`'s pose (empty: the plain source frame). Commands with the same
+    /// `gesture` (one drag of a handle) undo as one.
+    SetPose {
+        id: KeyId,
+        handles: Vec<crate::pose::Handle>,
+        gesture: Option<u64>,
+    },
     /// Timing of the segment starting at key `id`.
     SetEase {
         id: KeyId,
@@ -92,6 +99,20 @@ fn check_frame(bounds: &Bounds, frame: u32) -> Result<(), CommandError> {
     }
 }
 
+/// A pose's handles must be few enough and inside the model's frames (a handle just placed,
+/// not yet dragged, is allowed: it is not part of the solve until it moves or is pinned).
+fn check_pose(handles: &[crate::pose::Handle], res: u32) -> Result<(), CommandError> {
+    if handles.len() > crate::pose::MAX_HANDLES {
+        return Err(CommandError::Invalid(format!("a pose has at most {} handles", crate::pose::MAX_HANDLES)));
+    }
+    let max = res.saturating_sub(1) as f32;
+    let inside = |v: [f32; 2]| v.iter().all(|c| c.is_finite() && (0.0..=max).contains(c));
+    match handles.iter().position(|h| !inside(h.from) || !inside(h.to)) {
+        Some(i) => Err(CommandError::Invalid(format!("pose handle {i} lies outside the {res}×{res} frame"))),
+        None => Ok(()),
+    }
+}
+
 fn index_of(doc: &Project, id: KeyId) -> Result<usize, CommandError> {
     doc.keys.iter().position(|k| k.id == id).ok_or(CommandError::NoSuchKey(id.0))
 }
@@ -114,7 +135,7 @@ fn apply_inner(doc: &mut Project, cmd: &Command, bounds: &Bounds) -> Result<Opti
             let id = KeyId(doc.next_key_id);
             doc.next_key_id += 1;
             let at = doc.keys.partition_point(|k| k.time < *time);
-            doc.keys.insert(at, KeyFrame { id, time: *time, source_frame: *source_frame, ease: Ease::Linear });
+            doc.keys.insert(at, KeyFrame { id, time: *time, source_frame: *source_frame, ease: Ease::Linear, pose: Vec::new() });
             Ok(Some(id))
         }
         Command::MoveKey { id, time } => {
@@ -137,6 +158,12 @@ fn apply_inner(doc: &mut Project, cmd: &Command, bounds: &Bounds) -> Result<Opti
             check_frame(bounds, *source_frame)?;
             let i = index_of(doc, *id)?;
             doc.keys[i].source_frame = *source_frame;
+            Ok(Some(*id))
+        }
+        Command::SetPose { id, handles, .. } => {
+            let i = index_of(doc, *id)?;
+            check_pose(handles, doc.preprocess.res)?;
+            doc.keys[i].pose.clone_from(handles);
             Ok(Some(*id))
         }
         Command::SetEase { id, ease } => {

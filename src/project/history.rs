@@ -31,7 +31,7 @@ impl History {
         let out = apply(doc, cmd, bounds)?;
         if out.changed {
             let gesture = match cmd {
-                Command::SetSynthesis { gesture: Some(g), .. } => Some(*g),
+                Command::SetSynthesis { gesture: Some(g), .. } | Command::SetPose { gesture: Some(g), .. } => Some(*g),
                 _ => gesture,
             };
             let same_gesture = gesture.is_some() && self.undo.last().is_some_and(|(_, g)| *g == gesture);

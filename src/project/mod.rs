@@ -17,11 +17,12 @@ use serde::{Deserialize, Serialize};
 use crate::inbetween::warp::WarpOptions;
 use crate::inbetween::{Align, Method, Structure};
 use crate::path::{Ease, PathKind};
+use crate::pose::Handle;
 use crate::video::Preprocess;
 
 pub use command::{apply, Command, CommandError};
 pub use history::History;
-pub use segments::{segment_specs, SegmentSpec};
+pub use segments::{pose_table, segment_specs, SegmentSpec};
 
 /// The `format` field of every project file.
 pub const PROJECT_FORMAT: &str = "chad-project";
@@ -32,8 +33,9 @@ pub const PROJECT_VERSION: u32 = 1;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct KeyId(pub u64);
 
-/// One keyframe: the source frame `source_frame` shown at output frame `time`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+/// One keyframe: the source frame `source_frame` shown at output frame `time`, posed by
+/// `pose`'s handles when it has any (a pose key: the frame warped so the dragged points follow).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct KeyFrame {
     pub id: KeyId,
     /// Output frame index (0-based).
@@ -43,6 +45,37 @@ pub struct KeyFrame {
     /// Timing of the segment that starts at this key.
     #[serde(default)]
     pub ease: Ease,
+    /// The pose's handles, in the model's frame pixels (empty: the source frame as it is). The
+    /// solved code is not stored: the worker solves it again (and caches it) from these.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pose: Vec<Handle>,
+}
+
+impl KeyFrame {
+    /// What this key shows, as the worker and its caches know it.
+    pub fn key_ref(&self) -> KeyRef {
+        KeyRef { frame: self.source_frame, pose: crate::pose::fingerprint(&self.pose) }
+    }
+
+    /// Whether the key is posed (has handles that take part in the solve).
+    pub fn is_posed(&self) -> bool {
+        self.key_ref().pose != 0
+    }
+}
+
+/// A key's content: its source frame and the fingerprint of its pose (0: none). Two keys with
+/// the same `KeyRef` show the same picture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+pub struct KeyRef {
+    pub frame: u32,
+    pub pose: u64,
+}
+
+impl KeyRef {
+    /// A plain source frame.
+    pub fn frame(frame: u32) -> Self {
+        Self { frame, pose: 0 }
+    }
 }
 
 /// How in-betweens are synthesised (see [`crate::inbetween`]).
@@ -286,7 +319,7 @@ mod tests {
     pub(crate) fn sample() -> Project {
         let mut p = Project::new("clip.mp4".into(), "clip.chad".into(), Preprocess::default(), 25.0);
         for (i, (t, f)) in [(0, 10), (12, 40), (30, 90)].into_iter().enumerate() {
-            p.keys.push(KeyFrame { id: KeyId(i as u64 + 1), time: t, source_frame: f, ease: Ease::Linear });
+            p.keys.push(KeyFrame { id: KeyId(i as u64 + 1), time: t, source_frame: f, ease: Ease::Linear, pose: Vec::new() });
         }
         p.next_key_id = 4;
         p

@@ -3,7 +3,7 @@
 //! recomputes only the segments whose key changed: retiming a whole run of keys keeps every
 //! segment whose length is unchanged, and λ is not part of it (a λ change is a re-blend).
 
-use super::Project;
+use super::{KeyRef, Project};
 use crate::inbetween::warp::WarpOptions;
 use crate::inbetween::{Align, Method, Structure};
 use crate::path::{Ease, PathKind};
@@ -11,15 +11,15 @@ use crate::path::{Ease, PathKind};
 /// What a segment's in-betweens depend on (not where it sits in time, not λ).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct SegmentKey {
-    pub from_frame: u32,
-    pub to_frame: u32,
+    pub from: KeyRef,
+    pub to: KeyRef,
     pub inbetweens: u32,
     pub ease: Ease,
     pub method: Method,
     pub path: PathKind,
     /// Spline paths bend towards the keys before and after the segment.
-    pub before: Option<u32>,
-    pub after: Option<u32>,
+    pub before: Option<KeyRef>,
+    pub after: Option<KeyRef>,
     /// Detail transfer only: k, α and β (as bits), the alignment and the structure.
     pub detail: Option<(usize, u32, u32, Align, Structure)>,
     /// The warp's refinement and sampling, where a warp is drawn (the warp method, detail on
@@ -47,6 +47,15 @@ impl SegmentSpec {
     }
 }
 
+/// The handles of every posed key of `doc`, by what the key shows (for the worker, which
+/// solves each pose once).
+pub fn pose_table(doc: &Project) -> Vec<(KeyRef, Vec<crate::pose::Handle>)> {
+    let mut out: Vec<(KeyRef, Vec<crate::pose::Handle>)> = doc.keys.iter().filter(|k| k.is_posed()).map(|k| (k.key_ref(), k.pose.clone())).collect();
+    out.sort_by_key(|p| p.0);
+    out.dedup_by_key(|p| p.0);
+    out
+}
+
 /// The segments of `doc`, in time order.
 pub fn segment_specs(doc: &Project) -> Vec<SegmentSpec> {
     let s = &doc.synthesis;
@@ -58,14 +67,14 @@ pub fn segment_specs(doc: &Project) -> Vec<SegmentSpec> {
             SegmentSpec {
                 start_time: w[0].time,
                 key: SegmentKey {
-                    from_frame: w[0].source_frame,
-                    to_frame: w[1].source_frame,
+                    from: w[0].key_ref(),
+                    to: w[1].key_ref(),
                     inbetweens: w[1].time - w[0].time - 1,
                     ease: w[0].ease,
                     method: s.method,
                     path: s.path,
-                    before: if spline && i > 0 { Some(keys[i - 1].source_frame) } else { None },
-                    after: if spline { keys.get(i + 2).map(|k| k.source_frame) } else { None },
+                    before: if spline && i > 0 { Some(keys[i - 1].key_ref()) } else { None },
+                    after: if spline { keys.get(i + 2).map(super::KeyFrame::key_ref) } else { None },
                     detail: (s.method == Method::Detail).then_some((s.k, s.alpha.to_bits(), s.beta.to_bits(), s.align, s.structure)),
                     warp: (s.method == Method::Warp || (s.method == Method::Detail && s.structure == Structure::Warp)).then_some(s.warp),
                 },

@@ -83,11 +83,12 @@ impl State {
     pub(super) fn export(&mut self, job: &ExportJob) -> Result<Vec<PathBuf>, JobError> {
         let backend = active(self.gpu.as_ref(), self.use_gpu);
         let session = self.session.as_mut().ok_or(JobError::NotLoaded)?;
+        session.set_poses(&job.poses);
         let res = session.model.meta.res();
         let lambda = job.synthesis.lambda;
         let mut frames: Vec<Vec<f32>> = Vec::new();
         let total = job.specs.iter().map(|s| u64::from(s.key.inbetweens) + 1).sum::<u64>() + 1;
-        frames.push(planar(&session.key(job.first_frame)?.pixels, res));
+        frames.push(planar(&session.key(job.first)?.pixels, res));
         for spec in &job.specs {
             if job.cancel.is_cancelled() {
                 return Err(JobError::Cancelled);
@@ -102,7 +103,7 @@ impl State {
             if let Some(r) = session.cache.get(&spec.key) {
                 frames.extend(r.frames.iter().cloned());
             }
-            frames.push(planar(&session.key(spec.key.to_frame)?.pixels, res));
+            frames.push(planar(&session.key(spec.key.to)?.pixels, res));
             let message = "rendering".into();
             let _ = self.events.send(Event::Progress { task: Task::Export, done: frames.len() as u64, total: total * 2, message });
             (self.repaint)();

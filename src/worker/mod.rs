@@ -159,7 +159,7 @@ impl State {
             // Block only when there is nothing left to render.
             let job = if let Some(j) = self.deferred.take() {
                 Some(j)
-            } else if self.pending().is_some() {
+            } else if self.pending().is_some() || self.unsolved_pose().is_some() {
                 match self.jobs.try_recv() {
                     Ok(j) => Some(j),
                     Err(TryRecvError::Empty) => None,
@@ -174,6 +174,7 @@ impl State {
             match job {
                 Some(Job::Shutdown) => return,
                 Some(job) => self.handle(job),
+                None if self.unsolved_pose().is_some() => self.pose_next(),
                 None => self.render_next(),
             }
         }
@@ -182,7 +183,12 @@ impl State {
     fn handle(&mut self, job: Job) {
         match job {
             Job::Open { model, source, cancel } => self.open(&model, &source, &cancel),
-            Job::Render { specs, synthesis, focus } => self.wanted = Some(Wanted { specs, synthesis, focus }),
+            Job::Render { specs, synthesis, focus, poses } => {
+                if let Some(session) = self.session.as_mut() {
+                    session.set_poses(&poses);
+                }
+                self.wanted = Some(Wanted { specs, synthesis, focus });
+            }
             Job::Export(job) => match self.export(&job) {
                 Ok(files) => self.emit(Event::Exported { files }),
                 Err(JobError::Cancelled) => self.emit(Event::Cancelled(Task::Export)),

@@ -10,6 +10,23 @@ use crate::pixels::Rgba;
 use crate::project::segments::SegmentSpec;
 
 impl State {
+    /// A wanted pose key not solved yet (solved before any segment: segments need it).
+    pub(super) fn unsolved_pose(&self) -> Option<crate::project::KeyRef> {
+        self.session.as_ref()?.unsolved_pose()
+    }
+
+    /// Solves the next wanted pose and sends its frame (or why it failed).
+    pub(super) fn pose_next(&mut self) {
+        let Some(session) = self.session.as_mut() else { return };
+        let Some(key) = session.unsolved_pose() else { return };
+        let res = session.model.meta.res();
+        let event = match session.posed_key(key) {
+            Ok((k, error_px)) => Event::Posed { key, frame: Rgba::from_rgb(&k.pixels, res, res), error_px },
+            Err(error) => Event::PoseFailed { key, error },
+        };
+        self.emit(event);
+    }
+
     /// The next wanted segment that is missing or blended at another λ: nearest the focus first.
     pub(super) fn pending(&self) -> Option<SegmentSpec> {
         let wanted = self.wanted.as_ref()?;

@@ -12,8 +12,9 @@ use crate::inbetween::{self, DetailParams, Method, Render, Span, StageTimes};
 use crate::keys::{Key, KeyError};
 use crate::model::Model;
 use crate::path::{self, KnnGraph, ManifoldOptions, PathKind, Segment, TimedKey};
+use crate::pose::{Handle, PoseError, Poser, SolveParams};
 use crate::project::segments::SegmentKey;
-use crate::project::Synthesis;
+use crate::project::{KeyRef, Synthesis};
 use crate::video::Clip;
 
 /// One computed segment: its in-betweens (planar f32) and, for detail transfer, each frame's
@@ -34,15 +35,54 @@ pub struct Session {
     pub clip: Arc<Clip>,
     graph: Option<KnnGraph>,
     pub cache: HashMap<SegmentKey, SegmentResult>,
+    /// The handles of the posed keys the editor asked for last.
+    poses: HashMap<KeyRef, Vec<Handle>>,
+    /// Solved poses (with the mean remaining handle error in pixels), or why they failed.
+    posed: HashMap<KeyRef, Result<(Key, f32), Arc<PoseError>>>,
 }
 
 impl Session {
     pub fn new(model: Arc<Model>, clip: Arc<Clip>) -> Self {
-        Self { model, clip, graph: None, cache: HashMap::new() }
+        Self { model, clip, graph: None, cache: HashMap::new(), poses: HashMap::new(), posed: HashMap::new() }
+    }
+
+    /// The posed keys wanted now (their handles); solved poses no longer wanted are dropped.
+    pub fn set_poses(&mut self, poses: &[(KeyRef, Vec<Handle>)]) {
+        self.poses = poses.iter().cloned().collect();
+        self.posed.retain(|r, _| self.poses.contains_key(r));
+    }
+
+    /// A wanted pose not solved yet.
+    pub fn unsolved_pose(&self) -> Option<KeyRef> {
+        self.poses.keys().filter(|r| !self.posed.contains_key(r)).min().copied()
+    }
+
+    /// The key a [`KeyRef`] shows: the source frame, posed by its handles (solved once, then
+    /// cached; a failed solve is remembered too, so it is not retried in a loop).
+    pub fn key(&mut self, r: KeyRef) -> Result<Key, JobError> {
+        Ok(self.posed_key(r)?.0)
+    }
+
+    /// [`Session::key`] with the pose's mean remaining handle error (0 for a plain frame).
+    pub fn posed_key(&mut self, r: KeyRef) -> Result<(Key, f32), JobError> {
+        let plain = self.frame_key(r.frame)?;
+        if r.pose == 0 {
+            return Ok((plain, 0.0));
+        }
+        if let Some(done) = self.posed.get(&r) {
+            return done.clone().map_err(JobError::Pose);
+        }
+        let handles = self.poses.get(&r).ok_or(JobError::UnknownPose(r.frame))?;
+        let solved = Poser::new(&self.model)
+            .and_then(|poser| crate::keys::posed(&poser, &plain, handles, &SolveParams::default()))
+            .map(|(key, solution)| (key, solution.mean_after()))
+            .map_err(Arc::new);
+        self.posed.insert(r, solved.clone());
+        solved.map_err(JobError::Pose)
     }
 
     /// The key for a source frame number.
-    pub fn key(&self, number: u32) -> Result<Key, JobError> {
+    pub fn frame_key(&self, number: u32) -> Result<Key, JobError> {
         let i = self.model.meta.kept_for_number(number).ok_or_else(|| {
             let (first, last) = self.model.meta.source_range();
             JobError::FrameOutOfRange { number, first, last }
@@ -50,8 +90,10 @@ impl Session {
         Ok(Key { pixels: self.clip.frame(i).to_vec(), code: self.model.code(i).to_vec() })
     }
 
-    fn timed_key(&self, number: u32, time: u32) -> Result<TimedKey, JobError> {
-        Ok(TimedKey { key: self.key(number)?, time, training_index: self.model.meta.kept_for_number(number) })
+    fn timed_key(&mut self, r: KeyRef, time: u32) -> Result<TimedKey, JobError> {
+        // A posed key is no training frame: paths through the manifold start from its code.
+        let training_index = if r.pose == 0 { self.model.meta.kept_for_number(r.frame) } else { None };
+        Ok(TimedKey { key: self.key(r)?, time, training_index })
     }
 
     /// Computes a segment's in-betweens (keys excluded). The methods that spend their time per
@@ -71,7 +113,7 @@ impl Session {
             first = 1;
         }
         let t0 = times.last().map_or(0, |t| t + 1);
-        frames.extend([key.from_frame, key.to_frame]);
+        frames.extend([key.from, key.to]);
         times.extend([t0, t0 + n + 1]);
         if let Some(a) = key.after {
             frames.push(a);

@@ -10,7 +10,7 @@ use super::trainer::TrainRequest;
 use crate::model::Model;
 use crate::pixels::Rgba;
 use crate::project::segments::{SegmentKey, SegmentSpec};
-use crate::project::{ExportSettings, Synthesis};
+use crate::project::{ExportSettings, KeyRef, Synthesis};
 use crate::video::Clip;
 
 /// Why a job did not finish, as the editor reports it. Events are cloned, so the library's
@@ -45,6 +45,10 @@ pub enum JobError {
     AlreadyTraining,
     #[error(transparent)]
     Mp4(Arc<super::mp4::Mp4Error>),
+    #[error("posing: {0}")]
+    Pose(Arc<crate::pose::PoseError>),
+    #[error("the pose of the key on source frame {0} was not sent to the worker")]
+    UnknownPose(u32),
 }
 
 impl From<crate::path::PathError> for JobError {
@@ -108,13 +112,15 @@ impl Cancel {
     }
 }
 
-/// What an export writes: every frame of the animation from `first_frame` (a source frame
-/// number, the first key) through `specs`, into `folder`.
+/// What an export writes: every frame of the animation from `first` (the first key) through
+/// `specs`, into `folder`.
 #[derive(Debug, Clone)]
 pub struct ExportJob {
     pub specs: Vec<SegmentSpec>,
     pub synthesis: Synthesis,
-    pub first_frame: u32,
+    pub first: KeyRef,
+    /// The handles of the posed keys ([`crate::project::pose_table`]).
+    pub poses: Vec<(KeyRef, Vec<crate::pose::Handle>)>,
     pub folder: PathBuf,
     pub settings: ExportSettings,
     pub fps: f32,
@@ -135,6 +141,9 @@ pub enum Job {
         specs: Vec<SegmentSpec>,
         synthesis: Synthesis,
         focus: u32,
+        /// The handles of the posed keys ([`crate::project::pose_table`]): each is solved
+        /// once and its frame sent as [`Event::Posed`].
+        poses: Vec<(KeyRef, Vec<crate::pose::Handle>)>,
     },
     /// Writes every frame of the animation.
     Export(ExportJob),
@@ -194,6 +203,17 @@ pub enum Event {
     },
     /// The frame at `index` of segment `key` re-blended at `lambda`, sent before the rest of
     /// the segment so the visible frame changes first.
+    /// A posed key's frame (solved), with the mean distance of its handles' points from their
+    /// targets in pixels; or why the solve failed (the editor keeps showing the last good one).
+    Posed {
+        key: KeyRef,
+        frame: Rgba,
+        error_px: f32,
+    },
+    PoseFailed {
+        key: KeyRef,
+        error: JobError,
+    },
     Reblended {
         key: SegmentKey,
         index: usize,
