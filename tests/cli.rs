@@ -76,3 +76,42 @@ fn bench_json_prints_one_object_per_figure_and_impossible_sizes_are_refused() {
     let bad = chad(&["bench", "memory", "--frames", "1"]);
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--frames must be at least 2"));
 }
+
+#[test]
+fn pose_writes_the_posed_frame_saves_a_pose_that_works_as_a_key_and_refuses_bad_handles() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let frames = common::blob_folder(dir.path(), 64, 12, (20.0, 30.0), (2.0, 0.0))?;
+    let model = dir.path().join("tiny.chad");
+    let out = common::train_tiny(&frames, &model, 8, 12, false);
+    assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+    let (png, json) = (dir.path().join("pose.png"), dir.path().join("pose.json"));
+    let m = model.to_str().unwrap_or_default();
+    let args = ["pose", "--model", m, "--from", "2", "--drag", "48,60:56,60", "--pin", "10,10", "--out", png.to_str().unwrap_or_default()];
+    let out = chad(&[&args[..], &["--save", json.to_str().unwrap_or_default()]].concat());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "pose failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("handle 0: drag (48.0, 60.0) → (56.0, 60.0)") && stdout.contains("handle 1: pin"), "{stdout}");
+    assert!(stdout.contains("mean handle error"), "{stdout}");
+    let posed = image::open(&png)?.to_rgb8();
+    assert_eq!(posed.dimensions(), (128, 128));
+    // The saved pose is a key: the first frame written is the posed frame itself.
+    let seq = dir.path().join("seq");
+    let keys = format!("{}@0,9@4", json.display());
+    let out = chad(&["interpolate", "--model", m, "--keys", &keys, "--out", seq.to_str().unwrap_or_default()]);
+    assert!(out.status.success(), "interpolate with a pose key failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(pngs(&seq).len(), 5);
+    assert_eq!(image::open(seq.join("frame_0001.png"))?.to_rgb8(), posed);
+    // Bad handles: a clear message and nothing written.
+    let bad = dir.path().join("bad.png");
+    for (drag, why) in [("48,60:48,60", "zero length"), ("200,60:56,60", "outside the frame"), ("48,60", "X,Y:X2,Y2")] {
+        let out = chad(&["pose", "--model", m, "--from", "2", "--drag", drag, "--out", bad.to_str().unwrap_or_default()]);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(why), "--drag {drag}: {err}");
+        assert!(!bad.exists());
+    }
+    std::fs::write(&json, "{\"format\": \"chad-pose\", \"version\": 1, \"from\": \"2\"}")?;
+    let out = chad(&["interpolate", "--model", m, "--keys", &keys, "--out", seq.to_str().unwrap_or_default()]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("invalid pose"), "{}", String::from_utf8_lossy(&out.stderr));
+    Ok(())
+}

@@ -471,3 +471,69 @@ fn unsaved_edits_are_never_dropped_by_open_or_close_without_asking() {
     assert_eq!(h.state().doc, Project::load(&other_path).unwrap());
     assert_eq!(Project::load(&own_file).unwrap().keys, edited.keys);
 }
+
+#[test]
+fn the_pose_tool_drags_a_point_in_one_undo_step_and_shows_the_solved_pose() {
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    let start = h.state().doc.clone();
+    h.state_mut().ui.playhead = 0;
+    h.get_by_label("Pose tool").click();
+    h.run_steps(2);
+    // Drag the model-frame point (60, 60) of the key at frame 0 to (64, 57).
+    let rect = h.state().ui.output_rect;
+    let at = |x: f32, y: f32| egui::pos2(rect.min.x + (x + 0.5) / 128.0 * rect.width(), rect.min.y + (y + 0.5) / 128.0 * rect.height());
+    h.drag_at(at(60.0, 60.0));
+    h.run_steps(1);
+    for i in 1..=4 {
+        let f = i as f32 / 4.0;
+        h.hover_at(at(60.0 + 4.0 * f, 60.0 - 3.0 * f));
+        h.run_steps(1);
+    }
+    h.drop_at(at(64.0, 57.0));
+    h.run_steps(2);
+    let posed = h.state().doc.clone();
+    let pose = &posed.keys[0].pose;
+    assert_eq!(pose.len(), 1, "one handle: {pose:?}");
+    let near = |a: [f32; 2], b: [f32; 2]| (a[0] - b[0]).abs() < 0.05 && (a[1] - b[1]).abs() < 0.05;
+    assert!(near(pose[0].from, [60.0, 60.0]) && near(pose[0].to, [64.0, 57.0]) && !pose[0].pinned, "{pose:?}");
+    // The worker solves it; the viewer shows exactly the pose the library solves.
+    settle(&mut h);
+    let r = posed.keys[0].key_ref();
+    let (_, model_path) = fixture();
+    let (model, _) = Model::load(model_path).unwrap();
+    let clip = chad::worker::session::load_training_clip(&model, &posed.resolve(None, &posed.source), &mut |_, _| true).unwrap();
+    let i = model.meta.kept_for_number(1).unwrap();
+    let reference = Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let poser = chad::pose::Poser::new(&model).unwrap();
+    let (want, solution) = chad::keys::posed(&poser, &reference, pose, &chad::pose::SolveParams::default()).unwrap();
+    let (shown_frame, _, error_px) = &h.state().ui.pose.solved[&r];
+    assert_eq!(shown_frame.pixels, chad::pixels::Rgba::from_rgb(&want.pixels, 128, 128).pixels);
+    assert!((error_px - solution.mean_after()).abs() < 1e-6);
+    assert!(solution.mean_after() < solution.mean_before(), "the solve moved the point towards its target");
+    assert_ne!(want.pixels, reference.pixels, "the posed key differs from its source frame");
+    // The segment after the key is drawn from the posed key.
+    let spec = chad::project::segment_specs(&h.state().doc)[0];
+    assert_eq!(spec.key.from, r);
+    assert!(h.state().ui.segments.contains_key(&spec.key));
+    // The whole drag is one undo step.
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+    h.run_steps(1);
+    assert_eq!(h.state().doc, start);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Y);
+    h.run_steps(1);
+    assert_eq!(h.state().doc, posed);
+    // Right-click pins the handle; Delete removes it (and not the keyframe).
+    h.hover_at(at(64.0, 57.0));
+    h.run_steps(1);
+    h.state_mut().ui.pose.selected = None;
+    h.event(egui::Event::PointerButton { pos: at(64.0, 57.0), button: egui::PointerButton::Secondary, pressed: true, modifiers: egui::Modifiers::NONE });
+    h.run_steps(1);
+    h.event(egui::Event::PointerButton { pos: at(64.0, 57.0), button: egui::PointerButton::Secondary, pressed: false, modifiers: egui::Modifiers::NONE });
+    h.run_steps(2);
+    assert!(h.state().doc.keys[0].pose[0].pinned, "right-click pins: {:?}", h.state().doc.keys[0].pose);
+    h.key_press(egui::Key::Delete);
+    h.run_steps(2);
+    assert_eq!(h.state().doc.keys.len(), 2, "Delete removed the handle, not the keyframe");
+    assert!(h.state().doc.keys[0].pose.is_empty());
+}

@@ -79,14 +79,15 @@ pub fn interact(app: &mut EditorApp, ui: &mut egui::Ui, rect: egui::Rect) {
     if !app.ui.pose.active {
         return;
     }
-    let response = ui.interact(rect, egui::Id::new("pose_tool"), egui::Sense::click_and_drag());
+    let response = ui.interact(rect, egui::Id::unique("pose tool"), egui::Sense::click_and_drag());
     let pointer = response.interact_pointer_pos().or_else(|| response.hover_pos());
     let handles = match &app.ui.pose.drag {
         Some((id, _, live)) if *id == key.id => live.clone(),
         _ => key.pose.clone(),
     };
     if response.drag_started_by(egui::PointerButton::Primary) {
-        if let Some(p) = pointer {
+        // Where the button went down (egui reports the drag once the pointer has moved on).
+        if let Some(p) = ui.input(|i| i.pointer.press_origin()).or(pointer) {
             let mut live = handles.clone();
             let i = match nearest(&live, rect, res, p) {
                 Some(i) => i,
