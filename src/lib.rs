@@ -11,7 +11,7 @@
 //!   (its tests use `model`'s CPU warp and RNG as references).
 //! - `gpu`: the wgpu warp and blend with CPU fallbacks. `model`, `synth`.
 //! - `pose`: poses by dragging points: the solver for the code, the posed frame, pose files.
-//!   `model`, `video`, `fs`.
+//!   `model`, `video`, `pixels`, `fs`.
 //! - `keys`: keyframes resolved against a model and its clip (frames, images, poses). `video`,
 //!   `model`, `pose`.
 //! - `inbetween`: the in-between methods (warp, gan, detail, crossfade). `keys`, `gpu`,

@@ -112,6 +112,10 @@ fn pose_writes_the_posed_frame_saves_a_pose_that_works_as_a_key_and_refuses_bad_
     }
     std::fs::write(&json, "{\"format\": \"chad-pose\", \"version\": 1, \"from\": \"2\"}")?;
     let out = chad(&["interpolate", "--model", m, "--keys", &keys, "--out", seq.to_str().unwrap_or_default()]);
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("invalid pose"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        !out.status.success() && String::from_utf8_lossy(&out.stderr).contains("invalid pose"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     Ok(())
 }

@@ -527,9 +527,19 @@ fn the_pose_tool_drags_a_point_in_one_undo_step_and_shows_the_solved_pose() {
     h.hover_at(at(64.0, 57.0));
     h.run_steps(1);
     h.state_mut().ui.pose.selected = None;
-    h.event(egui::Event::PointerButton { pos: at(64.0, 57.0), button: egui::PointerButton::Secondary, pressed: true, modifiers: egui::Modifiers::NONE });
+    h.event(egui::Event::PointerButton {
+        pos: at(64.0, 57.0),
+        button: egui::PointerButton::Secondary,
+        pressed: true,
+        modifiers: egui::Modifiers::NONE,
+    });
     h.run_steps(1);
-    h.event(egui::Event::PointerButton { pos: at(64.0, 57.0), button: egui::PointerButton::Secondary, pressed: false, modifiers: egui::Modifiers::NONE });
+    h.event(egui::Event::PointerButton {
+        pos: at(64.0, 57.0),
+        button: egui::PointerButton::Secondary,
+        pressed: false,
+        modifiers: egui::Modifiers::NONE,
+    });
     h.run_steps(2);
     assert!(h.state().doc.keys[0].pose[0].pinned, "right-click pins: {:?}", h.state().doc.keys[0].pose);
     h.key_press(egui::Key::Delete);

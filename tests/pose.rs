@@ -36,7 +36,8 @@ fn field_at(model: &Model, code: &[f32], p: [f32; 2]) -> [f32; 2] {
     let (wx, wy) = (p[0] - x0, p[1] - y0);
     let at = |c: usize, y: f32, x: f32| f[c * hw + y as usize * RES + x as usize];
     let s = |c| {
-        (1.0 - wy) * ((1.0 - wx) * at(c, y0, x0) + wx * at(c, y0, x0 + 1.0)) + wy * ((1.0 - wx) * at(c, y0 + 1.0, x0) + wx * at(c, y0 + 1.0, x0 + 1.0))
+        (1.0 - wy) * ((1.0 - wx) * at(c, y0, x0) + wx * at(c, y0, x0 + 1.0))
+            + wy * ((1.0 - wx) * at(c, y0 + 1.0, x0) + wx * at(c, y0 + 1.0, x0 + 1.0))
     };
     [s(0), s(1)]
 }

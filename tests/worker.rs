@@ -72,7 +72,7 @@ fn an_edit_recomputes_only_the_segment_it_touches() {
     let w = opened_worker();
     let mut doc = project(&[(0, 1), (4, 5), (9, 10)]);
     let specs = segment_specs(&doc);
-    w.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 0 });
+    w.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
     let mut got = Vec::new();
     until(&w, 60, |e| {
         if let Event::Segment { key, .. } = e {
@@ -80,13 +80,13 @@ fn an_edit_recomputes_only_the_segment_it_touches() {
         }
         got.len() == 2
     });
-    got.sort_by_key(|k| k.from_frame);
+    got.sort_by_key(|k| k.from);
     assert_eq!(got, vec![specs[0].key, specs[1].key]);
     // Change the last key's frame: only the second segment comes back.
     let id = doc.keys[2].id;
     chad::project::apply(&mut doc, &Command::SetKeySource { id, source_frame: 8 }, &Default::default()).expect("edit");
     let edited = segment_specs(&doc);
-    w.send(Job::Render { specs: edited.clone(), synthesis: doc.synthesis, focus: 0 });
+    w.send(Job::Render { specs: edited.clone(), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
     let events = until(&w, 60, |e| matches!(e, Event::Segment { .. }));
     let Some(Event::Segment { key, frames: shown, .. }) = events.last() else { unreachable!() };
     assert_eq!(*key, edited[1].key);
@@ -180,7 +180,7 @@ fn dropping_the_worker_during_a_long_render_returns_promptly() {
     let w = opened_worker();
     // One segment of 2000 in-betweens: tens of seconds of work.
     let doc = project(&[(0, 1), (2001, 10)]);
-    w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0 });
+    w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
     until(&w, 60, |e| matches!(e, Event::Progress { task: Task::Render, .. }));
     std::thread::sleep(Duration::from_millis(300));
     let t0 = Instant::now();

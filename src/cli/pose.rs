@@ -75,19 +75,25 @@ pub fn run(args: &PoseArgs) -> anyhow::Result<()> {
     let handles: Vec<Handle> = args.drags.iter().map(|d| d.0).chain(args.pins.iter().map(|p| Handle::pin(p.0))).collect();
     let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
     chad::pose::solve::check_handles(&handles, model.meta.res())?;
-    let reference = keys::resolve(&model, std::slice::from_ref(&args.from), || keys::source_path(&args.model, &model.meta, args.video.as_deref()))
-        .context("resolving the reference key")?
-        .remove(0);
+    let reference =
+        keys::resolve(&model, std::slice::from_ref(&args.from), || keys::source_path(&args.model, &model.meta, args.video.as_deref()))
+            .context("resolving the reference key")?
+            .remove(0);
     let poser = Poser::new(&model)?;
     let started = Instant::now();
     let params = SolveParams { prior_weight: args.prior, ..SolveParams::default() };
     let (key, solution) = keys::posed(&poser, &reference, &handles, &params)?;
     let secs = started.elapsed().as_secs_f64();
     let res = model.meta.res();
-    let png = chad::pixels::encode_png(&key.pixels, res as u32, res as u32, image::ExtendedColorType::Rgb8).context("encoding the posed frame")?;
+    let png = chad::pixels::encode_png(&key.pixels, res as u32, res as u32, image::ExtendedColorType::Rgb8)
+        .context("encoding the posed frame")?;
     chad::fs::write_atomic(&args.out, &png).with_context(|| format!("writing {}", args.out.display()))?;
     for (i, h) in handles.iter().enumerate() {
-        let what = if h.pinned { format!("pin ({:.1}, {:.1})", h.from[0], h.from[1]) } else { format!("drag ({:.1}, {:.1}) → ({:.1}, {:.1})", h.from[0], h.from[1], h.to[0], h.to[1]) };
+        let what = if h.pinned {
+            format!("pin ({:.1}, {:.1})", h.from[0], h.from[1])
+        } else {
+            format!("drag ({:.1}, {:.1}) → ({:.1}, {:.1})", h.from[0], h.from[1], h.to[0], h.to[1])
+        };
         println!("handle {i}: {what}: {:.2} px off (was {:.2})", solution.after[i], solution.before[i]);
     }
     println!(

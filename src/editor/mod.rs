@@ -50,6 +50,9 @@ pub struct EditorOptions {
     pub no_vsync: bool,
 }
 
+/// The posed keys' handles sent with a render request.
+type PoseTable = Vec<(crate::project::KeyRef, Vec<crate::pose::Handle>)>;
+
 /// The editor application.
 pub struct EditorApp {
     pub doc: Project,
@@ -60,7 +63,7 @@ pub struct EditorApp {
     pub(crate) dialogs: dialogs::Dialogs,
     config: config::Config,
     /// What the worker was last asked to render.
-    sent: Option<(Vec<SegmentSpec>, Synthesis, Vec<(crate::project::KeyRef, Vec<crate::pose::Handle>)>)>,
+    sent: Option<(Vec<SegmentSpec>, Synthesis, PoseTable)>,
     automation: Option<Automation>,
     dirty_since: Option<Instant>,
     /// Commands queued by the panels, each with the gesture it belongs to.

@@ -107,7 +107,7 @@ impl Decoder {
     pub fn vjp_low(&self, z: &Tensor, g: &Tensor) -> Result<(Tensor, Tensor)> {
         let s = self.cfg.base_res;
         let c0 = self.cfg.channels[0];
-        let slope = |pre: &Tensor| -> Result<Tensor> { Ok(((pre.ge(0.0)?.to_dtype(pre.dtype())? * 0.8)? + 0.2)?) };
+        let slope = |pre: &Tensor| -> Result<Tensor> { (pre.ge(0.0)?.to_dtype(pre.dtype())? * 0.8)? + 0.2 };
         // Forward at batch 1, keeping each LeakyReLU's slope (C, 1, H, W).
         let h0 = z.apply(&self.fc)?.reshape((1, c0, s, s))?.transpose(0, 1)?.contiguous()?;
         let mut slopes = vec![slope(&h0)?];

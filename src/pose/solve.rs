@@ -124,7 +124,12 @@ impl<'m> Poser<'m> {
         let step = (kept.len() / 64).max(1);
         let mut nn: Vec<f32> = (0..kept.len())
             .step_by(step)
-            .filter_map(|a| (0..kept.len()).filter(|&b| b != a).map(|b| sq(&codes[a * k..(a + 1) * k], &codes[b * k..(b + 1) * k])).min_by(f32::total_cmp))
+            .filter_map(|a| {
+                (0..kept.len())
+                    .filter(|&b| b != a)
+                    .map(|b| sq(&codes[a * k..(a + 1) * k], &codes[b * k..(b + 1) * k]))
+                    .min_by(f32::total_cmp)
+            })
             .collect();
         nn.sort_by(f32::total_cmp);
         let scale2 = nn.get(nn.len() / 2).copied().filter(|d| *d > 1e-12).unwrap_or(1.0);
@@ -154,7 +159,14 @@ impl<'m> Poser<'m> {
         let scale = model.meta.z_scale;
         let z0: Vec<f32> = z_ref.iter().map(|c| c / scale).collect();
         if handles.is_empty() {
-            return Ok(Solution { code: z_ref.to_vec(), before, after: Vec::new(), steps: 0, jacobians: 0, prior: self.prior(&z0, params.temperature).0 });
+            return Ok(Solution {
+                code: z_ref.to_vec(),
+                before,
+                after: Vec::new(),
+                steps: 0,
+                jacobians: 0,
+                prior: self.prior(&z0, params.temperature).0,
+            });
         }
         let fr = model.meta.decoder.field_res;
         let nh = handles.len();

@@ -50,7 +50,8 @@ impl SegmentSpec {
 /// The handles of every posed key of `doc`, by what the key shows (for the worker, which
 /// solves each pose once).
 pub fn pose_table(doc: &Project) -> Vec<(KeyRef, Vec<crate::pose::Handle>)> {
-    let mut out: Vec<(KeyRef, Vec<crate::pose::Handle>)> = doc.keys.iter().filter(|k| k.is_posed()).map(|k| (k.key_ref(), k.pose.clone())).collect();
+    let mut out: Vec<(KeyRef, Vec<crate::pose::Handle>)> =
+        doc.keys.iter().filter(|k| k.is_posed()).map(|k| (k.key_ref(), k.pose.clone())).collect();
     out.sort_by_key(|p| p.0);
     out.dedup_by_key(|p| p.0);
     out
