@@ -4,7 +4,8 @@
 //! position in b. Reports, per prior weight, the mean handle error before and after the solve,
 //! the PSNR of the posed frame against the true frame b beside that of a against b (paired:
 //! mean ± s.e. of the difference, wins), the manifold's own ceiling (a warped by b's code), the
-//! posed frame's sharpness relative to b's, and the time per solve.
+//! posed frame's sharpness relative to b's, the time per solve and the time to draw the posed
+//! frame from the solved code.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -110,17 +111,18 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
         mean(&a_psnr),
         mean(&base.iter().map(|b| b.1).collect::<Vec<_>>())
     ));
-    out.say("prior   handle error before → after (px)   posed vs b (dB)   − (a vs b): mean ± s.e.  wins   sharpness   time/solve   failed   work");
+    out.say("prior   handle error before → after (px)   posed vs b (dB)   − (a vs b): mean ± s.e.  wins   sharpness   time/solve   failed   work, posed frame");
     for &w in &args.priors {
         let params = SolveParams { prior_weight: w, ..SolveParams::default() };
         let (mut before, mut after, mut psnr, mut diff, mut sharp, mut secs, mut failed) = (vec![], vec![], vec![], vec![], vec![], 0.0, 0);
         let mut work = (0.0, 0.0);
+        let mut render = 0.0;
         for (c, base) in cases.iter().zip(&base) {
             let reference = Key { pixels: clip.frame(c.a).to_vec(), code: model.code(c.a).to_vec() };
             let t = Instant::now();
-            let solved = keys::posed(&poser, &reference, &c.handles, &params);
+            let solved = poser.solve(&reference.code, &c.handles, &params);
             secs += t.elapsed().as_secs_f64();
-            let (key, solution) = match solved {
+            let solution = match solved {
                 Ok(s) => s,
                 Err(e) => {
                     failed += 1;
@@ -130,7 +132,10 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
             };
             work.0 += solution.steps as f64;
             work.1 += solution.jacobians as f64;
-            let posed = f32s(&key.pixels);
+            let t = Instant::now();
+            let pixels = pose::posed_frame(&model, &reference.pixels, &reference.code, &solution.code)?;
+            render += t.elapsed().as_secs_f64();
+            let posed = f32s(&pixels);
             let p = metrics::psnr(&posed, &frame(c.b));
             before.push(f64::from(solution.mean_before()));
             after.push(f64::from(solution.mean_after()));
@@ -138,13 +143,13 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
             diff.push(p - base.0);
             sharp.push(metrics::sharpness(&posed, 3, res, res) / base.2);
         }
-        let m = mean(&diff);
-        let se = (diff.iter().map(|d| (d - m).powi(2)).sum::<f64>() / (diff.len().max(2) - 1) as f64 / diff.len().max(1) as f64).sqrt();
+        let (m, se) = super::synth_bench::mean_se(&diff);
         let wins = diff.iter().filter(|d| **d > 0.0).count();
         let ms = secs / cases.len() as f64 * 1e3;
+        let render_ms = render / diff.len().max(1) as f64 * 1e3;
         let solved = diff.len().max(1) as f64;
         out.say(format!(
-            "{w:<7} {:>14.2} → {:<5.2}               {:>8.2}          {m:>+6.2} ± {se:.2}  {wins:>3}/{}   {:>7.3}   {ms:>7.1} ms   {failed}   {:.1} steps, {:.1} Jacobians",
+            "{w:<7} {:>14.2} → {:<5.2}               {:>8.2}          {m:>+6.2} ± {se:.2}  {wins:>3}/{}   {:>7.3}   {ms:>7.1} ms   {failed}   {:.1} steps, {:.1} Jacobians; frame {render_ms:.1} ms",
             mean(&before),
             mean(&after),
             mean(&psnr),
@@ -164,6 +169,7 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
             ("wins", wins as f64, "pairs"),
             ("sharpness", mean(&sharp), "ratio to b"),
             ("time_per_solve", ms, "ms"),
+            ("time_per_frame", render_ms, "ms"),
             ("failed", f64::from(failed), "pairs"),
             ("steps", work.0 / solved, "forward passes"),
             ("jacobians", work.1 / solved, "exact Jacobians"),

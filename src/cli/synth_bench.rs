@@ -195,7 +195,7 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
 }
 
 /// Mean and standard error of the mean.
-fn mean_se(v: &[f64]) -> (f64, f64) {
+pub(super) fn mean_se(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     if v.is_empty() {
         return (f64::NAN, f64::NAN);

@@ -37,7 +37,10 @@ pub enum Action {
     Home,
     End,
     AddKey,
+    /// Delete: the pose tool's selected handle, else the selected keyframe.
     DeleteSelected,
+    /// The selected keyframe (the inspector's button).
+    DeleteKeyframe,
     RecoverAutosave,
     OpenDemo,
     /// A dialog was dismissed.
@@ -106,10 +109,8 @@ impl EditorApp {
                 self.ui.playhead = self.doc.frame_count() - 1;
             }
             Action::AddKey => self.command(&Command::AddKey { time: self.ui.playhead, source_frame: self.ui.scrub }),
-            Action::DeleteSelected => {
-                if super::pose_tool::delete_selected(self) {
-                    return;
-                }
+            Action::DeleteSelected if super::pose_tool::delete_selected(self) => {}
+            Action::DeleteSelected | Action::DeleteKeyframe => {
                 if let Some(id) = self.ui.selected.take() {
                     self.command(&Command::DeleteKey { id });
                 }

@@ -231,9 +231,18 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             .on_hover_text(format!("Delete this keyframe ({})", super::shortcuts::label(ui.ctx(), &super::shortcuts::DELETE_KEY)))
             .clicked()
         {
-            app.push_action(Action::DeleteSelected);
+            app.push_action(Action::DeleteKeyframe);
         }
     });
+    if !k.pose.is_empty() {
+        ui.horizontal(|ui| {
+            let pinned = k.pose.iter().filter(|h| h.pinned).count();
+            ui.label(format!("Posed: {} handles ({pinned} pinned)", k.pose.len()));
+            if ui.button("Clear pose").on_hover_text("remove every handle: the key shows its source frame again").clicked() {
+                app.push(Command::SetPose { id: k.id, handles: Vec::new(), gesture: None });
+            }
+        });
+    }
     fps_ui(app, ui);
 }
 

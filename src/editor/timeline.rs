@@ -86,7 +86,8 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         let area = handle.union(thumb);
         let id = ui.scope_id().with(("key", k.id));
         let r = ui.interact(area, id, egui::Sense::click_and_drag());
-        let label = format!("Keyframe at frame {} (source frame {})", k.time, k.source_frame);
+        let posed = if k.is_posed() { ", posed" } else { "" };
+        let label = format!("Keyframe at frame {} (source frame {}{posed})", k.time, k.source_frame);
         r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, &label));
         if r.drag_started() {
             app.ui.drag = Some(KeyDrag { id: k.id, time: k.time });
