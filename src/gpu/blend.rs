@@ -1,7 +1,7 @@
 //! The λ re-blend of the screened-Poisson blend (`shaders/blend.wgsl`): a per-frequency blend of the kept
 //! spectra and a separable inverse DCT as two matrix products with precomputed DCT-III bases.
 //!
-//! The forward transforms run once per frame on the CPU ([`BlendPlan::forward`], in `f64`); the spectra are
+//! The forward transforms run once per frame on the CPU ([`BlendPlan::forward`]); the spectra are
 //! uploaded as `f32` and stay on the GPU in a [`GpuBlendFrame`], so a λ change costs three small dispatches.
 
 use bytemuck::{Pod, Zeroable};
@@ -144,9 +144,8 @@ impl GpuBlendFrame {
     ) -> Result<Self, GpuError> {
         let (h, w) = plan.size();
         check_sizes(source, target, c, (h, w))?;
-        let to32 = |v: Vec<f64>| v.into_iter().map(|x| x as f32).collect::<Vec<f32>>();
-        let s_hat = to32(plan.forward(source, c));
-        let t_hat = to32(plan.forward(target, c));
+        let s_hat = plan.forward(source, c);
+        let t_hat = plan.forward(target, c);
         let mu: Vec<f32> = plan.eigenvalues().iter().map(|&m| m as f32).collect();
         // B_h as is, then B_w transposed (see shaders/blend.wgsl).
         let mut basis = dct3_basis(h);
