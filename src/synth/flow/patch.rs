@@ -7,6 +7,8 @@
 //! source. The overlapping patch flows are then averaged into a dense field, each pixel
 //! weighting patch `i` by `1 / max(floor, |source(x + u_i) − target(x)|)`.
 
+use rayon::prelude::*;
+
 use super::{Field, FlowParams, Plane};
 
 /// Top-left corners of patches of side `ps` covering `0..n` with the given stride; the last
@@ -121,25 +123,36 @@ pub(super) fn search_level(t: &Plane, s: &Plane, init: &Field, p: &FlowParams) -
     let mut num_u = vec![0f32; w * h];
     let mut num_v = vec![0f32; w * h];
     let mut den = vec![0f32; w * h];
-    let mut r = vec![0f32; ps * ps];
     let centre = (ps as f32 - 1.0) * 0.5;
     let floor = p.weight_floor.max(1e-6);
-    for &y0 in &grid(h, ps, p.stride) {
-        for &x0 in &grid(w, ps, p.stride) {
-            let tpl = Template::new(t, &tx, &ty, x0, y0, ps, normalise);
-            let start = init.sample(x0 as f32 + centre, y0 as f32 + centre);
-            let u = tpl.search(s, start, p, &mut r);
-            tpl.residuals(s, u, normalise, &mut r);
-            let mut k = 0;
-            for y in y0..y0 + ps {
-                for x in x0..x0 + ps {
-                    let wgt = 1.0 / r[k].abs().max(floor);
-                    let q = y * w + x;
-                    num_u[q] += wgt * u.0;
-                    num_v[q] += wgt * u.1;
-                    den[q] += wgt;
-                    k += 1;
-                }
+    // The patches are independent: search them in parallel (each worker with its own residual
+    // buffer), keeping each one's flow and densification weights; then add them up in grid
+    // order, so the field is the same as a serial run's, bit for bit.
+    let corners: Vec<(usize, usize)> =
+        grid(h, ps, p.stride).into_iter().flat_map(|y0| grid(w, ps, p.stride).into_iter().map(move |x0| (x0, y0))).collect();
+    let solved: Vec<((f32, f32), Vec<f32>)> = corners
+        .par_iter()
+        .map_init(
+            || vec![0f32; ps * ps],
+            |r, &(x0, y0)| {
+                let tpl = Template::new(t, &tx, &ty, x0, y0, ps, normalise);
+                let start = init.sample(x0 as f32 + centre, y0 as f32 + centre);
+                let u = tpl.search(s, start, p, r);
+                tpl.residuals(s, u, normalise, r);
+                (u, r.iter().map(|v| 1.0 / v.abs().max(floor)).collect())
+            },
+        )
+        .collect();
+    for (&(x0, y0), (u, weights)) in corners.iter().zip(&solved) {
+        let mut k = 0;
+        for y in y0..y0 + ps {
+            for x in x0..x0 + ps {
+                let wgt = weights[k];
+                let q = y * w + x;
+                num_u[q] += wgt * u.0;
+                num_v[q] += wgt * u.1;
+                den[q] += wgt;
+                k += 1;
             }
         }
     }
