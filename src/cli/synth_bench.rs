@@ -255,13 +255,22 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let a = planar(clip.frame(1), res);
     let b = planar(clip.frame(2), res);
     let spectra = blend::BlendSpectra::new(&plan, &a, &b, 3);
-    let reps = 10;
+    // The median of 20 after one warm-up (the first wakes the thread pool).
+    let mut ms: Vec<f64> = (0..=20)
+        .map(|i| {
+            let t0 = Instant::now();
+            std::hint::black_box(spectra.blend(&plan, 0.01 * (i + 1) as f32));
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .skip(1)
+        .collect();
+    ms.sort_by(f64::total_cmp);
+    let reblend_ms = ms[ms.len() / 2];
     let t0 = Instant::now();
-    for i in 0..reps {
-        std::hint::black_box(spectra.blend(&plan, 0.01 * (i + 1) as f32));
-    }
-    let reblend_ms = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;
-    out.say(format!("{res}²: one λ re-blend from kept spectra: {reblend_ms:.2} ms"));
+    std::hint::black_box(blend::screened_poisson(&a, &b, 3, res, res, 0.05));
+    let one_shot_ms = t0.elapsed().as_secs_f64() * 1e3;
+    out.say(format!("{res}²: one λ re-blend from kept spectra: {reblend_ms:.2} ms (median of 20); one-shot solve, planning included: {one_shot_ms:.2} ms"));
+    out.figure("one_shot_blend", one_shot_ms, "ms", serde_json::json!({ "res": res }));
     out.figure("reblend", reblend_ms, "ms", serde_json::json!({ "res": res }));
     Ok(())
 }
