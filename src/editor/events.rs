@@ -64,7 +64,7 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             let back = app.doc.keys.iter().find(|k| k.key_ref() == key).and_then(|k| Some((k.id, ui.pose.good.get(&k.id)?.clone())));
             ui.error(format!("The pose could not be solved: {error}"), None);
             if let Some((id, handles)) = back {
-                let gesture = ui.gesture;
+                let gesture = ui.pose.gesture;
                 app.command_in(&crate::project::Command::SetPose { id, handles, gesture }, gesture);
             }
         }

@@ -154,8 +154,13 @@ pub fn delete_selected(app: &mut EditorApp) -> bool {
     true
 }
 
+/// One pose edit, with a gesture of its own, so that if its solve fails the revert joins this
+/// edit's undo step (Undo then goes back to before the edit, not to the failing handles).
 fn set(app: &mut EditorApp, id: KeyId, handles: Vec<Handle>) {
-    app.command(&Command::SetPose { id, handles, gesture: None });
+    let gesture = Some(app.ui.next_gesture);
+    app.ui.next_gesture += 1;
+    app.ui.pose.gesture = gesture;
+    app.command_in(&Command::SetPose { id, handles, gesture }, gesture);
 }
 
 fn draw(ui: &egui::Ui, rect: egui::Rect, res: usize, handles: &[Handle], selected: Option<usize>) {

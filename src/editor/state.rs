@@ -211,6 +211,8 @@ pub struct PoseTool {
     pub solved: HashMap<crate::project::KeyRef, (crate::pixels::Rgba, Option<egui::TextureHandle>, f32)>,
     /// Poses whose solve failed, with why.
     pub failed: HashMap<crate::project::KeyRef, String>,
+    /// The gesture of the last pose edit: a failed solve's revert joins its undo step.
+    pub gesture: Option<u64>,
     /// The last handles of each key that solved (what a failed solve goes back to).
     pub good: HashMap<crate::project::KeyId, Vec<crate::pose::Handle>>,
 }

@@ -71,13 +71,6 @@ pub struct KeyRef {
     pub pose: u64,
 }
 
-impl KeyRef {
-    /// A plain source frame.
-    pub fn frame(frame: u32) -> Self {
-        Self { frame, pose: 0 }
-    }
-}
-
 /// How in-betweens are synthesised (see [`crate::inbetween`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Synthesis {

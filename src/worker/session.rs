@@ -82,7 +82,7 @@ impl Session {
     }
 
     /// The key for a source frame number.
-    pub fn frame_key(&self, number: u32) -> Result<Key, JobError> {
+    fn frame_key(&self, number: u32) -> Result<Key, JobError> {
         let i = self.model.meta.kept_for_number(number).ok_or_else(|| {
             let (first, last) = self.model.meta.source_range();
             JobError::FrameOutOfRange { number, first, last }
