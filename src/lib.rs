@@ -6,7 +6,8 @@
 //! - `fs`: atomic file writes (its own error type). Imports nothing.
 //! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
 //! - `video`: frame sources, crop and resample, held frames → `Clip`. Nothing.
-//! - `model`: PCA, decoder χ, warp, training, generator γ, the model file. `video`, `pixels`, `fs`.
+//! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
+//!   `pixels`, `fs`.
 //! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). Nothing
 //!   (its tests use `model`'s CPU warp and RNG as references).
 //! - `gpu`: the wgpu warp and blend with CPU fallbacks. `model`, `synth`.
@@ -14,8 +15,8 @@
 //!   `model`, `video`, `pixels`, `fs`.
 //! - `keys`: keyframes resolved against a model and its clip (frames, images, poses). `video`,
 //!   `model`, `pose`.
-//! - `inbetween`: the in-between methods (warp, gan, detail, crossfade). `keys`, `gpu`,
-//!   `model`, `synth`, `video`, `pixels`.
+//! - `inbetween`: the in-between methods (warp, gan, detail, flow, crossfade) and ρ's
+//!   training. `keys`, `gpu`, `model`, `synth`, `video`, `pixels`.
 //! - `path`: motion paths through many timed keys. `inbetween`, `keys`, `model`, `pixels`.
 //! - `project`: the editor's document, commands and undo. `path`, `inbetween`, `video`, `fs`.
 //! - `worker`: the editor's background thread (typed jobs and events). Everything above.

@@ -105,6 +105,7 @@ pub(super) fn random_model(res: usize, n: usize, z: usize) -> anyhow::Result<Mod
         decoder: DecoderConfig::for_res(res, k),
         training: serde_json::Value::Null,
         gan: None,
+        refiner: None,
     };
     Ok(Model::new(meta, pca, codes)?)
 }

@@ -11,6 +11,7 @@ mod interpolate;
 mod paths;
 mod pose;
 mod pose_bench;
+mod refine;
 mod report;
 mod synth_bench;
 mod train;
@@ -57,6 +58,8 @@ pub enum Command {
     Pose(pose::PoseArgs),
     /// Measure the pose solver on frame pairs of a model's clip (figures).
     BenchPose(pose_bench::BenchPoseArgs),
+    /// Train the in-between refiner onto a model (from its own clip).
+    Refine(refine::RefineArgs),
 }
 
 /// Runs a parsed command line.
@@ -72,6 +75,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::BenchSynth(args) => synth_bench::run(&args),
         Command::Pose(args) => pose::run(&args),
         Command::BenchPose(args) => pose_bench::run(&args),
+        Command::Refine(args) => refine::run(&args),
     }
 }
 

@@ -100,10 +100,13 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
             warp: WarpOptions { refine: true, sampling: Sampling::Bicubic, ..WarpOptions::PLAIN },
             ..plain("warp + flow, bicubic", Method::Warp)
         },
-        Variant { warp: WarpOptions::default(), ..plain("warp + flow, B-spline (default)", Method::Warp) },
+        Variant { warp: WarpOptions { refiner: false, ..WarpOptions::default() }, ..plain("warp + flow, B-spline", Method::Warp) },
         Variant { warp: WarpOptions { visibility: true, ..WarpOptions::default() }, ..plain("  + visibility weights", Method::Warp) },
         Variant { warp: WarpOptions { pixel_trust: true, ..WarpOptions::default() }, ..plain("  + per-pixel trusted flow", Method::Warp) },
     ];
+    if model.refiner.is_some() {
+        variants.push(Variant { warp: WarpOptions::default(), ..plain("  + refiner ρ (default)", Method::Warp) });
+    }
     // Detail transfer on the warp's structure (the default warp), at each λ; then its ablations.
     let on_warp = |name: String, detail: DetailParams| Variant { detail, warp: WarpOptions::default(), ..plain(&name, Method::Detail) };
     let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);

@@ -7,6 +7,8 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use chad::inbetween::refine::{train_refiner, RefinerTraining};
+use chad::inbetween::warp::WarpOptions;
 use chad::model::gan::train::GanConfig;
 use chad::model::holdout::Holdout;
 use chad::model::pipeline::{stored_source_path, train_model, Phase};
@@ -102,6 +104,13 @@ pub struct TrainArgs {
     /// Weight of the generator's L1 reconstruction term (the adversarial term has weight 1).
     #[arg(long, default_value_t = GanConfig::default().l1_weight)]
     pub l1_weight: f64,
+    /// Also train the in-between refiner ρ (`chad refine`): ~9 minutes more at 128² for a gain
+    /// within noise on the demo (README, method table), so off by default.
+    #[arg(long)]
+    pub refiner: bool,
+    /// Refiner training: Adam steps.
+    #[arg(long, default_value_t = RefinerTraining::default().steps)]
+    pub refiner_steps: usize,
     /// Continue from the checkpoint beside `--out` (or train only γ when `--out` holds a
     /// finished model without one).
     #[arg(long)]
@@ -131,6 +140,10 @@ impl TrainArgs {
             checkpoint_every: self.checkpoint_every,
             poison_step: None,
         }
+    }
+
+    fn refiner_training(&self) -> RefinerTraining {
+        RefinerTraining { steps: self.refiner_steps, seed: self.seed, ..RefinerTraining::default() }
     }
 
     fn config(&self) -> anyhow::Result<TrainConfig> {
@@ -245,6 +258,32 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         true
     })
     .with_context(|| format!("training on {}", args.video.display()))?;
+    let mut model = model;
+    if args.refiner && model.refiner.is_none() {
+        let rcfg = args.refiner_training();
+        bar.reset();
+        bar.set_length(rcfg.steps as u64);
+        bar.set_message("refiner: rendering samples");
+        let t0 = std::time::Instant::now();
+        let (meta, part) = train_refiner(
+            &model,
+            &clip,
+            &rcfg,
+            &WarpOptions::default(),
+            &chad::synth::flow::FlowParams::default(),
+            &mut |step, total, loss| {
+                bar.set_position(step as u64);
+                bar.set_message(format!("refiner: loss {loss:.4}"));
+                if plain && (step % 100 == 0 || step == total) {
+                    eprintln!("refiner step {step}/{total}  loss {loss:.5}  elapsed {:.0} s", t0.elapsed().as_secs_f64());
+                }
+                true
+            },
+        )
+        .context("training the in-between refiner")?;
+        model.attach_refiner(meta, part);
+        model.save(&args.out, &Default::default()).with_context(|| format!("writing {}", args.out.display()))?;
+    }
     let record = &model.meta.training;
     bar.println(format!(
         "manifold: {} frames at {}², |Z| = {}, {} steps, final loss {:.5}",
@@ -258,8 +297,11 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let gan_line = model.meta.gan.as_ref().map_or(String::from("no generator"), |g| {
         format!("generator trained {} steps in {:.0} s", g.training["step"], g.training["wall_secs"].as_f64().unwrap_or(0.0))
     });
+    let refiner_line = model.meta.refiner.as_ref().map_or(String::from("no refiner"), |r| {
+        format!("refiner trained {} steps in {:.0} s", r.training["steps"], r.training["wall_secs"].as_f64().unwrap_or(0.0))
+    });
     println!(
-        "wrote {} (manifold trained {:.0} s; {gan_line})",
+        "wrote {} (manifold trained {:.0} s; {gan_line}; {refiner_line})",
         args.out.display(),
         model.meta.training["wall_secs"].as_f64().unwrap_or(0.0)
     );
@@ -282,6 +324,7 @@ mod tests {
         let Cmd { args } = Cmd::parse_from(["chad", "--video", "clip.mp4", "--out", "m.chad"]);
         assert_eq!(args.config().unwrap(), TrainConfig::default());
         assert_eq!(args.gan_config(), GanConfig::default());
+        assert_eq!(args.refiner_training(), RefinerTraining::default());
         assert_eq!(args.preprocess().unwrap(), Preprocess::default());
     }
 }

@@ -15,6 +15,7 @@ pub mod crossfade;
 pub mod detail;
 pub mod flow;
 pub mod gan;
+pub mod refine;
 pub mod warp;
 
 use std::time::Instant;

@@ -59,17 +59,21 @@ pub struct WarpOptions {
     /// With `refine`: follow the residual flow only where it passes the forward–backward
     /// check, pixel by pixel (a smoothed mask), instead of everywhere.
     pub pixel_trust: bool,
+    /// Correct the blend by the model's refiner ρ when it has one
+    /// ([`crate::model::refiner`]).
+    pub refiner: bool,
 }
 
 impl Default for WarpOptions {
     fn default() -> Self {
-        Self { refine: true, trusted: false, sampling: Sampling::Bspline, visibility: false, pixel_trust: false }
+        Self { refine: true, trusted: false, sampling: Sampling::Bspline, visibility: false, pixel_trust: false, refiner: true }
     }
 }
 
 impl WarpOptions {
     /// The paper's warp: no refinement, bilinear.
-    pub const PLAIN: Self = Self { refine: false, trusted: false, sampling: Sampling::Bilinear, visibility: false, pixel_trust: false };
+    pub const PLAIN: Self =
+        Self { refine: false, trusted: false, sampling: Sampling::Bilinear, visibility: false, pixel_trust: false, refiner: false };
 }
 
 /// How the warp resamples the keys.
@@ -124,6 +128,16 @@ pub fn along_with(
     flow: &FlowParams,
 ) -> Result<Vec<Vec<f32>>, ModelError> {
     let mut out = Vec::with_capacity(span.ts.len());
+    if opts.refiner && model.refiner.is_some() {
+        let mut failed = None;
+        for_each_part(model, span, backend, opts, flow, |part| match super::refine::refined(model, &part) {
+            Ok(f) => out.push(f),
+            Err(e) => {
+                failed.get_or_insert(e);
+            }
+        })?;
+        return failed.map_or(Ok(out), Err);
+    }
     for_each_part(model, span, backend, opts, flow, |part| out.push(part.blend()))?;
     Ok(out)
 }

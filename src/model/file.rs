@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::gan::{Generator, GeneratorConfig};
 use super::holdout::Holdout;
 use super::init::sorted_vars;
+use super::refiner::{Refiner, RefinerConfig};
 use super::{Decoder, DecoderConfig, ModelError, Pca};
 use crate::video::{Preprocess, SourceKind};
 
@@ -68,6 +69,22 @@ pub struct ModelMeta {
     /// The generator γ, when one was trained.
     #[serde(default)]
     pub gan: Option<GanMeta>,
+    /// The in-between refiner ρ, when one was trained.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refiner: Option<RefinerMeta>,
+}
+
+/// Metadata of the in-between refiner ρ.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RefinerMeta {
+    pub config: RefinerConfig,
+    pub training: serde_json::Value,
+}
+
+/// The refiner ρ and its variables.
+pub struct RefinerPart {
+    pub vars: VarMap,
+    pub net: Refiner,
 }
 
 /// Metadata of the generator γ.
@@ -115,6 +132,8 @@ pub struct Model {
     pub decoder: Decoder,
     /// γ, when trained.
     pub gan: Option<GanPart>,
+    /// ρ, when trained.
+    pub refiner: Option<RefinerPart>,
 }
 
 impl std::fmt::Debug for Model {
@@ -124,16 +143,23 @@ impl std::fmt::Debug for Model {
             .field("frames", &self.meta.numbers.len())
             .field("k", &self.k())
             .field("generator", &self.gan.is_some())
+            .field("refiner", &self.refiner.is_some())
             .finish_non_exhaustive()
     }
 }
 
 impl Model {
+    /// Attaches a trained refiner ρ (replacing any earlier one).
+    pub fn attach_refiner(&mut self, meta: RefinerMeta, part: RefinerPart) {
+        self.meta.refiner = Some(meta);
+        self.refiner = Some(part);
+    }
+
     /// Builds a model with freshly initialised (unseeded) decoder variables.
     pub fn new(meta: ModelMeta, pca: Pca, codes: Vec<f32>) -> Result<Self, ModelError> {
         let vars = VarMap::new();
         let decoder = Decoder::new(&meta.decoder, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))?;
-        Ok(Self { meta, pca, codes, vars, decoder, gan: None })
+        Ok(Self { meta, pca, codes, vars, decoder, gan: None, refiner: None })
     }
 
     /// |Z|.
@@ -192,6 +218,11 @@ impl Model {
         if let Some(gan) = &self.gan {
             for (name, var) in sorted_vars(&gan.vars) {
                 tensors.insert(format!("generator.{name}"), tensor_entry(var.as_tensor())?);
+            }
+        }
+        if let Some(r) = &self.refiner {
+            for (name, var) in sorted_vars(&r.vars) {
+                tensors.insert(format!("refiner.{name}"), tensor_entry(var.as_tensor())?);
             }
         }
         for (name, t) in extra {
@@ -264,6 +295,7 @@ impl Model {
         }
         let pca = Pca { dim: d, mean, basis: basis_t.flatten_all()?.to_vec1()?, variances };
         let gan_cfg = meta.gan.as_ref().map(|g| g.config.clone());
+        let refiner_cfg = meta.refiner.as_ref().map(|r| r.config.clone());
         let mut model = Self::new(meta, pca, codes_t.flatten_all()?.to_vec1()?)?;
         take_weights(&model.vars, &mut all, "decoder", &incompatible)?;
         if let Some(cfg) = gan_cfg {
@@ -272,6 +304,13 @@ impl Model {
             let generator = Generator::new(&cfg, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))?;
             take_weights(&vars, &mut all, "generator", &incompatible)?;
             model.gan = Some(GanPart { vars, generator });
+        }
+        if let Some(cfg) = refiner_cfg {
+            cfg.validate().map_err(|e| incompatible(e.to_string()))?;
+            let vars = VarMap::new();
+            let net = Refiner::new(&cfg, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))?;
+            take_weights(&vars, &mut all, "refiner", &incompatible)?;
+            model.refiner = Some(RefinerPart { vars, net });
         }
         Ok((model, all))
     }

@@ -12,6 +12,7 @@ pub mod holdout;
 pub mod init;
 pub mod pca;
 pub mod pipeline;
+pub mod refiner;
 pub mod rng;
 pub mod train;
 pub mod upsample;

@@ -294,6 +294,7 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
         decoder,
         training: serde_json::Value::Null,
         gan: None,
+        refiner: None,
     };
     let model = Model::new(meta, pca, codes)?;
     seed_vars(&model.vars, cfg.seed, &["out."], 0.1)?;
