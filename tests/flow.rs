@@ -61,7 +61,7 @@ fn mean_abs(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(p, q)| (p - q).abs()).sum::<f32>() / a.len() as f32
 }
 
-/// A sub-pixel translation by (2.5, −1.75) px: interior mean EPE < 0.05 px (measured 0.005).
+/// A sub-pixel translation by (2.5, −1.75) px: interior mean EPE < 0.05 px (measured 0.008; 0.005 with the raster-order SOR before red–black).
 #[test]
 fn recovers_translation() {
     let truth = field(|_, _| (2.5, -1.75));
@@ -69,7 +69,7 @@ fn recovers_translation() {
 }
 
 /// A translation by (6, 4) px, beyond one patch's reach at full resolution, so the pyramid
-/// must find it: interior mean EPE < 0.05 px (measured 0.002).
+/// must find it: interior mean EPE < 0.05 px (measured 0.0007).
 #[test]
 fn recovers_large_translation() {
     let truth = field(|_, _| (6.0, 4.0));
@@ -90,7 +90,7 @@ fn recovers_rotation() {
 }
 
 /// A smooth random-looking field (sums of low-frequency sinusoids, up to ~2.5 px per axis):
-/// mean EPE < 0.25 px (measured 0.081).
+/// mean EPE < 0.25 px (measured 0.076).
 #[test]
 fn recovers_smooth_field() {
     let k = std::f32::consts::TAU / RES as f32;

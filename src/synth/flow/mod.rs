@@ -112,8 +112,10 @@ impl Plane {
         let (w, h) = (self.w, self.h);
         let px = x.clamp(0.0, (w - 1) as f32);
         let py = y.clamp(0.0, (h - 1) as f32);
-        let x0 = px.floor().clamp(0.0, (w - 2) as f32);
-        let y0 = py.floor().clamp(0.0, (h - 2) as f32);
+        // Non-negative after the clamp, so truncation is the floor (and much cheaper than
+        // `floor`, a libm call without SSE4.1).
+        let x0 = ((px as usize) as f32).min((w - 2) as f32);
+        let y0 = ((py as usize) as f32).min((h - 2) as f32);
         let (wx, wy) = (px - x0, py - y0);
         let q = y0 as usize * w + x0 as usize;
         let s = &self.data;
@@ -170,7 +172,7 @@ impl Field {
     fn sample(&self, x: f32, y: f32) -> (f32, f32) {
         let px = x.clamp(0.0, (self.w - 1) as f32);
         let py = y.clamp(0.0, (self.h - 1) as f32);
-        let (x0, y0) = (px.floor() as usize, py.floor() as usize);
+        let (x0, y0) = (px as usize, py as usize);
         let (x1, y1) = ((x0 + 1).min(self.w - 1), (y0 + 1).min(self.h - 1));
         let (wx, wy) = (px - x0 as f32, py - y0 as f32);
         let lerp = |f: &[f32]| {

@@ -161,9 +161,19 @@ impl System<'_> {
         dv[q] += omega * (new_v - dv[q]);
     }
 
-    /// One in-place Gauss–Seidel sweep with over-relaxation `omega`; interior pixels take a
-    /// branch-free path, border pixels check their neighbours.
+    /// One in-place red–black Gauss–Seidel sweep with over-relaxation `omega`: first the pixels
+    /// with x + y even, then the odd ones. A pixel's four neighbours all have the other colour,
+    /// so the updates within a colour are independent: no chain of dependent updates along a
+    /// row (a raster sweep waits for each left neighbour), which the CPU can overlap. Interior
+    /// pixels take a branch-free path, border pixels check their neighbours.
     fn sweep(&self, du: &mut [f32], dv: &mut [f32], omega: f32) {
+        for colour in 0..2 {
+            self.sweep_colour(du, dv, omega, colour);
+        }
+    }
+
+    /// The half sweep over the pixels with (x + y) % 2 == `colour`.
+    fn sweep_colour(&self, du: &mut [f32], dv: &mut [f32], omega: f32, colour: usize) {
         let (w, h, eh, ev) = (self.w, self.h, self.eh, self.ev);
         let border = |q: usize, x: usize, y: usize, du: &mut [f32], dv: &mut [f32]| {
             let (mut nu, mut nv) = (0f32, 0f32);
@@ -187,20 +197,28 @@ impl System<'_> {
         };
         for y in 0..h {
             let row = y * w;
+            // The first x of this row with the colour.
+            let first = (colour + y) % 2;
             if y == 0 || y + 1 == h || w < 3 {
-                for x in 0..w {
+                for x in (first..w).step_by(2) {
                     border(row + x, x, y, du, dv);
                 }
                 continue;
             }
-            border(row, 0, y, du, dv);
-            for q in row + 1..row + w - 1 {
+            if first == 0 {
+                border(row, 0, y, du, dv);
+            }
+            let start = if first == 0 { 2 } else { 1 };
+            for x in (start..w - 1).step_by(2) {
+                let q = row + x;
                 let (l, r, u, d) = (eh[q - 1], eh[q], ev[q - w], ev[q]);
                 let nu = l * du[q - 1] + r * du[q + 1] + u * du[q - w] + d * du[q + w];
                 let nv = l * dv[q - 1] + r * dv[q + 1] + u * dv[q - w] + d * dv[q + w];
                 self.update(q, nu, nv, du, dv, omega);
             }
-            border(row + w - 1, w - 1, y, du, dv);
+            if (w - 1) % 2 == first {
+                border(row + w - 1, w - 1, y, du, dv);
+            }
         }
     }
 }
