@@ -55,12 +55,33 @@ impl Template {
     /// Residuals `source(x + u) − target(x)` (mean-normalised if the template is) into `r`;
     /// returns their sum of squares.
     fn residuals(&self, s: &Plane, u: (f32, f32), normalise: bool, r: &mut [f32]) -> f32 {
-        let mut k = 0;
-        for y in 0..self.ps {
-            let sy = (self.y0 + y) as f32 + u.1;
-            for x in 0..self.ps {
-                r[k] = s.sample((self.x0 + x) as f32 + u.0, sy) - self.values[k];
-                k += 1;
+        let ps = self.ps;
+        let (ox, oy) = (self.x0 as f32 + u.0, self.y0 as f32 + u.1);
+        // Every sample of the patch shares one fractional offset: where the whole patch lies
+        // inside the source (no clamping), its bilinear samples are one 2×2 stencil with fixed
+        // weights over contiguous rows, which vectorises; else sample pixel by pixel.
+        let inside = |o: f32, n: usize| o >= 0.0 && o + ((ps - 1) as f32) < (n - 1) as f32;
+        if ps >= 1 && inside(ox, s.w) && inside(oy, s.h) {
+            let (fx, fy) = (ox as usize, oy as usize);
+            let (wx, wy) = (ox - fx as f32, oy - fy as f32);
+            let w = s.w;
+            for (y, (out, want)) in r.chunks_exact_mut(ps).zip(self.values.chunks_exact(ps)).enumerate() {
+                let top = &s.data[(fy + y) * w + fx..(fy + y) * w + fx + ps + 1];
+                let bottom = &s.data[(fy + y + 1) * w + fx..(fy + y + 1) * w + fx + ps + 1];
+                for x in 0..ps {
+                    let t = (1.0 - wx) * top[x] + wx * top[x + 1];
+                    let b = (1.0 - wx) * bottom[x] + wx * bottom[x + 1];
+                    out[x] = (1.0 - wy) * t + wy * b - want[x];
+                }
+            }
+        } else {
+            let mut k = 0;
+            for y in 0..ps {
+                let sy = (self.y0 + y) as f32 + u.1;
+                for x in 0..ps {
+                    r[k] = s.sample((self.x0 + x) as f32 + u.0, sy) - self.values[k];
+                    k += 1;
+                }
             }
         }
         if normalise {
@@ -164,4 +185,34 @@ pub(super) fn search_level(t: &Plane, s: &Plane, init: &Field, p: &FlowParams) -
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The stencil path of `residuals` (patch inside the source) gives the per-pixel bilinear
+    /// samples of `Plane::sample`, and the clamped path is taken at the border.
+    #[test]
+    fn residuals_match_pixel_by_pixel_sampling() {
+        let (w, h) = (23, 19);
+        let data: Vec<f32> = (0..w * h).map(|i| ((i * 37 % 101) as f32 / 101.0).sin()).collect();
+        let t = Plane { w, h, data: data.iter().map(|v| v * 0.5).collect() };
+        let s = Plane { w, h, data };
+        let (tx, ty) = t.gradients();
+        for &(x0, y0, u) in &[(5usize, 4usize, (1.37f32, -2.81f32)), (0, 0, (-0.6, 0.25)), (15, 11, (0.9, 0.4)), (7, 3, (3.0, 2.0))] {
+            let tpl = Template::new(&t, &tx, &ty, x0, y0, 8, false);
+            let mut r = vec![0f32; 64];
+            let e = tpl.residuals(&s, u, false, &mut r);
+            let mut want = 0f32;
+            for y in 0..8 {
+                for x in 0..8 {
+                    let v = s.sample((x0 + x) as f32 + u.0, (y0 + y) as f32 + u.1) - t.at(x0 + x, y0 + y);
+                    assert!((r[y * 8 + x] - v).abs() < 1e-5, "{x0},{y0} {u:?} at ({x},{y}): {} vs {v}", r[y * 8 + x]);
+                    want += v * v;
+                }
+            }
+            assert!((e - want).abs() < 1e-4 * want.max(1.0));
+        }
+    }
 }
