@@ -28,6 +28,7 @@ fn psi_prime(s2: f32) -> f32 {
 /// term's squared residual, stored as `[j11, j12, j22, j13, j23, j33]`.
 type Tensor = [f32; 6];
 
+#[cfg(test)]
 fn quadratic(j: &Tensor, du: f32, dv: f32) -> f32 {
     let e = j[0] * du * du + 2.0 * j[1] * du * dv + j[2] * dv * dv + 2.0 * (j[3] * du + j[4] * dv) + j[5];
     e.max(0.0)
@@ -85,48 +86,13 @@ pub(super) fn refine(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     let (w, h) = (t.w, t.h);
     let n = w * h;
     let (jd, jg) = tensors(t, s, f);
+    let (jd, jg) = (Soa::from(&jd), Soa::from(&jg));
     let (mut du, mut dv) = (vec![0f32; n], vec![0f32; n]);
-    let (mut eh, mut ev, mut a12) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
-    let (mut cu, mut cv, mut inv_u, mut inv_v) = (vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]);
+    let mut fz = Frozen::new(n);
     for _ in 0..p.variational_iterations {
-        // One raster pass freezes Ψ' at the current increment: data weights, the smoothness
-        // weights of the edges right of (`eh`) and below (`ev`) each pixel (0 past the
-        // borders), and the frozen parts of `(A + Σ s_n) du = b + Σ s_n (u_n − u) + Σ s_n du_n`.
-        for y in 0..h {
-            for x in 0..w {
-                let q = y * w + x;
-                let (a, b) = (du[q], dv[q]);
-                let wd = p.delta * psi_prime(quadratic(&jd[q], a, b));
-                let wg = p.gamma * psi_prime(quadratic(&jg[q], a, b));
-                let (d, g) = (&jd[q], &jg[q]);
-                let (r, o) = (if x + 1 < w { q + 1 } else { q }, if y + 1 < h { q + w } else { q });
-                let (u0, v0) = (f.u[q] + a, f.v[q] + b);
-                let (ux, uy) = (f.u[r] + du[r] - u0, f.u[o] + du[o] - u0);
-                let (vx, vy) = (f.v[r] + dv[r] - v0, f.v[o] + dv[o] - v0);
-                let sm = p.alpha * psi_prime(ux * ux + uy * uy + vx * vx + vy * vy);
-                eh[q] = if x + 1 < w { sm } else { 0.0 };
-                ev[q] = if y + 1 < h { sm } else { 0.0 };
-                let mut edges = [(r, eh[q]), (o, ev[q]), (q, 0.0), (q, 0.0)];
-                if x > 0 {
-                    edges[2] = (q - 1, eh[q - 1]);
-                }
-                if y > 0 {
-                    edges[3] = (q - w, ev[q - w]);
-                }
-                let (mut sw, mut su, mut sv) = (0f32, 0f32, 0f32);
-                for (k, e) in edges {
-                    sw += e;
-                    su += e * (f.u[k] - f.u[q]);
-                    sv += e * (f.v[k] - f.v[q]);
-                }
-                a12[q] = wd * d[1] + wg * g[1];
-                cu[q] = su - (wd * d[3] + wg * g[3]);
-                cv[q] = sv - (wd * d[4] + wg * g[4]);
-                inv_u[q] = 1.0 / (wd * d[0] + wg * g[0] + sw).max(1e-12);
-                inv_v[q] = 1.0 / (wd * d[2] + wg * g[2] + sw).max(1e-12);
-            }
-        }
-        let sys = System { w, h, eh: &eh, ev: &ev, a12: &a12, cu: &cu, cv: &cv, inv_u: &inv_u, inv_v: &inv_v };
+        fz.freeze(w, h, (&jd, &jg), f, (&du, &dv), p);
+        let Frozen { eh, ev, a12, cu, cv, inv_u, inv_v, .. } = &fz;
+        let sys = System { w, h, eh, ev, a12, cu, cv, inv_u, inv_v };
         for _ in 0..p.sor_iterations {
             sys.sweep(&mut du, &mut dv, p.sor_omega);
         }
@@ -134,6 +100,129 @@ pub(super) fn refine(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     for q in 0..n {
         f.u[q] += du[q];
         f.v[q] += dv[q];
+    }
+}
+
+/// Motion tensors as six planes (structure of arrays), so that the per-pixel loops vectorise.
+struct Soa([Vec<f32>; 6]);
+
+impl Soa {
+    fn from(j: &[Tensor]) -> Self {
+        Self(std::array::from_fn(|k| j.iter().map(|t| t[k]).collect()))
+    }
+}
+
+/// The coefficients one fixed-point iteration freezes (see [`System`]), and scratch planes.
+struct Frozen {
+    eh: Vec<f32>,
+    ev: Vec<f32>,
+    a12: Vec<f32>,
+    cu: Vec<f32>,
+    cv: Vec<f32>,
+    inv_u: Vec<f32>,
+    inv_v: Vec<f32>,
+    wd: Vec<f32>,
+    wg: Vec<f32>,
+    moved_u: Vec<f32>,
+    moved_v: Vec<f32>,
+    sw: Vec<f32>,
+    su: Vec<f32>,
+    sv: Vec<f32>,
+}
+
+impl Frozen {
+    fn new(n: usize) -> Self {
+        let z = || vec![0f32; n];
+        Self {
+            eh: z(),
+            ev: z(),
+            a12: z(),
+            cu: z(),
+            cv: z(),
+            inv_u: z(),
+            inv_v: z(),
+            wd: z(),
+            wg: z(),
+            moved_u: z(),
+            moved_v: z(),
+            sw: z(),
+            su: z(),
+            sv: z(),
+        }
+    }
+
+    /// Freezes Ψ' at the current increment `(du, dv)`: the data weights, the smoothness
+    /// weights of the edges right of (`eh`) and below (`ev`) each pixel (0 past the borders),
+    /// and the frozen parts of `(A + Σ s_n) du = b + Σ s_n (u_n − u) + Σ s_n du_n`. Three
+    /// passes of independent per-pixel work (the same arithmetic, in the same order, as one
+    /// raster pass that reads its left and upper neighbours' fresh edge weights).
+    fn freeze(&mut self, w: usize, h: usize, (jd, jg): (&Soa, &Soa), f: &Field, (du, dv): (&[f32], &[f32]), p: &FlowParams) {
+        let n = w * h;
+        let (du, dv) = (&du[..n], &dv[..n]);
+        // 1. Data weights.
+        for (out, j, k) in [(&mut self.wd, jd, p.delta), (&mut self.wg, jg, p.gamma)] {
+            let [j0, j1, j2, j3, j4, j5] = &j.0;
+            let (j0, j1, j2, j3, j4, j5) = (&j0[..n], &j1[..n], &j2[..n], &j3[..n], &j4[..n], &j5[..n]);
+            let out = &mut out[..n];
+            for q in 0..n {
+                let (a, b) = (du[q], dv[q]);
+                let e = j0[q] * a * a + 2.0 * j1[q] * a * b + j2[q] * b * b + 2.0 * (j3[q] * a + j4[q] * b) + j5[q];
+                out[q] = k * psi_prime(e.max(0.0));
+            }
+        }
+        // 2. Smoothness weights from the moved field u + du.
+        for (m, (a, b)) in self.moved_u[..n].iter_mut().zip(f.u[..n].iter().zip(du)) {
+            *m = a + b;
+        }
+        for (m, (a, b)) in self.moved_v[..n].iter_mut().zip(f.v[..n].iter().zip(dv)) {
+            *m = a + b;
+        }
+        let (mu, mv) = (&self.moved_u[..n], &self.moved_v[..n]);
+        for y in 0..h {
+            let row = y * w;
+            let below = if y + 1 < h { w } else { 0 };
+            for x in 0..w {
+                let q = row + x;
+                let (r, o) = (if x + 1 < w { q + 1 } else { q }, q + below);
+                let (ux, uy) = (mu[r] - mu[q], mu[o] - mu[q]);
+                let (vx, vy) = (mv[r] - mv[q], mv[o] - mv[q]);
+                let sm = p.alpha * psi_prime(ux * ux + uy * uy + vx * vx + vy * vy);
+                self.eh[q] = if x + 1 < w { sm } else { 0.0 };
+                self.ev[q] = if below > 0 { sm } else { 0.0 };
+            }
+        }
+        // 3. The system's coefficients.
+        let (eh, ev) = (&self.eh[..n], &self.ev[..n]);
+        let (wd, wg) = (&self.wd[..n], &self.wg[..n]);
+        let (fu, fv) = (&f.u[..n], &f.v[..n]);
+        // Neighbour sums: each edge weight times the neighbour's offset difference (zero
+        // weights past the borders, where the neighbour index is the pixel itself).
+        let (sw, su, sv) = (&mut self.sw[..n], &mut self.su[..n], &mut self.sv[..n]);
+        for y in 0..h {
+            let row = y * w;
+            for x in 0..w {
+                let q = row + x;
+                let (r, o) = (if x + 1 < w { q + 1 } else { q }, if y + 1 < h { q + w } else { q });
+                let (l, up) = (if x > 0 { q - 1 } else { q }, if y > 0 { q - w } else { q });
+                let (el, eu) = (if x > 0 { eh[l] } else { 0.0 }, if y > 0 { ev[up] } else { 0.0 });
+                sw[q] = eh[q] + ev[q] + el + eu;
+                su[q] = eh[q] * (fu[r] - fu[q]) + ev[q] * (fu[o] - fu[q]) + el * (fu[l] - fu[q]) + eu * (fu[up] - fu[q]);
+                sv[q] = eh[q] * (fv[r] - fv[q]) + ev[q] * (fv[o] - fv[q]) + el * (fv[l] - fv[q]) + eu * (fv[up] - fv[q]);
+            }
+        }
+        let (sw, su, sv) = (&self.sw[..n], &self.su[..n], &self.sv[..n]);
+        let (d, g) = (&jd.0, &jg.0);
+        let (d0, d1, d2, d3, d4) = (&d[0][..n], &d[1][..n], &d[2][..n], &d[3][..n], &d[4][..n]);
+        let (g0, g1, g2, g3, g4) = (&g[0][..n], &g[1][..n], &g[2][..n], &g[3][..n], &g[4][..n]);
+        let (a12, cu, cv) = (&mut self.a12[..n], &mut self.cu[..n], &mut self.cv[..n]);
+        let (inv_u, inv_v) = (&mut self.inv_u[..n], &mut self.inv_v[..n]);
+        for q in 0..n {
+            a12[q] = wd[q] * d1[q] + wg[q] * g1[q];
+            cu[q] = su[q] - (wd[q] * d3[q] + wg[q] * g3[q]);
+            cv[q] = sv[q] - (wd[q] * d4[q] + wg[q] * g4[q]);
+            inv_u[q] = 1.0 / (wd[q] * d0[q] + wg[q] * g0[q] + sw[q]).max(1e-12);
+            inv_v[q] = 1.0 / (wd[q] * d2[q] + wg[q] * g2[q] + sw[q]).max(1e-12);
+        }
     }
 }
 
@@ -219,6 +308,67 @@ impl System<'_> {
             if (w - 1) % 2 == first {
                 border(row + w - 1, w - 1, y, du, dv);
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The three-pass freeze equals, to the bit, one raster pass that reads its left and upper
+    /// neighbours' fresh edge weights (the first implementation, kept here as the reference).
+    #[test]
+    fn freeze_matches_the_raster_pass() {
+        let (w, h) = (7, 5);
+        let n = w * h;
+        let val = |i: usize, k: usize| (((i * 31 + k * 17) % 23) as f32 / 23.0 - 0.4) * 0.7;
+        let jd: Vec<Tensor> = (0..n).map(|i| std::array::from_fn(|k| val(i, k).abs())).collect();
+        let jg: Vec<Tensor> = (0..n).map(|i| std::array::from_fn(|k| val(i, k + 6).abs() * 0.5)).collect();
+        let f = Field { w, h, u: (0..n).map(|i| val(i, 1) * 3.0).collect(), v: (0..n).map(|i| val(i, 2) * 2.0).collect() };
+        let du: Vec<f32> = (0..n).map(|i| val(i, 3) * 0.3).collect();
+        let dv: Vec<f32> = (0..n).map(|i| val(i, 4) * 0.2).collect();
+        let p = FlowParams::default();
+        let mut fz = Frozen::new(n);
+        fz.freeze(w, h, (&Soa::from(&jd), &Soa::from(&jg)), &f, (&du, &dv), &p);
+        let mut want = [vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]];
+        for y in 0..h {
+            for x in 0..w {
+                let q = y * w + x;
+                let (a, b) = (du[q], dv[q]);
+                let wd = p.delta * psi_prime(quadratic(&jd[q], a, b));
+                let wg = p.gamma * psi_prime(quadratic(&jg[q], a, b));
+                let (d, g) = (&jd[q], &jg[q]);
+                let (r, o) = (if x + 1 < w { q + 1 } else { q }, if y + 1 < h { q + w } else { q });
+                let (u0, v0) = (f.u[q] + a, f.v[q] + b);
+                let (ux, uy) = (f.u[r] + du[r] - u0, f.u[o] + du[o] - u0);
+                let (vx, vy) = (f.v[r] + dv[r] - v0, f.v[o] + dv[o] - v0);
+                let sm = p.alpha * psi_prime(ux * ux + uy * uy + vx * vx + vy * vy);
+                want[0][q] = if x + 1 < w { sm } else { 0.0 };
+                want[1][q] = if y + 1 < h { sm } else { 0.0 };
+                let mut edges = [(r, want[0][q]), (o, want[1][q]), (q, 0.0), (q, 0.0)];
+                if x > 0 {
+                    edges[2] = (q - 1, want[0][q - 1]);
+                }
+                if y > 0 {
+                    edges[3] = (q - w, want[1][q - w]);
+                }
+                let (mut sw, mut su, mut sv) = (0f32, 0f32, 0f32);
+                for (k, e) in edges {
+                    sw += e;
+                    su += e * (f.u[k] - f.u[q]);
+                    sv += e * (f.v[k] - f.v[q]);
+                }
+                want[2][q] = wd * d[1] + wg * g[1];
+                want[3][q] = su - (wd * d[3] + wg * g[3]);
+                want[4][q] = sv - (wd * d[4] + wg * g[4]);
+                want[5][q] = 1.0 / (wd * d[0] + wg * g[0] + sw).max(1e-12);
+                want[6][q] = 1.0 / (wd * d[2] + wg * g[2] + sw).max(1e-12);
+            }
+        }
+        let got = [&fz.eh, &fz.ev, &fz.a12, &fz.cu, &fz.cv, &fz.inv_u, &fz.inv_v];
+        for (name, (g, want)) in ["eh", "ev", "a12", "cu", "cv", "inv_u", "inv_v"].iter().zip(got.iter().zip(&want)) {
+            assert_eq!(&g[..], &want[..], "{name}");
         }
     }
 }
