@@ -19,6 +19,7 @@
 //! the channels).
 
 mod patch;
+mod sor;
 mod variational;
 
 /// Parameters of [`dis_flow`]. The defaults were tuned on 128² and 256² frames of the demo

@@ -12,6 +12,7 @@
 //! the weights independent of image contrast. Each fixed-point iteration freezes `Ψ'` at the
 //! current increment, which leaves a linear system solved by a few SOR sweeps.
 
+use super::sor::{Coefficients, Packed};
 use super::{Field, FlowParams, Plane};
 
 /// Charbonnier ε (pixels for the smoothness term, normalised units for the data terms).
@@ -89,13 +90,15 @@ pub(super) fn refine(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     let (jd, jg) = (Soa::from(&jd), Soa::from(&jg));
     let (mut du, mut dv) = (vec![0f32; n], vec![0f32; n]);
     let mut fz = Frozen::new(n);
+    let mut packed = Packed::new(w, h);
     for _ in 0..p.variational_iterations {
         fz.freeze(w, h, (&jd, &jg), f, (&du, &dv), p);
         let Frozen { eh, ev, a12, cu, cv, inv_u, inv_v, .. } = &fz;
-        let sys = System { w, h, eh, ev, a12, cu, cv, inv_u, inv_v };
+        packed.load(&Coefficients { eh, ev, a12, cu, cv, inv_u, inv_v }, &du, &dv);
         for _ in 0..p.sor_iterations {
-            sys.sweep(&mut du, &mut dv, p.sor_omega);
+            packed.sweep(p.sor_omega);
         }
+        packed.store(&mut du, &mut dv);
     }
     for q in 0..n {
         f.u[q] += du[q];
@@ -227,7 +230,9 @@ impl Frozen {
 }
 
 /// The linear system of one fixed-point iteration:
-/// `du = inv_u · (cu + Σ_n s_n du_n − a12 dv)` and likewise for `dv`.
+/// `du = inv_u · (cu + Σ_n s_n du_n − a12 dv)` and likewise for `dv`; its interleaved
+/// red–black sweep is the reference for the colour-packed one ([`super::sor`]).
+#[cfg(test)]
 struct System<'a> {
     w: usize,
     h: usize,
@@ -240,6 +245,7 @@ struct System<'a> {
     inv_v: &'a [f32],
 }
 
+#[cfg(test)]
 impl System<'_> {
     /// Updates pixel `q` given the weighted sums of its neighbours' increments.
     #[inline(always)]
@@ -315,6 +321,41 @@ impl System<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The colour-packed sweeps equal, to the bit, the interleaved red–black sweeps.
+    #[test]
+    fn packed_sweeps_match_the_interleaved_ones() {
+        for (w, h) in [(7usize, 5usize), (8, 6), (1, 4), (5, 1)] {
+            let n = w * h;
+            let val = |i: usize, k: usize| ((i * 29 + k * 13) % 19) as f32 / 19.0;
+            let mut eh: Vec<f32> = (0..n).map(|i| val(i, 1)).collect();
+            let mut ev: Vec<f32> = (0..n).map(|i| val(i, 2)).collect();
+            for y in 0..h {
+                eh[y * w + w - 1] = 0.0;
+            }
+            for x in 0..w {
+                ev[(h - 1) * w + x] = 0.0;
+            }
+            let a12: Vec<f32> = (0..n).map(|i| val(i, 3) * 0.2 - 0.1).collect();
+            let cu: Vec<f32> = (0..n).map(|i| val(i, 4) - 0.5).collect();
+            let cv: Vec<f32> = (0..n).map(|i| val(i, 5) - 0.5).collect();
+            let inv_u: Vec<f32> = (0..n).map(|i| 1.0 / (1.0 + val(i, 6) + eh[i] + ev[i])).collect();
+            let inv_v: Vec<f32> = (0..n).map(|i| 1.0 / (1.0 + val(i, 7) + eh[i] + ev[i])).collect();
+            let (mut du, mut dv): (Vec<f32>, Vec<f32>) =
+                ((0..n).map(|i| val(i, 8) - 0.5).collect(), (0..n).map(|i| val(i, 9) - 0.5).collect());
+            let mut packed = Packed::new(w, h);
+            packed.load(&Coefficients { eh: &eh, ev: &ev, a12: &a12, cu: &cu, cv: &cv, inv_u: &inv_u, inv_v: &inv_v }, &du, &dv);
+            let sys = System { w, h, eh: &eh, ev: &ev, a12: &a12, cu: &cu, cv: &cv, inv_u: &inv_u, inv_v: &inv_v };
+            for _ in 0..3 {
+                sys.sweep(&mut du, &mut dv, 1.9);
+                packed.sweep(1.9);
+            }
+            let (mut pu, mut pv) = (vec![0f32; n], vec![0f32; n]);
+            packed.store(&mut pu, &mut pv);
+            assert_eq!(pu, du, "{w}×{h}");
+            assert_eq!(pv, dv, "{w}×{h}");
+        }
+    }
 
     /// The three-pass freeze equals, to the bit, one raster pass that reads its left and upper
     /// neighbours' fresh edge weights (the first implementation, kept here as the reference).

@@ -1,0 +1,135 @@
+//! Red–black SOR on colour-packed planes: the sweeps of the variational refinement
+//! ([`super::variational`]) with each colour's pixels (x + y even, odd) stored contiguously, so
+//! that a half sweep is plain loops over rows of slices that vectorise.
+//!
+//! Colour c of row y holds the pixels x = s + 2k, s = (c + y) % 2, at column k + 1 of a plane of
+//! `(h + 2) × (half + 2)` (a zero border all round). All four neighbours of such a pixel have
+//! the other colour: the pixels above and below sit at the same column, left and right at
+//! columns k + s and k + s + 1 of the other colour's row. Edge weights past the image are
+//! zero, and unused entries have zero values and a zero inverse diagonal, so every entry takes
+//! the same branch-free update — bit for bit the arithmetic of the interleaved sweep.
+
+/// One colour's planes, padded.
+#[derive(Default)]
+struct Colour {
+    du: Vec<f32>,
+    dv: Vec<f32>,
+    /// Weights of the edges to the left, right, upper and lower neighbour.
+    wl: Vec<f32>,
+    wr: Vec<f32>,
+    wu: Vec<f32>,
+    wd: Vec<f32>,
+    a12: Vec<f32>,
+    cu: Vec<f32>,
+    cv: Vec<f32>,
+    inv_u: Vec<f32>,
+    inv_v: Vec<f32>,
+}
+
+/// The frozen system of one fixed-point iteration in colour-packed form.
+pub(super) struct Packed {
+    w: usize,
+    h: usize,
+    stride: usize,
+    colours: [Colour; 2],
+}
+
+/// The interleaved coefficients, as [`super::variational`] freezes them.
+pub(super) struct Coefficients<'a> {
+    pub eh: &'a [f32],
+    pub ev: &'a [f32],
+    pub a12: &'a [f32],
+    pub cu: &'a [f32],
+    pub cv: &'a [f32],
+    pub inv_u: &'a [f32],
+    pub inv_v: &'a [f32],
+}
+
+impl Packed {
+    pub(super) fn new(w: usize, h: usize) -> Self {
+        let stride = w.div_ceil(2) + 2;
+        let size = (h + 2) * stride;
+        let colour = || {
+            let z = || vec![0f32; size];
+            Colour { du: z(), dv: z(), wl: z(), wr: z(), wu: z(), wd: z(), a12: z(), cu: z(), cv: z(), inv_u: z(), inv_v: z() }
+        };
+        Self { w, h, stride, colours: [colour(), colour()] }
+    }
+
+    /// Visits every pixel: `f(colour, packed index, pixel index, x, y)`.
+    fn each(&self, mut f: impl FnMut(usize, usize, usize, usize, usize)) {
+        for y in 0..self.h {
+            for c in 0..2 {
+                let s = (c + y) % 2;
+                for (k, x) in (s..self.w).step_by(2).enumerate() {
+                    f(c, (y + 1) * self.stride + k + 1, y * self.w + x, x, y);
+                }
+            }
+        }
+    }
+
+    /// Packs the coefficients and the current increments.
+    pub(super) fn load(&mut self, k: &Coefficients<'_>, du: &[f32], dv: &[f32]) {
+        let w = self.w;
+        let mut colours = std::mem::take(&mut self.colours);
+        self.each(|c, i, q, x, y| {
+            let col = &mut colours[c];
+            col.du[i] = du[q];
+            col.dv[i] = dv[q];
+            col.wl[i] = if x > 0 { k.eh[q - 1] } else { 0.0 };
+            col.wr[i] = k.eh[q];
+            col.wu[i] = if y > 0 { k.ev[q - w] } else { 0.0 };
+            col.wd[i] = k.ev[q];
+            col.a12[i] = k.a12[q];
+            col.cu[i] = k.cu[q];
+            col.cv[i] = k.cv[q];
+            col.inv_u[i] = k.inv_u[q];
+            col.inv_v[i] = k.inv_v[q];
+        });
+        self.colours = colours;
+    }
+
+    /// Writes the increments back to interleaved planes.
+    pub(super) fn store(&self, du: &mut [f32], dv: &mut [f32]) {
+        self.each(|c, i, q, _, _| {
+            du[q] = self.colours[c].du[i];
+            dv[q] = self.colours[c].dv[i];
+        });
+    }
+
+    /// One red–black sweep: colour 0, then colour 1.
+    pub(super) fn sweep(&mut self, omega: f32) {
+        for c in 0..2 {
+            let [first, second] = &mut self.colours;
+            let (me, other) = if c == 0 { (first, &*second) } else { (second, &*first) };
+            half_sweep(me, other, self.h, self.stride, c, omega);
+        }
+    }
+}
+
+/// Updates every entry of colour `c` (`me`) from its neighbours of the other colour.
+fn half_sweep(me: &mut Colour, other: &Colour, h: usize, stride: usize, c: usize, omega: f32) {
+    for y in 0..h {
+        let s = (c + y) % 2;
+        let row = (y + 1) * stride;
+        let span = row + 1..row + stride - 1;
+        let n = span.len();
+        let (up, down) = (row - stride + 1..row - stride + 1 + n, row + stride + 1..row + stride + 1 + n);
+        let (left, right) = (row + s..row + s + n, row + s + 1..row + s + 1 + n);
+        let (ou, ov) = (&other.du, &other.dv);
+        let (lu, ru, uu, du_) = (&ou[left.clone()], &ou[right.clone()], &ou[up.clone()], &ou[down.clone()]);
+        let (lv, rv, uv, dv_) = (&ov[left], &ov[right], &ov[up], &ov[down]);
+        let (wl, wr, wu, wd) = (&me.wl[span.clone()], &me.wr[span.clone()], &me.wu[span.clone()], &me.wd[span.clone()]);
+        let (a12, cu, cv) = (&me.a12[span.clone()], &me.cu[span.clone()], &me.cv[span.clone()]);
+        let (inv_u, inv_v) = (&me.inv_u[span.clone()], &me.inv_v[span.clone()]);
+        let (du, dv) = (&mut me.du[span.clone()], &mut me.dv[span]);
+        for k in 0..n {
+            let nu = wl[k] * lu[k] + wr[k] * ru[k] + wu[k] * uu[k] + wd[k] * du_[k];
+            let nv = wl[k] * lv[k] + wr[k] * rv[k] + wu[k] * uv[k] + wd[k] * dv_[k];
+            let new_u = (cu[k] + nu - a12[k] * dv[k]) * inv_u[k];
+            du[k] += omega * (new_u - du[k]);
+            let new_v = (cv[k] + nv - a12[k] * du[k]) * inv_v[k];
+            dv[k] += omega * (new_v - dv[k]);
+        }
+    }
+}
