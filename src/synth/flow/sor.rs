@@ -68,25 +68,49 @@ impl Packed {
         }
     }
 
-    /// Packs the coefficients and the current increments.
+    /// Packs the coefficients and the current increments, a row of a colour at a time (strided
+    /// copies; the left and upper edge weights are the neighbours' right and lower ones, zero
+    /// at the image border).
     pub(super) fn load(&mut self, k: &Coefficients<'_>, du: &[f32], dv: &[f32]) {
-        let w = self.w;
-        let mut colours = std::mem::take(&mut self.colours);
-        self.each(|c, i, q, x, y| {
-            let col = &mut colours[c];
-            col.du[i] = du[q];
-            col.dv[i] = dv[q];
-            col.wl[i] = if x > 0 { k.eh[q - 1] } else { 0.0 };
-            col.wr[i] = k.eh[q];
-            col.wu[i] = if y > 0 { k.ev[q - w] } else { 0.0 };
-            col.wd[i] = k.ev[q];
-            col.a12[i] = k.a12[q];
-            col.cu[i] = k.cu[q];
-            col.cv[i] = k.cv[q];
-            col.inv_u[i] = k.inv_u[q];
-            col.inv_v[i] = k.inv_v[q];
-        });
-        self.colours = colours;
+        let (w, h, stride) = (self.w, self.h, self.stride);
+        for (c, col) in self.colours.iter_mut().enumerate() {
+            for y in 0..h {
+                let s = (c + y) % 2;
+                if s >= w {
+                    continue;
+                }
+                let m = (w - s).div_ceil(2);
+                let (row, src) = ((y + 1) * stride + 1, y * w + s);
+                let span = row..row + m;
+                for (dst, plane) in [
+                    (&mut col.du, du),
+                    (&mut col.dv, dv),
+                    (&mut col.wr, k.eh),
+                    (&mut col.wd, k.ev),
+                    (&mut col.a12, k.a12),
+                    (&mut col.cu, k.cu),
+                    (&mut col.cv, k.cv),
+                    (&mut col.inv_u, k.inv_u),
+                    (&mut col.inv_v, k.inv_v),
+                ] {
+                    gather(&mut dst[span.clone()], plane, src);
+                }
+                // Left: eh at x − 1 (none at x = 0).
+                let wl = &mut col.wl[span.clone()];
+                if s == 0 {
+                    wl[0] = 0.0;
+                    gather(&mut wl[1..], k.eh, src + 1);
+                } else {
+                    gather(wl, k.eh, src - 1);
+                }
+                // Up: ev at y − 1 (none in the first row).
+                if y == 0 {
+                    col.wu[span].fill(0.0);
+                } else {
+                    gather(&mut col.wu[span], k.ev, src - w);
+                }
+            }
+        }
     }
 
     /// Writes the increments back to interleaved planes.
@@ -104,6 +128,13 @@ impl Packed {
             let (me, other) = if c == 0 { (first, &*second) } else { (second, &*first) };
             half_sweep(me, other, self.h, self.stride, c, omega);
         }
+    }
+}
+
+/// `dst[k] = plane[start + 2k]`.
+fn gather(dst: &mut [f32], plane: &[f32], start: usize) {
+    for (k, d) in dst.iter_mut().enumerate() {
+        *d = plane[start + 2 * k];
     }
 }
 
