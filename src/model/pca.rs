@@ -41,6 +41,17 @@ impl Pca {
         if n < 2 || frames.len() != n * dim {
             return Err(ModelError::Data(format!("PCA needs at least 2 frames of {dim} values, got {} values", frames.len())));
         }
+        Self::fit_rows(n, dim, &|i| &frames[i * dim..(i + 1) * dim], k, seed)
+    }
+
+    /// [`Pca::fit`] to the `n` frames `row(0..n)` (each `dim` bytes), read where they are: a
+    /// clip's frames are never copied to fit (a 5000-frame 256² clip is 938 MiB as u8).
+    pub fn fit_rows<'a>(n: usize, dim: usize, row: &dyn Fn(usize) -> &'a [u8], k: usize, seed: u64) -> Result<Self, ModelError> {
+        if n < 2 || (0..n).any(|i| row(i).len() != dim) {
+            return Err(ModelError::Data(format!("PCA needs at least 2 frames of {dim} values, got {n}")));
+        }
+        let frames = Rows { row, dim };
+        let frames = &frames;
         let k = k.clamp(1, n - 1);
         let l = (k + OVERSAMPLE).min(n);
         let mean = mean_frame(frames, dim, n);
@@ -106,9 +117,15 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-fn mean_frame(frames: &[u8], dim: usize, n: usize) -> Vec<f32> {
+/// The frames a PCA is fitted to, each read through `row`.
+struct Rows<'r, 'a> {
+    row: &'r dyn Fn(usize) -> &'a [u8],
+    dim: usize,
+}
+
+fn mean_frame(frames: &Rows<'_, '_>, dim: usize, n: usize) -> Vec<f32> {
     let mut acc = vec![0u64; dim];
-    for f in frames.chunks_exact(dim) {
+    for f in (0..n).map(|i| (frames.row)(i)) {
         for (a, &v) in acc.iter_mut().zip(f) {
             *a += u64::from(v);
         }
@@ -117,16 +134,17 @@ fn mean_frame(frames: &[u8], dim: usize, n: usize) -> Vec<f32> {
 }
 
 /// Rows `r0..r1` of the centred data A as an f32 tensor.
-fn block(frames: &[u8], mean: &[f32], dim: usize, r0: usize, r1: usize) -> Result<Tensor, ModelError> {
+fn block(frames: &Rows<'_, '_>, mean: &[f32], dim: usize, r0: usize, r1: usize) -> Result<Tensor, ModelError> {
+    debug_assert_eq!(frames.dim, dim);
     let mut v = Vec::with_capacity((r1 - r0) * dim);
-    for f in frames[r0 * dim..r1 * dim].chunks_exact(dim) {
+    for f in (r0..r1).map(|i| (frames.row)(i)) {
         v.extend(f.iter().zip(mean).map(|(&x, &m)| f32::from(x) / 255.0 - m));
     }
     Ok(Tensor::from_vec(v, (r1 - r0, dim), &Device::Cpu)?)
 }
 
 /// A M for M of shape D × l: n × l.
-fn a_times(frames: &[u8], mean: &[f32], dim: usize, n: usize, m: &Tensor) -> Result<Tensor, ModelError> {
+fn a_times(frames: &Rows<'_, '_>, mean: &[f32], dim: usize, n: usize, m: &Tensor) -> Result<Tensor, ModelError> {
     let mut parts = Vec::new();
     for r0 in (0..n).step_by(BLOCK_ROWS) {
         let r1 = (r0 + BLOCK_ROWS).min(n);
@@ -136,7 +154,7 @@ fn a_times(frames: &[u8], mean: &[f32], dim: usize, n: usize, m: &Tensor) -> Res
 }
 
 /// Aᵀ M for M of shape n × l: D × l.
-fn at_times(frames: &[u8], mean: &[f32], dim: usize, n: usize, m: &Tensor) -> Result<Tensor, ModelError> {
+fn at_times(frames: &Rows<'_, '_>, mean: &[f32], dim: usize, n: usize, m: &Tensor) -> Result<Tensor, ModelError> {
     let mut acc: Option<Tensor> = None;
     for r0 in (0..n).step_by(BLOCK_ROWS) {
         let r1 = (r0 + BLOCK_ROWS).min(n);
@@ -240,8 +258,8 @@ mod tests {
         let data = frames(n, dim);
         let pca = Pca::fit(&data, dim, 5, 9)?;
         // Brute force: eigenvalues of the D × D covariance.
-        let mean = mean_frame(&data, dim, n);
-        let a = DMatrix::from_fn(n, dim, |r, c| f64::from(data[r * dim + c]) / 255.0 - f64::from(mean[c]));
+        let mean: Vec<f64> = (0..dim).map(|c| (0..n).map(|r| f64::from(data[r * dim + c]) / 255.0).sum::<f64>() / n as f64).collect();
+        let a = DMatrix::from_fn(n, dim, |r, c| f64::from(data[r * dim + c]) / 255.0 - mean[c]);
         let cov = a.transpose() * &a / n as f64;
         let mut ev: Vec<f64> = SymmetricEigen::new(cov).eigenvalues.iter().copied().collect();
         ev.sort_by(|x, y| y.total_cmp(x));
@@ -255,6 +273,21 @@ mod tests {
     fn k_is_clamped_to_frame_count() -> Result<(), ModelError> {
         let pca = Pca::fit(&frames(5, 50), 50, 200, 0)?;
         assert_eq!(pca.k(), 4);
+        Ok(())
+    }
+
+    /// Fitting to a subset read in place equals fitting to a copy of it, to the bit; a frame of
+    /// the wrong size is refused.
+    #[test]
+    fn fit_rows_in_place_equals_fit_on_a_copy() -> Result<(), ModelError> {
+        let (n, dim) = (30, 40);
+        let data = frames(n, dim);
+        let kept: Vec<usize> = (0..n).filter(|i| i % 4 != 3).collect();
+        let copy: Vec<u8> = kept.iter().flat_map(|&i| data[i * dim..(i + 1) * dim].iter().copied()).collect();
+        let a = Pca::fit(&copy, dim, 6, 2)?;
+        let b = Pca::fit_rows(kept.len(), dim, &|i| &data[kept[i] * dim..(kept[i] + 1) * dim], 6, 2)?;
+        assert_eq!((a.mean, a.basis, a.variances), (b.mean, b.basis, b.variances));
+        assert!(Pca::fit_rows(3, dim, &|i| &data[..dim + i], 2, 0).is_err());
         Ok(())
     }
 }

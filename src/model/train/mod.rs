@@ -257,9 +257,9 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
         )));
     }
     let held_out = |i: usize| cfg.holdout.contains(i);
-    let fit_frames: Vec<u8> = (0..n).filter(|&i| !held_out(i)).flat_map(|i| clip.frame(i).iter().copied()).collect();
+    let kept: Vec<usize> = (0..n).filter(|&i| !held_out(i)).collect();
     let dim = clip.frame_len();
-    let pca = Pca::fit(&fit_frames, dim, cfg.z_dim, cfg.seed)?;
+    let pca = Pca::fit_rows(kept.len(), dim, &|i| clip.frame(kept[i]), cfg.z_dim, cfg.seed)?;
     let codes: Vec<f32> = (0..n).flat_map(|i| pca.encode_u8(clip.frame(i))).collect();
     let res = clip.res as usize;
     let mut decoder = DecoderConfig::for_res(res, pca.k());
