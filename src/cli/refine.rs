@@ -55,19 +55,32 @@ impl RefineArgs {
     }
 }
 
+/// Trains ρ on `clip` for the default warp (the in-betweens it will correct) and attaches it to
+/// `model`; `progress(step, steps, loss)` as in [`train_refiner`]. Shared by `chad refine` and
+/// `chad train --refiner`.
+pub(super) fn train_onto(
+    model: &mut Model,
+    clip: &chad::video::Clip,
+    cfg: &RefinerTraining,
+    progress: &mut dyn FnMut(usize, usize, f32) -> bool,
+) -> anyhow::Result<()> {
+    let (meta, part) = train_refiner(model, clip, cfg, &WarpOptions::default(), &FlowParams::default(), progress)?;
+    model.attach_refiner(meta, part);
+    Ok(())
+}
+
 pub fn run(args: &RefineArgs) -> anyhow::Result<()> {
     let (mut model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
     let clip = keys::training_clip(&args.model, &model, args.video.as_deref())?;
     let cfg = args.training();
     let t0 = Instant::now();
-    let (meta, part) = train_refiner(&model, &clip, &cfg, &WarpOptions::default(), &FlowParams::default(), &mut |step, total, loss| {
+    train_onto(&mut model, &clip, &cfg, &mut |step, total, loss| {
         if step % 100 == 0 || step == total {
             eprintln!("refiner step {step}/{total}  loss {loss:.5}  elapsed {:.0} s", t0.elapsed().as_secs_f64());
         }
         true
     })
     .with_context(|| format!("training the refiner of {}", args.model.display()))?;
-    model.attach_refiner(meta, part);
     let out = args.out.clone().unwrap_or_else(|| args.model.clone());
     model.save(&out, &Default::default()).with_context(|| format!("writing {}", out.display()))?;
     println!("wrote {} (refiner trained {} steps in {:.0} s)", out.display(), cfg.steps, t0.elapsed().as_secs_f64());

@@ -7,8 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use chad::inbetween::refine::{train_refiner, RefinerTraining};
-use chad::inbetween::warp::WarpOptions;
+use chad::inbetween::refine::RefinerTraining;
 use chad::model::gan::train::GanConfig;
 use chad::model::holdout::Holdout;
 use chad::model::pipeline::{stored_source_path, train_model, Phase};
@@ -220,7 +219,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let gcfg = args.gan_config();
     let mut phase_started = false;
     let mut in_gan = false;
-    let model = train_model(&clip, &source, &cfg, (!args.no_gan).then_some(&gcfg), &args.out, args.resume, &mut |phase| {
+    let mut model = train_model(&clip, &source, &cfg, (!args.no_gan).then_some(&gcfg), &args.out, args.resume, &mut |phase| {
         let (step, total, elapsed, message, line) = match phase {
             Phase::Manifold(p) => (
                 p.step,
@@ -258,30 +257,21 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         true
     })
     .with_context(|| format!("training on {}", args.video.display()))?;
-    let mut model = model;
     if args.refiner && model.refiner.is_none() {
         let rcfg = args.refiner_training();
         bar.reset();
         bar.set_length(rcfg.steps as u64);
         bar.set_message("refiner: rendering samples");
         let t0 = std::time::Instant::now();
-        let (meta, part) = train_refiner(
-            &model,
-            &clip,
-            &rcfg,
-            &WarpOptions::default(),
-            &chad::synth::flow::FlowParams::default(),
-            &mut |step, total, loss| {
-                bar.set_position(step as u64);
-                bar.set_message(format!("refiner: loss {loss:.4}"));
-                if plain && (step % 100 == 0 || step == total) {
-                    eprintln!("refiner step {step}/{total}  loss {loss:.5}  elapsed {:.0} s", t0.elapsed().as_secs_f64());
-                }
-                true
-            },
-        )
+        super::refine::train_onto(&mut model, &clip, &rcfg, &mut |step, total, loss| {
+            bar.set_position(step as u64);
+            bar.set_message(format!("refiner: loss {loss:.4}"));
+            if plain && (step % 100 == 0 || step == total) {
+                eprintln!("refiner step {step}/{total}  loss {loss:.5}  elapsed {:.0} s", t0.elapsed().as_secs_f64());
+            }
+            true
+        })
         .context("training the in-between refiner")?;
-        model.attach_refiner(meta, part);
         model.save(&args.out, &Default::default()).with_context(|| format!("writing {}", args.out.display()))?;
     }
     let record = &model.meta.training;

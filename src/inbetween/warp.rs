@@ -128,18 +128,17 @@ pub fn along_with(
     flow: &FlowParams,
 ) -> Result<Vec<Vec<f32>>, ModelError> {
     let mut out = Vec::with_capacity(span.ts.len());
-    if opts.refiner && model.refiner.is_some() {
-        let mut failed = None;
-        for_each_part(model, span, backend, opts, flow, |part| match super::refine::refined(model, &part) {
+    let mut failed = None;
+    // `refined` is the plain blend for a model without ρ.
+    for_each_part(model, span, backend, opts, flow, |part| {
+        match if opts.refiner { super::refine::refined(model, &part) } else { Ok(part.blend()) } {
             Ok(f) => out.push(f),
             Err(e) => {
                 failed.get_or_insert(e);
             }
-        })?;
-        return failed.map_or(Ok(out), Err);
-    }
-    for_each_part(model, span, backend, opts, flow, |part| out.push(part.blend()))?;
-    Ok(out)
+        }
+    })?;
+    failed.map_or(Ok(out), Err)
 }
 
 /// Both keys warped onto one in-between, and its weight t: the in-between is
