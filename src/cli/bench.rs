@@ -2,7 +2,8 @@
 //! - `step`: training-step time (batch 32) of the default decoder and loss, forward and
 //!   backward separately, on synthetic frames;
 //! - `interp`: time to interpolate 30 frames (decoder + warps, PNG writing excluded);
-//! - `memory`: peak resident memory of PCA + training on a long clip made by repeating a
+//! - `memory`: time and peak resident memory of the PCA fit, the codes, the training set-up
+//!   (PCA + codes + flow targets) and a few training steps on a long clip made by repeating a
 //!   real clip's frames (e.g. 5000 frames at 256²);
 //! - `flow`: the DIS optical flow on pairs of a real clip's frames (two distinct frames apart),
 //!   both directions; the pairs are written as PNGs (`--pairs-out`) so that
@@ -224,21 +225,34 @@ fn memory(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
         pixels.extend_from_slice(src.frame(i % src.len()));
     }
     let clip = Clip::in_memory(src.res, pixels, "repeated demo frames");
+    drop(src); // the product trains on one clip: the decoded source is not part of the figure
     out.say(format!(
         "clip of {n} frames at {}² ({:.0} MiB as u8); peak RSS {:.0} MiB",
         args.res,
         clip.pixels.len() as f64 / 1048576.0,
         peak_rss_mib()
     ));
+    let json = serde_json::json!({ "res": args.res, "frames": n });
+    let t0 = Instant::now();
+    let pca = Pca::fit_rows(n, fl, &|i| clip.frame(i), TrainConfig::default().z_dim, 1)?;
+    let pca_s = t0.elapsed().as_secs_f64();
+    out.say(format!("PCA fit of {n} frames (|Z| = {}): {pca_s:.1} s; peak RSS {:.0} MiB", pca.k(), peak_rss_mib()));
+    out.figure("pca_time", pca_s, "s", json.clone());
+    out.figure("pca_peak_rss", peak_rss_mib(), "MiB", json.clone());
+    let t0 = Instant::now();
+    let codes = pca.encode_rows(n, &|i| clip.frame(i))?;
+    out.say(format!("codes of {n} frames: {:.1} s", t0.elapsed().as_secs_f64()));
+    out.figure("encode_time", t0.elapsed().as_secs_f64(), "s", json.clone());
+    drop((pca, codes));
     let t0 = Instant::now();
     let cfg = TrainConfig { epochs_per_stage: 0, final_epochs: 0, checkpoint_every: 0, ..TrainConfig::default() };
     let scratch = std::env::temp_dir().join(format!("chad-bench-{}.chad", std::process::id()));
-    // A plan of zero epochs still fits the PCA; then time a few real steps.
+    let flows = chad::model::train::distill::FlowTargets::cache_path(&scratch);
+    // A plan of zero epochs still sets the model up: PCA, codes and the flow targets (cached).
     train(&clip, "bench", &cfg, &scratch, false, &mut |_| true)?;
-    let pca_s = t0.elapsed().as_secs_f64();
-    out.say(format!("PCA of {n} frames: {pca_s:.1} s; peak RSS {:.0} MiB", peak_rss_mib()));
-    out.figure("pca_time", pca_s, "s", serde_json::json!({ "res": args.res, "frames": n }));
-    out.figure("pca_peak_rss", peak_rss_mib(), "MiB", serde_json::json!({ "res": args.res, "frames": n }));
+    let setup_s = t0.elapsed().as_secs_f64();
+    out.say(format!("training set-up (PCA + codes + flow targets of {n} frames): {setup_s:.1} s; peak RSS {:.0} MiB", peak_rss_mib()));
+    out.figure("setup_time", setup_s, "s", json.clone());
     let cfg = TrainConfig { start_frames: n, final_epochs: 1, checkpoint_every: 0, ..TrainConfig::default() };
     let t1 = Instant::now();
     let mut steps = 0;
@@ -247,13 +261,14 @@ fn memory(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
         steps < args.reps.max(1)
     });
     let _ = std::fs::remove_file(&scratch);
+    let _ = std::fs::remove_file(&flows);
     let _ = std::fs::remove_file(chad::model::train::checkpoint_path(&scratch));
     match r {
         Ok(_) | Err(chad::model::ModelError::Cancelled) => {}
         Err(e) => return Err(e.into()),
     }
     out.say(format!(
-        "PCA + {steps} training steps: {:.1} s; peak RSS while training {:.0} MiB",
+        "set-up again (flow targets from the cache) + {steps} training steps: {:.1} s; peak RSS while training {:.0} MiB",
         t1.elapsed().as_secs_f64(),
         peak_rss_mib()
     ));

@@ -3,18 +3,21 @@
 //!
 //! Fitting uses a randomised SVD (Halko, Martinsson & Tropp 2011) with power iterations, so
 //! the cost is a few passes of `N × D × (k + p)` products: a 5000-frame 256² clip never has to
-//! be held as f32 (frames stay u8 and are converted a block of rows at a time) and no
+//! be held as f32 (frames stay u8 and are converted a block of columns at a time) and no
 //! `D × D` or `N × N` eigenproblem is solved. The large products run through candle's CPU
 //! matmul (gemm); the small `l × l` eigenproblems through nalgebra in f64.
 
 use candle_core::{Device, Tensor};
 use nalgebra::{DMatrix, SymmetricEigen};
+use rayon::prelude::*;
 
 use super::rng::SplitMix64;
 use super::ModelError;
 
-/// Rows of frames converted to f32 at a time while fitting.
-const BLOCK_ROWS: usize = 256;
+/// Columns (of every frame) converted to f32 at a time while fitting: a block is `n × 4096`
+/// (80 MiB for 5000 frames), and every large product has the clip's length as its inner
+/// dimension or a small `n × l` accumulator, so no `D × l` temporary is made per block.
+const BLOCK_COLS: usize = 4096;
 /// Extra random directions beyond |Z| (oversampling) and power iterations.
 const OVERSAMPLE: usize = 16;
 const POWER_ITERS: usize = 2;
@@ -46,11 +49,15 @@ impl Pca {
 
     /// [`Pca::fit`] to the `n` frames `row(0..n)` (each `dim` bytes), read where they are: a
     /// clip's frames are never copied to fit (a 5000-frame 256² clip is 938 MiB as u8).
-    pub fn fit_rows<'a>(n: usize, dim: usize, row: &dyn Fn(usize) -> &'a [u8], k: usize, seed: u64) -> Result<Self, ModelError> {
+    pub fn fit_rows<'a>(n: usize, dim: usize, row: &Row<'a>, k: usize, seed: u64) -> Result<Self, ModelError> {
+        Self::fit_blocked(n, dim, row, k, seed, BLOCK_COLS)
+    }
+
+    fn fit_blocked<'a>(n: usize, dim: usize, row: &Row<'a>, k: usize, seed: u64, block_cols: usize) -> Result<Self, ModelError> {
         if n < 2 || (0..n).any(|i| row(i).len() != dim) {
             return Err(ModelError::Data(format!("PCA needs at least 2 frames of {dim} values, got {n}")));
         }
-        let frames = Rows { row, dim };
+        let frames = Rows { row, dim, cols: block_cols.max(1) };
         let frames = &frames;
         let k = k.clamp(1, n - 1);
         let l = (k + OVERSAMPLE).min(n);
@@ -60,14 +67,14 @@ impl Pca {
         let mut rng = SplitMix64::new(seed ^ 0x5eed_9ca0);
         let g: Vec<f32> = (0..n * l).map(|_| rng.normal() as f32).collect();
         let g = Tensor::from_vec(g, (n, l), &dev)?;
-        let mut y = at_times(frames, &mean, dim, n, &g)?;
+        let mut y = at_times(frames, &mean, n, &g)?;
         for _ in 0..POWER_ITERS {
             let q = orthonormalize(&y)?;
-            let aq = a_times(frames, &mean, dim, n, &q)?;
-            y = at_times(frames, &mean, dim, n, &aq)?;
+            let aq = a_times(frames, &mean, n, &|c0, c1| Ok(q.narrow(0, c0, c1 - c0)?))?;
+            y = at_times(frames, &mean, n, &aq)?;
         }
         let q = orthonormalize(&y)?; // D × l', orthonormal columns spanning the top row space
-        let b = a_times(frames, &mean, dim, n, &q)?; // n × l'
+        let b = a_times(frames, &mean, n, &|c0, c1| Ok(q.narrow(0, c0, c1 - c0)?))?; // n × l'
         let btb = to_dmatrix(&b.t()?.matmul(&b)?)?;
         let eig = SymmetricEigen::new(btb);
         let mut order: Vec<usize> = (0..eig.eigenvalues.len()).collect();
@@ -81,15 +88,48 @@ impl Pca {
             }
         }
         let w = Tensor::from_vec(w, (cols, k), &dev)?;
-        let basis = q.matmul(&w)?.t()?.contiguous()?; // k × D
+        // basis = (Q W)ᵀ (k × D), a block of Q's rows at a time.
+        let mut basis = vec![0f32; k * dim];
+        for (c0, c1) in frames.blocks() {
+            let part: Vec<f32> = q.narrow(0, c0, c1 - c0)?.matmul(&w)?.flatten_all()?.to_vec1()?;
+            for (j, p) in part.chunks_exact(k).enumerate() {
+                for (r, &v) in p.iter().enumerate() {
+                    basis[r * dim + c0 + j] = v;
+                }
+            }
+        }
         let variances = order.iter().take(k).map(|&i| (eig.eigenvalues[i].max(0.0) / n as f64) as f32).collect();
-        Ok(Self { dim, mean, basis: basis.flatten_all()?.to_vec1()?, variances })
+        Ok(Self { dim, mean, basis, variances })
     }
 
     /// z = Zᵀ(f − μ) for one frame of u8 values.
     pub fn encode_u8(&self, frame: &[u8]) -> Vec<f32> {
         let centred: Vec<f32> = frame.iter().zip(&self.mean).map(|(&v, &m)| f32::from(v) / 255.0 - m).collect();
         self.encode_centred(&centred)
+    }
+
+    /// The codes of the `n` frames `row(0..n)` (each `dim` bytes), `n × k` row-major: what
+    /// [`Pca::encode_u8`] gives each frame (up to rounding), as one product per block of
+    /// columns instead of `n · k` scalar dot products.
+    pub fn encode_rows<'a>(&self, n: usize, row: &Row<'a>) -> Result<Vec<f32>, ModelError> {
+        if let Some(i) = (0..n).find(|&i| row(i).len() != self.dim) {
+            return Err(ModelError::Data(format!("frame {i} has {} values, the PCA {}", row(i).len(), self.dim)));
+        }
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let k = self.k();
+        let frames = Rows { row, dim: self.dim, cols: BLOCK_COLS };
+        let codes = a_times(&frames, &self.mean, n, &|c0, c1| {
+            let mut bt = vec![0f32; (c1 - c0) * k];
+            for (r, b) in self.basis.chunks_exact(self.dim).enumerate() {
+                for (j, &v) in b[c0..c1].iter().enumerate() {
+                    bt[j * k + r] = v;
+                }
+            }
+            Ok(Tensor::from_vec(bt, (c1 - c0, k), &Device::Cpu)?)
+        })?;
+        Ok(codes.flatten_all()?.to_vec1()?)
     }
 
     /// Codes of `n` frames stored back to back.
@@ -117,54 +157,82 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// The frames a PCA is fitted to, each read through `row`.
+/// How a PCA reads frame `i` (`dim` bytes): from any thread.
+pub type Row<'a> = dyn Fn(usize) -> &'a [u8] + Sync + 'a;
+
+/// The frames a PCA is fitted to, each read through `row`, and converted `cols` columns at a
+/// time.
 struct Rows<'r, 'a> {
-    row: &'r dyn Fn(usize) -> &'a [u8],
+    row: &'r Row<'a>,
     dim: usize,
+    cols: usize,
+}
+
+impl Rows<'_, '_> {
+    /// The column ranges `c0..c1` of the blocks.
+    fn blocks(&self) -> impl Iterator<Item = (usize, usize)> + use<> {
+        let (dim, cols) = (self.dim, self.cols);
+        (0..dim).step_by(cols).map(move |c0| (c0, (c0 + cols).min(dim)))
+    }
 }
 
 fn mean_frame(frames: &Rows<'_, '_>, dim: usize, n: usize) -> Vec<f32> {
-    let mut acc = vec![0u64; dim];
-    for f in (0..n).map(|i| (frames.row)(i)) {
-        for (a, &v) in acc.iter_mut().zip(f) {
-            *a += u64::from(v);
+    let mut mean = vec![0f32; dim];
+    mean.par_chunks_mut(frames.cols).enumerate().for_each(|(b, out)| {
+        let c0 = b * frames.cols;
+        let mut acc = vec![0u64; out.len()];
+        for f in (0..n).map(|i| &(frames.row)(i)[c0..c0 + out.len()]) {
+            for (a, &v) in acc.iter_mut().zip(f) {
+                *a += u64::from(v);
+            }
         }
-    }
-    acc.into_iter().map(|s| (s as f64 / n as f64 / 255.0) as f32).collect()
+        for (m, s) in out.iter_mut().zip(acc) {
+            *m = (s as f64 / n as f64 / 255.0) as f32;
+        }
+    });
+    mean
 }
 
-/// Rows `r0..r1` of the centred data A as an f32 tensor.
-fn block(frames: &Rows<'_, '_>, mean: &[f32], dim: usize, r0: usize, r1: usize) -> Result<Tensor, ModelError> {
-    debug_assert_eq!(frames.dim, dim);
-    let mut v = Vec::with_capacity((r1 - r0) * dim);
-    for f in (r0..r1).map(|i| (frames.row)(i)) {
-        v.extend(f.iter().zip(mean).map(|(&x, &m)| f32::from(x) / 255.0 - m));
-    }
-    Ok(Tensor::from_vec(v, (r1 - r0, dim), &Device::Cpu)?)
+/// Columns `c0..c1` of the centred data A (every frame) as an `n × (c1 − c0)` f32 tensor.
+fn block(frames: &Rows<'_, '_>, mean: &[f32], n: usize, c0: usize, c1: usize) -> Result<Tensor, ModelError> {
+    let w = c1 - c0;
+    let mut v = vec![0f32; n * w];
+    v.par_chunks_mut(w).enumerate().for_each(|(i, out)| {
+        for ((o, &x), &m) in out.iter_mut().zip(&(frames.row)(i)[c0..c1]).zip(&mean[c0..c1]) {
+            *o = f32::from(x) / 255.0 - m;
+        }
+    });
+    Ok(Tensor::from_vec(v, (n, w), &Device::Cpu)?)
 }
 
-/// A M for M of shape D × l: n × l.
-fn a_times(frames: &Rows<'_, '_>, mean: &[f32], dim: usize, n: usize, m: &Tensor) -> Result<Tensor, ModelError> {
-    let mut parts = Vec::new();
-    for r0 in (0..n).step_by(BLOCK_ROWS) {
-        let r1 = (r0 + BLOCK_ROWS).min(n);
-        parts.push(block(frames, mean, dim, r0, r1)?.matmul(m)?);
-    }
-    Ok(Tensor::cat(&parts, 0)?)
-}
-
-/// Aᵀ M for M of shape n × l: D × l.
-fn at_times(frames: &Rows<'_, '_>, mean: &[f32], dim: usize, n: usize, m: &Tensor) -> Result<Tensor, ModelError> {
+/// A M for a D × l matrix M given by its rows `c0..c1` (`m(c0, c1)`): n × l, summed over
+/// column blocks.
+fn a_times(
+    frames: &Rows<'_, '_>,
+    mean: &[f32],
+    n: usize,
+    m: &dyn Fn(usize, usize) -> Result<Tensor, ModelError>,
+) -> Result<Tensor, ModelError> {
     let mut acc: Option<Tensor> = None;
-    for r0 in (0..n).step_by(BLOCK_ROWS) {
-        let r1 = (r0 + BLOCK_ROWS).min(n);
-        let part = block(frames, mean, dim, r0, r1)?.t()?.matmul(&m.narrow(0, r0, r1 - r0)?.contiguous()?)?;
+    for (c0, c1) in frames.blocks() {
+        let part = block(frames, mean, n, c0, c1)?.matmul(&m(c0, c1)?)?;
         acc = Some(match acc {
             Some(a) => (a + part)?,
             None => part,
         });
     }
-    acc.ok_or_else(|| ModelError::Data("PCA of zero frames".into()))
+    acc.ok_or_else(|| ModelError::Data("PCA of zero-length frames".into()))
+}
+
+/// Aᵀ M for M of shape n × l: D × l, a block of rows at a time (each written once).
+fn at_times(frames: &Rows<'_, '_>, mean: &[f32], n: usize, m: &Tensor) -> Result<Tensor, ModelError> {
+    let l = m.dim(1)?;
+    let mut out = Vec::with_capacity(frames.dim * l);
+    for (c0, c1) in frames.blocks() {
+        let part = block(frames, mean, n, c0, c1)?.t()?.matmul(m)?;
+        out.extend(part.flatten_all()?.to_vec1::<f32>()?);
+    }
+    Ok(Tensor::from_vec(out, (frames.dim, l), &Device::Cpu)?)
 }
 
 fn to_dmatrix(t: &Tensor) -> Result<DMatrix<f64>, ModelError> {
@@ -288,6 +356,49 @@ mod tests {
         let b = Pca::fit_rows(kept.len(), dim, &|i| &data[kept[i] * dim..(kept[i] + 1) * dim], 6, 2)?;
         assert_eq!((a.mean, a.basis, a.variances), (b.mean, b.basis, b.variances));
         assert!(Pca::fit_rows(3, dim, &|i| &data[..dim + i], 2, 0).is_err());
+        Ok(())
+    }
+
+    /// Column blocks that do not divide the frame (7 of 100 values, the last one 2 wide) give
+    /// the fit of a single block: same variances and the same subspace.
+    #[test]
+    fn column_blocks_give_the_single_block_fit() -> Result<(), ModelError> {
+        let (n, dim) = (30, 100);
+        let data = frames(n, dim);
+        let row = |i: usize| &data[i * dim..(i + 1) * dim];
+        let one = Pca::fit_blocked(n, dim, &row, 5, 4, dim)?;
+        let many = Pca::fit_blocked(n, dim, &row, 5, 4, 7)?;
+        for (a, b) in one.mean.iter().zip(&many.mean) {
+            assert!((a - b).abs() < 1e-6);
+        }
+        for (a, b) in one.variances.iter().zip(&many.variances) {
+            assert!((a - b).abs() < 1e-4 * a.max(1e-3), "{a} vs {b}");
+        }
+        // Each basis vector of one fit lies in the span of the other's (|projection| = 1).
+        for r in one.basis.chunks_exact(dim) {
+            let proj: f32 = many.basis.chunks_exact(dim).map(|s| dot(r, s).powi(2)).sum();
+            assert!((proj - 1.0).abs() < 1e-3, "projection {proj}");
+        }
+        // Codes by column blocks of 7, and through encode_rows (one block here), equal the
+        // per-frame dot products.
+        let k = many.k();
+        let frames = Rows { row: &row, dim, cols: 7 };
+        let blocked = a_times(&frames, &many.mean, n, &|c0, c1| {
+            let basis = &many.basis;
+            let bt: Vec<f32> = (c0..c1).flat_map(|j| (0..k).map(move |r| basis[r * dim + j])).collect();
+            Ok(Tensor::from_vec(bt, (c1 - c0, k), &Device::Cpu)?)
+        })?
+        .flatten_all()?
+        .to_vec1::<f32>()?;
+        let whole = many.encode_rows(n, &row)?;
+        assert_eq!((blocked.len(), whole.len()), (n * k, n * k));
+        for i in 0..n {
+            let want = many.encode_u8(row(i));
+            for (j, w) in want.iter().enumerate() {
+                assert!((blocked[i * k + j] - w).abs() < 1e-4 && (whole[i * k + j] - w).abs() < 1e-4, "frame {i} code {j}: {w}");
+            }
+        }
+        assert!(many.encode_rows(2, &|i| &data[..dim - i]).is_err());
         Ok(())
     }
 }

@@ -24,6 +24,39 @@ use crate::video::{fingerprint, Clip};
 
 /// Robust L1's ε (pixels).
 const EPS: f64 = 0.001;
+/// Flows are computed at no more than this resolution: a larger clip is box-averaged down by a
+/// power of two first and its flow scaled back up. The targets are means over cells of
+/// `res / field_res` pixels (8 × 8 at 256²), which the finer flow does not change, and a 256²
+/// pair costs a quarter of the time at 128².
+const FLOW_MAX_RES: usize = 128;
+
+/// The resolution flows are computed at for a `res²` clip and `field_res²` targets.
+fn flow_res(res: usize, field_res: usize, max_res: usize) -> usize {
+    let mut r = res;
+    while r > max_res && r % 2 == 0 && (r / 2) % field_res.max(1) == 0 {
+        r /= 2;
+    }
+    r
+}
+
+/// A planar `c × res²` image box-averaged down by `s` (which divides `res`).
+fn shrink(img: &[f32], c: usize, res: usize, s: usize) -> Vec<f32> {
+    if s == 1 {
+        return img.to_vec();
+    }
+    let r = res / s;
+    let mut out = vec![0f32; c * r * r];
+    let k = 1.0 / (s * s) as f32;
+    for ch in 0..c {
+        let (src, dst) = (&img[ch * res * res..(ch + 1) * res * res], &mut out[ch * r * r..(ch + 1) * r * r]);
+        for y in 0..res {
+            for x in 0..res {
+                dst[(y / s) * r + x / s] += src[y * res + x] * k;
+            }
+        }
+    }
+    out
+}
 
 /// Flow targets for every consecutive pair `i → i + 1` of a clip, at `field_res²`: `flows` is
 /// `(n − 1) × 2 × field_res²` (pixels of the full-resolution frame), `weights` is
@@ -79,20 +112,29 @@ fn pool(flow: &[f32], trusted: &[bool], res: usize, field_res: usize) -> (Vec<f3
 /// One pair's index, pooled flow and weights.
 type PairTarget = (usize, Vec<f32>, Vec<f32>);
 
-/// The pooled target and weights of pair `i → i + 1`.
-fn pair_target(clip: &Clip, i: usize, field_res: usize, params: &FlowParams) -> (Vec<f32>, Vec<f32>) {
+/// The pooled target and weights of pair `i → i + 1`, the flow computed at `r²` (in pixels of
+/// the clip's resolution; the forward–backward check at `r²`).
+fn pair_target(clip: &Clip, i: usize, field_res: usize, r: usize, params: &FlowParams) -> (Vec<f32>, Vec<f32>) {
     let res = clip.res as usize;
-    let (f0, f1) = (planar(clip.frame(i), res), planar(clip.frame(i + 1), res));
-    let ff = dis_flow(&f1, &f0, 3, res, res, params);
-    let fb = dis_flow(&f0, &f1, 3, res, res, params);
-    pool(&ff, &consistent(&ff, &fb, res, res), res, field_res)
+    let s = res / r;
+    let (f0, f1) = (shrink(&planar(clip.frame(i), res), 3, res, s), shrink(&planar(clip.frame(i + 1), res), 3, res, s));
+    let ff = dis_flow(&f1, &f0, 3, r, r, params);
+    let fb = dis_flow(&f0, &f1, 3, r, r, params);
+    let (mut flow, weight) = pool(&ff, &consistent(&ff, &fb, r, r), r, field_res);
+    flow.iter_mut().for_each(|v| *v *= s as f32);
+    (flow, weight)
 }
 
 impl FlowTargets {
     /// Computes the targets of every pair `i → i + 1` with `used(i) && used(i + 1)` in one
     /// segment, on up to `threads` threads. Pairs that cannot be distilled get weight 0.
     pub fn compute(clip: &Clip, field_res: usize, used: &(dyn Fn(usize) -> bool + Sync), threads: usize) -> Self {
+        Self::compute_at(clip, field_res, used, threads, FLOW_MAX_RES)
+    }
+
+    fn compute_at(clip: &Clip, field_res: usize, used: &(dyn Fn(usize) -> bool + Sync), threads: usize, max_res: usize) -> Self {
         let (n, cells) = (clip.len(), field_res * field_res);
+        let r = flow_res(clip.res as usize, field_res, max_res);
         let pairs = n.saturating_sub(1);
         let mut flows = vec![0f32; pairs * 2 * cells];
         let mut weights = vec![0f32; pairs * cells];
@@ -109,7 +151,7 @@ impl FlowTargets {
                             .skip(t)
                             .step_by(threads)
                             .map(|&i| {
-                                let (f, w) = pair_target(clip, i, field_res, params);
+                                let (f, w) = pair_target(clip, i, field_res, r, params);
                                 (i, f, w)
                             })
                             .collect()
@@ -150,9 +192,14 @@ impl FlowTargets {
     }
 
     /// What identifies the clip and resolution the targets belong to.
+    /// (Targets of a clip larger than [`FLOW_MAX_RES`] carry the flow resolution too: caches
+    /// written before flows were computed at a reduced size are recomputed.)
     fn key(clip: &Clip, field_res: usize) -> u64 {
         let hashes: Vec<u8> = (0..clip.len()).flat_map(|i| fingerprint(clip.frame(i)).to_le_bytes()).collect();
-        fingerprint(&hashes) ^ (field_res as u64).rotate_left(32)
+        let res = clip.res as usize;
+        let r = flow_res(res, field_res, FLOW_MAX_RES);
+        let reduced = if r == res { 0 } else { (r as u64).rotate_left(48) };
+        fingerprint(&hashes) ^ (field_res as u64).rotate_left(32) ^ reduced
     }
 
     /// Loads cached targets for `clip`, or `None` when the file is missing or belongs to
@@ -261,7 +308,29 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("m.chad.flows");
         t.save(&path, &clip).unwrap();
-        assert_eq!(FlowTargets::load(&path, &clip, 8), Some(t));
+        assert_eq!(FlowTargets::load(&path, &clip, 8).as_ref(), Some(&t));
         assert_eq!(FlowTargets::load(&path, &clip, 16), None);
+        // The same clip with its flows computed at half size: targets still in pixels of the
+        // clip (≈ −2), and close to the full-size ones where both are trusted.
+        let half = FlowTargets::compute_at(&clip, 8, &|_| true, 2, 16);
+        for c in [3 * 8 + 3, 3 * 8 + 4, 4 * 8 + 3, 4 * 8 + 4] {
+            assert!(half.weights[c] > 0.5, "cell {c} untrusted at half size: {}", half.weights[c]);
+            assert!((half.flows[c] + 2.0).abs() < 0.5, "cell {c} at half size: x {}", half.flows[c]);
+            assert!(half.flows[cells + c].abs() < 0.5, "cell {c} at half size: y {}", half.flows[cells + c]);
+        }
+        assert_ne!(half, t);
+    }
+
+    #[test]
+    fn flows_are_computed_at_most_at_128_by_whole_halvings() {
+        assert_eq!(flow_res(128, 32, FLOW_MAX_RES), 128);
+        assert_eq!(flow_res(256, 32, FLOW_MAX_RES), 128);
+        assert_eq!(flow_res(512, 32, FLOW_MAX_RES), 128);
+        // Never below the field, and only by halvings that keep whole cells.
+        assert_eq!(flow_res(256, 256, FLOW_MAX_RES), 256);
+        assert_eq!(flow_res(96, 32, 32), 96);
+        // Box averaging by 2 of a 4² ramp: each output is the mean of its 2 × 2 block.
+        let img: Vec<f32> = (0..16).map(|v| v as f32).collect();
+        assert_eq!(shrink(&img, 1, 4, 2), vec![2.5, 4.5, 10.5, 12.5]);
     }
 }

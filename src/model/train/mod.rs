@@ -260,7 +260,7 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
     let kept: Vec<usize> = (0..n).filter(|&i| !held_out(i)).collect();
     let dim = clip.frame_len();
     let pca = Pca::fit_rows(kept.len(), dim, &|i| clip.frame(kept[i]), cfg.z_dim, cfg.seed)?;
-    let codes: Vec<f32> = (0..n).flat_map(|i| pca.encode_u8(clip.frame(i))).collect();
+    let codes = pca.encode_rows(n, &|i| clip.frame(i))?;
     let res = clip.res as usize;
     let mut decoder = DecoderConfig::for_res(res, pca.k());
     if cfg.field_res != decoder.field_res {
