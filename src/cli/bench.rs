@@ -124,19 +124,32 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     let frames = loss::frames_tensor(&synthetic_frames(batch, res), batch, res)?;
     let codes = candle_core::Tensor::from_slice(&model.codes[..batch * model.k()], (batch, model.k()), &candle_core::Device::Cpu)?;
     let codes = (codes / f64::from(model.meta.z_scale))?;
-    let (mut fwd, mut bwd) = (Vec::new(), Vec::new());
+    let (mut fwd, mut bwd, mut dec, mut lf, mut lb) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for rep in 0..=args.reps {
         let t0 = Instant::now();
         let fields = candle_core::Module::forward(&model.decoder, &codes)?;
+        let td = Instant::now();
         let total = loss::warp_loss(&frames, &fields)?.total()?;
         let _ = total.to_scalar::<f32>()?;
         let t1 = Instant::now();
         let grads = total.backward()?;
         drop(grads);
         let t2 = Instant::now();
+        // The loss term alone, its fields a leaf: forward, then backward to the fields.
+        let leaf = candle_core::Var::from_tensor(&fields.detach())?;
+        let t3 = Instant::now();
+        let alone = loss::warp_loss(&frames, leaf.as_tensor())?.total()?;
+        let _ = alone.to_scalar::<f32>()?;
+        let t4 = Instant::now();
+        drop(alone.backward()?);
+        let t5 = Instant::now();
         if rep > 0 {
-            fwd.push((t1 - t0).as_secs_f64() * 1e3);
-            bwd.push((t2 - t1).as_secs_f64() * 1e3);
+            let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+            fwd.push(ms(t0, t1));
+            bwd.push(ms(t1, t2));
+            dec.push(ms(t0, td));
+            lf.push(ms(t3, t4));
+            lb.push(ms(t4, t5));
         }
     }
     let mut tot: Vec<f64> = fwd.iter().zip(&bwd).map(|(a, b)| a + b).collect();
@@ -147,6 +160,9 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     stats(out, "step_forward", "forward (decoder + loss)", &mut fwd, res);
     stats(out, "step_backward", "backward", &mut bwd, res);
     stats(out, "step", "step (excl. Adam update)", &mut tot, res);
+    stats(out, "step_decoder_forward", "  of which decoder forward", &mut dec, res);
+    stats(out, "step_loss_forward", "  loss term alone: forward", &mut lf, res);
+    stats(out, "step_loss_backward", "  loss term alone: backward", &mut lb, res);
     Ok(())
 }
 

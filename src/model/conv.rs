@@ -146,6 +146,115 @@ impl Conv3x3 {
     }
 }
 
+impl Conv3x3 {
+    /// `leaky_relu(forward(x), slope)` with the bias and the activation as one op: one pass
+    /// over the output forward, one backward (for the product and the bias), instead of a
+    /// broadcast add and the five tensor ops of `candle_nn::ops::leaky_relu`, each a fresh
+    /// full-size tensor, and their backward passes.
+    pub fn forward_leaky(&self, x: &Tensor, slope: f64) -> Result<Tensor> {
+        let (c, b, h, w) = x.dims4()?;
+        if c != self.in_channels {
+            candle_core::bail!("conv3x3: expected {} input channels, got {c}", self.in_channels);
+        }
+        let o = self.weight.dim(0)?;
+        let y = self.weight.matmul(&im2col3x3(x)?)?;
+        bias_leaky(&y, &self.bias, slope)?.reshape((o, b, h, w))
+    }
+}
+
+/// `leaky_relu(y + bias[row], slope)` for `y` `(O, N)` and `bias` `(O,)`, differentiable in both.
+pub fn bias_leaky(y: &Tensor, bias: &Tensor, slope: f64) -> Result<Tensor> {
+    y.contiguous()?.apply_op2(&bias.contiguous()?, BiasLeaky { slope })
+}
+
+struct BiasLeaky {
+    slope: f64,
+}
+
+fn bias_leaky_fwd<T: num_traits::Float + Send + Sync>(y: &[T], bias: &[T], slope: T) -> Vec<T> {
+    use rayon::prelude::*;
+    let n = y.len() / bias.len().max(1);
+    let mut out = vec![T::zero(); y.len()];
+    out.par_chunks_mut(n.max(1)).zip(y.par_chunks(n.max(1))).zip(bias.par_iter()).for_each(|((o, y), &b)| {
+        for (o, &v) in o.iter_mut().zip(y) {
+            let p = v + b;
+            *o = if p >= T::zero() { p } else { p * slope };
+        }
+    });
+    out
+}
+
+/// (∂/∂y, ∂/∂bias) of `⟨g, bias_leaky(y, bias)⟩`; the derivative at 0 is 1, as candle's
+/// `maximum` gives it.
+fn bias_leaky_bwd<T: num_traits::Float + Send + Sync>(y: &[T], bias: &[T], g: &[T], slope: T) -> (Vec<T>, Vec<T>) {
+    use rayon::prelude::*;
+    let n = (y.len() / bias.len().max(1)).max(1);
+    let mut gy = vec![T::zero(); y.len()];
+    let gb: Vec<T> = gy
+        .par_chunks_mut(n)
+        .zip(y.par_chunks(n))
+        .zip(g.par_chunks(n))
+        .zip(bias.par_iter())
+        .map(|(((gy, y), g), &b)| {
+            let mut sum = T::zero();
+            for ((o, &v), &gv) in gy.iter_mut().zip(y).zip(g) {
+                *o = if v + b >= T::zero() { gv } else { gv * slope };
+                sum = sum + *o;
+            }
+            sum
+        })
+        .collect();
+    (gy, gb)
+}
+
+impl candle_core::CustomOp2 for BiasLeaky {
+    fn name(&self) -> &'static str {
+        "bias-leaky-relu"
+    }
+
+    fn cpu_fwd(&self, s1: &CpuStorage, l1: &Layout, s2: &CpuStorage, l2: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (o, _) = l1.shape().dims2()?;
+        if l2.shape().dims1()? != o {
+            candle_core::bail!("bias-leaky: bias {:?} for output {:?}", l2.shape(), l1.shape());
+        }
+        let out = match (s1, s2) {
+            (CpuStorage::F32(y), CpuStorage::F32(b)) => {
+                CpuStorage::F32(bias_leaky_fwd(cpu_slice(y, l1, "bias-leaky")?, cpu_slice(b, l2, "bias-leaky")?, self.slope as f32))
+            }
+            (CpuStorage::F64(y), CpuStorage::F64(b)) => {
+                CpuStorage::F64(bias_leaky_fwd(cpu_slice(y, l1, "bias-leaky")?, cpu_slice(b, l2, "bias-leaky")?, self.slope))
+            }
+            _ => candle_core::bail!("bias-leaky: f32 or f64, both the same"),
+        };
+        Ok((out, l1.shape().clone()))
+    }
+
+    fn bwd(&self, y: &Tensor, bias: &Tensor, _res: &Tensor, g: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
+        let g = g.contiguous()?;
+        let (gy, gb) = match y.dtype() {
+            candle_core::DType::F32 => {
+                let (gy, gb) = bias_leaky_bwd(
+                    &y.flatten_all()?.to_vec1::<f32>()?,
+                    &bias.to_vec1::<f32>()?,
+                    &g.flatten_all()?.to_vec1::<f32>()?,
+                    self.slope as f32,
+                );
+                (Tensor::from_vec(gy, y.shape(), y.device())?, Tensor::from_vec(gb, bias.shape(), y.device())?)
+            }
+            _ => {
+                let (gy, gb) = bias_leaky_bwd(
+                    &y.flatten_all()?.to_vec1::<f64>()?,
+                    &bias.to_vec1::<f64>()?,
+                    &g.flatten_all()?.to_vec1::<f64>()?,
+                    self.slope,
+                );
+                (Tensor::from_vec(gy, y.shape(), y.device())?, Tensor::from_vec(gb, bias.shape(), y.device())?)
+            }
+        };
+        Ok((Some(gy), Some(gb)))
+    }
+}
+
 impl Module for Conv3x3 {
     /// Channel-major `(C, B, H, W)` → `(O, B, H, W)`.
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
@@ -189,6 +298,43 @@ mod tests {
             assert!(d < 1e-9, "gradient differs by {d}");
         }
         let _ = DType::F64;
+        Ok(())
+    }
+
+    /// The fused bias + LeakyReLU equals `broadcast_add` then `candle_nn::ops::leaky_relu`, in
+    /// value and in both gradients. At an input exactly 0 the composition's derivative is
+    /// (1 + slope) / 2 (`maximum` and `minimum` each pass half the gradient on a tie); the op's is 1.
+    #[test]
+    fn bias_leaky_matches_the_tensor_ops() -> Result<()> {
+        let dev = Device::Cpu;
+        for dtype in [DType::F64, DType::F32] {
+            let mut yv: Vec<f64> = Tensor::randn(0f64, 1.0, (4, 9), &dev)?.flatten_all()?.to_vec1()?;
+            yv[3] = -0.25; // + bias 0.25 below: an output exactly at 0
+            let y = Var::from_tensor(&Tensor::from_vec(yv, (4, 9), &dev)?.to_dtype(dtype)?)?;
+            let b = Var::from_tensor(&Tensor::new(&[0.25f64, -0.5, 0.0, 1.5], &dev)?.to_dtype(dtype)?)?;
+            let wts = Tensor::randn(0f64, 1.0, (4, 9), &dev)?.to_dtype(dtype)?;
+            let reference = candle_nn::ops::leaky_relu(&y.as_tensor().broadcast_add(&b.as_tensor().reshape((4, 1))?)?, 0.2)?;
+            let ours = bias_leaky(y.as_tensor(), b.as_tensor(), 0.2)?;
+            let tol = if dtype == DType::F64 { 1e-12 } else { 1e-6 };
+            let d = (&ours - &reference)?.abs()?.max_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?;
+            assert!(d < tol, "{dtype:?}: forward differs by {d}");
+            let gr = reference.mul(&wts)?.sum_all()?.backward()?;
+            let go = ours.mul(&wts)?.sum_all()?.backward()?;
+            let grad = |g: &candle_core::backprop::GradStore, v: &Var| -> Result<Vec<f64>> {
+                g.get(v.as_tensor()).expect("grad").to_dtype(DType::F64)?.flatten_all()?.to_vec1()
+            };
+            let w: Vec<f64> = wts.to_dtype(DType::F64)?.flatten_all()?.to_vec1()?;
+            let (ry, oy) = (grad(&gr, &y)?, grad(&go, &y)?);
+            assert!((ry[3] - 0.6 * w[3]).abs() < tol && (oy[3] - w[3]).abs() < tol, "at 0: {} / {} for weight {}", ry[3], oy[3], w[3]);
+            for k in (0..36).filter(|&k| k != 3) {
+                assert!((ry[k] - oy[k]).abs() < tol * 10.0, "{dtype:?}: ∂y[{k}] {} vs {}", ry[k], oy[k]);
+            }
+            let (rb, ob) = (grad(&gr, &b)?, grad(&go, &b)?);
+            assert!((rb[0] + 0.4 * w[3] - ob[0]).abs() < tol * 10.0, "{dtype:?}: ∂b[0] {} vs {}", rb[0], ob[0]);
+            for k in 1..4 {
+                assert!((rb[k] - ob[k]).abs() < tol * 10.0, "{dtype:?}: ∂b[{k}] {} vs {}", rb[k], ob[k]);
+            }
+        }
         Ok(())
     }
 }

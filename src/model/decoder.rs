@@ -93,7 +93,7 @@ impl Decoder {
         let mut h = z.apply(&self.fc)?.reshape((b, self.cfg.channels[0], s, s))?.transpose(0, 1)?.contiguous()?;
         h = candle_nn::ops::leaky_relu(&h, 0.2)?;
         for (up, conv) in &self.ups {
-            h = candle_nn::ops::leaky_relu(&up.forward(&h)?.apply(conv)?, 0.2)?;
+            h = conv.forward_leaky(&up.forward(&h)?, 0.2)?;
         }
         h.apply(&self.out)?.transpose(0, 1)?.contiguous()? * f64::from(self.cfg.field_scale)
     }

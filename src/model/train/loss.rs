@@ -4,10 +4,13 @@
 //! - summed from the first frame: D(f₀, xᵢ₊₁ − x₀);
 //! - composed: the pairwise warps applied one after another starting from f₀.
 //!
-//! The three terms are averaged with equal weight.
+//! The three terms are averaged with equal weight. Training computes them with one custom op
+//! ([`super::loss_op`]); [`warp_loss_graph`] builds the same terms from tensor ops, the
+//! reference the op is tested against.
 
 use candle_core::{Result, Tensor};
 
+use super::loss_op::warp_loss_terms;
 use crate::model::warp_op::warp_fast as warp;
 
 /// The three terms of the loss, each a scalar tensor.
@@ -25,6 +28,12 @@ impl LossTerms {
 
 /// `frames` `(n, C, H, W)` in [0, 1] and `fields` `(n, 2, H, W)`, n ≥ 2.
 pub fn warp_loss(frames: &Tensor, fields: &Tensor) -> Result<LossTerms> {
+    let terms = warp_loss_terms(frames, fields)?;
+    Ok(LossTerms { pairwise: terms.get(0)?, summed: terms.get(1)?, composed: terms.get(2)? })
+}
+
+/// [`warp_loss`] from tensor ops (warps, differences, `abs`, means).
+pub fn warp_loss_graph(frames: &Tensor, fields: &Tensor) -> Result<LossTerms> {
     let n = frames.dim(0)?;
     if n < 2 {
         candle_core::bail!("warp loss needs at least 2 frames, got {n}");

@@ -8,6 +8,7 @@
 
 pub mod distill;
 pub mod loss;
+mod loss_op;
 pub mod schedule;
 
 use std::collections::BTreeMap;
