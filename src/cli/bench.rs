@@ -284,7 +284,7 @@ fn memory(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
         Err(e) => return Err(e.into()),
     }
     out.say(format!(
-        "set-up again (flow targets from the cache) + {steps} training steps: {:.1} s; peak RSS while training {:.0} MiB",
+        "set-up again + {steps} training steps: {:.1} s; peak RSS while training {:.0} MiB",
         t1.elapsed().as_secs_f64(),
         peak_rss_mib()
     ));

@@ -96,7 +96,7 @@ impl Refiner {
         let logit = Tensor::from_vec(logit, (1, b, 1, 1), dev)?;
         let mut x = Tensor::cat(&[wa, wb, &tt], 0)?;
         for layer in &self.layers {
-            x = candle_nn::ops::leaky_relu(&layer.forward(&x)?, 0.2)?;
+            x = layer.forward_leaky(&x, 0.2)?;
         }
         let o = self.out.forward(&x)?;
         let mask = candle_nn::ops::sigmoid(&o.narrow(0, 0, 1)?.broadcast_add(&logit)?)?;

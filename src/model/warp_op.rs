@@ -43,15 +43,17 @@ fn dims(image: &Shape, field: &Shape) -> Result<Dims> {
 
 /// Sample geometry at one pixel: the top-left source index, the weights, and whether the
 /// unclamped position lies inside (where the position has a derivative).
-struct Tap<T> {
-    q: usize,
-    wx: T,
-    wy: T,
-    inside_x: bool,
-    inside_y: bool,
+pub(crate) struct Tap<T> {
+    pub q: usize,
+    pub wx: T,
+    pub wy: T,
+    pub inside_x: bool,
+    pub inside_y: bool,
 }
 
-fn tap<T: Float>(d: Dims, i: usize, j: usize, ux: T, uy: T) -> Tap<T> {
+/// The tap of pixel `(i, j)` of an `h × w` image displaced by `(ux, uy)`.
+pub(crate) fn tap<T: Float>(h: usize, w: usize, i: usize, j: usize, ux: T, uy: T) -> Tap<T> {
+    let d = Dims { bi: 1, bf: 1, b: 1, c: 1, h, w };
     let (wmax, hmax) = (T::from(d.w - 1).unwrap_or(T::zero()), T::from(d.h - 1).unwrap_or(T::zero()));
     let rx = T::from(j).unwrap_or(T::zero()) + ux;
     let ry = T::from(i).unwrap_or(T::zero()) + uy;
@@ -72,7 +74,7 @@ fn forward<T: Float>(d: Dims, img: &[T], field: &[T]) -> Vec<T> {
         for i in 0..d.h {
             for j in 0..d.w {
                 let p = i * d.w + j;
-                let t = tap(d, i, j, f[p], f[hw + p]);
+                let t = tap(d.h, d.w, i, j, f[p], f[hw + p]);
                 let (ux, uy) = (T::one() - t.wx, T::one() - t.wy);
                 for ch in 0..d.c {
                     let s = &src[ch * hw..];
@@ -97,7 +99,7 @@ fn backward<T: Float>(d: Dims, img: &[T], field: &[T], grad: &[T]) -> (Vec<T>, V
         for i in 0..d.h {
             for j in 0..d.w {
                 let p = i * d.w + j;
-                let t = tap(d, i, j, field[fb * 2 * hw + p], field[fb * 2 * hw + hw + p]);
+                let t = tap(d.h, d.w, i, j, field[fb * 2 * hw + p], field[fb * 2 * hw + hw + p]);
                 let (ux, uy) = (T::one() - t.wx, T::one() - t.wy);
                 let (mut gx, mut gy) = (T::zero(), T::zero());
                 for ch in 0..d.c {

@@ -41,7 +41,7 @@ impl Module for Discriminator {
             if i > 0 {
                 h = down2(&h)?;
             }
-            h = candle_nn::ops::leaky_relu(&h.apply(conv)?, 0.2)?;
+            h = conv.forward_leaky(&h, 0.2)?;
         }
         // (C, B, h, w) → (B, C) by global averaging.
         let pooled = h.mean(3)?.mean(2)?.t()?;

@@ -62,10 +62,6 @@ pub struct Generator {
     out: Conv3x3,
 }
 
-fn lrelu(x: &Tensor) -> Result<Tensor> {
-    candle_nn::ops::leaky_relu(x, 0.2)
-}
-
 impl Generator {
     #[allow(clippy::needless_pass_by_value, reason = "candle's convention: a module's `new` takes its VarBuilder by value")]
     pub fn new(cfg: &GeneratorConfig, vb: candle_nn::VarBuilder) -> Result<Self> {
@@ -113,16 +109,16 @@ impl Module for Generator {
             if i > 0 {
                 h = down2(&h)?;
             }
-            h = lrelu(&h.apply(conv)?)?;
+            h = conv.forward_leaky(&h, 0.2)?;
             skips.push(h.clone());
         }
         skips.pop();
         for (upsample, conv) in &self.dec {
             let skip = skips.pop().ok_or_else(|| candle_core::Error::msg("generator: missing skip"))?;
-            h = lrelu(&Tensor::cat(&[&upsample.forward(&h)?, &skip], 0)?.apply(conv)?)?;
+            h = conv.forward_leaky(&Tensor::cat(&[&upsample.forward(&h)?, &skip], 0)?, 0.2)?;
         }
         for (upsample, conv) in &self.up {
-            h = lrelu(&upsample.forward(&h)?.apply(conv)?)?;
+            h = conv.forward_leaky(&upsample.forward(&h)?, 0.2)?;
         }
         candle_nn::ops::sigmoid(&h.apply(&self.out)?)?.transpose(0, 1)?.contiguous()
     }

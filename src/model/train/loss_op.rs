@@ -14,6 +14,7 @@ use num_traits::Float;
 use rayon::prelude::*;
 
 use crate::model::cpu_slice;
+use crate::model::warp_op::tap;
 
 /// The three terms `[pairwise, summed, composed]` of the warp loss of `frames` `(n, C, H, W)`
 /// by `fields` `(n, 2, H, W)`, as a `(3,)` tensor differentiable in `fields`.
@@ -54,27 +55,6 @@ fn dims(frames: &Shape, fields: &Shape) -> Result<Dims> {
     Ok(Dims { n, c, h, w })
 }
 
-/// The bilinear sample geometry of pixel `(i, j)` displaced by `(ux, uy)`, as the warp op has it.
-struct Tap<T> {
-    q: usize,
-    wx: T,
-    wy: T,
-    inside_x: bool,
-    inside_y: bool,
-}
-
-fn tap<T: Float>(d: Dims, i: usize, j: usize, ux: T, uy: T) -> Tap<T> {
-    let (wmax, hmax) = (T::from(d.w - 1).unwrap_or(T::zero()), T::from(d.h - 1).unwrap_or(T::zero()));
-    let rx = T::from(j).unwrap_or(T::zero()) + ux;
-    let ry = T::from(i).unwrap_or(T::zero()) + uy;
-    let px = rx.max(T::zero()).min(wmax);
-    let py = ry.max(T::zero()).min(hmax);
-    let x0 = px.floor().min(wmax - T::one());
-    let y0 = py.floor().min(hmax - T::one());
-    let q = y0.to_usize().unwrap_or(0) * d.w + x0.to_usize().unwrap_or(0);
-    Tap { q, wx: px - x0, wy: py - y0, inside_x: rx >= T::zero() && rx <= wmax, inside_y: ry >= T::zero() && ry <= hmax }
-}
-
 /// A displacement per pixel: `step(p) = a(p) − b(p)` for two fields (2 × HW each).
 #[derive(Clone, Copy)]
 struct Step<'a, T> {
@@ -104,7 +84,7 @@ fn l1_of_warp<T: Float>(d: Dims, src: &[T], step: Step<'_, T>, target: &[T], mut
         for j in 0..d.w {
             let p = i * d.w + j;
             let (ux, uy) = step.at(hw, p);
-            let t = tap(d, i, j, ux, uy);
+            let t = tap(d.h, d.w, i, j, ux, uy);
             let (vx, vy) = (T::one() - t.wx, T::one() - t.wy);
             for ch in 0..d.c {
                 let s = &src[ch * hw..];
@@ -139,7 +119,7 @@ fn warp_adjoint<T: Float>(
         for j in 0..d.w {
             let p = i * d.w + j;
             let (ux, uy) = step.at(hw, p);
-            let t = tap(d, i, j, ux, uy);
+            let t = tap(d.h, d.w, i, j, ux, uy);
             let (vx, vy) = (T::one() - t.wx, T::one() - t.wy);
             let (mut gx, mut gy) = (T::zero(), T::zero());
             for ch in 0..d.c {
