@@ -5,7 +5,13 @@
 //! follow the half-pixel convention (`align_corners = false`): output sample `o` reads the
 //! source at `(o + ½)·n_in/n_out − ½`, clamped to the edge.
 
-use candle_core::{Device, Result, Tensor};
+use std::sync::Arc;
+
+use candle_core::Device;
+use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
+use rayon::prelude::*;
+
+use super::cpu_slice;
 
 /// The `n_out × n_in` bilinear interpolation matrix (rows sum to 1).
 pub fn bilinear_matrix(n_out: usize, n_in: usize) -> Vec<f32> {
@@ -28,16 +34,120 @@ pub struct Upsampler {
     rows_t: Tensor,
     cols_t: Tensor,
     out_hw: (usize, usize),
+    taps: Arc<Taps>,
+}
+
+/// The two source samples and the second one's weight of every output row and column: what
+/// the interpolation matrices hold (two entries a row), for the direct op.
+#[derive(Debug)]
+struct Taps {
+    in_hw: (usize, usize),
+    out_hw: (usize, usize),
+    rows: Vec<(usize, usize, f32)>,
+    cols: Vec<(usize, usize, f32)>,
+}
+
+fn taps(n_out: usize, n_in: usize) -> Vec<(usize, usize, f32)> {
+    (0..n_out)
+        .map(|o| {
+            let src = ((o as f64 + 0.5) * n_in as f64 / n_out as f64 - 0.5).clamp(0.0, (n_in - 1) as f64);
+            let i0 = src.floor() as usize;
+            (i0, (i0 + 1).min(n_in - 1), (src - i0 as f64) as f32)
+        })
+        .collect()
+}
+
+/// `(N, C, h, w)` → `(N, C, oh, ow)` through the taps, one plane at a time in parallel:
+/// along each row into `h × ow`, then along each column. No transposes, no products with
+/// mostly-zero matrices.
+struct UpsampleOp(Arc<Taps>);
+
+impl Taps {
+    fn forward(&self, x: &[f32]) -> Vec<f32> {
+        let ((h, w), (oh, ow)) = (self.in_hw, self.out_hw);
+        let planes = x.len() / (h * w);
+        let mut out = vec![0f32; planes * oh * ow];
+        out.par_chunks_mut(oh * ow).zip(x.par_chunks(h * w)).for_each(|(o, x)| {
+            let mut tmp = vec![0f32; h * ow];
+            for (t, r) in tmp.chunks_exact_mut(ow).zip(x.chunks_exact(w)) {
+                for (v, &(j0, j1, b)) in t.iter_mut().zip(&self.cols) {
+                    *v = (1.0 - b) * r[j0] + b * r[j1];
+                }
+            }
+            for (orow, &(i0, i1, a)) in o.chunks_exact_mut(ow).zip(&self.rows) {
+                let (r0, r1) = (&tmp[i0 * ow..(i0 + 1) * ow], &tmp[i1 * ow..(i1 + 1) * ow]);
+                for ((v, &p), &q) in orow.iter_mut().zip(r0).zip(r1) {
+                    *v = (1.0 - a) * p + a * q;
+                }
+            }
+        });
+        out
+    }
+
+    /// The adjoint of [`Taps::forward`].
+    fn backward(&self, g: &[f32]) -> Vec<f32> {
+        let ((h, w), (oh, ow)) = (self.in_hw, self.out_hw);
+        let planes = g.len() / (oh * ow);
+        let mut out = vec![0f32; planes * h * w];
+        out.par_chunks_mut(h * w).zip(g.par_chunks(oh * ow)).for_each(|(o, g)| {
+            let mut tmp = vec![0f32; h * ow];
+            for (grow, &(i0, i1, a)) in g.chunks_exact(ow).zip(&self.rows) {
+                for (k, &v) in grow.iter().enumerate() {
+                    tmp[i0 * ow + k] += (1.0 - a) * v;
+                    tmp[i1 * ow + k] += a * v;
+                }
+            }
+            for (orow, t) in o.chunks_exact_mut(w).zip(tmp.chunks_exact(ow)) {
+                for (&v, &(j0, j1, b)) in t.iter().zip(&self.cols) {
+                    orow[j0] += (1.0 - b) * v;
+                    orow[j1] += b * v;
+                }
+            }
+        });
+        out
+    }
+}
+
+impl CustomOp1 for UpsampleOp {
+    fn name(&self) -> &'static str {
+        "bilinear-upsample"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> Result<(CpuStorage, Shape)> {
+        let (n, c, h, w) = l.shape().dims4()?;
+        if (h, w) != self.0.in_hw {
+            candle_core::bail!("upsample: input {h}×{w}, planned for {:?}", self.0.in_hw);
+        }
+        let CpuStorage::F32(x) = s else { candle_core::bail!("upsample: f32 only") };
+        let (oh, ow) = self.0.out_hw;
+        Ok((CpuStorage::F32(self.0.forward(cpu_slice(x, l, "upsample")?)), Shape::from((n, c, oh, ow))))
+    }
+
+    fn bwd(&self, x: &Tensor, _res: &Tensor, g: &Tensor) -> Result<Option<Tensor>> {
+        let g: Vec<f32> = g.contiguous()?.flatten_all()?.to_vec1()?;
+        Ok(Some(Tensor::from_vec(self.0.backward(&g), x.shape(), x.device())?))
+    }
 }
 
 impl Upsampler {
     pub fn new(in_hw: (usize, usize), out_hw: (usize, usize), dev: &Device) -> Result<Self> {
         let rows = Tensor::from_vec(bilinear_matrix(out_hw.0, in_hw.0), (out_hw.0, in_hw.0), dev)?;
         let cols = Tensor::from_vec(bilinear_matrix(out_hw.1, in_hw.1), (out_hw.1, in_hw.1), dev)?;
-        Ok(Self { rows_t: rows.t()?.contiguous()?, cols_t: cols.t()?.contiguous()?, out_hw })
+        let taps = Arc::new(Taps { in_hw, out_hw, rows: taps(out_hw.0, in_hw.0), cols: taps(out_hw.1, in_hw.1) });
+        Ok(Self { rows_t: rows.t()?.contiguous()?, cols_t: cols.t()?.contiguous()?, out_hw, taps })
     }
 
+    /// Upsamples `x` `(N, C, h, w)`: f32 through the direct op (training and inference), other
+    /// types through the matrix products.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        if x.dtype() == candle_core::DType::F32 && x.device().is_cpu() {
+            return x.contiguous()?.apply_op1(UpsampleOp(self.taps.clone()));
+        }
+        self.forward_products(x)
+    }
+
+    /// [`Upsampler::forward`] as the two matrix products.
+    fn forward_products(&self, x: &Tensor) -> Result<Tensor> {
         let (n, c, h, w) = x.dims4()?;
         let (oh, ow) = self.out_hw;
         // Columns: (N·C·h, w) · (w, ow); then rows on the transposed result.
@@ -111,6 +221,31 @@ mod tests {
         }
         for row in bilinear_matrix(13, 4).chunks_exact(4) {
             assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        }
+        Ok(())
+    }
+
+    /// The direct op equals the matrix products in value and gradient (upsampling ×2, to a
+    /// non-multiple, and the identity size), on several planes.
+    #[test]
+    fn direct_op_matches_the_matrix_products() -> Result<()> {
+        let dev = Device::Cpu;
+        for ((h, w), (oh, ow)) in [((4, 4), (8, 8)), ((3, 5), (7, 11)), ((6, 6), (6, 6)), ((2, 2), (16, 16))] {
+            let up = Upsampler::new((h, w), (oh, ow), &dev)?;
+            let x = candle_core::Var::from_tensor(&Tensor::randn(0f32, 1.0, (2, 3, h, w), &dev)?)?;
+            let wts = Tensor::randn(0f32, 1.0, (2, 3, oh, ow), &dev)?;
+            let (a, b) = (up.forward(x.as_tensor())?, up.forward_products(x.as_tensor())?);
+            let d = (&a - &b)?.abs()?.max_all()?.to_scalar::<f32>()?;
+            assert!(d < 1e-5, "{h}×{w} → {oh}×{ow}: values differ by {d}");
+            let ga = a.mul(&wts)?.sum_all()?.backward()?;
+            let gb = b.mul(&wts)?.sum_all()?.backward()?;
+            let (ga, gb) = (ga.get(x.as_tensor()).expect("grad"), gb.get(x.as_tensor()).expect("grad"));
+            let d = (ga - gb)?.abs()?.max_all()?.to_scalar::<f32>()?;
+            assert!(d < 1e-4, "{h}×{w} → {oh}×{ow}: gradients differ by {d}");
+            // And the adjoint the pose solver uses agrees with the op's backward.
+            let gv = up.vjp(&wts)?;
+            let d = (&gv - &ga.clone())?.abs()?.max_all()?.to_scalar::<f32>()?;
+            assert!(d < 1e-4, "{h}×{w} → {oh}×{ow}: vjp differs by {d}");
         }
         Ok(())
     }
