@@ -59,9 +59,11 @@ pub(crate) fn tap<T: Float>(h: usize, w: usize, i: usize, j: usize, ux: T, uy: T
     let ry = T::from(i).unwrap_or(T::zero()) + uy;
     let px = rx.max(T::zero()).min(wmax);
     let py = ry.max(T::zero()).min(hmax);
-    let x0 = px.floor().min(wmax - T::one());
-    let y0 = py.floor().min(hmax - T::one());
-    let q = y0.to_usize().unwrap_or(0) * d.w + x0.to_usize().unwrap_or(0);
+    // Non-negative after the clamp, so truncation is the floor (and much cheaper than `floor`,
+    // a libm call on the baseline x86-64 target).
+    let (xi, yi) = (px.to_usize().unwrap_or(0).min(d.w - 2), py.to_usize().unwrap_or(0).min(d.h - 2));
+    let (x0, y0) = (T::from(xi).unwrap_or(T::zero()), T::from(yi).unwrap_or(T::zero()));
+    let q = yi * d.w + xi;
     Tap { q, wx: px - x0, wy: py - y0, inside_x: rx >= T::zero() && rx <= wmax, inside_y: ry >= T::zero() && ry <= hmax }
 }
 
