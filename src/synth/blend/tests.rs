@@ -190,15 +190,22 @@ fn timing_256x256x3() {
     let mut rng = SplitMix64::new(8);
     let (c, h, w) = (3, 256, 256);
     let (s, t) = (rng.uniform_f32s(c * h * w, 0.0, 1.0), rng.uniform_f32s(c * h * w, 0.0, 1.0));
+    // Median and minimum of 100 calls: this machine's timings are noisy (±50 % between runs).
     let time = |f: &dyn Fn(f32) -> Vec<f32>| {
-        let t0 = std::time::Instant::now();
-        (0..20).for_each(|i| drop(std::hint::black_box(f(0.1 * i as f32))));
-        t0.elapsed() / 20
+        let mut ms: Vec<f64> = (0..100)
+            .map(|i| {
+                let t0 = std::time::Instant::now();
+                drop(std::hint::black_box(f(0.1 * (i % 20) as f32)));
+                t0.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        ms.sort_by(f64::total_cmp);
+        format!("median {:.3} ms (min {:.3})", ms[50], ms[0])
     };
     let plan = BlendPlan::new(h, w);
     let spectra = BlendSpectra::new(&plan, &s, &t, c);
     let full = time(&|l| screened_poisson(&s, &t, c, h, w, l));
     let planned = time(&|l| BlendSpectra::new(&plan, &s, &t, c).blend(&plan, l));
     let reblend = time(&|l| spectra.blend(&plan, l));
-    println!("256×256×3: screened_poisson {full:?}, with reused plan {planned:?}, λ re-blend {reblend:?}");
+    println!("256×256×3: screened_poisson {full}, with reused plan {planned}, λ re-blend {reblend}");
 }
