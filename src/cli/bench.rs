@@ -268,7 +268,7 @@ fn memory(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     train(&clip, "bench", &cfg, &scratch, false, &mut |_| true)?;
     let setup_s = t0.elapsed().as_secs_f64();
     out.say(format!("training set-up (PCA + codes + flow targets of {n} frames): {setup_s:.1} s; peak RSS {:.0} MiB", peak_rss_mib()));
-    out.figure("setup_time", setup_s, "s", json.clone());
+    out.figure("setup_time", setup_s, "s", json);
     let cfg = TrainConfig { start_frames: n, final_epochs: 1, checkpoint_every: 0, ..TrainConfig::default() };
     let t1 = Instant::now();
     let mut steps = 0;

@@ -33,7 +33,7 @@ const FLOW_MAX_RES: usize = 128;
 /// The resolution flows are computed at for a `res²` clip and `field_res²` targets.
 fn flow_res(res: usize, field_res: usize, max_res: usize) -> usize {
     let mut r = res;
-    while r > max_res && r % 2 == 0 && (r / 2) % field_res.max(1) == 0 {
+    while r > max_res && r.is_multiple_of(2) && (r / 2).is_multiple_of(field_res.max(1)) {
         r /= 2;
     }
     r

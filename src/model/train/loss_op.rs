@@ -286,7 +286,8 @@ mod tests {
     /// and texture; fields that push samples past every border.
     fn case(n: usize, c: usize, h: usize, w: usize, dtype: DType) -> Result<(Tensor, Var)> {
         let dev = Device::Cpu;
-        let px: Vec<f64> = (0..n * c * h * w).map(|k| if (k / w) % 3 == 0 { 0.5 } else { ((k * 37 + 11) % 101) as f64 / 101.0 }).collect();
+        let px: Vec<f64> =
+            (0..n * c * h * w).map(|k| if (k / w).is_multiple_of(3) { 0.5 } else { ((k * 37 + 11) % 101) as f64 / 101.0 }).collect();
         let fl: Vec<f64> = (0..n * 2 * h * w).map(|k| ((k * 53 + 7) % 89) as f64 / 89.0 * 6.0 - 3.0 + 0.0137).collect();
         let frames = Tensor::from_vec(px, (n, c, h, w), &dev)?.to_dtype(dtype)?;
         let fields = Var::from_tensor(&Tensor::from_vec(fl, (n, 2, h, w), &dev)?.to_dtype(dtype)?)?;
