@@ -68,6 +68,14 @@ impl<T: Float> Step<'_, T> {
     }
 }
 
+/// One L1 term: `|D(src, step) − target|` over all channels and pixels.
+#[derive(Clone, Copy)]
+struct Term<'a, T> {
+    src: &'a [T],
+    step: Step<'a, T>,
+    target: &'a [T],
+}
+
 fn sign<T: Float>(v: T) -> T {
     if v >= T::zero() {
         T::one()
@@ -76,8 +84,9 @@ fn sign<T: Float>(v: T) -> T {
     }
 }
 
-/// Σ |D(src, step) − target| over all channels and pixels; the warped image goes to `out` when given.
-fn l1_of_warp<T: Float>(d: Dims, src: &[T], step: Step<'_, T>, target: &[T], mut out: Option<&mut [T]>) -> f64 {
+/// The term's sum; the warped image goes to `out` when given.
+fn l1_of_warp<T: Float>(d: Dims, term: Term<'_, T>, mut out: Option<&mut [T]>) -> f64 {
+    let Term { src, step, target } = term;
     let hw = d.hw();
     let mut sum = 0f64;
     for i in 0..d.h {
@@ -99,21 +108,12 @@ fn l1_of_warp<T: Float>(d: Dims, src: &[T], step: Step<'_, T>, target: &[T], mut
     sum
 }
 
-/// The gradient of `Σ_ch,p adj(ch, p) · D(src, step)(ch, p)` with respect to the step, into
-/// `g` (2 × HW), where `adj` is `scale · sign(D − target)` (when `target` is given) plus
-/// `extra` (when given). With `back`, also accumulates the gradient with respect to `src` (the
-/// transposed warp of that adjoint) into it.
-#[allow(clippy::too_many_arguments)]
-fn warp_adjoint<T: Float>(
-    d: Dims,
-    src: &[T],
-    step: Step<'_, T>,
-    target: &[T],
-    scale: T,
-    extra: Option<&[T]>,
-    g: &mut [T],
-    mut back: Option<&mut [T]>,
-) {
+/// The gradient of `Σ_ch,p adj(ch, p) · D(src, step)(ch, p)` with respect to the term's step,
+/// into `g` (2 × HW), where `adj` is `scale · sign(D − target)` (the term's L1 derivative)
+/// plus `extra` (when given). With `back`, also accumulates the gradient with respect to `src`
+/// (the transposed warp of that adjoint) into it.
+fn warp_adjoint<T: Float>(d: Dims, term: Term<'_, T>, scale: T, extra: Option<&[T]>, g: &mut [T], mut back: Option<&mut [T]>) {
+    let Term { src, step, target } = term;
     let hw = d.hw();
     for i in 0..d.h {
         for j in 0..d.w {
@@ -159,7 +159,7 @@ fn chain<T: Float>(d: Dims, frames: &[T], fields: &[T]) -> (Vec<T>, f64) {
         let step = Step { a: &fields[(i + 1) * fld..][..fld], b: &fields[i * fld..][..fld] };
         let (done, rest) = gs.split_at_mut(i * img);
         let src = if i == 0 { &frames[..img] } else { &done[(i - 1) * img..] };
-        sum += l1_of_warp(d, src, step, &frames[(i + 1) * img..][..img], Some(&mut rest[..img]));
+        sum += l1_of_warp(d, Term { src, step, target: &frames[(i + 1) * img..][..img] }, Some(&mut rest[..img]));
     }
     (gs, sum)
 }
@@ -173,8 +173,8 @@ fn forward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T]) -> [f64;
             (0..d.n - 1)
                 .into_par_iter()
                 .map(|i| {
-                    let p = l1_of_warp(d, frame(i), Step { a: field(i + 1), b: field(i) }, frame(i + 1), None);
-                    let s = l1_of_warp(d, frame(0), Step { a: field(i + 1), b: field(0) }, frame(i + 1), None);
+                    let p = l1_of_warp(d, Term { src: frame(i), step: Step { a: field(i + 1), b: field(i) }, target: frame(i + 1) }, None);
+                    let s = l1_of_warp(d, Term { src: frame(0), step: Step { a: field(i + 1), b: field(0) }, target: frame(i + 1) }, None);
                     (p, s)
                 })
                 .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1))
@@ -201,8 +201,22 @@ fn backward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T], grad: [
                 .map(|i| {
                     let mut g = vec![T::zero(); 2 * fld];
                     let (pw, sm) = g.split_at_mut(fld);
-                    warp_adjoint(d, frame(i), Step { a: field(i + 1), b: field(i) }, frame(i + 1), gp, None, pw, None);
-                    warp_adjoint(d, frame(0), Step { a: field(i + 1), b: field(0) }, frame(i + 1), gs, None, sm, None);
+                    warp_adjoint(
+                        d,
+                        Term { src: frame(i), step: Step { a: field(i + 1), b: field(i) }, target: frame(i + 1) },
+                        gp,
+                        None,
+                        pw,
+                        None,
+                    );
+                    warp_adjoint(
+                        d,
+                        Term { src: frame(0), step: Step { a: field(i + 1), b: field(0) }, target: frame(i + 1) },
+                        gs,
+                        None,
+                        sm,
+                        None,
+                    );
                     g
                 })
                 .collect::<Vec<_>>()
@@ -217,7 +231,7 @@ fn backward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T], grad: [
                 let src = if i == 0 { frame(0) } else { &gs_chain[(i - 1) * img..][..img] };
                 let mut next = vec![T::zero(); if i == 0 { 0 } else { img }];
                 let back = if i == 0 { None } else { Some(next.as_mut_slice()) };
-                warp_adjoint(d, src, step, frame(i + 1), gc, Some(&carried), &mut steps[i * fld..][..fld], back);
+                warp_adjoint(d, Term { src, step, target: frame(i + 1) }, gc, Some(&carried), &mut steps[i * fld..][..fld], back);
                 carried = next;
             }
             steps
