@@ -152,13 +152,18 @@ impl Conv3x3 {
     /// broadcast add and the five tensor ops of `candle_nn::ops::leaky_relu`, each a fresh
     /// full-size tensor, and their backward passes.
     pub fn forward_leaky(&self, x: &Tensor, slope: f64) -> Result<Tensor> {
+        let (y, shape) = self.product(x)?;
+        bias_leaky(&y, &self.bias, slope)?.reshape(shape)
+    }
+
+    /// `W · im2col(x)` `(O, B·H·W)` without the bias, and the output shape `(O, B, H, W)`.
+    fn product(&self, x: &Tensor) -> Result<(Tensor, (usize, usize, usize, usize))> {
         let (c, b, h, w) = x.dims4()?;
         if c != self.in_channels {
             candle_core::bail!("conv3x3: expected {} input channels, got {c}", self.in_channels);
         }
         let o = self.weight.dim(0)?;
-        let y = self.weight.matmul(&im2col3x3(x)?)?;
-        bias_leaky(&y, &self.bias, slope)?.reshape((o, b, h, w))
+        Ok((self.weight.matmul(&im2col3x3(x)?)?, (o, b, h, w)))
     }
 }
 
@@ -184,8 +189,8 @@ fn bias_leaky_fwd<T: num_traits::Float + Send + Sync>(y: &[T], bias: &[T], slope
     out
 }
 
-/// (∂/∂y, ∂/∂bias) of `⟨g, bias_leaky(y, bias)⟩`; the derivative at 0 is 1, as candle's
-/// `maximum` gives it.
+/// (∂/∂y, ∂/∂bias) of `⟨g, bias_leaky(y, bias)⟩`; the derivative at an input of exactly 0 is 1
+/// (candle's `maximum` + `minimum` composition splits a tie and gives (1 + slope) / 2).
 fn bias_leaky_bwd<T: num_traits::Float + Send + Sync>(y: &[T], bias: &[T], g: &[T], slope: T) -> (Vec<T>, Vec<T>) {
     use rayon::prelude::*;
     let n = (y.len() / bias.len().max(1)).max(1);
@@ -258,13 +263,8 @@ impl candle_core::CustomOp2 for BiasLeaky {
 impl Module for Conv3x3 {
     /// Channel-major `(C, B, H, W)` → `(O, B, H, W)`.
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let (c, b, h, w) = x.dims4()?;
-        if c != self.in_channels {
-            candle_core::bail!("conv3x3: expected {} input channels, got {c}", self.in_channels);
-        }
-        let o = self.weight.dim(0)?;
-        let y = self.weight.matmul(&im2col3x3(x)?)?;
-        y.broadcast_add(&self.bias.reshape((o, 1))?)?.reshape((o, b, h, w))
+        let (y, shape) = self.product(x)?;
+        y.broadcast_add(&self.bias.reshape((shape.0, 1))?)?.reshape(shape)
     }
 }
 

@@ -118,18 +118,21 @@ impl Pca {
         if n == 0 {
             return Ok(Vec::new());
         }
-        let k = self.k();
         let frames = Rows { row, dim: self.dim, cols: BLOCK_COLS };
-        let codes = a_times(&frames, &self.mean, n, &|c0, c1| {
-            let mut bt = vec![0f32; (c1 - c0) * k];
-            for (r, b) in self.basis.chunks_exact(self.dim).enumerate() {
-                for (j, &v) in b[c0..c1].iter().enumerate() {
-                    bt[j * k + r] = v;
-                }
-            }
-            Ok(Tensor::from_vec(bt, (c1 - c0, k), &Device::Cpu)?)
-        })?;
+        let codes = a_times(&frames, &self.mean, n, &|c0, c1| self.basis_columns_t(c0, c1))?;
         Ok(codes.flatten_all()?.to_vec1()?)
+    }
+
+    /// Columns `c0..c1` of the basis, transposed: `(c1 − c0) × k`.
+    fn basis_columns_t(&self, c0: usize, c1: usize) -> Result<Tensor, ModelError> {
+        let k = self.k();
+        let mut bt = vec![0f32; (c1 - c0) * k];
+        for (r, b) in self.basis.chunks_exact(self.dim).enumerate() {
+            for (j, &v) in b[c0..c1].iter().enumerate() {
+                bt[j * k + r] = v;
+            }
+        }
+        Ok(Tensor::from_vec(bt, (c1 - c0, k), &Device::Cpu)?)
     }
 
     /// Codes of `n` frames stored back to back.
@@ -383,13 +386,7 @@ mod tests {
         // per-frame dot products.
         let k = many.k();
         let frames = Rows { row: &row, dim, cols: 7 };
-        let blocked = a_times(&frames, &many.mean, n, &|c0, c1| {
-            let basis = &many.basis;
-            let bt: Vec<f32> = (c0..c1).flat_map(|j| (0..k).map(move |r| basis[r * dim + j])).collect();
-            Ok(Tensor::from_vec(bt, (c1 - c0, k), &Device::Cpu)?)
-        })?
-        .flatten_all()?
-        .to_vec1::<f32>()?;
+        let blocked = a_times(&frames, &many.mean, n, &|c0, c1| many.basis_columns_t(c0, c1))?.flatten_all()?.to_vec1::<f32>()?;
         let whole = many.encode_rows(n, &row)?;
         assert_eq!((blocked.len(), whole.len()), (n * k, n * k));
         for i in 0..n {

@@ -16,11 +16,7 @@ use super::cpu_slice;
 /// The `n_out × n_in` bilinear interpolation matrix (rows sum to 1).
 pub fn bilinear_matrix(n_out: usize, n_in: usize) -> Vec<f32> {
     let mut m = vec![0f32; n_out * n_in];
-    for o in 0..n_out {
-        let src = ((o as f64 + 0.5) * n_in as f64 / n_out as f64 - 0.5).clamp(0.0, (n_in - 1) as f64);
-        let i0 = src.floor() as usize;
-        let i1 = (i0 + 1).min(n_in - 1);
-        let w = (src - i0 as f64) as f32;
+    for (o, (i0, i1, w)) in taps(n_out, n_in).into_iter().enumerate() {
         m[o * n_in + i0] += 1.0 - w;
         m[o * n_in + i1] += w;
     }
@@ -47,6 +43,7 @@ struct Taps {
     cols: Vec<(usize, usize, f32)>,
 }
 
+/// Per output sample `o`: the two source samples it reads and the second one's weight.
 fn taps(n_out: usize, n_in: usize) -> Vec<(usize, usize, f32)> {
     (0..n_out)
         .map(|o| {

@@ -39,10 +39,10 @@ fn flow_res(res: usize, field_res: usize, max_res: usize) -> usize {
     r
 }
 
-/// A planar `c × res²` image box-averaged down by `s` (which divides `res`).
-fn shrink(img: &[f32], c: usize, res: usize, s: usize) -> Vec<f32> {
+/// A planar `c × res²` image box-averaged down by `s` (which divides `res`); `s = 1` returns it as is.
+fn shrink(img: Vec<f32>, c: usize, res: usize, s: usize) -> Vec<f32> {
     if s == 1 {
-        return img.to_vec();
+        return img;
     }
     let r = res / s;
     let mut out = vec![0f32; c * r * r];
@@ -117,7 +117,7 @@ type PairTarget = (usize, Vec<f32>, Vec<f32>);
 fn pair_target(clip: &Clip, i: usize, field_res: usize, r: usize, params: &FlowParams) -> (Vec<f32>, Vec<f32>) {
     let res = clip.res as usize;
     let s = res / r;
-    let (f0, f1) = (shrink(&planar(clip.frame(i), res), 3, res, s), shrink(&planar(clip.frame(i + 1), res), 3, res, s));
+    let (f0, f1) = (shrink(planar(clip.frame(i), res), 3, res, s), shrink(planar(clip.frame(i + 1), res), 3, res, s));
     let ff = dis_flow(&f1, &f0, 3, r, r, params);
     let fb = dis_flow(&f0, &f1, 3, r, r, params);
     let (mut flow, weight) = pool(&ff, &consistent(&ff, &fb, r, r), r, field_res);
@@ -331,6 +331,6 @@ mod tests {
         assert_eq!(flow_res(96, 32, 32), 96);
         // Box averaging by 2 of a 4² ramp: each output is the mean of its 2 × 2 block.
         let img: Vec<f32> = (0..16).map(|v| v as f32).collect();
-        assert_eq!(shrink(&img, 1, 4, 2), vec![2.5, 4.5, 10.5, 12.5]);
+        assert_eq!(shrink(img, 1, 4, 2), vec![2.5, 4.5, 10.5, 12.5]);
     }
 }
