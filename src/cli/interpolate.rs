@@ -86,6 +86,10 @@ pub struct InterpolateArgs {
     /// forward–backward check of the flows between them) instead of the (1 − t, t) blend.
     #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().visibility)]
     pub visibility: bool,
+    /// Warp: blend the two warped keys so that their fine texture (skin, hair, grain) keeps
+    /// its energy where they disagree, instead of the plain blend, which halves it mid-way.
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().keep_texture)]
+    pub keep_texture: bool,
     /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
     /// detail, large keeps more of the generated frame.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
@@ -134,7 +138,13 @@ impl InterpolateArgs {
 
     /// The warp settings the flags give.
     fn warp(&self) -> WarpOptions {
-        WarpOptions { refine: self.refine, sampling: self.sampling, visibility: self.visibility, ..WarpOptions::default() }
+        WarpOptions {
+            refine: self.refine,
+            sampling: self.sampling,
+            visibility: self.visibility,
+            keep_texture: self.keep_texture,
+            ..WarpOptions::default()
+        }
     }
 
     /// The manifold-path settings the flags give.

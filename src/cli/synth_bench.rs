@@ -41,6 +41,10 @@ pub struct BenchSynthArgs {
     /// Time the stages at 128² and 256².
     #[arg(long)]
     pub timing: bool,
+    /// Only the rows whose name contains one of these (comma-separated; the flow row, the
+    /// reference, is always kept).
+    #[arg(long, value_delimiter = ',')]
+    pub rows: Vec<String>,
     /// Also print every gap's PSNR per method.
     #[arg(long)]
     pub per_gap: bool,
@@ -89,6 +93,9 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
     let lambdas: Vec<f32> = args.lambdas.split(',').map(|s| s.trim().parse::<f32>()).collect::<Result<_, _>>()?;
     let plain =
         |name: &str, method: Method| Variant { name: name.into(), method, detail: DetailParams::default(), warp: WarpOptions::PLAIN };
+    // The default warp before the texture-preserving blend, without ρ: the rows below add one
+    // option each to it.
+    let bspline = WarpOptions { refiner: false, keep_texture: false, ..WarpOptions::default() };
     let mut variants = vec![
         plain("flow (DIS, Super SloMo)", Method::Flow),
         plain("crossfade", Method::Crossfade),
@@ -100,12 +107,17 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
             warp: WarpOptions { refine: true, sampling: Sampling::Bicubic, ..WarpOptions::PLAIN },
             ..plain("warp + flow, bicubic", Method::Warp)
         },
-        Variant { warp: WarpOptions { refiner: false, ..WarpOptions::default() }, ..plain("warp + flow, B-spline", Method::Warp) },
-        Variant { warp: WarpOptions { visibility: true, ..WarpOptions::default() }, ..plain("  + visibility weights", Method::Warp) },
-        Variant { warp: WarpOptions { pixel_trust: true, ..WarpOptions::default() }, ..plain("  + per-pixel trusted flow", Method::Warp) },
+        Variant { warp: bspline, ..plain("warp + flow, B-spline", Method::Warp) },
+        Variant { warp: WarpOptions { visibility: true, ..bspline }, ..plain("  + visibility weights", Method::Warp) },
+        Variant { warp: WarpOptions { pixel_trust: true, ..bspline }, ..plain("  + per-pixel trusted flow", Method::Warp) },
+        Variant { warp: WarpOptions { keep_texture: true, ..bspline }, ..plain("  + keep texture (default)", Method::Warp) },
+        Variant {
+            warp: WarpOptions { keep_texture: true, visibility: true, ..bspline },
+            ..plain("  + keep texture, visibility", Method::Warp)
+        },
     ];
     if model.refiner.is_some() {
-        variants.push(Variant { warp: WarpOptions::default(), ..plain("  + refiner ρ (default)", Method::Warp) });
+        variants.push(Variant { warp: WarpOptions::default(), ..plain("  + keep texture, refiner ρ", Method::Warp) });
     }
     // Detail transfer on the warp's structure (the default warp), at each λ; then its ablations.
     let on_warp = |name: String, detail: DetailParams| Variant { detail, warp: WarpOptions::default(), ..plain(&name, Method::Detail) };
@@ -131,6 +143,9 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         variants.push(Variant { detail, ..plain(&format!("detail on gan, manifold λ={mid}"), Method::Detail) });
         let detail = DetailParams { lambda: mid, align: Align::Manifold, trust: false, dissolve: 1, ..on_gan };
         variants.push(Variant { detail, ..plain(&format!("  paper (no trust/dissolve) λ={mid}"), Method::Detail) });
+    }
+    if !args.rows.is_empty() {
+        variants.retain(|v| v.method == Method::Flow || args.rows.iter().any(|r| v.name.contains(r.as_str())));
     }
     // scores[variant][gap]
     let mut scores = vec![vec![GapScore::default(); gaps.len()]; variants.len()];

@@ -84,6 +84,9 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                 })
                 .response
                 .on_hover_text("How the keys are resampled: bicubic and B-spline keep more of their fine detail (on the CPU)");
+            ui.checkbox(&mut s.warp.keep_texture, "keep texture").on_hover_text(
+                "Blend the two keys so that skin, hair and grain keep their contrast mid-way instead of fading (slightly less exact)",
+            );
         })
         .response
         .on_disabled_hover_text("only the warp method and detail transfer on the warp warp the keys");

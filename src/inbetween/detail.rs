@@ -14,6 +14,7 @@ use super::{generate, split, timed, Render, Span, StageTimes, SynthError};
 use crate::model::warp::warp_cpu;
 use crate::model::Model;
 use crate::pixels::planar;
+use crate::synth::texture::box_blur;
 use crate::synth::{blend, flow, knn, select};
 use crate::video::Clip;
 
@@ -269,48 +270,9 @@ pub fn trusted(candidate: &[f32], target: &[f32], res: usize) -> Vec<f32> {
     candidate.iter().zip(target).enumerate().map(|(q, (c, t))| trust[q % hw] * c + (1.0 - trust[q % hw]) * t).collect()
 }
 
-/// Separable box blur of one channel (`h × w`) with radius `r`, the window clipped at the
-/// borders (each output the mean of the pixels inside).
-pub(super) fn box_blur(img: &[f32], h: usize, w: usize, r: usize) -> Vec<f32> {
-    let pass = |src: &[f32], n: usize, m: usize, at: &dyn Fn(usize, usize) -> usize| -> Vec<f32> {
-        // n lines of m samples; at(line, k) is the index of sample k of a line.
-        let mut out = vec![0.0f32; src.len()];
-        for line in 0..n {
-            let mut prefix = vec![0.0f64; m + 1];
-            for k in 0..m {
-                prefix[k + 1] = prefix[k] + f64::from(src[at(line, k)]);
-            }
-            for k in 0..m {
-                let (a, b) = (k.saturating_sub(r), (k + r + 1).min(m));
-                out[at(line, k)] = ((prefix[b] - prefix[a]) / (b - a) as f64) as f32;
-            }
-        }
-        out
-    };
-    let rows = pass(img, h, w, &|y, x| y * w + x);
-    pass(&rows, w, h, &|x, y| y * w + x)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn box_blur_is_the_brute_force_window_mean() {
-        let (h, w, r) = (5, 7, 2);
-        let img: Vec<f32> = (0..h * w).map(|i| ((i * 37) % 11) as f32).collect();
-        let got = box_blur(&img, h, w, r);
-        for y in 0..h {
-            for x in 0..w {
-                // Separable clipped windows: the mean over rows of the row means.
-                let ys = y.saturating_sub(r)..(y + r + 1).min(h);
-                let xs = x.saturating_sub(r)..(x + r + 1).min(w);
-                let rows: Vec<f32> = ys.map(|yy| xs.clone().map(|xx| img[yy * w + xx]).sum::<f32>() / xs.len() as f32).collect();
-                let want = rows.iter().sum::<f32>() / rows.len() as f32;
-                assert!((got[y * w + x] - want).abs() < 1e-4, "({y}, {x}): {} vs {want}", got[y * w + x]);
-            }
-        }
-    }
 
     #[test]
     fn trust_keeps_aligned_detail_and_drops_a_misplaced_patch() {

@@ -15,6 +15,7 @@ use crate::model::warp::{warp_bicubic_cpu, warp_bspline_cpu};
 use crate::model::{Model, ModelError};
 use crate::pixels::planar;
 use crate::synth::flow::{dis_flow, FlowParams};
+use crate::synth::texture::{box_blur, preserving_blend};
 
 /// Frames between keys `a` and `b` at times `ts` on the straight line (planar f32, model
 /// resolution), warped on the CPU.
@@ -62,18 +63,36 @@ pub struct WarpOptions {
     /// Correct the blend by the model's refiner ρ when it has one
     /// ([`crate::model::refiner`]).
     pub refiner: bool,
+    /// Blend the two warped keys so that their fine texture keeps its energy where they
+    /// disagree ([`preserving_blend`]) instead of the plain blend, which halves it.
+    pub keep_texture: bool,
 }
 
 impl Default for WarpOptions {
     fn default() -> Self {
-        Self { refine: true, trusted: false, sampling: Sampling::Bspline, visibility: false, pixel_trust: false, refiner: true }
+        Self {
+            refine: true,
+            trusted: false,
+            sampling: Sampling::Bspline,
+            visibility: false,
+            pixel_trust: false,
+            refiner: true,
+            keep_texture: true,
+        }
     }
 }
 
 impl WarpOptions {
     /// The paper's warp: no refinement, bilinear.
-    pub const PLAIN: Self =
-        Self { refine: false, trusted: false, sampling: Sampling::Bilinear, visibility: false, pixel_trust: false, refiner: false };
+    pub const PLAIN: Self = Self {
+        refine: false,
+        trusted: false,
+        sampling: Sampling::Bilinear,
+        visibility: false,
+        pixel_trust: false,
+        refiner: false,
+        keep_texture: false,
+    };
 }
 
 /// How the warp resamples the keys.
@@ -151,6 +170,8 @@ pub struct WarpPart {
     pub t: f32,
     /// Per-pixel weight of `b` (`res × res`), where visibility weights are on; else t.
     pub weight_b: Option<Vec<f32>>,
+    /// Blend by [`preserving_blend`] (the warp option `keep_texture`).
+    pub keep_texture: bool,
 }
 
 impl WarpPart {
@@ -158,6 +179,13 @@ impl WarpPart {
     /// t = 0 or 1.
     pub fn blend(&self) -> Vec<f32> {
         let t = self.t;
+        if self.keep_texture && t > 0.0 && t < 1.0 {
+            let res = (self.a.len() / 3).isqrt();
+            return match &self.weight_b {
+                None => preserving_blend(&self.a, &self.b, 3, res, res, &|_| t),
+                Some(w) => preserving_blend(&self.a, &self.b, 3, res, res, &|p| w[p]),
+            };
+        }
         match &self.weight_b {
             None => self.a.iter().zip(&self.b).map(|(p, q)| (1.0 - t) * p + t * q).collect(),
             Some(w) => {
@@ -189,7 +217,7 @@ pub fn visibility(ab: &[f32], ba: &[f32], res: usize, t: f32) -> Vec<f32> {
 /// A pass/fail mask (`res × res`) as 0/1, averaged over a clipped square window of `radius`.
 fn soft_mask(mask: &[bool], res: usize, radius: usize) -> Vec<f32> {
     let ones: Vec<f32> = mask.iter().map(|&ok| f32::from(u8::from(ok))).collect();
-    super::detail::box_blur(&ones, res, res, radius)
+    box_blur(&ones, res, res, radius)
 }
 
 /// The [`WarpPart`]s of `span`, in order (see [`along_with`]).
@@ -236,7 +264,7 @@ fn for_each_part(
         let fields: Vec<f32> = model.fields(&chunk.concat())?.flatten_all()?.to_vec1()?;
         for (i, &t) in tchunk.iter().enumerate() {
             if t == 0.0 || t == 1.0 {
-                each(WarpPart { a: fa.clone(), b: fb.clone(), t, weight_b: None });
+                each(WarpPart { a: fa.clone(), b: fb.clone(), t, weight_b: None, keep_texture: opts.keep_texture });
                 continue;
             }
             let xt = &fields[i * fsize..(i + 1) * fsize];
@@ -250,7 +278,7 @@ fn for_each_part(
                 let back = (opts.trusted || opts.visibility || opts.pixel_trust).then(|| dis_flow(&wb, &wa, 3, res, res, flow));
                 if let (true, Some(back)) = (opts.pixel_trust, &back) {
                     let radius = (res / 32).max(1);
-                    let soft = super::detail::box_blur(&soft_mask(&consistent(&r, back, res, res), res, radius), res, res, radius);
+                    let soft = box_blur(&soft_mask(&consistent(&r, back, res, res), res, radius), res, res, radius);
                     let hw = res * res;
                     r.iter_mut().enumerate().for_each(|(i, v)| *v *= soft[i % hw]);
                 }
@@ -272,7 +300,7 @@ fn for_each_part(
                 ua = compose(&ua, -t)?;
                 ub = compose(&ub, 1.0 - t)?;
             }
-            each(WarpPart { a: sample(&fa, &ua)?, b: sample(&fb, &ub)?, t, weight_b });
+            each(WarpPart { a: sample(&fa, &ua)?, b: sample(&fb, &ub)?, t, weight_b, keep_texture: opts.keep_texture });
         }
     }
     Ok(())

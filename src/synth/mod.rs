@@ -8,3 +8,4 @@ pub mod flow;
 pub mod knn;
 pub mod metrics;
 pub mod select;
+pub mod texture;

@@ -1,0 +1,173 @@
+//! Blending two aligned frames without washing out their texture.
+//!
+//! A (1 − w, w) blend of two images keeps their low frequencies but not their fine detail
+//! where the two disagree: two uncorrelated textures of equal variance v blend to
+//! ((1 − w)² + w²)·v, half of it at w = ½ (skin, hair and sensor grain turn to wax, the
+//! in-between looks softer than the footage). [`preserving_blend`] rescales the blend's fine
+//! band, pixel by pixel, so that its local energy is the interpolated energy
+//! (1 − w)·v_A + w·v_B, the variance-preserving blend of by-example texture synthesis
+//! (Heitz & Neyret 2018) made local: where the two frames agree the blend already has that
+//! energy and nothing changes; where their detail is uncorrelated it is brought back.
+
+/// Radius of the box mean that splits a frame into its low pass and its fine band.
+pub const BAND_RADIUS: usize = 1;
+/// Radius of the window over which the fine band's local energy and correlation are measured.
+pub const STATS_RADIUS: usize = 2;
+/// The largest gain applied to the blend's fine band (√2 restores uncorrelated detail at
+/// w = ½; anticorrelated detail could ask for more, which would only amplify a misalignment).
+pub const MAX_GAIN: f32 = 1.5;
+
+/// (1 − w)·a + w·b for planar `c × h × w` images, with w = `weight_b(p)` at pixel p, and the
+/// fine band of the blend scaled by g = √(((1 − w)·v_a + w·v_b) ÷ v_blend) ∈ [1, [`MAX_GAIN`]]:
+/// v_a, v_b the local energies of a's and b's fine bands (summed over channels, one gain per
+/// pixel so that colours do not shift), v_blend that of the plain blend's. Values clamped to
+/// [0, 1]. A weight of 0 or 1 gives that image.
+pub fn preserving_blend(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, weight_b: &dyn Fn(usize) -> f32) -> Vec<f32> {
+    let hw = h * w;
+    let band = |img: &[f32], ch: usize| -> Vec<f32> {
+        let plane = &img[ch * hw..(ch + 1) * hw];
+        plane.iter().zip(box_blur(plane, h, w, BAND_RADIUS)).map(|(v, low)| v - low).collect()
+    };
+    let bands: Vec<(Vec<f32>, Vec<f32>)> = (0..c).map(|ch| (band(a, ch), band(b, ch))).collect();
+    let (mut va, mut vb, mut cab) = (vec![0.0f32; hw], vec![0.0f32; hw], vec![0.0f32; hw]);
+    for (ha, hb) in &bands {
+        for p in 0..hw {
+            va[p] += ha[p] * ha[p];
+            vb[p] += hb[p] * hb[p];
+            cab[p] += ha[p] * hb[p];
+        }
+    }
+    let (va, vb, cab) = (box_blur(&va, h, w, STATS_RADIUS), box_blur(&vb, h, w, STATS_RADIUS), box_blur(&cab, h, w, STATS_RADIUS));
+    let mut out = vec![0.0f32; c * hw];
+    for p in 0..hw {
+        let wb = weight_b(p);
+        let wa = 1.0 - wb;
+        let blended = wa * wa * va[p] + wb * wb * vb[p] + 2.0 * wa * wb * cab[p];
+        let wanted = wa * va[p] + wb * vb[p];
+        let gain = if blended > 1e-12 { (wanted / blended).sqrt().clamp(1.0, MAX_GAIN) } else { 1.0 };
+        for (ch, (ha, hb)) in bands.iter().enumerate() {
+            let q = ch * hw + p;
+            let plain = wa * a[q] + wb * b[q];
+            out[q] = (plain + (gain - 1.0) * (wa * ha[p] + wb * hb[p])).clamp(0.0, 1.0);
+        }
+    }
+    out
+}
+
+/// Separable box blur of one channel (`h × w`) with radius `r`, the window clipped at the
+/// borders (each output the mean of the pixels inside).
+pub fn box_blur(img: &[f32], h: usize, w: usize, r: usize) -> Vec<f32> {
+    let pass = |src: &[f32], n: usize, m: usize, at: &dyn Fn(usize, usize) -> usize| -> Vec<f32> {
+        // n lines of m samples; at(line, k) is the index of sample k of a line.
+        let mut out = vec![0.0f32; src.len()];
+        let mut prefix = vec![0.0f64; m + 1];
+        for line in 0..n {
+            for k in 0..m {
+                prefix[k + 1] = prefix[k] + f64::from(src[at(line, k)]);
+            }
+            for k in 0..m {
+                let (a, b) = (k.saturating_sub(r), (k + r + 1).min(m));
+                out[at(line, k)] = ((prefix[b] - prefix[a]) / (b - a) as f64) as f32;
+            }
+        }
+        out
+    };
+    let rows = pass(img, h, w, &|y, x| y * w + x);
+    pass(&rows, w, h, &|x, y| y * w + x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::metrics::sharpness;
+
+    #[test]
+    fn box_blur_is_the_brute_force_window_mean() {
+        let (h, w, r) = (5, 7, 2);
+        let img: Vec<f32> = (0..h * w).map(|i| ((i * 37) % 11) as f32).collect();
+        let got = box_blur(&img, h, w, r);
+        for y in 0..h {
+            for x in 0..w {
+                // Separable clipped windows: the mean over rows of the row means.
+                let ys = y.saturating_sub(r)..(y + r + 1).min(h);
+                let xs = x.saturating_sub(r)..(x + r + 1).min(w);
+                let rows: Vec<f32> = ys.map(|yy| xs.clone().map(|xx| img[yy * w + xx]).sum::<f32>() / xs.len() as f32).collect();
+                let want = rows.iter().sum::<f32>() / rows.len() as f32;
+                assert!((got[y * w + x] - want).abs() < 1e-4, "({y}, {x}): {} vs {want}", got[y * w + x]);
+            }
+        }
+    }
+
+    /// Grey 0.5 plus independent uniform noise of amplitude `amp` (a texture), 3 channels.
+    fn grain(seed: u64, amp: f32, n: usize) -> Vec<f32> {
+        let mut s = seed;
+        (0..3 * n)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                0.5 + amp * (((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5)
+            })
+            .collect()
+    }
+
+    fn plain(a: &[f32], b: &[f32], t: f32) -> Vec<f32> {
+        a.iter().zip(b).map(|(p, q)| (1.0 - t) * p + t * q).collect()
+    }
+
+    #[test]
+    fn agreeing_frames_blend_as_the_plain_blend_and_the_ends_are_the_frames() {
+        let (h, w) = (24, 20);
+        let a = grain(1, 0.2, h * w);
+        // b = a plus a smooth ramp: identical detail, different low pass.
+        let b: Vec<f32> = a.iter().enumerate().map(|(q, v)| v + 0.002 * ((q % w) as f32)).collect();
+        for t in [0.25f32, 0.5, 0.8] {
+            let got = preserving_blend(&a, &b, 3, h, w, &|_| t);
+            for (g, p) in got.iter().zip(plain(&a, &b, t)) {
+                assert!((g - p).abs() < 1e-4, "t {t}: {g} vs {p}");
+            }
+        }
+        assert_eq!(preserving_blend(&a, &b, 3, h, w, &|_| 0.0), a);
+        assert_eq!(preserving_blend(&a, &b, 3, h, w, &|_| 1.0).iter().zip(&b).filter(|(g, v)| (*g - *v).abs() > 1e-6).count(), 0);
+    }
+
+    #[test]
+    fn uncorrelated_texture_keeps_its_sharpness_and_its_mean() {
+        let (h, w) = (64, 64);
+        let n = h * w;
+        let (a, b) = (grain(7, 0.2, n), grain(99, 0.2, n));
+        let keys = 0.5 * (sharpness(&a, 3, h, w) + sharpness(&b, 3, h, w));
+        let lin = plain(&a, &b, 0.5);
+        let got = preserving_blend(&a, &b, 3, h, w, &|_| 0.5);
+        // The plain blend of independent grain keeps half its Laplacian variance; the
+        // preserving blend brings it back near 1 (√2 on the fine band).
+        let (s_lin, s_got) = (sharpness(&lin, 3, h, w) / keys, sharpness(&got, 3, h, w) / keys);
+        assert!((0.4..0.6).contains(&s_lin), "plain blend {s_lin}");
+        assert!((0.85..1.15).contains(&s_got), "preserving blend {s_got}");
+        let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
+        assert!((mean(&got) - mean(&lin)).abs() < 1e-3, "{} vs {}", mean(&got), mean(&lin));
+        // The low pass (a 9×9 mean) is the plain blend's.
+        for ch in 0..3 {
+            let low = |v: &[f32]| box_blur(&v[ch * n..(ch + 1) * n], h, w, 4);
+            let worst = low(&got).iter().zip(low(&lin)).map(|(g, l)| (g - l).abs()).fold(0.0f32, f32::max);
+            assert!(worst < 0.01, "low pass moved by {worst}");
+        }
+    }
+
+    #[test]
+    fn the_gain_follows_the_per_pixel_weight() {
+        let (h, w) = (32, 32);
+        let n = h * w;
+        let (a, b) = (grain(3, 0.2, n), grain(4, 0.2, n));
+        // Left half weight 0 (exactly a), right half ½ (texture restored).
+        let weight = |p: usize| if p % w < w / 2 { 0.0 } else { 0.5 };
+        let got = preserving_blend(&a, &b, 3, h, w, &weight);
+        for p in (0..n).filter(|p| p % w < w / 2) {
+            assert!((got[p] - a[p]).abs() < 1e-6);
+        }
+        let energy = |v: &[f32]| -> f64 {
+            let hb: Vec<f32> = v[..n].iter().zip(box_blur(&v[..n], h, w, BAND_RADIUS)).map(|(x, l)| x - l).collect();
+            (0..n).filter(|p| p % w >= w / 2 + 3).map(|p| f64::from(hb[p]).powi(2)).sum()
+        };
+        let ratio = energy(&got) / energy(&plain(&a, &b, 0.5));
+        assert!((1.6..2.3).contains(&ratio), "fine-band energy ×{ratio}, want ≈ 2");
+    }
+}
