@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::Args;
 
 use chad::gpu::{Backend, GpuContext};
-use chad::inbetween::warp::{Sampling, WarpOptions};
+use chad::inbetween::warp::{Motion, Sampling, WarpOptions};
 use chad::inbetween::{Align, DetailParams, Method, Structure};
 use chad::keys::{self, Keyframe};
 use chad::model::Model;
@@ -73,8 +73,15 @@ pub struct InterpolateArgs {
     /// --lambda), `flow` (optical flow between the keys) or `crossfade` (a plain dissolve).
     #[arg(long, value_enum, default_value_t = Method::default())]
     pub method: Method,
-    /// Warp: refine the manifold's alignment of the two keys by optical flow (DIS between the
-    /// warped keys): right on fast moves the learned field misses; `false` is the paper's warp.
+    /// Warp: where the motion comes from: `flow` (optical flow between the keys plus the
+    /// manifold's bend, its departure from a straight line; robust where the manifold has not
+    /// learned the motion) or `manifold` (the manifold's own field, the paper's warp, refined
+    /// by --refine).
+    #[arg(long, value_enum, default_value_t = WarpOptions::default().motion)]
+    pub motion: Motion,
+    /// Warp, with --motion manifold: refine the manifold's alignment of the two keys by optical
+    /// flow (DIS between the warped keys): right on fast moves the learned field misses;
+    /// `false` is the paper's warp.
     #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().refine)]
     pub refine: bool,
     /// Warp: how the keys are resampled: `bilinear` (the paper's; on the GPU with --gpu),
@@ -82,7 +89,7 @@ pub struct InterpolateArgs {
     /// last two on the CPU.
     #[arg(long, value_enum, default_value_t = WarpOptions::default().sampling)]
     pub sampling: Sampling,
-    /// Warp, with --refine: per-pixel visibility weights for the two keys (from the
+    /// Warp, with --motion manifold --refine: per-pixel visibility weights for the two keys (from the
     /// forward–backward check of the flows between them) instead of the (1 − t, t) blend.
     #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().visibility)]
     pub visibility: bool,
@@ -139,6 +146,7 @@ impl InterpolateArgs {
     /// The warp settings the flags give.
     fn warp(&self) -> WarpOptions {
         WarpOptions {
+            motion: self.motion,
             refine: self.refine,
             sampling: self.sampling,
             visibility: self.visibility,

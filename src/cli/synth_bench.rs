@@ -13,7 +13,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use chad::inbetween::warp::{Sampling, WarpOptions};
+use chad::inbetween::warp::{Motion, Sampling, WarpOptions};
 use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes, Structure};
 use chad::keys::{self, Key};
 use chad::model::gan::{Generator, GeneratorConfig};
@@ -93,9 +93,10 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
     let lambdas: Vec<f32> = args.lambdas.split(',').map(|s| s.trim().parse::<f32>()).collect::<Result<_, _>>()?;
     let plain =
         |name: &str, method: Method| Variant { name: name.into(), method, detail: DetailParams::default(), warp: WarpOptions::PLAIN };
-    // The default warp before the texture-preserving blend, without ρ: the rows below add one
-    // option each to it.
-    let bspline = WarpOptions { refiner: false, keep_texture: false, ..WarpOptions::default() };
+    // The manifold's own motion (the default before the flow base), plain blend, without ρ:
+    // the rows below it add one option each.
+    let manifold = WarpOptions { motion: Motion::Manifold, refiner: false, keep_texture: false, ..WarpOptions::default() };
+    let by_flow = WarpOptions { refiner: false, ..WarpOptions::default() };
     let mut variants = vec![
         plain("flow (DIS, Super SloMo)", Method::Flow),
         plain("crossfade", Method::Crossfade),
@@ -107,14 +108,13 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
             warp: WarpOptions { refine: true, sampling: Sampling::Bicubic, ..WarpOptions::PLAIN },
             ..plain("warp + flow, bicubic", Method::Warp)
         },
-        Variant { warp: bspline, ..plain("warp + flow, B-spline", Method::Warp) },
-        Variant { warp: WarpOptions { visibility: true, ..bspline }, ..plain("  + visibility weights", Method::Warp) },
-        Variant { warp: WarpOptions { pixel_trust: true, ..bspline }, ..plain("  + per-pixel trusted flow", Method::Warp) },
-        Variant { warp: WarpOptions { keep_texture: true, ..bspline }, ..plain("  + keep texture (default)", Method::Warp) },
-        Variant {
-            warp: WarpOptions { keep_texture: true, visibility: true, ..bspline },
-            ..plain("  + keep texture, visibility", Method::Warp)
-        },
+        Variant { warp: manifold, ..plain("warp + flow, B-spline", Method::Warp) },
+        Variant { warp: WarpOptions { visibility: true, ..manifold }, ..plain("  + visibility weights", Method::Warp) },
+        Variant { warp: WarpOptions { pixel_trust: true, ..manifold }, ..plain("  + per-pixel trusted flow", Method::Warp) },
+        Variant { warp: WarpOptions { keep_texture: true, ..manifold }, ..plain("  + keep texture", Method::Warp) },
+        Variant { warp: WarpOptions { keep_texture: false, ..by_flow }, ..plain("flow + manifold bend, B-spline", Method::Warp) },
+        Variant { warp: by_flow, ..plain("  + keep texture (default)", Method::Warp) },
+        Variant { warp: WarpOptions { bend: false, ..by_flow }, ..plain("  without the bend", Method::Warp) },
     ];
     if model.refiner.is_some() {
         variants.push(Variant { warp: WarpOptions::default(), ..plain("  + keep texture, refiner ρ", Method::Warp) });
@@ -239,8 +239,21 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let ts: Vec<f32> = (1..=count).map(|i| i as f32 / (count + 1) as f32).collect();
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
     let span = Span { a: &ka, b: &kb, codes: &codes, ts: &ts };
-    let mut warp_times = StageTimes::default();
-    synthesize(&model, &Render::new(Method::Warp), &span, &mut warp_times)?;
+    // The warp method: one warm-up run, then the median of five (this machine is noisy).
+    let time_warp = |warp: WarpOptions| -> anyhow::Result<StageTimes> {
+        let how = Render { warp, ..Render::new(Method::Warp) };
+        synthesize(&model, &how, &span, &mut StageTimes::default())?;
+        let mut runs = Vec::new();
+        for _ in 0..5 {
+            let mut t = StageTimes::default();
+            synthesize(&model, &how, &span, &mut t)?;
+            runs.push(t);
+        }
+        runs.sort_by(|a, b| (a.decoder + a.warp).total_cmp(&(b.decoder + b.warp)));
+        Ok(runs.swap_remove(2))
+    };
+    let warp_times = time_warp(WarpOptions::default())?;
+    let manifold_times = time_warp(WarpOptions { motion: Motion::Manifold, ..WarpOptions::default() })?;
     // One untimed run first: the first pass pays for allocator and thread-pool warm-up.
     let detail = DetailParams { k, align: Align::Flow, structure: Structure::Gan, ..DetailParams::default() };
     let how = Render { method: Method::Detail, detail, frames: Some(&clip), ..Render::default() };
@@ -261,6 +274,11 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
         out.figure("detail_on_gan_stage", per(secs), "ms per in-between", serde_json::json!({ "res": res, "stage": stage, "k": k }));
     }
     out.figure("warp_method", per(warp_times.decoder + warp_times.warp), "ms per in-between", serde_json::json!({ "res": res }));
+    let manifold_ms = per(manifold_times.decoder + manifold_times.warp);
+    out.say(format!(
+        "{res}²: warp method with the manifold's own motion refined by flow (--motion manifold): {manifold_ms:.1} ms per in-between"
+    ));
+    out.figure("warp_method_manifold_motion", manifold_ms, "ms per in-between", serde_json::json!({ "res": res }));
     // The detail default: on the warp's structure (no γ), manifold-aligned neighbours.
     let on_warp =
         Render { method: Method::Detail, detail: DetailParams { k, ..DetailParams::default() }, frames: Some(&clip), ..Render::default() };

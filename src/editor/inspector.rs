@@ -4,7 +4,7 @@
 use super::actions::Action;
 use super::dialogs::Pick;
 use super::EditorApp;
-use crate::inbetween::warp::Sampling;
+use crate::inbetween::warp::{Motion, Sampling};
 use crate::inbetween::{Align, Method, Structure};
 use crate::path::{Ease, PathKind};
 use crate::project::{Command, Synthesis};
@@ -73,8 +73,21 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         ui.label("Warp");
         let before = s.warp;
         ui.add_enabled_ui(warp, |ui| {
-            ui.checkbox(&mut s.warp.refine, "refine by optical flow")
-                .on_hover_text("Optical flow corrects what the learned field misses: sharper, right on fast moves (slower to compute)");
+            egui::ComboBox::from_id_salt("motion")
+                .selected_text(s.warp.motion.label())
+                .show_ui(ui, |ui| {
+                    for m in Motion::ALL {
+                        ui.selectable_value(&mut s.warp.motion, m, m.label());
+                    }
+                })
+                .response
+                .on_hover_text(
+                    "Where the motion comes from: optical flow between the keys bent by the manifold (robust, fast), \
+                     or the manifold's own field (the paper's warp)",
+                );
+            ui.add_enabled(s.warp.motion == Motion::Manifold, egui::Checkbox::new(&mut s.warp.refine, "refine"))
+                .on_hover_text("Optical flow corrects what the learned field misses: right on fast moves (slower to compute)")
+                .on_disabled_hover_text("only the manifold's own field is refined by flow");
             egui::ComboBox::from_id_salt("sampling")
                 .selected_text(s.warp.sampling.label())
                 .show_ui(ui, |ui| {

@@ -1,7 +1,9 @@
 //! `warp`: interpolation between keyframes by the manifold (paper §3.2): keyframes are
 //! embedded in Z, a path z(t) gives the fields x(t), and each in-between is the t-weighted
 //! blend of both keyframes warped onto it:
-//! f(t) = (1 − t)·D(f_A, x(t) − x_A) + t·D(f_B, x(t) − x_B).
+//! f(t) = (1 − t)·D(f_A, x(t) − x_A) + t·D(f_B, x(t) − x_B) (the paper's, [`Motion::Manifold`]).
+//! By default ([`Motion::Flow`]) the motion between the keys is optical flow's and the
+//! manifold adds its bend, the part of x(t) that is not a straight line between the keys.
 //!
 //! In-between k of N stands at t = k/(N + 1). [`interpolate`] is the straight line; [`along`]
 //! takes any path (the points z and weights t come from `crate::path`). Everything here is
@@ -40,24 +42,28 @@ pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f3
     along_with(model, span, backend, &WarpOptions::default(), &FlowParams::default())
 }
 
-/// How the warp method resamples and refines. The default refines by flow and samples by cubic
-/// B-spline interpolation: on the held-out gaps of the demo and of a second clip it is never far
-/// below DIS flow, and B-spline keeps 4–5 points more of the true frames' sharpness than
-/// Catmull–Rom for 0.01–0.04 dB (README, method table).
+/// How the warp method moves, resamples and blends the keys. The default: flow motion with the
+/// manifold's bend, cubic B-spline sampling and the texture-preserving blend. On held-out gaps
+/// of three recordings (README, method table) it stays within 0.1–0.3 dB of DIS flow, or
+/// above it, where the manifold's own field loses up to 0.65 dB on the clip with the most
+/// motion, at 0.91–0.96 of the true frames' sharpness.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct WarpOptions {
-    /// Refine the manifold's alignment of the two keys by optical flow (see [`along_with`]).
+    /// Where the motion between the keys comes from (see [`along_with`]).
+    pub motion: Motion,
+    /// With [`Motion::Manifold`]: refine the manifold's alignment of the two keys by optical
+    /// flow (see [`along_with`]).
     pub refine: bool,
-    /// With `refine`: follow the residual flow only as far as it passes the forward–backward
+    /// With `Manifold` and `refine`: follow the residual flow only as far as it passes the forward–backward
     /// check where it moves pixels (the trusted share of those pixels).
     pub trusted: bool,
     /// How the keys are resampled.
     pub sampling: Sampling,
-    /// With `refine`: per-pixel visibility weights for the two keys instead of the uniform
+    /// With `Manifold` and `refine`: per-pixel visibility weights for the two keys instead of the uniform
     /// (1 − t, t) blend (see [`visibility`]).
     pub visibility: bool,
-    /// With `refine`: follow the residual flow only where it passes the forward–backward
+    /// With `Manifold` and `refine`: follow the residual flow only where it passes the forward–backward
     /// check, pixel by pixel (a smoothed mask), instead of everywhere.
     pub pixel_trust: bool,
     /// Correct the blend by the model's refiner ρ when it has one
@@ -66,11 +72,15 @@ pub struct WarpOptions {
     /// Blend the two warped keys so that their fine texture keeps its energy where they
     /// disagree ([`preserving_blend`]) instead of the plain blend, which halves it.
     pub keep_texture: bool,
+    /// With [`Motion::Flow`]: add the manifold's bend (off: the flow method's motion with this
+    /// sampling and blend, the ablation that shows what the manifold adds).
+    pub bend: bool,
 }
 
 impl Default for WarpOptions {
     fn default() -> Self {
         Self {
+            motion: Motion::Flow,
             refine: true,
             trusted: false,
             sampling: Sampling::Bspline,
@@ -78,6 +88,7 @@ impl Default for WarpOptions {
             pixel_trust: false,
             refiner: true,
             keep_texture: true,
+            bend: true,
         }
     }
 }
@@ -85,6 +96,7 @@ impl Default for WarpOptions {
 impl WarpOptions {
     /// The paper's warp: no refinement, bilinear.
     pub const PLAIN: Self = Self {
+        motion: Motion::Manifold,
         refine: false,
         trusted: false,
         sampling: Sampling::Bilinear,
@@ -92,7 +104,35 @@ impl WarpOptions {
         pixel_trust: false,
         refiner: false,
         keep_texture: false,
+        bend: true,
     };
+}
+
+/// Where the warp method's motion between the keys comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Motion {
+    /// Optical flow between the two keys (DIS both ways, Super SloMo's intermediate flows, as
+    /// the flow method) plus the manifold's bend: how far its field x(t) departs from the
+    /// straight line between the keys' fields. Robust where the manifold has not learned the
+    /// motion (the bend is then small), and one pair of flows per segment.
+    #[default]
+    Flow,
+    /// The manifold's field x(t) − x(key) itself (the paper's warp), optionally refined by a
+    /// flow between the two warped keys per in-between (`refine`).
+    Manifold,
+}
+
+impl Motion {
+    pub const ALL: [Motion; 2] = [Motion::Flow, Motion::Manifold];
+
+    /// The name an artist reads in the inspector.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Flow => "flow + manifold bend",
+            Self::Manifold => "manifold field",
+        }
+    }
 }
 
 /// How the warp resamples the keys.
@@ -130,7 +170,18 @@ impl Sampling {
     }
 }
 
-/// [`along`] with options. With `refine`, the two keys warped onto the in-between by the
+/// [`along`] with options.
+///
+/// With [`Motion::Flow`] (the default) the motion is the flow method's: DIS flows both ways
+/// between the keys, F₀₁ and F₁₀, give Super SloMo's flows from the in-between to each key,
+/// F_t→A and F_t→B; the manifold adds its bend d = x(t) − ((1 − t)·x_A + t·x_B), the part of
+/// its motion that a straight line between the keys does not explain (zero on a linear
+/// manifold; a path through Z that follows the data bends the motion with it), composed in
+/// front: each key is sampled at p + d(p) + F_t→key(p + d(p)). Measured on held-out gaps of
+/// three recordings (README), this is never far below flow where the manifold has not learned
+/// the motion, which the manifold's own field is.
+///
+/// With [`Motion::Manifold`] and `refine`, the two keys warped onto the in-between by the
 /// manifold, W_A and W_B, still disagree where the field is wrong; the DIS flow r from W_A to
 /// W_B (W_A(p) ≈ W_B(p + r(p))) measures that residual motion, and the two meet part way:
 /// (1 − t)·W_A(p − t·r(p)) + t·W_B(p + (1 − t)·r(p)). The manifold carries the large, nonlinear
@@ -260,6 +311,8 @@ fn for_each_part(
             Sampling::Bspline => Ok(clamp(warp_bspline_cpu(img, 3, res, res, u))),
         }
     };
+    // With `Motion::Flow`: the keys' flows both ways, once per span.
+    let key_flows = (opts.motion == Motion::Flow).then(|| (dis_flow(&fa, &fb, 3, res, res, flow), dis_flow(&fb, &fa, 3, res, res, flow)));
     for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
         let fields: Vec<f32> = model.fields(&chunk.concat())?.flatten_all()?.to_vec1()?;
         for (i, &t) in tchunk.iter().enumerate() {
@@ -271,7 +324,19 @@ fn for_each_part(
             let mut ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
             let mut ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
             let mut weight_b = None;
-            if opts.refine {
+            if let Some((f01, f10)) = &key_flows {
+                // The in-between's flows to each key, after the manifold's bend
+                // d = x(t) − ((1 − t)·x_A + t·x_B): u(p) = d(p) + F_t→key(p + d(p)).
+                let bend: Vec<f32> =
+                    if opts.bend { (0..fsize).map(|q| xt[q] - ((1.0 - t) * xa[q] + t * xb[q])).collect() } else { vec![0.0; fsize] };
+                let (ft0, ft1) = super::flow::intermediate_flows(f01, f10, t);
+                let after_bend = |f: &[f32]| -> Result<Vec<f32>, ModelError> {
+                    let moved = backend.warp(f, 2, (res, res), &bend, (res, res)).map_err(gpu_err)?;
+                    Ok(bend.iter().zip(&moved).map(|(s, m)| s + m).collect())
+                };
+                ua = after_bend(&ft0)?;
+                ub = after_bend(&ft1)?;
+            } else if opts.refine {
                 let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
                 let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
                 let mut r = dis_flow(&wa, &wb, 3, res, res, flow);
