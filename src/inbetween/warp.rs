@@ -178,8 +178,8 @@ impl Sampling {
 /// its motion that a straight line between the keys does not explain (zero on a linear
 /// manifold; a path through Z that follows the data bends the motion with it), composed in
 /// front: each key is sampled at p + d(p) + F_t→key(p + d(p)). Measured on held-out gaps of
-/// three recordings (README), this is never far below flow where the manifold has not learned
-/// the motion, which the manifold's own field is.
+/// three recordings (README), this stays near flow where the manifold has not learned the
+/// motion, where the manifold's own field falls below it.
 ///
 /// With [`Motion::Manifold`] and `refine`, the two keys warped onto the in-between by the
 /// manifold, W_A and W_B, still disagree where the field is wrong; the DIS flow r from W_A to
@@ -330,12 +330,8 @@ fn for_each_part(
                 let bend: Vec<f32> =
                     if opts.bend { (0..fsize).map(|q| xt[q] - ((1.0 - t) * xa[q] + t * xb[q])).collect() } else { vec![0.0; fsize] };
                 let (ft0, ft1) = super::flow::intermediate_flows(f01, f10, t);
-                let after_bend = |f: &[f32]| -> Result<Vec<f32>, ModelError> {
-                    let moved = backend.warp(f, 2, (res, res), &bend, (res, res)).map_err(gpu_err)?;
-                    Ok(bend.iter().zip(&moved).map(|(s, m)| s + m).collect())
-                };
-                ua = after_bend(&ft0)?;
-                ub = after_bend(&ft1)?;
+                ua = compose(backend, &ft0, &bend, res)?;
+                ub = compose(backend, &ft1, &bend, res)?;
             } else if opts.refine {
                 let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
                 let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
@@ -357,18 +353,21 @@ fn for_each_part(
                     let trust = moving_trust(&r, back, res);
                     r.iter_mut().for_each(|v| *v *= trust);
                 }
-                let compose = |u: &[f32], k: f32| -> Result<Vec<f32>, ModelError> {
-                    let shift: Vec<f32> = r.iter().map(|v| k * v).collect();
-                    let moved = backend.warp(u, 2, (res, res), &shift, (res, res)).map_err(gpu_err)?;
-                    Ok(shift.iter().zip(&moved).map(|(s, m)| s + m).collect())
-                };
-                ua = compose(&ua, -t)?;
-                ub = compose(&ub, 1.0 - t)?;
+                let scaled = |k: f32| -> Vec<f32> { r.iter().map(|v| k * v).collect() };
+                ua = compose(backend, &ua, &scaled(-t), res)?;
+                ub = compose(backend, &ub, &scaled(1.0 - t), res)?;
             }
             each(WarpPart { a: sample(&fa, &ua)?, b: sample(&fb, &ub)?, t, weight_b, keep_texture: opts.keep_texture });
         }
     }
     Ok(())
+}
+
+/// The displacement field `u` (`2 × res × res`) after a shift `s` in front of it:
+/// u′(p) = s(p) + u(p + s(p)), so that one resampling by u′ does both.
+fn compose(backend: &Backend, u: &[f32], shift: &[f32], res: usize) -> Result<Vec<f32>, ModelError> {
+    let moved = backend.warp(u, 2, (res, res), shift, (res, res)).map_err(|e| ModelError::Data(format!("GPU warp: {e}")))?;
+    Ok(shift.iter().zip(&moved).map(|(s, m)| s + m).collect())
 }
 
 /// The share of the pixels that `r` moves by more than half a pixel whose flow passes the
