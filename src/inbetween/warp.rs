@@ -13,7 +13,7 @@ use super::Span;
 use crate::gpu::Backend;
 use crate::keys::Key;
 use crate::model::train::distill::consistent;
-use crate::model::warp::{warp_bicubic_cpu, warp_bspline_cpu};
+use crate::model::warp::{warp_bicubic_cpu, Bspline};
 use crate::model::{Model, ModelError};
 use crate::pixels::planar;
 use crate::synth::flow::{dis_flow, FlowParams};
@@ -303,12 +303,15 @@ fn for_each_part(
     let (xa, xb) = (&key_fields[..fsize], &key_fields[fsize..2 * fsize]);
     let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
     let gpu_err = |e: crate::gpu::GpuError| ModelError::Data(format!("GPU warp: {e}"));
-    let sample = |img: &[f32], u: &[f32]| -> Result<Vec<f32>, ModelError> {
+    // B-spline coefficients of each key, prefiltered once per span.
+    let coeffs = (opts.sampling == Sampling::Bspline).then(|| (Bspline::new(&fa, 3, res, res), Bspline::new(&fb, 3, res, res)));
+    let sample = |key_b: bool, u: &[f32]| -> Result<Vec<f32>, ModelError> {
+        let img = if key_b { &fb } else { &fa };
         let clamp = |v: Vec<f32>| v.into_iter().map(|v| v.clamp(0.0, 1.0)).collect();
-        match opts.sampling {
-            Sampling::Bilinear => backend.warp(img, 3, (res, res), u, (res, res)).map_err(gpu_err),
-            Sampling::Bicubic => Ok(clamp(warp_bicubic_cpu(img, 3, res, res, u))),
-            Sampling::Bspline => Ok(clamp(warp_bspline_cpu(img, 3, res, res, u))),
+        match (opts.sampling, &coeffs) {
+            (Sampling::Bspline, Some((ca, cb))) => Ok(clamp(if key_b { cb } else { ca }.warp(u))),
+            (Sampling::Bicubic, _) => Ok(clamp(warp_bicubic_cpu(img, 3, res, res, u))),
+            _ => backend.warp(img, 3, (res, res), u, (res, res)).map_err(gpu_err),
         }
     };
     // With `Motion::Flow`: the keys' flows both ways, once per span.
@@ -357,7 +360,7 @@ fn for_each_part(
                 ua = compose(backend, &ua, &scaled(-t), res)?;
                 ub = compose(backend, &ub, &scaled(1.0 - t), res)?;
             }
-            each(WarpPart { a: sample(&fa, &ua)?, b: sample(&fb, &ub)?, t, weight_b, keep_texture: opts.keep_texture });
+            each(WarpPart { a: sample(false, &ua)?, b: sample(true, &ub)?, t, weight_b, keep_texture: opts.keep_texture });
         }
     }
     Ok(())

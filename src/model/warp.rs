@@ -109,13 +109,17 @@ fn sample_4x4(
     planes: &[f32],
     (c, h, w): (usize, usize, usize),
     field: &[f32],
-    weights: impl Fn(f32) -> [f32; 4],
-    tap: impl Fn(isize, usize) -> usize,
+    weights: impl Fn(f32) -> [f32; 4] + Sync,
+    tap: impl Fn(isize, usize) -> usize + Sync,
 ) -> Vec<f32> {
+    use rayon::prelude::*;
     let hw = h * w;
     let mut out = vec![0f32; c * hw];
-    for i in 0..h {
-        for j in 0..w {
+    // One output row of one channel per task (rows of a channel are independent).
+    out.par_chunks_mut(w.max(1)).enumerate().for_each(|(line, row_out)| {
+        let (ch, i) = (line / h, line % h);
+        let s = &planes[ch * hw..(ch + 1) * hw];
+        for (j, o) in row_out.iter_mut().enumerate() {
             let p = i * w + j;
             let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
             let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
@@ -123,17 +127,14 @@ fn sample_4x4(
             let (wx, wy) = (weights(px - x0), weights(py - y0));
             let xs = [-1, 0, 1, 2].map(|k| tap(x0 as isize + k, w));
             let ys = [-1, 0, 1, 2].map(|k| tap(y0 as isize + k, h));
-            for ch in 0..c {
-                let s = &planes[ch * hw..(ch + 1) * hw];
-                let mut acc = 0.0;
-                for (ky, &y) in ys.iter().enumerate() {
-                    let row = &s[y * w..(y + 1) * w];
-                    acc += wy[ky] * (wx[0] * row[xs[0]] + wx[1] * row[xs[1]] + wx[2] * row[xs[2]] + wx[3] * row[xs[3]]);
-                }
-                out[ch * hw + p] = acc;
+            let mut acc = 0.0;
+            for (ky, &y) in ys.iter().enumerate() {
+                let row = &s[y * w..(y + 1) * w];
+                acc += wy[ky] * (wx[0] * row[xs[0]] + wx[1] * row[xs[1]] + wx[2] * row[xs[2]] + wx[3] * row[xs[3]]);
             }
+            *o = acc;
         }
-    }
+    });
     out
 }
 
@@ -179,27 +180,48 @@ fn bspline(s: f32) -> [f32; 4] {
 /// boundaries): exact at integer offsets like Catmull–Rom but with a much flatter frequency
 /// response, so a subpixel shift keeps nearly all of the image's fine detail. Inference only.
 pub fn warp_bspline_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> Vec<f32> {
-    assert_eq!(image.len(), c * h * w, "warp_bspline_cpu: image size");
-    assert_eq!(field.len(), 2 * h * w, "warp_bspline_cpu: field size");
-    let hw = h * w;
-    let mut coeffs = image.to_vec();
-    let mut column = vec![0f32; h];
-    for ch in 0..c {
-        let plane = &mut coeffs[ch * hw..(ch + 1) * hw];
-        plane.chunks_exact_mut(w).for_each(bspline_prefilter);
-        for x in 0..w {
-            (0..h).for_each(|y| column[y] = plane[y * w + x]);
-            bspline_prefilter(&mut column);
-            (0..h).for_each(|y| plane[y * w + x] = column[y]);
+    Bspline::new(image, c, h, w).warp(field)
+}
+
+/// An image's cubic B-spline interpolation coefficients, prefiltered once, for warping the
+/// same image by many fields ([`warp_bspline_cpu`] is one `new` and one `warp`).
+#[derive(Debug, Clone)]
+pub struct Bspline {
+    coeffs: Vec<f32>,
+    shape: (usize, usize, usize),
+}
+
+impl Bspline {
+    /// The coefficients of a planar `c × h × w` image.
+    pub fn new(image: &[f32], c: usize, h: usize, w: usize) -> Self {
+        assert_eq!(image.len(), c * h * w, "warp_bspline_cpu: image size");
+        let hw = h * w;
+        let mut coeffs = image.to_vec();
+        let mut column = vec![0f32; h];
+        for ch in 0..c {
+            let plane = &mut coeffs[ch * hw..(ch + 1) * hw];
+            plane.chunks_exact_mut(w).for_each(bspline_prefilter);
+            for x in 0..w {
+                (0..h).for_each(|y| column[y] = plane[y * w + x]);
+                bspline_prefilter(&mut column);
+                (0..h).for_each(|y| plane[y * w + x] = column[y]);
+            }
         }
+        Self { coeffs, shape: (c, h, w) }
     }
-    // Mirror a tap index into 0..n (…, 1, 0, 1, …, n − 2, n − 1, n − 2, …).
-    let mirror = |k: isize, n: usize| -> usize {
-        let n = n as isize;
-        let k = if k < 0 { -k } else { k };
-        (if k >= n { 2 * (n - 1) - k } else { k }).clamp(0, n - 1) as usize
-    };
-    sample_4x4(&coeffs, (c, h, w), field, bspline, mirror)
+
+    /// The image warped by `field` (`2 × h × w`, as [`warp_cpu`]).
+    pub fn warp(&self, field: &[f32]) -> Vec<f32> {
+        let (_, h, w) = self.shape;
+        assert_eq!(field.len(), 2 * h * w, "warp_bspline_cpu: field size");
+        // Mirror a tap index into 0..n (…, 1, 0, 1, …, n − 2, n − 1, n − 2, …).
+        let mirror = |k: isize, n: usize| -> usize {
+            let n = n as isize;
+            let k = if k < 0 { -k } else { k };
+            (if k >= n { 2 * (n - 1) - k } else { k }).clamp(0, n - 1) as usize
+        };
+        sample_4x4(&self.coeffs, self.shape, field, bspline, mirror)
+    }
 }
 
 #[cfg(test)]

@@ -57,23 +57,41 @@ pub fn preserving_blend(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, weig
 /// Separable box blur of one channel (`h × w`) with radius `r`, the window clipped at the
 /// borders (each output the mean of the pixels inside).
 pub fn box_blur(img: &[f32], h: usize, w: usize, r: usize) -> Vec<f32> {
-    let pass = |src: &[f32], n: usize, m: usize, at: &dyn Fn(usize, usize) -> usize| -> Vec<f32> {
-        // n lines of m samples; at(line, k) is the index of sample k of a line.
-        let mut out = vec![0.0f32; src.len()];
-        let mut prefix = vec![0.0f64; m + 1];
-        for line in 0..n {
-            for k in 0..m {
-                prefix[k + 1] = prefix[k] + f64::from(src[at(line, k)]);
-            }
-            for k in 0..m {
-                let (a, b) = (k.saturating_sub(r), (k + r + 1).min(m));
-                out[at(line, k)] = ((prefix[b] - prefix[a]) / (b - a) as f64) as f32;
-            }
+    if h == 0 || w == 0 {
+        return Vec::new();
+    }
+    // Rows: a running window sum along each row.
+    let mut rows = vec![0.0f32; h * w];
+    let mut prefix = vec![0.0f64; w + 1];
+    for (src, dst) in img.chunks_exact(w.max(1)).zip(rows.chunks_exact_mut(w.max(1))) {
+        for k in 0..w {
+            prefix[k + 1] = prefix[k] + f64::from(src[k]);
         }
-        out
-    };
-    let rows = pass(img, h, w, &|y, x| y * w + x);
-    pass(&rows, w, h, &|x, y| y * w + x)
+        for (k, d) in dst.iter_mut().enumerate() {
+            let (a, b) = (k.saturating_sub(r), (k + r + 1).min(w));
+            *d = ((prefix[b] - prefix[a]) / (b - a) as f64) as f32;
+        }
+    }
+    // Columns: the sums of the rows inside the window, kept per column as the window slides
+    // down (whole rows at a time, contiguous), instead of a strided pass per column.
+    let mut out = vec![0.0f32; h * w];
+    let mut acc = vec![0.0f64; w];
+    let add = |acc: &mut [f64], row: &[f32], sign: f64| acc.iter_mut().zip(row).for_each(|(a, &v)| *a += sign * f64::from(v));
+    for y in 0..r.min(h.saturating_sub(1)) + 1 {
+        add(&mut acc, &rows[y * w..(y + 1) * w], 1.0);
+    }
+    for y in 0..h {
+        let (lo, hi) = (y.saturating_sub(r), (y + r).min(h - 1));
+        let n = (hi - lo + 1) as f64;
+        out[y * w..(y + 1) * w].iter_mut().zip(&acc).for_each(|(o, &a)| *o = (a / n) as f32);
+        if y + r + 1 < h {
+            add(&mut acc, &rows[(y + r + 1) * w..(y + r + 2) * w], 1.0);
+        }
+        if y >= r {
+            add(&mut acc, &rows[(y - r) * w..(y - r + 1) * w], -1.0);
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -83,19 +101,22 @@ mod tests {
 
     #[test]
     fn box_blur_is_the_brute_force_window_mean() {
-        let (h, w, r) = (5, 7, 2);
-        let img: Vec<f32> = (0..h * w).map(|i| ((i * 37) % 11) as f32).collect();
-        let got = box_blur(&img, h, w, r);
-        for y in 0..h {
-            for x in 0..w {
-                // Separable clipped windows: the mean over rows of the row means.
-                let ys = y.saturating_sub(r)..(y + r + 1).min(h);
-                let xs = x.saturating_sub(r)..(x + r + 1).min(w);
-                let rows: Vec<f32> = ys.map(|yy| xs.clone().map(|xx| img[yy * w + xx]).sum::<f32>() / xs.len() as f32).collect();
-                let want = rows.iter().sum::<f32>() / rows.len() as f32;
-                assert!((got[y * w + x] - want).abs() < 1e-4, "({y}, {x}): {} vs {want}", got[y * w + x]);
+        // Windows inside, clipped at both ends, wider than the image, and one-pixel images.
+        for (h, w, r) in [(5, 7, 2), (9, 6, 1), (3, 4, 5), (6, 1, 1), (1, 5, 2)] {
+            let img: Vec<f32> = (0..h * w).map(|i| ((i * 37) % 11) as f32).collect();
+            let got = box_blur(&img, h, w, r);
+            for y in 0..h {
+                for x in 0..w {
+                    // Separable clipped windows: the mean over rows of the row means.
+                    let ys = y.saturating_sub(r)..(y + r + 1).min(h);
+                    let xs = x.saturating_sub(r)..(x + r + 1).min(w);
+                    let rows: Vec<f32> = ys.map(|yy| xs.clone().map(|xx| img[yy * w + xx]).sum::<f32>() / xs.len() as f32).collect();
+                    let want = rows.iter().sum::<f32>() / rows.len() as f32;
+                    assert!((got[y * w + x] - want).abs() < 1e-4, "{h}×{w} r {r} ({y}, {x}): {} vs {want}", got[y * w + x]);
+                }
             }
         }
+        assert!(box_blur(&[], 0, 4, 1).is_empty());
     }
 
     /// Grey 0.5 plus independent uniform noise of amplitude `amp` (a texture), 3 channels.
