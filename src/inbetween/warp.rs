@@ -44,9 +44,9 @@ pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f3
 
 /// How the warp method moves, resamples and blends the keys. The default: flow motion with the
 /// manifold's bend, cubic B-spline sampling and the texture-preserving blend. On held-out gaps
-/// of three recordings (README, method table) it stays within 0.1–0.3 dB of DIS flow, or
-/// above it, where the manifold's own field loses up to 0.65 dB on the clip with the most
-/// motion, at 0.91–0.96 of the true frames' sharpness.
+/// of three recordings (README, method table) it stays within 0.25 dB of DIS flow, or above
+/// it, where the manifold's own field falls 0.6 dB below it on the clip with the most motion,
+/// at 0.895–0.99 of the true frames' sharpness.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct WarpOptions {

@@ -4,10 +4,13 @@
 //! where the two disagree: two uncorrelated textures of equal variance v blend to
 //! ((1 − w)² + w²)·v, half of it at w = ½ (skin, hair and sensor grain turn to wax, the
 //! in-between looks softer than the footage). [`preserving_blend`] rescales the blend's fine
-//! band, pixel by pixel, so that its local energy is the interpolated energy
-//! (1 − w)·v_A + w·v_B, the variance-preserving blend of by-example texture synthesis
-//! (Heitz & Neyret 2018) made local: where the two frames agree the blend already has that
-//! energy and nothing changes; where their detail is uncorrelated it is brought back.
+//! band, pixel by pixel, so that its local energy is the keys' interpolated energy, the
+//! variance-preserving blend of by-example texture synthesis (Heitz & Neyret 2018) made
+//! local: where the two frames agree the blend already has that energy and nothing changes;
+//! where their detail is uncorrelated it is brought back. The interpolation is geometric,
+//! v_A^(1 − w)·v_B^w: where both frames carry texture it is the arithmetic one, but where only
+//! one has energy there (an edge that the other frame has elsewhere: a ghost) it asks for
+//! little, so a double edge is not amplified.
 
 /// Radius of the box mean that splits a frame into its low pass and its fine band.
 pub const BAND_RADIUS: usize = 1;
@@ -18,7 +21,7 @@ pub const STATS_RADIUS: usize = 2;
 pub const MAX_GAIN: f32 = 1.5;
 
 /// (1 − w)·a + w·b for planar `c × h × w` images, with w = `weight_b(p)` at pixel p, and the
-/// fine band of the blend scaled by g = √(((1 − w)·v_a + w·v_b) ÷ v_blend) ∈ [1, [`MAX_GAIN`]]:
+/// fine band of the blend scaled by g = √(v_a^(1 − w)·v_b^w ÷ v_blend) ∈ [1, [`MAX_GAIN`]]:
 /// v_a, v_b the local energies of a's and b's fine bands (summed over channels, one gain per
 /// pixel so that colours do not shift), v_blend that of the plain blend's. Values clamped to
 /// [0, 1]. A weight of 0 or 1 gives that image.
@@ -43,7 +46,7 @@ pub fn preserving_blend(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, weig
         let wb = weight_b(p);
         let wa = 1.0 - wb;
         let blended = wa * wa * va[p] + wb * wb * vb[p] + 2.0 * wa * wb * cab[p];
-        let wanted = wa * va[p] + wb * vb[p];
+        let wanted = va[p].max(0.0).powf(wa) * vb[p].max(0.0).powf(wb);
         let gain = if blended > 1e-12 { (wanted / blended).sqrt().clamp(1.0, MAX_GAIN) } else { 1.0 };
         for (ch, (ha, hb)) in bands.iter().enumerate() {
             let q = ch * hw + p;
@@ -171,6 +174,21 @@ mod tests {
             let worst = low(&got).iter().zip(low(&lin)).map(|(g, l)| (g - l).abs()).fold(0.0f32, f32::max);
             assert!(worst < 0.01, "low pass moved by {worst}");
         }
+    }
+
+    #[test]
+    fn a_ghosted_edge_is_not_amplified() {
+        // The same step edge at x = 10 in a and at x = 20 in b over flat grey: mid-way the
+        // blend has both half-height edges, each where only one frame has energy; the
+        // preserving blend leaves them as the plain blend (an arithmetic target would
+        // raise them by √2).
+        let (h, w) = (16, 32);
+        let step = |at: usize| -> Vec<f32> { (0..3 * h * w).map(|q| if q % w >= at { 0.8 } else { 0.2 }).collect() };
+        let (a, b) = (step(10), step(20));
+        let got = preserving_blend(&a, &b, 3, h, w, &|_| 0.5);
+        let lin = plain(&a, &b, 0.5);
+        let worst = got.iter().zip(&lin).map(|(g, l)| (g - l).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "ghost edge changed by {worst}");
     }
 
     #[test]
