@@ -51,47 +51,54 @@ fn flow_refinement_and_the_flow_method_find_the_motion_the_tiny_manifold_misses(
     }
 }
 
-/// The default warp motion is the flow method's plus the manifold's bend: without the bend,
-/// bilinear, with the plain blend, it is the flow method's frame exactly; and between a key and
-/// itself (no flow) it is that key warped by the bend x(t) − ((1 − t)·x_A + t·x_B) alone, the
-/// field computed here from the decoder.
+/// The default warp motion is the flow method's, bent by the manifold where the path leaves
+/// the straight line in Z: without the bend, bilinear, with the plain blend, it is the flow
+/// method's frame exactly; between a key and itself (no flow) on the straight line it is that
+/// key, and on a detour through other codes it is the key warped by the bend
+/// x(z(t)) − x((1 − t)·z_A + t·z_B) alone, the fields computed here from the decoder.
 #[test]
-fn the_flow_motion_is_the_flow_methods_plus_the_manifolds_bend() {
+fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     let (frames, model_path) = common::editor_fixture();
     let (model, _) = Model::load(model_path).expect("model");
     let clip = chad::video::load_clip(frames, &chad::video::Preprocess::default(), true, &mut |_, _| true).expect("clip");
     let key = |i: usize, code: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(code).to_vec() };
     let ts = [0.0f32, 0.3, 0.5, 1.0];
-    let lerp = |a: &Key, b: &Key| -> Vec<Vec<f32>> {
-        ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect()
-    };
+    let lerp = |a: &[f32], b: &[f32], t: f32| -> Vec<f32> { a.iter().zip(b).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
+    let line = |a: &Key, b: &Key| -> Vec<Vec<f32>> { ts.iter().map(|&t| lerp(&a.code, &b.code, t)).collect() };
     let cpu = chad::gpu::Backend::Cpu;
     let flow = FlowParams::default();
     let bare =
         WarpOptions { motion: Motion::Flow, sampling: Sampling::Bilinear, keep_texture: false, refiner: false, ..WarpOptions::default() };
 
     let (a, b) = (key(2, 2), key(6, 6));
-    let codes = lerp(&a, &b);
+    let codes = line(&a, &b);
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
     let unbent = along_with(&model, &span, &cpu, &WarpOptions { bend: false, ..bare }, &flow).expect("no bend");
     let by_flow = synthesize(&model, &Render::new(Method::Flow), &span, &mut StageTimes::default()).expect("flow");
     assert_eq!(unbent, by_flow);
+    // On the straight line the bend is off by definition.
+    assert_eq!(along_with(&model, &span, &cpu, &bare, &flow).expect("on the line"), by_flow);
 
-    // Key 2's pixels at both ends, with the codes of frames 0 and 8: the flows between the
-    // keys vanish and only the bend moves the picture.
+    // Key 2's pixels at both ends, with the codes of frames 0 and 8, and a path through the
+    // codes of frames 3 and 5 instead of the line: the flows between the keys vanish and
+    // only the detour's bend moves the picture.
     let (a, b) = (key(2, 0), key(2, 8));
-    let codes = lerp(&a, &b);
-    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let pixels = planar(&a.pixels, 128);
+    let on_line = line(&a, &b);
+    let span = Span { a: &a, b: &b, codes: &on_line, ts: &ts };
+    let still = along_with(&model, &span, &cpu, &bare, &flow).expect("still");
+    assert!(still.iter().all(|f| mean_abs(f, &pixels) < 1e-4), "a key against itself on the line moved");
+    let detour = vec![a.code.clone(), model.code(3).to_vec(), model.code(5).to_vec(), b.code.clone()];
+    let span = Span { a: &a, b: &b, codes: &detour, ts: &ts };
     let bent = along_with(&model, &span, &cpu, &bare, &flow).expect("bent");
     let res = 128;
     let fsize = 2 * res * res;
-    let all: Vec<f32> = codes.concat();
-    let fields: Vec<f32> = model.fields(&all).expect("fields").flatten_all().expect("flat").to_vec1().expect("vec");
-    let (xa, xb) = (&fields[..fsize], &fields[3 * fsize..]);
-    let pixels = planar(&a.pixels, res);
+    let decode = |codes: &[Vec<f32>]| -> Vec<f32> {
+        model.fields(&codes.concat()).expect("fields").flatten_all().expect("flat").to_vec1().expect("vec")
+    };
+    let (on_path, straight) = (decode(&detour), decode(&on_line));
     for (i, &t) in ts.iter().enumerate().filter(|(_, &t)| t > 0.0 && t < 1.0) {
-        let xt = &fields[i * fsize..(i + 1) * fsize];
-        let bend: Vec<f32> = (0..fsize).map(|q| xt[q] - ((1.0 - t) * xa[q] + t * xb[q])).collect();
+        let bend: Vec<f32> = (i * fsize..(i + 1) * fsize).map(|q| on_path[q] - straight[q]).collect();
         let moved = bend.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
         assert!(moved > 0.05, "t {t}: the bend moves nothing ({moved} px), the test would not see it");
         let want = chad::model::warp::warp_cpu(&pixels, 3, res, res, &bend);

@@ -2,8 +2,8 @@
 //! embedded in Z, a path z(t) gives the fields x(t), and each in-between is the t-weighted
 //! blend of both keyframes warped onto it:
 //! f(t) = (1 − t)·D(f_A, x(t) − x_A) + t·D(f_B, x(t) − x_B) (the paper's, [`Motion::Manifold`]).
-//! By default ([`Motion::Flow`]) the motion between the keys is optical flow's and the
-//! manifold adds its bend, the part of x(t) that is not a straight line between the keys.
+//! By default ([`Motion::Flow`]) the motion between the keys is optical flow's, and the
+//! manifold bends it where the path through Z leaves the straight line between the keys.
 //!
 //! In-between k of N stands at t = k/(N + 1). [`interpolate`] is the straight line; [`along`]
 //! takes any path (the points z and weights t come from `crate::path`). Everything here is
@@ -72,8 +72,8 @@ pub struct WarpOptions {
     /// Blend the two warped keys so that their fine texture keeps its energy where they
     /// disagree ([`preserving_blend`]) instead of the plain blend, which halves it.
     pub keep_texture: bool,
-    /// With [`Motion::Flow`]: add the manifold's bend (off: the flow method's motion with this
-    /// sampling and blend, the ablation that shows what the manifold adds).
+    /// With [`Motion::Flow`]: add the bend of a path that leaves the straight line in Z (off:
+    /// the flow method's motion on every path, with this sampling and blend).
     pub bend: bool,
 }
 
@@ -113,9 +113,9 @@ impl WarpOptions {
 #[serde(rename_all = "kebab-case")]
 pub enum Motion {
     /// Optical flow between the two keys (DIS both ways, Super SloMo's intermediate flows, as
-    /// the flow method) plus the manifold's bend: how far its field x(t) departs from the
-    /// straight line between the keys' fields. Robust where the manifold has not learned the
-    /// motion (the bend is then small), and one pair of flows per segment.
+    /// the flow method), bent by the manifold where the path through Z leaves the straight
+    /// line: robust where the manifold has not learned the motion, and one pair of flows per
+    /// segment.
     #[default]
     Flow,
     /// The manifold's field x(t) − x(key) itself (the paper's warp), optionally refined by a
@@ -174,12 +174,14 @@ impl Sampling {
 ///
 /// With [`Motion::Flow`] (the default) the motion is the flow method's: DIS flows both ways
 /// between the keys, F₀₁ and F₁₀, give Super SloMo's flows from the in-between to each key,
-/// F_t→A and F_t→B; the manifold adds its bend d = x(t) − ((1 − t)·x_A + t·x_B), the part of
-/// its motion that a straight line between the keys does not explain (zero on a linear
-/// manifold; a path through Z that follows the data bends the motion with it), composed in
-/// front: each key is sampled at p + d(p) + F_t→key(p + d(p)). Measured on held-out gaps of
-/// three recordings (README), this stays near flow where the manifold has not learned the
-/// motion, where the manifold's own field falls below it.
+/// F_t→A and F_t→B; where the path through Z leaves the straight line between the keys' codes
+/// (a manifold or spline path, a posed key's neighbourhood), the manifold adds the bend that
+/// detour makes, d = x(z(t)) − x((1 − t)·z_A + t·z_B), composed in front: each key is sampled
+/// at p + d(p) + F_t→key(p + d(p)). On the straight line the motion is the flow's alone: the
+/// decoder's own departure from it there measured as noise (±0.16 dB between two trainings of
+/// the same clip). Measured on held-out gaps of three recordings (README), this stays near
+/// flow where the manifold has not learned the motion, where the manifold's own field falls
+/// below it.
 ///
 /// With [`Motion::Manifold`] and `refine`, the two keys warped onto the in-between by the
 /// manifold, W_A and W_B, still disagree where the field is wrong; the DIS flow r from W_A to
@@ -318,6 +320,20 @@ fn for_each_part(
     let key_flows = (opts.motion == Motion::Flow).then(|| (dis_flow(&fa, &fb, 3, res, res, flow), dis_flow(&fb, &fa, 3, res, res, flow)));
     for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
         let fields: Vec<f32> = model.fields(&chunk.concat())?.flatten_all()?.to_vec1()?;
+        // With the flow motion: the fields of the straight line's codes at the same weights,
+        // where the path leaves that line (the bend is what the detour changes).
+        let straight: Option<Vec<f32>> = if key_flows.is_some() && opts.bend {
+            let line: Vec<Vec<f32>> =
+                tchunk.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+            let detour = chunk.iter().zip(&line).any(|(z, l)| z.iter().zip(l).any(|(p, q)| (p - q).abs() > 1e-5 * (1.0 + q.abs())));
+            if detour {
+                Some(model.fields(&line.concat())?.flatten_all()?.to_vec1()?)
+            } else {
+                None
+            }
+        } else {
+            None
+        };
         for (i, &t) in tchunk.iter().enumerate() {
             if t == 0.0 || t == 1.0 {
                 each(WarpPart { a: fa.clone(), b: fb.clone(), t, weight_b: None, keep_texture: opts.keep_texture });
@@ -328,13 +344,17 @@ fn for_each_part(
             let mut ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
             let mut weight_b = None;
             if let Some((f01, f10)) = &key_flows {
-                // The in-between's flows to each key, after the manifold's bend
-                // d = x(t) − ((1 − t)·x_A + t·x_B): u(p) = d(p) + F_t→key(p + d(p)).
-                let bend: Vec<f32> =
-                    if opts.bend { (0..fsize).map(|q| xt[q] - ((1.0 - t) * xa[q] + t * xb[q])).collect() } else { vec![0.0; fsize] };
+                // The in-between's flows to each key, after the path's bend
+                // d = x(z(t)) − x(line(t)): u(p) = d(p) + F_t→key(p + d(p)).
                 let (ft0, ft1) = super::flow::intermediate_flows(f01, f10, t);
-                ua = compose(backend, &ft0, &bend, res)?;
-                ub = compose(backend, &ft1, &bend, res)?;
+                match &straight {
+                    Some(line) => {
+                        let bend: Vec<f32> = xt.iter().zip(&line[i * fsize..(i + 1) * fsize]).map(|(p, q)| p - q).collect();
+                        ua = compose(backend, &ft0, &bend, res)?;
+                        ub = compose(backend, &ft1, &bend, res)?;
+                    }
+                    None => (ua, ub) = (ft0, ft1),
+                }
             } else if opts.refine {
                 let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
                 let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
