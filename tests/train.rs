@@ -25,6 +25,7 @@ fn tiny_config(seed: u64) -> TrainConfig {
         field_res: 8,
         distill: 0.0,
         z_noise: 0.0,
+        edge_smooth: 0.0,
         poison_step: None,
     }
 }
@@ -104,6 +105,32 @@ fn flow_distillation_teaches_the_motion_sooner_and_its_cache_is_reused_then_remo
     assert!(after < 0.7 * before, "distillation did not help: {before:.3} px -> {after:.3} px");
     assert!(cached_during, "the flow targets were not cached while training");
     assert!(!cache.exists(), "the cache outlived the finished training");
+    Ok(())
+}
+
+/// The edge-aware smoothness term is wired into training: with it the learned steps of a
+/// blob moving at constant speed over a flat background (no edge outside the blob) have a
+/// smaller second-difference energy than without it, same seed and steps.
+#[test]
+fn edge_smoothness_makes_the_learned_steps_smoother() -> anyhow::Result<()> {
+    use candle_core::{Device, Tensor};
+    let dir = tempfile::tempdir()?;
+    let (res, n) = (32, 16);
+    let clip = common::moving_blob_clip(res, n, (10.0, 11.0), (0.75, 0.5));
+    let short = TrainConfig { final_epochs: 15, epochs_per_stage: 5, ..tiny_config(5) };
+    let roughness = |model: &Model| -> anyhow::Result<f32> {
+        let k = model.k();
+        let codes: Vec<f32> = (0..n).flat_map(|i| model.code(i).to_vec()).collect();
+        let low = model.decoder.forward_low(&Tensor::from_vec(codes, (n, k), &Device::Cpu)?)?;
+        let steps = (low.narrow(0, 1, n - 1)? - low.narrow(0, 0, n - 1)?)?;
+        let r = steps.dim(3)?;
+        let ones = |h: usize, w: usize| Tensor::ones((n - 1, 1, h, w), candle_core::DType::F32, &Device::Cpu);
+        Ok(chad::model::train::smooth::loss(&steps, &ones(r, r - 2)?, &ones(r - 2, r)?)?.to_scalar::<f32>()?)
+    };
+    let plain = train(&clip, "synthetic", &short, &dir.path().join("p.chad"), false, &mut |_| true)?;
+    let smooth = train(&clip, "synthetic", &TrainConfig { edge_smooth: 5.0, ..short }, &dir.path().join("s.chad"), false, &mut |_| true)?;
+    let (before, after) = (roughness(&plain)?, roughness(&smooth)?);
+    assert!(after < 0.7 * before, "edge smoothness did not smooth the steps: {before:.5} -> {after:.5}");
     Ok(())
 }
 

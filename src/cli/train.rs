@@ -78,6 +78,10 @@ pub struct TrainArgs {
     /// target for the learned steps (0: the paper's warp loss alone).
     #[arg(long, default_value_t = TrainConfig::default().distill)]
     pub distill: f32,
+    /// Weight of the edge-aware second-order smoothness of the learned steps (their second
+    /// differences, weighted by exp(−150·|∇I|) of the frame: bends only at edges); 0: off.
+    #[arg(long, default_value_t = TrainConfig::default().edge_smooth)]
+    pub edge_smooth: f32,
     /// Noise on the codes during training, as a fraction of each component's spread (0: none).
     #[arg(long, default_value_t = TrainConfig::default().z_noise)]
     pub z_noise: f32,
@@ -162,6 +166,7 @@ impl TrainArgs {
             },
             field_res: self.field_res,
             distill: self.distill,
+            edge_smooth: self.edge_smooth,
             z_noise: self.z_noise,
             poison_step: None,
         })

@@ -10,6 +10,7 @@ pub mod distill;
 pub mod loss;
 mod loss_op;
 pub mod schedule;
+pub mod smooth;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -55,6 +56,10 @@ pub struct TrainConfig {
     /// neighbourhood of each code, not only the code, so unseen codes in between decode well.
     #[serde(default)]
     pub z_noise: f32,
+    /// Weight of the edge-aware second-order smoothness of the learned steps ([`smooth`]);
+    /// 0: off.
+    #[serde(default)]
+    pub edge_smooth: f32,
     /// Test hook: make the loss non-finite at this step.
     #[serde(skip)]
     #[doc(hidden)]
@@ -77,6 +82,7 @@ impl Default for TrainConfig {
             field_res: 32,
             distill: 0.5,
             z_noise: 0.0,
+            edge_smooth: 0.0,
             poison_step: None,
         }
     }
@@ -180,11 +186,16 @@ pub fn train(
         let low = model.decoder.forward_low(&z)?;
         let fields = model.decoder.upsample(&low)?;
         let mut total = loss::warp_loss(&frames, &fields)?.total()?;
+        let m = window.len() - 1;
+        let steps = (low.narrow(0, 1, m)? - low.narrow(0, 0, m)?)?;
         if let Some(t) = &targets {
             let (flows, weights) = t.window(window.start, window.len())?;
-            let m = window.len() - 1;
-            let steps = (low.narrow(0, 1, m)? - low.narrow(0, 0, m)?)?;
             total = (total + (distill::loss(&steps, &flows, &weights)? * f64::from(cfg.distill))?)?;
+        }
+        if cfg.edge_smooth > 0.0 {
+            let first = &clip.pixels[window.start * clip.frame_len()..(window.start + m) * clip.frame_len()];
+            let (wx, wy) = smooth::edge_weights(first, m, clip.res as usize, cfg.field_res)?;
+            total = (total + (smooth::loss(&steps, &wx, &wy)? * f64::from(cfg.edge_smooth))?)?;
         }
         let mut value = total.to_scalar::<f32>()?;
         if cfg.poison_step == Some(record.step) {
