@@ -52,7 +52,7 @@ fn flow_refinement_and_the_flow_method_find_the_motion_the_tiny_manifold_misses(
 }
 
 /// The default warp motion is the flow method's, bent by the manifold where the path leaves
-/// the straight line in Z: without the bend, bilinear, with the plain blend, it is the flow
+/// the straight line in Z: on that line, bilinear, with the plain blend, it is the flow
 /// method's frame exactly; between a key and itself (no flow) on the straight line it is that
 /// key, and on a detour through other codes it is the key warped by the bend
 /// x(z(t)) − x((1 − t)·z_A + t·z_B) alone, the fields computed here from the decoder.
@@ -73,10 +73,8 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     let (a, b) = (key(2, 2), key(6, 6));
     let codes = line(&a, &b);
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
-    let unbent = along_with(&model, &span, &cpu, &WarpOptions { bend: false, ..bare }, &flow).expect("no bend");
     let by_flow = synthesize(&model, &Render::new(Method::Flow), &span, &mut StageTimes::default()).expect("flow");
-    assert_eq!(unbent, by_flow);
-    // On the straight line the bend is off by definition.
+    // On the straight line there is no bend.
     assert_eq!(along_with(&model, &span, &cpu, &bare, &flow).expect("on the line"), by_flow);
 
     // Key 2's pixels at both ends, with the codes of frames 0 and 8, and a path through the

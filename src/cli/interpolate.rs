@@ -73,10 +73,10 @@ pub struct InterpolateArgs {
     /// --lambda), `flow` (optical flow between the keys) or `crossfade` (a plain dissolve).
     #[arg(long, value_enum, default_value_t = Method::default())]
     pub method: Method,
-    /// Warp: where the motion comes from: `flow` (optical flow between the keys plus the
-    /// manifold's bend, its departure from a straight line; robust where the manifold has not
-    /// learned the motion) or `manifold` (the manifold's own field, the paper's warp, refined
-    /// by --refine).
+    /// Warp: where the motion comes from: `flow` (optical flow between the keys, bent by the
+    /// manifold where the path through Z leaves the straight line; robust where the manifold
+    /// has not learned the motion) or `manifold` (the manifold's own field, the paper's warp,
+    /// refined by --refine).
     #[arg(long, value_enum, default_value_t = WarpOptions::default().motion)]
     pub motion: Motion,
     /// Warp, with --motion manifold: refine the manifold's alignment of the two keys by optical

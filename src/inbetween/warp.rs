@@ -72,9 +72,6 @@ pub struct WarpOptions {
     /// Blend the two warped keys so that their fine texture keeps its energy where they
     /// disagree ([`preserving_blend`]) instead of the plain blend, which halves it.
     pub keep_texture: bool,
-    /// With [`Motion::Flow`]: add the bend of a path that leaves the straight line in Z (off:
-    /// the flow method's motion on every path, with this sampling and blend).
-    pub bend: bool,
 }
 
 impl Default for WarpOptions {
@@ -88,7 +85,6 @@ impl Default for WarpOptions {
             pixel_trust: false,
             refiner: true,
             keep_texture: true,
-            bend: true,
         }
     }
 }
@@ -104,7 +100,6 @@ impl WarpOptions {
         pixel_trust: false,
         refiner: false,
         keep_texture: false,
-        bend: true,
     };
 }
 
@@ -322,7 +317,7 @@ fn for_each_part(
         let fields: Vec<f32> = model.fields(&chunk.concat())?.flatten_all()?.to_vec1()?;
         // With the flow motion: the fields of the straight line's codes at the same weights,
         // where the path leaves that line (the bend is what the detour changes).
-        let straight: Option<Vec<f32>> = if key_flows.is_some() && opts.bend {
+        let straight: Option<Vec<f32>> = if key_flows.is_some() {
             let line: Vec<Vec<f32>> =
                 tchunk.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
             let detour = chunk.iter().zip(&line).any(|(z, l)| z.iter().zip(l).any(|(p, q)| (p - q).abs() > 1e-5 * (1.0 + q.abs())));
