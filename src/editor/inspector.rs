@@ -73,29 +73,14 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         ui.label("Warp");
         let before = s.warp;
         ui.add_enabled_ui(warp, |ui| {
-            egui::ComboBox::from_id_salt("motion")
-                .selected_text(s.warp.motion.label())
-                .show_ui(ui, |ui| {
-                    for m in Motion::ALL {
-                        ui.selectable_value(&mut s.warp.motion, m, m.label());
-                    }
-                })
-                .response
-                .on_hover_text(
-                    "Where the motion comes from: optical flow between the keys bent by the manifold (robust, fast), \
+            choice(ui, "motion", &mut s.warp.motion, &Motion::ALL, Motion::label).on_hover_text(
+                "Where the motion comes from: optical flow between the keys bent by the manifold (robust, fast), \
                      or the manifold's own field (the paper's warp)",
-                );
+            );
             ui.add_enabled(s.warp.motion == Motion::Manifold, egui::Checkbox::new(&mut s.warp.refine, "refine"))
                 .on_hover_text("Optical flow corrects what the learned field misses: right on fast moves (slower to compute)")
                 .on_disabled_hover_text("only the manifold's own field is refined by flow");
-            egui::ComboBox::from_id_salt("sampling")
-                .selected_text(s.warp.sampling.label())
-                .show_ui(ui, |ui| {
-                    for m in Sampling::ALL {
-                        ui.selectable_value(&mut s.warp.sampling, m, m.label());
-                    }
-                })
-                .response
+            choice(ui, "sampling", &mut s.warp.sampling, &Sampling::ALL, Sampling::label)
                 .on_hover_text("How the keys are resampled: bicubic and B-spline keep more of their fine detail (on the CPU)");
             ui.checkbox(&mut s.warp.keep_texture, "keep texture").on_hover_text(
                 "Blend the two keys so that skin, hair and grain keep their contrast mid-way instead of fading (slightly less exact)",
@@ -300,4 +285,16 @@ fn model_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     if ui.add_enabled(!app.ui.train.running, egui::Button::new("Train a model on a video…")).clicked() {
         app.push_action(Action::Pick(Pick::NewFromVideo));
     }
+}
+
+/// A combo box over the values `all`, each shown by `label`, that sets `value`.
+fn choice<T: Copy + PartialEq>(ui: &mut egui::Ui, id: &str, value: &mut T, all: &[T], label: fn(T) -> &'static str) -> egui::Response {
+    egui::ComboBox::from_id_salt(id)
+        .selected_text(label(*value))
+        .show_ui(ui, |ui| {
+            for &m in all {
+                ui.selectable_value(value, m, label(m));
+            }
+        })
+        .response
 }
