@@ -25,8 +25,13 @@ use crate::synth::texture::{box_blur, preserving_blend};
 /// # Errors
 /// Decoder failures, or codes of the wrong length.
 pub fn interpolate(model: &Model, a: &Key, b: &Key, ts: &[f32]) -> Result<Vec<Vec<f32>>, ModelError> {
-    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(&za, &zb)| (1.0 - t) * za + t * zb).collect()).collect();
+    let codes = line_codes(&a.code, &b.code, ts);
     along(model, &Span { a, b, codes: &codes, ts }, &Backend::Cpu)
+}
+
+/// The codes of the straight line from `za` to `zb` at the weights `ts`.
+fn line_codes(za: &[f32], zb: &[f32], ts: &[f32]) -> Vec<Vec<f32>> {
+    ts.iter().map(|&t| za.iter().zip(zb).map(|(&p, &q)| (1.0 - t) * p + t * q).collect()).collect()
 }
 
 /// Codes decoded per forward pass, so a long segment does not hold every field at once.
@@ -295,11 +300,8 @@ fn for_each_part(
         return Err(ModelError::Data(format!("interpolation: {} codes of |Z| = {k} for {} weights", codes.len(), ts.len())));
     }
     let fsize = 2 * res * res;
-    let keys: Vec<f32> = a.code.iter().chain(&b.code).copied().collect();
-    let key_fields: Vec<f32> = model.fields(&keys)?.flatten_all()?.to_vec1()?;
-    let (xa, xb) = (&key_fields[..fsize], &key_fields[fsize..2 * fsize]);
+    let decode = |codes: &[Vec<f32>]| -> Result<Vec<f32>, ModelError> { Ok(model.fields(&codes.concat())?.flatten_all()?.to_vec1()?) };
     let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
-    let gpu_err = |e: crate::gpu::GpuError| ModelError::Data(format!("GPU warp: {e}"));
     // B-spline coefficients of each key, prefiltered once per span.
     let coeffs = (opts.sampling == Sampling::Bspline).then(|| (Bspline::new(&fa, 3, res, res), Bspline::new(&fb, 3, res, res)));
     let sample = |key_b: bool, u: &[f32]| -> Result<Vec<f32>, ModelError> {
@@ -311,80 +313,91 @@ fn for_each_part(
             _ => backend.warp(img, 3, (res, res), u, (res, res)).map_err(gpu_err),
         }
     };
-    // With `Motion::Flow`: the keys' flows both ways, once per span.
+    // With `Motion::Flow`: the keys' flows both ways, once per span; with `Motion::Manifold`:
+    // the keys' own fields.
     let key_flows = (opts.motion == Motion::Flow).then(|| (dis_flow(&fa, &fb, 3, res, res, flow), dis_flow(&fb, &fa, 3, res, res, flow)));
+    let key_fields = if key_flows.is_none() { decode(&[a.code.clone(), b.code.clone()])? } else { Vec::new() };
     for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
-        let fields: Vec<f32> = model.fields(&chunk.concat())?.flatten_all()?.to_vec1()?;
-        // With the flow motion: the fields of the straight line's codes at the same weights,
-        // where the path leaves that line (the bend is what the detour changes).
-        let straight: Option<Vec<f32>> = if key_flows.is_some() {
-            let line: Vec<Vec<f32>> =
-                tchunk.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+        // The in-betweens' fields, and with the flow motion those of the straight line's codes
+        // at the same weights: both only where the path leaves that line (the bend is what the
+        // detour changes); on the line the flow motion needs no decoding at all.
+        let (fields, straight) = if key_flows.is_some() {
+            let line = line_codes(&a.code, &b.code, tchunk);
             let detour = chunk.iter().zip(&line).any(|(z, l)| z.iter().zip(l).any(|(p, q)| (p - q).abs() > 1e-5 * (1.0 + q.abs())));
             if detour {
-                Some(model.fields(&line.concat())?.flatten_all()?.to_vec1()?)
+                (decode(chunk)?, Some(decode(&line)?))
             } else {
-                None
+                (Vec::new(), None)
             }
         } else {
-            None
+            (decode(chunk)?, None)
         };
         for (i, &t) in tchunk.iter().enumerate() {
             if t == 0.0 || t == 1.0 {
                 each(WarpPart { a: fa.clone(), b: fb.clone(), t, weight_b: None, keep_texture: opts.keep_texture });
                 continue;
             }
-            let xt = &fields[i * fsize..(i + 1) * fsize];
-            let mut ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
-            let mut ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
             let mut weight_b = None;
-            if let Some((f01, f10)) = &key_flows {
+            let (ua, ub) = if let Some((f01, f10)) = &key_flows {
                 // The in-between's flows to each key, after the path's bend
                 // d = x(z(t)) − x(line(t)): u(p) = d(p) + F_t→key(p + d(p)).
                 let (ft0, ft1) = super::flow::intermediate_flows(f01, f10, t);
                 match &straight {
                     Some(line) => {
-                        let bend: Vec<f32> = xt.iter().zip(&line[i * fsize..(i + 1) * fsize]).map(|(p, q)| p - q).collect();
-                        ua = compose(backend, &ft0, &bend, res)?;
-                        ub = compose(backend, &ft1, &bend, res)?;
+                        let (xt, xl) = (&fields[i * fsize..(i + 1) * fsize], &line[i * fsize..(i + 1) * fsize]);
+                        let bend: Vec<f32> = xt.iter().zip(xl).map(|(p, q)| p - q).collect();
+                        (compose(backend, &ft0, &bend, res)?, compose(backend, &ft1, &bend, res)?)
                     }
-                    None => (ua, ub) = (ft0, ft1),
+                    None => (ft0, ft1),
                 }
-            } else if opts.refine {
-                let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
-                let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
-                let mut r = dis_flow(&wa, &wb, 3, res, res, flow);
-                let back = (opts.trusted || opts.visibility || opts.pixel_trust).then(|| dis_flow(&wb, &wa, 3, res, res, flow));
-                if let (true, Some(back)) = (opts.pixel_trust, &back) {
-                    let radius = (res / 32).max(1);
-                    let soft = box_blur(&soft_mask(&consistent(&r, back, res, res), res, radius), res, res, radius);
-                    let hw = res * res;
-                    r.iter_mut().enumerate().for_each(|(i, v)| *v *= soft[i % hw]);
+            } else {
+                let (xa, xb) = (&key_fields[..fsize], &key_fields[fsize..2 * fsize]);
+                let xt = &fields[i * fsize..(i + 1) * fsize];
+                let ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
+                let ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
+                if opts.refine {
+                    let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
+                    let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
+                    let mut r = dis_flow(&wa, &wb, 3, res, res, flow);
+                    let back = (opts.trusted || opts.visibility || opts.pixel_trust).then(|| dis_flow(&wb, &wa, 3, res, res, flow));
+                    if let (true, Some(back)) = (opts.pixel_trust, &back) {
+                        let radius = (res / 32).max(1);
+                        let soft = box_blur(&soft_mask(&consistent(&r, back, res, res), res, radius), res, res, radius);
+                        let hw = res * res;
+                        r.iter_mut().enumerate().for_each(|(i, v)| *v *= soft[i % hw]);
+                    }
+                    if let (true, Some(back)) = (opts.visibility, &back) {
+                        weight_b = Some(visibility(&r, back, res, t));
+                    }
+                    if let (true, Some(back)) = (opts.trusted, &back) {
+                        // Scale the whole residual by how self-consistent it is where it moves
+                        // anything: a flow that fails its forward–backward check (a long gap, a
+                        // change of appearance) is not followed. One factor per frame, no seams.
+                        let trust = moving_trust(&r, back, res);
+                        r.iter_mut().for_each(|v| *v *= trust);
+                    }
+                    let scaled = |k: f32| -> Vec<f32> { r.iter().map(|v| k * v).collect() };
+                    (compose(backend, &ua, &scaled(-t), res)?, compose(backend, &ub, &scaled(1.0 - t), res)?)
+                } else {
+                    (ua, ub)
                 }
-                if let (true, Some(back)) = (opts.visibility, &back) {
-                    weight_b = Some(visibility(&r, back, res, t));
-                }
-                if let (true, Some(back)) = (opts.trusted, &back) {
-                    // Scale the whole residual by how self-consistent it is where it moves
-                    // anything: a flow that fails its forward–backward check (a long gap, a
-                    // change of appearance) is not followed. One factor per frame, no seams.
-                    let trust = moving_trust(&r, back, res);
-                    r.iter_mut().for_each(|v| *v *= trust);
-                }
-                let scaled = |k: f32| -> Vec<f32> { r.iter().map(|v| k * v).collect() };
-                ua = compose(backend, &ua, &scaled(-t), res)?;
-                ub = compose(backend, &ub, &scaled(1.0 - t), res)?;
-            }
+            };
             each(WarpPart { a: sample(false, &ua)?, b: sample(true, &ub)?, t, weight_b, keep_texture: opts.keep_texture });
         }
     }
     Ok(())
 }
 
+/// A GPU warp's failure as the model layer's error.
+#[allow(clippy::needless_pass_by_value, reason = "`map_err` hands the error over by value")]
+fn gpu_err(e: crate::gpu::GpuError) -> ModelError {
+    ModelError::Data(format!("GPU warp: {e}"))
+}
+
 /// The displacement field `u` (`2 × res × res`) after a shift `s` in front of it:
 /// u′(p) = s(p) + u(p + s(p)), so that one resampling by u′ does both.
 fn compose(backend: &Backend, u: &[f32], shift: &[f32], res: usize) -> Result<Vec<f32>, ModelError> {
-    let moved = backend.warp(u, 2, (res, res), shift, (res, res)).map_err(|e| ModelError::Data(format!("GPU warp: {e}")))?;
+    let moved = backend.warp(u, 2, (res, res), shift, (res, res)).map_err(gpu_err)?;
     Ok(shift.iter().zip(&moved).map(|(s, m)| s + m).collect())
 }
 
