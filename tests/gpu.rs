@@ -40,6 +40,8 @@ fn max_diff(a: &[f32], b: &[f32]) -> f32 {
 }
 
 const SIZES: [(usize, usize); 3] = [(128, 128), (256, 256), (37, 53)];
+/// The blend's sizes: powers of two take the fast transform (square and not), the others the matrix products.
+const BLEND_SIZES: [(usize, usize); 5] = [(128, 128), (256, 256), (32, 8), (37, 53), (64, 48)];
 const LAMBDAS: [f32; 5] = [1e-3, 1e-1, 1.0, 10.0, 1e3];
 
 #[test]
@@ -77,7 +79,7 @@ fn warp_low_res_field_matches_upsample_then_warp() {
 fn reblend_matches_blend_spectra() {
     let Some(ctx) = ctx() else { return };
     let mut rng = SplitMix64::new(13);
-    for (h, w) in SIZES {
+    for (h, w) in BLEND_SIZES {
         let c = 3;
         let s = uniform(&mut rng, c * h * w, 0.0, 1.0);
         let t = uniform(&mut rng, c * h * w, 0.0, 1.0);
@@ -98,23 +100,25 @@ fn reblend_matches_blend_spectra() {
 fn reblend_texture_is_clamped_result() {
     let Some(ctx) = ctx() else { return };
     let mut rng = SplitMix64::new(14);
-    let (c, h, w) = (3, 37, 53);
-    // Sharp source detail on a smooth target overshoots [0, 1] at small λ, so clamping is exercised.
-    let s = uniform(&mut rng, c * h * w, -0.5, 1.5);
-    let t = uniform(&mut rng, c * h * w, 0.2, 0.8);
-    let plan = BlendPlan::new(h, w);
-    let frame = GpuBlendFrame::new(&ctx.device, &ctx.blend, &plan, &s, &t, c).expect("gpu frame");
-    frame.reblend(&ctx.device, &ctx.queue, &ctx.blend, 0.1).expect("reblend");
-    let f = frame.read_result(&ctx.device, &ctx.queue).expect("read back");
-    let rgba = frame.read_texture(&ctx.device, &ctx.queue).expect("texture");
-    assert_eq!(rgba.len(), h * w * 4);
-    for p in 0..h * w {
-        for ch in 0..c {
-            let want = f[ch * h * w + p].clamp(0.0, 1.0) * 255.0;
-            let got = f32::from(rgba[p * 4 + ch]);
-            assert!((got - want).abs() <= 0.6, "pixel {p} channel {ch}: {got} vs {want}");
+    // The matrix products' column pass and the fast transform's write the texture.
+    for (c, h, w) in [(3, 37, 53), (3, 32, 64), (1, 16, 16)] {
+        // Sharp source detail on a smooth target overshoots [0, 1] at small λ, so clamping is exercised.
+        let s = uniform(&mut rng, c * h * w, -0.5, 1.5);
+        let t = uniform(&mut rng, c * h * w, 0.2, 0.8);
+        let plan = BlendPlan::new(h, w);
+        let frame = GpuBlendFrame::new(&ctx.device, &ctx.blend, &plan, &s, &t, c).expect("gpu frame");
+        frame.reblend(&ctx.device, &ctx.queue, &ctx.blend, 0.1).expect("reblend");
+        let f = frame.read_result(&ctx.device, &ctx.queue).expect("read back");
+        let rgba = frame.read_texture(&ctx.device, &ctx.queue).expect("texture");
+        assert_eq!(rgba.len(), h * w * 4);
+        for p in 0..h * w {
+            for ch in 0..3 {
+                let want = f[(ch % c) * h * w + p].clamp(0.0, 1.0) * 255.0;
+                let got = f32::from(rgba[p * 4 + ch]);
+                assert!((got - want).abs() <= 0.6, "{h}×{w}×{c}: pixel {p} channel {ch}: {got} vs {want}");
+            }
+            assert_eq!(rgba[p * 4 + 3], 255);
         }
-        assert_eq!(rgba[p * 4 + 3], 255);
     }
 }
 
@@ -168,15 +172,26 @@ fn timing_256() {
     let t0 = std::time::Instant::now();
     let frame = GpuBlendFrame::new(&ctx.device, &ctx.blend, &plan, &img, &t, c).expect("frame");
     let gpu_prepare = t0.elapsed();
+    let t0 = std::time::Instant::now();
+    frame.reblend(&ctx.device, &ctx.queue, &ctx.blend, 0.05).expect("reblend");
+    ctx.device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+    let first = t0.elapsed();
     let gpu_reblend = time(&mut |i| {
         frame.reblend(&ctx.device, &ctx.queue, &ctx.blend, 0.1 * (i + 1) as f32).expect("reblend");
         drop(std::hint::black_box(frame.read_result(&ctx.device, &ctx.queue).expect("read")));
     });
+    let gpu_dispatch = time(&mut |i| {
+        frame.reblend(&ctx.device, &ctx.queue, &ctx.blend, 0.1 * (i + 1) as f32).expect("reblend");
+        ctx.device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+    });
     let spectra = BlendSpectra::new(&plan, &img, &t, c);
     let cpu_reblend = time(&mut |i| drop(std::hint::black_box(spectra.blend(&plan, 0.1 * (i + 1) as f32))));
-    println!("adapter: {}", ctx.info());
+    let t0 = std::time::Instant::now();
+    drop(GpuContext::headless().expect("adapter"));
+    println!("adapter: {} (a new context, pipelines built: {:?})", ctx.info(), t0.elapsed());
     println!("256×256×3 warp: gpu {gpu_warp:?} (32² field: {gpu_warp_low:?}), cpu warp_cpu {cpu_warp:?}");
-    println!("256×256×3 λ change → result: gpu {gpu_reblend:?} (frame upload incl. CPU forward DCTs {gpu_prepare:?}), cpu BlendSpectra::blend {cpu_reblend:?}");
+    println!("256×256×3 λ change → texture: gpu {gpu_dispatch:?} (dispatches and wait, as the editor shows it; the first {first:?})");
+    println!("256×256×3 λ change → result: gpu {gpu_reblend:?} (read back included; frame upload incl. CPU forward DCTs {gpu_prepare:?}), cpu BlendSpectra::blend {cpu_reblend:?}");
 }
 
 /// `chad interpolate --gpu on` writes the same frames as `--gpu off` (the warp is bit-exact).

@@ -1,5 +1,7 @@
 //! The λ re-blend of the screened-Poisson blend (`shaders/blend.wgsl`): a per-frequency blend of the kept
-//! spectra and a separable inverse DCT as two matrix products with precomputed DCT-III bases.
+//! spectra and a separable inverse DCT — for sides that are powers of two up to 256 (the models' 128² and 256²)
+//! a fast transform, an N-point inverse FFT per pair of rows and per pair of columns (three dispatches with the
+//! texture write); for other sizes two matrix products with precomputed DCT-III bases.
 //!
 //! The forward transforms run once per frame on the CPU ([`BlendPlan::forward`]); the spectra are
 //! uploaded as `f32` and stay on the GPU in a [`GpuBlendFrame`], so a λ change costs three small dispatches.
@@ -22,14 +24,19 @@ struct BlendParams {
     w: u32,
     lambda_inf: u32,
     lambda: f32,
-    _pad: [u32; 3],
+    log_h: u32,
+    log_w: u32,
+    _pad: u32,
 }
 
-/// The three compute pipelines of the re-blend (blend, inverse DCT along rows, along columns + texture write),
-/// built once per device.
+/// The compute pipelines of the re-blend, built once per device: the fast transform's three (blend + rows,
+/// columns, texture write) and the matrix products' three (blend, rows, columns + texture write).
 #[derive(Debug)]
 pub struct BlendPipeline {
     layout: wgpu::BindGroupLayout,
+    rows_fft: wgpu::ComputePipeline,
+    cols_fft: wgpu::ComputePipeline,
+    pack: wgpu::ComputePipeline,
     blend: wgpu::ComputePipeline,
     rows: wgpu::ComputePipeline,
     cols: wgpu::ComputePipeline,
@@ -81,6 +88,9 @@ impl BlendPipeline {
             })
         };
         Self {
+            rows_fft: make("rows_fft", "chad blend fast inverse-DCT rows pipeline"),
+            cols_fft: make("cols_fft", "chad blend fast inverse-DCT columns pipeline"),
+            pack: make("pack", "chad blend texture pipeline"),
             blend: make("blend", "chad blend per-frequency pipeline"),
             rows: make("rows", "chad blend inverse-DCT rows pipeline"),
             cols: make("cols", "chad blend inverse-DCT columns pipeline"),
@@ -114,6 +124,31 @@ fn dct3_basis(n: usize) -> Vec<f32> {
         .collect()
 }
 
+/// Largest side the fast transform handles (each invocation's share of the 16 KiB of workgroup memory holds
+/// 256 complex values).
+const FFT_MAX: usize = 256;
+
+/// Whether a side of `n` takes the fast transform: a power of two in [2, [`FFT_MAX`]].
+fn fft_side(n: usize) -> bool {
+    n.is_power_of_two() && (2..=FFT_MAX).contains(&n)
+}
+
+/// The fast transform's tables as (re, im) pairs: for the rows (N = w) e^{iπq/2N}, q < N, then e^{2πij/N},
+/// j < N / 2; then the same for the columns (N = h). Laid out as `rows_fft` and `cols_fft` index them.
+fn fft_tables(h: usize, w: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(3 * (h + w));
+    for n in [w, h] {
+        let nf = n as f64;
+        let angles = (0..n)
+            .map(|q| std::f64::consts::PI * q as f64 / (2.0 * nf))
+            .chain((0..n / 2).map(|j| 2.0 * std::f64::consts::PI * j as f64 / nf));
+        for a in angles {
+            out.extend([a.cos() as f32, a.sin() as f32]);
+        }
+    }
+    out
+}
+
 /// One frame's spectra `ŝ, t̂` on the GPU with its scratch buffers, the `f32` result buffer and the `Rgba8Unorm`
 /// texture that each [`GpuBlendFrame::reblend`] rewrites (register [`GpuBlendFrame::texture_view`] with a renderer).
 #[derive(Debug)]
@@ -121,6 +156,8 @@ pub struct GpuBlendFrame {
     c: usize,
     h: usize,
     w: usize,
+    /// Both sides take the fast transform (`basis` holds its tables, not the DCT-III bases).
+    fast: bool,
     params: wgpu::Buffer,
     result: wgpu::Buffer,
     texture: wgpu::Texture,
@@ -130,7 +167,8 @@ pub struct GpuBlendFrame {
 
 impl GpuBlendFrame {
     /// Transforms `source` (warped real frame) and `target` (generated frame), planar `c × h × w` with `(h, w)` the
-    /// plan's size, on the CPU and uploads the spectra, `μ` and the DCT-III bases.
+    /// plan's size, on the CPU and uploads the spectra, `μ` and the fast transform's tables (sides that are powers of
+    /// two) or the DCT-III bases.
     ///
     /// # Errors
     /// [`GpuError::Input`] when a length does not match.
@@ -147,10 +185,16 @@ impl GpuBlendFrame {
         let s_hat = plan.forward(source, c);
         let t_hat = plan.forward(target, c);
         let mu: Vec<f32> = plan.eigenvalues().iter().map(|&m| m as f32).collect();
-        // B_h as is, then B_w transposed (see shaders/blend.wgsl).
-        let mut basis = dct3_basis(h);
-        let bw = dct3_basis(w);
-        basis.extend((0..w * w).map(|p| bw[(p % w) * w + p / w]));
+        let fast = fft_side(h) && fft_side(w);
+        let basis = if fast {
+            fft_tables(h, w)
+        } else {
+            // B_h as is, then B_w transposed (see shaders/blend.wgsl).
+            let mut basis = dct3_basis(h);
+            let bw = dct3_basis(w);
+            basis.extend((0..w * w).map(|p| bw[(p % w) * w + p / w]));
+            basis
+        };
         let init = |label: &str, data: &[f32]| {
             device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some(label),
@@ -206,7 +250,7 @@ impl GpuBlendFrame {
                 wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(&view) },
             ],
         });
-        Ok(Self { c, h, w, params, result, texture, view, bind })
+        Ok(Self { c, h, w, fast, params, result, texture, view, bind })
     }
 
     /// Image size `(h, w)` and channel count `c`.
@@ -242,19 +286,31 @@ impl GpuBlendFrame {
             w: w as u32,
             lambda_inf: u32::from(inf),
             lambda: if inf { 0.0 } else { lambda },
-            _pad: [0; 3],
+            log_h: h.trailing_zeros(),
+            log_w: w.trailing_zeros(),
+            _pad: 0,
         };
         queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("chad blend encoder") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("chad blend pass"), timestamp_writes: None });
             pass.set_bind_group(0, &self.bind, &[]);
-            pass.set_pipeline(&pipeline.blend);
-            pass.dispatch_workgroups(groups(c * h * w, 256), 1, 1);
-            pass.set_pipeline(&pipeline.rows);
-            pass.dispatch_workgroups(groups(w, 16), groups(h, 16), c as u32);
-            pass.set_pipeline(&pipeline.cols);
-            pass.dispatch_workgroups(groups(w, 16), groups(h, 16), 1);
+            if self.fast {
+                // Two lines per invocation, 8 invocations per workgroup (shaders/blend.wgsl).
+                pass.set_pipeline(&pipeline.rows_fft);
+                pass.dispatch_workgroups(groups(c * h / 2, 8), 1, 1);
+                pass.set_pipeline(&pipeline.cols_fft);
+                pass.dispatch_workgroups(groups(c * w / 2, 8), 1, 1);
+                pass.set_pipeline(&pipeline.pack);
+                pass.dispatch_workgroups(groups(w, 16), groups(h, 16), 1);
+            } else {
+                pass.set_pipeline(&pipeline.blend);
+                pass.dispatch_workgroups(groups(c * h * w, 256), 1, 1);
+                pass.set_pipeline(&pipeline.rows);
+                pass.dispatch_workgroups(groups(w, 16), groups(h, 16), c as u32);
+                pass.set_pipeline(&pipeline.cols);
+                pass.dispatch_workgroups(groups(w, 16), groups(h, 16), 1);
+            }
         }
         queue.submit([enc.finish()]);
         Ok(())
