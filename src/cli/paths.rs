@@ -16,6 +16,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
+use chad::inbetween::{DetailParams, Method};
 use chad::keys::{self, Key};
 use chad::model::rng::SplitMix64;
 use chad::model::Model;
@@ -53,6 +54,12 @@ pub struct BenchPathsArgs {
     /// Neighbours per training code in the manifold graph.
     #[arg(long, default_value_t = path::DEFAULT_NEIGHBOURS)]
     pub neighbours: usize,
+    /// In-between methods to render every path with (comma-separated; `gan` needs a generator).
+    #[arg(long, value_delimiter = ',', default_value = "warp")]
+    pub methods: Vec<Method>,
+    /// λ for `--methods detail`.
+    #[arg(long, default_value_t = DetailParams::default().lambda)]
+    pub lambda: f32,
     /// One JSON object per figure on standard output (the prose goes to standard error).
     #[arg(long)]
     pub json: bool,
@@ -107,52 +114,63 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
     out.say(format!("{} pairs ≥ {} frames apart, {} in-betweens each (seed {})\n", args.pairs, args.min_gap, args.frames, args.seed));
     out.say("path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   (d) first, last step   time/pair");
     let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
-    for (name, kind, opts) in &kinds {
-        let (mut off, mut step_mean, mut step_worst, mut sharp, mut ends) = (0.0, 0.0, 0f64, 0.0, (0.0, 0.0));
-        let t = Instant::now();
-        for &(a, b) in &pairs {
-            let key = |i: usize, time: u32| TimedKey {
-                key: Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() },
-                time,
-                training_index: Some(i),
-            };
-            let keys = [key(a, 0), key(b, last)];
-            let plans = path::plan(&keys, &[Segment { path: *kind, ease: Ease::Linear }], Some(&graph), opts)?;
-            let planar = path::render(&model, &keys, &plans, &path::Render::default())?;
-            let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
-            let codes = &plans[0].codes;
-            off += codes.chunks(k).map(|z| nearest(&model, z, None)).sum::<f64>() / (codes.len() / k) as f64 / median_nn;
-            let worst = frames.windows(2).map(|w| f64::from(mean_abs_diff(&w[0], &w[1]))).fold(0.0, f64::max) / p99;
-            step_mean += worst;
-            step_worst = step_worst.max(worst);
-            let step = |i: usize| f64::from(mean_abs_diff(&frames[i], &frames[i + 1])) / mean_step;
-            ends = (ends.0 + step(0), ends.1 + step(frames.len() - 2));
-            let sharpness = |f: &[f32]| metrics::sharpness(f, 3, res, res);
-            let inb = &planar[1..planar.len() - 1];
-            let keys_sharp = 0.5 * (sharpness(&planar[0]) + sharpness(&planar[planar.len() - 1]));
-            sharp += inb.iter().map(|f| sharpness(f)).sum::<f64>() / inb.len() as f64 / keys_sharp;
+    for &method in &args.methods {
+        let how = path::Render {
+            method,
+            detail: DetailParams { lambda: args.lambda, ..DetailParams::default() },
+            frames: Some(&clip),
+            ..path::Render::default()
+        };
+        if args.methods.len() > 1 {
+            out.say(format!("method {}:", method.name()));
         }
-        let m = args.pairs as f64;
-        let secs = t.elapsed().as_secs_f64() / m;
-        out.say(format!(
-            "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {secs:>12.2} s",
-            off / m,
-            step_mean / m,
-            sharp / m,
-            ends.0 / m,
-            ends.1 / m,
-        ));
-        let at = serde_json::json!({ "res": res, "path": name, "pairs": args.pairs, "frames": args.frames });
-        for (figure, value, unit) in [
-            ("code_to_data", off / m, "× median NN distance"),
-            ("max_step_mean", step_mean / m, "× p99 step"),
-            ("max_step_worst", step_worst, "× p99 step"),
-            ("sharpness", sharp / m, "ratio to keys"),
-            ("first_step", ends.0 / m, "× mean step"),
-            ("last_step", ends.1 / m, "× mean step"),
-            ("time_per_pair", secs, "s"),
-        ] {
-            out.figure(figure, value, unit, at.clone());
+        for (name, kind, opts) in &kinds {
+            let (mut off, mut step_mean, mut step_worst, mut sharp, mut ends) = (0.0, 0.0, 0f64, 0.0, (0.0, 0.0));
+            let t = Instant::now();
+            for &(a, b) in &pairs {
+                let key = |i: usize, time: u32| TimedKey {
+                    key: Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() },
+                    time,
+                    training_index: Some(i),
+                };
+                let keys = [key(a, 0), key(b, last)];
+                let plans = path::plan(&keys, &[Segment { path: *kind, ease: Ease::Linear }], Some(&graph), opts)?;
+                let planar = path::render(&model, &keys, &plans, &how)?;
+                let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
+                let codes = &plans[0].codes;
+                off += codes.chunks(k).map(|z| nearest(&model, z, None)).sum::<f64>() / (codes.len() / k) as f64 / median_nn;
+                let worst = frames.windows(2).map(|w| f64::from(mean_abs_diff(&w[0], &w[1]))).fold(0.0, f64::max) / p99;
+                step_mean += worst;
+                step_worst = step_worst.max(worst);
+                let step = |i: usize| f64::from(mean_abs_diff(&frames[i], &frames[i + 1])) / mean_step;
+                ends = (ends.0 + step(0), ends.1 + step(frames.len() - 2));
+                let sharpness = |f: &[f32]| metrics::sharpness(f, 3, res, res);
+                let inb = &planar[1..planar.len() - 1];
+                let keys_sharp = 0.5 * (sharpness(&planar[0]) + sharpness(&planar[planar.len() - 1]));
+                sharp += inb.iter().map(|f| sharpness(f)).sum::<f64>() / inb.len() as f64 / keys_sharp;
+            }
+            let m = args.pairs as f64;
+            let secs = t.elapsed().as_secs_f64() / m;
+            out.say(format!(
+                "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {secs:>12.2} s",
+                off / m,
+                step_mean / m,
+                sharp / m,
+                ends.0 / m,
+                ends.1 / m,
+            ));
+            let at = serde_json::json!({ "res": res, "method": method.name(), "path": name, "pairs": args.pairs, "frames": args.frames });
+            for (figure, value, unit) in [
+                ("code_to_data", off / m, "× median NN distance"),
+                ("max_step_mean", step_mean / m, "× p99 step"),
+                ("max_step_worst", step_worst, "× p99 step"),
+                ("sharpness", sharp / m, "ratio to keys"),
+                ("first_step", ends.0 / m, "× mean step"),
+                ("last_step", ends.1 / m, "× mean step"),
+                ("time_per_pair", secs, "s"),
+            ] {
+                out.figure(figure, value, unit, at.clone());
+            }
         }
     }
     Ok(())
