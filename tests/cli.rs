@@ -84,6 +84,9 @@ fn pose_writes_the_posed_frame_saves_a_pose_that_works_as_a_key_and_refuses_bad_
     let model = dir.path().join("tiny.chad");
     let out = common::train_tiny(&frames, &model, 8, 12, false);
     assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+    // By default no generator is trained (the default methods do not use one).
+    let info = chad(&["info", model.to_str().unwrap_or_default()]);
+    assert!(String::from_utf8_lossy(&info.stdout).contains("generator   none"), "{}", String::from_utf8_lossy(&info.stdout));
     let (png, json) = (dir.path().join("pose.png"), dir.path().join("pose.json"));
     let m = model.to_str().unwrap_or_default();
     let args = ["pose", "--model", m, "--from", "2", "--drag", "48,60:56,60", "--pin", "10,10", "--out", png.to_str().unwrap_or_default()];

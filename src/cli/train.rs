@@ -88,8 +88,13 @@ pub struct TrainArgs {
     /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
     #[arg(long, default_value_t = TrainConfig::default().field_res)]
     pub field_res: usize,
-    /// Skip training the generator γ (then only `--method warp` works).
-    #[arg(long)]
+    /// Also train the generator γ (for `--method gan` and detail transfer on γ's frame). Off by
+    /// default: the default methods (warp, detail on the warp) do not use it, and it doubles the
+    /// training time.
+    #[arg(long, conflicts_with = "no_gan")]
+    pub gan: bool,
+    /// Skip the generator γ (the default; kept for scripts written when γ was trained by default).
+    #[arg(long, hide = true)]
     pub no_gan: bool,
     /// Generator training: epochs over the training frames.
     #[arg(long, default_value_t = GanConfig::default().epochs)]
@@ -224,7 +229,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let gcfg = args.gan_config();
     let mut phase_started = false;
     let mut in_gan = false;
-    let mut model = train_model(&clip, &source, &cfg, (!args.no_gan).then_some(&gcfg), &args.out, args.resume, &mut |phase| {
+    let mut model = train_model(&clip, &source, &cfg, args.gan.then_some(&gcfg), &args.out, args.resume, &mut |phase| {
         let (step, total, elapsed, message, line) = match phase {
             Phase::Manifold(p) => (
                 p.step,

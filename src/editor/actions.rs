@@ -185,6 +185,7 @@ impl EditorApp {
                 margin: 0,
                 res: 128,
                 quick: true,
+                gan: false,
                 error: None,
             }));
             self.worker.send(Job::Probe { path });
@@ -278,7 +279,7 @@ impl EditorApp {
         self.ui.notice = None;
         self.ui.train = super::state::TrainView { running: true, out: Some(out.clone()), ..Default::default() };
         let resume = crate::model::train::checkpoint_path(&out).exists();
-        self.worker.send(Job::Train(TrainRequest { video: nm.video, preprocess, out, resume, config, gan: Some(gan) }));
+        self.worker.send(Job::Train(TrainRequest { video: nm.video, preprocess, out, resume, config, gan: nm.gan.then_some(gan) }));
         self.ui.dialog = Dialog::None;
     }
 }

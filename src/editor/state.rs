@@ -114,6 +114,8 @@ pub struct NewModel {
     pub margin: u32,
     pub res: u32,
     pub quick: bool,
+    /// Also train the generator γ (only the gan methods use it; about doubles the time).
+    pub gan: bool,
     pub error: Option<String>,
 }
 

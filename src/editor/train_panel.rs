@@ -112,6 +112,7 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
             ui.radio_value(&mut nm.quick, true, "quick (minutes: to try the clip)");
             ui.radio_value(&mut nm.quick, false, "full (best quality; long on a CPU)");
         });
+        ui.checkbox(&mut nm.gan, "also train the generator γ (for the gan methods; about twice as long)");
         train = ui.button("Train").clicked();
     });
     app.ui.dialog = if open { Dialog::NewModel(nm) } else { Dialog::None };

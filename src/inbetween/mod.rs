@@ -71,7 +71,7 @@ pub struct StageTimes {
 /// Errors of in-between synthesis.
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
-    #[error("this model has no generator: train one with `chad train --resume` (without --no-gan), or use --method warp")]
+    #[error("this model has no generator: train one with `chad train --gan --resume`, or use --method warp")]
     NoGenerator,
     #[error("detail transfer needs the model's training frames")]
     NeedsFrames,
