@@ -123,14 +123,24 @@ fn sample_4x4(
             let p = i * w + j;
             let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
             let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
-            let (x0, y0) = (px.floor(), py.floor());
-            let (wx, wy) = (weights(px - x0), weights(py - y0));
-            let xs = [-1, 0, 1, 2].map(|k| tap(x0 as isize + k, w));
-            let ys = [-1, 0, 1, 2].map(|k| tap(y0 as isize + k, h));
+            // Both are ≥ 0, so truncation is the floor (and much cheaper than libm's).
+            let (x0, y0) = (px as usize, py as usize);
+            let (wx, wy) = (weights(px - x0 as f32), weights(py - y0 as f32));
             let mut acc = 0.0;
-            for (ky, &y) in ys.iter().enumerate() {
-                let row = &s[y * w..(y + 1) * w];
-                acc += wy[ky] * (wx[0] * row[xs[0]] + wx[1] * row[xs[1]] + wx[2] * row[xs[2]] + wx[3] * row[xs[3]]);
+            if x0 >= 1 && x0 + 2 < w && y0 >= 1 && y0 + 2 < h {
+                // All 16 taps inside: four runs of four neighbours (the same sums as below).
+                for (ky, wy) in wy.iter().enumerate() {
+                    let at = (y0 - 1 + ky) * w + x0 - 1;
+                    let r = &s[at..at + 4];
+                    acc += wy * (wx[0] * r[0] + wx[1] * r[1] + wx[2] * r[2] + wx[3] * r[3]);
+                }
+            } else {
+                let xs = [-1, 0, 1, 2].map(|k| tap(x0 as isize + k, w));
+                let ys = [-1, 0, 1, 2].map(|k| tap(y0 as isize + k, h));
+                for (ky, &y) in ys.iter().enumerate() {
+                    let row = &s[y * w..(y + 1) * w];
+                    acc += wy[ky] * (wx[0] * row[xs[0]] + wx[1] * row[xs[1]] + wx[2] * row[xs[2]] + wx[3] * row[xs[3]]);
+                }
             }
             *o = acc;
         }

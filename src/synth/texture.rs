@@ -25,13 +25,15 @@ pub const MAX_GAIN: f32 = 1.5;
 /// v_a, v_b the local energies of a's and b's fine bands (summed over channels, one gain per
 /// pixel so that colours do not shift), v_blend that of the plain blend's. Values clamped to
 /// [0, 1]. A weight of 0 or 1 gives that image.
-pub fn preserving_blend(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, weight_b: &dyn Fn(usize) -> f32) -> Vec<f32> {
+pub fn preserving_blend(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, weight_b: &(dyn Fn(usize) -> f32 + Sync)) -> Vec<f32> {
+    use rayon::prelude::*;
     let hw = h * w;
     let band = |img: &[f32], ch: usize| -> Vec<f32> {
         let plane = &img[ch * hw..(ch + 1) * hw];
         plane.iter().zip(box_blur(plane, h, w, BAND_RADIUS)).map(|(v, low)| v - low).collect()
     };
-    let bands: Vec<(Vec<f32>, Vec<f32>)> = (0..c).map(|ch| (band(a, ch), band(b, ch))).collect();
+    // The 2c bands, then the three local energies, each an independent blur: on the thread pool.
+    let bands: Vec<(Vec<f32>, Vec<f32>)> = (0..c).into_par_iter().map(|ch| rayon::join(|| band(a, ch), || band(b, ch))).collect();
     let (mut va, mut vb, mut cab) = (vec![0.0f32; hw], vec![0.0f32; hw], vec![0.0f32; hw]);
     for (ha, hb) in &bands {
         for p in 0..hw {
@@ -40,20 +42,28 @@ pub fn preserving_blend(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, weig
             cab[p] += ha[p] * hb[p];
         }
     }
-    let (va, vb, cab) = (box_blur(&va, h, w, STATS_RADIUS), box_blur(&vb, h, w, STATS_RADIUS), box_blur(&cab, h, w, STATS_RADIUS));
+    let blur = |v: &[f32]| box_blur(v, h, w, STATS_RADIUS);
+    let (va, (vb, cab)) = rayon::join(|| blur(&va), || rayon::join(|| blur(&vb), || blur(&cab)));
+    let gains: Vec<(f32, f32)> = (0..hw)
+        .into_par_iter()
+        .map(|p| {
+            let wb = weight_b(p);
+            let wa = 1.0 - wb;
+            let blended = wa * wa * va[p] + wb * wb * vb[p] + 2.0 * wa * wb * cab[p];
+            let wanted = va[p].max(0.0).powf(wa) * vb[p].max(0.0).powf(wb);
+            (wb, if blended > 1e-12 { (wanted / blended).sqrt().clamp(1.0, MAX_GAIN) } else { 1.0 })
+        })
+        .collect();
     let mut out = vec![0.0f32; c * hw];
-    for p in 0..hw {
-        let wb = weight_b(p);
-        let wa = 1.0 - wb;
-        let blended = wa * wa * va[p] + wb * wb * vb[p] + 2.0 * wa * wb * cab[p];
-        let wanted = va[p].max(0.0).powf(wa) * vb[p].max(0.0).powf(wb);
-        let gain = if blended > 1e-12 { (wanted / blended).sqrt().clamp(1.0, MAX_GAIN) } else { 1.0 };
-        for (ch, (ha, hb)) in bands.iter().enumerate() {
-            let q = ch * hw + p;
-            let plain = wa * a[q] + wb * b[q];
-            out[q] = (plain + (gain - 1.0) * (wa * ha[p] + wb * hb[p])).clamp(0.0, 1.0);
+    out.par_chunks_mut(hw.max(1)).zip(&bands).enumerate().for_each(|(ch, (plane, (ha, hb)))| {
+        let (pa, pb) = (&a[ch * hw..(ch + 1) * hw], &b[ch * hw..(ch + 1) * hw]);
+        for (p, o) in plane.iter_mut().enumerate() {
+            let (wb, gain) = gains[p];
+            let wa = 1.0 - wb;
+            let plain = wa * pa[p] + wb * pb[p];
+            *o = (plain + (gain - 1.0) * (wa * ha[p] + wb * hb[p])).clamp(0.0, 1.0);
         }
-    }
+    });
     out
 }
 
