@@ -321,6 +321,10 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
         std::thread::sleep(Duration::from_millis(10));
     }
     h.run_steps(2);
+    // γ is opt-in: tick it, so that both phases run from the editor.
+    h.get_by_label("also train the generator γ (for the gan methods; about twice as long)").click();
+    h.run_steps(2);
+    assert!(matches!(&h.state().ui.dialog, chad::editor::state::Dialog::NewModel(nm) if nm.gan));
     h.get_by_label("Train").click();
     h.run_steps(2);
     assert!(h.state().ui.train.running);
