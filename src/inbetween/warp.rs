@@ -13,11 +13,11 @@ use super::Span;
 use crate::gpu::Backend;
 use crate::keys::Key;
 use crate::model::train::distill::consistent;
-use crate::model::warp::{warp_bicubic_cpu, Bspline};
+use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
 use crate::model::{Model, ModelError};
 use crate::pixels::planar;
 use crate::synth::flow::{dis_flow, FlowParams};
-use crate::synth::texture::{box_blur, preserving_blend};
+use crate::synth::texture::{box_blur, fine_energy, preserving_blend_to};
 
 /// Frames between keys `a` and `b` at times `ts` on the straight line (planar f32, model
 /// resolution), warped on the CPU.
@@ -75,7 +75,7 @@ pub struct WarpOptions {
     /// ([`crate::model::refiner`]).
     pub refiner: bool,
     /// Blend the two warped keys so that their fine texture keeps its energy where they
-    /// disagree ([`preserving_blend`]) instead of the plain blend, which halves it.
+    /// disagree ([`preserving_blend`](crate::synth::texture::preserving_blend)) instead of the plain blend, which halves it.
     pub keep_texture: bool,
 }
 
@@ -223,8 +223,12 @@ pub struct WarpPart {
     pub t: f32,
     /// Per-pixel weight of `b` (`res × res`), where visibility weights are on; else t.
     pub weight_b: Option<Vec<f32>>,
-    /// Blend by [`preserving_blend`] (the warp option `keep_texture`).
+    /// Blend by [`preserving_blend`](crate::synth::texture::preserving_blend) (the warp option `keep_texture`).
     pub keep_texture: bool,
+    /// The keys' own fine-band energies carried onto the in-between ([`fine_energy`] warped
+    /// by each key's motion): keep texture's target, so that what resampling lost comes back
+    /// too. `None`: the warped keys' energies.
+    pub energy: Option<(Vec<f32>, Vec<f32>)>,
 }
 
 impl WarpPart {
@@ -234,9 +238,10 @@ impl WarpPart {
         let t = self.t;
         if self.keep_texture && t > 0.0 && t < 1.0 {
             let res = (self.a.len() / 3).isqrt();
+            let targets = self.energy.as_ref().map(|(ea, eb)| (&ea[..], &eb[..]));
             return match &self.weight_b {
-                None => preserving_blend(&self.a, &self.b, 3, res, res, &|_| t),
-                Some(w) => preserving_blend(&self.a, &self.b, 3, res, res, &|p| w[p]),
+                None => preserving_blend_to(&self.a, &self.b, 3, res, res, &|_| t, targets),
+                Some(w) => preserving_blend_to(&self.a, &self.b, 3, res, res, &|p| w[p], targets),
             };
         }
         match &self.weight_b {
@@ -316,6 +321,8 @@ fn for_each_part(
     // With `Motion::Flow`: the keys' flows both ways, once per span; with `Motion::Manifold`:
     // the keys' own fields.
     let key_flows = (opts.motion == Motion::Flow).then(|| (dis_flow(&fa, &fb, 3, res, res, flow), dis_flow(&fb, &fa, 3, res, res, flow)));
+    // Keep texture's targets: the keys' own fine-band energies, once per span.
+    let key_energy = opts.keep_texture.then(|| (fine_energy(&fa, 3, res, res), fine_energy(&fb, 3, res, res)));
     let key_fields = if key_flows.is_none() { decode(&[a.code.clone(), b.code.clone()])? } else { Vec::new() };
     for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
         // The in-betweens' fields, and with the flow motion those of the straight line's codes
@@ -334,7 +341,7 @@ fn for_each_part(
         };
         for (i, &t) in tchunk.iter().enumerate() {
             if t == 0.0 || t == 1.0 {
-                each(WarpPart { a: fa.clone(), b: fb.clone(), t, weight_b: None, keep_texture: opts.keep_texture });
+                each(WarpPart { a: fa.clone(), b: fb.clone(), t, weight_b: None, keep_texture: opts.keep_texture, energy: None });
                 continue;
             }
             let mut weight_b = None;
@@ -382,7 +389,8 @@ fn for_each_part(
                     (ua, ub)
                 }
             };
-            each(WarpPart { a: sample(false, &ua)?, b: sample(true, &ub)?, t, weight_b, keep_texture: opts.keep_texture });
+            let energy = key_energy.as_ref().map(|(ea, eb)| (warp_cpu(ea, 1, res, res, &ua), warp_cpu(eb, 1, res, res, &ub)));
+            each(WarpPart { a: sample(false, &ua)?, b: sample(true, &ub)?, t, weight_b, keep_texture: opts.keep_texture, energy });
         }
     }
     Ok(())

@@ -26,6 +26,37 @@ pub const MAX_GAIN: f32 = 1.5;
 /// pixel so that colours do not shift), v_blend that of the plain blend's. Values clamped to
 /// [0, 1]. A weight of 0 or 1 gives that image.
 pub fn preserving_blend(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, weight_b: &(dyn Fn(usize) -> f32 + Sync)) -> Vec<f32> {
+    preserving_blend_to(a, b, c, h, w, weight_b, None)
+}
+
+/// The local energy of `img`'s fine band (planar `c × h × w`), summed over channels, over the
+/// window [`preserving_blend`] measures: its v_a for `a = img`.
+pub fn fine_energy(img: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
+    let hw = h * w;
+    let mut v = vec![0.0f32; hw];
+    for ch in 0..c {
+        let plane = &img[ch * hw..(ch + 1) * hw];
+        for ((e, &x), low) in v.iter_mut().zip(plane).zip(box_blur(plane, h, w, BAND_RADIUS)) {
+            *e += (x - low) * (x - low);
+        }
+    }
+    box_blur(&v, h, w, STATS_RADIUS)
+}
+
+/// [`preserving_blend`] with the energies to interpolate given: `targets = (e_a, e_b)`, per
+/// pixel, instead of those of `a` and `b` themselves. For two frames that were resampled (warped
+/// keys), the keys' own [`fine_energy`] carried along by the same motion: resampling between
+/// pixels loses fine detail (a cubic interpolator keeps 0.7–0.8 of the Laplacian energy at half a
+/// pixel), which `a`'s own energy does not know of, so that loss is given back too.
+pub fn preserving_blend_to(
+    a: &[f32],
+    b: &[f32],
+    c: usize,
+    h: usize,
+    w: usize,
+    weight_b: &(dyn Fn(usize) -> f32 + Sync),
+    targets: Option<(&[f32], &[f32])>,
+) -> Vec<f32> {
     use rayon::prelude::*;
     let hw = h * w;
     let band = |img: &[f32], ch: usize| -> Vec<f32> {
@@ -50,7 +81,8 @@ pub fn preserving_blend(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, weig
             let wb = weight_b(p);
             let wa = 1.0 - wb;
             let blended = wa * wa * va[p] + wb * wb * vb[p] + 2.0 * wa * wb * cab[p];
-            let wanted = va[p].max(0.0).powf(wa) * vb[p].max(0.0).powf(wb);
+            let (ea, eb) = targets.map_or((va[p], vb[p]), |(ea, eb)| (ea[p], eb[p]));
+            let wanted = ea.max(0.0).powf(wa) * eb.max(0.0).powf(wb);
             (wb, if blended > 1e-12 { (wanted / blended).sqrt().clamp(1.0, MAX_GAIN) } else { 1.0 })
         })
         .collect();
@@ -161,6 +193,31 @@ mod tests {
         }
         assert_eq!(preserving_blend(&a, &b, 3, h, w, &|_| 0.0), a);
         assert_eq!(preserving_blend(&a, &b, 3, h, w, &|_| 1.0).iter().zip(&b).filter(|(g, v)| (*g - *v).abs() > 1e-6).count(), 0);
+    }
+
+    #[test]
+    fn the_keys_own_energies_give_back_what_resampling_lost() {
+        let (h, w) = (48, 48);
+        let g = grain(7, 0.2, h * w);
+        // Both warped keys are the texture shifted by half a pixel (bilinear: the mean of two
+        // neighbours), which loses fine energy that the frames' own statistics do not know of.
+        let half: Vec<f32> = (0..3 * h * w).map(|q| if q % w + 1 < w { 0.5 * (g[q] + g[q + 1]) } else { g[q] }).collect();
+        let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
+        let (e_key, e_half) = (fine_energy(&g, 3, h, w), fine_energy(&half, 3, h, w));
+        assert!(mean(&e_half) < 0.8 * mean(&e_key), "the half-pixel shift lost little: {} vs {}", mean(&e_half), mean(&e_key));
+        let t = 0.4;
+        // Its own energies as targets: exactly the plain preserving blend (two agreeing frames: the plain blend).
+        let own = preserving_blend_to(&half, &half, 3, h, w, &|_| t, Some((&e_half, &e_half)));
+        assert_eq!(own, preserving_blend(&half, &half, 3, h, w, &|_| t));
+        // The key's energy as the target: the fine band is scaled back up, within the gain cap,
+        // with the low pass and the mean unchanged.
+        let back = preserving_blend_to(&half, &half, 3, h, w, &|_| t, Some((&e_key, &e_key)));
+        let e_back = mean(&fine_energy(&back, 3, h, w));
+        assert!(e_back > 0.95 * mean(&e_key).min(MAX_GAIN as f64 * MAX_GAIN as f64 * mean(&e_half)), "{e_back} vs key {}", mean(&e_key));
+        assert!(e_back < 1.05 * mean(&e_key), "amplified past the key: {e_back} vs {}", mean(&e_key));
+        assert!((mean(&back) - mean(&half)).abs() < 1e-3);
+        // fine_energy is what the blend measures: a frame against itself keeps gain 1.
+        assert_eq!(preserving_blend(&g, &g, 3, h, w, &|_| t), preserving_blend_to(&g, &g, 3, h, w, &|_| t, Some((&e_key, &e_key))));
     }
 
     #[test]
