@@ -114,37 +114,55 @@ fn sample_4x4(
 ) -> Vec<f32> {
     use rayon::prelude::*;
     let hw = h * w;
-    let mut out = vec![0f32; c * hw];
-    // One output row of one channel per task (rows of a channel are independent).
-    out.par_chunks_mut(w.max(1)).enumerate().for_each(|(line, row_out)| {
-        let (ch, i) = (line / h, line % h);
-        let s = &planes[ch * hw..(ch + 1) * hw];
-        for (j, o) in row_out.iter_mut().enumerate() {
-            let p = i * w + j;
-            let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
-            let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
-            // Both are ≥ 0, so truncation is the floor (and much cheaper than libm's).
-            let (x0, y0) = (px as usize, py as usize);
-            let (wx, wy) = (weights(px - x0 as f32), weights(py - y0 as f32));
-            let mut acc = 0.0;
-            if x0 >= 1 && x0 + 2 < w && y0 >= 1 && y0 + 2 < h {
-                // All 16 taps inside: four runs of four neighbours (the same sums as below).
-                for (ky, wy) in wy.iter().enumerate() {
-                    let at = (y0 - 1 + ky) * w + x0 - 1;
-                    let r = &s[at..at + 4];
-                    acc += wy * (wx[0] * r[0] + wx[1] * r[1] + wx[2] * r[2] + wx[3] * r[3]);
-                }
-            } else {
-                let xs = [-1, 0, 1, 2].map(|k| tap(x0 as isize + k, w));
-                let ys = [-1, 0, 1, 2].map(|k| tap(y0 as isize + k, h));
-                for (ky, &y) in ys.iter().enumerate() {
-                    let row = &s[y * w..(y + 1) * w];
-                    acc += wy[ky] * (wx[0] * row[xs[0]] + wx[1] * row[xs[1]] + wx[2] * row[xs[2]] + wx[3] * row[xs[3]]);
+    // One output row per task, every channel: the taps and weights of a pixel are computed
+    // once for all its channels. Each task fills its row of every plane in a buffer of its own
+    // (channel-major), copied into the planes at the end.
+    let rows: Vec<Vec<f32>> = (0..h)
+        .into_par_iter()
+        .map(|i| {
+            let mut row = vec![0f32; c * w];
+            for j in 0..w {
+                let p = i * w + j;
+                let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
+                let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
+                // Both are ≥ 0, so truncation is the floor (and much cheaper than libm's).
+                let (x0, y0) = (px as usize, py as usize);
+                let (wx, wy) = (weights(px - x0 as f32), weights(py - y0 as f32));
+                if x0 >= 1 && x0 + 2 < w && y0 >= 1 && y0 + 2 < h {
+                    // All 16 taps inside: four runs of four neighbours (the same sums as below).
+                    let at = (y0 - 1) * w + x0 - 1;
+                    for ch in 0..c {
+                        let s = &planes[ch * hw..(ch + 1) * hw];
+                        let mut acc = 0.0;
+                        for (ky, wy) in wy.iter().enumerate() {
+                            let r = &s[at + ky * w..at + ky * w + 4];
+                            acc += wy * (wx[0] * r[0] + wx[1] * r[1] + wx[2] * r[2] + wx[3] * r[3]);
+                        }
+                        row[ch * w + j] = acc;
+                    }
+                } else {
+                    let xs = [-1, 0, 1, 2].map(|k| tap(x0 as isize + k, w));
+                    let ys = [-1, 0, 1, 2].map(|k| tap(y0 as isize + k, h));
+                    for ch in 0..c {
+                        let s = &planes[ch * hw..(ch + 1) * hw];
+                        let mut acc = 0.0;
+                        for (ky, &y) in ys.iter().enumerate() {
+                            let r = &s[y * w..(y + 1) * w];
+                            acc += wy[ky] * (wx[0] * r[xs[0]] + wx[1] * r[xs[1]] + wx[2] * r[xs[2]] + wx[3] * r[xs[3]]);
+                        }
+                        row[ch * w + j] = acc;
+                    }
                 }
             }
-            *o = acc;
+            row
+        })
+        .collect();
+    let mut out = vec![0f32; c * hw];
+    for (i, row) in rows.iter().enumerate() {
+        for ch in 0..c {
+            out[ch * hw + i * w..ch * hw + (i + 1) * w].copy_from_slice(&row[ch * w..(ch + 1) * w]);
         }
-    });
+    }
     out
 }
 
