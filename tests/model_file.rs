@@ -153,3 +153,34 @@ fn resuming_from_a_damaged_checkpoint_refuses_keeps_it_and_says_how_to_start_ove
     assert!(!out.exists());
     Ok(())
 }
+
+/// A decoder that reads the leading components only: stored and restored, its fields blind to
+/// the other components, and a file without the setting (written before it) reads all of them.
+#[test]
+fn decoder_inputs_round_trip_and_ignore_the_other_components() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let path = dir.path().join("m.chad");
+    let clip = common::moving_blob_clip(32, 10, (10.0, 10.0), (1.0, 0.5));
+    let cfg =
+        TrainConfig { z_dim: 6, decoder_inputs: 3, batch: 8, start_frames: 10, final_epochs: 3, field_res: 8, ..TrainConfig::default() };
+    let model = train(&clip, "synthetic", &cfg, &path, false, &mut |_| true)?;
+    assert_eq!(model.meta.decoder.inputs, Some(3));
+    let (loaded, _) = Model::load(&path)?;
+    assert_eq!(loaded.meta.decoder.inputs, Some(3));
+    let k = loaded.k();
+    let code = loaded.code(4).to_vec();
+    let mut moved = code.clone();
+    moved[3..k].iter_mut().for_each(|v| *v += 5.0);
+    let mut lead = code.clone();
+    lead[0] += 1.0;
+    let field = |z: &[f32]| -> anyhow::Result<Vec<f32>> { Ok(loaded.fields(z)?.flatten_all()?.to_vec1()?) };
+    assert_eq!(field(&code)?, field(&moved)?);
+    assert_ne!(field(&code)?, field(&lead)?);
+    // The same file with the setting removed: a decoder of all 6 inputs, whose `fc` weight no
+    // longer fits — refused as another architecture, not misread.
+    rewrite_meta(&path, |m| {
+        m["decoder"].as_object_mut().expect("decoder").remove("inputs");
+    })?;
+    assert!(matches!(Model::load(&path), Err(ModelError::Incompatible { .. })), "{:?}", Model::load(&path).err());
+    Ok(())
+}

@@ -26,6 +26,7 @@ fn tiny_config(seed: u64) -> TrainConfig {
         distill: 0.0,
         z_noise: 0.0,
         edge_smooth: 0.0,
+        decoder_inputs: 0,
         poison_step: None,
     }
 }

@@ -28,7 +28,11 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
             m.segments.last().map_or(0, |s| s + 1)
         );
         println!("  encoder     PCA, |Z| = {}, top variance {:.4}", model.k(), model.pca.variances.first().unwrap_or(&0.0));
-        println!("  decoder     field {}² → {}², channels {:?}", m.decoder.field_res, m.decoder.res, m.decoder.channels);
+        let reads = match m.decoder.inputs {
+            Some(n) if n < m.decoder.z_dim => format!(", reads the first {n} of the {} code components", m.decoder.z_dim),
+            _ => String::new(),
+        };
+        println!("  decoder     field {}² → {}², channels {:?}{reads}", m.decoder.field_res, m.decoder.res, m.decoder.channels);
         if !m.holdout.is_empty() {
             println!("  held out    every {:?}-th frame, gaps {:?}", m.holdout.every, m.holdout.gaps);
         }

@@ -85,6 +85,9 @@ pub struct TrainArgs {
     /// Noise on the codes during training, as a fraction of each component's spread (0: none).
     #[arg(long, default_value_t = TrainConfig::default().z_noise)]
     pub z_noise: f32,
+    /// How many leading code components the decoder reads (0: all of --z).
+    #[arg(long, default_value_t = TrainConfig::default().decoder_inputs)]
+    pub decoder_inputs: usize,
     /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
     #[arg(long, default_value_t = TrainConfig::default().field_res)]
     pub field_res: usize,
@@ -173,6 +176,7 @@ impl TrainArgs {
             distill: self.distill,
             edge_smooth: self.edge_smooth,
             z_noise: self.z_noise,
+            decoder_inputs: self.decoder_inputs,
             poison_step: None,
         })
     }

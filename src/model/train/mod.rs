@@ -60,11 +60,21 @@ pub struct TrainConfig {
     /// 0: off.
     #[serde(default)]
     pub edge_smooth: f32,
+    /// How many leading code components (by variance) the decoder reads; 0: all |Z|. The
+    /// codes keep all |Z| components for paths, neighbours and poses; a field decoded from the
+    /// few largest ones generalises to frames it never saw (held-out one-step L1 ratio on the
+    /// demo, README), where one decoded from all 200 fits the training frames' small
+    /// components too.
+    #[serde(default)]
+    pub decoder_inputs: usize,
     /// Test hook: make the loss non-finite at this step.
     #[serde(skip)]
     #[doc(hidden)]
     pub poison_step: Option<u64>,
 }
+
+/// [`TrainConfig::decoder_inputs`] by default.
+pub const DEFAULT_DECODER_INPUTS: usize = 16;
 
 impl Default for TrainConfig {
     fn default() -> Self {
@@ -83,6 +93,7 @@ impl Default for TrainConfig {
             distill: 0.5,
             z_noise: 0.0,
             edge_smooth: 0.0,
+            decoder_inputs: DEFAULT_DECODER_INPUTS,
             poison_step: None,
         }
     }
@@ -275,6 +286,9 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
     let codes = pca.encode_rows(n, &|i| clip.frame(i))?;
     let res = clip.res as usize;
     let mut decoder = DecoderConfig::for_res(res, pca.k());
+    if cfg.decoder_inputs > 0 && cfg.decoder_inputs < pca.k() {
+        decoder.inputs = Some(cfg.decoder_inputs);
+    }
     if cfg.field_res != decoder.field_res {
         let blocks = (cfg.field_res / decoder.base_res).max(1).ilog2() as usize;
         decoder.field_res = cfg.field_res;
