@@ -16,8 +16,8 @@ use crate::synth::flow::{dis_flow, FlowParams};
 /// GPU failures.
 pub fn flow(res: usize, span: &Span, params: &FlowParams, backend: &Backend) -> Result<Vec<Vec<f32>>, GpuError> {
     let (fa, fb) = span.planar_keys(res);
-    let f01 = dis_flow(&fa, &fb, 3, res, res, params);
-    let f10 = dis_flow(&fb, &fa, 3, res, res, params);
+    // The two directions side by side (most of DIS runs on one thread).
+    let (f01, f10) = rayon::join(|| dis_flow(&fa, &fb, 3, res, res, params), || dis_flow(&fb, &fa, 3, res, res, params));
     span.ts
         .iter()
         .map(|&t| {

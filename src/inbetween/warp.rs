@@ -320,7 +320,9 @@ fn for_each_part(
     };
     // With `Motion::Flow`: the keys' flows both ways, once per span; with `Motion::Manifold`:
     // the keys' own fields.
-    let key_flows = (opts.motion == Motion::Flow).then(|| (dis_flow(&fa, &fb, 3, res, res, flow), dis_flow(&fb, &fa, 3, res, res, flow)));
+    // The two directions side by side (most of DIS runs on one thread).
+    let key_flows = (opts.motion == Motion::Flow)
+        .then(|| rayon::join(|| dis_flow(&fa, &fb, 3, res, res, flow), || dis_flow(&fb, &fa, 3, res, res, flow)));
     // Keep texture's targets: the keys' own fine-band energies, once per span.
     let key_energy = opts.keep_texture.then(|| (fine_energy(&fa, 3, res, res), fine_energy(&fb, 3, res, res)));
     let key_fields = if key_flows.is_none() { decode(&[a.code.clone(), b.code.clone()])? } else { Vec::new() };
@@ -365,8 +367,9 @@ fn for_each_part(
                 if opts.refine {
                     let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
                     let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
-                    let mut r = dis_flow(&wa, &wb, 3, res, res, flow);
-                    let back = (opts.trusted || opts.visibility || opts.pixel_trust).then(|| dis_flow(&wb, &wa, 3, res, res, flow));
+                    let want_back = opts.trusted || opts.visibility || opts.pixel_trust;
+                    let (mut r, back) =
+                        rayon::join(|| dis_flow(&wa, &wb, 3, res, res, flow), || want_back.then(|| dis_flow(&wb, &wa, 3, res, res, flow)));
                     if let (true, Some(back)) = (opts.pixel_trust, &back) {
                         let radius = (res / 32).max(1);
                         let soft = box_blur(&soft_mask(&consistent(&r, back, res, res), res, radius), res, res, radius);
