@@ -85,7 +85,7 @@ pub struct TrainArgs {
     /// Noise on the codes during training, as a fraction of each component's spread (0: none).
     #[arg(long, default_value_t = TrainConfig::default().z_noise)]
     pub z_noise: f32,
-    /// How many leading code components the decoder reads (0: all of --z).
+    /// How many leading code components the decoder reads (0, or --z or more: all of them).
     #[arg(long, default_value_t = TrainConfig::default().decoder_inputs)]
     pub decoder_inputs: usize,
     /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
