@@ -178,6 +178,13 @@ fn pack(@builtin(global_invocation_id) gid: vec3<u32>) {
     for (var ch = 0u; ch < min(params.c, 4u); ch = ch + 1u) {
         p[ch] = result[ch * hw + y * params.w + x];
     }
+    store_pixel(x, y, p);
+}
+
+// Writes a pixel's channels (the first four; alpha 1 unless there are four) to the RGBA8 texture,
+// clamped to [0, 1]; one channel as grey.
+fn store_pixel(x: u32, y: u32, channels: vec4<f32>) {
+    var p = channels;
     if (params.c == 1u) {
         p = vec4<f32>(p.x, p.x, p.x, 1.0);
     }
@@ -231,8 +238,5 @@ fn cols(@builtin(global_invocation_id) gid: vec3<u32>) {
             px[ch] = acc;
         }
     }
-    if (params.c == 1u) {
-        px = vec4<f32>(px.x, px.x, px.x, 1.0);
-    }
-    textureStore(out_tex, vec2<u32>(x, y), clamp(px, vec4<f32>(0.0), vec4<f32>(1.0)));
+    store_pixel(x, y, px);
 }
