@@ -35,12 +35,16 @@ pub fn fine_energy(img: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
     let hw = h * w;
     let mut v = vec![0.0f32; hw];
     for ch in 0..c {
-        let plane = &img[ch * hw..(ch + 1) * hw];
-        for ((e, &x), low) in v.iter_mut().zip(plane).zip(box_blur(plane, h, w, BAND_RADIUS)) {
-            *e += (x - low) * (x - low);
+        for (e, d) in v.iter_mut().zip(fine_band(&img[ch * hw..(ch + 1) * hw], h, w)) {
+            *e += d * d;
         }
     }
     box_blur(&v, h, w, STATS_RADIUS)
+}
+
+/// One channel (`h × w`) minus its box mean of radius [`BAND_RADIUS`]: the fine band.
+fn fine_band(plane: &[f32], h: usize, w: usize) -> Vec<f32> {
+    plane.iter().zip(box_blur(plane, h, w, BAND_RADIUS)).map(|(v, low)| v - low).collect()
 }
 
 /// [`preserving_blend`] with the energies to interpolate given: `targets = (e_a, e_b)`, per
@@ -59,10 +63,7 @@ pub fn preserving_blend_to(
 ) -> Vec<f32> {
     use rayon::prelude::*;
     let hw = h * w;
-    let band = |img: &[f32], ch: usize| -> Vec<f32> {
-        let plane = &img[ch * hw..(ch + 1) * hw];
-        plane.iter().zip(box_blur(plane, h, w, BAND_RADIUS)).map(|(v, low)| v - low).collect()
-    };
+    let band = |img: &[f32], ch: usize| fine_band(&img[ch * hw..(ch + 1) * hw], h, w);
     // The 2c bands, then the three local energies, each an independent blur: on the thread pool.
     let bands: Vec<(Vec<f32>, Vec<f32>)> = (0..c).into_par_iter().map(|ch| rayon::join(|| band(a, ch), || band(b, ch))).collect();
     let (mut va, mut vb, mut cab) = (vec![0.0f32; hw], vec![0.0f32; hw], vec![0.0f32; hw]);
