@@ -15,6 +15,7 @@ fn tiny_config(seed: u64) -> TrainConfig {
         z_dim: 12,
         seed,
         lr: 2e-3,
+        lr_floor: 1.0,
         batch: 12,
         start_frames: 8,
         grow_frames: 8,
@@ -26,7 +27,9 @@ fn tiny_config(seed: u64) -> TrainConfig {
         distill: 0.0,
         z_noise: 0.0,
         edge_smooth: 0.0,
+        pyramid: 0.0,
         decoder_inputs: 0,
+        validate_every: 0,
         poison_step: None,
     }
 }
@@ -195,4 +198,58 @@ fn a_held_out_gap_past_the_clip_is_refused_by_name() {
         .map(|e| e.to_string())
         .unwrap_or_default();
     assert!(err.contains("12:20") && err.contains("16 distinct frames"), "{err}");
+}
+
+/// The validation split: its frames are kept out of training, the finished model keeps the
+/// decoder of the best-scoring step (its validation ratio, measured again here, is that best
+/// score), an interrupted run resumes to the same model, and a clip too short for a split
+/// trains without one and says why.
+#[test]
+fn the_validation_split_picks_the_best_decoder_and_survives_a_resume() -> anyhow::Result<()> {
+    use chad::model::train::validate;
+    let dir = tempfile::tempdir()?;
+    let (res, n) = (32, 48);
+    let clip = common::moving_blob_clip(res, n, (4.0, 5.0), (0.5, 0.4));
+    // A step size high enough that the ratio is not monotone over the run. 48 frames: 12
+    // validation frames, 24 pairs.
+    let cfg = TrainConfig { validate_every: 4, lr: 2e-2, final_epochs: 60, checkpoint_every: 13, ..tiny_config(7) };
+    let out = dir.path().join("v.chad");
+    let mut seen = Vec::new();
+    let model = train(&clip, "synthetic", &cfg, &out, false, &mut |p| {
+        if let Some(r) = p.validation {
+            seen.push((p.step, r));
+        }
+        true
+    })?;
+    // i % 4 == 2, with both neighbours inside the clip.
+    assert_eq!(model.meta.validation, (0..12).map(|j| 4 * j + 2).collect::<Vec<_>>());
+    let record: chad::model::train::TrainRecord = serde_json::from_value(model.meta.training.clone())?;
+    let v = &record.validation;
+    assert_eq!(v.scores, seen, "the saved scores are not the ones reported while training");
+    assert!(v.scores.len() >= 10, "{} measurements", v.scores.len());
+    let (best_step, best) = v.best().expect("scores");
+    assert_eq!(v.picked, Some(best_step));
+    let last = v.scores.last().expect("scores").1;
+    assert!(best < last, "this run's last step is its best ({best} vs {last}): the test would not see a wrong pick");
+    let again = validate::ratio(&model, &clip, &model.meta.validation)?;
+    assert!((again - best).abs() < 1e-6, "the model's decoder scores {again}, the best step scored {best}");
+
+    // Interrupted after a measurement and resumed: the same model, the same pick.
+    let out2 = dir.path().join("r.chad");
+    let stop = v.scores[v.scores.len() / 2].0 + 3;
+    assert!(matches!(train(&clip, "synthetic", &cfg, &out2, false, &mut |p| p.step < stop), Err(ModelError::Cancelled)));
+    let resumed = train(&clip, "synthetic", &cfg, &out2, true, &mut |_| true)?;
+    assert_eq!(weights(&resumed), weights(&model), "the resumed run kept another decoder");
+    assert_eq!(resumed.meta.training["validation"], model.meta.training["validation"]);
+
+    // 8 frames: no split, and the record says why.
+    let short = common::moving_blob_clip(res, 8, (10.0, 11.0), (0.75, 0.5));
+    let m =
+        train(&short, "synthetic", &TrainConfig { validate_every: 25, ..tiny_config(7) }, &dir.path().join("s.chad"), false, &mut |_| {
+            true
+        })?;
+    let record: chad::model::train::TrainRecord = serde_json::from_value(m.meta.training.clone())?;
+    assert!(m.meta.validation.is_empty());
+    assert!(record.validation.skipped.as_deref().is_some_and(|w| w.contains("too short")), "{:?}", record.validation.skipped);
+    Ok(())
 }

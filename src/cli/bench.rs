@@ -102,6 +102,7 @@ pub(super) fn random_model(res: usize, n: usize, z: usize) -> anyhow::Result<Mod
         hashes: vec![0; n],
         held_to_kept: (0..n).map(|i| (i as u32, i)).collect(),
         holdout: chad::model::holdout::Holdout::default(),
+        validation: Vec::new(),
         z_scale: pca.variances[0].sqrt(),
         decoder: DecoderConfig::for_res(res, k),
         training: serde_json::Value::Null,
@@ -124,7 +125,7 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     let frames = loss::frames_tensor(&synthetic_frames(batch, res), batch, res)?;
     let codes = candle_core::Tensor::from_slice(&model.codes[..batch * model.k()], (batch, model.k()), &candle_core::Device::Cpu)?;
     let codes = (codes / f64::from(model.meta.z_scale))?;
-    let (mut fwd, mut bwd, mut dec, mut lf, mut lb) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut fwd, mut bwd, mut dec, mut lf, mut lb, mut pyr) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for rep in 0..=args.reps {
         let t0 = Instant::now();
         let fields = candle_core::Module::forward(&model.decoder, &codes)?;
@@ -143,8 +144,13 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
         let t4 = Instant::now();
         drop(alone.backward()?);
         let t5 = Instant::now();
+        // The pyramid term (`--pyramid`), alone on the same leaf fields.
+        let coarse = chad::model::train::pyramid::loss(&frames, leaf.as_tensor(), chad::model::train::pyramid::LEVELS)?;
+        drop(coarse.backward()?);
+        let t6 = Instant::now();
+        let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
         if rep > 0 {
-            let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+            pyr.push(ms(t5, t6));
             fwd.push(ms(t0, t1));
             bwd.push(ms(t1, t2));
             dec.push(ms(t0, td));
@@ -163,6 +169,7 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     stats(out, "step_decoder_forward", "  of which decoder forward", &mut dec, res);
     stats(out, "step_loss_forward", "  loss term alone: forward", &mut lf, res);
     stats(out, "step_loss_backward", "  loss term alone: backward", &mut lb, res);
+    stats(out, "step_pyramid", "  pyramid term (--pyramid)", &mut pyr, res);
     Ok(())
 }
 

@@ -45,6 +45,7 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
             t["config"]["seed"],
             t["losses"].as_array().and_then(|l| l.last()).map_or("-".into(), ToString::to_string)
         );
+        println!("  validation  {}", super::train::validation_summary(t));
         match &m.gan {
             Some(g) => println!(
                 "  generator   γ {:?} → {}², {} / {} steps, {:.0} s",

@@ -49,6 +49,10 @@ pub struct TrainArgs {
     /// Adam learning rate.
     #[arg(long, default_value_t = TrainConfig::default().lr)]
     pub lr: f64,
+    /// The learning rate falls along a cosine to this fraction of --lr over the last stage of
+    /// the curriculum (1: constant).
+    #[arg(long, default_value_t = TrainConfig::default().lr_floor)]
+    pub lr_floor: f64,
     /// Frames per batch (sequential).
     #[arg(long, default_value_t = TrainConfig::default().batch)]
     pub batch: usize,
@@ -82,12 +86,21 @@ pub struct TrainArgs {
     /// differences, weighted by exp(−150·|∇I|) of the frame: bends only at edges); 0: off.
     #[arg(long, default_value_t = TrainConfig::default().edge_smooth)]
     pub edge_smooth: f32,
+    /// Weight of the warp loss on three coarser levels of an area pyramid (each level's pixel
+    /// sees 2, 4, 8 pixels of motion; the full-resolution L1 sees one); 0: off.
+    #[arg(long, default_value_t = TrainConfig::default().pyramid)]
+    pub pyramid: f32,
     /// Noise on the codes during training, as a fraction of each component's spread (0: none).
     #[arg(long, default_value_t = TrainConfig::default().z_noise)]
     pub z_noise: f32,
     /// How many leading code components the decoder reads (0, or --z or more: all of them).
     #[arg(long, default_value_t = TrainConfig::default().decoder_inputs)]
     pub decoder_inputs: usize,
+    /// Keep every N-th training frame out of training as a validation split: the finished model
+    /// keeps the decoder of the step that explained those frames' motion best (0: no split, the
+    /// last step's decoder). Clips too short or too still for a split train without one.
+    #[arg(long, default_value_t = TrainConfig::default().validate_every)]
+    pub validate_every: usize,
     /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
     #[arg(long, default_value_t = TrainConfig::default().field_res)]
     pub field_res: usize,
@@ -162,6 +175,7 @@ impl TrainArgs {
             z_dim: self.z,
             seed: self.seed,
             lr: self.lr,
+            lr_floor: self.lr_floor,
             batch: self.batch,
             start_frames: self.start_frames,
             grow_frames: self.grow_frames,
@@ -175,10 +189,20 @@ impl TrainArgs {
             field_res: self.field_res,
             distill: self.distill,
             edge_smooth: self.edge_smooth,
+            pyramid: self.pyramid,
             z_noise: self.z_noise,
             decoder_inputs: self.decoder_inputs,
+            validate_every: self.validate_every,
             poison_step: None,
         })
+    }
+}
+
+/// The validation line of a model's training record (see `chad info`).
+pub fn validation_summary(training: &serde_json::Value) -> String {
+    match serde_json::from_value::<chad::model::train::validate::Validation>(training["validation"].clone()) {
+        Ok(v) if training.get("validation").is_some() => v.summary(),
+        _ => "none (trained before validation splits existed)".into(),
     }
 }
 
@@ -240,7 +264,14 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
                 p.total_steps,
                 p.elapsed_secs,
                 format!("loss {:.5} ({} fr)", p.loss, p.active_frames),
-                format!("step {}/{}  loss {:.5}  frames {}", p.step, p.total_steps, p.loss, p.active_frames),
+                format!(
+                    "step {}/{}  loss {:.5}  frames {}{}",
+                    p.step,
+                    p.total_steps,
+                    p.loss,
+                    p.active_frames,
+                    p.validation.map_or(String::new(), |r| format!("  validation {r:.3}"))
+                ),
             ),
             Phase::Generator(p) => {
                 if !in_gan {
@@ -264,7 +295,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         bar.set_position(step);
         bar.set_message(message);
         // Without a terminal (a log file, CI) the bar is invisible: print a line now and then.
-        if plain && (step % 50 == 0 || step == total) {
+        let validated = matches!(phase, Phase::Manifold(p) if p.validation.is_some());
+        if plain && (step % 50 == 0 || step == total || validated) {
             let eta = elapsed / step as f64 * (total - step) as f64;
             eprintln!("{line}  elapsed {elapsed:.0} s  ETA {eta:.0} s");
         }
@@ -297,6 +329,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         record["step"],
         record["losses"].as_array().and_then(|l| l.last()).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
     ));
+    bar.println(format!("validation: {}", validation_summary(record)));
     bar.finish_and_clear();
     let gan_line = model.meta.gan.as_ref().map_or(String::from("no generator"), |g| {
         format!("generator trained {} steps in {:.0} s", g.training["step"], g.training["wall_secs"].as_f64().unwrap_or(0.0))

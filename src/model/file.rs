@@ -62,6 +62,10 @@ pub struct ModelMeta {
     /// Training frames held out of training (for evaluation).
     #[serde(default)]
     pub holdout: Holdout,
+    /// Training frames kept out of training for the validation split that picked the decoder
+    /// (sorted; see [`crate::model::train::validate`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub validation: Vec<usize>,
     /// Codes are divided by this before entering the decoder (√ of the top PCA variance).
     pub z_scale: f32,
     pub decoder: DecoderConfig,
@@ -114,6 +118,11 @@ impl ModelMeta {
     /// Whether training frame `i` was held out.
     pub fn is_held_out(&self, i: usize) -> bool {
         self.holdout.contains(i)
+    }
+
+    /// Whether training frame `i` was in the validation split.
+    pub fn is_validation(&self, i: usize) -> bool {
+        self.validation.binary_search(&i).is_ok()
     }
 
     /// Frame resolution (square).

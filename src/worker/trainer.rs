@@ -100,9 +100,16 @@ fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &
     let mtime = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     let mut seen: Option<SystemTime> = mtime(&ckpt);
     emit(Event::Progress { task: Task::Train, done: 0, total: 0, message: "fitting the PCA".into() });
+    // The latest measurement on the validation split (how well the field explains frames it
+    // never trained on: below 1 is better than no motion at all).
+    let mut validation: Option<f32> = None;
     let result = train_model(&clip, &source, &req.config, req.gan.as_ref(), &req.out, req.resume, &mut |phase| {
         let (generator, step, total, loss, message) = match phase {
-            Phase::Manifold(p) => (false, p.step, p.total_steps, p.loss, format!("manifold: loss {:.5}", p.loss)),
+            Phase::Manifold(p) => {
+                validation = p.validation.or(validation);
+                let unseen = validation.map_or(String::new(), |r| format!(", unseen frames {r:.3} of no-motion error"));
+                (false, p.step, p.total_steps, p.loss, format!("manifold: loss {:.5}{unseen}", p.loss))
+            }
             Phase::Generator(p) => (true, p.step, p.total_steps, p.g_l1, format!("generator: L1 {:.4}", p.g_l1)),
         };
         emit(Event::TrainLoss { generator, step, total, loss });

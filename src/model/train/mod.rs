@@ -9,8 +9,10 @@
 pub mod distill;
 pub mod loss;
 mod loss_op;
+pub mod pyramid;
 pub mod schedule;
 pub mod smooth;
+pub mod validate;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -36,6 +38,10 @@ pub struct TrainConfig {
     /// Adam's step size. The paper's 1e-5 suits long GPU runs; 1e-3 converges on a CPU in
     /// minutes here, and the warp loss is bounded (clamped sampling), so it stays stable.
     pub lr: f64,
+    /// The step size falls along a cosine to `lr · lr_floor` over the last stage of the
+    /// curriculum ([`schedule::lr_factor`]); 1 (and files without the setting): constant.
+    #[serde(default = "constant_lr")]
+    pub lr_floor: f64,
     pub batch: usize,
     pub start_frames: usize,
     pub grow_frames: usize,
@@ -60,6 +66,9 @@ pub struct TrainConfig {
     /// 0: off.
     #[serde(default)]
     pub edge_smooth: f32,
+    /// Weight of the warp loss on the coarser levels of an area pyramid ([`pyramid`]); 0: off.
+    #[serde(default)]
+    pub pyramid: f32,
     /// How many leading code components (by variance) the decoder reads; 0: all |Z|. The
     /// codes keep all |Z| components for paths, neighbours and poses; a field decoded from the
     /// few largest ones generalises to frames it never saw (held-out one-step L1 ratio on the
@@ -67,10 +76,18 @@ pub struct TrainConfig {
     /// components too.
     #[serde(default)]
     pub decoder_inputs: usize,
+    /// Keep every N-th training frame out for the validation split that picks the decoder
+    /// ([`validate`]); 0: no split, the model is the last step's.
+    #[serde(default)]
+    pub validate_every: usize,
     /// Test hook: make the loss non-finite at this step.
     #[serde(skip)]
     #[doc(hidden)]
     pub poison_step: Option<u64>,
+}
+
+fn constant_lr() -> f64 {
+    1.0
 }
 
 /// [`TrainConfig::decoder_inputs`] by default.
@@ -82,6 +99,7 @@ impl Default for TrainConfig {
             z_dim: 200,
             seed: 0,
             lr: 1e-3,
+            lr_floor: 1.0,
             batch: 32,
             start_frames: 100,
             grow_frames: 100,
@@ -93,7 +111,9 @@ impl Default for TrainConfig {
             distill: 0.5,
             z_noise: 0.0,
             edge_smooth: 0.0,
+            pyramid: 0.0,
             decoder_inputs: DEFAULT_DECODER_INPUTS,
+            validate_every: 0,
             poison_step: None,
         }
     }
@@ -107,6 +127,8 @@ pub struct TrainProgress {
     pub loss: f32,
     pub active_frames: usize,
     pub elapsed_secs: f64,
+    /// The latest validation measurement (one-step L1 ratio on the validation pairs), if any.
+    pub validation: Option<f32>,
 }
 
 /// The training state saved in checkpoints (in the metadata's `training` value).
@@ -119,6 +141,8 @@ pub struct TrainRecord {
     pub losses: Vec<f32>,
     pub wall_secs: f64,
     pub finished: bool,
+    #[serde(default)]
+    pub validation: validate::Validation,
 }
 
 /// The checkpoint path that goes with a model path.
@@ -140,10 +164,11 @@ pub fn train(
     progress: &mut dyn FnMut(&TrainProgress) -> bool,
 ) -> Result<Model, ModelError> {
     let ckpt = checkpoint_path(out);
-    let (model, mut adam, mut record) = if resume {
+    let (model, mut adam, mut record, mut best) = if resume {
         resume_from(&ckpt, clip, cfg)?
     } else {
-        let model = fresh_model(clip, source_path, cfg)?;
+        let validation = split(clip, cfg);
+        let model = fresh_model(clip, source_path, cfg, &validation.frames)?;
         let adam = Adam::new(sorted_vars(&model.vars), cfg.lr)?;
         let record = TrainRecord {
             config: cfg.clone(),
@@ -153,31 +178,37 @@ pub fn train(
             losses: Vec::new(),
             wall_secs: 0.0,
             finished: false,
+            validation,
         };
-        (model, adam, record)
+        (model, adam, record, None)
     };
     let mut model = model;
     let n = clip.len();
     let stages = schedule::plan(n, cfg.batch, cfg.start_frames, cfg.grow_frames, cfg.epochs_per_stage, cfg.final_epochs);
     record.total_steps = schedule::total_steps(&stages);
-    let runs = schedule::runs(&model.meta.segments, |i| model.meta.is_held_out(i));
+    let unseen = |i: usize| model.meta.is_held_out(i) || model.meta.is_validation(i);
+    let runs = schedule::runs(&model.meta.segments, unseen);
     if runs.iter().all(|r| r.len() < 2) {
         return Err(ModelError::Data("no two consecutive training frames: the clip is too short or every frame is a held frame".into()));
     }
     let targets = if cfg.distill > 0.0 { Some(flow_targets(clip, &model, out)?) } else { None };
     let codes = Tensor::from_slice(&model.codes, (n, model.k()), &Device::Cpu)?;
     let codes = (codes / f64::from(model.meta.z_scale))?;
-    let code_std: Vec<f32> =
-        if cfg.z_noise > 0.0 { component_std(&model.codes, model.k(), |i| !model.meta.is_held_out(i)) } else { Vec::new() };
+    let code_std: Vec<f32> = if cfg.z_noise > 0.0 { component_std(&model.codes, model.k(), |i| !unseen(i)) } else { Vec::new() };
     let started = Instant::now();
     let wall_before = record.wall_secs;
-    let save = |model: &mut Model, adam: &Adam, record: &TrainRecord, path: &Path| -> Result<(), ModelError> {
+    let interval = validate_interval(record.total_steps);
+    let save = |model: &mut Model, adam: &Adam, record: &TrainRecord, best: &Option<Snapshot>, path: &Path| -> Result<(), ModelError> {
         model.meta.training = serde_json::to_value(record).map_err(|e| ModelError::Data(e.to_string()))?;
-        let extra: BTreeMap<String, Tensor> = if record.finished { BTreeMap::new() } else { adam.state() };
+        let mut extra: BTreeMap<String, Tensor> = if record.finished { BTreeMap::new() } else { adam.state() };
+        if let (false, Some(b)) = (record.finished, best) {
+            extra.extend(b.iter().map(|(name, t)| (format!("{BEST}{name}"), t.clone())));
+        }
         model.save(path, &extra)
     };
     while record.step < record.total_steps {
         let Some(stage) = schedule::stage_at(&stages, record.step) else { break };
+        adam.lr = cfg.lr * schedule::lr_factor(&stages, record.step, cfg.lr_floor);
         // A stage whose active prefix holds no run of 2 frames takes the next valid window.
         let window = schedule::sample_window(&runs, stage.active, cfg.batch, &mut record.rng)
             .or_else(|| schedule::sample_window(&runs, n, cfg.batch, &mut record.rng));
@@ -203,6 +234,9 @@ pub fn train(
             let (flows, weights) = t.window(window.start, window.len())?;
             total = (total + (distill::loss(&steps, &flows, &weights)? * f64::from(cfg.distill))?)?;
         }
+        if cfg.pyramid > 0.0 {
+            total = (total + (pyramid::loss(&frames, &fields, pyramid::LEVELS)? * f64::from(cfg.pyramid))?)?;
+        }
         if cfg.edge_smooth > 0.0 {
             let first = &clip.pixels[window.start * clip.frame_len()..(window.start + m) * clip.frame_len()];
             let (wx, wy) = smooth::edge_weights(first, m, clip.res as usize, cfg.field_res)?;
@@ -218,6 +252,15 @@ pub fn train(
         adam.apply(&total.backward()?)?;
         record.step += 1;
         record.losses.push(value);
+        let mut measured = None;
+        if !record.validation.frames.is_empty() && (record.step % interval == 0 || record.step == record.total_steps) {
+            let r = validate::ratio(&model, clip, &record.validation.frames)?;
+            if record.validation.best().is_none_or(|(_, b)| r < b) {
+                best = Some(snapshot(&model)?);
+            }
+            record.validation.scores.push((record.step, r));
+            measured = Some(r);
+        }
         record.wall_secs = wall_before + started.elapsed().as_secs_f64();
         let keep_going = progress(&TrainProgress {
             step: record.step,
@@ -225,20 +268,62 @@ pub fn train(
             loss: value,
             active_frames: stage.active,
             elapsed_secs: record.wall_secs,
+            validation: measured,
         });
         if !keep_going {
-            save(&mut model, &adam, &record, &ckpt)?;
+            save(&mut model, &adam, &record, &best, &ckpt)?;
             return Err(ModelError::Cancelled);
         }
         if cfg.checkpoint_every > 0 && record.step % cfg.checkpoint_every == 0 && record.step < record.total_steps {
-            save(&mut model, &adam, &record, &ckpt)?;
+            save(&mut model, &adam, &record, &best, &ckpt)?;
         }
     }
     record.finished = true;
-    save(&mut model, &adam, &record, out)?;
+    if let (Some((step, _)), Some(b)) = (record.validation.best(), &best) {
+        restore(&model, b)?;
+        record.validation.picked = Some(step);
+    }
+    save(&mut model, &adam, &record, &None, out)?;
     let _ = std::fs::remove_file(&ckpt);
     let _ = std::fs::remove_file(distill::FlowTargets::cache_path(out));
     Ok(model)
+}
+
+/// Prefix of the best decoder's tensors in a checkpoint.
+const BEST: &str = "best.";
+
+/// A copy of the decoder's variables, by name.
+type Snapshot = Vec<(String, Tensor)>;
+
+fn snapshot(model: &Model) -> Result<Snapshot, ModelError> {
+    Ok(sorted_vars(&model.vars).into_iter().map(|(name, v)| Ok((name, v.as_tensor().copy()?))).collect::<candle_core::Result<_>>()?)
+}
+
+fn restore(model: &Model, snap: &Snapshot) -> Result<(), ModelError> {
+    let vars = sorted_vars(&model.vars);
+    for ((name, var), (saved, t)) in vars.iter().zip(snap) {
+        if name != saved {
+            return Err(ModelError::Data(format!("best decoder: variable {saved} where {name} was expected")));
+        }
+        var.set(t)?;
+    }
+    Ok(())
+}
+
+/// About 20 measurements over a run, at least 10 steps apart.
+fn validate_interval(total_steps: u64) -> u64 {
+    (total_steps / 20).max(10)
+}
+
+/// The validation split of a new run (or why there is none).
+fn split(clip: &Clip, cfg: &TrainConfig) -> validate::Validation {
+    if cfg.validate_every == 0 {
+        return validate::Validation { skipped: Some("switched off".into()), ..Default::default() };
+    }
+    match validate::choose(clip, &clip.segments, cfg.validate_every, |i| cfg.holdout.contains(i)) {
+        Ok(frames) => validate::Validation { frames, ..Default::default() },
+        Err(why) => validate::Validation { skipped: Some(why), ..Default::default() },
+    }
 }
 
 /// Standard deviation of each code component over the frames `used`.
@@ -262,13 +347,13 @@ fn flow_targets(clip: &Clip, model: &Model, out: &Path) -> Result<distill::FlowT
         return Ok(t);
     }
     let threads = std::thread::available_parallelism().map_or(2, std::num::NonZero::get);
-    let t = distill::FlowTargets::compute(clip, field_res, &|i| !model.meta.is_held_out(i), threads);
+    let t = distill::FlowTargets::compute(clip, field_res, &|i| !model.meta.is_held_out(i) && !model.meta.is_validation(i), threads);
     t.save(&cache, clip)?;
     Ok(t)
 }
 
 /// PCA + metadata + seeded decoder for a new training run.
-fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Model, ModelError> {
+fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig, validation: &[usize]) -> Result<Model, ModelError> {
     let n = clip.len();
     if n < 2 {
         return Err(ModelError::Data(format!("{source_path}: training needs at least 2 distinct frames, found {n}")));
@@ -279,7 +364,7 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
             n - 1
         )));
     }
-    let held_out = |i: usize| cfg.holdout.contains(i);
+    let held_out = |i: usize| cfg.holdout.contains(i) || validation.binary_search(&i).is_ok();
     let kept: Vec<usize> = (0..n).filter(|&i| !held_out(i)).collect();
     let dim = clip.frame_len();
     let pca = Pca::fit_rows(kept.len(), dim, &|i| clip.frame(kept[i]), cfg.z_dim, cfg.seed)?;
@@ -316,6 +401,7 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
         hashes: (0..n).map(|i| fingerprint(clip.frame(i))).collect(),
         held_to_kept: clip.held_to_kept.clone(),
         holdout: cfg.holdout.clone(),
+        validation: validation.to_vec(),
         z_scale: pca.variances[0].sqrt().max(1e-6),
         decoder,
         training: serde_json::Value::Null,
@@ -328,7 +414,7 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<Mode
 }
 
 /// Loads a checkpoint and checks it belongs to this clip and these settings.
-fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Adam, TrainRecord), ModelError> {
+fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Adam, TrainRecord, Option<Snapshot>), ModelError> {
     if !ckpt.exists() {
         return Err(ModelError::Data(format!("--resume: no checkpoint at {}; start without --resume", ckpt.display())));
     }
@@ -350,7 +436,21 @@ fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Ad
     }
     let mut adam = Adam::new(sorted_vars(&model.vars), cfg.lr)?;
     adam.load_state(&extra, record.step)?;
-    Ok((model, adam, record))
+    let best = if record.validation.best().is_some() {
+        let snap: Snapshot = sorted_vars(&model.vars)
+            .into_iter()
+            .map(|(name, _)| {
+                extra
+                    .get(&format!("{BEST}{name}"))
+                    .map(|t| (name.clone(), t.clone()))
+                    .ok_or_else(|| incompatible(format!("no best decoder tensor for {name}")))
+            })
+            .collect::<Result<_, _>>()?;
+        Some(snap)
+    } else {
+        None
+    };
+    Ok((model, adam, record, best))
 }
 
 /// Mean L1 of one-step reconstructions D(fᵢ, xᵢ₊₁ − xᵢ) vs fᵢ₊₁ and of the no-warp baseline
@@ -371,6 +471,9 @@ pub fn evaluate_pairs(model: &Model, clip: &Clip) -> Result<[(usize, f64, f64); 
         }
         if model.meta.segments[i] != model.meta.segments[i + 1] {
             continue;
+        }
+        if model.meta.is_validation(i) || model.meta.is_validation(i + 1) {
+            continue; // picked the decoder: neither seen in training nor a fair held-out pair
         }
         let unseen = model.meta.is_held_out(i) || model.meta.is_held_out(i + 1);
         let j = i % CHUNK;

@@ -50,6 +50,19 @@ pub fn stage_at(stages: &[Stage], step: u64) -> Option<Stage> {
     None
 }
 
+/// The step-size factor at `step`: 1 until the last stage (every frame in), then a cosine
+/// from 1 down to `floor` over that stage (`floor` ≥ 1: constant). Adam at a constant step size
+/// ends wherever its last few batches left it; the decay lets the run settle.
+pub fn lr_factor(stages: &[Stage], step: u64, floor: f64) -> f64 {
+    let (Some(last), total) = (stages.last(), total_steps(stages)) else { return 1.0 };
+    let start = total - last.steps;
+    if floor >= 1.0 || step < start || last.steps == 0 {
+        return 1.0;
+    }
+    let progress = ((step - start) as f64 / last.steps as f64).min(1.0);
+    floor + (1.0 - floor) * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos())
+}
+
 /// Maximal runs of trainable frames: `segments` split at every change of id and at every
 /// frame for which `excluded` is true (held-out frames).
 pub fn runs(segments: &[u32], excluded: impl Fn(usize) -> bool) -> Vec<Range<usize>> {
@@ -104,6 +117,19 @@ mod tests {
         assert_eq!(stage_at(&p, 8).map(|s| s.active), Some(200));
         assert_eq!(stage_at(&p, total_steps(&p)), None);
         assert_eq!(plan(50, 32, 100, 100, 2, 3).len(), 1);
+    }
+
+    #[test]
+    fn the_step_size_decays_over_the_last_stage_only() {
+        let p = plan(250, 32, 100, 100, 2, 5); // 8 + 14 + 40 steps
+        assert!((lr_factor(&p, 0, 0.1) - 1.0).abs() < 1e-12);
+        assert!((lr_factor(&p, 21, 0.1) - 1.0).abs() < 1e-12);
+        assert!((lr_factor(&p, 22, 0.1) - 1.0).abs() < 1e-12, "the last stage starts at full size");
+        assert!((lr_factor(&p, 42, 0.1) - 0.55).abs() < 1e-12, "halfway: the mean of 1 and the floor");
+        assert!(lr_factor(&p, 61, 0.1) > 0.1 && lr_factor(&p, 61, 0.1) < 0.102);
+        let decaying: Vec<f64> = (22..62).map(|s| lr_factor(&p, s, 0.1)).collect();
+        assert!(decaying.windows(2).all(|w| w[1] < w[0]));
+        assert!((lr_factor(&p, 42, 1.0) - 1.0).abs() < 1e-12, "floor 1: constant");
     }
 
     #[test]

@@ -1,0 +1,172 @@
+//! The validation split that picks the checkpoint (issue 10, step 2). Every
+//! [`TrainConfig::validate_every`](super::TrainConfig)-th training frame is kept out of
+//! training (the PCA, the batches and the flow targets never see it); during training the
+//! one-step L1 ratio of its two pairs — the warp D(fᵢ, xᵢ₊₁ − xᵢ) against fᵢ₊₁ over the
+//! no-warp fᵢ against fᵢ₊₁, the figure `chad eval` reports for held-out frames — is measured at
+//! intervals, and the finished model keeps the decoder of the best measurement. The frames of
+//! `--holdout-*` stay apart from these: they judge the model and never pick it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::warp::warp_cpu;
+use crate::model::{Model, ModelError};
+use crate::video::Clip;
+
+/// A suggested split (`--validate-every 25`): 4 % of the frames, 23 frames (46 pairs) of the
+/// demo beside its `--holdout-every 10` evaluation split. Off by default (README: on the demo
+/// the step it picks is no better on the held-out pairs than the last step).
+pub const SUGGESTED_EVERY: usize = 25;
+/// Fewer validation pairs than this measure noise, not the model: train without a split (on
+/// the talking man, 6 pairs picked step 10 of 190, a field that had learned nothing yet).
+pub const MIN_PAIRS: usize = 20;
+/// Validation pairs whose mean no-warp L1 is below this (a quarter of a grey level per pixel) show no
+/// motion to explain: the ratio is meaningless, train without a split. (A talking head
+/// differs by 0.002–0.004 between consecutive frames.)
+pub const MIN_MOTION: f64 = 0.001;
+
+/// The split and what it measured, saved with the training state.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Validation {
+    /// The validation frames (training-frame indices).
+    pub frames: Vec<usize>,
+    /// Why training runs without a split, when it does.
+    pub skipped: Option<String>,
+    /// `(step, ratio)` of every measurement.
+    pub scores: Vec<(u64, f32)>,
+    /// The step whose decoder the model keeps (the best measurement), once training finished.
+    pub picked: Option<u64>,
+}
+
+impl Validation {
+    /// The best measurement so far.
+    pub fn best(&self) -> Option<(u64, f32)> {
+        self.scores.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    /// One line for people: the split, or why there is none.
+    pub fn summary(&self) -> String {
+        if let Some(why) = &self.skipped {
+            return format!("none ({why})");
+        }
+        let frames = self.frames.len();
+        let kept = self.picked.map_or(String::new(), |step| format!("; the model keeps step {step}"));
+        match (self.best(), self.scores.last()) {
+            (Some((step, best)), Some(&(last_step, last))) => {
+                format!("{frames} frames; one-step L1 ratio best {best:.3} at step {step}, {last:.3} at step {last_step}{kept}")
+            }
+            _ => format!("{frames} frames; not measured yet"),
+        }
+    }
+}
+
+/// The validation frames: training frames `i` with `i % every == every / 2` that are not
+/// `excluded` (held out for evaluation) and whose two neighbours are in the same segment and
+/// not excluded, so that both pairs are real consecutive motion. `Err(why)` when the clip is
+/// too short or too still for a split (then training uses every frame).
+pub fn choose(clip: &Clip, segments: &[u32], every: usize, excluded: impl Fn(usize) -> bool) -> Result<Vec<usize>, String> {
+    let n = segments.len();
+    if every < 3 {
+        return Err(format!("a split needs every ≥ 3, got {every}"));
+    }
+    let ok = |i: usize| {
+        i >= 1
+            && i + 1 < n
+            && !excluded(i - 1)
+            && !excluded(i)
+            && !excluded(i + 1)
+            && segments[i - 1] == segments[i]
+            && segments[i] == segments[i + 1]
+    };
+    let frames: Vec<usize> = (0..n).filter(|&i| i % every == every / 2 && ok(i)).collect();
+    if 2 * frames.len() < MIN_PAIRS {
+        return Err(format!(
+            "the clip is too short for a validation split: {} frames would give {} pairs, at least {MIN_PAIRS} are needed",
+            n,
+            2 * frames.len()
+        ));
+    }
+    let motion = pairs(&frames).map(|(a, b)| l1(&planar(clip, a), &planar(clip, b))).sum::<f64>() / (2 * frames.len()) as f64;
+    if motion < MIN_MOTION {
+        return Err(format!(
+            "the clip is too still for a validation split: consecutive frames differ by {motion:.4} on average (at least {MIN_MOTION})"
+        ));
+    }
+    Ok(frames)
+}
+
+/// The two pairs `(i − 1, i)` and `(i, i + 1)` of every validation frame.
+pub fn pairs(frames: &[usize]) -> impl Iterator<Item = (usize, usize)> + '_ {
+    frames.iter().flat_map(|&i| [(i - 1, i), (i, i + 1)])
+}
+
+/// The one-step L1 ratio of `model`'s decoder on the validation pairs: Σ L1(D(f_a, x_b − x_a),
+/// f_b) / Σ L1(f_a, f_b).
+pub fn ratio(model: &Model, clip: &Clip, frames: &[usize]) -> Result<f32, ModelError> {
+    let (k, res) = (model.k(), clip.res as usize);
+    let hw2 = 2 * res * res;
+    // Fields of each frame's neighbourhood (i − 1, i, i + 1), decoded a chunk at a time.
+    let (mut warp_l1, mut base_l1) = (0f64, 0f64);
+    for chunk in frames.chunks(16) {
+        let codes: Vec<f32> = chunk.iter().flat_map(|&i| (i - 1..=i + 1).flat_map(|j| model.codes[j * k..(j + 1) * k].to_vec())).collect();
+        let fields: Vec<f32> = model.fields(&codes)?.flatten_all()?.to_vec1()?;
+        for (c, &i) in chunk.iter().enumerate() {
+            for (a, b) in [(i - 1, i), (i, i + 1)] {
+                let (ia, ib) = (3 * c + a + 1 - i, 3 * c + b + 1 - i);
+                let step: Vec<f32> =
+                    fields[ib * hw2..(ib + 1) * hw2].iter().zip(&fields[ia * hw2..(ia + 1) * hw2]).map(|(y, x)| y - x).collect();
+                let (fa, fb) = (planar(clip, a), planar(clip, b));
+                warp_l1 += l1(&warp_cpu(&fa, 3, res, res, &step), &fb);
+                base_l1 += l1(&fa, &fb);
+            }
+        }
+    }
+    Ok((warp_l1 / base_l1.max(1e-12)) as f32)
+}
+
+fn planar(clip: &Clip, i: usize) -> Vec<f32> {
+    crate::pixels::planar(clip.frame(i), clip.res as usize)
+}
+
+fn l1(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / a.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 60 frames of 8² whose every pixel is `i·step` grey levels (clamped), one segment.
+    fn ramp(n: usize, step: usize) -> Clip {
+        let pixels = (0..n).flat_map(|i| std::iter::repeat_n((i * step).min(255) as u8, 8 * 8 * 3)).collect();
+        Clip::in_memory(8, pixels, "ramp")
+    }
+
+    #[test]
+    fn frames_keep_clear_of_excluded_frames_and_segment_edges() {
+        let clip = ramp(60, 4);
+        let mut segments = vec![0u32; 60];
+        segments[30..].fill(1); // a cut between frames 29 and 30
+        let excluded = |i: usize| i == 16 || i == 51;
+        let every = 5; // candidates i % 5 == 2
+        let got = choose(&clip, &segments, every, excluded).err();
+        // 2, 7, 12, 22, 27, 32, 37, 42, 47, 57 qualify (17: neighbour 16 excluded; 52: 51
+        // excluded): 10 frames, 20 pairs — exactly enough.
+        assert_eq!(got, None);
+        let frames = choose(&clip, &segments, every, excluded).unwrap_or_default();
+        assert_eq!(frames, vec![2, 7, 12, 22, 27, 32, 37, 42, 47, 57]);
+        // A cut next to a candidate drops it: 29|30 cut moves to 27|28.
+        segments[28..].fill(1);
+        let frames = choose(&clip, &segments, every, excluded).err().unwrap_or_default();
+        assert!(frames.contains("too short") && frames.contains("18 pairs"), "{frames}");
+    }
+
+    #[test]
+    fn a_still_clip_gets_no_split_and_says_why() {
+        // Consecutive frames 0.2 grey levels apart on average: below a quarter level.
+        let pixels: Vec<u8> = (0..60).flat_map(|i| (0..192).map(move |p| u8::from(p % 5 == 0 && i % 2 == 1))).collect();
+        let clip = Clip::in_memory(8, pixels, "still");
+        let why = choose(&clip, &[0; 60], 3, |_| false).err().unwrap_or_default();
+        assert!(why.contains("too still"), "{why}");
+        assert!(choose(&ramp(60, 1), &[0; 60], 3, |_| false).is_ok(), "one grey level per frame is motion");
+    }
+}
