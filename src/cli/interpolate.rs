@@ -97,6 +97,11 @@ pub struct InterpolateArgs {
     /// its energy where they disagree, instead of the plain blend, which halves it mid-way.
     #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().keep_texture)]
     pub keep_texture: bool,
+    /// Warp, with the flow motion: the in-between's flows to the keys by forward splatting of
+    /// the keys' flows, each pixel weighted by how well it matches the other key (true), or by
+    /// Super SloMo's blend of the flows at the in-between's own pixel (false, as `--method flow`).
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().splat)]
+    pub splat: bool,
     /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
     /// detail, large keeps more of the generated frame.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
@@ -151,6 +156,7 @@ impl InterpolateArgs {
             sampling: self.sampling,
             visibility: self.visibility,
             keep_texture: self.keep_texture,
+            splat: self.splat,
             ..WarpOptions::default()
         }
     }

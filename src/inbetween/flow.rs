@@ -40,9 +40,168 @@ pub fn intermediate_flows(f01: &[f32], f10: &[f32], t: f32) -> (Vec<f32>, Vec<f3
     (ft0, ft1)
 }
 
+/// How sharply a pixel's splat weight falls with its match error: exp(−20·e), e the mean
+/// absolute colour difference (in [0, 1]) between the pixel and where its flow lands in the other
+/// key (softmax splatting's photometric metric, Niklaus & Liu 2020).
+const MATCH_SHARPNESS: f32 = 20.0;
+/// Weight of the Super SloMo flows under the splats: where no pixel lands (a hole) they decide,
+/// elsewhere they hardly count.
+const PRIOR: f32 = 0.01;
+
+/// How well each pixel of `fa` (planar, 3 channels) matches `fb` where `f01` carries it:
+/// exp(−[`MATCH_SHARPNESS`]·mean_c |fa(p) − fb(p + f01(p))|), once per pair of keys.
+pub fn match_weights(fa: &[f32], fb: &[f32], f01: &[f32], res: usize) -> Vec<f32> {
+    let landed = crate::model::warp::warp_cpu(fb, 3, res, res, f01);
+    let hw = res * res;
+    (0..hw)
+        .map(|p| {
+            let e = (0..3).map(|c| (fa[c * hw + p] - landed[c * hw + p]).abs()).sum::<f32>() / 3.0;
+            (-MATCH_SHARPNESS * e).exp()
+        })
+        .collect()
+}
+
+/// The in-between's flows to each key (F_t→0, F_t→1) by forward splatting instead of Super
+/// SloMo's blend of the keys' flows at the in-between's own pixel: every pixel p of key A moves
+/// to q = p + t·F₀₁(p), where it says F_t→0(q) = −t·F₀₁(p) and F_t→1(q) = (1 − t)·F₀₁(p); every
+/// pixel of key B moves to p + (1 − t)·F₁₀(p) likewise. Each lands bilinearly on its four
+/// neighbours, weighted by how well it matches the other key (`w01`, `w10` from
+/// [`match_weights`]), so a pixel that the other key occludes gives way to one both keys show;
+/// the flows at q are the weighted means, over [`intermediate_flows`]' values at weight
+/// [`PRIOR`] (which fill the holes no pixel lands in). Super SloMo reads F₀₁ at q, not where
+/// q's pixel came from, which is wrong by the motion itself wherever the flow varies: at the
+/// edges of whatever moves most.
+pub fn splatted_flows(f01: &[f32], f10: &[f32], w01: &[f32], w10: &[f32], res: usize, t: f32) -> (Vec<f32>, Vec<f32>) {
+    let hw = res * res;
+    let (prior0, prior1) = intermediate_flows(f01, f10, t);
+    // Key A's pixels with the share t of their flow to B, key B's with 1 − t, side by side.
+    let (from_a, from_b) = rayon::join(|| splat(f01, w01, res, t, -t, 1.0 - t), || splat(f10, w10, res, 1.0 - t, t, -(1.0 - t)));
+    let mut ft0 = vec![0f32; 2 * hw];
+    let mut ft1 = vec![0f32; 2 * hw];
+    for q in 0..hw {
+        let (a, b) = (&from_a[q * 5..q * 5 + 5], &from_b[q * 5..q * 5 + 5]);
+        let w = PRIOR + a[0] + b[0];
+        ft0[q] = (PRIOR * prior0[q] + a[1] + b[1]) / w;
+        ft0[hw + q] = (PRIOR * prior0[hw + q] + a[2] + b[2]) / w;
+        ft1[q] = (PRIOR * prior1[q] + a[3] + b[3]) / w;
+        ft1[hw + q] = (PRIOR * prior1[hw + q] + a[4] + b[4]) / w;
+    }
+    (ft0, ft1)
+}
+
+/// One key's pixels splatted: per target pixel `[weight, weight·to0·u, weight·to0·v,
+/// weight·to1·u, weight·to1·v]`, each pixel p moved to p + share·flow(p).
+fn splat(flow: &[f32], w: &[f32], res: usize, share: f32, to0: f32, to1: f32) -> Vec<f32> {
+    let hw = res * res;
+    let mut acc = vec![0f32; 5 * hw];
+    let last = (res - 1) as f32;
+    for p in 0..hw {
+        let (u, v) = (flow[p], flow[hw + p]);
+        let (qx, qy) = ((p % res) as f32 + share * u, (p / res) as f32 + share * v);
+        if !(0.0..=last).contains(&qx) || !(0.0..=last).contains(&qy) {
+            continue;
+        }
+        let (x0, y0) = ((qx as usize).min(res - 1), (qy as usize).min(res - 1));
+        let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
+        for (dx, dy, k) in [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)] {
+            let (x, y) = (x0 + dx, y0 + dy);
+            if x >= res || y >= res || k == 0.0 {
+                continue;
+            }
+            let kw = k * w[p];
+            let a = &mut acc[(y * res + x) * 5..(y * res + x) * 5 + 5];
+            a[0] += kw;
+            a[1] += kw * to0 * u;
+            a[2] += kw * to0 * v;
+            a[3] += kw * to1 * u;
+            a[4] += kw * to1 * v;
+        }
+    }
+    acc
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A square moving 6 px right over a still background: Super SloMo's flows at the middle
+    /// in-between read the keys' flows at the in-between's own pixels, which on the strip the
+    /// square has left (or not yet reached) are the background's zero; the splatted flows
+    /// carry the square's motion to where the square is at t. Checked against the known motion
+    /// on the square's position at t = 0.5 (x 13…20).
+    #[test]
+    fn splatted_flows_follow_a_moving_square_where_super_slomo_does_not() {
+        let res = 32;
+        let hw = res * res;
+        // F₀₁: the square (x 10…17, y 12…19 in A) moves +6 in x; F₁₀: at its B position
+        // (x 16…23) it moves −6; zero elsewhere.
+        let mut f01 = vec![0f32; 2 * hw];
+        let mut f10 = vec![0f32; 2 * hw];
+        for y in 12..20 {
+            for x in 10..18 {
+                f01[y * res + x] = 6.0;
+                f10[y * res + x + 6] = -6.0;
+            }
+        }
+        // The frames: a bright square on a dark ground. The ground that the square covers in
+        // the other key matches badly there, so it gives way where the square lands.
+        let frame = |x0: usize| -> Vec<f32> {
+            let mut f = vec![0.1f32; 3 * hw];
+            for c in 0..3 {
+                for y in 12..20 {
+                    f[c * hw + y * res + x0..c * hw + y * res + x0 + 8].fill(0.9);
+                }
+            }
+            f
+        };
+        let (fa, fb) = (frame(10), frame(16));
+        let (w01, w10) = (match_weights(&fa, &fb, &f01, res), match_weights(&fb, &fa, &f10, res));
+        assert!(w01[15 * res + 19] < 1e-6 && w01[15 * res + 12] > 0.99, "match weights {} {}", w01[15 * res + 19], w01[15 * res + 12]);
+        let (s0, s1) = splatted_flows(&f01, &f10, &w01, &w10, res, 0.5);
+        let (p0, _) = intermediate_flows(&f01, &f10, 0.5);
+        // At t = 0.5 the square covers x 13…20; its flow to A there is −3, to B +3.
+        let err = |f: &[f32], want: f32| {
+            (12..20).flat_map(|y| (13..21).map(move |x| (y, x))).map(|(y, x)| (f[y * res + x] - want).abs()).sum::<f32>() / 64.0
+        };
+        assert!(err(&s0, -3.0) < 0.3 && err(&s1, 3.0) < 0.3, "splatted: {} / {}", err(&s0, -3.0), err(&s1, 3.0));
+        assert!(err(&p0, -3.0) > 1.0, "Super SloMo happens to be right here: {}", err(&p0, -3.0));
+        // Far from the square both agree on zero motion.
+        assert!(s0[2 * res + 2].abs() < 1e-6 && s1[hw + 30 * res + 30].abs() < 1e-6);
+    }
+
+    /// Constant motion is reproduced exactly (every pixel lands on the same offsets), and a
+    /// badly matching pixel gives way to a well matching one that lands in the same place.
+    #[test]
+    fn splatting_is_exact_for_constant_motion_and_prefers_good_matches() {
+        let res = 16;
+        let hw = res * res;
+        let (mut f01, mut f10) = (vec![0f32; 2 * hw], vec![0f32; 2 * hw]);
+        f01[..hw].fill(2.0);
+        f01[hw..].fill(-1.0);
+        f10[..hw].fill(-2.0);
+        f10[hw..].fill(1.0);
+        let ones = vec![1f32; hw];
+        let (s0, s1) = splatted_flows(&f01, &f10, &ones, &ones, res, 0.25);
+        // Inside (away from the borders the splats leave), F_t→0 = −t·d, F_t→1 = (1 − t)·d.
+        for y in 4..12 {
+            for x in 4..12 {
+                let p = y * res + x;
+                assert!((s0[p] + 0.5).abs() < 1e-5 && (s0[hw + p] - 0.25).abs() < 1e-5, "{} {}", s0[p], s0[hw + p]);
+                assert!((s1[p] - 1.5).abs() < 1e-5 && (s1[hw + p] + 0.75).abs() < 1e-5);
+            }
+        }
+        // Two sources for one place: A's pixel 3 says +4 px of motion (matching badly), B's
+        // pixels say the place is still (matching well).
+        let (mut g01, g10) = (vec![0f32; 2 * hw], vec![0f32; 2 * hw]);
+        g01[5 * res + 3] = 4.0; // lands at x = 5 at t = 0.5
+        let mut w01 = vec![1f32; hw];
+        w01[5 * res + 3] = 1e-3;
+        let (s0, _) = splatted_flows(&g01, &g10, &w01, &ones, res, 0.5);
+        assert!(s0[5 * res + 5].abs() < 0.01, "the bad match won: {}", s0[5 * res + 5]);
+        w01[5 * res + 3] = 1.0;
+        let (s0, _) = splatted_flows(&g01, &g10, &w01, &ones, res, 0.5);
+        assert!(s0[5 * res + 5] < -0.3, "a good match was ignored: {}", s0[5 * res + 5]);
+    }
 
     #[test]
     fn intermediate_flows_are_linear_motion_for_opposite_flows() {

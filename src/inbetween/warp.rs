@@ -78,6 +78,12 @@ pub struct WarpOptions {
     /// Blend the two warped keys so that their fine texture keeps its energy where they
     /// disagree ([`preserving_blend`](crate::synth::texture::preserving_blend)) instead of the plain blend, which halves it.
     pub keep_texture: bool,
+    /// With [`Motion::Flow`]: the in-between's flows to the keys by forward splatting of the
+    /// keys' flows ([`splatted_flows`](super::flow::splatted_flows)) instead of Super SloMo's
+    /// approximation. On by default: on held-out gaps of three recordings (README) it is
+    /// +0.08–0.09 dB on the clip with the most motion and +0.16 at the demo's 16-frame gaps,
+    /// −0.06 at its 32-frame gaps, level on the man, and sharper on all three.
+    pub splat: bool,
 }
 
 impl Default for WarpOptions {
@@ -91,6 +97,7 @@ impl Default for WarpOptions {
             pixel_trust: false,
             refiner: true,
             keep_texture: true,
+            splat: true,
         }
     }
 }
@@ -106,6 +113,7 @@ impl WarpOptions {
         pixel_trust: false,
         refiner: false,
         keep_texture: false,
+        splat: false,
     };
 }
 
@@ -113,8 +121,8 @@ impl WarpOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Motion {
-    /// Optical flow between the two keys (DIS both ways, Super SloMo's intermediate flows, as
-    /// the flow method), bent by the manifold where the path through Z leaves the straight
+    /// Optical flow between the two keys (DIS both ways, forward-splatted to the in-between, or
+    /// Super SloMo's intermediate flows as the flow method), bent by the manifold where the path through Z leaves the straight
     /// line: robust where the manifold has not learned the motion, and one pair of flows per
     /// segment.
     #[default]
@@ -174,8 +182,8 @@ impl Sampling {
 /// [`along`] with options.
 ///
 /// With [`Motion::Flow`] (the default) the motion is the flow method's: DIS flows both ways
-/// between the keys, F₀₁ and F₁₀, give Super SloMo's flows from the in-between to each key,
-/// F_t→A and F_t→B; where the path through Z leaves the straight line between the keys' codes
+/// between the keys, F₀₁ and F₁₀, give the flows from the in-between to each key, F_t→A and
+/// F_t→B, by forward splatting (`splat`, the default) or Super SloMo's approximation; where the path through Z leaves the straight line between the keys' codes
 /// (a manifold or spline path, a posed key's neighbourhood), the manifold adds the bend that
 /// detour makes, d = x(z(t)) − x((1 − t)·z_A + t·z_B), composed in front: each key is sampled
 /// at p + d(p) + F_t→key(p + d(p)). On the straight line the motion is the flow's alone: the
@@ -300,6 +308,10 @@ fn for_each_part(
     // The two directions side by side (most of DIS runs on one thread).
     let key_flows = (opts.motion == Motion::Flow)
         .then(|| rayon::join(|| dis_flow(&fa, &fb, 3, res, res, flow), || dis_flow(&fb, &fa, 3, res, res, flow)));
+    // Splatting's match weights of each key's pixels, once per span.
+    let match_weights = key_flows.as_ref().filter(|_| opts.splat).map(|(f01, f10)| {
+        rayon::join(|| super::flow::match_weights(&fa, &fb, f01, res), || super::flow::match_weights(&fb, &fa, f10, res))
+    });
     // Keep texture's targets: the keys' own fine-band energies, once per span.
     let key_energy = opts.keep_texture.then(|| (fine_energy(&fa, 3, res, res), fine_energy(&fb, 3, res, res)));
     let key_fields = if key_flows.is_none() { decode(&[a.code.clone(), b.code.clone()])? } else { Vec::new() };
@@ -327,7 +339,10 @@ fn for_each_part(
             let (ua, ub) = if let Some((f01, f10)) = &key_flows {
                 // The in-between's flows to each key, after the path's bend
                 // d = x(z(t)) − x(line(t)): u(p) = d(p) + F_t→key(p + d(p)).
-                let (ft0, ft1) = super::flow::intermediate_flows(f01, f10, t);
+                let (ft0, ft1) = match &match_weights {
+                    Some((w01, w10)) => super::flow::splatted_flows(f01, f10, w01, w10, res, t),
+                    None => super::flow::intermediate_flows(f01, f10, t),
+                };
                 match &straight {
                     Some(line) => {
                         let (xt, xl) = (&fields[i * fsize..(i + 1) * fsize], &line[i * fsize..(i + 1) * fsize]);
