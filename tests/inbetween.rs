@@ -10,9 +10,10 @@ mod common;
 use chad::inbetween::warp::{along_with, Motion, Sampling, WarpOptions};
 use chad::inbetween::{detail_parts, synthesize, DetailParams, Method, Render, Span, StageTimes, Structure, SynthError};
 use chad::keys::Key;
+use chad::model::warp::warp_cpu;
 use chad::model::Model;
 use chad::pixels::planar;
-use chad::synth::flow::FlowParams;
+use chad::synth::flow::{dis_flow, FlowParams};
 
 fn mean_abs(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32
@@ -67,8 +68,14 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     let line = |a: &Key, b: &Key| -> Vec<Vec<f32>> { ts.iter().map(|&t| lerp(&a.code, &b.code, t)).collect() };
     let cpu = chad::gpu::Backend::Cpu;
     let flow = FlowParams::default();
-    let bare =
-        WarpOptions { motion: Motion::Flow, sampling: Sampling::Bilinear, keep_texture: false, refiner: false, ..WarpOptions::default() };
+    let bare = WarpOptions {
+        motion: Motion::Flow,
+        sampling: Sampling::Bilinear,
+        keep_texture: false,
+        refiner: false,
+        splat: false,
+        ..WarpOptions::default()
+    };
 
     let (a, b) = (key(2, 2), key(6, 6));
     let codes = line(&a, &b);
@@ -76,6 +83,18 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     let by_flow = synthesize(&model, &Render::new(Method::Flow), &span, &mut StageTimes::default()).expect("flow");
     // On the straight line there is no bend.
     assert_eq!(along_with(&model, &span, &cpu, &bare, &flow).expect("on the line"), by_flow);
+    // With splatted flows: the keys warped by the splatted flows of the same DIS pair, built
+    // here from the public pieces.
+    let splatted = along_with(&model, &span, &cpu, &WarpOptions { splat: true, ..bare }, &flow).expect("splatted");
+    let (fa, fb) = (planar(&a.pixels, 128), planar(&b.pixels, 128));
+    let (f01, f10) = (dis_flow(&fa, &fb, 3, 128, 128, &flow), dis_flow(&fb, &fa, 3, 128, 128, &flow));
+    let (w01, w10) = (chad::inbetween::flow::match_weights(&fa, &fb, &f01, 128), chad::inbetween::flow::match_weights(&fb, &fa, &f10, 128));
+    for (i, &t) in ts.iter().enumerate().filter(|(_, &t)| t > 0.0 && t < 1.0) {
+        let (s0, s1) = chad::inbetween::flow::splatted_flows(&f01, &f10, &w01, &w10, 128, t);
+        let want = lerp(&warp_cpu(&fa, 3, 128, 128, &s0), &warp_cpu(&fb, 3, 128, 128, &s1), t);
+        assert!(mean_abs(&splatted[i], &want) < 1e-6, "t = {t}: the splatted flows were not the ones used");
+        assert!(mean_abs(&splatted[i], &by_flow[i]) > 1e-5, "t = {t}: splatting changed nothing");
+    }
 
     // Key 2's pixels at both ends, with the codes of frames 0 and 8, and a path through the
     // codes of frames 3 and 5 instead of the line: the flows between the keys vanish and

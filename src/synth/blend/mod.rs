@@ -12,8 +12,9 @@
 //! `s` and `t`, a per-frequency blend and an inverse DCT; keeping `ŝ, t̂` ([`BlendSpectra`]) makes a λ change one
 //! blend plus one inverse transform.
 //!
-//! Transforms are rustdct's unnormalised DCT-II (forward) and DCT-III (inverse; `DCT3(DCT2(x)) = N/2 · x`, so the
-//! 2-D round trip is scaled by `4 / (h w)`; rustdct computes them through FFTs of the right size), applied
+//! Transforms are the unnormalised DCT-II (forward) and DCT-III (inverse; `DCT3(DCT2(x)) = N/2 · x`, so the
+//! 2-D round trip is scaled by `4 / (h w)`), rustdct's conventions: lines of 16 or more two at a time through one
+//! complex FFT of their length ([`pair`], tested against rustdct), shorter ones by rustdct itself, applied
 //! separably (rows, then columns), the rows and columns of every channel in parallel on all cores. They run in
 //! `f32`: every blended coefficient is a convex combination of `ŝ` and `t̂` (weights `μ/(μ+λ)` and `λ/(μ+λ)`), so
 //! nothing is amplified and the result is exact to `f32` rounding of the transforms (≈ 1e-6 of the image's range)
@@ -25,12 +26,16 @@ use std::sync::Arc;
 use rayon::prelude::*;
 use rustdct::{DctPlanner, TransformType2And3};
 
+mod pair;
+use pair::PairedDct;
+
 /// Planned 1-D DCTs for images of one size `h × w` (plan once per size, reuse for every frame and channel).
 pub struct BlendPlan {
     h: usize,
     w: usize,
-    dct_h: Arc<dyn TransformType2And3<f32>>,
-    dct_w: Arc<dyn TransformType2And3<f32>>,
+    /// The column (length `h`) and row (length `w`) transforms.
+    dct_h: LineDct,
+    dct_w: LineDct,
     /// Eigenvalues of `L` in the DCT basis, `mu[k * w + l]`; `mu[0] == 0` exactly.
     mu: Vec<f64>,
     /// The same in `f32`, transposed (`mu32_t[l * h + k]`), for the blend on transposed spectra.
@@ -50,7 +55,7 @@ impl BlendPlan {
     /// If `h` or `w` is zero.
     pub fn new(h: usize, w: usize) -> Self {
         assert!(h > 0 && w > 0, "BlendPlan: empty image size {h}×{w}");
-        let (dct_h, dct_w) = (plan_dct(h), plan_dct(w));
+        let (dct_h, dct_w) = (LineDct::new(h), LineDct::new(w));
         let eig = |k: usize, n: usize| {
             let s = (std::f64::consts::PI * k as f64 / (2.0 * n as f64)).sin();
             4.0 * s * s
@@ -89,9 +94,9 @@ impl BlendPlan {
     fn forward_transposed(&self, img: &[f32]) -> Vec<f32> {
         let mut buf = img.to_vec();
         let mut tmp = vec![0.0f32; img.len()];
-        self.pass(&mut buf, self.w, &*self.dct_w, |dct, v, scratch| dct.process_dct2_with_scratch(v, scratch));
+        self.pass(&mut buf, self.w, false);
         self.transpose_all(&buf, &mut tmp, self.h, self.w);
-        self.pass(&mut tmp, self.h, &*self.dct_h, |dct, v, scratch| dct.process_dct2_with_scratch(v, scratch));
+        self.pass(&mut tmp, self.h, false);
         tmp
     }
 
@@ -111,25 +116,61 @@ impl BlendPlan {
     /// The image from transposed coefficients already scaled by `4 / (h w)`.
     fn inverse_transposed(&self, mut coeffs_t: Vec<f32>) -> Vec<f32> {
         let mut out = vec![0.0f32; coeffs_t.len()];
-        self.pass(&mut coeffs_t, self.h, &*self.dct_h, |dct, v, scratch| dct.process_dct3_with_scratch(v, scratch));
+        self.pass(&mut coeffs_t, self.h, true);
         self.transpose_all(&coeffs_t, &mut out, self.w, self.h);
-        self.pass(&mut out, self.w, &*self.dct_w, |dct, v, scratch| dct.process_dct3_with_scratch(v, scratch));
+        self.pass(&mut out, self.w, true);
         out
     }
 
-    /// The 1-D transform `op` on every contiguous run of `len` in `data` (rows of all channels), in parallel
-    /// bands, each worker with its own scratch.
-    fn pass(
-        &self,
-        data: &mut [f32],
-        len: usize,
-        dct: &dyn TransformType2And3<f32>,
-        op: impl Fn(&dyn TransformType2And3<f32>, &mut [f32], &mut [f32]) + Sync,
-    ) {
-        let scratch_len = self.dct_h.get_scratch_len().max(self.dct_w.get_scratch_len());
-        let band = (4096 / len.max(1)).max(1);
-        data.par_chunks_mut(len * band)
-            .for_each_init(|| vec![0.0f32; scratch_len], |scratch, rows| rows.chunks_exact_mut(len).for_each(|row| op(dct, row, scratch)));
+    /// The 1-D DCT-II (or, `inverse`, DCT-III) of every contiguous run of `len` in `data` (rows
+    /// of all channels; `len` is `h` or `w`), in parallel bands, each worker with its own
+    /// scratch: two lines per complex FFT for lines of 16 or more ([`PairedDct`]).
+    fn pass(&self, data: &mut [f32], len: usize, inverse: bool) {
+        let dct = if len == self.w { &self.dct_w } else { &self.dct_h };
+        // Bands of about 4096 values, an even number of lines.
+        let band = (4096 / len.max(1)).max(2).div_ceil(2) * 2;
+        let dct = match dct {
+            LineDct::Small(dct) => dct,
+            LineDct::Paired(pair) => {
+                data.par_chunks_mut(len * band).for_each_init(
+                    || (pair.scratch(), vec![0.0f32; len]),
+                    |(scratch, spare), rows| {
+                        let mut lines = rows.chunks_exact_mut(2 * len);
+                        for two in &mut lines {
+                            let (a, b) = two.split_at_mut(len);
+                            if inverse {
+                                pair.dct3_pair(a, b, scratch);
+                            } else {
+                                pair.dct2_pair(a, b, scratch);
+                            }
+                        }
+                        let last = lines.into_remainder();
+                        if !last.is_empty() {
+                            spare.fill(0.0);
+                            if inverse {
+                                pair.dct3_pair(last, spare, scratch);
+                            } else {
+                                pair.dct2_pair(last, spare, scratch);
+                            }
+                        }
+                    },
+                );
+                return;
+            }
+        };
+        let scratch_len = dct.get_scratch_len();
+        data.par_chunks_mut(len * band).for_each_init(
+            || vec![0.0f32; scratch_len],
+            |scratch, rows| {
+                for row in rows.chunks_exact_mut(len) {
+                    if inverse {
+                        dct.process_dct3_with_scratch(row, scratch);
+                    } else {
+                        dct.process_dct2_with_scratch(row, scratch);
+                    }
+                }
+            },
+        );
     }
 
     /// Transposes every `rows × cols` channel of `src` into `dst`, channels in parallel.
@@ -139,15 +180,22 @@ impl BlendPlan {
     }
 }
 
-/// A DCT-II/III of length `n` through one complex FFT of length `n` (Makhoul's reordering): rustfft's SIMD
-/// kernels make it faster than rustdct's own split-radix plan, which its planner picks for powers of two (the
-/// frame sizes here); small sizes keep rustdct's butterflies.
-fn plan_dct(n: usize) -> Arc<dyn TransformType2And3<f32>> {
-    if n >= 16 {
-        let fft = rustdct::rustfft::FftPlanner::new().plan_fft_forward(n);
-        Arc::new(rustdct::algorithm::Type2And3ConvertToFft::new(fft))
-    } else {
-        DctPlanner::new().plan_dct2(n)
+/// The 1-D transforms of one side: lines of 16 or more two at a time through one complex FFT of
+/// their length (Makhoul's reordering; rustfft's SIMD kernels beat rustdct's split-radix plan,
+/// which its planner picks for powers of two, the frame sizes here, and a pair fills the FFT's
+/// imaginary half that one real line leaves empty); shorter lines by rustdct's butterflies.
+enum LineDct {
+    Small(Arc<dyn TransformType2And3<f32>>),
+    Paired(PairedDct),
+}
+
+impl LineDct {
+    fn new(n: usize) -> Self {
+        if n >= 16 {
+            Self::Paired(PairedDct::new(n))
+        } else {
+            Self::Small(DctPlanner::new().plan_dct2(n))
+        }
     }
 }
 
@@ -206,16 +254,23 @@ impl BlendSpectra {
         let scale = 4.0 / n as f32;
         let mut f_hat = vec![0f32; self.c * n];
         // The inverse transform's scale is folded into the blend weights.
+        // Chunks never straddle two channels (whole channels, or a divisor of one), so each
+        // chunk's eigenvalues are one contiguous run.
+        let chunk = if n.is_multiple_of(4096) { 4096 } else { n };
         let blend_chunk = |(i, out): (usize, &mut [f32])| {
-            let at = i * 4096;
+            let at = i * chunk;
             let (s, t) = (&self.s_hat[at..at + out.len()], &self.t_hat[at..at + out.len()]);
-            for (j, (o, (&s, &t))) in out.iter_mut().zip(s.iter().zip(t)).enumerate() {
-                let mu = plan.mu32_t[(at + j) % n];
+            let mu = &plan.mu32_t[at % n..at % n + out.len()];
+            if lambda.is_infinite() {
+                out.iter_mut().zip(t).for_each(|(o, &t)| *o = scale * t);
+                return;
+            }
+            for ((o, &mu), (&s, &t)) in out.iter_mut().zip(mu).zip(s.iter().zip(t)) {
                 let denom = mu + lambda;
-                *o = scale * if lambda.is_infinite() || denom == 0.0 { t } else { (mu * s + lambda * t) / denom };
+                *o = scale * if denom == 0.0 { t } else { (mu * s + lambda * t) / denom };
             }
         };
-        f_hat.par_chunks_mut(4096).enumerate().for_each(blend_chunk);
+        f_hat.par_chunks_mut(chunk).enumerate().for_each(blend_chunk);
         plan.inverse_transposed(f_hat)
     }
 }
