@@ -304,10 +304,19 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
         .collect();
     ms.sort_by(f64::total_cmp);
     let reblend_ms = ms[ms.len() / 2];
-    let t0 = Instant::now();
-    std::hint::black_box(blend::screened_poisson(&a, &b, 3, res, res, 0.05));
-    let one_shot_ms = t0.elapsed().as_secs_f64() * 1e3;
-    out.say(format!("{res}²: one λ re-blend from kept spectra: {reblend_ms:.2} ms (median of 20); one-shot solve, planning included: {one_shot_ms:.2} ms"));
+    // The one-shot solve, planning included each time: the median of 10.
+    let mut ms: Vec<f64> = (0..10)
+        .map(|i| {
+            let t0 = Instant::now();
+            std::hint::black_box(blend::screened_poisson(&a, &b, 3, res, res, 0.05 * (i + 1) as f32));
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    ms.sort_by(f64::total_cmp);
+    let one_shot_ms = ms[ms.len() / 2];
+    out.say(format!(
+        "{res}²: one λ re-blend from kept spectra: {reblend_ms:.2} ms (median of 20); one-shot solve, planning included: {one_shot_ms:.2} ms (median of 10)"
+    ));
     out.figure("one_shot_blend", one_shot_ms, "ms", serde_json::json!({ "res": res }));
     out.figure("reblend", reblend_ms, "ms", serde_json::json!({ "res": res }));
     Ok(())
