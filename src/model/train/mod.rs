@@ -7,12 +7,15 @@
 //! is applied and leaves the last good checkpoint in place.
 
 pub mod distill;
+mod eval;
 pub mod loss;
 mod loss_op;
 pub mod pyramid;
 pub mod schedule;
 pub mod smooth;
 pub mod validate;
+
+pub use eval::evaluate_pairs;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -167,7 +170,7 @@ pub fn train(
     let (model, mut adam, mut record, mut best) = if resume {
         resume_from(&ckpt, clip, cfg)?
     } else {
-        let validation = split(clip, cfg);
+        let validation = validate::split(clip, cfg);
         let model = fresh_model(clip, source_path, cfg, &validation.frames)?;
         let adam = Adam::new(sorted_vars(&model.vars), cfg.lr)?;
         let record = TrainRecord {
@@ -197,15 +200,16 @@ pub fn train(
     let code_std: Vec<f32> = if cfg.z_noise > 0.0 { component_std(&model.codes, model.k(), |i| !unseen(i)) } else { Vec::new() };
     let started = Instant::now();
     let wall_before = record.wall_secs;
-    let interval = validate_interval(record.total_steps);
-    let save = |model: &mut Model, adam: &Adam, record: &TrainRecord, best: &Option<Snapshot>, path: &Path| -> Result<(), ModelError> {
-        model.meta.training = serde_json::to_value(record).map_err(|e| ModelError::Data(e.to_string()))?;
-        let mut extra: BTreeMap<String, Tensor> = if record.finished { BTreeMap::new() } else { adam.state() };
-        if let (false, Some(b)) = (record.finished, best) {
-            extra.extend(b.iter().map(|(name, t)| (format!("{BEST}{name}"), t.clone())));
-        }
-        model.save(path, &extra)
-    };
+    let interval = validate::interval(record.total_steps);
+    let save =
+        |model: &mut Model, adam: &Adam, record: &TrainRecord, best: &Option<validate::Snapshot>, path: &Path| -> Result<(), ModelError> {
+            model.meta.training = serde_json::to_value(record).map_err(|e| ModelError::Data(e.to_string()))?;
+            let mut extra: BTreeMap<String, Tensor> = if record.finished { BTreeMap::new() } else { adam.state() };
+            if let (false, Some(b)) = (record.finished, best) {
+                extra.extend(b.iter().map(|(name, t)| (format!("{}{name}", validate::BEST), t.clone())));
+            }
+            model.save(path, &extra)
+        };
     while record.step < record.total_steps {
         let Some(stage) = schedule::stage_at(&stages, record.step) else { break };
         adam.lr = cfg.lr * schedule::lr_factor(&stages, record.step, cfg.lr_floor);
@@ -256,7 +260,7 @@ pub fn train(
         if !record.validation.frames.is_empty() && (record.step % interval == 0 || record.step == record.total_steps) {
             let r = validate::ratio(&model, clip, &record.validation.frames)?;
             if record.validation.best().is_none_or(|(_, b)| r < b) {
-                best = Some(snapshot(&model)?);
+                best = Some(validate::snapshot(&model)?);
             }
             record.validation.scores.push((record.step, r));
             measured = Some(r);
@@ -280,50 +284,13 @@ pub fn train(
     }
     record.finished = true;
     if let (Some((step, _)), Some(b)) = (record.validation.best(), &best) {
-        restore(&model, b)?;
+        validate::restore(&model, b)?;
         record.validation.picked = Some(step);
     }
     save(&mut model, &adam, &record, &None, out)?;
     let _ = std::fs::remove_file(&ckpt);
     let _ = std::fs::remove_file(distill::FlowTargets::cache_path(out));
     Ok(model)
-}
-
-/// Prefix of the best decoder's tensors in a checkpoint.
-const BEST: &str = "best.";
-
-/// A copy of the decoder's variables, by name.
-type Snapshot = Vec<(String, Tensor)>;
-
-fn snapshot(model: &Model) -> Result<Snapshot, ModelError> {
-    Ok(sorted_vars(&model.vars).into_iter().map(|(name, v)| Ok((name, v.as_tensor().copy()?))).collect::<candle_core::Result<_>>()?)
-}
-
-fn restore(model: &Model, snap: &Snapshot) -> Result<(), ModelError> {
-    let vars = sorted_vars(&model.vars);
-    for ((name, var), (saved, t)) in vars.iter().zip(snap) {
-        if name != saved {
-            return Err(ModelError::Data(format!("best decoder: variable {saved} where {name} was expected")));
-        }
-        var.set(t)?;
-    }
-    Ok(())
-}
-
-/// About 20 measurements over a run, at least 10 steps apart.
-fn validate_interval(total_steps: u64) -> u64 {
-    (total_steps / 20).max(10)
-}
-
-/// The validation split of a new run (or why there is none).
-fn split(clip: &Clip, cfg: &TrainConfig) -> validate::Validation {
-    if cfg.validate_every == 0 {
-        return validate::Validation { skipped: Some("switched off".into()), ..Default::default() };
-    }
-    match validate::choose(clip, &clip.segments, cfg.validate_every, |i| cfg.holdout.contains(i)) {
-        Ok(frames) => validate::Validation { frames, ..Default::default() },
-        Err(why) => validate::Validation { skipped: Some(why), ..Default::default() },
-    }
 }
 
 /// Standard deviation of each code component over the frames `used`.
@@ -414,7 +381,7 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig, validation: &[
 }
 
 /// Loads a checkpoint and checks it belongs to this clip and these settings.
-fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Adam, TrainRecord, Option<Snapshot>), ModelError> {
+fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Adam, TrainRecord, Option<validate::Snapshot>), ModelError> {
     if !ckpt.exists() {
         return Err(ModelError::Data(format!("--resume: no checkpoint at {}; start without --resume", ckpt.display())));
     }
@@ -437,11 +404,11 @@ fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Ad
     let mut adam = Adam::new(sorted_vars(&model.vars), cfg.lr)?;
     adam.load_state(&extra, record.step)?;
     let best = if record.validation.best().is_some() {
-        let snap: Snapshot = sorted_vars(&model.vars)
+        let snap: validate::Snapshot = sorted_vars(&model.vars)
             .into_iter()
             .map(|(name, _)| {
                 extra
-                    .get(&format!("{BEST}{name}"))
+                    .get(&format!("{}{name}", validate::BEST))
                     .map(|t| (name.clone(), t.clone()))
                     .ok_or_else(|| incompatible(format!("no best decoder tensor for {name}")))
             })
@@ -451,48 +418,4 @@ fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Ad
         None
     };
     Ok((model, adam, record, best))
-}
-
-/// Mean L1 of one-step reconstructions D(fᵢ, xᵢ₊₁ − xᵢ) vs fᵢ₊₁ and of the no-warp baseline
-/// fᵢ vs fᵢ₊₁, over consecutive pairs in one segment, split by whether the pair was seen in
-/// training. Returns `(seen, held_out)`, each `(pairs, warp_l1, baseline_l1)`.
-pub fn evaluate_pairs(model: &Model, clip: &Clip) -> Result<[(usize, f64, f64); 2], ModelError> {
-    let res = clip.res as usize;
-    let mut acc = [(0usize, 0f64, 0f64); 2];
-    let (n, k, hw2) = (clip.len(), model.k(), 2 * res * res);
-    // Fields are decoded a chunk of frames at a time (plus the next chunk's first frame), so
-    // each frame's field is computed once rather than once per pair it is in.
-    const CHUNK: usize = 32;
-    let mut fields: Vec<f32> = Vec::new();
-    for i in 0..n.saturating_sub(1) {
-        if i % CHUNK == 0 {
-            let end = (i + CHUNK + 1).min(n);
-            fields = model.fields(&model.codes[i * k..end * k])?.flatten_all()?.to_vec1()?;
-        }
-        if model.meta.segments[i] != model.meta.segments[i + 1] {
-            continue;
-        }
-        if model.meta.is_validation(i) || model.meta.is_validation(i + 1) {
-            continue; // picked the decoder: neither seen in training nor a fair held-out pair
-        }
-        let unseen = model.meta.is_held_out(i) || model.meta.is_held_out(i + 1);
-        let j = i % CHUNK;
-        let (x0, x1) = (&fields[j * hw2..(j + 1) * hw2], &fields[(j + 1) * hw2..(j + 2) * hw2]);
-        let step: Vec<f32> = x1.iter().zip(x0).map(|(b, a)| b - a).collect();
-        let f0 = crate::pixels::planar(clip.frame(i), res);
-        let f1 = crate::pixels::planar(clip.frame(i + 1), res);
-        let warped = super::warp::warp_cpu(&f0, 3, res, res, &step);
-        let l1 = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / a.len() as f64;
-        let slot = &mut acc[usize::from(unseen)];
-        slot.0 += 1;
-        slot.1 += l1(&warped, &f1);
-        slot.2 += l1(&f0, &f1);
-    }
-    for slot in &mut acc {
-        if slot.0 > 0 {
-            slot.1 /= slot.0 as f64;
-            slot.2 /= slot.0 as f64;
-        }
-    }
-    Ok(acc)
 }

@@ -8,9 +8,13 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::warp::warp_cpu;
+use candle_core::Tensor;
+
+use super::eval::one_step_l1;
+use super::TrainConfig;
+use crate::model::init::sorted_vars;
 use crate::model::{Model, ModelError};
-use crate::video::Clip;
+use crate::video::{mean_abs_diff, Clip};
 
 /// A suggested split (`--validate-every 25`): 4 % of the frames, 23 frames (46 pairs) of the
 /// demo beside its `--holdout-every 10` evaluation split. Off by default (README: on the demo
@@ -85,7 +89,8 @@ pub fn choose(clip: &Clip, segments: &[u32], every: usize, excluded: impl Fn(usi
             2 * frames.len()
         ));
     }
-    let motion = pairs(&frames).map(|(a, b)| l1(&planar(clip, a), &planar(clip, b))).sum::<f64>() / (2 * frames.len()) as f64;
+    let motion = pairs(&frames).map(|(a, b)| f64::from(mean_abs_diff(clip.frame(a), clip.frame(b))) / 255.0).sum::<f64>()
+        / (2 * frames.len()) as f64;
     if motion < MIN_MOTION {
         return Err(format!(
             "the clip is too still for a validation split: consecutive frames differ by {motion:.4} on average (at least {MIN_MOTION})"
@@ -97,6 +102,43 @@ pub fn choose(clip: &Clip, segments: &[u32], every: usize, excluded: impl Fn(usi
 /// The two pairs `(i − 1, i)` and `(i, i + 1)` of every validation frame.
 pub fn pairs(frames: &[usize]) -> impl Iterator<Item = (usize, usize)> + '_ {
     frames.iter().flat_map(|&i| [(i - 1, i), (i, i + 1)])
+}
+
+/// Prefix of the best decoder's tensors in a checkpoint.
+pub(super) const BEST: &str = "best.";
+
+/// A copy of the decoder's variables, by name.
+pub(super) type Snapshot = Vec<(String, Tensor)>;
+
+pub(super) fn snapshot(model: &Model) -> Result<Snapshot, ModelError> {
+    Ok(sorted_vars(&model.vars).into_iter().map(|(name, v)| Ok((name, v.as_tensor().copy()?))).collect::<candle_core::Result<_>>()?)
+}
+
+pub(super) fn restore(model: &Model, snap: &Snapshot) -> Result<(), ModelError> {
+    let vars = sorted_vars(&model.vars);
+    for ((name, var), (saved, t)) in vars.iter().zip(snap) {
+        if name != saved {
+            return Err(ModelError::Data(format!("best decoder: variable {saved} where {name} was expected")));
+        }
+        var.set(t)?;
+    }
+    Ok(())
+}
+
+/// About 20 measurements over a run, at least 10 steps apart.
+pub(super) fn interval(total_steps: u64) -> u64 {
+    (total_steps / 20).max(10)
+}
+
+/// The validation split of a new run (or why there is none).
+pub(super) fn split(clip: &Clip, cfg: &TrainConfig) -> Validation {
+    if cfg.validate_every == 0 {
+        return Validation { skipped: Some("switched off".into()), ..Default::default() };
+    }
+    match choose(clip, &clip.segments, cfg.validate_every, |i| cfg.holdout.contains(i)) {
+        Ok(frames) => Validation { frames, ..Default::default() },
+        Err(why) => Validation { skipped: Some(why), ..Default::default() },
+    }
 }
 
 /// The one-step L1 ratio of `model`'s decoder on the validation pairs: Σ L1(D(f_a, x_b − x_a),
@@ -112,23 +154,13 @@ pub fn ratio(model: &Model, clip: &Clip, frames: &[usize]) -> Result<f32, ModelE
         for (c, &i) in chunk.iter().enumerate() {
             for (a, b) in [(i - 1, i), (i, i + 1)] {
                 let (ia, ib) = (3 * c + a + 1 - i, 3 * c + b + 1 - i);
-                let step: Vec<f32> =
-                    fields[ib * hw2..(ib + 1) * hw2].iter().zip(&fields[ia * hw2..(ia + 1) * hw2]).map(|(y, x)| y - x).collect();
-                let (fa, fb) = (planar(clip, a), planar(clip, b));
-                warp_l1 += l1(&warp_cpu(&fa, 3, res, res, &step), &fb);
-                base_l1 += l1(&fa, &fb);
+                let (w, base) = one_step_l1(clip, a, b, &fields[ia * hw2..(ia + 1) * hw2], &fields[ib * hw2..(ib + 1) * hw2]);
+                warp_l1 += w;
+                base_l1 += base;
             }
         }
     }
     Ok((warp_l1 / base_l1.max(1e-12)) as f32)
-}
-
-fn planar(clip: &Clip, i: usize) -> Vec<f32> {
-    crate::pixels::planar(clip.frame(i), clip.res as usize)
-}
-
-fn l1(a: &[f32], b: &[f32]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / a.len() as f64
 }
 
 #[cfg(test)]
