@@ -19,10 +19,16 @@ use crate::model::warp_op::tap;
 /// The three terms `[pairwise, summed, composed]` of the warp loss of `frames` `(n, C, H, W)`
 /// by `fields` `(n, 2, H, W)`, as a `(3,)` tensor differentiable in `fields`.
 pub fn warp_loss_terms(frames: &Tensor, fields: &Tensor) -> Result<Tensor> {
-    frames.contiguous()?.apply_op2(&fields.contiguous()?, WarpLossOp)
+    frames.contiguous()?.apply_op2(&fields.contiguous()?, WarpLossOp::default())
 }
 
-struct WarpLossOp;
+/// The op keeps the composed chain's frames g₁ … gₙ₋₁ from its forward pass for its backward
+/// pass, which otherwise computes them again (31 sequential warps of a batch of 32).
+#[derive(Default)]
+struct WarpLossOp {
+    chain32: std::sync::Mutex<Option<Vec<f32>>>,
+    chain64: std::sync::Mutex<Option<Vec<f64>>>,
+}
 
 #[derive(Clone, Copy)]
 struct Dims {
@@ -164,11 +170,11 @@ fn chain<T: Float>(d: Dims, frames: &[T], fields: &[T]) -> (Vec<T>, f64) {
     (gs, sum)
 }
 
-fn forward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T]) -> [f64; 3] {
+fn forward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T]) -> ([f64; 3], Vec<T>) {
     let (img, fld) = (d.c * d.hw(), 2 * d.hw());
     let field = |i: usize| &fields[i * fld..][..fld];
     let frame = |i: usize| &frames[i * img..][..img];
-    let ((pairwise, summed), (_, composed)) = rayon::join(
+    let ((pairwise, summed), (gs, composed)) = rayon::join(
         || {
             (0..d.n - 1)
                 .into_par_iter()
@@ -182,11 +188,12 @@ fn forward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T]) -> [f64;
         || chain(d, frames, fields),
     );
     let count = d.count();
-    [pairwise / count, summed / count, composed / count]
+    ([pairwise / count, summed / count, composed / count], gs)
 }
 
-/// The gradient with respect to the fields of `gp·pairwise + gs·summed + gc·composed`.
-fn backward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T], grad: [T; 3]) -> Vec<T> {
+/// The gradient with respect to the fields of `gp·pairwise + gs·summed + gc·composed`;
+/// `kept`: the composed chain's frames from the forward pass, if kept.
+fn backward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T], grad: [T; 3], kept: Option<&[T]>) -> Vec<T> {
     let (img, fld) = (d.c * d.hw(), 2 * d.hw());
     let count = T::from(d.count()).unwrap_or(T::one());
     let [gp, gs, gc] = grad.map(|g| g / count);
@@ -222,7 +229,14 @@ fn backward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T], grad: [
                 .collect::<Vec<_>>()
         },
         || {
-            let (gs_chain, _) = chain(d, frames, fields);
+            let computed;
+            let gs_chain = match kept {
+                Some(g) => g,
+                None => {
+                    computed = chain(d, frames, fields).0;
+                    &computed[..]
+                }
+            };
             let mut steps = vec![T::zero(); (d.n - 1) * fld];
             // λ: the gradient with respect to g_{i+1} carried back from the later steps.
             let mut carried = vec![T::zero(); img];
@@ -260,10 +274,14 @@ impl CustomOp2 for WarpLossOp {
         let d = dims(l1.shape(), l2.shape())?;
         let out = match (s1, s2) {
             (CpuStorage::F32(a), CpuStorage::F32(f)) => {
-                CpuStorage::F32(forward(d, cpu_slice(a, l1, "warp loss")?, cpu_slice(f, l2, "warp loss")?).map(|v| v as f32).to_vec())
+                let (terms, gs) = forward(d, cpu_slice(a, l1, "warp loss")?, cpu_slice(f, l2, "warp loss")?);
+                *self.chain32.lock().map_err(|_| candle_core::Error::msg("warp loss: poisoned cache"))? = Some(gs);
+                CpuStorage::F32(terms.map(|v| v as f32).to_vec())
             }
             (CpuStorage::F64(a), CpuStorage::F64(f)) => {
-                CpuStorage::F64(forward(d, cpu_slice(a, l1, "warp loss")?, cpu_slice(f, l2, "warp loss")?).to_vec())
+                let (terms, gs) = forward(d, cpu_slice(a, l1, "warp loss")?, cpu_slice(f, l2, "warp loss")?);
+                *self.chain64.lock().map_err(|_| candle_core::Error::msg("warp loss: poisoned cache"))? = Some(gs);
+                CpuStorage::F64(terms.to_vec())
             }
             _ => candle_core::bail!("warp loss: frames and fields must both be f32 or both f64"),
         };
@@ -275,14 +293,26 @@ impl CustomOp2 for WarpLossOp {
         let g = match frames.dtype() {
             DType::F32 => {
                 let gr: Vec<f32> = grad.to_vec1()?;
-                let out =
-                    backward(d, &frames.flatten_all()?.to_vec1::<f32>()?, &fields.flatten_all()?.to_vec1::<f32>()?, [gr[0], gr[1], gr[2]]);
+                let kept = self.chain32.lock().map_err(|_| candle_core::Error::msg("warp loss: poisoned cache"))?;
+                let out = backward(
+                    d,
+                    &frames.flatten_all()?.to_vec1::<f32>()?,
+                    &fields.flatten_all()?.to_vec1::<f32>()?,
+                    [gr[0], gr[1], gr[2]],
+                    kept.as_deref(),
+                );
                 Tensor::from_vec(out, fields.shape(), fields.device())?
             }
             _ => {
                 let gr: Vec<f64> = grad.to_vec1()?;
-                let out =
-                    backward(d, &frames.flatten_all()?.to_vec1::<f64>()?, &fields.flatten_all()?.to_vec1::<f64>()?, [gr[0], gr[1], gr[2]]);
+                let kept = self.chain64.lock().map_err(|_| candle_core::Error::msg("warp loss: poisoned cache"))?;
+                let out = backward(
+                    d,
+                    &frames.flatten_all()?.to_vec1::<f64>()?,
+                    &fields.flatten_all()?.to_vec1::<f64>()?,
+                    [gr[0], gr[1], gr[2]],
+                    kept.as_deref(),
+                );
                 Tensor::from_vec(out, fields.shape(), fields.device())?
             }
         };
