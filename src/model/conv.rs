@@ -11,7 +11,7 @@
 
 use candle_core::{CpuStorage, CustomOp1, Layout, Module, Result, Shape, Tensor};
 
-use super::cpu_slice;
+use super::{cpu_slice, with_f32};
 use candle_nn::{Init, VarBuilder};
 
 /// 3×3 "same" convolution; `weight` is `(out, 9·in)` with column `s·in + c` for shift
@@ -238,12 +238,8 @@ impl candle_core::CustomOp2 for BiasLeaky {
         let g = g.contiguous()?;
         let (gy, gb) = match y.dtype() {
             candle_core::DType::F32 => {
-                let (gy, gb) = bias_leaky_bwd(
-                    &y.flatten_all()?.to_vec1::<f32>()?,
-                    &bias.to_vec1::<f32>()?,
-                    &g.flatten_all()?.to_vec1::<f32>()?,
-                    self.slope as f32,
-                );
+                let bias_v = bias.to_vec1::<f32>()?;
+                let (gy, gb) = with_f32(y, |y| with_f32(&g, |g| bias_leaky_bwd(y, &bias_v, g, self.slope as f32)))??;
                 (Tensor::from_vec(gy, y.shape(), y.device())?, Tensor::from_vec(gb, bias.shape(), y.device())?)
             }
             _ => {

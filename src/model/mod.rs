@@ -63,6 +63,19 @@ impl ModelError {
     }
 }
 
+/// `f` on the values of an f32 tensor: read in place when it is a contiguous CPU tensor (a
+/// custom op's backward gets its inputs as tensors; copying a batch of frames out cost
+/// milliseconds per step), else copied.
+pub(crate) fn with_f32<R>(t: &candle_core::Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_core::Result<R> {
+    {
+        let (storage, layout) = t.storage_and_layout();
+        if let (candle_core::Storage::Cpu(candle_core::CpuStorage::F32(v)), Some((a, b))) = (&*storage, layout.contiguous_offsets()) {
+            return Ok(f(&v[a..b]));
+        }
+    }
+    Ok(f(&t.flatten_all()?.to_vec1::<f32>()?))
+}
+
 /// The elements of a contiguous CPU tensor's storage (for custom ops); `op` names the caller
 /// in the error.
 pub(crate) fn cpu_slice<'a, T>(v: &'a [T], layout: &candle_core::Layout, op: &str) -> candle_core::Result<&'a [T]> {

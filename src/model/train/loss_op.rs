@@ -13,8 +13,8 @@ use candle_core::{CpuStorage, CustomOp2, DType, Layout, Result, Shape, Tensor};
 use num_traits::Float;
 use rayon::prelude::*;
 
-use crate::model::cpu_slice;
 use crate::model::warp_op::tap;
+use crate::model::{cpu_slice, with_f32};
 
 /// The three terms `[pairwise, summed, composed]` of the warp loss of `frames` `(n, C, H, W)`
 /// by `fields` `(n, 2, H, W)`, as a `(3,)` tensor differentiable in `fields`.
@@ -294,13 +294,9 @@ impl CustomOp2 for WarpLossOp {
             DType::F32 => {
                 let gr: Vec<f32> = grad.to_vec1()?;
                 let kept = self.chain32.lock().map_err(|_| candle_core::Error::msg("warp loss: poisoned cache"))?;
-                let out = backward(
-                    d,
-                    &frames.flatten_all()?.to_vec1::<f32>()?,
-                    &fields.flatten_all()?.to_vec1::<f32>()?,
-                    [gr[0], gr[1], gr[2]],
-                    kept.as_deref(),
-                );
+                let out = with_f32(frames, |frames| {
+                    with_f32(fields, |fields| backward(d, frames, fields, [gr[0], gr[1], gr[2]], kept.as_deref()))
+                })??;
                 Tensor::from_vec(out, fields.shape(), fields.device())?
             }
             _ => {
