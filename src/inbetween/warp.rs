@@ -122,9 +122,9 @@ impl WarpOptions {
 #[serde(rename_all = "kebab-case")]
 pub enum Motion {
     /// Optical flow between the two keys (DIS both ways, forward-splatted to the in-between, or
-    /// Super SloMo's intermediate flows as the flow method), bent by the manifold where the path through Z leaves the straight
-    /// line: robust where the manifold has not learned the motion, and one pair of flows per
-    /// segment.
+    /// Super SloMo's intermediate flows as the flow method), bent by the manifold where the
+    /// path through Z leaves the straight line: robust where the manifold has not learned the
+    /// motion, and one pair of flows per segment.
     #[default]
     Flow,
     /// The manifold's field x(t) − x(key) itself (the paper's warp), optionally refined by a
@@ -183,8 +183,9 @@ impl Sampling {
 ///
 /// With [`Motion::Flow`] (the default) the motion is the flow method's: DIS flows both ways
 /// between the keys, F₀₁ and F₁₀, give the flows from the in-between to each key, F_t→A and
-/// F_t→B, by forward splatting (`splat`, the default) or Super SloMo's approximation; where the path through Z leaves the straight line between the keys' codes
-/// (a manifold or spline path, a posed key's neighbourhood), the manifold adds the bend that
+/// F_t→B, by forward splatting (`splat`, the default) or Super SloMo's approximation; where
+/// the path through Z leaves the straight line between the keys' codes (a manifold or spline
+/// path, a posed key's neighbourhood), the manifold adds the bend that
 /// detour makes, d = x(z(t)) − x((1 − t)·z_A + t·z_B), composed in front: each key is sampled
 /// at p + d(p) + F_t→key(p + d(p)). On the straight line the motion is the flow's alone: the
 /// decoder's own departure from it there measured as noise (±0.16 dB between two trainings of

@@ -138,20 +138,13 @@ impl BlendPlan {
                         let mut lines = rows.chunks_exact_mut(2 * len);
                         for two in &mut lines {
                             let (a, b) = two.split_at_mut(len);
-                            if inverse {
-                                pair.dct3_pair(a, b, scratch);
-                            } else {
-                                pair.dct2_pair(a, b, scratch);
-                            }
+                            pair.pair(a, b, scratch, inverse);
                         }
+                        // An odd line out goes with a line of zeros.
                         let last = lines.into_remainder();
                         if !last.is_empty() {
                             spare.fill(0.0);
-                            if inverse {
-                                pair.dct3_pair(last, spare, scratch);
-                            } else {
-                                pair.dct2_pair(last, spare, scratch);
-                            }
+                            pair.pair(last, spare, scratch, inverse);
                         }
                     },
                 );

@@ -45,6 +45,15 @@ impl PairedDct {
         PairScratch { line: vec![Complex::new(0.0, 0.0); self.n], fft: vec![Complex::new(0.0, 0.0); len] }
     }
 
+    /// The DCT-III (`inverse`) or DCT-II of `a` and of `b`, in place.
+    pub fn pair(&self, a: &mut [f32], b: &mut [f32], s: &mut PairScratch, inverse: bool) {
+        if inverse {
+            self.dct3_pair(a, b, s);
+        } else {
+            self.dct2_pair(a, b, s);
+        }
+    }
+
     /// The DCT-II of `a` and of `b` (each `n` long), in place.
     pub fn dct2_pair(&self, a: &mut [f32], b: &mut [f32], s: &mut PairScratch) {
         let n = self.n;
@@ -143,7 +152,6 @@ mod tests {
 #[cfg(test)]
 mod timing {
     use super::*;
-    use rustdct::DctPlanner;
 
     /// `cargo test --release --lib blend::pair::timing -- --ignored --nocapture`
     #[test]
@@ -157,7 +165,6 @@ mod timing {
         let mut s = vec![0f32; rustdct::RequiredScratch::get_scratch_len(&*dct)];
         let pair = PairedDct::new(n);
         let mut ps = pair.scratch();
-        let _ = DctPlanner::<f32>::new();
         for _ in 0..3 {
             let t0 = std::time::Instant::now();
             for row in data.chunks_exact_mut(n) {
