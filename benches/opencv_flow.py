@@ -4,6 +4,9 @@ timed the same way (median of one-direction flows, grey images), for the side-by
 issue 11. Outside CI: needs `pip install opencv-python-headless numpy`.
 
     chad bench flow --res 128 --pairs-out /tmp/pairs128 && python3 benches/opencv_flow.py /tmp/pairs128
+
+`chad bench flow` times its default parameters and OpenCV's medium ones (`FlowParams::opencv_medium`);
+the second is the like-for-like figure. CV_THREADS=1 times OpenCV on one thread (default 2).
 """
 import glob
 import os
@@ -13,7 +16,7 @@ import time
 
 import cv2
 
-cv2.setNumThreads(2)
+cv2.setNumThreads(int(os.environ.get("CV_THREADS", "2")))
 
 
 def main(folder: str, reps: int = 5) -> None:

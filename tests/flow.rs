@@ -47,21 +47,36 @@ fn field(f: impl Fn(f32, f32) -> (f32, f32)) -> Vec<f32> {
     out
 }
 
-/// Warps frame 10 by `truth`, recovers the flow and returns its interior mean EPE.
-fn recover(truth: &[f32]) -> f32 {
+/// Warps frame 10 by `truth`, recovers the flow with `params` and returns its interior mean EPE.
+fn recover_with(truth: &[f32], params: &FlowParams) -> f32 {
     let source = frame(10);
     let target = warp_cpu(&source, 3, RES, RES, truth);
-    let u = dis_flow(&target, &source, 3, RES, RES, &FlowParams::default());
+    let u = dis_flow(&target, &source, 3, RES, RES, params);
     let epe = mean_epe(&u, truth, RES, RES, MARGIN);
     eprintln!("mean EPE {epe:.4} px");
     epe
+}
+
+/// [`recover_with`] the default parameters.
+fn recover(truth: &[f32]) -> f32 {
+    recover_with(truth, &FlowParams::default())
+}
+
+/// A 3° rotation about the centre.
+fn rotation() -> Vec<f32> {
+    let (c, s) = (3f32.to_radians().cos(), 3f32.to_radians().sin());
+    let m = (RES as f32 - 1.0) * 0.5;
+    field(|x, y| {
+        let (dx, dy) = (x - m, y - m);
+        (c * dx - s * dy - dx, s * dx + c * dy - dy)
+    })
 }
 
 fn mean_abs(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(p, q)| (p - q).abs()).sum::<f32>() / a.len() as f32
 }
 
-/// A sub-pixel translation by (2.5, −1.75) px: interior mean EPE < 0.05 px (measured 0.008; 0.005 with the raster-order SOR before red–black).
+/// A sub-pixel translation by (2.5, −1.75) px: interior mean EPE < 0.05 px (measured 0.0001; 0.008 before spatial propagation).
 #[test]
 fn recovers_translation() {
     let truth = field(|_, _| (2.5, -1.75));
@@ -69,7 +84,7 @@ fn recovers_translation() {
 }
 
 /// A translation by (6, 4) px, beyond one patch's reach at full resolution, so the pyramid
-/// must find it: interior mean EPE < 0.05 px (measured 0.0007).
+/// must find it: interior mean EPE < 0.05 px (measured 0.00003; 0.0007 before spatial propagation).
 #[test]
 fn recovers_large_translation() {
     let truth = field(|_, _| (6.0, 4.0));
@@ -77,20 +92,14 @@ fn recovers_large_translation() {
 }
 
 /// A 3° rotation about the centre (up to ~2.7 px at the interior's corners): mean EPE < 0.15 px
-/// (measured 0.047).
+/// (measured 0.043; 0.047 before spatial propagation).
 #[test]
 fn recovers_rotation() {
-    let (c, s) = (3f32.to_radians().cos(), 3f32.to_radians().sin());
-    let m = (RES as f32 - 1.0) * 0.5;
-    let truth = field(|x, y| {
-        let (dx, dy) = (x - m, y - m);
-        (c * dx - s * dy - dx, s * dx + c * dy - dy)
-    });
-    assert!(recover(&truth) < 0.15);
+    assert!(recover(&rotation()) < 0.15);
 }
 
 /// A smooth random-looking field (sums of low-frequency sinusoids, up to ~2.5 px per axis):
-/// mean EPE < 0.25 px (measured 0.076).
+/// mean EPE < 0.25 px (measured 0.072; 0.076 before spatial propagation).
 #[test]
 fn recovers_smooth_field() {
     let k = std::f32::consts::TAU / RES as f32;
@@ -123,6 +132,39 @@ fn explains_real_motion() {
     let u = dis_flow(&target, &source, 3, RES, RES, &FlowParams::default());
     let before = mean_abs(&source, &target);
     let after = mean_abs(&warp_cpu(&source, 3, RES, RES, &u), &target);
+    eprintln!("mean abs error {before:.4} unwarped, {after:.4} warped");
+    assert!(after < 0.75 * before);
+}
+
+/// Spatial propagation: without the variational refinement, the patch search alone leaves
+/// patches that cannot find a (6, 4) px translation on their own (flat, or too far from their
+/// start at the coarsest level) at their wrong start, mean EPE > 0.2 px (measured 0.40);
+/// letting each patch start from a neighbour's flow that explains it better recovers the
+/// translation everywhere, < 0.02 px (measured 0.0002), and helps on a rotation too.
+#[test]
+fn spatial_propagation_rescues_patches_that_fail_alone() {
+    let bare = FlowParams { variational_iterations: 0, spatial_propagation: false, ..FlowParams::default() };
+    let propagated = FlowParams { spatial_propagation: true, ..bare };
+    let shift = field(|_, _| (6.0, 4.0));
+    let (alone, helped) = (recover_with(&shift, &bare), recover_with(&shift, &propagated));
+    assert!(alone > 0.2 && helped < 0.02, "translation: {alone} alone, {helped} propagated");
+    let rot = rotation();
+    let (alone, helped) = (recover_with(&rot, &bare), recover_with(&rot, &propagated));
+    assert!(helped < 0.6 * alone, "rotation: {alone} alone, {helped} propagated");
+}
+
+/// OpenCV's "medium" parameters (half-resolution finest level, upsampled): a (6, 4) px
+/// translation within 0.01 px (measured 0.0003), a 3° rotation within 0.35 px (measured 0.24:
+/// the half-resolution field is coarser than the full-resolution default's 0.047), and the real
+/// pair of `explains_real_motion` explained as well as by the default (ratio < 0.75).
+#[test]
+fn opencv_medium_preset_recovers_motion() {
+    let p = FlowParams::opencv_medium();
+    assert!(recover_with(&field(|_, _| (6.0, 4.0)), &p) < 0.01);
+    assert!(recover_with(&rotation(), &p) < 0.35);
+    let (target, source) = (frame(20), frame(17));
+    let u = dis_flow(&target, &source, 3, RES, RES, &p);
+    let (before, after) = (mean_abs(&source, &target), mean_abs(&warp_cpu(&source, 3, RES, RES, &u), &target));
     eprintln!("mean abs error {before:.4} unwarped, {after:.4} warped");
     assert!(after < 0.75 * before);
 }

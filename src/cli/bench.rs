@@ -203,8 +203,8 @@ fn flow_bench(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     anyhow::ensure!(clip.len() >= 3, "{} has fewer than three distinct frames", args.video.display());
     let dir = args.pairs_out.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("chad-flow-pairs-{res}")));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let params = chad::synth::flow::FlowParams::default();
-    let mut ms = Vec::new();
+    let presets = [chad::synth::flow::FlowParams::default(), chad::synth::flow::FlowParams::opencv_medium()];
+    let mut ms = [Vec::new(), Vec::new()];
     for p in 0..FLOW_PAIRS {
         let i = (clip.len() - 3) * p / FLOW_PAIRS;
         let (a, b) = (clip.frame(i), clip.frame(i + 2));
@@ -213,17 +213,22 @@ fn flow_bench(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
             chad::fs::write_atomic(&dir.join(name), &png)?;
         }
         let (fa, fb) = (chad::pixels::planar(a, res), chad::pixels::planar(b, res));
+        // The two presets alternate, so that both see the same state of the machine.
         for rep in 0..=args.reps {
-            let t0 = Instant::now();
-            let f = chad::synth::flow::dis_flow(&fb, &fa, 3, res, res, &params);
-            std::hint::black_box(f);
-            if rep > 0 {
-                ms.push(t0.elapsed().as_secs_f64() * 1e3);
+            for (params, ms) in presets.iter().zip(ms.iter_mut()) {
+                let t0 = Instant::now();
+                let f = chad::synth::flow::dis_flow(&fb, &fa, 3, res, res, params);
+                std::hint::black_box(f);
+                if rep > 0 {
+                    ms.push(t0.elapsed().as_secs_f64() * 1e3);
+                }
             }
         }
     }
     out.say(format!("DIS flow on {FLOW_PAIRS} pairs of {} at {res}² (pairs written to {})", args.video.display(), dir.display()));
-    stats(out, "dis_flow", "one flow (one direction)", &mut ms, res);
+    let [default_ms, medium_ms] = &mut ms;
+    stats(out, "dis_flow", "one flow (default)", default_ms, res);
+    stats(out, "dis_flow_opencv_medium", "one flow (OpenCV's medium)", medium_ms, res);
     Ok(())
 }
 

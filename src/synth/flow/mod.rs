@@ -7,7 +7,8 @@
 //!
 //! Coarse to fine over a ×2 area pyramid: at every level, square patches on a grid with
 //! overlap are each aligned by inverse-compositional Lucas–Kanade ([`patch`]), initialised
-//! from the upsampled coarser flow; the patch flows are averaged into a dense field, weighted
+//! from the upsampled coarser flow or, where that explains the patch better, a neighbouring
+//! patch's flow (spatial propagation, as OpenCV's DIS); the patch flows are averaged into a dense field, weighted
 //! by how well each explains each pixel; then a few fixed-point/SOR iterations of a
 //! variational energy (brightness and gradient constancy plus smoothness, [`variational`])
 //! polish it.
@@ -23,8 +24,8 @@ mod sor;
 mod variational;
 
 /// Parameters of [`dis_flow`]. The defaults were tuned on 128² and 256² frames of the demo
-/// face clip (see `tests/flow.rs`): close to OpenCV's "medium" DIS preset, but down to the
-/// full-resolution level.
+/// face clip (see `tests/flow.rs`): close to OpenCV's "medium" DIS preset (spatial propagation
+/// included), but down to the full-resolution level.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlowParams {
     /// Side of the square patches, in pixels.
@@ -37,12 +38,19 @@ pub struct FlowParams {
     pub min_size: usize,
     /// Upper bound on the number of pyramid levels (1 = full resolution only).
     pub max_levels: usize,
+    /// The finest level searched and refined (0 = full resolution; 1 = half, as OpenCV's
+    /// "medium" preset): the flow of that level is upsampled bilinearly to full resolution.
+    pub finest_level: usize,
     /// Patches whose structure tensor's smaller eigenvalue, per pixel, is below this (squared
     /// intensity per pixel², on the [0, 1] scale) are too flat to align and keep their
     /// initial flow: without it, sensor noise on plain walls yields random flows of pixels.
     pub min_texture: f32,
     /// Compare patches after subtracting their means (robust to brightness changes).
     pub mean_normalization: bool,
+    /// Let each patch start from a neighbour's flow where that explains it better (two passes,
+    /// forward and backward, over stripes of patch rows, each with half the iterations), as
+    /// OpenCV's DIS does.
+    pub spatial_propagation: bool,
     /// Floor on the photometric error in the densification weights `1 / max(floor, |d|)`
     /// (the paper's floor of 1 on a 0–255 scale is 1/255 here).
     pub weight_floor: f32,
@@ -68,8 +76,10 @@ impl Default for FlowParams {
             iterations: 16,
             min_size: 16,
             max_levels: 8,
+            finest_level: 0,
             min_texture: 1e-5,
             mean_normalization: true,
+            spatial_propagation: true,
             weight_floor: 1.0 / 255.0,
             variational_iterations: 10,
             sor_iterations: 5,
@@ -77,6 +87,28 @@ impl Default for FlowParams {
             alpha: 5.0,
             delta: 5.0,
             gamma: 10.0,
+        }
+    }
+}
+
+impl FlowParams {
+    /// The parameters of OpenCV's DIS "medium" preset (`DISOPTICAL_FLOW_PRESET_MEDIUM`,
+    /// OpenCV 4–5: finest scale 1, patch 8, stride 3, 25 gradient-descent iterations, 5
+    /// variational iterations of 5 SOR sweeps, α = 20, δ = 5, γ = 10, coarsest level the one
+    /// whose side is about 4 patches), for timing this implementation against OpenCV's on the
+    /// same work (`chad bench flow`, `benches/opencv_flow.py`), spatial propagation included.
+    pub fn opencv_medium() -> Self {
+        Self {
+            patch_size: 8,
+            stride: 3,
+            iterations: 25,
+            min_size: 32,
+            finest_level: 1,
+            variational_iterations: 5,
+            sor_iterations: 5,
+            alpha: 20.0,
+            spatial_propagation: true,
+            ..Self::default()
         }
     }
 }
@@ -223,11 +255,17 @@ pub fn dis_flow(target: &[f32], source: &[f32], c: usize, h: usize, w: usize, pa
         sources.push(s);
     }
     let mut field: Option<Field> = None;
-    for (t, s) in targets.iter().zip(&sources).rev() {
+    let finest = params.finest_level.min(targets.len() - 1);
+    for (level, (t, s)) in targets.iter().zip(&sources).enumerate().rev() {
         let init = match field {
             Some(f) => f.upsample(t.w, t.h),
             None => Field::zeros(t.w, t.h),
         };
+        if level < finest {
+            // Below the finest level searched: only carry the flow up to full resolution.
+            field = Some(init);
+            continue;
+        }
         let mut f = patch::search_level(t, s, &init, params);
         variational::refine(t, s, &mut f, params);
         field = Some(f);

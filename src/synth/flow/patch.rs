@@ -30,12 +30,25 @@ struct Template {
     values: Vec<f32>,
     gx: Vec<f32>,
     gy: Vec<f32>,
+    /// The Gauss–Newton Hessian `[Σgx², Σgx·gy, Σgy²]` of the (normalised) gradients.
+    hessian: [f32; 3],
 }
 
 impl Template {
-    fn new(t: &Plane, tx: &Plane, ty: &Plane, x0: usize, y0: usize, ps: usize, normalise: bool) -> Self {
+    /// Buffers for patches of side `ps`; [`Template::load`] fills them.
+    fn empty(ps: usize) -> Self {
         let n = ps * ps;
-        let (mut values, mut gx, mut gy) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        Self { x0: 0, y0: 0, ps, values: Vec::with_capacity(n), gx: Vec::with_capacity(n), gy: Vec::with_capacity(n), hessian: [0.0; 3] }
+    }
+
+    /// The patch of `t` at `(x0, y0)`, with the gradients `tx`, `ty`, reusing the buffers.
+    fn load(&mut self, t: &Plane, tx: &Plane, ty: &Plane, x0: usize, y0: usize, normalise: bool) {
+        let ps = self.ps;
+        let n = ps * ps;
+        let Self { values, gx, gy, .. } = self;
+        values.clear();
+        gx.clear();
+        gy.clear();
         for y in y0..y0 + ps {
             let row = y * t.w + x0..y * t.w + x0 + ps;
             values.extend_from_slice(&t.data[row.clone()]);
@@ -49,7 +62,22 @@ impl Template {
             gx.iter_mut().for_each(|g| *g -= mx);
             gy.iter_mut().for_each(|g| *g -= my);
         }
-        Self { x0, y0, ps, values, gx, gy }
+        let mut hess = [0f64; 3];
+        for (&a, &b) in gx.iter().zip(gy.iter()) {
+            let (a, b) = (f64::from(a), f64::from(b));
+            hess[0] += a * a;
+            hess[1] += a * b;
+            hess[2] += b * b;
+        }
+        self.hessian = hess.map(|v| v as f32);
+        (self.x0, self.y0) = (x0, y0);
+    }
+
+    #[cfg(test)]
+    fn new(t: &Plane, tx: &Plane, ty: &Plane, x0: usize, y0: usize, ps: usize, normalise: bool) -> Self {
+        let mut tpl = Self::empty(ps);
+        tpl.load(t, tx, ty, x0, y0, normalise);
+        tpl
     }
 
     /// Residuals `source(x + u) − target(x)` (mean-normalised if the template is) into `r`;
@@ -91,90 +119,195 @@ impl Template {
         r.iter().map(|v| v * v).sum()
     }
 
-    /// Inverse-compositional Gauss–Newton from `init`; falls back to `init` when the patch
-    /// has no texture, the error grew, or the search ran further than a patch side.
-    fn search(&self, s: &Plane, init: (f32, f32), p: &FlowParams, r: &mut [f32]) -> (f32, f32) {
-        let normalise = p.mean_normalization;
-        let (mut h11, mut h12, mut h22) = (0f64, 0f64, 0f64);
-        for (&gx, &gy) in self.gx.iter().zip(&self.gy) {
-            let (gx, gy) = (f64::from(gx), f64::from(gy));
-            h11 += gx * gx;
-            h12 += gx * gy;
-            h22 += gy * gy;
+    /// `[Σr, Σr², Σgx·r, Σgy·r]` of the raw residuals `r = source(x + u) − target(x)` in one
+    /// pass (no buffer), with the template's (mean-normalised) gradients: the Gauss–Newton
+    /// right-hand side needs no mean subtraction, since normalised gradients sum to zero.
+    fn moments(&self, s: &Plane, u: (f32, f32)) -> [f32; 4] {
+        const L: usize = 4;
+        let ps = self.ps;
+        let (ox, oy) = (self.x0 as f32 + u.0, self.y0 as f32 + u.1);
+        let inside = |o: f32, n: usize| o >= 0.0 && o + ((ps - 1) as f32) < (n - 1) as f32;
+        let mut acc = [[0f32; L]; 4];
+        let mut add = |k: usize, r: f32, gx: f32, gy: f32| {
+            acc[0][k] += r;
+            acc[1][k] += r * r;
+            acc[2][k] += gx * r;
+            acc[3][k] += gy * r;
+        };
+        if ps >= 1 && inside(ox, s.w) && inside(oy, s.h) {
+            let (fx, fy) = (ox as usize, oy as usize);
+            let (wx, wy) = (ox - fx as f32, oy - fy as f32);
+            let (w00, w01, w10, w11) = ((1.0 - wx) * (1.0 - wy), wx * (1.0 - wy), (1.0 - wx) * wy, wx * wy);
+            let w = s.w;
+            for y in 0..ps {
+                let top = &s.data[(fy + y) * w + fx..(fy + y) * w + fx + ps + 1];
+                let bottom = &s.data[(fy + y + 1) * w + fx..(fy + y + 1) * w + fx + ps + 1];
+                let row = y * ps..(y + 1) * ps;
+                let (want, gx, gy) = (&self.values[row.clone()], &self.gx[row.clone()], &self.gy[row]);
+                // Lanes of L independent sums, so that the loop vectorises without reassociation.
+                let full = ps / L * L;
+                for x0 in (0..full).step_by(L) {
+                    for k in 0..L {
+                        let x = x0 + k;
+                        let r = w00 * top[x] + w01 * top[x + 1] + w10 * bottom[x] + w11 * bottom[x + 1] - want[x];
+                        add(k, r, gx[x], gy[x]);
+                    }
+                }
+                for x in full..ps {
+                    let r = w00 * top[x] + w01 * top[x + 1] + w10 * bottom[x] + w11 * bottom[x + 1] - want[x];
+                    add(0, r, gx[x], gy[x]);
+                }
+            }
+        } else {
+            let mut k = 0;
+            for y in 0..ps {
+                let sy = (self.y0 + y) as f32 + u.1;
+                for x in 0..ps {
+                    let r = s.sample((self.x0 + x) as f32 + u.0, sy) - self.values[k];
+                    add(0, r, self.gx[k], self.gy[k]);
+                    k += 1;
+                }
+            }
         }
+        acc.map(|lanes| lanes.iter().sum())
+    }
+
+    /// The patch's squared residual from its moments (mean-normalised if asked).
+    fn ssd(&self, m: &[f32; 4], normalise: bool) -> f32 {
+        if normalise {
+            (m[1] - m[0] * m[0] / (self.ps * self.ps) as f32).max(0.0)
+        } else {
+            m[1]
+        }
+    }
+
+    /// Squared residual of the patch at flow `u`.
+    fn cost(&self, s: &Plane, u: (f32, f32), normalise: bool) -> f32 {
+        self.ssd(&self.moments(s, u), normalise)
+    }
+
+    /// Inverse-compositional Gauss–Newton from `init` for at most `iterations` steps, stopping
+    /// once a step no longer lowers the patch's squared residual (as OpenCV's DIS) or is tiny;
+    /// returns the best flow evaluated, or `init` when the patch has no texture or the best lies
+    /// further than a patch side from it.
+    fn search(&self, s: &Plane, init: (f32, f32), p: &FlowParams, iterations: usize) -> (f32, f32) {
+        let normalise = p.mean_normalization;
+        let [h11, h12, h22] = self.hessian.map(f64::from);
         let det = h11 * h22 - h12 * h12;
         let (half_trace, n) = (0.5 * (h11 + h22), (self.ps * self.ps) as f64);
         let lambda_min = half_trace - (half_trace * half_trace - det).max(0.0).sqrt();
         if lambda_min <= f64::from(p.min_texture) * n || det <= 0.0 {
             return init;
         }
-        let e0 = self.residuals(s, init, normalise, r);
+        let (i11, i12, i22) = ((h22 / det) as f32, (-h12 / det) as f32, (h11 / det) as f32);
+        let (mut best, mut best_e) = (init, f32::INFINITY);
         let mut u = init;
-        for _ in 0..p.iterations {
-            self.residuals(s, u, normalise, r);
-            let (mut b1, mut b2) = (0f64, 0f64);
-            for ((&gx, &gy), &rv) in self.gx.iter().zip(&self.gy).zip(r.iter()) {
-                b1 += f64::from(gx * rv);
-                b2 += f64::from(gy * rv);
+        for step in 0..=iterations {
+            let m = self.moments(s, u);
+            let e = self.ssd(&m, normalise);
+            if e.is_nan() || e >= best_e {
+                break;
             }
-            let du = ((h22 * b1 - h12 * b2) / det) as f32;
-            let dv = ((h11 * b2 - h12 * b1) / det) as f32;
+            (best, best_e) = (u, e);
+            if step == iterations {
+                break;
+            }
+            let (du, dv) = (i11 * m[2] + i12 * m[3], i12 * m[2] + i22 * m[3]);
             u = (u.0 - du, u.1 - dv);
             if du * du + dv * dv < 1e-6 {
                 break;
             }
         }
-        let e1 = self.residuals(s, u, normalise, r);
         let limit = self.ps as f32;
-        let worse = e1.is_nan() || e1 > e0;
-        if worse || (u.0 - init.0).abs() > limit || (u.1 - init.1).abs() > limit {
+        if (best.0 - init.0).abs() > limit || (best.1 - init.1).abs() > limit {
             return init;
         }
-        u
+        best
     }
 }
 
+/// Patch rows per stripe of the spatial propagation: stripes are searched in parallel and
+/// flows propagate only within one, so the stripes are a fixed size (not one per thread) and
+/// the field does not depend on the number of threads.
+const STRIPE_ROWS: usize = 6;
+
 /// One DIS level: inverse search of every grid patch from `init` (sampled at the patch
 /// centre), then densification into a field of the level's size.
+///
+/// With `p.spatial_propagation` (as OpenCV's DIS), the search runs in two passes over each
+/// stripe of patch rows, forward (left to right, top to bottom) and backward, each with half the
+/// iterations; before its descent a patch starts from whichever of its own flow and that of the
+/// neighbour just visited on its row and in the row before explains it best (least squared,
+/// mean-normalised residual), so a patch that cannot find the motion on its own (too little
+/// texture, too far from its start) takes a neighbour's.
 pub(super) fn search_level(t: &Plane, s: &Plane, init: &Field, p: &FlowParams) -> Field {
     let (w, h) = (t.w, t.h);
     let ps = p.patch_size.clamp(1, w.min(h));
     let normalise = p.mean_normalization;
     let (tx, ty) = t.gradients();
+    let centre = (ps as f32 - 1.0) * 0.5;
+    let floor = p.weight_floor.max(1e-6);
+    let (ys, xs) = (grid(h, ps, p.stride), grid(w, ps, p.stride));
+    let ws = xs.len();
+    let mut flows: Vec<(f32, f32)> =
+        ys.iter().flat_map(|&y0| xs.iter().map(move |&x0| init.sample(x0 as f32 + centre, y0 as f32 + centre))).collect();
+    // Stripes of patch rows are independent: search them in parallel (each worker with its own
+    // template buffers). Rows within a stripe are visited in order, so the field
+    // is the same as a serial run's, bit for bit.
+    let rows = if p.spatial_propagation { STRIPE_ROWS } else { 1 };
+    flows.par_chunks_mut(rows * ws).zip(ys.par_chunks(rows)).for_each_init(
+        || Template::empty(ps),
+        |tpl, (stripe, y_rows)| {
+            let passes = if p.spatial_propagation { 2 } else { 1 };
+            let iterations = (p.iterations / passes).max(1);
+            let n_rows = y_rows.len();
+            for pass in 0..passes {
+                let forward = pass % 2 == 0;
+                for i in 0..n_rows {
+                    let is = if forward { i } else { n_rows - 1 - i };
+                    for j in 0..ws {
+                        let js = if forward { j } else { ws - 1 - j };
+                        tpl.load(t, &tx, &ty, xs[js], y_rows[is], normalise);
+                        let k = is * ws + js;
+                        let mut from = stripe[k];
+                        if p.spatial_propagation {
+                            let mut best = tpl.cost(s, from, normalise);
+                            let before_col = if forward { js.checked_sub(1) } else { Some(js + 1).filter(|&c| c < ws) };
+                            let before_row = if forward { is.checked_sub(1) } else { Some(is + 1).filter(|&c| c < n_rows) };
+                            let neighbours = [before_col.map(|c| is * ws + c), before_row.map(|c| c * ws + js)];
+                            for q in neighbours.into_iter().flatten() {
+                                let e = tpl.cost(s, stripe[q], normalise);
+                                if e < best {
+                                    best = e;
+                                    from = stripe[q];
+                                }
+                            }
+                        }
+                        stripe[k] = tpl.search(s, from, p, iterations);
+                    }
+                }
+            }
+        },
+    );
     let mut num_u = vec![0f32; w * h];
     let mut num_v = vec![0f32; w * h];
     let mut den = vec![0f32; w * h];
-    let centre = (ps as f32 - 1.0) * 0.5;
-    let floor = p.weight_floor.max(1e-6);
-    // The patches are independent: search them in parallel (each worker with its own residual
-    // buffer), keeping each one's flow and densification weights; then add them up in grid
-    // order, so the field is the same as a serial run's, bit for bit.
-    let corners: Vec<(usize, usize)> =
-        grid(h, ps, p.stride).into_iter().flat_map(|y0| grid(w, ps, p.stride).into_iter().map(move |x0| (x0, y0))).collect();
-    let solved: Vec<((f32, f32), Vec<f32>)> = corners
-        .par_iter()
-        .map_init(
-            || vec![0f32; ps * ps],
-            |r, &(x0, y0)| {
-                let tpl = Template::new(t, &tx, &ty, x0, y0, ps, normalise);
-                let start = init.sample(x0 as f32 + centre, y0 as f32 + centre);
-                let u = tpl.search(s, start, p, r);
-                tpl.residuals(s, u, normalise, r);
-                (u, r.iter().map(|v| 1.0 / v.abs().max(floor)).collect())
-            },
-        )
-        .collect();
-    for (&(x0, y0), (u, weights)) in corners.iter().zip(&solved) {
-        let mut k = 0;
-        for y in y0..y0 + ps {
-            for x in x0..x0 + ps {
-                let wgt = weights[k];
-                let q = y * w + x;
+    let mut tpl = Template::empty(ps);
+    let mut r = vec![0f32; ps * ps];
+    for (k, &u) in flows.iter().enumerate() {
+        let (x0, y0) = (xs[k % ws], ys[k / ws]);
+        tpl.load(t, &tx, &ty, x0, y0, normalise);
+        tpl.residuals(s, u, normalise, &mut r);
+        let mut q0 = y0 * w + x0;
+        for row in r.chunks_exact(ps) {
+            for (x, &rv) in row.iter().enumerate() {
+                let wgt = 1.0 / rv.abs().max(floor);
+                let q = q0 + x;
                 num_u[q] += wgt * u.0;
                 num_v[q] += wgt * u.1;
                 den[q] += wgt;
-                k += 1;
             }
+            q0 += w;
         }
     }
     let mut out = init.clone();
@@ -213,6 +346,32 @@ mod tests {
                 }
             }
             assert!((e - want).abs() < 1e-4 * want.max(1.0));
+        }
+    }
+
+    /// The one-pass moments equal the sums over the residual buffer: Σr, Σr², Σgx·r, Σgy·r,
+    /// and the mean-normalised squared residual from them equals `residuals`' (inside the
+    /// source and at the clamped border).
+    #[test]
+    fn moments_match_the_residuals() {
+        let (w, h) = (23, 19);
+        let data: Vec<f32> = (0..w * h).map(|i| ((i * 37 % 101) as f32 / 101.0).sin()).collect();
+        let t = Plane { w, h, data: data.iter().map(|v| v * 0.5 + 0.1).collect() };
+        let s = Plane { w, h, data };
+        let (tx, ty) = t.gradients();
+        for normalise in [false, true] {
+            for &(x0, y0, u) in &[(5usize, 4usize, (1.37f32, -2.81f32)), (0, 0, (-0.6, 0.25)), (15, 11, (0.9, 0.4)), (7, 3, (3.0, 2.0))] {
+                let tpl = Template::new(&t, &tx, &ty, x0, y0, 8, normalise);
+                let mut r = vec![0f32; 64];
+                let e = tpl.residuals(&s, u, false, &mut r);
+                let m = tpl.moments(&s, u);
+                let want = [r.iter().sum::<f32>(), e, tpl.gx.iter().zip(&r).map(|(g, v)| g * v).sum(), tpl.gy.iter().zip(&r).map(|(g, v)| g * v).sum()];
+                for (got, want) in m.iter().zip(want) {
+                    assert!((got - want).abs() < 1e-4 * want.abs().max(1.0), "{x0},{y0} {u:?}: {m:?} vs {want}");
+                }
+                let en = tpl.residuals(&s, u, normalise, &mut r);
+                assert!((tpl.ssd(&m, normalise) - en).abs() < 1e-4 * en.max(1.0));
+            }
         }
     }
 }
