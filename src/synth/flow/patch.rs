@@ -365,7 +365,12 @@ mod tests {
                 let mut r = vec![0f32; 64];
                 let e = tpl.residuals(&s, u, false, &mut r);
                 let m = tpl.moments(&s, u);
-                let want = [r.iter().sum::<f32>(), e, tpl.gx.iter().zip(&r).map(|(g, v)| g * v).sum(), tpl.gy.iter().zip(&r).map(|(g, v)| g * v).sum()];
+                let want = [
+                    r.iter().sum::<f32>(),
+                    e,
+                    tpl.gx.iter().zip(&r).map(|(g, v)| g * v).sum(),
+                    tpl.gy.iter().zip(&r).map(|(g, v)| g * v).sum(),
+                ];
                 for (got, want) in m.iter().zip(want) {
                     assert!((got - want).abs() < 1e-4 * want.abs().max(1.0), "{x0},{y0} {u:?}: {m:?} vs {want}");
                 }
