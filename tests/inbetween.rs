@@ -74,6 +74,7 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
         keep_texture: false,
         refiner: false,
         splat: false,
+        fallback: false,
         ..WarpOptions::default()
     };
 
@@ -84,8 +85,12 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     // On the straight line there is no bend.
     assert_eq!(along_with(&model, &span, &cpu, &bare, &flow).expect("on the line"), by_flow);
     // With splatted flows: the keys warped by the splatted flows of the same DIS pair, built
-    // here from the public pieces.
+    // here from the public pieces. Without spatial propagation: with it the blob's motion
+    // spreads over the whole flat ground (any flow fits a flat patch), and under a constant
+    // flow splatting and Super SloMo's flows agree, so the test could not tell them apart.
+    let flow = FlowParams { spatial_propagation: false, ..flow };
     let splatted = along_with(&model, &span, &cpu, &WarpOptions { splat: true, ..bare }, &flow).expect("splatted");
+    let slomo = along_with(&model, &span, &cpu, &bare, &flow).expect("Super SloMo's flows");
     let (fa, fb) = (planar(&a.pixels, 128), planar(&b.pixels, 128));
     let (f01, f10) = (dis_flow(&fa, &fb, 3, 128, 128, &flow), dis_flow(&fb, &fa, 3, 128, 128, &flow));
     let (w01, w10) = (chad::inbetween::flow::match_weights(&fa, &fb, &f01, 128), chad::inbetween::flow::match_weights(&fb, &fa, &f10, 128));
@@ -93,7 +98,21 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
         let (s0, s1) = chad::inbetween::flow::splatted_flows(&f01, &f10, &w01, &w10, 128, t);
         let want = lerp(&warp_cpu(&fa, 3, 128, 128, &s0), &warp_cpu(&fb, 3, 128, 128, &s1), t);
         assert!(mean_abs(&splatted[i], &want) < 1e-6, "t = {t}: the splatted flows were not the ones used");
-        assert!(mean_abs(&splatted[i], &by_flow[i]) > 1e-5, "t = {t}: splatting changed nothing");
+        assert!(mean_abs(&splatted[i], &slomo[i]) > 1e-5, "t = {t}: splatting changed nothing");
+    }
+    // With the fallback: the splatted in-between mixed with the dissolve by each key's motion
+    // support, carried onto the in-between by the same flows.
+    let fallback = along_with(&model, &span, &cpu, &WarpOptions { splat: true, fallback: true, ..bare }, &flow).expect("fallback");
+    let (sa, sb) =
+        (chad::inbetween::trust::motion_support(&fa, &fb, &f01, 128), chad::inbetween::trust::motion_support(&fb, &fa, &f10, 128));
+    for (i, &t) in ts.iter().enumerate().filter(|(_, &t)| t > 0.0 && t < 1.0) {
+        let (s0, s1) = chad::inbetween::flow::splatted_flows(&f01, &f10, &w01, &w10, 128, t);
+        let keep = lerp(&warp_cpu(&sa, 1, 128, 128, &s0), &warp_cpu(&sb, 1, 128, 128, &s1), t);
+        let dissolve = lerp(&fa, &fb, t);
+        let want: Vec<f32> =
+            (0..splatted[i].len()).map(|q| keep[q % (128 * 128)] * splatted[i][q] + (1.0 - keep[q % (128 * 128)]) * dissolve[q]).collect();
+        assert!(mean_abs(&fallback[i], &want) < 1e-6, "t = {t}: not the splatted frame mixed with the dissolve by the support");
+        assert!(keep.iter().all(|k| (0.0..=1.0).contains(k)), "t = {t}: a support outside 0..1");
     }
 
     // Key 2's pixels at both ends, with the codes of frames 0 and 8, and a path through the

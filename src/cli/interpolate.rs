@@ -102,6 +102,10 @@ pub struct InterpolateArgs {
     /// Super SloMo's blend of the flows at the in-between's own pixel (false, as `--method flow`).
     #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().splat)]
     pub splat: bool,
+    /// Warp, with the flow motion: where the keys' flow does not explain their difference (a
+    /// wrong match, a change of appearance), fall back towards the plain dissolve, pixel by pixel.
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().fallback)]
+    pub fallback: bool,
     /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
     /// detail, large keeps more of the generated frame.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
@@ -157,6 +161,7 @@ impl InterpolateArgs {
             visibility: self.visibility,
             keep_texture: self.keep_texture,
             splat: self.splat,
+            fallback: self.fallback,
             ..WarpOptions::default()
         }
     }

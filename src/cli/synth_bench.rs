@@ -113,9 +113,17 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         Variant { warp: WarpOptions { pixel_trust: true, ..manifold }, ..plain("  + per-pixel trusted flow", Method::Warp) },
         Variant { warp: WarpOptions { keep_texture: true, ..manifold }, ..plain("  + keep texture", Method::Warp) },
         // On these straight-line codes the flow motion has no bend (see `Motion::Flow`).
-        Variant { warp: WarpOptions { keep_texture: false, splat: false, ..by_flow }, ..plain("flow motion, B-spline", Method::Warp) },
-        Variant { warp: WarpOptions { splat: false, ..by_flow }, ..plain("  + keep texture", Method::Warp) },
-        Variant { warp: WarpOptions { keep_texture: false, ..by_flow }, ..plain("flow motion, splatted, B-spline", Method::Warp) },
+        Variant {
+            warp: WarpOptions { keep_texture: false, splat: false, fallback: false, ..by_flow },
+            ..plain("flow motion, B-spline", Method::Warp)
+        },
+        Variant { warp: WarpOptions { splat: false, fallback: false, ..by_flow }, ..plain("  + keep texture", Method::Warp) },
+        Variant {
+            warp: WarpOptions { keep_texture: false, fallback: false, ..by_flow },
+            ..plain("flow motion, splatted, B-spline", Method::Warp)
+        },
+        Variant { warp: WarpOptions { fallback: false, ..by_flow }, ..plain("  + keep texture", Method::Warp) },
+        Variant { warp: WarpOptions { keep_texture: false, ..by_flow }, ..plain("flow motion, splatted, fallback", Method::Warp) },
         Variant { warp: by_flow, ..plain("  + keep texture (default)", Method::Warp) },
     ];
     if model.refiner.is_some() {

@@ -82,12 +82,23 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                 .on_disabled_hover_text("only the manifold's own field is refined by flow");
             choice(ui, "sampling", &mut s.warp.sampling, &Sampling::ALL, Sampling::label)
                 .on_hover_text("How the keys are resampled: bicubic and B-spline keep more of their fine detail (on the CPU)");
-            ui.checkbox(&mut s.warp.keep_texture, "keep texture").on_hover_text(
-                "Blend the two keys so that skin, hair and grain keep their contrast mid-way instead of fading (slightly less exact)",
-            );
         })
         .response
         .on_disabled_hover_text("only the warp method and detail transfer on the warp warp the keys");
+        ui.end_row();
+        ui.label("Blend");
+        ui.add_enabled_ui(warp, |ui| {
+            ui.checkbox(&mut s.warp.keep_texture, "keep texture").on_hover_text(
+                "Blend the two keys so that skin, hair and grain keep their contrast mid-way instead of fading (slightly less exact)",
+            );
+            ui.add_enabled(s.warp.motion == Motion::Flow, egui::Checkbox::new(&mut s.warp.fallback, "fallback"))
+                .on_hover_text(
+                    "Where the flow between the keys does not explain how they differ, dissolve instead of moving things along it",
+                )
+                .on_disabled_hover_text("only the flow motion falls back");
+        })
+        .response
+        .on_disabled_hover_text("only the warp method and detail transfer on the warp blend warped keys");
         if s.warp != before {
             app.push(Command::SetSynthesis { synthesis: s, gesture: None });
         }

@@ -9,7 +9,7 @@
 //! takes any path (the points z and weights t come from `crate::path`). Everything here is
 //! inference: plain loops around the decoder's forward pass, the warps on a [`Backend`].
 
-use super::trust::{moving_trust, soft_mask, visibility};
+use super::trust::{motion_support, moving_trust, soft_mask, visibility};
 use super::Span;
 use crate::gpu::Backend;
 use crate::keys::Key;
@@ -84,6 +84,13 @@ pub struct WarpOptions {
     /// +0.08–0.09 dB on the clip with the most motion and +0.16 at the demo's 16-frame gaps,
     /// −0.06 at its 32-frame gaps, level on the man, and sharper on all three.
     pub splat: bool,
+    /// With [`Motion::Flow`]: where the keys' flow is not borne out by their pixels
+    /// ([`motion_support`]), fall back towards the plain dissolve of the keys, pixel by pixel,
+    /// instead of moving things along a motion nothing supports. On by default: on held-out gaps
+    /// of three recordings (README) +0.14 / +0.24 / +0.14 dB on the clip with the most motion
+    /// (all gaps won), +0.08 / −0.03 / +0.07 on the demo, level on the man. A model with the
+    /// refiner ρ blends by ρ instead.
+    pub fallback: bool,
 }
 
 impl Default for WarpOptions {
@@ -98,6 +105,7 @@ impl Default for WarpOptions {
             refiner: true,
             keep_texture: true,
             splat: true,
+            fallback: true,
         }
     }
 }
@@ -114,6 +122,7 @@ impl WarpOptions {
         refiner: false,
         keep_texture: false,
         splat: false,
+        fallback: false,
     };
 }
 
@@ -239,12 +248,28 @@ pub struct WarpPart {
     /// by each key's motion): keep texture's target, so that what resampling lost comes back
     /// too. `None`: the warped keys' energies.
     pub energy: Option<(Vec<f32>, Vec<f32>)>,
+    /// The warp option `fallback`: per pixel (`res × res`), how much of the warped blend to keep,
+    /// and the plain dissolve of the unwarped keys that makes up the rest.
+    pub fallback: Option<(Vec<f32>, Vec<f32>)>,
 }
 
 impl WarpPart {
     /// (1 − w)·a + w·b with w = t or the per-pixel visibility weight; a key's own pixels at
     /// t = 0 or 1.
     pub fn blend(&self) -> Vec<f32> {
+        let mut out = self.warped_blend();
+        if let Some((keep, dissolve)) = &self.fallback {
+            let hw = keep.len();
+            for (i, (o, d)) in out.iter_mut().zip(dissolve).enumerate() {
+                let k = keep[i % hw];
+                *o = k * *o + (1.0 - k) * d;
+            }
+        }
+        out
+    }
+
+    /// The blend of the two warped keys, before any fallback.
+    fn warped_blend(&self) -> Vec<f32> {
         let t = self.t;
         if self.keep_texture && t > 0.0 && t < 1.0 {
             let res = (self.a.len() / 3).isqrt();
@@ -313,6 +338,11 @@ fn for_each_part(
     let match_weights = key_flows.as_ref().filter(|_| opts.splat).map(|(f01, f10)| {
         rayon::join(|| super::flow::match_weights(&fa, &fb, f01, res), || super::flow::match_weights(&fb, &fa, f10, res))
     });
+    // The fallback's support of each key's motion, once per span.
+    let support = key_flows
+        .as_ref()
+        .filter(|_| opts.fallback)
+        .map(|(f01, f10)| rayon::join(|| motion_support(&fa, &fb, f01, res), || motion_support(&fb, &fa, f10, res)));
     // Keep texture's targets: the keys' own fine-band energies, once per span.
     let key_energy = opts.keep_texture.then(|| (fine_energy(&fa, 3, res, res), fine_energy(&fb, 3, res, res)));
     let key_fields = if key_flows.is_none() { decode(&[a.code.clone(), b.code.clone()])? } else { Vec::new() };
@@ -333,7 +363,15 @@ fn for_each_part(
         };
         for (i, &t) in tchunk.iter().enumerate() {
             if t == 0.0 || t == 1.0 {
-                each(WarpPart { a: fa.clone(), b: fb.clone(), t, weight_b: None, keep_texture: opts.keep_texture, energy: None });
+                each(WarpPart {
+                    a: fa.clone(),
+                    b: fb.clone(),
+                    t,
+                    weight_b: None,
+                    keep_texture: opts.keep_texture,
+                    energy: None,
+                    fallback: None,
+                });
                 continue;
             }
             let mut weight_b = None;
@@ -386,7 +424,21 @@ fn for_each_part(
                 }
             };
             let energy = key_energy.as_ref().map(|(ea, eb)| (warp_cpu(ea, 1, res, res, &ua), warp_cpu(eb, 1, res, res, &ub)));
-            each(WarpPart { a: sample(false, &ua)?, b: sample(true, &ub)?, t, weight_b, keep_texture: opts.keep_texture, energy });
+            // Each key's support carried onto the in-between by the motion that samples it.
+            let fallback = support.as_ref().map(|(sa, sb)| {
+                let (ga, gb) = (warp_cpu(sa, 1, res, res, &ua), warp_cpu(sb, 1, res, res, &ub));
+                let keep = ga.iter().zip(&gb).map(|(p, q)| (1.0 - t) * p + t * q).collect();
+                (keep, fa.iter().zip(&fb).map(|(p, q)| (1.0 - t) * p + t * q).collect())
+            });
+            each(WarpPart {
+                a: sample(false, &ua)?,
+                b: sample(true, &ub)?,
+                t,
+                weight_b,
+                keep_texture: opts.keep_texture,
+                energy,
+                fallback,
+            });
         }
     }
     Ok(())
@@ -403,4 +455,28 @@ fn gpu_err(e: crate::gpu::GpuError) -> ModelError {
 fn compose(backend: &Backend, u: &[f32], shift: &[f32], res: usize) -> Result<Vec<f32>, ModelError> {
     let moved = backend.warp(u, 2, (res, res), shift, (res, res)).map_err(gpu_err)?;
     Ok(shift.iter().zip(&moved).map(|(s, m)| s + m).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fallback mixes, pixel by pixel, the warped blend (weight `keep`) with the dissolve:
+    /// keep 1 is the warped blend, keep 0 the dissolve, ½ their mean, in every channel.
+    #[test]
+    fn fallback_mixes_the_warped_blend_with_the_dissolve() {
+        let res = 4;
+        let hw = res * res;
+        let a: Vec<f32> = (0..3 * hw).map(|i| (i % 7) as f32 / 7.0).collect();
+        let b: Vec<f32> = (0..3 * hw).map(|i| (i % 5) as f32 / 5.0).collect();
+        let dissolve: Vec<f32> = (0..3 * hw).map(|i| (i % 3) as f32 / 3.0).collect();
+        let part = WarpPart { a, b, t: 0.25, weight_b: None, keep_texture: false, energy: None, fallback: None };
+        let warped = part.blend();
+        let keep: Vec<f32> = (0..hw).map(|p| [1.0, 0.0, 0.5][p % 3]).collect();
+        let mixed = WarpPart { fallback: Some((keep.clone(), dissolve.clone())), ..part }.blend();
+        for i in 0..3 * hw {
+            let k = keep[i % hw];
+            assert!((mixed[i] - (k * warped[i] + (1.0 - k) * dissolve[i])).abs() < 1e-6, "{i}");
+        }
+    }
 }
