@@ -423,22 +423,20 @@ fn for_each_part(
                     (ua, ub)
                 }
             };
-            let energy = key_energy.as_ref().map(|(ea, eb)| (warp_cpu(ea, 1, res, res, &ua), warp_cpu(eb, 1, res, res, &ub)));
-            // Each key's support carried onto the in-between by the motion that samples it.
-            let fallback = support.as_ref().map(|(sa, sb)| {
-                let (ga, gb) = (warp_cpu(sa, 1, res, res, &ua), warp_cpu(sb, 1, res, res, &ub));
+            // Everything a key needs on the in-between, resampled by its motion: its pixels, its
+            // fine-band energy (keep texture's target) and its motion support (the fallback's).
+            // The two keys side by side.
+            let side = |key_b: bool, u: &[f32]| {
+                let carry = |pair: &(Vec<f32>, Vec<f32>)| warp_cpu(if key_b { &pair.1 } else { &pair.0 }, 1, res, res, u);
+                sample(key_b, u).map(|pixels| (pixels, key_energy.as_ref().map(carry), support.as_ref().map(carry)))
+            };
+            let (side_a, side_b) = rayon::join(|| side(false, &ua), || side(true, &ub));
+            let ((pa, ea, ga), (pb, eb, gb)) = (side_a?, side_b?);
+            let fallback = ga.zip(gb).map(|(ga, gb)| {
                 let keep = ga.iter().zip(&gb).map(|(p, q)| (1.0 - t) * p + t * q).collect();
                 (keep, fa.iter().zip(&fb).map(|(p, q)| (1.0 - t) * p + t * q).collect())
             });
-            each(WarpPart {
-                a: sample(false, &ua)?,
-                b: sample(true, &ub)?,
-                t,
-                weight_b,
-                keep_texture: opts.keep_texture,
-                energy,
-                fallback,
-            });
+            each(WarpPart { a: pa, b: pb, t, weight_b, keep_texture: opts.keep_texture, energy: ea.zip(eb), fallback });
         }
     }
     Ok(())
