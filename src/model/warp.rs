@@ -62,26 +62,38 @@ pub fn warp(image: &Tensor, field: &Tensor) -> Result<Tensor> {
 
 /// CPU reference of [`warp`] for one planar image `c × h × w` and a field `2 × h × w`.
 pub fn warp_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> Vec<f32> {
+    use rayon::prelude::*;
     assert_eq!(image.len(), c * h * w, "warp_cpu: image size");
     assert_eq!(field.len(), 2 * h * w, "warp_cpu: field size");
     let hw = h * w;
     let mut out = vec![0f32; c * hw];
-    for i in 0..h {
-        for j in 0..w {
-            let p = i * w + j;
-            let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
-            let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
-            let x0 = px.floor().clamp(0.0, (w - 2) as f32);
-            let y0 = py.floor().clamp(0.0, (h - 2) as f32);
+    if hw == 0 {
+        return out;
+    }
+    // Output row `r` of the stacked planes: channel r / h, image row r % h.
+    let fill = |r: usize, dst: &mut [f32]| {
+        let (ch, i) = (r / h, r % h);
+        let s = &image[ch * hw..(ch + 1) * hw];
+        let (fx, fy) = (&field[i * w..(i + 1) * w], &field[hw + i * w..hw + (i + 1) * w]);
+        for (j, d) in dst.iter_mut().enumerate() {
+            let px = (j as f32 + fx[j]).clamp(0.0, (w - 1) as f32);
+            let py = (i as f32 + fy[j]).clamp(0.0, (h - 1) as f32);
+            // Non-negative after the clamp, so truncation is the floor (and much cheaper than
+            // `floor`, a libm call without SSE4.1).
+            let x0 = ((px as usize) as f32).clamp(0.0, (w - 2) as f32);
+            let y0 = ((py as usize) as f32).clamp(0.0, (h - 2) as f32);
             let (wx, wy) = (px - x0, py - y0);
             let q = y0 as usize * w + x0 as usize;
-            for ch in 0..c {
-                let s = &image[ch * hw..(ch + 1) * hw];
-                let top = (1.0 - wx) * s[q] + wx * s[q + 1];
-                let bottom = (1.0 - wx) * s[q + w] + wx * s[q + w + 1];
-                out[ch * hw + p] = (1.0 - wy) * top + wy * bottom;
-            }
+            let top = (1.0 - wx) * s[q] + wx * s[q + 1];
+            let bottom = (1.0 - wx) * s[q + w] + wx * s[q + w + 1];
+            *d = (1.0 - wy) * top + wy * bottom;
         }
+    };
+    // Rows are independent: in parallel where there are enough of them to pay for it.
+    if c * hw >= 1 << 14 {
+        out.par_chunks_mut(w).enumerate().for_each(|(r, dst)| fill(r, dst));
+    } else {
+        out.chunks_mut(w).enumerate().for_each(|(r, dst)| fill(r, dst));
     }
     out
 }

@@ -106,6 +106,9 @@ pub fn box_blur(img: &[f32], h: usize, w: usize, r: usize) -> Vec<f32> {
     if h == 0 || w == 0 {
         return Vec::new();
     }
+    if r <= SMALL_RADIUS && 2 * r < w && 2 * r < h {
+        return box_blur_small(img, h, w, r);
+    }
     // Rows: a running window sum along each row.
     let mut rows = vec![0.0f32; h * w];
     let mut prefix = vec![0.0f64; w + 1];
@@ -140,6 +143,42 @@ pub fn box_blur(img: &[f32], h: usize, w: usize, r: usize) -> Vec<f32> {
     out
 }
 
+/// Windows up to this radius are summed directly ([`box_blur_small`]); wider ones by running
+/// sums.
+const SMALL_RADIUS: usize = 8;
+
+/// [`box_blur`] for a small radius (the window narrower than the image): each window summed
+/// directly, in f32, as whole-row additions that vectorise (at most 17 terms, so the rounding
+/// stays at the level of f32's own); the clipped windows at the borders likewise.
+fn box_blur_small(img: &[f32], h: usize, w: usize, r: usize) -> Vec<f32> {
+    let inv: Vec<f32> = (0..=2 * r + 1).map(|n| if n == 0 { 0.0 } else { 1.0 / n as f32 }).collect();
+    // Rows.
+    let mut rows = vec![0.0f32; h * w];
+    for (src, dst) in img.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+        let inner = r..w - r;
+        for k in 0..=2 * r {
+            let from = &src[k..k + inner.len()];
+            dst[inner.clone()].iter_mut().zip(from).for_each(|(d, &v)| *d += v);
+        }
+        dst[inner].iter_mut().for_each(|d| *d *= inv[2 * r + 1]);
+        for x in (0..r).chain(w - r..w) {
+            let (a, b) = (x.saturating_sub(r), (x + r + 1).min(w));
+            dst[x] = src[a..b].iter().sum::<f32>() * inv[b - a];
+        }
+    }
+    // Columns: each output row the mean of the rows inside its (clipped) window.
+    let mut out = vec![0.0f32; h * w];
+    for (y, dst) in out.chunks_exact_mut(w).enumerate() {
+        let (a, b) = (y.saturating_sub(r), (y + r + 1).min(h));
+        for row in rows[a * w..b * w].chunks_exact(w) {
+            dst.iter_mut().zip(row).for_each(|(d, &v)| *d += v);
+        }
+        let k = inv[b - a];
+        dst.iter_mut().for_each(|d| *d *= k);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,7 +187,7 @@ mod tests {
     #[test]
     fn box_blur_is_the_brute_force_window_mean() {
         // Windows inside, clipped at both ends, wider than the image, and one-pixel images.
-        for (h, w, r) in [(5, 7, 2), (9, 6, 1), (3, 4, 5), (6, 1, 1), (1, 5, 2)] {
+        for (h, w, r) in [(5, 7, 2), (9, 6, 1), (3, 4, 5), (6, 1, 1), (1, 5, 2), (40, 37, 8), (20, 23, 9), (5, 5, 2), (12, 30, 0)] {
             let img: Vec<f32> = (0..h * w).map(|i| ((i * 37) % 11) as f32).collect();
             let got = box_blur(&img, h, w, r);
             for y in 0..h {
