@@ -1,0 +1,142 @@
+//! The warp method's options: where the motion comes from ([`Motion`]), how the keys are
+//! resampled ([`Sampling`]) and blended ([`WarpOptions`]).
+
+/// How the warp method moves, resamples and blends the keys. The default: flow motion with the
+/// manifold's bend, cubic B-spline sampling and the texture-preserving blend. On held-out gaps
+/// of three recordings (README, method table) it stays within 0.25 dB of DIS flow, or above
+/// it, where the manifold's own field falls 0.6 dB below it on the clip with the most motion,
+/// at 0.895–0.99 of the true frames' sharpness.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct WarpOptions {
+    /// Where the motion between the keys comes from (see [`along_with`](super::along_with)).
+    pub motion: Motion,
+    /// With [`Motion::Manifold`]: refine the manifold's alignment of the two keys by optical
+    /// flow (see [`along_with`](super::along_with)).
+    pub refine: bool,
+    /// With `Manifold` and `refine`: follow the residual flow only as far as it passes the forward–backward
+    /// check where it moves pixels (the trusted share of those pixels).
+    pub trusted: bool,
+    /// How the keys are resampled.
+    pub sampling: Sampling,
+    /// With `Manifold` and `refine`: per-pixel visibility weights for the two keys instead of the uniform
+    /// (1 − t, t) blend (see [`visibility`](crate::inbetween::trust::visibility)).
+    pub visibility: bool,
+    /// With `Manifold` and `refine`: follow the residual flow only where it passes the forward–backward
+    /// check, pixel by pixel (a smoothed mask), instead of everywhere.
+    pub pixel_trust: bool,
+    /// Correct the blend by the model's refiner ρ when it has one
+    /// ([`crate::model::refiner`]).
+    pub refiner: bool,
+    /// Blend the two warped keys so that their fine texture keeps its energy where they
+    /// disagree ([`preserving_blend`](crate::synth::texture::preserving_blend)) instead of the plain blend, which halves it.
+    pub keep_texture: bool,
+    /// With [`Motion::Flow`]: the in-between's flows to the keys by forward splatting of the
+    /// keys' flows ([`splatted_flows`](crate::inbetween::flow::splatted_flows)) instead of Super SloMo's
+    /// approximation. On by default: on held-out gaps of three recordings (README) it is
+    /// +0.08–0.09 dB on the clip with the most motion and +0.16 at the demo's 16-frame gaps,
+    /// −0.06 at its 32-frame gaps, level on the man, and sharper on all three.
+    pub splat: bool,
+    /// With [`Motion::Flow`]: where the keys' flow is not borne out by their pixels
+    /// ([`motion_support`](crate::inbetween::trust::motion_support)), fall back towards the plain dissolve of the keys, pixel by pixel,
+    /// instead of moving things along a motion nothing supports. On by default: on held-out gaps
+    /// of three recordings (README) +0.14 / +0.24 / +0.14 dB on the clip with the most motion
+    /// (all gaps won), +0.08 / −0.03 / +0.07 on the demo, level on the man. A model with the
+    /// refiner ρ blends by ρ instead.
+    pub fallback: bool,
+}
+
+impl Default for WarpOptions {
+    fn default() -> Self {
+        Self {
+            motion: Motion::Flow,
+            refine: true,
+            trusted: false,
+            sampling: Sampling::Bspline,
+            visibility: false,
+            pixel_trust: false,
+            refiner: true,
+            keep_texture: true,
+            splat: true,
+            fallback: true,
+        }
+    }
+}
+
+impl WarpOptions {
+    /// The paper's warp: no refinement, bilinear.
+    pub const PLAIN: Self = Self {
+        motion: Motion::Manifold,
+        refine: false,
+        trusted: false,
+        sampling: Sampling::Bilinear,
+        visibility: false,
+        pixel_trust: false,
+        refiner: false,
+        keep_texture: false,
+        splat: false,
+        fallback: false,
+    };
+}
+
+/// Where the warp method's motion between the keys comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Motion {
+    /// Optical flow between the two keys (DIS both ways, forward-splatted to the in-between, or
+    /// Super SloMo's intermediate flows as the flow method), bent by the manifold where the
+    /// path through Z leaves the straight line: robust where the manifold has not learned the
+    /// motion, and one pair of flows per segment.
+    #[default]
+    Flow,
+    /// The manifold's field x(t) − x(key) itself (the paper's warp), optionally refined by a
+    /// flow between the two warped keys per in-between (`refine`).
+    Manifold,
+}
+
+impl Motion {
+    pub const ALL: [Motion; 2] = [Motion::Flow, Motion::Manifold];
+
+    /// The name an artist reads in the inspector.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Flow => "flow + manifold bend",
+            Self::Manifold => "manifold field",
+        }
+    }
+}
+
+/// How the warp resamples the keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sampling {
+    /// The paper's (and the training loss's); on the warp's backend (GPU or CPU).
+    #[default]
+    Bilinear,
+    /// Catmull–Rom: sharper at fractional offsets; on the CPU.
+    Bicubic,
+    /// Cubic B-spline interpolation (prefiltered): sharper still; on the CPU.
+    Bspline,
+}
+
+impl Sampling {
+    pub const ALL: [Sampling; 3] = [Sampling::Bilinear, Sampling::Bicubic, Sampling::Bspline];
+
+    /// The command-line (and file) name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bilinear => "bilinear",
+            Self::Bicubic => "bicubic",
+            Self::Bspline => "bspline",
+        }
+    }
+
+    /// The name an artist reads in the inspector.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Bilinear => "bilinear",
+            Self::Bicubic => "bicubic",
+            Self::Bspline => "B-spline",
+        }
+    }
+}
