@@ -4,6 +4,7 @@
 //!
 //! Layers, bottom first; each may import only the layers listed before it:
 //! - `fs`: atomic file writes (its own error type). Imports nothing.
+//! - `simd`: closures compiled for AVX2 and chosen at run time. Imports nothing.
 //! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
 //! - `video`: frame sources, crop and resample, held frames → `Clip`. Nothing.
 //! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
@@ -34,6 +35,7 @@ pub mod path;
 pub mod pixels;
 pub mod pose;
 pub mod project;
+pub mod simd;
 pub mod synth;
 pub mod video;
 pub mod worker;

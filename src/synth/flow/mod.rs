@@ -19,6 +19,8 @@
 //! `warp_cpu(source, c, h, w, &u) ≈ target`. Flow is computed on the grey image (mean of
 //! the channels).
 
+use rayon::prelude::*;
+
 mod patch;
 mod sor;
 mod variational;
@@ -141,6 +143,7 @@ impl Plane {
     }
 
     /// Bilinear sample at `(x, y)`, clamped to the image exactly as `warp_cpu` does.
+    #[inline(always)]
     fn sample(&self, x: f32, y: f32) -> f32 {
         let (w, h) = (self.w, self.h);
         let px = x.clamp(0.0, (w - 1) as f32);
@@ -171,6 +174,7 @@ impl Plane {
     }
 
     /// Central differences (one-sided at the borders): `(∂x, ∂y)`.
+    #[inline(always)]
     fn gradients(&self) -> (Self, Self) {
         let (w, h) = (self.w, self.h);
         let mut gx = vec![0f32; w * h];
@@ -202,6 +206,7 @@ impl Field {
     }
 
     /// Bilinear interpolation of the field at a (clamped) position.
+    #[inline(always)]
     fn sample(&self, x: f32, y: f32) -> (f32, f32) {
         let px = x.clamp(0.0, (self.w - 1) as f32);
         let py = y.clamp(0.0, (self.h - 1) as f32);
@@ -218,15 +223,29 @@ impl Field {
 
     /// The field on a level twice as fine (`w × h`), offsets doubled. Coarse pixel `i`
     /// averages fine pixels `2i` and `2i + 1`, so fine `x` sits at coarse `(x − ½) / 2`.
+    /// [`Field::sample`]'s arithmetic with the taps of each column and row computed once; rows in
+    /// parallel.
     fn upsample(&self, w: usize, h: usize) -> Self {
+        // Bilinear taps `(i0, i1, weight of i1)` of fine position `i` on a coarse axis of `n`.
+        let taps = |i: usize, n: usize| {
+            let p = ((i as f32 - 0.5) * 0.5).clamp(0.0, (n - 1) as f32);
+            let i0 = p as usize;
+            (i0, (i0 + 1).min(n - 1), p - i0 as f32)
+        };
+        let cols: Vec<(usize, usize, f32)> = (0..w).map(|x| taps(x, self.w)).collect();
         let mut out = Self::zeros(w, h);
-        for y in 0..h {
-            for x in 0..w {
-                let (u, v) = self.sample((x as f32 - 0.5) * 0.5, (y as f32 - 0.5) * 0.5);
-                out.u[y * w + x] = 2.0 * u;
-                out.v[y * w + x] = 2.0 * v;
+        let lerp = |f: &[f32], (y0, y1, wy): (usize, usize, f32), (x0, x1, wx): (usize, usize, f32)| {
+            let top = (1.0 - wx) * f[y0 * self.w + x0] + wx * f[y0 * self.w + x1];
+            let bottom = (1.0 - wx) * f[y1 * self.w + x0] + wx * f[y1 * self.w + x1];
+            (1.0 - wy) * top + wy * bottom
+        };
+        out.u.par_chunks_mut(w).zip(out.v.par_chunks_mut(w)).enumerate().for_each(|(y, (ru, rv))| {
+            let ty = taps(y, self.h);
+            for ((u, v), &tx) in ru.iter_mut().zip(rv.iter_mut()).zip(&cols) {
+                *u = 2.0 * lerp(&self.u, ty, tx);
+                *v = 2.0 * lerp(&self.v, ty, tx);
             }
-        }
+        });
         out
     }
 }
@@ -242,6 +261,16 @@ pub fn dis_flow(target: &[f32], source: &[f32], c: usize, h: usize, w: usize, pa
     if h < 2 || w < 2 || c == 0 {
         return vec![0.0; 2 * h * w];
     }
+    // The levels fork a few hundred small parallel jobs (bands of rows, stripes of patches):
+    // run from inside the thread pool, each fork is a push onto the worker's own queue, where
+    // from outside it every one would be a hand-over to the pool and a wait on a lock.
+    if rayon::current_thread_index().is_none() {
+        return rayon::scope(|_| flow_levels(target, source, c, h, w, params));
+    }
+    flow_levels(target, source, c, h, w, params)
+}
+
+fn flow_levels(target: &[f32], source: &[f32], c: usize, h: usize, w: usize, params: &FlowParams) -> Vec<f32> {
     let mut targets = vec![Plane::grey(target, c, h, w)];
     let mut sources = vec![Plane::grey(source, c, h, w)];
     let floor = params.min_size.max(2);
@@ -336,6 +365,28 @@ mod tests {
         let f = Field { w: 4, h: 3, u: vec![1.5; 12], v: vec![-0.5; 12] };
         let g = f.upsample(8, 6);
         assert!(g.u.iter().all(|&u| (u - 3.0).abs() < 1e-6) && g.v.iter().all(|&v| (v + 1.0).abs() < 1e-6));
+    }
+
+    /// The upsampling equals [`Field::sample`] at every fine pixel's coarse position, bit for bit
+    /// (odd and even sizes, rows in parallel).
+    #[test]
+    fn upsample_equals_sampling_each_pixel() {
+        let (cw, ch) = (13, 9);
+        let f = Field {
+            w: cw,
+            h: ch,
+            u: (0..cw * ch).map(|i| ((i * 37 % 23) as f32).sin()).collect(),
+            v: (0..cw * ch).map(|i| ((i * 11 % 17) as f32).cos()).collect(),
+        };
+        for (w, h) in [(26, 18), (27, 19)] {
+            let g = f.upsample(w, h);
+            for y in 0..h {
+                for x in 0..w {
+                    let (u, v) = f.sample((x as f32 - 0.5) * 0.5, (y as f32 - 0.5) * 0.5);
+                    assert_eq!((g.u[y * w + x], g.v[y * w + x]), (2.0 * u, 2.0 * v), "({x}, {y}) of {w}×{h}");
+                }
+            }
+        }
     }
 
     #[test]

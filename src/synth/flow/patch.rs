@@ -42,6 +42,7 @@ impl Template {
     }
 
     /// The patch of `t` at `(x0, y0)`, with the gradients `tx`, `ty`, reusing the buffers.
+    #[inline(always)]
     fn load(&mut self, t: &Plane, tx: &Plane, ty: &Plane, x0: usize, y0: usize, normalise: bool) {
         let ps = self.ps;
         let n = ps * ps;
@@ -70,6 +71,16 @@ impl Template {
             hess[2] += b * b;
         }
         self.hessian = hess.map(|v| v as f32);
+        (self.x0, self.y0) = (x0, y0);
+    }
+
+    /// Only the patch's values (all that [`Template::residuals`] reads), for the densification.
+    fn load_values(&mut self, t: &Plane, x0: usize, y0: usize) {
+        let ps = self.ps;
+        self.values.clear();
+        for y in y0..y0 + ps {
+            self.values.extend_from_slice(&t.data[y * t.w + x0..y * t.w + x0 + ps]);
+        }
         (self.x0, self.y0) = (x0, y0);
     }
 
@@ -122,8 +133,9 @@ impl Template {
     /// `[Σr, Σr², Σgx·r, Σgy·r]` of the raw residuals `r = source(x + u) − target(x)` in one
     /// pass (no buffer), with the template's (mean-normalised) gradients: the Gauss–Newton
     /// right-hand side needs no mean subtraction, since normalised gradients sum to zero.
+    #[inline(always)]
     fn moments(&self, s: &Plane, u: (f32, f32)) -> [f32; 4] {
-        const L: usize = 4;
+        const L: usize = 8;
         let ps = self.ps;
         let (ox, oy) = (self.x0 as f32 + u.0, self.y0 as f32 + u.1);
         let inside = |o: f32, n: usize| o >= 0.0 && o + ((ps - 1) as f32) < (n - 1) as f32;
@@ -173,6 +185,7 @@ impl Template {
     }
 
     /// The patch's squared residual from its moments (mean-normalised if asked).
+    #[inline(always)]
     fn ssd(&self, m: &[f32; 4], normalise: bool) -> f32 {
         if normalise {
             (m[1] - m[0] * m[0] / (self.ps * self.ps) as f32).max(0.0)
@@ -182,6 +195,7 @@ impl Template {
     }
 
     /// Squared residual of the patch at flow `u`.
+    #[inline(always)]
     fn cost(&self, s: &Plane, u: (f32, f32), normalise: bool) -> f32 {
         self.ssd(&self.moments(s, u), normalise)
     }
@@ -190,6 +204,7 @@ impl Template {
     /// once a step no longer lowers the patch's squared residual (as OpenCV's DIS) or is tiny;
     /// returns the best flow evaluated, or `init` when the patch has no texture or the best lies
     /// further than a patch side from it.
+    #[inline(always)]
     fn search(&self, s: &Plane, init: (f32, f32), p: &FlowParams, iterations: usize) -> (f32, f32) {
         let normalise = p.mean_normalization;
         let [h11, h12, h22] = self.hessian.map(f64::from);
@@ -258,50 +273,32 @@ pub(super) fn search_level(t: &Plane, s: &Plane, init: &Field, p: &FlowParams) -
     flows.par_chunks_mut(rows * ws).zip(ys.par_chunks(rows)).for_each_init(
         || Template::empty(ps),
         |tpl, (stripe, y_rows)| {
-            let passes = if p.spatial_propagation { 2 } else { 1 };
-            let iterations = (p.iterations / passes).max(1);
-            let n_rows = y_rows.len();
-            for pass in 0..passes {
-                let forward = pass % 2 == 0;
-                for i in 0..n_rows {
-                    let is = if forward { i } else { n_rows - 1 - i };
-                    for j in 0..ws {
-                        let js = if forward { j } else { ws - 1 - j };
-                        tpl.load(t, &tx, &ty, xs[js], y_rows[is], normalise);
-                        let k = is * ws + js;
-                        let mut from = stripe[k];
-                        if p.spatial_propagation {
-                            let mut best = tpl.cost(s, from, normalise);
-                            let before_col = if forward { js.checked_sub(1) } else { Some(js + 1).filter(|&c| c < ws) };
-                            let before_row = if forward { is.checked_sub(1) } else { Some(is + 1).filter(|&c| c < n_rows) };
-                            let neighbours = [before_col.map(|c| is * ws + c), before_row.map(|c| c * ws + js)];
-                            for q in neighbours.into_iter().flatten() {
-                                let e = tpl.cost(s, stripe[q], normalise);
-                                if e < best {
-                                    best = e;
-                                    from = stripe[q];
-                                }
-                            }
-                        }
-                        stripe[k] = tpl.search(s, from, p, iterations);
-                    }
-                }
-            }
+            crate::simd::wide(
+                #[inline(always)]
+                || search_stripe(t, s, (&tx, &ty), tpl, stripe, (y_rows, &xs), p),
+            );
+        },
+    );
+    // Each patch's per-pixel weights in parallel, then the sums in patch order (as a serial
+    // run's, bit for bit).
+    let area = ps * ps;
+    let mut weights = vec![0f32; flows.len() * area];
+    weights.par_chunks_mut(area).zip(flows.par_iter()).enumerate().for_each_init(
+        || Template::empty(ps),
+        |tpl, (k, (wk, &u))| {
+            tpl.load_values(t, xs[k % ws], ys[k / ws]);
+            tpl.residuals(s, u, normalise, wk);
+            wk.iter_mut().for_each(|r| *r = 1.0 / r.abs().max(floor));
         },
     );
     let mut num_u = vec![0f32; w * h];
     let mut num_v = vec![0f32; w * h];
     let mut den = vec![0f32; w * h];
-    let mut tpl = Template::empty(ps);
-    let mut r = vec![0f32; ps * ps];
-    for (k, &u) in flows.iter().enumerate() {
+    for (k, (&u, wk)) in flows.iter().zip(weights.chunks_exact(area)).enumerate() {
         let (x0, y0) = (xs[k % ws], ys[k / ws]);
-        tpl.load(t, &tx, &ty, x0, y0, normalise);
-        tpl.residuals(s, u, normalise, &mut r);
         let mut q0 = y0 * w + x0;
-        for row in r.chunks_exact(ps) {
-            for (x, &rv) in row.iter().enumerate() {
-                let wgt = 1.0 / rv.abs().max(floor);
+        for row in wk.chunks_exact(ps) {
+            for (x, &wgt) in row.iter().enumerate() {
                 let q = q0 + x;
                 num_u[q] += wgt * u.0;
                 num_v[q] += wgt * u.1;
@@ -318,6 +315,50 @@ pub(super) fn search_level(t: &Plane, s: &Plane, init: &Field, p: &FlowParams) -
         }
     }
     out
+}
+
+/// The two-pass (or one-pass) search of one stripe of patch rows, in order (see
+/// [`search_level`]).
+#[inline(always)]
+fn search_stripe(
+    t: &Plane,
+    s: &Plane,
+    (tx, ty): (&Plane, &Plane),
+    tpl: &mut Template,
+    stripe: &mut [(f32, f32)],
+    (y_rows, xs): (&[usize], &[usize]),
+    p: &FlowParams,
+) {
+    let (ws, normalise) = (xs.len(), p.mean_normalization);
+    let passes = if p.spatial_propagation { 2 } else { 1 };
+    let iterations = (p.iterations / passes).max(1);
+    let n_rows = y_rows.len();
+    for pass in 0..passes {
+        let forward = pass % 2 == 0;
+        for i in 0..n_rows {
+            let is = if forward { i } else { n_rows - 1 - i };
+            for j in 0..ws {
+                let js = if forward { j } else { ws - 1 - j };
+                tpl.load(t, tx, ty, xs[js], y_rows[is], normalise);
+                let k = is * ws + js;
+                let mut from = stripe[k];
+                if p.spatial_propagation {
+                    let mut best = tpl.cost(s, from, normalise);
+                    let before_col = if forward { js.checked_sub(1) } else { Some(js + 1).filter(|&c| c < ws) };
+                    let before_row = if forward { is.checked_sub(1) } else { Some(is + 1).filter(|&c| c < n_rows) };
+                    let neighbours = [before_col.map(|c| is * ws + c), before_row.map(|c| c * ws + js)];
+                    for q in neighbours.into_iter().flatten() {
+                        let e = tpl.cost(s, stripe[q], normalise);
+                        if e < best {
+                            best = e;
+                            from = stripe[q];
+                        }
+                    }
+                }
+                stripe[k] = tpl.search(s, from, p, iterations);
+            }
+        }
+    }
 }
 
 #[cfg(test)]

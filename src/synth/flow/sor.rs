@@ -57,6 +57,7 @@ impl Packed {
     }
 
     /// Visits every pixel: `f(colour, packed index, pixel index, x, y)`.
+    #[inline(always)]
     fn each(&self, mut f: impl FnMut(usize, usize, usize, usize, usize)) {
         for y in 0..self.h {
             for c in 0..2 {
@@ -71,6 +72,7 @@ impl Packed {
     /// Packs the coefficients and the current increments, a row of a colour at a time (strided
     /// copies; the left and upper edge weights are the neighbours' right and lower ones, zero
     /// at the image border).
+    #[inline(always)]
     pub(super) fn load(&mut self, k: &Coefficients<'_>, du: &[f32], dv: &[f32]) {
         let (w, h, stride) = (self.w, self.h, self.stride);
         for (c, col) in self.colours.iter_mut().enumerate() {
@@ -114,6 +116,7 @@ impl Packed {
     }
 
     /// Writes the increments back to interleaved planes.
+    #[inline(always)]
     pub(super) fn store(&self, du: &mut [f32], dv: &mut [f32]) {
         self.each(|c, i, q, _, _| {
             du[q] = self.colours[c].du[i];
@@ -122,6 +125,7 @@ impl Packed {
     }
 
     /// One red–black sweep: colour 0, then colour 1.
+    #[inline(always)]
     pub(super) fn sweep(&mut self, omega: f32) {
         for c in 0..2 {
             let [first, second] = &mut self.colours;
@@ -132,35 +136,49 @@ impl Packed {
 }
 
 /// `dst[k] = plane[start + 2k]`.
+#[inline(always)]
 fn gather(dst: &mut [f32], plane: &[f32], start: usize) {
     for (k, d) in dst.iter_mut().enumerate() {
         *d = plane[start + 2 * k];
     }
 }
 
-/// Updates every entry of colour `c` (`me`) from its neighbours of the other colour.
+/// Updates every entry of colour `c` (`me`) from its neighbours of the other colour, bands of
+/// rows in parallel (the entries of one colour are independent of each other).
 fn half_sweep(me: &mut Colour, other: &Colour, h: usize, stride: usize, c: usize, omega: f32) {
-    for y in 0..h {
-        let s = (c + y) % 2;
-        let row = (y + 1) * stride;
-        let span = row + 1..row + stride - 1;
-        let n = span.len();
-        let (up, down) = (row - stride + 1..row - stride + 1 + n, row + stride + 1..row + stride + 1 + n);
-        let (left, right) = (row + s..row + s + n, row + s + 1..row + s + 1 + n);
-        let (ou, ov) = (&other.du, &other.dv);
-        let (lu, ru, uu, du_) = (&ou[left.clone()], &ou[right.clone()], &ou[up.clone()], &ou[down.clone()]);
-        let (lv, rv, uv, dv_) = (&ov[left], &ov[right], &ov[up], &ov[down]);
-        let (wl, wr, wu, wd) = (&me.wl[span.clone()], &me.wr[span.clone()], &me.wu[span.clone()], &me.wd[span.clone()]);
-        let (a12, cu, cv) = (&me.a12[span.clone()], &me.cu[span.clone()], &me.cv[span.clone()]);
-        let (inv_u, inv_v) = (&me.inv_u[span.clone()], &me.inv_v[span.clone()]);
-        let (du, dv) = (&mut me.du[span.clone()], &mut me.dv[span]);
-        for k in 0..n {
-            let nu = wl[k] * lu[k] + wr[k] * ru[k] + wu[k] * uu[k] + wd[k] * du_[k];
-            let nv = wl[k] * lv[k] + wr[k] * rv[k] + wu[k] * uv[k] + wd[k] * dv_[k];
-            let new_u = (cu[k] + nu - a12[k] * dv[k]) * inv_u[k];
-            du[k] += omega * (new_u - du[k]);
-            let new_v = (cv[k] + nv - a12[k] * du[k]) * inv_v[k];
-            dv[k] += omega * (new_v - dv[k]);
-        }
-    }
+    let Colour { du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v } = me;
+    let (wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v) = (&*wl, &*wr, &*wu, &*wd, &*a12, &*cu, &*cv, &*inv_u, &*inv_v);
+    let body = stride..(h + 1) * stride;
+    super::variational::bands(stride, h, [&mut du[body.clone()], &mut dv[body]], &|y0, y1, [du, dv]| {
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                for y in y0..y1 {
+                    let s = (c + y) % 2;
+                    let row = (y + 1) * stride;
+                    let span = row + 1..row + stride - 1;
+                    let n = span.len();
+                    let (up, down) = (row - stride + 1..row - stride + 1 + n, row + stride + 1..row + stride + 1 + n);
+                    let (left, right) = (row + s..row + s + n, row + s + 1..row + s + 1 + n);
+                    let (ou, ov) = (&other.du, &other.dv);
+                    let (lu, ru, uu, du_) = (&ou[left.clone()], &ou[right.clone()], &ou[up.clone()], &ou[down.clone()]);
+                    let (lv, rv, uv, dv_) = (&ov[left], &ov[right], &ov[up], &ov[down]);
+                    let (wl, wr, wu, wd) = (&wl[span.clone()], &wr[span.clone()], &wu[span.clone()], &wd[span.clone()]);
+                    let (a12, cu, cv) = (&a12[span.clone()], &cu[span.clone()], &cv[span.clone()]);
+                    let (inv_u, inv_v) = (&inv_u[span.clone()], &inv_v[span.clone()]);
+                    // This band's planes start at row y0 (padded row y0 + 1).
+                    let local = span.start - (y0 + 1) * stride..span.end - (y0 + 1) * stride;
+                    let (du, dv) = (&mut du[local.clone()], &mut dv[local]);
+                    for k in 0..n {
+                        let nu = wl[k] * lu[k] + wr[k] * ru[k] + wu[k] * uu[k] + wd[k] * du_[k];
+                        let nv = wl[k] * lv[k] + wr[k] * rv[k] + wu[k] * uv[k] + wd[k] * dv_[k];
+                        let new_u = (cu[k] + nu - a12[k] * dv[k]) * inv_u[k];
+                        du[k] += omega * (new_u - du[k]);
+                        let new_v = (cv[k] + nv - a12[k] * du[k]) * inv_v[k];
+                        dv[k] += omega * (new_v - dv[k]);
+                    }
+                }
+            },
+        );
+    });
 }

@@ -21,6 +21,7 @@ const EPS: f32 = 1e-3;
 const ZETA: f32 = 0.01;
 
 /// `Ψ'(s²)` for the Charbonnier penaliser, as the weight of the squared residual.
+#[inline(always)]
 fn psi_prime(s2: f32) -> f32 {
     0.5 / (s2 + EPS * EPS).sqrt()
 }
@@ -38,6 +39,7 @@ fn quadratic(j: &Tensor, du: f32, dv: f32) -> f32 {
 /// Brightness- and gradient-constancy tensors at every pixel, from the target and the source
 /// warped by the current flow (spatial derivatives averaged over both). Pixels whose
 /// `x + u` falls outside the source get zero tensors: clamping would fake their data.
+#[inline(always)]
 fn tensors(t: &Plane, s: &Plane, f: &Field) -> (Vec<Tensor>, Vec<Tensor>) {
     let (w, h) = (t.w, t.h);
     let mut warped = Vec::with_capacity(w * h);
@@ -84,6 +86,15 @@ pub(super) fn refine(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     if p.variational_iterations == 0 || p.sor_iterations == 0 {
         return;
     }
+    // Every loop below, inlined into one copy built for AVX2 where the CPU has it.
+    crate::simd::wide(
+        #[inline(always)]
+        || refine_wide(t, s, f, p),
+    );
+}
+
+#[inline(always)]
+fn refine_wide(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     let (w, h) = (t.w, t.h);
     let n = w * h;
     let (jd, jg) = tensors(t, s, f);
@@ -110,6 +121,7 @@ pub(super) fn refine(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
 struct Soa([Vec<f32>; 6]);
 
 impl Soa {
+    #[inline(always)]
     fn from(j: &[Tensor]) -> Self {
         Self(std::array::from_fn(|k| j.iter().map(|t| t[k]).collect()))
     }
@@ -126,8 +138,6 @@ struct Frozen {
     inv_v: Vec<f32>,
     wd: Vec<f32>,
     wg: Vec<f32>,
-    moved_u: Vec<f32>,
-    moved_v: Vec<f32>,
     sw: Vec<f32>,
     su: Vec<f32>,
     sv: Vec<f32>,
@@ -136,97 +146,133 @@ struct Frozen {
 impl Frozen {
     fn new(n: usize) -> Self {
         let z = || vec![0f32; n];
-        Self {
-            eh: z(),
-            ev: z(),
-            a12: z(),
-            cu: z(),
-            cv: z(),
-            inv_u: z(),
-            inv_v: z(),
-            wd: z(),
-            wg: z(),
-            moved_u: z(),
-            moved_v: z(),
-            sw: z(),
-            su: z(),
-            sv: z(),
-        }
+        Self { eh: z(), ev: z(), a12: z(), cu: z(), cv: z(), inv_u: z(), inv_v: z(), wd: z(), wg: z(), sw: z(), su: z(), sv: z() }
     }
 
     /// Freezes Ψ' at the current increment `(du, dv)`: the data weights, the smoothness
     /// weights of the edges right of (`eh`) and below (`ev`) each pixel (0 past the borders),
-    /// and the frozen parts of `(A + Σ s_n) du = b + Σ s_n (u_n − u) + Σ s_n du_n`. Three
-    /// passes of independent per-pixel work (the same arithmetic, in the same order, as one
-    /// raster pass that reads its left and upper neighbours' fresh edge weights).
+    /// and the frozen parts of `(A + Σ s_n) du = b + Σ s_n (u_n − u) + Σ s_n du_n`. Two passes
+    /// of independent per-pixel work, each over bands of rows in parallel (the same arithmetic,
+    /// in the same order, as one raster pass that reads its left and upper neighbours' fresh
+    /// edge weights).
     fn freeze(&mut self, w: usize, h: usize, (jd, jg): (&Soa, &Soa), f: &Field, (du, dv): (&[f32], &[f32]), p: &FlowParams) {
         let n = w * h;
         let (du, dv) = (&du[..n], &dv[..n]);
-        // 1. Data weights.
-        for (out, j, k) in [(&mut self.wd, jd, p.delta), (&mut self.wg, jg, p.gamma)] {
-            let [j0, j1, j2, j3, j4, j5] = &j.0;
-            let (j0, j1, j2, j3, j4, j5) = (&j0[..n], &j1[..n], &j2[..n], &j3[..n], &j4[..n], &j5[..n]);
-            let out = &mut out[..n];
-            for q in 0..n {
-                let (a, b) = (du[q], dv[q]);
-                let e = j0[q] * a * a + 2.0 * j1[q] * a * b + j2[q] * b * b + 2.0 * (j3[q] * a + j4[q] * b) + j5[q];
-                out[q] = k * psi_prime(e.max(0.0));
-            }
-        }
-        // 2. Smoothness weights from the moved field u + du.
-        for (m, (a, b)) in self.moved_u[..n].iter_mut().zip(f.u[..n].iter().zip(du)) {
-            *m = a + b;
-        }
-        for (m, (a, b)) in self.moved_v[..n].iter_mut().zip(f.v[..n].iter().zip(dv)) {
-            *m = a + b;
-        }
-        let (mu, mv) = (&self.moved_u[..n], &self.moved_v[..n]);
-        for y in 0..h {
-            let row = y * w;
-            let below = if y + 1 < h { w } else { 0 };
-            for x in 0..w {
-                let q = row + x;
-                let (r, o) = (if x + 1 < w { q + 1 } else { q }, q + below);
-                let (ux, uy) = (mu[r] - mu[q], mu[o] - mu[q]);
-                let (vx, vy) = (mv[r] - mv[q], mv[o] - mv[q]);
-                let sm = p.alpha * psi_prime(ux * ux + uy * uy + vx * vx + vy * vy);
-                self.eh[q] = if x + 1 < w { sm } else { 0.0 };
-                self.ev[q] = if below > 0 { sm } else { 0.0 };
-            }
-        }
-        // 3. The system's coefficients.
-        let (eh, ev) = (&self.eh[..n], &self.ev[..n]);
-        let (wd, wg) = (&self.wd[..n], &self.wg[..n]);
         let (fu, fv) = (&f.u[..n], &f.v[..n]);
-        // Neighbour sums: each edge weight times the neighbour's offset difference (zero
-        // weights past the borders, where the neighbour index is the pixel itself).
-        let (sw, su, sv) = (&mut self.sw[..n], &mut self.su[..n], &mut self.sv[..n]);
-        for y in 0..h {
-            let row = y * w;
-            for x in 0..w {
-                let q = row + x;
-                let (r, o) = (if x + 1 < w { q + 1 } else { q }, if y + 1 < h { q + w } else { q });
-                let (l, up) = (if x > 0 { q - 1 } else { q }, if y > 0 { q - w } else { q });
-                let (el, eu) = (if x > 0 { eh[l] } else { 0.0 }, if y > 0 { ev[up] } else { 0.0 });
-                sw[q] = eh[q] + ev[q] + el + eu;
-                su[q] = eh[q] * (fu[r] - fu[q]) + ev[q] * (fu[o] - fu[q]) + el * (fu[l] - fu[q]) + eu * (fu[up] - fu[q]);
-                sv[q] = eh[q] * (fv[r] - fv[q]) + ev[q] * (fv[o] - fv[q]) + el * (fv[l] - fv[q]) + eu * (fv[up] - fv[q]);
-            }
-        }
-        let (sw, su, sv) = (&self.sw[..n], &self.su[..n], &self.sv[..n]);
-        let (d, g) = (&jd.0, &jg.0);
-        let (d0, d1, d2, d3, d4) = (&d[0][..n], &d[1][..n], &d[2][..n], &d[3][..n], &d[4][..n]);
-        let (g0, g1, g2, g3, g4) = (&g[0][..n], &g[1][..n], &g[2][..n], &g[3][..n], &g[4][..n]);
-        let (a12, cu, cv) = (&mut self.a12[..n], &mut self.cu[..n], &mut self.cv[..n]);
-        let (inv_u, inv_v) = (&mut self.inv_u[..n], &mut self.inv_v[..n]);
-        for q in 0..n {
-            a12[q] = wd[q] * d1[q] + wg[q] * g1[q];
-            cu[q] = su[q] - (wd[q] * d3[q] + wg[q] * g3[q]);
-            cv[q] = sv[q] - (wd[q] * d4[q] + wg[q] * g4[q]);
-            inv_u[q] = 1.0 / (wd[q] * d0[q] + wg[q] * g0[q] + sw[q]).max(1e-12);
-            inv_v[q] = 1.0 / (wd[q] * d2[q] + wg[q] * g2[q] + sw[q]).max(1e-12);
-        }
+        // 1. Smoothness weights from the moved field u + du.
+        let Self { eh, ev, a12, cu, cv, inv_u, inv_v, wd, wg, sw, su, sv } = self;
+        bands(w, h, [&mut eh[..n], &mut ev[..n]], &|y0, y1, [eh, ev]| {
+            crate::simd::wide(
+                #[inline(always)]
+                || {
+                    for y in y0..y1 {
+                        let row = y * w;
+                        let below = if y + 1 < h { w } else { 0 };
+                        for x in 0..w {
+                            let q = row + x;
+                            let (r, o) = (if x + 1 < w { q + 1 } else { q }, q + below);
+                            let m = |f: &[f32], d: &[f32], i: usize| f[i] + d[i];
+                            let (uq, vq) = (m(fu, du, q), m(fv, dv, q));
+                            let (ux, uy) = (m(fu, du, r) - uq, m(fu, du, o) - uq);
+                            let (vx, vy) = (m(fv, dv, r) - vq, m(fv, dv, o) - vq);
+                            let sm = p.alpha * psi_prime(ux * ux + uy * uy + vx * vx + vy * vy);
+                            let i = q - y0 * w;
+                            eh[i] = if x + 1 < w { sm } else { 0.0 };
+                            ev[i] = if below > 0 { sm } else { 0.0 };
+                        }
+                    }
+                },
+            );
+        });
+        // 2. Data weights, neighbour sums and the system's coefficients.
+        let (eh, ev) = (&eh[..n], &ev[..n]);
+        let outs = [
+            &mut wd[..n],
+            &mut wg[..n],
+            &mut sw[..n],
+            &mut su[..n],
+            &mut sv[..n],
+            &mut a12[..n],
+            &mut cu[..n],
+            &mut cv[..n],
+            &mut inv_u[..n],
+            &mut inv_v[..n],
+        ];
+        bands(w, h, outs, &|y0, y1, [wd, wg, sw, su, sv, a12, cu, cv, inv_u, inv_v]| {
+            crate::simd::wide(
+                #[inline(always)]
+                || {
+                    let (q0, q1) = (y0 * w, y1 * w);
+                    let (du, dv) = (&du[q0..q1], &dv[q0..q1]);
+                    for (out, j, k) in [(&mut *wd, jd, p.delta), (&mut *wg, jg, p.gamma)] {
+                        let [j0, j1, j2, j3, j4, j5] = &j.0;
+                        let (j0, j1, j2) = (&j0[q0..q1], &j1[q0..q1], &j2[q0..q1]);
+                        let (j3, j4, j5) = (&j3[q0..q1], &j4[q0..q1], &j5[q0..q1]);
+                        for i in 0..q1 - q0 {
+                            let (a, b) = (du[i], dv[i]);
+                            let e = j0[i] * a * a + 2.0 * j1[i] * a * b + j2[i] * b * b + 2.0 * (j3[i] * a + j4[i] * b) + j5[i];
+                            out[i] = k * psi_prime(e.max(0.0));
+                        }
+                    }
+                    // Neighbour sums: each edge weight times the neighbour's offset difference
+                    // (zero weights past the borders, where the neighbour index is the pixel
+                    // itself).
+                    for y in y0..y1 {
+                        let row = y * w;
+                        for x in 0..w {
+                            let q = row + x;
+                            let (r, o) = (if x + 1 < w { q + 1 } else { q }, if y + 1 < h { q + w } else { q });
+                            let (l, up) = (if x > 0 { q - 1 } else { q }, if y > 0 { q - w } else { q });
+                            let (el, eu) = (if x > 0 { eh[l] } else { 0.0 }, if y > 0 { ev[up] } else { 0.0 });
+                            let i = q - q0;
+                            sw[i] = eh[q] + ev[q] + el + eu;
+                            su[i] = eh[q] * (fu[r] - fu[q]) + ev[q] * (fu[o] - fu[q]) + el * (fu[l] - fu[q]) + eu * (fu[up] - fu[q]);
+                            sv[i] = eh[q] * (fv[r] - fv[q]) + ev[q] * (fv[o] - fv[q]) + el * (fv[l] - fv[q]) + eu * (fv[up] - fv[q]);
+                        }
+                    }
+                    let (d, g) = (&jd.0, &jg.0);
+                    let (d0, d1, d2, d3, d4) = (&d[0][q0..q1], &d[1][q0..q1], &d[2][q0..q1], &d[3][q0..q1], &d[4][q0..q1]);
+                    let (g0, g1, g2, g3, g4) = (&g[0][q0..q1], &g[1][q0..q1], &g[2][q0..q1], &g[3][q0..q1], &g[4][q0..q1]);
+                    for i in 0..q1 - q0 {
+                        a12[i] = wd[i] * d1[i] + wg[i] * g1[i];
+                        cu[i] = su[i] - (wd[i] * d3[i] + wg[i] * g3[i]);
+                        cv[i] = sv[i] - (wd[i] * d4[i] + wg[i] * g4[i]);
+                        inv_u[i] = 1.0 / (wd[i] * d0[i] + wg[i] * g0[i] + sw[i]).max(1e-12);
+                        inv_v[i] = 1.0 / (wd[i] * d2[i] + wg[i] * g2[i] + sw[i]).max(1e-12);
+                    }
+                },
+            );
+        });
     }
+}
+
+/// Runs `f(y0, y1, rows)` over bands of the rows `0..h` of `w`-wide planes, in parallel where
+/// there are enough pixels, `rows` being each plane's rows `y0..y1`. Every pixel's result
+/// depends only on its position, so the split does not change it.
+pub(super) fn bands<const K: usize>(w: usize, h: usize, planes: [&mut [f32]; K], f: &(impl Fn(usize, usize, [&mut [f32]; K]) + Sync)) {
+    split_bands(w, 0, h, planes, f);
+}
+
+/// Pixels below which a band is not split further (about a tenth of a millisecond of work).
+const BAND_PIXELS: usize = 4096;
+
+fn split_bands<const K: usize>(
+    w: usize,
+    y0: usize,
+    y1: usize,
+    planes: [&mut [f32]; K],
+    f: &(impl Fn(usize, usize, [&mut [f32]; K]) + Sync),
+) {
+    if y1 - y0 < 2 || (y1 - y0) * w < 2 * BAND_PIXELS {
+        f(y0, y1, planes);
+        return;
+    }
+    let mid = (y0 + y1) / 2;
+    let (lo, hi): (Vec<&mut [f32]>, Vec<&mut [f32]>) = planes.into_iter().map(|p| p.split_at_mut((mid - y0) * w)).unzip();
+    let (Ok(lo), Ok(hi)) = (<[&mut [f32]; K]>::try_from(lo), <[&mut [f32]; K]>::try_from(hi)) else {
+        unreachable!("K planes split into K halves")
+    };
+    rayon::join(|| split_bands(w, y0, mid, lo, f), || split_bands(w, mid, y1, hi, f));
 }
 
 /// The linear system of one fixed-point iteration:
@@ -325,7 +371,8 @@ mod tests {
     /// The colour-packed sweeps equal, to the bit, the interleaved red–black sweeps.
     #[test]
     fn packed_sweeps_match_the_interleaved_ones() {
-        for (w, h) in [(7usize, 5usize), (8, 6), (1, 4), (5, 1)] {
+        // 160 × 120: each colour's half sweep runs in two bands of rows.
+        for (w, h) in [(7usize, 5usize), (8, 6), (1, 4), (5, 1), (160, 120)] {
             let n = w * h;
             let val = |i: usize, k: usize| ((i * 29 + k * 13) % 19) as f32 / 19.0;
             let mut eh: Vec<f32> = (0..n).map(|i| val(i, 1)).collect();
@@ -361,7 +408,13 @@ mod tests {
     /// neighbours' fresh edge weights (the first implementation, kept here as the reference).
     #[test]
     fn freeze_matches_the_raster_pass() {
-        let (w, h) = (7, 5);
+        // 130 × 70: both passes run in two bands of rows.
+        for (w, h) in [(7usize, 5usize), (130, 70)] {
+            freeze_matches_the_raster_pass_at(w, h);
+        }
+    }
+
+    fn freeze_matches_the_raster_pass_at(w: usize, h: usize) {
         let n = w * h;
         let val = |i: usize, k: usize| (((i * 31 + k * 17) % 23) as f32 / 23.0 - 0.4) * 0.7;
         let jd: Vec<Tensor> = (0..n).map(|i| std::array::from_fn(|k| val(i, k).abs())).collect();
@@ -409,7 +462,29 @@ mod tests {
         }
         let got = [&fz.eh, &fz.ev, &fz.a12, &fz.cu, &fz.cv, &fz.inv_u, &fz.inv_v];
         for (name, (g, want)) in ["eh", "ev", "a12", "cu", "cv", "inv_u", "inv_v"].iter().zip(got.iter().zip(&want)) {
-            assert_eq!(&g[..], &want[..], "{name}");
+            assert_eq!(&g[..], &want[..], "{name} at {w}×{h}");
+        }
+    }
+
+    /// Bands hand each call its own rows of every plane, and together they cover the planes
+    /// once, split or not.
+    #[test]
+    fn bands_cover_every_row_once() {
+        for (w, h) in [(100usize, 100usize), (3, 5000), (64, 1), (1, 1)] {
+            let (mut a, mut b) = (vec![0f32; w * h], vec![0f32; w * h]);
+            let calls = std::sync::atomic::AtomicUsize::new(0);
+            bands(w, h, [&mut a[..], &mut b[..]], &|y0, y1, [a, b]| {
+                calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                assert_eq!((a.len(), b.len()), ((y1 - y0) * w, (y1 - y0) * w));
+                for (i, (a, b)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+                    *a += (y0 * w + i) as f32;
+                    *b += 1.0;
+                }
+            });
+            assert!(a.iter().enumerate().all(|(q, &v)| v == q as f32), "{w}×{h}");
+            assert!(b.iter().all(|&v| v == 1.0), "{w}×{h}");
+            let calls = calls.into_inner();
+            assert_eq!(calls > 1, w * h >= 2 * BAND_PIXELS && h >= 2, "{w}×{h}: {calls} bands");
         }
     }
 }
