@@ -21,6 +21,7 @@
 
 use rayon::prelude::*;
 
+mod bands;
 mod patch;
 mod sor;
 mod variational;

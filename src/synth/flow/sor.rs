@@ -149,7 +149,7 @@ fn half_sweep(me: &mut Colour, other: &Colour, h: usize, stride: usize, c: usize
     let Colour { du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v } = me;
     let (wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v) = (&*wl, &*wr, &*wu, &*wd, &*a12, &*cu, &*cv, &*inv_u, &*inv_v);
     let body = stride..(h + 1) * stride;
-    super::variational::bands(stride, h, [&mut du[body.clone()], &mut dv[body]], &|y0, y1, [du, dv]| {
+    super::bands::bands(stride, h, [&mut du[body.clone()], &mut dv[body]], &|y0, y1, [du, dv]| {
         crate::simd::wide(
             #[inline(always)]
             || {
