@@ -31,6 +31,15 @@ pub enum What {
     Flow,
 }
 
+/// The DIS presets `chad bench flow` times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Preset {
+    /// `FlowParams::default()`, what the product uses.
+    Default,
+    /// `FlowParams::opencv_medium()`, OpenCV's medium preset.
+    Medium,
+}
+
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     /// What to measure.
@@ -51,6 +60,9 @@ pub struct BenchArgs {
     /// `memory`: number of frames.
     #[arg(long, default_value_t = 5000)]
     pub frames: usize,
+    /// `flow`: time only this preset (to profile one alone); both by default.
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
     /// One JSON object per figure on standard output (the prose goes to standard error).
     #[arg(long)]
     pub json: bool,
@@ -115,7 +127,7 @@ pub(super) fn random_model(res: usize, n: usize, z: usize) -> anyhow::Result<Mod
 fn stats(out: Report, figure: &str, label: &str, ms: &mut [f64], res: usize) {
     ms.sort_by(f64::total_cmp);
     let median = ms[ms.len() / 2];
-    out.say(format!("{label:<28} median {median:>9.1} ms   min {:>9.1} ms   ({} runs)", ms[0], ms.len()));
+    out.say(format!("{label:<28} median {median:>9.2} ms   min {:>9.2} ms   ({} runs)", ms[0], ms.len()));
     out.figure(figure, median, "ms", serde_json::json!({ "res": res, "min": ms[0], "runs": ms.len() }));
 }
 
@@ -215,7 +227,10 @@ fn flow_bench(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
         let (fa, fb) = (chad::pixels::planar(a, res), chad::pixels::planar(b, res));
         // The two presets alternate, so that both see the same state of the machine.
         for rep in 0..=args.reps {
-            for (params, ms) in presets.iter().zip(ms.iter_mut()) {
+            for ((params, ms), which) in presets.iter().zip(ms.iter_mut()).zip([Preset::Default, Preset::Medium]) {
+                if args.preset.is_some_and(|p| p != which) {
+                    continue;
+                }
                 let t0 = Instant::now();
                 let f = chad::synth::flow::dis_flow(&fb, &fa, 3, res, res, params);
                 std::hint::black_box(f);
@@ -227,8 +242,12 @@ fn flow_bench(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     }
     out.say(format!("DIS flow on {FLOW_PAIRS} pairs of {} at {res}² (pairs written to {})", args.video.display(), dir.display()));
     let [default_ms, medium_ms] = &mut ms;
-    stats(out, "dis_flow", "one flow (default)", default_ms, res);
-    stats(out, "dis_flow_opencv_medium", "one flow (OpenCV's medium)", medium_ms, res);
+    if args.preset != Some(Preset::Medium) {
+        stats(out, "dis_flow", "one flow (default)", default_ms, res);
+    }
+    if args.preset != Some(Preset::Default) {
+        stats(out, "dis_flow_opencv_medium", "one flow (OpenCV's medium)", medium_ms, res);
+    }
     Ok(())
 }
 

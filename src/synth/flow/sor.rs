@@ -11,6 +11,7 @@
 
 /// One colour's planes, padded.
 #[derive(Default)]
+#[cfg_attr(test, derive(Debug, PartialEq))]
 struct Colour {
     du: Vec<f32>,
     dv: Vec<f32>,
@@ -27,6 +28,7 @@ struct Colour {
 }
 
 /// The frozen system of one fixed-point iteration in colour-packed form.
+#[cfg_attr(test, derive(Debug, PartialEq))]
 pub(super) struct Packed {
     w: usize,
     h: usize,
@@ -34,7 +36,8 @@ pub(super) struct Packed {
     colours: [Colour; 2],
 }
 
-/// The interleaved coefficients, as [`super::variational`] freezes them.
+/// The interleaved coefficients of the whole image (the reference layout the tests pack).
+#[cfg(test)]
 pub(super) struct Coefficients<'a> {
     pub eh: &'a [f32],
     pub ev: &'a [f32],
@@ -69,10 +72,21 @@ impl Packed {
         }
     }
 
+    /// Runs `f` over bands of rows in parallel, each [`Band`] the rows `y0..y1` of both colours'
+    /// planes, which it fills a row at a time ([`Band::put`]).
+    pub(super) fn fill_bands(&mut self, f: &(impl Fn(Band<'_>) + Sync)) {
+        let (w, h, stride) = (self.w, self.h, self.stride);
+        let body = stride..(h + 1) * stride;
+        let [c0, c1] = &mut self.colours;
+        let mut all = c0.planes().into_iter().chain(c1.planes()).map(|v| &mut v[body.clone()]);
+        let planes: [&mut [f32]; 2 * PLANES] = std::array::from_fn(|_| all.next().expect("two colours of PLANES planes"));
+        super::bands::bands(stride, h, planes, &|y0, _, planes| f(Band { w, stride, y0, planes }));
+    }
+
     /// Packs the coefficients and the current increments, a row of a colour at a time (strided
     /// copies; the left and upper edge weights are the neighbours' right and lower ones, zero
-    /// at the image border).
-    #[inline(always)]
+    /// at the image border): the reference for [`Band::put`].
+    #[cfg(test)]
     pub(super) fn load(&mut self, k: &Coefficients<'_>, du: &[f32], dv: &[f32]) {
         let (w, h, stride) = (self.w, self.h, self.stride);
         for (c, col) in self.colours.iter_mut().enumerate() {
@@ -131,6 +145,96 @@ impl Packed {
             let [first, second] = &mut self.colours;
             let (me, other) = if c == 0 { (first, &*second) } else { (second, &*first) };
             half_sweep(me, other, self.h, self.stride, c, omega);
+        }
+    }
+}
+
+/// Planes per colour.
+const PLANES: usize = 11;
+
+impl Colour {
+    /// Every plane, in the order [`Band::put`] fills them.
+    fn planes(&mut self) -> [&mut Vec<f32>; PLANES] {
+        let Self { du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v } = self;
+        [du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v]
+    }
+}
+
+/// One image row of the frozen system, interleaved (each slice `w` long), as the variational
+/// refinement's freeze computes it.
+pub(super) struct Row<'a> {
+    /// Weights of the edges right of and below each pixel.
+    pub eh: &'a [f32],
+    pub ev: &'a [f32],
+    /// The row above's `ev` (its lower edges are this row's upper ones); `None` in the first row.
+    pub ev_up: Option<&'a [f32]>,
+    pub a12: &'a [f32],
+    pub cu: &'a [f32],
+    pub cv: &'a [f32],
+    pub inv_u: &'a [f32],
+    pub inv_v: &'a [f32],
+    pub du: &'a [f32],
+    pub dv: &'a [f32],
+}
+
+/// The rows `y0..` of both colours' padded planes that one band of [`Packed::fill_bands`] owns.
+pub(super) struct Band<'a> {
+    w: usize,
+    stride: usize,
+    y0: usize,
+    planes: [&'a mut [f32]; 2 * PLANES],
+}
+
+impl Band<'_> {
+    /// The first image row of the band.
+    pub(super) fn y0(&self) -> usize {
+        self.y0
+    }
+
+    /// The image rows of the band.
+    pub(super) fn rows(&self) -> usize {
+        self.planes[0].len() / self.stride
+    }
+
+    /// Packs image row `y` (one of the band's) into both colours, as [`Packed::load`] does for
+    /// the whole image.
+    #[inline(always)]
+    pub(super) fn put(&mut self, y: usize, row: &Row<'_>) {
+        let w = self.w;
+        let at = (y - self.y0) * self.stride + 1;
+        for c in 0..2 {
+            let s = (c + y) % 2;
+            if s >= w {
+                continue;
+            }
+            let span = at..at + (w - s).div_ceil(2);
+            let [du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v] = &mut self.planes[c * PLANES..(c + 1) * PLANES] else {
+                unreachable!("PLANES planes per colour")
+            };
+            for (dst, src) in [
+                (du, row.du),
+                (dv, row.dv),
+                (wr, row.eh),
+                (wd, row.ev),
+                (a12, row.a12),
+                (cu, row.cu),
+                (cv, row.cv),
+                (inv_u, row.inv_u),
+                (inv_v, row.inv_v),
+            ] {
+                gather(&mut dst[span.clone()], src, s);
+            }
+            let wl = &mut wl[span.clone()];
+            if s == 0 {
+                wl[0] = 0.0;
+                gather(&mut wl[1..], row.eh, 1);
+            } else {
+                gather(wl, row.eh, 0);
+            }
+            match row.ev_up {
+                None => wu[span].fill(0.0),
+                Some(up) => gather(&mut wu[span], up, s),
+            }
         }
     }
 }

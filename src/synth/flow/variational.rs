@@ -13,7 +13,9 @@
 //! current increment, which leaves a linear system solved by a few SOR sweeps.
 
 use super::bands::bands;
-use super::sor::{Coefficients, Packed};
+#[cfg(test)]
+use super::sor::Coefficients;
+use super::sor::{Packed, Row};
 use super::{Field, FlowParams, Plane};
 
 /// Charbonnier ε (pixels for the smoothness term, normalised units for the data terms).
@@ -104,9 +106,7 @@ fn refine_wide(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     let mut fz = Frozen::new(n);
     let mut packed = Packed::new(w, h);
     for _ in 0..p.variational_iterations {
-        fz.freeze(w, h, (&jd, &jg), f, (&du, &dv), p);
-        let Frozen { eh, ev, a12, cu, cv, inv_u, inv_v, .. } = &fz;
-        packed.load(&Coefficients { eh, ev, a12, cu, cv, inv_u, inv_v }, &du, &dv);
+        fz.freeze(w, h, (&jd, &jg), f, (&du, &dv), p, &mut packed);
         for _ in 0..p.sor_iterations {
             packed.sweep(p.sor_omega);
         }
@@ -128,40 +128,55 @@ impl Soa {
     }
 }
 
-/// The coefficients one fixed-point iteration freezes (see [`System`]), and scratch planes.
+/// The edge weights one fixed-point iteration freezes first (the rest of the frozen system
+/// goes straight into the colour-packed planes of the sweeps, see [`Frozen::freeze`]).
 struct Frozen {
     eh: Vec<f32>,
     ev: Vec<f32>,
-    a12: Vec<f32>,
-    cu: Vec<f32>,
-    cv: Vec<f32>,
-    inv_u: Vec<f32>,
-    inv_v: Vec<f32>,
+}
+
+/// One row's scratch of the freeze's second pass.
+struct RowScratch {
     wd: Vec<f32>,
     wg: Vec<f32>,
     sw: Vec<f32>,
     su: Vec<f32>,
     sv: Vec<f32>,
+    a12: Vec<f32>,
+    cu: Vec<f32>,
+    cv: Vec<f32>,
+    inv_u: Vec<f32>,
+    inv_v: Vec<f32>,
 }
 
 impl Frozen {
     fn new(n: usize) -> Self {
-        let z = || vec![0f32; n];
-        Self { eh: z(), ev: z(), a12: z(), cu: z(), cv: z(), inv_u: z(), inv_v: z(), wd: z(), wg: z(), sw: z(), su: z(), sv: z() }
+        Self { eh: vec![0f32; n], ev: vec![0f32; n] }
     }
 
-    /// Freezes Ψ' at the current increment `(du, dv)`: the data weights, the smoothness
-    /// weights of the edges right of (`eh`) and below (`ev`) each pixel (0 past the borders),
-    /// and the frozen parts of `(A + Σ s_n) du = b + Σ s_n (u_n − u) + Σ s_n du_n`. Two passes
-    /// of independent per-pixel work, each over bands of rows in parallel (the same arithmetic,
-    /// in the same order, as one raster pass that reads its left and upper neighbours' fresh
-    /// edge weights).
-    fn freeze(&mut self, w: usize, h: usize, (jd, jg): (&Soa, &Soa), f: &Field, (du, dv): (&[f32], &[f32]), p: &FlowParams) {
+    /// Freezes Ψ' at the current increment `(du, dv)` and packs the system of
+    /// `(A + Σ s_n) du = b + Σ s_n (u_n − u) + Σ s_n du_n` into `packed`, with the increments:
+    /// first the smoothness weights of the edges right of (`eh`) and below (`ev`) each pixel
+    /// (0 past the borders), then, a row at a time, the data weights, neighbour sums and
+    /// coefficients, packed while the row is still in cache. Each pass runs over bands of rows
+    /// in parallel; the arithmetic, and its order, is that of one raster pass that reads its
+    /// left and upper neighbours' fresh edge weights.
+    #[allow(clippy::too_many_arguments, reason = "the parts of one frozen system")]
+    fn freeze(
+        &mut self,
+        w: usize,
+        h: usize,
+        (jd, jg): (&Soa, &Soa),
+        f: &Field,
+        (du, dv): (&[f32], &[f32]),
+        p: &FlowParams,
+        packed: &mut Packed,
+    ) {
         let n = w * h;
         let (du, dv) = (&du[..n], &dv[..n]);
         let (fu, fv) = (&f.u[..n], &f.v[..n]);
         // 1. Smoothness weights from the moved field u + du.
-        let Self { eh, ev, a12, cu, cv, inv_u, inv_v, wd, wg, sw, su, sv } = self;
+        let Self { eh, ev } = self;
         bands(w, h, [&mut eh[..n], &mut ev[..n]], &|y0, y1, [eh, ev]| {
             crate::simd::wide(
                 #[inline(always)]
@@ -185,65 +200,87 @@ impl Frozen {
                 },
             );
         });
-        // 2. Data weights, neighbour sums and the system's coefficients.
+        // 2. Data weights, neighbour sums and the system's coefficients, row by row.
         let (eh, ev) = (&eh[..n], &ev[..n]);
-        let outs = [
-            &mut wd[..n],
-            &mut wg[..n],
-            &mut sw[..n],
-            &mut su[..n],
-            &mut sv[..n],
-            &mut a12[..n],
-            &mut cu[..n],
-            &mut cv[..n],
-            &mut inv_u[..n],
-            &mut inv_v[..n],
-        ];
-        bands(w, h, outs, &|y0, y1, [wd, wg, sw, su, sv, a12, cu, cv, inv_u, inv_v]| {
+        packed.fill_bands(&|mut band| {
             crate::simd::wide(
                 #[inline(always)]
                 || {
-                    let (q0, q1) = (y0 * w, y1 * w);
-                    let (du, dv) = (&du[q0..q1], &dv[q0..q1]);
-                    for (out, j, k) in [(&mut *wd, jd, p.delta), (&mut *wg, jg, p.gamma)] {
-                        let [j0, j1, j2, j3, j4, j5] = &j.0;
-                        let (j0, j1, j2) = (&j0[q0..q1], &j1[q0..q1], &j2[q0..q1]);
-                        let (j3, j4, j5) = (&j3[q0..q1], &j4[q0..q1], &j5[q0..q1]);
-                        for i in 0..q1 - q0 {
-                            let (a, b) = (du[i], dv[i]);
-                            let e = j0[i] * a * a + 2.0 * j1[i] * a * b + j2[i] * b * b + 2.0 * (j3[i] * a + j4[i] * b) + j5[i];
-                            out[i] = k * psi_prime(e.max(0.0));
-                        }
-                    }
-                    // Neighbour sums: each edge weight times the neighbour's offset difference
-                    // (zero weights past the borders, where the neighbour index is the pixel
-                    // itself).
-                    for y in y0..y1 {
-                        let row = y * w;
-                        for x in 0..w {
-                            let q = row + x;
-                            let (r, o) = (if x + 1 < w { q + 1 } else { q }, if y + 1 < h { q + w } else { q });
-                            let (l, up) = (if x > 0 { q - 1 } else { q }, if y > 0 { q - w } else { q });
-                            let (el, eu) = (if x > 0 { eh[l] } else { 0.0 }, if y > 0 { ev[up] } else { 0.0 });
-                            let i = q - q0;
-                            sw[i] = eh[q] + ev[q] + el + eu;
-                            su[i] = eh[q] * (fu[r] - fu[q]) + ev[q] * (fu[o] - fu[q]) + el * (fu[l] - fu[q]) + eu * (fu[up] - fu[q]);
-                            sv[i] = eh[q] * (fv[r] - fv[q]) + ev[q] * (fv[o] - fv[q]) + el * (fv[l] - fv[q]) + eu * (fv[up] - fv[q]);
-                        }
-                    }
-                    let (d, g) = (&jd.0, &jg.0);
-                    let (d0, d1, d2, d3, d4) = (&d[0][q0..q1], &d[1][q0..q1], &d[2][q0..q1], &d[3][q0..q1], &d[4][q0..q1]);
-                    let (g0, g1, g2, g3, g4) = (&g[0][q0..q1], &g[1][q0..q1], &g[2][q0..q1], &g[3][q0..q1], &g[4][q0..q1]);
-                    for i in 0..q1 - q0 {
-                        a12[i] = wd[i] * d1[i] + wg[i] * g1[i];
-                        cu[i] = su[i] - (wd[i] * d3[i] + wg[i] * g3[i]);
-                        cv[i] = sv[i] - (wd[i] * d4[i] + wg[i] * g4[i]);
-                        inv_u[i] = 1.0 / (wd[i] * d0[i] + wg[i] * g0[i] + sw[i]).max(1e-12);
-                        inv_v[i] = 1.0 / (wd[i] * d2[i] + wg[i] * g2[i] + sw[i]).max(1e-12);
+                    let z = || vec![0f32; w];
+                    let mut s =
+                        RowScratch { wd: z(), wg: z(), sw: z(), su: z(), sv: z(), a12: z(), cu: z(), cv: z(), inv_u: z(), inv_v: z() };
+                    let y0 = band.y0();
+                    for y in y0..y0 + band.rows() {
+                        let (q0, q1) = (y * w, (y + 1) * w);
+                        freeze_row(w, h, y, (jd, jg), (fu, fv), (&du[q0..q1], &dv[q0..q1]), (eh, ev), p, &mut s);
+                        let up = (y > 0).then(|| &ev[q0 - w..q0]);
+                        let row = Row {
+                            eh: &eh[q0..q1],
+                            ev: &ev[q0..q1],
+                            ev_up: up,
+                            a12: &s.a12,
+                            cu: &s.cu,
+                            cv: &s.cv,
+                            inv_u: &s.inv_u,
+                            inv_v: &s.inv_v,
+                            du: &du[q0..q1],
+                            dv: &dv[q0..q1],
+                        };
+                        band.put(y, &row);
                     }
                 },
             );
         });
+    }
+}
+
+/// The second pass of [`Frozen::freeze`] on image row `y`, into `s`: its data weights, its
+/// neighbour sums, and the system's coefficients.
+#[inline(always)]
+#[allow(clippy::too_many_arguments, reason = "the parts of one frozen system")]
+fn freeze_row(
+    w: usize,
+    h: usize,
+    y: usize,
+    (jd, jg): (&Soa, &Soa),
+    (fu, fv): (&[f32], &[f32]),
+    (du, dv): (&[f32], &[f32]),
+    (eh, ev): (&[f32], &[f32]),
+    p: &FlowParams,
+    s: &mut RowScratch,
+) {
+    let (q0, q1) = (y * w, (y + 1) * w);
+    let RowScratch { wd, wg, sw, su, sv, a12, cu, cv, inv_u, inv_v } = s;
+    for (out, j, k) in [(&mut *wd, jd, p.delta), (&mut *wg, jg, p.gamma)] {
+        let [j0, j1, j2, j3, j4, j5] = &j.0;
+        let (j0, j1, j2) = (&j0[q0..q1], &j1[q0..q1], &j2[q0..q1]);
+        let (j3, j4, j5) = (&j3[q0..q1], &j4[q0..q1], &j5[q0..q1]);
+        for i in 0..w {
+            let (a, b) = (du[i], dv[i]);
+            let e = j0[i] * a * a + 2.0 * j1[i] * a * b + j2[i] * b * b + 2.0 * (j3[i] * a + j4[i] * b) + j5[i];
+            out[i] = k * psi_prime(e.max(0.0));
+        }
+    }
+    // Neighbour sums: each edge weight times the neighbour's offset difference (zero weights
+    // past the borders, where the neighbour index is the pixel itself).
+    for x in 0..w {
+        let q = q0 + x;
+        let (r, o) = (if x + 1 < w { q + 1 } else { q }, if y + 1 < h { q + w } else { q });
+        let (l, up) = (if x > 0 { q - 1 } else { q }, if y > 0 { q - w } else { q });
+        let (el, eu) = (if x > 0 { eh[l] } else { 0.0 }, if y > 0 { ev[up] } else { 0.0 });
+        sw[x] = eh[q] + ev[q] + el + eu;
+        su[x] = eh[q] * (fu[r] - fu[q]) + ev[q] * (fu[o] - fu[q]) + el * (fu[l] - fu[q]) + eu * (fu[up] - fu[q]);
+        sv[x] = eh[q] * (fv[r] - fv[q]) + ev[q] * (fv[o] - fv[q]) + el * (fv[l] - fv[q]) + eu * (fv[up] - fv[q]);
+    }
+    let (d, g) = (&jd.0, &jg.0);
+    let (d0, d1, d2, d3, d4) = (&d[0][q0..q1], &d[1][q0..q1], &d[2][q0..q1], &d[3][q0..q1], &d[4][q0..q1]);
+    let (g0, g1, g2, g3, g4) = (&g[0][q0..q1], &g[1][q0..q1], &g[2][q0..q1], &g[3][q0..q1], &g[4][q0..q1]);
+    for i in 0..w {
+        a12[i] = wd[i] * d1[i] + wg[i] * g1[i];
+        cu[i] = su[i] - (wd[i] * d3[i] + wg[i] * g3[i]);
+        cv[i] = sv[i] - (wd[i] * d4[i] + wg[i] * g4[i]);
+        inv_u[i] = 1.0 / (wd[i] * d0[i] + wg[i] * g0[i] + sw[i]).max(1e-12);
+        inv_v[i] = 1.0 / (wd[i] * d2[i] + wg[i] * g2[i] + sw[i]).max(1e-12);
     }
 }
 
@@ -376,12 +413,12 @@ mod tests {
         }
     }
 
-    /// The three-pass freeze equals, to the bit, one raster pass that reads its left and upper
+    /// The two-pass freeze, packed a row at a time, equals, to the bit, one raster pass that reads its left and upper
     /// neighbours' fresh edge weights (the first implementation, kept here as the reference).
     #[test]
     fn freeze_matches_the_raster_pass() {
-        // 130 × 70: both passes run in two bands of rows.
-        for (w, h) in [(7usize, 5usize), (130, 70)] {
+        // 130 × 70: both passes run in two bands of rows; 7 × 5 and 6 × 4: odd and even widths.
+        for (w, h) in [(7usize, 5usize), (6, 4), (1, 3), (130, 70)] {
             freeze_matches_the_raster_pass_at(w, h);
         }
     }
@@ -396,7 +433,8 @@ mod tests {
         let dv: Vec<f32> = (0..n).map(|i| val(i, 4) * 0.2).collect();
         let p = FlowParams::default();
         let mut fz = Frozen::new(n);
-        fz.freeze(w, h, (&Soa::from(&jd), &Soa::from(&jg)), &f, (&du, &dv), &p);
+        let mut packed = Packed::new(w, h);
+        fz.freeze(w, h, (&Soa::from(&jd), &Soa::from(&jg)), &f, (&du, &dv), &p, &mut packed);
         let mut want = [vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]];
         for y in 0..h {
             for x in 0..w {
@@ -432,9 +470,12 @@ mod tests {
                 want[6][q] = 1.0 / (wd * d[2] + wg * g[2] + sw).max(1e-12);
             }
         }
-        let got = [&fz.eh, &fz.ev, &fz.a12, &fz.cu, &fz.cv, &fz.inv_u, &fz.inv_v];
-        for (name, (g, want)) in ["eh", "ev", "a12", "cu", "cv", "inv_u", "inv_v"].iter().zip(got.iter().zip(&want)) {
-            assert_eq!(&g[..], &want[..], "{name} at {w}×{h}");
-        }
+        assert_eq!(fz.eh, want[0], "eh at {w}×{h}");
+        assert_eq!(fz.ev, want[1], "ev at {w}×{h}");
+        // The rest, packed by the whole-image reference packing.
+        let [eh, ev, a12, cu, cv, inv_u, inv_v] = &want;
+        let mut reference = Packed::new(w, h);
+        reference.load(&Coefficients { eh, ev, a12, cu, cv, inv_u, inv_v }, &du, &dv);
+        assert!(packed == reference, "the packed system at {w}×{h}");
     }
 }
