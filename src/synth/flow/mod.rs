@@ -174,21 +174,74 @@ impl Plane {
         Self { w, h, data }
     }
 
-    /// Central differences (one-sided at the borders): `(∂x, ∂y)`.
+    /// Central differences (one-sided at the borders): `(∂x, ∂y)`. Bands of rows in parallel.
     #[inline(always)]
     fn gradients(&self) -> (Self, Self) {
         let (w, h) = (self.w, self.h);
-        let mut gx = vec![0f32; w * h];
-        let mut gy = vec![0f32; w * h];
-        for y in 0..h {
-            let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
-            for x in 0..w {
-                let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
-                gx[y * w + x] = (self.at(xb, y) - self.at(xa, y)) / (xb - xa).max(1) as f32;
-                gy[y * w + x] = (self.at(x, yb) - self.at(x, ya)) / (yb - ya).max(1) as f32;
-            }
-        }
+        let (mut gx, mut gy) = (vec![0f32; w * h], vec![0f32; w * h]);
+        bands::bands(w, h, [&mut gx[..], &mut gy[..]], &|y0, y1, [gx, gy]| {
+            crate::simd::wide(
+                #[inline(always)]
+                || {
+                    for y in y0..y1 {
+                        let out = (y - y0) * w..(y - y0 + 1) * w;
+                        self.dx_row(y, &mut gx[out.clone()]);
+                        self.dy_row(y, &mut gy[out]);
+                    }
+                },
+            );
+        });
         (Self { w, h, data: gx }, Self { w, h, data: gy })
+    }
+
+    /// The ∂y of [`Plane::gradients`] alone.
+    #[inline(always)]
+    fn dy(&self) -> Self {
+        let (w, h) = (self.w, self.h);
+        let mut gy = vec![0f32; w * h];
+        bands::bands(w, h, [&mut gy[..]], &|y0, y1, [gy]| {
+            crate::simd::wide(
+                #[inline(always)]
+                || (y0..y1).for_each(|y| self.dy_row(y, &mut gy[(y - y0) * w..(y - y0 + 1) * w])),
+            );
+        });
+        Self { w, h, data: gy }
+    }
+
+    /// Row `y` of ∂x: `(v[x + 1] − v[x − 1]) / 2` inside, one-sided differences at the ends
+    /// (the half is exact, so this is the division by the span bit for bit).
+    #[inline(always)]
+    fn dx_row(&self, y: usize, out: &mut [f32]) {
+        let w = self.w;
+        let r = &self.data[y * w..(y + 1) * w];
+        if w < 2 {
+            out.fill(0.0);
+            return;
+        }
+        out[0] = r[1] - r[0];
+        out[w - 1] = r[w - 1] - r[w - 2];
+        for ((o, a), b) in out[1..w - 1].iter_mut().zip(&r[..w - 2]).zip(&r[2..]) {
+            *o = (b - a) * 0.5;
+        }
+    }
+
+    /// Row `y` of ∂y, as [`Plane::dx_row`] down the columns.
+    #[inline(always)]
+    fn dy_row(&self, y: usize, out: &mut [f32]) {
+        let (w, h) = (self.w, self.h);
+        let row = |k: usize| &self.data[k * w..(k + 1) * w];
+        if h < 2 {
+            out.fill(0.0);
+            return;
+        }
+        let (a, b, k) = match y {
+            0 => (row(0), row(1), 1.0),
+            y if y + 1 == h => (row(h - 2), row(h - 1), 1.0),
+            y => (row(y - 1), row(y + 1), 0.5),
+        };
+        for ((o, a), b) in out.iter_mut().zip(a).zip(b) {
+            *o = (b - a) * k;
+        }
     }
 }
 

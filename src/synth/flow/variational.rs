@@ -31,6 +31,7 @@ fn psi_prime(s2: f32) -> f32 {
 
 /// A normalised motion tensor: the quadratic form `[du dv 1] J [du dv 1]ᵀ` of one data
 /// term's squared residual, stored as `[j11, j12, j22, j13, j23, j33]`.
+#[cfg(test)]
 type Tensor = [f32; 6];
 
 #[cfg(test)]
@@ -40,47 +41,61 @@ fn quadratic(j: &Tensor, du: f32, dv: f32) -> f32 {
 }
 
 /// Brightness- and gradient-constancy tensors at every pixel, from the target and the source
-/// warped by the current flow (spatial derivatives averaged over both). Pixels whose
-/// `x + u` falls outside the source get zero tensors: clamping would fake their data.
+/// warped by the current flow (spatial derivatives averaged over both), as six planes each.
+/// Pixels whose `x + u` falls outside the source get zero tensors: clamping would fake their
+/// data. Bands of rows in parallel.
 #[inline(always)]
-fn tensors(t: &Plane, s: &Plane, f: &Field) -> (Vec<Tensor>, Vec<Tensor>) {
+fn tensors(t: &Plane, s: &Plane, f: &Field) -> (Soa, Soa) {
     let (w, h) = (t.w, t.h);
-    let mut warped = Vec::with_capacity(w * h);
-    let mut valid = Vec::with_capacity(w * h);
-    for y in 0..h {
-        for x in 0..w {
-            let q = y * w + x;
-            let (sx, sy) = (x as f32 + f.u[q], y as f32 + f.v[q]);
-            warped.push(s.sample(sx, sy));
-            valid.push((0.0..=(w - 1) as f32).contains(&sx) && (0.0..=(h - 1) as f32).contains(&sy));
+    let n = w * h;
+    // The source warped by the flow, and whether each pixel's sample lies inside it (1 or 0).
+    let (mut warped, mut valid) = (vec![0f32; n], vec![0f32; n]);
+    bands(w, h, [&mut warped[..], &mut valid[..]], &|y0, y1, [warped, valid]| {
+        for y in y0..y1 {
+            for x in 0..w {
+                let (q, i) = (y * w + x, (y - y0) * w + x);
+                let (sx, sy) = (x as f32 + f.u[q], y as f32 + f.v[q]);
+                warped[i] = s.sample(sx, sy);
+                let inside = (0.0..=(w - 1) as f32).contains(&sx) && (0.0..=(h - 1) as f32).contains(&sy);
+                valid[i] = if inside { 1.0 } else { 0.0 };
+            }
         }
-    }
+    });
     let warped = Plane { w, h, data: warped };
     let (wx, wy) = warped.gradients();
     let (tx, ty) = t.gradients();
-    let ((wxx, wxy), (_, wyy)) = (wx.gradients(), wy.gradients());
-    let ((txx, txy), (_, tyy)) = (tx.gradients(), ty.gradients());
+    let ((wxx, wxy), wyy) = (wx.gradients(), wy.dy());
+    let ((txx, txy), tyy) = (tx.gradients(), ty.dy());
     let zeta2 = ZETA * ZETA;
-    let (mut jd, mut jg) = (vec![[0f32; 6]; w * h], vec![[0f32; 6]; w * h]);
-    for q in (0..w * h).filter(|&q| valid[q]) {
-        let avg = |a: &Plane, b: &Plane| 0.5 * (a.data[q] + b.data[q]);
-        let (ix, iy, iz) = (avg(&wx, &tx), avg(&wy, &ty), warped.data[q] - t.data[q]);
-        let (ixx, ixy, iyy) = (avg(&wxx, &txx), avg(&wxy, &txy), avg(&wyy, &tyy));
-        let (ixz, iyz) = (wx.data[q] - tx.data[q], wy.data[q] - ty.data[q]);
-        let nd = 1.0 / (ix * ix + iy * iy + zeta2);
-        jd[q] = [nd * ix * ix, nd * ix * iy, nd * iy * iy, nd * ix * iz, nd * iy * iz, nd * iz * iz];
-        let nx = 1.0 / (ixx * ixx + ixy * ixy + zeta2);
-        let ny = 1.0 / (ixy * ixy + iyy * iyy + zeta2);
-        jg[q] = [
-            nx * ixx * ixx + ny * ixy * ixy,
-            nx * ixx * ixy + ny * ixy * iyy,
-            nx * ixy * ixy + ny * iyy * iyy,
-            nx * ixx * ixz + ny * ixy * iyz,
-            nx * ixy * ixz + ny * iyy * iyz,
-            nx * ixz * ixz + ny * iyz * iyz,
-        ];
-    }
-    (jd, jg)
+    let mut jd: [Vec<f32>; 6] = std::array::from_fn(|_| vec![0f32; n]);
+    let mut jg: [Vec<f32>; 6] = std::array::from_fn(|_| vec![0f32; n]);
+    let [d0, d1, d2, d3, d4, d5] = &mut jd;
+    let [g0, g1, g2, g3, g4, g5] = &mut jg;
+    let planes = [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5].map(|p| &mut p[..]);
+    bands(w, h, planes, &|y0, y1, [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5]| {
+        for q in y0 * w..y1 * w {
+            if valid[q] == 0.0 {
+                continue;
+            }
+            let avg = |a: &Plane, b: &Plane| 0.5 * (a.data[q] + b.data[q]);
+            let (ix, iy, iz) = (avg(&wx, &tx), avg(&wy, &ty), warped.data[q] - t.data[q]);
+            let (ixx, ixy, iyy) = (avg(&wxx, &txx), avg(&wxy, &txy), avg(&wyy, &tyy));
+            let (ixz, iyz) = (wx.data[q] - tx.data[q], wy.data[q] - ty.data[q]);
+            let i = q - y0 * w;
+            let nd = 1.0 / (ix * ix + iy * iy + zeta2);
+            (d0[i], d1[i], d2[i]) = (nd * ix * ix, nd * ix * iy, nd * iy * iy);
+            (d3[i], d4[i], d5[i]) = (nd * ix * iz, nd * iy * iz, nd * iz * iz);
+            let nx = 1.0 / (ixx * ixx + ixy * ixy + zeta2);
+            let ny = 1.0 / (ixy * ixy + iyy * iyy + zeta2);
+            g0[i] = nx * ixx * ixx + ny * ixy * ixy;
+            g1[i] = nx * ixx * ixy + ny * ixy * iyy;
+            g2[i] = nx * ixy * ixy + ny * iyy * iyy;
+            g3[i] = nx * ixx * ixz + ny * ixy * iyz;
+            g4[i] = nx * ixy * ixz + ny * iyy * iyz;
+            g5[i] = nx * ixz * ixz + ny * iyz * iyz;
+        }
+    });
+    (Soa(jd), Soa(jg))
 }
 
 /// Refines `f` in place by `p.variational_iterations` fixed-point iterations of
@@ -101,7 +116,6 @@ fn refine_wide(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     let (w, h) = (t.w, t.h);
     let n = w * h;
     let (jd, jg) = tensors(t, s, f);
-    let (jd, jg) = (Soa::from(&jd), Soa::from(&jg));
     let (mut du, mut dv) = (vec![0f32; n], vec![0f32; n]);
     let mut fz = Frozen::new(n);
     let mut packed = Packed::new(w, h);
@@ -122,7 +136,7 @@ fn refine_wide(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
 struct Soa([Vec<f32>; 6]);
 
 impl Soa {
-    #[inline(always)]
+    #[cfg(test)]
     fn from(j: &[Tensor]) -> Self {
         Self(std::array::from_fn(|k| j.iter().map(|t| t[k]).collect()))
     }
@@ -410,6 +424,66 @@ mod tests {
             packed.store(&mut pu, &mut pv);
             assert_eq!(pu, du, "{w}×{h}");
             assert_eq!(pv, dv, "{w}×{h}");
+        }
+    }
+
+    /// The tensors, computed as planes in bands of rows, equal a per-pixel computation of the
+    /// same formulas (the first implementation's loop, over interleaved tensors).
+    #[test]
+    fn tensors_match_the_per_pixel_formulas() {
+        // 150 × 120: split into bands; 5 × 3: tiny; flows that leave the source somewhere.
+        for (w, h) in [(5usize, 3usize), (150, 120)] {
+            let n = w * h;
+            let val = |i: usize, k: usize| ((i * 37 + k * 11) % 29) as f32 / 29.0;
+            let t = Plane { w, h, data: (0..n).map(|i| val(i, 1) * val(i / w, 2)).collect() };
+            let s = Plane { w, h, data: (0..n).map(|i| val(i, 3)).collect() };
+            let f =
+                Field { w, h, u: (0..n).map(|i| (val(i, 4) - 0.5) * 4.0).collect(), v: (0..n).map(|i| (val(i, 5) - 0.5) * 3.0).collect() };
+            let (jd, jg) = tensors(&t, &s, &f);
+            // The reference: every derivative by its definition, pixel by pixel.
+            let warped = Plane { w, h, data: (0..n).map(|q| s.sample((q % w) as f32 + f.u[q], (q / w) as f32 + f.v[q])).collect() };
+            let d = |p: &Plane, x: usize, y: usize, along_x: bool| -> f32 {
+                let (lo, hi) = if along_x {
+                    ((x.saturating_sub(1), y), ((x + 1).min(w - 1), y))
+                } else {
+                    ((x, y.saturating_sub(1)), (x, (y + 1).min(h - 1)))
+                };
+                let span = if along_x { hi.0 - lo.0 } else { hi.1 - lo.1 };
+                (p.at(hi.0, hi.1) - p.at(lo.0, lo.1)) / span.max(1) as f32
+            };
+            let field = |p: &Plane, along_x: bool| Plane { w, h, data: (0..n).map(|q| d(p, q % w, q / w, along_x)).collect() };
+            let (wx, wy, tx, ty) = (field(&warped, true), field(&warped, false), field(&t, true), field(&t, false));
+            let (wxx, wxy, wyy) = (field(&wx, true), field(&wx, false), field(&wy, false));
+            let (txx, txy, tyy) = (field(&tx, true), field(&tx, false), field(&ty, false));
+            let zeta2 = ZETA * ZETA;
+            let mut outside = 0;
+            for q in 0..n {
+                let (sx, sy) = ((q % w) as f32 + f.u[q], (q / w) as f32 + f.v[q]);
+                let got_d: Tensor = std::array::from_fn(|k| jd.0[k][q]);
+                let got_g: Tensor = std::array::from_fn(|k| jg.0[k][q]);
+                if !((0.0..=(w - 1) as f32).contains(&sx) && (0.0..=(h - 1) as f32).contains(&sy)) {
+                    outside += 1;
+                    assert_eq!((got_d, got_g), ([0.0; 6], [0.0; 6]), "pixel {q} samples outside the source");
+                    continue;
+                }
+                let avg = |a: &Plane, b: &Plane| 0.5 * (a.data[q] + b.data[q]);
+                let (ix, iy, iz) = (avg(&wx, &tx), avg(&wy, &ty), warped.data[q] - t.data[q]);
+                let (ixx, ixy, iyy) = (avg(&wxx, &txx), avg(&wxy, &txy), avg(&wyy, &tyy));
+                let (ixz, iyz) = (wx.data[q] - tx.data[q], wy.data[q] - ty.data[q]);
+                let nd = 1.0 / (ix * ix + iy * iy + zeta2);
+                let want_d = [nd * ix * ix, nd * ix * iy, nd * iy * iy, nd * ix * iz, nd * iy * iz, nd * iz * iz];
+                let (nx, ny) = (1.0 / (ixx * ixx + ixy * ixy + zeta2), 1.0 / (ixy * ixy + iyy * iyy + zeta2));
+                let want_g = [
+                    nx * ixx * ixx + ny * ixy * ixy,
+                    nx * ixx * ixy + ny * ixy * iyy,
+                    nx * ixy * ixy + ny * iyy * iyy,
+                    nx * ixx * ixz + ny * ixy * iyz,
+                    nx * ixy * ixz + ny * iyy * iyz,
+                    nx * ixz * ixz + ny * iyz * iyz,
+                ];
+                assert_eq!((got_d, got_g), (want_d, want_g), "pixel {q} of {w}×{h}");
+            }
+            assert!(outside > 0 && outside < n, "{outside} of {n} pixels sample outside");
         }
     }
 
