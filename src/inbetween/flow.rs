@@ -75,25 +75,28 @@ pub fn splatted_flows(f01: &[f32], f10: &[f32], w01: &[f32], w10: &[f32], res: u
     let hw = res * res;
     let (prior0, prior1) = intermediate_flows(f01, f10, t);
     // Key A's pixels with the share t of their flow to B, key B's with 1 − t, side by side.
-    let (from_a, from_b) = rayon::join(|| splat(f01, w01, res, t, -t, 1.0 - t), || splat(f10, w10, res, 1.0 - t, t, -(1.0 - t)));
+    let (from_a, from_b) = rayon::join(|| splat(f01, w01, res, t), || splat(f10, w10, res, 1.0 - t));
+    // A pixel of A that moved by t·F₀₁ says F_t→0 = −t·F₀₁ and F_t→1 = (1 − t)·F₀₁; one of B
+    // that moved by (1 − t)·F₁₀ says F_t→0 = t·F₁₀ and F_t→1 = −(1 − t)·F₁₀.
+    let (a_to0, a_to1, b_to0, b_to1) = (-t, 1.0 - t, t, -(1.0 - t));
     let mut ft0 = vec![0f32; 2 * hw];
     let mut ft1 = vec![0f32; 2 * hw];
     for q in 0..hw {
-        let (a, b) = (&from_a[q * 5..q * 5 + 5], &from_b[q * 5..q * 5 + 5]);
+        let (a, b) = (&from_a[q * 3..q * 3 + 3], &from_b[q * 3..q * 3 + 3]);
         let w = PRIOR + a[0] + b[0];
-        ft0[q] = (PRIOR * prior0[q] + a[1] + b[1]) / w;
-        ft0[hw + q] = (PRIOR * prior0[hw + q] + a[2] + b[2]) / w;
-        ft1[q] = (PRIOR * prior1[q] + a[3] + b[3]) / w;
-        ft1[hw + q] = (PRIOR * prior1[hw + q] + a[4] + b[4]) / w;
+        ft0[q] = (PRIOR * prior0[q] + a_to0 * a[1] + b_to0 * b[1]) / w;
+        ft0[hw + q] = (PRIOR * prior0[hw + q] + a_to0 * a[2] + b_to0 * b[2]) / w;
+        ft1[q] = (PRIOR * prior1[q] + a_to1 * a[1] + b_to1 * b[1]) / w;
+        ft1[hw + q] = (PRIOR * prior1[hw + q] + a_to1 * a[2] + b_to1 * b[2]) / w;
     }
     (ft0, ft1)
 }
 
-/// One key's pixels splatted: per target pixel `[weight, weight·to0·u, weight·to0·v,
-/// weight·to1·u, weight·to1·v]`, each pixel p moved to p + share·flow(p).
-fn splat(flow: &[f32], w: &[f32], res: usize, share: f32, to0: f32, to1: f32) -> Vec<f32> {
+/// One key's pixels splatted: per target pixel `[Σ weight, Σ weight·u, Σ weight·v]` of the
+/// pixels p moved to p + share·flow(p), each landing bilinearly on its four neighbours.
+fn splat(flow: &[f32], w: &[f32], res: usize, share: f32) -> Vec<f32> {
     let hw = res * res;
-    let mut acc = vec![0f32; 5 * hw];
+    let mut acc = vec![0f32; 3 * hw];
     let last = (res - 1) as f32;
     for p in 0..hw {
         let (u, v) = (flow[p], flow[hw + p]);
@@ -109,12 +112,10 @@ fn splat(flow: &[f32], w: &[f32], res: usize, share: f32, to0: f32, to1: f32) ->
                 continue;
             }
             let kw = k * w[p];
-            let a = &mut acc[(y * res + x) * 5..(y * res + x) * 5 + 5];
+            let a = &mut acc[(y * res + x) * 3..(y * res + x) * 3 + 3];
             a[0] += kw;
-            a[1] += kw * to0 * u;
-            a[2] += kw * to0 * v;
-            a[3] += kw * to1 * u;
-            a[4] += kw * to1 * v;
+            a[1] += kw * u;
+            a[2] += kw * v;
         }
     }
     acc
