@@ -78,8 +78,9 @@ impl Packed {
         let (w, h, stride) = (self.w, self.h, self.stride);
         let body = stride..(h + 1) * stride;
         let [c0, c1] = &mut self.colours;
-        let mut all = c0.planes().into_iter().chain(c1.planes()).map(|v| &mut v[body.clone()]);
-        let planes: [&mut [f32]; 2 * PLANES] = std::array::from_fn(|_| all.next().expect("two colours of PLANES planes"));
+        let ([a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10], [b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10]) = (c0.planes(), c1.planes());
+        let planes =
+            [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10].map(|v| &mut v[body.clone()]);
         super::bands::bands(stride, h, planes, &|y0, _, planes| f(Band { w, stride, y0, planes }));
     }
 
