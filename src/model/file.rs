@@ -423,3 +423,18 @@ fn view_to_f32(view: &safetensors::tensor::TensorView<'_>) -> Result<Vec<f32>, S
         other => Err(format!("unexpected tensor type {other:?}")),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    /// Numbers in the metadata come back from the file's JSON bit for bit (serde_json's
+    /// `float_roundtrip`: its default parser can miss the last bit of a 17-digit number, and a
+    /// reloaded model's training record then differs from the one saved).
+    #[test]
+    fn metadata_numbers_round_trip_exactly() {
+        for x in [0.003_478_093_538_433_313_4_f64, 0.1 + 0.2, 1.0 / 3.0, 23.969_445_409, 1e-300, 6.02e23] {
+            let text = serde_json::to_string(&serde_json::json!({ "final_loss": x })).unwrap();
+            let back: serde_json::Value = serde_json::from_str(&text).unwrap();
+            assert_eq!(back["final_loss"].as_f64().unwrap().to_bits(), x.to_bits(), "{x:e} through {text}");
+        }
+    }
+}
