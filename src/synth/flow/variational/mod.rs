@@ -73,15 +73,15 @@ fn tensors(t: &Plane, s: &Plane, f: &Field) -> (Soa, Soa) {
     let [g0, g1, g2, g3, g4, g5] = &mut jg;
     let planes = [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5].map(|p| &mut p[..]);
     bands(w, h, planes, &|y0, y1, [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5]| {
-        for q in y0 * w..y1 * w {
-            if valid[q] == 0.0 {
+        for (i, &inside) in valid[y0 * w..y1 * w].iter().enumerate() {
+            if inside == 0.0 {
                 continue;
             }
+            let q = y0 * w + i;
             let avg = |a: &Plane, b: &Plane| 0.5 * (a.data[q] + b.data[q]);
             let (ix, iy, iz) = (avg(&wx, &tx), avg(&wy, &ty), warped.data[q] - t.data[q]);
             let (ixx, ixy, iyy) = (avg(&wxx, &txx), avg(&wxy, &txy), avg(&wyy, &tyy));
             let (ixz, iyz) = (wx.data[q] - tx.data[q], wy.data[q] - ty.data[q]);
-            let i = q - y0 * w;
             let nd = 1.0 / (ix * ix + iy * iy + zeta2);
             (d0[i], d1[i], d2[i]) = (nd * ix * ix, nd * ix * iy, nd * iy * iy);
             (d3[i], d4[i], d5[i]) = (nd * ix * iz, nd * iy * iz, nd * iz * iz);
