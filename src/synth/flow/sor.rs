@@ -84,50 +84,30 @@ impl Packed {
         super::bands::bands(stride, h, planes, &|y0, _, planes| f(Band { w, stride, y0, planes }));
     }
 
-    /// Packs the coefficients and the current increments, a row of a colour at a time (strided
-    /// copies; the left and upper edge weights are the neighbours' right and lower ones, zero
-    /// at the image border): the reference for [`Band::put`].
+    /// Packs the coefficients of the whole image and the current increments, row by row through
+    /// [`Band::put`] (what the freeze does a band at a time): the tests' way in.
     #[cfg(test)]
     pub(super) fn load(&mut self, k: &Coefficients<'_>, du: &[f32], dv: &[f32]) {
-        let (w, h, stride) = (self.w, self.h, self.stride);
-        for (c, col) in self.colours.iter_mut().enumerate() {
-            for y in 0..h {
-                let s = (c + y) % 2;
-                if s >= w {
-                    continue;
-                }
-                let m = (w - s).div_ceil(2);
-                let (row, src) = ((y + 1) * stride + 1, y * w + s);
-                let span = row..row + m;
-                for (dst, plane) in [
-                    (&mut col.du, du),
-                    (&mut col.dv, dv),
-                    (&mut col.wr, k.eh),
-                    (&mut col.wd, k.ev),
-                    (&mut col.a12, k.a12),
-                    (&mut col.cu, k.cu),
-                    (&mut col.cv, k.cv),
-                    (&mut col.inv_u, k.inv_u),
-                    (&mut col.inv_v, k.inv_v),
-                ] {
-                    gather(&mut dst[span.clone()], plane, src);
-                }
-                // Left: eh at x − 1 (none at x = 0).
-                let wl = &mut col.wl[span.clone()];
-                if s == 0 {
-                    wl[0] = 0.0;
-                    gather(&mut wl[1..], k.eh, src + 1);
-                } else {
-                    gather(wl, k.eh, src - 1);
-                }
-                // Up: ev at y − 1 (none in the first row).
-                if y == 0 {
-                    col.wu[span].fill(0.0);
-                } else {
-                    gather(&mut col.wu[span], k.ev, src - w);
-                }
+        let w = self.w;
+        self.fill_bands(&|mut band| {
+            let y0 = band.y0();
+            for y in y0..y0 + band.rows() {
+                let r = y * w..(y + 1) * w;
+                let row = Row {
+                    eh: &k.eh[r.clone()],
+                    ev: &k.ev[r.clone()],
+                    ev_up: (y > 0).then(|| &k.ev[r.start - w..r.start]),
+                    a12: &k.a12[r.clone()],
+                    cu: &k.cu[r.clone()],
+                    cv: &k.cv[r.clone()],
+                    inv_u: &k.inv_u[r.clone()],
+                    inv_v: &k.inv_v[r.clone()],
+                    du: &du[r.clone()],
+                    dv: &dv[r],
+                };
+                band.put(y, &row);
             }
-        }
+        });
     }
 
     /// Writes the increments back to interleaved planes.
@@ -197,8 +177,8 @@ impl Band<'_> {
         self.planes[0].len() / self.stride
     }
 
-    /// Packs image row `y` (one of the band's) into both colours, as [`Packed::load`] does for
-    /// the whole image.
+    /// Packs image row `y` (one of the band's) into both colours (strided copies; the left and
+    /// upper edge weights are the neighbours' right and lower ones, zero at the image border).
     #[inline(always)]
     pub(super) fn put(&mut self, y: usize, row: &Row<'_>) {
         let w = self.w;

@@ -120,7 +120,7 @@ fn refine_wide(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     let mut fz = Frozen::new(n);
     let mut packed = Packed::new(w, h);
     for _ in 0..p.variational_iterations {
-        fz.freeze(w, h, (&jd, &jg), f, (&du, &dv), p, &mut packed);
+        fz.freeze(&Current { w, h, jd: &jd, jg: &jg, f, du: &du, dv: &dv, p }, &mut packed);
         for _ in 0..p.sor_iterations {
             packed.sweep(p.sor_omega);
         }
@@ -149,6 +149,20 @@ struct Frozen {
     ev: Vec<f32>,
 }
 
+/// What one fixed-point iteration freezes: the level's size, motion tensors and flow, the
+/// current increments, and the parameters.
+#[derive(Clone, Copy)]
+struct Current<'a> {
+    w: usize,
+    h: usize,
+    jd: &'a Soa,
+    jg: &'a Soa,
+    f: &'a Field,
+    du: &'a [f32],
+    dv: &'a [f32],
+    p: &'a FlowParams,
+}
+
 /// One row's scratch of the freeze's second pass.
 struct RowScratch {
     wd: Vec<f32>,
@@ -175,20 +189,11 @@ impl Frozen {
     /// coefficients, packed while the row is still in cache. Each pass runs over bands of rows
     /// in parallel; the arithmetic, and its order, is that of one raster pass that reads its
     /// left and upper neighbours' fresh edge weights.
-    #[allow(clippy::too_many_arguments, reason = "the parts of one frozen system")]
-    fn freeze(
-        &mut self,
-        w: usize,
-        h: usize,
-        (jd, jg): (&Soa, &Soa),
-        f: &Field,
-        (du, dv): (&[f32], &[f32]),
-        p: &FlowParams,
-        packed: &mut Packed,
-    ) {
+    fn freeze(&mut self, c: &Current<'_>, packed: &mut Packed) {
+        let Current { w, h, p, .. } = *c;
         let n = w * h;
-        let (du, dv) = (&du[..n], &dv[..n]);
-        let (fu, fv) = (&f.u[..n], &f.v[..n]);
+        let (du, dv) = (&c.du[..n], &c.dv[..n]);
+        let (fu, fv) = (&c.f.u[..n], &c.f.v[..n]);
         // 1. Smoothness weights from the moved field u + du.
         let Self { eh, ev } = self;
         bands(w, h, [&mut eh[..n], &mut ev[..n]], &|y0, y1, [eh, ev]| {
@@ -226,7 +231,7 @@ impl Frozen {
                     let y0 = band.y0();
                     for y in y0..y0 + band.rows() {
                         let (q0, q1) = (y * w, (y + 1) * w);
-                        freeze_row(w, h, y, (jd, jg), (fu, fv), (&du[q0..q1], &dv[q0..q1]), (eh, ev), p, &mut s);
+                        freeze_row(c, y, (eh, ev), &mut s);
                         let up = (y > 0).then(|| &ev[q0 - w..q0]);
                         let row = Row {
                             eh: &eh[q0..q1],
@@ -251,19 +256,11 @@ impl Frozen {
 /// The second pass of [`Frozen::freeze`] on image row `y`, into `s`: its data weights, its
 /// neighbour sums, and the system's coefficients.
 #[inline(always)]
-#[allow(clippy::too_many_arguments, reason = "the parts of one frozen system")]
-fn freeze_row(
-    w: usize,
-    h: usize,
-    y: usize,
-    (jd, jg): (&Soa, &Soa),
-    (fu, fv): (&[f32], &[f32]),
-    (du, dv): (&[f32], &[f32]),
-    (eh, ev): (&[f32], &[f32]),
-    p: &FlowParams,
-    s: &mut RowScratch,
-) {
+fn freeze_row(c: &Current<'_>, y: usize, (eh, ev): (&[f32], &[f32]), s: &mut RowScratch) {
+    let Current { w, h, jd, jg, f, p, .. } = *c;
     let (q0, q1) = (y * w, (y + 1) * w);
+    let (fu, fv) = (&f.u[..], &f.v[..]);
+    let (du, dv) = (&c.du[q0..q1], &c.dv[q0..q1]);
     let RowScratch { wd, wg, sw, su, sv, a12, cu, cv, inv_u, inv_v } = s;
     for (out, j, k) in [(&mut *wd, jd, p.delta), (&mut *wg, jg, p.gamma)] {
         let [j0, j1, j2, j3, j4, j5] = &j.0;

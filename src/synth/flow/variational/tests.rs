@@ -115,7 +115,8 @@ fn freeze_matches_the_raster_pass_at(w: usize, h: usize) {
     let p = FlowParams::default();
     let mut fz = Frozen::new(n);
     let mut packed = Packed::new(w, h);
-    fz.freeze(w, h, (&Soa::from(&jd), &Soa::from(&jg)), &f, (&du, &dv), &p, &mut packed);
+    let (sd, sg) = (Soa::from(&jd), Soa::from(&jg));
+    fz.freeze(&Current { w, h, jd: &sd, jg: &sg, f: &f, du: &du, dv: &dv, p: &p }, &mut packed);
     let mut want = [vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n], vec![0f32; n]];
     for y in 0..h {
         for x in 0..w {
@@ -153,7 +154,8 @@ fn freeze_matches_the_raster_pass_at(w: usize, h: usize) {
     }
     assert_eq!(fz.eh, want[0], "eh at {w}×{h}");
     assert_eq!(fz.ev, want[1], "ev at {w}×{h}");
-    // The rest, packed by the whole-image reference packing.
+    // The rest: the reference coefficients packed the same way (the packing itself is checked
+    // by the sweeps test above against the interleaved sweeps).
     let [eh, ev, a12, cu, cv, inv_u, inv_v] = &want;
     let mut reference = Packed::new(w, h);
     reference.load(&Coefficients { eh, ev, a12, cu, cv, inv_u, inv_v }, &du, &dv);
