@@ -12,7 +12,8 @@ Network (src/model/decoder.rs): Linear(|Z| -> 128*4*4), LeakyReLU(0.2); three bl
 conv to 2 channels times res/16; bilinear upsample (half-pixel, edge-clamped) to res x res.
 Loss (src/model/train/loss.rs): mean of the pairwise, summed-from-first and composed L1
 reconstructions, with the warp D(f, u)(p) = f(p + u(p)) sampled bilinearly with clamped
-borders (grid_sample, align_corners=True, padding_mode='border').
+borders (grid_sample, align_corners=True, padding_mode='border'); plus the default training's
+flow distillation (src/model/train/distill.rs, weight 0.5) on the 32^2 steps.
 """
 import argparse
 import time
@@ -36,7 +37,7 @@ class Decoder(nn.Module):
         for conv in self.ups:
             h = F.leaky_relu(conv(F.interpolate(h, scale_factor=2, mode="bilinear", align_corners=False)), 0.2)
         low = self.out(h) * self.scale
-        return F.interpolate(low, size=(self.res, self.res), mode="bilinear", align_corners=False)
+        return low, F.interpolate(low, size=(self.res, self.res), mode="bilinear", align_corners=False)
 
 
 def warp(img, field):
@@ -63,6 +64,13 @@ def warp_loss(frames, fields):
     return (pairwise + summed + composed) / 3
 
 
+def distill_loss(low, targets, trust, eps=1e-3):
+    """src/model/train/distill.rs: robust L1 of the learned steps against DIS flow targets."""
+    steps = low[1:] - low[:-1]
+    robust = ((steps - targets) ** 2 + eps * eps).sqrt()
+    return (robust * trust).sum() / (trust.sum() * 2 + 1e-6)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--res", type=int, default=128)
@@ -74,10 +82,13 @@ def main():
     dec = Decoder(res=a.res)
     z = torch.randn(32, 200)
     frames = torch.rand(32, 3, a.res, a.res)
+    targets = torch.randn(31, 2, 32, 32)
+    trust = (torch.rand(31, 1, 32, 32) > 0.3).float()
     fwd, bwd = [], []
     for rep in range(a.reps + 1):
         t0 = time.perf_counter()
-        loss = warp_loss(frames, dec(z))
+        low, fields = dec(z)
+        loss = warp_loss(frames, fields) + 0.5 * distill_loss(low, targets, trust)
         loss.item()
         t1 = time.perf_counter()
         loss.backward()

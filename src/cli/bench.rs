@@ -138,11 +138,22 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     let codes = candle_core::Tensor::from_slice(&model.codes[..batch * model.k()], (batch, model.k()), &candle_core::Device::Cpu)?;
     let codes = (codes / f64::from(model.meta.z_scale))?;
     let (mut fwd, mut bwd, mut dec, mut lf, mut lb, mut pyr) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    // The default loss's flow-distillation term (`TrainConfig::distill`, weight 0.5) on targets
+    // and trust weights of the right shapes (their values cost nothing more).
+    let (m, r) = (batch - 1, model.meta.decoder.field_res);
+    let dev = candle_core::Device::Cpu;
+    let targets =
+        candle_core::Tensor::from_vec((0..m * 2 * r * r).map(|k| ((k * 37 % 101) as f32 - 50.0) / 50.0).collect(), (m, 2, r, r), &dev)?;
+    let trust = candle_core::Tensor::from_vec((0..m * r * r).map(|k| if k % 10 < 7 { 1f32 } else { 0.0 }).collect(), (m, 1, r, r), &dev)?;
+    let distill = f64::from(chad::model::train::TrainConfig::default().distill);
     for rep in 0..=args.reps {
         let t0 = Instant::now();
-        let fields = candle_core::Module::forward(&model.decoder, &codes)?;
+        let low = model.decoder.forward_low(&codes)?;
+        let fields = model.decoder.upsample(&low)?;
         let td = Instant::now();
-        let total = loss::warp_loss(&frames, &fields)?.total()?;
+        let steps = (low.narrow(0, 1, m)? - low.narrow(0, 0, m)?)?;
+        let total =
+            (loss::warp_loss(&frames, &fields)?.total()? + (chad::model::train::distill::loss(&steps, &targets, &trust)? * distill)?)?;
         let _ = total.to_scalar::<f32>()?;
         let t1 = Instant::now();
         let grads = total.backward()?;
@@ -172,7 +183,7 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     }
     let mut tot: Vec<f64> = fwd.iter().zip(&bwd).map(|(a, b)| a + b).collect();
     out.say(format!(
-        "training step, batch {batch}, {res}², decoder {:?} field {}²",
+        "training step, batch {batch}, {res}², decoder {:?} field {}², loss: the three warp terms + distillation × {distill}",
         model.meta.decoder.channels, model.meta.decoder.field_res
     ));
     stats(out, "step_forward", "forward (decoder + loss)", &mut fwd, res);

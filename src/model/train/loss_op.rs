@@ -10,10 +10,9 @@
 //! nature: each warp samples the previous one). Frames are data: no gradient flows to them.
 
 use candle_core::{CpuStorage, CustomOp2, DType, Layout, Result, Shape, Tensor};
-use num_traits::Float;
 use rayon::prelude::*;
 
-use crate::model::warp_op::tap;
+use super::warp_rows::{Row, Value};
 use crate::model::{cpu_slice, with_f32};
 
 /// The three terms `[pairwise, summed, composed]` of the warp loss of `frames` `(n, C, H, W)`
@@ -68,12 +67,6 @@ struct Step<'a, T> {
     b: &'a [T],
 }
 
-impl<T: Float> Step<'_, T> {
-    fn at(&self, hw: usize, p: usize) -> (T, T) {
-        (self.a[p] - self.b[p], self.a[hw + p] - self.b[hw + p])
-    }
-}
-
 /// One L1 term: `|D(src, step) − target|` over all channels and pixels.
 #[derive(Clone, Copy)]
 struct Term<'a, T> {
@@ -82,82 +75,62 @@ struct Term<'a, T> {
     target: &'a [T],
 }
 
-fn sign<T: Float>(v: T) -> T {
-    if v >= T::zero() {
-        T::one()
-    } else {
-        -T::one()
-    }
-}
-
 /// The term's sum; the warped image goes to `out` when given.
-fn l1_of_warp<T: Float>(d: Dims, term: Term<'_, T>, mut out: Option<&mut [T]>) -> f64 {
-    let Term { src, step, target } = term;
-    let hw = d.hw();
-    let mut sum = 0f64;
-    for i in 0..d.h {
-        for j in 0..d.w {
-            let p = i * d.w + j;
-            let (ux, uy) = step.at(hw, p);
-            let t = tap(d.h, d.w, i, j, ux, uy);
-            let (vx, vy) = (T::one() - t.wx, T::one() - t.wy);
-            for ch in 0..d.c {
-                let s = &src[ch * hw..];
-                let v = vy * (vx * s[t.q] + t.wx * s[t.q + 1]) + t.wy * (vx * s[t.q + d.w] + t.wx * s[t.q + d.w + 1]);
-                sum += (v - target[ch * hw + p]).abs().to_f64().unwrap_or(0.0);
-                if let Some(o) = out.as_deref_mut() {
-                    o[ch * hw + p] = v;
+fn l1_of_warp<T: Value>(d: Dims, term: Term<'_, T>, mut out: Option<&mut [T]>) -> f64 {
+    crate::simd::wide(
+        #[inline(always)]
+        || {
+            let Term { src, step, target } = term;
+            let (hw, w) = (d.hw(), d.w);
+            let mut row = Row::new(d.h, d.w);
+            let mut sum = 0f64;
+            for i in 0..d.h {
+                let r = i * w..(i + 1) * w;
+                row.taps(i, &step.a[r.clone()], &step.b[r.clone()], &step.a[hw + r.start..], &step.b[hw + r.start..]);
+                for ch in 0..d.c {
+                    row.sample(&src[ch * hw..(ch + 1) * hw]);
+                    sum += row.l1(&target[ch * hw + r.start..]);
+                    if let Some(o) = out.as_deref_mut() {
+                        o[ch * hw + r.start..ch * hw + r.end].copy_from_slice(&row.v);
+                    }
                 }
             }
-        }
-    }
-    sum
+            sum
+        },
+    )
 }
 
 /// The gradient of `Σ_ch,p adj(ch, p) · D(src, step)(ch, p)` with respect to the term's step,
 /// into `g` (2 × HW), where `adj` is `scale · sign(D − target)` (the term's L1 derivative)
 /// plus `extra` (when given). With `back`, also accumulates the gradient with respect to `src`
 /// (the transposed warp of that adjoint) into it.
-fn warp_adjoint<T: Float>(d: Dims, term: Term<'_, T>, scale: T, extra: Option<&[T]>, g: &mut [T], mut back: Option<&mut [T]>) {
-    let Term { src, step, target } = term;
-    let hw = d.hw();
-    for i in 0..d.h {
-        for j in 0..d.w {
-            let p = i * d.w + j;
-            let (ux, uy) = step.at(hw, p);
-            let t = tap(d.h, d.w, i, j, ux, uy);
-            let (vx, vy) = (T::one() - t.wx, T::one() - t.wy);
-            let (mut gx, mut gy) = (T::zero(), T::zero());
-            for ch in 0..d.c {
-                let s = &src[ch * hw..ch * hw + hw];
-                let (a, b, c, e) = (s[t.q], s[t.q + 1], s[t.q + d.w], s[t.q + d.w + 1]);
-                let v = vy * (vx * a + t.wx * b) + t.wy * (vx * c + t.wx * e);
-                let mut adj = scale * sign(v - target[ch * hw + p]);
-                if let Some(x) = extra {
-                    adj = adj + x[ch * hw + p];
+fn warp_adjoint<T: Value>(d: Dims, term: Term<'_, T>, scale: T, extra: Option<&[T]>, g: &mut [T], mut back: Option<&mut [T]>) {
+    crate::simd::wide(
+        #[inline(always)]
+        || {
+            let Term { src, step, target } = term;
+            let (hw, w) = (d.hw(), d.w);
+            let mut row = Row::new(d.h, d.w);
+            for i in 0..d.h {
+                let r = i * w..(i + 1) * w;
+                row.taps(i, &step.a[r.clone()], &step.b[r.clone()], &step.a[hw + r.start..], &step.b[hw + r.start..]);
+                row.clear_gradient();
+                for ch in 0..d.c {
+                    let plane = ch * hw..(ch + 1) * hw;
+                    row.adjoint(&src[plane.clone()], &target[plane.start + r.start..], scale, extra.map(|x| &x[plane.start + r.start..]));
+                    if let Some(bk) = back.as_deref_mut() {
+                        row.scatter(&mut bk[plane]);
+                    }
                 }
-                gx = gx + adj * (vy * (b - a) + t.wy * (e - c));
-                gy = gy + adj * ((vx * c + t.wx * e) - (vx * a + t.wx * b));
-                if let Some(bk) = back.as_deref_mut() {
-                    let bk = &mut bk[ch * hw..ch * hw + hw];
-                    bk[t.q] = bk[t.q] + adj * vx * vy;
-                    bk[t.q + 1] = bk[t.q + 1] + adj * t.wx * vy;
-                    bk[t.q + d.w] = bk[t.q + d.w] + adj * vx * t.wy;
-                    bk[t.q + d.w + 1] = bk[t.q + d.w + 1] + adj * t.wx * t.wy;
-                }
+                let (gx, gy) = g.split_at_mut(hw);
+                row.add_gradient(&mut gx[r.clone()], &mut gy[r]);
             }
-            if t.inside_x {
-                g[p] = g[p] + gx;
-            }
-            if t.inside_y {
-                g[hw + p] = g[hw + p] + gy;
-            }
-        }
-    }
+        },
+    );
 }
 
 /// The composed chain g₀ = f₀, gᵢ₊₁ = D(gᵢ, xᵢ₊₁ − xᵢ): returns g₁ … gₙ₋₁ back to back and Σ|gᵢ₊₁ − fᵢ₊₁|.
-fn chain<T: Float>(d: Dims, frames: &[T], fields: &[T]) -> (Vec<T>, f64) {
+fn chain<T: Value>(d: Dims, frames: &[T], fields: &[T]) -> (Vec<T>, f64) {
     let (img, fld) = (d.c * d.hw(), 2 * d.hw());
     let mut gs = vec![T::zero(); (d.n - 1) * img];
     let mut sum = 0.0;
@@ -170,7 +143,7 @@ fn chain<T: Float>(d: Dims, frames: &[T], fields: &[T]) -> (Vec<T>, f64) {
     (gs, sum)
 }
 
-fn forward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T]) -> ([f64; 3], Vec<T>) {
+fn forward<T: Value>(d: Dims, frames: &[T], fields: &[T]) -> ([f64; 3], Vec<T>) {
     let (img, fld) = (d.c * d.hw(), 2 * d.hw());
     let field = |i: usize| &fields[i * fld..][..fld];
     let frame = |i: usize| &frames[i * img..][..img];
@@ -193,7 +166,7 @@ fn forward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T]) -> ([f64
 
 /// The gradient with respect to the fields of `gp·pairwise + gs·summed + gc·composed`;
 /// `kept`: the composed chain's frames from the forward pass, if kept.
-fn backward<T: Float + Send + Sync>(d: Dims, frames: &[T], fields: &[T], grad: [T; 3], kept: Option<&[T]>) -> Vec<T> {
+fn backward<T: Value>(d: Dims, frames: &[T], fields: &[T], grad: [T; 3], kept: Option<&[T]>) -> Vec<T> {
     let (img, fld) = (d.c * d.hw(), 2 * d.hw());
     let count = T::from(d.count()).unwrap_or(T::one());
     let [gp, gs, gc] = grad.map(|g| g / count);

@@ -14,6 +14,7 @@ pub mod pyramid;
 pub mod schedule;
 pub mod smooth;
 pub mod validate;
+mod warp_rows;
 
 pub use eval::evaluate_pairs;
 

@@ -1,0 +1,284 @@
+//! The warp loss's inner loops a row at a time, as passes over plain arrays that the compiler
+//! vectorises (eight lanes under [`crate::simd::wide`]): first every pixel's bilinear tap (the
+//! clamped sample position, its top-left source index, the fractional weights, whether the
+//! unclamped position was inside), then per channel the four samples, the interpolation and
+//! the term's derivative. A pixel at a time, the tap's clamps, truncations and bounds checks
+//! sat between every load, and nothing ran in parallel lanes.
+//!
+//! Same arithmetic as [`crate::model::warp_op::tap`] and the per-pixel loops it replaces: the
+//! warped values and the gradients are identical bit for bit; the L1 sums add the same terms
+//! in another order (four partial sums a row).
+
+use num_traits::Float;
+
+/// An `f32` or `f64` the kernels run on.
+pub(super) trait Value: Float + Send + Sync {
+    /// Truncation of a non-negative value (the floor, after the clamp to the image).
+    fn index(self) -> usize;
+    fn of(i: usize) -> Self;
+}
+
+impl Value for f32 {
+    #[inline(always)]
+    fn index(self) -> usize {
+        self as usize
+    }
+    #[inline(always)]
+    fn of(i: usize) -> Self {
+        i as f32
+    }
+}
+
+impl Value for f64 {
+    #[inline(always)]
+    fn index(self) -> usize {
+        self as usize
+    }
+    #[inline(always)]
+    fn of(i: usize) -> Self {
+        i as f64
+    }
+}
+
+/// The taps of one row of the warp, and the row's scratch (reused from row to row).
+pub(super) struct Row<T> {
+    h: usize,
+    w: usize,
+    /// Column index as a value, `0 … w − 1`.
+    col: Vec<T>,
+    /// Top-left source index `yi·w + xi` of each pixel's 2 × 2 samples.
+    q: Vec<usize>,
+    wx: Vec<T>,
+    wy: Vec<T>,
+    inside_x: Vec<bool>,
+    inside_y: Vec<bool>,
+    /// Per pixel: the interpolated value, then the gradient's two components.
+    pub(super) v: Vec<T>,
+    pub(super) gx: Vec<T>,
+    pub(super) gy: Vec<T>,
+}
+
+impl<T: Value> Row<T> {
+    /// Scratch for rows of `w` pixels of an `h × w` image (`h, w ≥ 2`).
+    pub(super) fn new(h: usize, w: usize) -> Self {
+        let z = vec![T::zero(); w];
+        Self {
+            h,
+            w,
+            col: (0..w).map(T::of).collect(),
+            q: vec![0; w],
+            wx: z.clone(),
+            wy: z.clone(),
+            inside_x: vec![false; w],
+            inside_y: vec![false; w],
+            v: z.clone(),
+            gx: z.clone(),
+            gy: z,
+        }
+    }
+
+    /// The taps of row `i` for the displacement `(ax − bx, ay − by)` (row slices of two fields).
+    #[inline(always)]
+    pub(super) fn taps(&mut self, i: usize, ax: &[T], bx: &[T], ay: &[T], by: &[T]) {
+        let (w, h) = (self.w, self.h);
+        let (wmax, hmax) = (T::of(w - 1), T::of(h - 1));
+        let ry0 = T::of(i);
+        let (ax, bx, ay, by) = (&ax[..w], &bx[..w], &ay[..w], &by[..w]);
+        for j in 0..w {
+            let rx = self.col[j] + (ax[j] - bx[j]);
+            let ry = ry0 + (ay[j] - by[j]);
+            let px = rx.max(T::zero()).min(wmax);
+            let py = ry.max(T::zero()).min(hmax);
+            let (xi, yi) = (px.index().min(w - 2), py.index().min(h - 2));
+            self.q[j] = yi * w + xi;
+            self.wx[j] = px - T::of(xi);
+            self.wy[j] = py - T::of(yi);
+            self.inside_x[j] = rx >= T::zero() && rx <= wmax;
+            self.inside_y[j] = ry >= T::zero() && ry <= hmax;
+        }
+    }
+
+    /// The warped row of one channel plane `s` (`h·w`) into `v`.
+    #[inline(always)]
+    pub(super) fn sample(&mut self, s: &[T]) {
+        let w = self.w;
+        let s = &s[..self.h * w];
+        // Every q is at most (h − 2)·w + w − 2: the clamp changes nothing, and bounds the loads.
+        let last = self.h * w - w - 2;
+        for j in 0..w {
+            let q = self.q[j].min(last);
+            let (wx, wy) = (self.wx[j], self.wy[j]);
+            let (vx, vy) = (T::one() - wx, T::one() - wy);
+            self.v[j] = vy * (vx * s[q] + wx * s[q + 1]) + wy * (vx * s[q + w] + wx * s[q + w + 1]);
+        }
+    }
+
+    /// Σ |v − target| over the row, in `f64`.
+    #[inline(always)]
+    pub(super) fn l1(&self, target: &[T]) -> f64 {
+        let mut acc = [0f64; 4];
+        for (k, (&v, &t)) in self.v.iter().zip(&target[..self.w]).enumerate() {
+            acc[k % 4] += (v - t).abs().to_f64().unwrap_or(0.0);
+        }
+        (acc[0] + acc[1]) + (acc[2] + acc[3])
+    }
+
+    /// Clears the gradient components before the channels add to them.
+    #[inline(always)]
+    pub(super) fn clear_gradient(&mut self) {
+        self.gx.fill(T::zero());
+        self.gy.fill(T::zero());
+    }
+
+    /// One channel's share of the gradient with respect to the displacement: with the adjoint
+    /// `adj = scale·sign(D − target) + extra` at each pixel (`extra`: the adjoint carried back
+    /// from later warps, if any), adds `adj·∂D/∂u` to `gx`, `gy`, and leaves `adj` in `v` (for
+    /// the transposed warp).
+    #[inline(always)]
+    pub(super) fn adjoint(&mut self, s: &[T], target: &[T], scale: T, extra: Option<&[T]>) {
+        match extra {
+            Some(x) => self.adjoint_with(s, target, scale, |j| x[j]),
+            None => self.adjoint_with(s, target, scale, |_| T::zero()),
+        }
+    }
+
+    #[inline(always)]
+    fn adjoint_with(&mut self, s: &[T], target: &[T], scale: T, extra: impl Fn(usize) -> T) {
+        let w = self.w;
+        let s = &s[..self.h * w];
+        let last = self.h * w - w - 2;
+        for (j, &t) in target[..w].iter().enumerate() {
+            let q = self.q[j].min(last);
+            let (wx, wy) = (self.wx[j], self.wy[j]);
+            let (vx, vy) = (T::one() - wx, T::one() - wy);
+            let (a, b, c, e) = (s[q], s[q + 1], s[q + w], s[q + w + 1]);
+            let v = vy * (vx * a + wx * b) + wy * (vx * c + wx * e);
+            let adj = if v - t >= T::zero() { scale } else { -scale } + extra(j);
+            self.v[j] = adj;
+            self.gx[j] = self.gx[j] + adj * (vy * (b - a) + wy * (e - c));
+            self.gy[j] = self.gy[j] + adj * ((vx * c + wx * e) - (vx * a + wx * b));
+        }
+    }
+
+    /// Adds the row's gradient into the field gradient rows `gx_out`, `gy_out`, where the
+    /// unclamped sample was inside (the clamp has no derivative outside).
+    #[inline(always)]
+    pub(super) fn add_gradient(&self, gx_out: &mut [T], gy_out: &mut [T]) {
+        let w = self.w;
+        for (j, (o, &g)) in gx_out[..w].iter_mut().zip(&self.gx).enumerate() {
+            if self.inside_x[j] {
+                *o = *o + g;
+            }
+        }
+        for (j, (o, &g)) in gy_out[..w].iter_mut().zip(&self.gy).enumerate() {
+            if self.inside_y[j] {
+                *o = *o + g;
+            }
+        }
+    }
+
+    /// The transposed warp of the adjoint left in `v` into the source plane's gradient `back`.
+    #[inline(always)]
+    pub(super) fn scatter(&self, back: &mut [T]) {
+        let w = self.w;
+        let back = &mut back[..self.h * w];
+        let last = self.h * w - w - 2;
+        for j in 0..w {
+            let q = self.q[j].min(last);
+            let adj = self.v[j];
+            let (wx, wy) = (self.wx[j], self.wy[j]);
+            let (vx, vy) = (T::one() - wx, T::one() - wy);
+            back[q] = back[q] + adj * vx * vy;
+            back[q + 1] = back[q + 1] + adj * wx * vy;
+            back[q + w] = back[q + w] + adj * vx * wy;
+            back[q + w + 1] = back[q + w + 1] + adj * wx * wy;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::warp_op::tap;
+
+    /// A field pushing samples past every border, and NaN at one pixel.
+    fn case(h: usize, w: usize) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let img: Vec<f32> = (0..h * w).map(|k| ((k * 37 + 11) % 101) as f32 / 101.0).collect();
+        let target: Vec<f32> = (0..h * w).map(|k| ((k * 53 + 5) % 97) as f32 / 97.0).collect();
+        let mut a: Vec<f32> = (0..2 * h * w).map(|k| ((k * 53 + 7) % 89) as f32 / 89.0 * 9.0 - 4.5 + 0.0137).collect();
+        a[5] = f32::NAN;
+        let b: Vec<f32> = (0..2 * h * w).map(|k| ((k * 29 + 3) % 31) as f32 / 31.0 - 0.5).collect();
+        (img, target, a, b)
+    }
+
+    /// The row kernels compute what the per-pixel loops with [`tap`] computed, bit for bit:
+    /// the warped values, both gradient components (where inside) and the transposed warp,
+    /// with and without a carried adjoint, for odd and even sizes.
+    #[test]
+    fn rows_equal_the_per_pixel_loops_bit_for_bit() {
+        for (h, w) in [(2, 2), (7, 9), (6, 16)] {
+            let hw = h * w;
+            let (img, target, a, b) = case(h, w);
+            let extra: Vec<f32> = (0..hw).map(|k| (k % 7) as f32 * 0.01 - 0.03).collect();
+            for carried in [None, Some(&extra[..])] {
+                let scale = 0.37f32;
+                let (mut vals, mut g, mut back) = (vec![0f32; hw], vec![0f32; 2 * hw], vec![0f32; hw]);
+                for i in 0..h {
+                    for j in 0..w {
+                        let p = i * w + j;
+                        let t = tap(h, w, i, j, a[p] - b[p], a[hw + p] - b[hw + p]);
+                        let (vx, vy) = (1.0 - t.wx, 1.0 - t.wy);
+                        let (s0, s1, s2, s3) = (img[t.q], img[t.q + 1], img[t.q + w], img[t.q + w + 1]);
+                        let v = vy * (vx * s0 + t.wx * s1) + t.wy * (vx * s2 + t.wx * s3);
+                        vals[p] = v;
+                        let mut adj = scale * if v - target[p] >= 0.0 { 1.0 } else { -1.0 };
+                        if let Some(x) = carried {
+                            adj += x[p];
+                        }
+                        let gx = 0.0 + adj * (vy * (s1 - s0) + t.wy * (s3 - s2));
+                        let gy = 0.0 + adj * ((vx * s2 + t.wx * s3) - (vx * s0 + t.wx * s1));
+                        if t.inside_x {
+                            g[p] += gx;
+                        }
+                        if t.inside_y {
+                            g[hw + p] += gy;
+                        }
+                        back[t.q] += adj * vx * vy;
+                        back[t.q + 1] += adj * t.wx * vy;
+                        back[t.q + w] += adj * vx * t.wy;
+                        back[t.q + w + 1] += adj * t.wx * t.wy;
+                    }
+                }
+                let mut row = Row::new(h, w);
+                let (mut got_g, mut got_back) = (vec![0f32; 2 * hw], vec![0f32; hw]);
+                for i in 0..h {
+                    let r = i * w..(i + 1) * w;
+                    row.taps(i, &a[r.clone()], &b[r.clone()], &a[hw + r.start..], &b[hw + r.start..]);
+                    row.sample(&img);
+                    let want: Vec<u32> = vals[r.clone()].iter().map(|v| v.to_bits()).collect();
+                    assert_eq!(row.v.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), want, "{h}x{w} row {i}: values");
+                    row.clear_gradient();
+                    row.adjoint(&img, &target[r.start..], scale, carried.map(|x| &x[r.start..]));
+                    row.scatter(&mut got_back);
+                    let (gx, gy) = got_g.split_at_mut(hw);
+                    row.add_gradient(&mut gx[r.clone()], &mut gy[r]);
+                }
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got_g), bits(&g), "{h}x{w} {}: gradient", carried.is_some());
+                assert_eq!(bits(&got_back), bits(&back), "{h}x{w} {}: transposed warp", carried.is_some());
+            }
+        }
+    }
+
+    /// The row's L1 is the sum of |v − target| (in another order: equal to rounding).
+    #[test]
+    fn l1_is_the_sum_of_absolute_differences() {
+        let (h, w) = (3, 11);
+        let (img, target, a, b) = case(h, w);
+        let mut row = Row::new(h, w);
+        row.taps(1, &a[w..2 * w], &b[w..2 * w], &a[h * w + w..], &b[h * w + w..]);
+        row.sample(&img);
+        let want: f64 = row.v.iter().zip(&target[w..2 * w]).map(|(&v, &t)| f64::from((v - t).abs())).sum();
+        assert!((row.l1(&target[w..]) - want).abs() < 1e-12, "{} vs {want}", row.l1(&target[w..]));
+    }
+}
