@@ -39,13 +39,13 @@ fn matches_candle_conv2d_and_its_gradients() -> Result<()> {
 
 /// The layer with bias and LeakyReLU equals candle's `conv2d`, `broadcast_add` and
 /// `candle_nn::ops::leaky_relu`, in value and in the gradients of the input, the kernel and the
-/// bias, in f64 and f32, for layers that widen and that narrow (the two orientations of the
-/// weight gradient's product).
+/// bias, in f64 and f32, for layers that widen and that narrow (10 → 1 has 9·O < C: the other
+/// orientation of the weight gradient's product).
 #[test]
 fn leaky_layer_matches_the_tensor_ops() -> Result<()> {
     let dev = Device::Cpu;
     for dtype in [DType::F64, DType::F32] {
-        for (c, o) in [(5, 2), (2, 7)] {
+        for (c, o) in [(5, 2), (2, 7), (10, 1)] {
             let (b, h, w) = (3, 4, 7);
             let x = Var::from_tensor(&Tensor::randn(0f64, 1.0, (b, c, h, w), &dev)?.to_dtype(dtype)?)?;
             let k = Var::from_tensor(&Tensor::randn(0f64, 1.0, (o, c, 3, 3), &dev)?.to_dtype(dtype)?)?;

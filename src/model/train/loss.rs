@@ -56,9 +56,47 @@ pub fn warp_loss_graph(frames: &Tensor, fields: &Tensor) -> Result<LossTerms> {
 
 /// Frames `(n, H, W, 3)` u8 interleaved → `(n, 3, H, W)` f32 in [0, 1].
 pub fn frames_tensor(pixels: &[u8], n: usize, res: usize) -> Result<Tensor> {
-    Tensor::from_slice(pixels, (n, res, res, 3), &candle_core::Device::Cpu)?
-        .to_dtype(candle_core::DType::F32)?
-        .affine(1.0 / 255.0, 0.0)?
-        .permute((0, 3, 1, 2))?
-        .contiguous()
+    use rayon::prelude::*;
+    let plane = res * res;
+    if pixels.len() != n * plane * 3 {
+        candle_core::bail!("frames: {} bytes for {n} frames of {res}² RGB", pixels.len());
+    }
+    // One pass, a frame per task (candle's conversion, scaling and strided permute were four
+    // passes, the last a scalar strided copy): the values of `to_dtype`, then `affine`.
+    let (mul, add) = ((1.0f64 / 255.0) as f32, 0.0f32);
+    let mut out = vec![0f32; n * 3 * plane];
+    out.par_chunks_mut(3 * plane).zip(pixels.par_chunks(3 * plane)).for_each(|(o, px)| {
+        let (r, gb) = o.split_at_mut(plane);
+        let (g, b) = gb.split_at_mut(plane);
+        for (k, p) in px.chunks_exact(3).enumerate() {
+            r[k] = f32::from(p[0]) * mul + add;
+            g[k] = f32::from(p[1]) * mul + add;
+            b[k] = f32::from(p[2]) * mul + add;
+        }
+    });
+    Tensor::from_vec(out, (n, 3, res, res), &candle_core::Device::Cpu)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The frames tensor is candle's u8 → f32, ×1/255, HWC → CHW composition, bit for bit; a
+    /// buffer of the wrong length is refused.
+    #[test]
+    fn frames_tensor_equals_the_candle_ops() -> Result<()> {
+        let (n, res) = (3, 5);
+        let px: Vec<u8> = (0..n * res * res * 3).map(|k| ((k * 97 + 13) % 256) as u8).collect();
+        let want = Tensor::from_slice(&px, (n, res, res, 3), &candle_core::Device::Cpu)?
+            .to_dtype(candle_core::DType::F32)?
+            .affine(1.0 / 255.0, 0.0)?
+            .permute((0, 3, 1, 2))?
+            .contiguous()?;
+        let got = frames_tensor(&px, n, res)?;
+        assert_eq!(got.dims(), want.dims());
+        let bits = |t: &Tensor| -> Result<Vec<u32>> { Ok(t.flatten_all()?.to_vec1::<f32>()?.iter().map(|v| v.to_bits()).collect()) };
+        assert_eq!(bits(&got)?, bits(&want)?);
+        assert!(frames_tensor(&px[1..], n, res).is_err());
+        Ok(())
+    }
 }

@@ -8,6 +8,7 @@
 //! +1 at 0 as candle's, each term the mean over `(n − 1)·C·H·W` values. The pairwise and
 //! summed terms of different frames run in parallel, beside the composed chain (sequential by
 //! nature: each warp samples the previous one). Frames are data: no gradient flows to them.
+//! The loops over each image run a row at a time ([`super::warp_rows`]).
 
 use candle_core::{CpuStorage, CustomOp2, DType, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
@@ -67,6 +68,15 @@ struct Step<'a, T> {
     b: &'a [T],
 }
 
+impl<T: Value> Step<'_, T> {
+    /// The warp's taps of row `i` into `row`.
+    #[inline(always)]
+    fn taps(&self, d: Dims, row: &mut Row<T>, i: usize) {
+        let (hw, r) = (d.hw(), i * d.w..(i + 1) * d.w);
+        row.taps(i, &self.a[r.clone()], &self.b[r.clone()], &self.a[hw + r.start..], &self.b[hw + r.start..]);
+    }
+}
+
 /// One L1 term: `|D(src, step) − target|` over all channels and pixels.
 #[derive(Clone, Copy)]
 struct Term<'a, T> {
@@ -81,12 +91,11 @@ fn l1_of_warp<T: Value>(d: Dims, term: Term<'_, T>, mut out: Option<&mut [T]>) -
         #[inline(always)]
         || {
             let Term { src, step, target } = term;
-            let (hw, w) = (d.hw(), d.w);
+            let (hw, w, mut sum) = (d.hw(), d.w, 0f64);
             let mut row = Row::new(d.h, d.w);
-            let mut sum = 0f64;
             for i in 0..d.h {
                 let r = i * w..(i + 1) * w;
-                row.taps(i, &step.a[r.clone()], &step.b[r.clone()], &step.a[hw + r.start..], &step.b[hw + r.start..]);
+                step.taps(d, &mut row, i);
                 for ch in 0..d.c {
                     row.sample(&src[ch * hw..(ch + 1) * hw]);
                     sum += row.l1(&target[ch * hw + r.start..]);
@@ -113,7 +122,7 @@ fn warp_adjoint<T: Value>(d: Dims, term: Term<'_, T>, scale: T, extra: Option<&[
             let mut row = Row::new(d.h, d.w);
             for i in 0..d.h {
                 let r = i * w..(i + 1) * w;
-                row.taps(i, &step.a[r.clone()], &step.b[r.clone()], &step.a[hw + r.start..], &step.b[hw + r.start..]);
+                step.taps(d, &mut row, i);
                 row.clear_gradient();
                 for ch in 0..d.c {
                     let plane = ch * hw..(ch + 1) * hw;
