@@ -51,23 +51,59 @@ pub(crate) struct Tap<T> {
     pub inside_y: bool,
 }
 
+/// An `f32` or `f64` the warps run on, with the two conversions the taps need as plain casts
+/// (`num_traits`' checked ones are branches the compiler cannot vectorise).
+pub(crate) trait Sample: Float + Send + Sync {
+    /// Truncation of a non-negative value (the floor, after the clamp to the image).
+    fn index(self) -> usize;
+    fn of(i: usize) -> Self;
+}
+
+impl Sample for f32 {
+    #[inline(always)]
+    fn index(self) -> usize {
+        self as usize
+    }
+    #[inline(always)]
+    fn of(i: usize) -> Self {
+        // Through u32 (exact for any image index): a conversion the compiler vectorises, where
+        // u64 → f32 has no vector instruction.
+        i as u32 as f32
+    }
+}
+
+impl Sample for f64 {
+    #[inline(always)]
+    fn index(self) -> usize {
+        self as usize
+    }
+    #[inline(always)]
+    fn of(i: usize) -> Self {
+        f64::from(i as u32)
+    }
+}
+
 /// The tap of pixel `(i, j)` of an `h × w` image displaced by `(ux, uy)`.
-pub(crate) fn tap<T: Float>(h: usize, w: usize, i: usize, j: usize, ux: T, uy: T) -> Tap<T> {
-    let d = Dims { bi: 1, bf: 1, b: 1, c: 1, h, w };
-    let (wmax, hmax) = (T::from(d.w - 1).unwrap_or(T::zero()), T::from(d.h - 1).unwrap_or(T::zero()));
-    let rx = T::from(j).unwrap_or(T::zero()) + ux;
-    let ry = T::from(i).unwrap_or(T::zero()) + uy;
+#[inline(always)]
+pub(crate) fn tap<T: Sample>(h: usize, w: usize, i: usize, j: usize, ux: T, uy: T) -> Tap<T> {
+    let (wmax, hmax) = (T::of(w - 1), T::of(h - 1));
+    let rx = T::of(j) + ux;
+    let ry = T::of(i) + uy;
     let px = rx.max(T::zero()).min(wmax);
     let py = ry.max(T::zero()).min(hmax);
     // Non-negative after the clamp, so truncation is the floor (and much cheaper than `floor`,
     // a libm call on the baseline x86-64 target).
-    let (xi, yi) = (px.to_usize().unwrap_or(0).min(d.w - 2), py.to_usize().unwrap_or(0).min(d.h - 2));
-    let (x0, y0) = (T::from(xi).unwrap_or(T::zero()), T::from(yi).unwrap_or(T::zero()));
-    let q = yi * d.w + xi;
-    Tap { q, wx: px - x0, wy: py - y0, inside_x: rx >= T::zero() && rx <= wmax, inside_y: ry >= T::zero() && ry <= hmax }
+    let (xi, yi) = (px.index().min(w - 2), py.index().min(h - 2));
+    Tap {
+        q: yi * w + xi,
+        wx: px - T::of(xi),
+        wy: py - T::of(yi),
+        inside_x: rx >= T::zero() && rx <= wmax,
+        inside_y: ry >= T::zero() && ry <= hmax,
+    }
 }
 
-fn forward<T: Float>(d: Dims, img: &[T], field: &[T]) -> Vec<T> {
+fn forward<T: Sample>(d: Dims, img: &[T], field: &[T]) -> Vec<T> {
     let hw = d.h * d.w;
     let mut out = vec![T::zero(); d.b * d.c * hw];
     for b in 0..d.b {
@@ -91,7 +127,7 @@ fn forward<T: Float>(d: Dims, img: &[T], field: &[T]) -> Vec<T> {
 }
 
 /// Gradients with respect to the image and the field, summed over broadcast batches.
-fn backward<T: Float>(d: Dims, img: &[T], field: &[T], grad: &[T]) -> (Vec<T>, Vec<T>) {
+fn backward<T: Sample>(d: Dims, img: &[T], field: &[T], grad: &[T]) -> (Vec<T>, Vec<T>) {
     let hw = d.h * d.w;
     let mut g_img = vec![T::zero(); d.bi * d.c * hw];
     let mut g_field = vec![T::zero(); d.bf * 2 * hw];

@@ -13,7 +13,8 @@
 use candle_core::{CpuStorage, CustomOp2, DType, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::warp_rows::{Row, Value};
+use super::warp_rows::Row;
+use crate::model::warp_op::Sample;
 use crate::model::{cpu_slice, with_f32};
 
 /// The three terms `[pairwise, summed, composed]` of the warp loss of `frames` `(n, C, H, W)`
@@ -68,7 +69,7 @@ struct Step<'a, T> {
     b: &'a [T],
 }
 
-impl<T: Value> Step<'_, T> {
+impl<T: Sample> Step<'_, T> {
     /// The warp's taps of row `i` into `row`.
     #[inline(always)]
     fn taps(&self, d: Dims, row: &mut Row<T>, i: usize) {
@@ -86,7 +87,7 @@ struct Term<'a, T> {
 }
 
 /// The term's sum; the warped image goes to `out` when given.
-fn l1_of_warp<T: Value>(d: Dims, term: Term<'_, T>, mut out: Option<&mut [T]>) -> f64 {
+fn l1_of_warp<T: Sample>(d: Dims, term: Term<'_, T>, mut out: Option<&mut [T]>) -> f64 {
     crate::simd::wide(
         #[inline(always)]
         || {
@@ -113,7 +114,7 @@ fn l1_of_warp<T: Value>(d: Dims, term: Term<'_, T>, mut out: Option<&mut [T]>) -
 /// into `g` (2 × HW), where `adj` is `scale · sign(D − target)` (the term's L1 derivative)
 /// plus `extra` (when given). With `back`, also accumulates the gradient with respect to `src`
 /// (the transposed warp of that adjoint) into it.
-fn warp_adjoint<T: Value>(d: Dims, term: Term<'_, T>, scale: T, extra: Option<&[T]>, g: &mut [T], mut back: Option<&mut [T]>) {
+fn warp_adjoint<T: Sample>(d: Dims, term: Term<'_, T>, scale: T, extra: Option<&[T]>, g: &mut [T], mut back: Option<&mut [T]>) {
     crate::simd::wide(
         #[inline(always)]
         || {
@@ -139,7 +140,7 @@ fn warp_adjoint<T: Value>(d: Dims, term: Term<'_, T>, scale: T, extra: Option<&[
 }
 
 /// The composed chain g₀ = f₀, gᵢ₊₁ = D(gᵢ, xᵢ₊₁ − xᵢ): returns g₁ … gₙ₋₁ back to back and Σ|gᵢ₊₁ − fᵢ₊₁|.
-fn chain<T: Value>(d: Dims, frames: &[T], fields: &[T]) -> (Vec<T>, f64) {
+fn chain<T: Sample>(d: Dims, frames: &[T], fields: &[T]) -> (Vec<T>, f64) {
     let (img, fld) = (d.c * d.hw(), 2 * d.hw());
     let mut gs = vec![T::zero(); (d.n - 1) * img];
     let mut sum = 0.0;
@@ -152,7 +153,7 @@ fn chain<T: Value>(d: Dims, frames: &[T], fields: &[T]) -> (Vec<T>, f64) {
     (gs, sum)
 }
 
-fn forward<T: Value>(d: Dims, frames: &[T], fields: &[T]) -> ([f64; 3], Vec<T>) {
+fn forward<T: Sample>(d: Dims, frames: &[T], fields: &[T]) -> ([f64; 3], Vec<T>) {
     let (img, fld) = (d.c * d.hw(), 2 * d.hw());
     let field = |i: usize| &fields[i * fld..][..fld];
     let frame = |i: usize| &frames[i * img..][..img];
@@ -175,7 +176,7 @@ fn forward<T: Value>(d: Dims, frames: &[T], fields: &[T]) -> ([f64; 3], Vec<T>) 
 
 /// The gradient with respect to the fields of `gp·pairwise + gs·summed + gc·composed`;
 /// `kept`: the composed chain's frames from the forward pass, if kept.
-fn backward<T: Value>(d: Dims, frames: &[T], fields: &[T], grad: [T; 3], kept: Option<&[T]>) -> Vec<T> {
+fn backward<T: Sample>(d: Dims, frames: &[T], fields: &[T], grad: [T; 3], kept: Option<&[T]>) -> Vec<T> {
     let (img, fld) = (d.c * d.hw(), 2 * d.hw());
     let count = T::from(d.count()).unwrap_or(T::one());
     let [gp, gs, gc] = grad.map(|g| g / count);

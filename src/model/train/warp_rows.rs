@@ -5,47 +5,16 @@
 //! the term's derivative. A pixel at a time, the tap's clamps, truncations and bounds checks
 //! sat between every load, and nothing ran in parallel lanes.
 //!
-//! Same arithmetic as [`crate::model::warp_op::tap`] and the per-pixel loops it replaces: the
-//! warped values and the gradients are identical bit for bit; the L1 sums add the same terms
-//! in another order (four partial sums a row).
+//! The taps are [`crate::model::warp_op::tap`]'s, and the rest is the arithmetic of the
+//! per-pixel loops these replace: the warped values and the gradients are identical bit for
+//! bit; the L1 sums add the same terms in another order (four partial sums a row).
 
-use num_traits::Float;
-
-/// An `f32` or `f64` the kernels run on.
-pub(super) trait Value: Float + Send + Sync {
-    /// Truncation of a non-negative value (the floor, after the clamp to the image).
-    fn index(self) -> usize;
-    fn of(i: usize) -> Self;
-}
-
-impl Value for f32 {
-    #[inline(always)]
-    fn index(self) -> usize {
-        self as usize
-    }
-    #[inline(always)]
-    fn of(i: usize) -> Self {
-        i as f32
-    }
-}
-
-impl Value for f64 {
-    #[inline(always)]
-    fn index(self) -> usize {
-        self as usize
-    }
-    #[inline(always)]
-    fn of(i: usize) -> Self {
-        i as f64
-    }
-}
+use crate::model::warp_op::{tap, Sample};
 
 /// The taps of one row of the warp, and the row's scratch (reused from row to row).
 pub(super) struct Row<T> {
     h: usize,
     w: usize,
-    /// Column index as a value, `0 … w − 1`.
-    col: Vec<T>,
     /// Top-left source index `yi·w + xi` of each pixel's 2 × 2 samples.
     q: Vec<usize>,
     wx: Vec<T>,
@@ -58,14 +27,13 @@ pub(super) struct Row<T> {
     pub(super) gy: Vec<T>,
 }
 
-impl<T: Value> Row<T> {
+impl<T: Sample> Row<T> {
     /// Scratch for rows of `w` pixels of an `h × w` image (`h, w ≥ 2`).
     pub(super) fn new(h: usize, w: usize) -> Self {
         let z = vec![T::zero(); w];
         Self {
             h,
             w,
-            col: (0..w).map(T::of).collect(),
             q: vec![0; w],
             wx: z.clone(),
             wy: z.clone(),
@@ -81,20 +49,14 @@ impl<T: Value> Row<T> {
     #[inline(always)]
     pub(super) fn taps(&mut self, i: usize, ax: &[T], bx: &[T], ay: &[T], by: &[T]) {
         let (w, h) = (self.w, self.h);
-        let (wmax, hmax) = (T::of(w - 1), T::of(h - 1));
-        let ry0 = T::of(i);
         let (ax, bx, ay, by) = (&ax[..w], &bx[..w], &ay[..w], &by[..w]);
         for j in 0..w {
-            let rx = self.col[j] + (ax[j] - bx[j]);
-            let ry = ry0 + (ay[j] - by[j]);
-            let px = rx.max(T::zero()).min(wmax);
-            let py = ry.max(T::zero()).min(hmax);
-            let (xi, yi) = (px.index().min(w - 2), py.index().min(h - 2));
-            self.q[j] = yi * w + xi;
-            self.wx[j] = px - T::of(xi);
-            self.wy[j] = py - T::of(yi);
-            self.inside_x[j] = rx >= T::zero() && rx <= wmax;
-            self.inside_y[j] = ry >= T::zero() && ry <= hmax;
+            let t = tap(h, w, i, j, ax[j] - bx[j], ay[j] - by[j]);
+            self.q[j] = t.q;
+            self.wx[j] = t.wx;
+            self.wy[j] = t.wy;
+            self.inside_x[j] = t.inside_x;
+            self.inside_y[j] = t.inside_y;
         }
     }
 
@@ -199,7 +161,6 @@ impl<T: Value> Row<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::warp_op::tap;
 
     /// A field pushing samples past every border, and NaN at one pixel.
     fn case(h: usize, w: usize) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
