@@ -140,7 +140,7 @@ impl Template {
         let (ox, oy) = (self.x0 as f32 + u.0, self.y0 as f32 + u.1);
         let inside = |o: f32, n: usize| o >= 0.0 && o + ((ps - 1) as f32) < (n - 1) as f32;
         let mut acc = [[0f32; L]; 4];
-        let mut add = |k: usize, r: f32, gx: f32, gy: f32| {
+        let add = |acc: &mut [[f32; L]; 4], k: usize, r: f32, gx: f32, gy: f32| {
             acc[0][k] += r;
             acc[1][k] += r * r;
             acc[2][k] += gx * r;
@@ -156,18 +156,28 @@ impl Template {
                 let bottom = &s.data[(fy + y + 1) * w + fx..(fy + y + 1) * w + fx + ps + 1];
                 let row = y * ps..(y + 1) * ps;
                 let (want, gx, gy) = (&self.values[row.clone()], &self.gx[row.clone()], &self.gy[row]);
-                // Lanes of L independent sums, so that the loop vectorises without reassociation.
+                // Lanes of L independent sums, so that the loop vectorises without reassociation,
+                // over fixed-size chunks, so that no bounds check sits between the lanes.
                 let full = ps / L * L;
                 for x0 in (0..full).step_by(L) {
+                    let (Ok(t), Ok(b)) = (chunk::<{ L + 1 }>(top, x0), chunk::<{ L + 1 }>(bottom, x0)) else {
+                        unreachable!("chunks of L + 1 samples")
+                    };
+                    let (Ok(want), Ok(gx), Ok(gy)) = (chunk::<L>(want, x0), chunk::<L>(gx, x0), chunk::<L>(gy, x0)) else {
+                        unreachable!("chunks of L values")
+                    };
+                    let r: [f32; L] = std::array::from_fn(|k| w00 * t[k] + w01 * t[k + 1] + w10 * b[k] + w11 * b[k + 1] - want[k]);
+                    let [s, s2, sx, sy] = &mut acc;
                     for k in 0..L {
-                        let x = x0 + k;
-                        let r = w00 * top[x] + w01 * top[x + 1] + w10 * bottom[x] + w11 * bottom[x + 1] - want[x];
-                        add(k, r, gx[x], gy[x]);
+                        s[k] += r[k];
+                        s2[k] += r[k] * r[k];
+                        sx[k] += gx[k] * r[k];
+                        sy[k] += gy[k] * r[k];
                     }
                 }
                 for x in full..ps {
                     let r = w00 * top[x] + w01 * top[x + 1] + w10 * bottom[x] + w11 * bottom[x + 1] - want[x];
-                    add(0, r, gx[x], gy[x]);
+                    add(&mut acc, 0, r, gx[x], gy[x]);
                 }
             }
         } else {
@@ -176,7 +186,7 @@ impl Template {
                 let sy = (self.y0 + y) as f32 + u.1;
                 for x in 0..ps {
                     let r = s.sample((self.x0 + x) as f32 + u.0, sy) - self.values[k];
-                    add(0, r, self.gx[k], self.gy[k]);
+                    add(&mut acc, 0, r, self.gx[k], self.gy[k]);
                     k += 1;
                 }
             }
@@ -239,6 +249,12 @@ impl Template {
         }
         best
     }
+}
+
+/// `v[x0..x0 + N]` as an array reference.
+#[inline(always)]
+fn chunk<const N: usize>(v: &[f32], x0: usize) -> Result<&[f32; N], std::array::TryFromSliceError> {
+    <&[f32; N]>::try_from(&v[x0..x0 + N])
 }
 
 /// Patch rows per stripe of the spatial propagation: stripes are searched in parallel and

@@ -9,31 +9,27 @@
 //! zero, and unused entries have zero values and a zero inverse diagonal, so every entry takes
 //! the same branch-free update — bit for bit the arithmetic of the interleaved sweep.
 
-/// One colour's planes, padded.
-#[derive(Default)]
-#[cfg_attr(test, derive(Debug, PartialEq))]
-struct Colour {
-    du: Vec<f32>,
-    dv: Vec<f32>,
-    /// Weights of the edges to the left, right, upper and lower neighbour.
-    wl: Vec<f32>,
-    wr: Vec<f32>,
-    wu: Vec<f32>,
-    wd: Vec<f32>,
-    a12: Vec<f32>,
-    cu: Vec<f32>,
-    cv: Vec<f32>,
-    inv_u: Vec<f32>,
-    inv_v: Vec<f32>,
-}
+/// The planes of one colour, in this order: the increments `du`, `dv`; the weights of the edges
+/// to the left, right, upper and lower neighbour `wl`, `wr`, `wu`, `wd`; `a12`, `cu`, `cv`,
+/// `inv_u`, `inv_v`.
+const PLANES: usize = 11;
+const DU: usize = 0;
+const DV: usize = 1;
 
-/// The frozen system of one fixed-point iteration in colour-packed form.
+/// The frozen system of one fixed-point iteration in colour-packed form: both colours' planes,
+/// padded, in one buffer, [`PLANES`] of colour 0 then [`PLANES`] of colour 1, `plane` values
+/// apart (staggered, see [`super::variational::staggered`]: a half sweep reads thirteen planes
+/// at the same position).
 #[cfg_attr(test, derive(Debug, PartialEq))]
 pub(super) struct Packed {
     w: usize,
     h: usize,
     stride: usize,
-    colours: [Colour; 2],
+    /// Values per plane, `(h + 2) × stride`.
+    size: usize,
+    /// Distance between the starts of consecutive planes.
+    plane: usize,
+    data: Vec<f32>,
 }
 
 /// The interleaved coefficients of the whole image (the reference layout the tests pack).
@@ -52,11 +48,22 @@ impl Packed {
     pub(super) fn new(w: usize, h: usize) -> Self {
         let stride = w.div_ceil(2) + 2;
         let size = (h + 2) * stride;
-        let colour = || {
-            let z = || vec![0f32; size];
-            Colour { du: z(), dv: z(), wl: z(), wr: z(), wu: z(), wd: z(), a12: z(), cu: z(), cv: z(), inv_u: z(), inv_v: z() }
-        };
-        Self { w, h, stride, colours: [colour(), colour()] }
+        let plane = super::variational::staggered(size);
+        Self { w, h, stride, size, plane, data: vec![0f32; 2 * PLANES * plane] }
+    }
+
+    /// Plane `k` of colour `c`.
+    #[inline(always)]
+    fn plane(&self, c: usize, k: usize) -> &[f32] {
+        let start = (c * PLANES + k) * self.plane;
+        &self.data[start..start + self.size]
+    }
+
+    /// Every plane of both colours, mutable: colour 0's [`PLANES`], then colour 1's.
+    fn planes_mut(&mut self) -> [&mut [f32]; 2 * PLANES] {
+        let size = self.size;
+        let mut planes = self.data.chunks_exact_mut(self.plane).map(|p| &mut p[..size]);
+        std::array::from_fn(|_| planes.next().unwrap_or_default())
     }
 
     /// Visits every pixel: `f(colour, packed index, pixel index, x, y)`.
@@ -77,10 +84,7 @@ impl Packed {
     pub(super) fn fill_bands(&mut self, f: &(impl Fn(Band<'_>) + Sync)) {
         let (w, h, stride) = (self.w, self.h, self.stride);
         let body = stride..(h + 1) * stride;
-        let [c0, c1] = &mut self.colours;
-        let ([a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10], [b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10]) = (c0.planes(), c1.planes());
-        let planes =
-            [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10].map(|v| &mut v[body.clone()]);
+        let planes = self.planes_mut().map(|v| &mut v[body.clone()]);
         super::bands::bands(stride, h, planes, &|y0, _, planes| f(Band { w, stride, y0, planes }));
     }
 
@@ -113,31 +117,24 @@ impl Packed {
     /// Writes the increments back to interleaved planes.
     #[inline(always)]
     pub(super) fn store(&self, du: &mut [f32], dv: &mut [f32]) {
+        let ([du0, dv0], [du1, dv1]) = ([self.plane(0, DU), self.plane(0, DV)], [self.plane(1, DU), self.plane(1, DV)]);
         self.each(|c, i, q, _, _| {
-            du[q] = self.colours[c].du[i];
-            dv[q] = self.colours[c].dv[i];
+            let (u, v) = if c == 0 { (du0, dv0) } else { (du1, dv1) };
+            du[q] = u[i];
+            dv[q] = v[i];
         });
     }
 
     /// One red–black sweep: colour 0, then colour 1.
     #[inline(always)]
     pub(super) fn sweep(&mut self, omega: f32) {
+        let (h, stride) = (self.h, self.stride);
         for c in 0..2 {
-            let [first, second] = &mut self.colours;
-            let (me, other) = if c == 0 { (first, &*second) } else { (second, &*first) };
-            half_sweep(me, other, self.h, self.stride, c, omega);
+            let [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10] = self.planes_mut();
+            let (first, second) = ([a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10], [b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10]);
+            let (me, [other_du, other_dv, ..]) = if c == 0 { (first, second) } else { (second, first) };
+            half_sweep(me, (other_du, other_dv), h, stride, c, omega);
         }
-    }
-}
-
-/// Planes per colour.
-const PLANES: usize = 11;
-
-impl Colour {
-    /// Every plane, in the order [`Band::put`] fills them.
-    fn planes(&mut self) -> [&mut Vec<f32>; PLANES] {
-        let Self { du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v } = self;
-        [du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v]
     }
 }
 
@@ -223,15 +220,17 @@ impl Band<'_> {
 /// `dst[k] = plane[start + 2k]`.
 #[inline(always)]
 fn gather(dst: &mut [f32], plane: &[f32], start: usize) {
-    for (k, d) in dst.iter_mut().enumerate() {
-        *d = plane[start + 2 * k];
+    let pairs = plane[start..].chunks(2);
+    assert!(pairs.len() >= dst.len(), "gather: {} values from {} pairs", dst.len(), pairs.len());
+    for (d, pair) in dst.iter_mut().zip(pairs) {
+        *d = pair[0];
     }
 }
 
 /// Updates every entry of colour `c` (`me`) from its neighbours of the other colour, bands of
 /// rows in parallel (the entries of one colour are independent of each other).
-fn half_sweep(me: &mut Colour, other: &Colour, h: usize, stride: usize, c: usize, omega: f32) {
-    let Colour { du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v } = me;
+fn half_sweep(me: [&mut [f32]; PLANES], (ou, ov): (&[f32], &[f32]), h: usize, stride: usize, c: usize, omega: f32) {
+    let [du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v] = me;
     let (wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v) = (&*wl, &*wr, &*wu, &*wd, &*a12, &*cu, &*cv, &*inv_u, &*inv_v);
     let body = stride..(h + 1) * stride;
     super::bands::bands(stride, h, [&mut du[body.clone()], &mut dv[body]], &|y0, y1, [du, dv]| {
@@ -245,7 +244,6 @@ fn half_sweep(me: &mut Colour, other: &Colour, h: usize, stride: usize, c: usize
                     let n = span.len();
                     let (up, down) = (row - stride + 1..row - stride + 1 + n, row + stride + 1..row + stride + 1 + n);
                     let (left, right) = (row + s..row + s + n, row + s + 1..row + s + 1 + n);
-                    let (ou, ov) = (&other.du, &other.dv);
                     let (lu, ru, uu, du_) = (&ou[left.clone()], &ou[right.clone()], &ou[up.clone()], &ou[down.clone()]);
                     let (lv, rv, uv, dv_) = (&ov[left], &ov[right], &ov[up], &ov[down]);
                     let (wl, wr, wu, wd) = (&wl[span.clone()], &wr[span.clone()], &wu[span.clone()], &wd[span.clone()]);
@@ -254,16 +252,65 @@ fn half_sweep(me: &mut Colour, other: &Colour, h: usize, stride: usize, c: usize
                     // This band's planes start at row y0 (padded row y0 + 1).
                     let local = span.start - (y0 + 1) * stride..span.end - (y0 + 1) * stride;
                     let (du, dv) = (&mut du[local.clone()], &mut dv[local]);
-                    for k in 0..n {
-                        let nu = wl[k] * lu[k] + wr[k] * ru[k] + wu[k] * uu[k] + wd[k] * du_[k];
-                        let nv = wl[k] * lv[k] + wr[k] * rv[k] + wu[k] * uv[k] + wd[k] * dv_[k];
-                        let new_u = (cu[k] + nu - a12[k] * dv[k]) * inv_u[k];
-                        du[k] += omega * (new_u - du[k]);
-                        let new_v = (cv[k] + nv - a12[k] * du[k]) * inv_v[k];
-                        dv[k] += omega * (new_v - dv[k]);
-                    }
+                    update_row(
+                        du,
+                        dv,
+                        Neighbours { lu, ru, uu, du: du_, lv, rv, uv, dv: dv_ },
+                        RowCoefficients { wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v },
+                        omega,
+                    );
                 }
             },
         );
     });
+}
+
+/// The other colour's increments around one row's entries of a half sweep (left, right, up,
+/// down), each as long as the row.
+#[derive(Clone, Copy)]
+struct Neighbours<'a> {
+    lu: &'a [f32],
+    ru: &'a [f32],
+    uu: &'a [f32],
+    du: &'a [f32],
+    lv: &'a [f32],
+    rv: &'a [f32],
+    uv: &'a [f32],
+    dv: &'a [f32],
+}
+
+/// One row's coefficients of the frozen system, each as long as the row.
+#[derive(Clone, Copy)]
+struct RowCoefficients<'a> {
+    wl: &'a [f32],
+    wr: &'a [f32],
+    wu: &'a [f32],
+    wd: &'a [f32],
+    a12: &'a [f32],
+    cu: &'a [f32],
+    cv: &'a [f32],
+    inv_u: &'a [f32],
+    inv_v: &'a [f32],
+}
+
+/// The SOR update of one row's entries of a colour. A function of its own so that the
+/// increments it writes are known not to alias anything it reads: inlined into the band's loop,
+/// the compiler could not tell, checked the overlap of every pair of slices at run time and
+/// fell back to a scalar loop for part of the rows.
+#[inline(always)]
+fn update_row(du: &mut [f32], dv: &mut [f32], o: Neighbours<'_>, k: RowCoefficients<'_>, omega: f32) {
+    let n = du.len().min(dv.len());
+    let (du, dv) = (&mut du[..n], &mut dv[..n]);
+    let (lu, ru, uu, du_, lv, rv, uv, dv_) =
+        (&o.lu[..n], &o.ru[..n], &o.uu[..n], &o.du[..n], &o.lv[..n], &o.rv[..n], &o.uv[..n], &o.dv[..n]);
+    let (wl, wr, wu, wd, a12) = (&k.wl[..n], &k.wr[..n], &k.wu[..n], &k.wd[..n], &k.a12[..n]);
+    let (cu, cv, inv_u, inv_v) = (&k.cu[..n], &k.cv[..n], &k.inv_u[..n], &k.inv_v[..n]);
+    for k in 0..n {
+        let nu = wl[k] * lu[k] + wr[k] * ru[k] + wu[k] * uu[k] + wd[k] * du_[k];
+        let nv = wl[k] * lv[k] + wr[k] * rv[k] + wu[k] * uv[k] + wd[k] * dv_[k];
+        let new_u = (cu[k] + nu - a12[k] * dv[k]) * inv_u[k];
+        du[k] += omega * (new_u - du[k]);
+        let new_v = (cv[k] + nv - a12[k] * du[k]) * inv_v[k];
+        dv[k] += omega * (new_v - dv[k]);
+    }
 }

@@ -51,15 +51,20 @@ fn tensors(t: &Plane, s: &Plane, f: &Field) -> (Soa, Soa) {
     // The source warped by the flow, and whether each pixel's sample lies inside it (1 or 0).
     let (mut warped, mut valid) = (vec![0f32; n], vec![0f32; n]);
     bands(w, h, [&mut warped[..], &mut valid[..]], &|y0, y1, [warped, valid]| {
-        for y in y0..y1 {
-            for x in 0..w {
-                let (q, i) = (y * w + x, (y - y0) * w + x);
-                let (sx, sy) = (x as f32 + f.u[q], y as f32 + f.v[q]);
-                warped[i] = s.sample(sx, sy);
-                let inside = (0.0..=(w - 1) as f32).contains(&sx) && (0.0..=(h - 1) as f32).contains(&sy);
-                valid[i] = if inside { 1.0 } else { 0.0 };
-            }
-        }
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                for y in y0..y1 {
+                    for x in 0..w {
+                        let (q, i) = (y * w + x, (y - y0) * w + x);
+                        let (sx, sy) = (x as f32 + f.u[q], y as f32 + f.v[q]);
+                        warped[i] = s.sample(sx, sy);
+                        let inside = (0.0..=(w - 1) as f32).contains(&sx) && (0.0..=(h - 1) as f32).contains(&sy);
+                        valid[i] = if inside { 1.0 } else { 0.0 };
+                    }
+                }
+            },
+        );
     });
     let warped = Plane { w, h, data: warped };
     let (wx, wy) = warped.gradients();
@@ -67,35 +72,48 @@ fn tensors(t: &Plane, s: &Plane, f: &Field) -> (Soa, Soa) {
     let ((wxx, wxy), wyy) = (wx.gradients(), wy.dy());
     let ((txx, txy), tyy) = (tx.gradients(), ty.dy());
     let zeta2 = ZETA * ZETA;
-    let mut jd: [Vec<f32>; 6] = std::array::from_fn(|_| vec![0f32; n]);
-    let mut jg: [Vec<f32>; 6] = std::array::from_fn(|_| vec![0f32; n]);
-    let [d0, d1, d2, d3, d4, d5] = &mut jd;
-    let [g0, g1, g2, g3, g4, g5] = &mut jg;
-    let planes = [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5].map(|p| &mut p[..]);
+    let (mut jd, mut jg) = (Soa::zeros(n), Soa::zeros(n));
+    let ([d0, d1, d2, d3, d4, d5], [g0, g1, g2, g3, g4, g5]) = (jd.planes_mut(), jg.planes_mut());
+    let planes = [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5];
     bands(w, h, planes, &|y0, y1, [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5]| {
-        for (i, &inside) in valid[y0 * w..y1 * w].iter().enumerate() {
-            if inside == 0.0 {
-                continue;
-            }
-            let q = y0 * w + i;
-            let avg = |a: &Plane, b: &Plane| 0.5 * (a.data[q] + b.data[q]);
-            let (ix, iy, iz) = (avg(&wx, &tx), avg(&wy, &ty), warped.data[q] - t.data[q]);
-            let (ixx, ixy, iyy) = (avg(&wxx, &txx), avg(&wxy, &txy), avg(&wyy, &tyy));
-            let (ixz, iyz) = (wx.data[q] - tx.data[q], wy.data[q] - ty.data[q]);
-            let nd = 1.0 / (ix * ix + iy * iy + zeta2);
-            (d0[i], d1[i], d2[i]) = (nd * ix * ix, nd * ix * iy, nd * iy * iy);
-            (d3[i], d4[i], d5[i]) = (nd * ix * iz, nd * iy * iz, nd * iz * iz);
-            let nx = 1.0 / (ixx * ixx + ixy * ixy + zeta2);
-            let ny = 1.0 / (ixy * ixy + iyy * iyy + zeta2);
-            g0[i] = nx * ixx * ixx + ny * ixy * ixy;
-            g1[i] = nx * ixx * ixy + ny * ixy * iyy;
-            g2[i] = nx * ixy * ixy + ny * iyy * iyy;
-            g3[i] = nx * ixx * ixz + ny * ixy * iyz;
-            g4[i] = nx * ixy * ixz + ny * iyy * iyz;
-            g5[i] = nx * ixz * ixz + ny * iyz * iyz;
+        let band = y0 * w..y1 * w;
+        let n = band.len();
+        fn rows(p: &Plane, band: std::ops::Range<usize>) -> &[f32] {
+            &p.data[band]
         }
+        let at = |p| &rows(p, band.clone())[..n];
+        let (valid, warped, target) = (&valid[band.clone()][..n], at(&warped), at(t));
+        let (wx, wy, tx, ty) = (at(&wx), at(&wy), at(&tx), at(&ty));
+        let (wxx, wxy, wyy, txx, txy, tyy) = (at(&wxx), at(&wxy), at(&wyy), at(&txx), at(&txy), at(&tyy));
+        let out = [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5].map(|p| &mut p[..n]);
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                let [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5] = out;
+                for i in 0..n {
+                    // Branch-free (so that the loop vectorises): pixels whose sample fell
+                    // outside the source keep zero tensors.
+                    let keep = |v: f32| if valid[i] == 0.0 { 0.0 } else { v };
+                    let avg = |a: &[f32], b: &[f32]| 0.5 * (a[i] + b[i]);
+                    let (ix, iy, iz) = (avg(wx, tx), avg(wy, ty), warped[i] - target[i]);
+                    let (ixx, ixy, iyy) = (avg(wxx, txx), avg(wxy, txy), avg(wyy, tyy));
+                    let (ixz, iyz) = (wx[i] - tx[i], wy[i] - ty[i]);
+                    let nd = 1.0 / (ix * ix + iy * iy + zeta2);
+                    (d0[i], d1[i], d2[i]) = (keep(nd * ix * ix), keep(nd * ix * iy), keep(nd * iy * iy));
+                    (d3[i], d4[i], d5[i]) = (keep(nd * ix * iz), keep(nd * iy * iz), keep(nd * iz * iz));
+                    let nx = 1.0 / (ixx * ixx + ixy * ixy + zeta2);
+                    let ny = 1.0 / (ixy * ixy + iyy * iyy + zeta2);
+                    g0[i] = keep(nx * ixx * ixx + ny * ixy * ixy);
+                    g1[i] = keep(nx * ixx * ixy + ny * ixy * iyy);
+                    g2[i] = keep(nx * ixy * ixy + ny * iyy * iyy);
+                    g3[i] = keep(nx * ixx * ixz + ny * ixy * iyz);
+                    g4[i] = keep(nx * ixy * ixz + ny * iyy * iyz);
+                    g5[i] = keep(nx * ixz * ixz + ny * iyz * iyz);
+                }
+            },
+        );
     });
-    (Soa(jd), Soa(jg))
+    (jd, jg)
 }
 
 /// Refines `f` in place by `p.variational_iterations` fixed-point iterations of
@@ -133,13 +151,51 @@ fn refine_wide(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
 }
 
 /// Motion tensors as six planes (structure of arrays), so that the per-pixel loops vectorise.
-struct Soa([Vec<f32>; 6]);
+/// The planes share one buffer, each starting 64 bytes further into a 4 KiB page than the one
+/// before: planes of a power-of-two size allocated one by one start at the same offset in a page,
+/// so that the loops reading all six at once (and the other planes beside them) map every load of
+/// a pixel to the same few cache sets and evict each other.
+struct Soa {
+    n: usize,
+    stride: usize,
+    data: Vec<f32>,
+}
 
 impl Soa {
+    fn zeros(n: usize) -> Self {
+        let stride = staggered(n);
+        Self { n, stride, data: vec![0f32; 6 * stride] }
+    }
+
+    /// Plane `k` (0..6).
+    #[inline(always)]
+    fn plane(&self, k: usize) -> &[f32] {
+        &self.data[k * self.stride..k * self.stride + self.n]
+    }
+
+    fn planes_mut(&mut self) -> [&mut [f32]; 6] {
+        let n = self.n;
+        let mut planes = self.data.chunks_exact_mut(self.stride).map(|p| &mut p[..n]);
+        std::array::from_fn(|_| planes.next().unwrap_or_default())
+    }
+
     #[cfg(test)]
     fn from(j: &[Tensor]) -> Self {
-        Self(std::array::from_fn(|k| j.iter().map(|t| t[k]).collect()))
+        let mut soa = Self::zeros(j.len());
+        for (k, plane) in soa.planes_mut().into_iter().enumerate() {
+            for (v, t) in plane.iter_mut().zip(j) {
+                *v = t[k];
+            }
+        }
+        soa
     }
+}
+
+/// The distance between planes of `n` values packed in one buffer: `n` rounded up to a page
+/// (1024 values) and a cache line more, so that consecutive planes start a cache line apart
+/// modulo a page.
+pub(super) fn staggered(n: usize) -> usize {
+    n.next_multiple_of(1024) + 16
 }
 
 /// The edge weights one fixed-point iteration freezes first (the rest of the frozen system
@@ -263,9 +319,8 @@ fn freeze_row(c: &Current<'_>, y: usize, (eh, ev): (&[f32], &[f32]), s: &mut Row
     let (du, dv) = (&c.du[q0..q1], &c.dv[q0..q1]);
     let RowScratch { wd, wg, sw, su, sv, a12, cu, cv, inv_u, inv_v } = s;
     for (out, j, k) in [(&mut *wd, jd, p.delta), (&mut *wg, jg, p.gamma)] {
-        let [j0, j1, j2, j3, j4, j5] = &j.0;
-        let (j0, j1, j2) = (&j0[q0..q1], &j1[q0..q1], &j2[q0..q1]);
-        let (j3, j4, j5) = (&j3[q0..q1], &j4[q0..q1], &j5[q0..q1]);
+        let (j0, j1, j2) = (&j.plane(0)[q0..q1], &j.plane(1)[q0..q1], &j.plane(2)[q0..q1]);
+        let (j3, j4, j5) = (&j.plane(3)[q0..q1], &j.plane(4)[q0..q1], &j.plane(5)[q0..q1]);
         for i in 0..w {
             let (a, b) = (du[i], dv[i]);
             let e = j0[i] * a * a + 2.0 * j1[i] * a * b + j2[i] * b * b + 2.0 * (j3[i] * a + j4[i] * b) + j5[i];
@@ -274,7 +329,7 @@ fn freeze_row(c: &Current<'_>, y: usize, (eh, ev): (&[f32], &[f32]), s: &mut Row
     }
     // Neighbour sums: each edge weight times the neighbour's offset difference (zero weights
     // past the borders, where the neighbour index is the pixel itself).
-    for x in 0..w {
+    let at = |x: usize, sw: &mut [f32], su: &mut [f32], sv: &mut [f32]| {
         let q = q0 + x;
         let (r, o) = (if x + 1 < w { q + 1 } else { q }, if y + 1 < h { q + w } else { q });
         let (l, up) = (if x > 0 { q - 1 } else { q }, if y > 0 { q - w } else { q });
@@ -282,10 +337,29 @@ fn freeze_row(c: &Current<'_>, y: usize, (eh, ev): (&[f32], &[f32]), s: &mut Row
         sw[x] = eh[q] + ev[q] + el + eu;
         su[x] = eh[q] * (fu[r] - fu[q]) + ev[q] * (fu[o] - fu[q]) + el * (fu[l] - fu[q]) + eu * (fu[up] - fu[q]);
         sv[x] = eh[q] * (fv[r] - fv[q]) + ev[q] * (fv[o] - fv[q]) + el * (fv[l] - fv[q]) + eu * (fv[up] - fv[q]);
+    };
+    if y == 0 || y + 1 == h || w < 3 {
+        (0..w).for_each(|x| at(x, sw, su, sv));
+    } else {
+        // Inside the image the same sums over shifted rows, with no branch (so they vectorise).
+        at(0, sw, su, sv);
+        at(w - 1, sw, su, sv);
+        let inner = q0 + 1..q1 - 1;
+        let n = inner.len();
+        let k = inner.start;
+        let (e, el, ed, eu) = (span(eh, k, n), span(eh, k - 1, n), span(ev, k, n), span(ev, k - w, n));
+        let (sw, su, sv) = (&mut sw[1..w - 1][..n], &mut su[1..w - 1][..n], &mut sv[1..w - 1][..n]);
+        let neighbours = |f| [span(f, k, n), span(f, k + 1, n), span(f, k + w, n), span(f, k - 1, n), span(f, k - w, n)];
+        let ([u, ur, uo, ul, uu], [v, vr, vo, vl, vu]) = (neighbours(fu), neighbours(fv));
+        for i in 0..n {
+            sw[i] = e[i] + ed[i] + el[i] + eu[i];
+            su[i] = e[i] * (ur[i] - u[i]) + ed[i] * (uo[i] - u[i]) + el[i] * (ul[i] - u[i]) + eu[i] * (uu[i] - u[i]);
+            sv[i] = e[i] * (vr[i] - v[i]) + ed[i] * (vo[i] - v[i]) + el[i] * (vl[i] - v[i]) + eu[i] * (vu[i] - v[i]);
+        }
     }
-    let (d, g) = (&jd.0, &jg.0);
-    let (d0, d1, d2, d3, d4) = (&d[0][q0..q1], &d[1][q0..q1], &d[2][q0..q1], &d[3][q0..q1], &d[4][q0..q1]);
-    let (g0, g1, g2, g3, g4) = (&g[0][q0..q1], &g[1][q0..q1], &g[2][q0..q1], &g[3][q0..q1], &g[4][q0..q1]);
+    let (d, g) = (|k: usize| &jd.plane(k)[q0..q1], |k: usize| &jg.plane(k)[q0..q1]);
+    let (d0, d1, d2, d3, d4) = (d(0), d(1), d(2), d(3), d(4));
+    let (g0, g1, g2, g3, g4) = (g(0), g(1), g(2), g(3), g(4));
     for i in 0..w {
         a12[i] = wd[i] * d1[i] + wg[i] * g1[i];
         cu[i] = su[i] - (wd[i] * d3[i] + wg[i] * g3[i]);
@@ -295,93 +369,10 @@ fn freeze_row(c: &Current<'_>, y: usize, (eh, ev): (&[f32], &[f32]), s: &mut Row
     }
 }
 
-/// The linear system of one fixed-point iteration:
-/// `du = inv_u · (cu + Σ_n s_n du_n − a12 dv)` and likewise for `dv`; its interleaved
-/// red–black sweep is the reference for the colour-packed one ([`super::sor`]).
-#[cfg(test)]
-struct System<'a> {
-    w: usize,
-    h: usize,
-    eh: &'a [f32],
-    ev: &'a [f32],
-    a12: &'a [f32],
-    cu: &'a [f32],
-    cv: &'a [f32],
-    inv_u: &'a [f32],
-    inv_v: &'a [f32],
-}
-
-#[cfg(test)]
-impl System<'_> {
-    /// Updates pixel `q` given the weighted sums of its neighbours' increments.
-    #[inline(always)]
-    fn update(&self, q: usize, nu: f32, nv: f32, du: &mut [f32], dv: &mut [f32], omega: f32) {
-        let new_u = (self.cu[q] + nu - self.a12[q] * dv[q]) * self.inv_u[q];
-        du[q] += omega * (new_u - du[q]);
-        let new_v = (self.cv[q] + nv - self.a12[q] * du[q]) * self.inv_v[q];
-        dv[q] += omega * (new_v - dv[q]);
-    }
-
-    /// One in-place red–black Gauss–Seidel sweep with over-relaxation `omega`: first the pixels
-    /// with x + y even, then the odd ones. A pixel's four neighbours all have the other colour,
-    /// so the updates within a colour are independent: no chain of dependent updates along a
-    /// row (a raster sweep waits for each left neighbour), which the CPU can overlap. Interior
-    /// pixels take a branch-free path, border pixels check their neighbours.
-    fn sweep(&self, du: &mut [f32], dv: &mut [f32], omega: f32) {
-        for colour in 0..2 {
-            self.sweep_colour(du, dv, omega, colour);
-        }
-    }
-
-    /// The half sweep over the pixels with (x + y) % 2 == `colour`.
-    fn sweep_colour(&self, du: &mut [f32], dv: &mut [f32], omega: f32, colour: usize) {
-        let (w, h, eh, ev) = (self.w, self.h, self.eh, self.ev);
-        let border = |q: usize, x: usize, y: usize, du: &mut [f32], dv: &mut [f32]| {
-            let (mut nu, mut nv) = (0f32, 0f32);
-            let mut add = |o: usize, s: f32| {
-                nu += s * du[o];
-                nv += s * dv[o];
-            };
-            if x > 0 {
-                add(q - 1, eh[q - 1]);
-            }
-            if x + 1 < w {
-                add(q + 1, eh[q]);
-            }
-            if y > 0 {
-                add(q - w, ev[q - w]);
-            }
-            if y + 1 < h {
-                add(q + w, ev[q]);
-            }
-            self.update(q, nu, nv, du, dv, omega);
-        };
-        for y in 0..h {
-            let row = y * w;
-            // The first x of this row with the colour.
-            let first = (colour + y) % 2;
-            if y == 0 || y + 1 == h || w < 3 {
-                for x in (first..w).step_by(2) {
-                    border(row + x, x, y, du, dv);
-                }
-                continue;
-            }
-            if first == 0 {
-                border(row, 0, y, du, dv);
-            }
-            let start = if first == 0 { 2 } else { 1 };
-            for x in (start..w - 1).step_by(2) {
-                let q = row + x;
-                let (l, r, u, d) = (eh[q - 1], eh[q], ev[q - w], ev[q]);
-                let nu = l * du[q - 1] + r * du[q + 1] + u * du[q - w] + d * du[q + w];
-                let nv = l * dv[q - 1] + r * dv[q + 1] + u * dv[q - w] + d * dv[q + w];
-                self.update(q, nu, nv, du, dv, omega);
-            }
-            if (w - 1) % 2 == first {
-                border(row + w - 1, w - 1, y, du, dv);
-            }
-        }
-    }
+/// `v[start..start + n]`.
+#[inline(always)]
+fn span(v: &[f32], start: usize, n: usize) -> &[f32] {
+    &v[start..start + n]
 }
 
 #[cfg(test)]

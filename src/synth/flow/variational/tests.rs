@@ -1,5 +1,92 @@
 use super::*;
 
+/// The linear system of one fixed-point iteration:
+/// `du = inv_u · (cu + Σ_n s_n du_n − a12 dv)` and likewise for `dv`; its interleaved
+/// red–black sweep is the reference for the colour-packed one (`flow::sor`).
+struct System<'a> {
+    w: usize,
+    h: usize,
+    eh: &'a [f32],
+    ev: &'a [f32],
+    a12: &'a [f32],
+    cu: &'a [f32],
+    cv: &'a [f32],
+    inv_u: &'a [f32],
+    inv_v: &'a [f32],
+}
+
+impl System<'_> {
+    /// Updates pixel `q` given the weighted sums of its neighbours' increments.
+    #[inline(always)]
+    fn update(&self, q: usize, nu: f32, nv: f32, du: &mut [f32], dv: &mut [f32], omega: f32) {
+        let new_u = (self.cu[q] + nu - self.a12[q] * dv[q]) * self.inv_u[q];
+        du[q] += omega * (new_u - du[q]);
+        let new_v = (self.cv[q] + nv - self.a12[q] * du[q]) * self.inv_v[q];
+        dv[q] += omega * (new_v - dv[q]);
+    }
+
+    /// One in-place red–black Gauss–Seidel sweep with over-relaxation `omega`: first the pixels
+    /// with x + y even, then the odd ones. A pixel's four neighbours all have the other colour,
+    /// so the updates within a colour are independent: no chain of dependent updates along a
+    /// row (a raster sweep waits for each left neighbour), which the CPU can overlap. Interior
+    /// pixels take a branch-free path, border pixels check their neighbours.
+    fn sweep(&self, du: &mut [f32], dv: &mut [f32], omega: f32) {
+        for colour in 0..2 {
+            self.sweep_colour(du, dv, omega, colour);
+        }
+    }
+
+    /// The half sweep over the pixels with (x + y) % 2 == `colour`.
+    fn sweep_colour(&self, du: &mut [f32], dv: &mut [f32], omega: f32, colour: usize) {
+        let (w, h, eh, ev) = (self.w, self.h, self.eh, self.ev);
+        let border = |q: usize, x: usize, y: usize, du: &mut [f32], dv: &mut [f32]| {
+            let (mut nu, mut nv) = (0f32, 0f32);
+            let mut add = |o: usize, s: f32| {
+                nu += s * du[o];
+                nv += s * dv[o];
+            };
+            if x > 0 {
+                add(q - 1, eh[q - 1]);
+            }
+            if x + 1 < w {
+                add(q + 1, eh[q]);
+            }
+            if y > 0 {
+                add(q - w, ev[q - w]);
+            }
+            if y + 1 < h {
+                add(q + w, ev[q]);
+            }
+            self.update(q, nu, nv, du, dv, omega);
+        };
+        for y in 0..h {
+            let row = y * w;
+            // The first x of this row with the colour.
+            let first = (colour + y) % 2;
+            if y == 0 || y + 1 == h || w < 3 {
+                for x in (first..w).step_by(2) {
+                    border(row + x, x, y, du, dv);
+                }
+                continue;
+            }
+            if first == 0 {
+                border(row, 0, y, du, dv);
+            }
+            let start = if first == 0 { 2 } else { 1 };
+            for x in (start..w - 1).step_by(2) {
+                let q = row + x;
+                let (l, r, u, d) = (eh[q - 1], eh[q], ev[q - w], ev[q]);
+                let nu = l * du[q - 1] + r * du[q + 1] + u * du[q - w] + d * du[q + w];
+                let nv = l * dv[q - 1] + r * dv[q + 1] + u * dv[q - w] + d * dv[q + w];
+                self.update(q, nu, nv, du, dv, omega);
+            }
+            if (w - 1) % 2 == first {
+                border(row + w - 1, w - 1, y, du, dv);
+            }
+        }
+    }
+}
+
 /// The colour-packed sweeps equal, to the bit, the interleaved red–black sweeps.
 #[test]
 fn packed_sweeps_match_the_interleaved_ones() {
@@ -66,8 +153,8 @@ fn tensors_match_the_per_pixel_formulas() {
         let mut outside = 0;
         for q in 0..n {
             let (sx, sy) = ((q % w) as f32 + f.u[q], (q / w) as f32 + f.v[q]);
-            let got_d: Tensor = std::array::from_fn(|k| jd.0[k][q]);
-            let got_g: Tensor = std::array::from_fn(|k| jg.0[k][q]);
+            let got_d: Tensor = std::array::from_fn(|k| jd.plane(k)[q]);
+            let got_g: Tensor = std::array::from_fn(|k| jg.plane(k)[q]);
             if !((0.0..=(w - 1) as f32).contains(&sx) && (0.0..=(h - 1) as f32).contains(&sy)) {
                 outside += 1;
                 assert_eq!((got_d, got_g), ([0.0; 6], [0.0; 6]), "pixel {q} samples outside the source");
