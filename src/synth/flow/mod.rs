@@ -23,6 +23,7 @@ use rayon::prelude::*;
 
 mod bands;
 mod patch;
+mod planes;
 mod sor;
 mod variational;
 

@@ -166,13 +166,9 @@ impl Template {
                     let (Ok(want), Ok(gx), Ok(gy)) = (chunk::<L>(want, x0), chunk::<L>(gx, x0), chunk::<L>(gy, x0)) else {
                         unreachable!("chunks of L values")
                     };
-                    let r: [f32; L] = std::array::from_fn(|k| w00 * t[k] + w01 * t[k + 1] + w10 * b[k] + w11 * b[k + 1] - want[k]);
-                    let [s, s2, sx, sy] = &mut acc;
                     for k in 0..L {
-                        s[k] += r[k];
-                        s2[k] += r[k] * r[k];
-                        sx[k] += gx[k] * r[k];
-                        sy[k] += gy[k] * r[k];
+                        let r = w00 * t[k] + w01 * t[k + 1] + w10 * b[k] + w11 * b[k + 1] - want[k];
+                        add(&mut acc, k, r, gx[k], gy[k]);
                     }
                 }
                 for x in full..ps {

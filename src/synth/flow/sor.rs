@@ -9,6 +9,8 @@
 //! zero, and unused entries have zero values and a zero inverse diagonal, so every entry takes
 //! the same branch-free update — bit for bit the arithmetic of the interleaved sweep.
 
+use super::planes::Planes;
+
 /// The planes of one colour, in this order: the increments `du`, `dv`; the weights of the edges
 /// to the left, right, upper and lower neighbour `wl`, `wr`, `wu`, `wd`; `a12`, `cu`, `cv`,
 /// `inv_u`, `inv_v`.
@@ -17,19 +19,14 @@ const DU: usize = 0;
 const DV: usize = 1;
 
 /// The frozen system of one fixed-point iteration in colour-packed form: both colours' planes,
-/// padded, in one buffer, [`PLANES`] of colour 0 then [`PLANES`] of colour 1, `plane` values
-/// apart (staggered, see [`super::variational::staggered`]: a half sweep reads thirteen planes
-/// at the same position).
+/// padded (`(h + 2) × stride` values each), [`PLANES`] of colour 0 then [`PLANES`] of colour 1,
+/// staggered in one buffer (a half sweep reads thirteen of them at the same position).
 #[cfg_attr(test, derive(Debug, PartialEq))]
 pub(super) struct Packed {
     w: usize,
     h: usize,
     stride: usize,
-    /// Values per plane, `(h + 2) × stride`.
-    size: usize,
-    /// Distance between the starts of consecutive planes.
-    plane: usize,
-    data: Vec<f32>,
+    planes: Planes<{ 2 * PLANES }>,
 }
 
 /// The interleaved coefficients of the whole image (the reference layout the tests pack).
@@ -47,23 +44,13 @@ pub(super) struct Coefficients<'a> {
 impl Packed {
     pub(super) fn new(w: usize, h: usize) -> Self {
         let stride = w.div_ceil(2) + 2;
-        let size = (h + 2) * stride;
-        let plane = super::variational::staggered(size);
-        Self { w, h, stride, size, plane, data: vec![0f32; 2 * PLANES * plane] }
+        Self { w, h, stride, planes: Planes::zeros((h + 2) * stride) }
     }
 
     /// Plane `k` of colour `c`.
     #[inline(always)]
     fn plane(&self, c: usize, k: usize) -> &[f32] {
-        let start = (c * PLANES + k) * self.plane;
-        &self.data[start..start + self.size]
-    }
-
-    /// Every plane of both colours, mutable: colour 0's [`PLANES`], then colour 1's.
-    fn planes_mut(&mut self) -> [&mut [f32]; 2 * PLANES] {
-        let size = self.size;
-        let mut planes = self.data.chunks_exact_mut(self.plane).map(|p| &mut p[..size]);
-        std::array::from_fn(|_| planes.next().unwrap_or_default())
+        self.planes.plane(c * PLANES + k)
     }
 
     /// Visits every pixel: `f(colour, packed index, pixel index, x, y)`.
@@ -84,7 +71,7 @@ impl Packed {
     pub(super) fn fill_bands(&mut self, f: &(impl Fn(Band<'_>) + Sync)) {
         let (w, h, stride) = (self.w, self.h, self.stride);
         let body = stride..(h + 1) * stride;
-        let planes = self.planes_mut().map(|v| &mut v[body.clone()]);
+        let planes = self.planes.planes_mut().map(|v| &mut v[body.clone()]);
         super::bands::bands(stride, h, planes, &|y0, _, planes| f(Band { w, stride, y0, planes }));
     }
 
@@ -130,10 +117,10 @@ impl Packed {
     pub(super) fn sweep(&mut self, omega: f32) {
         let (h, stride) = (self.h, self.stride);
         for c in 0..2 {
-            let [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10] = self.planes_mut();
-            let (first, second) = ([a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10], [b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10]);
-            let (me, [other_du, other_dv, ..]) = if c == 0 { (first, second) } else { (second, first) };
-            half_sweep(me, (other_du, other_dv), h, stride, c, omega);
+            let mut planes = self.planes.planes_mut();
+            let (first, second) = planes.split_at_mut(PLANES);
+            let (me, other) = if c == 0 { (first, &*second) } else { (second, &*first) };
+            half_sweep(me, (other[DU], other[DV]), h, stride, c, omega);
         }
     }
 }
@@ -229,8 +216,8 @@ fn gather(dst: &mut [f32], plane: &[f32], start: usize) {
 
 /// Updates every entry of colour `c` (`me`) from its neighbours of the other colour, bands of
 /// rows in parallel (the entries of one colour are independent of each other).
-fn half_sweep(me: [&mut [f32]; PLANES], (ou, ov): (&[f32], &[f32]), h: usize, stride: usize, c: usize, omega: f32) {
-    let [du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v] = me;
+fn half_sweep(me: &mut [&mut [f32]], (ou, ov): (&[f32], &[f32]), h: usize, stride: usize, c: usize, omega: f32) {
+    let [du, dv, wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v] = me else { unreachable!("PLANES planes per colour") };
     let (wl, wr, wu, wd, a12, cu, cv, inv_u, inv_v) = (&*wl, &*wr, &*wu, &*wd, &*a12, &*cu, &*cv, &*inv_u, &*inv_v);
     let body = stride..(h + 1) * stride;
     super::bands::bands(stride, h, [&mut du[body.clone()], &mut dv[body]], &|y0, y1, [du, dv]| {

@@ -13,6 +13,7 @@
 //! current increment, which leaves a linear system solved by a few SOR sweeps.
 
 use super::bands::bands;
+use super::planes::Planes;
 #[cfg(test)]
 use super::sor::Coefficients;
 use super::sor::{Packed, Row};
@@ -76,15 +77,11 @@ fn tensors(t: &Plane, s: &Plane, f: &Field) -> (Soa, Soa) {
     let ([d0, d1, d2, d3, d4, d5], [g0, g1, g2, g3, g4, g5]) = (jd.planes_mut(), jg.planes_mut());
     let planes = [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5];
     bands(w, h, planes, &|y0, y1, [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5]| {
-        let band = y0 * w..y1 * w;
-        let n = band.len();
-        fn rows(p: &Plane, band: std::ops::Range<usize>) -> &[f32] {
-            &p.data[band]
-        }
-        let at = |p| &rows(p, band.clone())[..n];
-        let (valid, warped, target) = (&valid[band.clone()][..n], at(&warped), at(t));
-        let (wx, wy, tx, ty) = (at(&wx), at(&wy), at(&tx), at(&ty));
-        let (wxx, wxy, wyy, txx, txy, tyy) = (at(&wxx), at(&wxy), at(&wyy), at(&txx), at(&txy), at(&tyy));
+        let (k, n) = (y0 * w, (y1 - y0) * w);
+        let (valid, warped, target) = (span(&valid, k, n), span(&warped.data, k, n), span(&t.data, k, n));
+        let (wx, wy, tx, ty) = (span(&wx.data, k, n), span(&wy.data, k, n), span(&tx.data, k, n), span(&ty.data, k, n));
+        let (wxx, wxy, wyy) = (span(&wxx.data, k, n), span(&wxy.data, k, n), span(&wyy.data, k, n));
+        let (txx, txy, tyy) = (span(&txx.data, k, n), span(&txy.data, k, n), span(&tyy.data, k, n));
         let out = [d0, d1, d2, d3, d4, d5, g0, g1, g2, g3, g4, g5].map(|p| &mut p[..n]);
         crate::simd::wide(
             #[inline(always)]
@@ -150,36 +147,12 @@ fn refine_wide(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     }
 }
 
-/// Motion tensors as six planes (structure of arrays), so that the per-pixel loops vectorise.
-/// The planes share one buffer, each starting 64 bytes further into a 4 KiB page than the one
-/// before: planes of a power-of-two size allocated one by one start at the same offset in a page,
-/// so that the loops reading all six at once (and the other planes beside them) map every load of
-/// a pixel to the same few cache sets and evict each other.
-struct Soa {
-    n: usize,
-    stride: usize,
-    data: Vec<f32>,
-}
+/// Motion tensors as six planes (structure of arrays), so that the per-pixel loops vectorise;
+/// staggered in one buffer, as they are read beside each other.
+type Soa = Planes<6>;
 
+#[cfg(test)]
 impl Soa {
-    fn zeros(n: usize) -> Self {
-        let stride = staggered(n);
-        Self { n, stride, data: vec![0f32; 6 * stride] }
-    }
-
-    /// Plane `k` (0..6).
-    #[inline(always)]
-    fn plane(&self, k: usize) -> &[f32] {
-        &self.data[k * self.stride..k * self.stride + self.n]
-    }
-
-    fn planes_mut(&mut self) -> [&mut [f32]; 6] {
-        let n = self.n;
-        let mut planes = self.data.chunks_exact_mut(self.stride).map(|p| &mut p[..n]);
-        std::array::from_fn(|_| planes.next().unwrap_or_default())
-    }
-
-    #[cfg(test)]
     fn from(j: &[Tensor]) -> Self {
         let mut soa = Self::zeros(j.len());
         for (k, plane) in soa.planes_mut().into_iter().enumerate() {
@@ -189,13 +162,6 @@ impl Soa {
         }
         soa
     }
-}
-
-/// The distance between planes of `n` values packed in one buffer: `n` rounded up to a page
-/// (1024 values) and a cache line more, so that consecutive planes start a cache line apart
-/// modulo a page.
-pub(super) fn staggered(n: usize) -> usize {
-    n.next_multiple_of(1024) + 16
 }
 
 /// The edge weights one fixed-point iteration freezes first (the rest of the frozen system
