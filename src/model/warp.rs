@@ -67,15 +67,14 @@ pub fn warp_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> V
     assert_eq!(field.len(), 2 * h * w, "warp_cpu: field size");
     let hw = h * w;
     let mut out = vec![0f32; c * hw];
-    if hw == 0 {
+    if hw == 0 || c == 0 {
         return out;
     }
-    // Output row `r` of the stacked planes: channel r / h, image row r % h.
-    let fill = |r: usize, dst: &mut [f32]| {
-        let (ch, i) = (r / h, r % h);
-        let s = &image[ch * hw..(ch + 1) * hw];
+    // Image row `i` of every plane: the taps and weights of a pixel are computed once for all
+    // its channels.
+    let fill = |i: usize, dst: &mut [&mut [f32]]| {
         let (fx, fy) = (&field[i * w..(i + 1) * w], &field[hw + i * w..hw + (i + 1) * w]);
-        for (j, d) in dst.iter_mut().enumerate() {
+        for j in 0..w {
             let px = (j as f32 + fx[j]).clamp(0.0, (w - 1) as f32);
             let py = (i as f32 + fy[j]).clamp(0.0, (h - 1) as f32);
             // Non-negative after the clamp, so truncation is the floor (and much cheaper than
@@ -84,21 +83,44 @@ pub fn warp_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> V
             let y0 = ((py as usize) as f32).clamp(0.0, (h - 2) as f32);
             let (wx, wy) = (px - x0, py - y0);
             let q = y0 as usize * w + x0 as usize;
-            let top = (1.0 - wx) * s[q] + wx * s[q + 1];
-            let bottom = (1.0 - wx) * s[q + w] + wx * s[q + w + 1];
-            *d = (1.0 - wy) * top + wy * bottom;
+            for (ch, row) in dst.iter_mut().enumerate() {
+                let s = &image[ch * hw..(ch + 1) * hw];
+                let top = (1.0 - wx) * s[q] + wx * s[q + 1];
+                let bottom = (1.0 - wx) * s[q + w] + wx * s[q + w + 1];
+                row[j] = (1.0 - wy) * top + wy * bottom;
+            }
         }
     };
+    let mut rows = plane_rows(&mut out, c, h, w);
     // Rows are independent: in parallel where there are enough of them to pay for it.
+    let wide = |i: usize, dst: &mut [&mut [f32]]| {
+        crate::simd::wide(
+            #[inline(always)]
+            || fill(i, dst),
+        );
+    };
     if c * hw >= 1 << 14 {
-        out.par_chunks_mut(w).enumerate().for_each(|(r, dst)| fill(r, dst));
+        rows.par_iter_mut().enumerate().for_each(|(i, dst)| wide(i, dst));
     } else {
-        out.chunks_mut(w).enumerate().for_each(|(r, dst)| fill(r, dst));
+        rows.iter_mut().enumerate().for_each(|(i, dst)| wide(i, dst));
     }
     out
 }
 
+/// The rows of the planes `c × h × w` in `out`, by image row: entry `i` holds row `i` of every
+/// plane, channel by channel (so that one task can fill a pixel's channels together).
+fn plane_rows(out: &mut [f32], c: usize, h: usize, w: usize) -> Vec<Vec<&mut [f32]>> {
+    let mut rows: Vec<Vec<&mut [f32]>> = (0..h).map(|_| Vec::with_capacity(c)).collect();
+    for plane in out.chunks_mut(h * w) {
+        for (r, row) in rows.iter_mut().zip(plane.chunks_mut(w)) {
+            r.push(row);
+        }
+    }
+    rows
+}
+
 /// Catmull–Rom weights of the four taps around a sample at fraction `s` ∈ [0, 1).
+#[inline(always)]
 fn catmull_rom(s: f32) -> [f32; 4] {
     let (s2, s3) = (s * s, s * s * s);
     [-0.5 * s3 + s2 - 0.5 * s, 1.5 * s3 - 2.5 * s2 + 1.0, -1.5 * s3 + 2.0 * s2 + 0.5 * s, 0.5 * s3 - 0.5 * s2]
@@ -126,56 +148,72 @@ fn sample_4x4(
 ) -> Vec<f32> {
     use rayon::prelude::*;
     let hw = h * w;
-    // One output row per task, every channel: the taps and weights of a pixel are computed
-    // once for all its channels. Each task fills its row of every plane in a buffer of its own
-    // (channel-major), copied into the planes at the end.
-    let rows: Vec<Vec<f32>> = (0..h)
-        .into_par_iter()
-        .map(|i| {
-            let mut row = vec![0f32; c * w];
-            for j in 0..w {
-                let p = i * w + j;
-                let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
-                let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
-                // Both are ≥ 0, so truncation is the floor (and much cheaper than libm's).
-                let (x0, y0) = (px as usize, py as usize);
-                let (wx, wy) = (weights(px - x0 as f32), weights(py - y0 as f32));
-                if x0 >= 1 && x0 + 2 < w && y0 >= 1 && y0 + 2 < h {
-                    // All 16 taps inside: four runs of four neighbours (the same sums as below).
-                    let at = (y0 - 1) * w + x0 - 1;
-                    for ch in 0..c {
-                        let s = &planes[ch * hw..(ch + 1) * hw];
-                        let mut acc = 0.0;
-                        for (ky, wy) in wy.iter().enumerate() {
-                            let r = &s[at + ky * w..at + ky * w + 4];
-                            acc += wy * (wx[0] * r[0] + wx[1] * r[1] + wx[2] * r[2] + wx[3] * r[3]);
-                        }
-                        row[ch * w + j] = acc;
-                    }
-                } else {
-                    let xs = [-1, 0, 1, 2].map(|k| tap(x0 as isize + k, w));
-                    let ys = [-1, 0, 1, 2].map(|k| tap(y0 as isize + k, h));
-                    for ch in 0..c {
-                        let s = &planes[ch * hw..(ch + 1) * hw];
-                        let mut acc = 0.0;
-                        for (ky, &y) in ys.iter().enumerate() {
-                            let r = &s[y * w..(y + 1) * w];
-                            acc += wy[ky] * (wx[0] * r[xs[0]] + wx[1] * r[xs[1]] + wx[2] * r[xs[2]] + wx[3] * r[xs[3]]);
-                        }
-                        row[ch * w + j] = acc;
+    let mut out = vec![0f32; c * hw];
+    if hw == 0 || c == 0 {
+        return out;
+    }
+    // One image row per task, every channel: the taps and weights of a pixel are computed
+    // once for all its channels, and the row of each plane written in place.
+    let mut rows = plane_rows(&mut out, c, h, w);
+    rows.par_iter_mut().enumerate().for_each(|(i, dst)| {
+        crate::simd::wide(
+            #[inline(always)]
+            || sample_row(planes, (h, w), field, &weights, &tap, i, dst),
+        );
+    });
+    out
+}
+
+/// Row `i` of [`sample_4x4`]'s output, every channel, into `dst`.
+#[inline(always)]
+fn sample_row(
+    planes: &[f32],
+    (h, w): (usize, usize),
+    field: &[f32],
+    weights: &impl Fn(f32) -> [f32; 4],
+    tap: &impl Fn(isize, usize) -> usize,
+    i: usize,
+    dst: &mut [&mut [f32]],
+) {
+    let hw = h * w;
+    for j in 0..w {
+        let p = i * w + j;
+        let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
+        let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
+        // Both are ≥ 0, so truncation is the floor (and much cheaper than libm's).
+        let (x0, y0) = (px as usize, py as usize);
+        let (wx, wy) = (weights(px - x0 as f32), weights(py - y0 as f32));
+        if x0 >= 1 && x0 + 2 < w && y0 >= 1 && y0 + 2 < h {
+            // All 16 taps inside: four runs of four neighbours, the four columns weighted
+            // down the rows side by side (one vector of four), then across.
+            let at = (y0 - 1) * w + x0 - 1;
+            for (ch, row) in dst.iter_mut().enumerate() {
+                let s = &planes[ch * hw + at..ch * hw + at + 3 * w + 4];
+                let mut cols = [0f32; 4];
+                for (ky, &wy) in wy.iter().enumerate() {
+                    let r: &[f32; 4] = s[ky * w..ky * w + 4].try_into().unwrap_or(&[0.0; 4]);
+                    for (col, &v) in cols.iter_mut().zip(r) {
+                        *col += wy * v;
                     }
                 }
+                row[j] = wx[0] * cols[0] + wx[1] * cols[1] + wx[2] * cols[2] + wx[3] * cols[3];
             }
-            row
-        })
-        .collect();
-    let mut out = vec![0f32; c * hw];
-    for (i, row) in rows.iter().enumerate() {
-        for ch in 0..c {
-            out[ch * hw + i * w..ch * hw + (i + 1) * w].copy_from_slice(&row[ch * w..(ch + 1) * w]);
+        } else {
+            let xs = [-1, 0, 1, 2].map(|k| tap(x0 as isize + k, w));
+            let ys = [-1, 0, 1, 2].map(|k| tap(y0 as isize + k, h));
+            for (ch, row) in dst.iter_mut().enumerate() {
+                let s = &planes[ch * hw..(ch + 1) * hw];
+                let mut cols = [0f32; 4];
+                for (ky, &y) in ys.iter().enumerate() {
+                    let r = &s[y * w..(y + 1) * w];
+                    for (col, &x) in cols.iter_mut().zip(&xs) {
+                        *col += wy[ky] * r[x];
+                    }
+                }
+                row[j] = wx[0] * cols[0] + wx[1] * cols[1] + wx[2] * cols[2] + wx[3] * cols[3];
+            }
         }
     }
-    out
 }
 
 /// The pole of the cubic B-spline's interpolation prefilter, √3 − 2.
@@ -210,6 +248,7 @@ fn bspline_prefilter(line: &mut [f32]) {
 }
 
 /// Cubic B-spline weights of the four taps around a sample at fraction `s` ∈ [0, 1).
+#[inline(always)]
 fn bspline(s: f32) -> [f32; 4] {
     let (s2, s3) = (s * s, s * s * s);
     let t = 1.0 - s;

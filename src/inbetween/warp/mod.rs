@@ -178,7 +178,7 @@ fn for_each_part(
     if codes.len() != ts.len() || a.code.len() != k || b.code.len() != k || codes.iter().any(|z| z.len() != k) {
         return Err(ModelError::Data(format!("interpolation: {} codes of |Z| = {k} for {} weights", codes.len(), ts.len())));
     }
-    let fsize = 2 * res * res;
+    let (hw, fsize) = (res * res, 2 * res * res);
     let decode = |codes: &[Vec<f32>]| -> Result<Vec<f32>, ModelError> { Ok(model.fields(&codes.concat())?.flatten_all()?.to_vec1()?) };
     let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
     // B-spline coefficients of each key, prefiltered once per span.
@@ -208,6 +208,12 @@ fn for_each_part(
         .map(|(f01, f10)| rayon::join(|| motion_support(&fa, &fb, f01, res), || motion_support(&fb, &fa, f10, res)));
     // Keep texture's targets: the keys' own fine-band energies, once per span.
     let key_energy = opts.keep_texture.then(|| (fine_energy(&fa, 3, res, res), fine_energy(&fb, 3, res, res)));
+    // What each key carries onto the in-between besides its pixels (its fine-band energy, its
+    // motion support), stacked so that one bilinear warp moves them together.
+    let carried = [false, true].map(|key_b| {
+        let pick = |pair: &(Vec<f32>, Vec<f32>)| if key_b { pair.1.clone() } else { pair.0.clone() };
+        [key_energy.as_ref().map(pick), support.as_ref().map(pick)].into_iter().flatten().flatten().collect::<Vec<f32>>()
+    });
     let key_fields = if key_flows.is_none() { decode(&[a.code.clone(), b.code.clone()])? } else { Vec::new() };
     for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
         // The in-betweens' fields, and with the flow motion those of the straight line's codes
@@ -267,7 +273,6 @@ fn for_each_part(
                     if let (true, Some(back)) = (opts.pixel_trust, &back) {
                         let radius = (res / 32).max(1);
                         let soft = box_blur(&soft_mask(&consistent(&r, back, res, res), res, radius), res, res, radius);
-                        let hw = res * res;
                         r.iter_mut().enumerate().for_each(|(i, v)| *v *= soft[i % hw]);
                     }
                     if let (true, Some(back)) = (opts.visibility, &back) {
@@ -290,8 +295,11 @@ fn for_each_part(
             // fine-band energy (keep texture's target) and its motion support (the fallback's).
             // The two keys side by side.
             let side = |key_b: bool, u: &[f32]| {
-                let carry = |pair: &(Vec<f32>, Vec<f32>)| warp_cpu(if key_b { &pair.1 } else { &pair.0 }, 1, res, res, u);
-                sample(key_b, u).map(|pixels| (pixels, key_energy.as_ref().map(carry), support.as_ref().map(carry)))
+                let planes = &carried[usize::from(key_b)];
+                let mut moved = warp_cpu(planes, planes.len() / hw, res, res, u);
+                let support = support.is_some().then(|| moved.split_off(moved.len() - hw));
+                let energy = key_energy.is_some().then_some(moved);
+                sample(key_b, u).map(|pixels| (pixels, energy, support))
             };
             let (side_a, side_b) = rayon::join(|| side(false, &ua), || side(true, &ub));
             let ((pa, ea, ga), (pb, eb, gb)) = (side_a?, side_b?);
