@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::Args;
 
 use chad::gpu::{Backend, GpuContext};
-use chad::inbetween::warp::{Motion, Sampling, WarpOptions};
+use chad::inbetween::warp::{KeyFlow, Motion, Sampling, WarpOptions};
 use chad::inbetween::{Align, DetailParams, Method, Structure};
 use chad::keys::{self, Keyframe};
 use chad::model::Model;
@@ -106,6 +106,10 @@ pub struct InterpolateArgs {
     /// wrong match, a change of appearance), fall back towards the plain dissolve, pixel by pixel.
     #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().fallback)]
     pub fallback: bool,
+    /// Warp: the flows between the keys: `fast` (at half resolution, upsampled: as accurate on
+    /// held-out gaps, a quarter of the time) or `fine` (full resolution, as `--method flow`).
+    #[arg(long, value_enum, default_value_t = WarpOptions::default().key_flow)]
+    pub key_flow: KeyFlow,
     /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
     /// detail, large keeps more of the generated frame.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
@@ -162,6 +166,7 @@ impl InterpolateArgs {
             keep_texture: self.keep_texture,
             splat: self.splat,
             fallback: self.fallback,
+            key_flow: self.key_flow,
             ..WarpOptions::default()
         }
     }

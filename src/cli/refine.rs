@@ -9,7 +9,6 @@ use chad::inbetween::refine::{train_refiner, RefinerTraining};
 use chad::inbetween::warp::WarpOptions;
 use chad::keys;
 use chad::model::Model;
-use chad::synth::flow::FlowParams;
 
 #[derive(Debug, clap::Args)]
 pub struct RefineArgs {
@@ -64,7 +63,8 @@ pub(super) fn train_onto(
     cfg: &RefinerTraining,
     progress: &mut dyn FnMut(usize, usize, f32) -> bool,
 ) -> anyhow::Result<()> {
-    let (meta, part) = train_refiner(model, clip, cfg, &WarpOptions::default(), &FlowParams::default(), progress)?;
+    let opts = WarpOptions::default();
+    let (meta, part) = train_refiner(model, clip, cfg, &opts, &opts.flow_params(), progress)?;
     model.attach_refiner(meta, part);
     Ok(())
 }

@@ -13,7 +13,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use chad::inbetween::warp::{Motion, Sampling, WarpOptions};
+use chad::inbetween::warp::{KeyFlow, Motion, Sampling, WarpOptions};
 use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes, Structure};
 use chad::keys::{self, Key};
 use chad::model::gan::{Generator, GeneratorConfig};
@@ -125,6 +125,7 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         Variant { warp: WarpOptions { fallback: false, ..by_flow }, ..plain("  + keep texture", Method::Warp) },
         Variant { warp: WarpOptions { keep_texture: false, ..by_flow }, ..plain("flow motion, splatted, fallback", Method::Warp) },
         Variant { warp: by_flow, ..plain("  + keep texture (default)", Method::Warp) },
+        Variant { warp: WarpOptions { key_flow: KeyFlow::Fine, ..by_flow }, ..plain("  + keep texture, fine key flow", Method::Warp) },
     ];
     if model.refiner.is_some() {
         variants.push(Variant { warp: WarpOptions::default(), ..plain("  + keep texture, refiner ρ", Method::Warp) });

@@ -4,7 +4,7 @@
 use super::actions::Action;
 use super::dialogs::Pick;
 use super::EditorApp;
-use crate::inbetween::warp::{Motion, Sampling};
+use crate::inbetween::warp::{KeyFlow, Motion, Sampling};
 use crate::inbetween::{Align, Method, Structure};
 use crate::path::{Ease, PathKind};
 use crate::project::{Command, Synthesis};
@@ -77,6 +77,14 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                 "Where the motion comes from: optical flow between the keys bent by the manifold (robust, fast), \
                      or the manifold's own field (the paper's warp)",
             );
+            ui.add_enabled_ui(s.warp.motion == Motion::Flow, |ui| {
+                choice(ui, "key flow", &mut s.warp.key_flow, &KeyFlow::ALL, KeyFlow::label).on_hover_text(
+                    "How the flow between the keys is computed: fast (at half resolution, as accurate on held-out gaps) \
+                     or fine (full resolution, four times the time)",
+                )
+            })
+            .response
+            .on_disabled_hover_text("only the flow motion computes a flow between the keys");
             ui.add_enabled(s.warp.motion == Motion::Manifold, egui::Checkbox::new(&mut s.warp.refine, "refine"))
                 .on_hover_text("Optical flow corrects what the learned field misses: right on fast moves (slower to compute)")
                 .on_disabled_hover_text("only the manifold's own field is refined by flow");

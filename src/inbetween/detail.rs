@@ -134,7 +134,7 @@ pub fn detail_parts(model: &Model, how: &Render, span: &Span, times: &mut StageT
     let (targets, keyed): (Vec<Vec<f32>>, Option<Vec<WarpPart>>) = match params.structure {
         Structure::Gan => (generate(model, span.codes, times)?, None),
         Structure::Warp => {
-            let parts = timed(&mut times.warp, || warp::parts(model, span, how.backend(), &how.warp, &params.flow))?;
+            let parts = timed(&mut times.warp, || warp::parts(model, span, how.backend(), &how.warp, &how.warp.flow_params()))?;
             (parts.iter().map(WarpPart::blend).collect(), Some(parts))
         }
     };

@@ -134,7 +134,7 @@ pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTim
     match how.method {
         Method::Crossfade => Ok(crossfade::crossfade(model.meta.res(), span)),
         Method::Flow => Ok(timed(&mut times.flow, || flow::flow(model.meta.res(), span, &how.detail.flow, how.backend()))?),
-        Method::Warp => Ok(timed(&mut times.warp, || warp::along_with(model, span, how.backend(), &how.warp, &how.detail.flow))?),
+        Method::Warp => Ok(timed(&mut times.warp, || warp::along_with(model, span, how.backend(), &how.warp, &how.warp.flow_params()))?),
         Method::Gan => generate(model, span.codes, times),
         Method::Detail => detail::detail(model, how, span, times),
     }

@@ -21,7 +21,7 @@ use crate::synth::flow::{dis_flow, FlowParams};
 use crate::synth::texture::{box_blur, fine_energy, preserving_blend_to};
 
 mod options;
-pub use options::{Motion, Sampling, WarpOptions};
+pub use options::{KeyFlow, Motion, Sampling, WarpOptions};
 
 /// Frames between keys `a` and `b` at times `ts` on the straight line (planar f32, model
 /// resolution), warped on the CPU.
@@ -48,10 +48,12 @@ const DECODE_BATCH: usize = 32;
 /// # Errors
 /// Decoder or GPU failures, or codes of the wrong length.
 pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f32>>, ModelError> {
-    along_with(model, span, backend, &WarpOptions::default(), &FlowParams::default())
+    let opts = WarpOptions::default();
+    along_with(model, span, backend, &opts, &opts.flow_params())
 }
 
-/// [`along`] with options.
+/// [`along`] with options; `flow` the DIS parameters of its flows (callers pass
+/// [`WarpOptions::flow_params`], what `opts.key_flow` says).
 ///
 /// With [`Motion::Flow`] (the default) the motion is the flow method's: DIS flows both ways
 /// between the keys, F₀₁ and F₁₀, give the flows from the in-between to each key, F_t→A and

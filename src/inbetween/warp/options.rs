@@ -44,6 +44,8 @@ pub struct WarpOptions {
     /// (all gaps won), +0.08 / −0.03 / +0.07 on the demo, level on the man. A model with the
     /// refiner ρ blends by ρ instead.
     pub fallback: bool,
+    /// With [`Motion::Flow`]: how the flows between the two keys are computed ([`KeyFlow`]).
+    pub key_flow: KeyFlow,
 }
 
 impl Default for WarpOptions {
@@ -59,6 +61,7 @@ impl Default for WarpOptions {
             keep_texture: true,
             splat: true,
             fallback: true,
+            key_flow: KeyFlow::Fast,
         }
     }
 }
@@ -76,7 +79,13 @@ impl WarpOptions {
         keep_texture: false,
         splat: false,
         fallback: false,
+        key_flow: KeyFlow::Fast,
     };
+
+    /// The DIS parameters of the warp method's flows ([`KeyFlow::params`]).
+    pub fn flow_params(&self) -> crate::synth::flow::FlowParams {
+        self.key_flow.params()
+    }
 }
 
 /// Where the warp method's motion between the keys comes from.
@@ -137,6 +146,40 @@ impl Sampling {
             Self::Bilinear => "bilinear",
             Self::Bicubic => "bicubic",
             Self::Bspline => "B-spline",
+        }
+    }
+}
+
+/// How the warp method computes the flows between its keys (and, with the manifold's motion,
+/// between the two warped keys).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum KeyFlow {
+    /// At half resolution, upsampled ([`FlowParams::between_keys`](crate::synth::flow::FlowParams::between_keys)):
+    /// a quarter of the time, as accurate on held-out gaps of three recordings (README).
+    #[default]
+    Fast,
+    /// At full resolution with ten refinement iterations ([`FlowParams::default`](crate::synth::flow::FlowParams)),
+    /// the flow method's and the one before.
+    Fine,
+}
+
+impl KeyFlow {
+    pub const ALL: [KeyFlow; 2] = [KeyFlow::Fast, KeyFlow::Fine];
+
+    /// The DIS parameters.
+    pub fn params(self) -> crate::synth::flow::FlowParams {
+        match self {
+            Self::Fast => crate::synth::flow::FlowParams::between_keys(),
+            Self::Fine => crate::synth::flow::FlowParams::default(),
+        }
+    }
+
+    /// The name an artist reads in the inspector.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Fast => "fast flow",
+            Self::Fine => "fine flow",
         }
     }
 }
