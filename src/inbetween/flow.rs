@@ -106,7 +106,25 @@ fn splat(flow: &[f32], w: &[f32], res: usize, share: f32) -> Vec<f32> {
         }
         let (x0, y0) = ((qx as usize).min(res - 1), (qy as usize).min(res - 1));
         let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
-        for (dx, dy, k) in [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)] {
+        let corners = [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)];
+        if x0 + 1 < res && y0 + 1 < res {
+            // All four neighbours inside: no checks (a zero share adds exact zeros).
+            let at = (y0 * res + x0) * 3;
+            let (top, bottom) = acc[at..at + 3 * res + 6].split_at_mut(3 * res);
+            let add = |cell: &mut [f32], k: f32| {
+                let kw = k * w[p];
+                cell[0] += kw;
+                cell[1] += kw * u;
+                cell[2] += kw * v;
+            };
+            let ((tl, tr), (bl, br)) = (top[..6].split_at_mut(3), bottom[..6].split_at_mut(3));
+            add(tl, corners[0].2);
+            add(tr, corners[1].2);
+            add(bl, corners[2].2);
+            add(br, corners[3].2);
+            continue;
+        }
+        for (dx, dy, k) in corners {
             let (x, y) = (x0 + dx, y0 + dy);
             if x >= res || y >= res || k == 0.0 {
                 continue;

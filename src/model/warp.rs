@@ -70,41 +70,61 @@ pub fn warp_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> V
     if hw == 0 || c == 0 {
         return out;
     }
-    // Image row `i` of every plane: the taps and weights of a pixel are computed once for all
-    // its channels.
-    let fill = |i: usize, dst: &mut [&mut [f32]]| {
-        let (fx, fy) = (&field[i * w..(i + 1) * w], &field[hw + i * w..hw + (i + 1) * w]);
-        for j in 0..w {
-            let px = (j as f32 + fx[j]).clamp(0.0, (w - 1) as f32);
-            let py = (i as f32 + fy[j]).clamp(0.0, (h - 1) as f32);
-            // Non-negative after the clamp, so truncation is the floor (and much cheaper than
-            // `floor`, a libm call without SSE4.1).
-            let x0 = ((px as usize) as f32).clamp(0.0, (w - 2) as f32);
-            let y0 = ((py as usize) as f32).clamp(0.0, (h - 2) as f32);
-            let (wx, wy) = (px - x0, py - y0);
-            let q = y0 as usize * w + x0 as usize;
-            for (ch, row) in dst.iter_mut().enumerate() {
-                let s = &image[ch * hw..(ch + 1) * hw];
-                let top = (1.0 - wx) * s[q] + wx * s[q + 1];
-                let bottom = (1.0 - wx) * s[q + w] + wx * s[q + w + 1];
-                row[j] = (1.0 - wy) * top + wy * bottom;
-            }
-        }
+    // Image row `i` of every plane: the taps and weights of the row's pixels computed first
+    // (a loop that vectorises), then each channel sampled with them.
+    let wide = |taps: &mut Taps, i: usize, dst: &mut [&mut [f32]]| {
+        crate::simd::wide(
+            #[inline(always)]
+            || {
+                let (fx, fy) = (&field[i * w..(i + 1) * w], &field[hw + i * w..hw + (i + 1) * w]);
+                for (j, (((q, wx), wy), (&dx, &dy))) in
+                    taps.q.iter_mut().zip(&mut taps.wx).zip(&mut taps.wy).zip(fx.iter().zip(fy)).enumerate()
+                {
+                    let px = (j as f32 + dx).clamp(0.0, (w - 1) as f32);
+                    let py = (i as f32 + dy).clamp(0.0, (h - 1) as f32);
+                    // Non-negative after the clamp, so truncation is the floor (and much
+                    // cheaper than `floor`, a libm call without SSE4.1); through u32, which
+                    // vectorises.
+                    let x0 = ((px as u32) as f32).clamp(0.0, (w - 2) as f32);
+                    let y0 = ((py as u32) as f32).clamp(0.0, (h - 2) as f32);
+                    (*wx, *wy) = (px - x0, py - y0);
+                    *q = y0 as u32 * w as u32 + x0 as u32;
+                }
+                for (ch, row) in dst.iter_mut().enumerate() {
+                    let s = &image[ch * hw..(ch + 1) * hw];
+                    for (((o, &q), &wx), &wy) in row.iter_mut().zip(&taps.q).zip(&taps.wx).zip(&taps.wy) {
+                        let q = q as usize;
+                        let (t, b) = (&s[q..q + 2], &s[q + w..q + w + 2]);
+                        let top = (1.0 - wx) * t[0] + wx * t[1];
+                        let bottom = (1.0 - wx) * b[0] + wx * b[1];
+                        *o = (1.0 - wy) * top + wy * bottom;
+                    }
+                }
+            },
+        );
     };
     let mut rows = plane_rows(&mut out, c, h, w);
     // Rows are independent: in parallel where there are enough of them to pay for it.
-    let wide = |i: usize, dst: &mut [&mut [f32]]| {
-        crate::simd::wide(
-            #[inline(always)]
-            || fill(i, dst),
-        );
-    };
     if c * hw >= 1 << 14 {
-        rows.par_iter_mut().enumerate().for_each(|(i, dst)| wide(i, dst));
+        rows.par_iter_mut().enumerate().for_each_init(|| Taps::new(w), |taps, (i, dst)| wide(taps, i, dst));
     } else {
-        rows.iter_mut().enumerate().for_each(|(i, dst)| wide(i, dst));
+        let mut taps = Taps::new(w);
+        rows.iter_mut().enumerate().for_each(|(i, dst)| wide(&mut taps, i, dst));
     }
     out
+}
+
+/// One row's bilinear taps: the top-left neighbour's index and the two weights per pixel.
+struct Taps {
+    q: Vec<u32>,
+    wx: Vec<f32>,
+    wy: Vec<f32>,
+}
+
+impl Taps {
+    fn new(w: usize) -> Self {
+        Self { q: vec![0; w], wx: vec![0.0; w], wy: vec![0.0; w] }
+    }
 }
 
 /// The rows of the planes `c × h × w` in `out`, by image row: entry `i` holds row `i` of every
