@@ -168,3 +168,19 @@ fn opencv_medium_preset_recovers_motion() {
     eprintln!("mean abs error {before:.4} unwarped, {after:.4} warped");
     assert!(after < 0.75 * before);
 }
+
+/// The warp method's flow between its keys (`FlowParams::between_keys`: the medium preset's
+/// half-resolution search with the default's smoothness α = 5) recovers the same known motions
+/// as the medium preset, and explains the real pair as well.
+#[test]
+fn between_keys_flow_recovers_motion() {
+    let p = FlowParams::between_keys();
+    assert_eq!(p.finest_level, 1, "searched at half resolution");
+    assert!(recover_with(&field(|_, _| (6.0, 4.0)), &p) < 0.01);
+    assert!(recover_with(&rotation(), &p) < 0.35);
+    let (target, source) = (frame(20), frame(17));
+    let u = dis_flow(&target, &source, 3, RES, RES, &p);
+    let (before, after) = (mean_abs(&source, &target), mean_abs(&warp_cpu(&source, 3, RES, RES, &u), &target));
+    eprintln!("mean abs error {before:.4} unwarped, {after:.4} warped");
+    assert!(after < 0.75 * before);
+}

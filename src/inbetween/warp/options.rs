@@ -183,3 +183,35 @@ impl KeyFlow {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Options saved before the key flow was a choice (no `key_flow` field) load with the
+    /// default, fast flow; the choice round-trips under its command-line name.
+    #[test]
+    fn key_flow_defaults_for_older_files_and_round_trips() {
+        let mut old = serde_json::to_value(WarpOptions::default()).unwrap_or_default();
+        if let Some(fields) = old.as_object_mut() {
+            assert!(fields.remove("key_flow").is_some());
+        }
+        let loaded: WarpOptions = serde_json::from_value(old).unwrap_or(WarpOptions::PLAIN);
+        assert_eq!(loaded, WarpOptions::default());
+        assert_eq!(loaded.key_flow, KeyFlow::Fast);
+        let fine = WarpOptions { key_flow: KeyFlow::Fine, ..WarpOptions::default() };
+        let text = serde_json::to_string(&fine).unwrap_or_default();
+        assert!(text.contains("\"key_flow\":\"fine\""), "{text}");
+        assert_eq!(serde_json::from_str::<WarpOptions>(&text).ok(), Some(fine));
+    }
+
+    /// Fast is the medium preset's half-resolution search with the default's smoothness; fine
+    /// is the full-resolution default.
+    #[test]
+    fn key_flow_params() {
+        let (fast, fine) = (KeyFlow::Fast.params(), KeyFlow::Fine.params());
+        assert_eq!((fast.finest_level, fast.alpha), (1, fine.alpha));
+        assert_eq!(fine, crate::synth::flow::FlowParams::default());
+        assert_eq!(WarpOptions::default().flow_params(), fast);
+    }
+}
