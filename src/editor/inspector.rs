@@ -77,14 +77,6 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                 "Where the motion comes from: optical flow between the keys bent by the manifold (robust, fast), \
                      or the manifold's own field (the paper's warp)",
             );
-            ui.add_enabled_ui(s.warp.motion == Motion::Flow, |ui| {
-                choice(ui, "key flow", &mut s.warp.key_flow, &KeyFlow::ALL, KeyFlow::label).on_hover_text(
-                    "How the flow between the keys is computed: fast (at half resolution, as accurate on held-out gaps) \
-                     or fine (full resolution, four times the time)",
-                )
-            })
-            .response
-            .on_disabled_hover_text("only the flow motion computes a flow between the keys");
             ui.add_enabled(s.warp.motion == Motion::Manifold, egui::Checkbox::new(&mut s.warp.refine, "refine"))
                 .on_hover_text("Optical flow corrects what the learned field misses: right on fast moves (slower to compute)")
                 .on_disabled_hover_text("only the manifold's own field is refined by flow");
@@ -93,6 +85,17 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         })
         .response
         .on_disabled_hover_text("only the warp method and detail transfer on the warp warp the keys");
+        ui.end_row();
+        // On a row of its own, so that the inspector stays as narrow as before.
+        ui.label("Key flow");
+        ui.add_enabled_ui(warp && s.warp.motion == Motion::Flow, |ui| {
+            choice(ui, "key flow", &mut s.warp.key_flow, &KeyFlow::ALL, KeyFlow::label).on_hover_text(
+                "How the flow between the keys is computed: fast (at half resolution, as accurate on held-out gaps) \
+                 or fine (full resolution, four times the time)",
+            )
+        })
+        .response
+        .on_disabled_hover_text("only the flow motion of the warp computes a flow between the keys");
         ui.end_row();
         ui.label("Blend");
         ui.add_enabled_ui(warp, |ui| {

@@ -39,7 +39,11 @@ pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     // The filmstrip: every `step`-th frame around the scrub position.
     let step = (i64::from(last - first) / 60).max(1);
     ui.horizontal(|ui| {
-        let thumb = egui::vec2(44.0, 44.0);
+        // As wide as the column allows (at most 44 px): a strip wider than the column would
+        // run under the animation viewer's transport controls.
+        let gap = ui.spacing().item_spacing.x;
+        let side = ((ui.available_width() - gap * (STRIP - 1) as f32) / STRIP as f32).clamp(12.0, 44.0);
+        let thumb = egui::vec2(side, side);
         for j in -(STRIP / 2)..=STRIP / 2 {
             let n = i64::from(app.ui.scrub) + j * step;
             if n < i64::from(first) || n > i64::from(last) {
