@@ -246,25 +246,35 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let clip = Clip::in_memory(res as u32, pixels, "synthetic");
     let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
     let (ka, kb) = (key(0), key(n - 1));
+    // A segment of `count` in-betweens on the straight line between the keys.
+    let segment = |count: usize| -> (Vec<f32>, Vec<Vec<f32>>) {
+        let ts: Vec<f32> = (1..=count).map(|i| i as f32 / (count + 1) as f32).collect();
+        let codes = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+        (ts, codes)
+    };
     let count = 8;
-    let ts: Vec<f32> = (1..=count).map(|i| i as f32 / (count + 1) as f32).collect();
-    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let (ts, codes) = segment(count);
     let span = Span { a: &ka, b: &kb, codes: &codes, ts: &ts };
-    // The warp method: one warm-up run, then the median of five (this machine is noisy).
-    let time_warp = |warp: WarpOptions| -> anyhow::Result<StageTimes> {
+    // The warp method: one warm-up run, then the median of five (this machine is noisy); ms
+    // per in-between.
+    let time_warp = |warp: WarpOptions, span: &Span| -> anyhow::Result<f64> {
         let how = Render { warp, ..Render::new(Method::Warp) };
-        synthesize(&model, &how, &span, &mut StageTimes::default())?;
+        synthesize(&model, &how, span, &mut StageTimes::default())?;
         let mut runs = Vec::new();
         for _ in 0..5 {
             let mut t = StageTimes::default();
-            synthesize(&model, &how, &span, &mut t)?;
-            runs.push(t);
+            synthesize(&model, &how, span, &mut t)?;
+            runs.push(t.decoder + t.warp);
         }
-        runs.sort_by(|a, b| (a.decoder + a.warp).total_cmp(&(b.decoder + b.warp)));
-        Ok(runs.swap_remove(2))
+        runs.sort_by(f64::total_cmp);
+        Ok(runs[2] * 1e3 / span.ts.len() as f64)
     };
-    let warp_times = time_warp(WarpOptions::default())?;
-    let manifold_times = time_warp(WarpOptions { motion: Motion::Manifold, ..WarpOptions::default() })?;
+    let warp_ms = time_warp(WarpOptions::default(), &span)?;
+    let manifold_ms = time_warp(WarpOptions { motion: Motion::Manifold, ..WarpOptions::default() }, &span)?;
+    // The editor's preview of a 24-frame segment: the pair of flows between the keys shared by
+    // three times as many in-betweens.
+    let (ts24, codes24) = segment(24);
+    let warp24_ms = time_warp(WarpOptions::default(), &Span { a: &ka, b: &kb, codes: &codes24, ts: &ts24 })?;
     // One untimed run first: the first pass pays for allocator and thread-pool warm-up.
     let detail = DetailParams { k, align: Align::Flow, structure: Structure::Gan, ..DetailParams::default() };
     let how = Render { method: Method::Detail, detail, frames: Some(&clip), ..Render::default() };
@@ -272,7 +282,7 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let mut t = StageTimes::default();
     synthesize(&model, &how, &span, &mut t)?;
     let per = |s: f64| s * 1e3 / count as f64;
-    out.say(format!("{res}²: ms per in-between (detail, k = {k}): decoder {:.1}  γ {:.1}  k-NN {:.3}  flow {:.1}  warp {:.1}  path {:.2}  blend {:.1}  | warp method total {:.1}", per(t.decoder), per(t.generator), per(t.knn), per(t.flow), per(t.warp), per(t.path), per(t.blend), per(warp_times.decoder + warp_times.warp)));
+    out.say(format!("{res}²: ms per in-between (detail, k = {k}): decoder {:.1}  γ {:.1}  k-NN {:.3}  flow {:.1}  warp {:.1}  path {:.2}  blend {:.1}  | warp method total {warp_ms:.1}", per(t.decoder), per(t.generator), per(t.knn), per(t.flow), per(t.warp), per(t.path), per(t.blend)));
     for (stage, secs) in [
         ("decoder", t.decoder),
         ("generator", t.generator),
@@ -284,8 +294,9 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     ] {
         out.figure("detail_on_gan_stage", per(secs), "ms per in-between", serde_json::json!({ "res": res, "stage": stage, "k": k }));
     }
-    out.figure("warp_method", per(warp_times.decoder + warp_times.warp), "ms per in-between", serde_json::json!({ "res": res }));
-    let manifold_ms = per(manifold_times.decoder + manifold_times.warp);
+    out.figure("warp_method", warp_ms, "ms per in-between", serde_json::json!({ "res": res, "segment": count }));
+    out.say(format!("{res}²: warp method in a segment of 24 in-betweens (the editor's preview): {warp24_ms:.1} ms per in-between"));
+    out.figure("warp_method_segment_24", warp24_ms, "ms per in-between", serde_json::json!({ "res": res, "segment": 24 }));
     out.say(format!(
         "{res}²: warp method with the manifold's own motion refined by flow (--motion manifold): {manifold_ms:.1} ms per in-between"
     ));

@@ -79,16 +79,18 @@ pub fn splatted_flows(f01: &[f32], f10: &[f32], w01: &[f32], w10: &[f32], res: u
     // A pixel of A that moved by t·F₀₁ says F_t→0 = −t·F₀₁ and F_t→1 = (1 − t)·F₀₁; one of B
     // that moved by (1 − t)·F₁₀ says F_t→0 = t·F₁₀ and F_t→1 = −(1 − t)·F₁₀.
     let (a_to0, a_to1, b_to0, b_to1) = (-t, 1.0 - t, t, -(1.0 - t));
-    let mut ft0 = vec![0f32; 2 * hw];
-    let mut ft1 = vec![0f32; 2 * hw];
-    for q in 0..hw {
-        let (a, b) = (&from_a[q * 3..q * 3 + 3], &from_b[q * 3..q * 3 + 3]);
-        let w = PRIOR + a[0] + b[0];
-        ft0[q] = (PRIOR * prior0[q] + a_to0 * a[1] + b_to0 * b[1]) / w;
-        ft0[hw + q] = (PRIOR * prior0[hw + q] + a_to0 * a[2] + b_to0 * b[2]) / w;
-        ft1[q] = (PRIOR * prior1[q] + a_to1 * a[1] + b_to1 * b[1]) / w;
-        ft1[hw + q] = (PRIOR * prior1[hw + q] + a_to1 * a[2] + b_to1 * b[2]) / w;
-    }
+    // Each output plane the weighted mean over the splats; the four planes on the thread pool.
+    let fill = |out: &mut [f32], prior: &[f32], to_a: f32, to_b: f32, k: usize| {
+        for ((o, &p), (a, b)) in out.iter_mut().zip(prior).zip(from_a.chunks_exact(3).zip(from_b.chunks_exact(3))) {
+            *o = (PRIOR * p + to_a * a[k] + to_b * b[k]) / (PRIOR + a[0] + b[0]);
+        }
+    };
+    let (mut ft0, mut ft1) = (vec![0f32; 2 * hw], vec![0f32; 2 * hw]);
+    let ((u0, v0), (u1, v1)) = (ft0.split_at_mut(hw), ft1.split_at_mut(hw));
+    rayon::join(
+        || rayon::join(|| fill(u0, &prior0[..hw], a_to0, b_to0, 1), || fill(v0, &prior0[hw..], a_to0, b_to0, 2)),
+        || rayon::join(|| fill(u1, &prior1[..hw], a_to1, b_to1, 1), || fill(v1, &prior1[hw..], a_to1, b_to1, 2)),
+    );
     (ft0, ft1)
 }
 
@@ -98,13 +100,15 @@ fn splat(flow: &[f32], w: &[f32], res: usize, share: f32) -> Vec<f32> {
     let hw = res * res;
     let mut acc = vec![0f32; 3 * hw];
     let last = (res - 1) as f32;
-    for p in 0..hw {
+    // By rows and columns (no division per pixel).
+    for (p, (y, x)) in (0..res).flat_map(|y| (0..res).map(move |x| (y, x))).enumerate() {
         let (u, v) = (flow[p], flow[hw + p]);
-        let (qx, qy) = ((p % res) as f32 + share * u, (p / res) as f32 + share * v);
+        let (qx, qy) = (x as f32 + share * u, y as f32 + share * v);
         if !(0.0..=last).contains(&qx) || !(0.0..=last).contains(&qy) {
             continue;
         }
-        let (x0, y0) = ((qx as usize).min(res - 1), (qy as usize).min(res - 1));
+        // Through u32: one conversion instruction (to usize a saturating sequence of a dozen).
+        let (x0, y0) = ((qx as u32 as usize).min(res - 1), (qy as u32 as usize).min(res - 1));
         let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
         let corners = [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)];
         if x0 + 1 < res && y0 + 1 < res {

@@ -200,8 +200,9 @@ fn sample_row(
         let p = i * w + j;
         let px = (j as f32 + field[p]).clamp(0.0, (w - 1) as f32);
         let py = (i as f32 + field[hw + p]).clamp(0.0, (h - 1) as f32);
-        // Both are ≥ 0, so truncation is the floor (and much cheaper than libm's).
-        let (x0, y0) = (px as usize, py as usize);
+        // Both are ≥ 0, so truncation is the floor (and much cheaper than libm's); through
+        // u32, one conversion instruction (to usize it is a saturating sequence of a dozen).
+        let (x0, y0) = (px as u32 as usize, py as u32 as usize);
         let (wx, wy) = (weights(px - x0 as f32), weights(py - y0 as f32));
         if x0 >= 1 && x0 + 2 < w && y0 >= 1 && y0 + 2 < h {
             // All 16 taps inside: four runs of four neighbours, the four columns weighted

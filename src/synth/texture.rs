@@ -44,7 +44,10 @@ pub fn fine_energy(img: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
 
 /// One channel (`h × w`) minus its box mean of radius [`BAND_RADIUS`]: the fine band.
 fn fine_band(plane: &[f32], h: usize, w: usize) -> Vec<f32> {
-    plane.iter().zip(box_blur(plane, h, w, BAND_RADIUS)).map(|(v, low)| v - low).collect()
+    // In the low pass's own buffer (one image less to allocate and zero).
+    let mut band = box_blur(plane, h, w, BAND_RADIUS);
+    band.iter_mut().zip(plane).for_each(|(low, &v)| *low = v - *low);
+    band
 }
 
 /// [`preserving_blend`] with the energies to interpolate given: `targets = (e_a, e_b)`, per
@@ -67,13 +70,19 @@ pub fn preserving_blend_to(
     // The 2c bands, then the three local energies, each an independent blur: on the thread pool.
     let bands: Vec<(Vec<f32>, Vec<f32>)> = (0..c).into_par_iter().map(|ch| rayon::join(|| band(a, ch), || band(b, ch))).collect();
     let (mut va, mut vb, mut cab) = (vec![0.0f32; hw], vec![0.0f32; hw], vec![0.0f32; hw]);
-    for (ha, hb) in &bands {
-        for p in 0..hw {
-            va[p] += ha[p] * ha[p];
-            vb[p] += hb[p] * hb[p];
-            cab[p] += ha[p] * hb[p];
+    // Summed over the channels in order, in runs of pixels on the thread pool.
+    let run = 1 << 13;
+    va.par_chunks_mut(run).zip(vb.par_chunks_mut(run)).zip(cab.par_chunks_mut(run)).enumerate().for_each(|(i, ((va, vb), cab))| {
+        let at = i * run;
+        for (ha, hb) in &bands {
+            let (ha, hb) = (&ha[at..at + va.len()], &hb[at..at + va.len()]);
+            for p in 0..va.len() {
+                va[p] += ha[p] * ha[p];
+                vb[p] += hb[p] * hb[p];
+                cab[p] += ha[p] * hb[p];
+            }
         }
-    }
+    });
     let blur = |v: &[f32]| box_blur(v, h, w, STATS_RADIUS);
     let (va, (vb, cab)) = rayon::join(|| blur(&va), || rayon::join(|| blur(&vb), || blur(&cab)));
     let gains: Vec<(f32, f32)> = (0..hw)

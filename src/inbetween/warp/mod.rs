@@ -124,11 +124,14 @@ impl WarpPart {
     pub fn blend(&self) -> Vec<f32> {
         let mut out = self.warped_blend();
         if let Some((keep, dissolve)) = &self.fallback {
-            let hw = keep.len();
-            for (i, (o, d)) in out.iter_mut().zip(dissolve).enumerate() {
-                let k = keep[i % hw];
-                *o = k * *o + (1.0 - k) * d;
-            }
+            use rayon::prelude::*;
+            // Plane by plane, on the thread pool.
+            let hw = keep.len().max(1);
+            out.par_chunks_mut(hw).zip(dissolve.par_chunks(hw)).for_each(|(plane, dissolve)| {
+                for ((o, d), k) in plane.iter_mut().zip(dissolve).zip(keep) {
+                    *o = k * *o + (1.0 - k) * d;
+                }
+            });
         }
         out
     }
@@ -306,8 +309,8 @@ fn for_each_part(
             let (side_a, side_b) = rayon::join(|| side(false, &ua), || side(true, &ub));
             let ((pa, ea, ga), (pb, eb, gb)) = (side_a?, side_b?);
             let fallback = ga.zip(gb).map(|(ga, gb)| {
-                let keep = ga.iter().zip(&gb).map(|(p, q)| (1.0 - t) * p + t * q).collect();
-                (keep, fa.iter().zip(&fb).map(|(p, q)| (1.0 - t) * p + t * q).collect())
+                let mix = |p: &[f32], q: &[f32]| -> Vec<f32> { p.iter().zip(q).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
+                rayon::join(|| mix(&ga, &gb), || mix(&fa, &fb))
             });
             each(WarpPart { a: pa, b: pb, t, weight_b, keep_texture: opts.keep_texture, energy: ea.zip(eb), fallback });
         }
