@@ -159,11 +159,16 @@ fn spatial_propagation_rescues_patches_that_fail_alone() {
 /// pair of `explains_real_motion` explained as well as by the default (ratio < 0.75).
 #[test]
 fn opencv_medium_preset_recovers_motion() {
-    let p = FlowParams::opencv_medium();
-    assert!(recover_with(&field(|_, _| (6.0, 4.0)), &p) < 0.01);
-    assert!(recover_with(&rotation(), &p) < 0.35);
+    assert_half_resolution_flow_recovers_motion(&FlowParams::opencv_medium());
+}
+
+/// The checks of [`opencv_medium_preset_recovers_motion`] for parameters that search at half
+/// resolution.
+fn assert_half_resolution_flow_recovers_motion(p: &FlowParams) {
+    assert!(recover_with(&field(|_, _| (6.0, 4.0)), p) < 0.01);
+    assert!(recover_with(&rotation(), p) < 0.35);
     let (target, source) = (frame(20), frame(17));
-    let u = dis_flow(&target, &source, 3, RES, RES, &p);
+    let u = dis_flow(&target, &source, 3, RES, RES, p);
     let (before, after) = (mean_abs(&source, &target), mean_abs(&warp_cpu(&source, 3, RES, RES, &u), &target));
     eprintln!("mean abs error {before:.4} unwarped, {after:.4} warped");
     assert!(after < 0.75 * before);
@@ -176,11 +181,5 @@ fn opencv_medium_preset_recovers_motion() {
 fn between_keys_flow_recovers_motion() {
     let p = FlowParams::between_keys();
     assert_eq!(p.finest_level, 1, "searched at half resolution");
-    assert!(recover_with(&field(|_, _| (6.0, 4.0)), &p) < 0.01);
-    assert!(recover_with(&rotation(), &p) < 0.35);
-    let (target, source) = (frame(20), frame(17));
-    let u = dis_flow(&target, &source, 3, RES, RES, &p);
-    let (before, after) = (mean_abs(&source, &target), mean_abs(&warp_cpu(&source, 3, RES, RES, &u), &target));
-    eprintln!("mean abs error {before:.4} unwarped, {after:.4} warped");
-    assert!(after < 0.75 * before);
+    assert_half_resolution_flow_recovers_motion(&p);
 }

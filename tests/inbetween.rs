@@ -157,8 +157,10 @@ fn detail_on_the_warp_structure_takes_the_nearer_keys_detail_and_needs_no_genera
     let ts = [0.25f32, 0.75];
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
-    let parts = chad::inbetween::warp::parts(&model, &span, &chad::gpu::Backend::Cpu, &WarpOptions::default(), &FlowParams::default())
-        .expect("warp parts");
+    // The warp's own flow between the keys (the default's fast flow), as detail transfer uses.
+    let warp_opts = WarpOptions::default();
+    let parts =
+        chad::inbetween::warp::parts(&model, &span, &chad::gpu::Backend::Cpu, &warp_opts, &warp_opts.flow_params()).expect("warp parts");
     // Keys only, no smoothness, no dissolve, no trust mask: the data term alone picks the key
     // nearer in t (its distance from the blend is t or 1 − t times the keys' difference), and
     // the pair is that key as the warp placed it over the warp's in-between.

@@ -2,10 +2,11 @@
 //! resampled ([`Sampling`]) and blended ([`WarpOptions`]).
 
 /// How the warp method moves, resamples and blends the keys. The default: flow motion with the
-/// manifold's bend, cubic B-spline sampling and the texture-preserving blend. On held-out gaps
-/// of three recordings (README, method table) it stays within 0.25 dB of DIS flow, or above
-/// it, where the manifold's own field falls 0.6 dB below it on the clip with the most motion,
-/// at 0.895–0.99 of the true frames' sharpness.
+/// manifold's bend (the flow between the keys at half resolution, [`KeyFlow::Fast`]), cubic
+/// B-spline sampling and the texture-preserving blend. On held-out gaps of three recordings
+/// (README, method table) it stays within 0.25 dB of DIS flow, or above it (up to +0.8 dB on
+/// the clip with the most motion, where the manifold's own field falls 0.2–0.4 dB below flow),
+/// at 0.92–1.00 of the true frames' sharpness.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct WarpOptions {
