@@ -7,6 +7,7 @@
 
 use super::Span;
 use crate::gpu::{Backend, GpuError};
+use crate::simd::floor_index;
 use crate::synth::flow::{dis_flow, FlowParams};
 
 /// The flow in-betweens of `span` at its weights, the warps on `backend`. A weight of exactly 0
@@ -107,20 +108,20 @@ fn splat(flow: &[f32], w: &[f32], res: usize, share: f32) -> Vec<f32> {
         if !(0.0..=last).contains(&qx) || !(0.0..=last).contains(&qy) {
             continue;
         }
-        // Through u32: one conversion instruction (to usize a saturating sequence of a dozen).
-        let (x0, y0) = ((qx as u32 as usize).min(res - 1), (qy as u32 as usize).min(res - 1));
+        let (x0, y0) = (floor_index(qx).min(res - 1), floor_index(qy).min(res - 1));
         let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
         let corners = [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)];
+        // One neighbour's share of the pixel: `[weight, weight·u, weight·v]`.
+        let add = |cell: &mut [f32], k: f32| {
+            let kw = k * w[p];
+            cell[0] += kw;
+            cell[1] += kw * u;
+            cell[2] += kw * v;
+        };
         if x0 + 1 < res && y0 + 1 < res {
             // All four neighbours inside: no checks (a zero share adds exact zeros).
             let at = (y0 * res + x0) * 3;
             let (top, bottom) = acc[at..at + 3 * res + 6].split_at_mut(3 * res);
-            let add = |cell: &mut [f32], k: f32| {
-                let kw = k * w[p];
-                cell[0] += kw;
-                cell[1] += kw * u;
-                cell[2] += kw * v;
-            };
             let ((tl, tr), (bl, br)) = (top[..6].split_at_mut(3), bottom[..6].split_at_mut(3));
             add(tl, corners[0].2);
             add(tr, corners[1].2);
@@ -133,11 +134,7 @@ fn splat(flow: &[f32], w: &[f32], res: usize, share: f32) -> Vec<f32> {
             if x >= res || y >= res || k == 0.0 {
                 continue;
             }
-            let kw = k * w[p];
-            let a = &mut acc[(y * res + x) * 3..(y * res + x) * 3 + 3];
-            a[0] += kw;
-            a[1] += kw * u;
-            a[2] += kw * v;
+            add(&mut acc[(y * res + x) * 3..(y * res + x) * 3 + 3], k);
         }
     }
     acc

@@ -62,7 +62,7 @@ pub(crate) trait Sample: Float + Send + Sync {
 impl Sample for f32 {
     #[inline(always)]
     fn index(self) -> usize {
-        self as usize
+        crate::simd::floor_index(self)
     }
     #[inline(always)]
     fn of(i: usize) -> Self {
@@ -75,7 +75,8 @@ impl Sample for f32 {
 impl Sample for f64 {
     #[inline(always)]
     fn index(self) -> usize {
-        self as usize
+        // Through u32, as for f32 (f64 as usize is the same saturating sequence).
+        self as u32 as usize
     }
     #[inline(always)]
     fn of(i: usize) -> Self {

@@ -21,6 +21,8 @@
 
 use rayon::prelude::*;
 
+use crate::simd::floor_index;
+
 mod bands;
 mod patch;
 mod planes;
@@ -162,11 +164,10 @@ impl Plane {
         let py = y.clamp(0.0, (h - 1) as f32);
         // Non-negative after the clamp, so truncation is the floor (and much cheaper than
         // `floor`, a libm call without SSE4.1).
-        // Through u32: one conversion instruction (to usize a saturating sequence).
-        let x0 = ((px as u32) as f32).min((w - 2) as f32);
-        let y0 = ((py as u32) as f32).min((h - 2) as f32);
+        let x0 = (floor_index(px) as f32).min((w - 2) as f32);
+        let y0 = (floor_index(py) as f32).min((h - 2) as f32);
         let (wx, wy) = (px - x0, py - y0);
-        let q = y0 as u32 as usize * w + x0 as u32 as usize;
+        let q = floor_index(y0) * w + floor_index(x0);
         let s = &self.data;
         let top = (1.0 - wx) * s[q] + wx * s[q + 1];
         let bottom = (1.0 - wx) * s[q + w] + wx * s[q + w + 1];
@@ -276,8 +277,7 @@ impl Field {
     fn sample(&self, x: f32, y: f32) -> (f32, f32) {
         let px = x.clamp(0.0, (self.w - 1) as f32);
         let py = y.clamp(0.0, (self.h - 1) as f32);
-        // Through u32: one conversion instruction (to usize a saturating sequence).
-        let (x0, y0) = (px as u32 as usize, py as u32 as usize);
+        let (x0, y0) = (floor_index(px), floor_index(py));
         let (x1, y1) = ((x0 + 1).min(self.w - 1), (y0 + 1).min(self.h - 1));
         let (wx, wy) = (px - x0 as f32, py - y0 as f32);
         let lerp = |f: &[f32]| {
@@ -296,7 +296,7 @@ impl Field {
         // Bilinear taps `(i0, i1, weight of i1)` of fine position `i` on a coarse axis of `n`.
         let taps = |i: usize, n: usize| {
             let p = ((i as f32 - 0.5) * 0.5).clamp(0.0, (n - 1) as f32);
-            let i0 = p as u32 as usize;
+            let i0 = floor_index(p);
             (i0, (i0 + 1).min(n - 1), p - i0 as f32)
         };
         let cols: Vec<(usize, usize, f32)> = (0..w).map(|x| taps(x, self.w)).collect();

@@ -10,6 +10,7 @@
 use rayon::prelude::*;
 
 use super::{Field, FlowParams, Plane};
+use crate::simd::floor_index;
 
 /// Top-left corners of patches of side `ps` covering `0..n` with the given stride; the last
 /// one is flush with the far border so every pixel is covered.
@@ -101,7 +102,7 @@ impl Template {
         // weights over contiguous rows, which vectorises; else sample pixel by pixel.
         let inside = |o: f32, n: usize| o >= 0.0 && o + ((ps - 1) as f32) < (n - 1) as f32;
         if ps >= 1 && inside(ox, s.w) && inside(oy, s.h) {
-            let (fx, fy) = (ox as u32 as usize, oy as u32 as usize);
+            let (fx, fy) = (floor_index(ox), floor_index(oy));
             let (wx, wy) = (ox - fx as f32, oy - fy as f32);
             let w = s.w;
             for (y, (out, want)) in r.chunks_exact_mut(ps).zip(self.values.chunks_exact(ps)).enumerate() {
@@ -147,7 +148,7 @@ impl Template {
             acc[3][k] += gy * r;
         };
         if ps >= 1 && inside(ox, s.w) && inside(oy, s.h) {
-            let (fx, fy) = (ox as u32 as usize, oy as u32 as usize);
+            let (fx, fy) = (floor_index(ox), floor_index(oy));
             let (wx, wy) = (ox - fx as f32, oy - fy as f32);
             let (w00, w01, w10, w11) = ((1.0 - wx) * (1.0 - wy), wx * (1.0 - wy), (1.0 - wx) * wy, wx * wy);
             let w = s.w;
