@@ -38,11 +38,77 @@ impl std::str::FromStr for Keyframe {
     }
 }
 
-/// A keyframe ready to interpolate: its pixels (u8 RGB, model resolution) and its code.
+/// A keyframe ready to interpolate: its pixels (u8 RGB, model resolution) and its code, and
+/// for a frame of the clip, the footage around it ([`Footage`]).
 #[derive(Debug, Clone)]
 pub struct Key {
     pub pixels: Vec<u8>,
     pub code: Vec<f32>,
+    /// Where the key stands in its clip, with the frames either side: what says how the
+    /// footage moves at the key (the warp's `tangents`). `None` for an image, a pose, or a
+    /// frame whose clip is not at hand.
+    pub footage: Option<Footage>,
+}
+
+impl Key {
+    /// A key that is no frame of a clip at hand (an image, a pose, a test's picture).
+    pub fn new(pixels: Vec<u8>, code: Vec<f32>) -> Self {
+        Self { pixels, code, footage: None }
+    }
+
+    /// Kept frame `i` of `clip` with the code `code`, and the footage around it.
+    pub fn from_clip(clip: &video::Clip, i: usize, code: Vec<f32>) -> Self {
+        Self { pixels: clip.frame(i).to_vec(), code, footage: Some(Footage::of(clip, i)) }
+    }
+}
+
+/// How many kept frames either side of a key its [`Footage`] holds: the frame that far away
+/// (or the farthest in the key's segment) measures how the clip moves at the key. Over three
+/// frames rather than one, the webcam's irregular frame delivery and the flow's noise average
+/// out (on the demo and the dev clips, held-out gaps: 3 better than 1 and 2).
+pub const FOOTAGE_SPAN: usize = 3;
+
+/// A key's place in its clip: its kept index and segment, and the kept frame
+/// [`FOOTAGE_SPAN`] before and after it within the segment (nearer at a segment's ends).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Footage {
+    pub index: usize,
+    pub segment: u32,
+    pub before: Option<Neighbour>,
+    pub after: Option<Neighbour>,
+}
+
+/// A frame beside a key: its pixels (u8 RGB) and how many kept frames away it is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Neighbour {
+    pub pixels: Vec<u8>,
+    pub distance: usize,
+}
+
+impl Footage {
+    /// The footage around kept frame `i` of `clip`.
+    pub fn of(clip: &video::Clip, i: usize) -> Self {
+        let segment = clip.segments[i];
+        let same = |j: usize| clip.segments.get(j) == Some(&segment);
+        let after = (1..=FOOTAGE_SPAN).rev().find(|&d| same(i + d));
+        let before = (1..=FOOTAGE_SPAN.min(i)).rev().find(|&d| same(i - d));
+        let neighbour = |j: usize, distance: usize| Neighbour { pixels: clip.frame(j).to_vec(), distance };
+        Self { index: i, segment, before: before.map(|d| neighbour(i - d, d)), after: after.map(|d| neighbour(i + d, d)) }
+    }
+
+    /// The neighbour on the far side from `other`, the key at the segment's other end: the
+    /// footage that leads into (or out of) the segment, never a frame inside it. `None` when the
+    /// keys are in different segments, the same frame, or the key has no frame on that side.
+    pub fn outside(&self, other: &Footage) -> Option<&Neighbour> {
+        if self.segment != other.segment || self.index == other.index {
+            return None;
+        }
+        if other.index > self.index {
+            self.before.as_ref()
+        } else {
+            self.after.as_ref()
+        }
+    }
 }
 
 /// Errors resolving keyframes.
@@ -82,6 +148,9 @@ pub fn source_path(model_path: &Path, meta: &ModelMeta, explicit: Option<&Path>)
         .ok_or_else(|| KeyError::SourceMissing(meta.source.path.clone()))
 }
 
+/// Source frames decoded past the last key for its [`Footage`].
+const FOOTAGE_MARGIN: u32 = 16 * FOOTAGE_SPAN as u32;
+
 /// Resolves keyframes. Frame numbers need the source (`source`), decoded up to the largest
 /// requested number.
 pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result<PathBuf, KeyError>) -> Result<Vec<Key>, KeyError> {
@@ -111,7 +180,9 @@ pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result
         Some(&max) => {
             let path = source()?;
             let mut pre: Preprocess = model.meta.preprocess.clone();
-            pre.range = Some((pre.range.map_or(first, |r| r.0), max));
+            // A little past the last key, for the footage after it (held repeats take source
+            // numbers without adding kept frames).
+            pre.range = Some((pre.range.map_or(first, |r| r.0), max.saturating_add(FOOTAGE_MARGIN).min(last)));
             Some((video::load_clip(&path, &pre, true, &mut |_, _| true)?, path))
         }
         None => None,
@@ -131,7 +202,7 @@ pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result
                     if fingerprint(&pixels) != model.meta.hashes[i] {
                         return Err(wrong());
                     }
-                    Key { pixels, code: model.code(i).to_vec() }
+                    Key { pixels, code: model.code(i).to_vec(), footage: Some(Footage::of(clip, j)) }
                 }
                 Keyframe::Image(path) => image_key(model, path)?,
                 Keyframe::Pose(path) => return Err(KeyError::NestedPose { path: path.clone() }),
@@ -149,7 +220,7 @@ fn image_key(model: &Model, path: &Path) -> Result<Key, KeyError> {
     let img = image::open(path).map_err(|e| KeyError::Image { path: path.to_path_buf(), why: e.to_string() })?.to_rgb8();
     let pixels = video::preprocess_image(&img, &model.meta.preprocess);
     let code = model.pca.encode_u8(&pixels);
-    Ok(Key { pixels, code })
+    Ok(Key::new(pixels, code))
 }
 
 /// A pose file's reference key; a relative image path is taken from the pose file's folder.
@@ -171,7 +242,7 @@ pub fn posed(poser: &Poser, reference: &Key, handles: &[Handle], params: &SolveP
     let model = poser.model();
     let solution = poser.solve(&reference.code, &pose::active(handles), params)?;
     let pixels = pose::posed_frame(model, &reference.pixels, &reference.code, &solution.code)?;
-    Ok((Key { pixels, code: solution.code.clone() }, solution))
+    Ok((Key::new(pixels, solution.code.clone()), solution))
 }
 
 /// The model's whole training clip, decoded and checked frame by frame against the model's
@@ -203,6 +274,34 @@ pub fn load_training_clip(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The footage around a key stays in its segment, is nearer at a segment's ends, and the
+    /// neighbour used for a segment between two keys is the one on the far side from the other
+    /// key, never a frame between them.
+    #[test]
+    fn footage_stays_in_its_segment_and_outside_the_keys_span() {
+        // 12 frames of 2×2, frame i filled with i; segments 0 (frames 0…7) and 1 (8…11).
+        let pixels: Vec<u8> = (0..12u8).flat_map(|i| [i; 12]).collect();
+        let mut clip = video::Clip::in_memory(2, pixels, "two segments");
+        clip.segments = (0..12).map(|i| u32::from(i >= 8)).collect();
+        let at = |i: usize| Footage::of(&clip, i);
+        let (f1, f5, f7, f9) = (at(1), at(5), at(7), at(9));
+        let dist = |n: &Option<Neighbour>| n.as_ref().map(|n| (n.pixels[0], n.distance));
+        assert_eq!((dist(&f1.before), dist(&f1.after)), (Some((0, 1)), Some((4, FOOTAGE_SPAN))));
+        assert_eq!((dist(&f5.before), dist(&f5.after)), (Some((2, 3)), Some((7, 2))));
+        assert_eq!((dist(&f7.before), dist(&f7.after)), (Some((4, 3)), None));
+        assert_eq!((dist(&f9.before), dist(&f9.after)), (Some((8, 1)), Some((11, 2))));
+        assert_eq!(at(0).before, None);
+        // Key 1 before key 5: 1 looks back (frame 0), 5 looks ahead (frame 7); reversed, the
+        // other way round.
+        assert_eq!(f1.outside(&f5).map(|n| n.pixels[0]), Some(0));
+        assert_eq!(f5.outside(&f1).map(|n| n.pixels[0]), Some(7));
+        assert_eq!(f5.outside(&at(7)).map(|n| n.pixels[0]), Some(2));
+        assert_eq!(f7.outside(&f5), None, "frame 7 is the segment's last");
+        // Across segments, or to itself: nothing.
+        assert_eq!(f5.outside(&f9), None);
+        assert_eq!(f5.outside(&f5), None);
+    }
 
     #[test]
     fn keyframe_parsing() {

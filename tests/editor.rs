@@ -130,7 +130,7 @@ fn reference(doc: &Project, time: u32, lambda: f32) -> Vec<u8> {
     let clip = chad::worker::session::load_training_clip(&model, &doc.resolve(None, &doc.source), &mut |_, _| true).unwrap();
     let key = |n: u32| {
         let i = model.meta.kept_for_number(n).unwrap();
-        Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() }
+        Key::from_clip(&clip, i, model.code(i).to_vec())
     };
     let (a, b) = (key(doc.keys[0].source_frame), key(doc.keys[1].source_frame));
     // The whole segment, as the worker renders it: the candidate path and the dissolves
@@ -508,7 +508,7 @@ fn the_pose_tool_drags_a_point_in_one_undo_step_and_shows_the_solved_pose() {
     let (model, _) = Model::load(model_path).unwrap();
     let clip = chad::worker::session::load_training_clip(&model, &posed.resolve(None, &posed.source), &mut |_, _| true).unwrap();
     let i = model.meta.kept_for_number(1).unwrap();
-    let reference = Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let reference = Key::from_clip(&clip, i, model.code(i).to_vec());
     let poser = chad::pose::Poser::new(&model).unwrap();
     let (want, solution) = chad::keys::posed(&poser, &reference, pose, &chad::pose::SolveParams::default()).unwrap();
     let (shown_frame, _, error_px) = &h.state().ui.pose.solved[&r];

@@ -92,7 +92,7 @@ fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
     use chad::keys::Key;
     let dir = tempfile::tempdir()?;
     let (clip, mut model) = manifold(dir.path())?;
-    let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
     let (a, b) = (key(1), key(8));
     let ts = [0.3f32, 0.6];
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();

@@ -24,7 +24,7 @@ fn flow_refinement_and_the_flow_method_find_the_motion_the_tiny_manifold_misses(
     let (frames, model_path) = common::editor_fixture();
     let (model, _) = Model::load(model_path).expect("model");
     let clip = chad::video::load_clip(frames, &chad::video::Preprocess::default(), true, &mut |_, _| true).expect("clip");
-    let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
     let (a, b) = (key(2), key(6));
     let ts = [0.0f32, 0.5, 1.0];
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
@@ -62,7 +62,7 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     let (frames, model_path) = common::editor_fixture();
     let (model, _) = Model::load(model_path).expect("model");
     let clip = chad::video::load_clip(frames, &chad::video::Preprocess::default(), true, &mut |_, _| true).expect("clip");
-    let key = |i: usize, code: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(code).to_vec() };
+    let key = |i: usize, code: usize| Key::from_clip(&clip, i, model.code(code).to_vec());
     let ts = [0.0f32, 0.3, 0.5, 1.0];
     let lerp = |a: &[f32], b: &[f32], t: f32| -> Vec<f32> { a.iter().zip(b).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
     let line = |a: &Key, b: &Key| -> Vec<Vec<f32>> { ts.iter().map(|&t| lerp(&a.code, &b.code, t)).collect() };
@@ -75,6 +75,7 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
         refiner: false,
         splat: false,
         fallback: false,
+        tangents: false,
         ..WarpOptions::default()
     };
 
@@ -152,7 +153,7 @@ fn detail_on_the_warp_structure_takes_the_nearer_keys_detail_and_needs_no_genera
     let (mut model, _) = Model::load(model_path).expect("model");
     model.gan = None;
     let clip = chad::video::load_clip(frames, &chad::video::Preprocess::default(), true, &mut |_, _| true).expect("clip");
-    let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
     let (a, b) = (key(2), key(6));
     let ts = [0.25f32, 0.75];
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
@@ -183,4 +184,40 @@ fn detail_on_the_warp_structure_takes_the_nearer_keys_detail_and_needs_no_genera
     assert!(matches!(synthesize(&model, &on_gan, &span, &mut StageTimes::default()), Err(SynthError::NoGenerator)));
     let no_clip = Render { frames: None, ..how };
     assert!(matches!(synthesize(&model, &no_clip, &span, &mut StageTimes::default()), Err(SynthError::NeedsFrames)));
+}
+
+/// The footage's tangents: a blob that goes right and comes back, s(τ) = 0.4·(τ − 3)(11 − τ) px,
+/// so that keys 3 and 11 show it in the same place and the straight line between them does not
+/// move it at all. The frames just outside the segment (0 and 14) show how fast it leaves and
+/// returns; with them the in-betweens follow the curve (at the middle, half the one-sided
+/// differences' tangents put the blob 4.4 px out, against the true 6.4; the errors are 0.56–0.6
+/// of the straight line's) and come far closer to the true frames than its still blob. Without
+/// footage (image keys), or with the option off, the in-betweens are the straight line's.
+#[test]
+fn footage_tangents_follow_a_motion_the_straight_line_between_the_keys_cannot_see() {
+    let (_, model_path) = common::editor_fixture();
+    let (model, _) = Model::load(model_path).expect("model");
+    let s = |tau: f64| 0.4 * (tau - 3.0) * (11.0 - tau);
+    let pixels: Vec<u8> = (0..15).flat_map(|tau| common::blob_frame(128, 56.0 + s(f64::from(tau)), 64.0)).collect();
+    let clip = chad::video::Clip::in_memory(128, pixels, "go and return");
+    let code = model.code(0).to_vec();
+    let (a, b) = (Key::from_clip(&clip, 3, code.clone()), Key::from_clip(&clip, 11, code.clone()));
+    assert_eq!(a.footage.as_ref().and_then(|f| f.before.as_ref()).map(|n| n.distance), Some(3));
+    let ts = [0.25f32, 0.5, 0.75];
+    let codes = vec![code.clone(); ts.len()];
+    let cpu = chad::gpu::Backend::Cpu;
+    let opts = WarpOptions { sampling: Sampling::Bilinear, keep_texture: false, refiner: false, ..WarpOptions::default() };
+    let flow = opts.flow_params();
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let curved = along_with(&model, &span, &cpu, &opts, &flow).expect("tangents");
+    let straight = along_with(&model, &span, &cpu, &WarpOptions { tangents: false, ..opts }, &flow).expect("straight");
+    for (i, &t) in ts.iter().enumerate() {
+        let truth = planar(clip.frame(3 + (8.0 * t) as usize), 128);
+        let (e_curved, e_straight) = (mean_abs(&curved[i], &truth), mean_abs(&straight[i], &truth));
+        assert!(e_curved < 0.75 * e_straight, "t = {t}: tangents {e_curved} vs the straight line {e_straight}");
+    }
+    // Keys without footage: the straight line's frames exactly.
+    let (ia, ib) = (Key::new(a.pixels.clone(), code.clone()), Key::new(b.pixels.clone(), code));
+    let bare = along_with(&model, &Span { a: &ia, b: &ib, codes: &codes, ts: &ts }, &cpu, &opts, &flow).expect("image keys");
+    assert_eq!(bare, straight);
 }

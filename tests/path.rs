@@ -105,7 +105,7 @@ fn arc() -> (Vec<f32>, Vec<Vec<f64>>) {
 }
 
 fn timed(code: &[f64], time: u32, training_index: Option<usize>) -> TimedKey {
-    TimedKey { key: Key { pixels: Vec::new(), code: code.iter().map(|&v| v as f32).collect() }, time, training_index }
+    TimedKey { key: Key::new(Vec::new(), code.iter().map(|&v| v as f32).collect()), time, training_index }
 }
 
 fn rows(codes: &[f32], dim: usize) -> Vec<Vec<f64>> {

@@ -38,7 +38,7 @@ fn error(model: &Model, clip: &chad::video::Clip, opts: &WarpOptions) -> f32 {
     let flow = FlowParams::default();
     let mut sum = 0.0;
     for m in 2..8 {
-        let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+        let key = |i: usize| Key::from_clip(clip, i, model.code(i).to_vec());
         let (a, b) = (key(m - 2), key(m + 2));
         let code: Vec<f32> = a.code.iter().zip(&b.code).map(|(p, q)| 0.5 * (p + q)).collect();
         let frames = along_with(model, &Span { a: &a, b: &b, codes: &[code], ts: &[0.5] }, &chad::gpu::Backend::Cpu, opts, &flow)

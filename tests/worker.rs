@@ -97,7 +97,7 @@ fn an_edit_recomputes_only_the_segment_it_touches() {
     let clip = chad::worker::session::load_training_clip(&model, frames, &mut |_, _| true).expect("clip");
     let key = |n: u32| {
         let i = model.meta.kept_for_number(n).expect("frame");
-        Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() }
+        Key::from_clip(&clip, i, model.code(i).to_vec())
     };
     let ts: Vec<f32> = (1..=4).map(|j| j as f32 / 5.0).collect();
     let want = chad::inbetween::warp::interpolate(&model, &key(5), &key(8), &ts).expect("interpolate");

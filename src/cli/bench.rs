@@ -200,7 +200,7 @@ fn interp_bench(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     let res = args.res;
     let model = random_model(res, 16, 200)?;
     let px = synthetic_frames(2, res);
-    let key = |i: usize| Key { pixels: px[i * res * res * 3..(i + 1) * res * res * 3].to_vec(), code: model.code(i).to_vec() };
+    let key = |i: usize| Key::new(px[i * res * res * 3..(i + 1) * res * res * 3].to_vec(), model.code(i).to_vec());
     let (a, b) = (key(0), key(1));
     let ts = inbetween::times(30, false);
     let mut ms = Vec::new();

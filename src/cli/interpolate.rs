@@ -110,6 +110,11 @@ pub struct InterpolateArgs {
     /// held-out gaps, a quarter of the time) or `fine` (full resolution, as `--method flow`).
     #[arg(long, value_enum, default_value_t = WarpOptions::default().key_flow)]
     pub key_flow: KeyFlow,
+    /// Warp, with the flow motion: keys that are frames of one stretch of the clip are left and
+    /// reached the way the footage moves at them (the frames just outside the segment say how),
+    /// on a curve, instead of on the straight line between them (`false`).
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().tangents)]
+    pub tangents: bool,
     /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
     /// detail, large keeps more of the generated frame.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
@@ -167,6 +172,7 @@ impl InterpolateArgs {
             splat: self.splat,
             fallback: self.fallback,
             key_flow: self.key_flow,
+            tangents: self.tangents,
             ..WarpOptions::default()
         }
     }

@@ -134,11 +134,8 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             let (mut off, mut step_mean, mut step_worst, mut sharp, mut ends) = (0.0, 0.0, 0f64, 0.0, (0.0, 0.0));
             let t = Instant::now();
             for &(a, b) in &pairs {
-                let key = |i: usize, time: u32| TimedKey {
-                    key: Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() },
-                    time,
-                    training_index: Some(i),
-                };
+                let key =
+                    |i: usize, time: u32| TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
                 let keys = [key(a, 0), key(b, last)];
                 let plans = path::plan(&keys, &[Segment { path: *kind, ease: Ease::Linear }], Some(&graph), opts)?;
                 let planar = path::render(&model, &keys, &plans, &how)?;

@@ -118,7 +118,7 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
         let mut work = (0.0, 0.0);
         let mut render = 0.0;
         for (c, base) in cases.iter().zip(&base) {
-            let reference = Key { pixels: clip.frame(c.a).to_vec(), code: model.code(c.a).to_vec() };
+            let reference = Key::from_clip(&clip, c.a, model.code(c.a).to_vec());
             let t = Instant::now();
             let solved = poser.solve(&reference.code, &c.handles, &params);
             secs += t.elapsed().as_secs_f64();

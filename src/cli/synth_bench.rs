@@ -96,7 +96,10 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
     // The manifold's own motion (the default before the flow base), plain blend, without ρ:
     // the rows below it add one option each.
     let manifold = WarpOptions { motion: Motion::Manifold, refiner: false, keep_texture: false, ..WarpOptions::default() };
-    let by_flow = WarpOptions { refiner: false, ..WarpOptions::default() };
+    let with_tangents = WarpOptions { refiner: false, ..WarpOptions::default() };
+    // The flow motion's rows on straight paths, one option added per row; then the footage's
+    // tangents (the default).
+    let by_flow = WarpOptions { tangents: false, ..with_tangents };
     let mut variants = vec![
         plain("flow (DIS, Super SloMo)", Method::Flow),
         plain("crossfade", Method::Crossfade),
@@ -124,8 +127,10 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         },
         Variant { warp: WarpOptions { fallback: false, ..by_flow }, ..plain("  + keep texture", Method::Warp) },
         Variant { warp: WarpOptions { keep_texture: false, ..by_flow }, ..plain("flow motion, splatted, fallback", Method::Warp) },
-        Variant { warp: by_flow, ..plain("  + keep texture (default)", Method::Warp) },
+        Variant { warp: by_flow, ..plain("  + keep texture", Method::Warp) },
         Variant { warp: WarpOptions { key_flow: KeyFlow::Fine, ..by_flow }, ..plain("  + keep texture, fine key flow", Method::Warp) },
+        Variant { warp: WarpOptions { keep_texture: false, ..with_tangents }, ..plain("flow motion, footage tangents", Method::Warp) },
+        Variant { warp: with_tangents, ..plain("  + keep texture (default)", Method::Warp) },
     ];
     if model.refiner.is_some() {
         variants.push(Variant { warp: WarpOptions::default(), ..plain("  + keep texture, refiner ρ", Method::Warp) });
@@ -162,7 +167,7 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
     let mut scores = vec![vec![GapScore::default(); gaps.len()]; variants.len()];
     let mut times = StageTimes::default();
     for (g, &(a, b)) in gaps.iter().enumerate() {
-        let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+        let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
         let (ka, kb) = (key(a), key(b));
         let ts: Vec<f32> = (1..b - a).map(|i| i as f32 / (b - a) as f32).collect();
         let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
@@ -244,7 +249,7 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     model.gan = Some(chad::model::file::GanPart { vars, generator });
     let pixels = super::bench::synthetic_frames(n, res);
     let clip = Clip::in_memory(res as u32, pixels, "synthetic");
-    let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+    let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
     let (ka, kb) = (key(0), key(n - 1));
     // A segment of `count` in-betweens on the straight line between the keys.
     let segment = |count: usize| -> (Vec<f32>, Vec<Vec<f32>>) {

@@ -92,6 +92,10 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             choice(ui, "key flow", &mut s.warp.key_flow, &KeyFlow::ALL, KeyFlow::label).on_hover_text(
                 "How the flow between the keys is computed: fast (at half resolution, as accurate on held-out gaps) \
                  or fine (full resolution, four times the time)",
+            );
+            ui.checkbox(&mut s.warp.tangents, "follow footage").on_hover_text(
+                "Keys from one stretch of the clip are left and reached the way the footage moves there, on a curve, \
+                 instead of on the straight line between them (segments up to 32 frames fully, fading out by 64)",
             )
         })
         .response

@@ -95,46 +95,109 @@ pub fn splatted_flows(f01: &[f32], f10: &[f32], w01: &[f32], w10: &[f32], res: u
     (ft0, ft1)
 }
 
+/// [`intermediate_flows`] for pixels on curved paths ([`super::tangents`]): A's pixels at `da`
+/// from their place in A, B's at `db` from theirs in B, at the in-between's own pixel:
+/// F_t→0 = (1 − t)·(−d_A) + t·(F₁₀ − d_B), F_t→1 = (1 − t)·(F₀₁ − d_A) + t·(−d_B) (Super SloMo's
+/// for d_A = t·F₀₁, d_B = (1 − t)·F₁₀).
+pub fn curved_intermediate_flows(f01: &[f32], f10: &[f32], da: &[f32], db: &[f32], t: f32) -> (Vec<f32>, Vec<f32>) {
+    let s = 1.0 - t;
+    let ft0 = da.iter().zip(f10).zip(db).map(|((a, f), b)| -s * a + t * (f - b)).collect();
+    let ft1 = f01.iter().zip(da).zip(db).map(|((f, a), b)| s * (f - a) - t * b).collect();
+    (ft0, ft1)
+}
+
+/// [`splatted_flows`] for pixels on curved paths (`da`, `db` as in
+/// [`curved_intermediate_flows`]): pixel p of A lands at p + d_A(p) and says F_t→0 = −d_A(p),
+/// F_t→1 = F₀₁(p) − d_A(p); pixel p of B lands at p + d_B(p) and says F_t→0 = F₁₀(p) − d_B(p),
+/// F_t→1 = −d_B(p). The same weights and prior as the straight paths'.
+#[allow(clippy::too_many_arguments, reason = "the two keys' flows, offsets and weights")]
+pub fn curved_splatted_flows(
+    f01: &[f32],
+    f10: &[f32],
+    da: &[f32],
+    db: &[f32],
+    w01: &[f32],
+    w10: &[f32],
+    res: usize,
+    t: f32,
+) -> (Vec<f32>, Vec<f32>) {
+    let hw = res * res;
+    let (prior0, prior1) = curved_intermediate_flows(f01, f10, da, db, t);
+    let (from_a, from_b) = rayon::join(
+        || splat_by::<4>(w01, res, |p| (da[p], da[hw + p]), |p| [-da[p], -da[hw + p], f01[p] - da[p], f01[hw + p] - da[hw + p]]),
+        || splat_by::<4>(w10, res, |p| (db[p], db[hw + p]), |p| [f10[p] - db[p], f10[hw + p] - db[hw + p], -db[p], -db[hw + p]]),
+    );
+    // Each output plane the weighted mean over the splats (channel k of the carried values).
+    let fill = |out: &mut [f32], prior: &[f32], k: usize| {
+        for ((o, &p), (a, b)) in out.iter_mut().zip(prior).zip(from_a.chunks_exact(5).zip(from_b.chunks_exact(5))) {
+            *o = (PRIOR * p + a[k] + b[k]) / (PRIOR + a[0] + b[0]);
+        }
+    };
+    let (mut ft0, mut ft1) = (vec![0f32; 2 * hw], vec![0f32; 2 * hw]);
+    let ((u0, v0), (u1, v1)) = (ft0.split_at_mut(hw), ft1.split_at_mut(hw));
+    rayon::join(
+        || rayon::join(|| fill(u0, &prior0[..hw], 1), || fill(v0, &prior0[hw..], 2)),
+        || rayon::join(|| fill(u1, &prior1[..hw], 3), || fill(v1, &prior1[hw..], 4)),
+    );
+    (ft0, ft1)
+}
+
 /// One key's pixels splatted: per target pixel `[Σ weight, Σ weight·u, Σ weight·v]` of the
 /// pixels p moved to p + share·flow(p), each landing bilinearly on its four neighbours.
 fn splat(flow: &[f32], w: &[f32], res: usize, share: f32) -> Vec<f32> {
     let hw = res * res;
-    let mut acc = vec![0f32; 3 * hw];
+    splat_by::<2>(w, res, |p| (share * flow[p], share * flow[hw + p]), |p| [flow[p], flow[hw + p]])
+}
+
+/// Pixels splatted: pixel p moves by `moved(p)` and lands bilinearly on its four neighbours;
+/// per target pixel, `[Σ weight, Σ weight·carried(p)…]` (`C + 1` values), weight = share of
+/// the landing × `w[p]`.
+pub(super) fn splat_by<const C: usize>(
+    w: &[f32],
+    res: usize,
+    moved: impl Fn(usize) -> (f32, f32),
+    carried: impl Fn(usize) -> [f32; C],
+) -> Vec<f32> {
+    let hw = res * res;
+    let k = C + 1;
+    let mut acc = vec![0f32; k * hw];
     let last = (res - 1) as f32;
     // By rows and columns (no division per pixel).
     for (p, (y, x)) in (0..res).flat_map(|y| (0..res).map(move |x| (y, x))).enumerate() {
-        let (u, v) = (flow[p], flow[hw + p]);
-        let (qx, qy) = (x as f32 + share * u, y as f32 + share * v);
+        let (du, dv) = moved(p);
+        let (qx, qy) = (x as f32 + du, y as f32 + dv);
         if !(0.0..=last).contains(&qx) || !(0.0..=last).contains(&qy) {
             continue;
         }
+        let values = carried(p);
         let (x0, y0) = (floor_index(qx).min(res - 1), floor_index(qy).min(res - 1));
         let (fx, fy) = (qx - x0 as f32, qy - y0 as f32);
         let corners = [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)];
-        // One neighbour's share of the pixel: `[weight, weight·u, weight·v]`.
-        let add = |cell: &mut [f32], k: f32| {
-            let kw = k * w[p];
+        // One neighbour's share of the pixel: `[weight, weight·carried…]`.
+        let add = |cell: &mut [f32], share: f32| {
+            let kw = share * w[p];
             cell[0] += kw;
-            cell[1] += kw * u;
-            cell[2] += kw * v;
+            for (c, v) in cell[1..].iter_mut().zip(values) {
+                *c += kw * v;
+            }
         };
         if x0 + 1 < res && y0 + 1 < res {
             // All four neighbours inside: no checks (a zero share adds exact zeros).
-            let at = (y0 * res + x0) * 3;
-            let (top, bottom) = acc[at..at + 3 * res + 6].split_at_mut(3 * res);
-            let ((tl, tr), (bl, br)) = (top[..6].split_at_mut(3), bottom[..6].split_at_mut(3));
+            let at = (y0 * res + x0) * k;
+            let (top, bottom) = acc[at..at + k * res + 2 * k].split_at_mut(k * res);
+            let ((tl, tr), (bl, br)) = (top[..2 * k].split_at_mut(k), bottom[..2 * k].split_at_mut(k));
             add(tl, corners[0].2);
             add(tr, corners[1].2);
             add(bl, corners[2].2);
             add(br, corners[3].2);
             continue;
         }
-        for (dx, dy, k) in corners {
+        for (dx, dy, share) in corners {
             let (x, y) = (x0 + dx, y0 + dy);
-            if x >= res || y >= res || k == 0.0 {
+            if x >= res || y >= res || share == 0.0 {
                 continue;
             }
-            add(&mut acc[(y * res + x) * 3..(y * res + x) * 3 + 3], k);
+            add(&mut acc[(y * res + x) * k..(y * res + x) * k + k], share);
         }
     }
     acc
@@ -248,8 +311,8 @@ mod tests {
             }
             px
         };
-        let a = Key { pixels: square(10), code: vec![] };
-        let b = Key { pixels: square(14), code: vec![] };
+        let a = Key::new(square(10), vec![]);
+        let b = Key::new(square(14), vec![]);
         let truth = crate::pixels::planar(&square(12), res);
         let span = Span { a: &a, b: &b, codes: &[], ts: &[0.5] };
         let out = flow(res, &span, &FlowParams::default(), &Backend::Cpu).unwrap();

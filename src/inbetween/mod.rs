@@ -16,6 +16,7 @@ pub mod detail;
 pub mod flow;
 pub mod gan;
 pub mod refine;
+pub mod tangents;
 pub mod trust;
 pub mod warp;
 

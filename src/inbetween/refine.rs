@@ -125,7 +125,7 @@ fn patches(model: &Model, clip: &Clip, cfg: &RefinerTraining, opts: &WarpOptions
         .par_iter()
         .zip(&seeds)
         .map(|(&(a, m, b), &seed)| {
-            let key = |i: usize| Key { pixels: clip.frame(i).to_vec(), code: model.code(i).to_vec() };
+            let key = |i: usize| Key::from_clip(clip, i, model.code(i).to_vec());
             let (ka, kb) = (key(a), key(b));
             let t = (m - a) as f32 / (b - a) as f32;
             let code: Vec<f32> = ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect();

@@ -87,7 +87,7 @@ impl Session {
             let (first, last) = self.model.meta.source_range();
             JobError::FrameOutOfRange { number, first, last }
         })?;
-        Ok(Key { pixels: self.clip.frame(i).to_vec(), code: self.model.code(i).to_vec() })
+        Ok(Key::from_clip(&self.clip, i, self.model.code(i).to_vec()))
     }
 
     fn timed_key(&mut self, r: KeyRef, time: u32) -> Result<TimedKey, JobError> {

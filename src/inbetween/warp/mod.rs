@@ -9,6 +9,7 @@
 //! takes any path (the points z and weights t come from `crate::path`). Everything here is
 //! inference: plain loops around the decoder's forward pass, the warps on a [`Backend`].
 
+use super::tangents::Tangents;
 use super::trust::{motion_support, moving_trust, soft_mask, visibility};
 use super::Span;
 use crate::gpu::Backend;
@@ -206,6 +207,9 @@ fn for_each_part(
     let match_weights = key_flows.as_ref().filter(|_| opts.splat).map(|(f01, f10)| {
         rayon::join(|| super::flow::match_weights(&fa, &fb, f01, res), || super::flow::match_weights(&fb, &fa, f10, res))
     });
+    // The keys' paths' end tangents from the footage around them, once per span.
+    let tangents =
+        key_flows.as_ref().filter(|_| opts.tangents).and_then(|(f01, f10)| Tangents::of(a, b, (&fa, &fb), (f01, f10), res, flow));
     // The fallback's support of each key's motion, once per span.
     let support = key_flows
         .as_ref()
@@ -252,9 +256,12 @@ fn for_each_part(
             let (ua, ub) = if let Some((f01, f10)) = &key_flows {
                 // The in-between's flows to each key, after the path's bend
                 // d = x(z(t)) − x(line(t)): u(p) = d(p) + F_t→key(p + d(p)).
-                let (ft0, ft1) = match &match_weights {
-                    Some((w01, w10)) => super::flow::splatted_flows(f01, f10, w01, w10, res, t),
-                    None => super::flow::intermediate_flows(f01, f10, t),
+                let curved = tangents.as_ref().map(|tg| tg.offsets(t, f01, f10));
+                let (ft0, ft1) = match (&match_weights, &curved) {
+                    (Some((w01, w10)), None) => super::flow::splatted_flows(f01, f10, w01, w10, res, t),
+                    (None, None) => super::flow::intermediate_flows(f01, f10, t),
+                    (Some((w01, w10)), Some((da, db))) => super::flow::curved_splatted_flows(f01, f10, da, db, w01, w10, res, t),
+                    (None, Some((da, db))) => super::flow::curved_intermediate_flows(f01, f10, da, db, t),
                 };
                 match &straight {
                     Some(line) => {

@@ -47,6 +47,10 @@ pub struct WarpOptions {
     pub fallback: bool,
     /// With [`Motion::Flow`]: how the flows between the two keys are computed ([`KeyFlow`]).
     pub key_flow: KeyFlow,
+    /// With [`Motion::Flow`]: keys that are frames of one clip segment are left and reached the
+    /// way the footage moves at them ([`crate::inbetween::tangents`]), instead of on the
+    /// straight line between them.
+    pub tangents: bool,
 }
 
 impl Default for WarpOptions {
@@ -63,6 +67,7 @@ impl Default for WarpOptions {
             splat: true,
             fallback: true,
             key_flow: KeyFlow::Fast,
+            tangents: true,
         }
     }
 }
@@ -81,6 +86,7 @@ impl WarpOptions {
         splat: false,
         fallback: false,
         key_flow: KeyFlow::Fast,
+        tangents: false,
     };
 
     /// The DIS parameters of the warp method's flows ([`KeyFlow::params`]).
@@ -196,10 +202,13 @@ mod tests {
         let mut old = serde_json::to_value(WarpOptions::default()).unwrap_or_default();
         if let Some(fields) = old.as_object_mut() {
             assert!(fields.remove("key_flow").is_some());
+            // Nor the footage's tangents: they load on, the default.
+            assert!(fields.remove("tangents").is_some());
         }
         let loaded: WarpOptions = serde_json::from_value(old).unwrap_or(WarpOptions::PLAIN);
         assert_eq!(loaded, WarpOptions::default());
         assert_eq!(loaded.key_flow, KeyFlow::Fast);
+        assert!(loaded.tangents);
         let fine = WarpOptions { key_flow: KeyFlow::Fine, ..WarpOptions::default() };
         let text = serde_json::to_string(&fine).unwrap_or_default();
         assert!(text.contains("\"key_flow\":\"fine\""), "{text}");
