@@ -250,7 +250,9 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let pixels = super::bench::synthetic_frames(n, res);
     let clip = Clip::in_memory(res as u32, pixels, "synthetic");
     let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
-    let (ka, kb) = (key(0), key(n - 1));
+    // Three frames in from each end, so that the footage's tangents (which need the frames
+    // beyond the keys) are part of the time.
+    let (ka, kb) = (key(3), key(n - 4));
     // A segment of `count` in-betweens on the straight line between the keys.
     let segment = |count: usize| -> (Vec<f32>, Vec<Vec<f32>>) {
         let ts: Vec<f32> = (1..=count).map(|i| i as f32 / (count + 1) as f32).collect();
