@@ -89,8 +89,8 @@ impl Tangents {
         // B's tangent travelling forward is m_B; travelling back it is −m_B.
         let b_start = mix(f10, mb.map(|m| m.into_iter().map(|v| -v).collect()));
         // Each key's tangent read where the other key's pixels arrive.
-        let a_end = arrive(&b_start, f01, res, -1.0);
-        let b_end = arrive(&a_start, f10, res, -1.0);
+        let a_end = arrive(&b_start, f01, res);
+        let b_end = arrive(&a_start, f10, res);
         Some(Self { a_start, a_end, b_start, b_end })
     }
 
@@ -106,10 +106,10 @@ impl Tangents {
     }
 }
 
-/// The tangent field `m` (of the other key's pixels) read where `flow` carries each pixel,
-/// times `sign` (the other key travels the other way).
-fn arrive(m: &[f32], flow: &[f32], res: usize, sign: f32) -> Vec<f32> {
-    warp_cpu(m, 2, res, res, flow).into_iter().map(|v| sign * v).collect()
+/// The tangent field `m` of the other key's pixels, travelling the other way, read where `flow`
+/// carries each pixel: −m(p + flow(p)).
+fn arrive(m: &[f32], flow: &[f32], res: usize) -> Vec<f32> {
+    warp_cpu(m, 2, res, res, flow).into_iter().map(|v| -v).collect()
 }
 
 /// The cubic Hermite basis at s for the end point and the two end tangents (the start point is
