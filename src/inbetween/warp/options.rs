@@ -2,11 +2,12 @@
 //! resampled ([`Sampling`]) and blended ([`WarpOptions`]).
 
 /// How the warp method moves, resamples and blends the keys. The default: flow motion with the
-/// manifold's bend (the flow between the keys at half resolution, [`KeyFlow::Fast`]), cubic
-/// B-spline sampling and the texture-preserving blend. On held-out gaps of three recordings
-/// (README, method table) it stays within 0.25 dB of DIS flow, or above it (up to +0.8 dB on
-/// the clip with the most motion, where the manifold's own field falls 0.2–0.4 dB below flow),
-/// at 0.92–1.00 of the true frames' sharpness.
+/// manifold's bend (the flow between the keys at half resolution, [`KeyFlow::Fast`]) along the
+/// footage's tangents at keys of one clip stretch, cubic B-spline sampling and the
+/// texture-preserving blend. On held-out gaps of three recordings (README, method table) it is
+/// +0.8 to +1.8 dB above DIS flow at 4–8 frames and +0.9 / +1.3 dB on the demo at 16 / 32
+/// (level, −0.05, on the talking man's two 16-frame gaps), at 0.92–1.00 of the true frames'
+/// sharpness.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct WarpOptions {
