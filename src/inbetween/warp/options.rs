@@ -5,7 +5,7 @@
 /// manifold's bend (the flow between the keys at half resolution, [`KeyFlow::Fast`]) along the
 /// footage's tangents at keys of one clip stretch, cubic B-spline sampling and the
 /// texture-preserving blend. On held-out gaps of three recordings (README, method table) it is
-/// +0.8 to +1.8 dB above DIS flow at 4–8 frames and +0.9 / +1.3 dB on the demo at 16 / 32
+/// 0.76–1.80 dB above DIS flow at 4–8 frames and +0.9 / +1.3 dB on the demo at 16 / 32
 /// (level, −0.05, on the talking man's two 16-frame gaps), at 0.92–1.00 of the true frames'
 /// sharpness.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
