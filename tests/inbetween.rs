@@ -221,3 +221,28 @@ fn footage_tangents_follow_a_motion_the_straight_line_between_the_keys_cannot_se
     let bare = along_with(&model, &Span { a: &ia, b: &ib, codes: &codes, ts: &ts }, &cpu, &opts, &flow).expect("image keys");
     assert_eq!(bare, straight);
 }
+
+/// The warp asks whether to stop before each in-between: told to stop before the third, it
+/// stops there and returns nothing (the editor drops the segment); never told, it is
+/// `along_with`'s frames.
+#[test]
+fn the_warp_stops_between_in_betweens_when_cancelled() {
+    let (frames, model_path) = common::editor_fixture();
+    let (model, _) = Model::load(model_path).expect("model");
+    let clip = chad::video::load_clip(frames, &chad::video::Preprocess::default(), true, &mut |_, _| true).expect("clip");
+    let (a, b) = (Key::from_clip(&clip, 2, model.code(2).to_vec()), Key::from_clip(&clip, 6, model.code(6).to_vec()));
+    let ts = [0.25f32, 0.5, 0.75];
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let (cpu, opts) = (chad::gpu::Backend::Cpu, WarpOptions::default());
+    let asked = std::cell::Cell::new(0);
+    let stop_at_third = || {
+        asked.set(asked.get() + 1);
+        asked.get() == 3
+    };
+    let cut = chad::inbetween::warp::along_until(&model, &span, &cpu, &opts, &opts.flow_params(), &stop_at_third).expect("cancelled");
+    assert!(cut.is_none(), "a cancelled segment returned frames");
+    assert_eq!(asked.get(), 3, "not asked once per in-between");
+    let whole = chad::inbetween::warp::along_until(&model, &span, &cpu, &opts, &opts.flow_params(), &|| false).expect("whole");
+    assert_eq!(whole, Some(along_with(&model, &span, &cpu, &opts, &opts.flow_params()).expect("along_with")));
+}

@@ -96,8 +96,9 @@ impl Session {
         Ok(TimedKey { key: self.key(r)?, time, training_index })
     }
 
-    /// Computes a segment's in-betweens (keys excluded). The methods that spend their time per
-    /// frame (warp, generator) are computed [`CHUNK`] frames at a time, and `stop` is checked
+    /// Computes a segment's in-betweens (keys excluded). The warp runs in one pass (its flows
+    /// once per segment) and checks `stop` before each in-between; the generator, which
+    /// spends its time per frame, is computed [`CHUNK`] frames at a time with `stop` checked
     /// between chunks ([`JobError::Cancelled`]); flow (whose cost is the two key-to-key flows it
     /// computes once per call) and cross-fade run in one call, and detail transfer plans its
     /// path over the whole segment at once.
@@ -156,11 +157,20 @@ impl Session {
                 let frames = blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>()?;
                 Ok(SegmentResult { frames, blends, lambda: synthesis.lambda })
             }
+            Method::Warp => {
+                // One pass, so that the segment's flows are computed once; cancellable between
+                // in-betweens.
+                let warp = key.warp.unwrap_or_default();
+                let frames =
+                    inbetween::warp::along_until(&self.model, &span, backend, &warp, &warp.flow_params(), &|| stop.is_cancelled())?
+                        .ok_or(JobError::Cancelled)?;
+                Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
+            }
             other => {
                 let warp = key.warp.unwrap_or_default();
                 let how = Render { frames: Some(&self.clip), backend: Some(backend), warp, ..Render::new(other) };
                 let mut frames = Vec::with_capacity(codes.len());
-                let chunk = if matches!(other, Method::Warp | Method::Gan) { CHUNK } else { codes.len().max(1) };
+                let chunk = if other == Method::Gan { CHUNK } else { codes.len().max(1) };
                 for (c, t) in codes.chunks(chunk).zip(plan.weights.chunks(chunk)) {
                     if stop.is_cancelled() {
                         return Err(JobError::Cancelled);

@@ -84,10 +84,27 @@ pub fn along_with(
     opts: &WarpOptions,
     flow: &FlowParams,
 ) -> Result<Vec<Vec<f32>>, ModelError> {
+    Ok(along_until(model, span, backend, opts, flow, &|| false)?.unwrap_or_default())
+}
+
+/// [`along_with`], asking `cancelled` before each in-between: `Ok(None)` once it says stop. The
+/// segment's flows (between the keys, to their footage) are computed once for all its
+/// in-betweens, so a long segment need not be cut into calls to be cancellable.
+///
+/// # Errors
+/// As [`along`].
+pub fn along_until(
+    model: &Model,
+    span: &Span,
+    backend: &Backend,
+    opts: &WarpOptions,
+    flow: &FlowParams,
+    cancelled: &dyn Fn() -> bool,
+) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
     let mut out = Vec::with_capacity(span.ts.len());
     let mut failed = None;
     // `refined` is the plain blend for a model without ρ.
-    for_each_part(model, span, backend, opts, flow, |part| {
+    let done = for_each_part(model, span, backend, opts, flow, cancelled, |part| {
         match if opts.refiner { super::refine::refined(model, &part) } else { Ok(part.blend()) } {
             Ok(f) => out.push(f),
             Err(e) => {
@@ -95,7 +112,7 @@ pub fn along_with(
             }
         }
     })?;
-    failed.map_or(Ok(out), Err)
+    failed.map_or(Ok(done.then_some(out)), Err)
 }
 
 /// Both keys warped onto one in-between, and its weight t: the in-between is
@@ -164,20 +181,21 @@ impl WarpPart {
 /// As [`along`].
 pub fn parts(model: &Model, span: &Span, backend: &Backend, opts: &WarpOptions, flow: &FlowParams) -> Result<Vec<WarpPart>, ModelError> {
     let mut out = Vec::with_capacity(span.ts.len());
-    for_each_part(model, span, backend, opts, flow, |part| out.push(part))?;
+    for_each_part(model, span, backend, opts, flow, &|| false, |part| out.push(part))?;
     Ok(out)
 }
 
 /// Calls `each` with the [`WarpPart`] of every in-between of `span`, in order, decoding the
-/// fields [`DECODE_BATCH`] at a time.
+/// fields [`DECODE_BATCH`] at a time; `Ok(false)` when `cancelled` said stop before one.
 fn for_each_part(
     model: &Model,
     span: &Span,
     backend: &Backend,
     opts: &WarpOptions,
     flow: &FlowParams,
+    cancelled: &dyn Fn() -> bool,
     mut each: impl FnMut(WarpPart),
-) -> Result<(), ModelError> {
+) -> Result<bool, ModelError> {
     let Span { a, b, codes, ts } = *span;
     let res = model.meta.res();
     let k = model.k();
@@ -240,6 +258,9 @@ fn for_each_part(
             (decode(chunk)?, None)
         };
         for (i, &t) in tchunk.iter().enumerate() {
+            if cancelled() {
+                return Ok(false);
+            }
             if t == 0.0 || t == 1.0 {
                 each(WarpPart {
                     a: fa.clone(),
@@ -322,7 +343,7 @@ fn for_each_part(
             each(WarpPart { a: pa, b: pb, t, weight_b, keep_texture: opts.keep_texture, energy: ea.zip(eb), fallback });
         }
     }
-    Ok(())
+    Ok(true)
 }
 
 /// A GPU warp's failure as the model layer's error.
