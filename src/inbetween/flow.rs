@@ -80,18 +80,24 @@ pub fn splatted_flows(f01: &[f32], f10: &[f32], w01: &[f32], w10: &[f32], res: u
     // A pixel of A that moved by t·F₀₁ says F_t→0 = −t·F₀₁ and F_t→1 = (1 − t)·F₀₁; one of B
     // that moved by (1 − t)·F₁₀ says F_t→0 = t·F₁₀ and F_t→1 = −(1 − t)·F₁₀.
     let (a_to0, a_to1, b_to0, b_to1) = (-t, 1.0 - t, t, -(1.0 - t));
-    // Each output plane the weighted mean over the splats; the four planes on the thread pool.
-    let fill = |out: &mut [f32], prior: &[f32], to_a: f32, to_b: f32, k: usize| {
+    // Each output plane the weighted mean over the splats: u (carried value 1) or v (2), scaled
+    // by what each key's pixels say of F_t→0 or F_t→1.
+    four_planes(hw, |i, out| {
+        let (prior, k) = (if i < 2 { &prior0 } else { &prior1 }, 1 + i % 2);
+        let (to_a, to_b) = if i < 2 { (a_to0, b_to0) } else { (a_to1, b_to1) };
+        let prior = &prior[(i % 2) * hw..(i % 2 + 1) * hw];
         for ((o, &p), (a, b)) in out.iter_mut().zip(prior).zip(from_a.chunks_exact(3).zip(from_b.chunks_exact(3))) {
             *o = (PRIOR * p + to_a * a[k] + to_b * b[k]) / (PRIOR + a[0] + b[0]);
         }
-    };
+    })
+}
+
+/// The in-between's flows (F_t→0, F_t→1), two planes each, filled plane by plane on the thread
+/// pool: `plane(i, out)` fills plane `i` (0, 1: F_t→0's u and v; 2, 3: F_t→1's).
+fn four_planes(hw: usize, plane: impl Fn(usize, &mut [f32]) + Sync) -> (Vec<f32>, Vec<f32>) {
     let (mut ft0, mut ft1) = (vec![0f32; 2 * hw], vec![0f32; 2 * hw]);
     let ((u0, v0), (u1, v1)) = (ft0.split_at_mut(hw), ft1.split_at_mut(hw));
-    rayon::join(
-        || rayon::join(|| fill(u0, &prior0[..hw], a_to0, b_to0, 1), || fill(v0, &prior0[hw..], a_to0, b_to0, 2)),
-        || rayon::join(|| fill(u1, &prior1[..hw], a_to1, b_to1, 1), || fill(v1, &prior1[hw..], a_to1, b_to1, 2)),
-    );
+    rayon::join(|| rayon::join(|| plane(0, u0), || plane(1, v0)), || rayon::join(|| plane(2, u1), || plane(3, v1)));
     (ft0, ft1)
 }
 
@@ -99,7 +105,7 @@ pub fn splatted_flows(f01: &[f32], f10: &[f32], w01: &[f32], w10: &[f32], res: u
 /// from their place in A, B's at `db` from theirs in B, at the in-between's own pixel:
 /// F_t→0 = (1 − t)·(−d_A) + t·(F₁₀ − d_B), F_t→1 = (1 − t)·(F₀₁ − d_A) + t·(−d_B) (Super SloMo's
 /// for d_A = t·F₀₁, d_B = (1 − t)·F₁₀).
-pub fn curved_intermediate_flows(f01: &[f32], f10: &[f32], da: &[f32], db: &[f32], t: f32) -> (Vec<f32>, Vec<f32>) {
+pub fn curved_intermediate_flows((f01, f10): (&[f32], &[f32]), (da, db): (&[f32], &[f32]), t: f32) -> (Vec<f32>, Vec<f32>) {
     let s = 1.0 - t;
     let ft0 = da.iter().zip(f10).zip(db).map(|((a, f), b)| -s * a + t * (f - b)).collect();
     let ft1 = f01.iter().zip(da).zip(db).map(|((f, a), b)| s * (f - a) - t * b).collect();
@@ -109,37 +115,29 @@ pub fn curved_intermediate_flows(f01: &[f32], f10: &[f32], da: &[f32], db: &[f32
 /// [`splatted_flows`] for pixels on curved paths (`da`, `db` as in
 /// [`curved_intermediate_flows`]): pixel p of A lands at p + d_A(p) and says F_t→0 = −d_A(p),
 /// F_t→1 = F₀₁(p) − d_A(p); pixel p of B lands at p + d_B(p) and says F_t→0 = F₁₀(p) − d_B(p),
-/// F_t→1 = −d_B(p). The same weights and prior as the straight paths'.
-#[allow(clippy::too_many_arguments, reason = "the two keys' flows, offsets and weights")]
+/// F_t→1 = −d_B(p). The same weights and prior as the straight paths'. Each argument pair is
+/// (key A's, key B's).
 pub fn curved_splatted_flows(
-    f01: &[f32],
-    f10: &[f32],
-    da: &[f32],
-    db: &[f32],
-    w01: &[f32],
-    w10: &[f32],
+    (f01, f10): (&[f32], &[f32]),
+    (da, db): (&[f32], &[f32]),
+    (w01, w10): (&[f32], &[f32]),
     res: usize,
     t: f32,
 ) -> (Vec<f32>, Vec<f32>) {
     let hw = res * res;
-    let (prior0, prior1) = curved_intermediate_flows(f01, f10, da, db, t);
+    let (prior0, prior1) = curved_intermediate_flows((f01, f10), (da, db), t);
     let (from_a, from_b) = rayon::join(
         || splat_by::<4>(w01, res, |p| (da[p], da[hw + p]), |p| [-da[p], -da[hw + p], f01[p] - da[p], f01[hw + p] - da[hw + p]]),
         || splat_by::<4>(w10, res, |p| (db[p], db[hw + p]), |p| [f10[p] - db[p], f10[hw + p] - db[hw + p], -db[p], -db[hw + p]]),
     );
-    // Each output plane the weighted mean over the splats (channel k of the carried values).
-    let fill = |out: &mut [f32], prior: &[f32], k: usize| {
+    // Each output plane the weighted mean over the splats (carried value 1 + i for plane i).
+    four_planes(hw, |i, out| {
+        let prior = if i < 2 { &prior0 } else { &prior1 };
+        let prior = &prior[(i % 2) * hw..(i % 2 + 1) * hw];
         for ((o, &p), (a, b)) in out.iter_mut().zip(prior).zip(from_a.chunks_exact(5).zip(from_b.chunks_exact(5))) {
-            *o = (PRIOR * p + a[k] + b[k]) / (PRIOR + a[0] + b[0]);
+            *o = (PRIOR * p + a[1 + i] + b[1 + i]) / (PRIOR + a[0] + b[0]);
         }
-    };
-    let (mut ft0, mut ft1) = (vec![0f32; 2 * hw], vec![0f32; 2 * hw]);
-    let ((u0, v0), (u1, v1)) = (ft0.split_at_mut(hw), ft1.split_at_mut(hw));
-    rayon::join(
-        || rayon::join(|| fill(u0, &prior0[..hw], 1), || fill(v0, &prior0[hw..], 2)),
-        || rayon::join(|| fill(u1, &prior1[..hw], 3), || fill(v1, &prior1[hw..], 4)),
-    );
-    (ft0, ft1)
+    })
 }
 
 /// One key's pixels splatted: per target pixel `[Σ weight, Σ weight·u, Σ weight·v]` of the

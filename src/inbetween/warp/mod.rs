@@ -281,8 +281,8 @@ fn for_each_part(
                 let (ft0, ft1) = match (&match_weights, &curved) {
                     (Some((w01, w10)), None) => super::flow::splatted_flows(f01, f10, w01, w10, res, t),
                     (None, None) => super::flow::intermediate_flows(f01, f10, t),
-                    (Some((w01, w10)), Some((da, db))) => super::flow::curved_splatted_flows(f01, f10, da, db, w01, w10, res, t),
-                    (None, Some((da, db))) => super::flow::curved_intermediate_flows(f01, f10, da, db, t),
+                    (Some((w01, w10)), Some((da, db))) => super::flow::curved_splatted_flows((f01, f10), (da, db), (w01, w10), res, t),
+                    (None, Some((da, db))) => super::flow::curved_intermediate_flows((f01, f10), (da, db), t),
                 };
                 match &straight {
                     Some(line) => {
