@@ -218,13 +218,7 @@ mod tests {
             }
         }
         // A one-pixel stripe half a pixel off: more of its peak survives than with Catmull–Rom.
-        let mut stripe = vec![0f32; h * w];
-        for i in 0..h {
-            stripe[i * w + 5] = 1.0;
-        }
-        let half: Vec<f32> = [vec![0.5f32; h * w], vec![0.0; h * w]].concat();
-        let peak = |v: &[f32]| v.iter().copied().fold(0.0, f32::max);
-        assert!(peak(&warp_bspline_cpu(&stripe, 1, h, w, &half)) > peak(&warp_bicubic_cpu(&stripe, 1, h, w, &half)) + 0.02);
+        assert!(stripe_peak_half_off(h, w, warp_bspline_cpu) > stripe_peak_half_off(h, w, warp_bicubic_cpu) + 0.02);
     }
 
     #[test]
@@ -252,13 +246,18 @@ mod tests {
             }
         }
         // A one-pixel stripe sampled half a pixel off: bilinear halves its peak, bicubic less.
-        let mut stripe = vec![0f32; h * w];
-        for i in 0..h {
-            stripe[i * w + 5] = 1.0;
-        }
-        let off: Vec<f32> = [vec![0.5f32; h * w], vec![0.0; h * w]].concat();
-        let peak = |v: &[f32]| v.iter().copied().fold(0.0, f32::max);
-        assert!(peak(&warp_bicubic_cpu(&stripe, 1, h, w, &off)) > peak(&warp_cpu(&stripe, 1, h, w, &off)) + 0.05);
+        assert!(stripe_peak_half_off(h, w, warp_bicubic_cpu) > stripe_peak_half_off(h, w, warp_cpu) + 0.05);
+    }
+
+    /// A CPU warp: (image, channels, h, w, displacement) → the warped image.
+    type Sampler = fn(&[f32], usize, usize, usize, &[f32]) -> Vec<f32>;
+
+    /// What is left of the peak of a one-pixel stripe (1 at x = 5, 0 elsewhere) when `sample`
+    /// reads the `h × w` image half a pixel to the right.
+    fn stripe_peak_half_off(h: usize, w: usize, sample: Sampler) -> f32 {
+        let stripe: Vec<f32> = (0..h * w).map(|p| if p % w == 5 { 1.0 } else { 0.0 }).collect();
+        let half: Vec<f32> = [vec![0.5f32; h * w], vec![0.0; h * w]].concat();
+        sample(&stripe, 1, h, w, &half).into_iter().fold(0.0, f32::max)
     }
 
     fn ramp(c: usize, h: usize, w: usize) -> Vec<f32> {
