@@ -8,7 +8,10 @@
 //! (c) the in-betweens' sharpness (variance of the Laplacian of the grey image) ÷ the mean
 //! of the two keyframes' (below 1: blur or ghosting) and (d) the first and last steps (key to
 //! first in-between, last in-between to key) ÷ the clip's mean consecutive-frame difference
-//! (near 1: the motion leaves and reaches the keys at the video's own pace).
+//! (near 1: the motion leaves and reaches the keys at the video's own pace) and (e) the same
+//! steps ÷ the clip's mean *motion* step: the change that moving each frame's pixels onto the
+//! next (DIS flow, bilinear warp) makes, without the part no motion explains (sensor noise,
+//! compression, light), which a warp in-between cannot make either.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -20,10 +23,12 @@ use chad::inbetween::warp::WarpOptions;
 use chad::inbetween::{DetailParams, Method};
 use chad::keys::{self, Key};
 use chad::model::rng::SplitMix64;
+use chad::model::warp::warp_cpu;
 use chad::model::Model;
 use chad::path::graph::sq_dist;
 use chad::path::{self, Ease, HopCost, ManifoldOptions, PathKind, Segment, TimedKey};
 use chad::pixels;
+use chad::synth::flow::{dis_flow, FlowParams};
 use chad::synth::metrics;
 use chad::video::{self, fingerprint, mean_abs_diff};
 
@@ -93,9 +98,11 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
         .collect();
     let p99 = percentile(&steps, 0.99);
     let mean_step = steps.iter().sum::<f64>() / steps.len().max(1) as f64;
+    let (motion_step, residual) = motion_steps(&clip, res);
     out.say(format!(
         "{}: {n} training frames, |Z| = {k}, {res}²; kNN graph (k = {}) built in {graph_s:.3} s; median NN code distance {median_nn:.2}; \
-         p99 consecutive-frame MAD {p99:.2}, mean {mean_step:.2}",
+         p99 consecutive-frame MAD {p99:.2}, mean {mean_step:.2}: motion {motion_step:.2} (a frame warped onto the next by DIS; \
+         {residual:.2} of it left unexplained)",
         args.model.display(),
         args.neighbours
     ));
@@ -117,7 +124,9 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
         kinds.extend(args.smooth.iter().map(|&s| (format!("manifold {} s={s}", cost.name()), PathKind::Manifold, opts(s, cost))));
     }
     out.say(format!("{} pairs ≥ {} frames apart, {} in-betweens each (seed {})\n", args.pairs, args.min_gap, args.frames, args.seed));
-    out.say("path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   (d) first, last step   time/pair");
+    out.say(
+        "path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   (d) first, last step   (e) ÷ motion step   time/pair",
+    );
     let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
     for &method in &args.methods {
         let how = path::Render {
@@ -155,12 +164,14 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             let m = args.pairs as f64;
             let secs = t.elapsed().as_secs_f64() / m;
             out.say(format!(
-                "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {secs:>12.2} s",
+                "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {:>10.2}, {:>4.2}   {secs:>12.2} s",
                 off / m,
                 step_mean / m,
                 sharp / m,
                 ends.0 / m,
                 ends.1 / m,
+                ends.0 / m * mean_step / motion_step,
+                ends.1 / m * mean_step / motion_step,
             ));
             let at = serde_json::json!({ "res": res, "method": method.name(), "path": name, "pairs": args.pairs, "frames": args.frames });
             for (figure, value, unit) in [
@@ -170,6 +181,8 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
                 ("sharpness", sharp / m, "ratio to keys"),
                 ("first_step", ends.0 / m, "× mean step"),
                 ("last_step", ends.1 / m, "× mean step"),
+                ("first_step_motion", ends.0 / m * mean_step / motion_step, "× mean motion step"),
+                ("last_step_motion", ends.1 / m * mean_step / motion_step, "× mean motion step"),
                 ("time_per_pair", secs, "s"),
             ] {
                 out.figure(figure, value, unit, at.clone());
@@ -177,6 +190,31 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// Most consecutive pairs [`motion_steps`] measures (evenly spaced over the clip).
+const MOTION_PAIRS: usize = 200;
+
+/// The clip's mean motion step and what is left of a step after it: over (at most
+/// [`MOTION_PAIRS`]) consecutive frame pairs of one segment, frame i warped onto frame i + 1 by
+/// the DIS flow between them, the mean of MAD(warped, frame i) and of MAD(warped, frame i + 1).
+fn motion_steps(clip: &video::Clip, res: usize) -> (f64, f64) {
+    let pairs: Vec<usize> = (1..clip.len()).filter(|&i| clip.segments[i] == clip.segments[i - 1]).collect();
+    let every = pairs.len().div_ceil(MOTION_PAIRS).max(1);
+    let params = FlowParams::default();
+    let (moved, left): (Vec<f64>, Vec<f64>) = pairs
+        .iter()
+        .step_by(every)
+        .map(|&i| {
+            let (prev, next) = (clip.frame(i - 1), clip.frame(i));
+            let (p, n) = (pixels::planar(prev, res), pixels::planar(next, res));
+            // The flow from frame i + 1 back to frame i: backward-warping i by it gives i + 1.
+            let warped = pixels::to_image(&warp_cpu(&p, 3, res, res, &dis_flow(&n, &p, 3, res, res, &params)), res).into_raw();
+            (f64::from(mean_abs_diff(&warped, prev)), f64::from(mean_abs_diff(&warped, next)))
+        })
+        .unzip();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    (mean(&moved), mean(&left))
 }
 
 /// Distance from `z` to the nearest training code (other than `skip`).
