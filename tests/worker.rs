@@ -148,8 +148,11 @@ fn training_reports_previews_pauses_cancels_and_resumes() {
     assert!(ckpt.exists() && !out.exists(), "cancel keeps the checkpoint and writes no model");
     let (saved, _) = Model::load(&ckpt).expect("checkpoint");
     let saved_step = saved.meta.training["step"].as_u64().expect("step");
-    // Training again with resume picks up after the checkpoint's step.
-    w.send(Job::Train(TrainRequest { resume: true, ..request }));
+    // Training again with resume picks up after the checkpoint's step, with the settings the
+    // checkpoint was made with even where the request's differ (the editor asks with its
+    // defaults, which a newer build may have changed: resuming the CLI's way would refuse).
+    let other = chad::model::train::TrainConfig { lr_floor: 0.5, final_epochs: 9_000, ..request.config.clone() };
+    w.send(Job::Train(TrainRequest { resume: true, config: other, ..request }));
     let events = until(&w, 60, |e| matches!(e, Event::TrainLoss { .. }));
     let Some(Event::TrainLoss { step, .. }) = events.last() else { unreachable!() };
     assert_eq!(*step, saved_step + 1);

@@ -12,7 +12,7 @@ use std::time::{Duration, SystemTime};
 use super::{Event, Job, JobError, Repaint, Task};
 use crate::model::gan::train::GanConfig;
 use crate::model::pipeline::{stored_source_path, train_model, Phase};
-use crate::model::train::{checkpoint_path, TrainConfig};
+use crate::model::train::{checkpoint_config, checkpoint_path, TrainConfig};
 use crate::model::Model;
 use crate::video::{self, Preprocess};
 
@@ -103,7 +103,10 @@ fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &
     // The latest measurement on the validation split (how well the field explains frames it
     // never trained on: below 1 is better than no motion at all).
     let mut validation: Option<f32> = None;
-    let result = train_model(&clip, &source, &req.config, req.gan.as_ref(), &req.out, req.resume, &mut |phase| {
+    // Resuming continues the checkpoint with the settings it was made with: the editor's are
+    // only its defaults (which a newer build may have changed) and quick or full.
+    let config = if req.resume { checkpoint_config(&ckpt).unwrap_or_else(|_| req.config.clone()) } else { req.config.clone() };
+    let result = train_model(&clip, &source, &config, req.gan.as_ref(), &req.out, req.resume, &mut |phase| {
         let (generator, step, total, loss, message) = match phase {
             Phase::Manifold(p) => {
                 validation = p.validation.or(validation);

@@ -44,12 +44,19 @@ pub struct TrainConfig {
     pub lr: f64,
     /// The step size falls along a cosine to `lr · lr_floor` over the last stage of the
     /// curriculum ([`schedule::lr_factor`]); 1 (and files without the setting): constant.
+    /// The default, 0.1 with [`TrainConfig::final_epochs`] 60 (the README's Training section):
+    /// on the demo's held-out pairs the one-step L1 ratio 0.920 / 0.898 → 0.849 / 0.833 (seeds
+    /// 1 / 2) against a constant step and 30 final epochs, on the talking man 0.999 / 0.990 →
+    /// 0.980 / 0.962; the 100-frame lunge, whose held-out poses no training explains (ratio
+    /// above 1 either way), 1.059 / 1.040 → 1.081 / 1.083.
     #[serde(default = "constant_lr")]
     pub lr_floor: f64,
     pub batch: usize,
     pub start_frames: usize,
     pub grow_frames: usize,
     pub epochs_per_stage: usize,
+    /// Epochs once every frame is in, the step size falling over them as [`TrainConfig::lr_floor`]
+    /// says.
     pub final_epochs: usize,
     pub checkpoint_every: u64,
     /// Frames left out of training (for evaluation on unseen pairs and in-betweens).
@@ -103,12 +110,12 @@ impl Default for TrainConfig {
             z_dim: 200,
             seed: 0,
             lr: 1e-3,
-            lr_floor: 1.0,
+            lr_floor: 0.1,
             batch: 32,
             start_frames: 100,
             grow_frames: 100,
             epochs_per_stage: 10,
-            final_epochs: 30,
+            final_epochs: 60,
             checkpoint_every: 100,
             holdout: Holdout::default(),
             field_res: 32,
@@ -382,6 +389,17 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig, validation: &[
 }
 
 /// Loads a checkpoint and checks it belongs to this clip and these settings.
+/// The settings a checkpoint was made with (what resuming it has to train with).
+///
+/// # Errors
+/// A missing or damaged checkpoint, or one without a training record.
+pub fn checkpoint_config(ckpt: &Path) -> Result<TrainConfig, ModelError> {
+    let (model, _) = Model::load(ckpt)?;
+    let record: TrainRecord = serde_json::from_value(model.meta.training)
+        .map_err(|e| ModelError::Incompatible { path: ckpt.to_path_buf(), why: format!("no training state: {e}") })?;
+    Ok(record.config)
+}
+
 fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Adam, TrainRecord, Option<validate::Snapshot>), ModelError> {
     if !ckpt.exists() {
         return Err(ModelError::Data(format!("--resume: no checkpoint at {}; start without --resume", ckpt.display())));
