@@ -198,10 +198,13 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
 
 fn interp_bench(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     let res = args.res;
-    let model = random_model(res, 16, 200)?;
-    let px = synthetic_frames(2, res);
-    let key = |i: usize| Key::new(px[i * res * res * 3..(i + 1) * res * res * 3].to_vec(), model.code(i).to_vec());
-    let (a, b) = (key(0), key(1));
+    let n = 48;
+    let model = random_model(res, n, 200)?;
+    let clip = Clip::in_memory(res as u32, synthetic_frames(n, res), "synthetic");
+    // Keys of one clip, three frames in from its ends like the editor's keys of a clip: the
+    // default warp's footage tangents are part of the time.
+    let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
+    let (a, b) = (key(3), key(n - 4));
     let ts = inbetween::times(30, false);
     let mut ms = Vec::new();
     for rep in 0..=args.reps {
