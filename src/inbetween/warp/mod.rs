@@ -186,7 +186,9 @@ pub fn parts(model: &Model, span: &Span, backend: &Backend, opts: &WarpOptions, 
 }
 
 /// Calls `each` with the [`WarpPart`] of every in-between of `span`, in order, decoding the
-/// fields [`DECODE_BATCH`] at a time; `Ok(false)` when `cancelled` said stop before one.
+/// fields [`DECODE_BATCH`] at a time; `Ok(false)` when `cancelled` said stop before one. On the
+/// CPU the in-betweens are made as many at a time as the thread pool has threads (`cancelled`
+/// is still asked once before each, in order, and nothing after a "stop" is made).
 fn for_each_part(
     model: &Model,
     span: &Span,
@@ -196,6 +198,7 @@ fn for_each_part(
     cancelled: &dyn Fn() -> bool,
     mut each: impl FnMut(WarpPart),
 ) -> Result<bool, ModelError> {
+    use rayon::prelude::*;
     let Span { a, b, codes, ts } = *span;
     let res = model.meta.res();
     let k = model.k();
@@ -242,6 +245,9 @@ fn for_each_part(
         [key_energy.as_ref().map(pick), support.as_ref().map(pick)].into_iter().flatten().flatten().collect::<Vec<f32>>()
     });
     let key_fields = if key_flows.is_none() { decode(&[a.code.clone(), b.code.clone()])? } else { Vec::new() };
+    // In-betweens made side by side: one per thread of the pool on the CPU; on the GPU one at a
+    // time (its queue serialises them anyway).
+    let lanes = if matches!(backend, Backend::Cpu) { rayon::current_num_threads().max(1) } else { 1 };
     for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
         // The in-betweens' fields, and with the flow motion those of the straight line's codes
         // at the same weights: both only where the path leaves that line (the bend is what the
@@ -257,12 +263,12 @@ fn for_each_part(
         } else {
             (decode(chunk)?, None)
         };
-        for (i, &t) in tchunk.iter().enumerate() {
-            if cancelled() {
-                return Ok(false);
-            }
+        // One in-between's part. On the CPU, as many in-betweens side by side as the pool has
+        // threads (each still forks its own work): the frames are independent, and a frame's
+        // many short parallel sections leave a core idle between them.
+        let part_at = |i: usize, t: f32| -> Result<WarpPart, ModelError> {
             if t == 0.0 || t == 1.0 {
-                each(WarpPart {
+                return Ok(WarpPart {
                     a: fa.clone(),
                     b: fb.clone(),
                     t,
@@ -271,7 +277,6 @@ fn for_each_part(
                     energy: None,
                     fallback: None,
                 });
-                continue;
             }
             let mut weight_b = None;
             let (ua, ub) = if let Some((f01, f10)) = &key_flows {
@@ -340,7 +345,25 @@ fn for_each_part(
                 let mix = |p: &[f32], q: &[f32]| -> Vec<f32> { p.iter().zip(q).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
                 rayon::join(|| mix(&ga, &gb), || mix(&fa, &fb))
             });
-            each(WarpPart { a: pa, b: pb, t, weight_b, keep_texture: opts.keep_texture, energy: ea.zip(eb), fallback });
+            Ok(WarpPart { a: pa, b: pb, t, weight_b, keep_texture: opts.keep_texture, energy: ea.zip(eb), fallback })
+        };
+        let mut i = 0;
+        while i < tchunk.len() {
+            // Asked once before each in-between, in order; the ones before a "stop" are made.
+            let want = lanes.min(tchunk.len() - i);
+            let go = (0..want).take_while(|_| !cancelled()).count();
+            let made: Vec<Result<WarpPart, ModelError>> = if go > 1 {
+                (i..i + go).into_par_iter().map(|j| part_at(j, tchunk[j])).collect()
+            } else {
+                (i..i + go).map(|j| part_at(j, tchunk[j])).collect()
+            };
+            for part in made {
+                each(part?);
+            }
+            if go < want {
+                return Ok(false);
+            }
+            i += go;
         }
     }
     Ok(true)
