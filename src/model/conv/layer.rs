@@ -133,10 +133,48 @@ impl CustomOp3 for Layer {
         // The taps' products' gradient is the im2col of the output's: (9·O, N).
         let gp = im2col3x3(&gpre)?;
         let xf = x.reshape((c, n))?;
-        // A product over the N pixels: quick with its larger side as the rows of the result
-        // (`g · colsᵀ` with few rows measured 20–40× slower than its transpose).
-        let gtaps = if 9 * o >= c { gp.matmul(&xf.t()?)? } else { xf.matmul(&gp.t()?)?.t()?.contiguous()? };
+        let gtaps = over_pixels(&gp, &xf)?;
         let gx = taps.t()?.matmul(&gp)?.reshape((c, b, h, w))?;
         Ok((Some(gx), Some(gtaps), Some(gbias)))
     }
+}
+
+/// Pixels per block of [`over_pixels`]' split, at least.
+const PIXELS_PER_BLOCK: usize = 4096;
+
+/// `a · bᵀ` for `a` `(M, N)` and `b` `(C, N)` over a long N (the pixels of a batch): `(M, C)`.
+/// Quick with its larger side as the rows of the result (`g · colsᵀ` with few rows measured
+/// 20–40× slower than its transpose). The result is small and N long, so the product's own
+/// threads find little to split in it: N is cut into one block per thread of the pool, the
+/// blocks' products made side by side and summed in order (the same sum every run).
+fn over_pixels(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    let n = a.dim(1)?;
+    over_pixels_in(a, b, rayon::current_num_threads().min(n / PIXELS_PER_BLOCK).max(1))
+}
+
+/// [`over_pixels`] in `blocks` blocks of N.
+pub(super) fn over_pixels_in(a: &Tensor, b: &Tensor, blocks: usize) -> Result<Tensor> {
+    let (m, n) = a.dims2()?;
+    let c = b.dim(0)?;
+    let product = |a: &Tensor, b: &Tensor| -> Result<Tensor> {
+        if m >= c {
+            a.matmul(&b.t()?)
+        } else {
+            b.matmul(&a.t()?)?.t()?.contiguous()
+        }
+    };
+    let blocks = blocks.clamp(1, n.max(1));
+    if blocks == 1 {
+        return product(a, b);
+    }
+    let parts: Vec<Result<Tensor>> = (0..blocks)
+        .into_par_iter()
+        .map(|i| {
+            let (start, end) = (i * n / blocks, (i + 1) * n / blocks);
+            product(&a.narrow(1, start, end - start)?, &b.narrow(1, start, end - start)?)
+        })
+        .collect();
+    let mut parts = parts.into_iter();
+    let first = parts.next().ok_or_else(|| candle_core::Error::Msg("over_pixels: no block".into()))??;
+    parts.try_fold(first, |sum, part| sum + part?)
 }

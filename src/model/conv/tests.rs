@@ -124,3 +124,23 @@ fn col2im_is_the_adjoint_of_im2col() -> Result<()> {
     assert!(d < 1e-12, "autograd through col2im differs from im2col by {d}");
     Ok(())
 }
+
+/// The weight gradient's product over the pixels, cut into blocks made side by side and summed,
+/// is the plain product `a · bᵀ`, with the result's rows on either side (few rows and many).
+#[test]
+fn the_product_over_pixels_in_blocks_is_the_whole_product() -> Result<()> {
+    let dev = Device::Cpu;
+    for (m, c) in [(36, 8), (8, 36)] {
+        let n = 1001;
+        let a = Tensor::randn(0f64, 1.0, (m, n), &dev)?;
+        let b = Tensor::randn(0f64, 1.0, (c, n), &dev)?;
+        let whole = a.matmul(&b.t()?)?;
+        for blocks in [1, 2, 3, 7] {
+            let got = super::layer::over_pixels_in(&a, &b, blocks)?;
+            assert_eq!(got.dims(), &[m, c]);
+            let diff = max_diff(&got, &whole)?;
+            assert!(diff < 1e-10, "{m}×{c} in {blocks} blocks differs by {diff}");
+        }
+    }
+    Ok(())
+}
