@@ -92,13 +92,12 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
     let graph_s = t0.elapsed().as_secs_f64();
     let nn: Vec<f64> = (0..n).map(|i| nearest(&model, model.code(i), Some(i))).collect();
     let median_nn = percentile(&nn, 0.5);
-    let steps: Vec<f64> = (1..n)
-        .filter(|&i| clip.segments[i] == clip.segments[i - 1])
-        .map(|i| f64::from(mean_abs_diff(clip.frame(i - 1), clip.frame(i))))
-        .collect();
+    // Consecutive frames of one segment: frame i − 1 and frame i.
+    let pairs: Vec<usize> = (1..n).filter(|&i| clip.segments[i] == clip.segments[i - 1]).collect();
+    let steps: Vec<f64> = pairs.iter().map(|&i| f64::from(mean_abs_diff(clip.frame(i - 1), clip.frame(i)))).collect();
     let p99 = percentile(&steps, 0.99);
     let mean_step = steps.iter().sum::<f64>() / steps.len().max(1) as f64;
-    let (motion_step, residual) = motion_steps(&clip, res);
+    let (motion_step, residual) = motion_steps(&clip, &pairs, res);
     out.say(format!(
         "{}: {n} training frames, |Z| = {k}, {res}²; kNN graph (k = {}) built in {graph_s:.3} s; median NN code distance {median_nn:.2}; \
          p99 consecutive-frame MAD {p99:.2}, mean {mean_step:.2}: motion {motion_step:.2} (a frame warped onto the next by DIS; \
@@ -196,10 +195,10 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
 const MOTION_PAIRS: usize = 200;
 
 /// The clip's mean motion step and what is left of a step after it: over (at most
-/// [`MOTION_PAIRS`]) consecutive frame pairs of one segment, frame i warped onto frame i + 1 by
-/// the DIS flow between them, the mean of MAD(warped, frame i) and of MAD(warped, frame i + 1).
-fn motion_steps(clip: &video::Clip, res: usize) -> (f64, f64) {
-    let pairs: Vec<usize> = (1..clip.len()).filter(|&i| clip.segments[i] == clip.segments[i - 1]).collect();
+/// [`MOTION_PAIRS`] of) the consecutive frame pairs `pairs` (frame i − 1 and frame i), frame
+/// i − 1 warped onto frame i by the DIS flow between them, the mean of MAD(warped, frame i − 1)
+/// and of MAD(warped, frame i).
+fn motion_steps(clip: &video::Clip, pairs: &[usize], res: usize) -> (f64, f64) {
     let every = pairs.len().div_ceil(MOTION_PAIRS).max(1);
     let params = FlowParams::default();
     let (moved, left): (Vec<f64>, Vec<f64>) = pairs
@@ -208,7 +207,7 @@ fn motion_steps(clip: &video::Clip, res: usize) -> (f64, f64) {
         .map(|&i| {
             let (prev, next) = (clip.frame(i - 1), clip.frame(i));
             let (p, n) = (pixels::planar(prev, res), pixels::planar(next, res));
-            // The flow from frame i + 1 back to frame i: backward-warping i by it gives i + 1.
+            // The flow from frame i back to frame i − 1: backward-warping i − 1 by it gives i.
             let warped = pixels::to_image(&warp_cpu(&p, 3, res, res, &dis_flow(&n, &p, 3, res, res, &params)), res).into_raw();
             (f64::from(mean_abs_diff(&warped, prev)), f64::from(mean_abs_diff(&warped, next)))
         })

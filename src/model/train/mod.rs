@@ -388,18 +388,22 @@ fn fresh_model(clip: &Clip, source_path: &str, cfg: &TrainConfig, validation: &[
     Ok(model)
 }
 
-/// Loads a checkpoint and checks it belongs to this clip and these settings.
 /// The settings a checkpoint was made with (what resuming it has to train with).
 ///
 /// # Errors
 /// A missing or damaged checkpoint, or one without a training record.
 pub fn checkpoint_config(ckpt: &Path) -> Result<TrainConfig, ModelError> {
     let (model, _) = Model::load(ckpt)?;
-    let record: TrainRecord = serde_json::from_value(model.meta.training)
-        .map_err(|e| ModelError::Incompatible { path: ckpt.to_path_buf(), why: format!("no training state: {e}") })?;
-    Ok(record.config)
+    Ok(training_record(&model, ckpt)?.config)
 }
 
+/// The training state a checkpoint `model` (loaded from `ckpt`) carries.
+fn training_record(model: &Model, ckpt: &Path) -> Result<TrainRecord, ModelError> {
+    serde_json::from_value(model.meta.training.clone())
+        .map_err(|e| ModelError::Incompatible { path: ckpt.to_path_buf(), why: format!("no training state: {e}") })
+}
+
+/// Loads a checkpoint and checks it belongs to this clip and these settings.
 fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Adam, TrainRecord, Option<validate::Snapshot>), ModelError> {
     if !ckpt.exists() {
         return Err(ModelError::Data(format!("--resume: no checkpoint at {}; start without --resume", ckpt.display())));
@@ -410,8 +414,7 @@ fn resume_from(ckpt: &Path, clip: &Clip, cfg: &TrainConfig) -> Result<(Model, Ad
     if hashes != model.meta.hashes || clip.preprocess != model.meta.preprocess {
         return Err(incompatible("the checkpoint was made from another clip or crop".into()));
     }
-    let record: TrainRecord =
-        serde_json::from_value(model.meta.training.clone()).map_err(|e| incompatible(format!("no training state: {e}")))?;
+    let record = training_record(&model, ckpt)?;
     let mut want = cfg.clone();
     want.poison_step = None;
     if record.config != want {
