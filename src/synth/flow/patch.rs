@@ -12,6 +12,9 @@ use rayon::prelude::*;
 use super::{Field, FlowParams, Plane};
 use crate::simd::floor_index;
 
+mod avx;
+use avx::Avx;
+
 /// Top-left corners of patches of side `ps` covering `0..n` with the given stride; the last
 /// one is flush with the far border so every pixel is covered.
 fn grid(n: usize, ps: usize, stride: usize) -> Vec<usize> {
@@ -33,13 +36,16 @@ struct Template {
     gy: Vec<f32>,
     /// The Gauss–Newton Hessian `[Σgx², Σgx·gy, Σgy²]` of the (normalised) gradients.
     hessian: [f32; 3],
+    /// AVX2, where this CPU has it, for [`Template::moments`].
+    avx: Avx,
 }
 
 impl Template {
     /// Buffers for patches of side `ps`; [`Template::load`] fills them.
     fn empty(ps: usize) -> Self {
         let n = ps * ps;
-        Self { x0: 0, y0: 0, ps, values: Vec::with_capacity(n), gx: Vec::with_capacity(n), gy: Vec::with_capacity(n), hessian: [0.0; 3] }
+        let (values, gx, gy) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        Self { x0: 0, y0: 0, ps, values, gx, gy, hessian: [0.0; 3], avx: Avx::new() }
     }
 
     /// The patch of `t` at `(x0, y0)`, with the gradients `tx`, `ty`, reusing the buffers.
@@ -152,6 +158,9 @@ impl Template {
             let (wx, wy) = (ox - fx as f32, oy - fy as f32);
             let (w00, w01, w10, w11) = ((1.0 - wx) * (1.0 - wy), wx * (1.0 - wy), (1.0 - wx) * wy, wx * wy);
             let w = s.w;
+            if let Some(acc) = self.avx.moments(self, s, (fx, fy), [w00, w01, w10, w11]) {
+                return acc.map(|lanes| lanes.iter().sum());
+            }
             for y in 0..ps {
                 let top = &s.data[(fy + y) * w + fx..(fy + y) * w + fx + ps + 1];
                 let bottom = &s.data[(fy + y + 1) * w + fx..(fy + y + 1) * w + fx + ps + 1];
@@ -167,10 +176,7 @@ impl Template {
                     let (Ok(want), Ok(gx), Ok(gy)) = (chunk::<L>(want, x0), chunk::<L>(gx, x0), chunk::<L>(gy, x0)) else {
                         unreachable!("chunks of L values")
                     };
-                    for k in 0..L {
-                        let r = w00 * t[k] + w01 * t[k + 1] + w10 * b[k] + w11 * b[k + 1] - want[k];
-                        add(&mut acc, k, r, gx[k], gy[k]);
-                    }
+                    lanes(&mut acc, (t, b), (w00, w01, w10, w11), (want, gx, gy));
                 }
                 for x in full..ps {
                     let r = w00 * top[x] + w01 * top[x + 1] + w10 * bottom[x] + w11 * bottom[x + 1] - want[x];
@@ -245,6 +251,26 @@ impl Template {
             return init;
         }
         best
+    }
+}
+
+/// One chunk of [`Template::moments`]' lanes: the residuals of `L` pixels from the bilinear
+/// stencil `(w00, w01, w10, w11)` over the rows `t`, `b`, added to the four sums' lanes. Whole
+/// arrays in, whole arrays out, so that each line is one vector operation.
+#[inline(always)]
+fn lanes<const L: usize, const M: usize>(
+    acc: &mut [[f32; L]; 4],
+    (t, b): (&[f32; M], &[f32; M]),
+    (w00, w01, w10, w11): (f32, f32, f32, f32),
+    (want, gx, gy): (&[f32; L], &[f32; L], &[f32; L]),
+) {
+    let r: [f32; L] = std::array::from_fn(|k| w00 * t[k] + w01 * t[k + 1] + w10 * b[k] + w11 * b[k + 1] - want[k]);
+    let [s, s2, sx, sy] = acc;
+    for k in 0..L {
+        s[k] += r[k];
+        s2[k] += r[k] * r[k];
+        sx[k] += gx[k] * r[k];
+        sy[k] += gy[k] * r[k];
     }
 }
 
@@ -375,62 +401,4 @@ fn search_stripe(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The stencil path of `residuals` (patch inside the source) gives the per-pixel bilinear
-    /// samples of `Plane::sample`, and the clamped path is taken at the border.
-    #[test]
-    fn residuals_match_pixel_by_pixel_sampling() {
-        let (w, h) = (23, 19);
-        let data: Vec<f32> = (0..w * h).map(|i| ((i * 37 % 101) as f32 / 101.0).sin()).collect();
-        let t = Plane { w, h, data: data.iter().map(|v| v * 0.5).collect() };
-        let s = Plane { w, h, data };
-        let (tx, ty) = t.gradients();
-        for &(x0, y0, u) in &[(5usize, 4usize, (1.37f32, -2.81f32)), (0, 0, (-0.6, 0.25)), (15, 11, (0.9, 0.4)), (7, 3, (3.0, 2.0))] {
-            let tpl = Template::new(&t, &tx, &ty, x0, y0, 8, false);
-            let mut r = vec![0f32; 64];
-            let e = tpl.residuals(&s, u, false, &mut r);
-            let mut want = 0f32;
-            for y in 0..8 {
-                for x in 0..8 {
-                    let v = s.sample((x0 + x) as f32 + u.0, (y0 + y) as f32 + u.1) - t.at(x0 + x, y0 + y);
-                    assert!((r[y * 8 + x] - v).abs() < 1e-5, "{x0},{y0} {u:?} at ({x},{y}): {} vs {v}", r[y * 8 + x]);
-                    want += v * v;
-                }
-            }
-            assert!((e - want).abs() < 1e-4 * want.max(1.0));
-        }
-    }
-
-    /// The one-pass moments equal the sums over the residual buffer: Σr, Σr², Σgx·r, Σgy·r,
-    /// and the mean-normalised squared residual from them equals `residuals`' (inside the
-    /// source and at the clamped border).
-    #[test]
-    fn moments_match_the_residuals() {
-        let (w, h) = (23, 19);
-        let data: Vec<f32> = (0..w * h).map(|i| ((i * 37 % 101) as f32 / 101.0).sin()).collect();
-        let t = Plane { w, h, data: data.iter().map(|v| v * 0.5 + 0.1).collect() };
-        let s = Plane { w, h, data };
-        let (tx, ty) = t.gradients();
-        for normalise in [false, true] {
-            for &(x0, y0, u) in &[(5usize, 4usize, (1.37f32, -2.81f32)), (0, 0, (-0.6, 0.25)), (15, 11, (0.9, 0.4)), (7, 3, (3.0, 2.0))] {
-                let tpl = Template::new(&t, &tx, &ty, x0, y0, 8, normalise);
-                let mut r = vec![0f32; 64];
-                let e = tpl.residuals(&s, u, false, &mut r);
-                let m = tpl.moments(&s, u);
-                let want = [
-                    r.iter().sum::<f32>(),
-                    e,
-                    tpl.gx.iter().zip(&r).map(|(g, v)| g * v).sum(),
-                    tpl.gy.iter().zip(&r).map(|(g, v)| g * v).sum(),
-                ];
-                for (got, want) in m.iter().zip(want) {
-                    assert!((got - want).abs() < 1e-4 * want.abs().max(1.0), "{x0},{y0} {u:?}: {m:?} vs {want}");
-                }
-                let en = tpl.residuals(&s, u, normalise, &mut r);
-                assert!((tpl.ssd(&m, normalise) - en).abs() < 1e-4 * en.max(1.0));
-            }
-        }
-    }
-}
+mod tests;
