@@ -146,6 +146,12 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
         candle_core::Tensor::from_vec((0..m * 2 * r * r).map(|k| ((k * 37 % 101) as f32 - 50.0) / 50.0).collect(), (m, 2, r, r), &dev)?;
     let trust = candle_core::Tensor::from_vec((0..m * r * r).map(|k| if k % 10 < 7 { 1f32 } else { 0.0 }).collect(), (m, 1, r, r), &dev)?;
     let distill = f64::from(chad::model::train::TrainConfig::default().distill);
+    let cotangent = candle_core::Tensor::from_vec(
+        (0..batch * 2 * r * r).map(|k| ((k * 29 % 97) as f32 - 48.0) / 48.0).collect(),
+        (batch, 2, r, r),
+        &dev,
+    )?;
+    let mut db = Vec::new();
     for rep in 0..=args.reps {
         let t0 = Instant::now();
         let low = model.decoder.forward_low(&codes)?;
@@ -171,9 +177,15 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
         let coarse = chad::model::train::pyramid::loss(&frames, leaf.as_tensor(), chad::model::train::pyramid::LEVELS)?;
         drop(coarse.backward()?);
         let t6 = Instant::now();
+        // The decoder alone: backward from a fixed cotangent on its low-resolution field.
+        let probe = (model.decoder.forward_low(&codes)? * &cotangent)?.sum_all()?;
+        let t7 = Instant::now();
+        drop(probe.backward()?);
+        let t8 = Instant::now();
         let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
         if rep > 0 {
             pyr.push(ms(t5, t6));
+            db.push(ms(t7, t8));
             fwd.push(ms(t0, t1));
             bwd.push(ms(t1, t2));
             dec.push(ms(t0, td));
@@ -190,6 +202,7 @@ fn step(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
     stats(out, "step_backward", "backward", &mut bwd, res);
     stats(out, "step", "step (excl. Adam update)", &mut tot, res);
     stats(out, "step_decoder_forward", "  of which decoder forward", &mut dec, res);
+    stats(out, "step_decoder_backward", "  decoder alone: backward", &mut db, res);
     stats(out, "step_loss_forward", "  loss term alone: forward", &mut lf, res);
     stats(out, "step_loss_backward", "  loss term alone: backward", &mut lb, res);
     stats(out, "step_pyramid", "  pyramid term (--pyramid)", &mut pyr, res);
