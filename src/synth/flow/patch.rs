@@ -176,7 +176,10 @@ impl Template {
                     let (Ok(want), Ok(gx), Ok(gy)) = (chunk::<L>(want, x0), chunk::<L>(gx, x0), chunk::<L>(gy, x0)) else {
                         unreachable!("chunks of L values")
                     };
-                    lanes(&mut acc, (t, b), (w00, w01, w10, w11), (want, gx, gy));
+                    for k in 0..L {
+                        let r = w00 * t[k] + w01 * t[k + 1] + w10 * b[k] + w11 * b[k + 1] - want[k];
+                        add(&mut acc, k, r, gx[k], gy[k]);
+                    }
                 }
                 for x in full..ps {
                     let r = w00 * top[x] + w01 * top[x + 1] + w10 * bottom[x] + w11 * bottom[x + 1] - want[x];
@@ -251,26 +254,6 @@ impl Template {
             return init;
         }
         best
-    }
-}
-
-/// One chunk of [`Template::moments`]' lanes: the residuals of `L` pixels from the bilinear
-/// stencil `(w00, w01, w10, w11)` over the rows `t`, `b`, added to the four sums' lanes. Whole
-/// arrays in, whole arrays out, so that each line is one vector operation.
-#[inline(always)]
-fn lanes<const L: usize, const M: usize>(
-    acc: &mut [[f32; L]; 4],
-    (t, b): (&[f32; M], &[f32; M]),
-    (w00, w01, w10, w11): (f32, f32, f32, f32),
-    (want, gx, gy): (&[f32; L], &[f32; L], &[f32; L]),
-) {
-    let r: [f32; L] = std::array::from_fn(|k| w00 * t[k] + w01 * t[k + 1] + w10 * b[k] + w11 * b[k + 1] - want[k]);
-    let [s, s2, sx, sy] = acc;
-    for k in 0..L {
-        s[k] += r[k];
-        s2[k] += r[k] * r[k];
-        sx[k] += gx[k] * r[k];
-        sy[k] += gy[k] * r[k];
     }
 }
 
