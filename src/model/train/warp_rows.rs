@@ -99,13 +99,22 @@ impl<T: Sample> Row<T> {
     #[inline(always)]
     pub(super) fn adjoint(&mut self, s: &[T], target: &[T], scale: T, extra: Option<&[T]>) {
         match extra {
-            Some(x) => self.adjoint_with(s, target, scale, |j| x[j]),
-            None => self.adjoint_with(s, target, scale, |_| T::zero()),
-        }
+            Some(x) => self.adjoint_with::<false>(s, target, scale, |j| x[j]),
+            None => self.adjoint_with::<false>(s, target, scale, |_| T::zero()),
+        };
     }
 
+    /// [`Self::adjoint`] at `scale` 1 with nothing carried, returning the row's Σ |D − target|
+    /// as [`Self::l1`] adds it: the term's value and its gradient from one pass.
     #[inline(always)]
-    fn adjoint_with(&mut self, s: &[T], target: &[T], scale: T, extra: impl Fn(usize) -> T) {
+    pub(super) fn l1_adjoint(&mut self, s: &[T], target: &[T]) -> f64 {
+        self.adjoint_with::<true>(s, target, T::one(), |_| T::zero())
+    }
+
+    /// The adjoint pass; with `L1`, also Σ |D − target| in four partial sums (else 0).
+    #[inline(always)]
+    fn adjoint_with<const L1: bool>(&mut self, s: &[T], target: &[T], scale: T, extra: impl Fn(usize) -> T) -> f64 {
+        let mut acc = [0f64; 4];
         let w = self.w;
         let s = &s[..self.h * w];
         let last = self.h * w - w - 2;
@@ -115,11 +124,15 @@ impl<T: Sample> Row<T> {
             let (vx, vy) = (T::one() - wx, T::one() - wy);
             let (a, b, c, e) = (s[q], s[q + 1], s[q + w], s[q + w + 1]);
             let v = vy * (vx * a + wx * b) + wy * (vx * c + wx * e);
+            if L1 {
+                acc[j % 4] += (v - t).abs().to_f64().unwrap_or(0.0);
+            }
             let adj = if v - t >= T::zero() { scale } else { -scale } + extra(j);
             self.v[j] = adj;
             self.gx[j] = self.gx[j] + adj * (vy * (b - a) + wy * (e - c));
             self.gy[j] = self.gy[j] + adj * ((vx * c + wx * e) - (vx * a + wx * b));
         }
+        (acc[0] + acc[1]) + (acc[2] + acc[3])
     }
 
     /// Adds the row's gradient into the field gradient rows `gx_out`, `gy_out`, where the
