@@ -1,6 +1,8 @@
 //! The op's passes over the pixels: the terms' values (with, when asked, the direct terms'
 //! gradients from the same pass), the composed chain, and the backward pass.
 
+use std::ops::Range;
+
 use rayon::prelude::*;
 
 use super::{Dims, Kept};
@@ -61,53 +63,66 @@ impl<'a, T: Sample> Window<'a, T> {
     }
 }
 
-/// The term's sum; the warped image goes to `out` when given.
-fn l1_of_warp<T: Sample>(d: Dims, term: Term<'_, T>, mut out: Option<&mut [T]>) -> f64 {
+/// Runs `body(row, i, r)` for each image row i of `rows` (r: its pixels' range in a plane),
+/// after making the row's taps of `step` in `row`, all compiled wide ([`crate::simd::wide`]:
+/// `body` is marked `#[inline(always)]`).
+#[inline(always)]
+fn each_row<T: Sample>(d: Dims, step: Step<'_, T>, rows: Range<usize>, mut body: impl FnMut(&mut Row<T>, usize, Range<usize>)) {
     crate::simd::wide(
         #[inline(always)]
         || {
-            let Term { src, step, target } = term;
-            let (hw, w, mut sum) = (d.hw(), d.w, 0f64);
             let mut row = Row::new(d.h, d.w);
-            for i in 0..d.h {
-                let r = i * w..(i + 1) * w;
+            for i in rows {
                 step.taps(d, &mut row, i);
-                for ch in 0..d.c {
-                    row.sample(&src[ch * hw..(ch + 1) * hw]);
-                    sum += row.l1(&target[ch * hw + r.start..]);
-                    if let Some(o) = out.as_deref_mut() {
-                        o[ch * hw + r.start..ch * hw + r.end].copy_from_slice(&row.v);
-                    }
+                body(&mut row, i, i * d.w..(i + 1) * d.w);
+            }
+        },
+    );
+}
+
+/// The term's sum; the warped image goes to `out` when given.
+fn l1_of_warp<T: Sample>(d: Dims, term: Term<'_, T>, mut out: Option<&mut [T]>) -> f64 {
+    let Term { src, step, target } = term;
+    let (hw, mut sum) = (d.hw(), 0f64);
+    each_row(
+        d,
+        step,
+        0..d.h,
+        #[inline(always)]
+        |row: &mut Row<T>, _, r: Range<usize>| {
+            for ch in 0..d.c {
+                row.sample(&src[ch * hw..(ch + 1) * hw]);
+                sum += row.l1(&target[ch * hw + r.start..]);
+                if let Some(o) = out.as_deref_mut() {
+                    o[ch * hw + r.start..ch * hw + r.end].copy_from_slice(&row.v);
                 }
             }
-            sum
         },
-    )
+    );
+    sum
 }
 
 /// The term's sum, as [`l1_of_warp`] adds it, and its gradient with respect to the term's step
 /// (`sign(D − target)·∂D/∂u` summed over the channels, where the unclamped sample was inside)
 /// into `g` (2 × HW), from one pass.
 fn l1_with_gradient<T: Sample>(d: Dims, term: Term<'_, T>, g: &mut [T]) -> f64 {
-    crate::simd::wide(
+    let Term { src, step, target } = term;
+    let (hw, mut sum) = (d.hw(), 0f64);
+    let (gx, gy) = g.split_at_mut(hw);
+    each_row(
+        d,
+        step,
+        0..d.h,
         #[inline(always)]
-        || {
-            let Term { src, step, target } = term;
-            let (hw, w, mut sum) = (d.hw(), d.w, 0f64);
-            let mut row = Row::new(d.h, d.w);
-            let (gx, gy) = g.split_at_mut(hw);
-            for i in 0..d.h {
-                let r = i * w..(i + 1) * w;
-                step.taps(d, &mut row, i);
-                row.clear_gradient();
-                for ch in 0..d.c {
-                    sum += row.l1_adjoint(&src[ch * hw..(ch + 1) * hw], &target[ch * hw + r.start..]);
-                }
-                row.add_gradient(&mut gx[r.clone()], &mut gy[r]);
+        |row: &mut Row<T>, _, r: Range<usize>| {
+            row.clear_gradient();
+            for ch in 0..d.c {
+                sum += row.l1_adjoint(&src[ch * hw..(ch + 1) * hw], &target[ch * hw + r.start..]);
             }
-            sum
+            row.add_gradient(&mut gx[r.clone()], &mut gy[r]);
         },
-    )
+    );
+    sum
 }
 
 /// The adjoint of one warp of the composed chain: `adj = scale · sign(D − target)` (the term's
@@ -121,33 +136,25 @@ struct Adjoint<'a, T> {
 /// The gradient of `Σ_ch,p adj(ch, p) · D(src, step)(ch, p)` with respect to the step for the
 /// image rows `rows`, into `gx`, `gy` (those rows of the gradient's two planes); with `back`,
 /// also accumulates the transposed warp of that adjoint (the gradient with respect to `src`).
-fn warp_adjoint<T: Sample>(
-    d: Dims,
-    a: &Adjoint<'_, T>,
-    rows: std::ops::Range<usize>,
-    gx: &mut [T],
-    gy: &mut [T],
-    mut back: Option<&mut [T]>,
-) {
-    crate::simd::wide(
+fn warp_adjoint<T: Sample>(d: Dims, a: &Adjoint<'_, T>, rows: Range<usize>, gx: &mut [T], gy: &mut [T], mut back: Option<&mut [T]>) {
+    let Term { src, step, target } = a.term;
+    let (hw, w, first) = (d.hw(), d.w, rows.start);
+    each_row(
+        d,
+        step,
+        rows,
         #[inline(always)]
-        || {
-            let Term { src, step, target } = a.term;
-            let (hw, w) = (d.hw(), d.w);
-            let mut row = Row::new(d.h, d.w);
-            for i in rows.clone() {
-                let (r, o) = (i * w, (i - rows.start) * w);
-                step.taps(d, &mut row, i);
-                row.clear_gradient();
-                for ch in 0..d.c {
-                    let plane = ch * hw..(ch + 1) * hw;
-                    row.adjoint(&src[plane.clone()], &target[plane.start + r..], a.scale, a.carried.map(|x| &x[plane.start + r..]));
-                    if let Some(bk) = back.as_deref_mut() {
-                        row.scatter(&mut bk[plane]);
-                    }
+        |row: &mut Row<T>, i: usize, r: Range<usize>| {
+            row.clear_gradient();
+            for ch in 0..d.c {
+                let plane = ch * hw..(ch + 1) * hw;
+                row.adjoint(&src[plane.clone()], &target[plane.start + r.start..], a.scale, a.carried.map(|x| &x[plane.start + r.start..]));
+                if let Some(bk) = back.as_deref_mut() {
+                    row.scatter(&mut bk[plane]);
                 }
-                row.add_gradient(&mut gx[o..o + w], &mut gy[o..o + w]);
             }
+            let o = (i - first) * w;
+            row.add_gradient(&mut gx[o..o + w], &mut gy[o..o + w]);
         },
     );
 }
