@@ -4,7 +4,7 @@
 //!
 //! Layers, bottom first; each may import only the layers listed before it:
 //! - `fs`: atomic file writes (its own error type). Imports nothing.
-//! - `simd`: closures compiled for AVX2 and chosen at run time. Imports nothing.
+//! - `simd`: closures compiled for AVX-512 and AVX2, chosen at run time. Imports nothing.
 //! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
 //! - `video`: frame sources, crop and resample, held frames → `Clip`. Nothing.
 //! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,

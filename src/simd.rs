@@ -3,11 +3,10 @@
 //! The release build targets baseline x86-64 (SSE2), so the compiler vectorises loops four
 //! `f32` lanes wide. [`wide`] runs a closure compiled again for x86-64-v4 (AVX-512) and for
 //! x86-64-v3 (AVX2, FMA) and picks the widest copy this CPU supports at run time (`pulp`'s
-//! dispatch; the detection is cached; the v4 copy exists because gemm's `x86-v4` feature turns
-//! on pulp's), so the hot numeric loops of the flow and the warp run eight or sixteen lanes
-//! wide on the machines that can. The arithmetic is the same IEEE operations in the same order
-//! either way (Rust never fuses a multiply and an add on its own), so results are identical
-//! bit for bit.
+//! dispatch, its `x86-v4` feature on; the detection is cached), so the hot numeric loops of
+//! the flow and the warp run eight or sixteen lanes wide on the machines that can. The
+//! arithmetic is the same IEEE operations in the same order either way (Rust never fuses a
+//! multiply and an add on its own), so results are identical bit for bit.
 //!
 //! Only code inlined into the closure gets the wider copy: mark the closure and the small
 //! helpers it calls `#[inline(always)]`.

@@ -1,5 +1,5 @@
 //! The warp loss's inner loops a row at a time, as passes over plain arrays that the compiler
-//! vectorises (eight lanes under [`crate::simd::wide`]): first every pixel's bilinear tap (the
+//! vectorises (eight or sixteen lanes under [`crate::simd::wide`]): first every pixel's bilinear tap (the
 //! clamped sample position, its top-left source index, the fractional weights, whether the
 //! unclamped position was inside), then per channel the four samples, the interpolation and
 //! the term's derivative. A pixel at a time, the tap's clamps, truncations and bounds checks
@@ -241,6 +241,31 @@ mod tests {
                 assert_eq!(bits(&got_g), bits(&g), "{h}x{w} {}: gradient", carried.is_some());
                 assert_eq!(bits(&got_back), bits(&back), "{h}x{w} {}: transposed warp", carried.is_some());
             }
+        }
+    }
+
+    /// `l1_adjoint` is `sample` then `l1` for the value and `adjoint` at scale 1 for the
+    /// gradient, bit for bit, with the gradient components added to what they held.
+    #[test]
+    fn l1_adjoint_is_the_value_and_the_unit_adjoint() {
+        let (h, w) = (6, 13);
+        let (img, target, a, b) = case(h, w);
+        for i in [0, 2, h - 1] {
+            let r = i * w..(i + 1) * w;
+            let mut want = Row::new(h, w);
+            want.taps(i, &a[r.clone()], &b[r.clone()], &a[h * w + r.start..], &b[h * w + r.start..]);
+            let mut got = Row::new(h, w);
+            got.taps(i, &a[r.clone()], &b[r.clone()], &a[h * w + r.start..], &b[h * w + r.start..]);
+            want.sample(&img);
+            let value = want.l1(&target[r.start..]);
+            want.clear_gradient();
+            got.clear_gradient();
+            for _ in 0..2 {
+                want.adjoint(&img, &target[r.start..], 1.0, None);
+                assert_eq!(got.l1_adjoint(&img, &target[r.start..]).to_bits(), value.to_bits(), "row {i}: value");
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!((bits(&got.gx), bits(&got.gy)), (bits(&want.gx), bits(&want.gy)), "row {i}: gradient");
         }
     }
 

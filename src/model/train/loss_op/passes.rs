@@ -160,8 +160,9 @@ fn warp_adjoint<T: Sample>(d: Dims, a: &Adjoint<'_, T>, rows: Range<usize>, gx: 
 }
 
 /// [`warp_adjoint`] over the whole image into `g` (2 × HW), the rows cut into one band per
-/// thread of the pool and the bands made side by side. Each band scatters into a plane of its
-/// own (the first into `back`, the others into `scratch`), added into `back` after, in order.
+/// thread of the pool (of at least 8 rows) and the bands made side by side. Each band scatters
+/// into a plane of its own (the first into `back`, the others into `scratch`), added into
+/// `back` after, band by band in order at every pixel (in parallel over the pixels).
 fn warp_adjoint_bands<T: Sample>(d: Dims, a: &Adjoint<'_, T>, g: &mut [T], back: Option<&mut [T]>, scratch: &mut Vec<T>) {
     let (hw, img) = (d.hw(), d.c * d.hw());
     let per = d.h.div_ceil(rayon::current_num_threads().clamp(1, (d.h / 8).max(1)));
@@ -173,16 +174,22 @@ fn warp_adjoint_bands<T: Sample>(d: Dims, a: &Adjoint<'_, T>, g: &mut [T], back:
         gs.enumerate().for_each(|(b, (gx, gy))| warp_adjoint(d, a, rows(b), gx, gy, None));
         return;
     };
-    scratch.clear();
     scratch.resize((bands - 1) * img, T::zero());
+    scratch.par_chunks_mut(PIXELS_PER_TASK).for_each(|s| s.fill(T::zero()));
     let planes: Vec<&mut [T]> = std::iter::once(&mut *back).chain(scratch.chunks_mut(img)).collect();
     gs.zip(planes).enumerate().for_each(|(b, ((gx, gy), plane))| warp_adjoint(d, a, rows(b), gx, gy, Some(plane)));
-    for part in scratch.chunks(img) {
-        for (v, &p) in back.iter_mut().zip(part) {
-            *v = *v + p;
+    let scratch = &scratch[..];
+    back.par_chunks_mut(PIXELS_PER_TASK).enumerate().for_each(|(k, out)| {
+        for part in scratch.chunks(img) {
+            for (v, &p) in out.iter_mut().zip(&part[k * PIXELS_PER_TASK..]) {
+                *v = *v + p;
+            }
         }
-    }
+    });
 }
+
+/// Values per task where [`warp_adjoint_bands`] zeroes and adds its planes in parallel.
+const PIXELS_PER_TASK: usize = 16384;
 
 /// The composed chain g₀ = f₀, gᵢ₊₁ = D(gᵢ, xᵢ₊₁ − xᵢ): returns g₁ … gₙ₋₁ back to back and Σ|gᵢ₊₁ − fᵢ₊₁|.
 fn chain<T: Sample>(win: Window<'_, T>) -> (Vec<T>, f64) {

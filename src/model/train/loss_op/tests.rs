@@ -21,13 +21,16 @@ fn terms(t: &crate::model::train::loss::LossTerms) -> Result<Vec<f64>> {
 }
 
 /// Values and field gradients of the op equal the tensor-op graph's, for a weighted sum of
-/// the three terms (so that each term's gradient is checked), in f64 and in f32. In a pool of
-/// three threads, so that the 26-row case runs the composed chain's backward in three bands
-/// (of 9, 9 and 8 rows).
+/// the three terms (so that each term's gradient is checked), in f64 and in f32. In pools of
+/// one, two and three threads, so that the 26-row case runs the composed chain's backward in
+/// one band, in two of 13 rows and in three of 9, 9 and 8.
 #[test]
 fn op_matches_the_graph_values_and_gradients() -> Result<()> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().map_err(candle_core::Error::wrap)?;
-    pool.install(matches_the_graph)
+    for threads in [1, 2, 3] {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(candle_core::Error::wrap)?;
+        pool.install(matches_the_graph)?;
+    }
+    Ok(())
 }
 
 fn matches_the_graph() -> Result<()> {

@@ -169,7 +169,7 @@ pub(super) fn refine(t: &Plane, s: &Plane, f: &mut Field, p: &FlowParams) {
     if p.variational_iterations == 0 || p.sor_iterations == 0 {
         return;
     }
-    // Every loop below, inlined into one copy built for AVX2 where the CPU has it.
+    // Every loop below, inlined into one copy built for AVX-512 or AVX2 where the CPU has it.
     crate::simd::wide(
         #[inline(always)]
         || refine_wide(t, s, f, p),
