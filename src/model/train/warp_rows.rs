@@ -1,9 +1,9 @@
 //! The warp loss's inner loops a row at a time, as passes over plain arrays that the compiler
-//! vectorises (eight or sixteen lanes under [`crate::simd::wide`]): first every pixel's bilinear tap (the
-//! clamped sample position, its top-left source index, the fractional weights, whether the
-//! unclamped position was inside), then per channel the four samples, the interpolation and
-//! the term's derivative. A pixel at a time, the tap's clamps, truncations and bounds checks
-//! sat between every load, and nothing ran in parallel lanes.
+//! vectorises (eight or sixteen lanes under [`crate::simd::wide`]): first every pixel's
+//! bilinear tap (the clamped sample position, its top-left source index, the fractional
+//! weights, whether the unclamped position was inside), then per channel the four samples, the
+//! interpolation and the term's derivative. A pixel at a time, the tap's clamps, truncations
+//! and bounds checks sat between every load, and nothing ran in parallel lanes.
 //!
 //! The taps are [`crate::model::warp_op::tap`]'s, and the rest is the arithmetic of the
 //! per-pixel loops these replace: the warped values and the gradients are identical bit for

@@ -204,20 +204,26 @@ fn chain<T: Sample>(win: Window<'_, T>) -> (Vec<T>, f64) {
     (gs, sum)
 }
 
-/// The direct terms' sums `(pairwise, summed)` and, with `gradients`, their unit gradients
-/// (as [`Kept::direct`] holds them).
-fn direct<T: Sample>(win: Window<'_, T>, gradients: bool) -> (f64, f64, Option<Vec<T>>) {
+/// Adds two `(pairwise, summed)` sums.
+fn add(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    (a.0 + b.0, a.1 + b.1)
+}
+
+/// The direct terms' sums `(pairwise, summed)`.
+fn direct_values<T: Sample>(win: Window<'_, T>) -> (f64, f64) {
+    let d = win.d;
+    (0..d.n - 1)
+        .into_par_iter()
+        .map(|i| (l1_of_warp(d, win.pairwise(i), None), l1_of_warp(d, win.summed(i), None)))
+        .reduce(|| (0.0, 0.0), add)
+}
+
+/// The direct terms' sums `(pairwise, summed)` and their unit gradients (as [`Kept::direct`]
+/// holds them), from the same passes.
+fn direct_gradients<T: Sample>(win: Window<'_, T>) -> ((f64, f64), Vec<T>) {
     let (d, fld) = (win.d, 2 * win.d.hw());
-    let add = |a: (f64, f64), b: (f64, f64)| (a.0 + b.0, a.1 + b.1);
-    if !gradients {
-        let (p, s) = (0..d.n - 1)
-            .into_par_iter()
-            .map(|i| (l1_of_warp(d, win.pairwise(i), None), l1_of_warp(d, win.summed(i), None)))
-            .reduce(|| (0.0, 0.0), add);
-        return (p, s, None);
-    }
     let mut g = vec![T::zero(); (d.n - 1) * 2 * fld];
-    let (p, s) = g
+    let sums = g
         .par_chunks_mut(2 * fld)
         .enumerate()
         .map(|(i, g)| {
@@ -225,13 +231,21 @@ fn direct<T: Sample>(win: Window<'_, T>, gradients: bool) -> (f64, f64, Option<V
             (l1_with_gradient(d, win.pairwise(i), pw), l1_with_gradient(d, win.summed(i), sm))
         })
         .reduce(|| (0.0, 0.0), add);
-    (p, s, Some(g))
+    (sums, g)
 }
 
 /// The three terms' means, and what the backward pass will want.
 pub(super) fn forward<T: Sample>(d: Dims, frames: &[T], fields: &[T], gradients: bool) -> ([f64; 3], Kept<T>) {
     let win = Window { d, frames, fields };
-    let ((pairwise, summed, direct), (chain, composed)) = rayon::join(|| direct(win, gradients), || chain(win));
+    let direct = || {
+        if gradients {
+            let (sums, g) = direct_gradients(win);
+            (sums, Some(g))
+        } else {
+            (direct_values(win), None)
+        }
+    };
+    let (((pairwise, summed), direct), (chain, composed)) = rayon::join(direct, || chain(win));
     let count = d.count();
     ([pairwise / count, summed / count, composed / count], Kept { chain, direct })
 }
@@ -247,7 +261,7 @@ pub(super) fn backward<T: Sample>(d: Dims, frames: &[T], fields: &[T], grad: [T;
     let direct = match kept.and_then(|k| k.direct.as_deref()) {
         Some(g) => g,
         None => {
-            made_direct = self::direct(win, true).2.unwrap_or_default();
+            made_direct = direct_gradients(win).1;
             &made_direct[..]
         }
     };
@@ -275,11 +289,10 @@ pub(super) fn backward<T: Sample>(d: Dims, frames: &[T], fields: &[T], grad: [T;
         let (pw, sm) = direct[i * 2 * fld..][..2 * fld].split_at(fld);
         let cs = &steps[i * fld..][..fld];
         for k in 0..fld {
-            let step = gp * pw[k] + cs[k];
-            let sm = gs * sm[k];
-            out[(i + 1) * fld + k] = out[(i + 1) * fld + k] + step + sm;
+            let (step, from_first) = (gp * pw[k] + cs[k], gs * sm[k]);
+            out[(i + 1) * fld + k] = out[(i + 1) * fld + k] + step + from_first;
             out[i * fld + k] = out[i * fld + k] - step;
-            out[k] = out[k] - sm;
+            out[k] = out[k] - from_first;
         }
     }
     out
