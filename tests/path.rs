@@ -289,3 +289,48 @@ fn many_keyframes_through_the_cli_are_the_keys_at_their_times() -> anyhow::Resul
     assert!(pngs(&bad).is_empty());
     Ok(())
 }
+
+/// A footage path (issue 33) is drawn hop by hop between the real frames it passes: each
+/// in-between is its hop's two frames blended by the method (here the cross-fade, so the
+/// expectation is computed by hand from the clip's frames), it is exactly a real frame where
+/// it lands on a node, and `auto` takes it for keys far apart but not for near ones.
+#[test]
+fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result<()> {
+    use chad::inbetween::{Method, Render};
+    use chad::path::{model_graph, render, routes, Reason};
+    let (frames, model_path) = common::editor_fixture();
+    let (model, _) = chad::model::Model::load(model_path)?;
+    let clip = chad::video::load_clip(frames, &model.meta.preprocess, true, &mut |_, _| true)?;
+    let res = model.meta.res();
+    let key = |i: usize, time: u32| TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
+    let keys = [key(0, 0), key(9, 13)];
+    let graph = model_graph(&model, 2);
+    let seg = [Segment { path: PathKind::Footage, ease: Ease::Linear }];
+    let plans = plan(&keys, &seg, Some(&graph), &ManifoldOptions::default())?;
+    let p = &plans[0];
+    assert_eq!((p.kind, p.reason), (PathKind::Footage, Reason::Chosen));
+    assert_eq!((p.via[0], p.via[p.via.len() - 1]), (0, 9));
+    assert!(p.via.len() > 2, "the blob's path passes frames between the keys: {:?}", p.via);
+    assert_eq!(p.hops.iter().map(|h| h.len).sum::<usize>(), 12);
+    let how = Render { frames: Some(&clip), ..Render::new(Method::Crossfade) };
+    let out = render(&model, &keys, &plans, &how)?;
+    assert_eq!(out.len(), 14);
+    assert_eq!(out[0], chad::pixels::planar(clip.frame(0), res));
+    assert_eq!(out[13], chad::pixels::planar(clip.frame(9), res));
+    for h in &p.hops {
+        let (a, b) = (chad::pixels::planar(clip.frame(p.via[h.from]), res), chad::pixels::planar(clip.frame(p.via[h.from + 1]), res));
+        for i in h.start..h.start + h.len {
+            let u = p.weights[i];
+            let want: Vec<f32> = a.iter().zip(&b).map(|(x, y)| (1.0 - u) * x + u * y).collect();
+            let worst = out[i + 1].iter().zip(&want).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+            assert!(worst < 1e-5, "in-between {i} (hop {}, u {u}) is not its hop's frames blended: {worst}", h.from);
+        }
+    }
+    // Without the clip a footage path says what it needs.
+    let err = render(&model, &keys, &plans, &Render::new(Method::Crossfade)).expect_err("needs the frames");
+    assert!(err.to_string().contains("training frames"), "{err}");
+    // `auto`: keys of one stretch within reach keep the straight line.
+    let auto = [Segment { path: PathKind::Auto, ease: Ease::Linear }];
+    assert_eq!(routes(&keys, &auto), vec![(PathKind::Linear, Reason::Near)]);
+    Ok(())
+}

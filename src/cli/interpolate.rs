@@ -12,7 +12,7 @@ use chad::inbetween::warp::{KeyFlow, Motion, Sampling, WarpOptions};
 use chad::inbetween::{Align, DetailParams, Method, Structure};
 use chad::keys::{self, Keyframe};
 use chad::model::Model;
-use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, PathKind, Segment, TimedKey};
+use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, Pace, PathKind, Segment, TimedKey};
 use chad::pixels::{self, SequenceNames};
 
 #[derive(Debug, Args)]
@@ -38,11 +38,17 @@ pub struct InterpolateArgs {
     /// As --keys, from a file: one `KEY@TIME` per line, `#` starts a comment.
     #[arg(long)]
     pub keys_file: Option<PathBuf>,
-    /// Path through Z for every segment: `linear` (straight line), `spline` (centripetal
-    /// Catmull–Rom through all keys: no kink at interior keys) or `manifold` (shortest path
-    /// through the training frames' codes, smoothed: stays where the video has data).
+    /// Path through Z for every segment: `auto` (per segment: `linear` for keys near each
+    /// other in one stretch of the clip, `footage` for keys far apart), `linear` (straight
+    /// line), `spline` (centripetal Catmull–Rom through all keys: no kink at interior keys),
+    /// `manifold` (shortest path through the training frames' codes, smoothed: stays where the
+    /// video has data) or `footage` (that path unsmoothed, drawn from the real frames it passes).
     #[arg(long, value_enum, default_value_t = PathKind::default())]
     pub path: PathKind,
+    /// Footage paths: `even` (an even pace along the path, with --ease) or `filmed` (the pace
+    /// the video moved at along it).
+    #[arg(long, value_enum, default_value_t = ManifoldOptions::default().pace)]
+    pub pace: Pace,
     /// Timing of every segment: `linear`, `ease-in`, `ease-out` or `ease-in-out`.
     #[arg(long, value_enum, default_value_t = Ease::default())]
     pub ease: Ease,
@@ -179,7 +185,7 @@ impl InterpolateArgs {
 
     /// The manifold-path settings the flags give.
     fn manifold(&self) -> ManifoldOptions {
-        ManifoldOptions { neighbours: self.neighbours, smooth: self.smooth, cost: self.hop_cost }
+        ManifoldOptions { neighbours: self.neighbours, smooth: self.smooth, cost: self.hop_cost, pace: self.pace }
     }
 }
 
@@ -199,10 +205,12 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         .collect();
     let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
     let opts = args.manifold();
-    // Detail transfer reads the nearest training frames: decode the whole training clip.
-    let clip = match args.method {
-        Method::Detail => Some(keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?),
-        _ => None,
+    // Detail transfer reads the nearest training frames, and a footage path shows the frames
+    // it passes: decode the whole training clip.
+    let routes = path::routes(&timed, &segments);
+    let clip = match args.method == Method::Detail || routes.iter().any(|(k, _)| *k == PathKind::Footage) {
+        true => Some(keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?),
+        false => None,
     };
     let detail = args.detail();
     anyhow::ensure!(args.lambda >= 0.0, "--lambda must be 0 or more");
@@ -214,8 +222,12 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     };
     let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend), warp: args.warp() };
     let (mut frames, plans) = path::animate(&model, &timed, &segments, &opts, &how).context("interpolating")?;
-    for (i, plan) in plans.iter().enumerate().filter(|(_, p)| !p.via.is_empty()) {
-        println!("segment {}: manifold path through {} training frames", i + 1, plan.via.len());
+    for (i, plan) in plans.iter().enumerate() {
+        let through = match plan.via.len() {
+            0 => String::new(),
+            n => format!(" through {n} training frames"),
+        };
+        println!("segment {}: {} path{through} ({})", i + 1, plan.kind, plan.reason.describe());
     }
     if trim {
         frames.pop();

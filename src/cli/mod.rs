@@ -1,11 +1,12 @@
 //! The command line: `chad` / `chad edit` (the editor), `chad train`, `chad interpolate`, `chad info`, `chad eval`, `chad bench`,
-//! `chad bench-paths`, `chad bench-synth`, `chad pose`, `chad bench-pose`.
+//! `chad bench-paths`, `chad bench-synth`, `chad bench-far`, `chad pose`, `chad bench-pose`.
 //! Each subcommand lives in its own file; this one holds the clap definitions and dispatch.
 //! This is the application edge: errors become `anyhow` with context here and nowhere else.
 
 mod bench;
 mod edit;
 mod eval;
+mod far_bench;
 mod info;
 mod interpolate;
 mod paths;
@@ -52,6 +53,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Compare motion-path kinds on random keyframe pairs of a model's clip (figures).
     BenchPaths(paths::BenchPathsArgs),
+    /// Compare in-between methods and paths on keys far apart in the clip, against its footage (figures).
+    BenchFar(far_bench::BenchFarArgs),
     /// Compare in-between methods on held-out gaps, and time synthesis stage by stage (figures).
     BenchSynth(synth_bench::BenchSynthArgs),
     /// Make a keyframe by dragging points of a reference frame (a pose), solved on the manifold.
@@ -73,6 +76,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(&args),
         Command::BenchPaths(args) => paths::run(&args),
         Command::BenchSynth(args) => synth_bench::run(&args),
+        Command::BenchFar(args) => far_bench::run(&args),
         Command::Pose(args) => pose::run(&args),
         Command::BenchPose(args) => pose_bench::run(&args),
         Command::Refine(args) => refine::run(&args),

@@ -114,7 +114,7 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             pairs.push((a, b));
         }
     }
-    let opts = |smooth: f64, cost: HopCost| ManifoldOptions { neighbours: args.neighbours, smooth, cost };
+    let opts = |smooth: f64, cost: HopCost| ManifoldOptions { neighbours: args.neighbours, smooth, cost, ..ManifoldOptions::default() };
     let mut kinds: Vec<(String, PathKind, ManifoldOptions)> = vec![
         ("linear".into(), PathKind::Linear, ManifoldOptions::default()),
         ("spline".into(), PathKind::Spline, ManifoldOptions::default()),

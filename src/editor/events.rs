@@ -41,14 +41,14 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             };
             ui.error(e.to_string(), fix);
         }
-        Event::Segment { key, frames, lambda, gpu_views } => {
+        Event::Segment { key, frames, lambda, gpu_views, route } => {
             ui.finish(Task::Render);
             let n = frames.len();
             // The same GPU textures come back after a re-blend: register them once.
             if !gpu_views.is_empty() && ui.native.get(&key).is_none_or(|ids| ids.len() != gpu_views.len()) {
                 ui.native_pending.push((key, gpu_views));
             }
-            ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda });
+            ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda, route });
             ui.status.insert(key, SegmentStatus::Ready);
         }
         Event::Posed { key, frame, error_px } => {

@@ -48,6 +48,8 @@ pub struct SegmentFrames {
     pub frames: Arc<Vec<Rgba>>,
     pub textures: Vec<Option<egui::TextureHandle>>,
     pub lambda: f32,
+    /// What drew it: the path kind taken, why, and the source frames it passes.
+    pub route: Option<crate::worker::Route>,
 }
 
 /// The state of a segment on the timeline.

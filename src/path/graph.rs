@@ -26,6 +26,10 @@ pub struct KnnGraph {
     training: usize,
     k: usize,
     adj: Adjacency,
+    /// The training nodes' clip segments.
+    segments: Vec<u32>,
+    /// Mean distance between consecutive training codes of one segment (0 without any).
+    mean_step: f64,
 }
 
 impl KnnGraph {
@@ -43,18 +47,36 @@ impl KnnGraph {
                 adj[j].push((i, d2.sqrt()));
             }
         }
+        let (mut steps, mut count) = (0.0, 0usize);
         for i in 1..n.min(segments.len()) {
             if segments[i] == segments[i - 1] {
                 let d = sq_dist(&codes[(i - 1) * dim..i * dim], &codes[i * dim..(i + 1) * dim]).sqrt();
                 adj[i - 1].push((i, d));
                 adj[i].push((i - 1, d));
+                steps += d;
+                count += 1;
             }
         }
+        let mean_step = if count > 0 { steps / count as f64 } else { 0.0 };
         for list in &mut adj {
             list.sort_by_key(|e| e.0);
             list.dedup_by_key(|e| e.0);
         }
-        Self { dim, codes: codes[..n * dim].to_vec(), training: n, k, adj }
+        Self { dim, codes: codes[..n * dim].to_vec(), training: n, k, adj, segments: segments.to_vec(), mean_step }
+    }
+
+    /// The clip segment of training node `i` (`None` for an added node).
+    pub fn segment(&self, i: usize) -> Option<u32> {
+        if i < self.training {
+            self.segments.get(i).copied()
+        } else {
+            None
+        }
+    }
+
+    /// Mean distance in Z between consecutive training frames of one segment: the clip's pace.
+    pub fn mean_step(&self) -> f64 {
+        self.mean_step
     }
 
     /// Number of nodes.

@@ -10,6 +10,10 @@
 //! - [`PathKind::Manifold`]: the shortest path through the training codes' kNN graph
 //!   ([`graph`]), smoothed ([`resample::smooth`], `smooth`) and resampled by arc length, so it
 //!   stays where the video has data instead of cutting across Z.
+//! - [`PathKind::Footage`]: the same graph path unsmoothed, drawn from the real frames it
+//!   passes ([`footage`]): for keys far apart in the clip.
+//! - [`PathKind::Auto`] (the default): per segment, the straight line for keys of one stretch
+//!   of footage near each other, the footage path for keys far apart ([`footage::route`]).
 //!
 //! Every kind is resampled by arc length within a segment, so the (eased) parameter is the
 //! fraction of the segment's length travelled: even speed with `linear`, never zero at an
@@ -17,6 +21,7 @@
 
 pub mod curve;
 pub mod ease;
+pub mod footage;
 pub mod graph;
 pub mod resample;
 pub mod spec;
@@ -25,6 +30,7 @@ use std::borrow::Cow;
 use std::fmt;
 
 pub use ease::Ease;
+pub use footage::{Hop, Pace, Reason};
 pub use graph::KnnGraph;
 pub use spec::{check_times, parse_keys_file, KeyAt, SpecError};
 
@@ -33,6 +39,7 @@ use crate::inbetween::{synthesize, Span, StageTimes, SynthError};
 use crate::keys::{Key, Keyframe};
 use crate::model::{Model, ModelError};
 use crate::pixels::planar;
+use crate::video::Clip;
 use curve::CatmullRom;
 use resample::Polyline;
 
@@ -62,26 +69,38 @@ pub enum PathError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum PathKind {
-    /// The straight line between the two keys' codes.
+    /// Per segment: [`PathKind::Linear`] for keys near each other in one stretch of the clip,
+    /// [`PathKind::Footage`] for keys far apart ([`footage::route`]).
     #[default]
+    Auto,
+    /// The straight line between the two keys' codes.
     Linear,
     /// A centripetal Catmull–Rom spline through all keys' codes.
     Spline,
     /// The shortest path through the training codes, smoothed.
     Manifold,
+    /// The shortest path through the training codes, drawn from the real frames it passes.
+    Footage,
 }
 
 impl PathKind {
-    /// All kinds, in the order of their names.
-    pub const ALL: [PathKind; 3] = [PathKind::Linear, PathKind::Spline, PathKind::Manifold];
+    /// All kinds, in menu order.
+    pub const ALL: [PathKind; 5] = [PathKind::Auto, PathKind::Linear, PathKind::Spline, PathKind::Manifold, PathKind::Footage];
 
     /// The command-line name.
     pub fn name(self) -> &'static str {
         match self {
+            PathKind::Auto => "auto",
             PathKind::Linear => "linear",
             PathKind::Spline => "spline",
             PathKind::Manifold => "manifold",
+            PathKind::Footage => "footage",
         }
+    }
+
+    /// Whether planning this kind needs the training codes' graph.
+    pub fn needs_graph(self) -> bool {
+        matches!(self, PathKind::Manifold | PathKind::Footage)
     }
 }
 
@@ -137,11 +156,13 @@ pub struct ManifoldOptions {
     pub smooth: f64,
     /// What the shortest path minimises.
     pub cost: HopCost,
+    /// How footage paths spend their time.
+    pub pace: Pace,
 }
 
 impl Default for ManifoldOptions {
     fn default() -> Self {
-        Self { neighbours: DEFAULT_NEIGHBOURS, smooth: DEFAULT_SMOOTH, cost: HopCost::Squared }
+        Self { neighbours: DEFAULT_NEIGHBOURS, smooth: DEFAULT_SMOOTH, cost: HopCost::Squared, pace: Pace::Even }
     }
 }
 
@@ -155,13 +176,40 @@ pub struct TimedKey {
 }
 
 /// The in-betweens of one segment: path codes (row-major, |Z| each) and blend weights.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SegmentPlan {
+    /// The kind the segment takes (`auto` resolved) and why.
+    pub kind: PathKind,
+    pub reason: Reason,
     pub codes: Vec<f32>,
+    /// Each in-between's blend weight between the segment's keys; on a footage path, between
+    /// the two nodes of its hop.
     pub weights: Vec<f32>,
-    /// Manifold paths: the graph nodes visited, ends included (training frame indices; nodes
-    /// ≥ N are keys added to the graph). Empty for other kinds.
+    /// Manifold and footage paths: the graph nodes visited, ends included (training frame
+    /// indices; nodes ≥ N are keys added to the graph). Empty for other kinds.
     pub via: Vec<usize>,
+    /// Footage paths: which in-betweens lie between which nodes of `via`. Empty for other kinds.
+    pub hops: Vec<Hop>,
+}
+
+impl SegmentPlan {
+    /// The training frames the segment's path passes, keys excluded (for the editor's strip).
+    pub fn passes(&self, training: usize) -> Vec<usize> {
+        match self.via.len() {
+            0..=2 => Vec::new(),
+            n => self.via[1..n - 1].iter().copied().filter(|&v| v < training).collect(),
+        }
+    }
+}
+
+/// The kind each segment takes, `auto` resolved ([`footage::route`]).
+pub fn routes(keys: &[TimedKey], segments: &[Segment]) -> Vec<(PathKind, Reason)> {
+    keys.windows(2).zip(segments).map(|(w, s)| footage::route(s.path, &w[0].key, &w[1].key)).collect()
+}
+
+/// Whether planning `segments` through `keys` needs the training codes' graph.
+pub fn needs_graph(keys: &[TimedKey], segments: &[Segment]) -> bool {
+    routes(keys, segments).iter().any(|(k, _)| k.needs_graph())
 }
 
 /// The training frame a keyframe is, if it is a source frame of `model`.
@@ -196,15 +244,31 @@ pub fn plan(
     }
     let points: Vec<Vec<f64>> = keys.iter().map(|k| k.key.code.iter().map(|&v| f64::from(v)).collect()).collect();
     let spline = segments.iter().any(|s| s.path == PathKind::Spline).then(|| CatmullRom::new(&points, curve::CENTRIPETAL));
-    let nodes = match segments.iter().any(|s| s.path == PathKind::Manifold) {
+    let kinds = routes(keys, segments);
+    let nodes = match kinds.iter().any(|(k, _)| k.needs_graph()) {
         true => Some(key_nodes(keys, graph.ok_or_else(|| PathError::Keys("manifold paths need the training-code graph".into()))?)),
         false => None,
     };
     let mut plans = Vec::with_capacity(segments.len());
-    for (i, seg) in segments.iter().enumerate() {
+    for (i, (seg, &(kind, reason))) in segments.iter().zip(&kinds).enumerate() {
         let n = (keys[i + 1].time - keys[i].time - 1) as usize;
         let mut via = Vec::new();
-        let line = match seg.path {
+        let fractions = (1..=n).map(|j| seg.ease.apply(j as f64 / (n + 1) as f64));
+        if kind == PathKind::Footage {
+            let (g, ids) = nodes.as_ref().ok_or_else(|| PathError::Keys("internal: graph not built".into()))?;
+            let (_, path) =
+                g.shortest_path_by(ids[i], ids[i + 1], |w| opts.cost.cost(w)).ok_or(PathError::Disconnected { from: i + 1, to: i + 2 })?;
+            let mut chain: Vec<Vec<f64>> = path.iter().map(|&v| g.code(v).iter().map(|&c| f64::from(c)).collect()).collect();
+            let last = chain.len() - 1;
+            chain[0] = points[i].clone();
+            chain[last] = points[i + 1].clone();
+            let durations = hop_durations(g, &path, &chain, opts.pace);
+            let placed = footage::place(&chain, &durations, &fractions.collect::<Vec<_>>());
+            plans.push(SegmentPlan { kind, reason, codes: placed.codes, weights: placed.weights, via: path, hops: placed.hops });
+            continue;
+        }
+        let line = match kind {
+            PathKind::Auto | PathKind::Footage => Polyline::new(vec![points[i].clone(), points[i + 1].clone()]),
             PathKind::Linear => Polyline::new(vec![points[i].clone(), points[i + 1].clone()]),
             PathKind::Spline => {
                 let s = spline.as_ref().ok_or_else(|| PathError::Keys("internal: spline not built".into()))?;
@@ -225,15 +289,33 @@ pub fn plan(
                 Polyline::new(CatmullRom::new(&smoothed, curve::CENTRIPETAL).sample_all(16))
             }
         };
-        let mut plan = SegmentPlan { codes: Vec::with_capacity(n * dim), weights: Vec::with_capacity(n), via };
-        for j in 1..=n {
-            let t = seg.ease.apply(j as f64 / (n + 1) as f64);
+        let mut plan =
+            SegmentPlan { kind, reason, codes: Vec::with_capacity(n * dim), weights: Vec::with_capacity(n), via, hops: Vec::new() };
+        for t in fractions {
             plan.codes.extend(line.at(t).iter().map(|&v| v as f32));
             plan.weights.push(t as f32);
         }
         plans.push(plan);
     }
     Ok(plans)
+}
+
+/// How long each hop of a footage path takes ([`Pace`]): its length in Z for an even pace;
+/// as filmed, the kept frames between two nodes of one stretch, and for any other hop its
+/// length at the clip's mean frame-to-frame pace.
+fn hop_durations(g: &KnnGraph, path: &[usize], chain: &[Vec<f64>], pace: Pace) -> Vec<f64> {
+    chain
+        .windows(2)
+        .zip(path.windows(2))
+        .map(|(c, p)| {
+            let length = curve::distance(&c[0], &c[1]);
+            match (pace, g.segment(p[0]), g.segment(p[1])) {
+                (Pace::Filmed, Some(s0), Some(s1)) if s0 == s1 => p[0].abs_diff(p[1]) as f64,
+                (Pace::Filmed, ..) if g.mean_step() > 0.0 => length / g.mean_step(),
+                _ => length,
+            }
+        })
+        .collect()
 }
 
 /// The graph with every key that is not a training frame added, and each key's node.
@@ -261,11 +343,47 @@ pub fn render(model: &Model, keys: &[TimedKey], plans: &[SegmentPlan], how: &Ren
     let mut times = StageTimes::default();
     for (pair, plan) in keys.windows(2).zip(plans) {
         let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
-        let span = Span { a: &pair[0].key, b: &pair[1].key, codes: &codes, ts: &plan.weights };
-        frames.extend(synthesize(model, how, &span, &mut times)?);
+        for (a, b, range) in spans(model, how.frames, &pair[0].key, &pair[1].key, plan)? {
+            let span = Span { a: &a, b: &b, codes: &codes[range.clone()], ts: &plan.weights[range] };
+            frames.extend(synthesize(model, how, &span, &mut times)?);
+        }
         frames.push(planar(&pair[1].key.pixels, res));
     }
     Ok(frames)
+}
+
+/// The spans a planned segment from `a` to `b` is drawn as: one, from key to key, or on a
+/// footage path one per hop between two of its nodes (real frames of `clip`, the keys at the
+/// ends), each with the range of the segment's in-betweens it holds.
+///
+/// # Errors
+/// A footage path without the training clip.
+pub fn spans(
+    model: &Model,
+    clip: Option<&Clip>,
+    a: &Key,
+    b: &Key,
+    plan: &SegmentPlan,
+) -> Result<Vec<(Key, Key, std::ops::Range<usize>)>, PathError> {
+    if plan.hops.is_empty() {
+        return Ok(vec![(a.clone(), b.clone(), 0..plan.weights.len())]);
+    }
+    let clip = clip.ok_or_else(|| PathError::Keys("a footage path needs the model's training frames".into()))?;
+    let last = plan.via.len() - 1;
+    let node = |p: usize| -> Result<Key, PathError> {
+        match p {
+            0 => Ok(a.clone()),
+            p if p == last => Ok(b.clone()),
+            p => {
+                let j = plan.via[p];
+                if j >= clip.len() {
+                    return Err(PathError::Keys(format!("internal: footage node {j} is not a training frame")));
+                }
+                Ok(Key::from_clip(clip, j, model.code(j).to_vec()))
+            }
+        }
+    };
+    plan.hops.iter().map(|h| Ok((node(h.from)?, node(h.from + 1)?, h.start..h.start + h.len))).collect()
 }
 
 /// Plans and renders: the graph is built only if a segment needs it.
@@ -276,7 +394,7 @@ pub fn animate(
     opts: &ManifoldOptions,
     how: &Render,
 ) -> Result<(Vec<Vec<f32>>, Vec<SegmentPlan>), PathError> {
-    let graph = segments.iter().any(|s| s.path == PathKind::Manifold).then(|| model_graph(model, opts.neighbours));
+    let graph = needs_graph(keys, segments).then(|| model_graph(model, opts.neighbours));
     let plans = plan(keys, segments, graph.as_ref(), opts)?;
     Ok((render(model, keys, &plans, how)?, plans))
 }

@@ -99,7 +99,7 @@ fn gan_structure() -> Structure {
 impl Default for Synthesis {
     fn default() -> Self {
         let d = crate::inbetween::DetailParams::default();
-        let (method, path, warp) = (Method::Warp, PathKind::Linear, WarpOptions::default());
+        let (method, path, warp) = (Method::Warp, PathKind::Auto, WarpOptions::default());
         Self { method, path, lambda: d.lambda, alpha: d.alpha, beta: d.beta, k: d.k, align: d.align, structure: d.structure, warp }
     }
 }

@@ -31,7 +31,7 @@ use crate::project::Synthesis;
 
 pub use session::LoadError;
 pub use trainer::{TrainControl, TrainRequest};
-pub use types::{Cancel, Event, ExportJob, Job, JobError, Repaint, Task};
+pub use types::{Cancel, Event, ExportJob, Job, JobError, Repaint, Route, Task};
 
 /// The UI's end of the worker.
 pub struct Worker {

@@ -89,7 +89,8 @@ impl State {
             cached.lambda = lambda;
             let images = Arc::new(cached.frames.iter().map(|f| Rgba::from_planar(f, res)).collect());
             let gpu_views = gpu_views(&cached.blends);
-            self.emit(Event::Segment { key, frames: images, lambda, gpu_views });
+            let route = cached.route.clone();
+            self.emit(Event::Segment { key, frames: images, lambda, gpu_views, route });
             return;
         }
         let message = "computing in-betweens".into();
@@ -100,13 +101,14 @@ impl State {
                 let images = Arc::new(result.frames.iter().map(|f| Rgba::from_planar(f, res)).collect());
                 let lambda = result.lambda;
                 let gpu_views = gpu_views(&result.blends);
+                let route = result.route.clone();
                 session.cache.insert(key, result);
-                self.emit(Event::Segment { key, frames: images, lambda, gpu_views });
+                self.emit(Event::Segment { key, frames: images, lambda, gpu_views, route });
             }
             Err(super::JobError::Cancelled) => {}
             Err(error) => {
                 // Remember the failure so it is not retried in a loop.
-                session.cache.insert(key, session::SegmentResult { frames: Vec::new(), blends: Vec::new(), lambda });
+                session.cache.insert(key, session::SegmentResult { lambda, ..session::SegmentResult::default() });
                 self.emit(Event::RenderFailed { key, error });
             }
         }

@@ -11,7 +11,7 @@ use crate::gpu::{Backend, BlendFrame};
 use crate::inbetween::{self, DetailParams, Method, Render, Span, StageTimes};
 use crate::keys::{Key, KeyError};
 use crate::model::Model;
-use crate::path::{self, KnnGraph, ManifoldOptions, PathKind, Segment, TimedKey};
+use crate::path::{self, KnnGraph, ManifoldOptions, Segment, TimedKey};
 use crate::pose::{Handle, PoseError, Poser, SolveParams};
 use crate::project::segments::SegmentKey;
 use crate::project::{KeyRef, Synthesis};
@@ -19,11 +19,14 @@ use crate::video::Clip;
 
 /// One computed segment: its in-betweens (planar f32) and, for detail transfer, each frame's
 /// blend kept for λ changes.
+#[derive(Default)]
 pub struct SegmentResult {
     pub frames: Vec<Vec<f32>>,
     pub blends: Vec<BlendFrame>,
     /// λ the frames were blended at (detail only).
     pub lambda: f32,
+    /// What drew the segment (`None` for a failed one).
+    pub route: Option<super::types::Route>,
 }
 
 /// In-betweens computed per call between checks of the stop flag.
@@ -122,15 +125,37 @@ impl Session {
         }
         let keys: Vec<TimedKey> = frames.iter().zip(&times).map(|(&f, &t)| self.timed_key(f, t)).collect::<Result<_, _>>()?;
         let segs = vec![Segment { path: key.path, ease: key.ease }; keys.len() - 1];
-        if key.path == PathKind::Manifold && self.graph.is_none() {
+        if path::needs_graph(&keys, &segs) && self.graph.is_none() {
             self.graph = Some(path::model_graph(&self.model, path::DEFAULT_NEIGHBOURS));
         }
         let plans = path::plan(&keys, &segs, self.graph.as_ref(), &ManifoldOptions::default())?;
         let plan = &plans[first];
-        let (a, b) = (&keys[first].key, &keys[first + 1].key);
         let k = self.model.k();
         let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
-        let span = Span { a, b, codes: &codes, ts: &plan.weights };
+        // One span from key to key, or on a footage path one per hop between real frames.
+        let mut out = SegmentResult { lambda: synthesis.lambda, ..SegmentResult::default() };
+        for (a, b, range) in path::spans(&self.model, Some(&self.clip), &keys[first].key, &keys[first + 1].key, plan)? {
+            let span = Span { a: &a, b: &b, codes: &codes[range.clone()], ts: &plan.weights[range] };
+            let part = self.render_span(key, synthesis, backend, stop, &span)?;
+            out.frames.extend(part.frames);
+            out.blends.extend(part.blends);
+        }
+        let passes = plan.passes(self.clip.len()).iter().map(|&j| self.clip.numbers[j]).collect();
+        out.route = Some(super::types::Route { kind: plan.kind, reason: plan.reason, passes });
+        Ok(out)
+    }
+
+    /// One span's in-betweens by the segment's method.
+    fn render_span(
+        &self,
+        key: &SegmentKey,
+        synthesis: &Synthesis,
+        backend: &Backend,
+        stop: &Cancel,
+        span: &Span,
+    ) -> Result<SegmentResult, JobError> {
+        let (a, b, codes) = (span.a, span.b, span.codes);
+        let plan_weights = span.ts;
         let mut stage = StageTimes::default();
         let res = self.model.meta.res();
         match key.method {
@@ -151,33 +176,32 @@ impl Session {
                     warp: synthesis.warp,
                     ..Render::new(Method::Detail)
                 };
-                let parts = inbetween::detail_parts(&self.model, &how, &span, &mut stage)?;
+                let parts = inbetween::detail_parts(&self.model, &how, span, &mut stage)?;
                 let blends: Vec<BlendFrame> =
                     parts.iter().map(|(s, t)| backend.prepare_blend(s, t, 3, (res, res))).collect::<Result<_, _>>()?;
                 let frames = blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>()?;
-                Ok(SegmentResult { frames, blends, lambda: synthesis.lambda })
+                Ok(SegmentResult { frames, blends, lambda: synthesis.lambda, ..SegmentResult::default() })
             }
             Method::Warp => {
                 // One pass, so that the segment's flows are computed once; cancellable between
                 // in-betweens.
                 let warp = key.warp.unwrap_or_default();
-                let frames =
-                    inbetween::warp::along_until(&self.model, &span, backend, &warp, &warp.flow_params(), &|| stop.is_cancelled())?
-                        .ok_or(JobError::Cancelled)?;
-                Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
+                let frames = inbetween::warp::along_until(&self.model, span, backend, &warp, &warp.flow_params(), &|| stop.is_cancelled())?
+                    .ok_or(JobError::Cancelled)?;
+                Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
             }
             other => {
                 let warp = key.warp.unwrap_or_default();
                 let how = Render { frames: Some(&self.clip), backend: Some(backend), warp, ..Render::new(other) };
                 let mut frames = Vec::with_capacity(codes.len());
                 let chunk = if other == Method::Gan { CHUNK } else { codes.len().max(1) };
-                for (c, t) in codes.chunks(chunk).zip(plan.weights.chunks(chunk)) {
+                for (c, t) in codes.chunks(chunk).zip(plan_weights.chunks(chunk)) {
                     if stop.is_cancelled() {
                         return Err(JobError::Cancelled);
                     }
                     frames.extend(inbetween::synthesize(&self.model, &how, &Span { a, b, codes: c, ts: t }, &mut stage)?);
                 }
-                Ok(SegmentResult { frames, blends: Vec::new(), lambda: synthesis.lambda })
+                Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
             }
         }
     }

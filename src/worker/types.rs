@@ -196,6 +196,9 @@ pub enum Event {
         frames: Arc<Vec<Rgba>>,
         lambda: f32,
         gpu_views: Vec<wgpu::TextureView>,
+        /// What drew the segment: its path kind (`auto` resolved), why, and the source frame
+        /// numbers its path passes (keys excluded; empty off the graph's paths).
+        route: Option<Route>,
     },
     RenderFailed {
         key: SegmentKey,
@@ -256,3 +259,12 @@ pub enum Event {
 
 /// Called after every event (the UI passes `request_repaint`).
 pub type Repaint = Arc<dyn Fn() + Send + Sync>;
+
+/// What drew a segment: the path kind it took (`auto` resolved), why, and the source frame
+/// numbers its path passes (keys excluded).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Route {
+    pub kind: crate::path::PathKind,
+    pub reason: crate::path::Reason,
+    pub passes: Vec<u32>,
+}

@@ -1,0 +1,397 @@
+//! `chad bench-far`: in-betweens between keys far apart in the clip, measured against the
+//! clip's own footage. For random key pairs at least `--min-gap` source frames apart (at most
+//! half the clip), every row renders `--frames` in-betweens; the real-footage row scores
+//! windows of the clip itself (each with its own frames left out of the reference), which is
+//! what each column's "good" looks like on this clip. Columns, per pair then mean ± standard
+//! error over the pairs:
+//! - **ghost**: each in-between against the 4 training frames nearest to it in a PCA-50 space
+//!   of 64² frames, each warped onto it by DIS (OpenCV's medium preset); the smallest mean
+//!   absolute difference, ÷ the clip's median of the same for real frames against frames at
+//!   least [`GHOST_APART`] kept frames away. A double exposure or a torn warp is explained by no
+//!   single real frame aligned to it.
+//! - **realism**: distance to the nearest real frame in that PCA space ÷ the clip's median
+//!   leave-one-out nearest-neighbour distance; **near-copy %**: in-betweens within
+//!   [`NEAR_COPY`] of that median of a real frame.
+//! - **step**: mean frame-to-frame change (keys included) ÷ the clip's mean; **jump**: the
+//!   largest ÷ the clip's 99th percentile; **seam**: the mean of the first and last step ÷ the
+//!   sequence's mean step.
+//! - **sharpness**: the in-betweens' (variance of the Laplacian) ÷ the keys'; **ms** per
+//!   in-between (rendering only).
+
+use std::collections::HashSet;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use rayon::prelude::*;
+
+use chad::inbetween::warp::WarpOptions;
+use chad::inbetween::Method;
+use chad::keys::{self, Key};
+use chad::model::pca::Pca;
+use chad::model::rng::SplitMix64;
+use chad::model::warp::warp_cpu;
+use chad::model::Model;
+use chad::path::{self, Ease, ManifoldOptions, Pace, PathKind, Segment, TimedKey};
+use chad::pixels;
+use chad::synth::flow::{dis_flow, FlowParams};
+use chad::synth::metrics;
+use chad::video::{mean_abs_diff, Clip};
+
+use super::report::Report;
+
+/// Side of the frames the PCA space is fitted on.
+const SMALL: usize = 64;
+/// Components of that space.
+const COMPONENTS: usize = 50;
+/// Training frames each in-between is compared with.
+const CANDIDATES: usize = 4;
+/// Real frames are scored against frames at least this many kept frames away.
+const GHOST_APART: usize = 4;
+/// Real frames scored for the clip's ghost median (evenly spaced).
+const GHOST_SAMPLES: usize = 200;
+/// An in-between this close to a real frame (× the median leave-one-out distance) is a near copy.
+const NEAR_COPY: f64 = 0.5;
+
+#[derive(Debug, Args)]
+pub struct BenchFarArgs {
+    /// The model file.
+    #[arg(long, default_value = "assets/demo.chad")]
+    pub model: PathBuf,
+    /// The training clip, if it is not where the model file says.
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+    /// Number of random key pairs (and of real-footage windows).
+    #[arg(long, default_value_t = 12)]
+    pub pairs: usize,
+    /// In-betweens per pair.
+    #[arg(long, default_value_t = 32)]
+    pub frames: usize,
+    /// Least distance between the keys in source frames (at most half the clip's span).
+    #[arg(long, default_value_t = 100)]
+    pub min_gap: u32,
+    /// Random seed for the pairs.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Rows to run (comma-separated names; default: all).
+    #[arg(long, value_delimiter = ',')]
+    pub rows: Vec<String>,
+    /// One JSON object per figure on standard output (the prose goes to standard error).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What a row renders.
+struct Row {
+    name: &'static str,
+    method: Method,
+    path: PathKind,
+    warp: WarpOptions,
+    pace: Pace,
+}
+
+fn rows() -> Vec<Row> {
+    let row = |name, method, path, warp| Row { name, method, path, warp, pace: Pace::Even };
+    let default = WarpOptions::default();
+    vec![
+        row("crossfade", Method::Crossfade, PathKind::Linear, default),
+        row("flow", Method::Flow, PathKind::Linear, default),
+        row("paper warp", Method::Warp, PathKind::Linear, WarpOptions::PLAIN),
+        row("warp linear (old default)", Method::Warp, PathKind::Linear, default),
+        row("warp spline", Method::Warp, PathKind::Spline, default),
+        row("warp manifold", Method::Warp, PathKind::Manifold, default),
+        row("auto (default)", Method::Warp, PathKind::Auto, default),
+        Row { pace: Pace::Filmed, ..row("footage filmed", Method::Warp, PathKind::Footage, default) },
+    ]
+}
+
+/// The clip's reference: every training frame in the PCA space, and the clip's scales.
+struct Reference<'a> {
+    clip: &'a Clip,
+    res: usize,
+    pca: Pca,
+    codes: Vec<Vec<f32>>,
+    /// Median leave-one-out nearest-neighbour distance in the PCA space.
+    nn: f64,
+    /// Median best aligned MAD of real frames against frames [`GHOST_APART`] away.
+    ghost: f64,
+    mean_step: f64,
+    p99_step: f64,
+}
+
+impl<'a> Reference<'a> {
+    fn new(clip: &'a Clip, res: usize) -> anyhow::Result<Self> {
+        let small: Vec<u8> = (0..clip.len()).flat_map(|i| shrink(clip.frame(i), res)).collect();
+        let pca = Pca::fit(&small, SMALL * SMALL * 3, COMPONENTS, 1).context("fitting the PCA of 64² frames")?;
+        let codes: Vec<Vec<f32>> = small.chunks_exact(SMALL * SMALL * 3).map(|f| pca.encode_u8(f)).collect();
+        let n = clip.len();
+        let nn: Vec<f64> = (0..n).into_par_iter().map(|i| nearest(&codes, &codes[i], |j| j == i, 1)[0].0).collect();
+        let steps: Vec<f64> = (1..n)
+            .filter(|&i| clip.segments[i] == clip.segments[i - 1])
+            .map(|i| f64::from(mean_abs_diff(clip.frame(i - 1), clip.frame(i))))
+            .collect();
+        let mut me =
+            Self { clip, res, pca, codes, nn: median(&nn), ghost: 1.0, mean_step: mean(&steps), p99_step: percentile(&steps, 0.99) };
+        let every = n.div_ceil(GHOST_SAMPLES).max(1);
+        let ghosts: Vec<f64> = (0..n)
+            .step_by(every)
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map(|i| me.aligned(clip.frame(i), &|j: usize| j.abs_diff(i) < GHOST_APART).0)
+            .collect();
+        me.ghost = median(&ghosts);
+        Ok(me)
+    }
+
+    /// The frame's smallest aligned MAD against its nearest training frames, and its PCA
+    /// distance to the nearest, with the training frames `skip` says left out.
+    fn aligned(&self, frame: &[u8], skip: &(dyn Fn(usize) -> bool + Sync)) -> (f64, f64) {
+        let q = self.pca.encode_u8(&shrink(frame, self.res));
+        let near = nearest(&self.codes, &q, skip, CANDIDATES);
+        let target = pixels::planar(frame, self.res);
+        let params = FlowParams::opencv_medium();
+        let best = near
+            .iter()
+            .map(|&(_, j)| {
+                let source = pixels::planar(self.clip.frame(j), self.res);
+                let warped = warp_cpu(&source, 3, self.res, self.res, &dis_flow(&target, &source, 3, self.res, self.res, &params));
+                255.0 * warped.iter().zip(&target).map(|(a, b)| f64::from((a - b).abs())).sum::<f64>() / target.len() as f64
+            })
+            .fold(f64::INFINITY, f64::min);
+        (best, near.first().map_or(f64::INFINITY, |n| n.0))
+    }
+
+    /// One sequence's figures (keys at both ends), with the training frames `skip` says left out.
+    fn score(&self, frames: &[Vec<u8>], skip: &(dyn Fn(usize) -> bool + Sync)) -> Scores {
+        let inb = &frames[1..frames.len() - 1];
+        let each: Vec<(f64, f64)> = inb.par_iter().map(|f| self.aligned(f, skip)).collect();
+        let steps: Vec<f64> = frames.windows(2).map(|w| f64::from(mean_abs_diff(&w[0], &w[1]))).collect();
+        let sharp = |f: &[u8]| metrics::sharpness(&pixels::planar(f, self.res), 3, self.res, self.res);
+        let keys_sharp = 0.5 * (sharp(&frames[0]) + sharp(&frames[frames.len() - 1]));
+        let step = mean(&steps);
+        Scores {
+            ghost: mean(&each.iter().map(|e| e.0).collect::<Vec<_>>()) / self.ghost,
+            realism: mean(&each.iter().map(|e| e.1).collect::<Vec<_>>()) / self.nn,
+            near_copy: 100.0 * each.iter().filter(|e| e.1 <= NEAR_COPY * self.nn).count() as f64 / each.len().max(1) as f64,
+            step: step / self.mean_step,
+            jump: steps.iter().copied().fold(0.0, f64::max) / self.p99_step,
+            seam: 0.5 * (steps[0] + steps[steps.len() - 1]) / step.max(1e-9),
+            sharpness: mean(&inb.iter().map(|f| sharp(f)).collect::<Vec<_>>()) / keys_sharp.max(1e-12),
+            ms: 0.0,
+        }
+    }
+}
+
+/// One sequence's figures.
+#[derive(Debug, Clone, Copy, Default)]
+struct Scores {
+    ghost: f64,
+    realism: f64,
+    near_copy: f64,
+    step: f64,
+    jump: f64,
+    seam: f64,
+    sharpness: f64,
+    ms: f64,
+}
+
+const COLUMNS: [(&str, &str); 8] = [
+    ("ghost", "× clip median"),
+    ("realism", "× clip NN distance"),
+    ("near_copy", "%"),
+    ("step", "× clip mean step"),
+    ("jump", "× clip p99 step"),
+    ("seam", "× mean step"),
+    ("sharpness", "ratio to keys"),
+    ("ms_per_inbetween", "ms"),
+];
+
+impl Scores {
+    fn values(&self) -> [f64; 8] {
+        [self.ghost, self.realism, self.near_copy, self.step, self.jump, self.seam, self.sharpness, self.ms]
+    }
+}
+
+pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.pairs >= 1 && args.frames >= 1, "--pairs and --frames must be at least 1");
+    let out = Report::new("bench-far", args.json);
+    let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let clip = keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?;
+    let (n, res) = (clip.len(), model.meta.res());
+    let t0 = Instant::now();
+    let reference = Reference::new(&clip, res)?;
+    let span = clip.numbers.iter().max().copied().unwrap_or(0) - clip.numbers.iter().min().copied().unwrap_or(0);
+    let min_gap = args.min_gap.min(span / 2).max(1);
+    out.say(format!(
+        "{}: {n} training frames at {res}²; reference in {:.1} s: ghost median {:.2}, NN distance {:.3}, mean step {:.2}, p99 step {:.2}",
+        args.model.display(),
+        t0.elapsed().as_secs_f64(),
+        reference.ghost,
+        reference.nn,
+        reference.mean_step,
+        reference.p99_step
+    ));
+    let mut rng = SplitMix64::new(args.seed);
+    let mut pairs = Vec::new();
+    for _ in 0..100_000 {
+        if pairs.len() == args.pairs {
+            break;
+        }
+        let (a, b) = (rng.below(n), rng.below(n));
+        if clip.numbers[a].abs_diff(clip.numbers[b]) >= min_gap {
+            pairs.push((a, b));
+        }
+    }
+    anyhow::ensure!(pairs.len() == args.pairs, "the clip has too few frames {min_gap} apart");
+    out.say(format!("{} pairs ≥ {min_gap} source frames apart, {} in-betweens each (seed {})\n", pairs.len(), args.frames, args.seed));
+    out.say(format!("{:<26} {}", "row", COLUMNS.map(|c| format!("{:>14}", c.0)).join(" ")));
+    let graph = path::model_graph(&model, path::DEFAULT_NEIGHBOURS);
+    let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
+    let wanted = |name: &str| args.rows.is_empty() || args.rows.iter().any(|r| r == name);
+    for row in rows().iter().filter(|r| wanted(r.name)) {
+        let mut scores = Vec::with_capacity(pairs.len());
+        for &(a, b) in &pairs {
+            let key =
+                |i: usize, time: u32| TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
+            let keys = [key(a, 0), key(b, last)];
+            let opts = ManifoldOptions { pace: row.pace, ..ManifoldOptions::default() };
+            let how = path::Render { method: row.method, frames: Some(&clip), warp: row.warp, ..path::Render::default() };
+            let t = Instant::now();
+            let plans = path::plan(&keys, &[Segment { path: row.path, ease: Ease::Linear }], Some(&graph), &opts)?;
+            let planar = path::render(&model, &keys, &plans, &how)?;
+            let ms = t.elapsed().as_secs_f64() * 1e3 / args.frames as f64;
+            let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
+            scores.push(Scores { ms, ..reference.score(&frames, &|_| false) });
+        }
+        report_row(&out, row.name, &scores, res, args);
+    }
+    if wanted("real footage") {
+        let windows = real_windows(&clip, args.frames + 2, args.pairs, args.seed);
+        anyhow::ensure!(!windows.is_empty(), "no stretch of the clip holds {} frames", args.frames + 2);
+        let scores: Vec<Scores> = windows
+            .iter()
+            .map(|w| {
+                let frames: Vec<Vec<u8>> = w.clone().map(|i| clip.frame(i).to_vec()).collect();
+                let inside: HashSet<usize> = w.clone().collect();
+                reference.score(&frames, &|j| inside.contains(&j))
+            })
+            .collect();
+        report_row(&out, "real footage", &scores, res, args);
+    }
+    Ok(())
+}
+
+/// Prints a row (mean ± standard error over the pairs) and its JSON figures.
+fn report_row(out: &Report, name: &str, scores: &[Scores], res: usize, args: &BenchFarArgs) {
+    let stats: Vec<(f64, f64)> = (0..COLUMNS.len()).map(|c| mean_se(&scores.iter().map(|s| s.values()[c]).collect::<Vec<_>>())).collect();
+    out.say(format!(
+        "{name:<26} {}",
+        stats.iter().map(|(m, se)| format!("{:>14}", format!("{m:.3}±{se:.3}"))).collect::<Vec<_>>().join(" ")
+    ));
+    for ((figure, unit), (m, se)) in COLUMNS.iter().zip(&stats) {
+        let at = serde_json::json!({ "res": res, "row": name, "pairs": scores.len(), "frames": args.frames, "se": se, "seed": args.seed });
+        out.figure(figure, *m, unit, at);
+    }
+}
+
+/// Up to `count` windows of `len` consecutive kept frames inside one segment of the clip,
+/// spread evenly over the clip's possible starts (`seed` shifts them).
+fn real_windows(clip: &Clip, len: usize, count: usize, seed: u64) -> Vec<std::ops::Range<usize>> {
+    let starts: Vec<usize> = (0..clip.len().saturating_sub(len - 1)).filter(|&s| clip.segments[s] == clip.segments[s + len - 1]).collect();
+    if starts.is_empty() {
+        return Vec::new();
+    }
+    let shift = (seed as usize) % starts.len();
+    (0..count.min(starts.len()))
+        .map(|k| starts[(shift + k * starts.len() / count.min(starts.len())) % starts.len()])
+        .map(|s| s..s + len)
+        .collect()
+}
+
+/// An interleaved RGB `res²` frame box-filtered to [`SMALL`]² (nearest pixel when `res` is no
+/// multiple of it).
+fn shrink(frame: &[u8], res: usize) -> Vec<u8> {
+    let f = (res / SMALL).max(1);
+    let mut out = Vec::with_capacity(SMALL * SMALL * 3);
+    for y in 0..SMALL {
+        for x in 0..SMALL {
+            let (y0, x0) = (y * res / SMALL, x * res / SMALL);
+            for c in 0..3 {
+                let mut sum = 0u32;
+                for dy in 0..f {
+                    for dx in 0..f {
+                        sum += u32::from(frame[((y0 + dy).min(res - 1) * res + (x0 + dx).min(res - 1)) * 3 + c]);
+                    }
+                }
+                out.push(((sum + (f * f / 2) as u32) / (f * f) as u32) as u8);
+            }
+        }
+    }
+    out
+}
+
+/// The `count` nearest of `codes` to `q` (distance, index), nearest first, skipping those
+/// `skip` says.
+fn nearest(codes: &[Vec<f32>], q: &[f32], skip: impl Fn(usize) -> bool, count: usize) -> Vec<(f64, usize)> {
+    let mut d: Vec<(f64, usize)> = codes
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| !skip(*j))
+        .map(|(j, c)| (c.iter().zip(q).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>().sqrt(), j))
+        .collect();
+    d.sort_by(|a, b| a.0.total_cmp(&b.0));
+    d.truncate(count);
+    d
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Mean and standard error of the mean.
+fn mean_se(v: &[f64]) -> (f64, f64) {
+    let m = mean(v);
+    if v.len() < 2 {
+        return (m, 0.0);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64;
+    (m, (var / v.len() as f64).sqrt())
+}
+
+fn median(v: &[f64]) -> f64 {
+    percentile(v, 0.5)
+}
+
+fn percentile(values: &[f64], q: f64) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.get(((v.len().saturating_sub(1)) as f64 * q).round() as usize).copied().unwrap_or(f64::NAN)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shrinking_a_constant_frame_keeps_it_and_averages_blocks() {
+        let res = 128;
+        let flat = vec![77u8; res * res * 3];
+        assert!(shrink(&flat, res).iter().all(|&v| v == 77));
+        // Alternating columns of 0 and 200 average to 100 in each 2×2 block.
+        let stripes: Vec<u8> = (0..res * res).flat_map(|p| [if p % 2 == 0 { 0 } else { 200 }; 3]).collect();
+        assert!(shrink(&stripes, res).iter().all(|&v| v == 100));
+    }
+
+    #[test]
+    fn mean_and_standard_error_match_the_closed_form() {
+        let (m, se) = mean_se(&[1.0, 2.0, 3.0, 4.0]);
+        assert!((m - 2.5).abs() < 1e-12);
+        // Sample variance 5/3, over 4.
+        assert!((se - (5.0f64 / 3.0 / 4.0).sqrt()).abs() < 1e-12);
+        assert_eq!(
+            nearest(&[vec![0.0], vec![3.0], vec![1.0]], &[0.9], |j| j == 2, 2),
+            vec![(0.9f32 as f64, 0), ((3.0 - 0.9f32) as f64, 1)]
+        );
+    }
+}

@@ -1,0 +1,205 @@
+//! `footage`: far keys drawn from the footage the manifold path passes (paper §3.2–3.3: the
+//! path through the training codes runs through real frames of the video between the two
+//! poses, and those frames are what an in-between far from both keys should show).
+//!
+//! The path is the min-cost path through the training codes' kNN graph (consecutive frames of
+//! one stretch always linked; hop cost as `manifold` paths), unsmoothed: its nodes are real
+//! frames. The in-betweens are placed along it at an even pace (its arc length in Z, with the
+//! segment's easing), or at the pace the footage was filmed ([`Pace::Filmed`]). An in-between
+//! that falls between nodes j and j + 1 is drawn by the segment's method between those two
+//! real frames, which are neighbours in Z and so close in the picture: the warp moves one onto
+//! the other rather than dissolving, and where an in-between lands on a node it is that real
+//! frame. The two keys are the path's ends, so the keys stay exact and the first and last hops
+//! are footage-sized.
+//!
+//! [`route`] is `auto`'s rule: keys of one stretch of footage within the warp's tangents'
+//! reach keep the straight line (today's warp, which follows the footage's own motion there);
+//! clip frames farther apart, or in different stretches, take the footage path. A key that is
+//! no frame of the clip (an image, a pose) keeps the straight line.
+
+use super::PathKind;
+use crate::inbetween::tangents;
+use crate::keys::Key;
+
+/// Kept frames between two keys of one stretch up to which `auto` keeps the straight line:
+/// the reach over which the warp's footage tangents count in full.
+pub const REACH: usize = tangents::FULL_UNTIL;
+
+/// How a footage path spends its time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pace {
+    /// An even pace along the path (its arc length in Z), with the segment's easing.
+    #[default]
+    Even,
+    /// The footage's own pace: each hop between consecutive frames of one stretch takes the
+    /// time the video took; other hops take their length at the clip's mean frame-to-frame pace.
+    Filmed,
+}
+
+impl Pace {
+    /// The command-line (and file) name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Pace::Even => "even",
+            Pace::Filmed => "filmed",
+        }
+    }
+}
+
+/// Why a segment is drawn the way it is (what the inspector says).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reason {
+    /// The artist chose the path kind.
+    Chosen,
+    /// `auto`: both keys are frames of one stretch of the clip within [`REACH`].
+    Near,
+    /// `auto`: both keys are frames of one stretch, farther apart than [`REACH`].
+    Far,
+    /// `auto`: the keys are frames of different stretches of the clip.
+    Apart,
+    /// `auto`: a key is no frame of the clip (an image or a pose).
+    NotFrames,
+}
+
+impl Reason {
+    /// A sentence for the inspector.
+    pub fn describe(self) -> String {
+        match self {
+            Reason::Chosen => "chosen in the inspector".into(),
+            Reason::Near => format!("the keys are within {REACH} frames of one stretch of the clip: warped along the footage's own motion"),
+            Reason::Far => {
+                format!("the keys are more than {REACH} frames apart in the clip: drawn from the real frames the manifold path passes")
+            }
+            Reason::Apart => {
+                "the keys come from different stretches of the clip: drawn from the real frames the manifold path passes".into()
+            }
+            Reason::NotFrames => "a key is an image or a pose, no frame of the clip: warped on the straight line".into(),
+        }
+    }
+}
+
+/// The path kind a segment from `a` to `b` takes: `auto` resolved by the rule of the module
+/// doc, any other kind as it is.
+pub fn route(kind: PathKind, a: &Key, b: &Key) -> (PathKind, Reason) {
+    if kind != PathKind::Auto {
+        return (kind, Reason::Chosen);
+    }
+    match (&a.footage, &b.footage) {
+        (Some(fa), Some(fb)) if fa.segment != fb.segment => (PathKind::Footage, Reason::Apart),
+        (Some(fa), Some(fb)) if fa.index.abs_diff(fb.index) > REACH => (PathKind::Footage, Reason::Far),
+        (Some(_), Some(_)) => (PathKind::Linear, Reason::Near),
+        _ => (PathKind::Linear, Reason::NotFrames),
+    }
+}
+
+/// The in-betweens `start..start + len` of a footage segment lie between the path's nodes
+/// `from` and `from + 1` (positions in the plan's `via`; 0 is the first key, the last the
+/// second key).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Hop {
+    pub from: usize,
+    pub start: usize,
+    pub len: usize,
+}
+
+/// In-betweens placed on a footage path: each one's code and its weight within its hop.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Placed {
+    /// Row-major codes, |Z| each: on the straight line between the hop's two nodes.
+    pub codes: Vec<f32>,
+    /// Each in-between's weight between its hop's two nodes (0: the first node's frame).
+    pub weights: Vec<f32>,
+    pub hops: Vec<Hop>,
+}
+
+/// Places in-betweens at the path fractions `fractions` (each in [0, 1]) on the chain of node
+/// codes `chain` whose hops have the durations `durations` (one per hop, ≥ 0; all zero: even
+/// by position).
+pub fn place(chain: &[Vec<f64>], durations: &[f64], fractions: &[f64]) -> Placed {
+    let dim = chain.first().map_or(0, Vec::len);
+    let mut out = Placed { codes: Vec::with_capacity(fractions.len() * dim), ..Placed::default() };
+    if chain.len() < 2 {
+        for _ in fractions {
+            out.codes.extend(chain.first().map_or(Vec::new(), |z| z.iter().map(|&v| v as f32).collect()));
+            out.weights.push(0.0);
+        }
+        out.hops.push(Hop { from: 0, start: 0, len: fractions.len() });
+        return out;
+    }
+    let hops = chain.len() - 1;
+    let total: f64 = durations.iter().sum();
+    let mut cum = Vec::with_capacity(hops + 1);
+    cum.push(0.0);
+    for h in 0..hops {
+        let d = if total > 0.0 { durations.get(h).copied().unwrap_or(0.0).max(0.0) } else { 1.0 };
+        cum.push(cum[h] + d);
+    }
+    let length = cum[hops];
+    for (i, &f) in fractions.iter().enumerate() {
+        let target = f.clamp(0.0, 1.0) * length;
+        // The last hop whose start is at or before the target (a hop of zero duration is skipped).
+        let from = cum.partition_point(|&c| c <= target).saturating_sub(1).min(hops - 1);
+        let span = cum[from + 1] - cum[from];
+        let u = if span > 0.0 { ((target - cum[from]) / span).clamp(0.0, 1.0) } else { 0.0 };
+        out.codes.extend(chain[from].iter().zip(&chain[from + 1]).map(|(&p, &q)| ((1.0 - u) * p + u * q) as f32));
+        out.weights.push(u as f32);
+        match out.hops.last_mut() {
+            Some(h) if h.from == from => h.len += 1,
+            _ => out.hops.push(Hop { from, start: i, len: 1 }),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::keys::Footage;
+
+    fn key(index: usize, segment: u32) -> Key {
+        let footage = Footage { index, segment, before: None, after: None };
+        Key { pixels: Vec::new(), code: Vec::new(), footage: Some(footage) }
+    }
+
+    #[test]
+    fn auto_keeps_near_keys_of_one_stretch_and_routes_the_rest_through_the_footage() {
+        let near = route(PathKind::Auto, &key(10, 0), &key(10 + REACH, 0));
+        assert_eq!(near, (PathKind::Linear, Reason::Near));
+        assert_eq!(route(PathKind::Auto, &key(10 + REACH + 1, 0), &key(10, 0)), (PathKind::Footage, Reason::Far));
+        assert_eq!(route(PathKind::Auto, &key(10, 0), &key(11, 1)), (PathKind::Footage, Reason::Apart));
+        let image = Key::new(Vec::new(), Vec::new());
+        assert_eq!(route(PathKind::Auto, &image, &key(500, 0)), (PathKind::Linear, Reason::NotFrames));
+        for kind in [PathKind::Linear, PathKind::Spline, PathKind::Manifold, PathKind::Footage] {
+            assert_eq!(route(kind, &key(0, 0), &key(900, 3)), (kind, Reason::Chosen));
+        }
+    }
+
+    #[test]
+    fn placing_on_an_even_chain_lands_on_nodes_and_between_them_in_order() {
+        // Four nodes one apart on a line; fractions of the length 3.
+        let chain: Vec<Vec<f64>> = (0..4).map(|i| vec![f64::from(i), 0.0]).collect();
+        let fractions = [0.0, 1.0 / 6.0, 1.0 / 3.0, 0.5, 2.0 / 3.0, 0.9, 1.0];
+        let p = place(&chain, &[1.0, 1.0, 1.0], &fractions);
+        let xs: Vec<f32> = p.codes.chunks(2).map(|z| z[0]).collect();
+        for (x, f) in xs.iter().zip(fractions) {
+            assert!((f64::from(*x) - 3.0 * f).abs() < 1e-5, "{x} at {f}");
+        }
+        let want = [Hop { from: 0, start: 0, len: 2 }, Hop { from: 1, start: 2, len: 2 }, Hop { from: 2, start: 4, len: 3 }];
+        assert_eq!(p.hops, want);
+        // On a node the weight is 0 (that node's frame); the end is hop 2 at weight 1.
+        assert_eq!((p.weights[2], p.weights[4]), (0.0, 0.0));
+        assert!((p.weights[1] - 0.5).abs() < 1e-6 && (p.weights[6] - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn durations_set_the_pace_and_a_zero_hop_is_never_landed_in() {
+        let chain: Vec<Vec<f64>> = (0..4).map(|i| vec![f64::from(i)]).collect();
+        // Hop 1 takes no time: half the time in hop 0, half in hop 2.
+        let p = place(&chain, &[1.0, 0.0, 1.0], &[0.25, 0.5, 0.75]);
+        assert_eq!(p.hops.iter().map(|h| (h.from, h.len)).collect::<Vec<_>>(), vec![(0, 1), (2, 2)]);
+        assert_eq!(p.weights, vec![0.5, 0.0, 0.5]);
+        // All zero: even by position.
+        assert_eq!(place(&chain, &[0.0; 3], &[0.5]).codes, vec![1.5]);
+    }
+}
