@@ -65,7 +65,8 @@ impl Key {
 /// How many kept frames either side of a key its [`Footage`] holds: the frame that far away
 /// (or the farthest in the key's segment) measures how the clip moves at the key. Over three
 /// frames rather than one, the webcam's irregular frame delivery and the flow's noise average
-/// out (on the demo and the dev clips, held-out gaps: 3 better than 1 and 2).
+/// out (on the held-out gaps of the demo and the dev clips three measured better than one or two;
+/// `docs/methods.md`).
 pub const FOOTAGE_SPAN: usize = 3;
 
 /// A key's place in its clip: its kept index and segment, and the kept frame

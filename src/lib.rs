@@ -41,7 +41,7 @@ pub mod video;
 pub mod worker;
 
 /// candle allocates a fresh buffer for every tensor op; glibc's malloc returns large ones to
-/// the kernel and page-faults them back in, which measured as about half of a training step.
+/// the kernel and page-faults them back in, which took a large share of every training step.
 /// mimalloc keeps them.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;

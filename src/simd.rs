@@ -20,7 +20,7 @@ pub fn wide<R>(f: impl FnOnce() -> R) -> R {
 
 /// The floor of a non-negative `f32` below 2³², as an index: plain truncation through u32, a
 /// single conversion instruction (`f32 as usize` is a saturating sequence of about a dozen on
-/// x86-64, a fifth of the 4×4 sampler's instructions). The caller clamps first.
+/// x86-64, a large share of the 4×4 sampler's instructions). The caller clamps first.
 #[inline(always)]
 pub fn floor_index(v: f32) -> usize {
     v as u32 as usize

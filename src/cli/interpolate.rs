@@ -129,8 +129,8 @@ pub struct InterpolateArgs {
     #[arg(long, default_value_t = DetailParams::default().k)]
     pub k: usize,
     /// Detail transfer: align candidates by the `manifold`'s own field x(z) − x(z_s), or by
-    /// optical `flow` (DIS). The manifold's field measured better on held-out gaps (+2.3 dB
-    /// PSNR on the demo) and is ~20× cheaper.
+    /// optical `flow` (DIS). The manifold's field measured as well or better on held-out gaps and
+    /// is much cheaper (one decoder pass instead of a flow per candidate).
     #[arg(long, value_enum, default_value_t = DetailParams::default().align)]
     pub align: Align,
     /// Detail transfer: the frame the detail goes onto, the `warp` in-between (no generator

@@ -121,15 +121,15 @@ pub struct TrainArgs {
     /// Generator training: Adam learning rate.
     #[arg(long, default_value_t = GanConfig::default().lr_generator)]
     pub gan_lr: f64,
-    /// Discriminator: SGD learning rate (plain SGD on a mean BCE moves slowly: at 0.02 the
-    /// demo's discriminator loss stayed at 2·ln 2 for 100 steps).
+    /// Discriminator: SGD learning rate (plain SGD on a mean BCE moves slowly: at a small rate
+    /// the discriminator's loss stays at chance level).
     #[arg(long, default_value_t = GanConfig::default().lr_discriminator)]
     pub disc_lr: f64,
     /// Weight of the generator's L1 reconstruction term (the adversarial term has weight 1).
     #[arg(long, default_value_t = GanConfig::default().l1_weight)]
     pub l1_weight: f64,
-    /// Also train the in-between refiner ρ (`chad refine`): ~9 minutes more at 128² for a gain
-    /// within noise on the demo (README, method table), so off by default.
+    /// Also train the in-between refiner ρ (`chad refine`): minutes more training for a gain
+    /// within noise on held-out gaps (`docs/methods.md`), so off by default.
     #[arg(long)]
     pub refiner: bool,
     /// Refiner training: Adam steps.

@@ -14,9 +14,9 @@
 //!
 //! How far the footage's motion at a key predicts the motion inside a segment falls with the
 //! segment's length: the tangents count in full up to [`FULL_UNTIL`] kept frames between the
-//! keys and fade to the chord at [`NONE_FROM`] (a prototype on the demo's held-out gaps, whole
-//! tangents: +1 to +3 dB against the straight line at 8–32 frames, −0.2 dB at 64 and −2 at
-//! 128). The measured gains of the default are in the README's method section.
+//! keys and fade to the chord at [`NONE_FROM`] (on a prototype, whole tangents helped up to
+//! [`FULL_UNTIL`] kept frames and hurt on longer gaps). The measured gains of the default and the
+//! figures behind each constant are in `docs/methods.md`.
 
 use crate::keys::Key;
 use crate::model::warp::warp_cpu;
@@ -24,10 +24,9 @@ use crate::synth::flow::{dis_flow, FlowParams};
 
 /// How much of the footage's tangent a short segment takes; the rest is the chord's. A
 /// one-sided difference measures the motion a frame or two beside the key, and where the motion
-/// turns at a key it points the wrong way: halfway keeps most of the gain and no gap size of
-/// three recordings' held-out gaps fell below the flow baseline (in full: another 1.1 / 1.9 dB
-/// on the demo's 8- and 32-frame gaps, but −1.6 dB on the man's 16-frame gaps, where he turns
-/// at a key).
+/// turns at a key it points the wrong way: halfway keeps most of the gain, and with it no gap
+/// size of three recordings' held-out gaps fell below the flow baseline; the whole tangent gained
+/// more on some gaps but lost where the person turns at a key (`docs/methods.md`).
 pub const SHRINK: f32 = 0.5;
 /// Up to this many kept frames between the keys the tangents are the footage's in full
 /// ([`SHRINK`] of it).

@@ -9,12 +9,13 @@
 //! `r`. Its last layer starts at zero, so an untrained ρ is exactly the warp's (1 − t, t)
 //! blend.
 //!
-//! Measured (README, method table): within noise of the plain blend on the demo's held-out
-//! gaps, so it is an option, not the default. A variant that also saw the keys warped by the
-//! manifold alone (before the flow refinement) learned to trust them — on training frames the
-//! manifold is accurate — and lost 9 dB on a held-out gap whose motion the manifold never saw. It is trained on the clip itself (random 32-px patches of in-betweens of training
-//! frames, `crate::inbetween::refine`), so it learns this character's appearance, not a
-//! generic prior. Layers keep the channel-major `(C, B, H, W)` layout of [`crate::model::conv`].
+//! Measured on the demo's held-out gaps (`docs/methods.md`): within noise of the plain blend, so
+//! it is an option, not the default. A variant that also saw the keys warped by the manifold
+//! alone (before the flow refinement) learned to trust them — on training frames the manifold is
+//! accurate — and failed badly on a held-out gap whose motion the manifold never saw. It is
+//! trained on the clip itself (random 32-px patches of in-betweens of training frames,
+//! `crate::inbetween::refine`), so it learns this character's appearance, not a generic prior.
+//! Layers keep the channel-major `(C, B, H, W)` layout of [`crate::model::conv`].
 
 use candle_core::{DType, Device, Module, Result, Tensor};
 use candle_nn::{VarBuilder, VarMap};

@@ -6,9 +6,8 @@
 //! extra nodes linked to their k nearest training codes.
 //!
 //! kNN is brute force, O(N²·|Z|): for the demo clip (832 codes, |Z| = 200) building the graph
-//! measured 0.11–0.18 s in release, one thread, on a busy 2-core machine (`chad bench-paths`
-//! prints the time); quadratic, so still about 2–3 s at 3000 codes — fine for N up to a few
-//! thousand, and built only when a segment is `manifold`.
+//! takes a fraction of a second (`chad bench-paths` prints the time); quadratic, so fine for N
+//! up to a few thousand, and built only when a segment is `manifold`.
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;

@@ -105,7 +105,7 @@ pub enum HopCost {
     /// Total length: the geodesic; prefers long hops between distant neighbours.
     Distance,
     /// Sum of squared hop lengths: prefers many short hops, so the path stays closer to the
-    /// training codes (on the demo model about half the distance to the data; see README).
+    /// training codes (measured on the demo model: `docs/methods.md`, hop cost).
     /// The default, for that reason.
     #[default]
     Squared,

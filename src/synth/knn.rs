@@ -2,9 +2,8 @@
 //! candidates for detail transfer are the real frames whose codes lie nearest an in-between's code).
 //!
 //! Brute force is the right tool here: one video gives a few thousand codes, and a linear scan is exact, has no
-//! build step and is memory-bound (one query streams all `N × dim` floats). Measured with
-//! `knn::tests::timing_5000x400` (release, 2-core AMD EPYC dev VM under a load average of ~8): 5000 codes of
-//! 400 floats (8 MB), k = 8: 1.1–2.1 ms per query.
+//! build step and is memory-bound (one query streams all `N × dim` floats).
+//! `knn::tests::timing_5000x400` times a query among 5000 codes of 400 floats (k = 8).
 
 use std::cmp::Ordering;
 

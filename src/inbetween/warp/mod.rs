@@ -63,10 +63,10 @@ pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f3
 /// path, a posed key's neighbourhood), the manifold adds the bend that
 /// detour makes, d = x(z(t)) − x((1 − t)·z_A + t·z_B), composed in front: each key is sampled
 /// at p + d(p) + F_t→key(p + d(p)). On the straight line the motion is the flow's alone: the
-/// decoder's own departure from it there measured as noise (±0.16 dB between two trainings of
-/// the same clip). Measured on held-out gaps of three recordings (README), this stays near
-/// flow where the manifold has not learned the motion, where the manifold's own field falls
-/// below it.
+/// decoder's own departure from it there changed more from one training run to the next than it
+/// helped, so a straight path does not depend on how a training went. On held-out gaps of three
+/// recordings this stays near flow where the manifold has not learned the motion, where the
+/// manifold's own field falls below it (`docs/methods.md`).
 ///
 /// With [`Motion::Manifold`] and `refine`, the two keys warped onto the in-between by the
 /// manifold, W_A and W_B, still disagree where the field is wrong; the DIS flow r from W_A to

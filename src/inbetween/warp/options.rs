@@ -4,10 +4,9 @@
 /// How the warp method moves, resamples and blends the keys. The default: flow motion with the
 /// manifold's bend (the flow between the keys at half resolution, [`KeyFlow::Fast`]) along the
 /// footage's tangents at keys of one clip stretch, cubic B-spline sampling and the
-/// texture-preserving blend. On held-out gaps of three recordings (README, method table) it is
-/// 0.76–1.80 dB above DIS flow at 4–8 frames and +0.9 / +1.3 dB on the demo at 16 / 32
-/// (level, −0.05, on the talking man's two 16-frame gaps), at 0.92–1.00 of the true frames'
-/// sharpness.
+/// texture-preserving blend: the combination that measured best against DIS flow on the held-out
+/// gaps of three recordings, at close to the true frames' sharpness. Why each option is on or off:
+/// `docs/methods.md`; the figures: `docs/results.md`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct WarpOptions {
@@ -35,16 +34,15 @@ pub struct WarpOptions {
     pub keep_texture: bool,
     /// With [`Motion::Flow`]: the in-between's flows to the keys by forward splatting of the
     /// keys' flows ([`splatted_flows`](crate::inbetween::flow::splatted_flows)) instead of Super SloMo's
-    /// approximation. On by default: on held-out gaps of three recordings (README) it is
-    /// +0.08–0.09 dB on the clip with the most motion and +0.16 at the demo's 16-frame gaps,
-    /// −0.06 at its 32-frame gaps, level on the man, and sharper on all three.
+    /// approximation, which is wrong by the motion itself at the edges of whatever moves. On by
+    /// default: on held-out gaps of three recordings it measured about level or better, and
+    /// sharper on all three (`docs/methods.md`).
     pub splat: bool,
     /// With [`Motion::Flow`]: where the keys' flow is not borne out by their pixels
     /// ([`motion_support`](crate::inbetween::trust::motion_support)), fall back towards the plain dissolve of the keys, pixel by pixel,
     /// instead of moving things along a motion nothing supports. On by default: on held-out gaps
-    /// of three recordings (README) +0.14 / +0.24 / +0.14 dB on the clip with the most motion
-    /// (all gaps won), +0.08 / −0.03 / +0.07 on the demo, level on the man. A model with the
-    /// refiner ρ blends by ρ instead.
+    /// of three recordings it gains most on the clip with the most motion and is about level on
+    /// the others (`docs/methods.md`). A model with the refiner ρ blends by ρ instead.
     pub fallback: bool,
     /// With [`Motion::Flow`]: how the flows between the two keys are computed ([`KeyFlow`]).
     pub key_flow: KeyFlow,
@@ -164,7 +162,8 @@ impl Sampling {
 #[serde(rename_all = "kebab-case")]
 pub enum KeyFlow {
     /// At half resolution, upsampled ([`FlowParams::between_keys`](crate::synth::flow::FlowParams::between_keys)):
-    /// a quarter of the time, as accurate on held-out gaps of three recordings (README).
+    /// searched on a quarter of the pixels, as accurate on held-out gaps of three recordings
+    /// (`docs/methods.md`).
     #[default]
     Fast,
     /// At full resolution with ten refinement iterations ([`FlowParams::default`](crate::synth::flow::FlowParams)),

@@ -9,8 +9,8 @@ use crate::model::cpu_slice;
 /// `(9C, B·H·W)`, row `s·C + c` for shift `s = 3·ky + kx`.
 ///
 /// A custom op with plain loops: built from candle ops (pads, narrows, a concatenation, or
-/// one `index_select`) the gather and its backward cost 5–10× more than the matrix product
-/// they feed, almost all of it in allocation and scalar strided copies.
+/// one `index_select`) the gather and its backward cost several times the matrix product they
+/// feed, almost all of it in allocation and scalar strided copies.
 pub fn im2col3x3(x: &Tensor) -> Result<Tensor> {
     x.contiguous()?.apply_op1(Im2Col)
 }

@@ -143,8 +143,8 @@ impl CustomOp3 for Layer {
 const PIXELS_PER_BLOCK: usize = 4096;
 
 /// `a · bᵀ` for `a` `(M, N)` and `b` `(C, N)` over a long N (the pixels of a batch): `(M, C)`.
-/// Quick with its larger side as the rows of the result (`g · colsᵀ` with few rows measured
-/// 20–40× slower than its transpose). The result is small and N long, so the product's own
+/// Quick with its larger side as the rows of the result (`g · colsᵀ` with few rows was many
+/// times slower than its transpose). The result is small and N long, so the product's own
 /// threads find little to split in it: N is cut into one block per thread of the pool, the
 /// blocks' products made side by side and summed in order (the same sum every run).
 fn over_pixels(a: &Tensor, b: &Tensor) -> Result<Tensor> {

@@ -2,17 +2,17 @@
 //! written as one matrix product per layer so that its backward pass is matrix products too.
 //!
 //! candle's CPU `conv2d` backward (a `conv_transpose2d` for the input and a batch-transposed
-//! `conv2d` for the kernel) measured ~10× slower than the forward here: 4.6 s of a 5.7 s
-//! training step at 128² went to the decoder's convolutions. The layer is computed taps
+//! `conv2d` for the kernel) was many times slower than the forward here, and most of a
+//! training step went to the decoder's convolutions. The layer is computed taps
 //! first: `P = T · x`, the `(9·O × C)` tap weights times the input `(C × B·H·W)`, gives every
 //! tap's O output channels at every input pixel, and a shifted sum ([`col2im3x3`]) adds each
 //! tap's rows in at its offset, zero outside the image. That is `W · im2col(x)` summed in
 //! another order, without building the 9·C rows of im2col: the decoder's layers all narrow
 //! (O ≤ C/2), so P is a half to an eighth of those rows, and the product's inner dimension is
-//! the short C. On the default decoder at 128², batch 32, the four layers' forward took 24 ms
-//! against 62 ms through im2col. The product, the shifted sum, the bias and the LeakyReLU are
-//! one op ([`layer`]), so candle's autograd keeps one full-size gradient per layer. The
-//! decoder keeps the channel-major layout between its layers, so no layer transposes.
+//! the short C, so the default decoder's forward is quicker this way than through im2col. The
+//! product, the shifted sum, the bias and the LeakyReLU are one op ([`layer`]), so candle's
+//! autograd keeps one full-size gradient per layer. The decoder keeps the channel-major layout
+//! between its layers, so no layer transposes.
 
 mod cols;
 mod layer;

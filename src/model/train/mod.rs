@@ -33,7 +33,7 @@ use super::rng::SplitMix64;
 use super::{DecoderConfig, Model, ModelError, Pca};
 use crate::video::{fingerprint, Clip};
 
-/// Training settings. Defaults are sized for a 2-core CPU (see README).
+/// Training settings. Defaults are sized for a 2-core CPU (`docs/results.md`, Training).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
     /// |Z|, clamped to the number of training frames − 1.
@@ -44,11 +44,10 @@ pub struct TrainConfig {
     pub lr: f64,
     /// The step size falls along a cosine to `lr · lr_floor` over the last stage of the
     /// curriculum ([`schedule::lr_factor`]); 1 (and files without the setting): constant.
-    /// The default, 0.1 with [`TrainConfig::final_epochs`] 60 (the README's Training section):
-    /// on the demo's held-out pairs the one-step L1 ratio 0.920 / 0.898 → 0.849 / 0.833 (seeds
-    /// 1 / 2) against a constant step and 30 final epochs, on the talking man 0.999 / 0.990 →
-    /// 0.980 / 0.962; the 100-frame lunge, whose held-out poses no training explains (ratio
-    /// above 1 either way), 1.059 / 1.040 → 1.081 / 1.083.
+    /// The default, 0.1 with [`TrainConfig::final_epochs`] 60: against a constant step over
+    /// fewer final epochs it explains the held-out pairs' motion better on both talking clips
+    /// and both seeds; the short lunge, whose held-out poses no training explains, loses a
+    /// little (`docs/results.md`, held-out one-step ratio).
     #[serde(default = "constant_lr")]
     pub lr_floor: f64,
     pub batch: usize,
@@ -82,8 +81,8 @@ pub struct TrainConfig {
     pub pyramid: f32,
     /// How many leading code components (by variance) the decoder reads; 0: all |Z|. The
     /// codes keep all |Z| components for paths, neighbours and poses; a field decoded from the
-    /// few largest ones generalises to frames it never saw (held-out one-step L1 ratio on the
-    /// demo, README), where one decoded from all 200 fits the training frames' small
+    /// few largest ones generalises to frames it never saw (held-out one-step L1 ratio,
+    /// `docs/results.md`), where one decoded from all of them fits the training frames' small
     /// components too.
     #[serde(default)]
     pub decoder_inputs: usize,

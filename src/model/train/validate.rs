@@ -17,11 +17,12 @@ use crate::model::{Model, ModelError};
 use crate::video::{mean_abs_diff, Clip};
 
 /// A suggested split (`--validate-every 25`): 4 % of the frames, 23 frames (46 pairs) of the
-/// demo beside its `--holdout-every 10` evaluation split. Off by default (README: on the demo
-/// the step it picks is no better on the held-out pairs than the last step).
+/// demo beside its `--holdout-every 10` evaluation split. Off by default (`docs/results.md`: on
+/// the demo the step it picks is no better on the held-out pairs than the last step).
 pub const SUGGESTED_EVERY: usize = 25;
 /// Fewer validation pairs than this measure noise, not the model: train without a split (on
-/// the talking man, 6 pairs picked step 10 of 190, a field that had learned nothing yet).
+/// the talking man a split of a few pairs picked a step near the start, a field that had
+/// learned nothing yet).
 pub const MIN_PAIRS: usize = 20;
 /// Validation pairs whose mean no-warp L1 is below this (a quarter of a grey level per pixel) show no
 /// motion to explain: the ratio is meaningless, train without a split. (A talking head

@@ -190,7 +190,7 @@ fn timing_256x256x3() {
     let mut rng = SplitMix64::new(8);
     let (c, h, w) = (3, 256, 256);
     let (s, t) = (rng.uniform_f32s(c * h * w, 0.0, 1.0), rng.uniform_f32s(c * h * w, 0.0, 1.0));
-    // Median and minimum of 100 calls: this machine's timings are noisy (±50 % between runs).
+    // Median and minimum of 100 calls: a mean of a few calls moves a lot from run to run here.
     let time = |f: &dyn Fn(f32) -> Vec<f32>| {
         let mut ms: Vec<f64> = (0..100)
             .map(|i| {

@@ -120,10 +120,10 @@ impl FlowParams {
 
     /// The flow between the warp method's keys: OpenCV's medium preset ([`Self::opencv_medium`],
     /// the flow searched and refined at half resolution, then upsampled) with the default's
-    /// smoothness weight α = 5. About a quarter of the default's time; on the held-out gaps of
-    /// three recordings its in-betweens score as well as or better than the default's (README,
-    /// "Flow between the keys"), where the medium preset's stronger smoothing (α = 20) at half
-    /// resolution lost 0.3–1.3 dB on the clip with the most motion.
+    /// smoothness weight α = 5. Searched on a quarter of the default's pixels; on the held-out
+    /// gaps of three recordings its in-betweens score as well as or better than the default's,
+    /// where the medium preset's stronger smoothing (α = 20) at half resolution lost on the clip
+    /// with the most motion (`docs/methods.md`, key flow).
     pub fn between_keys() -> Self {
         Self { alpha: 5.0, ..Self::opencv_medium() }
     }
