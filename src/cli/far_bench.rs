@@ -17,6 +17,10 @@
 //!   sequence's mean step.
 //! - **sharpness**: the in-betweens' (variance of the Laplacian) ÷ the keys'; **ms** per
 //!   in-between (rendering only).
+//!
+//! A second calibration row, "footage between keys", is the clip's own frames from one key to
+//! the other (pairs in one stretch), resampled to the rows' frame count: real motion played at
+//! the pace the in-betweens give it, which says what step and jump showing it must cost.
 
 use std::collections::HashSet;
 use std::path::PathBuf;
@@ -33,7 +37,7 @@ use chad::model::pca::Pca;
 use chad::model::rng::SplitMix64;
 use chad::model::warp::warp_cpu;
 use chad::model::Model;
-use chad::path::{self, Ease, ManifoldOptions, Pace, PathKind, Segment, TimedKey};
+use chad::path::{self, Ease, HopCost, ManifoldOptions, Pace, PathKind, Segment, TimedKey};
 use chad::pixels;
 use chad::synth::flow::{dis_flow, FlowParams};
 use chad::synth::metrics;
@@ -74,6 +78,9 @@ pub struct BenchFarArgs {
     /// Random seed for the pairs.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// What manifold and footage paths minimise.
+    #[arg(long, value_enum, default_value_t = ManifoldOptions::default().cost)]
+    pub hop_cost: HopCost,
     /// Rows to run (comma-separated names; default: all).
     #[arg(long, value_delimiter = ',')]
     pub rows: Vec<String>,
@@ -255,7 +262,7 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
             let key =
                 |i: usize, time: u32| TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
             let keys = [key(a, 0), key(b, last)];
-            let opts = ManifoldOptions { pace: row.pace, ..ManifoldOptions::default() };
+            let opts = ManifoldOptions { pace: row.pace, cost: args.hop_cost, ..ManifoldOptions::default() };
             let how = path::Render { method: row.method, frames: Some(&clip), warp: row.warp, ..path::Render::default() };
             let t = Instant::now();
             let plans = path::plan(&keys, &[Segment { path: row.path, ease: Ease::Linear }], Some(&graph), &opts)?;
@@ -265,6 +272,20 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
             scores.push(Scores { ms, ..reference.score(&frames, &|_| false) });
         }
         report_row(&out, row.name, &scores, res, args);
+    }
+    // The footage between the keys themselves, at the pace 32 in-betweens give it (pairs of one
+    // stretch only): what showing the real motion between the poses costs in step and jump.
+    let between: Vec<Vec<Vec<u8>>> = pairs
+        .iter()
+        .filter(|&&(a, b)| clip.segments[a] == clip.segments[b])
+        .map(|&(a, b)| {
+            let last = args.frames + 1;
+            (0..=last).map(|k| clip.frame((a as i64 + (b as i64 - a as i64) * k as i64 / last as i64) as usize).to_vec()).collect()
+        })
+        .collect();
+    if wanted("footage between keys") && !between.is_empty() {
+        let scores: Vec<Scores> = between.iter().map(|frames| reference.score(frames, &|_| false)).collect();
+        report_row(&out, "footage between keys", &scores, res, args);
     }
     if wanted("real footage") {
         let windows = real_windows(&clip, args.frames + 2, args.pairs, args.seed);
