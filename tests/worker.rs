@@ -223,3 +223,38 @@ fn dropping_the_worker_during_training_stops_it_promptly_and_keeps_a_checkpoint(
     assert!(ckpt.exists(), "no checkpoint after the close");
     assert!(!out.exists(), "a cancelled training wrote a model");
 }
+
+/// A segment says what drew it (issue 33): near keys under `auto` take the straight line, and a
+/// footage path names the source frames it passes, each a frame of the clip other than the keys.
+#[test]
+fn a_segment_says_which_path_drew_it_and_the_frames_it_passes() {
+    use chad::path::{PathKind, Reason};
+    let w = opened_worker();
+    let mut doc = project(&[(0, 1), (12, 10)]);
+    let route_of = |w: &Worker, doc: &Project| {
+        w.send(Job::Render { specs: segment_specs(doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
+        let events = until(w, 60, |e| matches!(e, Event::Segment { .. }));
+        let Some(Event::Segment { route, frames, .. }) = events.last() else { unreachable!() };
+        assert_eq!(frames.len(), 11);
+        route.clone().expect("a computed segment has its route")
+    };
+    let near = route_of(&w, &doc);
+    assert_eq!((near.kind, near.reason), (PathKind::Linear, Reason::Near));
+    assert!(near.passes.is_empty());
+    doc.synthesis.path = PathKind::Footage;
+    doc.synthesis.method = chad::inbetween::Method::Crossfade;
+    let far = route_of(&w, &doc);
+    assert_eq!((far.kind, far.reason), (PathKind::Footage, Reason::Chosen));
+    // The frames are those of the graph's path planned here from the model alone.
+    let (frames, model_path) = common::editor_fixture();
+    let (model, _) = Model::load(model_path).expect("model");
+    let clip = chad::worker::session::load_training_clip(&model, frames, &mut |_, _| true).expect("clip");
+    let key =
+        |i: usize, time: u32| chad::path::TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
+    let graph = chad::path::model_graph(&model, chad::path::DEFAULT_NEIGHBOURS);
+    let seg = [chad::path::Segment { path: PathKind::Footage, ease: chad::path::Ease::Linear }];
+    let plans = chad::path::plan(&[key(0, 0), key(9, 12)], &seg, Some(&graph), &chad::path::ManifoldOptions::default()).expect("plan");
+    let want: Vec<u32> = plans[0].passes(clip.len()).iter().map(|&j| clip.numbers[j]).collect();
+    assert_eq!(far.passes, want);
+    assert!(far.passes.iter().all(|n| (2..=9).contains(n)), "passes {:?}", far.passes);
+}

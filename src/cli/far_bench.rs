@@ -256,6 +256,7 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
     let graph = path::model_graph(&model, path::DEFAULT_NEIGHBOURS);
     let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
     let wanted = |name: &str| args.rows.is_empty() || args.rows.iter().any(|r| r == name);
+    let mut rendered: Vec<(&'static str, Vec<Scores>)> = Vec::new();
     for row in rows().iter().filter(|r| wanted(r.name)) {
         let mut scores = Vec::with_capacity(pairs.len());
         for &(a, b) in &pairs {
@@ -272,7 +273,9 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
             scores.push(Scores { ms, ..reference.score(&frames, &|_| false) });
         }
         report_row(&out, row.name, &scores, res, args);
+        rendered.push((row.name, scores));
     }
+    paired(&out, &rendered, args);
     // The footage between the keys themselves, at the pace 32 in-betweens give it (pairs of one
     // stretch only): what showing the real motion between the poses costs in step and jump.
     let between: Vec<Vec<Vec<u8>>> = pairs
@@ -314,6 +317,40 @@ fn report_row(out: &Report, name: &str, scores: &[Scores], res: usize, args: &Be
         let at = serde_json::json!({ "res": res, "row": name, "pairs": scores.len(), "frames": args.frames, "se": se, "seed": args.seed });
         out.figure(figure, *m, unit, at);
     }
+}
+
+/// The row each other row is compared with, pair by pair.
+const BASELINE: &str = "warp linear (old default)";
+
+/// Each row against [`BASELINE`] on the same pairs: mean ± standard error of the per-pair
+/// difference of every column, and on how many pairs the row is better (lower ghost, realism,
+/// jump; higher sharpness; a seam nearer 1).
+fn paired(out: &Report, rendered: &[(&'static str, Vec<Scores>)], args: &BenchFarArgs) {
+    let Some((_, base)) = rendered.iter().find(|(name, _)| *name == BASELINE) else { return };
+    out.say(format!("\npaired against {BASELINE}, per pair: row − baseline, mean ± s.e. (pairs where the row is better)"));
+    let cols: [(&str, fn(&Scores) -> f64, bool); 5] = [
+        ("ghost", |s| s.ghost, false),
+        ("realism", |s| s.realism, false),
+        ("jump", |s| s.jump, false),
+        ("seam off 1", |s| (s.seam - 1.0).abs(), false),
+        ("sharpness", |s| s.sharpness, true),
+    ];
+    out.say(format!("{:<26} {}", "row", cols.map(|c| format!("{:>22}", c.0)).join(" ")));
+    for (name, scores) in rendered.iter().filter(|(name, _)| *name != BASELINE) {
+        let cells: Vec<String> = cols
+            .iter()
+            .map(|&(figure, get, higher)| {
+                let d: Vec<f64> = scores.iter().zip(base).map(|(r, b)| get(r) - get(b)).collect();
+                let wins = d.iter().filter(|&&x| if higher { x > 0.0 } else { x < 0.0 }).count();
+                let (m, se) = mean_se(&d);
+                let at = serde_json::json!({ "row": name, "against": BASELINE, "pairs": d.len(), "frames": args.frames, "se": se, "wins": wins, "seed": args.seed });
+                out.figure(&format!("{figure} difference"), m, "per pair", at);
+                format!("{:>22}", format!("{m:+.3}±{se:.3} ({wins}/{})", d.len()))
+            })
+            .collect();
+        out.say(format!("{name:<26} {}", cells.join(" ")));
+    }
+    out.say("");
 }
 
 /// Up to `count` windows of `len` consecutive kept frames inside one segment of the clip,
