@@ -331,6 +331,6 @@ fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result
     assert!(err.to_string().contains("training frames"), "{err}");
     // `auto`: keys of one stretch within reach keep the straight line.
     let auto = [Segment { path: PathKind::Auto, ease: Ease::Linear }];
-    assert_eq!(routes(&keys, &auto), vec![(PathKind::Linear, Reason::Near)]);
+    assert_eq!(routes(&keys, &auto, Some(&graph)), vec![(PathKind::Linear, Reason::Near)]);
     Ok(())
 }

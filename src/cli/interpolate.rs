@@ -205,10 +205,11 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         .collect();
     let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
     let opts = args.manifold();
+    let graph = path::needs_graph(&timed, &segments).then(|| path::model_graph(&model, opts.neighbours));
+    let plans = path::plan(&timed, &segments, graph.as_ref(), &opts).context("planning the paths")?;
     // Detail transfer reads the nearest training frames, and a footage path shows the frames
     // it passes: decode the whole training clip.
-    let routes = path::routes(&timed, &segments);
-    let clip = match args.method == Method::Detail || routes.iter().any(|(k, _)| *k == PathKind::Footage) {
+    let clip = match args.method == Method::Detail || plans.iter().any(|p| p.kind == PathKind::Footage) {
         true => Some(keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?),
         false => None,
     };
@@ -221,7 +222,7 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         GpuChoice::On => Backend::Gpu(Box::new(GpuContext::headless().context("--gpu on")?)),
     };
     let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend), warp: args.warp() };
-    let (mut frames, plans) = path::animate(&model, &timed, &segments, &opts, &how).context("interpolating")?;
+    let mut frames = path::render(&model, &timed, &plans, &how).context("interpolating")?;
     for (i, plan) in plans.iter().enumerate() {
         let through = match plan.via.len() {
             0 => String::new(),

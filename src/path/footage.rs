@@ -14,10 +14,13 @@
 //!
 //! [`route`] is `auto`'s rule: keys of one stretch of footage within the warp's tangents'
 //! reach keep the straight line (today's warp, which follows the footage's own motion there);
-//! clip frames farther apart, or in different stretches, take the footage path. A key that is
-//! no frame of the clip (an image, a pose) keeps the straight line.
+//! clip frames farther apart, or in different stretches, take the footage path. Where a key is
+//! no frame of the clip (an image, a pose) the same reach is measured in Z: the keys take the
+//! footage path when their codes lie farther apart than frames [`REACH`] apart in one stretch
+//! of the clip typically do ([`reach_distance`]).
 
-use super::PathKind;
+use super::graph::sq_dist;
+use super::{KnnGraph, PathKind};
 use crate::inbetween::tangents;
 use crate::keys::Key;
 
@@ -58,8 +61,12 @@ pub enum Reason {
     Far,
     /// `auto`: the keys are frames of different stretches of the clip.
     Apart,
-    /// `auto`: a key is no frame of the clip (an image or a pose).
+    /// `auto`: a key is no frame of the clip (an image or a pose), and the keys' codes are
+    /// no farther apart than frames [`REACH`] apart in one stretch of the clip.
     NotFrames,
+    /// `auto`: a key is no frame of the clip, and the keys' codes are farther apart than
+    /// frames [`REACH`] apart in one stretch of the clip.
+    NotFramesFar,
 }
 
 impl Reason {
@@ -74,23 +81,51 @@ impl Reason {
             Reason::Apart => {
                 "the keys come from different stretches of the clip: drawn from the real frames the manifold path passes".into()
             }
-            Reason::NotFrames => "a key is an image or a pose, no frame of the clip: warped on the straight line".into(),
+            Reason::NotFrames => format!(
+                "a key is an image or a pose, as close to the other key as frames {REACH} apart in the clip: warped on the straight line"
+            ),
+            Reason::NotFramesFar => format!(
+                "a key is an image or a pose, farther from the other key than frames {REACH} apart in the clip: drawn from the real frames the manifold path passes"
+            ),
         }
     }
 }
 
 /// The path kind a segment from `a` to `b` takes: `auto` resolved by the rule of the module
-/// doc, any other kind as it is.
-pub fn route(kind: PathKind, a: &Key, b: &Key) -> (PathKind, Reason) {
+/// doc, any other kind as it is. Keys that are no clip frames are measured against `graph`'s
+/// codes; without it they keep the straight line.
+pub fn route(kind: PathKind, a: &Key, b: &Key, graph: Option<&KnnGraph>) -> (PathKind, Reason) {
     if kind != PathKind::Auto {
         return (kind, Reason::Chosen);
     }
-    match (&a.footage, &b.footage) {
-        (Some(fa), Some(fb)) if fa.segment != fb.segment => (PathKind::Footage, Reason::Apart),
-        (Some(fa), Some(fb)) if fa.index.abs_diff(fb.index) > REACH => (PathKind::Footage, Reason::Far),
-        (Some(_), Some(_)) => (PathKind::Linear, Reason::Near),
+    match (&a.footage, &b.footage, graph) {
+        (Some(fa), Some(fb), _) if fa.segment != fb.segment => (PathKind::Footage, Reason::Apart),
+        (Some(fa), Some(fb), _) if fa.index.abs_diff(fb.index) > REACH => (PathKind::Footage, Reason::Far),
+        (Some(_), Some(_), _) => (PathKind::Linear, Reason::Near),
+        (_, _, Some(g)) if sq_dist(&a.code, &b.code).sqrt() > reach_distance(g) => (PathKind::Footage, Reason::NotFramesFar),
         _ => (PathKind::Linear, Reason::NotFrames),
     }
+}
+
+/// Whether `auto` needs the training codes' graph to route a segment from `a` to `b`: when a
+/// key is no clip frame.
+pub fn routes_by_codes(a: &Key, b: &Key) -> bool {
+    a.footage.is_none() || b.footage.is_none()
+}
+
+/// The median distance in Z between training frames [`REACH`] kept frames apart in one
+/// stretch of the clip (infinite when no stretch is that long: keys then keep the line).
+pub fn reach_distance(g: &KnnGraph) -> f64 {
+    let n = (0..g.len()).take_while(|&i| g.segment(i).is_some()).count();
+    let mut d: Vec<f64> = (0..n.saturating_sub(REACH))
+        .filter(|&i| g.segment(i) == g.segment(i + REACH))
+        .map(|i| sq_dist(g.code(i), g.code(i + REACH)).sqrt())
+        .collect();
+    if d.is_empty() {
+        return f64::INFINITY;
+    }
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
 }
 
 /// The in-betweens `start..start + len` of a footage segment lie between the path's nodes
@@ -164,15 +199,36 @@ mod tests {
 
     #[test]
     fn auto_keeps_near_keys_of_one_stretch_and_routes_the_rest_through_the_footage() {
-        let near = route(PathKind::Auto, &key(10, 0), &key(10 + REACH, 0));
+        let near = route(PathKind::Auto, &key(10, 0), &key(10 + REACH, 0), None);
         assert_eq!(near, (PathKind::Linear, Reason::Near));
-        assert_eq!(route(PathKind::Auto, &key(10 + REACH + 1, 0), &key(10, 0)), (PathKind::Footage, Reason::Far));
-        assert_eq!(route(PathKind::Auto, &key(10, 0), &key(11, 1)), (PathKind::Footage, Reason::Apart));
+        assert_eq!(route(PathKind::Auto, &key(10 + REACH + 1, 0), &key(10, 0), None), (PathKind::Footage, Reason::Far));
+        assert_eq!(route(PathKind::Auto, &key(10, 0), &key(11, 1), None), (PathKind::Footage, Reason::Apart));
         let image = Key::new(Vec::new(), Vec::new());
-        assert_eq!(route(PathKind::Auto, &image, &key(500, 0)), (PathKind::Linear, Reason::NotFrames));
+        assert_eq!(route(PathKind::Auto, &image, &key(500, 0), None), (PathKind::Linear, Reason::NotFrames));
         for kind in [PathKind::Linear, PathKind::Spline, PathKind::Manifold, PathKind::Footage] {
-            assert_eq!(route(kind, &key(0, 0), &key(900, 3)), (kind, Reason::Chosen));
+            assert_eq!(route(kind, &key(0, 0), &key(900, 3), None), (kind, Reason::Chosen));
         }
+    }
+
+    #[test]
+    fn a_pose_or_image_key_is_measured_against_the_clips_reach_in_z() {
+        // 50 training codes on a line, one apart: frames REACH apart are REACH apart in Z.
+        let n = 50;
+        let codes: Vec<f32> = (0..n).flat_map(|i| [i as f32, 0.0]).collect();
+        let g = KnnGraph::build(&codes, 2, &vec![0; n], 2);
+        assert!((reach_distance(&g) - REACH as f64).abs() < 1e-9);
+        let at = |x: f32, footage: bool| {
+            let f = footage.then(|| Footage { index: x as usize, segment: 0, before: None, after: None });
+            Key { pixels: Vec::new(), code: vec![x, 0.0], footage: f }
+        };
+        let pose = at(0.5, false);
+        assert_eq!(route(PathKind::Auto, &pose, &at(10.0, true), Some(&g)), (PathKind::Linear, Reason::NotFrames));
+        assert_eq!(route(PathKind::Auto, &at(45.0, true), &pose, Some(&g)), (PathKind::Footage, Reason::NotFramesFar));
+        assert!(routes_by_codes(&pose, &at(3.0, true)) && !routes_by_codes(&at(1.0, true), &at(3.0, true)));
+        // A clip with no stretch that long: the keys keep the line.
+        let short = KnnGraph::build(&codes[..20], 2, &[0; 10], 2);
+        assert!(reach_distance(&short).is_infinite());
+        assert_eq!(route(PathKind::Auto, &pose, &at(45.0, false), Some(&short)).0, PathKind::Linear);
     }
 
     #[test]

@@ -202,14 +202,19 @@ impl SegmentPlan {
     }
 }
 
-/// The kind each segment takes, `auto` resolved ([`footage::route`]).
-pub fn routes(keys: &[TimedKey], segments: &[Segment]) -> Vec<(PathKind, Reason)> {
-    keys.windows(2).zip(segments).map(|(w, s)| footage::route(s.path, &w[0].key, &w[1].key)).collect()
+/// The kind each segment takes, `auto` resolved ([`footage::route`]; `graph` measures keys
+/// that are no clip frames).
+pub fn routes(keys: &[TimedKey], segments: &[Segment], graph: Option<&KnnGraph>) -> Vec<(PathKind, Reason)> {
+    keys.windows(2).zip(segments).map(|(w, s)| footage::route(s.path, &w[0].key, &w[1].key, graph)).collect()
 }
 
-/// Whether planning `segments` through `keys` needs the training codes' graph.
+/// Whether planning `segments` through `keys` needs the training codes' graph: a segment on
+/// the graph's paths, or an `auto` one whose route is measured in Z.
 pub fn needs_graph(keys: &[TimedKey], segments: &[Segment]) -> bool {
-    routes(keys, segments).iter().any(|(k, _)| k.needs_graph())
+    keys.windows(2).zip(segments).any(|(w, s)| {
+        let by_codes = s.path == PathKind::Auto && footage::routes_by_codes(&w[0].key, &w[1].key);
+        by_codes || footage::route(s.path, &w[0].key, &w[1].key, None).0.needs_graph()
+    })
 }
 
 /// The training frame a keyframe is, if it is a source frame of `model`.
@@ -226,8 +231,8 @@ pub fn model_graph(model: &Model, neighbours: usize) -> KnnGraph {
 }
 
 /// Plans every segment's path codes. `segments` has one entry per pair of consecutive keys;
-/// `graph` is needed when any segment is [`PathKind::Manifold`] (`opts.neighbours` is the
-/// graph's business and unused here).
+/// `graph` is needed when [`needs_graph`] says so (`opts.neighbours` is the graph's business
+/// and unused here).
 pub fn plan(
     keys: &[TimedKey],
     segments: &[Segment],
@@ -244,7 +249,7 @@ pub fn plan(
     }
     let points: Vec<Vec<f64>> = keys.iter().map(|k| k.key.code.iter().map(|&v| f64::from(v)).collect()).collect();
     let spline = segments.iter().any(|s| s.path == PathKind::Spline).then(|| CatmullRom::new(&points, curve::CENTRIPETAL));
-    let kinds = routes(keys, segments);
+    let kinds = routes(keys, segments, graph);
     let nodes = match kinds.iter().any(|(k, _)| k.needs_graph()) {
         true => Some(key_nodes(keys, graph.ok_or_else(|| PathError::Keys("manifold paths need the training-code graph".into()))?)),
         false => None,
