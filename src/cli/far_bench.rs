@@ -319,6 +319,9 @@ fn report_row(out: &Report, name: &str, scores: &[Scores], res: usize, args: &Be
     }
 }
 
+/// A paired column: its name, how to read it from a sequence's scores, and whether higher is better.
+type Column = (&'static str, fn(&Scores) -> f64, bool);
+
 /// The row each other row is compared with, pair by pair.
 const BASELINE: &str = "warp linear (old default)";
 
@@ -328,7 +331,7 @@ const BASELINE: &str = "warp linear (old default)";
 fn paired(out: &Report, rendered: &[(&'static str, Vec<Scores>)], args: &BenchFarArgs) {
     let Some((_, base)) = rendered.iter().find(|(name, _)| *name == BASELINE) else { return };
     out.say(format!("\npaired against {BASELINE}, per pair: row − baseline, mean ± s.e. (pairs where the row is better)"));
-    let cols: [(&str, fn(&Scores) -> f64, bool); 5] = [
+    let cols: [Column; 5] = [
         ("ghost", |s| s.ghost, false),
         ("realism", |s| s.realism, false),
         ("jump", |s| s.jump, false),

@@ -218,7 +218,7 @@ mod tests {
         let g = KnnGraph::build(&codes, 2, &vec![0; n], 2);
         assert!((reach_distance(&g) - REACH as f64).abs() < 1e-9);
         let at = |x: f32, footage: bool| {
-            let f = footage.then(|| Footage { index: x as usize, segment: 0, before: None, after: None });
+            let f = footage.then_some(Footage { index: x as usize, segment: 0, before: None, after: None });
             Key { pixels: Vec::new(), code: vec![x, 0.0], footage: f }
         };
         let pose = at(0.5, false);
