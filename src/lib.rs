@@ -23,7 +23,8 @@
 //! - `worker`: the editor's background thread (typed jobs and events). Everything above.
 //! - `editor`: the eframe app, the only layer that imports egui. `worker`, `project`, and below.
 //!
-//! The `chad` binary's `cli` module is the application edge (clap, `anyhow`).
+//! The `chad` binary's `cli` (the user's commands) and `bench` (the measuring commands) modules
+//! are the application edge (clap, `anyhow`).
 
 pub mod editor;
 pub mod fs;

@@ -1,5 +1,6 @@
 //! `chad`: parses the command line and runs a subcommand.
 
+mod bench;
 mod cli;
 
 use clap::Parser;

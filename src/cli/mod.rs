@@ -3,23 +3,19 @@
 //! Each subcommand lives in its own file; this one holds the clap definitions and dispatch.
 //! This is the application edge: errors become `anyhow` with context here and nowhere else.
 
-mod bench;
 mod edit;
 mod eval;
-mod far_bench;
 mod info;
 mod interpolate;
-mod paths;
 mod pose;
-mod pose_bench;
 mod refine;
-mod report;
-mod synth_bench;
 mod train;
 
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
+
+use crate::bench;
 
 /// CHAD Studio: learn how one character moves from a single video, then animate it from a few
 /// keyframes.
@@ -50,17 +46,17 @@ pub enum Command {
     /// Measure a model's one-step warp error against the no-warp baseline on its clip.
     Eval(eval::EvalArgs),
     /// Time training steps and interpolation on synthetic data (and measure memory).
-    Bench(bench::BenchArgs),
+    Bench(bench::step::BenchArgs),
     /// Compare motion-path kinds on random keyframe pairs of a model's clip (figures).
-    BenchPaths(paths::BenchPathsArgs),
+    BenchPaths(bench::paths::BenchPathsArgs),
     /// Compare in-between methods and paths on keys far apart in the clip, against its footage (figures).
-    BenchFar(far_bench::BenchFarArgs),
+    BenchFar(bench::far::BenchFarArgs),
     /// Compare in-between methods on held-out gaps, and time synthesis stage by stage (figures).
-    BenchSynth(synth_bench::BenchSynthArgs),
+    BenchSynth(bench::synth::BenchSynthArgs),
     /// Make a keyframe by dragging points of a reference frame (a pose), solved on the manifold.
     Pose(pose::PoseArgs),
     /// Measure the pose solver on frame pairs of a model's clip (figures).
-    BenchPose(pose_bench::BenchPoseArgs),
+    BenchPose(bench::pose::BenchPoseArgs),
     /// Train the in-between refiner onto a model (from its own clip).
     Refine(refine::RefineArgs),
 }
@@ -73,12 +69,12 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Interpolate(args) => interpolate::run(&args),
         Command::Info { path } => info::run(&path),
         Command::Eval(args) => eval::run(&args),
-        Command::Bench(args) => bench::run(&args),
-        Command::BenchPaths(args) => paths::run(&args),
-        Command::BenchSynth(args) => synth_bench::run(&args),
-        Command::BenchFar(args) => far_bench::run(&args),
+        Command::Bench(args) => bench::step::run(&args),
+        Command::BenchPaths(args) => bench::paths::run(&args),
+        Command::BenchSynth(args) => bench::synth::run(&args),
+        Command::BenchFar(args) => bench::far::run(&args),
         Command::Pose(args) => pose::run(&args),
-        Command::BenchPose(args) => pose_bench::run(&args),
+        Command::BenchPose(args) => bench::pose::run(&args),
         Command::Refine(args) => refine::run(&args),
     }
 }

@@ -23,6 +23,7 @@ use chad::synth::{blend, metrics};
 use chad::video::Clip;
 
 use super::report::Report;
+use super::stats::mean_se;
 
 #[derive(Debug, Args)]
 pub struct BenchSynthArgs {
@@ -228,26 +229,15 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
     Ok(())
 }
 
-/// Mean and standard error of the mean.
-pub(super) fn mean_se(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let mean = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 { v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
-    (mean, (var / n).sqrt())
-}
-
 fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let n = 48;
-    let mut model = super::bench::random_model(res, n, 200)?;
+    let mut model = super::step::random_model(res, n, 200)?;
     let gcfg = GeneratorConfig::for_res(model.meta.decoder.field_res, res, model.meta.decoder.field_scale);
     let vars = candle_nn::VarMap::new();
     let generator = Generator::new(&gcfg, candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &candle_core::Device::Cpu))?;
     chad::model::init::seed_vars(&vars, 3, &[], 1.0)?;
     model.gan = Some(chad::model::file::GanPart { vars, generator });
-    let pixels = super::bench::synthetic_frames(n, res);
+    let pixels = super::step::synthetic_frames(n, res);
     let clip = Clip::in_memory(res as u32, pixels, "synthetic");
     let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
     // Three frames in from each end, so that the footage's tangents (which need the frames

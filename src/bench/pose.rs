@@ -143,7 +143,7 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
             diff.push(p - base.0);
             sharp.push(metrics::sharpness(&posed, 3, res, res) / base.2);
         }
-        let (m, se) = super::synth_bench::mean_se(&diff);
+        let (m, se) = super::stats::mean_se(&diff);
         let wins = diff.iter().filter(|d| **d > 0.0).count();
         let ms = secs / cases.len() as f64 * 1e3;
         let render_ms = render / diff.len().max(1) as f64 * 1e3;

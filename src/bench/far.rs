@@ -44,6 +44,12 @@ use chad::synth::metrics;
 use chad::video::{mean_abs_diff, Clip};
 
 use super::report::Report;
+use super::stats::{mean, mean_se, percentile};
+
+/// The middle value.
+fn median(v: &[f64]) -> f64 {
+    percentile(v, 0.5)
+}
 
 /// Side of the frames the PCA space is fitted on.
 const SMALL: usize = 64;
@@ -406,30 +412,6 @@ fn nearest(codes: &[Vec<f32>], q: &[f32], skip: impl Fn(usize) -> bool, count: u
     d
 }
 
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
-}
-
-/// Mean and standard error of the mean.
-fn mean_se(v: &[f64]) -> (f64, f64) {
-    let m = mean(v);
-    if v.len() < 2 {
-        return (m, 0.0);
-    }
-    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64;
-    (m, (var / v.len() as f64).sqrt())
-}
-
-fn median(v: &[f64]) -> f64 {
-    percentile(v, 0.5)
-}
-
-fn percentile(values: &[f64], q: f64) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    v.get(((v.len().saturating_sub(1)) as f64 * q).round() as usize).copied().unwrap_or(f64::NAN)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -445,11 +427,7 @@ mod tests {
     }
 
     #[test]
-    fn mean_and_standard_error_match_the_closed_form() {
-        let (m, se) = mean_se(&[1.0, 2.0, 3.0, 4.0]);
-        assert!((m - 2.5).abs() < 1e-12);
-        // Sample variance 5/3, over 4.
-        assert!((se - (5.0f64 / 3.0 / 4.0).sqrt()).abs() < 1e-12);
+    fn nearest_codes_skip_what_they_are_told_and_come_nearest_first() {
         assert_eq!(
             nearest(&[vec![0.0], vec![3.0], vec![1.0]], &[0.9], |j| j == 2, 2),
             vec![(0.9f32 as f64, 0), ((3.0 - 0.9f32) as f64, 1)]

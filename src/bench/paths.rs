@@ -33,6 +33,7 @@ use chad::synth::metrics;
 use chad::video::{self, fingerprint, mean_abs_diff};
 
 use super::report::Report;
+use super::stats::percentile;
 
 #[derive(Debug, Args)]
 pub struct BenchPathsArgs {
@@ -219,10 +220,4 @@ fn motion_steps(clip: &video::Clip, pairs: &[usize], res: usize) -> (f64, f64) {
 /// Distance from `z` to the nearest training code (other than `skip`).
 fn nearest(model: &Model, z: &[f32], skip: Option<usize>) -> f64 {
     (0..model.meta.numbers.len()).filter(|&j| Some(j) != skip).map(|j| sq_dist(z, model.code(j))).fold(f64::INFINITY, f64::min).sqrt()
-}
-
-fn percentile(values: &[f64], q: f64) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    v.get(((v.len().saturating_sub(1)) as f64 * q).round() as usize).copied().unwrap_or(f64::NAN)
 }
