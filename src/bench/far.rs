@@ -23,7 +23,6 @@
 //! the pace the in-betweens give it, which says what step and jump showing it must cost.
 
 use std::collections::HashSet;
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -66,24 +65,10 @@ const NEAR_COPY: f64 = 0.5;
 
 #[derive(Debug, Args)]
 pub struct BenchFarArgs {
-    /// The model file.
-    #[arg(long, default_value = "assets/demo.chad")]
-    pub model: PathBuf,
-    /// The training clip, if it is not where the model file says.
-    #[arg(long)]
-    pub video: Option<PathBuf>,
-    /// Number of random key pairs (and of real-footage windows).
-    #[arg(long, default_value_t = 12)]
-    pub pairs: usize,
-    /// In-betweens per pair.
-    #[arg(long, default_value_t = 32)]
-    pub frames: usize,
-    /// Least distance between the keys in source frames (at most half the clip's span).
-    #[arg(long, default_value_t = 100)]
-    pub min_gap: u32,
-    /// Random seed for the pairs.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub clip: super::ModelArgs,
+    #[command(flatten)]
+    pub keys: super::PairArgs,
     /// What manifold and footage paths minimise.
     #[arg(long, value_enum, default_value_t = ManifoldOptions::default().cost)]
     pub hop_cost: HopCost,
@@ -227,28 +212,28 @@ impl Scores {
 }
 
 pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.pairs >= 1 && args.frames >= 1, "--pairs and --frames must be at least 1");
+    anyhow::ensure!(args.keys.pairs >= 1 && args.keys.frames >= 1, "--pairs and --frames must be at least 1");
     let out = Report::new("bench-far", args.json);
-    let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    let clip = keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?;
+    let (model, _) = Model::load(&args.clip.model).with_context(|| format!("loading {}", args.clip.model.display()))?;
+    let clip = keys::training_clip(&args.clip.model, &model, args.clip.video.as_deref()).context("reading the training frames")?;
     let (n, res) = (clip.len(), model.meta.res());
     let t0 = Instant::now();
     let reference = Reference::new(&clip, res)?;
     let span = clip.numbers.iter().max().copied().unwrap_or(0) - clip.numbers.iter().min().copied().unwrap_or(0);
-    let min_gap = args.min_gap.min(span / 2).max(1);
+    let min_gap = args.keys.min_gap.min(span / 2).max(1);
     out.say(format!(
         "{}: {n} training frames at {res}²; reference in {:.1} s: ghost median {:.2}, NN distance {:.3}, mean step {:.2}, p99 step {:.2}",
-        args.model.display(),
+        args.clip.model.display(),
         t0.elapsed().as_secs_f64(),
         reference.ghost,
         reference.nn,
         reference.mean_step,
         reference.p99_step
     ));
-    let mut rng = SplitMix64::new(args.seed);
+    let mut rng = SplitMix64::new(args.keys.seed);
     let mut pairs = Vec::new();
     for _ in 0..100_000 {
-        if pairs.len() == args.pairs {
+        if pairs.len() == args.keys.pairs {
             break;
         }
         let (a, b) = (rng.below(n), rng.below(n));
@@ -256,11 +241,16 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
             pairs.push((a, b));
         }
     }
-    anyhow::ensure!(pairs.len() == args.pairs, "the clip has too few frames {min_gap} apart");
-    out.say(format!("{} pairs ≥ {min_gap} source frames apart, {} in-betweens each (seed {})\n", pairs.len(), args.frames, args.seed));
+    anyhow::ensure!(pairs.len() == args.keys.pairs, "the clip has too few frames {min_gap} apart");
+    out.say(format!(
+        "{} pairs ≥ {min_gap} source frames apart, {} in-betweens each (seed {})\n",
+        pairs.len(),
+        args.keys.frames,
+        args.keys.seed
+    ));
     out.say(format!("{:<26} {}", "row", COLUMNS.map(|c| format!("{:>14}", c.0)).join(" ")));
     let graph = path::model_graph(&model, path::DEFAULT_NEIGHBOURS);
-    let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
+    let last = u32::try_from(args.keys.frames + 1).context("--frames is too large")?;
     let wanted = |name: &str| args.rows.is_empty() || args.rows.iter().any(|r| r == name);
     let mut rendered: Vec<(&'static str, Vec<Scores>)> = Vec::new();
     for row in rows().iter().filter(|r| wanted(r.name)) {
@@ -274,7 +264,7 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
             let t = Instant::now();
             let plans = path::plan(&keys, &[Segment { path: row.path, ease: Ease::Linear }], Some(&graph), &opts)?;
             let planar = path::render(&model, &keys, &plans, &how)?;
-            let ms = t.elapsed().as_secs_f64() * 1e3 / args.frames as f64;
+            let ms = t.elapsed().as_secs_f64() * 1e3 / args.keys.frames as f64;
             let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
             scores.push(Scores { ms, ..reference.score(&frames, &|_| false) });
         }
@@ -288,7 +278,7 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
         .iter()
         .filter(|&&(a, b)| clip.segments[a] == clip.segments[b])
         .map(|&(a, b)| {
-            let last = args.frames + 1;
+            let last = args.keys.frames + 1;
             (0..=last).map(|k| clip.frame((a as i64 + (b as i64 - a as i64) * k as i64 / last as i64) as usize).to_vec()).collect()
         })
         .collect();
@@ -297,8 +287,8 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
         report_row(&out, "footage between keys", &scores, res, args);
     }
     if wanted("real footage") {
-        let windows = real_windows(&clip, args.frames + 2, args.pairs, args.seed);
-        anyhow::ensure!(!windows.is_empty(), "no stretch of the clip holds {} frames", args.frames + 2);
+        let windows = real_windows(&clip, args.keys.frames + 2, args.keys.pairs, args.keys.seed);
+        anyhow::ensure!(!windows.is_empty(), "no stretch of the clip holds {} frames", args.keys.frames + 2);
         let scores: Vec<Scores> = windows
             .iter()
             .map(|w| {
@@ -320,7 +310,7 @@ fn report_row(out: &Report, name: &str, scores: &[Scores], res: usize, args: &Be
         stats.iter().map(|(m, se)| format!("{:>14}", format!("{m:.3}±{se:.3}"))).collect::<Vec<_>>().join(" ")
     ));
     for ((figure, unit), (m, se)) in COLUMNS.iter().zip(&stats) {
-        let at = serde_json::json!({ "res": res, "row": name, "pairs": scores.len(), "frames": args.frames, "se": se, "seed": args.seed });
+        let at = serde_json::json!({ "res": res, "row": name, "pairs": scores.len(), "frames": args.keys.frames, "se": se, "seed": args.keys.seed });
         out.figure(figure, *m, unit, at);
     }
 }
@@ -352,7 +342,7 @@ fn paired(out: &Report, rendered: &[(&'static str, Vec<Scores>)], args: &BenchFa
                 let d: Vec<f64> = scores.iter().zip(base).map(|(r, b)| get(r) - get(b)).collect();
                 let wins = d.iter().filter(|&&x| if higher { x > 0.0 } else { x < 0.0 }).count();
                 let (m, se) = mean_se(&d);
-                let at = serde_json::json!({ "row": name, "against": BASELINE, "pairs": d.len(), "frames": args.frames, "se": se, "wins": wins, "seed": args.seed });
+                let at = serde_json::json!({ "row": name, "against": BASELINE, "pairs": d.len(), "frames": args.keys.frames, "se": se, "wins": wins, "seed": args.keys.seed });
                 out.figure(&format!("{figure} difference"), m, "per pair", at);
                 format!("{:>22}", format!("{m:+.3}±{se:.3} ({wins}/{})", d.len()))
             })

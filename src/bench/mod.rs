@@ -15,3 +15,36 @@ pub mod report;
 pub mod stats;
 pub mod step;
 pub mod synth;
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+/// The model a bench measures, and its training clip.
+#[derive(Debug, Args)]
+pub struct ModelArgs {
+    /// The model file.
+    #[arg(long, default_value = "assets/demo.chad")]
+    pub model: PathBuf,
+    /// The training clip, if it is not where the model file says.
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+}
+
+/// Random pairs of keys far apart in the clip, and the in-betweens between them.
+#[derive(Debug, Args)]
+pub struct PairArgs {
+    /// Number of random key pairs.
+    #[arg(long, default_value_t = 20)]
+    pub pairs: usize,
+    /// In-betweens per pair.
+    #[arg(long, default_value_t = 32)]
+    pub frames: usize,
+    /// Least distance between the two keys, in source frames (bench-far: at most half the
+    /// clip's span).
+    #[arg(long, default_value_t = 100)]
+    pub min_gap: u32,
+    /// Random seed for the pairs.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}

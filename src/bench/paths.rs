@@ -13,7 +13,6 @@
 //! next (DIS flow, bilinear warp) makes, without the part no motion explains (sensor noise,
 //! compression, light), which a warp in-between cannot make either.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -37,24 +36,10 @@ use super::stats::percentile;
 
 #[derive(Debug, Args)]
 pub struct BenchPathsArgs {
-    /// The model file.
-    #[arg(long, default_value = "assets/demo.chad")]
-    pub model: PathBuf,
-    /// The training clip, if it is not where the model file says.
-    #[arg(long)]
-    pub video: Option<PathBuf>,
-    /// Number of random keyframe pairs.
-    #[arg(long, default_value_t = 20)]
-    pub pairs: usize,
-    /// In-betweens per pair.
-    #[arg(long, default_value_t = 32)]
-    pub frames: usize,
-    /// Least distance between the two keys, in source frames.
-    #[arg(long, default_value_t = 100)]
-    pub min_gap: u32,
-    /// Random seed for the pairs.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub clip: super::ModelArgs,
+    #[command(flatten)]
+    pub keys: super::PairArgs,
     /// Manifold smoothing strengths to compare (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "0,1,4")]
     pub smooth: Vec<f64>,
@@ -77,10 +62,10 @@ pub struct BenchPathsArgs {
 }
 
 pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.pairs >= 1 && args.frames >= 1, "--pairs and --frames must be at least 1");
+    anyhow::ensure!(args.keys.pairs >= 1 && args.keys.frames >= 1, "--pairs and --frames must be at least 1");
     let out = Report::new("bench-paths", args.json);
-    let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    let src = keys::source_path(&args.model, &model.meta, args.video.as_deref())?;
+    let (model, _) = Model::load(&args.clip.model).with_context(|| format!("loading {}", args.clip.model.display()))?;
+    let src = keys::source_path(&args.clip.model, &model.meta, args.clip.video.as_deref())?;
     let detect_held = model.meta.held_to_kept.len() != model.meta.numbers.len();
     let clip = video::load_clip(&src, &model.meta.preprocess, detect_held, &mut |_, _| true)
         .with_context(|| format!("reading {}", src.display()))?;
@@ -103,15 +88,15 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
         "{}: {n} training frames, |Z| = {k}, {res}²; kNN graph (k = {}) built in {graph_s:.3} s; median NN code distance {median_nn:.2}; \
          p99 consecutive-frame MAD {p99:.2}, mean {mean_step:.2}: motion {motion_step:.2} (a frame warped onto the next by DIS; \
          {residual:.2} of it left unexplained)",
-        args.model.display(),
+        args.clip.model.display(),
         args.neighbours
     ));
 
-    let mut rng = SplitMix64::new(args.seed);
+    let mut rng = SplitMix64::new(args.keys.seed);
     let mut pairs = Vec::new();
-    while pairs.len() < args.pairs {
+    while pairs.len() < args.keys.pairs {
         let (a, b) = (rng.below(n), rng.below(n));
-        if clip.numbers[a].abs_diff(clip.numbers[b]) >= args.min_gap {
+        if clip.numbers[a].abs_diff(clip.numbers[b]) >= args.keys.min_gap {
             pairs.push((a, b));
         }
     }
@@ -123,11 +108,14 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
     for cost in [HopCost::Distance, HopCost::Squared] {
         kinds.extend(args.smooth.iter().map(|&s| (format!("manifold {} s={s}", cost.name()), PathKind::Manifold, opts(s, cost))));
     }
-    out.say(format!("{} pairs ≥ {} frames apart, {} in-betweens each (seed {})\n", args.pairs, args.min_gap, args.frames, args.seed));
+    out.say(format!(
+        "{} pairs ≥ {} frames apart, {} in-betweens each (seed {})\n",
+        args.keys.pairs, args.keys.min_gap, args.keys.frames, args.keys.seed
+    ));
     out.say(
         "path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   (d) first, last step   (e) ÷ motion step   time/pair",
     );
-    let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
+    let last = u32::try_from(args.keys.frames + 1).context("--frames is too large")?;
     for &method in &args.methods {
         let how = path::Render {
             method,
@@ -161,7 +149,7 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
                 let keys_sharp = 0.5 * (sharpness(&planar[0]) + sharpness(&planar[planar.len() - 1]));
                 sharp += inb.iter().map(|f| sharpness(f)).sum::<f64>() / inb.len() as f64 / keys_sharp;
             }
-            let m = args.pairs as f64;
+            let m = args.keys.pairs as f64;
             let secs = t.elapsed().as_secs_f64() / m;
             out.say(format!(
                 "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {:>10.2}, {:>4.2}   {secs:>12.2} s",
@@ -173,7 +161,7 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
                 ends.0 / m * mean_step / motion_step,
                 ends.1 / m * mean_step / motion_step,
             ));
-            let at = serde_json::json!({ "res": res, "method": method.name(), "path": name, "pairs": args.pairs, "frames": args.frames });
+            let at = serde_json::json!({ "res": res, "method": method.name(), "path": name, "pairs": args.keys.pairs, "frames": args.keys.frames });
             for (figure, value, unit) in [
                 ("code_to_data", off / m, "× median NN distance"),
                 ("max_step_mean", step_mean / m, "× p99 step"),

@@ -7,7 +7,6 @@
 //! posed frame's sharpness relative to b's, the time per solve and the time to draw the posed
 //! frame from the solved code.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -26,12 +25,8 @@ use super::report::Report;
 
 #[derive(Debug, Args)]
 pub struct BenchPoseArgs {
-    /// The model file.
-    #[arg(long, default_value = "assets/demo.chad")]
-    pub model: PathBuf,
-    /// The training clip, if it is not where the model file says.
-    #[arg(long)]
-    pub video: Option<PathBuf>,
+    #[command(flatten)]
+    pub clip: super::ModelArgs,
     /// Number of random frame pairs.
     #[arg(long, default_value_t = 20)]
     pub pairs: usize,
@@ -64,8 +59,8 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
     anyhow::ensure!((1..=pose::MAX_HANDLES).contains(&args.handles), "--handles must be 1..={}", pose::MAX_HANDLES);
     anyhow::ensure!(args.priors.iter().all(|w| *w >= 0.0 && w.is_finite()), "--priors must be 0 or more");
     let out = Report::new("bench-pose", args.json);
-    let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
-    let clip = keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?;
+    let (model, _) = Model::load(&args.clip.model).with_context(|| format!("loading {}", args.clip.model.display()))?;
+    let clip = keys::training_clip(&args.clip.model, &model, args.clip.video.as_deref()).context("reading the training frames")?;
     let res = model.meta.res();
     let train: Vec<usize> = (0..clip.len()).filter(|&i| !model.meta.is_held_out(i)).collect();
     anyhow::ensure!(train.len() >= 2, "the model has fewer than two training frames");
@@ -86,7 +81,7 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
     }
     out.say(format!(
         "{}: {} pairs of training frames ≥ {} source frames apart, {} handles each (largest consistent DIS motion), {res}², seed {}",
-        args.model.display(),
+        args.clip.model.display(),
         args.pairs,
         args.min_gap,
         args.handles,
