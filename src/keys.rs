@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use crate::model::{Model, ModelError, ModelMeta};
 use crate::pose::{self, Handle, PoseError, PoseFile, Poser, Solution, SolveParams};
-use crate::video::{self, fingerprint, Preprocess};
+use crate::video::{self, fingerprint, OnTruncated, Preprocess, VideoError};
 
 /// A keyframe: a frame of the training source, or a picture to project with the PCA.
 #[derive(Debug, Clone, PartialEq)]
@@ -183,7 +183,8 @@ pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result
             // A little past the last key, for the footage after it (held repeats take source
             // numbers without adding kept frames).
             pre.range = Some((pre.range.map_or(first, |r| r.0), max.saturating_add(FOOTAGE_MARGIN).min(last)));
-            Some((video::load_clip(&path, &pre, true, &mut |_, _| true)?, path))
+            // A file cut short still gives the keys before the cut; one past it is named below.
+            Some((video::load_clip_with(&path, &pre, true, OnTruncated::UseReadable, &mut |_, _| true)?, path))
         }
         None => None,
     };
@@ -196,6 +197,9 @@ pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result
                 Keyframe::Frame(number) => {
                     let (clip, path) = clip.as_ref().ok_or_else(|| KeyError::SourceMissing(model.meta.source.path.clone()))?;
                     let wrong = || KeyError::WrongClip { path: path.clone(), number: *number };
+                    if let Some(truncation) = clip.source.truncation.filter(|t| *number as usize >= t.readable) {
+                        return Err(VideoError::PastCut { path: path.clone(), frame: *number, truncation }.into());
+                    }
                     let i = model.meta.kept_for_number(*number).ok_or_else(wrong)?;
                     let j = clip.kept_for_number(*number).ok_or_else(wrong)?;
                     let pixels = clip.frame(j).to_vec();
@@ -261,9 +265,15 @@ pub fn load_training_clip(
     progress: &mut dyn FnMut(usize, Option<usize>) -> bool,
 ) -> Result<video::Clip, KeyError> {
     let detect_held = model.meta.held_to_kept.len() != model.meta.numbers.len();
-    let clip = video::load_clip(&path, &model.meta.preprocess, detect_held, progress)?;
+    // A model trained on the readable part of a file cut short (`--allow-truncated`) still
+    // opens on it; one that needs frames past the cut is told so.
+    let clip = video::load_clip_with(&path, &model.meta.preprocess, detect_held, OnTruncated::UseReadable, progress)?;
     if let Some(i) = (0..model.meta.hashes.len()).find(|&i| i >= clip.len() || fingerprint(clip.frame(i)) != model.meta.hashes[i]) {
-        return Err(KeyError::WrongClip { path, number: model.meta.numbers[i] });
+        let number = model.meta.numbers[i];
+        if let Some(truncation) = clip.source.truncation.filter(|_| i >= clip.len()) {
+            return Err(VideoError::PastCut { path, frame: number, truncation }.into());
+        }
+        return Err(KeyError::WrongClip { path, number });
     }
     if clip.len() != model.meta.hashes.len() {
         return Err(KeyError::WrongClip { path, number: clip.numbers.get(model.meta.hashes.len()).copied().unwrap_or(0) });

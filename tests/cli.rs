@@ -122,3 +122,60 @@ fn pose_writes_the_posed_frame_saves_a_pose_that_works_as_a_key_and_refuses_bad_
     );
     Ok(())
 }
+
+/// A copy of the MP4 fixture cut short inside its sample data: `chad info` names the cut with
+/// both counts; `chad train` refuses it, naming them and `--allow-truncated`, and trains on the
+/// readable part with the flag; `chad interpolate` with a model of the whole clip warns, takes
+/// keys before the cut, and refuses one past it as a damaged file rather than "out of range".
+#[test]
+fn a_truncated_clip_is_named_by_info_refused_by_train_unless_allowed_and_named_by_interpolate() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let whole = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/testsrc_bframes.mp4");
+    let bytes = std::fs::read(&whole)?;
+    let cut = dir.path().join("cut.mp4");
+    std::fs::write(&cut, &bytes[..bytes.len() - 150])?;
+    // The count itself is checked against the sample table in tests/video.rs.
+    let readable = chad::video::survey_source(&cut)?.truncation.expect("cut short").readable;
+    assert!((4..12).contains(&readable), "{readable}");
+    let counts = format!("truncated: {readable} of 12 frames are readable");
+    let cut_s = cut.to_str().unwrap_or_default();
+
+    let info = chad(&["info", cut_s]);
+    assert!(info.status.success());
+    let stdout = String::from_utf8_lossy(&info.stdout);
+    assert!(stdout.contains(&counts) && stdout.contains("frames      12\n"), "{stdout}");
+
+    let model = dir.path().join("cut.chad");
+    let refused = common::train_tiny(&cut, &model, 4, 4, false);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success() && err.contains(&counts) && err.contains("--allow-truncated"), "{err}");
+    assert!(!model.exists());
+    let m = model.to_str().unwrap_or_default();
+    let args = ["train", "--video", cut_s, "--out", m, "--z", "4", "--batch", "4", "--start-frames", "4", "--final-epochs", "1"];
+    let allowed = chad(&[&args[..], &["--field-res", "8", "--quiet", "--allow-truncated"]].concat());
+    assert!(allowed.status.success(), "{}", String::from_utf8_lossy(&allowed.stderr));
+    assert!(String::from_utf8_lossy(&allowed.stderr).contains(&counts), "{}", String::from_utf8_lossy(&allowed.stderr));
+    let (trained, _) = chad::model::Model::load(&model)?;
+    assert_eq!(trained.meta.held_to_kept.len(), readable, "trained on the readable frames");
+
+    // A model of the whole clip, with the clip now cut.
+    let full = dir.path().join("full.chad");
+    let full_s = full.to_str().unwrap_or_default();
+    let args = ["train", "--video", whole.to_str().unwrap_or_default(), "--out", full_s, "--z", "4", "--batch", "4"];
+    let out = chad(&[&args[..], &["--start-frames", "4", "--final-epochs", "1", "--field-res", "8", "--quiet"]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let last = (readable - 1).to_string();
+    let ok = dir.path().join("ok");
+    let out = interpolate(&full, ("0", &last, "2"), &ok, &["--video", cut_s]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("warning") && err.contains(&counts), "{err}");
+    assert_eq!(pngs(&ok).len(), 2);
+    let past = dir.path().join("past");
+    let out = interpolate(&full, ("0", "11", "2"), &past, &["--video", cut_s]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("frame 11 lies past the readable end") && err.contains("damaged") && err.contains(&counts), "{err}");
+    assert!(pngs(&past).is_empty());
+    Ok(())
+}

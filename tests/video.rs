@@ -8,8 +8,8 @@
 use std::path::{Path, PathBuf};
 
 use chad::video::{
-    crop_rect, ffmpeg_available, load_clip, open_source, open_source_with, preprocess_image, Crop, FrameSource, Preprocess, SourceKind,
-    VideoError,
+    crop_rect, ffmpeg_available, load_clip, load_clip_with, open_source, open_source_with, preprocess_image, survey_source, Crop,
+    FrameSource, NumberGap, OnTruncated, Preprocess, SourceKind, Truncation, VideoError,
 };
 use image::RgbImage;
 
@@ -305,15 +305,13 @@ fn error_variants() {
 
     let bytes = std::fs::read(fixture("testsrc_bframes.mp4")).expect("read");
     let cut = p.join("cut.mp4");
+    // Cut inside the first sample: it opens, says so, and has nothing to train on.
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("write");
-    let err = open_source(&cut)
-        .and_then(|mut s| loop {
-            if s.next_frame()?.is_none() {
-                break Ok(());
-            }
-        })
-        .expect_err("truncated mp4 must fail");
-    assert!(matches!(err, VideoError::Truncated { .. }), "{err}");
+    let src = open_source(&cut).expect("a file cut in its sample data opens");
+    assert_eq!(src.info().truncation, Some(Truncation { readable: 0, promised: Some(12) }));
+    let err = load_clip(&cut, &Preprocess::default(), true, &mut no_progress()).expect_err("nothing to read");
+    assert!(matches!(err, VideoError::CutShort { .. }), "{err}");
+    // Cut inside the movie box: nothing can be read at all.
     std::fs::write(&cut, &bytes[..200]).expect("write");
     let err = open_source(&cut).err().expect("fail");
     assert!(matches!(err, VideoError::Truncated { .. }), "{err}");
@@ -352,7 +350,7 @@ fn demo_matches_ffmpeg() {
     let held = load_clip(&demo, &pre, true, &mut no_progress()).expect("mp4");
     println!("held-frame detection keeps {} of {}", held.len(), ours.len());
     let ff = FfmpegSource::open(&demo, "ffmpeg", ".mp4").expect("ffmpeg");
-    let theirs = load_clip_from(Box::new(ff), &pre, None, &mut no_progress()).expect("ffmpeg");
+    let theirs = load_clip_from(Box::new(ff), &pre, None, chad::video::OnTruncated::Refuse, &mut no_progress()).expect("ffmpeg");
     assert_eq!(ours.len(), 1337);
     assert_eq!(theirs.len(), ours.len());
     let (mut checked, mut worst) = (0, 0f32);
@@ -375,7 +373,8 @@ fn a_cut_short_mp4_is_reported_as_truncated_after_ffmpeg_was_tried() {
     let dir = tempfile::tempdir().unwrap();
     let bytes = std::fs::read(fixture("testsrc_bframes.mp4")).unwrap();
     let cut = dir.path().join("cut.mp4");
-    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    // Inside the movie box (bytes 32..978): the sample tables are gone.
+    std::fs::write(&cut, &bytes[..500]).unwrap();
     // Without ffmpeg: truncated, from the container itself.
     let err = chad::video::open_source_with(&cut, "/nonexistent/ffmpeg").err().expect("a cut file must not open");
     assert!(matches!(err, chad::video::VideoError::Truncated { ffmpeg_tried: false, .. }), "{err}");
@@ -392,4 +391,196 @@ fn a_cut_short_mp4_is_reported_as_truncated_after_ffmpeg_was_tried() {
             Some(other) => panic!("expected Truncated after ffmpeg, got {other}"),
         }
     }
+}
+
+/// The MP4 boxes at `bytes[start..end]`: `(kind, payload start, end)`.
+fn mp4_boxes(bytes: &[u8], start: usize, end: usize) -> Vec<([u8; 4], usize, usize)> {
+    let mut out = Vec::new();
+    let mut pos = start;
+    while pos + 8 <= end {
+        let size = u32::from_be_bytes(bytes[pos..pos + 4].try_into().expect("4 bytes")) as usize;
+        out.push((bytes[pos + 4..pos + 8].try_into().expect("4 bytes"), pos + 8, pos + size));
+        pos += size;
+    }
+    out
+}
+
+/// The payload of the box at the end of `path` (`moov` / `trak` / …), first match.
+fn mp4_box<'a>(bytes: &'a [u8], path: &[&[u8; 4]]) -> &'a [u8] {
+    let (mut start, mut end) = (0, bytes.len());
+    for kind in path {
+        let &(_, s, e) = mp4_boxes(bytes, start, end).iter().find(|(k, ..)| &k == kind).expect("box");
+        (start, end) = (s, e);
+    }
+    &bytes[start..end]
+}
+
+fn be32(b: &[u8], at: usize) -> u32 {
+    u32::from_be_bytes(b[at..at + 4].try_into().expect("4 bytes"))
+}
+
+/// The fixture's sample table read by hand, apart from the reader under test: where each
+/// sample's bytes end (decode order), and each sample's place in presentation order.
+fn sample_table(bytes: &[u8]) -> (Vec<usize>, Vec<usize>) {
+    let stbl = |k: &[u8; 4]| mp4_box(bytes, &[b"moov", b"trak", b"mdia", b"minf", b"stbl", k]);
+    let (stsz, stco, stsc, stts, ctts) = (stbl(b"stsz"), stbl(b"stco"), stbl(b"stsc"), stbl(b"stts"), stbl(b"ctts"));
+    let n = be32(stsz, 8) as usize;
+    assert_eq!(be32(stsz, 4), 0, "the fixture lists every sample's size");
+    let sizes: Vec<usize> = (0..n).map(|i| be32(stsz, 12 + 4 * i) as usize).collect();
+    let chunks: Vec<usize> = (0..be32(stco, 4) as usize).map(|i| be32(stco, 8 + 4 * i) as usize).collect();
+    let runs: Vec<(usize, usize)> = (0..be32(stsc, 4) as usize).map(|i| (be32(stsc, 8 + 12 * i) as usize, be32(stsc, 12 + 12 * i) as usize)).collect();
+    let mut ends = Vec::new();
+    for (r, &(first_chunk, per_chunk)) in runs.iter().enumerate() {
+        let last_chunk = runs.get(r + 1).map_or(chunks.len(), |next| next.0 - 1);
+        for chunk in first_chunk..=last_chunk {
+            let mut at = chunks[chunk - 1];
+            for _ in 0..per_chunk {
+                at += sizes[ends.len()];
+                ends.push(at);
+            }
+        }
+    }
+    let expand = |table: &[u8]| -> Vec<i64> {
+        (0..be32(table, 4) as usize)
+            .flat_map(|i| std::iter::repeat_n(i64::from(be32(table, 12 + 8 * i) as i32), be32(table, 8 + 8 * i) as usize))
+            .collect()
+    };
+    let (deltas, offsets) = (expand(stts), expand(ctts));
+    let shown: Vec<i64> = (0..n).map(|i| deltas[..i].iter().sum::<i64>() + offsets[i]).collect();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| shown[i]);
+    let mut rank = vec![0; n];
+    for (r, &i) in order.iter().enumerate() {
+        rank[i] = r;
+    }
+    (ends, rank)
+}
+
+/// A cut copy of the B-frame fixture, at every sample boundary and one byte before it: the
+/// source says how many frames are readable (those shown before the first frame whose sample
+/// runs past the cut, by the table read above), decodes exactly those, the same pixels as the
+/// whole file's, and the clip loader refuses it or uses that part as asked.
+#[test]
+fn an_mp4_cut_in_its_sample_data_reports_the_readable_frames() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bytes = std::fs::read(fixture("testsrc_bframes.mp4")).expect("read");
+    let (ends, rank) = sample_table(&bytes);
+    assert_eq!(ends.len(), 12);
+    assert_eq!(*ends.last().expect("samples"), bytes.len(), "the fixture's last sample ends the file");
+    assert!(rank.iter().enumerate().any(|(i, &r)| i != r), "the fixture reorders frames (B-frames)");
+    let whole = all_frames(open_source(&fixture("testsrc_bframes.mp4")).expect("open").as_mut());
+    let mut seen = std::collections::BTreeSet::new();
+    for cut_at in ends.iter().flat_map(|&e| [e - 1, e]) {
+        let in_file = ends.iter().take_while(|&&e| e <= cut_at).count();
+        let readable = rank[in_file..].iter().copied().min().unwrap_or(12);
+        seen.insert(readable);
+        let cut = dir.path().join("cut.mp4");
+        std::fs::write(&cut, &bytes[..cut_at]).expect("write");
+        let mut src = open_source_with(&cut, "/nonexistent/ffmpeg").expect("a file cut in its sample data opens");
+        let want = (readable < 12).then_some(Truncation { readable, promised: Some(12) });
+        assert_eq!(src.info().truncation, want, "cut at byte {cut_at}");
+        assert_eq!(src.info().frame_count, Some(12));
+        let frames = all_frames(src.as_mut());
+        assert_eq!(frames.len(), readable, "cut at byte {cut_at}");
+        for ((n, img), (m, full)) in frames.iter().zip(&whole) {
+            assert_eq!(n, m);
+            assert!(img == full, "cut at byte {cut_at}: frame {n} differs from the whole file's");
+        }
+        if readable == 12 {
+            continue;
+        }
+        let err = load_clip(&cut, &Preprocess::default(), false, &mut no_progress()).expect_err("refused");
+        assert!(matches!(err, VideoError::CutShort { truncation, .. } if truncation.readable == readable), "{err}");
+        assert!(err.to_string().contains(&format!("truncated: {readable} of 12 frames are readable")), "{err}");
+        let part = load_clip_with(&cut, &Preprocess::default(), false, OnTruncated::UseReadable, &mut no_progress());
+        match part {
+            Ok(clip) => assert_eq!((clip.len(), clip.source.truncation), (readable, want)),
+            Err(e) => assert!(readable == 0 && matches!(e, VideoError::CutShort { .. }), "{e}"),
+        }
+        if readable == 0 {
+            continue;
+        }
+        // A range past the cut is named as such, not as outside the clip.
+        let past = Preprocess { range: Some((readable as u32, 11)), ..Preprocess::default() };
+        let err = load_clip_with(&cut, &past, false, OnTruncated::UseReadable, &mut no_progress()).expect_err("past the cut");
+        let msg = err.to_string();
+        assert!(msg.contains("past the readable end") && msg.contains(&format!("{readable} of 12")), "{msg}");
+    }
+    assert!(seen.len() >= 5, "the cuts give several readable counts: {seen:?}");
+}
+
+/// The GIF fixture's frames read by hand: where each frame's data (its extensions, descriptor,
+/// palette and image blocks) starts and ends.
+fn gif_frames(bytes: &[u8]) -> Vec<(usize, usize)> {
+    let table = |flags: u8| if flags & 0x80 != 0 { 3 << ((flags & 7) + 1) } else { 0 };
+    let mut pos = 13 + table(bytes[10]);
+    let skip_blocks = |mut p: usize| {
+        while bytes[p] != 0 {
+            p += 1 + bytes[p] as usize;
+        }
+        p + 1
+    };
+    let (mut frames, mut start) = (Vec::new(), pos);
+    loop {
+        match bytes[pos] {
+            0x21 => pos = skip_blocks(pos + 2),
+            0x2c => {
+                pos = skip_blocks(pos + 10 + table(bytes[pos + 9]) + 1);
+                frames.push((start, pos));
+                start = pos;
+            }
+            0x3b => return frames,
+            b => panic!("unexpected GIF block {b:#x} at {pos}"),
+        }
+    }
+}
+
+/// A GIF cut inside each of its frames: the frames before the cut are handed out and the
+/// source says it was cut short, with the count; the clip loader refuses it or uses them.
+#[test]
+fn a_gif_cut_short_reports_the_frames_before_the_cut() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bytes = std::fs::read(fixture("testsrc.gif")).expect("read");
+    let spans = gif_frames(&bytes);
+    let whole = all_frames(open_source(&fixture("testsrc.gif")).expect("open").as_mut());
+    assert_eq!(whole.len(), spans.len());
+    assert!(spans.len() >= 3);
+    let info = survey_source(&fixture("testsrc.gif")).expect("survey");
+    assert_eq!((info.frame_count, info.truncation), (Some(spans.len()), None));
+    for (k, &(start, end)) in spans.iter().enumerate().skip(1) {
+        // The cut is half way through frame k's data: frames 0..k are whole.
+        let cut = dir.path().join("cut.gif");
+        std::fs::write(&cut, &bytes[..(start + end) / 2]).expect("write");
+        let mut src = open_source(&cut).expect("opens: the first frame is whole");
+        let frames = all_frames(src.as_mut());
+        assert_eq!(frames.len(), k, "cut inside frame {k}");
+        assert!(frames.iter().zip(&whole).all(|(a, b)| a == b));
+        let want = Some(Truncation { readable: k, promised: None });
+        assert_eq!(src.info().truncation, want);
+        assert_eq!(survey_source(&cut).expect("survey").truncation, want);
+        let err = load_clip(&cut, &Preprocess::default(), false, &mut no_progress()).expect_err("refused");
+        assert!(matches!(err, VideoError::CutShort { truncation, .. } if truncation.readable == k), "{err}");
+        assert!(err.to_string().contains(&format!("only the first {k} frames are readable")), "{err}");
+        let clip = load_clip_with(&cut, &Preprocess::default(), false, OnTruncated::UseReadable, &mut no_progress()).expect("part");
+        assert_eq!((clip.len(), clip.source.truncation), (k, want));
+    }
+    // Cut inside the first frame: nothing to read, and said so.
+    let cut = dir.path().join("first.gif");
+    std::fs::write(&cut, &bytes[..(spans[0].0 + spans[0].1) / 2]).expect("write");
+    let err = open_source(&cut).err().expect("no frame");
+    assert!(matches!(err, VideoError::CutShort { truncation: Truncation { readable: 0, .. }, .. }), "{err}");
+}
+
+/// A folder whose numbering jumps names each jump, padded as in the file names.
+#[test]
+fn a_folder_with_numbering_gaps_says_where_they_are() {
+    let frames: Vec<_> = [40, 41, 50, 51, 52, 60].iter().map(|&n| (n, solid(n as u8))).collect();
+    let dir = write_folder(&frames);
+    let info = survey_source(dir.path()).expect("survey");
+    let gap = |after, next| NumberGap { after, next, digits: 4 };
+    assert_eq!(info.gaps, vec![gap(41, 50), gap(52, 60)]);
+    assert_eq!(info.gaps[0].to_string(), "after 0041 (next 0050)");
+    assert_eq!(info.truncation, None);
+    let whole = write_folder(&[(1, solid(1)), (2, solid(2))]);
+    assert!(survey_source(whole.path()).expect("survey").gaps.is_empty());
 }

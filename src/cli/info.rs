@@ -62,13 +62,30 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let source = video::open_source(path).with_context(|| format!("opening {}", path.display()))?;
-    let i = source.info();
+    let i = video::survey_source(path).with_context(|| format!("opening {}", path.display()))?;
     println!("clip {} ({:?})", i.path.display(), i.kind);
     println!("  size        {}×{}", i.width, i.height);
     println!("  frames      {}", i.frame_count.map_or("unknown".into(), |n| n.to_string()));
     println!("  fps         {}", i.fps.map_or("unknown".into(), |f| format!("{f:.3}")));
+    if let Some(t) = i.truncation {
+        println!("  {t}");
+        println!("              the file was cut short: copy it again from its source (or train on the readable part with --allow-truncated)");
+    }
+    if let Some(gaps) = gaps_line(&i.gaps) {
+        println!("  {gaps}");
+    }
     Ok(())
+}
+
+/// Where a folder's numbering jumps, the first few of them.
+fn gaps_line(gaps: &[video::NumberGap]) -> Option<String> {
+    const SHOWN: usize = 8;
+    if gaps.is_empty() {
+        return None;
+    }
+    let listed: Vec<String> = gaps.iter().take(SHOWN).map(ToString::to_string).collect();
+    let more = if gaps.len() > SHOWN { format!(", and {} more", gaps.len() - SHOWN) } else { String::new() };
+    Some(format!("numbering gaps: {}{more} (each starts a new segment: training windows do not cross it)", listed.join(", ")))
 }
 
 /// A safetensors file starts with an 8-byte header length followed by `{`.

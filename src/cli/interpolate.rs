@@ -190,6 +190,7 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     path::check_times(&spec.iter().map(|k| k.time).collect::<Vec<_>>())?;
     let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
     let wanted: Vec<Keyframe> = spec.iter().map(|k| k.key.clone()).collect();
+    warn_if_truncated(args, &model, &wanted);
     let resolved = keys::resolve(&model, &wanted, || keys::source_path(&args.model, &model.meta, args.video.as_deref()))
         .context("resolving keyframes")?;
     let timed: Vec<TimedKey> = resolved
@@ -226,6 +227,20 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         .with_context(|| format!("writing frames to {}", args.out.display()))?;
     println!("wrote {} frames to {}", written.len(), args.out.display());
     Ok(())
+}
+
+/// Says so when the training clip the keys are read from was cut short (a key past the cut is
+/// then refused by `keys::resolve`, with the same counts).
+fn warn_if_truncated(args: &InterpolateArgs, model: &Model, wanted: &[Keyframe]) {
+    let from_clip = args.method == Method::Detail || wanted.iter().any(|k| !matches!(k, Keyframe::Image(_)));
+    let Some(path) = from_clip.then(|| keys::source_path(&args.model, &model.meta, args.video.as_deref()).ok()).flatten() else {
+        return;
+    };
+    // An unreadable source is reported where it is read.
+    if let Some(t) = chad::video::survey_source(&path).ok().and_then(|info| info.truncation) {
+        let usable = if t.readable > 0 { format!("only frames 0..={} can be keys", t.readable - 1) } else { "no frame can be a key".into() };
+        eprintln!("warning: {}: {t}; the file is damaged (cut short): {usable}", path.display());
+    }
 }
 
 /// The keys with times, and whether to leave the two keys out of the output (the

@@ -12,7 +12,7 @@ use chad::model::gan::train::GanConfig;
 use chad::model::holdout::Holdout;
 use chad::model::pipeline::{stored_source_path, train_model, Phase};
 use chad::model::train::TrainConfig;
-use chad::video::{self, Crop, Preprocess};
+use chad::video::{self, Crop, OnTruncated, Preprocess, VideoError};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -40,6 +40,10 @@ pub struct TrainArgs {
     /// Keep repeated (held) frames instead of dropping them.
     #[arg(long)]
     pub keep_held: bool,
+    /// Train on the readable part of a file cut short (a copy or download that stopped early)
+    /// instead of refusing it.
+    #[arg(long)]
+    pub allow_truncated: bool,
     /// Size of the code |Z| (clamped to the number of frames − 1).
     #[arg(long, default_value_t = TrainConfig::default().z_dim)]
     pub z: usize,
@@ -234,14 +238,25 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
     bar.set_style(ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {per_sec} ETA {eta}")?.progress_chars("=> "));
     bar.set_message("decoding");
-    let clip = video::load_clip(&args.video, &pre, !args.keep_held, &mut |done, total| {
+    let on_truncated = if args.allow_truncated { OnTruncated::UseReadable } else { OnTruncated::Refuse };
+    let clip = video::load_clip_with(&args.video, &pre, !args.keep_held, on_truncated, &mut |done, total| {
         if let Some(t) = total {
             bar.set_length(t as u64);
         }
         bar.set_position(done as u64);
         true
     })
+    .map_err(|e| match e {
+        VideoError::CutShort { truncation, .. } if truncation.readable > 0 => {
+            anyhow::anyhow!("{e}; or pass --allow-truncated to train on the {} readable frames", truncation.readable)
+        }
+        e => e.into(),
+    })
     .with_context(|| format!("reading {}", args.video.display()))?;
+    if let Some(t) = clip.source.truncation {
+        // A warning, so shown with --quiet too.
+        bar.suspend(|| eprintln!("warning: {}: {t}; training on the readable part (--allow-truncated)", args.video.display()));
+    }
     bar.println(format!(
         "{}: {} frames read, {} distinct after dropping held frames, {} segment(s)",
         args.video.display(),

@@ -178,6 +178,7 @@ impl EditorApp {
                 height: 0,
                 fps: None,
                 frames: None,
+                truncation: None,
                 box_crop: false,
                 x: 0,
                 y: 0,

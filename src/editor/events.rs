@@ -105,13 +105,14 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             ui.finish(Task::Export);
             ui.error(format!("export failed: {e}"), None);
         }
-        Event::Probed { path, first, width, height, frames, fps } => {
+        Event::Probed { path, first, width, height, frames, fps, truncation } => {
             if let super::state::Dialog::NewModel(nm) = &mut ui.dialog {
                 if nm.video == path {
                     nm.first = Some(first);
                     nm.width = width;
                     nm.height = height;
                     nm.frames = frames;
+                    nm.truncation = truncation;
                     nm.fps = fps;
                     nm.size = width.min(height);
                     nm.x = (width - nm.size) / 2;

@@ -107,6 +107,8 @@ pub struct NewModel {
     pub height: u32,
     pub fps: Option<f64>,
     pub frames: Option<usize>,
+    /// Set when the video was cut short: training it would be refused.
+    pub truncation: Option<crate::video::Truncation>,
     pub box_crop: bool,
     pub x: u32,
     pub y: u32,

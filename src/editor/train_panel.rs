@@ -61,6 +61,12 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
             nm.frames.map_or(String::new(), |n| format!(", {n} frames")),
             nm.fps.map_or(String::new(), |f| format!(", {f:.1} fps"))
         ));
+        if let Some(t) = nm.truncation {
+            ui.colored_label(
+                ui.visuals().warn_fg_color,
+                format!("{t}: the file was cut short, and training will refuse it; copy it again from its source"),
+            );
+        }
         // The preview with the crop square drawn over it.
         let tex = match &app.ui.probe_texture {
             Some((p, t)) if *p == nm.video => t.clone(),

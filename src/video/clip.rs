@@ -52,7 +52,7 @@ impl Clip {
             numbers: (0..n as u32).collect(),
             segments: vec![0; n],
             held_to_kept: (0..n).map(|i| (i as u32, i)).collect(),
-            source: SourceInfo { path: name.into(), kind: SourceKind::Folder, width: res, height: res, frame_count: Some(n), fps: None },
+            source: SourceInfo::whole(name.into(), SourceKind::Folder, (res, res), Some(n), None),
             preprocess: Preprocess { res, ..Preprocess::default() },
         }
     }
@@ -130,18 +130,58 @@ pub fn fnv1a_continue(h: u64, bytes: &[u8]) -> u64 {
     bytes.iter().fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
-/// Decode, preprocess and drop held frames. `progress(done, total_or_none)` is
-/// called after every source frame; returning false cancels
-/// (-> [`VideoError::Cancelled`]).
+/// What [`load_clip_with`] does with a file cut short ([`SourceInfo::truncation`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OnTruncated {
+    /// Refuse it with [`VideoError::CutShort`]: a clip that is not all there is not the clip
+    /// the artist meant to give.
+    #[default]
+    Refuse,
+    /// Use the frames before the cut. A frame range that reaches past the cut is shortened to
+    /// them (callers check the frames they need); one that starts past it is
+    /// [`VideoError::PastCut`].
+    UseReadable,
+}
+
+/// Decode, preprocess and drop held frames; a file cut short is refused
+/// ([`OnTruncated::Refuse`]). `progress(done, total_or_none)` is called after every source
+/// frame; returning false cancels (-> [`VideoError::Cancelled`]).
 pub fn load_clip(
     path: &Path,
     pre: &Preprocess,
     detect_held: bool,
     progress: &mut dyn FnMut(usize, Option<usize>) -> bool,
 ) -> Result<Clip, VideoError> {
+    load_clip_with(path, pre, detect_held, OnTruncated::Refuse, progress)
+}
+
+/// [`load_clip`] with a choice of what to do with a file cut short.
+pub fn load_clip_with(
+    path: &Path,
+    pre: &Preprocess,
+    detect_held: bool,
+    on_truncated: OnTruncated,
+    progress: &mut dyn FnMut(usize, Option<usize>) -> bool,
+) -> Result<Clip, VideoError> {
     pre.validate()?;
     let src = open_source(path)?;
-    load_clip_from(src, pre, detect_held.then_some(HELD_THRESHOLD), progress)
+    load_clip_from(src, pre, detect_held.then_some(HELD_THRESHOLD), on_truncated, progress)
+}
+
+/// The verdict on a source cut short, before decoding (`truncation` known on opening) or after
+/// (known once the decoder reached the cut).
+fn check_truncation(info: &SourceInfo, on_truncated: OnTruncated, range: Option<(u32, u32)>) -> Result<(), VideoError> {
+    let Some(truncation) = info.truncation else {
+        return Ok(());
+    };
+    let path = info.path.clone();
+    if on_truncated == OnTruncated::Refuse || truncation.readable == 0 {
+        return Err(VideoError::CutShort { path, truncation });
+    }
+    match range {
+        Some((first, _)) if first as usize >= truncation.readable => Err(VideoError::PastCut { path, frame: first, truncation }),
+        _ => Ok(()),
+    }
 }
 
 /// [`load_clip`] on an already opened source, with an explicit held-frame
@@ -150,6 +190,7 @@ pub fn load_clip_from(
     mut src: Box<dyn FrameSource>,
     pre: &Preprocess,
     held_threshold: Option<f32>,
+    on_truncated: OnTruncated,
     progress: &mut dyn FnMut(usize, Option<usize>) -> bool,
 ) -> Result<Clip, VideoError> {
     pre.validate()?;
@@ -162,7 +203,8 @@ pub fn load_clip_from(
             return Err(out_of_bounds(a, b, 0, max));
         }
     }
-    let total = info.frame_count;
+    check_truncation(&info, on_truncated, pre.range)?;
+    let total = info.truncation.map(|t| t.readable).or(info.frame_count);
     let (lo, hi) = pre.range.unwrap_or((0, u32::MAX));
     let stride = pre.stride.max(1);
     let mut clip = Clip {
@@ -224,8 +266,15 @@ pub fn load_clip_from(
         clip.segments.push(segment);
         clip.held_to_kept.push((n, clip.numbers.len() - 1));
     }
+    // A GIF learns of its cut only on reaching it.
+    if src.info().truncation != info.truncation {
+        clip.source = src.info().clone();
+        check_truncation(&clip.source, on_truncated, pre.range)?;
+    }
     if let Some((a, b)) = pre.range {
-        if done == 0 || a < seen_min || b > seen_max {
+        // A range that runs on past a cut ends at the cut (check_truncation let it through).
+        let cut_short = clip.source.truncation.is_some() && done > 0 && a <= seen_max;
+        if done == 0 || a < seen_min || (b > seen_max && !cut_short) {
             return Err(out_of_bounds(a, b, seen_min.min(seen_max), seen_max));
         }
     }

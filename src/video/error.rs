@@ -61,6 +61,27 @@ pub enum VideoError {
         /// Whether ffmpeg was tried too.
         ffmpeg_tried: bool,
     },
+    /// The file was cut short, and the whole clip was asked for.
+    #[error("{}: {truncation}: the copy or download stopped early; copy it again from its source", path.display())]
+    CutShort {
+        /// The file.
+        path: PathBuf,
+        /// How much of it is there.
+        truncation: super::Truncation,
+    },
+    /// A frame past the readable end of a file cut short was asked for.
+    #[error(
+        "{}: frame {frame} lies past the readable end: the file is damaged ({truncation}); copy it again from its source",
+        path.display()
+    )]
+    PastCut {
+        /// The file.
+        path: PathBuf,
+        /// The first frame asked for that is not there.
+        frame: u32,
+        /// How much of the file is there.
+        truncation: super::Truncation,
+    },
     /// The file extension / content is not a format this module reads.
     #[error(
         "{}: unsupported format '{ext}'; use a folder of numbered PNG/JPEG frames, \

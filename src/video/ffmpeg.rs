@@ -66,7 +66,7 @@ impl FfmpegSource {
         };
         let (fps, frame_count) = probe(program, path);
         let mut src = Self {
-            info: SourceInfo { path: path.to_path_buf(), kind: SourceKind::Ffmpeg, width: 0, height: 0, frame_count, fps },
+            info: SourceInfo::whole(path.to_path_buf(), SourceKind::Ffmpeg, (0, 0), frame_count, fps),
             child,
             stdout,
             stderr,

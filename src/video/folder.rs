@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use super::error::VideoError;
-use super::source::{FrameSource, SourceFrame, SourceInfo, SourceKind};
+use super::source::{FrameSource, NumberGap, SourceFrame, SourceInfo, SourceKind};
 
 /// Frames read one by one from numbered image files.
 pub struct FolderSource {
@@ -60,8 +60,12 @@ impl FolderSource {
         }
         let (first_num, first_path) = &files[0];
         let (width, height) = image::image_dimensions(first_path).map_err(|e| VideoError::corrupt(first_path, Some(*first_num), e))?;
-        let info =
-            SourceInfo { path: dir.to_path_buf(), kind: SourceKind::Folder, width, height, frame_count: Some(files.len()), fps: None };
+        let mut info = SourceInfo::whole(dir.to_path_buf(), SourceKind::Folder, (width, height), Some(files.len()), None);
+        info.gaps = files
+            .windows(2)
+            .filter(|w| w[1].0 != w[0].0.wrapping_add(1))
+            .map(|w| NumberGap { after: w[0].0, next: w[1].0, digits: digits_in_name(&w[0].1) })
+            .collect();
         Ok(Self { info, files, next: 0 })
     }
 
@@ -71,7 +75,7 @@ impl FolderSource {
         let number = stem.as_deref().and_then(number_in_name).unwrap_or(0);
         let (width, height) = image::image_dimensions(path).map_err(|e| VideoError::corrupt(path, Some(number), e))?;
         Ok(Self {
-            info: SourceInfo { path: path.to_path_buf(), kind: SourceKind::Folder, width, height, frame_count: Some(1), fps: None },
+            info: SourceInfo::whole(path.to_path_buf(), SourceKind::Folder, (width, height), Some(1), None),
             files: vec![(number, path.to_path_buf())],
             next: 0,
         })
@@ -81,6 +85,12 @@ impl FolderSource {
     pub fn numbers(&self) -> Vec<u32> {
         self.files.iter().map(|(n, _)| *n).collect()
     }
+}
+
+/// How many digits the frame number takes in the file name (its zero padding).
+fn digits_in_name(p: &Path) -> usize {
+    let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    stem.bytes().rev().skip_while(|b| !b.is_ascii_digit()).take_while(u8::is_ascii_digit).count()
 }
 
 fn file_name(p: &Path) -> String {
@@ -117,7 +127,14 @@ impl FrameSource for FolderSource {
 
 #[cfg(test)]
 mod tests {
-    use super::number_in_name;
+    use super::{digits_in_name, number_in_name};
+
+    #[test]
+    fn digits_of_the_number_in_a_name() {
+        assert_eq!(digits_in_name(std::path::Path::new("dir/frame_0041.png")), 4);
+        assert_eq!(digits_in_name(std::path::Path::new("take2_frame7.jpg")), 1);
+        assert_eq!(digits_in_name(std::path::Path::new("00120.png")), 5);
+    }
 
     #[test]
     fn numbers_from_names() {

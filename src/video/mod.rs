@@ -16,7 +16,7 @@ mod mp4_h264;
 mod preprocess;
 mod source;
 
-pub use clip::{fingerprint, fnv1a_continue, kept_for_number, load_clip, load_clip_from, Clip, FNV1A_BASIS};
+pub use clip::{fingerprint, fnv1a_continue, kept_for_number, load_clip, load_clip_from, load_clip_with, Clip, OnTruncated, FNV1A_BASIS};
 pub use error::VideoError;
 pub use ffmpeg::{ffmpeg_available, ffmpeg_program, FfmpegSource};
 pub use folder::{number_in_name, FolderSource};
@@ -24,4 +24,4 @@ pub use gif::GifSource;
 pub use held::{is_held, mean_abs_diff, HELD_THRESHOLD};
 pub use mp4_h264::Mp4Source;
 pub use preprocess::{axis_weights, crop_rect, preprocess_image, Crop, Preprocess, SUPPORTED_RES};
-pub use source::{open_source, open_source_with, FrameSource, SourceFrame, SourceInfo, SourceKind};
+pub use source::{open_source, open_source_with, survey_source, FrameSource, NumberGap, SourceFrame, SourceInfo, SourceKind, Truncation};

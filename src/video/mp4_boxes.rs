@@ -4,6 +4,10 @@
 //! descends into is walked by its size fields alone (headers only, no sample data is read), and
 //! a box that is smaller than its header or runs past its parent is refused: past the end of
 //! the file as [`VideoError::Truncated`], inside it as [`VideoError::Corrupt`].
+//!
+//! One cut is let through: a file that ends inside a top-level box holding no boxes the parser
+//! reads (`mdat`, the sample data, is the usual last box). Its start is returned, so that the
+//! parser stops before it and the sample table says which frames lie wholly before the cut.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
@@ -29,19 +33,20 @@ fn children_offset(kind: &[u8; 4]) -> Option<u64> {
 /// Nesting deeper than this is not an MP4 the parser would read anyway.
 const MAX_DEPTH: usize = 16;
 
-/// Walks the box tree of the file at `path`.
+/// Walks the box tree of the file at `path`. Returns where the top-level box that the end of
+/// the file cuts starts, when it is one of sample data (`None` for a whole file).
 ///
 /// # Errors
-/// [`VideoError::Truncated`] for a top-level box that runs past the end of the file,
-/// [`VideoError::Corrupt`] for a box smaller than its header, one that runs past its parent,
-/// or nesting deeper than [`MAX_DEPTH`].
-pub fn check_box_tree(path: &Path) -> Result<(), VideoError> {
+/// [`VideoError::Truncated`] for a top-level box of boxes (`moov`, `moof`, …) that runs past the
+/// end of the file, [`VideoError::Corrupt`] for a box smaller than its header, one that runs
+/// past its parent, or nesting deeper than [`MAX_DEPTH`].
+pub fn check_box_tree(path: &Path) -> Result<Option<u64>, VideoError> {
     let mut f = File::open(path).map_err(|e| VideoError::io(path, e))?;
     let size = f.metadata().map_err(|e| VideoError::io(path, e))?.len();
     walk(&mut f, path, 0, size, 0, true)
 }
 
-fn walk(f: &mut File, path: &Path, start: u64, end: u64, depth: usize, top: bool) -> Result<(), VideoError> {
+fn walk(f: &mut File, path: &Path, start: u64, end: u64, depth: usize, top: bool) -> Result<Option<u64>, VideoError> {
     if depth > MAX_DEPTH {
         return Err(VideoError::corrupt(path, None, "MP4 boxes nested too deep"));
     }
@@ -73,11 +78,13 @@ fn walk(f: &mut File, path: &Path, start: u64, end: u64, depth: usize, top: bool
             ));
         }
         if pos + size > end {
-            return Err(if top {
-                VideoError::Truncated { path: path.to_path_buf(), ffmpeg_tried: false }
-            } else {
-                VideoError::corrupt(path, None, format!("MP4 box `{name}` at byte {pos} runs past the box that holds it"))
-            });
+            return match (top, children_offset(&kind)) {
+                (true, None) => Ok(Some(pos)),
+                (true, Some(_)) => Err(VideoError::Truncated { path: path.to_path_buf(), ffmpeg_tried: false }),
+                (false, _) => {
+                    Err(VideoError::corrupt(path, None, format!("MP4 box `{name}` at byte {pos} runs past the box that holds it")))
+                }
+            };
         }
         if let Some(offset) = children_offset(&kind) {
             let inner = pos + header + offset;
@@ -87,7 +94,7 @@ fn walk(f: &mut File, path: &Path, start: u64, end: u64, depth: usize, top: bool
         }
         pos += size;
     }
-    Ok(())
+    Ok(None)
 }
 
 #[cfg(test)]
@@ -101,7 +108,7 @@ mod tests {
         b
     }
 
-    fn check(bytes: &[u8]) -> Result<(), VideoError> {
+    fn check(bytes: &[u8]) -> Result<Option<u64>, VideoError> {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("a.mp4");
         std::fs::write(&p, bytes).unwrap();
@@ -113,7 +120,7 @@ mod tests {
         let mdia = boxed(b"mdia", &boxed(b"mdhd", &[0; 24]));
         let moov = boxed(b"moov", &boxed(b"trak", &mdia));
         let file = [boxed(b"ftyp", b"isom\0\0\0\0"), moov, boxed(b"mdat", &[7; 40])].concat();
-        assert!(check(&file).is_ok());
+        assert_eq!(check(&file).ok(), Some(None));
         // A child of size 1… 7 (the parser's endless loop).
         let mut tiny = file.clone();
         let at = tiny.windows(4).position(|w| w == b"mdhd").unwrap() - 4;
@@ -127,7 +134,10 @@ mod tests {
         let mut long = file.clone();
         long[at..at + 4].copy_from_slice(&500u32.to_be_bytes());
         assert!(matches!(check(&long), Err(VideoError::Corrupt { .. })));
-        // The file cut inside its last box.
-        assert!(matches!(check(&file[..file.len() - 10]), Err(VideoError::Truncated { .. })));
+        // The file cut inside its last box, the sample data: let through, with where it starts.
+        let mdat_at = file.windows(4).position(|w| w == b"mdat").unwrap() - 4;
+        assert_eq!(check(&file[..file.len() - 10]).ok(), Some(Some(mdat_at as u64)));
+        // Cut inside the movie box: nothing to read.
+        assert!(matches!(check(&file[..mdat_at - 10]), Err(VideoError::Truncated { .. })));
     }
 }

@@ -14,6 +14,11 @@
 //! off: it would pull a P picture out of the buffer before the B pictures that
 //! precede it. The sample tables are still read for each sample's display
 //! index, so a decode error names the frame the user would see.
+//!
+//! A file cut short inside its sample data (`mdat`) still opens: the sample tables say where
+//! each sample's bytes lie, and a sample that ends past the end of the file is gone. The frames
+//! shown before the first such sample (in presentation order) are handed out, and
+//! [`SourceInfo::truncation`] says how many of how many; no decoding is needed to know.
 
 use std::collections::VecDeque;
 use std::fs::File;
@@ -26,7 +31,7 @@ use openh264::formats::YUVSource;
 use openh264::OpenH264API;
 
 use super::error::VideoError;
-use super::source::{FrameSource, SourceFrame, SourceInfo, SourceKind};
+use super::source::{FrameSource, SourceFrame, SourceInfo, SourceKind, Truncation};
 
 /// Why an MP4 could not be opened in-process.
 pub(crate) enum OpenError {
@@ -49,6 +54,10 @@ pub struct Mp4Source {
     reader: Mp4Reader<BufReader<File>>,
     track_id: u32,
     sample_count: u32,
+    /// Samples wholly inside the file, in decode order (all of them unless it was cut short).
+    readable_samples: u32,
+    /// Frames handed out: those whose samples are all among the readable ones.
+    readable_frames: u32,
     length_size: usize,
     /// SPS and PPS from `avcC`, already in Annex-B form.
     params: Vec<u8>,
@@ -144,18 +153,63 @@ fn table_times(track: &Mp4Track, n: u32) -> Option<Vec<i64>> {
     None
 }
 
+/// Where each sample's bytes end in the file, in decode order, from the sample-to-chunk,
+/// chunk-offset and sample-size tables (`None` for a fragmented file, or tables that do not
+/// add up to `n` samples). Bounded by the tables' real lengths, whatever counts they claim.
+fn sample_ends(track: &Mp4Track, n: u32) -> Option<Vec<u64>> {
+    if !track.trafs.is_empty() {
+        return None;
+    }
+    let stbl = &track.trak.mdia.minf.stbl;
+    let chunks: Vec<u64> = match (&stbl.stco, &stbl.co64) {
+        (Some(stco), _) => stco.entries.iter().map(|&o| u64::from(o)).collect(),
+        (None, Some(co64)) => co64.entries.clone(),
+        (None, None) => return None,
+    };
+    let stsz = &stbl.stsz;
+    let size = |i: usize| if stsz.sample_size > 0 { Some(u64::from(stsz.sample_size)) } else { stsz.sample_sizes.get(i).map(|&s| u64::from(s)) };
+    let n = n as usize;
+    let mut ends = Vec::with_capacity(n.min(chunks.len().saturating_mul(64)));
+    let entries = &stbl.stsc.entries;
+    for (e, entry) in entries.iter().enumerate() {
+        let last_chunk = entries.get(e + 1).map_or(chunks.len() as u64, |next| u64::from(next.first_chunk).saturating_sub(1));
+        for chunk in u64::from(entry.first_chunk)..=last_chunk {
+            let mut at = *chunks.get(usize::try_from(chunk.checked_sub(1)?).ok()?)?;
+            for _ in 0..entry.samples_per_chunk {
+                if ends.len() == n {
+                    return Some(ends);
+                }
+                at = at.checked_add(size(ends.len())?)?;
+                ends.push(at);
+            }
+        }
+    }
+    (ends.len() == n).then_some(ends)
+}
+
+/// How much of a file `file_len` bytes long can be read: the samples (decode order) before the
+/// first one that ends past the end of the file, and the frames (presentation order) before
+/// the first frame whose sample is not among them. `rank` maps decode to presentation index.
+fn readable_part(ends: &[u64], rank: &[u32], file_len: u64) -> (u32, u32) {
+    let samples = ends.iter().take_while(|&&end| end <= file_len).count();
+    let frames = rank.iter().skip(samples).copied().min().map_or(rank.len(), |r| r as usize);
+    (samples as u32, frames as u32)
+}
+
 impl Mp4Source {
     /// Parses the container and sets up the decoder; decodes nothing yet.
     pub(crate) fn open(path: &Path) -> Result<Self, OpenError> {
         // The parser below hangs on some damaged box trees: check them first.
-        super::mp4_boxes::check_box_tree(path)?;
+        let cut = super::mp4_boxes::check_box_tree(path)?;
+        let truncated = || VideoError::Truncated { path: path.to_path_buf(), ffmpeg_tried: false };
         let file = File::open(path).map_err(|e| VideoError::io(path, e))?;
         let size = file.metadata().map_err(|e| VideoError::io(path, e))?.len();
-        let mut reader = Mp4Reader::read_header(BufReader::new(file), size).map_err(|e| match e {
+        // A file cut inside its sample data: the boxes before the cut box are whole.
+        let mut reader = Mp4Reader::read_header(BufReader::new(file), cut.unwrap_or(size)).map_err(|e| match e {
             // A box whose size runs past the end of the file: the file was cut short.
-            mp4::Error::InvalidData(why) if why.contains("larger size than it") => {
-                VideoError::Truncated { path: path.to_path_buf(), ffmpeg_tried: false }
-            }
+            mp4::Error::InvalidData(why) if why.contains("larger size than it") => truncated(),
+            // The movie box was to come after the cut.
+            mp4::Error::BoxNotFound(_) if cut.is_some() => truncated(),
             e => VideoError::corrupt(path, None, format!("not a readable MP4 ({e})")),
         })?;
         let track_id = find_video_track(path, &reader)?;
@@ -187,20 +241,23 @@ impl Mp4Source {
         for (r, &i) in order.iter().enumerate() {
             rank[i] = r as u32;
         }
+        let (readable_samples, readable_frames) = match reader.tracks().get(&track_id).and_then(|t| sample_ends(t, sample_count)) {
+            Some(ends) => readable_part(&ends, &rank, size),
+            // Cut, and the tables cannot say where: nothing can be trusted to be there.
+            None if cut.is_some() => return Err(truncated().into()),
+            None => (sample_count, sample_count),
+        };
+        let truncation = (readable_frames < sample_count)
+            .then_some(Truncation { readable: readable_frames as usize, promised: Some(sample_count as usize) });
         let decoder = Decoder::with_api_config(OpenH264API::from_source(), DecoderConfig::new().flush_after_decode(Flush::NoFlush))
             .map_err(|e| VideoError::corrupt(path, None, format!("cannot start the H.264 decoder: {e}")))?;
         Ok(Self {
-            info: SourceInfo {
-                path: path.to_path_buf(),
-                kind: SourceKind::Mp4,
-                width,
-                height,
-                frame_count: Some(sample_count as usize),
-                fps,
-            },
+            info: SourceInfo { truncation, ..SourceInfo::whole(path.to_path_buf(), SourceKind::Mp4, (width, height), Some(sample_count as usize), fps) },
             reader,
             track_id,
             sample_count,
+            readable_samples,
+            readable_frames,
             length_size,
             params,
             rank,
@@ -310,10 +367,10 @@ impl FrameSource for Mp4Source {
                 self.next_out += 1;
                 return Ok(Some(SourceFrame { number, image }));
             }
-            if self.next_out >= self.sample_count {
+            if self.next_out >= self.readable_frames {
                 return Ok(None);
             }
-            if self.next_sample <= self.sample_count {
+            if self.next_sample <= self.readable_samples {
                 self.feed()?;
             } else if !self.flushed {
                 self.flush()?;
@@ -321,7 +378,7 @@ impl FrameSource for Mp4Source {
                 return Err(VideoError::corrupt(
                     &self.path(),
                     Some(self.next_out),
-                    format!("the decoder returned only {} pictures for {} samples", self.received, self.sample_count),
+                    format!("the decoder returned only {} pictures for {} samples", self.received, self.readable_samples),
                 ));
             }
         }

@@ -40,6 +40,60 @@ pub struct SourceInfo {
     pub frame_count: Option<usize>,
     /// Frames per second, when the container says.
     pub fps: Option<f64>,
+    /// Set when the file was cut short: how many frames can be read (known on opening an MP4
+    /// from its sample table; for a GIF once the decoder reaches the cut).
+    #[serde(default)]
+    pub truncation: Option<Truncation>,
+    /// Where a folder's frame numbering jumps (each jump starts a new segment of the clip).
+    #[serde(default)]
+    pub gaps: Vec<NumberGap>,
+}
+
+impl SourceInfo {
+    /// The facts of a source that holds all it promises and has no numbering gaps.
+    pub fn whole(path: PathBuf, kind: SourceKind, (width, height): (u32, u32), frame_count: Option<usize>, fps: Option<f64>) -> Self {
+        Self { path, kind, width, height, frame_count, fps, truncation: None, gaps: Vec::new() }
+    }
+}
+
+/// A file cut short (a copy or download that stopped early): the frames before the cut can
+/// be read, the rest are gone. Frames are numbered from 0, so frames `0..readable` are there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Truncation {
+    /// Frames that can be read, a prefix of the clip in presentation order.
+    pub readable: usize,
+    /// Frames the file's own tables promise (an MP4's sample table); `None` where the format
+    /// keeps no count (a GIF).
+    pub promised: Option<usize>,
+}
+
+impl std::fmt::Display for Truncation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.promised {
+            Some(n) => write!(f, "truncated: {} of {n} frames are readable", self.readable),
+            None if self.readable == 0 => write!(f, "truncated: the file ends inside its first frame, so no frame is readable"),
+            None => write!(f, "truncated: only the first {} frames are readable (the file ends inside the next one)", self.readable),
+        }
+    }
+}
+
+/// A jump in a folder's frame numbering: frame `after` is followed by frame `next`, and the
+/// numbers between are missing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NumberGap {
+    /// The last number before the gap.
+    pub after: u32,
+    /// The first number after it.
+    pub next: u32,
+    /// Digits of the number in the file names (zero padding), to show it as they do.
+    pub digits: usize,
+}
+
+impl std::fmt::Display for NumberGap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let w = self.digits;
+        write!(f, "after {:0w$} (next {:0w$})", self.after, self.next)
+    }
 }
 
 /// One decoded frame.
@@ -99,6 +153,17 @@ pub fn open_source_with(path: &Path, ffmpeg_program: &str) -> Result<Box<dyn Fra
         "" => Err(VideoError::Unsupported { path: path.to_path_buf(), ext: "(no extension)".to_string() }),
         e => Err(VideoError::Unsupported { path: path.to_path_buf(), ext: format!(".{e}") }),
     }
+}
+
+/// The facts of the source at `path`, with its frame count and any cut known: a GIF, which
+/// keeps no frame count and shows a cut only to its decoder, is decoded to the end (GIFs are
+/// small); every other source says on opening.
+pub fn survey_source(path: &Path) -> Result<SourceInfo, VideoError> {
+    let mut src = open_source(path)?;
+    if src.info().kind == SourceKind::Gif {
+        while src.next_frame()?.is_some() {}
+    }
+    Ok(src.info().clone())
 }
 
 /// MP4-family file: in-process when it holds H.264, else ffmpeg.

@@ -196,7 +196,15 @@ impl State {
                 Err(e) => self.emit(Event::ExportFailed(e)),
             },
             Job::Probe { path } => match probe::probe(&path) {
-                Ok(p) => self.emit(Event::Probed { path, first: p.first, width: p.width, height: p.height, frames: p.frames, fps: p.fps }),
+                Ok(p) => self.emit(Event::Probed {
+                    path,
+                    first: p.first,
+                    width: p.width,
+                    height: p.height,
+                    frames: p.frames,
+                    fps: p.fps,
+                    truncation: p.truncation,
+                }),
                 Err(error) => self.emit(Event::ProbeFailed { path, error }),
             },
             Job::Train(req) => {

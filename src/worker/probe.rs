@@ -15,6 +15,8 @@ pub struct Probe {
     pub height: u32,
     pub frames: Option<usize>,
     pub fps: Option<f64>,
+    /// Set when the video was cut short (known on opening an MP4).
+    pub truncation: Option<crate::video::Truncation>,
 }
 
 /// Reads a video's first frame and facts.
@@ -33,5 +35,6 @@ pub fn probe(path: &Path) -> Result<Probe, JobError> {
         height: h,
         frames: info.frame_count,
         fps: info.fps,
+        truncation: info.truncation,
     })
 }

@@ -33,7 +33,8 @@ pub enum JobError {
     Write(Arc<crate::pixels::PixelsError>),
     #[error("encoding the GIF: {0}")]
     Gif(Arc<image::ImageError>),
-    #[error("{}: {source}", path.display())]
+    /// The video layer's messages name the file themselves.
+    #[error("{source}")]
     Video { path: PathBuf, source: Arc<crate::video::VideoError> },
     #[error("{}: the clip has no frames", path.display())]
     NoFrames { path: PathBuf },
@@ -231,6 +232,8 @@ pub enum Event {
         height: u32,
         frames: Option<usize>,
         fps: Option<f64>,
+        /// Set when the video was cut short.
+        truncation: Option<crate::video::Truncation>,
     },
     ProbeFailed {
         path: PathBuf,
