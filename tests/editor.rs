@@ -551,3 +551,59 @@ fn the_pose_tool_drags_a_point_in_one_undo_step_and_shows_the_solved_pose() {
     assert_eq!(h.state().doc.keys.len(), 2, "Delete removed the handle, not the keyframe");
     assert!(h.state().doc.keys[0].pose.is_empty());
 }
+
+/// The colour at pixel `(x, y)` of the frame in the output viewer, as rendered on screen.
+fn on_screen(h: &mut Harness<'_, EditorApp>, (x, y): (usize, usize)) -> [u8; 3] {
+    let rect = h.state().ui.output_rect;
+    let img = h.render().unwrap();
+    let ppp = img.width() as f32 / 1200.0;
+    let at = rect.min + rect.size() * egui::vec2((x as f32 + 0.5) / 128.0, (y as f32 + 0.5) / 128.0);
+    let p = img.get_pixel((at.x * ppp) as u32, (at.y * ppp) as u32).0;
+    [p[0], p[1], p[2]]
+}
+
+/// Deleting the first key leaves the playhead before the new first key, and deleting the last
+/// one leaves it after the new last key: there the viewer shows that key held and says so, its
+/// pixels on screen, waiting for nothing (no "computing…", nothing running).
+#[test]
+fn before_the_first_key_and_after_the_last_the_viewer_holds_the_end_key() {
+    let mut doc = project();
+    let b = chad::project::command::Bounds::default();
+    chad::project::apply(&mut doc, &Command::AddKey { time: 4, source_frame: 5 }, &b).unwrap();
+    let mut h = harness(&doc, None);
+    settle(&mut h);
+    // The frames as the clip holds them (not through the editor): the blob of frame 5 is at
+    // (56, 62), where frames 1 and 10 show the background.
+    let clip = chad::video::load_clip(&fixture().0, &Preprocess::default(), true, &mut |_, _| true).unwrap();
+    let pixel = |number: u32, (x, y): (usize, usize)| {
+        let f = clip.frame(clip.kept_for_number(number).unwrap());
+        let i = (y * 128 + x) * 3;
+        [f[i], f[i + 1], f[i + 2]]
+    };
+    let blob = (56, 62);
+    // On screen the frame is resampled (linear filtering) and the blob is textured: a few grey
+    // levels off, where the other keys' background is some sixty away.
+    let close = |a: [u8; 3], b: [u8; 3]| a.iter().zip(&b).all(|(p, q)| p.abs_diff(*q) <= 16);
+    assert!(!close(pixel(5, blob), pixel(1, blob)) && !close(pixel(5, blob), pixel(10, blob)), "the check can tell the keys apart");
+    for (time, frame, playhead, edge) in [(0, 1, 0, "before the first key"), (8, 10, 8, "after the last key")] {
+        h.get_by_label(&format!("Keyframe at frame {time} (source frame {frame})")).click();
+        h.run_steps(2);
+        assert_eq!(h.state().ui.playhead, playhead);
+        assert!(close(on_screen(&mut h, blob), pixel(frame, blob)), "the key itself is shown first");
+        h.key_press(egui::Key::Delete);
+        settle(&mut h);
+        let keys: Vec<u32> = h.state().doc.keys.iter().map(|k| k.time).collect();
+        assert_eq!(keys.len(), 2, "{keys:?}");
+        assert!(!keys.contains(&time));
+        let heading = format!("Animation — frame {playhead} of {} ({edge}: showing key at 4 held)", h.state().doc.frame_count());
+        h.get_by_label(&heading);
+        assert!(!h.state().ui.waiting, "{edge}: the viewer waits for a frame nobody computes");
+        assert!(h.state().is_idle());
+        let shown = on_screen(&mut h, blob);
+        assert!(close(shown, pixel(5, blob)), "{edge}: screen {shown:?}, key at 4 {:?}", pixel(5, blob));
+        // Back to three keys for the other end.
+        h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+        settle(&mut h);
+        assert_eq!(h.state().doc.keys.len(), 3);
+    }
+}

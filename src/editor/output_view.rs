@@ -13,7 +13,14 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let ctx = ui.ctx().clone();
     let t = app.ui.playhead;
     let n = app.doc.frame_count();
-    let kind = if app.doc.key_at(t).is_some() { "keyframe" } else { "in-between" };
+    // The key shown at t, its own or held (before the first key, after the last), if any.
+    let (kind, shown_key) = match (app.doc.key_at(t), app.doc.held_key(t)) {
+        (Some(k), _) => ("keyframe".to_string(), Some(k)),
+        (None, Some((k, edge))) => (format!("{edge}: showing key at {} held", k.time), Some(k)),
+        (None, None) => ("in-between".to_string(), None),
+    };
+    // Only a posed key (being solved) or an in-between (being made) is ever waited for.
+    let needs_work = shown_key.map_or(app.doc.keys.len() >= 2, crate::project::KeyFrame::is_posed);
     ui.heading(format!("Animation — frame {t} of {n} ({kind})"));
     super::pose_tool::toolbar(app, ui);
     let side = square(ui.available_size() - egui::vec2(0.0, 70.0));
@@ -40,7 +47,8 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         }
     }
     super::pose_tool::interact(app, ui, rect);
-    if stale && (app.doc.keys.len() >= 2 || app.doc.key_at(t).is_some_and(crate::project::KeyFrame::is_posed)) {
+    app.ui.waiting = stale && needs_work;
+    if app.ui.waiting {
         painter.text(
             rect.left_top() + egui::vec2(8.0, 8.0),
             egui::Align2::LEFT_TOP,

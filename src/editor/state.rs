@@ -193,6 +193,8 @@ pub struct UiState {
     pub native_free: Vec<egui::TextureId>,
     /// Where the output viewer drew its frame last (points).
     pub output_rect: egui::Rect,
+    /// Whether the viewer waits for the worker's frame at the playhead (it says "computing…").
+    pub waiting: bool,
     /// The new-model dialog's preview, uploaded once.
     pub probe_texture: Option<(PathBuf, egui::TextureHandle)>,
     /// Gesture id of the slider being dragged (one undo step per drag).
@@ -250,6 +252,7 @@ impl UiState {
             native_pending: Vec::new(),
             native_free: Vec::new(),
             output_rect: egui::Rect::NOTHING,
+            waiting: false,
             gesture: None,
             next_gesture: 1,
             pose: PoseTool::default(),

@@ -54,10 +54,11 @@ impl Shown {
     }
 }
 
-/// What the output shows at `time`: a key's source frame, a computed in-between (the GPU's own
-/// texture when it was blended there), or `None` while it is being computed.
+/// What the output shows at `time`: a key's source frame (the first or last key's, held, before
+/// or after them), a computed in-between (the GPU's own texture when it was blended there), or
+/// `None` while it is being computed.
 pub fn output_texture(app: &mut super::EditorApp, ctx: &egui::Context, time: u32) -> Option<Shown> {
-    if let Some(k) = app.doc.key_at(time) {
+    if let Some(k) = app.doc.key_at(time).or_else(|| app.doc.held_key(time).map(|(k, _)| k)) {
         let (r, frame) = (k.key_ref(), k.source_frame);
         if r.pose == 0 {
             return source_frame_texture(&mut app.ui, ctx, frame).map(Shown::Managed);

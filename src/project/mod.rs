@@ -63,6 +63,24 @@ impl KeyFrame {
     }
 }
 
+/// Which end of the animation a time outside its keys lies beyond ([`Project::held_key`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Edge {
+    /// Before the first key.
+    BeforeFirst,
+    /// After the last key.
+    AfterLast,
+}
+
+impl std::fmt::Display for Edge {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::BeforeFirst => "before the first key",
+            Self::AfterLast => "after the last key",
+        })
+    }
+}
+
 /// A key's content: its source frame and the fingerprint of its pose (0: none). Two keys with
 /// the same `KeyRef` show the same picture.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
@@ -211,6 +229,19 @@ impl Project {
         self.keys.iter().find(|k| k.time == time)
     }
 
+    /// The key that output frame `time` shows held, when `time` lies before the first key or
+    /// after the last (no in-between is made there: the animation starts and ends on its keys).
+    pub fn held_key(&self, time: u32) -> Option<(&KeyFrame, Edge)> {
+        let (first, last) = (self.keys.first()?, self.keys.last()?);
+        if time < first.time {
+            Some((first, Edge::BeforeFirst))
+        } else if time > last.time {
+            Some((last, Edge::AfterLast))
+        } else {
+            None
+        }
+    }
+
     /// The key with `id`.
     pub fn key(&self, id: KeyId) -> Option<&KeyFrame> {
         self.keys.iter().find(|k| k.id == id)
@@ -316,6 +347,24 @@ mod tests {
         }
         p.next_key_id = 4;
         p
+    }
+
+    #[test]
+    fn times_outside_the_keys_hold_the_nearest_end_key() {
+        let p = sample();
+        let held = |t| p.held_key(t).map(|(k, edge)| (k.time, edge));
+        assert_eq!(held(0), None, "on the first key");
+        assert_eq!(held(5), None, "between keys");
+        assert_eq!(held(30), None, "on the last key");
+        assert_eq!(held(31), Some((30, Edge::AfterLast)));
+        let mut late = sample();
+        late.keys.remove(0);
+        assert_eq!(late.held_key(0).map(|(k, e)| (k.time, e)), Some((12, Edge::BeforeFirst)));
+        assert_eq!(late.held_key(11).map(|(k, e)| (k.time, e)), Some((12, Edge::BeforeFirst)));
+        assert_eq!(late.held_key(12).map(|(k, _)| k.time), None);
+        assert_eq!(Edge::BeforeFirst.to_string(), "before the first key");
+        late.keys.clear();
+        assert!(late.held_key(0).is_none());
     }
 
     #[test]
