@@ -57,6 +57,10 @@ impl PoseFile {
         if pose.handles.len() > super::MAX_HANDLES {
             return Err(err(format!("{} handles; a pose has at most {}", pose.handles.len(), super::MAX_HANDLES)));
         }
+        // JSON numbers past f32's range read as infinities.
+        if let Some(i) = pose.handles.iter().position(|h| h.from.iter().chain(&h.to).any(|v| !v.is_finite())) {
+            return Err(err(format!("invalid pose: handle {i} has a coordinate too large for any frame")));
+        }
         Ok(pose)
     }
 }
@@ -78,6 +82,8 @@ mod tests {
         assert!(PoseFile::load(&path).unwrap_err().to_string().contains("version 7"));
         std::fs::write(&path, r#"{"format":"chad-pose","version":1,"from":"1","handles":[{"from":[1,"x"],"to":[0,0]}]}"#)?;
         assert!(PoseFile::load(&path).unwrap_err().to_string().contains("invalid pose"));
+        std::fs::write(&path, r#"{"format":"chad-pose","version":1,"from":"1","handles":[{"from":[1e39,2],"to":[0,0]}]}"#)?;
+        assert!(PoseFile::load(&path).unwrap_err().to_string().contains("handle 0 has a coordinate too large"));
         Ok(())
     }
 }

@@ -280,8 +280,17 @@ impl Project {
         let s = &self.synthesis;
         let lambda_ok = s.lambda.is_finite() && s.lambda >= 0.0;
         let fps_ok = self.fps.is_finite() && self.fps > 0.0;
-        if !lambda_ok || !fps_ok || s.k == 0 {
-            return Err(invalid("λ must be ≥ 0, fps > 0 and k ≥ 1".into()));
+        if !lambda_ok || !fps_ok || s.k == 0 || !s.alpha.is_finite() || !s.beta.is_finite() {
+            return Err(invalid("λ must be ≥ 0, fps > 0, k ≥ 1, and α and β finite".into()));
+        }
+        // JSON numbers past f32's range read as infinities.
+        if let Some(k) = self.keys.iter().find(|k| k.pose.iter().any(|h| h.from.iter().chain(&h.to).any(|v| !v.is_finite()))) {
+            return Err(invalid(format!("the pose of the keyframe at time {} has a handle off any frame (a number too large)", k.time)));
+        }
+        // The rule the export settings' command keeps: files land in the chosen folder only.
+        let e = &self.export;
+        if e.prefix.contains(['/', '\\']) || e.padding > 9 {
+            return Err(invalid("the export prefix must not contain a path separator, and padding is at most 9".into()));
         }
         Ok(())
     }
@@ -400,6 +409,31 @@ mod tests {
         std::fs::write(&path, serde_json::to_string(&bad).unwrap()).unwrap();
         let err = Project::load(&path).unwrap_err().to_string();
         assert!(err.contains("out of order"), "{err}");
+    }
+
+    /// What the editor's commands would never let in cannot come in through a file either: an
+    /// export prefix that climbs out of the export folder, a padding of a million digits, a
+    /// number too large for an f32 (read as an infinity).
+    #[test]
+    fn a_file_cannot_hold_what_the_commands_refuse() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.chad");
+        let refused = |edit: &dyn Fn(&mut serde_json::Value)| {
+            let mut v = serde_json::to_value(sample()).unwrap();
+            edit(&mut v);
+            std::fs::write(&path, v.to_string()).unwrap();
+            Project::load(&path).unwrap_err().to_string()
+        };
+        assert!(refused(&|v| v["export"]["prefix"] = "../../elsewhere/f".into()).contains("path separator"));
+        assert!(refused(&|v| v["export"]["padding"] = 1_000_000.into()).contains("padding is at most 9"));
+        assert!(refused(&|v| v["synthesis"]["alpha"] = serde_json::json!(1e39)).contains("α and β finite"));
+        let handle = serde_json::json!([{ "from": [1e39, 2.0], "to": [3.0, 4.0] }]);
+        assert!(refused(&|v| v["keys"][1]["pose"] = handle.clone()).contains("keyframe at time 12"));
+        // The same file with sound values loads.
+        let mut v = serde_json::to_value(sample()).unwrap();
+        v["keys"][1]["pose"] = serde_json::json!([{ "from": [1.0, 2.0], "to": [3.0, 4.0] }]);
+        std::fs::write(&path, v.to_string()).unwrap();
+        assert_eq!(Project::load(&path).unwrap().keys[1].pose.len(), 1);
     }
 
     #[test]
