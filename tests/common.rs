@@ -102,3 +102,16 @@ pub fn editor_fixture() -> &'static (std::path::PathBuf, std::path::PathBuf) {
         (frames, out)
     })
 }
+
+/// Copies the model file `from` to `to` without its checksum, as files were written before
+/// checksums existed (the same metadata and tensors).
+pub fn copy_without_checksum(from: &Path, to: &Path) -> anyhow::Result<()> {
+    let bytes = std::fs::read(from)?;
+    let st = safetensors::SafeTensors::deserialize(&bytes)?;
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)?;
+    let meta = header.metadata().as_ref().and_then(|m| m.get("chad")).cloned().expect("CHAD metadata");
+    let tensors: std::collections::BTreeMap<String, safetensors::tensor::TensorView<'_>> = st.tensors().into_iter().collect();
+    let out = safetensors::tensor::serialize(tensors, Some(std::collections::HashMap::from([("chad".to_string(), meta)])))?;
+    std::fs::write(to, out)?;
+    Ok(())
+}

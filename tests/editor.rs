@@ -607,3 +607,24 @@ fn before_the_first_key_and_after_the_last_the_viewer_holds_the_end_key() {
         assert_eq!(h.state().doc.keys.len(), 3);
     }
 }
+
+/// A model file without a checksum opens, and the status bar says it is unprotected and how to
+/// give it one; the fixture's own model (with one) says nothing of the kind.
+#[test]
+fn an_unprotected_model_is_named_in_the_status_bar_with_its_fix() {
+    let dir = tempfile::tempdir().unwrap();
+    let old = dir.path().join("old.model.chad");
+    common::copy_without_checksum(&fixture().1, &old).unwrap();
+    let mut doc = project();
+    doc.model = old.clone();
+    let mut h = harness(&doc, None);
+    settle(&mut h);
+    assert!(h.state().ui.loaded.as_ref().is_some_and(|l| l.unprotected));
+    h.get_by_label("model unprotected (no checksum)");
+    let notice = h.state().ui.notice.clone().expect("a notice");
+    assert!(notice.text.contains("unprotected") && notice.text.contains(&format!("chad model rewrite {}", old.display())), "{notice:?}");
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    assert!(h.state().ui.loaded.as_ref().is_some_and(|l| !l.unprotected));
+    assert!(h.query_by_label("model unprotected (no checksum)").is_none());
+}

@@ -184,3 +184,97 @@ fn decoder_inputs_round_trip_and_ignore_the_other_components() -> anyhow::Result
     assert!(matches!(Model::load(&path), Err(ModelError::Incompatible { .. })), "{:?}", Model::load(&path).err());
     Ok(())
 }
+
+/// The byte range of each tensor's data in a model file, by name (from its safetensors header).
+fn tensor_spans(bytes: &[u8]) -> anyhow::Result<BTreeMap<String, (usize, usize)>> {
+    let n = u64::from_le_bytes(bytes[..8].try_into()?) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n])?;
+    let mut spans = BTreeMap::new();
+    for (name, entry) in header.as_object().expect("a header object") {
+        if let Some(offsets) = entry.get("data_offsets").and_then(|o| o.as_array()) {
+            let at = |i: usize| offsets[i].as_u64().map(|v| v as usize + 8 + n).expect("an offset");
+            spans.insert(name.clone(), (at(0), at(1)));
+        }
+    }
+    Ok(spans)
+}
+
+/// A model file without a checksum (as written before checksums) loads but is named
+/// unprotected; `rewrite` gives it one without changing a value, and the rewritten file then
+/// refuses a 4-byte corruption anywhere among its tensors, where the old file took it in.
+#[test]
+fn rewriting_an_unprotected_model_adds_a_checksum_and_keeps_every_value() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let path = dir.path().join("m.chad");
+    tiny_model(&path)?;
+    assert!(matches!(chad::model::protection(&path)?, chad::model::Protection::Checksum(_)));
+    let old = dir.path().join("old.chad");
+    std::fs::copy(&path, &old)?;
+    rewrite_meta(&old, |_| {})?;
+    assert_eq!(chad::model::protection(&old)?, chad::model::Protection::Unprotected);
+    let advice = chad::model::Protection::Unprotected.advice(&old);
+    assert!(advice.contains("unprotected") && advice.contains(&format!("chad model rewrite {}", old.display())), "{advice}");
+
+    let new = dir.path().join("new.chad");
+    let checked = chad::model::rewrite(&old, &new)?;
+    assert!(matches!(chad::model::protection(&new)?, chad::model::Protection::Checksum(_)));
+    let (a, _) = Model::load(&old)?;
+    let (b, extra) = Model::load(&new)?;
+    assert!(extra.is_empty());
+    assert_eq!((&a.codes, &a.pca.mean, &a.pca.basis, &a.pca.variances), (&b.codes, &b.pca.mean, &b.pca.basis, &b.pca.variances));
+    assert_eq!(checked, a.codes.len() + a.pca.mean.len() + a.pca.basis.len() + a.pca.variances.len() + weights(&a)?);
+    // The same tensors, byte for byte (all but the header, which gained the checksum).
+    let (old_bytes, new_bytes) = (std::fs::read(&old)?, std::fs::read(&new)?);
+    let (old_spans, new_spans) = (tensor_spans(&old_bytes)?, tensor_spans(&new_bytes)?);
+    assert_eq!(old_spans.keys().collect::<Vec<_>>(), new_spans.keys().collect::<Vec<_>>());
+    for (name, &(s, e)) in &old_spans {
+        let (t, u) = new_spans[name];
+        assert!(old_bytes[s..e] == new_bytes[t..u], "tensor {name} changed");
+    }
+    let fa: Vec<f32> = a.fields(&a.codes)?.flatten_all()?.to_vec1()?;
+    let fb: Vec<f32> = b.fields(&b.codes)?.flatten_all()?.to_vec1()?;
+    assert_eq!(fa, fb);
+    assert!(std::fs::read_dir(dir.path())?.all(|e| e.is_ok_and(|e| !e.file_name().to_string_lossy().contains(".tmp"))));
+
+    // Four bytes changed in five tensors' data: the rewritten file refuses each, the old one
+    // (no checksum) took each in.
+    let names = ["codes", "pca.basis", "pca.mean", "pca.variances", "decoder.fc.weight"];
+    for name in names {
+        let (s, e) = new_spans[name];
+        let at = s + (e - s) / 2;
+        let corrupt = |bytes: &[u8], at: usize, to: &std::path::Path| -> anyhow::Result<()> {
+            let mut b = bytes.to_vec();
+            b[at..at + 4].iter_mut().for_each(|v| *v ^= 0x5a);
+            std::fs::write(to, b)?;
+            Ok(())
+        };
+        let damaged = dir.path().join("damaged.chad");
+        corrupt(&new_bytes, at, &damaged)?;
+        match Model::load(&damaged) {
+            Err(e @ ModelError::Damaged { .. }) => assert!(e.to_string().contains("damaged.chad"), "{e}"),
+            other => panic!("{name}: expected Damaged, got {:?}", other.err()),
+        }
+        let (s, e) = old_spans[name];
+        corrupt(&old_bytes, s + (e - s) / 2, &damaged)?;
+        assert!(Model::load(&damaged).is_ok(), "{name}: the old file refused it without a checksum");
+    }
+    // A NaN is not rewritten.
+    let nan = dir.path().join("nan.chad");
+    let mut b = old_bytes.clone();
+    let (s, _) = old_spans["pca.mean"];
+    b[s..s + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    std::fs::write(&nan, b)?;
+    let out = dir.path().join("nan-rewritten.chad");
+    match chad::model::rewrite(&nan, &out) {
+        Err(e @ ModelError::Damaged { .. }) => assert!(e.to_string().contains("pca.mean") && e.to_string().contains("index 0"), "{e}"),
+        other => panic!("expected Damaged for a NaN, got {other:?}"),
+    }
+    assert!(!out.exists());
+    Ok(())
+}
+
+/// How many weights the model's networks hold.
+fn weights(m: &Model) -> anyhow::Result<usize> {
+    let data = m.vars.data().lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
+    Ok(data.values().map(|v| v.elem_count()).sum())
+}

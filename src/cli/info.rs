@@ -60,6 +60,8 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
         if !extra.is_empty() {
             println!("  (a checkpoint: resume with `chad train --resume`)");
         }
+        let protection = chad::model::protection(path).with_context(|| format!("reading {}", path.display()))?;
+        println!("  integrity   {}", protection.advice(path));
         return Ok(());
     }
     let i = video::survey_source(path).with_context(|| format!("opening {}", path.display()))?;

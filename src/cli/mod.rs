@@ -1,5 +1,5 @@
 //! The command line: `chad` / `chad edit` (the editor), `chad train`, `chad interpolate`, `chad info`, `chad eval`, `chad bench`,
-//! `chad bench-paths`, `chad bench-synth`, `chad pose`, `chad bench-pose`.
+//! `chad bench-paths`, `chad bench-synth`, `chad pose`, `chad bench-pose`, `chad refine`, `chad model`.
 //! Each subcommand lives in its own file; this one holds the clap definitions and dispatch.
 //! This is the application edge: errors become `anyhow` with context here and nowhere else.
 
@@ -8,6 +8,7 @@ mod edit;
 mod eval;
 mod info;
 mod interpolate;
+mod model;
 mod paths;
 mod pose;
 mod pose_bench;
@@ -46,6 +47,8 @@ pub enum Command {
         /// A video file, GIF, folder of numbered frames, or a `.chad` model.
         path: PathBuf,
     },
+    /// Work on model files (`chad model rewrite IN OUT`: give an old file a checksum).
+    Model(model::ModelArgs),
     /// Measure a model's one-step warp error against the no-warp baseline on its clip.
     Eval(eval::EvalArgs),
     /// Time training steps and interpolation on synthetic data (and measure memory).
@@ -69,6 +72,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => train::run(&args),
         Command::Interpolate(args) => interpolate::run(&args),
         Command::Info { path } => info::run(&path),
+        Command::Model(args) => model::run(&args),
         Command::Eval(args) => eval::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::BenchPaths(args) => paths::run(&args),

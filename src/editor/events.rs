@@ -15,9 +15,9 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
     let ui = &mut app.ui;
     match event {
         Event::Progress { task, done, total, message } => ui.progress(task, done, total, message),
-        Event::Opened { model, clip, from_checkpoint, .. } => {
+        Event::Opened { model, clip, from_checkpoint, unprotected } => {
             ui.finish(Task::Open);
-            let loaded = Loaded { model, clip, from_checkpoint };
+            let loaded = Loaded { model, clip, from_checkpoint, unprotected };
             let (first, last) = loaded.frame_range();
             if !(first..=last).contains(&ui.scrub) {
                 ui.scrub = app.doc.keys.first().map_or(first, |k| k.source_frame).clamp(first, last);
@@ -28,6 +28,9 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             app.sent = None;
             if from_checkpoint {
                 ui.train.checkpoints += 1;
+            } else if unprotected {
+                let path = app.doc.resolve(app.doc_path.as_deref(), &app.doc.model);
+                ui.tell(format!("{}: {}", path.display(), crate::model::Protection::Unprotected.advice(&path)));
             } else if ui.notice.as_ref().is_some_and(|n| n.fix.is_some()) {
                 ui.notice = None;
             }

@@ -30,6 +30,8 @@ pub struct Loaded {
     pub clip: Arc<Clip>,
     /// Loaded from a training checkpoint (training still running).
     pub from_checkpoint: bool,
+    /// The model file has no checksum (written before they existed): the status bar says so.
+    pub unprotected: bool,
 }
 
 impl Loaded {

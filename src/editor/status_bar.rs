@@ -47,6 +47,11 @@ pub fn status_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                 // What the in-betweens on screen are made with, and where.
                 let s = &app.doc.synthesis;
                 ui.weak(format!("{} · {} path · {}", super::inspector::method_label(s.method), s.path.name(), app.ui.backend));
+                if app.ui.loaded.as_ref().is_some_and(|l| l.unprotected) {
+                    let path = app.doc.resolve(app.doc_path.as_deref(), &app.doc.model);
+                    ui.colored_label(ui.visuals().warn_fg_color, "model unprotected (no checksum)")
+                        .on_hover_text(crate::model::Protection::Unprotected.advice(&path));
+                }
             });
         });
     });

@@ -214,7 +214,8 @@ impl State {
                 }
             }
             Job::Checkpoint { model, clip } => {
-                self.emit(Event::Opened { model: model.clone(), clip: clip.clone(), from_checkpoint: true });
+                // Checkpoints are written by this build, with a checksum.
+                self.emit(Event::Opened { model: model.clone(), clip: clip.clone(), from_checkpoint: true, unprotected: false });
                 self.session = Some(session::Session::new(model, clip));
             }
             Job::UseGpu(on) => {
@@ -248,7 +249,8 @@ impl State {
         });
         match result {
             Ok(s) => {
-                self.emit(Event::Opened { model: s.model.clone(), clip: s.clip.clone(), from_checkpoint: false });
+                let unprotected = matches!(crate::model::protection(model), Ok(crate::model::Protection::Unprotected));
+                self.emit(Event::Opened { model: s.model.clone(), clip: s.clip.clone(), from_checkpoint: false, unprotected });
                 self.session = Some(s);
             }
             Err(LoadError::Cancelled) => self.emit(Event::Cancelled(Task::Open)),

@@ -187,6 +187,8 @@ pub enum Event {
         model: Arc<Model>,
         clip: Arc<Clip>,
         from_checkpoint: bool,
+        /// Whether the model file carries no checksum (a damaged copy would load unnoticed).
+        unprotected: bool,
     },
     OpenFailed(LoadError),
     /// A segment's in-betweens (in time order), blended at `lambda` (detail). When the blends
