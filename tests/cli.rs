@@ -179,3 +179,29 @@ fn a_truncated_clip_is_named_by_info_refused_by_train_unless_allowed_and_named_b
     assert!(pngs(&past).is_empty());
     Ok(())
 }
+
+/// `chad info` names a model file without a checksum as unprotected, with the fix, and
+/// `chad model rewrite` applies it: the new file carries a checksum and says so.
+#[test]
+fn info_names_an_unprotected_model_and_model_rewrite_protects_it() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let frames = common::blob_folder(dir.path(), 64, 8, (20.0, 30.0), (2.0, 0.0))?;
+    let model = dir.path().join("tiny.chad");
+    let out = common::train_tiny(&frames, &model, 4, 8, false);
+    assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+    let old = dir.path().join("old.chad");
+    common::copy_without_checksum(&model, &old)?;
+    let info = |p: &Path| String::from_utf8_lossy(&chad(&["info", p.to_str().unwrap_or_default()]).stdout).into_owned();
+    let text = info(&old);
+    assert!(text.contains("integrity   unprotected") && text.contains(&format!("fix: chad model rewrite {}", old.display())), "{text}");
+    assert!(info(&model).contains("integrity   checksum fnv1a64:"), "{}", info(&model));
+    let new = dir.path().join("new.chad");
+    let out = chad(&["model", "rewrite", old.to_str().unwrap_or_default(), new.to_str().unwrap_or_default()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("all finite; it had no checksum") && stdout.contains("checksum fnv1a64:"), "{stdout}");
+    assert!(info(&new).contains("integrity   checksum fnv1a64:"), "{}", info(&new));
+    let missing = chad(&["model", "rewrite", dir.path().join("nope.chad").to_str().unwrap_or_default(), new.to_str().unwrap_or_default()]);
+    assert!(!missing.status.success() && String::from_utf8_lossy(&missing.stderr).contains("nope.chad"));
+    Ok(())
+}
