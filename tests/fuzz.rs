@@ -264,7 +264,10 @@ fn the_keys_list_parser_never_panics_and_quotes_what_it_refuses() {
                     let item = item.trim();
                     let key = item.rsplit_once('@').map_or(item, |(k, _)| k.trim());
                     let msg = e.to_string();
-                    assert!(msg.contains(&format!("`{item}`")) || msg.contains(&format!("`{key}`")), "an unclear refusal of {item:?}: {msg:?}");
+                    assert!(
+                        msg.contains(&format!("`{item}`")) || msg.contains(&format!("`{key}`")),
+                        "an unclear refusal of {item:?}: {msg:?}"
+                    );
                     assert!(msg.len() > item.len() + 8, "an unclear refusal of {item:?}: {msg:?}");
                 }
             }

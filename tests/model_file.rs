@@ -260,7 +260,7 @@ fn rewriting_an_unprotected_model_adds_a_checksum_and_keeps_every_value() -> any
     }
     // A NaN is not rewritten.
     let nan = dir.path().join("nan.chad");
-    let mut b = old_bytes.clone();
+    let mut b = old_bytes;
     let (s, _) = old_spans["pca.mean"];
     b[s..s + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     std::fs::write(&nan, b)?;

@@ -428,7 +428,8 @@ fn sample_table(bytes: &[u8]) -> (Vec<usize>, Vec<usize>) {
     assert_eq!(be32(stsz, 4), 0, "the fixture lists every sample's size");
     let sizes: Vec<usize> = (0..n).map(|i| be32(stsz, 12 + 4 * i) as usize).collect();
     let chunks: Vec<usize> = (0..be32(stco, 4) as usize).map(|i| be32(stco, 8 + 4 * i) as usize).collect();
-    let runs: Vec<(usize, usize)> = (0..be32(stsc, 4) as usize).map(|i| (be32(stsc, 8 + 12 * i) as usize, be32(stsc, 12 + 12 * i) as usize)).collect();
+    let runs: Vec<(usize, usize)> =
+        (0..be32(stsc, 4) as usize).map(|i| (be32(stsc, 8 + 12 * i) as usize, be32(stsc, 12 + 12 * i) as usize)).collect();
     let mut ends = Vec::new();
     for (r, &(first_chunk, per_chunk)) in runs.iter().enumerate() {
         let last_chunk = runs.get(r + 1).map_or(chunks.len(), |next| next.0 - 1);

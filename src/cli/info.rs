@@ -71,7 +71,9 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
     println!("  fps         {}", i.fps.map_or("unknown".into(), |f| format!("{f:.3}")));
     if let Some(t) = i.truncation {
         println!("  {t}");
-        println!("              the file was cut short: copy it again from its source (or train on the readable part with --allow-truncated)");
+        println!(
+            "              the file was cut short: copy it again from its source (or train on the readable part with --allow-truncated)"
+        );
     }
     if let Some(gaps) = gaps_line(&i.gaps) {
         println!("  {gaps}");

@@ -238,7 +238,8 @@ fn warn_if_truncated(args: &InterpolateArgs, model: &Model, wanted: &[Keyframe])
     };
     // An unreadable source is reported where it is read.
     if let Some(t) = chad::video::survey_source(&path).ok().and_then(|info| info.truncation) {
-        let usable = if t.readable > 0 { format!("only frames 0..={} can be keys", t.readable - 1) } else { "no frame can be a key".into() };
+        let usable =
+            if t.readable > 0 { format!("only frames 0..={} can be keys", t.readable - 1) } else { "no frame can be a key".into() };
         eprintln!("warning: {}: {t}; the file is damaged (cut short): {usable}", path.display());
     }
 }

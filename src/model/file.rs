@@ -445,10 +445,7 @@ pub fn rewrite(input: &Path, output: &Path) -> Result<usize, ModelError> {
     let (model, extra) = Model::load(input)?;
     let mut checked = 0;
     let mut finite = |name: &str, values: &[f32]| match values.iter().position(|v| !v.is_finite()) {
-        Some(i) => Err(ModelError::Damaged {
-            path: input.to_path_buf(),
-            why: format!("tensor `{name}` holds {} at index {i}", values[i]),
-        }),
+        Some(i) => Err(ModelError::Damaged { path: input.to_path_buf(), why: format!("tensor `{name}` holds {} at index {i}", values[i]) }),
         None => {
             checked += values.len();
             Ok(())
@@ -458,7 +455,11 @@ pub fn rewrite(input: &Path, output: &Path) -> Result<usize, ModelError> {
     finite("pca.basis", &model.pca.basis)?;
     finite("pca.variances", &model.pca.variances)?;
     finite("codes", &model.codes)?;
-    let nets = [("decoder", Some(&model.vars)), ("generator", model.gan.as_ref().map(|g| &g.vars)), ("refiner", model.refiner.as_ref().map(|r| &r.vars))];
+    let nets = [
+        ("decoder", Some(&model.vars)),
+        ("generator", model.gan.as_ref().map(|g| &g.vars)),
+        ("refiner", model.refiner.as_ref().map(|r| &r.vars)),
+    ];
     for (prefix, vars) in nets {
         for (name, var) in vars.map(sorted_vars).unwrap_or_default() {
             finite(&format!("{prefix}.{name}"), &var.as_tensor().flatten_all()?.to_dtype(DType::F32)?.to_vec1()?)?;

@@ -167,7 +167,8 @@ fn sample_ends(track: &Mp4Track, n: u32) -> Option<Vec<u64>> {
         (None, None) => return None,
     };
     let stsz = &stbl.stsz;
-    let size = |i: usize| if stsz.sample_size > 0 { Some(u64::from(stsz.sample_size)) } else { stsz.sample_sizes.get(i).map(|&s| u64::from(s)) };
+    let size =
+        |i: usize| if stsz.sample_size > 0 { Some(u64::from(stsz.sample_size)) } else { stsz.sample_sizes.get(i).map(|&s| u64::from(s)) };
     let n = n as usize;
     let mut ends = Vec::with_capacity(n.min(chunks.len().saturating_mul(64)));
     let entries = &stbl.stsc.entries;
@@ -252,7 +253,10 @@ impl Mp4Source {
         let decoder = Decoder::with_api_config(OpenH264API::from_source(), DecoderConfig::new().flush_after_decode(Flush::NoFlush))
             .map_err(|e| VideoError::corrupt(path, None, format!("cannot start the H.264 decoder: {e}")))?;
         Ok(Self {
-            info: SourceInfo { truncation, ..SourceInfo::whole(path.to_path_buf(), SourceKind::Mp4, (width, height), Some(sample_count as usize), fps) },
+            info: SourceInfo {
+                truncation,
+                ..SourceInfo::whole(path.to_path_buf(), SourceKind::Mp4, (width, height), Some(sample_count as usize), fps)
+            },
             reader,
             track_id,
             sample_count,
