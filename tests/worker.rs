@@ -223,3 +223,34 @@ fn dropping_the_worker_during_training_stops_it_promptly_and_keeps_a_checkpoint(
     assert!(ckpt.exists(), "no checkpoint after the close");
     assert!(!out.exists(), "a cancelled training wrote a model");
 }
+
+/// Training from the editor on a video cut short is refused with both counts, nothing written;
+/// the probe of the new-model dialog already says it is cut short.
+#[test]
+fn training_on_a_truncated_video_is_refused_naming_both_counts() {
+    let dir = tempfile::tempdir().expect("dir");
+    let bytes =
+        std::fs::read(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/testsrc_bframes.mp4")).expect("fixture");
+    let cut = dir.path().join("cut.mp4");
+    std::fs::write(&cut, &bytes[..bytes.len() - 150]).expect("write");
+    let truncation = chad::video::survey_source(&cut).expect("opens").truncation.expect("cut short");
+    let w = worker();
+    w.send(Job::Probe { path: cut.clone() });
+    let events = until(&w, 60, |e| matches!(e, Event::Probed { .. } | Event::ProbeFailed { .. }));
+    assert!(matches!(events.last(), Some(Event::Probed { truncation: Some(t), .. }) if *t == truncation), "{events:?}");
+    let out = dir.path().join("cut.model.chad");
+    w.send(Job::Train(TrainRequest {
+        video: cut,
+        preprocess: chad::video::Preprocess::default(),
+        out: out.clone(),
+        resume: false,
+        config: long_tiny_training(1000),
+        gan: None,
+    }));
+    let events = until(&w, 60, |e| matches!(e, Event::TrainFailed(_) | Event::TrainFinished { .. }));
+    let Some(Event::TrainFailed(e)) = events.last() else { panic!("expected a refusal: {events:?}") };
+    let msg = e.to_string();
+    let counts = format!("truncated: {} of 12 frames are readable", truncation.readable);
+    assert!(msg.contains(&counts) && msg.matches("cut.mp4").count() == 1, "{msg}");
+    assert!(!out.exists() && !chad::model::train::checkpoint_path(&out).exists());
+}
