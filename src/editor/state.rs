@@ -30,6 +30,8 @@ pub struct Loaded {
     pub clip: Arc<Clip>,
     /// Loaded from a training checkpoint (training still running).
     pub from_checkpoint: bool,
+    /// The model file has no checksum (written before they existed): the status bar says so.
+    pub unprotected: bool,
 }
 
 impl Loaded {
@@ -109,6 +111,8 @@ pub struct NewModel {
     pub height: u32,
     pub fps: Option<f64>,
     pub frames: Option<usize>,
+    /// Set when the video was cut short: training it would be refused.
+    pub truncation: Option<crate::video::Truncation>,
     pub box_crop: bool,
     pub x: u32,
     pub y: u32,
@@ -193,6 +197,8 @@ pub struct UiState {
     pub native_free: Vec<egui::TextureId>,
     /// Where the output viewer drew its frame last (points).
     pub output_rect: egui::Rect,
+    /// Whether the viewer waits for the worker's frame at the playhead (it says "computing…").
+    pub waiting: bool,
     /// The new-model dialog's preview, uploaded once.
     pub probe_texture: Option<(PathBuf, egui::TextureHandle)>,
     /// Gesture id of the slider being dragged (one undo step per drag).
@@ -250,6 +256,7 @@ impl UiState {
             native_pending: Vec::new(),
             native_free: Vec::new(),
             output_rect: egui::Rect::NOTHING,
+            waiting: false,
             gesture: None,
             next_gesture: 1,
             pose: PoseTool::default(),

@@ -196,7 +196,15 @@ impl State {
                 Err(e) => self.emit(Event::ExportFailed(e)),
             },
             Job::Probe { path } => match probe::probe(&path) {
-                Ok(p) => self.emit(Event::Probed { path, first: p.first, width: p.width, height: p.height, frames: p.frames, fps: p.fps }),
+                Ok(p) => self.emit(Event::Probed {
+                    path,
+                    first: p.first,
+                    width: p.width,
+                    height: p.height,
+                    frames: p.frames,
+                    fps: p.fps,
+                    truncation: p.truncation,
+                }),
                 Err(error) => self.emit(Event::ProbeFailed { path, error }),
             },
             Job::Train(req) => {
@@ -206,7 +214,8 @@ impl State {
                 }
             }
             Job::Checkpoint { model, clip } => {
-                self.emit(Event::Opened { model: model.clone(), clip: clip.clone(), from_checkpoint: true });
+                // Checkpoints are written by this build, with a checksum.
+                self.emit(Event::Opened { model: model.clone(), clip: clip.clone(), from_checkpoint: true, unprotected: false });
                 self.session = Some(session::Session::new(model, clip));
             }
             Job::UseGpu(on) => {
@@ -240,7 +249,8 @@ impl State {
         });
         match result {
             Ok(s) => {
-                self.emit(Event::Opened { model: s.model.clone(), clip: s.clip.clone(), from_checkpoint: false });
+                let unprotected = matches!(crate::model::protection(model), Ok(crate::model::Protection::Unprotected));
+                self.emit(Event::Opened { model: s.model.clone(), clip: s.clip.clone(), from_checkpoint: false, unprotected });
                 self.session = Some(s);
             }
             Err(LoadError::Cancelled) => self.emit(Event::Cancelled(Task::Open)),

@@ -33,7 +33,8 @@ pub enum JobError {
     Write(Arc<crate::pixels::PixelsError>),
     #[error("encoding the GIF: {0}")]
     Gif(Arc<image::ImageError>),
-    #[error("{}: {source}", path.display())]
+    /// The video layer's messages name the file themselves.
+    #[error("{source}")]
     Video { path: PathBuf, source: Arc<crate::video::VideoError> },
     #[error("{}: the clip has no frames", path.display())]
     NoFrames { path: PathBuf },
@@ -186,6 +187,8 @@ pub enum Event {
         model: Arc<Model>,
         clip: Arc<Clip>,
         from_checkpoint: bool,
+        /// Whether the model file carries no checksum (a damaged copy would load unnoticed).
+        unprotected: bool,
     },
     OpenFailed(LoadError),
     /// A segment's in-betweens (in time order), blended at `lambda` (detail). When the blends
@@ -234,6 +237,8 @@ pub enum Event {
         height: u32,
         frames: Option<usize>,
         fps: Option<f64>,
+        /// Set when the video was cut short.
+        truncation: Option<crate::video::Truncation>,
     },
     ProbeFailed {
         path: PathBuf,
