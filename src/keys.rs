@@ -6,9 +6,10 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::hash::fingerprint;
 use crate::model::{Model, ModelError, ModelMeta};
 use crate::pose::{self, Handle, PoseError, PoseFile, Poser, Solution, SolveParams};
-use crate::video::{self, fingerprint, Preprocess};
+use crate::video::{self, Preprocess};
 
 /// A keyframe: a frame of the training source, or a picture to project with the PCA.
 #[derive(Debug, Clone, PartialEq)]

@@ -5,6 +5,7 @@
 //! Layers, bottom first; each may import only the layers listed before it:
 //! - `fs`: atomic file writes (its own error type). Imports nothing.
 //! - `simd`: closures compiled for AVX-512 and AVX2, chosen at run time. Imports nothing.
+//! - `hash`: FNV-1a 64, the fingerprint of frames, model files and poses. Imports nothing.
 //! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
 //! - `video`: frame sources, crop and resample, held frames → `Clip`. Nothing.
 //! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
@@ -28,6 +29,7 @@
 pub mod editor;
 pub mod fs;
 pub mod gpu;
+pub mod hash;
 pub mod inbetween;
 pub mod keys;
 pub mod model;

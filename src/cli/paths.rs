@@ -19,6 +19,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
+use chad::hash::fingerprint;
 use chad::inbetween::warp::WarpOptions;
 use chad::inbetween::{DetailParams, Method};
 use chad::keys::{self, Key};
@@ -30,7 +31,7 @@ use chad::path::{self, Ease, HopCost, ManifoldOptions, PathKind, Segment, TimedK
 use chad::pixels;
 use chad::synth::flow::{dis_flow, FlowParams};
 use chad::synth::metrics;
-use chad::video::{self, fingerprint, mean_abs_diff};
+use chad::video::{self, mean_abs_diff};
 
 use super::report::Report;
 

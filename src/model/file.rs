@@ -392,8 +392,8 @@ impl ModelMeta {
 /// FNV-1a (64 bit) over the metadata string and every tensor's name, type, shape and bytes, in
 /// name order, as `fnv1a64:<16 hex digits>`: any flipped byte of a model file changes it.
 fn checksum<'a>(meta: &str, tensors: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>) -> String {
-    use crate::video::fnv1a_continue as eat;
-    let mut h = eat(crate::video::FNV1A_BASIS, meta.as_bytes());
+    use crate::hash::fnv1a_continue as eat;
+    let mut h = eat(crate::hash::FNV1A_BASIS, meta.as_bytes());
     for (name, dtype, shape, bytes) in tensors {
         h = eat(h, name.as_bytes());
         h = eat(h, format!("{dtype:?}{shape:?}").as_bytes());

@@ -82,7 +82,7 @@ pub fn fingerprint(handles: &[Handle]) -> u64 {
     }
     let bytes: Vec<u8> =
         handles.iter().flat_map(|h| [h.from[0], h.from[1], h.to[0], h.to[1]].into_iter().flat_map(f32::to_le_bytes)).collect();
-    crate::video::fnv1a_continue(crate::video::FNV1A_BASIS, &bytes).max(1)
+    crate::hash::fnv1a_continue(crate::hash::FNV1A_BASIS, &bytes).max(1)
 }
 
 /// Why a pose could not be solved or read.

@@ -16,7 +16,7 @@ mod mp4_h264;
 mod preprocess;
 mod source;
 
-pub use clip::{fingerprint, fnv1a_continue, kept_for_number, load_clip, load_clip_from, Clip, FNV1A_BASIS};
+pub use clip::{kept_for_number, load_clip, load_clip_from, Clip};
 pub use error::VideoError;
 pub use ffmpeg::{ffmpeg_available, ffmpeg_program, FfmpegSource};
 pub use folder::{number_in_name, FolderSource};

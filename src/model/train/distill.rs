@@ -16,11 +16,11 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{Device, Result as CandleResult, Tensor};
 
-use crate::model::warp::warp_cpu;
+use crate::hash::fingerprint;
 use crate::model::ModelError;
 use crate::pixels::planar;
-use crate::synth::flow::{dis_flow, FlowParams};
-use crate::video::{fingerprint, Clip};
+use crate::synth::flow::{consistent, dis_flow_pair, FlowParams};
+use crate::video::Clip;
 
 /// Robust L1's ε (pixels).
 const EPS: f64 = 0.001;

@@ -31,7 +31,8 @@ use super::holdout::Holdout;
 use super::init::{seed_vars, sorted_vars};
 use super::rng::SplitMix64;
 use super::{DecoderConfig, Model, ModelError, Pca};
-use crate::video::{fingerprint, Clip};
+use crate::hash::fingerprint;
+use crate::video::Clip;
 
 /// Training settings. Defaults are sized for a 2-core CPU (`docs/results.md`, Training).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
