@@ -13,7 +13,7 @@ use chad::keys::Key;
 use chad::model::warp::warp_cpu;
 use chad::model::Model;
 use chad::pixels::planar;
-use chad::synth::flow::{dis_flow, FlowParams};
+use chad::synth::flow::{dis_flow_pair, FlowParams};
 
 fn mean_abs(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32
@@ -93,7 +93,7 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     let splatted = along_with(&model, &span, &cpu, &WarpOptions { splat: true, ..bare }, &flow).expect("splatted");
     let slomo = along_with(&model, &span, &cpu, &bare, &flow).expect("Super SloMo's flows");
     let (fa, fb) = (planar(&a.pixels, 128), planar(&b.pixels, 128));
-    let (f01, f10) = (dis_flow(&fa, &fb, 3, 128, 128, &flow), dis_flow(&fb, &fa, 3, 128, 128, &flow));
+    let (f01, f10) = dis_flow_pair(&fa, &fb, 3, 128, 128, &flow);
     let (w01, w10) = (chad::inbetween::flow::match_weights(&fa, &fb, &f01, 128), chad::inbetween::flow::match_weights(&fb, &fa, &f10, 128));
     for (i, &t) in ts.iter().enumerate().filter(|(_, &t)| t > 0.0 && t < 1.0) {
         let (s0, s1) = chad::inbetween::flow::splatted_flows(&f01, &f10, &w01, &w10, 128, t);

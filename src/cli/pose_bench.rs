@@ -15,11 +15,10 @@ use clap::Args;
 
 use chad::keys::{self, Key};
 use chad::model::rng::SplitMix64;
-use chad::model::train::distill::consistent;
 use chad::model::Model;
 use chad::pixels::planar;
 use chad::pose::{self, Handle, Poser, SolveParams};
-use chad::synth::flow::{dis_flow, FlowParams};
+use chad::synth::flow::{consistent, dis_flow_pair, FlowParams};
 use chad::synth::metrics;
 
 use super::report::Report;
@@ -185,8 +184,7 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
 fn largest_motion(a: &[f32], b: &[f32], res: usize, n: usize) -> Vec<Handle> {
     let params = FlowParams::default();
     // b(p) ≈ a(p + F(p)): F, on b's pixels, points to where p's content was in a.
-    let f = dis_flow(b, a, 3, res, res, &params);
-    let g = dis_flow(a, b, 3, res, res, &params);
+    let (f, g) = dis_flow_pair(b, a, 3, res, res, &params);
     let ok = consistent(&f, &g, res, res);
     let hw = res * res;
     let margin = 4.0;

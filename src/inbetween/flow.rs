@@ -8,7 +8,7 @@
 use super::Span;
 use crate::gpu::{Backend, GpuError};
 use crate::simd::floor_index;
-use crate::synth::flow::{dis_flow, FlowParams};
+use crate::synth::flow::{dis_flow_pair, FlowParams};
 
 /// The flow in-betweens of `span` at its weights, the warps on `backend`. A weight of exactly 0
 /// or 1 gives that key's own pixels.
@@ -18,7 +18,7 @@ use crate::synth::flow::{dis_flow, FlowParams};
 pub fn flow(res: usize, span: &Span, params: &FlowParams, backend: &Backend) -> Result<Vec<Vec<f32>>, GpuError> {
     let (fa, fb) = span.planar_keys(res);
     // The two directions side by side (most of DIS runs on one thread).
-    let (f01, f10) = rayon::join(|| dis_flow(&fa, &fb, 3, res, res, params), || dis_flow(&fb, &fa, 3, res, res, params));
+    let (f01, f10) = dis_flow_pair(&fa, &fb, 3, res, res, params);
     span.ts
         .iter()
         .map(|&t| {

@@ -2,8 +2,8 @@
 //! weights and the share of a residual flow that passes its forward–backward check (the
 //! manifold motion's `--visibility`, `--trusted` and per-pixel trust options).
 
-use crate::model::train::distill::consistent;
 use crate::model::warp::warp_cpu;
+use crate::synth::flow::consistent;
 use crate::synth::texture::box_blur;
 
 /// The difference between two frames that no motion explains (sensor noise and compression,

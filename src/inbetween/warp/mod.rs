@@ -14,11 +14,10 @@ use super::trust::{motion_support, moving_trust, soft_mask, visibility};
 use super::Span;
 use crate::gpu::Backend;
 use crate::keys::Key;
-use crate::model::train::distill::consistent;
 use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
 use crate::model::{Model, ModelError};
 use crate::pixels::planar;
-use crate::synth::flow::{dis_flow, FlowParams};
+use crate::synth::flow::{consistent, dis_flow, FlowParams};
 use crate::synth::texture::{box_blur, fine_energy, preserving_blend_to};
 
 mod options;

@@ -68,19 +68,6 @@ pub struct FlowTargets {
     pub weights: Vec<f32>,
 }
 
-/// Which pixels of `ff` (flow i+1 → i) pass the forward–backward check against `fb` (i → i+1).
-pub fn consistent(ff: &[f32], fb: &[f32], h: usize, w: usize) -> Vec<bool> {
-    let hw = h * w;
-    let back = warp_cpu(fb, 2, h, w, ff);
-    (0..hw)
-        .map(|p| {
-            let (fx, fy, bx, by) = (ff[p], ff[hw + p], back[p], back[hw + p]);
-            let sum = (fx + bx).powi(2) + (fy + by).powi(2);
-            sum < 0.01 * (fx * fx + fy * fy + bx * bx + by * by) + 0.5
-        })
-        .collect()
-}
-
 /// Averages a full-resolution flow over the trusted pixels of each `block × block` cell.
 /// Returns (flow `2 × cells`, weight = trusted fraction per cell).
 fn pool(flow: &[f32], trusted: &[bool], res: usize, field_res: usize) -> (Vec<f32>, Vec<f32>) {
@@ -118,8 +105,7 @@ fn pair_target(clip: &Clip, i: usize, field_res: usize, r: usize, params: &FlowP
     let res = clip.res as usize;
     let s = res / r;
     let (f0, f1) = (shrink(planar(clip.frame(i), res), 3, res, s), shrink(planar(clip.frame(i + 1), res), 3, res, s));
-    let ff = dis_flow(&f1, &f0, 3, r, r, params);
-    let fb = dis_flow(&f0, &f1, 3, r, r, params);
+    let (ff, fb) = dis_flow_pair(&f1, &f0, 3, r, r, params);
     let (mut flow, weight) = pool(&ff, &consistent(&ff, &fb, r, r), r, field_res);
     flow.iter_mut().for_each(|v| *v *= s as f32);
     (flow, weight)
@@ -244,16 +230,6 @@ pub fn loss(steps: &Tensor, targets: &Tensor, weights: &Tensor) -> CandleResult<
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn forward_backward_check_passes_opposite_flows_and_fails_inconsistent_ones() {
-        let (h, w) = (8, 8);
-        let ff: Vec<f32> = [vec![1.5f32; h * w], vec![-0.5; h * w]].concat();
-        let fb: Vec<f32> = ff.iter().map(|v| -v).collect();
-        assert!(consistent(&ff, &fb, h, w).iter().all(|&ok| ok));
-        // The backward flow says "no motion": |F_f|² = 2.5 > 0.01·2.5 + 0.5, so it fails.
-        assert!(consistent(&ff, &vec![0.0; 2 * h * w], h, w).iter().all(|&ok| !ok));
-    }
 
     #[test]
     fn pooling_averages_trusted_pixels_only() {

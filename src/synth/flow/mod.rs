@@ -17,17 +17,21 @@
 //! [`dis_flow`]`(target, source, …)` is a `2 × h × w` field, channel 0 = x and channel 1 = y
 //! offsets in pixels, such that `target(p) ≈ source(p + u(p))`, i.e.
 //! `warp_cpu(source, c, h, w, &u) ≈ target`. Flow is computed on the grey image (mean of
-//! the channels).
+//! the channels). [`dis_flow_pair`] computes the flows both ways, [`consistent`] checks one
+//! against the other.
 
 use rayon::prelude::*;
 
 use crate::simd::floor_index;
 
 mod bands;
+mod pair;
 mod patch;
 mod planes;
 mod sor;
 mod variational;
+
+pub use pair::{consistent, dis_flow_pair};
 
 /// Parameters of [`dis_flow`]. The defaults were tuned on 128² and 256² frames of the demo
 /// face clip (see `tests/flow.rs`): close to OpenCV's "medium" DIS preset (spatial propagation

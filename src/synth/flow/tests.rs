@@ -78,3 +78,41 @@ fn recovers_a_translation_of_a_texture() {
     let u = dis_flow(&target, &source, 1, h, w, &FlowParams::default());
     assert!(mean_epe(&u, &truth, h, w, 6) < 0.05);
 }
+
+#[test]
+fn forward_backward_check_passes_opposite_flows_and_fails_inconsistent_ones() {
+    let (h, w) = (8, 8);
+    let ff: Vec<f32> = [vec![1.5f32; h * w], vec![-0.5; h * w]].concat();
+    let fb: Vec<f32> = ff.iter().map(|v| -v).collect();
+    assert!(consistent(&ff, &fb, h, w).iter().all(|&ok| ok));
+    // The backward flow says "no motion": |F_f|² = 2.5 > 0.01·2.5 + 0.5, so it fails.
+    assert!(consistent(&ff, &vec![0.0; 2 * h * w], h, w).iter().all(|&ok| !ok));
+}
+
+/// The check samples the backward flow exactly as `warp_cpu` warps it (borders and all).
+#[test]
+fn forward_backward_check_matches_the_warp_cpu_reference() {
+    let (h, w) = (9, 13);
+    let hw = h * w;
+    let ff: Vec<f32> = (0..2 * hw).map(|i| ((i * 37 % 23) as f32 - 11.0) * 0.4).collect();
+    let fb: Vec<f32> = (0..2 * hw).map(|i| ((i * 29 % 19) as f32 - 9.0) * 0.5).collect();
+    let back = warp_cpu(&fb, 2, h, w, &ff);
+    let want: Vec<bool> = (0..hw)
+        .map(|p| {
+            let (fx, fy, bx, by) = (ff[p], ff[hw + p], back[p], back[hw + p]);
+            (fx + bx).powi(2) + (fy + by).powi(2) < 0.01 * (fx * fx + fy * fy + bx * bx + by * by) + 0.5
+        })
+        .collect();
+    let got = consistent(&ff, &fb, h, w);
+    assert_eq!(got, want);
+    assert!(got.iter().any(|&ok| ok) && got.iter().any(|&ok| !ok), "the reference should mix both answers");
+}
+
+#[test]
+fn the_pair_is_both_one_way_flows() {
+    let (h, w) = (24, 32);
+    let a = texture(h, w);
+    let b = warp_cpu(&a, 1, h, w, &[vec![0.75; h * w], vec![0.5; h * w]].concat());
+    let p = FlowParams::default();
+    assert_eq!(dis_flow_pair(&a, &b, 1, h, w, &p), (dis_flow(&a, &b, 1, h, w, &p), dis_flow(&b, &a, 1, h, w, &p)));
+}
