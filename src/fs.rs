@@ -1,10 +1,10 @@
 //! File writing every layer shares: a file is written to a temporary name beside it, synced
 //! and renamed over the target, so a reader never sees half a file and an interrupted write
-//! leaves the old one in place. Its own error type, so that no layer imports another's errors
+//! leaves the old one in place; [`TempPath`] does the same for a writer that needs a path. Its own error type, so that no layer imports another's errors
 //! to write a file.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// A file could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -28,21 +28,58 @@ impl FsError {
 /// # Errors
 /// [`FsError`] naming the file (or folder) that could not be written.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FsError> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| FsError::new(dir, e))?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(FsError::new(path, e));
+    let tmp = TempPath::beside(path)?;
+    std::fs::write(tmp.path(), bytes).map_err(|e| FsError::new(path, e))?;
+    tmp.persist()
+}
+
+/// A temporary file's name beside a target, for a writer that needs a path rather than bytes
+/// (an encoder in a child process): whatever is written there replaces the target only on
+/// [`TempPath::persist`]; dropped without it (an error, a cancel, a panic), the temporary file
+/// is removed and the target is untouched.
+#[derive(Debug)]
+pub struct TempPath {
+    tmp: PathBuf,
+    target: PathBuf,
+}
+
+/// Tells apart the temporary files of one process (several threads may write beside one target).
+static NEXT_TEMP: AtomicU64 = AtomicU64::new(0);
+
+impl TempPath {
+    /// A fresh temporary name in `target`'s folder (`.<name>.<pid>-<n>.tmp`, hidden), creating
+    /// the folder if needed. Nothing is created at the name itself.
+    ///
+    /// # Errors
+    /// [`FsError`] naming the folder that could not be created.
+    pub fn beside(target: &Path) -> Result<Self, FsError> {
+        let dir = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::create_dir_all(dir).map_err(|e| FsError::new(dir, e))?;
+        let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let n = NEXT_TEMP.fetch_add(1, Ordering::Relaxed);
+        Ok(Self { tmp: dir.join(format!(".{name}.{}-{n}.tmp", std::process::id())), target: target.to_path_buf() })
     }
-    Ok(())
+
+    /// Where to write.
+    pub fn path(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// Syncs what was written to disk and renames it over the target.
+    ///
+    /// # Errors
+    /// [`FsError`] naming the target; the temporary file is removed and the target untouched.
+    pub fn persist(self) -> Result<(), FsError> {
+        let synced = std::fs::OpenOptions::new().write(true).open(&self.tmp).and_then(|f| f.sync_all());
+        synced.and_then(|()| std::fs::rename(&self.tmp, &self.target)).map_err(|e| FsError::new(&self.target, e))
+    }
+}
+
+impl Drop for TempPath {
+    /// Removes the temporary file unless it was renamed into place (then there is none).
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.tmp);
+    }
 }
 
 /// Removes files written so far (after a failed or cancelled multi-file write); files that are
@@ -80,5 +117,38 @@ mod tests {
         assert!(err.to_string().contains("taken"), "{err}");
         assert_eq!(std::fs::read(path.join("inside")).unwrap(), b"keep");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn a_temporary_path_replaces_the_target_only_when_persisted() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out/a.mp4");
+        let names = |d: &Path| -> Vec<String> {
+            let mut v: Vec<String> = std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+            v.sort();
+            v
+        };
+        // A writer that fails after writing part of its file: nothing is left.
+        let failed = (|| -> std::io::Result<()> {
+            let tmp = TempPath::beside(&target).unwrap();
+            std::fs::write(tmp.path(), b"half")?;
+            Err(std::io::Error::other("the encoder died"))
+        })();
+        assert!(failed.is_err());
+        assert!(names(&dir.path().join("out")).is_empty(), "a failed write left a file");
+        // Two at once get two names; the persisted one is the target, the other leaves nothing.
+        let (a, b) = (TempPath::beside(&target).unwrap(), TempPath::beside(&target).unwrap());
+        assert_ne!(a.path(), b.path());
+        std::fs::write(a.path(), b"whole").unwrap();
+        std::fs::write(b.path(), b"other").unwrap();
+        a.persist().unwrap();
+        drop(b);
+        assert_eq!(names(&dir.path().join("out")), vec!["a.mp4"]);
+        assert_eq!(std::fs::read(&target).unwrap(), b"whole");
+        // Persisting what was never written fails, names the target, and keeps the old file.
+        let err = TempPath::beside(&target).unwrap().persist().unwrap_err();
+        assert_eq!(err.path, target);
+        assert_eq!(std::fs::read(&target).unwrap(), b"whole");
+        assert_eq!(names(&dir.path().join("out")), vec!["a.mp4"]);
     }
 }
