@@ -7,7 +7,7 @@
 //! - `simd`: closures compiled for AVX-512 and AVX2, chosen at run time. Imports nothing.
 //! - `hash`: FNV-1a 64, the fingerprint of frames, model files and poses. Imports nothing.
 //! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
-//! - `video`: frame sources, crop and resample, held frames → `Clip`. Nothing.
+//! - `video`: frame sources, crop and resample, held frames → `Clip`; the MP4 encoder. `fs`.
 //! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
 //!   `pixels`, `fs`.
 //! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). Nothing

@@ -3,7 +3,8 @@
 //! model resolution and drop held (repeated) frames.
 //!
 //! The entry points are [`load_clip`] (whole pipeline -> [`Clip`]) and
-//! [`open_source`] (just the frames, for previews). One reader per file.
+//! [`open_source`] (just the frames, for previews). One reader per file, and one writer:
+//! [`write_mp4`] (H.264 through ffmpeg, for exports).
 
 mod clip;
 mod error;
@@ -12,6 +13,7 @@ mod folder;
 mod gif;
 mod held;
 mod mp4_boxes;
+mod mp4_encode;
 mod mp4_h264;
 mod preprocess;
 mod source;
@@ -22,6 +24,7 @@ pub use ffmpeg::{ffmpeg_available, ffmpeg_program, FfmpegSource};
 pub use folder::{number_in_name, FolderSource};
 pub use gif::GifSource;
 pub use held::{is_held, mean_abs_diff, HELD_THRESHOLD};
+pub use mp4_encode::{write_mp4, Mp4Error};
 pub use mp4_h264::Mp4Source;
 pub use preprocess::{axis_weights, crop_rect, preprocess_image, Crop, Preprocess, SUPPORTED_RES};
 pub use source::{open_source, open_source_with, FrameSource, SourceFrame, SourceInfo, SourceKind};

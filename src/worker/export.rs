@@ -1,6 +1,6 @@
 //! Export of an animation: every frame from the first key to the last (cached segments reused,
 //! missing ones rendered), written as a PNG sequence through [`crate::pixels::write_sequence`]
-//! (each file atomic) and optionally a GIF and an MP4 ([`super::mp4`]). On an error or a cancel everything written is
+//! (each file atomic) and optionally a GIF and an MP4 ([`crate::video::write_mp4`]). On an error or a cancel everything written is
 //! removed again, so a folder never holds half an export.
 
 use std::path::{Path, PathBuf};
@@ -72,7 +72,8 @@ pub fn write_sequence(
     }
     if settings.mp4 {
         let path = beside("mp4");
-        let result = super::mp4::write_mp4(frames, res, fps, &path, cancel);
+        let rgb = frames.iter().map(|f| pixels::to_image(f, res).into_raw());
+        let result = crate::video::write_mp4(rgb, res, fps, &path, &|| !cancel.is_cancelled()).map_err(JobError::from);
         also(path, result)?;
     }
     Ok(written)

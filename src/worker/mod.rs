@@ -14,7 +14,6 @@
 //! while it runs; each new checkpoint becomes the preview model.
 
 pub mod export;
-pub mod mp4;
 pub mod probe;
 mod render;
 pub mod session;

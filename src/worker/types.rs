@@ -44,7 +44,7 @@ pub enum JobError {
     #[error("a training job is already running: wait for it, or cancel it first")]
     AlreadyTraining,
     #[error(transparent)]
-    Mp4(Arc<super::mp4::Mp4Error>),
+    Mp4(Arc<crate::video::Mp4Error>),
     #[error("posing: {0}")]
     Pose(Arc<crate::pose::PoseError>),
     #[error("the pose of the key on source frame {0} was not sent to the worker")]
@@ -84,9 +84,12 @@ impl From<crate::fs::FsError> for JobError {
     }
 }
 
-impl From<super::mp4::Mp4Error> for JobError {
-    fn from(e: super::mp4::Mp4Error) -> Self {
-        Self::Mp4(Arc::new(e))
+impl From<crate::video::Mp4Error> for JobError {
+    fn from(e: crate::video::Mp4Error) -> Self {
+        match e {
+            crate::video::Mp4Error::Cancelled => Self::Cancelled,
+            e => Self::Mp4(Arc::new(e)),
+        }
     }
 }
 
