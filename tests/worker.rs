@@ -1,7 +1,8 @@
 //! The editor's worker on its own, without a window: an edit recomputes only the segment it
 //! touches, and that segment's in-betweens are the straight-line warp interpolation computed
-//! independently; training from the worker reports losses, hands over checkpoints as preview
-//! models, pauses, resumes, cancels with a checkpoint kept, and resumes from it.
+//! independently; a preview is answered while an export runs; training from the worker reports
+//! losses, hands over checkpoints as preview models, pauses, resumes, cancels with a checkpoint
+//! kept, and resumes from it.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 
@@ -13,8 +14,8 @@ use std::time::{Duration, Instant};
 use chad::keys::Key;
 use chad::model::Model;
 use chad::pixels::Rgba;
-use chad::project::{segment_specs, Command, Project};
-use chad::worker::{Cancel, Event, Job, Task, TrainRequest, Worker};
+use chad::project::{segment_specs, Command, ExportSettings, Project};
+use chad::worker::{Cancel, Event, ExportJob, Job, Task, TrainRequest, Worker};
 
 fn worker() -> Worker {
     Worker::spawn(None, false, Arc::new(|| {})).expect("worker")
@@ -107,6 +108,41 @@ fn an_edit_recomputes_only_the_segment_it_touches() {
         let diff = got.pixels.iter().zip(&want.pixels).map(|(a, b)| a.abs_diff(*b)).max().unwrap_or(0);
         assert!(diff <= 1, "in-between differs from the reference by {diff}");
     }
+}
+
+#[test]
+fn a_preview_is_answered_while_an_export_runs() {
+    let w = opened_worker();
+    // Eleven segments of 24 in-betweens: the export renders one at a time.
+    let keys: Vec<(u32, u32)> = (0..12).map(|i| (i * 25, [1, 10, 3, 8, 5][i as usize % 5])).collect();
+    let doc = project(&keys);
+    let dir = tempfile::tempdir().expect("dir");
+    w.send(Job::Export(ExportJob {
+        specs: segment_specs(&doc),
+        synthesis: doc.synthesis,
+        first: doc.keys[0].key_ref(),
+        poses: Vec::new(),
+        folder: dir.path().join("out"),
+        settings: ExportSettings::default(),
+        fps: 12.0,
+        cancel: Cancel::default(),
+    }));
+    // Once its first segment is in, ask for a preview of another.
+    until(&w, 120, |e| matches!(e, Event::Progress { task: Task::Export, done, .. } if *done > 1));
+    let preview = project(&[(0, 2), (5, 9)]);
+    let specs = segment_specs(&preview);
+    w.send(Job::Render { specs: specs.clone(), synthesis: preview.synthesis, focus: 0, poses: Vec::new() });
+    let events = until(&w, 300, |e| matches!(e, Event::Exported { .. } | Event::ExportFailed(_) | Event::Cancelled(_)));
+    let shown = events.iter().position(|e| matches!(e, Event::Segment { key, .. } if *key == specs[0].key));
+    let shown = shown.unwrap_or_else(|| panic!("the preview waited for the whole export: {events:?}"));
+    let export_went_on =
+        events[shown..].iter().any(|e| matches!(e, Event::Progress { task: Task::Export, message, .. } if message == "rendering"));
+    assert!(export_went_on, "the preview came only after the export's last segment");
+    match events.last() {
+        Some(Event::Exported { files }) => assert_eq!(files.len(), 1 + 11 * 25),
+        other => panic!("the export did not finish: {other:?}"),
+    }
+    assert_eq!(common::pngs(&dir.path().join("out")).len(), 1 + 11 * 25);
 }
 
 #[test]

@@ -1,7 +1,8 @@
 //! Export of an animation: every frame from the first key to the last (cached segments reused,
-//! missing ones rendered), written as a PNG sequence through [`crate::pixels::write_sequence`]
-//! (each file atomic) and optionally a GIF and an MP4 ([`crate::video::write_mp4`]). On an error or a cancel everything written is
-//! removed again, so a folder never holds half an export.
+//! missing ones rendered one per [`State::export_step`], between the previews), written on a
+//! thread of its own as a PNG sequence through [`crate::pixels::write_sequence`] (each file
+//! atomic) and optionally a GIF and an MP4 ([`crate::video::write_mp4`]). On an error or a
+//! cancel everything written is removed again, so a folder never holds half an export.
 
 use std::path::{Path, PathBuf};
 
@@ -79,21 +80,77 @@ pub fn write_sequence(
     Ok(written)
 }
 
+/// An export under way: the frames gathered so far and the next segment to add.
+pub struct ExportRun {
+    job: ExportJob,
+    frames: Vec<Vec<f32>>,
+    /// The index in `job.specs` of the next segment.
+    next: usize,
+    res: usize,
+}
+
+impl ExportRun {
+    pub(super) fn new(job: ExportJob) -> Self {
+        Self { job, frames: Vec::new(), next: 0, res: 0 }
+    }
+
+    /// Progress steps: the first key, each segment (in-betweens and its last key), then as
+    /// many for writing the files.
+    fn total(&self) -> u64 {
+        self.job.specs.iter().map(|s| u64::from(s.key.inbetweens) + 1).sum::<u64>() + 1
+    }
+}
+
+/// The event that ends an export.
+fn outcome(job: &ExportJob, result: Result<Vec<PathBuf>, JobError>) -> Event {
+    match result {
+        Ok(files) => Event::Exported { files },
+        Err(JobError::Cancelled) => Event::Cancelled(Task::Export),
+        Err(_) if job.cancel.is_cancelled() => Event::Cancelled(Task::Export),
+        Err(e) => Event::ExportFailed(e),
+    }
+}
+
 impl State {
-    /// Renders whatever the export needs that is not cached, then writes the files.
-    pub(super) fn export(&mut self, job: &ExportJob) -> Result<Vec<PathBuf>, JobError> {
+    /// One unit of the first export under way: its first key, or its next segment (reused
+    /// from the cache or rendered); once it has every frame, its files are written on a
+    /// `chad-export` thread while the worker goes back to previews.
+    pub(super) fn export_step(&mut self) {
+        let Some(mut run) = self.exports.pop_front() else { return };
+        match self.advance(&mut run) {
+            Ok(true) => self.exports.push_front(run),
+            Ok(false) => self.write_files(run),
+            Err(e) => self.emit(outcome(&run.job, Err(e))),
+        }
+        if self.exports.is_empty() {
+            if let Some((model, clip)) = self.checkpoint.take() {
+                self.use_checkpoint(model, clip);
+            }
+        }
+    }
+
+    /// Ends every export under way with `error` (another project was opened).
+    pub(super) fn end_exports(&mut self, error: &JobError) {
+        for run in std::mem::take(&mut self.exports) {
+            self.emit(outcome(&run.job, Err(error.clone())));
+        }
+    }
+
+    /// Adds the next frames of `run`; whether there are more to add.
+    fn advance(&mut self, run: &mut ExportRun) -> Result<bool, JobError> {
+        if run.job.cancel.is_cancelled() {
+            return Err(JobError::Cancelled);
+        }
         let backend = active(self.gpu.as_ref(), self.use_gpu);
         let session = self.session.as_mut().ok_or(JobError::NotLoaded)?;
-        session.set_poses(&job.poses);
-        let res = session.model.meta.res();
-        let lambda = job.synthesis.lambda;
-        let mut frames: Vec<Vec<f32>> = Vec::new();
-        let total = job.specs.iter().map(|s| u64::from(s.key.inbetweens) + 1).sum::<u64>() + 1;
-        frames.push(planar(&session.key(job.first)?.pixels, res));
-        for spec in &job.specs {
-            if job.cancel.is_cancelled() {
-                return Err(JobError::Cancelled);
-            }
+        // Beside the preview's posed keys, which may differ once the document is edited.
+        session.add_poses(&run.job.poses);
+        run.res = session.model.meta.res();
+        let job = &run.job;
+        if run.frames.is_empty() {
+            run.frames.push(planar(&session.key(job.first)?.pixels, run.res));
+        } else if let Some(spec) = job.specs.get(run.next) {
+            let lambda = job.synthesis.lambda;
             let cached = session.cache.get(&spec.key);
             let fresh =
                 cached.is_none_or(|r| r.frames.len() != spec.key.inbetweens as usize || (!r.blends.is_empty() && r.lambda != lambda));
@@ -102,20 +159,33 @@ impl State {
                 session.cache.insert(spec.key, r);
             }
             if let Some(r) = session.cache.get(&spec.key) {
-                frames.extend(r.frames.iter().cloned());
+                run.frames.extend(r.frames.iter().cloned());
             }
-            frames.push(planar(&session.key(spec.key.to)?.pixels, res));
-            let message = "rendering".into();
-            let _ = self.events.send(Event::Progress { task: Task::Export, done: frames.len() as u64, total: total * 2, message });
-            (self.repaint)();
+            run.frames.push(planar(&session.key(spec.key.to)?.pixels, run.res));
+            run.next += 1;
         }
-        let events = self.events.clone();
-        let repaint = self.repaint.clone();
-        write_sequence(&frames, res, &job.folder, &job.settings, job.fps, &job.cancel, &mut |done| {
-            let message = "writing files".into();
-            let _ = events.send(Event::Progress { task: Task::Export, done: total + done as u64, total: total * 2, message });
+        let message = "rendering".into();
+        self.emit(Event::Progress { task: Task::Export, done: run.frames.len() as u64, total: run.total() * 2, message });
+        Ok(run.next < run.job.specs.len())
+    }
+
+    /// Writes the files of a rendered export on a thread of its own.
+    fn write_files(&mut self, run: ExportRun) {
+        let (events, repaint) = (self.events.clone(), self.repaint.clone());
+        let spawned = std::thread::Builder::new().name("chad-export".into()).spawn(move || {
+            let total = run.total();
+            let job = &run.job;
+            let result = write_sequence(&run.frames, run.res, &job.folder, &job.settings, job.fps, &job.cancel, &mut |done| {
+                let message = "writing files".into();
+                let _ = events.send(Event::Progress { task: Task::Export, done: total + done as u64, total: total * 2, message });
+                repaint();
+            });
+            let _ = events.send(outcome(job, result));
             repaint();
-        })
+        });
+        if let Err(e) = spawned {
+            self.emit(Event::ExportFailed(JobError::Thread(Arc::new(e))));
+        }
     }
 }
 

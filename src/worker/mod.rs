@@ -8,10 +8,13 @@
 //! - [`export`]: an export's frames and files; [`probe`]: a video's first frame;
 //! - [`session`]: what an open project holds; [`trainer`]: training on its own thread.
 //!
-//! Between units of work (one segment, one exported file) the worker drains its queue, and a
-//! newer [`Job::Render`] replaces the wanted set, so a stale request never delays a fresh one.
-//! Training runs on a second thread (`chad-train`, [`trainer`]) so that previews keep coming
-//! while it runs; each new checkpoint becomes the preview model.
+//! Between units of work (one segment, one exported segment) the worker drains its queue, and
+//! a newer [`Job::Render`] replaces the wanted set, so a stale request never delays a fresh one.
+//! Previews go first: an export renders its next segment only when no preview is pending, and
+//! writes its files on a thread of its own (`chad-export`). Training runs on another
+//! (`chad-train`, [`trainer`]) so that previews keep coming while it runs; each new checkpoint
+//! becomes the preview model (after the exports under way, which keep the model they began
+//! with).
 
 pub mod export;
 pub mod probe;
@@ -20,6 +23,7 @@ pub mod session;
 pub mod trainer;
 pub mod types;
 
+use std::collections::VecDeque;
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -46,7 +50,8 @@ pub struct Worker {
 
 /// How long closing waits for the worker and the training thread before it leaves them to the
 /// process's exit: a segment in the middle of its render is not worth keeping the window, and
-/// every file they write is atomic, so nothing half-written is left either way.
+/// every file they (and the export threads) write is atomic, so nothing half-written
+/// is left either way.
 pub const SHUTDOWN_WAIT: Duration = Duration::from_millis(800);
 
 impl Worker {
@@ -66,6 +71,8 @@ impl Worker {
             use_gpu,
             wanted: None,
             deferred: None,
+            exports: VecDeque::new(),
+            checkpoint: None,
             control: control.clone(),
             stop: stop.clone(),
         };
@@ -122,6 +129,10 @@ struct State {
     wanted: Option<Wanted>,
     /// A job that arrived while a re-blend was under way, handled next.
     deferred: Option<Job>,
+    /// Exports under way, the first one advancing a segment at a time between previews.
+    exports: VecDeque<export::ExportRun>,
+    /// The latest training checkpoint that arrived during an export, used once it is done.
+    checkpoint: Option<(std::sync::Arc<crate::model::Model>, std::sync::Arc<crate::video::Clip>)>,
     control: TrainControl,
     /// The worker is shutting down.
     stop: Cancel,
@@ -155,10 +166,10 @@ impl State {
     fn run(mut self) {
         self.emit_backend();
         loop {
-            // Block only when there is nothing left to render.
+            // Block only when there is nothing left to render or export.
             let job = if let Some(j) = self.deferred.take() {
                 Some(j)
-            } else if self.pending().is_some() || self.unsolved_pose().is_some() {
+            } else if self.pending().is_some() || self.unsolved_pose().is_some() || !self.exports.is_empty() {
                 match self.jobs.try_recv() {
                     Ok(j) => Some(j),
                     Err(TryRecvError::Empty) => None,
@@ -174,26 +185,25 @@ impl State {
                 Some(Job::Shutdown) => return,
                 Some(job) => self.handle(job),
                 None if self.unsolved_pose().is_some() => self.pose_next(),
-                None => self.render_next(),
+                None if self.pending().is_some() => self.render_next(),
+                None => self.export_step(),
             }
         }
     }
 
     fn handle(&mut self, job: Job) {
         match job {
-            Job::Open { model, source, cancel } => self.open(&model, &source, &cancel),
+            Job::Open { model, source, cancel } => {
+                self.end_exports(&JobError::Closed);
+                self.open(&model, &source, &cancel);
+            }
             Job::Render { specs, synthesis, focus, poses } => {
                 if let Some(session) = self.session.as_mut() {
                     session.set_poses(&poses);
                 }
                 self.wanted = Some(Wanted { specs, synthesis, focus });
             }
-            Job::Export(job) => match self.export(&job) {
-                Ok(files) => self.emit(Event::Exported { files }),
-                Err(JobError::Cancelled) => self.emit(Event::Cancelled(Task::Export)),
-                Err(_) if job.cancel.is_cancelled() => self.emit(Event::Cancelled(Task::Export)),
-                Err(e) => self.emit(Event::ExportFailed(e)),
-            },
+            Job::Export(job) => self.exports.push_back(export::ExportRun::new(job)),
             Job::Probe { path } => match probe::probe(&path) {
                 Ok(p) => self.emit(Event::Probed { path, first: p.first, width: p.width, height: p.height, frames: p.frames, fps: p.fps }),
                 Err(error) => self.emit(Event::ProbeFailed { path, error }),
@@ -204,10 +214,8 @@ impl State {
                     self.emit(Event::TrainFailed(JobError::Thread(std::sync::Arc::new(e))));
                 }
             }
-            Job::Checkpoint { model, clip } => {
-                self.emit(Event::Opened { model: model.clone(), clip: clip.clone(), from_checkpoint: true });
-                self.session = Some(session::Session::new(model, clip));
-            }
+            Job::Checkpoint { model, clip } if !self.exports.is_empty() => self.checkpoint = Some((model, clip)),
+            Job::Checkpoint { model, clip } => self.use_checkpoint(model, clip),
             Job::UseGpu(on) => {
                 if self.use_gpu != on {
                     self.use_gpu = on;
@@ -220,6 +228,12 @@ impl State {
             }
             Job::Shutdown => {}
         }
+    }
+
+    /// Makes a training checkpoint the preview model.
+    fn use_checkpoint(&mut self, model: std::sync::Arc<crate::model::Model>, clip: std::sync::Arc<crate::video::Clip>) {
+        self.emit(Event::Opened { model: model.clone(), clip: clip.clone(), from_checkpoint: true });
+        self.session = Some(session::Session::new(model, clip));
     }
 
     /// Loads a model and its clip, with progress every 100 ms.

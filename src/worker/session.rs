@@ -55,6 +55,11 @@ impl Session {
         self.posed.retain(|r, _| self.poses.contains_key(r));
     }
 
+    /// Adds posed keys to those wanted (an export's, beside the preview's), keeping the rest.
+    pub fn add_poses(&mut self, poses: &[(KeyRef, Vec<Handle>)]) {
+        self.poses.extend(poses.iter().cloned());
+    }
+
     /// A wanted pose not solved yet.
     pub fn unsolved_pose(&self) -> Option<KeyRef> {
         self.poses.keys().filter(|r| !self.posed.contains_key(r)).min().copied()

@@ -45,6 +45,8 @@ pub enum JobError {
     AlreadyTraining,
     #[error(transparent)]
     Mp4(Arc<crate::video::Mp4Error>),
+    #[error("another project was opened before the export was done: export again")]
+    Closed,
     #[error("posing: {0}")]
     Pose(Arc<crate::pose::PoseError>),
     #[error("the pose of the key on source frame {0} was not sent to the worker")]
@@ -116,7 +118,8 @@ impl Cancel {
 }
 
 /// What an export writes: every frame of the animation from `first` (the first key) through
-/// `specs`, into `folder`.
+/// `specs`, into `folder`. Its segments are rendered between the previews' (a preview never
+/// waits for an export), its files written on a thread of its own.
 #[derive(Debug, Clone)]
 pub struct ExportJob {
     pub specs: Vec<SegmentSpec>,
