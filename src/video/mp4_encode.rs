@@ -22,24 +22,14 @@ pub enum Mp4Error {
     Cancelled,
 }
 
-/// Encodes `frames` (interleaved RGB8, `res × res` each) as an H.264 MP4 at `fps` into `path`.
-/// `keep_going` is asked before every frame.
+/// Encodes `frames` (interleaved RGB8, `res × res` each) as an H.264 MP4 at `fps` into `path`
+/// with the ffmpeg `program` ([`super::ffmpeg_program`] names the one to use). `keep_going` is
+/// asked before every frame.
 ///
 /// # Errors
 /// [`Mp4Error::NoFfmpeg`] without ffmpeg, [`Mp4Error::Failed`] with ffmpeg's last words,
 /// [`Mp4Error::Cancelled`] when `keep_going` said no.
 pub fn write_mp4(
-    frames: impl IntoIterator<Item = Vec<u8>>,
-    res: usize,
-    fps: f32,
-    path: &Path,
-    keep_going: &dyn Fn() -> bool,
-) -> Result<(), Mp4Error> {
-    encode(&super::ffmpeg_program(), frames, res, fps, path, keep_going)
-}
-
-/// [`write_mp4`] with the ffmpeg program named.
-fn encode(
     program: &str,
     frames: impl IntoIterator<Item = Vec<u8>>,
     res: usize,
@@ -93,10 +83,10 @@ mod tests {
 
     #[test]
     fn without_ffmpeg_the_error_names_the_fix_and_no_file_is_left() {
+        let frames = vec![vec![128u8; 3 * 32 * 32]; 3];
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.mp4");
-        let frames = vec![vec![128u8; 3 * 32 * 32]; 3];
-        let err = encode("/nonexistent/ffmpeg", frames, 32, 12.0, &path, &|| true).unwrap_err();
+        let err = write_mp4("/nonexistent/ffmpeg", frames, 32, 12.0, &path, &|| true).unwrap_err();
         assert!(err.to_string().contains("install ffmpeg"), "{err}");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
@@ -115,7 +105,7 @@ mod tests {
         let res = 32;
         let frames: Vec<Vec<u8>> =
             (0..10).map(|k| (0..3 * res * res).map(|q| if (q / 3 % res) / 3 == k { 230 } else { 25 }).collect()).collect();
-        encode(&program, frames.clone(), res, 12.0, &path, &|| true).unwrap();
+        write_mp4(&program, frames.clone(), res, 12.0, &path, &|| true).unwrap();
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "a temporary file was left");
         let probe = Command::new(program.replace("ffmpeg", "ffprobe"))
             .args(["-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries"])
@@ -130,10 +120,10 @@ mod tests {
         }
         // A cancel before the first frame, or one halfway, leaves nothing new.
         let other = dir.path().join("b.mp4");
-        assert!(matches!(encode(&program, frames.clone(), res, 12.0, &other, &|| false), Err(Mp4Error::Cancelled)));
+        assert!(matches!(write_mp4(&program, frames.clone(), res, 12.0, &other, &|| false), Err(Mp4Error::Cancelled)));
         let asked = std::sync::atomic::AtomicUsize::new(0);
         let halfway = || asked.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < 5;
-        assert!(matches!(encode(&program, frames, res, 12.0, &other, &halfway), Err(Mp4Error::Cancelled)));
+        assert!(matches!(write_mp4(&program, frames, res, 12.0, &other, &halfway), Err(Mp4Error::Cancelled)));
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 }

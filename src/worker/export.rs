@@ -74,7 +74,8 @@ pub fn write_sequence(
     if settings.mp4 {
         let path = beside("mp4");
         let rgb = frames.iter().map(|f| pixels::to_image(f, res).into_raw());
-        let result = crate::video::write_mp4(rgb, res, fps, &path, &|| !cancel.is_cancelled()).map_err(JobError::from);
+        let program = crate::video::ffmpeg_program();
+        let result = crate::video::write_mp4(&program, rgb, res, fps, &path, &|| !cancel.is_cancelled()).map_err(JobError::from);
         also(path, result)?;
     }
     Ok(written)
