@@ -63,6 +63,17 @@ fn settle(h: &mut Harness<'_, EditorApp>) {
     h.run_steps(2);
 }
 
+/// Steps the UI until `done` (files are read and written on a thread of their own).
+fn step_until(h: &mut Harness<'_, EditorApp>, what: &str, done: impl Fn(&EditorApp) -> bool) {
+    let t0 = Instant::now();
+    while !done(h.state()) {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(30), "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    h.run_steps(1);
+}
+
 fn key_rect(h: &Harness<'_, EditorApp>, time: u32, frame: u32) -> egui::Rect {
     h.get_by_label(&format!("Keyframe at frame {time} (source frame {frame})")).rect()
 }
@@ -381,7 +392,7 @@ fn save_as_then_open_restores_the_project() {
     let mut h = harness(&project(), None);
     settle(&mut h);
     h.state_mut().act(chad::editor::Action::SaveAs(path.clone()));
-    h.step();
+    settle(&mut h);
     let saved = h.state().doc.clone();
     assert_eq!(Project::load(&path).unwrap(), saved);
     assert!(!h.state().history.is_dirty() && h.state().doc_path.as_deref() == Some(path.as_path()));
@@ -390,7 +401,7 @@ fn save_as_then_open_restores_the_project() {
     h.state_mut().command(&Command::AddKey { time: 20, source_frame: 4 });
     assert!(h.state().history.is_dirty());
     h.state_mut().act(chad::editor::Action::OpenPath(path));
-    assert!(matches!(h.state().ui.dialog, chad::editor::state::Dialog::Unsaved(_)));
+    step_until(&mut h, "the unsaved-changes question", |app| matches!(app.ui.dialog, chad::editor::state::Dialog::Unsaved(_)));
     h.state_mut().act(chad::editor::Action::LeaveUnsaved { save: false });
     settle(&mut h);
     assert_eq!(h.state().doc, saved);
@@ -420,7 +431,7 @@ fn undo_after_save_as_to_another_folder_keeps_the_clip_and_model_found() {
     settle(&mut h);
     h.state_mut().command(&Command::AddKey { time: 20, source_frame: 4 });
     h.state_mut().act(chad::editor::Action::SaveAs(b.join("p.chad")));
-    h.step();
+    settle(&mut h);
     // Undo the edit made before Save As: the clip and the model are still where they are.
     h.state_mut().undo();
     let app = h.state();
@@ -450,8 +461,7 @@ fn unsaved_edits_are_never_dropped_by_open_or_close_without_asking() {
     assert!(h.state().title().starts_with('●'), "the title does not show unsaved edits: {}", h.state().title());
     // Opening another project asks first; Cancel keeps the edits.
     h.state_mut().act(Action::OpenPath(other_path.clone()));
-    h.run_steps(2);
-    assert!(matches!(h.state().ui.dialog, Dialog::Unsaved(Leave::Replace(_))));
+    step_until(&mut h, "the unsaved-changes question", |app| matches!(app.ui.dialog, Dialog::Unsaved(Leave::Replace(_))));
     assert_eq!(h.state().doc, edited);
     h.get_by_label("Cancel").click();
     h.run_steps(2);
@@ -469,9 +479,10 @@ fn unsaved_edits_are_never_dropped_by_open_or_close_without_asking() {
     // Save, then open: the edits are in the project's file, and the other project is open.
     let own_file = h.state().doc_path.clone().expect("the harness opened a project file");
     h.state_mut().act(Action::OpenPath(other_path.clone()));
-    h.run_steps(2);
+    step_until(&mut h, "the unsaved-changes question", |app| matches!(app.ui.dialog, Dialog::Unsaved(Leave::Replace(_))));
     h.get_by_label("Save").click();
-    h.run_steps(2);
+    // The other project opens once the own file is written.
+    settle(&mut h);
     assert_eq!(h.state().doc, Project::load(&other_path).unwrap());
     assert_eq!(Project::load(&own_file).unwrap().keys, edited.keys);
 }

@@ -1,6 +1,6 @@
 //! Actions: what the artist asks for that is not a document edit — files, dialogs, playback,
-//! jobs. Panels push them; [`EditorApp::act`] runs them (never anything slow: files are read by
-//! the worker or are small project files).
+//! jobs. Panels push them; [`EditorApp::act`] runs them, never anything slow: files are read
+//! and written on the worker's `chad-files` thread ([`super::files`]), the rest are jobs.
 
 use std::path::PathBuf;
 
@@ -9,9 +9,9 @@ use super::state::{Dialog, Leave, NewModel, Playback};
 use super::EditorApp;
 use crate::model::gan::train::GanConfig;
 use crate::model::train::TrainConfig;
-use crate::project::{sniff, Command, FileKind, Project};
+use crate::project::{Command, Project};
 use crate::video::{Crop, Preprocess};
-use crate::worker::{ExportJob, Job, Task, TrainRequest};
+use crate::worker::{ExportJob, FileJob, Job, Task, TrainRequest};
 
 /// A request from the UI.
 #[derive(Debug, Clone, PartialEq)]
@@ -89,10 +89,7 @@ impl EditorApp {
             Action::PlayPause => {
                 self.ui.playback = match self.ui.playback {
                     Playback::Playing { .. } => Playback::Stopped,
-                    Playback::Stopped => {
-                        let from = if self.ui.playhead + 1 >= self.doc.frame_count() { 0 } else { self.ui.playhead };
-                        Playback::Playing { since_secs: self.dialogs.ctx.input(|i| i.time), from_frame: from }
-                    }
+                    Playback::Stopped => self.playing_from_playhead(),
                 }
             }
             Action::Step(d) => {
@@ -115,46 +112,27 @@ impl EditorApp {
                     self.command(&Command::DeleteKey { id });
                 }
             }
-            Action::RecoverAutosave => match self.config.autosave_path().map(|p| Project::load(&p)) {
-                Some(Ok(p)) => {
-                    self.replace_doc(p, None);
-                    self.ui.tell("recovered the autosaved project");
-                }
-                Some(Err(e)) => self.ui.error(format!("{e:#}"), None),
-                None => {}
-            },
-            Action::Dismissed => {}
-            Action::LeaveUnsaved { save } => {
-                let Dialog::Unsaved(leave) = std::mem::take(&mut self.ui.dialog) else { return };
-                if save {
-                    match self.doc_path.clone() {
-                        Some(p) => self.save_to(p),
-                        None => {
-                            self.ui.error("this project has no file yet: use File ▸ Save As…, then try again", None);
-                            return;
-                        }
-                    }
-                    if self.history.is_dirty() {
-                        return; // the save failed and said why; nothing is left
-                    }
-                }
-                match leave {
-                    Leave::Close => self.close_now = true,
-                    Leave::Replace(b) => {
-                        let (doc, path) = *b;
-                        self.history.mark_saved();
-                        self.replace_doc(doc, path);
-                    }
+            Action::RecoverAutosave => {
+                if let Some(path) = self.config.autosave_path() {
+                    self.file_job(FileJob::Recover { path }, "reading the autosave".into());
                 }
             }
+            Action::Dismissed => {}
+            Action::LeaveUnsaved { save } => self.leave_unsaved(save),
             Action::OpenDemo => {
                 self.replace_doc(super::demo_project(), None);
             }
         }
     }
 
+    /// Playback from the playhead (from the start when it is on the last frame).
+    fn playing_from_playhead(&self) -> Playback {
+        let from = if self.ui.playhead + 1 >= self.doc.frame_count() { 0 } else { self.ui.playhead };
+        Playback::Playing { since_secs: self.dialogs.ctx.input(|i| i.time), from_frame: from }
+    }
+
     /// Makes `doc` the document; with unsaved edits it asks first (Save / Discard / Cancel).
-    fn replace_doc(&mut self, doc: Project, path: Option<PathBuf>) {
+    pub(super) fn replace_doc(&mut self, doc: Project, path: Option<PathBuf>) {
         if self.history.is_dirty() {
             self.ui.dialog = Dialog::Unsaved(Leave::Replace(Box::new((doc, path))));
             return;
@@ -168,67 +146,26 @@ impl EditorApp {
         self.reopen();
     }
 
-    fn open_path(&mut self, path: PathBuf) {
-        if path.is_dir() || !matches!(sniff(&path), FileKind::Project | FileKind::Model) {
-            // A video or a folder of frames: train a model on it.
-            self.ui.dialog = Dialog::NewModel(Box::new(NewModel {
-                video: path.clone(),
-                first: None,
-                width: 0,
-                height: 0,
-                fps: None,
-                frames: None,
-                box_crop: false,
-                x: 0,
-                y: 0,
-                size: 0,
-                margin: 0,
-                res: 128,
-                quick: true,
-                gan: false,
-                error: None,
-            }));
-            self.worker.send(Job::Probe { path });
-            return;
-        }
-        match sniff(&path) {
-            FileKind::Project => match Project::load(&path) {
-                Ok(p) => {
-                    self.config.add_recent(&path);
-                    self.replace_doc(p, Some(path));
-                }
-                Err(e) => self.ui.error(format!("{e:#}"), None),
-            },
-            _ => match crate::model::ModelMeta::read(&path) {
-                Ok(meta) => {
-                    // A clip not found is reported when the project opens, with a Locate button.
-                    let source = crate::keys::source_path(&path, &meta, None).unwrap_or_else(|_| PathBuf::from(&meta.source.path));
-                    let fps = meta.source.fps.unwrap_or(25.0) as f32;
-                    let mut p = Project::new(source, path.clone(), meta.preprocess.clone(), fps);
-                    let (first, last) = meta.source_range();
-                    let b = crate::project::command::Bounds::default();
-                    let _ = crate::project::apply(&mut p, &Command::AddKey { time: 0, source_frame: first }, &b);
-                    let _ = crate::project::apply(&mut p, &Command::AddKey { time: 12, source_frame: first + (last - first) / 4 }, &b);
-                    self.replace_doc(p, None);
-                }
-                Err(e) => self.ui.error(format!("{}: {e:#}", path.display()), None),
-            },
-        }
-    }
-
-    fn save_to(&mut self, path: PathBuf) {
-        let path = if path.extension().is_none() { path.with_extension("chad") } else { path };
-        // The document keeps absolute paths; the file stores them relative to its folder where
-        // they lie inside it, so neither undo after Save As nor moving the folder breaks them.
-        match self.doc.save(&path) {
-            Ok(()) => {
-                self.doc_path = Some(path.clone());
-                self.history.mark_saved();
-                self.config.add_recent(&path);
-                self.ui.tell(format!("saved {}", path.display()));
-            }
-            Err(e) => self.ui.error(format!("{e:#}"), None),
-        }
+    /// The new-model dialog on a video or a folder of frames, its first frame probed.
+    pub(super) fn new_model_dialog(&mut self, video: PathBuf) {
+        self.ui.dialog = Dialog::NewModel(Box::new(NewModel {
+            video: video.clone(),
+            first: None,
+            width: 0,
+            height: 0,
+            fps: None,
+            frames: None,
+            box_crop: false,
+            x: 0,
+            y: 0,
+            size: 0,
+            margin: 0,
+            res: 128,
+            quick: true,
+            gan: false,
+            error: None,
+        }));
+        self.worker.send(Job::Probe { path: video });
     }
 
     fn start_export(&mut self, folder: PathBuf) {
@@ -278,8 +215,8 @@ impl EditorApp {
         self.replace_doc(Project::new(nm.video.clone(), out.clone(), preprocess.clone(), fps), None);
         self.ui.notice = None;
         self.ui.train = super::state::TrainView { running: true, out: Some(out.clone()), ..Default::default() };
-        let resume = crate::model::train::checkpoint_path(&out).exists();
-        self.worker.send(Job::Train(TrainRequest { video: nm.video, preprocess, out, resume, config, gan: nm.gan.then_some(gan) }));
+        // Resumes the checkpoint of an earlier run on this video, if the trainer finds one.
+        self.worker.send(Job::Train(TrainRequest { video: nm.video, preprocess, out, resume: true, config, gan: nm.gan.then_some(gan) }));
         self.ui.dialog = Dialog::None;
     }
 }

@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use super::actions::Action;
 use super::EditorApp;
 use crate::inbetween::Method;
+use crate::pixels::Rgba;
 use crate::project::Command;
+use crate::worker::FileJob;
 
 /// What a benchmark run does while it measures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -36,7 +38,20 @@ pub struct Automation {
     started: Instant,
     ready_frames: usize,
     measuring: Option<Measure>,
-    shot: Option<Arc<Mutex<Option<Arc<egui::ColorImage>>>>>,
+    shot: Shot,
+}
+
+/// Where the screenshot is.
+#[derive(Debug, Clone, Default)]
+enum Shot {
+    #[default]
+    NotAsked,
+    /// Asked of the renderer; the slot its callback fills.
+    Asked(Arc<Mutex<Option<Arc<egui::ColorImage>>>>),
+    /// Being written on the `chad-files` thread.
+    Writing,
+    /// Written (its path), or why not.
+    Written(Result<PathBuf, String>),
 }
 
 #[derive(Debug, Clone)]
@@ -51,7 +66,12 @@ struct Measure {
 
 impl Automation {
     pub fn new(screenshot: Option<PathBuf>, bench: Option<BenchKind>, frames: usize, scratch: PathBuf) -> Self {
-        Self { screenshot, bench, frames, scratch, started: Instant::now(), ready_frames: 0, measuring: None, shot: None }
+        Self { screenshot, bench, frames, scratch, started: Instant::now(), ready_frames: 0, measuring: None, shot: Shot::NotAsked }
+    }
+
+    /// The answer of the screenshot's file job.
+    pub fn screenshot_written(&mut self, result: Result<PathBuf, String>) {
+        self.shot = Shot::Written(result);
     }
 }
 
@@ -79,36 +99,15 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
     if a.ready_frames < 3 {
         return Some(a);
     }
-    if let Some(path) = a.screenshot.clone() {
-        match &a.shot {
-            None => {
-                let slot = Arc::new(Mutex::new(None));
-                let s2 = slot.clone();
-                let c2 = ctx.clone();
-                ctx.request_screenshot(move |img| {
-                    if let Ok(mut g) = s2.lock() {
-                        *g = Some(img);
-                    }
-                    c2.request_repaint();
-                });
-                a.shot = Some(slot);
-                return Some(a);
-            }
-            Some(slot) => {
-                let img = slot.lock().ok().and_then(|mut g| g.take());
-                let Some(img) = img else { return Some(a) };
-                if let Err(e) = save_png(&path, &img) {
-                    eprintln!("error: screenshot: {e}");
-                    std::process::exit(1);
-                }
-                eprintln!("wrote {}", path.display());
-                if a.bench.is_none() {
-                    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
-                    return None;
-                }
-                a.screenshot = None;
-            }
+    if a.screenshot.is_some() {
+        if !screenshot(app, &mut a, ctx) {
+            return Some(a);
         }
+        if a.bench.is_none() {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            return None;
+        }
+        a.screenshot = None;
     }
     let kind = a.bench?;
     let Some(m) = a.measuring.as_mut() else {
@@ -148,6 +147,60 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
     if m.done < a.frames {
         return Some(a);
     }
+    report(app, kind, m);
+    app.worker.train_control.cancel();
+    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+    None
+}
+
+/// Takes the screenshot: asks the renderer, hands the image to the `chad-files` thread, waits
+/// for it to be written. Whether it is; a failure ends the process.
+fn screenshot(app: &mut EditorApp, a: &mut Automation, ctx: &egui::Context) -> bool {
+    let Some(path) = a.screenshot.clone() else { return true };
+    match std::mem::take(&mut a.shot) {
+        Shot::NotAsked => {
+            let slot = Arc::new(Mutex::new(None));
+            let s2 = slot.clone();
+            let c2 = ctx.clone();
+            ctx.request_screenshot(move |img| {
+                if let Ok(mut g) = s2.lock() {
+                    *g = Some(img);
+                }
+                c2.request_repaint();
+            });
+            a.shot = Shot::Asked(slot);
+            false
+        }
+        Shot::Asked(slot) => {
+            let img = slot.lock().ok().and_then(|mut g| g.take());
+            a.shot = match img {
+                Some(img) => {
+                    let [w, h] = img.size;
+                    let image = Rgba { width: w, height: h, pixels: img.pixels.iter().flat_map(|c| c.to_array()).collect() };
+                    app.file_job(FileJob::Screenshot { path, image }, "writing the screenshot".into());
+                    Shot::Writing
+                }
+                None => Shot::Asked(slot),
+            };
+            false
+        }
+        Shot::Writing => {
+            a.shot = Shot::Writing;
+            false
+        }
+        Shot::Written(Err(e)) => {
+            eprintln!("error: screenshot: {e}");
+            std::process::exit(1);
+        }
+        Shot::Written(Ok(path)) => {
+            eprintln!("wrote {}", path.display());
+            true
+        }
+    }
+}
+
+/// Prints a benchmark's percentiles as one JSON line.
+fn report(app: &EditorApp, kind: BenchKind, m: &Measure) {
     let ui_ms = &app.ui.timings.ui_ms[m.first_ui..];
     let lambda_ms = &app.ui.timings.lambda_ms[m.first_lambda..];
     let cpu_ms = &app.ui.timings.frame_cpu_ms[m.first_cpu.min(app.ui.timings.frame_cpu_ms.len())..];
@@ -166,9 +219,6 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
         app.ui.backend,
         app.ui.train.running,
     );
-    app.worker.train_control.cancel();
-    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
-    None
 }
 
 fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
@@ -202,11 +252,4 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
             app.act(Action::PlayPause);
         }
     }
-}
-
-fn save_png(path: &std::path::Path, img: &egui::ColorImage) -> Result<(), crate::pixels::PixelsError> {
-    let [w, h] = img.size;
-    let bytes: Vec<u8> = img.pixels.iter().flat_map(|c| c.to_array()).collect();
-    let png = crate::pixels::encode_png(&bytes, w as u32, h as u32, image::ExtendedColorType::Rgba8)?;
-    Ok(crate::fs::write_atomic(path, &png)?)
 }

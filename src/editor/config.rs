@@ -1,9 +1,8 @@
-//! The editor's own files in its config folder: recent projects and the autosave.
-//! Without a folder (tests) nothing is read or written.
+//! The editor's own files in its config folder: recent projects and the autosave. They are
+//! read once at start; what changes is written on the worker's `chad-files` thread (this
+//! module says what and where). Without a folder (tests) nothing is read or written.
 
 use std::path::{Path, PathBuf};
-
-use crate::project::Project;
 
 /// Most recent files listed.
 const RECENT: usize = 10;
@@ -11,6 +10,8 @@ const RECENT: usize = 10;
 pub struct Config {
     dir: Option<PathBuf>,
     recent: Vec<PathBuf>,
+    /// Whether there is an autosave to recover (found at start, or written since).
+    pub has_autosave: bool,
 }
 
 /// The default config folder: `$CHAD_CONFIG_DIR`, else `$XDG_CONFIG_HOME/chad-studio`, else
@@ -32,41 +33,32 @@ impl Config {
             .and_then(|d| std::fs::read_to_string(d.join("recent.json")).ok())
             .and_then(|t| serde_json::from_str::<Vec<PathBuf>>(&t).ok())
             .unwrap_or_default();
-        Self { dir, recent }
+        let has_autosave = dir.as_ref().is_some_and(|d| d.join(AUTOSAVE).exists());
+        Self { dir, recent, has_autosave }
     }
 
     pub fn recent(&self) -> &[PathBuf] {
         &self.recent
     }
 
-    /// Puts `path` first in the recent list and writes it.
-    pub fn add_recent(&mut self, path: &Path) {
-        let abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    /// Puts `path` (made absolute, without touching the disk) first in the recent list;
+    /// returns the file to write and its bytes (`None` without a config folder).
+    pub fn add_recent(&mut self, path: &Path) -> Option<(PathBuf, Vec<u8>)> {
+        let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
         self.recent.retain(|p| p != &abs);
         self.recent.insert(0, abs);
         self.recent.truncate(RECENT);
-        if let Some(d) = &self.dir {
-            let _ = std::fs::create_dir_all(d);
-            if let Ok(t) = serde_json::to_string_pretty(&self.recent) {
-                let _ = crate::fs::write_atomic(&d.join("recent.json"), t.as_bytes());
-            }
-        }
+        let text = serde_json::to_string_pretty(&self.recent).ok()?;
+        Some((self.dir.as_ref()?.join("recent.json"), text.into_bytes()))
     }
 
     pub fn autosave_path(&self) -> Option<PathBuf> {
-        self.dir.as_ref().map(|d| d.join("autosave.chad"))
-    }
-
-    /// Writes the document to the autosave file (atomically).
-    pub fn autosave(&self, doc: &Project) -> anyhow::Result<()> {
-        let Some(p) = self.autosave_path() else { return Ok(()) };
-        if let Some(d) = p.parent() {
-            std::fs::create_dir_all(d)?;
-        }
-        doc.save(&p)?;
-        Ok(())
+        self.dir.as_ref().map(|d| d.join(AUTOSAVE))
     }
 }
+
+/// The autosave's file name in the config folder.
+const AUTOSAVE: &str = "autosave.chad";
 
 #[cfg(test)]
 mod tests {
@@ -79,7 +71,8 @@ mod tests {
         for i in 0..12 {
             c.add_recent(&dir.path().join(format!("p{i}.chad")));
         }
-        c.add_recent(&dir.path().join("p5.chad"));
+        let (path, bytes) = c.add_recent(&dir.path().join("p5.chad")).unwrap();
+        std::fs::write(path, bytes).unwrap();
         assert_eq!(c.recent().len(), RECENT);
         assert!(c.recent()[0].ends_with("p5.chad"));
         assert_eq!(c.recent().iter().filter(|p| p.ends_with("p5.chad")).count(), 1);
@@ -88,14 +81,15 @@ mod tests {
     }
 
     #[test]
-    fn autosave_writes_a_project_that_loads_back_and_no_dir_writes_nothing() {
+    fn an_autosave_is_found_at_start_and_no_dir_writes_nothing() {
         let dir = tempfile::tempdir().unwrap();
         let c = Config::load(Some(dir.path().join("cfg")));
+        assert!(!c.has_autosave);
         let doc = super::super::demo_project();
-        c.autosave(&doc).unwrap();
-        assert_eq!(Project::load(&c.autosave_path().unwrap()).unwrap(), doc);
-        let none = Config::load(None);
-        assert!(none.autosave_path().is_none() && none.recent().is_empty());
-        none.autosave(&doc).unwrap();
+        doc.save(&c.autosave_path().unwrap()).unwrap();
+        assert!(Config::load(Some(dir.path().join("cfg"))).has_autosave);
+        let mut none = Config::load(None);
+        assert!(none.autosave_path().is_none() && none.recent().is_empty() && !none.has_autosave);
+        assert!(none.add_recent(Path::new("p.chad")).is_none());
     }
 }

@@ -1,6 +1,6 @@
 //! Worker events → UI state.
 
-use super::state::{Fix, Loaded, SegmentFrames, SegmentStatus};
+use super::state::{Fix, Loaded, SegmentFrames, SegmentStatus, UiState};
 use super::EditorApp;
 use crate::worker::{Event, LoadError, Task};
 
@@ -12,9 +12,27 @@ pub fn drain(app: &mut EditorApp, ctx: &egui::Context) {
 }
 
 fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
+    match event {
+        Event::Progress { task, done, total, message } => app.ui.progress(task, done, total, message),
+        e @ (Event::Opened { .. } | Event::OpenFailed(_)) => opened(app, e),
+        e @ (Event::Segment { .. } | Event::RenderFailed { .. } | Event::Reblended { .. }) => segments(&mut app.ui, ctx, e),
+        e @ (Event::Posed { .. } | Event::PoseFailed { .. }) => poses(app, e),
+        e @ (Event::Exported { .. } | Event::ExportFailed(_) | Event::Probed { .. } | Event::ProbeFailed { .. }) => {
+            probe_and_export(&mut app.ui, e);
+        }
+        e @ (Event::TrainLoss { .. } | Event::TrainFinished { .. } | Event::TrainFailed(_) | Event::Cancelled(_)) => training(app, e),
+        Event::FileDone { path, done } => super::files::file_done(app, path, done),
+        Event::FileFailed { task, error, .. } => super::files::file_failed(app, task, &error),
+        Event::Backend { gpu, info } => {
+            app.ui.backend = if gpu { format!("GPU: {info}") } else { "CPU".into() };
+        }
+    }
+}
+
+/// The model and clip loaded, or why not.
+fn opened(app: &mut EditorApp, event: Event) {
     let ui = &mut app.ui;
     match event {
-        Event::Progress { task, done, total, message } => ui.progress(task, done, total, message),
         Event::Opened { model, clip, from_checkpoint, .. } => {
             ui.finish(Task::Open);
             let loaded = Loaded { model, clip, from_checkpoint };
@@ -41,6 +59,13 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             };
             ui.error(e.to_string(), fix);
         }
+        _ => {}
+    }
+}
+
+/// In-betweens computed, failed or re-blended.
+fn segments(ui: &mut UiState, ctx: &egui::Context, event: Event) {
+    match event {
         Event::Segment { key, frames, lambda, gpu_views, route } => {
             ui.finish(Task::Render);
             let n = frames.len();
@@ -50,23 +75,6 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
             }
             ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda, route });
             ui.status.insert(key, SegmentStatus::Ready);
-        }
-        Event::Posed { key, frame, error_px } => {
-            ui.pose.failed.remove(&key);
-            if let Some(k) = app.doc.keys.iter().find(|k| k.key_ref() == key) {
-                ui.pose.good.insert(k.id, k.pose.clone());
-            }
-            ui.pose.solved.insert(key, (frame, None, error_px));
-        }
-        Event::PoseFailed { key, error } => {
-            ui.pose.failed.insert(key, error.to_string());
-            // Bad handles change no key: the pose goes back to the last handles that solved.
-            let back = app.doc.keys.iter().find(|k| k.key_ref() == key).and_then(|k| Some((k.id, ui.pose.good.get(&k.id)?.clone())));
-            ui.error(format!("The pose could not be solved: {error}"), None);
-            if let Some((id, handles)) = back {
-                let gesture = ui.pose.gesture;
-                app.command_in(&crate::project::Command::SetPose { id, handles, gesture }, gesture);
-            }
         }
         Event::RenderFailed { key, error } => {
             ui.finish(Task::Render);
@@ -92,6 +100,38 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
                 }
             }
         }
+        _ => {}
+    }
+}
+
+/// A posed key solved, or why not (the pose goes back to its last good handles).
+fn poses(app: &mut EditorApp, event: Event) {
+    let ui = &mut app.ui;
+    match event {
+        Event::Posed { key, frame, error_px } => {
+            ui.pose.failed.remove(&key);
+            if let Some(k) = app.doc.keys.iter().find(|k| k.key_ref() == key) {
+                ui.pose.good.insert(k.id, k.pose.clone());
+            }
+            ui.pose.solved.insert(key, (frame, None, error_px));
+        }
+        Event::PoseFailed { key, error } => {
+            ui.pose.failed.insert(key, error.to_string());
+            // Bad handles change no key: the pose goes back to the last handles that solved.
+            let back = app.doc.keys.iter().find(|k| k.key_ref() == key).and_then(|k| Some((k.id, ui.pose.good.get(&k.id)?.clone())));
+            ui.error(format!("The pose could not be solved: {error}"), None);
+            if let Some((id, handles)) = back {
+                let gesture = ui.pose.gesture;
+                app.command_in(&crate::project::Command::SetPose { id, handles, gesture }, gesture);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// An export's end, a video's probe.
+fn probe_and_export(ui: &mut UiState, event: Event) {
+    match event {
         Event::Exported { files } => {
             ui.finish(Task::Export);
             ui.tell(format!(
@@ -126,6 +166,14 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
                 }
             }
         }
+        _ => {}
+    }
+}
+
+/// Training's losses and end, and cancels.
+fn training(app: &mut EditorApp, event: Event) {
+    let ui = &mut app.ui;
+    match event {
         Event::TrainLoss { generator, step, total, loss } => {
             let t = &mut ui.train;
             t.running = true;
@@ -155,8 +203,6 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
                 ui.tell("cancelled");
             }
         }
-        Event::Backend { gpu, info } => {
-            ui.backend = if gpu { format!("GPU: {info}") } else { "CPU".into() };
-        }
+        _ => {}
     }
 }

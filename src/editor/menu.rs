@@ -17,44 +17,7 @@ fn item(ui: &mut egui::Ui, text: &str, shortcut: Option<&egui::KeyboardShortcut>
 pub fn menu_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     egui::Panel::top("menu bar").show(ui, |ui| {
         egui::MenuBar::new().ui(ui, |ui| {
-            ui.menu_button("File", |ui| {
-                if item(ui, "Open…", Some(&sc::OPEN), true) {
-                    app.push_action(Action::Pick(Pick::Open));
-                }
-                if item(ui, "New model from video…", None, true) {
-                    app.push_action(Action::Pick(Pick::NewFromVideo));
-                }
-                if item(ui, "Open the demo", None, true) {
-                    app.push_action(Action::OpenDemo);
-                }
-                let recent = app.config.recent().to_vec();
-                ui.add_enabled_ui(!recent.is_empty(), |ui| {
-                    ui.menu_button("Open recent", |ui| {
-                        for p in recent {
-                            if ui.button(p.display().to_string()).clicked() {
-                                app.push_action(Action::OpenPath(p));
-                            }
-                        }
-                    });
-                });
-                if app.config.autosave_path().is_some_and(|p| p.exists()) && item(ui, "Recover autosave", None, true) {
-                    app.push_action(Action::RecoverAutosave);
-                }
-                ui.separator();
-                if item(ui, "Save", Some(&sc::SAVE), true) {
-                    app.push_action(Action::Save);
-                }
-                if item(ui, "Save as…", Some(&sc::SAVE_AS), true) {
-                    app.push_action(Action::Pick(Pick::SaveProject));
-                }
-                if item(ui, "Export PNG sequence…", Some(&sc::EXPORT), true) {
-                    app.ui.dialog = Dialog::Export;
-                }
-                ui.separator();
-                if item(ui, "Quit", None, true) {
-                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
-                }
-            });
+            ui.menu_button("File", |ui| file_menu_ui(app, ui));
             ui.menu_button("Edit", |ui| {
                 if item(ui, "Undo", Some(&sc::UNDO), app.history.can_undo()) {
                     app.undo();
@@ -98,4 +61,44 @@ pub fn menu_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             });
         });
     });
+}
+
+/// File: open, new model, demo, recent, recover, save, export, quit.
+fn file_menu_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
+    if item(ui, "Open…", Some(&sc::OPEN), true) {
+        app.push_action(Action::Pick(Pick::Open));
+    }
+    if item(ui, "New model from video…", None, true) {
+        app.push_action(Action::Pick(Pick::NewFromVideo));
+    }
+    if item(ui, "Open the demo", None, true) {
+        app.push_action(Action::OpenDemo);
+    }
+    let recent = app.config.recent().to_vec();
+    ui.add_enabled_ui(!recent.is_empty(), |ui| {
+        ui.menu_button("Open recent", |ui| {
+            for p in recent {
+                if ui.button(p.display().to_string()).clicked() {
+                    app.push_action(Action::OpenPath(p));
+                }
+            }
+        });
+    });
+    if app.config.has_autosave && item(ui, "Recover autosave", None, true) {
+        app.push_action(Action::RecoverAutosave);
+    }
+    ui.separator();
+    if item(ui, "Save", Some(&sc::SAVE), true) {
+        app.push_action(Action::Save);
+    }
+    if item(ui, "Save as…", Some(&sc::SAVE_AS), true) {
+        app.push_action(Action::Pick(Pick::SaveProject));
+    }
+    if item(ui, "Export PNG sequence…", Some(&sc::EXPORT), true) {
+        app.ui.dialog = Dialog::Export;
+    }
+    ui.separator();
+    if item(ui, "Quit", None, true) {
+        ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+    }
 }

@@ -4,13 +4,15 @@
 //! Each frame: drain the worker's events, read input (shortcuts, dropped files, dialog
 //! results), draw the panels — which read `&Project` and push [`Command`]s and [`Action`]s —
 //! then apply the commands through the [`History`] and tell the worker what the animation
-//! needs now. Nothing slow runs here: decoding, synthesis, training and export are jobs.
+//! needs now. Nothing slow runs here: decoding, synthesis, training and export are jobs, and
+//! every file is read and written on the worker's `chad-files` thread ([`files`]).
 
 pub mod actions;
 pub mod automation;
 pub mod config;
 pub mod dialogs;
 pub mod events;
+pub mod files;
 pub mod inspector;
 pub mod menu;
 pub mod output_view;
@@ -72,6 +74,8 @@ pub struct EditorApp {
     title: String,
     /// Set once the user chose to close despite unsaved edits (or had none to lose).
     pub close_now: bool,
+    /// Started on a file that may be a video: if so, the demo opens behind the new-model dialog.
+    demo_behind_video: bool,
 }
 
 /// The built-in demo: the shipped clip and model.
@@ -129,16 +133,13 @@ impl EditorApp {
             close_now: false,
             pending_actions: Vec::new(),
             title: String::new(),
+            demo_behind_video: opts.open.is_some(),
         };
         app.ui.scrub = app.doc.keys.first().map_or(0, |k| k.source_frame);
         match opts.open {
-            Some(path) => {
-                // A video opens the new-model dialog over the demo.
-                if !matches!(crate::project::sniff(&path), crate::project::FileKind::Project | crate::project::FileKind::Model) {
-                    app.reopen();
-                }
-                app.act(Action::OpenPath(path));
-            }
+            // What the file is is known once it is read: a video opens the new-model dialog
+            // over the demo ([`files::file_done`]).
+            Some(path) => app.act(Action::OpenPath(path)),
             None => app.reopen(),
         }
         app
@@ -281,23 +282,6 @@ impl EditorApp {
             };
             self.ui.playhead = frame;
             ctx.request_repaint_after(std::time::Duration::from_secs_f32(1.0 / self.doc.fps.max(1.0)));
-        }
-    }
-
-    fn autosave(&mut self) {
-        let Some(since) = self.dirty_since else { return };
-        if since.elapsed().as_secs() < 20 {
-            return;
-        }
-        self.dirty_since = None;
-        if self.history.is_dirty() {
-            // Absolute paths: the autosave lives elsewhere than the project.
-            let mut doc = self.doc.clone();
-            doc.source = self.doc.resolve(self.doc_path.as_deref(), &self.doc.source);
-            doc.model = self.doc.resolve(self.doc_path.as_deref(), &self.doc.model);
-            if let Err(e) = self.config.autosave(&doc) {
-                self.ui.error(format!("autosave failed: {e:#}"), None);
-            }
         }
     }
 

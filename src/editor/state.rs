@@ -200,6 +200,10 @@ pub struct UiState {
     pub next_gesture: u64,
     /// The pose tool (drag points of the key at the playhead).
     pub pose: PoseTool,
+    /// File jobs sent and not answered yet (the status bar shows "Files" while any is).
+    pub file_jobs: usize,
+    /// What waits for the save under way ("save, then close or open another").
+    pub after_save: Option<Leave>,
 }
 
 /// The pose tool's state and the solved poses the worker sent.
@@ -253,6 +257,8 @@ impl UiState {
             gesture: None,
             next_gesture: 1,
             pose: PoseTool::default(),
+            file_jobs: 0,
+            after_save: None,
         }
     }
 

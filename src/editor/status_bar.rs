@@ -13,6 +13,7 @@ fn task_name(t: Task) -> &'static str {
         Task::Render => "In-betweens",
         Task::Export => "Export",
         Task::Train => "Training",
+        Task::File => "Files",
     }
 }
 

@@ -6,7 +6,8 @@
 //! - this file: the thread, its loop and the dispatch of each job;
 //! - [`render`]: which segment to compute next and the λ re-blend scheduling;
 //! - [`export`]: an export's frames and files; [`probe`]: a video's first frame;
-//! - [`session`]: what an open project holds; [`trainer`]: training on its own thread.
+//! - [`session`]: what an open project holds; [`trainer`]: training on its own thread;
+//! - [`files`]: opening, saving, autosave and the screenshot on the `chad-files` thread.
 //!
 //! Between units of work (one segment, one exported segment) the worker drains its queue, and
 //! a newer [`Job::Render`] replaces the wanted set, so a stale request never delays a fresh one.
@@ -17,6 +18,7 @@
 //! with).
 
 pub mod export;
+pub mod files;
 pub mod probe;
 mod render;
 pub mod session;
@@ -32,6 +34,7 @@ use crate::gpu::{Backend, GpuContext};
 use crate::project::segments::SegmentSpec;
 use crate::project::Synthesis;
 
+pub use files::{FileDone, FileJob, FileTask};
 pub use session::LoadError;
 pub use trainer::{TrainControl, TrainRequest};
 pub use types::{Cancel, Event, ExportJob, Job, JobError, Repaint, Route, Task};
@@ -39,6 +42,8 @@ pub use types::{Cancel, Event, ExportJob, Job, JobError, Repaint, Route, Task};
 /// The UI's end of the worker.
 pub struct Worker {
     jobs: Sender<Job>,
+    /// The `chad-files` thread's queue (it ends when this is dropped).
+    files: Sender<FileJob>,
     pub events: Receiver<Event>,
     thread: Option<JoinHandle<()>>,
     /// Hears when the worker thread has returned.
@@ -50,15 +55,18 @@ pub struct Worker {
 
 /// How long closing waits for the worker and the training thread before it leaves them to the
 /// process's exit: a segment in the middle of its render is not worth keeping the window, and
-/// every file they (and the export threads) write is atomic, so nothing half-written
+/// every file they (and the file and export threads) write is atomic, so nothing half-written
 /// is left either way.
 pub const SHUTDOWN_WAIT: Duration = Duration::from_millis(800);
 
 impl Worker {
-    /// Starts the `chad-worker` thread. `gpu` is a context on the renderer's device, if any.
+    /// Starts the `chad-worker` and `chad-files` threads. `gpu` is a context on the renderer's
+    /// device, if any.
     pub fn spawn(gpu: Option<GpuContext>, use_gpu: bool, repaint: Repaint) -> std::io::Result<Self> {
         let (jobs, job_rx) = mpsc::channel();
         let (event_tx, events) = mpsc::channel();
+        let (files, file_rx) = mpsc::channel();
+        files::spawn(file_rx, event_tx.clone(), repaint.clone())?;
         let control = TrainControl::default();
         let stop = Cancel::default();
         let state = State {
@@ -81,12 +89,17 @@ impl Worker {
             state.run();
             let _ = stopped_tx.send(());
         })?;
-        Ok(Self { jobs, events, thread: Some(thread), stopped, stop, train_control: control })
+        Ok(Self { jobs, files, events, thread: Some(thread), stopped, stop, train_control: control })
     }
 
     /// Queues a job (a worker that has stopped ignores it).
     pub fn send(&self, job: Job) {
         let _ = self.jobs.send(job);
+    }
+
+    /// Queues file work on the `chad-files` thread (answered in order, whatever the worker does).
+    pub fn send_file(&self, job: FileJob) {
+        let _ = self.files.send(job);
     }
 }
 

@@ -22,7 +22,8 @@ pub struct TrainRequest {
     pub video: PathBuf,
     pub preprocess: Preprocess,
     pub out: PathBuf,
-    /// Continue from the checkpoint beside `out`.
+    /// Continue from the checkpoint beside `out` when there is one (looked for on the training
+    /// thread, not the UI's); without one, training starts afresh.
     pub resume: bool,
     pub config: TrainConfig,
     /// `None`: manifold only.
@@ -105,8 +106,9 @@ fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &
     let mut validation: Option<f32> = None;
     // Resuming continues the checkpoint with the settings it was made with: the editor's are
     // only its defaults (which a newer build may have changed) and quick or full.
-    let config = if req.resume { checkpoint_config(&ckpt).unwrap_or_else(|_| req.config.clone()) } else { req.config.clone() };
-    let result = train_model(&clip, &source, &config, req.gan.as_ref(), &req.out, req.resume, &mut |phase| {
+    let resume = req.resume && seen.is_some();
+    let config = if resume { checkpoint_config(&ckpt).unwrap_or_else(|_| req.config.clone()) } else { req.config.clone() };
+    let result = train_model(&clip, &source, &config, req.gan.as_ref(), &req.out, resume, &mut |phase| {
         let (generator, step, total, loss, message) = match phase {
             Phase::Manifold(p) => {
                 validation = p.validation.or(validation);

@@ -5,13 +5,14 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
+use super::files::{FileDone, FileTask};
 use super::session::LoadError;
 use super::trainer::TrainRequest;
-use crate::model::Model;
-use crate::pixels::Rgba;
+use crate::model::{Model, ModelError};
+use crate::pixels::{PixelsError, Rgba};
 use crate::project::segments::{SegmentKey, SegmentSpec};
 use crate::project::{ExportSettings, KeyRef, Synthesis};
-use crate::video::Clip;
+use crate::video::{Clip, Mp4Error};
 
 /// Why a job did not finish, as the editor reports it. Events are cloned, so the library's
 /// errors travel behind an `Arc`; a cancel is its own variant, never a message to compare.
@@ -30,7 +31,7 @@ pub enum JobError {
     #[error("GPU: {0}; turn off “Warps and blends on the GPU” to use the CPU")]
     Gpu(Arc<crate::gpu::GpuError>),
     #[error(transparent)]
-    Write(Arc<crate::pixels::PixelsError>),
+    Write(Arc<PixelsError>),
     #[error("encoding the GIF: {0}")]
     Gif(Arc<image::ImageError>),
     #[error("{}: {source}", path.display())]
@@ -38,13 +39,15 @@ pub enum JobError {
     #[error("{}: the clip has no frames", path.display())]
     NoFrames { path: PathBuf },
     #[error(transparent)]
-    Model(Arc<crate::model::ModelError>),
+    Model(Arc<ModelError>),
     #[error("cannot start the training thread: {0}")]
     Thread(Arc<std::io::Error>),
     #[error("a training job is already running: wait for it, or cancel it first")]
     AlreadyTraining,
     #[error(transparent)]
-    Mp4(Arc<crate::video::Mp4Error>),
+    Mp4(Arc<Mp4Error>),
+    #[error(transparent)]
+    Project(Arc<crate::project::ProjectError>),
     #[error("another project was opened before the export was done: export again")]
     Closed,
     #[error("posing: {0}")]
@@ -53,56 +56,46 @@ pub enum JobError {
     UnknownPose(u32),
 }
 
-impl From<crate::path::PathError> for JobError {
-    fn from(e: crate::path::PathError) -> Self {
-        Self::Path(Arc::new(e))
-    }
-}
-
-impl From<crate::inbetween::SynthError> for JobError {
-    fn from(e: crate::inbetween::SynthError) -> Self {
-        Self::Synth(Arc::new(e))
-    }
-}
-
-impl From<crate::gpu::GpuError> for JobError {
-    fn from(e: crate::gpu::GpuError) -> Self {
-        Self::Gpu(Arc::new(e))
-    }
-}
-
-impl From<crate::pixels::PixelsError> for JobError {
-    fn from(e: crate::pixels::PixelsError) -> Self {
-        match e {
-            crate::pixels::PixelsError::Cancelled => Self::Cancelled,
-            e => Self::Write(Arc::new(e)),
-        }
-    }
-}
-
 impl From<crate::fs::FsError> for JobError {
     fn from(e: crate::fs::FsError) -> Self {
         Self::Write(Arc::new(e.into()))
     }
 }
 
-impl From<crate::video::Mp4Error> for JobError {
-    fn from(e: crate::video::Mp4Error) -> Self {
-        match e {
-            crate::video::Mp4Error::Cancelled => Self::Cancelled,
-            e => Self::Mp4(Arc::new(e)),
+/// `From` for the library errors the job reports as they are, behind an `Arc` in `variant`.
+macro_rules! from_arc {
+    ($($error:path => $variant:ident),* $(,)?) => {$(
+        impl From<$error> for JobError {
+            fn from(e: $error) -> Self {
+                Self::$variant(Arc::new(e))
+            }
         }
-    }
+    )*};
 }
 
-impl From<crate::model::ModelError> for JobError {
-    fn from(e: crate::model::ModelError) -> Self {
-        match e {
-            crate::model::ModelError::Cancelled => Self::Cancelled,
-            e => Self::Model(Arc::new(e)),
+from_arc!(
+    crate::path::PathError => Path,
+    crate::inbetween::SynthError => Synth,
+    crate::gpu::GpuError => Gpu,
+    crate::project::ProjectError => Project,
+);
+
+/// `From` for the library errors that have a `Cancelled` of their own: it is the job's
+/// [`JobError::Cancelled`], every other error travels behind an `Arc` in `variant`.
+macro_rules! from_cancellable {
+    ($($error:ident => $variant:ident),* $(,)?) => {$(
+        impl From<$error> for JobError {
+            fn from(e: $error) -> Self {
+                match e {
+                    $error::Cancelled => Self::Cancelled,
+                    e => Self::$variant(Arc::new(e)),
+                }
+            }
         }
-    }
+    )*};
 }
+
+from_cancellable!(PixelsError => Write, Mp4Error => Mp4, ModelError => Model);
 
 /// A cancel flag shared between the UI and one job.
 #[derive(Debug, Clone, Default)]
@@ -176,6 +169,8 @@ pub enum Task {
     Render,
     Export,
     Train,
+    /// File work on the `chad-files` thread (reading, saving, autosaving, the screenshot).
+    File,
 }
 
 /// Answers from the worker.
@@ -255,6 +250,16 @@ pub enum Event {
         model: PathBuf,
     },
     TrainFailed(JobError),
+    /// A [`FileJob`](super::FileJob) is done (on the `chad-files` thread).
+    FileDone {
+        path: PathBuf,
+        done: FileDone,
+    },
+    FileFailed {
+        path: PathBuf,
+        task: FileTask,
+        error: JobError,
+    },
     Cancelled(Task),
     /// Which backend the worker uses now.
     Backend {
