@@ -128,6 +128,7 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
         "path                       (a) code→data   (b) max step: mean   worst   (c) sharpness   (d) first, last step   (e) ÷ motion step   time/pair",
     );
     let last = u32::try_from(args.frames + 1).context("--frames is too large")?;
+    let bench = PathBench { model: &model, clip: &clip, graph: &graph, pairs: &pairs, last, median_nn, p99, mean_step, motion_step };
     for &method in &args.methods {
         let how = path::Render {
             method,
@@ -140,56 +141,83 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             out.say(format!("method {}:", method.name()));
         }
         for (name, kind, opts) in &kinds {
-            let (mut off, mut step_mean, mut step_worst, mut sharp, mut ends) = (0.0, 0.0, 0f64, 0.0, (0.0, 0.0));
-            let t = Instant::now();
-            for &(a, b) in &pairs {
-                let key =
-                    |i: usize, time: u32| TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
-                let keys = [key(a, 0), key(b, last)];
-                let plans = path::plan(&keys, &[Segment { path: *kind, ease: Ease::Linear }], Some(&graph), opts)?;
-                let planar = path::render(&model, &keys, &plans, &how)?;
-                let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
-                let codes = &plans[0].codes;
-                off += codes.chunks(k).map(|z| nearest(&model, z, None)).sum::<f64>() / (codes.len() / k) as f64 / median_nn;
-                let worst = frames.windows(2).map(|w| f64::from(mean_abs_diff(&w[0], &w[1]))).fold(0.0, f64::max) / p99;
-                step_mean += worst;
-                step_worst = step_worst.max(worst);
-                let step = |i: usize| f64::from(mean_abs_diff(&frames[i], &frames[i + 1])) / mean_step;
-                ends = (ends.0 + step(0), ends.1 + step(frames.len() - 2));
-                let sharpness = |f: &[f32]| metrics::sharpness(f, 3, res, res);
-                let inb = &planar[1..planar.len() - 1];
-                let keys_sharp = 0.5 * (sharpness(&planar[0]) + sharpness(&planar[planar.len() - 1]));
-                sharp += inb.iter().map(|f| sharpness(f)).sum::<f64>() / inb.len() as f64 / keys_sharp;
-            }
-            let m = args.pairs as f64;
-            let secs = t.elapsed().as_secs_f64() / m;
-            out.say(format!(
-                "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {:>10.2}, {:>4.2}   {secs:>12.2} s",
-                off / m,
-                step_mean / m,
-                sharp / m,
-                ends.0 / m,
-                ends.1 / m,
-                ends.0 / m * mean_step / motion_step,
-                ends.1 / m * mean_step / motion_step,
-            ));
-            let at = serde_json::json!({ "res": res, "method": method.name(), "path": name, "pairs": args.pairs, "frames": args.frames });
-            for (figure, value, unit) in [
-                ("code_to_data", off / m, "× median NN distance"),
-                ("max_step_mean", step_mean / m, "× p99 step"),
-                ("max_step_worst", step_worst, "× p99 step"),
-                ("sharpness", sharp / m, "ratio to keys"),
-                ("first_step", ends.0 / m, "× mean step"),
-                ("last_step", ends.1 / m, "× mean step"),
-                ("first_step_motion", ends.0 / m * mean_step / motion_step, "× mean motion step"),
-                ("last_step_motion", ends.1 / m * mean_step / motion_step, "× mean motion step"),
-                ("time_per_pair", secs, "s"),
-            ] {
-                out.figure(figure, value, unit, at.clone());
-            }
+            bench.row(&out, &how, name, *kind, opts)?;
         }
     }
     Ok(())
+}
+
+/// What every row of the bench shares: the model, its clip and graph, the pairs, and the
+/// clip's scales the figures are measured in.
+struct PathBench<'a> {
+    model: &'a Model,
+    clip: &'a video::Clip,
+    graph: &'a path::KnnGraph,
+    pairs: &'a [(usize, usize)],
+    /// The time of the second key (in-betweens + 1).
+    last: u32,
+    median_nn: f64,
+    p99: f64,
+    mean_step: f64,
+    motion_step: f64,
+}
+
+impl PathBench<'_> {
+    /// The row of path `name` (`kind` with `opts`) over every pair, rendered by `how`.
+    fn row(&self, out: &Report, how: &path::Render, name: &str, kind: PathKind, opts: &ManifoldOptions) -> anyhow::Result<()> {
+        let (k, res) = (self.model.k(), self.model.meta.res());
+        let (mut off, mut step_mean, mut step_worst, mut sharp, mut ends) = (0.0, 0.0, 0f64, 0.0, (0.0, 0.0));
+        let t = Instant::now();
+        for &(a, b) in self.pairs {
+            let key = |i: usize, time: u32| TimedKey {
+                key: Key::from_clip(self.clip, i, self.model.code(i).to_vec()),
+                time,
+                training_index: Some(i),
+            };
+            let keys = [key(a, 0), key(b, self.last)];
+            let plans = path::plan(&keys, &[Segment { path: kind, ease: Ease::Linear }], Some(self.graph), opts)?;
+            let planar = path::render(self.model, &keys, &plans, how)?;
+            let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
+            let codes = &plans[0].codes;
+            off += codes.chunks(k).map(|z| nearest(self.model, z, None)).sum::<f64>() / (codes.len() / k) as f64 / self.median_nn;
+            let worst = frames.windows(2).map(|w| f64::from(mean_abs_diff(&w[0], &w[1]))).fold(0.0, f64::max) / self.p99;
+            step_mean += worst;
+            step_worst = step_worst.max(worst);
+            let step = |i: usize| f64::from(mean_abs_diff(&frames[i], &frames[i + 1])) / self.mean_step;
+            ends = (ends.0 + step(0), ends.1 + step(frames.len() - 2));
+            let sharpness = |f: &[f32]| metrics::sharpness(f, 3, res, res);
+            let inb = &planar[1..planar.len() - 1];
+            let keys_sharp = 0.5 * (sharpness(&planar[0]) + sharpness(&planar[planar.len() - 1]));
+            sharp += inb.iter().map(|f| sharpness(f)).sum::<f64>() / inb.len() as f64 / keys_sharp;
+        }
+        let m = self.pairs.len() as f64;
+        let secs = t.elapsed().as_secs_f64() / m;
+        out.say(format!(
+            "{name:<27} {:>12.2}   {:>18.2}   {step_worst:>5.2}   {:>13.3}   {:>9.2}, {:>4.2}   {:>10.2}, {:>4.2}   {secs:>12.2} s",
+            off / m,
+            step_mean / m,
+            sharp / m,
+            ends.0 / m,
+            ends.1 / m,
+            ends.0 / m * self.mean_step / self.motion_step,
+            ends.1 / m * self.mean_step / self.motion_step,
+        ));
+        let at = serde_json::json!({ "res": res, "method": how.method.name(), "path": name, "pairs": self.pairs.len(), "frames": self.last - 1 });
+        for (figure, value, unit) in [
+            ("code_to_data", off / m, "× median NN distance"),
+            ("max_step_mean", step_mean / m, "× p99 step"),
+            ("max_step_worst", step_worst, "× p99 step"),
+            ("sharpness", sharp / m, "ratio to keys"),
+            ("first_step", ends.0 / m, "× mean step"),
+            ("last_step", ends.1 / m, "× mean step"),
+            ("first_step_motion", ends.0 / m * self.mean_step / self.motion_step, "× mean motion step"),
+            ("last_step_motion", ends.1 / m * self.mean_step / self.motion_step, "× mean motion step"),
+            ("time_per_pair", secs, "s"),
+        ] {
+            out.figure(figure, value, unit, at.clone());
+        }
+        Ok(())
+    }
 }
 
 /// Most consecutive pairs [`motion_steps`] measures (evenly spaced over the clip).

@@ -20,6 +20,7 @@ use chad::pixels::planar;
 use chad::pose::{self, Handle, Poser, SolveParams};
 use chad::synth::flow::{consistent, dis_flow_pair, FlowParams};
 use chad::synth::metrics;
+use chad::video::Clip;
 
 use super::report::Report;
 
@@ -68,21 +69,7 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
     let res = model.meta.res();
     let train: Vec<usize> = (0..clip.len()).filter(|&i| !model.meta.is_held_out(i)).collect();
     anyhow::ensure!(train.len() >= 2, "the model has fewer than two training frames");
-    let mut rng = SplitMix64::new(args.seed);
-    let mut cases = Vec::new();
-    let mut tries = 0;
-    while cases.len() < args.pairs {
-        tries += 1;
-        anyhow::ensure!(tries < 100_000, "no {} pairs of training frames are {} source frames apart", args.pairs, args.min_gap);
-        let (a, b) = (train[rng.below(train.len())], train[rng.below(train.len())]);
-        if clip.numbers[a].abs_diff(clip.numbers[b]) < args.min_gap {
-            continue;
-        }
-        let handles = largest_motion(&planar(clip.frame(a), res), &planar(clip.frame(b), res), res, args.handles);
-        if !handles.is_empty() {
-            cases.push(Case { a, b, handles });
-        }
-    }
+    let cases = draw_cases(args, &clip, &train, res)?;
     out.say(format!(
         "{}: {} pairs of training frames ≥ {} source frames apart, {} handles each (largest consistent DIS motion), {res}², seed {}",
         args.model.display(),
@@ -103,7 +90,6 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
             Ok((metrics::psnr(&frame(c.a), &tb), metrics::psnr(&f32s(&ceiling), &tb), metrics::sharpness(&tb, 3, res, res)))
         })
         .collect::<anyhow::Result<_>>()?;
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let a_psnr: Vec<f64> = base.iter().map(|b| b.0).collect();
     out.say(format!(
         "frame a against b: {:.2} dB; a warped by b's own code (the manifold's ceiling): {:.2} dB\n",
@@ -111,31 +97,76 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
         mean(&base.iter().map(|b| b.1).collect::<Vec<_>>())
     ));
     out.say("prior   handle error before → after (px)   posed vs b (dB)   − (a vs b): mean ± s.e.  wins   sharpness   time/solve   failed   work, posed frame");
+    let bench =
+        Bench { model: &model, clip: &clip, poser: &poser, cases: &cases, base: &base, a_psnr: &a_psnr, res, handles: args.handles };
     for &w in &args.priors {
+        bench.prior_row(&out, w)?;
+    }
+    Ok(())
+}
+
+/// `args.pairs` pairs of training frames at least `args.min_gap` source frames apart, each with
+/// handles along its largest consistent motion.
+fn draw_cases(args: &BenchPoseArgs, clip: &Clip, train: &[usize], res: usize) -> anyhow::Result<Vec<Case>> {
+    let mut rng = SplitMix64::new(args.seed);
+    let mut cases = Vec::new();
+    let mut tries = 0;
+    while cases.len() < args.pairs {
+        tries += 1;
+        anyhow::ensure!(tries < 100_000, "no {} pairs of training frames are {} source frames apart", args.pairs, args.min_gap);
+        let (a, b) = (train[rng.below(train.len())], train[rng.below(train.len())]);
+        if clip.numbers[a].abs_diff(clip.numbers[b]) < args.min_gap {
+            continue;
+        }
+        let handles = largest_motion(&planar(clip.frame(a), res), &planar(clip.frame(b), res), res, args.handles);
+        if !handles.is_empty() {
+            cases.push(Case { a, b, handles });
+        }
+    }
+    Ok(cases)
+}
+
+/// What every prior's row of the bench shares: the model, its clip and poser, the cases and
+/// what does not depend on the prior (PSNR of a against b, the ceiling, b's sharpness).
+struct Bench<'a> {
+    model: &'a Model,
+    clip: &'a Clip,
+    poser: &'a Poser<'a>,
+    cases: &'a [Case],
+    base: &'a [(f64, f64, f64)],
+    a_psnr: &'a [f64],
+    res: usize,
+    handles: usize,
+}
+
+impl Bench<'_> {
+    /// Solves every case with prior weight `w` and reports the row and its figures.
+    fn prior_row(&self, out: &Report, w: f32) -> anyhow::Result<()> {
+        let res = self.res;
         let params = SolveParams { prior_weight: w, ..SolveParams::default() };
         let (mut before, mut after, mut psnr, mut diff, mut sharp, mut secs, mut failed) = (vec![], vec![], vec![], vec![], vec![], 0.0, 0);
         let mut work = (0.0, 0.0);
         let mut render = 0.0;
-        for (c, base) in cases.iter().zip(&base) {
-            let reference = Key::from_clip(&clip, c.a, model.code(c.a).to_vec());
+        for (c, base) in self.cases.iter().zip(self.base) {
+            let reference = Key::from_clip(self.clip, c.a, self.model.code(c.a).to_vec());
             let t = Instant::now();
-            let solved = poser.solve(&reference.code, &c.handles, &params);
+            let solved = self.poser.solve(&reference.code, &c.handles, &params);
             secs += t.elapsed().as_secs_f64();
             let solution = match solved {
                 Ok(s) => s,
                 Err(e) => {
                     failed += 1;
-                    out.say(format!("  prior {w}, frames {} → {}: {e}", clip.numbers[c.a], clip.numbers[c.b]));
+                    out.say(format!("  prior {w}, frames {} → {}: {e}", self.clip.numbers[c.a], self.clip.numbers[c.b]));
                     continue;
                 }
             };
             work.0 += solution.steps as f64;
             work.1 += solution.jacobians as f64;
             let t = Instant::now();
-            let pixels = pose::posed_frame(&model, &reference.pixels, &reference.code, &solution.code)?;
+            let pixels = pose::posed_frame(self.model, &reference.pixels, &reference.code, &solution.code)?;
             render += t.elapsed().as_secs_f64();
-            let posed = f32s(&pixels);
-            let p = metrics::psnr(&posed, &frame(c.b));
+            let posed = planar(&pixels, res);
+            let p = metrics::psnr(&posed, &planar(self.clip.frame(c.b), res));
             before.push(f64::from(solution.mean_before()));
             after.push(f64::from(solution.mean_after()));
             psnr.push(p);
@@ -144,7 +175,7 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
         }
         let (m, se) = super::synth_bench::mean_se(&diff);
         let wins = diff.iter().filter(|d| **d > 0.0).count();
-        let ms = secs / cases.len() as f64 * 1e3;
+        let ms = secs / self.cases.len() as f64 * 1e3;
         let render_ms = render / diff.len().max(1) as f64 * 1e3;
         let solved = diff.len().max(1) as f64;
         out.say(format!(
@@ -157,12 +188,12 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
             work.0 / solved,
             work.1 / solved,
         ));
-        let at = serde_json::json!({ "res": res, "prior": w, "pairs": cases.len(), "handles": args.handles });
+        let at = serde_json::json!({ "res": res, "prior": w, "pairs": self.cases.len(), "handles": self.handles });
         for (figure, value, unit) in [
             ("handle_error_before", mean(&before), "px"),
             ("handle_error_after", mean(&after), "px"),
             ("psnr_posed", mean(&psnr), "dB"),
-            ("psnr_a", mean(&a_psnr), "dB"),
+            ("psnr_a", mean(self.a_psnr), "dB"),
             ("psnr_gain", m, "dB"),
             ("psnr_gain_se", se, "dB"),
             ("wins", wins as f64, "pairs"),
@@ -175,8 +206,13 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
         ] {
             out.figure(figure, value, unit, at.clone());
         }
+        Ok(())
     }
-    Ok(())
+}
+
+/// The mean of `v` (0 when empty).
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 /// The `n` points of largest consistent motion from `a` to `b` (at least a tenth of the frame

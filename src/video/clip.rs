@@ -12,7 +12,7 @@ use std::path::Path;
 use super::error::VideoError;
 use super::held::{is_held, HELD_THRESHOLD};
 use super::preprocess::{preprocess_image, Preprocess};
-use super::source::{open_source, FrameSource, SourceInfo, SourceKind};
+use super::source::{open_source, FrameSource, SourceFrame, SourceInfo, SourceKind};
 
 /// Looks a source frame number up in a sorted `(number, kept index)` map such as
 /// [`Clip::held_to_kept`] (also stored in model files).
@@ -102,6 +102,36 @@ impl Clip {
     }
 }
 
+impl Clip {
+    /// Takes in a source frame of segment `segment`: one the stride skips (`keep` false) or one
+    /// held from the last kept frame of its segment maps to that frame; any other is
+    /// preprocessed and kept.
+    fn take(&mut self, frame: &SourceFrame, segment: u32, keep: bool, held_threshold: Option<f32>) {
+        let n = frame.number;
+        let last = self.len().checked_sub(1);
+        if !keep {
+            if let Some(k) = last {
+                self.held_to_kept.push((n, k));
+            }
+            return;
+        }
+        let buf = preprocess_image(&frame.image, &self.preprocess);
+        if let Some(k) = last {
+            let same_segment = self.segments[k] == segment;
+            let held = held_threshold.is_some_and(|t| is_held(self.frame(k), &buf, t));
+            if same_segment && held {
+                self.held_to_kept.push((n, k));
+                return;
+            }
+        }
+        debug_assert_eq!(buf.len(), self.frame_len());
+        self.pixels.extend_from_slice(&buf);
+        self.numbers.push(n);
+        self.segments.push(segment);
+        self.held_to_kept.push((n, self.numbers.len() - 1));
+    }
+}
+
 /// Summarises instead of dumping megabytes of pixels.
 impl std::fmt::Debug for Clip {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -160,7 +190,6 @@ pub fn load_clip_from(
         source: info.clone(),
         preprocess: pre.clone(),
     };
-    let flen = clip.frame_len();
     let (mut seen_min, mut seen_max) = (u32::MAX, 0u32);
     let mut prev_number: Option<u32> = None;
     let (mut segment, mut index_in_segment) = (0u32, 0u32);
@@ -186,29 +215,8 @@ pub fn load_clip_from(
             }
         }
         prev_number = Some(n);
-        let in_segment = index_in_segment;
+        clip.take(&frame, segment, index_in_segment % stride == 0, held_threshold);
         index_in_segment += 1;
-        let last = clip.len().checked_sub(1);
-        if in_segment % stride != 0 {
-            if let Some(k) = last {
-                clip.held_to_kept.push((n, k));
-            }
-            continue;
-        }
-        let buf = preprocess_image(&frame.image, pre);
-        if let Some(k) = last {
-            let same_segment = clip.segments[k] == segment;
-            let held = held_threshold.is_some_and(|t| is_held(clip.frame(k), &buf, t));
-            if same_segment && held {
-                clip.held_to_kept.push((n, k));
-                continue;
-            }
-        }
-        debug_assert_eq!(buf.len(), flen);
-        clip.pixels.extend_from_slice(&buf);
-        clip.numbers.push(n);
-        clip.segments.push(segment);
-        clip.held_to_kept.push((n, clip.numbers.len() - 1));
     }
     if let Some((a, b)) = pre.range {
         if done == 0 || a < seen_min || b > seen_max {
