@@ -8,20 +8,21 @@
 //! - `hash`: FNV-1a 64, the fingerprint of frames, model files and poses. Imports nothing.
 //! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
 //! - `video`: frame sources, crop and resample, held frames → `Clip`; the MP4 encoder. `fs`.
-//! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
-//!   `pixels`, `fs`.
-//! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). Nothing
+//! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). `simd`
 //!   (its tests use `model`'s CPU warp and RNG as references).
+//! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
+//!   `pixels`, `fs`, `hash`, `synth` (the flow its training distils).
 //! - `gpu`: the wgpu warp and blend with CPU fallbacks. `model`, `synth`.
 //! - `pose`: poses by dragging points: the solver for the code, the posed frame, pose files.
-//!   `model`, `video`, `pixels`, `fs`.
+//!   `model`, `video`, `pixels`, `fs`, `hash`.
 //! - `keys`: keyframes resolved against a model and its clip (frames, images, poses). `video`,
-//!   `model`, `pose`.
+//!   `model`, `pose`, `hash`.
 //! - `inbetween`: the in-between methods (warp, gan, detail, flow, crossfade) and ρ's
 //!   training. `keys`, `gpu`, `model`, `synth`, `video`, `pixels`.
 //! - `path`: motion paths through many timed keys. `inbetween`, `keys`, `model`, `pixels`.
 //! - `project`: the editor's document, commands and undo. `path`, `inbetween`, `video`, `fs`.
-//! - `worker`: the editor's background thread (typed jobs and events). Everything above.
+//! - `worker`: the editor's background threads (typed jobs and events; file I/O on one of its
+//!   own). Everything above.
 //! - `editor`: the eframe app, the only layer that imports egui. `worker`, `project`, and below.
 //!
 //! The `chad` binary's `cli` module is the application edge (clap, `anyhow`).
