@@ -237,7 +237,7 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
         BenchKind::Play => app.act(Action::PlayPause),
         BenchKind::Train => {
             let video = app.doc.resolve(app.doc_path.as_deref(), &app.doc.source);
-            let _ = std::fs::create_dir_all(&a.scratch);
+            // Its folder is made by the model's first (atomic) write, on the training thread.
             let out = a.scratch.join("bench.model.chad");
             let config = crate::model::train::TrainConfig { final_epochs: 50, ..Default::default() };
             app.worker.send(crate::worker::Job::Train(crate::worker::TrainRequest {
