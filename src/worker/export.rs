@@ -130,8 +130,10 @@ impl State {
         }
     }
 
-    /// Ends every export under way with `error` (another project was opened).
+    /// Ends every export under way with `error` (another project was opened; a checkpoint
+    /// held back for them is dropped with them: the next one comes in its stead).
     pub(super) fn end_exports(&mut self, error: &JobError) {
+        self.checkpoint = None;
         for run in std::mem::take(&mut self.exports) {
             self.emit(outcome(&run.job, Err(error.clone())));
         }
