@@ -12,7 +12,7 @@ use std::path::Path;
 use super::error::VideoError;
 use super::held::{is_held, HELD_THRESHOLD};
 use super::preprocess::{preprocess_image, Preprocess};
-use super::source::{open_source, FrameSource, SourceInfo, SourceKind};
+use super::source::{open_source, FrameSource, SourceFrame, SourceInfo, SourceKind};
 
 /// Looks a source frame number up in a sorted `(number, kept index)` map such as
 /// [`Clip::held_to_kept`] (also stored in model files).
@@ -102,6 +102,36 @@ impl Clip {
     }
 }
 
+impl Clip {
+    /// Takes in a source frame of segment `segment`: one the stride skips (`keep` false) or one
+    /// held from the last kept frame of its segment maps to that frame; any other is
+    /// preprocessed and kept.
+    fn take(&mut self, frame: &SourceFrame, segment: u32, keep: bool, held_threshold: Option<f32>) {
+        let n = frame.number;
+        let last = self.len().checked_sub(1);
+        if !keep {
+            if let Some(k) = last {
+                self.held_to_kept.push((n, k));
+            }
+            return;
+        }
+        let buf = preprocess_image(&frame.image, &self.preprocess);
+        if let Some(k) = last {
+            let same_segment = self.segments[k] == segment;
+            let held = held_threshold.is_some_and(|t| is_held(self.frame(k), &buf, t));
+            if same_segment && held {
+                self.held_to_kept.push((n, k));
+                return;
+            }
+        }
+        debug_assert_eq!(buf.len(), self.frame_len());
+        self.pixels.extend_from_slice(&buf);
+        self.numbers.push(n);
+        self.segments.push(segment);
+        self.held_to_kept.push((n, self.numbers.len() - 1));
+    }
+}
+
 /// Summarises instead of dumping megabytes of pixels.
 impl std::fmt::Debug for Clip {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -114,20 +144,6 @@ impl std::fmt::Debug for Clip {
             .field("preprocess", &self.preprocess)
             .finish_non_exhaustive()
     }
-}
-
-/// FNV-1a 64 hash of bytes (used as a per-frame fingerprint in model files).
-pub fn fingerprint(bytes: &[u8]) -> u64 {
-    fnv1a_continue(FNV1A_BASIS, bytes)
-}
-
-/// The FNV-1a 64 offset basis: the hash of no bytes.
-pub const FNV1A_BASIS: u64 = 0xcbf2_9ce4_8422_2325;
-
-/// FNV-1a 64 of `bytes` continuing from the hash `h` of what came before them (so a hash can be
-/// taken over several pieces without joining them).
-pub fn fnv1a_continue(h: u64, bytes: &[u8]) -> u64 {
-    bytes.iter().fold(h, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 /// What [`load_clip_with`] does with a file cut short ([`SourceInfo::truncation`]).
@@ -216,7 +232,6 @@ pub fn load_clip_from(
         source: info.clone(),
         preprocess: pre.clone(),
     };
-    let flen = clip.frame_len();
     let (mut seen_min, mut seen_max) = (u32::MAX, 0u32);
     let mut prev_number: Option<u32> = None;
     let (mut segment, mut index_in_segment) = (0u32, 0u32);
@@ -242,29 +257,8 @@ pub fn load_clip_from(
             }
         }
         prev_number = Some(n);
-        let in_segment = index_in_segment;
+        clip.take(&frame, segment, index_in_segment % stride == 0, held_threshold);
         index_in_segment += 1;
-        let last = clip.len().checked_sub(1);
-        if in_segment % stride != 0 {
-            if let Some(k) = last {
-                clip.held_to_kept.push((n, k));
-            }
-            continue;
-        }
-        let buf = preprocess_image(&frame.image, pre);
-        if let Some(k) = last {
-            let same_segment = clip.segments[k] == segment;
-            let held = held_threshold.is_some_and(|t| is_held(clip.frame(k), &buf, t));
-            if same_segment && held {
-                clip.held_to_kept.push((n, k));
-                continue;
-            }
-        }
-        debug_assert_eq!(buf.len(), flen);
-        clip.pixels.extend_from_slice(&buf);
-        clip.numbers.push(n);
-        clip.segments.push(segment);
-        clip.held_to_kept.push((n, clip.numbers.len() - 1));
     }
     // A GIF learns of its cut only on reaching it.
     if src.info().truncation != info.truncation {
@@ -283,16 +277,4 @@ pub fn load_clip_from(
     }
     clip.held_to_kept.sort_by_key(|&(n, _)| n);
     Ok(clip)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn fnv1a_known_values() {
-        assert_eq!(fingerprint(b""), 0xcbf2_9ce4_8422_2325);
-        assert_eq!(fingerprint(b"a"), 0xaf63_dc4c_8601_ec8c);
-        assert_eq!(fingerprint(b"foobar"), 0x8594_4171_f739_67e8);
-    }
 }
