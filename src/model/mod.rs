@@ -12,6 +12,7 @@ pub mod holdout;
 pub mod init;
 pub mod pca;
 pub mod pipeline;
+pub mod protect;
 pub mod refiner;
 pub mod rng;
 pub mod train;
@@ -20,8 +21,9 @@ pub mod warp;
 pub mod warp_op;
 
 pub use decoder::{Decoder, DecoderConfig};
-pub use file::{protection, rewrite, Model, ModelMeta, Protection, FORMAT_VERSION};
+pub use file::{Model, ModelMeta, FORMAT_VERSION};
 pub use pca::Pca;
+pub use protect::{protection, rewrite, Protection};
 
 /// Errors of the model layer.
 #[derive(Debug, thiserror::Error)]
