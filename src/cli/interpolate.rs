@@ -95,10 +95,6 @@ pub struct InterpolateArgs {
     /// last two on the CPU.
     #[arg(long, value_enum, default_value_t = WarpOptions::default().sampling)]
     pub sampling: Sampling,
-    /// Warp, with --motion manifold --refine: per-pixel visibility weights for the two keys (from the
-    /// forward–backward check of the flows between them) instead of the (1 − t, t) blend.
-    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().visibility)]
-    pub visibility: bool,
     /// Warp: blend the two warped keys so that their fine texture (skin, hair, grain) keeps
     /// its energy where they disagree, instead of the plain blend, which halves it mid-way.
     #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().keep_texture)]
@@ -173,7 +169,6 @@ impl InterpolateArgs {
             motion: self.motion,
             refine: self.refine,
             sampling: self.sampling,
-            visibility: self.visibility,
             keep_texture: self.keep_texture,
             splat: self.splat,
             fallback: self.fallback,

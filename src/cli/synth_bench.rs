@@ -106,14 +106,11 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         plain("warp (paper)", Method::Warp),
         Variant { warp: WarpOptions { sampling: Sampling::Bicubic, ..WarpOptions::PLAIN }, ..plain("warp, bicubic", Method::Warp) },
         Variant { warp: WarpOptions { refine: true, ..WarpOptions::PLAIN }, ..plain("warp + flow", Method::Warp) },
-        Variant { warp: WarpOptions { refine: true, trusted: true, ..WarpOptions::PLAIN }, ..plain("warp + trusted flow", Method::Warp) },
         Variant {
             warp: WarpOptions { refine: true, sampling: Sampling::Bicubic, ..WarpOptions::PLAIN },
             ..plain("warp + flow, bicubic", Method::Warp)
         },
         Variant { warp: manifold, ..plain("warp + flow, B-spline", Method::Warp) },
-        Variant { warp: WarpOptions { visibility: true, ..manifold }, ..plain("  + visibility weights", Method::Warp) },
-        Variant { warp: WarpOptions { pixel_trust: true, ..manifold }, ..plain("  + per-pixel trusted flow", Method::Warp) },
         Variant { warp: WarpOptions { keep_texture: true, ..manifold }, ..plain("  + keep texture", Method::Warp) },
         // On these straight-line codes the flow motion has no bend (see `Motion::Flow`).
         Variant {

@@ -10,16 +10,15 @@
 //! inference: plain loops around the decoder's forward pass, the warps on a [`Backend`].
 
 use super::tangents::Tangents;
-use super::trust::{motion_support, moving_trust, soft_mask, visibility};
+use super::trust::motion_support;
 use super::Span;
 use crate::gpu::Backend;
 use crate::keys::Key;
-use crate::model::train::distill::consistent;
 use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
 use crate::model::{Model, ModelError};
 use crate::pixels::planar;
 use crate::synth::flow::{dis_flow, FlowParams};
-use crate::synth::texture::{box_blur, fine_energy, preserving_blend_to};
+use crate::synth::texture::{fine_energy, preserving_blend_to};
 
 mod options;
 pub use options::{KeyFlow, Motion, Sampling, WarpOptions};
@@ -123,8 +122,6 @@ pub struct WarpPart {
     pub a: Vec<f32>,
     pub b: Vec<f32>,
     pub t: f32,
-    /// Per-pixel weight of `b` (`res × res`), where visibility weights are on; else t.
-    pub weight_b: Option<Vec<f32>>,
     /// Blend by [`preserving_blend`](crate::synth::texture::preserving_blend) (the warp option `keep_texture`).
     pub keep_texture: bool,
     /// The keys' own fine-band energies carried onto the in-between ([`fine_energy`] warped
@@ -137,8 +134,8 @@ pub struct WarpPart {
 }
 
 impl WarpPart {
-    /// (1 − w)·a + w·b with w = t or the per-pixel visibility weight; a key's own pixels at
-    /// t = 0 or 1.
+    /// (1 − t)·a + t·b (or keep texture's blend), then the fallback's mix with the dissolve; a
+    /// key's own pixels at t = 0 or 1.
     pub fn blend(&self) -> Vec<f32> {
         let mut out = self.warped_blend();
         if let Some((keep, dissolve)) = &self.fallback {
@@ -160,18 +157,9 @@ impl WarpPart {
         if self.keep_texture && t > 0.0 && t < 1.0 {
             let res = (self.a.len() / 3).isqrt();
             let targets = self.energy.as_ref().map(|(ea, eb)| (&ea[..], &eb[..]));
-            return match &self.weight_b {
-                None => preserving_blend_to(&self.a, &self.b, 3, res, res, &|_| t, targets),
-                Some(w) => preserving_blend_to(&self.a, &self.b, 3, res, res, &|p| w[p], targets),
-            };
+            return preserving_blend_to(&self.a, &self.b, 3, res, res, &|_| t, targets);
         }
-        match &self.weight_b {
-            None => self.a.iter().zip(&self.b).map(|(p, q)| (1.0 - t) * p + t * q).collect(),
-            Some(w) => {
-                let hw = w.len();
-                self.a.iter().zip(&self.b).enumerate().map(|(i, (p, q))| (1.0 - w[i % hw]) * p + w[i % hw] * q).collect()
-            }
-        }
+        self.a.iter().zip(&self.b).map(|(p, q)| (1.0 - t) * p + t * q).collect()
     }
 }
 
@@ -268,17 +256,8 @@ fn for_each_part(
         // many short parallel sections leave a core idle between them.
         let part_at = |i: usize, t: f32| -> Result<WarpPart, ModelError> {
             if t == 0.0 || t == 1.0 {
-                return Ok(WarpPart {
-                    a: fa.clone(),
-                    b: fb.clone(),
-                    t,
-                    weight_b: None,
-                    keep_texture: opts.keep_texture,
-                    energy: None,
-                    fallback: None,
-                });
+                return Ok(WarpPart { a: fa.clone(), b: fb.clone(), t, keep_texture: opts.keep_texture, energy: None, fallback: None });
             }
-            let mut weight_b = None;
             let (ua, ub) = if let Some((f01, f10)) = &key_flows {
                 // The in-between's flows to each key, after the path's bend
                 // d = x(z(t)) − x(line(t)): u(p) = d(p) + F_t→key(p + d(p)).
@@ -305,24 +284,7 @@ fn for_each_part(
                 if opts.refine {
                     let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
                     let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
-                    let want_back = opts.trusted || opts.visibility || opts.pixel_trust;
-                    let (mut r, back) =
-                        rayon::join(|| dis_flow(&wa, &wb, 3, res, res, flow), || want_back.then(|| dis_flow(&wb, &wa, 3, res, res, flow)));
-                    if let (true, Some(back)) = (opts.pixel_trust, &back) {
-                        let radius = (res / 32).max(1);
-                        let soft = box_blur(&soft_mask(&consistent(&r, back, res, res), res, radius), res, res, radius);
-                        r.iter_mut().enumerate().for_each(|(i, v)| *v *= soft[i % hw]);
-                    }
-                    if let (true, Some(back)) = (opts.visibility, &back) {
-                        weight_b = Some(visibility(&r, back, res, t));
-                    }
-                    if let (true, Some(back)) = (opts.trusted, &back) {
-                        // Scale the whole residual by how self-consistent it is where it moves
-                        // anything: a flow that fails its forward–backward check (a long gap, a
-                        // change of appearance) is not followed. One factor per frame, no seams.
-                        let trust = moving_trust(&r, back, res);
-                        r.iter_mut().for_each(|v| *v *= trust);
-                    }
+                    let r = dis_flow(&wa, &wb, 3, res, res, flow);
                     let scaled = |k: f32| -> Vec<f32> { r.iter().map(|v| k * v).collect() };
                     (compose(backend, &ua, &scaled(-t), res)?, compose(backend, &ub, &scaled(1.0 - t), res)?)
                 } else {
@@ -345,7 +307,7 @@ fn for_each_part(
                 let mix = |p: &[f32], q: &[f32]| -> Vec<f32> { p.iter().zip(q).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
                 rayon::join(|| mix(&ga, &gb), || mix(&fa, &fb))
             });
-            Ok(WarpPart { a: pa, b: pb, t, weight_b, keep_texture: opts.keep_texture, energy: ea.zip(eb), fallback })
+            Ok(WarpPart { a: pa, b: pb, t, keep_texture: opts.keep_texture, energy: ea.zip(eb), fallback })
         };
         let mut i = 0;
         while i < tchunk.len() {
@@ -395,7 +357,7 @@ mod tests {
         let a: Vec<f32> = (0..3 * hw).map(|i| (i % 7) as f32 / 7.0).collect();
         let b: Vec<f32> = (0..3 * hw).map(|i| (i % 5) as f32 / 5.0).collect();
         let dissolve: Vec<f32> = (0..3 * hw).map(|i| (i % 3) as f32 / 3.0).collect();
-        let part = WarpPart { a, b, t: 0.25, weight_b: None, keep_texture: false, energy: None, fallback: None };
+        let part = WarpPart { a, b, t: 0.25, keep_texture: false, energy: None, fallback: None };
         let warped = part.blend();
         let keep: Vec<f32> = (0..hw).map(|p| [1.0, 0.0, 0.5][p % 3]).collect();
         let mixed = WarpPart { fallback: Some((keep.clone(), dissolve.clone())), ..part }.blend();

@@ -15,17 +15,8 @@ pub struct WarpOptions {
     /// With [`Motion::Manifold`]: refine the manifold's alignment of the two keys by optical
     /// flow (see [`along_with`](super::along_with)).
     pub refine: bool,
-    /// With `Manifold` and `refine`: follow the residual flow only as far as it passes the forward–backward
-    /// check where it moves pixels (the trusted share of those pixels).
-    pub trusted: bool,
     /// How the keys are resampled.
     pub sampling: Sampling,
-    /// With `Manifold` and `refine`: per-pixel visibility weights for the two keys instead of the uniform
-    /// (1 − t, t) blend (see [`visibility`](crate::inbetween::trust::visibility)).
-    pub visibility: bool,
-    /// With `Manifold` and `refine`: follow the residual flow only where it passes the forward–backward
-    /// check, pixel by pixel (a smoothed mask), instead of everywhere.
-    pub pixel_trust: bool,
     /// Correct the blend by the model's refiner ρ when it has one
     /// ([`crate::model::refiner`]).
     pub refiner: bool,
@@ -57,10 +48,7 @@ impl Default for WarpOptions {
         Self {
             motion: Motion::Flow,
             refine: true,
-            trusted: false,
             sampling: Sampling::Bspline,
-            visibility: false,
-            pixel_trust: false,
             refiner: true,
             keep_texture: true,
             splat: true,
@@ -76,10 +64,7 @@ impl WarpOptions {
     pub const PLAIN: Self = Self {
         motion: Motion::Manifold,
         refine: false,
-        trusted: false,
         sampling: Sampling::Bilinear,
-        visibility: false,
-        pixel_trust: false,
         refiner: false,
         keep_texture: false,
         splat: false,
