@@ -2,7 +2,8 @@
 //! with the button and with K, dragged to a new time, undo/redo restoring the document exactly;
 //! the λ slider re-blending the visible frame to what a one-shot blend at the new λ gives
 //! (CPU and GPU backends); export writing exactly the expected files; a missing model reported
-//! with a way to fix it; and a snapshot of the main window.
+//! with a way to fix it; the inspector showing the chosen motion's own controls only; and a
+//! snapshot of the main window.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -14,6 +15,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use chad::editor::{EditorApp, EditorOptions};
+use chad::inbetween::warp::{ManifoldMotion, Motion, MotionKind};
 use chad::inbetween::{synthesize, DetailParams, Method, Render, Span, StageTimes, Structure};
 use chad::keys::Key;
 use chad::model::Model;
@@ -287,6 +289,26 @@ fn a_missing_model_is_reported_with_a_fix_and_nothing_is_lost() {
     settle(&mut h);
     assert!(h.state().ui.loaded.is_some());
     assert_eq!(h.state().doc.keys, doc.keys);
+}
+
+/// The inspector shows the chosen motion's own controls only: the flow motion's key flow,
+/// footage tangents and fallback; after the motion menu picks the manifold's field, its
+/// refinement instead, and unticking it is one command that leaves the manifold unrefined.
+#[test]
+fn the_inspector_shows_the_motions_own_controls_only() {
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    let shown = |h: &Harness<'_, EditorApp>, label: &str| h.query_by_label(label).is_some();
+    assert!(shown(&h, "follow footage") && shown(&h, "fallback") && !shown(&h, "by flow"));
+    h.get_by_value("flow + manifold bend").click();
+    h.run_steps(2);
+    h.get_by_label("manifold field").click();
+    h.run_steps(2);
+    assert_eq!(h.state().doc.synthesis.warp.motion, Motion::of(MotionKind::Manifold));
+    assert!(shown(&h, "by flow") && !shown(&h, "follow footage") && !shown(&h, "fallback"));
+    h.get_by_label("by flow").click();
+    h.run_steps(2);
+    assert_eq!(h.state().doc.synthesis.warp.motion, Motion::Manifold(ManifoldMotion { refine: None }));
 }
 
 #[test]

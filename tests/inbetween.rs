@@ -7,7 +7,7 @@
 
 mod common;
 
-use chad::inbetween::warp::{along_with, Motion, Sampling, WarpOptions};
+use chad::inbetween::warp::{along_with, FlowMotion, Motion, MotionKind, Sampling, WarpOptions};
 use chad::inbetween::{detail_parts, synthesize, DetailParams, Method, Render, Span, StageTimes, Structure, SynthError};
 use chad::keys::Key;
 use chad::model::warp::warp_cpu;
@@ -33,11 +33,10 @@ fn flow_refinement_and_the_flow_method_find_the_motion_the_tiny_manifold_misses(
     let cpu = chad::gpu::Backend::Cpu;
     let flow = FlowParams::default();
     let plain = along_with(&model, &span, &cpu, &WarpOptions::PLAIN, &flow).expect("plain");
-    let refined = along_with(&model, &span, &cpu, &WarpOptions { refine: true, ..WarpOptions::PLAIN }, &flow).expect("refined");
-    let bicubic = along_with(&model, &span, &cpu, &WarpOptions { refine: true, sampling: Sampling::Bicubic, ..WarpOptions::PLAIN }, &flow)
-        .expect("bicubic");
-    let bspline = along_with(&model, &span, &cpu, &WarpOptions { refine: true, sampling: Sampling::Bspline, ..WarpOptions::PLAIN }, &flow)
-        .expect("bspline");
+    let refine = WarpOptions { motion: Motion::of(MotionKind::Manifold), ..WarpOptions::PLAIN };
+    let refined = along_with(&model, &span, &cpu, &refine, &flow).expect("refined");
+    let bicubic = along_with(&model, &span, &cpu, &WarpOptions { sampling: Sampling::Bicubic, ..refine }, &flow).expect("bicubic");
+    let bspline = along_with(&model, &span, &cpu, &WarpOptions { sampling: Sampling::Bspline, ..refine }, &flow).expect("bspline");
     let by_flow = synthesize(&model, &Render::new(Method::Flow), &span, &mut StageTimes::default()).expect("flow");
     let (e_plain, e_refined, e_bicubic, e_flow) =
         (mean_abs(&plain[1], &truth), mean_abs(&refined[1], &truth), mean_abs(&bicubic[1], &truth), mean_abs(&by_flow[1], &truth));
@@ -68,16 +67,9 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     let line = |a: &Key, b: &Key| -> Vec<Vec<f32>> { ts.iter().map(|&t| lerp(&a.code, &b.code, t)).collect() };
     let cpu = chad::gpu::Backend::Cpu;
     let flow = FlowParams::default();
-    let bare = WarpOptions {
-        motion: Motion::Flow,
-        sampling: Sampling::Bilinear,
-        keep_texture: false,
-        refiner: false,
-        splat: false,
-        fallback: false,
-        tangents: false,
-        ..WarpOptions::default()
-    };
+    let bare_flow = FlowMotion { splat: false, fallback: false, tangents: false, ..FlowMotion::default() };
+    let bare = WarpOptions { motion: Motion::Flow(bare_flow), sampling: Sampling::Bilinear, keep_texture: false, refiner: false };
+    let bare_with = |m: FlowMotion| WarpOptions { motion: Motion::Flow(m), ..bare };
 
     let (a, b) = (key(2, 2), key(6, 6));
     let codes = line(&a, &b);
@@ -90,7 +82,7 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     // spreads over the whole flat ground (any flow fits a flat patch), and under a constant
     // flow splatting and Super SloMo's flows agree, so the test could not tell them apart.
     let flow = FlowParams { spatial_propagation: false, ..flow };
-    let splatted = along_with(&model, &span, &cpu, &WarpOptions { splat: true, ..bare }, &flow).expect("splatted");
+    let splatted = along_with(&model, &span, &cpu, &bare_with(FlowMotion { splat: true, ..bare_flow }), &flow).expect("splatted");
     let slomo = along_with(&model, &span, &cpu, &bare, &flow).expect("Super SloMo's flows");
     let (fa, fb) = (planar(&a.pixels, 128), planar(&b.pixels, 128));
     let (f01, f10) = (dis_flow(&fa, &fb, 3, 128, 128, &flow), dis_flow(&fb, &fa, 3, 128, 128, &flow));
@@ -103,7 +95,8 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     }
     // With the fallback: the splatted in-between mixed with the dissolve by each key's motion
     // support, carried onto the in-between by the same flows.
-    let fallback = along_with(&model, &span, &cpu, &WarpOptions { splat: true, fallback: true, ..bare }, &flow).expect("fallback");
+    let fallback =
+        along_with(&model, &span, &cpu, &bare_with(FlowMotion { splat: true, fallback: true, ..bare_flow }), &flow).expect("fallback");
     let (sa, sb) =
         (chad::inbetween::trust::motion_support(&fa, &fb, &f01, 128), chad::inbetween::trust::motion_support(&fb, &fa, &f10, 128));
     for (i, &t) in ts.iter().enumerate().filter(|(_, &t)| t > 0.0 && t < 1.0) {
@@ -210,7 +203,14 @@ fn footage_tangents_follow_a_motion_the_straight_line_between_the_keys_cannot_se
     let flow = opts.flow_params();
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
     let curved = along_with(&model, &span, &cpu, &opts, &flow).expect("tangents");
-    let straight = along_with(&model, &span, &cpu, &WarpOptions { tangents: false, ..opts }, &flow).expect("straight");
+    let straight = along_with(
+        &model,
+        &span,
+        &cpu,
+        &WarpOptions { motion: Motion::Flow(FlowMotion { tangents: false, ..FlowMotion::default() }), ..opts },
+        &flow,
+    )
+    .expect("straight");
     for (i, &t) in ts.iter().enumerate() {
         let truth = planar(clip.frame(3 + (8.0 * t) as usize), 128);
         let (e_curved, e_straight) = (mean_abs(&curved[i], &truth), mean_abs(&straight[i], &truth));

@@ -1,7 +1,8 @@
 //! The editor's worker on its own, without a window: an edit recomputes only the segment it
 //! touches, and that segment's in-betweens are the straight-line warp interpolation computed
 //! independently; training from the worker reports losses, hands over checkpoints as preview
-//! models, pauses, resumes, cancels with a checkpoint kept, and resumes from it.
+//! models, pauses, resumes, cancels with a checkpoint kept, and resumes from it; a saved
+//! project renders its own frames whatever the defaults of the build that opens it.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 
@@ -10,10 +11,12 @@ mod common;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use chad::inbetween::warp::{FlowMotion, KeyFlow, Motion, Sampling, WarpOptions};
 use chad::keys::Key;
 use chad::model::Model;
+use chad::path::PathKind;
 use chad::pixels::Rgba;
-use chad::project::{segment_specs, Command, Project};
+use chad::project::{segment_specs, Command, Project, Synthesis};
 use chad::worker::{Cancel, Event, Job, Task, TrainRequest, Worker};
 
 fn worker() -> Worker {
@@ -107,6 +110,62 @@ fn an_edit_recomputes_only_the_segment_it_touches() {
         let diff = got.pixels.iter().zip(&want.pixels).map(|(a, b)| a.abs_diff(*b)).max().unwrap_or(0);
         assert!(diff <= 1, "in-between differs from the reference by {diff}");
     }
+}
+
+/// The in-betweens of every segment of `doc`, as the editor's worker draws them (CPU).
+fn rendered(doc: &Project) -> Vec<Vec<f32>> {
+    let (frames, model_path) = common::editor_fixture();
+    let mut session = chad::worker::session::load(model_path, frames, &mut |_, _| true).expect("session");
+    let cpu = chad::gpu::Backend::Cpu;
+    let each = |s: &chad::project::SegmentSpec| session.render(&s.key, &doc.synthesis, &cpu, &Cancel::default()).expect("render").frames;
+    segment_specs(doc).iter().flat_map(each).collect()
+}
+
+/// Settings that differ from today's defaults in every warp option, as the defaults of an
+/// earlier build might have.
+fn other_defaults() -> Synthesis {
+    let motion = Motion::Flow(FlowMotion { key_flow: KeyFlow::Fine, splat: false, fallback: false, tangents: false });
+    let warp = WarpOptions { motion, sampling: Sampling::Bicubic, keep_texture: false, refiner: false };
+    Synthesis { path: PathKind::Linear, warp, ..Synthesis::default() }
+}
+
+/// A saved project renders what it rendered when it was saved, whatever the defaults of the
+/// build that opens it. Saved with settings other than today's defaults (the defaults of the
+/// build that saved it, say), it opens with those settings and the same pixels, which are not
+/// today's defaults' pixels. And a file of a build whose defaults were other than today's
+/// (commit 29db0f6: no footage tangents yet, so its files have no `tangents` field) renders
+/// without tangents, as that build did, not with today's default tangents.
+#[test]
+fn a_saved_project_renders_its_own_frames_whatever_the_defaults() {
+    let dir = tempfile::tempdir().expect("dir");
+    let path = dir.path().join("p.chad");
+    let mut doc = project(&[(0, 1), (6, 7)]);
+    doc.synthesis = other_defaults();
+    let saved = rendered(&doc);
+    doc.save(&path).expect("save");
+    let opened = Project::load(&path).expect("load");
+    assert_eq!(opened.synthesis, other_defaults());
+    assert_eq!(rendered(&opened), saved);
+    let today = Project { synthesis: Synthesis::default(), ..opened };
+    assert_ne!(rendered(&today), saved, "the settings made no difference: the test shows nothing");
+
+    let mut old: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).expect("read")).expect("json");
+    if let Some(fields) = old.as_object_mut() {
+        fields.remove("settings_version");
+    }
+    old["synthesis"]["warp"] = serde_json::json!({
+        "motion": "flow", "refine": true, "trusted": false, "sampling": "bspline", "visibility": false, "pixel_trust": false,
+        "refiner": true, "keep_texture": true, "splat": true, "fallback": true, "key_flow": "fast"
+    });
+    std::fs::write(&path, old.to_string()).expect("write");
+    let opened = Project::load(&path).expect("load the old file");
+    let then = WarpOptions { motion: Motion::Flow(FlowMotion { tangents: false, ..FlowMotion::default() }), ..WarpOptions::default() };
+    assert_eq!(opened.synthesis.warp, then);
+    let as_then = Project { synthesis: Synthesis { warp: then, ..opened.synthesis }, ..opened.clone() };
+    let with_tangents = Project { synthesis: Synthesis { warp: WarpOptions::default(), ..opened.synthesis }, ..opened.clone() };
+    let frames = rendered(&opened);
+    assert_eq!(frames, rendered(&as_then));
+    assert_ne!(frames, rendered(&with_tangents), "today's default tangents changed nothing: the test shows nothing");
 }
 
 #[test]

@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::Args;
 
 use chad::gpu::{Backend, GpuContext};
-use chad::inbetween::warp::{KeyFlow, Motion, Sampling, WarpOptions};
+use chad::inbetween::warp::{FlowMotion, KeyFlow, ManifoldMotion, Motion, MotionKind, Sampling, WarpOptions};
 use chad::inbetween::{Align, DetailParams, Method, Structure};
 use chad::keys::{self, Keyframe};
 use chad::model::Model;
@@ -82,14 +82,15 @@ pub struct InterpolateArgs {
     /// Warp: where the motion comes from: `flow` (optical flow between the keys, bent by the
     /// manifold where the path through Z leaves the straight line; robust where the manifold
     /// has not learned the motion) or `manifold` (the manifold's own field, the paper's warp,
-    /// refined by --refine).
-    #[arg(long, value_enum, default_value_t = WarpOptions::default().motion)]
-    pub motion: Motion,
-    /// Warp, with --motion manifold: refine the manifold's alignment of the two keys by optical
-    /// flow (DIS between the warped keys): right on fast moves the learned field misses;
-    /// `false` is the paper's warp.
-    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().refine)]
-    pub refine: bool,
+    /// refined by --refine). Each has options of its own below; giving one of the other
+    /// motion's is an error.
+    #[arg(long, value_enum, default_value_t = WarpOptions::default().motion.kind())]
+    pub motion: MotionKind,
+    /// Warp, --motion manifold only: refine the manifold's alignment of the two keys by optical
+    /// flow (DIS between the warped keys, computed as --key-flow says): right on fast moves the
+    /// learned field misses; `false` is the paper's warp. On by default.
+    #[arg(long, action = clap::ArgAction::Set)]
+    pub refine: Option<bool>,
     /// Warp: how the keys are resampled: `bilinear` (the paper's; on the GPU with --gpu),
     /// `bicubic` (Catmull–Rom) or `bspline` (cubic B-spline interpolation, the sharpest); the
     /// last two on the CPU.
@@ -99,24 +100,28 @@ pub struct InterpolateArgs {
     /// its energy where they disagree, instead of the plain blend, which halves it mid-way.
     #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().keep_texture)]
     pub keep_texture: bool,
-    /// Warp, with the flow motion: the in-between's flows to the keys by forward splatting of
-    /// the keys' flows, each pixel weighted by how well it matches the other key (true), or by
-    /// Super SloMo's blend of the flows at the in-between's own pixel (false, as `--method flow`).
-    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().splat)]
-    pub splat: bool,
-    /// Warp, with the flow motion: where the keys' flow does not explain their difference (a
-    /// wrong match, a change of appearance), fall back towards the plain dissolve, pixel by pixel.
-    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().fallback)]
-    pub fallback: bool,
-    /// Warp: the flows between the keys: `fast` (at half resolution, upsampled: as accurate on
-    /// held-out gaps, a quarter of the time) or `fine` (full resolution, as `--method flow`).
-    #[arg(long, value_enum, default_value_t = WarpOptions::default().key_flow)]
-    pub key_flow: KeyFlow,
-    /// Warp, with the flow motion: keys that are frames of one stretch of the clip are left and
+    /// Warp, --motion flow only: the in-between's flows to the keys by forward splatting of the
+    /// keys' flows, each pixel weighted by how well it matches the other key (true, the
+    /// default), or by Super SloMo's blend of the flows at the in-between's own pixel (false, as
+    /// `--method flow`).
+    #[arg(long, action = clap::ArgAction::Set)]
+    pub splat: Option<bool>,
+    /// Warp, --motion flow only: where the keys' flow does not explain their difference (a
+    /// wrong match, a change of appearance), fall back towards the plain dissolve, pixel by
+    /// pixel. On by default.
+    #[arg(long, action = clap::ArgAction::Set)]
+    pub fallback: Option<bool>,
+    /// Warp, with a flow to compute (--motion flow, or manifold with --refine): the flows
+    /// between the keys (or the warped keys): `fast` (the default: at half resolution,
+    /// upsampled: as accurate on held-out gaps, a quarter of the time) or `fine` (full
+    /// resolution, as `--method flow`).
+    #[arg(long, value_enum)]
+    pub key_flow: Option<KeyFlow>,
+    /// Warp, --motion flow only: keys that are frames of one stretch of the clip are left and
     /// reached the way the footage moves at them (the frames just outside the segment say how),
-    /// on a curve, instead of on the straight line between them (`false`).
-    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().tangents)]
-    pub tangents: bool,
+    /// on a curve, instead of on the straight line between them (`false`). On by default.
+    #[arg(long, action = clap::ArgAction::Set)]
+    pub tangents: Option<bool>,
     /// Detail transfer: λ of the screened-Poisson blend; small keeps more of the real frames'
     /// detail, large keeps more of the generated frame.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
@@ -163,19 +168,41 @@ impl InterpolateArgs {
         }
     }
 
-    /// The warp settings the flags give.
-    fn warp(&self) -> WarpOptions {
-        WarpOptions {
-            motion: self.motion,
-            refine: self.refine,
-            sampling: self.sampling,
-            keep_texture: self.keep_texture,
-            splat: self.splat,
-            fallback: self.fallback,
-            key_flow: self.key_flow,
-            tangents: self.tangents,
-            ..WarpOptions::default()
-        }
+    /// The warp settings the flags give: the chosen motion with its defaults, changed by the
+    /// flags that apply to it.
+    ///
+    /// # Errors
+    /// A flag of the other motion (`--splat` with `--motion manifold`, `--refine` with
+    /// `--motion flow`), or `--key-flow` where no flow is computed.
+    fn warp(&self) -> anyhow::Result<WarpOptions> {
+        let motion = match self.motion {
+            MotionKind::Flow => {
+                anyhow::ensure!(self.refine.is_none(), "--refine applies to --motion manifold only (the flow motion is not refined)");
+                let d = FlowMotion::default();
+                Motion::Flow(FlowMotion {
+                    key_flow: self.key_flow.unwrap_or(d.key_flow),
+                    splat: self.splat.unwrap_or(d.splat),
+                    fallback: self.fallback.unwrap_or(d.fallback),
+                    tangents: self.tangents.unwrap_or(d.tangents),
+                })
+            }
+            MotionKind::Manifold => {
+                for (flag, given) in
+                    [("--splat", self.splat.is_some()), ("--fallback", self.fallback.is_some()), ("--tangents", self.tangents.is_some())]
+                {
+                    anyhow::ensure!(!given, "{flag} applies to --motion flow only (the flows between the keys)");
+                }
+                let d = ManifoldMotion::default();
+                let refine = match (self.refine, self.key_flow) {
+                    (Some(false), Some(_)) => anyhow::bail!("--key-flow needs a flow to compute: --motion flow, or --refine true"),
+                    (Some(false), None) => None,
+                    (None, None) => d.refine,
+                    (_, key_flow) => Some(key_flow.or(d.refine).unwrap_or_default()),
+                };
+                Motion::Manifold(ManifoldMotion { refine })
+            }
+        };
+        Ok(WarpOptions { motion, sampling: self.sampling, keep_texture: self.keep_texture, ..WarpOptions::default() })
     }
 
     /// The manifold-path settings the flags give.
@@ -185,6 +212,7 @@ impl InterpolateArgs {
 }
 
 pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
+    let warp = args.warp()?;
     let (spec, trim) = key_spec(args)?;
     anyhow::ensure!(args.smooth >= 0.0 && args.smooth.is_finite(), "--smooth must be 0 or more");
     anyhow::ensure!(args.neighbours >= 1, "--neighbours must be at least 1");
@@ -215,7 +243,7 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         GpuChoice::Auto => Backend::auto(),
         GpuChoice::On => Backend::Gpu(Box::new(GpuContext::headless().context("--gpu on")?)),
     };
-    let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend), warp: args.warp() };
+    let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend), warp };
     let (mut frames, plans) = path::animate(&model, &timed, &segments, &opts, &how).context("interpolating")?;
     for (i, plan) in plans.iter().enumerate() {
         let through = match plan.via.len() {
@@ -284,7 +312,39 @@ mod tests {
             (want.k, want.alpha, want.beta, want.lambda, want.align, want.structure)
         );
         assert_eq!(args.manifold(), ManifoldOptions::default());
-        assert_eq!(args.warp(), WarpOptions::default());
+        assert_eq!(args.warp().ok(), Some(WarpOptions::default()));
         assert_eq!((args.method, args.path, args.ease), (Method::default(), PathKind::default(), Ease::default()));
+        // The other motion with no more flags: its own defaults.
+        let manifold = parse(&["--motion", "manifold"]).warp().ok();
+        assert_eq!(manifold, Some(WarpOptions { motion: Motion::of(MotionKind::Manifold), ..WarpOptions::default() }));
+    }
+
+    fn parse(flags: &[&str]) -> InterpolateArgs {
+        let base = ["chad", "--model", "m.chad", "--out", "out", "--keys", "1@0,2@3"];
+        Cmd::parse_from(base.iter().chain(flags)).args
+    }
+
+    /// Each motion's flags set that motion's options; a flag of the other motion, or a key flow
+    /// where none is computed, is an error that names the motion it needs.
+    #[test]
+    fn motion_flags_map_onto_the_motion_and_foreign_ones_are_refused() {
+        let flow = parse(&["--splat", "false", "--fallback", "false", "--tangents", "false", "--key-flow", "fine"]).warp().ok();
+        let want = FlowMotion { key_flow: KeyFlow::Fine, splat: false, fallback: false, tangents: false };
+        assert_eq!(flow.map(|w| w.motion), Some(Motion::Flow(want)));
+        let paper = parse(&["--motion", "manifold", "--refine", "false", "--sampling", "bilinear", "--keep-texture", "false"]).warp().ok();
+        assert_eq!(paper, Some(WarpOptions { refiner: true, ..WarpOptions::PLAIN }));
+        let fine = parse(&["--motion", "manifold", "--key-flow", "fine"]).warp().ok().map(|w| w.motion);
+        assert_eq!(fine, Some(Motion::Manifold(ManifoldMotion { refine: Some(KeyFlow::Fine) })));
+        for (flags, needs) in [
+            (&["--refine", "true"][..], "--motion manifold"),
+            (&["--motion", "flow", "--refine", "false"], "--motion manifold"),
+            (&["--motion", "manifold", "--splat", "true"], "--motion flow"),
+            (&["--motion", "manifold", "--fallback", "false"], "--motion flow"),
+            (&["--motion", "manifold", "--tangents", "true"], "--motion flow"),
+            (&["--motion", "manifold", "--refine", "false", "--key-flow", "fast"], "--refine true"),
+        ] {
+            let err = parse(flags).warp().err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(err.contains(needs), "{flags:?}: {err:?}");
+        }
     }
 }

@@ -19,7 +19,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use chad::inbetween::warp::WarpOptions;
+use chad::inbetween::warp::{FlowMotion, Motion, WarpOptions};
 use chad::inbetween::{DetailParams, Method};
 use chad::keys::{self, Key};
 use chad::model::rng::SplitMix64;
@@ -66,9 +66,9 @@ pub struct BenchPathsArgs {
     /// λ for `--methods detail`.
     #[arg(long, default_value_t = DetailParams::default().lambda)]
     pub lambda: f32,
-    /// The warp's fallback towards the dissolve where the keys' flow is not borne out (as
-    /// `chad interpolate --fallback`).
-    #[arg(long, action = clap::ArgAction::Set, default_value_t = WarpOptions::default().fallback)]
+    /// The flow motion's fallback towards the dissolve where the keys' flow is not borne out
+    /// (as `chad interpolate --fallback`).
+    #[arg(long, action = clap::ArgAction::Set, default_value_t = FlowMotion::default().fallback)]
     pub fallback: bool,
     /// One JSON object per figure on standard output (the prose goes to standard error).
     #[arg(long)]
@@ -132,7 +132,10 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
             method,
             detail: DetailParams { lambda: args.lambda, ..DetailParams::default() },
             frames: Some(&clip),
-            warp: WarpOptions { fallback: args.fallback, ..WarpOptions::default() },
+            warp: WarpOptions {
+                motion: Motion::Flow(FlowMotion { fallback: args.fallback, ..FlowMotion::default() }),
+                ..WarpOptions::default()
+            },
             ..path::Render::default()
         };
         if args.methods.len() > 1 {

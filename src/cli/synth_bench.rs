@@ -13,7 +13,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use chad::inbetween::warp::{KeyFlow, Motion, Sampling, WarpOptions};
+use chad::inbetween::warp::{FlowMotion, KeyFlow, ManifoldMotion, Motion, MotionKind, Sampling, WarpOptions};
 use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes, Structure};
 use chad::keys::{self, Key};
 use chad::model::gan::{Generator, GeneratorConfig};
@@ -91,72 +91,7 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
     anyhow::ensure!(gaps.iter().all(|&(_, b)| b < clip.len()), "{}: a held-out gap ends past the clip's last frame", path.display());
     let res = model.meta.res();
     let lambdas: Vec<f32> = args.lambdas.split(',').map(|s| s.trim().parse::<f32>()).collect::<Result<_, _>>()?;
-    let plain =
-        |name: &str, method: Method| Variant { name: name.into(), method, detail: DetailParams::default(), warp: WarpOptions::PLAIN };
-    // The manifold's own motion (the default before the flow base), plain blend, without ρ:
-    // the rows below it add one option each.
-    let manifold = WarpOptions { motion: Motion::Manifold, refiner: false, keep_texture: false, ..WarpOptions::default() };
-    let with_tangents = WarpOptions { refiner: false, ..WarpOptions::default() };
-    // The flow motion's rows on straight paths, one option added per row; then the footage's
-    // tangents (the default).
-    let by_flow = WarpOptions { tangents: false, ..with_tangents };
-    let mut variants = vec![
-        plain("flow (DIS, Super SloMo)", Method::Flow),
-        plain("crossfade", Method::Crossfade),
-        plain("warp (paper)", Method::Warp),
-        Variant { warp: WarpOptions { sampling: Sampling::Bicubic, ..WarpOptions::PLAIN }, ..plain("warp, bicubic", Method::Warp) },
-        Variant { warp: WarpOptions { refine: true, ..WarpOptions::PLAIN }, ..plain("warp + flow", Method::Warp) },
-        Variant {
-            warp: WarpOptions { refine: true, sampling: Sampling::Bicubic, ..WarpOptions::PLAIN },
-            ..plain("warp + flow, bicubic", Method::Warp)
-        },
-        Variant { warp: manifold, ..plain("warp + flow, B-spline", Method::Warp) },
-        Variant { warp: WarpOptions { keep_texture: true, ..manifold }, ..plain("  + keep texture", Method::Warp) },
-        // On these straight-line codes the flow motion has no bend (see `Motion::Flow`).
-        Variant {
-            warp: WarpOptions { keep_texture: false, splat: false, fallback: false, ..by_flow },
-            ..plain("flow motion, B-spline", Method::Warp)
-        },
-        Variant { warp: WarpOptions { splat: false, fallback: false, ..by_flow }, ..plain("  + keep texture", Method::Warp) },
-        Variant {
-            warp: WarpOptions { keep_texture: false, fallback: false, ..by_flow },
-            ..plain("flow motion, splatted, B-spline", Method::Warp)
-        },
-        Variant { warp: WarpOptions { fallback: false, ..by_flow }, ..plain("  + keep texture", Method::Warp) },
-        Variant { warp: WarpOptions { keep_texture: false, ..by_flow }, ..plain("flow motion, splatted, fallback", Method::Warp) },
-        Variant { warp: by_flow, ..plain("  + keep texture", Method::Warp) },
-        Variant { warp: WarpOptions { key_flow: KeyFlow::Fine, ..by_flow }, ..plain("  + keep texture, fine key flow", Method::Warp) },
-        Variant { warp: WarpOptions { keep_texture: false, ..with_tangents }, ..plain("flow motion, footage tangents", Method::Warp) },
-        Variant { warp: with_tangents, ..plain("  + keep texture (default)", Method::Warp) },
-    ];
-    if model.refiner.is_some() {
-        variants.push(Variant { warp: WarpOptions::default(), ..plain("  + keep texture, refiner ρ", Method::Warp) });
-    }
-    // Detail transfer on the warp's structure (the default warp), at each λ; then its ablations.
-    let on_warp = |name: String, detail: DetailParams| Variant { detail, warp: WarpOptions::default(), ..plain(&name, Method::Detail) };
-    let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);
-    for &lambda in &lambdas {
-        variants.push(on_warp(format!("detail on warp λ={lambda}"), DetailParams { lambda, k: args.k, ..DetailParams::default() }));
-    }
-    let base = DetailParams { lambda: mid, k: args.k, ..DetailParams::default() };
-    let bicubic = WarpOptions { sampling: Sampling::Bicubic, ..WarpOptions::default() };
-    variants.push(Variant { warp: bicubic, ..on_warp(format!("  bicubic λ={mid}"), base.clone()) });
-    variants.push(on_warp(format!("  keys only (k=0) λ={mid}"), DetailParams { k: 0, ..base.clone() }));
-    variants.push(on_warp(format!("  flow-aligned λ={mid}"), DetailParams { align: Align::Flow, ..base.clone() }));
-    variants.push(on_warp(format!("  no trust mask λ={mid}"), DetailParams { trust: false, ..base.clone() }));
-    variants.push(on_warp(format!("  no dissolve λ={mid}"), DetailParams { dissolve: 1, ..base }));
-    if model.gan.is_some() {
-        variants.push(plain("gan", Method::Gan));
-        let on_gan = DetailParams { structure: Structure::Gan, k: args.k, ..DetailParams::default() };
-        for &lambda in &lambdas {
-            let detail = DetailParams { lambda, align: Align::Flow, ..on_gan.clone() };
-            variants.push(Variant { detail, ..plain(&format!("detail on gan, flow λ={lambda}"), Method::Detail) });
-        }
-        let detail = DetailParams { lambda: mid, align: Align::Manifold, ..on_gan.clone() };
-        variants.push(Variant { detail, ..plain(&format!("detail on gan, manifold λ={mid}"), Method::Detail) });
-        let detail = DetailParams { lambda: mid, align: Align::Manifold, trust: false, dissolve: 1, ..on_gan };
-        variants.push(Variant { detail, ..plain(&format!("  paper (no trust/dissolve) λ={mid}"), Method::Detail) });
-    }
+    let mut variants = variants(&model, args, &lambdas);
     if !args.rows.is_empty() {
         variants.retain(|v| v.method == Method::Flow || args.rows.iter().any(|r| v.name.contains(r.as_str())));
     }
@@ -225,6 +160,84 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
     Ok(())
 }
 
+/// A row of `method` with the default detail settings and the paper's warp.
+fn plain(name: &str, method: Method) -> Variant {
+    Variant { name: name.into(), method, detail: DetailParams::default(), warp: WarpOptions::PLAIN }
+}
+
+/// The rows of the quality table: the baselines, the warp's options one at a time, detail
+/// transfer at each λ and its ablations; with ρ or γ their rows too.
+fn variants(model: &Model, args: &BenchSynthArgs, lambdas: &[f32]) -> Vec<Variant> {
+    let manifold_of = |refine: Option<KeyFlow>, sampling: Sampling| WarpOptions {
+        motion: Motion::Manifold(ManifoldMotion { refine }),
+        sampling,
+        ..WarpOptions::PLAIN
+    };
+    let refined = ManifoldMotion::default().refine;
+    // The manifold's own motion (the default before the flow base), plain blend, without ρ:
+    // the rows below it add one option each.
+    let manifold = WarpOptions { motion: Motion::of(MotionKind::Manifold), refiner: false, keep_texture: false, ..WarpOptions::default() };
+    let with_tangents = WarpOptions { refiner: false, ..WarpOptions::default() };
+    // The flow motion's rows on straight paths, one option added per row; then the footage's
+    // tangents (the default).
+    let flow_of = |m: FlowMotion, keep_texture: bool| WarpOptions { motion: Motion::Flow(m), keep_texture, ..with_tangents };
+    let straight = FlowMotion { tangents: false, ..FlowMotion::default() };
+    let bare = FlowMotion { splat: false, fallback: false, ..straight };
+    let splatted = FlowMotion { fallback: false, ..straight };
+    let mut variants = vec![
+        plain("flow (DIS, Super SloMo)", Method::Flow),
+        plain("crossfade", Method::Crossfade),
+        plain("warp (paper)", Method::Warp),
+        Variant { warp: manifold_of(None, Sampling::Bicubic), ..plain("warp, bicubic", Method::Warp) },
+        Variant { warp: manifold_of(refined, Sampling::Bilinear), ..plain("warp + flow", Method::Warp) },
+        Variant { warp: manifold_of(refined, Sampling::Bicubic), ..plain("warp + flow, bicubic", Method::Warp) },
+        Variant { warp: manifold, ..plain("warp + flow, B-spline", Method::Warp) },
+        Variant { warp: WarpOptions { keep_texture: true, ..manifold }, ..plain("  + keep texture", Method::Warp) },
+        // On these straight-line codes the flow motion has no bend (see `Motion::Flow`).
+        Variant { warp: flow_of(bare, false), ..plain("flow motion, B-spline", Method::Warp) },
+        Variant { warp: flow_of(bare, true), ..plain("  + keep texture", Method::Warp) },
+        Variant { warp: flow_of(splatted, false), ..plain("flow motion, splatted, B-spline", Method::Warp) },
+        Variant { warp: flow_of(splatted, true), ..plain("  + keep texture", Method::Warp) },
+        Variant { warp: flow_of(straight, false), ..plain("flow motion, splatted, fallback", Method::Warp) },
+        Variant { warp: flow_of(straight, true), ..plain("  + keep texture", Method::Warp) },
+        Variant {
+            warp: flow_of(FlowMotion { key_flow: KeyFlow::Fine, ..straight }, true),
+            ..plain("  + keep texture, fine key flow", Method::Warp)
+        },
+        Variant { warp: WarpOptions { keep_texture: false, ..with_tangents }, ..plain("flow motion, footage tangents", Method::Warp) },
+        Variant { warp: with_tangents, ..plain("  + keep texture (default)", Method::Warp) },
+    ];
+    if model.refiner.is_some() {
+        variants.push(Variant { warp: WarpOptions::default(), ..plain("  + keep texture, refiner ρ", Method::Warp) });
+    }
+    // Detail transfer on the warp's structure (the default warp), at each λ; then its ablations.
+    let on_warp = |name: String, detail: DetailParams| Variant { detail, warp: WarpOptions::default(), ..plain(&name, Method::Detail) };
+    let mid = lambdas.get(lambdas.len() / 2).copied().unwrap_or(0.05);
+    for &lambda in lambdas {
+        variants.push(on_warp(format!("detail on warp λ={lambda}"), DetailParams { lambda, k: args.k, ..DetailParams::default() }));
+    }
+    let base = DetailParams { lambda: mid, k: args.k, ..DetailParams::default() };
+    let bicubic = WarpOptions { sampling: Sampling::Bicubic, ..WarpOptions::default() };
+    variants.push(Variant { warp: bicubic, ..on_warp(format!("  bicubic λ={mid}"), base.clone()) });
+    variants.push(on_warp(format!("  keys only (k=0) λ={mid}"), DetailParams { k: 0, ..base.clone() }));
+    variants.push(on_warp(format!("  flow-aligned λ={mid}"), DetailParams { align: Align::Flow, ..base.clone() }));
+    variants.push(on_warp(format!("  no trust mask λ={mid}"), DetailParams { trust: false, ..base.clone() }));
+    variants.push(on_warp(format!("  no dissolve λ={mid}"), DetailParams { dissolve: 1, ..base }));
+    if model.gan.is_some() {
+        variants.push(plain("gan", Method::Gan));
+        let on_gan = DetailParams { structure: Structure::Gan, k: args.k, ..DetailParams::default() };
+        for &lambda in lambdas {
+            let detail = DetailParams { lambda, align: Align::Flow, ..on_gan.clone() };
+            variants.push(Variant { detail, ..plain(&format!("detail on gan, flow λ={lambda}"), Method::Detail) });
+        }
+        let detail = DetailParams { lambda: mid, align: Align::Manifold, ..on_gan.clone() };
+        variants.push(Variant { detail, ..plain(&format!("detail on gan, manifold λ={mid}"), Method::Detail) });
+        let detail = DetailParams { lambda: mid, align: Align::Manifold, trust: false, dissolve: 1, ..on_gan };
+        variants.push(Variant { detail, ..plain(&format!("  paper (no trust/dissolve) λ={mid}"), Method::Detail) });
+    }
+    variants
+}
+
 /// Mean and standard error of the mean.
 pub(super) fn mean_se(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
@@ -274,7 +287,7 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
         Ok(runs[2] * 1e3 / span.ts.len() as f64)
     };
     let warp_ms = time_warp(WarpOptions::default(), &span)?;
-    let manifold_ms = time_warp(WarpOptions { motion: Motion::Manifold, ..WarpOptions::default() }, &span)?;
+    let manifold_ms = time_warp(WarpOptions { motion: Motion::of(MotionKind::Manifold), ..WarpOptions::default() }, &span)?;
     // The editor's preview of a 24-frame segment: the pair of flows between the keys shared by
     // three times as many in-betweens.
     let (ts24, codes24) = segment(24);

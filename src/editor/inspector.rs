@@ -4,7 +4,6 @@
 use super::actions::Action;
 use super::dialogs::Pick;
 use super::EditorApp;
-use crate::inbetween::warp::{KeyFlow, Motion, Sampling};
 use crate::inbetween::{Align, Method, Structure};
 use crate::path::{Ease, PathKind};
 use crate::project::{Command, Synthesis};
@@ -35,148 +34,117 @@ fn synthesis_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let has_gan = app.ui.loaded.as_ref().is_some_and(super::state::Loaded::has_generator);
     let mut s = app.doc.synthesis;
     egui::Grid::new("synthesis").num_columns(2).show(ui, |ui| {
-        let l = ui.label("Method");
-        let before = s.method;
-        egui::ComboBox::from_id_salt("method")
-            .selected_text(method_label(s.method))
-            .show_ui(ui, |ui| {
-                for m in Method::ALL {
-                    let needs_gan = m == Method::Gan || (m == Method::Detail && s.structure == Structure::Gan);
-                    ui.add_enabled_ui(has_gan || !needs_gan, |ui| {
-                        ui.selectable_value(&mut s.method, m, method_label(m)).on_disabled_hover_text("this model has no generator");
-                    });
-                }
-            })
-            .response
-            .labelled_by(l.id);
-        if s.method != before {
-            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
-        }
-        ui.end_row();
-        let l = ui.label("Path");
-        let before = s.path;
-        egui::ComboBox::from_id_salt("path")
-            .selected_text(s.path.name())
-            .show_ui(ui, |ui| {
-                for p in PathKind::ALL {
-                    ui.selectable_value(&mut s.path, p, p.name());
-                }
-            })
-            .response
-            .labelled_by(l.id);
-        if s.path != before {
-            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
-        }
-        ui.end_row();
+        method_rows_ui(app, ui, &mut s, has_gan);
         let detail = s.method == Method::Detail;
         let warp = s.method == Method::Warp || (detail && s.structure == Structure::Warp);
-        ui.label("Warp");
         let before = s.warp;
-        ui.add_enabled_ui(warp, |ui| {
-            choice(ui, "motion", &mut s.warp.motion, &Motion::ALL, Motion::label).on_hover_text(
-                "Where the motion comes from: optical flow between the keys bent by the manifold (robust, fast), \
-                     or the manifold's own field (the paper's warp)",
-            );
-            ui.add_enabled(s.warp.motion == Motion::Manifold, egui::Checkbox::new(&mut s.warp.refine, "refine"))
-                .on_hover_text("Optical flow corrects what the learned field misses: right on fast moves (slower to compute)")
-                .on_disabled_hover_text("only the manifold's own field is refined by flow");
-            choice(ui, "sampling", &mut s.warp.sampling, &Sampling::ALL, Sampling::label)
-                .on_hover_text("How the keys are resampled: bicubic and B-spline keep more of their fine detail (on the CPU)");
-        })
-        .response
-        .on_disabled_hover_text("only the warp method and detail transfer on the warp warp the keys");
-        ui.end_row();
-        // On a row of its own, so that the inspector stays as narrow as before.
-        ui.label("Key flow");
-        ui.add_enabled_ui(warp && s.warp.motion == Motion::Flow, |ui| {
-            choice(ui, "key flow", &mut s.warp.key_flow, &KeyFlow::ALL, KeyFlow::label).on_hover_text(
-                "How the flow between the keys is computed: fast (at half resolution, as accurate on held-out gaps) \
-                 or fine (full resolution, four times the time)",
-            );
-            ui.checkbox(&mut s.warp.tangents, "follow footage").on_hover_text(
-                "Keys from one stretch of the clip are left and reached the way the footage moves there, on a curve, \
-                 instead of on the straight line between them (segments up to 32 frames fully, fading out by 64)",
-            )
-        })
-        .response
-        .on_disabled_hover_text("only the flow motion of the warp computes a flow between the keys");
-        ui.end_row();
-        ui.label("Blend");
-        ui.add_enabled_ui(warp, |ui| {
-            ui.checkbox(&mut s.warp.keep_texture, "keep texture").on_hover_text(
-                "Blend the two keys so that skin, hair and grain keep their contrast mid-way instead of fading (slightly less exact)",
-            );
-            ui.add_enabled(s.warp.motion == Motion::Flow, egui::Checkbox::new(&mut s.warp.fallback, "fallback"))
-                .on_hover_text(
-                    "Where the flow between the keys does not explain how they differ, dissolve instead of moving things along it",
-                )
-                .on_disabled_hover_text("only the flow motion falls back");
-        })
-        .response
-        .on_disabled_hover_text("only the warp method and detail transfer on the warp blend warped keys");
+        super::warp_panel::warp_rows_ui(ui, &mut s.warp, warp);
         if s.warp != before {
             app.push(Command::SetSynthesis { synthesis: s, gesture: None });
         }
-        ui.end_row();
-        let l = ui.label("Detail onto");
-        let before = s.structure;
-        ui.add_enabled_ui(detail, |ui| {
-            egui::ComboBox::from_id_salt("structure")
-                .selected_text(structure_label(s.structure))
-                .show_ui(ui, |ui| {
-                    ui.selectable_value(&mut s.structure, Structure::Warp, structure_label(Structure::Warp)).on_hover_text(
-                        "the warp in-between: the footage's colours and shapes, sharpened by the keys' and nearest frames' detail",
-                    );
-                    ui.add_enabled_ui(has_gan, |ui| {
-                        ui.selectable_value(&mut s.structure, Structure::Gan, structure_label(Structure::Gan))
-                            .on_disabled_hover_text("this model has no generator");
-                    });
-                })
-                .response
-                .labelled_by(l.id)
-        })
-        .response
-        .on_disabled_hover_text("only detail transfer has a structure frame");
-        if s.structure != before {
-            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
-        }
-        ui.end_row();
-        ui.label("Detail / structure");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.lambda, 0.0..=10.0).logarithmic(true).smallest_positive(0.001).text("λ"));
-        let r = r
-            .on_hover_text(
-                "Screened-Poisson weight of the structure frame: 0 = all detail from the real frames, large = the structure's picture",
-            )
-            .on_disabled_hover_text(ONLY_DETAIL);
-        set_synthesis(app, s, &r);
-        ui.end_row();
-        ui.label("α (data)");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.alpha, 0.0..=10.0).text("α")).on_disabled_hover_text(ONLY_DETAIL);
-        set_synthesis(app, s, &r);
-        ui.end_row();
-        ui.label("β (smoothness)");
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.beta, 0.0..=10.0).text("β")).on_disabled_hover_text(ONLY_DETAIL);
-        set_synthesis(app, s, &r);
-        ui.end_row();
-        ui.label("k (candidates)");
-        // On the warp's structure the keys are candidates already: k = 0 is keys only.
-        let k_min = usize::from(s.structure == Structure::Gan);
-        let r = ui.add_enabled(detail, egui::Slider::new(&mut s.k, k_min..=8).text("k")).on_disabled_hover_text(ONLY_DETAIL);
-        set_synthesis(app, s, &r);
-        ui.end_row();
-        ui.label("Align");
-        let before = s.align;
-        ui.add_enabled_ui(detail, |ui| {
-            ui.selectable_value(&mut s.align, Align::Manifold, "manifold");
-            ui.selectable_value(&mut s.align, Align::Flow, "optical flow");
-        })
-        .response
-        .on_disabled_hover_text(ONLY_DETAIL);
-        if s.align != before {
-            app.push(Command::SetSynthesis { synthesis: s, gesture: None });
-        }
-        ui.end_row();
+        detail_rows_ui(app, ui, &mut s, has_gan);
     });
+}
+
+/// The method and path rows; each change is one command.
+fn method_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has_gan: bool) {
+    let l = ui.label("Method");
+    let before = s.method;
+    egui::ComboBox::from_id_salt("method")
+        .selected_text(method_label(s.method))
+        .show_ui(ui, |ui| {
+            for m in Method::ALL {
+                let needs_gan = m == Method::Gan || (m == Method::Detail && s.structure == Structure::Gan);
+                ui.add_enabled_ui(has_gan || !needs_gan, |ui| {
+                    ui.selectable_value(&mut s.method, m, method_label(m)).on_disabled_hover_text("this model has no generator");
+                });
+            }
+        })
+        .response
+        .labelled_by(l.id);
+    if s.method != before {
+        app.push(Command::SetSynthesis { synthesis: *s, gesture: None });
+    }
+    ui.end_row();
+    let l = ui.label("Path");
+    let before = s.path;
+    egui::ComboBox::from_id_salt("path")
+        .selected_text(s.path.name())
+        .show_ui(ui, |ui| {
+            for p in PathKind::ALL {
+                ui.selectable_value(&mut s.path, p, p.name());
+            }
+        })
+        .response
+        .labelled_by(l.id);
+    if s.path != before {
+        app.push(Command::SetSynthesis { synthesis: *s, gesture: None });
+    }
+    ui.end_row();
+}
+
+/// Detail transfer's rows: the structure, λ, α, β, k and the alignment, greyed out unless the
+/// method is detail transfer; a slider's drag is one command.
+fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has_gan: bool) {
+    let detail = s.method == Method::Detail;
+    let l = ui.label("Detail onto");
+    let before = s.structure;
+    ui.add_enabled_ui(detail, |ui| {
+        egui::ComboBox::from_id_salt("structure")
+            .selected_text(structure_label(s.structure))
+            .show_ui(ui, |ui| {
+                ui.selectable_value(&mut s.structure, Structure::Warp, structure_label(Structure::Warp)).on_hover_text(
+                    "the warp in-between: the footage's colours and shapes, sharpened by the keys' and nearest frames' detail",
+                );
+                ui.add_enabled_ui(has_gan, |ui| {
+                    ui.selectable_value(&mut s.structure, Structure::Gan, structure_label(Structure::Gan))
+                        .on_disabled_hover_text("this model has no generator");
+                });
+            })
+            .response
+            .labelled_by(l.id)
+    })
+    .response
+    .on_disabled_hover_text("only detail transfer has a structure frame");
+    if s.structure != before {
+        app.push(Command::SetSynthesis { synthesis: *s, gesture: None });
+    }
+    ui.end_row();
+    ui.label("Detail / structure");
+    let r = ui.add_enabled(detail, egui::Slider::new(&mut s.lambda, 0.0..=10.0).logarithmic(true).smallest_positive(0.001).text("λ"));
+    let r = r
+        .on_hover_text(
+            "Screened-Poisson weight of the structure frame: 0 = all detail from the real frames, large = the structure's picture",
+        )
+        .on_disabled_hover_text(ONLY_DETAIL);
+    set_synthesis(app, *s, &r);
+    ui.end_row();
+    ui.label("α (data)");
+    let r = ui.add_enabled(detail, egui::Slider::new(&mut s.alpha, 0.0..=10.0).text("α")).on_disabled_hover_text(ONLY_DETAIL);
+    set_synthesis(app, *s, &r);
+    ui.end_row();
+    ui.label("β (smoothness)");
+    let r = ui.add_enabled(detail, egui::Slider::new(&mut s.beta, 0.0..=10.0).text("β")).on_disabled_hover_text(ONLY_DETAIL);
+    set_synthesis(app, *s, &r);
+    ui.end_row();
+    ui.label("k (candidates)");
+    // On the warp's structure the keys are candidates already: k = 0 is keys only.
+    let k_min = usize::from(s.structure == Structure::Gan);
+    let r = ui.add_enabled(detail, egui::Slider::new(&mut s.k, k_min..=8).text("k")).on_disabled_hover_text(ONLY_DETAIL);
+    set_synthesis(app, *s, &r);
+    ui.end_row();
+    ui.label("Align");
+    let before = s.align;
+    ui.add_enabled_ui(detail, |ui| {
+        ui.selectable_value(&mut s.align, Align::Manifold, "manifold");
+        ui.selectable_value(&mut s.align, Align::Flow, "optical flow");
+    })
+    .response
+    .on_disabled_hover_text(ONLY_DETAIL);
+    if s.align != before {
+        app.push(Command::SetSynthesis { synthesis: *s, gesture: None });
+    }
+    ui.end_row();
 }
 
 /// Why a detail-transfer control is greyed out.
@@ -343,16 +311,4 @@ fn model_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     if ui.add_enabled(!app.ui.train.running, egui::Button::new("Train a model on a video…")).clicked() {
         app.push_action(Action::Pick(Pick::NewFromVideo));
     }
-}
-
-/// A combo box over the values `all`, each shown by `label`, that sets `value`.
-fn choice<T: Copy + PartialEq>(ui: &mut egui::Ui, id: &str, value: &mut T, all: &[T], label: fn(T) -> &'static str) -> egui::Response {
-    egui::ComboBox::from_id_salt(id)
-        .selected_text(label(*value))
-        .show_ui(ui, |ui| {
-            for &m in all {
-                ui.selectable_value(value, m, label(m));
-            }
-        })
-        .response
 }

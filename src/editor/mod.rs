@@ -22,6 +22,7 @@ pub mod status_bar;
 pub mod textures;
 pub mod timeline;
 pub mod train_panel;
+pub mod warp_panel;
 
 use std::path::PathBuf;
 use std::time::Instant;

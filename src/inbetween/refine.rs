@@ -267,9 +267,7 @@ fn fit(
 /// Tensor failures.
 pub fn refined(model: &Model, part: &super::warp::WarpPart) -> Result<Vec<f32>, ModelError> {
     match &model.refiner {
-        Some(r) if part.t > 0.0 && part.t < 1.0 => {
-            Ok(r.net.refine_frame(&part.a, &part.b, part.t, model.meta.res())?)
-        }
+        Some(r) if part.t > 0.0 && part.t < 1.0 => Ok(r.net.refine_frame(&part.a, &part.b, part.t, model.meta.res())?),
         _ => Ok(part.blend()),
     }
 }

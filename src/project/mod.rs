@@ -9,6 +9,7 @@
 pub mod command;
 pub mod history;
 pub mod segments;
+pub mod settings;
 
 use std::path::{Path, PathBuf};
 
@@ -23,6 +24,7 @@ use crate::video::Preprocess;
 pub use command::{apply, Command, CommandError};
 pub use history::History;
 pub use segments::{pose_table, segment_specs, SegmentSpec};
+pub use settings::{SettingsError, SETTINGS_VERSION};
 
 /// The `format` field of every project file.
 pub const PROJECT_FORMAT: &str = "chad-project";
@@ -71,7 +73,9 @@ pub struct KeyRef {
     pub pose: u64,
 }
 
-/// How in-betweens are synthesised (see [`crate::inbetween`]).
+/// How in-betweens are synthesised (see [`crate::inbetween`]). Stored with every field, under
+/// [`SETTINGS_VERSION`]: a file renders what it rendered when it was saved, whatever the
+/// defaults of the build that opens it ([`settings::migrate`] reads older layouts).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Synthesis {
     pub method: Method,
@@ -82,18 +86,11 @@ pub struct Synthesis {
     pub beta: f32,
     pub k: usize,
     pub align: Align,
-    /// Detail transfer: what the detail goes onto (older projects: the generator's frame).
-    #[serde(default = "gan_structure")]
+    /// Detail transfer: what the detail goes onto.
     pub structure: Structure,
-    /// The warp's flow refinement and sampling (the warp method, and detail transfer on the
+    /// The warp's motion, sampling and blend (the warp method, and detail transfer on the
     /// warp's structure).
-    #[serde(default)]
     pub warp: WarpOptions,
-}
-
-/// Projects written before the structure was a setting transferred detail onto γ's frame.
-fn gan_structure() -> Structure {
-    Structure::Gan
 }
 
 impl Default for Synthesis {
@@ -132,6 +129,9 @@ impl Default for ExportSettings {
 pub struct Project {
     pub format: String,
     pub version: u32,
+    /// The layout of `synthesis` ([`SETTINGS_VERSION`] in memory; older files are migrated on
+    /// load). Files written before settings had versions have none: version 0.
+    pub settings_version: u32,
     /// The source clip. In memory an absolute path (or relative to the working directory);
     /// in the file relative to the project file's folder when it lies inside it, so a project
     /// moved with its clip still finds it ([`Project::load`], [`Project::save`]).
@@ -163,6 +163,8 @@ pub enum ProjectError {
     Version { path: PathBuf, found: u32 },
     #[error("{path}: {why}")]
     Invalid { path: PathBuf, why: String },
+    #[error("{path}: {source}")]
+    Settings { path: PathBuf, source: SettingsError },
 }
 
 /// What a `.chad` file on disk holds: a project (JSON) or a trained model (safetensors).
@@ -195,6 +197,7 @@ impl Project {
         Self {
             format: PROJECT_FORMAT.into(),
             version: PROJECT_VERSION,
+            settings_version: SETTINGS_VERSION,
             source,
             model,
             preprocess,
@@ -238,6 +241,10 @@ impl Project {
         if self.version != PROJECT_VERSION {
             return Err(ProjectError::Version { path: path.to_path_buf(), found: self.version });
         }
+        if self.settings_version != SETTINGS_VERSION {
+            let source = SettingsError::Newer(self.settings_version.into());
+            return Err(ProjectError::Settings { path: path.to_path_buf(), source });
+        }
         if let Some(w) = self.keys.windows(2).find(|w| w[0].time >= w[1].time) {
             return Err(invalid(format!("keyframes at times {} and {} are out of order", w[0].time, w[1].time)));
         }
@@ -272,6 +279,8 @@ impl Project {
                 return Err(ProjectError::Version { path: path.to_path_buf(), found: v as u32 });
             }
         }
+        let mut value = value;
+        migrate_settings(&mut value).map_err(|source| ProjectError::Settings { path: path.to_path_buf(), source })?;
         let mut project: Project =
             serde_json::from_value(value).map_err(|e| ProjectError::Invalid { path: path.to_path_buf(), why: e.to_string() })?;
         project.validate(path)?;
@@ -292,6 +301,20 @@ impl Project {
         let text = serde_json::to_string_pretty(&file).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: e.to_string() })?;
         crate::fs::write_atomic(path, text.as_bytes()).map_err(|e| ProjectError::Write { path: path.to_path_buf(), why: format!("{e:#}") })
     }
+}
+
+/// A project file's `synthesis` rewritten in the current layout, and its `settings_version`
+/// with it ([`settings::migrate`]); a file without settings is left for serde to refuse.
+fn migrate_settings(file: &mut serde_json::Value) -> Result<(), SettingsError> {
+    let version = file.get("settings_version").map_or(Some(0), serde_json::Value::as_u64);
+    let (Some(version), Some(fields)) = (version, file.as_object_mut()) else { return Ok(()) };
+    if let Some(stored) = fields.remove("synthesis") {
+        let current = settings::migrate(stored, version)?;
+        let value = serde_json::to_value(current).map_err(|source| SettingsError::Layout { version, source })?;
+        fields.insert("synthesis".into(), value);
+        fields.insert("settings_version".into(), SETTINGS_VERSION.into());
+    }
+    Ok(())
 }
 
 /// `path` made absolute against the working directory (not resolving links: a path that does
@@ -351,6 +374,44 @@ mod tests {
         std::fs::write(&path, serde_json::to_string(&bad).unwrap()).unwrap();
         let err = Project::load(&path).unwrap_err().to_string();
         assert!(err.contains("out of order"), "{err}");
+    }
+
+    /// A file of the last build before settings versions (commit 13fdeff: no
+    /// `settings_version`, flat warp options, its own path) opens with the settings it was saved
+    /// with, in the current layout, and is saved again under the current settings version.
+    #[test]
+    fn a_project_without_a_settings_version_opens_as_it_was_saved() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("old.chad");
+        let mut v: serde_json::Value = serde_json::to_value(sample()).unwrap();
+        let fields = v.as_object_mut().unwrap();
+        fields.remove("settings_version");
+        fields["synthesis"] = serde_json::json!({
+            "method": "warp", "path": "linear", "lambda": 0.2, "alpha": 1.0, "beta": 1.0, "k": 4, "align": "manifold",
+            "structure": "warp",
+            "warp": {
+                "motion": "flow", "refine": true, "trusted": false, "sampling": "bspline", "visibility": false,
+                "pixel_trust": false, "refiner": true, "keep_texture": true, "splat": false, "fallback": true,
+                "key_flow": "fine", "tangents": true
+            }
+        });
+        std::fs::write(&path, v.to_string()).unwrap();
+        let p = Project::load(&path).unwrap();
+        assert_eq!((p.settings_version, p.synthesis.path), (SETTINGS_VERSION, PathKind::Linear));
+        let flow =
+            crate::inbetween::warp::FlowMotion { key_flow: crate::inbetween::warp::KeyFlow::Fine, splat: false, ..Default::default() };
+        assert_eq!(p.synthesis.warp, WarpOptions { motion: crate::inbetween::warp::Motion::Flow(flow), ..WarpOptions::default() });
+        p.save(&path).unwrap();
+        let saved: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(saved["settings_version"], SETTINGS_VERSION);
+        assert_eq!(saved["synthesis"]["warp"]["motion"]["flow"]["key_flow"], "fine");
+        assert_eq!(Project::load(&path).unwrap(), p);
+        // Settings of a later version than this build reads are refused, saying so.
+        let mut newer = saved;
+        newer["settings_version"] = (SETTINGS_VERSION + 1).into();
+        std::fs::write(&path, newer.to_string()).unwrap();
+        let err = Project::load(&path).unwrap_err();
+        assert!(matches!(err, ProjectError::Settings { source: SettingsError::Newer(_), .. }), "{err}");
     }
 
     #[test]

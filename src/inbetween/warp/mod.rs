@@ -21,7 +21,7 @@ use crate::synth::flow::{dis_flow, FlowParams};
 use crate::synth::texture::{fine_energy, preserving_blend_to};
 
 mod options;
-pub use options::{KeyFlow, Motion, Sampling, WarpOptions};
+pub use options::{FlowMotion, KeyFlow, ManifoldMotion, Motion, MotionKind, Sampling, WarpOptions};
 
 /// Frames between keys `a` and `b` at times `ts` on the straight line (planar f32, model
 /// resolution), warped on the CPU.
@@ -210,19 +210,25 @@ fn for_each_part(
     // With `Motion::Flow`: the keys' flows both ways, once per span; with `Motion::Manifold`:
     // the keys' own fields.
     // The two directions side by side (most of DIS runs on one thread).
-    let key_flows = (opts.motion == Motion::Flow)
-        .then(|| rayon::join(|| dis_flow(&fa, &fb, 3, res, res, flow), || dis_flow(&fb, &fa, 3, res, res, flow)));
+    let flow_motion = match opts.motion {
+        Motion::Flow(m) => Some(m),
+        Motion::Manifold(_) => None,
+    };
+    let refine = matches!(opts.motion, Motion::Manifold(ManifoldMotion { refine: Some(_) }));
+    let key_flows = flow_motion.map(|_| rayon::join(|| dis_flow(&fa, &fb, 3, res, res, flow), || dis_flow(&fb, &fa, 3, res, res, flow)));
     // Splatting's match weights of each key's pixels, once per span.
-    let match_weights = key_flows.as_ref().filter(|_| opts.splat).map(|(f01, f10)| {
+    let match_weights = key_flows.as_ref().filter(|_| flow_motion.is_some_and(|m| m.splat)).map(|(f01, f10)| {
         rayon::join(|| super::flow::match_weights(&fa, &fb, f01, res), || super::flow::match_weights(&fb, &fa, f10, res))
     });
     // The keys' paths' end tangents from the footage around them, once per span.
-    let tangents =
-        key_flows.as_ref().filter(|_| opts.tangents).and_then(|(f01, f10)| Tangents::of(a, b, (&fa, &fb), (f01, f10), res, flow));
+    let tangents = key_flows
+        .as_ref()
+        .filter(|_| flow_motion.is_some_and(|m| m.tangents))
+        .and_then(|(f01, f10)| Tangents::of(a, b, (&fa, &fb), (f01, f10), res, flow));
     // The fallback's support of each key's motion, once per span.
     let support = key_flows
         .as_ref()
-        .filter(|_| opts.fallback)
+        .filter(|_| flow_motion.is_some_and(|m| m.fallback))
         .map(|(f01, f10)| rayon::join(|| motion_support(&fa, &fb, f01, res), || motion_support(&fb, &fa, f10, res)));
     // Keep texture's targets: the keys' own fine-band energies, once per span.
     let key_energy = opts.keep_texture.then(|| (fine_energy(&fa, 3, res, res), fine_energy(&fb, 3, res, res)));
@@ -281,7 +287,7 @@ fn for_each_part(
                 let xt = &fields[i * fsize..(i + 1) * fsize];
                 let ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
                 let ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
-                if opts.refine {
+                if refine {
                     let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
                     let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
                     let r = dis_flow(&wa, &wb, 3, res, res, flow);
