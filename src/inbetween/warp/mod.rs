@@ -9,18 +9,20 @@
 //! takes any path (the points z and weights t come from `crate::path`). Everything here is
 //! inference: plain loops around the decoder's forward pass, the warps on a [`Backend`].
 
-use super::tangents::Tangents;
-use super::trust::motion_support;
 use super::Span;
 use crate::gpu::Backend;
 use crate::keys::Key;
-use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
 use crate::model::{Model, ModelError};
-use crate::pixels::planar;
-use crate::synth::flow::{dis_flow, FlowParams};
-use crate::synth::texture::{fine_energy, preserving_blend_to};
+use crate::synth::flow::FlowParams;
+use crate::synth::texture::preserving_blend_to;
 
+mod flow_motion;
+mod keys;
+mod manifold_motion;
 mod options;
+use flow_motion::{flow_frame, FlowSetup};
+use keys::Keys;
+use manifold_motion::{manifold_frame, ManifoldSetup};
 pub use options::{FlowMotion, KeyFlow, ManifoldMotion, Motion, MotionKind, Sampling, WarpOptions};
 
 /// Frames between keys `a` and `b` at times `ts` on the straight line (planar f32, model
@@ -173,10 +175,10 @@ pub fn parts(model: &Model, span: &Span, backend: &Backend, opts: &WarpOptions, 
     Ok(out)
 }
 
-/// Calls `each` with the [`WarpPart`] of every in-between of `span`, in order, decoding the
-/// fields [`DECODE_BATCH`] at a time; `Ok(false)` when `cancelled` said stop before one. On the
-/// CPU the in-betweens are made as many at a time as the thread pool has threads (`cancelled`
-/// is still asked once before each, in order, and nothing after a "stop" is made).
+/// Calls `each` with the [`WarpPart`] of every in-between of `span`, in order; `Ok(false)` when
+/// `cancelled` said stop before one. The motion's setup is built once for the segment
+/// ([`FlowSetup`], [`ManifoldSetup`]), then each in-between is that motion's frame
+/// ([`flow_frame`], [`manifold_frame`]) from the fields decoded for it.
 fn for_each_part(
     model: &Model,
     span: &Span,
@@ -186,145 +188,70 @@ fn for_each_part(
     cancelled: &dyn Fn() -> bool,
     mut each: impl FnMut(WarpPart),
 ) -> Result<bool, ModelError> {
-    use rayon::prelude::*;
     let Span { a, b, codes, ts } = *span;
     let res = model.meta.res();
     let k = model.k();
     if codes.len() != ts.len() || a.code.len() != k || b.code.len() != k || codes.iter().any(|z| z.len() != k) {
         return Err(ModelError::Data(format!("interpolation: {} codes of |Z| = {k} for {} weights", codes.len(), ts.len())));
     }
-    let (hw, fsize) = (res * res, 2 * res * res);
     let decode = |codes: &[Vec<f32>]| -> Result<Vec<f32>, ModelError> { Ok(model.fields(&codes.concat())?.flatten_all()?.to_vec1()?) };
-    let (fa, fb) = (planar(&a.pixels, res), planar(&b.pixels, res));
-    // B-spline coefficients of each key, prefiltered once per span.
-    let coeffs = (opts.sampling == Sampling::Bspline).then(|| (Bspline::new(&fa, 3, res, res), Bspline::new(&fb, 3, res, res)));
-    let sample = |key_b: bool, u: &[f32]| -> Result<Vec<f32>, ModelError> {
-        let img = if key_b { &fb } else { &fa };
-        let clamp = |v: Vec<f32>| v.into_iter().map(|v| v.clamp(0.0, 1.0)).collect();
-        match (opts.sampling, &coeffs) {
-            (Sampling::Bspline, Some((ca, cb))) => Ok(clamp(if key_b { cb } else { ca }.warp(u))),
-            (Sampling::Bicubic, _) => Ok(clamp(warp_bicubic_cpu(img, 3, res, res, u))),
-            _ => backend.warp(img, 3, (res, res), u, (res, res)).map_err(gpu_err),
-        }
-    };
-    // With `Motion::Flow`: the keys' flows both ways, once per span; with `Motion::Manifold`:
-    // the keys' own fields.
-    // The two directions side by side (most of DIS runs on one thread).
-    let flow_motion = match opts.motion {
-        Motion::Flow(m) => Some(m),
-        Motion::Manifold(_) => None,
-    };
-    let refine = matches!(opts.motion, Motion::Manifold(ManifoldMotion { refine: Some(_) }));
-    let key_flows = flow_motion.map(|_| rayon::join(|| dis_flow(&fa, &fb, 3, res, res, flow), || dis_flow(&fb, &fa, 3, res, res, flow)));
-    // Splatting's match weights of each key's pixels, once per span.
-    let match_weights = key_flows.as_ref().filter(|_| flow_motion.is_some_and(|m| m.splat)).map(|(f01, f10)| {
-        rayon::join(|| super::flow::match_weights(&fa, &fb, f01, res), || super::flow::match_weights(&fb, &fa, f10, res))
-    });
-    // The keys' paths' end tangents from the footage around them, once per span.
-    let tangents = key_flows
-        .as_ref()
-        .filter(|_| flow_motion.is_some_and(|m| m.tangents))
-        .and_then(|(f01, f10)| Tangents::of(a, b, (&fa, &fb), (f01, f10), res, flow));
-    // The fallback's support of each key's motion, once per span.
-    let support = key_flows
-        .as_ref()
-        .filter(|_| flow_motion.is_some_and(|m| m.fallback))
-        .map(|(f01, f10)| rayon::join(|| motion_support(&fa, &fb, f01, res), || motion_support(&fb, &fa, f10, res)));
-    // Keep texture's targets: the keys' own fine-band energies, once per span.
-    let key_energy = opts.keep_texture.then(|| (fine_energy(&fa, 3, res, res), fine_energy(&fb, 3, res, res)));
-    // What each key carries onto the in-between besides its pixels (its fine-band energy, its
-    // motion support), stacked so that one bilinear warp moves them together.
-    let carried = [false, true].map(|key_b| {
-        let pick = |pair: &(Vec<f32>, Vec<f32>)| if key_b { pair.1.clone() } else { pair.0.clone() };
-        [key_energy.as_ref().map(pick), support.as_ref().map(pick)].into_iter().flatten().flatten().collect::<Vec<f32>>()
-    });
-    let key_fields = if key_flows.is_none() { decode(&[a.code.clone(), b.code.clone()])? } else { Vec::new() };
+    let keys = Keys::new(span, res, backend, opts);
     // In-betweens made side by side: one per thread of the pool on the CPU; on the GPU one at a
     // time (its queue serialises them anyway).
     let lanes = if matches!(backend, Backend::Cpu) { rayon::current_num_threads().max(1) } else { 1 };
+    match &opts.motion {
+        Motion::Flow(motion) => {
+            let setup = FlowSetup::new(keys, span, motion, flow);
+            // The bends x(z(t)) − x(line(t)), only where the path leaves the straight line (the
+            // bend is what the detour changes); on the line the flow motion decodes nothing.
+            let bends = |chunk: &[Vec<f32>], tchunk: &[f32]| -> Result<Option<Vec<f32>>, ModelError> {
+                let line = line_codes(&a.code, &b.code, tchunk);
+                let detour = chunk.iter().zip(&line).any(|(z, l)| z.iter().zip(l).any(|(p, q)| (p - q).abs() > 1e-5 * (1.0 + q.abs())));
+                if !detour {
+                    return Ok(None);
+                }
+                let (fields, straight) = (decode(chunk)?, decode(&line)?);
+                Ok(Some(fields.iter().zip(&straight).map(|(p, q)| p - q).collect()))
+            };
+            in_order(codes, ts, lanes, cancelled, &mut each, bends, |bend, t| flow_frame(&setup, t, bend))
+        }
+        Motion::Manifold(motion) => {
+            let setup = ManifoldSetup::new(keys, decode(&[a.code.clone(), b.code.clone()])?, motion.refine.map(|_| flow.clone()));
+            // Every in-between's own field x(z(t)).
+            let fields = |chunk: &[Vec<f32>], _: &[f32]| decode(chunk).map(Some);
+            let frame = |field: Option<&[f32]>, t| manifold_frame(&setup, t, field.unwrap_or_default());
+            in_order(codes, ts, lanes, cancelled, &mut each, fields, frame)
+        }
+    }
+}
+
+/// The parts of the in-betweens at `codes` and weights `ts`, handed to `each` in order: per
+/// batch of [`DECODE_BATCH`] codes, `batch` decodes what its frames need (one field of
+/// `2 × res × res` per in-between, or none), then `frame` makes in-between j's part from its
+/// slice. On the CPU as many in-betweens side by side as the pool has threads (`lanes`; each
+/// still forks its own work): the frames are independent, and a frame's many short parallel
+/// sections leave a core idle between them. `cancelled` is asked once before each in-between,
+/// in order; the ones before a "stop" are made, `Ok(false)` after.
+fn in_order(
+    codes: &[Vec<f32>],
+    ts: &[f32],
+    lanes: usize,
+    cancelled: &dyn Fn() -> bool,
+    each: &mut dyn FnMut(WarpPart),
+    mut batch: impl FnMut(&[Vec<f32>], &[f32]) -> Result<Option<Vec<f32>>, ModelError>,
+    frame: impl Fn(Option<&[f32]>, f32) -> Result<WarpPart, ModelError> + Sync,
+) -> Result<bool, ModelError> {
+    use rayon::prelude::*;
     for (chunk, tchunk) in codes.chunks(DECODE_BATCH).zip(ts.chunks(DECODE_BATCH)) {
-        // The in-betweens' fields, and with the flow motion those of the straight line's codes
-        // at the same weights: both only where the path leaves that line (the bend is what the
-        // detour changes); on the line the flow motion needs no decoding at all.
-        let (fields, straight) = if key_flows.is_some() {
-            let line = line_codes(&a.code, &b.code, tchunk);
-            let detour = chunk.iter().zip(&line).any(|(z, l)| z.iter().zip(l).any(|(p, q)| (p - q).abs() > 1e-5 * (1.0 + q.abs())));
-            if detour {
-                (decode(chunk)?, Some(decode(&line)?))
-            } else {
-                (Vec::new(), None)
-            }
-        } else {
-            (decode(chunk)?, None)
-        };
-        // One in-between's part. On the CPU, as many in-betweens side by side as the pool has
-        // threads (each still forks its own work): the frames are independent, and a frame's
-        // many short parallel sections leave a core idle between them.
-        let part_at = |i: usize, t: f32| -> Result<WarpPart, ModelError> {
-            if t == 0.0 || t == 1.0 {
-                return Ok(WarpPart { a: fa.clone(), b: fb.clone(), t, keep_texture: opts.keep_texture, energy: None, fallback: None });
-            }
-            let (ua, ub) = if let Some((f01, f10)) = &key_flows {
-                // The in-between's flows to each key, after the path's bend
-                // d = x(z(t)) − x(line(t)): u(p) = d(p) + F_t→key(p + d(p)).
-                let curved = tangents.as_ref().map(|tg| tg.offsets(t, f01, f10));
-                let (ft0, ft1) = match (&match_weights, &curved) {
-                    (Some((w01, w10)), None) => super::flow::splatted_flows(f01, f10, w01, w10, res, t),
-                    (None, None) => super::flow::intermediate_flows(f01, f10, t),
-                    (Some((w01, w10)), Some((da, db))) => super::flow::curved_splatted_flows((f01, f10), (da, db), (w01, w10), res, t),
-                    (None, Some((da, db))) => super::flow::curved_intermediate_flows((f01, f10), (da, db), t),
-                };
-                match &straight {
-                    Some(line) => {
-                        let (xt, xl) = (&fields[i * fsize..(i + 1) * fsize], &line[i * fsize..(i + 1) * fsize]);
-                        let bend: Vec<f32> = xt.iter().zip(xl).map(|(p, q)| p - q).collect();
-                        (compose(backend, &ft0, &bend, res)?, compose(backend, &ft1, &bend, res)?)
-                    }
-                    None => (ft0, ft1),
-                }
-            } else {
-                let (xa, xb) = (&key_fields[..fsize], &key_fields[fsize..2 * fsize]);
-                let xt = &fields[i * fsize..(i + 1) * fsize];
-                let ua: Vec<f32> = xt.iter().zip(xa).map(|(p, q)| p - q).collect();
-                let ub: Vec<f32> = xt.iter().zip(xb).map(|(p, q)| p - q).collect();
-                if refine {
-                    let wa = backend.warp(&fa, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
-                    let wb = backend.warp(&fb, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
-                    let r = dis_flow(&wa, &wb, 3, res, res, flow);
-                    let scaled = |k: f32| -> Vec<f32> { r.iter().map(|v| k * v).collect() };
-                    (compose(backend, &ua, &scaled(-t), res)?, compose(backend, &ub, &scaled(1.0 - t), res)?)
-                } else {
-                    (ua, ub)
-                }
-            };
-            // Everything a key needs on the in-between, resampled by its motion: its pixels, its
-            // fine-band energy (keep texture's target) and its motion support (the fallback's).
-            // The two keys side by side.
-            let side = |key_b: bool, u: &[f32]| {
-                let planes = &carried[usize::from(key_b)];
-                let mut moved = warp_cpu(planes, planes.len() / hw, res, res, u);
-                let support = support.is_some().then(|| moved.split_off(moved.len() - hw));
-                let energy = key_energy.is_some().then_some(moved);
-                sample(key_b, u).map(|pixels| (pixels, energy, support))
-            };
-            let (side_a, side_b) = rayon::join(|| side(false, &ua), || side(true, &ub));
-            let ((pa, ea, ga), (pb, eb, gb)) = (side_a?, side_b?);
-            let fallback = ga.zip(gb).map(|(ga, gb)| {
-                let mix = |p: &[f32], q: &[f32]| -> Vec<f32> { p.iter().zip(q).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
-                rayon::join(|| mix(&ga, &gb), || mix(&fa, &fb))
-            });
-            Ok(WarpPart { a: pa, b: pb, t, keep_texture: opts.keep_texture, energy: ea.zip(eb), fallback })
-        };
+        let fields = batch(chunk, tchunk)?;
+        let fsize = fields.as_ref().map_or(0, |f| f.len() / chunk.len().max(1));
+        let part = |j: usize| frame(fields.as_ref().map(|f| &f[j * fsize..(j + 1) * fsize]), tchunk[j]);
         let mut i = 0;
         while i < tchunk.len() {
-            // Asked once before each in-between, in order; the ones before a "stop" are made.
             let want = lanes.min(tchunk.len() - i);
             let go = (0..want).take_while(|_| !cancelled()).count();
-            let made: Vec<Result<WarpPart, ModelError>> = if go > 1 {
-                (i..i + go).into_par_iter().map(|j| part_at(j, tchunk[j])).collect()
-            } else {
-                (i..i + go).map(|j| part_at(j, tchunk[j])).collect()
-            };
+            let made: Vec<Result<WarpPart, ModelError>> =
+                if go > 1 { (i..i + go).into_par_iter().map(part).collect() } else { (i..i + go).map(part).collect() };
             for part in made {
                 each(part?);
             }

@@ -1,0 +1,138 @@
+//! The flow motion ([`Motion::Flow`](super::Motion::Flow)): DIS flows both ways between the
+//! keys, computed once per segment with everything else the segment's in-betweens share
+//! ([`FlowSetup`]), and each in-between's part from them ([`flow_frame`]): the in-between's
+//! flows to the keys, by forward splatting or Super SloMo's approximation, on the straight line
+//! or the footage's tangents, after the path's bend.
+
+use super::keys::Keys;
+use super::{compose, FlowMotion, WarpPart};
+use crate::inbetween::flow::{curved_intermediate_flows, curved_splatted_flows, intermediate_flows, match_weights, splatted_flows};
+use crate::inbetween::tangents::Tangents;
+use crate::inbetween::trust::motion_support;
+use crate::inbetween::Span;
+use crate::model::ModelError;
+use crate::synth::flow::{dis_flow, FlowParams};
+
+/// What the flow motion computes once per segment.
+pub(super) struct FlowSetup<'a> {
+    /// The keys, carrying their motion support where the motion falls back.
+    pub(super) keys: Keys<'a>,
+    /// F₀₁ (from A towards B) and F₁₀.
+    flows: (Vec<f32>, Vec<f32>),
+    /// Splatting's match weights of each key's pixels (with `splat`).
+    match_weights: Option<(Vec<f32>, Vec<f32>)>,
+    /// The keys' paths' end tangents from the footage around them (with `tangents`, where the
+    /// keys have footage).
+    tangents: Option<Tangents>,
+}
+
+impl<'a> FlowSetup<'a> {
+    /// The flows between the keys of `span` (DIS by `flow`) and what `motion` builds on them.
+    pub(super) fn new(keys: Keys<'a>, span: &Span, motion: &FlowMotion, flow: &FlowParams) -> Self {
+        let res = keys.res;
+        let (fa, fb) = (&keys.a, &keys.b);
+        // The two directions side by side (most of DIS runs on one thread).
+        let (f01, f10) = rayon::join(|| dis_flow(fa, fb, 3, res, res, flow), || dis_flow(fb, fa, 3, res, res, flow));
+        let match_weights = motion.splat.then(|| rayon::join(|| match_weights(fa, fb, &f01, res), || match_weights(fb, fa, &f10, res)));
+        let tangents = motion.tangents.then(|| Tangents::of(span.a, span.b, (fa, fb), (&f01, &f10), res, flow)).flatten();
+        let support = motion.fallback.then(|| rayon::join(|| motion_support(fa, fb, &f01, res), || motion_support(fb, fa, &f10, res)));
+        let keys = match support {
+            Some(support) => keys.with_support(support),
+            None => keys,
+        };
+        Self { keys, flows: (f01, f10), match_weights, tangents }
+    }
+}
+
+/// The part of the in-between at `t`, its motion bent by `bend` (x(z(t)) − x(line(t)), where the
+/// path leaves the straight line): each key is sampled at p + d(p) + F_t→key(p + d(p)).
+///
+/// # Errors
+/// GPU warp failures.
+pub(super) fn flow_frame(setup: &FlowSetup, t: f32, bend: Option<&[f32]>) -> Result<WarpPart, ModelError> {
+    let keys = &setup.keys;
+    if t == 0.0 || t == 1.0 {
+        return Ok(keys.key_part(t));
+    }
+    let (f01, f10) = (&setup.flows.0, &setup.flows.1);
+    let res = keys.res;
+    let curved = setup.tangents.as_ref().map(|tg| tg.offsets(t, f01, f10));
+    let (ft0, ft1) = match (&setup.match_weights, &curved) {
+        (Some((w01, w10)), None) => splatted_flows(f01, f10, w01, w10, res, t),
+        (None, None) => intermediate_flows(f01, f10, t),
+        (Some((w01, w10)), Some((da, db))) => curved_splatted_flows((f01, f10), (da, db), (w01, w10), res, t),
+        (None, Some((da, db))) => curved_intermediate_flows((f01, f10), (da, db), t),
+    };
+    let (ua, ub) = match bend {
+        Some(bend) => (compose(keys.backend, &ft0, bend, res)?, compose(keys.backend, &ft1, bend, res)?),
+        None => (ft0, ft1),
+    };
+    keys.part(&ua, &ub, t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::Backend;
+    use crate::inbetween::warp::{Sampling, WarpOptions};
+    use crate::keys::Key;
+    use crate::model::warp::warp_cpu;
+
+    /// A textured square at `x0` on grey, `res × res` RGB u8.
+    fn square(res: usize, x0: usize) -> Vec<u8> {
+        let mut out = vec![100u8; 3 * res * res];
+        for y in 8..20 {
+            for x in x0..x0 + 12 {
+                for c in 0..3 {
+                    out[3 * (y * res + x) + c] = (40 + 17 * ((x + 2 * y + c) % 9)) as u8;
+                }
+            }
+        }
+        out
+    }
+
+    /// One in-between from the flow motion's setup alone, with no model: the keys at t = 0 and
+    /// 1, Super SloMo's flows warping each key at t, and a zero bend changing nothing.
+    #[test]
+    fn a_flow_frame_is_the_keys_warped_by_the_setups_flows() {
+        let res = 32;
+        let (a, b) = (Key::new(square(res, 6), Vec::new()), Key::new(square(res, 10), Vec::new()));
+        let span = Span { a: &a, b: &b, codes: &[], ts: &[] };
+        let cpu = Backend::Cpu;
+        let opts = WarpOptions { sampling: Sampling::Bilinear, keep_texture: false, ..WarpOptions::default() };
+        let motion = FlowMotion { splat: false, fallback: false, tangents: false, ..FlowMotion::default() };
+        let setup = FlowSetup::new(Keys::new(&span, res, &cpu, &opts), &span, &motion, &FlowParams::default());
+        for t in [0.0, 1.0] {
+            let part = flow_frame(&setup, t, None).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!((part.a, part.b), (setup.keys.a.clone(), setup.keys.b.clone()));
+        }
+        let t = 0.25;
+        let part = flow_frame(&setup, t, None).unwrap_or_else(|e| panic!("{e}"));
+        let (ft0, ft1) = intermediate_flows(&setup.flows.0, &setup.flows.1, t);
+        assert_eq!(part.a, warp_cpu(&setup.keys.a, 3, res, res, &ft0));
+        assert_eq!(part.b, warp_cpu(&setup.keys.b, 3, res, res, &ft1));
+        assert!(part.fallback.is_none() && part.energy.is_none());
+        let zero = vec![0.0; 2 * res * res];
+        let bent = flow_frame(&setup, t, Some(&zero)).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((bent.a, bent.b), (part.a, part.b));
+    }
+
+    /// With the fallback, the setup carries each key's motion support and the part mixes with
+    /// the dissolve of the unwarped keys.
+    #[test]
+    fn the_fallback_setup_gives_each_frame_its_keep_weight_and_dissolve() {
+        let res = 32;
+        let (a, b) = (Key::new(square(res, 6), Vec::new()), Key::new(square(res, 10), Vec::new()));
+        let span = Span { a: &a, b: &b, codes: &[], ts: &[] };
+        let cpu = Backend::Cpu;
+        let opts = WarpOptions::default();
+        let setup = FlowSetup::new(Keys::new(&span, res, &cpu, &opts), &span, &FlowMotion::default(), &FlowParams::default());
+        let part = flow_frame(&setup, 0.5, None).unwrap_or_else(|e| panic!("{e}"));
+        let (keep, dissolve) = part.fallback.unwrap_or_default();
+        assert_eq!((keep.len(), dissolve.len()), (res * res, 3 * res * res));
+        assert!(keep.iter().all(|k| (0.0..=1.0).contains(k)));
+        let mean: Vec<f32> = setup.keys.a.iter().zip(&setup.keys.b).map(|(p, q)| 0.5 * p + 0.5 * q).collect();
+        assert_eq!(dissolve, mean);
+        assert!(part.energy.is_some(), "keep texture's targets are carried too");
+    }
+}

@@ -1,0 +1,96 @@
+//! What every in-between of a segment needs of its two keys, whatever the motion: their pixels,
+//! how they are resampled, and what each carries onto the in-between besides its pixels (its
+//! fine-band energy for keep texture, its motion support for the flow motion's fallback). Built
+//! once per segment ([`Keys::new`]); [`Keys::part`] turns one in-between's two displacement
+//! fields into its [`WarpPart`].
+
+use super::{gpu_err, Sampling, WarpOptions, WarpPart};
+use crate::gpu::Backend;
+use crate::inbetween::Span;
+use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
+use crate::model::ModelError;
+use crate::pixels::planar;
+use crate::synth::texture::fine_energy;
+
+/// A segment's keys, ready to be warped onto any of its in-betweens.
+pub(super) struct Keys<'a> {
+    pub(super) backend: &'a Backend,
+    pub(super) res: usize,
+    /// Key A's and key B's pixels, planar (`3 × res × res`).
+    pub(super) a: Vec<f32>,
+    pub(super) b: Vec<f32>,
+    sampling: Sampling,
+    /// The B-spline coefficients of each key, prefiltered once (with [`Sampling::Bspline`]).
+    coeffs: Option<(Bspline, Bspline)>,
+    keep_texture: bool,
+    /// Whether `carried` starts with the keys' own fine-band energies (keep texture's targets).
+    energy: bool,
+    /// Whether `carried` ends with each key's motion support (the fallback's).
+    support: bool,
+    /// What each key carries onto the in-between besides its pixels, stacked so that one
+    /// bilinear warp moves it all.
+    carried: [Vec<f32>; 2],
+}
+
+impl<'a> Keys<'a> {
+    /// The keys of `span` at `res`, with the sampling and blend of `opts`, warped on `backend`.
+    pub(super) fn new(span: &Span, res: usize, backend: &'a Backend, opts: &WarpOptions) -> Self {
+        let (a, b) = (planar(&span.a.pixels, res), planar(&span.b.pixels, res));
+        let coeffs = (opts.sampling == Sampling::Bspline).then(|| (Bspline::new(&a, 3, res, res), Bspline::new(&b, 3, res, res)));
+        let carried = match opts.keep_texture {
+            true => [fine_energy(&a, 3, res, res), fine_energy(&b, 3, res, res)],
+            false => [Vec::new(), Vec::new()],
+        };
+        let (sampling, keep_texture) = (opts.sampling, opts.keep_texture);
+        Self { backend, res, a, b, sampling, coeffs, keep_texture, energy: keep_texture, support: false, carried }
+    }
+
+    /// The keys carrying their motion support too (`res × res` each, A's and B's), so that
+    /// [`Keys::part`] mixes the warped blend with the dissolve by it.
+    pub(super) fn with_support(mut self, (a, b): (Vec<f32>, Vec<f32>)) -> Self {
+        self.carried[0].extend(a);
+        self.carried[1].extend(b);
+        self.support = true;
+        self
+    }
+
+    /// The part at t = 0 or 1: the keys themselves, so that the blend is that key's pixels.
+    pub(super) fn key_part(&self, t: f32) -> WarpPart {
+        WarpPart { a: self.a.clone(), b: self.b.clone(), t, keep_texture: self.keep_texture, energy: None, fallback: None }
+    }
+
+    /// Key B (`key_b`) or A resampled by the displacement field `u`, clamped to 0..1 where the
+    /// sampling is a cubic (which overshoots).
+    fn sample(&self, key_b: bool, u: &[f32]) -> Result<Vec<f32>, ModelError> {
+        let res = self.res;
+        let img = if key_b { &self.b } else { &self.a };
+        let clamp = |v: Vec<f32>| v.into_iter().map(|v| v.clamp(0.0, 1.0)).collect();
+        match (self.sampling, &self.coeffs) {
+            (Sampling::Bspline, Some((ca, cb))) => Ok(clamp(if key_b { cb } else { ca }.warp(u))),
+            (Sampling::Bicubic, _) => Ok(clamp(warp_bicubic_cpu(img, 3, res, res, u))),
+            _ => self.backend.warp(img, 3, (res, res), u, (res, res)).map_err(gpu_err),
+        }
+    }
+
+    /// The in-between at `t` whose pixels take key A from p + `ua`(p) and key B from
+    /// p + `ub`(p): everything a key needs on the in-between, resampled by its motion (its
+    /// pixels, its fine-band energy, its motion support), the two keys side by side; with the
+    /// support, the fallback's keep weight and the plain dissolve of the unwarped keys.
+    pub(super) fn part(&self, ua: &[f32], ub: &[f32], t: f32) -> Result<WarpPart, ModelError> {
+        let (res, hw) = (self.res, self.res * self.res);
+        let side = |key_b: bool, u: &[f32]| {
+            let planes = &self.carried[usize::from(key_b)];
+            let mut moved = warp_cpu(planes, planes.len() / hw, res, res, u);
+            let support = self.support.then(|| moved.split_off(moved.len() - hw));
+            let energy = self.energy.then_some(moved);
+            self.sample(key_b, u).map(|pixels| (pixels, energy, support))
+        };
+        let (side_a, side_b) = rayon::join(|| side(false, ua), || side(true, ub));
+        let ((pa, ea, ga), (pb, eb, gb)) = (side_a?, side_b?);
+        let fallback = ga.zip(gb).map(|(ga, gb)| {
+            let mix = |p: &[f32], q: &[f32]| -> Vec<f32> { p.iter().zip(q).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
+            rayon::join(|| mix(&ga, &gb), || mix(&self.a, &self.b))
+        });
+        Ok(WarpPart { a: pa, b: pb, t, keep_texture: self.keep_texture, energy: ea.zip(eb), fallback })
+    }
+}
