@@ -56,7 +56,10 @@ fn method_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
             for m in Method::ALL {
                 let needs_gan = m == Method::Gan || (m == Method::Detail && s.structure == Structure::Gan);
                 ui.add_enabled_ui(has_gan || !needs_gan, |ui| {
-                    ui.selectable_value(&mut s.method, m, method_label(m)).on_disabled_hover_text("this model has no generator");
+                    let r = ui.selectable_value(&mut s.method, m, method_label(m)).on_disabled_hover_text("this model has no generator");
+                    if needs_gan {
+                        r.on_hover_text(GENERATOR_NEEDS);
+                    }
                 });
             }
         })
@@ -66,6 +69,11 @@ fn method_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
         app.push(Command::SetSynthesis { synthesis: *s, gesture: None });
     }
     ui.end_row();
+    if s.method == Method::Gan || (s.method == Method::Detail && s.structure == Structure::Gan) {
+        ui.label("");
+        ui.colored_label(ui.visuals().warn_fg_color, GENERATOR_NEEDS);
+        ui.end_row();
+    }
     let l = ui.label("Path");
     let before = s.path;
     egui::ComboBox::from_id_salt("path")
@@ -98,7 +106,8 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
                 );
                 ui.add_enabled_ui(has_gan, |ui| {
                     ui.selectable_value(&mut s.structure, Structure::Gan, structure_label(Structure::Gan))
-                        .on_disabled_hover_text("this model has no generator");
+                        .on_disabled_hover_text("this model has no generator")
+                        .on_hover_text(GENERATOR_NEEDS);
                 });
             })
             .response
@@ -147,20 +156,26 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
     ui.end_row();
 }
 
+/// What the generator's frames need, said wherever they can be chosen: γ paints every pixel from
+/// the manifold's field, and the training a CPU affords leaves it unusable.
+const GENERATOR_NEEDS: &str = "The generator paints each frame from scratch. After the training a CPU manages in minutes or \
+     hours it draws a faceless blob, and detail onto it an orange mask: it needs the paper's long training on a GPU. \
+     The warp and detail onto the warp in-between keep the footage's own pixels.";
+
 /// Why a detail-transfer control is greyed out.
 const ONLY_DETAIL: &str = "only detail transfer uses this: choose Method ▸ detail transfer";
 
 fn structure_label(s: Structure) -> &'static str {
     match s {
         Structure::Warp => "warp in-between",
-        Structure::Gan => "generator's frame",
+        Structure::Gan => "generator's frame (needs long GPU training)",
     }
 }
 
 pub(super) fn method_label(m: Method) -> &'static str {
     match m {
         Method::Warp => "warp (flow between the keys)",
-        Method::Gan => "generator",
+        Method::Gan => "generator (needs long GPU training)",
         Method::Detail => "detail transfer",
         Method::Flow => "optical flow",
         Method::Crossfade => "cross-fade",

@@ -348,6 +348,10 @@ impl Project {
 fn migrate_settings(file: &mut serde_json::Value) -> Result<(), SettingsError> {
     let version = file.get("settings_version").map_or(Some(0), serde_json::Value::as_u64);
     let (Some(version), Some(fields)) = (version, file.as_object_mut()) else { return Ok(()) };
+    // The current layout is read as it is (and checked by `validate`), not written back.
+    if version == u64::from(SETTINGS_VERSION) {
+        return Ok(());
+    }
     if let Some(stored) = fields.remove("synthesis") {
         let current = settings::migrate(stored, version)?;
         let value = serde_json::to_value(current).map_err(|source| SettingsError::Layout { version, source })?;
@@ -449,7 +453,8 @@ mod tests {
         };
         assert!(refused(&|v| v["export"]["prefix"] = "../../elsewhere/f".into()).contains("path separator"));
         assert!(refused(&|v| v["export"]["padding"] = 1_000_000.into()).contains("padding is at most 9"));
-        assert!(refused(&|v| v["synthesis"]["alpha"] = serde_json::json!(1e39)).contains("α and β finite"));
+        let infinite = refused(&|v| v["synthesis"]["alpha"] = serde_json::json!(1e39));
+        assert!(infinite.contains("α and β finite"), "{infinite}");
         let handle = serde_json::json!([{ "from": [1e39, 2.0], "to": [3.0, 4.0] }]);
         assert!(refused(&|v| v["keys"][1]["pose"] = handle.clone()).contains("keyframe at time 12"));
         // The same file with sound values loads.
