@@ -114,7 +114,7 @@ mod tests {
     fn psnr_closed_form_and_ssim_bounds() {
         let n = 3 * 16 * 20;
         let a: Vec<f32> = (0..n).map(|i| ((i * 7919) % 255) as f32 / 255.0).collect();
-        // A constant offset of 0.1 gives MSE 0.01, PSNR 20 dB exactly.
+        // A constant offset of 0.1 gives MSE 0.01, so PSNR = 10·log10(1 / 0.01) exactly.
         let b: Vec<f32> = a.iter().map(|v| v * 0.5 + 0.1).collect();
         let c: Vec<f32> = b.iter().map(|v| v + 0.1).collect();
         assert!((psnr(&b, &c) - 20.0).abs() < 1e-4, "{}", psnr(&b, &c));
