@@ -230,18 +230,7 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
         reference.mean_step,
         reference.p99_step
     ));
-    let mut rng = SplitMix64::new(args.keys.seed);
-    let mut pairs = Vec::new();
-    for _ in 0..100_000 {
-        if pairs.len() == args.keys.pairs {
-            break;
-        }
-        let (a, b) = (rng.below(n), rng.below(n));
-        if clip.numbers[a].abs_diff(clip.numbers[b]) >= min_gap {
-            pairs.push((a, b));
-        }
-    }
-    anyhow::ensure!(pairs.len() == args.keys.pairs, "the clip has too few frames {min_gap} apart");
+    let pairs = far_pairs(&clip, args.keys.pairs, min_gap, args.keys.seed)?;
     out.say(format!(
         "{} pairs ≥ {min_gap} source frames apart, {} in-betweens each (seed {})\n",
         pairs.len(),
@@ -272,6 +261,32 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
         rendered.push((row.name, scores));
     }
     paired(&out, &rendered, args);
+    calibration_rows(&out, &reference, &clip, &pairs, args)?;
+    Ok(())
+}
+
+/// `count` random pairs of training frames at least `min_gap` source frames apart.
+fn far_pairs(clip: &Clip, count: usize, min_gap: u32, seed: u64) -> anyhow::Result<Vec<(usize, usize)>> {
+    let mut rng = SplitMix64::new(seed);
+    let mut pairs = Vec::new();
+    for _ in 0..100_000 {
+        if pairs.len() == count {
+            break;
+        }
+        let (a, b) = (rng.below(clip.len()), rng.below(clip.len()));
+        if clip.numbers[a].abs_diff(clip.numbers[b]) >= min_gap {
+            pairs.push((a, b));
+        }
+    }
+    anyhow::ensure!(pairs.len() == count, "the clip has too few frames {min_gap} apart");
+    Ok(pairs)
+}
+
+/// The two calibration rows: the clip's own frames between the keys, and windows of real
+/// footage scored without their own frames.
+fn calibration_rows(out: &Report, reference: &Reference, clip: &Clip, pairs: &[(usize, usize)], args: &BenchFarArgs) -> anyhow::Result<()> {
+    let res = reference.res;
+    let wanted = |name: &str| args.rows.is_empty() || args.rows.iter().any(|r| r == name);
     // The footage between the keys themselves, at the pace 32 in-betweens give it (pairs of one
     // stretch only): what showing the real motion between the poses costs in step and jump.
     let between: Vec<Vec<Vec<u8>>> = pairs
@@ -284,10 +299,10 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
         .collect();
     if wanted("footage between keys") && !between.is_empty() {
         let scores: Vec<Scores> = between.iter().map(|frames| reference.score(frames, &|_| false)).collect();
-        report_row(&out, "footage between keys", &scores, res, args);
+        report_row(out, "footage between keys", &scores, res, args);
     }
     if wanted("real footage") {
-        let windows = real_windows(&clip, args.keys.frames + 2, args.keys.pairs, args.keys.seed);
+        let windows = real_windows(clip, args.keys.frames + 2, args.keys.pairs, args.keys.seed);
         anyhow::ensure!(!windows.is_empty(), "no stretch of the clip holds {} frames", args.keys.frames + 2);
         let scores: Vec<Scores> = windows
             .iter()
@@ -297,7 +312,7 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
                 reference.score(&frames, &|j| inside.contains(&j))
             })
             .collect();
-        report_row(&out, "real footage", &scores, res, args);
+        report_row(out, "real footage", &scores, res, args);
     }
     Ok(())
 }
