@@ -40,16 +40,6 @@ pub enum Pace {
     Filmed,
 }
 
-impl Pace {
-    /// The command-line (and file) name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Pace::Even => "even",
-            Pace::Filmed => "filmed",
-        }
-    }
-}
-
 /// Why a segment is drawn the way it is (what the inspector says).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reason {

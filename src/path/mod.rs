@@ -254,41 +254,30 @@ pub fn plan(
         true => Some(key_nodes(keys, graph.ok_or_else(|| PathError::Keys("manifold paths need the training-code graph".into()))?)),
         false => None,
     };
+    let graph_nodes = || nodes.as_ref().ok_or_else(|| PathError::Keys("internal: graph not built".into()));
     let mut plans = Vec::with_capacity(segments.len());
     for (i, (seg, &(kind, reason))) in segments.iter().zip(&kinds).enumerate() {
         let n = (keys[i + 1].time - keys[i].time - 1) as usize;
         let mut via = Vec::new();
         let fractions = (1..=n).map(|j| seg.ease.apply(j as f64 / (n + 1) as f64));
         if kind == PathKind::Footage {
-            let (g, ids) = nodes.as_ref().ok_or_else(|| PathError::Keys("internal: graph not built".into()))?;
-            let (_, path) =
-                g.shortest_path_by(ids[i], ids[i + 1], |w| opts.cost.cost(w)).ok_or(PathError::Disconnected { from: i + 1, to: i + 2 })?;
-            let mut chain: Vec<Vec<f64>> = path.iter().map(|&v| g.code(v).iter().map(|&c| f64::from(c)).collect()).collect();
-            let last = chain.len() - 1;
-            chain[0] = points[i].clone();
-            chain[last] = points[i + 1].clone();
+            let (g, ids) = graph_nodes()?;
+            let (path, chain) = graph_chain(g, ids, &points, i, opts)?;
             let durations = hop_durations(g, &path, &chain, opts.pace);
             let placed = footage::place(&chain, &durations, &fractions.collect::<Vec<_>>());
             plans.push(SegmentPlan { kind, reason, codes: placed.codes, weights: placed.weights, via: path, hops: placed.hops });
             continue;
         }
         let line = match kind {
-            PathKind::Auto | PathKind::Footage => Polyline::new(vec![points[i].clone(), points[i + 1].clone()]),
-            PathKind::Linear => Polyline::new(vec![points[i].clone(), points[i + 1].clone()]),
+            // `Auto` is resolved by `routes` and `Footage` planned above.
+            PathKind::Linear | PathKind::Auto | PathKind::Footage => Polyline::new(vec![points[i].clone(), points[i + 1].clone()]),
             PathKind::Spline => {
                 let s = spline.as_ref().ok_or_else(|| PathError::Keys("internal: spline not built".into()))?;
                 Polyline::new(s.sample_span(i, (4 * n).max(64)))
             }
             PathKind::Manifold => {
-                let (g, ids) = nodes.as_ref().ok_or_else(|| PathError::Keys("internal: graph not built".into()))?;
-                let (_, path) = g
-                    .shortest_path_by(ids[i], ids[i + 1], |w| opts.cost.cost(w))
-                    .ok_or(PathError::Disconnected { from: i + 1, to: i + 2 })?;
-                let mut chain: Vec<Vec<f64>> = path.iter().map(|&v| g.code(v).iter().map(|&c| f64::from(c)).collect()).collect();
-                // The ends are the keys themselves (identical for frame keys).
-                let last = chain.len() - 1;
-                chain[0] = points[i].clone();
-                chain[last] = points[i + 1].clone();
+                let (g, ids) = graph_nodes()?;
+                let (path, chain) = graph_chain(g, ids, &points, i, opts)?;
                 via = path;
                 let smoothed = resample::smooth(&chain, opts.smooth);
                 Polyline::new(CatmullRom::new(&smoothed, curve::CENTRIPETAL).sample_all(16))
@@ -303,6 +292,21 @@ pub fn plan(
         plans.push(plan);
     }
     Ok(plans)
+}
+
+/// The nodes a graph path visits (ends included) and their codes.
+type Chain = (Vec<usize>, Vec<Vec<f64>>);
+
+/// Segment `i`'s min-cost path through `g` from key node `ids[i]` to `ids[i + 1]`: the nodes
+/// visited and their codes, whose ends are the keys' own codes (identical for frame keys).
+fn graph_chain(g: &KnnGraph, ids: &[usize], points: &[Vec<f64>], i: usize, opts: &ManifoldOptions) -> Result<Chain, PathError> {
+    let (_, path) =
+        g.shortest_path_by(ids[i], ids[i + 1], |w| opts.cost.cost(w)).ok_or(PathError::Disconnected { from: i + 1, to: i + 2 })?;
+    let mut chain: Vec<Vec<f64>> = path.iter().map(|&v| g.code(v).iter().map(|&c| f64::from(c)).collect()).collect();
+    let last = chain.len() - 1;
+    chain[0] = points[i].clone();
+    chain[last] = points[i + 1].clone();
+    Ok((path, chain))
 }
 
 /// How long each hop of a footage path takes ([`Pace`]): its length in Z for an even pace;
@@ -389,19 +393,6 @@ pub fn spans(
         }
     };
     plan.hops.iter().map(|h| Ok((node(h.from)?, node(h.from + 1)?, h.start..h.start + h.len))).collect()
-}
-
-/// Plans and renders: the graph is built only if a segment needs it.
-pub fn animate(
-    model: &Model,
-    keys: &[TimedKey],
-    segments: &[Segment],
-    opts: &ManifoldOptions,
-    how: &Render,
-) -> Result<(Vec<Vec<f32>>, Vec<SegmentPlan>), PathError> {
-    let graph = needs_graph(keys, segments).then(|| model_graph(model, opts.neighbours));
-    let plans = plan(keys, segments, graph.as_ref(), opts)?;
-    Ok((render(model, keys, &plans, how)?, plans))
 }
 
 #[cfg(test)]

@@ -159,8 +159,7 @@ impl Session {
         stop: &Cancel,
         span: &Span,
     ) -> Result<SegmentResult, JobError> {
-        let (a, b, codes) = (span.a, span.b, span.codes);
-        let plan_weights = span.ts;
+        let (a, b, codes, ts) = (span.a, span.b, span.codes, span.ts);
         let mut stage = StageTimes::default();
         let res = self.model.meta.res();
         match key.method {
@@ -200,7 +199,7 @@ impl Session {
                 let how = Render { frames: Some(&self.clip), backend: Some(backend), warp, ..Render::new(other) };
                 let mut frames = Vec::with_capacity(codes.len());
                 let chunk = if other == Method::Gan { CHUNK } else { codes.len().max(1) };
-                for (c, t) in codes.chunks(chunk).zip(plan_weights.chunks(chunk)) {
+                for (c, t) in codes.chunks(chunk).zip(ts.chunks(chunk)) {
                     if stop.is_cancelled() {
                         return Err(JobError::Cancelled);
                     }
