@@ -118,6 +118,8 @@ impl Footage {
 pub enum KeyError {
     #[error("keyframe {number} is out of range: the model was trained on source frames {first}..={last}")]
     OutOfRange { number: u32, first: u32, last: u32 },
+    #[error("keyframe {number} is out of range: the clip has source frames {first}..={last}")]
+    NotInClip { number: u32, first: u32, last: u32 },
     #[error(
         "the source clip {path} is not the one this model was trained on (frame {number} differs); pass the training clip with --video"
     )]
@@ -151,7 +153,7 @@ pub fn source_path(model_path: &Path, meta: &ModelMeta, explicit: Option<&Path>)
 }
 
 /// Source frames decoded past the last key for its [`Footage`].
-const FOOTAGE_MARGIN: u32 = 16 * FOOTAGE_SPAN as u32;
+pub const FOOTAGE_MARGIN: u32 = 16 * FOOTAGE_SPAN as u32;
 
 /// Resolves keyframes. Frame numbers need the source (`source`), decoded up to the largest
 /// requested number.
@@ -217,6 +219,34 @@ pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result
                 (Some((file, _)), Some(poser)) => Ok(posed(poser, &key, &file.handles, &SolveParams::default())?.0),
                 _ => Ok(key),
             }
+        })
+        .collect()
+}
+
+/// Resolves keyframes against a decoded clip alone, before any model is trained: a frame
+/// number is the clip's frame (with its footage), an image is cropped and resampled as the clip
+/// was; codes are empty, so only what needs no model can draw them
+/// ([`crate::inbetween::synthesize_untrained`]).
+///
+/// # Errors
+/// A frame outside the clip (or past the cut of a file cut short), an unreadable image, and a
+/// pose key, which is solved for by the manifold ([`ModelError::Untrained`]).
+pub fn resolve_in_clip(clip: &video::Clip, keys: &[Keyframe]) -> Result<Vec<Key>, KeyError> {
+    let (first, last) = clip.source_range();
+    keys.iter()
+        .map(|key| match key {
+            Keyframe::Frame(number) => {
+                if let Some(truncation) = clip.source.truncation.filter(|t| *number as usize >= t.readable) {
+                    return Err(VideoError::PastCut { path: clip.source.path.clone(), frame: *number, truncation }.into());
+                }
+                let i = clip.kept_for_number(*number).ok_or(KeyError::NotInClip { number: *number, first, last })?;
+                Ok(Key::from_clip(clip, i, Vec::new()))
+            }
+            Keyframe::Image(path) => {
+                let img = image::open(path).map_err(|e| KeyError::Image { path: path.clone(), why: e.to_string() })?.to_rgb8();
+                Ok(Key::new(video::preprocess_image(&img, &clip.preprocess), Vec::new()))
+            }
+            Keyframe::Pose(_) => Err(ModelError::Untrained("a pose key").into()),
         })
         .collect()
 }

@@ -1,5 +1,6 @@
 //! End to end through the `chad` binary on a tiny folder of frames: train, then interpolate
-//! writes exactly the requested files; errors exit non-zero and leave no files behind.
+//! writes exactly the requested files, with the model or (by the methods that need none)
+//! without it; errors exit non-zero and leave no files behind.
 
 mod common;
 
@@ -54,6 +55,44 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("keyframe 500 is out of range"), "{err}");
     assert!(pngs(&bad).is_empty());
+
+    // Without the model, from the video alone: the default warp on the straight line is the
+    // same pixels as with it (its motion is the flow between the keys); what needs the model is
+    // refused by name, with how to train one, and writes nothing.
+    let video = frames.to_str().unwrap_or_default();
+    let bare = dir.path().join("bare");
+    let out =
+        chad(&["interpolate", "--video", video, "--from", "2", "--to", "9", "--frames", "5", "--out", bare.to_str().unwrap_or_default()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(pngs(&bare), pngs(&inb));
+    for name in pngs(&inb) {
+        assert_eq!(std::fs::read(bare.join(&name))?, std::fs::read(inb.join(&name))?, "{name} differs without the model");
+    }
+    for (flags, says) in [
+        (&["--method", "gan"][..], "--method gan needs a trained model"),
+        (&["--path", "manifold"], "the manifold path needs a trained model"),
+        (&["--motion", "manifold"], "--motion manifold"),
+    ] {
+        let refused = dir.path().join("refused");
+        let mut args = vec![
+            "interpolate",
+            "--video",
+            video,
+            "--from",
+            "2",
+            "--to",
+            "9",
+            "--frames",
+            "5",
+            "--out",
+            refused.to_str().unwrap_or_default(),
+        ];
+        args.extend_from_slice(flags);
+        let out = chad(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says) && err.contains("chad train --video"), "{flags:?}: {err}");
+        assert!(pngs(&refused).is_empty());
+    }
     Ok(())
 }
 

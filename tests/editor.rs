@@ -374,7 +374,7 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
     assert_eq!(app.doc.model, out);
     assert!(out.exists());
     let loaded = app.ui.loaded.as_ref().unwrap();
-    assert!(!loaded.from_checkpoint && loaded.model.meta.numbers.len() == 10 && loaded.has_generator());
+    assert!(!loaded.from_checkpoint && loaded.model.as_ref().is_some_and(|m| m.meta.numbers.len() == 10) && loaded.has_generator());
 }
 
 #[test]

@@ -313,7 +313,7 @@ fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result
     assert!(p.via.len() > 2, "the blob's path passes frames between the keys: {:?}", p.via);
     assert_eq!(p.hops.iter().map(|h| h.len).sum::<usize>(), 12);
     let how = Render { frames: Some(&clip), ..Render::new(Method::Crossfade) };
-    let out = render(&model, &keys, &plans, &how)?;
+    let out = render(Some(&model), model.meta.res(), &keys, &plans, &how)?;
     assert_eq!(out.len(), 14);
     assert_eq!(out[0], chad::pixels::planar(clip.frame(0), res));
     assert_eq!(out[13], chad::pixels::planar(clip.frame(9), res));
@@ -327,7 +327,7 @@ fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result
         }
     }
     // Without the clip a footage path says what it needs.
-    let err = render(&model, &keys, &plans, &Render::new(Method::Crossfade)).expect_err("needs the frames");
+    let err = render(Some(&model), model.meta.res(), &keys, &plans, &Render::new(Method::Crossfade)).expect_err("needs the frames");
     assert!(err.to_string().contains("training frames"), "{err}");
     // `auto`: keys of one stretch within reach keep the straight line.
     let auto = [Segment { path: PathKind::Auto, ease: Ease::Linear }];

@@ -2,7 +2,8 @@
 //! touches, and that segment's in-betweens are the straight-line warp interpolation computed
 //! independently; a preview is answered while an export runs; training from the worker reports
 //! losses, hands over checkpoints as preview models, pauses, resumes, cancels with a checkpoint
-//! kept, and resumes from it; a saved project renders its own frames whatever the defaults of
+//! kept, and resumes from it; before the first checkpoint, a new video's clip alone draws the
+//! default in-betweens; a saved project renders its own frames whatever the defaults of
 //! the build that opens it.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
@@ -204,6 +205,65 @@ fn a_preview_is_answered_while_an_export_runs() {
     assert_eq!(common::pngs(&dir.path().join("out")).len(), 1 + 11 * 25);
 }
 
+/// A new video shows in-betweens before its model exists: once the training run has decoded
+/// the clip, the default warp on the straight line is drawn from the keys alone, the same
+/// pixels a trained model's session draws (the flow motion on a straight line decodes
+/// nothing); what needs the model (the generator, a path through Z) says it waits for it, as a
+/// waiting error, not a failure of its own.
+#[test]
+fn a_new_video_draws_what_needs_no_model_before_the_first_checkpoint() {
+    let (frames, _) = common::editor_fixture();
+    let dir = tempfile::tempdir().expect("dir");
+    // No checkpoint comes while the test runs.
+    let config = long_tiny_training(1_000_000);
+    let preprocess = chad::video::Preprocess::default();
+    let out = dir.path().join("new.model.chad");
+    let w = worker();
+    w.send(Job::Train(TrainRequest { video: frames.clone(), preprocess, out, resume: false, config, gan: None }));
+    let events = until(&w, 60, |e| matches!(e, Event::Opened { .. }));
+    assert!(matches!(events.last(), Some(Event::Opened { model: None, .. })), "the clip comes first, without a model");
+    let mut doc = project(&[(0, 1), (4, 5), (9, 10)]);
+    let specs = segment_specs(&doc);
+    w.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
+    let mut shown = std::collections::HashMap::new();
+    until(&w, 60, |e| {
+        match e {
+            Event::Segment { key, frames, route, .. } => {
+                assert_eq!(route.as_ref().map(|r| r.kind), Some(PathKind::Linear));
+                shown.insert(*key, frames.clone());
+            }
+            Event::Opened { model: Some(_), .. } => panic!("a checkpoint came: the test would not show the clip alone"),
+            Event::RenderFailed { error, .. } => panic!("the default warp needs no model: {error}"),
+            _ => {}
+        }
+        shown.len() == 2
+    });
+    let want = rendered(&doc);
+    let got: Vec<&Rgba> = specs.iter().flat_map(|s| shown[&s.key].iter()).collect();
+    assert_eq!(got.len(), want.len());
+    for (got, want) in got.iter().zip(&want) {
+        assert_eq!(got.pixels, Rgba::from_planar(want, 128).pixels, "drawn without the model, the frames differ from the trained model's");
+    }
+    // The generator and a path through Z wait for the model.
+    for (method, path) in [(chad::inbetween::Method::Gan, PathKind::Linear), (chad::inbetween::Method::Warp, PathKind::Manifold)] {
+        doc.synthesis = Synthesis { method, path, ..doc.synthesis };
+        w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
+        let this = |k: &chad::project::segments::SegmentKey| k.method == method && k.path == path;
+        let events = until(&w, 60, |e| matches!(e, Event::RenderFailed { key, .. } | Event::Segment { key, .. } if this(key)));
+        match events.last() {
+            Some(Event::RenderFailed { error: chad::worker::JobError::Untrained(what), .. }) if method != chad::inbetween::Method::Warp => {
+                assert!(what.contains("generator"), "{what}");
+            }
+            Some(Event::RenderFailed { error: e @ chad::worker::JobError::UntrainedPath { kind: PathKind::Manifold, .. }, .. }) => {
+                assert!(e.to_string().contains("waits for the model"), "{e}");
+            }
+            other => panic!("{method:?} on a {path:?} path before the model: {other:?}"),
+        }
+    }
+    w.train_control.cancel();
+    until(&w, 60, |e| matches!(e, Event::Cancelled(Task::Train)));
+}
+
 #[test]
 fn training_reports_previews_pauses_cancels_and_resumes() {
     let (frames, _) = common::editor_fixture();
@@ -226,7 +286,7 @@ fn training_reports_previews_pauses_cancels_and_resumes() {
             assert!(loss.is_finite() && *step > last_step, "steps must increase");
             last_step = *step;
         }
-        matches!(e, Event::Opened { from_checkpoint: true, .. })
+        matches!(e, Event::Opened { model: Some(_), from_checkpoint: true, .. })
     });
     // Paused: no step for a while; resumed: steps again.
     // (The step in flight when pausing still reports; give it time to finish.)

@@ -252,7 +252,7 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
             let how = path::Render { method: row.method, frames: Some(&clip), warp: row.warp, ..path::Render::default() };
             let t = Instant::now();
             let plans = path::plan(&keys, &[Segment { path: row.path, ease: Ease::Linear }], Some(&graph), &opts)?;
-            let planar = path::render(&model, &keys, &plans, &how)?;
+            let planar = path::render(Some(&model), model.meta.res(), &keys, &plans, &how)?;
             let ms = t.elapsed().as_secs_f64() * 1e3 / args.keys.frames as f64;
             let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
             scores.push(Scores { ms, ..reference.score(&frames, &|_| false) });

@@ -168,7 +168,7 @@ impl PathBench<'_> {
             };
             let keys = [key(a, 0), key(b, self.last)];
             let plans = path::plan(&keys, &[Segment { path: kind, ease: Ease::Linear }], Some(self.graph), opts)?;
-            let planar = path::render(self.model, &keys, &plans, how)?;
+            let planar = path::render(Some(self.model), self.model.meta.res(), &keys, &plans, how)?;
             let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
             let codes = &plans[0].codes;
             off += codes.chunks(k).map(|z| nearest(self.model, z, None)).sum::<f64>() / (codes.len() / k) as f64 / self.median_nn;

@@ -15,7 +15,8 @@ pub struct EditArgs {
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
     /// Measure UI frame times while scrubbing, playing, training or changing λ, print them as
-    /// JSON and exit: scrub, play, train or lambda.
+    /// JSON and exit: scrub, play, train or lambda; or, with a video, `first`: the seconds from
+    /// the crop being chosen to the first in-between on screen.
     #[arg(long)]
     pub bench: Option<BenchKind>,
     /// Frames to measure with --bench.

@@ -2,7 +2,7 @@
 //! with output times (`--keys`), along straight, spline or manifold paths with easing;
 //! written as PNGs.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
@@ -14,12 +14,22 @@ use chad::keys::{self, Keyframe};
 use chad::model::Model;
 use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, Pace, PathKind, Segment, TimedKey};
 use chad::pixels::{self, SequenceNames};
+use chad::video::{self, Crop, Preprocess};
 
 #[derive(Debug, Args)]
 pub struct InterpolateArgs {
-    /// The model file written by `chad train`.
-    #[arg(long)]
-    pub model: PathBuf,
+    /// The model file written by `chad train`. Without one, `--video` is drawn from directly
+    /// (cropped and resampled by `--crop` and `--res`), by the methods that need no model: the
+    /// warp on the straight line, flow and cross-fade.
+    #[arg(long, required_unless_present = "video")]
+    pub model: Option<PathBuf>,
+    /// Without --model: the frames' side in pixels, as a model would be trained at.
+    #[arg(long, conflicts_with = "model")]
+    pub res: Option<u32>,
+    /// Without --model: `center` (largest centred square) or `X,Y,SIZE[,MARGIN]`, as for
+    /// `chad train`.
+    #[arg(long, conflicts_with = "model")]
+    pub crop: Option<String>,
     /// First keyframe: a source frame number (the number in the file name for a folder of
     /// frames, the 0-based frame index for a video) or an image file.
     #[arg(long, requires_all = ["to", "frames"], conflicts_with_all = ["keys", "keys_file"])]
@@ -149,7 +159,8 @@ pub struct InterpolateArgs {
     /// adapter is a software one (lavapipe) the CPU is faster, hence the default.
     #[arg(long, value_enum, default_value_t = GpuChoice::Off)]
     pub gpu: GpuChoice,
-    /// The training clip, if it is not where the model file says.
+    /// The training clip, if it is not where the model file says; without --model, the video
+    /// to draw the in-betweens from.
     #[arg(long)]
     pub video: Option<PathBuf>,
 }
@@ -216,15 +227,47 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     let (spec, trim) = key_spec(args)?;
     anyhow::ensure!(args.smooth >= 0.0 && args.smooth.is_finite(), "--smooth must be 0 or more");
     anyhow::ensure!(args.neighbours >= 1, "--neighbours must be at least 1");
+    anyhow::ensure!(args.lambda >= 0.0, "--lambda must be 0 or more");
+    anyhow::ensure!(args.k >= 1 || args.structure == Structure::Warp, "--k must be at least 1 on the generator's structure");
     path::check_times(&spec.iter().map(|k| k.time).collect::<Vec<_>>())?;
-    let (model, _) = Model::load(&args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let backend = match args.gpu {
+        GpuChoice::Off => Backend::Cpu,
+        GpuChoice::Auto => Backend::auto(),
+        GpuChoice::On => Backend::Gpu(Box::new(GpuContext::headless().context("--gpu on")?)),
+    };
+    let drawn = match &args.model {
+        Some(model) => with_model(args, model, &spec, warp, &backend)?,
+        None => untrained(args, &spec, warp, &backend)?,
+    };
+    let (mut frames, res) = drawn;
+    if trim {
+        frames.pop();
+        frames.remove(0);
+    }
+    let names = SequenceNames::numbered(&args.prefix, frames.len());
+    let written = pixels::write_sequence(&args.out, &names, &frames, res, &mut |_| true)
+        .with_context(|| format!("writing frames to {}", args.out.display()))?;
+    println!("wrote {} frames to {}", written.len(), args.out.display());
+    Ok(())
+}
+
+/// Every frame from the first key's time to the last (planar f32) and their side, drawn with
+/// the model at `model_path`.
+fn with_model(
+    args: &InterpolateArgs,
+    model_path: &Path,
+    spec: &[KeyAt],
+    warp: WarpOptions,
+    backend: &Backend,
+) -> anyhow::Result<(Vec<Vec<f32>>, usize)> {
+    let (model, _) = Model::load(model_path).with_context(|| format!("loading {}", model_path.display()))?;
     let wanted: Vec<Keyframe> = spec.iter().map(|k| k.key.clone()).collect();
-    warn_if_truncated(args, &model, &wanted);
-    let resolved = keys::resolve(&model, &wanted, || keys::source_path(&args.model, &model.meta, args.video.as_deref()))
+    warn_if_truncated(args, model_path, &model, &wanted);
+    let resolved = keys::resolve(&model, &wanted, || keys::source_path(model_path, &model.meta, args.video.as_deref()))
         .context("resolving keyframes")?;
     let timed: Vec<TimedKey> = resolved
         .into_iter()
-        .zip(&spec)
+        .zip(spec)
         .map(|(key, at)| TimedKey { key, time: at.time, training_index: path::training_index(&model, &at.key) })
         .collect();
     let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
@@ -234,19 +277,17 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     // Detail transfer reads the nearest training frames, and a footage path shows the frames
     // it passes: decode the whole training clip.
     let clip = match args.method == Method::Detail || plans.iter().any(|p| p.kind == PathKind::Footage) {
-        true => Some(keys::training_clip(&args.model, &model, args.video.as_deref()).context("reading the training frames")?),
+        true => Some(keys::training_clip(model_path, &model, args.video.as_deref()).context("reading the training frames")?),
         false => None,
     };
-    let detail = args.detail();
-    anyhow::ensure!(args.lambda >= 0.0, "--lambda must be 0 or more");
-    anyhow::ensure!(args.k >= 1 || args.structure == Structure::Warp, "--k must be at least 1 on the generator's structure");
-    let backend = match args.gpu {
-        GpuChoice::Off => Backend::Cpu,
-        GpuChoice::Auto => Backend::auto(),
-        GpuChoice::On => Backend::Gpu(Box::new(GpuContext::headless().context("--gpu on")?)),
-    };
-    let how = path::Render { method: args.method, detail, frames: clip.as_ref(), backend: Some(&backend), warp };
-    let mut frames = path::render(&model, &timed, &plans, &how).context("interpolating")?;
+    let how = path::Render { method: args.method, detail: args.detail(), frames: clip.as_ref(), backend: Some(backend), warp };
+    let frames = path::render(Some(&model), model.meta.res(), &timed, &plans, &how).context("interpolating")?;
+    describe(&plans);
+    Ok((frames, model.meta.res()))
+}
+
+/// Says which path each segment took and why.
+fn describe(plans: &[path::SegmentPlan]) {
     for (i, plan) in plans.iter().enumerate() {
         let through = match plan.via.len() {
             0 => String::new(),
@@ -254,30 +295,72 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         };
         println!("segment {}: {} path{through} ({})", i + 1, plan.kind, plan.reason.describe());
     }
-    if trim {
-        frames.pop();
-        frames.remove(0);
+}
+
+/// [`with_model`] without a model: `--video` decoded by `--crop` and `--res` up to a little past
+/// the last key, and the in-betweens drawn by the methods that need no model. What needs one is
+/// refused by name, with how to get one.
+fn untrained(args: &InterpolateArgs, spec: &[KeyAt], warp: WarpOptions, backend: &Backend) -> anyhow::Result<(Vec<Vec<f32>>, usize)> {
+    let video = args.video.as_deref().context("give the model (--model M), or a video to draw from without one (--video V)")?;
+    let train = format!("train one with `chad train --video {} --out M` and pass --model M", video.display());
+    if args.method.needs_model() {
+        anyhow::bail!("--method {} needs a trained model: {train}; without one, use --method warp, flow or crossfade", args.method.name());
     }
-    let names = SequenceNames::numbered(&args.prefix, frames.len());
-    let written = pixels::write_sequence(&args.out, &names, &frames, model.meta.res(), &mut |_| true)
-        .with_context(|| format!("writing frames to {}", args.out.display()))?;
-    println!("wrote {} frames to {}", written.len(), args.out.display());
-    Ok(())
+    if args.method == Method::Warp && warp.motion.kind() == MotionKind::Manifold {
+        anyhow::bail!("--motion manifold: the manifold's own motion needs a trained model: {train}; without one, use --motion flow");
+    }
+    if spec.iter().any(|k| matches!(k.key, Keyframe::Pose(_))) {
+        anyhow::bail!("a pose key is solved for on the manifold, which needs a trained model: {train}");
+    }
+    let last = spec.iter().filter_map(|k| if let Keyframe::Frame(n) = k.key { Some(n) } else { None }).max().unwrap_or(0);
+    let crop = args.crop.as_deref().map_or(Ok(Crop::Center), super::train::parse_crop)?;
+    // A video is decoded only a little past the last key (a folder, numbered as its files
+    // say, whole).
+    let info = video::survey_source(video).with_context(|| format!("reading {}", video.display()))?;
+    let range = match (info.kind, info.frame_count) {
+        (video::SourceKind::Folder, _) | (_, None | Some(0)) => None,
+        (_, Some(n)) => Some((0, last.saturating_add(keys::FOOTAGE_MARGIN).min(n as u32 - 1))),
+    };
+    let pre = Preprocess { crop, res: args.res.unwrap_or(Preprocess::default().res), range, stride: 1 };
+    let clip = video::load_clip_with(video, &pre, true, video::OnTruncated::UseReadable, &mut |_, _| true)
+        .with_context(|| format!("reading {}", video.display()))?;
+    if let Some(t) = clip.source.truncation {
+        warn_truncated(video, &t);
+    }
+    let wanted: Vec<Keyframe> = spec.iter().map(|k| k.key.clone()).collect();
+    let resolved = keys::resolve_in_clip(&clip, &wanted).context("resolving keyframes")?;
+    let timed: Vec<TimedKey> =
+        resolved.into_iter().zip(spec).map(|(key, at)| TimedKey { key, time: at.time, training_index: None }).collect();
+    let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
+    let plans = match path::plan(&timed, &segments, None, &args.manifold()) {
+        Err(e @ path::PathError::Untrained { .. }) => anyhow::bail!("{e}: {train}, or draw it on the straight line with --path linear"),
+        plans => plans.context("planning the paths")?,
+    };
+    let res = clip.res as usize;
+    let how = path::Render { method: args.method, detail: args.detail(), frames: None, backend: Some(backend), warp };
+    let frames = path::render(None, res, &timed, &plans, &how).context("interpolating")?;
+    describe(&plans);
+    println!("drawn without a model from {} ({res}², {} crop)", video.display(), args.crop.as_deref().unwrap_or("center"));
+    Ok((frames, res))
 }
 
 /// Says so when the training clip the keys are read from was cut short (a key past the cut is
 /// then refused by `keys::resolve`, with the same counts).
-fn warn_if_truncated(args: &InterpolateArgs, model: &Model, wanted: &[Keyframe]) {
+fn warn_if_truncated(args: &InterpolateArgs, model_path: &Path, model: &Model, wanted: &[Keyframe]) {
     let from_clip = args.method == Method::Detail || wanted.iter().any(|k| !matches!(k, Keyframe::Image(_)));
-    let Some(path) = from_clip.then(|| keys::source_path(&args.model, &model.meta, args.video.as_deref()).ok()).flatten() else {
+    let Some(path) = from_clip.then(|| keys::source_path(model_path, &model.meta, args.video.as_deref()).ok()).flatten() else {
         return;
     };
     // An unreadable source is reported where it is read.
     if let Some(t) = chad::video::survey_source(&path).ok().and_then(|info| info.truncation) {
-        let usable =
-            if t.readable > 0 { format!("only frames 0..={} can be keys", t.readable - 1) } else { "no frame can be a key".into() };
-        eprintln!("warning: {}: {t}; the file is damaged (cut short): {usable}", path.display());
+        warn_truncated(&path, &t);
     }
+}
+
+/// The warning for a source cut short: both counts, and which frames can be keys.
+fn warn_truncated(path: &Path, t: &video::Truncation) {
+    let usable = if t.readable > 0 { format!("only frames 0..={} can be keys", t.readable - 1) } else { "no frame can be a key".into() };
+    eprintln!("warning: {}: {t}; the file is damaged (cut short): {usable}", path.display());
 }
 
 /// The keys with times, and whether to leave the two keys out of the output (the

@@ -24,6 +24,10 @@ pub enum BenchKind {
     Train,
     /// Switches to detail transfer and changes λ every few frames.
     Lambda,
+    /// `chad edit VIDEO --bench first`: chooses the new-model dialog's crop as it opens, then
+    /// places two keys as soon as the clip is decoded, and prints the seconds from the crop
+    /// being chosen to the first in-between on screen (drawn before the model exists).
+    First,
 }
 
 /// A scripted run.
@@ -39,6 +43,18 @@ pub struct Automation {
     ready_frames: usize,
     measuring: Option<Measure>,
     shot: Shot,
+    /// The `first` benchmark's run, from the moment the crop was chosen.
+    first: Option<FirstRun>,
+}
+
+/// How far the `first` benchmark has come.
+#[derive(Debug, Clone)]
+struct FirstRun {
+    chosen: Instant,
+    /// Seconds from the crop to the decoded clip (the keys are placed then).
+    decoded: Option<f64>,
+    /// The output time of the in-between looked at.
+    at: u32,
 }
 
 /// Where the screenshot is.
@@ -66,7 +82,17 @@ struct Measure {
 
 impl Automation {
     pub fn new(screenshot: Option<PathBuf>, bench: Option<BenchKind>, frames: usize, scratch: PathBuf) -> Self {
-        Self { screenshot, bench, frames, scratch, started: Instant::now(), ready_frames: 0, measuring: None, shot: Shot::NotAsked }
+        Self {
+            screenshot,
+            bench,
+            frames,
+            scratch,
+            started: Instant::now(),
+            ready_frames: 0,
+            measuring: None,
+            shot: Shot::NotAsked,
+            first: None,
+        }
     }
 
     /// The answer of the screenshot's file job.
@@ -91,6 +117,9 @@ const READY_TIMEOUT: Duration = Duration::from_secs(300);
 /// Runs one frame of the script; returns the script to keep running (or `None` when done).
 pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Option<Automation> {
     ctx.request_repaint();
+    if a.bench == Some(BenchKind::First) {
+        return first_inbetween(app, a, ctx);
+    }
     let ready = app.ui.loaded.is_some() && app.is_idle();
     if !ready && a.measuring.is_none() && a.started.elapsed() < READY_TIMEOUT {
         return Some(a);
@@ -104,7 +133,7 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
             return Some(a);
         }
         if a.bench.is_none() {
-            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+            close(app, ctx);
             return None;
         }
         a.screenshot = None;
@@ -149,8 +178,67 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
     }
     report(app, kind, m);
     app.worker.train_control.cancel();
-    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+    close(app, ctx);
     None
+}
+
+/// One frame of the `first` benchmark ([`BenchKind::First`]).
+fn first_inbetween(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Option<Automation> {
+    let give_up = |why: String| -> Option<Automation> {
+        eprintln!("error: --bench first: {why}");
+        std::process::exit(1);
+    };
+    if a.started.elapsed() > READY_TIMEOUT {
+        return give_up(format!("nothing on screen after {} s", READY_TIMEOUT.as_secs()));
+    }
+    let Some(run) = a.first.as_mut() else {
+        // The crop is chosen (the dialog's default) once the dialog shows the video's first frame.
+        match &app.ui.dialog {
+            super::state::Dialog::NewModel(nm) if nm.first.is_some() => {
+                app.act(Action::StartTraining);
+                a.first = Some(FirstRun { chosen: Instant::now(), decoded: None, at: 4 });
+            }
+            super::state::Dialog::NewModel(_) => {}
+            _ if app.ui.notice.as_ref().is_some_and(|n| n.error) => {
+                return give_up(app.ui.notice.as_ref().map_or_else(String::new, |n| n.text.clone()));
+            }
+            _ => return give_up("open a video: chad edit VIDEO --bench first".into()),
+        }
+        return Some(a);
+    };
+    let Some(loaded) = app.ui.loaded.as_ref() else { return Some(a) };
+    if run.decoded.is_none() {
+        run.decoded = Some(run.chosen.elapsed().as_secs_f64());
+        // Two keys a few frames apart, and the playhead on an in-between between them.
+        let (first, last) = loaded.frame_range();
+        app.push(Command::AddKey { time: 0, source_frame: first });
+        app.push(Command::AddKey { time: 2 * run.at, source_frame: (first + 12).min(last) });
+        app.ui.playhead = run.at;
+        return Some(a);
+    }
+    let spec = crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(run.at));
+    if let Some(Some(super::state::SegmentStatus::Failed(why))) = spec.map(|s| app.ui.status.get(&s.key).cloned()) {
+        return give_up(format!("the in-between failed: {why}"));
+    }
+    if super::textures::output_texture(app, ctx, run.at).is_none() {
+        return Some(a);
+    }
+    println!(
+        "{{\"bench\": \"First\", \"decoded_s\": {:.3}, \"first_inbetween_s\": {:.3}, \"model\": {}, \"checkpoints\": {}}}",
+        run.decoded.unwrap_or_default(),
+        run.chosen.elapsed().as_secs_f64(),
+        app.ui.loaded.as_ref().is_some_and(|l| l.model.is_some()),
+        app.ui.train.checkpoints,
+    );
+    app.worker.train_control.cancel();
+    close(app, ctx);
+    None
+}
+
+/// Ends the scripted run: the window closes without asking about the edits the script made.
+fn close(app: &mut EditorApp, ctx: &egui::Context) {
+    app.close_now = true;
+    ctx.send_viewport_cmd(egui::ViewportCommand::Close);
 }
 
 /// Takes the screenshot: asks the renderer, hands the image to the `chad-files` thread, waits
@@ -235,6 +323,8 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
             }
         }
         BenchKind::Play => app.act(Action::PlayPause),
+        // Run by `first_inbetween` from the first frame.
+        BenchKind::First => {}
         BenchKind::Train => {
             let video = app.doc.resolve(app.doc_path.as_deref(), &app.doc.source);
             // Its folder is made by the model's first (atomic) write, on the training thread.

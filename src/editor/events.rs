@@ -2,7 +2,7 @@
 
 use super::state::{Fix, Loaded, SegmentFrames, SegmentStatus, UiState};
 use super::EditorApp;
-use crate::worker::{Event, LoadError, Task};
+use crate::worker::{Event, JobError, LoadError, Task};
 
 /// Applies every event that has arrived.
 pub fn drain(app: &mut EditorApp, ctx: &egui::Context) {
@@ -35,7 +35,7 @@ fn opened(app: &mut EditorApp, event: Event) {
     match event {
         Event::Opened { model, clip, from_checkpoint, unprotected } => {
             ui.finish(Task::Open);
-            let loaded = Loaded { model, clip, from_checkpoint, unprotected };
+            let loaded = Loaded { model: model.clone(), clip, from_checkpoint, unprotected };
             let (first, last) = loaded.frame_range();
             if !(first..=last).contains(&ui.scrub) {
                 ui.scrub = app.doc.keys.first().map_or(first, |k| k.source_frame).clamp(first, last);
@@ -44,8 +44,10 @@ fn opened(app: &mut EditorApp, event: Event) {
             ui.clear_segments();
             ui.source_textures.clear();
             app.sent = None;
-            if from_checkpoint {
+            if from_checkpoint && model.is_some() {
                 ui.train.checkpoints += 1;
+            } else if from_checkpoint {
+                // A new video's clip, decoded by the training run: nothing to say yet.
             } else if unprotected {
                 let path = app.doc.resolve(app.doc_path.as_deref(), &app.doc.model);
                 ui.tell(format!("{}: {}", path.display(), crate::model::Protection::Unprotected.advice(&path)));
@@ -82,7 +84,11 @@ fn segments(ui: &mut UiState, ctx: &egui::Context, event: Event) {
         Event::RenderFailed { key, error } => {
             ui.finish(Task::Render);
             ui.status.insert(key, SegmentStatus::Failed(error.to_string()));
-            ui.error(format!("in-betweens failed: {error}"), None);
+            // What waits for a training model is said on the viewer and the status bar, and is
+            // no error.
+            if !matches!(error, JobError::Untrained(_) | JobError::UntrainedPath { .. }) {
+                ui.error(format!("in-betweens failed: {error}"), None);
+            }
         }
         Event::Reblended { key, index, frame, lambda } => {
             if let Some(seg) = ui.segments.get_mut(&key) {

@@ -3,6 +3,7 @@
 
 use super::actions::Action;
 use super::dialogs::Pick;
+use super::state::Loaded;
 use super::EditorApp;
 use crate::inbetween::{Align, Method, Structure};
 use crate::path::{Ease, PathKind};
@@ -303,9 +304,13 @@ fn fps_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
 fn model_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     ui.heading("Model");
     match &app.ui.loaded {
-        Some(l) => {
-            let m = &l.model.meta;
-            ui.label(format!("{}², {} frames, |Z| = {}", m.res(), m.numbers.len(), l.model.k()));
+        Some(Loaded { model: None, clip, .. }) => {
+            ui.label(format!("{}², {} frames", clip.res, clip.len()));
+            ui.colored_label(egui::Color32::YELLOW, "training: no model yet").on_hover_text(super::status_bar::WAITING_FOR_MODEL);
+        }
+        Some(l @ Loaded { model: Some(model), .. }) => {
+            let m = &model.meta;
+            ui.label(format!("{}², {} frames, |Z| = {}", m.res(), m.numbers.len(), model.k()));
             ui.label(if l.has_generator() { "with generator γ" } else { "manifold only (warp and cross-fade)" });
             if l.from_checkpoint {
                 ui.colored_label(egui::Color32::YELLOW, "preview from a training checkpoint");

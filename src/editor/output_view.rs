@@ -47,8 +47,19 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         }
     }
     super::pose_tool::interact(app, ui, rect);
-    app.ui.waiting = stale && needs_work;
-    if app.ui.waiting {
+    // A segment that failed (or waits for a training model) says why instead.
+    let failed = match stale.then(|| crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(t))).flatten() {
+        Some(spec) => match app.ui.status.get(&spec.key) {
+            Some(super::state::SegmentStatus::Failed(why)) => Some(why.clone()),
+            _ => None,
+        },
+        None => None,
+    };
+    app.ui.waiting = stale && needs_work && failed.is_none();
+    if let Some(why) = failed {
+        let galley = painter.layout(why, egui::FontId::proportional(14.0), egui::Color32::from_rgb(255, 170, 80), rect.width() - 16.0);
+        painter.galley(rect.left_top() + egui::vec2(8.0, 8.0), galley, egui::Color32::WHITE);
+    } else if app.ui.waiting {
         painter.text(
             rect.left_top() + egui::vec2(8.0, 8.0),
             egui::Align2::LEFT_TOP,

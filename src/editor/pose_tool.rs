@@ -40,7 +40,8 @@ fn nearest(handles: &[Handle], rect: egui::Rect, res: usize, p: egui::Pos2) -> O
 pub fn toolbar(app: &mut EditorApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
         let on_key = app.doc.key_at(app.ui.playhead).is_some();
-        ui.add_enabled_ui(app.ui.loaded.is_some(), |ui| {
+        let trained = app.ui.loaded.as_ref().is_some_and(|l| l.model.is_some());
+        ui.add_enabled_ui(trained, |ui| {
             ui.toggle_value(&mut app.ui.pose.active, "Pose tool")
                 .on_hover_text("Drag points of the keyframe at the playhead; the character follows, staying on the learned manifold");
             if ui
@@ -74,7 +75,7 @@ pub fn toolbar(app: &mut EditorApp, ui: &mut egui::Ui) {
 
 /// Handles the tool's clicks and drags on the viewer `rect` and draws the handles.
 pub fn interact(app: &mut EditorApp, ui: &mut egui::Ui, rect: egui::Rect) {
-    let Some(res) = app.ui.loaded.as_ref().map(|l| l.model.meta.res()) else { return };
+    let Some(res) = app.ui.loaded.as_ref().map(super::state::Loaded::res) else { return };
     let Some(key) = app.doc.key_at(app.ui.playhead).cloned() else { return };
     if !app.ui.pose.active {
         return;

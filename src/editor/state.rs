@@ -23,10 +23,11 @@ pub enum Playback {
     },
 }
 
-/// The model and clip the worker has loaded.
+/// The model and clip the worker has loaded; a new video's clip alone (`model` `None`) until
+/// training's first checkpoint.
 #[derive(Clone)]
 pub struct Loaded {
-    pub model: Arc<Model>,
+    pub model: Option<Arc<Model>>,
     pub clip: Arc<Clip>,
     /// Loaded from a training checkpoint (training still running).
     pub from_checkpoint: bool,
@@ -37,11 +38,16 @@ pub struct Loaded {
 impl Loaded {
     /// First and last source frame number keys may show.
     pub fn frame_range(&self) -> (u32, u32) {
-        self.model.meta.source_range()
+        self.clip.source_range()
     }
 
     pub fn has_generator(&self) -> bool {
-        self.model.gan.is_some()
+        self.model.as_ref().is_some_and(|m| m.gan.is_some())
+    }
+
+    /// The frames' side in pixels.
+    pub fn res(&self) -> usize {
+        self.clip.res as usize
     }
 }
 

@@ -7,6 +7,9 @@ use super::state::Fix;
 use super::EditorApp;
 use crate::worker::Task;
 
+/// What waits for a new video's model while it trains (the status bar's hover text).
+pub const WAITING_FOR_MODEL: &str = "Until training's first checkpoint, in-betweens are drawn without the model: warp (on the straight line), flow and cross-fade. Waiting for the model: the manifold, spline and footage paths (keys far apart, or from different stretches), the generator and detail transfer, and the pose tool.";
+
 fn task_name(t: Task) -> &'static str {
     match t {
         Task::Open => "Opening",
@@ -48,6 +51,10 @@ pub fn status_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                 // What the in-betweens on screen are made with, and where.
                 let s = &app.doc.synthesis;
                 ui.weak(format!("{} · {} path · {}", super::inspector::method_label(s.method), s.path.name(), app.ui.backend));
+                if app.ui.loaded.as_ref().is_some_and(|l| l.model.is_none()) {
+                    ui.colored_label(ui.visuals().warn_fg_color, "waiting for the model: far keys, poses, detail")
+                        .on_hover_text(WAITING_FOR_MODEL);
+                }
                 if app.ui.loaded.as_ref().is_some_and(|l| l.unprotected) {
                     let path = app.doc.resolve(app.doc_path.as_deref(), &app.doc.model);
                     ui.colored_label(ui.visuals().warn_fg_color, "model unprotected (no checksum)")

@@ -33,7 +33,7 @@ pub fn source_texture(ui: &mut UiState, ctx: &egui::Context, kept: usize) -> Opt
 
 /// The texture of source frame number `number`.
 pub fn source_frame_texture(ui: &mut UiState, ctx: &egui::Context, number: u32) -> Option<egui::TextureHandle> {
-    let kept = ui.loaded.as_ref()?.model.meta.kept_for_number(number)?;
+    let kept = ui.loaded.as_ref()?.clip.kept_for_number(number)?;
     source_texture(ui, ctx, kept)
 }
 

@@ -46,6 +46,24 @@ impl Method {
     /// All methods, in menu order.
     pub const ALL: [Method; 5] = [Method::Warp, Method::Gan, Method::Detail, Method::Flow, Method::Crossfade];
 
+    /// Whether the method needs a trained model (its decoder, generator or training codes):
+    /// the generator's frames and detail transfer do; warp, flow and cross-fade draw from the
+    /// keys alone on a straight path.
+    pub fn needs_model(self) -> bool {
+        matches!(self, Self::Gan | Self::Detail)
+    }
+
+    /// The method in words, for messages.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Warp => "the warp",
+            Self::Gan => "the generator's frames",
+            Self::Detail => "detail transfer",
+            Self::Flow => "optical flow",
+            Self::Crossfade => "the cross-fade",
+        }
+    }
+
     /// The command-line (and file) name.
     pub fn name(self) -> &'static str {
         match self {
@@ -138,6 +156,27 @@ pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTim
         Method::Warp => Ok(timed(&mut times.warp, || warp::along_with(model, span, how.backend(), &how.warp, &how.warp.flow_params()))?),
         Method::Gan => generate(model, span.codes, times),
         Method::Detail => detail::detail(model, how, span, times),
+    }
+}
+
+/// The in-betweens of one segment before any model is trained: the keys' pixels
+/// (`res × res`) and their footage are all there is, and their codes are empty. Cross-fade,
+/// flow and the warp's flow motion on the straight line need nothing more.
+///
+/// # Errors
+/// [`ModelError::Untrained`] (as [`SynthError::Model`]) for a method or warp motion that needs
+/// the decoder ([`Method::needs_model`], [`warp::Motion::Manifold`]), or codes off the straight
+/// line; GPU failures.
+pub fn synthesize_untrained(res: usize, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+    match how.method {
+        Method::Crossfade => Ok(crossfade::crossfade(res, span)),
+        Method::Flow => Ok(timed(&mut times.flow, || flow::flow(res, span, &how.detail.flow, how.backend()))?),
+        Method::Warp => {
+            let (opts, backend) = (&how.warp, how.backend());
+            let frames = timed(&mut times.warp, || warp::untrained_until(res, span, backend, opts, &opts.flow_params(), &|| false))?;
+            Ok(frames.unwrap_or_default())
+        }
+        method => Err(ModelError::Untrained(method.label()).into()),
     }
 }
 

@@ -50,6 +50,9 @@ pub enum ModelError {
         "training diverged: the loss became {value} at step {step}; the last good checkpoint is kept at {checkpoint}. Try a lower --lr"
     )]
     NonFinite { step: u64, value: f32, checkpoint: String },
+    /// What the caller asked for needs the decoder, and no model is trained yet.
+    #[error("{0} needs a trained model")]
+    Untrained(&'static str),
     #[error("cancelled")]
     Cancelled,
 }

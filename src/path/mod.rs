@@ -59,6 +59,9 @@ pub enum PathError {
         "no path through the training frames from key {from} to key {to}: the kNN graph is not connected there; try more --neighbours"
     )]
     Disconnected { from: usize, to: usize },
+    /// The segment's path runs through Z, and the keys have no codes: no model is trained yet.
+    #[error("segment {segment}: the {kind} path needs a trained model ({})", reason.describe())]
+    Untrained { segment: usize, kind: PathKind, reason: Reason },
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error(transparent)]
@@ -193,6 +196,15 @@ pub struct SegmentPlan {
 }
 
 impl SegmentPlan {
+    /// Each in-between's code, |Z| = `k` values each (empty codes when `k` is 0: keys drawn
+    /// without a model).
+    pub fn code_rows(&self, k: usize) -> Vec<Vec<f32>> {
+        match k {
+            0 => vec![Vec::new(); self.weights.len()],
+            k => self.codes.chunks_exact(k).map(<[f32]>::to_vec).collect(),
+        }
+    }
+
     /// The training frames the segment's path passes, keys excluded (for the editor's strip).
     pub fn passes(&self, training: usize) -> Vec<usize> {
         match self.via.len() {
@@ -250,6 +262,10 @@ pub fn plan(
     let points: Vec<Vec<f64>> = keys.iter().map(|k| k.key.code.iter().map(|&v| f64::from(v)).collect()).collect();
     let spline = segments.iter().any(|s| s.path == PathKind::Spline).then(|| CatmullRom::new(&points, curve::CENTRIPETAL));
     let kinds = routes(keys, segments, graph);
+    // Without codes (no model yet) only the straight line can be drawn.
+    if let Some((i, &(kind, reason))) = kinds.iter().enumerate().find(|(_, (k, _))| dim == 0 && *k != PathKind::Linear) {
+        return Err(PathError::Untrained { segment: i + 1, kind, reason });
+    }
     let nodes = match kinds.iter().any(|(k, _)| k.needs_graph()) {
         true => Some(key_nodes(keys, graph.ok_or_else(|| PathError::Keys("manifold paths need the training-code graph".into()))?)),
         false => None,
@@ -341,20 +357,30 @@ fn key_nodes<'g>(keys: &[TimedKey], graph: &'g KnnGraph) -> (Cow<'g, KnnGraph>, 
 }
 
 /// Renders planned segments: every output frame from the first key's time to the last
-/// (planar f32, model resolution), keys included and pixel-exact.
-pub fn render(model: &Model, keys: &[TimedKey], plans: &[SegmentPlan], how: &Render) -> Result<Vec<Vec<f32>>, PathError> {
-    let res = model.meta.res();
-    let k = model.k();
+/// (planar f32, `res × res`, the model's resolution), keys included and pixel-exact. Without a
+/// model (keys with empty codes, straight paths) by the methods that need none
+/// ([`crate::inbetween::synthesize_untrained`]).
+pub fn render(
+    model: Option<&Model>,
+    res: usize,
+    keys: &[TimedKey],
+    plans: &[SegmentPlan],
+    how: &Render,
+) -> Result<Vec<Vec<f32>>, PathError> {
+    let k = model.map_or(0, Model::k);
     let mut frames = Vec::new();
     if let Some(first) = keys.first() {
         frames.push(planar(&first.key.pixels, res));
     }
     let mut times = StageTimes::default();
     for (pair, plan) in keys.windows(2).zip(plans) {
-        let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
+        let codes = plan.code_rows(k);
         for (a, b, range) in spans(model, how.frames, &pair[0].key, &pair[1].key, plan)? {
             let span = Span { a: &a, b: &b, codes: &codes[range.clone()], ts: &plan.weights[range] };
-            frames.extend(synthesize(model, how, &span, &mut times)?);
+            frames.extend(match model {
+                Some(model) => synthesize(model, how, &span, &mut times)?,
+                None => crate::inbetween::synthesize_untrained(res, how, &span, &mut times)?,
+            });
         }
         frames.push(planar(&pair[1].key.pixels, res));
     }
@@ -366,9 +392,9 @@ pub fn render(model: &Model, keys: &[TimedKey], plans: &[SegmentPlan], how: &Ren
 /// ends), each with the range of the segment's in-betweens it holds.
 ///
 /// # Errors
-/// A footage path without the training clip.
+/// A footage path without the training clip or the model.
 pub fn spans(
-    model: &Model,
+    model: Option<&Model>,
     clip: Option<&Clip>,
     a: &Key,
     b: &Key,
@@ -388,6 +414,7 @@ pub fn spans(
                 if j >= clip.len() {
                     return Err(PathError::Keys(format!("internal: footage node {j} is not a training frame")));
                 }
+                let model = model.ok_or(ModelError::Untrained("a footage path"))?;
                 Ok(Key::from_clip(clip, j, model.code(j).to_vec()))
             }
         }

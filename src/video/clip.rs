@@ -83,6 +83,11 @@ impl Clip {
         kept_for_number(&self.held_to_kept, number)
     }
 
+    /// First and last source frame number read (0, 0 for an empty clip).
+    pub fn source_range(&self) -> (u32, u32) {
+        (self.held_to_kept.first().map_or(0, |p| p.0), self.held_to_kept.last().map_or(0, |p| p.0))
+    }
+
     /// Maximal runs of kept frames with equal segment id.
     pub fn segment_ranges(&self) -> Vec<Range<usize>> {
         let mut out = Vec::new();

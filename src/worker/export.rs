@@ -148,7 +148,7 @@ impl State {
         let session = self.session.as_mut().ok_or(JobError::NotLoaded)?;
         // Beside the preview's posed keys, which may differ once the document is edited.
         session.add_poses(&run.job.poses);
-        run.res = session.model.meta.res();
+        run.res = session.res();
         let job = &run.job;
         if run.frames.is_empty() {
             run.frames.push(planar(&session.key(job.first)?.pixels, run.res));

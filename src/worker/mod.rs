@@ -27,6 +27,7 @@ pub mod types;
 
 use std::collections::VecDeque;
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -145,7 +146,7 @@ struct State {
     /// Exports under way, the first one advancing a segment at a time between previews.
     exports: VecDeque<export::ExportRun>,
     /// The latest training checkpoint that arrived during an export, used once it is done.
-    checkpoint: Option<(std::sync::Arc<crate::model::Model>, std::sync::Arc<crate::video::Clip>)>,
+    checkpoint: Option<(Arc<crate::model::Model>, Arc<crate::video::Clip>)>,
     control: TrainControl,
     /// The worker is shutting down.
     stop: Cancel,
@@ -232,9 +233,16 @@ impl State {
             Job::Train(req) => {
                 if let Err(e) = trainer::spawn(req, self.control.clone(), self.events.clone(), self.self_jobs.clone(), self.repaint.clone())
                 {
-                    self.emit(Event::TrainFailed(JobError::Thread(std::sync::Arc::new(e))));
+                    self.emit(Event::TrainFailed(JobError::Thread(Arc::new(e))));
                 }
             }
+            // The clip is no news to a session that has a model for it already (a resumed run's
+            // checkpoint); exports under way keep the session they began with.
+            Job::Decoded { clip } if self.exports.is_empty() && self.session.as_ref().is_none_or(|s| !Arc::ptr_eq(&s.clip, &clip)) => {
+                self.emit(Event::Opened { model: None, clip: clip.clone(), from_checkpoint: true, unprotected: false });
+                self.session = Some(session::Session::untrained(clip));
+            }
+            Job::Decoded { .. } => {}
             Job::Checkpoint { model, clip } if !self.exports.is_empty() => self.checkpoint = Some((model, clip)),
             Job::Checkpoint { model, clip } => self.use_checkpoint(model, clip),
             Job::UseGpu(on) => {
@@ -252,9 +260,9 @@ impl State {
     }
 
     /// Makes a training checkpoint the preview model.
-    fn use_checkpoint(&mut self, model: std::sync::Arc<crate::model::Model>, clip: std::sync::Arc<crate::video::Clip>) {
+    fn use_checkpoint(&mut self, model: Arc<crate::model::Model>, clip: Arc<crate::video::Clip>) {
         // Checkpoints are written by this build, with a checksum.
-        self.emit(Event::Opened { model: model.clone(), clip: clip.clone(), from_checkpoint: true, unprotected: false });
+        self.emit(Event::Opened { model: Some(model.clone()), clip: clip.clone(), from_checkpoint: true, unprotected: false });
         self.session = Some(session::Session::new(model, clip));
     }
 

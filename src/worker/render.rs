@@ -19,7 +19,7 @@ impl State {
     pub(super) fn pose_next(&mut self) {
         let Some(session) = self.session.as_mut() else { return };
         let Some(key) = session.unsolved_pose() else { return };
-        let res = session.model.meta.res();
+        let res = session.res();
         let event = match session.posed_key(key) {
             Ok((k, error_px)) => Event::Posed { key, frame: Rgba::from_rgb(&k.pixels, res, res), error_px },
             Err(error) => Event::PoseFailed { key, error },
@@ -57,7 +57,7 @@ impl State {
         let Some(wanted) = self.wanted.clone() else { return };
         let backend = active(self.gpu.as_ref(), self.use_gpu);
         let Some(session) = self.session.as_mut() else { return };
-        let res = session.model.meta.res();
+        let res = session.res();
         let key = spec.key;
         let lambda = wanted.synthesis.lambda;
         if let Some(cached) = session.cache.get_mut(&key) {

@@ -1,6 +1,8 @@
 //! What the worker holds for an open project: the model, its training clip (checked frame by
 //! frame against the model's fingerprints, so a model from another clip is refused), the
-//! manifold graph, and the in-betweens computed so far, per segment.
+//! manifold graph, and the in-betweens computed so far, per segment. While a new video's model
+//! trains, the clip alone ([`Session::untrained`]): what needs no model is drawn from it, and
+//! the rest says it waits for the model.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -32,9 +34,9 @@ pub struct SegmentResult {
 /// In-betweens computed per call between checks of the stop flag.
 pub const CHUNK: usize = 16;
 
-/// The loaded model with its clip.
+/// The loaded model with its clip, or the clip alone before training's first checkpoint.
 pub struct Session {
-    pub model: Arc<Model>,
+    pub model: Option<Arc<Model>>,
     pub clip: Arc<Clip>,
     graph: Option<KnnGraph>,
     pub cache: HashMap<SegmentKey, SegmentResult>,
@@ -46,7 +48,22 @@ pub struct Session {
 
 impl Session {
     pub fn new(model: Arc<Model>, clip: Arc<Clip>) -> Self {
-        Self { model, clip, graph: None, cache: HashMap::new(), poses: HashMap::new(), posed: HashMap::new() }
+        Self { model: Some(model), ..Self::untrained(clip) }
+    }
+
+    /// A new video's clip before any model is trained on it.
+    pub fn untrained(clip: Arc<Clip>) -> Self {
+        Self { model: None, clip, graph: None, cache: HashMap::new(), poses: HashMap::new(), posed: HashMap::new() }
+    }
+
+    /// The frames' side in pixels (the model's resolution, which its clip was decoded at).
+    pub fn res(&self) -> usize {
+        self.clip.res as usize
+    }
+
+    /// The model, or what needs it as the error that says it is not trained yet.
+    fn model(&self, what: &'static str) -> Result<&Arc<Model>, JobError> {
+        self.model.as_ref().ok_or(JobError::Untrained(what))
     }
 
     /// The posed keys wanted now (their handles); solved poses no longer wanted are dropped.
@@ -81,7 +98,7 @@ impl Session {
             return done.clone().map_err(JobError::Pose);
         }
         let handles = self.poses.get(&r).ok_or(JobError::UnknownPose(r.frame))?;
-        let solved = Poser::new(&self.model)
+        let solved = Poser::new(self.model("a posed key")?)
             .and_then(|poser| crate::keys::posed(&poser, &plain, handles, &SolveParams::default()))
             .map(|(key, solution)| (key, solution.mean_after()))
             .map_err(Arc::new);
@@ -91,16 +108,17 @@ impl Session {
 
     /// The key for a source frame number.
     fn frame_key(&self, number: u32) -> Result<Key, JobError> {
-        let i = self.model.meta.kept_for_number(number).ok_or_else(|| {
-            let (first, last) = self.model.meta.source_range();
+        let i = self.clip.kept_for_number(number).ok_or_else(|| {
+            let (first, last) = self.clip.source_range();
             JobError::FrameOutOfRange { number, first, last }
         })?;
-        Ok(Key::from_clip(&self.clip, i, self.model.code(i).to_vec()))
+        let code = self.model.as_ref().map_or_else(Vec::new, |m| m.code(i).to_vec());
+        Ok(Key::from_clip(&self.clip, i, code))
     }
 
     fn timed_key(&mut self, r: KeyRef, time: u32) -> Result<TimedKey, JobError> {
         // A posed key is no training frame: paths through the manifold start from its code.
-        let training_index = if r.pose == 0 { self.model.meta.kept_for_number(r.frame) } else { None };
+        let training_index = if r.pose == 0 { self.clip.kept_for_number(r.frame) } else { None };
         Ok(TimedKey { key: self.key(r)?, time, training_index })
     }
 
@@ -130,16 +148,19 @@ impl Session {
         }
         let keys: Vec<TimedKey> = frames.iter().zip(&times).map(|(&f, &t)| self.timed_key(f, t)).collect::<Result<_, _>>()?;
         let segs = vec![Segment { path: key.path, ease: key.ease }; keys.len() - 1];
-        if path::needs_graph(&keys, &segs) && self.graph.is_none() {
-            self.graph = Some(path::model_graph(&self.model, path::DEFAULT_NEIGHBOURS));
+        if let Some(model) = self.model.as_ref().filter(|_| self.graph.is_none() && path::needs_graph(&keys, &segs)) {
+            self.graph = Some(path::model_graph(model, path::DEFAULT_NEIGHBOURS));
         }
-        let plans = path::plan(&keys, &segs, self.graph.as_ref(), &ManifoldOptions::default())?;
+        let plans = match path::plan(&keys, &segs, self.graph.as_ref(), &ManifoldOptions::default()) {
+            Err(path::PathError::Untrained { kind, reason, .. }) => return Err(JobError::UntrainedPath { kind, reason }),
+            plans => plans?,
+        };
         let plan = &plans[first];
-        let k = self.model.k();
-        let codes: Vec<Vec<f32>> = plan.codes.chunks_exact(k.max(1)).map(<[f32]>::to_vec).collect();
+        let k = self.model.as_ref().map_or(0, |m| m.k());
+        let codes = plan.code_rows(k);
         // One span from key to key, or on a footage path one per hop between real frames.
         let mut out = SegmentResult { lambda: synthesis.lambda, ..SegmentResult::default() };
-        for (a, b, range) in path::spans(&self.model, Some(&self.clip), &keys[first].key, &keys[first + 1].key, plan)? {
+        for (a, b, range) in path::spans(self.model.as_deref(), Some(&self.clip), &keys[first].key, &keys[first + 1].key, plan)? {
             let span = Span { a: &a, b: &b, codes: &codes[range.clone()], ts: &plan.weights[range] };
             let part = self.render_span(key, synthesis, backend, stop, &span)?;
             out.frames.extend(part.frames);
@@ -161,7 +182,10 @@ impl Session {
     ) -> Result<SegmentResult, JobError> {
         let (a, b, codes, ts) = (span.a, span.b, span.codes, span.ts);
         let mut stage = StageTimes::default();
-        let res = self.model.meta.res();
+        let res = self.res();
+        let Some(model) = self.model.as_deref() else {
+            return self.render_untrained(key, synthesis, backend, stop, span);
+        };
         match key.method {
             Method::Detail => {
                 let params = DetailParams {
@@ -180,7 +204,7 @@ impl Session {
                     warp: synthesis.warp,
                     ..Render::new(Method::Detail)
                 };
-                let parts = inbetween::detail_parts(&self.model, &how, span, &mut stage)?;
+                let parts = inbetween::detail_parts(model, &how, span, &mut stage)?;
                 let blends: Vec<BlendFrame> =
                     parts.iter().map(|(s, t)| backend.prepare_blend(s, t, 3, (res, res))).collect::<Result<_, _>>()?;
                 let frames = blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>()?;
@@ -190,7 +214,7 @@ impl Session {
                 // One pass, so that the segment's flows are computed once; cancellable between
                 // in-betweens.
                 let warp = key.warp.unwrap_or_default();
-                let frames = inbetween::warp::along_until(&self.model, span, backend, &warp, &warp.flow_params(), &|| stop.is_cancelled())?
+                let frames = inbetween::warp::along_until(model, span, backend, &warp, &warp.flow_params(), &|| stop.is_cancelled())?
                     .ok_or(JobError::Cancelled)?;
                 Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
             }
@@ -203,11 +227,44 @@ impl Session {
                     if stop.is_cancelled() {
                         return Err(JobError::Cancelled);
                     }
-                    frames.extend(inbetween::synthesize(&self.model, &how, &Span { a, b, codes: c, ts: t }, &mut stage)?);
+                    frames.extend(inbetween::synthesize(model, &how, &Span { a, b, codes: c, ts: t }, &mut stage)?);
                 }
                 Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
             }
         }
+    }
+}
+
+impl Session {
+    /// One span's in-betweens before the model is trained: the methods that need none, from
+    /// the keys alone; the others say what they wait for.
+    fn render_untrained(
+        &self,
+        key: &SegmentKey,
+        synthesis: &Synthesis,
+        backend: &Backend,
+        stop: &Cancel,
+        span: &Span,
+    ) -> Result<SegmentResult, JobError> {
+        if key.method.needs_model() {
+            return Err(JobError::Untrained(key.method.label()));
+        }
+        let warp = key.warp.unwrap_or_default();
+        let frames = match key.method {
+            Method::Warp => {
+                inbetween::warp::untrained_until(self.res(), span, backend, &warp, &warp.flow_params(), &|| stop.is_cancelled())
+                    .map_err(|e| match e {
+                        crate::model::ModelError::Untrained(what) => JobError::Untrained(what),
+                        e => e.into(),
+                    })?
+                    .ok_or(JobError::Cancelled)?
+            }
+            method => {
+                let how = Render { backend: Some(backend), warp, ..Render::new(method) };
+                inbetween::synthesize_untrained(self.res(), &how, span, &mut StageTimes::default())?
+            }
+        };
+        Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
     }
 }
 

@@ -96,6 +96,8 @@ fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &
         e => JobError::Video { path: req.video.clone(), source: Arc::new(e) },
     })?;
     let clip = Arc::new(clip);
+    // What needs no model is drawn from the clip while the manifold trains.
+    let _ = jobs.send(Job::Decoded { clip: clip.clone() });
     let source = stored_source_path(&req.video, &req.out);
     let ckpt = checkpoint_path(&req.out);
     let mtime = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();

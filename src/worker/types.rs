@@ -24,6 +24,12 @@ pub enum JobError {
     NotLoaded,
     #[error("source frame {number} is out of range: the model knows frames {first}..={last}; choose a frame in that range")]
     FrameOutOfRange { number: u32, first: u32, last: u32 },
+    /// Needs the model a new video is still training: it switches on at training's first
+    /// checkpoint.
+    #[error("{0} waits for the model (training is under way; it switches on at the first checkpoint)")]
+    Untrained(&'static str),
+    #[error("the {kind} path waits for the model ({}); training is under way, and it switches on at the first checkpoint", reason.describe())]
+    UntrainedPath { kind: crate::path::PathKind, reason: crate::path::Reason },
     #[error("planning the path: {0}")]
     Path(Arc<crate::path::PathError>),
     #[error(transparent)]
@@ -153,6 +159,11 @@ pub enum Job {
     },
     /// Trains a model (on the `chad-train` thread).
     Train(TrainRequest),
+    /// The clip a training run has decoded, to draw the in-betweens that need no model while
+    /// it trains (sent by the trainer, before its first checkpoint).
+    Decoded {
+        clip: Arc<Clip>,
+    },
     /// A training checkpoint to use as the preview model (sent by the trainer).
     Checkpoint {
         model: Arc<Model>,
@@ -183,9 +194,10 @@ pub enum Event {
         total: u64,
         message: String,
     },
-    /// A model and its clip are loaded (`from_checkpoint`: a training checkpoint as preview).
+    /// A model and its clip are loaded (`from_checkpoint`: a training checkpoint as preview),
+    /// or a new video's clip alone (`model` `None`) while its model trains.
     Opened {
-        model: Arc<Model>,
+        model: Option<Arc<Model>>,
         clip: Arc<Clip>,
         from_checkpoint: bool,
         /// Whether the model file carries no checksum (a damaged copy would load unnoticed).

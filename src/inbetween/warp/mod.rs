@@ -102,11 +102,47 @@ pub fn along_until(
     flow: &FlowParams,
     cancelled: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
+    blended_until(Some(model), model.meta.res(), span, backend, opts, flow, cancelled)
+}
+
+/// [`along_until`] before any model is trained, from the keys' pixels alone (`res × res`, codes
+/// empty): the flow motion on the straight line needs no decoder, so a new video's in-betweens
+/// can be drawn while its model trains.
+///
+/// # Errors
+/// [`ModelError::Untrained`] for what needs the decoder: [`Motion::Manifold`], or a path that
+/// leaves the straight line (codes that are not empty). GPU failures.
+pub fn untrained_until(
+    res: usize,
+    span: &Span,
+    backend: &Backend,
+    opts: &WarpOptions,
+    flow: &FlowParams,
+    cancelled: &dyn Fn() -> bool,
+) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
+    blended_until(None, res, span, backend, opts, flow, cancelled)
+}
+
+/// The in-betweens of [`for_each_part`], blended (by the refiner ρ where the options ask for it
+/// and the model has one).
+fn blended_until(
+    model: Option<&Model>,
+    res: usize,
+    span: &Span,
+    backend: &Backend,
+    opts: &WarpOptions,
+    flow: &FlowParams,
+    cancelled: &dyn Fn() -> bool,
+) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
     let mut out = Vec::with_capacity(span.ts.len());
     let mut failed = None;
     // `refined` is the plain blend for a model without ρ.
-    let done = for_each_part(model, span, backend, opts, flow, cancelled, |part| {
-        match if opts.refiner { super::refine::refined(model, &part) } else { Ok(part.blend()) } {
+    let done = for_each_part(model, res, span, backend, opts, flow, cancelled, |part| {
+        let refined = match model {
+            Some(model) if opts.refiner => super::refine::refined(model, &part),
+            _ => Ok(part.blend()),
+        };
+        match refined {
             Ok(f) => out.push(f),
             Err(e) => {
                 failed.get_or_insert(e);
@@ -171,16 +207,19 @@ impl WarpPart {
 /// As [`along`].
 pub fn parts(model: &Model, span: &Span, backend: &Backend, opts: &WarpOptions, flow: &FlowParams) -> Result<Vec<WarpPart>, ModelError> {
     let mut out = Vec::with_capacity(span.ts.len());
-    for_each_part(model, span, backend, opts, flow, &|| false, |part| out.push(part))?;
+    for_each_part(Some(model), model.meta.res(), span, backend, opts, flow, &|| false, |part| out.push(part))?;
     Ok(out)
 }
 
 /// Calls `each` with the [`WarpPart`] of every in-between of `span`, in order; `Ok(false)` when
 /// `cancelled` said stop before one. The motion's setup is built once for the segment
 /// ([`FlowSetup`], [`ManifoldSetup`]), then each in-between is that motion's frame
-/// ([`flow_frame`], [`manifold_frame`]) from the fields decoded for it.
+/// ([`flow_frame`], [`manifold_frame`]) from the fields decoded for it. Without a `model`
+/// (frames of `res × res`, empty codes) only what needs no decoder is drawn.
+#[allow(clippy::too_many_arguments, reason = "the span, where it runs and how, and the two callbacks; a struct would only rename them")]
 fn for_each_part(
-    model: &Model,
+    model: Option<&Model>,
+    res: usize,
     span: &Span,
     backend: &Backend,
     opts: &WarpOptions,
@@ -189,12 +228,14 @@ fn for_each_part(
     mut each: impl FnMut(WarpPart),
 ) -> Result<bool, ModelError> {
     let Span { a, b, codes, ts } = *span;
-    let res = model.meta.res();
-    let k = model.k();
+    let k = model.map_or(0, Model::k);
     if codes.len() != ts.len() || a.code.len() != k || b.code.len() != k || codes.iter().any(|z| z.len() != k) {
         return Err(ModelError::Data(format!("interpolation: {} codes of |Z| = {k} for {} weights", codes.len(), ts.len())));
     }
-    let decode = |codes: &[Vec<f32>]| -> Result<Vec<f32>, ModelError> { Ok(model.fields(&codes.concat())?.flatten_all()?.to_vec1()?) };
+    let decode = |what: &'static str, codes: &[Vec<f32>]| -> Result<Vec<f32>, ModelError> {
+        let model = model.ok_or(ModelError::Untrained(what))?;
+        Ok(model.fields(&codes.concat())?.flatten_all()?.to_vec1()?)
+    };
     let keys = Keys::new(span, res, backend, opts);
     // In-betweens made side by side: one per thread of the pool on the CPU; on the GPU one at a
     // time (its queue serialises them anyway).
@@ -210,15 +251,17 @@ fn for_each_part(
                 if !detour {
                     return Ok(None);
                 }
-                let (fields, straight) = (decode(chunk)?, decode(&line)?);
+                const BEND: &str = "a path that leaves the straight line between the keys";
+                let (fields, straight) = (decode(BEND, chunk)?, decode(BEND, &line)?);
                 Ok(Some(fields.iter().zip(&straight).map(|(p, q)| p - q).collect()))
             };
             in_order(codes, ts, lanes, cancelled, &mut each, bends, |bend, t| flow_frame(&setup, t, bend))
         }
         Motion::Manifold(motion) => {
-            let setup = ManifoldSetup::new(keys, decode(&[a.code.clone(), b.code.clone()])?, motion.refine.map(|_| flow.clone()));
+            const MANIFOLD: &str = "the manifold's own motion";
+            let setup = ManifoldSetup::new(keys, decode(MANIFOLD, &[a.code.clone(), b.code.clone()])?, motion.refine.map(|_| flow.clone()));
             // Every in-between's own field x(z(t)).
-            let fields = |chunk: &[Vec<f32>], _: &[f32]| decode(chunk).map(Some);
+            let fields = |chunk: &[Vec<f32>], _: &[f32]| decode(MANIFOLD, chunk).map(Some);
             let frame = |field: Option<&[f32]>, t| manifold_frame(&setup, t, field.unwrap_or_default());
             in_order(codes, ts, lanes, cancelled, &mut each, fields, frame)
         }
