@@ -6,6 +6,7 @@
 //! bit for bit where training stopped. A non-finite loss stops training before the bad update
 //! is applied and leaves the last good checkpoint in place.
 
+mod batches;
 pub mod distill;
 mod eval;
 pub mod loss;
@@ -16,13 +17,14 @@ pub mod smooth;
 pub mod validate;
 mod warp_rows;
 
+use batches::Batches;
 pub use eval::evaluate_pairs;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use candle_core::{Device, Tensor};
+use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 
 use super::adam::Adam;
@@ -175,85 +177,22 @@ pub fn train(
     progress: &mut dyn FnMut(&TrainProgress) -> bool,
 ) -> Result<Model, ModelError> {
     let ckpt = checkpoint_path(out);
-    let (model, mut adam, mut record, mut best) = if resume {
-        resume_from(&ckpt, clip, cfg)?
-    } else {
-        let validation = validate::split(clip, cfg);
-        let model = fresh_model(clip, source_path, cfg, &validation.frames)?;
-        let adam = Adam::new(sorted_vars(&model.vars), cfg.lr)?;
-        let record = TrainRecord {
-            config: cfg.clone(),
-            step: 0,
-            total_steps: 0,
-            rng: SplitMix64::new(cfg.seed ^ 0xba7c4),
-            losses: Vec::new(),
-            wall_secs: 0.0,
-            finished: false,
-            validation,
-        };
-        (model, adam, record, None)
-    };
-    let mut model = model;
+    let (mut model, mut adam, mut record, mut best) = if resume { resume_from(&ckpt, clip, cfg)? } else { start(clip, source_path, cfg)? };
     let n = clip.len();
     let stages = schedule::plan(n, cfg.batch, cfg.start_frames, cfg.grow_frames, cfg.epochs_per_stage, cfg.final_epochs);
     record.total_steps = schedule::total_steps(&stages);
-    let unseen = |i: usize| model.meta.is_held_out(i) || model.meta.is_validation(i);
-    let runs = schedule::runs(&model.meta.segments, unseen);
-    if runs.iter().all(|r| r.len() < 2) {
-        return Err(ModelError::Data("no two consecutive training frames: the clip is too short or every frame is a held frame".into()));
-    }
-    let targets = if cfg.distill > 0.0 { Some(flow_targets(clip, &model, out)?) } else { None };
-    let codes = Tensor::from_slice(&model.codes, (n, model.k()), &Device::Cpu)?;
-    let codes = (codes / f64::from(model.meta.z_scale))?;
-    let code_std: Vec<f32> = if cfg.z_noise > 0.0 { component_std(&model.codes, model.k(), |i| !unseen(i)) } else { Vec::new() };
+    let batches = Batches::new(clip, cfg, &model, out)?;
     let started = Instant::now();
     let wall_before = record.wall_secs;
     let interval = validate::interval(record.total_steps);
-    let save =
-        |model: &mut Model, adam: &Adam, record: &TrainRecord, best: &Option<validate::Snapshot>, path: &Path| -> Result<(), ModelError> {
-            model.meta.training = serde_json::to_value(record).map_err(|e| ModelError::Data(e.to_string()))?;
-            let mut extra: BTreeMap<String, Tensor> = if record.finished { BTreeMap::new() } else { adam.state() };
-            if let (false, Some(b)) = (record.finished, best) {
-                extra.extend(b.iter().map(|(name, t)| (format!("{}{name}", validate::BEST), t.clone())));
-            }
-            model.save(path, &extra)
-        };
     while record.step < record.total_steps {
         let Some(stage) = schedule::stage_at(&stages, record.step) else { break };
         adam.lr = cfg.lr * schedule::lr_factor(&stages, record.step, cfg.lr_floor);
         // A stage whose active prefix holds no run of 2 frames takes the next valid window.
-        let window = schedule::sample_window(&runs, stage.active, cfg.batch, &mut record.rng)
-            .or_else(|| schedule::sample_window(&runs, n, cfg.batch, &mut record.rng));
+        let window = schedule::sample_window(&batches.runs, stage.active, cfg.batch, &mut record.rng)
+            .or_else(|| schedule::sample_window(&batches.runs, n, cfg.batch, &mut record.rng));
         let Some(window) = window else { break };
-        let frames = loss::frames_tensor(
-            &clip.pixels[window.start * clip.frame_len()..window.end * clip.frame_len()],
-            window.len(),
-            clip.res as usize,
-        )?;
-        let mut z = codes.narrow(0, window.start, window.len())?;
-        if cfg.z_noise > 0.0 {
-            let k = model.k();
-            let noise: Vec<f32> =
-                (0..window.len() * k).map(|j| record.rng.normal() as f32 * cfg.z_noise * code_std[j % k] / model.meta.z_scale).collect();
-            z = (z + Tensor::from_vec(noise, (window.len(), k), &Device::Cpu)?)?;
-        }
-        let low = model.decoder.forward_low(&z)?;
-        let fields = model.decoder.upsample(&low)?;
-        let mut total = loss::warp_loss(&frames, &fields)?.total()?;
-        let m = window.len() - 1;
-        let steps = (low.narrow(0, 1, m)? - low.narrow(0, 0, m)?)?;
-        if let Some(t) = &targets {
-            let (flows, weights) = t.window(window.start, window.len())?;
-            total = (total + (distill::loss(&steps, &flows, &weights)? * f64::from(cfg.distill))?)?;
-        }
-        if cfg.pyramid > 0.0 {
-            total = (total + (pyramid::loss(&frames, &fields, pyramid::LEVELS)? * f64::from(cfg.pyramid))?)?;
-        }
-        if cfg.edge_smooth > 0.0 {
-            let first = &clip.pixels[window.start * clip.frame_len()..(window.start + m) * clip.frame_len()];
-            let (wx, wy) = smooth::edge_weights(first, m, clip.res as usize, cfg.field_res)?;
-            total = (total + (smooth::loss(&steps, &wx, &wy)? * f64::from(cfg.edge_smooth))?)?;
-        }
+        let total = batches.loss(&model, &window, &mut record.rng)?;
         let mut value = total.to_scalar::<f32>()?;
         if cfg.poison_step == Some(record.step) {
             value = f32::NAN;
@@ -264,15 +203,7 @@ pub fn train(
         adam.apply(&total.backward()?)?;
         record.step += 1;
         record.losses.push(value);
-        let mut measured = None;
-        if !record.validation.frames.is_empty() && (record.step % interval == 0 || record.step == record.total_steps) {
-            let r = validate::ratio(&model, clip, &record.validation.frames)?;
-            if record.validation.best().is_none_or(|(_, b)| r < b) {
-                best = Some(validate::snapshot(&model)?);
-            }
-            record.validation.scores.push((record.step, r));
-            measured = Some(r);
-        }
+        let measured = measure(&model, clip, &mut record, &mut best, interval)?;
         record.wall_secs = wall_before + started.elapsed().as_secs_f64();
         let keep_going = progress(&TrainProgress {
             step: record.step,
@@ -301,30 +232,54 @@ pub fn train(
     Ok(model)
 }
 
-/// Standard deviation of each code component over the frames `used`.
-fn component_std(codes: &[f32], k: usize, used: impl Fn(usize) -> bool) -> Vec<f32> {
-    let rows: Vec<&[f32]> = codes.chunks_exact(k.max(1)).enumerate().filter(|(i, _)| used(*i)).map(|(_, r)| r).collect();
-    let n = rows.len().max(1) as f64;
-    (0..k)
-        .map(|j| {
-            let mean = rows.iter().map(|r| f64::from(r[j])).sum::<f64>() / n;
-            (rows.iter().map(|r| (f64::from(r[j]) - mean).powi(2)).sum::<f64>() / n).sqrt() as f32
-        })
-        .collect()
+/// A new training run: the validation split, a fresh model, Adam and an empty record.
+fn start(clip: &Clip, source_path: &str, cfg: &TrainConfig) -> Result<(Model, Adam, TrainRecord, Option<validate::Snapshot>), ModelError> {
+    let validation = validate::split(clip, cfg);
+    let model = fresh_model(clip, source_path, cfg, &validation.frames)?;
+    let adam = Adam::new(sorted_vars(&model.vars), cfg.lr)?;
+    let record = TrainRecord {
+        config: cfg.clone(),
+        step: 0,
+        total_steps: 0,
+        rng: SplitMix64::new(cfg.seed ^ 0xba7c4),
+        losses: Vec::new(),
+        wall_secs: 0.0,
+        finished: false,
+        validation,
+    };
+    Ok((model, adam, record, None))
 }
 
-/// The flow targets of the training pairs: from the cache beside `out` when it belongs to this
-/// clip, else computed (both cores) and cached.
-fn flow_targets(clip: &Clip, model: &Model, out: &Path) -> Result<distill::FlowTargets, ModelError> {
-    let field_res = model.meta.decoder.field_res;
-    let cache = distill::FlowTargets::cache_path(out);
-    if let Some(t) = distill::FlowTargets::load(&cache, clip, field_res) {
-        return Ok(t);
+/// After a step, on the validation interval and at the last step: measures the model on the
+/// validation frames, keeps the decoder as the best when it beats the best so far, and
+/// returns the measurement.
+fn measure(
+    model: &Model,
+    clip: &Clip,
+    record: &mut TrainRecord,
+    best: &mut Option<validate::Snapshot>,
+    interval: u64,
+) -> Result<Option<f32>, ModelError> {
+    if record.validation.frames.is_empty() || !(record.step.is_multiple_of(interval) || record.step == record.total_steps) {
+        return Ok(None);
     }
-    let threads = std::thread::available_parallelism().map_or(2, std::num::NonZero::get);
-    let t = distill::FlowTargets::compute(clip, field_res, &|i| !model.meta.is_held_out(i) && !model.meta.is_validation(i), threads);
-    t.save(&cache, clip)?;
-    Ok(t)
+    let r = validate::ratio(model, clip, &record.validation.frames)?;
+    if record.validation.best().is_none_or(|(_, b)| r < b) {
+        *best = Some(validate::snapshot(model)?);
+    }
+    record.validation.scores.push((record.step, r));
+    Ok(Some(r))
+}
+
+/// Writes `model` with `record` to `path`; until training has finished, with Adam's moments
+/// and the best decoder so far, so that resuming continues bit for bit.
+fn save(model: &mut Model, adam: &Adam, record: &TrainRecord, best: &Option<validate::Snapshot>, path: &Path) -> Result<(), ModelError> {
+    model.meta.training = serde_json::to_value(record).map_err(|e| ModelError::Data(e.to_string()))?;
+    let mut extra: BTreeMap<String, Tensor> = if record.finished { BTreeMap::new() } else { adam.state() };
+    if let (false, Some(b)) = (record.finished, best) {
+        extra.extend(b.iter().map(|(name, t)| (format!("{}{name}", validate::BEST), t.clone())));
+    }
+    model.save(path, &extra)
 }
 
 /// PCA + metadata + seeded decoder for a new training run.
