@@ -12,7 +12,8 @@ use chad::model::gan::train::GanConfig;
 use chad::model::holdout::Holdout;
 use chad::model::pipeline::{stored_source_path, train_model, Phase};
 use chad::model::train::TrainConfig;
-use chad::video::{self, Crop, OnTruncated, Preprocess, VideoError};
+use chad::model::Model;
+use chad::video::{self, Clip, Crop, OnTruncated, Preprocess, VideoError};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
@@ -238,8 +239,27 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
     bar.set_style(ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {per_sec} ETA {eta}")?.progress_chars("=> "));
     bar.set_message("decoding");
+    let clip = load_clip(args, &pre, &bar)?;
+    bar.set_message("fitting PCA");
+    bar.set_style(ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len} ETA {eta}")?.progress_chars("=> "));
+    let cfg = args.config()?;
+    let source = stored_source_path(&args.video, &args.out);
+    let plain = !args.quiet && !std::io::stderr().is_terminal();
+    let gcfg = args.gan_config();
+    let mut shown = PhaseProgress { bar: &bar, plain, phase_started: false, in_gan: false };
+    let mut model = train_model(&clip, &source, &cfg, args.gan.then_some(&gcfg), &args.out, args.resume, &mut |phase| shown.show(&phase))
+        .with_context(|| format!("training on {}", args.video.display()))?;
+    if args.refiner && model.refiner.is_none() {
+        train_refiner(args, &mut model, &clip, &bar, plain)?;
+    }
+    report(args, &model, &clip, pre.res, &bar);
+    Ok(())
+}
+
+/// Decodes and preprocesses `args.video` with a progress bar, and says what was read.
+fn load_clip(args: &TrainArgs, pre: &Preprocess, bar: &ProgressBar) -> anyhow::Result<Clip> {
     let on_truncated = if args.allow_truncated { OnTruncated::UseReadable } else { OnTruncated::Refuse };
-    let clip = video::load_clip_with(&args.video, &pre, !args.keep_held, on_truncated, &mut |done, total| {
+    let clip = video::load_clip_with(&args.video, pre, !args.keep_held, on_truncated, &mut |done, total| {
         if let Some(t) = total {
             bar.set_length(t as u64);
         }
@@ -264,15 +284,21 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         clip.len(),
         clip.segment_ranges().len()
     ));
-    bar.set_message("fitting PCA");
-    bar.set_style(ProgressStyle::with_template("{msg:>24} [{bar:40}] {pos}/{len} ETA {eta}")?.progress_chars("=> "));
-    let cfg = args.config()?;
-    let source = stored_source_path(&args.video, &args.out);
-    let plain = !args.quiet && !std::io::stderr().is_terminal();
-    let gcfg = args.gan_config();
-    let mut phase_started = false;
-    let mut in_gan = false;
-    let mut model = train_model(&clip, &source, &cfg, args.gan.then_some(&gcfg), &args.out, args.resume, &mut |phase| {
+    Ok(clip)
+}
+
+/// Shows training progress on the bar, restarting it when the generator's phase begins.
+struct PhaseProgress<'a> {
+    bar: &'a ProgressBar,
+    /// Without a terminal (a log file, CI) the bar is invisible: print a line now and then.
+    plain: bool,
+    phase_started: bool,
+    in_gan: bool,
+}
+
+impl PhaseProgress<'_> {
+    /// Shows one step; always asks training to go on.
+    fn show(&mut self, phase: &Phase<'_>) -> bool {
         let (step, total, elapsed, message, line) = match phase {
             Phase::Manifold(p) => (
                 p.step,
@@ -289,9 +315,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
                 ),
             ),
             Phase::Generator(p) => {
-                if !in_gan {
-                    in_gan = true;
-                    phase_started = false;
+                if !self.in_gan {
+                    self.in_gan = true;
+                    self.phase_started = false;
                 }
                 (
                     p.step,
@@ -302,44 +328,48 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
                 )
             }
         };
-        if !phase_started {
-            bar.reset();
-            phase_started = true;
+        if !self.phase_started {
+            self.bar.reset();
+            self.phase_started = true;
         }
-        bar.set_length(total);
-        bar.set_position(step);
-        bar.set_message(message);
-        // Without a terminal (a log file, CI) the bar is invisible: print a line now and then.
+        self.bar.set_length(total);
+        self.bar.set_position(step);
+        self.bar.set_message(message);
         let validated = matches!(phase, Phase::Manifold(p) if p.validation.is_some());
-        if plain && (step % 50 == 0 || step == total || validated) {
+        if self.plain && (step % 50 == 0 || step == total || validated) {
             let eta = elapsed / step as f64 * (total - step) as f64;
             eprintln!("{line}  elapsed {elapsed:.0} s  ETA {eta:.0} s");
         }
         true
-    })
-    .with_context(|| format!("training on {}", args.video.display()))?;
-    if args.refiner && model.refiner.is_none() {
-        let rcfg = args.refiner_training();
-        bar.reset();
-        bar.set_length(rcfg.steps as u64);
-        bar.set_message("refiner: rendering samples");
-        let t0 = std::time::Instant::now();
-        super::refine::train_onto(&mut model, &clip, &rcfg, &mut |step, total, loss| {
-            bar.set_position(step as u64);
-            bar.set_message(format!("refiner: loss {loss:.4}"));
-            if plain && (step % 100 == 0 || step == total) {
-                eprintln!("refiner step {step}/{total}  loss {loss:.5}  elapsed {:.0} s", t0.elapsed().as_secs_f64());
-            }
-            true
-        })
-        .context("training the in-between refiner")?;
-        model.save(&args.out, &Default::default()).with_context(|| format!("writing {}", args.out.display()))?;
     }
+}
+
+/// Trains the in-between refiner ρ onto `model` and writes the model again.
+fn train_refiner(args: &TrainArgs, model: &mut Model, clip: &Clip, bar: &ProgressBar, plain: bool) -> anyhow::Result<()> {
+    let rcfg = args.refiner_training();
+    bar.reset();
+    bar.set_length(rcfg.steps as u64);
+    bar.set_message("refiner: rendering samples");
+    let t0 = std::time::Instant::now();
+    super::refine::train_onto(model, clip, &rcfg, &mut |step, total, loss| {
+        bar.set_position(step as u64);
+        bar.set_message(format!("refiner: loss {loss:.4}"));
+        if plain && (step % 100 == 0 || step == total) {
+            eprintln!("refiner step {step}/{total}  loss {loss:.5}  elapsed {:.0} s", t0.elapsed().as_secs_f64());
+        }
+        true
+    })
+    .context("training the in-between refiner")?;
+    model.save(&args.out, &Default::default()).with_context(|| format!("writing {}", args.out.display()))
+}
+
+/// The closing summary: what each part of the model was trained on and for how long.
+fn report(args: &TrainArgs, model: &Model, clip: &Clip, res: u32, bar: &ProgressBar) {
     let record = &model.meta.training;
     bar.println(format!(
         "manifold: {} frames at {}², |Z| = {}, {} steps, final loss {:.5}",
         clip.len(),
-        pre.res,
+        res,
         model.k(),
         record["step"],
         record["losses"].as_array().and_then(|l| l.last()).and_then(serde_json::Value::as_f64).unwrap_or(f64::NAN)
@@ -357,7 +387,6 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         args.out.display(),
         model.meta.training["wall_secs"].as_f64().unwrap_or(0.0)
     );
-    Ok(())
 }
 
 #[cfg(test)]
