@@ -241,12 +241,7 @@ fn variants(model: &Model, args: &BenchSynthArgs, lambdas: &[f32]) -> Vec<Varian
 
 fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let n = 48;
-    let mut model = super::step::random_model(res, n, 200)?;
-    let gcfg = GeneratorConfig::for_res(model.meta.decoder.field_res, res, model.meta.decoder.field_scale);
-    let vars = candle_nn::VarMap::new();
-    let generator = Generator::new(&gcfg, candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &candle_core::Device::Cpu))?;
-    chad::model::init::seed_vars(&vars, 3, &[], 1.0)?;
-    model.gan = Some(chad::model::file::GanPart { vars, generator });
+    let model = random_model_with_generator(res, n)?;
     let pixels = super::step::synthetic_frames(n, res);
     let clip = Clip::in_memory(res as u32, pixels, "synthetic");
     let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
@@ -262,32 +257,13 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let count = 8;
     let (ts, codes) = segment(count);
     let span = Span { a: &ka, b: &kb, codes: &codes, ts: &ts };
-    // The warp method: one warm-up run, then the median of five (this machine is noisy); ms
-    // per in-between.
-    let time_warp = |warp: WarpOptions, span: &Span| -> anyhow::Result<f64> {
-        let how = Render { warp, ..Render::new(Method::Warp) };
-        synthesize(&model, &how, span, &mut StageTimes::default())?;
-        let mut runs = Vec::new();
-        for _ in 0..5 {
-            let mut t = StageTimes::default();
-            synthesize(&model, &how, span, &mut t)?;
-            runs.push(t.decoder + t.warp);
-        }
-        runs.sort_by(f64::total_cmp);
-        Ok(runs[2] * 1e3 / span.ts.len() as f64)
-    };
-    let warp_ms = time_warp(WarpOptions::default(), &span)?;
-    let manifold_ms = time_warp(WarpOptions { motion: Motion::of(MotionKind::Manifold), ..WarpOptions::default() }, &span)?;
+    let warp_ms = time_warp(&model, WarpOptions::default(), &span)?;
+    let manifold_ms = time_warp(&model, WarpOptions { motion: Motion::of(MotionKind::Manifold), ..WarpOptions::default() }, &span)?;
     // The editor's preview of a 24-frame segment: the pair of flows between the keys shared by
     // three times as many in-betweens.
     let (ts24, codes24) = segment(24);
-    let warp24_ms = time_warp(WarpOptions::default(), &Span { a: &ka, b: &kb, codes: &codes24, ts: &ts24 })?;
-    // One untimed run first: the first pass pays for allocator and thread-pool warm-up.
-    let detail = DetailParams { k, align: Align::Flow, structure: Structure::Gan, ..DetailParams::default() };
-    let how = Render { method: Method::Detail, detail, frames: Some(&clip), ..Render::default() };
-    synthesize(&model, &how, &span, &mut StageTimes::default())?;
-    let mut t = StageTimes::default();
-    synthesize(&model, &how, &span, &mut t)?;
+    let warp24_ms = time_warp(&model, WarpOptions::default(), &Span { a: &ka, b: &kb, codes: &codes24, ts: &ts24 })?;
+    let t = detail_on_gan_times(&model, &clip, &span, k)?;
     let per = |s: f64| s * 1e3 / count as f64;
     out.say(format!("{res}²: ms per in-between (detail, k = {k}): decoder {:.1}  γ {:.1}  k-NN {:.3}  flow {:.1}  warp {:.1}  path {:.2}  blend {:.1}  | warp method total {warp_ms:.1}", per(t.decoder), per(t.generator), per(t.knn), per(t.flow), per(t.warp), per(t.path), per(t.blend)));
     for (stage, secs) in [
@@ -316,6 +292,51 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     let on_warp_ms = t0.elapsed().as_secs_f64() * 1e3 / count as f64;
     out.say(format!("{res}²: ms per in-between, detail on the warp (the default, k = {k}): {on_warp_ms:.1}"));
     out.figure("detail_on_warp", on_warp_ms, "ms per in-between", serde_json::json!({ "res": res, "k": k }));
+    blend_timing(&clip, res, out);
+    Ok(())
+}
+
+/// A random-weight model of `n` frames at `res`² with a seeded random-weight generator γ
+/// (timings do not depend on the weights).
+fn random_model_with_generator(res: usize, n: usize) -> anyhow::Result<Model> {
+    let mut model = super::step::random_model(res, n, 200)?;
+    let gcfg = GeneratorConfig::for_res(model.meta.decoder.field_res, res, model.meta.decoder.field_scale);
+    let vars = candle_nn::VarMap::new();
+    let generator = Generator::new(&gcfg, candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &candle_core::Device::Cpu))?;
+    chad::model::init::seed_vars(&vars, 3, &[], 1.0)?;
+    model.gan = Some(chad::model::file::GanPart { vars, generator });
+    Ok(model)
+}
+
+/// The warp method's time on `span`: one warm-up run, then the median of five (this machine
+/// is noisy); ms per in-between.
+fn time_warp(model: &Model, warp: WarpOptions, span: &Span) -> anyhow::Result<f64> {
+    let how = Render { warp, ..Render::new(Method::Warp) };
+    synthesize(model, &how, span, &mut StageTimes::default())?;
+    let mut runs = Vec::new();
+    for _ in 0..5 {
+        let mut t = StageTimes::default();
+        synthesize(model, &how, span, &mut t)?;
+        runs.push(t.decoder + t.warp);
+    }
+    runs.sort_by(f64::total_cmp);
+    Ok(runs[2] * 1e3 / span.ts.len() as f64)
+}
+
+/// Detail transfer on γ's frame, flow-aligned, stage by stage (seconds for the whole span).
+fn detail_on_gan_times(model: &Model, clip: &Clip, span: &Span, k: usize) -> anyhow::Result<StageTimes> {
+    // One untimed run first: the first pass pays for allocator and thread-pool warm-up.
+    let detail = DetailParams { k, align: Align::Flow, structure: Structure::Gan, ..DetailParams::default() };
+    let how = Render { method: Method::Detail, detail, frames: Some(clip), ..Render::default() };
+    synthesize(model, &how, span, &mut StageTimes::default())?;
+    let mut t = StageTimes::default();
+    synthesize(model, &how, span, &mut t)?;
+    Ok(t)
+}
+
+/// One λ re-blend from kept spectra against the one-shot screened-Poisson solve, on two
+/// frames of `clip`.
+fn blend_timing(clip: &Clip, res: usize, out: Report) {
     let plan = blend::BlendPlan::new(res, res);
     let a = planar(clip.frame(1), res);
     let b = planar(clip.frame(2), res);
@@ -346,5 +367,4 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     ));
     out.figure("one_shot_blend", one_shot_ms, "ms", serde_json::json!({ "res": res }));
     out.figure("reblend", reblend_ms, "ms", serde_json::json!({ "res": res }));
-    Ok(())
 }
