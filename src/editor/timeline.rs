@@ -5,7 +5,7 @@
 use super::state::{KeyDrag, SegmentStatus};
 use super::textures::source_frame_texture;
 use super::EditorApp;
-use crate::project::{segment_specs, Command};
+use crate::project::{segment_specs, Command, KeyFrame};
 
 /// Where frames sit on screen.
 struct Ruler {
@@ -29,7 +29,6 @@ pub fn timeline_panel_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
 }
 
 fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
-    let ctx = ui.ctx().clone();
     ui.horizontal(|ui| {
         ui.strong("Timeline");
         ui.label(format!("{} keyframes, {} frames at {} fps", app.doc.keys.len(), app.doc.frame_count(), app.doc.fps));
@@ -41,8 +40,30 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     // Margins of half a thumbnail, so the first and last keys' pictures stay inside.
     let ruler = Ruler { left: rect.left() + 32.0, px_per_frame: (rect.width() - 64.0) / span as f32, last: span - 1 };
     let track_y = rect.top() + 92.0;
-    // Ticks every second of animation (every few seconds when they would crowd), labelled.
-    let second = app.doc.fps.round().max(1.0) as u32;
+    paint_ticks(ui, &painter, rect, &ruler, app.doc.fps);
+    paint_segments(app, &painter, &ruler, track_y);
+    // The playhead follows clicks and drags on the background.
+    if bg.clicked() || bg.dragged() {
+        if let Some(p) = bg.interact_pointer_pos() {
+            app.ui.playhead = ruler.frame_from_screen(p.x);
+            app.ui.playback = super::state::Playback::Stopped;
+        }
+    }
+    // Keys on top of the background.
+    let keys = app.doc.keys.clone();
+    for k in &keys {
+        key_ui(app, ui, &painter, &ruler, track_y, k);
+    }
+    let x = ruler.screen_from_frame(app.ui.playhead);
+    painter.line_segment(
+        [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
+        egui::Stroke::new(2.0, egui::Color32::from_rgb(230, 70, 70)),
+    );
+}
+
+/// Ticks every second of animation (every few seconds when they would crowd), labelled.
+fn paint_ticks(ui: &egui::Ui, painter: &egui::Painter, rect: egui::Rect, ruler: &Ruler, fps: f32) {
+    let second = fps.round().max(1.0) as u32;
     let every = second * ((48.0 / (second as f32 * ruler.px_per_frame)).ceil().max(1.0) as u32);
     for f in (0..=ruler.last).step_by(every as usize) {
         let x = ruler.screen_from_frame(f);
@@ -58,7 +79,10 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             ui.visuals().weak_text_color(),
         );
     }
-    // Segments.
+}
+
+/// One bar per segment along the track, coloured by its state.
+fn paint_segments(app: &EditorApp, painter: &egui::Painter, ruler: &Ruler, track_y: f32) {
     for s in segment_specs(&app.doc) {
         let color = match app.ui.status.get(&s.key) {
             Some(SegmentStatus::Ready) => egui::Color32::from_rgb(70, 150, 90),
@@ -69,68 +93,56 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         let b = egui::pos2(ruler.screen_from_frame(s.end_time()), track_y + 3.0);
         painter.rect_filled(egui::Rect::from_two_pos(a, b), 2.0, color);
     }
-    // The playhead follows clicks and drags on the background.
-    if bg.clicked() || bg.dragged() {
-        if let Some(p) = bg.interact_pointer_pos() {
-            app.ui.playhead = ruler.frame_from_screen(p.x);
-            app.ui.playback = super::state::Playback::Stopped;
+}
+
+/// Key `k`'s handle and thumbnail: drag to retime, click to select and show it.
+fn key_ui(app: &mut EditorApp, ui: &egui::Ui, painter: &egui::Painter, ruler: &Ruler, track_y: f32, k: &KeyFrame) {
+    let shown = app.ui.drag.filter(|d| d.id == k.id).map_or(k.time, |d| d.time);
+    let x = ruler.screen_from_frame(shown);
+    let handle = egui::Rect::from_center_size(egui::pos2(x, track_y), egui::vec2(14.0, 14.0));
+    let thumb = egui::Rect::from_center_size(egui::pos2(x, track_y - 44.0), egui::vec2(56.0, 56.0));
+    let area = handle.union(thumb);
+    let id = ui.scope_id().with(("key", k.id));
+    let r = ui.interact(area, id, egui::Sense::click_and_drag());
+    let posed = if k.is_posed() { ", posed" } else { "" };
+    let label = format!("Keyframe at frame {} (source frame {}{posed})", k.time, k.source_frame);
+    r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, &label));
+    if r.drag_started() {
+        app.ui.drag = Some(KeyDrag { id: k.id, time: k.time });
+    }
+    if r.dragged() {
+        if let Some(p) = r.interact_pointer_pos() {
+            app.ui.drag = Some(KeyDrag { id: k.id, time: ruler.frame_from_screen(p.x) });
         }
     }
-    // Keys on top of the background.
-    let keys = app.doc.keys.clone();
-    for k in keys {
-        let shown = app.ui.drag.filter(|d| d.id == k.id).map_or(k.time, |d| d.time);
-        let x = ruler.screen_from_frame(shown);
-        let handle = egui::Rect::from_center_size(egui::pos2(x, track_y), egui::vec2(14.0, 14.0));
-        let thumb = egui::Rect::from_center_size(egui::pos2(x, track_y - 44.0), egui::vec2(56.0, 56.0));
-        let area = handle.union(thumb);
-        let id = ui.scope_id().with(("key", k.id));
-        let r = ui.interact(area, id, egui::Sense::click_and_drag());
-        let posed = if k.is_posed() { ", posed" } else { "" };
-        let label = format!("Keyframe at frame {} (source frame {}{posed})", k.time, k.source_frame);
-        r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, &label));
-        if r.drag_started() {
-            app.ui.drag = Some(KeyDrag { id: k.id, time: k.time });
-        }
-        if r.dragged() {
-            if let Some(p) = r.interact_pointer_pos() {
-                app.ui.drag = Some(KeyDrag { id: k.id, time: ruler.frame_from_screen(p.x) });
+    if r.drag_stopped() {
+        if let Some(d) = app.ui.drag.take() {
+            if d.time != k.time {
+                app.push(Command::MoveKey { id: k.id, time: d.time });
+                app.ui.playhead = d.time;
             }
         }
-        if r.drag_stopped() {
-            if let Some(d) = app.ui.drag.take() {
-                if d.time != k.time {
-                    app.push(Command::MoveKey { id: k.id, time: d.time });
-                    app.ui.playhead = d.time;
-                }
-            }
-            app.ui.selected = Some(k.id);
-        }
-        if r.clicked() {
-            app.ui.selected = Some(k.id);
-            app.ui.playhead = k.time;
-            app.ui.scrub = k.source_frame;
-        }
-        let selected = app.ui.selected == Some(k.id);
-        if let Some(t) = source_frame_texture(&mut app.ui, &ctx, k.source_frame) {
-            painter.image(t.id(), thumb, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
-        }
-        let stroke = if selected {
-            egui::Stroke::new(2.5, ui.visuals().selection.bg_fill)
-        } else {
-            egui::Stroke::new(1.0, egui::Color32::from_gray(160))
-        };
-        painter.rect_stroke(thumb, 2.0, stroke, egui::StrokeKind::Outside);
-        let c = handle.center();
-        let d = 7.0;
-        let diamond = vec![c + egui::vec2(0.0, -d), c + egui::vec2(d, 0.0), c + egui::vec2(0.0, d), c + egui::vec2(-d, 0.0)];
-        let fill = if selected { ui.visuals().selection.bg_fill } else { egui::Color32::from_rgb(230, 190, 60) };
-        painter.add(egui::Shape::convex_polygon(diamond, fill, egui::Stroke::new(1.0, egui::Color32::BLACK)));
-        r.on_hover_text(format!("{label}\ndrag to retime, click to select"));
+        app.ui.selected = Some(k.id);
     }
-    let x = ruler.screen_from_frame(app.ui.playhead);
-    painter.line_segment(
-        [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
-        egui::Stroke::new(2.0, egui::Color32::from_rgb(230, 70, 70)),
-    );
+    if r.clicked() {
+        app.ui.selected = Some(k.id);
+        app.ui.playhead = k.time;
+        app.ui.scrub = k.source_frame;
+    }
+    let selected = app.ui.selected == Some(k.id);
+    if let Some(t) = source_frame_texture(&mut app.ui, ui.ctx(), k.source_frame) {
+        painter.image(t.id(), thumb, egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0)), egui::Color32::WHITE);
+    }
+    let stroke = if selected {
+        egui::Stroke::new(2.5, ui.visuals().selection.bg_fill)
+    } else {
+        egui::Stroke::new(1.0, egui::Color32::from_gray(160))
+    };
+    painter.rect_stroke(thumb, 2.0, stroke, egui::StrokeKind::Outside);
+    let c = handle.center();
+    let d = 7.0;
+    let diamond = vec![c + egui::vec2(0.0, -d), c + egui::vec2(d, 0.0), c + egui::vec2(0.0, d), c + egui::vec2(-d, 0.0)];
+    let fill = if selected { ui.visuals().selection.bg_fill } else { egui::Color32::from_rgb(230, 190, 60) };
+    painter.add(egui::Shape::convex_polygon(diamond, fill, egui::Stroke::new(1.0, egui::Color32::BLACK)));
+    r.on_hover_text(format!("{label}\ndrag to retime, click to select"));
 }
