@@ -117,6 +117,58 @@ fn index_of(doc: &Project, id: KeyId) -> Result<usize, CommandError> {
     doc.keys.iter().position(|k| k.id == id).ok_or(CommandError::NoSuchKey(id.0))
 }
 
+/// Puts `source_frame` at output frame `time`: the key already there shows it, or a new key
+/// does. Returns that key.
+fn add_key(doc: &mut Project, time: u32, source_frame: u32) -> KeyId {
+    if let Some(k) = doc.keys.iter_mut().find(|k| k.time == time) {
+        k.source_frame = source_frame;
+        return k.id;
+    }
+    let id = KeyId(doc.next_key_id);
+    doc.next_key_id += 1;
+    let at = doc.keys.partition_point(|k| k.time < time);
+    doc.keys.insert(at, KeyFrame { id, time, source_frame, ease: Ease::Linear, pose: Vec::new() });
+    id
+}
+
+/// Retimes key `id` to `time`, keeping the keys in time order.
+fn move_key(doc: &mut Project, id: KeyId, time: u32) -> Result<(), CommandError> {
+    let i = index_of(doc, id)?;
+    if doc.keys.iter().any(|k| k.time == time && k.id != id) {
+        return Err(CommandError::TimeTaken(time));
+    }
+    let mut key = doc.keys.remove(i);
+    key.time = time;
+    let at = doc.keys.partition_point(|k| k.time < time);
+    doc.keys.insert(at, key);
+    Ok(())
+}
+
+/// Gives the segment starting at key `id` `inbetweens` frames by shifting every later key.
+fn set_inbetweens(doc: &mut Project, id: KeyId, inbetweens: u32) -> Result<(), CommandError> {
+    let i = index_of(doc, id)?;
+    let Some(next) = doc.keys.get(i + 1).map(|k| k.time) else {
+        return Err(CommandError::Invalid("the last keyframe starts no segment".into()));
+    };
+    let want = doc.keys[i].time.checked_add(inbetweens + 1).ok_or_else(|| CommandError::Invalid("too many in-betweens".into()))?;
+    let shift = i64::from(want) - i64::from(next);
+    for k in &mut doc.keys[i + 1..] {
+        k.time = u32::try_from(i64::from(k.time) + shift).map_err(|_| CommandError::Invalid("too many in-betweens".into()))?;
+    }
+    Ok(())
+}
+
+/// Synthesis settings a command may set: λ ≥ 0, at least one candidate, α and β finite.
+fn check_synthesis(synthesis: &Synthesis) -> Result<(), CommandError> {
+    if !(synthesis.lambda.is_finite() && synthesis.lambda >= 0.0) {
+        return Err(CommandError::Invalid(format!("λ must be ≥ 0, got {}", synthesis.lambda)));
+    }
+    if synthesis.k == 0 || !synthesis.alpha.is_finite() || !synthesis.beta.is_finite() {
+        return Err(CommandError::Invalid("k must be ≥ 1 and α, β finite".into()));
+    }
+    Ok(())
+}
+
 /// Applies `cmd` to `doc`. On error `doc` is unchanged.
 pub fn apply(doc: &mut Project, cmd: &Command, bounds: &Bounds) -> Result<Outcome, CommandError> {
     let before = doc.clone();
@@ -128,25 +180,10 @@ fn apply_inner(doc: &mut Project, cmd: &Command, bounds: &Bounds) -> Result<Opti
     match cmd {
         Command::AddKey { time, source_frame } => {
             check_frame(bounds, *source_frame)?;
-            if let Some(k) = doc.keys.iter_mut().find(|k| k.time == *time) {
-                k.source_frame = *source_frame;
-                return Ok(Some(k.id));
-            }
-            let id = KeyId(doc.next_key_id);
-            doc.next_key_id += 1;
-            let at = doc.keys.partition_point(|k| k.time < *time);
-            doc.keys.insert(at, KeyFrame { id, time: *time, source_frame: *source_frame, ease: Ease::Linear, pose: Vec::new() });
-            Ok(Some(id))
+            Ok(Some(add_key(doc, *time, *source_frame)))
         }
         Command::MoveKey { id, time } => {
-            let i = index_of(doc, *id)?;
-            if doc.keys.iter().any(|k| k.time == *time && k.id != *id) {
-                return Err(CommandError::TimeTaken(*time));
-            }
-            let mut key = doc.keys.remove(i);
-            key.time = *time;
-            let at = doc.keys.partition_point(|k| k.time < *time);
-            doc.keys.insert(at, key);
+            move_key(doc, *id, *time)?;
             Ok(Some(*id))
         }
         Command::DeleteKey { id } => {
@@ -172,24 +209,11 @@ fn apply_inner(doc: &mut Project, cmd: &Command, bounds: &Bounds) -> Result<Opti
             Ok(Some(*id))
         }
         Command::SetInbetweens { id, inbetweens } => {
-            let i = index_of(doc, *id)?;
-            let Some(next) = doc.keys.get(i + 1).map(|k| k.time) else {
-                return Err(CommandError::Invalid("the last keyframe starts no segment".into()));
-            };
-            let want = doc.keys[i].time.checked_add(inbetweens + 1).ok_or_else(|| CommandError::Invalid("too many in-betweens".into()))?;
-            let shift = i64::from(want) - i64::from(next);
-            for k in &mut doc.keys[i + 1..] {
-                k.time = u32::try_from(i64::from(k.time) + shift).map_err(|_| CommandError::Invalid("too many in-betweens".into()))?;
-            }
+            set_inbetweens(doc, *id, *inbetweens)?;
             Ok(Some(*id))
         }
         Command::SetSynthesis { synthesis, .. } => {
-            if !(synthesis.lambda.is_finite() && synthesis.lambda >= 0.0) {
-                return Err(CommandError::Invalid(format!("λ must be ≥ 0, got {}", synthesis.lambda)));
-            }
-            if synthesis.k == 0 || !synthesis.alpha.is_finite() || !synthesis.beta.is_finite() {
-                return Err(CommandError::Invalid("k must be ≥ 1 and α, β finite".into()));
-            }
+            check_synthesis(synthesis)?;
             doc.synthesis = *synthesis;
             Ok(None)
         }
