@@ -3,8 +3,9 @@
 //! plot, pause/resume/cancel).
 
 use super::actions::Action;
-use super::state::Dialog;
+use super::state::{Dialog, NewModel};
 use super::EditorApp;
+use crate::pixels::Rgba;
 
 pub fn training_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let t = &app.ui.train;
@@ -67,62 +68,71 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
                 format!("{t}: the file was cut short, and training will refuse it; copy it again from its source"),
             );
         }
-        // The preview with the crop square drawn over it.
-        let tex = match &app.ui.probe_texture {
-            Some((p, t)) if *p == nm.video => t.clone(),
-            _ => {
-                let t = super::textures::upload(ctx, "probe", &first);
-                app.ui.probe_texture = Some((nm.video.clone(), t.clone()));
-                t
-            }
-        };
-        let scale = 480.0 / first.width as f32;
-        let size = egui::vec2(480.0, first.height as f32 * scale);
-        let r = ui.add(egui::Image::new((tex.id(), size)).sense(egui::Sense::drag()));
-        let img_scale = size.x / nm.width.max(1) as f32;
-        let crop = if nm.box_crop {
-            crate::video::Crop::Box { x: nm.x, y: nm.y, size: nm.size, margin: nm.margin }
-        } else {
-            crate::video::Crop::Center
-        };
-        let (x0, y0, side) = crate::video::crop_rect(&crop, nm.width, nm.height);
-        let sq = egui::Rect::from_min_size(
-            r.rect.min + egui::vec2(x0 as f32, y0 as f32) * img_scale,
-            egui::vec2(side as f32, side as f32) * img_scale,
-        );
-        ui.painter().rect_stroke(sq, 0.0, egui::Stroke::new(2.0, egui::Color32::YELLOW), egui::StrokeKind::Inside);
-        if nm.box_crop && r.dragged() {
-            let d = r.drag_delta() / img_scale;
-            nm.x = (nm.x as f32 + d.x).clamp(0.0, nm.width.saturating_sub(nm.size) as f32) as u32;
-            nm.y = (nm.y as f32 + d.y).clamp(0.0, nm.height.saturating_sub(nm.size) as f32) as u32;
-        }
-        ui.horizontal(|ui| {
-            ui.radio_value(&mut nm.box_crop, false, "centre square");
-            ui.radio_value(&mut nm.box_crop, true, "box (drag it on the picture)");
-        });
-        if nm.box_crop {
-            ui.horizontal(|ui| {
-                let max_side = nm.width.min(nm.height).max(1);
-                ui.add(egui::DragValue::new(&mut nm.x).range(0..=nm.width).prefix("x "));
-                ui.add(egui::DragValue::new(&mut nm.y).range(0..=nm.height).prefix("y "));
-                ui.add(egui::DragValue::new(&mut nm.size).range(8..=max_side).prefix("size "));
-                ui.add(egui::DragValue::new(&mut nm.margin).range(0..=max_side / 2).prefix("margin "));
-            });
-        }
-        ui.horizontal(|ui| {
-            ui.label("Resolution");
-            ui.radio_value(&mut nm.res, 128, "128²");
-            ui.radio_value(&mut nm.res, 256, "256²");
-        });
-        ui.horizontal(|ui| {
-            ui.radio_value(&mut nm.quick, true, "quick (minutes: to try the clip)");
-            ui.radio_value(&mut nm.quick, false, "full (best quality; long on a CPU)");
-        });
-        ui.checkbox(&mut nm.gan, "also train the generator γ (for the gan methods; about twice as long)");
+        crop_preview_ui(app, ui, &mut nm, &first);
+        options_ui(ui, &mut nm);
         train = ui.button("Train").clicked();
     });
     app.ui.dialog = if open { Dialog::NewModel(nm) } else { Dialog::None };
     if train {
         app.push_action(Action::StartTraining);
     }
+}
+
+/// The clip's first frame with the crop square drawn over it; a box crop follows drags.
+fn crop_preview_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &mut NewModel, first: &Rgba) {
+    let tex = match &app.ui.probe_texture {
+        Some((p, t)) if *p == nm.video => t.clone(),
+        _ => {
+            let t = super::textures::upload(ui.ctx(), "probe", first);
+            app.ui.probe_texture = Some((nm.video.clone(), t.clone()));
+            t
+        }
+    };
+    let scale = 480.0 / first.width as f32;
+    let size = egui::vec2(480.0, first.height as f32 * scale);
+    let r = ui.add(egui::Image::new((tex.id(), size)).sense(egui::Sense::drag()));
+    let img_scale = size.x / nm.width.max(1) as f32;
+    let crop = if nm.box_crop {
+        crate::video::Crop::Box { x: nm.x, y: nm.y, size: nm.size, margin: nm.margin }
+    } else {
+        crate::video::Crop::Center
+    };
+    let (x0, y0, side) = crate::video::crop_rect(&crop, nm.width, nm.height);
+    let sq = egui::Rect::from_min_size(
+        r.rect.min + egui::vec2(x0 as f32, y0 as f32) * img_scale,
+        egui::vec2(side as f32, side as f32) * img_scale,
+    );
+    ui.painter().rect_stroke(sq, 0.0, egui::Stroke::new(2.0, egui::Color32::YELLOW), egui::StrokeKind::Inside);
+    if nm.box_crop && r.dragged() {
+        let d = r.drag_delta() / img_scale;
+        nm.x = (nm.x as f32 + d.x).clamp(0.0, nm.width.saturating_sub(nm.size) as f32) as u32;
+        nm.y = (nm.y as f32 + d.y).clamp(0.0, nm.height.saturating_sub(nm.size) as f32) as u32;
+    }
+}
+
+/// The crop, resolution, training length and generator choices.
+fn options_ui(ui: &mut egui::Ui, nm: &mut NewModel) {
+    ui.horizontal(|ui| {
+        ui.radio_value(&mut nm.box_crop, false, "centre square");
+        ui.radio_value(&mut nm.box_crop, true, "box (drag it on the picture)");
+    });
+    if nm.box_crop {
+        ui.horizontal(|ui| {
+            let max_side = nm.width.min(nm.height).max(1);
+            ui.add(egui::DragValue::new(&mut nm.x).range(0..=nm.width).prefix("x "));
+            ui.add(egui::DragValue::new(&mut nm.y).range(0..=nm.height).prefix("y "));
+            ui.add(egui::DragValue::new(&mut nm.size).range(8..=max_side).prefix("size "));
+            ui.add(egui::DragValue::new(&mut nm.margin).range(0..=max_side / 2).prefix("margin "));
+        });
+    }
+    ui.horizontal(|ui| {
+        ui.label("Resolution");
+        ui.radio_value(&mut nm.res, 128, "128²");
+        ui.radio_value(&mut nm.res, 256, "256²");
+    });
+    ui.horizontal(|ui| {
+        ui.radio_value(&mut nm.quick, true, "quick (minutes: to try the clip)");
+        ui.radio_value(&mut nm.quick, false, "full (best quality; long on a CPU)");
+    });
+    ui.checkbox(&mut nm.gan, "also train the generator γ (for the gan methods; about twice as long)");
 }
