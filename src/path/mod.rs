@@ -121,7 +121,7 @@ pub struct Segment {
 }
 
 /// What a manifold path minimises over the graph's edges (lengths: Euclidean distance in Z).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum HopCost {
     /// Total length: the geodesic; prefers long hops between distant neighbours.
@@ -150,8 +150,8 @@ impl HopCost {
     }
 }
 
-/// Settings of manifold paths.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Settings of manifold paths (stored in projects: [`crate::project::Synthesis::paths`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ManifoldOptions {
     /// Neighbours per training code in the kNN graph.
     pub neighbours: usize,

@@ -109,13 +109,40 @@ pub struct Synthesis {
     /// The warp's motion, sampling and blend (the warp method, and detail transfer on the
     /// warp's structure).
     pub warp: WarpOptions,
+    /// Detail transfer: fall back to the structure where a candidate's alignment is not trusted.
+    pub trust: bool,
+    /// Detail transfer: frames over which a change of the chosen candidate dissolves.
+    pub dissolve: usize,
+    /// Paths through the training frames (manifold and footage paths, and `auto` on far keys):
+    /// the graph's neighbours, smoothing, hop cost and pace.
+    pub paths: crate::path::ManifoldOptions,
+}
+
+impl Synthesis {
+    /// The detail-transfer settings these give (the DIS flow's, which are no setting, as the
+    /// library's).
+    pub fn detail(&self) -> crate::inbetween::DetailParams {
+        crate::inbetween::DetailParams {
+            k: self.k,
+            alpha: self.alpha,
+            beta: self.beta,
+            lambda: self.lambda,
+            align: self.align,
+            structure: self.structure,
+            trust: self.trust,
+            dissolve: self.dissolve,
+            ..crate::inbetween::DetailParams::default()
+        }
+    }
 }
 
 impl Default for Synthesis {
     fn default() -> Self {
         let d = crate::inbetween::DetailParams::default();
         let (method, path, warp) = (Method::Warp, PathKind::Auto, WarpOptions::default());
-        Self { method, path, lambda: d.lambda, alpha: d.alpha, beta: d.beta, k: d.k, align: d.align, structure: d.structure, warp }
+        let (lambda, alpha, beta, k, align, structure) = (d.lambda, d.alpha, d.beta, d.k, d.align, d.structure);
+        let paths = crate::path::ManifoldOptions::default();
+        Self { method, path, lambda, alpha, beta, k, align, structure, warp, trust: d.trust, dissolve: d.dissolve, paths }
     }
 }
 

@@ -6,7 +6,7 @@
 use super::{KeyRef, Project};
 use crate::inbetween::warp::WarpOptions;
 use crate::inbetween::{Align, Method, Structure};
-use crate::path::{Ease, PathKind};
+use crate::path::{Ease, HopCost, ManifoldOptions, Pace, PathKind};
 
 /// What a segment's in-betweens depend on (not where it sits in time, not λ).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -20,11 +20,28 @@ pub struct SegmentKey {
     /// Spline paths bend towards the keys before and after the segment.
     pub before: Option<KeyRef>,
     pub after: Option<KeyRef>,
-    /// Detail transfer only: k, α and β (as bits), the alignment and the structure.
-    pub detail: Option<(usize, u32, u32, Align, Structure)>,
+    /// Detail transfer only: k, α and β (as bits), the alignment, the structure, the trust
+    /// fallback and the dissolve.
+    pub detail: Option<(usize, u32, u32, Align, Structure, bool, usize)>,
     /// The warp's refinement and sampling, where a warp is drawn (the warp method, detail on
     /// the warp's structure).
     pub warp: Option<WarpOptions>,
+    /// Where the path may run through the training frames (`auto`, manifold, footage): the
+    /// graph's neighbours, the smoothing (as bits), the hop cost and the pace.
+    pub paths: Option<(usize, u64, HopCost, Pace)>,
+}
+
+impl SegmentKey {
+    /// The path settings the segment is planned with (the defaults where its path never runs
+    /// through the training frames, which never reads them).
+    pub fn paths(&self) -> ManifoldOptions {
+        self.paths.map_or_else(ManifoldOptions::default, |(neighbours, smooth, cost, pace)| ManifoldOptions {
+            neighbours,
+            smooth: f64::from_bits(smooth),
+            cost,
+            pace,
+        })
+    }
 }
 
 /// A segment at its place in the animation.
@@ -76,8 +93,22 @@ pub fn segment_specs(doc: &Project) -> Vec<SegmentSpec> {
                     path: s.path,
                     before: if spline && i > 0 { Some(keys[i - 1].key_ref()) } else { None },
                     after: if spline { keys.get(i + 2).map(super::KeyFrame::key_ref) } else { None },
-                    detail: (s.method == Method::Detail).then_some((s.k, s.alpha.to_bits(), s.beta.to_bits(), s.align, s.structure)),
+                    detail: (s.method == Method::Detail).then_some((
+                        s.k,
+                        s.alpha.to_bits(),
+                        s.beta.to_bits(),
+                        s.align,
+                        s.structure,
+                        s.trust,
+                        s.dissolve,
+                    )),
                     warp: (s.method == Method::Warp || (s.method == Method::Detail && s.structure == Structure::Warp)).then_some(s.warp),
+                    paths: matches!(s.path, PathKind::Auto | PathKind::Manifold | PathKind::Footage).then_some((
+                        s.paths.neighbours,
+                        s.paths.smooth.to_bits(),
+                        s.paths.cost,
+                        s.paths.pace,
+                    )),
                 },
             }
         })

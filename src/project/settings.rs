@@ -10,17 +10,34 @@
 //!   added after it was written: it takes the behaviour before that field existed, not
 //!   today's default. The removed options `trusted`, `pixel_trust` and `visibility` (off by
 //!   default, measured worse) and the flow motion's early `bend` switch are dropped.
-//! - 1: [`Synthesis`] as it is, the motion an enum carrying its own options.
+//! - 1: the motion an enum carrying its own options; detail's trust fallback and dissolve and
+//!   the paths through the training frames were not stored: they were what every build since
+//!   the first project file did ([`BEFORE_V2_PATHS`], trust on and a dissolve over 4 frames
+//!   since commit 0ec34f6, none before).
+//! - 2: [`Synthesis`] as it is, with those stored.
 
 use serde::Deserialize;
 
 use super::Synthesis;
 use crate::inbetween::warp::{FlowMotion, KeyFlow, ManifoldMotion, Motion, Sampling, WarpOptions};
 use crate::inbetween::{Align, Method, Structure};
-use crate::path::PathKind;
+use crate::path::{HopCost, ManifoldOptions, Pace, PathKind};
 
 /// The layout of the synthesis settings this build writes.
-pub const SETTINGS_VERSION: u32 = 1;
+pub const SETTINGS_VERSION: u32 = 2;
+
+/// The paths through the training frames of every build before settings version 2 (since the
+/// first project file, commit 61dfcb4: 8 neighbours, smoothing 1, squared hops; the footage
+/// path's even pace since it exists). Frozen here, not read from today's defaults.
+pub const BEFORE_V2_PATHS: ManifoldOptions = ManifoldOptions { neighbours: 8, smooth: 1.0, cost: HopCost::Squared, pace: Pace::Even };
+
+/// Detail transfer's trust fallback and dissolve (frames) in builds since commit 0ec34f6 and
+/// before settings version 2.
+const BEFORE_V2_DETAIL: (bool, usize) = (true, 4);
+
+/// Detail transfer before commit 0ec34f6 (the files without a `structure`): no trust fallback,
+/// the chosen candidate switched at once.
+const BEFORE_0EC34F6_DETAIL: (bool, usize) = (false, 1);
 
 /// Why stored synthesis settings cannot be read.
 #[derive(Debug, thiserror::Error)]
@@ -40,9 +57,32 @@ pub fn migrate(stored: serde_json::Value, version: u64) -> Result<Synthesis, Set
     let layout = |source| SettingsError::Layout { version, source };
     match version {
         0 => Ok(from_flat(Flat::deserialize(stored).map_err(layout)?)),
-        1 => Synthesis::deserialize(stored).map_err(layout),
+        1 => Ok(from_v1(V1::deserialize(stored).map_err(layout)?)),
+        2 => Synthesis::deserialize(stored).map_err(layout),
         newer => Err(SettingsError::Newer(newer)),
     }
+}
+
+/// Version 1's synthesis settings: version 2's without detail's trust and dissolve and the
+/// paths' settings.
+#[derive(Clone, Copy, Deserialize)]
+struct V1 {
+    method: Method,
+    path: PathKind,
+    lambda: f32,
+    alpha: f32,
+    beta: f32,
+    k: usize,
+    align: Align,
+    structure: Structure,
+    warp: WarpOptions,
+}
+
+/// Version 1 in the current layout: what its builds did where it stored nothing.
+fn from_v1(v: V1) -> Synthesis {
+    let V1 { method, path, lambda, alpha, beta, k, align, structure, warp } = v;
+    let (trust, dissolve) = BEFORE_V2_DETAIL;
+    Synthesis { method, path, lambda, alpha, beta, k, align, structure, warp, trust, dissolve, paths: BEFORE_V2_PATHS }
 }
 
 /// Version 0's synthesis settings: the fields every build wrote, and what some did not.
@@ -122,7 +162,9 @@ fn from_flat(flat: Flat) -> Synthesis {
             refiner: w.refiner.unwrap_or(false),
         }
     });
-    Synthesis { method, path, lambda, alpha, beta, k, align, structure: structure.unwrap_or(Structure::Gan), warp }
+    let (trust, dissolve) = if structure.is_some() { BEFORE_V2_DETAIL } else { BEFORE_0EC34F6_DETAIL };
+    let structure = structure.unwrap_or(Structure::Gan);
+    Synthesis { method, path, lambda, alpha, beta, k, align, structure, warp, trust, dissolve, paths: BEFORE_V2_PATHS }
 }
 
 #[cfg(test)]
@@ -253,15 +295,49 @@ mod tests {
         assert_eq!(warp_of(w), manifold(None, Sampling::Bspline, true, true));
     }
 
-    /// Version 1 is the current layout, every field required; later versions are refused.
+    /// Settings other than today's defaults in every field version 2 added.
+    fn unusual() -> Synthesis {
+        let paths = ManifoldOptions { neighbours: 3, smooth: 0.25, cost: HopCost::Distance, pace: Pace::Filmed };
+        Synthesis { trust: false, dissolve: 9, paths, ..Synthesis::default() }
+    }
+
+    /// Version 1 (commit 7e53d8f on): without detail's trust and dissolve and the paths'
+    /// settings, which take what its builds did (the constants of the time, written out here),
+    /// not today's defaults; the rest is read as it is.
     #[test]
-    fn v1_is_the_current_layout_and_later_versions_are_refused() {
-        let current = serde_json::to_value(Synthesis::default()).unwrap_or_default();
-        assert_eq!(migrate(current.clone(), 1).ok(), Some(Synthesis::default()));
-        let mut missing = current.clone();
-        missing.as_object_mut().map(|f| f.remove("structure"));
-        assert!(matches!(migrate(missing, 1), Err(SettingsError::Layout { version: 1, .. })));
-        assert!(matches!(migrate(current, 2), Err(SettingsError::Newer(2))));
+    fn v1_takes_the_detail_and_path_settings_its_builds_had() {
+        let mut v1 = serde_json::to_value(unusual()).unwrap_or_default();
+        for field in ["trust", "dissolve", "paths"] {
+            v1.as_object_mut().map(|f| f.remove(field));
+        }
+        let s = migrate(v1, 1).unwrap_or_else(|e| panic!("{e}"));
+        let then = ManifoldOptions { neighbours: 8, smooth: 1.0, cost: HopCost::Squared, pace: Pace::Even };
+        assert_eq!((s.trust, s.dissolve, s.paths), (true, 4, then));
+        assert_eq!(Synthesis { trust: false, dissolve: 9, paths: unusual().paths, ..s }, unusual());
+    }
+
+    /// Version 0 takes them too: the first files (no `structure`) from before detail's trust
+    /// and dissolve, the later ones with them.
+    #[test]
+    fn v0_detail_trust_and_dissolve_by_age() {
+        let first = migrate(flat(None, None), 0).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((first.trust, first.dissolve, first.paths), (false, 1, BEFORE_V2_PATHS));
+        let later = migrate(flat(Some("warp"), None), 0).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((later.trust, later.dissolve), (true, 4));
+    }
+
+    /// Version 2 is the current layout, every field required and read as written; later
+    /// versions are refused.
+    #[test]
+    fn v2_is_the_current_layout_and_later_versions_are_refused() {
+        let current = serde_json::to_value(unusual()).unwrap_or_default();
+        assert_eq!(migrate(current.clone(), 2).ok(), Some(unusual()));
+        for field in ["structure", "paths"] {
+            let mut missing = current.clone();
+            missing.as_object_mut().map(|f| f.remove(field));
+            assert!(matches!(migrate(missing, 2), Err(SettingsError::Layout { version: 2, .. })), "{field}");
+        }
+        assert!(matches!(migrate(current, 3), Err(SettingsError::Newer(3))));
         // A version-0 file without a field every build wrote is no project of that version.
         let mut broken = flat(None, None);
         broken.as_object_mut().map(|f| f.remove("method"));

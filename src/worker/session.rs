@@ -10,10 +10,10 @@ use std::sync::Arc;
 
 use super::{Cancel, JobError};
 use crate::gpu::{Backend, BlendFrame};
-use crate::inbetween::{self, DetailParams, Method, Render, Span, StageTimes};
+use crate::inbetween::{self, Method, Render, Span, StageTimes};
 use crate::keys::{Key, KeyError};
 use crate::model::Model;
-use crate::path::{self, KnnGraph, ManifoldOptions, Segment, TimedKey};
+use crate::path::{self, KnnGraph, Segment, TimedKey};
 use crate::pose::{Handle, PoseError, Poser, SolveParams};
 use crate::project::segments::SegmentKey;
 use crate::project::{KeyRef, Synthesis};
@@ -38,7 +38,8 @@ pub const CHUNK: usize = 16;
 pub struct Session {
     pub model: Option<Arc<Model>>,
     pub clip: Arc<Clip>,
-    graph: Option<KnnGraph>,
+    /// The training codes' graph and the neighbours it was built with.
+    graph: Option<(usize, KnnGraph)>,
     pub cache: HashMap<SegmentKey, SegmentResult>,
     /// The handles of the posed keys the editor asked for last.
     poses: HashMap<KeyRef, Vec<Handle>>,
@@ -148,10 +149,12 @@ impl Session {
         }
         let keys: Vec<TimedKey> = frames.iter().zip(&times).map(|(&f, &t)| self.timed_key(f, t)).collect::<Result<_, _>>()?;
         let segs = vec![Segment { path: key.path, ease: key.ease }; keys.len() - 1];
-        if let Some(model) = self.model.as_ref().filter(|_| self.graph.is_none() && path::needs_graph(&keys, &segs)) {
-            self.graph = Some(path::model_graph(model, path::DEFAULT_NEIGHBOURS));
+        let opts = key.paths();
+        let stale = self.graph.as_ref().is_none_or(|(n, _)| *n != opts.neighbours);
+        if let Some(model) = self.model.as_ref().filter(|_| stale && path::needs_graph(&keys, &segs)) {
+            self.graph = Some((opts.neighbours, path::model_graph(model, opts.neighbours)));
         }
-        let plans = match path::plan(&keys, &segs, self.graph.as_ref(), &ManifoldOptions::default()) {
+        let plans = match path::plan(&keys, &segs, self.graph.as_ref().map(|(_, g)| g), &opts) {
             Err(path::PathError::Untrained { kind, reason, .. }) => return Err(JobError::UntrainedPath { kind, reason }),
             plans => plans?,
         };
@@ -188,15 +191,7 @@ impl Session {
         };
         match key.method {
             Method::Detail => {
-                let params = DetailParams {
-                    k: synthesis.k,
-                    alpha: synthesis.alpha,
-                    beta: synthesis.beta,
-                    lambda: synthesis.lambda,
-                    align: synthesis.align,
-                    structure: synthesis.structure,
-                    ..DetailParams::default()
-                };
+                let params = synthesis.detail();
                 let how = Render {
                     detail: params,
                     frames: Some(&self.clip),
