@@ -168,15 +168,7 @@ pub struct InterpolateArgs {
 impl InterpolateArgs {
     /// The detail-transfer settings the flags give.
     fn detail(&self) -> DetailParams {
-        DetailParams {
-            k: self.k,
-            alpha: self.alpha,
-            beta: self.beta,
-            lambda: self.lambda,
-            align: self.align,
-            structure: self.structure,
-            ..DetailParams::default()
-        }
+        DetailParams::chosen(self.k, (self.alpha, self.beta, self.lambda), self.align, self.structure)
     }
 
     /// The warp settings the flags give: the chosen motion with its defaults, changed by the

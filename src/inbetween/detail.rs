@@ -67,6 +67,14 @@ pub struct DetailParams {
     pub dissolve: usize,
 }
 
+impl DetailParams {
+    /// The artist's settings (the number of candidates, the path's weights, λ, the alignment
+    /// and the structure), the rest as the defaults.
+    pub fn chosen(k: usize, (alpha, beta, lambda): (f32, f32, f32), align: Align, structure: Structure) -> Self {
+        Self { k, alpha, beta, lambda, align, structure, ..Self::default() }
+    }
+}
+
 impl Default for DetailParams {
     fn default() -> Self {
         Self {

@@ -173,7 +173,7 @@ pub fn synthesize_untrained(res: usize, how: &Render, span: &Span, times: &mut S
         Method::Flow => Ok(timed(&mut times.flow, || flow::flow(res, span, &how.detail.flow, how.backend()))?),
         Method::Warp => {
             let (opts, backend) = (&how.warp, how.backend());
-            let frames = timed(&mut times.warp, || warp::untrained_until(res, span, backend, opts, &opts.flow_params(), &|| false))?;
+            let frames = timed(&mut times.warp, || warp::until(None, res, span, backend, opts, &opts.flow_params(), &|| false))?;
             Ok(frames.unwrap_or_default())
         }
         method => Err(ModelError::Untrained(method.label()).into()),

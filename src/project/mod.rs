@@ -122,17 +122,8 @@ impl Synthesis {
     /// The detail-transfer settings these give (the DIS flow's, which are no setting, as the
     /// library's).
     pub fn detail(&self) -> crate::inbetween::DetailParams {
-        crate::inbetween::DetailParams {
-            k: self.k,
-            alpha: self.alpha,
-            beta: self.beta,
-            lambda: self.lambda,
-            align: self.align,
-            structure: self.structure,
-            trust: self.trust,
-            dissolve: self.dissolve,
-            ..crate::inbetween::DetailParams::default()
-        }
+        let chosen = crate::inbetween::DetailParams::chosen(self.k, (self.alpha, self.beta, self.lambda), self.align, self.structure);
+        crate::inbetween::DetailParams { trust: self.trust, dissolve: self.dissolve, ..chosen }
     }
 }
 

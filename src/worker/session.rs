@@ -186,11 +186,11 @@ impl Session {
         let (a, b, codes, ts) = (span.a, span.b, span.codes, span.ts);
         let mut stage = StageTimes::default();
         let res = self.res();
-        let Some(model) = self.model.as_deref() else {
-            return self.render_untrained(key, synthesis, backend, stop, span);
-        };
-        match key.method {
-            Method::Detail => {
+        // Before training's first checkpoint, what needs no model is drawn from the keys alone.
+        let model = self.model.as_deref();
+        match (key.method, model) {
+            (method, None) if method.needs_model() => Err(JobError::Untrained(method.label())),
+            (Method::Detail, Some(model)) => {
                 let params = synthesis.detail();
                 let how = Render {
                     detail: params,
@@ -205,15 +205,17 @@ impl Session {
                 let frames = blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>()?;
                 Ok(SegmentResult { frames, blends, lambda: synthesis.lambda, ..SegmentResult::default() })
             }
-            Method::Warp => {
+            (Method::Warp, model) => {
                 // One pass, so that the segment's flows are computed once; cancellable between
                 // in-betweens.
                 let warp = key.warp.unwrap_or_default();
-                let frames = inbetween::warp::along_until(model, span, backend, &warp, &warp.flow_params(), &|| stop.is_cancelled())?
+                let cancelled = || stop.is_cancelled();
+                let frames = inbetween::warp::until(model, res, span, backend, &warp, &warp.flow_params(), &cancelled)
+                    .map_err(waits)?
                     .ok_or(JobError::Cancelled)?;
                 Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
             }
-            other => {
+            (other, model) => {
                 let warp = key.warp.unwrap_or_default();
                 let how = Render { frames: Some(&self.clip), backend: Some(backend), warp, ..Render::new(other) };
                 let mut frames = Vec::with_capacity(codes.len());
@@ -222,7 +224,14 @@ impl Session {
                     if stop.is_cancelled() {
                         return Err(JobError::Cancelled);
                     }
-                    frames.extend(inbetween::synthesize(model, &how, &Span { a, b, codes: c, ts: t }, &mut stage)?);
+                    let span = Span { a, b, codes: c, ts: t };
+                    frames.extend(match model {
+                        Some(model) => inbetween::synthesize(model, &how, &span, &mut stage)?,
+                        None => inbetween::synthesize_untrained(res, &how, &span, &mut stage).map_err(|e| match e {
+                            inbetween::SynthError::Model(e) => waits(e),
+                            e => e.into(),
+                        })?,
+                    });
                 }
                 Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
             }
@@ -230,36 +239,12 @@ impl Session {
     }
 }
 
-impl Session {
-    /// One span's in-betweens before the model is trained: the methods that need none, from
-    /// the keys alone; the others say what they wait for.
-    fn render_untrained(
-        &self,
-        key: &SegmentKey,
-        synthesis: &Synthesis,
-        backend: &Backend,
-        stop: &Cancel,
-        span: &Span,
-    ) -> Result<SegmentResult, JobError> {
-        if key.method.needs_model() {
-            return Err(JobError::Untrained(key.method.label()));
-        }
-        let warp = key.warp.unwrap_or_default();
-        let frames = match key.method {
-            Method::Warp => {
-                inbetween::warp::untrained_until(self.res(), span, backend, &warp, &warp.flow_params(), &|| stop.is_cancelled())
-                    .map_err(|e| match e {
-                        crate::model::ModelError::Untrained(what) => JobError::Untrained(what),
-                        e => e.into(),
-                    })?
-                    .ok_or(JobError::Cancelled)?
-            }
-            method => {
-                let how = Render { backend: Some(backend), warp, ..Render::new(method) };
-                inbetween::synthesize_untrained(self.res(), &how, span, &mut StageTimes::default())?
-            }
-        };
-        Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
+/// The model layer's error, where it says something needs a trained model, as what waits for
+/// the model ([`JobError::Untrained`]).
+fn waits(e: crate::model::ModelError) -> JobError {
+    match e {
+        crate::model::ModelError::Untrained(what) => JobError::Untrained(what),
+        e => e.into(),
     }
 }
 

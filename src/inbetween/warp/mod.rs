@@ -102,30 +102,18 @@ pub fn along_until(
     flow: &FlowParams,
     cancelled: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
-    blended_until(Some(model), model.meta.res(), span, backend, opts, flow, cancelled)
+    until(Some(model), model.meta.res(), span, backend, opts, flow, cancelled)
 }
 
-/// [`along_until`] before any model is trained, from the keys' pixels alone (`res × res`, codes
-/// empty): the flow motion on the straight line needs no decoder, so a new video's in-betweens
-/// can be drawn while its model trains.
+/// [`along_until`] with or without a model. Without one (keys of `res × res` pixels, empty
+/// codes), from the keys' pixels alone: the flow motion on the straight line needs no decoder,
+/// so a new video's in-betweens can be drawn while its model trains. Blended by the refiner ρ
+/// where the options ask for it and the model has one.
 ///
 /// # Errors
-/// [`ModelError::Untrained`] for what needs the decoder: [`Motion::Manifold`], or a path that
-/// leaves the straight line (codes that are not empty). GPU failures.
-pub fn untrained_until(
-    res: usize,
-    span: &Span,
-    backend: &Backend,
-    opts: &WarpOptions,
-    flow: &FlowParams,
-    cancelled: &dyn Fn() -> bool,
-) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
-    blended_until(None, res, span, backend, opts, flow, cancelled)
-}
-
-/// The in-betweens of [`for_each_part`], blended (by the refiner ρ where the options ask for it
-/// and the model has one).
-fn blended_until(
+/// As [`along`]; without a model, [`ModelError::Untrained`] for what needs the decoder:
+/// [`Motion::Manifold`], or a path that leaves the straight line.
+pub fn until(
     model: Option<&Model>,
     res: usize,
     span: &Span,
