@@ -361,6 +361,16 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
     h.get_by_label("Train").click();
     h.run_steps(2);
     assert!(h.state().ui.train.running);
+    // The decoded clip comes first, without a model: the status bar says what waits for it.
+    let t0 = Instant::now();
+    while h.state().ui.loaded.is_none() {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(60), "the clip was not decoded");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(h.state().ui.loaded.as_ref().is_some_and(|l| l.model.is_none()), "a model before the clip alone");
+    h.run_steps(2);
+    assert!(h.query_by_label("waiting for the model: far keys, poses, detail").is_some());
     // Losses arrive, then the finished model is opened.
     let t0 = Instant::now();
     while h.state().ui.train.running || h.state().ui.loaded.is_none() || !h.state().is_idle() {

@@ -278,3 +278,28 @@ fn weights(m: &Model) -> anyhow::Result<usize> {
     let data = m.vars.data().lock().map_err(|_| anyhow::anyhow!("poisoned"))?;
     Ok(data.values().map(|v| v.elem_count()).sum())
 }
+
+/// The shipped demo carries its checksum: it loads as it is, and four changed bytes anywhere
+/// (in the header, the metadata, the tensors, the end) make it refused as damaged, by name.
+#[test]
+fn the_shipped_demo_is_protected_and_refuses_four_changed_bytes() -> anyhow::Result<()> {
+    let demo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo.chad");
+    assert!(matches!(chad::model::protection(&demo)?, chad::model::Protection::Checksum(_)), "the demo has no checksum");
+    Model::load(&demo)?;
+    let bytes = std::fs::read(&demo)?;
+    let dir = tempfile::tempdir()?;
+    let n = bytes.len();
+    for at in [9, 200, n / 3, n / 2, n - 5] {
+        let mut changed = bytes.clone();
+        for b in &mut changed[at..at + 4] {
+            *b ^= 0x5a;
+        }
+        let path = dir.path().join(format!("demo_{at}.chad"));
+        std::fs::write(&path, &changed)?;
+        match Model::load(&path) {
+            Ok(_) => panic!("the demo with four bytes changed at {at} loaded"),
+            Err(e) => assert!(e.to_string().contains(&format!("demo_{at}.chad")), "{at}: {e}"),
+        }
+    }
+    Ok(())
+}

@@ -217,7 +217,9 @@ fn first_inbetween(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) 
         return Some(a);
     }
     let spec = crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(run.at));
-    if let Some(Some(super::state::SegmentStatus::Failed(why))) = spec.map(|s| app.ui.status.get(&s.key).cloned()) {
+    if let Some(Some(super::state::SegmentStatus::Failed(why) | super::state::SegmentStatus::Waiting(why))) =
+        spec.map(|s| app.ui.status.get(&s.key).cloned())
+    {
         return give_up(format!("the in-between failed: {why}"));
     }
     if super::textures::output_texture(app, ctx, run.at).is_none() {

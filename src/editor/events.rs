@@ -83,10 +83,12 @@ fn segments(ui: &mut UiState, ctx: &egui::Context, event: Event) {
         }
         Event::RenderFailed { key, error } => {
             ui.finish(Task::Render);
-            ui.status.insert(key, SegmentStatus::Failed(error.to_string()));
             // What waits for a training model is said on the viewer and the status bar, and is
             // no error.
-            if !matches!(error, JobError::Untrained(_) | JobError::UntrainedPath { .. }) {
+            if matches!(error, JobError::Untrained(_) | JobError::UntrainedPath { .. }) {
+                ui.status.insert(key, SegmentStatus::Waiting(error.to_string()));
+            } else {
+                ui.status.insert(key, SegmentStatus::Failed(error.to_string()));
                 ui.error(format!("in-betweens failed: {error}"), None);
             }
         }

@@ -260,7 +260,7 @@ impl EditorApp {
         let s = &self.doc.synthesis;
         key.inbetweens == 0
             || self.ui.segments.get(key).is_some_and(|f| f.lambda == s.lambda || s.method != crate::inbetween::Method::Detail)
-            || matches!(self.ui.status.get(key), Some(state::SegmentStatus::Failed(_)))
+            || matches!(self.ui.status.get(key), Some(state::SegmentStatus::Failed(_) | state::SegmentStatus::Waiting(_)))
     }
 
     /// Whether no job is running and every segment the animation needs is on screen.

@@ -50,7 +50,7 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     // A segment that failed (or waits for a training model) says why instead.
     let failed = match stale.then(|| crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(t))).flatten() {
         Some(spec) => match app.ui.status.get(&spec.key) {
-            Some(super::state::SegmentStatus::Failed(why)) => Some(why.clone()),
+            Some(super::state::SegmentStatus::Failed(why) | super::state::SegmentStatus::Waiting(why)) => Some(why.clone()),
             _ => None,
         },
         None => None,

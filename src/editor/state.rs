@@ -66,6 +66,8 @@ pub enum SegmentStatus {
     Ready,
     Computing,
     Failed(String),
+    /// It needs the model a new video is still training (why, for the viewer).
+    Waiting(String),
 }
 
 /// A long job shown in the status bar.

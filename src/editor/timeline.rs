@@ -87,6 +87,7 @@ fn paint_segments(app: &EditorApp, painter: &egui::Painter, ruler: &Ruler, track
         let color = match app.ui.status.get(&s.key) {
             Some(SegmentStatus::Ready) => egui::Color32::from_rgb(70, 150, 90),
             Some(SegmentStatus::Failed(_)) => egui::Color32::from_rgb(180, 60, 60),
+            Some(SegmentStatus::Waiting(_)) => egui::Color32::from_rgb(200, 150, 60),
             _ => egui::Color32::from_gray(110),
         };
         let a = egui::pos2(ruler.screen_from_frame(s.start_time), track_y - 3.0);
