@@ -6,6 +6,8 @@
 //! - `fs`: atomic file writes (its own error type). Imports nothing.
 //! - `simd`: closures compiled for AVX-512 and AVX2, chosen at run time. Imports nothing.
 //! - `hash`: FNV-1a 64, the fingerprint of frames, model files and poses. Imports nothing.
+//! - `image_buf`: the planar f32 image types (`Planar`, `PlanarRef`) the kernels take. Imports
+//!   nothing.
 //! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
 //! - `video`: frame sources, crop and resample, held frames → `Clip`; the MP4 encoder. `fs`.
 //! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). `simd`
@@ -32,6 +34,7 @@ pub mod editor;
 pub mod fs;
 pub mod gpu;
 pub mod hash;
+pub mod image_buf;
 pub mod inbetween;
 pub mod keys;
 pub mod model;
