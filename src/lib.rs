@@ -8,10 +8,11 @@
 //! - `hash`: FNV-1a 64, the fingerprint of frames, model files and poses. Imports nothing.
 //! - `image_buf`: the planar f32 image types (`Planar`, `PlanarRef`) the kernels take. Imports
 //!   nothing.
-//! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
+//! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`,
+//!   `image_buf`.
 //! - `video`: frame sources, crop and resample, held frames → `Clip`; the MP4 encoder. `fs`.
-//! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). `simd`
-//!   (its tests use `model`'s CPU warp and RNG as references).
+//! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). `simd`,
+//!   `image_buf` (its tests use `model`'s CPU warp and RNG as references).
 //! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
 //!   `pixels`, `fs`, `hash`, `synth` (the flow its training distils).
 //! - `gpu`: the wgpu warp and blend with CPU fallbacks. `model`, `synth`.

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::fs::{self, FsError};
+use crate::image_buf::Planar;
 
 /// Errors writing pictures.
 #[derive(Debug, thiserror::Error)]
@@ -30,6 +31,11 @@ pub fn planar(pixels: &[u8], res: usize) -> Vec<f32> {
         }
     }
     out
+}
+
+/// [`planar`] with its shape: u8 interleaved RGB `res × res` → the image `3 × res × res`.
+pub fn planar_image(pixels: &[u8], res: usize) -> Planar {
+    Planar::new(planar(pixels, res), 3, res, res)
 }
 
 /// One planar value in [0, 1] (clamped) as u8.

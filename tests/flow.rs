@@ -11,6 +11,7 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
+use chad::image_buf::PlanarRef;
 use chad::model::warp::warp_cpu;
 use chad::pixels::planar;
 use chad::synth::flow::{dis_flow, mean_epe, FlowParams};
@@ -50,8 +51,8 @@ fn field(f: impl Fn(f32, f32) -> (f32, f32)) -> Vec<f32> {
 /// Warps frame 10 by `truth`, recovers the flow with `params` and returns its interior mean EPE.
 fn recover_with(truth: &[f32], params: &FlowParams) -> f32 {
     let source = frame(10);
-    let target = warp_cpu(&source, 3, RES, RES, truth);
-    let u = dis_flow(&target, &source, 3, RES, RES, params);
+    let target = warp_cpu(PlanarRef::new(&source, 3, RES, RES), truth);
+    let u = dis_flow(PlanarRef::new(&target, 3, RES, RES), PlanarRef::new(&source, 3, RES, RES), params);
     let epe = mean_epe(&u, truth, RES, RES, MARGIN);
     eprintln!("mean EPE {epe:.4} px");
     epe
@@ -115,7 +116,7 @@ fn recovers_smooth_field() {
 #[test]
 fn identical_images_give_zero_flow() {
     let img = frame(5);
-    let u = dis_flow(&img, &img, 3, RES, RES, &FlowParams::default());
+    let u = dis_flow(PlanarRef::new(&img, 3, RES, RES), PlanarRef::new(&img, 3, RES, RES), &FlowParams::default());
     let epe = mean_epe(&u, &vec![0.0; 2 * RES * RES], RES, RES, 0);
     eprintln!("mean |u| {epe:.5} px");
     assert!(epe < 0.01);
@@ -129,9 +130,9 @@ fn identical_images_give_zero_flow() {
 #[test]
 fn explains_real_motion() {
     let (target, source) = (frame(20), frame(17));
-    let u = dis_flow(&target, &source, 3, RES, RES, &FlowParams::default());
+    let u = dis_flow(PlanarRef::new(&target, 3, RES, RES), PlanarRef::new(&source, 3, RES, RES), &FlowParams::default());
     let before = mean_abs(&source, &target);
-    let after = mean_abs(&warp_cpu(&source, 3, RES, RES, &u), &target);
+    let after = mean_abs(&warp_cpu(PlanarRef::new(&source, 3, RES, RES), &u), &target);
     eprintln!("mean abs error {before:.4} unwarped, {after:.4} warped");
     assert!(after < 0.75 * before);
 }
@@ -168,8 +169,8 @@ fn assert_half_resolution_flow_recovers_motion(p: &FlowParams) {
     assert!(recover_with(&field(|_, _| (6.0, 4.0)), p) < 0.01);
     assert!(recover_with(&rotation(), p) < 0.35);
     let (target, source) = (frame(20), frame(17));
-    let u = dis_flow(&target, &source, 3, RES, RES, p);
-    let (before, after) = (mean_abs(&source, &target), mean_abs(&warp_cpu(&source, 3, RES, RES, &u), &target));
+    let u = dis_flow(PlanarRef::new(&target, 3, RES, RES), PlanarRef::new(&source, 3, RES, RES), p);
+    let (before, after) = (mean_abs(&source, &target), mean_abs(&warp_cpu(PlanarRef::new(&source, 3, RES, RES), &u), &target));
     eprintln!("mean abs error {before:.4} unwarped, {after:.4} warped");
     assert!(after < 0.75 * before);
 }

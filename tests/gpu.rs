@@ -6,6 +6,7 @@ mod common;
 use std::sync::OnceLock;
 
 use chad::gpu::{Backend, GpuBlendFrame, GpuContext};
+use chad::image_buf::PlanarRef;
 use chad::model::rng::SplitMix64;
 use chad::model::upsample::upsample_cpu;
 use chad::model::warp::warp_cpu;
@@ -52,8 +53,8 @@ fn warp_full_res_field_matches_cpu() {
         let c = 3;
         let img = uniform(&mut rng, c * h * w, 0.0, 1.0);
         let field = uniform(&mut rng, 2 * h * w, -6.0, 6.0);
-        let gpu = ctx.warp(&img, c, (h, w), &field, (h, w)).expect("gpu warp");
-        let d = max_diff(&gpu, &warp_cpu(&img, c, h, w, &field));
+        let gpu = ctx.warp(PlanarRef::new(&img, c, h, w), &field, (h, w)).expect("gpu warp");
+        let d = max_diff(&gpu, &warp_cpu(PlanarRef::new(&img, c, h, w), &field));
         eprintln!("warp {h}×{w}: max |gpu − cpu| = {d:e}");
         assert!(d < 1e-4, "{h}×{w}: max |gpu − cpu| = {d:e}");
     }
@@ -67,9 +68,9 @@ fn warp_low_res_field_matches_upsample_then_warp() {
         let c = 3;
         let img = uniform(&mut rng, c * h * w, 0.0, 1.0);
         let field = uniform(&mut rng, 2 * fh * fw, -6.0, 6.0);
-        let gpu = ctx.warp(&img, c, (h, w), &field, (fh, fw)).expect("gpu warp");
+        let gpu = ctx.warp(PlanarRef::new(&img, c, h, w), &field, (fh, fw)).expect("gpu warp");
         let full = upsample_cpu(&field, 2, (fh, fw), (h, w));
-        let d = max_diff(&gpu, &warp_cpu(&img, c, h, w, &full));
+        let d = max_diff(&gpu, &warp_cpu(PlanarRef::new(&img, c, h, w), &full));
         eprintln!("warp {fh}×{fw} → {h}×{w}: max |gpu − cpu| = {d:e}");
         assert!(d < 1e-4, "{fh}×{fw} → {h}×{w}: max |gpu − cpu| = {d:e}");
     }
@@ -130,17 +131,17 @@ fn backends_agree() {
     let field = uniform(&mut rng, 2 * 9 * 13, -6.0, 6.0);
     let t = uniform(&mut rng, c * h * w, 0.0, 1.0);
     let cpu = Backend::Cpu;
-    let warped = cpu.warp(&img, c, (h, w), &field, (9, 13)).expect("cpu warp");
-    assert_eq!(warped, warp_cpu(&img, c, h, w, &upsample_cpu(&field, 2, (9, 13), (h, w))));
+    let warped = cpu.warp(PlanarRef::new(&img, c, h, w), &field, (9, 13)).expect("cpu warp");
+    assert_eq!(warped, warp_cpu(PlanarRef::new(&img, c, h, w), &upsample_cpu(&field, 2, (9, 13), (h, w))));
     let frame = cpu.prepare_blend(&warped, &t, c, (h, w)).expect("cpu frame");
     let plan = BlendPlan::new(h, w);
     let want = BlendSpectra::new(&plan, &warped, &t, c).blend(&plan, 1.0);
     assert_eq!(cpu.reblend(&frame, 1.0).expect("cpu reblend"), want);
     assert!(cpu.reblend(&frame, -1.0).is_err());
-    assert!(cpu.warp(&img, c, (h, w), &field[1..], (9, 13)).is_err());
+    assert!(cpu.warp(PlanarRef::new(&img, c, h, w), &field[1..], (9, 13)).is_err());
     let Some(_) = ctx() else { return };
     let gpu = Backend::Gpu(Box::new(GpuContext::headless().expect("adapter")));
-    let gw = gpu.warp(&img, c, (h, w), &field, (9, 13)).expect("gpu warp");
+    let gw = gpu.warp(PlanarRef::new(&img, c, h, w), &field, (9, 13)).expect("gpu warp");
     assert!(max_diff(&gw, &warped) < 1e-4);
     let gframe = gpu.prepare_blend(&warped, &t, c, (h, w)).expect("gpu frame");
     assert!(max_diff(&gpu.reblend(&gframe, 1.0).expect("gpu reblend"), &want) < 1e-4);
@@ -165,9 +166,9 @@ fn timing_256() {
         (0..n).for_each(&mut *f);
         t0.elapsed() / n as u32
     };
-    let gpu_warp = time(&mut |_| drop(std::hint::black_box(ctx.warp(&img, c, (h, w), &field, (h, w)).expect("warp"))));
-    let gpu_warp_low = time(&mut |_| drop(std::hint::black_box(ctx.warp(&img, c, (h, w), &low, (32, 32)).expect("warp"))));
-    let cpu_warp = time(&mut |_| drop(std::hint::black_box(warp_cpu(&img, c, h, w, &field))));
+    let gpu_warp = time(&mut |_| drop(std::hint::black_box(ctx.warp(PlanarRef::new(&img, c, h, w), &field, (h, w)).expect("warp"))));
+    let gpu_warp_low = time(&mut |_| drop(std::hint::black_box(ctx.warp(PlanarRef::new(&img, c, h, w), &low, (32, 32)).expect("warp"))));
+    let cpu_warp = time(&mut |_| drop(std::hint::black_box(warp_cpu(PlanarRef::new(&img, c, h, w), &field))));
     let plan = BlendPlan::new(h, w);
     let t0 = std::time::Instant::now();
     let frame = GpuBlendFrame::new(&ctx.device, &ctx.blend, &plan, &img, &t, c).expect("frame");

@@ -7,12 +7,13 @@
 
 mod common;
 
+use chad::image_buf::PlanarRef;
 use chad::inbetween::warp::{along_with, FlowMotion, Motion, MotionKind, Sampling, WarpOptions};
 use chad::inbetween::{detail_parts, synthesize, DetailParams, Method, Render, Span, StageTimes, Structure, SynthError};
 use chad::keys::Key;
 use chad::model::warp::warp_cpu;
 use chad::model::Model;
-use chad::pixels::planar;
+use chad::pixels::{planar, planar_image};
 use chad::synth::flow::{dis_flow_pair, FlowParams};
 
 fn mean_abs(a: &[f32], b: &[f32]) -> f32 {
@@ -84,12 +85,15 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     let flow = FlowParams { spatial_propagation: false, ..flow };
     let splatted = along_with(&model, &span, &cpu, &bare_with(FlowMotion { splat: true, ..bare_flow }), &flow).expect("splatted");
     let slomo = along_with(&model, &span, &cpu, &bare, &flow).expect("Super SloMo's flows");
-    let (fa, fb) = (planar(&a.pixels, 128), planar(&b.pixels, 128));
-    let (f01, f10) = dis_flow_pair(&fa, &fb, 3, 128, 128, &flow);
-    let (w01, w10) = (chad::inbetween::flow::match_weights(&fa, &fb, &f01, 128), chad::inbetween::flow::match_weights(&fb, &fa, &f10, 128));
+    let (fa, fb) = (planar_image(&a.pixels, 128), planar_image(&b.pixels, 128));
+    let (f01, f10) = dis_flow_pair(fa.view(), fb.view(), &flow);
+    let (w01, w10) = (
+        chad::inbetween::flow::match_weights(fa.view(), fb.view(), &f01),
+        chad::inbetween::flow::match_weights(fb.view(), fa.view(), &f10),
+    );
     for (i, &t) in ts.iter().enumerate().filter(|(_, &t)| t > 0.0 && t < 1.0) {
         let (s0, s1) = chad::inbetween::flow::splatted_flows(&f01, &f10, &w01, &w10, 128, t);
-        let want = lerp(&warp_cpu(&fa, 3, 128, 128, &s0), &warp_cpu(&fb, 3, 128, 128, &s1), t);
+        let want = lerp(&warp_cpu(fa.view(), &s0), &warp_cpu(fb.view(), &s1), t);
         assert!(mean_abs(&splatted[i], &want) < 1e-6, "t = {t}: the splatted flows were not the ones used");
         assert!(mean_abs(&splatted[i], &slomo[i]) > 1e-5, "t = {t}: splatting changed nothing");
     }
@@ -97,11 +101,13 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
     // support, carried onto the in-between by the same flows.
     let fallback =
         along_with(&model, &span, &cpu, &bare_with(FlowMotion { splat: true, fallback: true, ..bare_flow }), &flow).expect("fallback");
-    let (sa, sb) =
-        (chad::inbetween::trust::motion_support(&fa, &fb, &f01, 128), chad::inbetween::trust::motion_support(&fb, &fa, &f10, 128));
+    let (sa, sb) = (
+        chad::inbetween::trust::motion_support(fa.view(), fb.view(), &f01),
+        chad::inbetween::trust::motion_support(fb.view(), fa.view(), &f10),
+    );
     for (i, &t) in ts.iter().enumerate().filter(|(_, &t)| t > 0.0 && t < 1.0) {
         let (s0, s1) = chad::inbetween::flow::splatted_flows(&f01, &f10, &w01, &w10, 128, t);
-        let keep = lerp(&warp_cpu(&sa, 1, 128, 128, &s0), &warp_cpu(&sb, 1, 128, 128, &s1), t);
+        let keep = lerp(&warp_cpu(PlanarRef::new(&sa, 1, 128, 128), &s0), &warp_cpu(PlanarRef::new(&sb, 1, 128, 128), &s1), t);
         let dissolve = lerp(&fa, &fb, t);
         let want: Vec<f32> =
             (0..splatted[i].len()).map(|q| keep[q % (128 * 128)] * splatted[i][q] + (1.0 - keep[q % (128 * 128)]) * dissolve[q]).collect();
@@ -131,7 +137,7 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
         let bend: Vec<f32> = (i * fsize..(i + 1) * fsize).map(|q| on_path[q] - straight[q]).collect();
         let moved = bend.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
         assert!(moved > 0.05, "t {t}: the bend moves nothing ({moved} px), the test would not see it");
-        let want = chad::model::warp::warp_cpu(&pixels, 3, res, res, &bend);
+        let want = chad::model::warp::warp_cpu(PlanarRef::new(&pixels, 3, res, res), &bend);
         // The picture moves by a little (the fixture's model has barely learned) but the
         // frame is the bend's to within 5 % of that motion (a sign error gives 200 %).
         let (err, motion) = (mean_abs(&bent[i], &want), mean_abs(&want, &pixels));
@@ -161,8 +167,8 @@ fn detail_on_the_warp_structure_takes_the_nearer_keys_detail_and_needs_no_genera
     let detail = DetailParams { k: 0, beta: 0.0, trust: false, dissolve: 1, structure: Structure::Warp, ..DetailParams::default() };
     let how = Render { method: Method::Detail, detail: detail.clone(), frames: Some(&clip), ..Render::default() };
     let pairs = detail_parts(&model, &how, &span, &mut StageTimes::default()).expect("detail on warp without γ");
-    assert_eq!(pairs[0], (parts[0].a.clone(), parts[0].blend()));
-    assert_eq!(pairs[1], (parts[1].b.clone(), parts[1].blend()));
+    assert_eq!(pairs[0], (parts[0].a.to_vec(), parts[0].blend()));
+    assert_eq!(pairs[1], (parts[1].b.to_vec(), parts[1].blend()));
     // The warp in-between is the warp method's frame.
     let warp = synthesize(&model, &Render::new(Method::Warp), &span, &mut StageTimes::default()).expect("warp");
     assert_eq!(pairs[0].1, warp[0]);

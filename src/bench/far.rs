@@ -147,13 +147,13 @@ impl<'a> Reference<'a> {
     fn aligned(&self, frame: &[u8], skip: &(dyn Fn(usize) -> bool + Sync)) -> (f64, f64) {
         let q = self.pca.encode_u8(&shrink(frame, self.res));
         let near = nearest(&self.codes, &q, skip, CANDIDATES);
-        let target = pixels::planar(frame, self.res);
+        let target = pixels::planar_image(frame, self.res);
         let params = FlowParams::opencv_medium();
         let best = near
             .iter()
             .map(|&(_, j)| {
-                let source = pixels::planar(self.clip.frame(j), self.res);
-                let warped = warp_cpu(&source, 3, self.res, self.res, &dis_flow(&target, &source, 3, self.res, self.res, &params));
+                let source = pixels::planar_image(self.clip.frame(j), self.res);
+                let warped = warp_cpu(source.view(), &dis_flow(target.view(), source.view(), &params));
                 255.0 * warped.iter().zip(&target).map(|(a, b)| f64::from((a - b).abs())).sum::<f64>() / target.len() as f64
             })
             .fold(f64::INFINITY, f64::min);

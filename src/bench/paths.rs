@@ -227,9 +227,9 @@ fn motion_steps(clip: &video::Clip, pairs: &[usize], res: usize) -> (f64, f64) {
         .step_by(every)
         .map(|&i| {
             let (prev, next) = (clip.frame(i - 1), clip.frame(i));
-            let (p, n) = (pixels::planar(prev, res), pixels::planar(next, res));
+            let (p, n) = (pixels::planar_image(prev, res), pixels::planar_image(next, res));
             // The flow from frame i back to frame i − 1: backward-warping i − 1 by it gives i.
-            let warped = pixels::to_image(&warp_cpu(&p, 3, res, res, &dis_flow(&n, &p, 3, res, res, &params)), res).into_raw();
+            let warped = pixels::to_image(&warp_cpu(p.view(), &dis_flow(n.view(), p.view(), &params)), res).into_raw();
             (f64::from(mean_abs_diff(&warped, prev)), f64::from(mean_abs_diff(&warped, next)))
         })
         .unzip();

@@ -12,10 +12,11 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
+use chad::image_buf::PlanarRef;
 use chad::keys::{self, Key};
 use chad::model::rng::SplitMix64;
 use chad::model::Model;
-use chad::pixels::planar;
+use chad::pixels::{planar, planar_image};
 use chad::pose::{self, Handle, Poser, SolveParams};
 use chad::synth::flow::{consistent, dis_flow_pair, FlowParams};
 use chad::synth::metrics;
@@ -113,7 +114,7 @@ fn draw_cases(args: &BenchPoseArgs, clip: &Clip, train: &[usize], res: usize) ->
         if clip.numbers[a].abs_diff(clip.numbers[b]) < args.min_gap {
             continue;
         }
-        let handles = largest_motion(&planar(clip.frame(a), res), &planar(clip.frame(b), res), res, args.handles);
+        let handles = largest_motion(planar_image(clip.frame(a), res).view(), planar_image(clip.frame(b), res).view(), args.handles);
         if !handles.is_empty() {
             cases.push(Case { a, b, handles });
         }
@@ -212,10 +213,10 @@ fn mean(v: &[f64]) -> f64 {
 
 /// The `n` points of largest consistent motion from `a` to `b` (at least a tenth of the frame
 /// apart, 4 px from the border), as handles from their place in `a` to their place in `b`.
-fn largest_motion(a: &[f32], b: &[f32], res: usize, n: usize) -> Vec<Handle> {
-    let params = FlowParams::default();
+fn largest_motion(a: PlanarRef<'_>, b: PlanarRef<'_>, n: usize) -> Vec<Handle> {
+    let (params, res) = (FlowParams::default(), a.h());
     // b(p) ≈ a(p + F(p)): F, on b's pixels, points to where p's content was in a.
-    let (f, g) = dis_flow_pair(b, a, 3, res, res, &params);
+    let (f, g) = dis_flow_pair(b, a, &params);
     let ok = consistent(&f, &g, res, res);
     let hw = res * res;
     let margin = 4.0;

@@ -251,7 +251,7 @@ fn flow_bench(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
             let png = chad::pixels::encode_png(px, res as u32, res as u32, image::ExtendedColorType::Rgb8)?;
             chad::fs::write_atomic(&dir.join(name), &png)?;
         }
-        let (fa, fb) = (chad::pixels::planar(a, res), chad::pixels::planar(b, res));
+        let (fa, fb) = (chad::pixels::planar_image(a, res), chad::pixels::planar_image(b, res));
         // The two presets alternate, so that both see the same state of the machine.
         for rep in 0..=args.reps {
             for ((params, ms), which) in presets.iter().zip(ms.iter_mut()).zip([Preset::Default, Preset::Medium]) {
@@ -259,7 +259,7 @@ fn flow_bench(args: &BenchArgs, out: Report) -> anyhow::Result<()> {
                     continue;
                 }
                 let t0 = Instant::now();
-                let f = chad::synth::flow::dis_flow(&fb, &fa, 3, res, res, params);
+                let f = chad::synth::flow::dis_flow(fb.view(), fa.view(), params);
                 std::hint::black_box(f);
                 if rep > 0 {
                     ms.push(t0.elapsed().as_secs_f64() * 1e3);

@@ -9,7 +9,7 @@ use clap::Args;
 use chad::keys;
 use chad::model::warp::warp_cpu;
 use chad::model::{train::evaluate_pairs, Model};
-use chad::pixels::planar;
+use chad::pixels::planar_image;
 use chad::synth::flow::{dis_flow, FlowParams};
 use chad::video::Clip;
 
@@ -51,11 +51,11 @@ fn flow_pairs(model: &Model, clip: &Clip) -> (usize, f64, f64) {
         if !unseen || model.meta.segments[i] != model.meta.segments[i + 1] {
             continue;
         }
-        let (f0, f1) = (planar(clip.frame(i), res), planar(clip.frame(i + 1), res));
+        let (f0, f1) = (planar_image(clip.frame(i), res), planar_image(clip.frame(i + 1), res));
         // Backward-warping frame i into i + 1 needs the flow from i + 1 to i.
-        let u = dis_flow(&f1, &f0, 3, res, res, &FlowParams::default());
+        let u = dis_flow(f1.view(), f0.view(), &FlowParams::default());
         n += 1;
-        w += l1(&warp_cpu(&f0, 3, res, res, &u), &f1);
+        w += l1(&warp_cpu(f0.view(), &u), &f1);
         b += l1(&f0, &f1);
     }
     (n, w / n.max(1) as f64, b / n.max(1) as f64)

@@ -18,6 +18,7 @@ use std::sync::mpsc;
 pub use blend::{BlendPipeline, GpuBlendFrame};
 pub use warp::{WarpInput, WarpPipeline};
 
+use crate::image_buf::{Planar, PlanarRef};
 use crate::synth::blend::{BlendPlan, BlendSpectra};
 
 /// Errors of the GPU path.
@@ -93,8 +94,9 @@ impl GpuContext {
     ///
     /// # Errors
     /// See [`WarpPipeline::warp`].
-    pub fn warp(&self, image: &[f32], c: usize, hw: (usize, usize), field: &[f32], field_hw: (usize, usize)) -> Result<Vec<f32>, GpuError> {
-        self.warp.warp(&self.device, &self.queue, &WarpInput { image, c, hw, field, field_hw })
+    pub fn warp(&self, image: PlanarRef<'_>, field: &[f32], field_hw: (usize, usize)) -> Result<Planar, GpuError> {
+        let out = self.warp.warp(&self.device, &self.queue, &WarpInput { image, field, field_hw })?;
+        Ok(Planar::new(out, image.c(), image.h(), image.w()))
     }
 }
 
@@ -137,17 +139,17 @@ impl Backend {
     ///
     /// # Errors
     /// GPU failures, or sizes that do not match (see [`WarpPipeline::warp`]).
-    pub fn warp(&self, image: &[f32], c: usize, hw: (usize, usize), field: &[f32], field_hw: (usize, usize)) -> Result<Vec<f32>, GpuError> {
+    pub fn warp(&self, image: PlanarRef<'_>, field: &[f32], field_hw: (usize, usize)) -> Result<Planar, GpuError> {
         match self {
-            Self::Gpu(ctx) => ctx.warp(image, c, hw, field, field_hw),
+            Self::Gpu(ctx) => ctx.warp(image, field, field_hw),
             Self::Cpu => {
-                WarpInput { image, c, hw, field, field_hw }.check()?;
-                let (h, w) = hw;
+                WarpInput { image, field, field_hw }.check()?;
+                let hw = (image.h(), image.w());
                 if field_hw == hw {
-                    Ok(crate::model::warp::warp_cpu(image, c, h, w, field))
+                    Ok(crate::model::warp::warp_cpu(image, field))
                 } else {
                     let full = crate::model::upsample::upsample_cpu(field, 2, field_hw, hw);
-                    Ok(crate::model::warp::warp_cpu(image, c, h, w, &full))
+                    Ok(crate::model::warp::warp_cpu(image, &full))
                 }
             }
         }

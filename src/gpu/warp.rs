@@ -4,6 +4,7 @@ use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
 use super::{groups, read_buffer, GpuError};
+use crate::image_buf::PlanarRef;
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
@@ -47,9 +48,7 @@ pub(crate) fn uniform_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
 /// offsets, in output pixels); a field smaller than the image is upsampled bilinearly first.
 #[derive(Debug, Clone, Copy)]
 pub struct WarpInput<'a> {
-    pub image: &'a [f32],
-    pub c: usize,
-    pub hw: (usize, usize),
+    pub image: PlanarRef<'a>,
     pub field: &'a [f32],
     pub field_hw: (usize, usize),
 }
@@ -57,17 +56,14 @@ pub struct WarpInput<'a> {
 impl WarpInput<'_> {
     /// Checks the sizes [`WarpPipeline::warp`] and the CPU fallback need.
     pub(crate) fn check(&self) -> Result<(), GpuError> {
-        let WarpInput { image, c, hw, field, field_hw } = *self;
-        let (h, w) = hw;
+        let WarpInput { image, field, field_hw } = *self;
+        let (c, h, w) = (image.c(), image.h(), image.w());
         let (fh, fw) = field_hw;
         if c == 0 || h < 2 || w < 2 {
             return Err(GpuError::Input(format!("warp: need c ≥ 1 and an image of at least 2×2, got {c}×{h}×{w}")));
         }
         if fh == 0 || fw == 0 {
             return Err(GpuError::Input(format!("warp: empty field size {fh}×{fw}")));
-        }
-        if image.len() != c * h * w {
-            return Err(GpuError::Input(format!("warp: image has {} values, expected {c}×{h}×{w}", image.len())));
         }
         if field.len() != 2 * fh * fw {
             return Err(GpuError::Input(format!("warp: field has {} values, expected 2×{fh}×{fw}", field.len())));
@@ -110,7 +106,8 @@ impl WarpPipeline {
     /// [`GpuError::Input`] when `c = 0`, the image is smaller than 2×2, the field is empty or a length does not match.
     pub fn warp_to_buffer(&self, device: &wgpu::Device, queue: &wgpu::Queue, input: &WarpInput) -> Result<wgpu::Buffer, GpuError> {
         input.check()?;
-        let WarpInput { image, c, hw, field, field_hw } = *input;
+        let WarpInput { image, field, field_hw } = *input;
+        let (c, hw) = (image.c(), (image.h(), image.w()));
         let (h, w) = hw;
         let params = WarpParams { image: [c as u32, h as u32, w as u32, 0], field: [field_hw.0 as u32, field_hw.1 as u32, 0, 0] };
         let params_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -120,7 +117,7 @@ impl WarpPipeline {
         });
         let image_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("chad warp image"),
-            contents: bytemuck::cast_slice(image),
+            contents: bytemuck::cast_slice(image.data()),
             usage: wgpu::BufferUsages::STORAGE,
         });
         let field_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {

@@ -11,9 +11,10 @@
 
 use super::warp::{self, WarpPart};
 use super::{generate, split, timed, Render, Span, StageTimes, SynthError};
+use crate::image_buf::{Planar, PlanarRef};
 use crate::model::warp::warp_cpu;
 use crate::model::Model;
-use crate::pixels::planar;
+use crate::pixels::planar_image;
 use crate::synth::texture::box_blur;
 use crate::synth::{blend, flow, knn, select};
 use crate::video::Clip;
@@ -147,7 +148,7 @@ pub fn detail_parts(model: &Model, how: &Render, span: &Span, times: &mut StageT
         let (mut from, mut imgs) = (Vec::with_capacity(near.len() + 2), Vec::with_capacity(near.len() + 2));
         if let Some(part) = keyed.as_mut().and_then(Iterator::next) {
             from.extend([Source::KeyA, Source::KeyB]);
-            imgs.extend([part.a, part.b]);
+            imgs.extend([part.a.into_vec(), part.b.into_vec()]);
         }
         from.extend(near.iter().map(|&s| Source::Frame(s)));
         imgs.extend(align_frames(model, clip, near, &span.codes[i], &targets[i], params, times)?);
@@ -214,9 +215,12 @@ fn align_frames(
         return Ok(Vec::new());
     }
     let res = model.meta.res();
-    let images: Vec<Vec<f32>> = sources.iter().map(|&s| planar(clip.frame(s), res)).collect();
+    let images: Vec<Planar> = sources.iter().map(|&s| planar_image(clip.frame(s), res)).collect();
     let fields: Vec<Vec<f32>> = match params.align {
-        Align::Flow => timed(&mut times.flow, || images.iter().map(|src| flow::dis_flow(target, src, 3, res, res, &params.flow)).collect()),
+        Align::Flow => {
+            let target = PlanarRef::new(target, 3, res, res);
+            timed(&mut times.flow, || images.iter().map(|src| flow::dis_flow(target, src.view(), &params.flow)).collect())
+        }
         Align::Manifold => {
             let mut all = code.to_vec();
             for &s in sources {
@@ -226,7 +230,7 @@ fn align_frames(
             f[1..].iter().map(|xs| f[0].iter().zip(xs).map(|(p, q)| p - q).collect()).collect()
         }
     };
-    Ok(timed(&mut times.warp, || images.iter().zip(&fields).map(|(src, u)| warp_cpu(src, 3, res, res, u)).collect()))
+    Ok(timed(&mut times.warp, || images.iter().zip(&fields).map(|(src, u)| warp_cpu(src.view(), u).into_vec()).collect()))
 }
 
 /// The sources whose detail in-between `i` carries, with their weights (summing to 1): the

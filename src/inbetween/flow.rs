@@ -7,6 +7,7 @@
 
 use super::Span;
 use crate::gpu::{Backend, GpuError};
+use crate::image_buf::PlanarRef;
 use crate::simd::floor_index;
 use crate::synth::flow::{dis_flow_pair, FlowParams};
 
@@ -18,16 +19,16 @@ use crate::synth::flow::{dis_flow_pair, FlowParams};
 pub fn flow(res: usize, span: &Span, params: &FlowParams, backend: &Backend) -> Result<Vec<Vec<f32>>, GpuError> {
     let (fa, fb) = span.planar_keys(res);
     // The two directions side by side (most of DIS runs on one thread).
-    let (f01, f10) = dis_flow_pair(&fa, &fb, 3, res, res, params);
+    let (f01, f10) = dis_flow_pair(fa.view(), fb.view(), params);
     span.ts
         .iter()
         .map(|&t| {
             if t == 0.0 || t == 1.0 {
-                return Ok(if t == 0.0 { fa.clone() } else { fb.clone() });
+                return Ok(if t == 0.0 { fa.to_vec() } else { fb.to_vec() });
             }
             let (ft0, ft1) = intermediate_flows(&f01, &f10, t);
-            let wa = backend.warp(&fa, 3, (res, res), &ft0, (res, res))?;
-            let wb = backend.warp(&fb, 3, (res, res), &ft1, (res, res))?;
+            let wa = backend.warp(fa.view(), &ft0, (res, res))?;
+            let wb = backend.warp(fb.view(), &ft1, (res, res))?;
             Ok(wa.iter().zip(&wb).map(|(p, q)| (1.0 - t) * p + t * q).collect())
         })
         .collect()
@@ -51,9 +52,9 @@ const PRIOR: f32 = 0.01;
 
 /// How well each pixel of `fa` (planar, 3 channels) matches `fb` where `f01` carries it:
 /// exp(−[`MATCH_SHARPNESS`]·mean_c |fa(p) − fb(p + f01(p))|), once per pair of keys.
-pub fn match_weights(fa: &[f32], fb: &[f32], f01: &[f32], res: usize) -> Vec<f32> {
-    let landed = crate::model::warp::warp_cpu(fb, 3, res, res, f01);
-    let hw = res * res;
+pub fn match_weights(fa: PlanarRef<'_>, fb: PlanarRef<'_>, f01: &[f32]) -> Vec<f32> {
+    let landed = crate::model::warp::warp_cpu(fb, f01);
+    let hw = fa.hw();
     (0..hw)
         .map(|p| {
             let e = (0..3).map(|c| (fa[c * hw + p] - landed[c * hw + p]).abs()).sum::<f32>() / 3.0;
@@ -236,7 +237,8 @@ mod tests {
             f
         };
         let (fa, fb) = (frame(10), frame(16));
-        let (w01, w10) = (match_weights(&fa, &fb, &f01, res), match_weights(&fb, &fa, &f10, res));
+        let (fa, fb) = (PlanarRef::new(&fa, 3, res, res), PlanarRef::new(&fb, 3, res, res));
+        let (w01, w10) = (match_weights(fa, fb, &f01), match_weights(fb, fa, &f10));
         assert!(w01[15 * res + 19] < 1e-6 && w01[15 * res + 12] > 0.99, "match weights {} {}", w01[15 * res + 19], w01[15 * res + 12]);
         let (s0, s1) = splatted_flows(&f01, &f10, &w01, &w10, res, 0.5);
         let (p0, _) = intermediate_flows(&f01, &f10, 0.5);

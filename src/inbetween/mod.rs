@@ -23,8 +23,10 @@ pub mod warp;
 use std::time::Instant;
 
 use crate::gpu::Backend;
+use crate::image_buf::Planar;
 use crate::keys::Key;
 use crate::model::{Model, ModelError};
+use crate::pixels::planar_image;
 use crate::video::Clip;
 
 pub use detail::{detail_parts, Align, BlendPair, DetailParams, Structure};
@@ -139,8 +141,8 @@ pub struct Span<'a> {
 
 impl Span<'_> {
     /// Both keys' pixels as planar f32 (`3 × res × res`).
-    pub fn planar_keys(&self, res: usize) -> (Vec<f32>, Vec<f32>) {
-        (crate::pixels::planar(&self.a.pixels, res), crate::pixels::planar(&self.b.pixels, res))
+    pub fn planar_keys(&self, res: usize) -> (Planar, Planar) {
+        (planar_image(&self.a.pixels, res), planar_image(&self.b.pixels, res))
     }
 }
 

@@ -18,6 +18,7 @@
 //! [`FULL_UNTIL`] kept frames and hurt on longer gaps). The measured gains of the default and the
 //! figures behind each constant are in `docs/methods.md`.
 
+use crate::image_buf::PlanarRef;
 use crate::keys::Key;
 use crate::model::warp::warp_cpu;
 use crate::synth::flow::{dis_flow, FlowParams};
@@ -63,7 +64,14 @@ impl Tangents {
     /// both ways `f01`, `f10`), or `None` where neither key has footage outside the segment
     /// (the keys not frames of one segment of the clip, or the segment too long: the straight
     /// line as before). The flows to the footage use `params` (the key flow's).
-    pub fn of(a: &Key, b: &Key, (fa, fb): (&[f32], &[f32]), (f01, f10): (&[f32], &[f32]), res: usize, params: &FlowParams) -> Option<Self> {
+    pub fn of(
+        a: &Key,
+        b: &Key,
+        (fa, fb): (PlanarRef<'_>, PlanarRef<'_>),
+        (f01, f10): (&[f32], &[f32]),
+        params: &FlowParams,
+    ) -> Option<Self> {
+        let res = fa.h();
         let (ga, gb) = (a.footage.as_ref()?, b.footage.as_ref()?);
         let length = ga.index.abs_diff(gb.index);
         let k = SHRINK * weight(length);
@@ -74,10 +82,10 @@ impl Tangents {
         // The flow from a key to its neighbour: where each of the key's pixels was (A) or
         // will be (B) that many frames away, so −flow/distance (A) and flow/distance (B) are
         // the motion per frame towards the segment's other end.
-        let to_neighbour = |key: &[f32], n: &crate::keys::Neighbour, sign: f32| {
-            let other = crate::pixels::planar(&n.pixels, res);
+        let to_neighbour = |key: PlanarRef<'_>, n: &crate::keys::Neighbour, sign: f32| {
+            let other = crate::pixels::planar_image(&n.pixels, res);
             let scale = sign * length as f32 / n.distance as f32;
-            dis_flow(key, &other, 3, res, res, params).into_iter().map(|v| scale * v).collect::<Vec<f32>>()
+            dis_flow(key, other.view(), params).into_iter().map(|v| scale * v).collect::<Vec<f32>>()
         };
         let (ma, mb) = rayon::join(|| na.map(|n| to_neighbour(fa, n, -1.0)), || nb.map(|n| to_neighbour(fb, n, 1.0)));
         // Partly the chord (A's pixels' chord is F₀₁, B's F₁₀ travelling back).
@@ -88,8 +96,8 @@ impl Tangents {
         // B's tangent travelling forward is m_B; travelling back it is −m_B.
         let b_start = mix(f10, mb.map(|m| m.into_iter().map(|v| -v).collect()));
         // Each key's tangent read where the other key's pixels arrive.
-        let a_end = arrive(&b_start, f01, res);
-        let b_end = arrive(&a_start, f10, res);
+        let a_end = arrive(&b_start, f01, fa);
+        let b_end = arrive(&a_start, f10, fa);
         Some(Self { a_start, a_end, b_start, b_end })
     }
 
@@ -106,9 +114,9 @@ impl Tangents {
 }
 
 /// The tangent field `m` of the other key's pixels, travelling the other way, read where `flow`
-/// carries each pixel: −m(p + flow(p)).
-fn arrive(m: &[f32], flow: &[f32], res: usize) -> Vec<f32> {
-    warp_cpu(m, 2, res, res, flow).into_iter().map(|v| -v).collect()
+/// carries each pixel: −m(p + flow(p)), on the frame of `key`.
+fn arrive(m: &[f32], flow: &[f32], key: PlanarRef<'_>) -> Vec<f32> {
+    warp_cpu(PlanarRef::new(m, 2, key.h(), key.w()), flow).into_vec().into_iter().map(|v| -v).collect()
 }
 
 /// The cubic Hermite basis at s for the end point and the two end tangents (the start point is

@@ -1,6 +1,7 @@
 //! How far the flow between two keys can be trusted: where their pixels bear it out (the flow
 //! motion's fallback towards the dissolve, `--fallback`).
 
+use crate::image_buf::PlanarRef;
 use crate::model::warp::warp_cpu;
 use crate::synth::texture::box_blur;
 
@@ -16,20 +17,23 @@ const NOISE: f32 = 0.01;
 /// explains nothing (a wrong match, a change of appearance, motion on flat ground that the
 /// pixels cannot tell) following it only moves things to the wrong place; where it explains the
 /// difference, it is the motion.
-pub fn motion_support(target: &[f32], source: &[f32], flow: &[f32], res: usize) -> Vec<f32> {
-    let hw = res * res;
-    let warped = warp_cpu(source, 3, res, res, flow);
+///
+/// # Panics
+/// If `target` and `source` differ in shape.
+pub fn motion_support(target: PlanarRef<'_>, source: PlanarRef<'_>, flow: &[f32]) -> Vec<f32> {
+    assert!(target.same_size(source) && target.c() == source.c(), "motion_support: target and source differ in shape");
+    let (h, w, hw) = (target.h(), target.w(), target.hw());
+    let warped = warp_cpu(source, flow);
     let (mut still, mut moved) = (vec![0f32; hw], vec![0f32; hw]);
     for c in 0..3 {
-        let span = c * hw..(c + 1) * hw;
-        let (t, s, w) = (&target[span.clone()], &source[span.clone()], &warped[span]);
+        let (t, s, m) = (target.plane(c), source.plane(c), warped.plane(c));
         for p in 0..hw {
             still[p] += (t[p] - s[p]).abs();
-            moved[p] += (t[p] - w[p]).abs();
+            moved[p] += (t[p] - m[p]).abs();
         }
     }
-    let r = (res / 32).max(1);
-    let (still, moved) = (box_blur(&still, res, res, r), box_blur(&moved, res, res, r));
+    let r = (h / 32).max(1);
+    let (still, moved) = (box_blur(&still, h, w, r), box_blur(&moved, h, w, r));
     still.iter().zip(&moved).map(|(&e0, &ew)| (2.0 * (1.0 - ew / (e0 + NOISE))).clamp(0.0, 1.0)).collect()
 }
 
@@ -48,18 +52,19 @@ mod tests {
         let frame = |dx: f32| -> Vec<f32> { (0..3 * hw).map(|i| tex((i % res) as f32 - dx, ((i % hw) / res) as f32)).collect() };
         // target(p) = source(p + flow(p)): the target is the source moved 2 px right, flow −2.
         let (source, target) = (frame(0.0), frame(2.0));
+        let (source, target) = (PlanarRef::new(&source, 3, res, res), PlanarRef::new(&target, 3, res, res));
         let flow_of = |u: f32| -> Vec<f32> { [vec![u; hw], vec![0.0; hw]].concat() };
         let interior = |m: &[f32]| -> Vec<f32> {
             (0..hw).filter(|p| (6..res - 6).contains(&(p % res)) && (6..res - 6).contains(&(p / res))).map(|p| m[p]).collect()
         };
-        let right = interior(&motion_support(&target, &source, &flow_of(-2.0), res));
+        let right = interior(&motion_support(target, source, &flow_of(-2.0)));
         assert!(right.iter().all(|&m| m > 0.99), "true flow: min {}", right.iter().copied().fold(1.0, f32::min));
         for (name, u) in [("no flow", 0.0), ("opposite flow", 2.0)] {
-            let wrong = interior(&motion_support(&target, &source, &flow_of(u), res));
+            let wrong = interior(&motion_support(target, source, &flow_of(u)));
             let mean = wrong.iter().sum::<f32>() / wrong.len() as f32;
             assert!(mean < 0.15, "{name}: mean support {mean}");
         }
-        let same = motion_support(&source, &source, &flow_of(0.0), res);
+        let same = motion_support(source, source, &flow_of(0.0));
         assert!(same.iter().all(|&m| (m - 1.0).abs() < 1e-6));
     }
 }

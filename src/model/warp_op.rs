@@ -227,7 +227,7 @@ mod tests {
         let t = Tensor::from_vec(img.clone(), (1, c, h, w), &Device::Cpu)?;
         let f = Tensor::from_vec(field.clone(), (1, 2, h, w), &Device::Cpu)?;
         let ours: Vec<f32> = warp_fast(&t, &f)?.flatten_all()?.to_vec1()?;
-        assert_eq!(ours, warp_cpu(&img, c, h, w, &field));
+        assert_eq!(ours, warp_cpu(crate::image_buf::PlanarRef::new(&img, c, h, w), &field).into_vec());
         Ok(())
     }
 

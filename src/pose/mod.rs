@@ -126,7 +126,7 @@ pub fn posed_frame(model: &Model, pixels: &[u8], z_ref: &[f32], code: &[f32]) ->
     let hw = res * res;
     let fields: Vec<f32> = model.fields(&[z_ref, code].concat())?.flatten_all()?.to_vec1()?;
     let u: Vec<f32> = (0..2 * hw).map(|i| fields[2 * hw + i] - fields[i]).collect();
-    let warped = warp_bspline_cpu(&crate::pixels::planar(pixels, res), 3, res, res, &u);
+    let warped = warp_bspline_cpu(crate::pixels::planar_image(pixels, res).view(), &u);
     Ok((0..hw * 3).map(|i| (warped[(i % 3) * hw + i / 3].clamp(0.0, 1.0) * 255.0).round() as u8).collect())
 }
 

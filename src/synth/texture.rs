@@ -12,6 +12,8 @@
 //! one has energy there (an edge that the other frame has elsewhere: a ghost) it asks for
 //! little, so a double edge is not amplified.
 
+use crate::image_buf::{Planar, PlanarRef};
+
 /// Radius of the box mean that splits a frame into its low pass and its fine band.
 pub const BAND_RADIUS: usize = 1;
 /// Radius of the window over which the fine band's local energy and correlation are measured.
@@ -25,17 +27,17 @@ pub const MAX_GAIN: f32 = 1.5;
 /// v_a, v_b the local energies of a's and b's fine bands (summed over channels, one gain per
 /// pixel so that colours do not shift), v_blend that of the plain blend's. Values clamped to
 /// [0, 1]. A weight of 0 or 1 gives that image.
-pub fn preserving_blend(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, weight_b: &(dyn Fn(usize) -> f32 + Sync)) -> Vec<f32> {
-    preserving_blend_to(a, b, c, h, w, weight_b, None)
+pub fn preserving_blend(a: PlanarRef<'_>, b: PlanarRef<'_>, weight_b: &(dyn Fn(usize) -> f32 + Sync)) -> Planar {
+    preserving_blend_to(a, b, weight_b, None)
 }
 
 /// The local energy of `img`'s fine band (planar `c × h × w`), summed over channels, over the
 /// window [`preserving_blend`] measures: its v_a for `a = img`.
-pub fn fine_energy(img: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
-    let hw = h * w;
-    let mut v = vec![0.0f32; hw];
-    for ch in 0..c {
-        for (e, d) in v.iter_mut().zip(fine_band(&img[ch * hw..(ch + 1) * hw], h, w)) {
+pub fn fine_energy(img: PlanarRef<'_>) -> Vec<f32> {
+    let (h, w) = (img.h(), img.w());
+    let mut v = vec![0.0f32; h * w];
+    for ch in 0..img.c() {
+        for (e, d) in v.iter_mut().zip(fine_band(img.plane(ch), h, w)) {
             *e += d * d;
         }
     }
@@ -55,16 +57,19 @@ fn fine_band(plane: &[f32], h: usize, w: usize) -> Vec<f32> {
 /// keys), the keys' own [`fine_energy`] carried along by the same motion: resampling between
 /// pixels loses fine detail (a cubic interpolator keeps 0.7–0.8 of the Laplacian energy at half a
 /// pixel), which `a`'s own energy does not know of, so that loss is given back too.
+///
+/// # Panics
+/// If `a` and `b` differ in shape.
 pub fn preserving_blend_to(
-    a: &[f32],
-    b: &[f32],
-    c: usize,
-    h: usize,
-    w: usize,
+    a: PlanarRef<'_>,
+    b: PlanarRef<'_>,
     weight_b: &(dyn Fn(usize) -> f32 + Sync),
     targets: Option<(&[f32], &[f32])>,
-) -> Vec<f32> {
+) -> Planar {
     use rayon::prelude::*;
+    assert!(a.same_size(b) && a.c() == b.c(), "preserving_blend: a and b differ in shape");
+    let (c, h, w) = (a.c(), a.h(), a.w());
+    let (a, b) = (a.data(), b.data());
     let hw = h * w;
     let band = |img: &[f32], ch: usize| fine_band(&img[ch * hw..(ch + 1) * hw], h, w);
     // The 2c bands, then the three local energies, each an independent blur: on the thread pool.
@@ -96,8 +101,8 @@ pub fn preserving_blend_to(
             (wb, if blended > 1e-12 { (wanted / blended).sqrt().clamp(1.0, MAX_GAIN) } else { 1.0 })
         })
         .collect();
-    let mut out = vec![0.0f32; c * hw];
-    out.par_chunks_mut(hw.max(1)).zip(&bands).enumerate().for_each(|(ch, (plane, (ha, hb)))| {
+    let mut out = Planar::zeros(c, h, w);
+    out.data_mut().par_chunks_mut(hw.max(1)).zip(&bands).enumerate().for_each(|(ch, (plane, (ha, hb)))| {
         let (pa, pb) = (&a[ch * hw..(ch + 1) * hw], &b[ch * hw..(ch + 1) * hw]);
         for (p, o) in plane.iter_mut().enumerate() {
             let (wb, gain) = gains[p];
@@ -224,6 +229,11 @@ mod tests {
             .collect()
     }
 
+    /// `v` as a planar RGB image of `h × w`.
+    fn rgb(v: &[f32], h: usize, w: usize) -> PlanarRef<'_> {
+        PlanarRef::new(v, 3, h, w)
+    }
+
     fn plain(a: &[f32], b: &[f32], t: f32) -> Vec<f32> {
         a.iter().zip(b).map(|(p, q)| (1.0 - t) * p + t * q).collect()
     }
@@ -235,13 +245,16 @@ mod tests {
         // b = a plus a smooth ramp: identical detail, different low pass.
         let b: Vec<f32> = a.iter().enumerate().map(|(q, v)| v + 0.002 * ((q % w) as f32)).collect();
         for t in [0.25f32, 0.5, 0.8] {
-            let got = preserving_blend(&a, &b, 3, h, w, &|_| t);
+            let got = preserving_blend(rgb(&a, h, w), rgb(&b, h, w), &|_| t);
             for (g, p) in got.iter().zip(plain(&a, &b, t)) {
                 assert!((g - p).abs() < 1e-4, "t {t}: {g} vs {p}");
             }
         }
-        assert_eq!(preserving_blend(&a, &b, 3, h, w, &|_| 0.0), a);
-        assert_eq!(preserving_blend(&a, &b, 3, h, w, &|_| 1.0).iter().zip(&b).filter(|(g, v)| (*g - *v).abs() > 1e-6).count(), 0);
+        assert_eq!(preserving_blend(rgb(&a, h, w), rgb(&b, h, w), &|_| 0.0).into_vec(), a);
+        assert_eq!(
+            preserving_blend(rgb(&a, h, w), rgb(&b, h, w), &|_| 1.0).iter().zip(&b).filter(|(g, v)| (*g - *v).abs() > 1e-6).count(),
+            0
+        );
     }
 
     #[test]
@@ -252,21 +265,24 @@ mod tests {
         // neighbours), which loses fine energy that the frames' own statistics do not know of.
         let half: Vec<f32> = (0..3 * h * w).map(|q| if q % w + 1 < w { 0.5 * (g[q] + g[q + 1]) } else { g[q] }).collect();
         let mean = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len() as f64;
-        let (e_key, e_half) = (fine_energy(&g, 3, h, w), fine_energy(&half, 3, h, w));
+        let (e_key, e_half) = (fine_energy(rgb(&g, h, w)), fine_energy(rgb(&half, h, w)));
         assert!(mean(&e_half) < 0.8 * mean(&e_key), "the half-pixel shift lost little: {} vs {}", mean(&e_half), mean(&e_key));
         let t = 0.4;
         // Its own energies as targets: exactly the plain preserving blend (two agreeing frames: the plain blend).
-        let own = preserving_blend_to(&half, &half, 3, h, w, &|_| t, Some((&e_half, &e_half)));
-        assert_eq!(own, preserving_blend(&half, &half, 3, h, w, &|_| t));
+        let own = preserving_blend_to(rgb(&half, h, w), rgb(&half, h, w), &|_| t, Some((&e_half, &e_half)));
+        assert_eq!(own, preserving_blend(rgb(&half, h, w), rgb(&half, h, w), &|_| t));
         // The key's energy as the target: the fine band is scaled back up, within the gain cap,
         // with the low pass and the mean unchanged.
-        let back = preserving_blend_to(&half, &half, 3, h, w, &|_| t, Some((&e_key, &e_key)));
-        let e_back = mean(&fine_energy(&back, 3, h, w));
+        let back = preserving_blend_to(rgb(&half, h, w), rgb(&half, h, w), &|_| t, Some((&e_key, &e_key)));
+        let e_back = mean(&fine_energy(rgb(&back, h, w)));
         assert!(e_back > 0.95 * mean(&e_key).min(MAX_GAIN as f64 * MAX_GAIN as f64 * mean(&e_half)), "{e_back} vs key {}", mean(&e_key));
         assert!(e_back < 1.05 * mean(&e_key), "amplified past the key: {e_back} vs {}", mean(&e_key));
         assert!((mean(&back) - mean(&half)).abs() < 1e-3);
         // fine_energy is what the blend measures: a frame against itself keeps gain 1.
-        assert_eq!(preserving_blend(&g, &g, 3, h, w, &|_| t), preserving_blend_to(&g, &g, 3, h, w, &|_| t, Some((&e_key, &e_key))));
+        assert_eq!(
+            preserving_blend(rgb(&g, h, w), rgb(&g, h, w), &|_| t),
+            preserving_blend_to(rgb(&g, h, w), rgb(&g, h, w), &|_| t, Some((&e_key, &e_key)))
+        );
     }
 
     #[test]
@@ -276,7 +292,7 @@ mod tests {
         let (a, b) = (grain(7, 0.2, n), grain(99, 0.2, n));
         let keys = 0.5 * (sharpness(&a, 3, h, w) + sharpness(&b, 3, h, w));
         let lin = plain(&a, &b, 0.5);
-        let got = preserving_blend(&a, &b, 3, h, w, &|_| 0.5);
+        let got = preserving_blend(rgb(&a, h, w), rgb(&b, h, w), &|_| 0.5);
         // The plain blend of independent grain keeps half its Laplacian variance; the
         // preserving blend brings it back near 1 (√2 on the fine band).
         let (s_lin, s_got) = (sharpness(&lin, 3, h, w) / keys, sharpness(&got, 3, h, w) / keys);
@@ -301,7 +317,7 @@ mod tests {
         let (h, w) = (16, 32);
         let step = |at: usize| -> Vec<f32> { (0..3 * h * w).map(|q| if q % w >= at { 0.8 } else { 0.2 }).collect() };
         let (a, b) = (step(10), step(20));
-        let got = preserving_blend(&a, &b, 3, h, w, &|_| 0.5);
+        let got = preserving_blend(rgb(&a, h, w), rgb(&b, h, w), &|_| 0.5);
         let lin = plain(&a, &b, 0.5);
         let worst = got.iter().zip(&lin).map(|(g, l)| (g - l).abs()).fold(0.0f32, f32::max);
         assert!(worst < 1e-5, "ghost edge changed by {worst}");
@@ -314,7 +330,7 @@ mod tests {
         let (a, b) = (grain(3, 0.2, n), grain(4, 0.2, n));
         // Left half weight 0 (exactly a), right half ½ (texture restored).
         let weight = |p: usize| if p % w < w / 2 { 0.0 } else { 0.5 };
-        let got = preserving_blend(&a, &b, 3, h, w, &weight);
+        let got = preserving_blend(rgb(&a, h, w), rgb(&b, h, w), &weight);
         for p in (0..n).filter(|p| p % w < w / 2) {
             assert!((got[p] - a[p]).abs() < 1e-6);
         }

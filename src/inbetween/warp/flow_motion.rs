@@ -29,13 +29,12 @@ pub(super) struct FlowSetup<'a> {
 impl<'a> FlowSetup<'a> {
     /// The flows between the keys of `span` (DIS by `flow`) and what `motion` builds on them.
     pub(super) fn new(keys: Keys<'a>, span: &Span, motion: &FlowMotion, flow: &FlowParams) -> Self {
-        let res = keys.res;
-        let (fa, fb) = (&keys.a, &keys.b);
+        let (fa, fb) = (keys.a.view(), keys.b.view());
         // The two directions side by side (most of DIS runs on one thread).
-        let (f01, f10) = rayon::join(|| dis_flow(fa, fb, 3, res, res, flow), || dis_flow(fb, fa, 3, res, res, flow));
-        let match_weights = motion.splat.then(|| rayon::join(|| match_weights(fa, fb, &f01, res), || match_weights(fb, fa, &f10, res)));
-        let tangents = motion.tangents.then(|| Tangents::of(span.a, span.b, (fa, fb), (&f01, &f10), res, flow)).flatten();
-        let support = motion.fallback.then(|| rayon::join(|| motion_support(fa, fb, &f01, res), || motion_support(fb, fa, &f10, res)));
+        let (f01, f10) = rayon::join(|| dis_flow(fa, fb, flow), || dis_flow(fb, fa, flow));
+        let match_weights = motion.splat.then(|| rayon::join(|| match_weights(fa, fb, &f01), || match_weights(fb, fa, &f10)));
+        let tangents = motion.tangents.then(|| Tangents::of(span.a, span.b, (fa, fb), (&f01, &f10), flow)).flatten();
+        let support = motion.fallback.then(|| rayon::join(|| motion_support(fa, fb, &f01), || motion_support(fb, fa, &f10)));
         let keys = match support {
             Some(support) => keys.with_support(support),
             None => keys,
@@ -109,8 +108,8 @@ mod tests {
         let t = 0.25;
         let part = flow_frame(&setup, t, None).unwrap_or_else(|e| panic!("{e}"));
         let (ft0, ft1) = intermediate_flows(&setup.flows.0, &setup.flows.1, t);
-        assert_eq!(part.a, warp_cpu(&setup.keys.a, 3, res, res, &ft0));
-        assert_eq!(part.b, warp_cpu(&setup.keys.b, 3, res, res, &ft1));
+        assert_eq!(part.a, warp_cpu(setup.keys.a.view(), &ft0));
+        assert_eq!(part.b, warp_cpu(setup.keys.b.view(), &ft1));
         assert!(part.fallback.is_none() && part.energy.is_none());
         let zero = vec![0.0; 2 * res * res];
         let bent = flow_frame(&setup, t, Some(&zero)).unwrap_or_else(|e| panic!("{e}"));

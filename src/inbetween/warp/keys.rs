@@ -6,10 +6,11 @@
 
 use super::{gpu_err, Sampling, WarpOptions, WarpPart};
 use crate::gpu::Backend;
+use crate::image_buf::{Planar, PlanarRef};
 use crate::inbetween::Span;
 use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
 use crate::model::ModelError;
-use crate::pixels::planar;
+use crate::pixels::planar_image;
 use crate::synth::texture::fine_energy;
 
 /// A segment's keys, ready to be warped onto any of its in-betweens.
@@ -17,8 +18,8 @@ pub(super) struct Keys<'a> {
     pub(super) backend: &'a Backend,
     pub(super) res: usize,
     /// Key A's and key B's pixels, planar (`3 × res × res`).
-    pub(super) a: Vec<f32>,
-    pub(super) b: Vec<f32>,
+    pub(super) a: Planar,
+    pub(super) b: Planar,
     sampling: Sampling,
     /// The B-spline coefficients of each key, prefiltered once (with [`Sampling::Bspline`]).
     coeffs: Option<(Bspline, Bspline)>,
@@ -35,10 +36,10 @@ pub(super) struct Keys<'a> {
 impl<'a> Keys<'a> {
     /// The keys of `span` at `res`, with the sampling and blend of `opts`, warped on `backend`.
     pub(super) fn new(span: &Span, res: usize, backend: &'a Backend, opts: &WarpOptions) -> Self {
-        let (a, b) = (planar(&span.a.pixels, res), planar(&span.b.pixels, res));
-        let coeffs = (opts.sampling == Sampling::Bspline).then(|| (Bspline::new(&a, 3, res, res), Bspline::new(&b, 3, res, res)));
+        let (a, b) = (planar_image(&span.a.pixels, res), planar_image(&span.b.pixels, res));
+        let coeffs = (opts.sampling == Sampling::Bspline).then(|| (Bspline::new(a.view()), Bspline::new(b.view())));
         let carried = match opts.keep_texture {
-            true => [fine_energy(&a, 3, res, res), fine_energy(&b, 3, res, res)],
+            true => [fine_energy(a.view()), fine_energy(b.view())],
             false => [Vec::new(), Vec::new()],
         };
         let (sampling, keep_texture) = (opts.sampling, opts.keep_texture);
@@ -61,14 +62,16 @@ impl<'a> Keys<'a> {
 
     /// Key B (`key_b`) or A resampled by the displacement field `u`, clamped to 0..1 where the
     /// sampling is a cubic (which overshoots).
-    fn sample(&self, key_b: bool, u: &[f32]) -> Result<Vec<f32>, ModelError> {
-        let res = self.res;
-        let img = if key_b { &self.b } else { &self.a };
-        let clamp = |v: Vec<f32>| v.into_iter().map(|v| v.clamp(0.0, 1.0)).collect();
+    fn sample(&self, key_b: bool, u: &[f32]) -> Result<Planar, ModelError> {
+        let img = if key_b { self.b.view() } else { self.a.view() };
+        let clamp = |mut v: Planar| {
+            v.data_mut().iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+            v
+        };
         match (self.sampling, &self.coeffs) {
             (Sampling::Bspline, Some((ca, cb))) => Ok(clamp(if key_b { cb } else { ca }.warp(u))),
-            (Sampling::Bicubic, _) => Ok(clamp(warp_bicubic_cpu(img, 3, res, res, u))),
-            _ => self.backend.warp(img, 3, (res, res), u, (res, res)).map_err(gpu_err),
+            (Sampling::Bicubic, _) => Ok(clamp(warp_bicubic_cpu(img, u))),
+            _ => self.backend.warp(img, u, (img.h(), img.w())).map_err(gpu_err),
         }
     }
 
@@ -77,10 +80,11 @@ impl<'a> Keys<'a> {
     /// pixels, its fine-band energy, its motion support), the two keys side by side; with the
     /// support, the fallback's keep weight and the plain dissolve of the unwarped keys.
     pub(super) fn part(&self, ua: &[f32], ub: &[f32], t: f32) -> Result<WarpPart, ModelError> {
-        let (res, hw) = (self.res, self.res * self.res);
+        let (h, w) = (self.a.h(), self.a.w());
+        let hw = h * w;
         let side = |key_b: bool, u: &[f32]| {
             let planes = &self.carried[usize::from(key_b)];
-            let mut moved = warp_cpu(planes, planes.len() / hw, res, res, u);
+            let mut moved = warp_cpu(PlanarRef::new(planes, planes.len() / hw, h, w), u).into_vec();
             let support = self.support.then(|| moved.split_off(moved.len() - hw));
             let energy = self.energy.then_some(moved);
             self.sample(key_b, u).map(|pixels| (pixels, energy, support))
@@ -89,7 +93,7 @@ impl<'a> Keys<'a> {
         let ((pa, ea, ga), (pb, eb, gb)) = (side_a?, side_b?);
         let fallback = ga.zip(gb).map(|(ga, gb)| {
             let mix = |p: &[f32], q: &[f32]| -> Vec<f32> { p.iter().zip(q).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
-            rayon::join(|| mix(&ga, &gb), || mix(&self.a, &self.b))
+            rayon::join(|| mix(&ga, &gb), || mix(self.a.data(), self.b.data()))
         });
         Ok(WarpPart { a: pa, b: pb, t, keep_texture: self.keep_texture, energy: ea.zip(eb), fallback })
     }

@@ -43,9 +43,9 @@ pub(super) fn manifold_frame(setup: &ManifoldSetup, t: f32, field: &[f32]) -> Re
     let (ua, ub) = match &setup.refine {
         Some(flow) => {
             let backend = keys.backend;
-            let wa = backend.warp(&keys.a, 3, (res, res), &ua, (res, res)).map_err(gpu_err)?;
-            let wb = backend.warp(&keys.b, 3, (res, res), &ub, (res, res)).map_err(gpu_err)?;
-            let r = dis_flow(&wa, &wb, 3, res, res, flow);
+            let wa = backend.warp(keys.a.view(), &ua, (res, res)).map_err(gpu_err)?;
+            let wb = backend.warp(keys.b.view(), &ub, (res, res)).map_err(gpu_err)?;
+            let r = dis_flow(wa.view(), wb.view(), flow);
             let scaled = |k: f32| -> Vec<f32> { r.iter().map(|v| k * v).collect() };
             (compose(backend, &ua, &scaled(-t), res)?, compose(backend, &ub, &scaled(1.0 - t), res)?)
         }
@@ -86,8 +86,8 @@ mod tests {
         }
         let part = manifold_frame(&setup, 0.4, &field).unwrap_or_else(|e| panic!("{e}"));
         let (ua, ub) = ([plane(1.5), plane(0.0)].concat(), [plane(0.0), plane(2.0)].concat());
-        assert_eq!(part.a, warp_cpu(&setup.keys.a, 3, res, res, &ua));
-        assert_eq!(part.b, warp_cpu(&setup.keys.b, 3, res, res, &ub));
+        assert_eq!(part.a, warp_cpu(setup.keys.a.view(), &ua));
+        assert_eq!(part.b, warp_cpu(setup.keys.b.view(), &ub));
         assert!((part.t, part.keep_texture, part.fallback.is_none()) == (0.4, false, true));
     }
 }

@@ -11,6 +11,7 @@
 
 use super::Span;
 use crate::gpu::Backend;
+use crate::image_buf::{Planar, PlanarRef};
 use crate::keys::Key;
 use crate::model::{Model, ModelError};
 use crate::synth::flow::FlowParams;
@@ -157,8 +158,8 @@ fn blended_until(
 /// candidates on the warp's structure).
 #[derive(Debug, Clone)]
 pub struct WarpPart {
-    pub a: Vec<f32>,
-    pub b: Vec<f32>,
+    pub a: Planar,
+    pub b: Planar,
     pub t: f32,
     /// Blend by [`preserving_blend`](crate::synth::texture::preserving_blend) (the warp option `keep_texture`).
     pub keep_texture: bool,
@@ -193,11 +194,10 @@ impl WarpPart {
     fn warped_blend(&self) -> Vec<f32> {
         let t = self.t;
         if self.keep_texture && t > 0.0 && t < 1.0 {
-            let res = (self.a.len() / 3).isqrt();
             let targets = self.energy.as_ref().map(|(ea, eb)| (&ea[..], &eb[..]));
-            return preserving_blend_to(&self.a, &self.b, 3, res, res, &|_| t, targets);
+            return preserving_blend_to(self.a.view(), self.b.view(), &|_| t, targets).into_vec();
         }
-        self.a.iter().zip(&self.b).map(|(p, q)| (1.0 - t) * p + t * q).collect()
+        self.a.iter().zip(self.b.iter()).map(|(p, q)| (1.0 - t) * p + t * q).collect()
     }
 }
 
@@ -316,7 +316,7 @@ fn gpu_err(e: crate::gpu::GpuError) -> ModelError {
 /// The displacement field `u` (`2 × res × res`) after a shift `s` in front of it:
 /// u′(p) = s(p) + u(p + s(p)), so that one resampling by u′ does both.
 fn compose(backend: &Backend, u: &[f32], shift: &[f32], res: usize) -> Result<Vec<f32>, ModelError> {
-    let moved = backend.warp(u, 2, (res, res), shift, (res, res)).map_err(gpu_err)?;
+    let moved = backend.warp(PlanarRef::new(u, 2, res, res), shift, (res, res)).map_err(gpu_err)?;
     Ok(shift.iter().zip(&moved).map(|(s, m)| s + m).collect())
 }
 
@@ -333,6 +333,7 @@ mod tests {
         let a: Vec<f32> = (0..3 * hw).map(|i| (i % 7) as f32 / 7.0).collect();
         let b: Vec<f32> = (0..3 * hw).map(|i| (i % 5) as f32 / 5.0).collect();
         let dissolve: Vec<f32> = (0..3 * hw).map(|i| (i % 3) as f32 / 3.0).collect();
+        let (a, b) = (Planar::new(a, 3, res, res), Planar::new(b, 3, res, res));
         let part = WarpPart { a, b, t: 0.25, keep_texture: false, energy: None, fallback: None };
         let warped = part.blend();
         let keep: Vec<f32> = (0..hw).map(|p| [1.0, 0.0, 0.5][p % 3]).collect();

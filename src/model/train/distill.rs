@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use candle_core::{Device, Result as CandleResult, Tensor};
 
 use crate::hash::fingerprint;
+use crate::image_buf::PlanarRef;
 use crate::model::ModelError;
 use crate::pixels::planar;
 use crate::synth::flow::{consistent, dis_flow_pair, FlowParams};
@@ -105,7 +106,7 @@ fn pair_target(clip: &Clip, i: usize, field_res: usize, r: usize, params: &FlowP
     let res = clip.res as usize;
     let s = res / r;
     let (f0, f1) = (shrink(planar(clip.frame(i), res), 3, res, s), shrink(planar(clip.frame(i + 1), res), 3, res, s));
-    let (ff, fb) = dis_flow_pair(&f1, &f0, 3, r, r, params);
+    let (ff, fb) = dis_flow_pair(PlanarRef::new(&f1, 3, r, r), PlanarRef::new(&f0, 3, r, r), params);
     let (mut flow, weight) = pool(&ff, &consistent(&ff, &fb, r, r), r, field_res);
     flow.iter_mut().for_each(|v| *v *= s as f32);
     (flow, weight)

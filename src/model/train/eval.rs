@@ -3,7 +3,7 @@
 
 use crate::model::warp::warp_cpu;
 use crate::model::{Model, ModelError};
-use crate::pixels::planar;
+use crate::pixels::planar_image;
 use crate::video::Clip;
 
 /// The mean L1 of D(f_a, x_b − x_a) against f_b and of f_a against f_b, for training frames
@@ -11,9 +11,9 @@ use crate::video::Clip;
 pub(super) fn one_step_l1(clip: &Clip, a: usize, b: usize, xa: &[f32], xb: &[f32]) -> (f64, f64) {
     let res = clip.res as usize;
     let step: Vec<f32> = xb.iter().zip(xa).map(|(q, p)| q - p).collect();
-    let (fa, fb) = (planar(clip.frame(a), res), planar(clip.frame(b), res));
+    let (fa, fb) = (planar_image(clip.frame(a), res), planar_image(clip.frame(b), res));
     let l1 = |p: &[f32], q: &[f32]| p.iter().zip(q).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / p.len() as f64;
-    (l1(&warp_cpu(&fa, 3, res, res, &step), &fb), l1(&fa, &fb))
+    (l1(&warp_cpu(fa.view(), &step), &fb), l1(&fa, &fb))
 }
 
 /// Mean L1 of one-step reconstructions D(fᵢ, xᵢ₊₁ − xᵢ) vs fᵢ₊₁ and of the no-warp baseline

@@ -3,6 +3,7 @@
 //! convention as [`warp_cpu`](super::warp_cpu).
 
 use super::plane_rows;
+use crate::image_buf::{Planar, PlanarRef};
 
 /// Catmull–Rom weights of the four taps around a sample at fraction `s` ∈ [0, 1).
 #[inline(always)]
@@ -14,32 +15,32 @@ fn catmull_rom(s: f32) -> [f32; 4] {
 /// [`warp_cpu`](super::warp_cpu) with bicubic (Catmull–Rom) sampling, edge-clamped: sharper than bilinear at
 /// fractional offsets (bilinear sampling low-passes by up to a half-pixel box), exact at
 /// integer offsets and on linear ramps. Inference only (the training loss keeps bilinear).
-pub fn warp_bicubic_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> Vec<f32> {
-    assert_eq!(image.len(), c * h * w, "warp_bicubic_cpu: image size");
-    assert_eq!(field.len(), 2 * h * w, "warp_bicubic_cpu: field size");
+pub fn warp_bicubic_cpu(image: PlanarRef<'_>, field: &[f32]) -> Planar {
+    assert_eq!(field.len(), 2 * image.hw(), "warp_bicubic_cpu: field size");
     let clamp = |k: isize, n: usize| k.clamp(0, n as isize - 1) as usize;
-    sample_4x4(image, (c, h, w), field, catmull_rom, clamp)
+    sample_4x4(image, field, catmull_rom, clamp)
 }
 
 /// Samples the planes `(c, h, w)` at p + field(p) (clamped into the frame) with a separable
 /// four-tap kernel: `weights(s)` for the fraction s, `tap(k, n)` maps a tap index that may lie
 /// outside 0..n into it (the border rule).
 fn sample_4x4(
-    planes: &[f32],
-    (c, h, w): (usize, usize, usize),
+    planes: PlanarRef<'_>,
     field: &[f32],
     weights: impl Fn(f32) -> [f32; 4] + Sync,
     tap: impl Fn(isize, usize) -> usize + Sync,
-) -> Vec<f32> {
+) -> Planar {
     use rayon::prelude::*;
+    let (c, h, w) = (planes.c(), planes.h(), planes.w());
+    let planes = planes.data();
     let hw = h * w;
-    let mut out = vec![0f32; c * hw];
+    let mut out = Planar::zeros(c, h, w);
     if hw == 0 || c == 0 {
         return out;
     }
     // One image row per task, every channel: the taps and weights of a pixel are computed
     // once for all its channels, and the row of each plane written in place.
-    let mut rows = plane_rows(&mut out, c, h, w);
+    let mut rows = plane_rows(out.data_mut(), c, h, w);
     rows.par_iter_mut().enumerate().for_each(|(i, dst)| {
         crate::simd::wide(
             #[inline(always)]
@@ -143,24 +144,24 @@ fn bspline(s: f32) -> [f32; 4] {
 /// [`warp_cpu`](super::warp_cpu) with cubic B-spline *interpolation* (prefiltered coefficients, mirror
 /// boundaries): exact at integer offsets like Catmull–Rom but with a much flatter frequency
 /// response, so a subpixel shift keeps nearly all of the image's fine detail. Inference only.
-pub fn warp_bspline_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> Vec<f32> {
-    Bspline::new(image, c, h, w).warp(field)
+pub fn warp_bspline_cpu(image: PlanarRef<'_>, field: &[f32]) -> Planar {
+    Bspline::new(image).warp(field)
 }
 
 /// An image's cubic B-spline interpolation coefficients, prefiltered once, for warping the
 /// same image by many fields ([`warp_bspline_cpu`] is one `new` and one `warp`).
 #[derive(Debug, Clone)]
 pub struct Bspline {
-    coeffs: Vec<f32>,
-    shape: (usize, usize, usize),
+    coeffs: Planar,
 }
 
 impl Bspline {
     /// The coefficients of a planar `c × h × w` image.
-    pub fn new(image: &[f32], c: usize, h: usize, w: usize) -> Self {
-        assert_eq!(image.len(), c * h * w, "warp_bspline_cpu: image size");
+    pub fn new(image: PlanarRef<'_>) -> Self {
+        let (c, h, w) = (image.c(), image.h(), image.w());
         let hw = h * w;
-        let mut coeffs = image.to_vec();
+        let mut planes = image.to_planar();
+        let coeffs = planes.data_mut();
         let mut column = vec![0f32; h];
         for ch in 0..c {
             let plane = &mut coeffs[ch * hw..(ch + 1) * hw];
@@ -171,20 +172,19 @@ impl Bspline {
                 (0..h).for_each(|y| plane[y * w + x] = column[y]);
             }
         }
-        Self { coeffs, shape: (c, h, w) }
+        Self { coeffs: planes }
     }
 
     /// The image warped by `field` (`2 × h × w`, as [`warp_cpu`](super::warp_cpu)).
-    pub fn warp(&self, field: &[f32]) -> Vec<f32> {
-        let (_, h, w) = self.shape;
-        assert_eq!(field.len(), 2 * h * w, "warp_bspline_cpu: field size");
+    pub fn warp(&self, field: &[f32]) -> Planar {
+        assert_eq!(field.len(), 2 * self.coeffs.hw(), "warp_bspline_cpu: field size");
         // Mirror a tap index into 0..n (…, 1, 0, 1, …, n − 2, n − 1, n − 2, …).
         let mirror = |k: isize, n: usize| -> usize {
             let n = n as isize;
             let k = if k < 0 { -k } else { k };
             (if k >= n { 2 * (n - 1) - k } else { k }).clamp(0, n - 1) as usize
         };
-        sample_4x4(&self.coeffs, self.shape, field, bspline, mirror)
+        sample_4x4(self.coeffs.view(), field, bspline, mirror)
     }
 }
 
@@ -198,7 +198,7 @@ mod tests {
         let (c, h, w) = (2, 9, 20);
         let img = ramp(c, h, w);
         // Zero field: the pixels themselves, everywhere including the borders.
-        let still = warp_bspline_cpu(&img, c, h, w, &vec![0.0; 2 * h * w]);
+        let still = warp_bspline_cpu(PlanarRef::new(&img, c, h, w), &vec![0.0; 2 * h * w]);
         for (a, b) in still.iter().zip(&img) {
             assert!((a - b).abs() < 1e-4, "{a} vs {b}");
         }
@@ -206,7 +206,7 @@ mod tests {
         let cubic = |x: f32| 0.001 * x * x * x - 0.02 * x * x + 0.1 * x;
         let poly: Vec<f32> = (0..h * w).map(|p| cubic((p % w) as f32)).collect();
         let off: Vec<f32> = [vec![0.37f32; h * w], vec![0.0; h * w]].concat();
-        let out = warp_bspline_cpu(&poly, 1, h, w, &off);
+        let out = warp_bspline_cpu(PlanarRef::new(&poly, 1, h, w), &off);
         for i in 0..h {
             for j in 6..w - 7 {
                 assert!(
@@ -227,7 +227,7 @@ mod tests {
         let img = ramp(c, h, w);
         // Integer offsets (inside the frame): both samplers return the shifted pixels.
         let shift: Vec<f32> = [vec![2.0f32; h * w], vec![-1.0; h * w]].concat();
-        let (cubic, linear) = (warp_bicubic_cpu(&img, c, h, w, &shift), warp_cpu(&img, c, h, w, &shift));
+        let (cubic, linear) = (warp_bicubic_cpu(PlanarRef::new(&img, c, h, w), &shift), warp_cpu(PlanarRef::new(&img, c, h, w), &shift));
         for i in 1..h {
             for j in 0..w - 2 {
                 for ch in 0..c {
@@ -239,7 +239,7 @@ mod tests {
         // A linear ramp in x is reproduced exactly at a fractional offset, away from the edges.
         let lin: Vec<f32> = (0..h * w).map(|p| (p % w) as f32 * 0.1).collect();
         let half: Vec<f32> = [vec![0.3f32; h * w], vec![0.0; h * w]].concat();
-        let out = warp_bicubic_cpu(&lin, 1, h, w, &half);
+        let out = warp_bicubic_cpu(PlanarRef::new(&lin, 1, h, w), &half);
         for i in 0..h {
             for j in 1..w - 3 {
                 assert!((out[i * w + j] - (j as f32 + 0.3) * 0.1).abs() < 1e-5);
@@ -249,15 +249,15 @@ mod tests {
         assert!(stripe_peak_half_off(h, w, warp_bicubic_cpu) > stripe_peak_half_off(h, w, warp_cpu) + 0.05);
     }
 
-    /// A CPU warp: (image, channels, h, w, displacement) → the warped image.
-    type Sampler = fn(&[f32], usize, usize, usize, &[f32]) -> Vec<f32>;
+    /// A CPU warp: (image, displacement) → the warped image.
+    type Sampler = fn(PlanarRef<'_>, &[f32]) -> Planar;
 
     /// What is left of the peak of a one-pixel stripe (1 at x = 5, 0 elsewhere) when `sample`
     /// reads the `h × w` image half a pixel to the right.
     fn stripe_peak_half_off(h: usize, w: usize, sample: Sampler) -> f32 {
         let stripe: Vec<f32> = (0..h * w).map(|p| if p % w == 5 { 1.0 } else { 0.0 }).collect();
         let half: Vec<f32> = [vec![0.5f32; h * w], vec![0.0; h * w]].concat();
-        sample(&stripe, 1, h, w, &half).into_iter().fold(0.0, f32::max)
+        sample(PlanarRef::new(&stripe, 1, h, w), &half).iter().copied().fold(0.0, f32::max)
     }
 
     fn ramp(c: usize, h: usize, w: usize) -> Vec<f32> {

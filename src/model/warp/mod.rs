@@ -15,6 +15,8 @@
 
 use candle_core::{DType, Result, Tensor, D};
 
+use crate::image_buf::{Planar, PlanarRef};
+
 mod cubic;
 pub use cubic::{warp_bicubic_cpu, warp_bspline_cpu, Bspline};
 
@@ -65,12 +67,13 @@ pub fn warp(image: &Tensor, field: &Tensor) -> Result<Tensor> {
 }
 
 /// CPU reference of [`warp`] for one planar image `c × h × w` and a field `2 × h × w`.
-pub fn warp_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> Vec<f32> {
+pub fn warp_cpu(image: PlanarRef<'_>, field: &[f32]) -> Planar {
     use rayon::prelude::*;
-    assert_eq!(image.len(), c * h * w, "warp_cpu: image size");
+    let (c, h, w) = (image.c(), image.h(), image.w());
+    let image = image.data();
     assert_eq!(field.len(), 2 * h * w, "warp_cpu: field size");
     let hw = h * w;
-    let mut out = vec![0f32; c * hw];
+    let mut out = Planar::zeros(c, h, w);
     if hw == 0 || c == 0 {
         return out;
     }
@@ -107,7 +110,7 @@ pub fn warp_cpu(image: &[f32], c: usize, h: usize, w: usize, field: &[f32]) -> V
             },
         );
     };
-    let mut rows = plane_rows(&mut out, c, h, w);
+    let mut rows = plane_rows(out.data_mut(), c, h, w);
     // Rows are independent: in parallel where there are enough of them to pay for it.
     if c * hw >= 1 << 14 {
         rows.par_iter_mut().enumerate().for_each_init(|| Taps::new(w), |taps, (i, dst)| wide(taps, i, dst));
@@ -160,7 +163,7 @@ mod tests {
         let f = Tensor::zeros((1, 2, h, w), DType::F32, &Device::Cpu)?;
         let out: Vec<f32> = warp(&t, &f)?.flatten_all()?.to_vec1()?;
         assert_eq!(out, img);
-        assert_eq!(warp_cpu(&img, c, h, w, &vec![0.0; 2 * h * w]), img);
+        assert_eq!(warp_cpu(PlanarRef::new(&img, c, h, w), &vec![0.0; 2 * h * w]).into_vec(), img);
         Ok(())
     }
 
@@ -174,7 +177,7 @@ mod tests {
         let t = Tensor::from_vec(img.clone(), (1, c, h, w), &Device::Cpu)?;
         let f = Tensor::from_vec(field.clone(), (1, 2, h, w), &Device::Cpu)?;
         let out: Vec<f32> = warp(&t, &f)?.flatten_all()?.to_vec1()?;
-        let cpu = warp_cpu(&img, c, h, w, &field);
+        let cpu = warp_cpu(PlanarRef::new(&img, c, h, w), &field);
         for i in 0..h {
             for j in 0..w {
                 let si = (i as i64 - 1).clamp(0, h as i64 - 1) as usize;
@@ -194,7 +197,7 @@ mod tests {
         let t = Tensor::from_vec(img.clone(), (1, c, h, w), &Device::Cpu)?;
         let f = Tensor::from_vec(field.clone(), (1, 2, h, w), &Device::Cpu)?;
         let out: Vec<f32> = warp(&t, &f)?.flatten_all()?.to_vec1()?;
-        let cpu = warp_cpu(&img, c, h, w, &field);
+        let cpu = warp_cpu(PlanarRef::new(&img, c, h, w), &field);
         for (a, b) in out.iter().zip(&cpu) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
         }

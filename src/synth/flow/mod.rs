@@ -16,12 +16,13 @@
 //! Convention (that of [`crate::model::warp::warp_cpu`]): the flow `u` returned by
 //! [`dis_flow`]`(target, source, …)` is a `2 × h × w` field, channel 0 = x and channel 1 = y
 //! offsets in pixels, such that `target(p) ≈ source(p + u(p))`, i.e.
-//! `warp_cpu(source, c, h, w, &u) ≈ target`. Flow is computed on the grey image (mean of
+//! `warp_cpu(source, &u) ≈ target`. Flow is computed on the grey image (mean of
 //! the channels). [`dis_flow_pair`] computes the flows both ways, [`consistent`] checks one
 //! against the other.
 
 use rayon::prelude::*;
 
+use crate::image_buf::PlanarRef;
 use crate::simd::floor_index;
 
 mod bands;
@@ -143,8 +144,9 @@ struct Plane {
 
 impl Plane {
     /// Mean of the channels of a planar `c × h × w` image.
-    fn grey(image: &[f32], c: usize, h: usize, w: usize) -> Self {
-        let hw = h * w;
+    fn grey(image: PlanarRef<'_>) -> Self {
+        let (c, h, w, hw) = (image.c(), image.h(), image.w(), image.hw());
+        let image = image.data();
         let mut data = vec![0f32; hw];
         for ch in image.chunks_exact(hw).take(c) {
             for (d, &v) in data.iter_mut().zip(ch) {
@@ -322,13 +324,13 @@ impl Field {
 }
 
 /// Dense flow `u` (`2 × h × w`, channel 0 = x, 1 = y, in pixels) such that
-/// `warp_cpu(source, c, h, w, &u) ≈ target`, i.e. `target(p) ≈ source(p + u(p))`.
+/// `warp_cpu(source, &u) ≈ target`, i.e. `target(p) ≈ source(p + u(p))`.
 ///
-/// Both images are planar `c × h × w` in [0, 1]; the flow is computed on their channel mean.
-/// Images smaller than 2×2 get a zero field.
-pub fn dis_flow(target: &[f32], source: &[f32], c: usize, h: usize, w: usize, params: &FlowParams) -> Vec<f32> {
-    assert_eq!(target.len(), c * h * w, "dis_flow: target size");
-    assert_eq!(source.len(), c * h * w, "dis_flow: source size");
+/// Both images are planar `c × h × w` in [0, 1], of the same shape; the flow is computed on
+/// their channel mean. Images smaller than 2×2 get a zero field.
+pub fn dis_flow(target: PlanarRef<'_>, source: PlanarRef<'_>, params: &FlowParams) -> Vec<f32> {
+    assert!(target.same_size(source) && target.c() == source.c(), "dis_flow: target and source differ in shape");
+    let (c, h, w) = (target.c(), target.h(), target.w());
     if h < 2 || w < 2 || c == 0 {
         return vec![0.0; 2 * h * w];
     }
@@ -336,14 +338,14 @@ pub fn dis_flow(target: &[f32], source: &[f32], c: usize, h: usize, w: usize, pa
     // run from inside the thread pool, each fork is a push onto the worker's own queue, where
     // from outside it every one would be a hand-over to the pool and a wait on a lock.
     if rayon::current_thread_index().is_none() {
-        return rayon::scope(|_| flow_levels(target, source, c, h, w, params));
+        return rayon::scope(|_| flow_levels(target, source, params));
     }
-    flow_levels(target, source, c, h, w, params)
+    flow_levels(target, source, params)
 }
 
-fn flow_levels(target: &[f32], source: &[f32], c: usize, h: usize, w: usize, params: &FlowParams) -> Vec<f32> {
-    let mut targets = vec![Plane::grey(target, c, h, w)];
-    let mut sources = vec![Plane::grey(source, c, h, w)];
+fn flow_levels(target: PlanarRef<'_>, source: PlanarRef<'_>, params: &FlowParams) -> Vec<f32> {
+    let mut targets = vec![Plane::grey(target)];
+    let mut sources = vec![Plane::grey(source)];
     let floor = params.min_size.max(2);
     while targets.len() < params.max_levels.max(1) {
         let last = &targets[targets.len() - 1];
@@ -372,7 +374,7 @@ fn flow_levels(target: &[f32], source: &[f32], c: usize, h: usize, w: usize, par
     }
     match field {
         Some(f) => [f.u, f.v].concat(),
-        None => vec![0.0; 2 * h * w],
+        None => vec![0.0; 2 * target.hw()],
     }
 }
 

@@ -4,16 +4,17 @@
 //! back lands where it started, |F_f + F_b(p + F_f)|² < 0.01·(|F_f|² + |F_b(p + F_f)|²) + 0.5.
 
 use super::{dis_flow, FlowParams, Plane};
+use crate::image_buf::PlanarRef;
 
 /// The flows of `a` and `b` into each other, computed in parallel:
 /// `(dis_flow(a, b), dis_flow(b, a))` — the first warps `b` onto `a`, the second `a` onto `b`.
-pub fn dis_flow_pair(a: &[f32], b: &[f32], c: usize, h: usize, w: usize, params: &FlowParams) -> (Vec<f32>, Vec<f32>) {
-    rayon::join(|| dis_flow(a, b, c, h, w, params), || dis_flow(b, a, c, h, w, params))
+pub fn dis_flow_pair(a: PlanarRef<'_>, b: PlanarRef<'_>, params: &FlowParams) -> (Vec<f32>, Vec<f32>) {
+    rayon::join(|| dis_flow(a, b, params), || dis_flow(b, a, params))
 }
 
 /// Which pixels of `ff` (`2 × h × w`) pass the forward–backward check against `fb`, the flow
 /// the other way: `fb` is sampled at `p + ff(p)` bilinearly, clamped to the image, exactly as
-/// `warp_cpu(fb, 2, h, w, ff)` samples it. Images smaller than 2 × 2 compare each pixel with
+/// `warp_cpu` samples it (`fb` as a two-plane image). Images smaller than 2 × 2 compare each pixel with
 /// itself.
 pub fn consistent(ff: &[f32], fb: &[f32], h: usize, w: usize) -> Vec<bool> {
     let hw = h * w;

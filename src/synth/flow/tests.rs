@@ -1,4 +1,5 @@
 use super::*;
+use crate::image_buf::PlanarRef;
 use crate::model::warp::warp_cpu;
 
 /// A smooth synthetic texture, `h × w`, values in [0, 1].
@@ -18,7 +19,7 @@ fn sample_matches_warp_cpu() {
     let (h, w) = (9, 13);
     let img = texture(h, w);
     let field: Vec<f32> = (0..2 * h * w).map(|i| ((i * 37 % 23) as f32 - 11.0) * 0.3).collect();
-    let warped = warp_cpu(&img, 1, h, w, &field);
+    let warped = warp_cpu(PlanarRef::new(&img, 1, h, w), &field);
     let plane = Plane { w, h, data: img };
     for y in 0..h {
         for x in 0..w {
@@ -74,8 +75,8 @@ fn recovers_a_translation_of_a_texture() {
     let (h, w) = (48, 64);
     let source = texture(h, w);
     let truth: Vec<f32> = [vec![1.25; h * w], vec![-0.75; h * w]].concat();
-    let target = warp_cpu(&source, 1, h, w, &truth);
-    let u = dis_flow(&target, &source, 1, h, w, &FlowParams::default());
+    let target = warp_cpu(PlanarRef::new(&source, 1, h, w), &truth);
+    let u = dis_flow(PlanarRef::new(&target, 1, h, w), PlanarRef::new(&source, 1, h, w), &FlowParams::default());
     assert!(mean_epe(&u, &truth, h, w, 6) < 0.05);
 }
 
@@ -96,7 +97,7 @@ fn forward_backward_check_matches_the_warp_cpu_reference() {
     let hw = h * w;
     let ff: Vec<f32> = (0..2 * hw).map(|i| ((i * 37 % 23) as f32 - 11.0) * 0.4).collect();
     let fb: Vec<f32> = (0..2 * hw).map(|i| ((i * 29 % 19) as f32 - 9.0) * 0.5).collect();
-    let back = warp_cpu(&fb, 2, h, w, &ff);
+    let back = warp_cpu(PlanarRef::new(&fb, 2, h, w), &ff);
     let want: Vec<bool> = (0..hw)
         .map(|p| {
             let (fx, fy, bx, by) = (ff[p], ff[hw + p], back[p], back[hw + p]);
@@ -112,7 +113,13 @@ fn forward_backward_check_matches_the_warp_cpu_reference() {
 fn the_pair_is_both_one_way_flows() {
     let (h, w) = (24, 32);
     let a = texture(h, w);
-    let b = warp_cpu(&a, 1, h, w, &[vec![0.75; h * w], vec![0.5; h * w]].concat());
+    let b = warp_cpu(PlanarRef::new(&a, 1, h, w), &[vec![0.75; h * w], vec![0.5; h * w]].concat());
     let p = FlowParams::default();
-    assert_eq!(dis_flow_pair(&a, &b, 1, h, w, &p), (dis_flow(&a, &b, 1, h, w, &p), dis_flow(&b, &a, 1, h, w, &p)));
+    assert_eq!(
+        dis_flow_pair(PlanarRef::new(&a, 1, h, w), PlanarRef::new(&b, 1, h, w), &p),
+        (
+            dis_flow(PlanarRef::new(&a, 1, h, w), PlanarRef::new(&b, 1, h, w), &p),
+            dis_flow(PlanarRef::new(&b, 1, h, w), PlanarRef::new(&a, 1, h, w), &p)
+        )
+    );
 }
