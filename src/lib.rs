@@ -6,10 +6,13 @@
 //! - `fs`: atomic file writes (its own error type). Imports nothing.
 //! - `simd`: closures compiled for AVX-512 and AVX2, chosen at run time. Imports nothing.
 //! - `hash`: FNV-1a 64, the fingerprint of frames, model files and poses. Imports nothing.
-//! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`.
+//! - `image_buf`: the planar f32 image types (`Planar`, `PlanarRef`) the kernels take. Imports
+//!   nothing.
+//! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`,
+//!   `image_buf`.
 //! - `video`: frame sources, crop and resample, held frames → `Clip`; the MP4 encoder. `fs`.
-//! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). `simd`
-//!   (its tests use `model`'s CPU warp and RNG as references).
+//! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). `simd`,
+//!   `image_buf` (its tests use `model`'s CPU warp and RNG as references).
 //! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
 //!   `pixels`, `fs`, `hash`, `synth` (the flow its training distils).
 //! - `gpu`: the wgpu warp and blend with CPU fallbacks. `model`, `synth`.
@@ -32,6 +35,7 @@ pub mod editor;
 pub mod fs;
 pub mod gpu;
 pub mod hash;
+pub mod image_buf;
 pub mod inbetween;
 pub mod keys;
 pub mod model;
