@@ -280,7 +280,8 @@ fn weights(m: &Model) -> anyhow::Result<usize> {
 }
 
 /// The shipped demo carries its checksum: it loads as it is, and four changed bytes anywhere
-/// (in the header, the metadata, the tensors, the end) make it refused as damaged, by name.
+/// (in the header, the metadata, the tensors, the end) make it refused, by name, as damaged
+/// (a broken header cannot be told from a file that is no model, and says both).
 #[test]
 fn the_shipped_demo_is_protected_and_refuses_four_changed_bytes() -> anyhow::Result<()> {
     let demo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo.chad");
@@ -298,7 +299,7 @@ fn the_shipped_demo_is_protected_and_refuses_four_changed_bytes() -> anyhow::Res
         std::fs::write(&path, &changed)?;
         match Model::load(&path) {
             Ok(_) => panic!("the demo with four bytes changed at {at} loaded"),
-            Err(e) => assert!(e.to_string().contains(&format!("demo_{at}.chad")), "{at}: {e}"),
+            Err(e) => assert!(e.to_string().contains(&format!("demo_{at}.chad")) && e.to_string().contains("damaged"), "{at}: {e}"),
         }
     }
     Ok(())

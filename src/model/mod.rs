@@ -36,7 +36,7 @@ pub enum ModelError {
     Write(#[from] crate::fs::FsError),
     #[error("{0}")]
     Data(String),
-    #[error("{path}: not a CHAD model file ({why})")]
+    #[error("{path}: not a CHAD model file, or one damaged in its header ({why}): restore it from a copy or train it again")]
     NotAModel { path: std::path::PathBuf, why: String },
     #[error("{path}: model format version {found}, but this build of CHAD reads version {expected}; retrain the model with `chad train`")]
     WrongVersion { path: std::path::PathBuf, found: u32, expected: u32 },
