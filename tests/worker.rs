@@ -260,6 +260,47 @@ fn a_new_video_draws_what_needs_no_model_before_the_first_checkpoint() {
             other => panic!("{method:?} on a {path:?} path before the model: {other:?}"),
         }
     }
+    // A posed key is solved on the manifold: its segments wait, and the worker does not try
+    // (and fail) to solve it over and over.
+    doc.synthesis = Synthesis::default();
+    let id = doc.keys[1].id;
+    let handles = vec![chad::pose::Handle::drag([40.0, 50.0], [44.0, 52.0])];
+    chad::project::apply(&mut doc, &Command::SetPose { id, handles, gesture: None }, &Default::default()).expect("pose");
+    let posed = doc.keys[1].key_ref();
+    let poses = chad::project::pose_table(&doc);
+    w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses });
+    let events = until(&w, 60, |e| matches!(e, Event::RenderFailed { key, .. } if key.to == posed || key.from == posed));
+    match events.last() {
+        Some(Event::RenderFailed { error: chad::worker::JobError::Untrained(what), .. }) => assert!(what.contains("pose"), "{what}"),
+        other => panic!("a posed key before the model: {other:?}"),
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let later: Vec<Event> = w.events.try_iter().collect();
+    assert!(
+        !events.iter().chain(&later).any(|e| matches!(e, Event::PoseFailed { .. })),
+        "the worker tried to solve a pose without a model"
+    );
+    w.train_control.cancel();
+    until(&w, 60, |e| matches!(e, Event::Cancelled(Task::Train)));
+}
+
+/// Training on the clip of the open project's own model (a resumed run, the training bench)
+/// keeps that model: the decoded clip is no news to it, so nothing waits for a model.
+#[test]
+fn training_on_the_open_models_own_clip_keeps_the_model() {
+    let (frames, _) = common::editor_fixture();
+    let w = opened_worker();
+    let dir = tempfile::tempdir().expect("dir");
+    let config = long_tiny_training(1_000_000);
+    let preprocess = chad::video::Preprocess::default();
+    let out = dir.path().join("again.model.chad");
+    w.send(Job::Train(TrainRequest { video: frames.clone(), preprocess, out, resume: false, config, gan: None }));
+    let mut steps = 0;
+    let events = until(&w, 60, |e| {
+        steps += usize::from(matches!(e, Event::TrainLoss { .. }));
+        steps == 3
+    });
+    assert!(!events.iter().any(|e| matches!(e, Event::Opened { model: None, .. })), "the model was dropped for its own clip: {events:?}");
     w.train_control.cancel();
     until(&w, 60, |e| matches!(e, Event::Cancelled(Task::Train)));
 }

@@ -47,7 +47,11 @@ fn opened(app: &mut EditorApp, event: Event) {
             if from_checkpoint && model.is_some() {
                 ui.train.checkpoints += 1;
             } else if from_checkpoint {
-                // A new video's clip, decoded by the training run: nothing to say yet.
+                // A new video's clip, decoded by the training run: its model is not missing, it is
+                // being trained.
+                if ui.notice.as_ref().is_some_and(|n| n.fix == Some(Fix::LocateModel)) {
+                    ui.notice = None;
+                }
             } else if unprotected {
                 let path = app.doc.resolve(app.doc_path.as_deref(), &app.doc.model);
                 ui.tell(format!("{}: {}", path.display(), crate::model::Protection::Unprotected.advice(&path)));
@@ -204,12 +208,14 @@ fn training(app: &mut EditorApp, event: Event) {
         Event::TrainFailed(e) => {
             ui.finish(Task::Train);
             ui.train.running = false;
+            no_model_coming(ui);
             ui.error(format!("training failed: {e}"), None);
         }
         Event::Cancelled(task) => {
             ui.finish(task);
             if task == Task::Train {
                 ui.train.running = false;
+                no_model_coming(ui);
                 ui.tell("training cancelled; the checkpoint is kept: train again to resume");
             } else {
                 ui.tell("cancelled");
@@ -218,3 +224,17 @@ fn training(app: &mut EditorApp, event: Event) {
         _ => {}
     }
 }
+
+/// Training stopped before its first checkpoint: what waited for the model says it needs one.
+fn no_model_coming(ui: &mut UiState) {
+    if ui.loaded.as_ref().is_some_and(|l| l.model.is_none()) {
+        for status in ui.status.values_mut() {
+            if let SegmentStatus::Waiting(_) = status {
+                *status = SegmentStatus::Waiting(NO_MODEL.into());
+            }
+        }
+    }
+}
+
+/// What a segment that needs a model says once training stopped without one.
+const NO_MODEL: &str = "needs a trained model: training stopped before its first checkpoint; train again (it resumes from the checkpoint), or choose the linear path";

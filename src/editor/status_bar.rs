@@ -52,8 +52,11 @@ pub fn status_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                 let s = &app.doc.synthesis;
                 ui.weak(format!("{} · {} path · {}", super::inspector::method_label(s.method), s.path.name(), app.ui.backend));
                 if app.ui.loaded.as_ref().is_some_and(|l| l.model.is_none()) {
-                    ui.colored_label(ui.visuals().warn_fg_color, "waiting for the model: far keys, poses, detail")
-                        .on_hover_text(WAITING_FOR_MODEL);
+                    let what = match app.ui.train.running {
+                        true => "waiting for the model: far keys, poses, detail",
+                        false => "no model: train again for far keys, poses, detail",
+                    };
+                    ui.colored_label(ui.visuals().warn_fg_color, what).on_hover_text(WAITING_FOR_MODEL);
                 }
                 if app.ui.loaded.as_ref().is_some_and(|l| l.unprotected) {
                     let path = app.doc.resolve(app.doc_path.as_deref(), &app.doc.model);

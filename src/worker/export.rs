@@ -124,8 +124,10 @@ impl State {
             Err(e) => self.emit(outcome(&run.job, Err(e))),
         }
         if self.exports.is_empty() {
-            if let Some((model, clip)) = self.checkpoint.take() {
-                self.use_checkpoint(model, clip);
+            match self.checkpoint.take() {
+                Some((Some(model), clip)) => self.use_checkpoint(model, clip),
+                Some((None, clip)) => self.use_decoded(clip),
+                None => {}
             }
         }
     }

@@ -145,8 +145,9 @@ struct State {
     deferred: Option<Job>,
     /// Exports under way, the first one advancing a segment at a time between previews.
     exports: VecDeque<export::ExportRun>,
-    /// The latest training checkpoint that arrived during an export, used once it is done.
-    checkpoint: Option<(Arc<crate::model::Model>, Arc<crate::video::Clip>)>,
+    /// The latest training checkpoint (or, before one, the decoded clip alone) that arrived
+    /// during an export, used once it is done.
+    checkpoint: Option<(Option<Arc<crate::model::Model>>, Arc<crate::video::Clip>)>,
     control: TrainControl,
     /// The worker is shutting down.
     stop: Cancel,
@@ -236,14 +237,18 @@ impl State {
                     self.emit(Event::TrainFailed(JobError::Thread(Arc::new(e))));
                 }
             }
-            // The clip is no news to a session that has a model for it already (a resumed run's
-            // checkpoint); exports under way keep the session they began with.
-            Job::Decoded { clip } if self.exports.is_empty() && self.session.as_ref().is_none_or(|s| !Arc::ptr_eq(&s.clip, &clip)) => {
-                self.emit(Event::Opened { model: None, clip: clip.clone(), from_checkpoint: true, unprotected: false });
-                self.session = Some(session::Session::untrained(clip));
+            // The clip is no news to a session whose model was trained on these very frames (a
+            // run resumed on the project's own model, a training bench on its own clip).
+            Job::Decoded { clip } if self.session.as_ref().is_some_and(|s| s.knows(&clip)) => {}
+            // Exports under way keep the session they began with; the clip waits for them,
+            // unless a checkpoint comes first.
+            Job::Decoded { clip } if !self.exports.is_empty() => {
+                if self.checkpoint.as_ref().is_none_or(|(model, _)| model.is_none()) {
+                    self.checkpoint = Some((None, clip));
+                }
             }
-            Job::Decoded { .. } => {}
-            Job::Checkpoint { model, clip } if !self.exports.is_empty() => self.checkpoint = Some((model, clip)),
+            Job::Decoded { clip } => self.use_decoded(clip),
+            Job::Checkpoint { model, clip } if !self.exports.is_empty() => self.checkpoint = Some((Some(model), clip)),
             Job::Checkpoint { model, clip } => self.use_checkpoint(model, clip),
             Job::UseGpu(on) => {
                 if self.use_gpu != on {
@@ -257,6 +262,13 @@ impl State {
             }
             Job::Shutdown => {}
         }
+    }
+
+    /// Makes a training run's decoded clip the session, without a model until its first
+    /// checkpoint.
+    fn use_decoded(&mut self, clip: Arc<crate::video::Clip>) {
+        self.emit(Event::Opened { model: None, clip: clip.clone(), from_checkpoint: true, unprotected: false });
+        self.session = Some(session::Session::untrained(clip));
     }
 
     /// Makes a training checkpoint the preview model.

@@ -57,6 +57,16 @@ impl Session {
         Self { model: None, clip, graph: None, cache: HashMap::new(), poses: HashMap::new(), posed: HashMap::new() }
     }
 
+    /// Whether this session's model was trained on exactly `clip`'s frames (same resolution,
+    /// same kept frames by their fingerprints).
+    pub fn knows(&self, clip: &Clip) -> bool {
+        self.model.as_ref().is_some_and(|m| {
+            m.meta.res() == clip.res as usize
+                && m.meta.hashes.len() == clip.len()
+                && m.meta.hashes.iter().enumerate().all(|(i, &h)| crate::hash::fingerprint(clip.frame(i)) == h)
+        })
+    }
+
     /// The frames' side in pixels (the model's resolution, which its clip was decoded at).
     pub fn res(&self) -> usize {
         self.clip.res as usize
@@ -78,8 +88,10 @@ impl Session {
         self.poses.extend(poses.iter().cloned());
     }
 
-    /// A wanted pose not solved yet.
+    /// A wanted pose not solved yet (none before the model: a pose is solved on the manifold,
+    /// and its segments say they wait for the model).
     pub fn unsolved_pose(&self) -> Option<KeyRef> {
+        self.model.as_ref()?;
         self.poses.keys().filter(|r| !self.posed.contains_key(r)).min().copied()
     }
 

@@ -26,9 +26,9 @@ pub enum JobError {
     FrameOutOfRange { number: u32, first: u32, last: u32 },
     /// Needs the model a new video is still training: it switches on at training's first
     /// checkpoint.
-    #[error("{0} waits for the model (training is under way; it switches on at the first checkpoint)")]
+    #[error("{0}: waits for the model (training is under way; it switches on at the first checkpoint)")]
     Untrained(&'static str),
-    #[error("the {kind} path waits for the model ({}); training is under way, and it switches on at the first checkpoint", reason.describe())]
+    #[error("the {kind} path waits for the model ({}); training is under way, and it switches on at the first checkpoint (or choose the linear path)", reason.describe())]
     UntrainedPath { kind: crate::path::PathKind, reason: crate::path::Reason },
     #[error("planning the path: {0}")]
     Path(Arc<crate::path::PathError>),
