@@ -93,6 +93,39 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
         assert!(!out.status.success() && err.contains(says) && err.contains("chad train --video"), "{flags:?}: {err}");
         assert!(pngs(&refused).is_empty());
     }
+
+    // At the output size (`--size`): at the model's own size the same bytes as without it, with
+    // or without the model; at the source's size (the 64² frames) the keys are the source's
+    // own pixels, not the model's 128² frames scaled; other methods and rectangles are refused.
+    let sized = |args: &[&str], out: &Path| {
+        let mut all =
+            vec!["interpolate", "--from", "2", "--to", "9", "--frames", "5", "--include-keys", "--out", out.to_str().unwrap_or_default()];
+        all.extend_from_slice(args);
+        chad(&all)
+    };
+    let model_arg = model.to_str().unwrap_or_default();
+    for (source, name) in [(["--model", model_arg], "model"), (["--video", video], "video")] {
+        let (plain, at) = (dir.path().join(format!("plain_{name}")), dir.path().join(format!("at128_{name}")));
+        assert!(sized(&source, &plain).status.success() && sized(&[&source[..], &["--size", "128"]].concat(), &at).status.success());
+        for file in pngs(&plain) {
+            assert_eq!(std::fs::read(plain.join(&file))?, std::fs::read(at.join(&file))?, "{name}: {file} differs at the model's size");
+        }
+    }
+    let full = dir.path().join("full");
+    let out = sized(&["--video", video, "--size", "source"], &full);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let first = image::open(full.join("frame_0001.png"))?.to_rgb8();
+    assert_eq!(first.dimensions(), (64, 64));
+    let source = image::open(frames.join("f_002.png"))?.to_rgb8().into_raw();
+    assert!(first.into_raw() == source, "the key is not source frame 2's own pixels");
+    assert_eq!(pngs(&full).len(), 7);
+    for (flags, says) in [(&["--size", "96", "--method", "flow"][..], "only the default warp"), (&["--size", "96x64"], "square")] {
+        let refused = dir.path().join("refused_size");
+        let out = sized(&[&["--video", video][..], flags].concat(), &refused);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says), "{flags:?}: {err}");
+        assert!(pngs(&refused).is_empty());
+    }
     Ok(())
 }
 

@@ -16,6 +16,8 @@ use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, Pace, PathKind, Se
 use chad::pixels::{self, SequenceNames};
 use chad::video::{self, Crop, Preprocess};
 
+use super::full_size;
+
 #[derive(Debug, Args)]
 pub struct InterpolateArgs {
     /// The model file written by `chad train`. Without one, `--video` is drawn from directly
@@ -159,6 +161,11 @@ pub struct InterpolateArgs {
     /// adapter is a software one (lavapipe) the CPU is faster, hence the default.
     #[arg(long, value_enum, default_value_t = GpuChoice::Off)]
     pub gpu: GpuChoice,
+    /// The side of the output frames: `source` (the crop's own size in the video) or N (NxN),
+    /// the keys taken from the source at that size. Without it, the model's size. So far the
+    /// default warp on straight paths only.
+    #[arg(long)]
+    pub size: Option<super::full_size::OutputSize>,
     /// The training clip, if it is not where the model file says; without --model, the video
     /// to draw the in-betweens from.
     #[arg(long)]
@@ -272,9 +279,28 @@ fn with_model(
         true => Some(keys::training_clip(model_path, &model, args.video.as_deref()).context("reading the training frames")?),
         false => None,
     };
+    describe(&plans);
+    if let Some(size) = args.size {
+        let video = keys::source_path(model_path, &model.meta, args.video.as_deref())?;
+        let (crop, res) = (&model.meta.preprocess.crop, model.meta.res());
+        let meta = &model.meta;
+        let shown = |n: u32| meta.kept_for_number(n).map_or(n, |i| meta.numbers[i]);
+        let job = full_size::Job {
+            video: &video,
+            crop,
+            spec,
+            shown: &shown,
+            timed: &timed,
+            plans: &plans,
+            res,
+            method: args.method,
+            warp,
+            backend,
+        };
+        return full_size::draw(&job, size);
+    }
     let how = path::Render { method: args.method, detail: args.detail(), frames: clip.as_ref(), backend: Some(backend), warp };
     let frames = path::render(Some(&model), model.meta.res(), &timed, &plans, &how).context("interpolating")?;
-    describe(&plans);
     Ok((frames, model.meta.res()))
 }
 
@@ -329,9 +355,25 @@ fn untrained(args: &InterpolateArgs, spec: &[KeyAt], warp: WarpOptions, backend:
         plans => plans.context("planning the paths")?,
     };
     let res = clip.res as usize;
+    describe(&plans);
+    if let Some(size) = args.size {
+        let shown = |n: u32| clip.kept_for_number(n).map_or(n, |i| clip.numbers[i]);
+        let job = full_size::Job {
+            video,
+            crop: &pre.crop,
+            spec,
+            shown: &shown,
+            timed: &timed,
+            plans: &plans,
+            res,
+            method: args.method,
+            warp,
+            backend,
+        };
+        return full_size::draw(&job, size);
+    }
     let how = path::Render { method: args.method, detail: args.detail(), frames: None, backend: Some(backend), warp };
     let frames = path::render(None, res, &timed, &plans, &how).context("interpolating")?;
-    describe(&plans);
     println!("drawn without a model from {} ({res}², {} crop)", video.display(), args.crop.as_deref().unwrap_or("center"));
     Ok((frames, res))
 }

@@ -6,6 +6,7 @@
 
 mod edit;
 mod eval;
+mod full_size;
 mod info;
 mod interpolate;
 mod model;

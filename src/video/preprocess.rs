@@ -128,8 +128,14 @@ pub fn axis_weights(src: u32, dst: u32) -> Vec<Vec<(usize, f32)>> {
 /// Crops `img` as `pre.crop` says and resamples it to `pre.res`², RGB u8,
 /// row-major (`res*res*3` bytes).
 pub fn preprocess_image(img: &image::RgbImage, pre: &Preprocess) -> Vec<u8> {
-    let res = pre.res.max(1);
-    let (x0, y0, side) = crop_rect(&pre.crop, img.width(), img.height());
+    crop_resampled(img, &pre.crop, pre.res)
+}
+
+/// Crops `img` as `crop` says and resamples it to `res`² (any side: the model's, or an output
+/// size), RGB u8, row-major.
+pub fn crop_resampled(img: &image::RgbImage, crop: &Crop, res: u32) -> Vec<u8> {
+    let res = res.max(1);
+    let (x0, y0, side) = crop_rect(crop, img.width(), img.height());
     let mut out = vec![0u8; (res * res * 3) as usize];
     if img.width() == 0 || img.height() == 0 {
         return out;

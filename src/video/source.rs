@@ -207,3 +207,25 @@ fn read_magic(path: &Path) -> Result<Vec<u8>, VideoError> {
     buf.truncate(n);
     Ok(buf)
 }
+
+/// The full-size pictures of source frames `numbers`, decoded in one pass up to the largest
+/// and kept for those numbers only (a few keys' worth of memory, whatever the clip's length).
+/// A number the source does not reach is missing from the map.
+///
+/// # Errors
+/// The source cannot be opened or decoded.
+pub fn source_pictures(path: &Path, numbers: &[u32]) -> Result<std::collections::HashMap<u32, image::RgbImage>, VideoError> {
+    let mut out = std::collections::HashMap::new();
+    let Some(&last) = numbers.iter().max() else { return Ok(out) };
+    let mut src = open_source(path)?;
+    while let Some(frame) = src.next_frame()? {
+        let number = frame.number;
+        if numbers.contains(&number) {
+            out.insert(number, frame.image);
+        }
+        if number >= last {
+            break;
+        }
+    }
+    Ok(out)
+}

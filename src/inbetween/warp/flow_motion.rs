@@ -53,20 +53,102 @@ pub(super) fn flow_frame(setup: &FlowSetup, t: f32, bend: Option<&[f32]>) -> Res
     if t == 0.0 || t == 1.0 {
         return Ok(keys.key_part(t));
     }
-    let (f01, f10) = (&setup.flows.0, &setup.flows.1);
     let res = keys.res;
-    let curved = setup.tangents.as_ref().map(|tg| tg.offsets(t, f01, f10));
-    let (ft0, ft1) = match (&setup.match_weights, &curved) {
-        (Some((w01, w10)), None) => splatted_flows(f01, f10, w01, w10, res, t),
-        (None, None) => intermediate_flows(f01, f10, t),
-        (Some((w01, w10)), Some((da, db))) => curved_splatted_flows((f01, f10), (da, db), (w01, w10), res, t),
-        (None, Some((da, db))) => curved_intermediate_flows((f01, f10), (da, db), t),
-    };
+    let (ft0, ft1) = flows_to_keys(setup, t);
     let (ua, ub) = match bend {
         Some(bend) => (compose(keys.backend, &ft0, bend, res)?, compose(keys.backend, &ft1, bend, res)?),
         None => (ft0, ft1),
     };
     keys.part(&ua, &ub, t)
+}
+
+/// The in-between's flows to key A and key B at `t` (`2 × res × res` each, at the setup's
+/// size): splatted or Super SloMo's, on the straight line or the footage's tangents.
+fn flows_to_keys(setup: &FlowSetup, t: f32) -> (Vec<f32>, Vec<f32>) {
+    let (f01, f10) = (&setup.flows.0, &setup.flows.1);
+    let res = setup.keys.res;
+    let curved = setup.tangents.as_ref().map(|tg| tg.offsets(t, f01, f10));
+    match (&setup.match_weights, &curved) {
+        (Some((w01, w10)), None) => splatted_flows(f01, f10, w01, w10, res, t),
+        (None, None) => intermediate_flows(f01, f10, t),
+        (Some((w01, w10)), Some((da, db))) => curved_splatted_flows((f01, f10), (da, db), (w01, w10), res, t),
+        (None, Some((da, db))) => curved_intermediate_flows((f01, f10), (da, db), t),
+    }
+}
+
+/// The keys at a larger size than the setup's (`full`, `n × n`), carrying the setup's motion
+/// support scaled up to them where the motion falls back.
+pub(super) fn full_keys<'a>(setup: &FlowSetup, full: Keys<'a>) -> Keys<'a> {
+    let (from, to) = ((setup.keys.res, setup.keys.res), (full.res, full.res));
+    match setup.keys.support() {
+        Some((a, b)) => full.with_support((upsample(a, 1, from, to), upsample(b, 1, from, to))),
+        None => full,
+    }
+}
+
+/// The part of the in-between at `t` drawn at the size of `full` ([`full_keys`]): the motion is
+/// the setup's, computed at its own size (where the flows were tuned), its fields scaled up to
+/// the keys' size; the pixels, keep texture's energies and the fallback's dissolve are the
+/// full-size keys'. On the straight line only (no bend).
+///
+/// # Errors
+/// GPU warp failures.
+pub(super) fn sized_frame(setup: &FlowSetup, full: &Keys, t: f32) -> Result<WarpPart, ModelError> {
+    if t == 0.0 || t == 1.0 {
+        return Ok(full.key_part(t));
+    }
+    let (ft0, ft1) = flows_to_keys(setup, t);
+    let (from, to) = ((setup.keys.res, setup.keys.res), (full.res, full.res));
+    full.part(&upsample_field(&ft0, from, to), &upsample_field(&ft1, from, to), t)
+}
+
+/// A displacement field (`2 × h × w`, x then y, in pixels) at `to`: each component resampled
+/// bilinearly (pixel centres aligned) and scaled by how much larger its axis is. The field
+/// itself when the sizes agree.
+pub(crate) fn upsample_field(f: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
+    if from == to {
+        return f.to_vec();
+    }
+    let mut out = upsample(f, 2, from, to);
+    let (sy, sx) = (to.0 as f32 / from.0 as f32, to.1 as f32 / from.1 as f32);
+    let n = to.0 * to.1;
+    out[..n].iter_mut().for_each(|v| *v *= sx);
+    out[n..].iter_mut().for_each(|v| *v *= sy);
+    out
+}
+
+/// `c` planes of `from` (h, w) resampled bilinearly to `to`, pixel centres aligned and the
+/// edges clamped; the planes themselves when the sizes agree.
+fn upsample(x: &[f32], c: usize, from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
+    use rayon::prelude::*;
+    if from == to {
+        return x.to_vec();
+    }
+    let ((h, w), (oh, ow)) = (from, to);
+    // Per output coordinate: the two source taps and the weight of the second.
+    let taps = |n: usize, on: usize| -> Vec<(usize, usize, f32)> {
+        (0..on)
+            .map(|o| {
+                let s = ((o as f32 + 0.5) * n as f32 / on as f32 - 0.5).clamp(0.0, (n - 1) as f32);
+                let i = s as usize;
+                (i, (i + 1).min(n - 1), s - i as f32)
+            })
+            .collect()
+    };
+    let (ty, tx) = (taps(h, oh), taps(w, ow));
+    let mut out = vec![0f32; c * oh * ow];
+    out.par_chunks_mut(ow).enumerate().for_each(|(row, dst)| {
+        let (ch, oy) = (row / oh, row % oh);
+        let plane = &x[ch * h * w..(ch + 1) * h * w];
+        let (i0, i1, wy) = ty[oy];
+        let (r0, r1) = (&plane[i0 * w..(i0 + 1) * w], &plane[i1 * w..(i1 + 1) * w]);
+        for (d, &(j0, j1, wx)) in dst.iter_mut().zip(&tx) {
+            let top = (1.0 - wx) * r0[j0] + wx * r0[j1];
+            let bottom = (1.0 - wx) * r1[j0] + wx * r1[j1];
+            *d = (1.0 - wy) * top + wy * bottom;
+        }
+    });
+    out
 }
 
 #[cfg(test)]
@@ -114,6 +196,26 @@ mod tests {
         let zero = vec![0.0; 2 * res * res];
         let bent = flow_frame(&setup, t, Some(&zero)).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!((bent.a, bent.b), (part.a, part.b));
+    }
+
+    /// A field scaled up: a constant motion is the same motion in the larger frame's pixels
+    /// (each axis by its own factor), a ramp stays a ramp between the pixel centres, and the
+    /// same size is the field itself.
+    #[test]
+    fn an_upsampled_field_moves_the_same_in_larger_pixels() {
+        let (h, w) = (4, 6);
+        let mut f = vec![1.0; h * w];
+        f.extend(vec![-2.0; h * w]);
+        let up = upsample_field(&f, (h, w), (8, 18));
+        assert!(up[..8 * 18].iter().all(|&v| (v - 3.0).abs() < 1e-6) && up[8 * 18..].iter().all(|&v| (v + 4.0).abs() < 1e-6));
+        assert_eq!(upsample_field(&f, (h, w), (h, w)), f);
+        // A ramp along x (value = column): output pixel centre o maps to (o + 0.5)/2 − 0.5.
+        let ramp: Vec<f32> = (0..2 * h * w).map(|i| (i % w) as f32).collect();
+        let up = upsample(&ramp, 2, (h, w), (8, 12));
+        for (o, &got) in up.iter().enumerate().take(12) {
+            let want = ((o as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, 5.0);
+            assert!((got - want).abs() < 1e-5, "{o}: {got} vs {want}");
+        }
     }
 
     /// With the fallback, the setup carries each key's motion support and the part mixes with

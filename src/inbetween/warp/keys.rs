@@ -55,6 +55,13 @@ impl<'a> Keys<'a> {
         self
     }
 
+    /// Each key's motion support (`res × res`), where it carries one.
+    pub(super) fn support(&self) -> Option<(&[f32], &[f32])> {
+        let hw = self.res * self.res;
+        let [a, b] = &self.carried;
+        self.support.then(|| (&a[a.len() - hw..], &b[b.len() - hw..]))
+    }
+
     /// The part at t = 0 or 1: the keys themselves, so that the blend is that key's pixels.
     pub(super) fn key_part(&self, t: f32) -> WarpPart {
         WarpPart { a: self.a.clone(), b: self.b.clone(), t, keep_texture: self.keep_texture, energy: None, fallback: None }

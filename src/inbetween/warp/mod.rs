@@ -21,7 +21,7 @@ mod flow_motion;
 mod keys;
 mod manifold_motion;
 mod options;
-use flow_motion::{flow_frame, FlowSetup};
+use flow_motion::{flow_frame, full_keys, sized_frame, FlowSetup};
 use keys::Keys;
 use manifold_motion::{manifold_frame, ManifoldSetup};
 pub use options::{FlowMotion, KeyFlow, ManifoldMotion, Motion, MotionKind, Sampling, WarpOptions};
@@ -104,6 +104,33 @@ pub fn along_until(
     cancelled: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
     until(Some(model), model.meta.res(), span, backend, opts, flow, cancelled)
+}
+
+/// The in-betweens of `span` on the straight line drawn at a larger size: `full` is the same
+/// two keys at `n × n` (taken from the source at the output size, not scaled up), `span`'s
+/// keys are at `res`. The flow motion is computed at `res`, where the flows and the footage's
+/// tangents are tuned and cheap, and its fields are scaled up; every pixel, keep texture's
+/// energies and the fallback's dissolve come from the full-size keys. The codes are not read
+/// (no model is needed). At `n == res` the frames are [`until`]'s on the straight line.
+///
+/// # Errors
+/// [`Motion::Manifold`] (its fields are the model's, at the model's size), GPU failures.
+pub fn at_size(
+    span: &Span,
+    res: usize,
+    full: (&Key, &Key),
+    n: usize,
+    backend: &Backend,
+    opts: &WarpOptions,
+    flow: &FlowParams,
+) -> Result<Vec<Vec<f32>>, ModelError> {
+    let Motion::Flow(motion) = &opts.motion else {
+        return Err(ModelError::Data("drawing at the output size needs the flow motion (--motion flow)".into()));
+    };
+    let setup = FlowSetup::new(Keys::new(span, res, backend, opts), span, motion, flow);
+    let full_span = Span { a: full.0, b: full.1, codes: &[], ts: &[] };
+    let keys = full_keys(&setup, Keys::new(&full_span, n, backend, opts));
+    span.ts.iter().map(|&t| sized_frame(&setup, &keys, t).map(|part| part.blend())).collect()
 }
 
 /// [`along_until`] with or without a model. Without one (keys of `res × res` pixels, empty
