@@ -6,7 +6,6 @@
 
 mod edit;
 mod eval;
-mod full_size;
 mod info;
 mod interpolate;
 mod model;

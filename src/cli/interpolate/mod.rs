@@ -14,9 +14,11 @@ use chad::keys::{self, Keyframe};
 use chad::model::Model;
 use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, Pace, PathKind, Segment, TimedKey};
 use chad::pixels::{self, SequenceNames};
-use chad::video::{self, Crop, Preprocess};
 
-use super::full_size;
+mod full_size;
+mod untrained;
+
+use untrained::{untrained, warn_truncated};
 
 #[derive(Debug, Args)]
 pub struct InterpolateArgs {
@@ -165,7 +167,7 @@ pub struct InterpolateArgs {
     /// the keys taken from the source at that size. Without it, the model's size. So far the
     /// default warp on straight paths only.
     #[arg(long)]
-    pub size: Option<super::full_size::OutputSize>,
+    pub size: Option<full_size::OutputSize>,
     /// The training clip, if it is not where the model file says; without --model, the video
     /// to draw the in-betweens from.
     #[arg(long)]
@@ -315,69 +317,6 @@ fn describe(plans: &[path::SegmentPlan]) {
     }
 }
 
-/// [`with_model`] without a model: `--video` decoded by `--crop` and `--res` up to a little past
-/// the last key, and the in-betweens drawn by the methods that need no model. What needs one is
-/// refused by name, with how to get one.
-fn untrained(args: &InterpolateArgs, spec: &[KeyAt], warp: WarpOptions, backend: &Backend) -> anyhow::Result<(Vec<Vec<f32>>, usize)> {
-    let video = args.video.as_deref().context("give the model (--model M), or a video to draw from without one (--video V)")?;
-    let train = format!("train one with `chad train --video {} --out M` and pass --model M", video.display());
-    if args.method.needs_model() {
-        anyhow::bail!("--method {} needs a trained model: {train}; without one, use --method warp, flow or crossfade", args.method.name());
-    }
-    if args.method == Method::Warp && warp.motion.kind() == MotionKind::Manifold {
-        anyhow::bail!("--motion manifold: the manifold's own motion needs a trained model: {train}; without one, use --motion flow");
-    }
-    if spec.iter().any(|k| matches!(k.key, Keyframe::Pose(_))) {
-        anyhow::bail!("a pose key is solved for on the manifold, which needs a trained model: {train}");
-    }
-    let last = spec.iter().filter_map(|k| if let Keyframe::Frame(n) = k.key { Some(n) } else { None }).max().unwrap_or(0);
-    let crop = args.crop.as_deref().map_or(Ok(Crop::Center), super::train::parse_crop)?;
-    // A video is decoded only a little past the last key (a folder, numbered as its files
-    // say, whole).
-    let info = video::survey_source(video).with_context(|| format!("reading {}", video.display()))?;
-    let range = match (info.kind, info.frame_count) {
-        (video::SourceKind::Folder, _) | (_, None | Some(0)) => None,
-        (_, Some(n)) => Some((0, last.saturating_add(keys::FOOTAGE_MARGIN).min(n as u32 - 1))),
-    };
-    let pre = Preprocess { crop, res: args.res.unwrap_or(Preprocess::default().res), range, stride: 1 };
-    let clip = video::load_clip_with(video, &pre, true, video::OnTruncated::UseReadable, &mut |_, _| true)
-        .with_context(|| format!("reading {}", video.display()))?;
-    if let Some(t) = clip.source.truncation {
-        warn_truncated(video, &t);
-    }
-    let wanted: Vec<Keyframe> = spec.iter().map(|k| k.key.clone()).collect();
-    let resolved = keys::resolve_in_clip(&clip, &wanted).context("resolving keyframes")?;
-    let timed: Vec<TimedKey> =
-        resolved.into_iter().zip(spec).map(|(key, at)| TimedKey { key, time: at.time, training_index: None }).collect();
-    let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
-    let plans = match path::plan(&timed, &segments, None, &args.manifold()) {
-        Err(e @ path::PathError::Untrained { .. }) => anyhow::bail!("{e}: {train}, or draw it on the straight line with --path linear"),
-        plans => plans.context("planning the paths")?,
-    };
-    let res = clip.res as usize;
-    describe(&plans);
-    if let Some(size) = args.size {
-        let shown = |n: u32| clip.kept_for_number(n).map_or(n, |i| clip.numbers[i]);
-        let job = full_size::Job {
-            video,
-            crop: &pre.crop,
-            spec,
-            shown: &shown,
-            timed: &timed,
-            plans: &plans,
-            res,
-            method: args.method,
-            warp,
-            backend,
-        };
-        return full_size::draw(&job, size);
-    }
-    let how = path::Render { method: args.method, detail: args.detail(), frames: None, backend: Some(backend), warp };
-    let frames = path::render(None, res, &timed, &plans, &how).context("interpolating")?;
-    println!("drawn without a model from {} ({res}², {} crop)", video.display(), args.crop.as_deref().unwrap_or("center"));
-    Ok((frames, res))
-}
-
 /// Says so when the training clip the keys are read from was cut short (a key past the cut is
 /// then refused by `keys::resolve`, with the same counts).
 fn warn_if_truncated(args: &InterpolateArgs, model_path: &Path, model: &Model, wanted: &[Keyframe]) {
@@ -389,12 +328,6 @@ fn warn_if_truncated(args: &InterpolateArgs, model_path: &Path, model: &Model, w
     if let Some(t) = chad::video::survey_source(&path).ok().and_then(|info| info.truncation) {
         warn_truncated(&path, &t);
     }
-}
-
-/// The warning for a source cut short: both counts, and which frames can be keys.
-fn warn_truncated(path: &Path, t: &video::Truncation) {
-    let usable = if t.readable > 0 { format!("only frames 0..={} can be keys", t.readable - 1) } else { "no frame can be a key".into() };
-    eprintln!("warning: {}: {t}; the file is damaged (cut short): {usable}", path.display());
 }
 
 /// The keys with times, and whether to leave the two keys out of the output (the
@@ -427,58 +360,4 @@ pub enum GpuChoice {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use clap::Parser;
-
-    #[derive(Parser)]
-    struct Cmd {
-        #[command(flatten)]
-        args: InterpolateArgs,
-    }
-
-    #[test]
-    fn flag_defaults_are_the_library_defaults() {
-        let Cmd { args } = Cmd::parse_from(["chad", "--model", "m.chad", "--out", "out", "--keys", "1@0,2@3"]);
-        let (detail, want) = (args.detail(), DetailParams::default());
-        assert_eq!(
-            (detail.k, detail.alpha, detail.beta, detail.lambda, detail.align, detail.structure),
-            (want.k, want.alpha, want.beta, want.lambda, want.align, want.structure)
-        );
-        assert_eq!(args.manifold(), ManifoldOptions::default());
-        assert_eq!(args.warp().ok(), Some(WarpOptions::default()));
-        assert_eq!((args.method, args.path, args.ease), (Method::default(), PathKind::default(), Ease::default()));
-        // The other motion with no more flags: its own defaults.
-        let manifold = parse(&["--motion", "manifold"]).warp().ok();
-        assert_eq!(manifold, Some(WarpOptions { motion: Motion::of(MotionKind::Manifold), ..WarpOptions::default() }));
-    }
-
-    fn parse(flags: &[&str]) -> InterpolateArgs {
-        let base = ["chad", "--model", "m.chad", "--out", "out", "--keys", "1@0,2@3"];
-        Cmd::parse_from(base.iter().chain(flags)).args
-    }
-
-    /// Each motion's flags set that motion's options; a flag of the other motion, or a key flow
-    /// where none is computed, is an error that names the motion it needs.
-    #[test]
-    fn motion_flags_map_onto_the_motion_and_foreign_ones_are_refused() {
-        let flow = parse(&["--splat", "false", "--fallback", "false", "--tangents", "false", "--key-flow", "fine"]).warp().ok();
-        let want = FlowMotion { key_flow: KeyFlow::Fine, splat: false, fallback: false, tangents: false };
-        assert_eq!(flow.map(|w| w.motion), Some(Motion::Flow(want)));
-        let paper = parse(&["--motion", "manifold", "--refine", "false", "--sampling", "bilinear", "--keep-texture", "false"]).warp().ok();
-        assert_eq!(paper, Some(WarpOptions { refiner: true, ..WarpOptions::PLAIN }));
-        let fine = parse(&["--motion", "manifold", "--key-flow", "fine"]).warp().ok().map(|w| w.motion);
-        assert_eq!(fine, Some(Motion::Manifold(ManifoldMotion { refine: Some(KeyFlow::Fine) })));
-        for (flags, needs) in [
-            (&["--refine", "true"][..], "--motion manifold"),
-            (&["--motion", "flow", "--refine", "false"], "--motion manifold"),
-            (&["--motion", "manifold", "--splat", "true"], "--motion flow"),
-            (&["--motion", "manifold", "--fallback", "false"], "--motion flow"),
-            (&["--motion", "manifold", "--tangents", "true"], "--motion flow"),
-            (&["--motion", "manifold", "--refine", "false", "--key-flow", "fast"], "--refine true"),
-        ] {
-            let err = parse(flags).warp().err().map(|e| e.to_string()).unwrap_or_default();
-            assert!(err.contains(needs), "{flags:?}: {err:?}");
-        }
-    }
-}
+mod tests;
