@@ -7,6 +7,7 @@ default warp draws from the video alone). Outside CI: needs `pip install pillow 
 
     cargo build --release
     python3 benches/full_size.py ../shared/data/dev/body_lunge_pose2sim.mp4 0,200,1080
+    SIZES=source,720x1280 ONLY_TIME=1 python3 benches/full_size.py ../shared/data/dev/body_lunge_pose2sim.mp4 0,0,1080x1920
 
 The real frames are every source frame as a key at full size (`--keys 0@0,1@1,…`), decoded by
 chad itself, so both rows see the same decoder and colour conversion.
@@ -43,26 +44,27 @@ def psnr(a, b):
 
 
 real = os.path.join(WORK, "real")
-chad("--keys", ",".join(f"{i}@{i}" for i in range(FRAMES)), "--size", "source", "--out", real)
-side = Image.open(os.path.join(real, "frame_0001.png")).size
-for gap in (4, 8, 16):
-    diffs, full_db, low_db = [], [], []
-    for a in range(4, FRAMES - gap, 12 if gap < 16 else 16):
-        full, low = os.path.join(WORK, "full"), os.path.join(WORK, "low")
-        for d in (full, low):
-            shutil.rmtree(d, ignore_errors=True)
-        chad("--from", str(a), "--to", str(a + gap), "--frames", str(gap - 1), "--size", "source", "--out", full)
-        chad("--from", str(a), "--to", str(a + gap), "--frames", str(gap - 1), "--res", "256", "--out", low)
-        f = np.mean([psnr(load(full, j), load(real, a + j + 1)) for j in range(1, gap)])
-        l = np.mean([psnr(load(low, j, side), load(real, a + j + 1)) for j in range(1, gap)])
-        full_db.append(f)
-        low_db.append(l)
-        diffs.append(f - l)
-    d = np.array(diffs)
-    print(
-        f"gap {gap}: full size {np.mean(full_db):.2f} dB, 256² scaled up {np.mean(low_db):.2f} dB, "
-        f"difference {d.mean():+.2f} ± {d.std(ddof=1) / np.sqrt(len(d)):.2f} dB ({(d > 0).sum()}/{len(d)})"
-    )
+if not os.environ.get("ONLY_TIME"):
+    chad("--keys", ",".join(f"{i}@{i}" for i in range(FRAMES)), "--size", "source", "--out", real)
+    side = Image.open(os.path.join(real, "frame_0001.png")).size
+    for gap in (4, 8, 16):
+        diffs, full_db, low_db = [], [], []
+        for a in range(4, FRAMES - gap, 12 if gap < 16 else 16):
+            full, low = os.path.join(WORK, "full"), os.path.join(WORK, "low")
+            for d in (full, low):
+                shutil.rmtree(d, ignore_errors=True)
+            chad("--from", str(a), "--to", str(a + gap), "--frames", str(gap - 1), "--size", "source", "--out", full)
+            chad("--from", str(a), "--to", str(a + gap), "--frames", str(gap - 1), "--res", "256", "--out", low)
+            f = np.mean([psnr(load(full, j), load(real, a + j + 1)) for j in range(1, gap)])
+            l = np.mean([psnr(load(low, j, side), load(real, a + j + 1)) for j in range(1, gap)])
+            full_db.append(f)
+            low_db.append(l)
+            diffs.append(f - l)
+        d = np.array(diffs)
+        print(
+            f"gap {gap}: full size {np.mean(full_db):.2f} dB, 256² scaled up {np.mean(low_db):.2f} dB, "
+            f"difference {d.mean():+.2f} ± {d.std(ddof=1) / np.sqrt(len(d)):.2f} dB ({(d > 0).sum()}/{len(d)})"
+        )
 
 
 def seconds(size, n):
@@ -71,7 +73,7 @@ def seconds(size, n):
     return time.perf_counter() - t0
 
 
-for size in ("source", "720", "256"):
+for size in os.environ.get("SIZES", "source,720,256").split(","):
     per = sorted((seconds(size, 17) - seconds(size, 1)) / 16 * 1000 for _ in range(3))
     print(f"--size {size}: {per[1]:.0f} ms per in-between (runs {', '.join(f'{p:.0f}' for p in per)})")
 shutil.rmtree(WORK)

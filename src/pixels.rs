@@ -23,7 +23,11 @@ pub enum PixelsError {
 
 /// u8 interleaved RGB `res × res` → planar f32 in [0, 1].
 pub fn planar(pixels: &[u8], res: usize) -> Vec<f32> {
-    let hw = res * res;
+    planar_of(pixels, res * res)
+}
+
+/// u8 interleaved RGB of `hw` pixels (any shape) → planar f32 in [0, 1].
+fn planar_of(pixels: &[u8], hw: usize) -> Vec<f32> {
     let mut out = vec![0f32; 3 * hw];
     for (p, rgb) in pixels.chunks_exact(3).enumerate() {
         for c in 0..3 {
@@ -35,7 +39,12 @@ pub fn planar(pixels: &[u8], res: usize) -> Vec<f32> {
 
 /// [`planar`] with its shape: u8 interleaved RGB `res × res` → the image `3 × res × res`.
 pub fn planar_image(pixels: &[u8], res: usize) -> Planar {
-    Planar::new(planar(pixels, res), 3, res, res)
+    planar_sized(pixels, (res, res))
+}
+
+/// u8 interleaved RGB of `(h, w)` → the image `3 × h × w`.
+pub fn planar_sized(pixels: &[u8], (h, w): (usize, usize)) -> Planar {
+    Planar::new(planar_of(pixels, h * w), 3, h, w)
 }
 
 /// One planar value in [0, 1] (clamped) as u8.
@@ -45,7 +54,11 @@ fn to_u8(v: f32) -> u8 {
 
 /// Planar f32 RGB `res × res` → interleaved u8, RGB or (with `alpha`) RGBA with alpha 255.
 fn interleave(planar: &[f32], res: usize, alpha: bool) -> Vec<u8> {
-    let hw = res * res;
+    interleave_of(planar, res * res, alpha)
+}
+
+/// [`interleave`] of `hw` pixels (any shape).
+fn interleave_of(planar: &[f32], hw: usize, alpha: bool) -> Vec<u8> {
     let mut out = Vec::with_capacity(hw * if alpha { 4 } else { 3 });
     for p in 0..hw {
         out.extend((0..3).map(|c| to_u8(planar[c * hw + p])));
@@ -110,7 +123,12 @@ pub fn encode_png(pixels: &[u8], width: u32, height: u32, color: image::Extended
 /// # Errors
 /// As [`encode_png`].
 pub fn planar_png(planar: &[f32], res: usize) -> Result<Vec<u8>, PixelsError> {
-    encode_png(&interleave(planar, res, false), res as u32, res as u32, image::ExtendedColorType::Rgb8)
+    planar_png_sized(planar, (res, res))
+}
+
+/// [`planar_png`] of a `(h, w)` frame.
+pub fn planar_png_sized(planar: &[f32], (h, w): (usize, usize)) -> Result<Vec<u8>, PixelsError> {
+    encode_png(&interleave_of(planar, h * w, false), w as u32, h as u32, image::ExtendedColorType::Rgb8)
 }
 
 /// The one naming rule of numbered PNG sequences: `<prefix><number>.png`, numbers from
@@ -155,11 +173,25 @@ pub fn write_sequence(
     res: usize,
     progress: &mut dyn FnMut(usize) -> bool,
 ) -> Result<Vec<PathBuf>, PixelsError> {
+    write_sequence_sized(folder, names, frames, (res, res), progress)
+}
+
+/// [`write_sequence`] of `(h, w)` frames.
+///
+/// # Errors
+/// As [`write_sequence`].
+pub fn write_sequence_sized(
+    folder: &Path,
+    names: &SequenceNames,
+    frames: &[Vec<f32>],
+    size: (usize, usize),
+    progress: &mut dyn FnMut(usize) -> bool,
+) -> Result<Vec<PathBuf>, PixelsError> {
     std::fs::create_dir_all(folder).map_err(|source| PixelsError::Folder { path: folder.to_path_buf(), source })?;
     let mut written = Vec::with_capacity(frames.len());
     for (i, frame) in frames.iter().enumerate() {
         let path = folder.join(names.name(i));
-        let result = planar_png(frame, res).and_then(|bytes| Ok(fs::write_atomic(&path, &bytes)?));
+        let result = planar_png_sized(frame, size).and_then(|bytes| Ok(fs::write_atomic(&path, &bytes)?));
         if let Err(e) = result {
             fs::remove_all(&written);
             return Err(e);

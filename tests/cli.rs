@@ -96,7 +96,8 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
 
     // At the output size (`--size`): at the model's own size the same bytes as without it, with
     // or without the model; at the source's size (the 64² frames) the keys are the source's
-    // own pixels, not the model's 128² frames scaled; other methods and rectangles are refused.
+    // own pixels, not the model's 128² frames scaled; other methods, and sizes of another
+    // shape than the crop's, are refused.
     let sized = |args: &[&str], out: &Path| {
         let mut all =
             vec!["interpolate", "--from", "2", "--to", "9", "--frames", "5", "--include-keys", "--out", out.to_str().unwrap_or_default()];
@@ -119,7 +120,22 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     let source = image::open(frames.join("f_002.png"))?.to_rgb8().into_raw();
     assert!(first.into_raw() == source, "the key is not source frame 2's own pixels");
     assert_eq!(pngs(&full).len(), 7);
-    for (flags, says) in [(&["--size", "96", "--method", "flow"][..], "only the default warp"), (&["--size", "96x64"], "square")] {
+    // A rectangle keeps its shape at the source's size: the keys are the source's own pixels
+    // of that rectangle.
+    let rect = dir.path().join("rect");
+    let out = sized(&["--video", video, "--crop", "0,8,64x48", "--size", "source"], &rect);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let first = image::open(rect.join("frame_0001.png"))?.to_rgb8();
+    assert_eq!(first.dimensions(), (64, 48));
+    let band = image::imageops::crop_imm(&image::open(frames.join("f_002.png"))?.to_rgb8(), 0, 8, 64, 48).to_image();
+    assert!(first.into_raw() == band.into_raw(), "the key is not the source's rectangle");
+    let wide = dir.path().join("wide");
+    assert!(sized(&["--video", video, "--crop", "0,8,64x48", "--size", "128x96"], &wide).status.success());
+    assert_eq!(image::open(wide.join("frame_0004.png"))?.to_rgb8().dimensions(), (128, 96));
+    for (flags, says) in [
+        (&["--size", "96", "--method", "flow"][..], "only the default warp"),
+        (&["--crop", "0,8,64x48", "--size", "96x96"], "give a size of its shape"),
+    ] {
         let refused = dir.path().join("refused_size");
         let out = sized(&[&["--video", video][..], flags].concat(), &refused);
         let err = String::from_utf8_lossy(&out.stderr);

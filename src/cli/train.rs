@@ -28,8 +28,10 @@ pub struct TrainArgs {
     /// Model resolution: 128 or 256.
     #[arg(long, default_value_t = Preprocess::default().res)]
     pub res: u32,
-    /// `center` (largest centred square) or `X,Y,SIZE[,MARGIN]` (a square box in source
-    /// pixels, grown by MARGIN on every side).
+    /// `center` (largest centred square), `X,Y,SIZE[,MARGIN]` (a square box in source pixels,
+    /// grown by MARGIN on every side) or `X,Y,WxH` (any rectangle, e.g. `0,0,1920x1080` for a
+    /// whole HD frame: the model sees it resampled to its square, `interpolate --size source`
+    /// draws it at its own shape).
     #[arg(long, default_value = "center")]
     pub crop: String,
     /// Source frame range `FIRST:LAST` (inclusive).
@@ -215,15 +217,27 @@ pub fn parse_crop(s: &str) -> anyhow::Result<Crop> {
     if s == "center" || s == "centre" {
         return Ok(Crop::Center);
     }
+    // X,Y,WxH: a rectangle.
+    if let [x, y, wh] = s.split(',').map(str::trim).collect::<Vec<_>>()[..] {
+        if let Some((w, h)) = wh.split_once(['x', 'X']) {
+            let v: Vec<u32> = [x, y, w, h]
+                .iter()
+                .map(|p| p.parse::<u32>())
+                .collect::<Result<_, _>>()
+                .with_context(|| format!("--crop `{s}`: expected X,Y,WxH with whole pixels"))?;
+            anyhow::ensure!(v[2] > 0 && v[3] > 0, "--crop `{s}`: the rectangle has no area");
+            return Ok(Crop::Rect { x: v[0], y: v[1], w: v[2], h: v[3] });
+        }
+    }
     let v: Vec<u32> = s
         .split(',')
         .map(|p| p.trim().parse::<u32>())
         .collect::<Result<_, _>>()
-        .with_context(|| format!("--crop `{s}`: expected `center` or X,Y,SIZE[,MARGIN]"))?;
+        .with_context(|| format!("--crop `{s}`: expected `center`, X,Y,SIZE[,MARGIN] or X,Y,WxH"))?;
     match v[..] {
         [x, y, size] => Ok(Crop::Box { x, y, size, margin: 0 }),
         [x, y, size, margin] => Ok(Crop::Box { x, y, size, margin }),
-        _ => anyhow::bail!("--crop `{s}`: expected `center` or X,Y,SIZE[,MARGIN]"),
+        _ => anyhow::bail!("--crop `{s}`: expected `center`, X,Y,SIZE[,MARGIN] or X,Y,WxH"),
     }
 }
 

@@ -26,7 +26,7 @@ pub use gif::GifSource;
 pub use held::{is_held, mean_abs_diff, HELD_THRESHOLD};
 pub use mp4_encode::{write_mp4, Mp4Error};
 pub use mp4_h264::Mp4Source;
-pub use preprocess::{axis_weights, crop_rect, crop_resampled, preprocess_image, Crop, Preprocess, SUPPORTED_RES};
+pub use preprocess::{axis_weights, crop_area, crop_rect, crop_resampled, preprocess_image, Crop, Preprocess, SUPPORTED_RES};
 pub use source::{
     open_source, open_source_with, source_pictures, survey_source, FrameSource, NumberGap, SourceFrame, SourceInfo, SourceKind, Truncation,
 };

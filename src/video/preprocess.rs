@@ -1,4 +1,5 @@
-//! Crop to a square and resample to the model resolution.
+//! Crop (a square, or any rectangle) and resample to the model resolution (a rectangle is
+//! resampled to the model's square, each axis by its own factor) or to an output size.
 //!
 //! Downscaling averages exact pixel areas (each output pixel is the
 //! area-weighted mean of the source pixels it covers), which is what keeps
@@ -11,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::VideoError;
 
-/// Which square of the source frame to keep.
+/// Which part of the source frame to keep.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Crop {
     /// The largest centred square.
@@ -28,6 +29,9 @@ pub enum Crop {
         /// Extra pixels on every side.
         margin: u32,
     },
+    /// The rectangle at (`x`, `y`) of `w` × `h` source pixels, shrunk to fit inside the image.
+    /// The model sees it resampled to its square; output at the source's size keeps its shape.
+    Rect { x: u32, y: u32, w: u32, h: u32 },
 }
 
 /// How frames are turned into model input. Stored in the model file's metadata.
@@ -69,14 +73,37 @@ impl Preprocess {
         if let Crop::Box { size: 0, margin: 0, .. } = self.crop {
             return Err(VideoError::InvalidPreprocess("crop box has size 0".into()));
         }
+        if let Crop::Rect { w: 0, .. } | Crop::Rect { h: 0, .. } = self.crop {
+            return Err(VideoError::InvalidPreprocess("crop rectangle has no area".into()));
+        }
         Ok(())
     }
 }
 
-/// The square `(x0, y0, side)` that `crop` selects in a `w`×`h` image.
+/// The rectangle `(x0, y0, width, height)` that `crop` selects in a `w`×`h` image (a square
+/// for [`Crop::Center`] and [`Crop::Box`]).
+pub fn crop_area(crop: &Crop, w: u32, h: u32) -> (u32, u32, u32, u32) {
+    match *crop {
+        Crop::Rect { x, y, w: cw, h: ch } => {
+            let (x0, y0) = (x.min(w.saturating_sub(1)), y.min(h.saturating_sub(1)));
+            (x0, y0, cw.clamp(1, (w - x0).max(1)), ch.clamp(1, (h - y0).max(1)))
+        }
+        _ => {
+            let (x0, y0, side) = crop_rect(crop, w, h);
+            (x0, y0, side, side)
+        }
+    }
+}
+
+/// The square `(x0, y0, side)` that `crop` selects in a `w`×`h` image; for a [`Crop::Rect`],
+/// the square of its shorter side at its corner (use [`crop_area`] for the rectangle).
 pub fn crop_rect(crop: &Crop, w: u32, h: u32) -> (u32, u32, u32) {
     let max_side = w.min(h).max(1);
     match *crop {
+        Crop::Rect { .. } => {
+            let (x0, y0, cw, ch) = crop_area(crop, w, h);
+            (x0, y0, cw.min(ch))
+        }
         Crop::Center => (w.saturating_sub(max_side) / 2, h.saturating_sub(max_side) / 2, max_side),
         Crop::Box { x, y, size, margin } => {
             let side = i64::from(size) + 2 * i64::from(margin);
@@ -128,28 +155,28 @@ pub fn axis_weights(src: u32, dst: u32) -> Vec<Vec<(usize, f32)>> {
 /// Crops `img` as `pre.crop` says and resamples it to `pre.res`², RGB u8,
 /// row-major (`res*res*3` bytes).
 pub fn preprocess_image(img: &image::RgbImage, pre: &Preprocess) -> Vec<u8> {
-    crop_resampled(img, &pre.crop, pre.res)
+    crop_resampled(img, &pre.crop, (pre.res, pre.res))
 }
 
-/// Crops `img` as `crop` says and resamples it to `res`² (any side: the model's, or an output
-/// size), RGB u8, row-major.
-pub fn crop_resampled(img: &image::RgbImage, crop: &Crop, res: u32) -> Vec<u8> {
-    let res = res.max(1);
-    let (x0, y0, side) = crop_rect(crop, img.width(), img.height());
-    let mut out = vec![0u8; (res * res * 3) as usize];
+/// Crops `img` as `crop` says and resamples it to `(width, height)` (the model's square, or an
+/// output size), RGB u8, row-major.
+pub fn crop_resampled(img: &image::RgbImage, crop: &Crop, (ow, oh): (u32, u32)) -> Vec<u8> {
+    let (ow, oh) = (ow.max(1), oh.max(1));
+    let (x0, y0, cw, ch) = crop_area(crop, img.width(), img.height());
+    let mut out = vec![0u8; (ow * oh * 3) as usize];
     if img.width() == 0 || img.height() == 0 {
         return out;
     }
-    let wx = axis_weights(side, res);
-    let wy = axis_weights(side, res);
+    let wx = axis_weights(cw, ow);
+    let wy = axis_weights(ch, oh);
     let src = img.as_raw();
     let stride = img.width() as usize * 3;
     let (x0, y0) = (x0 as usize, y0 as usize);
-    // Horizontal pass over the rows of the crop: side rows x res columns.
-    let mut tmp = vec![0f32; side as usize * res as usize * 3];
-    for r in 0..side as usize {
+    // Horizontal pass over the rows of the crop: ch rows x ow columns.
+    let mut tmp = vec![0f32; ch as usize * ow as usize * 3];
+    for r in 0..ch as usize {
         let row = &src[(y0 + r) * stride..(y0 + r + 1) * stride];
-        let dst = &mut tmp[r * res as usize * 3..(r + 1) * res as usize * 3];
+        let dst = &mut tmp[r * ow as usize * 3..(r + 1) * ow as usize * 3];
         for (ox, taps) in wx.iter().enumerate() {
             let mut acc = [0f32; 3];
             for &(j, w) in taps {
@@ -162,7 +189,7 @@ pub fn crop_resampled(img: &image::RgbImage, crop: &Crop, res: u32) -> Vec<u8> {
         }
     }
     // Vertical pass.
-    let row_len = res as usize * 3;
+    let row_len = ow as usize * 3;
     let mut acc = vec![0f32; row_len];
     for (oy, taps) in wy.iter().enumerate() {
         acc.iter_mut().for_each(|a| *a = 0.0);

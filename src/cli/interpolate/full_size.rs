@@ -1,8 +1,8 @@
 //! `chad interpolate --size`: the default warp's in-betweens drawn at the output size (the
-//! crop's own size in the source, or one given), the keys taken from the source at that size
-//! rather than scaled up from the model's. The motion is computed at the model's resolution and
-//! scaled up ([`warp::at_size`]). So far the crop is square, so is the output, and only the
-//! default warp on straight paths is drawn this way.
+//! crop's own size and shape in the source, or one given of that shape), the keys taken from
+//! the source at that size rather than scaled up from the model's. The motion is computed at the
+//! model's resolution and scaled up, each axis by its own factor ([`warp::at_size`]). So far
+//! only the default warp on straight paths is drawn this way.
 
 use std::path::Path;
 
@@ -14,37 +14,55 @@ use chad::keys::{Key, Keyframe};
 use chad::path::{KeyAt, PathKind, SegmentPlan, TimedKey};
 use chad::video::{self, Crop};
 
-/// `--size`: the side of the output frames.
+use super::Drawn;
+
+/// `--size`: the size of the output frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OutputSize {
-    /// The crop's own side in source pixels.
+    /// The crop's own size in source pixels.
     Source,
-    /// A given side.
-    Side(u32),
+    /// A given width and height (N: a square).
+    Size(u32, u32),
 }
 
 impl std::str::FromStr for OutputSize {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        let bad = || format!("`{s}`: expected `source`, a side N or a square size NxN");
+        let bad = || format!("`{s}`: expected `source`, WxH or N (NxN)");
         if s == "source" {
             return Ok(Self::Source);
         }
-        let side = match s.split_once(['x', 'X']) {
-            Some((w, h)) => {
-                let (w, h) = (w.parse::<u32>().map_err(|_| bad())?, h.parse::<u32>().map_err(|_| bad())?);
-                if w != h {
-                    return Err(format!("`{s}`: the crop is square, so is the output: give NxN (rectangles come with rectangular crops)"));
-                }
-                w
+        let (w, h) = match s.split_once(['x', 'X']) {
+            Some((w, h)) => (w.parse::<u32>().map_err(|_| bad())?, h.parse::<u32>().map_err(|_| bad())?),
+            None => {
+                let n = s.parse::<u32>().map_err(|_| bad())?;
+                (n, n)
             }
-            None => s.parse().map_err(|_| bad())?,
         };
-        match side {
-            16..=8192 => Ok(Self::Side(side)),
-            _ => Err(format!("`{s}`: the side must be 16 to 8192 pixels")),
+        match (w, h) {
+            (16..=8192, 16..=8192) => Ok(Self::Size(w, h)),
+            _ => Err(format!("`{s}`: width and height must be 16 to 8192 pixels")),
         }
     }
+}
+
+/// The output's `(width, height)`: the crop's own (`cw × ch`), or the one asked for, which
+/// must have the crop's shape (within a pixel's rounding) so that nothing is stretched.
+fn output_size(size: OutputSize, (cw, ch): (u32, u32)) -> anyhow::Result<(u32, u32)> {
+    let (w, h) = match size {
+        OutputSize::Source => return Ok((cw, ch)),
+        OutputSize::Size(w, h) => (w, h),
+    };
+    // w/h against cw/ch, as far apart as rounding one side to whole pixels can make them.
+    let off = (f64::from(w) * f64::from(ch) - f64::from(h) * f64::from(cw)).abs();
+    let slack = f64::from(cw.max(ch)) * 1.01;
+    anyhow::ensure!(
+        off <= slack,
+        "--size {w}x{h}: the crop is {cw}×{ch}; give a size of its shape (e.g. {}x{}), or `source`",
+        (f64::from(cw) * f64::from(h) / f64::from(ch)).round(),
+        h
+    );
+    Ok((w, h))
 }
 
 /// What the frames at the output size are drawn from: the source and its crop, the keys at
@@ -64,12 +82,13 @@ pub struct Job<'a> {
     pub backend: &'a chad::gpu::Backend,
 }
 
-/// Every frame from the first key's time to the last at `size` (planar f32), and their side.
+/// Every frame from the first key's time to the last at `size` (planar f32), and their
+/// `(height, width)`.
 ///
 /// # Errors
 /// A method, motion, path or key that is drawn at the model's size only (named, with what to
 /// use instead), an unreadable source or image.
-pub fn draw(job: &Job, size: OutputSize) -> anyhow::Result<(Vec<Vec<f32>>, usize)> {
+pub fn draw(job: &Job, size: OutputSize) -> anyhow::Result<Drawn> {
     anyhow::ensure!(
         job.method == Method::Warp && job.warp.motion.kind() == MotionKind::Flow,
         "--size: only the default warp (--method warp, --motion flow) is drawn at the output size so far; leave out --size for the model's size"
@@ -83,29 +102,27 @@ pub fn draw(job: &Job, size: OutputSize) -> anyhow::Result<(Vec<Vec<f32>>, usize
         );
     }
     let info = video::survey_source(job.video).with_context(|| format!("reading {}", job.video.display()))?;
-    let (_, _, side) = video::crop_rect(job.crop, info.width, info.height);
-    let n = match size {
-        OutputSize::Source => side,
-        OutputSize::Side(n) => n,
-    };
-    let full = full_keys(job, n)?;
-    let n = n as usize;
-    let mut frames = vec![chad::pixels::planar(&full[0].pixels, n)];
+    let (_, _, cw, ch) = video::crop_area(job.crop, info.width, info.height);
+    let (w, h) = output_size(size, (cw, ch))?;
+    let full = full_keys(job, (w, h))?;
+    let size = (h as usize, w as usize);
+    let planar = |k: &Key| chad::pixels::planar_sized(&k.pixels, size).into_vec();
+    let mut frames = vec![planar(&full[0])];
     for (i, plan) in job.plans.iter().enumerate() {
         let (a, b) = (&job.timed[i].key, &job.timed[i + 1].key);
         let codes = plan.code_rows(a.code.len());
         let span = chad::inbetween::Span { a, b, codes: &codes, ts: &plan.weights };
-        let drawn = warp::at_size(&span, job.res, (&full[i], &full[i + 1]), n, job.backend, &job.warp, &job.warp.flow_params())
+        let drawn = warp::at_size(&span, job.res, (&full[i], &full[i + 1]), size, job.backend, &job.warp, &job.warp.flow_params())
             .with_context(|| format!("segment {}", i + 1))?;
         frames.extend(drawn);
-        frames.push(chad::pixels::planar(&full[i + 1].pixels, n));
+        frames.push(planar(&full[i + 1]));
     }
-    Ok((frames, n))
+    Ok((frames, size))
 }
 
-/// The keys at `n × n`, cropped from the source's own frames (or the key's image) as the
-/// model's are, never scaled up from them.
-fn full_keys(job: &Job, n: u32) -> anyhow::Result<Vec<Key>> {
+/// The keys at `(width, height)`, cropped from the source's own frames (or the key's image) as
+/// the model's are, never scaled up from them.
+fn full_keys(job: &Job, size: (u32, u32)) -> anyhow::Result<Vec<Key>> {
     let numbers: Vec<u32> =
         job.spec.iter().filter_map(|k| if let Keyframe::Frame(f) = k.key { Some((job.shown)(f)) } else { None }).collect();
     let pictures = video::source_pictures(job.video, &numbers).with_context(|| format!("reading {}", job.video.display()))?;
@@ -120,7 +137,7 @@ fn full_keys(job: &Job, n: u32) -> anyhow::Result<Vec<Key>> {
                 Keyframe::Image(path) => image::open(path).with_context(|| format!("reading {}", path.display()))?.to_rgb8(),
                 Keyframe::Pose(_) => anyhow::bail!("--size: a pose key is drawn at the model's size only so far"),
             };
-            Ok(Key::new(video::crop_resampled(&picture, job.crop, n), Vec::new()))
+            Ok(Key::new(video::crop_resampled(&picture, job.crop, size), Vec::new()))
         })
         .collect()
 }
@@ -130,11 +147,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn sizes_parse_and_rectangles_are_refused_for_square_crops() {
+    fn sizes_parse_and_must_have_the_crops_shape() {
         assert_eq!("source".parse(), Ok(OutputSize::Source));
-        assert_eq!("480".parse(), Ok(OutputSize::Side(480)));
-        assert_eq!("1080x1080".parse(), Ok(OutputSize::Side(1080)));
-        assert!("1920x1080".parse::<OutputSize>().is_err_and(|e| e.contains("square")));
+        assert_eq!("480".parse(), Ok(OutputSize::Size(480, 480)));
+        assert_eq!("1920x1080".parse(), Ok(OutputSize::Size(1920, 1080)));
         assert!("8".parse::<OutputSize>().is_err() && "big".parse::<OutputSize>().is_err());
+        let crop = (1920, 1080);
+        assert_eq!(output_size(OutputSize::Source, crop).ok(), Some(crop));
+        assert_eq!(output_size(OutputSize::Size(1280, 720), crop).ok(), Some((1280, 720)));
+        assert_eq!(output_size(OutputSize::Size(853, 480), crop).ok(), Some((853, 480)), "rounding one side is no stretch");
+        let err = output_size(OutputSize::Size(1080, 1080), crop).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(err.contains("1920×1080") && err.contains("1920x1080"), "{err}");
     }
 }

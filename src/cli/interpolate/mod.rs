@@ -18,6 +18,9 @@ use chad::pixels::{self, SequenceNames};
 mod full_size;
 mod untrained;
 
+/// Every frame from the first key's time to the last (planar f32), and their `(height, width)`.
+type Drawn = (Vec<Vec<f32>>, (usize, usize));
+
 use untrained::{untrained, warn_truncated};
 
 #[derive(Debug, Args)]
@@ -30,8 +33,8 @@ pub struct InterpolateArgs {
     /// Without --model: the frames' side in pixels, as a model would be trained at.
     #[arg(long, conflicts_with = "model")]
     pub res: Option<u32>,
-    /// Without --model: `center` (largest centred square) or `X,Y,SIZE[,MARGIN]`, as for
-    /// `chad train`.
+    /// Without --model: `center` (largest centred square), `X,Y,SIZE[,MARGIN]` or `X,Y,WxH`
+    /// (a rectangle), as for `chad train`.
     #[arg(long, conflicts_with = "model")]
     pub crop: Option<String>,
     /// First keyframe: a source frame number (the number in the file name for a folder of
@@ -240,27 +243,21 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         Some(model) => with_model(args, model, &spec, warp, &backend)?,
         None => untrained(args, &spec, warp, &backend)?,
     };
-    let (mut frames, res) = drawn;
+    let (mut frames, size) = drawn;
     if trim {
         frames.pop();
         frames.remove(0);
     }
     let names = SequenceNames::numbered(&args.prefix, frames.len());
-    let written = pixels::write_sequence(&args.out, &names, &frames, res, &mut |_| true)
+    let written = pixels::write_sequence_sized(&args.out, &names, &frames, size, &mut |_| true)
         .with_context(|| format!("writing frames to {}", args.out.display()))?;
     println!("wrote {} frames to {}", written.len(), args.out.display());
     Ok(())
 }
 
-/// Every frame from the first key's time to the last (planar f32) and their side, drawn with
-/// the model at `model_path`.
-fn with_model(
-    args: &InterpolateArgs,
-    model_path: &Path,
-    spec: &[KeyAt],
-    warp: WarpOptions,
-    backend: &Backend,
-) -> anyhow::Result<(Vec<Vec<f32>>, usize)> {
+/// Every frame from the first key's time to the last (planar f32) and their `(height, width)`,
+/// drawn with the model at `model_path`.
+fn with_model(args: &InterpolateArgs, model_path: &Path, spec: &[KeyAt], warp: WarpOptions, backend: &Backend) -> anyhow::Result<Drawn> {
     let (model, _) = Model::load(model_path).with_context(|| format!("loading {}", model_path.display()))?;
     let wanted: Vec<Keyframe> = spec.iter().map(|k| k.key.clone()).collect();
     warn_if_truncated(args, model_path, &model, &wanted);
@@ -303,7 +300,7 @@ fn with_model(
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: clip.as_ref(), backend: Some(backend), warp };
     let frames = path::render(Some(&model), model.meta.res(), &timed, &plans, &how).context("interpolating")?;
-    Ok((frames, model.meta.res()))
+    Ok((frames, (model.meta.res(), model.meta.res())))
 }
 
 /// Says which path each segment took and why.

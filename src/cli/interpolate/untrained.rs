@@ -12,12 +12,12 @@ use chad::keys::{self, Keyframe};
 use chad::path::{self, KeyAt, Segment, TimedKey};
 use chad::video::{self, Crop, Preprocess};
 
-use super::{describe, full_size, InterpolateArgs};
+use super::{describe, full_size, Drawn, InterpolateArgs};
 
 /// [`with_model`] without a model: `--video` decoded by `--crop` and `--res` up to a little past
 /// the last key, and the in-betweens drawn by the methods that need no model. What needs one is
 /// refused by name, with how to get one.
-pub fn untrained(args: &InterpolateArgs, spec: &[KeyAt], warp: WarpOptions, backend: &Backend) -> anyhow::Result<(Vec<Vec<f32>>, usize)> {
+pub fn untrained(args: &InterpolateArgs, spec: &[KeyAt], warp: WarpOptions, backend: &Backend) -> anyhow::Result<Drawn> {
     let video = args.video.as_deref().context("give the model (--model M), or a video to draw from without one (--video V)")?;
     let train = format!("train one with `chad train --video {} --out M` and pass --model M", video.display());
     if args.method.needs_model() {
@@ -74,7 +74,7 @@ pub fn untrained(args: &InterpolateArgs, spec: &[KeyAt], warp: WarpOptions, back
     let how = path::Render { method: args.method, detail: args.detail(), frames: None, backend: Some(backend), warp };
     let frames = path::render(None, res, &timed, &plans, &how).context("interpolating")?;
     println!("drawn without a model from {} ({res}², {} crop)", video.display(), args.crop.as_deref().unwrap_or("center"));
-    Ok((frames, res))
+    Ok((frames, (res, res)))
 }
 
 /// The warning for a source cut short: both counts, and which frames can be keys.

@@ -76,10 +76,10 @@ fn flows_to_keys(setup: &FlowSetup, t: f32) -> (Vec<f32>, Vec<f32>) {
     }
 }
 
-/// The keys at a larger size than the setup's (`full`, `n × n`), carrying the setup's motion
-/// support scaled up to them where the motion falls back.
+/// The keys at another size than the setup's (`full`, `h × w`, any shape), carrying the setup's
+/// motion support resampled to them where the motion falls back.
 pub(super) fn full_keys<'a>(setup: &FlowSetup, full: Keys<'a>) -> Keys<'a> {
-    let (from, to) = ((setup.keys.res, setup.keys.res), (full.res, full.res));
+    let (from, to) = ((setup.keys.res, setup.keys.res), (full.a.h(), full.a.w()));
     match setup.keys.support() {
         Some((a, b)) => full.with_support((upsample(a, 1, from, to), upsample(b, 1, from, to))),
         None => full,
@@ -98,7 +98,7 @@ pub(super) fn sized_frame(setup: &FlowSetup, full: &Keys, t: f32) -> Result<Warp
         return Ok(full.key_part(t));
     }
     let (ft0, ft1) = flows_to_keys(setup, t);
-    let (from, to) = ((setup.keys.res, setup.keys.res), (full.res, full.res));
+    let (from, to) = ((setup.keys.res, setup.keys.res), (full.a.h(), full.a.w()));
     full.part(&upsample_field(&ft0, from, to), &upsample_field(&ft1, from, to), t)
 }
 

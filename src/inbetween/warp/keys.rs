@@ -10,7 +10,7 @@ use crate::image_buf::{Planar, PlanarRef};
 use crate::inbetween::Span;
 use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
 use crate::model::ModelError;
-use crate::pixels::planar_image;
+use crate::pixels::planar_sized;
 use crate::synth::texture::fine_energy;
 
 /// A segment's keys, ready to be warped onto any of its in-betweens.
@@ -36,7 +36,13 @@ pub(super) struct Keys<'a> {
 impl<'a> Keys<'a> {
     /// The keys of `span` at `res`, with the sampling and blend of `opts`, warped on `backend`.
     pub(super) fn new(span: &Span, res: usize, backend: &'a Backend, opts: &WarpOptions) -> Self {
-        let (a, b) = (planar_image(&span.a.pixels, res), planar_image(&span.b.pixels, res));
+        Self::sized(span, (res, res), backend, opts)
+    }
+
+    /// [`Keys::new`] for keys of `(h, w)` pixels (`res` is then `h`, unused by what they do).
+    pub(super) fn sized(span: &Span, (h, w): (usize, usize), backend: &'a Backend, opts: &WarpOptions) -> Self {
+        let res = h;
+        let (a, b) = (planar_sized(&span.a.pixels, (h, w)), planar_sized(&span.b.pixels, (h, w)));
         let coeffs = (opts.sampling == Sampling::Bspline).then(|| (Bspline::new(a.view()), Bspline::new(b.view())));
         let carried = match opts.keep_texture {
             true => [fine_energy(a.view()), fine_energy(b.view())],
@@ -57,7 +63,7 @@ impl<'a> Keys<'a> {
 
     /// Each key's motion support (`res × res`), where it carries one.
     pub(super) fn support(&self) -> Option<(&[f32], &[f32])> {
-        let hw = self.res * self.res;
+        let hw = self.a.hw();
         let [a, b] = &self.carried;
         self.support.then(|| (&a[a.len() - hw..], &b[b.len() - hw..]))
     }

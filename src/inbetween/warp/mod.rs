@@ -106,12 +106,12 @@ pub fn along_until(
     until(Some(model), model.meta.res(), span, backend, opts, flow, cancelled)
 }
 
-/// The in-betweens of `span` on the straight line drawn at a larger size: `full` is the same
-/// two keys at `n × n` (taken from the source at the output size, not scaled up), `span`'s
-/// keys are at `res`. The flow motion is computed at `res`, where the flows and the footage's
+/// The in-betweens of `span` on the straight line drawn at another size: `full` is the same
+/// two keys at `(h, w)` (taken from the source at the output size, not scaled up; any shape,
+/// each axis of the motion scaled by its own factor), `span`'s keys are at `res`. The flow motion is computed at `res`, where the flows and the footage's
 /// tangents are tuned and cheap, and its fields are scaled up; every pixel, keep texture's
 /// energies and the fallback's dissolve come from the full-size keys. The codes are not read
-/// (no model is needed). At `n == res` the frames are [`until`]'s on the straight line.
+/// (no model is needed). At `(res, res)` the frames are [`until`]'s on the straight line.
 ///
 /// # Errors
 /// [`Motion::Manifold`] (its fields are the model's, at the model's size), GPU failures.
@@ -119,7 +119,7 @@ pub fn at_size(
     span: &Span,
     res: usize,
     full: (&Key, &Key),
-    n: usize,
+    size: (usize, usize),
     backend: &Backend,
     opts: &WarpOptions,
     flow: &FlowParams,
@@ -129,7 +129,7 @@ pub fn at_size(
     };
     let setup = FlowSetup::new(Keys::new(span, res, backend, opts), span, motion, flow);
     let full_span = Span { a: full.0, b: full.1, codes: &[], ts: &[] };
-    let keys = full_keys(&setup, Keys::new(&full_span, n, backend, opts));
+    let keys = full_keys(&setup, Keys::sized(&full_span, size, backend, opts));
     span.ts.iter().map(|&t| sized_frame(&setup, &keys, t).map(|part| part.blend())).collect()
 }
 
