@@ -57,32 +57,23 @@ pub fn migrate(stored: serde_json::Value, version: u64) -> Result<Synthesis, Set
     let layout = |source| SettingsError::Layout { version, source };
     match version {
         0 => Ok(from_flat(Flat::deserialize(stored).map_err(layout)?)),
-        1 => Ok(from_v1(V1::deserialize(stored).map_err(layout)?)),
+        1 => from_v1(stored).map_err(layout),
         2 => Synthesis::deserialize(stored).map_err(layout),
         newer => Err(SettingsError::Newer(newer)),
     }
 }
 
-/// Version 1's synthesis settings: version 2's without detail's trust and dissolve and the
-/// paths' settings.
-#[derive(Clone, Copy, Deserialize)]
-struct V1 {
-    method: Method,
-    path: PathKind,
-    lambda: f32,
-    alpha: f32,
-    beta: f32,
-    k: usize,
-    align: Align,
-    structure: Structure,
-    warp: WarpOptions,
-}
-
-/// Version 1 in the current layout: what its builds did where it stored nothing.
-fn from_v1(v: V1) -> Synthesis {
-    let V1 { method, path, lambda, alpha, beta, k, align, structure, warp } = v;
+/// Version 1 in the current layout: version 2's without detail's trust and dissolve and the
+/// paths' settings, which take what its builds did.
+fn from_v1(mut stored: serde_json::Value) -> Result<Synthesis, serde_json::Error> {
     let (trust, dissolve) = BEFORE_V2_DETAIL;
-    Synthesis { method, path, lambda, alpha, beta, k, align, structure, warp, trust, dissolve, paths: BEFORE_V2_PATHS }
+    let paths = serde_json::to_value(BEFORE_V2_PATHS)?;
+    if let Some(fields) = stored.as_object_mut() {
+        fields.insert("trust".into(), trust.into());
+        fields.insert("dissolve".into(), dissolve.into());
+        fields.insert("paths".into(), paths);
+    }
+    Synthesis::deserialize(stored)
 }
 
 /// Version 0's synthesis settings: the fields every build wrote, and what some did not.

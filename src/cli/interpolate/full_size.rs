@@ -82,6 +82,23 @@ pub struct Job<'a> {
     pub backend: &'a chad::gpu::Backend,
 }
 
+impl<'a> Job<'a> {
+    /// The job of the keys `spec` (resolved as `timed`, planned as `plans`) from `video`.
+    #[allow(clippy::too_many_arguments, reason = "each is one of the job's fields, named at the call")]
+    pub fn new(
+        video: &'a Path,
+        crop: &'a Crop,
+        shown: &'a dyn Fn(u32) -> u32,
+        (spec, timed, plans): (&'a [KeyAt], &'a [TimedKey], &'a [SegmentPlan]),
+        res: usize,
+        method: Method,
+        warp: WarpOptions,
+        backend: &'a chad::gpu::Backend,
+    ) -> Self {
+        Self { video, crop, spec, shown, timed, plans, res, method, warp, backend }
+    }
+}
+
 /// Every frame from the first key's time to the last at `size` (planar f32), and their
 /// `(height, width)`.
 ///

@@ -57,18 +57,7 @@ pub fn untrained(args: &InterpolateArgs, spec: &[KeyAt], warp: WarpOptions, back
     describe(&plans);
     if let Some(size) = args.size {
         let shown = |n: u32| clip.kept_for_number(n).map_or(n, |i| clip.numbers[i]);
-        let job = full_size::Job {
-            video,
-            crop: &pre.crop,
-            spec,
-            shown: &shown,
-            timed: &timed,
-            plans: &plans,
-            res,
-            method: args.method,
-            warp,
-            backend,
-        };
+        let job = full_size::Job::new(video, &pre.crop, &shown, (spec, &timed, &plans), res, args.method, warp, backend);
         return full_size::draw(&job, size);
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: None, backend: Some(backend), warp };

@@ -153,7 +153,7 @@ pub fn until(
     let mut out = Vec::with_capacity(span.ts.len());
     let mut failed = None;
     // `refined` is the plain blend for a model without ρ.
-    let done = for_each_part(model, res, span, backend, opts, flow, cancelled, |part| {
+    let done = for_each_part(&How { model, res, backend, opts, flow }, span, cancelled, |part| {
         let refined = match model {
             Some(model) if opts.refiner => super::refine::refined(model, &part),
             _ => Ok(part.blend()),
@@ -222,8 +222,20 @@ impl WarpPart {
 /// As [`along`].
 pub fn parts(model: &Model, span: &Span, backend: &Backend, opts: &WarpOptions, flow: &FlowParams) -> Result<Vec<WarpPart>, ModelError> {
     let mut out = Vec::with_capacity(span.ts.len());
-    for_each_part(Some(model), model.meta.res(), span, backend, opts, flow, &|| false, |part| out.push(part))?;
+    let how = How { model: Some(model), res: model.meta.res(), backend, opts, flow };
+    for_each_part(&how, span, &|| false, |part| out.push(part))?;
     Ok(out)
+}
+
+/// What draws a segment's warp: the model (or none), the frames' side, where the warps run,
+/// the options and the key flows' DIS parameters.
+#[derive(Clone, Copy)]
+struct How<'a> {
+    model: Option<&'a Model>,
+    res: usize,
+    backend: &'a Backend,
+    opts: &'a WarpOptions,
+    flow: &'a FlowParams,
 }
 
 /// Calls `each` with the [`WarpPart`] of every in-between of `span`, in order; `Ok(false)` when
@@ -231,17 +243,8 @@ pub fn parts(model: &Model, span: &Span, backend: &Backend, opts: &WarpOptions, 
 /// ([`FlowSetup`], [`ManifoldSetup`]), then each in-between is that motion's frame
 /// ([`flow_frame`], [`manifold_frame`]) from the fields decoded for it. Without a `model`
 /// (frames of `res × res`, empty codes) only what needs no decoder is drawn.
-#[allow(clippy::too_many_arguments, reason = "the span, where it runs and how, and the two callbacks; a struct would only rename them")]
-fn for_each_part(
-    model: Option<&Model>,
-    res: usize,
-    span: &Span,
-    backend: &Backend,
-    opts: &WarpOptions,
-    flow: &FlowParams,
-    cancelled: &dyn Fn() -> bool,
-    mut each: impl FnMut(WarpPart),
-) -> Result<bool, ModelError> {
+fn for_each_part(how: &How, span: &Span, cancelled: &dyn Fn() -> bool, mut each: impl FnMut(WarpPart)) -> Result<bool, ModelError> {
+    let How { model, res, backend, opts, flow } = *how;
     let Span { a, b, codes, ts } = *span;
     let k = model.map_or(0, Model::k);
     if codes.len() != ts.len() || a.code.len() != k || b.code.len() != k || codes.iter().any(|z| z.len() != k) {
