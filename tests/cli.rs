@@ -112,6 +112,14 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
             assert_eq!(std::fs::read(plain.join(&file))?, std::fs::read(at.join(&file))?, "{name}: {file} differs at the model's size");
         }
     }
+    // A footage path too: at the model's size its hops between real frames are today's bytes.
+    let (plain, at) = (dir.path().join("footage_plain"), dir.path().join("footage_at128"));
+    assert!(sized(&["--model", model_arg, "--path", "footage"], &plain).status.success());
+    let out = sized(&["--model", model_arg, "--path", "footage", "--size", "128"], &at);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for file in pngs(&plain) {
+        assert_eq!(std::fs::read(plain.join(&file))?, std::fs::read(at.join(&file))?, "footage: {file} differs at the model's size");
+    }
     let full = dir.path().join("full");
     let out = sized(&["--video", video, "--size", "source"], &full);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -80,6 +80,8 @@ pub struct Job<'a> {
     pub method: Method,
     pub warp: WarpOptions,
     pub backend: &'a chad::gpu::Backend,
+    /// The model and its training clip, for footage paths (their hops' real frames).
+    pub footage: Option<(&'a chad::model::Model, &'a chad::video::Clip)>,
 }
 
 impl<'a> Job<'a> {
@@ -95,7 +97,7 @@ impl<'a> Job<'a> {
         warp: WarpOptions,
         backend: &'a chad::gpu::Backend,
     ) -> Self {
-        Self { video, crop, spec, shown, timed, plans, res, method, warp, backend }
+        Self { video, crop, spec, shown, timed, plans, res, method, warp, backend, footage: None }
     }
 }
 
@@ -110,7 +112,8 @@ pub fn draw(job: &Job, size: OutputSize) -> anyhow::Result<Drawn> {
         job.method == Method::Warp && job.warp.motion.kind() == MotionKind::Flow,
         "--size: only the default warp (--method warp, --motion flow) is drawn at the output size so far; leave out --size for the model's size"
     );
-    if let Some(i) = job.plans.iter().position(|p| p.kind != PathKind::Linear) {
+    let drawable = |p: &SegmentPlan| p.kind == PathKind::Linear || (p.kind == PathKind::Footage && job.footage.is_some());
+    if let Some(i) = job.plans.iter().position(|p| !drawable(p)) {
         anyhow::bail!(
             "--size: segment {}: its {} path is drawn at the model's size only so far ({}); leave out --size, or give --path linear",
             i + 1,
@@ -122,19 +125,52 @@ pub fn draw(job: &Job, size: OutputSize) -> anyhow::Result<Drawn> {
     let (_, _, cw, ch) = video::crop_area(job.crop, info.width, info.height);
     let (w, h) = output_size(size, (cw, ch))?;
     let full = full_keys(job, (w, h))?;
+    let nodes = footage_nodes(job, (w, h))?;
     let size = (h as usize, w as usize);
     let planar = |k: &Key| chad::pixels::planar_sized(&k.pixels, size).into_vec();
     let mut frames = vec![planar(&full[0])];
     for (i, plan) in job.plans.iter().enumerate() {
         let (a, b) = (&job.timed[i].key, &job.timed[i + 1].key);
         let codes = plan.code_rows(a.code.len());
-        let span = chad::inbetween::Span { a, b, codes: &codes, ts: &plan.weights };
-        let drawn = warp::at_size(&span, job.res, (&full[i], &full[i + 1]), size, job.backend, &job.warp, &job.warp.flow_params())
-            .with_context(|| format!("segment {}", i + 1))?;
-        frames.extend(drawn);
+        let (model, clip) = job.footage.map_or((None, None), |(m, c)| (Some(m), Some(c)));
+        // One span from key to key, or on a footage path one per hop between real frames: the
+        // path's node p is key A (0), key B (last) or training frame via[p], at full size too.
+        let spans = chad::path::spans(model, clip, a, b, plan)?;
+        let last = plan.via.len().saturating_sub(1);
+        let node = |p: usize| match p {
+            0 => &full[i],
+            p if p == last => &full[i + 1],
+            p => &nodes[&plan.via[p]],
+        };
+        let ends = |j: usize| plan.hops.get(j).map_or((&full[i], &full[i + 1]), |h| (node(h.from), node(h.from + 1)));
+        for (j, (ka, kb, range)) in spans.iter().enumerate() {
+            let span = chad::inbetween::Span { a: ka, b: kb, codes: &codes[range.clone()], ts: &plan.weights[range.clone()] };
+            let drawn = warp::at_size(&span, job.res, ends(j), size, job.backend, &job.warp, &job.warp.flow_params())
+                .with_context(|| format!("segment {}", i + 1))?;
+            frames.extend(drawn);
+        }
         frames.push(planar(&full[i + 1]));
     }
     Ok((frames, size))
+}
+
+/// The real frames the footage paths pass (training frame index → its key at `(width,
+/// height)`), cropped from the source's own frames.
+fn footage_nodes(job: &Job, size: (u32, u32)) -> anyhow::Result<std::collections::HashMap<usize, Key>> {
+    let Some((_, clip)) = job.footage else { return Ok(std::collections::HashMap::new()) };
+    let mut wanted: Vec<usize> = job.plans.iter().filter(|p| p.kind == PathKind::Footage).flat_map(|p| p.passes(clip.len())).collect();
+    wanted.sort_unstable();
+    wanted.dedup();
+    let numbers: Vec<u32> = wanted.iter().map(|&j| clip.numbers[j]).collect();
+    let pictures = video::source_pictures(job.video, &numbers).with_context(|| format!("reading {}", job.video.display()))?;
+    wanted
+        .iter()
+        .zip(&numbers)
+        .map(|(&j, n)| {
+            let picture = pictures.get(n).with_context(|| format!("source frame {n} could not be read at full size"))?;
+            Ok((j, Key::new(video::crop_resampled(picture, job.crop, size), Vec::new())))
+        })
+        .collect()
 }
 
 /// The keys at `(width, height)`, cropped from the source's own frames (or the key's image) as

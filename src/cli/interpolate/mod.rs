@@ -285,6 +285,7 @@ fn with_model(args: &InterpolateArgs, model_path: &Path, spec: &[KeyAt], warp: W
         let meta = &model.meta;
         let shown = |n: u32| meta.kept_for_number(n).map_or(n, |i| meta.numbers[i]);
         let job = full_size::Job::new(&video, crop, &shown, (spec, &timed, &plans), res, args.method, warp, backend);
+        let job = full_size::Job { footage: clip.as_ref().map(|c| (&model, c)), ..job };
         return full_size::draw(&job, size);
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: clip.as_ref(), backend: Some(backend), warp };
