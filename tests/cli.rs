@@ -112,6 +112,16 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
             assert_eq!(std::fs::read(plain.join(&file))?, std::fs::read(at.join(&file))?, "{name}: {file} differs at the model's size");
         }
     }
+    // Without the keys (written one by one at the output size, the two keys left out): the same
+    // files as the in-betweens drawn at the model's size.
+    let (plain, at) = (dir.path().join("trim_plain"), dir.path().join("trim_at128"));
+    let base = ["interpolate", "--video", video, "--from", "2", "--to", "9", "--frames", "5", "--out"];
+    assert!(chad(&[&base[..], &[plain.to_str().unwrap_or_default()]].concat()).status.success());
+    assert!(chad(&[&base[..], &[at.to_str().unwrap_or_default(), "--size", "128"]].concat()).status.success());
+    assert_eq!(pngs(&at), pngs(&plain));
+    for file in pngs(&plain) {
+        assert_eq!(std::fs::read(plain.join(&file))?, std::fs::read(at.join(&file))?, "{file} differs without the keys");
+    }
     // A footage path too: at the model's size its hops between real frames are today's bytes.
     let (plain, at) = (dir.path().join("footage_plain"), dir.path().join("footage_at128"));
     assert!(sized(&["--model", model_arg, "--path", "footage"], &plain).status.success());

@@ -29,7 +29,8 @@ pub enum Crop {
         /// Extra pixels on every side.
         margin: u32,
     },
-    /// The rectangle at (`x`, `y`) of `w` × `h` source pixels, shrunk to fit inside the image.
+    /// The rectangle at (`x`, `y`) of `w` × `h` source pixels, shrunk to the image where it is
+    /// larger and slid inside it.
     /// The model sees it resampled to its square; output at the source's size keeps its shape.
     Rect { x: u32, y: u32, w: u32, h: u32 },
 }
@@ -84,9 +85,10 @@ impl Preprocess {
 /// for [`Crop::Center`] and [`Crop::Box`]).
 pub fn crop_area(crop: &Crop, w: u32, h: u32) -> (u32, u32, u32, u32) {
     match *crop {
+        // Shrunk to the image where it is larger, then slid inside it, as a box is.
         Crop::Rect { x, y, w: cw, h: ch } => {
-            let (x0, y0) = (x.min(w.saturating_sub(1)), y.min(h.saturating_sub(1)));
-            (x0, y0, cw.clamp(1, (w - x0).max(1)), ch.clamp(1, (h - y0).max(1)))
+            let (cw, ch) = (cw.clamp(1, w.max(1)), ch.clamp(1, h.max(1)));
+            (x.min(w.saturating_sub(cw)), y.min(h.saturating_sub(ch)), cw, ch)
         }
         _ => {
             let (x0, y0, side) = crop_rect(crop, w, h);
@@ -163,7 +165,7 @@ pub fn preprocess_image(img: &image::RgbImage, pre: &Preprocess) -> Vec<u8> {
 pub fn crop_resampled(img: &image::RgbImage, crop: &Crop, (ow, oh): (u32, u32)) -> Vec<u8> {
     let (ow, oh) = (ow.max(1), oh.max(1));
     let (x0, y0, cw, ch) = crop_area(crop, img.width(), img.height());
-    let mut out = vec![0u8; (ow * oh * 3) as usize];
+    let mut out = vec![0u8; ow as usize * oh as usize * 3];
     if img.width() == 0 || img.height() == 0 {
         return out;
     }

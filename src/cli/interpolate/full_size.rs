@@ -4,7 +4,8 @@
 //! model's resolution and scaled up, each axis by its own factor ([`warp::at_size`]). So far
 //! only the default warp on straight paths is drawn this way.
 
-use std::path::Path;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
@@ -12,6 +13,7 @@ use chad::inbetween::warp::{self, MotionKind, WarpOptions};
 use chad::inbetween::Method;
 use chad::keys::{Key, Keyframe};
 use chad::path::{KeyAt, PathKind, SegmentPlan, TimedKey};
+use chad::pixels::SequenceNames;
 use chad::video::{self, Crop};
 
 use super::Drawn;
@@ -50,19 +52,23 @@ impl std::str::FromStr for OutputSize {
 /// must have the crop's shape (within a pixel's rounding) so that nothing is stretched.
 fn output_size(size: OutputSize, (cw, ch): (u32, u32)) -> anyhow::Result<(u32, u32)> {
     let (w, h) = match size {
-        OutputSize::Source => return Ok((cw, ch)),
+        OutputSize::Source => {
+            anyhow::ensure!(
+                cw >= 16 && ch >= 16,
+                "--size source: the crop is {cw}×{ch} in the video, too small to draw (16 pixels a side at least)"
+            );
+            return Ok((cw, ch));
+        }
         OutputSize::Size(w, h) => (w, h),
     };
-    // w/h against cw/ch, as far apart as rounding one side to whole pixels can make them.
-    let off = (f64::from(w) * f64::from(ch) - f64::from(h) * f64::from(cw)).abs();
-    let slack = f64::from(cw.max(ch)) * 1.01;
-    anyhow::ensure!(
-        off <= slack,
-        "--size {w}x{h}: the crop is {cw}×{ch}; give a size of its shape (e.g. {}x{}), or `source`",
-        (f64::from(cw) * f64::from(h) / f64::from(ch)).round(),
-        h
-    );
-    Ok((w, h))
+    // The crop's shape: one side is the other's in the crop's ratio, rounded to a pixel.
+    let (cw, ch) = (f64::from(cw), f64::from(ch));
+    let (fits_w, fits_h) = ((f64::from(h) * cw / ch).round(), (f64::from(w) * ch / cw).round());
+    if f64::from(w) == fits_w || f64::from(h) == fits_h {
+        return Ok((w, h));
+    }
+    let (sw, sh) = if (16.0..=8192.0).contains(&fits_w) { (fits_w, f64::from(h)) } else { (f64::from(w), fits_h) };
+    anyhow::bail!("--size {w}x{h}: the crop is {cw}×{ch}; give a size of its shape (e.g. {sw}x{sh}), or `source`")
 }
 
 /// What the frames at the output size are drawn from: the source and its crop, the keys at
@@ -101,17 +107,73 @@ impl<'a> Job<'a> {
     }
 }
 
-/// Every frame from the first key's time to the last at `size` (planar f32), and their
-/// `(height, width)`.
+/// Where the frames drawn at the output size go: one PNG at a time as they are drawn (each
+/// written atomically), so that a full-size animation is never held in memory: every frame from
+/// the first key's time to the last, the two keys left out with `trim`.
+pub struct Output {
+    folder: PathBuf,
+    names: SequenceNames,
+    total: usize,
+    trim: bool,
+    next: usize,
+    pub written: Vec<PathBuf>,
+}
+
+impl Output {
+    pub fn new(folder: &Path, prefix: &str, total: usize, trim: bool) -> Self {
+        let names = SequenceNames::numbered(prefix, total.saturating_sub(if trim { 2 } else { 0 }));
+        Self { folder: folder.to_path_buf(), names, total, trim, next: 0, written: Vec::new() }
+    }
+
+    /// Writes the next frame (`(height, width)`), unless it is a key left out.
+    fn emit(&mut self, frame: &[f32], size: (usize, usize)) -> anyhow::Result<()> {
+        let i = self.next;
+        self.next += 1;
+        if self.trim && (i == 0 || i + 1 == self.total) {
+            return Ok(());
+        }
+        if self.written.is_empty() {
+            std::fs::create_dir_all(&self.folder).with_context(|| format!("creating {}", self.folder.display()))?;
+        }
+        let path = self.folder.join(self.names.name(i - usize::from(self.trim)));
+        let bytes = chad::pixels::planar_png_sized(frame, size)?;
+        chad::fs::write_atomic(&path, &bytes).with_context(|| format!("writing frames to {}", self.folder.display()))?;
+        self.written.push(path);
+        Ok(())
+    }
+
+    /// Removes what was written (the drawing failed: no half an animation is left).
+    pub fn abandon(&mut self) {
+        chad::fs::remove_all(&self.written);
+        self.written.clear();
+    }
+}
+
+/// Refuses, before anything is decoded, what is drawn at the model's size only so far: a
+/// method other than the default warp, and pose keys.
+///
+/// # Errors
+/// Named, with what to do instead.
+pub fn check(method: Method, warp: &WarpOptions, spec: &[KeyAt]) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        method == Method::Warp && warp.motion.kind() == MotionKind::Flow,
+        "--size: only the default warp (--method warp, --motion flow) is drawn at the output size so far; leave out --size for the model's size"
+    );
+    anyhow::ensure!(
+        !spec.iter().any(|k| matches!(k.key, Keyframe::Pose(_))),
+        "--size: a pose key is drawn at the model's size only so far"
+    );
+    Ok(())
+}
+
+/// Every frame from the first key's time to the last at `size`, written into `out` as each is
+/// drawn.
 ///
 /// # Errors
 /// A method, motion, path or key that is drawn at the model's size only (named, with what to
 /// use instead), an unreadable source or image.
-pub fn draw(job: &Job, size: OutputSize) -> anyhow::Result<Drawn> {
-    anyhow::ensure!(
-        job.method == Method::Warp && job.warp.motion.kind() == MotionKind::Flow,
-        "--size: only the default warp (--method warp, --motion flow) is drawn at the output size so far; leave out --size for the model's size"
-    );
+pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Drawn> {
+    check(job.method, &job.warp, job.spec)?;
     let drawable = |p: &SegmentPlan| p.kind == PathKind::Linear || (p.kind == PathKind::Footage && job.footage.is_some());
     if let Some(i) = job.plans.iter().position(|p| !drawable(p)) {
         anyhow::bail!(
@@ -124,11 +186,10 @@ pub fn draw(job: &Job, size: OutputSize) -> anyhow::Result<Drawn> {
     let info = video::survey_source(job.video).with_context(|| format!("reading {}", job.video.display()))?;
     let (_, _, cw, ch) = video::crop_area(job.crop, info.width, info.height);
     let (w, h) = output_size(size, (cw, ch))?;
-    let full = full_keys(job, (w, h))?;
-    let nodes = footage_nodes(job, (w, h))?;
+    let (full, nodes) = full_size_keys(job, (info.width, info.height), (w, h))?;
     let size = (h as usize, w as usize);
     let planar = |k: &Key| chad::pixels::planar_sized(&k.pixels, size).into_vec();
-    let mut frames = vec![planar(&full[0])];
+    out.emit(&planar(&full[0]), size)?;
     for (i, plan) in job.plans.iter().enumerate() {
         let (a, b) = (&job.timed[i].key, &job.timed[i + 1].key);
         let codes = plan.code_rows(a.code.len());
@@ -147,52 +208,57 @@ pub fn draw(job: &Job, size: OutputSize) -> anyhow::Result<Drawn> {
             let span = chad::inbetween::Span { a: ka, b: kb, codes: &codes[range.clone()], ts: &plan.weights[range.clone()] };
             let drawn = warp::at_size(&span, job.res, ends(j), size, job.backend, &job.warp, &job.warp.flow_params())
                 .with_context(|| format!("segment {}", i + 1))?;
-            frames.extend(drawn);
+            for frame in &drawn {
+                out.emit(frame, size)?;
+            }
         }
-        frames.push(planar(&full[i + 1]));
+        out.emit(&planar(&full[i + 1]), size)?;
     }
-    Ok((frames, size))
+    Ok(Drawn::Written)
 }
 
-/// The real frames the footage paths pass (training frame index → its key at `(width,
-/// height)`), cropped from the source's own frames.
-fn footage_nodes(job: &Job, size: (u32, u32)) -> anyhow::Result<std::collections::HashMap<usize, Key>> {
-    let Some((_, clip)) = job.footage else { return Ok(std::collections::HashMap::new()) };
-    let mut wanted: Vec<usize> = job.plans.iter().filter(|p| p.kind == PathKind::Footage).flat_map(|p| p.passes(clip.len())).collect();
-    wanted.sort_unstable();
-    wanted.dedup();
-    let numbers: Vec<u32> = wanted.iter().map(|&j| clip.numbers[j]).collect();
+/// The keys, and the real frames the footage paths pass (training frame index → key), at
+/// `(width, height)`: cropped from the source's own frames (`source` pixels large; an image key
+/// must be that size too), decoded in one pass, never scaled up from the model's.
+#[allow(clippy::type_complexity, reason = "the keys in order, and the path nodes by index")]
+fn full_size_keys(job: &Job, source: (u32, u32), size: (u32, u32)) -> anyhow::Result<(Vec<Key>, HashMap<usize, Key>)> {
+    let mut nodes: Vec<usize> = match job.footage {
+        Some((_, clip)) => job.plans.iter().filter(|p| p.kind == PathKind::Footage).flat_map(|p| p.passes(clip.len())).collect(),
+        None => Vec::new(),
+    };
+    nodes.sort_unstable();
+    nodes.dedup();
+    let node_number = |j: usize| job.footage.map_or(0, |(_, clip)| clip.numbers[j]);
+    let key_numbers = job.spec.iter().filter_map(|k| if let Keyframe::Frame(f) = k.key { Some((job.shown)(f)) } else { None });
+    let numbers: Vec<u32> = key_numbers.chain(nodes.iter().map(|&j| node_number(j))).collect();
     let pictures = video::source_pictures(job.video, &numbers).with_context(|| format!("reading {}", job.video.display()))?;
-    wanted
+    let frame = |n: u32| -> anyhow::Result<Key> {
+        let picture = pictures.get(&n).with_context(|| format!("source frame {n} could not be read at full size"))?;
+        Ok(Key::new(video::crop_resampled(picture, job.crop, size), Vec::new()))
+    };
+    let keys = job
+        .spec
         .iter()
-        .zip(&numbers)
-        .map(|(&j, n)| {
-            let picture = pictures.get(n).with_context(|| format!("source frame {n} could not be read at full size"))?;
-            Ok((j, Key::new(video::crop_resampled(picture, job.crop, size), Vec::new())))
+        .map(|k| match &k.key {
+            Keyframe::Frame(f) => frame((job.shown)(*f)),
+            Keyframe::Image(path) => {
+                let picture = image::open(path).with_context(|| format!("reading {}", path.display()))?.to_rgb8();
+                anyhow::ensure!(
+                    picture.dimensions() == source,
+                    "--size: the image key {} is {}×{}, the video's frames {}×{}: at the output size an image key must be a frame of the video's size",
+                    path.display(),
+                    picture.width(),
+                    picture.height(),
+                    source.0,
+                    source.1
+                );
+                Ok(Key::new(video::crop_resampled(&picture, job.crop, size), Vec::new()))
+            }
+            Keyframe::Pose(_) => anyhow::bail!("--size: a pose key is drawn at the model's size only so far"),
         })
-        .collect()
-}
-
-/// The keys at `(width, height)`, cropped from the source's own frames (or the key's image) as
-/// the model's are, never scaled up from them.
-fn full_keys(job: &Job, size: (u32, u32)) -> anyhow::Result<Vec<Key>> {
-    let numbers: Vec<u32> =
-        job.spec.iter().filter_map(|k| if let Keyframe::Frame(f) = k.key { Some((job.shown)(f)) } else { None }).collect();
-    let pictures = video::source_pictures(job.video, &numbers).with_context(|| format!("reading {}", job.video.display()))?;
-    job.spec
-        .iter()
-        .map(|k| {
-            let picture = match &k.key {
-                Keyframe::Frame(f) => {
-                    let f = (job.shown)(*f);
-                    pictures.get(&f).cloned().with_context(|| format!("source frame {f} could not be read at full size"))?
-                }
-                Keyframe::Image(path) => image::open(path).with_context(|| format!("reading {}", path.display()))?.to_rgb8(),
-                Keyframe::Pose(_) => anyhow::bail!("--size: a pose key is drawn at the model's size only so far"),
-            };
-            Ok(Key::new(video::crop_resampled(&picture, job.crop, size), Vec::new()))
-        })
-        .collect()
+        .collect::<anyhow::Result<_>>()?;
+    let nodes = nodes.iter().map(|&j| Ok((j, frame(node_number(j))?))).collect::<anyhow::Result<_>>()?;
+    Ok((keys, nodes))
 }
 
 #[cfg(test)]
@@ -211,5 +277,12 @@ mod tests {
         assert_eq!(output_size(OutputSize::Size(853, 480), crop).ok(), Some((853, 480)), "rounding one side is no stretch");
         let err = output_size(OutputSize::Size(1080, 1080), crop).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(err.contains("1920×1080") && err.contains("1920x1080"), "{err}");
+        // A pixel off is a stretch, not a rounding: a 40×300 crop is 16×120, not 17×120.
+        assert!(output_size(OutputSize::Size(17, 120), (40, 300)).is_err());
+        assert_eq!(output_size(OutputSize::Size(16, 120), (40, 300)).ok(), Some((16, 120)));
+        // The suggestion stays within the limits: the width is kept where the height would not.
+        let err = output_size(OutputSize::Size(16, 8192), (300, 200)).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(err.contains("e.g. 16x11"), "{err}");
+        assert!(output_size(OutputSize::Source, (5, 300)).is_err_and(|e| e.to_string().contains("too small")));
     }
 }

@@ -18,8 +18,13 @@ use chad::pixels::{self, SequenceNames};
 mod full_size;
 mod untrained;
 
-/// Every frame from the first key's time to the last (planar f32), and their `(height, width)`.
-type Drawn = (Vec<Vec<f32>>, (usize, usize));
+/// What drawing gives: every frame from the first key's time to the last (planar f32) with their
+/// `(height, width)`, to be written; or, at the output size, frames already written one by one
+/// ([`full_size::Output`]).
+enum Drawn {
+    Frames(Vec<Vec<f32>>, (usize, usize)),
+    Written,
+}
 
 use untrained::{untrained, warn_truncated};
 
@@ -166,9 +171,10 @@ pub struct InterpolateArgs {
     /// adapter is a software one (lavapipe) the CPU is faster, hence the default.
     #[arg(long, value_enum, default_value_t = GpuChoice::Off)]
     pub gpu: GpuChoice,
-    /// The side of the output frames: `source` (the crop's own size in the video) or N (NxN),
-    /// the keys taken from the source at that size. Without it, the model's size. So far the
-    /// default warp on straight paths only.
+    /// The size of the output frames: `source` (the crop's own size and shape in the video), WxH
+    /// of the crop's shape, or N (NxN, a square crop); the keys taken from the source at that
+    /// size. Without it, the model's size. So far the default warp on straight and footage
+    /// paths.
     #[arg(long)]
     pub size: Option<full_size::OutputSize>,
     /// The training clip, if it is not where the model file says; without --model, the video
@@ -229,6 +235,9 @@ impl InterpolateArgs {
 pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     let warp = args.warp()?;
     let (spec, trim) = key_spec(args)?;
+    if args.size.is_some() {
+        full_size::check(args.method, &warp, &spec)?;
+    }
     anyhow::ensure!(args.smooth >= 0.0 && args.smooth.is_finite(), "--smooth must be 0 or more");
     anyhow::ensure!(args.neighbours >= 1, "--neighbours must be at least 1");
     anyhow::ensure!(args.lambda >= 0.0, "--lambda must be 0 or more");
@@ -239,25 +248,43 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
         GpuChoice::Auto => Backend::auto(),
         GpuChoice::On => Backend::Gpu(Box::new(GpuContext::headless().context("--gpu on")?)),
     };
+    let total = spec.last().map_or(0, |k| k.time - spec[0].time + 1) as usize;
+    let mut out = full_size::Output::new(&args.out, &args.prefix, total, trim);
     let drawn = match &args.model {
-        Some(model) => with_model(args, model, &spec, warp, &backend)?,
-        None => untrained(args, &spec, warp, &backend)?,
+        Some(model) => with_model(args, model, &spec, warp, &backend, &mut out),
+        None => untrained(args, &spec, warp, &backend, &mut out),
     };
-    let (mut frames, size) = drawn;
-    if trim {
-        frames.pop();
-        frames.remove(0);
-    }
-    let names = SequenceNames::numbered(&args.prefix, frames.len());
-    let written = pixels::write_sequence_sized(&args.out, &names, &frames, size, &mut |_| true)
-        .with_context(|| format!("writing frames to {}", args.out.display()))?;
-    println!("wrote {} frames to {}", written.len(), args.out.display());
+    let count = match drawn {
+        Ok(Drawn::Frames(mut frames, size)) => {
+            if trim {
+                frames.pop();
+                frames.remove(0);
+            }
+            let names = SequenceNames::numbered(&args.prefix, frames.len());
+            let written = pixels::write_sequence_sized(&args.out, &names, &frames, size, &mut |_| true)
+                .with_context(|| format!("writing frames to {}", args.out.display()))?;
+            written.len()
+        }
+        Ok(Drawn::Written) => out.written.len(),
+        Err(e) => {
+            out.abandon();
+            return Err(e);
+        }
+    };
+    println!("wrote {count} frames to {}", args.out.display());
     Ok(())
 }
 
 /// Every frame from the first key's time to the last (planar f32) and their `(height, width)`,
 /// drawn with the model at `model_path`.
-fn with_model(args: &InterpolateArgs, model_path: &Path, spec: &[KeyAt], warp: WarpOptions, backend: &Backend) -> anyhow::Result<Drawn> {
+fn with_model(
+    args: &InterpolateArgs,
+    model_path: &Path,
+    spec: &[KeyAt],
+    warp: WarpOptions,
+    backend: &Backend,
+    out: &mut full_size::Output,
+) -> anyhow::Result<Drawn> {
     let (model, _) = Model::load(model_path).with_context(|| format!("loading {}", model_path.display()))?;
     let wanted: Vec<Keyframe> = spec.iter().map(|k| k.key.clone()).collect();
     warn_if_truncated(args, model_path, &model, &wanted);
@@ -286,11 +313,11 @@ fn with_model(args: &InterpolateArgs, model_path: &Path, spec: &[KeyAt], warp: W
         let shown = |n: u32| meta.kept_for_number(n).map_or(n, |i| meta.numbers[i]);
         let job = full_size::Job::new(&video, crop, &shown, (spec, &timed, &plans), res, args.method, warp, backend);
         let job = full_size::Job { footage: clip.as_ref().map(|c| (&model, c)), ..job };
-        return full_size::draw(&job, size);
+        return full_size::draw(&job, size, out);
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: clip.as_ref(), backend: Some(backend), warp };
     let frames = path::render(Some(&model), model.meta.res(), &timed, &plans, &how).context("interpolating")?;
-    Ok((frames, (model.meta.res(), model.meta.res())))
+    Ok(Drawn::Frames(frames, (model.meta.res(), model.meta.res())))
 }
 
 /// Says which path each segment took and why.

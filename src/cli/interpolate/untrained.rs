@@ -17,7 +17,13 @@ use super::{describe, full_size, Drawn, InterpolateArgs};
 /// [`with_model`] without a model: `--video` decoded by `--crop` and `--res` up to a little past
 /// the last key, and the in-betweens drawn by the methods that need no model. What needs one is
 /// refused by name, with how to get one.
-pub fn untrained(args: &InterpolateArgs, spec: &[KeyAt], warp: WarpOptions, backend: &Backend) -> anyhow::Result<Drawn> {
+pub fn untrained(
+    args: &InterpolateArgs,
+    spec: &[KeyAt],
+    warp: WarpOptions,
+    backend: &Backend,
+    out: &mut full_size::Output,
+) -> anyhow::Result<Drawn> {
     let video = args.video.as_deref().context("give the model (--model M), or a video to draw from without one (--video V)")?;
     let train = format!("train one with `chad train --video {} --out M` and pass --model M", video.display());
     if args.method.needs_model() {
@@ -58,12 +64,12 @@ pub fn untrained(args: &InterpolateArgs, spec: &[KeyAt], warp: WarpOptions, back
     if let Some(size) = args.size {
         let shown = |n: u32| clip.kept_for_number(n).map_or(n, |i| clip.numbers[i]);
         let job = full_size::Job::new(video, &pre.crop, &shown, (spec, &timed, &plans), res, args.method, warp, backend);
-        return full_size::draw(&job, size);
+        return full_size::draw(&job, size, out);
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: None, backend: Some(backend), warp };
     let frames = path::render(None, res, &timed, &plans, &how).context("interpolating")?;
     println!("drawn without a model from {} ({res}², {} crop)", video.display(), args.crop.as_deref().unwrap_or("center"));
-    Ok((frames, (res, res)))
+    Ok(Drawn::Frames(frames, (res, res)))
 }
 
 /// The warning for a source cut short: both counts, and which frames can be keys.
