@@ -167,6 +167,13 @@ impl Upsampler {
     }
 }
 
+/// Planes of `in_hw` (any number, one after the other) resampled bilinearly to `out_hw`, the
+/// half-pixel convention of [`bilinear_matrix`], through the taps as [`Upsampler`]'s forward
+/// runs (two samples a row and a column, planes in parallel).
+pub fn resample(x: &[f32], in_hw: (usize, usize), out_hw: (usize, usize)) -> Vec<f32> {
+    Taps { in_hw, out_hw, rows: taps(out_hw.0, in_hw.0), cols: taps(out_hw.1, in_hw.1) }.forward(x)
+}
+
 /// CPU reference: upsample one `c × h × w` planar image.
 pub fn upsample_cpu(x: &[f32], c: usize, in_hw: (usize, usize), out_hw: (usize, usize)) -> Vec<f32> {
     let r = bilinear_matrix(out_hw.0, in_hw.0);

@@ -10,6 +10,7 @@ use crate::inbetween::flow::{curved_intermediate_flows, curved_splatted_flows, i
 use crate::inbetween::tangents::Tangents;
 use crate::inbetween::trust::motion_support;
 use crate::inbetween::Span;
+use crate::model::upsample::resample;
 use crate::model::ModelError;
 use crate::synth::flow::{dis_flow, FlowParams};
 
@@ -81,7 +82,7 @@ fn flows_to_keys(setup: &FlowSetup, t: f32) -> (Vec<f32>, Vec<f32>) {
 pub(super) fn full_keys<'a>(setup: &FlowSetup, full: Keys<'a>) -> Keys<'a> {
     let (from, to) = ((setup.keys.res, setup.keys.res), (full.a.h(), full.a.w()));
     match setup.keys.support() {
-        Some((a, b)) => full.with_support((upsample(a, 1, from, to), upsample(b, 1, from, to))),
+        Some((a, b)) => full.with_support((upsample(a, from, to), upsample(b, from, to))),
         None => full,
     }
 }
@@ -105,11 +106,8 @@ pub(super) fn sized_frame(setup: &FlowSetup, full: &Keys, t: f32) -> Result<Warp
 /// A displacement field (`2 × h × w`, x then y, in pixels) at `to`: each component resampled
 /// bilinearly (pixel centres aligned) and scaled by how much larger its axis is. The field
 /// itself when the sizes agree.
-pub(crate) fn upsample_field(f: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
-    if from == to {
-        return f.to_vec();
-    }
-    let mut out = upsample(f, 2, from, to);
+fn upsample_field(f: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
+    let mut out = upsample(f, from, to);
     let (sy, sx) = (to.0 as f32 / from.0 as f32, to.1 as f32 / from.1 as f32);
     let n = to.0 * to.1;
     out[..n].iter_mut().for_each(|v| *v *= sx);
@@ -117,38 +115,13 @@ pub(crate) fn upsample_field(f: &[f32], from: (usize, usize), to: (usize, usize)
     out
 }
 
-/// `c` planes of `from` (h, w) resampled bilinearly to `to`, pixel centres aligned and the
-/// edges clamped; the planes themselves when the sizes agree.
-fn upsample(x: &[f32], c: usize, from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
-    use rayon::prelude::*;
+/// Planes of `from` (h, w) resampled bilinearly to `to` ([`resample`]); the planes
+/// themselves when the sizes agree.
+fn upsample(x: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
     if from == to {
         return x.to_vec();
     }
-    let ((h, w), (oh, ow)) = (from, to);
-    // Per output coordinate: the two source taps and the weight of the second.
-    let taps = |n: usize, on: usize| -> Vec<(usize, usize, f32)> {
-        (0..on)
-            .map(|o| {
-                let s = ((o as f32 + 0.5) * n as f32 / on as f32 - 0.5).clamp(0.0, (n - 1) as f32);
-                let i = s as usize;
-                (i, (i + 1).min(n - 1), s - i as f32)
-            })
-            .collect()
-    };
-    let (ty, tx) = (taps(h, oh), taps(w, ow));
-    let mut out = vec![0f32; c * oh * ow];
-    out.par_chunks_mut(ow).enumerate().for_each(|(row, dst)| {
-        let (ch, oy) = (row / oh, row % oh);
-        let plane = &x[ch * h * w..(ch + 1) * h * w];
-        let (i0, i1, wy) = ty[oy];
-        let (r0, r1) = (&plane[i0 * w..(i0 + 1) * w], &plane[i1 * w..(i1 + 1) * w]);
-        for (d, &(j0, j1, wx)) in dst.iter_mut().zip(&tx) {
-            let top = (1.0 - wx) * r0[j0] + wx * r0[j1];
-            let bottom = (1.0 - wx) * r1[j0] + wx * r1[j1];
-            *d = (1.0 - wy) * top + wy * bottom;
-        }
-    });
-    out
+    resample(x, from, to)
 }
 
 #[cfg(test)]
@@ -211,7 +184,7 @@ mod tests {
         assert_eq!(upsample_field(&f, (h, w), (h, w)), f);
         // A ramp along x (value = column): output pixel centre o maps to (o + 0.5)/2 − 0.5.
         let ramp: Vec<f32> = (0..2 * h * w).map(|i| (i % w) as f32).collect();
-        let up = upsample(&ramp, 2, (h, w), (8, 12));
+        let up = upsample(&ramp, (h, w), (8, 12));
         for (o, &got) in up.iter().enumerate().take(12) {
             let want = ((o as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, 5.0);
             assert!((got - want).abs() < 1e-5, "{o}: {got} vs {want}");
