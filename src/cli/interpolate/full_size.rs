@@ -71,40 +71,31 @@ fn output_size(size: OutputSize, (cw, ch): (u32, u32)) -> anyhow::Result<(u32, u
     anyhow::bail!("--size {w}x{h}: the crop is {cw}×{ch}; give a size of its shape (e.g. {sw}x{sh}), or `source`")
 }
 
-/// What the frames at the output size are drawn from: the source and its crop, the keys at
-/// the model's size (`res`) with their plans, and how.
-pub struct Job<'a> {
+/// Where the full-size pictures come from: the source, its frame size and its crop, which frame a source frame
+/// number shows, and for footage paths the model and its training clip (their hops' real
+/// frames).
+pub struct Source<'a> {
     pub video: &'a Path,
+    /// The source's frame size in pixels (what the crop is cut from).
+    pub frame: (u32, u32),
     pub crop: &'a Crop,
-    pub spec: &'a [KeyAt],
     /// The source frame a source frame number shows: itself, or the frame a held repeat
     /// repeats (the one the model's key is).
     pub shown: &'a dyn Fn(u32) -> u32,
+    pub footage: Option<(&'a chad::model::Model, &'a chad::video::Clip)>,
+}
+
+/// What the frames at the output size are drawn from: the source, the keys at the model's size
+/// (`res`) with their plans, and how.
+pub struct Job<'a> {
+    pub source: Source<'a>,
+    pub spec: &'a [KeyAt],
     pub timed: &'a [TimedKey],
     pub plans: &'a [SegmentPlan],
     pub res: usize,
     pub method: Method,
     pub warp: WarpOptions,
     pub backend: &'a chad::gpu::Backend,
-    /// The model and its training clip, for footage paths (their hops' real frames).
-    pub footage: Option<(&'a chad::model::Model, &'a chad::video::Clip)>,
-}
-
-impl<'a> Job<'a> {
-    /// The job of the keys `spec` (resolved as `timed`, planned as `plans`) from `video`.
-    #[allow(clippy::too_many_arguments, reason = "each is one of the job's fields, named at the call")]
-    pub fn new(
-        video: &'a Path,
-        crop: &'a Crop,
-        shown: &'a dyn Fn(u32) -> u32,
-        (spec, timed, plans): (&'a [KeyAt], &'a [TimedKey], &'a [SegmentPlan]),
-        res: usize,
-        method: Method,
-        warp: WarpOptions,
-        backend: &'a chad::gpu::Backend,
-    ) -> Self {
-        Self { video, crop, spec, shown, timed, plans, res, method, warp, backend, footage: None }
-    }
 }
 
 /// Where the frames drawn at the output size go: one PNG at a time as they are drawn (each
@@ -174,7 +165,7 @@ pub fn check(method: Method, warp: &WarpOptions, spec: &[KeyAt]) -> anyhow::Resu
 /// use instead), an unreadable source or image.
 pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Drawn> {
     check(job.method, &job.warp, job.spec)?;
-    let drawable = |p: &SegmentPlan| p.kind == PathKind::Linear || (p.kind == PathKind::Footage && job.footage.is_some());
+    let drawable = |p: &SegmentPlan| p.kind == PathKind::Linear || (p.kind == PathKind::Footage && job.source.footage.is_some());
     if let Some(i) = job.plans.iter().position(|p| !drawable(p)) {
         anyhow::bail!(
             "--size: segment {}: its {} path is drawn at the model's size only so far ({}); leave out --size, or give --path linear",
@@ -183,17 +174,16 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
             job.plans[i].reason.describe()
         );
     }
-    let info = video::survey_source(job.video).with_context(|| format!("reading {}", job.video.display()))?;
-    let (_, _, cw, ch) = video::crop_area(job.crop, info.width, info.height);
+    let (_, _, cw, ch) = video::crop_area(job.source.crop, job.source.frame.0, job.source.frame.1);
     let (w, h) = output_size(size, (cw, ch))?;
-    let (full, nodes) = full_size_keys(job, (info.width, info.height), (w, h))?;
+    let (full, nodes) = full_size_keys(job, job.source.frame, (w, h))?;
     let size = (h as usize, w as usize);
     let planar = |k: &Key| chad::pixels::planar_sized(&k.pixels, size).into_vec();
     out.emit(&planar(&full[0]), size)?;
     for (i, plan) in job.plans.iter().enumerate() {
         let (a, b) = (&job.timed[i].key, &job.timed[i + 1].key);
         let codes = plan.code_rows(a.code.len());
-        let (model, clip) = job.footage.map_or((None, None), |(m, c)| (Some(m), Some(c)));
+        let (model, clip) = job.source.footage.map_or((None, None), |(m, c)| (Some(m), Some(c)));
         // One span from key to key, or on a footage path one per hop between real frames: the
         // path's node p is key A (0), key B (last) or training frame via[p], at full size too.
         let spans = chad::path::spans(model, clip, a, b, plan)?;
@@ -222,25 +212,25 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
 /// must be that size too), decoded in one pass, never scaled up from the model's.
 #[allow(clippy::type_complexity, reason = "the keys in order, and the path nodes by index")]
 fn full_size_keys(job: &Job, source: (u32, u32), size: (u32, u32)) -> anyhow::Result<(Vec<Key>, HashMap<usize, Key>)> {
-    let mut nodes: Vec<usize> = match job.footage {
+    let mut nodes: Vec<usize> = match job.source.footage {
         Some((_, clip)) => job.plans.iter().filter(|p| p.kind == PathKind::Footage).flat_map(|p| p.passes(clip.len())).collect(),
         None => Vec::new(),
     };
     nodes.sort_unstable();
     nodes.dedup();
-    let node_number = |j: usize| job.footage.map_or(0, |(_, clip)| clip.numbers[j]);
-    let key_numbers = job.spec.iter().filter_map(|k| if let Keyframe::Frame(f) = k.key { Some((job.shown)(f)) } else { None });
+    let node_number = |j: usize| job.source.footage.map_or(0, |(_, clip)| clip.numbers[j]);
+    let key_numbers = job.spec.iter().filter_map(|k| if let Keyframe::Frame(f) = k.key { Some((job.source.shown)(f)) } else { None });
     let numbers: Vec<u32> = key_numbers.chain(nodes.iter().map(|&j| node_number(j))).collect();
-    let pictures = video::source_pictures(job.video, &numbers).with_context(|| format!("reading {}", job.video.display()))?;
+    let pictures = video::source_pictures(job.source.video, &numbers).with_context(|| format!("reading {}", job.source.video.display()))?;
     let frame = |n: u32| -> anyhow::Result<Key> {
         let picture = pictures.get(&n).with_context(|| format!("source frame {n} could not be read at full size"))?;
-        Ok(Key::new(video::crop_resampled(picture, job.crop, size), Vec::new()))
+        Ok(Key::new(video::crop_resampled(picture, job.source.crop, size), Vec::new()))
     };
     let keys = job
         .spec
         .iter()
         .map(|k| match &k.key {
-            Keyframe::Frame(f) => frame((job.shown)(*f)),
+            Keyframe::Frame(f) => frame((job.source.shown)(*f)),
             Keyframe::Image(path) => {
                 let picture = image::open(path).with_context(|| format!("reading {}", path.display()))?.to_rgb8();
                 anyhow::ensure!(
@@ -252,7 +242,7 @@ fn full_size_keys(job: &Job, source: (u32, u32), size: (u32, u32)) -> anyhow::Re
                     source.0,
                     source.1
                 );
-                Ok(Key::new(video::crop_resampled(&picture, job.crop, size), Vec::new()))
+                Ok(Key::new(video::crop_resampled(&picture, job.source.crop, size), Vec::new()))
             }
             Keyframe::Pose(_) => anyhow::bail!("--size: a pose key is drawn at the model's size only so far"),
         })

@@ -311,8 +311,9 @@ fn with_model(
         let (crop, res) = (&model.meta.preprocess.crop, model.meta.res());
         let meta = &model.meta;
         let shown = |n: u32| meta.kept_for_number(n).map_or(n, |i| meta.numbers[i]);
-        let job = full_size::Job::new(&video, crop, &shown, (spec, &timed, &plans), res, args.method, warp, backend);
-        let job = full_size::Job { footage: clip.as_ref().map(|c| (&model, c)), ..job };
+        let frame = (meta.source.width, meta.source.height);
+        let source = full_size::Source { video: &video, frame, crop, shown: &shown, footage: clip.as_ref().map(|c| (&model, c)) };
+        let job = full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, warp, backend };
         return full_size::draw(&job, size, out);
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: clip.as_ref(), backend: Some(backend), warp };
