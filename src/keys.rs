@@ -242,10 +242,7 @@ pub fn resolve_in_clip(clip: &video::Clip, keys: &[Keyframe]) -> Result<Vec<Key>
                 let i = clip.kept_for_number(*number).ok_or(KeyError::NotInClip { number: *number, first, last })?;
                 Ok(Key::from_clip(clip, i, Vec::new()))
             }
-            Keyframe::Image(path) => {
-                let img = image::open(path).map_err(|e| KeyError::Image { path: path.clone(), why: e.to_string() })?.to_rgb8();
-                Ok(Key::new(video::preprocess_image(&img, &clip.preprocess), Vec::new()))
-            }
+            Keyframe::Image(path) => Ok(Key::new(image_pixels(path, &clip.preprocess)?, Vec::new())),
             Keyframe::Pose(_) => Err(ModelError::Untrained("a pose key").into()),
         })
         .collect()
@@ -253,10 +250,15 @@ pub fn resolve_in_clip(clip: &video::Clip, keys: &[Keyframe]) -> Result<Vec<Key>
 
 /// A key from an image file: cropped and resampled like the training frames, then encoded.
 fn image_key(model: &Model, path: &Path) -> Result<Key, KeyError> {
-    let img = image::open(path).map_err(|e| KeyError::Image { path: path.to_path_buf(), why: e.to_string() })?.to_rgb8();
-    let pixels = video::preprocess_image(&img, &model.meta.preprocess);
+    let pixels = image_pixels(path, &model.meta.preprocess)?;
     let code = model.pca.encode_u8(&pixels);
     Ok(Key::new(pixels, code))
+}
+
+/// An image file cropped and resampled as `pre` says.
+fn image_pixels(path: &Path, pre: &Preprocess) -> Result<Vec<u8>, KeyError> {
+    let img = image::open(path).map_err(|e| KeyError::Image { path: path.to_path_buf(), why: e.to_string() })?.to_rgb8();
+    Ok(video::preprocess_image(&img, pre))
 }
 
 /// A pose file's reference key; a relative image path is taken from the pose file's folder.
