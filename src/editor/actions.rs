@@ -10,7 +10,7 @@ use super::EditorApp;
 use crate::model::gan::train::GanConfig;
 use crate::model::train::TrainConfig;
 use crate::project::{Command, Project};
-use crate::video::{Crop, Preprocess};
+use crate::video::Preprocess;
 use crate::worker::{ExportJob, FileJob, Job, Task, TrainRequest};
 
 /// A request from the UI.
@@ -156,11 +156,14 @@ impl EditorApp {
             fps: None,
             frames: None,
             truncation: None,
-            box_crop: false,
+            shape: super::state::CropShape::Full,
             x: 0,
             y: 0,
             size: 0,
             margin: 0,
+            w: 0,
+            h: 0,
+            resizing: false,
             res: 128,
             quick: true,
             gan: false,
@@ -196,8 +199,7 @@ impl EditorApp {
     fn start_training(&mut self) {
         let Dialog::NewModel(nm) = &self.ui.dialog else { return };
         let nm = nm.as_ref().clone();
-        let crop = if nm.box_crop { Crop::Box { x: nm.x, y: nm.y, size: nm.size, margin: nm.margin } } else { Crop::Center };
-        let preprocess = Preprocess { crop, res: nm.res, range: None, stride: 1 };
+        let preprocess = Preprocess { crop: nm.crop(), res: nm.res, range: None, stride: 1 };
         if let Err(e) = preprocess.validate() {
             self.ui.error(e.to_string(), None);
             return;

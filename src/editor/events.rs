@@ -172,6 +172,7 @@ fn probe_and_export(ui: &mut UiState, event: Event) {
                     nm.size = width.min(height);
                     nm.x = (width - nm.size) / 2;
                     nm.y = (height - nm.size) / 2;
+                    (nm.w, nm.h) = (width, height);
                 }
             }
         }

@@ -4,7 +4,7 @@
 
 use super::actions::Action;
 use super::shortcuts::{self as sc, label};
-use super::source_view::square;
+use super::source_view::{aspect, fit};
 use super::state::Playback;
 use super::textures::output_texture;
 use super::EditorApp;
@@ -23,7 +23,7 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let needs_work = shown_key.map_or(app.doc.keys.len() >= 2, crate::project::KeyFrame::is_posed);
     ui.heading(format!("Animation — frame {t} of {n} ({kind})"));
     super::pose_tool::toolbar(app, ui);
-    let side = square(ui.available_size() - egui::vec2(0.0, 70.0));
+    let side = fit(ui.available_size() - egui::vec2(0.0, 70.0), aspect(app));
     let current = output_texture(app, &ctx, t);
     let stale = current.is_none();
     if let Some(tex) = &current {

@@ -9,10 +9,16 @@ use super::EditorApp;
 /// Thumbnails in the filmstrip.
 const STRIP: i64 = 9;
 
-/// Fits a square image into `avail`.
-pub fn square(avail: egui::Vec2) -> egui::Vec2 {
-    let side = avail.x.min(avail.y).max(32.0);
-    egui::vec2(side, side)
+/// Fits an image of `aspect` (width over height) into `avail`, 32 points at least a side.
+pub fn fit(avail: egui::Vec2, aspect: f32) -> egui::Vec2 {
+    let aspect = if aspect.is_finite() && aspect > 0.0 { aspect } else { 1.0 };
+    let w = avail.x.min(avail.y * aspect).max(32.0);
+    egui::vec2(w, (w / aspect).max(32.0))
+}
+
+/// The shape frames are shown in: the open clip's crop, or a square before one is open.
+pub fn aspect(app: &EditorApp) -> f32 {
+    app.ui.loaded.as_ref().map_or(1.0, super::state::Loaded::aspect)
 }
 
 pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
@@ -22,7 +28,7 @@ pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         return;
     };
     let ctx = ui.ctx().clone();
-    let side = square(ui.available_size() - egui::vec2(0.0, 120.0));
+    let side = fit(ui.available_size() - egui::vec2(0.0, 120.0), aspect(app));
     let scrub = app.ui.scrub;
     match source_frame_texture(&mut app.ui, &ctx, scrub) {
         Some(t) => {
@@ -43,7 +49,7 @@ pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         // run under the animation viewer's transport controls.
         let gap = ui.spacing().item_spacing.x;
         let side = ((ui.available_width() - gap * (STRIP - 1) as f32) / STRIP as f32).clamp(12.0, 44.0);
-        let thumb = egui::vec2(side, side);
+        let thumb = egui::vec2(side, side / aspect(app));
         for j in -(STRIP / 2)..=STRIP / 2 {
             let n = i64::from(app.ui.scrub) + j * step;
             if n < i64::from(first) || n > i64::from(last) {

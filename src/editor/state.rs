@@ -45,6 +45,17 @@ impl Loaded {
         self.model.as_ref().is_some_and(|m| m.gan.is_some())
     }
 
+    /// Width over height of the crop in the footage: the frames are shown in that shape (the
+    /// model's square frames are the crop resampled).
+    pub fn aspect(&self) -> f32 {
+        let (w, h) = self.clip.crop_size();
+        if w == 0 || h == 0 {
+            1.0
+        } else {
+            w as f32 / h as f32
+        }
+    }
+
     /// The frames' side in pixels.
     pub fn res(&self) -> usize {
         self.clip.res as usize
@@ -121,16 +132,49 @@ pub struct NewModel {
     pub frames: Option<usize>,
     /// Set when the video was cut short: training it would be refused.
     pub truncation: Option<crate::video::Truncation>,
-    pub box_crop: bool,
+    pub shape: CropShape,
+    /// The crop's left and top edge (a box's or a rectangle's), source pixels.
     pub x: u32,
     pub y: u32,
+    /// A box's side and margin.
     pub size: u32,
     pub margin: u32,
+    /// A rectangle's width and height.
+    pub w: u32,
+    pub h: u32,
+    /// The drag under way moves the rectangle's corner (it started on it), not the rectangle.
+    pub resizing: bool,
     pub res: u32,
     pub quick: bool,
     /// Also train the generator γ (only the gan methods use it; about doubles the time).
     pub gan: bool,
     pub error: Option<String>,
+}
+
+/// The kind of crop the new-model dialog cuts from the video.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CropShape {
+    /// The source's whole frame (the default): its shape is the output's.
+    Full,
+    /// The largest centred square.
+    Center,
+    /// A square box with a margin around the person.
+    Box,
+    /// A rectangle of any shape.
+    Rect,
+}
+
+impl NewModel {
+    /// The crop the dialog's choices give, in the video's pixels.
+    pub fn crop(&self) -> crate::video::Crop {
+        use crate::video::Crop;
+        match self.shape {
+            CropShape::Full => Crop::Rect { x: 0, y: 0, w: self.width, h: self.height },
+            CropShape::Center => Crop::Center,
+            CropShape::Box => Crop::Box { x: self.x, y: self.y, size: self.size, margin: self.margin },
+            CropShape::Rect => Crop::Rect { x: self.x, y: self.y, w: self.w, h: self.h },
+        }
+    }
 }
 
 /// Which modal window is open.

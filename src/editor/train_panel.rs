@@ -3,7 +3,7 @@
 //! plot, pause/resume/cancel).
 
 use super::actions::Action;
-use super::state::{Dialog, NewModel};
+use super::state::{CropShape, Dialog, NewModel};
 use super::EditorApp;
 use crate::pixels::Rgba;
 
@@ -78,7 +78,8 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
     }
 }
 
-/// The clip's first frame with the crop square drawn over it; a box crop follows drags.
+/// The clip's first frame with the crop drawn over it; a box or a rectangle follows drags (a
+/// rectangle's bottom-right corner resizes it).
 fn crop_preview_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &mut NewModel, first: &Rgba) {
     let tex = match &app.ui.probe_texture {
         Some((p, t)) if *p == nm.video => t.clone(),
@@ -88,43 +89,79 @@ fn crop_preview_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &mut NewModel, fi
             t
         }
     };
-    let scale = 480.0 / first.width as f32;
-    let size = egui::vec2(480.0, first.height as f32 * scale);
+    // The picture fits 480 points wide or high, whichever is its longer side.
+    let scale = 480.0 / first.width.max(first.height).max(1) as f32;
+    let size = egui::vec2(first.width as f32 * scale, first.height as f32 * scale);
     let r = ui.add(egui::Image::new((tex.id(), size)).sense(egui::Sense::drag()));
     let img_scale = size.x / nm.width.max(1) as f32;
-    let crop = if nm.box_crop {
-        crate::video::Crop::Box { x: nm.x, y: nm.y, size: nm.size, margin: nm.margin }
-    } else {
-        crate::video::Crop::Center
-    };
-    let (x0, y0, side) = crate::video::crop_rect(&crop, nm.width, nm.height);
-    let sq = egui::Rect::from_min_size(
-        r.rect.min + egui::vec2(x0 as f32, y0 as f32) * img_scale,
-        egui::vec2(side as f32, side as f32) * img_scale,
-    );
-    ui.painter().rect_stroke(sq, 0.0, egui::Stroke::new(2.0, egui::Color32::YELLOW), egui::StrokeKind::Inside);
-    if nm.box_crop && r.dragged() {
-        let d = r.drag_delta() / img_scale;
-        nm.x = (nm.x as f32 + d.x).clamp(0.0, nm.width.saturating_sub(nm.size) as f32) as u32;
-        nm.y = (nm.y as f32 + d.y).clamp(0.0, nm.height.saturating_sub(nm.size) as f32) as u32;
+    let (x0, y0, cw, ch) = crate::video::crop_area(&nm.crop(), nm.width, nm.height);
+    let area =
+        egui::Rect::from_min_size(r.rect.min + egui::vec2(x0 as f32, y0 as f32) * img_scale, egui::vec2(cw as f32, ch as f32) * img_scale);
+    ui.painter().rect_stroke(area, 0.0, egui::Stroke::new(2.0, egui::Color32::YELLOW), egui::StrokeKind::Inside);
+    let corner = egui::Rect::from_center_size(area.max, egui::vec2(14.0, 14.0));
+    if nm.shape == CropShape::Rect {
+        ui.painter().rect_filled(corner, 2.0, egui::Color32::YELLOW);
+    }
+    if r.drag_started() {
+        nm.resizing = r.interact_pointer_pos().is_some_and(|p| corner.contains(p));
+    }
+    if r.dragged() {
+        drag_crop(nm, r.drag_delta() / img_scale, nm.resizing);
+    }
+}
+
+/// Moves the box or rectangle by `d` source pixels, or (`resize`, a rectangle) moves its
+/// bottom-right corner, keeping it inside the frame and at least 16 pixels a side.
+fn drag_crop(nm: &mut NewModel, d: egui::Vec2, resize: bool) {
+    let moved = |v: u32, by: f32, max: u32| (v as f32 + by).round().clamp(0.0, max as f32) as u32;
+    match (nm.shape, resize) {
+        (CropShape::Box, _) => {
+            nm.x = moved(nm.x, d.x, nm.width.saturating_sub(nm.size));
+            nm.y = moved(nm.y, d.y, nm.height.saturating_sub(nm.size));
+        }
+        (CropShape::Rect, false) => {
+            nm.x = moved(nm.x, d.x, nm.width.saturating_sub(nm.w));
+            nm.y = moved(nm.y, d.y, nm.height.saturating_sub(nm.h));
+        }
+        (CropShape::Rect, true) => {
+            nm.w = moved(nm.w, d.x, nm.width.saturating_sub(nm.x)).max(16);
+            nm.h = moved(nm.h, d.y, nm.height.saturating_sub(nm.y)).max(16);
+        }
+        _ => {}
     }
 }
 
 /// The crop, resolution, training length and generator choices.
 fn options_ui(ui: &mut egui::Ui, nm: &mut NewModel) {
     ui.horizontal(|ui| {
-        ui.radio_value(&mut nm.box_crop, false, "centre square");
-        ui.radio_value(&mut nm.box_crop, true, "box (drag it on the picture)");
+        ui.radio_value(&mut nm.shape, CropShape::Full, "whole frame")
+            .on_hover_text("the footage's own shape: in-betweens and exports keep it");
+        ui.radio_value(&mut nm.shape, CropShape::Rect, "rectangle (drag it; its corner resizes)");
+        ui.radio_value(&mut nm.shape, CropShape::Center, "centre square");
+        ui.radio_value(&mut nm.shape, CropShape::Box, "square box with margin");
     });
-    if nm.box_crop {
-        ui.horizontal(|ui| {
-            let max_side = nm.width.min(nm.height).max(1);
-            ui.add(egui::DragValue::new(&mut nm.x).range(0..=nm.width).prefix("x "));
-            ui.add(egui::DragValue::new(&mut nm.y).range(0..=nm.height).prefix("y "));
-            ui.add(egui::DragValue::new(&mut nm.size).range(8..=max_side).prefix("size "));
-            ui.add(egui::DragValue::new(&mut nm.margin).range(0..=max_side / 2).prefix("margin "));
-        });
+    match nm.shape {
+        CropShape::Box => {
+            ui.horizontal(|ui| {
+                let max_side = nm.width.min(nm.height).max(1);
+                ui.add(egui::DragValue::new(&mut nm.x).range(0..=nm.width).prefix("x "));
+                ui.add(egui::DragValue::new(&mut nm.y).range(0..=nm.height).prefix("y "));
+                ui.add(egui::DragValue::new(&mut nm.size).range(8..=max_side).prefix("size "));
+                ui.add(egui::DragValue::new(&mut nm.margin).range(0..=max_side / 2).prefix("margin "));
+            });
+        }
+        CropShape::Rect => {
+            ui.horizontal(|ui| {
+                ui.add(egui::DragValue::new(&mut nm.x).range(0..=nm.width.saturating_sub(16)).prefix("x "));
+                ui.add(egui::DragValue::new(&mut nm.y).range(0..=nm.height.saturating_sub(16)).prefix("y "));
+                ui.add(egui::DragValue::new(&mut nm.w).range(16..=nm.width.saturating_sub(nm.x).max(16)).prefix("w "));
+                ui.add(egui::DragValue::new(&mut nm.h).range(16..=nm.height.saturating_sub(nm.y).max(16)).prefix("h "));
+            });
+        }
+        CropShape::Full | CropShape::Center => {}
     }
+    let (_, _, cw, ch) = crate::video::crop_area(&nm.crop(), nm.width, nm.height);
+    ui.weak(format!("the crop is {cw}×{ch}; the model sees it at its square resolution, and exports keep its shape"));
     ui.horizontal(|ui| {
         ui.label("Resolution");
         ui.radio_value(&mut nm.res, 128, "128²");

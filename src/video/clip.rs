@@ -42,6 +42,13 @@ pub struct Clip {
 }
 
 impl Clip {
+    /// The crop's own width and height in the source's pixels (what `--size source` draws at;
+    /// the frames themselves are that area resampled to `res²`).
+    pub fn crop_size(&self) -> (u32, u32) {
+        let (_, _, w, h) = super::crop_area(&self.preprocess.crop, self.source.width, self.source.height);
+        (w, h)
+    }
+
     /// A clip of `res²` RGB frames held in memory (generated, or assembled from other clips),
     /// all consecutive in one segment and numbered from 0.
     pub fn in_memory(res: u32, pixels: Vec<u8>, name: &str) -> Self {
