@@ -24,6 +24,7 @@ pub mod ease;
 pub mod footage;
 pub mod graph;
 pub mod resample;
+pub mod sized;
 pub mod spec;
 
 use std::borrow::Cow;

@@ -106,15 +106,19 @@ pub fn along_until(
     until(Some(model), model.meta.res(), span, backend, opts, flow, cancelled)
 }
 
-/// The in-betweens of `span` on the straight line drawn at another size: `full` is the same
+/// The in-betweens of `span` on the straight line drawn at another size, handed to `each` one
+/// by one as they are drawn (a full-size segment is never held whole): `full` is the same
 /// two keys at `(h, w)` (taken from the source at the output size, not scaled up; any shape,
-/// each axis of the motion scaled by its own factor), `span`'s keys are at `res`. The flow motion is computed at `res`, where the flows and the footage's
-/// tangents are tuned and cheap, and its fields are scaled up; every pixel, keep texture's
-/// energies and the fallback's dissolve come from the full-size keys. The codes are not read
-/// (no model is needed). At `(res, res)` the frames are [`until`]'s on the straight line.
+/// each axis of the motion scaled by its own factor), `span`'s keys are at `res`. The flow
+/// motion is computed at `res`, where the flows and the footage's tangents are tuned and cheap,
+/// and its fields are scaled up; every pixel, keep texture's energies and the fallback's
+/// dissolve come from the full-size keys. The codes are not read (no model is needed). At
+/// `(res, res)` the frames are [`until`]'s on the straight line. `Ok(false)` once `each` said
+/// stop (it returns whether to go on).
 ///
 /// # Errors
 /// [`Motion::Manifold`] (its fields are the model's, at the model's size), GPU failures.
+#[allow(clippy::too_many_arguments, reason = "the span at two sizes, where and how it is drawn, and where its frames go")]
 pub fn at_size(
     span: &Span,
     res: usize,
@@ -123,14 +127,20 @@ pub fn at_size(
     backend: &Backend,
     opts: &WarpOptions,
     flow: &FlowParams,
-) -> Result<Vec<Vec<f32>>, ModelError> {
+    each: &mut dyn FnMut(Vec<f32>) -> bool,
+) -> Result<bool, ModelError> {
     let Motion::Flow(motion) = &opts.motion else {
         return Err(ModelError::Data("drawing at the output size needs the flow motion (--motion flow)".into()));
     };
     let setup = FlowSetup::new(Keys::new(span, res, backend, opts), span, motion, flow);
     let full_span = Span { a: full.0, b: full.1, codes: &[], ts: &[] };
     let keys = full_keys(&setup, Keys::sized(&full_span, size, backend, opts));
-    span.ts.iter().map(|&t| sized_frame(&setup, &keys, t).map(|part| part.blend())).collect()
+    for &t in span.ts {
+        if !each(sized_frame(&setup, &keys, t)?.blend()) {
+            return Ok(false);
+        }
+    }
+    Ok(true)
 }
 
 /// [`along_until`] with or without a model. Without one (keys of `res × res` pixels, empty

@@ -1,0 +1,242 @@
+//! Planned segments drawn at the output size (the crop's own size and shape in the source, or
+//! one of that shape) rather than the model's: the keys, and the real frames a footage path
+//! passes, are cut from the source's own frames at that size, never scaled up from the model's;
+//! the motion is computed at the model's resolution and scaled up, each axis by its own factor
+//! ([`warp::at_size`]). The command line's `--size` and the editor's export both draw this way.
+//! So far the default warp (the flow motion) on straight and footage paths is drawn at size.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use super::{spans, PathError, PathKind, SegmentPlan};
+use crate::gpu::Backend;
+use crate::inbetween::warp::{self, MotionKind, WarpOptions};
+use crate::inbetween::{Method, Span};
+use crate::keys::Key;
+use crate::model::Model;
+use crate::video::{self, Clip, Crop, VideoError};
+
+/// The size of the output frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OutputSize {
+    /// The crop's own size in source pixels.
+    #[default]
+    Source,
+    /// The model's square frames (what every export was before sizes).
+    Model,
+    /// A given width and height, of the crop's shape.
+    Size(u32, u32),
+}
+
+impl std::str::FromStr for OutputSize {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("`{s}`: expected `source`, `model`, WxH or N (NxN)");
+        match s {
+            "source" => return Ok(Self::Source),
+            "model" => return Ok(Self::Model),
+            _ => {}
+        }
+        let (w, h) = match s.split_once(['x', 'X']) {
+            Some((w, h)) => (w.parse::<u32>().map_err(|_| bad())?, h.parse::<u32>().map_err(|_| bad())?),
+            None => {
+                let n = s.parse::<u32>().map_err(|_| bad())?;
+                (n, n)
+            }
+        };
+        match (w, h) {
+            (16..=8192, 16..=8192) => Ok(Self::Size(w, h)),
+            _ => Err(format!("`{s}`: width and height must be 16 to 8192 pixels")),
+        }
+    }
+}
+
+impl std::fmt::Display for OutputSize {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Source => f.write_str("source"),
+            Self::Model => f.write_str("model"),
+            Self::Size(w, h) => write!(f, "{w}x{h}"),
+        }
+    }
+}
+
+impl OutputSize {
+    /// The output's `(width, height)` for a crop of `cw × ch` source pixels and a model of
+    /// `res²`: the crop's own, the model's square, or the one asked for, which must have the
+    /// crop's shape (one side the other's in the crop's ratio, rounded to a pixel) so that
+    /// nothing is stretched.
+    ///
+    /// # Errors
+    /// A crop under 16 pixels a side at `source`, a size of another shape (the message gives
+    /// one of the crop's shape).
+    pub fn resolve(self, (cw, ch): (u32, u32), res: u32) -> Result<(u32, u32), String> {
+        let (w, h) = match self {
+            Self::Model => return Ok((res, res)),
+            Self::Source if cw < 16 || ch < 16 => {
+                return Err(format!("size source: the crop is {cw}×{ch} in the video, too small to draw (16 pixels a side at least)"))
+            }
+            Self::Source => return Ok((cw, ch)),
+            Self::Size(w, h) => (w, h),
+        };
+        let (fw, fh) = (f64::from(cw), f64::from(ch));
+        let (fits_w, fits_h) = ((f64::from(h) * fw / fh).round(), (f64::from(w) * fh / fw).round());
+        if f64::from(w) == fits_w || f64::from(h) == fits_h {
+            return Ok((w, h));
+        }
+        let (sw, sh) = if (16.0..=8192.0).contains(&fits_w) { (fits_w, f64::from(h)) } else { (f64::from(w), fits_h) };
+        Err(format!("size {w}x{h}: the crop is {cw}×{ch}; give a size of its shape (e.g. {sw}x{sh}), or `source`"))
+    }
+}
+
+/// Why a segment cannot be drawn at the output size yet, or `None` when it can: the default
+/// warp (the flow motion), on a straight path, or on a footage path with the model and clip.
+pub fn unsized_reason(method: Method, warp: &WarpOptions, plan: &SegmentPlan, footage: bool) -> Option<String> {
+    if method != Method::Warp || warp.motion.kind() != MotionKind::Flow {
+        return Some(format!(
+            "{} is drawn at the model's size only so far (the default warp, with the flow motion, is drawn at any size)",
+            method.label()
+        ));
+    }
+    let drawable = plan.kind == PathKind::Linear || (plan.kind == PathKind::Footage && footage);
+    (!drawable).then(|| format!("its {} path is drawn at the model's size only so far ({})", plan.kind, plan.reason.describe()))
+}
+
+/// Where the full-size pictures come from: the source, its frame size and its crop, which frame
+/// a source frame number shows, and for footage paths the model and its training clip.
+pub struct Source<'a> {
+    pub video: &'a Path,
+    /// The source's frame size in pixels (what the crop is cut from).
+    pub frame: (u32, u32),
+    pub crop: &'a Crop,
+    /// The source frame a source frame number shows: itself, or the frame a held repeat
+    /// repeats (the one the model's key is).
+    pub shown: &'a dyn Fn(u32) -> u32,
+    pub footage: Option<(&'a Model, &'a Clip)>,
+}
+
+impl Source<'_> {
+    /// The source frames `numbers` show (through `shown`), cut by the crop and resampled to
+    /// `(width, height)`, decoded in one pass: number → key (no code).
+    ///
+    /// # Errors
+    /// The source cannot be read, or does not reach a number.
+    pub fn keys(&self, numbers: &[u32], size: (u32, u32)) -> Result<HashMap<u32, Key>, VideoError> {
+        let shown: Vec<u32> = numbers.iter().map(|&n| (self.shown)(n)).collect();
+        let pictures = video::source_pictures(self.video, &shown)?;
+        numbers
+            .iter()
+            .zip(&shown)
+            .map(|(&n, s)| {
+                let picture = pictures.get(s).ok_or_else(|| VideoError::Corrupt {
+                    path: self.video.to_path_buf(),
+                    frame: Some(*s),
+                    reason: "the video ends before it, so it cannot be read at the output size".into(),
+                })?;
+                Ok((n, Key::new(video::crop_resampled(picture, self.crop, size), Vec::new())))
+            })
+            .collect()
+    }
+
+    /// The source frame numbers of the real frames the footage paths of `plans` pass (what
+    /// [`Source::keys`] must also cut for [`draw`]).
+    pub fn nodes(&self, plans: &[SegmentPlan]) -> Vec<u32> {
+        let Some((_, clip)) = self.footage else { return Vec::new() };
+        let mut out: Vec<u32> =
+            plans.iter().filter(|p| p.kind == PathKind::Footage).flat_map(|p| p.passes(clip.len())).map(|j| clip.numbers[j]).collect();
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+}
+
+/// How a segment is drawn at the output size.
+pub struct Drawing<'a> {
+    pub source: &'a Source<'a>,
+    /// The model's side: the keys of the plan are at `res²`.
+    pub res: usize,
+    /// `(height, width)` of the output.
+    pub size: (usize, usize),
+    pub warp: &'a WarpOptions,
+    pub backend: &'a Backend,
+    /// The full-size pictures by source frame number: the keys' and the footage nodes'.
+    pub full: &'a HashMap<u32, Key>,
+}
+
+/// The in-betweens of the segment from `a` to `b` (at the model's size, with `plan`; their
+/// full-size pictures are `full_a`, `full_b`) at the output size, keys excluded, handed to
+/// `each` as each is drawn; `Ok(false)` once `each` said stop.
+///
+/// # Errors
+/// A segment [`unsized_reason`] refuses (as [`PathError::Keys`]), a footage node without its
+/// full-size picture, drawing failures.
+pub fn draw(
+    d: &Drawing,
+    (a, b): (&Key, &Key),
+    (full_a, full_b): (&Key, &Key),
+    plan: &SegmentPlan,
+    each: &mut dyn FnMut(Vec<f32>) -> bool,
+) -> Result<bool, PathError> {
+    let footage = d.source.footage;
+    if let Some(why) = unsized_reason(Method::Warp, d.warp, plan, footage.is_some()) {
+        return Err(PathError::Keys(format!("at the output size: {why}")));
+    }
+    let codes = plan.code_rows(a.code.len());
+    let (model, clip) = footage.map_or((None, None), |(m, c)| (Some(m), Some(c)));
+    // One span from key to key, or on a footage path one per hop between real frames: the
+    // path's node p is key A (0), key B (last) or training frame via[p], at full size too.
+    let last = plan.via.len().saturating_sub(1);
+    let node = |p: usize| -> Result<&Key, PathError> {
+        match p {
+            0 => Ok(full_a),
+            p if p == last => Ok(full_b),
+            p => {
+                let number = clip.map(|c| c.numbers[plan.via[p]]).unwrap_or_default();
+                d.full.get(&number).ok_or_else(|| PathError::Keys(format!("source frame {number} was not read at the output size")))
+            }
+        }
+    };
+    for (j, (ka, kb, range)) in spans(model, clip, a, b, plan)?.iter().enumerate() {
+        let ends = match plan.hops.get(j) {
+            Some(h) => (node(h.from)?, node(h.from + 1)?),
+            None => (full_a, full_b),
+        };
+        let span = Span { a: ka, b: kb, codes: &codes[range.clone()], ts: &plan.weights[range.clone()] };
+        if !warp::at_size(&span, d.res, ends, d.size, d.backend, d.warp, &d.warp.flow_params(), each)? {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse_and_must_have_the_crops_shape() {
+        assert_eq!("source".parse(), Ok(OutputSize::Source));
+        assert_eq!("model".parse(), Ok(OutputSize::Model));
+        assert_eq!("480".parse(), Ok(OutputSize::Size(480, 480)));
+        assert_eq!("1920x1080".parse(), Ok(OutputSize::Size(1920, 1080)));
+        assert!("8".parse::<OutputSize>().is_err() && "big".parse::<OutputSize>().is_err());
+        for s in [OutputSize::Source, OutputSize::Model, OutputSize::Size(640, 360)] {
+            assert_eq!(s.to_string().parse(), Ok(s));
+        }
+        let crop = (1920, 1080);
+        assert_eq!(OutputSize::Source.resolve(crop, 256), Ok(crop));
+        assert_eq!(OutputSize::Model.resolve(crop, 256), Ok((256, 256)));
+        assert_eq!(OutputSize::Size(1280, 720).resolve(crop, 256), Ok((1280, 720)));
+        assert_eq!(OutputSize::Size(853, 480).resolve(crop, 256), Ok((853, 480)), "rounding one side is no stretch");
+        let err = OutputSize::Size(1080, 1080).resolve(crop, 256).unwrap_err();
+        assert!(err.contains("1920×1080") && err.contains("1920x1080"), "{err}");
+        // A pixel off is a stretch, not a rounding: a 40×300 crop is 16×120, not 17×120.
+        assert!(OutputSize::Size(17, 120).resolve((40, 300), 128).is_err());
+        assert_eq!(OutputSize::Size(16, 120).resolve((40, 300), 128), Ok((16, 120)));
+        // The suggestion stays within the limits: the width is kept where the height would not.
+        let err = OutputSize::Size(16, 8192).resolve((300, 200), 128).unwrap_err();
+        assert!(err.contains("e.g. 16x11"), "{err}");
+        assert!(OutputSize::Source.resolve((5, 300), 128).is_err_and(|e| e.contains("too small")));
+    }
+}
