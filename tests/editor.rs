@@ -258,8 +258,15 @@ fn export_writes_exactly_the_expected_files() {
     let dir = tempfile::tempdir().unwrap();
     let folder = dir.path().join("out");
     let mut doc = project();
-    doc.export =
-        ExportSettings { folder: Some(folder.clone()), prefix: "shot_".into(), padding: 3, start_index: 7, gif: false, mp4: false };
+    doc.export = ExportSettings {
+        folder: Some(folder.clone()),
+        prefix: "shot_".into(),
+        padding: 3,
+        start_index: 7,
+        gif: false,
+        mp4: false,
+        size: chad::path::sized::OutputSize::Source,
+    };
     let mut h = harness(&doc, None);
     settle(&mut h);
     h.state_mut().ui.dialog = chad::editor::state::Dialog::Export;

@@ -485,3 +485,84 @@ fn training_on_a_truncated_video_is_refused_naming_both_counts() {
     assert!(msg.contains(&counts) && msg.matches("cut.mp4").count() == 1, "{msg}");
     assert!(!out.exists() && !chad::model::train::checkpoint_path(&out).exists());
 }
+
+/// An export at the source's size: a 3:2 folder of frames cropped whole (the model sees it at
+/// 128²) exports every frame at the crop's own 192×128, its keys the source's own pixels (not
+/// the model's square scaled back), at a custom size of that shape at that size, at the
+/// model's size as 128² squares; a method drawn at the model's size only is refused at the
+/// source's size before any file is written.
+#[test]
+fn an_export_is_written_at_the_footages_own_size_and_shape() {
+    let dir = tempfile::tempdir().expect("dir");
+    let frames = dir.path().join("wide");
+    std::fs::create_dir_all(&frames).expect("folder");
+    let (w, h) = (192u32, 128u32);
+    let source: Vec<image::RgbImage> = (0..8)
+        .map(|i| {
+            image::RgbImage::from_fn(w, h, |x, y| {
+                let inside = (x as i64 - 60 - 6 * i).abs() < 20 && (y as i64 - 64).abs() < 24;
+                if inside {
+                    image::Rgb([(200 + x % 7 * 5) as u8, 60, (y % 5 * 30) as u8])
+                } else {
+                    image::Rgb([30, (x / 3) as u8, 90])
+                }
+            })
+        })
+        .collect();
+    for (i, img) in source.iter().enumerate() {
+        img.save(frames.join(format!("frame_{i:04}.png"))).expect("frame");
+    }
+    let pre = chad::video::Preprocess { crop: chad::video::Crop::Rect { x: 0, y: 0, w, h }, ..chad::video::Preprocess::default() };
+    let clip = chad::video::load_clip(&frames, &pre, true, &mut |_, _| true).expect("clip");
+    assert_eq!((clip.res, clip.crop_size()), (128, (w, h)));
+    let wk = worker();
+    wk.send(Job::Decoded { clip: Arc::new(clip) });
+    until(&wk, 60, |e| matches!(e, Event::Opened { .. }));
+    let mut doc = Project::new(frames, dir.path().join("none.chad"), pre, 12.0);
+    for (time, source_frame) in [(0, 0), (5, 6)] {
+        chad::project::apply(&mut doc, &Command::AddKey { time, source_frame }, &Default::default()).expect("key");
+    }
+    let export = |size, synthesis: Synthesis, out: &str| {
+        let folder = dir.path().join(out);
+        let settings = ExportSettings { size, ..ExportSettings::default() };
+        let specs = segment_specs(&Project { synthesis, ..doc.clone() });
+        let first = doc.keys[0].key_ref();
+        wk.send(Job::Export(ExportJob {
+            specs,
+            synthesis,
+            first,
+            poses: Vec::new(),
+            folder: folder.clone(),
+            settings,
+            fps: 12.0,
+            cancel: Cancel::default(),
+        }));
+        let events = until(&wk, 120, |e| matches!(e, Event::Exported { .. } | Event::ExportFailed(_) | Event::Cancelled(_)));
+        (events.last().cloned(), folder)
+    };
+    use chad::path::sized::OutputSize;
+    let dims = |folder: &std::path::Path| -> Vec<(u32, u32)> {
+        common::pngs(folder).iter().map(|p| image::image_dimensions(folder.join(p)).expect("png")).collect()
+    };
+    let (done, folder) = export(OutputSize::Source, doc.synthesis, "source");
+    assert!(matches!(done, Some(Event::Exported { ref files }) if files.len() == 6), "{done:?}");
+    assert_eq!(dims(&folder), vec![(w, h); 6]);
+    let pngs = common::pngs(&folder);
+    for (png, key) in [(&pngs[0], &source[0]), (&pngs[5], &source[6])] {
+        assert_eq!(&image::open(folder.join(png)).expect("png").to_rgb8(), key, "a key is the source's own frame");
+    }
+    let (done, folder) = export(OutputSize::Size(96, 64), doc.synthesis, "half");
+    assert!(matches!(done, Some(Event::Exported { .. })), "{done:?}");
+    assert_eq!(dims(&folder), vec![(96, 64); 6]);
+    let (done, folder) = export(OutputSize::Model, doc.synthesis, "model");
+    assert!(matches!(done, Some(Event::Exported { .. })), "{done:?}");
+    assert_eq!(dims(&folder), vec![(128, 128); 6]);
+    let crossfade = Synthesis { method: chad::inbetween::Method::Crossfade, ..doc.synthesis };
+    let (done, folder) = export(OutputSize::Source, crossfade, "refused");
+    let why = match done {
+        Some(Event::ExportFailed(e)) => e.to_string(),
+        other => panic!("a cross-fade at the source's size was not refused: {other:?}"),
+    };
+    assert!(why.contains("model's size only") && why.contains("choose “Size: model”"), "{why}");
+    assert!(!folder.exists() || common::pngs(&folder).is_empty());
+}

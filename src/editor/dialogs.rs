@@ -7,6 +7,7 @@ use std::sync::mpsc::{self, Receiver, Sender};
 use super::actions::Action;
 use super::state::Dialog;
 use super::EditorApp;
+use crate::path::sized::OutputSize;
 use crate::project::Command;
 
 /// Which file to ask for.
@@ -161,6 +162,9 @@ fn export_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
             let r = ui.add(egui::DragValue::new(&mut e.start_index)).labelled_by(l.id);
             gesture = gesture.or(app.gesture(&r));
             ui.end_row();
+            ui.label("Size");
+            size_ui(app, ui, &mut e.size);
+            ui.end_row();
             ui.label("GIF");
             ui.checkbox(&mut e.gif, "also write an animated GIF");
             ui.end_row();
@@ -169,6 +173,9 @@ fn export_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
                 .on_hover_text("for a video editor: H.264, yuv420p, at the project's frame rate");
             ui.end_row();
         });
+        if let Some(why) = unsized_why(app, e.size) {
+            ui.colored_label(ui.visuals().warn_fg_color, why);
+        }
         let names = crate::worker::export::file_names(&e, count);
         ui.weak(format!("{count} files: {} … {}", names.first().map_or("", String::as_str), names.last().map_or("", String::as_str)));
         let ready = e.folder.is_some() && app.ui.loaded.is_some();
@@ -183,5 +190,49 @@ fn export_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
     }
     if !open {
         app.ui.dialog = Dialog::None;
+    }
+}
+
+/// The export's size: the crop's own in the footage (the default), the model's square, or a
+/// custom one whose height follows its width in the crop's shape.
+fn size_ui(app: &EditorApp, ui: &mut egui::Ui, size: &mut OutputSize) {
+    let Some(loaded) = app.ui.loaded.as_ref() else {
+        ui.weak("open a model or a video first");
+        return;
+    };
+    let (cw, ch) = loaded.clip.crop_size();
+    let res = loaded.clip.res;
+    ui.horizontal(|ui| {
+        ui.radio_value(size, OutputSize::Source, format!("source ({cw}×{ch})")).on_hover_text("the crop's own size in the footage");
+        ui.radio_value(size, OutputSize::Model, format!("model ({res}²)")).on_hover_text("the model's square frames");
+        let custom = matches!(size, OutputSize::Size(..));
+        if ui.radio(custom, "custom").clicked() && !custom {
+            *size = OutputSize::Size(cw.div_ceil(2).max(16), (ch.div_ceil(2)).max(16));
+        }
+        if let OutputSize::Size(w, h) = *size {
+            let mut width = w;
+            if ui.add(egui::DragValue::new(&mut width).range(16..=8192).suffix(" px wide")).changed() {
+                let height = (f64::from(width) * f64::from(ch) / f64::from(cw.max(1))).round() as u32;
+                *size = OutputSize::Size(width, height.clamp(16, 8192));
+            }
+            ui.weak(format!("× {h}"));
+        }
+    });
+}
+
+/// Why the project cannot be exported at `size` yet (a method or motion drawn at the model's
+/// size only), or `None`. Paths the worker finds out when it plans them, and says so.
+fn unsized_why(app: &EditorApp, size: OutputSize) -> Option<String> {
+    let res = app.ui.loaded.as_ref()?.clip.res;
+    if size == OutputSize::Model || size == OutputSize::Size(res, res) {
+        return None;
+    }
+    let s = &app.doc.synthesis;
+    let flow = s.warp.motion.kind() == crate::inbetween::warp::MotionKind::Flow;
+    let posed = app.doc.keys.iter().any(crate::project::KeyFrame::is_posed);
+    match (s.method, flow, posed) {
+        (crate::inbetween::Method::Warp, true, false) => None,
+        (_, _, true) => Some("posed keys are drawn at the model's size only so far: choose “model”".into()),
+        (m, _, _) => Some(format!("{} is drawn at the model's size only so far (the default warp at any size): choose “model”", m.label())),
     }
 }

@@ -152,11 +152,28 @@ pub struct ExportSettings {
     /// Also write `<prefix>.mp4` (H.264, yuv420p, the project's frame rate; needs ffmpeg).
     #[serde(default)]
     pub mp4: bool,
+    /// The frames' size: the crop's own in the footage (the default), the model's square,
+    /// or one of the crop's shape. A project written before sizes exported the model's.
+    #[serde(default = "model_size")]
+    pub size: crate::path::sized::OutputSize,
+}
+
+/// What an export without a size wrote: the model's square frames.
+fn model_size() -> crate::path::sized::OutputSize {
+    crate::path::sized::OutputSize::Model
 }
 
 impl Default for ExportSettings {
     fn default() -> Self {
-        Self { folder: None, prefix: "frame_".into(), padding: 4, start_index: 1, gif: false, mp4: false }
+        Self {
+            folder: None,
+            prefix: "frame_".into(),
+            padding: 4,
+            start_index: 1,
+            gif: false,
+            mp4: false,
+            size: crate::path::sized::OutputSize::Source,
+        }
     }
 }
 

@@ -22,8 +22,9 @@ pub enum Mp4Error {
     Cancelled,
 }
 
-/// Encodes `frames` (interleaved RGB8, `res × res` each) as an H.264 MP4 at `fps` into `path`
-/// with the ffmpeg `program` ([`super::ffmpeg_program`] names the one to use). `keep_going` is
+/// Encodes `frames` (interleaved RGB8, `width × height` each) as an H.264 MP4 at `fps` into
+/// `path` with the ffmpeg `program` ([`super::ffmpeg_program`] names the one to use). yuv420p
+/// needs even sides: an odd one is padded by a pixel of the edge's colour. `keep_going` is
 /// asked before every frame.
 ///
 /// # Errors
@@ -32,7 +33,7 @@ pub enum Mp4Error {
 pub fn write_mp4(
     program: &str,
     frames: impl IntoIterator<Item = Vec<u8>>,
-    res: usize,
+    (width, height): (usize, usize),
     fps: f32,
     path: &Path,
     keep_going: &dyn Fn() -> bool,
@@ -44,10 +45,12 @@ pub fn write_mp4(
     let failed = |why: String| Mp4Error::Failed { path: path.to_path_buf(), why };
     let mut child = Command::new(program)
         .args(["-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s"])
-        .arg(format!("{res}x{res}"))
+        .arg(format!("{width}x{height}"))
         .arg("-r")
         .arg(format!("{fps}"))
-        .args(["-i", "-", "-c:v", "libx264", "-pix_fmt", "yuv420p", "-movflags", "+faststart", "-f", "mp4"])
+        .args(["-i", "-"])
+        .args(even_sides(width, height))
+        .args(["-c:v", "libx264", "-pix_fmt", "yuv420p", "-movflags", "+faststart", "-f", "mp4"])
         .arg(tmp.path())
         .stdin(Stdio::piped())
         .stdout(Stdio::null())
@@ -77,6 +80,16 @@ pub fn write_mp4(
     Ok(tmp.persist()?)
 }
 
+/// The filter that pads an odd side by one pixel smeared from the edge (yuv420p halves both
+/// sides), or none when both are even.
+fn even_sides(width: usize, height: usize) -> Vec<String> {
+    let (right, bottom) = (width % 2, height % 2);
+    if right == 0 && bottom == 0 {
+        return Vec::new();
+    }
+    vec!["-vf".into(), format!("pad=ceil(iw/2)*2:ceil(ih/2)*2,fillborders=mode=smear:right={right}:bottom={bottom}")]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,7 +99,7 @@ mod tests {
         let frames = vec![vec![128u8; 3 * 32 * 32]; 3];
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.mp4");
-        let err = write_mp4("/nonexistent/ffmpeg", frames, 32, 12.0, &path, &|| true).unwrap_err();
+        let err = write_mp4("/nonexistent/ffmpeg", frames, (32, 32), 12.0, &path, &|| true).unwrap_err();
         assert!(err.to_string().contains("install ffmpeg"), "{err}");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
@@ -104,26 +117,36 @@ mod tests {
         // A bar moving across 10 frames.
         let res = 32;
         let frames: Vec<Vec<u8>> =
-            (0..10).map(|k| (0..3 * res * res).map(|q| if (q / 3 % res) / 3 == k { 230 } else { 25 }).collect()).collect();
-        write_mp4(&program, frames.clone(), res, 12.0, &path, &|| true).unwrap();
+            (0..10).map(|k| (0..3 * res * 24).map(|q| if (q / 3 % res) / 3 == k { 230 } else { 25 }).collect()).collect();
+        write_mp4(&program, frames.clone(), (res, 24), 12.0, &path, &|| true).unwrap();
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "a temporary file was left");
         let probe = Command::new(program.replace("ffmpeg", "ffprobe"))
             .args(["-v", "error", "-select_streams", "v:0", "-count_frames", "-show_entries"])
-            .arg("stream=codec_name,pix_fmt,r_frame_rate,nb_read_frames,width")
+            .arg("stream=codec_name,pix_fmt,r_frame_rate,nb_read_frames,width,height")
             .args(["-of", "default=noprint_wrappers=1"])
             .arg(&path)
             .output()
             .unwrap();
         let text = String::from_utf8_lossy(&probe.stdout);
-        for want in ["codec_name=h264", "pix_fmt=yuv420p", "r_frame_rate=12/1", "nb_read_frames=10", "width=32"] {
+        for want in ["codec_name=h264", "pix_fmt=yuv420p", "r_frame_rate=12/1", "nb_read_frames=10", "width=32", "height=24"] {
             assert!(text.contains(want), "{want} missing in:\n{text}");
         }
+        // Odd sides are padded by a pixel (yuv420p halves both).
+        let odd = dir.path().join("odd.mp4");
+        write_mp4(&program, vec![vec![90u8; 3 * 33 * 25]; 2], (33, 25), 12.0, &odd, &|| true).unwrap();
+        let probe = Command::new(program.replace("ffmpeg", "ffprobe"))
+            .args(["-v", "error", "-show_entries", "stream=width,height", "-of", "csv=p=0"])
+            .arg(&odd)
+            .output()
+            .unwrap();
+        assert_eq!(String::from_utf8_lossy(&probe.stdout).trim(), "34,26");
+        std::fs::remove_file(&odd).unwrap();
         // A cancel before the first frame, or one halfway, leaves nothing new.
         let other = dir.path().join("b.mp4");
-        assert!(matches!(write_mp4(&program, frames.clone(), res, 12.0, &other, &|| false), Err(Mp4Error::Cancelled)));
+        assert!(matches!(write_mp4(&program, frames.clone(), (res, 24), 12.0, &other, &|| false), Err(Mp4Error::Cancelled)));
         let asked = std::sync::atomic::AtomicUsize::new(0);
         let halfway = || asked.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < 5;
-        assert!(matches!(write_mp4(&program, frames, res, 12.0, &other, &halfway), Err(Mp4Error::Cancelled)));
+        assert!(matches!(write_mp4(&program, frames, (res, 24), 12.0, &other, &halfway), Err(Mp4Error::Cancelled)));
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 }

@@ -1,15 +1,22 @@
-//! Export of an animation: every frame from the first key to the last (cached segments reused,
-//! missing ones rendered one per [`State::export_step`], between the previews), written on a
-//! thread of its own as a PNG sequence through [`crate::pixels::write_sequence`] (each file
-//! atomic) and optionally a GIF and an MP4 ([`crate::video::write_mp4`]). On an error or a
-//! cancel everything written is removed again, so a folder never holds half an export.
+//! Export of an animation: every frame from the first key to the last, one segment per
+//! [`State::export_step`] (between the previews), each frame written as a PNG as soon as it is
+//! drawn (atomically), so an export never holds the animation in memory, whatever its size.
+//! At the model's size cached segments are reused; at the source's size (the default) or
+//! another of the crop's shape the keys and the footage's frames are cut from the source at
+//! that size and the segments drawn there ([`crate::path::sized`]). Optionally a GIF and an
+//! MP4 ([`crate::video::write_mp4`]) follow, read back from the PNGs one by one on a thread of
+//! their own. On an error or a cancel everything written is removed again, so a folder never
+//! holds half an export.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-
 use std::sync::Arc;
 
+use super::session::{Planned, Session};
 use super::{active, Cancel, Event, ExportJob, JobError, State, Task};
-use crate::pixels::{self, planar, Rgba, SequenceNames};
+use crate::keys::Key;
+use crate::path::sized::{self, OutputSize};
+use crate::pixels::{self, planar, PixelsError, SequenceNames};
 use crate::project::ExportSettings;
 
 /// The naming rule of an export: `<prefix><number>.png` from `start_index`, zero padded to
@@ -23,82 +30,135 @@ pub fn file_names(settings: &ExportSettings, count: usize) -> Vec<String> {
     names(settings).names(count)
 }
 
-fn encode_gif(frames: &[Vec<f32>], res: usize, fps: f32) -> Result<Vec<u8>, JobError> {
+/// Where an export's frames go as they are drawn: numbered PNGs in a folder, each written
+/// atomically; what was written is remembered so that a failed export can remove it.
+pub struct Sink {
+    folder: PathBuf,
+    names: SequenceNames,
+    /// `(height, width)` of every frame.
+    size: (usize, usize),
+    pub written: Vec<PathBuf>,
+}
+
+impl Sink {
+    pub fn new(folder: &Path, settings: &ExportSettings, size: (usize, usize)) -> Self {
+        Self { folder: folder.to_path_buf(), names: names(settings), size, written: Vec::new() }
+    }
+
+    /// Writes the next frame (planar f32 of the sink's size).
+    ///
+    /// # Errors
+    /// The folder cannot be made or the file written.
+    pub fn emit(&mut self, frame: &[f32]) -> Result<(), JobError> {
+        if self.written.is_empty() {
+            std::fs::create_dir_all(&self.folder).map_err(|source| PixelsError::Folder { path: self.folder.clone(), source })?;
+        }
+        let path = self.folder.join(self.names.name(self.written.len()));
+        let bytes = pixels::planar_png_sized(frame, self.size)?;
+        crate::fs::write_atomic(&path, &bytes)?;
+        self.written.push(path);
+        Ok(())
+    }
+
+    /// Removes everything written (the export failed or was cancelled).
+    pub fn abandon(&mut self) {
+        crate::fs::remove_all(&self.written);
+        self.written.clear();
+    }
+}
+
+/// Writes the GIF and the MP4 an export asks for beside its PNGs (`<prefix>.gif` / `.mp4`),
+/// each read back from the PNGs one frame at a time; returns every file of the export. On a
+/// failure or a cancel everything the export wrote is removed.
+///
+/// # Errors
+/// The encoders' failures, a cancel.
+pub fn finish(mut sink: Sink, settings: &ExportSettings, fps: f32, cancel: &Cancel) -> Result<Vec<PathBuf>, JobError> {
+    let pngs = sink.written.clone();
+    let beside = |ext: &str| sink.folder.join(format!("{}.{ext}", settings.prefix.trim_end_matches(['_', '-', '.'])));
+    let (h, w) = sink.size;
+    let read = |p: &PathBuf| image::open(p).map_err(|e| JobError::Gif(Arc::new(e)));
+    let mut result = Ok(());
+    if settings.gif && !cancel.is_cancelled() {
+        let path = beside("gif");
+        result = encode_gif(&pngs, fps, &read, cancel).and_then(|bytes| Ok(crate::fs::write_atomic(&path, &bytes)?));
+        if result.is_ok() {
+            sink.written.push(path);
+        }
+    }
+    if result.is_ok() && settings.mp4 {
+        let path = beside("mp4");
+        let rgb = pngs.iter().map_while(|p| read(p).ok().map(|i| i.to_rgb8().into_raw()));
+        let program = crate::video::ffmpeg_program();
+        result = crate::video::write_mp4(&program, rgb, (w, h), fps, &path, &|| !cancel.is_cancelled()).map_err(JobError::from);
+        if result.is_ok() {
+            sink.written.push(path);
+        }
+    }
+    if cancel.is_cancelled() {
+        result = Err(JobError::Cancelled);
+    }
+    match result {
+        Ok(()) => Ok(sink.written),
+        Err(e) => {
+            sink.abandon();
+            Err(e)
+        }
+    }
+}
+
+fn encode_gif(
+    pngs: &[PathBuf],
+    fps: f32,
+    read: &dyn Fn(&PathBuf) -> Result<image::DynamicImage, JobError>,
+    cancel: &Cancel,
+) -> Result<Vec<u8>, JobError> {
     let gif = |e| JobError::Gif(Arc::new(e));
     let mut bytes = Vec::new();
     {
         let mut enc = image::codecs::gif::GifEncoder::new_with_speed(&mut bytes, 10);
         enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(gif)?;
         let delay = image::Delay::from_numer_denom_ms(1000, fps.max(0.1).round() as u32);
-        for f in frames {
-            let img = Rgba::from_planar(f, res).to_image();
-            enc.encode_frame(image::Frame::from_parts(img, 0, 0, delay)).map_err(gif)?;
+        for p in pngs {
+            if cancel.is_cancelled() {
+                return Err(JobError::Cancelled);
+            }
+            enc.encode_frame(image::Frame::from_parts(read(p)?.to_rgba8(), 0, 0, delay)).map_err(gif)?;
         }
     }
     Ok(bytes)
 }
 
-/// Writes `frames` (planar f32) into `folder`. On error or cancel, the files written so far are
-/// removed again. `progress(files_done)`.
-pub fn write_sequence(
-    frames: &[Vec<f32>],
-    res: usize,
-    folder: &Path,
-    settings: &ExportSettings,
-    fps: f32,
-    cancel: &Cancel,
-    progress: &mut dyn FnMut(usize),
-) -> Result<Vec<PathBuf>, JobError> {
-    let mut written = pixels::write_sequence(folder, &names(settings), frames, res, &mut |done| {
-        progress(done);
-        !cancel.is_cancelled()
-    })?;
-    // The GIF and the MP4 sit beside the PNGs as `<prefix>.gif` / `.mp4`; a failure removes
-    // everything this export wrote.
-    let beside = |ext: &str| folder.join(format!("{}.{ext}", settings.prefix.trim_end_matches(['_', '-', '.'])));
-    let mut also = |path: PathBuf, result: Result<(), JobError>| match result {
-        Ok(()) => {
-            written.push(path);
-            Ok(())
-        }
-        Err(e) => {
-            crate::fs::remove_all(&written);
-            Err(e)
-        }
-    };
-    if settings.gif {
-        let path = beside("gif");
-        let result = encode_gif(frames, res, fps).and_then(|bytes| Ok(crate::fs::write_atomic(&path, &bytes)?));
-        also(path, result)?;
-    }
-    if settings.mp4 {
-        let path = beside("mp4");
-        let rgb = frames.iter().map(|f| pixels::to_image(f, res).into_raw());
-        let program = crate::video::ffmpeg_program();
-        let result = crate::video::write_mp4(&program, rgb, res, fps, &path, &|| !cancel.is_cancelled()).map_err(JobError::from);
-        also(path, result)?;
-    }
-    Ok(written)
+/// An export at the output size, once planned: the segments' plans and every full-size
+/// picture they need (by source frame number).
+struct AtSize {
+    planned: Vec<Planned>,
+    full: HashMap<u32, Key>,
 }
 
-/// An export under way: the frames gathered so far and the next segment to add.
+/// An export under way: where its frames go and the next segment to add.
 pub struct ExportRun {
     job: ExportJob,
-    frames: Vec<Vec<f32>>,
+    /// Open once the first key is written.
+    sink: Option<Sink>,
     /// The index in `job.specs` of the next segment.
     next: usize,
-    res: usize,
+    /// Planned at the first step of an export at another size than the model's.
+    at_size: Option<AtSize>,
 }
 
 impl ExportRun {
     pub(super) fn new(job: ExportJob) -> Self {
-        Self { job, frames: Vec::new(), next: 0, res: 0 }
+        Self { job, sink: None, next: 0, at_size: None }
     }
 
-    /// Progress steps: the first key, each segment (in-betweens and its last key), then as
-    /// many for writing the files.
+    /// The frames it writes: the first key, then each segment's in-betweens and its last key.
     fn total(&self) -> u64 {
         self.job.specs.iter().map(|s| u64::from(s.key.inbetweens) + 1).sum::<u64>() + 1
+    }
+
+    fn written(&self) -> u64 {
+        self.sink.as_ref().map_or(0, |s| s.written.len() as u64)
     }
 }
 
@@ -113,15 +173,20 @@ fn outcome(job: &ExportJob, result: Result<Vec<PathBuf>, JobError>) -> Event {
 }
 
 impl State {
-    /// One unit of the first export under way: its first key, or its next segment (reused
-    /// from the cache or rendered); once it has every frame, its files are written on a
-    /// `chad-export` thread while the worker goes back to previews.
+    /// One unit of the first export under way: its first key, or its next segment; once every
+    /// frame is written, the GIF and MP4 are written on a `chad-export` thread while the worker
+    /// goes back to previews.
     pub(super) fn export_step(&mut self) {
         let Some(mut run) = self.exports.pop_front() else { return };
         match self.advance(&mut run) {
             Ok(true) => self.exports.push_front(run),
             Ok(false) => self.write_files(run),
-            Err(e) => self.emit(outcome(&run.job, Err(e))),
+            Err(e) => {
+                if let Some(sink) = run.sink.as_mut() {
+                    sink.abandon();
+                }
+                self.emit(outcome(&run.job, Err(e)));
+            }
         }
         if self.exports.is_empty() {
             match self.checkpoint.take() {
@@ -136,12 +201,15 @@ impl State {
     /// held back for them is dropped with them: the next one comes in its stead).
     pub(super) fn end_exports(&mut self, error: &JobError) {
         self.checkpoint = None;
-        for run in std::mem::take(&mut self.exports) {
+        for mut run in std::mem::take(&mut self.exports) {
+            if let Some(sink) = run.sink.as_mut() {
+                sink.abandon();
+            }
             self.emit(outcome(&run.job, Err(error.clone())));
         }
     }
 
-    /// Adds the next frames of `run`; whether there are more to add.
+    /// Writes the next frames of `run`; whether there are more to write.
     fn advance(&mut self, run: &mut ExportRun) -> Result<bool, JobError> {
         if run.job.cancel.is_cancelled() {
             return Err(JobError::Cancelled);
@@ -150,41 +218,73 @@ impl State {
         let session = self.session.as_mut().ok_or(JobError::NotLoaded)?;
         // Beside the preview's posed keys, which may differ once the document is edited.
         session.add_poses(&run.job.poses);
-        run.res = session.res();
-        let job = &run.job;
-        if run.frames.is_empty() {
-            run.frames.push(planar(&session.key(job.first)?.pixels, run.res));
-        } else if let Some(spec) = job.specs.get(run.next) {
-            let lambda = job.synthesis.lambda;
-            let cached = session.cache.get(&spec.key);
-            let fresh =
-                cached.is_none_or(|r| r.frames.len() != spec.key.inbetweens as usize || (!r.blends.is_empty() && r.lambda != lambda));
-            if fresh {
-                let r = session.render(&spec.key, &job.synthesis, backend, &job.cancel)?;
-                session.cache.insert(spec.key, r);
+        if run.sink.is_none() {
+            first_step(session, run)?;
+        } else if let Some(spec) = run.job.specs.get(run.next) {
+            let sink = run.sink.as_mut().ok_or(JobError::NotLoaded)?;
+            match &run.at_size {
+                Some(at) => {
+                    let planned = &at.planned[run.next];
+                    let full = |r: crate::project::KeyRef| at.full.get(&r.frame).ok_or(JobError::NotLoaded);
+                    let (fa, fb) = (full(spec.key.from)?, full(spec.key.to)?);
+                    let shown = |n| session.shown(n);
+                    let source = session.source(&shown);
+                    let warp = spec.key.warp.unwrap_or_default();
+                    let drawing =
+                        sized::Drawing { source: &source, res: session.res(), size: sink.size, warp: &warp, backend, full: &at.full };
+                    let mut failed = None;
+                    let cancel = &run.job.cancel;
+                    let done = sized::draw(&drawing, (&planned.a, &planned.b), (fa, fb), &planned.plan, &mut |f| match sink.emit(&f) {
+                        Ok(()) => !cancel.is_cancelled(),
+                        Err(e) => {
+                            failed = Some(e);
+                            false
+                        }
+                    })
+                    .map_err(|e| JobError::Path(Arc::new(e)))?;
+                    if let Some(e) = failed {
+                        return Err(e);
+                    }
+                    if !done {
+                        return Err(JobError::Cancelled);
+                    }
+                    sink.emit(&pixels::planar_sized(&fb.pixels, sink.size).into_vec())?;
+                }
+                None => {
+                    let res = session.res();
+                    let lambda = run.job.synthesis.lambda;
+                    let cached = session.cache.get(&spec.key);
+                    let fresh = cached
+                        .is_none_or(|r| r.frames.len() != spec.key.inbetweens as usize || (!r.blends.is_empty() && r.lambda != lambda));
+                    if fresh {
+                        let r = session.render(&spec.key, &run.job.synthesis, backend, &run.job.cancel)?;
+                        session.cache.insert(spec.key, r);
+                    }
+                    for f in session.cache.get(&spec.key).map_or(&[][..], |r| &r.frames[..]) {
+                        sink.emit(f)?;
+                    }
+                    sink.emit(&planar(&session.key(spec.key.to)?.pixels, res))?;
+                }
             }
-            if let Some(r) = session.cache.get(&spec.key) {
-                run.frames.extend(r.frames.iter().cloned());
-            }
-            run.frames.push(planar(&session.key(spec.key.to)?.pixels, run.res));
             run.next += 1;
         }
         let message = "rendering".into();
-        self.emit(Event::Progress { task: Task::Export, done: run.frames.len() as u64, total: run.total() * 2, message });
+        self.emit(Event::Progress { task: Task::Export, done: run.written(), total: run.total() + 1, message });
         Ok(run.next < run.job.specs.len())
     }
 
-    /// Writes the files of a rendered export on a thread of its own.
-    fn write_files(&mut self, run: ExportRun) {
+    /// Writes the GIF and MP4 of an export whose PNGs are written, on a thread of its own.
+    fn write_files(&mut self, mut run: ExportRun) {
         let (events, repaint) = (self.events.clone(), self.repaint.clone());
+        let Some(sink) = run.sink.take() else { return };
         let spawned = std::thread::Builder::new().name("chad-export".into()).spawn(move || {
-            let total = run.total();
             let job = &run.job;
-            let result = write_sequence(&run.frames, run.res, &job.folder, &job.settings, job.fps, &job.cancel, &mut |done| {
-                let message = "writing files".into();
-                let _ = events.send(Event::Progress { task: Task::Export, done: total + done as u64, total: total * 2, message });
+            let (total, message) = (run.total(), "writing the GIF and MP4".into());
+            if job.settings.gif || job.settings.mp4 {
+                let _ = events.send(Event::Progress { task: Task::Export, done: total, total: total + 1, message });
                 repaint();
-            });
+            }
+            let result = finish(sink, &job.settings, job.fps, &job.cancel);
             let _ = events.send(outcome(job, result));
             repaint();
         });
@@ -192,6 +292,48 @@ impl State {
             self.emit(Event::ExportFailed(JobError::Thread(Arc::new(e))));
         }
     }
+}
+
+/// The first step of an export: at another size than the model's, every segment planned and
+/// checked (what cannot be drawn at that size is refused before anything is written) and the
+/// full-size pictures cut from the source in one pass; then the sink opened and the first key
+/// written.
+fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError> {
+    let job = &run.job;
+    let size = job.settings.size;
+    let res = session.res();
+    let refused = |why: String| JobError::Unsized { size, why };
+    let (w, h) = size.resolve(session.clip.crop_size(), res as u32).map_err(refused)?;
+    let hw = (h as usize, w as usize);
+    if size == OutputSize::Model || hw == (res, res) && session.clip.crop_size() == (res as u32, res as u32) {
+        run.sink = Some(Sink::new(&job.folder, &job.settings, (res, res)));
+        let first = planar(&session.key(job.first)?.pixels, res);
+        return run.sink.as_mut().map_or(Ok(()), |s| s.emit(&first));
+    }
+    let mut planned = Vec::with_capacity(job.specs.len());
+    for (i, spec) in job.specs.iter().enumerate() {
+        if spec.key.from.pose != 0 || spec.key.to.pose != 0 {
+            return Err(refused(format!("segment {}: a posed key is drawn at the model's size only so far", i + 1)));
+        }
+        let p = session.plan(&spec.key)?;
+        let warp = spec.key.warp.unwrap_or_default();
+        if let Some(why) = sized::unsized_reason(spec.key.method, &warp, &p.plan, session.model.is_some()) {
+            return Err(refused(format!("segment {}: {why}", i + 1)));
+        }
+        planned.push(p);
+    }
+    let shown = |n| session.shown(n);
+    let source = session.source(&shown);
+    let mut numbers: Vec<u32> = std::iter::once(job.first.frame).chain(job.specs.iter().map(|s| s.key.to.frame)).collect();
+    numbers.extend(source.nodes(&planned.iter().map(|p| p.plan.clone()).collect::<Vec<_>>()));
+    let video = |e| JobError::Video { path: source.video.to_path_buf(), source: Arc::new(e) };
+    let full = source.keys(&numbers, (w, h)).map_err(video)?;
+    let mut sink = Sink::new(&job.folder, &job.settings, hw);
+    let first = full.get(&job.first.frame).ok_or(JobError::NotLoaded)?;
+    sink.emit(&pixels::planar_sized(&first.pixels, hw).into_vec())?;
+    run.sink = Some(sink);
+    run.at_size = Some(AtSize { planned, full });
+    Ok(())
 }
 
 #[cfg(test)]
@@ -206,27 +348,31 @@ mod tests {
         assert_eq!(file_names(&s, 2), vec!["f9.png", "f10.png"]);
     }
 
+    /// Frames are written as they come, in the sink's size; a cancel before the GIF removes
+    /// every PNG, and a finished export has its GIF, of that size, beside them.
     #[test]
-    fn a_cancelled_export_leaves_no_files() {
+    fn a_sink_writes_as_it_goes_and_a_cancel_leaves_no_files() {
         let dir = tempfile::tempdir().unwrap();
-        let frames = vec![vec![0.5f32; 3 * 4 * 4]; 5];
-        let cancel = Cancel::default();
-        let mut seen = 0;
-        let err = write_sequence(&frames, 4, dir.path(), &ExportSettings::default(), 25.0, &cancel, &mut |n| {
-            seen = n;
-            if n == 3 {
-                cancel.cancel();
-            }
-        })
-        .unwrap_err();
-        assert!(matches!(err, JobError::Cancelled), "{err}");
-        assert_eq!(seen, 3);
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        let (h, w) = (4, 6);
+        let frame = vec![0.5f32; 3 * h * w];
         let s = ExportSettings { gif: true, ..ExportSettings::default() };
-        let files = write_sequence(&frames, 4, dir.path(), &s, 25.0, &Cancel::default(), &mut |_| {}).unwrap();
+        let mut sink = Sink::new(dir.path(), &s, (h, w));
+        for i in 0..3 {
+            sink.emit(&frame).unwrap();
+            assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), i + 1);
+        }
+        let cancel = Cancel::default();
+        cancel.cancel();
+        assert!(matches!(finish(sink, &s, 25.0, &cancel), Err(JobError::Cancelled)));
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        let mut sink = Sink::new(dir.path(), &s, (h, w));
+        (0..5).for_each(|_| sink.emit(&frame).unwrap());
+        let files = finish(sink, &s, 25.0, &Cancel::default()).unwrap();
         assert_eq!(files.len(), 6);
         assert!(files[5].ends_with("frame.gif"));
         let img = image::open(&files[0]).unwrap().to_rgb8();
-        assert_eq!((img.width(), img.get_pixel(1, 1)[0]), (4, 128));
+        assert_eq!((img.width(), img.height(), img.get_pixel(1, 1)[0]), (6, 4, 128));
+        let gif = image::open(&files[5]).unwrap();
+        assert_eq!((gif.width(), gif.height()), (6, 4));
     }
 }

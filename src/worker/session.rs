@@ -31,6 +31,13 @@ pub struct SegmentResult {
     pub route: Option<super::types::Route>,
 }
 
+/// A planned segment: its two keys at the model's size and its plan.
+pub struct Planned {
+    pub a: Key,
+    pub b: Key,
+    pub plan: path::SegmentPlan,
+}
+
 /// In-betweens computed per call between checks of the stop flag.
 pub const CHUNK: usize = 16;
 
@@ -135,15 +142,13 @@ impl Session {
         Ok(TimedKey { key: self.key(r)?, time, training_index })
     }
 
-    /// Computes a segment's in-betweens (keys excluded). The warp runs in one pass (its flows
-    /// once per segment) and checks `stop` before each in-between; the generator, which
-    /// spends its time per frame, is computed [`CHUNK`] frames at a time with `stop` checked
-    /// between chunks ([`JobError::Cancelled`]); flow (whose cost is the two key-to-key flows it
-    /// computes once per call) and cross-fade run in one call, and detail transfer plans its
-    /// path over the whole segment at once.
-    pub fn render(&mut self, key: &SegmentKey, synthesis: &Synthesis, backend: &Backend, stop: &Cancel) -> Result<SegmentResult, JobError> {
+    /// The keys around a segment at their relative times (only spline paths look beyond it),
+    /// and its plan.
+    ///
+    /// # Errors
+    /// A key that cannot be made, a path that cannot be planned (or waits for the model).
+    pub fn plan(&mut self, key: &SegmentKey) -> Result<Planned, JobError> {
         let n = key.inbetweens;
-        // Keys around the segment at their relative times (only spline paths look beyond it).
         let mut frames = Vec::new();
         let mut times = Vec::new();
         let mut first = 0usize;
@@ -166,16 +171,28 @@ impl Session {
         if let Some(model) = self.model.as_ref().filter(|_| stale && path::needs_graph(&keys, &segs)) {
             self.graph = Some((opts.neighbours, path::model_graph(model, opts.neighbours)));
         }
-        let plans = match path::plan(&keys, &segs, self.graph.as_ref().map(|(_, g)| g), &opts) {
+        let mut plans = match path::plan(&keys, &segs, self.graph.as_ref().map(|(_, g)| g), &opts) {
             Err(path::PathError::Untrained { kind, reason, .. }) => return Err(JobError::UntrainedPath { kind, reason }),
             plans => plans?,
         };
-        let plan = &plans[first];
+        let plan = plans.swap_remove(first);
+        let (a, b) = (keys[first].key.clone(), keys[first + 1].key.clone());
+        Ok(Planned { a, b, plan })
+    }
+
+    /// Computes a segment's in-betweens (keys excluded). The warp runs in one pass (its flows
+    /// once per segment) and checks `stop` before each in-between; the generator, which
+    /// spends its time per frame, is computed [`CHUNK`] frames at a time with `stop` checked
+    /// between chunks ([`JobError::Cancelled`]); flow (whose cost is the two key-to-key flows it
+    /// computes once per call) and cross-fade run in one call, and detail transfer plans its
+    /// path over the whole segment at once.
+    pub fn render(&mut self, key: &SegmentKey, synthesis: &Synthesis, backend: &Backend, stop: &Cancel) -> Result<SegmentResult, JobError> {
+        let Planned { a, b, plan } = self.plan(key)?;
         let k = self.model.as_ref().map_or(0, |m| m.k());
         let codes = plan.code_rows(k);
         // One span from key to key, or on a footage path one per hop between real frames.
         let mut out = SegmentResult { lambda: synthesis.lambda, ..SegmentResult::default() };
-        for (a, b, range) in path::spans(self.model.as_deref(), Some(&self.clip), &keys[first].key, &keys[first + 1].key, plan)? {
+        for (a, b, range) in path::spans(self.model.as_deref(), Some(&self.clip), &a, &b, &plan)? {
             let span = Span { a: &a, b: &b, codes: &codes[range.clone()], ts: &plan.weights[range] };
             let part = self.render_span(key, synthesis, backend, stop, &span)?;
             out.frames.extend(part.frames);
@@ -184,6 +201,26 @@ impl Session {
         let passes = plan.passes(self.clip.len()).iter().map(|&j| self.clip.numbers[j]).collect();
         out.route = Some(super::types::Route { kind: plan.kind, reason: plan.reason, passes });
         Ok(out)
+    }
+
+    /// Where this session's pictures at the output size come from: its clip's video, frame
+    /// size and crop, and (with a model) the footage for footage paths. `shown` maps a source
+    /// frame number to the frame it shows ([`Session::shown`]).
+    pub fn source<'a>(&'a self, shown: &'a dyn Fn(u32) -> u32) -> path::sized::Source<'a> {
+        let clip = self.clip.as_ref();
+        path::sized::Source {
+            video: &clip.source.path,
+            frame: (clip.source.width, clip.source.height),
+            crop: &clip.preprocess.crop,
+            shown,
+            footage: self.model.as_deref().map(|m| (m, clip)),
+        }
+    }
+
+    /// The source frame that source frame number `n` shows: itself, or the frame a held
+    /// repeat repeats.
+    pub fn shown(&self, n: u32) -> u32 {
+        self.clip.kept_for_number(n).map_or(n, |i| self.clip.numbers[i])
     }
 
     /// One span's in-betweens by the segment's method.

@@ -59,6 +59,9 @@ pub enum JobError {
     Closed,
     #[error("posing: {0}")]
     Pose(Arc<crate::pose::PoseError>),
+    /// An export at the source's size (or another) that cannot be drawn at it yet.
+    #[error("exporting at size {size}: {why}; choose “Size: model” in the export window")]
+    Unsized { size: crate::path::sized::OutputSize, why: String },
     #[error("the pose of the key on source frame {0} was not sent to the worker")]
     UnknownPose(u32),
 }
