@@ -28,6 +28,10 @@ pub enum BenchKind {
     /// places two keys as soon as the clip is decoded, and prints the seconds from the crop
     /// being chosen to the first in-between on screen (drawn before the model exists).
     First,
+    /// Exports the project at its export size (the source's, for a new project) into the
+    /// scratch folder while the animation plays, and prints the seconds, the files and their
+    /// size once it is written.
+    Export,
 }
 
 /// A scripted run.
@@ -139,6 +143,9 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
         a.screenshot = None;
     }
     let kind = a.bench?;
+    if kind == BenchKind::Export && a.measuring.is_some() {
+        return exported(app, a, ctx);
+    }
     let Some(m) = a.measuring.as_mut() else {
         start(app, kind, &a);
         a.measuring = Some(Measure {
@@ -237,6 +244,30 @@ fn first_inbetween(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) 
     None
 }
 
+/// One frame of the `export` benchmark once the export is asked for: when it is written, its
+/// seconds, files and frame size as one JSON line (the files are left in the scratch folder).
+fn exported(app: &mut EditorApp, a: Automation, ctx: &egui::Context) -> Option<Automation> {
+    if app.ui.running.iter().any(|r| r.task == crate::worker::Task::Export) {
+        return Some(a);
+    }
+    let started = a.measuring.as_ref().map_or(a.started, |m| m.last_frame);
+    let files = &app.ui.last_export;
+    let Some(first) = files.first() else {
+        eprintln!("error: --bench export: {}", app.ui.notice.as_ref().map_or("no files were written", |n| n.text.as_str()));
+        std::process::exit(1);
+    };
+    let (w, h) = image::image_dimensions(first).unwrap_or_default();
+    println!(
+        "{{\"bench\": \"Export\", \"seconds\": {:.2}, \"files\": {}, \"width\": {w}, \"height\": {h}, \"size\": \"{}\", \"folder\": \"{}\"}}",
+        started.elapsed().as_secs_f64(),
+        files.len(),
+        app.doc.export.size,
+        first.parent().map_or(String::new(), |p| p.display().to_string()),
+    );
+    close(app, ctx);
+    None
+}
+
 /// Ends the scripted run: the window closes without asking about the edits the script made.
 fn close(app: &mut EditorApp, ctx: &egui::Context) {
     app.close_now = true;
@@ -325,6 +356,10 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
             }
         }
         BenchKind::Play => app.act(Action::PlayPause),
+        BenchKind::Export => {
+            app.act(Action::PlayPause);
+            app.act(Action::ExportTo(a.scratch.join("export")));
+        }
         // Run by `first_inbetween` from the first frame.
         BenchKind::First => {}
         BenchKind::Train => {
