@@ -6,16 +6,30 @@
 //!   buffers per frame; a λ change is one per-frequency blend kernel and one separable inverse DCT (two matrix
 //!   products with precomputed DCT-III bases), written to an `Rgba8Unorm` storage texture and an `f32` buffer.
 //!
+//! - [`bspline`], [`splat`], [`texture`], [`keys`]: the default in-between's per-frame stages (B-spline
+//!   sampling of prefiltered keys, forward splatting of the flows, keep texture's blend and the fallback's
+//!   mix), each the twin of its CPU function; [`GpuKeys`] keeps a segment's keys resident and draws one
+//!   in-between per submission.
+//!
 //! A [`GpuContext`] is built from an application's `(Device, Queue)` ([`GpuContext::from_device`]) or headless
 //! ([`GpuContext::headless`]); its pipelines are built once. [`Backend`] picks the GPU when an adapter exists and
 //! the CPU references otherwise.
 
 pub mod blend;
+pub mod bspline;
+mod compute;
+pub mod keys;
+pub mod splat;
+pub mod texture;
 pub mod warp;
 
 use std::sync::mpsc;
 
 pub use blend::{BlendPipeline, GpuBlendFrame};
+pub use bspline::{BsplinePipeline, GpuBspline};
+pub use keys::{GpuKeys, GpuPart};
+pub use splat::{GpuSplatKeys, SplatPipeline};
+pub use texture::TexturePipeline;
 pub use warp::{WarpInput, WarpPipeline};
 
 use crate::image_buf::{Planar, PlanarRef};
@@ -43,6 +57,9 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     pub warp: WarpPipeline,
     pub blend: BlendPipeline,
+    pub bspline: BsplinePipeline,
+    pub splat: SplatPipeline,
+    pub texture: TexturePipeline,
     info: String,
 }
 
@@ -57,7 +74,8 @@ impl GpuContext {
     pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: impl Into<String>) -> Self {
         let warp = WarpPipeline::new(&device);
         let blend = BlendPipeline::new(&device);
-        Self { device, queue, warp, blend, info: info.into() }
+        let (bspline, splat, texture) = (BsplinePipeline::new(&device), SplatPipeline::new(&device), TexturePipeline::new(&device));
+        Self { device, queue, warp, blend, bspline, splat, texture, info: info.into() }
     }
 
     /// Requests any adapter (any backend, `force_fallback_adapter: false`) and a device with default limits.
@@ -131,6 +149,14 @@ impl Backend {
                 eprintln!("chad gpu: {e}; using the CPU");
                 Self::Cpu
             }
+        }
+    }
+
+    /// The GPU context, on the GPU.
+    pub fn context(&self) -> Option<&GpuContext> {
+        match self {
+            Self::Gpu(ctx) => Some(ctx),
+            Self::Cpu => None,
         }
     }
 

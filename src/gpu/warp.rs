@@ -131,25 +131,55 @@ impl WarpPipeline {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("chad warp encoder") });
+        self.encode(device, &mut enc, (&params_buf, (h, w)), (&image_buf, &field_buf), &out);
+        queue.submit([enc.finish()]);
+        Ok(out)
+    }
+
+    /// Records one warp: the image and field already in GPU buffers, `params` a [`WarpParams`]
+    /// uniform, `out` (`c × h × w`) written.
+    fn encode(
+        &self,
+        device: &wgpu::Device,
+        enc: &mut wgpu::CommandEncoder,
+        (params, (h, w)): (&wgpu::Buffer, (usize, usize)),
+        (image, field): (&wgpu::Buffer, &wgpu::Buffer),
+        out: &wgpu::Buffer,
+    ) {
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("chad warp bind group"),
             layout: &self.layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: params_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: image_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: field_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: image.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: field.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: out.as_entire_binding() },
             ],
         });
-        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("chad warp encoder") });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("chad warp pass"), timestamp_writes: None });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &bind, &[]);
-            pass.dispatch_workgroups(groups(w, 16), groups(h, 16), 1);
-        }
-        queue.submit([enc.finish()]);
-        Ok(out)
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("chad warp pass"), timestamp_writes: None });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups(groups(w, 16), groups(h, 16), 1);
+    }
+
+    /// Records the warp of the `c × h × w` image in `image` by the full-size field in `field`
+    /// (both GPU buffers) into `out`.
+    pub(crate) fn encode_buffers(
+        &self,
+        device: &wgpu::Device,
+        enc: &mut wgpu::CommandEncoder,
+        (c, h, w): (usize, usize, usize),
+        (image, field): (&wgpu::Buffer, &wgpu::Buffer),
+        out: &wgpu::Buffer,
+    ) {
+        let params = WarpParams { image: [c as u32, h as u32, w as u32, 0], field: [h as u32, w as u32, 0, 0] };
+        let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("chad warp params"),
+            contents: bytemuck::bytes_of(&params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        self.encode(device, enc, (&params, (h, w)), (image, field), out);
     }
 
     /// [`WarpPipeline::warp_to_buffer`], read back as planar `f32` (`c × h × w`).
