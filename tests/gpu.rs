@@ -195,7 +195,7 @@ fn timing_256() {
     println!("256×256×3 λ change → result: gpu {gpu_reblend:?} (read back included; frame upload incl. CPU forward DCTs {gpu_prepare:?}), cpu BlendSpectra::blend {cpu_reblend:?}");
 }
 
-/// `chad interpolate --gpu on` writes the same frames as `--gpu off` (the warp is bit-exact).
+/// `chad interpolate --gpu on` writes the frames of `--gpu off`, to a step of u8 rounding here and there.
 #[test]
 fn interpolate_on_the_gpu_matches_the_cpu() -> anyhow::Result<()> {
     if ctx().is_none() {
@@ -227,8 +227,19 @@ fn interpolate_on_the_gpu_matches_the_cpu() -> anyhow::Result<()> {
     let names = common::pngs(&dir.path().join("off"));
     assert_eq!(names.len(), 10);
     assert_eq!(names, common::pngs(&dir.path().join("on")));
+    // The default in-between's B-spline sampling, splats and keep texture run on the GPU too, with
+    // f32 rounding of their own: a value may land on the other side of a u8 step.
+    let (mut worst, mut differ, mut total) = (0u8, 0usize, 0usize);
     for n in &names {
-        assert_eq!(std::fs::read(dir.path().join("off").join(n))?, std::fs::read(dir.path().join("on").join(n))?, "{n} differs");
+        let (off, on) = (image::open(dir.path().join("off").join(n))?.to_rgb8(), image::open(dir.path().join("on").join(n))?.to_rgb8());
+        assert_eq!(off.dimensions(), on.dimensions(), "{n}");
+        for (p, q) in off.as_raw().iter().zip(on.as_raw()) {
+            worst = worst.max(p.abs_diff(*q));
+            differ += usize::from(p != q);
+            total += 1;
+        }
     }
+    eprintln!("--gpu on vs off: {differ} of {total} values differ, by at most {worst}");
+    assert!(worst <= 1 && differ * 100 <= total, "{differ} of {total} values differ, by up to {worst}");
     Ok(())
 }

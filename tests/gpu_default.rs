@@ -1,12 +1,16 @@
 //! Parity of the default in-between's GPU kernels (`chad::gpu::{bspline, splat, texture, keys}`) with
-//! their CPU twins, on whatever adapter `GpuContext::headless` finds (Mesa's lavapipe in CI). Without
-//! an adapter the tests skip, unless `CI=true`, where they fail.
+//! their CPU twins, on whatever adapter `GpuContext::headless` finds (Mesa's lavapipe in CI), and
+//! the whole default in-between on `Backend::Gpu` against `Backend::Cpu`. Without an adapter the
+//! tests skip, unless `CI=true`, where they fail.
 
 use std::sync::OnceLock;
 
-use chad::gpu::{GpuContext, GpuSplatKeys};
+use chad::gpu::{Backend, GpuContext, GpuSplatKeys};
 use chad::image_buf::PlanarRef;
 use chad::inbetween::flow::{curved_splatted_flows, splatted_flows};
+use chad::inbetween::warp::{at_size, until, WarpOptions, WarpPart};
+use chad::inbetween::Span;
+use chad::keys::Key;
 use chad::model::rng::SplitMix64;
 use chad::model::warp::Bspline;
 use chad::synth::texture::{fine_energy, preserving_blend_to};
@@ -115,4 +119,94 @@ fn keep_texture_matches_the_cpu() {
     let zeros = vec![0f32; h * w];
     let got = ctx.texture.preserving_blend(&ctx.device, &ctx.queue, (va, vb), 0.5, Some((&zeros, &zeros))).expect("gpu blend");
     assert!(max_diff(&got, &preserving_blend_to(va, vb, &|_| 0.5, Some((&zeros, &zeros)))) < 1e-6);
+}
+
+#[test]
+fn the_fallback_mix_matches_the_cpu() {
+    let Some(ctx) = ctx() else { return };
+    let mut rng = SplitMix64::new(24);
+    for (h, w) in SIZES {
+        let n = 3 * h * w;
+        let (a, b, ka, kb) = (
+            uniform(&mut rng, n, 0.0, 1.0),
+            uniform(&mut rng, n, 0.0, 1.0),
+            uniform(&mut rng, n, 0.0, 1.0),
+            uniform(&mut rng, n, 0.0, 1.0),
+        );
+        let (ga, gb) = (uniform(&mut rng, h * w, 0.0, 1.0), uniform(&mut rng, h * w, 0.0, 1.0));
+        let t = 0.35f32;
+        let mix = |p: &[f32], q: &[f32]| -> Vec<f32> { p.iter().zip(q).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
+        let part = |fallback| WarpPart {
+            a: chad::image_buf::Planar::new(a.clone(), 3, h, w),
+            b: chad::image_buf::Planar::new(b.clone(), 3, h, w),
+            t,
+            keep_texture: false,
+            energy: None,
+            fallback,
+            blended: None,
+        };
+        let warped = part(None).blend();
+        let want = part(Some((mix(&ga, &gb), mix(&ka, &kb)))).blend();
+        let got = ctx
+            .texture
+            .fallback(&ctx.device, &ctx.queue, PlanarRef::new(&warped, 3, h, w), (&ka, &kb), (&ga, &gb), t)
+            .expect("gpu fallback");
+        let d = max_diff(&got, &want);
+        eprintln!("fallback {h}×{w}: max |gpu − cpu| = {d:e}");
+        assert!(d < 1e-4, "fallback {h}×{w}: {d:e}");
+    }
+}
+
+/// A textured frame (`h × w` RGB u8): smooth colour, grain, and a bright square at `x0`.
+fn frame(h: usize, w: usize, x0: usize, seed: u64) -> Vec<u8> {
+    let mut rng = SplitMix64::new(seed);
+    let mut out = Vec::with_capacity(3 * h * w);
+    for y in 0..h {
+        for x in 0..w {
+            let inside = (x0..x0 + w / 4).contains(&x) && (h / 3..h / 3 + h / 4).contains(&y);
+            for c in 0..3 {
+                let base = if inside { 200.0 } else { 60.0 + 40.0 * ((x + 2 * y + 17 * c) as f32 / 9.0).sin() };
+                out.push((base + 30.0 * rng.uniform() as f32).clamp(0.0, 255.0) as u8);
+            }
+        }
+    }
+    out
+}
+
+/// Max and mean |gpu − cpu| over all frames.
+fn compare(gpu: &[Vec<f32>], cpu: &[Vec<f32>]) -> (f32, f64) {
+    assert_eq!(gpu.len(), cpu.len());
+    let (mut worst, mut sum, mut n) = (0f32, 0f64, 0usize);
+    for (g, c) in gpu.iter().zip(cpu) {
+        worst = worst.max(max_diff(g, c));
+        sum += g.iter().zip(c).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>();
+        n += g.len();
+    }
+    (worst, sum / n.max(1) as f64)
+}
+
+/// The default in-between (B-spline sampling, keep texture, the fallback, splatted flows) drawn
+/// with `Backend::Gpu` is `Backend::Cpu`'s to within rounding: at the model's square size without
+/// a model, and at a non-square output size.
+#[test]
+fn the_default_in_between_on_the_gpu_matches_the_cpu() {
+    let Some(_) = ctx() else { return };
+    let gpu = Backend::Gpu(Box::new(GpuContext::headless().expect("adapter")));
+    let opts = WarpOptions::default();
+    let flow = opts.flow_params();
+    let ts = [0.25f32, 0.5, 0.8];
+    let res = 48;
+    let (a, b) = (Key::new(frame(res, res, 8, 1), Vec::new()), Key::new(frame(res, res, 14, 2), Vec::new()));
+    let codes = vec![Vec::new(); ts.len()];
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let draw = |backend: &Backend| until(None, res, &span, backend, &opts, &flow, &|| false).expect("in-betweens").unwrap_or_default();
+    let (worst, mean) = compare(&draw(&gpu), &draw(&Backend::Cpu));
+    eprintln!("default in-between {res}²: max |gpu − cpu| = {worst:e}, mean {mean:e}");
+    assert!(worst < 2e-3 && mean < 1e-4, "{res}²: max {worst:e}, mean {mean:e}");
+    let (h, w) = (37, 53);
+    let (fa, fb) = (Key::new(frame(h, w, 9, 3), Vec::new()), Key::new(frame(h, w, 16, 4), Vec::new()));
+    let sized = |backend: &Backend| at_size(&span, res, (&fa, &fb), (h, w), backend, &opts, &flow).expect("at size");
+    let (worst, mean) = compare(&sized(&gpu), &sized(&Backend::Cpu));
+    eprintln!("default in-between at {h}×{w}: max |gpu − cpu| = {worst:e}, mean {mean:e}");
+    assert!(worst < 2e-3 && mean < 1e-4, "{h}×{w}: max {worst:e}, mean {mean:e}");
 }

@@ -5,7 +5,8 @@
 //! or the footage's tangents, after the path's bend.
 
 use super::keys::Keys;
-use super::{compose, FlowMotion, WarpPart};
+use super::{compose, gpu_err, FlowMotion, WarpPart};
+use crate::gpu::GpuSplatKeys;
 use crate::inbetween::flow::{curved_intermediate_flows, curved_splatted_flows, intermediate_flows, match_weights, splatted_flows};
 use crate::inbetween::tangents::Tangents;
 use crate::inbetween::trust::motion_support;
@@ -25,6 +26,9 @@ pub(super) struct FlowSetup<'a> {
     /// The keys' paths' end tangents from the footage around them (with `tangents`, where the
     /// keys have footage).
     tangents: Option<Tangents>,
+    /// The flows and match weights resident on the GPU, where the splats are drawn there (on
+    /// [`crate::gpu::Backend::Gpu`]).
+    gpu_splat: Option<GpuSplatKeys>,
 }
 
 impl<'a> FlowSetup<'a> {
@@ -40,7 +44,12 @@ impl<'a> FlowSetup<'a> {
             Some(support) => keys.with_support(support),
             None => keys,
         };
-        Self { keys, flows: (f01, f10), match_weights, tangents }
+        let res = keys.res;
+        let gpu_splat = match (keys.backend.context(), &match_weights) {
+            (Some(ctx), Some((w01, w10))) => GpuSplatKeys::new(&ctx.device, (&f01, &f10), (w01, w10), (res, res)).ok(),
+            _ => None,
+        };
+        Self { keys, flows: (f01, f10), match_weights, tangents, gpu_splat }
     }
 }
 
@@ -55,7 +64,7 @@ pub(super) fn flow_frame(setup: &FlowSetup, t: f32, bend: Option<&[f32]>) -> Res
         return Ok(keys.key_part(t));
     }
     let res = keys.res;
-    let (ft0, ft1) = flows_to_keys(setup, t);
+    let (ft0, ft1) = flows_to_keys(setup, t)?;
     let (ua, ub) = match bend {
         Some(bend) => (compose(keys.backend, &ft0, bend, res)?, compose(keys.backend, &ft1, bend, res)?),
         None => (ft0, ft1),
@@ -64,17 +73,22 @@ pub(super) fn flow_frame(setup: &FlowSetup, t: f32, bend: Option<&[f32]>) -> Res
 }
 
 /// The in-between's flows to key A and key B at `t` (`2 × res × res` each, at the setup's
-/// size): splatted or Super SloMo's, on the straight line or the footage's tangents.
-fn flows_to_keys(setup: &FlowSetup, t: f32) -> (Vec<f32>, Vec<f32>) {
+/// size): splatted or Super SloMo's, on the straight line or the footage's tangents. The splats
+/// on the GPU where the setup has its flows there.
+fn flows_to_keys(setup: &FlowSetup, t: f32) -> Result<(Vec<f32>, Vec<f32>), ModelError> {
     let (f01, f10) = (&setup.flows.0, &setup.flows.1);
     let res = setup.keys.res;
     let curved = setup.tangents.as_ref().map(|tg| tg.offsets(t, f01, f10));
-    match (&setup.match_weights, &curved) {
+    if let (Some(splat), Some(ctx)) = (&setup.gpu_splat, setup.keys.backend.context()) {
+        let curved = curved.as_ref().map(|(da, db)| (&da[..], &db[..]));
+        return ctx.splat.flows(&ctx.device, &ctx.queue, splat, curved, t).map_err(gpu_err);
+    }
+    Ok(match (&setup.match_weights, &curved) {
         (Some((w01, w10)), None) => splatted_flows(f01, f10, w01, w10, res, t),
         (None, None) => intermediate_flows(f01, f10, t),
         (Some((w01, w10)), Some((da, db))) => curved_splatted_flows((f01, f10), (da, db), (w01, w10), res, t),
         (None, Some((da, db))) => curved_intermediate_flows((f01, f10), (da, db), t),
-    }
+    })
 }
 
 /// The keys at another size than the setup's (`full`, `h × w`, any shape), carrying the setup's
@@ -98,7 +112,7 @@ pub(super) fn sized_frame(setup: &FlowSetup, full: &Keys, t: f32) -> Result<Warp
     if t == 0.0 || t == 1.0 {
         return Ok(full.key_part(t));
     }
-    let (ft0, ft1) = flows_to_keys(setup, t);
+    let (ft0, ft1) = flows_to_keys(setup, t)?;
     let (from, to) = ((setup.keys.res, setup.keys.res), (full.a.h(), full.a.w()));
     full.part(&upsample_field(&ft0, from, to), &upsample_field(&ft1, from, to), t)
 }

@@ -5,7 +5,7 @@
 //! fields into its [`WarpPart`].
 
 use super::{gpu_err, Sampling, WarpOptions, WarpPart};
-use crate::gpu::Backend;
+use crate::gpu::{Backend, GpuKeys};
 use crate::image_buf::{Planar, PlanarRef};
 use crate::inbetween::Span;
 use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
@@ -31,6 +31,10 @@ pub(super) struct Keys<'a> {
     /// What each key carries onto the in-between besides its pixels, stacked so that one
     /// bilinear warp moves it all.
     carried: [Vec<f32>; 2],
+    /// The keys resident on the GPU (on [`Backend::Gpu`] with [`Sampling::Bspline`]): their
+    /// coefficients and energies live there instead of in `coeffs` and `carried`, and
+    /// [`Keys::part`] draws the whole in-between there.
+    gpu: Option<GpuKeys>,
 }
 
 impl<'a> Keys<'a> {
@@ -43,18 +47,26 @@ impl<'a> Keys<'a> {
     pub(super) fn sized(span: &Span, (h, w): (usize, usize), backend: &'a Backend, opts: &WarpOptions) -> Self {
         let res = h;
         let (a, b) = (planar_sized(&span.a.pixels, (h, w)), planar_sized(&span.b.pixels, (h, w)));
-        let coeffs = (opts.sampling == Sampling::Bspline).then(|| (Bspline::new(a.view()), Bspline::new(b.view())));
-        let carried = match opts.keep_texture {
+        let bspline = opts.sampling == Sampling::Bspline;
+        let gpu = match backend.context() {
+            Some(ctx) if bspline => GpuKeys::new(ctx, (a.view(), b.view()), opts.keep_texture).ok(),
+            _ => None,
+        };
+        let coeffs = (bspline && gpu.is_none()).then(|| (Bspline::new(a.view()), Bspline::new(b.view())));
+        let carried = match opts.keep_texture && gpu.is_none() {
             true => [fine_energy(a.view()), fine_energy(b.view())],
             false => [Vec::new(), Vec::new()],
         };
         let (sampling, keep_texture) = (opts.sampling, opts.keep_texture);
-        Self { backend, res, a, b, sampling, coeffs, keep_texture, energy: keep_texture, support: false, carried }
+        Self { backend, res, a, b, sampling, coeffs, keep_texture, energy: keep_texture, support: false, carried, gpu }
     }
 
     /// The keys carrying their motion support too (`res × res` each, A's and B's), so that
     /// [`Keys::part`] mixes the warped blend with the dissolve by it.
     pub(super) fn with_support(mut self, (a, b): (Vec<f32>, Vec<f32>)) -> Self {
+        if let (Some(gpu), Some(ctx)) = (self.gpu.take(), self.backend.context()) {
+            self.gpu = Some(gpu.with_supports(&ctx.device, (&a, &b)));
+        }
         self.carried[0].extend(a);
         self.carried[1].extend(b);
         self.support = true;
@@ -70,7 +82,7 @@ impl<'a> Keys<'a> {
 
     /// The part at t = 0 or 1: the keys themselves, so that the blend is that key's pixels.
     pub(super) fn key_part(&self, t: f32) -> WarpPart {
-        WarpPart { a: self.a.clone(), b: self.b.clone(), t, keep_texture: self.keep_texture, energy: None, fallback: None }
+        WarpPart { a: self.a.clone(), b: self.b.clone(), t, keep_texture: self.keep_texture, energy: None, fallback: None, blended: None }
     }
 
     /// Key B (`key_b`) or A resampled by the displacement field `u`, clamped to 0..1 where the
@@ -93,6 +105,12 @@ impl<'a> Keys<'a> {
     /// pixels, its fine-band energy, its motion support), the two keys side by side; with the
     /// support, the fallback's keep weight and the plain dissolve of the unwarped keys.
     pub(super) fn part(&self, ua: &[f32], ub: &[f32], t: f32) -> Result<WarpPart, ModelError> {
+        if let (Some(gpu), Some(ctx)) = (&self.gpu, self.backend.context()) {
+            let drawn = gpu.part(ctx, (ua, ub), t).map_err(gpu_err)?;
+            let (c, h, w) = (self.a.c(), self.a.h(), self.a.w());
+            let (a, b) = (Planar::new(drawn.a, c, h, w), Planar::new(drawn.b, c, h, w));
+            return Ok(WarpPart { a, b, t, keep_texture: self.keep_texture, energy: None, fallback: None, blended: Some(drawn.blend) });
+        }
         let (h, w) = (self.a.h(), self.a.w());
         let hw = h * w;
         let side = |key_b: bool, u: &[f32]| {
@@ -108,6 +126,6 @@ impl<'a> Keys<'a> {
             let mix = |p: &[f32], q: &[f32]| -> Vec<f32> { p.iter().zip(q).map(|(p, q)| (1.0 - t) * p + t * q).collect() };
             rayon::join(|| mix(&ga, &gb), || mix(self.a.data(), self.b.data()))
         });
-        Ok(WarpPart { a: pa, b: pb, t, keep_texture: self.keep_texture, energy: ea.zip(eb), fallback })
+        Ok(WarpPart { a: pa, b: pb, t, keep_texture: self.keep_texture, energy: ea.zip(eb), fallback, blended: None })
     }
 }

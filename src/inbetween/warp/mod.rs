@@ -185,12 +185,18 @@ pub struct WarpPart {
     /// The warp option `fallback`: per pixel (`res × res`), how much of the warped blend to keep,
     /// and the plain dissolve of the unwarped keys that makes up the rest.
     pub fallback: Option<(Vec<f32>, Vec<f32>)>,
+    /// The blend already drawn where the part was made (on the GPU, with the keys resident there):
+    /// what [`WarpPart::blend`] returns; `energy` and `fallback` are then not carried.
+    pub blended: Option<Vec<f32>>,
 }
 
 impl WarpPart {
     /// (1 − t)·a + t·b (or keep texture's blend), then the fallback's mix with the dissolve; a
-    /// key's own pixels at t = 0 or 1.
+    /// key's own pixels at t = 0 or 1. The blend drawn on the GPU where there is one (`blended`).
     pub fn blend(&self) -> Vec<f32> {
+        if let Some(blended) = &self.blended {
+            return blended.clone();
+        }
         let mut out = self.warped_blend();
         if let Some((keep, dissolve)) = &self.fallback {
             use rayon::prelude::*;
@@ -352,7 +358,7 @@ mod tests {
         let b: Vec<f32> = (0..3 * hw).map(|i| (i % 5) as f32 / 5.0).collect();
         let dissolve: Vec<f32> = (0..3 * hw).map(|i| (i % 3) as f32 / 3.0).collect();
         let (a, b) = (Planar::new(a, 3, res, res), Planar::new(b, 3, res, res));
-        let part = WarpPart { a, b, t: 0.25, keep_texture: false, energy: None, fallback: None };
+        let part = WarpPart { a, b, t: 0.25, keep_texture: false, energy: None, fallback: None, blended: None };
         let warped = part.blend();
         let keep: Vec<f32> = (0..hw).map(|p| [1.0, 0.0, 0.5][p % 3]).collect();
         let mixed = WarpPart { fallback: Some((keep.clone(), dissolve.clone())), ..part }.blend();
