@@ -195,6 +195,85 @@ fn timing_256() {
     println!("256×256×3 λ change → result: gpu {gpu_reblend:?} (read back included; frame upload incl. CPU forward DCTs {gpu_prepare:?}), cpu BlendSpectra::blend {cpu_reblend:?}");
 }
 
+/// Per-kernel latencies of the default in-between at 1280×720 and 1920×1080 (×3 channels), GPU (upload,
+/// dispatches, read back) against the CPU twin. The splat's CPU twin is square (the model's size), so
+/// it is timed at a square of about as many pixels (960², 1440²). Run with
+/// `cargo test --release --test gpu -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing_default() {
+    let Some(ctx) = ctx() else { return };
+    println!("adapter: {}", ctx.info());
+    println!("{:<46} {:>12} {:>12}", "kernel (size)", "gpu", "cpu");
+    for ((h, w), side) in [((720, 1280), 960), ((1080, 1920), 1440)] {
+        timing_at(ctx, (h, w), side);
+    }
+}
+
+/// [`timing_default`] at one size.
+#[allow(clippy::expect_used, reason = "a timing test's helper: a failure is the test's")]
+fn timing_at(ctx: &GpuContext, (h, w): (usize, usize), side: usize) {
+    use chad::gpu::{GpuKeys, GpuSplatKeys};
+    use chad::synth::texture::{fine_energy, preserving_blend_to};
+    let mut rng = SplitMix64::new(17);
+    let (c, n) = (3, 3 * h * w);
+    let (a, b) = (uniform(&mut rng, n, 0.0, 1.0), uniform(&mut rng, n, 0.0, 1.0));
+    let (ua, ub) = (uniform(&mut rng, 2 * h * w, -6.0, 6.0), uniform(&mut rng, 2 * h * w, -6.0, 6.0));
+    let (va, vb) = (PlanarRef::new(&a, c, h, w), PlanarRef::new(&b, c, h, w));
+    let time = |f: &mut dyn FnMut()| {
+        f();
+        let t0 = std::time::Instant::now();
+        (0..3).for_each(|_| f());
+        t0.elapsed() / 3
+    };
+    let row = |name: &str, gpu: std::time::Duration, cpu: std::time::Duration| {
+        println!("{:<46} {gpu:>12.2?} {cpu:>12.2?}", format!("{name} ({w}×{h})"));
+    };
+    let spline = ctx.bspline.prefilter(&ctx.device, &ctx.queue, va);
+    let g = time(&mut || {
+        let s = ctx.bspline.prefilter(&ctx.device, &ctx.queue, va);
+        ctx.device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+        drop(std::hint::black_box(s));
+    });
+    row("bspline prefilter", g, time(&mut || drop(std::hint::black_box(chad::model::warp::Bspline::new(va)))));
+    let cpu_spline = chad::model::warp::Bspline::new(va);
+    let g = time(&mut || drop(std::hint::black_box(ctx.bspline.warp(&ctx.device, &ctx.queue, &spline, &ua, true).expect("sample"))));
+    row("bspline sampling", g, time(&mut || drop(std::hint::black_box(cpu_spline.warp(&ua)))));
+    let g = time(&mut || drop(std::hint::black_box(ctx.texture.fine_energy(&ctx.device, &ctx.queue, va).expect("energy"))));
+    row("fine energy", g, time(&mut || drop(std::hint::black_box(fine_energy(va)))));
+    let (ea, eb) = (fine_energy(va), fine_energy(vb));
+    let g = time(&mut || {
+        drop(std::hint::black_box(ctx.texture.preserving_blend(&ctx.device, &ctx.queue, (va, vb), 0.4, Some((&ea, &eb))).expect("blend")));
+    });
+    row("preserving blend", g, time(&mut || drop(std::hint::black_box(preserving_blend_to(va, vb, &|_| 0.4, Some((&ea, &eb)))))));
+    let (ga, gb) = (uniform(&mut rng, h * w, 0.0, 1.0), uniform(&mut rng, h * w, 0.0, 1.0));
+    let g = time(&mut || {
+        drop(std::hint::black_box(ctx.texture.fallback(&ctx.device, &ctx.queue, va, (&a, &b), (&ga, &gb), 0.4).expect("mix")));
+    });
+    let keep: Vec<f32> = ga.iter().zip(&gb).map(|(p, q)| 0.6 * p + 0.4 * q).collect();
+    let dissolve: Vec<f32> = a.iter().zip(&b).map(|(p, q)| 0.6 * p + 0.4 * q).collect();
+    let part = chad::inbetween::warp::WarpPart {
+        a: chad::image_buf::Planar::new(a.clone(), c, h, w),
+        b: chad::image_buf::Planar::new(b.clone(), c, h, w),
+        t: 0.4,
+        keep_texture: false,
+        energy: None,
+        fallback: Some((keep, dissolve)),
+        blended: None,
+    };
+    row("fallback mix (cpu: + plain blend)", g, time(&mut || drop(std::hint::black_box(part.blend()))));
+    let keys = GpuKeys::new(ctx, (va, vb), true).expect("keys").with_supports(&ctx.device, (&ga, &gb));
+    let g = time(&mut || drop(std::hint::black_box(keys.part(ctx, (&ua, &ub), 0.4).expect("part"))));
+    println!("{:<46} {g:>12.2?} {:>12}", format!("whole part, keys resident ({w}×{h})"), "-");
+    let m = side * side;
+    let (f01, f10) = (uniform(&mut rng, 2 * m, -6.0, 6.0), uniform(&mut rng, 2 * m, -6.0, 6.0));
+    let (w01, w10) = (uniform(&mut rng, m, 0.0, 1.0), uniform(&mut rng, m, 0.0, 1.0));
+    let splat = GpuSplatKeys::new(&ctx.device, (&f01, &f10), (&w01, &w10), (side, side)).expect("splat keys");
+    let g = time(&mut || drop(std::hint::black_box(ctx.splat.flows(&ctx.device, &ctx.queue, &splat, None, 0.4).expect("splat"))));
+    let cpu = time(&mut || drop(std::hint::black_box(chad::inbetween::flow::splatted_flows(&f01, &f10, &w01, &w10, side, 0.4))));
+    println!("{:<46} {g:>12.2?} {cpu:>12.2?}", format!("splatted flows ({side}²)"));
+}
+
 /// `chad interpolate --gpu on` writes the frames of `--gpu off`, to a step of u8 rounding here and there.
 #[test]
 fn interpolate_on_the_gpu_matches_the_cpu() -> anyhow::Result<()> {
