@@ -210,3 +210,11 @@ fn the_default_in_between_on_the_gpu_matches_the_cpu() {
     eprintln!("default in-between at {h}×{w}: max |gpu − cpu| = {worst:e}, mean {mean:e}");
     assert!(worst < 2e-3 && mean < 1e-4, "{h}×{w}: max {worst:e}, mean {mean:e}");
 }
+
+/// `--gpu auto` (`Backend::auto`) takes a real GPU only: on a software adapter (lavapipe) the CPU.
+#[test]
+fn auto_passes_over_a_software_adapter() {
+    let Some(ctx) = ctx() else { return };
+    let auto = Backend::auto();
+    assert_eq!(matches!(auto, Backend::Gpu(_)), !ctx.is_software(), "{} (software: {})", ctx.info(), ctx.is_software());
+}

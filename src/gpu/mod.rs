@@ -61,6 +61,8 @@ pub struct GpuContext {
     pub splat: SplatPipeline,
     pub texture: TexturePipeline,
     info: String,
+    /// Whether the adapter is a software one (lavapipe), known for [`GpuContext::headless`] only.
+    software: bool,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -75,7 +77,7 @@ impl GpuContext {
         let warp = WarpPipeline::new(&device);
         let blend = BlendPipeline::new(&device);
         let (bspline, splat, texture) = (BsplinePipeline::new(&device), SplatPipeline::new(&device), TexturePipeline::new(&device));
-        Self { device, queue, warp, blend, bspline, splat, texture, info: info.into() }
+        Self { device, queue, warp, blend, bspline, splat, texture, info: info.into(), software: false }
     }
 
     /// Requests any adapter (any backend, `force_fallback_adapter: false`) and a device with default limits.
@@ -100,12 +102,19 @@ impl GpuContext {
             ..Default::default()
         }))?;
         eprintln!("chad gpu: using adapter {info}");
-        Ok(Self::from_device(device, queue, info))
+        let software = ai.device_type == wgpu::DeviceType::Cpu;
+        Ok(Self { software, ..Self::from_device(device, queue, info) })
     }
 
     /// Which adapter this context runs on (name, backend, type, driver), or what [`GpuContext::from_device`] was given.
     pub fn info(&self) -> &str {
         &self.info
+    }
+
+    /// Whether [`GpuContext::headless`] found only a software adapter (Mesa's lavapipe), slower than the
+    /// CPU references.
+    pub fn is_software(&self) -> bool {
+        self.software
     }
 
     /// [`WarpPipeline::warp`] on this context.
@@ -141,9 +150,14 @@ impl std::fmt::Debug for BlendFrame {
 }
 
 impl Backend {
-    /// The GPU when [`GpuContext::headless`] finds an adapter, else the CPU (with a note on stderr).
+    /// The GPU when [`GpuContext::headless`] finds a real (hardware) adapter, else the CPU (with a note on
+    /// stderr): a software adapter such as lavapipe is slower than the CPU references.
     pub fn auto() -> Self {
         match GpuContext::headless() {
+            Ok(ctx) if ctx.is_software() => {
+                eprintln!("chad gpu: {} is a software adapter, slower than the CPU; using the CPU", ctx.info());
+                Self::Cpu
+            }
             Ok(ctx) => Self::Gpu(Box::new(ctx)),
             Err(e) => {
                 eprintln!("chad gpu: {e}; using the CPU");

@@ -166,9 +166,10 @@ pub struct InterpolateArgs {
     /// needed; the keys as the warp placed them are candidates too) or the generator's (`gan`).
     #[arg(long, value_enum, default_value_t = DetailParams::default().structure)]
     pub structure: Structure,
-    /// Where the warps run: `off` (the CPU), `on` (a GPU adapter, or fail) or `auto` (a GPU
-    /// when an adapter is found, else the CPU). Results are identical. On a machine whose only
-    /// adapter is a software one (lavapipe) the CPU is faster, hence the default.
+    /// Where the warps and the default in-between's per-pixel stages run: `off` (the CPU), `on`
+    /// (a GPU adapter, or fail) or `auto` (a real GPU when one is found, else the CPU: a software
+    /// adapter such as lavapipe is slower than the CPU and is passed over). The flows between the
+    /// keys stay on the CPU. Results agree to f32 rounding (now and then a u8 step).
     #[arg(long, value_enum, default_value_t = GpuChoice::Off)]
     pub gpu: GpuChoice,
     /// The size of the output frames: `source` (the crop's own size and shape in the video), WxH
