@@ -263,7 +263,7 @@ fn timing_at(ctx: &GpuContext, (h, w): (usize, usize), side: usize) {
     };
     row("fallback mix (cpu: + plain blend)", g, time(&mut || drop(std::hint::black_box(part.blend()))));
     let keys = GpuKeys::new(ctx, (va, vb), true).expect("keys").with_supports(&ctx.device, (&ga, &gb));
-    let g = time(&mut || drop(std::hint::black_box(keys.part(ctx, (&ua, &ub), 0.4).expect("part"))));
+    let g = time(&mut || drop(std::hint::black_box(keys.part(ctx, chad::gpu::Fields::Host(&ua, &ub), 0.4).expect("part"))));
     println!("{:<46} {g:>12.2?} {:>12}", format!("whole part, keys resident ({w}×{h})"), "-");
     let m = side * side;
     let (f01, f10) = (uniform(&mut rng, 2 * m, -6.0, 6.0), uniform(&mut rng, 2 * m, -6.0, 6.0));

@@ -32,6 +32,16 @@ pub struct GpuPart {
     pub blend: Vec<f32>,
 }
 
+/// The displacement fields of one in-between's two keys (`2 × h × w` each), on the host or
+/// already on the GPU.
+#[derive(Debug, Clone, Copy)]
+pub enum Fields<'a> {
+    /// `u_A`, `u_B`.
+    Host(&'a [f32], &'a [f32]),
+    /// One buffer of `u_A` then `u_B` (what [`SplatPipeline::flows_to_buffer`](super::SplatPipeline::flows_to_buffer) leaves).
+    Resident(&'a wgpu::Buffer),
+}
+
 impl GpuKeys {
     /// Uploads the keys (planar, same shape), prefilters them and, with `keep_texture`, measures
     /// their fine-band energies (submitted, not waited for).
@@ -77,14 +87,26 @@ impl GpuKeys {
     ///
     /// # Errors
     /// [`GpuError::Input`] for fields of the wrong length; a failed read-back.
-    pub fn part(&self, ctx: &GpuContext, (ua, ub): (&[f32], &[f32]), t: f32) -> Result<GpuPart, GpuError> {
+    pub fn part(&self, ctx: &GpuContext, fields: Fields<'_>, t: f32) -> Result<GpuPart, GpuError> {
         let (c, h, w) = self.shape;
         let (n, device) = (c * h * w, &ctx.device);
-        if ua.len() != 2 * h * w || ub.len() != 2 * h * w {
-            return Err(GpuError::Input(format!("part: fields of {} and {} values for {h}×{w}", ua.len(), ub.len())));
-        }
-        let (ua, ub) = (upload(device, "chad part field a", ua), upload(device, "chad part field b", ub));
         let mut enc = encoder(device, "chad part");
+        let (ua, ub) = match fields {
+            Fields::Host(ua, ub) if ua.len() == 2 * h * w && ub.len() == 2 * h * w => {
+                (upload(device, "chad part field a", ua), upload(device, "chad part field b", ub))
+            }
+            Fields::Host(ua, ub) => {
+                return Err(GpuError::Input(format!("part: fields of {} and {} values for {h}×{w}", ua.len(), ub.len())))
+            }
+            Fields::Resident(both) if both.size() >= (16 * h * w) as u64 => {
+                let (ua, ub) = (buffer(device, "chad part field a", 2 * h * w), buffer(device, "chad part field b", 2 * h * w));
+                let half = (8 * h * w) as u64;
+                enc.copy_buffer_to_buffer(both, 0, &ua, 0, half);
+                enc.copy_buffer_to_buffer(both, half, &ub, 0, half);
+                (ua, ub)
+            }
+            Fields::Resident(both) => return Err(GpuError::Input(format!("part: a field buffer of {} bytes for {h}×{w}", both.size()))),
+        };
         let pixels = buffer(device, "chad part warped keys", 2 * n);
         ctx.bspline.sample_into(device, &mut enc, &self.splines.0, &ua, (&pixels, 0), true);
         ctx.bspline.sample_into(device, &mut enc, &self.splines.1, &ub, (&pixels, c), true);

@@ -27,7 +27,7 @@ use std::sync::mpsc;
 
 pub use blend::{BlendPipeline, GpuBlendFrame};
 pub use bspline::{BsplinePipeline, GpuBspline};
-pub use keys::{GpuKeys, GpuPart};
+pub use keys::{Fields, GpuKeys, GpuPart};
 pub use splat::{GpuSplatKeys, SplatPipeline};
 pub use texture::TexturePipeline;
 pub use warp::{WarpInput, WarpPipeline};

@@ -83,6 +83,25 @@ impl SplatPipeline {
         curved: Option<(&[f32], &[f32])>,
         t: f32,
     ) -> Result<(Vec<f32>, Vec<f32>), GpuError> {
+        let n = keys.hw.0 * keys.hw.1;
+        let out = self.flows_to_buffer(device, queue, keys, curved, t)?;
+        let mut both = submit_and_read(device, queue, encoder(device, "chad splat read-back"), &[(&out, 4 * n)])?.remove(0);
+        let ft1 = both.split_off(2 * n);
+        Ok((both, ft1))
+    }
+
+    /// [`SplatPipeline::flows`] left on the GPU (submitted): a new buffer of F_t→0 (2 planes) then F_t→1.
+    ///
+    /// # Errors
+    /// [`GpuError::Input`] for displacements of the wrong length.
+    pub fn flows_to_buffer(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        keys: &GpuSplatKeys,
+        curved: Option<(&[f32], &[f32])>,
+        t: f32,
+    ) -> Result<wgpu::Buffer, GpuError> {
         let (h, w) = keys.hw;
         let n = h * w;
         let s = 1.0 - t;
@@ -121,8 +140,7 @@ impl SplatPipeline {
         let bufs = [&keys.flows, disp, &keys.weights, &acc, &out];
         self.kernels.dispatch(device, &mut enc, (&self.accumulate, &params), &bufs, (groups(w, 16), groups(h, 16), 2));
         self.kernels.dispatch(device, &mut enc, (&self.combine, &params), &bufs, (groups(w, 16), groups(h, 16), 1));
-        let mut both = submit_and_read(device, queue, enc, &[(&out, 4 * n)])?.remove(0);
-        let ft1 = both.split_off(2 * n);
-        Ok((both, ft1))
+        queue.submit([enc.finish()]);
+        Ok(out)
     }
 }

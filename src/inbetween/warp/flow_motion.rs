@@ -6,7 +6,7 @@
 
 use super::keys::Keys;
 use super::{compose, gpu_err, FlowMotion, WarpPart};
-use crate::gpu::GpuSplatKeys;
+use crate::gpu::{Fields, GpuSplatKeys};
 use crate::inbetween::flow::{curved_intermediate_flows, curved_splatted_flows, intermediate_flows, match_weights, splatted_flows};
 use crate::inbetween::tangents::Tangents;
 use crate::inbetween::trust::motion_support;
@@ -64,6 +64,15 @@ pub(super) fn flow_frame(setup: &FlowSetup, t: f32, bend: Option<&[f32]>) -> Res
         return Ok(keys.key_part(t));
     }
     let res = keys.res;
+    if let (None, Some(splat), Some(ctx), true) = (bend, &setup.gpu_splat, keys.backend.context(), keys.on_gpu()) {
+        // On the straight line with everything on the GPU, the splatted flows stay there.
+        let curved = setup.tangents.as_ref().map(|tg| tg.offsets(t, &setup.flows.0, &setup.flows.1));
+        let curved = curved.as_ref().map(|(da, db)| (&da[..], &db[..]));
+        let flows = ctx.splat.flows_to_buffer(&ctx.device, &ctx.queue, splat, curved, t).map_err(gpu_err)?;
+        if let Some(part) = keys.gpu_part(Fields::Resident(&flows), t) {
+            return part;
+        }
+    }
     let (ft0, ft1) = flows_to_keys(setup, t)?;
     let (ua, ub) = match bend {
         Some(bend) => (compose(keys.backend, &ft0, bend, res)?, compose(keys.backend, &ft1, bend, res)?),

@@ -5,7 +5,7 @@
 //! fields into its [`WarpPart`].
 
 use super::{gpu_err, Sampling, WarpOptions, WarpPart};
-use crate::gpu::{Backend, GpuKeys};
+use crate::gpu::{Backend, Fields, GpuKeys};
 use crate::image_buf::{Planar, PlanarRef};
 use crate::inbetween::Span;
 use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
@@ -105,11 +105,8 @@ impl<'a> Keys<'a> {
     /// pixels, its fine-band energy, its motion support), the two keys side by side; with the
     /// support, the fallback's keep weight and the plain dissolve of the unwarped keys.
     pub(super) fn part(&self, ua: &[f32], ub: &[f32], t: f32) -> Result<WarpPart, ModelError> {
-        if let (Some(gpu), Some(ctx)) = (&self.gpu, self.backend.context()) {
-            let drawn = gpu.part(ctx, (ua, ub), t).map_err(gpu_err)?;
-            let (c, h, w) = (self.a.c(), self.a.h(), self.a.w());
-            let (a, b) = (Planar::new(drawn.a, c, h, w), Planar::new(drawn.b, c, h, w));
-            return Ok(WarpPart { a, b, t, keep_texture: self.keep_texture, energy: None, fallback: None, blended: Some(drawn.blend) });
+        if let Some(part) = self.gpu_part(Fields::Host(ua, ub), t) {
+            return part;
         }
         let (h, w) = (self.a.h(), self.a.w());
         let hw = h * w;
@@ -127,5 +124,20 @@ impl<'a> Keys<'a> {
             rayon::join(|| mix(&ga, &gb), || mix(self.a.data(), self.b.data()))
         });
         Ok(WarpPart { a: pa, b: pb, t, keep_texture: self.keep_texture, energy: ea.zip(eb), fallback, blended: None })
+    }
+
+    /// Whether [`Keys::gpu_part`] draws on the GPU.
+    pub(super) fn on_gpu(&self) -> bool {
+        self.gpu.is_some() && self.backend.context().is_some()
+    }
+
+    /// [`Keys::part`] drawn on the GPU, where the keys are resident there (`None` elsewhere).
+    pub(super) fn gpu_part(&self, fields: Fields<'_>, t: f32) -> Option<Result<WarpPart, ModelError>> {
+        let (gpu, ctx) = (self.gpu.as_ref()?, self.backend.context()?);
+        Some(gpu.part(ctx, fields, t).map_err(gpu_err).map(|drawn| {
+            let (c, h, w) = (self.a.c(), self.a.h(), self.a.w());
+            let (a, b) = (Planar::new(drawn.a, c, h, w), Planar::new(drawn.b, c, h, w));
+            WarpPart { a, b, t, keep_texture: self.keep_texture, energy: None, fallback: None, blended: Some(drawn.blend) }
+        }))
     }
 }
