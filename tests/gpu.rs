@@ -272,6 +272,30 @@ fn timing_at(ctx: &GpuContext, (h, w): (usize, usize), side: usize) {
     let g = time(&mut || drop(std::hint::black_box(ctx.splat.flows(&ctx.device, &ctx.queue, &splat, None, 0.4).expect("splat"))));
     let cpu = time(&mut || drop(std::hint::black_box(chad::inbetween::flow::splatted_flows(&f01, &f10, &w01, &w10, side, 0.4))));
     println!("{:<46} {g:>12.2?} {cpu:>12.2?}", format!("splatted flows ({side}²)"));
+    timing_whole((h, w));
+}
+
+/// The whole default in-between drawn at `(h, w)` from keys at 128² (`at_size`, two in-betweens, the
+/// segment's setup shared between them; the DIS flows between the keys on the CPU either way),
+/// `Backend::Gpu` against `Backend::Cpu`.
+#[allow(clippy::expect_used, reason = "a timing test's helper: a failure is the test's")]
+fn timing_whole((h, w): (usize, usize)) {
+    use chad::inbetween::warp::{at_size, WarpOptions};
+    use chad::keys::Key;
+    let mut rng = SplitMix64::new(18);
+    let mut bytes = |n: usize| -> Vec<u8> { (0..n).map(|_| (255.0 * rng.uniform()) as u8).collect() };
+    let (a, b) = (Key::new(bytes(3 * 128 * 128), Vec::new()), Key::new(bytes(3 * 128 * 128), Vec::new()));
+    let (fa, fb) = (Key::new(bytes(3 * h * w), Vec::new()), Key::new(bytes(3 * h * w), Vec::new()));
+    let ts = [0.3f32, 0.6];
+    let span = chad::inbetween::Span { a: &a, b: &b, codes: &[], ts: &ts };
+    let (opts, flow) = (WarpOptions::default(), WarpOptions::default().flow_params());
+    let gpu = Backend::Gpu(Box::new(GpuContext::headless().expect("adapter")));
+    let run = |backend: &Backend| {
+        let t0 = std::time::Instant::now();
+        drop(std::hint::black_box(at_size(&span, 128, (&fa, &fb), (h, w), backend, &opts, &flow).expect("at size")));
+        t0.elapsed() / ts.len() as u32
+    };
+    println!("{:<46} {:>12.2?} {:>12.2?}", format!("whole in-between, per frame ({w}×{h})"), run(&gpu), run(&Backend::Cpu));
 }
 
 /// `chad interpolate --gpu on` writes the frames of `--gpu off`, to a step of u8 rounding here and there.

@@ -47,7 +47,9 @@ impl GpuKeys {
     /// their fine-band energies (submitted, not waited for).
     ///
     /// # Errors
-    /// [`GpuError::Input`] for keys that differ in shape or are smaller than 2×2.
+    /// [`GpuError::Input`] for keys that differ in shape or are smaller than 2×2, or whose pair is
+    /// larger than one storage binding of the device may be (`max_storage_buffer_binding_size`:
+    /// 128 MiB by default, about 2.8 megapixels of RGB).
     pub fn new(ctx: &GpuContext, (a, b): (PlanarRef<'_>, PlanarRef<'_>), keep_texture: bool) -> Result<Self, GpuError> {
         let shape = (a.c(), a.h(), a.w());
         if !a.same_size(b) || a.c() != b.c() || a.c() == 0 || a.h() < 2 || a.w() < 2 {
@@ -55,6 +57,11 @@ impl GpuKeys {
         }
         let (c, h, w) = shape;
         let device = &ctx.device;
+        let limits = device.limits();
+        let pair = (2 * c * h * w * 4) as u64;
+        if pair > limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) {
+            return Err(GpuError::Input(format!("keys: a pair of {c}×{h}×{w} is larger than the device's storage bindings")));
+        }
         let keys = upload(device, "chad keys", &[a.data(), b.data()].concat());
         let mut enc = encoder(device, "chad keys");
         let splines = (

@@ -98,7 +98,13 @@ impl GpuContext {
         let info = format!("{} ({:?}, {:?}, driver {} {})", ai.name, ai.backend, ai.device_type, ai.driver, ai.driver_info);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("chad gpu device"),
-            required_limits: wgpu::Limits::default().using_resolution(adapter.limits()),
+            // The adapter's own storage-buffer sizes, so that the default in-between's key pairs fit
+            // at output sizes past the defaults' 128 MiB (4K).
+            required_limits: wgpu::Limits {
+                max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size,
+                max_buffer_size: adapter.limits().max_buffer_size,
+                ..wgpu::Limits::default().using_resolution(adapter.limits())
+            },
             ..Default::default()
         }))?;
         eprintln!("chad gpu: using adapter {info}");
