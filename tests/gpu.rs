@@ -195,7 +195,110 @@ fn timing_256() {
     println!("256×256×3 λ change → result: gpu {gpu_reblend:?} (read back included; frame upload incl. CPU forward DCTs {gpu_prepare:?}), cpu BlendSpectra::blend {cpu_reblend:?}");
 }
 
-/// `chad interpolate --gpu on` writes the same frames as `--gpu off` (the warp is bit-exact).
+/// Per-kernel latencies of the default in-between at 1280×720 and 1920×1080 (×3 channels), GPU (upload,
+/// dispatches, read back) against the CPU twin. The splat's CPU twin is square (the model's size), so
+/// it is timed at a square of about as many pixels (960², 1440²). Run with
+/// `cargo test --release --test gpu -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing_default() {
+    let Some(ctx) = ctx() else { return };
+    println!("adapter: {}", ctx.info());
+    println!("{:<46} {:>12} {:>12}", "kernel (size)", "gpu", "cpu");
+    for ((h, w), side) in [((720, 1280), 960), ((1080, 1920), 1440)] {
+        timing_at(ctx, (h, w), side);
+    }
+}
+
+/// [`timing_default`] at one size.
+#[allow(clippy::expect_used, reason = "a timing test's helper: a failure is the test's")]
+fn timing_at(ctx: &GpuContext, (h, w): (usize, usize), side: usize) {
+    use chad::gpu::{GpuKeys, GpuSplatKeys};
+    use chad::synth::texture::{fine_energy, preserving_blend_to};
+    let mut rng = SplitMix64::new(17);
+    let (c, n) = (3, 3 * h * w);
+    let (a, b) = (uniform(&mut rng, n, 0.0, 1.0), uniform(&mut rng, n, 0.0, 1.0));
+    let (ua, ub) = (uniform(&mut rng, 2 * h * w, -6.0, 6.0), uniform(&mut rng, 2 * h * w, -6.0, 6.0));
+    let (va, vb) = (PlanarRef::new(&a, c, h, w), PlanarRef::new(&b, c, h, w));
+    let time = |f: &mut dyn FnMut()| {
+        f();
+        let t0 = std::time::Instant::now();
+        (0..3).for_each(|_| f());
+        t0.elapsed() / 3
+    };
+    let row = |name: &str, gpu: std::time::Duration, cpu: std::time::Duration| {
+        println!("{:<46} {gpu:>12.2?} {cpu:>12.2?}", format!("{name} ({w}×{h})"));
+    };
+    let spline = ctx.bspline.prefilter(&ctx.device, &ctx.queue, va);
+    let g = time(&mut || {
+        let s = ctx.bspline.prefilter(&ctx.device, &ctx.queue, va);
+        ctx.device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+        drop(std::hint::black_box(s));
+    });
+    row("bspline prefilter", g, time(&mut || drop(std::hint::black_box(chad::model::warp::Bspline::new(va)))));
+    let cpu_spline = chad::model::warp::Bspline::new(va);
+    let g = time(&mut || drop(std::hint::black_box(ctx.bspline.warp(&ctx.device, &ctx.queue, &spline, &ua, true).expect("sample"))));
+    row("bspline sampling", g, time(&mut || drop(std::hint::black_box(cpu_spline.warp(&ua)))));
+    let g = time(&mut || drop(std::hint::black_box(ctx.texture.fine_energy(&ctx.device, &ctx.queue, va).expect("energy"))));
+    row("fine energy", g, time(&mut || drop(std::hint::black_box(fine_energy(va)))));
+    let (ea, eb) = (fine_energy(va), fine_energy(vb));
+    let g = time(&mut || {
+        drop(std::hint::black_box(ctx.texture.preserving_blend(&ctx.device, &ctx.queue, (va, vb), 0.4, Some((&ea, &eb))).expect("blend")));
+    });
+    row("preserving blend", g, time(&mut || drop(std::hint::black_box(preserving_blend_to(va, vb, &|_| 0.4, Some((&ea, &eb)))))));
+    let (ga, gb) = (uniform(&mut rng, h * w, 0.0, 1.0), uniform(&mut rng, h * w, 0.0, 1.0));
+    let g = time(&mut || {
+        drop(std::hint::black_box(ctx.texture.fallback(&ctx.device, &ctx.queue, va, (&a, &b), (&ga, &gb), 0.4).expect("mix")));
+    });
+    let keep: Vec<f32> = ga.iter().zip(&gb).map(|(p, q)| 0.6 * p + 0.4 * q).collect();
+    let dissolve: Vec<f32> = a.iter().zip(&b).map(|(p, q)| 0.6 * p + 0.4 * q).collect();
+    let part = chad::inbetween::warp::WarpPart {
+        a: chad::image_buf::Planar::new(a.clone(), c, h, w),
+        b: chad::image_buf::Planar::new(b.clone(), c, h, w),
+        t: 0.4,
+        keep_texture: false,
+        energy: None,
+        fallback: Some((keep, dissolve)),
+        blended: None,
+    };
+    row("fallback mix (cpu: + plain blend)", g, time(&mut || drop(std::hint::black_box(part.blend()))));
+    let keys = GpuKeys::new(ctx, (va, vb), true).expect("keys").with_supports(&ctx.device, (&ga, &gb));
+    let g = time(&mut || drop(std::hint::black_box(keys.part(ctx, chad::gpu::Fields::Host(&ua, &ub), 0.4).expect("part"))));
+    println!("{:<46} {g:>12.2?} {:>12}", format!("whole part, keys resident ({w}×{h})"), "-");
+    let m = side * side;
+    let (f01, f10) = (uniform(&mut rng, 2 * m, -6.0, 6.0), uniform(&mut rng, 2 * m, -6.0, 6.0));
+    let (w01, w10) = (uniform(&mut rng, m, 0.0, 1.0), uniform(&mut rng, m, 0.0, 1.0));
+    let splat = GpuSplatKeys::new(&ctx.device, (&f01, &f10), (&w01, &w10), (side, side)).expect("splat keys");
+    let g = time(&mut || drop(std::hint::black_box(ctx.splat.flows(&ctx.device, &ctx.queue, &splat, None, 0.4).expect("splat"))));
+    let cpu = time(&mut || drop(std::hint::black_box(chad::inbetween::flow::splatted_flows(&f01, &f10, &w01, &w10, side, 0.4))));
+    println!("{:<46} {g:>12.2?} {cpu:>12.2?}", format!("splatted flows ({side}²)"));
+    timing_whole((h, w));
+}
+
+/// The whole default in-between drawn at `(h, w)` from keys at 128² (`at_size`, two in-betweens, the
+/// segment's setup shared between them; the DIS flows between the keys on the CPU either way),
+/// `Backend::Gpu` against `Backend::Cpu`.
+#[allow(clippy::expect_used, reason = "a timing test's helper: a failure is the test's")]
+fn timing_whole((h, w): (usize, usize)) {
+    use chad::inbetween::warp::{at_size, WarpOptions};
+    use chad::keys::Key;
+    let mut rng = SplitMix64::new(18);
+    let mut bytes = |n: usize| -> Vec<u8> { (0..n).map(|_| (255.0 * rng.uniform()) as u8).collect() };
+    let (a, b) = (Key::new(bytes(3 * 128 * 128), Vec::new()), Key::new(bytes(3 * 128 * 128), Vec::new()));
+    let (fa, fb) = (Key::new(bytes(3 * h * w), Vec::new()), Key::new(bytes(3 * h * w), Vec::new()));
+    let ts = [0.3f32, 0.6];
+    let span = chad::inbetween::Span { a: &a, b: &b, codes: &[], ts: &ts };
+    let (opts, flow) = (WarpOptions::default(), WarpOptions::default().flow_params());
+    let gpu = Backend::Gpu(Box::new(GpuContext::headless().expect("adapter")));
+    let run = |backend: &Backend| {
+        let t0 = std::time::Instant::now();
+        drop(std::hint::black_box(at_size(&span, 128, (&fa, &fb), (h, w), backend, &opts, &flow).expect("at size")));
+        t0.elapsed() / ts.len() as u32
+    };
+    println!("{:<46} {:>12.2?} {:>12.2?}", format!("whole in-between, per frame ({w}×{h})"), run(&gpu), run(&Backend::Cpu));
+}
+
+/// `chad interpolate --gpu on` writes the frames of `--gpu off`, to a step of u8 rounding here and there.
 #[test]
 fn interpolate_on_the_gpu_matches_the_cpu() -> anyhow::Result<()> {
     if ctx().is_none() {
@@ -227,8 +330,19 @@ fn interpolate_on_the_gpu_matches_the_cpu() -> anyhow::Result<()> {
     let names = common::pngs(&dir.path().join("off"));
     assert_eq!(names.len(), 10);
     assert_eq!(names, common::pngs(&dir.path().join("on")));
+    // The default in-between's B-spline sampling, splats and keep texture run on the GPU too, with
+    // f32 rounding of their own: a value may land on the other side of a u8 step.
+    let (mut worst, mut differ, mut total) = (0u8, 0usize, 0usize);
     for n in &names {
-        assert_eq!(std::fs::read(dir.path().join("off").join(n))?, std::fs::read(dir.path().join("on").join(n))?, "{n} differs");
+        let (off, on) = (image::open(dir.path().join("off").join(n))?.to_rgb8(), image::open(dir.path().join("on").join(n))?.to_rgb8());
+        assert_eq!(off.dimensions(), on.dimensions(), "{n}");
+        for (p, q) in off.as_raw().iter().zip(on.as_raw()) {
+            worst = worst.max(p.abs_diff(*q));
+            differ += usize::from(p != q);
+            total += 1;
+        }
     }
+    eprintln!("--gpu on vs off: {differ} of {total} values differ, by at most {worst}");
+    assert!(worst <= 1 && differ * 100 <= total, "{differ} of {total} values differ, by up to {worst}");
     Ok(())
 }

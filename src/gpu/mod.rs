@@ -6,16 +6,30 @@
 //!   buffers per frame; a λ change is one per-frequency blend kernel and one separable inverse DCT (two matrix
 //!   products with precomputed DCT-III bases), written to an `Rgba8Unorm` storage texture and an `f32` buffer.
 //!
+//! - [`bspline`], [`splat`], [`texture`], [`keys`]: the default in-between's per-frame stages (B-spline
+//!   sampling of prefiltered keys, forward splatting of the flows, keep texture's blend and the fallback's
+//!   mix), each the twin of its CPU function; [`GpuKeys`] keeps a segment's keys resident and draws one
+//!   in-between per submission.
+//!
 //! A [`GpuContext`] is built from an application's `(Device, Queue)` ([`GpuContext::from_device`]) or headless
 //! ([`GpuContext::headless`]); its pipelines are built once. [`Backend`] picks the GPU when an adapter exists and
 //! the CPU references otherwise.
 
 pub mod blend;
+pub mod bspline;
+mod compute;
+pub mod keys;
+pub mod splat;
+pub mod texture;
 pub mod warp;
 
 use std::sync::mpsc;
 
 pub use blend::{BlendPipeline, GpuBlendFrame};
+pub use bspline::{BsplinePipeline, GpuBspline};
+pub use keys::{Fields, GpuKeys, GpuPart};
+pub use splat::{GpuSplatKeys, SplatPipeline};
+pub use texture::TexturePipeline;
 pub use warp::{WarpInput, WarpPipeline};
 
 use crate::image_buf::{Planar, PlanarRef};
@@ -43,7 +57,12 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     pub warp: WarpPipeline,
     pub blend: BlendPipeline,
+    pub bspline: BsplinePipeline,
+    pub splat: SplatPipeline,
+    pub texture: TexturePipeline,
     info: String,
+    /// Whether the adapter is a software one (lavapipe), known for [`GpuContext::headless`] only.
+    software: bool,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -57,7 +76,8 @@ impl GpuContext {
     pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: impl Into<String>) -> Self {
         let warp = WarpPipeline::new(&device);
         let blend = BlendPipeline::new(&device);
-        Self { device, queue, warp, blend, info: info.into() }
+        let (bspline, splat, texture) = (BsplinePipeline::new(&device), SplatPipeline::new(&device), TexturePipeline::new(&device));
+        Self { device, queue, warp, blend, bspline, splat, texture, info: info.into(), software: false }
     }
 
     /// Requests any adapter (any backend, `force_fallback_adapter: false`) and a device with default limits.
@@ -78,16 +98,29 @@ impl GpuContext {
         let info = format!("{} ({:?}, {:?}, driver {} {})", ai.name, ai.backend, ai.device_type, ai.driver, ai.driver_info);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("chad gpu device"),
-            required_limits: wgpu::Limits::default().using_resolution(adapter.limits()),
+            // The adapter's own storage-buffer sizes, so that the default in-between's key pairs fit
+            // at output sizes past the defaults' 128 MiB (4K).
+            required_limits: wgpu::Limits {
+                max_storage_buffer_binding_size: adapter.limits().max_storage_buffer_binding_size,
+                max_buffer_size: adapter.limits().max_buffer_size,
+                ..wgpu::Limits::default().using_resolution(adapter.limits())
+            },
             ..Default::default()
         }))?;
         eprintln!("chad gpu: using adapter {info}");
-        Ok(Self::from_device(device, queue, info))
+        let software = ai.device_type == wgpu::DeviceType::Cpu;
+        Ok(Self { software, ..Self::from_device(device, queue, info) })
     }
 
     /// Which adapter this context runs on (name, backend, type, driver), or what [`GpuContext::from_device`] was given.
     pub fn info(&self) -> &str {
         &self.info
+    }
+
+    /// Whether [`GpuContext::headless`] found only a software adapter (Mesa's lavapipe), slower than the
+    /// CPU references.
+    pub fn is_software(&self) -> bool {
+        self.software
     }
 
     /// [`WarpPipeline::warp`] on this context.
@@ -123,14 +156,27 @@ impl std::fmt::Debug for BlendFrame {
 }
 
 impl Backend {
-    /// The GPU when [`GpuContext::headless`] finds an adapter, else the CPU (with a note on stderr).
+    /// The GPU when [`GpuContext::headless`] finds a real (hardware) adapter, else the CPU (with a note on
+    /// stderr): a software adapter such as lavapipe is slower than the CPU references.
     pub fn auto() -> Self {
         match GpuContext::headless() {
+            Ok(ctx) if ctx.is_software() => {
+                eprintln!("chad gpu: {} is a software adapter, slower than the CPU; using the CPU", ctx.info());
+                Self::Cpu
+            }
             Ok(ctx) => Self::Gpu(Box::new(ctx)),
             Err(e) => {
                 eprintln!("chad gpu: {e}; using the CPU");
                 Self::Cpu
             }
+        }
+    }
+
+    /// The GPU context, on the GPU.
+    pub fn context(&self) -> Option<&GpuContext> {
+        match self {
+            Self::Gpu(ctx) => Some(ctx),
+            Self::Cpu => None,
         }
     }
 
