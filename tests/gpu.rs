@@ -292,7 +292,11 @@ fn timing_whole((h, w): (usize, usize)) {
     let gpu = Backend::Gpu(Box::new(GpuContext::headless().expect("adapter")));
     let run = |backend: &Backend| {
         let t0 = std::time::Instant::now();
-        drop(std::hint::black_box(at_size(&span, 128, (&fa, &fb), (h, w), backend, &opts, &flow).expect("at size")));
+        let mut keep = |f: Vec<f32>| {
+            drop(std::hint::black_box(f));
+            true
+        };
+        drop(std::hint::black_box(at_size(&span, 128, (&fa, &fb), (h, w), backend, &opts, &flow, &mut keep).expect("at size")));
         t0.elapsed() / ts.len() as u32
     };
     println!("{:<46} {:>12.2?} {:>12.2?}", format!("whole in-between, per frame ({w}×{h})"), run(&gpu), run(&Backend::Cpu));

@@ -205,7 +205,15 @@ fn the_default_in_between_on_the_gpu_matches_the_cpu() {
     assert!(worst < 2e-3 && mean < 1e-4, "{res}²: max {worst:e}, mean {mean:e}");
     let (h, w) = (37, 53);
     let (fa, fb) = (Key::new(frame(h, w, 9, 3), Vec::new()), Key::new(frame(h, w, 16, 4), Vec::new()));
-    let sized = |backend: &Backend| at_size(&span, res, (&fa, &fb), (h, w), backend, &opts, &flow).expect("at size");
+    let sized = |backend: &Backend| {
+        let mut frames = Vec::new();
+        at_size(&span, res, (&fa, &fb), (h, w), backend, &opts, &flow, &mut |f| {
+            frames.push(f);
+            true
+        })
+        .expect("at size");
+        frames
+    };
     let (worst, mean) = compare(&sized(&gpu), &sized(&Backend::Cpu));
     eprintln!("default in-between at {h}×{w}: max |gpu − cpu| = {worst:e}, mean {mean:e}");
     assert!(worst < 2e-3 && mean < 1e-4, "{h}×{w}: max {worst:e}, mean {mean:e}");
