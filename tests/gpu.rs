@@ -296,7 +296,7 @@ fn timing_whole((h, w): (usize, usize)) {
             drop(std::hint::black_box(f));
             true
         };
-        drop(std::hint::black_box(at_size(&span, 128, (&fa, &fb), (h, w), backend, &opts, &flow, &mut keep).expect("at size")));
+        std::hint::black_box(at_size(&span, 128, (&fa, &fb), (h, w), backend, &opts, &flow, &mut keep).expect("at size"));
         t0.elapsed() / ts.len() as u32
     };
     println!("{:<46} {:>12.2?} {:>12.2?}", format!("whole in-between, per frame ({w}×{h})"), run(&gpu), run(&Backend::Cpu));
