@@ -89,6 +89,11 @@ impl Rgba {
         Self { width: res, height: res, pixels: interleave(planar, res, true) }
     }
 
+    /// From planar f32 RGB of `(height, width)` in [0, 1] (clamped).
+    pub fn from_planar_sized(planar: &[f32], (h, w): (usize, usize)) -> Self {
+        Self { width: w, height: h, pixels: interleave_of(planar, h * w, true) }
+    }
+
     /// From interleaved u8 RGB.
     pub fn from_rgb(rgb: &[u8], width: usize, height: usize) -> Self {
         Self { width, height, pixels: rgb.chunks_exact(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect() }

@@ -77,7 +77,7 @@ fn an_edit_recomputes_only_the_segment_it_touches() {
     let w = opened_worker();
     let mut doc = project(&[(0, 1), (4, 5), (9, 10)]);
     let specs = segment_specs(&doc);
-    w.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
+    w.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 0, poses: Vec::new(), view: None });
     let mut got = Vec::new();
     until(&w, 60, |e| {
         if let Event::Segment { key, .. } = e {
@@ -91,7 +91,7 @@ fn an_edit_recomputes_only_the_segment_it_touches() {
     let id = doc.keys[2].id;
     chad::project::apply(&mut doc, &Command::SetKeySource { id, source_frame: 8 }, &Default::default()).expect("edit");
     let edited = segment_specs(&doc);
-    w.send(Job::Render { specs: edited.clone(), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
+    w.send(Job::Render { specs: edited.clone(), synthesis: doc.synthesis, focus: 0, poses: Vec::new(), view: None });
     let events = until(&w, 60, |e| matches!(e, Event::Segment { .. }));
     let Some(Event::Segment { key, frames: shown, .. }) = events.last() else { unreachable!() };
     assert_eq!(*key, edited[1].key);
@@ -191,7 +191,7 @@ fn a_preview_is_answered_while_an_export_runs() {
     until(&w, 120, |e| matches!(e, Event::Progress { task: Task::Export, done, .. } if *done > 1));
     let preview = project(&[(0, 2), (5, 9)]);
     let specs = segment_specs(&preview);
-    w.send(Job::Render { specs: specs.clone(), synthesis: preview.synthesis, focus: 0, poses: Vec::new() });
+    w.send(Job::Render { specs: specs.clone(), synthesis: preview.synthesis, focus: 0, poses: Vec::new(), view: None });
     let events = until(&w, 300, |e| matches!(e, Event::Exported { .. } | Event::ExportFailed(_) | Event::Cancelled(_)));
     let shown = events.iter().position(|e| matches!(e, Event::Segment { key, .. } if *key == specs[0].key));
     let shown = shown.unwrap_or_else(|| panic!("the preview waited for the whole export: {events:?}"));
@@ -224,7 +224,7 @@ fn a_new_video_draws_what_needs_no_model_before_the_first_checkpoint() {
     assert!(matches!(events.last(), Some(Event::Opened { model: None, .. })), "the clip comes first, without a model");
     let mut doc = project(&[(0, 1), (4, 5), (9, 10)]);
     let specs = segment_specs(&doc);
-    w.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
+    w.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 0, poses: Vec::new(), view: None });
     let mut shown = std::collections::HashMap::new();
     until(&w, 60, |e| {
         match e {
@@ -247,7 +247,7 @@ fn a_new_video_draws_what_needs_no_model_before_the_first_checkpoint() {
     // The generator and a path through Z wait for the model.
     for (method, path) in [(chad::inbetween::Method::Gan, PathKind::Linear), (chad::inbetween::Method::Warp, PathKind::Manifold)] {
         doc.synthesis = Synthesis { method, path, ..doc.synthesis };
-        w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
+        w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new(), view: None });
         let this = |k: &chad::project::segments::SegmentKey| k.method == method && k.path == path;
         let events = until(&w, 60, |e| matches!(e, Event::RenderFailed { key, .. } | Event::Segment { key, .. } if this(key)));
         match events.last() {
@@ -268,7 +268,7 @@ fn a_new_video_draws_what_needs_no_model_before_the_first_checkpoint() {
     chad::project::apply(&mut doc, &Command::SetPose { id, handles, gesture: None }, &Default::default()).expect("pose");
     let posed = doc.keys[1].key_ref();
     let poses = chad::project::pose_table(&doc);
-    w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses });
+    w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses, view: None });
     let events = until(&w, 60, |e| matches!(e, Event::RenderFailed { key, .. } if key.to == posed || key.from == posed));
     match events.last() {
         Some(Event::RenderFailed { error: chad::worker::JobError::Untrained(what), .. }) => assert!(what.contains("pose"), "{what}"),
@@ -379,7 +379,7 @@ fn dropping_the_worker_during_a_long_render_returns_promptly() {
     let w = opened_worker();
     // One segment of 2000 in-betweens: tens of seconds of work.
     let doc = project(&[(0, 1), (2001, 10)]);
-    w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
+    w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new(), view: None });
     until(&w, 60, |e| matches!(e, Event::Progress { task: Task::Render, .. }));
     std::thread::sleep(Duration::from_millis(300));
     let t0 = Instant::now();
@@ -428,7 +428,7 @@ fn a_segment_says_which_path_drew_it_and_the_frames_it_passes() {
     let w = opened_worker();
     let mut doc = project(&[(0, 1), (12, 10)]);
     let route_of = |w: &Worker, doc: &Project| {
-        w.send(Job::Render { specs: segment_specs(doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new() });
+        w.send(Job::Render { specs: segment_specs(doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new(), view: None });
         let events = until(w, 60, |e| matches!(e, Event::Segment { .. }));
         let Some(Event::Segment { route, frames, .. }) = events.last() else { unreachable!() };
         assert_eq!(frames.len(), 11);
@@ -486,15 +486,11 @@ fn training_on_a_truncated_video_is_refused_naming_both_counts() {
     assert!(!out.exists() && !chad::model::train::checkpoint_path(&out).exists());
 }
 
-/// An export at the source's size: a 3:2 folder of frames cropped whole (the model sees it at
-/// 128²) exports every frame at the crop's own 192×128, its keys the source's own pixels (not
-/// the model's square scaled back), at a custom size of that shape at that size, at the
-/// model's size as 128² squares; a method drawn at the model's size only is refused at the
-/// source's size before any file is written.
-#[test]
-fn an_export_is_written_at_the_footages_own_size_and_shape() {
-    let dir = tempfile::tempdir().expect("dir");
-    let frames = dir.path().join("wide");
+/// A worker holding a 3:2 folder of eight 192×128 frames (a block moving right), cropped whole
+/// and decoded at 128² (no model), and a project with keys on frames 0 and 6 five frames
+/// apart; the source frames too.
+fn wide_clip(dir: &std::path::Path) -> (Worker, Project, Vec<image::RgbImage>) {
+    let frames = dir.join("wide");
     std::fs::create_dir_all(&frames).expect("folder");
     let (w, h) = (192u32, 128u32);
     let source: Vec<image::RgbImage> = (0..8)
@@ -518,10 +514,23 @@ fn an_export_is_written_at_the_footages_own_size_and_shape() {
     let wk = worker();
     wk.send(Job::Decoded { clip: Arc::new(clip) });
     until(&wk, 60, |e| matches!(e, Event::Opened { .. }));
-    let mut doc = Project::new(frames, dir.path().join("none.chad"), pre, 12.0);
+    let mut doc = Project::new(frames, dir.join("none.chad"), pre, 12.0);
     for (time, source_frame) in [(0, 0), (5, 6)] {
         chad::project::apply(&mut doc, &Command::AddKey { time, source_frame }, &Default::default()).expect("key");
     }
+    (wk, doc, source)
+}
+
+/// An export at the source's size: a 3:2 folder of frames cropped whole (the model sees it at
+/// 128²) exports every frame at the crop's own 192×128, its keys the source's own pixels (not
+/// the model's square scaled back), at a custom size of that shape at that size, at the
+/// model's size as 128² squares; a method drawn at the model's size only is refused at the
+/// source's size before any file is written.
+#[test]
+fn an_export_is_written_at_the_footages_own_size_and_shape() {
+    let dir = tempfile::tempdir().expect("dir");
+    let (wk, doc, source) = wide_clip(dir.path());
+    let (w, h) = (192u32, 128u32);
     let export = |size, synthesis: Synthesis, out: &str| {
         let folder = dir.path().join(out);
         let settings = ExportSettings { size, ..ExportSettings::default() };
@@ -565,4 +574,46 @@ fn an_export_is_written_at_the_footages_own_size_and_shape() {
     };
     assert!(why.contains("model's size only") && why.contains("choose “Size: model”"), "{why}");
     assert!(!folder.exists() || common::pngs(&folder).is_empty());
+}
+
+/// The viewer's size: once a segment is on screen at the model's size, a render request with
+/// the viewer's size on screen draws it again there (the keys cut from the source at that
+/// size, sent too), the same frames an export at that size writes.
+#[test]
+fn the_viewer_gets_the_inbetweens_at_its_own_size() {
+    let dir = tempfile::tempdir().expect("dir");
+    let (wk, doc, _) = wide_clip(dir.path());
+    let specs = segment_specs(&doc);
+    wk.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 2, poses: Vec::new(), view: Some((96, 64)) });
+    let events = until(&wk, 120, |e| matches!(e, Event::Segment { frames, .. } if frames.first().is_some_and(|f| f.width == 96)));
+    let first = events.iter().position(|e| matches!(e, Event::Segment { .. }));
+    assert!(
+        matches!(first.map(|i| &events[i]), Some(Event::Segment { frames, .. }) if frames[0].width == 128),
+        "the model's size comes first"
+    );
+    let keys = events.iter().find_map(|e| if let Event::ViewKeys { size, keys } = e { Some((*size, keys.clone())) } else { None });
+    let (size, keys) = keys.unwrap_or_else(|| panic!("no keys at the viewer's size: {events:?}"));
+    assert_eq!((size, keys.len()), ((96, 64), 2));
+    let Some(Event::Segment { frames, .. }) = events.last() else { panic!("no segment") };
+    assert_eq!((frames.len(), frames[0].width, frames[0].height), (4, 96, 64));
+    // The export at that size writes the same in-betweens.
+    let folder = dir.path().join("half");
+    let settings = ExportSettings { size: chad::path::sized::OutputSize::Size(96, 64), ..ExportSettings::default() };
+    let first = doc.keys[0].key_ref();
+    wk.send(Job::Export(ExportJob {
+        specs,
+        synthesis: doc.synthesis,
+        first,
+        poses: Vec::new(),
+        folder: folder.clone(),
+        settings,
+        fps: 12.0,
+        cancel: Cancel::default(),
+    }));
+    until(&wk, 120, |e| matches!(e, Event::Exported { .. }));
+    let pngs = common::pngs(&folder);
+    for (i, frame) in frames.iter().enumerate() {
+        let png = image::open(folder.join(&pngs[i + 1])).expect("png").to_rgba8();
+        assert!(png.as_raw() == &frame.pixels, "in-between {i} differs from the export's");
+    }
 }

@@ -23,6 +23,15 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
         e @ (Event::TrainLoss { .. } | Event::TrainFinished { .. } | Event::TrainFailed(_) | Event::Cancelled(_)) => training(app, e),
         Event::FileDone { path, done } => super::files::file_done(app, path, done),
         Event::FileFailed { task, error, .. } => super::files::file_failed(app, task, &error),
+        Event::ViewKeys { size, keys } => {
+            // Frames of another size belong to a viewer size no longer asked for.
+            if app.ui.view_keys.as_ref().is_none_or(|(s, _)| *s != size) {
+                app.ui.view_keys = Some((size, std::collections::HashMap::new()));
+            }
+            if let Some((_, shown)) = app.ui.view_keys.as_mut() {
+                shown.extend(keys.iter().map(|(n, img)| (*n, (img.clone(), None))));
+            }
+        }
         Event::Backend { gpu, info } => {
             app.ui.backend = if gpu { format!("GPU: {info}") } else { "CPU".into() };
         }

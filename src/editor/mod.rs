@@ -56,6 +56,9 @@ pub struct EditorOptions {
 /// The posed keys' handles sent with a render request.
 type PoseTable = Vec<(crate::project::KeyRef, Vec<crate::pose::Handle>)>;
 
+/// A render request as sent: the segments, the settings, the poses and the viewer's size.
+type Sent = (Vec<SegmentSpec>, Synthesis, PoseTable, Option<(u32, u32)>);
+
 /// The editor application.
 pub struct EditorApp {
     pub doc: Project,
@@ -66,7 +69,7 @@ pub struct EditorApp {
     pub(crate) dialogs: dialogs::Dialogs,
     config: config::Config,
     /// What the worker was last asked to render.
-    sent: Option<(Vec<SegmentSpec>, Synthesis, PoseTable)>,
+    sent: Option<Sent>,
     automation: Option<Automation>,
     dirty_since: Option<Instant>,
     /// Commands queued by the panels, each with the gesture it belongs to.
@@ -239,10 +242,11 @@ impl EditorApp {
         let specs = segment_specs(&self.doc);
         let synthesis = self.doc.synthesis;
         let poses = crate::project::pose_table(&self.doc);
-        if self.sent.as_ref().is_some_and(|(s, y, p)| *s == specs && *y == synthesis && *p == poses) {
+        let view = self.ui.view;
+        if self.sent.as_ref().is_some_and(|(s, y, p, v)| *s == specs && *y == synthesis && *p == poses && *v == view) {
             return;
         }
-        if self.sent.as_ref().is_some_and(|(_, s, _)| s.lambda != synthesis.lambda) {
+        if self.sent.as_ref().is_some_and(|(_, s, _, _)| s.lambda != synthesis.lambda) {
             self.ui.timings.lambda_changed_at = Some((synthesis.lambda, Instant::now()));
         }
         for s in &specs {
@@ -250,8 +254,8 @@ impl EditorApp {
                 self.ui.status.insert(s.key, state::SegmentStatus::Computing);
             }
         }
-        self.worker.send(Job::Render { specs: specs.clone(), synthesis, focus: self.ui.playhead, poses: poses.clone() });
-        self.sent = Some((specs, synthesis, poses));
+        self.worker.send(Job::Render { specs: specs.clone(), synthesis, focus: self.ui.playhead, poses: poses.clone(), view });
+        self.sent = Some((specs, synthesis, poses, view));
     }
 
     /// Whether a segment needs nothing more: no in-betweens, on screen (at the current λ for

@@ -31,6 +31,7 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     }
     let (rect, _) = ui.allocate_exact_size(side, egui::Sense::hover());
     app.ui.output_rect = rect;
+    app.ui.view = app.ui.loaded.as_ref().and_then(|l| view_size(rect.size() * ctx.pixels_per_point(), l.clip.crop_size(), l.clip.res));
     let uv = egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 0.0, egui::Color32::from_gray(24));
@@ -85,4 +86,37 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         ui.checkbox(&mut app.ui.looping, "Loop");
         ui.checkbox(&mut app.ui.onion, "Onion skin");
     });
+}
+
+/// The size in-betweens are drawn at for a viewer of `px` physical pixels: the crop's shape,
+/// its height rounded up to a step of 32 pixels (so that a window resized by a few pixels
+/// draws nothing again), no larger than the crop itself in the footage; `None` where that is
+/// no larger than the model's frames (`res²`), which are shown then.
+pub fn view_size(px: egui::Vec2, (cw, ch): (u32, u32), res: u32) -> Option<(u32, u32)> {
+    if cw < 16 || ch < 16 || !px.x.is_finite() || !px.y.is_finite() {
+        return None;
+    }
+    let aspect = cw as f32 / ch as f32;
+    let fit = px.y.min(px.x / aspect).max(16.0);
+    let h = (((fit / 32.0).ceil() * 32.0) as u32).min(ch);
+    let w = ((h as f32 * aspect).round() as u32).clamp(16, cw);
+    (w.max(h) > res).then_some((w, h.max(16)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::view_size;
+
+    #[test]
+    fn the_view_size_has_the_crops_shape_in_steps_and_never_exceeds_it() {
+        // A 9:16 crop in a viewer 300 × 500 pixels: 512 high (500 rounded up), 288 wide.
+        assert_eq!(view_size(egui::vec2(300.0, 500.0), (1080, 1920), 128), Some((288, 512)));
+        // A few pixels more draw nothing again.
+        assert_eq!(view_size(egui::vec2(302.0, 505.0), (1080, 1920), 128), Some((288, 512)));
+        // Never larger than the crop in the footage.
+        assert_eq!(view_size(egui::vec2(2000.0, 2000.0), (400, 300), 128), Some((400, 300)));
+        // No larger than the model's frames: those are shown.
+        assert_eq!(view_size(egui::vec2(500.0, 500.0), (128, 128), 128), None);
+        assert_eq!(view_size(egui::vec2(90.0, 90.0), (1920, 1080), 128), None);
+    }
 }

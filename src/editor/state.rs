@@ -151,6 +151,9 @@ pub struct NewModel {
     pub error: Option<String>,
 }
 
+/// Source frames at the viewer's size by number, each with its texture once uploaded.
+pub type ViewKeys = std::collections::HashMap<u32, (crate::pixels::Rgba, Option<egui::TextureHandle>)>;
+
 /// The kind of crop the new-model dialog cuts from the video.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CropShape {
@@ -249,6 +252,11 @@ pub struct UiState {
     pub native_free: Vec<egui::TextureId>,
     /// Where the output viewer drew its frame last (points).
     pub output_rect: egui::Rect,
+    /// The size in-betweens are drawn at for the viewer ([`super::output_view::view_size`]),
+    /// where it is larger than the model's frames.
+    pub view: Option<(u32, u32)>,
+    /// Source frames at that size, by number (the keys' own frames as the viewer shows them).
+    pub view_keys: Option<((u32, u32), ViewKeys)>,
     /// Whether the viewer waits for the worker's frame at the playhead (it says "computing…").
     pub waiting: bool,
     /// The new-model dialog's preview, uploaded once.
@@ -312,6 +320,8 @@ impl UiState {
             native_pending: Vec::new(),
             native_free: Vec::new(),
             output_rect: egui::Rect::NOTHING,
+            view: None,
+            view_keys: None,
             waiting: false,
             gesture: None,
             next_gesture: 1,
@@ -323,6 +333,7 @@ impl UiState {
 
     /// Forgets every computed segment (their GPU registrations are freed at the end of the frame).
     pub fn clear_segments(&mut self) {
+        self.view_keys = None;
         self.pose.solved.clear();
         self.pose.failed.clear();
         self.segments.clear();

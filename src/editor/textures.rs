@@ -61,6 +61,12 @@ pub fn output_texture(app: &mut super::EditorApp, ctx: &egui::Context, time: u32
     if let Some(k) = app.doc.key_at(time).or_else(|| app.doc.held_key(time).map(|(k, _)| k)) {
         let (r, frame) = (k.key_ref(), k.source_frame);
         if r.pose == 0 {
+            // At the viewer's size where the worker has cut it from the source, as the
+            // in-betweens around it are.
+            let view = app.ui.view;
+            if let Some((img, tex)) = app.ui.view_keys.as_mut().filter(|(s, _)| Some(*s) == view).and_then(|(_, m)| m.get_mut(&frame)) {
+                return Some(Shown::Managed(tex.get_or_insert_with(|| upload(ctx, "view key", img)).clone()));
+            }
             return source_frame_texture(&mut app.ui, ctx, frame).map(Shown::Managed);
         }
         // A posed key: its solved frame (none while it is being solved).

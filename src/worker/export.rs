@@ -254,13 +254,15 @@ impl State {
                     let res = session.res();
                     let lambda = run.job.synthesis.lambda;
                     let cached = session.cache.get(&spec.key);
-                    let fresh = cached
-                        .is_none_or(|r| r.frames.len() != spec.key.inbetweens as usize || (!r.blends.is_empty() && r.lambda != lambda));
+                    // A segment drawn at the viewer's size is drawn again at the model's.
+                    let fresh = cached.is_none_or(|r| {
+                        r.size.is_some() || r.frames.len() != spec.key.inbetweens as usize || (!r.blends.is_empty() && r.lambda != lambda)
+                    });
                     if fresh {
                         let r = session.render(&spec.key, &run.job.synthesis, backend, &run.job.cancel)?;
                         session.cache.insert(spec.key, r);
                     }
-                    for f in session.cache.get(&spec.key).map_or(&[][..], |r| &r.frames[..]) {
+                    for f in session.cache.get(&spec.key).map_or(&[] as &[Vec<f32>], |r| &r.frames[..]) {
                         sink.emit(f)?;
                     }
                     sink.emit(&planar(&session.key(spec.key.to)?.pixels, res))?;

@@ -24,6 +24,7 @@ mod render;
 pub mod session;
 pub mod trainer;
 pub mod types;
+mod view;
 
 use std::collections::VecDeque;
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
@@ -129,6 +130,8 @@ struct Wanted {
     specs: Vec<SegmentSpec>,
     synthesis: Synthesis,
     focus: u32,
+    /// The viewer's size, where in-betweens are drawn at it too (`Job::Render`'s `view`).
+    view: Option<(u32, u32)>,
 }
 
 /// The worker thread's state.
@@ -184,7 +187,11 @@ impl State {
             // Block only when there is nothing left to render or export.
             let job = if let Some(j) = self.deferred.take() {
                 Some(j)
-            } else if self.pending().is_some() || self.unsolved_pose().is_some() || !self.exports.is_empty() {
+            } else if self.pending().is_some()
+                || self.unsolved_pose().is_some()
+                || !self.exports.is_empty()
+                || self.pending_view().is_some()
+            {
                 match self.jobs.try_recv() {
                     Ok(j) => Some(j),
                     Err(TryRecvError::Empty) => None,
@@ -201,7 +208,13 @@ impl State {
                 Some(job) => self.handle(job),
                 None if self.unsolved_pose().is_some() => self.pose_next(),
                 None if self.pending().is_some() => self.render_next(),
-                None => self.export_step(),
+                None if !self.exports.is_empty() => self.export_step(),
+                // Last: what is on screen at the model's size, drawn again at the viewer's.
+                None => {
+                    if let Some(spec) = self.pending_view() {
+                        self.render_view(spec);
+                    }
+                }
             }
         }
     }
@@ -212,11 +225,11 @@ impl State {
                 self.end_exports(&JobError::Closed);
                 self.open(&model, &source, &cancel);
             }
-            Job::Render { specs, synthesis, focus, poses } => {
+            Job::Render { specs, synthesis, focus, poses, view } => {
                 if let Some(session) = self.session.as_mut() {
                     session.set_poses(&poses);
                 }
-                self.wanted = Some(Wanted { specs, synthesis, focus });
+                self.wanted = Some(Wanted { specs, synthesis, focus, view });
             }
             Job::Export(job) => self.exports.push_back(export::ExportRun::new(job)),
             Job::Probe { path } => match probe::probe(&path) {

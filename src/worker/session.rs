@@ -29,6 +29,12 @@ pub struct SegmentResult {
     pub lambda: f32,
     /// What drew the segment (`None` for a failed one).
     pub route: Option<super::types::Route>,
+    /// `(height, width)` of the frames when they were drawn at the viewer's size; `None`: the
+    /// model's.
+    pub size: Option<(usize, usize)>,
+    /// The segment cannot be drawn at the viewer's size (why not), so its frames stay at the
+    /// model's.
+    pub view_refused: Option<String>,
 }
 
 /// A planned segment: its two keys at the model's size and its plan.
@@ -52,7 +58,13 @@ pub struct Session {
     poses: HashMap<KeyRef, Vec<Handle>>,
     /// Solved poses (with the mean remaining handle error in pixels), or why they failed.
     posed: HashMap<KeyRef, Result<(Key, f32), Arc<PoseError>>>,
+    /// Source frames cut at the viewer's size `(width, height)`, by number (keys and footage
+    /// nodes of the segments drawn at it), at most [`VIEW_FRAMES`] of them.
+    pub view_frames: Option<((u32, u32), HashMap<u32, Key>)>,
 }
+
+/// Source frames kept at the viewer's size (a few megabytes at a viewer's size).
+pub const VIEW_FRAMES: usize = 96;
 
 impl Session {
     pub fn new(model: Arc<Model>, clip: Arc<Clip>) -> Self {
@@ -61,7 +73,7 @@ impl Session {
 
     /// A new video's clip before any model is trained on it.
     pub fn untrained(clip: Arc<Clip>) -> Self {
-        Self { model: None, clip, graph: None, cache: HashMap::new(), poses: HashMap::new(), posed: HashMap::new() }
+        Self { model: None, clip, graph: None, cache: HashMap::new(), poses: HashMap::new(), posed: HashMap::new(), view_frames: None }
     }
 
     /// Whether this session's model was trained on exactly `clip`'s frames (same resolution,

@@ -153,6 +153,11 @@ pub enum Job {
         /// The handles of the posed keys ([`crate::project::pose_table`]): each is solved
         /// once and its frame sent as [`Event::Posed`].
         poses: Vec<(KeyRef, Vec<crate::pose::Handle>)>,
+        /// The viewer's size on screen in pixels (width, height), where it is larger than the
+        /// model's frames: segments the default warp draws are drawn again at that size, the
+        /// keys taken from the source at it ([`Event::ViewKeys`]), after the model's size has
+        /// been shown. `None`: the model's size.
+        view: Option<(u32, u32)>,
     },
     /// Writes every frame of the animation.
     Export(ExportJob),
@@ -218,6 +223,12 @@ pub enum Event {
         /// What drew the segment: its path kind (`auto` resolved), why, and the source frame
         /// numbers its path passes (keys excluded; empty off the graph's paths).
         route: Option<Route>,
+    },
+    /// Source frames at the viewer's size (`(width, height)`), cut from the source as the
+    /// in-betweens drawn at that size are: what the viewer shows on a key's own frame.
+    ViewKeys {
+        size: (u32, u32),
+        keys: Arc<Vec<(u32, Rgba)>>,
     },
     RenderFailed {
         key: SegmentKey,

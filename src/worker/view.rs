@@ -1,0 +1,136 @@
+//! In-betweens at the viewer's size: once a segment is on screen at the model's size, the
+//! segments the default warp draws are drawn again at the size the viewer has on screen (where
+//! that is larger than the model's frames), the keys and the footage's frames cut from the
+//! source at that size ([`crate::path::sized`]), nearest the playhead first. What cannot be
+//! drawn at that size (another method, a posed key, a spline or manifold path) stays at the
+//! model's.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use super::session::{Session, VIEW_FRAMES};
+use super::{active, Cancel, Event, State};
+use crate::gpu::Backend;
+use crate::inbetween::warp::MotionKind;
+use crate::inbetween::Method;
+use crate::keys::Key;
+use crate::path::sized;
+use crate::pixels::Rgba;
+use crate::project::segments::SegmentSpec;
+
+/// A segment drawn at the viewer's size: its frames (planar f32), and the source frames newly
+/// cut at that size.
+type Drawn = (Vec<Vec<f32>>, Vec<(u32, Key)>);
+
+impl State {
+    /// The next wanted segment shown at the model's size (or at another viewer size) that may
+    /// be drawn at the viewer's: the default warp between plain keys, nearest the focus first.
+    pub(super) fn pending_view(&self) -> Option<SegmentSpec> {
+        let wanted = self.wanted.as_ref()?;
+        let (w, h) = wanted.view?;
+        let session = self.session.as_ref()?;
+        let res = session.res();
+        let size = (h as usize, w as usize);
+        if size == (res, res) {
+            return None;
+        }
+        let focus = wanted.focus;
+        let drawable = |s: &&SegmentSpec| {
+            let k = &s.key;
+            k.inbetweens > 0
+                && k.method == Method::Warp
+                && k.warp.unwrap_or_default().motion.kind() == MotionKind::Flow
+                && k.from.pose == 0
+                && k.to.pose == 0
+                && session.cache.get(k).is_some_and(|r| r.route.is_some() && r.view_refused.is_none() && r.size != Some(size))
+        };
+        let distance =
+            |s: &SegmentSpec| if s.contains(focus) { 0 } else { 1 + s.start_time.abs_diff(focus).min(s.end_time().abs_diff(focus)) };
+        wanted.specs.iter().filter(drawable).min_by_key(|s| distance(s)).copied()
+    }
+
+    /// Draws `spec` at the viewer's size and sends it (with the keys newly cut at that size);
+    /// a segment that cannot be drawn there is remembered as such and stays at the model's.
+    pub(super) fn render_view(&mut self, spec: SegmentSpec) {
+        let Some(view) = self.wanted.as_ref().and_then(|w| w.view) else { return };
+        let backend = active(self.gpu.as_ref(), self.use_gpu);
+        let Some(session) = self.session.as_mut() else { return };
+        let size = (view.1 as usize, view.0 as usize);
+        match draw_at_view(session, &spec, view, backend, &self.stop) {
+            Ok(Some((frames, new_keys))) => {
+                let route = session.cache.get(&spec.key).and_then(|r| r.route.clone());
+                if let Some(r) = session.cache.get_mut(&spec.key) {
+                    r.frames = frames;
+                    r.size = Some(size);
+                }
+                let images = session
+                    .cache
+                    .get(&spec.key)
+                    .map_or_else(Vec::new, |r| r.frames.iter().map(|f| Rgba::from_planar_sized(f, size)).collect());
+                if !new_keys.is_empty() {
+                    let keys = new_keys.iter().map(|(n, k)| (*n, Rgba::from_rgb(&k.pixels, size.1, size.0))).collect();
+                    self.emit(Event::ViewKeys { size: view, keys: Arc::new(keys) });
+                }
+                let lambda = self.wanted.as_ref().map_or(0.0, |w| w.synthesis.lambda);
+                self.emit(Event::Segment { key: spec.key, frames: Arc::new(images), lambda, gpu_views: Vec::new(), route });
+            }
+            Ok(None) => {}
+            Err(why) => {
+                if let Some(r) = session.cache.get_mut(&spec.key) {
+                    r.view_refused = Some(why);
+                }
+            }
+        }
+    }
+}
+
+/// The in-betweens of `spec` at `view` (`(width, height)`), its keys and footage nodes cut from
+/// the source at that size (kept in the session, at most [`VIEW_FRAMES`]); `Ok(None)` when
+/// `stop` said stop.
+///
+/// # Errors
+/// Why the segment cannot be drawn at that size, or why drawing it failed.
+fn draw_at_view(
+    session: &mut Session,
+    spec: &SegmentSpec,
+    view: (u32, u32),
+    backend: &Backend,
+    stop: &Cancel,
+) -> Result<Option<Drawn>, String> {
+    let planned = session.plan(&spec.key).map_err(|e| e.to_string())?;
+    let warp = spec.key.warp.unwrap_or_default();
+    if let Some(why) = sized::unsized_reason(Method::Warp, &warp, &planned.plan, session.model.is_some()) {
+        return Err(why);
+    }
+    if session.view_frames.as_ref().is_none_or(|(s, _)| *s != view) {
+        session.view_frames = Some((view, HashMap::new()));
+    }
+    let (from, to) = (spec.key.from.frame, spec.key.to.frame);
+    let shown = |n| session.shown(n);
+    let source = session.source(&shown);
+    let mut numbers = vec![from, to];
+    numbers.extend(source.nodes(std::slice::from_ref(&planned.plan)));
+    let have = session.view_frames.as_ref().map(|(_, m)| m);
+    let missing: Vec<u32> = numbers.iter().copied().filter(|n| have.is_none_or(|m| !m.contains_key(n))).collect();
+    let decoded = if missing.is_empty() { HashMap::new() } else { source.keys(&missing, view).map_err(|e| e.to_string())? };
+    let new_keys: Vec<(u32, Key)> = [from, to].into_iter().filter_map(|n| decoded.get(&n).map(|k| (n, k.clone()))).collect();
+    if let Some((_, frames)) = session.view_frames.as_mut() {
+        if frames.len() + decoded.len() > VIEW_FRAMES {
+            frames.retain(|n, _| numbers.contains(n));
+        }
+        frames.extend(decoded);
+    }
+    let shown = |n| session.shown(n);
+    let source = session.source(&shown);
+    let full = session.view_frames.as_ref().map(|(_, m)| m).ok_or("no frames at the viewer's size")?;
+    let key = |n: u32| full.get(&n).ok_or_else(|| format!("source frame {n} was not cut at the viewer's size"));
+    let size = (view.1 as usize, view.0 as usize);
+    let drawing = sized::Drawing { source: &source, res: session.res(), size, warp: &warp, backend, full };
+    let mut frames = Vec::with_capacity(spec.key.inbetweens as usize);
+    let done = sized::draw(&drawing, (&planned.a, &planned.b), (key(from)?, key(to)?), &planned.plan, &mut |f| {
+        frames.push(f);
+        !stop.is_cancelled()
+    })
+    .map_err(|e| e.to_string())?;
+    Ok(done.then_some((frames, new_keys)))
+}
