@@ -15,14 +15,16 @@
 //!   `image_buf` (its tests use `model`'s CPU warp and RNG as references).
 //! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
 //!   `pixels`, `fs`, `hash`, `synth` (the flow its training distils).
-//! - `gpu`: the wgpu warp and blend with CPU fallbacks. `model`, `synth`.
+//! - `gpu`: the wgpu kernels (warp, blend, the default in-between's stages) with their CPU
+//!   twins as fallbacks. `model`, `synth`, `image_buf`.
 //! - `pose`: poses by dragging points: the solver for the code, the posed frame, pose files.
 //!   `model`, `video`, `pixels`, `fs`, `hash`.
 //! - `keys`: keyframes resolved against a model and its clip (frames, images, poses). `video`,
 //!   `model`, `pose`, `hash`.
 //! - `inbetween`: the in-between methods (warp, gan, detail, flow, crossfade) and ρ's
 //!   training. `keys`, `gpu`, `model`, `synth`, `video`, `pixels`.
-//! - `path`: motion paths through many timed keys. `inbetween`, `keys`, `model`, `pixels`.
+//! - `path`: motion paths through many timed keys, and segments drawn at the output size.
+//!   `inbetween`, `keys`, `model`, `pixels`, `video`.
 //! - `project`: the editor's document, commands and undo. `path`, `inbetween`, `video`, `fs`.
 //! - `worker`: the editor's background threads (typed jobs and events; file I/O on one of its
 //!   own). Everything above.
