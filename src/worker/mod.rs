@@ -228,6 +228,7 @@ impl State {
             Job::Render { specs, synthesis, focus, poses, view } => {
                 if let Some(session) = self.session.as_mut() {
                     session.set_poses(&poses);
+                    session.prune(&specs);
                 }
                 self.wanted = Some(Wanted { specs, synthesis, focus, view });
             }

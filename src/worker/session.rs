@@ -63,6 +63,9 @@ pub struct Session {
     pub view_frames: Option<((u32, u32), HashMap<u32, Key>)>,
 }
 
+/// Computed segments kept beyond the wanted ones ([`Session::prune`]).
+pub const KEPT_UNWANTED: usize = 64;
+
 /// Source frames kept at the viewer's size (a few megabytes at a viewer's size).
 pub const VIEW_FRAMES: usize = 96;
 
@@ -84,6 +87,18 @@ impl Session {
                 && m.meta.hashes.len() == clip.len()
                 && m.meta.hashes.iter().enumerate().all(|(i, &h)| crate::hash::fingerprint(clip.frame(i)) == h)
         })
+    }
+
+    /// Forgets computed segments no longer `wanted`: those at the viewer's size at once (their
+    /// frames are large), the others once more than [`KEPT_UNWANTED`] of them are kept (for
+    /// undo's way back), so that a long session of edits does not hold every segment it ever
+    /// computed.
+    pub fn prune(&mut self, wanted: &[crate::project::segments::SegmentSpec]) {
+        let wanted: std::collections::HashSet<SegmentKey> = wanted.iter().map(|s| s.key).collect();
+        self.cache.retain(|k, r| wanted.contains(k) || r.size.is_none());
+        if self.cache.len() > wanted.len() + KEPT_UNWANTED {
+            self.cache.retain(|k, _| wanted.contains(k));
+        }
     }
 
     /// The frames' side in pixels (the model's resolution, which its clip was decoded at).
@@ -351,4 +366,40 @@ pub enum LoadError {
     WrongClip(String),
     #[error("cancelled")]
     Cancelled,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::project::{apply, segment_specs, Command, Project};
+
+    /// Segments of `n` in-betweens between two keys.
+    fn specs(n: u32) -> Vec<crate::project::segments::SegmentSpec> {
+        let mut p = Project::new("clip".into(), "model.chad".into(), crate::video::Preprocess::default(), 12.0);
+        for (time, source_frame) in [(0, 0), (n + 1, 1)] {
+            apply(&mut p, &Command::AddKey { time, source_frame }, &Default::default()).unwrap_or_else(|e| panic!("{e}"));
+        }
+        segment_specs(&p)
+    }
+
+    /// Unwanted segments at the viewer's size go at once; the others stay (undo's way back)
+    /// until more than [`KEPT_UNWANTED`] pile up, then only the wanted ones are kept.
+    #[test]
+    fn pruning_drops_large_unwanted_segments_and_bounds_the_rest() {
+        let mut s = Session::untrained(Arc::new(Clip::in_memory(4, vec![0; 3 * 16], "x")));
+        let mut fill = |s: &mut Session, range: std::ops::RangeInclusive<u32>| {
+            for n in range {
+                let size = (n % 2 == 0).then_some((8, 8));
+                s.cache.insert(specs(n)[0].key, SegmentResult { size, ..SegmentResult::default() });
+            }
+        };
+        fill(&mut s, 1..=100);
+        let wanted = specs(4);
+        s.prune(&wanted);
+        assert_eq!(s.cache.len(), 51, "the 50 at the model's size and the wanted one");
+        assert!(s.cache.contains_key(&wanted[0].key) && s.cache.values().filter(|r| r.size.is_some()).count() == 1);
+        fill(&mut s, 101..=140);
+        s.prune(&wanted);
+        assert_eq!(s.cache.len(), 1, "past the bound only the wanted segment stays");
+    }
 }
