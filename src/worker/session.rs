@@ -387,7 +387,7 @@ mod tests {
     #[test]
     fn pruning_drops_large_unwanted_segments_and_bounds_the_rest() {
         let mut s = Session::untrained(Arc::new(Clip::in_memory(4, vec![0; 3 * 16], "x")));
-        let mut fill = |s: &mut Session, range: std::ops::RangeInclusive<u32>| {
+        let fill = |s: &mut Session, range: std::ops::RangeInclusive<u32>| {
             for n in range {
                 let size = (n % 2 == 0).then_some((8, 8));
                 s.cache.insert(specs(n)[0].key, SegmentResult { size, ..SegmentResult::default() });
