@@ -617,3 +617,32 @@ fn the_viewer_gets_the_inbetweens_at_its_own_size() {
         assert!(png.as_raw() == &frame.pixels, "in-between {i} differs from the export's");
     }
 }
+
+/// Closing mid-export (the worker dropped while it renders) leaves no file behind, and an
+/// earlier export of the same names in that folder stays whole.
+#[test]
+fn closing_mid_export_leaves_the_folder_as_it_was() {
+    let w = opened_worker();
+    let keys: Vec<(u32, u32)> = (0..12).map(|i| (i * 25, [1, 10, 3, 8, 5][i as usize % 5])).collect();
+    let doc = project(&keys);
+    let dir = tempfile::tempdir().expect("dir");
+    let folder = dir.path().join("out");
+    std::fs::create_dir_all(&folder).expect("folder");
+    std::fs::write(folder.join("frame_0001.png"), b"earlier").expect("earlier");
+    w.send(Job::Export(ExportJob {
+        specs: segment_specs(&doc),
+        synthesis: doc.synthesis,
+        first: doc.keys[0].key_ref(),
+        poses: Vec::new(),
+        folder: folder.clone(),
+        settings: ExportSettings::default(),
+        fps: 12.0,
+        cancel: Cancel::default(),
+    }));
+    until(&w, 120, |e| matches!(e, Event::Progress { task: Task::Export, done, .. } if *done > 30));
+    drop(w);
+    let left: Vec<String> =
+        std::fs::read_dir(&folder).expect("folder").filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    assert_eq!(left, vec!["frame_0001.png".to_string()], "files left behind");
+    assert_eq!(std::fs::read(folder.join("frame_0001.png")).expect("earlier"), b"earlier");
+}

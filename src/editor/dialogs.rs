@@ -223,8 +223,10 @@ fn size_ui(app: &EditorApp, ui: &mut egui::Ui, size: &mut OutputSize) {
 /// Why the project cannot be exported at `size` yet (a method or motion drawn at the model's
 /// size only), or `None`. Paths the worker finds out when it plans them, and says so.
 fn unsized_why(app: &EditorApp, size: OutputSize) -> Option<String> {
-    let res = app.ui.loaded.as_ref()?.clip.res;
-    if size == OutputSize::Model || size == OutputSize::Size(res, res) {
+    let clip = &app.ui.loaded.as_ref()?.clip;
+    let res = clip.res;
+    // The model's size is drawn by every method (as the worker does).
+    if size == OutputSize::Model || size.resolve(clip.crop_size(), res) == Ok((res, res)) {
         return None;
     }
     let s = &app.doc.synthesis;

@@ -136,7 +136,10 @@ fn options_ui(ui: &mut egui::Ui, nm: &mut NewModel) {
     ui.horizontal(|ui| {
         ui.radio_value(&mut nm.shape, CropShape::Full, "whole frame")
             .on_hover_text("the footage's own shape: in-betweens and exports keep it");
-        ui.radio_value(&mut nm.shape, CropShape::Rect, "rectangle (drag it; its corner resizes)");
+        if ui.radio_value(&mut nm.shape, CropShape::Rect, "rectangle (drag it; its corner resizes)").clicked() {
+            // It starts as the whole frame, which it then shrinks from.
+            (nm.x, nm.y, nm.w, nm.h) = (0, 0, nm.width, nm.height);
+        }
         ui.radio_value(&mut nm.shape, CropShape::Center, "centre square");
         ui.radio_value(&mut nm.shape, CropShape::Box, "square box with margin");
     });

@@ -30,19 +30,26 @@ pub fn file_names(settings: &ExportSettings, count: usize) -> Vec<String> {
     names(settings).names(count)
 }
 
-/// Where an export's frames go as they are drawn: numbered PNGs in a folder, each written
-/// atomically; what was written is remembered so that a failed export can remove it.
+/// Where an export's frames go as they are drawn: numbered PNGs, each written atomically into
+/// a hidden staging folder inside the export's folder, moved into place only when the whole
+/// export (its GIF and MP4 too) is written. A failed or cancelled export, or one cut off by
+/// closing, removes its staging folder and leaves an earlier export of the same names whole.
 pub struct Sink {
     folder: PathBuf,
+    staging: PathBuf,
     names: SequenceNames,
     /// `(height, width)` of every frame.
     size: (usize, usize),
+    /// The PNGs written so far, in the staging folder.
     pub written: Vec<PathBuf>,
 }
 
 impl Sink {
     pub fn new(folder: &Path, settings: &ExportSettings, size: (usize, usize)) -> Self {
-        Self { folder: folder.to_path_buf(), names: names(settings), size, written: Vec::new() }
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let staging = folder.join(format!(".chad-export-{}-{n}", std::process::id()));
+        Self { folder: folder.to_path_buf(), staging, names: names(settings), size, written: Vec::new() }
     }
 
     /// Writes the next frame (planar f32 of the sink's size).
@@ -51,9 +58,9 @@ impl Sink {
     /// The folder cannot be made or the file written.
     pub fn emit(&mut self, frame: &[f32]) -> Result<(), JobError> {
         if self.written.is_empty() {
-            std::fs::create_dir_all(&self.folder).map_err(|source| PixelsError::Folder { path: self.folder.clone(), source })?;
+            std::fs::create_dir_all(&self.staging).map_err(|source| PixelsError::Folder { path: self.folder.clone(), source })?;
         }
-        let path = self.folder.join(self.names.name(self.written.len()));
+        let path = self.staging.join(self.names.name(self.written.len()));
         let bytes = pixels::planar_png_sized(frame, self.size)?;
         crate::fs::write_atomic(&path, &bytes)?;
         self.written.push(path);
@@ -64,18 +71,40 @@ impl Sink {
     pub fn abandon(&mut self) {
         crate::fs::remove_all(&self.written);
         self.written.clear();
+        let _ = std::fs::remove_dir_all(&self.staging);
+    }
+
+    /// Moves the staged files into the export's folder: their paths there.
+    fn publish(&mut self) -> Result<Vec<PathBuf>, JobError> {
+        let mut out = Vec::with_capacity(self.written.len());
+        for staged in &self.written {
+            let name = staged.file_name().map(std::path::Path::new).unwrap_or(staged);
+            let to = self.folder.join(name);
+            std::fs::rename(staged, &to).map_err(|e| crate::fs::FsError::new(&to, e))?;
+            out.push(to);
+        }
+        self.written.clear();
+        let _ = std::fs::remove_dir_all(&self.staging);
+        Ok(out)
+    }
+}
+
+impl Drop for Sink {
+    /// A sink dropped before its export was published (the worker closed) leaves nothing.
+    fn drop(&mut self) {
+        self.abandon();
     }
 }
 
 /// Writes the GIF and the MP4 an export asks for beside its PNGs (`<prefix>.gif` / `.mp4`),
-/// each read back from the PNGs one frame at a time; returns every file of the export. On a
-/// failure or a cancel everything the export wrote is removed.
+/// each read back from the staged PNGs one frame at a time, then moves every file into the
+/// export's folder; returns them. On a failure or a cancel nothing of the export is left.
 ///
 /// # Errors
 /// The encoders' failures, a cancel.
 pub fn finish(mut sink: Sink, settings: &ExportSettings, fps: f32, cancel: &Cancel) -> Result<Vec<PathBuf>, JobError> {
     let pngs = sink.written.clone();
-    let beside = |ext: &str| sink.folder.join(format!("{}.{ext}", settings.prefix.trim_end_matches(['_', '-', '.'])));
+    let beside = |ext: &str| sink.staging.join(format!("{}.{ext}", settings.prefix.trim_end_matches(['_', '-', '.'])));
     let (h, w) = sink.size;
     let read = |p: &PathBuf| image::open(p).map_err(|e| JobError::Gif(Arc::new(e)));
     let mut result = Ok(());
@@ -88,9 +117,22 @@ pub fn finish(mut sink: Sink, settings: &ExportSettings, fps: f32, cancel: &Canc
     }
     if result.is_ok() && settings.mp4 {
         let path = beside("mp4");
-        let rgb = pngs.iter().map_while(|p| read(p).ok().map(|i| i.to_rgb8().into_raw()));
+        // A PNG that cannot be read back stops the MP4 and fails the export (no frame is lost
+        // silently).
+        let unread = std::cell::RefCell::new(None);
+        let rgb = pngs.iter().map_while(|p| match read(p) {
+            Ok(i) => Some(i.to_rgb8().into_raw()),
+            Err(e) => {
+                *unread.borrow_mut() = Some(e);
+                None
+            }
+        });
         let program = crate::video::ffmpeg_program();
         result = crate::video::write_mp4(&program, rgb, (w, h), fps, &path, &|| !cancel.is_cancelled()).map_err(JobError::from);
+        if let Some(e) = unread.into_inner() {
+            crate::fs::remove_all(std::slice::from_ref(&path));
+            result = Err(e);
+        }
         if result.is_ok() {
             sink.written.push(path);
         }
@@ -98,13 +140,7 @@ pub fn finish(mut sink: Sink, settings: &ExportSettings, fps: f32, cancel: &Canc
     if cancel.is_cancelled() {
         result = Err(JobError::Cancelled);
     }
-    match result {
-        Ok(()) => Ok(sink.written),
-        Err(e) => {
-            sink.abandon();
-            Err(e)
-        }
-    }
+    result.and_then(|()| sink.publish())
 }
 
 fn encode_gif(
@@ -254,10 +290,8 @@ impl State {
                     let res = session.res();
                     let lambda = run.job.synthesis.lambda;
                     let cached = session.cache.get(&spec.key);
-                    // A segment drawn at the viewer's size is drawn again at the model's.
-                    let fresh = cached.is_none_or(|r| {
-                        r.size.is_some() || r.frames.len() != spec.key.inbetweens as usize || (!r.blends.is_empty() && r.lambda != lambda)
-                    });
+                    let fresh = cached
+                        .is_none_or(|r| r.frames.len() != spec.key.inbetweens as usize || (!r.blends.is_empty() && r.lambda != lambda));
                     if fresh {
                         let r = session.render(&spec.key, &run.job.synthesis, backend, &run.job.cancel)?;
                         session.cache.insert(spec.key, r);
@@ -307,10 +341,15 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     let refused = |why: String| JobError::Unsized { size, why };
     let (w, h) = size.resolve(session.clip.crop_size(), res as u32).map_err(refused)?;
     let hw = (h as usize, w as usize);
-    if size == OutputSize::Model || hw == (res, res) && session.clip.crop_size() == (res as u32, res as u32) {
+    // The model's size is the model's frames (the crop resampled to them, as the source cut at
+    // that size is), whatever the method.
+    if size == OutputSize::Model || hw == (res, res) {
         run.sink = Some(Sink::new(&job.folder, &job.settings, (res, res)));
         let first = planar(&session.key(job.first)?.pixels, res);
         return run.sink.as_mut().map_or(Ok(()), |s| s.emit(&first));
+    }
+    if job.first.pose != 0 {
+        return Err(refused("the first key is posed, and a posed key is drawn at the model's size only so far".into()));
     }
     let mut planned = Vec::with_capacity(job.specs.len());
     for (i, spec) in job.specs.iter().enumerate() {
@@ -350,28 +389,38 @@ mod tests {
         assert_eq!(file_names(&s, 2), vec!["f9.png", "f10.png"]);
     }
 
-    /// Frames are written as they come, in the sink's size; a cancel before the GIF removes
-    /// every PNG, and a finished export has its GIF, of that size, beside them.
+    /// Frames are written as they come, in the sink's size, into a staging folder; a cancel
+    /// before the GIF leaves nothing (an earlier export of the same names stays whole), and a
+    /// finished export has its PNGs and GIF, of that size, in the folder and nothing else.
     #[test]
     fn a_sink_writes_as_it_goes_and_a_cancel_leaves_no_files() {
         let dir = tempfile::tempdir().unwrap();
         let (h, w) = (4, 6);
         let frame = vec![0.5f32; 3 * h * w];
         let s = ExportSettings { gif: true, ..ExportSettings::default() };
+        let earlier = dir.path().join("frame_0001.png");
+        std::fs::write(&earlier, b"an earlier export").unwrap();
         let mut sink = Sink::new(dir.path(), &s, (h, w));
         for i in 0..3 {
             sink.emit(&frame).unwrap();
-            assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), i + 1);
+            assert_eq!(sink.written.len(), i + 1);
+            assert!(sink.written[i].exists());
         }
         let cancel = Cancel::default();
         cancel.cancel();
         assert!(matches!(finish(sink, &s, 25.0, &cancel), Err(JobError::Cancelled)));
-        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "only the earlier file is left");
+        assert_eq!(std::fs::read(&earlier).unwrap(), b"an earlier export");
+        let mut sink = Sink::new(dir.path(), &s, (h, w));
+        (0..2).for_each(|_| sink.emit(&frame).unwrap());
+        drop(sink);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "a dropped sink leaves nothing");
         let mut sink = Sink::new(dir.path(), &s, (h, w));
         (0..5).for_each(|_| sink.emit(&frame).unwrap());
         let files = finish(sink, &s, 25.0, &Cancel::default()).unwrap();
         assert_eq!(files.len(), 6);
-        assert!(files[5].ends_with("frame.gif"));
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 6, "no staging folder is left");
+        assert!(files[5].ends_with("frame.gif") && files.iter().all(|f| f.parent() == Some(dir.path())));
         let img = image::open(&files[0]).unwrap().to_rgb8();
         assert_eq!((img.width(), img.height(), img.get_pixel(1, 1)[0]), (6, 4, 128));
         let gif = image::open(&files[5]).unwrap();

@@ -204,7 +204,11 @@ impl State {
                 }
             };
             match job {
-                Some(Job::Shutdown) => return,
+                Some(Job::Shutdown) => {
+                    // An export cut off by closing removes what it wrote.
+                    self.end_exports(&JobError::Closed);
+                    return;
+                }
                 Some(job) => self.handle(job),
                 None if self.unsolved_pose().is_some() => self.pose_next(),
                 None if self.pending().is_some() => self.render_next(),

@@ -29,8 +29,8 @@ pub struct SegmentResult {
     pub lambda: f32,
     /// What drew the segment (`None` for a failed one).
     pub route: Option<super::types::Route>,
-    /// `(height, width)` of the frames when they were drawn at the viewer's size; `None`: the
-    /// model's.
+    /// `(height, width)` the segment was last sent to the viewer at, drawn at the viewer's
+    /// size; `None`: only at the model's. `frames` are the model's size either way.
     pub size: Option<(usize, usize)>,
     /// The segment cannot be drawn at the viewer's size (why not), so its frames stay at the
     /// model's.
@@ -66,8 +66,9 @@ pub struct Session {
 /// Computed segments kept beyond the wanted ones ([`Session::prune`]).
 pub const KEPT_UNWANTED: usize = 64;
 
-/// Source frames kept at the viewer's size (a few megabytes at a viewer's size).
-pub const VIEW_FRAMES: usize = 96;
+/// Source frames kept at the viewer's size (about 20 MB for a viewer of 300 × 500 pixels,
+/// 200 MB at 1920 × 1080).
+pub const VIEW_FRAMES: usize = 32;
 
 impl Session {
     pub fn new(model: Arc<Model>, clip: Arc<Clip>) -> Self {
@@ -89,13 +90,11 @@ impl Session {
         })
     }
 
-    /// Forgets computed segments no longer `wanted`: those at the viewer's size at once (their
-    /// frames are large), the others once more than [`KEPT_UNWANTED`] of them are kept (for
-    /// undo's way back), so that a long session of edits does not hold every segment it ever
-    /// computed.
+    /// Forgets computed segments no longer `wanted` once more than [`KEPT_UNWANTED`] of them
+    /// are kept (for undo's way back), so that a long session of edits does not hold every
+    /// segment it ever computed.
     pub fn prune(&mut self, wanted: &[crate::project::segments::SegmentSpec]) {
         let wanted: std::collections::HashSet<SegmentKey> = wanted.iter().map(|s| s.key).collect();
-        self.cache.retain(|k, r| wanted.contains(k) || r.size.is_none());
         if self.cache.len() > wanted.len() + KEPT_UNWANTED {
             self.cache.retain(|k, _| wanted.contains(k));
         }
@@ -382,23 +381,21 @@ mod tests {
         segment_specs(&p)
     }
 
-    /// Unwanted segments at the viewer's size go at once; the others stay (undo's way back)
-    /// until more than [`KEPT_UNWANTED`] pile up, then only the wanted ones are kept.
+    /// Unwanted segments stay (undo's way back) until more than [`KEPT_UNWANTED`] pile up,
+    /// then only the wanted ones are kept.
     #[test]
-    fn pruning_drops_large_unwanted_segments_and_bounds_the_rest() {
+    fn pruning_bounds_the_unwanted_segments() {
         let mut s = Session::untrained(Arc::new(Clip::in_memory(4, vec![0; 3 * 16], "x")));
         let fill = |s: &mut Session, range: std::ops::RangeInclusive<u32>| {
             for n in range {
-                let size = (n % 2 == 0).then_some((8, 8));
-                s.cache.insert(specs(n)[0].key, SegmentResult { size, ..SegmentResult::default() });
+                s.cache.insert(specs(n)[0].key, SegmentResult::default());
             }
         };
-        fill(&mut s, 1..=100);
+        fill(&mut s, 1..=60);
         let wanted = specs(4);
         s.prune(&wanted);
-        assert_eq!(s.cache.len(), 51, "the 50 at the model's size and the wanted one");
-        assert!(s.cache.contains_key(&wanted[0].key) && s.cache.values().filter(|r| r.size.is_some()).count() == 1);
-        fill(&mut s, 101..=140);
+        assert_eq!(s.cache.len(), 60, "within the bound everything stays");
+        fill(&mut s, 61..=70);
         s.prune(&wanted);
         assert_eq!(s.cache.len(), 1, "past the bound only the wanted segment stays");
     }

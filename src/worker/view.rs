@@ -9,18 +9,17 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use super::session::{Session, VIEW_FRAMES};
-use super::{active, Cancel, Event, State};
+use super::{active, Event, State};
 use crate::gpu::Backend;
 use crate::inbetween::warp::MotionKind;
 use crate::inbetween::Method;
-use crate::keys::Key;
 use crate::path::sized;
 use crate::pixels::Rgba;
 use crate::project::segments::SegmentSpec;
 
-/// A segment drawn at the viewer's size: its frames (planar f32), and the source frames newly
-/// cut at that size.
-type Drawn = (Vec<Vec<f32>>, Vec<(u32, Key)>);
+/// A segment drawn at the viewer's size: its frames and its two keys (source frame number and
+/// picture), as RGBA.
+type Drawn = (Vec<Rgba>, Vec<(u32, Rgba)>);
 
 impl State {
     /// The next wanted segment shown at the model's size (or at another viewer size) that may
@@ -49,30 +48,33 @@ impl State {
         wanted.specs.iter().filter(drawable).min_by_key(|s| distance(s)).copied()
     }
 
-    /// Draws `spec` at the viewer's size and sends it (with the keys newly cut at that size);
-    /// a segment that cannot be drawn there is remembered as such and stays at the model's.
+    /// Draws `spec` at the viewer's size and sends it with its two keys cut at that size; a
+    /// segment that cannot be drawn there is remembered as such and stays at the model's. The
+    /// worker keeps the model's frames (what an export at the model's size reuses) and only
+    /// marks the segment as sent at the viewer's size; the frames go to the editor as RGBA. A
+    /// newer job stops the drawing (it is drawn again afterwards).
     pub(super) fn render_view(&mut self, spec: SegmentSpec) {
         let Some(view) = self.wanted.as_ref().and_then(|w| w.view) else { return };
         let backend = active(self.gpu.as_ref(), self.use_gpu);
         let Some(session) = self.session.as_mut() else { return };
         let size = (view.1 as usize, view.0 as usize);
-        match draw_at_view(session, &spec, view, backend, &self.stop) {
-            Ok(Some((frames, new_keys))) => {
+        let (jobs, stop) = (&self.jobs, &self.stop);
+        let mut newer = None;
+        let mut go_on = || {
+            if newer.is_none() {
+                newer = jobs.try_recv().ok();
+            }
+            newer.is_none() && !stop.is_cancelled()
+        };
+        match draw_at_view(session, &spec, view, backend, &mut go_on) {
+            Ok(Some((frames, keys))) => {
                 let route = session.cache.get(&spec.key).and_then(|r| r.route.clone());
                 if let Some(r) = session.cache.get_mut(&spec.key) {
-                    r.frames = frames;
                     r.size = Some(size);
                 }
-                let images = session
-                    .cache
-                    .get(&spec.key)
-                    .map_or_else(Vec::new, |r| r.frames.iter().map(|f| Rgba::from_planar_sized(f, size)).collect());
-                if !new_keys.is_empty() {
-                    let keys = new_keys.iter().map(|(n, k)| (*n, Rgba::from_rgb(&k.pixels, size.1, size.0))).collect();
-                    self.emit(Event::ViewKeys { size: view, keys: Arc::new(keys) });
-                }
+                self.emit(Event::ViewKeys { size: view, keys: Arc::new(keys) });
                 let lambda = self.wanted.as_ref().map_or(0.0, |w| w.synthesis.lambda);
-                self.emit(Event::Segment { key: spec.key, frames: Arc::new(images), lambda, gpu_views: Vec::new(), route });
+                self.emit(Event::Segment { key: spec.key, frames: Arc::new(frames), lambda, gpu_views: Vec::new(), route });
             }
             Ok(None) => {}
             Err(why) => {
@@ -81,12 +83,15 @@ impl State {
                 }
             }
         }
+        if let Some(job) = newer {
+            self.deferred = Some(job);
+        }
     }
 }
 
 /// The in-betweens of `spec` at `view` (`(width, height)`), its keys and footage nodes cut from
 /// the source at that size (kept in the session, at most [`VIEW_FRAMES`]); `Ok(None)` when
-/// `stop` said stop.
+/// `go_on` said stop.
 ///
 /// # Errors
 /// Why the segment cannot be drawn at that size, or why drawing it failed.
@@ -95,7 +100,7 @@ fn draw_at_view(
     spec: &SegmentSpec,
     view: (u32, u32),
     backend: &Backend,
-    stop: &Cancel,
+    go_on: &mut dyn FnMut() -> bool,
 ) -> Result<Option<Drawn>, String> {
     let planned = session.plan(&spec.key).map_err(|e| e.to_string())?;
     let warp = spec.key.warp.unwrap_or_default();
@@ -113,7 +118,6 @@ fn draw_at_view(
     let have = session.view_frames.as_ref().map(|(_, m)| m);
     let missing: Vec<u32> = numbers.iter().copied().filter(|n| have.is_none_or(|m| !m.contains_key(n))).collect();
     let decoded = if missing.is_empty() { HashMap::new() } else { source.keys(&missing, view).map_err(|e| e.to_string())? };
-    let new_keys: Vec<(u32, Key)> = [from, to].into_iter().filter_map(|n| decoded.get(&n).map(|k| (n, k.clone()))).collect();
     if let Some((_, frames)) = session.view_frames.as_mut() {
         if frames.len() + decoded.len() > VIEW_FRAMES {
             frames.retain(|n, _| numbers.contains(n));
@@ -128,9 +132,10 @@ fn draw_at_view(
     let drawing = sized::Drawing { source: &source, res: session.res(), size, warp: &warp, backend, full };
     let mut frames = Vec::with_capacity(spec.key.inbetweens as usize);
     let done = sized::draw(&drawing, (&planned.a, &planned.b), (key(from)?, key(to)?), &planned.plan, &mut |f| {
-        frames.push(f);
-        !stop.is_cancelled()
+        frames.push(Rgba::from_planar_sized(&f, size));
+        go_on()
     })
     .map_err(|e| e.to_string())?;
-    Ok(done.then_some((frames, new_keys)))
+    let keys = [from, to].into_iter().map(|n| key(n).map(|k| (n, Rgba::from_rgb(&k.pixels, size.1, size.0)))).collect::<Result<_, _>>()?;
+    Ok(done.then_some((frames, keys)))
 }
