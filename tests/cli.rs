@@ -130,6 +130,18 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     for file in pngs(&plain) {
         assert_eq!(std::fs::read(plain.join(&file))?, std::fs::read(at.join(&file))?, "footage: {file} differs at the model's size");
     }
+    // Detail transfer onto the warp: at the model's size the same bytes as without --size; at
+    // the source's size drawn there (its choices made at the model's size).
+    let (plain, at, small) = (dir.path().join("detail_plain"), dir.path().join("detail_at128"), dir.path().join("detail_source"));
+    assert!(sized(&["--model", model_arg, "--method", "detail"], &plain).status.success());
+    let out = sized(&["--model", model_arg, "--method", "detail", "--size", "128"], &at);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for file in pngs(&plain) {
+        assert_eq!(std::fs::read(plain.join(&file))?, std::fs::read(at.join(&file))?, "detail: {file} differs at the model's size");
+    }
+    let out = sized(&["--model", model_arg, "--method", "detail", "--size", "source"], &small);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(image::open(small.join("frame_0004.png"))?.to_rgb8().dimensions(), (64, 64));
     let full = dir.path().join("full");
     let out = sized(&["--video", video, "--size", "source"], &full);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -152,6 +164,7 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     assert_eq!(image::open(wide.join("frame_0004.png"))?.to_rgb8().dimensions(), (128, 96));
     for (flags, says) in [
         (&["--size", "96", "--method", "flow"][..], "only the default warp"),
+        (&["--size", "96", "--method", "detail", "--structure", "gan"][..], "only the default warp"),
         (&["--crop", "0,8,64x48", "--size", "96x96"], "give a size of its shape"),
     ] {
         let refused = dir.path().join("refused_size");

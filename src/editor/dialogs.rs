@@ -232,9 +232,14 @@ fn unsized_why(app: &EditorApp, size: OutputSize) -> Option<String> {
     let s = &app.doc.synthesis;
     let flow = s.warp.motion.kind() == crate::inbetween::warp::MotionKind::Flow;
     let posed = app.doc.keys.iter().any(crate::project::KeyFrame::is_posed);
+    let detail_on_warp = s.method == crate::inbetween::Method::Detail && s.structure == crate::inbetween::Structure::Warp;
     match (s.method, flow, posed) {
         (crate::inbetween::Method::Warp, true, false) => None,
+        (_, true, false) if detail_on_warp => None,
         (_, _, true) => Some("posed keys are drawn at the model's size only so far: choose “model”".into()),
-        (m, _, _) => Some(format!("{} is drawn at the model's size only so far (the default warp at any size): choose “model”", m.label())),
+        (m, _, _) => Some(format!(
+            "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, at any size): choose “model”",
+            m.label()
+        )),
     }
 }

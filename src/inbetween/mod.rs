@@ -29,7 +29,7 @@ use crate::model::{Model, ModelError};
 use crate::pixels::planar_image;
 use crate::video::Clip;
 
-pub use detail::{detail_parts, Align, BlendPair, DetailParams, Structure};
+pub use detail::{detail_parts, Align, BlendPair, DetailAtSize, DetailParams, Structure};
 pub use gan::generate;
 
 /// How in-betweens are made.

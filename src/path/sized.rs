@@ -10,8 +10,9 @@ use std::path::Path;
 
 use super::{spans, PathError, PathKind, SegmentPlan};
 use crate::gpu::Backend;
+use crate::inbetween::detail::DetailAtSize;
 use crate::inbetween::warp::{self, MotionKind, WarpOptions};
-use crate::inbetween::{Method, Span};
+use crate::inbetween::{DetailParams, Method, Render, Span, Structure};
 use crate::keys::Key;
 use crate::model::Model;
 use crate::video::{self, Clip, Crop, VideoError};
@@ -91,11 +92,13 @@ impl OutputSize {
 }
 
 /// Why a segment cannot be drawn at the output size yet, or `None` when it can: the default
-/// warp (the flow motion), on a straight path, or on a footage path with the model and clip.
-pub fn unsized_reason(method: Method, warp: &WarpOptions, plan: &SegmentPlan, footage: bool) -> Option<String> {
-    if method != Method::Warp || warp.motion.kind() != MotionKind::Flow {
+/// warp (the flow motion) or detail transfer on its structure (with the model and clip: the
+/// `footage`), on a straight path, or on a footage path with the model and clip.
+pub fn unsized_reason(method: Method, structure: Structure, warp: &WarpOptions, plan: &SegmentPlan, footage: bool) -> Option<String> {
+    let detail = method == Method::Detail && structure == Structure::Warp && footage;
+    if (method != Method::Warp && !detail) || warp.motion.kind() != MotionKind::Flow {
         return Some(format!(
-            "{} is drawn at the model's size only so far (the default warp, with the flow motion, is drawn at any size)",
+            "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, with the flow motion, are drawn at any size)",
             method.label()
         ));
     }
@@ -162,6 +165,8 @@ pub struct Drawing<'a> {
     pub backend: &'a Backend,
     /// The full-size pictures by source frame number: the keys' and the footage nodes'.
     pub full: &'a HashMap<u32, Key>,
+    /// Detail transfer onto the warp, with these settings (`None`: the warp alone).
+    pub detail: Option<&'a DetailParams>,
 }
 
 /// The in-betweens of the segment from `a` to `b` (at the model's size, with `plan`; their
@@ -179,7 +184,8 @@ pub fn draw(
     each: &mut dyn FnMut(Vec<f32>) -> bool,
 ) -> Result<bool, PathError> {
     let footage = d.source.footage;
-    if let Some(why) = unsized_reason(Method::Warp, d.warp, plan, footage.is_some()) {
+    let (method, structure) = d.detail.map_or((Method::Warp, Structure::Warp), |p| (Method::Detail, p.structure));
+    if let Some(why) = unsized_reason(method, structure, d.warp, plan, footage.is_some()) {
         return Err(PathError::Keys(format!("at the output size: {why}")));
     }
     let codes = plan.code_rows(a.code.len());
@@ -203,11 +209,44 @@ pub fn draw(
             None => (full_a, full_b),
         };
         let span = Span { a: ka, b: kb, codes: &codes[range.clone()], ts: &plan.weights[range.clone()] };
-        if !warp::at_size(&span, d.res, ends, d.size, d.backend, d.warp, &d.warp.flow_params(), each)? {
+        let going = match (d.detail, footage) {
+            (Some(params), Some((model, clip))) => detail_span(d, (model, clip), params, &span, ends, each)?,
+            _ => warp::at_size(&span, d.res, ends, d.size, d.backend, d.warp, &d.warp.flow_params(), each)?,
+        };
+        if !going {
             return Ok(false);
         }
     }
     Ok(true)
+}
+
+/// One span's detail transfer at the output size ([`DetailAtSize`]): chosen at the model's
+/// size, the training frames it carries cut from the source at the output size (those not
+/// among `d.full` decoded in one pass).
+fn detail_span(
+    d: &Drawing,
+    (model, clip): (&Model, &Clip),
+    params: &DetailParams,
+    span: &Span,
+    ends: (&Key, &Key),
+    each: &mut dyn FnMut(Vec<f32>) -> bool,
+) -> Result<bool, PathError> {
+    let how = Render { method: Method::Detail, detail: params.clone(), frames: Some(clip), backend: Some(d.backend), warp: *d.warp };
+    let detail = DetailAtSize::choose(model, &how, span)?;
+    let frames = detail.frames();
+    let missing: Vec<u32> = frames.iter().map(|&j| clip.numbers[j]).filter(|n| !d.full.contains_key(n)).collect();
+    let (h, w) = d.size;
+    let extra = if missing.is_empty() {
+        HashMap::new()
+    } else {
+        d.source.keys(&missing, (w as u32, h as u32)).map_err(|e| PathError::Keys(e.to_string()))?
+    };
+    let frame = |j: usize| {
+        let n = clip.numbers.get(j)?;
+        let key = d.full.get(n).or_else(|| extra.get(n))?;
+        Some(crate::pixels::planar_sized(&key.pixels, d.size))
+    };
+    Ok(detail.draw(ends, d.size, &frame, each)?)
 }
 
 #[cfg(test)]

@@ -266,8 +266,17 @@ impl State {
                     let shown = |n| session.shown(n);
                     let source = session.source(&shown);
                     let warp = spec.key.warp.unwrap_or_default();
-                    let drawing =
-                        sized::Drawing { source: &source, res: session.res(), size: sink.size, warp: &warp, backend, full: &at.full };
+                    let params = run.job.synthesis.detail();
+                    let detail = (spec.key.method == crate::inbetween::Method::Detail).then_some(&params);
+                    let drawing = sized::Drawing {
+                        source: &source,
+                        res: session.res(),
+                        size: sink.size,
+                        warp: &warp,
+                        backend,
+                        full: &at.full,
+                        detail,
+                    };
                     let mut failed = None;
                     let cancel = &run.job.cancel;
                     let done = sized::draw(&drawing, (&planned.a, &planned.b), (fa, fb), &planned.plan, &mut |f| match sink.emit(&f) {
@@ -358,7 +367,8 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
         }
         let p = session.plan(&spec.key)?;
         let warp = spec.key.warp.unwrap_or_default();
-        if let Some(why) = sized::unsized_reason(spec.key.method, &warp, &p.plan, session.model.is_some()) {
+        let structure = job.synthesis.detail().structure;
+        if let Some(why) = sized::unsized_reason(spec.key.method, structure, &warp, &p.plan, session.model.is_some()) {
             return Err(refused(format!("segment {}: {why}", i + 1)));
         }
         planned.push(p);

@@ -104,7 +104,8 @@ fn draw_at_view(
 ) -> Result<Option<Drawn>, String> {
     let planned = session.plan(&spec.key).map_err(|e| e.to_string())?;
     let warp = spec.key.warp.unwrap_or_default();
-    if let Some(why) = sized::unsized_reason(Method::Warp, &warp, &planned.plan, session.model.is_some()) {
+    if let Some(why) = sized::unsized_reason(Method::Warp, crate::inbetween::Structure::Warp, &warp, &planned.plan, session.model.is_some())
+    {
         return Err(why);
     }
     if session.view_frames.as_ref().is_none_or(|(s, _)| *s != view) {
@@ -129,7 +130,7 @@ fn draw_at_view(
     let full = session.view_frames.as_ref().map(|(_, m)| m).ok_or("no frames at the viewer's size")?;
     let key = |n: u32| full.get(&n).ok_or_else(|| format!("source frame {n} was not cut at the viewer's size"));
     let size = (view.1 as usize, view.0 as usize);
-    let drawing = sized::Drawing { source: &source, res: session.res(), size, warp: &warp, backend, full };
+    let drawing = sized::Drawing { source: &source, res: session.res(), size, warp: &warp, backend, full, detail: None };
     let mut frames = Vec::with_capacity(spec.key.inbetweens as usize);
     let done = sized::draw(&drawing, (&planned.a, &planned.b), (key(from)?, key(to)?), &planned.plan, &mut |f| {
         frames.push(Rgba::from_planar_sized(&f, size));

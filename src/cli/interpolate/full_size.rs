@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use chad::inbetween::warp::{MotionKind, WarpOptions};
-use chad::inbetween::Method;
+use chad::inbetween::{Method, Structure};
 use chad::keys::{Key, Keyframe};
 use chad::path::{sized, KeyAt, SegmentPlan, TimedKey};
 use chad::pixels::SequenceNames;
@@ -29,6 +29,8 @@ pub struct Job<'a> {
     pub plans: &'a [SegmentPlan],
     pub res: usize,
     pub method: Method,
+    /// Detail transfer's settings (with [`Method::Detail`]).
+    pub detail: chad::inbetween::DetailParams,
     pub warp: WarpOptions,
     pub backend: &'a chad::gpu::Backend,
 }
@@ -80,10 +82,11 @@ impl Output {
 ///
 /// # Errors
 /// Named, with what to do instead.
-pub fn check(method: Method, warp: &WarpOptions, spec: &[KeyAt]) -> anyhow::Result<()> {
+pub fn check(method: Method, structure: Structure, warp: &WarpOptions, spec: &[KeyAt]) -> anyhow::Result<()> {
+    let drawn = method == Method::Warp || (method == Method::Detail && structure == Structure::Warp);
     anyhow::ensure!(
-        method == Method::Warp && warp.motion.kind() == MotionKind::Flow,
-        "--size: only the default warp (--method warp, --motion flow) is drawn at the output size so far; leave out --size for the model's size"
+        drawn && warp.motion.kind() == MotionKind::Flow,
+        "--size: only the default warp and detail transfer onto it (--method warp|detail, --structure warp, --motion flow) are drawn at the output size so far; leave out --size for the model's size"
     );
     anyhow::ensure!(
         !spec.iter().any(|k| matches!(k.key, Keyframe::Pose(_))),
@@ -99,10 +102,13 @@ pub fn check(method: Method, warp: &WarpOptions, spec: &[KeyAt]) -> anyhow::Resu
 /// A method, motion, path or key that is drawn at the model's size only (named, with what to
 /// use instead), an unreadable source or image.
 pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Drawn> {
-    check(job.method, &job.warp, job.spec)?;
+    check(job.method, job.detail.structure, &job.warp, job.spec)?;
     let footage = job.source.footage.is_some();
-    if let Some((i, why)) =
-        job.plans.iter().enumerate().find_map(|(i, p)| sized::unsized_reason(job.method, &job.warp, p, footage).map(|w| (i, w)))
+    if let Some((i, why)) = job
+        .plans
+        .iter()
+        .enumerate()
+        .find_map(|(i, p)| sized::unsized_reason(job.method, job.detail.structure, &job.warp, p, footage).map(|w| (i, w)))
     {
         anyhow::bail!("--size: segment {}: {why}; leave out --size, or give --path linear", i + 1);
     }
@@ -112,7 +118,8 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
     let size = (h as usize, w as usize);
     let planar = |k: &Key| chad::pixels::planar_sized(&k.pixels, size).into_vec();
     out.emit(&planar(&full[0]), size)?;
-    let drawing = sized::Drawing { source: &job.source, res: job.res, size, warp: &job.warp, backend: job.backend, full: &nodes };
+    let detail = (job.method == Method::Detail).then_some(&job.detail);
+    let drawing = sized::Drawing { source: &job.source, res: job.res, size, warp: &job.warp, backend: job.backend, full: &nodes, detail };
     for (i, plan) in job.plans.iter().enumerate() {
         let (a, b) = (&job.timed[i].key, &job.timed[i + 1].key);
         let mut failed = None;

@@ -237,7 +237,7 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     let warp = args.warp()?;
     let (spec, trim) = key_spec(args)?;
     if args.size.is_some() {
-        full_size::check(args.method, &warp, &spec)?;
+        full_size::check(args.method, args.structure, &warp, &spec)?;
     }
     anyhow::ensure!(args.smooth >= 0.0 && args.smooth.is_finite(), "--smooth must be 0 or more");
     anyhow::ensure!(args.neighbours >= 1, "--neighbours must be at least 1");
@@ -314,7 +314,8 @@ fn with_model(
         let shown = |n: u32| meta.kept_for_number(n).map_or(n, |i| meta.numbers[i]);
         let frame = (meta.source.width, meta.source.height);
         let source = full_size::Source { video: &video, frame, crop, shown: &shown, footage: clip.as_ref().map(|c| (&model, c)) };
-        let job = full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, warp, backend };
+        let job =
+            full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, detail: args.detail(), warp, backend };
         return full_size::draw(&job, size, out);
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: clip.as_ref(), backend: Some(backend), warp };

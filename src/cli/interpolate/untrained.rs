@@ -65,7 +65,8 @@ pub fn untrained(
         let shown = |n: u32| clip.kept_for_number(n).map_or(n, |i| clip.numbers[i]);
         let frame = (clip.source.width, clip.source.height);
         let source = full_size::Source { video, frame, crop: &pre.crop, shown: &shown, footage: None };
-        let job = full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, warp, backend };
+        let job =
+            full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, detail: args.detail(), warp, backend };
         return full_size::draw(&job, size, out);
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: None, backend: Some(backend), warp };

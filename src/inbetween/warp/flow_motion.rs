@@ -129,7 +129,7 @@ pub(super) fn sized_frame(setup: &FlowSetup, full: &Keys, t: f32) -> Result<Warp
 /// A displacement field (`2 × h × w`, x then y, in pixels) at `to`: each component resampled
 /// bilinearly (pixel centres aligned) and scaled by how much larger its axis is. The field
 /// itself when the sizes agree.
-fn upsample_field(f: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
+pub(crate) fn upsample_field(f: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
     let mut out = upsample(f, from, to);
     let (sy, sx) = (to.0 as f32 / from.0 as f32, to.1 as f32 / from.1 as f32);
     let n = to.0 * to.1;

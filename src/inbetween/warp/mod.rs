@@ -21,6 +21,7 @@ mod flow_motion;
 mod keys;
 mod manifold_motion;
 mod options;
+pub(crate) use flow_motion::upsample_field;
 use flow_motion::{flow_frame, full_keys, sized_frame, FlowSetup};
 use keys::Keys;
 use manifold_motion::{manifold_frame, ManifoldSetup};
@@ -129,6 +130,25 @@ pub fn at_size(
     flow: &FlowParams,
     each: &mut dyn FnMut(Vec<f32>) -> bool,
 ) -> Result<bool, ModelError> {
+    parts_at_size(span, res, full, size, backend, opts, flow, &mut |part| each(part.blend()))
+}
+
+/// [`at_size`]'s [`WarpPart`]s (both keys warped onto each in-between at the output size, as
+/// detail transfer's candidates), handed to `each` one by one.
+///
+/// # Errors
+/// As [`at_size`].
+#[allow(clippy::too_many_arguments, reason = "as at_size")]
+pub fn parts_at_size(
+    span: &Span,
+    res: usize,
+    full: (&Key, &Key),
+    size: (usize, usize),
+    backend: &Backend,
+    opts: &WarpOptions,
+    flow: &FlowParams,
+    each: &mut dyn FnMut(WarpPart) -> bool,
+) -> Result<bool, ModelError> {
     let Motion::Flow(motion) = &opts.motion else {
         return Err(ModelError::Data("drawing at the output size needs the flow motion (--motion flow)".into()));
     };
@@ -136,7 +156,7 @@ pub fn at_size(
     let full_span = Span { a: full.0, b: full.1, codes: &[], ts: &[] };
     let keys = full_keys(&setup, Keys::sized(&full_span, size, backend, opts));
     for &t in span.ts {
-        if !each(sized_frame(&setup, &keys, t)?.blend()) {
+        if !each(sized_frame(&setup, &keys, t)?) {
             return Ok(false);
         }
     }

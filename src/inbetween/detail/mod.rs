@@ -19,6 +19,9 @@ use crate::synth::texture::box_blur;
 use crate::synth::{blend, flow, knn, select};
 use crate::video::Clip;
 
+mod sized;
+pub use sized::DetailAtSize;
+
 /// How detail-transfer candidates are aligned with the structure frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -140,6 +143,45 @@ pub fn detail_parts(model: &Model, how: &Render, span: &Span, times: &mut StageT
     let clip = how.frames.ok_or(SynthError::NeedsFrames)?;
     let params = &how.detail;
     let res = model.meta.res();
+    let c = choose(model, how, span, times)?;
+    let mut out = Vec::with_capacity(c.targets.len());
+    for (i, target) in c.targets.iter().enumerate() {
+        let mut source = vec![0.0f32; target.len()];
+        for (from, w) in dissolve_weights(&c.chosen, i, params.dissolve) {
+            let found = c.sources[i].iter().position(|s| *s == from).map(|j| c.images[i][j].as_slice());
+            let elsewhere = match (found, from) {
+                (Some(_), _) => None,
+                // A neighbour's choice that is not among this frame's candidates: align it here.
+                (None, Source::Frame(s)) => Some(align_frames(model, clip, &[s], &span.codes[i], target, params, times)?.0.swap_remove(0)),
+                // (The keys are candidates of every frame on the warp's structure.)
+                (None, Source::KeyA | Source::KeyB) => Some(target.clone()),
+            };
+            let image = found.or(elsewhere.as_deref()).unwrap_or(target);
+            let masked = params.trust.then(|| trusted(image, target, res));
+            source.iter_mut().zip(masked.as_deref().unwrap_or(image)).for_each(|(o, v)| *o += w * v);
+        }
+        out.push((source, target.clone()));
+    }
+    Ok(out)
+}
+
+/// Detail transfer's choices for a span at the model's size: each in-between's structure
+/// frame, its candidates (where each comes from, aligned onto it, and a training frame's
+/// alignment field), and the candidate the min-cost path chose.
+struct Choice {
+    targets: Vec<Vec<f32>>,
+    sources: Vec<Vec<Source>>,
+    images: Vec<Vec<Vec<f32>>>,
+    /// Per in-between, per candidate: the field that aligned it (training frames only).
+    fields: Vec<Vec<Option<Vec<f32>>>>,
+    chosen: Vec<Source>,
+}
+
+/// The structure frames, the candidates aligned onto them, and the path's choice among them.
+fn choose(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Choice, SynthError> {
+    let clip = how.frames.ok_or(SynthError::NeedsFrames)?;
+    let params = &how.detail;
+    let res = model.meta.res();
     let (targets, keyed): (Vec<Vec<f32>>, Option<Vec<WarpPart>>) = match params.structure {
         Structure::Gan => (generate(model, span.codes, times)?, None),
         Structure::Warp => {
@@ -149,42 +191,28 @@ pub fn detail_parts(model: &Model, how: &Render, span: &Span, times: &mut StageT
     };
     let neighbours = nearest(model, span, params, keyed.is_some(), times);
     // For in-between i: where each candidate comes from, and the candidate aligned onto it.
-    let mut sources: Vec<Vec<Source>> = Vec::with_capacity(targets.len());
-    let mut images: Vec<Vec<Vec<f32>>> = Vec::with_capacity(targets.len());
+    let n = targets.len();
+    let (mut sources, mut images, mut fields) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
     let mut keyed = keyed.map(Vec::into_iter);
     for (i, near) in neighbours.iter().enumerate() {
-        let (mut from, mut imgs) = (Vec::with_capacity(near.len() + 2), Vec::with_capacity(near.len() + 2));
+        let (mut from, mut imgs, mut us) = (Vec::with_capacity(near.len() + 2), Vec::with_capacity(near.len() + 2), Vec::new());
         if let Some(part) = keyed.as_mut().and_then(Iterator::next) {
             from.extend([Source::KeyA, Source::KeyB]);
             imgs.extend([part.a.into_vec(), part.b.into_vec()]);
+            us.extend([None, None]);
         }
         from.extend(near.iter().map(|&s| Source::Frame(s)));
-        imgs.extend(align_frames(model, clip, near, &span.codes[i], &targets[i], params, times)?);
+        let (aligned, by) = align_frames(model, clip, near, &span.codes[i], &targets[i], params, times)?;
+        imgs.extend(aligned);
+        us.extend(by.into_iter().map(Some));
         sources.push(from);
         images.push(imgs);
+        fields.push(us);
     }
     let (fa, fb) = span.planar_keys(res);
     let choice = timed(&mut times.path, || select::select_candidates(&targets, &images, &fa, &fb, params.alpha, params.beta));
     let chosen: Vec<Source> = choice.iter().zip(&sources).map(|(&j, from)| from[j]).collect();
-    let mut out = Vec::with_capacity(targets.len());
-    for (i, target) in targets.into_iter().enumerate() {
-        let mut source = vec![0.0f32; target.len()];
-        for (from, w) in dissolve_weights(&chosen, i, params.dissolve) {
-            let found = sources[i].iter().position(|s| *s == from).map(|j| images[i][j].as_slice());
-            let elsewhere = match (found, from) {
-                (Some(_), _) => None,
-                // A neighbour's choice that is not among this frame's candidates: align it here.
-                (None, Source::Frame(s)) => Some(align_frames(model, clip, &[s], &span.codes[i], &target, params, times)?.swap_remove(0)),
-                // (The keys are candidates of every frame on the warp's structure.)
-                (None, Source::KeyA | Source::KeyB) => Some(target.clone()),
-            };
-            let image = found.or(elsewhere.as_deref()).unwrap_or(&target);
-            let masked = params.trust.then(|| trusted(image, &target, res));
-            source.iter_mut().zip(masked.as_deref().unwrap_or(image)).for_each(|(o, v)| *o += w * v);
-        }
-        out.push((source, target));
-    }
-    Ok(out)
+    Ok(Choice { targets, sources, images, fields, chosen })
 }
 
 /// The k nearest training frames in Z of each in-between, held-out frames excluded, and the
@@ -208,8 +236,12 @@ fn nearest(model: &Model, span: &Span, params: &DetailParams, keys_included: boo
     })
 }
 
+/// Training frames aligned onto a structure frame, and the displacement fields that aligned
+/// them (planar, one per frame).
+type Aligned = (Vec<Vec<f32>>, Vec<Vec<f32>>);
+
 /// Training frames `sources` aligned onto `target` (the structure of the in-between with code
-/// `code`), by flow or by the manifold's field.
+/// `code`), by flow or by the manifold's field, and the fields that aligned them.
 fn align_frames(
     model: &Model,
     clip: &Clip,
@@ -218,9 +250,9 @@ fn align_frames(
     target: &[f32],
     params: &DetailParams,
     times: &mut StageTimes,
-) -> Result<Vec<Vec<f32>>, SynthError> {
+) -> Result<Aligned, SynthError> {
     if sources.is_empty() {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), Vec::new()));
     }
     let res = model.meta.res();
     let images: Vec<Planar> = sources.iter().map(|&s| planar_image(clip.frame(s), res)).collect();
@@ -238,7 +270,8 @@ fn align_frames(
             f[1..].iter().map(|xs| f[0].iter().zip(xs).map(|(p, q)| p - q).collect()).collect()
         }
     };
-    Ok(timed(&mut times.warp, || images.iter().zip(&fields).map(|(src, u)| warp_cpu(src.view(), u).into_vec()).collect()))
+    let aligned = timed(&mut times.warp, || images.iter().zip(&fields).map(|(src, u)| warp_cpu(src.view(), u).into_vec()).collect());
+    Ok((aligned, fields))
 }
 
 /// The sources whose detail in-between `i` carries, with their weights (summing to 1): the
@@ -269,12 +302,17 @@ const TRUST: (f32, f32) = (0.03, 0.08);
 /// smoothly between: the trust is 1 below [`TRUST`]`.0` of low-pass residual and 0 above
 /// [`TRUST`]`.1`, the low pass a Gaussian of about res/64 pixels.
 pub fn trusted(candidate: &[f32], target: &[f32], res: usize) -> Vec<f32> {
-    let hw = res * res;
-    let radius = (res / 64).max(1);
+    trusted_sized(candidate, target, (res, res))
+}
+
+/// [`trusted`] for frames of `(h, w)`, the low pass about min(h, w)/64 pixels.
+pub fn trusted_sized(candidate: &[f32], target: &[f32], (h, w): (usize, usize)) -> Vec<f32> {
+    let hw = h * w;
+    let radius = (h.min(w) / 64).max(1);
     let mut residual = vec![0.0f32; hw];
     for ch in 0..3 {
         let d: Vec<f32> = candidate[ch * hw..(ch + 1) * hw].iter().zip(&target[ch * hw..(ch + 1) * hw]).map(|(c, t)| c - t).collect();
-        let low = box_blur(&box_blur(&d, res, res, radius), res, res, radius);
+        let low = box_blur(&box_blur(&d, h, w, radius), h, w, radius);
         residual.iter_mut().zip(&low).for_each(|(r, l)| *r += l.abs() / 3.0);
     }
     let (lo, hi) = TRUST;
