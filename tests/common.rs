@@ -115,3 +115,32 @@ pub fn copy_without_checksum(from: &Path, to: &Path) -> anyhow::Result<()> {
     std::fs::write(to, out)?;
     Ok(())
 }
+
+/// The GPU tests' shared context, or `None` (after printing why) when there is no adapter
+/// outside CI; with `CI=true` a missing adapter fails the test.
+pub fn gpu_ctx() -> Option<&'static chad::gpu::GpuContext> {
+    static CTX: std::sync::OnceLock<Option<chad::gpu::GpuContext>> = std::sync::OnceLock::new();
+    CTX.get_or_init(|| match chad::gpu::GpuContext::headless() {
+        Ok(ctx) => {
+            eprintln!("gpu tests on: {}", ctx.info());
+            Some(ctx)
+        }
+        Err(e) => {
+            assert!(!std::env::var("CI").is_ok_and(|v| v == "true"), "CI=true but no GPU adapter: {e}");
+            eprintln!("skipping: no GPU adapter ({e})");
+            None
+        }
+    })
+    .as_ref()
+}
+
+/// `n` values uniform in `lo..hi`.
+pub fn uniform(rng: &mut chad::model::rng::SplitMix64, n: usize, lo: f32, hi: f32) -> Vec<f32> {
+    (0..n).map(|_| lo + (hi - lo) * rng.uniform() as f32).collect()
+}
+
+/// The largest absolute difference of two equally long slices.
+pub fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}

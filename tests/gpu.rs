@@ -3,8 +3,6 @@
 
 mod common;
 
-use std::sync::OnceLock;
-
 use chad::gpu::{Backend, GpuBlendFrame, GpuContext};
 use chad::image_buf::PlanarRef;
 use chad::model::rng::SplitMix64;
@@ -12,33 +10,7 @@ use chad::model::upsample::upsample_cpu;
 use chad::model::warp::warp_cpu;
 use chad::synth::blend::{BlendPlan, BlendSpectra};
 
-/// The shared context, or `None` (after printing why) when there is no adapter outside CI.
-fn ctx() -> Option<&'static GpuContext> {
-    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
-    CTX.get_or_init(|| match GpuContext::headless() {
-        Ok(ctx) => {
-            eprintln!("gpu tests on: {}", ctx.info());
-            Some(ctx)
-        }
-        Err(e) => {
-            if std::env::var("CI").is_ok_and(|v| v == "true") {
-                panic!("CI=true but no GPU adapter: {e}");
-            }
-            eprintln!("skipping: no GPU adapter ({e})");
-            None
-        }
-    })
-    .as_ref()
-}
-
-fn uniform(rng: &mut SplitMix64, n: usize, lo: f32, hi: f32) -> Vec<f32> {
-    (0..n).map(|_| lo + (hi - lo) * rng.uniform() as f32).collect()
-}
-
-fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
-}
+use common::{gpu_ctx as ctx, max_diff, uniform};
 
 const SIZES: [(usize, usize); 3] = [(128, 128), (256, 256), (37, 53)];
 /// The blend's sizes: powers of two take the fast transform (square and not), the others the matrix products.

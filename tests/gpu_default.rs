@@ -3,7 +3,7 @@
 //! the whole default in-between on `Backend::Gpu` against `Backend::Cpu`. Without an adapter the
 //! tests skip, unless `CI=true`, where they fail.
 
-use std::sync::OnceLock;
+mod common;
 
 use chad::gpu::{Backend, GpuContext, GpuSplatKeys};
 use chad::image_buf::PlanarRef;
@@ -15,28 +15,7 @@ use chad::model::rng::SplitMix64;
 use chad::model::warp::Bspline;
 use chad::synth::texture::{fine_energy, preserving_blend_to};
 
-/// The shared context, or `None` (after printing why) when there is no adapter outside CI.
-fn ctx() -> Option<&'static GpuContext> {
-    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
-    CTX.get_or_init(|| match GpuContext::headless() {
-        Ok(ctx) => Some(ctx),
-        Err(e) => {
-            assert!(!std::env::var("CI").is_ok_and(|v| v == "true"), "CI=true but no GPU adapter: {e}");
-            eprintln!("skipping: no GPU adapter ({e})");
-            None
-        }
-    })
-    .as_ref()
-}
-
-fn uniform(rng: &mut SplitMix64, n: usize, lo: f32, hi: f32) -> Vec<f32> {
-    (0..n).map(|_| lo + (hi - lo) * rng.uniform() as f32).collect()
-}
-
-fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
-}
+use common::{gpu_ctx as ctx, max_diff, uniform};
 
 /// An odd, non-square size, and its transpose.
 const SIZES: [(usize, usize); 2] = [(37, 53), (53, 37)];

@@ -62,6 +62,20 @@ fn opened_worker() -> Worker {
     w
 }
 
+/// The export of `doc` (its segments and settings, at 12 fps) into `folder` with `settings`.
+fn export_job(doc: &Project, folder: &std::path::Path, settings: ExportSettings) -> Job {
+    Job::Export(ExportJob {
+        specs: segment_specs(doc),
+        synthesis: doc.synthesis,
+        first: doc.keys[0].key_ref(),
+        poses: Vec::new(),
+        folder: folder.to_path_buf(),
+        settings,
+        fps: 12.0,
+        cancel: Cancel::default(),
+    })
+}
+
 fn project(keys: &[(u32, u32)]) -> Project {
     let (frames, model) = common::editor_fixture();
     let mut p = Project::new(frames.clone(), model.clone(), chad::video::Preprocess::default(), 12.0);
@@ -177,16 +191,7 @@ fn a_preview_is_answered_while_an_export_runs() {
     let keys: Vec<(u32, u32)> = (0..12).map(|i| (i * 25, [1, 10, 3, 8, 5][i as usize % 5])).collect();
     let doc = project(&keys);
     let dir = tempfile::tempdir().expect("dir");
-    w.send(Job::Export(ExportJob {
-        specs: segment_specs(&doc),
-        synthesis: doc.synthesis,
-        first: doc.keys[0].key_ref(),
-        poses: Vec::new(),
-        folder: dir.path().join("out"),
-        settings: ExportSettings::default(),
-        fps: 12.0,
-        cancel: Cancel::default(),
-    }));
+    w.send(export_job(&doc, &dir.path().join("out"), ExportSettings::default()));
     // Once its first segment is in, ask for a preview of another.
     until(&w, 120, |e| matches!(e, Event::Progress { task: Task::Export, done, .. } if *done > 1));
     let preview = project(&[(0, 2), (5, 9)]);
@@ -534,18 +539,7 @@ fn an_export_is_written_at_the_footages_own_size_and_shape() {
     let export = |size, synthesis: Synthesis, out: &str| {
         let folder = dir.path().join(out);
         let settings = ExportSettings { size, ..ExportSettings::default() };
-        let specs = segment_specs(&Project { synthesis, ..doc.clone() });
-        let first = doc.keys[0].key_ref();
-        wk.send(Job::Export(ExportJob {
-            specs,
-            synthesis,
-            first,
-            poses: Vec::new(),
-            folder: folder.clone(),
-            settings,
-            fps: 12.0,
-            cancel: Cancel::default(),
-        }));
+        wk.send(export_job(&Project { synthesis, ..doc.clone() }, &folder, settings));
         let events = until(&wk, 120, |e| matches!(e, Event::Exported { .. } | Event::ExportFailed(_) | Event::Cancelled(_)));
         (events.last().cloned(), folder)
     };
@@ -584,7 +578,7 @@ fn the_viewer_gets_the_inbetweens_at_its_own_size() {
     let dir = tempfile::tempdir().expect("dir");
     let (wk, doc, _) = wide_clip(dir.path());
     let specs = segment_specs(&doc);
-    wk.send(Job::Render { specs: specs.clone(), synthesis: doc.synthesis, focus: 2, poses: Vec::new(), view: Some((96, 64)) });
+    wk.send(Job::Render { specs, synthesis: doc.synthesis, focus: 2, poses: Vec::new(), view: Some((96, 64)) });
     let events = until(&wk, 120, |e| matches!(e, Event::Segment { frames, .. } if frames.first().is_some_and(|f| f.width == 96)));
     let first = events.iter().position(|e| matches!(e, Event::Segment { .. }));
     assert!(
@@ -599,17 +593,7 @@ fn the_viewer_gets_the_inbetweens_at_its_own_size() {
     // The export at that size writes the same in-betweens.
     let folder = dir.path().join("half");
     let settings = ExportSettings { size: chad::path::sized::OutputSize::Size(96, 64), ..ExportSettings::default() };
-    let first = doc.keys[0].key_ref();
-    wk.send(Job::Export(ExportJob {
-        specs,
-        synthesis: doc.synthesis,
-        first,
-        poses: Vec::new(),
-        folder: folder.clone(),
-        settings,
-        fps: 12.0,
-        cancel: Cancel::default(),
-    }));
+    wk.send(export_job(&doc, &folder, settings));
     until(&wk, 120, |e| matches!(e, Event::Exported { .. }));
     let pngs = common::pngs(&folder);
     for (i, frame) in frames.iter().enumerate() {
@@ -629,16 +613,7 @@ fn closing_mid_export_leaves_the_folder_as_it_was() {
     let folder = dir.path().join("out");
     std::fs::create_dir_all(&folder).expect("folder");
     std::fs::write(folder.join("frame_0001.png"), b"earlier").expect("earlier");
-    w.send(Job::Export(ExportJob {
-        specs: segment_specs(&doc),
-        synthesis: doc.synthesis,
-        first: doc.keys[0].key_ref(),
-        poses: Vec::new(),
-        folder: folder.clone(),
-        settings: ExportSettings::default(),
-        fps: 12.0,
-        cancel: Cancel::default(),
-    }));
+    w.send(export_job(&doc, &folder, ExportSettings::default()));
     until(&w, 120, |e| matches!(e, Event::Progress { task: Task::Export, done, .. } if *done > 30));
     drop(w);
     let left: Vec<String> =
