@@ -5,6 +5,8 @@
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use chad::video::{
@@ -584,4 +586,37 @@ fn a_folder_with_numbering_gaps_says_where_they_are() {
     assert_eq!(info.truncation, None);
     let whole = write_folder(&[(1, solid(1)), (2, solid(2))]);
     assert!(survey_source(whole.path()).expect("survey").gaps.is_empty());
+}
+
+/// The pictures of given source frames, each handed on as it is decoded (what is kept is what
+/// the handler returns), in one pass that stops at the last one asked for; a stop asked before
+/// a frame ends the pass as a cancel.
+#[test]
+fn source_pictures_are_cut_as_they_are_decoded_and_the_pass_can_stop() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let frames = common::blob_folder(dir.path(), 32, 6, (8.0, 8.0), (3.0, 0.0))?;
+    let mut seen = Vec::new();
+    let mut decoded = 0;
+    let got = chad::video::source_pictures_with(
+        &frames,
+        &[2, 4],
+        &mut |n, picture| {
+            seen.push(n);
+            picture.get_pixel(0, 0).0
+        },
+        &mut || {
+            decoded += 1;
+            true
+        },
+    )?;
+    assert_eq!((got.len(), seen, decoded), (2, vec![2, 4], 4), "frames 1 to 4 are decoded, 2 and 4 kept");
+    let whole = chad::video::source_pictures(&frames, &[4])?;
+    assert_eq!(got[&4], whole[&4].get_pixel(0, 0).0);
+    let mut asked = 0;
+    let stopped = chad::video::source_pictures_with(&frames, &[5], &mut |_, p| p, &mut || {
+        asked += 1;
+        asked < 3
+    });
+    assert!(matches!(stopped, Err(chad::video::VideoError::Cancelled)), "{stopped:?}");
+    Ok(())
 }

@@ -126,18 +126,28 @@ impl Source<'_> {
     /// # Errors
     /// The source cannot be read, or does not reach a number.
     pub fn keys(&self, numbers: &[u32], size: (u32, u32)) -> Result<HashMap<u32, Key>, VideoError> {
+        self.keys_until(numbers, size, &mut || true)
+    }
+
+    /// [`Source::keys`], asking `go_on` before each frame is decoded.
+    ///
+    /// # Errors
+    /// As [`Source::keys`]; [`VideoError::Cancelled`] once `go_on` said stop.
+    pub fn keys_until(&self, numbers: &[u32], size: (u32, u32), go_on: &mut dyn FnMut() -> bool) -> Result<HashMap<u32, Key>, VideoError> {
         let shown: Vec<u32> = numbers.iter().map(|&n| (self.shown)(n)).collect();
-        let pictures = video::source_pictures(self.video, &shown)?;
+        // Each picture is cut as it is decoded: the source-size pictures are never all held.
+        let mut cut_one = |_, picture: image::RgbImage| Key::new(video::crop_resampled(&picture, self.crop, size), Vec::new());
+        let cut = video::source_pictures_with(self.video, &shown, &mut cut_one, go_on)?;
         numbers
             .iter()
             .zip(&shown)
             .map(|(&n, s)| {
-                let picture = pictures.get(s).ok_or_else(|| VideoError::Corrupt {
+                let key = cut.get(s).cloned().ok_or_else(|| VideoError::Corrupt {
                     path: self.video.to_path_buf(),
                     frame: Some(*s),
                     reason: "the video ends before it, so it cannot be read at the output size".into(),
                 })?;
-                Ok((n, Key::new(video::crop_resampled(picture, self.crop, size), Vec::new())))
+                Ok((n, key))
             })
             .collect()
     }

@@ -28,5 +28,6 @@ pub use mp4_encode::{write_mp4, Mp4Error};
 pub use mp4_h264::Mp4Source;
 pub use preprocess::{axis_weights, crop_area, crop_rect, crop_resampled, preprocess_image, Crop, Preprocess, SUPPORTED_RES};
 pub use source::{
-    open_source, open_source_with, source_pictures, survey_source, FrameSource, NumberGap, SourceFrame, SourceInfo, SourceKind, Truncation,
+    open_source, open_source_with, source_pictures, source_pictures_with, survey_source, FrameSource, NumberGap, SourceFrame, SourceInfo,
+    SourceKind, Truncation,
 };

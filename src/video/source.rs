@@ -215,13 +215,32 @@ fn read_magic(path: &Path) -> Result<Vec<u8>, VideoError> {
 /// # Errors
 /// The source cannot be opened or decoded.
 pub fn source_pictures(path: &Path, numbers: &[u32]) -> Result<std::collections::HashMap<u32, image::RgbImage>, VideoError> {
+    source_pictures_with(path, numbers, &mut |_, picture| picture, &mut || true)
+}
+
+/// [`source_pictures`], each picture handed to `keep` as it is decoded and what it returns
+/// kept instead (a crop of it, say), so that the source-size pictures are never all held;
+/// `go_on` is asked before each frame is decoded.
+///
+/// # Errors
+/// As [`source_pictures`]; [`VideoError::Cancelled`] once `go_on` said stop.
+pub fn source_pictures_with<T>(
+    path: &Path,
+    numbers: &[u32],
+    keep: &mut dyn FnMut(u32, image::RgbImage) -> T,
+    go_on: &mut dyn FnMut() -> bool,
+) -> Result<std::collections::HashMap<u32, T>, VideoError> {
     let mut out = std::collections::HashMap::new();
     let Some(&last) = numbers.iter().max() else { return Ok(out) };
     let mut src = open_source(path)?;
-    while let Some(frame) = src.next_frame()? {
+    loop {
+        if !go_on() {
+            return Err(VideoError::Cancelled);
+        }
+        let Some(frame) = src.next_frame()? else { break };
         let number = frame.number;
         if numbers.contains(&number) {
-            out.insert(number, frame.image);
+            out.insert(number, keep(number, frame.image));
         }
         if number >= last {
             break;

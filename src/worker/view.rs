@@ -118,7 +118,11 @@ fn draw_at_view(
     numbers.extend(source.nodes(std::slice::from_ref(&planned.plan)));
     let have = session.view_frames.as_ref().map(|(_, m)| m);
     let missing: Vec<u32> = numbers.iter().copied().filter(|n| have.is_none_or(|m| !m.contains_key(n))).collect();
-    let decoded = if missing.is_empty() { HashMap::new() } else { source.keys(&missing, view).map_err(|e| e.to_string())? };
+    let decoded = match source.keys_until(&missing, view, go_on) {
+        Ok(decoded) => decoded,
+        Err(crate::video::VideoError::Cancelled) => return Ok(None),
+        Err(e) => return Err(e.to_string()),
+    };
     if let Some((_, frames)) = session.view_frames.as_mut() {
         if frames.len() + decoded.len() > VIEW_FRAMES {
             frames.retain(|n, _| numbers.contains(n));
