@@ -148,3 +148,21 @@ fn relative_paths_resolve_against_the_project_folder() {
     assert_eq!(p.resolve(None, &p.source), PathBuf::from("clip.mp4"));
     assert_eq!(p.resolve(Some(Path::new("/a/p.chad")), Path::new("/abs/m.chad")), PathBuf::from("/abs/m.chad"));
 }
+
+/// A new project exports at the source's size; one saved before export sizes existed keeps
+/// exporting the model's squares, as the build that wrote it did; a size saved is read back.
+#[test]
+fn an_export_size_is_the_sources_for_a_new_project_and_the_models_for_an_old_file() {
+    use crate::path::sized::OutputSize;
+    assert_eq!(sample().export.size, OutputSize::Source);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("old.chad");
+    let mut v: serde_json::Value = serde_json::to_value(sample()).unwrap();
+    v["export"].as_object_mut().unwrap().remove("size");
+    std::fs::write(&path, v.to_string()).unwrap();
+    assert_eq!(Project::load(&path).unwrap().export.size, OutputSize::Model);
+    let mut p = sample();
+    p.export.size = OutputSize::Size(640, 360);
+    p.save(&path).unwrap();
+    assert_eq!(Project::load(&path).unwrap().export.size, OutputSize::Size(640, 360));
+}
