@@ -42,6 +42,8 @@ pub struct Sink {
     size: (usize, usize),
     /// The PNGs written so far, in the staging folder.
     pub written: Vec<PathBuf>,
+    /// The export's folder did not exist before this export made it.
+    made_folder: bool,
 }
 
 impl Sink {
@@ -49,7 +51,7 @@ impl Sink {
         static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
         let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let staging = folder.join(format!(".chad-export-{}-{n}", std::process::id()));
-        Self { folder: folder.to_path_buf(), staging, names: names(settings), size, written: Vec::new() }
+        Self { folder: folder.to_path_buf(), staging, names: names(settings), size, written: Vec::new(), made_folder: false }
     }
 
     /// Writes the next frame (planar f32 of the sink's size).
@@ -58,6 +60,7 @@ impl Sink {
     /// The folder cannot be made or the file written.
     pub fn emit(&mut self, frame: &[f32]) -> Result<(), JobError> {
         if self.written.is_empty() {
+            self.made_folder |= !self.folder.exists();
             std::fs::create_dir_all(&self.staging).map_err(|source| PixelsError::Folder { path: self.folder.clone(), source })?;
         }
         let path = self.staging.join(self.names.name(self.written.len()));
@@ -72,6 +75,10 @@ impl Sink {
         crate::fs::remove_all(&self.written);
         self.written.clear();
         let _ = std::fs::remove_dir_all(&self.staging);
+        if self.made_folder {
+            // Only when empty: a folder this export made holds nothing else of its own.
+            let _ = std::fs::remove_dir(&self.folder);
+        }
     }
 
     /// Moves the staged files into the export's folder: their paths there.
@@ -84,6 +91,7 @@ impl Sink {
             out.push(to);
         }
         self.written.clear();
+        self.made_folder = false;
         let _ = std::fs::remove_dir_all(&self.staging);
         Ok(out)
     }
@@ -431,6 +439,13 @@ mod tests {
         assert_eq!(files.len(), 6);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 6, "no staging folder is left");
         assert!(files[5].ends_with("frame.gif") && files.iter().all(|f| f.parent() == Some(dir.path())));
+        // A folder the export made is removed with it.
+        let new = dir.path().join("new");
+        let mut sink = Sink::new(&new, &s, (h, w));
+        sink.emit(&frame).unwrap();
+        assert!(new.exists());
+        drop(sink);
+        assert!(!new.exists());
         let img = image::open(&files[0]).unwrap().to_rgb8();
         assert_eq!((img.width(), img.height(), img.get_pixel(1, 1)[0]), (6, 4, 128));
         let gif = image::open(&files[5]).unwrap();
