@@ -22,6 +22,7 @@ pub mod files;
 pub mod probe;
 mod render;
 pub mod session;
+mod sink;
 pub mod trainer;
 pub mod types;
 mod view;
