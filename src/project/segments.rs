@@ -62,6 +62,16 @@ impl SegmentSpec {
     pub fn contains(&self, time: u32) -> bool {
         time > self.start_time && time < self.end_time()
     }
+
+    /// How far the segment is from output time `focus`: 0 when `focus` is one of its
+    /// in-betweens, else 1 + the distance to its nearer key (the worker's order of work).
+    pub fn distance(&self, focus: u32) -> u32 {
+        if self.contains(focus) {
+            0
+        } else {
+            1 + self.start_time.abs_diff(focus).min(self.end_time().abs_diff(focus))
+        }
+    }
 }
 
 /// The handles of every posed key of `doc`, by what the key shows (for the worker, which

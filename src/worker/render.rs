@@ -31,14 +31,6 @@ impl State {
     pub(super) fn pending(&self) -> Option<SegmentSpec> {
         let wanted = self.wanted.as_ref()?;
         let session = self.session.as_ref()?;
-        let focus = wanted.focus;
-        let distance = |s: &SegmentSpec| {
-            if s.contains(focus) {
-                0
-            } else {
-                1 + s.start_time.abs_diff(focus).min(s.end_time().abs_diff(focus))
-            }
-        };
         wanted
             .specs
             .iter()
@@ -47,7 +39,7 @@ impl State {
                 None => true,
                 Some(r) => !r.blends.is_empty() && r.lambda != wanted.synthesis.lambda,
             })
-            .min_by_key(|s| distance(s))
+            .min_by_key(|s| s.distance(wanted.focus))
             .copied()
     }
 

@@ -33,7 +33,6 @@ impl State {
         if size == (res, res) {
             return None;
         }
-        let focus = wanted.focus;
         let drawable = |s: &&SegmentSpec| {
             let k = &s.key;
             k.inbetweens > 0
@@ -43,9 +42,7 @@ impl State {
                 && k.to.pose == 0
                 && session.cache.get(k).is_some_and(|r| r.route.is_some() && r.view_refused.is_none() && r.size != Some(size))
         };
-        let distance =
-            |s: &SegmentSpec| if s.contains(focus) { 0 } else { 1 + s.start_time.abs_diff(focus).min(s.end_time().abs_diff(focus)) };
-        wanted.specs.iter().filter(drawable).min_by_key(|s| distance(s)).copied()
+        wanted.specs.iter().filter(drawable).min_by_key(|s| s.distance(wanted.focus)).copied()
     }
 
     /// Draws `spec` at the viewer's size and sends it with its two keys cut at that size; a
