@@ -230,16 +230,15 @@ fn unsized_why(app: &EditorApp, size: OutputSize) -> Option<String> {
         return None;
     }
     let s = &app.doc.synthesis;
-    let flow = s.warp.motion.kind() == crate::inbetween::warp::MotionKind::Flow;
-    let posed = app.doc.keys.iter().any(crate::project::KeyFrame::is_posed);
-    let detail_on_warp = s.method == crate::inbetween::Method::Detail && s.structure == crate::inbetween::Structure::Warp;
-    match (s.method, flow, posed) {
-        (crate::inbetween::Method::Warp, true, false) => None,
-        (_, true, false) if detail_on_warp => None,
-        (_, _, true) => Some("posed keys are drawn at the model's size only so far: choose “model”".into()),
-        (m, _, _) => Some(format!(
+    // (Detail transfer before the model exists waits for it, and says so itself.)
+    if app.doc.keys.iter().any(crate::project::KeyFrame::is_posed) {
+        Some("posed keys are drawn at the model's size only so far: choose “model”".into())
+    } else if !crate::path::sized::drawn_at_size(s.method, s.structure, &s.warp, true) {
+        Some(format!(
             "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, at any size): choose “model”",
-            m.label()
-        )),
+            s.method.label()
+        ))
+    } else {
+        None
     }
 }

@@ -91,12 +91,19 @@ impl OutputSize {
     }
 }
 
+/// Whether `method` is drawn at the output size: the default warp (with the flow motion), or
+/// detail transfer onto it where the model and its clip are at hand (`footage`). The one rule
+/// the command line, the export, and the export window's warning follow.
+pub fn drawn_at_size(method: Method, structure: Structure, warp: &WarpOptions, footage: bool) -> bool {
+    let detail = method == Method::Detail && structure == Structure::Warp && footage;
+    (method == Method::Warp || detail) && warp.motion.kind() == MotionKind::Flow
+}
+
 /// Why a segment cannot be drawn at the output size yet, or `None` when it can: the default
 /// warp (the flow motion) or detail transfer on its structure (with the model and clip: the
 /// `footage`), on a straight path, or on a footage path with the model and clip.
 pub fn unsized_reason(method: Method, structure: Structure, warp: &WarpOptions, plan: &SegmentPlan, footage: bool) -> Option<String> {
-    let detail = method == Method::Detail && structure == Structure::Warp && footage;
-    if (method != Method::Warp && !detail) || warp.motion.kind() != MotionKind::Flow {
+    if !drawn_at_size(method, structure, warp, footage) {
         return Some(format!(
             "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, with the flow motion, are drawn at any size)",
             method.label()

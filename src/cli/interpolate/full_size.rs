@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use chad::inbetween::warp::{MotionKind, WarpOptions};
+use chad::inbetween::warp::WarpOptions;
 use chad::inbetween::{Method, Structure};
 use chad::keys::{Key, Keyframe};
 use chad::path::{sized, KeyAt, SegmentPlan, TimedKey};
@@ -83,9 +83,9 @@ impl Output {
 /// # Errors
 /// Named, with what to do instead.
 pub fn check(method: Method, structure: Structure, warp: &WarpOptions, spec: &[KeyAt]) -> anyhow::Result<()> {
-    let drawn = method == Method::Warp || (method == Method::Detail && structure == Structure::Warp);
+    // Whether detail has the model and its clip is found later; here what the flags say.
     anyhow::ensure!(
-        drawn && warp.motion.kind() == MotionKind::Flow,
+        sized::drawn_at_size(method, structure, warp, true),
         "--size: only the default warp and detail transfer onto it (--method warp|detail, --structure warp, --motion flow) are drawn at the output size so far; leave out --size for the model's size"
     );
     anyhow::ensure!(
