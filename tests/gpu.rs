@@ -252,7 +252,7 @@ fn timing_at(ctx: &GpuContext, (h, w): (usize, usize), side: usize) {
 /// `Backend::Gpu` against `Backend::Cpu`.
 #[allow(clippy::expect_used, reason = "a timing test's helper: a failure is the test's")]
 fn timing_whole((h, w): (usize, usize)) {
-    use chad::inbetween::warp::{at_size, WarpOptions};
+    use chad::inbetween::warp::{at_size, AtSize, WarpOptions};
     use chad::keys::Key;
     let mut rng = SplitMix64::new(18);
     let mut bytes = |n: usize| -> Vec<u8> { (0..n).map(|_| (255.0 * rng.uniform()) as u8).collect() };
@@ -268,7 +268,8 @@ fn timing_whole((h, w): (usize, usize)) {
             drop(std::hint::black_box(f));
             true
         };
-        std::hint::black_box(at_size(&span, 128, (&fa, &fb), (h, w), backend, &opts, &flow, &mut keep).expect("at size"));
+        let how = AtSize { res: 128, full: (&fa, &fb), size: (h, w), backend, opts: &opts, flow: &flow };
+        std::hint::black_box(at_size(&span, &how, &mut keep).expect("at size"));
         t0.elapsed() / ts.len() as u32
     };
     println!("{:<46} {:>12.2?} {:>12.2?}", format!("whole in-between, per frame ({w}×{h})"), run(&gpu), run(&Backend::Cpu));

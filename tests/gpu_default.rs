@@ -8,7 +8,7 @@ mod common;
 use chad::gpu::{Backend, GpuContext, GpuSplatKeys};
 use chad::image_buf::PlanarRef;
 use chad::inbetween::flow::{curved_splatted_flows, splatted_flows};
-use chad::inbetween::warp::{at_size, until, WarpOptions, WarpPart};
+use chad::inbetween::warp::{at_size, until, AtSize, WarpOptions, WarpPart};
 use chad::inbetween::Span;
 use chad::keys::Key;
 use chad::model::rng::SplitMix64;
@@ -186,7 +186,8 @@ fn the_default_in_between_on_the_gpu_matches_the_cpu() {
     let (fa, fb) = (Key::new(frame(h, w, 9, 3), Vec::new()), Key::new(frame(h, w, 16, 4), Vec::new()));
     let sized = |backend: &Backend| {
         let mut frames = Vec::new();
-        at_size(&span, res, (&fa, &fb), (h, w), backend, &opts, &flow, &mut |f| {
+        let how = AtSize { res, full: (&fa, &fb), size: (h, w), backend, opts: &opts, flow: &flow };
+        at_size(&span, &how, &mut |f| {
             frames.push(f);
             true
         })

@@ -234,7 +234,11 @@ pub fn draw(
         let span = Span { a: ka, b: kb, codes: &codes[range.clone()], ts: &plan.weights[range.clone()] };
         let going = match (d.detail, footage) {
             (Some(params), Some((model, clip))) => detail_span(d, (model, clip), params, &span, ends, each)?,
-            _ => warp::at_size(&span, d.res, ends, d.size, d.backend, d.warp, &d.warp.flow_params(), each)?,
+            _ => {
+                let flow = d.warp.flow_params();
+                let how = warp::AtSize { res: d.res, full: ends, size: d.size, backend: d.backend, opts: d.warp, flow: &flow };
+                warp::at_size(&span, &how, each)?
+            }
         };
         if !going {
             return Ok(false);

@@ -69,7 +69,9 @@ impl<'a> DetailAtSize<'a> {
         let plan = blend::BlendPlan::new(size.0, size.1);
         let mut failed = None;
         let mut i = 0;
-        let done = warp::parts_at_size(self.span, res, full, size, how.backend(), &how.warp, &how.warp.flow_params(), &mut |part| {
+        let flow = how.warp.flow_params();
+        let at = warp::AtSize { res, full, size, backend: how.backend(), opts: &how.warp, flow: &flow };
+        let done = warp::parts_at_size(self.span, &at, &mut |part| {
             let drawn = self.frame_at(i, &part, size, frame).map(|(source, target)| {
                 let spectra = blend::BlendSpectra::new(&plan, &source, &target, 3);
                 spectra.blend(&plan, how.detail.lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect()

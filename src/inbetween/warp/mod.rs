@@ -107,30 +107,34 @@ pub fn along_until(
     until(Some(model), model.meta.res(), span, backend, opts, flow, cancelled)
 }
 
+/// How a span is drawn at another size than the model's ([`at_size`]).
+#[derive(Clone, Copy)]
+pub struct AtSize<'a> {
+    /// The model's side: the span's keys are at `res²`, where the motion is computed.
+    pub res: usize,
+    /// The span's two keys at the output size (taken from the source there, not scaled up).
+    pub full: (&'a Key, &'a Key),
+    /// `(height, width)` of the output.
+    pub size: (usize, usize),
+    pub backend: &'a Backend,
+    pub opts: &'a WarpOptions,
+    /// The key flows' DIS parameters.
+    pub flow: &'a FlowParams,
+}
+
 /// The in-betweens of `span` on the straight line drawn at another size, handed to `each` one
-/// by one as they are drawn (a full-size segment is never held whole): `full` is the same
-/// two keys at `(h, w)` (taken from the source at the output size, not scaled up; any shape,
-/// each axis of the motion scaled by its own factor), `span`'s keys are at `res`. The flow
-/// motion is computed at `res`, where the flows and the footage's tangents are tuned and cheap,
-/// and its fields are scaled up; every pixel, keep texture's energies and the fallback's
-/// dissolve come from the full-size keys. The codes are not read (no model is needed). At
-/// `(res, res)` the frames are [`until`]'s on the straight line. `Ok(false)` once `each` said
-/// stop (it returns whether to go on).
+/// by one as they are drawn (a full-size segment is never held whole): `how.full` is the same
+/// two keys at `how.size` (any shape, each axis of the motion scaled by its own factor),
+/// `span`'s keys are at `how.res`. The flow motion is computed at `res`, where the flows and the
+/// footage's tangents are tuned and cheap, and its fields are scaled up; every pixel, keep
+/// texture's energies and the fallback's dissolve come from the full-size keys. The codes are
+/// not read (no model is needed). At `(res, res)` the frames are [`until`]'s on the straight
+/// line. `Ok(false)` once `each` said stop (it returns whether to go on).
 ///
 /// # Errors
 /// [`Motion::Manifold`] (its fields are the model's, at the model's size), GPU failures.
-#[allow(clippy::too_many_arguments, reason = "the span at two sizes, where and how it is drawn, and where its frames go")]
-pub fn at_size(
-    span: &Span,
-    res: usize,
-    full: (&Key, &Key),
-    size: (usize, usize),
-    backend: &Backend,
-    opts: &WarpOptions,
-    flow: &FlowParams,
-    each: &mut dyn FnMut(Vec<f32>) -> bool,
-) -> Result<bool, ModelError> {
-    parts_at_size(span, res, full, size, backend, opts, flow, &mut |part| each(part.blend()))
+pub fn at_size(span: &Span, how: &AtSize, each: &mut dyn FnMut(Vec<f32>) -> bool) -> Result<bool, ModelError> {
+    parts_at_size(span, how, &mut |part| each(part.blend()))
 }
 
 /// [`at_size`]'s [`WarpPart`]s (both keys warped onto each in-between at the output size, as
@@ -138,17 +142,8 @@ pub fn at_size(
 ///
 /// # Errors
 /// As [`at_size`].
-#[allow(clippy::too_many_arguments, reason = "as at_size")]
-pub fn parts_at_size(
-    span: &Span,
-    res: usize,
-    full: (&Key, &Key),
-    size: (usize, usize),
-    backend: &Backend,
-    opts: &WarpOptions,
-    flow: &FlowParams,
-    each: &mut dyn FnMut(WarpPart) -> bool,
-) -> Result<bool, ModelError> {
+pub fn parts_at_size(span: &Span, how: &AtSize, each: &mut dyn FnMut(WarpPart) -> bool) -> Result<bool, ModelError> {
+    let AtSize { res, full, size, backend, opts, flow } = *how;
     let Motion::Flow(motion) = &opts.motion else {
         return Err(ModelError::Data("drawing at the output size needs the flow motion (--motion flow)".into()));
     };
