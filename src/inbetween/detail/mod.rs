@@ -9,6 +9,8 @@
 //! structure is large) the source falls back to the structure itself, so no misplaced edge is
 //! transferred there.
 
+use std::borrow::Cow;
+
 use super::warp::{self, WarpPart};
 use super::{generate, split, timed, Render, Span, StageTimes, SynthError};
 use crate::image_buf::{Planar, PlanarRef};
@@ -146,23 +148,40 @@ pub fn detail_parts(model: &Model, how: &Render, span: &Span, times: &mut StageT
     let c = choose(model, how, span, times)?;
     let mut out = Vec::with_capacity(c.targets.len());
     for (i, target) in c.targets.iter().enumerate() {
-        let mut source = vec![0.0f32; target.len()];
-        for (from, w) in dissolve_weights(&c.chosen, i, params.dissolve) {
-            let found = c.sources[i].iter().position(|s| *s == from).map(|j| c.images[i][j].as_slice());
-            let elsewhere = match (found, from) {
-                (Some(_), _) => None,
+        let source = carried(&c.chosen, i, params, target, (res, res), &mut |from| {
+            Ok(match (c.sources[i].iter().position(|s| *s == from), from) {
+                (Some(j), _) => Cow::Borrowed(&c.images[i][j][..]),
                 // A neighbour's choice that is not among this frame's candidates: align it here.
-                (None, Source::Frame(s)) => Some(align_frames(model, clip, &[s], &span.codes[i], target, params, times)?.0.swap_remove(0)),
+                (None, Source::Frame(s)) => {
+                    Cow::Owned(align_frames(model, clip, &[s], &span.codes[i], target, params, times)?.0.swap_remove(0))
+                }
                 // (The keys are candidates of every frame on the warp's structure.)
-                (None, Source::KeyA | Source::KeyB) => Some(target.clone()),
-            };
-            let image = found.or(elsewhere.as_deref()).unwrap_or(target);
-            let masked = params.trust.then(|| trusted(image, target, res));
-            source.iter_mut().zip(masked.as_deref().unwrap_or(image)).for_each(|(o, v)| *o += w * v);
-        }
+                (None, Source::KeyA | Source::KeyB) => Cow::Borrowed(&target[..]),
+            })
+        })?;
         out.push((source, target.clone()));
     }
     Ok(out)
+}
+
+/// In-between `i`'s blend source: the detail of each source the path chose around it (by its
+/// dissolve weight, [`dissolve_weights`]), its candidate `image(source)`, taken where its
+/// alignment with `target` (`(h, w)`) is trusted ([`trusted_sized`]) and the target's elsewhere.
+fn carried<'a>(
+    chosen: &[Source],
+    i: usize,
+    params: &DetailParams,
+    target: &[f32],
+    size: (usize, usize),
+    image: &mut dyn FnMut(Source) -> Result<Cow<'a, [f32]>, SynthError>,
+) -> Result<Vec<f32>, SynthError> {
+    let mut source = vec![0.0f32; target.len()];
+    for (from, w) in dissolve_weights(chosen, i, params.dissolve) {
+        let image = image(from)?;
+        let masked = params.trust.then(|| trusted_sized(&image, target, size));
+        source.iter_mut().zip(masked.as_deref().unwrap_or(&image)).for_each(|(o, v)| *o += w * v);
+    }
+    Ok(source)
 }
 
 /// Detail transfer's choices for a span at the model's size: each in-between's structure

@@ -6,7 +6,9 @@
 //! alignment field scaled up, the trust fallback and the screened-Poisson blend run at the output
 //! size. At the model's size the frames are [`detail`](super::detail)'s.
 
-use super::{align_frames, choose, dissolve_weights, trusted_sized, Choice, Source};
+use std::borrow::Cow;
+
+use super::{align_frames, carried, choose, dissolve_weights, Choice, Source};
 use crate::image_buf::Planar;
 use crate::inbetween::warp::{self, upsample_field, WarpPart};
 use crate::inbetween::{Render, Span, StageTimes, SynthError};
@@ -100,31 +102,27 @@ impl<'a> DetailAtSize<'a> {
         let (c, params) = (&self.choice, &self.how.detail);
         let res = self.model.meta.res();
         let target = part.blend();
-        let mut source = vec![0.0f32; target.len()];
-        for (from, w) in dissolve_weights(&c.chosen, i, params.dissolve) {
-            let image = match from {
-                Source::KeyA => part.a.data().to_vec(),
-                Source::KeyB => part.b.data().to_vec(),
-                Source::Frame(j) => {
-                    let found = c.sources[i].iter().position(|s| *s == from).and_then(|k| c.fields[i][k].clone());
-                    let field = match found {
-                        Some(u) => u,
-                        // A neighbour's choice that is not among this frame's candidates: align it here.
-                        None => {
-                            let clip = self.how.frames.ok_or(SynthError::NeedsFrames)?;
-                            let times = &mut StageTimes::default();
-                            align_frames(self.model, clip, &[j], &self.span.codes[i], &c.targets[i], params, times)?.1.swap_remove(0)
-                        }
-                    };
-                    let full = frame(j).ok_or_else(|| {
-                        SynthError::Model(crate::model::ModelError::Data(format!("training frame {j} was not read at the output size")))
-                    })?;
-                    warp_cpu(full.view(), &upsample_field(&field, (res, res), size)).into_vec()
+        let source = carried(&c.chosen, i, params, &target, size, &mut |from| {
+            let j = match from {
+                Source::KeyA => return Ok(Cow::Borrowed(part.a.data())),
+                Source::KeyB => return Ok(Cow::Borrowed(part.b.data())),
+                Source::Frame(j) => j,
+            };
+            let found = c.sources[i].iter().position(|s| *s == from).and_then(|k| c.fields[i][k].as_deref());
+            let field = match found {
+                Some(u) => Cow::Borrowed(u),
+                // A neighbour's choice that is not among this frame's candidates: align it here.
+                None => {
+                    let clip = self.how.frames.ok_or(SynthError::NeedsFrames)?;
+                    let times = &mut StageTimes::default();
+                    Cow::Owned(align_frames(self.model, clip, &[j], &self.span.codes[i], &c.targets[i], params, times)?.1.swap_remove(0))
                 }
             };
-            let masked = params.trust.then(|| trusted_sized(&image, &target, size));
-            source.iter_mut().zip(masked.as_deref().unwrap_or(&image)).for_each(|(o, v)| *o += w * v);
-        }
+            let full = frame(j).ok_or_else(|| {
+                SynthError::Model(crate::model::ModelError::Data(format!("training frame {j} was not read at the output size")))
+            })?;
+            Ok(Cow::Owned(warp_cpu(full.view(), &upsample_field(&field, (res, res), size)).into_vec()))
+        })?;
         Ok((source, target))
     }
 }
