@@ -161,7 +161,7 @@ impl Source<'_> {
 
     /// The source frame numbers of the real frames the footage paths of `plans` draw between
     /// (what [`Source::keys`] must also cut for [`draw`]).
-    pub fn nodes(&self, plans: &[SegmentPlan]) -> Vec<u32> {
+    pub fn nodes<'p>(&self, plans: impl IntoIterator<Item = &'p SegmentPlan>) -> Vec<u32> {
         let Some((_, clip)) = self.footage else { return Vec::new() };
         // The nodes its hops run between (a node no in-between is drawn next to is not read),
         // the keys at the ends left out.
@@ -170,7 +170,8 @@ impl Source<'_> {
             let inner: Vec<usize> = p.hops.iter().flat_map(|h| [h.from, h.from + 1]).filter(|&n| n > 0 && n < last).collect();
             inner.into_iter().filter_map(|n| p.via.get(n).copied()).filter(|&j| j < clip.len()).collect::<Vec<usize>>()
         };
-        let mut out: Vec<u32> = plans.iter().filter(|p| p.kind == PathKind::Footage).flat_map(hop_ends).map(|j| clip.numbers[j]).collect();
+        let mut out: Vec<u32> =
+            plans.into_iter().filter(|p| p.kind == PathKind::Footage).flat_map(hop_ends).map(|j| clip.numbers[j]).collect();
         out.sort_unstable();
         out.dedup();
         out

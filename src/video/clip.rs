@@ -90,6 +90,12 @@ impl Clip {
         kept_for_number(&self.held_to_kept, number)
     }
 
+    /// The source frame that source frame number `n` shows: itself, or the frame a held
+    /// repeat repeats (the kept frame's own number).
+    pub fn shown(&self, n: u32) -> u32 {
+        self.kept_for_number(n).map_or(n, |i| self.numbers[i])
+    }
+
     /// First and last source frame number read (0, 0 for an empty clip).
     pub fn source_range(&self) -> (u32, u32) {
         (self.held_to_kept.first().map_or(0, |p| p.0), self.held_to_kept.last().map_or(0, |p| p.0))

@@ -242,7 +242,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     let shown = |n| session.shown(n);
     let source = session.source(&shown);
     let mut numbers: Vec<u32> = std::iter::once(job.first.frame).chain(job.specs.iter().map(|s| s.key.to.frame)).collect();
-    numbers.extend(source.nodes(&planned.iter().map(|p| p.plan.clone()).collect::<Vec<_>>()));
+    numbers.extend(source.nodes(planned.iter().map(|p| &p.plan)));
     let video = |e| JobError::Video { path: source.video.to_path_buf(), source: Arc::new(e) };
     let full = source.keys(&numbers, (w, h)).map_err(video)?;
     let mut sink = Sink::new(&job.folder, &job.settings, hw);

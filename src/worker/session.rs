@@ -243,10 +243,9 @@ impl Session {
         }
     }
 
-    /// The source frame that source frame number `n` shows: itself, or the frame a held
-    /// repeat repeats.
+    /// The source frame that source frame number `n` shows ([`Clip::shown`]).
     pub fn shown(&self, n: u32) -> u32 {
-        self.clip.kept_for_number(n).map_or(n, |i| self.clip.numbers[i])
+        self.clip.shown(n)
     }
 
     /// One span's in-betweens by the segment's method.

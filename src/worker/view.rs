@@ -112,7 +112,7 @@ fn draw_at_view(
     let shown = |n| session.shown(n);
     let source = session.source(&shown);
     let mut numbers = vec![from, to];
-    numbers.extend(source.nodes(std::slice::from_ref(&planned.plan)));
+    numbers.extend(source.nodes([&planned.plan]));
     let have = session.view_frames.as_ref().map(|(_, m)| m);
     let missing: Vec<u32> = numbers.iter().copied().filter(|n| have.is_none_or(|m| !m.contains_key(n))).collect();
     let decoded = match source.keys_until(&missing, view, go_on) {

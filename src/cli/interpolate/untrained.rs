@@ -62,7 +62,7 @@ pub fn untrained(
     let res = clip.res as usize;
     describe(&plans);
     if let Some(size) = args.size {
-        let shown = |n: u32| clip.kept_for_number(n).map_or(n, |i| clip.numbers[i]);
+        let shown = |n: u32| clip.shown(n);
         let frame = (clip.source.width, clip.source.height);
         let source = full_size::Source { video, frame, crop: &pre.crop, shown: &shown, footage: None };
         let job =
