@@ -620,3 +620,153 @@ fn source_pictures_are_cut_as_they_are_decoded_and_the_pass_can_stop() -> anyhow
     assert!(matches!(stopped, Err(chad::video::VideoError::Cancelled)), "{stopped:?}");
     Ok(())
 }
+
+/// The MP4 fixture with its video track header's display matrix set to `(a, b, c, d)` (16.16
+/// fixed point), as a phone writes for a video held upright: written by the test itself.
+fn with_matrix(dir: &Path, name: &str, (a, b, c, d): (i32, i32, i32, i32)) -> PathBuf {
+    let mut bytes = std::fs::read(fixture("testsrc_bframes.mp4")).expect("read");
+    let at = bytes.windows(4).position(|w| w == b"tkhd").expect("a track header");
+    // tkhd: version (1 byte) and flags (3), four 4-byte (version 0) or 8-byte (version 1)
+    // times and ids, 8 reserved, layer, group, volume and 2 reserved, then the 3×3 matrix.
+    let version = bytes[at + 4];
+    let matrix = at + 8 + if version == 1 { 32 } else { 20 } + 8 + 8;
+    for (i, v) in [a, b, 0, c, d, 0, 0, 0, 0x4000_0000].into_iter().enumerate() {
+        bytes[matrix + 4 * i..matrix + 4 * i + 4].copy_from_slice(&v.to_be_bytes());
+    }
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).expect("write");
+    p
+}
+
+#[test]
+fn a_phone_videos_display_matrix_turns_every_frame_upright() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let one = 0x1_0000;
+    let upright = all_frames(open_source(&fixture("testsrc_bframes.mp4")).expect("open").as_mut());
+    // The portrait phone's matrix (90° clockwise), 180°, 270°, and a mirror.
+    type Turn = (&'static str, (i32, i32, i32, i32), fn(&RgbImage) -> RgbImage);
+    let turns: [Turn; 4] = [
+        ("rot90.mp4", (0, one, -one, 0), image::imageops::rotate90),
+        ("rot180.mp4", (-one, 0, 0, -one), image::imageops::rotate180),
+        ("rot270.mp4", (0, -one, one, 0), image::imageops::rotate270),
+        ("mirror.mp4", (-one, 0, 0, one), image::imageops::flip_horizontal),
+    ];
+    for (name, m, turn) in turns {
+        let path = with_matrix(dir.path(), name, m);
+        let mut src = open_source_with(&path, "/nonexistent/ffmpeg").expect("open");
+        let want = turn(&upright[0].1);
+        assert_eq!((src.info().width, src.info().height), want.dimensions(), "{name}");
+        let frames = all_frames(src.as_mut());
+        assert_eq!(frames.len(), upright.len());
+        for ((_, got), (_, plain)) in frames.iter().zip(&upright) {
+            assert!(got == &turn(plain), "{name}: a frame is not turned as the matrix says");
+        }
+        // The clip, its whole-frame crop and the full-size pictures are upright too.
+        let info = survey_source(&path).expect("survey");
+        let pre = Preprocess { crop: Crop::Rect { x: 0, y: 0, w: info.width, h: info.height }, ..Preprocess::default() };
+        let clip = load_clip(&path, &pre, false, &mut no_progress()).expect("clip");
+        assert_eq!((clip.source.width, clip.source.height), want.dimensions(), "{name}");
+    }
+    let rot90 = dir.path().join("rot90.mp4");
+    assert_eq!(survey_source(&rot90).expect("survey").orientation.to_string(), "90° clockwise");
+    let info = common::chad(&["info", rot90.to_str().unwrap_or_default()]);
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(text.contains("size        48×64") && text.contains("rotation    90° clockwise (stored 64×48"), "{text}");
+    // ffmpeg turns the same file the same way (an independent reading of the matrix), and its
+    // reader reports the turn from ffprobe.
+    if ffmpeg_available("ffmpeg") {
+        let mut ff = chad::video::FfmpegSource::open(&rot90, "ffmpeg", ".mp4").expect("ffmpeg");
+        assert_eq!(ff.info().orientation.degrees(), 90);
+        let theirs = all_frames(&mut ff);
+        let ours = all_frames(open_source(&rot90).expect("open").as_mut());
+        assert_eq!(theirs.len(), ours.len());
+        for ((i, a), (_, b)) in ours.iter().zip(&theirs) {
+            assert!(mad(a, b) < 3.0, "frame {i}: ours and ffmpeg's differ by {:.2}", mad(a, b));
+        }
+    } else {
+        println!("SKIPPED the ffmpeg half: ffmpeg is not on PATH");
+    }
+}
+
+#[test]
+fn a_10_bit_h264_goes_to_ffmpeg_or_names_its_profile() {
+    let hi10 = fixture("testsrc_high10.mp4");
+    let err = open_source_with(&hi10, "/nonexistent/ffmpeg").err().expect("the built-in decoder cannot read High 10");
+    let msg = err.to_string();
+    assert!(matches!(err, VideoError::FfmpegMissing { .. }), "{msg}");
+    assert!(msg.contains("H.264 High 10 (profile 110)") && msg.contains("apt-get install ffmpeg"), "{msg}");
+    if !ffmpeg_available("ffmpeg") {
+        println!("SKIPPED the ffmpeg half: ffmpeg is not on PATH");
+        return;
+    }
+    let mut src = open_source(&hi10).expect("through ffmpeg");
+    assert_eq!((src.info().kind, src.info().width, src.info().height), (SourceKind::Ffmpeg, 64, 48));
+    let frames = all_frames(src.as_mut());
+    // The same testsrc pattern as the 8-bit fixture.
+    assert_matches_reference(&frames, &strip("testsrc_bframes_ref.png", 48)[..6], 6.0);
+}
+
+#[test]
+fn a_file_that_is_no_video_says_so_instead_of_truncated() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cases: [(&str, &[u8], &str); 4] = [
+        (
+            "notes.mp4",
+            b"These are my notes for the shoot on Tuesday.\n",
+            "the file holds text (it starts \u{201c}These are my notes for t\u{2026}\u{201d})",
+        ),
+        ("page.mov", b"<!DOCTYPE html><html><body>Not found</body></html>", "the file holds text"),
+        ("empty.mp4", b"", "an empty file (0 bytes)"),
+        ("photo.webm", b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR", "a PNG image"),
+    ];
+    for (name, bytes, says) in cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).expect("write");
+        for program in ["/nonexistent/ffmpeg", "ffmpeg"] {
+            let err = open_source_with(&p, program).err().expect("no video");
+            let msg = err.to_string();
+            assert!(matches!(err, VideoError::NotVideo { .. }), "{name}: {msg}");
+            assert!(msg.contains("this is not a video") && msg.contains(says) && !msg.contains("truncated"), "{name}: {msg}");
+        }
+    }
+    // A WebM saved under an `.mp4` name is still read, as the WebM it is.
+    let renamed = dir.path().join("renamed.mp4");
+    std::fs::copy(fixture("testsrc_vp9.webm"), &renamed).expect("copy");
+    let err = open_source_with(&renamed, "/nonexistent/ffmpeg").err().expect("needs ffmpeg");
+    assert!(err.to_string().contains("a Matroska/WebM video needs ffmpeg"), "{err}");
+    if ffmpeg_available("ffmpeg") {
+        assert_eq!(all_frames(open_source(&renamed).expect("through ffmpeg").as_mut()).len(), 6);
+    }
+}
+
+/// A variable-rate MP4 (made with ffmpeg's `setpts`: pictures at 0, 0.1, 0.2, 0.201, 0.4, 0.5,
+/// 0.8 and 1.0 s of `testsrc`'s frames 0–7): laid at its regular 10 fps, each frame the picture
+/// a player shows then, through the built-in reader and through ffmpeg alike.
+#[test]
+fn a_variable_rate_clip_is_laid_at_its_timestamps() {
+    let vfr = fixture("testsrc_vfr.mp4");
+    let refs = strip("testsrc_bframes_ref.png", 48);
+    // Frame n shows the picture on screen at n / 10 s: 0.2 s is the later of the two pictures
+    // there, 0.3 s repeats it, 0.6 and 0.7 s hold the picture of 0.5 s, 0.9 s that of 0.8 s.
+    let shown = [0, 1, 3, 3, 4, 5, 5, 5, 6, 6, 7];
+    let mut src = open_source_with(&vfr, "/nonexistent/ffmpeg").expect("open");
+    let info = src.info().clone();
+    assert_eq!((info.kind, info.frame_count), (SourceKind::Mp4, Some(shown.len())));
+    assert!(info.fps.is_some_and(|f| (f - 10.0).abs() < 1e-6), "{:?}", info.fps);
+    assert!(info.variable_rate.is_some_and(|m| (m - 7.0).abs() < 1e-6), "{:?}", info.variable_rate);
+    let frames = all_frames(src.as_mut());
+    assert_eq!(frames.iter().map(|f| f.0).collect::<Vec<_>>(), (0..shown.len() as u32).collect::<Vec<_>>());
+    let picked: Vec<RgbImage> = shown.iter().map(|&i| refs[i].clone()).collect();
+    for ((n, img), want) in frames.iter().zip(&picked) {
+        let errs: Vec<f64> = refs[..8].iter().map(|r| mad(img, r)).collect();
+        assert!(mad(img, want) < 6.0 && mad(img, want) <= errs.iter().copied().fold(f64::MAX, f64::min), "frame {n}: {errs:?}");
+    }
+    let text = String::from_utf8_lossy(&common::chad(&["info", vfr.to_str().unwrap_or_default()]).stdout).into_owned();
+    assert!(text.contains("fps         variable: 7.000 on average; laid at its regular 10.000 fps"), "{text}");
+    if ffmpeg_available("ffmpeg") {
+        let mut ff = chad::video::FfmpegSource::open(&vfr, "ffmpeg", ".mp4").expect("ffmpeg");
+        assert!(ff.info().variable_rate.is_some() && ff.info().fps == Some(10.0), "{:?}", ff.info());
+        let theirs = all_frames(&mut ff);
+        assert_eq!(theirs.len(), frames.len(), "ffmpeg lays it on the same grid");
+    }
+}

@@ -67,8 +67,18 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
     let i = video::survey_source(path).with_context(|| format!("opening {}", path.display()))?;
     println!("clip {} ({:?})", i.path.display(), i.kind);
     println!("  size        {}×{}", i.width, i.height);
+    if !i.orientation.is_upright() {
+        let (w, h) = i.orientation.shown_size((i.width, i.height));
+        println!("  rotation    {} (stored {w}×{h}; shown, trained and exported upright)", i.orientation);
+    }
     println!("  frames      {}", i.frame_count.map_or("unknown".into(), |n| n.to_string()));
-    println!("  fps         {}", i.fps.map_or("unknown".into(), |f| format!("{f:.3}")));
+    match i.variable_rate {
+        Some(mean) => println!(
+            "  fps         variable: {mean:.3} on average; laid at its regular {} fps, each frame the picture shown then",
+            i.fps.map_or("unknown".into(), |f| format!("{f:.3}"))
+        ),
+        None => println!("  fps         {}", i.fps.map_or("unknown".into(), |f| format!("{f:.3}"))),
+    }
     if let Some(t) = i.truncation {
         println!("  {t}");
         println!(

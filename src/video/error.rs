@@ -82,6 +82,14 @@ pub enum VideoError {
         /// How much of the file is there.
         truncation: super::Truncation,
     },
+    /// The file is no video at all (a text file or a web page saved under a video's name).
+    #[error("{}: this is not a video: the file holds {what}; open the video file itself", path.display())]
+    NotVideo {
+        /// The file.
+        path: PathBuf,
+        /// What it holds instead.
+        what: String,
+    },
     /// The file extension / content is not a format this module reads.
     #[error(
         "{}: unsupported format '{ext}'; use a folder of numbered PNG/JPEG frames, \
@@ -97,7 +105,7 @@ pub enum VideoError {
     /// The format needs the `ffmpeg` program and it could not be started.
     #[error(
         "{}: {what} needs ffmpeg on PATH (tried '{program}'): install it \
-         (apt-get install ffmpeg) or convert the clip to MP4/H.264",
+         (apt-get install ffmpeg) or convert the clip to MP4 with 8-bit H.264",
         path.display()
     )]
     FfmpegMissing {
@@ -167,6 +175,19 @@ impl VideoError {
     /// Shorthand for [`VideoError::Corrupt`].
     pub(crate) fn corrupt(path: &std::path::Path, frame: Option<u32>, reason: impl std::fmt::Display) -> Self {
         VideoError::Corrupt { path: path.to_path_buf(), frame, reason: reason.to_string() }
+    }
+
+    /// A decoding error of the built-in reader, where ffmpeg (`program`, not installed) might
+    /// have read the file: the reason says so.
+    pub(crate) fn with_ffmpeg_hint(self, program: &str) -> Self {
+        match self {
+            VideoError::Corrupt { path, frame, reason } => VideoError::Corrupt {
+                path,
+                frame,
+                reason: format!("{reason} (the built-in decoder cannot read it; with ffmpeg installed, tried as '{program}', it may be read: apt-get install ffmpeg)"),
+            },
+            other => other,
+        }
     }
 
     /// Shorthand for [`VideoError::Io`].

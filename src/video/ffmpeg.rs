@@ -12,6 +12,7 @@ use std::process::{Child, ChildStdout, Command, Stdio};
 use std::thread::JoinHandle;
 
 use super::error::VideoError;
+use super::orient::Orientation;
 use super::source::{FrameSource, SourceFrame, SourceInfo, SourceKind};
 
 /// The ffmpeg program to run: `$CHAD_FFMPEG` if set, else `ffmpeg`.
@@ -39,10 +40,19 @@ impl FfmpegSource {
     /// Starts ffmpeg on `path` and reads the first frame (to learn the size).
     /// `what` names the format in the "ffmpeg missing" error.
     pub fn open(path: &Path, program: &str, what: &str) -> Result<Self, VideoError> {
+        let probed = probe(program, path);
+        // A variable-rate stream is laid at its regular rate, each frame the picture shown then
+        // (as the built-in MP4 reader does): ffmpeg repeats and drops to that rate.
+        let grid: Vec<String> = match (probed.variable_rate, &probed.regular) {
+            (Some(_), Some(rate)) => vec!["-vsync".into(), "cfr".into(), "-r".into(), rate.clone()],
+            _ => Vec::new(),
+        };
         let mut child = Command::new(program)
             .args(["-nostdin", "-hide_banner", "-loglevel", "error", "-i"])
             .arg(path)
-            .args(["-map", "0:v:0", "-f", "image2pipe", "-c:v", "ppm", "-pix_fmt", "rgb24", "-"])
+            .args(["-map", "0:v:0"])
+            .args(&grid)
+            .args(["-f", "image2pipe", "-c:v", "ppm", "-pix_fmt", "rgb24", "-"])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -64,9 +74,12 @@ impl FfmpegSource {
         let Some(stdout) = stdout else {
             return Err(VideoError::corrupt(path, None, "could not read ffmpeg's output"));
         };
-        let (fps, frame_count) = probe(program, path);
         let mut src = Self {
-            info: SourceInfo::whole(path.to_path_buf(), SourceKind::Ffmpeg, (0, 0), frame_count, fps),
+            info: SourceInfo {
+                orientation: probed.orientation,
+                variable_rate: probed.variable_rate,
+                ..SourceInfo::whole(path.to_path_buf(), SourceKind::Ffmpeg, (0, 0), probed.frame_count, probed.fps)
+            },
             child,
             stdout,
             stderr,
@@ -182,29 +195,66 @@ fn ffprobe_for(program: &str) -> String {
     }
 }
 
-/// Best-effort (fps, frame count) from ffprobe; `(None, None)` if unavailable.
-fn probe(program: &str, path: &Path) -> (Option<f64>, Option<usize>) {
+/// What ffprobe says of the first video stream, best effort (all unknown without ffprobe).
+#[derive(Debug, Default, PartialEq)]
+struct Probed {
+    /// The regular rate (a variable-rate stream's grid) or, at a constant rate, the mean.
+    fps: Option<f64>,
+    /// Pictures in the stream (unknown for a variable-rate one: its grid's count differs).
+    frame_count: Option<usize>,
+    /// The regular rate as ffprobe writes it (`30000/1001`), for ffmpeg's `-r`.
+    regular: Option<String>,
+    /// The mean rate, where it differs from the regular one by more than 2 %.
+    variable_rate: Option<f64>,
+    /// The turn ffmpeg applies on decoding (it turns the pictures itself: `-autorotate` is on
+    /// by default), from the stream's display matrix or its older `rotate` tag.
+    orientation: Orientation,
+}
+
+fn probe(program: &str, path: &Path) -> Probed {
     let out = Command::new(ffprobe_for(program))
         .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
-        .args(["stream=avg_frame_rate,nb_frames", "-of", "default=noprint_wrappers=1"])
+        .args(["stream=r_frame_rate,avg_frame_rate,nb_frames:stream_tags=rotate:stream_side_data=rotation"])
+        .args(["-of", "default=noprint_wrappers=1"])
         .arg(path)
         .stdin(Stdio::null())
         .stderr(Stdio::null())
         .output();
-    let Ok(out) = out else {
-        return (None, None);
-    };
-    let text = String::from_utf8_lossy(&out.stdout);
-    let mut fps = None;
-    let mut count = None;
+    match out {
+        Ok(out) => parse_probe(&String::from_utf8_lossy(&out.stdout)),
+        Err(_) => Probed::default(),
+    }
+}
+
+fn parse_probe(text: &str) -> Probed {
+    let mut p = Probed::default();
+    let mut regular = None;
     for line in text.lines() {
         if let Some(v) = line.strip_prefix("avg_frame_rate=") {
-            fps = parse_rate(v);
+            p.fps = parse_rate(v);
+        } else if let Some(v) = line.strip_prefix("r_frame_rate=") {
+            regular = parse_rate(v).map(|r| (r, v.trim().to_string()));
         } else if let Some(v) = line.strip_prefix("nb_frames=") {
-            count = v.trim().parse().ok();
+            p.frame_count = v.trim().parse().ok();
+        } else if let Some(v) = line.strip_prefix("rotation=") {
+            // The display matrix's angle, counter-clockwise.
+            if let Ok(deg) = v.trim().parse::<f64>() {
+                p.orientation = Orientation::new(-deg, false);
+            }
+        } else if let Some(v) = line.strip_prefix("TAG:rotate=") {
+            // The older tag, clockwise; the matrix wins where both are given.
+            if let (Ok(deg), true) = (v.trim().parse::<f64>(), p.orientation.is_upright()) {
+                p.orientation = Orientation::new(deg, false);
+            }
         }
     }
-    (fps, count)
+    if let (Some(mean), Some((rate, text))) = (p.fps, regular) {
+        if (rate - mean).abs() > 0.02 * rate {
+            (p.fps, p.variable_rate, p.frame_count) = (Some(rate), Some(mean), None);
+        }
+        p.regular = Some(text);
+    }
+    p
 }
 
 fn parse_rate(v: &str) -> Option<f64> {
@@ -252,6 +302,22 @@ mod tests {
         assert_eq!(ffprobe_for("/opt/bin/ffmpeg-6"), "/opt/bin/ffprobe-6");
         assert_eq!(parse_rate("25/1"), Some(25.0));
         assert_eq!(parse_rate("0/0"), None);
+    }
+
+    #[test]
+    fn ffprobes_rotation_is_read_from_the_matrix_or_the_tag() {
+        let p = parse_probe("r_frame_rate=30/1\navg_frame_rate=30/1\nnb_frames=12\nrotation=-90\n");
+        let regular = Some("30/1".to_string());
+        assert_eq!(
+            p,
+            Probed { fps: Some(30.0), frame_count: Some(12), regular, variable_rate: None, orientation: Orientation::new(90.0, false) }
+        );
+        // A variable rate: the regular one is the grid's, the mean is said.
+        let p = parse_probe("r_frame_rate=10/1\navg_frame_rate=80/11\nnb_frames=8\n");
+        assert_eq!((p.fps, p.variable_rate, p.frame_count), (Some(10.0), Some(80.0 / 11.0), None));
+        assert_eq!(parse_probe("TAG:rotate=270\n").orientation.degrees(), 270);
+        assert_eq!(parse_probe("rotation=180\nTAG:rotate=90\n").orientation.degrees(), 180);
+        assert!(parse_probe("nb_frames=N/A\n").orientation.is_upright());
     }
 
     #[test]

@@ -15,8 +15,12 @@ mod held;
 mod mp4_boxes;
 mod mp4_encode;
 mod mp4_h264;
+mod mp4_tables;
+mod orient;
 mod preprocess;
+mod sniff;
 mod source;
+mod timing;
 
 pub use clip::{kept_for_number, load_clip, load_clip_from, load_clip_with, Clip, OnTruncated};
 pub use error::VideoError;
@@ -26,6 +30,7 @@ pub use gif::GifSource;
 pub use held::{is_held, mean_abs_diff, HELD_THRESHOLD};
 pub use mp4_encode::{write_mp4, Mp4Error};
 pub use mp4_h264::Mp4Source;
+pub use orient::Orientation;
 pub use preprocess::{axis_weights, crop_area, crop_rect, crop_resampled, preprocess_image, Crop, Preprocess, SUPPORTED_RES};
 pub use source::{
     open_source, open_source_with, source_pictures, source_pictures_with, survey_source, FrameSource, NumberGap, SourceFrame, SourceInfo,

@@ -25,17 +25,21 @@ use std::fs::File;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use mp4::{Mp4Reader, Mp4Track};
+use mp4::Mp4Reader;
 use openh264::decoder::{Decoder, DecoderConfig, Flush};
 use openh264::formats::YUVSource;
 use openh264::OpenH264API;
 
 use super::error::VideoError;
+use super::mp4_tables::{presentation_times, profile_name, read_sample, readable_part, sample_ends, DECODED_PROFILES};
+use super::orient::Orientation;
 use super::source::{FrameSource, SourceFrame, SourceInfo, SourceKind, Truncation};
+use super::timing;
 
 /// Why an MP4 could not be opened in-process.
 pub(crate) enum OpenError {
-    /// A valid MP4 whose video is not H.264 (the codec is named): try ffmpeg.
+    /// A valid MP4 whose video the built-in decoder does not read (the codec and profile are
+    /// named: "HEVC/H.265 video in an MP4", "H.264 High 10 (profile 110) video"): try ffmpeg.
     NotH264(String),
     /// Anything else.
     Video(VideoError),
@@ -70,7 +74,14 @@ pub struct Mp4Source {
     received: usize,
     /// Decoded pictures not yet handed out, in presentation order.
     pending: VecDeque<image::RgbImage>,
-    next_out: u32,
+    /// Presentation index of the next picture to hand out.
+    next_picture: u32,
+    /// Where the rate varies, how many frames each picture fills ([`timing`]).
+    grid: Option<timing::Grid>,
+    /// A picture still to be handed out again, and how many more times.
+    held: Option<(image::RgbImage, u32)>,
+    /// The number of the next frame handed out.
+    next_number: u32,
     flushed: bool,
     annexb: Vec<u8>,
 }
@@ -101,102 +112,6 @@ fn find_video_track(path: &Path, reader: &Mp4Reader<BufReader<File>>) -> Result<
     }
 }
 
-/// One sample through the `mp4` crate, whose reader panics on some inconsistent sample tables
-/// (an `unwrap` on the sample's time, found by fuzzing): that panic becomes an error.
-fn read_sample(reader: &mut Mp4Reader<BufReader<File>>, track: u32, id: u32) -> Result<Option<mp4::Mp4Sample>, String> {
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| reader.read_sample(track, id)))
-        .map_err(|_| "the MP4's sample tables disagree with each other".to_string())?
-        .map_err(|e| e.to_string())
-}
-
-/// Presentation times (decode time + composition offset) of every sample,
-/// computed from the `stts`/`ctts` tables, or by reading each sample's
-/// metadata for fragmented files.
-fn presentation_times(path: &Path, reader: &mut Mp4Reader<BufReader<File>>, id: u32, n: u32) -> Result<Vec<i64>, VideoError> {
-    if let Some(times) = reader.tracks().get(&id).and_then(|t| table_times(t, n)) {
-        return Ok(times);
-    }
-    (1..=n)
-        .map(|s| match read_sample(reader, id, s) {
-            Ok(Some(smp)) => Ok(smp.start_time as i64 + i64::from(smp.rendering_offset)),
-            Ok(None) => Err(VideoError::corrupt(path, Some(s - 1), "sample missing")),
-            Err(e) => Err(VideoError::corrupt(path, Some(s - 1), e)),
-        })
-        .collect()
-}
-
-/// Presentation times from `stts`/`ctts`, for non-fragmented files.
-fn table_times(track: &Mp4Track, n: u32) -> Option<Vec<i64>> {
-    let stbl = &track.trak.mdia.minf.stbl;
-    let stts_total: u64 = stbl.stts.entries.iter().map(|e| u64::from(e.sample_count)).sum();
-    if track.trafs.is_empty() && stts_total >= u64::from(n) {
-        // Only the n samples there are: a damaged table may claim billions (found by fuzzing).
-        let mut dts = Vec::with_capacity(n as usize);
-        let mut t: i64 = 0;
-        'entries: for e in &stbl.stts.entries {
-            for _ in 0..e.sample_count {
-                if dts.len() == n as usize {
-                    break 'entries;
-                }
-                dts.push(t);
-                t = t.saturating_add(i64::from(e.sample_delta));
-            }
-        }
-        if let Some(ctts) = &stbl.ctts {
-            let offsets = ctts.entries.iter().flat_map(|e| std::iter::repeat_n(i64::from(e.sample_offset), e.sample_count as usize));
-            for (d, off) in dts.iter_mut().zip(offsets) {
-                *d = d.saturating_add(off);
-            }
-        }
-        return Some(dts);
-    }
-    None
-}
-
-/// Where each sample's bytes end in the file, in decode order, from the sample-to-chunk,
-/// chunk-offset and sample-size tables (`None` for a fragmented file, or tables that do not
-/// add up to `n` samples). Bounded by the tables' real lengths, whatever counts they claim.
-fn sample_ends(track: &Mp4Track, n: u32) -> Option<Vec<u64>> {
-    if !track.trafs.is_empty() {
-        return None;
-    }
-    let stbl = &track.trak.mdia.minf.stbl;
-    let chunks: Vec<u64> = match (&stbl.stco, &stbl.co64) {
-        (Some(stco), _) => stco.entries.iter().map(|&o| u64::from(o)).collect(),
-        (None, Some(co64)) => co64.entries.clone(),
-        (None, None) => return None,
-    };
-    let stsz = &stbl.stsz;
-    let size =
-        |i: usize| if stsz.sample_size > 0 { Some(u64::from(stsz.sample_size)) } else { stsz.sample_sizes.get(i).map(|&s| u64::from(s)) };
-    let n = n as usize;
-    let mut ends = Vec::with_capacity(n.min(chunks.len().saturating_mul(64)));
-    let entries = &stbl.stsc.entries;
-    for (e, entry) in entries.iter().enumerate() {
-        let last_chunk = entries.get(e + 1).map_or(chunks.len() as u64, |next| u64::from(next.first_chunk).saturating_sub(1));
-        for chunk in u64::from(entry.first_chunk)..=last_chunk {
-            let mut at = *chunks.get(usize::try_from(chunk.checked_sub(1)?).ok()?)?;
-            for _ in 0..entry.samples_per_chunk {
-                if ends.len() == n {
-                    return Some(ends);
-                }
-                at = at.checked_add(size(ends.len())?)?;
-                ends.push(at);
-            }
-        }
-    }
-    (ends.len() == n).then_some(ends)
-}
-
-/// How much of a file `file_len` bytes long can be read: the samples (decode order) before the
-/// first one that ends past the end of the file, and the frames (presentation order) before
-/// the first frame whose sample is not among them. `rank` maps decode to presentation index.
-fn readable_part(ends: &[u64], rank: &[u32], file_len: u64) -> (u32, u32) {
-    let samples = ends.iter().take_while(|&&end| end <= file_len).count();
-    let frames = rank.iter().skip(samples).copied().min().map_or(rank.len(), |r| r as usize);
-    (samples as u32, frames as u32)
-}
-
 impl Mp4Source {
     /// Parses the container and sets up the decoder; decodes nothing yet.
     pub(crate) fn open(path: &Path) -> Result<Self, OpenError> {
@@ -219,13 +134,19 @@ impl Mp4Source {
             return Err(OpenError::NotH264("a non-H.264 video track".into()));
         };
         let avcc = &avc1.avcc;
+        let profile = avcc.sequence_parameter_sets.first().and_then(|sps| sps.bytes.get(1)).copied().unwrap_or(avcc.avc_profile_indication);
+        if !DECODED_PROFILES.contains(&profile) {
+            return Err(OpenError::NotH264(format!("H.264 {} video in an MP4", profile_name(profile))));
+        }
+        let m = &track.trak.tkhd.matrix;
+        let orientation = Orientation::from_matrix(m.a, m.b, m.c, m.d);
         let mut params = Vec::new();
         for nal in avcc.sequence_parameter_sets.iter().chain(&avcc.picture_parameter_sets) {
             params.extend_from_slice(&[0, 0, 0, 1]);
             params.extend_from_slice(&nal.bytes);
         }
         let length_size = usize::from(avcc.length_size_minus_one & 3) + 1;
-        let (width, height) = (u32::from(track.width()), u32::from(track.height()));
+        let (width, height) = orientation.shown_size((u32::from(track.width()), u32::from(track.height())));
         let sample_count = track.sample_count();
         // A sample larger than the file is a damaged size table (the parser would allocate it).
         let stsz = &track.trak.mdia.minf.stbl.stsz;
@@ -235,6 +156,7 @@ impl Mp4Source {
         let mdhd = &track.trak.mdia.mdhd;
         let fps = (mdhd.duration > 0 && mdhd.timescale > 0 && sample_count > 0)
             .then(|| f64::from(sample_count) * f64::from(mdhd.timescale) / mdhd.duration as f64);
+        let timescale = f64::from(mdhd.timescale.max(1));
         let times = presentation_times(path, &mut reader, track_id, sample_count)?;
         let mut order: Vec<usize> = (0..times.len()).collect();
         order.sort_by_key(|&i| (times[i], i));
@@ -248,14 +170,24 @@ impl Mp4Source {
             None if cut.is_some() => return Err(truncated().into()),
             None => (sample_count, sample_count),
         };
+        let sorted: Vec<i64> = order.iter().map(|&i| times[i]).collect();
+        let grid = timing::grid(&sorted);
+        // The frames an artist sees are the grid's where the rate varies.
+        let frames = |pictures: u32| grid.as_ref().map_or(pictures as usize, |g| g.frames_before(pictures as usize));
         let truncation = (readable_frames < sample_count)
-            .then_some(Truncation { readable: readable_frames as usize, promised: Some(sample_count as usize) });
+            .then_some(Truncation { readable: frames(readable_frames), promised: Some(frames(sample_count)) });
+        let (fps, mean_fps) = match &grid {
+            Some(g) => (Some(timescale / g.step), Some(timescale / g.mean_step)),
+            None => (fps, None),
+        };
         let decoder = Decoder::with_api_config(OpenH264API::from_source(), DecoderConfig::new().flush_after_decode(Flush::NoFlush))
             .map_err(|e| VideoError::corrupt(path, None, format!("cannot start the H.264 decoder: {e}")))?;
         Ok(Self {
             info: SourceInfo {
                 truncation,
-                ..SourceInfo::whole(path.to_path_buf(), SourceKind::Mp4, (width, height), Some(sample_count as usize), fps)
+                orientation,
+                variable_rate: mean_fps,
+                ..SourceInfo::whole(path.to_path_buf(), SourceKind::Mp4, (width, height), Some(frames(sample_count)), fps)
             },
             reader,
             track_id,
@@ -269,10 +201,35 @@ impl Mp4Source {
             next_sample: 1,
             received: 0,
             pending: VecDeque::new(),
-            next_out: 0,
+            next_picture: 0,
+            grid,
+            held: None,
+            next_number: 0,
             flushed: false,
             annexb: Vec::new(),
         })
+    }
+
+    /// Decodes until the first picture is ready (or the readable frames are all out), so that
+    /// a stream the decoder cannot read fails on opening, where another reader can be tried.
+    pub(crate) fn prime(&mut self) -> Result<(), VideoError> {
+        while self.pending.is_empty() && self.next_picture < self.readable_frames {
+            if self.next_sample <= self.readable_samples {
+                self.feed()?;
+            } else if !self.flushed {
+                self.flush()?;
+            } else {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// `image` as the next frame.
+    fn number(&mut self, image: image::RgbImage) -> SourceFrame {
+        let number = self.next_number;
+        self.next_number += 1;
+        SourceFrame { number, image }
     }
 
     fn path(&self) -> PathBuf {
@@ -325,11 +282,12 @@ impl Mp4Source {
             Err(e) => return Err(VideoError::corrupt(&self.path(), Some(frame), e)),
         };
         self.write_annexb(&sample.bytes, sample.is_sync || id == 1, frame)?;
+        let orientation = self.info.orientation;
         let decoded = self
             .decoder
             .decode(&self.annexb)
             .map_err(|e| VideoError::corrupt(&self.info.path, Some(frame), format!("H.264: {e}")))?
-            .map(|yuv| yuv_to_rgb(&yuv));
+            .map(|yuv| orientation.apply(yuv_to_rgb(&yuv)));
         if let Some(img) = decoded {
             self.store(img)?;
         }
@@ -338,12 +296,13 @@ impl Mp4Source {
 
     fn flush(&mut self) -> Result<(), VideoError> {
         self.flushed = true;
+        let orientation = self.info.orientation;
         let imgs: Vec<image::RgbImage> = self
             .decoder
             .flush_remaining()
             .map_err(|e| VideoError::corrupt(&self.info.path, None, format!("H.264 flush: {e}")))?
             .iter()
-            .map(yuv_to_rgb)
+            .map(|yuv| orientation.apply(yuv_to_rgb(yuv)))
             .collect();
         for img in imgs {
             self.store(img)?;
@@ -366,12 +325,25 @@ impl FrameSource for Mp4Source {
 
     fn next_frame(&mut self) -> Result<Option<SourceFrame>, VideoError> {
         loop {
-            if let Some(image) = self.pending.pop_front() {
-                let number = self.next_out;
-                self.next_out += 1;
-                return Ok(Some(SourceFrame { number, image }));
+            if let Some((image, left)) = self.held.take() {
+                if left > 1 {
+                    self.held = Some((image.clone(), left - 1));
+                }
+                return Ok(Some(self.number(image)));
             }
-            if self.next_out >= self.readable_frames {
+            if let Some(image) = self.pending.pop_front() {
+                let picture = self.next_picture as usize;
+                self.next_picture += 1;
+                match self.grid.as_ref().map_or(1, |g| g.repeats.get(picture).copied().unwrap_or(1)) {
+                    0 => continue,
+                    1 => return Ok(Some(self.number(image))),
+                    n => {
+                        self.held = Some((image.clone(), n - 1));
+                        return Ok(Some(self.number(image)));
+                    }
+                }
+            }
+            if self.next_picture >= self.readable_frames {
                 return Ok(None);
             }
             if self.next_sample <= self.readable_samples {
@@ -381,7 +353,7 @@ impl FrameSource for Mp4Source {
             } else {
                 return Err(VideoError::corrupt(
                     &self.path(),
-                    Some(self.next_out),
+                    Some(self.next_number),
                     format!("the decoder returned only {} pictures for {} samples", self.received, self.readable_samples),
                 ));
             }

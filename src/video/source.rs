@@ -10,6 +10,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::error::VideoError;
+use super::orient::Orientation;
+use super::sniff::{sniff, Sniffed, SNIFF_LEN};
 use super::{ffmpeg, folder, gif, mp4_h264};
 
 /// Which reader produced a clip.
@@ -47,12 +49,31 @@ pub struct SourceInfo {
     /// Where a folder's frame numbering jumps (each jump starts a new segment of the clip).
     #[serde(default)]
     pub gaps: Vec<NumberGap>,
+    /// How the file's pictures are turned to be shown (a phone's portrait video); the frames a
+    /// source hands out, and `width` and `height`, are already upright.
+    #[serde(default)]
+    pub orientation: Orientation,
+    /// The mean frame rate of a variable-rate file, whose frames are laid at `fps`, its regular
+    /// rate, each showing the picture a player shows then; `None` at a constant rate.
+    #[serde(default)]
+    pub variable_rate: Option<f64>,
 }
 
 impl SourceInfo {
     /// The facts of a source that holds all it promises and has no numbering gaps.
     pub fn whole(path: PathBuf, kind: SourceKind, (width, height): (u32, u32), frame_count: Option<usize>, fps: Option<f64>) -> Self {
-        Self { path, kind, width, height, frame_count, fps, truncation: None, gaps: Vec::new() }
+        Self {
+            path,
+            kind,
+            width,
+            height,
+            frame_count,
+            fps,
+            truncation: None,
+            gaps: Vec::new(),
+            orientation: Orientation::UPRIGHT,
+            variable_rate: None,
+        }
     }
 }
 
@@ -139,19 +160,28 @@ pub fn open_source_with(path: &Path, ffmpeg_program: &str) -> Result<Box<dyn Fra
         return Ok(Box::new(folder::FolderSource::open(path)?));
     }
     let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
-    let magic = read_magic(path)?;
-    let is_gif = magic.starts_with(b"GIF8");
-    let is_isobmff = magic.len() >= 8 && &magic[4..8] == b"ftyp";
-    match ext.as_str() {
-        "png" | "jpg" | "jpeg" => Ok(Box::new(folder::FolderSource::single_image(path)?)),
-        "gif" => Ok(Box::new(gif::GifSource::open(path)?)),
-        "mp4" => open_mp4(path, ffmpeg_program, true),
-        "mov" | "m4v" => open_mp4(path, ffmpeg_program, false),
-        _ if is_gif => Ok(Box::new(gif::GifSource::open(path)?)),
-        _ if is_isobmff => open_mp4(path, ffmpeg_program, false),
-        e if FFMPEG_EXTS.contains(&e) => open_ffmpeg(path, ffmpeg_program, &format!(".{e}")),
-        "" => Err(VideoError::Unsupported { path: path.to_path_buf(), ext: "(no extension)".to_string() }),
-        e => Err(VideoError::Unsupported { path: path.to_path_buf(), ext: format!(".{e}") }),
+    if matches!(ext.as_str(), "png" | "jpg" | "jpeg") {
+        return Ok(Box::new(folder::FolderSource::single_image(path)?));
+    }
+    let sniffed = sniff(&read_head(path)?);
+    let named_video = matches!(ext.as_str(), "mp4" | "mov" | "m4v" | "gif") || FFMPEG_EXTS.contains(&ext.as_str());
+    match sniffed {
+        Sniffed::Gif => Ok(Box::new(gif::GifSource::open(path)?)),
+        Sniffed::IsoBmff => open_mp4(path, ffmpeg_program, ext == "mp4"),
+        // Whatever its name says: a WebM saved as `.mp4` is still a WebM.
+        Sniffed::Container(what) => open_ffmpeg(path, ffmpeg_program, what),
+        Sniffed::NotVideo(what) if named_video => Err(VideoError::NotVideo { path: path.to_path_buf(), what }),
+        Sniffed::Unknown if FFMPEG_EXTS.contains(&ext.as_str()) => open_ffmpeg(path, ffmpeg_program, &format!(".{ext}")),
+        // Named as a video, no known signature: ffmpeg may know it; if not, it is no video.
+        Sniffed::Unknown if named_video => match open_ffmpeg(path, ffmpeg_program, &format!(".{ext}")) {
+            Ok(src) => Ok(src),
+            Err(_) => Err(VideoError::NotVideo {
+                path: path.to_path_buf(),
+                what: format!("its first bytes are no .{ext} file's, nor any video format's this program knows"),
+            }),
+        },
+        _ if ext.is_empty() => Err(VideoError::Unsupported { path: path.to_path_buf(), ext: "(no extension)".to_string() }),
+        _ => Err(VideoError::Unsupported { path: path.to_path_buf(), ext: format!(".{ext}") }),
     }
 }
 
@@ -171,7 +201,16 @@ pub fn survey_source(path: &Path) -> Result<SourceInfo, VideoError> {
 /// than handed to ffmpeg (for `.mp4`, where the demuxer is authoritative).
 fn open_mp4(path: &Path, program: &str, strict: bool) -> Result<Box<dyn FrameSource>, VideoError> {
     match mp4_h264::Mp4Source::open(path) {
-        Ok(src) => Ok(Box::new(src)),
+        // The first picture is decoded now: a stream the built-in decoder cannot read (a
+        // profile it does not name as unsupported, say) goes to ffmpeg instead.
+        Ok(mut src) => match src.prime() {
+            Ok(()) => Ok(Box::new(src)),
+            Err(e) => match open_ffmpeg(path, program, "this file") {
+                Ok(ff) => Ok(ff),
+                Err(VideoError::FfmpegMissing { .. }) => Err(e.with_ffmpeg_hint(program)),
+                Err(_) => Err(e),
+            },
+        },
         Err(mp4_h264::OpenError::NotH264(codec)) => open_ffmpeg(path, program, &codec),
         // A cut-short file goes to ffmpeg even for `.mp4`: it may salvage the frames before
         // the cut; if not, our diagnosis is the more useful one.
@@ -192,9 +231,9 @@ fn open_ffmpeg(path: &Path, program: &str, what: &str) -> Result<Box<dyn FrameSo
     Ok(Box::new(ffmpeg::FfmpegSource::open(path, program, what)?))
 }
 
-fn read_magic(path: &Path) -> Result<Vec<u8>, VideoError> {
+fn read_head(path: &Path) -> Result<Vec<u8>, VideoError> {
     let mut f = std::fs::File::open(path).map_err(|e| VideoError::io(path, e))?;
-    let mut buf = vec![0u8; 16];
+    let mut buf = vec![0u8; SNIFF_LEN];
     let mut n = 0;
     while n < buf.len() {
         match f.read(&mut buf[n..]) {
