@@ -33,12 +33,13 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     let out = interpolate(&model, ("2", "9", "5"), &inb, &[]);
     assert!(out.status.success(), "interpolate failed: {}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(pngs(&inb), (1..=5).map(|i| format!("frame_{i:04}.png")).collect::<Vec<_>>());
+    // By default at the footage's own size (the 64² frames), not the model's 128².
     let img = image::open(inb.join("frame_0001.png"))?;
-    assert_eq!((img.width(), img.height()), (128, 128));
+    assert_eq!((img.width(), img.height()), (64, 64));
 
     // With keys: N + 2 files, the first and last are the keyframes themselves.
     let withk = dir.path().join("withk");
-    let out = interpolate(&model, ("2", "9", "3"), &withk, &["--include-keys", "--prefix", "shot"]);
+    let out = interpolate(&model, ("2", "9", "3"), &withk, &["--include-keys", "--prefix", "shot", "--size", "model"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(pngs(&withk).len(), 5);
     let pre = chad::video::Preprocess::default();
@@ -107,7 +108,8 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     let model_arg = model.to_str().unwrap_or_default();
     for (source, name) in [(["--model", model_arg], "model"), (["--video", video], "video")] {
         let (plain, at) = (dir.path().join(format!("plain_{name}")), dir.path().join(format!("at128_{name}")));
-        assert!(sized(&source, &plain).status.success() && sized(&[&source[..], &["--size", "128"]].concat(), &at).status.success());
+        let plain_ok = sized(&[&source[..], &["--size", "model"]].concat(), &plain).status.success();
+        assert!(plain_ok && sized(&[&source[..], &["--size", "128"]].concat(), &at).status.success());
         for file in pngs(&plain) {
             assert_eq!(std::fs::read(plain.join(&file))?, std::fs::read(at.join(&file))?, "{name}: {file} differs at the model's size");
         }
@@ -116,7 +118,7 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     // files as the in-betweens drawn at the model's size.
     let (plain, at) = (dir.path().join("trim_plain"), dir.path().join("trim_at128"));
     let base = ["interpolate", "--video", video, "--from", "2", "--to", "9", "--frames", "5", "--out"];
-    assert!(chad(&[&base[..], &[plain.to_str().unwrap_or_default()]].concat()).status.success());
+    assert!(chad(&[&base[..], &[plain.to_str().unwrap_or_default(), "--size", "model"]].concat()).status.success());
     assert!(chad(&[&base[..], &[at.to_str().unwrap_or_default(), "--size", "128"]].concat()).status.success());
     assert_eq!(pngs(&at), pngs(&plain));
     for file in pngs(&plain) {
@@ -124,7 +126,7 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     }
     // A footage path too: at the model's size its hops between real frames are today's bytes.
     let (plain, at) = (dir.path().join("footage_plain"), dir.path().join("footage_at128"));
-    assert!(sized(&["--model", model_arg, "--path", "footage"], &plain).status.success());
+    assert!(sized(&["--model", model_arg, "--path", "footage", "--size", "model"], &plain).status.success());
     let out = sized(&["--model", model_arg, "--path", "footage", "--size", "128"], &at);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     for file in pngs(&plain) {
@@ -133,7 +135,7 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     // Detail transfer onto the warp: at the model's size the same bytes as without --size; at
     // the source's size drawn there (its choices made at the model's size).
     let (plain, at, small) = (dir.path().join("detail_plain"), dir.path().join("detail_at128"), dir.path().join("detail_source"));
-    assert!(sized(&["--model", model_arg, "--method", "detail"], &plain).status.success());
+    assert!(sized(&["--model", model_arg, "--method", "detail", "--size", "model"], &plain).status.success());
     let out = sized(&["--model", model_arg, "--method", "detail", "--size", "128"], &at);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     for file in pngs(&plain) {
@@ -150,6 +152,18 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     let source = image::open(frames.join("f_002.png"))?.to_rgb8().into_raw();
     assert!(first.into_raw() == source, "the key is not source frame 2's own pixels");
     assert_eq!(pngs(&full).len(), 7);
+    // Without --size: the source's size, as the editor's export; a method drawn at the model's
+    // size only falls back to it, and says so.
+    let default = dir.path().join("default");
+    assert!(sized(&["--video", video], &default).status.success());
+    for file in pngs(&full) {
+        assert_eq!(std::fs::read(full.join(&file))?, std::fs::read(default.join(&file))?, "{file}: the default is not --size source");
+    }
+    let faded = dir.path().join("faded");
+    let out = sized(&["--video", video, "--method", "crossfade"], &faded);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && err.contains("note: drawn at the model's size (128²)") && err.contains("cross-fade"), "{err}");
+    assert_eq!(image::open(faded.join("frame_0004.png"))?.to_rgb8().dimensions(), (128, 128));
     // A rectangle keeps its shape at the source's size: the keys are the source's own pixels
     // of that rectangle.
     let rect = dir.path().join("rect");

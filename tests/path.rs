@@ -274,7 +274,21 @@ fn many_keyframes_through_the_cli_are_the_keys_at_their_times() -> anyhow::Resul
     // Every synthesis method keeps the keys pixel-exact and writes every frame.
     for method in ["gan", "detail", "crossfade"] {
         let m = dir.path().join(method);
-        let out = chad(&["interpolate", "--model", &s(&model), "--keys", "2@0,9@4", "--method", method, "--k", "2", "--out", &s(&m)]);
+        let out = chad(&[
+            "interpolate",
+            "--model",
+            &s(&model),
+            "--keys",
+            "2@0,9@4",
+            "--method",
+            method,
+            "--k",
+            "2",
+            "--size",
+            "model",
+            "--out",
+            &s(&m),
+        ]);
         assert!(out.status.success(), "{method}: {}", String::from_utf8_lossy(&out.stderr));
         assert_eq!(pngs(&m).len(), 5, "{method}");
         assert_eq!(read(&m.join("frame_0001.png"))?, frame(2), "{method}");

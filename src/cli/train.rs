@@ -1,7 +1,7 @@
 //! `chad train`: decode and preprocess a clip, then train and save a model.
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
@@ -28,11 +28,11 @@ pub struct TrainArgs {
     /// Model resolution: 128 or 256.
     #[arg(long, default_value_t = Preprocess::default().res)]
     pub res: u32,
-    /// `center` (largest centred square), `X,Y,SIZE[,MARGIN]` (a square box in source pixels,
-    /// grown by MARGIN on every side) or `X,Y,WxH` (any rectangle, e.g. `0,0,1920x1080` for a
-    /// whole HD frame: the model sees it resampled to its square, `interpolate --size source`
-    /// draws it at its own shape).
-    #[arg(long, default_value = "center")]
+    /// `full` (the whole frame, as the editor's default: the model sees it resampled to its
+    /// square, `interpolate` draws it at its own shape), `center` (the largest centred square),
+    /// `X,Y,SIZE[,MARGIN]` (a square box in source pixels, grown by MARGIN on every side) or
+    /// `X,Y,WxH` (any rectangle).
+    #[arg(long, default_value = "full")]
     pub crop: String,
     /// Source frame range `FIRST:LAST` (inclusive).
     #[arg(long)]
@@ -153,7 +153,7 @@ pub struct TrainArgs {
 
 impl TrainArgs {
     fn preprocess(&self) -> anyhow::Result<Preprocess> {
-        let crop = parse_crop(&self.crop)?;
+        let crop = parse_crop(&self.crop, &self.video)?;
         let range = self.range.as_deref().map(parse_range).transpose()?;
         anyhow::ensure!(self.res == 128 || self.res == 256, "--res must be 128 or 256, got {}", self.res);
         anyhow::ensure!(self.stride >= 1, "--stride must be at least 1");
@@ -213,9 +213,15 @@ pub fn validation_summary(training: &serde_json::Value) -> String {
     }
 }
 
-pub fn parse_crop(s: &str) -> anyhow::Result<Crop> {
+/// A `--crop` value; `full` is the whole frame of `clip` (its upright size), the rectangle the
+/// editor's default crop is.
+pub fn parse_crop(s: &str, clip: &Path) -> anyhow::Result<Crop> {
     if s == "center" || s == "centre" {
         return Ok(Crop::Center);
+    }
+    if s == "full" {
+        let info = video::survey_source(clip).with_context(|| format!("reading {}", clip.display()))?;
+        return Ok(Crop::Rect { x: 0, y: 0, w: info.width, h: info.height });
     }
     // X,Y,WxH: a rectangle.
     if let [x, y, wh] = s.split(',').map(str::trim).collect::<Vec<_>>()[..] {
@@ -233,11 +239,11 @@ pub fn parse_crop(s: &str) -> anyhow::Result<Crop> {
         .split(',')
         .map(|p| p.trim().parse::<u32>())
         .collect::<Result<_, _>>()
-        .with_context(|| format!("--crop `{s}`: expected `center`, X,Y,SIZE[,MARGIN] or X,Y,WxH"))?;
+        .with_context(|| format!("--crop `{s}`: expected `full`, `center`, X,Y,SIZE[,MARGIN] or X,Y,WxH"))?;
     match v[..] {
         [x, y, size] => Ok(Crop::Box { x, y, size, margin: 0 }),
         [x, y, size, margin] => Ok(Crop::Box { x, y, size, margin }),
-        _ => anyhow::bail!("--crop `{s}`: expected `center`, X,Y,SIZE[,MARGIN] or X,Y,WxH"),
+        _ => anyhow::bail!("--crop `{s}`: expected `full`, `center`, X,Y,SIZE[,MARGIN] or X,Y,WxH"),
     }
 }
 

@@ -95,6 +95,48 @@ pub fn check(method: Method, structure: Structure, warp: &WarpOptions, spec: &[K
     Ok(())
 }
 
+/// The size to draw at, `None` for the model's: `given` (`--size`), or without it the source's (the crop's own size and
+/// shape, as the editor's export), where the method, every key and every segment can be drawn
+/// there; else `None`, the model's size, with a note on stderr that says why.
+pub fn size_for(given: Option<OutputSize>, job: &Job) -> Option<OutputSize> {
+    match given {
+        // The model's square, drawn by the model's own pipeline for every method.
+        Some(OutputSize::Model) => return None,
+        Some(size) => return Some(size),
+        None => {}
+    }
+    match why_not_at_size(job) {
+        None => Some(OutputSize::Source),
+        Some(why) => {
+            eprintln!("note: drawn at the model's size ({0}²), not the footage's: {why}", job.res);
+            None
+        }
+    }
+}
+
+/// Why `job` cannot be drawn at the output size, or `None`.
+fn why_not_at_size(job: &Job) -> Option<String> {
+    if check(job.method, job.detail.structure, &job.warp, job.spec).is_err() {
+        return Some(format!("{} is drawn at the model's size only so far", job.method.label()));
+    }
+    let footage = job.source.footage.is_some();
+    if let Some((i, why)) = job
+        .plans
+        .iter()
+        .enumerate()
+        .find_map(|(i, p)| sized::unsized_reason(job.method, job.detail.structure, &job.warp, p, footage).map(|w| (i, w)))
+    {
+        return Some(format!("segment {}: {why}", i + 1));
+    }
+    job.spec.iter().find_map(|k| match &k.key {
+        Keyframe::Image(path) => match image::image_dimensions(path) {
+            Ok(dims) if dims == job.source.frame => None,
+            _ => Some(format!("the image key {} is not a frame of the video's size", path.display())),
+        },
+        _ => None,
+    })
+}
+
 /// Every frame from the first key's time to the last at `size`, written into `out` as each is
 /// drawn.
 ///

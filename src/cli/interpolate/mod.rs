@@ -38,8 +38,8 @@ pub struct InterpolateArgs {
     /// Without --model: the frames' side in pixels, as a model would be trained at.
     #[arg(long, conflicts_with = "model")]
     pub res: Option<u32>,
-    /// Without --model: `center` (largest centred square), `X,Y,SIZE[,MARGIN]` or `X,Y,WxH`
-    /// (a rectangle), as for `chad train`.
+    /// Without --model: `full` (the whole frame, the default), `center` (largest centred
+    /// square), `X,Y,SIZE[,MARGIN]` or `X,Y,WxH` (a rectangle), as for `chad train`.
     #[arg(long, conflicts_with = "model")]
     pub crop: Option<String>,
     /// First keyframe: a source frame number (the number in the file name for a folder of
@@ -173,9 +173,10 @@ pub struct InterpolateArgs {
     #[arg(long, value_enum, default_value_t = GpuChoice::Off)]
     pub gpu: GpuChoice,
     /// The size of the output frames: `source` (the crop's own size and shape in the video), WxH
-    /// of the crop's shape, or N (NxN, a square crop); the keys taken from the source at that
-    /// size. Without it, the model's size. So far the default warp on straight and footage
-    /// paths.
+    /// of the crop's shape, N (NxN, a square crop) or `model` (the model's square); the keys
+    /// taken from the source at that size. Without it, the source's size where the method, keys
+    /// and paths can be drawn there (the default warp and detail transfer onto it, on straight
+    /// and footage paths), else the model's, with a note that says why.
     #[arg(long)]
     pub size: Option<full_size::OutputSize>,
     /// The training clip, if it is not where the model file says; without --model, the video
@@ -236,7 +237,8 @@ impl InterpolateArgs {
 pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     let warp = args.warp()?;
     let (spec, trim) = key_spec(args)?;
-    if args.size.is_some() {
+    // `--size model` is every method's size; any other size is checked before anything is read.
+    if args.size.is_some_and(|s| s != full_size::OutputSize::Model) {
         full_size::check(args.method, args.structure, &warp, &spec)?;
     }
     anyhow::ensure!(args.smooth >= 0.0 && args.smooth.is_finite(), "--smooth must be 0 or more");
@@ -307,8 +309,17 @@ fn with_model(
         false => None,
     };
     describe(&plans);
-    if let Some(size) = args.size {
-        let video = keys::source_path(model_path, &model.meta, args.video.as_deref())?;
+    // At the footage's size the source is read; by default, a source that is not found leaves
+    // the model's size.
+    let video = match (args.size, keys::source_path(model_path, &model.meta, args.video.as_deref())) {
+        (_, Ok(video)) => Some(video),
+        (Some(_), Err(e)) => return Err(e.into()),
+        (None, Err(e)) => {
+            eprintln!("note: drawn at the model's size ({}²), not the footage's: {e}", model.meta.res());
+            None
+        }
+    };
+    if let Some(video) = video {
         let (crop, res) = (&model.meta.preprocess.crop, model.meta.res());
         let meta = &model.meta;
         let shown = |n: u32| meta.kept_for_number(n).map_or(n, |i| meta.numbers[i]);
@@ -316,7 +327,9 @@ fn with_model(
         let source = full_size::Source { video: &video, frame, crop, shown: &shown, footage: clip.as_ref().map(|c| (&model, c)) };
         let job =
             full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, detail: args.detail(), warp, backend };
-        return full_size::draw(&job, size, out);
+        if let Some(size) = full_size::size_for(args.size, &job) {
+            return full_size::draw(&job, size, out);
+        }
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: clip.as_ref(), backend: Some(backend), warp };
     let frames = path::render(Some(&model), model.meta.res(), &timed, &plans, &how).context("interpolating")?;

@@ -10,7 +10,7 @@ use chad::inbetween::warp::{MotionKind, WarpOptions};
 use chad::inbetween::Method;
 use chad::keys::{self, Keyframe};
 use chad::path::{self, KeyAt, Segment, TimedKey};
-use chad::video::{self, Crop, Preprocess};
+use chad::video::{self, Preprocess};
 
 use super::{describe, full_size, Drawn, InterpolateArgs};
 
@@ -36,7 +36,7 @@ pub fn untrained(
         anyhow::bail!("a pose key is solved for on the manifold, which needs a trained model: {train}");
     }
     let last = spec.iter().filter_map(|k| if let Keyframe::Frame(n) = k.key { Some(n) } else { None }).max().unwrap_or(0);
-    let crop = args.crop.as_deref().map_or(Ok(Crop::Center), crate::cli::train::parse_crop)?;
+    let crop = crate::cli::train::parse_crop(args.crop.as_deref().unwrap_or("full"), video)?;
     // A video is decoded only a little past the last key (a folder, numbered as its files
     // say, whole).
     let info = video::survey_source(video).with_context(|| format!("reading {}", video.display()))?;
@@ -61,17 +61,16 @@ pub fn untrained(
     };
     let res = clip.res as usize;
     describe(&plans);
-    if let Some(size) = args.size {
-        let shown = |n: u32| clip.shown(n);
-        let frame = (clip.source.width, clip.source.height);
-        let source = full_size::Source { video, frame, crop: &pre.crop, shown: &shown, footage: None };
-        let job =
-            full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, detail: args.detail(), warp, backend };
+    let shown = |n: u32| clip.shown(n);
+    let frame = (clip.source.width, clip.source.height);
+    let source = full_size::Source { video, frame, crop: &pre.crop, shown: &shown, footage: None };
+    let job = full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, detail: args.detail(), warp, backend };
+    if let Some(size) = full_size::size_for(args.size, &job) {
         return full_size::draw(&job, size, out);
     }
     let how = path::Render { method: args.method, detail: args.detail(), frames: None, backend: Some(backend), warp };
     let frames = path::render(None, res, &timed, &plans, &how).context("interpolating")?;
-    println!("drawn without a model from {} ({res}², {} crop)", video.display(), args.crop.as_deref().unwrap_or("center"));
+    println!("drawn without a model from {} ({res}², {} crop)", video.display(), args.crop.as_deref().unwrap_or("full"));
     Ok(Drawn::Frames(frames, (res, res)))
 }
 
