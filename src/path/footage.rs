@@ -14,10 +14,14 @@
 //!
 //! [`route`] is `auto`'s rule: keys of one stretch of footage within the warp's tangents'
 //! reach keep the straight line (today's warp, which follows the footage's own motion there);
-//! clip frames farther apart, or in different stretches, take the footage path. Where a key is
-//! no frame of the clip (an image, a pose) the same reach is measured in Z: the keys take the
-//! footage path when their codes lie farther apart than frames [`REACH`] apart in one stretch
-//! of the clip typically do ([`reach_distance`]).
+//! clip frames farther apart take the footage path. Keys in different stretches (a folder's
+//! numbering gap, a stretch deleted, another take) are routed by pose: they keep the straight
+//! line when their codes lie as close as frames [`ACROSS`] apart in one stretch typically do
+//! ([`reach_distance`]), and take the footage path when farther. Where a key is no frame of the
+//! clip (an image, a pose) the reach is measured in Z too: the keys take the footage path when
+//! their codes lie farther apart than frames [`REACH`] apart in one stretch of the clip
+//! typically do. Where the graph links no route between two keys that `auto` sent to the
+//! footage, the segment keeps the straight line and says so ([`Reason::Unlinked`]).
 
 use super::graph::sq_dist;
 use super::{KnnGraph, PathKind};
@@ -27,6 +31,10 @@ use crate::keys::Key;
 /// Kept frames between two keys of one stretch up to which `auto` keeps the straight line:
 /// the reach over which the warp's footage tangents count in full.
 pub const REACH: usize = tangents::FULL_UNTIL;
+
+/// Kept frames apart in one stretch whose typical distance in Z is how close keys in different
+/// stretches must be to keep the straight line: as close as the warp's longest held-out gaps.
+pub const ACROSS: usize = 32;
 
 /// How a footage path spends its time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
@@ -49,8 +57,14 @@ pub enum Reason {
     Near,
     /// `auto`: both keys are frames of one stretch, farther apart than [`REACH`].
     Far,
-    /// `auto`: the keys are frames of different stretches of the clip.
+    /// `auto`: the keys are frames of different stretches of the clip, farther apart in Z
+    /// than frames [`ACROSS`] apart in one stretch.
     Apart,
+    /// `auto`: the keys are frames of different stretches of the clip, no farther apart in Z
+    /// than frames [`ACROSS`] apart in one stretch.
+    ApartNear,
+    /// `auto` sent the keys to the footage path, and the graph links no route between them.
+    Unlinked,
     /// `auto`: a key is no frame of the clip (an image or a pose), and the keys' codes are
     /// no farther apart than frames [`REACH`] apart in one stretch of the clip.
     NotFrames,
@@ -68,8 +82,14 @@ impl Reason {
             Reason::Far => {
                 format!("the keys are more than {REACH} frames apart in the clip: drawn from the real frames the manifold path passes")
             }
-            Reason::Apart => {
-                "the keys come from different stretches of the clip: drawn from the real frames the manifold path passes".into()
+            Reason::Apart => format!(
+                "the keys come from different stretches of the clip, farther apart in pose than frames {ACROSS} apart in one: drawn from the real frames the manifold path passes"
+            ),
+            Reason::ApartNear => format!(
+                "the keys come from different stretches of the clip, as close in pose as frames {ACROSS} apart in one: warped on the straight line"
+            ),
+            Reason::Unlinked => {
+                "no route through the footage links the keys (they share no poses the clip shows): warped on the straight line".into()
             }
             Reason::NotFrames => format!(
                 "a key is an image or a pose, as close to the other key as frames {REACH} apart in the clip: warped on the straight line"
@@ -89,27 +109,35 @@ pub fn route(kind: PathKind, a: &Key, b: &Key, graph: Option<&KnnGraph>) -> (Pat
         return (kind, Reason::Chosen);
     }
     match (&a.footage, &b.footage, graph) {
+        (Some(fa), Some(fb), Some(g)) if fa.segment != fb.segment && sq_dist(&a.code, &b.code).sqrt() <= reach_distance(g, ACROSS) => {
+            (PathKind::Linear, Reason::ApartNear)
+        }
         (Some(fa), Some(fb), _) if fa.segment != fb.segment => (PathKind::Footage, Reason::Apart),
         (Some(fa), Some(fb), _) if fa.index.abs_diff(fb.index) > REACH => (PathKind::Footage, Reason::Far),
         (Some(_), Some(_), _) => (PathKind::Linear, Reason::Near),
-        (_, _, Some(g)) if sq_dist(&a.code, &b.code).sqrt() > reach_distance(g) => (PathKind::Footage, Reason::NotFramesFar),
+        (None, _, Some(g)) | (_, None, Some(g)) if sq_dist(&a.code, &b.code).sqrt() > reach_distance(g, REACH) => {
+            (PathKind::Footage, Reason::NotFramesFar)
+        }
         _ => (PathKind::Linear, Reason::NotFrames),
     }
 }
 
 /// Whether `auto` needs the training codes' graph to route a segment from `a` to `b`: when a
-/// key is no clip frame.
+/// key is no clip frame, or the keys lie in different stretches.
 pub fn routes_by_codes(a: &Key, b: &Key) -> bool {
-    a.footage.is_none() || b.footage.is_none()
+    match (&a.footage, &b.footage) {
+        (Some(fa), Some(fb)) => fa.segment != fb.segment,
+        _ => true,
+    }
 }
 
-/// The median distance in Z between training frames [`REACH`] kept frames apart in one
-/// stretch of the clip (infinite when no stretch is that long: keys then keep the line).
-pub fn reach_distance(g: &KnnGraph) -> f64 {
+/// The median distance in Z between training frames `frames` kept frames apart in one stretch
+/// of the clip (infinite when no stretch is that long: keys then keep the line).
+pub fn reach_distance(g: &KnnGraph, frames: usize) -> f64 {
     let n = (0..g.len()).take_while(|&i| g.segment(i).is_some()).count();
-    let mut d: Vec<f64> = (0..n.saturating_sub(REACH))
-        .filter(|&i| g.segment(i) == g.segment(i + REACH))
-        .map(|i| sq_dist(g.code(i), g.code(i + REACH)).sqrt())
+    let mut d: Vec<f64> = (0..n.saturating_sub(frames))
+        .filter(|&i| g.segment(i) == g.segment(i + frames))
+        .map(|i| sq_dist(g.code(i), g.code(i + frames)).sqrt())
         .collect();
     if d.is_empty() {
         return f64::INFINITY;
@@ -192,6 +220,7 @@ mod tests {
         let near = route(PathKind::Auto, &key(10, 0), &key(10 + REACH, 0), None);
         assert_eq!(near, (PathKind::Linear, Reason::Near));
         assert_eq!(route(PathKind::Auto, &key(10 + REACH + 1, 0), &key(10, 0), None), (PathKind::Footage, Reason::Far));
+        // In different stretches, without the codes' graph to measure them by: the footage.
         assert_eq!(route(PathKind::Auto, &key(10, 0), &key(11, 1), None), (PathKind::Footage, Reason::Apart));
         let image = Key::new(Vec::new(), Vec::new());
         assert_eq!(route(PathKind::Auto, &image, &key(500, 0), None), (PathKind::Linear, Reason::NotFrames));
@@ -206,7 +235,7 @@ mod tests {
         let n = 50;
         let codes: Vec<f32> = (0..n).flat_map(|i| [i as f32, 0.0]).collect();
         let g = KnnGraph::build(&codes, 2, &vec![0; n], 2);
-        assert!((reach_distance(&g) - REACH as f64).abs() < 1e-9);
+        assert!((reach_distance(&g, REACH) - REACH as f64).abs() < 1e-9);
         let at = |x: f32, footage: bool| {
             let f = footage.then_some(Footage { index: x as usize, segment: 0, before: None, after: None });
             Key { pixels: Vec::new(), code: vec![x, 0.0], footage: f }
@@ -217,8 +246,31 @@ mod tests {
         assert!(routes_by_codes(&pose, &at(3.0, true)) && !routes_by_codes(&at(1.0, true), &at(3.0, true)));
         // A clip with no stretch that long: the keys keep the line.
         let short = KnnGraph::build(&codes[..20], 2, &[0; 10], 2);
-        assert!(reach_distance(&short).is_infinite());
+        assert!(reach_distance(&short, REACH).is_infinite());
         assert_eq!(route(PathKind::Auto, &pose, &at(45.0, false), Some(&short)).0, PathKind::Linear);
+    }
+
+    #[test]
+    fn keys_in_different_stretches_are_routed_by_how_close_their_poses_are() {
+        // Two stretches of 60 codes on one line, one apart (a numbering gap between frames
+        // 59 and 60 that leaves the pose where it was).
+        let n = 120;
+        let codes: Vec<f32> = (0..n).flat_map(|i| [i as f32, 0.0]).collect();
+        let segments: Vec<u32> = (0..n).map(|i| u32::from(i >= 60)).collect();
+        let g = KnnGraph::build(&codes, 2, &segments, 2);
+        assert!((reach_distance(&g, ACROSS) - ACROSS as f64).abs() < 1e-9);
+        let at = |i: usize| {
+            let segment = segments[i];
+            Key { pixels: Vec::new(), code: vec![i as f32, 0.0], footage: Some(Footage { index: i, segment, before: None, after: None }) }
+        };
+        assert!(routes_by_codes(&at(50), &at(70)) && !routes_by_codes(&at(10), &at(50)));
+        // Across the gap, as close as frames ACROSS apart in one stretch: the straight line.
+        assert_eq!(route(PathKind::Auto, &at(59 - 10), &at(60 + 10), Some(&g)), (PathKind::Linear, Reason::ApartNear));
+        assert_eq!(route(PathKind::Auto, &at(60 - 16), &at(60 + 15), Some(&g)).0, PathKind::Linear);
+        // Farther: the footage.
+        assert_eq!(route(PathKind::Auto, &at(10), &at(100), Some(&g)), (PathKind::Footage, Reason::Apart));
+        // Within one stretch nothing changed: frames, not Z.
+        assert_eq!(route(PathKind::Auto, &at(0), &at(REACH + 1), Some(&g)), (PathKind::Footage, Reason::Far));
     }
 
     #[test]

@@ -277,13 +277,20 @@ pub fn plan(
         let n = (keys[i + 1].time - keys[i].time - 1) as usize;
         let mut via = Vec::new();
         let fractions = (1..=n).map(|j| seg.ease.apply(j as f64 / (n + 1) as f64));
+        let (mut kind, mut reason) = (kind, reason);
         if kind == PathKind::Footage {
             let (g, ids) = graph_nodes()?;
-            let (path, chain) = graph_chain(g, ids, &points, i, opts)?;
-            let durations = hop_durations(g, &path, &chain, opts.pace);
-            let placed = footage::place(&chain, &durations, &fractions.collect::<Vec<_>>());
-            plans.push(SegmentPlan { kind, reason, codes: placed.codes, weights: placed.weights, via: path, hops: placed.hops });
-            continue;
+            match graph_chain(g, ids, &points, i, opts) {
+                Ok((path, chain)) => {
+                    let durations = hop_durations(g, &path, &chain, opts.pace);
+                    let placed = footage::place(&chain, &durations, &fractions.collect::<Vec<_>>());
+                    plans.push(SegmentPlan { kind, reason, codes: placed.codes, weights: placed.weights, via: path, hops: placed.hops });
+                    continue;
+                }
+                // `auto` never fails for want of a route: the straight line, said.
+                Err(PathError::Disconnected { .. }) if reason != Reason::Chosen => (kind, reason) = (PathKind::Linear, Reason::Unlinked),
+                Err(e) => return Err(e),
+            }
         }
         let line = match kind {
             // `Auto` is resolved by `routes` and `Footage` planned above.
