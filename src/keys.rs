@@ -24,12 +24,18 @@ pub enum Keyframe {
 
 /// A keyframe argument that is neither a frame number nor an image file name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("`{0}` is neither a frame number, an image file name nor a pose file (.json)")]
+#[error("`{0}` is neither a frame number (`120`, or `2:120` for a frame of take 2, takes counted from 1), an image file name nor a pose file (.json)")]
 pub struct KeyParseError(pub String);
 
 impl std::str::FromStr for Keyframe {
     type Err = KeyParseError;
     fn from_str(s: &str) -> Result<Self, KeyParseError> {
+        // `TAKE:FRAME`: a frame of one take of several (a bare number is the first take's).
+        if let Some((t, n)) = s.split_once(':') {
+            if let (Ok(take), Ok(frame)) = (t.trim().parse::<u32>(), n.trim().parse::<u32>()) {
+                return video::take_number(take, frame).map(Self::Frame).ok_or_else(|| KeyParseError(s.to_string()));
+            }
+        }
         match s.parse::<u32>() {
             Ok(n) => Ok(Self::Frame(n)),
             Err(_) if Path::new(s).extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) => Ok(Self::Pose(PathBuf::from(s))),

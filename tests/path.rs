@@ -9,7 +9,7 @@ use common::{chad, pngs};
 
 use std::path::Path;
 
-use chad::keys::Key;
+use chad::keys::{Key, Keyframe};
 use chad::model::rng::SplitMix64;
 use chad::path::curve::{distance, CatmullRom, CENTRIPETAL};
 use chad::path::graph::{dijkstra, KnnGraph};
@@ -346,5 +346,63 @@ fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result
     // `auto`: keys of one stretch within reach keep the straight line.
     let auto = [Segment { path: PathKind::Auto, ease: Ease::Linear }];
     assert_eq!(routes(&keys, &auto, Some(&graph)), vec![(PathKind::Linear, Reason::Near)]);
+    Ok(())
+}
+
+/// Two takes of one blob (its first moves it from the left to the middle, the second on to the
+/// right) trained as one model: keys name a take and a frame, and a footage path from a key of
+/// take 1 to one of take 2 passes real frames of both, crossing where their poses meet.
+#[test]
+fn a_footage_path_crosses_from_one_take_to_another_where_their_poses_meet() -> anyhow::Result<()> {
+    use chad::video::{split_number, TAKE_STRIDE};
+    let dir = tempfile::tempdir()?;
+    let (first_dir, second_dir) = (dir.path().join("one"), dir.path().join("two"));
+    std::fs::create_dir(&first_dir)?;
+    std::fs::create_dir(&second_dir)?;
+    let one = common::blob_folder(&first_dir, 32, 10, (6.0, 16.0), (1.5, 0.0))?;
+    let two = common::blob_folder(&second_dir, 32, 10, (18.0, 16.0), (1.5, 0.0))?;
+    let model = dir.path().join("two_takes.chad");
+    let s = |p: &Path| p.to_str().unwrap_or_default().to_string();
+    let (v1, v2, m) = (s(&one), s(&two), s(&model));
+    let args = ["train", "--video", &v1, "--video", &v2, "--out", &m, "--z", "6", "--batch", "8", "--start-frames", "8"];
+    let out = chad(&[&args[..], &["--final-epochs", "2", "--field-res", "8", "--quiet"]].concat());
+    assert!(out.status.success(), "train failed: {}", String::from_utf8_lossy(&out.stderr));
+    let list = dir.path().join("two_takes.takes");
+    assert_eq!(chad::video::read_takes(&list)?, vec![one, two]);
+    let info = String::from_utf8_lossy(&chad(&["info", &m]).stdout).into_owned();
+    assert!(info.contains("take 1") && info.contains("(10 training frames; keys 1:N)") && info.contains("keys 2:N"), "{info}");
+    let info = String::from_utf8_lossy(&chad(&["info", &s(&list)]).stdout).into_owned();
+    assert!(info.contains("take 2      ") && info.contains("(10 frames; keys 2:N)"), "{info}");
+
+    let (trained, _) = chad::model::Model::load(&model)?;
+    // The takes are stretches: take 2's frames are numbered 1:N + TAKE_STRIDE, in a segment
+    // of their own.
+    assert_eq!(trained.meta.numbers.iter().filter(|&&n| n >= TAKE_STRIDE).count(), 10);
+    assert_eq!(trained.meta.segments.iter().collect::<std::collections::BTreeSet<_>>().len(), 2);
+    let wanted: Vec<Keyframe> = vec!["1:2".parse()?, "2:9".parse()?];
+    let keys = chad::keys::resolve(&trained, &wanted, || Ok(list.clone()))?;
+    let timed: Vec<TimedKey> = keys
+        .into_iter()
+        .zip([0, 12])
+        .zip(&wanted)
+        .map(|((key, time), k)| TimedKey { key, time, training_index: chad::path::training_index(&trained, k) })
+        .collect();
+    let graph = chad::path::model_graph(&trained, 4);
+    let kind = PathKind::Footage;
+    let plans = plan(&timed, &[Segment { path: kind, ease: Ease::Linear }], Some(&graph), &ManifoldOptions::default())?;
+    let takes: Vec<u32> = plans[0].via.iter().map(|&v| split_number(trained.meta.numbers[v]).0).collect();
+    assert_eq!((takes.first(), takes.last()), (Some(&1), Some(&2)), "{kind:?}: {takes:?}");
+    assert!(takes.iter().filter(|&&t| t == 1).count() > 1 && takes.iter().filter(|&&t| t == 2).count() > 1, "{kind:?}: {takes:?}");
+    assert_eq!(plans[0].kind, PathKind::Footage, "{kind:?}");
+    // Through the command line: the keys are the takes' own frames.
+    let seq = dir.path().join("seq");
+    let out = chad(&["interpolate", "--model", &m, "--keys", "1:2@0,2:9@12", "--path", "footage", "--size", "model", "--out", &s(&seq)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(pngs(&seq).len(), 13);
+    let first = image::open(seq.join("frame_0001.png"))?.to_rgb8();
+    let clip = chad::video::load_clip(&list, &trained.meta.preprocess, true, &mut |_, _| true)?;
+    assert_eq!(first.into_raw(), clip.frame(clip.kept_for_number(2).expect("1:2")));
+    let last = image::open(seq.join("frame_0013.png"))?.to_rgb8();
+    assert_eq!(last.into_raw(), clip.frame(clip.kept_for_number(TAKE_STRIDE + 9).expect("2:9")));
     Ok(())
 }

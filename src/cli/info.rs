@@ -27,6 +27,9 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
             m.numbers.last().unwrap_or(&0),
             m.segments.last().map_or(0, |s| s + 1)
         );
+        if let Some(line) = model_takes_line(path, &model) {
+            println!("{line}");
+        }
         println!("  encoder     PCA, |Z| = {}, top variance {:.4}", model.k(), model.pca.variances.first().unwrap_or(&0.0));
         let reads = match m.decoder.inputs {
             Some(n) if n < m.decoder.z_dim => format!(", reads the first {n} of the {} code components", m.decoder.z_dim),
@@ -85,10 +88,33 @@ pub fn run(path: &Path) -> anyhow::Result<()> {
             "              the file was cut short: copy it again from its source (or train on the readable part with --allow-truncated)"
         );
     }
+    for (t, take) in i.takes.iter().enumerate() {
+        let frames = take.frames.map_or("frames unknown".into(), |n| format!("{n} frames"));
+        println!("  take {:<6} {} ({frames}; keys {}:N)", t + 1, take.path.display(), t + 1);
+    }
     if let Some(gaps) = gaps_line(&i.gaps) {
         println!("  {gaps}");
     }
     Ok(())
+}
+
+/// A model of several takes: each take's training frames and where it is.
+fn model_takes_line(path: &Path, model: &Model) -> Option<String> {
+    let stored = Path::new(&model.meta.source.path);
+    if !stored.extension().is_some_and(|e| e.eq_ignore_ascii_case(video::TAKES_EXT)) {
+        return None;
+    }
+    let list = chad::keys::source_path(path, &model.meta, None).ok()?;
+    let takes = video::read_takes(&list).ok()?;
+    let lines: Vec<String> = takes
+        .iter()
+        .enumerate()
+        .map(|(t, take)| {
+            let n = model.meta.numbers.iter().filter(|&&n| video::split_number(n).0 as usize == t + 1).count();
+            format!("  take {:<6} {} ({n} training frames; keys {}:N)", t + 1, take.display(), t + 1)
+        })
+        .collect();
+    Some(lines.join("\n"))
 }
 
 /// Where a folder's numbering jumps, the first few of them.

@@ -15,11 +15,16 @@ use chad::model::train::TrainConfig;
 use chad::model::Model;
 use chad::video::{self, Clip, Crop, OnTruncated, Preprocess, VideoError};
 
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 pub struct TrainArgs {
-    /// The clip: a video file (MP4/H.264 built in; other formats through ffmpeg), a GIF, or a
-    /// folder of numbered PNG/JPEG frames.
-    #[arg(long)]
+    /// The clip: a video file (MP4/H.264 built in; other formats through ffmpeg), a GIF, a
+    /// folder of numbered PNG/JPEG frames, or a takes file (`.takes`). Given more than once,
+    /// several takes of one character trained as one model: they are listed in a takes file
+    /// beside the model (`<MODEL>.takes`), and keys name a take and a frame (`2:120`).
+    #[arg(long = "video", required = true)]
+    pub videos: Vec<PathBuf>,
+    /// The clip trained on: the one --video, or the takes file listing several.
+    #[arg(skip)]
     pub video: PathBuf,
     /// Where to write the model (e.g. `actor.chad`). A checkpoint `<MODEL>.ckpt` is kept beside
     /// it while training runs.
@@ -254,7 +259,21 @@ pub fn parse_range(s: &str) -> anyhow::Result<(u32, u32)> {
     Ok((a, b))
 }
 
+/// The clip to train on: the one `--video`, or a takes file beside the model listing them all.
+fn clip_path(args: &TrainArgs) -> anyhow::Result<PathBuf> {
+    match &args.videos[..] {
+        [one] => Ok(one.clone()),
+        takes => {
+            let list = args.out.with_extension(video::TAKES_EXT);
+            video::write_takes(&list, takes).with_context(|| format!("writing the takes file {}", list.display()))?;
+            eprintln!("{} takes, listed in {} (keys name a take and a frame: 2:120)", takes.len(), list.display());
+            Ok(list)
+        }
+    }
+}
+
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
+    let args = &TrainArgs { video: clip_path(args)?, ..args.clone() };
     let pre = args.preprocess()?;
     let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(0) };
     bar.set_style(ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {per_sec} ETA {eta}")?.progress_chars("=> "));
@@ -423,6 +442,10 @@ mod tests {
     #[test]
     fn flag_defaults_are_the_library_defaults() {
         let Cmd { args } = Cmd::parse_from(["chad", "--video", "clip.mp4", "--out", "m.chad"]);
+        // The crop's default is the whole frame (`full`, read from the clip); the library's
+        // default is the centre square.
+        assert_eq!(args.crop, "full");
+        let Cmd { args } = Cmd::parse_from(["chad", "--video", "clip.mp4", "--out", "m.chad", "--crop", "center"]);
         assert_eq!(args.config().unwrap(), TrainConfig::default());
         assert_eq!(args.gan_config(), GanConfig::default());
         assert_eq!(args.refiner_training(), RefinerTraining::default());

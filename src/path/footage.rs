@@ -109,7 +109,7 @@ pub fn route(kind: PathKind, a: &Key, b: &Key, graph: Option<&KnnGraph>) -> (Pat
         return (kind, Reason::Chosen);
     }
     match (&a.footage, &b.footage, graph) {
-        (Some(fa), Some(fb), Some(g)) if fa.segment != fb.segment && sq_dist(&a.code, &b.code).sqrt() <= reach_distance(g, ACROSS) => {
+        (Some(fa), Some(fb), Some(g)) if fa.segment != fb.segment && sq_dist(&a.code, &b.code).sqrt() <= across_distance(g) => {
             (PathKind::Linear, Reason::ApartNear)
         }
         (Some(fa), Some(fb), _) if fa.segment != fb.segment => (PathKind::Footage, Reason::Apart),
@@ -128,6 +128,22 @@ pub fn routes_by_codes(a: &Key, b: &Key) -> bool {
     match (&a.footage, &b.footage) {
         (Some(fa), Some(fb)) => fa.segment != fb.segment,
         _ => true,
+    }
+}
+
+/// How close in Z keys of different stretches keep the straight line: the distance of frames
+/// [`ACROSS`] apart in one stretch ([`reach_distance`]), or, where no stretch is that long,
+/// of frames as far apart as the longest stretch allows (0 where every stretch is one frame).
+pub fn across_distance(g: &KnnGraph) -> f64 {
+    let n = (0..g.len()).take_while(|&i| g.segment(i).is_some()).count();
+    let (mut longest, mut run) = (0usize, 0usize);
+    for i in 0..n {
+        run = if i > 0 && g.segment(i) == g.segment(i - 1) { run + 1 } else { 1 };
+        longest = longest.max(run);
+    }
+    match ACROSS.min(longest.saturating_sub(1)) {
+        0 => 0.0,
+        frames => reach_distance(g, frames),
     }
 }
 
@@ -259,6 +275,7 @@ mod tests {
         let segments: Vec<u32> = (0..n).map(|i| u32::from(i >= 60)).collect();
         let g = KnnGraph::build(&codes, 2, &segments, 2);
         assert!((reach_distance(&g, ACROSS) - ACROSS as f64).abs() < 1e-9);
+        assert!((across_distance(&g) - ACROSS as f64).abs() < 1e-9);
         let at = |i: usize| {
             let segment = segments[i];
             Key { pixels: Vec::new(), code: vec![i as f32, 0.0], footage: Some(Footage { index: i, segment, before: None, after: None }) }
@@ -269,6 +286,13 @@ mod tests {
         assert_eq!(route(PathKind::Auto, &at(60 - 16), &at(60 + 15), Some(&g)).0, PathKind::Linear);
         // Farther: the footage.
         assert_eq!(route(PathKind::Auto, &at(10), &at(100), Some(&g)), (PathKind::Footage, Reason::Apart));
+        // Stretches shorter than ACROSS: measured by the longest there is (here 9 frames).
+        let short: Vec<u32> = (0..n).map(|i| (i / 10) as u32).collect();
+        let g10 = KnnGraph::build(&codes, 2, &short, 2);
+        assert!((across_distance(&g10) - 9.0).abs() < 1e-9);
+        let at10 = |i: usize| Key { footage: Some(Footage { index: i, segment: short[i], before: None, after: None }), ..at(i) };
+        assert_eq!(route(PathKind::Auto, &at10(15), &at10(24), Some(&g10)).0, PathKind::Linear);
+        assert_eq!(route(PathKind::Auto, &at10(15), &at10(25), Some(&g10)), (PathKind::Footage, Reason::Apart));
         // Within one stretch nothing changed: frames, not Z.
         assert_eq!(route(PathKind::Auto, &at(0), &at(REACH + 1), Some(&g)), (PathKind::Footage, Reason::Far));
     }

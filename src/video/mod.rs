@@ -20,6 +20,7 @@ mod orient;
 mod preprocess;
 mod sniff;
 mod source;
+mod takes;
 mod timing;
 
 pub use clip::{kept_for_number, load_clip, load_clip_from, load_clip_with, Clip, OnTruncated};
@@ -36,3 +37,4 @@ pub use source::{
     open_source, open_source_with, source_pictures, source_pictures_with, survey_source, FrameSource, NumberGap, SourceFrame, SourceInfo,
     SourceKind, Truncation,
 };
+pub use takes::{number_label, read_takes, split_number, take_number, write_takes, Take, TakesSource, TAKES_EXT, TAKE_STRIDE};

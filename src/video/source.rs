@@ -57,6 +57,9 @@ pub struct SourceInfo {
     /// rate, each showing the picture a player shows then; `None` at a constant rate.
     #[serde(default)]
     pub variable_rate: Option<f64>,
+    /// The takes of a takes file, in order (empty for any other source).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub takes: Vec<super::takes::Take>,
 }
 
 impl SourceInfo {
@@ -73,6 +76,7 @@ impl SourceInfo {
             gaps: Vec::new(),
             orientation: Orientation::UPRIGHT,
             variable_rate: None,
+            takes: Vec::new(),
         }
     }
 }
@@ -162,6 +166,9 @@ pub fn open_source_with(path: &Path, ffmpeg_program: &str) -> Result<Box<dyn Fra
     let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     if matches!(ext.as_str(), "png" | "jpg" | "jpeg") {
         return Ok(Box::new(folder::FolderSource::single_image(path)?));
+    }
+    if ext == super::takes::TAKES_EXT {
+        return Ok(Box::new(super::takes::TakesSource::open(path, ffmpeg_program)?));
     }
     let sniffed = sniff(&read_head(path)?);
     let named_video = matches!(ext.as_str(), "mp4" | "mov" | "m4v" | "gif") || FFMPEG_EXTS.contains(&ext.as_str());
