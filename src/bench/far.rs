@@ -33,7 +33,6 @@ use chad::inbetween::warp::WarpOptions;
 use chad::inbetween::Method;
 use chad::keys::{self, Key};
 use chad::model::pca::Pca;
-use chad::model::rng::SplitMix64;
 use chad::model::warp::warp_cpu;
 use chad::model::Model;
 use chad::path::{self, Ease, HopCost, ManifoldOptions, Pace, PathKind, Segment, TimedKey};
@@ -75,6 +74,10 @@ pub struct BenchFarArgs {
     /// Rows to run (comma-separated names; default: all).
     #[arg(long, value_delimiter = ',')]
     pub rows: Vec<String>,
+    /// Only pairs whose keys lie in different stretches of the clip (different takes of a
+    /// model of several, or across a folder's numbering gap), however far apart.
+    #[arg(long)]
+    pub across: bool,
     /// One JSON object per figure on standard output (the prose goes to standard error).
     #[arg(long)]
     pub json: bool,
@@ -230,13 +233,12 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
         reference.mean_step,
         reference.p99_step
     ));
-    let pairs = far_pairs(&clip, args.keys.pairs, min_gap, args.keys.seed)?;
-    out.say(format!(
-        "{} pairs ≥ {min_gap} source frames apart, {} in-betweens each (seed {})\n",
-        pairs.len(),
-        args.keys.frames,
-        args.keys.seed
-    ));
+    let pairs = match args.across {
+        true => super::across_pairs(&clip, args.keys.pairs, args.keys.seed)?,
+        false => super::far_pairs(&clip, args.keys.pairs, min_gap, args.keys.seed)?,
+    };
+    let apart = if args.across { "in different stretches".to_string() } else { format!("≥ {min_gap} source frames apart") };
+    out.say(format!("{} pairs {apart}, {} in-betweens each (seed {})\n", pairs.len(), args.keys.frames, args.keys.seed));
     out.say(format!("{:<26} {}", "row", COLUMNS.map(|c| format!("{:>14}", c.0)).join(" ")));
     let graph = path::model_graph(&model, path::DEFAULT_NEIGHBOURS);
     let last = u32::try_from(args.keys.frames + 1).context("--frames is too large")?;
@@ -263,23 +265,6 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
     paired(&out, &rendered, args);
     calibration_rows(&out, &reference, &clip, &pairs, args)?;
     Ok(())
-}
-
-/// `count` random pairs of training frames at least `min_gap` source frames apart.
-fn far_pairs(clip: &Clip, count: usize, min_gap: u32, seed: u64) -> anyhow::Result<Vec<(usize, usize)>> {
-    let mut rng = SplitMix64::new(seed);
-    let mut pairs = Vec::new();
-    for _ in 0..100_000 {
-        if pairs.len() == count {
-            break;
-        }
-        let (a, b) = (rng.below(clip.len()), rng.below(clip.len()));
-        if clip.numbers[a].abs_diff(clip.numbers[b]) >= min_gap {
-            pairs.push((a, b));
-        }
-    }
-    anyhow::ensure!(pairs.len() == count, "the clip has too few frames {min_gap} apart");
-    Ok(pairs)
 }
 
 /// The two calibration rows: the clip's own frames between the keys, and windows of real

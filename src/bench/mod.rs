@@ -18,6 +18,9 @@ pub mod synth;
 
 use std::path::PathBuf;
 
+use chad::model::rng::SplitMix64;
+use chad::video::Clip;
+
 use clap::Args;
 
 /// The model a bench measures, and its training clip.
@@ -47,4 +50,33 @@ pub struct PairArgs {
     /// Random seed for the pairs.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+}
+
+/// `count` random pairs of training frames at least `min_gap` source frames apart.
+pub(crate) fn far_pairs(clip: &Clip, count: usize, min_gap: u32, seed: u64) -> anyhow::Result<Vec<(usize, usize)>> {
+    let mut rng = SplitMix64::new(seed);
+    let mut pairs = Vec::new();
+    for _ in 0..100_000 {
+        if pairs.len() == count {
+            break;
+        }
+        let (a, b) = (rng.below(clip.len()), rng.below(clip.len()));
+        if clip.numbers[a].abs_diff(clip.numbers[b]) >= min_gap {
+            pairs.push((a, b));
+        }
+    }
+    anyhow::ensure!(pairs.len() == count, "the clip has too few frames {min_gap} apart");
+    Ok(pairs)
+}
+
+/// `count` random pairs of training frames in different stretches (takes) of the clip.
+pub(crate) fn across_pairs(clip: &Clip, count: usize, seed: u64) -> anyhow::Result<Vec<(usize, usize)>> {
+    let mut rng = SplitMix64::new(seed);
+    let pairs: Vec<(usize, usize)> = (0..100_000)
+        .map(|_| (rng.below(clip.len()), rng.below(clip.len())))
+        .filter(|&(a, b)| clip.segments[a] != clip.segments[b])
+        .take(count)
+        .collect();
+    anyhow::ensure!(pairs.len() == count, "the clip has one stretch only: no pair lies in different stretches");
+    Ok(pairs)
 }

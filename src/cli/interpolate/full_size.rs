@@ -119,13 +119,7 @@ fn why_not_at_size(job: &Job) -> Option<String> {
     if check(job.method, job.detail.structure, &job.warp, job.spec).is_err() {
         return Some(format!("{} is drawn at the model's size only so far", job.method.label()));
     }
-    let footage = job.source.footage.is_some();
-    if let Some((i, why)) = job
-        .plans
-        .iter()
-        .enumerate()
-        .find_map(|(i, p)| sized::unsized_reason(job.method, job.detail.structure, &job.warp, p, footage).map(|w| (i, w)))
-    {
+    if let Some((i, why)) = unsized_segment(job) {
         return Some(format!("segment {}: {why}", i + 1));
     }
     job.spec.iter().find_map(|k| match &k.key {
@@ -137,6 +131,15 @@ fn why_not_at_size(job: &Job) -> Option<String> {
     })
 }
 
+/// The first segment of `job` drawn at the model's size only, and why.
+fn unsized_segment(job: &Job) -> Option<(usize, String)> {
+    let footage = job.source.footage.is_some();
+    job.plans
+        .iter()
+        .enumerate()
+        .find_map(|(i, p)| sized::unsized_reason(job.method, job.detail.structure, &job.warp, p, footage).map(|w| (i, w)))
+}
+
 /// Every frame from the first key's time to the last at `size`, written into `out` as each is
 /// drawn.
 ///
@@ -145,13 +148,7 @@ fn why_not_at_size(job: &Job) -> Option<String> {
 /// use instead), an unreadable source or image.
 pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Drawn> {
     check(job.method, job.detail.structure, &job.warp, job.spec)?;
-    let footage = job.source.footage.is_some();
-    if let Some((i, why)) = job
-        .plans
-        .iter()
-        .enumerate()
-        .find_map(|(i, p)| sized::unsized_reason(job.method, job.detail.structure, &job.warp, p, footage).map(|w| (i, w)))
-    {
+    if let Some((i, why)) = unsized_segment(job) {
         anyhow::bail!("--size: segment {}: {why}; leave out --size, or give --path linear", i + 1);
     }
     let (_, _, cw, ch) = video::crop_area(job.source.crop, job.source.frame.0, job.source.frame.1);
