@@ -146,6 +146,38 @@ impl EditorApp {
         self.reopen();
     }
 
+    /// A video (or a folder of frames) was opened: it starts a new, untitled project, once the
+    /// one open is saved or its edits discarded (asked first, as on quit).
+    pub(super) fn open_video(&mut self, video: PathBuf) {
+        if self.history.is_dirty() {
+            self.ui.dialog = Dialog::Unsaved(Leave::NewVideo(video));
+            return;
+        }
+        self.start_from_video(video);
+    }
+
+    /// Starts a new, untitled project on `video` and opens the new-model dialog on it. Nothing
+    /// of the project that was open stays: not its keys, messages, pictures or model (the
+    /// worker forgets them too), nor a training run or a load of it still under way.
+    pub(super) fn start_from_video(&mut self, video: PathBuf) {
+        if self.ui.train.running {
+            self.worker.train_control.cancel();
+        }
+        for r in self.ui.running.iter().filter(|r| r.task == Task::Open) {
+            if let Some(c) = &r.cancel {
+                c.cancel();
+            }
+        }
+        self.ui.forget_project();
+        self.sent = None;
+        self.worker.send(Job::Close);
+        self.doc = Project::new(video.clone(), PathBuf::new(), Preprocess::default(), 25.0);
+        self.doc_path = None;
+        self.history = crate::project::History::default();
+        self.dirty_since = None;
+        self.new_model_dialog(video);
+    }
+
     /// The new-model dialog on a video or a folder of frames, its first frame probed.
     pub(super) fn new_model_dialog(&mut self, video: PathBuf) {
         self.ui.dialog = Dialog::NewModel(Box::new(NewModel {
@@ -215,7 +247,10 @@ impl EditorApp {
             gan.epochs = 2;
         }
         let fps = nm.fps.unwrap_or(25.0) as f32;
-        self.replace_doc(Project::new(nm.video.clone(), out.clone(), preprocess.clone(), fps), None);
+        // The new, untitled project the video started ([`EditorApp::start_from_video`]), now
+        // with its crop and its model's file.
+        self.doc = Project::new(nm.video.clone(), out.clone(), preprocess.clone(), fps);
+        self.history = crate::project::History::default();
         self.ui.notice = None;
         self.ui.train = super::state::TrainView { running: true, out: Some(out.clone()), ..Default::default() };
         // Resumes the checkpoint of an earlier run on this video, if the trainer finds one.

@@ -370,12 +370,13 @@ fn start(app: &mut EditorApp, kind: BenchKind, a: &Automation) {
             app.worker.send(crate::worker::Job::Train(crate::worker::TrainRequest {
                 video,
                 preprocess: app.doc.preprocess.clone(),
-                out,
+                out: out.clone(),
                 resume: false,
                 config,
                 gan: None,
             }));
             app.ui.train.running = true;
+            app.ui.train.out = Some(out);
             app.act(Action::PlayPause);
         }
     }

@@ -105,6 +105,7 @@ fn unsaved_window_ui(app: &mut EditorApp, ctx: &egui::Context, leave: &super::st
     let what = match leave {
         super::state::Leave::Close => "Close the window",
         super::state::Leave::Replace(_) => "Open the other project",
+        super::state::Leave::NewVideo(_) => "Start a new project from the video",
     };
     let name = app.doc_path.as_ref().and_then(|p| p.file_name()).map_or("Untitled".into(), |n| n.to_string_lossy().into_owned());
     egui::Modal::new(egui::Id::unique("unsaved changes")).show(ctx, |ui| {

@@ -12,6 +12,13 @@ pub fn drain(app: &mut EditorApp, ctx: &egui::Context) {
 }
 
 fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
+    // Pictures drawn before the project was closed (another opens, a new video starts one) are
+    // of no project on screen: the worker draws none between its close and the next load.
+    let drawn = matches!(event, Event::Segment { .. } | Event::RenderFailed { .. } | Event::Posed { .. } | Event::ViewKeys { .. });
+    if drawn && app.ui.loaded.is_none() {
+        app.ui.finish(Task::Render);
+        return;
+    }
     match event {
         Event::Progress { task, done, total, message } => app.ui.progress(task, done, total, message),
         e @ (Event::Opened { .. } | Event::OpenFailed(_)) => opened(app, e),
@@ -42,6 +49,8 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
 fn opened(app: &mut EditorApp, event: Event) {
     let ui = &mut app.ui;
     match event {
+        // A training run of a project no longer open (a new video started another) is no news.
+        Event::Opened { from_checkpoint: true, .. } if ui.train.out.is_none() => {}
         Event::Opened { model, clip, from_checkpoint, unprotected } => {
             ui.finish(Task::Open);
             let loaded = Loaded { model: model.clone(), clip, from_checkpoint, unprotected };
@@ -199,6 +208,12 @@ fn probe_and_export(ui: &mut UiState, event: Event) {
 /// Training's losses and end, and cancels.
 fn training(app: &mut EditorApp, event: Event) {
     let ui = &mut app.ui;
+    // A run of a project no longer open (a new video started another) is no news.
+    let of_training =
+        matches!(event, Event::TrainLoss { .. } | Event::TrainFinished { .. } | Event::TrainFailed(_) | Event::Cancelled(Task::Train));
+    if of_training && ui.train.out.is_none() {
+        return;
+    }
     match event {
         Event::TrainLoss { generator, step, total, loss } => {
             let t = &mut ui.train;

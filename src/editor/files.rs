@@ -90,6 +90,10 @@ impl EditorApp {
                 self.history.mark_saved();
                 self.replace_doc(doc, path);
             }
+            Leave::NewVideo(video) => {
+                self.history.mark_saved();
+                self.start_from_video(video);
+            }
         }
     }
 
@@ -116,20 +120,13 @@ pub fn file_done(app: &mut EditorApp, path: PathBuf, done: FileDone) {
         FileDone::Written => FileTask::Write,
     };
     app.file_answered(task);
-    let demo_behind = task == FileTask::Open && std::mem::take(&mut app.demo_behind_video);
     match done {
         FileDone::Project(doc) => {
             app.add_recent(&path);
             app.replace_doc(*doc, Some(path));
         }
         FileDone::Model(doc) => app.replace_doc(*doc, None),
-        FileDone::Video => {
-            // Started on a video: the demo shows behind the new-model dialog.
-            if demo_behind {
-                app.reopen();
-            }
-            app.new_model_dialog(path);
-        }
+        FileDone::Video => app.open_video(path),
         FileDone::Recovered(doc) => {
             app.replace_doc(*doc, None);
             app.ui.tell("recovered the autosaved project");
@@ -165,9 +162,6 @@ pub fn file_done(app: &mut EditorApp, path: PathBuf, done: FileDone) {
 /// A [`FileJob`] failed: said in the status bar (the screenshot's to the automation).
 pub fn file_failed(app: &mut EditorApp, task: FileTask, error: &JobError) {
     app.file_answered(task);
-    if task == FileTask::Open {
-        app.demo_behind_video = false;
-    }
     match task {
         FileTask::Open | FileTask::Recover => app.ui.error(error.to_string(), None),
         FileTask::Save => {

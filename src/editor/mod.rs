@@ -78,8 +78,6 @@ pub struct EditorApp {
     title: String,
     /// Set once the user chose to close despite unsaved edits (or had none to lose).
     pub close_now: bool,
-    /// Started on a file that may be a video: if so, the demo opens behind the new-model dialog.
-    demo_behind_video: bool,
 }
 
 /// The built-in demo: the shipped clip and model.
@@ -137,12 +135,11 @@ impl EditorApp {
             close_now: false,
             pending_actions: Vec::new(),
             title: String::new(),
-            demo_behind_video: opts.open.is_some(),
         };
         app.ui.scrub = app.doc.keys.first().map_or(0, |k| k.source_frame);
         match opts.open {
-            // What the file is is known once it is read: a video opens the new-model dialog
-            // over the demo ([`files::file_done`]).
+            // What the file is is known once it is read: a video starts a new, untitled
+            // project with the new-model dialog ([`files::file_done`]).
             Some(path) => app.act(Action::OpenPath(path)),
             None => app.reopen(),
         }

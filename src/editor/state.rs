@@ -199,6 +199,8 @@ pub enum Leave {
     Close,
     /// Opening another document (and the path it was opened from).
     Replace(Box<(crate::project::Project, Option<std::path::PathBuf>)>),
+    /// Starting a new, untitled project on a video (or a folder of frames).
+    NewVideo(PathBuf),
 }
 
 /// Timings the editor keeps for its figures (see `chad edit --bench`).
@@ -343,6 +345,26 @@ impl UiState {
         if matches!(self.last_output, Some(super::textures::Shown::Native(_))) {
             self.last_output = None;
         }
+    }
+
+    /// Forgets everything shown of the project that was open — its model and clip, pictures,
+    /// segments, poses, messages, selection and training view — for a new one that has none.
+    pub fn forget_project(&mut self) {
+        self.clear_segments();
+        self.loaded = None;
+        self.last_output = None;
+        self.source_textures.clear();
+        self.notice = None;
+        self.selected = None;
+        self.drag = None;
+        self.playhead = 0;
+        self.scrub = 0;
+        self.playback = Playback::Stopped;
+        self.pose = PoseTool::default();
+        self.waiting = false;
+        self.train = TrainView::default();
+        self.after_save = None;
+        self.finish(Task::Open);
     }
 
     /// Sets the message of the status bar.

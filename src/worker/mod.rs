@@ -279,6 +279,11 @@ impl State {
                 }
                 self.emit_backend();
             }
+            Job::Close => {
+                self.end_exports(&JobError::Closed);
+                self.session = None;
+                self.wanted = None;
+            }
             Job::Shutdown => {}
         }
     }

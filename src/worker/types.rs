@@ -179,6 +179,9 @@ pub enum Job {
     },
     /// Runs warps and blends on the GPU (when there is one) or on the CPU.
     UseGpu(bool),
+    /// Forgets the loaded model and clip (a new, untitled project has neither yet); exports
+    /// under way end as if another project was opened.
+    Close,
     Shutdown,
 }
 

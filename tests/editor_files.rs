@@ -1,0 +1,125 @@
+//! The editor and the artist's own files, driven through egui_kittest: a new video starts a
+//! new, untitled project (the open one offered for saving first, nothing of it left on screen,
+//! also after training is cancelled) and status texts never overlap.
+
+#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
+// Helpers of the tests: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use chad::editor::state::{Dialog, Leave};
+use chad::editor::{Action, EditorApp, EditorOptions};
+use chad::project::{Command, Project};
+use chad::video::Preprocess;
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+
+/// A project on the editor fixture with keys at times 0 and 8 showing source frames 1 and 10.
+fn project() -> Project {
+    let (frames, model) = common::editor_fixture();
+    let mut p = Project::new(frames.clone(), model.clone(), Preprocess::default(), 12.0);
+    let b = chad::project::command::Bounds::default();
+    chad::project::apply(&mut p, &Command::AddKey { time: 0, source_frame: 1 }, &b).unwrap();
+    chad::project::apply(&mut p, &Command::AddKey { time: 8, source_frame: 10 }, &b).unwrap();
+    p
+}
+
+/// The editor on `doc`, saved in a folder of its own, with `config_dir` as its config folder.
+fn harness(doc: &Project, config_dir: Option<PathBuf>) -> Harness<'static, EditorApp> {
+    let dir = tempfile::tempdir().unwrap().keep();
+    let path = dir.join("test.chad");
+    doc.save(&path).unwrap();
+    Harness::builder().with_size(egui::vec2(1200.0, 780.0)).wgpu().build_eframe(move |cc| {
+        EditorApp::new(cc, EditorOptions { open: Some(path), config_dir, automation: None, gpu: None, no_vsync: false })
+    })
+}
+
+/// Steps the UI until `done`, failing after `secs`.
+fn step_until(h: &mut Harness<'_, EditorApp>, what: &str, secs: u64, done: impl Fn(&EditorApp) -> bool) {
+    let t0 = Instant::now();
+    while !done(h.state()) {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(secs), "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    h.run_steps(1);
+}
+
+/// Steps the UI until the project is loaded and every segment is on screen.
+fn settle(h: &mut Harness<'_, EditorApp>) {
+    step_until(h, "the editor to settle", 120, |app| {
+        if let Some(n) = app.ui.notice.as_ref().filter(|n| n.error) {
+            panic!("editor error: {}", n.text);
+        }
+        app.ui.loaded.is_some() && app.is_idle()
+    });
+    h.run_steps(2);
+}
+
+/// Six frames of a blob other than the fixture's, in `parent/frames`.
+fn other_clip(parent: &Path) -> PathBuf {
+    common::blob_folder(parent, 128, 6, (80.0, 40.0), (-3.0, 4.0)).unwrap()
+}
+
+fn new_model_shown(app: &EditorApp) -> bool {
+    matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.first.is_some())
+}
+
+/// Nothing of an earlier project on screen: no keys, no messages, no pictures, no model.
+fn nothing_of_the_old_project(app: &EditorApp, clip_len: Option<usize>) {
+    assert!(app.doc.keys.is_empty(), "keys of the old project: {:?}", app.doc.keys);
+    assert!(app.ui.notice.as_ref().is_none_or(|n| !n.error), "an error of the old project: {:?}", app.ui.notice);
+    assert!(app.ui.segments.is_empty() && app.ui.last_output.is_none(), "pictures of the old project");
+    assert!(app.ui.status.values().all(|s| !matches!(s, chad::editor::state::SegmentStatus::Failed(_))));
+    match clip_len {
+        None => assert!(app.ui.loaded.is_none(), "the old project's model and clip are still loaded"),
+        Some(n) => {
+            let loaded = app.ui.loaded.as_ref().expect("the new clip");
+            assert_eq!(loaded.clip.len(), n, "another clip than the new video's");
+            assert!(loaded.model.is_none(), "a model before the new video's first checkpoint");
+        }
+    }
+}
+
+#[test]
+fn a_new_video_starts_a_new_untitled_project_after_offering_to_save_the_open_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = other_clip(dir.path());
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    assert!(!h.state().ui.segments.is_empty() && h.state().ui.last_output.is_some(), "the old project is on screen");
+    h.state_mut().command(&Command::AddKey { time: 20, source_frame: 4 });
+    let edited = h.state().doc.clone();
+    let own_file = h.state().doc_path.clone().unwrap();
+    h.state_mut().act(Action::OpenPath(clip.clone()));
+    step_until(&mut h, "the unsaved-changes question", 30, |app| matches!(app.ui.dialog, Dialog::Unsaved(Leave::NewVideo(_))));
+    assert_eq!(h.state().doc, edited, "the open project changed before the question was answered");
+    h.get_by_label("Save").click();
+    step_until(&mut h, "the new-model dialog", 30, new_model_shown);
+    assert_eq!(Project::load(&own_file).unwrap().keys, edited.keys, "the open project was not saved first");
+    let app = h.state();
+    assert!(app.doc_path.is_none() && app.title().starts_with("Untitled"), "{}", app.title());
+    assert_eq!(app.doc.source, clip);
+    nothing_of_the_old_project(app, None);
+    // Train: the new clip comes, alone, and nothing of the old project with it.
+    h.get_by_label("Train").click();
+    step_until(&mut h, "the new clip", 60, |app| app.ui.loaded.is_some());
+    h.run_steps(2);
+    nothing_of_the_old_project(h.state(), Some(6));
+    // A long message is cut short beside the status bar's facts, never drawn under them.
+    h.state_mut().ui.error(format!("a long message {}", "that goes on and on ".repeat(30)), None);
+    h.run_steps(2);
+    let waiting = h.get_by_label("waiting for the model: far keys, poses, detail").rect();
+    let message = h.get_by_label_contains("a long message").rect();
+    assert!(!message.intersects(waiting), "the message {message:?} is drawn over {waiting:?}");
+    h.state_mut().ui.notice = None;
+    // Cancel training: still nothing of the old project.
+    h.state_mut().act(Action::CancelTraining);
+    step_until(&mut h, "training to stop", 120, |app| !app.ui.train.running);
+    h.run_steps(3);
+    nothing_of_the_old_project(h.state(), Some(6));
+}
