@@ -1,6 +1,7 @@
 //! The editor and the artist's own files, driven through egui_kittest: a new video starts a
 //! new, untitled project (the open one offered for saving first, nothing of it left on screen,
-//! also after training is cancelled) and status texts never overlap.
+//! also after training is cancelled) and status texts never overlap; a recovered autosave is
+//! unsaved until saved.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -122,4 +123,25 @@ fn a_new_video_starts_a_new_untitled_project_after_offering_to_save_the_open_one
     step_until(&mut h, "training to stop", 120, |app| !app.ui.train.running);
     h.run_steps(3);
     nothing_of_the_old_project(h.state(), Some(6));
+}
+
+#[test]
+fn a_recovered_autosave_is_unsaved_until_saved() {
+    let config = tempfile::tempdir().unwrap();
+    let mut autosaved = project();
+    autosaved.fps = 30.0;
+    autosaved.save(&config.path().join("autosave.chad")).unwrap();
+    let mut h = harness(&project(), Some(config.path().to_path_buf()));
+    settle(&mut h);
+    assert!(!h.state().title().starts_with('●'));
+    h.state_mut().act(Action::RecoverAutosave);
+    step_until(&mut h, "the recovered project", 30, |app| app.doc.fps == 30.0);
+    settle(&mut h);
+    assert!(h.state().history.is_dirty() && h.state().title().starts_with('●'), "{}", h.state().title());
+    // Quitting asks first.
+    h.input_mut().viewports.entry(egui::ViewportId::ROOT).or_default().events.push(egui::ViewportEvent::Close);
+    h.step();
+    assert!(matches!(h.state().ui.dialog, Dialog::Unsaved(Leave::Close)));
+    let commands = &h.output().viewport_output[&egui::ViewportId::ROOT].commands;
+    assert!(commands.contains(&egui::ViewportCommand::CancelClose), "{commands:?}");
 }

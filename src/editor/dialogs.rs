@@ -106,6 +106,7 @@ fn unsaved_window_ui(app: &mut EditorApp, ctx: &egui::Context, leave: &super::st
         super::state::Leave::Close => "Close the window",
         super::state::Leave::Replace(_) => "Open the other project",
         super::state::Leave::NewVideo(_) => "Start a new project from the video",
+        super::state::Leave::Recover(_) => "Open the recovered autosave",
     };
     let name = app.doc_path.as_ref().and_then(|p| p.file_name()).map_or("Untitled".into(), |n| n.to_string_lossy().into_owned());
     egui::Modal::new(egui::Id::unique("unsaved changes")).show(ctx, |ui| {

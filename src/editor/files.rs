@@ -94,7 +94,19 @@ impl EditorApp {
                 self.history.mark_saved();
                 self.start_from_video(video);
             }
+            Leave::Recover(doc) => {
+                self.history.mark_saved();
+                self.recover(*doc);
+            }
         }
+    }
+
+    /// Makes the recovered autosave the document: untitled, and unsaved until it is saved (the
+    /// title shows `●`, and leaving it asks first).
+    fn recover(&mut self, doc: crate::project::Project) {
+        self.replace_doc(doc, None);
+        self.history = crate::project::History::unsaved();
+        self.ui.tell("recovered the autosaved project: it is not saved until you save it");
     }
 
     /// One file job fewer under way.
@@ -128,8 +140,11 @@ pub fn file_done(app: &mut EditorApp, path: PathBuf, done: FileDone) {
         FileDone::Model(doc) => app.replace_doc(*doc, None),
         FileDone::Video => app.open_video(path),
         FileDone::Recovered(doc) => {
-            app.replace_doc(*doc, None);
-            app.ui.tell("recovered the autosaved project");
+            if app.history.is_dirty() {
+                app.ui.dialog = Dialog::Unsaved(Leave::Recover(doc));
+            } else {
+                app.recover(*doc);
+            }
         }
         FileDone::Saved(written) => {
             app.doc_path = Some(path.clone());

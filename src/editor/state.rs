@@ -201,6 +201,8 @@ pub enum Leave {
     Replace(Box<(crate::project::Project, Option<std::path::PathBuf>)>),
     /// Starting a new, untitled project on a video (or a folder of frames).
     NewVideo(PathBuf),
+    /// Opening the recovered autosave (unsaved until it is saved).
+    Recover(Box<crate::project::Project>),
 }
 
 /// Timings the editor keeps for its figures (see `chad edit --bench`).

@@ -87,6 +87,12 @@ impl History {
     pub fn mark_saved(&mut self) {
         self.dirty = false;
     }
+
+    /// A history without steps whose document is saved nowhere yet (a recovered autosave):
+    /// it is unsaved until it is saved.
+    pub fn unsaved() -> Self {
+        Self { dirty: true, ..Self::default() }
+    }
 }
 
 #[cfg(test)]
