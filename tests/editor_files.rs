@@ -1,7 +1,8 @@
 //! The editor and the artist's own files, driven through egui_kittest: a new video starts a
 //! new, untitled project (the open one offered for saving first, nothing of it left on screen,
 //! also after training is cancelled) and status texts never overlap; a recovered autosave is
-//! unsaved until saved.
+//! unsaved until saved, and Save asks for a file for it; without the desktop's file dialog
+//! the editor's own opens and saves, and a cancel is told from a failure.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -12,10 +13,13 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use chad::editor::desktop::Desktop;
+use chad::editor::dialogs::Pick;
 use chad::editor::state::{Dialog, Leave};
 use chad::editor::{Action, EditorApp, EditorOptions};
 use chad::project::{Command, Project};
 use chad::video::Preprocess;
+use egui::accesskit::Role;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 
@@ -144,4 +148,70 @@ fn a_recovered_autosave_is_unsaved_until_saved() {
     assert!(matches!(h.state().ui.dialog, Dialog::Unsaved(Leave::Close)));
     let commands = &h.output().viewport_output[&egui::ViewportId::ROOT].commands;
     assert!(commands.contains(&egui::ViewportCommand::CancelClose), "{commands:?}");
+    // It has no file yet: Save asks for one (here in the editor's own dialog), writes it, and
+    // then closes.
+    h.state_mut().dialogs.desktop = Desktop::InApp;
+    h.run_steps(1);
+    h.get_by_label("Save").click();
+    // (The closing modal fades for a few frames before the window under it is seen.)
+    h.run_steps(6);
+    let path = config.path().join("recovered.chad");
+    type_path(&mut h, &path.display().to_string());
+    h.get_by_role_and_label(Role::Button, "Save").click();
+    step_until(&mut h, "the save", 30, |app| app.close_now || !app.history.is_dirty());
+    assert_eq!(Project::load(&path).unwrap().fps, 30.0);
+    h.run_steps(2);
+    assert!(h.state().doc_path.as_deref() == Some(path.as_path()) && !h.state().title().starts_with('●'));
+}
+
+/// Types `text` into the in-app file dialog's path field, in place of what it holds.
+fn type_path(h: &mut Harness<'_, EditorApp>, text: &str) {
+    h.get_by_role_and_label(Role::TextInput, "Path").focus();
+    h.run_steps(1);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.run_steps(1);
+    h.get_by_role_and_label(Role::TextInput, "Path").type_text(text);
+    h.run_steps(2);
+}
+
+#[test]
+fn without_a_desktop_dialog_the_editors_own_opens_and_saves_and_a_cancel_is_told_from_a_failure() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut other = project();
+    other.fps = 30.0;
+    other.save(&dir.path().join("other.chad")).unwrap();
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    // No native dialog pops up in a test: a pick opens the editor's own.
+    h.state_mut().dialogs.desktop = Desktop::InApp;
+    // The desktop's dialog could not be shown (what the dialog thread answers then): the
+    // editor's own opens, and the status bar says so.
+    h.state_mut().act(Action::PickFailed { pick: Pick::SaveProject, why: "no XDG desktop portal".into() });
+    h.run_steps(2);
+    let failed = h.state().ui.notice.clone().expect("a message").text;
+    assert!(failed.contains("could not be shown") && failed.contains("no XDG desktop portal"), "{failed}");
+    let saved = dir.path().join("saved.chad");
+    type_path(&mut h, &saved.display().to_string());
+    h.get_by_role_and_label(Role::Button, "Save").click();
+    step_until(&mut h, "the save", 30, |app| app.doc_path.as_deref() == Some(saved.as_path()) && !app.history.is_dirty());
+    assert_eq!(Project::load(&saved).unwrap(), h.state().doc);
+    // Open: Tab completes the typed name from the folder's entries, Open opens it.
+    h.state_mut().act(Action::Pick(Pick::Open));
+    h.run_steps(2);
+    type_path(&mut h, &format!("{}{}oth", dir.path().display(), std::path::MAIN_SEPARATOR));
+    h.key_press(egui::Key::Tab);
+    h.run_steps(2);
+    let typed = h.state().dialogs.in_app.as_ref().expect("the dialog").path.clone();
+    assert_eq!(PathBuf::from(&typed), dir.path().join("other.chad"));
+    h.get_by_role_and_label(Role::Button, "Open").click();
+    step_until(&mut h, "the other project", 30, |app| app.doc.fps == 30.0);
+    settle(&mut h);
+    // Cancel says it was cancelled, not that it failed.
+    h.state_mut().act(Action::Pick(Pick::Open));
+    h.run_steps(2);
+    h.get_by_role_and_label(Role::Button, "Cancel").click();
+    h.run_steps(2);
+    assert!(h.state().dialogs.in_app.is_none());
+    let cancelled = h.state().ui.notice.clone().expect("a message").text;
+    assert!(cancelled.contains("cancelled") && !cancelled.contains("could not"), "{cancelled}");
 }

@@ -43,8 +43,13 @@ pub enum Action {
     DeleteKeyframe,
     RecoverAutosave,
     OpenDemo,
-    /// A dialog was dismissed.
-    Dismissed,
+    /// A file dialog was cancelled.
+    PickCancelled(Pick),
+    /// The desktop's file dialog could not be shown (why): the editor's own opens instead.
+    PickFailed {
+        pick: Pick,
+        why: String,
+    },
     /// The answer to "unsaved changes": save first (`true`) or discard them, then go on.
     LeaveUnsaved {
         save: bool,
@@ -56,10 +61,10 @@ impl EditorApp {
     pub fn act(&mut self, action: Action) {
         match action {
             Action::OpenPath(path) => self.open_path(path),
-            Action::Pick(p) => self.dialogs.pick(p),
+            Action::Pick(p) => self.pick(p),
             Action::Save => match self.doc_path.clone() {
                 Some(p) => self.save_to(p),
-                None => self.dialogs.pick(Pick::SaveProject),
+                None => self.pick(Pick::SaveProject),
             },
             Action::SaveAs(p) => self.save_to(p),
             Action::Located { model, path } => {
@@ -117,11 +122,48 @@ impl EditorApp {
                     self.file_job(FileJob::Recover { path }, "reading the autosave".into());
                 }
             }
-            Action::Dismissed => {}
+            a @ (Action::PickCancelled(_) | Action::PickFailed { .. }) => self.pick_answered(a),
             Action::LeaveUnsaved { save } => self.leave_unsaved(save),
             Action::OpenDemo => {
                 self.replace_doc(super::demo_project(), None);
             }
+        }
+    }
+
+    /// A file dialog's answer other than a path: a cancel, or a failure (the editor's own
+    /// dialog opens instead).
+    fn pick_answered(&mut self, action: Action) {
+        match action {
+            Action::PickCancelled(pick) => {
+                // "Save, then go on" waits for no save that was called off.
+                if pick == Pick::SaveProject {
+                    self.ui.after_save = None;
+                }
+                self.ui.tell("file dialog cancelled: nothing was chosen");
+            }
+            Action::PickFailed { pick, why } => {
+                self.dialogs.open_in_app(pick, &self.pick_start(pick));
+                self.ui.tell(format!("the desktop's file dialog could not be shown ({why}): CHAD Studio's own is open"));
+            }
+            _ => {}
+        }
+    }
+
+    /// Asks for a file for `pick` (the desktop's dialog, or the editor's own).
+    fn pick(&mut self, pick: Pick) {
+        let start = self.pick_start(pick);
+        self.dialogs.pick(pick, &start);
+    }
+
+    /// Where a file dialog starts: the project's folder (a new file named in it), else the
+    /// working folder.
+    fn pick_start(&self, pick: Pick) -> PathBuf {
+        let folder = self.doc_path.as_deref().and_then(std::path::Path::parent).map_or_else(|| PathBuf::from("."), PathBuf::from);
+        match pick {
+            Pick::SaveProject => {
+                folder.join(self.doc_path.as_deref().and_then(|p| p.file_name()).unwrap_or(std::ffi::OsStr::new("animation.chad")))
+            }
+            _ => folder,
         }
     }
 

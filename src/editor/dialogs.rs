@@ -1,10 +1,15 @@
-//! File pickers (rfd) on a `chad-dialog` thread, so a native dialog never blocks the UI, and
-//! the editor's own windows: export settings and the new-model (crop + training) dialog.
+//! File pickers: the desktop's (rfd) on a `chad-dialog` thread, so a native dialog never
+//! blocks the UI, or the editor's own ([`super::file_dialog`]) where the desktop has none
+//! ([`super::desktop`]) or its dialog could not be shown; and the editor's own windows: export
+//! settings and the new-model (crop + training) dialog.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, Receiver, Sender};
+use std::time::{Duration, Instant};
 
 use super::actions::Action;
+use super::desktop::Desktop;
+use super::file_dialog::{InAppDialog, Mode, Outcome};
 use super::state::Dialog;
 use super::EditorApp;
 use crate::path::sized::OutputSize;
@@ -21,62 +26,159 @@ pub enum Pick {
     NewFromVideo,
 }
 
-/// Turns the chosen path into the action it answers.
-type Answer = fn(PathBuf) -> Action;
+impl Pick {
+    /// The action the chosen path answers.
+    pub fn answer(self, path: PathBuf) -> Action {
+        match self {
+            Self::Open | Self::NewFromVideo => Action::OpenPath(path),
+            Self::SaveProject => Action::SaveAs(path),
+            Self::LocateModel => Action::Located { model: true, path },
+            Self::LocateSource => Action::Located { model: false, path },
+            Self::ExportFolder => Action::ExportTo(path),
+        }
+    }
 
-/// The picker thread's channel.
+    /// The in-app dialog's title and what it asks for.
+    fn in_app(self) -> (&'static str, Mode) {
+        match self {
+            Self::Open => ("Open", Mode::Open),
+            Self::SaveProject => ("Save project as", Mode::Save),
+            Self::LocateModel => ("Locate the model", Mode::Open),
+            Self::LocateSource => ("Locate the clip", Mode::Open),
+            Self::ExportFolder => ("Export into folder", Mode::Folder),
+            Self::NewFromVideo => ("New model from video", Mode::Open),
+        }
+    }
+}
+
+/// A desktop dialog that answers "nothing chosen" sooner than this was never shown: nobody
+/// cancels a dialog that fast, and rfd answers a failure (which it only logs) so.
+const UNSHOWN: Duration = Duration::from_millis(300);
+
+/// What the picker thread heard.
+#[derive(Debug)]
+enum Answer {
+    Chosen(PathBuf),
+    Cancelled,
+    /// No desktop dialog could be shown, and why.
+    Failed(String),
+}
+
+/// The pickers: the desktop's thread's channel, and the editor's own dialog when it is open.
 pub struct Dialogs {
     pub ctx: egui::Context,
-    tx: Sender<Action>,
-    rx: Receiver<Action>,
+    tx: Sender<(Pick, Answer)>,
+    rx: Receiver<(Pick, Answer)>,
     open: bool,
+    /// Which dialog a pick uses (`CHAD_FILE_DIALOG`, else found out per pick).
+    pub desktop: Desktop,
+    /// The editor's own dialog, while it is open.
+    pub in_app: Option<InAppDialog>,
 }
 
 impl Dialogs {
     pub fn new(ctx: egui::Context) -> Self {
         let (tx, rx) = mpsc::channel();
-        Self { ctx, tx, rx, open: false }
+        Self { ctx, tx, rx, open: false, desktop: Desktop::from_env(), in_app: None }
     }
 
-    /// Shows a native dialog on its own thread; the answer arrives through [`Dialogs::poll`].
-    pub fn pick(&mut self, pick: Pick) {
-        if self.open {
+    /// Asks for a file, starting at `start` (a folder, or a file to suggest): the desktop's
+    /// dialog on its own thread (its answer arrives through [`Dialogs::poll`]), or the editor's.
+    pub fn pick(&mut self, pick: Pick, start: &Path) {
+        if self.open || self.in_app.is_some() {
+            return;
+        }
+        if self.desktop == Desktop::InApp {
+            self.open_in_app(pick, start);
             return;
         }
         self.open = true;
-        let tx = self.tx.clone();
-        let ctx = self.ctx.clone();
+        let (tx, ctx, detect) = (self.tx.clone(), self.ctx.clone(), self.desktop == Desktop::Detect);
+        let at = start.to_path_buf();
         let spawned = std::thread::Builder::new().name("chad-dialog".into()).spawn(move || {
-            let d = rfd::FileDialog::new();
-            let project = |d: rfd::FileDialog| d.add_filter("CHAD project or model", &["chad"]);
-            let videos = |d: rfd::FileDialog| d.add_filter("Video or GIF", &["mp4", "m4v", "mov", "mkv", "webm", "avi", "gif"]);
-            let chosen: Option<(PathBuf, Answer)> = match pick {
-                Pick::Open => project(d)
-                    .add_filter("Video or GIF", &["mp4", "m4v", "mov", "mkv", "webm", "avi", "gif"])
-                    .pick_file()
-                    .map(|p| (p, Action::OpenPath as Answer)),
-                Pick::SaveProject => project(d).set_file_name("animation.chad").save_file().map(|p| (p, Action::SaveAs as Answer)),
-                Pick::LocateModel => project(d).pick_file().map(|p| (p, (|path| Action::Located { model: true, path }) as Answer)),
-                Pick::LocateSource => videos(d).pick_file().map(|p| (p, (|path| Action::Located { model: false, path }) as Answer)),
-                Pick::ExportFolder => d.pick_folder().map(|p| (p, (|p| Action::ExportTo(p)) as Answer)),
-                Pick::NewFromVideo => videos(d).pick_file().map(|p| (p, Action::OpenPath as Answer)),
+            let answer = match detect.then(super::desktop::missing_here).flatten() {
+                Some(why) => Answer::Failed(why),
+                None => {
+                    let t0 = Instant::now();
+                    match native(pick, &at) {
+                        Some(p) => Answer::Chosen(p),
+                        None if t0.elapsed() < UNSHOWN => Answer::Failed("the desktop's file dialog closed at once, unshown".into()),
+                        None => Answer::Cancelled,
+                    }
+                }
             };
-            // `None` (dismissed) still closes the picker.
-            let _ = tx.send(chosen.map_or(Action::Dismissed, |(p, f)| f(p)));
+            let _ = tx.send((pick, answer));
             ctx.request_repaint();
         });
         if spawned.is_err() {
             self.open = false;
+            self.open_in_app(pick, start);
         }
     }
 
-    /// Answers of closed dialogs.
+    /// Opens the editor's own dialog at `start` (a folder, or a file whose name is suggested).
+    pub fn open_in_app(&mut self, pick: Pick, start: &Path) {
+        let (folder, name) = if start.is_dir() || start.as_os_str().is_empty() {
+            (start, None)
+        } else {
+            (start.parent().unwrap_or(start), start.file_name().and_then(|n| n.to_str()))
+        };
+        let folder = std::path::absolute(folder).unwrap_or_else(|_| folder.to_path_buf());
+        self.in_app = Some(InAppDialog::new(pick, &folder, name));
+    }
+
+    /// Answers of closed desktop dialogs.
     pub fn poll(&mut self) -> Vec<Action> {
-        let got: Vec<Action> = self.rx.try_iter().collect();
+        let got: Vec<Action> = self
+            .rx
+            .try_iter()
+            .map(|(pick, answer)| match answer {
+                Answer::Chosen(p) => pick.answer(p),
+                Answer::Cancelled => Action::PickCancelled(pick),
+                Answer::Failed(why) => Action::PickFailed { pick, why },
+            })
+            .collect();
         if !got.is_empty() {
             self.open = false;
         }
         got
+    }
+}
+
+/// The desktop's dialog for `pick` (blocks until it is answered); `None`: nothing chosen.
+fn native(pick: Pick, start: &Path) -> Option<PathBuf> {
+    let (folder, name) = if start.is_dir() { (Some(start), None) } else { (start.parent(), start.file_name()) };
+    let mut d = rfd::FileDialog::new();
+    if let Some(f) = folder.filter(|f| f.is_dir()) {
+        d = d.set_directory(f);
+    }
+    let named = |d: rfd::FileDialog, default: &str| d.set_file_name(name.map_or(default.into(), |n| n.to_string_lossy().into_owned()));
+    let project = |d: rfd::FileDialog| d.add_filter("CHAD project or model", &["chad"]);
+    let videos = |d: rfd::FileDialog| d.add_filter("Video or GIF", &["mp4", "m4v", "mov", "mkv", "webm", "avi", "gif"]);
+    match pick {
+        Pick::Open => videos(project(d)).pick_file(),
+        Pick::SaveProject => named(project(d), "animation.chad").save_file(),
+        Pick::LocateModel => project(d).pick_file(),
+        Pick::LocateSource | Pick::NewFromVideo => videos(d).pick_file(),
+        Pick::ExportFolder => d.pick_folder(),
+    }
+}
+
+/// The editor's own file dialog, while it is open.
+fn in_app_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
+    let Some(d) = app.dialogs.in_app.as_mut() else { return };
+    let pick = d.pick;
+    let (title, mode) = pick.in_app();
+    match d.ui(ctx, title, mode) {
+        Outcome::Open => {}
+        Outcome::Chosen(path) => {
+            app.dialogs.in_app = None;
+            app.push_action(pick.answer(path));
+        }
+        Outcome::Cancelled => {
+            app.dialogs.in_app = None;
+            app.push_action(Action::PickCancelled(pick));
+        }
     }
 }
 
@@ -98,6 +200,7 @@ pub fn dialog_windows_ui(app: &mut EditorApp, ctx: &egui::Context) {
             }
         }
     }
+    in_app_window_ui(app, ctx);
 }
 
 /// "Unsaved changes": Save (to the project's file), Discard, or Cancel (stay).
@@ -113,12 +216,8 @@ fn unsaved_window_ui(app: &mut EditorApp, ctx: &egui::Context, leave: &super::st
         ui.heading("Unsaved changes");
         ui.label(format!("{name} has edits that are not saved. {what} anyway?"));
         ui.horizontal(|ui| {
-            let can_save = app.doc_path.is_some();
-            if ui
-                .add_enabled(can_save, egui::Button::new("Save"))
-                .on_disabled_hover_text("no file yet: cancel, then File ▸ Save As…")
-                .clicked()
-            {
+            let save = if app.doc_path.is_some() { "save the edits to the project's file" } else { "choose a file to save the project to" };
+            if ui.button("Save").on_hover_text(save).clicked() {
                 app.push_action(Action::LeaveUnsaved { save: true });
             }
             if ui.button("Discard").on_hover_text("lose the unsaved edits").clicked() {
@@ -148,7 +247,7 @@ fn export_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
                 }
                 gesture = gesture.or(app.gesture(&r));
                 if ui.button("Browse…").clicked() {
-                    app.dialogs.pick(Pick::ExportFolder);
+                    app.push_action(Action::Pick(Pick::ExportFolder));
                 }
             });
             ui.end_row();

@@ -64,20 +64,21 @@ impl EditorApp {
         }
     }
 
-    /// The answer to "unsaved changes": save first (going on once the file is written; a
-    /// failed save says why and leaves nothing) or discard them, then go on.
+    /// The answer to "unsaved changes": save first (to a file chosen first when the project has
+    /// none; going on once the file is written; a failed save says why and leaves nothing) or
+    /// discard them, then go on.
     pub(super) fn leave_unsaved(&mut self, save: bool) {
         let Dialog::Unsaved(leave) = std::mem::take(&mut self.ui.dialog) else { return };
         if !save {
             self.leave(leave);
             return;
         }
+        self.ui.after_save = Some(leave);
         match self.doc_path.clone() {
-            Some(p) => {
-                self.ui.after_save = Some(leave);
-                self.save_to(p);
-            }
-            None => self.ui.error("this project has no file yet: use File ▸ Save As…, then try again", None),
+            Some(p) => self.save_to(p),
+            // No file yet: Save As, going on once the file chosen is written (a cancelled
+            // dialog goes nowhere).
+            None => self.act(super::Action::Pick(super::dialogs::Pick::SaveProject)),
         }
     }
 

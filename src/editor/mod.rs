@@ -10,8 +10,10 @@
 pub mod actions;
 pub mod automation;
 pub mod config;
+pub mod desktop;
 pub mod dialogs;
 pub mod events;
+pub mod file_dialog;
 pub mod files;
 pub mod inspector;
 pub mod menu;
@@ -66,7 +68,7 @@ pub struct EditorApp {
     pub history: History,
     pub ui: UiState,
     pub worker: Worker,
-    pub(crate) dialogs: dialogs::Dialogs,
+    pub dialogs: dialogs::Dialogs,
     config: config::Config,
     /// What the worker was last asked to render.
     sent: Option<Sent>,
