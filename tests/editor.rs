@@ -360,7 +360,15 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
         assert!(t0.elapsed() < Duration::from_secs(30), "no preview of the clip");
         std::thread::sleep(Duration::from_millis(10));
     }
-    h.run_steps(2);
+    // The model is written where the dialog says (the data folder's by default, for an
+    // untitled project): here, a folder of this test's own.
+    let out = dir.path().join("clip.model.chad");
+    h.state_mut().act(chad::editor::Action::ModelOut(out.clone()));
+    step_until(
+        &mut h,
+        "the folder checked",
+        |app| matches!(&app.ui.dialog, chad::editor::state::Dialog::NewModel(nm) if nm.out_check.is_some()),
+    );
     // γ is opt-in: tick it, so that both phases run from the editor.
     h.get_by_label("also train the generator γ (for the gan methods; about twice as long)").click();
     h.run_steps(2);
@@ -387,7 +395,6 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
     }
     let app = h.state();
     assert!(!app.ui.train.manifold_loss.is_empty() && !app.ui.train.generator_loss.is_empty());
-    let out = dir.path().join("clip.model.chad");
     assert_eq!(app.doc.model, out);
     assert!(out.exists());
     let loaded = app.ui.loaded.as_ref().unwrap();

@@ -2,7 +2,9 @@
 //! new, untitled project (the open one offered for saving first, nothing of it left on screen,
 //! also after training is cancelled) and status texts never overlap; a recovered autosave is
 //! unsaved until saved, and Save asks for a file for it; without the desktop's file dialog
-//! the editor's own opens and saves, and a cancel is told from a failure.
+//! the editor's own opens and saves, and a cancel is told from a failure; the new model's
+//! file is beside the project or in the data folder, and one that cannot be written stops
+//! Train with the reason.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -20,7 +22,7 @@ use chad::editor::{Action, EditorApp, EditorOptions};
 use chad::project::{Command, Project};
 use chad::video::Preprocess;
 use egui::accesskit::Role;
-use egui_kittest::kittest::Queryable;
+use egui_kittest::kittest::{NodeT, Queryable};
 use egui_kittest::Harness;
 
 /// A project on the editor fixture with keys at times 0 and 8 showing source frames 1 and 10.
@@ -70,6 +72,18 @@ fn other_clip(parent: &Path) -> PathBuf {
     common::blob_folder(parent, 128, 6, (80.0, 40.0), (-3.0, 4.0)).unwrap()
 }
 
+/// Names the new model's file in the new-model dialog and waits until its folder is checked.
+fn choose_model_out(h: &mut Harness<'_, EditorApp>, path: PathBuf) {
+    h.state_mut().act(Action::ModelOut(path));
+    step_until(h, "the model's folder checked", 30, |app| matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.out_check.is_some()));
+}
+
+/// The new-model dialog's model file and whether it can be written.
+fn model_out(app: &EditorApp) -> (String, Option<Result<(), String>>) {
+    let Dialog::NewModel(nm) = &app.ui.dialog else { panic!("no new-model dialog") };
+    (nm.out.clone(), nm.out_check.clone().map(|(_, a)| a))
+}
+
 fn new_model_shown(app: &EditorApp) -> bool {
     matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.first.is_some())
 }
@@ -110,7 +124,9 @@ fn a_new_video_starts_a_new_untitled_project_after_offering_to_save_the_open_one
     assert!(app.doc_path.is_none() && app.title().starts_with("Untitled"), "{}", app.title());
     assert_eq!(app.doc.source, clip);
     nothing_of_the_old_project(app, None);
-    // Train: the new clip comes, alone, and nothing of the old project with it.
+    // Train (into this test's folder): the new clip comes, alone, and nothing of the old
+    // project with it.
+    choose_model_out(&mut h, dir.path().join("new.model.chad"));
     h.get_by_label("Train").click();
     step_until(&mut h, "the new clip", 60, |app| app.ui.loaded.is_some());
     h.run_steps(2);
@@ -214,4 +230,34 @@ fn without_a_desktop_dialog_the_editors_own_opens_and_saves_and_a_cancel_is_told
     assert!(h.state().dialogs.in_app.is_none());
     let cancelled = h.state().ui.notice.clone().expect("a message").text;
     assert!(cancelled.contains("cancelled") && !cancelled.contains("could not"), "{cancelled}");
+}
+
+#[test]
+fn the_new_models_file_is_beside_the_project_or_in_the_data_folder_and_an_unwritable_one_stops_train() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = other_clip(dir.path());
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    let project_dir = h.state().doc_path.as_deref().and_then(Path::parent).unwrap().to_path_buf();
+    h.state_mut().act(Action::OpenPath(clip.clone()));
+    step_until(&mut h, "the new-model dialog", 30, new_model_shown);
+    step_until(&mut h, "the folder checked", 30, |app| model_out(app).1.is_some());
+    assert_eq!(model_out(h.state()), (project_dir.join("frames.model.chad").display().to_string(), Some(Ok(()))));
+    // The project is untitled now: a video opened from it trains into the data folder.
+    h.state_mut().act(Action::OpenPath(clip));
+    step_until(&mut h, "the new-model dialog", 30, |app| new_model_shown(app) && model_out(app).0.contains("models"));
+    let data = chad::editor::config::data_dir().expect("a data folder").join("models").join("frames.model.chad");
+    assert_eq!(PathBuf::from(model_out(h.state()).0), data);
+    // A folder that takes no file is said before training, and Train waits for another.
+    if cfg!(target_os = "linux") {
+        choose_model_out(&mut h, PathBuf::from("/proc/chad-models/clip.model.chad"));
+        let why = model_out(h.state()).1.expect("checked").expect_err("/proc takes no file");
+        assert!(why.contains("/proc") && why.contains("choose another folder"), "{why}");
+        h.run_steps(2);
+        assert!(h.get_by_label("Train").accesskit_node().is_disabled(), "Train is possible into a folder that cannot be written");
+        h.get_by_label_contains("cannot write in /proc");
+        choose_model_out(&mut h, dir.path().join("m.model.chad"));
+        h.run_steps(2);
+        assert!(!h.get_by_label("Train").accesskit_node().is_disabled());
+    }
 }

@@ -50,6 +50,8 @@ pub enum Action {
         pick: Pick,
         why: String,
     },
+    /// The new model's file, chosen in a file dialog.
+    ModelOut(PathBuf),
     /// The answer to "unsaved changes": save first (`true`) or discard them, then go on.
     LeaveUnsaved {
         save: bool,
@@ -122,7 +124,7 @@ impl EditorApp {
                     self.file_job(FileJob::Recover { path }, "reading the autosave".into());
                 }
             }
-            a @ (Action::PickCancelled(_) | Action::PickFailed { .. }) => self.pick_answered(a),
+            a @ (Action::PickCancelled(_) | Action::PickFailed { .. } | Action::ModelOut(_)) => self.pick_answered(a),
             Action::LeaveUnsaved { save } => self.leave_unsaved(save),
             Action::OpenDemo => {
                 self.replace_doc(super::demo_project(), None);
@@ -130,8 +132,8 @@ impl EditorApp {
         }
     }
 
-    /// A file dialog's answer other than a path: a cancel, or a failure (the editor's own
-    /// dialog opens instead).
+    /// A file dialog's answer other than a path for a file action: a cancel, a failure (the
+    /// editor's own dialog opens instead), the new model's file.
     fn pick_answered(&mut self, action: Action) {
         match action {
             Action::PickCancelled(pick) => {
@@ -145,6 +147,7 @@ impl EditorApp {
                 self.dialogs.open_in_app(pick, &self.pick_start(pick));
                 self.ui.tell(format!("the desktop's file dialog could not be shown ({why}): CHAD Studio's own is open"));
             }
+            Action::ModelOut(path) => self.set_model_out(path.display().to_string()),
             _ => {}
         }
     }
@@ -155,9 +158,12 @@ impl EditorApp {
         self.dialogs.pick(pick, &start);
     }
 
-    /// Where a file dialog starts: the project's folder (a new file named in it), else the
-    /// working folder.
+    /// Where a file dialog starts: the new model's file as the new-model dialog has it, else
+    /// the project's folder (a new file named in it), else the working folder.
     fn pick_start(&self, pick: Pick) -> PathBuf {
+        if let (Pick::ModelOut, Dialog::NewModel(nm)) = (pick, &self.ui.dialog) {
+            return PathBuf::from(nm.out.trim());
+        }
         let folder = self.doc_path.as_deref().and_then(std::path::Path::parent).map_or_else(|| PathBuf::from("."), PathBuf::from);
         match pick {
             Pick::SaveProject => {
@@ -202,6 +208,8 @@ impl EditorApp {
     /// of the project that was open stays: not its keys, messages, pictures or model (the
     /// worker forgets them too), nor a training run or a load of it still under way.
     pub(super) fn start_from_video(&mut self, video: PathBuf) {
+        // The new model goes beside the project that was open, if it had a file.
+        let beside = self.doc_path.clone();
         if self.ui.train.running {
             self.worker.train_control.cancel();
         }
@@ -217,11 +225,13 @@ impl EditorApp {
         self.doc_path = None;
         self.history = crate::project::History::default();
         self.dirty_since = None;
-        self.new_model_dialog(video);
+        self.new_model_dialog(video, beside.as_deref());
     }
 
-    /// The new-model dialog on a video or a folder of frames, its first frame probed.
-    pub(super) fn new_model_dialog(&mut self, video: PathBuf) {
+    /// The new-model dialog on a video or a folder of frames, its first frame probed, the
+    /// model's file by default beside `project` (or in the data folder).
+    pub(super) fn new_model_dialog(&mut self, video: PathBuf, project: Option<&std::path::Path>) {
+        let out = super::config::default_model_path(&video, project);
         self.ui.dialog = Dialog::NewModel(Box::new(NewModel {
             video: video.clone(),
             first: None,
@@ -242,8 +252,32 @@ impl EditorApp {
             quick: true,
             gan: false,
             error: None,
+            out: String::new(),
+            out_check: None,
         }));
         self.worker.send(Job::Probe { path: video });
+        self.set_model_out(out.display().to_string());
+    }
+
+    /// The new model's file as typed or chosen; whether it can be written is found out on the
+    /// files thread ([`EditorApp::model_out_checked`]).
+    pub(super) fn set_model_out(&mut self, text: String) {
+        let Dialog::NewModel(nm) = &mut self.ui.dialog else { return };
+        nm.out = text;
+        nm.out_check = None;
+        let path = PathBuf::from(nm.out.trim());
+        if !path.as_os_str().is_empty() {
+            self.worker.send_file(FileJob::CheckWritable { path });
+        }
+    }
+
+    /// Whether the new model's file `path` can be written, if the dialog still names it.
+    pub(super) fn model_out_checked(&mut self, path: &std::path::Path, answer: Result<(), String>) {
+        if let Dialog::NewModel(nm) = &mut self.ui.dialog {
+            if std::path::Path::new(nm.out.trim()) == path {
+                nm.out_check = Some((path.to_path_buf(), answer));
+            }
+        }
     }
 
     fn start_export(&mut self, folder: PathBuf) {
@@ -278,8 +312,11 @@ impl EditorApp {
             self.ui.error(e.to_string(), None);
             return;
         }
-        let stem = nm.video.file_stem().map_or("clip".into(), |s| s.to_string_lossy().into_owned());
-        let out = nm.video.with_file_name(format!("{stem}.model.chad"));
+        let out = PathBuf::from(nm.out.trim());
+        if out.as_os_str().is_empty() {
+            self.ui.error("say where the model is written first", None);
+            return;
+        }
         let mut config = TrainConfig::default();
         let mut gan = GanConfig::default();
         if nm.quick {

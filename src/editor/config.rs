@@ -26,6 +26,29 @@ pub fn default_dir() -> Option<PathBuf> {
     Some(base.join("chad-studio"))
 }
 
+/// The user's data folder, where models of untitled projects are written by default:
+/// `$CHAD_DATA_DIR`, else `$XDG_DATA_HOME/chad-studio`, else `~/.local/share/chad-studio`.
+pub fn data_dir() -> Option<PathBuf> {
+    if let Some(d) = std::env::var_os("CHAD_DATA_DIR") {
+        return Some(PathBuf::from(d));
+    }
+    let base = std::env::var_os("XDG_DATA_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/share")))?;
+    Some(base.join("chad-studio"))
+}
+
+/// Where a new model of `video` is written unless the artist says otherwise: beside the
+/// project file, or in the data folder's `models/` when the project has no file.
+pub fn default_model_path(video: &Path, project: Option<&Path>) -> PathBuf {
+    let stem = video.file_stem().map_or("clip".into(), |s| s.to_string_lossy().into_owned());
+    let name = format!("{stem}.model.chad");
+    match project.and_then(Path::parent) {
+        Some(folder) => folder.join(name),
+        None => data_dir().map_or_else(|| PathBuf::from(&name), |d| d.join("models").join(&name)),
+    }
+}
+
 impl Config {
     pub fn load(dir: Option<PathBuf>) -> Self {
         let recent = dir

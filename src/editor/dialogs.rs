@@ -24,6 +24,8 @@ pub enum Pick {
     LocateSource,
     ExportFolder,
     NewFromVideo,
+    /// Where training writes the new model.
+    ModelOut,
 }
 
 impl Pick {
@@ -35,6 +37,7 @@ impl Pick {
             Self::LocateModel => Action::Located { model: true, path },
             Self::LocateSource => Action::Located { model: false, path },
             Self::ExportFolder => Action::ExportTo(path),
+            Self::ModelOut => Action::ModelOut(path),
         }
     }
 
@@ -47,6 +50,7 @@ impl Pick {
             Self::LocateSource => ("Locate the clip", Mode::Open),
             Self::ExportFolder => ("Export into folder", Mode::Folder),
             Self::NewFromVideo => ("New model from video", Mode::Open),
+            Self::ModelOut => ("Write the model to", Mode::Save),
         }
     }
 }
@@ -158,6 +162,7 @@ fn native(pick: Pick, start: &Path) -> Option<PathBuf> {
     match pick {
         Pick::Open => videos(project(d)).pick_file(),
         Pick::SaveProject => named(project(d), "animation.chad").save_file(),
+        Pick::ModelOut => named(project(d), "clip.model.chad").save_file(),
         Pick::LocateModel => project(d).pick_file(),
         Pick::LocateSource | Pick::NewFromVideo => videos(d).pick_file(),
         Pick::ExportFolder => d.pick_folder(),

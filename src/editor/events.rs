@@ -29,7 +29,7 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
         }
         e @ (Event::TrainLoss { .. } | Event::TrainFinished { .. } | Event::TrainFailed(_) | Event::Cancelled(_)) => training(app, e),
         Event::FileDone { path, done } => super::files::file_done(app, path, done),
-        Event::FileFailed { task, error, .. } => super::files::file_failed(app, task, &error),
+        Event::FileFailed { path, task, error } => super::files::file_failed(app, &path, task, &error),
         Event::ViewKeys { size, keys } => {
             // Frames of another size belong to a viewer size no longer asked for.
             if app.ui.view_keys.as_ref().is_none_or(|(s, _)| *s != size) {

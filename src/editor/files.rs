@@ -112,7 +112,7 @@ impl EditorApp {
 
     /// One file job fewer under way.
     fn file_answered(&mut self, task: FileTask) {
-        if task == FileTask::Write {
+        if matches!(task, FileTask::Write | FileTask::CheckWritable) {
             return;
         }
         self.ui.file_jobs = self.ui.file_jobs.saturating_sub(1);
@@ -131,6 +131,7 @@ pub fn file_done(app: &mut EditorApp, path: PathBuf, done: FileDone) {
         FileDone::Autosaved => FileTask::Autosave,
         FileDone::Screenshot => FileTask::Screenshot,
         FileDone::Written => FileTask::Write,
+        FileDone::Writable => FileTask::CheckWritable,
     };
     app.file_answered(task);
     match done {
@@ -172,11 +173,13 @@ pub fn file_done(app: &mut EditorApp, path: PathBuf, done: FileDone) {
             }
         }
         FileDone::Written => {}
+        FileDone::Writable => app.model_out_checked(&path, Ok(())),
     }
 }
 
-/// A [`FileJob`] failed: said in the status bar (the screenshot's to the automation).
-pub fn file_failed(app: &mut EditorApp, task: FileTask, error: &JobError) {
+/// A [`FileJob`] failed: said in the status bar (the screenshot's to the automation, a folder
+/// the new model cannot be written in to the new-model dialog).
+pub fn file_failed(app: &mut EditorApp, path: &Path, task: FileTask, error: &JobError) {
     app.file_answered(task);
     match task {
         FileTask::Open | FileTask::Recover => app.ui.error(error.to_string(), None),
@@ -192,5 +195,6 @@ pub fn file_failed(app: &mut EditorApp, task: FileTask, error: &JobError) {
             }
         }
         FileTask::Write => {}
+        FileTask::CheckWritable => app.model_out_checked(path, Err(error.to_string())),
     }
 }

@@ -149,6 +149,10 @@ pub struct NewModel {
     /// Also train the generator γ (only the gan methods use it; about doubles the time).
     pub gan: bool,
     pub error: Option<String>,
+    /// Where the model will be written, as typed or chosen.
+    pub out: String,
+    /// Whether that file can be written (`Err`: why not), once found out for `out` as it is.
+    pub out_check: Option<(PathBuf, Result<(), String>)>,
 }
 
 /// Source frames at the viewer's size by number, each with its texture once uploaded.

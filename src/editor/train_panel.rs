@@ -70,11 +70,44 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
         }
         crop_preview_ui(app, ui, &mut nm, &first);
         options_ui(ui, &mut nm);
-        train = ui.button("Train").clicked();
+        let why_not = model_out_ui(app, ui, &mut nm);
+        train = ui.add_enabled(why_not.is_none(), egui::Button::new("Train")).on_disabled_hover_text(why_not.unwrap_or_default()).clicked();
     });
+    let typed = matches!(&app.ui.dialog, Dialog::NewModel(old) if old.out != nm.out).then(|| nm.out.clone());
     app.ui.dialog = if open { Dialog::NewModel(nm) } else { Dialog::None };
+    if let Some(text) = typed {
+        app.set_model_out(text);
+    }
     if train {
         app.push_action(Action::StartTraining);
+    }
+}
+
+/// Where the model is written: a field and a Choose… button, and whether it can be written
+/// there; why Train is not possible yet, if it is not.
+fn model_out_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &mut NewModel) -> Option<String> {
+    ui.horizontal(|ui| {
+        let l = ui.label("Model file");
+        ui.add(egui::TextEdit::singleline(&mut nm.out).desired_width(360.0)).labelled_by(l.id);
+        if ui.button("Choose…").on_hover_text("choose where the model is written").clicked() {
+            app.push_action(Action::Pick(super::dialogs::Pick::ModelOut));
+        }
+    });
+    let checked = nm.out_check.as_ref().filter(|(p, _)| p.as_path() == std::path::Path::new(nm.out.trim())).map(|(_, a)| a);
+    match checked {
+        _ if nm.out.trim().is_empty() => Some("say where the model is written".to_string()),
+        Some(Err(why)) => {
+            ui.colored_label(ui.visuals().error_fg_color, why);
+            Some(why.clone())
+        }
+        Some(Ok(())) => {
+            ui.weak("training writes the model there, and its checkpoint beside it");
+            None
+        }
+        None => {
+            ui.weak("checking that the folder can be written…");
+            Some("checking that the folder can be written…".to_string())
+        }
     }
 }
 

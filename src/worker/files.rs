@@ -29,6 +29,9 @@ pub enum FileJob {
     Screenshot { path: PathBuf, image: Rgba },
     /// Writes a small file of the editor's own (the recent-files list).
     Write { path: PathBuf, bytes: Vec<u8> },
+    /// Finds out whether a file can be written at `path` (a new model's, before training):
+    /// its folder, or the nearest one above it that exists, takes a new file.
+    CheckWritable { path: PathBuf },
 }
 
 /// Which [`FileJob`] an event answers.
@@ -40,6 +43,7 @@ pub enum FileTask {
     Autosave,
     Screenshot,
     Write,
+    CheckWritable,
 }
 
 /// What a [`FileJob`] did.
@@ -57,6 +61,8 @@ pub enum FileDone {
     Autosaved,
     Screenshot,
     Written,
+    /// [`FileJob::CheckWritable`]: the file can be written.
+    Writable,
 }
 
 impl FileJob {
@@ -68,7 +74,8 @@ impl FileJob {
             | Self::Save { path, .. }
             | Self::Autosave { path, .. }
             | Self::Screenshot { path, .. }
-            | Self::Write { path, .. } => path,
+            | Self::Write { path, .. }
+            | Self::CheckWritable { path } => path,
         }
     }
 
@@ -80,6 +87,7 @@ impl FileJob {
             Self::Autosave { .. } => FileTask::Autosave,
             Self::Screenshot { .. } => FileTask::Screenshot,
             Self::Write { .. } => FileTask::Write,
+            Self::CheckWritable { .. } => FileTask::CheckWritable,
         }
     }
 }
@@ -122,6 +130,30 @@ fn run(job: FileJob) -> Result<FileDone, JobError> {
             crate::fs::write_atomic(&path, &bytes)?;
             Ok(FileDone::Written)
         }
+        FileJob::CheckWritable { path } => writable(&path).map(|()| FileDone::Writable),
+    }
+}
+
+/// Whether a file can be made at `path`: its folder, or the nearest one above it that exists
+/// (the rest is made by the first write), takes a new file. Found out by making one and
+/// removing it, since permissions alone do not say (a read-only mount, a root user).
+fn writable(path: &Path) -> Result<(), JobError> {
+    let folder = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let unwritable = |why: String| JobError::Unwritable { folder: folder.to_path_buf(), why };
+    let mut existing = folder;
+    while !existing.exists() {
+        existing = existing.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    }
+    if !existing.is_dir() {
+        return Err(unwritable(format!("{} is a file, not a folder", existing.display())));
+    }
+    let probe = existing.join(format!(".chad-write-test-{}", std::process::id()));
+    match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(unwritable(format!("{} cannot be written: {e}", existing.display()))),
     }
 }
 
@@ -189,6 +221,23 @@ mod tests {
         let into = blocked.join("p.chad");
         match answer(FileJob::Save { path: into, doc: Box::new(doc) }) {
             Event::FileFailed { task: FileTask::Save, error, .. } => assert!(error.to_string().contains("file"), "{error}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_folder_that_takes_a_new_file_is_writable_and_one_that_cannot_is_said() {
+        let dir = tempfile::tempdir().unwrap();
+        // A folder still to be made below a writable one is writable, and nothing is left.
+        let deep = dir.path().join("a/b/m.model.chad");
+        assert!(matches!(answer(FileJob::CheckWritable { path: deep }), Event::FileDone { done: FileDone::Writable, .. }));
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+        let blocked = dir.path().join("file");
+        std::fs::write(&blocked, b"x").unwrap();
+        match answer(FileJob::CheckWritable { path: blocked.join("m.model.chad") }) {
+            Event::FileFailed { task: FileTask::CheckWritable, error, .. } => {
+                assert!(error.to_string().contains("not a folder"), "{error}");
+            }
             other => panic!("{other:?}"),
         }
     }

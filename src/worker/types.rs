@@ -64,6 +64,8 @@ pub enum JobError {
     Unsized { size: crate::path::sized::OutputSize, why: String },
     #[error("the pose of the key on source frame {0} was not sent to the worker")]
     UnknownPose(u32),
+    #[error("cannot write in {}: {why}; choose another folder", folder.display())]
+    Unwritable { folder: PathBuf, why: String },
 }
 
 impl From<crate::fs::FsError> for JobError {
