@@ -386,10 +386,19 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
     assert!(h.state().ui.loaded.as_ref().is_some_and(|l| l.model.is_none()), "a model before the clip alone");
     h.run_steps(2);
     assert!(h.query_by_label("waiting for the model: far keys, poses, detail").is_some());
-    // Losses arrive, then the finished model is opened.
+    // Losses arrive, then the finished model is swapped in: the clip is never loaded again,
+    // and the picture on screen stays until the new model's replaces it.
+    h.state_mut().command(&Command::AddKey { time: 0, source_frame: 1 });
+    h.state_mut().command(&Command::AddKey { time: 4, source_frame: 5 });
+    h.state_mut().ui.playhead = 2;
     let t0 = Instant::now();
-    while h.state().ui.train.running || h.state().ui.loaded.is_none() || !h.state().is_idle() {
+    let mut shown = false;
+    while h.state().ui.train.running || !h.state().is_idle() {
         h.step();
+        let ui = &h.state().ui;
+        assert!(ui.loaded.is_some() && !ui.running.iter().any(|r| r.task == chad::worker::Task::Open), "the editor reloads");
+        assert!(!shown || ui.last_output.is_some(), "the picture went away");
+        shown |= ui.last_output.is_some();
         assert!(t0.elapsed() < Duration::from_secs(300), "training did not finish");
         std::thread::sleep(Duration::from_millis(20));
     }

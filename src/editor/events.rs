@@ -224,11 +224,11 @@ fn training(app: &mut EditorApp, event: Event) {
             let series = if generator { &mut t.generator_loss } else { &mut t.manifold_loss };
             series.push([step as f64, f64::from(loss)]);
         }
+        // The worker has swapped the final model in already: nothing is loaded again.
         Event::TrainFinished { model } => {
             ui.finish(Task::Train);
             ui.train.running = false;
             ui.tell(format!("training finished: {}", model.display()));
-            app.reopen();
         }
         Event::TrainFailed(e) => {
             ui.finish(Task::Train);

@@ -269,6 +269,14 @@ impl State {
             Job::Decoded { clip } => self.use_decoded(clip),
             Job::Checkpoint { model, clip } if !self.exports.is_empty() => self.checkpoint = Some((Some(model), clip)),
             Job::Checkpoint { model, clip } => self.use_checkpoint(model, clip),
+            Job::Trained { model, clip, out } => {
+                if self.exports.is_empty() {
+                    self.use_trained(model, clip);
+                } else {
+                    self.checkpoint = Some((Some(model), clip));
+                }
+                self.emit(Event::TrainFinished { model: out });
+            }
             Job::UseGpu(on) => {
                 if self.use_gpu != on {
                     self.use_gpu = on;
@@ -299,6 +307,12 @@ impl State {
     fn use_checkpoint(&mut self, model: Arc<crate::model::Model>, clip: Arc<crate::video::Clip>) {
         // Checkpoints are written by this build, with a checksum.
         self.emit(Event::Opened { model: Some(model.clone()), clip: clip.clone(), from_checkpoint: true, unprotected: false });
+        self.session = Some(session::Session::new(model, clip));
+    }
+
+    /// Makes training's final model the session's, on the clip already decoded.
+    fn use_trained(&mut self, model: Arc<crate::model::Model>, clip: Arc<crate::video::Clip>) {
+        self.emit(Event::Opened { model: Some(model.clone()), clip: clip.clone(), from_checkpoint: false, unprotected: false });
         self.session = Some(session::Session::new(model, clip));
     }
 

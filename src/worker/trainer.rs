@@ -67,19 +67,24 @@ pub fn spawn(req: TrainRequest, control: TrainControl, events: Sender<Event>, jo
             let _ = events.send(e);
             repaint();
         };
-        let last = match run(&req, &control, &emit, &jobs) {
-            Ok(()) => Event::TrainFinished { model: req.out.clone() },
-            Err(JobError::Cancelled) => Event::Cancelled(Task::Train),
-            Err(e) => Event::TrainFailed(e),
-        };
+        let trained = run(&req, &control, &emit, &jobs).and_then(|clip| Ok((Arc::new(Model::load(&req.out)?.0), clip)));
         // Free before telling: whoever hears the news may start the next run at once.
         control.running.store(false, Ordering::SeqCst);
-        emit(last);
+        match trained {
+            // The worker swaps the final model into the session it has (the clip stays
+            // loaded, nothing is read again), then says training finished.
+            Ok((model, clip)) => {
+                let _ = jobs.send(Job::Trained { model, clip, out: req.out.clone() });
+            }
+            Err(JobError::Cancelled) => emit(Event::Cancelled(Task::Train)),
+            Err(e) => emit(Event::TrainFailed(e)),
+        }
     })?;
     Ok(())
 }
 
-fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &Sender<Job>) -> Result<(), JobError> {
+/// Decodes and trains; the decoded clip, once the model is written.
+fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &Sender<Job>) -> Result<Arc<video::Clip>, JobError> {
     let clip = video::load_clip(&req.video, &req.preprocess, true, &mut |done, total| {
         if done % 25 == 0 {
             emit(Event::Progress {
@@ -134,5 +139,5 @@ fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &
         }
         !control.cancelled.load(Ordering::Relaxed)
     });
-    result.map(|_| ()).map_err(JobError::from)
+    result.map(|_| clip).map_err(JobError::from)
 }

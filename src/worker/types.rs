@@ -179,6 +179,13 @@ pub enum Job {
         model: Arc<Model>,
         clip: Arc<Clip>,
     },
+    /// Training's final model, written to `out`, to swap into the session in place of the
+    /// last checkpoint (sent by the trainer; the worker then says training finished).
+    Trained {
+        model: Arc<Model>,
+        clip: Arc<Clip>,
+        out: PathBuf,
+    },
     /// Runs warps and blends on the GPU (when there is one) or on the CPU.
     UseGpu(bool),
     /// Forgets the loaded model and clip (a new, untitled project has neither yet); exports
