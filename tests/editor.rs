@@ -360,7 +360,15 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
         assert!(t0.elapsed() < Duration::from_secs(30), "no preview of the clip");
         std::thread::sleep(Duration::from_millis(10));
     }
-    h.run_steps(2);
+    // The model is written where the dialog says (the data folder's by default, for an
+    // untitled project): here, a folder of this test's own.
+    let out = dir.path().join("clip.model.chad");
+    h.state_mut().act(chad::editor::Action::ModelOut(out.clone()));
+    step_until(
+        &mut h,
+        "the folder checked",
+        |app| matches!(&app.ui.dialog, chad::editor::state::Dialog::NewModel(nm) if nm.out_check.is_some()),
+    );
     // γ is opt-in: tick it, so that both phases run from the editor.
     h.get_by_label("also train the generator γ (for the gan methods; about twice as long)").click();
     h.run_steps(2);
@@ -378,16 +386,24 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
     assert!(h.state().ui.loaded.as_ref().is_some_and(|l| l.model.is_none()), "a model before the clip alone");
     h.run_steps(2);
     assert!(h.query_by_label("waiting for the model: far keys, poses, detail").is_some());
-    // Losses arrive, then the finished model is opened.
+    // Losses arrive, then the finished model is swapped in: the clip is never loaded again,
+    // and the picture on screen stays until the new model's replaces it.
+    h.state_mut().command(&Command::AddKey { time: 0, source_frame: 1 });
+    h.state_mut().command(&Command::AddKey { time: 4, source_frame: 5 });
+    h.state_mut().ui.playhead = 2;
     let t0 = Instant::now();
-    while h.state().ui.train.running || h.state().ui.loaded.is_none() || !h.state().is_idle() {
+    let mut shown = false;
+    while h.state().ui.train.running || !h.state().is_idle() {
         h.step();
+        let ui = &h.state().ui;
+        assert!(ui.loaded.is_some() && !ui.running.iter().any(|r| r.task == chad::worker::Task::Open), "the editor reloads");
+        assert!(!shown || ui.last_output.is_some(), "the picture went away");
+        shown |= ui.last_output.is_some();
         assert!(t0.elapsed() < Duration::from_secs(300), "training did not finish");
         std::thread::sleep(Duration::from_millis(20));
     }
     let app = h.state();
     assert!(!app.ui.train.manifold_loss.is_empty() && !app.ui.train.generator_loss.is_empty());
-    let out = dir.path().join("clip.model.chad");
     assert_eq!(app.doc.model, out);
     assert!(out.exists());
     let loaded = app.ui.loaded.as_ref().unwrap();

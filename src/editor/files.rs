@@ -64,20 +64,21 @@ impl EditorApp {
         }
     }
 
-    /// The answer to "unsaved changes": save first (going on once the file is written; a
-    /// failed save says why and leaves nothing) or discard them, then go on.
+    /// The answer to "unsaved changes": save first (to a file chosen first when the project has
+    /// none; going on once the file is written; a failed save says why and leaves nothing) or
+    /// discard them, then go on.
     pub(super) fn leave_unsaved(&mut self, save: bool) {
         let Dialog::Unsaved(leave) = std::mem::take(&mut self.ui.dialog) else { return };
         if !save {
             self.leave(leave);
             return;
         }
+        self.ui.after_save = Some(leave);
         match self.doc_path.clone() {
-            Some(p) => {
-                self.ui.after_save = Some(leave);
-                self.save_to(p);
-            }
-            None => self.ui.error("this project has no file yet: use File ▸ Save As…, then try again", None),
+            Some(p) => self.save_to(p),
+            // No file yet: Save As, going on once the file chosen is written (a cancelled
+            // dialog goes nowhere).
+            None => self.act(super::Action::Pick(super::dialogs::Pick::SaveProject)),
         }
     }
 
@@ -90,12 +91,28 @@ impl EditorApp {
                 self.history.mark_saved();
                 self.replace_doc(doc, path);
             }
+            Leave::NewVideo(video) => {
+                self.history.mark_saved();
+                self.start_from_video(video);
+            }
+            Leave::Recover(doc) => {
+                self.history.mark_saved();
+                self.recover(*doc);
+            }
         }
+    }
+
+    /// Makes the recovered autosave the document: untitled, and unsaved until it is saved (the
+    /// title shows `●`, and leaving it asks first).
+    fn recover(&mut self, doc: crate::project::Project) {
+        self.replace_doc(doc, None);
+        self.history = crate::project::History::unsaved();
+        self.ui.tell("recovered the autosaved project: it is not saved until you save it");
     }
 
     /// One file job fewer under way.
     fn file_answered(&mut self, task: FileTask) {
-        if task == FileTask::Write {
+        if matches!(task, FileTask::Write | FileTask::CheckWritable) {
             return;
         }
         self.ui.file_jobs = self.ui.file_jobs.saturating_sub(1);
@@ -114,25 +131,22 @@ pub fn file_done(app: &mut EditorApp, path: PathBuf, done: FileDone) {
         FileDone::Autosaved => FileTask::Autosave,
         FileDone::Screenshot => FileTask::Screenshot,
         FileDone::Written => FileTask::Write,
+        FileDone::Writable => FileTask::CheckWritable,
     };
     app.file_answered(task);
-    let demo_behind = task == FileTask::Open && std::mem::take(&mut app.demo_behind_video);
     match done {
         FileDone::Project(doc) => {
             app.add_recent(&path);
             app.replace_doc(*doc, Some(path));
         }
         FileDone::Model(doc) => app.replace_doc(*doc, None),
-        FileDone::Video => {
-            // Started on a video: the demo shows behind the new-model dialog.
-            if demo_behind {
-                app.reopen();
-            }
-            app.new_model_dialog(path);
-        }
+        FileDone::Video => app.open_video(path),
         FileDone::Recovered(doc) => {
-            app.replace_doc(*doc, None);
-            app.ui.tell("recovered the autosaved project");
+            if app.history.is_dirty() {
+                app.ui.dialog = Dialog::Unsaved(Leave::Recover(doc));
+            } else {
+                app.recover(*doc);
+            }
         }
         FileDone::Saved(written) => {
             app.doc_path = Some(path.clone());
@@ -159,15 +173,14 @@ pub fn file_done(app: &mut EditorApp, path: PathBuf, done: FileDone) {
             }
         }
         FileDone::Written => {}
+        FileDone::Writable => app.model_out_checked(&path, Ok(())),
     }
 }
 
-/// A [`FileJob`] failed: said in the status bar (the screenshot's to the automation).
-pub fn file_failed(app: &mut EditorApp, task: FileTask, error: &JobError) {
+/// A [`FileJob`] failed: said in the status bar (the screenshot's to the automation, a folder
+/// the new model cannot be written in to the new-model dialog).
+pub fn file_failed(app: &mut EditorApp, path: &Path, task: FileTask, error: &JobError) {
     app.file_answered(task);
-    if task == FileTask::Open {
-        app.demo_behind_video = false;
-    }
     match task {
         FileTask::Open | FileTask::Recover => app.ui.error(error.to_string(), None),
         FileTask::Save => {
@@ -182,5 +195,6 @@ pub fn file_failed(app: &mut EditorApp, task: FileTask, error: &JobError) {
             }
         }
         FileTask::Write => {}
+        FileTask::CheckWritable => app.model_out_checked(path, Err(error.to_string())),
     }
 }

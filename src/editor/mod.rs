@@ -10,8 +10,10 @@
 pub mod actions;
 pub mod automation;
 pub mod config;
+pub mod desktop;
 pub mod dialogs;
 pub mod events;
+pub mod file_dialog;
 pub mod files;
 pub mod inspector;
 pub mod menu;
@@ -66,7 +68,7 @@ pub struct EditorApp {
     pub history: History,
     pub ui: UiState,
     pub worker: Worker,
-    pub(crate) dialogs: dialogs::Dialogs,
+    pub dialogs: dialogs::Dialogs,
     config: config::Config,
     /// What the worker was last asked to render.
     sent: Option<Sent>,
@@ -78,8 +80,6 @@ pub struct EditorApp {
     title: String,
     /// Set once the user chose to close despite unsaved edits (or had none to lose).
     pub close_now: bool,
-    /// Started on a file that may be a video: if so, the demo opens behind the new-model dialog.
-    demo_behind_video: bool,
 }
 
 /// The built-in demo: the shipped clip and model.
@@ -137,12 +137,11 @@ impl EditorApp {
             close_now: false,
             pending_actions: Vec::new(),
             title: String::new(),
-            demo_behind_video: opts.open.is_some(),
         };
         app.ui.scrub = app.doc.keys.first().map_or(0, |k| k.source_frame);
         match opts.open {
-            // What the file is is known once it is read: a video opens the new-model dialog
-            // over the demo ([`files::file_done`]).
+            // What the file is is known once it is read: a video starts a new, untitled
+            // project with the new-model dialog ([`files::file_done`]).
             Some(path) => app.act(Action::OpenPath(path)),
             None => app.reopen(),
         }

@@ -149,6 +149,10 @@ pub struct NewModel {
     /// Also train the generator γ (only the gan methods use it; about doubles the time).
     pub gan: bool,
     pub error: Option<String>,
+    /// Where the model will be written, as typed or chosen.
+    pub out: String,
+    /// Whether that file can be written (`Err`: why not), once found out for `out` as it is.
+    pub out_check: Option<(PathBuf, Result<(), String>)>,
 }
 
 /// Source frames at the viewer's size by number, each with its texture once uploaded.
@@ -199,6 +203,10 @@ pub enum Leave {
     Close,
     /// Opening another document (and the path it was opened from).
     Replace(Box<(crate::project::Project, Option<std::path::PathBuf>)>),
+    /// Starting a new, untitled project on a video (or a folder of frames).
+    NewVideo(PathBuf),
+    /// Opening the recovered autosave (unsaved until it is saved).
+    Recover(Box<crate::project::Project>),
 }
 
 /// Timings the editor keeps for its figures (see `chad edit --bench`).
@@ -343,6 +351,26 @@ impl UiState {
         if matches!(self.last_output, Some(super::textures::Shown::Native(_))) {
             self.last_output = None;
         }
+    }
+
+    /// Forgets everything shown of the project that was open — its model and clip, pictures,
+    /// segments, poses, messages, selection and training view — for a new one that has none.
+    pub fn forget_project(&mut self) {
+        self.clear_segments();
+        self.loaded = None;
+        self.last_output = None;
+        self.source_textures.clear();
+        self.notice = None;
+        self.selected = None;
+        self.drag = None;
+        self.playhead = 0;
+        self.scrub = 0;
+        self.playback = Playback::Stopped;
+        self.pose = PoseTool::default();
+        self.waiting = false;
+        self.train = TrainView::default();
+        self.after_save = None;
+        self.finish(Task::Open);
     }
 
     /// Sets the message of the status bar.

@@ -64,6 +64,8 @@ pub enum JobError {
     Unsized { size: crate::path::sized::OutputSize, why: String },
     #[error("the pose of the key on source frame {0} was not sent to the worker")]
     UnknownPose(u32),
+    #[error("cannot write in {}: {why}; choose another folder", folder.display())]
+    Unwritable { folder: PathBuf, why: String },
 }
 
 impl From<crate::fs::FsError> for JobError {
@@ -177,8 +179,18 @@ pub enum Job {
         model: Arc<Model>,
         clip: Arc<Clip>,
     },
+    /// Training's final model, written to `out`, to swap into the session in place of the
+    /// last checkpoint (sent by the trainer; the worker then says training finished).
+    Trained {
+        model: Arc<Model>,
+        clip: Arc<Clip>,
+        out: PathBuf,
+    },
     /// Runs warps and blends on the GPU (when there is one) or on the CPU.
     UseGpu(bool),
+    /// Forgets the loaded model and clip (a new, untitled project has neither yet); exports
+    /// under way end as if another project was opened.
+    Close,
     Shutdown,
 }
 
