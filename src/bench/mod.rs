@@ -5,10 +5,12 @@
 //! - [`paths`]: `chad bench-paths`, path kinds on keys far apart;
 //! - [`far`]: `chad bench-far`, far keys against the clip's own footage;
 //! - [`synth`]: `chad bench-synth`, methods on held-out gaps, and synthesis stage by stage;
+//!   [`numbering`]: its `--numbering-gaps`, the default path on gaps that are numbering gaps;
 //! - [`pose`]: `chad bench-pose`, the pose solver;
 //! - [`report`]: prose or one JSON object per figure; [`stats`]: means, errors, percentiles.
 
 pub mod far;
+pub mod numbering;
 pub mod paths;
 pub mod pose;
 pub mod report;

@@ -52,12 +52,19 @@ pub struct BenchSynthArgs {
     /// One JSON object per figure on standard output (the prose goes to standard error).
     #[arg(long)]
     pub json: bool,
+    /// Instead of the methods: the held-out gaps as numbering gaps (their inner frames taken
+    /// out of the clip, as from a folder of frames), the default path (`auto`) paired against
+    /// `--path linear`.
+    #[arg(long, requires = "model")]
+    pub numbering_gaps: bool,
 }
 
 pub fn run(args: &BenchSynthArgs) -> anyhow::Result<()> {
     let out = Report::new("bench-synth", args.json);
-    if let Some(path) = &args.model {
-        quality(args, path, out)?;
+    match &args.model {
+        Some(path) if args.numbering_gaps => super::numbering::run(args, path, out)?,
+        Some(path) => quality(args, path, out)?,
+        None => {}
     }
     if args.timing {
         for res in [128, 256] {
