@@ -289,6 +289,69 @@ fn a_new_video_draws_what_needs_no_model_before_the_first_checkpoint() {
     until(&w, 60, |e| matches!(e, Event::Cancelled(Task::Train)));
 }
 
+/// Far keys need no decoder: seconds into a new video's training (its PCA fitted, no
+/// checkpoint yet), a footage path is planned on the codes and drawn between the real frames
+/// it passes. Each cross-faded in-between is checked to be a mix of two consecutive frames of
+/// the route (keys and passes), found by least squares.
+#[test]
+fn far_keys_are_drawn_from_the_footage_before_the_decoder_has_a_checkpoint() {
+    let (frames, _) = common::editor_fixture();
+    let dir = tempfile::tempdir().expect("dir");
+    let out = dir.path().join("new.model.chad");
+    let w = worker();
+    let request = TrainRequest {
+        video: frames.clone(),
+        preprocess: chad::video::Preprocess::default(),
+        out,
+        resume: false,
+        config: long_tiny_training(1_000_000),
+        gan: None,
+    };
+    w.send(Job::Train(request));
+    until(&w, 60, |e| matches!(e, Event::Opened { model: None, .. }));
+    let mut doc = project(&[(0, 1), (12, 10)]);
+    let clip = chad::video::load_clip(frames, &chad::video::Preprocess::default(), true, &mut |_, _| true).expect("clip");
+    for method in [chad::inbetween::Method::Crossfade, chad::inbetween::Method::Warp] {
+        doc.synthesis = Synthesis { method, path: PathKind::Footage, ..doc.synthesis };
+        w.send(Job::Render { specs: segment_specs(&doc), synthesis: doc.synthesis, focus: 0, poses: Vec::new(), view: None });
+        // The segment may first say it waits (the PCA not fitted yet); it is drawn once fitted.
+        let events = until(&w, 60, |e| match e {
+            Event::Opened { model: Some(_), .. } => panic!("a checkpoint came: the test would not show the codes alone"),
+            Event::Segment { key, .. } => key.method == method,
+            _ => false,
+        });
+        let Some(Event::Segment { frames: shown, route, .. }) = events.last() else { unreachable!() };
+        let route = route.as_ref().expect("route");
+        assert_eq!(route.kind, PathKind::Footage, "{method:?}");
+        assert!(!route.passes.is_empty() && route.passes.iter().all(|n| (2..=9).contains(n)), "passes {:?}", route.passes);
+        assert_eq!(shown.len(), 11);
+        if method != chad::inbetween::Method::Crossfade {
+            continue;
+        }
+        let rgb = |n: u32| -> Vec<f32> {
+            clip.frame(clip.kept_for_number(n).expect("a frame of the clip")).iter().map(|&v| f32::from(v) / 255.0).collect()
+        };
+        let stops: Vec<Vec<f32>> = std::iter::once(1).chain(route.passes.iter().copied()).chain([10]).map(rgb).collect();
+        for (i, f) in shown.iter().enumerate() {
+            let got: Vec<f32> = f.pixels.chunks_exact(4).flat_map(|p| p[..3].iter().map(|&v| f32::from(v) / 255.0)).collect();
+            // The best mix (1 − s)·u + s·v of two consecutive stops, s in [0, 1].
+            let fit = |u: &[f32], v: &[f32]| {
+                let (mut num, mut den) = (0.0f64, 0.0f64);
+                for ((&g, &a), &b) in got.iter().zip(u).zip(v) {
+                    num += f64::from((g - a) * (b - a));
+                    den += f64::from((b - a) * (b - a));
+                }
+                let s = if den > 0.0 { (num / den).clamp(0.0, 1.0) as f32 } else { 0.0 };
+                got.iter().zip(u).zip(v).map(|((&g, &a), &b)| (g - ((1.0 - s) * a + s * b)).abs()).fold(0.0f32, f32::max)
+            };
+            let best = stops.windows(2).map(|p| fit(&p[0], &p[1])).fold(f32::INFINITY, f32::min);
+            assert!(best <= 1.5 / 255.0, "in-between {i} is no mix of two consecutive frames of the route (off by {best})");
+        }
+    }
+    w.train_control.cancel();
+    until(&w, 60, |e| matches!(e, Event::Cancelled(Task::Train)));
+}
+
 /// Training on the clip of the open project's own model (a resumed run, the training bench)
 /// keeps that model: the decoded clip is no news to it, so nothing waits for a model.
 #[test]

@@ -339,6 +339,8 @@ impl PhaseProgress<'_> {
     /// Shows one step; always asks training to go on.
     fn show(&mut self, phase: &Phase<'_>) -> bool {
         let (step, total, elapsed, message, line) = match phase {
+            // The PCA fitted: no step yet.
+            Phase::Fitted(_) => return true,
             Phase::Manifold(p) => (
                 p.step,
                 p.total_steps,

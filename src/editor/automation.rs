@@ -25,8 +25,10 @@ pub enum BenchKind {
     /// Switches to detail transfer and changes λ every few frames.
     Lambda,
     /// `chad edit VIDEO --bench first`: chooses the new-model dialog's crop as it opens, then
-    /// places two keys as soon as the clip is decoded, and prints the seconds from the crop
-    /// being chosen to the first in-between on screen (drawn before the model exists).
+    /// places two keys a few frames apart and a third [`FAR`] frames beyond as soon as the clip
+    /// is decoded, and prints the seconds from the crop being chosen to the first in-between on
+    /// screen, and to the far segment's middle in-between on screen (both drawn before the
+    /// model exists, the far one from the footage on the PCA's codes).
     First,
     /// Exports the project at its export size (the source's, for a new project) into the
     /// scratch folder while the animation plays, and prints the seconds, the files and their
@@ -59,7 +61,17 @@ struct FirstRun {
     decoded: Option<f64>,
     /// The output time of the in-between looked at.
     at: u32,
+    /// Seconds from the crop to the near in-between on screen; the playhead then moves to
+    /// `far`, the far segment's middle in-between (`None`: the clip is too short for one).
+    near: Option<f64>,
+    far: Option<u32>,
+    /// Source frames between the second and third keys.
+    far_frames: u32,
 }
+
+/// Source frames between the second and third keys of the `first` benchmark (fewer on a clip
+/// too short for them, as long as the keys stay farther apart than `auto`'s reach).
+pub const FAR: u32 = 200;
 
 /// Where the screenshot is.
 #[derive(Debug, Clone, Default)]
@@ -203,7 +215,7 @@ fn first_inbetween(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) 
         match &app.ui.dialog {
             super::state::Dialog::NewModel(nm) if nm.first.is_some() => {
                 app.act(Action::StartTraining);
-                a.first = Some(FirstRun { chosen: Instant::now(), decoded: None, at: 4 });
+                a.first = Some(FirstRun { chosen: Instant::now(), decoded: None, at: 4, near: None, far: None, far_frames: 0 });
             }
             super::state::Dialog::NewModel(_) => {}
             _ if app.ui.notice.as_ref().is_some_and(|n| n.error) => {
@@ -216,26 +228,47 @@ fn first_inbetween(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) 
     let Some(loaded) = app.ui.loaded.as_ref() else { return Some(a) };
     if run.decoded.is_none() {
         run.decoded = Some(run.chosen.elapsed().as_secs_f64());
-        // Two keys a few frames apart, and the playhead on an in-between between them.
+        // Two keys a few frames apart, and the playhead on an in-between between them; a third
+        // key FAR frames on, 24 output frames later.
         let (first, last) = loaded.frame_range();
+        let second = (first + 12).min(last);
         app.push(Command::AddKey { time: 0, source_frame: first });
-        app.push(Command::AddKey { time: 2 * run.at, source_frame: (first + 12).min(last) });
+        app.push(Command::AddKey { time: 2 * run.at, source_frame: second });
+        let third = (second + FAR).min(last);
+        if third > second + crate::path::footage::REACH as u32 {
+            app.push(Command::AddKey { time: 2 * run.at + 24, source_frame: third });
+            run.far = Some(2 * run.at + 12);
+            run.far_frames = third - second;
+        }
         app.ui.playhead = run.at;
         return Some(a);
     }
-    let spec = crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(run.at));
-    if let Some(Some(super::state::SegmentStatus::Failed(why) | super::state::SegmentStatus::Waiting(why))) =
-        spec.map(|s| app.ui.status.get(&s.key).cloned())
-    {
-        return give_up(format!("the in-between failed: {why}"));
+    let at = if run.near.is_none() { run.at } else { run.far.unwrap_or(run.at) };
+    let spec = crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(at));
+    match spec.map(|s| app.ui.status.get(&s.key).cloned()) {
+        Some(Some(super::state::SegmentStatus::Failed(why))) => return give_up(format!("the in-between failed: {why}")),
+        // The near one needs nothing but the keys; the far one waits seconds for the codes.
+        Some(Some(super::state::SegmentStatus::Waiting(why))) if run.near.is_none() => {
+            return give_up(format!("the in-between waits: {why}"));
+        }
+        _ => {}
     }
-    if super::textures::output_texture(app, ctx, run.at).is_none() {
+    if super::textures::output_texture(app, ctx, at).is_none() {
         return Some(a);
     }
+    if run.near.is_none() {
+        run.near = Some(run.chosen.elapsed().as_secs_f64());
+        if let Some(far) = run.far {
+            app.ui.playhead = far;
+            return Some(a);
+        }
+    }
+    let far = run.far.map_or_else(|| "null".to_string(), |_| format!("{:.3}", run.chosen.elapsed().as_secs_f64()));
     println!(
-        "{{\"bench\": \"First\", \"decoded_s\": {:.3}, \"first_inbetween_s\": {:.3}, \"model\": {}, \"checkpoints\": {}}}",
+        "{{\"bench\": \"First\", \"decoded_s\": {:.3}, \"first_inbetween_s\": {:.3}, \"far_inbetween_s\": {far}, \"far_frames\": {}, \"model\": {}, \"checkpoints\": {}}}",
         run.decoded.unwrap_or_default(),
-        run.chosen.elapsed().as_secs_f64(),
+        run.near.unwrap_or_default(),
+        run.far_frames,
         app.ui.loaded.as_ref().is_some_and(|l| l.model.is_some()),
         app.ui.train.checkpoints,
     );

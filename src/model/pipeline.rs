@@ -7,13 +7,16 @@
 use std::path::Path;
 
 use super::gan::train::{train_gan, GanConfig, GanProgress};
-use super::train::{checkpoint_path, train, TrainConfig, TrainProgress};
+use super::train::{checkpoint_path, train_seen, TrainConfig, TrainProgress};
 use super::{Model, ModelError};
 use crate::video::Clip;
 
 /// Progress of either phase.
 #[derive(Debug, Clone)]
 pub enum Phase<'a> {
+    /// Once, as the manifold's training starts: the model with its PCA and codes, its
+    /// decoder not trained yet ([`train_seen`]).
+    Fitted(&'a Model),
     Manifold(&'a TrainProgress),
     Generator(&'a GanProgress),
 }
@@ -38,7 +41,12 @@ pub fn train_model(
     } else if manifold_done {
         Model::load(out)?.0
     } else {
-        train(clip, source_path, cfg, out, resume, &mut |p| progress(Phase::Manifold(p)))?
+        // Both callbacks report through the one `progress`, one at a time.
+        let progress = std::cell::RefCell::new(&mut *progress);
+        let mut fitted = |m: &Model| {
+            (*progress.borrow_mut())(Phase::Fitted(m));
+        };
+        train_seen(clip, source_path, cfg, out, resume, &mut fitted, &mut |p| (*progress.borrow_mut())(Phase::Manifold(p)))?
     };
     if model.meta.hashes.len() != clip.len() {
         return Err(ModelError::Data(format!("{} was trained on another clip or crop", out.display())));

@@ -238,6 +238,49 @@ pub fn training_index(model: &Model, key: &Keyframe) -> Option<usize> {
     }
 }
 
+/// The training frames' codes in Z without the decoder: what paths through the training
+/// frames are planned on. A trained model's, or a new model's as its decoder starts training
+/// (the PCA is fitted in seconds; [`crate::model::train::train_seen`]), so that footage paths
+/// can be planned, and drawn by the flow warp between their real frames, long before the
+/// decoder's first checkpoint.
+#[derive(Debug, Clone)]
+pub struct Codes {
+    k: usize,
+    rows: Vec<f32>,
+    segments: Vec<u32>,
+}
+
+impl Codes {
+    /// A model's training codes.
+    pub fn of(model: &Model) -> Self {
+        Self { k: model.k(), rows: model.codes.clone(), segments: model.meta.segments.clone() }
+    }
+
+    /// |Z|.
+    pub fn k(&self) -> usize {
+        self.k
+    }
+
+    /// Training frames.
+    pub fn len(&self) -> usize {
+        self.rows.len().checked_div(self.k).unwrap_or(0)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Training frame `j`'s code.
+    pub fn code(&self, j: usize) -> &[f32] {
+        &self.rows[j * self.k..(j + 1) * self.k]
+    }
+
+    /// The manifold graph over these codes.
+    pub fn graph(&self, neighbours: usize) -> KnnGraph {
+        KnnGraph::build(&self.rows, self.k, &self.segments, neighbours)
+    }
+}
+
 /// The manifold graph of a model's training codes.
 pub fn model_graph(model: &Model, neighbours: usize) -> KnnGraph {
     KnnGraph::build(&model.codes, model.k(), &model.meta.segments, neighbours)
@@ -397,10 +440,11 @@ pub fn render(
 
 /// The spans a planned segment from `a` to `b` is drawn as: one, from key to key, or on a
 /// footage path one per hop between two of its nodes (real frames of `clip`, the keys at the
-/// ends), each with the range of the segment's in-betweens it holds.
+/// ends), each with the range of the segment's in-betweens it holds. The nodes carry the
+/// model's codes, or none without a model (keys drawn without codes).
 ///
 /// # Errors
-/// A footage path without the training clip or the model.
+/// A footage path without the training clip.
 pub fn spans(
     model: Option<&Model>,
     clip: Option<&Clip>,
@@ -422,8 +466,9 @@ pub fn spans(
                 if j >= clip.len() {
                     return Err(PathError::Keys(format!("internal: footage node {j} is not a training frame")));
                 }
-                let model = model.ok_or(ModelError::Untrained("a footage path"))?;
-                Ok(Key::from_clip(clip, j, model.code(j).to_vec()))
+                // Without a model the keys are drawn without codes (k = 0), and so are the
+                // real frames between them: a hop between two of them is the straight line.
+                Ok(Key::from_clip(clip, j, model.map_or_else(Vec::new, |m| m.code(j).to_vec())))
             }
         }
     };

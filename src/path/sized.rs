@@ -14,7 +14,7 @@ use crate::inbetween::detail::DetailAtSize;
 use crate::inbetween::warp::{self, MotionKind, WarpOptions};
 use crate::inbetween::{DetailParams, Method, Render, Span, Structure};
 use crate::keys::Key;
-use crate::model::Model;
+use crate::model::{Model, ModelError};
 use crate::video::{self, Clip, Crop, VideoError};
 
 /// The size of the output frames.
@@ -92,7 +92,7 @@ impl OutputSize {
 }
 
 /// Whether `method` is drawn at the output size: the default warp (with the flow motion), or
-/// detail transfer onto it where the model and its clip are at hand (`footage`). The one rule
+/// detail transfer onto it where the training clip is at hand (`footage`). The one rule
 /// the command line, the export, and the export window's warning follow.
 pub fn drawn_at_size(method: Method, structure: Structure, warp: &WarpOptions, footage: bool) -> bool {
     let detail = method == Method::Detail && structure == Structure::Warp && footage;
@@ -100,8 +100,8 @@ pub fn drawn_at_size(method: Method, structure: Structure, warp: &WarpOptions, f
 }
 
 /// Why a segment cannot be drawn at the output size yet, or `None` when it can: the default
-/// warp (the flow motion) or detail transfer on its structure (with the model and clip: the
-/// `footage`), on a straight path, or on a footage path with the model and clip.
+/// warp (the flow motion) or detail transfer on its structure (with the training clip: the
+/// `footage`), on a straight path, or on a footage path with the training clip.
 pub fn unsized_reason(method: Method, structure: Structure, warp: &WarpOptions, plan: &SegmentPlan, footage: bool) -> Option<String> {
     if !drawn_at_size(method, structure, warp, footage) {
         return Some(format!(
@@ -114,7 +114,8 @@ pub fn unsized_reason(method: Method, structure: Structure, warp: &WarpOptions, 
 }
 
 /// Where the full-size pictures come from: the source, its frame size and its crop, which frame
-/// a source frame number shows, and for footage paths the model and its training clip.
+/// a source frame number shows, for footage paths the training clip, and for detail transfer the
+/// model.
 pub struct Source<'a> {
     pub video: &'a Path,
     /// The source's frame size in pixels (what the crop is cut from).
@@ -123,7 +124,11 @@ pub struct Source<'a> {
     /// The source frame a source frame number shows: itself, or the frame a held repeat
     /// repeats (the one the model's key is).
     pub shown: &'a dyn Fn(u32) -> u32,
-    pub footage: Option<(&'a Model, &'a Clip)>,
+    /// The training clip (footage paths' real frames, detail transfer's candidates).
+    pub footage: Option<&'a Clip>,
+    /// The model (detail transfer chooses its candidates by code); footage paths and the warp
+    /// need none.
+    pub model: Option<&'a Model>,
 }
 
 impl Source<'_> {
@@ -162,7 +167,7 @@ impl Source<'_> {
     /// The source frame numbers of the real frames the footage paths of `plans` draw between
     /// (what [`Source::keys`] must also cut for [`draw`]).
     pub fn nodes<'p>(&self, plans: impl IntoIterator<Item = &'p SegmentPlan>) -> Vec<u32> {
-        let Some((_, clip)) = self.footage else { return Vec::new() };
+        let Some(clip) = self.footage else { return Vec::new() };
         // The nodes its hops run between (a node no in-between is drawn next to is not read),
         // the keys at the ends left out.
         let hop_ends = |p: &SegmentPlan| {
@@ -213,7 +218,7 @@ pub fn draw(
         return Err(PathError::Keys(format!("at the output size: {why}")));
     }
     let codes = plan.code_rows(a.code.len());
-    let (model, clip) = footage.map_or((None, None), |(m, c)| (Some(m), Some(c)));
+    let (model, clip) = (d.source.model, footage);
     // One span from key to key, or on a footage path one per hop between real frames: the
     // path's node p is key A (0), key B (last) or training frame via[p], at full size too.
     let last = plan.via.len().saturating_sub(1);
@@ -233,8 +238,9 @@ pub fn draw(
             None => (full_a, full_b),
         };
         let span = Span { a: ka, b: kb, codes: &codes[range.clone()], ts: &plan.weights[range.clone()] };
-        let going = match (d.detail, footage) {
-            (Some(params), Some((model, clip))) => detail_span(d, (model, clip), params, &span, ends, each)?,
+        let going = match (d.detail, model, clip) {
+            (Some(params), Some(model), Some(clip)) => detail_span(d, (model, clip), params, &span, ends, each)?,
+            (Some(_), None, _) => return Err(ModelError::Untrained("detail transfer").into()),
             _ => {
                 let flow = d.warp.flow_params();
                 let how = warp::AtSize { res: d.res, full: ends, size: d.size, backend: d.backend, opts: d.warp, flow: &flow };

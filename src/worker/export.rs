@@ -234,7 +234,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
         let p = session.plan(&spec.key)?;
         let warp = spec.key.warp.unwrap_or_default();
         let structure = job.synthesis.detail().structure;
-        if let Some(why) = sized::unsized_reason(spec.key.method, structure, &warp, &p.plan, session.model.is_some()) {
+        if let Some(why) = sized::unsized_reason(spec.key.method, structure, &warp, &p.plan, true) {
             return Err(refused(format!("segment {}: {why}", i + 1)));
         }
         planned.push(p);

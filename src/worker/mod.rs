@@ -267,6 +267,13 @@ impl State {
                 }
             }
             Job::Decoded { clip } => self.use_decoded(clip),
+            // The codes of the clip the session holds without a model: its far segments are
+            // drawn again on them. (Exports under way keep their session as it is.)
+            Job::Fitted { codes, clip } => {
+                if let Some(session) = self.session.as_mut().filter(|s| self.exports.is_empty() && Arc::ptr_eq(&s.clip, &clip)) {
+                    session.fitted(codes);
+                }
+            }
             Job::Checkpoint { model, clip } if !self.exports.is_empty() => self.checkpoint = Some((Some(model), clip)),
             Job::Checkpoint { model, clip } => self.use_checkpoint(model, clip),
             Job::Trained { model, clip, out } => {

@@ -47,10 +47,15 @@ pub struct Planned {
 /// In-betweens computed per call between checks of the stop flag.
 pub const CHUNK: usize = 16;
 
-/// The loaded model with its clip, or the clip alone before training's first checkpoint.
+/// The loaded model with its clip, or the clip alone before training's first checkpoint
+/// (with the training codes once the PCA is fitted).
 pub struct Session {
     pub model: Option<Arc<Model>>,
     pub clip: Arc<Clip>,
+    /// The training frames' codes: the model's, or before its first checkpoint the new
+    /// model's PCA codes ([`Session::fitted`]), so that footage paths need not wait for the
+    /// decoder.
+    codes: Option<Arc<path::Codes>>,
     /// The training codes' graph and the neighbours it was built with.
     graph: Option<(usize, KnnGraph)>,
     pub cache: HashMap<SegmentKey, SegmentResult>,
@@ -72,12 +77,36 @@ pub const VIEW_FRAMES: usize = 32;
 
 impl Session {
     pub fn new(model: Arc<Model>, clip: Arc<Clip>) -> Self {
-        Self { model: Some(model), ..Self::untrained(clip) }
+        let codes = Some(Arc::new(path::Codes::of(&model)));
+        Self { model: Some(model), codes, ..Self::untrained(clip) }
     }
 
     /// A new video's clip before any model is trained on it.
     pub fn untrained(clip: Arc<Clip>) -> Self {
-        Self { model: None, clip, graph: None, cache: HashMap::new(), poses: HashMap::new(), posed: HashMap::new(), view_frames: None }
+        Self {
+            model: None,
+            clip,
+            codes: None,
+            graph: None,
+            cache: HashMap::new(),
+            poses: HashMap::new(),
+            posed: HashMap::new(),
+            view_frames: None,
+        }
+    }
+
+    /// Takes a new model's training codes (its PCA fitted, its decoder not trained yet) into a
+    /// session without a model, when they are codes of this session's clip: the segments that
+    /// waited for them are computed again. `false` when they are not taken.
+    pub fn fitted(&mut self, codes: Arc<path::Codes>) -> bool {
+        if self.model.is_some() || codes.len() != self.clip.len() {
+            return false;
+        }
+        self.codes = Some(codes);
+        self.graph = None;
+        // Failures are kept as empty results (not retried in a loop): what waited is retried.
+        self.cache.retain(|_, r| r.route.is_some());
+        true
     }
 
     /// Whether this session's model was trained on exactly `clip`'s frames (same resolution,
@@ -158,7 +187,7 @@ impl Session {
             let (first, last) = self.clip.source_range();
             JobError::FrameOutOfRange { number, first, last }
         })?;
-        let code = self.model.as_ref().map_or_else(Vec::new, |m| m.code(i).to_vec());
+        let code = self.codes.as_ref().map_or_else(Vec::new, |c| c.code(i).to_vec());
         Ok(Key::from_clip(&self.clip, i, code))
     }
 
@@ -194,15 +223,21 @@ impl Session {
         let segs = vec![Segment { path: key.path, ease: key.ease }; keys.len() - 1];
         let opts = key.paths();
         let stale = self.graph.as_ref().is_none_or(|(n, _)| *n != opts.neighbours);
-        if let Some(model) = self.model.as_ref().filter(|_| stale && path::needs_graph(&keys, &segs)) {
-            self.graph = Some((opts.neighbours, path::model_graph(model, opts.neighbours)));
+        if let Some(codes) = self.codes.as_ref().filter(|_| stale && path::needs_graph(&keys, &segs)) {
+            self.graph = Some((opts.neighbours, codes.graph(opts.neighbours)));
         }
         let mut plans = match path::plan(&keys, &segs, self.graph.as_ref().map(|(_, g)| g), &opts) {
             Err(path::PathError::Untrained { kind, reason, .. }) => return Err(JobError::UntrainedPath { kind, reason }),
             plans => plans?,
         };
         let plan = plans.swap_remove(first);
-        let (a, b) = (keys[first].key.clone(), keys[first + 1].key.clone());
+        let (mut a, mut b) = (keys[first].key.clone(), keys[first + 1].key.clone());
+        if self.model.is_none() {
+            // Planned on the PCA's codes, drawn without any: nothing drawn without a model
+            // reads the decoder (k = 0 throughout, as the footage path's nodes: `path::spans`).
+            a.code.clear();
+            b.code.clear();
+        }
         Ok(Planned { a, b, plan })
     }
 
@@ -239,7 +274,8 @@ impl Session {
             frame: (clip.source.width, clip.source.height),
             crop: &clip.preprocess.crop,
             shown,
-            footage: self.model.as_deref().map(|m| (m, clip)),
+            footage: Some(clip),
+            model: self.model.as_deref(),
         }
     }
 

@@ -117,6 +117,11 @@ fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &
     let config = if resume { checkpoint_config(&ckpt).unwrap_or_else(|_| req.config.clone()) } else { req.config.clone() };
     let result = train_model(&clip, &source, &config, req.gan.as_ref(), &req.out, resume, &mut |phase| {
         let (generator, step, total, loss, message) = match phase {
+            // Far keys are drawn from the footage on these codes while the decoder trains.
+            Phase::Fitted(model) => {
+                let _ = jobs.send(Job::Fitted { codes: Arc::new(crate::path::Codes::of(model)), clip: clip.clone() });
+                return !control.cancelled.load(Ordering::Relaxed);
+            }
             Phase::Manifold(p) => {
                 validation = p.validation.or(validation);
                 let unseen = validation.map_or(String::new(), |r| format!(", unseen frames {r:.3} of no-motion error"));

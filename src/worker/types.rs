@@ -174,6 +174,13 @@ pub enum Job {
     Decoded {
         clip: Arc<Clip>,
     },
+    /// A new model's training codes, its PCA fitted and its decoder not trained yet (sent by
+    /// the trainer seconds after [`Job::Decoded`]): footage paths are planned on them and drawn
+    /// before the first checkpoint.
+    Fitted {
+        codes: Arc<crate::path::Codes>,
+        clip: Arc<Clip>,
+    },
     /// A training checkpoint to use as the preview model (sent by the trainer).
     Checkpoint {
         model: Arc<Model>,

@@ -101,8 +101,7 @@ fn draw_at_view(
 ) -> Result<Option<Drawn>, String> {
     let planned = session.plan(&spec.key).map_err(|e| e.to_string())?;
     let warp = spec.key.warp.unwrap_or_default();
-    if let Some(why) = sized::unsized_reason(Method::Warp, crate::inbetween::Structure::Warp, &warp, &planned.plan, session.model.is_some())
-    {
+    if let Some(why) = sized::unsized_reason(Method::Warp, crate::inbetween::Structure::Warp, &warp, &planned.plan, true) {
         return Err(why);
     }
     if session.view_frames.as_ref().is_none_or(|(s, _)| *s != view) {

@@ -324,7 +324,7 @@ fn with_model(
         let meta = &model.meta;
         let shown = |n: u32| meta.kept_for_number(n).map_or(n, |i| meta.numbers[i]);
         let frame = (meta.source.width, meta.source.height);
-        let source = full_size::Source { video: &video, frame, crop, shown: &shown, footage: clip.as_ref().map(|c| (&model, c)) };
+        let source = full_size::Source { video: &video, frame, crop, shown: &shown, footage: clip.as_ref(), model: Some(&model) };
         let job =
             full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, detail: args.detail(), warp, backend };
         if let Some(size) = full_size::size_for(args.size, &job) {

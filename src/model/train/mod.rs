@@ -176,8 +176,24 @@ pub fn train(
     resume: bool,
     progress: &mut dyn FnMut(&TrainProgress) -> bool,
 ) -> Result<Model, ModelError> {
+    train_seen(clip, source_path, cfg, out, resume, &mut |_| {}, progress)
+}
+
+/// [`train`], showing `fitted` the model once before the first step: its PCA and codes in
+/// place (fitted in seconds), its decoder not trained yet. What needs only the codes (the
+/// training frames' graph, footage paths) can start from it while the decoder trains.
+pub fn train_seen(
+    clip: &Clip,
+    source_path: &str,
+    cfg: &TrainConfig,
+    out: &Path,
+    resume: bool,
+    fitted: &mut dyn FnMut(&Model),
+    progress: &mut dyn FnMut(&TrainProgress) -> bool,
+) -> Result<Model, ModelError> {
     let ckpt = checkpoint_path(out);
     let (mut model, mut adam, mut record, mut best) = if resume { resume_from(&ckpt, clip, cfg)? } else { start(clip, source_path, cfg)? };
+    fitted(&model);
     let n = clip.len();
     let stages = schedule::plan(n, cfg.batch, cfg.start_frames, cfg.grow_frames, cfg.epochs_per_stage, cfg.final_epochs);
     record.total_steps = schedule::total_steps(&stages);
