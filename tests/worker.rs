@@ -295,8 +295,10 @@ fn a_new_video_draws_what_needs_no_model_before_the_first_checkpoint() {
 /// the route (keys and passes), found by least squares.
 #[test]
 fn far_keys_are_drawn_from_the_footage_before_the_decoder_has_a_checkpoint() {
-    let (frames, _) = common::editor_fixture();
     let dir = tempfile::tempdir().expect("dir");
+    // A blob that moves a little each frame, so that the path from the first frame to the last
+    // passes frames between them.
+    let frames = &common::blob_folder(dir.path(), 128, 10, (40.0, 50.0), (1.5, 1.0)).expect("frames");
     let out = dir.path().join("new.model.chad");
     let w = worker();
     let request = TrainRequest {

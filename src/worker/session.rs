@@ -231,6 +231,11 @@ impl Session {
             plans => plans?,
         };
         let plan = plans.swap_remove(first);
+        // On the PCA's codes alone, what is drawn must read no decoder: the straight line and
+        // the footage path do; a spline or manifold path bends off it, by the decoder's field.
+        if self.model.is_none() && !matches!(plan.kind, path::PathKind::Linear | path::PathKind::Footage) {
+            return Err(JobError::UntrainedPath { kind: plan.kind, reason: plan.reason });
+        }
         let (mut a, mut b) = (keys[first].key.clone(), keys[first + 1].key.clone());
         if self.model.is_none() {
             // Planned on the PCA's codes, drawn without any: nothing drawn without a model
