@@ -57,6 +57,11 @@ pub fn without_gaps(clip: &Clip, gaps: &[(usize, usize)]) -> (Clip, Vec<usize>) 
     (sub, old)
 }
 
+/// Euclidean distance of two codes.
+fn distance(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| f64::from(p - q).powi(2)).sum::<f64>().sqrt()
+}
+
 /// One gap's figures for one path: mean PSNR and log sharpness ratio over its in-betweens,
 /// and the route `auto` chose.
 #[derive(Debug, Clone, Copy)]
@@ -81,6 +86,25 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
     let model = model;
     let graph = KnnGraph::build(&model.codes, k, &sub.segments, path::DEFAULT_NEIGHBOURS);
     let new_of = |i: usize| old.binary_search(&i).ok();
+    // What `auto` compares a pair of keys in different stretches with: the distances in Z of
+    // frames `ACROSS` apart in one stretch.
+    let across = path::footage::ACROSS;
+    let mut apart: Vec<f64> = (0..sub.len().saturating_sub(across))
+        .filter(|&i| sub.segments[i] == sub.segments[i + across])
+        .map(|i| distance(model.code(i), model.code(i + across)))
+        .collect();
+    apart.sort_by(f64::total_cmp);
+    let quantile = |q: f64| apart.get(((apart.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(f64::NAN);
+    if args.per_gap {
+        out.say(format!(
+            "distance in Z of frames {across} apart in one stretch: median {:.3}, 75th percentile {:.3}, 90th {:.3}, 95th {:.3}, largest {:.3}",
+            quantile(0.5),
+            quantile(0.75),
+            quantile(0.9),
+            quantile(0.95),
+            quantile(1.0)
+        ));
+    }
     let how = Render { method: Method::Warp, frames: Some(&sub), backend: None, warp: WarpOptions::default(), ..Render::new(Method::Warp) };
     let rows = [("warp, --path linear", PathKind::Linear), ("warp, auto (default)", PathKind::Auto)];
     // scores[row][gap]: None where the path could not be drawn.
@@ -90,6 +114,7 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         let key = |j: usize, time: u32| TimedKey { key: Key::from_clip(&sub, j, model.code(j).to_vec()), time, training_index: Some(j) };
         let keys = [key(ia, 0), key(ib, (b - a) as u32)];
         let truths: Vec<Vec<f32>> = (a + 1..b).map(|i| planar(clip.frame(i), res)).collect();
+        let d = distance(model.code(ia), model.code(ib));
         for (r, &(_, kind)) in rows.iter().enumerate() {
             let segs = [Segment { path: kind, ease: Ease::Linear }];
             let drawn = path::plan(&keys, &segs, Some(&graph), &ManifoldOptions::default())
@@ -111,6 +136,17 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
                 }
             };
             scores[r].push(scored);
+        }
+        if args.per_gap {
+            let psnr: Vec<String> =
+                scores.iter().map(|s| s.last().copied().flatten().map_or("failed".into(), |s| format!("{:.2}", s.psnr))).collect();
+            let route = scores[1].last().copied().flatten().map_or(String::new(), |s| format!("{} ({:?})", s.route.0, s.route.1));
+            out.say(format!(
+                "gap {a}:{b}: keys {d:.3} apart in Z ({:.2} × the median at {across}); PSNR linear {}, auto {} by {route}",
+                d / quantile(0.5),
+                psnr[0],
+                psnr[1]
+            ));
         }
     }
     let mut sizes: Vec<usize> = gaps.iter().map(|&(a, b)| b - a).collect();

@@ -16,8 +16,10 @@
 //! reach keep the straight line (today's warp, which follows the footage's own motion there);
 //! clip frames farther apart take the footage path. Keys in different stretches (a folder's
 //! numbering gap, a stretch deleted, another take) are routed by pose: they keep the straight
-//! line when their codes lie as close as frames [`ACROSS`] apart in one stretch typically do
-//! ([`reach_distance`]), and take the footage path when farther. Where a key is no frame of the
+//! line when their codes lie as close as frames [`ACROSS`] apart in one stretch do, all but
+//! the farthest [`ACROSS_QUANTILE`] of them ([`across_distance`]): within one stretch, every
+//! pair of keys that close in frames keeps the line whatever its distance in Z, so keys across
+//! a gap keep it as far as such pairs reach. They take the footage path when farther. Where a key is no frame of the
 //! clip (an image, a pose) the reach is measured in Z too: the keys take the footage path when
 //! their codes lie farther apart than frames [`REACH`] apart in one stretch of the clip
 //! typically do. Where the graph links no route between two keys that `auto` sent to the
@@ -32,9 +34,15 @@ use crate::keys::Key;
 /// the reach over which the warp's footage tangents count in full.
 pub const REACH: usize = tangents::FULL_UNTIL;
 
-/// Kept frames apart in one stretch whose typical distance in Z is how close keys in different
+/// Kept frames apart in one stretch whose distance in Z is how close keys in different
 /// stretches must be to keep the straight line: as close as the warp's longest held-out gaps.
 pub const ACROSS: usize = 32;
+
+/// The quantile of the distances of frames [`ACROSS`] apart in one stretch up to which keys in
+/// different stretches keep the straight line. The median misroutes: on the demo's held-out
+/// gaps taken out of the clip (`chad bench-synth --numbering-gaps`), keys 4 frames apart lay
+/// beyond it as often as within, and the footage path cost them 1.7 dB (`docs/results.md`).
+pub const ACROSS_QUANTILE: f64 = 0.95;
 
 /// How a footage path spends its time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
@@ -132,8 +140,9 @@ pub fn routes_by_codes(a: &Key, b: &Key) -> bool {
 }
 
 /// How close in Z keys of different stretches keep the straight line: the distance of frames
-/// [`ACROSS`] apart in one stretch ([`reach_distance`]), or, where no stretch is that long,
-/// of frames as far apart as the longest stretch allows (0 where every stretch is one frame).
+/// [`ACROSS`] apart in one stretch at [`ACROSS_QUANTILE`] ([`distance_at`]), or, where no
+/// stretch is that long, of frames as far apart as the longest stretch allows (0 where every
+/// stretch is one frame).
 pub fn across_distance(g: &KnnGraph) -> f64 {
     let n = (0..g.len()).take_while(|&i| g.segment(i).is_some()).count();
     let (mut longest, mut run) = (0usize, 0usize);
@@ -143,13 +152,20 @@ pub fn across_distance(g: &KnnGraph) -> f64 {
     }
     match ACROSS.min(longest.saturating_sub(1)) {
         0 => 0.0,
-        frames => reach_distance(g, frames),
+        frames => distance_at(g, frames, ACROSS_QUANTILE),
     }
 }
 
 /// The median distance in Z between training frames `frames` kept frames apart in one stretch
 /// of the clip (infinite when no stretch is that long: keys then keep the line).
 pub fn reach_distance(g: &KnnGraph, frames: usize) -> f64 {
+    distance_at(g, frames, 0.5)
+}
+
+/// The distance in Z at quantile `q` (0 the smallest, 1 the largest) of training frames
+/// `frames` kept frames apart in one stretch of the clip (infinite when no stretch is that
+/// long).
+pub fn distance_at(g: &KnnGraph, frames: usize, q: f64) -> f64 {
     let n = (0..g.len()).take_while(|&i| g.segment(i).is_some()).count();
     let mut d: Vec<f64> = (0..n.saturating_sub(frames))
         .filter(|&i| g.segment(i) == g.segment(i + frames))
@@ -159,7 +175,7 @@ pub fn reach_distance(g: &KnnGraph, frames: usize) -> f64 {
         return f64::INFINITY;
     }
     d.sort_by(f64::total_cmp);
-    d[d.len() / 2]
+    d[((d.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize]
 }
 
 /// The in-betweens `start..start + len` of a footage segment lie between the path's nodes
@@ -295,6 +311,38 @@ mod tests {
         assert_eq!(route(PathKind::Auto, &at10(15), &at10(25), Some(&g10)), (PathKind::Footage, Reason::Apart));
         // Within one stretch nothing changed: frames, not Z.
         assert_eq!(route(PathKind::Auto, &at(0), &at(REACH + 1), Some(&g)), (PathKind::Footage, Reason::Far));
+    }
+
+    #[test]
+    fn keys_across_a_gap_keep_the_line_as_far_as_frames_across_apart_in_one_stretch_reach() {
+        // One stretch of 200 codes that mostly hold still (steps of 0.1) and move fast for 10
+        // frames (steps of 5), then a second stretch far away: the median distance of frames
+        // ACROSS apart is small (still footage), its 95th percentile spans the fast move.
+        let mut x = 0.0f32;
+        let mut line = Vec::new();
+        for i in 0..200 {
+            line.push(x);
+            x += if (100..110).contains(&i) { 5.0 } else { 0.1 };
+        }
+        line.extend((0..40).map(|i| 1000.0 + i as f32));
+        let n = line.len();
+        let codes: Vec<f32> = line.iter().flat_map(|&v| [v, 0.0]).collect();
+        let segments: Vec<u32> = (0..n).map(|i| u32::from(i >= 200)).collect();
+        let g = KnnGraph::build(&codes, 2, &segments, 2);
+        let d: Vec<f64> = (0..200 - ACROSS).map(|i| f64::from(line[i + ACROSS] - line[i])).collect();
+        let mut sorted = d.clone();
+        sorted.sort_by(f64::total_cmp);
+        let want = sorted[((sorted.len() - 1) as f64 * ACROSS_QUANTILE).round() as usize];
+        assert!((across_distance(&g) - want).abs() < 1e-4, "{} against {want}", across_distance(&g));
+        assert!(reach_distance(&g, ACROSS) < 4.0 && want > 40.0, "median {} against {want}", reach_distance(&g, ACROSS));
+        // Two keys across the gap, 20 apart in Z: beyond the median, within the quantile.
+        let key = |code: f32, segment: u32| Key {
+            pixels: Vec::new(),
+            code: vec![code, 0.0],
+            footage: Some(Footage { index: 0, segment, before: None, after: None }),
+        };
+        assert_eq!(route(PathKind::Auto, &key(990.0, 0), &key(1010.0, 1), Some(&g)), (PathKind::Linear, Reason::ApartNear));
+        assert_eq!(route(PathKind::Auto, &key(900.0, 0), &key(1010.0, 1), Some(&g)), (PathKind::Footage, Reason::Apart));
     }
 
     #[test]
