@@ -67,7 +67,19 @@ pub fn spawn(req: TrainRequest, control: TrainControl, events: Sender<Event>, jo
             let _ = events.send(e);
             repaint();
         };
-        let trained = run(&req, &control, &emit, &jobs).and_then(|clip| Ok((Arc::new(Model::load(&req.out)?.0), clip)));
+        // Training's parallel work runs on a thread pool of its own: on the shared one, a
+        // preview's in-betweens would queue behind training's long tasks (the flow targets of
+        // a long clip take tens of seconds) instead of sharing the cores with them.
+        let train = || run(&req, &control, &emit, &jobs).and_then(|clip| Ok((Arc::new(Model::load(&req.out)?.0), clip)));
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(rayon::current_num_threads())
+            .thread_name(|i| format!("chad-train-{i}"))
+            .build();
+        let trained = match pool {
+            Ok(pool) => pool.install(train),
+            // Without a pool of its own (threads refused), on the shared one.
+            Err(_) => train(),
+        };
         // Free before telling: whoever hears the news may start the next run at once.
         control.running.store(false, Ordering::SeqCst);
         match trained {
