@@ -122,12 +122,12 @@ impl Footage {
 /// Errors resolving keyframes.
 #[derive(Debug, thiserror::Error)]
 pub enum KeyError {
-    #[error("keyframe {number} is out of range: the model was trained on source frames {first}..={last}")]
+    #[error("keyframe {} is out of range: the model was trained on source frames {}..={}", video::number_label(*number), video::number_label(*first), video::number_label(*last))]
     OutOfRange { number: u32, first: u32, last: u32 },
-    #[error("keyframe {number} is out of range: the clip has source frames {first}..={last}")]
+    #[error("keyframe {} is out of range: the clip has source frames {}..={}", video::number_label(*number), video::number_label(*first), video::number_label(*last))]
     NotInClip { number: u32, first: u32, last: u32 },
     #[error(
-        "the source clip {path} is not the one this model was trained on (frame {number} differs); pass the training clip with --video"
+        "the source clip {} is not the one this model was trained on (frame {} differs); pass the training clip with --video", path.display(), video::number_label(*number)
     )]
     WrongClip { path: PathBuf, number: u32 },
     #[error("cannot find the model's training source `{0}`; pass it with --video")]

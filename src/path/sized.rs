@@ -223,7 +223,9 @@ pub fn draw(
             p if p == last => Ok(full_b),
             p => {
                 let number = clip.map(|c| c.numbers[plan.via[p]]).unwrap_or_default();
-                d.full.get(&number).ok_or_else(|| PathError::Keys(format!("source frame {number} was not read at the output size")))
+                d.full.get(&number).ok_or_else(|| {
+                    PathError::Keys(format!("source frame {} was not read at the output size", crate::video::number_label(number)))
+                })
             }
         }
     };

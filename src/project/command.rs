@@ -73,7 +73,7 @@ pub struct Bounds {
 /// Why a command was refused (the document is unchanged).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CommandError {
-    #[error("source frame {frame} is out of range: the model knows frames {first}..={last}")]
+    #[error("source frame {} is out of range: the model knows frames {}..={}", crate::video::number_label(*frame), crate::video::number_label(*first), crate::video::number_label(*last))]
     FrameOutOfRange { frame: u32, first: u32, last: u32 },
     #[error("there is no keyframe with id {0}")]
     NoSuchKey(u64),

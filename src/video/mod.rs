@@ -37,4 +37,6 @@ pub use source::{
     open_source, open_source_with, source_pictures, source_pictures_with, survey_source, FrameSource, NumberGap, SourceFrame, SourceInfo,
     SourceKind, Truncation,
 };
-pub use takes::{number_label, read_takes, split_number, take_number, write_takes, Take, TakesSource, TAKES_EXT, TAKE_STRIDE};
+pub use takes::{
+    number_label, parse_number, read_takes, split_number, take_number, write_takes, Take, TakesSource, TAKES_EXT, TAKE_STRIDE,
+};

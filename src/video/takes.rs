@@ -39,6 +39,15 @@ pub fn number_label(number: u32) -> String {
     }
 }
 
+/// A frame number as an artist types it (`120`, or `2:120` for frame 120 of take 2; spaces
+/// around either part allowed), the inverse of [`number_label`]; `None` for anything else.
+pub fn parse_number(text: &str) -> Option<u32> {
+    match text.trim().split_once(':') {
+        Some((t, n)) => take_number(t.trim().parse().ok()?, n.trim().parse().ok()?),
+        None => text.trim().parse().ok(),
+    }
+}
+
 /// One take of a takes file.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Take {
@@ -179,6 +188,11 @@ mod tests {
         assert_eq!((take_number(0, 1), take_number(1, TAKE_STRIDE), take_number(5000, 0)), (None, None, None));
         assert_eq!(split_number(2 * TAKE_STRIDE + 7), (3, 7));
         assert_eq!((number_label(42), number_label(TAKE_STRIDE + 42)), ("42".to_string(), "2:42".to_string()));
+        for n in [0, 42, TAKE_STRIDE + 42, 3 * TAKE_STRIDE] {
+            assert_eq!(parse_number(&number_label(n)), Some(n));
+        }
+        assert_eq!((parse_number(" 2 : 7 "), parse_number("1:7"), parse_number("7")), (Some(TAKE_STRIDE + 7), Some(7), Some(7)));
+        assert_eq!((parse_number("0:7"), parse_number("2:"), parse_number("x"), parse_number("-3")), (None, None, None, None));
     }
 
     #[test]

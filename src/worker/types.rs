@@ -22,7 +22,7 @@ pub enum JobError {
     Cancelled,
     #[error("no model is loaded: open a project or a model first")]
     NotLoaded,
-    #[error("source frame {number} is out of range: the model knows frames {first}..={last}; choose a frame in that range")]
+    #[error("source frame {} is out of range: the model knows frames {}..={}; choose a frame in that range", crate::video::number_label(*number), crate::video::number_label(*first), crate::video::number_label(*last))]
     FrameOutOfRange { number: u32, first: u32, last: u32 },
     /// Needs the model a new video is still training: it switches on at training's first
     /// checkpoint.
@@ -62,7 +62,7 @@ pub enum JobError {
     /// An export at the source's size (or another) that cannot be drawn at it yet.
     #[error("exporting at size {size}: {why}; choose “Size: model” in the export window")]
     Unsized { size: crate::path::sized::OutputSize, why: String },
-    #[error("the pose of the key on source frame {0} was not sent to the worker")]
+    #[error("the pose of the key on source frame {} was not sent to the worker", crate::video::number_label(*.0))]
     UnknownPose(u32),
     #[error("cannot write in {}: {why}; choose another folder", folder.display())]
     Unwritable { folder: PathBuf, why: String },

@@ -129,7 +129,8 @@ fn draw_at_view(
     let shown = |n| session.shown(n);
     let source = session.source(&shown);
     let full = session.view_frames.as_ref().map(|(_, m)| m).ok_or("no frames at the viewer's size")?;
-    let key = |n: u32| full.get(&n).ok_or_else(|| format!("source frame {n} was not cut at the viewer's size"));
+    let key =
+        |n: u32| full.get(&n).ok_or_else(|| format!("source frame {} was not cut at the viewer's size", crate::video::number_label(n)));
     let size = (view.1 as usize, view.0 as usize);
     let drawing = sized::Drawing { source: &source, res: session.res(), size, warp: &warp, backend, full, detail: None };
     let mut frames = Vec::with_capacity(spec.key.inbetweens as usize);
