@@ -103,6 +103,40 @@ pub fn editor_fixture() -> &'static (std::path::PathBuf, std::path::PathBuf) {
     })
 }
 
+/// Two takes of the blob, 5 frames each (PNG folders `a/frames` and `b/frames`, the second
+/// moving another way), the takes file listing them (`actor.takes`) and a tiny model trained
+/// on it (no generator), built once per test binary: (takes file, model).
+pub fn takes_fixture() -> &'static (std::path::PathBuf, std::path::PathBuf) {
+    static FIXTURE: std::sync::OnceLock<(std::path::PathBuf, std::path::PathBuf)> = std::sync::OnceLock::new();
+    FIXTURE.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("chad-takes-fixture-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut takes = Vec::new();
+        for (name, start, step) in [("a", (40.0, 50.0), (4.0, 3.0)), ("b", (80.0, 70.0), (-4.0, -3.0))] {
+            std::fs::create_dir_all(dir.join(name)).expect("takes fixture");
+            takes.push(blob_folder(&dir.join(name), 128, 5, start, step).expect("takes fixture"));
+        }
+        let list = dir.join("actor.takes");
+        chad::video::write_takes(&list, &takes).expect("takes fixture");
+        let pre = chad::video::Preprocess::default();
+        let clip = chad::video::load_clip(&list, &pre, true, &mut |_, _| true).expect("takes fixture");
+        assert_eq!((clip.len(), clip.segment_ranges().len()), (10, 2));
+        let out = dir.join("actor.model.chad");
+        let cfg = chad::model::train::TrainConfig {
+            z_dim: 4,
+            batch: 10,
+            start_frames: 10,
+            final_epochs: 2,
+            field_res: 8,
+            seed: 3,
+            ..chad::model::train::TrainConfig::default()
+        };
+        let source = chad::model::pipeline::stored_source_path(&list, &out);
+        chad::model::train::train(&clip, &source, &cfg, &out, false, &mut |_| true).expect("takes fixture");
+        (list, out)
+    })
+}
+
 /// Copies the model file `from` to `to` without its checksum, as files were written before
 /// checksums existed (the same metadata and tensors).
 pub fn copy_without_checksum(from: &Path, to: &Path) -> anyhow::Result<()> {

@@ -3,7 +3,8 @@
 //! the λ slider re-blending the visible frame to what a one-shot blend at the new λ gives
 //! (CPU and GPU backends); export writing exactly the expected files; a missing model reported
 //! with a way to fix it; the inspector showing the chosen motion's own controls only; and a
-//! snapshot of the main window.
+//! snapshot of the main window; a clip of two takes scrubbed take to take, its frames named and
+//! typed by take (`2:3`).
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -693,4 +694,51 @@ fn an_unprotected_model_is_named_in_the_status_bar_with_its_fix() {
     settle(&mut h);
     assert!(h.state().ui.loaded.as_ref().is_some_and(|l| !l.unprotected));
     assert!(h.query_by_label("model unprotected (no checksum)").is_none());
+}
+
+#[test]
+fn a_clip_of_two_takes_scrubs_take_to_take_and_names_its_frames_by_take() {
+    use egui::accesskit::Role;
+    let (list, model) = common::takes_fixture();
+    let t2 = chad::video::TAKE_STRIDE;
+    let mut doc = Project::new(list.clone(), model.clone(), Preprocess::default(), 12.0);
+    let b = chad::project::command::Bounds::default();
+    chad::project::apply(&mut doc, &Command::AddKey { time: 0, source_frame: 1 }, &b).unwrap();
+    chad::project::apply(&mut doc, &Command::AddKey { time: 8, source_frame: t2 + 3 }, &b).unwrap();
+    let mut h = harness(&doc, None);
+    settle(&mut h);
+    // Take 1 is frames 1–5, take 2 frames 2:1–2:5 (numbered a million on): the timeline
+    // names the key's frame by its take.
+    h.get_by_label("Keyframe at frame 8 (source frame 2:3)");
+    // From take 1's last frame, one arrow press on the scrubber is take 2's first frame, and
+    // the scrubber and the viewer say so.
+    h.state_mut().ui.scrub = 5;
+    h.run_steps(1);
+    h.get_by_role_and_label(Role::Slider, "frame").focus();
+    // (egui keeps the arrows for a focused slider from its second frame with the focus on.)
+    h.run_steps(3);
+    h.key_press(egui::Key::ArrowRight);
+    h.run_steps(2);
+    assert_eq!(h.state().ui.scrub, t2 + 1, "one arrow press did not go from take 1's last frame to take 2's first");
+    assert!(h.query_all_by_value("2:1").next().is_some(), "the scrubber does not show 2:1");
+    h.get_by_label_contains("take 2 of 2 (frames), its frame 1");
+    h.key_press(egui::Key::ArrowLeft);
+    h.run_steps(2);
+    assert_eq!(h.state().ui.scrub, 5);
+    // The key's frame field shows `2:3`, and takes `2:2` typed.
+    h.get_by_label("Keyframe at frame 8 (source frame 2:3)").click();
+    h.run_steps(2);
+    let field = h.get_by_role_and_label(Role::SpinButton, "Source frame");
+    assert_eq!(field.value().as_deref(), Some("2:3"));
+    field.focus();
+    h.run_steps(1);
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.run_steps(1);
+    h.get_by_role_and_label(Role::SpinButton, "Source frame").type_text("2:2");
+    h.run_steps(1);
+    h.key_press(egui::Key::Enter);
+    h.run_steps(2);
+    let frames: Vec<u32> = h.state().doc.keys.iter().map(|k| k.source_frame).collect();
+    assert_eq!(frames, [1, t2 + 2], "the typed 2:2 is not the key's frame");
+    h.get_by_label("Keyframe at frame 8 (source frame 2:2)");
 }

@@ -4,7 +4,8 @@
 //! unsaved until saved, and Save asks for a file for it; without the desktop's file dialog
 //! the editor's own opens and saves, and a cancel is told from a failure; the new model's
 //! file is beside the project or in the data folder, and one that cannot be written stops
-//! Train with the reason.
+//! Train with the reason; the new-model dialog adds takes, refuses one of another frame size,
+//! and trains on a takes file of them beside the model.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -17,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use chad::editor::desktop::Desktop;
 use chad::editor::dialogs::Pick;
-use chad::editor::state::{Dialog, Leave};
+use chad::editor::state::{Dialog, Leave, TakeProbe};
 use chad::editor::{Action, EditorApp, EditorOptions};
 use chad::project::{Command, Project};
 use chad::video::Preprocess;
@@ -260,4 +261,57 @@ fn the_new_models_file_is_beside_the_project_or_in_the_data_folder_and_an_unwrit
         h.run_steps(2);
         assert!(!h.get_by_label("Train").accesskit_node().is_disabled());
     }
+}
+
+#[test]
+fn the_new_model_dialog_adds_takes_refuses_one_of_another_size_and_trains_on_a_takes_file_of_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = |name: &str, res: usize| {
+        std::fs::create_dir_all(dir.path().join(name)).unwrap();
+        common::blob_folder(&dir.path().join(name), res, 4, (20.0, 20.0), (2.0, 1.0)).unwrap()
+    };
+    let (first, second, other) = (folder("a", 64), folder("b", 64), folder("c", 48));
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    h.state_mut().dialogs.desktop = Desktop::InApp;
+    h.state_mut().act(Action::OpenPath(first.clone()));
+    step_until(&mut h, "the new-model dialog", 30, new_model_shown);
+    choose_model_out(&mut h, dir.path().join("actor.model.chad"));
+    let add_take = |h: &mut Harness<'_, EditorApp>, take: &Path| {
+        h.get_by_label("Add a take…").click();
+        h.run_steps(4);
+        type_path(h, &take.display().to_string());
+        h.get_by_role_and_label(Role::Button, "Open").click();
+        step_until(
+            h,
+            "the take probed",
+            30,
+            |app| matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.takes.iter().all(|t| t.probe != TakeProbe::Probing)),
+        );
+        h.run_steps(2);
+    };
+    // A take of another frame size is listed, and refused by name before training.
+    add_take(&mut h, &other);
+    h.get_by_label("take 2");
+    h.get_by_label_contains("48×48, 4 frames");
+    h.get_by_label_contains("is 48×48, take 1 is 64×64: the takes of one model share a frame size");
+    assert!(h.get_by_label("Train").accesskit_node().is_disabled(), "Train is possible with takes of two sizes");
+    // Removed, the right one added: both listed, and Train trains on a takes file of them.
+    h.get_by_label("Remove").click();
+    h.run_steps(2);
+    add_take(&mut h, &second);
+    // The video's facts, and the rows of take 1 and take 2.
+    assert_eq!(h.query_all_by_label_contains("64×64, 4 frames").count(), 3, "take 1 and take 2 are not both listed");
+    h.get_by_label_contains("2 takes of one character, trained as one model, 8 frames in all");
+    assert!(h.query_by_label_contains("share a frame size").is_none());
+    h.get_by_label("Train").click();
+    step_until(&mut h, "the clip of both takes", 60, |app| app.ui.loaded.is_some());
+    let list = dir.path().join("actor.model.takes");
+    assert_eq!(chad::video::read_takes(&list).unwrap(), [first, second], "the takes file beside the model");
+    let app = h.state();
+    assert_eq!(app.doc.source, list, "the project's source is not the takes file");
+    let clip = &app.ui.loaded.as_ref().unwrap().clip;
+    assert_eq!((clip.source.path.as_path(), clip.len(), clip.segment_ranges().len()), (list.as_path(), 8, 2));
+    h.state_mut().act(Action::CancelTraining);
+    step_until(&mut h, "training to stop", 120, |app| !app.ui.train.running);
 }

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use super::dialogs::Pick;
-use super::state::{Dialog, Leave, NewModel, Playback};
+use super::state::{AddedTake, Dialog, Leave, NewModel, Playback, TakeProbe};
 use super::EditorApp;
 use crate::model::gan::train::GanConfig;
 use crate::model::train::TrainConfig;
@@ -52,6 +52,10 @@ pub enum Action {
     },
     /// The new model's file, chosen in a file dialog.
     ModelOut(PathBuf),
+    /// Another take (video, GIF or folder) for the new model, chosen in a file dialog.
+    AddTake(PathBuf),
+    /// Takes the new-model dialog's added take `index` (0: take 2) off its list.
+    RemoveTake(usize),
     /// The answer to "unsaved changes": save first (`true`) or discard them, then go on.
     LeaveUnsaved {
         save: bool,
@@ -125,6 +129,14 @@ impl EditorApp {
                 }
             }
             a @ (Action::PickCancelled(_) | Action::PickFailed { .. } | Action::ModelOut(_)) => self.pick_answered(a),
+            Action::AddTake(path) => self.add_take(path),
+            Action::RemoveTake(index) => {
+                if let Dialog::NewModel(nm) = &mut self.ui.dialog {
+                    if index < nm.takes.len() {
+                        nm.takes.remove(index);
+                    }
+                }
+            }
             Action::LeaveUnsaved { save } => self.leave_unsaved(save),
             Action::OpenDemo => {
                 self.replace_doc(super::demo_project(), None);
@@ -158,11 +170,15 @@ impl EditorApp {
         self.dialogs.pick(pick, &start);
     }
 
-    /// Where a file dialog starts: the new model's file as the new-model dialog has it, else
+    /// Where a file dialog starts: the new model's file as the new-model dialog has it (another
+    /// take: the first's folder), else
     /// the project's folder (a new file named in it), else the working folder.
     fn pick_start(&self, pick: Pick) -> PathBuf {
-        if let (Pick::ModelOut, Dialog::NewModel(nm)) = (pick, &self.ui.dialog) {
-            return PathBuf::from(nm.out.trim());
+        match (pick, &self.ui.dialog) {
+            (Pick::ModelOut, Dialog::NewModel(nm)) => return PathBuf::from(nm.out.trim()),
+            // Another take is most likely beside the first.
+            (Pick::AddTake, Dialog::NewModel(nm)) => return nm.video.parent().map_or_else(|| PathBuf::from("."), PathBuf::from),
+            _ => {}
         }
         let folder = self.doc_path.as_deref().and_then(std::path::Path::parent).map_or_else(|| PathBuf::from("."), PathBuf::from);
         match pick {
@@ -254,9 +270,29 @@ impl EditorApp {
             error: None,
             out: String::new(),
             out_check: None,
+            takes: Vec::new(),
         }));
         self.worker.send(Job::Probe { path: video });
         self.set_model_out(out.display().to_string());
+    }
+
+    /// Adds a take to the new-model dialog's list and probes it (a takes file is no take: the
+    /// list says so).
+    fn add_take(&mut self, path: PathBuf) {
+        let Dialog::NewModel(nm) = &mut self.ui.dialog else { return };
+        let is_takes = |p: &std::path::Path| p.extension().is_some_and(|e| e.eq_ignore_ascii_case(crate::video::TAKES_EXT));
+        let probe = if is_takes(&path) {
+            TakeProbe::Failed("it is a takes file itself: add its takes one by one".into())
+        } else if is_takes(&nm.video) {
+            TakeProbe::Failed("take 1 is a takes file already: list this take in that file".into())
+        } else {
+            TakeProbe::Probing
+        };
+        let probing = probe == TakeProbe::Probing;
+        nm.takes.push(AddedTake { path: path.clone(), probe });
+        if probing {
+            self.worker.send(Job::Probe { path });
+        }
     }
 
     /// The new model's file as typed or chosen; whether it can be written is found out on the
@@ -304,7 +340,36 @@ impl EditorApp {
         self.ui.dialog = Dialog::None;
     }
 
+    /// Train in the new-model dialog: one video trains at once; several takes are listed in a
+    /// takes file beside the model first (written on the files thread), and training starts on
+    /// it once it is written ([`EditorApp::takes_written`]).
     fn start_training(&mut self) {
+        let Dialog::NewModel(nm) = &self.ui.dialog else { return };
+        let Some(list) = nm.takes_file() else {
+            let video = nm.video.clone();
+            self.train_on(video);
+            return;
+        };
+        if let Some(why) = nm.takes_refused() {
+            self.ui.error(why, None);
+            return;
+        }
+        let takes = nm.take_paths();
+        let message = format!("writing the takes file {}", list.display());
+        self.file_job(FileJob::WriteTakes { path: list, takes }, message);
+    }
+
+    /// The takes file `list` is written: training starts on it, if the dialog still trains
+    /// those takes into the model beside it.
+    pub(super) fn takes_written(&mut self, list: &std::path::Path) {
+        if matches!(&self.ui.dialog, Dialog::NewModel(nm) if nm.takes_file().as_deref() == Some(list) && nm.takes_refused().is_none()) {
+            self.train_on(list.to_path_buf());
+        }
+    }
+
+    /// Trains the dialog's model on `video`: its video, or the takes file listing its takes.
+    /// The project's source becomes `video`, so it saves and opens again as it trained.
+    fn train_on(&mut self, video: PathBuf) {
         let Dialog::NewModel(nm) = &self.ui.dialog else { return };
         let nm = nm.as_ref().clone();
         let preprocess = Preprocess { crop: nm.crop(), res: nm.res, range: None, stride: 1 };
@@ -328,12 +393,12 @@ impl EditorApp {
         let fps = nm.fps.unwrap_or(25.0) as f32;
         // The new, untitled project the video started ([`EditorApp::start_from_video`]), now
         // with its crop and its model's file.
-        self.doc = Project::new(nm.video.clone(), out.clone(), preprocess.clone(), fps);
+        self.doc = Project::new(video.clone(), out.clone(), preprocess.clone(), fps);
         self.history = crate::project::History::default();
         self.ui.notice = None;
         self.ui.train = super::state::TrainView { running: true, out: Some(out.clone()), ..Default::default() };
         // Resumes the checkpoint of an earlier run on this video, if the trainer finds one.
-        self.worker.send(Job::Train(TrainRequest { video: nm.video, preprocess, out, resume: true, config, gan: nm.gan.then_some(gan) }));
+        self.worker.send(Job::Train(TrainRequest { video, preprocess, out, resume: true, config, gan: nm.gan.then_some(gan) }));
         self.ui.dialog = Dialog::None;
     }
 }

@@ -170,8 +170,11 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
     m.done += 1;
     match kind {
         BenchKind::Scrub => {
-            let (first, last) = app.ui.loaded.as_ref().map_or((0, 0), super::state::Loaded::frame_range);
-            app.ui.scrub = if app.ui.scrub >= last { first } else { app.ui.scrub + 1 };
+            // Frame after frame the clip has (take after take), and round again.
+            if let Some(l) = app.ui.loaded.as_ref() {
+                let next = l.step(app.ui.scrub, 1);
+                app.ui.scrub = if next == app.ui.scrub { l.frame_at(0) } else { next };
+            }
         }
         BenchKind::Lambda if m.done % 15 == 0 => {
             let mut s = app.doc.synthesis;
@@ -217,9 +220,10 @@ fn first_inbetween(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) 
     if run.decoded.is_none() {
         run.decoded = Some(run.chosen.elapsed().as_secs_f64());
         // Two keys a few frames apart, and the playhead on an in-between between them.
-        let (first, last) = loaded.frame_range();
+        let first = loaded.frame_at(0);
+        let later = loaded.frame_at(12);
         app.push(Command::AddKey { time: 0, source_frame: first });
-        app.push(Command::AddKey { time: 2 * run.at, source_frame: (first + 12).min(last) });
+        app.push(Command::AddKey { time: 2 * run.at, source_frame: later });
         app.ui.playhead = run.at;
         return Some(a);
     }

@@ -26,6 +26,8 @@ pub enum Pick {
     NewFromVideo,
     /// Where training writes the new model.
     ModelOut,
+    /// Another take for the new model.
+    AddTake,
 }
 
 impl Pick {
@@ -38,6 +40,7 @@ impl Pick {
             Self::LocateSource => Action::Located { model: false, path },
             Self::ExportFolder => Action::ExportTo(path),
             Self::ModelOut => Action::ModelOut(path),
+            Self::AddTake => Action::AddTake(path),
         }
     }
 
@@ -51,6 +54,7 @@ impl Pick {
             Self::ExportFolder => ("Export into folder", Mode::Folder),
             Self::NewFromVideo => ("New model from video", Mode::Open),
             Self::ModelOut => ("Write the model to", Mode::Save),
+            Self::AddTake => ("Add a take (video, GIF or folder of frames)", Mode::Open),
         }
     }
 }
@@ -164,7 +168,7 @@ fn native(pick: Pick, start: &Path) -> Option<PathBuf> {
         Pick::SaveProject => named(project(d), "animation.chad").save_file(),
         Pick::ModelOut => named(project(d), "clip.model.chad").save_file(),
         Pick::LocateModel => project(d).pick_file(),
-        Pick::LocateSource | Pick::NewFromVideo => videos(d).pick_file(),
+        Pick::LocateSource | Pick::NewFromVideo | Pick::AddTake => videos(d).pick_file(),
         Pick::ExportFolder => d.pick_folder(),
     }
 }

@@ -1,6 +1,6 @@
 //! Worker events → UI state.
 
-use super::state::{Fix, Loaded, SegmentFrames, SegmentStatus, UiState};
+use super::state::{Fix, Loaded, SegmentFrames, SegmentStatus, TakeProbe, UiState};
 use super::EditorApp;
 use crate::worker::{Event, JobError, LoadError, Task};
 
@@ -54,9 +54,9 @@ fn opened(app: &mut EditorApp, event: Event) {
         Event::Opened { model, clip, from_checkpoint, unprotected } => {
             ui.finish(Task::Open);
             let loaded = Loaded { model: model.clone(), clip, from_checkpoint, unprotected };
-            let (first, last) = loaded.frame_range();
-            if !(first..=last).contains(&ui.scrub) {
-                ui.scrub = app.doc.keys.first().map_or(first, |k| k.source_frame).clamp(first, last);
+            // The scrub stays on a frame the clip has: the first key's (or the nearest), else the first.
+            if loaded.clip.kept_for_number(ui.scrub).is_none() {
+                ui.scrub = loaded.frame_at(app.doc.keys.first().map_or(0, |k| loaded.position(k.source_frame)));
             }
             ui.loaded = Some(loaded);
             ui.clear_segments();
@@ -192,12 +192,18 @@ fn probe_and_export(ui: &mut UiState, event: Event) {
                     nm.y = (height - nm.size) / 2;
                     (nm.w, nm.h) = (width, height);
                 }
+                for take in nm.takes.iter_mut().filter(|t| t.path == path && t.probe == TakeProbe::Probing) {
+                    take.probe = TakeProbe::Probed { width, height, frames, truncation };
+                }
             }
         }
         Event::ProbeFailed { path, error } => {
             if let super::state::Dialog::NewModel(nm) = &mut ui.dialog {
                 if nm.video == path {
                     nm.error = Some(error.to_string());
+                }
+                for take in nm.takes.iter_mut().filter(|t| t.path == path && t.probe == TakeProbe::Probing) {
+                    take.probe = TakeProbe::Failed(error.to_string());
                 }
             }
         }

@@ -132,6 +132,7 @@ pub fn file_done(app: &mut EditorApp, path: PathBuf, done: FileDone) {
         FileDone::Screenshot => FileTask::Screenshot,
         FileDone::Written => FileTask::Write,
         FileDone::Writable => FileTask::CheckWritable,
+        FileDone::TakesWritten => FileTask::WriteTakes,
     };
     app.file_answered(task);
     match done {
@@ -174,6 +175,7 @@ pub fn file_done(app: &mut EditorApp, path: PathBuf, done: FileDone) {
         }
         FileDone::Written => {}
         FileDone::Writable => app.model_out_checked(&path, Ok(())),
+        FileDone::TakesWritten => app.takes_written(&path),
     }
 }
 
@@ -196,5 +198,6 @@ pub fn file_failed(app: &mut EditorApp, path: &Path, task: FileTask, error: &Job
         }
         FileTask::Write => {}
         FileTask::CheckWritable => app.model_out_checked(path, Err(error.to_string())),
+        FileTask::WriteTakes => app.ui.error(format!("the takes file could not be written, so training did not start: {error}"), None),
     }
 }

@@ -3,6 +3,7 @@
 
 use super::actions::Action;
 use super::dialogs::Pick;
+use super::frame_field::{frame_drag, number_drag};
 use super::state::Loaded;
 use super::EditorApp;
 use crate::inbetween::{Align, Method, Structure};
@@ -191,19 +192,36 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         return;
     };
     let next = app.doc.keys.iter().find(|n| n.time > k.time).map(|n| n.time);
-    let (first, last) = app.ui.loaded.as_ref().map_or((0, u32::MAX), super::state::Loaded::frame_range);
+    let loaded = app.ui.loaded.clone();
     egui::Grid::new("key").num_columns(2).show(ui, |ui| {
         ui.label("At frame");
         ui.label(k.time.to_string());
         ui.end_row();
         let l = ui.label("Source frame");
-        let mut f = k.source_frame;
-        let r = ui.add(egui::DragValue::new(&mut f).range(first..=last)).labelled_by(l.id);
+        // Over the frames the clip has (typed `120` or `2:120`), else any number until it is loaded.
+        let (r, f) = match &loaded {
+            Some(loaded) => {
+                let at = loaded.position(k.source_frame);
+                let mut pos = at;
+                let r = ui.add(frame_drag(loaded, &mut pos));
+                (r, if pos == at { k.source_frame } else { loaded.frame_at(pos) })
+            }
+            None => {
+                let mut f = k.source_frame;
+                (ui.add(number_drag(&mut f)), f)
+            }
+        };
+        let r = r.labelled_by(l.id).on_hover_text("a frame of the clip: 120, or 2:120 for frame 120 of take 2");
         let gesture = app.gesture(&r);
         if f != k.source_frame {
             app.push_in(Command::SetKeySource { id: k.id, source_frame: f }, gesture);
         }
         ui.end_row();
+        if let Some(take) = loaded.as_ref().and_then(|l| l.take_label(k.source_frame)) {
+            ui.label("Take");
+            ui.label(take);
+            ui.end_row();
+        }
         if let Some(next) = next {
             let l = ui.label("In-betweens");
             let mut n = next - k.time - 1;
@@ -281,7 +299,7 @@ fn segment_route_ui(app: &mut EditorApp, ui: &mut egui::Ui, start: u32) {
             for &number in &route.passes {
                 let Some(t) = super::textures::source_frame_texture(&mut app.ui, &ctx, number) else { continue };
                 let r = ui.add(egui::Image::new((t.id(), egui::vec2(48.0, 48.0))).sense(egui::Sense::click()));
-                if r.on_hover_text(format!("source frame {number}")).clicked() {
+                if r.on_hover_text(format!("source frame {}", crate::video::number_label(number))).clicked() {
                     app.ui.scrub = number;
                 }
             }

@@ -15,6 +15,7 @@ pub mod dialogs;
 pub mod events;
 pub mod file_dialog;
 pub mod files;
+pub mod frame_field;
 pub mod inspector;
 pub mod menu;
 pub mod output_view;

@@ -1,10 +1,13 @@
-//! The source viewer: scrub the training clip, a filmstrip of thumbnails around the scrub
-//! position, and the button that puts the frame on the timeline.
+//! The source viewer: scrub the training clip (frame after frame, take after take), which take
+//! the frame is of, a filmstrip of thumbnails around the scrub position, and the button that
+//! puts the frame on the timeline.
 
 use super::actions::Action;
+use super::frame_field::frame_slider;
 use super::shortcuts::{self as sc, label};
 use super::textures::source_frame_texture;
 use super::EditorApp;
+use crate::video::number_label;
 
 /// Thumbnails in the filmstrip.
 const STRIP: i64 = 9;
@@ -23,7 +26,7 @@ pub fn aspect(app: &EditorApp) -> f32 {
 
 pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     ui.heading("Source");
-    let Some((first, last)) = app.ui.loaded.as_ref().map(super::state::Loaded::frame_range) else {
+    let Some(loaded) = app.ui.loaded.clone() else {
         ui.label("No clip loaded yet.");
         return;
     };
@@ -38,12 +41,23 @@ pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             ui.allocate_space(side);
         }
     }
+    // Over the frames the clip has, take after take (their numbers jump between takes).
+    let at = loaded.position(scrub);
+    let mut pos = at;
     ui.horizontal(|ui| {
         ui.spacing_mut().slider_width = (ui.available_width() - 90.0).max(80.0);
-        ui.add(egui::Slider::new(&mut app.ui.scrub, first..=last).text("frame").integer());
+        ui.add(frame_slider(&loaded, &mut pos).text("frame"));
     });
+    if pos != at {
+        app.ui.scrub = loaded.frame_at(pos);
+    }
+    if let Some(take) = loaded.take_label(app.ui.scrub) {
+        ui.weak(take);
+    }
     // The filmstrip: every `step`-th frame around the scrub position.
-    let step = (i64::from(last - first) / 60).max(1);
+    let count = loaded.frame_count() as i64;
+    let step = (count / 60).max(1);
+    let centre = loaded.position(app.ui.scrub) as i64;
     ui.horizontal(|ui| {
         // As wide as the column allows (at most 44 px): a strip wider than the column would
         // run under the animation viewer's transport controls.
@@ -51,12 +65,12 @@ pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         let side = ((ui.available_width() - gap * (STRIP - 1) as f32) / STRIP as f32).clamp(12.0, 44.0);
         let thumb = egui::vec2(side, side / aspect(app));
         for j in -(STRIP / 2)..=STRIP / 2 {
-            let n = i64::from(app.ui.scrub) + j * step;
-            if n < i64::from(first) || n > i64::from(last) {
+            let p = centre + j * step;
+            if p < 0 || p >= count {
                 ui.allocate_space(thumb);
                 continue;
             }
-            let n = n as u32;
+            let n = loaded.frame_at(p as usize);
             if let Some(t) = source_frame_texture(&mut app.ui, &ctx, n) {
                 let r = ui.add(egui::Image::new((t.id(), thumb)).sense(egui::Sense::click()));
                 if j == 0 {
@@ -67,14 +81,14 @@ pub fn source_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
                         egui::StrokeKind::Outside,
                     );
                 }
-                if r.on_hover_text(format!("frame {n}")).clicked() {
+                if r.on_hover_text(format!("frame {}", number_label(n))).clicked() {
                     app.ui.scrub = n;
                 }
             }
         }
     });
     let at = app.ui.playhead;
-    let tip = format!("Put source frame {} on the timeline at frame {at} ({})", app.ui.scrub, label(&ctx, &sc::ADD_KEY));
+    let tip = format!("Put source frame {} on the timeline at frame {at} ({})", number_label(app.ui.scrub), label(&ctx, &sc::ADD_KEY));
     if ui.button("Add keyframe at playhead").on_hover_text(tip).clicked() {
         app.push_action(Action::AddKey);
     }

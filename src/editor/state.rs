@@ -36,9 +36,58 @@ pub struct Loaded {
 }
 
 impl Loaded {
-    /// First and last source frame number keys may show.
+    /// First and last source frame number keys may show. Not every number between is a frame:
+    /// a clip of several takes numbers them [`crate::video::TAKE_STRIDE`] apart, so what moves
+    /// over the clip moves over its positions ([`Loaded::position`], [`Loaded::frame_at`]).
     pub fn frame_range(&self) -> (u32, u32) {
         self.clip.source_range()
+    }
+
+    /// How many source frames the clip read (held repeats included): the positions a scrubber
+    /// moves over, take after take.
+    pub fn frame_count(&self) -> usize {
+        self.clip.held_to_kept.len()
+    }
+
+    /// The source frame number at position `pos` (the last frame's past the end; 0 in an
+    /// empty clip).
+    pub fn frame_at(&self, pos: usize) -> u32 {
+        let read = &self.clip.held_to_kept;
+        read.get(pos.min(read.len().saturating_sub(1))).map_or(0, |p| p.0)
+    }
+
+    /// The position of source frame `number`, or of the frame read nearest to it (the earlier
+    /// of two as near).
+    pub fn position(&self, number: u32) -> usize {
+        let read = &self.clip.held_to_kept;
+        match read.binary_search_by_key(&number, |&(n, _)| n) {
+            Ok(i) | Err(i @ 0) => i,
+            Err(i) if i >= read.len() => read.len().saturating_sub(1),
+            Err(i) if number - read[i - 1].0 <= read[i].0 - number => i - 1,
+            Err(i) => i,
+        }
+    }
+
+    /// The source frame `by` frames after `number` (before it where negative), the clip's first
+    /// or last where that runs past its ends: from a take's last frame, one step is the next
+    /// take's first.
+    pub fn step(&self, number: u32, by: i64) -> u32 {
+        let pos = i64::try_from(self.position(number)).unwrap_or(i64::MAX).saturating_add(by);
+        self.frame_at(usize::try_from(pos.max(0)).unwrap_or(usize::MAX))
+    }
+
+    /// Which take source frame `number` is of, as the artist reads it (`take 2 of 3 (b.mp4),
+    /// its frame 120`); `None` in a clip of one take.
+    pub fn take_label(&self, number: u32) -> Option<String> {
+        let takes = &self.clip.source.takes;
+        let count = if takes.is_empty() { crate::video::split_number(self.frame_range().1).0 as usize } else { takes.len() };
+        if count < 2 {
+            return None;
+        }
+        let (take, frame) = crate::video::split_number(number);
+        let name =
+            takes.get(take as usize - 1).and_then(|t| t.path.file_name()).map_or(String::new(), |n| format!(" ({})", n.to_string_lossy()));
+        Some(format!("take {take} of {count}{name}, its frame {frame}"))
     }
 
     pub fn has_generator(&self) -> bool {
@@ -153,6 +202,30 @@ pub struct NewModel {
     pub out: String,
     /// Whether that file can be written (`Err`: why not), once found out for `out` as it is.
     pub out_check: Option<(PathBuf, Result<(), String>)>,
+    /// More takes of the character, trained with `video` (take 1) as one model: take 2 on.
+    pub takes: Vec<AddedTake>,
+}
+
+/// A take added in the new-model dialog, and what its probe found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AddedTake {
+    pub path: PathBuf,
+    pub probe: TakeProbe,
+}
+
+/// What is known of an added take.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TakeProbe {
+    /// Its first frame is being read.
+    Probing,
+    Probed {
+        width: u32,
+        height: u32,
+        frames: Option<usize>,
+        truncation: Option<crate::video::Truncation>,
+    },
+    /// It cannot be read (why), or cannot be a take.
+    Failed(String),
 }
 
 /// Source frames at the viewer's size by number, each with its texture once uploaded.
@@ -181,6 +254,52 @@ impl NewModel {
             CropShape::Box => Crop::Box { x: self.x, y: self.y, size: self.size, margin: self.margin },
             CropShape::Rect => Crop::Rect { x: self.x, y: self.y, w: self.w, h: self.h },
         }
+    }
+
+    /// Every take trained, in order: the video, then the takes added.
+    pub fn take_paths(&self) -> Vec<PathBuf> {
+        std::iter::once(self.video.clone()).chain(self.takes.iter().map(|t| t.path.clone())).collect()
+    }
+
+    /// The takes file training reads when there are several takes (beside the model's file,
+    /// as `chad train` writes it: `<model>.takes`), or `None` for one video.
+    pub fn takes_file(&self) -> Option<PathBuf> {
+        let out = PathBuf::from(self.out.trim());
+        (!self.takes.is_empty() && !out.as_os_str().is_empty()).then(|| out.with_extension(crate::video::TAKES_EXT))
+    }
+
+    /// Why the takes cannot be trained as one model (yet), or `None`: one still being probed,
+    /// one unreadable or cut short, or one whose frame size is not take 1's (one crop cuts
+    /// every take, and a takes file refuses takes of different sizes).
+    pub fn takes_refused(&self) -> Option<String> {
+        for (i, take) in self.takes.iter().enumerate() {
+            let (n, name) = (i + 2, take.path.display());
+            match &take.probe {
+                TakeProbe::Probing => return Some(format!("reading take {n} ({name})…")),
+                TakeProbe::Failed(why) => return Some(format!("take {n} ({name}) cannot be trained: {why}; remove it")),
+                TakeProbe::Probed { truncation: Some(t), .. } => {
+                    return Some(format!("take {n} ({name}) was cut short ({t}); copy it again from its source, or remove it"));
+                }
+                &TakeProbe::Probed { width, height, .. } if (width, height) != (self.width, self.height) => {
+                    return Some(format!(
+                        "take {n} ({name}) is {width}×{height}, take 1 is {}×{}: the takes of one model share a frame size \
+                         (one crop cuts them all); remove it, or convert it to {}×{}",
+                        self.width, self.height, self.width, self.height
+                    ));
+                }
+                TakeProbe::Probed { .. } => {}
+            }
+        }
+        None
+    }
+
+    /// Frames in every take together, when every take's count is known.
+    pub fn total_frames(&self) -> Option<usize> {
+        let added = self.takes.iter().map(|t| match t.probe {
+            TakeProbe::Probed { frames, .. } => frames,
+            _ => None,
+        });
+        std::iter::once(self.frames).chain(added).sum()
     }
 }
 
@@ -405,5 +524,77 @@ impl UiState {
 
     pub fn finish(&mut self, task: Task) {
         self.running.retain(|r| r.task != task);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::video::TAKE_STRIDE;
+
+    /// A clip of two takes: frames 0, 1 and 2 (a held repeat of 1) of take 1, 2:1 and 2:2.
+    fn two_takes() -> Loaded {
+        let mut clip = Clip::in_memory(2, vec![0; 4 * 12], "two takes");
+        let t2 = TAKE_STRIDE;
+        clip.numbers = vec![0, 1, t2 + 1, t2 + 2];
+        clip.segments = vec![0, 0, 1, 1];
+        clip.held_to_kept = vec![(0, 0), (1, 1), (2, 1), (t2 + 1, 2), (t2 + 2, 3)];
+        Loaded { model: None, clip: Arc::new(clip), from_checkpoint: false, unprotected: false }
+    }
+
+    #[test]
+    fn positions_step_over_the_frames_read_take_after_take() {
+        let l = two_takes();
+        let t2 = TAKE_STRIDE;
+        assert_eq!(l.frame_count(), 5);
+        assert_eq!((0..6).map(|p| l.frame_at(p)).collect::<Vec<_>>(), [0, 1, 2, t2 + 1, t2 + 2, t2 + 2]);
+        // Take 1's last frame to take 2's first in one step, and back.
+        assert_eq!((l.step(2, 1), l.step(t2 + 1, -1)), (t2 + 1, 2));
+        assert_eq!((l.step(0, -3), l.step(t2 + 2, 9)), (0, t2 + 2));
+        // A number between the takes is at the nearest frame read (the earlier of two as near).
+        assert_eq!((l.position(3), l.position(t2), l.position(u32::MAX)), (2, 3, 4));
+        assert_eq!(l.take_label(t2 + 2).as_deref(), Some("take 2 of 2, its frame 2"));
+        let one = Loaded { clip: Arc::new(Clip::in_memory(2, vec![0; 3 * 12], "one")), ..l };
+        assert_eq!((one.take_label(1), one.step(1, 1)), (None, 2));
+    }
+
+    #[test]
+    fn takes_of_another_size_or_cut_short_are_refused_by_name() {
+        let mut nm = NewModel {
+            video: "a.mp4".into(),
+            first: None,
+            width: 64,
+            height: 48,
+            fps: None,
+            frames: Some(10),
+            truncation: None,
+            shape: CropShape::Full,
+            x: 0,
+            y: 0,
+            size: 0,
+            margin: 0,
+            w: 0,
+            h: 0,
+            resizing: false,
+            res: 128,
+            quick: true,
+            gan: false,
+            error: None,
+            out: "m/actor.model.chad".into(),
+            out_check: None,
+            takes: Vec::new(),
+        };
+        assert_eq!((nm.takes_file(), nm.takes_refused()), (None, None));
+        let probed = |width, height, truncation| TakeProbe::Probed { width, height, frames: Some(5), truncation };
+        nm.takes.push(AddedTake { path: "b.mp4".into(), probe: probed(64, 48, None) });
+        assert_eq!((nm.takes_file(), nm.takes_refused(), nm.total_frames()), (Some("m/actor.model.takes".into()), None, Some(15)));
+        assert_eq!(nm.take_paths(), [PathBuf::from("a.mp4"), PathBuf::from("b.mp4")]);
+        nm.takes.push(AddedTake { path: "c.mp4".into(), probe: probed(32, 48, None) });
+        let why = nm.takes_refused().unwrap_or_default();
+        assert!(why.contains("take 3 (c.mp4) is 32×48, take 1 is 64×48"), "{why}");
+        nm.takes[1].probe = probed(64, 48, Some(crate::video::Truncation { readable: 2, promised: Some(5) }));
+        assert!(nm.takes_refused().unwrap_or_default().contains("cut short"));
+        nm.takes[1].probe = TakeProbe::Probing;
+        assert!(nm.takes_refused().unwrap_or_default().starts_with("reading take 3"));
     }
 }

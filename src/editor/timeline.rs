@@ -106,7 +106,7 @@ fn key_ui(app: &mut EditorApp, ui: &egui::Ui, painter: &egui::Painter, ruler: &R
     let id = ui.scope_id().with(("key", k.id));
     let r = ui.interact(area, id, egui::Sense::click_and_drag());
     let posed = if k.is_posed() { ", posed" } else { "" };
-    let label = format!("Keyframe at frame {} (source frame {}{posed})", k.time, k.source_frame);
+    let label = format!("Keyframe at frame {} (source frame {}{posed})", k.time, crate::video::number_label(k.source_frame));
     r.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, &label));
     if r.drag_started() {
         app.ui.drag = Some(KeyDrag { id: k.id, time: k.time });

@@ -1,9 +1,9 @@
-//! Training from the editor: the new-model window (crop over a preview of the clip's first
-//! frame, resolution, length) and the training section of the inspector (progress, live loss
+//! Training from the editor: the new-model window (the takes, crop over a preview of the
+//! clip's first frame, resolution, length) and the training section of the inspector (progress, live loss
 //! plot, pause/resume/cancel).
 
 use super::actions::Action;
-use super::state::{CropShape, Dialog, NewModel};
+use super::state::{CropShape, Dialog, NewModel, TakeProbe};
 use super::EditorApp;
 use crate::pixels::Rgba;
 
@@ -68,9 +68,10 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
                 format!("{t}: the file was cut short, and training will refuse it; copy it again from its source"),
             );
         }
+        let takes_why_not = takes_ui(app, ui, &nm);
         crop_preview_ui(app, ui, &mut nm, &first);
         options_ui(ui, &mut nm);
-        let why_not = model_out_ui(app, ui, &mut nm);
+        let why_not = takes_why_not.or(model_out_ui(app, ui, &mut nm));
         train = ui.add_enabled(why_not.is_none(), egui::Button::new("Train")).on_disabled_hover_text(why_not.unwrap_or_default()).clicked();
     });
     let typed = matches!(&app.ui.dialog, Dialog::NewModel(old) if old.out != nm.out).then(|| nm.out.clone());
@@ -81,6 +82,64 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
     if train {
         app.push_action(Action::StartTraining);
     }
+}
+
+/// The takes trained as one model: the video (take 1) and those added, each with its size and
+/// frames and a Remove button, an *Add a take…* button, and why they cannot be trained (yet),
+/// which is also why Train is not possible.
+fn takes_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &NewModel) -> Option<String> {
+    if !nm.takes.is_empty() {
+        ui.label(format!(
+            "{} takes of one character, trained as one model{} (keys name a take and a frame: 2:120)",
+            nm.takes.len() + 1,
+            nm.total_frames().map_or(String::new(), |n| format!(", {n} frames in all"))
+        ));
+        let name = |p: &std::path::Path| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+        egui::Grid::new("takes").num_columns(3).striped(true).show(ui, |ui| {
+            ui.label("take 1").on_hover_text(nm.video.display().to_string());
+            ui.label(name(&nm.video)).on_hover_text(nm.video.display().to_string());
+            ui.label(format!("{}×{}{}", nm.width, nm.height, nm.frames.map_or(String::new(), |n| format!(", {n} frames"))));
+            ui.end_row();
+            for (i, take) in nm.takes.iter().enumerate() {
+                ui.label(format!("take {}", i + 2));
+                ui.label(name(&take.path)).on_hover_text(take.path.display().to_string());
+                ui.horizontal(|ui| {
+                    match &take.probe {
+                        TakeProbe::Probing => {
+                            ui.add(egui::Spinner::new());
+                        }
+                        TakeProbe::Probed { width, height, frames, .. } => {
+                            ui.label(format!("{width}×{height}{}", frames.map_or(String::new(), |n| format!(", {n} frames"))));
+                        }
+                        TakeProbe::Failed(_) => {
+                            ui.colored_label(ui.visuals().error_fg_color, "cannot be a take");
+                        }
+                    }
+                    if ui.button("Remove").on_hover_text(format!("train without take {}", i + 2)).clicked() {
+                        app.push_action(Action::RemoveTake(i));
+                    }
+                });
+                ui.end_row();
+            }
+        });
+    }
+    let is_takes = nm.video.extension().is_some_and(|e| e.eq_ignore_ascii_case(crate::video::TAKES_EXT));
+    let add = ui
+        .add_enabled(!is_takes, egui::Button::new("Add a take…"))
+        .on_hover_text(
+            "another video, GIF or folder of frames of the same character, at the same frame size: trained with this one as one model",
+        )
+        .on_disabled_hover_text("this is a takes file already: list another take in it");
+    if add.clicked() {
+        app.push_action(Action::Pick(super::dialogs::Pick::AddTake));
+    }
+    let why = nm.takes_refused();
+    if let Some(why) = &why {
+        ui.colored_label(ui.visuals().error_fg_color, why);
+    } else if let Some(list) = nm.takes_file() {
+        ui.weak(format!("the crop cuts every take; Train lists the takes in {}", list.display()));
+    }
+    why
 }
 
 /// Where the model is written: a field and a Choose… button, and whether it can be written
@@ -111,6 +170,10 @@ fn model_out_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &mut NewModel) -> Op
     }
 }
 
+/// The height the new-model window needs below its preview (the options, the model's file and
+/// Train), in points.
+const BELOW_PREVIEW: f32 = 240.0;
+
 /// The clip's first frame with the crop drawn over it; a box or a rectangle follows drags (a
 /// rectangle's bottom-right corner resizes it).
 fn crop_preview_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &mut NewModel, first: &Rgba) {
@@ -122,8 +185,11 @@ fn crop_preview_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &mut NewModel, fi
             t
         }
     };
-    // The picture fits 480 points wide or high, whichever is its longer side.
-    let scale = 480.0 / first.width.max(first.height).max(1) as f32;
+    // The picture fits 480 points wide or high, whichever is its longer side, and less high
+    // where the window would run past the screen (a list of takes makes it taller): what
+    // follows it, the options and Train, stays in sight.
+    let room = (ui.ctx().content_rect().bottom() - ui.cursor().top() - BELOW_PREVIEW).clamp(120.0, 480.0);
+    let scale = (480.0 / first.width.max(first.height).max(1) as f32).min(room / first.height.max(1) as f32);
     let size = egui::vec2(first.width as f32 * scale, first.height as f32 * scale);
     let r = ui.add(egui::Image::new((tex.id(), size)).sense(egui::Sense::drag()));
     let img_scale = size.x / nm.width.max(1) as f32;

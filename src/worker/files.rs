@@ -32,6 +32,8 @@ pub enum FileJob {
     /// Finds out whether a file can be written at `path` (a new model's, before training):
     /// its folder, or the nearest one above it that exists, takes a new file.
     CheckWritable { path: PathBuf },
+    /// Writes the takes file a model of several takes trains on ([`crate::video::write_takes`]).
+    WriteTakes { path: PathBuf, takes: Vec<PathBuf> },
 }
 
 /// Which [`FileJob`] an event answers.
@@ -44,6 +46,7 @@ pub enum FileTask {
     Screenshot,
     Write,
     CheckWritable,
+    WriteTakes,
 }
 
 /// What a [`FileJob`] did.
@@ -63,6 +66,8 @@ pub enum FileDone {
     Written,
     /// [`FileJob::CheckWritable`]: the file can be written.
     Writable,
+    /// [`FileJob::WriteTakes`]: the takes file is written.
+    TakesWritten,
 }
 
 impl FileJob {
@@ -75,7 +80,8 @@ impl FileJob {
             | Self::Autosave { path, .. }
             | Self::Screenshot { path, .. }
             | Self::Write { path, .. }
-            | Self::CheckWritable { path } => path,
+            | Self::CheckWritable { path }
+            | Self::WriteTakes { path, .. } => path,
         }
     }
 
@@ -88,6 +94,7 @@ impl FileJob {
             Self::Screenshot { .. } => FileTask::Screenshot,
             Self::Write { .. } => FileTask::Write,
             Self::CheckWritable { .. } => FileTask::CheckWritable,
+            Self::WriteTakes { .. } => FileTask::WriteTakes,
         }
     }
 }
@@ -131,6 +138,10 @@ fn run(job: FileJob) -> Result<FileDone, JobError> {
             Ok(FileDone::Written)
         }
         FileJob::CheckWritable { path } => writable(&path).map(|()| FileDone::Writable),
+        FileJob::WriteTakes { path, takes } => {
+            crate::video::write_takes(&path, &takes).map_err(|e| JobError::Video { path: path.clone(), source: std::sync::Arc::new(e) })?;
+            Ok(FileDone::TakesWritten)
+        }
     }
 }
 
@@ -171,16 +182,18 @@ fn open(path: &Path) -> Result<FileDone, JobError> {
 
 /// A new project around the model at `path`: its training clip where the model says it is (a
 /// clip not found is reported when the project opens, with a Locate button), at the clip's
-/// frame rate, with two keys: the first source frame at time 0 and one a quarter into the clip
-/// at time 12.
+/// frame rate, with two keys: the first source frame at time 0 and the training frame a quarter
+/// into the clip at time 12 (counted in frames, not numbers: a clip of several takes numbers
+/// them a million apart, [`crate::video::TAKE_STRIDE`]).
 pub fn project_around(path: &Path, meta: &ModelMeta) -> Project {
     let source = crate::keys::source_path(path, meta, None).unwrap_or_else(|_| PathBuf::from(&meta.source.path));
     let fps = meta.source.fps.unwrap_or(25.0) as f32;
     let mut p = Project::new(source, path.to_path_buf(), meta.preprocess.clone(), fps);
-    let (first, last) = meta.source_range();
+    let (first, _) = meta.source_range();
+    let quarter = meta.numbers.get(meta.numbers.len() / 4).copied().unwrap_or(first);
     let b = Bounds::default();
     let _ = crate::project::apply(&mut p, &Command::AddKey { time: 0, source_frame: first }, &b);
-    let _ = crate::project::apply(&mut p, &Command::AddKey { time: 12, source_frame: first + (last - first) / 4 }, &b);
+    let _ = crate::project::apply(&mut p, &Command::AddKey { time: 12, source_frame: quarter }, &b);
     p
 }
 
