@@ -182,8 +182,11 @@ pub fn step(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) -> Opti
     m.done += 1;
     match kind {
         BenchKind::Scrub => {
-            let (first, last) = app.ui.loaded.as_ref().map_or((0, 0), super::state::Loaded::frame_range);
-            app.ui.scrub = if app.ui.scrub >= last { first } else { app.ui.scrub + 1 };
+            // Frame after frame the clip has (take after take), and round again.
+            if let Some(l) = app.ui.loaded.as_ref() {
+                let next = l.step(app.ui.scrub, 1);
+                app.ui.scrub = if next == app.ui.scrub { l.frame_at(0) } else { next };
+            }
         }
         BenchKind::Lambda if m.done % 15 == 0 => {
             let mut s = app.doc.synthesis;
@@ -229,16 +232,18 @@ fn first_inbetween(app: &mut EditorApp, mut a: Automation, ctx: &egui::Context) 
     if run.decoded.is_none() {
         run.decoded = Some(run.chosen.elapsed().as_secs_f64());
         // Two keys a few frames apart, and the playhead on an in-between between them; a third
-        // key FAR frames on, 24 output frames later.
-        let (first, last) = loaded.frame_range();
-        let second = (first + 12).min(last);
+        // key FAR frames on, 24 output frames later (positions among the frames read, so that
+        // they are frames of the clip, take after take).
+        let first = loaded.frame_at(0);
+        let second = loaded.frame_at(12);
+        let third = loaded.frame_at(12 + FAR as usize);
+        let apart = loaded.position(third) - loaded.position(second);
         app.push(Command::AddKey { time: 0, source_frame: first });
         app.push(Command::AddKey { time: 2 * run.at, source_frame: second });
-        let third = (second + FAR).min(last);
-        if third > second + crate::path::footage::REACH as u32 {
+        if apart > crate::path::footage::REACH {
             app.push(Command::AddKey { time: 2 * run.at + 24, source_frame: third });
             run.far = Some(2 * run.at + 12);
-            run.far_frames = third - second;
+            run.far_frames = apart as u32;
         }
         app.ui.playhead = run.at;
         return Some(a);

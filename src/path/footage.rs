@@ -330,7 +330,7 @@ mod tests {
         let segments: Vec<u32> = (0..n).map(|i| u32::from(i >= 200)).collect();
         let g = KnnGraph::build(&codes, 2, &segments, 2);
         let d: Vec<f64> = (0..200 - ACROSS).map(|i| f64::from(line[i + ACROSS] - line[i])).collect();
-        let mut sorted = d.clone();
+        let mut sorted = d;
         sorted.sort_by(f64::total_cmp);
         let want = sorted[((sorted.len() - 1) as f64 * ACROSS_QUANTILE).round() as usize];
         assert!((across_distance(&g) - want).abs() < 1e-4, "{} against {want}", across_distance(&g));
