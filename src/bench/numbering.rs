@@ -95,7 +95,9 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         .collect();
     apart.sort_by(f64::total_cmp);
     let quantile = |q: f64| apart.get(((apart.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(f64::NAN);
-    if args.per_gap {
+    if args.per_gap && apart.is_empty() {
+        out.say(format!("no stretch holds frames {across} apart: `auto` measures by the longest stretch there is"));
+    } else if args.per_gap {
         out.say(format!(
             "distance in Z of frames {across} apart in one stretch: median {:.3}, 75th percentile {:.3}, 90th {:.3}, 95th {:.3}, largest {:.3}",
             quantile(0.5),
@@ -142,8 +144,8 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
                 scores.iter().map(|s| s.last().copied().flatten().map_or("failed".into(), |s| format!("{:.2}", s.psnr))).collect();
             let route = scores[1].last().copied().flatten().map_or(String::new(), |s| format!("{} ({:?})", s.route.0, s.route.1));
             out.say(format!(
-                "gap {a}:{b}: keys {d:.3} apart in Z ({:.2} × the median at {across}); PSNR linear {}, auto {} by {route}",
-                d / quantile(0.5),
+                "gap {a}:{b}: keys {d:.3} apart in Z{}; PSNR linear {}, auto {} by {route}",
+                if apart.is_empty() { String::new() } else { format!(" ({:.2} × the median at {across})", d / quantile(0.5)) },
                 psnr[0],
                 psnr[1]
             ));

@@ -248,30 +248,7 @@ impl EditorApp {
     /// model's file by default beside `project` (or in the data folder).
     pub(super) fn new_model_dialog(&mut self, video: PathBuf, project: Option<&std::path::Path>) {
         let out = super::config::default_model_path(&video, project);
-        self.ui.dialog = Dialog::NewModel(Box::new(NewModel {
-            video: video.clone(),
-            first: None,
-            width: 0,
-            height: 0,
-            fps: None,
-            frames: None,
-            truncation: None,
-            shape: super::state::CropShape::Full,
-            x: 0,
-            y: 0,
-            size: 0,
-            margin: 0,
-            w: 0,
-            h: 0,
-            resizing: false,
-            res: 128,
-            quick: true,
-            gan: false,
-            error: None,
-            out: String::new(),
-            out_check: None,
-            takes: Vec::new(),
-        }));
+        self.ui.dialog = Dialog::NewModel(Box::new(NewModel::new(video.clone(), String::new())));
         self.worker.send(Job::Probe { path: video });
         self.set_model_out(out.display().to_string());
     }

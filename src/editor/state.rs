@@ -206,6 +206,37 @@ pub struct NewModel {
     pub takes: Vec<AddedTake>,
 }
 
+impl NewModel {
+    /// The dialog for `video` (not probed yet: no frame, size or count), with the defaults: the
+    /// whole frame, 128², quick, no generator, no other take; the model written to `out`.
+    pub fn new(video: PathBuf, out: String) -> Self {
+        Self {
+            video,
+            first: None,
+            width: 0,
+            height: 0,
+            fps: None,
+            frames: None,
+            truncation: None,
+            shape: CropShape::Full,
+            x: 0,
+            y: 0,
+            size: 0,
+            margin: 0,
+            w: 0,
+            h: 0,
+            resizing: false,
+            res: 128,
+            quick: true,
+            gan: false,
+            error: None,
+            out,
+            out_check: None,
+            takes: Vec::new(),
+        }
+    }
+}
+
 /// A take added in the new-model dialog, and what its probe found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AddedTake {
@@ -560,30 +591,7 @@ mod tests {
 
     #[test]
     fn takes_of_another_size_or_cut_short_are_refused_by_name() {
-        let mut nm = NewModel {
-            video: "a.mp4".into(),
-            first: None,
-            width: 64,
-            height: 48,
-            fps: None,
-            frames: Some(10),
-            truncation: None,
-            shape: CropShape::Full,
-            x: 0,
-            y: 0,
-            size: 0,
-            margin: 0,
-            w: 0,
-            h: 0,
-            resizing: false,
-            res: 128,
-            quick: true,
-            gan: false,
-            error: None,
-            out: "m/actor.model.chad".into(),
-            out_check: None,
-            takes: Vec::new(),
-        };
+        let mut nm = NewModel { width: 64, height: 48, frames: Some(10), ..NewModel::new("a.mp4".into(), "m/actor.model.chad".into()) };
         assert_eq!((nm.takes_file(), nm.takes_refused()), (None, None));
         let probed = |width, height, truncation| TakeProbe::Probed { width, height, frames: Some(5), truncation };
         nm.takes.push(AddedTake { path: "b.mp4".into(), probe: probed(64, 48, None) });

@@ -85,7 +85,7 @@ impl Reason {
     /// A sentence for the inspector.
     pub fn describe(self) -> String {
         match self {
-            Reason::Chosen => "chosen in the inspector".into(),
+            Reason::Chosen => "the path chosen for it (not auto)".into(),
             Reason::Near => format!("the keys are within {REACH} frames of one stretch of the clip: warped along the footage's own motion"),
             Reason::Far => {
                 format!("the keys are more than {REACH} frames apart in the clip: drawn from the real frames the manifold path passes")
