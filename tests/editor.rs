@@ -662,7 +662,11 @@ fn before_the_first_key_and_after_the_last_the_viewer_holds_the_end_key() {
         let keys: Vec<u32> = h.state().doc.keys.iter().map(|k| k.time).collect();
         assert_eq!(keys.len(), 2, "{keys:?}");
         assert!(!keys.contains(&time));
-        let heading = format!("Animation — frame {playhead} of {} ({edge}: showing key at 4 held)", h.state().doc.frame_count());
+        let n = h.state().doc.frame_count();
+        // Past the last frame the heading says so, not "frame 8 of 5".
+        let at =
+            if playhead < n { format!("frame {playhead} of {n}") } else { format!("frame {playhead}, after the animation's {n} frames") };
+        let heading = format!("Animation — {at} ({edge}: showing key at 4 held)");
         h.get_by_label(&heading);
         assert!(!h.state().ui.waiting, "{edge}: the viewer waits for a frame nobody computes");
         assert!(h.state().is_idle());
@@ -741,4 +745,27 @@ fn a_clip_of_two_takes_scrubs_take_to_take_and_names_its_frames_by_take() {
     let frames: Vec<u32> = h.state().doc.keys.iter().map(|k| k.source_frame).collect();
     assert_eq!(frames, [1, t2 + 2], "the typed 2:2 is not the key's frame");
     h.get_by_label("Keyframe at frame 8 (source frame 2:2)");
+}
+
+/// The wording a press gets where it has nothing to add: *Make pose keyframe* on a key says
+/// the key is there and turns the tool on; past the last key the heading says the frame lies
+/// after the animation, not "frame 36 of 9".
+#[test]
+fn a_press_with_nothing_to_add_says_so_and_the_heading_names_a_frame_after_the_animation() {
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    let keys = h.state().doc.keys.len();
+    h.state_mut().ui.playhead = 8;
+    h.run_steps(1);
+    h.get_by_label("Make pose keyframe").click();
+    h.run_steps(2);
+    let app = h.state();
+    assert_eq!(app.doc.keys.len(), keys, "a second key at the same frame");
+    assert!(app.ui.pose.active);
+    let notice = app.ui.notice.as_ref().map(|n| n.text.clone()).unwrap_or_default();
+    assert!(notice.contains("frame 8 is a keyframe already"), "{notice}");
+    h.state_mut().ui.playhead = 36;
+    h.run_steps(2);
+    h.get_by_label_contains("frame 36, after the animation's 9 frames");
+    h.get_by_label("2 keyframes, 9 frames at 12 fps");
 }

@@ -300,8 +300,14 @@ fn the_new_model_dialog_adds_takes_refuses_one_of_another_size_and_trains_on_a_t
     h.get_by_label("Remove").click();
     h.run_steps(2);
     add_take(&mut h, &second);
-    // The video's facts, and the rows of take 1 and take 2.
-    assert_eq!(h.query_all_by_label_contains("64×64, 4 frames").count(), 3, "take 1 and take 2 are not both listed");
+    // Take 2 listed, probed at take 1's size (by the dialog's state: how many of the rows'
+    // texts reach the accessibility tree depends on the room the dialog has).
+    let listed = |app: &EditorApp| {
+        matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.takes.len() == 1 && nm.takes[0].path == second
+            && matches!(nm.takes[0].probe, TakeProbe::Probed { width: 64, height: 64, frames: Some(4), .. }))
+    };
+    assert!(listed(h.state()), "take 2 is not listed at take 1's size");
+    h.get_by_label("take 2");
     h.get_by_label_contains("2 takes of one character, trained as one model, 8 frames in all");
     assert!(h.query_by_label_contains("share a frame size").is_none());
     h.get_by_label("Train").click();

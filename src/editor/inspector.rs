@@ -269,7 +269,7 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     if !k.pose.is_empty() {
         ui.horizontal(|ui| {
             let pinned = k.pose.iter().filter(|h| h.pinned).count();
-            ui.label(format!("Posed: {} handles ({pinned} pinned)", k.pose.len()));
+            ui.label(format!("Posed: {} ({pinned} pinned)", super::wording::count(k.pose.len(), "handle")));
             if ui.button("Clear pose").on_hover_text("remove every handle: the key shows its source frame again").clicked() {
                 app.push(Command::SetPose { id: k.id, handles: Vec::new(), gesture: None });
             }
@@ -284,7 +284,12 @@ fn segment_route_ui(app: &mut EditorApp, ui: &mut egui::Ui, start: u32) {
     let spec = crate::project::segments::segment_specs(&app.doc).into_iter().find(|s| s.start_time == start);
     let route = spec.and_then(|s| app.ui.segments.get(&s.key)).and_then(|f| f.route.clone());
     let Some(route) = route else {
-        ui.weak("Segment to the next key: not computed yet.");
+        let status = spec.and_then(|s| app.ui.status.get(&s.key));
+        match status {
+            Some(super::state::SegmentStatus::Waiting(why)) => ui.weak(format!("Segment to the next key: {why}.")),
+            Some(super::state::SegmentStatus::Failed(why)) => ui.weak(format!("Segment to the next key: failed ({why}).")),
+            _ => ui.weak("Segment to the next key: being computed…"),
+        };
         return;
     };
     ui.label(format!("Segment to the next key: {} path", route.kind)).on_hover_text("change it with Path above");

@@ -28,6 +28,7 @@ pub mod textures;
 pub mod timeline;
 pub mod train_panel;
 pub mod warp_panel;
+pub mod wording;
 
 use std::path::PathBuf;
 use std::time::Instant;

@@ -21,7 +21,7 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     };
     // Only a posed key (being solved) or an in-between (being made) is ever waited for.
     let needs_work = shown_key.map_or(app.doc.keys.len() >= 2, crate::project::KeyFrame::is_posed);
-    ui.heading(format!("Animation — frame {t} of {n} ({kind})"));
+    ui.heading(super::wording::frame_heading(t, n, &kind));
     super::pose_tool::toolbar(app, ui);
     let side = fit(ui.available_size() - egui::vec2(0.0, 70.0), aspect(app));
     let current = output_texture(app, &ctx, t);

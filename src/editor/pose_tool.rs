@@ -49,7 +49,10 @@ pub fn toolbar(app: &mut EditorApp, ui: &mut egui::Ui) {
                 .on_hover_text("Put a keyframe at the playhead (the source viewer's frame if there is none) and pose it")
                 .clicked()
             {
-                if !on_key {
+                if on_key {
+                    // Nothing to add: say so, rather than a press that seems to do nothing.
+                    app.ui.tell(format!("frame {} is a keyframe already: drag its points with the pose tool, now on", app.ui.playhead));
+                } else {
                     app.push(Command::AddKey { time: app.ui.playhead, source_frame: app.ui.scrub });
                 }
                 app.ui.pose.active = true;

@@ -31,7 +31,13 @@ pub fn timeline_panel_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
 fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
         ui.strong("Timeline");
-        ui.label(format!("{} keyframes, {} frames at {} fps", app.doc.keys.len(), app.doc.frame_count(), app.doc.fps));
+        use super::wording::{count, fps};
+        ui.label(format!(
+            "{}, {} at {} fps",
+            count(app.doc.keys.len(), "keyframe"),
+            count(app.doc.frame_count() as usize, "frame"),
+            fps(app.doc.fps)
+        ));
     });
     let (rect, bg) = ui.allocate_exact_size(ui.available_size(), egui::Sense::click_and_drag());
     let painter = ui.painter_at(rect);
