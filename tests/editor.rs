@@ -769,3 +769,47 @@ fn a_press_with_nothing_to_add_says_so_and_the_heading_names_a_frame_after_the_a
     h.get_by_label_contains("frame 36, after the animation's 9 frames");
     h.get_by_label("2 keyframes, 9 frames at 12 fps");
 }
+
+/// A segment's own choices (issue 43): *Pass frame N* adds the source viewer's frame as a via
+/// frame of the selected key's segment, the path then passes it (the route the worker sends
+/// names it), the timeline writes the segment's choices under it, its own method overrides the
+/// project's for that segment only, and undo takes each change back.
+#[test]
+fn a_segment_gets_its_own_method_and_a_via_frame_its_path_passes_and_undo_takes_them_back() {
+    let mut h = harness(&project(), None);
+    settle(&mut h);
+    let original = h.state().doc.clone();
+    let first = original.keys[0].id;
+    h.state_mut().ui.selected = Some(first);
+    h.state_mut().ui.scrub = 6;
+    h.run_steps(2);
+    h.get_by_label("Pass frame 6").click();
+    h.run_steps(2);
+    assert_eq!(h.state().doc.keys[0].segment.via, vec![6]);
+    h.get_by_label("via frame 1: source frame 6");
+    h.get_by_label("via 6");
+    settle(&mut h);
+    let spec = chad::project::segment_specs(&h.state().doc)[0];
+    let route = h.state().ui.segments.get(&spec.key).and_then(|f| f.route.clone()).expect("the segment is drawn");
+    assert_eq!((route.kind, route.reason), (chad::path::PathKind::Footage, chad::path::Reason::Via));
+    assert!(route.passes.contains(&6), "the path passes frame 6: {:?}", route.passes);
+    // The same frame again adds nothing, and says so.
+    h.get_by_label("Pass frame 6").click();
+    h.run_steps(2);
+    assert_eq!(h.state().doc.keys[0].segment.via, vec![6]);
+    assert!(h.state().ui.notice.as_ref().is_some_and(|n| n.text.contains("passes frame 6 already")));
+    // Its own method: the project's stays the warp.
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "Its method").click();
+    h.run_steps(3);
+    h.get_by_label("cross-fade").click();
+    h.run_steps(2);
+    let doc = h.state().doc.clone();
+    assert_eq!((doc.keys[0].segment.method, doc.synthesis.method), (Some(Method::Crossfade), Method::Warp));
+    assert_eq!(chad::project::segment_specs(&doc)[0].key.method, Method::Crossfade);
+    h.get_by_label("crossfade · via 6");
+    for _ in 0..2 {
+        h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+        h.run_steps(1);
+    }
+    assert_eq!(h.state().doc, original);
+}

@@ -119,9 +119,9 @@ fn manifold_path_follows_the_video_not_the_chord() {
     let keys = [timed(&pts[0], 0, Some(0)), timed(&pts[50], 40, Some(50))];
     for (s, cost) in [(0.0, HopCost::Distance), (1.0, HopCost::Distance), (0.5, HopCost::Squared)] {
         let opts = ManifoldOptions { smooth: s, cost, ..ManifoldOptions::default() };
-        let plans = plan(&keys, &[Segment { path: PathKind::Manifold, ease: Ease::Linear }], Some(&g), &opts).expect("plan");
+        let plans = plan(&keys, &[Segment::new(PathKind::Manifold, Ease::Linear)], Some(&g), &opts).expect("plan");
         // Along the arc in order (skipping a neighbour where the chord is shorter), never across.
-        let via = &plans[0].via;
+        let via = &plans[0].nodes;
         assert_eq!((via[0], via[via.len() - 1]), (0, 50));
         assert!(via.windows(2).all(|w| w[1] > w[0] && w[1] - w[0] <= 3), "the path walks the arc: {via:?}");
         if cost == HopCost::Squared {
@@ -144,10 +144,9 @@ fn manifold_path_follows_the_video_not_the_chord() {
     // A key that is not a training code joins the graph through its nearest codes.
     let off = vec![10.5, 0.3, 0.0, 0.0, 0.0, 0.0];
     let keys = [timed(&off, 0, None), timed(&pts[50], 20, Some(50))];
-    let plans =
-        plan(&keys, &[Segment { path: PathKind::Manifold, ease: Ease::Linear }], Some(&g), &ManifoldOptions::default()).expect("plan");
-    assert_eq!(plans[0].via.first(), Some(&60), "the image key is a new node");
-    assert!(plans[0].via[1..].iter().all(|&v| v <= 50));
+    let plans = plan(&keys, &[Segment::new(PathKind::Manifold, Ease::Linear)], Some(&g), &ManifoldOptions::default()).expect("plan");
+    assert_eq!(plans[0].nodes.first(), Some(&60), "the image key is a new node");
+    assert!(plans[0].nodes[1..].iter().all(|&v| v <= 50));
     // The straight line cuts across: its midpoint is far inside the arc.
     let line = plan(&keys, &[Segment::default()], None, &ManifoldOptions::default()).expect("plan");
     let mid = &rows(&line[0].codes, 6)[9];
@@ -207,7 +206,7 @@ fn spline_passes_through_every_key_and_is_c1() {
     // Through the planner: no kink at interior keys with splines, a kink with straight lines.
     let keys: Vec<TimedKey> = pts.iter().enumerate().map(|(i, p)| timed(p, 200 * i as u32, None)).collect();
     let turn = |kind: PathKind| -> f64 {
-        let plans = plan(&keys, &[Segment { path: kind, ease: Ease::Linear }; 5], None, &ManifoldOptions::default()).expect("plan");
+        let plans = plan(&keys, &[Segment::new(kind, Ease::Linear); 5], None, &ManifoldOptions::default()).expect("plan");
         let (before, after) = (rows(&plans[1].codes, 4), rows(&plans[2].codes, 4));
         let (u, v): (Vec<f64>, Vec<f64>) =
             (pts[2].iter().zip(&before[198]).map(|(a, b)| a - b).collect(), after[0].iter().zip(&pts[2]).map(|(a, b)| a - b).collect());
@@ -319,12 +318,12 @@ fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result
     let key = |i: usize, time: u32| TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
     let keys = [key(0, 0), key(9, 13)];
     let graph = model_graph(&model, 2);
-    let seg = [Segment { path: PathKind::Footage, ease: Ease::Linear }];
+    let seg = [Segment::new(PathKind::Footage, Ease::Linear)];
     let plans = plan(&keys, &seg, Some(&graph), &ManifoldOptions::default())?;
     let p = &plans[0];
     assert_eq!((p.kind, p.reason), (PathKind::Footage, Reason::Chosen));
-    assert_eq!((p.via[0], p.via[p.via.len() - 1]), (0, 9));
-    assert!(p.via.len() > 2, "the blob's path passes frames between the keys: {:?}", p.via);
+    assert_eq!((p.nodes[0], p.nodes[p.nodes.len() - 1]), (0, 9));
+    assert!(p.nodes.len() > 2, "the blob's path passes frames between the keys: {:?}", p.nodes);
     assert_eq!(p.hops.iter().map(|h| h.len).sum::<usize>(), 12);
     let how = Render { frames: Some(&clip), ..Render::new(Method::Crossfade) };
     let out = render(Some(&model), model.meta.res(), &keys, &plans, &how)?;
@@ -332,7 +331,7 @@ fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result
     assert_eq!(out[0], chad::pixels::planar(clip.frame(0), res));
     assert_eq!(out[13], chad::pixels::planar(clip.frame(9), res));
     for h in &p.hops {
-        let (a, b) = (chad::pixels::planar(clip.frame(p.via[h.from]), res), chad::pixels::planar(clip.frame(p.via[h.from + 1]), res));
+        let (a, b) = (chad::pixels::planar(clip.frame(p.nodes[h.from]), res), chad::pixels::planar(clip.frame(p.nodes[h.from + 1]), res));
         for i in h.start..h.start + h.len {
             let u = p.weights[i];
             let want: Vec<f32> = a.iter().zip(&b).map(|(x, y)| (1.0 - u) * x + u * y).collect();
@@ -344,7 +343,7 @@ fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result
     let err = render(Some(&model), model.meta.res(), &keys, &plans, &Render::new(Method::Crossfade)).expect_err("needs the frames");
     assert!(err.to_string().contains("training frames"), "{err}");
     // `auto`: keys of one stretch within reach keep the straight line.
-    let auto = [Segment { path: PathKind::Auto, ease: Ease::Linear }];
+    let auto = [Segment::new(PathKind::Auto, Ease::Linear)];
     assert_eq!(routes(&keys, &auto, Some(&graph)), vec![(PathKind::Linear, Reason::Near)]);
     Ok(())
 }
@@ -389,8 +388,8 @@ fn a_footage_path_crosses_from_one_take_to_another_where_their_poses_meet() -> a
         .collect();
     let graph = chad::path::model_graph(&trained, 4);
     let kind = PathKind::Footage;
-    let plans = plan(&timed, &[Segment { path: kind, ease: Ease::Linear }], Some(&graph), &ManifoldOptions::default())?;
-    let takes: Vec<u32> = plans[0].via.iter().map(|&v| split_number(trained.meta.numbers[v]).0).collect();
+    let plans = plan(&timed, &[Segment::new(kind, Ease::Linear)], Some(&graph), &ManifoldOptions::default())?;
+    let takes: Vec<u32> = plans[0].nodes.iter().map(|&v| split_number(trained.meta.numbers[v]).0).collect();
     assert_eq!((takes.first(), takes.last()), (Some(&1), Some(&2)), "{kind:?}: {takes:?}");
     assert!(takes.iter().filter(|&&t| t == 1).count() > 1 && takes.iter().filter(|&&t| t == 2).count() > 1, "{kind:?}: {takes:?}");
     assert_eq!(plans[0].kind, PathKind::Footage, "{kind:?}");
@@ -404,5 +403,70 @@ fn a_footage_path_crosses_from_one_take_to_another_where_their_poses_meet() -> a
     assert_eq!(first.into_raw(), clip.frame(clip.kept_for_number(2).expect("1:2")));
     let last = image::open(seq.join("frame_0013.png"))?.to_rgb8();
     assert_eq!(last.into_raw(), clip.frame(clip.kept_for_number(TAKE_STRIDE + 9).expect("2:9")));
+    Ok(())
+}
+
+/// Via frames (issue 43): a segment given via frames takes the footage path through them, in
+/// order, wherever they lie (here past the second key and back), on `auto` as on a chosen
+/// footage path; the manifold path passes them too. Through the command line `--via` and the
+/// keys file's via column give the same sequence, and a via frame the model does not know is
+/// refused before anything is written.
+#[test]
+fn a_segment_passes_its_via_frames_in_order() -> anyhow::Result<()> {
+    use chad::path::{Reason, Via};
+    let (frames, model_path) = common::editor_fixture();
+    let (model, _) = chad::model::Model::load(model_path)?;
+    let clip = chad::video::load_clip(frames, &model.meta.preprocess, true, &mut |_, _| true)?;
+    let key = |i: usize, time: u32| TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
+    let keys = [key(1, 0), key(3, 13)];
+    let graph = chad::path::model_graph(&model, 2);
+    let opts = ManifoldOptions::default();
+    for kind in [PathKind::Auto, PathKind::Footage, PathKind::Manifold, PathKind::Linear] {
+        let seg = [Segment::new(kind, Ease::Linear).via(Via::new(&[8, 5])?)];
+        let p = &plan(&keys, &seg, Some(&graph), &opts)?[0];
+        let want = if kind == PathKind::Manifold { PathKind::Manifold } else { PathKind::Footage };
+        assert_eq!((p.kind, p.reason), (want, Reason::Via), "{kind}");
+        // 8 is passed, and 5 after it (the path may pass 5 on its way out too).
+        let at8 = p.nodes.iter().position(|&v| v == 8).unwrap_or_else(|| panic!("{kind}: 8 is not passed: {:?}", p.nodes));
+        assert!(p.nodes[at8..].contains(&5), "{kind}: 5 after 8 in {:?}", p.nodes);
+        assert_eq!((p.nodes[0], p.nodes[p.nodes.len() - 1]), (1, 3), "{kind}");
+        // Along the blob's stretch the graph links neighbours: the path walks out to 8 and back.
+        assert!(p.nodes.windows(2).all(|w| w[0] != w[1]), "{kind}: no hop of zero length: {:?}", p.nodes);
+        if kind != PathKind::Manifold {
+            assert_eq!(p.hops.iter().map(|h| h.len).sum::<usize>(), 12, "{kind}");
+        }
+    }
+    // Without via frames `auto` keeps the line for these near keys.
+    let plain = plan(&keys, &[Segment::new(PathKind::Auto, Ease::Linear)], Some(&graph), &opts)?;
+    assert_eq!(plain[0].kind, PathKind::Linear);
+    // A via frame that is no node of the graph is named.
+    let bad = [Segment::new(PathKind::Auto, Ease::Linear).via(Via::new(&[4, 99])?)];
+    let err = plan(&keys, &bad, Some(&graph), &opts).expect_err("99 is no training frame");
+    assert!(err.to_string().contains("via frame 2"), "{err}");
+
+    let dir = tempfile::tempdir()?;
+    let s = |p: &Path| p.to_str().unwrap_or_default().to_string();
+    let m = s(model_path);
+    let (flag, column) = (dir.path().join("flag"), dir.path().join("column"));
+    let common = ["interpolate", "--model", &m, "--method", "crossfade", "--size", "model"];
+    let out = chad(&[&common[..], &["--keys", "1@0,3@13", "--via", "1:8", "--via", "1:5", "--out", &s(&flag)]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("via frames"), "{}", String::from_utf8_lossy(&out.stdout));
+    let file = dir.path().join("keys.txt");
+    std::fs::write(&file, "1@0  8, 5   # out to 8 and back\n3@13\n")?;
+    let out = chad(&[&common[..], &["--keys-file", &s(&file), "--out", &s(&column)]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(pngs(&flag).len(), 14);
+    assert_eq!(pngs(&flag), pngs(&column));
+    for name in pngs(&flag) {
+        assert_eq!(std::fs::read(flag.join(&name))?, std::fs::read(column.join(&name))?, "{name}");
+    }
+    let refused = dir.path().join("refused");
+    let out = chad(&[&common[..], &["--keys", "1@0,3@13", "--via", "1:40", "--out", &s(&refused)]].concat());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("via frame 40 is out of range"), "{err}");
+    let out = chad(&[&common[..], &["--keys", "1@0,3@13", "--via", "2:5", "--out", &s(&refused)]].concat());
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("segment 2"));
+    assert!(pngs(&refused).is_empty());
     Ok(())
 }

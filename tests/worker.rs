@@ -518,7 +518,7 @@ fn a_segment_says_which_path_drew_it_and_the_frames_it_passes() {
     let key =
         |i: usize, time: u32| chad::path::TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
     let graph = chad::path::model_graph(&model, chad::path::DEFAULT_NEIGHBOURS);
-    let seg = [chad::path::Segment { path: PathKind::Footage, ease: chad::path::Ease::Linear }];
+    let seg = [chad::path::Segment::new(PathKind::Footage, chad::path::Ease::Linear)];
     let plans = chad::path::plan(&[key(0, 0), key(9, 12)], &seg, Some(&graph), &chad::path::ManifoldOptions::default()).expect("plan");
     let want: Vec<u32> = plans[0].passes(clip.len()).iter().map(|&j| clip.numbers[j]).collect();
     assert_eq!(far.passes, want);

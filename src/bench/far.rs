@@ -14,7 +14,11 @@
 //!   [`NEAR_COPY`] of that median of a real frame.
 //! - **step**: mean frame-to-frame change (keys included) ÷ the clip's mean; **jump**: the
 //!   largest ÷ the clip's 99th percentile; **seam**: the mean of the first and last step ÷ the
-//!   sequence's mean step.
+//!   sequence's mean step; **pop**: the larger of the first and last step ÷ the sequence's
+//!   mean step (a pop into or out of a key that the seam's mean of the two hides).
+//!
+//! Under each row's means, its worst pair: the largest value of every column over the pairs
+//! (the smallest sharpness, the seam farthest from 1), since a mean hides one bad pair.
 //! - **sharpness**: the in-betweens' (variance of the Laplacian) ÷ the keys'; **ms** per
 //!   in-between (rendering only).
 //!
@@ -74,6 +78,9 @@ pub struct BenchFarArgs {
     /// Rows to run (comma-separated names; default: all).
     #[arg(long, value_delimiter = ',')]
     pub rows: Vec<String>,
+    /// How direct paths through the training frames are (0 to 1, as `chad interpolate`).
+    #[arg(long, default_value_t = 0.0)]
+    pub directness: f64,
     /// Only pairs whose keys lie in different stretches of the clip (different takes of a
     /// model of several, or across a folder's numbering gap), however far apart.
     #[arg(long)]
@@ -178,6 +185,7 @@ impl<'a> Reference<'a> {
             step: step / self.mean_step,
             jump: steps.iter().copied().fold(0.0, f64::max) / self.p99_step,
             seam: 0.5 * (steps[0] + steps[steps.len() - 1]) / step.max(1e-9),
+            pop: steps[0].max(steps[steps.len() - 1]) / step.max(1e-9),
             sharpness: mean(&inb.iter().map(|f| sharp(f)).collect::<Vec<_>>()) / keys_sharp.max(1e-12),
             ms: 0.0,
         }
@@ -193,24 +201,26 @@ struct Scores {
     step: f64,
     jump: f64,
     seam: f64,
+    pop: f64,
     sharpness: f64,
     ms: f64,
 }
 
-const COLUMNS: [(&str, &str); 8] = [
+const COLUMNS: [(&str, &str); 9] = [
     ("ghost", "× clip median"),
     ("realism", "× clip NN distance"),
     ("near_copy", "%"),
     ("step", "× clip mean step"),
     ("jump", "× clip p99 step"),
     ("seam", "× mean step"),
+    ("pop", "× mean step"),
     ("sharpness", "ratio to keys"),
     ("ms_per_inbetween", "ms"),
 ];
 
 impl Scores {
-    fn values(&self) -> [f64; 8] {
-        [self.ghost, self.realism, self.near_copy, self.step, self.jump, self.seam, self.sharpness, self.ms]
+    fn values(&self) -> [f64; 9] {
+        [self.ghost, self.realism, self.near_copy, self.step, self.jump, self.seam, self.pop, self.sharpness, self.ms]
     }
 }
 
@@ -238,7 +248,12 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
         false => super::far_pairs(&clip, args.keys.pairs, min_gap, args.keys.seed)?,
     };
     let apart = if args.across { "in different stretches".to_string() } else { format!("≥ {min_gap} source frames apart") };
-    out.say(format!("{} pairs {apart}, {} in-betweens each (seed {})\n", pairs.len(), args.keys.frames, args.keys.seed));
+    out.say(format!("{} pairs {apart}, {} in-betweens each (seed {})", pairs.len(), args.keys.frames, args.keys.seed));
+    let label = |i: usize| chad::video::number_label(clip.numbers[i]);
+    out.say(format!(
+        "pairs (source frames): {}\n",
+        pairs.iter().enumerate().map(|(p, &(a, b))| format!("{p}: {}→{}", label(a), label(b))).collect::<Vec<_>>().join(", ")
+    ));
     out.say(format!("{:<26} {}", "row", COLUMNS.map(|c| format!("{:>14}", c.0)).join(" ")));
     let graph = path::model_graph(&model, path::DEFAULT_NEIGHBOURS);
     let last = u32::try_from(args.keys.frames + 1).context("--frames is too large")?;
@@ -253,7 +268,8 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
             let opts = ManifoldOptions { pace: row.pace, cost: args.hop_cost, ..ManifoldOptions::default() };
             let how = path::Render { method: row.method, frames: Some(&clip), warp: row.warp, ..path::Render::default() };
             let t = Instant::now();
-            let plans = path::plan(&keys, &[Segment { path: row.path, ease: Ease::Linear }], Some(&graph), &opts)?;
+            let segment = Segment::new(row.path, Ease::Linear).direct(args.directness);
+            let plans = path::plan(&keys, &[segment], Some(&graph), &opts)?;
             let planar = path::render(Some(&model), model.meta.res(), &keys, &plans, &how)?;
             let ms = t.elapsed().as_secs_f64() * 1e3 / args.keys.frames as f64;
             let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
@@ -313,6 +329,28 @@ fn report_row(out: &Report, name: &str, scores: &[Scores], res: usize, args: &Be
         let at = serde_json::json!({ "res": res, "row": name, "pairs": scores.len(), "frames": args.keys.frames, "se": se, "seed": args.keys.seed });
         out.figure(figure, *m, unit, at);
     }
+    let worst = worst(scores);
+    out.say(format!("{:<26} {}", "  worst pair", worst.iter().map(|(_, w)| format!("{w:>14.3}")).collect::<Vec<_>>().join(" ")));
+    for ((figure, unit), (pair, w)) in COLUMNS.iter().zip(&worst) {
+        let at = serde_json::json!({ "res": res, "row": name, "pair": pair, "pairs": scores.len(), "frames": args.keys.frames, "seed": args.keys.seed });
+        out.figure(&format!("worst {figure}"), *w, unit, at);
+    }
+}
+
+/// Each column's worst value over the pairs and the pair (its index) that has it: the
+/// largest, but the smallest sharpness and the seam farthest from 1.
+fn worst(scores: &[Scores]) -> Vec<(usize, f64)> {
+    (0..COLUMNS.len())
+        .map(|c| {
+            let badness = |s: &Scores| match COLUMNS[c].0 {
+                "sharpness" => -s.values()[c],
+                "seam" => (s.values()[c] - 1.0).abs(),
+                _ => s.values()[c],
+            };
+            let i = (0..scores.len()).max_by(|&a, &b| badness(&scores[a]).total_cmp(&badness(&scores[b]))).unwrap_or(0);
+            (i, scores.get(i).map_or(f64::NAN, |s| s.values()[c]))
+        })
+        .collect()
 }
 
 /// A paired column: its name, how to read it from a sequence's scores, and whether higher is better.
@@ -327,11 +365,12 @@ const BASELINE: &str = "warp linear (old default)";
 fn paired(out: &Report, rendered: &[(&'static str, Vec<Scores>)], args: &BenchFarArgs) {
     let Some((_, base)) = rendered.iter().find(|(name, _)| *name == BASELINE) else { return };
     out.say(format!("\npaired against {BASELINE}, per pair: row − baseline, mean ± s.e. (pairs where the row is better)"));
-    let cols: [Column; 5] = [
+    let cols: [Column; 6] = [
         ("ghost", |s| s.ghost, false),
         ("realism", |s| s.realism, false),
         ("jump", |s| s.jump, false),
         ("seam off 1", |s| (s.seam - 1.0).abs(), false),
+        ("pop", |s| s.pop, false),
         ("sharpness", |s| s.sharpness, true),
     ];
     out.say(format!("{:<26} {}", "row", cols.map(|c| format!("{:>22}", c.0)).join(" ")));

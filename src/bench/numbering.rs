@@ -118,7 +118,7 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         let truths: Vec<Vec<f32>> = (a + 1..b).map(|i| planar(clip.frame(i), res)).collect();
         let d = distance(model.code(ia), model.code(ib));
         for (r, &(_, kind)) in rows.iter().enumerate() {
-            let segs = [Segment { path: kind, ease: Ease::Linear }];
+            let segs = [Segment::new(kind, Ease::Linear)];
             let drawn = path::plan(&keys, &segs, Some(&graph), &ManifoldOptions::default())
                 .and_then(|plans| Ok((path::render(Some(&model), res, &keys, &plans, &how)?, (plans[0].kind, plans[0].reason))));
             let scored = match drawn {

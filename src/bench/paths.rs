@@ -167,7 +167,7 @@ impl PathBench<'_> {
                 training_index: Some(i),
             };
             let keys = [key(a, 0), key(b, self.last)];
-            let plans = path::plan(&keys, &[Segment { path: kind, ease: Ease::Linear }], Some(self.graph), opts)?;
+            let plans = path::plan(&keys, &[Segment::new(kind, Ease::Linear)], Some(self.graph), opts)?;
             let planar = path::render(Some(self.model), self.model.meta.res(), &keys, &plans, how)?;
             let frames: Vec<Vec<u8>> = planar.iter().map(|f| pixels::to_image(f, res).into_raw()).collect();
             let codes = &plans[0].codes;

@@ -343,12 +343,16 @@ fn unsized_why(app: &EditorApp, size: OutputSize) -> Option<String> {
     // (Detail transfer before the model exists waits for it, and says so itself.)
     if app.doc.keys.iter().any(crate::project::KeyFrame::is_posed) {
         Some("posed keys are drawn at the model's size only so far: choose “model”".into())
-    } else if !crate::path::sized::drawn_at_size(s.method, s.structure, &s.warp, true) {
-        Some(format!(
-            "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, at any size): choose “model”",
-            s.method.label()
-        ))
     } else {
-        None
+        // Each segment by its own method (the project's, or the segment's own).
+        let specs = crate::project::segment_specs(&app.doc);
+        let at_model_size =
+            specs.iter().map(|spec| spec.key.method).find(|&m| !crate::path::sized::drawn_at_size(m, s.structure, &s.warp, true));
+        at_model_size.map(|m| {
+            format!(
+                "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, at any size): choose “model”",
+                m.label()
+            )
+        })
     }
 }

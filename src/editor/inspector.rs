@@ -264,7 +264,7 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         }
     });
     if next.is_some() {
-        segment_route_ui(app, ui, k.time);
+        super::segment_panel::segment_ui(app, ui, &k);
     }
     if !k.pose.is_empty() {
         ui.horizontal(|ui| {
@@ -276,40 +276,6 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         });
     }
     fps_ui(app, ui);
-}
-
-/// What draws the segment that starts at output time `start`, why, and a strip of the source
-/// frames its path passes (a click scrubs the source viewer there).
-fn segment_route_ui(app: &mut EditorApp, ui: &mut egui::Ui, start: u32) {
-    let spec = crate::project::segments::segment_specs(&app.doc).into_iter().find(|s| s.start_time == start);
-    let route = spec.and_then(|s| app.ui.segments.get(&s.key)).and_then(|f| f.route.clone());
-    let Some(route) = route else {
-        let status = spec.and_then(|s| app.ui.status.get(&s.key));
-        match status {
-            Some(super::state::SegmentStatus::Waiting(why)) => ui.weak(format!("Segment to the next key: {why}.")),
-            Some(super::state::SegmentStatus::Failed(why)) => ui.weak(format!("Segment to the next key: failed ({why}).")),
-            _ => ui.weak("Segment to the next key: being computed…"),
-        };
-        return;
-    };
-    ui.label(format!("Segment to the next key: {} path", route.kind)).on_hover_text("change it with Path above");
-    ui.weak(route.reason.describe());
-    if route.passes.is_empty() {
-        return;
-    }
-    ui.label(format!("Passes {} source frames:", route.passes.len()));
-    let ctx = ui.ctx().clone();
-    egui::ScrollArea::horizontal().id_salt("passes").max_height(60.0).show(ui, |ui| {
-        ui.horizontal(|ui| {
-            for &number in &route.passes {
-                let Some(t) = super::textures::source_frame_texture(&mut app.ui, &ctx, number) else { continue };
-                let r = ui.add(egui::Image::new((t.id(), egui::vec2(48.0, 48.0))).sense(egui::Sense::click()));
-                if r.on_hover_text(format!("source frame {}", crate::video::number_label(number))).clicked() {
-                    app.ui.scrub = number;
-                }
-            }
-        });
-    });
 }
 
 fn fps_ui(app: &mut EditorApp, ui: &mut egui::Ui) {

@@ -20,6 +20,7 @@ pub mod inspector;
 pub mod menu;
 pub mod output_view;
 pub mod pose_tool;
+pub mod segment_panel;
 pub mod shortcuts;
 pub mod source_view;
 pub mod state;
@@ -264,7 +265,7 @@ impl EditorApp {
     fn segment_settled(&self, key: &crate::project::segments::SegmentKey) -> bool {
         let s = &self.doc.synthesis;
         key.inbetweens == 0
-            || self.ui.segments.get(key).is_some_and(|f| f.lambda == s.lambda || s.method != crate::inbetween::Method::Detail)
+            || self.ui.segments.get(key).is_some_and(|f| f.lambda == s.lambda || key.method != crate::inbetween::Method::Detail)
             || matches!(self.ui.status.get(key), Some(state::SegmentStatus::Failed(_) | state::SegmentStatus::Waiting(_)))
     }
 

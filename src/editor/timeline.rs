@@ -48,6 +48,7 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let track_y = rect.top() + 92.0;
     paint_ticks(ui, &painter, rect, &ruler, app.doc.fps);
     paint_segments(app, &painter, &ruler, track_y);
+    segment_labels_ui(app, ui, &ruler, track_y);
     // The playhead follows clicks and drags on the background.
     if bg.clicked() || bg.dragged() {
         if let Some(p) = bg.interact_pointer_pos() {
@@ -99,6 +100,21 @@ fn paint_segments(app: &EditorApp, painter: &egui::Painter, ruler: &Ruler, track
         let a = egui::pos2(ruler.screen_from_frame(s.start_time), track_y - 3.0);
         let b = egui::pos2(ruler.screen_from_frame(s.end_time()), track_y + 3.0);
         painter.rect_filled(egui::Rect::from_two_pos(a, b), 2.0, color);
+    }
+}
+
+/// Under each segment whose path, method or via frames are its own, what they are (the
+/// project's settings elsewhere).
+fn segment_labels_ui(app: &EditorApp, ui: &mut egui::Ui, ruler: &Ruler, track_y: f32) {
+    for w in app.doc.keys.windows(2) {
+        let Some(text) = super::segment_panel::override_label(&w[0].segment) else { continue };
+        let (a, b) = (ruler.screen_from_frame(w[0].time) + 10.0, ruler.screen_from_frame(w[1].time) - 10.0);
+        if b - a < 12.0 {
+            continue;
+        }
+        let rect = egui::Rect::from_min_max(egui::pos2(a, track_y + 6.0), egui::pos2(b, track_y + 22.0));
+        let label = egui::Label::new(egui::RichText::new(text.clone()).small().color(egui::Color32::from_rgb(120, 190, 240))).truncate();
+        ui.put(rect, label).on_hover_text(format!("this segment's own choices: {text} (the inspector changes them)"));
     }
 }
 

@@ -79,9 +79,17 @@ pub enum Reason {
     /// `auto`: a key is no frame of the clip, and the keys' codes are farther apart than
     /// frames [`REACH`] apart in one stretch of the clip.
     NotFramesFar,
+    /// The artist gave the segment via frames: its path runs through the footage to pass them.
+    Via,
 }
 
 impl Reason {
+    /// Whether the artist decided the route (a chosen kind, via frames), so that a route the
+    /// graph cannot link is an error to report rather than `auto`'s straight line.
+    pub fn by_the_artist(self) -> bool {
+        matches!(self, Reason::Chosen | Reason::Via)
+    }
+
     /// A sentence for the inspector.
     pub fn describe(self) -> String {
         match self {
@@ -105,6 +113,7 @@ impl Reason {
             Reason::NotFramesFar => format!(
                 "a key is an image or a pose, farther from the other key than frames {REACH} apart in the clip: drawn from the real frames the manifold path passes"
             ),
+            Reason::Via => "it passes the via frames chosen for it, through the real frames between them".into(),
         }
     }
 }
@@ -179,7 +188,7 @@ pub fn distance_at(g: &KnnGraph, frames: usize, q: f64) -> f64 {
 }
 
 /// The in-betweens `start..start + len` of a footage segment lie between the path's nodes
-/// `from` and `from + 1` (positions in the plan's `via`; 0 is the first key, the last the
+/// `from` and `from + 1` (positions in the plan's `nodes`; 0 is the first key, the last the
 /// second key).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Hop {

@@ -26,6 +26,7 @@ pub mod graph;
 pub mod resample;
 pub mod sized;
 pub mod spec;
+pub mod via;
 
 use std::borrow::Cow;
 use std::fmt;
@@ -33,7 +34,8 @@ use std::fmt;
 pub use ease::Ease;
 pub use footage::{Hop, Pace, Reason};
 pub use graph::KnnGraph;
-pub use spec::{check_times, parse_keys_file, KeyAt, SpecError};
+pub use spec::{add_via, check_times, parse_keys_file, KeyAt, SpecError, ViaAt};
+pub use via::{Via, MAX_VIA};
 
 pub use crate::inbetween::Render;
 use crate::inbetween::{synthesize, Span, StageTimes, SynthError};
@@ -63,6 +65,9 @@ pub enum PathError {
     /// The segment's path runs through Z, and the keys have no codes: no model is trained yet.
     #[error("segment {segment}: the {kind} path needs a trained model ({})", reason.describe())]
     Untrained { segment: usize, kind: PathKind, reason: Reason },
+    /// A via frame the segment's path cannot pass.
+    #[error("segment {segment}: {}", via_problem(*position, *not_a_node))]
+    Via { segment: usize, position: usize, not_a_node: bool },
     #[error(transparent)]
     Model(#[from] ModelError),
     #[error(transparent)]
@@ -114,11 +119,46 @@ impl fmt::Display for PathKind {
     }
 }
 
+fn via_problem(position: usize, not_a_node: bool) -> String {
+    let nth = position + 1;
+    match not_a_node {
+        true => format!("via frame {nth} is no frame the model was trained on: choose another frame"),
+        false => format!(
+            "no route through the training frames reaches via frame {nth} (it shares no poses with the frames before it): choose another frame, or try more --neighbours"
+        ),
+    }
+}
+
 /// One segment's choices.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Segment {
     pub path: PathKind,
     pub ease: Ease,
+    /// Training frames the path must pass, in order ([`via`]): the segment then runs through
+    /// the graph (a footage path, or the manifold path where that is its kind).
+    pub via: Via,
+    /// Paths through the graph: 0 (the default) passes as many real frames as the hop cost
+    /// asks, 1 takes the most direct route (the geodesic), past the fewest ([`HopCost`]).
+    pub directness: f64,
+}
+
+impl Segment {
+    /// A segment of `path` timed by `ease`, with no via frame.
+    pub fn new(path: PathKind, ease: Ease) -> Self {
+        Self { path, ease, via: Via::NONE, directness: 0.0 }
+    }
+
+    /// The same segment passing `via`.
+    #[must_use]
+    pub fn via(self, via: Via) -> Self {
+        Self { via, ..self }
+    }
+
+    /// The same segment `directness` direct (0..=1).
+    #[must_use]
+    pub fn direct(self, directness: f64) -> Self {
+        Self { directness: directness.clamp(0.0, 1.0), ..self }
+    }
 }
 
 /// What a manifold path minimises over the graph's edges (lengths: Euclidean distance in Z).
@@ -143,10 +183,14 @@ impl HopCost {
         }
     }
 
-    fn cost(self, length: f64) -> f64 {
+    /// What a hop of `length` costs on a segment of `directness` (0 today's rule, 1 the
+    /// geodesic): squared hops weigh `length^(2 − directness)`, so that a more direct segment
+    /// takes longer hops past fewer real frames and covers less of Z, at a slower pace.
+    fn cost(self, length: f64, directness: f64) -> f64 {
         match self {
             HopCost::Distance => length,
-            HopCost::Squared => length * length,
+            HopCost::Squared if directness <= 0.0 => length * length,
+            HopCost::Squared => length.powf(2.0 - directness.min(1.0)),
         }
     }
 }
@@ -191,8 +235,8 @@ pub struct SegmentPlan {
     pub weights: Vec<f32>,
     /// Manifold and footage paths: the graph nodes visited, ends included (training frame
     /// indices; nodes ≥ N are keys added to the graph). Empty for other kinds.
-    pub via: Vec<usize>,
-    /// Footage paths: which in-betweens lie between which nodes of `via`. Empty for other kinds.
+    pub nodes: Vec<usize>,
+    /// Footage paths: which in-betweens lie between which nodes of `nodes`. Empty for other kinds.
     pub hops: Vec<Hop>,
 }
 
@@ -208,9 +252,9 @@ impl SegmentPlan {
 
     /// The training frames the segment's path passes, keys excluded (for the editor's strip).
     pub fn passes(&self, training: usize) -> Vec<usize> {
-        match self.via.len() {
+        match self.nodes.len() {
             0..=2 => Vec::new(),
-            n => self.via[1..n - 1].iter().copied().filter(|&v| v < training).collect(),
+            n => self.nodes[1..n - 1].iter().copied().filter(|&v| v < training).collect(),
         }
     }
 }
@@ -218,13 +262,23 @@ impl SegmentPlan {
 /// The kind each segment takes, `auto` resolved ([`footage::route`]; `graph` measures keys
 /// that are no clip frames).
 pub fn routes(keys: &[TimedKey], segments: &[Segment], graph: Option<&KnnGraph>) -> Vec<(PathKind, Reason)> {
-    keys.windows(2).zip(segments).map(|(w, s)| footage::route(s.path, &w[0].key, &w[1].key, graph)).collect()
+    keys.windows(2)
+        .zip(segments)
+        .map(|(w, s)| match (s.via.is_empty(), s.path) {
+            (true, _) => footage::route(s.path, &w[0].key, &w[1].key, graph),
+            (false, PathKind::Manifold) => (PathKind::Manifold, Reason::Via),
+            (false, _) => (PathKind::Footage, Reason::Via),
+        })
+        .collect()
 }
 
 /// Whether planning `segments` through `keys` needs the training codes' graph: a segment on
 /// the graph's paths, or an `auto` one whose route is measured in Z.
 pub fn needs_graph(keys: &[TimedKey], segments: &[Segment]) -> bool {
     keys.windows(2).zip(segments).any(|(w, s)| {
+        if !s.via.is_empty() {
+            return true;
+        }
         let by_codes = s.path == PathKind::Auto && footage::routes_by_codes(&w[0].key, &w[1].key);
         by_codes || footage::route(s.path, &w[0].key, &w[1].key, None).0.needs_graph()
     })
@@ -318,20 +372,20 @@ pub fn plan(
     let mut plans = Vec::with_capacity(segments.len());
     for (i, (seg, &(kind, reason))) in segments.iter().zip(&kinds).enumerate() {
         let n = (keys[i + 1].time - keys[i].time - 1) as usize;
-        let mut via = Vec::new();
+        let mut nodes = Vec::new();
         let fractions = (1..=n).map(|j| seg.ease.apply(j as f64 / (n + 1) as f64));
         let (mut kind, mut reason) = (kind, reason);
         if kind == PathKind::Footage {
             let (g, ids) = graph_nodes()?;
-            match graph_chain(g, ids, &points, i, opts) {
+            match graph_chain(g, ids, &points, i, seg, opts) {
                 Ok((path, chain)) => {
                     let durations = hop_durations(g, &path, &chain, opts.pace);
                     let placed = footage::place(&chain, &durations, &fractions.collect::<Vec<_>>());
-                    plans.push(SegmentPlan { kind, reason, codes: placed.codes, weights: placed.weights, via: path, hops: placed.hops });
+                    plans.push(SegmentPlan { kind, reason, codes: placed.codes, weights: placed.weights, nodes: path, hops: placed.hops });
                     continue;
                 }
                 // `auto` never fails for want of a route: the straight line, said.
-                Err(PathError::Disconnected { .. }) if reason != Reason::Chosen => (kind, reason) = (PathKind::Linear, Reason::Unlinked),
+                Err(PathError::Disconnected { .. }) if !reason.by_the_artist() => (kind, reason) = (PathKind::Linear, Reason::Unlinked),
                 Err(e) => return Err(e),
             }
         }
@@ -344,14 +398,14 @@ pub fn plan(
             }
             PathKind::Manifold => {
                 let (g, ids) = graph_nodes()?;
-                let (path, chain) = graph_chain(g, ids, &points, i, opts)?;
-                via = path;
+                let (path, chain) = graph_chain(g, ids, &points, i, seg, opts)?;
+                nodes = path;
                 let smoothed = resample::smooth(&chain, opts.smooth);
                 Polyline::new(CatmullRom::new(&smoothed, curve::CENTRIPETAL).sample_all(16))
             }
         };
         let mut plan =
-            SegmentPlan { kind, reason, codes: Vec::with_capacity(n * dim), weights: Vec::with_capacity(n), via, hops: Vec::new() };
+            SegmentPlan { kind, reason, codes: Vec::with_capacity(n * dim), weights: Vec::with_capacity(n), nodes, hops: Vec::new() };
         for t in fractions {
             plan.codes.extend(line.at(t).iter().map(|&v| v as f32));
             plan.weights.push(t as f32);
@@ -364,11 +418,24 @@ pub fn plan(
 /// The nodes a graph path visits (ends included) and their codes.
 type Chain = (Vec<usize>, Vec<Vec<f64>>);
 
-/// Segment `i`'s min-cost path through `g` from key node `ids[i]` to `ids[i + 1]`: the nodes
-/// visited and their codes, whose ends are the keys' own codes (identical for frame keys).
-fn graph_chain(g: &KnnGraph, ids: &[usize], points: &[Vec<f64>], i: usize, opts: &ManifoldOptions) -> Result<Chain, PathError> {
-    let (_, path) =
-        g.shortest_path_by(ids[i], ids[i + 1], |w| opts.cost.cost(w)).ok_or(PathError::Disconnected { from: i + 1, to: i + 2 })?;
+/// Segment `i`'s min-cost path through `g` from key node `ids[i]` through the segment's via
+/// frames to `ids[i + 1]`: the nodes visited and their codes, whose ends are the keys' own codes
+/// (identical for frame keys).
+fn graph_chain(
+    g: &KnnGraph,
+    ids: &[usize],
+    points: &[Vec<f64>],
+    i: usize,
+    seg: &Segment,
+    opts: &ManifoldOptions,
+) -> Result<Chain, PathError> {
+    let through: Vec<usize> = seg.via.as_slice().iter().map(|&v| v as usize).collect();
+    let cost = |w| opts.cost.cost(w, seg.directness);
+    let path = via::chain_through(g, ids[i], &through, ids[i + 1], cost).map_err(|e| match e {
+        _ if through.is_empty() => PathError::Disconnected { from: i + 1, to: i + 2 },
+        via::Unreached::NotANode(position) => PathError::Via { segment: i + 1, position, not_a_node: true },
+        via::Unreached::Unlinked(position) => PathError::Via { segment: i + 1, position, not_a_node: false },
+    })?;
     let mut chain: Vec<Vec<f64>> = path.iter().map(|&v| g.code(v).iter().map(|&c| f64::from(c)).collect()).collect();
     let last = chain.len() - 1;
     chain[0] = points[i].clone();
@@ -456,13 +523,13 @@ pub fn spans(
         return Ok(vec![(a.clone(), b.clone(), 0..plan.weights.len())]);
     }
     let clip = clip.ok_or_else(|| PathError::Keys("a footage path needs the model's training frames".into()))?;
-    let last = plan.via.len() - 1;
+    let last = plan.nodes.len() - 1;
     let node = |p: usize| -> Result<Key, PathError> {
         match p {
             0 => Ok(a.clone()),
             p if p == last => Ok(b.clone()),
             p => {
-                let j = plan.via[p];
+                let j = plan.nodes[p];
                 if j >= clip.len() {
                     return Err(PathError::Keys(format!("internal: footage node {j} is not a training frame")));
                 }
@@ -491,5 +558,25 @@ mod tests {
             assert_eq!(HopCost::from_str(c.name(), false), Ok(c));
         }
         assert!(PathKind::from_str("zigzag", false).is_err());
+    }
+
+    #[test]
+    fn a_direct_segment_takes_fewer_longer_hops() {
+        // Squared hops weigh length^(2 − directness): closed form, and today's rule exactly at 0.
+        assert_eq!((HopCost::Squared.cost(3.0, 0.0), HopCost::Squared.cost(3.0, 1.0)), (9.0, 3.0));
+        assert!((HopCost::Squared.cost(3.0, 0.5) - 3f64.powf(1.5)).abs() < 1e-12);
+        assert_eq!(HopCost::Distance.cost(3.0, 0.0), 3.0);
+        // Codes zigzag along x: through every one costs less in squared hops, the direct hop
+        // from the first to the last is shorter in total.
+        let codes: Vec<f32> = [(0.0, 0.0), (1.0, 0.4), (2.0, 0.0), (3.0, 0.4)].iter().flat_map(|&(x, y)| [x, y]).collect();
+        let graph = KnnGraph::build(&codes, 2, &[0, 1, 2, 3], 3);
+        let key = |i: usize, time| TimedKey { key: Key::new(Vec::new(), codes[2 * i..2 * i + 2].to_vec()), time, training_index: Some(i) };
+        let keys = [key(0, 0), key(3, 9)];
+        let nodes = |d: f64| {
+            let seg = Segment::new(PathKind::Footage, Ease::Linear).direct(d);
+            plan(&keys, &[seg], Some(&graph), &ManifoldOptions::default()).expect("plan")[0].nodes.clone()
+        };
+        assert_eq!(nodes(0.0), vec![0, 1, 2, 3]);
+        assert_eq!(nodes(1.0), vec![0, 3]);
     }
 }

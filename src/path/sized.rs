@@ -171,9 +171,9 @@ impl Source<'_> {
         // The nodes its hops run between (a node no in-between is drawn next to is not read),
         // the keys at the ends left out.
         let hop_ends = |p: &SegmentPlan| {
-            let last = p.via.len().saturating_sub(1);
+            let last = p.nodes.len().saturating_sub(1);
             let inner: Vec<usize> = p.hops.iter().flat_map(|h| [h.from, h.from + 1]).filter(|&n| n > 0 && n < last).collect();
-            inner.into_iter().filter_map(|n| p.via.get(n).copied()).filter(|&j| j < clip.len()).collect::<Vec<usize>>()
+            inner.into_iter().filter_map(|n| p.nodes.get(n).copied()).filter(|&j| j < clip.len()).collect::<Vec<usize>>()
         };
         let mut out: Vec<u32> =
             plans.into_iter().filter(|p| p.kind == PathKind::Footage).flat_map(hop_ends).map(|j| clip.numbers[j]).collect();
@@ -221,13 +221,13 @@ pub fn draw(
     let (model, clip) = (d.source.model, footage);
     // One span from key to key, or on a footage path one per hop between real frames: the
     // path's node p is key A (0), key B (last) or training frame via[p], at full size too.
-    let last = plan.via.len().saturating_sub(1);
+    let last = plan.nodes.len().saturating_sub(1);
     let node = |p: usize| -> Result<&Key, PathError> {
         match p {
             0 => Ok(full_a),
             p if p == last => Ok(full_b),
             p => {
-                let number = clip.map(|c| c.numbers[plan.via[p]]).unwrap_or_default();
+                let number = clip.map(|c| c.numbers[plan.nodes[p]]).unwrap_or_default();
                 d.full.get(&number).ok_or_else(|| {
                     PathError::Keys(format!("source frame {} was not read at the output size", crate::video::number_label(number)))
                 })

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use super::{ExportSettings, KeyFrame, KeyId, Project, Synthesis};
+use super::{ExportSettings, KeyFrame, KeyId, Project, SegmentChoice, Synthesis};
 use crate::path::Ease;
 use crate::video::Preprocess;
 
@@ -41,6 +41,11 @@ pub enum Command {
     SetEase {
         id: KeyId,
         ease: Ease,
+    },
+    /// The path, method and via frames of the segment starting at key `id`.
+    SetSegment {
+        id: KeyId,
+        segment: SegmentChoice,
     },
     /// Makes the segment starting at key `id` have `inbetweens` frames, shifting every later key.
     SetInbetweens {
@@ -127,7 +132,7 @@ fn add_key(doc: &mut Project, time: u32, source_frame: u32) -> KeyId {
     let id = KeyId(doc.next_key_id);
     doc.next_key_id += 1;
     let at = doc.keys.partition_point(|k| k.time < time);
-    doc.keys.insert(at, KeyFrame { id, time, source_frame, ease: Ease::Linear, pose: Vec::new() });
+    doc.keys.insert(at, KeyFrame { id, time, source_frame, ease: Ease::Linear, pose: Vec::new(), segment: SegmentChoice::default() });
     id
 }
 
@@ -155,6 +160,24 @@ fn set_inbetweens(doc: &mut Project, id: KeyId, inbetweens: u32) -> Result<(), C
     for k in &mut doc.keys[i + 1..] {
         k.time = u32::try_from(i64::from(k.time) + shift).map_err(|_| CommandError::Invalid("too many in-betweens".into()))?;
     }
+    Ok(())
+}
+
+/// Gives the segment starting at key `id` its own choices: a key that starts a segment, and
+/// via frames the model knows, no more than a segment holds.
+fn set_segment(doc: &mut Project, id: KeyId, segment: &SegmentChoice, bounds: &Bounds) -> Result<(), CommandError> {
+    let i = index_of(doc, id)?;
+    if i + 1 == doc.keys.len() && !segment.is_default() {
+        return Err(CommandError::Invalid("the last keyframe starts no segment".into()));
+    }
+    crate::path::Via::new(&segment.via).map_err(|e| CommandError::Invalid(e.to_string()))?;
+    if segment.directness > 100 {
+        return Err(CommandError::Invalid(format!("directness is a percentage (0 to 100), got {}", segment.directness)));
+    }
+    for &frame in &segment.via {
+        check_frame(bounds, frame)?;
+    }
+    doc.keys[i].segment.clone_from(segment);
     Ok(())
 }
 
@@ -206,6 +229,10 @@ fn apply_inner(doc: &mut Project, cmd: &Command, bounds: &Bounds) -> Result<Opti
         Command::SetEase { id, ease } => {
             let i = index_of(doc, *id)?;
             doc.keys[i].ease = *ease;
+            Ok(Some(*id))
+        }
+        Command::SetSegment { id, segment } => {
+            set_segment(doc, *id, segment, bounds)?;
             Ok(Some(*id))
         }
         Command::SetInbetweens { id, inbetweens } => {
@@ -282,6 +309,30 @@ mod tests {
         let mut s = p.synthesis;
         s.lambda = f32::NAN;
         assert!(apply(&mut p, &Command::SetSynthesis { synthesis: s, gesture: None }, &B).is_err());
+        assert_eq!(p, before);
+    }
+
+    #[test]
+    fn a_segment_choice_stays_with_its_key_and_bad_ones_are_refused() {
+        use crate::path::PathKind;
+        let mut p = sample();
+        let choice = SegmentChoice { path: Some(PathKind::Footage), method: None, via: vec![50, 20], directness: 40 };
+        apply(&mut p, &Command::SetSegment { id: KeyId(2), segment: choice.clone() }, &B).unwrap();
+        assert_eq!(p.key(KeyId(2)).unwrap().segment, choice);
+        // Retimed, the key keeps its segment's choices.
+        apply(&mut p, &Command::MoveKey { id: KeyId(2), time: 20 }, &B).unwrap();
+        assert_eq!(p.key(KeyId(2)).unwrap().segment, choice);
+        let before = p.clone();
+        let far = SegmentChoice { via: vec![101], ..SegmentChoice::default() };
+        assert_eq!(
+            apply(&mut p, &Command::SetSegment { id: KeyId(2), segment: far }, &B),
+            Err(CommandError::FrameOutOfRange { frame: 101, first: 0, last: 100 })
+        );
+        let many = SegmentChoice { via: vec![1; crate::path::MAX_VIA + 1], ..SegmentChoice::default() };
+        assert!(apply(&mut p, &Command::SetSegment { id: KeyId(2), segment: many }, &B).is_err());
+        let over = SegmentChoice { directness: 101, ..SegmentChoice::default() };
+        assert!(apply(&mut p, &Command::SetSegment { id: KeyId(2), segment: over }, &B).is_err());
+        assert!(apply(&mut p, &Command::SetSegment { id: KeyId(3), segment: choice }, &B).is_err());
         assert_eq!(p, before);
     }
 

@@ -51,6 +51,37 @@ pub struct KeyFrame {
     /// solved code is not stored: the worker solves it again (and caches it) from these.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub pose: Vec<Handle>,
+    /// The segment that starts at this key: its own path and method, and its via frames.
+    #[serde(default, skip_serializing_if = "SegmentChoice::is_default")]
+    pub segment: SegmentChoice,
+}
+
+/// What the artist chose for one segment, over the project's settings: its own path and
+/// method (`None`: the project's), and the source frames its path must pass, in order.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct SegmentChoice {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathKind>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<Method>,
+    /// Source frame numbers, in the order the path passes them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub via: Vec<u32>,
+    /// How direct a path through the footage is, in percent: 0 (the default) passes as many
+    /// real frames as the project's hop cost asks, 100 the fewest ([`crate::path::Segment`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub directness: u8,
+}
+
+fn is_zero(v: &u8) -> bool {
+    *v == 0
+}
+
+impl SegmentChoice {
+    /// Whether the segment follows the project's settings and passes no chosen frame.
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 impl KeyFrame {

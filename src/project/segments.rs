@@ -6,7 +6,7 @@
 use super::{KeyRef, Project};
 use crate::inbetween::warp::WarpOptions;
 use crate::inbetween::{Align, Method, Structure};
-use crate::path::{Ease, HopCost, ManifoldOptions, Pace, PathKind};
+use crate::path::{Ease, HopCost, ManifoldOptions, Pace, PathKind, Via};
 
 /// What a segment's in-betweens depend on (not where it sits in time, not λ).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -15,8 +15,13 @@ pub struct SegmentKey {
     pub to: KeyRef,
     pub inbetweens: u32,
     pub ease: Ease,
+    /// The segment's own method and path where the artist chose them, else the project's.
     pub method: Method,
     pub path: PathKind,
+    /// Source frames the path must pass, in order, and how direct a path through the footage
+    /// is (percent).
+    pub via: Via,
+    pub directness: u8,
     /// Spline paths bend towards the keys before and after the segment.
     pub before: Option<KeyRef>,
     pub after: Option<KeyRef>,
@@ -84,45 +89,51 @@ pub fn pose_table(doc: &Project) -> Vec<(KeyRef, Vec<crate::pose::Handle>)> {
     out
 }
 
-/// The segments of `doc`, in time order.
+/// The segments of `doc`, in time order: each with the project's settings, or its own path
+/// and method where the artist chose them.
 pub fn segment_specs(doc: &Project) -> Vec<SegmentSpec> {
-    let s = &doc.synthesis;
     let keys = &doc.keys;
     keys.windows(2)
         .enumerate()
         .map(|(i, w)| {
-            let spline = s.path == PathKind::Spline;
-            SegmentSpec {
-                start_time: w[0].time,
-                key: SegmentKey {
-                    from: w[0].key_ref(),
-                    to: w[1].key_ref(),
-                    inbetweens: w[1].time - w[0].time - 1,
-                    ease: w[0].ease,
-                    method: s.method,
-                    path: s.path,
-                    before: if spline && i > 0 { Some(keys[i - 1].key_ref()) } else { None },
-                    after: if spline { keys.get(i + 2).map(super::KeyFrame::key_ref) } else { None },
-                    detail: (s.method == Method::Detail).then_some((
-                        s.k,
-                        s.alpha.to_bits(),
-                        s.beta.to_bits(),
-                        s.align,
-                        s.structure,
-                        s.trust,
-                        s.dissolve,
-                    )),
-                    warp: (s.method == Method::Warp || (s.method == Method::Detail && s.structure == Structure::Warp)).then_some(s.warp),
-                    paths: matches!(s.path, PathKind::Auto | PathKind::Manifold | PathKind::Footage).then_some((
-                        s.paths.neighbours,
-                        s.paths.smooth.to_bits(),
-                        s.paths.cost,
-                        s.paths.pace,
-                    )),
-                },
-            }
+            let choice = &w[0].segment;
+            let (method, path) = (choice.method.unwrap_or(doc.synthesis.method), choice.path.unwrap_or(doc.synthesis.path));
+            let spline = path == PathKind::Spline;
+            let mut key = settings_key(&doc.synthesis, method, path, choice.via.is_empty());
+            key.from = w[0].key_ref();
+            key.to = w[1].key_ref();
+            key.inbetweens = w[1].time - w[0].time - 1;
+            key.ease = w[0].ease;
+            // A choice of more via frames than a segment holds is refused by its command.
+            key.via = Via::new(&choice.via).unwrap_or_default();
+            key.directness = if key.paths.is_some() { choice.directness } else { 0 };
+            key.before = if spline && i > 0 { Some(keys[i - 1].key_ref()) } else { None };
+            key.after = if spline { keys.get(i + 2).map(super::KeyFrame::key_ref) } else { None };
+            SegmentSpec { start_time: w[0].time, key }
         })
         .collect()
+}
+
+/// A segment's key with the settings `s` as the segment's `method` and `path` read them (only
+/// what they read, so that a change of another stays a cache hit); the keys and timing left
+/// to the caller.
+fn settings_key(s: &super::Synthesis, method: Method, path: PathKind, no_via: bool) -> SegmentKey {
+    let through_footage = !no_via || matches!(path, PathKind::Auto | PathKind::Manifold | PathKind::Footage);
+    SegmentKey {
+        from: KeyRef::default(),
+        to: KeyRef::default(),
+        inbetweens: 0,
+        ease: Ease::default(),
+        method,
+        path,
+        via: Via::NONE,
+        directness: 0,
+        before: None,
+        after: None,
+        detail: (method == Method::Detail).then_some((s.k, s.alpha.to_bits(), s.beta.to_bits(), s.align, s.structure, s.trust, s.dissolve)),
+        warp: (method == Method::Warp || (method == Method::Detail && s.structure == Structure::Warp)).then_some(s.warp),
+        paths: through_footage.then_some((s.paths.neighbours, s.paths.smooth.to_bits(), s.paths.cost, s.paths.pace)),
+    }
 }
 
 #[cfg(test)]
@@ -153,5 +164,25 @@ mod tests {
         assert_eq!(shifted[1].key, after[1].key);
         assert_eq!(shifted[1].start_time, 6);
         assert!(shifted[1].contains(7) && !shifted[1].contains(6) && !shifted[1].contains(shifted[1].end_time()));
+    }
+
+    #[test]
+    fn a_segments_own_choice_overrides_the_projects_for_that_segment_only() {
+        use crate::project::SegmentChoice;
+        let mut p = sample();
+        let before = segment_specs(&p);
+        let choice = SegmentChoice { path: Some(PathKind::Footage), method: Some(Method::Flow), via: vec![55, 60], directness: 30 };
+        apply(&mut p, &Command::SetSegment { id: KeyId(2), segment: choice }, &Bounds::default()).unwrap();
+        let after = segment_specs(&p);
+        assert_eq!(after[0], before[0]);
+        let k = after[1].key;
+        assert_eq!((k.path, k.method, k.via.as_slice(), k.directness), (PathKind::Footage, Method::Flow, &[55, 60][..], 30));
+        assert!(k.warp.is_none() && k.detail.is_none() && k.paths.is_some());
+        // The project's method changes the first segment only: the second keeps its own.
+        let mut s = p.synthesis;
+        s.method = Method::Crossfade;
+        apply(&mut p, &Command::SetSynthesis { synthesis: s, gesture: None }, &Bounds::default()).unwrap();
+        let third = segment_specs(&p);
+        assert_eq!((third[0].key.method, third[1].key), (Method::Crossfade, k));
     }
 }

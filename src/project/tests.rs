@@ -5,7 +5,8 @@ use super::*;
 pub(crate) fn sample() -> Project {
     let mut p = Project::new("clip.mp4".into(), "clip.chad".into(), Preprocess::default(), 25.0);
     for (i, (t, f)) in [(0, 10), (12, 40), (30, 90)].into_iter().enumerate() {
-        p.keys.push(KeyFrame { id: KeyId(i as u64 + 1), time: t, source_frame: f, ease: Ease::Linear, pose: Vec::new() });
+        let segment = SegmentChoice::default();
+        p.keys.push(KeyFrame { id: KeyId(i as u64 + 1), time: t, source_frame: f, ease: Ease::Linear, pose: Vec::new(), segment });
     }
     p.next_key_id = 4;
     p
@@ -43,6 +44,35 @@ fn save_load_round_trip_is_exact() {
     assert_eq!((v["source"].as_str(), v["model"].as_str()), (Some("clip.mp4"), Some("/elsewhere/clip.chad")));
     assert_eq!(sniff(&path), FileKind::Project);
     assert!(std::fs::read_dir(dir.path()).unwrap().count() == 1, "no temporary file left behind");
+}
+
+#[test]
+fn a_segments_own_choices_survive_save_and_reopen_and_undo() {
+    use crate::project::command::{Bounds, Command};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.chad");
+    let mut p = sample();
+    let mut history = History::default();
+    let choice = SegmentChoice { path: Some(PathKind::Footage), method: Some(Method::Crossfade), via: vec![60, 20], directness: 50 };
+    history.apply(&mut p, &Command::SetSegment { id: KeyId(2), segment: choice.clone() }, &Bounds::default()).unwrap();
+    p.save(&path).unwrap();
+    let reopened = Project::load(&path).unwrap();
+    assert_eq!(reopened.keys, p.keys);
+    assert_eq!(reopened.key(KeyId(2)).unwrap().segment, choice);
+    // In the file, under the key that starts the segment; keys without choices carry none.
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(v["keys"][1]["segment"]["via"], serde_json::json!([60, 20]));
+    assert_eq!(v["keys"][1]["segment"]["path"], "footage");
+    assert!(v["keys"][0].get("segment").is_none());
+    assert!(history.undo(&mut p));
+    assert!(p.key(KeyId(2)).unwrap().segment.is_default());
+    assert!(history.redo(&mut p));
+    assert_eq!(p.key(KeyId(2)).unwrap().segment, choice);
+    // A file from before segment choices opens with none.
+    let mut old: serde_json::Value = serde_json::to_value(sample()).unwrap();
+    old["keys"][1].as_object_mut().unwrap().remove("segment");
+    std::fs::write(&path, old.to_string()).unwrap();
+    assert!(Project::load(&path).unwrap().keys.iter().all(|k| k.segment.is_default()));
 }
 
 #[test]

@@ -220,7 +220,13 @@ impl Session {
             times.push(t0 + n + 2);
         }
         let keys: Vec<TimedKey> = frames.iter().zip(&times).map(|(&f, &t)| self.timed_key(f, t)).collect::<Result<_, _>>()?;
-        let segs = vec![Segment { path: key.path, ease: key.ease }; keys.len() - 1];
+        let mut segs = vec![Segment::new(key.path, key.ease); keys.len() - 1];
+        // The via frames, as training frames: only the segment itself passes them.
+        let via = key.via.map(|n| self.clip.kept_for_number(n).map(|j| j as u32)).map_err(|number| {
+            let (first, last) = self.clip.source_range();
+            JobError::FrameOutOfRange { number, first, last }
+        })?;
+        segs[first] = segs[first].via(via).direct(f64::from(key.directness) / 100.0);
         let opts = key.paths();
         let stale = self.graph.as_ref().is_none_or(|(n, _)| *n != opts.neighbours);
         if let Some(codes) = self.codes.as_ref().filter(|_| stale && path::needs_graph(&keys, &segs)) {

@@ -12,7 +12,7 @@ use chad::inbetween::warp::{FlowMotion, KeyFlow, ManifoldMotion, Motion, MotionK
 use chad::inbetween::{Align, DetailParams, Method, Structure};
 use chad::keys::{self, Keyframe};
 use chad::model::Model;
-use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, Pace, PathKind, Segment, TimedKey};
+use chad::path::{self, Ease, HopCost, KeyAt, ManifoldOptions, Pace, PathKind, Segment, TimedKey, Via, ViaAt};
 use chad::pixels::{self, SequenceNames};
 
 mod full_size;
@@ -57,9 +57,16 @@ pub struct InterpolateArgs {
     /// key's time to the last, keys included (file 1 is the first key's time).
     #[arg(long, value_delimiter = ',', conflicts_with = "keys_file")]
     pub keys: Option<Vec<KeyAt>>,
-    /// As --keys, from a file: one `KEY@TIME` per line, `#` starts a comment.
+    /// As --keys, from a file: one `KEY@TIME` per line, `#` starts a comment. A via column
+    /// after the time (`12@0  200,215`) makes that key's segment pass those source frames.
     #[arg(long)]
     pub keys_file: Option<PathBuf>,
+    /// SEGMENT:FRAME (repeatable, in order): segment SEGMENT (1 from the first key to the
+    /// second) passes source frame FRAME (`1:200`; `1:2:120` for frame 120 of take 2), through
+    /// the real frames between. Its path runs through the footage (or the manifold path with
+    /// --path manifold). Needs --model.
+    #[arg(long, value_name = "SEGMENT:FRAME")]
+    pub via: Vec<ViaAt>,
     /// Path through Z for every segment: `auto` (per segment: `linear` for keys near each
     /// other in one stretch of the clip, `footage` for keys far apart), `linear` (straight
     /// line), `spline` (centripetal Catmull–Rom through all keys: no kink at interior keys),
@@ -86,6 +93,11 @@ pub struct InterpolateArgs {
     /// Manifold paths: neighbours per training code in the graph.
     #[arg(long, default_value_t = ManifoldOptions::default().neighbours)]
     pub neighbours: usize,
+    /// Paths through the training frames (footage, manifold, `auto` on far keys), 0 to 1: 0
+    /// (the default) passes as many real frames as --hop-cost asks; towards 1 the route is more
+    /// direct, past fewer real frames, at a slower pace (1: the geodesic).
+    #[arg(long, default_value_t = 0.0)]
+    pub directness: f64,
     /// Output folder (created if needed).
     #[arg(long)]
     pub out: PathBuf,
@@ -243,6 +255,7 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     }
     anyhow::ensure!(args.smooth >= 0.0 && args.smooth.is_finite(), "--smooth must be 0 or more");
     anyhow::ensure!(args.neighbours >= 1, "--neighbours must be at least 1");
+    anyhow::ensure!((0.0..=1.0).contains(&args.directness), "--directness must be between 0 and 1");
     anyhow::ensure!(args.lambda >= 0.0, "--lambda must be 0 or more");
     anyhow::ensure!(args.k >= 1 || args.structure == Structure::Warp, "--k must be at least 1 on the generator's structure");
     path::check_times(&spec.iter().map(|k| k.time).collect::<Vec<_>>())?;
@@ -298,7 +311,7 @@ fn with_model(
         .zip(spec)
         .map(|(key, at)| TimedKey { key, time: at.time, training_index: path::training_index(&model, &at.key) })
         .collect();
-    let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
+    let segments = segments(args, &model, spec)?;
     let opts = args.manifold();
     let graph = path::needs_graph(&timed, &segments).then(|| path::model_graph(&model, opts.neighbours));
     let plans = path::plan(&timed, &segments, graph.as_ref(), &opts).context("planning the paths")?;
@@ -336,10 +349,34 @@ fn with_model(
     Ok(Drawn::Frames(frames, (model.meta.res(), model.meta.res())))
 }
 
+/// Each segment's path and easing, and the via frames its first key's line or `--via` gave,
+/// as training frames of `model`.
+fn segments(args: &InterpolateArgs, model: &Model, spec: &[KeyAt]) -> anyhow::Result<Vec<Segment>> {
+    let (first, last) = model.meta.source_range();
+    spec[..spec.len() - 1]
+        .iter()
+        .enumerate()
+        .map(|(i, at)| {
+            let via = Via::new(&at.via).map_err(|e| anyhow::anyhow!("segment {}: {e}", i + 1))?;
+            let via = via.map(|n| model.meta.kept_for_number(n).map(|j| j as u32)).map_err(|n| {
+                let label = chad::video::number_label;
+                anyhow::anyhow!(
+                    "segment {}: via frame {} is out of range: the model knows frames {}..={}",
+                    i + 1,
+                    label(n),
+                    label(first),
+                    label(last)
+                )
+            })?;
+            Ok(Segment::new(args.path, args.ease).via(via).direct(args.directness))
+        })
+        .collect()
+}
+
 /// Says which path each segment took and why.
 fn describe(plans: &[path::SegmentPlan]) {
     for (i, plan) in plans.iter().enumerate() {
-        let through = match plan.via.len() {
+        let through = match plan.nodes.len() {
             0 => String::new(),
             n => format!(" through {n} training frames"),
         };
@@ -363,6 +400,13 @@ fn warn_if_truncated(args: &InterpolateArgs, model_path: &Path, model: &Model, w
 /// The keys with times, and whether to leave the two keys out of the output (the
 /// `--from/--to` form without `--include-keys`).
 fn key_spec(args: &InterpolateArgs) -> anyhow::Result<(Vec<KeyAt>, bool)> {
+    let (mut keys, trim) = listed_keys(args)?;
+    path::add_via(&mut keys, &args.via)?;
+    Ok((keys, trim))
+}
+
+/// The keys as --keys, --keys-file or --from/--to give them.
+fn listed_keys(args: &InterpolateArgs) -> anyhow::Result<(Vec<KeyAt>, bool)> {
     if let Some(keys) = &args.keys {
         return Ok((keys.clone(), false));
     }
@@ -375,7 +419,7 @@ fn key_spec(args: &InterpolateArgs) -> anyhow::Result<(Vec<KeyAt>, bool)> {
         (Some(from), Some(to), Some(n)) => {
             anyhow::ensure!(n >= 1 || args.include_keys, "--frames must be at least 1");
             let n = u32::try_from(n).context("--frames is too large")?;
-            Ok((vec![KeyAt { key: from.clone(), time: 0 }, KeyAt { key: to.clone(), time: n + 1 }], !args.include_keys))
+            Ok((vec![KeyAt::new(from.clone(), 0), KeyAt::new(to.clone(), n + 1)], !args.include_keys))
         }
         _ => anyhow::bail!("give the keyframes: --from A --to B --frames N, --keys KEY@TIME,… or --keys-file FILE"),
     }

@@ -54,7 +54,11 @@ pub fn untrained(
     let resolved = keys::resolve_in_clip(&clip, &wanted).context("resolving keyframes")?;
     let timed: Vec<TimedKey> =
         resolved.into_iter().zip(spec).map(|(key, at)| TimedKey { key, time: at.time, training_index: None }).collect();
-    let segments = vec![Segment { path: args.path, ease: args.ease }; timed.len() - 1];
+    anyhow::ensure!(
+        spec.iter().all(|k| k.via.is_empty()),
+        "via frames are passed through the footage the model was trained on: give --model, or leave out --via and the via column"
+    );
+    let segments = vec![Segment::new(args.path, args.ease); timed.len() - 1];
     let plans = match path::plan(&timed, &segments, None, &args.manifold()) {
         Err(e @ path::PathError::Untrained { .. }) => anyhow::bail!("{e}: {train}, or draw it on the straight line with --path linear"),
         plans => plans.context("planning the paths")?,
