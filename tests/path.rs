@@ -339,6 +339,12 @@ fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result
             assert!(worst < 1e-5, "in-between {i} (hop {}, u {u}) is not its hop's frames blended: {worst}", h.from);
         }
     }
+    // Each hop is drawn between its two frames without the footage's tangents: the graph
+    // linked them because they look alike, not because the footage runs from one to the other.
+    let hops = chad::path::spans(Some(&model), Some(&clip), &keys[0].key, &keys[1].key, p)?;
+    assert_eq!(hops.len(), p.hops.len());
+    assert!(hops.iter().all(|(a, b, _)| a.footage.is_none() && b.footage.is_none()));
+    assert!(keys[0].key.footage.is_some(), "the key itself keeps its footage");
     // Without the clip a footage path says what it needs.
     let err = render(Some(&model), model.meta.res(), &keys, &plans, &Render::new(Method::Crossfade)).expect_err("needs the frames");
     assert!(err.to_string().contains("training frames"), "{err}");

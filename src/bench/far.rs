@@ -78,6 +78,9 @@ pub struct BenchFarArgs {
     /// Rows to run (comma-separated names; default: all).
     #[arg(long, value_delimiter = ',')]
     pub rows: Vec<String>,
+    /// Each pair's figures under its row's.
+    #[arg(long)]
+    pub per_pair: bool,
     /// How direct paths through the training frames are (0 to 1, as `chad interpolate`).
     #[arg(long, default_value_t = 0.0)]
     pub directness: f64,
@@ -328,6 +331,11 @@ fn report_row(out: &Report, name: &str, scores: &[Scores], res: usize, args: &Be
     for ((figure, unit), (m, se)) in COLUMNS.iter().zip(&stats) {
         let at = serde_json::json!({ "res": res, "row": name, "pairs": scores.len(), "frames": args.keys.frames, "se": se, "seed": args.keys.seed });
         out.figure(figure, *m, unit, at);
+    }
+    if args.per_pair {
+        for (i, s) in scores.iter().enumerate() {
+            out.say(format!("{:<26} {}", format!("  pair {i}"), s.values().map(|v| format!("{v:>14.3}")).join(" ")));
+        }
     }
     let worst = worst(scores);
     out.say(format!("{:<26} {}", "  worst pair", worst.iter().map(|(_, w)| format!("{w:>14.3}")).collect::<Vec<_>>().join(" ")));

@@ -535,11 +535,16 @@ pub fn spans(
                 }
                 // Without a model the keys are drawn without codes (k = 0), and so are the
                 // real frames between them: a hop between two of them is the straight line.
-                Ok(Key::from_clip(clip, j, model.map_or_else(Vec::new, |m| m.code(j).to_vec())))
+                Ok(Key::new(clip.frame(j).to_vec(), model.map_or_else(Vec::new, |m| m.code(j).to_vec())))
             }
         }
     };
-    plan.hops.iter().map(|h| Ok((node(h.from)?, node(h.from + 1)?, h.start..h.start + h.len))).collect()
+    // A hop is drawn without the footage's tangents: the graph links frames because they
+    // look alike, and the footage between them (when they lie in one stretch) went elsewhere,
+    // so the footage's motion at either end says nothing of the hop, and those tangents,
+    // scaled to the frames between them, tore the picture (`docs/results.md`, far keys).
+    let plain = |k: Key| Key { footage: None, ..k };
+    plan.hops.iter().map(|h| Ok((plain(node(h.from)?), plain(node(h.from + 1)?), h.start..h.start + h.len))).collect()
 }
 
 #[cfg(test)]
