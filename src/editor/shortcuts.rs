@@ -27,14 +27,22 @@ pub fn label(ctx: &egui::Context, s: &KeyboardShortcut) -> String {
 }
 
 /// Handles this frame's shortcuts. Single keys are left to a focused text field.
+///
+/// A frame can hold several presses of one key (quick presses while a frame is slow, or key
+/// repeats): the stepping keys, undo and redo run once per press, so none is lost.
 pub fn handle(app: &mut EditorApp, ctx: &egui::Context) {
     let typing = ctx.egui_wants_keyboard_input();
     // The shifted variants first: Ctrl+Z also matches Ctrl+Shift+Z logically.
     let pressed = |s: &KeyboardShortcut| ctx.input_mut(|i| i.consume_shortcut(s));
-    if pressed(&REDO) || pressed(&REDO_Y) {
+    let presses = |s: &KeyboardShortcut| ctx.input_mut(|i| i.count_and_consume_key(s.modifiers, s.logical_key));
+    let redos = presses(&REDO) + presses(&REDO_Y);
+    for _ in 0..redos {
         app.redo();
-    } else if !typing && pressed(&UNDO) {
-        app.undo();
+    }
+    if redos == 0 && !typing {
+        for _ in 0..presses(&UNDO) {
+            app.undo();
+        }
     }
     if pressed(&SAVE_AS) {
         app.act(Action::Pick(Pick::SaveProject));
@@ -60,8 +68,8 @@ pub fn handle(app: &mut EditorApp, ctx: &egui::Context) {
         (&END, Action::End),
     ];
     for (s, a) in table {
-        if pressed(s) {
-            app.act(a);
+        for _ in 0..presses(s) {
+            app.act(a.clone());
         }
     }
 }

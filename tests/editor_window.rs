@@ -1,0 +1,90 @@
+//! The window holds together (issue 43), driven through egui_kittest: quick key presses all
+//! count.
+
+#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
+// Helpers of the tests: a failed unwrap is a failed test.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use chad::editor::{EditorApp, EditorOptions};
+use chad::project::{Command, Project};
+use chad::video::Preprocess;
+use egui_kittest::Harness;
+
+/// A project with keys at times 0 and 8 showing source frames 1 and 10.
+fn project() -> Project {
+    let (frames, model) = common::editor_fixture();
+    let mut p = Project::new(frames.clone(), model.clone(), Preprocess::default(), 12.0);
+    let b = chad::project::command::Bounds::default();
+    chad::project::apply(&mut p, &Command::AddKey { time: 0, source_frame: 1 }, &b).unwrap();
+    chad::project::apply(&mut p, &Command::AddKey { time: 8, source_frame: 10 }, &b).unwrap();
+    p
+}
+
+/// The editor opening `path`, in a window of `size` points.
+fn harness_opening(path: PathBuf, size: egui::Vec2) -> Harness<'static, EditorApp> {
+    Harness::builder().with_size(size).wgpu().build_eframe(move |cc| {
+        EditorApp::new(cc, EditorOptions { open: Some(path), config_dir: None, automation: None, gpu: None, no_vsync: false })
+    })
+}
+
+/// The editor on `doc` (saved to a file of its own), in a window of `size` points.
+fn harness(doc: &Project, size: egui::Vec2) -> Harness<'static, EditorApp> {
+    let path = tempfile::tempdir().unwrap().keep().join("test.chad");
+    doc.save(&path).unwrap();
+    harness_opening(path, size)
+}
+
+/// Steps the UI until the model is loaded and every segment is on screen.
+fn settle(h: &mut Harness<'_, EditorApp>) {
+    let t0 = Instant::now();
+    loop {
+        h.step();
+        let app = h.state();
+        if let Some(n) = app.ui.notice.as_ref().filter(|n| n.error) {
+            panic!("editor error: {}", n.text);
+        }
+        if app.ui.loaded.is_some() && app.is_idle() {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "the editor did not settle");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    h.run_steps(2);
+}
+
+/// Five presses of → within one frame (a slow frame, or the key held and repeating) move the
+/// playhead five frames, not one.
+#[test]
+fn quick_arrow_presses_within_one_frame_all_count() {
+    let mut h = harness(&project(), egui::vec2(1200.0, 780.0));
+    settle(&mut h);
+    h.state_mut().ui.playhead = 0;
+    h.run_steps(1);
+    let key = |pressed: bool, repeat: bool| egui::Event::Key {
+        key: egui::Key::ArrowRight,
+        physical_key: None,
+        pressed,
+        repeat,
+        modifiers: egui::Modifiers::NONE,
+    };
+    // Three quick presses, then one held: its press and a repeat.
+    let mut events = Vec::new();
+    for _ in 0..3 {
+        events.extend([key(true, false), key(false, false)]);
+    }
+    events.extend([key(true, false), key(true, true), key(false, false)]);
+    h.input_mut().events.extend(events);
+    h.step();
+    assert_eq!(h.state().ui.playhead, 5, "five presses in one frame");
+    // And back, one press a frame as before.
+    for _ in 0..2 {
+        h.key_press(egui::Key::ArrowLeft);
+        h.step();
+    }
+    assert_eq!(h.state().ui.playhead, 3);
+}
