@@ -1,5 +1,5 @@
 //! The window holds together (issue 43), driven through egui_kittest: quick key presses all
-//! count.
+//! count; the timeline keeps its zoom when a key drag is let go.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use chad::editor::{EditorApp, EditorOptions};
 use chad::project::{Command, Project};
 use chad::video::Preprocess;
+use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 
 /// A project with keys at times 0 and 8 showing source frames 1 and 10.
@@ -57,6 +58,10 @@ fn settle(h: &mut Harness<'_, EditorApp>) {
     h.run_steps(2);
 }
 
+fn rect_of(h: &Harness<'_, EditorApp>, label: &str) -> egui::Rect {
+    h.get_by_label(label).rect()
+}
+
 /// Five presses of → within one frame (a slow frame, or the key held and repeating) move the
 /// playhead five frames, not one.
 #[test]
@@ -87,4 +92,28 @@ fn quick_arrow_presses_within_one_frame_all_count() {
         h.step();
     }
     assert_eq!(h.state().ui.playhead, 3);
+}
+
+/// Dragging the last key far out (the animation grows past the 48 frames shown) and letting go:
+/// the key stays where it was dropped, under the pointer, and the first key where it was.
+#[test]
+fn letting_go_of_a_key_drag_keeps_the_timelines_zoom() {
+    let mut h = harness(&project(), egui::vec2(1200.0, 780.0));
+    settle(&mut h);
+    let key = |h: &Harness<'_, EditorApp>, time: u32, frame: u32| rect_of(h, &format!("Keyframe at frame {time} (source frame {frame})"));
+    let (a, b) = (key(&h, 0, 1).center(), key(&h, 8, 10).center());
+    let px_per_frame = (b.x - a.x) / 8.0;
+    let to = egui::pos2(a.x + 44.0 * px_per_frame, b.y);
+    h.drag_at(b);
+    h.run_steps(1);
+    for i in 1..=4 {
+        h.hover_at(b + (to - b) * (i as f32 / 4.0));
+        h.run_steps(1);
+    }
+    h.drop_at(to);
+    h.run_steps(3);
+    assert_eq!(h.state().doc.keys.iter().map(|k| k.time).collect::<Vec<_>>(), vec![0, 44]);
+    let (a2, b2) = (key(&h, 0, 1).center(), key(&h, 44, 10).center());
+    assert!((a2.x - a.x).abs() < 0.5, "the first key moved from {} to {}", a.x, a2.x);
+    assert!((b2.x - to.x).abs() < 0.5 * px_per_frame, "the timeline re-zoomed: the key was dropped at {}, is at {}", to.x, b2.x);
 }

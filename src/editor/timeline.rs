@@ -42,7 +42,7 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let (rect, bg) = ui.allocate_exact_size(ui.available_size(), egui::Sense::click_and_drag());
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 4.0, ui.visuals().extreme_bg_color);
-    let span = (app.doc.frame_count() + 12).max(48);
+    let span = view_span(ui, app);
     // Margins of half a thumbnail, so the first and last keys' pictures stay inside.
     let ruler = Ruler { left: rect.left() + 32.0, px_per_frame: (rect.width() - 64.0) / span as f32, last: span - 1 };
     let track_y = rect.top() + 92.0;
@@ -65,6 +65,35 @@ fn timeline_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         [egui::pos2(x, rect.top()), egui::pos2(x, rect.bottom())],
         egui::Stroke::new(2.0, egui::Color32::from_rgb(230, 70, 70)),
     );
+}
+
+/// What the timeline shows: `span` frames, fitted to an animation of `frames` frames; a key
+/// drag under way (or just let go) while `after_drag`.
+#[derive(Debug, Clone, Copy)]
+struct View {
+    span: u32,
+    frames: u32,
+    after_drag: bool,
+}
+
+/// How many frames the timeline shows: the animation's and twelve more, 48 at least, fitted
+/// again when its length changes — except by the key drag just let go, while the animation
+/// still fits: the view stays as it was during the drag, so the key stays under the pointer
+/// instead of the whole timeline re-zooming on release.
+fn view_span(ui: &egui::Ui, app: &EditorApp) -> u32 {
+    let id = ui.scope_id().with("view");
+    let frames = app.doc.frame_count();
+    let fitted = (frames + 12).max(48);
+    let view = match ui.data(|d| d.get_temp::<View>(id)) {
+        None => View { span: fitted, frames, after_drag: false },
+        Some(v) if app.ui.drag.is_some() => View { span: v.span.max(frames), frames, after_drag: true },
+        Some(v) => {
+            let kept = v.frames == frames || (v.after_drag && frames <= v.span);
+            View { span: if kept { v.span } else { fitted }, frames, after_drag: false }
+        }
+    };
+    ui.data_mut(|d| d.insert_temp(id, view));
+    view.span
 }
 
 /// Ticks every second of animation (every few seconds when they would crowd), labelled.
