@@ -1,5 +1,6 @@
 //! The window holds together (issue 43), driven through egui_kittest: quick key presses all
-//! count; the timeline keeps its zoom when a key drag is let go.
+//! count; the crop's corner takes a quick drag from its first frame; the timeline keeps its
+//! zoom when a key drag is let go.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -10,6 +11,7 @@ mod common;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use chad::editor::state::{CropShape, Dialog};
 use chad::editor::{EditorApp, EditorOptions};
 use chad::project::{Command, Project};
 use chad::video::Preprocess;
@@ -58,6 +60,17 @@ fn settle(h: &mut Harness<'_, EditorApp>) {
     h.run_steps(2);
 }
 
+/// Steps the UI until `done`.
+fn step_until(h: &mut Harness<'_, EditorApp>, what: &str, done: impl Fn(&EditorApp) -> bool) {
+    let t0 = Instant::now();
+    while !done(h.state()) {
+        h.step();
+        assert!(t0.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    h.run_steps(1);
+}
+
 fn rect_of(h: &Harness<'_, EditorApp>, label: &str) -> egui::Rect {
     h.get_by_label(label).rect()
 }
@@ -92,6 +105,40 @@ fn quick_arrow_presses_within_one_frame_all_count() {
         h.step();
     }
     assert_eq!(h.state().ui.playhead, 3);
+}
+
+/// A quick drag that starts on the crop rectangle's corner — on its part outside the picture —
+/// resizes the rectangle, from the drag's first frame on, by the pointer's whole way.
+#[test]
+fn a_quick_drag_on_the_crop_corner_resizes_the_rectangle() {
+    let (frames, _) = common::editor_fixture();
+    let mut h = harness_opening(frames.clone(), egui::vec2(1200.0, 780.0));
+    step_until(&mut h, "the clip's first frame", |app| matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.first.is_some()));
+    h.get_by_label("rectangle (drag it; its corner resizes)").click();
+    h.run_steps(2);
+    let nm = |h: &Harness<'_, EditorApp>| match &h.state().ui.dialog {
+        Dialog::NewModel(nm) => (**nm).clone(),
+        _ => panic!("the new-model dialog closed"),
+    };
+    let start = nm(&h);
+    assert!(start.shape == CropShape::Rect && (start.x, start.y, start.w, start.h) == (0, 0, start.width, start.height));
+    let picture = rect_of(&h, chad::editor::train_panel::CROP_PREVIEW);
+    let scale = picture.width() / start.width as f32;
+    // The corner is drawn at the picture's bottom-right corner; press just outside the picture.
+    let from = picture.max + egui::vec2(5.0, 5.0);
+    let by = egui::vec2(-45.0, -30.0);
+    h.drag_at(from);
+    h.run_steps(1);
+    h.hover_at(from + by * 0.5);
+    h.run_steps(1);
+    assert!(nm(&h).w < start.w, "the first frames of the drag did nothing: {:?}", (nm(&h).w, nm(&h).h));
+    h.drop_at(from + by);
+    h.run_steps(2);
+    let end = nm(&h);
+    let want = |side: u32, d: f32| (side as f32 + d / scale).round();
+    assert!((end.w as f32 - want(start.w, by.x)).abs() <= 1.0, "w {} (want {})", end.w, want(start.w, by.x));
+    assert!((end.h as f32 - want(start.h, by.y)).abs() <= 1.0, "h {} (want {})", end.h, want(start.h, by.y));
+    assert_eq!((end.x, end.y), (0, 0), "the drag moved the rectangle instead of resizing it");
 }
 
 /// Dragging the last key far out (the animation grows past the 48 frames shown) and letting go:

@@ -191,8 +191,8 @@ pub struct NewModel {
     /// A rectangle's width and height.
     pub w: u32,
     pub h: u32,
-    /// The drag under way moves the rectangle's corner (it started on it), not the rectangle.
-    pub resizing: bool,
+    /// The drag of the crop under way, if any.
+    pub crop_drag: Option<CropDrag>,
     pub res: u32,
     pub quick: bool,
     /// Also train the generator γ (only the gan methods use it; about doubles the time).
@@ -225,7 +225,7 @@ impl NewModel {
             margin: 0,
             w: 0,
             h: 0,
-            resizing: false,
+            crop_drag: None,
             res: 128,
             quick: true,
             gan: false,
@@ -261,6 +261,19 @@ pub enum TakeProbe {
 
 /// Source frames at the viewer's size by number, each with its texture once uploaded.
 pub type ViewKeys = std::collections::HashMap<u32, (crate::pixels::Rgba, Option<egui::TextureHandle>)>;
+
+/// A drag of the new-model dialog's crop: what it moves and where it started. The crop
+/// follows the pointer's whole way from the press, not the sum of each frame's rounded step
+/// (steps under half a source pixel would be lost on a small clip).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CropDrag {
+    /// The rectangle's bottom-right corner (the drag started on it), not the whole crop.
+    pub resize: bool,
+    /// Where the button went down (points).
+    pub origin: egui::Pos2,
+    /// The crop's `x`, `y`, `w`, `h` then (source pixels).
+    pub start: [u32; 4],
+}
 
 /// The kind of crop the new-model dialog cuts from the video.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

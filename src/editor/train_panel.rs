@@ -3,7 +3,7 @@
 //! plot, pause/resume/cancel).
 
 use super::actions::Action;
-use super::state::{CropShape, Dialog, NewModel, TakeProbe};
+use super::state::{CropDrag, CropShape, Dialog, NewModel, TakeProbe};
 use super::EditorApp;
 use crate::pixels::Rgba;
 
@@ -191,40 +191,72 @@ fn crop_preview_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &mut NewModel, fi
     let room = (ui.ctx().content_rect().bottom() - ui.cursor().top() - BELOW_PREVIEW).clamp(120.0, 480.0);
     let scale = (480.0 / first.width.max(first.height).max(1) as f32).min(room / first.height.max(1) as f32);
     let size = egui::vec2(first.width as f32 * scale, first.height as f32 * scale);
-    let r = ui.add(egui::Image::new((tex.id(), size)).sense(egui::Sense::drag()));
+    let r = ui.add(egui::Image::new((tex.id(), size)).sense(egui::Sense::drag()).alt_text(CROP_PREVIEW));
     let img_scale = size.x / nm.width.max(1) as f32;
     let (x0, y0, cw, ch) = crate::video::crop_area(&nm.crop(), nm.width, nm.height);
     let area =
         egui::Rect::from_min_size(r.rect.min + egui::vec2(x0 as f32, y0 as f32) * img_scale, egui::vec2(cw as f32, ch as f32) * img_scale);
     ui.painter().rect_stroke(area, 0.0, egui::Stroke::new(2.0, egui::Color32::YELLOW), egui::StrokeKind::Inside);
-    let corner = egui::Rect::from_center_size(area.max, egui::vec2(14.0, 14.0));
     if nm.shape == CropShape::Rect {
+        let corner = egui::Rect::from_center_size(area.max, egui::vec2(14.0, 14.0));
         ui.painter().rect_filled(corner, 2.0, egui::Color32::YELLOW);
+        // The corner's own widget, on top of the picture and larger than drawn (it reaches
+        // past the picture's edge, where a press would otherwise move the window). It senses
+        // drags only, so a drag on it starts at the press, not once egui has told it from a click.
+        let grab = ui
+            .interact(corner.expand(CORNER_GRAB), ui.scope_id().with("crop corner"), egui::Sense::drag())
+            .on_hover_cursor(egui::CursorIcon::ResizeNwSe);
+        grab.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Button, true, CROP_CORNER));
+        follow_drag(nm, ui, &grab, img_scale, true);
+        // Room below the picture for the grab area, clear of the options' row.
+        ui.add_space(CORNER_GRAB + 3.0);
     }
+    follow_drag(nm, ui, &r, img_scale, false);
+}
+
+/// The crop preview's and its corner's names (for screen readers and tests).
+pub const CROP_PREVIEW: &str = "the crop over the clip's first frame";
+pub const CROP_CORNER: &str = "the crop's corner (drag to resize)";
+
+/// Points the corner's grab area reaches past its drawn square on each side.
+const CORNER_GRAB: f32 = 7.0;
+
+/// Starts, follows and ends a drag of `r`: the crop (or, `resize`, its corner) follows the
+/// pointer's whole way from the press, at `scale` points per source pixel.
+fn follow_drag(nm: &mut NewModel, ui: &egui::Ui, r: &egui::Response, scale: f32, resize: bool) {
     if r.drag_started() {
-        nm.resizing = r.interact_pointer_pos().is_some_and(|p| corner.contains(p));
+        let origin = ui.input(|i| i.pointer.press_origin()).or(r.interact_pointer_pos());
+        nm.crop_drag = origin.map(|origin| CropDrag { resize, origin, start: [nm.x, nm.y, nm.w, nm.h] });
     }
-    if r.dragged() {
-        drag_crop(nm, r.drag_delta() / img_scale, nm.resizing);
+    let Some(d) = nm.crop_drag.filter(|d| d.resize == resize) else { return };
+    if r.dragged() || r.drag_stopped() {
+        if let Some(p) = r.interact_pointer_pos().or(ui.input(|i| i.pointer.latest_pos())) {
+            drag_crop(nm, &d, (p - d.origin) / scale);
+        }
+    }
+    if r.drag_stopped() {
+        nm.crop_drag = None;
     }
 }
 
-/// Moves the box or rectangle by `d` source pixels, or (`resize`, a rectangle) moves its
-/// bottom-right corner, keeping it inside the frame and at least 16 pixels a side.
-fn drag_crop(nm: &mut NewModel, d: egui::Vec2, resize: bool) {
+/// Moves the box or rectangle by `d` source pixels from where the drag started, or (a
+/// rectangle's corner) its bottom-right corner, keeping it inside the frame and at least 16
+/// pixels a side.
+fn drag_crop(nm: &mut NewModel, drag: &CropDrag, d: egui::Vec2) {
     let moved = |v: u32, by: f32, max: u32| (v as f32 + by).round().clamp(0.0, max as f32) as u32;
-    match (nm.shape, resize) {
+    let [x, y, w, h] = drag.start;
+    match (nm.shape, drag.resize) {
         (CropShape::Box, _) => {
-            nm.x = moved(nm.x, d.x, nm.width.saturating_sub(nm.size));
-            nm.y = moved(nm.y, d.y, nm.height.saturating_sub(nm.size));
+            nm.x = moved(x, d.x, nm.width.saturating_sub(nm.size));
+            nm.y = moved(y, d.y, nm.height.saturating_sub(nm.size));
         }
         (CropShape::Rect, false) => {
-            nm.x = moved(nm.x, d.x, nm.width.saturating_sub(nm.w));
-            nm.y = moved(nm.y, d.y, nm.height.saturating_sub(nm.h));
+            nm.x = moved(x, d.x, nm.width.saturating_sub(nm.w));
+            nm.y = moved(y, d.y, nm.height.saturating_sub(nm.h));
         }
         (CropShape::Rect, true) => {
-            nm.w = moved(nm.w, d.x, nm.width.saturating_sub(nm.x)).max(16);
-            nm.h = moved(nm.h, d.y, nm.height.saturating_sub(nm.y)).max(16);
+            nm.w = moved(w, d.x, nm.width.saturating_sub(nm.x)).max(16);
+            nm.h = moved(h, d.y, nm.height.saturating_sub(nm.y)).max(16);
         }
         _ => {}
     }
