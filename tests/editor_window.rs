@@ -1,6 +1,6 @@
 //! The window holds together (issue 43), driven through egui_kittest: quick key presses all
 //! count; the crop's corner takes a quick drag from its first frame; the timeline keeps its
-//! zoom when a key drag is let go.
+//! zoom when a key drag is let go; the λ tooltip stays off the viewer.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -163,4 +163,21 @@ fn letting_go_of_a_key_drag_keeps_the_timelines_zoom() {
     let (a2, b2) = (key(&h, 0, 1).center(), key(&h, 44, 10).center());
     assert!((a2.x - a.x).abs() < 0.5, "the first key moved from {} to {}", a.x, a2.x);
     assert!((b2.x - to.x).abs() < 0.5 * px_per_frame, "the timeline re-zoomed: the key was dropped at {}, is at {}", to.x, b2.x);
+}
+
+/// The λ slider's hover text lies right of the slider's left edge, over the inspector, not over
+/// the animation viewer.
+#[test]
+fn the_lambda_tooltip_stays_off_the_animation_viewer() {
+    let mut doc = project();
+    doc.synthesis.method = chad::inbetween::Method::Detail;
+    let mut h = harness(&doc, egui::vec2(1200.0, 780.0));
+    settle(&mut h);
+    let slider = h.get_by_role_and_label(egui::accesskit::Role::Slider, "λ").rect();
+    h.hover_at(slider.center());
+    h.run_steps(6);
+    let tip = h.get_by_label(chad::editor::inspector::LAMBDA_TIP).rect();
+    let (output, inspector) = (h.state().ui.output_rect, h.state().ui.inspector_rect);
+    assert!(tip.left() >= output.right() && tip.left() >= inspector.left(), "the tooltip {tip:?} covers the viewer {output:?}");
+    assert!(tip.right() <= 1200.5, "the tooltip {tip:?} runs off the window");
 }

@@ -11,7 +11,7 @@ use crate::path::{Ease, PathKind};
 use crate::project::{Command, Synthesis};
 
 pub fn inspector_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
-    egui::Panel::right("inspector").resizable(true).default_size(300.0).show(ui, |ui| {
+    let panel = egui::Panel::right("inspector").resizable(true).default_size(300.0).show(ui, |ui| {
         egui::ScrollArea::vertical().show(ui, |ui| {
             synthesis_ui(app, ui);
             ui.separator();
@@ -21,6 +21,7 @@ pub fn inspector_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             super::train_panel::training_ui(app, ui);
         });
     });
+    app.ui.inspector_rect = panel.response.rect;
 }
 
 /// Emits a synthesis change; drags of one slider share a gesture (one undo step).
@@ -123,11 +124,8 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
     ui.end_row();
     ui.label("Detail / structure");
     let r = ui.add_enabled(detail, egui::Slider::new(&mut s.lambda, 0.0..=10.0).logarithmic(true).smallest_positive(0.001).text("λ"));
-    let r = r
-        .on_hover_text(
-            "Screened-Poisson weight of the structure frame: 0 = all detail from the real frames, large = the structure's picture",
-        )
-        .on_disabled_hover_text(ONLY_DETAIL);
+    // Beside the slider, over the inspector: a tooltip moved left to fit would cover the viewer.
+    let r = super::tooltip::hover_text_rightwards(r, LAMBDA_TIP).on_disabled_hover_text(ONLY_DETAIL);
     set_synthesis(app, *s, &r);
     ui.end_row();
     ui.label("α (data)");
@@ -163,6 +161,10 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
 const GENERATOR_NEEDS: &str = "The generator paints each frame from scratch. After the training a CPU manages in minutes or \
      hours it draws a faceless blob, and detail onto it an orange mask: it needs the paper's long training on a GPU. \
      The warp and detail onto the warp in-between keep the footage's own pixels.";
+
+/// What λ weighs (the slider's hover text).
+pub const LAMBDA_TIP: &str =
+    "Screened-Poisson weight of the structure frame: 0 = all detail from the real frames, large = the structure's picture";
 
 /// Why a detail-transfer control is greyed out.
 const ONLY_DETAIL: &str = "only detail transfer uses this: choose Method ▸ detail transfer";

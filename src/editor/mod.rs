@@ -26,6 +26,7 @@ pub mod state;
 pub mod status_bar;
 pub mod textures;
 pub mod timeline;
+pub mod tooltip;
 pub mod train_panel;
 pub mod warp_panel;
 pub mod wording;
