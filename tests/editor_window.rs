@@ -1,6 +1,7 @@
 //! The window holds together (issue 43), driven through egui_kittest: quick key presses all
 //! count; the crop's corner takes a quick drag from its first frame; the timeline keeps its
-//! zoom when a key drag is let go; the λ tooltip stays off the viewer.
+//! zoom when a key drag is let go; the λ tooltip stays off the viewer; a file that cannot be
+//! opened is not called a new model.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -180,4 +181,17 @@ fn the_lambda_tooltip_stays_off_the_animation_viewer() {
     let (output, inspector) = (h.state().ui.output_rect, h.state().ui.inspector_rect);
     assert!(tip.left() >= output.right() && tip.left() >= inspector.left(), "the tooltip {tip:?} covers the viewer {output:?}");
     assert!(tip.right() <= 1200.5, "the tooltip {tip:?} runs off the window");
+}
+
+/// Opening a project that is not there says so under a title of its own, not the new-model
+/// dialog's.
+#[test]
+fn a_missing_project_is_reported_under_its_own_title() {
+    let gone = tempfile::tempdir().unwrap().path().join("gone.chad");
+    let mut h = harness_opening(gone, egui::vec2(1200.0, 780.0));
+    step_until(&mut h, "the open to fail", |app| matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.error.is_some()));
+    h.run_steps(2);
+    h.get_by_label("Cannot open gone.chad");
+    assert!(h.query_by_label(chad::editor::train_panel::NEW_MODEL_TITLE).is_none(), "the failed open is titled as a new model");
+    h.get_by_label_contains("gone.chad: no such file or folder");
 }

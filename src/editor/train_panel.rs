@@ -45,7 +45,9 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
     let Dialog::NewModel(mut nm) = app.ui.dialog.clone() else { return };
     let mut open = true;
     let mut train = false;
-    egui::Window::new("New model from a video").open(&mut open).collapsible(false).default_width(520.0).show(ctx, |ui| {
+    let title = new_model_title(&nm);
+    let window = egui::Window::new(title).id(egui::Id::unique("new model window"));
+    window.open(&mut open).collapsible(false).default_width(520.0).show(ctx, |ui| {
         ui.label(nm.video.display().to_string());
         if let Some(e) = &nm.error {
             ui.colored_label(ui.visuals().error_fg_color, e);
@@ -83,6 +85,22 @@ pub fn new_model_window_ui(app: &mut EditorApp, ctx: &egui::Context) {
         app.push_action(Action::StartTraining);
     }
 }
+
+/// The new-model window's title: what it offers, or, where the file could not even be read
+/// (a project or video that is not there, a file of another kind), that it cannot be opened —
+/// no model is on offer then.
+pub fn new_model_title(nm: &NewModel) -> String {
+    match (&nm.error, &nm.first) {
+        (Some(_), None) => {
+            let name = nm.video.file_name().map_or_else(|| nm.video.display().to_string(), |n| n.to_string_lossy().into_owned());
+            format!("Cannot open {name}")
+        }
+        _ => NEW_MODEL_TITLE.to_string(),
+    }
+}
+
+/// The new-model window's title while it offers a model.
+pub const NEW_MODEL_TITLE: &str = "New model from a video";
 
 /// The takes trained as one model: the video (take 1) and those added, each with its size and
 /// frames and a Remove button, an *Add a take…* button, and why they cannot be trained (yet),
