@@ -1,7 +1,10 @@
-//! The window holds together (issue 43), driven through egui_kittest: quick key presses all
-//! count; the crop's corner takes a quick drag from its first frame; the timeline keeps its
-//! zoom when a key drag is let go; the λ tooltip stays off the viewer; a file that cannot be
-//! opened is not called a new model.
+//! The window holds together (issue 43), driven through egui_kittest: at its minimum size
+//! every panel keeps its content in sight (the viewers left of the inspector, the pose tool's
+//! hint and the solver's result inside the centre panel, the transport row inside the window,
+//! titles not wrapped letter by letter, status texts apart), with snapshots of it; quick key
+//! presses all count; the crop's corner takes a quick drag from its first frame; the timeline
+//! keeps its zoom when a key drag is let go; the λ tooltip stays off the viewer; a file that
+//! cannot be opened is not called a new model.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 // Helpers of the tests: a failed unwrap is a failed test.
@@ -13,7 +16,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use chad::editor::state::{CropShape, Dialog};
-use chad::editor::{EditorApp, EditorOptions};
+use chad::editor::{EditorApp, EditorOptions, MIN_WINDOW};
 use chad::project::{Command, Project};
 use chad::video::Preprocess;
 use egui_kittest::kittest::Queryable;
@@ -41,6 +44,10 @@ fn harness(doc: &Project, size: egui::Vec2) -> Harness<'static, EditorApp> {
     let path = tempfile::tempdir().unwrap().keep().join("test.chad");
     doc.save(&path).unwrap();
     harness_opening(path, size)
+}
+
+fn min_size() -> egui::Vec2 {
+    egui::Vec2::from(MIN_WINDOW)
 }
 
 /// Steps the UI until the model is loaded and every segment is on screen.
@@ -74,6 +81,97 @@ fn step_until(h: &mut Harness<'_, EditorApp>, what: &str, done: impl Fn(&EditorA
 
 fn rect_of(h: &Harness<'_, EditorApp>, label: &str) -> egui::Rect {
     h.get_by_label(label).rect()
+}
+
+/// `inner` lies inside `outer`, give or take half a point of rounding.
+fn inside(inner: egui::Rect, outer: egui::Rect) -> bool {
+    outer.expand(0.5).contains_rect(inner)
+}
+
+/// What must hold at any window size: the viewers left of the inspector and inside the centre
+/// panel; the transport row, the source viewer's controls and the headings inside the centre
+/// panel, the headings a line or two high (not a letter a line); the status bar's message
+/// apart from its facts.
+fn assert_holds_together(h: &Harness<'_, EditorApp>, size: egui::Vec2) {
+    let app = h.state();
+    let (centre, inspector, output) = (app.ui.centre_rect, app.ui.inspector_rect, app.ui.output_rect);
+    let window = egui::Rect::from_min_size(egui::Pos2::ZERO, size);
+    assert!(inside(centre, window) && inside(inspector, window), "panels: centre {centre:?}, inspector {inspector:?}");
+    assert!(output.right() <= inspector.left() + 0.5, "the animation viewer {output:?} runs under the inspector {inspector:?}");
+    assert!(inside(output, centre), "the animation viewer {output:?} is not inside the centre panel {centre:?}");
+    let heading = format!("Animation — frame {} of {} (keyframe)", app.ui.playhead, app.doc.frame_count());
+    for title in ["Source", heading.as_str()] {
+        let r = rect_of(h, title);
+        assert!(inside(r, centre), "the title {title:?} {r:?} is outside the centre panel {centre:?}");
+        assert!(r.height() < 64.0 && r.width() > 40.0, "the title {title:?} is wrapped letter by letter: {r:?}");
+    }
+    for label in ["|<", "<", "Play", ">", ">|", "Loop", "Onion skin", "Add keyframe at playhead", "Pose tool", "Make pose keyframe"] {
+        let r = rect_of(h, label);
+        assert!(inside(r, centre), "{label:?} {r:?} is outside the centre panel {centre:?} (the window is {size:?})");
+    }
+    let facts = h.get_by_label_contains(" path · ").rect();
+    assert!(inside(facts, window), "the status bar's facts {facts:?} are cut off");
+    let notice = app.ui.notice.as_ref().map(|n| n.text.clone());
+    let jobs = app.ui.running.iter().map(|r| h.get_by_label_contains(&r.message).rect());
+    for r in notice.map(|n| h.get_by_label(&n).rect()).into_iter().chain(jobs) {
+        assert!(r.right() <= facts.left() + 0.5, "the status text {r:?} runs under the facts {facts:?}");
+    }
+}
+
+#[test]
+fn at_its_minimum_size_the_window_keeps_every_panel_in_sight() {
+    let mut h = harness(&project(), min_size());
+    settle(&mut h);
+    // On a keyframe (its pixels are the source frame's), with a message longer than the room.
+    h.state_mut().ui.playhead = 0;
+    h.state_mut().ui.selected = h.state().doc.keys.first().map(|k| k.id);
+    h.state_mut().ui.tell("saved /a/folder/with/a/rather/long/name/for/the/status/bar/and/then/some/more/animation.chad");
+    // Two jobs under way, as many as the status bar lists beside a message.
+    use chad::editor::state::Running;
+    use chad::worker::Task;
+    for (task, message) in [(Task::Export, "writing frame 3 of 9"), (Task::Train, "manifold χ: step 120 of 4000")] {
+        h.state_mut().ui.running.push(Running { task, done: 3, total: 9, message: message.into(), cancel: None });
+    }
+    h.run_steps(3);
+    assert_holds_together(&h, min_size());
+    h.snapshot("main_window_min_size");
+}
+
+#[test]
+fn at_its_minimum_size_the_pose_tools_hint_and_result_stay_in_the_centre_panel() {
+    let mut h = harness(&project(), min_size());
+    settle(&mut h);
+    h.state_mut().ui.playhead = 0;
+    h.get_by_label("Pose tool").click();
+    h.run_steps(3);
+    let hint = "click the frame to add a handle, drag it to move, right-click to pin";
+    let hint_in_centre = |h: &Harness<'_, EditorApp>, text: &str| {
+        let r = h.get_by_label(text).rect();
+        let (centre, output) = (h.state().ui.centre_rect, h.state().ui.output_rect);
+        assert!(inside(r, centre), "the hint {r:?} is outside the centre panel {centre:?}");
+        assert!(r.left() >= output.left() - 0.5 && r.right() <= output.right().max(centre.right()), "the hint {r:?} leaves its column");
+    };
+    hint_in_centre(&h, hint);
+    assert_holds_together(&h, min_size());
+    h.snapshot("pose_tool_min_size");
+    // A handle dragged: the solver's result shows whole, inside the centre panel.
+    let rect = h.state().ui.output_rect;
+    let at = |x: f32, y: f32| egui::pos2(rect.min.x + (x + 0.5) / 128.0 * rect.width(), rect.min.y + (y + 0.5) / 128.0 * rect.height());
+    h.drag_at(at(60.0, 60.0));
+    h.run_steps(1);
+    for i in 1..=4 {
+        let f = i as f32 / 4.0;
+        h.hover_at(at(60.0 + 12.0 * f, 60.0 - 9.0 * f));
+        h.run_steps(1);
+    }
+    h.drop_at(at(72.0, 51.0));
+    h.run_steps(2);
+    assert_eq!(h.state().doc.keys[0].pose.len(), 1, "the drag made no handle");
+    settle(&mut h);
+    let r = h.state().doc.keys[0].key_ref();
+    let error_px = h.state().ui.pose.solved.get(&r).map(|s| s.2).expect("a solved pose");
+    hint_in_centre(&h, &format!("pose: handles {error_px:.1} px from their targets"));
+    assert_holds_together(&h, min_size());
 }
 
 /// Five presses of → within one frame (a slow frame, or the key held and repeating) move the

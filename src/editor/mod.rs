@@ -323,12 +323,13 @@ impl EditorApp {
         status_bar::status_bar_ui(self, ui);
         timeline::timeline_panel_ui(self, ui);
         inspector::inspector_ui(self, ui);
-        egui::CentralPanel::default().show(ui, |ui| {
+        let centre = egui::CentralPanel::default().show(ui, |ui| {
             ui.columns(2, |cols| {
                 source_view::source_view_ui(self, &mut cols[0]);
                 output_view::output_view_ui(self, &mut cols[1]);
             });
         });
+        self.ui.centre_rect = centre.response.rect;
         dialogs::dialog_windows_ui(self, &ctx);
         for (cmd, gesture) in std::mem::take(&mut self.pending_commands) {
             self.command_in(&cmd, gesture);
@@ -390,12 +391,16 @@ fn sync_native_textures(ui: &mut UiState, rs: &eframe::egui_wgpu::RenderState, c
     ctx.request_repaint();
 }
 
+/// The smallest the window can be made (points): every panel keeps its content in sight at
+/// this size (`tests/editor_window.rs` lays the window out at it).
+pub const MIN_WINDOW: [f32; 2] = [800.0, 560.0];
+
 /// Opens the editor window and runs it until it is closed.
 pub fn run(opts: EditorOptions) -> anyhow::Result<()> {
     let mut native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_inner_size([1280.0, 800.0])
-            .with_min_inner_size([800.0, 560.0])
+            .with_min_inner_size(MIN_WINDOW)
             .with_drag_and_drop(true),
         renderer: eframe::Renderer::Wgpu,
         ..eframe::NativeOptions::default()

@@ -23,7 +23,11 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let needs_work = shown_key.map_or(app.doc.keys.len() >= 2, crate::project::KeyFrame::is_posed);
     ui.heading(super::wording::frame_heading(t, n, &kind));
     super::pose_tool::toolbar(app, ui);
-    let side = fit(ui.available_size() - egui::vec2(0.0, 70.0), aspect(app));
+    // Room below the frame for the transport row, two lines high where the column is narrow
+    // (its height as laid out last frame).
+    let transport_id = ui.scope_id().with("transport height");
+    let below = ui.data(|d| d.get_temp::<f32>(transport_id)).map_or(70.0, |h| (h + 16.0).max(70.0));
+    let side = fit(ui.available_size() - egui::vec2(0.0, below), aspect(app));
     let current = output_texture(app, &ctx, t);
     let stale = current.is_none();
     if let Some(tex) = &current {
@@ -69,7 +73,15 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             egui::Color32::YELLOW,
         );
     }
-    ui.horizontal(|ui| {
+    let row = transport_ui(app, ui);
+    ui.data_mut(|d| d.insert_temp(transport_id, row.height()));
+}
+
+/// The transport buttons, Loop and Onion skin: a row that wraps at the column's width, so
+/// that none is cut off in a narrow window. Returns the row's rect.
+fn transport_ui(app: &mut EditorApp, ui: &mut egui::Ui) -> egui::Rect {
+    let ctx = ui.ctx().clone();
+    ui.horizontal_wrapped(|ui| {
         let playing = matches!(app.ui.playback, Playback::Playing { .. });
         let buttons: [(&str, Action, &egui::KeyboardShortcut, &str); 5] = [
             ("|<", Action::Home, &sc::HOME, "First frame"),
@@ -85,7 +97,9 @@ pub fn output_view_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         }
         ui.checkbox(&mut app.ui.looping, "Loop");
         ui.checkbox(&mut app.ui.onion, "Onion skin");
-    });
+    })
+    .response
+    .rect
 }
 
 /// The size in-betweens are drawn at for a viewer of `px` physical pixels: the crop's shape,

@@ -36,11 +36,11 @@ fn nearest(handles: &[Handle], rect: egui::Rect, res: usize, p: egui::Pos2) -> O
         .map(|(i, _)| i)
 }
 
-/// The tool's buttons above the viewer.
+/// The tool's buttons above the viewer, and below them its hint or the solver's result.
 pub fn toolbar(app: &mut EditorApp, ui: &mut egui::Ui) {
-    ui.horizontal(|ui| {
-        let on_key = app.doc.key_at(app.ui.playhead).is_some();
-        let trained = app.ui.loaded.as_ref().is_some_and(|l| l.model.is_some());
+    let on_key = app.doc.key_at(app.ui.playhead).is_some();
+    let trained = app.ui.loaded.as_ref().is_some_and(|l| l.model.is_some());
+    ui.horizontal_wrapped(|ui| {
         ui.add_enabled_ui(trained, |ui| {
             ui.toggle_value(&mut app.ui.pose.active, "Pose tool")
                 .on_hover_text("Drag points of the keyframe at the playhead; the character follows, staying on the learned manifold");
@@ -58,22 +58,31 @@ pub fn toolbar(app: &mut EditorApp, ui: &mut egui::Ui) {
                 app.ui.pose.active = true;
             }
         });
-        if let Some(k) = app.doc.key_at(app.ui.playhead) {
-            let r = k.key_ref();
-            if let Some(why) = app.ui.pose.failed.get(&r) {
-                ui.colored_label(egui::Color32::LIGHT_RED, why);
-            } else if r.pose != 0 {
-                match app.ui.pose.solved.get(&r) {
-                    Some((_, _, e)) => ui.weak(format!("pose: handles {e:.1} px from their targets")),
-                    None => ui.weak("solving the pose…"),
-                };
-            } else if app.ui.pose.active {
-                ui.weak("click the frame to add a handle, drag it to move, right-click to pin");
-            }
-        } else if app.ui.pose.active {
-            ui.weak("move the playhead onto a keyframe to pose it");
-        }
     });
+    // A row of its own that wraps at the column's width: beside the buttons, a long hint or
+    // result would widen the column and push the viewer under the inspector.
+    if let Some(text) = hint(app) {
+        ui.add(egui::Label::new(text).wrap());
+    }
+}
+
+/// What the tool says about the key at the playhead: why its pose failed, the solver's result,
+/// or (with the tool on) what to do.
+fn hint(app: &EditorApp) -> Option<egui::RichText> {
+    let Some(k) = app.doc.key_at(app.ui.playhead) else {
+        return app.ui.pose.active.then(|| egui::RichText::new("move the playhead onto a keyframe to pose it").weak());
+    };
+    let r = k.key_ref();
+    if let Some(why) = app.ui.pose.failed.get(&r) {
+        Some(egui::RichText::new(why).color(egui::Color32::LIGHT_RED))
+    } else if r.pose != 0 {
+        Some(match app.ui.pose.solved.get(&r) {
+            Some((_, _, e)) => egui::RichText::new(format!("pose: handles {e:.1} px from their targets")).weak(),
+            None => egui::RichText::new("solving the pose…").weak(),
+        })
+    } else {
+        app.ui.pose.active.then(|| egui::RichText::new("click the frame to add a handle, drag it to move, right-click to pin").weak())
+    }
 }
 
 /// Handles the tool's clicks and drags on the viewer `rect` and draws the handles.

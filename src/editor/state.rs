@@ -423,7 +423,8 @@ pub struct UiState {
     pub native_free: Vec<egui::TextureId>,
     /// Where the output viewer drew its frame last (points).
     pub output_rect: egui::Rect,
-    /// Where the inspector was laid out last (points).
+    /// Where the centre panel (the two viewers) and the inspector were laid out last (points).
+    pub centre_rect: egui::Rect,
     pub inspector_rect: egui::Rect,
     /// The size in-betweens are drawn at for the viewer ([`super::output_view::view_size`]),
     /// where it is larger than the model's frames.
@@ -493,6 +494,7 @@ impl UiState {
             native_pending: Vec::new(),
             native_free: Vec::new(),
             output_rect: egui::Rect::NOTHING,
+            centre_rect: egui::Rect::NOTHING,
             inspector_rect: egui::Rect::NOTHING,
             view: None,
             view_keys: None,

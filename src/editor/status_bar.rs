@@ -27,7 +27,15 @@ pub fn status_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
             facts_ui(app, ui);
             ui.with_layout(egui::Layout::left_to_right(egui::Align::Center), |ui| {
-                jobs_ui(app, ui);
+                // What does not fit in a narrow window is cut at the facts, not drawn under them.
+                ui.shrink_clip_rect(ui.max_rect());
+                // The jobs take at most half of the room beside a message, which keeps the rest.
+                let share = if app.ui.notice.is_some() { 0.5 } else { 1.0 };
+                let room = egui::Rect::from_min_size(ui.cursor().min, egui::vec2(ui.available_width() * share, ui.available_height()));
+                let mut jobs = ui.new_child(egui::UiBuilder::new().max_rect(room).layout(egui::Layout::left_to_right(egui::Align::Center)));
+                jobs.shrink_clip_rect(room);
+                jobs_ui(app, &mut jobs);
+                ui.advance_cursor_after_rect(jobs.min_rect().intersect(room));
                 notice_ui(app, ui);
             });
         });
@@ -37,9 +45,11 @@ pub fn status_bar_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
 /// Running jobs with their progress and a Cancel button.
 fn jobs_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     for r in app.ui.running.clone() {
-        ui.label(format!("{}: {}", task_name(r.task), r.message));
+        let what = format!("{}: {}", task_name(r.task), r.message);
+        ui.add(egui::Label::new(what.as_str()).truncate()).on_hover_text(what);
         if r.total > 0 {
-            ui.add(egui::ProgressBar::new(r.done as f32 / r.total as f32).desired_width(120.0).show_percentage());
+            let width = (ui.available_width() * 0.4).clamp(40.0, 120.0);
+            ui.add(egui::ProgressBar::new(r.done as f32 / r.total as f32).desired_width(width).show_percentage());
         } else {
             ui.add(egui::Spinner::new());
         }
