@@ -11,6 +11,9 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
+/// The window at its minimum size and its other rough edges (issue 43).
+#[path = "editor/layout.rs"]
+mod layout;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};

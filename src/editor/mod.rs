@@ -392,7 +392,7 @@ fn sync_native_textures(ui: &mut UiState, rs: &eframe::egui_wgpu::RenderState, c
 }
 
 /// The smallest the window can be made (points): every panel keeps its content in sight at
-/// this size (`tests/editor_window.rs` lays the window out at it).
+/// this size (`tests/editor/layout.rs` lays the window out at it).
 pub const MIN_WINDOW: [f32; 2] = [800.0, 560.0];
 
 /// Opens the editor window and runs it until it is closed.

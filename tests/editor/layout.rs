@@ -4,33 +4,18 @@
 //! titles not wrapped letter by letter, status texts apart), with snapshots of it; quick key
 //! presses all count; the crop's corner takes a quick drag from its first frame; the timeline
 //! keeps its zoom when a key drag is let go; the λ tooltip stays off the viewer; a file that
-//! cannot be opened is not called a new model.
-
-#![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
-// Helpers of the tests: a failed unwrap is a failed test.
-#![allow(clippy::unwrap_used)]
-
-mod common;
+//! cannot be opened is not called a new model. (The project, `settle` and `step_until` are the
+//! editor suite's; the window's size is each test's own.)
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
 
 use chad::editor::state::{CropShape, Dialog};
 use chad::editor::{EditorApp, EditorOptions, MIN_WINDOW};
-use chad::project::{Command, Project};
-use chad::video::Preprocess;
+use chad::project::Project;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 
-/// A project with keys at times 0 and 8 showing source frames 1 and 10.
-fn project() -> Project {
-    let (frames, model) = common::editor_fixture();
-    let mut p = Project::new(frames.clone(), model.clone(), Preprocess::default(), 12.0);
-    let b = chad::project::command::Bounds::default();
-    chad::project::apply(&mut p, &Command::AddKey { time: 0, source_frame: 1 }, &b).unwrap();
-    chad::project::apply(&mut p, &Command::AddKey { time: 8, source_frame: 10 }, &b).unwrap();
-    p
-}
+use super::{common, project, settle, step_until};
 
 /// The editor opening `path`, in a window of `size` points.
 fn harness_opening(path: PathBuf, size: egui::Vec2) -> Harness<'static, EditorApp> {
@@ -48,35 +33,6 @@ fn harness(doc: &Project, size: egui::Vec2) -> Harness<'static, EditorApp> {
 
 fn min_size() -> egui::Vec2 {
     egui::Vec2::from(MIN_WINDOW)
-}
-
-/// Steps the UI until the model is loaded and every segment is on screen.
-fn settle(h: &mut Harness<'_, EditorApp>) {
-    let t0 = Instant::now();
-    loop {
-        h.step();
-        let app = h.state();
-        if let Some(n) = app.ui.notice.as_ref().filter(|n| n.error) {
-            panic!("editor error: {}", n.text);
-        }
-        if app.ui.loaded.is_some() && app.is_idle() {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(120), "the editor did not settle");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    h.run_steps(2);
-}
-
-/// Steps the UI until `done`.
-fn step_until(h: &mut Harness<'_, EditorApp>, what: &str, done: impl Fn(&EditorApp) -> bool) {
-    let t0 = Instant::now();
-    while !done(h.state()) {
-        h.step();
-        assert!(t0.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    h.run_steps(1);
 }
 
 fn rect_of(h: &Harness<'_, EditorApp>, label: &str) -> egui::Rect {
