@@ -191,8 +191,8 @@ pub struct NewModel {
     /// A rectangle's width and height.
     pub w: u32,
     pub h: u32,
-    /// The drag under way moves the rectangle's corner (it started on it), not the rectangle.
-    pub resizing: bool,
+    /// The drag of the crop under way, if any.
+    pub crop_drag: Option<CropDrag>,
     pub res: u32,
     pub quick: bool,
     /// Also train the generator γ (only the gan methods use it; about doubles the time).
@@ -225,7 +225,7 @@ impl NewModel {
             margin: 0,
             w: 0,
             h: 0,
-            resizing: false,
+            crop_drag: None,
             res: 128,
             quick: true,
             gan: false,
@@ -261,6 +261,19 @@ pub enum TakeProbe {
 
 /// Source frames at the viewer's size by number, each with its texture once uploaded.
 pub type ViewKeys = std::collections::HashMap<u32, (crate::pixels::Rgba, Option<egui::TextureHandle>)>;
+
+/// A drag of the new-model dialog's crop: what it moves and where it started. The crop
+/// follows the pointer's whole way from the press, not the sum of each frame's rounded step
+/// (steps under half a source pixel would be lost on a small clip).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CropDrag {
+    /// The rectangle's bottom-right corner (the drag started on it), not the whole crop.
+    pub resize: bool,
+    /// Where the button went down (points).
+    pub origin: egui::Pos2,
+    /// The crop's `x`, `y`, `w`, `h` then (source pixels).
+    pub start: [u32; 4],
+}
 
 /// The kind of crop the new-model dialog cuts from the video.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -410,6 +423,9 @@ pub struct UiState {
     pub native_free: Vec<egui::TextureId>,
     /// Where the output viewer drew its frame last (points).
     pub output_rect: egui::Rect,
+    /// Where the centre panel (the two viewers) and the inspector were laid out last (points).
+    pub centre_rect: egui::Rect,
+    pub inspector_rect: egui::Rect,
     /// The size in-betweens are drawn at for the viewer ([`super::output_view::view_size`]),
     /// where it is larger than the model's frames.
     pub view: Option<(u32, u32)>,
@@ -478,6 +494,8 @@ impl UiState {
             native_pending: Vec::new(),
             native_free: Vec::new(),
             output_rect: egui::Rect::NOTHING,
+            centre_rect: egui::Rect::NOTHING,
+            inspector_rect: egui::Rect::NOTHING,
             view: None,
             view_keys: None,
             waiting: false,
