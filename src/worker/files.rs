@@ -170,6 +170,10 @@ fn writable(path: &Path) -> Result<(), JobError> {
 
 /// What `path` is, read: a folder or a file that is neither a project nor a model is a video.
 fn open(path: &Path) -> Result<FileDone, JobError> {
+    // A path that is not there is no video to train on: said, with the open project kept.
+    if !path.exists() {
+        return Err(JobError::Missing { path: path.to_path_buf() });
+    }
     if path.is_dir() {
         return Ok(FileDone::Video);
     }
@@ -222,6 +226,12 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert!(matches!(answer(FileJob::Open { path: dir.path().to_path_buf() }), Event::FileDone { done: FileDone::Video, .. }));
+        match answer(FileJob::Open { path: dir.path().join("gone.chad") }) {
+            Event::FileFailed { task: FileTask::Open, error, .. } => {
+                assert!(error.to_string().contains("gone.chad: no such file or folder"), "{error}");
+            }
+            other => panic!("a missing file is no video: {other:?}"),
+        }
         let bad = dir.path().join("bad.chad");
         std::fs::write(&bad, b"{\"format\": \"other\"}").unwrap();
         match answer(FileJob::Open { path: bad }) {

@@ -45,6 +45,8 @@ pub enum JobError {
     Video { path: PathBuf, source: Arc<crate::video::VideoError> },
     #[error("{}: the clip has no frames", path.display())]
     NoFrames { path: PathBuf },
+    #[error("{}: no such file or folder (moved, renamed or deleted?)", path.display())]
+    Missing { path: PathBuf },
     #[error(transparent)]
     Model(Arc<ModelError>),
     #[error("cannot start the training thread: {0}")]

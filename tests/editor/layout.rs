@@ -237,15 +237,35 @@ fn the_lambda_tooltip_stays_off_the_animation_viewer() {
     assert!(tip.right() <= 1200.5, "the tooltip {tip:?} runs off the window");
 }
 
-/// Opening a project that is not there says so under a title of its own, not the new-model
-/// dialog's.
+/// A file dropped on the window, by its path.
+#[derive(Debug)]
+struct Dropped(PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+/// Opening a project that is not there says so in the status bar, titled as no new model, and
+/// the project that was open stays, unchanged and saved.
 #[test]
-fn a_missing_project_is_reported_under_its_own_title() {
+fn a_missing_project_is_reported_and_the_open_project_stays() {
+    let mut h = harness(&project(), egui::vec2(1200.0, 780.0));
+    settle(&mut h);
+    let before = h.state().doc.clone();
     let gone = tempfile::tempdir().unwrap().path().join("gone.chad");
-    let mut h = harness_opening(gone, egui::vec2(1200.0, 780.0));
-    step_until(&mut h, "the open to fail", |app| matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.error.is_some()));
+    h.input_mut().dropped_files.push(std::sync::Arc::new(Dropped(gone)));
+    step_until(&mut h, "the open to fail", |app| app.ui.notice.as_ref().is_some_and(|n| n.error));
     h.run_steps(2);
-    h.get_by_label("Cannot open gone.chad");
+    let notice = h.state().ui.notice.as_ref().map(|n| n.text.clone()).unwrap_or_default();
+    assert!(notice.contains("gone.chad: no such file or folder"), "{notice}");
     assert!(h.query_by_label(chad::editor::train_panel::NEW_MODEL_TITLE).is_none(), "the failed open is titled as a new model");
-    h.get_by_label_contains("gone.chad: no such file or folder");
+    assert!(matches!(h.state().ui.dialog, Dialog::None), "no dialog opens for a missing file");
+    assert_eq!(h.state().doc, before);
+    assert!(!h.state().history.is_dirty(), "the open project is still saved");
 }
