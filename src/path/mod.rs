@@ -23,6 +23,7 @@ pub mod curve;
 pub mod ease;
 pub mod footage;
 pub mod graph;
+pub mod render;
 pub mod resample;
 pub mod sized;
 pub mod spec;
@@ -34,15 +35,14 @@ use std::fmt;
 pub use ease::Ease;
 pub use footage::{Hop, Pace, Reason};
 pub use graph::KnnGraph;
+pub use render::{render, spans};
 pub use spec::{add_via, check_times, parse_keys_file, KeyAt, SpecError, ViaAt};
 pub use via::{Via, MAX_VIA};
 
 pub use crate::inbetween::Render;
-use crate::inbetween::{synthesize, Span, StageTimes, SynthError};
+use crate::inbetween::SynthError;
 use crate::keys::{Key, Keyframe};
 use crate::model::{Model, ModelError};
-use crate::pixels::planar;
-use crate::video::Clip;
 use curve::CatmullRom;
 use resample::Polyline;
 
@@ -472,79 +472,6 @@ fn key_nodes<'g>(keys: &[TimedKey], graph: &'g KnnGraph) -> (Cow<'g, KnnGraph>, 
         })
         .collect();
     (g, ids)
-}
-
-/// Renders planned segments: every output frame from the first key's time to the last
-/// (planar f32, `res × res`, the model's resolution), keys included and pixel-exact. Without a
-/// model (keys with empty codes, straight paths) by the methods that need none
-/// ([`crate::inbetween::synthesize_untrained`]).
-pub fn render(
-    model: Option<&Model>,
-    res: usize,
-    keys: &[TimedKey],
-    plans: &[SegmentPlan],
-    how: &Render,
-) -> Result<Vec<Vec<f32>>, PathError> {
-    let k = model.map_or(0, Model::k);
-    let mut frames = Vec::new();
-    if let Some(first) = keys.first() {
-        frames.push(planar(&first.key.pixels, res));
-    }
-    let mut times = StageTimes::default();
-    for (pair, plan) in keys.windows(2).zip(plans) {
-        let codes = plan.code_rows(k);
-        for (a, b, range) in spans(model, how.frames, &pair[0].key, &pair[1].key, plan)? {
-            let span = Span { a: &a, b: &b, codes: &codes[range.clone()], ts: &plan.weights[range] };
-            frames.extend(match model {
-                Some(model) => synthesize(model, how, &span, &mut times)?,
-                None => crate::inbetween::synthesize_untrained(res, how, &span, &mut times)?,
-            });
-        }
-        frames.push(planar(&pair[1].key.pixels, res));
-    }
-    Ok(frames)
-}
-
-/// The spans a planned segment from `a` to `b` is drawn as: one, from key to key, or on a
-/// footage path one per hop between two of its nodes (real frames of `clip`, the keys at the
-/// ends), each with the range of the segment's in-betweens it holds. The nodes carry the
-/// model's codes, or none without a model (keys drawn without codes).
-///
-/// # Errors
-/// A footage path without the training clip.
-pub fn spans(
-    model: Option<&Model>,
-    clip: Option<&Clip>,
-    a: &Key,
-    b: &Key,
-    plan: &SegmentPlan,
-) -> Result<Vec<(Key, Key, std::ops::Range<usize>)>, PathError> {
-    if plan.hops.is_empty() {
-        return Ok(vec![(a.clone(), b.clone(), 0..plan.weights.len())]);
-    }
-    let clip = clip.ok_or_else(|| PathError::Keys("a footage path needs the model's training frames".into()))?;
-    let last = plan.nodes.len() - 1;
-    let node = |p: usize| -> Result<Key, PathError> {
-        match p {
-            0 => Ok(a.clone()),
-            p if p == last => Ok(b.clone()),
-            p => {
-                let j = plan.nodes[p];
-                if j >= clip.len() {
-                    return Err(PathError::Keys(format!("internal: footage node {j} is not a training frame")));
-                }
-                // Without a model the keys are drawn without codes (k = 0), and so are the
-                // real frames between them: a hop between two of them is the straight line.
-                Ok(Key::new(clip.frame(j).to_vec(), model.map_or_else(Vec::new, |m| m.code(j).to_vec())))
-            }
-        }
-    };
-    // A hop is drawn without the footage's tangents: the graph links frames because they
-    // look alike, and the footage between them (when they lie in one stretch) went elsewhere,
-    // so the footage's motion at either end says nothing of the hop, and those tangents,
-    // scaled to the frames between them, tore the picture (`docs/results.md`, far keys).
-    let plain = |k: Key| Key { footage: None, ..k };
-    plan.hops.iter().map(|h| Ok((plain(node(h.from)?), plain(node(h.from + 1)?), h.start..h.start + h.len))).collect()
 }
 
 #[cfg(test)]
