@@ -80,6 +80,28 @@ fn step_until(h: &mut Harness<'_, EditorApp>, what: &str, done: impl Fn(&EditorA
     h.run_steps(1);
 }
 
+/// Where the animation viewer (on screen at `rect`) shows the model-frame pixel (`x`, `y`) of
+/// the model's 128² frame.
+fn viewer_point(rect: egui::Rect, x: f32, y: f32) -> egui::Pos2 {
+    egui::pos2(rect.min.x + (x + 0.5) / 128.0 * rect.width(), rect.min.y + (y + 0.5) / 128.0 * rect.height())
+}
+
+/// Drags the animation viewer's model-frame point `from` to `to` (pixels of the model's 128²
+/// frame) in four steps, as a hand would, and lets the UI settle the drop.
+fn drag_in_viewer(h: &mut Harness<'_, EditorApp>, from: (f32, f32), to: (f32, f32)) {
+    let rect = h.state().ui.output_rect;
+    let at = |x: f32, y: f32| viewer_point(rect, x, y);
+    h.drag_at(at(from.0, from.1));
+    h.run_steps(1);
+    for i in 1..=4 {
+        let f = i as f32 / 4.0;
+        h.hover_at(at(from.0 + (to.0 - from.0) * f, from.1 + (to.1 - from.1) * f));
+        h.run_steps(1);
+    }
+    h.drop_at(at(to.0, to.1));
+    h.run_steps(2);
+}
+
 fn key_rect(h: &Harness<'_, EditorApp>, time: u32, frame: u32) -> egui::Rect {
     h.get_by_label(&format!("Keyframe at frame {time} (source frame {frame})")).rect()
 }
@@ -555,17 +577,7 @@ fn the_pose_tool_drags_a_point_in_one_undo_step_and_shows_the_solved_pose() {
     h.get_by_label("Pose tool").click();
     h.run_steps(2);
     // Drag the model-frame point (60, 60) of the key at frame 0 to (64, 57).
-    let rect = h.state().ui.output_rect;
-    let at = |x: f32, y: f32| egui::pos2(rect.min.x + (x + 0.5) / 128.0 * rect.width(), rect.min.y + (y + 0.5) / 128.0 * rect.height());
-    h.drag_at(at(60.0, 60.0));
-    h.run_steps(1);
-    for i in 1..=4 {
-        let f = i as f32 / 4.0;
-        h.hover_at(at(60.0 + 4.0 * f, 60.0 - 3.0 * f));
-        h.run_steps(1);
-    }
-    h.drop_at(at(64.0, 57.0));
-    h.run_steps(2);
+    drag_in_viewer(&mut h, (60.0, 60.0), (64.0, 57.0));
     let posed = h.state().doc.clone();
     let pose = &posed.keys[0].pose;
     assert_eq!(pose.len(), 1, "one handle: {pose:?}");
@@ -598,18 +610,19 @@ fn the_pose_tool_drags_a_point_in_one_undo_step_and_shows_the_solved_pose() {
     h.run_steps(1);
     assert_eq!(h.state().doc, posed);
     // Right-click pins the handle; Delete removes it (and not the keyframe).
-    h.hover_at(at(64.0, 57.0));
+    let handle = viewer_point(h.state().ui.output_rect, 64.0, 57.0);
+    h.hover_at(handle);
     h.run_steps(1);
     h.state_mut().ui.pose.selected = None;
     h.event(egui::Event::PointerButton {
-        pos: at(64.0, 57.0),
+        pos: handle,
         button: egui::PointerButton::Secondary,
         pressed: true,
         modifiers: egui::Modifiers::NONE,
     });
     h.run_steps(1);
     h.event(egui::Event::PointerButton {
-        pos: at(64.0, 57.0),
+        pos: handle,
         button: egui::PointerButton::Secondary,
         pressed: false,
         modifiers: egui::Modifiers::NONE,

@@ -207,7 +207,8 @@ fn key_lines(text: &str) -> usize {
 
 /// Mutations of a keys file, read as `chad interpolate --keys-file` reads it: each parses or is
 /// refused naming the line; one that parses has a key for every line that is not blank or a
-/// comment, each of which parses on its own to the same key.
+/// comment, each of whose KEY@TIME (before any via column) parses on its own, as a `--keys`
+/// item, to the same key.
 #[test]
 fn the_keys_file_parser_never_panics_and_explains_its_refusals() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -225,7 +226,12 @@ fn the_keys_file_parser_never_panics_and_explains_its_refusals() {
                 assert_eq!(keys.len(), key_lines(&text), "{text:?}");
                 let lines = text.lines().map(|l| l.split('#').next().unwrap_or("").trim()).filter(|l| !l.is_empty());
                 for (key, line) in keys.iter().zip(lines) {
-                    assert_eq!(line.parse::<chad::path::KeyAt>().as_ref(), Ok(key));
+                    // The line's KEY@TIME, before any via column after white space, is a
+                    // `--keys` item.
+                    let (k, rest) = line.rsplit_once('@').expect("a parsed line has an @");
+                    let item = format!("{k}@{}", rest.split_whitespace().next().unwrap_or(""));
+                    let plain = chad::path::KeyAt { via: Vec::new(), ..key.clone() };
+                    assert_eq!(item.parse::<chad::path::KeyAt>().as_ref(), Ok(&plain), "{line:?}");
                 }
             }
             Err(e) => {

@@ -15,7 +15,7 @@ use chad::project::Project;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 
-use super::{common, project, settle, step_until};
+use super::{common, drag_in_viewer, project, settle, step_until};
 
 /// The editor opening `path`, in a window of `size` points.
 fn harness_opening(path: PathBuf, size: egui::Vec2) -> Harness<'static, EditorApp> {
@@ -111,17 +111,7 @@ fn at_its_minimum_size_the_pose_tools_hint_and_result_stay_in_the_centre_panel()
     assert_holds_together(&h, min_size());
     h.snapshot("pose_tool_min_size");
     // A handle dragged: the solver's result shows whole, inside the centre panel.
-    let rect = h.state().ui.output_rect;
-    let at = |x: f32, y: f32| egui::pos2(rect.min.x + (x + 0.5) / 128.0 * rect.width(), rect.min.y + (y + 0.5) / 128.0 * rect.height());
-    h.drag_at(at(60.0, 60.0));
-    h.run_steps(1);
-    for i in 1..=4 {
-        let f = i as f32 / 4.0;
-        h.hover_at(at(60.0 + 12.0 * f, 60.0 - 9.0 * f));
-        h.run_steps(1);
-    }
-    h.drop_at(at(72.0, 51.0));
-    h.run_steps(2);
+    drag_in_viewer(&mut h, (60.0, 60.0), (72.0, 51.0));
     assert_eq!(h.state().doc.keys[0].pose.len(), 1, "the drag made no handle");
     settle(&mut h);
     let r = h.state().doc.keys[0].key_ref();
