@@ -86,20 +86,24 @@ fn viewer_point(rect: egui::Rect, x: f32, y: f32) -> egui::Pos2 {
     egui::pos2(rect.min.x + (x + 0.5) / 128.0 * rect.width(), rect.min.y + (y + 0.5) / 128.0 * rect.height())
 }
 
-/// Drags the animation viewer's model-frame point `from` to `to` (pixels of the model's 128²
-/// frame) in four steps, as a hand would, and lets the UI settle the drop.
-fn drag_in_viewer(h: &mut Harness<'_, EditorApp>, from: (f32, f32), to: (f32, f32)) {
-    let rect = h.state().ui.output_rect;
-    let at = |x: f32, y: f32| viewer_point(rect, x, y);
-    h.drag_at(at(from.0, from.1));
+/// Drags the pointer from screen point `from` to `to` in four steps, as a hand would, then
+/// lets the UI take the drop for `settle` frames.
+fn drag(h: &mut Harness<'_, EditorApp>, from: egui::Pos2, to: egui::Pos2, settle: usize) {
+    h.drag_at(from);
     h.run_steps(1);
     for i in 1..=4 {
-        let f = i as f32 / 4.0;
-        h.hover_at(at(from.0 + (to.0 - from.0) * f, from.1 + (to.1 - from.1) * f));
+        h.hover_at(from + (to - from) * (i as f32 / 4.0));
         h.run_steps(1);
     }
-    h.drop_at(at(to.0, to.1));
-    h.run_steps(2);
+    h.drop_at(to);
+    h.run_steps(settle);
+}
+
+/// Drags the animation viewer's model-frame point `from` to `to` (pixels of the model's 128²
+/// frame).
+fn drag_in_viewer(h: &mut Harness<'_, EditorApp>, from: (f32, f32), to: (f32, f32)) {
+    let rect = h.state().ui.output_rect;
+    drag(h, viewer_point(rect, from.0, from.1), viewer_point(rect, to.0, to.1), 2);
 }
 
 fn key_rect(h: &Harness<'_, EditorApp>, time: u32, frame: u32) -> egui::Rect {
@@ -130,14 +134,7 @@ fn keyframes_add_drag_undo_redo() {
     let x_of = |f: f32| a.x + (b.x - a.x) * f / 8.0;
     let from = key_rect(&h, 3, 5).center();
     let to = egui::pos2(x_of(5.0), from.y);
-    h.drag_at(from);
-    h.run_steps(1);
-    for i in 1..=4 {
-        h.hover_at(from + (to - from) * (i as f32 / 4.0));
-        h.run_steps(1);
-    }
-    h.drop_at(to);
-    h.run_steps(2);
+    drag(&mut h, from, to, 2);
     let dragged = h.state().doc.clone();
     assert_eq!(dragged.keys.iter().map(|k| (k.time, k.source_frame)).collect::<Vec<_>>(), vec![(0, 1), (5, 5), (8, 10), (12, 7)]);
     // Undo three times (Ctrl+Z) → exactly the original; redo (Ctrl+Shift+Z, Ctrl+Y) → exactly the dragged state.

@@ -15,7 +15,7 @@ use chad::project::Project;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 
-use super::{common, drag_in_viewer, project, settle, step_until};
+use super::{common, drag, drag_in_viewer, project, settle, step_until};
 
 /// The editor opening `path`, in a window of `size` points.
 fn harness_opening(path: PathBuf, size: egui::Vec2) -> Harness<'static, EditorApp> {
@@ -196,14 +196,7 @@ fn letting_go_of_a_key_drag_keeps_the_timelines_zoom() {
     let (a, b) = (key(&h, 0, 1).center(), key(&h, 8, 10).center());
     let px_per_frame = (b.x - a.x) / 8.0;
     let to = egui::pos2(a.x + 44.0 * px_per_frame, b.y);
-    h.drag_at(b);
-    h.run_steps(1);
-    for i in 1..=4 {
-        h.hover_at(b + (to - b) * (i as f32 / 4.0));
-        h.run_steps(1);
-    }
-    h.drop_at(to);
-    h.run_steps(3);
+    drag(&mut h, b, to, 3);
     assert_eq!(h.state().doc.keys.iter().map(|k| k.time).collect::<Vec<_>>(), vec![0, 44]);
     let (a2, b2) = (key(&h, 0, 1).center(), key(&h, 44, 10).center());
     assert!((a2.x - a.x).abs() < 0.5, "the first key moved from {} to {}", a.x, a2.x);
