@@ -277,17 +277,20 @@ fn the_new_model_dialog_adds_takes_refuses_one_of_another_size_and_trains_on_a_t
     h.state_mut().act(Action::OpenPath(first.clone()));
     step_until(&mut h, "the new-model dialog", 30, new_model_shown);
     choose_model_out(&mut h, dir.path().join("actor.model.chad"));
+    let takes = |app: &EditorApp| match &app.ui.dialog {
+        Dialog::NewModel(nm) => nm.takes.len(),
+        _ => 0,
+    };
     let add_take = |h: &mut Harness<'_, EditorApp>, take: &Path| {
+        let before = takes(h.state());
         h.get_by_label("Add a take…").click();
         h.run_steps(4);
         type_path(h, &take.display().to_string());
         h.get_by_role_and_label(Role::Button, "Open").click();
-        step_until(
-            h,
-            "the take probed",
-            30,
-            |app| matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.takes.iter().all(|t| t.probe != TakeProbe::Probing)),
-        );
+        // Listed, then probed: under load the take may reach the list some frames after the click.
+        step_until(h, "the take probed", 30, |app| {
+            takes(app) > before && matches!(&app.ui.dialog, Dialog::NewModel(nm) if nm.takes.iter().all(|t| t.probe != TakeProbe::Probing))
+        });
         h.run_steps(2);
     };
     // A take of another frame size is listed, and refused by name before training.
