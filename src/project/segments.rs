@@ -99,40 +99,56 @@ pub fn segment_specs(doc: &Project) -> Vec<SegmentSpec> {
             let choice = &w[0].segment;
             let (method, path) = (choice.method.unwrap_or(doc.synthesis.method), choice.path.unwrap_or(doc.synthesis.path));
             let spline = path == PathKind::Spline;
-            let mut key = settings_key(&doc.synthesis, method, path, choice.via.is_empty());
-            key.from = w[0].key_ref();
-            key.to = w[1].key_ref();
-            key.inbetweens = w[1].time - w[0].time - 1;
-            key.ease = w[0].ease;
-            // A choice of more via frames than a segment holds is refused by its command.
-            key.via = Via::new(&choice.via).unwrap_or_default();
-            key.directness = if key.paths.is_some() { choice.directness } else { 0 };
-            key.before = if spline && i > 0 { Some(keys[i - 1].key_ref()) } else { None };
-            key.after = if spline { keys.get(i + 2).map(super::KeyFrame::key_ref) } else { None };
+            let read = Read::of(&doc.synthesis, method, path, !choice.via.is_empty());
+            let key = SegmentKey {
+                from: w[0].key_ref(),
+                to: w[1].key_ref(),
+                inbetweens: w[1].time - w[0].time - 1,
+                ease: w[0].ease,
+                method,
+                path,
+                // A choice of more via frames than a segment holds is refused by its command.
+                via: Via::new(&choice.via).unwrap_or_default(),
+                directness: if read.paths.is_some() { choice.directness } else { 0 },
+                before: if spline && i > 0 { Some(keys[i - 1].key_ref()) } else { None },
+                after: if spline { keys.get(i + 2).map(super::KeyFrame::key_ref) } else { None },
+                detail: read.detail,
+                warp: read.warp,
+                paths: read.paths,
+            };
             SegmentSpec { start_time: w[0].time, key }
         })
         .collect()
 }
 
-/// A segment's key with the settings `s` as the segment's `method` and `path` read them (only
-/// what they read, so that a change of another stays a cache hit); the keys and timing left
-/// to the caller.
-fn settings_key(s: &super::Synthesis, method: Method, path: PathKind, no_via: bool) -> SegmentKey {
-    let through_footage = !no_via || matches!(path, PathKind::Auto | PathKind::Manifold | PathKind::Footage);
-    SegmentKey {
-        from: KeyRef::default(),
-        to: KeyRef::default(),
-        inbetweens: 0,
-        ease: Ease::default(),
-        method,
-        path,
-        via: Via::NONE,
-        directness: 0,
-        before: None,
-        after: None,
-        detail: (method == Method::Detail).then_some((s.k, s.alpha.to_bits(), s.beta.to_bits(), s.align, s.structure, s.trust, s.dissolve)),
-        warp: (method == Method::Warp || (method == Method::Detail && s.structure == Structure::Warp)).then_some(s.warp),
-        paths: through_footage.then_some((s.paths.neighbours, s.paths.smooth.to_bits(), s.paths.cost, s.paths.pace)),
+/// What a segment reads of the synthesis settings, as its method and path read them (only
+/// that, so that a change of another stays a cache hit): [`SegmentKey`]'s fields of the same
+/// names.
+struct Read {
+    detail: Option<(usize, u32, u32, Align, Structure, bool, usize)>,
+    warp: Option<WarpOptions>,
+    paths: Option<(usize, u64, HopCost, Pace)>,
+}
+
+impl Read {
+    /// What a segment of `method` and `path` reads of `s`; with via frames its path runs
+    /// through the training frames whatever its kind.
+    fn of(s: &super::Synthesis, method: Method, path: PathKind, via: bool) -> Self {
+        let through_footage = via || matches!(path, PathKind::Auto | PathKind::Manifold | PathKind::Footage);
+        let warp = method == Method::Warp || (method == Method::Detail && s.structure == Structure::Warp);
+        Self {
+            detail: (method == Method::Detail).then_some((
+                s.k,
+                s.alpha.to_bits(),
+                s.beta.to_bits(),
+                s.align,
+                s.structure,
+                s.trust,
+                s.dissolve,
+            )),
+            warp: warp.then_some(s.warp),
+            paths: through_footage.then_some((s.paths.neighbours, s.paths.smooth.to_bits(), s.paths.cost, s.paths.pace)),
+        }
     }
 }
 
