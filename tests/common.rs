@@ -82,25 +82,32 @@ pub fn editor_fixture() -> &'static (std::path::PathBuf, std::path::PathBuf) {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("editor fixture");
         let frames = blob_folder(&dir, 128, 10, (40.0, 50.0), (4.0, 3.0)).expect("editor fixture");
-        let pre = chad::video::Preprocess::default();
-        let clip = chad::video::load_clip(&frames, &pre, true, &mut |_, _| true).expect("editor fixture");
-        assert_eq!(clip.len(), 10);
         let out = dir.join("blob.model.chad");
-        let cfg = chad::model::train::TrainConfig {
-            z_dim: 6,
-            batch: 10,
-            start_frames: 10,
-            final_epochs: 3,
-            field_res: 8,
-            seed: 3,
-            ..chad::model::train::TrainConfig::default()
-        };
-        let source = chad::model::pipeline::stored_source_path(&frames, &out);
-        let mut model = chad::model::train::train(&clip, &source, &cfg, &out, false, &mut |_| true).expect("editor fixture");
+        let (clip, mut model) = tiny_model(&frames, &out, 6, 3);
+        assert_eq!(clip.len(), 10);
         let gan = chad::model::gan::train::GanConfig { seed: 3, epochs: 1, batch: 5, ..chad::model::gan::train::GanConfig::default() };
         chad::model::gan::train::train_gan(&mut model, &clip, &gan, &out, false, &mut |_| true).expect("editor fixture");
         (frames, out)
     })
+}
+
+/// A tiny model of the clip at `source` (10 frames, |Z| = `z_dim`, `final_epochs` epochs),
+/// written to `out`, and the clip it was trained on.
+fn tiny_model(source: &Path, out: &Path, z_dim: usize, final_epochs: usize) -> (Clip, chad::model::Model) {
+    let pre = chad::video::Preprocess::default();
+    let clip = chad::video::load_clip(source, &pre, true, &mut |_, _| true).expect("fixture clip");
+    let cfg = chad::model::train::TrainConfig {
+        z_dim,
+        batch: 10,
+        start_frames: 10,
+        final_epochs,
+        field_res: 8,
+        seed: 3,
+        ..chad::model::train::TrainConfig::default()
+    };
+    let stored = chad::model::pipeline::stored_source_path(source, out);
+    let model = chad::model::train::train(&clip, &stored, &cfg, out, false, &mut |_| true).expect("fixture model");
+    (clip, model)
 }
 
 /// Two takes of the blob, 5 frames each (PNG folders `a/frames` and `b/frames`, the second
@@ -118,21 +125,9 @@ pub fn takes_fixture() -> &'static (std::path::PathBuf, std::path::PathBuf) {
         }
         let list = dir.join("actor.takes");
         chad::video::write_takes(&list, &takes).expect("takes fixture");
-        let pre = chad::video::Preprocess::default();
-        let clip = chad::video::load_clip(&list, &pre, true, &mut |_, _| true).expect("takes fixture");
-        assert_eq!((clip.len(), clip.segment_ranges().len()), (10, 2));
         let out = dir.join("actor.model.chad");
-        let cfg = chad::model::train::TrainConfig {
-            z_dim: 4,
-            batch: 10,
-            start_frames: 10,
-            final_epochs: 2,
-            field_res: 8,
-            seed: 3,
-            ..chad::model::train::TrainConfig::default()
-        };
-        let source = chad::model::pipeline::stored_source_path(&list, &out);
-        chad::model::train::train(&clip, &source, &cfg, &out, false, &mut |_| true).expect("takes fixture");
+        let (clip, _) = tiny_model(&list, &out, 4, 2);
+        assert_eq!((clip.len(), clip.segment_ranges().len()), (10, 2));
         (list, out)
     })
 }
