@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Issue 34: detail transfer at the output size against the warp at that size and against
+"""Detail transfer at the output size against the warp at that size and against
 detail transfer at the model's size scaled up bicubically, all scored by PSNR against the real
 frames at full size, on the held-out gaps of a model trained with `--holdout-gaps` (their inner
 frames were never seen, so no candidate is the answer). Outside CI: needs `pip install pillow

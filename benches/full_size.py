@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
-"""Issue 34's full-size figures: the default in-between drawn at the source's own size
+"""Full-size figures: the default in-between drawn at the source's own size
 (`chad interpolate --size source`) against the same in-between at 256² (`--res 256`) scaled up
 bicubically, both scored by PSNR against the real frames at full size, on held-out gaps of a
 clip; and the time per in-between at several sizes. No model is needed (the straight-line
 default warp draws from the video alone). Outside CI: needs `pip install pillow numpy`.
 
     cargo build --release
-    python3 benches/full_size.py ../shared/data/dev/body_lunge_pose2sim.mp4 0,200,1080
-    SIZES=source,720x1280 ONLY_TIME=1 python3 benches/full_size.py ../shared/data/dev/body_lunge_pose2sim.mp4 0,0,1080x1920
+    python3 benches/full_size.py $DEV/body_lunge_pose2sim.mp4 0,200,1080
+    SIZES=source,720x1280 ONLY_TIME=1 python3 benches/full_size.py $DEV/body_lunge_pose2sim.mp4 0,0,1080x1920
 
 The real frames are every source frame as a key at full size (`--keys 0@0,1@1,…`), decoded by
 chad itself, so both rows see the same decoder and colour conversion.

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """OpenCV's DIS optical flow (medium preset) on the frame pairs that `chad bench flow` writes,
-timed the same way (median of one-direction flows, grey images), for the side-by-side figure of
-issue 11. Outside CI: needs `pip install opencv-python-headless numpy`.
+timed the same way (median of one-direction flows, grey images), for the side-by-side figure
+against OpenCV. Outside CI: needs `pip install opencv-python-headless numpy`.
 
     chad bench flow --res 128 --pairs-out /tmp/pairs128 && python3 benches/opencv_flow.py /tmp/pairs128
 

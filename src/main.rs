@@ -7,7 +7,11 @@ use clap::Parser;
 
 fn main() -> std::process::ExitCode {
     quiet_vulkan_device_select();
-    let parsed = cli::Cli::parse();
+    let args = std::env::args_os().enumerate().flat_map(|(i, arg)| match arg.to_str().and_then(bench::old_name) {
+        Some(split) if i == 1 => split.map(Into::into).to_vec(),
+        _ => vec![arg],
+    });
+    let parsed = cli::Cli::parse_from(args);
     match cli::run(parsed) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {

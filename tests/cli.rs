@@ -210,6 +210,29 @@ fn bench_json_prints_one_object_per_figure_and_impossible_sizes_are_refused() {
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--frames must be at least 2"));
 }
 
+/// `chad --help` lists the artist's commands; the benches are under `chad bench`, and their
+/// old names (`chad bench-far`) still reach them.
+#[test]
+fn the_top_level_help_lists_no_bench_and_old_bench_names_still_run() {
+    let help = chad(&["--help"]);
+    let text = String::from_utf8_lossy(&help.stdout);
+    let commands: Vec<&str> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| !l.is_empty())
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert!(commands.contains(&"interpolate") && commands.contains(&"bench"), "{text}");
+    assert!(commands.iter().all(|c| !c.starts_with("bench-")), "{commands:?}");
+    for what in ["paths", "far", "synth", "pose"] {
+        let new = chad(&["bench", what, "--help"]);
+        let old = chad(&[&format!("bench-{what}"), "--help"]);
+        assert!(new.status.success() && old.status.success(), "{what}: {}", String::from_utf8_lossy(&old.stderr));
+        assert_eq!(new.stdout, old.stdout, "{what}");
+    }
+}
+
 #[test]
 fn pose_writes_the_posed_frame_saves_a_pose_that_works_as_a_key_and_refuses_bad_handles() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;

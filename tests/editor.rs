@@ -11,7 +11,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
-/// The window at its minimum size and its other rough edges (issue 43).
+/// The window at its minimum size and its other rough edges.
 #[path = "editor/layout.rs"]
 mod layout;
 
@@ -783,7 +783,7 @@ fn a_press_with_nothing_to_add_says_so_and_the_heading_names_a_frame_after_the_a
     h.get_by_label("2 keyframes, 9 frames at 12 fps");
 }
 
-/// A segment's own choices (issue 43): *Pass frame N* adds the source viewer's frame as a via
+/// A segment's own choices: *Pass frame N* adds the source viewer's frame as a via
 /// frame of the selected key's segment, the path then passes it (the route the worker sends
 /// names it), the timeline writes the segment's choices under it, its own method overrides the
 /// project's for that segment only, and undo takes each change back.

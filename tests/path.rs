@@ -1,4 +1,4 @@
-//! Motion paths (issue 6): Dijkstra against Floyd–Warshall, the kNN graph's links, manifold
+//! Motion paths: Dijkstra against Floyd–Warshall, the kNN graph's links, manifold
 //! paths that follow the data instead of cutting across, even arc-length steps, easing end
 //! values and slopes, a C¹ spline through every key, and many keyframes end to end through
 //! the `chad` binary with the frames at key times equal to the keys.
@@ -303,7 +303,7 @@ fn many_keyframes_through_the_cli_are_the_keys_at_their_times() -> anyhow::Resul
     Ok(())
 }
 
-/// A footage path (issue 33) is drawn hop by hop between the real frames it passes: each
+/// A footage path is drawn hop by hop between the real frames it passes: each
 /// in-between is its hop's two frames blended by the method (here the cross-fade, so the
 /// expectation is computed by hand from the clip's frames), it is exactly a real frame where
 /// it lands on a node, and `auto` takes it for keys far apart but not for near ones.
@@ -412,7 +412,7 @@ fn a_footage_path_crosses_from_one_take_to_another_where_their_poses_meet() -> a
     Ok(())
 }
 
-/// Via frames (issue 43): a segment given via frames takes the footage path through them, in
+/// Via frames: a segment given via frames takes the footage path through them, in
 /// order, wherever they lie (here past the second key and back), on `auto` as on a chosen
 /// footage path; the manifold path passes them too. Through the command line `--via` and the
 /// keys file's via column give the same sequence, and a via frame the model does not know is

@@ -490,7 +490,7 @@ fn dropping_the_worker_during_training_stops_it_promptly_and_keeps_a_checkpoint(
     assert!(!out.exists(), "a cancelled training wrote a model");
 }
 
-/// A segment says what drew it (issue 33): near keys under `auto` take the straight line, and a
+/// A segment says what drew it: near keys under `auto` take the straight line, and a
 /// footage path names the source frames it passes, each a frame of the clip other than the keys.
 #[test]
 fn a_segment_says_which_path_drew_it_and_the_frames_it_passes() {

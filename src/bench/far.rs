@@ -1,4 +1,4 @@
-//! `chad bench-far`: in-betweens between keys far apart in the clip, measured against the
+//! `chad bench far`: in-betweens between keys far apart in the clip, measured against the
 //! clip's own footage. For random key pairs at least `--min-gap` source frames apart (at most
 //! half the clip), every row renders `--frames` in-betweens; the real-footage row scores
 //! windows of the clip itself (each with its own frames left out of the reference), which is

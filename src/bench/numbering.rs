@@ -1,4 +1,4 @@
-//! `chad bench-synth --numbering-gaps`: the held-out gaps as numbering gaps. The model's clip
+//! `chad bench synth --numbering-gaps`: the held-out gaps as numbering gaps. The model's clip
 //! is given without the inner frames of every held-out gap, as a folder of frames with those
 //! numbers missing would be: each gap's keys then lie in different stretches, with no footage
 //! between them, and no training frame of the gap is a node of the graph. The default path

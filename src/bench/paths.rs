@@ -1,4 +1,4 @@
-//! `chad bench-paths`: the figures for motion paths (issue 6), measured outside the test
+//! `chad bench paths`: the figures for motion paths, measured outside the test
 //! suite. For random keyframe pairs far apart in the training clip and each path kind, prints
 //! (a) how far the in-betweens' codes are from the training codes (mean nearest-training-code
 //! distance ÷ the median nearest-neighbour distance between training codes: about 1 means "as

@@ -1,4 +1,4 @@
-//! `chad bench-pose`: the figures of the pose solver. For random pairs of training frames
+//! `chad bench pose`: the figures of the pose solver. For random pairs of training frames
 //! (a, b) far apart, the handles are the points of largest motion between them by the
 //! project's DIS flow (forward–backward consistent, spread apart): each drags a's point to its
 //! position in b. Reports, per prior weight, the mean handle error before and after the solve,

@@ -1,4 +1,4 @@
-//! `chad bench`: the speed and memory figures, measured outside the test suite.
+//! `chad bench step|interp|memory|flow`: the speed and memory figures, measured outside the test suite.
 //! - `step`: training-step time (batch 32) of the default decoder and loss, forward and
 //!   backward separately, on synthetic frames;
 //! - `interp`: time to interpolate 30 frames (decoder + warps, PNG writing excluded);
@@ -23,7 +23,8 @@ use chad::video::{self, Clip, Preprocess};
 
 use super::report::Report;
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
+/// Which of the timings [`run`] measures.
+#[derive(Debug, Clone, Copy)]
 pub enum What {
     Step,
     Interp,
@@ -42,9 +43,6 @@ pub enum Preset {
 
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// What to measure.
-    #[arg(value_enum)]
-    pub what: What,
     /// Frame resolution.
     #[arg(long, default_value_t = 128)]
     pub res: usize,
@@ -68,7 +66,7 @@ pub struct BenchArgs {
     pub json: bool,
 }
 
-pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
+pub fn run(what: What, args: &BenchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         chad::video::SUPPORTED_RES.contains(&(args.res as u32)),
         "--res {}: the networks are built for {:?} only",
@@ -77,7 +75,7 @@ pub fn run(args: &BenchArgs) -> anyhow::Result<()> {
     );
     anyhow::ensure!(args.reps >= 1, "--reps must be at least 1");
     let out = Report::new("bench", args.json);
-    match args.what {
+    match what {
         What::Step => step(args, out),
         What::Interp => interp_bench(args, out),
         What::Flow => flow_bench(args, out),

@@ -1,4 +1,4 @@
-//! `chad bench-synth`: the synthesis figures.
+//! `chad bench synth`: the synthesis figures.
 //! - With `--model` (a model trained with `--holdout-gaps`): per gap size, mean PSNR, SSIM and
 //!   sharpness of the in-betweens of every held-out gap against the true frames, per method
 //!   (DIS flow, crossfade, warp, detail on the warp's structure and its ablations; with a

@@ -1,6 +1,6 @@
-//! The command line: `chad` / `chad edit` (the editor), `chad train`, `chad interpolate`, `chad info`, `chad eval`, `chad bench`,
-//! `chad bench-paths`, `chad bench-synth`, `chad bench-far`, `chad pose`, `chad bench-pose`, `chad refine`, `chad model`
-//! (the `bench*` commands live in the binary's `bench` module).
+//! The command line: `chad` / `chad edit` (the editor), `chad train`, `chad interpolate`,
+//! `chad info`, `chad eval`, `chad pose`, `chad refine`, `chad model`, and `chad bench <what>`
+//! (which lives in the binary's `bench` module).
 //! Each subcommand lives in its own file; this one holds the clap definitions and dispatch.
 //! This is the application edge: errors become `anyhow` with context here and nowhere else.
 
@@ -36,7 +36,7 @@ pub struct Cli {
 pub enum Command {
     /// Open the editor: a project, a model, or a video to train a model on (default: the demo).
     Edit(edit::EditArgs),
-    /// Learn a configuration manifold (PCA encoder + decoder) and a generator from one clip.
+    /// Learn a configuration manifold (PCA encoder + decoder) from one clip; with `--gan`, the generator γ too.
     Train(train::TrainArgs),
     /// Write in-between frames through two or more keyframes as PNGs.
     Interpolate(interpolate::InterpolateArgs),
@@ -49,18 +49,11 @@ pub enum Command {
     Model(model::ModelArgs),
     /// Measure a model's one-step warp error against the no-warp baseline on its clip.
     Eval(eval::EvalArgs),
-    /// Time training steps and interpolation on synthetic data (and measure memory).
-    Bench(bench::step::BenchArgs),
-    /// Compare motion-path kinds on random keyframe pairs of a model's clip (figures).
-    BenchPaths(bench::paths::BenchPathsArgs),
-    /// Compare in-between methods and paths on keys far apart in the clip, against its footage (figures).
-    BenchFar(bench::far::BenchFarArgs),
-    /// Compare in-between methods on held-out gaps, and time synthesis stage by stage (figures).
-    BenchSynth(bench::synth::BenchSynthArgs),
+    /// Figures for developers: speed, paths, far keys, held-out gaps, the pose solver.
+    #[command(subcommand)]
+    Bench(bench::Bench),
     /// Make a keyframe by dragging points of a reference frame (a pose), solved on the manifold.
     Pose(pose::PoseArgs),
-    /// Measure the pose solver on frame pairs of a model's clip (figures).
-    BenchPose(bench::pose::BenchPoseArgs),
     /// Train the in-between refiner onto a model (from its own clip).
     Refine(refine::RefineArgs),
 }
@@ -74,12 +67,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Info { path } => info::run(&path),
         Command::Model(args) => model::run(&args),
         Command::Eval(args) => eval::run(&args),
-        Command::Bench(args) => bench::step::run(&args),
-        Command::BenchPaths(args) => bench::paths::run(&args),
-        Command::BenchSynth(args) => bench::synth::run(&args),
-        Command::BenchFar(args) => bench::far::run(&args),
+        Command::Bench(what) => bench::run(&what),
         Command::Pose(args) => pose::run(&args),
-        Command::BenchPose(args) => bench::pose::run(&args),
         Command::Refine(args) => refine::run(&args),
     }
 }

@@ -25,7 +25,7 @@ pub enum BenchKind {
     /// Switches to detail transfer and changes λ every few frames.
     Lambda,
     /// `chad edit VIDEO --bench first`: chooses the new-model dialog's crop as it opens, then
-    /// places two keys a few frames apart and a third [`FAR`] frames beyond as soon as the clip
+    /// places two keys a few frames apart and a third 200 frames beyond as soon as the clip
     /// is decoded, and prints the seconds from the crop being chosen to the first in-between on
     /// screen, and to the far segment's middle in-between on screen (both drawn before the
     /// model exists, the far one from the footage on the PCA's codes).

@@ -1,4 +1,4 @@
-//! The in-between refiner ρ (issue 10, step 5; after Texler et al. 2020's patch-trained
+//! The in-between refiner ρ (after Texler et al. 2020's patch-trained
 //! networks): a small fully convolutional network that looks at the two keys as the warp placed
 //! them on an in-between, `W_A` and `W_B`, and at t, and corrects their blend:
 //!

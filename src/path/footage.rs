@@ -40,7 +40,7 @@ pub const ACROSS: usize = 32;
 
 /// The quantile of the distances of frames [`ACROSS`] apart in one stretch up to which keys in
 /// different stretches keep the straight line. The median misroutes: on the demo's held-out
-/// gaps taken out of the clip (`chad bench-synth --numbering-gaps`), keys 4 frames apart lay
+/// gaps taken out of the clip (`chad bench synth --numbering-gaps`), keys 4 frames apart lay
 /// beyond it as often as within, and the footage path drew them worse than the line
 /// (`docs/results.md`, keys across a numbering gap).
 pub const ACROSS_QUANTILE: f64 = 0.95;

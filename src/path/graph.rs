@@ -6,7 +6,7 @@
 //! extra nodes linked to their k nearest training codes.
 //!
 //! kNN is brute force, O(N²·|Z|): for the demo clip (832 codes, |Z| = 200) building the graph
-//! takes a fraction of a second (`chad bench-paths` prints the time); quadratic, so fine for N
+//! takes a fraction of a second (`chad bench paths` prints the time); quadratic, so fine for N
 //! up to a few thousand, and built only when a segment is `manifold`.
 
 use std::cmp::Ordering;

@@ -78,8 +78,8 @@ pub enum PathError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum PathKind {
-    /// Per segment: [`PathKind::Linear`] for keys near each other in one stretch of the clip,
-    /// [`PathKind::Footage`] for keys far apart ([`footage::route`]).
+    /// Per segment: the straight line for keys near each other in pose, the footage path for
+    /// keys far apart (the rule is `footage::route`'s).
     #[default]
     Auto,
     /// The straight line between the two keys' codes.

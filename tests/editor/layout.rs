@@ -1,4 +1,4 @@
-//! The window holds together (issue 43), driven through egui_kittest: at its minimum size
+//! The window holds together, driven through egui_kittest: at its minimum size
 //! every panel keeps its content in sight (the viewers left of the inspector, the pose tool's
 //! hint and the solver's result inside the centre panel, the transport row inside the window,
 //! titles not wrapped letter by letter, status texts apart), with snapshots of it; quick key

@@ -146,10 +146,10 @@ impl Default for ManifoldMotion {
 /// inspector's choice ([`Motion::of`] gives it with its defaults).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, clap::ValueEnum)]
 pub enum MotionKind {
-    /// Optical flow between the keys, bent by the manifold off the straight line ([`Motion::Flow`]).
+    /// Optical flow between the keys, bent by the manifold off the straight line (`Motion::Flow`).
     #[default]
     Flow,
-    /// The manifold's own field, the paper's warp ([`Motion::Manifold`]).
+    /// The manifold's own field, the paper's warp (`Motion::Manifold`).
     Manifold,
 }
 
@@ -213,13 +213,12 @@ impl Sampling {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum KeyFlow {
-    /// At half resolution, upsampled ([`FlowParams::between_keys`](crate::synth::flow::FlowParams::between_keys)):
-    /// searched on a quarter of the pixels, as accurate on held-out gaps of three recordings
-    /// (`docs/methods.md`).
+    /// At half resolution, upsampled (`FlowParams::between_keys`): searched on a quarter of the
+    /// pixels, as accurate on held-out gaps of three recordings (`docs/methods.md`).
     #[default]
     Fast,
-    /// At full resolution with ten refinement iterations ([`FlowParams::default`](crate::synth::flow::FlowParams)),
-    /// the flow method's and the one before.
+    /// At full resolution with ten refinement iterations (`FlowParams::default`), the flow
+    /// method's and the one before.
     Fine,
 }
 

@@ -1,4 +1,4 @@
-//! The warp loss at coarser scales (issue 10, step 2: a photometric loss that sees past one
+//! The warp loss at coarser scales (a photometric loss that sees past one
 //! pixel). The L1 terms of [`super::loss`] see a displacement only through the image
 //! gradient at the pixel it lands on, so a step that is off by more than an edge's width gets
 //! no pull back. At level l the frames and the fields are averaged over 2^l × 2^l blocks (an

@@ -1,4 +1,4 @@
-//! Edge-aware second-order smoothness of the learned steps (issue 10, step 2): the step
+//! Edge-aware second-order smoothness of the learned steps: the step
 //! fields x(z_{i+1}) − x(z_i) at the decoder's native resolution should bend only where the
 //! picture has an edge (a moving arm over a still wall), so their second differences are
 //! penalised with the weight exp(−[`EDGE`]·|∂I|) of frame i's brightness gradient (per

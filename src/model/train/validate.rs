@@ -1,4 +1,4 @@
-//! The validation split that picks the checkpoint (issue 10, step 2). Every
+//! The validation split that picks the checkpoint. Every
 //! [`TrainConfig::validate_every`](super::TrainConfig)-th training frame is kept out of
 //! training (the PCA, the batches and the flow targets never see it); during training the
 //! one-step L1 ratio of its two pairs — the warp D(fᵢ, xᵢ₊₁ − xᵢ) against fᵢ₊₁ over the
