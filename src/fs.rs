@@ -1,7 +1,8 @@
 //! File writing every layer shares: a file is written to a temporary name beside it, synced
 //! and renamed over the target, so a reader never sees half a file and an interrupted write
-//! leaves the old one in place; [`TempPath`] does the same for a writer that needs a path. Its own error type, so that no layer imports another's errors
-//! to write a file.
+//! leaves the old one in place; [`TempPath`] does the same for a writer that needs a path, and
+//! [`Staged`] for a set of files (a frame sequence) that replaces an earlier set only when
+//! whole. Its own error type, so that no layer imports another's errors to write a file.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -82,6 +83,106 @@ impl Drop for TempPath {
     }
 }
 
+/// Files written into a hidden staging folder inside `folder` and moved into it together, only
+/// when the whole set is written ([`Staged::publish`]): a run that fails, is cancelled, or is
+/// dropped before it publishes removes what it staged and leaves an earlier run's files of the
+/// same names as they were (and a folder it made, empty, is removed too).
+#[derive(Debug)]
+pub struct Staged {
+    folder: PathBuf,
+    staging: PathBuf,
+    written: Vec<PathBuf>,
+    /// `folder` did not exist before this set made it.
+    made_folder: bool,
+}
+
+impl Staged {
+    /// A set to be published into `folder`; nothing is created until the first file.
+    pub fn new(folder: &Path) -> Self {
+        let n = NEXT_TEMP.fetch_add(1, Ordering::Relaxed);
+        let staging = folder.join(format!(".chad-staged-{}-{n}", std::process::id()));
+        Self { folder: folder.to_path_buf(), staging, written: Vec::new(), made_folder: false }
+    }
+
+    /// The folder the set is published into.
+    pub fn folder(&self) -> &Path {
+        &self.folder
+    }
+
+    /// Where a file of the set named `name` is staged, for a writer that needs a path (an
+    /// encoder); [`Staged::add`] it once written there.
+    ///
+    /// # Errors
+    /// The staging folder cannot be made.
+    pub fn path(&mut self, name: &str) -> Result<PathBuf, FsError> {
+        if !self.staging.exists() {
+            self.made_folder |= !self.folder.exists();
+            std::fs::create_dir_all(&self.staging).map_err(|e| FsError::new(&self.folder, e))?;
+        }
+        Ok(self.staging.join(name))
+    }
+
+    /// A file written at [`Staged::path`] joins the set.
+    pub fn add(&mut self, staged: PathBuf) {
+        self.written.push(staged);
+    }
+
+    /// Writes `bytes` as the set's file `name` (atomically, in the staging folder).
+    ///
+    /// # Errors
+    /// [`FsError`] naming the file or folder that could not be written.
+    pub fn write(&mut self, name: &str, bytes: &[u8]) -> Result<(), FsError> {
+        let path = self.path(name)?;
+        write_atomic(&path, bytes)?;
+        self.add(path);
+        Ok(())
+    }
+
+    /// The files staged so far, in the staging folder.
+    pub fn written(&self) -> &[PathBuf] {
+        &self.written
+    }
+
+    /// Moves every staged file into the folder (over earlier files of the same names): their
+    /// paths there. Every name is checked first, so that a folder in the way of one file stops
+    /// the set before any earlier file is replaced.
+    ///
+    /// # Errors
+    /// [`FsError`] naming the file that could not be moved; what was staged is removed.
+    pub fn publish(mut self) -> Result<Vec<PathBuf>, FsError> {
+        let out: Vec<PathBuf> = self.written.iter().map(|s| self.folder.join(s.file_name().unwrap_or(s.as_os_str()))).collect();
+        if let Some(to) = out.iter().find(|to| std::fs::symlink_metadata(to).is_ok_and(|m| m.is_dir())) {
+            let why = std::io::Error::new(std::io::ErrorKind::AlreadyExists, "a folder of that name is in the way; move it");
+            return Err(FsError::new(to, why));
+        }
+        for (staged, to) in self.written.iter().zip(&out) {
+            std::fs::rename(staged, to).map_err(|e| FsError::new(to, e))?;
+        }
+        self.written.clear();
+        self.made_folder = false;
+        Ok(out)
+    }
+
+    /// Removes everything staged (a failed or cancelled run).
+    pub fn abandon(&mut self) {
+        remove_all(&self.written);
+        self.written.clear();
+        let _ = std::fs::remove_dir_all(&self.staging);
+        if self.made_folder {
+            // Only when empty: a folder this set made holds nothing else of its own.
+            let _ = std::fs::remove_dir(&self.folder);
+            self.made_folder = false;
+        }
+    }
+}
+
+impl Drop for Staged {
+    /// Unpublished files are removed, and the staging folder always is.
+    fn drop(&mut self) {
+        self.abandon();
+    }
+}
+
 /// Removes files written so far (after a failed or cancelled multi-file write); files that are
 /// already gone are not an error.
 pub fn remove_all(paths: &[PathBuf]) {
@@ -103,6 +204,41 @@ mod tests {
         assert_eq!(std::fs::read(&path).unwrap(), b"two");
         let names: Vec<_> = std::fs::read_dir(dir.path().join("sub")).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, vec![std::ffi::OsString::from("a.txt")]);
+    }
+
+    /// A staged set replaces an earlier one only when published; abandoned or dropped, it
+    /// leaves the earlier files and no staging folder, and a folder it made is removed.
+    #[test]
+    fn a_staged_set_replaces_the_earlier_one_only_when_published() {
+        let dir = tempfile::tempdir().unwrap();
+        let earlier = dir.path().join("f_1.png");
+        std::fs::write(&earlier, b"earlier").unwrap();
+        let listing = || {
+            let mut v: Vec<String> =
+                std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+            v.sort();
+            v
+        };
+        let mut set = Staged::new(dir.path());
+        set.write("f_1.png", b"new").unwrap();
+        set.write("f_2.png", b"new").unwrap();
+        assert_eq!(std::fs::read(&earlier).unwrap(), b"earlier", "nothing replaced before publishing");
+        drop(set);
+        assert_eq!(listing(), vec!["f_1.png"]);
+        let mut set = Staged::new(dir.path());
+        set.write("f_1.png", b"one").unwrap();
+        let encoded = set.path("f.gif").unwrap();
+        std::fs::write(&encoded, b"gif").unwrap();
+        set.add(encoded);
+        let out = set.publish().unwrap();
+        assert_eq!(out, vec![dir.path().join("f_1.png"), dir.path().join("f.gif")]);
+        assert_eq!(listing(), vec!["f.gif", "f_1.png"]);
+        assert_eq!(std::fs::read(&earlier).unwrap(), b"one");
+        let new = dir.path().join("made");
+        let mut set = Staged::new(&new);
+        set.write("a", b"x").unwrap();
+        set.abandon();
+        assert!(!new.exists(), "a folder the set made goes with it");
     }
 
     #[test]

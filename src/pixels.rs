@@ -164,10 +164,74 @@ impl SequenceNames {
     }
 }
 
-/// Writes planar `frames` as PNGs into `folder` (created if needed), each atomically, named by
-/// `names`. `progress(files_done)` is called after each file; returning `false` cancels. On an
-/// error or a cancel every file written so far is removed again, so a folder never holds half
-/// a sequence. Returns the paths written.
+/// A numbered PNG sequence of `(height, width)` frames written as they are drawn, so that a
+/// long animation at full size is never held in memory: staged ([`fs::Staged`]) and published
+/// whole, so that a run that fails or is cancelled leaves an earlier sequence of the same names
+/// intact. The command line and the editor's export both write through it.
+#[derive(Debug)]
+pub struct PngSequence {
+    staged: fs::Staged,
+    names: SequenceNames,
+    size: (usize, usize),
+    frames: usize,
+}
+
+impl PngSequence {
+    /// A sequence to be published into `folder`; nothing is written until the first frame.
+    pub fn new(folder: &Path, names: SequenceNames, size: (usize, usize)) -> Self {
+        Self { staged: fs::Staged::new(folder), names, size, frames: 0 }
+    }
+
+    /// `(height, width)` of every frame.
+    pub fn size(&self) -> (usize, usize) {
+        self.size
+    }
+
+    /// Frames written so far.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The staged PNGs, in order.
+    pub fn pngs(&self) -> &[PathBuf] {
+        &self.staged.written()[..self.frames]
+    }
+
+    /// The staged set, for files written beside the PNGs (a GIF, an MP4).
+    pub fn staged(&mut self) -> &mut fs::Staged {
+        &mut self.staged
+    }
+
+    /// Writes the next frame (planar f32 of the sequence's size).
+    ///
+    /// # Errors
+    /// Encoding fails, or the folder or the file cannot be written.
+    pub fn emit(&mut self, frame: &[f32]) -> Result<(), PixelsError> {
+        let bytes = planar_png_sized(frame, self.size)?;
+        self.staged.write(&self.names.name(self.frames), &bytes)?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Moves the whole sequence (and what was staged beside it) into the folder.
+    ///
+    /// # Errors
+    /// A file cannot be moved.
+    pub fn publish(self) -> Result<Vec<PathBuf>, PixelsError> {
+        Ok(self.staged.publish()?)
+    }
+
+    /// Removes everything staged.
+    pub fn abandon(&mut self) {
+        self.staged.abandon();
+        self.frames = 0;
+    }
+}
+
+/// Writes planar `frames` of `res²` as a [`PngSequence`] into `folder`, named by `names`.
+/// `progress(files_done)` is called after each file; returning `false` cancels. On an error or
+/// a cancel nothing is published, so a folder never holds half a sequence, and an earlier one
+/// is left whole. Returns the paths written.
 ///
 /// # Errors
 /// The folder or a file cannot be written, encoding fails, or [`PixelsError::Cancelled`].
@@ -192,22 +256,14 @@ pub fn write_sequence_sized(
     size: (usize, usize),
     progress: &mut dyn FnMut(usize) -> bool,
 ) -> Result<Vec<PathBuf>, PixelsError> {
-    std::fs::create_dir_all(folder).map_err(|source| PixelsError::Folder { path: folder.to_path_buf(), source })?;
-    let mut written = Vec::with_capacity(frames.len());
+    let mut seq = PngSequence::new(folder, names.clone(), size);
     for (i, frame) in frames.iter().enumerate() {
-        let path = folder.join(names.name(i));
-        let result = planar_png_sized(frame, size).and_then(|bytes| Ok(fs::write_atomic(&path, &bytes)?));
-        if let Err(e) = result {
-            fs::remove_all(&written);
-            return Err(e);
-        }
-        written.push(path);
+        seq.emit(frame)?;
         if !progress(i + 1) {
-            fs::remove_all(&written);
             return Err(PixelsError::Cancelled);
         }
     }
-    Ok(written)
+    seq.publish()
 }
 
 #[cfg(test)]

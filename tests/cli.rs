@@ -210,6 +210,34 @@ fn bench_json_prints_one_object_per_figure_and_impossible_sizes_are_refused() {
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--frames must be at least 2"));
 }
 
+/// A command-line run that fails leaves an earlier run's frames as they were: its frames are
+/// staged and published only when the whole run is written, and a name that cannot be written
+/// stops it before any earlier frame is replaced.
+#[test]
+fn a_failed_run_leaves_an_earlier_runs_frames_intact() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let frames = common::blob_folder(dir.path(), 32, 8, (10.0, 12.0), (1.0, 0.0))?;
+    let out = dir.path().join("out");
+    let run = |to: &str, count: &str| {
+        let (video, out) = (frames.to_str().unwrap_or_default(), out.to_str().unwrap_or_default());
+        chad(&["interpolate", "--video", video, "--from", "1", "--to", to, "--frames", count, "--include-keys", "--out", out])
+    };
+    let first = run("4", "1");
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let earlier: Vec<(String, Vec<u8>)> = pngs(&out).into_iter().map(|n| (n.clone(), std::fs::read(out.join(&n)).unwrap())).collect();
+    assert_eq!(earlier.len(), 3);
+    // Something else of the fifth frame's name is in the folder: the second, longer run fails.
+    std::fs::create_dir(out.join("frame_0005.png"))?;
+    let second = run("8", "3");
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success() && err.contains("frame_0005.png") && err.contains("in the way"), "{err}");
+    for (name, bytes) in &earlier {
+        assert_eq!(&std::fs::read(out.join(name))?, bytes, "{name} was replaced by a run that failed");
+    }
+    assert_eq!(pngs(&out), ["frame_0001.png", "frame_0002.png", "frame_0003.png", "frame_0005.png"], "nothing staged is left");
+    Ok(())
+}
+
 /// `chad --help` lists the artist's commands; the benches are under `chad bench`, and their
 /// old names (`chad bench-far`) still reach them.
 #[test]

@@ -6,36 +6,31 @@ use std::sync::Arc;
 
 use super::export::names;
 use super::{Cancel, JobError};
-use crate::pixels::{self, PixelsError, SequenceNames};
+use crate::pixels;
 use crate::project::ExportSettings;
 
-/// Where an export's frames go as they are drawn: numbered PNGs, each written atomically into
-/// a hidden staging folder inside the export's folder, moved into place only when the whole
-/// export (its GIF and MP4 too) is written. A failed or cancelled export, or one cut off by
-/// closing, removes its staging folder and leaves an earlier export of the same names whole.
+/// Where an export's frames go as they are drawn: a [`pixels::PngSequence`], staged inside the
+/// export's folder and moved into place only when the whole export (its GIF and MP4 too) is
+/// written. A failed or cancelled export, or one cut off by closing, removes what it staged and
+/// leaves an earlier export of the same names whole.
+#[derive(Debug)]
 pub struct Sink {
-    folder: PathBuf,
-    staging: PathBuf,
-    names: SequenceNames,
-    /// `(height, width)` of every frame.
-    size: (usize, usize),
-    /// The PNGs written so far, in the staging folder.
-    pub written: Vec<PathBuf>,
-    /// The export's folder did not exist before this export made it.
-    made_folder: bool,
+    seq: pixels::PngSequence,
 }
 
 impl Sink {
     pub fn new(folder: &Path, settings: &ExportSettings, size: (usize, usize)) -> Self {
-        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-        let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let staging = folder.join(format!(".chad-export-{}-{n}", std::process::id()));
-        Self { folder: folder.to_path_buf(), staging, names: names(settings), size, written: Vec::new(), made_folder: false }
+        Self { seq: pixels::PngSequence::new(folder, names(settings), size) }
     }
 
     /// `(height, width)` of every frame.
     pub fn size(&self) -> (usize, usize) {
-        self.size
+        self.seq.size()
+    }
+
+    /// Frames written so far.
+    pub fn frames(&self) -> usize {
+        self.seq.frames()
     }
 
     /// Writes the next frame (planar f32 of the sink's size).
@@ -43,48 +38,12 @@ impl Sink {
     /// # Errors
     /// The folder cannot be made or the file written.
     pub fn emit(&mut self, frame: &[f32]) -> Result<(), JobError> {
-        if self.written.is_empty() {
-            self.made_folder |= !self.folder.exists();
-            std::fs::create_dir_all(&self.staging).map_err(|source| PixelsError::Folder { path: self.folder.clone(), source })?;
-        }
-        let path = self.staging.join(self.names.name(self.written.len()));
-        let bytes = pixels::planar_png_sized(frame, self.size)?;
-        crate::fs::write_atomic(&path, &bytes)?;
-        self.written.push(path);
-        Ok(())
+        Ok(self.seq.emit(frame)?)
     }
 
     /// Removes everything written (the export failed or was cancelled).
     pub fn abandon(&mut self) {
-        crate::fs::remove_all(&self.written);
-        self.written.clear();
-        let _ = std::fs::remove_dir_all(&self.staging);
-        if self.made_folder {
-            // Only when empty: a folder this export made holds nothing else of its own.
-            let _ = std::fs::remove_dir(&self.folder);
-        }
-    }
-
-    /// Moves the staged files into the export's folder: their paths there.
-    fn publish(&mut self) -> Result<Vec<PathBuf>, JobError> {
-        let mut out = Vec::with_capacity(self.written.len());
-        for staged in &self.written {
-            let name = staged.file_name().map(std::path::Path::new).unwrap_or(staged);
-            let to = self.folder.join(name);
-            std::fs::rename(staged, &to).map_err(|e| crate::fs::FsError::new(&to, e))?;
-            out.push(to);
-        }
-        self.written.clear();
-        self.made_folder = false;
-        let _ = std::fs::remove_dir_all(&self.staging);
-        Ok(out)
-    }
-}
-
-impl Drop for Sink {
-    /// A sink dropped before its export was published (the worker closed) leaves nothing.
-    fn drop(&mut self) {
-        self.abandon();
+        self.seq.abandon();
     }
 }
 
@@ -95,20 +54,16 @@ impl Drop for Sink {
 /// # Errors
 /// The encoders' failures, a cancel.
 pub fn finish(mut sink: Sink, settings: &ExportSettings, fps: f32, cancel: &Cancel) -> Result<Vec<PathBuf>, JobError> {
-    let pngs = sink.written.clone();
-    let beside = |ext: &str| sink.staging.join(format!("{}.{ext}", settings.prefix.trim_end_matches(['_', '-', '.'])));
-    let (h, w) = sink.size;
+    let pngs = sink.seq.pngs().to_vec();
+    let stem = settings.prefix.trim_end_matches(['_', '-', '.']).to_string();
+    let (h, w) = sink.size();
     let read = |p: &PathBuf| image::open(p).map_err(|e| JobError::Gif(Arc::new(e)));
     let mut result = Ok(());
     if settings.gif && !cancel.is_cancelled() {
-        let path = beside("gif");
-        result = encode_gif(&pngs, fps, &read, cancel).and_then(|bytes| Ok(crate::fs::write_atomic(&path, &bytes)?));
-        if result.is_ok() {
-            sink.written.push(path);
-        }
+        result = encode_gif(&pngs, fps, &read, cancel).and_then(|bytes| Ok(sink.seq.staged().write(&format!("{stem}.gif"), &bytes)?));
     }
     if result.is_ok() && settings.mp4 {
-        let path = beside("mp4");
+        let path = sink.seq.staged().path(&format!("{stem}.mp4"))?;
         // A PNG that cannot be read back stops the MP4 and fails the export (no frame is lost
         // silently).
         let unread = std::cell::RefCell::new(None);
@@ -126,13 +81,13 @@ pub fn finish(mut sink: Sink, settings: &ExportSettings, fps: f32, cancel: &Canc
             result = Err(e);
         }
         if result.is_ok() {
-            sink.written.push(path);
+            sink.seq.staged().add(path);
         }
     }
     if cancel.is_cancelled() {
         result = Err(JobError::Cancelled);
     }
-    result.and_then(|()| sink.publish())
+    result.and_then(|()| Ok(sink.seq.publish()?))
 }
 
 fn encode_gif(
@@ -175,8 +130,8 @@ mod tests {
         let mut sink = Sink::new(dir.path(), &s, (h, w));
         for i in 0..3 {
             sink.emit(&frame).unwrap();
-            assert_eq!(sink.written.len(), i + 1);
-            assert!(sink.written[i].exists());
+            assert_eq!(sink.frames(), i + 1);
+            assert!(sink.seq.pngs()[i].exists());
         }
         let cancel = Cancel::default();
         cancel.cancel();

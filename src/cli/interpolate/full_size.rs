@@ -35,22 +35,23 @@ pub struct Job<'a> {
     pub backend: &'a chad::gpu::Backend,
 }
 
-/// Where the frames drawn at the output size go: one PNG at a time as they are drawn (each
-/// written atomically), so that a full-size animation is never held in memory: every frame from
-/// the first key's time to the last, the two keys left out with `trim`.
+/// Where the frames drawn at the output size go: a [`chad::pixels::PngSequence`], one PNG at a
+/// time as they are drawn, so that a full-size animation is never held in memory, and published
+/// only when whole: every frame from the first key's time to the last, the two keys left out
+/// with `trim`.
 pub struct Output {
     folder: PathBuf,
     names: SequenceNames,
     total: usize,
     trim: bool,
     next: usize,
-    pub written: Vec<PathBuf>,
+    seq: Option<chad::pixels::PngSequence>,
 }
 
 impl Output {
     pub fn new(folder: &Path, prefix: &str, total: usize, trim: bool) -> Self {
         let names = SequenceNames::numbered(prefix, total.saturating_sub(if trim { 2 } else { 0 }));
-        Self { folder: folder.to_path_buf(), names, total, trim, next: 0, written: Vec::new() }
+        Self { folder: folder.to_path_buf(), names, total, trim, next: 0, seq: None }
     }
 
     /// Writes the next frame (`(height, width)`), unless it is a key left out.
@@ -60,20 +61,22 @@ impl Output {
         if self.trim && (i == 0 || i + 1 == self.total) {
             return Ok(());
         }
-        if self.written.is_empty() {
-            std::fs::create_dir_all(&self.folder).with_context(|| format!("creating {}", self.folder.display()))?;
-        }
-        let path = self.folder.join(self.names.name(i - usize::from(self.trim)));
-        let bytes = chad::pixels::planar_png_sized(frame, size)?;
-        chad::fs::write_atomic(&path, &bytes).with_context(|| format!("writing frames to {}", self.folder.display()))?;
-        self.written.push(path);
-        Ok(())
+        let seq = self.seq.get_or_insert_with(|| chad::pixels::PngSequence::new(&self.folder, self.names.clone(), size));
+        seq.emit(frame).with_context(|| format!("writing frames to {}", self.folder.display()))
     }
 
-    /// Removes what was written (the drawing failed: no half an animation is left).
-    pub fn abandon(&mut self) {
-        chad::fs::remove_all(&self.written);
-        self.written.clear();
+    /// Moves the frames written into the folder: how many.
+    ///
+    /// # Errors
+    /// A file cannot be moved.
+    pub fn publish(self) -> anyhow::Result<usize> {
+        let folder = self.folder.display().to_string();
+        Ok(self
+            .seq
+            .map(chad::pixels::PngSequence::publish)
+            .transpose()
+            .with_context(|| format!("writing frames to {folder}"))?
+            .map_or(0, |f| f.len()))
     }
 }
 

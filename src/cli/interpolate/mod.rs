@@ -281,11 +281,9 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("writing frames to {}", args.out.display()))?;
             written.len()
         }
-        Ok(Drawn::Written) => out.written.len(),
-        Err(e) => {
-            out.abandon();
-            return Err(e);
-        }
+        Ok(Drawn::Written) => out.publish()?,
+        // `out` is dropped unpublished: what it staged goes, and an earlier run's frames stay.
+        Err(e) => return Err(e),
     };
     println!("wrote {count} frames to {}", args.out.display());
     Ok(())
