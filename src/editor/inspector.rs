@@ -314,12 +314,26 @@ fn model_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
     let name = app.doc.model.file_name().map_or_else(|| app.doc.model.display().to_string(), |n| n.to_string_lossy().into_owned());
     ui.weak(name).on_hover_text(app.doc.model.display().to_string());
     let mut gpu = app.ui.use_gpu;
-    let r = ui.add_enabled(app.ui.gpu_available, egui::Checkbox::new(&mut gpu, "Warp and blend on the GPU"));
+    let r = ui.add_enabled(app.ui.gpu_available, egui::Checkbox::new(&mut gpu, GPU_CHECKBOX));
     r.on_hover_text(format!("now: {}", app.ui.backend)).on_disabled_hover_text("no GPU renderer");
     if gpu != app.ui.use_gpu {
         app.push_action(Action::UseGpu(gpu));
     }
     if ui.add_enabled(!app.ui.train.running, egui::Button::new("Train a model on a video…")).clicked() {
         app.push_action(Action::Pick(Pick::NewFromVideo));
+    }
+}
+
+/// The inspector's GPU switch, which every GPU error's hint names.
+pub const GPU_CHECKBOX: &str = "Warp and blend on the GPU";
+
+#[cfg(test)]
+mod tests {
+    /// A GPU error names the switch the artist can find, by its label in the inspector.
+    #[test]
+    fn a_gpu_error_names_the_inspectors_switch_and_the_command_lines() {
+        let e = crate::model::ModelError::from(crate::gpu::GpuError::Input("a test".into()));
+        let said = e.to_string();
+        assert!(said.contains(&format!("“{}”", super::GPU_CHECKBOX)) && said.contains("--gpu off") && said.contains("a test"), "{said}");
     }
 }

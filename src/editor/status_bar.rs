@@ -87,6 +87,9 @@ fn facts_ui(app: &EditorApp, ui: &mut egui::Ui) {
         };
         ui.colored_label(ui.visuals().warn_fg_color, what).on_hover_text(WAITING_FOR_MODEL);
     }
+    if let Some(said) = crate::gpu::fallback() {
+        ui.colored_label(ui.visuals().warn_fg_color, "GPU fell back to the CPU").on_hover_text(said);
+    }
     if app.ui.loaded.as_ref().is_some_and(|l| l.unprotected) {
         let path = app.doc.resolve(app.doc_path.as_deref(), &app.doc.model);
         ui.colored_label(ui.visuals().warn_fg_color, "model unprotected (no checksum)")

@@ -35,6 +35,27 @@ pub use warp::{WarpInput, WarpPipeline};
 use crate::image_buf::{Planar, PlanarRef};
 use crate::synth::blend::{BlendPlan, BlendSpectra};
 
+/// What every GPU failure says the artist can do: draw on the CPU instead.
+pub const CPU_HINT: &str = "turn off “Warp and blend on the GPU” in the inspector (on the command line, `--gpu off`) to use the CPU";
+
+/// The first GPU step of this run that failed and was done on the CPU instead.
+static FELL_BACK: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// A GPU step that failed and is done on the CPU instead: said once a run, on standard error
+/// and by [`fallback`] (the editor's status bar), never silently. The frames are the same either
+/// way (every shader has a CPU twin); only the speed differs.
+pub fn fell_back(what: &str, err: &GpuError) {
+    let said = format!("the GPU could not {what} ({err}), so it is done on the CPU; {CPU_HINT} and skip the attempt");
+    if FELL_BACK.set(said).is_ok() {
+        eprintln!("note: {}", fallback().unwrap_or_default());
+    }
+}
+
+/// What [`fell_back`] said, once something fell back.
+pub fn fallback() -> Option<&'static str> {
+    FELL_BACK.get().map(String::as_str)
+}
+
 /// Errors of the GPU path.
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {

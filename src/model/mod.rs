@@ -36,6 +36,9 @@ pub enum ModelError {
     Write(#[from] crate::fs::FsError),
     #[error("{0}")]
     Data(String),
+    /// A GPU step failed where there is no CPU twin to fall back on within the step.
+    #[error("GPU: {0}; {hint}", hint = crate::gpu::CPU_HINT)]
+    Gpu(#[from] crate::gpu::GpuError),
     #[error("{path}: not a CHAD model file, or one damaged in its header ({why}): restore it from a copy or train it again")]
     NotAModel { path: std::path::PathBuf, why: String },
     #[error("{path}: model format version {found}, but this build of CHAD reads version {expected}; retrain the model with `chad train`")]

@@ -46,7 +46,9 @@ impl<'a> FlowSetup<'a> {
         };
         let res = keys.res;
         let gpu_splat = match (keys.backend.context(), &match_weights) {
-            (Some(ctx), Some((w01, w10))) => GpuSplatKeys::new(&ctx.device, (&f01, &f10), (w01, w10), (res, res)).ok(),
+            (Some(ctx), Some((w01, w10))) => GpuSplatKeys::new(&ctx.device, (&f01, &f10), (w01, w10), (res, res))
+                .map_err(|e| crate::gpu::fell_back("hold the splat's keys", &e))
+                .ok(),
             _ => None,
         };
         Self { keys, flows: (f01, f10), match_weights, tangents, gpu_splat }

@@ -49,7 +49,9 @@ impl<'a> Keys<'a> {
         let (a, b) = (planar_sized(&span.a.pixels, (h, w)), planar_sized(&span.b.pixels, (h, w)));
         let bspline = opts.sampling == Sampling::Bspline;
         let gpu = match backend.context() {
-            Some(ctx) if bspline => GpuKeys::new(ctx, (a.view(), b.view()), opts.keep_texture).ok(),
+            Some(ctx) if bspline => {
+                GpuKeys::new(ctx, (a.view(), b.view()), opts.keep_texture).map_err(|e| crate::gpu::fell_back("hold the keys", &e)).ok()
+            }
             _ => None,
         };
         let coeffs = (bspline && gpu.is_none()).then(|| (Bspline::new(a.view()), Bspline::new(b.view())));

@@ -356,10 +356,9 @@ fn in_order(
     Ok(true)
 }
 
-/// A GPU warp's failure as the model layer's error.
-#[allow(clippy::needless_pass_by_value, reason = "`map_err` hands the error over by value")]
+/// A GPU warp's failure as the model layer's error, with the hint to use the CPU.
 fn gpu_err(e: crate::gpu::GpuError) -> ModelError {
-    ModelError::Data(format!("GPU warp: {e}"))
+    ModelError::Gpu(e)
 }
 
 /// The displacement field `u` (`2 × res × res`) after a shift `s` in front of it:
