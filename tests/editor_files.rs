@@ -82,7 +82,7 @@ fn choose_model_out(h: &mut Harness<'_, EditorApp>, path: PathBuf) {
 /// The new-model dialog's model file and whether it can be written.
 fn model_out(app: &EditorApp) -> (String, Option<Result<(), String>>) {
     let Dialog::NewModel(nm) = &app.ui.dialog else { panic!("no new-model dialog") };
-    (nm.out.clone(), nm.out_check.clone().map(|(_, a)| a))
+    (nm.out.clone(), nm.out_check.clone().map(|(_, a)| a.map_err(|e| e.to_string())))
 }
 
 fn new_model_shown(app: &EditorApp) -> bool {

@@ -285,7 +285,7 @@ impl EditorApp {
     }
 
     /// Whether the new model's file `path` can be written, if the dialog still names it.
-    pub(super) fn model_out_checked(&mut self, path: &std::path::Path, answer: Result<(), String>) {
+    pub(super) fn model_out_checked(&mut self, path: &std::path::Path, answer: Result<(), crate::worker::JobError>) {
         if let Dialog::NewModel(nm) = &mut self.ui.dialog {
             if std::path::Path::new(nm.out.trim()) == path {
                 nm.out_check = Some((path.to_path_buf(), answer));

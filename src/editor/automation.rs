@@ -83,7 +83,7 @@ enum Shot {
     /// Being written on the `chad-files` thread.
     Writing,
     /// Written (its path), or why not.
-    Written(Result<PathBuf, String>),
+    Written(Result<PathBuf, crate::worker::JobError>),
 }
 
 #[derive(Debug, Clone)]
@@ -112,7 +112,7 @@ impl Automation {
     }
 
     /// The answer of the screenshot's file job.
-    pub fn screenshot_written(&mut self, result: Result<PathBuf, String>) {
+    pub fn screenshot_written(&mut self, result: Result<PathBuf, crate::worker::JobError>) {
         self.shot = Shot::Written(result);
     }
 }

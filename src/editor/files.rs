@@ -193,11 +193,11 @@ pub fn file_failed(app: &mut EditorApp, path: &Path, task: FileTask, error: &Job
         FileTask::Autosave => app.ui.error(format!("autosave failed: {error}"), None),
         FileTask::Screenshot => {
             if let Some(a) = app.automation.as_mut() {
-                a.screenshot_written(Err(error.to_string()));
+                a.screenshot_written(Err(error.clone()));
             }
         }
         FileTask::Write => {}
-        FileTask::CheckWritable => app.model_out_checked(path, Err(error.to_string())),
+        FileTask::CheckWritable => app.model_out_checked(path, Err(error.clone())),
         FileTask::WriteTakes => app.ui.error(format!("the takes file could not be written, so training did not start: {error}"), None),
     }
 }

@@ -201,7 +201,7 @@ pub struct NewModel {
     /// Where the model will be written, as typed or chosen.
     pub out: String,
     /// Whether that file can be written (`Err`: why not), once found out for `out` as it is.
-    pub out_check: Option<(PathBuf, Result<(), String>)>,
+    pub out_check: Option<(PathBuf, Result<(), crate::worker::JobError>)>,
     /// More takes of the character, trained with `video` (take 1) as one model: take 2 on.
     pub takes: Vec<AddedTake>,
 }

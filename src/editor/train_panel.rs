@@ -174,8 +174,9 @@ fn model_out_ui(app: &mut EditorApp, ui: &mut egui::Ui, nm: &mut NewModel) -> Op
     match checked {
         _ if nm.out.trim().is_empty() => Some("say where the model is written".to_string()),
         Some(Err(why)) => {
-            ui.colored_label(ui.visuals().error_fg_color, why);
-            Some(why.clone())
+            let why = why.to_string();
+            ui.colored_label(ui.visuals().error_fg_color, &why);
+            Some(why)
         }
         Some(Ok(())) => {
             ui.weak("training writes the model there, and its checkpoint beside it");

@@ -54,8 +54,24 @@ pub const DEFAULT_SMOOTH: f64 = 1.0;
 /// Errors planning a motion path.
 #[derive(Debug, thiserror::Error)]
 pub enum PathError {
-    #[error("{0}")]
-    Keys(String),
+    #[error("{keys} keys need {} segments, got {segments}", keys - 1)]
+    SegmentCount { keys: usize, segments: usize },
+    #[error("the keyframes' codes differ in length: they come from different models; make the keys again from this model")]
+    CodeLengths,
+    #[error("manifold and footage paths need the training frames' codes (a trained model)")]
+    NoGraph,
+    #[error("a footage path needs the model's training frames: open the training clip")]
+    NoFootage,
+    /// What cannot be drawn at the output size, and what can.
+    #[error("at the output size: {0}")]
+    Unsized(String),
+    #[error("source frame {} was not read at the output size", crate::video::number_label(*.0))]
+    NotReadAtSize(u32),
+    #[error(transparent)]
+    Video(#[from] crate::video::VideoError),
+    /// A broken invariant of the planner: a bug, never the artist's input.
+    #[error("internal: {0}")]
+    Internal(&'static str),
     #[error(transparent)]
     Spec(#[from] SpecError),
     #[error(
@@ -351,11 +367,11 @@ pub fn plan(
 ) -> Result<Vec<SegmentPlan>, PathError> {
     check_times(&keys.iter().map(|k| k.time).collect::<Vec<_>>())?;
     if segments.len() != keys.len() - 1 {
-        return Err(PathError::Keys(format!("{} keys need {} segments, got {}", keys.len(), keys.len() - 1, segments.len())));
+        return Err(PathError::SegmentCount { keys: keys.len(), segments: segments.len() });
     }
     let dim = keys[0].key.code.len();
     if keys.iter().any(|k| k.key.code.len() != dim) {
-        return Err(PathError::Keys("keyframe codes differ in length".into()));
+        return Err(PathError::CodeLengths);
     }
     let points: Vec<Vec<f64>> = keys.iter().map(|k| k.key.code.iter().map(|&v| f64::from(v)).collect()).collect();
     let spline = segments.iter().any(|s| s.path == PathKind::Spline).then(|| CatmullRom::new(&points, curve::CENTRIPETAL));
@@ -365,10 +381,10 @@ pub fn plan(
         return Err(PathError::Untrained { segment: i + 1, kind, reason });
     }
     let nodes = match kinds.iter().any(|(k, _)| k.needs_graph()) {
-        true => Some(key_nodes(keys, graph.ok_or_else(|| PathError::Keys("manifold paths need the training-code graph".into()))?)),
+        true => Some(key_nodes(keys, graph.ok_or(PathError::NoGraph)?)),
         false => None,
     };
-    let graph_nodes = || nodes.as_ref().ok_or_else(|| PathError::Keys("internal: graph not built".into()));
+    let graph_nodes = || nodes.as_ref().ok_or(PathError::Internal("graph not built"));
     let mut plans = Vec::with_capacity(segments.len());
     for (i, (seg, &(kind, reason))) in segments.iter().zip(&kinds).enumerate() {
         let n = (keys[i + 1].time - keys[i].time - 1) as usize;
@@ -393,7 +409,7 @@ pub fn plan(
             // `Auto` is resolved by `routes` and `Footage` planned above.
             PathKind::Linear | PathKind::Auto | PathKind::Footage => Polyline::new(vec![points[i].clone(), points[i + 1].clone()]),
             PathKind::Spline => {
-                let s = spline.as_ref().ok_or_else(|| PathError::Keys("internal: spline not built".into()))?;
+                let s = spline.as_ref().ok_or(PathError::Internal("spline not built"))?;
                 Polyline::new(s.sample_span(i, (4 * n).max(64)))
             }
             PathKind::Manifold => {

@@ -57,7 +57,7 @@ pub fn spans(
     if plan.hops.is_empty() {
         return Ok(vec![(a.clone(), b.clone(), 0..plan.weights.len())]);
     }
-    let clip = clip.ok_or_else(|| PathError::Keys("a footage path needs the model's training frames".into()))?;
+    let clip = clip.ok_or(PathError::NoFootage)?;
     let last = plan.nodes.len() - 1;
     let node = |p: usize| -> Result<Key, PathError> {
         match p {
@@ -66,7 +66,7 @@ pub fn spans(
             p => {
                 let j = plan.nodes[p];
                 if j >= clip.len() {
-                    return Err(PathError::Keys(format!("internal: footage node {j} is not a training frame")));
+                    return Err(PathError::Internal("a footage node is not a training frame"));
                 }
                 // Without a model the keys are drawn without codes (k = 0), and so are the
                 // real frames between them: a hop between two of them is the straight line.

@@ -30,10 +30,23 @@ pub enum OutputSize {
     Size(u32, u32),
 }
 
+/// Why a size is not one that can be drawn.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SizeError {
+    #[error("`{0}`: expected `source`, `model`, WxH or N (NxN)")]
+    NotASize(String),
+    #[error("`{0}`: width and height must be 16 to 8192 pixels")]
+    OutOfRange(String),
+    #[error("size source: the crop is {w}×{h} in the video, too small to draw (16 pixels a side at least)")]
+    CropTooSmall { w: u32, h: u32 },
+    #[error("size {w}x{h}: the crop is {cw}×{ch}; give a size of its shape (e.g. {}x{}), or `source`", .fits.0, .fits.1)]
+    Shape { w: u32, h: u32, cw: u32, ch: u32, fits: (u32, u32) },
+}
+
 impl std::str::FromStr for OutputSize {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        let bad = || format!("`{s}`: expected `source`, `model`, WxH or N (NxN)");
+    type Err = SizeError;
+    fn from_str(s: &str) -> Result<Self, SizeError> {
+        let bad = || SizeError::NotASize(s.to_string());
         match s {
             "source" => return Ok(Self::Source),
             "model" => return Ok(Self::Model),
@@ -48,7 +61,7 @@ impl std::str::FromStr for OutputSize {
         };
         match (w, h) {
             (16..=8192, 16..=8192) => Ok(Self::Size(w, h)),
-            _ => Err(format!("`{s}`: width and height must be 16 to 8192 pixels")),
+            _ => Err(SizeError::OutOfRange(s.to_string())),
         }
     }
 }
@@ -72,12 +85,10 @@ impl OutputSize {
     /// # Errors
     /// A crop under 16 pixels a side at `source`, a size of another shape (the message gives
     /// one of the crop's shape).
-    pub fn resolve(self, (cw, ch): (u32, u32), res: u32) -> Result<(u32, u32), String> {
+    pub fn resolve(self, (cw, ch): (u32, u32), res: u32) -> Result<(u32, u32), SizeError> {
         let (w, h) = match self {
             Self::Model => return Ok((res, res)),
-            Self::Source if cw < 16 || ch < 16 => {
-                return Err(format!("size source: the crop is {cw}×{ch} in the video, too small to draw (16 pixels a side at least)"))
-            }
+            Self::Source if cw < 16 || ch < 16 => return Err(SizeError::CropTooSmall { w: cw, h: ch }),
             Self::Source => return Ok((cw, ch)),
             Self::Size(w, h) => (w, h),
         };
@@ -87,7 +98,7 @@ impl OutputSize {
             return Ok((w, h));
         }
         let (sw, sh) = if (16.0..=8192.0).contains(&fits_w) { (fits_w, f64::from(h)) } else { (f64::from(w), fits_h) };
-        Err(format!("size {w}x{h}: the crop is {cw}×{ch}; give a size of its shape (e.g. {sw}x{sh}), or `source`"))
+        Err(SizeError::Shape { w, h, cw, ch, fits: (sw as u32, sh as u32) })
     }
 }
 
@@ -203,7 +214,7 @@ pub struct Drawing<'a> {
 /// `each` as each is drawn; `Ok(false)` once `each` said stop.
 ///
 /// # Errors
-/// A segment [`unsized_reason`] refuses (as [`PathError::Keys`]), a footage node without its
+/// A segment [`unsized_reason`] refuses (as [`PathError::Unsized`]), a footage node without its
 /// full-size picture, drawing failures.
 pub fn draw(
     d: &Drawing,
@@ -215,7 +226,7 @@ pub fn draw(
     let footage = d.source.footage;
     let (method, structure) = d.detail.map_or((Method::Warp, Structure::Warp), |p| (Method::Detail, p.structure));
     if let Some(why) = unsized_reason(method, structure, d.warp, plan, footage.is_some()) {
-        return Err(PathError::Keys(format!("at the output size: {why}")));
+        return Err(PathError::Unsized(why));
     }
     let codes = plan.code_rows(a.code.len());
     let (model, clip) = (d.source.model, footage);
@@ -227,10 +238,8 @@ pub fn draw(
             0 => Ok(full_a),
             p if p == last => Ok(full_b),
             p => {
-                let number = clip.map(|c| c.numbers[plan.nodes[p]]).unwrap_or_default();
-                d.full.get(&number).ok_or_else(|| {
-                    PathError::Keys(format!("source frame {} was not read at the output size", crate::video::number_label(number)))
-                })
+                let number = clip.ok_or(PathError::NoFootage)?.numbers[plan.nodes[p]];
+                d.full.get(&number).ok_or(PathError::NotReadAtSize(number))
             }
         }
     };
@@ -272,11 +281,7 @@ fn detail_span(
     let frames = detail.frames();
     let missing: Vec<u32> = frames.iter().map(|&j| clip.numbers[j]).filter(|n| !d.full.contains_key(n)).collect();
     let (h, w) = d.size;
-    let extra = if missing.is_empty() {
-        HashMap::new()
-    } else {
-        d.source.keys(&missing, (w as u32, h as u32)).map_err(|e| PathError::Keys(e.to_string()))?
-    };
+    let extra = if missing.is_empty() { HashMap::new() } else { d.source.keys(&missing, (w as u32, h as u32))? };
     let frame = |j: usize| {
         let n = clip.numbers.get(j)?;
         let key = d.full.get(n).or_else(|| extra.get(n))?;
@@ -304,14 +309,14 @@ mod tests {
         assert_eq!(OutputSize::Model.resolve(crop, 256), Ok((256, 256)));
         assert_eq!(OutputSize::Size(1280, 720).resolve(crop, 256), Ok((1280, 720)));
         assert_eq!(OutputSize::Size(853, 480).resolve(crop, 256), Ok((853, 480)), "rounding one side is no stretch");
-        let err = OutputSize::Size(1080, 1080).resolve(crop, 256).unwrap_err();
+        let err = OutputSize::Size(1080, 1080).resolve(crop, 256).unwrap_err().to_string();
         assert!(err.contains("1920×1080") && err.contains("1920x1080"), "{err}");
         // A pixel off is a stretch, not a rounding: a 40×300 crop is 16×120, not 17×120.
         assert!(OutputSize::Size(17, 120).resolve((40, 300), 128).is_err());
         assert_eq!(OutputSize::Size(16, 120).resolve((40, 300), 128), Ok((16, 120)));
         // The suggestion stays within the limits: the width is kept where the height would not.
-        let err = OutputSize::Size(16, 8192).resolve((300, 200), 128).unwrap_err();
+        let err = OutputSize::Size(16, 8192).resolve((300, 200), 128).unwrap_err().to_string();
         assert!(err.contains("e.g. 16x11"), "{err}");
-        assert!(OutputSize::Source.resolve((5, 300), 128).is_err_and(|e| e.contains("too small")));
+        assert!(OutputSize::Source.resolve((5, 300), 128).is_err_and(|e| e.to_string().contains("too small")));
     }
 }
