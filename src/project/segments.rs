@@ -25,27 +25,83 @@ pub struct SegmentKey {
     /// Spline paths bend towards the keys before and after the segment.
     pub before: Option<KeyRef>,
     pub after: Option<KeyRef>,
-    /// Detail transfer only: k, α and β (as bits), the alignment, the structure, the trust
-    /// fallback and the dissolve.
-    pub detail: Option<(usize, u32, u32, Align, Structure, bool, usize)>,
+    /// Detail transfer only: its settings, which the render draws with.
+    pub detail: Option<DetailKey>,
     /// The warp's refinement and sampling, where a warp is drawn (the warp method, detail on
     /// the warp's structure).
     pub warp: Option<WarpOptions>,
     /// Where the path may run through the training frames (`auto`, manifold, footage): the
-    /// graph's neighbours, the smoothing (as bits), the hop cost and the pace.
-    pub paths: Option<(usize, u64, HopCost, Pace)>,
+    /// graph's settings, which the planner reads.
+    pub paths: Option<PathsKey>,
 }
 
 impl SegmentKey {
     /// The path settings the segment is planned with (the defaults where its path never runs
     /// through the training frames, which never reads them).
     pub fn paths(&self) -> ManifoldOptions {
-        self.paths.map_or_else(ManifoldOptions::default, |(neighbours, smooth, cost, pace)| ManifoldOptions {
-            neighbours,
-            smooth: f64::from_bits(smooth),
-            cost,
-            pace,
-        })
+        self.paths.map_or_else(ManifoldOptions::default, |p| p.options())
+    }
+
+    /// Detail transfer's settings for this segment at λ (a re-blend, so not in the key), or
+    /// `None` for another method.
+    pub fn detail_params(&self, lambda: f32) -> Option<crate::inbetween::DetailParams> {
+        self.detail.map(|d| d.params(lambda))
+    }
+}
+
+/// Detail transfer's settings as a segment's key holds them (the weights as bits, so that the
+/// key can be hashed), λ aside: the one source the render reads them from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct DetailKey {
+    pub k: usize,
+    alpha: u32,
+    beta: u32,
+    pub align: Align,
+    pub structure: Structure,
+    pub trust: bool,
+    pub dissolve: usize,
+}
+
+impl DetailKey {
+    /// What a detail segment reads of the project's settings.
+    pub fn of(s: &super::Synthesis) -> Self {
+        let d = s.detail();
+        Self {
+            k: d.k,
+            alpha: d.alpha.to_bits(),
+            beta: d.beta.to_bits(),
+            align: d.align,
+            structure: d.structure,
+            trust: d.trust,
+            dissolve: d.dissolve,
+        }
+    }
+
+    /// The settings the render draws with, at `lambda`.
+    pub fn params(&self, lambda: f32) -> crate::inbetween::DetailParams {
+        let weights = (f32::from_bits(self.alpha), f32::from_bits(self.beta), lambda);
+        let chosen = crate::inbetween::DetailParams::chosen(self.k, weights, self.align, self.structure);
+        crate::inbetween::DetailParams { trust: self.trust, dissolve: self.dissolve, ..chosen }
+    }
+}
+
+/// The training frames' graph settings as a segment's key holds them (the smoothing as bits).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct PathsKey {
+    neighbours: usize,
+    smooth: u64,
+    cost: HopCost,
+    pace: Pace,
+}
+
+impl PathsKey {
+    pub fn of(o: &ManifoldOptions) -> Self {
+        Self { neighbours: o.neighbours, smooth: o.smooth.to_bits(), cost: o.cost, pace: o.pace }
+    }
+
+    /// The settings the planner reads.
+    pub fn options(&self) -> ManifoldOptions {
+        ManifoldOptions { neighbours: self.neighbours, smooth: f64::from_bits(self.smooth), cost: self.cost, pace: self.pace }
     }
 }
 
@@ -125,9 +181,9 @@ pub fn segment_specs(doc: &Project) -> Vec<SegmentSpec> {
 /// that, so that a change of another stays a cache hit): [`SegmentKey`]'s fields of the same
 /// names.
 struct Read {
-    detail: Option<(usize, u32, u32, Align, Structure, bool, usize)>,
+    detail: Option<DetailKey>,
     warp: Option<WarpOptions>,
-    paths: Option<(usize, u64, HopCost, Pace)>,
+    paths: Option<PathsKey>,
 }
 
 impl Read {
@@ -137,17 +193,9 @@ impl Read {
         let through_footage = via || matches!(path, PathKind::Auto | PathKind::Manifold | PathKind::Footage);
         let warp = method == Method::Warp || (method == Method::Detail && s.structure == Structure::Warp);
         Self {
-            detail: (method == Method::Detail).then_some((
-                s.k,
-                s.alpha.to_bits(),
-                s.beta.to_bits(),
-                s.align,
-                s.structure,
-                s.trust,
-                s.dissolve,
-            )),
+            detail: (method == Method::Detail).then(|| DetailKey::of(s)),
             warp: warp.then_some(s.warp),
-            paths: through_footage.then_some((s.paths.neighbours, s.paths.smooth.to_bits(), s.paths.cost, s.paths.pace)),
+            paths: through_footage.then(|| PathsKey::of(&s.paths)),
         }
     }
 }

@@ -60,7 +60,7 @@ impl ExportRun {
     }
 
     fn written(&self) -> u64 {
-        self.sink.as_ref().map_or(0, |s| s.written.len() as u64)
+        self.sink.as_ref().map_or(0, |s| s.frames() as u64)
     }
 }
 
@@ -127,13 +127,13 @@ impl State {
             match &run.at_size {
                 Some(at) => {
                     let planned = &at.planned[run.next];
-                    let full = |r: crate::project::KeyRef| at.full.get(&r.frame).ok_or(JobError::NotLoaded);
+                    let full = |r: crate::project::KeyRef| at.full.get(&r.frame).ok_or_else(|| unread(r.frame));
                     let (fa, fb) = (full(spec.key.from)?, full(spec.key.to)?);
                     let shown = |n| session.shown(n);
                     let source = session.source(&shown);
                     let warp = spec.key.warp.unwrap_or_default();
-                    let params = run.job.synthesis.detail();
-                    let detail = (spec.key.method == crate::inbetween::Method::Detail).then_some(&params);
+                    let params = spec.key.detail_params(run.job.synthesis.lambda);
+                    let detail = params.as_ref();
                     let drawing = sized::Drawing {
                         source: &source,
                         res: session.res(),
@@ -205,6 +205,11 @@ impl State {
     }
 }
 
+/// A key's frame that the one pass over the source did not bring at the output size.
+fn unread(number: u32) -> JobError {
+    JobError::Path(Arc::new(crate::path::PathError::NotReadAtSize(number)))
+}
+
 /// The first step of an export: at another size than the model's, every segment planned and
 /// checked (what cannot be drawn at that size is refused before anything is written) and the
 /// full-size pictures cut from the source in one pass; then the sink opened and the first key
@@ -214,7 +219,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     let size = job.settings.size;
     let res = session.res();
     let refused = |why: String| JobError::Unsized { size, why };
-    let (w, h) = size.resolve(session.clip.crop_size(), res as u32).map_err(refused)?;
+    let (w, h) = size.resolve(session.clip.crop_size(), res as u32).map_err(|e| refused(e.to_string()))?;
     let hw = (h as usize, w as usize);
     // The model's size is the model's frames (the crop resampled to them, as the source cut at
     // that size is), whatever the method.
@@ -233,7 +238,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
         }
         let p = session.plan(&spec.key)?;
         let warp = spec.key.warp.unwrap_or_default();
-        let structure = job.synthesis.detail().structure;
+        let structure = spec.key.detail.map_or(crate::inbetween::Structure::Warp, |d| d.structure);
         if let Some(why) = sized::unsized_reason(spec.key.method, structure, &warp, &p.plan, true) {
             return Err(refused(format!("segment {}: {why}", i + 1)));
         }
@@ -246,7 +251,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     let video = |e| JobError::Video { path: source.video.to_path_buf(), source: Arc::new(e) };
     let full = source.keys(&numbers, (w, h)).map_err(video)?;
     let mut sink = Sink::new(&job.folder, &job.settings, hw);
-    let first = full.get(&job.first.frame).ok_or(JobError::NotLoaded)?;
+    let first = full.get(&job.first.frame).ok_or_else(|| unread(job.first.frame))?;
     sink.emit(&pixels::planar_sized(&first.pixels, hw).into_vec())?;
     run.sink = Some(sink);
     run.at_size = Some(AtSize { planned, full });

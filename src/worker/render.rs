@@ -79,6 +79,8 @@ impl State {
             }
             cached.frames = frames;
             cached.lambda = lambda;
+            // What the viewer showed at its size was blended at the old λ: drawn again there.
+            cached.size = None;
             let images = Arc::new(cached.frames.iter().map(|f| Rgba::from_planar(f, res)).collect());
             let gpu_views = gpu_views(&cached.blends);
             let route = cached.route.clone();

@@ -312,7 +312,8 @@ impl Session {
         match (key.method, model) {
             (method, None) if method.needs_model() => Err(JobError::Untrained(method.label())),
             (Method::Detail, Some(model)) => {
-                let params = synthesis.detail();
+                // A detail segment's key holds its settings (`segment_specs`); λ is the re-blend's.
+                let params = key.detail_params(synthesis.lambda).unwrap_or_default();
                 let how = Render {
                     detail: params,
                     frames: Some(&self.clip),

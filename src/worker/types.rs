@@ -34,7 +34,7 @@ pub enum JobError {
     Path(Arc<crate::path::PathError>),
     #[error(transparent)]
     Synth(Arc<crate::inbetween::SynthError>),
-    #[error("GPU: {0}; turn off “Warps and blends on the GPU” to use the CPU")]
+    #[error("GPU: {0}; {hint}", hint = crate::gpu::CPU_HINT)]
     Gpu(Arc<crate::gpu::GpuError>),
     #[error(transparent)]
     Write(Arc<PixelsError>),

@@ -1,9 +1,10 @@
-//! In-betweens at the viewer's size: once a segment is on screen at the model's size, the
-//! segments the default warp draws are drawn again at the size the viewer has on screen (where
-//! that is larger than the model's frames), the keys and the footage's frames cut from the
-//! source at that size ([`crate::path::sized`]), nearest the playhead first. What cannot be
-//! drawn at that size (another method, a posed key, a spline or manifold path) stays at the
-//! model's.
+//! In-betweens at the viewer's size: once a segment is on screen at the model's size, it is
+//! drawn again at the size the viewer has on screen (where that is larger than the model's
+//! frames), the keys and the footage's frames cut from the source at that size
+//! ([`crate::path::sized`]), nearest the playhead first: what an export at a size draws, by the
+//! same rule ([`sized::unsized_reason`]), so that the preview is the export. What cannot be
+//! drawn at a size (another method, a posed key, a spline or manifold path) stays at the
+//! model's, in the export too.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -11,8 +12,7 @@ use std::sync::Arc;
 use super::session::{Session, VIEW_FRAMES};
 use super::{active, Event, State};
 use crate::gpu::Backend;
-use crate::inbetween::warp::MotionKind;
-use crate::inbetween::Method;
+use crate::inbetween::{Method, Structure};
 use crate::path::sized;
 use crate::pixels::Rgba;
 use crate::project::segments::SegmentSpec;
@@ -35,9 +35,10 @@ impl State {
         }
         let drawable = |s: &&SegmentSpec| {
             let k = &s.key;
+            let structure = k.detail.map_or(Structure::Warp, |d| d.structure);
             k.inbetweens > 0
-                && k.method == Method::Warp
-                && k.warp.unwrap_or_default().motion.kind() == MotionKind::Flow
+                && sized::drawn_at_size(k.method, structure, &k.warp.unwrap_or_default(), true)
+                && (k.method != Method::Detail || session.model.is_some())
                 && k.from.pose == 0
                 && k.to.pose == 0
                 && session.cache.get(k).is_some_and(|r| r.route.is_some() && r.view_refused.is_none() && r.size != Some(size))
@@ -63,14 +64,14 @@ impl State {
             }
             newer.is_none() && !stop.is_cancelled()
         };
-        match draw_at_view(session, &spec, view, backend, &mut go_on) {
+        let lambda = self.wanted.as_ref().map_or(0.0, |w| w.synthesis.lambda);
+        match draw_at_view(session, &spec, (view, lambda), backend, &mut go_on) {
             Ok(Some((frames, keys))) => {
                 let route = session.cache.get(&spec.key).and_then(|r| r.route.clone());
                 if let Some(r) = session.cache.get_mut(&spec.key) {
                     r.size = Some(size);
                 }
                 self.emit(Event::ViewKeys { size: view, keys: Arc::new(keys) });
-                let lambda = self.wanted.as_ref().map_or(0.0, |w| w.synthesis.lambda);
                 self.emit(Event::Segment { key: spec.key, frames: Arc::new(frames), lambda, gpu_views: Vec::new(), route });
             }
             Ok(None) => {}
@@ -86,22 +87,24 @@ impl State {
     }
 }
 
-/// The in-betweens of `spec` at `view` (`(width, height)`), its keys and footage nodes cut from
-/// the source at that size (kept in the session, at most [`VIEW_FRAMES`]); `Ok(None)` when
-/// `go_on` said stop.
+/// The in-betweens of `spec` at `view` (`(width, height)`) and λ, its keys and footage nodes
+/// cut from the source at that size (kept in the session, at most [`VIEW_FRAMES`]); `Ok(None)`
+/// when `go_on` said stop.
 ///
 /// # Errors
 /// Why the segment cannot be drawn at that size, or why drawing it failed.
 fn draw_at_view(
     session: &mut Session,
     spec: &SegmentSpec,
-    view: (u32, u32),
+    (view, lambda): ((u32, u32), f32),
     backend: &Backend,
     go_on: &mut dyn FnMut() -> bool,
 ) -> Result<Option<Drawn>, String> {
     let planned = session.plan(&spec.key).map_err(|e| e.to_string())?;
     let warp = spec.key.warp.unwrap_or_default();
-    if let Some(why) = sized::unsized_reason(Method::Warp, crate::inbetween::Structure::Warp, &warp, &planned.plan, true) {
+    let detail = spec.key.detail_params(lambda);
+    let structure = detail.as_ref().map_or(Structure::Warp, |d| d.structure);
+    if let Some(why) = sized::unsized_reason(spec.key.method, structure, &warp, &planned.plan, true) {
         return Err(why);
     }
     if session.view_frames.as_ref().is_none_or(|(s, _)| *s != view) {
@@ -131,7 +134,7 @@ fn draw_at_view(
     let key =
         |n: u32| full.get(&n).ok_or_else(|| format!("source frame {} was not cut at the viewer's size", crate::video::number_label(n)));
     let size = (view.1 as usize, view.0 as usize);
-    let drawing = sized::Drawing { source: &source, res: session.res(), size, warp: &warp, backend, full, detail: None };
+    let drawing = sized::Drawing { source: &source, res: session.res(), size, warp: &warp, backend, full, detail: detail.as_ref() };
     let mut frames = Vec::with_capacity(spec.key.inbetweens as usize);
     let done = sized::draw(&drawing, (&planned.a, &planned.b), (key(from)?, key(to)?), &planned.plan, &mut |f| {
         frames.push(Rgba::from_planar_sized(&f, size));
