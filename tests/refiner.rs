@@ -76,6 +76,21 @@ fn training_runs_from_the_clip_and_the_file_keeps_the_refiner() {
     let (loaded, _) = Model::load(&saved).expect("load");
     assert!(loaded.refiner.is_some() && loaded.meta.refiner == model.meta.refiner);
     assert_eq!(error(&loaded, &clip, &opts), after, "a reloaded model refines the same");
+    // ρ blends at the model's size only: drawing at another size is refused by the rule the
+    // preview and the export share, rather than drawn without it (a picture that changes).
+    let plan = chad::path::SegmentPlan {
+        kind: chad::path::PathKind::Linear,
+        reason: chad::path::Reason::Chosen,
+        codes: Vec::new(),
+        weights: vec![0.5],
+        nodes: Vec::new(),
+        hops: Vec::new(),
+    };
+    let warp = (chad::inbetween::Method::Warp, chad::inbetween::Structure::Warp);
+    let why = chad::path::sized::unsized_reason(warp, &opts, &plan, true, Some(&loaded));
+    assert!(why.as_deref().is_some_and(|w| w.contains("refiner ρ") && w.contains("model's size")), "{why:?}");
+    assert_eq!(chad::path::sized::unsized_reason(warp, &WarpOptions { refiner: false, ..opts }, &plan, true, Some(&loaded)), None);
+    assert_eq!(chad::path::sized::unsized_reason(warp, &opts, &plan, true, Some(&Model::load(model_path).expect("model").0)), None);
 }
 
 #[test]

@@ -112,8 +112,19 @@ pub fn drawn_at_size(method: Method, structure: Structure, warp: &WarpOptions, f
 
 /// Why a segment cannot be drawn at the output size yet, or `None` when it can: the default
 /// warp (the flow motion) or detail transfer on its structure (with the training clip: the
-/// `footage`), on a straight path, or on a footage path with the training clip.
-pub fn unsized_reason(method: Method, structure: Structure, warp: &WarpOptions, plan: &SegmentPlan, footage: bool) -> Option<String> {
+/// `footage`), on a straight path, or on a footage path with the training clip; not where the
+/// `model`'s refiner ρ blends the warp, which is drawn at the model's size only (the preview
+/// and the export both follow this rule, so neither changes picture at a size).
+pub fn unsized_reason(
+    (method, structure): (Method, Structure),
+    warp: &WarpOptions,
+    plan: &SegmentPlan,
+    footage: bool,
+    model: Option<&Model>,
+) -> Option<String> {
+    if method == Method::Warp && warp.refiner && model.is_some_and(|m| m.refiner.is_some()) {
+        return Some("the model's refiner ρ blends the warp at the model's size only so far (choose the model's size, or use a model trained without `--refiner`)".into());
+    }
     if !drawn_at_size(method, structure, warp, footage) {
         return Some(format!(
             "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, with the flow motion, are drawn at any size)",
@@ -225,7 +236,7 @@ pub fn draw(
 ) -> Result<bool, PathError> {
     let footage = d.source.footage;
     let (method, structure) = d.detail.map_or((Method::Warp, Structure::Warp), |p| (Method::Detail, p.structure));
-    if let Some(why) = unsized_reason(method, structure, d.warp, plan, footage.is_some()) {
+    if let Some(why) = unsized_reason((method, structure), d.warp, plan, footage.is_some(), d.source.model) {
         return Err(PathError::Unsized(why));
     }
     let codes = plan.code_rows(a.code.len());

@@ -104,7 +104,7 @@ fn draw_at_view(
     let warp = spec.key.warp.unwrap_or_default();
     let detail = spec.key.detail_params(lambda);
     let structure = detail.as_ref().map_or(Structure::Warp, |d| d.structure);
-    if let Some(why) = sized::unsized_reason(spec.key.method, structure, &warp, &planned.plan, true) {
+    if let Some(why) = sized::unsized_reason((spec.key.method, structure), &warp, &planned.plan, true, session.model.as_deref()) {
         return Err(why);
     }
     if session.view_frames.as_ref().is_none_or(|(s, _)| *s != view) {

@@ -137,10 +137,9 @@ fn why_not_at_size(job: &Job) -> Option<String> {
 /// The first segment of `job` drawn at the model's size only, and why.
 fn unsized_segment(job: &Job) -> Option<(usize, String)> {
     let footage = job.source.footage.is_some();
-    job.plans
-        .iter()
-        .enumerate()
-        .find_map(|(i, p)| sized::unsized_reason(job.method, job.detail.structure, &job.warp, p, footage).map(|w| (i, w)))
+    job.plans.iter().enumerate().find_map(|(i, p)| {
+        sized::unsized_reason((job.method, job.detail.structure), &job.warp, p, footage, job.source.model).map(|w| (i, w))
+    })
 }
 
 /// Every frame from the first key's time to the last at `size`, written into `out` as each is
