@@ -1,37 +1,4 @@
-//! CHAD Studio: learn a configuration manifold of one character from one video and
-//! interpolate between keyframes (Kanji & Levin, "Convolutional Humanoid Animation via
-//! Deformation").
-//!
-//! Layers, bottom first; each may import only the layers listed before it:
-//! - `fs`: atomic file writes (its own error type). Imports nothing.
-//! - `simd`: closures compiled for AVX-512 and AVX2, chosen at run time. Imports nothing.
-//! - `hash`: FNV-1a 64, the fingerprint of frames, model files and poses. Imports nothing.
-//! - `image_buf`: the planar f32 image types (`Planar`, `PlanarRef`) the kernels take. Imports
-//!   nothing.
-//! - `pixels`: planar f32 ↔ RGB/RGBA8 ↔ `image`, PNG encoding, numbered PNG sequences. `fs`,
-//!   `image_buf`.
-//! - `video`: frame sources, crop and resample, held frames → `Clip`; the MP4 encoder. `fs`.
-//! - `synth`: pure numerics for synthesis (blend, flow, selection, k-NN, metrics). `simd`,
-//!   `image_buf` (its tests use `model`'s CPU warp and RNG as references).
-//! - `model`: PCA, decoder χ, warp, training, generator γ, refiner ρ, the model file. `video`,
-//!   `pixels`, `fs`, `hash`, `synth` (the flow its training distils).
-//! - `gpu`: the wgpu kernels (warp, blend, the default in-between's stages) with their CPU
-//!   twins as fallbacks. `model`, `synth`, `image_buf`.
-//! - `pose`: poses by dragging points: the solver for the code, the posed frame, pose files.
-//!   `model`, `video`, `pixels`, `fs`, `hash`.
-//! - `keys`: keyframes resolved against a model and its clip (frames, images, poses). `video`,
-//!   `model`, `pose`, `hash`.
-//! - `inbetween`: the in-between methods (warp, gan, detail, flow, crossfade) and ρ's
-//!   training. `keys`, `gpu`, `model`, `synth`, `video`, `pixels`.
-//! - `path`: motion paths through many timed keys, and segments drawn at the output size.
-//!   `inbetween`, `keys`, `model`, `pixels`, `video`.
-//! - `project`: the editor's document, commands and undo. `path`, `inbetween`, `video`, `fs`.
-//! - `worker`: the editor's background threads (typed jobs and events; file I/O on one of its
-//!   own). Everything above.
-//! - `editor`: the eframe app, the only layer that imports egui. `worker`, `project`, and below.
-//!
-//! The `chad` binary's `cli` (the user's commands) and `bench` (the measuring commands) modules
-//! are the application edge (clap, `anyhow`).
+#![doc = include_str!("../docs/architecture.md")]
 
 pub mod editor;
 pub mod fs;
@@ -55,3 +22,21 @@ pub mod worker;
 /// mimalloc keeps them.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+#[cfg(test)]
+mod tests {
+    /// The layers are written once, in `docs/architecture.md` (this crate's doc), and the
+    /// README's "Architecture" section is that text, so that the two cannot drift apart; and the
+    /// list names every module of the crate.
+    #[test]
+    fn the_readme_and_the_crate_doc_list_the_same_layers() {
+        let arch = include_str!("../docs/architecture.md");
+        let readme = include_str!("../README.md");
+        let list = &arch[arch.find("One layer per module").expect("the list")..];
+        assert!(readme.contains(list), "README.md's Architecture section is not docs/architecture.md's list");
+        let lib = include_str!("lib.rs");
+        for module in lib.lines().filter_map(|l| l.strip_prefix("pub mod ")).map(|m| m.trim_end_matches(';')) {
+            assert!(list.contains(&format!("- `{module}` —")), "docs/architecture.md leaves out `{module}`");
+        }
+    }
+}
