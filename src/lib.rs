@@ -12,6 +12,7 @@ pub mod path;
 pub mod pixels;
 pub mod pose;
 pub mod project;
+pub mod rng;
 pub mod simd;
 pub mod synth;
 pub mod video;

@@ -164,7 +164,7 @@ pub fn gpu_ctx() -> Option<&'static chad::gpu::GpuContext> {
 }
 
 /// `n` values uniform in `lo..hi`.
-pub fn uniform(rng: &mut chad::model::rng::SplitMix64, n: usize, lo: f32, hi: f32) -> Vec<f32> {
+pub fn uniform(rng: &mut chad::rng::SplitMix64, n: usize, lo: f32, hi: f32) -> Vec<f32> {
     (0..n).map(|_| lo + (hi - lo) * rng.uniform() as f32).collect()
 }
 

@@ -11,8 +11,8 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
+use chad::image_buf::warp_cpu;
 use chad::image_buf::PlanarRef;
-use chad::model::warp::warp_cpu;
 use chad::pixels::planar;
 use chad::synth::flow::{dis_flow, mean_epe, FlowParams};
 use chad::video::{load_clip, Clip, Preprocess};

@@ -14,7 +14,7 @@ mod common;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
-use chad::model::rng::SplitMix64;
+use chad::rng::SplitMix64;
 
 /// One random mutation of `base`.
 fn mutate(rng: &mut SplitMix64, base: &[u8]) -> Vec<u8> {

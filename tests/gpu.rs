@@ -4,10 +4,10 @@
 mod common;
 
 use chad::gpu::{Backend, GpuBlendFrame, GpuContext};
+use chad::image_buf::resample::upsample_cpu;
+use chad::image_buf::warp_cpu;
 use chad::image_buf::PlanarRef;
-use chad::model::rng::SplitMix64;
-use chad::model::upsample::upsample_cpu;
-use chad::model::warp::warp_cpu;
+use chad::rng::SplitMix64;
 use chad::synth::blend::{BlendPlan, BlendSpectra};
 
 use common::{gpu_ctx as ctx, max_diff, uniform};
@@ -207,8 +207,8 @@ fn timing_at(ctx: &GpuContext, (h, w): (usize, usize), side: usize) {
         ctx.device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
         drop(std::hint::black_box(s));
     });
-    row("bspline prefilter", g, time(&mut || drop(std::hint::black_box(chad::model::warp::Bspline::new(va)))));
-    let cpu_spline = chad::model::warp::Bspline::new(va);
+    row("bspline prefilter", g, time(&mut || drop(std::hint::black_box(chad::image_buf::Bspline::new(va)))));
+    let cpu_spline = chad::image_buf::Bspline::new(va);
     let g = time(&mut || drop(std::hint::black_box(ctx.bspline.warp(&ctx.device, &ctx.queue, &spline, &ua, true).expect("sample"))));
     row("bspline sampling", g, time(&mut || drop(std::hint::black_box(cpu_spline.warp(&ua)))));
     let g = time(&mut || drop(std::hint::black_box(ctx.texture.fine_energy(&ctx.device, &ctx.queue, va).expect("energy"))));

@@ -6,13 +6,13 @@
 mod common;
 
 use chad::gpu::{Backend, GpuContext, GpuSplatKeys};
+use chad::image_buf::Bspline;
 use chad::image_buf::PlanarRef;
 use chad::inbetween::flow::{curved_splatted_flows, splatted_flows};
 use chad::inbetween::warp::{at_size, until, AtSize, WarpOptions, WarpPart};
 use chad::inbetween::Span;
 use chad::keys::Key;
-use chad::model::rng::SplitMix64;
-use chad::model::warp::Bspline;
+use chad::rng::SplitMix64;
 use chad::synth::texture::{fine_energy, preserving_blend_to};
 
 use common::{gpu_ctx as ctx, max_diff, uniform};

@@ -7,11 +7,11 @@
 
 mod common;
 
+use chad::image_buf::warp_cpu;
 use chad::image_buf::PlanarRef;
 use chad::inbetween::warp::{along_with, FlowMotion, Motion, MotionKind, Sampling, WarpOptions};
 use chad::inbetween::{detail_parts, synthesize, DetailParams, Method, Render, Span, StageTimes, Structure, SynthError};
 use chad::keys::Key;
-use chad::model::warp::warp_cpu;
 use chad::model::Model;
 use chad::pixels::{planar, planar_image};
 use chad::synth::flow::{dis_flow_pair, FlowParams};
@@ -137,7 +137,7 @@ fn the_flow_motion_is_the_flow_methods_bent_where_the_path_leaves_the_line() {
         let bend: Vec<f32> = (i * fsize..(i + 1) * fsize).map(|q| on_path[q] - straight[q]).collect();
         let moved = bend.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
         assert!(moved > 0.05, "t {t}: the bend moves nothing ({moved} px), the test would not see it");
-        let want = chad::model::warp::warp_cpu(PlanarRef::new(&pixels, 3, res, res), &bend);
+        let want = chad::image_buf::warp_cpu(PlanarRef::new(&pixels, 3, res, res), &bend);
         // The picture moves by a little (the fixture's model has barely learned) but the
         // frame is the bend's to within 5 % of that motion (a sign error gives 200 %).
         let (err, motion) = (mean_abs(&bent[i], &want), mean_abs(&want, &pixels));

@@ -10,11 +10,11 @@ use common::{chad, pngs};
 use std::path::Path;
 
 use chad::keys::{Key, Keyframe};
-use chad::model::rng::SplitMix64;
 use chad::path::curve::{distance, CatmullRom, CENTRIPETAL};
 use chad::path::graph::{dijkstra, KnnGraph};
 use chad::path::resample::{smooth, Polyline};
 use chad::path::{plan, Ease, HopCost, ManifoldOptions, PathKind, Segment, TimedKey};
+use chad::rng::SplitMix64;
 
 fn floyd_warshall(adj: &[Vec<(usize, f64)>]) -> Vec<Vec<f64>> {
     let n = adj.len();

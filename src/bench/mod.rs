@@ -21,7 +21,7 @@ pub mod synth;
 
 use std::path::PathBuf;
 
-use chad::model::rng::SplitMix64;
+use chad::rng::SplitMix64;
 use chad::video::Clip;
 
 use clap::{Args, Subcommand};

@@ -19,15 +19,15 @@ use anyhow::Context;
 use clap::Args;
 
 use chad::hash::fingerprint;
+use chad::image_buf::warp_cpu;
 use chad::inbetween::warp::{FlowMotion, Motion, WarpOptions};
 use chad::inbetween::{DetailParams, Method};
 use chad::keys::{self, Key};
-use chad::model::rng::SplitMix64;
-use chad::model::warp::warp_cpu;
 use chad::model::Model;
 use chad::path::graph::sq_dist;
 use chad::path::{self, Ease, HopCost, ManifoldOptions, PathKind, Segment, TimedKey};
 use chad::pixels;
+use chad::rng::SplitMix64;
 use chad::synth::flow::{dis_flow, FlowParams};
 use chad::synth::metrics;
 use chad::video::{self, mean_abs_diff};

@@ -14,10 +14,10 @@ use clap::Args;
 
 use chad::image_buf::PlanarRef;
 use chad::keys::{self, Key};
-use chad::model::rng::SplitMix64;
 use chad::model::Model;
 use chad::pixels::{planar, planar_image};
 use chad::pose::{self, Handle, Poser, SolveParams};
+use chad::rng::SplitMix64;
 use chad::synth::flow::{consistent, dis_flow_pair, FlowParams};
 use chad::synth::metrics;
 use chad::video::Clip;

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 
+use chad::image_buf::warp_cpu;
 use chad::keys;
-use chad::model::warp::warp_cpu;
 use chad::model::{train::evaluate_pairs, Model};
 use chad::pixels::planar_image;
 use chad::synth::flow::{dis_flow, FlowParams};

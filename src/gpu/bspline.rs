@@ -1,5 +1,5 @@
 //! Cubic B-spline interpolation on the GPU (`shaders/bspline.wgsl`), the twin of
-//! [`crate::model::warp::Bspline`]: the prefilter once per image (a key, once per segment), its
+//! [`crate::image_buf::Bspline`]: the prefilter once per image (a key, once per segment), its
 //! coefficients kept in a GPU buffer, then one sampling kernel per field.
 
 use bytemuck::{Pod, Zeroable};
@@ -86,7 +86,7 @@ impl BsplinePipeline {
         self.kernels.dispatch(device, enc, (&self.sample, &params), &[&spline.coeffs, field, out], (groups(w, 16), groups(h, 16), 1));
     }
 
-    /// [`crate::model::warp::Bspline::warp`] on the GPU, read back (`c × h × w`), clamped to [0, 1]
+    /// [`crate::image_buf::Bspline::warp`] on the GPU, read back (`c × h × w`), clamped to [0, 1]
     /// when `clamp`.
     ///
     /// # Errors

@@ -1,7 +1,7 @@
 //! GPU (wgpu compute) versions of the per-frame image operations, with a CPU fallback.
 //!
-//! - [`warp`]: the bilinear backward warp `D(f, u)` of [`crate::model::warp::warp_cpu`], with the field at full
-//!   resolution or at a lower one, upsampled bilinearly in the shader like [`crate::model::upsample::upsample_cpu`].
+//! - [`warp`]: the bilinear backward warp `D(f, u)` of [`crate::image_buf::warp_cpu`], with the field at full
+//!   resolution or at a lower one, upsampled bilinearly in the shader like [`crate::image_buf::resample::upsample_cpu`].
 //! - [`blend`]: the λ re-blend of [`crate::synth::blend::BlendSpectra::blend`]: the spectra `ŝ, t̂` stay in GPU
 //!   buffers per frame; a λ change is one per-frequency blend kernel and one separable inverse DCT (two matrix
 //!   products with precomputed DCT-III bases), written to an `Rgba8Unorm` storage texture and an `f32` buffer.
@@ -213,10 +213,10 @@ impl Backend {
                 WarpInput { image, field, field_hw }.check()?;
                 let hw = (image.h(), image.w());
                 if field_hw == hw {
-                    Ok(crate::model::warp::warp_cpu(image, field))
+                    Ok(crate::image_buf::warp_cpu(image, field))
                 } else {
-                    let full = crate::model::upsample::upsample_cpu(field, 2, field_hw, hw);
-                    Ok(crate::model::warp::warp_cpu(image, &full))
+                    let full = crate::image_buf::resample::upsample_cpu(field, 2, field_hw, hw);
+                    Ok(crate::image_buf::warp_cpu(image, &full))
                 }
             }
         }

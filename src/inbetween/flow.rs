@@ -53,7 +53,7 @@ const PRIOR: f32 = 0.01;
 /// How well each pixel of `fa` (planar, 3 channels) matches `fb` where `f01` carries it:
 /// exp(−[`MATCH_SHARPNESS`]·mean_c |fa(p) − fb(p + f01(p))|), once per pair of keys.
 pub fn match_weights(fa: PlanarRef<'_>, fb: PlanarRef<'_>, f01: &[f32]) -> Vec<f32> {
-    let landed = crate::model::warp::warp_cpu(fb, f01);
+    let landed = crate::image_buf::warp_cpu(fb, f01);
     let hw = fa.hw();
     (0..hw)
         .map(|p| {

@@ -21,9 +21,9 @@ use crate::model::adam::Adam;
 use crate::model::file::{RefinerMeta, RefinerPart};
 use crate::model::init::sorted_vars;
 use crate::model::refiner::{pyramid_l1, Refiner, RefinerConfig};
-use crate::model::rng::SplitMix64;
 use crate::model::{Model, ModelError};
 use crate::pixels::planar;
+use crate::rng::SplitMix64;
 use crate::synth::flow::FlowParams;
 use crate::video::Clip;
 

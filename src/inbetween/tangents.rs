@@ -18,9 +18,9 @@
 //! [`FULL_UNTIL`] kept frames and hurt on longer gaps). The measured gains of the default and the
 //! figures behind each constant are in `docs/methods.md`.
 
+use crate::image_buf::warp_cpu;
 use crate::image_buf::PlanarRef;
 use crate::keys::Key;
-use crate::model::warp::warp_cpu;
 use crate::synth::flow::{dis_flow, FlowParams};
 
 /// How much of the footage's tangent a short segment takes; the rest is the chord's. A

@@ -1,8 +1,8 @@
 //! How far the flow between two keys can be trusted: where their pixels bear it out (the flow
 //! motion's fallback towards the dissolve, `--fallback`).
 
+use crate::image_buf::warp_cpu;
 use crate::image_buf::PlanarRef;
-use crate::model::warp::warp_cpu;
 use crate::synth::texture::box_blur;
 
 /// The difference between two frames that no motion explains (sensor noise and compression,

@@ -6,7 +6,7 @@
 use candle_core::{Tensor, Var};
 use candle_nn::VarMap;
 
-use super::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// Re-initialise all variables of `vars` from `seed`. Variables whose name starts with one of
 /// `small` get their weights scaled by `small_gain` (used for output layers that should start

@@ -14,7 +14,6 @@ pub mod pca;
 pub mod pipeline;
 pub mod protect;
 pub mod refiner;
-pub mod rng;
 pub mod train;
 pub mod upsample;
 pub mod warp;

@@ -11,8 +11,8 @@ use candle_core::{Device, Tensor};
 use nalgebra::{DMatrix, SymmetricEigen};
 use rayon::prelude::*;
 
-use super::rng::SplitMix64;
 use super::ModelError;
+use crate::rng::SplitMix64;
 
 /// Columns (of every frame) converted to f32 at a time while fitting: a block is `n × 4096`
 /// (80 MiB for 5000 frames), and every large product has the clip's length as its inner

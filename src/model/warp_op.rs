@@ -212,7 +212,8 @@ impl CustomOp2 for WarpOp {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::warp::{warp, warp_cpu};
+    use crate::image_buf::warp_cpu;
+    use crate::model::warp::warp;
     use candle_core::{Device, Var};
 
     fn data(n: usize, seed: usize, scale: f64, offset: f64) -> Vec<f64> {

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 pub use file::PoseFile;
 pub use solve::{Poser, Solution, SolveParams};
 
-use crate::model::warp::warp_bspline_cpu;
+use crate::image_buf::warp_bspline_cpu;
 use crate::model::{Model, ModelError};
 
 /// Most handles one pose may have.

@@ -25,7 +25,7 @@
 use candle_core::{Device, Tensor};
 
 use super::{Handle, PoseError, MAX_HANDLES};
-use crate::model::upsample::bilinear_matrix;
+use crate::image_buf::resample::bilinear_matrix;
 use crate::model::Model;
 
 /// Settings of the solver.

@@ -62,7 +62,7 @@ fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::rng::SplitMix64;
+    use crate::rng::SplitMix64;
 
     /// Reference: f64 distances of every code, fully sorted (distance, then index).
     fn full_sort(codes: &[f32], dim: usize, query: &[f32], exclude: impl Fn(usize) -> bool) -> Vec<(usize, f64)> {

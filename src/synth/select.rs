@@ -117,7 +117,7 @@ pub fn select_candidates(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::rng::SplitMix64;
+    use crate::rng::SplitMix64;
 
     fn path_cost(data: &[Vec<f32>], trans: &[Vec<Vec<f32>>], end: &[f32], path: &[usize]) -> f64 {
         let mut c = 0.0;

@@ -13,8 +13,8 @@ use std::borrow::Cow;
 
 use super::warp::{self, WarpPart};
 use super::{generate, split, timed, Render, Span, StageTimes, SynthError};
+use crate::image_buf::warp_cpu;
 use crate::image_buf::{Planar, PlanarRef};
-use crate::model::warp::warp_cpu;
 use crate::model::Model;
 use crate::pixels::planar_image;
 use crate::synth::texture::box_blur;

@@ -9,11 +9,11 @@
 use std::borrow::Cow;
 
 use super::{align_frames, carried, choose, dissolve_weights, Choice, Source};
+use crate::image_buf::warp_cpu;
 use crate::image_buf::Planar;
 use crate::inbetween::warp::{self, upsample_field, WarpPart};
 use crate::inbetween::{Render, Span, StageTimes, SynthError};
 use crate::keys::Key;
-use crate::model::warp::warp_cpu;
 use crate::model::Model;
 use crate::synth::blend;
 

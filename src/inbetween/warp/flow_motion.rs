@@ -7,11 +7,11 @@
 use super::keys::Keys;
 use super::{compose, gpu_err, FlowMotion, WarpPart};
 use crate::gpu::{Fields, GpuSplatKeys};
+use crate::image_buf::resample::resample;
 use crate::inbetween::flow::{curved_intermediate_flows, curved_splatted_flows, intermediate_flows, match_weights, splatted_flows};
 use crate::inbetween::tangents::Tangents;
 use crate::inbetween::trust::motion_support;
 use crate::inbetween::Span;
-use crate::model::upsample::resample;
 use crate::model::ModelError;
 use crate::synth::flow::{dis_flow, FlowParams};
 
@@ -153,9 +153,9 @@ fn upsample(x: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
 mod tests {
     use super::*;
     use crate::gpu::Backend;
+    use crate::image_buf::warp_cpu;
     use crate::inbetween::warp::{Sampling, WarpOptions};
     use crate::keys::Key;
-    use crate::model::warp::warp_cpu;
 
     /// A textured square at `x0` on grey, `res × res` RGB u8.
     fn square(res: usize, x0: usize) -> Vec<u8> {

@@ -6,9 +6,9 @@
 
 use super::{gpu_err, Sampling, WarpOptions, WarpPart};
 use crate::gpu::{Backend, Fields, GpuKeys};
+use crate::image_buf::{warp_bicubic_cpu, warp_cpu, Bspline};
 use crate::image_buf::{Planar, PlanarRef};
 use crate::inbetween::Span;
-use crate::model::warp::{warp_bicubic_cpu, warp_cpu, Bspline};
 use crate::model::ModelError;
 use crate::pixels::planar_sized;
 use crate::synth::texture::fine_energy;

@@ -58,10 +58,10 @@ pub(super) fn manifold_frame(setup: &ManifoldSetup, t: f32, field: &[f32]) -> Re
 mod tests {
     use super::*;
     use crate::gpu::Backend;
+    use crate::image_buf::warp_cpu;
     use crate::inbetween::warp::WarpOptions;
     use crate::inbetween::Span;
     use crate::keys::Key;
-    use crate::model::warp::warp_cpu;
 
     /// One in-between from the manifold motion's setup alone, with made-up fields instead of a
     /// decoder: unrefined, each key moves by the in-between's field minus its own (here a

@@ -3,7 +3,7 @@
 //! and synthetic labels are swapped. Noisy, occasionally wrong labels keep the discriminator
 //! from becoming confident too early, which would starve the generator of gradient.
 
-use crate::model::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// Probability that a batch's labels are swapped.
 pub const FLIP_PROBABILITY: f64 = 0.1;

@@ -21,9 +21,9 @@ use super::{bce_with_logits, labels, Discriminator, Generator, GeneratorConfig};
 use crate::model::adam::Adam;
 use crate::model::file::{GanMeta, GanPart};
 use crate::model::init::{seed_vars, sorted_vars};
-use crate::model::rng::SplitMix64;
 use crate::model::train::checkpoint_path;
 use crate::model::{Model, ModelError};
+use crate::rng::SplitMix64;
 use crate::video::Clip;
 
 /// GAN training settings.

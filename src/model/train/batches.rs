@@ -11,8 +11,8 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 
 use super::{distill, loss, pyramid, schedule, smooth, TrainConfig};
-use crate::model::rng::SplitMix64;
 use crate::model::{Model, ModelError};
+use crate::rng::SplitMix64;
 use crate::video::Clip;
 
 /// What the batches of one training run share.

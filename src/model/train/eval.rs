@@ -1,7 +1,7 @@
 //! `chad eval`'s figure: the one-step L1 of the learned steps against the no-warp baseline, on
 //! pairs seen in training and on held-out ones (the validation split measures the same).
 
-use crate::model::warp::warp_cpu;
+use crate::image_buf::warp_cpu;
 use crate::model::{Model, ModelError};
 use crate::pixels::planar_image;
 use crate::video::Clip;

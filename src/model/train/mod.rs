@@ -31,9 +31,9 @@ use super::adam::Adam;
 use super::file::{ModelMeta, SourceSummary, FORMAT_VERSION};
 use super::holdout::Holdout;
 use super::init::{seed_vars, sorted_vars};
-use super::rng::SplitMix64;
 use super::{DecoderConfig, Model, ModelError, Pca};
 use crate::hash::fingerprint;
+use crate::rng::SplitMix64;
 use crate::video::Clip;
 
 /// Training settings. Defaults are sized for a 2-core CPU (`docs/results.md`, Training).

@@ -8,7 +8,7 @@
 
 use std::ops::Range;
 
-use crate::model::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// One stage of the curriculum.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

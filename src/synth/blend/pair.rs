@@ -113,7 +113,7 @@ impl PairedDct {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::rng::SplitMix64;
+    use crate::rng::SplitMix64;
     use rustdct::DctPlanner;
 
     /// Both transforms of two random lines equal rustdct's line by line, for even, odd, prime

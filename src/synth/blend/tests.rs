@@ -2,7 +2,7 @@
 //! gradient, closed-form limits).
 
 use super::*;
-use crate::model::rng::SplitMix64;
+use crate::rng::SplitMix64;
 
 /// Independent `L` in f64, accumulated per edge (each grid edge adds its difference to both ends).
 fn laplacian_edges(img: &[f64], c: usize, h: usize, w: usize) -> Vec<f64> {

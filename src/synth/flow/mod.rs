@@ -13,7 +13,7 @@
 //! variational energy (brightness and gradient constancy plus smoothness, [`variational`])
 //! polish it.
 //!
-//! Convention (that of [`crate::model::warp::warp_cpu`]): the flow `u` returned by
+//! Convention (that of [`crate::image_buf::warp_cpu`]): the flow `u` returned by
 //! [`dis_flow`]`(target, source, …)` is a `2 × h × w` field, channel 0 = x and channel 1 = y
 //! offsets in pixels, such that `target(p) ≈ source(p + u(p))`, i.e.
 //! `warp_cpu(source, &u) ≈ target`. Flow is computed on the grey image (mean of

@@ -1,6 +1,6 @@
 use super::*;
+use crate::image_buf::warp_cpu;
 use crate::image_buf::PlanarRef;
-use crate::model::warp::warp_cpu;
 
 /// A smooth synthetic texture, `h × w`, values in [0, 1].
 fn texture(h: usize, w: usize) -> Vec<f32> {

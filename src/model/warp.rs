@@ -9,16 +9,14 @@
 //!
 //! Two implementations share the same arithmetic: [`warp`] from candle ops (differentiable in
 //! both the image and the field: `floor` and `gather` have backward passes, and candle has no
-//! `grid_sample`), and [`warp_cpu`], a plain loop used for inference and as the reference that
-//! the candle and GPU versions are tested against. The sharper four-tap samplers for inference
-//! (Catmull–Rom, cubic B-spline) are in `cubic`.
+//! `grid_sample`), and [`crate::image_buf::warp_cpu`], a plain loop used for inference and as
+//! the reference that the candle and GPU versions are tested against (a pure image operation,
+//! so it lives with the image types, beside the sharper four-tap samplers).
 
 use candle_core::{DType, Result, Tensor, D};
 
-use crate::image_buf::{Planar, PlanarRef};
-
-mod cubic;
-pub use cubic::{warp_bicubic_cpu, warp_bspline_cpu, Bspline};
+#[cfg(test)]
+use crate::image_buf::{warp_cpu, PlanarRef};
 
 /// Differentiable bilinear warp of `image` `(B, C, H, W)` by `field` `(B, 2, H, W)`.
 /// Either argument may have batch 1 and is then broadcast over the other's batch.
@@ -64,86 +62,6 @@ pub fn warp(image: &Tensor, field: &Tensor) -> Result<Tensor> {
     let bottom = (f10.broadcast_mul(&ux)? + f11.broadcast_mul(&wx)?)?;
     let out = (top.broadcast_mul(&uy)? + bottom.broadcast_mul(&wy)?)?;
     out.reshape((b, c, h, w))
-}
-
-/// CPU reference of [`warp`] for one planar image `c × h × w` and a field `2 × h × w`.
-pub fn warp_cpu(image: PlanarRef<'_>, field: &[f32]) -> Planar {
-    use rayon::prelude::*;
-    let (c, h, w) = (image.c(), image.h(), image.w());
-    let image = image.data();
-    assert_eq!(field.len(), 2 * h * w, "warp_cpu: field size");
-    let hw = h * w;
-    let mut out = Planar::zeros(c, h, w);
-    if hw == 0 || c == 0 {
-        return out;
-    }
-    // Image row `i` of every plane: the taps and weights of the row's pixels computed first
-    // (a loop that vectorises), then each channel sampled with them.
-    let wide = |taps: &mut Taps, i: usize, dst: &mut [&mut [f32]]| {
-        crate::simd::wide(
-            #[inline(always)]
-            || {
-                let (fx, fy) = (&field[i * w..(i + 1) * w], &field[hw + i * w..hw + (i + 1) * w]);
-                for (j, (((q, wx), wy), (&dx, &dy))) in
-                    taps.q.iter_mut().zip(&mut taps.wx).zip(&mut taps.wy).zip(fx.iter().zip(fy)).enumerate()
-                {
-                    let px = (j as f32 + dx).clamp(0.0, (w - 1) as f32);
-                    let py = (i as f32 + dy).clamp(0.0, (h - 1) as f32);
-                    // Non-negative after the clamp, so truncation is the floor (and much
-                    // cheaper than `floor`, a libm call without SSE4.1); through u32, which
-                    // vectorises.
-                    let x0 = ((px as u32) as f32).clamp(0.0, (w - 2) as f32);
-                    let y0 = ((py as u32) as f32).clamp(0.0, (h - 2) as f32);
-                    (*wx, *wy) = (px - x0, py - y0);
-                    *q = y0 as u32 * w as u32 + x0 as u32;
-                }
-                for (ch, row) in dst.iter_mut().enumerate() {
-                    let s = &image[ch * hw..(ch + 1) * hw];
-                    for (((o, &q), &wx), &wy) in row.iter_mut().zip(&taps.q).zip(&taps.wx).zip(&taps.wy) {
-                        let q = q as usize;
-                        let (t, b) = (&s[q..q + 2], &s[q + w..q + w + 2]);
-                        let top = (1.0 - wx) * t[0] + wx * t[1];
-                        let bottom = (1.0 - wx) * b[0] + wx * b[1];
-                        *o = (1.0 - wy) * top + wy * bottom;
-                    }
-                }
-            },
-        );
-    };
-    let mut rows = plane_rows(out.data_mut(), c, h, w);
-    // Rows are independent: in parallel where there are enough of them to pay for it.
-    if c * hw >= 1 << 14 {
-        rows.par_iter_mut().enumerate().for_each_init(|| Taps::new(w), |taps, (i, dst)| wide(taps, i, dst));
-    } else {
-        let mut taps = Taps::new(w);
-        rows.iter_mut().enumerate().for_each(|(i, dst)| wide(&mut taps, i, dst));
-    }
-    out
-}
-
-/// One row's bilinear taps: the top-left neighbour's index and the two weights per pixel.
-struct Taps {
-    q: Vec<u32>,
-    wx: Vec<f32>,
-    wy: Vec<f32>,
-}
-
-impl Taps {
-    fn new(w: usize) -> Self {
-        Self { q: vec![0; w], wx: vec![0.0; w], wy: vec![0.0; w] }
-    }
-}
-
-/// The rows of the planes `c × h × w` in `out`, by image row: entry `i` holds row `i` of every
-/// plane, channel by channel (so that one task can fill a pixel's channels together).
-pub(super) fn plane_rows(out: &mut [f32], c: usize, h: usize, w: usize) -> Vec<Vec<&mut [f32]>> {
-    let mut rows: Vec<Vec<&mut [f32]>> = (0..h).map(|_| Vec::with_capacity(c)).collect();
-    for plane in out.chunks_mut(h * w) {
-        for (r, row) in rows.iter_mut().zip(plane.chunks_mut(w)) {
-            r.push(row);
-        }
-    }
-    rows
 }
 
 #[cfg(test)]

@@ -2,8 +2,8 @@
 //! interpolation, sharper than the bilinear warp at fractional offsets, with the same field
 //! convention as [`warp_cpu`](super::warp_cpu).
 
-use super::plane_rows;
-use crate::image_buf::{Planar, PlanarRef};
+use super::warp::plane_rows;
+use super::{Planar, PlanarRef};
 
 /// Catmull–Rom weights of the four taps around a sample at fraction `s` ∈ [0, 1).
 #[inline(always)]
@@ -191,7 +191,7 @@ impl Bspline {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::warp::warp_cpu;
+    use crate::image_buf::warp_cpu;
 
     #[test]
     fn bspline_interpolates_the_pixels_reproduces_cubics_and_is_sharper_than_catmull_rom() {

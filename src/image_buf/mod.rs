@@ -3,6 +3,17 @@
 //! their shape, so a kernel takes one image instead of a slice beside loose `c, h, w`
 //! arguments, and the length check happens once, where the image is made. Height and width
 //! are kept apart: nothing here assumes a square frame.
+//!
+//! Beside the types, the pure image operations every layer shares: the bilinear warp and its
+//! four-tap samplers ([`warp_cpu`], [`warp_bspline_cpu`], [`Bspline`]), and bilinear
+//! resampling ([`resample`]).
+
+mod cubic;
+pub mod resample;
+mod warp;
+
+pub use cubic::{warp_bicubic_cpu, warp_bspline_cpu, Bspline};
+pub use warp::warp_cpu;
 
 /// An owned planar image `c × h × w`.
 #[derive(Debug, Clone, PartialEq)]
