@@ -118,26 +118,8 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         let truths: Vec<Vec<f32>> = (a + 1..b).map(|i| planar(clip.frame(i), res)).collect();
         let d = distance(model.code(ia), model.code(ib));
         for (r, &(_, kind)) in rows.iter().enumerate() {
-            let segs = [Segment::new(kind, Ease::Linear)];
-            let drawn = path::plan(&keys, &segs, Some(&graph), &ManifoldOptions::default())
-                .and_then(|plans| Ok((path::render(Some(&model), res, &keys, &plans, &how)?, (plans[0].kind, plans[0].reason))));
-            let scored = match drawn {
-                Ok((frames, route)) => {
-                    let inner = &frames[1..frames.len() - 1];
-                    let n = inner.len().max(1) as f64;
-                    let (mut psnr, mut log_sharp) = (0.0, 0.0);
-                    for (f, t) in inner.iter().zip(&truths) {
-                        psnr += metrics::psnr(f, t) / n;
-                        log_sharp += (metrics::sharpness(f, 3, res, res) / metrics::sharpness(t, 3, res, res).max(1e-12)).ln() / n;
-                    }
-                    Some(Scored { psnr, log_sharp, route })
-                }
-                Err(e) => {
-                    out.say(format!("gap {a}:{b}, {}: {e}", rows[r].0));
-                    None
-                }
-            };
-            scores[r].push(scored);
+            let scored = score(&model, &keys, kind, &graph, &how, &truths).map_err(|e| out.say(format!("gap {a}:{b}, {}: {e}", rows[r].0)));
+            scores[r].push(scored.ok());
         }
         if args.per_gap {
             let psnr: Vec<String> =
@@ -151,6 +133,35 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
             ));
         }
     }
+    report(&out, res, &gaps, &rows.map(|r| r.0), &scores);
+    Ok(())
+}
+
+/// One gap drawn by the path `kind` between its `keys`, scored against the true frames.
+fn score(
+    model: &Model,
+    keys: &[TimedKey],
+    kind: PathKind,
+    graph: &KnnGraph,
+    how: &Render,
+    truths: &[Vec<f32>],
+) -> Result<Scored, path::PathError> {
+    let res = model.meta.res();
+    let plans = path::plan(keys, &[Segment::new(kind, Ease::Linear)], Some(graph), &ManifoldOptions::default())?;
+    let frames = path::render(Some(model), res, keys, &plans, how)?;
+    let inner = &frames[1..frames.len() - 1];
+    let n = inner.len().max(1) as f64;
+    let (mut psnr, mut log_sharp) = (0.0, 0.0);
+    for (f, t) in inner.iter().zip(truths) {
+        psnr += metrics::psnr(f, t) / n;
+        log_sharp += (metrics::sharpness(f, 3, res, res) / metrics::sharpness(t, 3, res, res).max(1e-12)).ln() / n;
+    }
+    Ok(Scored { psnr, log_sharp, route: (plans[0].kind, plans[0].reason) })
+}
+
+/// The figures per gap size: each row's mean PSNR, sharpness, failures and routes, and its
+/// paired difference from the first row (`scores[row][gap]`, `None` where it failed).
+fn report(out: &Report, res: usize, gaps: &[(usize, usize)], rows: &[&str], scores: &[Vec<Option<Scored>>]) {
     let mut sizes: Vec<usize> = gaps.iter().map(|&(a, b)| b - a).collect();
     sizes.sort_unstable();
     sizes.dedup();
@@ -170,7 +181,7 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
             "  {:<24} {:>7} {:>7} {:>6}   {:>16}   {:>5}   routes",
             "path", "PSNR", "sharp", "failed", "ΔPSNR vs linear", "wins"
         ));
-        for (r, &(name, _)) in rows.iter().enumerate() {
+        for (r, &name) in rows.iter().enumerate() {
             let drawn: Vec<&Scored> = members.iter().filter_map(|&g| scores[r][g].as_ref()).collect();
             let failed = members.len() - drawn.len();
             let m = drawn.len().max(1) as f64;
@@ -207,7 +218,6 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
             out.figure("psnr_vs_linear", d, "dB", paired);
         }
     }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -4,6 +4,7 @@
 //! Each subcommand lives in its own file; this one holds the clap definitions and dispatch.
 //! This is the application edge: errors become `anyhow` with context here and nowhere else.
 
+mod clip_args;
 mod edit;
 mod eval;
 mod info;

@@ -18,6 +18,7 @@ pub mod files;
 pub mod frame_field;
 pub mod inspector;
 pub mod menu;
+pub mod new_model;
 pub mod output_view;
 pub mod pose_tool;
 pub mod segment_panel;
