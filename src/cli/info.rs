@@ -9,64 +9,75 @@ use chad::video;
 
 pub fn run(path: &Path) -> anyhow::Result<()> {
     if path.is_file() && looks_like_model(path) {
-        let (model, extra) = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
-        let m = &model.meta;
-        println!("CHAD model {} (format version {})", path.display(), m.version);
-        println!(
-            "  resolution  {}² ({:?}, range {:?}, stride {})",
-            m.preprocess.res, m.preprocess.crop, m.preprocess.range, m.preprocess.stride
-        );
-        println!(
-            "  source      {} ({:?}, {}×{}, {} frames read, fps {:?})",
-            m.source.path, m.source.kind, m.source.width, m.source.height, m.source.frames_read, m.source.fps
-        );
-        println!(
-            "  frames      {} distinct training frames (source frames {}..={}), {} segment(s)",
-            m.numbers.len(),
-            m.numbers.first().unwrap_or(&0),
-            m.numbers.last().unwrap_or(&0),
-            m.segments.last().map_or(0, |s| s + 1)
-        );
-        if let Some(line) = model_takes_line(path, &model) {
-            println!("{line}");
-        }
-        println!("  encoder     PCA, |Z| = {}, top variance {:.4}", model.k(), model.pca.variances.first().unwrap_or(&0.0));
-        let reads = match m.decoder.inputs {
-            Some(n) if n < m.decoder.z_dim => format!(", reads the first {n} of the {} code components", m.decoder.z_dim),
-            _ => String::new(),
-        };
-        println!("  decoder     field {}² → {}², channels {:?}{reads}", m.decoder.field_res, m.decoder.res, m.decoder.channels);
-        if !m.holdout.is_empty() {
-            println!("  held out    every {:?}-th frame, gaps {:?}", m.holdout.every, m.holdout.gaps);
-        }
-        let t = &m.training;
-        println!(
-            "  training    {} / {} steps, {:.0} s, seed {}, last loss {}",
-            t["step"],
-            t["total_steps"],
-            t["wall_secs"].as_f64().unwrap_or(0.0),
-            t["config"]["seed"],
-            t["losses"].as_array().and_then(|l| l.last()).map_or("-".into(), ToString::to_string)
-        );
-        println!("  validation  {}", super::train::validation_summary(t));
-        match &m.gan {
-            Some(g) => println!(
-                "  generator   γ {:?} → {}², {} / {} steps, {:.0} s",
-                g.config.enc,
-                g.config.res,
-                g.training["step"],
-                g.training["total_steps"],
-                g.training["wall_secs"].as_f64().unwrap_or(0.0)
-            ),
-            None => println!("  generator   none (only --method warp and crossfade)"),
-        }
-        if !extra.is_empty() {
-            println!("  (a checkpoint: resume with `chad train --resume`)");
-        }
-        let protection = chad::model::protection(path).with_context(|| format!("reading {}", path.display()))?;
-        println!("  integrity   {}", protection.advice(path));
-        return Ok(());
+        model_info(path)
+    } else {
+        clip_info(path)
     }
+}
+
+/// `chad info MODEL`: what the model was trained on, its networks and its training.
+fn model_info(path: &Path) -> anyhow::Result<()> {
+    let (model, extra) = Model::load(path).with_context(|| format!("loading {}", path.display()))?;
+    let m = &model.meta;
+    println!("CHAD model {} (format version {})", path.display(), m.version);
+    println!(
+        "  resolution  {}² ({:?}, range {:?}, stride {})",
+        m.preprocess.res, m.preprocess.crop, m.preprocess.range, m.preprocess.stride
+    );
+    println!(
+        "  source      {} ({:?}, {}×{}, {} frames read, fps {:?})",
+        m.source.path, m.source.kind, m.source.width, m.source.height, m.source.frames_read, m.source.fps
+    );
+    println!(
+        "  frames      {} distinct training frames (source frames {}..={}), {} segment(s)",
+        m.numbers.len(),
+        m.numbers.first().unwrap_or(&0),
+        m.numbers.last().unwrap_or(&0),
+        m.segments.last().map_or(0, |s| s + 1)
+    );
+    if let Some(line) = model_takes_line(path, &model) {
+        println!("{line}");
+    }
+    println!("  encoder     PCA, |Z| = {}, top variance {:.4}", model.k(), model.pca.variances.first().unwrap_or(&0.0));
+    let reads = match m.decoder.inputs {
+        Some(n) if n < m.decoder.z_dim => format!(", reads the first {n} of the {} code components", m.decoder.z_dim),
+        _ => String::new(),
+    };
+    println!("  decoder     field {}² → {}², channels {:?}{reads}", m.decoder.field_res, m.decoder.res, m.decoder.channels);
+    if !m.holdout.is_empty() {
+        println!("  held out    every {:?}-th frame, gaps {:?}", m.holdout.every, m.holdout.gaps);
+    }
+    let t = &m.training;
+    println!(
+        "  training    {} / {} steps, {:.0} s, seed {}, last loss {}",
+        t["step"],
+        t["total_steps"],
+        t["wall_secs"].as_f64().unwrap_or(0.0),
+        t["config"]["seed"],
+        t["losses"].as_array().and_then(|l| l.last()).map_or("-".into(), ToString::to_string)
+    );
+    println!("  validation  {}", super::train::validation_summary(t));
+    match &m.gan {
+        Some(g) => println!(
+            "  generator   γ {:?} → {}², {} / {} steps, {:.0} s",
+            g.config.enc,
+            g.config.res,
+            g.training["step"],
+            g.training["total_steps"],
+            g.training["wall_secs"].as_f64().unwrap_or(0.0)
+        ),
+        None => println!("  generator   none (only --method warp and crossfade)"),
+    }
+    if !extra.is_empty() {
+        println!("  (a checkpoint: resume with `chad train --resume`)");
+    }
+    let protection = chad::model::protection(path).with_context(|| format!("reading {}", path.display()))?;
+    println!("  integrity   {}", protection.advice(path));
+    Ok(())
+}
+
+/// `chad info CLIP`: the clip's size, orientation, frames, rate, takes and numbering gaps.
+fn clip_info(path: &Path) -> anyhow::Result<()> {
     let i = video::survey_source(path).with_context(|| format!("opening {}", path.display()))?;
     println!("clip {} ({:?})", i.path.display(), i.kind);
     println!("  size        {}×{}", i.width, i.height);

@@ -194,6 +194,37 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
         return;
     };
     let next = app.doc.keys.iter().find(|n| n.time > k.time).map(|n| n.time);
+    key_grid(app, ui, &k, next);
+    ui.horizontal(|ui| {
+        if ui.button("Use scrubbed frame").on_hover_text("show the source viewer's frame at this key").clicked() {
+            app.push(Command::SetKeySource { id: k.id, source_frame: app.ui.scrub });
+        }
+        if ui
+            .button("Delete")
+            .on_hover_text(format!("Delete this keyframe ({})", super::shortcuts::label(ui.ctx(), &super::shortcuts::DELETE_KEY)))
+            .clicked()
+        {
+            app.push_action(Action::DeleteKeyframe);
+        }
+    });
+    if next.is_some() {
+        super::segment_panel::segment_ui(app, ui, &k);
+    }
+    if !k.pose.is_empty() {
+        ui.horizontal(|ui| {
+            let pinned = k.pose.iter().filter(|h| h.pinned).count();
+            ui.label(format!("Posed: {} ({pinned} pinned)", super::wording::count(k.pose.len(), "handle")));
+            if ui.button("Clear pose").on_hover_text("remove every handle: the key shows its source frame again").clicked() {
+                app.push(Command::SetPose { id: k.id, handles: Vec::new(), gesture: None });
+            }
+        });
+    }
+    fps_ui(app, ui);
+}
+
+/// The key's grid: its time, its source frame (and take), and with a next key the
+/// in-betweens until it and the timing.
+fn key_grid(app: &mut EditorApp, ui: &mut egui::Ui, k: &crate::project::KeyFrame, next: Option<u32>) {
     let loaded = app.ui.loaded.clone();
     egui::Grid::new("key").num_columns(2).show(ui, |ui| {
         ui.label("At frame");
@@ -253,31 +284,6 @@ fn key_ui(app: &mut EditorApp, ui: &mut egui::Ui) {
             ui.end_row();
         }
     });
-    ui.horizontal(|ui| {
-        if ui.button("Use scrubbed frame").on_hover_text("show the source viewer's frame at this key").clicked() {
-            app.push(Command::SetKeySource { id: k.id, source_frame: app.ui.scrub });
-        }
-        if ui
-            .button("Delete")
-            .on_hover_text(format!("Delete this keyframe ({})", super::shortcuts::label(ui.ctx(), &super::shortcuts::DELETE_KEY)))
-            .clicked()
-        {
-            app.push_action(Action::DeleteKeyframe);
-        }
-    });
-    if next.is_some() {
-        super::segment_panel::segment_ui(app, ui, &k);
-    }
-    if !k.pose.is_empty() {
-        ui.horizontal(|ui| {
-            let pinned = k.pose.iter().filter(|h| h.pinned).count();
-            ui.label(format!("Posed: {} ({pinned} pinned)", super::wording::count(k.pose.len(), "handle")));
-            if ui.button("Clear pose").on_hover_text("remove every handle: the key shows its source frame again").clicked() {
-                app.push(Command::SetPose { id: k.id, handles: Vec::new(), gesture: None });
-            }
-        });
-    }
-    fps_ui(app, ui);
 }
 
 fn fps_ui(app: &mut EditorApp, ui: &mut egui::Ui) {

@@ -9,6 +9,25 @@ use super::EditorApp;
 use crate::pose::{Handle, MAX_HANDLES};
 use crate::project::{Command, KeyId};
 
+/// The pose tool's state and the solved poses the worker sent.
+#[derive(Default)]
+pub struct PoseTool {
+    /// Whether clicks and drags on the animation viewer edit the key's pose.
+    pub active: bool,
+    /// The handle being dragged: its key, index, and the handles as they are during the drag.
+    pub drag: Option<(crate::project::KeyId, usize, Vec<crate::pose::Handle>)>,
+    /// The selected handle (Delete removes it).
+    pub selected: Option<usize>,
+    /// Solved poses: the frame (uploaded on first use) and the mean remaining handle error.
+    pub solved: std::collections::HashMap<crate::project::KeyRef, (crate::pixels::Rgba, Option<egui::TextureHandle>, f32)>,
+    /// Poses whose solve failed, with why.
+    pub failed: std::collections::HashMap<crate::project::KeyRef, String>,
+    /// The gesture of the last pose edit: a failed solve's revert joins its undo step.
+    pub gesture: Option<u64>,
+    /// The last handles of each key that solved (what a failed solve goes back to).
+    pub good: std::collections::HashMap<crate::project::KeyId, Vec<crate::pose::Handle>>,
+}
+
 /// Screen distance within which a click or drag takes an existing handle.
 const GRAB: f32 = 10.0;
 

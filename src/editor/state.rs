@@ -13,6 +13,7 @@ use crate::video::Clip;
 use crate::worker::{Cancel, Task};
 
 pub use super::new_model::{AddedTake, CropDrag, CropShape, NewModel, TakeProbe};
+pub use super::pose_tool::PoseTool;
 
 /// Playback of the animation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -272,25 +273,6 @@ pub struct UiState {
     pub file_jobs: usize,
     /// What waits for the save under way ("save, then close or open another").
     pub after_save: Option<Leave>,
-}
-
-/// The pose tool's state and the solved poses the worker sent.
-#[derive(Default)]
-pub struct PoseTool {
-    /// Whether clicks and drags on the animation viewer edit the key's pose.
-    pub active: bool,
-    /// The handle being dragged: its key, index, and the handles as they are during the drag.
-    pub drag: Option<(crate::project::KeyId, usize, Vec<crate::pose::Handle>)>,
-    /// The selected handle (Delete removes it).
-    pub selected: Option<usize>,
-    /// Solved poses: the frame (uploaded on first use) and the mean remaining handle error.
-    pub solved: HashMap<crate::project::KeyRef, (crate::pixels::Rgba, Option<egui::TextureHandle>, f32)>,
-    /// Poses whose solve failed, with why.
-    pub failed: HashMap<crate::project::KeyRef, String>,
-    /// The gesture of the last pose edit: a failed solve's revert joins its undo step.
-    pub gesture: Option<u64>,
-    /// The last handles of each key that solved (what a failed solve goes back to).
-    pub good: HashMap<crate::project::KeyId, Vec<crate::pose::Handle>>,
 }
 
 impl UiState {

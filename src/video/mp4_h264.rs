@@ -112,22 +112,67 @@ fn find_video_track(path: &Path, reader: &Mp4Reader<BufReader<File>>) -> Result<
     }
 }
 
+/// The stream's parameter sets (SPS, then PPS) in Annex B form, for the decoder ahead of the
+/// first sample.
+fn annex_b<'a>(nals: impl Iterator<Item = &'a [u8]>) -> Vec<u8> {
+    let mut params = Vec::new();
+    for nal in nals {
+        params.extend_from_slice(&[0, 0, 0, 1]);
+        params.extend_from_slice(nal);
+    }
+    params
+}
+
+/// The samples in presentation order (by time, ties in decode order), and each sample's place
+/// in it.
+fn presentation_order(times: &[i64]) -> (Vec<usize>, Vec<u32>) {
+    let mut order: Vec<usize> = (0..times.len()).collect();
+    order.sort_by_key(|&i| (times[i], i));
+    let mut rank = vec![0u32; times.len()];
+    for (r, &i) in order.iter().enumerate() {
+        rank[i] = r as u32;
+    }
+    (order, rank)
+}
+
+/// A sample larger than the file is a damaged size table (the parser would allocate it).
+fn check_sample_sizes(path: &Path, (common, each): (u32, &[u32]), size: u64) -> Result<(), VideoError> {
+    if u64::from(common) > size || each.iter().any(|&s| u64::from(s) > size) {
+        return Err(VideoError::corrupt(path, None, "the MP4's sample-size table names samples larger than the file"));
+    }
+    Ok(())
+}
+
+/// OpenH264, asked to hold pictures back until they are due rather than flush after each.
+fn start_decoder(path: &Path) -> Result<Decoder, VideoError> {
+    Decoder::with_api_config(OpenH264API::from_source(), DecoderConfig::new().flush_after_decode(Flush::NoFlush))
+        .map_err(|e| VideoError::corrupt(path, None, format!("cannot start the H.264 decoder: {e}")))
+}
+
+/// The MP4's boxes up to its sample data (up to `cut`, where a box tree was cut short), and
+/// the file's size.
+fn read_header(path: &Path, cut: Option<u64>) -> Result<(Mp4Reader<BufReader<File>>, u64), VideoError> {
+    let truncated = || VideoError::Truncated { path: path.to_path_buf(), ffmpeg_tried: false };
+    let file = File::open(path).map_err(|e| VideoError::io(path, e))?;
+    let size = file.metadata().map_err(|e| VideoError::io(path, e))?.len();
+    // A file cut inside its sample data: the boxes before the cut box are whole.
+    let reader = Mp4Reader::read_header(BufReader::new(file), cut.unwrap_or(size)).map_err(|e| match e {
+        // A box whose size runs past the end of the file: the file was cut short.
+        mp4::Error::InvalidData(why) if why.contains("larger size than it") => truncated(),
+        // The movie box was to come after the cut.
+        mp4::Error::BoxNotFound(_) if cut.is_some() => truncated(),
+        e => VideoError::corrupt(path, None, format!("not a readable MP4 ({e})")),
+    })?;
+    Ok((reader, size))
+}
+
 impl Mp4Source {
     /// Parses the container and sets up the decoder; decodes nothing yet.
     pub(crate) fn open(path: &Path) -> Result<Self, OpenError> {
         // The parser below hangs on some damaged box trees: check them first.
         let cut = super::mp4_boxes::check_box_tree(path)?;
         let truncated = || VideoError::Truncated { path: path.to_path_buf(), ffmpeg_tried: false };
-        let file = File::open(path).map_err(|e| VideoError::io(path, e))?;
-        let size = file.metadata().map_err(|e| VideoError::io(path, e))?.len();
-        // A file cut inside its sample data: the boxes before the cut box are whole.
-        let mut reader = Mp4Reader::read_header(BufReader::new(file), cut.unwrap_or(size)).map_err(|e| match e {
-            // A box whose size runs past the end of the file: the file was cut short.
-            mp4::Error::InvalidData(why) if why.contains("larger size than it") => truncated(),
-            // The movie box was to come after the cut.
-            mp4::Error::BoxNotFound(_) if cut.is_some() => truncated(),
-            e => VideoError::corrupt(path, None, format!("not a readable MP4 ({e})")),
-        })?;
+        let (mut reader, size) = read_header(path, cut)?;
         let track_id = find_video_track(path, &reader)?;
         let track = reader.tracks().get(&track_id).ok_or_else(|| VideoError::corrupt(path, None, "video track vanished"))?;
         let Some(avc1) = track.trak.mdia.minf.stbl.stsd.avc1.as_ref() else {
@@ -140,30 +185,18 @@ impl Mp4Source {
         }
         let m = &track.trak.tkhd.matrix;
         let orientation = Orientation::from_matrix(m.a, m.b, m.c, m.d);
-        let mut params = Vec::new();
-        for nal in avcc.sequence_parameter_sets.iter().chain(&avcc.picture_parameter_sets) {
-            params.extend_from_slice(&[0, 0, 0, 1]);
-            params.extend_from_slice(&nal.bytes);
-        }
+        let params = annex_b(avcc.sequence_parameter_sets.iter().chain(&avcc.picture_parameter_sets).map(|n| n.bytes.as_slice()));
         let length_size = usize::from(avcc.length_size_minus_one & 3) + 1;
         let (width, height) = orientation.shown_size((u32::from(track.width()), u32::from(track.height())));
         let sample_count = track.sample_count();
-        // A sample larger than the file is a damaged size table (the parser would allocate it).
         let stsz = &track.trak.mdia.minf.stbl.stsz;
-        if u64::from(stsz.sample_size) > size || stsz.sample_sizes.iter().any(|&s| u64::from(s) > size) {
-            return Err(VideoError::corrupt(path, None, "the MP4's sample-size table names samples larger than the file").into());
-        }
+        check_sample_sizes(path, (stsz.sample_size, &stsz.sample_sizes), size)?;
         let mdhd = &track.trak.mdia.mdhd;
         let fps = (mdhd.duration > 0 && mdhd.timescale > 0 && sample_count > 0)
             .then(|| f64::from(sample_count) * f64::from(mdhd.timescale) / mdhd.duration as f64);
         let timescale = f64::from(mdhd.timescale.max(1));
         let times = presentation_times(path, &mut reader, track_id, sample_count)?;
-        let mut order: Vec<usize> = (0..times.len()).collect();
-        order.sort_by_key(|&i| (times[i], i));
-        let mut rank = vec![0u32; times.len()];
-        for (r, &i) in order.iter().enumerate() {
-            rank[i] = r as u32;
-        }
+        let (order, rank) = presentation_order(&times);
         let (readable_samples, readable_frames) = match reader.tracks().get(&track_id).and_then(|t| sample_ends(t, sample_count)) {
             Some(ends) => readable_part(&ends, &rank, size),
             // Cut, and the tables cannot say where: nothing can be trusted to be there.
@@ -180,8 +213,7 @@ impl Mp4Source {
             Some(g) => (Some(timescale / g.step), Some(timescale / g.mean_step)),
             None => (fps, None),
         };
-        let decoder = Decoder::with_api_config(OpenH264API::from_source(), DecoderConfig::new().flush_after_decode(Flush::NoFlush))
-            .map_err(|e| VideoError::corrupt(path, None, format!("cannot start the H.264 decoder: {e}")))?;
+        let decoder = start_decoder(path)?;
         Ok(Self {
             info: SourceInfo {
                 truncation,
