@@ -268,7 +268,7 @@ fn image_pixels(path: &Path, pre: &Preprocess) -> Result<Vec<u8>, KeyError> {
 }
 
 /// A pose file's reference key; a relative image path is taken from the pose file's folder.
-fn reference_of(file: &PoseFile, path: &Path) -> Result<Keyframe, KeyError> {
+pub fn reference_of(file: &PoseFile, path: &Path) -> Result<Keyframe, KeyError> {
     match file.from.parse::<Keyframe>() {
         Ok(Keyframe::Image(p)) if p.is_relative() => Ok(Keyframe::Image(path.parent().map_or(p.clone(), |d| d.join(&p)))),
         Ok(Keyframe::Pose(_)) => Err(KeyError::NestedPose { path: path.to_path_buf() }),

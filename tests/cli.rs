@@ -281,13 +281,27 @@ fn pose_writes_the_posed_frame_saves_a_pose_that_works_as_a_key_and_refuses_bad_
     assert!(stdout.contains("mean handle error"), "{stdout}");
     let posed = image::open(&png)?.to_rgb8();
     assert_eq!(posed.dimensions(), (128, 128));
-    // The saved pose is a key: the first frame written is the posed frame itself.
+    // The saved pose is a key: at the model's size the first frame written is the posed frame
+    // itself.
     let seq = dir.path().join("seq");
     let keys = format!("{}@0,9@4", json.display());
-    let out = chad(&["interpolate", "--model", m, "--keys", &keys, "--out", seq.to_str().unwrap_or_default()]);
+    let out = chad(&["interpolate", "--model", m, "--keys", &keys, "--size", "model", "--out", seq.to_str().unwrap_or_default()]);
     assert!(out.status.success(), "interpolate with a pose key failed: {}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(pngs(&seq).len(), 5);
     assert_eq!(image::open(seq.join("frame_0001.png"))?.to_rgb8(), posed);
+    // At the footage's size (the default, 64²), the pose is drawn there: its field resampled
+    // to 64² on the source's own frame 2, not the model's frame scaled down.
+    let sized = dir.path().join("sized");
+    let out = chad(&["interpolate", "--model", m, "--keys", &keys, "--out", sized.to_str().unwrap_or_default()]);
+    assert!(out.status.success(), "a pose key at the footage's size: {}", String::from_utf8_lossy(&out.stderr));
+    let first = image::open(sized.join("frame_0001.png"))?.to_rgb8();
+    let (model_file, _) = chad::model::Model::load(&model)?;
+    let solved = chad::keys::resolve(&model_file, &[chad::keys::Keyframe::Pose(json.clone())], || Ok(frames.clone()))?;
+    let z_ref = model_file.code(model_file.meta.kept_for_number(2).expect("frame 2"));
+    let source = image::open(frames.join("f_002.png"))?.to_rgb8();
+    let want = chad::pose::posed_frame_sized(&model_file, source.as_raw(), (64, 64), z_ref, &solved[0].code)?;
+    assert_eq!((first.dimensions(), first.as_raw()), ((64, 64), &want));
+    assert_ne!(first, source, "the key at 64² is posed");
     // Bad handles: a clear message and nothing written.
     let bad = dir.path().join("bad.png");
     for (drag, why) in [("48,60:48,60", "zero length"), ("200,60:56,60", "outside the frame"), ("48,60", "X,Y:X2,Y2")] {

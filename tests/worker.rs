@@ -686,3 +686,46 @@ fn closing_mid_export_leaves_the_folder_as_it_was() {
     assert_eq!(left, vec!["frame_0001.png".to_string()], "files left behind");
     assert_eq!(std::fs::read(folder.join("frame_0001.png")).expect("earlier"), b"earlier");
 }
+
+/// A posed key exports at another size than the model's: its picture is the source frame cut at
+/// that size, warped by the pose's field resampled to that size (`pose::posed_frame_sized`),
+/// and the segment into it is drawn there too.
+#[test]
+fn a_posed_key_exports_at_the_output_size() {
+    use chad::path::sized::OutputSize;
+    let (frames, model_path) = common::editor_fixture();
+    let w = opened_worker();
+    let plain = project(&[(0, 1), (4, 5)]);
+    let mut doc = plain.clone();
+    let handles = vec![chad::pose::Handle::drag([40.0, 50.0], [44.0, 52.0])];
+    let id = doc.keys[1].id;
+    chad::project::apply(&mut doc, &Command::SetPose { id, handles: handles.clone(), gesture: None }, &Default::default()).expect("pose");
+    let dir = tempfile::tempdir().expect("dir");
+    let settings = ExportSettings { size: OutputSize::Size(64, 64), ..ExportSettings::default() };
+    let export = |doc: &Project, name: &str| {
+        let folder = dir.path().join(name);
+        let Job::Export(mut job) = export_job(doc, &folder, settings.clone()) else { unreachable!() };
+        job.poses = chad::project::pose_table(doc);
+        w.send(Job::Export(job));
+        let events = until(&w, 120, |e| matches!(e, Event::Exported { .. } | Event::ExportFailed(_)));
+        assert!(matches!(events.last(), Some(Event::Exported { files }) if files.len() == 5), "{name}: {:?}", events.last());
+        let pngs = common::pngs(&folder);
+        pngs.iter().map(|p| image::open(folder.join(p)).expect("png").to_rgb8()).collect::<Vec<_>>()
+    };
+    let unposed = export(&plain, "plain");
+    let posed = export(&doc, "posed");
+    assert!(posed.iter().all(|f| f.dimensions() == (64, 64)));
+    // The library's pose of that key, drawn on the source frame at 64² (what the unposed export
+    // wrote as its last key).
+    let (model, _) = Model::load(model_path).expect("model");
+    let clip = chad::worker::session::load_training_clip(&model, frames, &mut |_, _| true).expect("clip");
+    let i = model.meta.kept_for_number(5).expect("frame 5");
+    let reference = Key::from_clip(&clip, i, model.code(i).to_vec());
+    let poser = chad::pose::Poser::new(&model).expect("poser");
+    let (_, solution) = chad::keys::posed(&poser, &reference, &handles, &chad::pose::SolveParams::default()).expect("solve");
+    let want = chad::pose::posed_frame_sized(&model, unposed[4].as_raw(), (64, 64), &reference.code, &solution.code).expect("posed");
+    assert_eq!(posed[4].as_raw(), &want, "the posed key at 64² is the pose's field on the source's frame at 64²");
+    assert_ne!(posed[4], unposed[4], "the key is posed");
+    assert_eq!(posed[0], unposed[0], "the first key is a plain frame");
+    assert!((1..4).any(|j| posed[j] != unposed[j]), "the in-betweens run into the posed key");
+}

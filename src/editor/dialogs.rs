@@ -341,9 +341,7 @@ fn unsized_why(app: &EditorApp, size: OutputSize) -> Option<String> {
     }
     let s = &app.doc.synthesis;
     // (Detail transfer before the model exists waits for it, and says so itself.)
-    if app.doc.keys.iter().any(crate::project::KeyFrame::is_posed) {
-        Some("posed keys are drawn at the model's size only so far: choose “model”".into())
-    } else {
+    {
         // Each segment by its own method (the project's, or the segment's own).
         let specs = crate::project::segment_specs(&app.doc);
         let at_model_size =

@@ -117,3 +117,24 @@ pub fn upsample_cpu(x: &[f32], c: usize, in_hw: (usize, usize), out_hw: (usize, 
     }
     out
 }
+
+/// A displacement field (`2 × h × w`, x then y, in pixels) at `to`: each component resampled
+/// bilinearly (pixel centres aligned) and scaled by how much larger its axis is. The field
+/// itself when the sizes agree.
+pub fn upsample_field(f: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
+    let mut out = upsample(f, from, to);
+    let (sy, sx) = (to.0 as f32 / from.0 as f32, to.1 as f32 / from.1 as f32);
+    let n = to.0 * to.1;
+    out[..n].iter_mut().for_each(|v| *v *= sx);
+    out[n..].iter_mut().for_each(|v| *v *= sy);
+    out
+}
+
+/// Planes of `from` (h, w) resampled bilinearly to `to` ([`resample()`]); the planes
+/// themselves when the sizes agree.
+pub fn upsample(x: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
+    if from == to {
+        return x.to_vec();
+    }
+    resample(x, from, to)
+}

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 pub use file::PoseFile;
 pub use solve::{Poser, Solution, SolveParams};
 
+use crate::image_buf::resample::upsample_field;
 use crate::image_buf::warp_bspline_cpu;
 use crate::model::{Model, ModelError};
 
@@ -123,10 +124,24 @@ impl From<candle_core::Error> for PoseError {
 /// Decoder failures.
 pub fn posed_frame(model: &Model, pixels: &[u8], z_ref: &[f32], code: &[f32]) -> Result<Vec<u8>, ModelError> {
     let res = model.meta.res();
-    let hw = res * res;
+    posed_frame_sized(model, pixels, (res, res), z_ref, code)
+}
+
+/// [`posed_frame`] at `(h, w)`: the reference `pixels` are the source's own at that size, and the
+/// pose's field, computed at the model's resolution, is resampled to it and scaled like the
+/// in-betweens' flows ([`upsample_field`]), so that a posed key is drawn at the output size
+/// rather than scaled up from the model's. At the model's size it is [`posed_frame`].
+///
+/// # Errors
+/// Decoder failures.
+pub fn posed_frame_sized(model: &Model, pixels: &[u8], (h, w): (usize, usize), z_ref: &[f32], code: &[f32]) -> Result<Vec<u8>, ModelError> {
+    let res = model.meta.res();
+    let n = res * res;
     let fields: Vec<f32> = model.fields(&[z_ref, code].concat())?.flatten_all()?.to_vec1()?;
-    let u: Vec<f32> = (0..2 * hw).map(|i| fields[2 * hw + i] - fields[i]).collect();
-    let warped = warp_bspline_cpu(crate::pixels::planar_image(pixels, res).view(), &u);
+    let u: Vec<f32> = (0..2 * n).map(|i| fields[2 * n + i] - fields[i]).collect();
+    let u = upsample_field(&u, (res, res), (h, w));
+    let hw = h * w;
+    let warped = warp_bspline_cpu(crate::pixels::planar_sized(pixels, (h, w)).view(), &u);
     Ok((0..hw * 3).map(|i| (warped[(i % 3) * hw + i / 3].clamp(0.0, 1.0) * 255.0).round() as u8).collect())
 }
 

@@ -35,7 +35,10 @@ pub fn file_names(settings: &ExportSettings, count: usize) -> Vec<String> {
 /// picture they need (by source frame number).
 struct AtSize {
     planned: Vec<Planned>,
+    /// The source frames at the output size, by number (keys and the footage's nodes).
     full: HashMap<u32, Key>,
+    /// Every key as it shows at the output size (a posed key posed there).
+    keys: HashMap<crate::project::KeyRef, Key>,
 }
 
 /// An export under way: where its frames go and the next segment to add.
@@ -127,7 +130,7 @@ impl State {
             match &run.at_size {
                 Some(at) => {
                     let planned = &at.planned[run.next];
-                    let full = |r: crate::project::KeyRef| at.full.get(&r.frame).ok_or_else(|| unread(r.frame));
+                    let full = |r: crate::project::KeyRef| at.keys.get(&r).ok_or_else(|| unread(r.frame));
                     let (fa, fb) = (full(spec.key.from)?, full(spec.key.to)?);
                     let shown = |n| session.shown(n);
                     let source = session.source(&shown);
@@ -228,14 +231,8 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
         let first = planar(&session.key(job.first)?.pixels, res);
         return run.sink.as_mut().map_or(Ok(()), |s| s.emit(&first));
     }
-    if job.first.pose != 0 {
-        return Err(refused("the first key is posed, and a posed key is drawn at the model's size only so far".into()));
-    }
     let mut planned = Vec::with_capacity(job.specs.len());
     for (i, spec) in job.specs.iter().enumerate() {
-        if spec.key.from.pose != 0 || spec.key.to.pose != 0 {
-            return Err(refused(format!("segment {}: a posed key is drawn at the model's size only so far", i + 1)));
-        }
         let p = session.plan(&spec.key)?;
         let warp = spec.key.warp.unwrap_or_default();
         let structure = spec.key.detail.map_or(crate::inbetween::Structure::Warp, |d| d.structure);
@@ -250,11 +247,19 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     numbers.extend(source.nodes(planned.iter().map(|p| &p.plan)));
     let video = |e| JobError::Video { path: source.video.to_path_buf(), source: Arc::new(e) };
     let full = source.keys(&numbers, (w, h)).map_err(video)?;
+    // Every key at the output size, a posed one warped by its pose's field at that size.
+    let mut keys = HashMap::new();
+    for r in std::iter::once(job.first).chain(job.specs.iter().flat_map(|s| [s.key.from, s.key.to])) {
+        if let std::collections::hash_map::Entry::Vacant(slot) = keys.entry(r) {
+            let frame = full.get(&r.frame).ok_or_else(|| unread(r.frame))?;
+            slot.insert(session.key_at_size(r, frame, hw)?);
+        }
+    }
     let mut sink = Sink::new(&job.folder, &job.settings, hw);
-    let first = full.get(&job.first.frame).ok_or_else(|| unread(job.first.frame))?;
+    let first = keys.get(&job.first).ok_or_else(|| unread(job.first.frame))?;
     sink.emit(&pixels::planar_sized(&first.pixels, hw).into_vec())?;
     run.sink = Some(sink);
-    run.at_size = Some(AtSize { planned, full });
+    run.at_size = Some(AtSize { planned, full, keys });
     Ok(())
 }
 

@@ -181,6 +181,23 @@ impl Session {
         solved.map_err(JobError::Pose)
     }
 
+    /// The key `r` shows at `(h, w)`, from its source frame cut at that size (`full`): the
+    /// frame itself, or for a posed key the frame warped by the pose's field at that size
+    /// ([`crate::pose::posed_frame_sized`]), with the pose's code.
+    ///
+    /// # Errors
+    /// As [`Session::posed_key`]; decoder failures.
+    pub fn key_at_size(&mut self, r: KeyRef, full: &Key, size: (usize, usize)) -> Result<Key, JobError> {
+        if r.pose == 0 {
+            return Ok(full.clone());
+        }
+        let posed = self.posed_key(r)?.0;
+        let reference = self.frame_key(r.frame)?;
+        let model = self.model("a posed key")?;
+        let pixels = crate::pose::posed_frame_sized(model, &full.pixels, size, &reference.code, &posed.code)?;
+        Ok(Key::new(pixels, posed.code))
+    }
+
     /// The key for a source frame number.
     fn frame_key(&self, number: u32) -> Result<Key, JobError> {
         let i = self.clip.kept_for_number(number).ok_or_else(|| {

@@ -2,9 +2,9 @@
 //! drawn again at the size the viewer has on screen (where that is larger than the model's
 //! frames), the keys and the footage's frames cut from the source at that size
 //! ([`crate::path::sized`]), nearest the playhead first: what an export at a size draws, by the
-//! same rule ([`sized::unsized_reason`]), so that the preview is the export. What cannot be
-//! drawn at a size (another method, a posed key, a spline or manifold path) stays at the
-//! model's, in the export too.
+//! same rule ([`sized::unsized_reason`]), so that the preview is the export; a posed key is
+//! posed at that size. What cannot be drawn at a size (another method, a spline or manifold
+//! path) stays at the model's, in the export too.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -39,8 +39,6 @@ impl State {
             k.inbetweens > 0
                 && sized::drawn_at_size(k.method, structure, &k.warp.unwrap_or_default(), true)
                 && (k.method != Method::Detail || session.model.is_some())
-                && k.from.pose == 0
-                && k.to.pose == 0
                 && session.cache.get(k).is_some_and(|r| r.route.is_some() && r.view_refused.is_none() && r.size != Some(size))
         };
         wanted.specs.iter().filter(drawable).min_by_key(|s| s.distance(wanted.focus)).copied()
@@ -128,19 +126,31 @@ fn draw_at_view(
         }
         frames.extend(decoded);
     }
+    let size = (view.1 as usize, view.0 as usize);
+    let cut = |session: &Session, n: u32| {
+        let full = session.view_frames.as_ref().and_then(|(_, m)| m.get(&n));
+        full.cloned().ok_or_else(|| format!("source frame {} was not cut at the viewer's size", crate::video::number_label(n)))
+    };
+    // The keys as they show at that size: a posed key posed there (by its pose's field).
+    let (cut_a, cut_b) = (cut(session, from)?, cut(session, to)?);
+    let key_a = session.key_at_size(spec.key.from, &cut_a, size).map_err(|e| e.to_string())?;
+    let key_b = session.key_at_size(spec.key.to, &cut_b, size).map_err(|e| e.to_string())?;
     let shown = |n| session.shown(n);
     let source = session.source(&shown);
     let full = session.view_frames.as_ref().map(|(_, m)| m).ok_or("no frames at the viewer's size")?;
-    let key =
-        |n: u32| full.get(&n).ok_or_else(|| format!("source frame {} was not cut at the viewer's size", crate::video::number_label(n)));
-    let size = (view.1 as usize, view.0 as usize);
     let drawing = sized::Drawing { source: &source, res: session.res(), size, warp: &warp, backend, full, detail: detail.as_ref() };
     let mut frames = Vec::with_capacity(spec.key.inbetweens as usize);
-    let done = sized::draw(&drawing, (&planned.a, &planned.b), (key(from)?, key(to)?), &planned.plan, &mut |f| {
+    let done = sized::draw(&drawing, (&planned.a, &planned.b), (&key_a, &key_b), &planned.plan, &mut |f| {
         frames.push(Rgba::from_planar_sized(&f, size));
         go_on()
     })
     .map_err(|e| e.to_string())?;
-    let keys = [from, to].into_iter().map(|n| key(n).map(|k| (n, Rgba::from_rgb(&k.pixels, size.1, size.0)))).collect::<Result<_, _>>()?;
+    // The source frames at that size, for the viewer's keys (a posed key's picture stays the
+    // solved pose's, which the pose tool shows).
+    let keys = [(spec.key.from, &cut_a), (spec.key.to, &cut_b)]
+        .into_iter()
+        .filter(|(r, _)| r.pose == 0)
+        .map(|(r, k)| (r.frame, Rgba::from_rgb(&k.pixels, size.1, size.0)))
+        .collect();
     Ok(done.then_some((frames, keys)))
 }

@@ -81,19 +81,15 @@ impl Output {
 }
 
 /// Refuses, before anything is decoded, what is drawn at the model's size only so far: a
-/// method other than the default warp, and pose keys.
+/// method other than the default warp and detail transfer onto it.
 ///
 /// # Errors
 /// Named, with what to do instead.
-pub fn check(method: Method, structure: Structure, warp: &WarpOptions, spec: &[KeyAt]) -> anyhow::Result<()> {
+pub fn check(method: Method, structure: Structure, warp: &WarpOptions) -> anyhow::Result<()> {
     // Whether detail has the model and its clip is found later; here what the flags say.
     anyhow::ensure!(
         sized::drawn_at_size(method, structure, warp, true),
         "--size: only the default warp and detail transfer onto it (--method warp|detail, --structure warp, --motion flow) are drawn at the output size so far; leave out --size for the model's size"
-    );
-    anyhow::ensure!(
-        !spec.iter().any(|k| matches!(k.key, Keyframe::Pose(_))),
-        "--size: a pose key is drawn at the model's size only so far"
     );
     Ok(())
 }
@@ -119,7 +115,7 @@ pub fn size_for(given: Option<OutputSize>, job: &Job) -> Option<OutputSize> {
 
 /// Why `job` cannot be drawn at the output size, or `None`.
 fn why_not_at_size(job: &Job) -> Option<String> {
-    if check(job.method, job.detail.structure, &job.warp, job.spec).is_err() {
+    if check(job.method, job.detail.structure, &job.warp).is_err() {
         return Some(format!("{} is drawn at the model's size only so far", job.method.label()));
     }
     if let Some((i, why)) = unsized_segment(job) {
@@ -130,7 +126,8 @@ fn why_not_at_size(job: &Job) -> Option<String> {
             Ok(dims) if dims == job.source.frame => None,
             _ => Some(format!("the image key {} is not a frame of the video's size", path.display())),
         },
-        _ => None,
+        Keyframe::Pose(_) => pose_reference(&k.key).err().map(|e| e.to_string()),
+        Keyframe::Frame(_) => None,
     })
 }
 
@@ -149,7 +146,7 @@ fn unsized_segment(job: &Job) -> Option<(usize, String)> {
 /// A method, motion, path or key that is drawn at the model's size only (named, with what to
 /// use instead), an unreadable source or image.
 pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Drawn> {
-    check(job.method, job.detail.structure, &job.warp, job.spec)?;
+    check(job.method, job.detail.structure, &job.warp)?;
     if let Some((i, why)) = unsized_segment(job) {
         anyhow::bail!("--size: segment {}: {why}; leave out --size, or give --path linear", i + 1);
     }
@@ -184,13 +181,17 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
 /// at `(width, height)`: cropped from the source's own frames (`source` pixels large; an image
 /// key must be that size too), decoded in one pass, never scaled up from the model's.
 fn full_size_keys(job: &Job, source: (u32, u32), size: (u32, u32)) -> anyhow::Result<(Vec<Key>, HashMap<u32, Key>)> {
+    // A pose key is drawn on its reference frame, cut at the output size too.
+    let references: Vec<Option<u32>> = job.spec.iter().map(|k| pose_reference(&k.key)).collect::<anyhow::Result<_>>()?;
     let frames = job.spec.iter().filter_map(|k| if let Keyframe::Frame(f) = k.key { Some(f) } else { None });
-    let numbers: Vec<u32> = frames.chain(job.source.nodes(job.plans)).collect();
+    let numbers: Vec<u32> = frames.chain(references.iter().flatten().copied()).chain(job.source.nodes(job.plans)).collect();
     let pictures = job.source.keys(&numbers, size).with_context(|| format!("reading {}", job.source.video.display()))?;
     let keys = job
         .spec
         .iter()
-        .map(|k| match &k.key {
+        .zip(job.timed.iter())
+        .zip(&references)
+        .map(|((k, timed), reference)| match &k.key {
             Keyframe::Frame(f) => pictures.get(f).cloned().with_context(|| format!("source frame {f} could not be read at full size")),
             Keyframe::Image(path) => {
                 let picture = image::open(path).with_context(|| format!("reading {}", path.display()))?.to_rgb8();
@@ -205,8 +206,27 @@ fn full_size_keys(job: &Job, source: (u32, u32), size: (u32, u32)) -> anyhow::Re
                 );
                 Ok(Key::new(video::crop_resampled(&picture, job.source.crop, size), Vec::new()))
             }
-            Keyframe::Pose(_) => anyhow::bail!("--size: a pose key is drawn at the model's size only so far"),
+            Keyframe::Pose(path) => {
+                let (model, f) = (job.source.model.context("--size: a pose key needs the model")?, reference.unwrap_or_default());
+                let picture = pictures.get(&f).with_context(|| format!("source frame {f} could not be read at full size"))?;
+                let z_ref = model.meta.kept_for_number(f).map(|i| model.code(i)).context("the pose's reference frame is not in the model")?;
+                let (w, h) = size;
+                let pixels = chad::pose::posed_frame_sized(model, &picture.pixels, (h as usize, w as usize), z_ref, &timed.key.code)
+                    .with_context(|| format!("drawing the pose {} at the output size", path.display()))?;
+                Ok(Key::new(pixels, timed.key.code.clone()))
+            }
         })
         .collect::<anyhow::Result<_>>()?;
     Ok((keys, pictures))
+}
+
+/// A pose key's reference frame, or `None` for another key. A pose on an image key is drawn
+/// at the model's size only.
+fn pose_reference(key: &Keyframe) -> anyhow::Result<Option<u32>> {
+    let Keyframe::Pose(path) = key else { return Ok(None) };
+    let file = chad::pose::PoseFile::load(path).with_context(|| format!("reading {}", path.display()))?;
+    match chad::keys::reference_of(&file, path)? {
+        Keyframe::Frame(f) => Ok(Some(f)),
+        _ => anyhow::bail!("--size: a pose on an image key is drawn at the model's size only so far; leave out --size"),
+    }
 }

@@ -251,7 +251,7 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     let (spec, trim) = key_spec(args)?;
     // `--size model` is every method's size; any other size is checked before anything is read.
     if args.size.is_some_and(|s| s != full_size::OutputSize::Model) {
-        full_size::check(args.method, args.structure, &warp, &spec)?;
+        full_size::check(args.method, args.structure, &warp)?;
     }
     anyhow::ensure!(args.smooth >= 0.0 && args.smooth.is_finite(), "--smooth must be 0 or more");
     anyhow::ensure!(args.neighbours >= 1, "--neighbours must be at least 1");

@@ -9,9 +9,10 @@
 use std::borrow::Cow;
 
 use super::{align_frames, carried, choose, dissolve_weights, Choice, Source};
+use crate::image_buf::resample::upsample_field;
 use crate::image_buf::warp_cpu;
 use crate::image_buf::Planar;
-use crate::inbetween::warp::{self, upsample_field, WarpPart};
+use crate::inbetween::warp::{self, WarpPart};
 use crate::inbetween::{Render, Span, StageTimes, SynthError};
 use crate::keys::Key;
 use crate::model::Model;

@@ -7,7 +7,7 @@
 use super::keys::Keys;
 use super::{compose, gpu_err, FlowMotion, WarpPart};
 use crate::gpu::{Fields, GpuSplatKeys};
-use crate::image_buf::resample::resample;
+use crate::image_buf::resample::{upsample, upsample_field};
 use crate::inbetween::flow::{curved_intermediate_flows, curved_splatted_flows, intermediate_flows, match_weights, splatted_flows};
 use crate::inbetween::tangents::Tangents;
 use crate::inbetween::trust::motion_support;
@@ -126,27 +126,6 @@ pub(super) fn sized_frame(setup: &FlowSetup, full: &Keys, t: f32) -> Result<Warp
     let (ft0, ft1) = flows_to_keys(setup, t)?;
     let (from, to) = ((setup.keys.res, setup.keys.res), (full.a.h(), full.a.w()));
     full.part(&upsample_field(&ft0, from, to), &upsample_field(&ft1, from, to), t)
-}
-
-/// A displacement field (`2 × h × w`, x then y, in pixels) at `to`: each component resampled
-/// bilinearly (pixel centres aligned) and scaled by how much larger its axis is. The field
-/// itself when the sizes agree.
-pub(crate) fn upsample_field(f: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
-    let mut out = upsample(f, from, to);
-    let (sy, sx) = (to.0 as f32 / from.0 as f32, to.1 as f32 / from.1 as f32);
-    let n = to.0 * to.1;
-    out[..n].iter_mut().for_each(|v| *v *= sx);
-    out[n..].iter_mut().for_each(|v| *v *= sy);
-    out
-}
-
-/// Planes of `from` (h, w) resampled bilinearly to `to` ([`resample`]); the planes
-/// themselves when the sizes agree.
-fn upsample(x: &[f32], from: (usize, usize), to: (usize, usize)) -> Vec<f32> {
-    if from == to {
-        return x.to_vec();
-    }
-    resample(x, from, to)
 }
 
 #[cfg(test)]

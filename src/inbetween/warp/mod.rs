@@ -21,7 +21,6 @@ mod flow_motion;
 mod keys;
 mod manifold_motion;
 mod options;
-pub(crate) use flow_motion::upsample_field;
 use flow_motion::{flow_frame, full_keys, sized_frame, FlowSetup};
 use keys::Keys;
 use manifold_motion::{manifold_frame, ManifoldSetup};
