@@ -232,7 +232,7 @@ pub fn resolve(model: &Model, keys: &[Keyframe], source: impl FnOnce() -> Result
 /// Resolves keyframes against a decoded clip alone, before any model is trained: a frame
 /// number is the clip's frame (with its footage), an image is cropped and resampled as the clip
 /// was; codes are empty, so only what needs no model can draw them
-/// ([`crate::inbetween::synthesize_untrained`]).
+/// ([`crate::inbetween::draw`]).
 ///
 /// # Errors
 /// A frame outside the clip (or past the cut of a file cut short), an unreadable image, and a

@@ -146,39 +146,37 @@ impl Span<'_> {
     }
 }
 
-/// The in-betweens of one segment, by `how.method`.
+/// The in-betweens of one segment, by `how.method`, with the model ([`draw`]).
 ///
 /// # Errors
 /// [`SynthError::NoGenerator`] for `gan` (and `detail` on γ's structure) on a model without γ,
 /// [`SynthError::NeedsFrames`] for `detail` without the training clip, decoder failures.
 pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
-    match how.method {
-        Method::Crossfade => Ok(crossfade::crossfade(model.meta.res(), span)),
-        Method::Flow => Ok(timed(&mut times.flow, || flow::flow(model.meta.res(), span, &how.detail.flow, how.backend()))?),
-        Method::Warp => Ok(timed(&mut times.warp, || warp::along_with(model, span, how.backend(), &how.warp, &how.warp.flow_params()))?),
-        Method::Gan => generate(model, span.codes, times),
-        Method::Detail => detail::detail(model, how, span, times),
-    }
+    draw(Some(model), model.meta.res(), how, span, times)
 }
 
-/// The in-betweens of one segment before any model is trained: the keys' pixels
-/// (`res × res`) and their footage are all there is, and their codes are empty. Cross-fade,
-/// flow and the warp's flow motion on the straight line need nothing more.
+/// The in-betweens of one segment, by `how.method`: the one method dispatch at the model's
+/// size. With a model, every method; before any is trained (`model` `None`, keys of `res²`
+/// pixels with empty codes), what needs no decoder: cross-fade, flow, and the warp's flow
+/// motion on the straight line. With a model, `res` is the model's.
 ///
 /// # Errors
-/// [`ModelError::Untrained`] (as [`SynthError::Model`]) for a method or warp motion that needs
-/// the decoder ([`Method::needs_model`], [`warp::Motion::Manifold`]), or codes off the straight
-/// line; GPU failures.
-pub fn synthesize_untrained(res: usize, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
-    match how.method {
-        Method::Crossfade => Ok(crossfade::crossfade(res, span)),
-        Method::Flow => Ok(timed(&mut times.flow, || flow::flow(res, span, &how.detail.flow, how.backend()))?),
-        Method::Warp => {
+/// As [`synthesize`]; without a model, [`ModelError::Untrained`] (as [`SynthError::Model`])
+/// for a method or warp motion that needs the decoder ([`Method::needs_model`],
+/// [`warp::Motion::Manifold`]), or codes off the straight line; GPU failures.
+pub fn draw(model: Option<&Model>, res: usize, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+    let res = model.map_or(res, |m| m.meta.res());
+    match (how.method, model) {
+        (Method::Crossfade, _) => Ok(crossfade::crossfade(res, span)),
+        (Method::Flow, _) => Ok(timed(&mut times.flow, || flow::flow(res, span, &how.detail.flow, how.backend()))?),
+        (Method::Warp, model) => {
             let (opts, backend) = (&how.warp, how.backend());
-            let frames = timed(&mut times.warp, || warp::until(None, res, span, backend, opts, &opts.flow_params(), &|| false))?;
+            let frames = timed(&mut times.warp, || warp::until(model, res, span, backend, opts, &opts.flow_params(), &|| false))?;
             Ok(frames.unwrap_or_default())
         }
-        method => Err(ModelError::Untrained(method.label()).into()),
+        (Method::Gan, Some(model)) => generate(model, span.codes, times),
+        (Method::Detail, Some(model)) => detail::detail(model, how, span, times),
+        (method, None) => Err(ModelError::Untrained(method.label()).into()),
     }
 }
 

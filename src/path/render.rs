@@ -3,7 +3,7 @@
 //! key, or on a footage path one per hop between the real frames it passes.
 
 use super::{PathError, SegmentPlan, TimedKey};
-use crate::inbetween::{synthesize, Render, Span, StageTimes};
+use crate::inbetween::{Render, Span, StageTimes};
 use crate::keys::Key;
 use crate::model::Model;
 use crate::pixels::planar;
@@ -12,7 +12,7 @@ use crate::video::Clip;
 /// Renders planned segments: every output frame from the first key's time to the last
 /// (planar f32, `res × res`, the model's resolution), keys included and pixel-exact. Without a
 /// model (keys with empty codes, straight paths) by the methods that need none
-/// ([`crate::inbetween::synthesize_untrained`]).
+/// ([`crate::inbetween::draw`]).
 pub fn render(
     model: Option<&Model>,
     res: usize,
@@ -30,10 +30,7 @@ pub fn render(
         let codes = plan.code_rows(k);
         for (a, b, range) in spans(model, how.frames, &pair[0].key, &pair[1].key, plan)? {
             let span = Span { a: &a, b: &b, codes: &codes[range.clone()], ts: &plan.weights[range] };
-            frames.extend(match model {
-                Some(model) => synthesize(model, how, &span, &mut times)?,
-                None => crate::inbetween::synthesize_untrained(res, how, &span, &mut times)?,
-            });
+            frames.extend(crate::inbetween::draw(model, res, how, &span, &mut times)?);
         }
         frames.push(planar(&pair[1].key.pixels, res));
     }

@@ -313,13 +313,10 @@ impl Session {
                         return Err(JobError::Cancelled);
                     }
                     let span = Span { a, b, codes: c, ts: t };
-                    frames.extend(match model {
-                        Some(model) => inbetween::synthesize(model, &how, &span, &mut stage)?,
-                        None => inbetween::synthesize_untrained(res, &how, &span, &mut stage).map_err(|e| match e {
-                            inbetween::SynthError::Model(e) => waits(e),
-                            e => e.into(),
-                        })?,
-                    });
+                    frames.extend(inbetween::draw(model, res, &how, &span, &mut stage).map_err(|e| match e {
+                        inbetween::SynthError::Model(e) => waits(e),
+                        e => e.into(),
+                    })?);
                 }
                 Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
             }
