@@ -104,11 +104,6 @@ impl Staged {
         Self { folder: folder.to_path_buf(), staging, written: Vec::new(), made_folder: false }
     }
 
-    /// The folder the set is published into.
-    pub fn folder(&self) -> &Path {
-        &self.folder
-    }
-
     /// Where a file of the set named `name` is staged, for a writer that needs a path (an
     /// encoder); [`Staged::add`] it once written there.
     ///

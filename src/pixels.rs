@@ -15,8 +15,6 @@ pub enum PixelsError {
     Encode(String),
     #[error(transparent)]
     Fs(#[from] FsError),
-    #[error("{}: cannot create the folder: {source}", path.display())]
-    Folder { path: PathBuf, source: std::io::Error },
     #[error("cancelled")]
     Cancelled,
 }

@@ -153,8 +153,7 @@ impl Synthesis {
     /// The detail-transfer settings these give (the DIS flow's, which are no setting, as the
     /// library's).
     pub fn detail(&self) -> crate::inbetween::DetailParams {
-        let chosen = crate::inbetween::DetailParams::chosen(self.k, (self.alpha, self.beta, self.lambda), self.align, self.structure);
-        crate::inbetween::DetailParams { trust: self.trust, dissolve: self.dissolve, ..chosen }
+        segments::DetailKey::of(self).params(self.lambda)
     }
 }
 

@@ -42,6 +42,11 @@ impl SegmentKey {
         self.paths.map_or_else(ManifoldOptions::default, |p| p.options())
     }
 
+    /// The structure detail transfer draws on (the warp's for every other method).
+    pub fn structure(&self) -> Structure {
+        self.detail.map_or(Structure::Warp, |d| d.structure)
+    }
+
     /// Detail transfer's settings for this segment at λ (a re-blend, so not in the key), or
     /// `None` for another method.
     pub fn detail_params(&self, lambda: f32) -> Option<crate::inbetween::DetailParams> {
@@ -65,15 +70,14 @@ pub struct DetailKey {
 impl DetailKey {
     /// What a detail segment reads of the project's settings.
     pub fn of(s: &super::Synthesis) -> Self {
-        let d = s.detail();
         Self {
-            k: d.k,
-            alpha: d.alpha.to_bits(),
-            beta: d.beta.to_bits(),
-            align: d.align,
-            structure: d.structure,
-            trust: d.trust,
-            dissolve: d.dissolve,
+            k: s.k,
+            alpha: s.alpha.to_bits(),
+            beta: s.beta.to_bits(),
+            align: s.align,
+            structure: s.structure,
+            trust: s.trust,
+            dissolve: s.dissolve,
         }
     }
 

@@ -235,8 +235,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     for (i, spec) in job.specs.iter().enumerate() {
         let p = session.plan(&spec.key)?;
         let warp = spec.key.warp.unwrap_or_default();
-        let structure = spec.key.detail.map_or(crate::inbetween::Structure::Warp, |d| d.structure);
-        if let Some(why) = sized::unsized_reason((spec.key.method, structure), &warp, &p.plan, true, session.model.as_deref()) {
+        if let Some(why) = sized::unsized_reason((spec.key.method, spec.key.structure()), &warp, &p.plan, true, session.model.as_deref()) {
             return Err(refused(format!("segment {}: {why}", i + 1)));
         }
         planned.push(p);

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use super::session::{Session, VIEW_FRAMES};
 use super::{active, Event, State};
 use crate::gpu::Backend;
-use crate::inbetween::{Method, Structure};
+use crate::inbetween::Method;
 use crate::path::sized;
 use crate::pixels::Rgba;
 use crate::project::segments::SegmentSpec;
@@ -35,9 +35,8 @@ impl State {
         }
         let drawable = |s: &&SegmentSpec| {
             let k = &s.key;
-            let structure = k.detail.map_or(Structure::Warp, |d| d.structure);
             k.inbetweens > 0
-                && sized::drawn_at_size(k.method, structure, &k.warp.unwrap_or_default(), true)
+                && sized::drawn_at_size(k.method, k.structure(), &k.warp.unwrap_or_default(), true)
                 && (k.method != Method::Detail || session.model.is_some())
                 && session.cache.get(k).is_some_and(|r| r.route.is_some() && r.view_refused.is_none() && r.size != Some(size))
         };
@@ -101,8 +100,8 @@ fn draw_at_view(
     let planned = session.plan(&spec.key).map_err(|e| e.to_string())?;
     let warp = spec.key.warp.unwrap_or_default();
     let detail = spec.key.detail_params(lambda);
-    let structure = detail.as_ref().map_or(Structure::Warp, |d| d.structure);
-    if let Some(why) = sized::unsized_reason((spec.key.method, structure), &warp, &planned.plan, true, session.model.as_deref()) {
+    if let Some(why) = sized::unsized_reason((spec.key.method, spec.key.structure()), &warp, &planned.plan, true, session.model.as_deref())
+    {
         return Err(why);
     }
     if session.view_frames.as_ref().is_none_or(|(s, _)| *s != view) {
