@@ -22,7 +22,9 @@ fn handle(app: &mut EditorApp, ctx: &egui::Context, event: Event) {
     match event {
         Event::Progress { task, done, total, message } => app.ui.progress(task, done, total, message),
         e @ (Event::Opened { .. } | Event::OpenFailed(_)) => opened(app, e),
-        e @ (Event::Segment { .. } | Event::RenderFailed { .. } | Event::Reblended { .. }) => segments(&mut app.ui, ctx, e),
+        e @ (Event::Segment { .. } | Event::RenderFailed { .. } | Event::Reblended { .. } | Event::ViewRefused { .. }) => {
+            segments(&mut app.ui, ctx, e);
+        }
         e @ (Event::Posed { .. } | Event::PoseFailed { .. }) => poses(app, e),
         e @ (Event::Exported { .. } | Event::ExportFailed(_) | Event::Probed { .. } | Event::ProbeFailed { .. }) => {
             probe_and_export(&mut app.ui, e);
@@ -100,7 +102,8 @@ fn segments(ui: &mut UiState, ctx: &egui::Context, event: Event) {
             if !gpu_views.is_empty() && ui.native.get(&key).is_none_or(|ids| ids.len() != gpu_views.len()) {
                 ui.native_pending.push((key, gpu_views));
             }
-            ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda, route });
+            let view_refused = ui.segments.get(&key).and_then(|s| s.view_refused.clone());
+            ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda, route, view_refused });
             ui.status.insert(key, SegmentStatus::Ready);
         }
         Event::RenderFailed { key, error } => {
@@ -112,6 +115,11 @@ fn segments(ui: &mut UiState, ctx: &egui::Context, event: Event) {
             } else {
                 ui.status.insert(key, SegmentStatus::Failed(error.to_string()));
                 ui.error(format!("in-betweens failed: {error}"), None);
+            }
+        }
+        Event::ViewRefused { key, why } => {
+            if let Some(seg) = ui.segments.get_mut(&key) {
+                seg.view_refused = Some(why);
             }
         }
         Event::Reblended { key, index, frame, lambda } => {

@@ -164,6 +164,11 @@ fn route_ui(app: &mut EditorApp, ui: &mut egui::Ui, k: &KeyFrame) {
     };
     ui.label(format!("Drawn on the {} path", route.kind)).on_hover_text("change it with Its path above, or the project's Path");
     ui.weak(route.reason.describe());
+    if let Some(why) = spec.and_then(|s| app.ui.segments.get(&s.key)).and_then(|f| f.view_refused.clone()) {
+        ui.weak(format!("Shown at the model's size: {why}; an export at another size refuses it too.")).on_hover_text(
+            "choose the default warp (or detail transfer onto it) on a straight or footage path to see it at the viewer's size",
+        );
+    }
     if route.passes.is_empty() {
         return;
     }

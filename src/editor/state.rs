@@ -121,6 +121,8 @@ pub struct SegmentFrames {
     pub lambda: f32,
     /// What drew it: the path kind taken, why, and the source frames it passes.
     pub route: Option<crate::worker::Route>,
+    /// Why it is shown at the model's size on the viewer (it cannot be drawn at the viewer's).
+    pub view_refused: Option<String>,
 }
 
 /// The state of a segment on the timeline.

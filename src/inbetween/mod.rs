@@ -1,6 +1,6 @@
 //! In-between synthesis (paper §3.2–3.3) for one segment from key A to key B, given the codes
 //! of the in-betweens along a path in Z and their blend weights t. One file per method, one
-//! entry point, [`synthesize`]:
+//! dispatch, [`draw_each`] (which [`crate::path::segment`] calls for every caller):
 //! - [`warp`]: (1 − t)·D(f_A, x(z) − x(z_A)) + t·D(f_B, x(z) − x(z_B)) (§3.2);
 //! - [`gan`]: the generator's frame γ(x(z)) (§3.3);
 //! - [`detail`]: detail transfer (§3.3.1) from the keys and the nearest real frames onto the
@@ -155,27 +155,91 @@ pub fn synthesize(model: &Model, how: &Render, span: &Span, times: &mut StageTim
     draw(Some(model), model.meta.res(), how, span, times)
 }
 
-/// The in-betweens of one segment, by `how.method`: the one method dispatch at the model's
-/// size. With a model, every method; before any is trained (`model` `None`, keys of `res²`
-/// pixels with empty codes), what needs no decoder: cross-fade, flow, and the warp's flow
-/// motion on the straight line. With a model, `res` is the model's.
+/// The in-betweens of one segment, by `how.method`, collected ([`draw_each`]).
 ///
 /// # Errors
-/// As [`synthesize`]; without a model, [`ModelError::Untrained`] (as [`SynthError::Model`])
-/// for a method or warp motion that needs the decoder ([`Method::needs_model`],
-/// [`warp::Motion::Manifold`]), or codes off the straight line; GPU failures.
+/// As [`draw_each`].
 pub fn draw(model: Option<&Model>, res: usize, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+    let mut out = Vec::with_capacity(span.ts.len());
+    draw_each(model, res, how, span, times, &mut |f| {
+        out.push(f.pixels.into_vec());
+        true
+    })?;
+    Ok(out)
+}
+
+/// One in-between as drawn: its pixels (with their size), and for detail transfer the blend
+/// they were solved from, which the editor keeps to re-blend at another λ.
+pub struct Frame {
+    pub pixels: Planar,
+    pub blend: Option<crate::gpu::BlendFrame>,
+}
+
+impl Frame {
+    /// A frame drawn without a blend to keep.
+    pub fn plain(pixels: Planar) -> Self {
+        Self { pixels, blend: None }
+    }
+}
+
+/// The generator's in-betweens drawn per forward pass, so that a long segment can stop between
+/// passes.
+pub const GAN_CHUNK: usize = 16;
+
+/// The in-betweens of one segment, by `how.method`, handed to `each` as they are drawn; `Ok(false)`
+/// once `each` said stop (it returns whether to go on): the one method dispatch at the model's
+/// size. With a model, every method; before any is trained (`model` `None`, keys of `res²`
+/// pixels with empty codes), what needs no decoder: cross-fade, flow, and the warp's flow
+/// motion on the straight line. With a model, `res` is the model's. Detail transfer is blended
+/// on `how`'s backend, its blend handed on with the frame.
+///
+/// # Errors
+/// [`SynthError::NoGenerator`] for `gan` (and `detail` on γ's structure) on a model without γ,
+/// [`SynthError::NeedsFrames`] for `detail` without the training clip; without a model,
+/// [`ModelError::Untrained`] (as [`SynthError::Model`]) for a method or warp motion that needs
+/// the decoder ([`Method::needs_model`], [`warp::Motion::Manifold`]), or codes off the straight
+/// line; decoder and GPU failures.
+pub fn draw_each(
+    model: Option<&Model>,
+    res: usize,
+    how: &Render,
+    span: &Span,
+    times: &mut StageTimes,
+    each: &mut dyn FnMut(Frame) -> bool,
+) -> Result<bool, SynthError> {
     let res = model.map_or(res, |m| m.meta.res());
+    let mut plain = |frames: Vec<Vec<f32>>| frames.into_iter().all(|f| each(Frame::plain(Planar::new(f, 3, res, res))));
     match (how.method, model) {
-        (Method::Crossfade, _) => Ok(crossfade::crossfade(res, span)),
-        (Method::Flow, _) => Ok(timed(&mut times.flow, || flow::flow(res, span, &how.detail.flow, how.backend()))?),
+        (Method::Crossfade, _) => Ok(plain(crossfade::crossfade(res, span))),
+        (Method::Flow, _) => Ok(plain(timed(&mut times.flow, || flow::flow(res, span, &how.detail.flow, how.backend()))?)),
         (Method::Warp, model) => {
             let (opts, backend) = (&how.warp, how.backend());
-            let frames = timed(&mut times.warp, || warp::until(model, res, span, backend, opts, &opts.flow_params(), &|| false))?;
-            Ok(frames.unwrap_or_default())
+            let mut one = |f: Vec<f32>| each(Frame::plain(Planar::new(f, 3, res, res)));
+            Ok(timed(&mut times.warp, || warp::each(model, res, span, backend, opts, &opts.flow_params(), &mut one))?)
         }
-        (Method::Gan, Some(model)) => generate(model, span.codes, times),
-        (Method::Detail, Some(model)) => detail::detail(model, how, span, times),
+        (Method::Gan, Some(model)) => {
+            for codes in span.codes.chunks(GAN_CHUNK) {
+                if !plain(generate(model, codes, times)?) {
+                    return Ok(false);
+                }
+            }
+            Ok(true)
+        }
+        (Method::Detail, Some(model)) => {
+            let backend = how.backend();
+            for (source, target) in detail_parts(model, how, span, times)? {
+                let blended = timed(&mut times.blend, || -> Result<_, crate::gpu::GpuError> {
+                    let blend = backend.prepare_blend(&source, &target, 3, (res, res))?;
+                    let mut pixels = backend.reblend(&blend, how.detail.lambda)?;
+                    pixels.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+                    Ok(Frame { pixels: Planar::new(pixels, 3, res, res), blend: Some(blend) })
+                })?;
+                if !each(blended) {
+                    return Ok(false);
+                }
+            }
+            Ok(true)
+        }
         (method, None) => Err(ModelError::Untrained(method.label()).into()),
     }
 }

@@ -20,6 +20,7 @@
 //! interior key. Path planning works on codes only; [`render`] runs the decoder.
 
 pub mod curve;
+pub mod draw;
 pub mod ease;
 pub mod footage;
 pub mod graph;
@@ -32,6 +33,7 @@ pub mod via;
 
 use std::fmt;
 
+pub use draw::{segment, At, Drawer};
 pub use ease::Ease;
 pub use footage::{Hop, Pace, Reason};
 pub use graph::KnnGraph;

@@ -2,17 +2,18 @@
 //! model's size ([`render`]), and the spans a segment is drawn as ([`spans`]): one from key to
 //! key, or on a footage path one per hop between the real frames it passes.
 
+use super::draw::{segment, At, Drawer};
 use super::{PathError, SegmentPlan, TimedKey};
-use crate::inbetween::{Render, Span, StageTimes};
+use crate::inbetween::Render;
 use crate::keys::Key;
 use crate::model::Model;
 use crate::pixels::planar;
 use crate::video::Clip;
 
 /// Renders planned segments: every output frame from the first key's time to the last
-/// (planar f32, `res × res`, the model's resolution), keys included and pixel-exact. Without a
-/// model (keys with empty codes, straight paths) by the methods that need none
-/// ([`crate::inbetween::draw`]).
+/// (planar f32, `res × res`, the model's resolution), keys included and pixel-exact, each
+/// segment by [`segment`] at the model's size. Without a model (keys with empty codes,
+/// straight paths) by the methods that need none.
 pub fn render(
     model: Option<&Model>,
     res: usize,
@@ -20,21 +21,38 @@ pub fn render(
     plans: &[SegmentPlan],
     how: &Render,
 ) -> Result<Vec<Vec<f32>>, PathError> {
-    let k = model.map_or(0, Model::k);
     let mut frames = Vec::new();
     if let Some(first) = keys.first() {
         frames.push(planar(&first.key.pixels, res));
     }
-    let mut times = StageTimes::default();
+    let d = Drawer { model, res, how };
     for (pair, plan) in keys.windows(2).zip(plans) {
-        let codes = plan.code_rows(k);
-        for (a, b, range) in spans(model, how.frames, &pair[0].key, &pair[1].key, plan)? {
-            let span = Span { a: &a, b: &b, codes: &codes[range.clone()], ts: &plan.weights[range] };
-            frames.extend(crate::inbetween::draw(model, res, how, &span, &mut times)?);
-        }
+        segment(&d, (&pair[0].key, &pair[1].key), plan, At::Model, &mut |f| {
+            frames.push(f.pixels.into_vec());
+            true
+        })?;
         frames.push(planar(&pair[1].key.pixels, res));
     }
     Ok(frames)
+}
+
+/// What node `p` of a planned path is: key A (the first), key B (the last), or the training
+/// frame it passes. The one map from a path's nodes to its pictures, at any size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Node {
+    A,
+    B,
+    Frame(usize),
+}
+
+impl Node {
+    pub(super) fn of(plan: &SegmentPlan, p: usize) -> Self {
+        match p {
+            0 => Self::A,
+            p if p + 1 >= plan.nodes.len() => Self::B,
+            p => Self::Frame(plan.nodes[p]),
+        }
+    }
 }
 
 /// The spans a planned segment from `a` to `b` is drawn as: one, from key to key, or on a
@@ -55,13 +73,11 @@ pub fn spans(
         return Ok(vec![(a.clone(), b.clone(), 0..plan.weights.len())]);
     }
     let clip = clip.ok_or(PathError::NoFootage)?;
-    let last = plan.nodes.len() - 1;
     let node = |p: usize| -> Result<Key, PathError> {
-        match p {
-            0 => Ok(a.clone()),
-            p if p == last => Ok(b.clone()),
-            p => {
-                let j = plan.nodes[p];
+        match Node::of(plan, p) {
+            Node::A => Ok(a.clone()),
+            Node::B => Ok(b.clone()),
+            Node::Frame(j) => {
                 if j >= clip.len() {
                     return Err(PathError::Internal("a footage node is not a training frame"));
                 }

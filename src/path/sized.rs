@@ -2,17 +2,20 @@
 //! one of that shape) rather than the model's: the keys, and the real frames a footage path
 //! passes, are cut from the source's own frames at that size, never scaled up from the model's;
 //! the motion is computed at the model's resolution and scaled up, each axis by its own factor
-//! ([`warp::at_size`]). The command line's `--size` and the editor's export both draw this way.
-//! So far the default warp (the flow motion) on straight and footage paths is drawn at size.
+//! ([`warp::at_size`]). What [`super::draw::segment`] draws at another size than the model's:
+//! the default warp (the flow motion), and detail transfer onto it, on straight and footage
+//! paths ([`unsized_reason`]).
 
 use std::collections::HashMap;
 use std::path::Path;
 
+use super::draw::Drawer;
+use super::render::Node;
 use super::{spans, PathError, PathKind, SegmentPlan};
-use crate::gpu::Backend;
+use crate::image_buf::Planar;
 use crate::inbetween::detail::DetailAtSize;
 use crate::inbetween::warp::{self, MotionKind, WarpOptions};
-use crate::inbetween::{DetailParams, Method, Render, Span, Structure};
+use crate::inbetween::{Frame, Method, Span, Structure};
 use crate::keys::Key;
 use crate::model::{Model, ModelError};
 use crate::video::{self, Clip, Crop, VideoError};
@@ -110,11 +113,32 @@ pub fn drawn_at_size(method: Method, structure: Structure, warp: &WarpOptions, f
     (method == Method::Warp || detail) && warp.motion.kind() == MotionKind::Flow
 }
 
-/// Why a segment cannot be drawn at the output size yet, or `None` when it can: the default
-/// warp (the flow motion) or detail transfer on its structure (with the training clip: the
-/// `footage`), on a straight path, or on a footage path with the training clip; not where the
-/// `model`'s refiner ρ blends the warp, which is drawn at the model's size only (the preview
-/// and the export both follow this rule, so neither changes picture at a size).
+/// Why `method` (with its structure and warp settings) cannot be drawn at the output size yet,
+/// or `None` when it can: the default warp (the flow motion), or detail transfer onto it with
+/// the training clip at hand (`footage`); not where the `model`'s refiner ρ blends the warp,
+/// which is drawn at the model's size only. The part of [`unsized_reason`] that needs no plan
+/// (the command line checks it before anything is read).
+pub fn method_unsized(
+    (method, structure): (Method, Structure),
+    warp: &WarpOptions,
+    footage: bool,
+    model: Option<&Model>,
+) -> Option<String> {
+    if method == Method::Warp && warp.refiner && model.is_some_and(|m| m.refiner.is_some()) {
+        return Some("the model's refiner ρ blends the warp at the model's size only so far (choose the model's size, or use a model trained without `--refiner`)".into());
+    }
+    (!drawn_at_size(method, structure, warp, footage)).then(|| {
+        format!(
+            "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, with the flow motion, are drawn at any size)",
+            method.label()
+        )
+    })
+}
+
+/// Why a segment cannot be drawn at the output size yet, or `None` when it can: a method
+/// [`method_unsized`] allows, on a straight path, or on a footage path with the training clip
+/// (`footage`). The one rule the preview and the export both follow, so that neither changes
+/// picture at a size.
 pub fn unsized_reason(
     (method, structure): (Method, Structure),
     warp: &WarpOptions,
@@ -122,22 +146,15 @@ pub fn unsized_reason(
     footage: bool,
     model: Option<&Model>,
 ) -> Option<String> {
-    if method == Method::Warp && warp.refiner && model.is_some_and(|m| m.refiner.is_some()) {
-        return Some("the model's refiner ρ blends the warp at the model's size only so far (choose the model's size, or use a model trained without `--refiner`)".into());
-    }
-    if !drawn_at_size(method, structure, warp, footage) {
-        return Some(format!(
-            "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, with the flow motion, are drawn at any size)",
-            method.label()
-        ));
+    if let Some(why) = method_unsized((method, structure), warp, footage, model) {
+        return Some(why);
     }
     let drawable = plan.kind == PathKind::Linear || (plan.kind == PathKind::Footage && footage);
     (!drawable).then(|| format!("its {} path is drawn at the model's size only so far ({})", plan.kind, plan.reason.describe()))
 }
 
 /// Where the full-size pictures come from: the source, its frame size and its crop, which frame
-/// a source frame number shows, for footage paths the training clip, and for detail transfer the
-/// model.
+/// a source frame number shows, and for footage paths the training clip.
 pub struct Source<'a> {
     pub video: &'a Path,
     /// The source's frame size in pixels (what the crop is cut from).
@@ -146,11 +163,8 @@ pub struct Source<'a> {
     /// The source frame a source frame number shows: itself, or the frame a held repeat
     /// repeats (the one the model's key is).
     pub shown: &'a dyn Fn(u32) -> u32,
-    /// The training clip (footage paths' real frames, detail transfer's candidates).
+    /// The training clip, whose real frames footage paths pass.
     pub footage: Option<&'a Clip>,
-    /// The model (detail transfer chooses its candidates by code); footage paths and the warp
-    /// need none.
-    pub model: Option<&'a Model>,
 }
 
 impl Source<'_> {
@@ -205,68 +219,64 @@ impl Source<'_> {
     }
 }
 
-/// How a segment is drawn at the output size.
-pub struct Drawing<'a> {
+/// Where a segment is drawn at another size than the model's ([`super::draw::At::Size`]).
+#[derive(Clone, Copy)]
+pub struct AtSize<'a> {
     pub source: &'a Source<'a>,
-    /// The model's side: the keys of the plan are at `res²`.
-    pub res: usize,
     /// `(height, width)` of the output.
     pub size: (usize, usize),
-    pub warp: &'a WarpOptions,
-    pub backend: &'a Backend,
-    /// The full-size pictures by source frame number: the keys' and the footage nodes'.
+    /// The full-size pictures by source frame number: at least the footage nodes' ([`Source::nodes`]).
     pub full: &'a HashMap<u32, Key>,
-    /// Detail transfer onto the warp, with these settings (`None`: the warp alone).
-    pub detail: Option<&'a DetailParams>,
+    /// The segment's two keys at that size (a posed key posed there).
+    pub keys: (&'a Key, &'a Key),
 }
 
-/// The in-betweens of the segment from `a` to `b` (at the model's size, with `plan`; their
-/// full-size pictures are `full_a`, `full_b`) at the output size, keys excluded, handed to
-/// `each` as each is drawn; `Ok(false)` once `each` said stop.
+/// The in-betweens of the segment from `a` to `b` (at the model's size, with `plan`) at
+/// `at`'s size, keys excluded, handed to `each` as each is drawn; `Ok(false)` once `each` said
+/// stop.
 ///
 /// # Errors
 /// A segment [`unsized_reason`] refuses (as [`PathError::Unsized`]), a footage node without its
 /// full-size picture, drawing failures.
-pub fn draw(
-    d: &Drawing,
+pub(super) fn draw(
+    d: &Drawer,
+    at: &AtSize,
     (a, b): (&Key, &Key),
-    (full_a, full_b): (&Key, &Key),
     plan: &SegmentPlan,
-    each: &mut dyn FnMut(Vec<f32>) -> bool,
+    each: &mut dyn FnMut(Frame) -> bool,
 ) -> Result<bool, PathError> {
-    let footage = d.source.footage;
-    let (method, structure) = d.detail.map_or((Method::Warp, Structure::Warp), |p| (Method::Detail, p.structure));
-    if let Some(why) = unsized_reason((method, structure), d.warp, plan, footage.is_some(), d.source.model) {
+    let (how, clip) = (d.how, d.how.frames);
+    if let Some(why) = unsized_reason((how.method, how.detail.structure), &how.warp, plan, clip.is_some(), d.model) {
         return Err(PathError::Unsized(why));
     }
     let codes = plan.code_rows(a.code.len());
-    let (model, clip) = (d.source.model, footage);
+    let (h, w) = at.size;
+    let mut emit = |f: Vec<f32>| each(Frame::plain(Planar::new(f, 3, h, w)));
     // One span from key to key, or on a footage path one per hop between real frames: the
-    // path's node p is key A (0), key B (last) or training frame via[p], at full size too.
-    let last = plan.nodes.len().saturating_sub(1);
+    // path's node is key A, key B or a training frame, at full size too.
     let node = |p: usize| -> Result<&Key, PathError> {
-        match p {
-            0 => Ok(full_a),
-            p if p == last => Ok(full_b),
-            p => {
-                let number = clip.ok_or(PathError::NoFootage)?.numbers[plan.nodes[p]];
-                d.full.get(&number).ok_or(PathError::NotReadAtSize(number))
+        match Node::of(plan, p) {
+            Node::A => Ok(at.keys.0),
+            Node::B => Ok(at.keys.1),
+            Node::Frame(j) => {
+                let number = clip.ok_or(PathError::NoFootage)?.numbers[j];
+                at.full.get(&number).ok_or(PathError::NotReadAtSize(number))
             }
         }
     };
-    for (j, (ka, kb, range)) in spans(model, clip, a, b, plan)?.iter().enumerate() {
+    for (j, (ka, kb, range)) in spans(d.model, clip, a, b, plan)?.iter().enumerate() {
         let ends = match plan.hops.get(j) {
             Some(h) => (node(h.from)?, node(h.from + 1)?),
-            None => (full_a, full_b),
+            None => at.keys,
         };
         let span = Span { a: ka, b: kb, codes: &codes[range.clone()], ts: &plan.weights[range.clone()] };
-        let going = match (d.detail, model, clip) {
-            (Some(params), Some(model), Some(clip)) => detail_span(d, (model, clip), params, &span, ends, each)?,
-            (Some(_), None, _) => return Err(ModelError::Untrained("detail transfer").into()),
+        let going = match (how.method, d.model, clip) {
+            (Method::Detail, Some(model), Some(clip)) => detail_span(d, at, (model, clip), &span, ends, &mut emit)?,
+            (Method::Detail, None, _) => return Err(ModelError::Untrained("detail transfer").into()),
             _ => {
-                let flow = d.warp.flow_params();
-                let how = warp::AtSize { res: d.res, full: ends, size: d.size, backend: d.backend, opts: d.warp, flow: &flow };
-                warp::at_size(&span, &how, each)?
+                let flow = how.warp.flow_params();
+                let sized = warp::AtSize { res: d.res, full: ends, size: at.size, backend: how.backend(), opts: &how.warp, flow: &flow };
+                warp::at_size(&span, &sized, &mut emit)?
             }
         };
         if !going {
@@ -278,27 +288,26 @@ pub fn draw(
 
 /// One span's detail transfer at the output size ([`DetailAtSize`]): chosen at the model's
 /// size, the training frames it carries cut from the source at the output size (those not
-/// among `d.full` decoded in one pass).
+/// among `at.full` decoded in one pass).
 fn detail_span(
-    d: &Drawing,
+    d: &Drawer,
+    at: &AtSize,
     (model, clip): (&Model, &Clip),
-    params: &DetailParams,
     span: &Span,
     ends: (&Key, &Key),
     each: &mut dyn FnMut(Vec<f32>) -> bool,
 ) -> Result<bool, PathError> {
-    let how = Render { method: Method::Detail, detail: params.clone(), frames: Some(clip), backend: Some(d.backend), warp: *d.warp };
-    let detail = DetailAtSize::choose(model, &how, span)?;
+    let detail = DetailAtSize::choose(model, d.how, span)?;
     let frames = detail.frames();
-    let missing: Vec<u32> = frames.iter().map(|&j| clip.numbers[j]).filter(|n| !d.full.contains_key(n)).collect();
-    let (h, w) = d.size;
-    let extra = if missing.is_empty() { HashMap::new() } else { d.source.keys(&missing, (w as u32, h as u32))? };
+    let missing: Vec<u32> = frames.iter().map(|&j| clip.numbers[j]).filter(|n| !at.full.contains_key(n)).collect();
+    let (h, w) = at.size;
+    let extra = if missing.is_empty() { HashMap::new() } else { at.source.keys(&missing, (w as u32, h as u32))? };
     let frame = |j: usize| {
         let n = clip.numbers.get(j)?;
-        let key = d.full.get(n).or_else(|| extra.get(n))?;
-        Some(crate::pixels::planar_sized(&key.pixels, d.size))
+        let key = at.full.get(n).or_else(|| extra.get(n))?;
+        Some(crate::pixels::planar_sized(&key.pixels, at.size))
     };
-    Ok(detail.draw(ends, d.size, &frame, each)?)
+    Ok(detail.draw(ends, at.size, &frame, each)?)
 }
 
 #[cfg(test)]

@@ -20,6 +20,13 @@ pub fn kept_for_number(map: &[(u32, usize)], number: u32) -> Option<usize> {
     map.binary_search_by_key(&number, |&(n, _)| n).ok().map(|i| map[i].1)
 }
 
+/// The source frame that source frame number `n` shows, by a clip's (or a model's) map of
+/// source frame numbers to kept frames and its kept frames' numbers: itself, or the frame a
+/// held repeat repeats.
+pub fn shown(map: &[(u32, usize)], numbers: &[u32], n: u32) -> u32 {
+    kept_for_number(map, n).map_or(n, |i| numbers[i])
+}
+
 /// A preprocessed clip.
 #[derive(Clone)]
 pub struct Clip {
@@ -93,7 +100,7 @@ impl Clip {
     /// The source frame that source frame number `n` shows: itself, or the frame a held
     /// repeat repeats (the kept frame's own number).
     pub fn shown(&self, n: u32) -> u32 {
-        self.kept_for_number(n).map_or(n, |i| self.numbers[i])
+        shown(&self.held_to_kept, &self.numbers, n)
     }
 
     /// First and last source frame number read (0, 0 for an empty clip).

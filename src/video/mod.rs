@@ -23,7 +23,7 @@ mod source;
 mod takes;
 mod timing;
 
-pub use clip::{kept_for_number, load_clip, load_clip_from, load_clip_with, Clip, OnTruncated};
+pub use clip::{kept_for_number, load_clip, load_clip_from, load_clip_with, shown, Clip, OnTruncated};
 pub use error::VideoError;
 pub use ffmpeg::{ffmpeg_available, ffmpeg_program, FfmpegSource};
 pub use folder::{number_in_name, FolderSource};

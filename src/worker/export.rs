@@ -16,6 +16,7 @@ use super::session::{Planned, Session};
 pub use super::sink::{finish, Sink};
 use super::{active, Event, ExportJob, JobError, State, Task};
 use crate::keys::Key;
+use crate::path;
 use crate::path::sized::{self, OutputSize};
 use crate::pixels::{self, planar, SequenceNames};
 use crate::project::ExportSettings;
@@ -131,38 +132,29 @@ impl State {
                 Some(at) => {
                     let planned = &at.planned[run.next];
                     let full = |r: crate::project::KeyRef| at.keys.get(&r).ok_or_else(|| unread(r.frame));
-                    let (fa, fb) = (full(spec.key.from)?, full(spec.key.to)?);
+                    let keys = (full(spec.key.from)?, full(spec.key.to)?);
                     let shown = |n| session.shown(n);
                     let source = session.source(&shown);
-                    let warp = spec.key.warp.unwrap_or_default();
-                    let params = spec.key.detail_params(run.job.synthesis.lambda);
-                    let detail = params.as_ref();
-                    let drawing = sized::Drawing {
-                        source: &source,
-                        res: session.res(),
-                        size: sink.size(),
-                        warp: &warp,
-                        backend,
-                        full: &at.full,
-                        detail,
-                    };
+                    let how = session.how(&spec.key, run.job.synthesis.lambda, backend);
+                    let d = path::Drawer { model: session.model.as_deref(), res: session.res(), how: &how };
+                    let at = path::At::Size(sized::AtSize { source: &source, size: sink.size(), full: &at.full, keys });
                     let mut failed = None;
                     let cancel = &run.job.cancel;
-                    let done = sized::draw(&drawing, (&planned.a, &planned.b), (fa, fb), &planned.plan, &mut |f| match sink.emit(&f) {
+                    let done = path::segment(&d, (&planned.a, &planned.b), &planned.plan, at, &mut |f| match sink.emit(f.pixels.data()) {
                         Ok(()) => !cancel.is_cancelled(),
                         Err(e) => {
                             failed = Some(e);
                             false
                         }
                     })
-                    .map_err(|e| JobError::Path(Arc::new(e)))?;
+                    .map_err(super::session::drawing_error)?;
                     if let Some(e) = failed {
                         return Err(e);
                     }
                     if !done {
                         return Err(JobError::Cancelled);
                     }
-                    sink.emit(&pixels::planar_sized(&fb.pixels, sink.size()).into_vec())?;
+                    sink.emit(&pixels::planar_sized(&keys.1.pixels, sink.size()).into_vec())?;
                 }
                 None => {
                     let res = session.res();

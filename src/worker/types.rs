@@ -255,6 +255,12 @@ pub enum Event {
         key: SegmentKey,
         error: JobError,
     },
+    /// A segment that stays at the model's size on the viewer: why it cannot be drawn at the
+    /// viewer's size (the rule an export at a size refuses it by).
+    ViewRefused {
+        key: SegmentKey,
+        why: String,
+    },
     /// The frame at `index` of segment `key` re-blended at `lambda`, sent before the rest of
     /// the segment so the visible frame changes first.
     /// A posed key's frame (solved), with the mean distance of its handles' points from their

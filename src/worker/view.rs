@@ -12,8 +12,7 @@ use std::sync::Arc;
 use super::session::{Session, VIEW_FRAMES};
 use super::{active, Event, State};
 use crate::gpu::Backend;
-use crate::inbetween::Method;
-use crate::path::sized;
+use crate::path::{self, sized};
 use crate::pixels::Rgba;
 use crate::project::segments::SegmentSpec;
 
@@ -22,8 +21,9 @@ use crate::project::segments::SegmentSpec;
 type Drawn = (Vec<Rgba>, Vec<(u32, Rgba)>);
 
 impl State {
-    /// The next wanted segment shown at the model's size (or at another viewer size) that may
-    /// be drawn at the viewer's: the default warp between plain keys, nearest the focus first.
+    /// The next wanted segment shown at the model's size (or at another viewer size) not yet
+    /// drawn or refused at the viewer's, nearest the focus first: [`State::render_view`] draws
+    /// it there, or says why it cannot be.
     pub(super) fn pending_view(&self) -> Option<SegmentSpec> {
         let wanted = self.wanted.as_ref()?;
         let (w, h) = wanted.view?;
@@ -36,9 +36,10 @@ impl State {
         let drawable = |s: &&SegmentSpec| {
             let k = &s.key;
             k.inbetweens > 0
-                && sized::drawn_at_size(k.method, k.structure(), &k.warp.unwrap_or_default(), true)
-                && (k.method != Method::Detail || session.model.is_some())
-                && session.cache.get(k).is_some_and(|r| r.route.is_some() && r.view_refused.is_none() && r.size != Some(size))
+                && session
+                    .cache
+                    .get(k)
+                    .is_some_and(|r| r.route.is_some() && r.view_refused.as_ref().is_none_or(|(s, _)| *s != size) && r.size != Some(size))
         };
         wanted.specs.iter().filter(drawable).min_by_key(|s| s.distance(wanted.focus)).copied()
     }
@@ -74,8 +75,9 @@ impl State {
             Ok(None) => {}
             Err(why) => {
                 if let Some(r) = session.cache.get_mut(&spec.key) {
-                    r.view_refused = Some(why);
+                    r.view_refused = Some((size, why.clone()));
                 }
+                self.emit(Event::ViewRefused { key: spec.key, why });
             }
         }
         if let Some(job) = newer {
@@ -99,7 +101,6 @@ fn draw_at_view(
 ) -> Result<Option<Drawn>, String> {
     let planned = session.plan(&spec.key).map_err(|e| e.to_string())?;
     let warp = spec.key.warp.unwrap_or_default();
-    let detail = spec.key.detail_params(lambda);
     if let Some(why) = sized::unsized_reason((spec.key.method, spec.key.structure()), &warp, &planned.plan, true, session.model.as_deref())
     {
         return Err(why);
@@ -137,10 +138,12 @@ fn draw_at_view(
     let shown = |n| session.shown(n);
     let source = session.source(&shown);
     let full = session.view_frames.as_ref().map(|(_, m)| m).ok_or("no frames at the viewer's size")?;
-    let drawing = sized::Drawing { source: &source, res: session.res(), size, warp: &warp, backend, full, detail: detail.as_ref() };
+    let how = session.how(&spec.key, lambda, backend);
+    let d = path::Drawer { model: session.model.as_deref(), res: session.res(), how: &how };
+    let at = path::At::Size(sized::AtSize { source: &source, size, full, keys: (&key_a, &key_b) });
     let mut frames = Vec::with_capacity(spec.key.inbetweens as usize);
-    let done = sized::draw(&drawing, (&planned.a, &planned.b), (&key_a, &key_b), &planned.plan, &mut |f| {
-        frames.push(Rgba::from_planar_sized(&f, size));
+    let done = path::segment(&d, (&planned.a, &planned.b), &planned.plan, at, &mut |f| {
+        frames.push(Rgba::from_planar_sized(f.pixels.data(), size));
         go_on()
     })
     .map_err(|e| e.to_string())?;

@@ -24,6 +24,8 @@ pub use chad::path::sized::{OutputSize, Source};
 /// (`res`) with their plans, and how.
 pub struct Job<'a> {
     pub source: Source<'a>,
+    /// The model (none: drawn from the video alone).
+    pub model: Option<&'a chad::model::Model>,
     pub spec: &'a [KeyAt],
     pub timed: &'a [TimedKey],
     pub plans: &'a [SegmentPlan],
@@ -81,17 +83,17 @@ impl Output {
 }
 
 /// Refuses, before anything is decoded, what is drawn at the model's size only so far: a
-/// method other than the default warp and detail transfer onto it.
+/// method other than the default warp and detail transfer onto it (by the rule the editor's
+/// preview and export follow, [`sized::method_unsized`]).
 ///
 /// # Errors
 /// Named, with what to do instead.
 pub fn check(method: Method, structure: Structure, warp: &WarpOptions) -> anyhow::Result<()> {
     // Whether detail has the model and its clip is found later; here what the flags say.
-    anyhow::ensure!(
-        sized::drawn_at_size(method, structure, warp, true),
-        "--size: only the default warp and detail transfer onto it (--method warp|detail, --structure warp, --motion flow) are drawn at the output size so far; leave out --size for the model's size"
-    );
-    Ok(())
+    match sized::method_unsized((method, structure), warp, true, None) {
+        Some(why) => anyhow::bail!("--size: {why}; leave out --size for the model's size"),
+        None => Ok(()),
+    }
 }
 
 /// The size to draw at, `None` for the model's: `given` (`--size`), or without it the source's (the crop's own size and
@@ -134,9 +136,10 @@ fn why_not_at_size(job: &Job) -> Option<String> {
 /// The first segment of `job` drawn at the model's size only, and why.
 fn unsized_segment(job: &Job) -> Option<(usize, String)> {
     let footage = job.source.footage.is_some();
-    job.plans.iter().enumerate().find_map(|(i, p)| {
-        sized::unsized_reason((job.method, job.detail.structure), &job.warp, p, footage, job.source.model).map(|w| (i, w))
-    })
+    job.plans
+        .iter()
+        .enumerate()
+        .find_map(|(i, p)| sized::unsized_reason((job.method, job.detail.structure), &job.warp, p, footage, job.model).map(|w| (i, w)))
 }
 
 /// Every frame from the first key's time to the last at `size`, written into `out` as each is
@@ -156,12 +159,19 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
     let size = (h as usize, w as usize);
     let planar = |k: &Key| chad::pixels::planar_sized(&k.pixels, size).into_vec();
     out.emit(&planar(&full[0]), size)?;
-    let detail = (job.method == Method::Detail).then_some(&job.detail);
-    let drawing = sized::Drawing { source: &job.source, res: job.res, size, warp: &job.warp, backend: job.backend, full: &nodes, detail };
+    let how = chad::path::Render {
+        method: job.method,
+        detail: job.detail.clone(),
+        frames: job.source.footage,
+        backend: Some(job.backend),
+        warp: job.warp,
+    };
+    let d = chad::path::Drawer { model: job.model, res: job.res, how: &how };
     for (i, plan) in job.plans.iter().enumerate() {
         let (a, b) = (&job.timed[i].key, &job.timed[i + 1].key);
+        let at = chad::path::At::Size(sized::AtSize { source: &job.source, size, full: &nodes, keys: (&full[i], &full[i + 1]) });
         let mut failed = None;
-        sized::draw(&drawing, (a, b), (&full[i], &full[i + 1]), plan, &mut |frame| match out.emit(&frame, size) {
+        chad::path::segment(&d, (a, b), plan, at, &mut |frame| match out.emit(frame.pixels.data(), size) {
             Ok(()) => true,
             Err(e) => {
                 failed = Some(e);
@@ -207,7 +217,7 @@ fn full_size_keys(job: &Job, source: (u32, u32), size: (u32, u32)) -> anyhow::Re
                 Ok(Key::new(video::crop_resampled(&picture, job.source.crop, size), Vec::new()))
             }
             Keyframe::Pose(path) => {
-                let (model, f) = (job.source.model.context("--size: a pose key needs the model")?, reference.unwrap_or_default());
+                let (model, f) = (job.model.context("--size: a pose key needs the model")?, reference.unwrap_or_default());
                 let picture = pictures.get(&f).with_context(|| format!("source frame {f} could not be read at full size"))?;
                 let z_ref = model.meta.kept_for_number(f).map(|i| model.code(i)).context("the pose's reference frame is not in the model")?;
                 let (w, h) = size;

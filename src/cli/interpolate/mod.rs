@@ -333,11 +333,11 @@ fn with_model(
     if let Some(video) = video {
         let (crop, res) = (&model.meta.preprocess.crop, model.meta.res());
         let meta = &model.meta;
-        let shown = |n: u32| meta.kept_for_number(n).map_or(n, |i| meta.numbers[i]);
+        let shown = |n: u32| chad::video::shown(&meta.held_to_kept, &meta.numbers, n);
         let frame = (meta.source.width, meta.source.height);
-        let source = full_size::Source { video: &video, frame, crop, shown: &shown, footage: clip.as_ref(), model: Some(&model) };
-        let job =
-            full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, detail: args.detail(), warp, backend };
+        let source = full_size::Source { video: &video, frame, crop, shown: &shown, footage: clip.as_ref() };
+        let (method, detail) = (args.method, args.detail());
+        let job = full_size::Job { source, model: Some(&model), spec, timed: &timed, plans: &plans, res, method, detail, warp, backend };
         if let Some(size) = full_size::size_for(args.size, &job) {
             return full_size::draw(&job, size, out);
         }

@@ -67,8 +67,19 @@ pub fn untrained(
     describe(&plans);
     let shown = |n: u32| clip.shown(n);
     let frame = (clip.source.width, clip.source.height);
-    let source = full_size::Source { video, frame, crop: &pre.crop, shown: &shown, footage: None, model: None };
-    let job = full_size::Job { source, spec, timed: &timed, plans: &plans, res, method: args.method, detail: args.detail(), warp, backend };
+    let source = full_size::Source { video, frame, crop: &pre.crop, shown: &shown, footage: None };
+    let job = full_size::Job {
+        source,
+        model: None,
+        spec,
+        timed: &timed,
+        plans: &plans,
+        res,
+        method: args.method,
+        detail: args.detail(),
+        warp,
+        backend,
+    };
     if let Some(size) = full_size::size_for(args.size, &job) {
         return full_size::draw(&job, size, out);
     }

@@ -18,7 +18,7 @@ use crate::image_buf::{Planar, PlanarRef};
 use crate::model::Model;
 use crate::pixels::planar_image;
 use crate::synth::texture::box_blur;
-use crate::synth::{blend, flow, knn, select};
+use crate::synth::{flow, knn, select};
 use crate::video::Clip;
 
 mod sized;
@@ -99,29 +99,6 @@ impl Default for DetailParams {
 
 /// A blend's source (the chosen real detail, aligned) and target (the structure frame).
 pub type BlendPair = (Vec<f32>, Vec<f32>);
-
-/// The detail-transfer in-betweens of `span`, blended at `how.detail.lambda`.
-///
-/// # Errors
-/// As [`detail_parts`].
-pub fn detail(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
-    let parts = detail_parts(model, how, span, times)?;
-    Ok(blend_parts(&parts, model.meta.res(), how.detail.lambda, times))
-}
-
-/// Blends each detail pair at λ (one-shot screened-Poisson solves, clamped to [0, 1]).
-fn blend_parts(parts: &[BlendPair], res: usize, lambda: f32, times: &mut StageTimes) -> Vec<Vec<f32>> {
-    timed(&mut times.blend, || {
-        let plan = blend::BlendPlan::new(res, res);
-        parts
-            .iter()
-            .map(|(source, target)| {
-                let spectra = blend::BlendSpectra::new(&plan, source, target, 3);
-                spectra.blend(&plan, lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
-            })
-            .collect()
-    })
-}
 
 /// Where a candidate's detail comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -157,14 +157,11 @@ pub fn parts_at_size(span: &Span, how: &AtSize, each: &mut dyn FnMut(WarpPart) -
     Ok(true)
 }
 
-/// [`along_until`] with or without a model. Without one (keys of `res × res` pixels, empty
-/// codes), from the keys' pixels alone: the flow motion on the straight line needs no decoder,
-/// so a new video's in-betweens can be drawn while its model trains. Blended by the refiner ρ
-/// where the options ask for it and the model has one.
+/// [`along_until`] with or without a model, collected from [`each`]: `Ok(None)` once
+/// `cancelled` said stop (it is asked before each in-between).
 ///
 /// # Errors
-/// As [`along`]; without a model, [`ModelError::Untrained`] for what needs the decoder:
-/// [`Motion::Manifold`], or a path that leaves the straight line.
+/// As [`each`].
 pub fn until(
     model: Option<&Model>,
     res: usize,
@@ -174,22 +171,57 @@ pub fn until(
     flow: &FlowParams,
     cancelled: &dyn Fn() -> bool,
 ) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
+    if cancelled() {
+        return Ok(None);
+    }
     let mut out = Vec::with_capacity(span.ts.len());
+    let done = each(model, res, span, backend, opts, flow, &mut |f| {
+        out.push(f);
+        !cancelled()
+    })?;
+    Ok((done || out.len() == span.ts.len()).then_some(out))
+}
+
+/// The in-betweens of `span`, with or without a model, handed to `each` in order as they are
+/// drawn; `Ok(false)` once `each` said stop (it returns whether to go on). Without a model
+/// (keys of `res × res` pixels, empty codes), from the keys' pixels alone: the flow motion on
+/// the straight line needs no decoder, so a new video's in-betweens can be drawn while its
+/// model trains. Blended by the refiner ρ where the options ask for it and the model has one.
+/// The segment's flows (between the keys, to their footage) are computed once for all its
+/// in-betweens.
+///
+/// # Errors
+/// As [`along`]; without a model, [`ModelError::Untrained`] for what needs the decoder:
+/// [`Motion::Manifold`], or a path that leaves the straight line.
+pub fn each(
+    model: Option<&Model>,
+    res: usize,
+    span: &Span,
+    backend: &Backend,
+    opts: &WarpOptions,
+    flow: &FlowParams,
+    each: &mut dyn FnMut(Vec<f32>) -> bool,
+) -> Result<bool, ModelError> {
+    let stopped = std::cell::Cell::new(false);
     let mut failed = None;
     // `refined` is the plain blend for a model without ρ.
-    let done = for_each_part(&How { model, res, backend, opts, flow }, span, cancelled, |part| {
+    let done = for_each_part(&How { model, res, backend, opts, flow }, span, &|| stopped.get(), |part| {
+        if stopped.get() {
+            return;
+        }
         let refined = match model {
             Some(model) if opts.refiner => super::refine::refined(model, &part),
             _ => Ok(part.blend()),
         };
         match refined {
-            Ok(f) => out.push(f),
+            Ok(f) => stopped.set(!each(f)),
             Err(e) => {
-                failed.get_or_insert(e);
+                failed = Some(e);
+                stopped.set(true);
             }
         }
     })?;
-    failed.map_or(Ok(done.then_some(out)), Err)
+    failed.map_or(Ok(done && !stopped.get()), Err)
 }
 
 /// Both keys warped onto one in-between, and its weight t: the in-between is

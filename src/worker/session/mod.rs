@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use super::{Cancel, JobError};
 use crate::gpu::{Backend, BlendFrame};
-use crate::inbetween::{self, Method, Render, Span, StageTimes};
+use crate::inbetween::Render;
 use crate::keys::{Key, KeyError};
 use crate::model::Model;
 use crate::path::{self, KnnGraph, Segment, TimedKey};
@@ -34,20 +34,17 @@ pub struct SegmentResult {
     /// `(height, width)` the segment was last sent to the viewer at, drawn at the viewer's
     /// size; `None`: only at the model's. `frames` are the model's size either way.
     pub size: Option<(usize, usize)>,
-    /// The segment cannot be drawn at the viewer's size (why not), so its frames stay at the
-    /// model's.
-    pub view_refused: Option<String>,
+    /// The viewer's size `(height, width)` the segment cannot be drawn at (and why not), so its
+    /// frames stay at the model's there.
+    pub view_refused: Option<((usize, usize), String)>,
 }
 
-/// A planned segment: its two keys at the model's size and its plan.
+/// A planned segment: its two keys at the model's size and its plan (what [`path::segment`] draws).
 pub struct Planned {
     pub a: Key,
     pub b: Key,
     pub plan: path::SegmentPlan,
 }
-
-/// In-betweens computed per call between checks of the stop flag.
-pub const CHUNK: usize = 16;
 
 /// The loaded model with its clip, or the clip alone before training's first checkpoint
 /// (with the training codes once the PCA is fitted).
@@ -218,27 +215,38 @@ impl Session {
         Ok(Planned { a, b, plan })
     }
 
-    /// Computes a segment's in-betweens (keys excluded). The warp runs in one pass (its flows
-    /// once per segment) and checks `stop` before each in-between; the generator, which
-    /// spends its time per frame, is computed [`CHUNK`] frames at a time with `stop` checked
-    /// between chunks ([`JobError::Cancelled`]); flow (whose cost is the two key-to-key flows it
-    /// computes once per call) and cross-fade run in one call, and detail transfer plans its
-    /// path over the whole segment at once.
+    /// Computes a segment's in-betweens (keys excluded) at the model's size, by the one entry
+    /// point ([`path::segment`]), checking `stop` after each in-between; detail transfer's
+    /// blends are kept for λ changes.
     pub fn render(&mut self, key: &SegmentKey, synthesis: &Synthesis, backend: &Backend, stop: &Cancel) -> Result<SegmentResult, JobError> {
         let Planned { a, b, plan } = self.plan(key)?;
-        let k = self.model.as_ref().map_or(0, |m| m.k());
-        let codes = plan.code_rows(k);
-        // One span from key to key, or on a footage path one per hop between real frames.
+        let how = self.how(key, synthesis.lambda, backend);
+        let d = path::Drawer { model: self.model.as_deref(), res: self.res(), how: &how };
         let mut out = SegmentResult { lambda: synthesis.lambda, ..SegmentResult::default() };
-        for (a, b, range) in path::spans(self.model.as_deref(), Some(&self.clip), &a, &b, &plan)? {
-            let span = Span { a: &a, b: &b, codes: &codes[range.clone()], ts: &plan.weights[range] };
-            let part = self.render_span(key, synthesis, backend, stop, &span)?;
-            out.frames.extend(part.frames);
-            out.blends.extend(part.blends);
+        let done = path::segment(&d, (&a, &b), &plan, path::At::Model, &mut |f| {
+            out.frames.push(f.pixels.into_vec());
+            out.blends.extend(f.blend);
+            !stop.is_cancelled()
+        })
+        .map_err(drawing_error)?;
+        if !done && out.frames.len() < plan.weights.len() {
+            return Err(JobError::Cancelled);
         }
         let passes = plan.passes(self.clip.len()).iter().map(|&j| self.clip.numbers[j]).collect();
         out.route = Some(super::types::Route { kind: plan.kind, reason: plan.reason, passes });
         Ok(out)
+    }
+
+    /// How the segment `key` is drawn at λ, on `backend`: its method and the settings its key
+    /// holds (the one source of them: the cache key is what is drawn), with this session's clip.
+    pub fn how<'a>(&'a self, key: &SegmentKey, lambda: f32, backend: &'a Backend) -> Render<'a> {
+        Render {
+            method: key.method,
+            detail: key.detail_params(lambda).unwrap_or_default(),
+            frames: Some(&self.clip),
+            backend: Some(backend),
+            warp: key.warp.unwrap_or_default(),
+        }
     }
 
     /// Where this session's pictures at the output size come from: its clip's video, frame
@@ -252,7 +260,6 @@ impl Session {
             crop: &clip.preprocess.crop,
             shown,
             footage: Some(clip),
-            model: self.model.as_deref(),
         }
     }
 
@@ -260,75 +267,21 @@ impl Session {
     pub fn shown(&self, n: u32) -> u32 {
         self.clip.shown(n)
     }
-
-    /// One span's in-betweens by the segment's method.
-    fn render_span(
-        &self,
-        key: &SegmentKey,
-        synthesis: &Synthesis,
-        backend: &Backend,
-        stop: &Cancel,
-        span: &Span,
-    ) -> Result<SegmentResult, JobError> {
-        let (a, b, codes, ts) = (span.a, span.b, span.codes, span.ts);
-        let mut stage = StageTimes::default();
-        let res = self.res();
-        // Before training's first checkpoint, what needs no model is drawn from the keys alone.
-        let model = self.model.as_deref();
-        match (key.method, model) {
-            (method, None) if method.needs_model() => Err(JobError::Untrained(method.label())),
-            (Method::Detail, Some(model)) => {
-                // A detail segment's key holds its settings (`segment_specs`); λ is the re-blend's.
-                let params = key.detail_params(synthesis.lambda).unwrap_or_default();
-                let how = Render {
-                    detail: params,
-                    frames: Some(&self.clip),
-                    backend: Some(backend),
-                    warp: synthesis.warp,
-                    ..Render::new(Method::Detail)
-                };
-                let parts = inbetween::detail_parts(model, &how, span, &mut stage)?;
-                let blends: Vec<BlendFrame> =
-                    parts.iter().map(|(s, t)| backend.prepare_blend(s, t, 3, (res, res))).collect::<Result<_, _>>()?;
-                let frames = blends.iter().map(|b| backend.reblend(b, synthesis.lambda)).collect::<Result<_, _>>()?;
-                Ok(SegmentResult { frames, blends, lambda: synthesis.lambda, ..SegmentResult::default() })
-            }
-            (Method::Warp, model) => {
-                // One pass, so that the segment's flows are computed once; cancellable between
-                // in-betweens.
-                let warp = key.warp.unwrap_or_default();
-                let cancelled = || stop.is_cancelled();
-                let frames = inbetween::warp::until(model, res, span, backend, &warp, &warp.flow_params(), &cancelled)
-                    .map_err(waits)?
-                    .ok_or(JobError::Cancelled)?;
-                Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
-            }
-            (other, model) => {
-                let warp = key.warp.unwrap_or_default();
-                let how = Render { frames: Some(&self.clip), backend: Some(backend), warp, ..Render::new(other) };
-                let mut frames = Vec::with_capacity(codes.len());
-                let chunk = if other == Method::Gan { CHUNK } else { codes.len().max(1) };
-                for (c, t) in codes.chunks(chunk).zip(ts.chunks(chunk)) {
-                    if stop.is_cancelled() {
-                        return Err(JobError::Cancelled);
-                    }
-                    let span = Span { a, b, codes: c, ts: t };
-                    frames.extend(inbetween::draw(model, res, &how, &span, &mut stage).map_err(|e| match e {
-                        inbetween::SynthError::Model(e) => waits(e),
-                        e => e.into(),
-                    })?);
-                }
-                Ok(SegmentResult { frames, lambda: synthesis.lambda, ..SegmentResult::default() })
-            }
-        }
-    }
 }
 
-/// The model layer's error, where it says something needs a trained model, as what waits for
-/// the model ([`JobError::Untrained`]).
-fn waits(e: crate::model::ModelError) -> JobError {
+/// A drawing failure as the job reports it: what needs a trained model as what waits for the
+/// model ([`JobError::Untrained`]), a model or GPU failure as itself (with its fix), the rest
+/// as the path's.
+pub fn drawing_error(e: path::PathError) -> JobError {
+    use crate::inbetween::SynthError;
+    use crate::model::ModelError;
     match e {
-        crate::model::ModelError::Untrained(what) => JobError::Untrained(what),
+        path::PathError::Model(ModelError::Untrained(what)) | path::PathError::Synth(SynthError::Model(ModelError::Untrained(what))) => {
+            JobError::Untrained(what)
+        }
+        path::PathError::Model(e) | path::PathError::Synth(SynthError::Model(e)) => e.into(),
+        path::PathError::Synth(SynthError::Gpu(e)) => e.into(),
+        path::PathError::Synth(e) => JobError::Synth(Arc::new(e)),
         e => e.into(),
     }
 }
