@@ -8,6 +8,7 @@
 //! - [`synth`]: `chad bench synth`, methods on held-out gaps, and synthesis stage by stage;
 //!   [`numbering`]: its `--numbering-gaps`, the default path on gaps that are numbering gaps;
 //! - [`pose`]: `chad bench pose`, the pose solver;
+//! - [`view`]: `chad bench view`, a key edit to the frames on screen, at both sizes;
 //! - [`report`]: prose or one JSON object per figure; [`stats`]: means, errors, percentiles.
 
 pub mod far;
@@ -18,6 +19,7 @@ pub mod report;
 pub mod stats;
 pub mod step;
 pub mod synth;
+pub mod view;
 
 use std::path::PathBuf;
 
@@ -45,6 +47,8 @@ pub enum Bench {
     Synth(synth::BenchSynthArgs),
     /// Measure the pose solver on frame pairs of a model's clip.
     Pose(pose::BenchPoseArgs),
+    /// Time from a key edit to the in-betweens at the model's size and at the viewer's.
+    View(view::BenchViewArgs),
 }
 
 /// Runs one `chad bench` subcommand.
@@ -58,6 +62,7 @@ pub fn run(bench: &Bench) -> anyhow::Result<()> {
         Bench::Far(args) => far::run(args),
         Bench::Synth(args) => synth::run(args),
         Bench::Pose(args) => pose::run(args),
+        Bench::View(args) => view::run(args),
     }
 }
 
