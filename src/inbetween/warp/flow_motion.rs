@@ -32,14 +32,11 @@ pub(super) struct FlowSetup<'a> {
 }
 
 impl<'a> FlowSetup<'a> {
-    /// The flows between the keys of `span` (DIS by `flow`) and what `motion` builds on them.
+    /// The flows between the keys of `span` (DIS by `flow`) and what `motion` builds on them:
+    /// computed once, then kept ([`Shared`]) for the next set-up of the same keys.
     pub(super) fn new(keys: Keys<'a>, span: &Span, motion: &FlowMotion, flow: &FlowParams) -> Self {
-        let (fa, fb) = (keys.a.view(), keys.b.view());
-        // The two directions side by side (most of DIS runs on one thread).
-        let (f01, f10) = rayon::join(|| dis_flow(fa, fb, flow), || dis_flow(fb, fa, flow));
-        let match_weights = motion.splat.then(|| rayon::join(|| match_weights(fa, fb, &f01), || match_weights(fb, fa, &f10)));
-        let tangents = motion.tangents.then(|| Tangents::of(span.a, span.b, (fa, fb), (&f01, &f10), flow)).flatten();
-        let support = motion.fallback.then(|| rayon::join(|| motion_support(fa, fb, &f01), || motion_support(fb, fa, &f10)));
+        let shared = Shared::of(&keys, span, motion, flow);
+        let Shared { flows: (f01, f10), match_weights, tangents, support } = (*shared).clone();
         let keys = match support {
             Some(support) => keys.with_support(support),
             None => keys,
@@ -53,6 +50,89 @@ impl<'a> FlowSetup<'a> {
         };
         Self { keys, flows: (f01, f10), match_weights, tangents, gpu_splat }
     }
+}
+
+/// What a flow set-up computes on the CPU from its two keys alone: their flows both ways, the
+/// splat's match weights, the footage's tangents and the keys' motion support. A segment's
+/// preview at the model's size, its viewer-size pass, its export and detail transfer's two
+/// passes all set up the same keys, so the last [`KEPT`] of these are kept on each thread (the
+/// worker's, the command line's), by a fingerprint of everything they are computed from, and
+/// each is computed once.
+#[derive(Clone)]
+struct Shared {
+    flows: (Vec<f32>, Vec<f32>),
+    match_weights: Option<(Vec<f32>, Vec<f32>)>,
+    tangents: Option<Tangents>,
+    support: Option<(Vec<f32>, Vec<f32>)>,
+}
+
+/// Set-ups kept per thread (about 1 MB each at 128², 4 MB at 256²).
+const KEPT: usize = 8;
+
+/// Kept set-ups by fingerprint, newest last, and how many were computed (not found kept).
+type Kept = (std::collections::VecDeque<(u64, std::rc::Rc<Shared>)>, usize);
+
+thread_local! {
+    static SHARED: std::cell::RefCell<Kept> = const { std::cell::RefCell::new((std::collections::VecDeque::new(), 0)) };
+}
+
+impl Shared {
+    /// The kept set-up of these keys, or a new one computed (and kept).
+    fn of(keys: &Keys, span: &Span, motion: &FlowMotion, flow: &FlowParams) -> std::rc::Rc<Self> {
+        let id = fingerprint(keys, span, motion, flow);
+        let found = SHARED.with_borrow(|(kept, _)| kept.iter().find(|(k, _)| *k == id).map(|(_, s)| s.clone()));
+        if let Some(shared) = found {
+            return shared;
+        }
+        let shared = std::rc::Rc::new(Self::compute(keys, span, motion, flow));
+        SHARED.with_borrow_mut(|(kept, computed)| {
+            if kept.len() == KEPT {
+                kept.pop_front();
+            }
+            kept.push_back((id, shared.clone()));
+            *computed += 1;
+        });
+        shared
+    }
+
+    fn compute(keys: &Keys, span: &Span, motion: &FlowMotion, flow: &FlowParams) -> Self {
+        let (fa, fb) = (keys.a.view(), keys.b.view());
+        // The two directions side by side (most of DIS runs on one thread).
+        let (f01, f10) = rayon::join(|| dis_flow(fa, fb, flow), || dis_flow(fb, fa, flow));
+        let match_weights = motion.splat.then(|| rayon::join(|| match_weights(fa, fb, &f01), || match_weights(fb, fa, &f10)));
+        let tangents = motion.tangents.then(|| Tangents::of(span.a, span.b, (fa, fb), (&f01, &f10), flow)).flatten();
+        let support = motion.fallback.then(|| rayon::join(|| motion_support(fa, fb, &f01), || motion_support(fb, fa, &f10)));
+        Self { flows: (f01, f10), match_weights, tangents, support }
+    }
+}
+
+/// What a [`Shared`] set-up is computed from: the keys' pixels (as the set-up reads them), the
+/// footage around each key (the tangents'), the motion's options and the flows' parameters.
+fn fingerprint(keys: &Keys, span: &Span, motion: &FlowMotion, flow: &FlowParams) -> u64 {
+    use crate::hash::{fingerprint, fnv1a_continue as more};
+    let mut h = fingerprint(bytemuck::cast_slice(keys.a.data()));
+    h = more(h, bytemuck::cast_slice(keys.b.data()));
+    h = more(h, &[keys.a.h() as u64, keys.a.w() as u64].map(u64::to_le_bytes).concat());
+    for key in [span.a, span.b] {
+        let Some(f) = &key.footage else {
+            h = more(h, b"no footage");
+            continue;
+        };
+        h = more(h, &[f.index as u64, u64::from(f.segment)].map(u64::to_le_bytes).concat());
+        for n in [&f.before, &f.after] {
+            match n {
+                Some(n) => h = more(more(h, &(n.distance as u64).to_le_bytes()), &n.pixels),
+                None => h = more(h, b"none"),
+            }
+        }
+    }
+    more(h, format!("{motion:?} {flow:?}").as_bytes())
+}
+
+/// How many flow set-ups this thread has computed (not found kept).
+#[cfg(test)]
+fn computed() -> usize {
+    SHARED.with_borrow(|(_, n)| *n)
 }
 
 /// The part of the in-between at `t`, its motion bent by `bend` (x(z(t)) − x(line(t)), where the
@@ -193,6 +273,36 @@ mod tests {
             let want = ((o as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, 5.0);
             assert!((got - want).abs() < 1e-5, "{o}: {got} vs {want}");
         }
+    }
+
+    /// A second set-up of the same keys is the first one kept, not computed again, and draws the
+    /// same part; other keys, or other options, compute their own.
+    #[test]
+    fn a_second_setup_of_the_same_keys_is_kept_not_computed() {
+        let res = 32;
+        let (a, b) = (Key::new(square(res, 6), Vec::new()), Key::new(square(res, 10), Vec::new()));
+        let span = Span { a: &a, b: &b, codes: &[], ts: &[] };
+        let (cpu, opts, motion, flow) = (Backend::Cpu, WarpOptions::default(), FlowMotion::default(), FlowParams::default());
+        let setup = |span: &Span, motion: &FlowMotion| FlowSetup::new(Keys::new(span, res, &cpu, &opts), span, motion, &flow);
+        let part = |s: &FlowSetup| flow_frame(s, 0.5, None).unwrap_or_else(|e| panic!("{e}")).blend();
+        let n = computed();
+        let first = setup(&span, &motion);
+        assert_eq!(computed(), n + 1);
+        let again = setup(&span, &motion);
+        assert_eq!(computed(), n + 1, "the same keys are set up once");
+        assert_eq!(part(&first), part(&again));
+        assert_eq!(first.flows, again.flows);
+        let moved = Key::new(square(res, 12), Vec::new());
+        setup(&Span { b: &moved, ..span }, &motion);
+        assert_eq!(computed(), n + 2, "other keys compute their own");
+        setup(&span, &FlowMotion { splat: false, ..motion });
+        assert_eq!(computed(), n + 3, "other options compute their own");
+        // What is computed is what a set-up computed afresh gives.
+        let fresh = Shared::compute(&Keys::new(&span, res, &cpu, &opts), &span, &motion, &flow);
+        assert_eq!(
+            (fresh.flows, fresh.match_weights, fresh.support),
+            (first.flows.clone(), first.match_weights.clone(), first.keys.support().map(|(a, b)| (a.to_vec(), b.to_vec())))
+        );
     }
 
     /// With the fallback, the setup carries each key's motion support and the part mixes with
