@@ -9,7 +9,7 @@ use chad::gpu::{Backend, GpuContext, GpuSplatKeys};
 use chad::image_buf::Bspline;
 use chad::image_buf::PlanarRef;
 use chad::inbetween::flow::{curved_splatted_flows, splatted_flows};
-use chad::inbetween::warp::{at_size, until, AtSize, WarpOptions, WarpPart};
+use chad::inbetween::warp::{at_size, each, AtSize, WarpOptions, WarpPart};
 use chad::inbetween::Span;
 use chad::keys::Key;
 use chad::rng::SplitMix64;
@@ -178,7 +178,15 @@ fn the_default_in_between_on_the_gpu_matches_the_cpu() {
     let (a, b) = (Key::new(frame(res, res, 8, 1), Vec::new()), Key::new(frame(res, res, 14, 2), Vec::new()));
     let codes = vec![Vec::new(); ts.len()];
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
-    let draw = |backend: &Backend| until(None, res, &span, backend, &opts, &flow, &|| false).expect("in-betweens").unwrap_or_default();
+    let draw = |backend: &Backend| {
+        let mut out = Vec::new();
+        each(None, res, &span, backend, &opts, &flow, &mut |f| {
+            out.push(f);
+            true
+        })
+        .expect("in-betweens");
+        out
+    };
     let (worst, mean) = compare(&draw(&gpu), &draw(&Backend::Cpu));
     eprintln!("default in-between {res}²: max |gpu − cpu| = {worst:e}, mean {mean:e}");
     assert!(worst < 2e-3 && mean < 1e-4, "{res}²: max {worst:e}, mean {mean:e}");

@@ -228,9 +228,8 @@ fn footage_tangents_follow_a_motion_the_straight_line_between_the_keys_cannot_se
     assert_eq!(bare, straight);
 }
 
-/// The warp asks whether to stop before each in-between: told to stop before the third, it
-/// stops there and returns nothing (the editor drops the segment); never told, it is
-/// `along_with`'s frames.
+/// The warp hands each in-between on as it is drawn and stops when told: told to stop after the
+/// second, it draws no third and says it stopped; never told, it is `along_with`'s frames.
 #[test]
 fn the_warp_stops_between_in_betweens_when_cancelled() {
     let (frames, model_path) = common::editor_fixture();
@@ -241,14 +240,22 @@ fn the_warp_stops_between_in_betweens_when_cancelled() {
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
     let (cpu, opts) = (chad::gpu::Backend::Cpu, WarpOptions::default());
-    let asked = std::cell::Cell::new(0);
-    let stop_at_third = || {
-        asked.set(asked.get() + 1);
-        asked.get() == 3
+    let flow = opts.flow_params();
+    let mut cut = Vec::new();
+    let stop_after_two = &mut |f: Vec<f32>| {
+        cut.push(f);
+        cut.len() < 2
     };
-    let cut = chad::inbetween::warp::along_until(&model, &span, &cpu, &opts, &opts.flow_params(), &stop_at_third).expect("cancelled");
-    assert!(cut.is_none(), "a cancelled segment returned frames");
-    assert_eq!(asked.get(), 3, "not asked once per in-between");
-    let whole = chad::inbetween::warp::along_until(&model, &span, &cpu, &opts, &opts.flow_params(), &|| false).expect("whole");
-    assert_eq!(whole, Some(along_with(&model, &span, &cpu, &opts, &opts.flow_params()).expect("along_with")));
+    let done = chad::inbetween::warp::each(Some(&model), 128, &span, &cpu, &opts, &flow, stop_after_two).expect("stopped");
+    assert!(!done, "a stopped segment said it was whole");
+    assert_eq!(cut.len(), 2, "drawn past the stop");
+    let mut whole = Vec::new();
+    let all = chad::inbetween::warp::each(Some(&model), 128, &span, &cpu, &opts, &flow, &mut |f| {
+        whole.push(f);
+        true
+    });
+    assert!(all.expect("whole"));
+    let by_along = along_with(&model, &span, &cpu, &opts, &flow).expect("along_with");
+    assert_eq!(whole, by_along);
+    assert_eq!(cut[..], by_along[..2], "what was drawn before the stop is the whole's");
 }

@@ -2,7 +2,7 @@
 //! an ordered list of keys with output times; between consecutive keys a path in Z of one of
 //! three kinds and an easing curve for its timing. The in-betweens of a segment A → B are
 //! f = (1 − t)·D(f_A, x(z) − x_A) + t·D(f_B, x(z) − x_B) with z the path point and t the eased
-//! parameter ([`crate::inbetween::warp::along`]); the frame at a key's time is the key.
+//! parameter ([`crate::inbetween::warp::along_with`]); the frame at a key's time is the key.
 //!
 //! - [`PathKind::Linear`]: the straight line in Z.
 //! - [`PathKind::Spline`]: a centripetal Catmull–Rom spline through all key codes

@@ -5,7 +5,7 @@
 //! By default ([`Motion::Flow`]) the motion between the keys is optical flow's, and the
 //! manifold bends it where the path through Z leaves the straight line between the keys.
 //!
-//! In-between k of N stands at t = k/(N + 1). [`interpolate`] is the straight line; [`along`]
+//! In-between k of N stands at t = k/(N + 1). [`interpolate`] is the straight line; [`along_with`]
 //! takes any path (the points z and weights t come from `crate::path`). Everything here is
 //! inference: plain loops around the decoder's forward pass, the warps on a [`Backend`].
 
@@ -33,7 +33,8 @@ pub use options::{FlowMotion, KeyFlow, ManifoldMotion, Motion, MotionKind, Sampl
 /// Decoder failures, or codes of the wrong length.
 pub fn interpolate(model: &Model, a: &Key, b: &Key, ts: &[f32]) -> Result<Vec<Vec<f32>>, ModelError> {
     let codes = line_codes(&a.code, &b.code, ts);
-    along(model, &Span { a, b, codes: &codes, ts }, &Backend::Cpu)
+    let opts = WarpOptions::default();
+    along_with(model, &Span { a, b, codes: &codes, ts }, &Backend::Cpu, &opts, &opts.flow_params())
 }
 
 /// The codes of the straight line from `za` to `zb` at the weights `ts`.
@@ -44,19 +45,10 @@ fn line_codes(za: &[f32], zb: &[f32], ts: &[f32]) -> Vec<Vec<f32>> {
 /// Codes decoded per forward pass, so a long segment does not hold every field at once.
 const DECODE_BATCH: usize = 32;
 
-/// The in-betweens of `span` at arbitrary path points, the warps on `backend`:
-/// frame i = (1 − tᵢ)·D(f_A, x(zᵢ) − x_A) + tᵢ·D(f_B, x(zᵢ) − x_B). A weight of exactly 0 or 1 gives that
-/// key's own pixels.
-///
-/// # Errors
-/// Decoder or GPU failures, or codes of the wrong length.
-pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f32>>, ModelError> {
-    let opts = WarpOptions::default();
-    along_with(model, span, backend, &opts, &opts.flow_params())
-}
-
-/// [`along`] with options; `flow` the DIS parameters of its flows (callers pass
-/// [`WarpOptions::flow_params`], what `opts.key_flow` says).
+/// The in-betweens of `span` at arbitrary path points, the warps on `backend`, with options;
+/// `flow` the DIS parameters of its flows (callers pass [`WarpOptions::flow_params`], what
+/// `opts.key_flow` says): frame i = (1 − tᵢ)·D(f_A, x(zᵢ) − x_A) + tᵢ·D(f_B, x(zᵢ) − x_B) with
+/// the paper's motion; a weight of exactly 0 or 1 gives that key's own pixels.
 ///
 /// With [`Motion::Flow`] (the default) the motion is the flow method's: DIS flows both ways
 /// between the keys, F₀₁ and F₁₀, give the flows from the in-between to each key, F_t→A and
@@ -78,7 +70,7 @@ pub fn along(model: &Model, span: &Span, backend: &Backend) -> Result<Vec<Vec<f3
 /// once: the residual shift s is composed with the key's field, u′(p) = s(p) + u(p + s(p)).
 ///
 /// # Errors
-/// As [`along`].
+/// As [`along_with`].
 pub fn along_with(
     model: &Model,
     span: &Span,
@@ -86,24 +78,12 @@ pub fn along_with(
     opts: &WarpOptions,
     flow: &FlowParams,
 ) -> Result<Vec<Vec<f32>>, ModelError> {
-    Ok(along_until(model, span, backend, opts, flow, &|| false)?.unwrap_or_default())
-}
-
-/// [`along_with`], asking `cancelled` before each in-between: `Ok(None)` once it says stop. The
-/// segment's flows (between the keys, to their footage) are computed once for all its
-/// in-betweens, so a long segment need not be cut into calls to be cancellable.
-///
-/// # Errors
-/// As [`along`].
-pub fn along_until(
-    model: &Model,
-    span: &Span,
-    backend: &Backend,
-    opts: &WarpOptions,
-    flow: &FlowParams,
-    cancelled: &dyn Fn() -> bool,
-) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
-    until(Some(model), model.meta.res(), span, backend, opts, flow, cancelled)
+    let mut out = Vec::with_capacity(span.ts.len());
+    each(Some(model), model.meta.res(), span, backend, opts, flow, &mut |f| {
+        out.push(f);
+        true
+    })?;
+    Ok(out)
 }
 
 /// How a span is drawn at another size than the model's ([`at_size`]).
@@ -127,7 +107,7 @@ pub struct AtSize<'a> {
 /// `span`'s keys are at `how.res`. The flow motion is computed at `res`, where the flows and the
 /// footage's tangents are tuned and cheap, and its fields are scaled up; every pixel, keep
 /// texture's energies and the fallback's dissolve come from the full-size keys. The codes are
-/// not read (no model is needed). At `(res, res)` the frames are [`until`]'s on the straight
+/// not read (no model is needed). At `(res, res)` the frames are [`each`]'s on the straight
 /// line. `Ok(false)` once `each` said stop (it returns whether to go on).
 ///
 /// # Errors
@@ -157,31 +137,6 @@ pub fn parts_at_size(span: &Span, how: &AtSize, each: &mut dyn FnMut(WarpPart) -
     Ok(true)
 }
 
-/// [`along_until`] with or without a model, collected from [`each`]: `Ok(None)` once
-/// `cancelled` said stop (it is asked before each in-between).
-///
-/// # Errors
-/// As [`each`].
-pub fn until(
-    model: Option<&Model>,
-    res: usize,
-    span: &Span,
-    backend: &Backend,
-    opts: &WarpOptions,
-    flow: &FlowParams,
-    cancelled: &dyn Fn() -> bool,
-) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
-    if cancelled() {
-        return Ok(None);
-    }
-    let mut out = Vec::with_capacity(span.ts.len());
-    let done = each(model, res, span, backend, opts, flow, &mut |f| {
-        out.push(f);
-        !cancelled()
-    })?;
-    Ok((done || out.len() == span.ts.len()).then_some(out))
-}
-
 /// The in-betweens of `span`, with or without a model, handed to `each` in order as they are
 /// drawn; `Ok(false)` once `each` said stop (it returns whether to go on). Without a model
 /// (keys of `res × res` pixels, empty codes), from the keys' pixels alone: the flow motion on
@@ -191,7 +146,7 @@ pub fn until(
 /// in-betweens.
 ///
 /// # Errors
-/// As [`along`]; without a model, [`ModelError::Untrained`] for what needs the decoder:
+/// As [`along_with`]; without a model, [`ModelError::Untrained`] for what needs the decoder:
 /// [`Motion::Manifold`], or a path that leaves the straight line.
 pub fn each(
     model: Option<&Model>,
@@ -281,7 +236,7 @@ impl WarpPart {
 /// The [`WarpPart`]s of `span`, in order (see [`along_with`]).
 ///
 /// # Errors
-/// As [`along`].
+/// As [`along_with`].
 pub fn parts(model: &Model, span: &Span, backend: &Backend, opts: &WarpOptions, flow: &FlowParams) -> Result<Vec<WarpPart>, ModelError> {
     let mut out = Vec::with_capacity(span.ts.len());
     let how = How { model: Some(model), res: model.meta.res(), backend, opts, flow };
