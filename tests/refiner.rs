@@ -88,7 +88,9 @@ fn training_runs_from_the_clip_and_the_file_keeps_the_refiner() {
     };
     let warp = (chad::inbetween::Method::Warp, chad::inbetween::Structure::Warp);
     let why = chad::path::sized::unsized_reason(warp, &opts, &plan, true, Some(&loaded));
-    assert!(why.as_deref().is_some_and(|w| w.contains("refiner ρ") && w.contains("model's size")), "{why:?}");
+    assert_eq!(why, Some(chad::path::sized::Unsized::Refiner));
+    let said = why.map(|w| w.to_string()).unwrap_or_default();
+    assert!(said.contains("refiner ρ") && said.contains("model's size"), "{said}");
     assert_eq!(chad::path::sized::unsized_reason(warp, &WarpOptions { refiner: false, ..opts }, &plan, true, Some(&loaded)), None);
     assert_eq!(chad::path::sized::unsized_reason(warp, &opts, &plan, true, Some(&Model::load(model_path).expect("model").0)), None);
 }

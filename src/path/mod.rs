@@ -65,7 +65,7 @@ pub enum PathError {
     NoFootage,
     /// What cannot be drawn at the output size, and what can.
     #[error("at the output size: {0}")]
-    Unsized(String),
+    Unsized(#[from] sized::Unsized),
     #[error("source frame {} was not read at the output size", crate::video::number_label(*.0))]
     NotReadAtSize(u32),
     #[error(transparent)]

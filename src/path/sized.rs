@@ -113,6 +113,17 @@ pub fn drawn_at_size(method: Method, structure: Structure, warp: &WarpOptions, f
     (method == Method::Warp || detail) && warp.motion.kind() == MotionKind::Flow
 }
 
+/// Why a segment is drawn at the model's size only so far, with what can be drawn at any size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum Unsized {
+    #[error("the model's refiner ρ blends the warp at the model's size only so far (choose the model's size, or use a model trained without `--refiner`)")]
+    Refiner,
+    #[error("{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, with the flow motion, are drawn at any size)", .0.label())]
+    Method(Method),
+    #[error("its {kind} path is drawn at the model's size only so far ({})", reason.describe())]
+    Path { kind: PathKind, reason: super::Reason },
+}
+
 /// Why `method` (with its structure and warp settings) cannot be drawn at the output size yet,
 /// or `None` when it can: the default warp (the flow motion), or detail transfer onto it with
 /// the training clip at hand (`footage`); not where the `model`'s refiner ρ blends the warp,
@@ -123,16 +134,11 @@ pub fn method_unsized(
     warp: &WarpOptions,
     footage: bool,
     model: Option<&Model>,
-) -> Option<String> {
+) -> Option<Unsized> {
     if method == Method::Warp && warp.refiner && model.is_some_and(|m| m.refiner.is_some()) {
-        return Some("the model's refiner ρ blends the warp at the model's size only so far (choose the model's size, or use a model trained without `--refiner`)".into());
+        return Some(Unsized::Refiner);
     }
-    (!drawn_at_size(method, structure, warp, footage)).then(|| {
-        format!(
-            "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, with the flow motion, are drawn at any size)",
-            method.label()
-        )
-    })
+    (!drawn_at_size(method, structure, warp, footage)).then_some(Unsized::Method(method))
 }
 
 /// Why a segment cannot be drawn at the output size yet, or `None` when it can: a method
@@ -145,12 +151,12 @@ pub fn unsized_reason(
     plan: &SegmentPlan,
     footage: bool,
     model: Option<&Model>,
-) -> Option<String> {
+) -> Option<Unsized> {
     if let Some(why) = method_unsized((method, structure), warp, footage, model) {
         return Some(why);
     }
     let drawable = plan.kind == PathKind::Linear || (plan.kind == PathKind::Footage && footage);
-    (!drawable).then(|| format!("its {} path is drawn at the model's size only so far ({})", plan.kind, plan.reason.describe()))
+    (!drawable).then_some(Unsized::Path { kind: plan.kind, reason: plan.reason })
 }
 
 /// Where the full-size pictures come from: the source, its frame size and its crop, which frame

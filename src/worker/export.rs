@@ -14,6 +14,7 @@ use std::sync::Arc;
 
 use super::session::{Planned, Session};
 pub use super::sink::{finish, Sink};
+use super::types::SizeRefusal;
 use super::{active, Event, ExportJob, JobError, State, Task};
 use crate::keys::Key;
 use crate::path;
@@ -213,8 +214,8 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     let job = &run.job;
     let size = job.settings.size;
     let res = session.res();
-    let refused = |why: String| JobError::Unsized { size, why };
-    let (w, h) = size.resolve(session.clip.crop_size(), res as u32).map_err(|e| refused(e.to_string()))?;
+    let refused = |why| JobError::Unsized { size, why };
+    let (w, h) = size.resolve(session.clip.crop_size(), res as u32).map_err(|e| refused(SizeRefusal::Size(e)))?;
     let hw = (h as usize, w as usize);
     // The model's size is the model's frames (the crop resampled to them, as the source cut at
     // that size is), whatever the method.
@@ -228,7 +229,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
         let p = session.plan(&spec.key)?;
         let warp = spec.key.warp.unwrap_or_default();
         if let Some(why) = sized::unsized_reason((spec.key.method, spec.key.structure()), &warp, &p.plan, true, session.model.as_deref()) {
-            return Err(refused(format!("segment {}: {why}", i + 1)));
+            return Err(refused(SizeRefusal::Segment { segment: i + 1, why }));
         }
         planned.push(p);
     }

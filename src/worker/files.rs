@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, Sender};
 
+use super::types::WriteRefusal;
 use super::{Event, JobError, Repaint};
 use crate::model::ModelMeta;
 use crate::pixels::Rgba;
@@ -150,13 +151,13 @@ fn run(job: FileJob) -> Result<FileDone, JobError> {
 /// removing it, since permissions alone do not say (a read-only mount, a root user).
 fn writable(path: &Path) -> Result<(), JobError> {
     let folder = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let unwritable = |why: String| JobError::Unwritable { folder: folder.to_path_buf(), why };
+    let unwritable = |why| JobError::Unwritable { folder: folder.to_path_buf(), why };
     let mut existing = folder;
     while !existing.exists() {
         existing = existing.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     }
     if !existing.is_dir() {
-        return Err(unwritable(format!("{} is a file, not a folder", existing.display())));
+        return Err(unwritable(WriteRefusal::NotAFolder(existing.to_path_buf())));
     }
     let probe = existing.join(format!(".chad-write-test-{}", std::process::id()));
     match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
@@ -164,7 +165,7 @@ fn writable(path: &Path) -> Result<(), JobError> {
             let _ = std::fs::remove_file(&probe);
             Ok(())
         }
-        Err(e) => Err(unwritable(format!("{} cannot be written: {e}", existing.display()))),
+        Err(e) => Err(unwritable(WriteRefusal::CannotWrite { folder: existing.to_path_buf(), error: std::sync::Arc::new(e) })),
     }
 }
 

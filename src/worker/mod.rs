@@ -40,7 +40,7 @@ use crate::project::Synthesis;
 pub use files::{FileDone, FileJob, FileTask};
 pub use session::LoadError;
 pub use trainer::{TrainControl, TrainRequest};
-pub use types::{Cancel, Event, ExportJob, Job, JobError, Repaint, Route, Task};
+pub use types::{Cancel, Event, ExportJob, Job, JobError, Repaint, Route, SizeRefusal, Task, WriteRefusal};
 
 /// The UI's end of the worker.
 pub struct Worker {

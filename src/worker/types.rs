@@ -63,11 +63,31 @@ pub enum JobError {
     Pose(Arc<crate::pose::PoseError>),
     /// An export at the source's size (or another) that cannot be drawn at it yet.
     #[error("exporting at size {size}: {why}; choose “Size: model” in the export window")]
-    Unsized { size: crate::path::sized::OutputSize, why: String },
+    Unsized { size: crate::path::sized::OutputSize, why: SizeRefusal },
     #[error("the pose of the key on source frame {} was not sent to the worker", crate::video::number_label(*.0))]
     UnknownPose(u32),
     #[error("cannot write in {}: {why}; choose another folder", folder.display())]
-    Unwritable { folder: PathBuf, why: String },
+    Unwritable { folder: PathBuf, why: WriteRefusal },
+}
+
+/// Why an export cannot be drawn at its size.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SizeRefusal {
+    /// The size is not one of the crop's shape, or the crop is too small.
+    #[error(transparent)]
+    Size(crate::path::sized::SizeError),
+    /// A segment (1-based) is drawn at the model's size only.
+    #[error("segment {segment}: {why}")]
+    Segment { segment: usize, why: crate::path::sized::Unsized },
+}
+
+/// Why a folder cannot take a new file.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum WriteRefusal {
+    #[error("{} is a file, not a folder", .0.display())]
+    NotAFolder(PathBuf),
+    #[error("{} cannot be written: {error}", folder.display())]
+    CannotWrite { folder: PathBuf, error: Arc<std::io::Error> },
 }
 
 impl From<crate::fs::FsError> for JobError {

@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use super::session::{Session, VIEW_FRAMES};
-use super::{active, Event, State};
+use super::{active, Event, JobError, State};
 use crate::gpu::Backend;
 use crate::path::{self, sized};
 use crate::pixels::Rgba;
@@ -73,7 +73,15 @@ impl State {
                 self.emit(Event::Segment { key: spec.key, frames: Arc::new(frames), lambda, gpu_views: Vec::new(), route });
             }
             Ok(None) => {}
-            Err(why) => {
+            Err(error) => {
+                // What the size refuses is said as the rule's words, anything else as itself.
+                let why = match &error {
+                    JobError::Path(e) => match e.as_ref() {
+                        crate::path::PathError::Unsized(why) => why.to_string(),
+                        _ => error.to_string(),
+                    },
+                    _ => error.to_string(),
+                };
                 if let Some(r) = session.cache.get_mut(&spec.key) {
                     r.view_refused = Some((size, why.clone()));
                 }
@@ -98,12 +106,12 @@ fn draw_at_view(
     (view, lambda): ((u32, u32), f32),
     backend: &Backend,
     go_on: &mut dyn FnMut() -> bool,
-) -> Result<Option<Drawn>, String> {
-    let planned = session.plan(&spec.key).map_err(|e| e.to_string())?;
+) -> Result<Option<Drawn>, JobError> {
+    let planned = session.plan(&spec.key)?;
     let warp = spec.key.warp.unwrap_or_default();
     if let Some(why) = sized::unsized_reason((spec.key.method, spec.key.structure()), &warp, &planned.plan, true, session.model.as_deref())
     {
-        return Err(why);
+        return Err(crate::path::PathError::Unsized(why).into());
     }
     if session.view_frames.as_ref().is_none_or(|(s, _)| *s != view) {
         session.view_frames = Some((view, HashMap::new()));
@@ -118,7 +126,7 @@ fn draw_at_view(
     let decoded = match source.keys_until(&missing, view, go_on) {
         Ok(decoded) => decoded,
         Err(crate::video::VideoError::Cancelled) => return Ok(None),
-        Err(e) => return Err(e.to_string()),
+        Err(e) => return Err(JobError::Video { path: source.video.to_path_buf(), source: Arc::new(e) }),
     };
     if let Some((_, frames)) = session.view_frames.as_mut() {
         if frames.len() + decoded.len() > VIEW_FRAMES {
@@ -129,15 +137,15 @@ fn draw_at_view(
     let size = (view.1 as usize, view.0 as usize);
     let cut = |session: &Session, n: u32| {
         let full = session.view_frames.as_ref().and_then(|(_, m)| m.get(&n));
-        full.cloned().ok_or_else(|| format!("source frame {} was not cut at the viewer's size", crate::video::number_label(n)))
+        full.cloned().ok_or_else(|| JobError::from(crate::path::PathError::NotReadAtSize(n)))
     };
     // The keys as they show at that size: a posed key posed there (by its pose's field).
     let (cut_a, cut_b) = (cut(session, from)?, cut(session, to)?);
-    let key_a = session.key_at_size(spec.key.from, &cut_a, size).map_err(|e| e.to_string())?;
-    let key_b = session.key_at_size(spec.key.to, &cut_b, size).map_err(|e| e.to_string())?;
+    let key_a = session.key_at_size(spec.key.from, &cut_a, size)?;
+    let key_b = session.key_at_size(spec.key.to, &cut_b, size)?;
     let shown = |n| session.shown(n);
     let source = session.source(&shown);
-    let full = session.view_frames.as_ref().map(|(_, m)| m).ok_or("no frames at the viewer's size")?;
+    let full = session.view_frames.as_ref().map(|(_, m)| m).ok_or(JobError::from(crate::path::PathError::NotReadAtSize(from)))?;
     let how = session.how(&spec.key, lambda, backend);
     let d = path::Drawer { model: session.model.as_deref(), res: session.res(), how: &how };
     let at = path::At::Size(sized::AtSize { source: &source, size, full, keys: (&key_a, &key_b) });
@@ -146,7 +154,7 @@ fn draw_at_view(
         frames.push(Rgba::from_planar_sized(f.pixels.data(), size));
         go_on()
     })
-    .map_err(|e| e.to_string())?;
+    .map_err(super::session::drawing_error)?;
     // The source frames at that size, for the viewer's keys (a posed key's picture stays the
     // solved pose's, which the pose tool shows).
     let keys = [(spec.key.from, &cut_a), (spec.key.to, &cut_b)]

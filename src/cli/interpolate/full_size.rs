@@ -134,7 +134,7 @@ fn why_not_at_size(job: &Job) -> Option<String> {
 }
 
 /// The first segment of `job` drawn at the model's size only, and why.
-fn unsized_segment(job: &Job) -> Option<(usize, String)> {
+fn unsized_segment(job: &Job) -> Option<(usize, sized::Unsized)> {
     let footage = job.source.footage.is_some();
     job.plans
         .iter()
