@@ -66,6 +66,42 @@ fn mp4_high_profile_bframes_in_presentation_order() {
     assert_matches_reference(&frames, &strip("testsrc_bframes_ref.png", 48), 2.0);
 }
 
+/// An MP4 of several GOPs (`testsrc` 96×64, 60 frames, an IDR every 12, two B-frames:
+/// `ffmpeg -f lavfi -i testsrc=size=96x64:rate=25 -frames:v 60 -c:v libx264 -g 12
+/// -keyint_min 12 -bf 2 -pix_fmt yuv420p -profile:v high`) starts decoding again at the last
+/// IDR at or before a wanted frame: the next frame is that IDR's, never past the frame asked
+/// for, never backwards, and every frame from there is the one a decode from the start gives.
+/// A folder skips the files before the number. `source_pictures` reads keys this way, with the
+/// same pixels.
+#[test]
+fn a_source_skips_ahead_to_where_it_can_start_and_gives_the_same_frames() {
+    let path = fixture("testsrc_gops.mp4");
+    let whole = all_frames(open_source(&path).expect("open").as_mut());
+    assert_eq!(whole.len(), 60);
+    let mut src = open_source(&path).expect("open");
+    src.skip_to(40).expect("skip");
+    let after = all_frames(src.as_mut());
+    assert_eq!(after.first().map(|f| f.0), Some(36), "decoding starts at the IDR before frame 40");
+    assert!(after.iter().zip(&whole[36..]).all(|(a, b)| a == b), "a skipped decode differs from the whole");
+    // Backwards, or within what is already decoded, nothing is skipped.
+    let mut src = open_source(&path).expect("open");
+    src.skip_to(30).expect("skip");
+    assert_eq!(src.next_frame().expect("frame").map(|f| f.number), Some(24));
+    src.skip_to(5).expect("skip");
+    src.skip_to(35).expect("skip");
+    assert_eq!(src.next_frame().expect("frame").map(|f| f.number), Some(25));
+    let picked = chad::video::source_pictures(&path, &[50, 7, 30]).expect("pictures");
+    for n in [7, 30, 50] {
+        assert!(picked.get(&n) == Some(&whole[n as usize].1), "frame {n}");
+    }
+    // A folder: the files before the number are not read.
+    let dir = tempfile::tempdir().expect("dir");
+    let frames = common::blob_folder(dir.path(), 32, 6, (10.0, 10.0), (2.0, 0.0)).expect("folder");
+    let mut src = open_source(&frames).expect("folder");
+    src.skip_to(4).expect("skip");
+    assert_eq!(all_frames(src.as_mut()).iter().map(|f| f.0).collect::<Vec<_>>(), vec![4, 5, 6]);
+}
+
 #[test]
 fn gif_frames_composited_to_rgb() {
     let mut src = open_source(&fixture("testsrc.gif")).expect("open gif");

@@ -123,6 +123,12 @@ impl FrameSource for FolderSource {
         }
         Ok(Some(SourceFrame { number: *number, image: img }))
     }
+
+    /// The files before frame `number` are not read.
+    fn skip_to(&mut self, number: u32) -> Result<(), VideoError> {
+        self.next = self.next.max(self.files.partition_point(|(n, _)| *n < number));
+        Ok(())
+    }
 }
 
 #[cfg(test)]

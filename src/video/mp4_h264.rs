@@ -31,7 +31,7 @@ use openh264::formats::YUVSource;
 use openh264::OpenH264API;
 
 use super::error::VideoError;
-use super::mp4_tables::{presentation_times, profile_name, read_sample, readable_part, sample_ends, DECODED_PROFILES};
+use super::mp4_tables::{clean_starts, presentation_times, profile_name, read_sample, readable_part, sample_ends, DECODED_PROFILES};
 use super::orient::Orientation;
 use super::source::{FrameSource, SourceFrame, SourceInfo, SourceKind, Truncation};
 use super::timing;
@@ -84,6 +84,8 @@ pub struct Mp4Source {
     next_number: u32,
     flushed: bool,
     annexb: Vec<u8>,
+    /// Decode indices where decoding can start afresh ([`clean_starts`]).
+    starts: Vec<u32>,
 }
 
 fn find_video_track(path: &Path, reader: &Mp4Reader<BufReader<File>>) -> Result<u32, OpenError> {
@@ -213,6 +215,7 @@ impl Mp4Source {
             Some(g) => (Some(timescale / g.step), Some(timescale / g.mean_step)),
             None => (fps, None),
         };
+        let starts = reader.tracks().get(&track_id).map_or_else(Vec::new, |t| clean_starts(t, &rank, readable_samples));
         let decoder = start_decoder(path)?;
         Ok(Self {
             info: SourceInfo {
@@ -239,6 +242,7 @@ impl Mp4Source {
             next_number: 0,
             flushed: false,
             annexb: Vec::new(),
+            starts,
         })
     }
 
@@ -353,6 +357,24 @@ fn yuv_to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> image::RgbImage {
 impl FrameSource for Mp4Source {
     fn info(&self) -> &SourceInfo {
         &self.info
+    }
+
+    /// Starts decoding afresh at the last clean start at or before frame `number`, where that
+    /// lies past every sample fed so far (at a constant rate; where it varies, frames and
+    /// pictures differ and nothing is skipped).
+    fn skip_to(&mut self, number: u32) -> Result<(), VideoError> {
+        if self.grid.is_some() || self.held.is_some() {
+            return Ok(());
+        }
+        let at = self.starts.partition_point(|&d| d <= number);
+        let Some(&d) = at.checked_sub(1).and_then(|i| self.starts.get(i)) else { return Ok(()) };
+        if d < self.next_sample || d >= self.readable_frames {
+            return Ok(());
+        }
+        self.decoder = start_decoder(&self.info.path)?;
+        self.pending.clear();
+        (self.next_sample, self.received, self.next_picture, self.next_number, self.flushed) = (d + 1, d as usize, d, d, false);
+        Ok(())
     }
 
     fn next_frame(&mut self) -> Result<Option<SourceFrame>, VideoError> {

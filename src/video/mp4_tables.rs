@@ -106,6 +106,35 @@ pub(crate) fn readable_part(ends: &[u64], rank: &[u32], file_len: u64) -> (u32, 
     (samples as u32, frames as u32)
 }
 
+/// The decode indices (0-based, among the first `readable`) where decoding can start afresh and
+/// still hand out every later picture in order: sync samples (every sample, where the track has
+/// no sync table) before which exactly the pictures presented before them are decoded, so that
+/// no picture decoded after the start is shown before it. `rank` is each sample's place in
+/// presentation order. None for a fragmented file, whose sync flags are per fragment.
+pub(crate) fn clean_starts(track: &Mp4Track, rank: &[u32], readable: u32) -> Vec<u32> {
+    if !track.trafs.is_empty() {
+        return Vec::new();
+    }
+    let sync = track.trak.mdia.minf.stbl.stss.as_ref().map(|s| s.entries.iter().map(|&id| id.saturating_sub(1)).collect::<Vec<u32>>());
+    starts_among(sync.as_deref(), rank, readable)
+}
+
+/// [`clean_starts`] from the sync samples' decode indices (`None`: every sample is one).
+fn starts_among(sync: Option<&[u32]>, rank: &[u32], readable: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    // The largest presentation place among the samples before d.
+    let mut before: Option<u32> = None;
+    for (d, &r) in rank.iter().enumerate().take(readable as usize) {
+        let d = d as u32;
+        let is_sync = sync.is_none_or(|s| s.binary_search(&d).is_ok());
+        if is_sync && r == d && before.is_none_or(|m| m + 1 == d) {
+            out.push(d);
+        }
+        before = Some(before.map_or(r, |m| m.max(r)));
+    }
+    out
+}
+
 /// The H.264 profiles OpenH264 decodes: Constrained Baseline / Baseline, Main and High, all
 /// 8-bit 4:2:0. Every other (High 10, High 4:2:2, High 4:4:4, Extended) goes to ffmpeg.
 pub(crate) const DECODED_PROFILES: [u8; 3] = [66, 77, 100];
@@ -126,4 +155,27 @@ pub(crate) fn profile_name(profile: u8) -> String {
         _ => "unknown-profile",
     };
     format!("{name} (profile {profile})")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Decoding may start at a sync sample only where the pictures decoded before it are exactly
+    /// those shown before it: with B-frames (I P B B: presented I B B P) the I frames qualify,
+    /// a sync sample whose leading pictures come after it does not, nor one past the readable.
+    #[test]
+    fn decoding_starts_only_where_nothing_before_is_shown_after() {
+        // Decode order I0 P3 B1 B2 | I4 P7 B5 B6: places 0 3 1 2 | 4 7 5 6.
+        let rank = [0, 3, 1, 2, 4, 7, 5, 6];
+        assert_eq!(starts_among(Some(&[0, 4]), &rank, 8), vec![0, 4]);
+        assert_eq!(starts_among(Some(&[0, 4]), &rank, 4), vec![0], "sample 4 is not readable");
+        // Open GOP: I4 with leading B pictures decoded after it and shown before it.
+        let open = [0, 2, 1, 5, 3, 4];
+        assert_eq!(starts_among(Some(&[0, 3]), &open, 6), vec![0]);
+        // No sync table: every sample is a sync sample (intra only).
+        assert_eq!(starts_among(None, &[0, 1, 2], 3), vec![0, 1, 2]);
+        // A sync sample in the middle of a reordered run.
+        assert_eq!(starts_among(Some(&[0, 1, 2]), &rank[..4], 4), vec![0]);
+    }
 }

@@ -136,6 +136,15 @@ pub trait FrameSource {
     fn info(&self) -> &SourceInfo;
     /// The next frame, or `None` at the end.
     fn next_frame(&mut self) -> Result<Option<SourceFrame>, VideoError>;
+    /// Moves ahead, where the source can start reading later than where it is, so that the
+    /// next frame is nearer frame `number` but never past it (an MP4 starts again at a sync
+    /// sample); frames before it are then not read. By default nothing is skipped.
+    ///
+    /// # Errors
+    /// The decoder cannot be started again.
+    fn skip_to(&mut self, _number: u32) -> Result<(), VideoError> {
+        Ok(())
+    }
 }
 
 /// Extensions handed to ffmpeg (when it is installed).
@@ -277,16 +286,27 @@ pub fn source_pictures_with<T>(
     go_on: &mut dyn FnMut() -> bool,
 ) -> Result<std::collections::HashMap<u32, T>, VideoError> {
     let mut out = std::collections::HashMap::new();
-    let Some(&last) = numbers.iter().max() else { return Ok(out) };
+    let mut wanted = numbers.to_vec();
+    wanted.sort_unstable();
+    wanted.dedup();
+    let Some(&last) = wanted.last() else { return Ok(out) };
     let mut src = open_source(path)?;
+    // The next number wanted: the source skips ahead to it where it can.
+    let mut next = 0;
     loop {
         if !go_on() {
             return Err(VideoError::Cancelled);
         }
+        if let Some(&n) = wanted.get(next) {
+            src.skip_to(n)?;
+        }
         let Some(frame) = src.next_frame()? else { break };
         let number = frame.number;
-        if numbers.contains(&number) {
+        if wanted.binary_search(&number).is_ok() {
             out.insert(number, keep(number, frame.image));
+        }
+        while wanted.get(next).is_some_and(|&n| n <= number) {
+            next += 1;
         }
         if number >= last {
             break;
