@@ -625,8 +625,8 @@ fn a_folder_with_numbering_gaps_says_where_they_are() {
 }
 
 /// The pictures of given source frames, each handed on as it is decoded (what is kept is what
-/// the handler returns), in one pass that stops at the last one asked for; a stop asked before
-/// a frame ends the pass as a cancel.
+/// the handler returns), in one pass that skips what is not wanted where the source can and
+/// stops at the last one asked for; a stop asked before a frame ends the pass as a cancel.
 #[test]
 fn source_pictures_are_cut_as_they_are_decoded_and_the_pass_can_stop() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
@@ -645,11 +645,11 @@ fn source_pictures_are_cut_as_they_are_decoded_and_the_pass_can_stop() -> anyhow
             true
         },
     )?;
-    assert_eq!((got.len(), seen, decoded), (2, vec![2, 4], 4), "frames 1 to 4 are decoded, 2 and 4 kept");
+    assert_eq!((got.len(), seen, decoded), (2, vec![2, 4], 2), "a folder reads frames 2 and 4 alone, the files before each skipped");
     let whole = chad::video::source_pictures(&frames, &[4])?;
     assert_eq!(got[&4], whole[&4].get_pixel(0, 0).0);
     let mut asked = 0;
-    let stopped = chad::video::source_pictures_with(&frames, &[5], &mut |_, p| p, &mut || {
+    let stopped = chad::video::source_pictures_with(&frames, &[2, 4, 6], &mut |_, p| p, &mut || {
         asked += 1;
         asked < 3
     });
