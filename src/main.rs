@@ -7,6 +7,7 @@ use clap::Parser;
 
 fn main() -> std::process::ExitCode {
     quiet_vulkan_device_select();
+    quiet_broken_pipe();
     let args = std::env::args_os().enumerate().flat_map(|(i, arg)| match arg.to_str().and_then(bench::old_name) {
         Some(split) if i == 1 => split.map(Into::into).to_vec(),
         _ => vec![arg],
@@ -19,6 +20,21 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// A reader that stops early (`chad info M | head`) closes the pipe, and the next line printed
+/// fails; Rust ignores SIGPIPE, so `println!` panics with "failed printing to stdout: Broken
+/// pipe". That is no failure of the command: the process ends quietly with success, as a
+/// command-line tool does. Every other panic is reported as before.
+fn quiet_broken_pipe() {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let message = info.payload_as_str().unwrap_or_default();
+        if message.contains("failed printing to stdout") && message.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        report(info);
+    }));
 }
 
 /// Mesa's implicit Vulkan layer `VK_LAYER_MESA_device_select` connects to a Wayland display

@@ -82,7 +82,7 @@ impl Taps {
 }
 
 /// Planes of `in_hw` (any number, one after the other) resampled bilinearly to `out_hw`, the
-/// half-pixel convention of [`bilinear_matrix`], through the taps as [`Upsampler`]'s forward
+/// half-pixel convention of [`bilinear_matrix`], through the taps as `Upsampler`'s forward
 /// runs (two samples a row and a column, planes in parallel).
 pub fn resample(x: &[f32], in_hw: (usize, usize), out_hw: (usize, usize)) -> Vec<f32> {
     Taps { in_hw, out_hw, rows: taps(out_hw.0, in_hw.0), cols: taps(out_hw.1, in_hw.1) }.forward(x)

@@ -51,7 +51,7 @@ const MATCH_SHARPNESS: f32 = 20.0;
 const PRIOR: f32 = 0.01;
 
 /// How well each pixel of `fa` (planar, 3 channels) matches `fb` where `f01` carries it:
-/// exp(−[`MATCH_SHARPNESS`]·mean_c |fa(p) − fb(p + f01(p))|), once per pair of keys.
+/// exp(−`MATCH_SHARPNESS`·mean_c |fa(p) − fb(p + f01(p))|), once per pair of keys.
 pub fn match_weights(fa: PlanarRef<'_>, fb: PlanarRef<'_>, f01: &[f32]) -> Vec<f32> {
     let landed = crate::image_buf::warp_cpu(fb, f01);
     let hw = fa.hw();
@@ -70,7 +70,7 @@ pub fn match_weights(fa: PlanarRef<'_>, fb: PlanarRef<'_>, f01: &[f32]) -> Vec<f
 /// neighbours, weighted by how well it matches the other key (`w01`, `w10` from
 /// [`match_weights`]), so a pixel that the other key occludes gives way to one both keys show;
 /// the flows at q are the weighted means, over [`intermediate_flows`]' values at weight
-/// [`PRIOR`] (which fill the holes no pixel lands in). Super SloMo reads F₀₁ at q, not where
+/// `PRIOR` (which fill the holes no pixel lands in). Super SloMo reads F₀₁ at q, not where
 /// q's pixel came from, which is wrong by the motion itself wherever the flow varies: at the
 /// edges of whatever moves most.
 pub fn splatted_flows(f01: &[f32], f10: &[f32], w01: &[f32], w10: &[f32], res: usize, t: f32) -> (Vec<f32>, Vec<f32>) {

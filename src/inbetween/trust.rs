@@ -13,7 +13,7 @@ const NOISE: f32 = 0.01;
 /// (`res × res`, in 0..1): 1 where the source warped by `flow` (`target(p) ≈ source(p + flow(p))`)
 /// leaves at most half of the difference there is without the warp, 0 where it leaves as much or
 /// more, linear between; both differences are colour-summed absolute differences averaged over a
-/// window of side 2·(res/32) + 1, and [`NOISE`] is added to the unwarped one. Where the flow
+/// window of side 2·(res/32) + 1, and `NOISE` is added to the unwarped one. Where the flow
 /// explains nothing (a wrong match, a change of appearance, motion on flat ground that the
 /// pixels cannot tell) following it only moves things to the wrong place; where it explains the
 /// difference, it is the motion.

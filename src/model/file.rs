@@ -9,8 +9,8 @@
 //! file beside the target and renamed into place, so a crash never leaves half a model.
 //!
 //! Every file written carries a checksum of its metadata and tensors, checked on loading. A
-//! file written before checksums existed has none: it loads unchecked ([`Protection`] says
-//! so), and [`rewrite`] gives it one.
+//! file written before checksums existed has none: it loads unchecked (`Protection` says
+//! so), and `rewrite` gives it one.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;

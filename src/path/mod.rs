@@ -17,7 +17,7 @@
 //!
 //! Every kind is resampled by arc length within a segment, so the (eased) parameter is the
 //! fraction of the segment's length travelled: even speed with `linear`, never zero at an
-//! interior key. Path planning works on codes only; [`render`] runs the decoder.
+//! interior key. Path planning works on codes only; `render` runs the decoder.
 
 pub mod curve;
 pub mod draw;

@@ -207,7 +207,7 @@ impl Source<'_> {
     }
 
     /// The source frame numbers of the real frames the footage paths of `plans` draw between
-    /// (what [`Source::keys`] must also cut for [`draw`]).
+    /// (what [`Source::keys`] must also cut for `draw`).
     pub fn nodes<'p>(&self, plans: impl IntoIterator<Item = &'p SegmentPlan>) -> Vec<u32> {
         let Some(clip) = self.footage else { return Vec::new() };
         // The nodes its hops run between (a node no in-between is drawn next to is not read),

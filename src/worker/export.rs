@@ -1,5 +1,5 @@
 //! Export of an animation: every frame from the first key to the last, one segment per
-//! [`State::export_step`] (between the previews), each frame written as a PNG as soon as it is
+//! `State::export_step` (between the previews), each frame written as a PNG as soon as it is
 //! drawn (atomically), so an export never holds the animation in memory, whatever its size.
 //! At the model's size cached segments are reused; at the source's size (the default) or
 //! another of the crop's shape the keys and the footage's frames are cut from the source at

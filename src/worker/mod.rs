@@ -4,7 +4,7 @@
 //!
 //! - [`types`]: the jobs, events and the cancel flag;
 //! - this file: the thread, its loop and the dispatch of each job;
-//! - [`render`]: which segment to compute next and the λ re-blend scheduling;
+//! - `render`: which segment to compute next and the λ re-blend scheduling;
 //! - [`export`]: an export's frames and files; [`probe`]: a video's first frame;
 //! - [`session`]: what an open project holds; [`trainer`]: training on its own thread;
 //! - [`files`]: opening, saving, autosave and the screenshot on the `chad-files` thread.

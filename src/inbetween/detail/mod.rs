@@ -295,8 +295,8 @@ fn dissolve_weights(chosen: &[Source], i: usize, width: usize) -> Vec<(Source, f
 const TRUST: (f32, f32) = (0.03, 0.08);
 
 /// `candidate` where its alignment with `target` is trusted, `target` where it is not, mixed
-/// smoothly between: the trust is 1 below [`TRUST`]`.0` of low-pass residual and 0 above
-/// [`TRUST`]`.1`, the low pass a Gaussian of about res/64 pixels.
+/// smoothly between: the trust is 1 below `TRUST.0` of low-pass residual and 0 above
+/// `TRUST.1`, the low pass a Gaussian of about res/64 pixels.
 pub fn trusted(candidate: &[f32], target: &[f32], res: usize) -> Vec<f32> {
     trusted_sized(candidate, target, (res, res))
 }

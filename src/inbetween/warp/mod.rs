@@ -189,7 +189,7 @@ pub struct WarpPart {
     pub t: f32,
     /// Blend by [`preserving_blend`](crate::synth::texture::preserving_blend) (the warp option `keep_texture`).
     pub keep_texture: bool,
-    /// The keys' own fine-band energies carried onto the in-between ([`fine_energy`] warped
+    /// The keys' own fine-band energies carried onto the in-between (`fine_energy` warped
     /// by each key's motion): keep texture's target, so that what resampling lost comes back
     /// too. `None`: the warped keys' energies.
     pub energy: Option<(Vec<f32>, Vec<f32>)>,

@@ -10,7 +10,7 @@
 //! another order, without building the 9·C rows of im2col: the decoder's layers all narrow
 //! (O ≤ C/2), so P is a half to an eighth of those rows, and the product's inner dimension is
 //! the short C, so the default decoder's forward is quicker this way than through im2col. The
-//! product, the shifted sum, the bias and the LeakyReLU are one op ([`layer`]), so candle's
+//! product, the shifted sum, the bias and the LeakyReLU are one op (`layer`), so candle's
 //! autograd keeps one full-size gradient per layer. The decoder keeps the channel-major layout
 //! between its layers, so no layer transposes.
 

@@ -5,7 +5,7 @@
 //! - composed: the pairwise warps applied one after another starting from f₀.
 //!
 //! The three terms are averaged with equal weight. Training computes them with one custom op
-//! ([`super::loss_op`]); [`warp_loss_graph`] builds the same terms from tensor ops, the
+//! (`super::loss_op`); [`warp_loss_graph`] builds the same terms from tensor ops, the
 //! reference the op is tested against.
 
 use candle_core::{Result, Tensor};

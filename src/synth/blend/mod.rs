@@ -14,7 +14,7 @@
 //!
 //! Transforms are the unnormalised DCT-II (forward) and DCT-III (inverse; `DCT3(DCT2(x)) = N/2 · x`, so the
 //! 2-D round trip is scaled by `4 / (h w)`), rustdct's conventions: lines of 16 or more two at a time through one
-//! complex FFT of their length ([`pair`], tested against rustdct), shorter ones by rustdct itself, applied
+//! complex FFT of their length (`pair`, tested against rustdct), shorter ones by rustdct itself, applied
 //! separably (rows, then columns), the rows and columns of every channel in parallel on all cores. They run in
 //! `f32`: every blended coefficient is a convex combination of `ŝ` and `t̂` (weights `μ/(μ+λ)` and `λ/(μ+λ)`), so
 //! nothing is amplified and the result is exact to `f32` rounding of the transforms (≈ 1e-6 of the image's range)

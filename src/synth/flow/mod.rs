@@ -6,11 +6,11 @@
 //! smooth motions between neighbouring face frames and costs a few milliseconds per 128² pair.
 //!
 //! Coarse to fine over a ×2 area pyramid: at every level, square patches on a grid with
-//! overlap are each aligned by inverse-compositional Lucas–Kanade ([`patch`]), initialised
+//! overlap are each aligned by inverse-compositional Lucas–Kanade (`patch`), initialised
 //! from the upsampled coarser flow or, where that explains the patch better, a neighbouring
 //! patch's flow (spatial propagation, as OpenCV's DIS); the patch flows are averaged into a dense field, weighted
 //! by how well each explains each pixel; then a few fixed-point/SOR iterations of a
-//! variational energy (brightness and gradient constancy plus smoothness, [`variational`])
+//! variational energy (brightness and gradient constancy plus smoothness, `variational`)
 //! polish it.
 //!
 //! Convention (that of [`crate::image_buf::warp_cpu`]): the flow `u` returned by
