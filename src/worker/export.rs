@@ -36,7 +36,7 @@ pub fn file_names(settings: &ExportSettings, count: usize) -> Vec<String> {
 /// An export at the output size, once planned: the segments' plans and every full-size
 /// picture they need (by source frame number).
 struct AtSize {
-    planned: Vec<Planned>,
+    planned: Vec<Arc<Planned>>,
     /// The source frames at the output size, by number (keys and the footage's nodes).
     full: HashMap<u32, Key>,
     /// Every key as it shows at the output size (a posed key posed there).
@@ -226,7 +226,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     }
     let mut planned = Vec::with_capacity(job.specs.len());
     for (i, spec) in job.specs.iter().enumerate() {
-        let p = session.plan(&spec.key)?;
+        let p = session.planned(&spec.key)?;
         let warp = spec.key.warp.unwrap_or_default();
         if let Some(why) = sized::unsized_reason((spec.key.method, spec.key.structure()), &warp, &p.plan, true, session.model.as_deref()) {
             return Err(refused(SizeRefusal::Segment { segment: i + 1, why }));

@@ -107,7 +107,7 @@ fn draw_at_view(
     backend: &Backend,
     go_on: &mut dyn FnMut() -> bool,
 ) -> Result<Option<Drawn>, JobError> {
-    let planned = session.plan(&spec.key)?;
+    let planned = session.planned(&spec.key)?;
     let warp = spec.key.warp.unwrap_or_default();
     if let Some(why) = sized::unsized_reason((spec.key.method, spec.key.structure()), &warp, &planned.plan, true, session.model.as_deref())
     {

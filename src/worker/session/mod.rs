@@ -37,6 +37,8 @@ pub struct SegmentResult {
     /// The viewer's size `(height, width)` the segment cannot be drawn at (and why not), so its
     /// frames stay at the model's there.
     pub view_refused: Option<((usize, usize), String)>,
+    /// The plan it was drawn by, which the viewer-size pass and an export draw by again.
+    pub planned: Option<Arc<Planned>>,
 }
 
 /// A planned segment: its two keys at the model's size and its plan (what [`path::segment`] draws).
@@ -219,11 +221,12 @@ impl Session {
     /// point ([`path::segment`]), checking `stop` after each in-between; detail transfer's
     /// blends are kept for λ changes.
     pub fn render(&mut self, key: &SegmentKey, synthesis: &Synthesis, backend: &Backend, stop: &Cancel) -> Result<SegmentResult, JobError> {
-        let Planned { a, b, plan } = self.plan(key)?;
+        let planned = self.planned(key)?;
+        let Planned { a, b, plan } = planned.as_ref();
         let how = self.how(key, synthesis.lambda, backend);
         let d = path::Drawer { model: self.model.as_deref(), res: self.res(), how: &how };
         let mut out = SegmentResult { lambda: synthesis.lambda, ..SegmentResult::default() };
-        let done = path::segment(&d, (&a, &b), &plan, path::At::Model, &mut |f| {
+        let done = path::segment(&d, (a, b), plan, path::At::Model, &mut |f| {
             out.frames.push(f.pixels.into_vec());
             out.blends.extend(f.blend);
             !stop.is_cancelled()
@@ -234,7 +237,20 @@ impl Session {
         }
         let passes = plan.passes(self.clip.len()).iter().map(|&j| self.clip.numbers[j]).collect();
         out.route = Some(super::types::Route { kind: plan.kind, reason: plan.reason, passes });
+        out.planned = Some(planned.clone());
         Ok(out)
+    }
+
+    /// The plan of segment `key`: the one its computed frames were drawn by, kept with them, or
+    /// planned now ([`Session::plan`]).
+    ///
+    /// # Errors
+    /// As [`Session::plan`].
+    pub fn planned(&mut self, key: &SegmentKey) -> Result<Arc<Planned>, JobError> {
+        match self.cache.get(key).and_then(|r| r.planned.clone()) {
+            Some(planned) => Ok(planned),
+            None => self.plan(key).map(Arc::new),
+        }
     }
 
     /// How the segment `key` is drawn at λ, on `backend`: its method and the settings its key
@@ -342,6 +358,23 @@ mod tests {
             apply(&mut p, &Command::AddKey { time, source_frame }, &Default::default()).unwrap_or_else(|e| panic!("{e}"));
         }
         segment_specs(&p)
+    }
+
+    /// The plan a segment's frames were drawn by is kept with them and drawn by again (by the
+    /// viewer-size pass and an export); a segment not computed is planned afresh.
+    #[test]
+    fn a_computed_segments_plan_is_drawn_by_again() {
+        let res = 32;
+        let pixels: Vec<u8> = (0..4 * 3 * res * res).map(|i| (i * 7 % 251) as u8).collect();
+        let mut s = Session::untrained(Arc::new(Clip::in_memory(res as u32, pixels, "x")));
+        let key = specs(2)[0].key;
+        let (first, again) = (s.planned(&key).unwrap_or_else(|e| panic!("{e}")), s.planned(&key).unwrap_or_else(|e| panic!("{e}")));
+        assert!(!Arc::ptr_eq(&first, &again), "a segment not computed is planned afresh");
+        let r = s.render(&key, &Synthesis::default(), &Backend::Cpu, &Cancel::default()).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(r.frames.len(), 2);
+        s.cache.insert(key, r);
+        let kept = s.planned(&key).unwrap_or_else(|e| panic!("{e}"));
+        assert!(s.cache[&key].planned.as_ref().is_some_and(|p| Arc::ptr_eq(p, &kept)), "the computed segment's own plan");
     }
 
     /// Unwanted segments stay (undo's way back) until more than [`KEPT_UNWANTED`] pile up,
