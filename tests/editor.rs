@@ -177,7 +177,7 @@ fn reference(doc: &Project, time: u32, lambda: f32) -> Vec<u8> {
     let s = doc.synthesis;
     let params =
         DetailParams { k: s.k, alpha: s.alpha, beta: s.beta, lambda, align: s.align, structure: s.structure, ..DetailParams::default() };
-    let how = Render { method: Method::Detail, detail: params, frames: Some(&clip), warp: s.warp, ..Render::default() };
+    let how = Render { method: Method::Detail, detail: params, clip: Some(&clip), warp: s.warp, ..Render::default() };
     let out = synthesize(&model, &how, &Span { a: &a, b: &b, codes: &codes, ts: &ts }, &mut StageTimes::default()).unwrap();
     let out = &out[(time - doc.keys[0].time - 1) as usize..];
     chad::pixels::Rgba::from_planar(&out[0], 128).pixels

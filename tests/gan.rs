@@ -97,7 +97,7 @@ fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
     let ts = [0.3f32, 0.6];
     let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
-    let with = |method: Method, detail: DetailParams| Render { method, detail, frames: Some(&clip), ..Render::default() };
+    let with = |method: Method, detail: DetailParams| Render { method, detail, clip: Some(&clip), ..Render::default() };
     let mut times = StageTimes::default();
     let err = synthesize(&model, &with(Method::Gan, DetailParams::default()), &span, &mut times).err();
     assert!(matches!(err, Some(SynthError::NoGenerator)), "{err:?}");

@@ -165,7 +165,7 @@ fn detail_on_the_warp_structure_takes_the_nearer_keys_detail_and_needs_no_genera
     // nearer in t (its distance from the blend is t or 1 − t times the keys' difference), and
     // the pair is that key as the warp placed it over the warp's in-between.
     let detail = DetailParams { k: 0, beta: 0.0, trust: false, dissolve: 1, structure: Structure::Warp, ..DetailParams::default() };
-    let how = Render { method: Method::Detail, detail: detail.clone(), frames: Some(&clip), ..Render::default() };
+    let how = Render { method: Method::Detail, detail: detail.clone(), clip: Some(&clip), ..Render::default() };
     let pairs = detail_parts(&model, &how, &span, &mut StageTimes::default()).expect("detail on warp without γ");
     assert_eq!(pairs[0], (parts[0].a.to_vec(), parts[0].blend()));
     assert_eq!(pairs[1], (parts[1].b.to_vec(), parts[1].blend()));
@@ -181,7 +181,7 @@ fn detail_on_the_warp_structure_takes_the_nearer_keys_detail_and_needs_no_genera
     // On γ's structure the missing generator is named; without the clip, the clip.
     let on_gan = Render { detail: DetailParams { structure: Structure::Gan, ..detail }, ..how.clone() };
     assert!(matches!(synthesize(&model, &on_gan, &span, &mut StageTimes::default()), Err(SynthError::NoGenerator)));
-    let no_clip = Render { frames: None, ..how };
+    let no_clip = Render { clip: None, ..how };
     assert!(matches!(synthesize(&model, &no_clip, &span, &mut StageTimes::default()), Err(SynthError::NeedsFrames)));
 }
 

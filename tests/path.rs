@@ -325,7 +325,7 @@ fn footage_paths_are_drawn_between_the_real_frames_they_pass() -> anyhow::Result
     assert_eq!((p.nodes[0], p.nodes[p.nodes.len() - 1]), (0, 9));
     assert!(p.nodes.len() > 2, "the blob's path passes frames between the keys: {:?}", p.nodes);
     assert_eq!(p.hops.iter().map(|h| h.len).sum::<usize>(), 12);
-    let how = Render { frames: Some(&clip), ..Render::new(Method::Crossfade) };
+    let how = Render { clip: Some(&clip), ..Render::new(Method::Crossfade) };
     let out = render(Some(&model), model.meta.res(), &keys, &plans, &how)?;
     assert_eq!(out.len(), 14);
     assert_eq!(out[0], chad::pixels::planar(clip.frame(0), res));

@@ -107,7 +107,7 @@ pub fn run(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
             quantile(1.0)
         ));
     }
-    let how = Render { method: Method::Warp, frames: Some(&sub), backend: None, warp: WarpOptions::default(), ..Render::new(Method::Warp) };
+    let how = Render { method: Method::Warp, clip: Some(&sub), backend: None, warp: WarpOptions::default(), ..Render::new(Method::Warp) };
     let rows = [("warp, --path linear", PathKind::Linear), ("warp, auto (default)", PathKind::Auto)];
     // scores[row][gap]: None where the path could not be drawn.
     let mut scores: Vec<Vec<Option<Scored>>> = vec![Vec::new(); rows.len()];

@@ -122,7 +122,7 @@ pub fn run(args: &BenchPathsArgs) -> anyhow::Result<()> {
         let how = path::Render {
             method,
             detail: DetailParams { lambda: args.lambda, ..DetailParams::default() },
-            frames: Some(&clip),
+            clip: Some(&clip),
             warp: WarpOptions {
                 motion: Motion::Flow(FlowMotion { fallback: args.fallback, ..FlowMotion::default() }),
                 ..WarpOptions::default()

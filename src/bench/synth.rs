@@ -114,7 +114,7 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         let truths: Vec<Vec<f32>> = (a + 1..b).map(|i| planar(clip.frame(i), res)).collect();
         let truth_sharpness: Vec<f64> = truths.iter().map(|t| metrics::sharpness(t, 3, res, res).max(1e-12)).collect();
         for (vi, v) in variants.iter().enumerate() {
-            let how = Render { method: v.method, detail: v.detail.clone(), frames: Some(&clip), backend: None, warp: v.warp };
+            let how = Render { method: v.method, detail: v.detail.clone(), clip: Some(&clip), backend: None, warp: v.warp };
             let frames = synthesize(&model, &how, &Span { a: &ka, b: &kb, codes: &codes, ts: &ts }, &mut times)?;
             let n = frames.len().max(1) as f64;
             let s = &mut scores[vi][g];
@@ -293,7 +293,7 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     out.figure("warp_method_manifold_motion", manifold_ms, "ms per in-between", serde_json::json!({ "res": res }));
     // The detail default: on the warp's structure (no γ), manifold-aligned neighbours.
     let on_warp =
-        Render { method: Method::Detail, detail: DetailParams { k, ..DetailParams::default() }, frames: Some(&clip), ..Render::default() };
+        Render { method: Method::Detail, detail: DetailParams { k, ..DetailParams::default() }, clip: Some(&clip), ..Render::default() };
     let t0 = Instant::now();
     synthesize(&model, &on_warp, &span, &mut StageTimes::default())?;
     let on_warp_ms = t0.elapsed().as_secs_f64() * 1e3 / count as f64;
@@ -334,7 +334,7 @@ fn time_warp(model: &Model, warp: WarpOptions, span: &Span) -> anyhow::Result<f6
 fn detail_on_gan_times(model: &Model, clip: &Clip, span: &Span, k: usize) -> anyhow::Result<StageTimes> {
     // One untimed run first: the first pass pays for allocator and thread-pool warm-up.
     let detail = DetailParams { k, align: Align::Flow, structure: Structure::Gan, ..DetailParams::default() };
-    let how = Render { method: Method::Detail, detail, frames: Some(clip), ..Render::default() };
+    let how = Render { method: Method::Detail, detail, clip: Some(clip), ..Render::default() };
     synthesize(model, &how, span, &mut StageTimes::default())?;
     let mut t = StageTimes::default();
     synthesize(model, &how, span, &mut t)?;

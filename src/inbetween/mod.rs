@@ -108,8 +108,9 @@ pub enum SynthError {
 pub struct Render<'a> {
     pub method: Method,
     pub detail: DetailParams,
-    /// The model's training clip; needed by [`Method::Detail`].
-    pub frames: Option<&'a Clip>,
+    /// The model's training clip: the real frames detail transfer takes its texture from and
+    /// footage paths pass.
+    pub clip: Option<&'a Clip>,
     /// Where the warp method's warps run (`None`: the CPU).
     pub backend: Option<&'a Backend>,
     /// `warp`: sampling and flow refinement ([`warp::along_with`]).

@@ -10,7 +10,7 @@ use crate::keys::Key;
 use crate::model::Model;
 
 /// What draws a segment: the model (or none, before one is trained), the side of the model's
-/// frames, and the method with its settings, its backend and the training clip (`how.frames`:
+/// frames, and the method with its settings, its backend and the training clip (`how.clip`:
 /// the real frames footage paths pass and detail transfer takes its texture from).
 #[derive(Clone, Copy)]
 pub struct Drawer<'a> {
@@ -50,7 +50,7 @@ pub fn segment(
     }
     let codes = plan.code_rows(d.model.map_or(0, Model::k));
     let mut times = StageTimes::default();
-    for (ka, kb, range) in spans(d.model, d.how.frames, a, b, plan)? {
+    for (ka, kb, range) in spans(d.model, d.how.clip, a, b, plan)? {
         let span = Span { a: &ka, b: &kb, codes: &codes[range.clone()], ts: &plan.weights[range] };
         if !inbetween::draw_each(d.model, d.res, d.how, &span, &mut times, each)? {
             return Ok(false);

@@ -251,7 +251,7 @@ pub(super) fn draw(
     plan: &SegmentPlan,
     each: &mut dyn FnMut(Frame) -> bool,
 ) -> Result<bool, PathError> {
-    let (how, clip) = (d.how, d.how.frames);
+    let (how, clip) = (d.how, d.how.clip);
     if let Some(why) = unsized_reason((how.method, how.detail.structure), &how.warp, plan, clip.is_some(), d.model) {
         return Err(PathError::Unsized(why));
     }

@@ -140,7 +140,7 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
                 |i: usize, time: u32| TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
             let keys = [key(a, 0), key(b, last)];
             let opts = ManifoldOptions { pace: row.pace, cost: args.hop_cost, ..ManifoldOptions::default() };
-            let how = path::Render { method: row.method, frames: Some(&clip), warp: row.warp, ..path::Render::default() };
+            let how = path::Render { method: row.method, clip: Some(&clip), warp: row.warp, ..path::Render::default() };
             let t = Instant::now();
             let segment = Segment::new(row.path, Ease::Linear).direct(args.directness);
             let plans = path::plan(&keys, &[segment], Some(&graph), &opts)?;

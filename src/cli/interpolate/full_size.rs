@@ -162,7 +162,7 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
     let how = chad::path::Render {
         method: job.method,
         detail: job.detail.clone(),
-        frames: job.source.footage,
+        clip: job.source.footage,
         backend: Some(job.backend),
         warp: job.warp,
     };

@@ -342,7 +342,7 @@ fn with_model(
             return full_size::draw(&job, size, out);
         }
     }
-    let how = path::Render { method: args.method, detail: args.detail(), frames: clip.as_ref(), backend: Some(backend), warp };
+    let how = path::Render { method: args.method, detail: args.detail(), clip: clip.as_ref(), backend: Some(backend), warp };
     let frames = path::render(Some(&model), model.meta.res(), &timed, &plans, &how).context("interpolating")?;
     Ok(Drawn::Frames(frames, (model.meta.res(), model.meta.res())))
 }

@@ -83,7 +83,7 @@ pub fn untrained(
     if let Some(size) = full_size::size_for(args.size, &job) {
         return full_size::draw(&job, size, out);
     }
-    let how = path::Render { method: args.method, detail: args.detail(), frames: None, backend: Some(backend), warp };
+    let how = path::Render { method: args.method, detail: args.detail(), clip: None, backend: Some(backend), warp };
     let frames = path::render(None, res, &timed, &plans, &how).context("interpolating")?;
     println!("drawn without a model from {} ({res}², {} crop)", video.display(), args.crop.as_deref().unwrap_or("full"));
     Ok(Drawn::Frames(frames, (res, res)))

@@ -113,13 +113,13 @@ enum Source {
 /// Detail transfer up to the blend: for each in-between, the chosen real detail aligned with
 /// the structure frame (the blend's source) and the structure frame (its target), so that a
 /// caller can keep their spectra and re-blend at any λ. Uses `how.detail`, `how.warp` (the
-/// warp's structure), `how.backend` and the training clip `how.frames`.
+/// warp's structure), `how.backend` and the training clip `how.clip`.
 ///
 /// # Errors
 /// [`SynthError::NoGenerator`] on γ's structure for a model without γ,
 /// [`SynthError::NeedsFrames`] without the training clip, decoder failures.
 pub fn detail_parts(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Vec<BlendPair>, SynthError> {
-    let clip = how.frames.ok_or(SynthError::NeedsFrames)?;
+    let clip = how.clip.ok_or(SynthError::NeedsFrames)?;
     let params = &how.detail;
     let res = model.meta.res();
     let c = choose(model, how, span, times)?;
@@ -175,7 +175,7 @@ struct Choice {
 
 /// The structure frames, the candidates aligned onto them, and the path's choice among them.
 fn choose(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> Result<Choice, SynthError> {
-    let clip = how.frames.ok_or(SynthError::NeedsFrames)?;
+    let clip = how.clip.ok_or(SynthError::NeedsFrames)?;
     let params = &how.detail;
     let res = model.meta.res();
     let (targets, keyed): (Vec<Vec<f32>>, Option<Vec<WarpPart>>) = match params.structure {

@@ -114,7 +114,7 @@ impl<'a> DetailAtSize<'a> {
                 Some(u) => Cow::Borrowed(u),
                 // A neighbour's choice that is not among this frame's candidates: align it here.
                 None => {
-                    let clip = self.how.frames.ok_or(SynthError::NeedsFrames)?;
+                    let clip = self.how.clip.ok_or(SynthError::NeedsFrames)?;
                     let times = &mut StageTimes::default();
                     Cow::Owned(align_frames(self.model, clip, &[j], &self.span.codes[i], &c.targets[i], params, times)?.1.swap_remove(0))
                 }

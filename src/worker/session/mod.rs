@@ -259,7 +259,7 @@ impl Session {
         Render {
             method: key.method,
             detail: key.detail_params(lambda).unwrap_or_default(),
-            frames: Some(&self.clip),
+            clip: Some(&self.clip),
             backend: Some(backend),
             warp: key.warp.unwrap_or_default(),
         }
