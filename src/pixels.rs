@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::fs::{self, FsError};
-use crate::image_buf::Planar;
+use crate::image_buf::{Planar, PlanarRef};
 
 /// Errors writing pictures.
 #[derive(Debug, thiserror::Error)]
@@ -17,6 +17,9 @@ pub enum PixelsError {
     Fs(#[from] FsError),
     #[error("cancelled")]
     Cancelled,
+    /// A frame of another size than the sequence's: a bug, never the artist's input.
+    #[error("internal: a frame of {got:?} (channels, height, width) for a sequence of {want:?}")]
+    Size { got: (usize, usize, usize), want: (usize, usize, usize) },
 }
 
 /// u8 interleaved RGB `res × res` → planar f32 in [0, 1].
@@ -200,12 +203,18 @@ impl PngSequence {
         &mut self.staged
     }
 
-    /// Writes the next frame (planar f32 of the sequence's size).
+    /// Writes the next frame (planar RGB f32 of the sequence's size).
     ///
     /// # Errors
-    /// Encoding fails, or the folder or the file cannot be written.
-    pub fn emit(&mut self, frame: &[f32]) -> Result<(), PixelsError> {
-        let bytes = planar_png_sized(frame, self.size)?;
+    /// A frame of another size ([`PixelsError::Size`]), encoding fails, or the folder or the
+    /// file cannot be written.
+    pub fn emit(&mut self, frame: PlanarRef<'_>) -> Result<(), PixelsError> {
+        let want = (3, self.size.0, self.size.1);
+        let got = (frame.c(), frame.h(), frame.w());
+        if got != want {
+            return Err(PixelsError::Size { got, want });
+        }
+        let bytes = planar_png_sized(frame.data(), self.size)?;
         self.staged.write(&self.names.name(self.frames), &bytes)?;
         self.frames += 1;
         Ok(())
@@ -256,7 +265,7 @@ pub fn write_sequence_sized(
 ) -> Result<Vec<PathBuf>, PixelsError> {
     let mut seq = PngSequence::new(folder, names.clone(), size);
     for (i, frame) in frames.iter().enumerate() {
-        seq.emit(frame)?;
+        seq.emit(PlanarRef::new(frame, 3, size.0, size.1))?;
         if !progress(i + 1) {
             return Err(PixelsError::Cancelled);
         }
@@ -316,5 +325,20 @@ mod tests {
         assert_eq!(files.len(), 5);
         let img = image::open(&files[0]).unwrap().to_rgb8();
         assert_eq!((img.width(), img.get_pixel(1, 1)[0]), (4, 128));
+    }
+
+    /// A frame carries its size, and a sequence takes only frames of its own: the same pixels
+    /// as 6 × 4 for a 4 × 6 sequence, or with a fourth channel, are refused, nothing written.
+    #[test]
+    fn a_sequence_refuses_a_frame_of_another_size() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = vec![0.5f32; 3 * 4 * 6];
+        let mut seq = PngSequence::new(dir.path(), SequenceNames::numbered("f", 2), (4, 6));
+        let err = seq.emit(PlanarRef::new(&data, 3, 6, 4)).unwrap_err();
+        assert!(matches!(err, PixelsError::Size { got: (3, 6, 4), want: (3, 4, 6) }), "{err}");
+        assert!(seq.emit(PlanarRef::new(&data, 4, 3, 6)).is_err());
+        assert_eq!(seq.frames(), 0);
+        seq.emit(PlanarRef::new(&data, 3, 4, 6)).unwrap();
+        assert_eq!(seq.publish().unwrap().len(), 1);
     }
 }

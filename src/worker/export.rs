@@ -16,6 +16,7 @@ use super::session::{Planned, Session};
 pub use super::sink::{finish, Sink};
 use super::types::SizeRefusal;
 use super::{active, Event, ExportJob, JobError, State, Task};
+use crate::image_buf::PlanarRef;
 use crate::keys::Key;
 use crate::path;
 use crate::path::sized::{self, OutputSize};
@@ -141,7 +142,7 @@ impl State {
                     let at = path::At::Size(sized::AtSize { source: &source, size: sink.size(), full: &at.full, keys });
                     let mut failed = None;
                     let cancel = &run.job.cancel;
-                    let done = path::segment(&d, (&planned.a, &planned.b), &planned.plan, at, &mut |f| match sink.emit(f.pixels.data()) {
+                    let done = path::segment(&d, (&planned.a, &planned.b), &planned.plan, at, &mut |f| match sink.emit(f.pixels.view()) {
                         Ok(()) => !cancel.is_cancelled(),
                         Err(e) => {
                             failed = Some(e);
@@ -155,7 +156,7 @@ impl State {
                     if !done {
                         return Err(JobError::Cancelled);
                     }
-                    sink.emit(&pixels::planar_sized(&keys.1.pixels, sink.size()).into_vec())?;
+                    sink.emit(pixels::planar_sized(&keys.1.pixels, sink.size()).view())?;
                 }
                 None => {
                     let res = session.res();
@@ -168,9 +169,9 @@ impl State {
                         session.cache.insert(spec.key, r);
                     }
                     for f in session.cache.get(&spec.key).map_or(&[] as &[Vec<f32>], |r| &r.frames[..]) {
-                        sink.emit(f)?;
+                        sink.emit(PlanarRef::new(f, 3, res, res))?;
                     }
-                    sink.emit(&planar(&session.key(spec.key.to)?.pixels, res))?;
+                    sink.emit(PlanarRef::new(&planar(&session.key(spec.key.to)?.pixels, res), 3, res, res))?;
                 }
             }
             run.next += 1;
@@ -222,7 +223,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     if size == OutputSize::Model || hw == (res, res) {
         run.sink = Some(Sink::new(&job.folder, &job.settings, (res, res)));
         let first = planar(&session.key(job.first)?.pixels, res);
-        return run.sink.as_mut().map_or(Ok(()), |s| s.emit(&first));
+        return run.sink.as_mut().map_or(Ok(()), |s| s.emit(PlanarRef::new(&first, 3, res, res)));
     }
     let mut planned = Vec::with_capacity(job.specs.len());
     for (i, spec) in job.specs.iter().enumerate() {
@@ -249,7 +250,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     }
     let mut sink = Sink::new(&job.folder, &job.settings, hw);
     let first = keys.get(&job.first).ok_or_else(|| unread(job.first.frame))?;
-    sink.emit(&pixels::planar_sized(&first.pixels, hw).into_vec())?;
+    sink.emit(pixels::planar_sized(&first.pixels, hw).view())?;
     run.sink = Some(sink);
     run.at_size = Some(AtSize { planned, full, keys });
     Ok(())

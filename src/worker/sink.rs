@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use super::export::names;
 use super::{Cancel, JobError};
+use crate::image_buf::PlanarRef;
 use crate::pixels;
 use crate::project::ExportSettings;
 
@@ -33,11 +34,11 @@ impl Sink {
         self.seq.frames()
     }
 
-    /// Writes the next frame (planar f32 of the sink's size).
+    /// Writes the next frame (planar RGB f32 of the sink's size).
     ///
     /// # Errors
-    /// The folder cannot be made or the file written.
-    pub fn emit(&mut self, frame: &[f32]) -> Result<(), JobError> {
+    /// A frame of another size, the folder cannot be made or the file written.
+    pub fn emit(&mut self, frame: PlanarRef<'_>) -> Result<(), JobError> {
         Ok(self.seq.emit(frame)?)
     }
 
@@ -129,7 +130,7 @@ mod tests {
         std::fs::write(&earlier, b"an earlier export").unwrap();
         let mut sink = Sink::new(dir.path(), &s, (h, w));
         for i in 0..3 {
-            sink.emit(&frame).unwrap();
+            sink.emit(PlanarRef::new(&frame, 3, h, w)).unwrap();
             assert_eq!(sink.frames(), i + 1);
             assert!(sink.seq.pngs()[i].exists());
         }
@@ -139,11 +140,11 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "only the earlier file is left");
         assert_eq!(std::fs::read(&earlier).unwrap(), b"an earlier export");
         let mut sink = Sink::new(dir.path(), &s, (h, w));
-        (0..2).for_each(|_| sink.emit(&frame).unwrap());
+        (0..2).for_each(|_| sink.emit(PlanarRef::new(&frame, 3, h, w)).unwrap());
         drop(sink);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "a dropped sink leaves nothing");
         let mut sink = Sink::new(dir.path(), &s, (h, w));
-        (0..5).for_each(|_| sink.emit(&frame).unwrap());
+        (0..5).for_each(|_| sink.emit(PlanarRef::new(&frame, 3, h, w)).unwrap());
         let files = finish(sink, &s, 25.0, &Cancel::default()).unwrap();
         assert_eq!(files.len(), 6);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 6, "no staging folder is left");
@@ -151,7 +152,7 @@ mod tests {
         // A folder the export made is removed with it.
         let new = dir.path().join("new");
         let mut sink = Sink::new(&new, &s, (h, w));
-        sink.emit(&frame).unwrap();
+        sink.emit(PlanarRef::new(&frame, 3, h, w)).unwrap();
         assert!(new.exists());
         drop(sink);
         assert!(!new.exists());

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
+use chad::image_buf::PlanarRef;
 use chad::inbetween::warp::WarpOptions;
 use chad::inbetween::{Method, Structure};
 use chad::keys::{Key, Keyframe};
@@ -56,13 +57,15 @@ impl Output {
         Self { folder: folder.to_path_buf(), names, total, trim, next: 0, seq: None }
     }
 
-    /// Writes the next frame (`(height, width)`), unless it is a key left out.
-    fn emit(&mut self, frame: &[f32], size: (usize, usize)) -> anyhow::Result<()> {
+    /// Writes the next frame, unless it is a key left out; the sequence takes the first
+    /// frame's size.
+    fn emit(&mut self, frame: PlanarRef<'_>) -> anyhow::Result<()> {
         let i = self.next;
         self.next += 1;
         if self.trim && (i == 0 || i + 1 == self.total) {
             return Ok(());
         }
+        let size = (frame.h(), frame.w());
         let seq = self.seq.get_or_insert_with(|| chad::pixels::PngSequence::new(&self.folder, self.names.clone(), size));
         seq.emit(frame).with_context(|| format!("writing frames to {}", self.folder.display()))
     }
@@ -157,8 +160,8 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
     let (w, h) = size.resolve((cw, ch), job.res as u32).map_err(|e| anyhow::anyhow!("--{e}"))?;
     let (full, nodes) = full_size_keys(job, job.source.frame, (w, h))?;
     let size = (h as usize, w as usize);
-    let planar = |k: &Key| chad::pixels::planar_sized(&k.pixels, size).into_vec();
-    out.emit(&planar(&full[0]), size)?;
+    let planar = |k: &Key| chad::pixels::planar_sized(&k.pixels, size);
+    out.emit(planar(&full[0]).view())?;
     let how = chad::path::Render {
         method: job.method,
         detail: job.detail.clone(),
@@ -171,7 +174,7 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
         let (a, b) = (&job.timed[i].key, &job.timed[i + 1].key);
         let at = chad::path::At::Size(sized::AtSize { source: &job.source, size, full: &nodes, keys: (&full[i], &full[i + 1]) });
         let mut failed = None;
-        chad::path::segment(&d, (a, b), plan, at, &mut |frame| match out.emit(frame.pixels.data(), size) {
+        chad::path::segment(&d, (a, b), plan, at, &mut |frame| match out.emit(frame.pixels.view()) {
             Ok(()) => true,
             Err(e) => {
                 failed = Some(e);
@@ -182,7 +185,7 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
         if let Some(e) = failed {
             return Err(e);
         }
-        out.emit(&planar(&full[i + 1]), size)?;
+        out.emit(planar(&full[i + 1]).view())?;
     }
     Ok(Drawn::Written)
 }
