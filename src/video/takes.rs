@@ -175,6 +175,21 @@ impl FrameSource for TakesSource {
             self.current = open_source_with(&self.paths[self.take], &self.program)?;
         }
     }
+
+    /// The takes before frame `number`'s are not read: its take is opened, and skips ahead
+    /// within itself where it can.
+    fn skip_to(&mut self, number: u32) -> Result<(), VideoError> {
+        let (take, within) = split_number(number);
+        let i = take as usize - 1;
+        if i < self.take || i >= self.paths.len() {
+            return Ok(());
+        }
+        if i > self.take {
+            self.take = i;
+            self.current = open_source_with(&self.paths[i], &self.program)?;
+        }
+        self.current.skip_to(within)
+    }
 }
 
 #[cfg(test)]
@@ -193,6 +208,30 @@ mod tests {
         }
         assert_eq!((parse_number(" 2 : 7 "), parse_number("1:7"), parse_number("7")), (Some(TAKE_STRIDE + 7), Some(7), Some(7)));
         assert_eq!((parse_number("0:7"), parse_number("2:"), parse_number("x"), parse_number("-3")), (None, None, None, None));
+    }
+
+    /// A skip to a frame of a later take opens that take without reading the ones before, and
+    /// skips within it; a skip back is none.
+    #[test]
+    fn a_skip_to_a_later_take_reads_none_before_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut takes = Vec::new();
+        for (t, shade) in [("a", 40u8), ("b", 160u8)] {
+            let folder = dir.path().join(t);
+            std::fs::create_dir_all(&folder).unwrap();
+            for i in 1..=4u8 {
+                image::RgbImage::from_pixel(8, 8, image::Rgb([shade + i, 0, 0])).save(folder.join(format!("f_{i:02}.png"))).unwrap();
+            }
+            takes.push(folder);
+        }
+        let list = dir.path().join("two.takes");
+        write_takes(&list, &takes).unwrap();
+        let mut src = TakesSource::open(&list, "ffmpeg").unwrap();
+        src.skip_to(take_number(2, 3).unwrap()).unwrap();
+        let next = src.next_frame().unwrap().unwrap();
+        assert_eq!((next.number, next.image.get_pixel(0, 0)[0]), (take_number(2, 3).unwrap(), 163));
+        src.skip_to(take_number(1, 2).unwrap()).unwrap();
+        assert_eq!(src.next_frame().unwrap().map(|f| f.number), take_number(2, 4));
     }
 
     #[test]
