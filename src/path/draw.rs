@@ -3,7 +3,7 @@
 //! pass and its export all draw through it, so that a method, a path and a size are drawn by one
 //! piece of code wherever the frames are shown or written.
 
-use super::sized::{self, AtSize};
+use super::sized::{self, FromSource};
 use super::{spans, PathError, SegmentPlan};
 use crate::inbetween::{self, Frame, Render, Span, StageTimes};
 use crate::keys::Key;
@@ -26,7 +26,7 @@ pub enum At<'a> {
     Model,
     /// At another size, from the source's own frames cut at that size: what
     /// [`sized::unsized_reason`] allows, the rest refused by that rule.
-    Size(AtSize<'a>),
+    Size(FromSource<'a>),
 }
 
 /// The in-betweens of the planned segment from `a` to `b` (keys at the model's size, `plan`

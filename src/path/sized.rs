@@ -227,7 +227,7 @@ impl Source<'_> {
 
 /// Where a segment is drawn at another size than the model's ([`super::draw::At::Size`]).
 #[derive(Clone, Copy)]
-pub struct AtSize<'a> {
+pub struct FromSource<'a> {
     pub source: &'a Source<'a>,
     /// `(height, width)` of the output.
     pub size: (usize, usize),
@@ -246,7 +246,7 @@ pub struct AtSize<'a> {
 /// full-size picture, drawing failures.
 pub(super) fn draw(
     d: &Drawer,
-    at: &AtSize,
+    at: &FromSource,
     (a, b): (&Key, &Key),
     plan: &SegmentPlan,
     each: &mut dyn FnMut(Frame) -> bool,
@@ -297,7 +297,7 @@ pub(super) fn draw(
 /// among `at.full` decoded in one pass).
 fn detail_span(
     d: &Drawer,
-    at: &AtSize,
+    at: &FromSource,
     (model, clip): (&Model, &Clip),
     span: &Span,
     ends: (&Key, &Key),

@@ -36,7 +36,7 @@ pub fn file_names(settings: &ExportSettings, count: usize) -> Vec<String> {
 
 /// An export at the output size, once planned: the segments' plans and every full-size
 /// picture they need (by source frame number).
-struct AtSize {
+struct SizedExport {
     planned: Vec<Arc<Planned>>,
     /// The source frames at the output size, by number (keys and the footage's nodes).
     full: HashMap<u32, Key>,
@@ -52,7 +52,7 @@ pub struct ExportRun {
     /// The index in `job.specs` of the next segment.
     next: usize,
     /// Planned at the first step of an export at another size than the model's.
-    at_size: Option<AtSize>,
+    at_size: Option<SizedExport>,
 }
 
 impl ExportRun {
@@ -139,7 +139,7 @@ impl State {
                     let source = session.source(&shown);
                     let how = session.how(&spec.key, run.job.synthesis.lambda, backend);
                     let d = path::Drawer { model: session.model.as_deref(), res: session.res(), how: &how };
-                    let at = path::At::Size(sized::AtSize { source: &source, size: sink.size(), full: &at.full, keys });
+                    let at = path::At::Size(sized::FromSource { source: &source, size: sink.size(), full: &at.full, keys });
                     let mut failed = None;
                     let cancel = &run.job.cancel;
                     let done = path::segment(&d, (&planned.a, &planned.b), &planned.plan, at, &mut |f| match sink.emit(f.pixels.view()) {
@@ -252,7 +252,7 @@ fn first_step(session: &mut Session, run: &mut ExportRun) -> Result<(), JobError
     let first = keys.get(&job.first).ok_or_else(|| unread(job.first.frame))?;
     sink.emit(pixels::planar_sized(&first.pixels, hw).view())?;
     run.sink = Some(sink);
-    run.at_size = Some(AtSize { planned, full, keys });
+    run.at_size = Some(SizedExport { planned, full, keys });
     Ok(())
 }
 

@@ -148,7 +148,7 @@ fn draw_at_view(
     let full = session.view_frames.as_ref().map(|(_, m)| m).ok_or(JobError::from(crate::path::PathError::NotReadAtSize(from)))?;
     let how = session.how(&spec.key, lambda, backend);
     let d = path::Drawer { model: session.model.as_deref(), res: session.res(), how: &how };
-    let at = path::At::Size(sized::AtSize { source: &source, size, full, keys: (&key_a, &key_b) });
+    let at = path::At::Size(sized::FromSource { source: &source, size, full, keys: (&key_a, &key_b) });
     let mut frames = Vec::with_capacity(spec.key.inbetweens as usize);
     let done = path::segment(&d, (&planned.a, &planned.b), &planned.plan, at, &mut |f| {
         frames.push(Rgba::from_planar_sized(f.pixels.data(), size));

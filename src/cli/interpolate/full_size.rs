@@ -172,7 +172,7 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
     let d = chad::path::Drawer { model: job.model, res: job.res, how: &how };
     for (i, plan) in job.plans.iter().enumerate() {
         let (a, b) = (&job.timed[i].key, &job.timed[i + 1].key);
-        let at = chad::path::At::Size(sized::AtSize { source: &job.source, size, full: &nodes, keys: (&full[i], &full[i + 1]) });
+        let at = chad::path::At::Size(sized::FromSource { source: &job.source, size, full: &nodes, keys: (&full[i], &full[i + 1]) });
         let mut failed = None;
         chad::path::segment(&d, (a, b), plan, at, &mut |frame| match out.emit(frame.pixels.view()) {
             Ok(()) => true,
