@@ -31,11 +31,9 @@ pub struct Job<'a> {
     pub timed: &'a [TimedKey],
     pub plans: &'a [SegmentPlan],
     pub res: usize,
-    pub method: Method,
-    /// Detail transfer's settings (with [`Method::Detail`]).
-    pub detail: chad::inbetween::DetailParams,
-    pub warp: WarpOptions,
-    pub backend: &'a chad::gpu::Backend,
+    /// The method and its settings, the backend and the training clip: what the model's size
+    /// draws with too.
+    pub how: &'a chad::path::Render<'a>,
 }
 
 /// Where the frames drawn at the output size go: a [`chad::pixels::PngSequence`], one PNG at a
@@ -120,8 +118,8 @@ pub fn size_for(given: Option<OutputSize>, job: &Job) -> Option<OutputSize> {
 
 /// Why `job` cannot be drawn at the output size, or `None`.
 fn why_not_at_size(job: &Job) -> Option<String> {
-    if check(job.method, job.detail.structure, &job.warp).is_err() {
-        return Some(format!("{} is drawn at the model's size only so far", job.method.label()));
+    if check(job.how.method, job.how.detail.structure, &job.how.warp).is_err() {
+        return Some(format!("{} is drawn at the model's size only so far", job.how.method.label()));
     }
     if let Some((i, why)) = unsized_segment(job) {
         return Some(format!("segment {}: {why}", i + 1));
@@ -139,10 +137,9 @@ fn why_not_at_size(job: &Job) -> Option<String> {
 /// The first segment of `job` drawn at the model's size only, and why.
 fn unsized_segment(job: &Job) -> Option<(usize, sized::Unsized)> {
     let footage = job.source.footage.is_some();
-    job.plans
-        .iter()
-        .enumerate()
-        .find_map(|(i, p)| sized::unsized_reason((job.method, job.detail.structure), &job.warp, p, footage, job.model).map(|w| (i, w)))
+    job.plans.iter().enumerate().find_map(|(i, p)| {
+        sized::unsized_reason((job.how.method, job.how.detail.structure), &job.how.warp, p, footage, job.model).map(|w| (i, w))
+    })
 }
 
 /// Every frame from the first key's time to the last at `size`, written into `out` as each is
@@ -152,7 +149,7 @@ fn unsized_segment(job: &Job) -> Option<(usize, sized::Unsized)> {
 /// A method, motion, path or key that is drawn at the model's size only (named, with what to
 /// use instead), an unreadable source or image.
 pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Drawn> {
-    check(job.method, job.detail.structure, &job.warp)?;
+    check(job.how.method, job.how.detail.structure, &job.how.warp)?;
     if let Some((i, why)) = unsized_segment(job) {
         anyhow::bail!("--size: segment {}: {why}; leave out --size, or give --path linear", i + 1);
     }
@@ -162,14 +159,7 @@ pub fn draw(job: &Job, size: OutputSize, out: &mut Output) -> anyhow::Result<Dra
     let size = (h as usize, w as usize);
     let planar = |k: &Key| chad::pixels::planar_sized(&k.pixels, size);
     out.emit(planar(&full[0]).view())?;
-    let how = chad::path::Render {
-        method: job.method,
-        detail: job.detail.clone(),
-        clip: job.source.footage,
-        backend: Some(job.backend),
-        warp: job.warp,
-    };
-    let d = chad::path::Drawer { model: job.model, res: job.res, how: &how };
+    let d = chad::path::Drawer { model: job.model, res: job.res, how: job.how };
     for (i, plan) in job.plans.iter().enumerate() {
         let (a, b) = (&job.timed[i].key, &job.timed[i + 1].key);
         let at = chad::path::At::Size(sized::FromSource { source: &job.source, size, full: &nodes, keys: (&full[i], &full[i + 1]) });

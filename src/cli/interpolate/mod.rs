@@ -330,19 +330,18 @@ fn with_model(
             None
         }
     };
+    let how = path::Render { method: args.method, detail: args.detail(), clip: clip.as_ref(), backend: Some(backend), warp };
     if let Some(video) = video {
         let (crop, res) = (&model.meta.preprocess.crop, model.meta.res());
         let meta = &model.meta;
         let shown = |n: u32| chad::video::shown(&meta.held_to_kept, &meta.numbers, n);
         let frame = (meta.source.width, meta.source.height);
         let source = full_size::Source { video: &video, frame, crop, shown: &shown, footage: clip.as_ref() };
-        let (method, detail) = (args.method, args.detail());
-        let job = full_size::Job { source, model: Some(&model), spec, timed: &timed, plans: &plans, res, method, detail, warp, backend };
+        let job = full_size::Job { source, model: Some(&model), spec, timed: &timed, plans: &plans, res, how: &how };
         if let Some(size) = full_size::size_for(args.size, &job) {
             return full_size::draw(&job, size, out);
         }
     }
-    let how = path::Render { method: args.method, detail: args.detail(), clip: clip.as_ref(), backend: Some(backend), warp };
     let frames = path::render(Some(&model), model.meta.res(), &timed, &plans, &how).context("interpolating")?;
     Ok(Drawn::Frames(frames, (model.meta.res(), model.meta.res())))
 }

@@ -68,22 +68,11 @@ pub fn untrained(
     let shown = |n: u32| clip.shown(n);
     let frame = (clip.source.width, clip.source.height);
     let source = full_size::Source { video, frame, crop: &pre.crop, shown: &shown, footage: None };
-    let job = full_size::Job {
-        source,
-        model: None,
-        spec,
-        timed: &timed,
-        plans: &plans,
-        res,
-        method: args.method,
-        detail: args.detail(),
-        warp,
-        backend,
-    };
+    let how = path::Render { method: args.method, detail: args.detail(), clip: None, backend: Some(backend), warp };
+    let job = full_size::Job { source, model: None, spec, timed: &timed, plans: &plans, res, how: &how };
     if let Some(size) = full_size::size_for(args.size, &job) {
         return full_size::draw(&job, size, out);
     }
-    let how = path::Render { method: args.method, detail: args.detail(), clip: None, backend: Some(backend), warp };
     let frames = path::render(None, res, &timed, &plans, &how).context("interpolating")?;
     println!("drawn without a model from {} ({res}², {} crop)", video.display(), args.crop.as_deref().unwrap_or("full"));
     Ok(Drawn::Frames(frames, (res, res)))
