@@ -240,6 +240,25 @@ fn a_failed_run_leaves_an_earlier_runs_frames_intact() -> anyhow::Result<()> {
 
 /// `chad --help` lists the artist's commands; the benches are under `chad bench`, and their
 /// old names (`chad bench-far`) still reach them.
+/// A reader that closes its end of the pipe early (`chad info M | head -1`) ends `chad` quietly
+/// with success: the pipe is closed as soon as `chad` starts, before it has loaded the model and
+/// printed, so every line it prints meets a broken pipe (which used to panic).
+#[test]
+fn a_reader_that_closes_the_pipe_early_ends_chad_quietly() {
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo.chad");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_chad"))
+        .arg("info")
+        .arg(&model)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run chad");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("chad ends");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && !err.contains("panicked"), "{:?}: {err}", out.status);
+}
+
 #[test]
 fn the_top_level_help_lists_no_bench_and_old_bench_names_still_run() {
     let help = chad(&["--help"]);
