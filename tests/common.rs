@@ -40,13 +40,13 @@ pub fn chad(args: &[&str]) -> std::process::Output {
 }
 
 /// `chad train` with the tiny settings the CLI tests share (batch 8, 2 final epochs, an 8²
-/// field; with `gan`, `--gan` and 2 generator epochs of batch 4, else the default: no generator).
+/// field; with `gan`, `--gan` (γ fitted), else the default: no generator).
 pub fn train_tiny(frames: &Path, model: &Path, z: u32, start_frames: u32, gan: bool) -> std::process::Output {
     let (z, start) = (z.to_string(), start_frames.to_string());
     let mut args = vec!["train", "--video", frames.to_str().unwrap_or_default(), "--out", model.to_str().unwrap_or_default()];
     args.extend(["--z", &z, "--batch", "8", "--start-frames", &start, "--final-epochs", "2", "--field-res", "8"]);
     if gan {
-        args.extend(["--gan", "--gan-epochs", "2", "--gan-batch", "4"]);
+        args.push("--gan");
     }
     args.push("--quiet");
     chad(&args)
@@ -85,8 +85,8 @@ pub fn editor_fixture() -> &'static (std::path::PathBuf, std::path::PathBuf) {
         let out = dir.join("blob.model.chad");
         let (clip, mut model) = tiny_model(&frames, &out, 6, 3);
         assert_eq!(clip.len(), 10);
-        let gan = chad::model::gan::train::GanConfig { seed: 3, epochs: 1, batch: 5, ..chad::model::gan::train::GanConfig::default() };
-        chad::model::gan::train::train_gan(&mut model, &clip, &gan, &out, false, &mut |_| true).expect("editor fixture");
+        let gan = chad::model::gan::train::GanConfig::default();
+        chad::model::gan::train::train_gan(&mut model, &clip, &gan, &out, &mut |_| true).expect("editor fixture");
         (frames, out)
     })
 }

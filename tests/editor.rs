@@ -204,7 +204,7 @@ fn lambda_slider_reblends_the_visible_frame_on_cpu_and_gpu() {
         let before = shown(h.state(), 4);
         assert!(max_diff(&before, &reference(&h.state().doc, 4, 0.05)) <= 2, "initial blend differs from a one-shot solve");
         let reblends = h.state().ui.timings.lambda_ms.len();
-        // Drag the slider to its right end (λ = 10).
+        // Drag the slider to its right end (λ = 100).
         let slider = h.get_by_role_and_label(egui::accesskit::Role::Slider, "λ").rect();
         h.drag_at(slider.left_center() + egui::vec2(4.0, 0.0));
         h.run_steps(1);

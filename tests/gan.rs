@@ -1,12 +1,13 @@
-//! The generator γ: a few steps on a tiny clip lower the reconstruction loss; it is saved in
-//! the model file and reloads identically; training resumes exactly; a non-finite loss stops.
+//! The generator γ: its fit reports progress and can be cancelled; at a training frame's code
+//! it draws that frame's PCA picture; it is saved in the model file and reloads identically; a
+//! non-finite loss stops with a clear error; a file with the earlier γ is read without it.
 
 #![allow(clippy::expect_used, reason = "test helpers outside #[test] functions: a failed expect is the test failing")]
 
 mod common;
 
 use chad::model::gan::train::{train_gan, GanConfig};
-use chad::model::train::{checkpoint_path, train, TrainConfig};
+use chad::model::train::{train, TrainConfig};
 use chad::model::{Model, ModelError};
 
 fn manifold(dir: &std::path::Path) -> anyhow::Result<(chad::video::Clip, Model)> {
@@ -18,71 +19,98 @@ fn manifold(dir: &std::path::Path) -> anyhow::Result<(chad::video::Clip, Model)>
 
 /// Mean L1 of γ(x(zᵢ)) against fᵢ over the clip.
 fn recon_l1(model: &Model, clip: &chad::video::Clip) -> anyhow::Result<f32> {
-    let out: Vec<f32> = model.generate(&model.codes)?.expect("generator").flatten_all()?.to_vec1()?;
+    let out = model.generate(&model.codes)?.expect("generator");
     let res = clip.res as usize;
     let mut sum = 0.0f32;
-    for i in 0..clip.len() {
+    for (i, g) in out.iter().enumerate() {
         let f = chad::pixels::planar(clip.frame(i), res);
-        let g = &out[i * 3 * res * res..(i + 1) * 3 * res * res];
         sum += f.iter().zip(g).map(|(a, b)| (a - b).abs()).sum::<f32>() / f.len() as f32;
     }
     Ok(sum / clip.len() as f32)
 }
 
-fn tiny_gan(seed: u64) -> GanConfig {
-    GanConfig { seed, epochs: 40, batch: 6, lr_generator: 3e-3, checkpoint_every: 7, ..GanConfig::default() }
-}
-
 #[test]
-fn generator_learns_saves_and_resumes() -> anyhow::Result<()> {
+fn generator_fits_draws_the_clip_saves_and_reloads() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
     let (clip, mut model) = manifold(dir.path())?;
     let out = dir.path().join("g.chad");
-    // Interrupt after 9 steps and measure the untrained-ish generator, then resume.
-    let first = train_gan(&mut model, &clip, &tiny_gan(4), &out, false, &mut |p| p.step < 9);
-    assert!(matches!(first, Err(ModelError::Cancelled)));
-    let mut resumed = Model::load(&dir.path().join("m.chad"))?.0;
-    let mut losses = Vec::new();
-    train_gan(&mut resumed, &clip, &tiny_gan(4), &out, true, &mut |p| {
-        losses.push(p.g_l1);
-        true
+    // A cancelled fit writes nothing and leaves the model without γ.
+    let first = train_gan(&mut model, &clip, &GanConfig::default(), &out, &mut |p| p.step < 3);
+    assert!(matches!(first, Err(ModelError::Cancelled)), "{first:?}");
+    assert!(!out.exists() && model.gan.is_none());
+    let mut steps = Vec::new();
+    train_gan(&mut model, &clip, &GanConfig::default(), &out, &mut |p| {
+        steps.push(p.step);
+        p.l1.is_finite()
     })?;
-    assert!(!checkpoint_path(&out).exists());
-
-    let mut fresh = Model::load(&dir.path().join("m.chad"))?.0;
-    let mut untrained_cfg = tiny_gan(4);
-    untrained_cfg.epochs = 0;
-    train_gan(&mut fresh, &clip, &untrained_cfg, &dir.path().join("u.chad"), false, &mut |_| true)?;
-    let before = recon_l1(&fresh, &clip)?;
-    let after = recon_l1(&resumed, &clip)?;
-    assert!(after < 0.6 * before, "reconstruction L1 {before} -> {after}");
-
-    // An uninterrupted run gives the same generator as the interrupted + resumed one.
-    let mut straight = Model::load(&dir.path().join("m.chad"))?.0;
-    train_gan(&mut straight, &clip, &tiny_gan(4), &dir.path().join("s.chad"), false, &mut |_| true)?;
-    let a: Vec<f32> = straight.generate(&straight.codes)?.expect("γ").flatten_all()?.to_vec1()?;
-    let b: Vec<f32> = resumed.generate(&resumed.codes)?.expect("γ").flatten_all()?.to_vec1()?;
-    assert_eq!(a, b, "resumed GAN training differs from an uninterrupted run");
-
-    // The file holds γ and reloads to the same output.
+    assert_eq!(steps, (1..=12).collect::<Vec<u64>>(), "one step per training frame of the 12");
+    // At a training frame's own code, γ is that frame's PCA picture: its own anchor agrees
+    // exactly (weight 1), is moved by a zero field, and its first components are the code's.
+    let gamma = &model.gan.as_ref().expect("γ").anchors;
+    for i in [0, 5, 11] {
+        let x: Vec<f32> = model.low_fields(model.code(i))?.flatten_all()?.to_vec1()?;
+        let got = gamma.draw(&model, model.code(i), &x)?;
+        let want = chad::model::gan::anchors::reconstruction(&model, i);
+        let d = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+        assert!(d < 1e-4, "frame {i}: γ differs from its PCA picture by {d}");
+    }
+    // γ draws the clip far better than the clip's mean frame does.
+    let (g, m) = (recon_l1(&model, &clip)?, mean_l1(&model, &clip));
+    assert!(g < 0.2 * m, "γ's L1 {g} against the mean frame's {m}");
+    // The file holds γ's settings, and γ reloads to the same frames.
     let (loaded, extra) = Model::load(&out)?;
     assert!(extra.is_empty(), "finished model keeps training state: {:?}", extra.keys().collect::<Vec<_>>());
-    let c: Vec<f32> = loaded.generate(&loaded.codes)?.expect("γ").flatten_all()?.to_vec1()?;
-    assert_eq!(b, c);
+    assert_eq!(loaded.gan.as_ref().map(|g| g.anchors.config().clone()), Some(gamma.config().clone()));
+    // (The file keeps the PCA's basis in f16, so the reloaded frames differ by its rounding.)
+    let (again, before) = (loaded.generate(&loaded.codes)?.expect("γ"), model.generate(&model.codes)?.expect("γ"));
+    let d = again.iter().flatten().zip(before.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    assert!(d < 5e-3, "γ after reloading differs by {d}");
     Ok(())
 }
 
+/// Mean L1 of the PCA's mean frame against each frame of the clip.
+fn mean_l1(model: &Model, clip: &chad::video::Clip) -> f32 {
+    let res = clip.res as usize;
+    let hw = res * res;
+    let mean: Vec<f32> = (0..3 * hw).map(|j| model.pca.mean[(j % hw) * 3 + j / hw]).collect();
+    (0..clip.len())
+        .map(|i| chad::pixels::planar(clip.frame(i), res).iter().zip(&mean).map(|(a, b)| (a - b).abs()).sum::<f32>() / mean.len() as f32)
+        .sum::<f32>()
+        / clip.len() as f32
+}
+
 #[test]
-fn non_finite_gan_loss_stops_with_checkpoint() -> anyhow::Result<()> {
+fn a_non_finite_fit_loss_stops_with_a_clear_error_and_writes_nothing() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
     let (clip, mut model) = manifold(dir.path())?;
     let out = dir.path().join("g.chad");
-    let cfg = GanConfig { poison_step: Some(8), ..tiny_gan(1) };
-    let Err(err) = train_gan(&mut model, &clip, &cfg, &out, false, &mut |_| true) else { panic!("training must fail") };
-    assert!(matches!(err, ModelError::NonFinite { step: 8, .. }), "{err}");
-    assert!(!out.exists());
-    let (ckpt, extra) = Model::load(&checkpoint_path(&out))?;
-    assert!(ckpt.gan.is_some() && extra.keys().any(|k| k.starts_with("discriminator.")));
+    let cfg = GanConfig { poison_step: Some(4) };
+    let Err(err) = train_gan(&mut model, &clip, &cfg, &out, &mut |_| true) else { panic!("fitting must fail") };
+    assert!(err.to_string().contains("not a number") || err.to_string().contains("NaN"), "{err}");
+    assert!(!out.exists() && model.gan.is_none());
+    Ok(())
+}
+
+/// A file written with the earlier, convolutional γ (its settings in the metadata, its weights
+/// as `generator.*` tensors) is read without γ, and says so; fitting γ replaces it.
+#[test]
+fn a_model_with_the_earlier_generator_is_read_without_it() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let (clip, mut model) = manifold(dir.path())?;
+    let old = serde_json::json!({ "field_res": 8, "res": 32, "enc": [16, 32], "up": [16, 8], "field_scale": 2.0 });
+    model.meta.gan = Some(chad::model::file::GanMeta {
+        config: serde_json::from_value(old)?,
+        training: serde_json::json!({ "step": 10, "finished": true }),
+    });
+    let weights = candle_core::Tensor::zeros((4, 2), candle_core::DType::F32, &candle_core::Device::Cpu)?;
+    let path = dir.path().join("old.chad");
+    model.save(&path, &std::collections::BTreeMap::from([("generator.enc0.weight".to_string(), weights)]))?;
+    let (mut loaded, extra) = Model::load(&path)?;
+    assert!(loaded.gan.is_none() && extra.is_empty());
+    assert!(loaded.meta.gan.as_ref().is_some_and(chad::model::file::GanMeta::is_earlier));
+    train_gan(&mut loaded, &clip, &GanConfig::default(), &path, &mut |_| true)?;
+    let (again, _) = Model::load(&path)?;
+    assert!(again.gan.is_some() && !again.meta.gan.as_ref().is_some_and(chad::model::file::GanMeta::is_earlier));
     Ok(())
 }
 
@@ -101,7 +129,7 @@ fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
     let mut times = StageTimes::default();
     let err = synthesize(&model, &with(Method::Gan, DetailParams::default()), &span, &mut times).err();
     assert!(matches!(err, Some(SynthError::NoGenerator)), "{err:?}");
-    train_gan(&mut model, &clip, &GanConfig { epochs: 2, ..tiny_gan(2) }, &dir.path().join("g.chad"), false, &mut |_| true)?;
+    train_gan(&mut model, &clip, &GanConfig::default(), &dir.path().join("g.chad"), &mut |_| true)?;
     let gan = synthesize(&model, &with(Method::Gan, DetailParams::default()), &span, &mut times)?;
     for align in [Align::Flow, Align::Manifold] {
         // λ → ∞: the blend returns the generated frame (clamped to [0, 1]).

@@ -69,10 +69,6 @@ fn trained(dir: &Path, frames: &Path) -> PathBuf {
         "--field-res",
         "8",
         "--gan",
-        "--gan-epochs",
-        "1",
-        "--gan-batch",
-        "4",
         "--quiet",
     ]);
     assert!(out.status.success(), "train: {}", String::from_utf8_lossy(&out.stderr));

@@ -12,6 +12,7 @@
 //! - [`report`]: prose or one JSON object per figure; [`stats`]: means, errors, percentiles.
 
 pub mod far;
+pub mod gamma;
 pub mod numbering;
 pub mod paths;
 pub mod pose;
@@ -47,6 +48,8 @@ pub enum Bench {
     Synth(synth::BenchSynthArgs),
     /// Measure the pose solver on frame pairs of a model's clip.
     Pose(pose::BenchPoseArgs),
+    /// The generator γ on a model's held-out frames, against the PCA's reconstruction.
+    Gamma(gamma::BenchGammaArgs),
     /// Time from a key edit to the in-betweens at the model's size and at the viewer's.
     View(view::BenchViewArgs),
 }
@@ -63,6 +66,7 @@ pub fn run(bench: &Bench) -> anyhow::Result<()> {
         Bench::Synth(args) => synth::run(args),
         Bench::Pose(args) => pose::run(args),
         Bench::View(args) => view::run(args),
+        Bench::Gamma(args) => gamma::run(args),
     }
 }
 

@@ -16,7 +16,7 @@ use clap::Args;
 use chad::inbetween::warp::{FlowMotion, KeyFlow, ManifoldMotion, Motion, MotionKind, Sampling, WarpOptions};
 use chad::inbetween::{synthesize, Align, DetailParams, Method, Render, Span, StageTimes, Structure};
 use chad::keys::{self, Key};
-use chad::model::gan::{Generator, GeneratorConfig};
+use chad::model::gan::{AnchorConfig, Anchors};
 use chad::model::Model;
 use chad::pixels::planar;
 use chad::synth::{blend, metrics};
@@ -303,15 +303,12 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A random-weight model of `n` frames at `res`² with a seeded random-weight generator γ
-/// (timings do not depend on the weights).
+/// A random-weight model of `n` frames at `res`² with a generator γ of the settings the
+/// demo's fit chose (12 candidates weighed per pixel; timings do not depend on the weights).
 fn random_model_with_generator(res: usize, n: usize) -> anyhow::Result<Model> {
     let mut model = super::step::random_model(res, n, 200)?;
-    let gcfg = GeneratorConfig::for_res(model.meta.decoder.field_res, res, model.meta.decoder.field_scale);
-    let vars = candle_nn::VarMap::new();
-    let generator = Generator::new(&gcfg, candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &candle_core::Device::Cpu))?;
-    chad::model::init::seed_vars(&vars, 3, &[], 1.0)?;
-    model.gan = Some(chad::model::file::GanPart { vars, generator });
+    let cfg = AnchorConfig { neighbours: 12, spread: 0.8, radius: res / 16, ..AnchorConfig::for_model(&model) };
+    model.gan = Some(chad::model::file::GanPart { anchors: Anchors::new(&model, cfg)? });
     Ok(model)
 }
 

@@ -4,6 +4,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
+use chad::model::file::GanDesign;
 use chad::model::Model;
 use chad::video;
 
@@ -57,15 +58,16 @@ fn model_info(path: &Path) -> anyhow::Result<()> {
         t["losses"].as_array().and_then(|l| l.last()).map_or("-".into(), ToString::to_string)
     );
     println!("  validation  {}", super::train::validation_summary(t));
-    match &m.gan {
-        Some(g) => println!(
-            "  generator   γ {:?} → {}², {} / {} steps, {:.0} s",
-            g.config.enc,
-            g.config.res,
-            g.training["step"],
-            g.training["total_steps"],
-            g.training["wall_secs"].as_f64().unwrap_or(0.0)
+    match m.gan.as_ref().map(|g| (&g.config, g)) {
+        Some((GanDesign::Anchors(c), g)) => println!(
+            "  generator   γ by deformation: {} nearest training frames moved onto the field, spread {}, {}; fitted in {:.0} s (L1 {:.4})",
+            c.neighbours,
+            c.spread,
+            if c.radius == 0 { "one weight each".to_string() } else { format!("weighed per pixel over {} px", c.radius) },
+            g.training["wall_secs"].as_f64().unwrap_or(0.0),
+            g.training["l1"].as_f64().unwrap_or(f64::NAN)
         ),
+        Some((GanDesign::Earlier(_), _)) => println!("  generator   {}", chad::model::file::EARLIER_GAN),
         None => println!("  generator   none (only --method warp and crossfade)"),
     }
     if !extra.is_empty() {

@@ -118,30 +118,13 @@ pub struct TrainArgs {
     /// Resolution of the predicted field before upsampling (a power of two ≥ 4).
     #[arg(long, default_value_t = TrainConfig::default().field_res)]
     pub field_res: usize,
-    /// Also train the generator γ (for `--method gan` and detail transfer on γ's frame). Off by
-    /// default: the default methods (warp, detail on the warp) do not use it, and it doubles the
-    /// training time.
+    /// Also fit the generator γ (for `--method gan` and detail transfer on γ's frame): seconds
+    /// after the manifold.
     #[arg(long, conflicts_with = "no_gan")]
     pub gan: bool,
     /// Skip the generator γ (the default; kept for scripts written when γ was trained by default).
     #[arg(long, hide = true)]
     pub no_gan: bool,
-    /// Generator training: epochs over the training frames.
-    #[arg(long, default_value_t = GanConfig::default().epochs)]
-    pub gan_epochs: usize,
-    /// Generator training: frames per batch.
-    #[arg(long, default_value_t = GanConfig::default().batch)]
-    pub gan_batch: usize,
-    /// Generator training: Adam learning rate.
-    #[arg(long, default_value_t = GanConfig::default().lr_generator)]
-    pub gan_lr: f64,
-    /// Discriminator: SGD learning rate (plain SGD on a mean BCE moves slowly: at a small rate
-    /// the discriminator's loss stays at chance level).
-    #[arg(long, default_value_t = GanConfig::default().lr_discriminator)]
-    pub disc_lr: f64,
-    /// Weight of the generator's L1 reconstruction term (the adversarial term has weight 1).
-    #[arg(long, default_value_t = GanConfig::default().l1_weight)]
-    pub l1_weight: f64,
     /// Also train the in-between refiner ρ (`chad refine`): minutes more training for a gain
     /// within noise on held-out gaps (`docs/methods.md`), so off by default.
     #[arg(long)]
@@ -167,17 +150,9 @@ impl TrainArgs {
         Ok(Preprocess { crop, res: self.res, range, stride: self.stride })
     }
 
+    #[allow(clippy::unused_self, reason = "γ's fit has no settings of its own on the command line yet")]
     fn gan_config(&self) -> GanConfig {
-        GanConfig {
-            seed: self.seed,
-            epochs: self.gan_epochs,
-            batch: self.gan_batch,
-            lr_generator: self.gan_lr,
-            lr_discriminator: self.disc_lr,
-            l1_weight: self.l1_weight,
-            checkpoint_every: self.checkpoint_every,
-            poison_step: None,
-        }
+        GanConfig::default()
     }
 
     fn refiner_training(&self) -> RefinerTraining {
@@ -325,8 +300,8 @@ impl PhaseProgress<'_> {
                     p.step,
                     p.total_steps,
                     p.elapsed_secs,
-                    format!("γ: D {:.3} adv {:.3} L1 {:.4}", p.d_loss, p.g_adversarial, p.g_l1),
-                    format!("gan step {}/{}  D {:.4}  adv {:.4}  L1 {:.5}", p.step, p.total_steps, p.d_loss, p.g_adversarial, p.g_l1),
+                    format!("γ: L1 {:.4}", p.l1),
+                    format!("γ fit {}/{}  L1 {:.5}", p.step, p.total_steps, p.l1),
                 )
             }
         };
@@ -379,7 +354,7 @@ fn report(args: &TrainArgs, model: &Model, clip: &Clip, res: u32, bar: &Progress
     bar.println(format!("validation: {}", validation_summary(record)));
     bar.finish_and_clear();
     let gan_line = model.meta.gan.as_ref().map_or(String::from("no generator"), |g| {
-        format!("generator trained {} steps in {:.0} s", g.training["step"], g.training["wall_secs"].as_f64().unwrap_or(0.0))
+        format!("generator γ fitted in {:.0} s", g.training["wall_secs"].as_f64().unwrap_or(0.0))
     });
     let refiner_line = model.meta.refiner.as_ref().map_or(String::from("no refiner"), |r| {
         format!("refiner trained {} steps in {:.0} s", r.training["steps"], r.training["wall_secs"].as_f64().unwrap_or(0.0))

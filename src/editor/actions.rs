@@ -360,12 +360,11 @@ impl EditorApp {
             return;
         }
         let mut config = TrainConfig::default();
-        let mut gan = GanConfig::default();
+        let gan = GanConfig::default();
         if nm.quick {
             config.final_epochs = 4;
             config.epochs_per_stage = 2;
             config.grow_frames = 200;
-            gan.epochs = 2;
         }
         let fps = nm.fps.unwrap_or(25.0) as f32;
         // The new, untitled project the video started ([`EditorApp::start_from_video`]), now

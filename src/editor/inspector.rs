@@ -74,7 +74,7 @@ fn method_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
     ui.end_row();
     if s.method == Method::Gan || (s.method == Method::Detail && s.structure == Structure::Gan) {
         ui.label("");
-        ui.colored_label(ui.visuals().warn_fg_color, GENERATOR_NEEDS);
+        ui.label(egui::RichText::new(GENERATOR_LINE).small()).on_hover_text(GENERATOR_NEEDS);
         ui.end_row();
     }
     let l = ui.label("Path");
@@ -123,10 +123,23 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
     }
     ui.end_row();
     ui.label("Detail / structure");
-    let r = ui.add_enabled(detail, egui::Slider::new(&mut s.lambda, 0.0..=10.0).logarithmic(true).smallest_positive(0.001).text("λ"));
-    // Beside the slider, over the inspector: a tooltip moved left to fit would cover the viewer.
-    let r = super::tooltip::hover_text_rightwards(r, LAMBDA_TIP).on_disabled_hover_text(ONLY_DETAIL);
-    set_synthesis(app, *s, &r);
+    if detail && s.structure == Structure::Warp {
+        // λ weighs the structure's picture against a real frame's detail; the warp in-between
+        // is as detailed as the real frames, so no setting changes what an artist sees.
+        ui.label(LAMBDA_ON_WARP).on_hover_text(LAMBDA_TIP);
+    } else {
+        let slider =
+            egui::Slider::new(&mut s.lambda, 0.0..=LAMBDA_MAX).logarithmic(true).smallest_positive(f64::from(LAMBDA_MIN)).text("λ");
+        let r = ui.add_enabled(detail, slider);
+        // Beside the slider, over the inspector: a tooltip moved left to fit would cover the viewer.
+        let r = super::tooltip::hover_text_rightwards(r, LAMBDA_TIP).on_disabled_hover_text(ONLY_DETAIL);
+        set_synthesis(app, *s, &r);
+        if detail {
+            ui.end_row();
+            ui.label("");
+            ui.label(egui::RichText::new(LAMBDA_TRADES).small());
+        }
+    }
     ui.end_row();
     ui.label("α (data)");
     let r = ui.add_enabled(detail, egui::Slider::new(&mut s.alpha, 0.0..=10.0).text("α")).on_disabled_hover_text(ONLY_DETAIL);
@@ -156,15 +169,30 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
     ui.end_row();
 }
 
-/// What the generator's frames need, said wherever they can be chosen: γ paints every pixel from
-/// the manifold's field, and the training a CPU affords leaves it unusable.
-const GENERATOR_NEEDS: &str = "The generator paints each frame from scratch. After the training a CPU manages in minutes or \
-     hours it draws a faceless blob, and detail onto it an orange mask: it needs the paper's long training on a GPU. \
-     The warp and detail onto the warp in-between keep the footage's own pixels.";
+/// γ in a line, under the method where γ draws the frames.
+pub const GENERATOR_LINE: &str = "γ: the nearest real frames moved onto the pose";
+
+/// What the generator's frames are, said wherever they can be chosen.
+const GENERATOR_NEEDS: &str = "The generator γ draws each frame from the pose alone: the nearest training frames moved \
+     onto it, with the pose's own coarse look. It is softer than the warp and needs no footage route, so it can draw a \
+     pose the keys cannot be warped to; detail transfer onto it puts real texture back, as much as λ says.";
 
 /// What λ weighs (the slider's hover text).
 pub const LAMBDA_TIP: &str =
-    "Screened-Poisson weight of the structure frame: 0 = all detail from the real frames, large = the structure's picture";
+    "Screened-Poisson weight of the structure frame: 0 = all detail from the real frames, 100 = the structure's picture";
+
+/// The one line under the slider: what λ trades.
+pub const LAMBDA_TRADES: &str = "left: real texture; right: the structure's look";
+
+/// Said instead of the slider where λ can change nothing visible.
+pub const LAMBDA_ON_WARP: &str =
+    "λ changes nothing visible here: the warp in-between is as detailed as the real frames. Detail onto γ's frame to use it.";
+
+/// The slider's ends past 0, a decade each side of where λ moves the picture most (the
+/// decades beyond move it by a tenth as much: `docs/results.md`, "The generator γ"): at 100 the
+/// blend is the structure's picture to within 8 % at the finest detail.
+pub const LAMBDA_MIN: f32 = 0.01;
+pub const LAMBDA_MAX: f32 = 100.0;
 
 /// Why a detail-transfer control is greyed out.
 const ONLY_DETAIL: &str = "only detail transfer uses this: choose Method ▸ detail transfer";
@@ -172,14 +200,14 @@ const ONLY_DETAIL: &str = "only detail transfer uses this: choose Method ▸ det
 fn structure_label(s: Structure) -> &'static str {
     match s {
         Structure::Warp => "warp in-between",
-        Structure::Gan => "generator's frame (needs long GPU training)",
+        Structure::Gan => "generator γ's frame",
     }
 }
 
 pub(super) fn method_label(m: Method) -> &'static str {
     match m {
         Method::Warp => "warp (flow between the keys)",
-        Method::Gan => "generator (needs long GPU training)",
+        Method::Gan => "generator γ",
         Method::Detail => "detail transfer",
         Method::Flow => "optical flow",
         Method::Crossfade => "cross-fade",

@@ -30,7 +30,7 @@ pub struct NewModel {
     pub crop_drag: Option<CropDrag>,
     pub res: u32,
     pub quick: bool,
-    /// Also train the generator γ (only the gan methods use it; about doubles the time).
+    /// Also fit the generator γ (for the gan method and detail on γ's frame; seconds).
     pub gan: bool,
     pub error: Option<String>,
     /// Where the model will be written, as typed or chosen.

@@ -93,7 +93,9 @@ pub struct StageTimes {
 /// Errors of in-between synthesis.
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
-    #[error("this model has no generator: train one with `chad train --gan --resume`, or use --method warp")]
+    #[error(
+        "this model has no generator γ: fit one with `chad train --resume --gan --out MODEL --video CLIP` (seconds), or use --method warp"
+    )]
     NoGenerator,
     #[error("detail transfer needs the model's training frames")]
     NeedsFrames,

@@ -20,7 +20,7 @@ use candle_nn::{VarBuilder, VarMap};
 use safetensors::{Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 
-use super::gan::{Generator, GeneratorConfig};
+use super::gan::{AnchorConfig, Anchors};
 use super::holdout::Holdout;
 use super::init::sorted_vars;
 use super::refiner::{Refiner, RefinerConfig};
@@ -98,15 +98,38 @@ pub struct RefinerPart {
 /// Metadata of the generator γ.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GanMeta {
-    pub config: GeneratorConfig,
+    pub config: GanDesign,
     pub training: serde_json::Value,
 }
 
-/// The generator γ and its variables.
-pub struct GanPart {
-    pub vars: VarMap,
-    pub generator: Generator,
+/// Which γ a file holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum GanDesign {
+    /// γ by deformation ([`crate::model::gan::anchors`]).
+    Anchors(AnchorConfig),
+    /// The convolutional γ of files written before it was replaced: not read (it drew a
+    /// blob); `chad train --resume --gan` fits the new one.
+    Earlier(serde_json::Value),
 }
+
+/// The generator γ. Its anchors' fields are computed from the decoder when the file is read,
+/// so the file holds only γ's settings.
+#[derive(Debug, Clone)]
+pub struct GanPart {
+    pub anchors: Anchors,
+}
+
+impl GanMeta {
+    /// Whether this is the earlier, convolutional γ, which is no longer read.
+    pub fn is_earlier(&self) -> bool {
+        matches!(self.config, GanDesign::Earlier(_))
+    }
+}
+
+/// What `chad info` and the editor say of a model whose γ is of the earlier design.
+pub const EARLIER_GAN: &str =
+    "γ of an earlier design (a network that drew a blob), not used: `chad train --resume --gan --out MODEL` fits the new one in seconds";
 
 impl ModelMeta {
     /// First and last source frame number the model knows (keys may show any in between).
@@ -210,10 +233,20 @@ impl Model {
         Ok(Tensor::cat(&parts, 0)?)
     }
 
-    /// Frames γ(x(z)) `(B, 3, res, res)` for unscaled codes, if the model has a generator.
-    pub fn generate(&self, codes: &[f32]) -> Result<Option<Tensor>, ModelError> {
+    /// Frames γ(x(z)) (planar `3 × res²`, one per code) for unscaled codes `(B, |Z|)`, if the
+    /// model has a generator.
+    pub fn generate(&self, codes: &[f32]) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
         let Some(gan) = &self.gan else { return Ok(None) };
-        Ok(Some(candle_core::Module::forward(&gan.generator, &self.low_fields(codes)?)?))
+        let k = self.k();
+        let mut out = Vec::with_capacity(codes.len() / k.max(1));
+        for chunk in codes.chunks(64 * k) {
+            let fields = self.low_fields(chunk)?.flatten_all()?.to_vec1::<f32>()?;
+            let row = fields.len() / (chunk.len() / k).max(1);
+            for (z, x) in chunk.chunks_exact(k).zip(fields.chunks_exact(row)) {
+                out.push(gan.anchors.draw(self, z, x)?);
+            }
+        }
+        Ok(Some(out))
     }
 
     /// Writes the model (and `extra` tensors, e.g. optimiser state) atomically.
@@ -227,11 +260,6 @@ impl Model {
         tensors.insert("codes".into(), (Dtype::F32, vec![self.codes.len() / k.max(1), k], f32_bytes(&self.codes)));
         for (name, var) in sorted_vars(&self.vars) {
             tensors.insert(format!("decoder.{name}"), tensor_entry(var.as_tensor())?);
-        }
-        if let Some(gan) = &self.gan {
-            for (name, var) in sorted_vars(&gan.vars) {
-                tensors.insert(format!("generator.{name}"), tensor_entry(var.as_tensor())?);
-            }
         }
         if let Some(r) = &self.refiner {
             for (name, var) in sorted_vars(&r.vars) {
@@ -307,17 +335,19 @@ impl Model {
             return Err(incompatible(format!("tensor shapes do not match a {res}² model with |Z| = {}", meta.decoder.z_dim)));
         }
         let pca = Pca { dim: d, mean, basis: basis_t.flatten_all()?.to_vec1()?, variances };
-        let gan_cfg = meta.gan.as_ref().map(|g| g.config.clone());
+        let gan_cfg = meta.gan.as_ref().and_then(|g| match &g.config {
+            GanDesign::Anchors(cfg) => Some(cfg.clone()),
+            GanDesign::Earlier(_) => None,
+        });
         let refiner_cfg = meta.refiner.as_ref().map(|r| r.config.clone());
         let mut model = Self::new(meta, pca, codes_t.flatten_all()?.to_vec1()?)?;
         take_weights(&model.vars, &mut all, "decoder", &incompatible)?;
         if let Some(cfg) = gan_cfg {
-            cfg.validate().map_err(|e| incompatible(e.to_string()))?;
-            let vars = VarMap::new();
-            let generator = Generator::new(&cfg, VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu))?;
-            take_weights(&vars, &mut all, "generator", &incompatible)?;
-            model.gan = Some(GanPart { vars, generator });
+            cfg.validate(&model).map_err(|e| incompatible(e.to_string()))?;
+            model.gan = Some(GanPart { anchors: Anchors::new(&model, cfg)? });
         }
+        // The earlier γ's weights are not part of the model.
+        all.retain(|name, _| !name.starts_with("generator."));
         if let Some(cfg) = refiner_cfg {
             cfg.validate().map_err(|e| incompatible(e.to_string()))?;
             let vars = VarMap::new();

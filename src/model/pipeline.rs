@@ -1,8 +1,8 @@
 //! The whole training run that `chad train` and the editor share: the manifold (χ and the
 //! PCA), then the generator γ, each resumable from the checkpoint beside the model file.
 //!
-//! Where a run picks up with `resume`: a GAN checkpoint (γ was training), a manifold
-//! checkpoint (χ was training), or a finished manifold-only model at `out` (only γ is left).
+//! Where a run picks up with `resume`: a manifold checkpoint (χ was training), or a finished
+//! model at `out` (only γ is left, when it has none: γ's fit takes seconds and starts again).
 
 use std::path::Path;
 
@@ -33,12 +33,8 @@ pub fn train_model(
     progress: &mut dyn FnMut(Phase<'_>) -> bool,
 ) -> Result<Model, ModelError> {
     let ckpt = checkpoint_path(out);
-    let gan_ckpt = if resume && ckpt.exists() { Model::load(&ckpt).ok().map(|(m, _)| m).filter(|m| m.gan.is_some()) } else { None };
-    let ckpt_has_gan = gan_ckpt.is_some();
     let manifold_done = resume && !ckpt.exists() && out.exists();
-    let mut model = if let Some(model) = gan_ckpt {
-        model
-    } else if manifold_done {
+    let mut model = if manifold_done {
         Model::load(out)?.0
     } else {
         // Both callbacks report through the one `progress`, one at a time.
@@ -52,8 +48,8 @@ pub fn train_model(
         return Err(ModelError::Data(format!("{} was trained on another clip or crop", out.display())));
     }
     if let Some(gcfg) = gan {
-        if model.meta.gan.as_ref().is_none_or(|g| !g.training["finished"].as_bool().unwrap_or(false)) {
-            train_gan(&mut model, clip, gcfg, out, ckpt_has_gan, &mut |p| progress(Phase::Generator(p)))?;
+        if model.gan.is_none() {
+            train_gan(&mut model, clip, gcfg, out, &mut |p| progress(Phase::Generator(p)))?;
         }
     }
     Ok(model)

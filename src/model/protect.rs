@@ -67,11 +67,7 @@ pub fn rewrite(input: &Path, output: &Path) -> Result<usize, ModelError> {
     finite("pca.basis", &model.pca.basis)?;
     finite("pca.variances", &model.pca.variances)?;
     finite("codes", &model.codes)?;
-    let nets = [
-        ("decoder", Some(&model.vars)),
-        ("generator", model.gan.as_ref().map(|g| &g.vars)),
-        ("refiner", model.refiner.as_ref().map(|r| &r.vars)),
-    ];
+    let nets = [("decoder", Some(&model.vars)), ("refiner", model.refiner.as_ref().map(|r| &r.vars))];
     for (prefix, vars) in nets {
         for (name, var) in vars.map(sorted_vars).unwrap_or_default() {
             finite(&format!("{prefix}.{name}"), &var.as_tensor().flatten_all()?.to_dtype(DType::F32)?.to_vec1()?)?;

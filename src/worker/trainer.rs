@@ -137,7 +137,7 @@ fn run(req: &TrainRequest, control: &TrainControl, emit: &dyn Fn(Event), jobs: &
                 let unseen = validation.map_or(String::new(), |r| format!(", unseen frames {r:.3} of no-motion error"));
                 (false, p.step, p.total_steps, p.loss, format!("manifold: loss {:.5}{unseen}", p.loss))
             }
-            Phase::Generator(p) => (true, p.step, p.total_steps, p.g_l1, format!("generator: L1 {:.4}", p.g_l1)),
+            Phase::Generator(p) => (true, p.step, p.total_steps, p.l1, format!("generator γ: fitting, L1 {:.4}", p.l1)),
         };
         emit(Event::TrainLoss { generator, step, total, loss });
         emit(Event::Progress { task: Task::Train, done: step, total, message });

@@ -209,6 +209,7 @@ fn letting_go_of_a_key_drag_keeps_the_timelines_zoom() {
 fn the_lambda_tooltip_stays_off_the_animation_viewer() {
     let mut doc = project();
     doc.synthesis.method = chad::inbetween::Method::Detail;
+    doc.synthesis.structure = chad::inbetween::Structure::Gan;
     let mut h = harness(&doc, egui::vec2(1200.0, 780.0));
     settle(&mut h);
     let slider = h.get_by_role_and_label(egui::accesskit::Role::Slider, "λ").rect();
@@ -216,8 +217,30 @@ fn the_lambda_tooltip_stays_off_the_animation_viewer() {
     h.run_steps(6);
     let tip = h.get_by_label(chad::editor::inspector::LAMBDA_TIP).rect();
     let (output, inspector) = (h.state().ui.output_rect, h.state().ui.inspector_rect);
-    assert!(tip.left() >= output.right() && tip.left() >= inspector.left(), "the tooltip {tip:?} covers the viewer {output:?}");
+    assert!(
+        tip.left() >= output.right() && tip.left() >= inspector.left(),
+        "the tooltip {tip:?} covers the viewer {output:?} (slider {slider:?}, inspector {inspector:?})"
+    );
     assert!(tip.right() <= 1200.5, "the tooltip {tip:?} runs off the window");
+}
+
+/// On the warp in-between λ can change nothing visible: the inspector says so where the slider
+/// was, and offers the slider again once the structure is γ's frame; the line under it says
+/// what λ trades.
+#[test]
+fn lambda_is_offered_only_where_it_changes_the_picture() {
+    let mut doc = project();
+    doc.synthesis.method = chad::inbetween::Method::Detail;
+    let mut h = harness(&doc, egui::vec2(1200.0, 780.0));
+    settle(&mut h);
+    assert!(h.query_by_role_and_label(egui::accesskit::Role::Slider, "λ").is_none(), "a dead λ slider on the warp's structure");
+    let _ = h.get_by_label(chad::editor::inspector::LAMBDA_ON_WARP);
+    doc.synthesis.structure = chad::inbetween::Structure::Gan;
+    let mut h = harness(&doc, egui::vec2(1200.0, 780.0));
+    settle(&mut h);
+    let _ = h.get_by_role_and_label(egui::accesskit::Role::Slider, "λ");
+    let _ = h.get_by_label(chad::editor::inspector::LAMBDA_TRADES);
+    assert!(h.query_by_label(chad::editor::inspector::LAMBDA_ON_WARP).is_none());
 }
 
 /// A file dropped on the window, by its path.

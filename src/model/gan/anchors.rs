@@ -1,0 +1,514 @@
+//! γ by deformation: a frame drawn from a configuration field x(z) by moving the model's own
+//! pictures of training frames onto it (paper §3.3, with the idea of §3.1 applied to γ: a
+//! difference of fields warps one frame into another).
+//!
+//! Each training frame `j` is an *anchor*: its field `x_j` at the decoder's native resolution
+//! and its picture `R_j = μ + U z_j`, the PCA's reconstruction from its whole code (so γ needs
+//! nothing but the model file). For the field x of a code z:
+//! 1. the anchors nearest to x in field space are the candidates, each warped by `x − x_j`
+//!    (upsampled to the frame): `M_j`;
+//! 2. each is weighed by how well its picture agrees with what x is made of, the code's first
+//!    components (those the decoder reads): `e_j = ‖U_nᵀ(M_j − μ) − z_n‖²`, weight
+//!    `exp(−(e_j − e_min) / (spread · e_min))`;
+//! 3. the blend's first components are set to z's own, so its coarse appearance (the mouth
+//!    open or shut, the light) is the code's and its detail the anchors'.
+//!
+//! The number of candidates and the spread are fitted ([`fit`]) by drawing training frames
+//! from anchors away from them in time, so that the fit sees the distances an in-between sees.
+
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use crate::image_buf::{warp_cpu, PlanarRef};
+use crate::model::{Model, ModelError};
+use crate::synth::knn;
+use crate::video::Clip;
+
+/// Spreads the fit tries, smallest (the nearest anchor alone) first.
+pub const SPREADS: [f32; 8] = [0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2, 12.8];
+
+/// Shape and fitted settings of γ. Stored in the model file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AnchorConfig {
+    /// Side of the fields γ reads (the decoder's `field_res`).
+    pub field_res: usize,
+    /// Side of the frames it draws.
+    pub res: usize,
+    /// Candidates per frame (fitted).
+    pub neighbours: usize,
+    /// How fast a candidate's weight falls with its disagreement (fitted).
+    pub spread: f32,
+    /// 0: one weight per candidate; else a weight per pixel, from its disagreement over a box
+    /// of this radius (fitted).
+    pub radius: usize,
+}
+
+/// Candidate counts the fit tries.
+pub const NEIGHBOURS: [usize; 3] = [2, 6, 12];
+
+impl AnchorConfig {
+    /// γ's shape for a model, before its settings are fitted.
+    pub fn for_model(model: &Model) -> Self {
+        Self { field_res: model.meta.decoder.field_res, res: model.meta.res(), neighbours: 4, spread: 0.2, radius: 0 }
+    }
+
+    pub fn validate(&self, model: &Model) -> Result<(), crate::model::ShapeError> {
+        if self.field_res != model.meta.decoder.field_res || self.res != model.meta.res() || self.neighbours == 0 {
+            return Err(crate::model::ShapeError(format!(
+                "generator: fields {}² → {}² with {} neighbours does not fit a model with fields {}² → {}²",
+                self.field_res,
+                self.res,
+                self.neighbours,
+                model.meta.decoder.field_res,
+                model.meta.res()
+            )));
+        }
+        if !(self.spread.is_finite() && self.spread > 0.0) {
+            return Err(crate::model::ShapeError(format!("generator: spread {} is not a positive number", self.spread)));
+        }
+        Ok(())
+    }
+}
+
+/// γ: the anchors' training frames and fields, and the settings they are blended by.
+#[derive(Debug, Clone)]
+pub struct Anchors {
+    cfg: AnchorConfig,
+    /// The training frame of each anchor.
+    frames: Vec<usize>,
+    /// Their fields at the decoder's native resolution, one row of `2 · field_res²` each.
+    fields: Vec<f32>,
+    known: Known,
+}
+
+/// The PCA's mean and its first components (those the decoder reads), planar.
+#[derive(Debug, Clone)]
+struct Known {
+    mean: Vec<f32>,
+    basis: Vec<Vec<f32>>,
+}
+
+impl Known {
+    fn of(model: &Model) -> Self {
+        let res = model.meta.res();
+        let pca = &model.pca;
+        let raw = |v: &[f32]| {
+            let hw = res * res;
+            let mut out = vec![0f32; 3 * hw];
+            for (p, px) in v.chunks_exact(3).enumerate() {
+                for c in 0..3 {
+                    out[c * hw + p] = px[c];
+                }
+            }
+            out
+        };
+        let n = model.meta.decoder.inputs();
+        Self { mean: raw(&pca.mean), basis: pca.basis.chunks_exact(pca.dim).take(n).map(raw).collect() }
+    }
+
+    /// The picture of the first components `z` (planar, not clamped).
+    fn picture(&self, z: &[f32]) -> Vec<f32> {
+        let mut out = self.mean.clone();
+        for (row, &c) in self.basis.iter().zip(z) {
+            out.iter_mut().zip(row).for_each(|(o, b)| *o += c * b);
+        }
+        out
+    }
+
+    /// The first components of a planar picture.
+    fn components(&self, picture: &[f32]) -> Vec<f32> {
+        self.basis.iter().map(|row| row.iter().zip(picture).zip(&self.mean).map(|((b, p), m)| b * (p - m)).sum()).collect()
+    }
+}
+
+/// Weights from disagreements `err`: `exp(−(e − e_min) / (spread · e_min))`, summing to 1.
+fn soft_weights(err: &[f32], spread: f32) -> Vec<f32> {
+    let least = err.iter().copied().fold(f32::INFINITY, f32::min);
+    let scale = (spread * least).max(1e-9);
+    let raw: Vec<f32> = err.iter().map(|e| (-(e - least) / scale).exp()).collect();
+    let total: f32 = raw.iter().sum();
+    raw.iter().map(|w| w / total).collect()
+}
+
+/// The weights (summing to 1, none negative) whose blend of the candidates' first components
+/// comes nearest to `z`'s, held near `prior` by a ridge: the least squares of
+/// `‖Σ w_j a_j − z‖² + ρ ‖w − prior‖²` under `Σ w = 1`, negative weights then cut to 0.
+fn fitted_weights(candidates: &[Candidate], z: &[f32], prior: &[f32]) -> Vec<f32> {
+    let k = candidates.len();
+    let n = candidates[0].components.len();
+    let mut g = vec![0f64; k * k];
+    let mut b = vec![0f64; k];
+    for i in 0..k {
+        let ai = &candidates[i].components;
+        b[i] = (0..n).map(|c| f64::from(ai[c]) * f64::from(z[c])).sum();
+        for j in 0..k {
+            let aj = &candidates[j].components;
+            g[i * k + j] = (0..n).map(|c| f64::from(ai[c]) * f64::from(aj[c])).sum();
+        }
+    }
+    let rho = 0.05 * (0..k).map(|i| g[i * k + i]).sum::<f64>() / k as f64 + 1e-9;
+    for i in 0..k {
+        g[i * k + i] += rho;
+        b[i] += rho * f64::from(prior[i]);
+    }
+    // w = M⁻¹(b − ν1) with ν such that Σw = 1: solve M u = b and M v = 1.
+    let (Some(u), Some(v)) = (solve(&g, &b, k), solve(&g, &vec![1.0; k], k)) else { return prior.to_vec() };
+    let nu = (u.iter().sum::<f64>() - 1.0) / v.iter().sum::<f64>();
+    let w: Vec<f64> = u.iter().zip(&v).map(|(a, b)| (a - nu * b).max(0.0)).collect();
+    let total: f64 = w.iter().sum();
+    if total.is_nan() || total <= 1e-9 {
+        return prior.to_vec();
+    }
+    w.iter().map(|x| (x / total) as f32).collect()
+}
+
+/// `m x = r` for a symmetric positive definite `k × k` matrix, by Gaussian elimination with
+/// partial pivoting; `None` when singular.
+fn solve(m: &[f64], r: &[f64], k: usize) -> Option<Vec<f64>> {
+    let mut a = m.to_vec();
+    let mut x = r.to_vec();
+    for col in 0..k {
+        let piv = (col..k).max_by(|&i, &j| a[i * k + col].abs().total_cmp(&a[j * k + col].abs()))?;
+        if a[piv * k + col].abs() < 1e-12 {
+            return None;
+        }
+        for c in 0..k {
+            a.swap(col * k + c, piv * k + c);
+        }
+        x.swap(col, piv);
+        for row in col + 1..k {
+            let f = a[row * k + col] / a[col * k + col];
+            for c in col..k {
+                a[row * k + c] -= f * a[col * k + c];
+            }
+            x[row] -= f * x[col];
+        }
+    }
+    for col in (0..k).rev() {
+        let s: f64 = (col + 1..k).map(|c| a[col * k + c] * x[c]).sum();
+        x[col] = (x[col] - s) / a[col * k + col];
+    }
+    Some(x)
+}
+
+/// A candidate: an anchor moved onto a field, and its first components.
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    pub picture: Vec<f32>,
+    pub components: Vec<f32>,
+}
+
+/// One anchor near a field: which, and its squared field distance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Near {
+    pub anchor: usize,
+    pub d2: f32,
+}
+
+impl Anchors {
+    /// Every training frame not held out, as an anchor of `model`'s γ.
+    ///
+    /// # Errors
+    /// A model with every frame held out, or decoder failures.
+    pub fn new(model: &Model, cfg: AnchorConfig) -> Result<Self, ModelError> {
+        let frames: Vec<usize> = (0..model.meta.numbers.len()).filter(|&i| !model.meta.is_held_out(i)).collect();
+        if frames.is_empty() {
+            return Err(ModelError::Data("generator: every training frame is held out".into()));
+        }
+        let mut fields = Vec::with_capacity(frames.len() * 2 * cfg.field_res * cfg.field_res);
+        for chunk in frames.chunks(64) {
+            let codes: Vec<f32> = chunk.iter().flat_map(|&i| model.code(i).iter().copied()).collect();
+            fields.extend(model.low_fields(&codes)?.flatten_all()?.to_vec1::<f32>()?);
+        }
+        Ok(Self { cfg, frames, fields, known: Known::of(model) })
+    }
+
+    /// γ from stored parts (a model file), checked against `model`.
+    ///
+    /// # Errors
+    /// Parts that do not fit the model.
+    pub fn from_parts(model: &Model, cfg: AnchorConfig, frames: Vec<usize>, fields: Vec<f32>) -> Result<Self, ModelError> {
+        cfg.validate(model).map_err(|e| ModelError::Data(e.to_string()))?;
+        let row = 2 * cfg.field_res * cfg.field_res;
+        let n = model.meta.numbers.len();
+        if frames.is_empty() || fields.len() != frames.len() * row || frames.iter().any(|&f| f >= n) {
+            return Err(ModelError::Data(format!(
+                "generator: {} anchors with {} field values do not fit a model of {n} frames",
+                frames.len(),
+                fields.len()
+            )));
+        }
+        Ok(Self { cfg, frames, fields, known: Known::of(model) })
+    }
+
+    pub fn config(&self) -> &AnchorConfig {
+        &self.cfg
+    }
+
+    /// The training frame of each anchor.
+    pub fn frames(&self) -> &[usize] {
+        &self.frames
+    }
+
+    /// The anchors' fields, one row of `2 · field_res²` each.
+    pub fn fields(&self) -> &[f32] {
+        &self.fields
+    }
+
+    fn row(&self) -> usize {
+        2 * self.cfg.field_res * self.cfg.field_res
+    }
+
+    /// The `k` anchors nearest to the field `x` (`2 · field_res²`), nearest first, leaving out
+    /// the anchors whose training frame `skip` names.
+    pub fn nearest(&self, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Vec<Near> {
+        knn::knn_excluding(&self.fields, self.row(), x, k, |a| skip(self.frames[a]))
+            .into_iter()
+            .map(|(anchor, d)| Near { anchor, d2: d * d })
+            .collect()
+    }
+
+    /// Anchor `near`'s picture moved onto the field `x`: `R_j` warped by `x − x_j`, planar
+    /// `3 × res²`.
+    ///
+    /// # Errors
+    /// Decoder (upsampling) failures.
+    pub fn moved(&self, model: &Model, anchor: usize, x: &[f32]) -> Result<Vec<f32>, ModelError> {
+        let (fr, res) = (self.cfg.field_res, self.cfg.res);
+        let row = self.row();
+        let own = &self.fields[anchor * row..(anchor + 1) * row];
+        let diff: Vec<f32> = x.iter().zip(own).map(|(a, b)| a - b).collect();
+        let u = model.decoder.upsample(&Tensor::from_vec(diff, (1, 2, fr, fr), &Device::Cpu)?)?.flatten_all()?.to_vec1::<f32>()?;
+        let picture = reconstruction(model, self.frames[anchor]);
+        Ok(warp_cpu(PlanarRef::new(&picture, 3, res, res), &u).into_vec())
+    }
+
+    /// The `k` candidates for the field `x`: the nearest anchors (leaving out the training
+    /// frames `skip` names), moved onto it, nearest first.
+    ///
+    /// # Errors
+    /// Decoder (upsampling) failures.
+    pub fn candidates(&self, model: &Model, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Result<Vec<Candidate>, ModelError> {
+        self.nearest(x, k, skip)
+            .iter()
+            .map(|n| {
+                let picture = self.moved(model, n.anchor, x)?;
+                Ok(Candidate { components: self.known.components(&picture), picture })
+            })
+            .collect()
+    }
+
+    /// The frame for code `z` from its candidates at `spread`, planar `3 × res²` in [0, 1]:
+    /// with `radius` 0 each candidate has one weight, by how well its first components agree
+    /// with z's; else a weight per pixel, by how well its picture from those components agrees
+    /// with z's over a box of that radius, so that each part of the frame is drawn from the
+    /// candidates that show it as the code does.
+    pub fn compose(&self, candidates: &[Candidate], z: &[f32], spread: f32, radius: usize) -> Vec<f32> {
+        if candidates.is_empty() {
+            return self.known.mean.clone();
+        }
+        let mut out = if radius == 0 { self.blend_whole(candidates, z, spread) } else { self.blend_local(candidates, z, spread, radius) };
+        let have = self.known.components(&out);
+        for ((row, h), want) in self.known.basis.iter().zip(&have).zip(z) {
+            let d = want - h;
+            out.iter_mut().zip(row).for_each(|(o, b)| *o += d * b);
+        }
+        out.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+        out
+    }
+
+    /// The candidates blended by one weight each.
+    fn blend_whole(&self, candidates: &[Candidate], z: &[f32], spread: f32) -> Vec<f32> {
+        let err: Vec<f32> = candidates.iter().map(|c| c.components.iter().zip(z).map(|(a, b)| (a - b) * (a - b)).sum::<f32>()).collect();
+        let soft = soft_weights(&err, spread);
+        let w = fitted_weights(candidates, z, &soft);
+        let mut out = vec![0f32; candidates[0].picture.len()];
+        for (c, w) in candidates.iter().zip(w) {
+            out.iter_mut().zip(&c.picture).for_each(|(o, v)| *o += w * v);
+        }
+        out
+    }
+
+    /// The candidates blended by a weight per pixel.
+    fn blend_local(&self, candidates: &[Candidate], z: &[f32], spread: f32, radius: usize) -> Vec<f32> {
+        let res = self.cfg.res;
+        let hw = res * res;
+        let want = self.known.picture(z);
+        let err: Vec<Vec<f32>> = candidates
+            .iter()
+            .map(|c| {
+                let have = self.known.picture(&c.components);
+                let sq: Vec<f32> = (0..hw).map(|p| (0..3).map(|ch| (have[ch * hw + p] - want[ch * hw + p]).powi(2)).sum()).collect();
+                crate::synth::texture::box_blur(&sq, res, res, radius)
+            })
+            .collect();
+        let mut out = vec![0f32; 3 * hw];
+        let mut e = vec![0f32; candidates.len()];
+        for p in 0..hw {
+            e.iter_mut().zip(&err).for_each(|(o, m)| *o = m[p]);
+            for (c, w) in candidates.iter().zip(soft_weights(&e, spread)) {
+                for ch in 0..3 {
+                    out[ch * hw + p] += w * c.picture[ch * hw + p];
+                }
+            }
+        }
+        out
+    }
+
+    /// γ(x(z)): the frame for the code `z` with field `x` (`2 · field_res²`), planar
+    /// `3 × res²` in [0, 1].
+    ///
+    /// # Errors
+    /// Decoder (upsampling) failures.
+    pub fn draw(&self, model: &Model, z: &[f32], x: &[f32]) -> Result<Vec<f32>, ModelError> {
+        let candidates = self.candidates(model, x, self.cfg.neighbours, |_| false)?;
+        Ok(self.compose(&candidates, z, self.cfg.spread, self.cfg.radius))
+    }
+}
+
+/// The PCA's picture of training frame `i` from its whole code, planar `3 × res²`, clamped
+/// to [0, 1].
+pub fn reconstruction(model: &Model, i: usize) -> Vec<f32> {
+    planar_of(&model.pca.decode(model.code(i)), model.meta.res())
+}
+
+/// The PCA's picture from the first `n` components of `code` alone, planar.
+pub fn truncated_reconstruction(model: &Model, code: &[f32], n: usize) -> Vec<f32> {
+    let mut z = code.to_vec();
+    z.iter_mut().skip(n).for_each(|v| *v = 0.0);
+    planar_of(&model.pca.decode(&z), model.meta.res())
+}
+
+/// Interleaved RGB values (the PCA's layout, a clip frame's) → planar, clamped to [0, 1].
+fn planar_of(rgb: &[f32], res: usize) -> Vec<f32> {
+    let hw = res * res;
+    let mut out = vec![0f32; 3 * hw];
+    for (p, px) in rgb.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            out[c * hw + p] = px[c].clamp(0.0, 1.0);
+        }
+    }
+    out
+}
+
+/// What fitting γ reports after each sampled frame.
+#[derive(Debug, Clone)]
+pub struct FitProgress {
+    pub step: u64,
+    pub total_steps: u64,
+    /// Mean L1 of the best spread so far, over the frames drawn so far.
+    pub l1: f32,
+}
+
+/// Frames (training-frame indices) closer in time than this to a sampled frame, in its
+/// segment, are not its anchors while fitting: an in-between's nearest real frames are not its
+/// own neighbours in the footage.
+pub const FIT_EXCLUDE: usize = 4;
+
+/// At most this many training frames are drawn to fit the spread.
+pub const FIT_SAMPLES: usize = 160;
+
+/// Fits γ's candidate count and spread on `clip` (the model's training clip): draws up to
+/// [`FIT_SAMPLES`] training frames, evenly spaced, from anchors at least [`FIT_EXCLUDE`] frames
+/// away, at each of [`NEIGHBOURS`] × [`SPREADS`], and keeps the pair of the least mean L1.
+/// Returns γ and the mean L1 of each pair (row-major, neighbours by spreads). `progress`
+/// returning `false` cancels.
+///
+/// # Errors
+/// [`ModelError::Cancelled`], a clip that is not the model's, decoder failures.
+pub fn fit(
+    model: &Model,
+    clip: &Clip,
+    cfg: AnchorConfig,
+    progress: &mut dyn FnMut(&FitProgress) -> bool,
+) -> Result<(Anchors, Vec<f32>), ModelError> {
+    if clip.len() != model.meta.numbers.len() || clip.res as usize != cfg.res {
+        return Err(ModelError::Data(format!(
+            "generator: the clip has {} frames at {}², the model {} at {}²",
+            clip.len(),
+            clip.res,
+            model.meta.numbers.len(),
+            cfg.res
+        )));
+    }
+    let res = cfg.res;
+    let mut anchors = Anchors::new(model, cfg)?;
+    let row = anchors.row();
+    let n = anchors.frames.len();
+    let samples: Vec<usize> = (0..n.min(FIT_SAMPLES)).map(|s| s * n / n.min(FIT_SAMPLES)).collect();
+    let most = NEIGHBOURS.iter().copied().max().unwrap_or(1);
+    let radii = [0, res / 16];
+    let grid: Vec<(usize, f32, usize)> =
+        radii.iter().flat_map(|&r| NEIGHBOURS.iter().flat_map(move |&k| SPREADS.iter().map(move |&s| (k, s, r)))).collect();
+    let mut sums = vec![0f64; grid.len()];
+    let mut done = 0usize;
+    for (step, &s) in samples.iter().enumerate() {
+        let frame = anchors.frames[s];
+        let seg = model.meta.segments[frame];
+        let x = anchors.fields[s * row..(s + 1) * row].to_vec();
+        let near = |f: usize| model.meta.segments[f] == seg && f.abs_diff(frame) < FIT_EXCLUDE;
+        let candidates = anchors.candidates(model, &x, most, near)?;
+        if candidates.is_empty() {
+            continue;
+        }
+        let truth = crate::pixels::planar(clip.frame(frame), res);
+        let z = model.code(frame);
+        let l1: Vec<f64> = {
+            use rayon::prelude::*;
+            let anchors = &anchors;
+            grid.par_iter()
+                .map(|&(k, spread, radius)| {
+                    let out = anchors.compose(&candidates[..k.min(candidates.len())], z, spread, radius);
+                    out.iter().zip(&truth).map(|(a, b)| f64::from((a - b).abs())).sum::<f64>() / truth.len() as f64
+                })
+                .collect()
+        };
+        sums.iter_mut().zip(l1).for_each(|(s, l)| *s += l);
+        done += 1;
+        let best = sums.iter().copied().fold(f64::INFINITY, f64::min) / done as f64;
+        let p = FitProgress { step: step as u64 + 1, total_steps: samples.len() as u64, l1: best as f32 };
+        if !progress(&p) {
+            return Err(ModelError::Cancelled);
+        }
+    }
+    let means: Vec<f32> = sums.iter().map(|s| (s / done.max(1) as f64) as f32).collect();
+    let best = means.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i);
+    (anchors.cfg.neighbours, anchors.cfg.spread, anchors.cfg.radius) = grid[best];
+    Ok((anchors, means))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn candidate(components: &[f32]) -> Candidate {
+        Candidate { picture: Vec::new(), components: components.to_vec() }
+    }
+
+    #[test]
+    fn solve_matches_a_hand_solved_system() {
+        // [[4, 1], [1, 3]] x = [1, 2]: x = [1/11, 7/11].
+        let x = solve(&[4.0, 1.0, 1.0, 3.0], &[1.0, 2.0], 2).expect("regular");
+        assert!((x[0] - 1.0 / 11.0).abs() < 1e-12 && (x[1] - 7.0 / 11.0).abs() < 1e-12, "{x:?}");
+        assert!(solve(&[1.0, 2.0, 2.0, 4.0], &[1.0, 1.0], 2).is_none(), "a singular matrix is refused");
+    }
+
+    /// Two candidates at the corners of the code space and a code between them: the fitted
+    /// weights are the code's mixture (up to the ridge's pull toward the prior), and a third
+    /// candidate far from the code gets nothing.
+    #[test]
+    fn fitted_weights_find_the_mixture_of_the_code() {
+        // G = I, ρ = 0.05, b = (0.3, 0.7), prior ½: w = (b + ρ/2) / (1 + ρ), ν = 0.
+        let w = fitted_weights(&[candidate(&[1.0, 0.0]), candidate(&[0.0, 1.0])], &[0.3, 0.7], &[0.5, 0.5]);
+        assert!((w[0] - 0.325 / 1.05).abs() < 1e-5 && (w[1] - 0.725 / 1.05).abs() < 1e-5, "{w:?}");
+        let cands = [candidate(&[1.0, 0.0]), candidate(&[0.0, 1.0]), candidate(&[5.0, 5.0])];
+        let w = fitted_weights(&cands, &[0.3, 0.7], &[1.0 / 3.0; 3]);
+        assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6 && w.iter().all(|&x| x >= 0.0), "{w:?}");
+        assert!(w[1] > w[0] && w[0] > 10.0 * w[2] && w[2] < 0.02, "{w:?}");
+        // Soft weights: the candidate that agrees exactly takes all the weight.
+        let soft = soft_weights(&[0.0, 2.0, 4.0], 0.5);
+        assert_eq!(soft, vec![1.0, 0.0, 0.0]);
+        let soft = soft_weights(&[1.0, 2.0], 1.0);
+        assert!((soft[0] - 1.0 / (1.0 + (-1.0f32).exp())).abs() < 1e-6, "{soft:?}");
+    }
+}
