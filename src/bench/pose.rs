@@ -143,6 +143,9 @@ impl Bench<'_> {
         let (mut before, mut after, mut psnr, mut diff, mut sharp, mut secs, mut failed) = (vec![], vec![], vec![], vec![], vec![], 0.0, 0);
         let mut work = (0.0, 0.0);
         let mut render = 0.0;
+        // γ's frame of the solved code, and γ with the posed frame's detail (λ = 1), each paired
+        // against the posed frame: PSNR against b, sharpness.
+        let mut gamma: [(Vec<f64>, Vec<f64>); 2] = Default::default();
         for (c, base) in self.cases.iter().zip(self.base) {
             let reference = Key::from_clip(self.clip, c.a, self.model.code(c.a).to_vec());
             let t = Instant::now();
@@ -168,6 +171,12 @@ impl Bench<'_> {
             psnr.push(p);
             diff.push(p - base.0);
             sharp.push(metrics::sharpness(&posed, 3, res, res) / base.2);
+            if let Some(g) = self.gamma_frames(c, &solution.code, &posed)? {
+                for ((d, s), img) in gamma.iter_mut().zip(g) {
+                    d.push(metrics::psnr(&img, &planar(self.clip.frame(c.b), res)) - p);
+                    s.push(metrics::sharpness(&img, 3, res, res) / base.2);
+                }
+            }
         }
         let (m, se) = super::stats::mean_se(&diff);
         let wins = diff.iter().filter(|d| **d > 0.0).count();
@@ -184,6 +193,15 @@ impl Bench<'_> {
             work.0 / solved,
             work.1 / solved,
         ));
+        for ((d, s), name) in gamma.iter().zip(["γ's frame", "γ + the posed frame's detail (λ 1)"]) {
+            if d.is_empty() {
+                continue;
+            }
+            let (m, se) = super::stats::mean_se(d);
+            let wins = d.iter().filter(|v| **v > 0.0).count();
+            out.say(format!("        {name} − posed frame: {m:+.2} ± {se:.2} dB, {wins}/{} won, sharpness {:.3}", d.len(), mean(s)));
+            out.figure("gamma_minus_posed_db", m, "dB", serde_json::json!({ "prior": w, "what": name, "se": se, "wins": wins }));
+        }
         let at = serde_json::json!({ "res": res, "prior": w, "pairs": self.cases.len(), "handles": self.handles });
         for (figure, value, unit) in [
             ("handle_error_before", mean(&before), "px"),
@@ -203,6 +221,24 @@ impl Bench<'_> {
             out.figure(figure, value, unit, at.clone());
         }
         Ok(())
+    }
+}
+
+impl Bench<'_> {
+    /// For a model with γ: γ's frame of the solved `code` drawn without the training frames
+    /// near b (b is the answer), and that frame with the detail of `posed` (the reference
+    /// warped to the pose) put in by the screened-Poisson blend at λ = 1.
+    fn gamma_frames(&self, c: &Case, code: &[f32], posed: &[f32]) -> anyhow::Result<Option<[Vec<f32>; 2]>> {
+        let Some(gan) = &self.model.gan else { return Ok(None) };
+        let g = &gan.anchors;
+        let seg = self.model.meta.segments[c.b];
+        let near_b = |f: usize| self.model.meta.segments[f] == seg && f.abs_diff(c.b) < chad::model::gan::anchors::FIT_EXCLUDE;
+        let x: Vec<f32> = self.model.low_fields(code)?.flatten_all()?.to_vec1()?;
+        let cands = g.candidates(self.model, &x, g.config().neighbours, near_b)?;
+        let frame = g.compose(&cands, code, g.config().spread, g.config().radius);
+        let res = self.res;
+        let detailed = chad::synth::blend::screened_poisson(posed, &frame, 3, res, res, 1.0);
+        Ok(Some([frame, detailed.iter().map(|v| v.clamp(0.0, 1.0)).collect()]))
     }
 }
 
