@@ -119,7 +119,8 @@ pub fn run(args: &BenchGammaArgs) -> anyhow::Result<()> {
     }
     out.figure("gamma_minus_pca_db", d, "dB", serde_json::json!({ "se": se, "wins": wins, "frames": held.len() }));
     if let Some(dir) = &args.strip {
-        write_strip(dir, &strip, res)?;
+        let rows: Vec<Vec<&[f32]>> = strip.iter().map(|(a, b, c)| vec![&a[..], &b[..], &c[..]]).collect();
+        write_grid(&dir.join("gamma_heldout.png"), &rows, res)?;
         out.say(format!("wrote {}", dir.join("gamma_heldout.png").display()));
     }
     if args.lambda {
@@ -127,28 +128,6 @@ pub fn run(args: &BenchGammaArgs) -> anyhow::Result<()> {
         model.gan = Some(chad::model::file::GanPart { anchors: gamma });
         lambda_travel(&model, &clip, out, args.strip.as_deref())?;
     }
-    Ok(())
-}
-
-/// Rows of (truth, PCA, γ) side by side, one held-out frame a row.
-fn write_strip(dir: &std::path::Path, rows: &[(Vec<f32>, Vec<f32>, Vec<f32>)], res: usize) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir)?;
-    let (w, h) = (3 * res, rows.len() * res);
-    let mut rgb = vec![0u8; w * h * 3];
-    for (r, (a, b, c)) in rows.iter().enumerate() {
-        for (col, img) in [a, b, c].into_iter().enumerate() {
-            for y in 0..res {
-                for x in 0..res {
-                    for ch in 0..3 {
-                        let v = (img[ch * res * res + y * res + x].clamp(0.0, 1.0) * 255.0).round() as u8;
-                        rgb[((r * res + y) * w + col * res + x) * 3 + ch] = v;
-                    }
-                }
-            }
-        }
-    }
-    let png = chad::pixels::encode_png(&rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8)?;
-    chad::fs::write_atomic(&dir.join("gamma_heldout.png"), &png)?;
     Ok(())
 }
 
@@ -204,8 +183,8 @@ fn lambda_travel(model: &Model, clip: &chad::video::Clip, out: Report, strip: Op
         out.figure("lambda_travel_mad_percent", whole, "%", serde_json::json!({ "structure": name, "gap": [a, b] }));
         if let (Some(dir), Structure::Gan) = (strip, structure) {
             let pick = [0, 4, 6];
-            let row: Vec<Vec<f32>> = pick.iter().map(|&i| frames[i][mid].clone()).collect();
-            write_row(&dir.join("gamma_lambda.png"), &row, res)?;
+            let row: Vec<&[f32]> = pick.iter().map(|&i| &frames[i][mid][..]).collect();
+            write_grid(&dir.join("gamma_lambda.png"), &[row], res)?;
             out.say(format!(
                 "wrote {} (λ = {}, {}, {})",
                 dir.join("gamma_lambda.png").display(),
@@ -218,23 +197,27 @@ fn lambda_travel(model: &Model, clip: &chad::video::Clip, out: Report, strip: Op
     Ok(())
 }
 
-/// One row of planar frames side by side, as a PNG.
-fn write_row(path: &std::path::Path, frames: &[Vec<f32>], res: usize) -> anyhow::Result<()> {
+/// Planar `3 × res²` frames as a PNG grid, one inner `Vec` a row.
+pub(super) fn write_grid(path: &std::path::Path, rows: &[Vec<&[f32]>], res: usize) -> anyhow::Result<()> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir)?;
     }
-    let w = frames.len() * res;
-    let mut rgb = vec![0u8; w * res * 3];
-    for (col, img) in frames.iter().enumerate() {
-        for y in 0..res {
-            for x in 0..res {
-                for ch in 0..3 {
-                    rgb[(y * w + col * res + x) * 3 + ch] = (img[ch * res * res + y * res + x].clamp(0.0, 1.0) * 255.0).round() as u8;
+    let cols = rows.iter().map(Vec::len).max().unwrap_or(0);
+    let (w, h) = (cols * res, rows.len() * res);
+    let mut rgb = vec![0u8; w * h * 3];
+    for (r, row) in rows.iter().enumerate() {
+        for (col, img) in row.iter().enumerate() {
+            for y in 0..res {
+                for x in 0..res {
+                    for ch in 0..3 {
+                        rgb[((r * res + y) * w + col * res + x) * 3 + ch] =
+                            (img[ch * res * res + y * res + x].clamp(0.0, 1.0) * 255.0).round() as u8;
+                    }
                 }
             }
         }
     }
-    let png = chad::pixels::encode_png(&rgb, w as u32, res as u32, image::ExtendedColorType::Rgb8)?;
+    let png = chad::pixels::encode_png(&rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8)?;
     chad::fs::write_atomic(path, &png)?;
     Ok(())
 }

@@ -46,6 +46,10 @@ pub struct BenchPoseArgs {
     /// One JSON object per figure on standard output (the prose goes to standard error).
     #[arg(long)]
     pub json: bool,
+    /// With a model that has γ: write `pose_gamma.png` here, for the first four pairs of the
+    /// first prior, the true frame b, the posed frame, γ's frame and γ with the posed detail.
+    #[arg(long)]
+    pub strip: Option<std::path::PathBuf>,
 }
 
 /// One pair's handles and the frames it is measured on.
@@ -93,8 +97,17 @@ pub fn run(args: &BenchPoseArgs) -> anyhow::Result<()> {
         mean(&base.iter().map(|b| b.1).collect::<Vec<_>>())
     ));
     out.say("prior   handle error before → after (px)   posed vs b (dB)   − (a vs b): mean ± s.e.  wins   sharpness   time/solve   failed   work, posed frame");
-    let bench =
-        Bench { model: &model, clip: &clip, poser: &poser, cases: &cases, base: &base, a_psnr: &a_psnr, res, handles: args.handles };
+    let bench = Bench {
+        model: &model,
+        clip: &clip,
+        poser: &poser,
+        cases: &cases,
+        base: &base,
+        a_psnr: &a_psnr,
+        res,
+        handles: args.handles,
+        strip: std::cell::RefCell::new(args.strip.clone().map(|dir| (dir, Vec::new()))),
+    };
     for &w in &args.priors {
         bench.prior_row(&out, w)?;
     }
@@ -133,6 +146,8 @@ struct Bench<'a> {
     a_psnr: &'a [f64],
     res: usize,
     handles: usize,
+    /// Where the strip goes, and its rows so far.
+    strip: std::cell::RefCell<Option<(std::path::PathBuf, Vec<Vec<f32>>)>>,
 }
 
 impl Bench<'_> {
@@ -172,6 +187,13 @@ impl Bench<'_> {
             diff.push(p - base.0);
             sharp.push(metrics::sharpness(&posed, 3, res, res) / base.2);
             if let Some(g) = self.gamma_frames(c, &solution.code, &posed)? {
+                if let Some((dir, frames)) = self.strip.borrow_mut().as_mut().filter(|(_, f)| f.len() < 16) {
+                    frames.extend([planar(self.clip.frame(c.b), res), posed.clone(), g[0].clone(), g[1].clone()]);
+                    if frames.len() == 16 {
+                        let rows: Vec<Vec<&[f32]>> = frames.chunks(4).map(|r| r.iter().map(|f| &f[..]).collect()).collect();
+                        super::gamma::write_grid(&dir.join("pose_gamma.png"), &rows, res)?;
+                    }
+                }
                 for ((d, s), img) in gamma.iter_mut().zip(g) {
                     d.push(metrics::psnr(&img, &planar(self.clip.frame(c.b), res)) - p);
                     s.push(metrics::sharpness(&img, 3, res, res) / base.2);

@@ -11,7 +11,10 @@
 //!    components (those the decoder reads): `e_j = ‖U_nᵀ(M_j − μ) − z_n‖²`, weight
 //!    `exp(−(e_j − e_min) / (spread · e_min))`;
 //! 3. the blend's first components are set to z's own, so its coarse appearance (the mouth
-//!    open or shut, the light) is the code's and its detail the anchors'.
+//!    open or shut, the light) is the code's and its detail the anchors'. Each is held within
+//!    the range the anchors span: a pose dragged past anything the clip shows is drawn with
+//!    the nearest look the clip has, not an extrapolated picture (which tore the lunge's far
+//!    poses; `docs/results.md`, "The generator γ").
 //!
 //! The number of candidates and the spread are fitted ([`fit`]) by drawing training frames
 //! from anchors away from them in time, so that the fit sees the distances an in-between sees.
@@ -86,10 +89,14 @@ pub struct Anchors {
 struct Known {
     mean: Vec<f32>,
     basis: Vec<Vec<f32>>,
+    /// The least and greatest value of each of those components over the anchors: a code
+    /// outside them (a pose dragged far) is drawn with the coarse look the clip comes nearest
+    /// to showing, not with an extrapolated picture.
+    range: Vec<(f32, f32)>,
 }
 
 impl Known {
-    fn of(model: &Model) -> Self {
+    fn of(model: &Model, frames: &[usize]) -> Self {
         let res = model.meta.res();
         let pca = &model.pca;
         let raw = |v: &[f32]| {
@@ -103,7 +110,17 @@ impl Known {
             out
         };
         let n = model.meta.decoder.inputs();
-        Self { mean: raw(&pca.mean), basis: pca.basis.chunks_exact(pca.dim).take(n).map(raw).collect() }
+        let range = (0..n.min(model.k()))
+            .map(|c| {
+                frames.iter().map(|&f| model.code(f)[c]).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
+            })
+            .collect();
+        Self { mean: raw(&pca.mean), basis: pca.basis.chunks_exact(pca.dim).take(n).map(raw).collect(), range }
+    }
+
+    /// `z`'s first components, each held within the anchors' range.
+    fn held(&self, z: &[f32]) -> Vec<f32> {
+        z.iter().zip(&self.range).map(|(v, &(lo, hi))| v.clamp(lo, hi)).collect()
     }
 
     /// The picture of the first components `z` (planar, not clamped).
@@ -220,7 +237,7 @@ impl Anchors {
             let codes: Vec<f32> = chunk.iter().flat_map(|&i| model.code(i).iter().copied()).collect();
             fields.extend(model.low_fields(&codes)?.flatten_all()?.to_vec1::<f32>()?);
         }
-        Ok(Self { cfg, frames, fields, known: Known::of(model) })
+        Ok(Self { cfg, known: Known::of(model, &frames), frames, fields })
     }
 
     /// γ from stored parts (a model file), checked against `model`.
@@ -238,7 +255,7 @@ impl Anchors {
                 fields.len()
             )));
         }
-        Ok(Self { cfg, frames, fields, known: Known::of(model) })
+        Ok(Self { cfg, known: Known::of(model, &frames), frames, fields })
     }
 
     pub fn config(&self) -> &AnchorConfig {
@@ -304,6 +321,7 @@ impl Anchors {
     /// with z's over a box of that radius, so that each part of the frame is drawn from the
     /// candidates that show it as the code does.
     pub fn compose(&self, candidates: &[Candidate], z: &[f32], spread: f32, radius: usize) -> Vec<f32> {
+        let z = &self.known.held(z)[..];
         if candidates.is_empty() {
             return self.known.mean.clone();
         }

@@ -1,5 +1,5 @@
 //! Fitting γ after the manifold ([`super::anchors::fit`]) and writing it into the model file.
-//! The fit takes seconds (about 25 s for the demo's 800 frames at 128²), so an interrupted fit
+//! The fit takes seconds (about 20 s for the demo's 800 frames at 128² on 2 cores), so an interrupted fit
 //! starts again rather than resuming from a checkpoint.
 
 use std::path::Path;
