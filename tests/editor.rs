@@ -393,7 +393,7 @@ fn training_from_the_editor_previews_and_opens_the_new_model() {
         |app| matches!(&app.ui.dialog, chad::editor::state::Dialog::NewModel(nm) if nm.out_check.is_some()),
     );
     // γ is opt-in: tick it, so that both phases run from the editor.
-    h.get_by_label("also train the generator γ (for the gan methods; about twice as long)").click();
+    h.get_by_label(chad::editor::train_panel::GAN_BOX).click();
     h.run_steps(2);
     assert!(matches!(&h.state().ui.dialog, chad::editor::state::Dialog::NewModel(nm) if nm.gan));
     h.get_by_label("Train").click();

@@ -99,6 +99,9 @@ pub fn new_model_title(nm: &NewModel) -> String {
     }
 }
 
+/// The new-model dialog's box for γ.
+pub const GAN_BOX: &str = "also fit the generator γ (for the gan methods; seconds more)";
+
 /// The new-model window's title while it offers a model.
 pub const NEW_MODEL_TITLE: &str = "New model from a video";
 
@@ -324,5 +327,5 @@ fn options_ui(ui: &mut egui::Ui, nm: &mut NewModel) {
         ui.radio_value(&mut nm.quick, true, "quick (minutes: to try the clip)");
         ui.radio_value(&mut nm.quick, false, "full (best quality; long on a CPU)");
     });
-    ui.checkbox(&mut nm.gan, "also train the generator γ (for the gan methods; about twice as long)");
+    ui.checkbox(&mut nm.gan, GAN_BOX);
 }

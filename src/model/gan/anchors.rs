@@ -6,7 +6,8 @@
 //! and its picture `R_j = μ + U z_j`, the PCA's reconstruction from its whole code (so γ needs
 //! nothing but the model file). For the field x of a code z:
 //! 1. the anchors nearest to x in field space are the candidates, each warped by `x − x_j`
-//!    (upsampled to the frame): `M_j`;
+//!    (upsampled to the frame; cubic B-spline sampling, the warp method's default, sharper
+//!    than bilinear): `M_j`;
 //! 2. each is weighed by how well its picture agrees with what x is made of, the code's first
 //!    components (those the decoder reads): `e_j = ‖U_nᵀ(M_j − μ) − z_n‖²`, weight
 //!    `exp(−(e_j − e_min) / (spread · e_min))`;
@@ -22,7 +23,7 @@
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use crate::image_buf::{warp_cpu, PlanarRef};
+use crate::image_buf::{warp_bspline_cpu, PlanarRef};
 use crate::model::{Model, ModelError};
 use crate::synth::knn;
 use crate::video::Clip;
@@ -297,7 +298,7 @@ impl Anchors {
         let diff: Vec<f32> = x.iter().zip(own).map(|(a, b)| a - b).collect();
         let u = model.decoder.upsample(&Tensor::from_vec(diff, (1, 2, fr, fr), &Device::Cpu)?)?.flatten_all()?.to_vec1::<f32>()?;
         let picture = reconstruction(model, self.frames[anchor]);
-        Ok(warp_cpu(PlanarRef::new(&picture, 3, res, res), &u).into_vec())
+        Ok(warp_bspline_cpu(PlanarRef::new(&picture, 3, res, res), &u).into_vec())
     }
 
     /// The `k` candidates for the field `x`: the nearest anchors (leaving out the training
