@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
-use chad::model::gan::anchors::{self, AnchorConfig};
+use chad::model::gan::anchors::{self, AnchorConfig, Anchors};
 use chad::model::Model;
 use chad::pixels::planar;
 use chad::synth::metrics;
@@ -51,23 +51,7 @@ pub fn run(args: &BenchGammaArgs) -> anyhow::Result<()> {
     let clip = chad::keys::training_clip(&args.model, &model, args.video.as_deref())?;
     let held: Vec<usize> = (0..model.meta.numbers.len()).filter(|&i| model.meta.is_held_out(i)).collect();
     anyhow::ensure!(!held.is_empty(), "{} has no held-out frames: train it with --holdout-every or --holdout-gaps", args.model.display());
-    let started = Instant::now();
-    let gamma = if args.stored {
-        model.gan.as_ref().map(|g| g.anchors.clone()).with_context(|| format!("{} has no generator", args.model.display()))?
-    } else {
-        let (g, means) = anchors::fit(&model, &clip, AnchorConfig::for_model(&model), &mut |_| true)?;
-        let best = means.iter().copied().fold(f32::INFINITY, f32::min);
-        out.say(format!(
-            "fit in {:.1} s: {} candidates at spread {}, radius {} (L1 {best:.4}; two at the least spread {:.4})",
-            started.elapsed().as_secs_f64(),
-            g.config().neighbours,
-            g.config().spread,
-            g.config().radius,
-            means[0]
-        ));
-        out.figure("fit_secs", started.elapsed().as_secs_f64(), "s", serde_json::json!({}));
-        g
-    };
+    let gamma = gamma_of(args, &model, &clip, out)?;
     let res = model.meta.res();
     let (mut diffs, mut ours, mut pcas, mut sharp_g, mut sharp_p) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut strip = Vec::new();
@@ -129,6 +113,26 @@ pub fn run(args: &BenchGammaArgs) -> anyhow::Result<()> {
         lambda_travel(&model, &clip, out, args.strip.as_deref())?;
     }
     Ok(())
+}
+
+/// The model's own γ (`--stored`), or one fitted now, its fit reported.
+fn gamma_of(args: &BenchGammaArgs, model: &Model, clip: &chad::video::Clip, out: Report) -> anyhow::Result<Anchors> {
+    if args.stored {
+        return model.gan.as_ref().map(|g| g.anchors.clone()).with_context(|| format!("{} has no generator", args.model.display()));
+    }
+    let started = Instant::now();
+    let (g, means) = anchors::fit(model, clip, AnchorConfig::for_model(model), &mut |_| true)?;
+    let best = means.iter().copied().fold(f32::INFINITY, f32::min);
+    out.say(format!(
+        "fit in {:.1} s: {} candidates at spread {}, radius {} (L1 {best:.4}; two at the least spread {:.4})",
+        started.elapsed().as_secs_f64(),
+        g.config().neighbours,
+        g.config().spread,
+        g.config().radius,
+        means[0]
+    ));
+    out.figure("fit_secs", started.elapsed().as_secs_f64(), "s", serde_json::json!({}));
+    Ok(g)
 }
 
 /// λ stops of the travel measured, smallest first (0 is the slider's left end).

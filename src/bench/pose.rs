@@ -186,19 +186,7 @@ impl Bench<'_> {
             psnr.push(p);
             diff.push(p - base.0);
             sharp.push(metrics::sharpness(&posed, 3, res, res) / base.2);
-            if let Some(g) = self.gamma_frames(c, &solution.code, &posed)? {
-                if let Some((dir, frames)) = self.strip.borrow_mut().as_mut().filter(|(_, f)| f.len() < 16) {
-                    frames.extend([planar(self.clip.frame(c.b), res), posed.clone(), g[0].clone(), g[1].clone()]);
-                    if frames.len() == 16 {
-                        let rows: Vec<Vec<&[f32]>> = frames.chunks(4).map(|r| r.iter().map(|f| &f[..]).collect()).collect();
-                        super::gamma::write_grid(&dir.join("pose_gamma.png"), &rows, res)?;
-                    }
-                }
-                for ((d, s), img) in gamma.iter_mut().zip(g) {
-                    d.push(metrics::psnr(&img, &planar(self.clip.frame(c.b), res)) - p);
-                    s.push(metrics::sharpness(&img, 3, res, res) / base.2);
-                }
-            }
+            self.gamma_case(c, &solution.code, (&posed, p), base.2, &mut gamma)?;
         }
         let (m, se) = super::stats::mean_se(&diff);
         let wins = diff.iter().filter(|d| **d > 0.0).count();
@@ -247,6 +235,34 @@ impl Bench<'_> {
 }
 
 impl Bench<'_> {
+    /// Pairs γ's frames of the solved `code` (with a model that has γ) against the posed frame
+    /// (`posed`, its PSNR against b): into `rows`, their PSNR difference and their sharpness over
+    /// b's (`b_sharpness`); the first four cases go into the strip.
+    fn gamma_case(
+        &self,
+        c: &Case,
+        code: &[f32],
+        (posed, p): (&[f32], f64),
+        b_sharpness: f64,
+        rows: &mut [(Vec<f64>, Vec<f64>); 2],
+    ) -> anyhow::Result<()> {
+        let Some(g) = self.gamma_frames(c, code, posed)? else { return Ok(()) };
+        let res = self.res;
+        let truth = planar(self.clip.frame(c.b), res);
+        if let Some((dir, frames)) = self.strip.borrow_mut().as_mut().filter(|(_, f)| f.len() < 16) {
+            frames.extend([truth.clone(), posed.to_vec(), g[0].clone(), g[1].clone()]);
+            if frames.len() == 16 {
+                let grid: Vec<Vec<&[f32]>> = frames.chunks(4).map(|r| r.iter().map(|f| &f[..]).collect()).collect();
+                super::gamma::write_grid(&dir.join("pose_gamma.png"), &grid, res)?;
+            }
+        }
+        for ((d, s), img) in rows.iter_mut().zip(g) {
+            d.push(metrics::psnr(&img, &truth) - p);
+            s.push(metrics::sharpness(&img, 3, res, res) / b_sharpness);
+        }
+        Ok(())
+    }
+
     /// For a model with γ: γ's frame of the solved `code` drawn without the training frames
     /// near b (b is the answer), and that frame with the detail of `posed` (the reference
     /// warped to the pose) put in by the screened-Poisson blend at λ = 1.
