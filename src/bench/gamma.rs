@@ -153,7 +153,7 @@ fn lambda_travel(model: &Model, clip: &chad::video::Clip, out: Report, strip: Op
     let key = |i: usize| chad::keys::Key::from_clip(clip, i, model.code(i).to_vec());
     let (ka, kb) = (key(a), key(b));
     let ts: Vec<f32> = (1..b - a).map(|i| i as f32 / (b - a) as f32).collect();
-    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let codes = chad::inbetween::warp::line_codes(&ka.code, &kb.code, &ts);
     let span = Span { a: &ka, b: &kb, codes: &codes, ts: &ts };
     let mid = ts.len() / 2;
     let mad = |x: &[Vec<f32>], y: &[Vec<f32>]| {
@@ -207,21 +207,19 @@ pub(super) fn write_grid(path: &std::path::Path, rows: &[Vec<&[f32]>], res: usiz
         std::fs::create_dir_all(dir)?;
     }
     let cols = rows.iter().map(Vec::len).max().unwrap_or(0);
-    let (w, h) = (cols * res, rows.len() * res);
-    let mut rgb = vec![0u8; w * h * 3];
+    let side = res as u32;
+    let mut grid = image::RgbImage::new(cols as u32 * side, rows.len() as u32 * side);
     for (r, row) in rows.iter().enumerate() {
         for (col, img) in row.iter().enumerate() {
-            for y in 0..res {
-                for x in 0..res {
-                    for ch in 0..3 {
-                        rgb[((r * res + y) * w + col * res + x) * 3 + ch] =
-                            (img[ch * res * res + y * res + x].clamp(0.0, 1.0) * 255.0).round() as u8;
-                    }
-                }
-            }
+            image::imageops::replace(
+                &mut grid,
+                &chad::pixels::to_image(img, res),
+                i64::from(col as u32 * side),
+                i64::from(r as u32 * side),
+            );
         }
     }
-    let png = chad::pixels::encode_png(&rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8)?;
+    let png = chad::pixels::encode_png(grid.as_raw(), grid.width(), grid.height(), image::ExtendedColorType::Rgb8)?;
     chad::fs::write_atomic(path, &png)?;
     Ok(())
 }

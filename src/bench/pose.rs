@@ -269,8 +269,7 @@ impl Bench<'_> {
     fn gamma_frames(&self, c: &Case, code: &[f32], posed: &[f32]) -> anyhow::Result<Option<[Vec<f32>; 2]>> {
         let Some(gan) = &self.model.gan else { return Ok(None) };
         let g = &gan.anchors;
-        let seg = self.model.meta.segments[c.b];
-        let near_b = |f: usize| self.model.meta.segments[f] == seg && f.abs_diff(c.b) < chad::model::gan::anchors::FIT_EXCLUDE;
+        let near_b = chad::model::gan::anchors::near_in_time(self.model, c.b);
         let x: Vec<f32> = self.model.low_fields(code)?.flatten_all()?.to_vec1()?;
         let cands = g.candidates(self.model, &x, g.config().neighbours, near_b)?;
         let frame = g.compose(&cands, code, g.config().spread, g.config().radius);

@@ -110,7 +110,7 @@ fn quality(args: &BenchSynthArgs, path: &Path, out: Report) -> anyhow::Result<()
         let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
         let (ka, kb) = (key(a), key(b));
         let ts: Vec<f32> = (1..b - a).map(|i| i as f32 / (b - a) as f32).collect();
-        let codes: Vec<Vec<f32>> = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+        let codes = chad::inbetween::warp::line_codes(&ka.code, &kb.code, &ts);
         let truths: Vec<Vec<f32>> = (a + 1..b).map(|i| planar(clip.frame(i), res)).collect();
         let truth_sharpness: Vec<f64> = truths.iter().map(|t| metrics::sharpness(t, 3, res, res).max(1e-12)).collect();
         for (vi, v) in variants.iter().enumerate() {
@@ -258,7 +258,7 @@ fn timing(res: usize, k: usize, out: Report) -> anyhow::Result<()> {
     // A segment of `count` in-betweens on the straight line between the keys.
     let segment = |count: usize| -> (Vec<f32>, Vec<Vec<f32>>) {
         let ts: Vec<f32> = (1..=count).map(|i| i as f32 / (count + 1) as f32).collect();
-        let codes = ts.iter().map(|&t| ka.code.iter().zip(&kb.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+        let codes = chad::inbetween::warp::line_codes(&ka.code, &kb.code, &ts);
         (ts, codes)
     };
     let count = 8;

@@ -150,11 +150,6 @@ impl TrainArgs {
         Ok(Preprocess { crop, res: self.res, range, stride: self.stride })
     }
 
-    #[allow(clippy::unused_self, reason = "γ's fit has no settings of its own on the command line yet")]
-    fn gan_config(&self) -> GanConfig {
-        GanConfig::default()
-    }
-
     fn refiner_training(&self) -> RefinerTraining {
         RefinerTraining { steps: self.refiner_steps, seed: self.seed, ..RefinerTraining::default() }
     }
@@ -220,7 +215,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let cfg = args.config()?;
     let source = stored_source_path(&args.video, &args.out);
     let plain = !args.quiet && !std::io::stderr().is_terminal();
-    let gcfg = args.gan_config();
+    let gcfg = GanConfig::default();
     let mut shown = PhaseProgress { bar: &bar, plain, phase_started: false, in_gan: false };
     let mut model = train_model(&clip, &source, &cfg, args.gan.then_some(&gcfg), &args.out, args.resume, &mut |phase| shown.show(&phase))
         .with_context(|| format!("training on {}", args.video.display()))?;
@@ -385,7 +380,6 @@ mod tests {
         assert_eq!(args.crop, "full");
         let Cmd { args } = Cmd::parse_from(["chad", "--video", "clip.mp4", "--out", "m.chad", "--crop", "center"]);
         assert_eq!(args.config().unwrap(), TrainConfig::default());
-        assert_eq!(args.gan_config(), GanConfig::default());
         assert_eq!(args.refiner_training(), RefinerTraining::default());
         assert_eq!(args.preprocess().unwrap(), Preprocess::default());
     }

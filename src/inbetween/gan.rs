@@ -8,9 +8,6 @@ use crate::model::Model;
 /// # Errors
 /// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
 pub fn generate(model: &Model, codes: &[Vec<f32>], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
-    if model.gan.is_none() {
-        return Err(SynthError::NoGenerator);
-    }
     let flat: Vec<f32> = codes.concat();
     let frames = timed(&mut times.generator, || model.generate(&flat))?;
     frames.ok_or(SynthError::NoGenerator)

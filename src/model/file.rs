@@ -113,8 +113,8 @@ pub enum GanDesign {
     Earlier(serde_json::Value),
 }
 
-/// The generator γ. Its anchors' fields are computed from the decoder when the file is read,
-/// so the file holds only γ's settings.
+/// The generator γ. Its anchors' fields are computed from the decoder when γ first draws, so
+/// the file holds only γ's settings.
 #[derive(Debug, Clone)]
 pub struct GanPart {
     pub anchors: Anchors,
@@ -127,7 +127,7 @@ impl GanMeta {
     }
 }
 
-/// What `chad info` and the editor say of a model whose γ is of the earlier design.
+/// What `chad info` says of a model whose γ is of the earlier design.
 pub const EARLIER_GAN: &str =
     "γ of an earlier design (a network that drew a blob), not used: `chad train --resume --gan --out MODEL` fits the new one in seconds";
 

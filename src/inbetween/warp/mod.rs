@@ -38,7 +38,7 @@ pub fn interpolate(model: &Model, a: &Key, b: &Key, ts: &[f32]) -> Result<Vec<Ve
 }
 
 /// The codes of the straight line from `za` to `zb` at the weights `ts`.
-fn line_codes(za: &[f32], zb: &[f32], ts: &[f32]) -> Vec<Vec<f32>> {
+pub fn line_codes(za: &[f32], zb: &[f32], ts: &[f32]) -> Vec<Vec<f32>> {
     ts.iter().map(|&t| za.iter().zip(zb).map(|(&p, &q)| (1.0 - t) * p + t * q).collect()).collect()
 }
 

@@ -20,16 +20,17 @@
 //! The number of candidates and the spread are fitted ([`fit`]) by drawing training frames
 //! from anchors away from them in time, so that the fit sees the distances an in-between sees.
 
+use std::sync::OnceLock;
+
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::image_buf::{warp_bspline_cpu, PlanarRef};
 use crate::model::{Model, ModelError};
 use crate::synth::knn;
-use crate::video::Clip;
 
-/// Spreads the fit tries, smallest (the nearest anchor alone) first.
-pub const SPREADS: [f32; 8] = [0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2, 12.8];
+mod fit;
+pub use fit::{fit, near_in_time, FitProgress, FIT_EXCLUDE, FIT_SAMPLES, NEIGHBOURS, SPREADS};
 
 /// Shape and fitted settings of γ. Stored in the model file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -46,9 +47,6 @@ pub struct AnchorConfig {
     /// of this radius (fitted).
     pub radius: usize,
 }
-
-/// Candidate counts the fit tries.
-pub const NEIGHBOURS: [usize; 3] = [2, 6, 12];
 
 impl AnchorConfig {
     /// γ's shape for a model, before its settings are fitted.
@@ -80,8 +78,10 @@ pub struct Anchors {
     cfg: AnchorConfig,
     /// The training frame of each anchor.
     frames: Vec<usize>,
-    /// Their fields at the decoder's native resolution, one row of `2 · field_res²` each.
-    fields: Vec<f32>,
+    /// Their fields at the decoder's native resolution, one row of `2 · field_res²` each,
+    /// computed from the decoder on first use, so that reading a model file stays quick (the
+    /// demo's 832 fields take about a second on 2 cores).
+    fields: OnceLock<Vec<f32>>,
     known: Known,
 }
 
@@ -98,25 +98,14 @@ struct Known {
 
 impl Known {
     fn of(model: &Model, frames: &[usize]) -> Self {
-        let res = model.meta.res();
         let pca = &model.pca;
-        let raw = |v: &[f32]| {
-            let hw = res * res;
-            let mut out = vec![0f32; 3 * hw];
-            for (p, px) in v.chunks_exact(3).enumerate() {
-                for c in 0..3 {
-                    out[c * hw + p] = px[c];
-                }
-            }
-            out
-        };
         let n = model.meta.decoder.inputs();
         let range = (0..n.min(model.k()))
             .map(|c| {
                 frames.iter().map(|&f| model.code(f)[c]).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
             })
             .collect();
-        Self { mean: raw(&pca.mean), basis: pca.basis.chunks_exact(pca.dim).take(n).map(raw).collect(), range }
+        Self { mean: planar_of(&pca.mean), basis: pca.basis.chunks_exact(pca.dim).take(n).map(planar_of).collect(), range }
     }
 
     /// `z`'s first components, each held within the anchors' range.
@@ -216,47 +205,33 @@ pub struct Candidate {
     pub components: Vec<f32>,
 }
 
-/// One anchor near a field: which, and its squared field distance.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Near {
-    pub anchor: usize,
-    pub d2: f32,
-}
-
 impl Anchors {
     /// Every training frame not held out, as an anchor of `model`'s γ.
     ///
     /// # Errors
-    /// A model with every frame held out, or decoder failures.
+    /// A model with every frame held out.
     pub fn new(model: &Model, cfg: AnchorConfig) -> Result<Self, ModelError> {
         let frames: Vec<usize> = (0..model.meta.numbers.len()).filter(|&i| !model.meta.is_held_out(i)).collect();
         if frames.is_empty() {
             return Err(ModelError::Data("generator: every training frame is held out".into()));
         }
-        let mut fields = Vec::with_capacity(frames.len() * 2 * cfg.field_res * cfg.field_res);
-        for chunk in frames.chunks(64) {
+        Ok(Self { cfg, known: Known::of(model, &frames), frames, fields: OnceLock::new() })
+    }
+
+    /// The anchors' fields (`model` is the one γ belongs to), computed on first use.
+    ///
+    /// # Errors
+    /// Decoder failures.
+    fn fields(&self, model: &Model) -> Result<&[f32], ModelError> {
+        if let Some(f) = self.fields.get() {
+            return Ok(f);
+        }
+        let mut fields = Vec::with_capacity(self.frames.len() * self.row());
+        for chunk in self.frames.chunks(64) {
             let codes: Vec<f32> = chunk.iter().flat_map(|&i| model.code(i).iter().copied()).collect();
             fields.extend(model.low_fields(&codes)?.flatten_all()?.to_vec1::<f32>()?);
         }
-        Ok(Self { cfg, known: Known::of(model, &frames), frames, fields })
-    }
-
-    /// γ from stored parts (a model file), checked against `model`.
-    ///
-    /// # Errors
-    /// Parts that do not fit the model.
-    pub fn from_parts(model: &Model, cfg: AnchorConfig, frames: Vec<usize>, fields: Vec<f32>) -> Result<Self, ModelError> {
-        cfg.validate(model).map_err(|e| ModelError::Data(e.to_string()))?;
-        let row = 2 * cfg.field_res * cfg.field_res;
-        let n = model.meta.numbers.len();
-        if frames.is_empty() || fields.len() != frames.len() * row || frames.iter().any(|&f| f >= n) {
-            return Err(ModelError::Data(format!(
-                "generator: {} anchors with {} field values do not fit a model of {n} frames",
-                frames.len(),
-                fields.len()
-            )));
-        }
-        Ok(Self { cfg, known: Known::of(model, &frames), frames, fields })
+        Ok(self.fields.get_or_init(|| fields))
     }
 
     pub fn config(&self) -> &AnchorConfig {
@@ -268,22 +243,18 @@ impl Anchors {
         &self.frames
     }
 
-    /// The anchors' fields, one row of `2 · field_res²` each.
-    pub fn fields(&self) -> &[f32] {
-        &self.fields
-    }
-
     fn row(&self) -> usize {
         2 * self.cfg.field_res * self.cfg.field_res
     }
 
     /// The `k` anchors nearest to the field `x` (`2 · field_res²`), nearest first, leaving out
     /// the anchors whose training frame `skip` names.
-    pub fn nearest(&self, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Vec<Near> {
-        knn::knn_excluding(&self.fields, self.row(), x, k, |a| skip(self.frames[a]))
-            .into_iter()
-            .map(|(anchor, d)| Near { anchor, d2: d * d })
-            .collect()
+    ///
+    /// # Errors
+    /// Decoder failures (the anchors' fields, on first use).
+    pub fn nearest(&self, model: &Model, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Result<Vec<usize>, ModelError> {
+        let fields = self.fields(model)?;
+        Ok(knn::knn_excluding(fields, self.row(), x, k, |a| skip(self.frames[a])).into_iter().map(|(anchor, _)| anchor).collect())
     }
 
     /// Anchor `near`'s picture moved onto the field `x`: `R_j` warped by `x − x_j`, planar
@@ -294,7 +265,7 @@ impl Anchors {
     pub fn moved(&self, model: &Model, anchor: usize, x: &[f32]) -> Result<Vec<f32>, ModelError> {
         let (fr, res) = (self.cfg.field_res, self.cfg.res);
         let row = self.row();
-        let own = &self.fields[anchor * row..(anchor + 1) * row];
+        let own = &self.fields(model)?[anchor * row..(anchor + 1) * row];
         let diff: Vec<f32> = x.iter().zip(own).map(|(a, b)| a - b).collect();
         let u = model.decoder.upsample(&Tensor::from_vec(diff, (1, 2, fr, fr), &Device::Cpu)?)?.flatten_all()?.to_vec1::<f32>()?;
         let picture = reconstruction(model, self.frames[anchor]);
@@ -307,10 +278,10 @@ impl Anchors {
     /// # Errors
     /// Decoder (upsampling) failures.
     pub fn candidates(&self, model: &Model, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Result<Vec<Candidate>, ModelError> {
-        self.nearest(x, k, skip)
+        self.nearest(model, x, k, skip)?
             .iter()
-            .map(|n| {
-                let picture = self.moved(model, n.anchor, x)?;
+            .map(|&anchor| {
+                let picture = self.moved(model, anchor, x)?;
                 Ok(Candidate { components: self.known.components(&picture), picture })
             })
             .collect()
@@ -388,112 +359,32 @@ impl Anchors {
 /// The PCA's picture of training frame `i` from its whole code, planar `3 × res²`, clamped
 /// to [0, 1].
 pub fn reconstruction(model: &Model, i: usize) -> Vec<f32> {
-    planar_of(&model.pca.decode(model.code(i)), model.meta.res())
+    clamped(planar_of(&model.pca.decode(model.code(i))))
 }
 
-/// The PCA's picture from the first `n` components of `code` alone, planar.
+/// The PCA's picture from the first `n` components of `code` alone, planar, clamped.
 pub fn truncated_reconstruction(model: &Model, code: &[f32], n: usize) -> Vec<f32> {
     let mut z = code.to_vec();
     z.iter_mut().skip(n).for_each(|v| *v = 0.0);
-    planar_of(&model.pca.decode(&z), model.meta.res())
+    clamped(planar_of(&model.pca.decode(&z)))
 }
 
-/// Interleaved RGB values (the PCA's layout, a clip frame's) → planar, clamped to [0, 1].
-fn planar_of(rgb: &[f32], res: usize) -> Vec<f32> {
-    let hw = res * res;
+/// Interleaved RGB values (the PCA's layout, a clip frame's) → planar.
+fn planar_of(rgb: &[f32]) -> Vec<f32> {
+    let hw = rgb.len() / 3;
     let mut out = vec![0f32; 3 * hw];
     for (p, px) in rgb.chunks_exact(3).enumerate() {
         for c in 0..3 {
-            out[c * hw + p] = px[c].clamp(0.0, 1.0);
+            out[c * hw + p] = px[c];
         }
     }
     out
 }
 
-/// What fitting γ reports after each sampled frame.
-#[derive(Debug, Clone)]
-pub struct FitProgress {
-    pub step: u64,
-    pub total_steps: u64,
-    /// Mean L1 of the best spread so far, over the frames drawn so far.
-    pub l1: f32,
-}
-
-/// Frames (training-frame indices) closer in time than this to a sampled frame, in its
-/// segment, are not its anchors while fitting: an in-between's nearest real frames are not its
-/// own neighbours in the footage.
-pub const FIT_EXCLUDE: usize = 4;
-
-/// At most this many training frames are drawn to fit the spread.
-pub const FIT_SAMPLES: usize = 160;
-
-/// Fits γ's candidate count and spread on `clip` (the model's training clip): draws up to
-/// [`FIT_SAMPLES`] training frames, evenly spaced, from anchors at least [`FIT_EXCLUDE`] frames
-/// away, at each of [`NEIGHBOURS`] × [`SPREADS`], and keeps the pair of the least mean L1.
-/// Returns γ and the mean L1 of each pair (row-major, neighbours by spreads). `progress`
-/// returning `false` cancels.
-///
-/// # Errors
-/// [`ModelError::Cancelled`], a clip that is not the model's, decoder failures.
-pub fn fit(
-    model: &Model,
-    clip: &Clip,
-    cfg: AnchorConfig,
-    progress: &mut dyn FnMut(&FitProgress) -> bool,
-) -> Result<(Anchors, Vec<f32>), ModelError> {
-    if clip.len() != model.meta.numbers.len() || clip.res as usize != cfg.res {
-        return Err(ModelError::Data(format!(
-            "generator: the clip has {} frames at {}², the model {} at {}²",
-            clip.len(),
-            clip.res,
-            model.meta.numbers.len(),
-            cfg.res
-        )));
-    }
-    let res = cfg.res;
-    let mut anchors = Anchors::new(model, cfg)?;
-    let row = anchors.row();
-    let n = anchors.frames.len();
-    let samples: Vec<usize> = (0..n.min(FIT_SAMPLES)).map(|s| s * n / n.min(FIT_SAMPLES)).collect();
-    let most = NEIGHBOURS.iter().copied().max().unwrap_or(1);
-    let radii = [0, res / 16];
-    let grid: Vec<(usize, f32, usize)> =
-        radii.iter().flat_map(|&r| NEIGHBOURS.iter().flat_map(move |&k| SPREADS.iter().map(move |&s| (k, s, r)))).collect();
-    let mut sums = vec![0f64; grid.len()];
-    let mut done = 0usize;
-    for (step, &s) in samples.iter().enumerate() {
-        let frame = anchors.frames[s];
-        let seg = model.meta.segments[frame];
-        let x = anchors.fields[s * row..(s + 1) * row].to_vec();
-        let near = |f: usize| model.meta.segments[f] == seg && f.abs_diff(frame) < FIT_EXCLUDE;
-        let candidates = anchors.candidates(model, &x, most, near)?;
-        if candidates.is_empty() {
-            continue;
-        }
-        let truth = crate::pixels::planar(clip.frame(frame), res);
-        let z = model.code(frame);
-        let l1: Vec<f64> = {
-            use rayon::prelude::*;
-            let anchors = &anchors;
-            grid.par_iter()
-                .map(|&(k, spread, radius)| {
-                    let out = anchors.compose(&candidates[..k.min(candidates.len())], z, spread, radius);
-                    out.iter().zip(&truth).map(|(a, b)| f64::from((a - b).abs())).sum::<f64>() / truth.len() as f64
-                })
-                .collect()
-        };
-        sums.iter_mut().zip(l1).for_each(|(s, l)| *s += l);
-        done += 1;
-        let best = sums.iter().copied().fold(f64::INFINITY, f64::min) / done as f64;
-        let p = FitProgress { step: step as u64 + 1, total_steps: samples.len() as u64, l1: best as f32 };
-        if !progress(&p) {
-            return Err(ModelError::Cancelled);
-        }
-    }
-    let means: Vec<f32> = sums.iter().map(|s| (s / done.max(1) as f64) as f32).collect();
-    let best = means.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i);
-    (anchors.cfg.neighbours, anchors.cfg.spread, anchors.cfg.radius) = grid[best];
-    Ok((anchors, means))
+/// Each value clamped to [0, 1].
+fn clamped(mut v: Vec<f32>) -> Vec<f32> {
+    v.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
+    v
 }
 
 #[cfg(test)]

@@ -12,20 +12,13 @@ use crate::model::file::{GanDesign, GanMeta, GanPart};
 use crate::model::{Model, ModelError};
 use crate::video::Clip;
 
-/// γ's fitting settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// γ's fitting settings (none an artist sets: the fit chooses them).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct GanConfig {
     /// Test hook: make the fit's loss non-finite at this step.
     #[serde(skip)]
     #[doc(hidden)]
     pub poison_step: Option<u64>,
-}
-
-#[allow(clippy::derivable_impls, reason = "the defaults are a decision, written out")]
-impl Default for GanConfig {
-    fn default() -> Self {
-        Self { poison_step: None }
-    }
 }
 
 /// What the progress callback sees after each fitted frame.
