@@ -60,9 +60,14 @@ fn generator_fits_draws_the_clip_saves_and_reloads() -> anyhow::Result<()> {
     // The file holds γ's settings, and γ reloads to the same frames.
     let (loaded, extra) = Model::load(&out)?;
     assert!(extra.is_empty(), "finished model keeps training state: {:?}", extra.keys().collect::<Vec<_>>());
+    // Reading the file runs no decoder pass over the anchors (it made every load of the demo
+    // take a second); γ's first frame does.
+    let gamma_loaded = &loaded.gan.as_ref().expect("γ").anchors;
+    assert!(!gamma_loaded.fields_computed(), "reading the model computed γ's anchor fields");
     assert_eq!(loaded.gan.as_ref().map(|g| g.anchors.config().clone()), Some(gamma.config().clone()));
     // (The file keeps the PCA's basis in f16, so the reloaded frames differ by its rounding.)
     let (again, before) = (loaded.generate(&loaded.codes)?.expect("γ"), model.generate(&model.codes)?.expect("γ"));
+    assert!(loaded.gan.as_ref().expect("γ").anchors.fields_computed());
     let d = again.iter().flatten().zip(before.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
     assert!(d < 5e-3, "γ after reloading differs by {d}");
     Ok(())

@@ -234,6 +234,12 @@ impl Anchors {
         Ok(self.fields.get_or_init(|| fields))
     }
 
+    /// Whether the anchors' fields have been computed (they are on γ's first frame, not when
+    /// a model file is read).
+    pub fn fields_computed(&self) -> bool {
+        self.fields.get().is_some()
+    }
+
     pub fn config(&self) -> &AnchorConfig {
         &self.cfg
     }
