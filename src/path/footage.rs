@@ -10,7 +10,8 @@
 //! real frames, which are neighbours in Z and so close in the picture: the warp moves one onto
 //! the other rather than dissolving, and where an in-between lands on a node it is that real
 //! frame. The two keys are the path's ends, so the keys stay exact and the first and last hops
-//! are footage-sized.
+//! are footage-sized. A short cut the path takes through one stretch of the clip, skipping a
+//! few frames of one movement, is replaced by those frames ([`through_footage`]).
 //!
 //! [`route`] is `auto`'s rule: keys of one stretch of footage within the warp's tangents'
 //! reach keep the straight line (today's warp, which follows the footage's own motion there);
@@ -188,6 +189,50 @@ pub fn distance_at(g: &KnnGraph, frames: usize, q: f64) -> f64 {
     d[((d.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize]
 }
 
+/// How much longer than a hop in Z the footage between its two frames may be for the hop to
+/// be replaced by that footage ([`through_footage`]). Over the three clips' far pairs, the
+/// short cuts that skip a few frames of one movement measured 1.5–2.7 times their hop and the
+/// detours (the footage leaving and coming back) 3.4 and more (`docs/results.md`, far
+/// segments); any bound from 2.5 to 4.5 gives the same lunge figures and lower ghost on all three.
+pub const DETOUR: f64 = 3.0;
+
+/// The graph path `path` (its nodes' codes `chain`, the keys' own at the ends) with each short
+/// cut through one stretch of the clip replaced by the footage it skips: a hop between frames
+/// i and j of one stretch, |i − j| > 1, whose footage in between is at most [`DETOUR`] times
+/// the hop's length in Z. The squared hop cost prefers such a chord to the frames between (a
+/// movement's codes zigzag a little from frame to frame), so one hop carried several frames'
+/// movement, paced by its short length in Z: the largest step of the sequence, a warp where
+/// real frames exist. Through the footage each of those frames is shown, and the steps are
+/// the footage's own. Hops across stretches, and detours, are kept.
+///
+/// A segment's `directness` (0..=1) asks for fewer real frames: the bound falls with it,
+/// from [`DETOUR`] at 0 to 1 at 1 (no footage is shorter than its chord, so none is taken).
+pub fn through_footage(g: &KnnGraph, path: &[usize], chain: &[Vec<f64>], directness: f64) -> (Vec<usize>, Vec<Vec<f64>>) {
+    let bound = 1.0 + (DETOUR - 1.0) * (1.0 - directness.clamp(0.0, 1.0));
+    let frames = (0..g.len()).take_while(|&i| g.segment(i).is_some()).count();
+    let length = |a: usize, b: usize| sq_dist(g.code(a), g.code(b)).sqrt();
+    let mut nodes = Vec::with_capacity(path.len());
+    let mut codes = Vec::with_capacity(path.len());
+    for (h, (&from, &to)) in path.iter().zip(path.iter().skip(1)).enumerate() {
+        nodes.push(from);
+        codes.push(chain[h].clone());
+        let (lo, hi) = (from.min(to), from.max(to));
+        let one_stretch = hi < frames && hi - lo > 1 && (lo..=hi).all(|m| g.segment(m) == g.segment(lo));
+        if one_stretch && (lo..hi).map(|m| length(m, m + 1)).sum::<f64>() <= bound * length(lo, hi) {
+            let between: Vec<usize> = if from < to { (lo + 1..hi).collect() } else { (lo + 1..hi).rev().collect() };
+            for m in between {
+                nodes.push(m);
+                codes.push(g.code(m).iter().map(|&c| f64::from(c)).collect());
+            }
+        }
+    }
+    if let (Some(&last), Some(code)) = (path.last(), chain.last()) {
+        nodes.push(last);
+        codes.push(code.clone());
+    }
+    (nodes, codes)
+}
+
 /// The in-betweens `start..start + len` of a footage segment lie between the path's nodes
 /// `from` and `from + 1` (positions in the plan's `nodes`; 0 is the first key, the last the
 /// second key).
@@ -353,6 +398,35 @@ mod tests {
         };
         assert_eq!(route(PathKind::Auto, &key(990.0, 0), &key(1010.0, 1), Some(&g)), (PathKind::Linear, Reason::ApartNear));
         assert_eq!(route(PathKind::Auto, &key(900.0, 0), &key(1010.0, 1), Some(&g)), (PathKind::Footage, Reason::Apart));
+    }
+
+    #[test]
+    fn a_short_cut_through_one_stretch_is_replaced_by_its_footage_and_a_detour_is_kept() {
+        // Stretch 0: frames 0..10 along x, zigzagging by ±0.4 in y (the footage between two
+        // frames is about 1.3 times their chord). Stretch 1: frames 10..20, out to x = 45 and
+        // back (the footage between its ends is far longer than their chord).
+        let mut points: Vec<[f32; 2]> = (0..10).map(|i| [i as f32, if i % 2 == 0 { 0.0 } else { 0.4 }]).collect();
+        points.extend((0..10i32).map(|i| [5.0 * (5 - (i - 5).abs()) as f32, 2.0]));
+        let codes: Vec<f32> = points.iter().flatten().copied().collect();
+        let segments: Vec<u32> = (0..20).map(|i| u32::from(i >= 10)).collect();
+        let g = KnnGraph::build(&codes, 2, &segments, 3);
+        let chain = |path: &[usize]| -> Vec<Vec<f64>> { path.iter().map(|&v| g.code(v).iter().map(|&c| f64::from(c)).collect()).collect() };
+        let nodes = |path: &[usize], directness: f64| through_footage(&g, path, &chain(path), directness).0;
+        assert_eq!(nodes(&[0, 3, 9], 0.0), (0..10).collect::<Vec<_>>());
+        // Backwards, in the footage's reverse order.
+        assert_eq!(nodes(&[9, 6], 0.0), vec![9, 8, 7, 6]);
+        // Across stretches nothing is added, and the detour (frames 10 and 19 lie 5 apart, the
+        // footage between them 45) is kept.
+        assert_eq!(nodes(&[8, 11], 0.0), vec![8, 11]);
+        assert_eq!(nodes(&[10, 19], 0.0), vec![10, 19]);
+        // A fully direct segment takes no footage the chord is shorter than.
+        assert_eq!(nodes(&[0, 3, 9], 1.0), vec![0, 3, 9]);
+        // The ends keep the chain's codes (a key's own code), the footage its frames' codes.
+        let mut ends = chain(&[0, 3]);
+        ends[0] = vec![-0.5, 0.1];
+        let (path, codes) = through_footage(&g, &[0, 3], &ends, 0.0);
+        assert_eq!(path, vec![0, 1, 2, 3]);
+        assert_eq!(codes, vec![vec![-0.5, 0.1], vec![1.0, f64::from(0.4f32)], vec![2.0, 0.0], vec![3.0, f64::from(0.4f32)]]);
     }
 
     #[test]

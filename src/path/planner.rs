@@ -49,6 +49,7 @@ pub fn plan(
             let (g, ids) = graph_nodes()?;
             match graph_chain(g, ids, &points, i, seg, opts) {
                 Ok((path, chain)) => {
+                    let (path, chain) = footage::through_footage(g, &path, &chain, seg.directness);
                     let durations = hop_durations(g, &path, &chain, opts.pace);
                     let placed = footage::place(&chain, &durations, &fractions.collect::<Vec<_>>());
                     plans.push(SegmentPlan { kind, reason, codes: placed.codes, weights: placed.weights, nodes: path, hops: placed.hops });
