@@ -22,6 +22,9 @@
 //! - **sharpness**: the in-betweens' (variance of the Laplacian) ÷ the keys'; **ms** per
 //!   in-between (rendering only).
 //!
+//! Rows *gan linear* and *detail on gan linear* (γ's frames on the straight line, and detail
+//! transfer onto them) run only when the model has γ.
+//!
 //! A second calibration row, "footage between keys", is the clip's own frames from one key to
 //! the other (pairs in one stretch), resampled to the rows' frame count: real motion played at
 //! the pace the in-betweens give it, which says what step and jump showing it must cost.
@@ -32,6 +35,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 
+use chad::inbetween::detail::{Align, DetailParams, Structure};
 use chad::inbetween::warp::WarpOptions;
 use chad::inbetween::Method;
 use chad::keys::{self, Key};
@@ -74,6 +78,10 @@ pub struct BenchFarArgs {
     pub json: bool,
 }
 
+/// The rows that need the model's generator γ (skipped without one): γ's frames on the
+/// straight line, and detail transfer onto them (flow-aligned, λ as the default).
+const GAN_ROWS: [&str; 2] = ["gan linear", "detail on gan linear"];
+
 /// What a row renders.
 struct Row {
     name: &'static str,
@@ -81,10 +89,13 @@ struct Row {
     path: PathKind,
     warp: WarpOptions,
     pace: Pace,
+    /// Detail transfer's settings (its structure: the warp's or γ's).
+    detail: DetailParams,
 }
 
 fn rows() -> Vec<Row> {
-    let row = |name, method, path, warp| Row { name, method, path, warp, pace: Pace::Even };
+    let row = |name, method, path, warp| Row { name, method, path, warp, pace: Pace::Even, detail: DetailParams::default() };
+    let on_gan = DetailParams { structure: Structure::Gan, align: Align::Flow, ..DetailParams::default() };
     let default = WarpOptions::default();
     vec![
         row("crossfade", Method::Crossfade, PathKind::Linear, default),
@@ -95,6 +106,8 @@ fn rows() -> Vec<Row> {
         row("warp manifold", Method::Warp, PathKind::Manifold, default),
         row("auto (default)", Method::Warp, PathKind::Auto, default),
         Row { pace: Pace::Filmed, ..row("footage filmed", Method::Warp, PathKind::Footage, default) },
+        row(GAN_ROWS[0], Method::Gan, PathKind::Linear, default),
+        Row { detail: on_gan, ..row(GAN_ROWS[1], Method::Detail, PathKind::Linear, default) },
     ]
 }
 
@@ -133,14 +146,20 @@ pub fn run(args: &BenchFarArgs) -> anyhow::Result<()> {
     let last = u32::try_from(args.keys.frames + 1).context("--frames is too large")?;
     let wanted = |name: &str| args.rows.is_empty() || args.rows.iter().any(|r| r == name);
     let mut rendered: Vec<(&'static str, Vec<Scores>)> = Vec::new();
-    for row in rows().iter().filter(|r| wanted(r.name)) {
+    for row in rows().iter().filter(|r| wanted(r.name) && (model.gan.is_some() || !GAN_ROWS.contains(&r.name))) {
         let mut scores = Vec::with_capacity(pairs.len());
         for &(a, b) in &pairs {
             let key =
                 |i: usize, time: u32| TimedKey { key: Key::from_clip(&clip, i, model.code(i).to_vec()), time, training_index: Some(i) };
             let keys = [key(a, 0), key(b, last)];
             let opts = ManifoldOptions { pace: row.pace, cost: args.hop_cost, ..ManifoldOptions::default() };
-            let how = path::Render { method: row.method, clip: Some(&clip), warp: row.warp, ..path::Render::default() };
+            let how = path::Render {
+                method: row.method,
+                clip: Some(&clip),
+                warp: row.warp,
+                detail: row.detail.clone(),
+                ..path::Render::default()
+            };
             let t = Instant::now();
             let segment = Segment::new(row.path, Ease::Linear).direct(args.directness);
             let plans = path::plan(&keys, &[segment], Some(&graph), &opts)?;
