@@ -153,3 +153,37 @@ fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
     assert!(synthesize(&model, &Render::new(Method::Detail), &span, &mut times).is_err());
     Ok(())
 }
+
+#[test]
+fn gans_in_betweens_meet_their_keys_and_carry_them_in() -> anyhow::Result<()> {
+    use chad::inbetween::{gan, synthesize, Method, Render, Span, StageTimes};
+    use chad::keys::Key;
+    let dir = tempfile::tempdir()?;
+    let (clip, mut model) = manifold(dir.path())?;
+    train_gan(&mut model, &clip, &GanConfig::default(), &dir.path().join("g.chad"), &mut |_| true)?;
+    let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
+    let (a, b) = (key(2), key(9));
+    let ts = [0.0f32, 0.5, 1.0];
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let mut times = StageTimes::default();
+    let frames = synthesize(&model, &Render::new(Method::Gan), &span, &mut times)?;
+    // At t = 0 and t = 1 the in-between is its key: γ's picture of the key (drawn without the
+    // keys' anchors) plus the key's difference from that picture, moved by a zero field.
+    let res = clip.res as usize;
+    for (frame, i) in [(&frames[0], 2), (&frames[2], 9)] {
+        let want = chad::pixels::planar(clip.frame(i), res);
+        let d = frame.iter().zip(&want).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+        assert!(d < 1e-4, "the in-between at key {i} differs from it by {d}");
+    }
+    // Drawn without the keys' anchors, γ's picture of a key is not the key: the key's residual
+    // is what makes the in-between at the key the key.
+    let without = gan::generate_without(&model, &codes, &[2, 9], &mut times)?;
+    let want = chad::pixels::planar(clip.frame(2), res);
+    let d = without[0].iter().zip(&want).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    assert!(d > 1e-2, "γ without the keys' anchors already draws the key ({d}): the test shows nothing");
+    // Between the keys, the middle frame is γ's frame without the keys' anchors plus half of
+    // each key's residual, which changes it.
+    assert!(without[1].iter().zip(&frames[1]).any(|(x, y)| (x - y).abs() > 1e-3), "the keys' residuals added nothing");
+    Ok(())
+}

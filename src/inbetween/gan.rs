@@ -1,7 +1,17 @@
-//! `gan`: the generator's frame γ(x(z)) of each in-between's code (paper §3.3).
+//! `gan`: the generator's frame γ(x(z)) of each in-between's code (paper §3.3), carried into the
+//! keys. γ's picture of a key's pose is not the key: on the demo it draws a training frame as
+//! its PCA picture, and a key that is a training frame is its own anchor, which γ's frames a
+//! little way off take only in part. So γ's frames alone step from the key to another picture
+//! at both ends. Between two keys γ draws without the keys' own anchors, and each key's
+//! difference from γ's picture of it (also without them) is moved onto the in-between by the
+//! field difference, as the warp moves the key itself, and added, fading from the key it
+//! belongs to (weight 1 − t from the first key, t from the second): at a key the sum is the key.
 
-use super::{timed, StageTimes, SynthError};
-use crate::model::Model;
+use candle_core::{Device, Tensor};
+
+use super::{split, timed, Span, StageTimes, SynthError};
+use crate::image_buf::{warp_bspline_cpu, PlanarRef};
+use crate::model::{Model, ModelError};
 
 /// γ's frames for `codes` (planar, one per code).
 ///
@@ -11,4 +21,88 @@ pub fn generate(model: &Model, codes: &[Vec<f32>], times: &mut StageTimes) -> Re
     let flat: Vec<f32> = codes.concat();
     let frames = timed(&mut times.generator, || model.generate(&flat))?;
     frames.ok_or(SynthError::NoGenerator)
+}
+
+/// γ's frames for `codes` drawn without the training frames `skip` (planar, one per code).
+///
+/// # Errors
+/// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
+pub fn generate_without(model: &Model, codes: &[Vec<f32>], skip: &[usize], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+    let flat: Vec<f32> = codes.concat();
+    let frames = timed(&mut times.generator, || model.generate_without(&flat, skip))?;
+    frames.ok_or(SynthError::NoGenerator)
+}
+
+/// γ's frames of the in-betweens of `span`, carried into its keys (the module doc).
+///
+/// # Errors
+/// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
+pub fn between(model: &Model, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+    let keys = KeyResiduals::new(model, span, times)?;
+    let mut frames = generate_without(model, span.codes, &keys.skip, times)?;
+    timed(&mut times.generator, || keys.carry(model, span.codes, span.ts, &mut frames))?;
+    Ok(frames)
+}
+
+/// What each key adds to γ's frames between them: its difference from γ's picture of it, and
+/// its field at the decoder's native size; and the training frames γ draws them without (the
+/// keys that are training frames).
+pub struct KeyResiduals {
+    residuals: [Vec<f32>; 2],
+    fields: [Vec<f32>; 2],
+    pub skip: Vec<usize>,
+}
+
+impl KeyResiduals {
+    /// The keys' residuals for the segment `span` (planar, the model's size).
+    ///
+    /// # Errors
+    /// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
+    pub fn new(model: &Model, span: &Span, times: &mut StageTimes) -> Result<Self, SynthError> {
+        let res = model.meta.res();
+        let codes = [span.a.code.clone(), span.b.code.clone()];
+        let skip: Vec<usize> = [span.a, span.b].iter().filter_map(|k| k.footage.as_ref().map(|f| f.index)).collect();
+        let drawn = generate_without(model, &codes, &skip, times)?;
+        let keys = span.planar_keys(res);
+        let residual = |key: &[f32], g: &[f32]| key.iter().zip(g).map(|(k, g)| k - g).collect::<Vec<f32>>();
+        let residuals = [residual(&keys.0, &drawn[0]), residual(&keys.1, &drawn[1])];
+        let mut fields = low_fields(model, &codes)?;
+        let fb = fields.pop().unwrap_or_default();
+        let fa = fields.pop().unwrap_or_default();
+        Ok(Self { residuals, fields: [fa, fb], skip })
+    }
+
+    /// γ's frames `frames` of the in-betweens at `ts` (0 the first key, 1 the second) whose
+    /// codes are `codes`, with both keys' residuals moved onto each and added.
+    ///
+    /// # Errors
+    /// Decoder failures.
+    pub fn carry(&self, model: &Model, codes: &[Vec<f32>], ts: &[f32], frames: &mut [Vec<f32>]) -> Result<(), SynthError> {
+        let fields = low_fields(model, codes)?;
+        for ((x, &t), frame) in fields.iter().zip(ts).zip(frames.iter_mut()) {
+            self.carry_one(model, x, t, frame)?;
+        }
+        Ok(())
+    }
+
+    fn carry_one(&self, model: &Model, x: &[f32], t: f32, frame: &mut [f32]) -> Result<(), ModelError> {
+        let res = model.meta.res();
+        let fr = model.meta.decoder.field_res;
+        for (k, weight) in [1.0 - t, t].into_iter().enumerate() {
+            if weight <= 0.0 {
+                continue;
+            }
+            let diff: Vec<f32> = x.iter().zip(&self.fields[k]).map(|(a, b)| a - b).collect();
+            let u = model.decoder.upsample(&Tensor::from_vec(diff, (1, 2, fr, fr), &Device::Cpu)?)?.flatten_all()?.to_vec1::<f32>()?;
+            let moved = warp_bspline_cpu(PlanarRef::new(&self.residuals[k], 3, res, res), &u);
+            frame.iter_mut().zip(moved.iter()).for_each(|(f, r)| *f += weight * r);
+        }
+        frame.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+        Ok(())
+    }
+}
+
+/// The decoder's native-size fields of `codes`, one row each.
+fn low_fields(model: &Model, codes: &[Vec<f32>]) -> Result<Vec<Vec<f32>>, SynthError> {
+    Ok(split(&model.low_fields(&codes.concat())?, codes.len())?)
 }

@@ -221,8 +221,11 @@ pub fn draw_each(
             Ok(timed(&mut times.warp, || warp::each(model, res, span, backend, opts, &opts.flow_params(), &mut one))?)
         }
         (Method::Gan, Some(model)) => {
-            for codes in span.codes.chunks(GAN_CHUNK) {
-                if !plain(generate(model, codes, times)?) {
+            let keys = gan::KeyResiduals::new(model, span, times)?;
+            for (codes, ts) in span.codes.chunks(GAN_CHUNK).zip(span.ts.chunks(GAN_CHUNK)) {
+                let mut frames = gan::generate_without(model, codes, &keys.skip, times)?;
+                timed(&mut times.generator, || keys.carry(model, codes, ts, &mut frames))?;
+                if !plain(frames) {
                     return Ok(false);
                 }
             }

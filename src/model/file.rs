@@ -236,6 +236,11 @@ impl Model {
     /// Frames γ(x(z)) (planar `3 × res²`, one per code) for unscaled codes `(B, |Z|)`, if the
     /// model has a generator.
     pub fn generate(&self, codes: &[f32]) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
+        self.generate_without(codes, &[])
+    }
+
+    /// γ's frames for `codes`, drawn without the training frames `skip` (their anchors).
+    pub fn generate_without(&self, codes: &[f32], skip: &[usize]) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
         let Some(gan) = &self.gan else { return Ok(None) };
         let k = self.k();
         let mut out = Vec::with_capacity(codes.len() / k.max(1));
@@ -243,7 +248,7 @@ impl Model {
             let fields = self.low_fields(chunk)?.flatten_all()?.to_vec1::<f32>()?;
             let row = fields.len() / (chunk.len() / k).max(1);
             for (z, x) in chunk.chunks_exact(k).zip(fields.chunks_exact(row)) {
-                out.push(gan.anchors.draw(self, z, x)?);
+                out.push(gan.anchors.draw_without(self, z, x, |f| skip.contains(&f))?);
             }
         }
         Ok(Some(out))

@@ -12,7 +12,7 @@
 use std::borrow::Cow;
 
 use super::warp::{self, WarpPart};
-use super::{generate, split, timed, Render, Span, StageTimes, SynthError};
+use super::{gan, split, timed, Render, Span, StageTimes, SynthError};
 use crate::image_buf::warp_cpu;
 use crate::image_buf::{Planar, PlanarRef};
 use crate::model::Model;
@@ -179,7 +179,7 @@ fn choose(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> R
     let params = &how.detail;
     let res = model.meta.res();
     let (targets, keyed): (Vec<Vec<f32>>, Option<Vec<WarpPart>>) = match params.structure {
-        Structure::Gan => (generate(model, span.codes, times)?, None),
+        Structure::Gan => (gan::between(model, span, times)?, None),
         Structure::Warp => {
             let parts = timed(&mut times.warp, || warp::parts(model, span, how.backend(), &how.warp, &how.warp.flow_params()))?;
             (parts.iter().map(WarpPart::blend).collect(), Some(parts))

@@ -357,7 +357,15 @@ impl Anchors {
     /// # Errors
     /// Decoder (upsampling) failures.
     pub fn draw(&self, model: &Model, z: &[f32], x: &[f32]) -> Result<Vec<f32>, ModelError> {
-        let candidates = self.candidates(model, x, self.cfg.neighbours, |_| false)?;
+        self.draw_without(model, z, x, |_| false)
+    }
+
+    /// γ(x(z)) drawn without the anchors of the training frames `skip` names.
+    ///
+    /// # Errors
+    /// Decoder (upsampling) failures.
+    pub fn draw_without(&self, model: &Model, z: &[f32], x: &[f32], skip: impl Fn(usize) -> bool) -> Result<Vec<f32>, ModelError> {
+        let candidates = self.candidates(model, x, self.cfg.neighbours, skip)?;
         Ok(self.compose(&candidates, z, self.cfg.spread, self.cfg.radius))
     }
 }
