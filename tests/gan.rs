@@ -182,8 +182,29 @@ fn gans_in_betweens_meet_their_keys_and_carry_them_in() -> anyhow::Result<()> {
     let want = chad::pixels::planar(clip.frame(2), res);
     let d = without[0].iter().zip(&want).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
     assert!(d > 1e-2, "γ without the keys' anchors already draws the key ({d}): the test shows nothing");
-    // Between the keys, the middle frame is γ's frame without the keys' anchors plus half of
-    // each key's residual, which changes it.
+    // The middle frame, recomputed from the parts the module doc names: γ without the keys'
+    // anchors, plus half of each key's residual moved by the field difference x(z) − x(key).
+    let fr = model.meta.decoder.field_res;
+    let field = |z: &[f32]| -> anyhow::Result<Vec<f32>> { Ok(model.low_fields(z)?.flatten_all()?.to_vec1()?) };
+    let mut want = without[1].clone();
+    for (i, key_code) in [(2, &a.code), (9, &b.code)] {
+        let truth = chad::pixels::planar(clip.frame(i), res);
+        let own = gan::generate_without(&model, std::slice::from_ref(key_code), &[2, 9], &mut times)?.remove(0);
+        let residual: Vec<f32> = truth.iter().zip(&own).map(|(t, g)| t - g).collect();
+        let diff: Vec<f32> = field(&codes[1])?.iter().zip(field(key_code)?).map(|(x, k)| x - k).collect();
+        let low = candle_core::Tensor::from_vec(diff, (1, 2, fr, fr), &candle_core::Device::Cpu)?;
+        let u: Vec<f32> = model.decoder.upsample(&low)?.flatten_all()?.to_vec1()?;
+        let moved = chad::image_buf::warp_bspline_cpu(chad::image_buf::PlanarRef::new(&residual, 3, res, res), &u);
+        want.iter_mut().zip(moved.iter()).for_each(|(w, m)| *w += 0.5 * m);
+    }
+    want.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
+    let d = want.iter().zip(&frames[1]).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    assert!(d < 1e-4, "the middle frame differs from γ without the keys' anchors plus half of each residual by {d}");
+    // And the residuals matter there: the middle frame is not γ's frame without them.
     assert!(without[1].iter().zip(&frames[1]).any(|(x, y)| (x - y).abs() > 1e-3), "the keys' residuals added nothing");
+    // Detail onto γ's structure takes the same frames as its structure.
+    let structure = gan::between(&model, &span, &mut times)?;
+    let d = structure.iter().flatten().zip(frames.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    assert!(structure.len() == frames.len() && d < 1e-6, "γ's structure differs from γ's in-betweens by {d}");
     Ok(())
 }

@@ -38,6 +38,9 @@ pub fn generate_without(model: &Model, codes: &[Vec<f32>], skip: &[usize], times
 /// # Errors
 /// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
 pub fn between(model: &Model, span: &Span, times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+    if span.codes.is_empty() {
+        return Ok(Vec::new());
+    }
     let keys = KeyResiduals::new(model, span, times)?;
     let mut frames = generate_without(model, span.codes, &keys.skip, times)?;
     timed(&mut times.generator, || keys.carry(model, span.codes, span.ts, &mut frames))?;
@@ -46,7 +49,8 @@ pub fn between(model: &Model, span: &Span, times: &mut StageTimes) -> Result<Vec
 
 /// What each key adds to γ's frames between them: its difference from γ's picture of it, and
 /// its field at the decoder's native size; and the training frames γ draws them without (the
-/// keys that are training frames).
+/// keys that name their training frame: a footage path's hops are drawn between nodes that do
+/// not, so there γ keeps their anchors and the residuals alone meet the nodes).
 pub struct KeyResiduals {
     residuals: [Vec<f32>; 2],
     fields: [Vec<f32>; 2],

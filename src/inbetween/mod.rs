@@ -220,6 +220,7 @@ pub fn draw_each(
             let mut one = |f: Vec<f32>| each(Frame::plain(Planar::new(f, 3, res, res)));
             Ok(timed(&mut times.warp, || warp::each(model, res, span, backend, opts, &opts.flow_params(), &mut one))?)
         }
+        (Method::Gan, Some(_)) if span.codes.is_empty() => Ok(true),
         (Method::Gan, Some(model)) => {
             let keys = gan::KeyResiduals::new(model, span, times)?;
             for (codes, ts) in span.codes.chunks(GAN_CHUNK).zip(span.ts.chunks(GAN_CHUNK)) {

@@ -403,8 +403,8 @@ mod tests {
     #[test]
     fn a_short_cut_through_one_stretch_is_replaced_by_its_footage_and_a_detour_is_kept() {
         // Stretch 0: frames 0..10 along x, zigzagging by ±0.4 in y (the footage between two
-        // frames is about 1.3 times their chord). Stretch 1: frames 10..20, out to x = 45 and
-        // back (the footage between its ends is far longer than their chord).
+        // frames is about 1.07 times their chord). Stretch 1: frames 10..20, out to x = 25 and
+        // back (the footage between its ends, 45, is nine times their chord, 5).
         let mut points: Vec<[f32; 2]> = (0..10).map(|i| [i as f32, if i % 2 == 0 { 0.0 } else { 0.4 }]).collect();
         points.extend((0..10i32).map(|i| [5.0 * (5 - (i - 5).abs()) as f32, 2.0]));
         let codes: Vec<f32> = points.iter().flatten().copied().collect();
@@ -415,18 +415,19 @@ mod tests {
         assert_eq!(nodes(&[0, 3, 9], 0.0), (0..10).collect::<Vec<_>>());
         // Backwards, in the footage's reverse order.
         assert_eq!(nodes(&[9, 6], 0.0), vec![9, 8, 7, 6]);
-        // Across stretches nothing is added, and the detour (frames 10 and 19 lie 5 apart, the
-        // footage between them 45) is kept.
-        assert_eq!(nodes(&[8, 11], 0.0), vec![8, 11]);
+        // Across stretches nothing is added, though the footage from 8 to 10 is only 1.24
+        // times their chord, and the detour is kept.
+        assert_eq!(nodes(&[8, 10], 0.0), vec![8, 10]);
         assert_eq!(nodes(&[10, 19], 0.0), vec![10, 19]);
         // A fully direct segment takes no footage the chord is shorter than.
         assert_eq!(nodes(&[0, 3, 9], 1.0), vec![0, 3, 9]);
         // The ends keep the chain's codes (a key's own code), the footage its frames' codes.
         let mut ends = chain(&[0, 3]);
         ends[0] = vec![-0.5, 0.1];
+        ends[1] = vec![3.5, 0.2];
         let (path, codes) = through_footage(&g, &[0, 3], &ends, 0.0);
         assert_eq!(path, vec![0, 1, 2, 3]);
-        assert_eq!(codes, vec![vec![-0.5, 0.1], vec![1.0, f64::from(0.4f32)], vec![2.0, 0.0], vec![3.0, f64::from(0.4f32)]]);
+        assert_eq!(codes, vec![vec![-0.5, 0.1], vec![1.0, f64::from(0.4f32)], vec![2.0, 0.0], vec![3.5, 0.2]]);
     }
 
     #[test]
