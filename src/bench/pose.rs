@@ -271,8 +271,7 @@ impl Bench<'_> {
         let g = &gan.anchors;
         let near_b = chad::model::gan::anchors::near_in_time(self.model, c.b);
         let x: Vec<f32> = self.model.low_fields(code)?.flatten_all()?.to_vec1()?;
-        let cands = g.candidates(self.model, &x, g.config().neighbours, near_b)?;
-        let frame = g.compose(&cands, code, g.config().spread, g.config().radius);
+        let frame = g.draw_without(self.model, code, &x, near_b)?;
         let res = self.res;
         let detailed = chad::synth::blend::screened_poisson(posed, &frame, 3, res, res, 1.0);
         Ok(Some([frame, detailed.iter().map(|v| v.clamp(0.0, 1.0)).collect()]))

@@ -9,18 +9,16 @@
 
 use candle_core::{Device, Tensor};
 
-use super::{split, timed, Span, StageTimes, SynthError};
-use crate::image_buf::{warp_bspline_cpu, PlanarRef};
-use crate::model::{Model, ModelError};
+use super::{timed, Span, StageTimes, SynthError};
+use crate::image_buf::{Bspline, PlanarRef};
+use crate::model::{GeneratedFrames, Model, ModelError};
 
 /// γ's frames for `codes` (planar, one per code).
 ///
 /// # Errors
 /// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
 pub fn generate(model: &Model, codes: &[Vec<f32>], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
-    let flat: Vec<f32> = codes.concat();
-    let frames = timed(&mut times.generator, || model.generate(&flat))?;
-    frames.ok_or(SynthError::NoGenerator)
+    generate_without(model, codes, &[], times)
 }
 
 /// γ's frames for `codes` drawn without the training frames `skip` (planar, one per code).
@@ -28,8 +26,13 @@ pub fn generate(model: &Model, codes: &[Vec<f32>], times: &mut StageTimes) -> Re
 /// # Errors
 /// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
 pub fn generate_without(model: &Model, codes: &[Vec<f32>], skip: &[usize], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
-    let flat: Vec<f32> = codes.concat();
-    let frames = timed(&mut times.generator, || model.generate_without(&flat, skip))?;
+    Ok(drawn(model, codes, skip, times)?.0)
+}
+
+/// γ's frames for `codes` drawn without the training frames `skip`, and the codes' fields at
+/// the decoder's native size (one decoder pass for both).
+fn drawn(model: &Model, codes: &[Vec<f32>], skip: &[usize], times: &mut StageTimes) -> Result<GeneratedFrames, SynthError> {
+    let frames = timed(&mut times.generator, || model.generate_without(&codes.concat(), skip))?;
     frames.ok_or(SynthError::NoGenerator)
 }
 
@@ -41,24 +44,22 @@ pub fn between(model: &Model, span: &Span, times: &mut StageTimes) -> Result<Vec
     if span.codes.is_empty() {
         return Ok(Vec::new());
     }
-    let keys = KeyResiduals::new(model, span, times)?;
-    let mut frames = generate_without(model, span.codes, &keys.skip, times)?;
-    timed(&mut times.generator, || keys.carry(model, span.codes, span.ts, &mut frames))?;
-    Ok(frames)
+    KeyResiduals::new(model, span, times)?.draw(model, span.codes, span.ts, times)
 }
 
-/// What each key adds to γ's frames between them: its difference from γ's picture of it, and
-/// its field at the decoder's native size; and the training frames γ draws them without (the
-/// keys that name their training frame: a footage path's hops are drawn between nodes that do
-/// not, so there γ keeps their anchors and the residuals alone meet the nodes).
+/// What each key adds to γ's frames between them: its difference from γ's picture of it
+/// (prefiltered for B-spline sampling, as γ samples its anchors), and its field at the
+/// decoder's native size; and the training frames γ draws them without (the keys that name
+/// their training frame: a footage path's hops are drawn between nodes that do not, so there
+/// γ keeps their anchors and the residuals alone meet the nodes).
 pub struct KeyResiduals {
-    residuals: [Vec<f32>; 2],
+    residuals: [Bspline; 2],
     fields: [Vec<f32>; 2],
-    pub skip: Vec<usize>,
+    skip: Vec<usize>,
 }
 
 impl KeyResiduals {
-    /// The keys' residuals for the segment `span` (planar, the model's size).
+    /// The keys' residuals for the segment `span` (the model's size).
     ///
     /// # Errors
     /// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
@@ -66,31 +67,36 @@ impl KeyResiduals {
         let res = model.meta.res();
         let codes = [span.a.code.clone(), span.b.code.clone()];
         let skip: Vec<usize> = [span.a, span.b].iter().filter_map(|k| k.footage.as_ref().map(|f| f.index)).collect();
-        let drawn = generate_without(model, &codes, &skip, times)?;
+        let (drawn, mut fields) = drawn(model, &codes, &skip, times)?;
         let keys = span.planar_keys(res);
-        let residual = |key: &[f32], g: &[f32]| key.iter().zip(g).map(|(k, g)| k - g).collect::<Vec<f32>>();
+        let residual = |key: &[f32], g: &[f32]| {
+            let r: Vec<f32> = key.iter().zip(g).map(|(k, g)| k - g).collect();
+            Bspline::new(PlanarRef::new(&r, 3, res, res))
+        };
         let residuals = [residual(&keys.0, &drawn[0]), residual(&keys.1, &drawn[1])];
-        let mut fields = low_fields(model, &codes)?;
         let fb = fields.pop().unwrap_or_default();
         let fa = fields.pop().unwrap_or_default();
         Ok(Self { residuals, fields: [fa, fb], skip })
     }
 
-    /// γ's frames `frames` of the in-betweens at `ts` (0 the first key, 1 the second) whose
-    /// codes are `codes`, with both keys' residuals moved onto each and added.
+    /// The in-betweens at `ts` (0 the first key, 1 the second) whose codes are `codes`: γ's
+    /// frames without the keys' anchors, with both keys' residuals moved onto each and added.
     ///
     /// # Errors
     /// Decoder failures.
-    pub fn carry(&self, model: &Model, codes: &[Vec<f32>], ts: &[f32], frames: &mut [Vec<f32>]) -> Result<(), SynthError> {
-        let fields = low_fields(model, codes)?;
-        for ((x, &t), frame) in fields.iter().zip(ts).zip(frames.iter_mut()) {
-            self.carry_one(model, x, t, frame)?;
-        }
-        Ok(())
+    pub fn draw(&self, model: &Model, codes: &[Vec<f32>], ts: &[f32], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
+        let (mut frames, fields) = drawn(model, codes, &self.skip, times)?;
+        timed(&mut times.generator, || -> Result<(), ModelError> {
+            for ((x, &t), frame) in fields.iter().zip(ts).zip(frames.iter_mut()) {
+                self.carry(model, x, t, frame)?;
+            }
+            Ok(())
+        })?;
+        Ok(frames)
     }
 
-    fn carry_one(&self, model: &Model, x: &[f32], t: f32, frame: &mut [f32]) -> Result<(), ModelError> {
-        let res = model.meta.res();
+    /// Adds both keys' residuals, moved onto the field `x` and weighed by `t`, to `frame`.
+    fn carry(&self, model: &Model, x: &[f32], t: f32, frame: &mut [f32]) -> Result<(), ModelError> {
         let fr = model.meta.decoder.field_res;
         for (k, weight) in [1.0 - t, t].into_iter().enumerate() {
             if weight <= 0.0 {
@@ -98,15 +104,10 @@ impl KeyResiduals {
             }
             let diff: Vec<f32> = x.iter().zip(&self.fields[k]).map(|(a, b)| a - b).collect();
             let u = model.decoder.upsample(&Tensor::from_vec(diff, (1, 2, fr, fr), &Device::Cpu)?)?.flatten_all()?.to_vec1::<f32>()?;
-            let moved = warp_bspline_cpu(PlanarRef::new(&self.residuals[k], 3, res, res), &u);
+            let moved = self.residuals[k].warp(&u);
             frame.iter_mut().zip(moved.iter()).for_each(|(f, r)| *f += weight * r);
         }
         frame.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
         Ok(())
     }
-}
-
-/// The decoder's native-size fields of `codes`, one row each.
-fn low_fields(model: &Model, codes: &[Vec<f32>]) -> Result<Vec<Vec<f32>>, SynthError> {
-    Ok(split(&model.low_fields(&codes.concat())?, codes.len())?)
 }

@@ -224,9 +224,7 @@ pub fn draw_each(
         (Method::Gan, Some(model)) => {
             let keys = gan::KeyResiduals::new(model, span, times)?;
             for (codes, ts) in span.codes.chunks(GAN_CHUNK).zip(span.ts.chunks(GAN_CHUNK)) {
-                let mut frames = gan::generate_without(model, codes, &keys.skip, times)?;
-                timed(&mut times.generator, || keys.carry(model, codes, ts, &mut frames))?;
-                if !plain(frames) {
+                if !plain(keys.draw(model, codes, ts, times)?) {
                     return Ok(false);
                 }
             }

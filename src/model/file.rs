@@ -158,6 +158,9 @@ impl ModelMeta {
     }
 }
 
+/// γ's frames and the codes' native-size fields ([`Model::generate_without`]), one row per code.
+pub type GeneratedFrames = (Vec<Vec<f32>>, Vec<Vec<f32>>);
+
 /// A loaded model: metadata, PCA encoder, training codes and the decoder χ.
 pub struct Model {
     pub meta: ModelMeta,
@@ -236,22 +239,25 @@ impl Model {
     /// Frames γ(x(z)) (planar `3 × res²`, one per code) for unscaled codes `(B, |Z|)`, if the
     /// model has a generator.
     pub fn generate(&self, codes: &[f32]) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
-        self.generate_without(codes, &[])
+        Ok(self.generate_without(codes, &[])?.map(|(frames, _)| frames))
     }
 
-    /// γ's frames for `codes`, drawn without the training frames `skip` (their anchors).
-    pub fn generate_without(&self, codes: &[f32], skip: &[usize]) -> Result<Option<Vec<Vec<f32>>>, ModelError> {
+    /// γ's frames for `codes` drawn without the training frames `skip` (their anchors), and
+    /// the codes' fields at the decoder's native size (`2 · field_res²` each), if the model
+    /// has a generator.
+    pub fn generate_without(&self, codes: &[f32], skip: &[usize]) -> Result<Option<GeneratedFrames>, ModelError> {
         let Some(gan) = &self.gan else { return Ok(None) };
         let k = self.k();
-        let mut out = Vec::with_capacity(codes.len() / k.max(1));
+        let (mut frames, mut fields) = (Vec::with_capacity(codes.len() / k.max(1)), Vec::with_capacity(codes.len() / k.max(1)));
         for chunk in codes.chunks(64 * k) {
-            let fields = self.low_fields(chunk)?.flatten_all()?.to_vec1::<f32>()?;
-            let row = fields.len() / (chunk.len() / k).max(1);
-            for (z, x) in chunk.chunks_exact(k).zip(fields.chunks_exact(row)) {
-                out.push(gan.anchors.draw_without(self, z, x, |f| skip.contains(&f))?);
+            let low = self.low_fields(chunk)?.flatten_all()?.to_vec1::<f32>()?;
+            let row = low.len() / (chunk.len() / k).max(1);
+            for (z, x) in chunk.chunks_exact(k).zip(low.chunks_exact(row)) {
+                frames.push(gan.anchors.draw_without(self, z, x, |f| skip.contains(&f))?);
+                fields.push(x.to_vec());
             }
         }
-        Ok(Some(out))
+        Ok(Some((frames, fields)))
     }
 
     /// Writes the model (and `extra` tensors, e.g. optimiser state) atomically.

@@ -20,7 +20,7 @@ pub mod warp;
 pub mod warp_op;
 
 pub use decoder::{Decoder, DecoderConfig};
-pub use file::{Model, ModelMeta, FORMAT_VERSION};
+pub use file::{GeneratedFrames, Model, ModelMeta, FORMAT_VERSION};
 pub use pca::Pca;
 pub use protect::{protection, rewrite, Protection};
 

@@ -155,7 +155,7 @@ pub fn routes_by_codes(a: &Key, b: &Key) -> bool {
 /// stretch is that long, of frames as far apart as the longest stretch allows (0 where every
 /// stretch is one frame).
 pub fn across_distance(g: &KnnGraph) -> f64 {
-    let n = (0..g.len()).take_while(|&i| g.segment(i).is_some()).count();
+    let n = g.training();
     let (mut longest, mut run) = (0usize, 0usize);
     for i in 0..n {
         run = if i > 0 && g.segment(i) == g.segment(i - 1) { run + 1 } else { 1 };
@@ -177,7 +177,7 @@ pub fn reach_distance(g: &KnnGraph, frames: usize) -> f64 {
 /// `frames` kept frames apart in one stretch of the clip (infinite when no stretch is that
 /// long).
 pub fn distance_at(g: &KnnGraph, frames: usize, q: f64) -> f64 {
-    let n = (0..g.len()).take_while(|&i| g.segment(i).is_some()).count();
+    let n = g.training();
     let mut d: Vec<f64> = (0..n.saturating_sub(frames))
         .filter(|&i| g.segment(i) == g.segment(i + frames))
         .map(|i| sq_dist(g.code(i), g.code(i + frames)).sqrt())
@@ -209,7 +209,7 @@ pub const DETOUR: f64 = 3.0;
 /// from [`DETOUR`] at 0 to 1 at 1 (no footage is shorter than its chord, so none is taken).
 pub fn through_footage(g: &KnnGraph, path: &[usize], chain: &[Vec<f64>], directness: f64) -> (Vec<usize>, Vec<Vec<f64>>) {
     let bound = 1.0 + (DETOUR - 1.0) * (1.0 - directness.clamp(0.0, 1.0));
-    let frames = (0..g.len()).take_while(|&i| g.segment(i).is_some()).count();
+    let frames = g.training();
     let length = |a: usize, b: usize| sq_dist(g.code(a), g.code(b)).sqrt();
     let mut nodes = Vec::with_capacity(path.len());
     let mut codes = Vec::with_capacity(path.len());

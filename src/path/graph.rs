@@ -64,6 +64,11 @@ impl KnnGraph {
         Self { dim, codes: codes[..n * dim].to_vec(), training: n, k, adj, segments: segments.to_vec(), mean_step }
     }
 
+    /// How many nodes are training frames (the first ones; nodes past them are added keys).
+    pub fn training(&self) -> usize {
+        self.training.min(self.segments.len())
+    }
+
     /// The clip segment of training node `i` (`None` for an added node).
     pub fn segment(&self, i: usize) -> Option<u32> {
         if i < self.training {

@@ -200,7 +200,7 @@ fn solve(m: &[f64], r: &[f64], k: usize) -> Option<Vec<f64>> {
 
 /// A candidate: an anchor moved onto a field, and its first components.
 #[derive(Debug, Clone)]
-pub struct Candidate {
+struct Candidate {
     pub picture: Vec<f32>,
     pub components: Vec<f32>,
 }
@@ -258,7 +258,7 @@ impl Anchors {
     ///
     /// # Errors
     /// Decoder failures (the anchors' fields, on first use).
-    pub fn nearest(&self, model: &Model, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Result<Vec<usize>, ModelError> {
+    fn nearest(&self, model: &Model, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Result<Vec<usize>, ModelError> {
         let fields = self.fields(model)?;
         Ok(knn::knn_excluding(fields, self.row(), x, k, |a| skip(self.frames[a])).into_iter().map(|(anchor, _)| anchor).collect())
     }
@@ -268,7 +268,7 @@ impl Anchors {
     ///
     /// # Errors
     /// Decoder (upsampling) failures.
-    pub fn moved(&self, model: &Model, anchor: usize, x: &[f32]) -> Result<Vec<f32>, ModelError> {
+    fn moved(&self, model: &Model, anchor: usize, x: &[f32]) -> Result<Vec<f32>, ModelError> {
         let (fr, res) = (self.cfg.field_res, self.cfg.res);
         let row = self.row();
         let own = &self.fields(model)?[anchor * row..(anchor + 1) * row];
@@ -283,7 +283,7 @@ impl Anchors {
     ///
     /// # Errors
     /// Decoder (upsampling) failures.
-    pub fn candidates(&self, model: &Model, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Result<Vec<Candidate>, ModelError> {
+    fn candidates(&self, model: &Model, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Result<Vec<Candidate>, ModelError> {
         self.nearest(model, x, k, skip)?
             .iter()
             .map(|&anchor| {
@@ -298,7 +298,7 @@ impl Anchors {
     /// with z's; else a weight per pixel, by how well its picture from those components agrees
     /// with z's over a box of that radius, so that each part of the frame is drawn from the
     /// candidates that show it as the code does.
-    pub fn compose(&self, candidates: &[Candidate], z: &[f32], spread: f32, radius: usize) -> Vec<f32> {
+    fn compose(&self, candidates: &[Candidate], z: &[f32], spread: f32, radius: usize) -> Vec<f32> {
         let z = &self.known.held(z)[..];
         if candidates.is_empty() {
             return self.known.mean.clone();
