@@ -154,6 +154,42 @@ fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Detail transfer onto γ's frames takes the keys' own detail at the keys, also for a key that
+/// is no training frame (a key's nearest frames in Z need not include it): a key brightened off
+/// every training frame is, at t = 0, both γ's structure and the chosen detail, so the blend's
+/// source there is the key itself; the nearest training frame (its unbrightened self) is not.
+#[test]
+fn detail_onto_gan_takes_the_keys_own_detail_at_the_keys() -> anyhow::Result<()> {
+    use chad::inbetween::{detail_parts, Align, DetailParams, Method, Render, Span, StageTimes, Structure};
+    use chad::keys::Key;
+    let dir = tempfile::tempdir()?;
+    let (clip, mut model) = manifold(dir.path())?;
+    train_gan(&mut model, &clip, &GanConfig::default(), &dir.path().join("g.chad"), &mut |_| true)?;
+    let res = clip.res as usize;
+    let mut a = Key::from_clip(&clip, 2, model.code(2).to_vec());
+    a.pixels.iter_mut().for_each(|p| *p = p.saturating_add(10));
+    let b = Key::from_clip(&clip, 9, model.code(9).to_vec());
+    let ts = [0.0f32, 0.5, 1.0];
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let detail = DetailParams { k: 1, dissolve: 1, align: Align::Manifold, structure: Structure::Gan, ..DetailParams::default() };
+    let how = Render { method: Method::Detail, detail, clip: Some(&clip), ..Render::default() };
+    let parts = detail_parts(&model, &how, &span, &mut StageTimes::default())?;
+    let brightened = chad::pixels::planar(&a.pixels, res);
+    let frame = chad::pixels::planar(clip.frame(2), res);
+    let far = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
+    assert!(far(&brightened, &frame) > 0.03, "the key is its training frame: the test shows nothing");
+    assert!(far(&parts[0].1, &brightened) < 1e-4, "γ's structure at t = 0 is not the key");
+    assert!(far(&parts[0].0, &brightened) < 1e-4, "the detail at t = 0 is not the key's own: off by {}", far(&parts[0].0, &brightened));
+    let last = chad::pixels::planar(clip.frame(9), res);
+    assert!(far(&parts[2].0, &last) < 1e-4, "the detail at t = 1 is not the key's own");
+    // k = 0 is the keys alone, on γ's structure as on the warp's.
+    let keys_only = Render { detail: DetailParams { k: 0, ..how.detail.clone() }, ..how.clone() };
+    let parts = detail_parts(&model, &keys_only, &span, &mut StageTimes::default())?;
+    assert!(far(&parts[0].0, &brightened) < 1e-4 && far(&parts[2].0, &last) < 1e-4);
+    Ok(())
+}
+
 #[test]
 fn gans_in_betweens_meet_their_keys_and_carry_them_in() -> anyhow::Result<()> {
     use chad::inbetween::{gan, synthesize, Method, Render, Span, StageTimes};

@@ -150,9 +150,8 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
     set_synthesis(app, *s, &r);
     ui.end_row();
     ui.label("k (candidates)");
-    // On the warp's structure the keys are candidates already: k = 0 is keys only.
-    let k_min = usize::from(s.structure == Structure::Gan);
-    let r = ui.add_enabled(detail, egui::Slider::new(&mut s.k, k_min..=8).text("k")).on_disabled_hover_text(ONLY_DETAIL);
+    // The keys are candidates already: k = 0 is keys only.
+    let r = ui.add_enabled(detail, egui::Slider::new(&mut s.k, 0..=8).text("k")).on_disabled_hover_text(ONLY_DETAIL);
     set_synthesis(app, *s, &r);
     ui.end_row();
     ui.label("Align");

@@ -181,13 +181,14 @@ fn set_segment(doc: &mut Project, id: KeyId, segment: &SegmentChoice, bounds: &B
     Ok(())
 }
 
-/// Synthesis settings a command may set: λ ≥ 0, at least one candidate, α and β finite.
+/// Synthesis settings a command may set: λ ≥ 0, α and β finite (k may be 0: the keys are
+/// detail transfer's candidates on either structure).
 fn check_synthesis(synthesis: &Synthesis) -> Result<(), CommandError> {
     if !(synthesis.lambda.is_finite() && synthesis.lambda >= 0.0) {
         return Err(CommandError::Invalid(format!("λ must be ≥ 0, got {}", synthesis.lambda)));
     }
-    if synthesis.k == 0 || !synthesis.alpha.is_finite() || !synthesis.beta.is_finite() {
-        return Err(CommandError::Invalid("k must be ≥ 1 and α, β finite".into()));
+    if !synthesis.alpha.is_finite() || !synthesis.beta.is_finite() {
+        return Err(CommandError::Invalid("α and β must be finite".into()));
     }
     Ok(())
 }

@@ -352,8 +352,8 @@ impl Project {
         let s = &self.synthesis;
         let lambda_ok = s.lambda.is_finite() && s.lambda >= 0.0;
         let fps_ok = self.fps.is_finite() && self.fps > 0.0;
-        if !lambda_ok || !fps_ok || s.k == 0 || !s.alpha.is_finite() || !s.beta.is_finite() {
-            return Err(invalid("λ must be ≥ 0, fps > 0, k ≥ 1, and α and β finite".into()));
+        if !lambda_ok || !fps_ok || !s.alpha.is_finite() || !s.beta.is_finite() {
+            return Err(invalid("λ must be ≥ 0, fps > 0, and α and β finite".into()));
         }
         // JSON numbers past f32's range read as infinities.
         if let Some(k) = self.keys.iter().find(|k| k.pose.iter().any(|h| h.from.iter().chain(&h.to).any(|v| !v.is_finite()))) {

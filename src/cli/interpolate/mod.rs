@@ -166,7 +166,8 @@ pub struct InterpolateArgs {
     /// Detail transfer: weight of the smoothness term (candidate vs previous candidate).
     #[arg(long, default_value_t = DetailParams::default().beta)]
     pub beta: f32,
-    /// Detail transfer: candidate training frames per in-between (nearest in Z).
+    /// Detail transfer: candidate training frames per in-between (nearest in Z), besides the
+    /// keys (0: the keys alone).
     #[arg(long, default_value_t = DetailParams::default().k)]
     pub k: usize,
     /// Detail transfer: align candidates by the `manifold`'s own field x(z) − x(z_s), or by
@@ -257,7 +258,6 @@ pub fn run(args: &InterpolateArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.neighbours >= 1, "--neighbours must be at least 1");
     anyhow::ensure!((0.0..=1.0).contains(&args.directness), "--directness must be between 0 and 1");
     anyhow::ensure!(args.lambda >= 0.0, "--lambda must be 0 or more");
-    anyhow::ensure!(args.k >= 1 || args.structure == Structure::Warp, "--k must be at least 1 on the generator's structure");
     path::check_times(&spec.iter().map(|k| k.time).collect::<Vec<_>>())?;
     let backend = match args.gpu {
         GpuChoice::Off => Backend::Cpu,

@@ -1,7 +1,8 @@
 //! `detail`: detail transfer (paper §3.3.1). For each in-between a *structure* frame (the
 //! screened-Poisson target) and candidates that carry real detail: the k nearest training
 //! frames in Z, each aligned onto the structure (by dense optical flow, or by the manifold's
-//! own field x(z) − x(z_s)), and, on the warp's structure, both keys as the warp placed them; a
+//! own field x(z) − x(z_s)), and both keys: on the warp's structure as the warp placed them, on
+//! γ's aligned onto it as the training frames are (γ's frames near a key are not the key); a
 //! min-cost path through those candidates from key A to key B (α·data + β·smoothness); where
 //! the chosen candidate changes, its detail dissolves over a few frames instead of switching;
 //! and a screened-Poisson blend of the chosen detail (source) with the structure (target),
@@ -38,8 +39,8 @@ pub enum Align {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Structure {
-    /// The warp in-between (the warp method's frame): real colours and shapes; the keys as the
-    /// warp placed them are candidates too. Needs no generator.
+    /// The warp in-between (the warp method's frame): real colours and shapes. Needs no
+    /// generator.
     #[default]
     Warp,
     /// The generator's frame γ(x(z)) (the paper).
@@ -59,7 +60,7 @@ impl Structure {
 /// Detail-transfer settings.
 #[derive(Debug, Clone)]
 pub struct DetailParams {
-    /// Nearest training frames per in-between (besides the keys, on the warp's structure).
+    /// Nearest training frames per in-between (besides the keys).
     pub k: usize,
     pub alpha: f32,
     pub beta: f32,
@@ -132,7 +133,7 @@ pub fn detail_parts(model: &Model, how: &Render, span: &Span, times: &mut StageT
                 (None, Source::Frame(s)) => {
                     Cow::Owned(align_frames(model, clip, &[s], &span.codes[i], target, params, times)?.0.swap_remove(0))
                 }
-                // (The keys are candidates of every frame on the warp's structure.)
+                // (The keys are candidates of every frame.)
                 (None, Source::KeyA | Source::KeyB) => Cow::Borrowed(&target[..]),
             })
         })?;
@@ -185,18 +186,23 @@ fn choose(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> R
             (parts.iter().map(WarpPart::blend).collect(), Some(parts))
         }
     };
-    let neighbours = nearest(model, span, params, keyed.is_some(), times);
+    let neighbours = nearest(model, span, params, times);
+    let keys = span.planar_keys(res);
     // For in-between i: where each candidate comes from, and the candidate aligned onto it.
     let n = targets.len();
     let (mut sources, mut images, mut fields) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
     let mut keyed = keyed.map(Vec::into_iter);
     for (i, near) in neighbours.iter().enumerate() {
         let (mut from, mut imgs, mut us) = (Vec::with_capacity(near.len() + 2), Vec::with_capacity(near.len() + 2), Vec::new());
+        from.extend([Source::KeyA, Source::KeyB]);
         if let Some(part) = keyed.as_mut().and_then(Iterator::next) {
-            from.extend([Source::KeyA, Source::KeyB]);
             imgs.extend([part.a.into_vec(), part.b.into_vec()]);
-            us.extend([None, None]);
+        } else {
+            let (ka, kb) = (&keys.0, &keys.1);
+            let images = [(ka.view(), &span.a.code[..]), (kb.view(), &span.b.code[..])];
+            imgs.extend(align_images(model, &images, &span.codes[i], &targets[i], params, times)?.0);
         }
+        us.extend([None, None]);
         from.extend(near.iter().map(|&s| Source::Frame(s)));
         let (aligned, by) = align_frames(model, clip, near, &span.codes[i], &targets[i], params, times)?;
         imgs.extend(aligned);
@@ -212,10 +218,10 @@ fn choose(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> R
 }
 
 /// The k nearest training frames in Z of each in-between, held-out frames excluded, and the
-/// keys' own frames too where the keys are candidates already (`keys_included`).
-fn nearest(model: &Model, span: &Span, params: &DetailParams, keys_included: bool, times: &mut StageTimes) -> Vec<Vec<usize>> {
+/// keys' own frames too (the keys are candidates already).
+fn nearest(model: &Model, span: &Span, params: &DetailParams, times: &mut StageTimes) -> Vec<Vec<usize>> {
     let k = model.k();
-    let is_key = |i: usize| keys_included && (model.code(i) == span.a.code.as_slice() || model.code(i) == span.b.code.as_slice());
+    let is_key = |i: usize| model.code(i) == span.a.code.as_slice() || model.code(i) == span.b.code.as_slice();
     timed(&mut times.knn, || {
         span.codes
             .iter()
@@ -247,26 +253,41 @@ fn align_frames(
     params: &DetailParams,
     times: &mut StageTimes,
 ) -> Result<Aligned, SynthError> {
-    if sources.is_empty() {
+    let res = model.meta.res();
+    let images: Vec<Planar> = sources.iter().map(|&s| planar_image(clip.frame(s), res)).collect();
+    let images: Vec<(PlanarRef, &[f32])> = images.iter().zip(sources).map(|(im, &s)| (im.view(), model.code(s))).collect();
+    align_images(model, &images, code, target, params, times)
+}
+
+/// Frames (each with its code) aligned onto `target` (the structure of the in-between with
+/// code `code`), by flow or by the manifold's field, and the fields that aligned them.
+fn align_images(
+    model: &Model,
+    images: &[(PlanarRef, &[f32])],
+    code: &[f32],
+    target: &[f32],
+    params: &DetailParams,
+    times: &mut StageTimes,
+) -> Result<Aligned, SynthError> {
+    if images.is_empty() {
         return Ok((Vec::new(), Vec::new()));
     }
     let res = model.meta.res();
-    let images: Vec<Planar> = sources.iter().map(|&s| planar_image(clip.frame(s), res)).collect();
     let fields: Vec<Vec<f32>> = match params.align {
         Align::Flow => {
             let target = PlanarRef::new(target, 3, res, res);
-            timed(&mut times.flow, || images.iter().map(|src| flow::dis_flow(target, src.view(), &params.flow)).collect())
+            timed(&mut times.flow, || images.iter().map(|(src, _)| flow::dis_flow(target, *src, &params.flow)).collect())
         }
         Align::Manifold => {
             let mut all = code.to_vec();
-            for &s in sources {
-                all.extend_from_slice(model.code(s));
+            for (_, z) in images {
+                all.extend_from_slice(z);
             }
-            let f = timed(&mut times.decoder, || model.fields(&all).and_then(|f| split(&f, sources.len() + 1)))?;
+            let f = timed(&mut times.decoder, || model.fields(&all).and_then(|f| split(&f, images.len() + 1)))?;
             f[1..].iter().map(|xs| f[0].iter().zip(xs).map(|(p, q)| p - q).collect()).collect()
         }
     };
-    let aligned = timed(&mut times.warp, || images.iter().zip(&fields).map(|(src, u)| warp_cpu(src.view(), u).into_vec()).collect());
+    let aligned = timed(&mut times.warp, || images.iter().zip(&fields).map(|((src, _), u)| warp_cpu(*src, u).into_vec()).collect());
     Ok((aligned, fields))
 }
 
