@@ -154,6 +154,38 @@ fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// γ of many codes at once (the in-betweens' path: candidates' pictures decoded once per batch,
+/// frames on all cores) draws each code's frame as γ of that code alone does, across a batch's
+/// edge and with anchors left out.
+#[test]
+fn gan_of_many_codes_draws_each_as_gan_of_one() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    let (clip, mut model) = manifold(dir.path())?;
+    train_gan(&mut model, &clip, &GanConfig::default(), &dir.path().join("g.chad"), &mut |_| true)?;
+    let n = chad::model::gan::anchors::BATCH + 3;
+    let (a, b) = (model.code(1).to_vec(), model.code(10).to_vec());
+    let codes: Vec<f32> = (0..n)
+        .flat_map(|i| {
+            let t = i as f32 / (n - 1) as f32;
+            a.iter().zip(&b).map(move |(p, q)| (1.0 - t) * p + t * q).collect::<Vec<f32>>()
+        })
+        .collect();
+    let skip = [1usize, 10];
+    let (frames, fields) = model.generate_without(&codes, &skip)?.expect("γ");
+    assert_eq!((frames.len(), fields.len()), (n, n));
+    let anchors = &model.gan.as_ref().expect("γ").anchors;
+    let k = model.k();
+    for (i, (frame, x)) in frames.iter().zip(&fields).enumerate() {
+        let one = anchors.draw_without(&model, &codes[i * k..(i + 1) * k], x, |f| skip.contains(&f))?;
+        let d = one.iter().zip(frame).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
+        assert!(d < 1e-6, "frame {i} of many differs from γ of its code alone by {d}");
+    }
+    // Leaving the anchors out changes the frames (the skip reaches the batch's candidates).
+    let (kept, _) = model.generate_without(&codes, &[])?.expect("γ");
+    assert!(kept.iter().zip(&frames).any(|(p, q)| p.iter().zip(q).any(|(x, y)| (x - y).abs() > 1e-3)));
+    Ok(())
+}
+
 /// Detail transfer onto γ's frames takes the keys' own detail at the keys, also for a key that
 /// is no training frame (a key's nearest frames in Z need not include it): a key brightened off
 /// every training frame is, at t = 0, both γ's structure and the chosen detail, so the blend's

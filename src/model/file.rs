@@ -252,10 +252,8 @@ impl Model {
         for chunk in codes.chunks(64 * k) {
             let low = self.low_fields(chunk)?.flatten_all()?.to_vec1::<f32>()?;
             let row = low.len() / (chunk.len() / k).max(1);
-            for (z, x) in chunk.chunks_exact(k).zip(low.chunks_exact(row)) {
-                frames.push(gan.anchors.draw_without(self, z, x, |f| skip.contains(&f))?);
-                fields.push(x.to_vec());
-            }
+            frames.extend(gan.anchors.draw_many_without(self, chunk, &low, |f| skip.contains(&f))?);
+            fields.extend(low.chunks_exact(row).map(<[f32]>::to_vec));
         }
         Ok(Some((frames, fields)))
     }

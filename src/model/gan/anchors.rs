@@ -268,14 +268,14 @@ impl Anchors {
     ///
     /// # Errors
     /// Decoder (upsampling) failures.
-    fn moved(&self, model: &Model, anchor: usize, x: &[f32]) -> Result<Vec<f32>, ModelError> {
+    fn moved(&self, model: &Model, anchor: usize, x: &[f32], picture: &[f32]) -> Result<Candidate, ModelError> {
         let (fr, res) = (self.cfg.field_res, self.cfg.res);
         let row = self.row();
         let own = &self.fields(model)?[anchor * row..(anchor + 1) * row];
         let diff: Vec<f32> = x.iter().zip(own).map(|(a, b)| a - b).collect();
         let u = model.decoder.upsample(&Tensor::from_vec(diff, (1, 2, fr, fr), &Device::Cpu)?)?.flatten_all()?.to_vec1::<f32>()?;
-        let picture = reconstruction(model, self.frames[anchor]);
-        Ok(warp_bspline_cpu(PlanarRef::new(&picture, 3, res, res), &u).into_vec())
+        let picture = warp_bspline_cpu(PlanarRef::new(picture, 3, res, res), &u).into_vec();
+        Ok(Candidate { components: self.known.components(&picture), picture })
     }
 
     /// The `k` candidates for the field `x`: the nearest anchors (leaving out the training
@@ -286,10 +286,7 @@ impl Anchors {
     fn candidates(&self, model: &Model, x: &[f32], k: usize, skip: impl Fn(usize) -> bool) -> Result<Vec<Candidate>, ModelError> {
         self.nearest(model, x, k, skip)?
             .iter()
-            .map(|&anchor| {
-                let picture = self.moved(model, anchor, x)?;
-                Ok(Candidate { components: self.known.components(&picture), picture })
-            })
+            .map(|&anchor| self.moved(model, anchor, x, &reconstruction(model, self.frames[anchor])))
             .collect()
     }
 
@@ -368,7 +365,53 @@ impl Anchors {
         let candidates = self.candidates(model, x, self.cfg.neighbours, skip)?;
         Ok(self.compose(&candidates, z, self.cfg.spread, self.cfg.radius))
     }
+
+    /// γ(x(z)) of many codes (`codes`, the model's `k` values each, and their fields `fields`,
+    /// `2 · field_res²` each) drawn without the anchors of the training frames `skip` names: the
+    /// frames of [`Anchors::draw_without`], on all cores, each candidate's picture decoded once
+    /// for all the frames of a batch of [`BATCH`] that take it (neighbouring in-betweens share
+    /// most of their candidates; decoding a picture from its whole code is most of γ's work).
+    ///
+    /// # Errors
+    /// Decoder (upsampling) failures.
+    pub fn draw_many_without(
+        &self,
+        model: &Model,
+        codes: &[f32],
+        fields: &[f32],
+        skip: impl Fn(usize) -> bool,
+    ) -> Result<Vec<Vec<f32>>, ModelError> {
+        use rayon::prelude::*;
+        let (k, row) = (model.k(), self.row());
+        let mut out = Vec::with_capacity(codes.len() / k.max(1));
+        for (zs, xs) in codes.chunks(BATCH * k).zip(fields.chunks(BATCH * row)) {
+            let near: Vec<Vec<usize>> =
+                xs.chunks_exact(row).map(|x| self.nearest(model, x, self.cfg.neighbours, &skip)).collect::<Result<_, _>>()?;
+            let mut taken: Vec<usize> = near.iter().flatten().copied().collect();
+            taken.sort_unstable();
+            taken.dedup();
+            let pictures: Vec<Vec<f32>> = taken.par_iter().map(|&a| reconstruction(model, self.frames[a])).collect();
+            // Every candidate is in `taken`, so its place there is its picture's.
+            let picture = |a: usize| &pictures[taken.partition_point(|&t| t < a)][..];
+            let frames: Vec<Vec<f32>> = zs
+                .par_chunks_exact(k)
+                .zip(xs.par_chunks_exact(row))
+                .zip(near.par_iter())
+                .map(|((z, x), near)| {
+                    let candidates: Vec<Candidate> = near.iter().map(|&a| self.moved(model, a, x, picture(a))).collect::<Result<_, _>>()?;
+                    Ok(self.compose(&candidates, z, self.cfg.spread, self.cfg.radius))
+                })
+                .collect::<Result<_, ModelError>>()?;
+            out.extend(frames);
+        }
+        Ok(out)
+    }
 }
+
+/// Frames [`Anchors::draw_many_without`] draws together: their candidates' pictures are held at
+/// once (at most `BATCH × neighbours`, 38 MB at 128² and 150 MB at 256² with 12 candidates each;
+/// a segment's neighbouring in-betweens share most of them).
+pub const BATCH: usize = 16;
 
 /// The PCA's picture of training frame `i` from its whole code, planar `3 × res²`, clamped
 /// to [0, 1].
