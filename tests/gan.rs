@@ -17,6 +17,13 @@ fn manifold(dir: &std::path::Path) -> anyhow::Result<(chad::video::Clip, Model)>
     Ok((clip, model))
 }
 
+/// [`manifold`] with γ fitted to it (the model file written into `dir`).
+fn manifold_with_gan(dir: &std::path::Path) -> anyhow::Result<(chad::video::Clip, Model)> {
+    let (clip, mut model) = manifold(dir)?;
+    train_gan(&mut model, &clip, &GanConfig::default(), &dir.join("g.chad"), &mut |_| true)?;
+    Ok((clip, model))
+}
+
 /// Mean L1 of γ(x(zᵢ)) against fᵢ over the clip.
 fn recon_l1(model: &Model, clip: &chad::video::Clip) -> anyhow::Result<f32> {
     let out = model.generate(&model.codes)?.expect("generator");
@@ -160,8 +167,7 @@ fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
 #[test]
 fn gan_of_many_codes_draws_each_as_gan_of_one() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
-    let (clip, mut model) = manifold(dir.path())?;
-    train_gan(&mut model, &clip, &GanConfig::default(), &dir.path().join("g.chad"), &mut |_| true)?;
+    let (_clip, model) = manifold_with_gan(dir.path())?;
     let n = chad::model::gan::anchors::BATCH + 3;
     let (a, b) = (model.code(1).to_vec(), model.code(10).to_vec());
     let codes: Vec<f32> = (0..n)
@@ -195,8 +201,7 @@ fn detail_onto_gan_takes_the_keys_own_detail_at_the_keys() -> anyhow::Result<()>
     use chad::inbetween::{detail_parts, Align, DetailParams, Method, Render, Span, StageTimes, Structure};
     use chad::keys::Key;
     let dir = tempfile::tempdir()?;
-    let (clip, mut model) = manifold(dir.path())?;
-    train_gan(&mut model, &clip, &GanConfig::default(), &dir.path().join("g.chad"), &mut |_| true)?;
+    let (clip, model) = manifold_with_gan(dir.path())?;
     let res = clip.res as usize;
     let mut a = Key::from_clip(&clip, 2, model.code(2).to_vec());
     a.pixels.iter_mut().for_each(|p| *p = p.saturating_add(10));
@@ -227,8 +232,7 @@ fn gans_in_betweens_meet_their_keys_and_carry_them_in() -> anyhow::Result<()> {
     use chad::inbetween::{gan, synthesize, Method, Render, Span, StageTimes};
     use chad::keys::Key;
     let dir = tempfile::tempdir()?;
-    let (clip, mut model) = manifold(dir.path())?;
-    train_gan(&mut model, &clip, &GanConfig::default(), &dir.path().join("g.chad"), &mut |_| true)?;
+    let (clip, model) = manifold_with_gan(dir.path())?;
     let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
     let (a, b) = (key(2), key(9));
     let ts = [0.0f32, 0.5, 1.0];
