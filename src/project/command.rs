@@ -313,6 +313,20 @@ mod tests {
         assert_eq!(p, before);
     }
 
+    /// k = 0 (detail transfer from the keys alone, as the inspector's slider offers on either
+    /// structure) is a setting, and the project it is in saves and reads back.
+    #[test]
+    fn detail_from_the_keys_alone_is_accepted_and_reads_back() {
+        let mut p = sample();
+        let s = Synthesis { k: 0, ..p.synthesis };
+        apply(&mut p, &Command::SetSynthesis { synthesis: s, gesture: None }, &B).unwrap();
+        assert_eq!(p.synthesis.k, 0);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.chad");
+        p.save(&path).unwrap();
+        assert_eq!(Project::load(&path).unwrap().synthesis.k, 0);
+    }
+
     #[test]
     fn a_segment_choice_stays_with_its_key_and_bad_ones_are_refused() {
         use crate::path::PathKind;
