@@ -173,8 +173,9 @@ pub const GENERATOR_LINE: &str = "γ: the nearest real frames moved onto the pos
 
 /// What the generator's frames are, said wherever they can be chosen.
 const GENERATOR_NEEDS: &str = "The generator γ draws each frame from the pose alone: the nearest training frames moved \
-     onto it, with the pose's own coarse look. It is softer than the warp and needs no footage route, so it can draw a \
-     pose the keys cannot be warped to; detail transfer onto it puts real texture back, as much as λ says.";
+     onto it, with the pose's own coarse look, carried into the keys. It is softer than the warp; on keys far apart it \
+     stays nearer the real frames than the warp on some clips and not on others. Detail transfer onto it puts real \
+     texture back, as much as λ says.";
 
 /// What λ weighs (the slider's hover text).
 pub const LAMBDA_TIP: &str =
