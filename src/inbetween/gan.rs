@@ -13,14 +13,6 @@ use super::{timed, Span, StageTimes, SynthError};
 use crate::image_buf::{Bspline, PlanarRef};
 use crate::model::{GeneratedFrames, Model, ModelError};
 
-/// γ's frames for `codes` (planar, one per code).
-///
-/// # Errors
-/// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
-pub fn generate(model: &Model, codes: &[Vec<f32>], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
-    generate_without(model, codes, &[], times)
-}
-
 /// γ's frames for `codes` drawn without the training frames `skip` (planar, one per code).
 ///
 /// # Errors

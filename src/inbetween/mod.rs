@@ -30,7 +30,6 @@ use crate::pixels::planar_image;
 use crate::video::Clip;
 
 pub use detail::{detail_parts, Align, BlendPair, DetailAtSize, DetailParams, Structure};
-pub use gan::generate;
 
 /// How in-betweens are made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]

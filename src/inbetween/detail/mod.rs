@@ -193,20 +193,22 @@ fn choose(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> R
     let (mut sources, mut images, mut fields) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
     let mut keyed = keyed.map(Vec::into_iter);
     for (i, near) in neighbours.iter().enumerate() {
-        let (mut from, mut imgs, mut us) = (Vec::with_capacity(near.len() + 2), Vec::with_capacity(near.len() + 2), Vec::new());
-        from.extend([Source::KeyA, Source::KeyB]);
-        if let Some(part) = keyed.as_mut().and_then(Iterator::next) {
-            imgs.extend([part.a.into_vec(), part.b.into_vec()]);
-        } else {
-            let (ka, kb) = (&keys.0, &keys.1);
-            let images = [(ka.view(), &span.a.code[..]), (kb.view(), &span.b.code[..])];
-            imgs.extend(align_images(model, &images, &span.codes[i], &targets[i], params, times)?.0);
+        let frames: Vec<Planar> = near.iter().map(|&s| planar_image(clip.frame(s), res)).collect();
+        let mut imgs = Vec::with_capacity(near.len() + 2);
+        let mut to_align: Vec<(PlanarRef, &[f32])> = Vec::with_capacity(near.len() + 2);
+        match keyed.as_mut().and_then(Iterator::next) {
+            Some(part) => imgs.extend([part.a.into_vec(), part.b.into_vec()]),
+            // On γ's structure the keys are aligned onto it with the training frames, in one pass.
+            None => to_align.extend([(keys.0.view(), &span.a.code[..]), (keys.1.view(), &span.b.code[..])]),
         }
-        us.extend([None, None]);
-        from.extend(near.iter().map(|&s| Source::Frame(s)));
-        let (aligned, by) = align_frames(model, clip, near, &span.codes[i], &targets[i], params, times)?;
+        let aligned_keys = to_align.len();
+        to_align.extend(frames.iter().zip(near).map(|(im, &s)| (im.view(), model.code(s))));
+        let (aligned, by) = align_images(model, &to_align, &span.codes[i], &targets[i], params, times)?;
         imgs.extend(aligned);
-        us.extend(by.into_iter().map(Some));
+        let mut us = vec![None, None];
+        us.extend(by.into_iter().skip(aligned_keys).map(Some));
+        let mut from = vec![Source::KeyA, Source::KeyB];
+        from.extend(near.iter().map(|&s| Source::Frame(s)));
         sources.push(from);
         images.push(imgs);
         fields.push(us);
