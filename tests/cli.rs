@@ -178,7 +178,7 @@ fn train_then_interpolate_writes_exactly_n_frames() -> anyhow::Result<()> {
     assert_eq!(image::open(wide.join("frame_0004.png"))?.to_rgb8().dimensions(), (128, 96));
     for (flags, says) in [
         (&["--size", "96", "--method", "flow"][..], "optical flow is drawn at the model's size only"),
-        (&["--size", "96", "--method", "detail", "--structure", "gan"][..], "detail transfer is drawn at the model's size only"),
+        (&["--size", "96", "--method", "crossfade"][..], "the cross-fade is drawn at the model's size only"),
         (&["--crop", "0,8,64x48", "--size", "96x96"], "give a size of its shape"),
     ] {
         let refused = dir.path().join("refused_size");

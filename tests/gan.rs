@@ -280,3 +280,125 @@ fn gans_in_betweens_meet_their_keys_and_carry_them_in() -> anyhow::Result<()> {
     assert!(structure.len() == frames.len() && d < 1e-6, "γ's structure differs from γ's in-betweens by {d}");
     Ok(())
 }
+
+/// γ at another size than the model's (here 48×80 for a 32² model): at its keys it is the keys
+/// at that size, their own pixels there (detail the model's size cannot hold included), not the
+/// model's scaled up; and where the keys at that size are the model's keys scaled up, its
+/// in-betweens are the model's γ scaled up, up to sampling (moving and scaling commute). At the
+/// model's size it is the model's γ exactly.
+#[test]
+fn gan_at_another_size_meets_its_keys_there_and_is_the_models_gan_scaled_up() -> anyhow::Result<()> {
+    use chad::image_buf::resample::upsample;
+    use chad::inbetween::{gan, synthesize, Method, Render, Span, StageTimes};
+    use chad::keys::Key;
+    let dir = tempfile::tempdir()?;
+    let (clip, model) = manifold_with_gan(dir.path())?;
+    let res = clip.res as usize;
+    let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
+    let (mut a, b) = (key(2), key(9));
+    // A bright patch on the blob that γ does not draw: key A's residual, which the field moves.
+    for y in 9..17 {
+        for x in 8..16 {
+            let q = 3 * (y * res + x);
+            a.pixels[q..q + 3].iter_mut().for_each(|p| *p = p.saturating_add(80));
+        }
+    }
+    let ts = [0.0f32, 0.25, 0.5, 0.75, 1.0];
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let mut times = StageTimes::default();
+    let at_model = synthesize(&model, &Render::new(Method::Gan), &span, &mut times)?;
+    let mad = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).sum::<f32>() / x.len() as f32;
+    let most = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
+    let (pa, pb) = (chad::pixels::planar(&a.pixels, res), chad::pixels::planar(&b.pixels, res));
+
+    // At the model's size: the model's γ.
+    let same = gan::KeyResiduals::at_size(&model, &span, (&pa, &pb), (res, res), &mut times)?.draw(&model, &codes, &ts, &mut times)?;
+    let d = same.iter().flatten().zip(at_model.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    assert!(d < 1e-6, "at the model's size γ at a size differs from the model's γ by {d}");
+
+    // The model's keys scaled up: the in-betweens are the model's scaled up.
+    let size = (48, 80);
+    let up = |x: &[f32]| upsample(x, (res, res), size);
+    let (ua, ub) = (up(&pa), up(&pb));
+    let sized = gan::KeyResiduals::at_size(&model, &span, (&ua, &ub), size, &mut times)?.draw(&model, &codes, &ts, &mut times)?;
+    for (i, (s, m)) in sized.iter().zip(&at_model).enumerate() {
+        assert_eq!(s.len(), 3 * size.0 * size.1);
+        let d = mad(s, &up(m));
+        assert!(d < 0.005, "in-between {i} at 48×80 differs from the model's scaled up by {d} on average");
+    }
+    let moving = mad(&at_model[2], &pa);
+    assert!(moving > 0.02, "the middle in-between is key A ({moving}): the test shows nothing");
+
+    // Keys with detail the model's size cannot hold (a one-pixel checker): at t = 0 and 1 the
+    // in-betweens are those keys.
+    let checker = |x: &[f32]| -> Vec<f32> {
+        x.iter().enumerate().map(|(q, v)| (v + if (q % size.1 + q / size.1) % 2 == 0 { 0.05 } else { -0.05 }).clamp(0.0, 1.0)).collect()
+    };
+    let (ca, cb) = (checker(&ua), checker(&ub));
+    let fine = gan::KeyResiduals::at_size(&model, &span, (&ca, &cb), size, &mut times)?.draw(&model, &codes, &ts, &mut times)?;
+    assert!(most(&fine[0], &ca) < 1e-4 && most(&fine[4], &cb) < 1e-4, "γ at a size is not its keys there at t = 0 and 1");
+    assert!(most(&fine[0], &ua) > 0.04, "the checker did not reach the key: the test shows nothing");
+    Ok(())
+}
+
+/// Detail transfer onto γ's frames at another size than the model's: at the model's size it is
+/// the model's detail onto γ; at 48×80 its first frame (t = 0) is key A there, its own pixels
+/// (detail the model's size cannot hold included), as structure and as detail (the path's choice
+/// switching at once, so that t = 0 carries key A alone).
+#[test]
+fn detail_onto_gan_at_a_size_is_the_models_at_its_size_and_meets_its_keys_there() -> anyhow::Result<()> {
+    use chad::image_buf::resample::upsample;
+    use chad::inbetween::{synthesize, Align, DetailAtSize, DetailParams, Method, Render, Span, StageTimes, Structure};
+    use chad::keys::Key;
+    let dir = tempfile::tempdir()?;
+    let (clip, model) = manifold_with_gan(dir.path())?;
+    let res = clip.res as usize;
+    let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
+    let (a, b) = (key(2), key(9));
+    let ts = [0.0f32, 0.3, 0.6, 0.9];
+    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
+    let detail = DetailParams { k: 2, dissolve: 1, align: Align::Manifold, structure: Structure::Gan, ..DetailParams::default() };
+    let how = Render { method: Method::Detail, detail, clip: Some(&clip), ..Render::default() };
+    let at_model = synthesize(&model, &how, &span, &mut StageTimes::default())?;
+    let most = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
+    let drawn = |size: (usize, usize), keys: (&Key, &Key), frame: &dyn Fn(usize) -> Option<chad::image_buf::Planar>| {
+        let mut out = Vec::new();
+        DetailAtSize::choose(&model, &how, &span)?.draw(keys, size, frame, &mut |f| {
+            out.push(f);
+            true
+        })?;
+        anyhow::Ok(out)
+    };
+    let frame = |j: usize| Some(chad::pixels::planar_image(clip.frame(j), res));
+    let same = drawn((res, res), (&a, &b), &frame)?;
+    assert_eq!(same.len(), ts.len());
+    for (i, (s, m)) in same.iter().zip(&at_model).enumerate() {
+        assert!(most(s, m) < 1e-3, "in-between {i} at the model's size differs from the model's detail onto γ by {}", most(s, m));
+    }
+    // At 48×80, keys with a one-pixel checker the model's size cannot hold.
+    let size = (48, 80);
+    let big = |k: &Key| -> Key {
+        let up = upsample(&chad::pixels::planar(&k.pixels, res), (res, res), size);
+        let hw = size.0 * size.1;
+        let pixels = (0..hw)
+            .flat_map(|q| {
+                let d = if (q % size.1 + q / size.1) % 2 == 0 { 0.05 } else { -0.05 };
+                (0..3).map(move |c| c * hw + q).map(move |i| (i, d))
+            })
+            .map(|(i, d)| ((up[i] + d).clamp(0.0, 1.0) * 255.0).round() as u8)
+            .collect();
+        Key::new(pixels, k.code.clone())
+    };
+    let (fa, fb) = (big(&a), big(&b));
+    let frame = |j: usize| {
+        Some(chad::image_buf::Planar::new(upsample(&chad::pixels::planar(clip.frame(j), res), (res, res), size), 3, size.0, size.1))
+    };
+    let sized = drawn(size, (&fa, &fb), &frame)?;
+    assert_eq!(sized.len(), ts.len());
+    let want = chad::pixels::planar_sized(&fa.pixels, size);
+    assert!(sized.iter().all(|f| f.len() == 3 * size.0 * size.1));
+    assert!(most(&sized[0], &want) < 2e-3, "at t = 0 detail onto γ at 48×80 is not key A there: {}", most(&sized[0], &want));
+    Ok(())
+}

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use chad::inbetween::Method;
+use chad::inbetween::{Method, Structure};
 use chad::path::sized::OutputSize;
 use chad::path::PathKind;
 use chad::project::{segment_specs, Command, ExportSettings, Project};
@@ -91,10 +91,12 @@ fn written(folder: &Path) -> Vec<(u32, u32, Vec<u8>)> {
         .collect()
 }
 
-/// One configuration: a method, a path, whether the second key is posed.
+/// One configuration: a method (with detail transfer's structure), a path, whether the second
+/// key is posed.
 #[derive(Debug, Clone, Copy)]
 struct Case {
     method: Method,
+    structure: Structure,
     path: PathKind,
     posed: bool,
 }
@@ -111,6 +113,7 @@ fn project(frames: &Path, model: &Path, case: Case) -> Project {
         chad::project::apply(&mut doc, &Command::SetPose { id, handles, gesture: None }, &Default::default()).expect("pose");
     }
     doc.synthesis.method = case.method;
+    doc.synthesis.structure = case.structure;
     doc.synthesis.path = case.path;
     doc
 }
@@ -174,9 +177,27 @@ fn command_line(model: &Path, pose: &Path, case: Case, size: &str, folder: &Path
     let second = if case.posed { format!("{}@{}", pose.display(), KEYS[1].0) } else { format!("{}@{}", KEYS[1].1, KEYS[1].0) };
     let keys = format!("{}@{},{second}", KEYS[0].1, KEYS[0].0);
     let (method, path) = (case.method.name(), case.path.to_string());
+    let structure = if case.structure == Structure::Gan { "gan" } else { "warp" };
     let (m, out) = (model.to_str().expect("path"), folder.to_str().expect("path"));
-    let args =
-        ["interpolate", "--model", m, "--keys", &keys, "--method", method, "--path", &path, "--size", size, "--gpu", "off", "--out", out];
+    let args = [
+        "interpolate",
+        "--model",
+        m,
+        "--keys",
+        &keys,
+        "--method",
+        method,
+        "--structure",
+        structure,
+        "--path",
+        &path,
+        "--size",
+        size,
+        "--gpu",
+        "off",
+        "--out",
+        out,
+    ];
     let run = common::chad(&args);
     if run.status.success() {
         Ok(written(folder))
@@ -208,11 +229,12 @@ fn every_method_path_and_size_draws_the_same_bytes_on_the_command_line_the_previ
         ("source", OutputSize::Source, SOURCE),
     ];
     let mut cases: Vec<Case> = Vec::new();
-    for method in Method::ALL {
+    let methods = Method::ALL.map(|m| (m, Structure::Warp));
+    for (method, structure) in methods.into_iter().chain([(Method::Detail, Structure::Gan)]) {
         for path in [PathKind::Linear, PathKind::Footage, PathKind::Manifold, PathKind::Spline] {
-            cases.push(Case { method, path, posed: false });
+            cases.push(Case { method, structure, path, posed: false });
         }
-        cases.push(Case { method, path: PathKind::Auto, posed: true });
+        cases.push(Case { method, structure, path: PathKind::Auto, posed: true });
     }
     let mut drawn_at_size = 0;
     for (c, case) in cases.iter().enumerate() {
@@ -246,7 +268,7 @@ fn every_method_path_and_size_draws_the_same_bytes_on_the_command_line_the_previ
             }
         }
     }
-    // The warp and detail transfer onto it, on a straight path, a footage path and into a posed
-    // key, at the viewer's and the source's size.
-    assert_eq!(drawn_at_size, 2 * 3 * 2, "what is drawn at a size");
+    // The warp, γ and detail transfer onto either, on a straight path, a footage path and into a
+    // posed key, at the viewer's and the source's size.
+    assert_eq!(drawn_at_size, 4 * 3 * 2, "what is drawn at a size");
 }

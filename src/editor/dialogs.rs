@@ -348,7 +348,7 @@ fn unsized_why(app: &EditorApp, size: OutputSize) -> Option<String> {
             specs.iter().map(|spec| spec.key.method).find(|&m| !crate::path::sized::drawn_at_size(m, s.structure, &s.warp, true));
         at_model_size.map(|m| {
             format!(
-                "{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, at any size): choose “model”",
+                "{} is drawn at the model's size only so far (the warp, the generator's frames, and detail transfer onto either, at any size): choose “model”",
                 m.label()
             )
         })

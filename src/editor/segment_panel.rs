@@ -166,7 +166,7 @@ fn route_ui(app: &mut EditorApp, ui: &mut egui::Ui, k: &KeyFrame) {
     ui.weak(route.reason.describe());
     if let Some(why) = spec.and_then(|s| app.ui.segments.get(&s.key)).and_then(|f| f.view_refused.clone()) {
         ui.weak(format!("Shown at the model's size: {why}; an export at another size refuses it too.")).on_hover_text(
-            "choose the default warp (or detail transfer onto it) on a straight or footage path to see it at the viewer's size",
+            "choose the default warp, the generator's frames or detail transfer onto either, on a straight or footage path, to see it at the viewer's size",
         );
     }
     if route.passes.is_empty() {

@@ -6,10 +6,17 @@
 //! difference from γ's picture of it (also without them) is moved onto the in-between by the
 //! field difference, as the warp moves the key itself, and added, fading from the key it
 //! belongs to (weight 1 − t from the first key, t from the second): at a key the sum is the key.
+//!
+//! At another size than the model's ([`KeyResiduals::at_size`]) the same sum is taken there: γ's
+//! frames (made of the model's pictures, which exist at its size only) scaled up, and each key's
+//! difference from them taken from the key at that size, so the detail the footage has beyond
+//! the model's size comes from the keys, moved by the field difference scaled up, as the warp at
+//! a size moves its keys. At a key the sum is the key at that size.
 
 use candle_core::{Device, Tensor};
 
 use super::{timed, Span, StageTimes, SynthError};
+use crate::image_buf::resample::{upsample, upsample_field};
 use crate::image_buf::{Bspline, PlanarRef};
 use crate::model::{GeneratedFrames, Model, ModelError};
 
@@ -48,6 +55,8 @@ pub struct KeyResiduals {
     residuals: [Bspline; 2],
     fields: [Vec<f32>; 2],
     skip: Vec<usize>,
+    /// `(height, width)` of the frames drawn: the model's square, or another size.
+    size: (usize, usize),
 }
 
 impl KeyResiduals {
@@ -57,27 +66,48 @@ impl KeyResiduals {
     /// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
     pub fn new(model: &Model, span: &Span, times: &mut StageTimes) -> Result<Self, SynthError> {
         let res = model.meta.res();
+        let keys = span.planar_keys(res);
+        Self::at_size(model, span, (keys.0.data(), keys.1.data()), (res, res), times)
+    }
+
+    /// The keys' residuals for drawing `span` at `size` (`(h, w)`): `keys` are its two keys at
+    /// that size (planar), `span`'s own at the model's, whose codes γ draws from. At the model's
+    /// size this is [`KeyResiduals::new`].
+    ///
+    /// # Errors
+    /// [`SynthError::NoGenerator`] for a model without γ, or decoder failures.
+    pub fn at_size(
+        model: &Model,
+        span: &Span,
+        keys: (&[f32], &[f32]),
+        size: (usize, usize),
+        times: &mut StageTimes,
+    ) -> Result<Self, SynthError> {
+        let res = model.meta.res();
         let codes = [span.a.code.clone(), span.b.code.clone()];
         let skip: Vec<usize> = [span.a, span.b].iter().filter_map(|k| k.footage.as_ref().map(|f| f.index)).collect();
         let (drawn, mut fields) = drawn(model, &codes, &skip, times)?;
-        let keys = span.planar_keys(res);
         let residual = |key: &[f32], g: &[f32]| {
-            let r: Vec<f32> = key.iter().zip(g).map(|(k, g)| k - g).collect();
-            Bspline::new(PlanarRef::new(&r, 3, res, res))
+            let g = upsample(g, (res, res), size);
+            let r: Vec<f32> = key.iter().zip(&g).map(|(k, g)| k - g).collect();
+            Bspline::new(PlanarRef::new(&r, 3, size.0, size.1))
         };
-        let residuals = [residual(&keys.0, &drawn[0]), residual(&keys.1, &drawn[1])];
+        let residuals = [residual(keys.0, &drawn[0]), residual(keys.1, &drawn[1])];
         let fb = fields.pop().unwrap_or_default();
         let fa = fields.pop().unwrap_or_default();
-        Ok(Self { residuals, fields: [fa, fb], skip })
+        Ok(Self { residuals, fields: [fa, fb], skip, size })
     }
 
     /// The in-betweens at `ts` (0 the first key, 1 the second) whose codes are `codes`: γ's
-    /// frames without the keys' anchors, with both keys' residuals moved onto each and added.
+    /// frames without the keys' anchors (scaled up to the size drawn at), with both keys'
+    /// residuals moved onto each and added.
     ///
     /// # Errors
     /// Decoder failures.
     pub fn draw(&self, model: &Model, codes: &[Vec<f32>], ts: &[f32], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
-        let (mut frames, fields) = drawn(model, codes, &self.skip, times)?;
+        let res = model.meta.res();
+        let (frames, fields) = drawn(model, codes, &self.skip, times)?;
+        let mut frames: Vec<Vec<f32>> = frames.into_iter().map(|f| upsample(&f, (res, res), self.size)).collect();
         timed(&mut times.generator, || -> Result<(), ModelError> {
             for ((x, &t), frame) in fields.iter().zip(ts).zip(frames.iter_mut()) {
                 self.carry(model, x, t, frame)?;
@@ -96,7 +126,8 @@ impl KeyResiduals {
             }
             let diff: Vec<f32> = x.iter().zip(&self.fields[k]).map(|(a, b)| a - b).collect();
             let u = model.decoder.upsample(&Tensor::from_vec(diff, (1, 2, fr, fr), &Device::Cpu)?)?.flatten_all()?.to_vec1::<f32>()?;
-            let moved = self.residuals[k].warp(&u);
+            let res = model.meta.res();
+            let moved = self.residuals[k].warp(&upsample_field(&u, (res, res), self.size));
             frame.iter_mut().zip(moved.iter()).for_each(|(f, r)| *f += weight * r);
         }
         frame.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));

@@ -3,8 +3,8 @@
 //! passes, are cut from the source's own frames at that size, never scaled up from the model's;
 //! the motion is computed at the model's resolution and scaled up, each axis by its own factor
 //! ([`warp::at_size`]). What [`super::draw::segment`] draws at another size than the model's:
-//! the default warp (the flow motion), and detail transfer onto it, on straight and footage
-//! paths ([`unsized_reason`]).
+//! the default warp (the flow motion), the generator's frames ([`gan::KeyResiduals::at_size`]),
+//! and detail transfer onto either, on straight and footage paths ([`unsized_reason`]).
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -14,8 +14,9 @@ use super::render::Node;
 use super::{spans, PathError, PathKind, SegmentPlan};
 use crate::image_buf::Planar;
 use crate::inbetween::detail::DetailAtSize;
+use crate::inbetween::gan;
 use crate::inbetween::warp::{self, MotionKind, WarpOptions};
-use crate::inbetween::{Frame, Method, Span, Structure};
+use crate::inbetween::{Frame, Method, Span, StageTimes, Structure, GAN_CHUNK};
 use crate::keys::Key;
 use crate::model::{Model, ModelError};
 use crate::video::{self, Clip, Crop, VideoError};
@@ -105,12 +106,15 @@ impl OutputSize {
     }
 }
 
-/// Whether `method` is drawn at the output size: the default warp (with the flow motion), or
-/// detail transfer onto it where the training clip is at hand (`footage`). The one rule
-/// the command line, the export, and the export window's warning follow.
+/// Whether `method` is drawn at the output size: the default warp (with the flow motion), the
+/// generator's frames (whatever the warp's motion), or detail transfer onto either where the
+/// training clip is at hand (`footage`). The one rule the command line, the export, and the
+/// export window's warning follow.
 pub fn drawn_at_size(method: Method, structure: Structure, warp: &WarpOptions, footage: bool) -> bool {
-    let detail = method == Method::Detail && structure == Structure::Warp && footage;
-    (method == Method::Warp || detail) && warp.motion.kind() == MotionKind::Flow
+    let detail = method == Method::Detail && footage;
+    let onto_gan = method == Method::Gan || (detail && structure == Structure::Gan);
+    let onto_warp = method == Method::Warp || (detail && structure == Structure::Warp);
+    onto_gan || (onto_warp && warp.motion.kind() == MotionKind::Flow)
 }
 
 /// Why a segment is drawn at the model's size only so far, with what can be drawn at any size.
@@ -118,15 +122,15 @@ pub fn drawn_at_size(method: Method, structure: Structure, warp: &WarpOptions, f
 pub enum Unsized {
     #[error("the model's refiner ρ blends the warp at the model's size only so far (choose the model's size, or use a model trained without `--refiner`)")]
     Refiner,
-    #[error("{} is drawn at the model's size only so far (the default warp, and detail transfer onto it, with the flow motion, are drawn at any size)", .0.label())]
+    #[error("{} is drawn at the model's size only so far (the default warp with the flow motion, the generator's frames, and detail transfer onto either are drawn at any size)", .0.label())]
     Method(Method),
     #[error("its {kind} path is drawn at the model's size only so far ({})", reason.describe())]
     Path { kind: PathKind, reason: super::Reason },
 }
 
 /// Why `method` (with its structure and warp settings) cannot be drawn at the output size yet,
-/// or `None` when it can: the default warp (the flow motion), or detail transfer onto it with
-/// the training clip at hand (`footage`); not where the `model`'s refiner ρ blends the warp,
+/// or `None` when it can: the default warp (the flow motion), the generator's frames, or detail
+/// transfer onto either with the training clip at hand (`footage`); not where the `model`'s refiner ρ blends the warp,
 /// which is drawn at the model's size only. The part of [`unsized_reason`] that needs no plan
 /// (the command line checks it before anything is read).
 pub fn method_unsized(
@@ -279,6 +283,8 @@ pub(super) fn draw(
         let going = match (how.method, d.model, clip) {
             (Method::Detail, Some(model), Some(clip)) => detail_span(d, at, (model, clip), &span, ends, &mut emit)?,
             (Method::Detail, None, _) => return Err(ModelError::Untrained("detail transfer").into()),
+            (Method::Gan, Some(model), _) => gan_span(model, &span, ends, at.size, &mut emit)?,
+            (Method::Gan, None, _) => return Err(ModelError::Untrained(Method::Gan.label()).into()),
             _ => {
                 let flow = how.warp.flow_params();
                 let sized = warp::AtSize { res: d.res, full: ends, size: at.size, backend: how.backend(), opts: &how.warp, flow: &flow };
@@ -287,6 +293,32 @@ pub(super) fn draw(
         };
         if !going {
             return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+/// One span's generator frames at `size` (`(h, w)`): γ's frames scaled up and the keys' detail
+/// at that size carried in ([`gan::KeyResiduals::at_size`]), `ends` the span's keys there.
+fn gan_span(
+    model: &Model,
+    span: &Span,
+    ends: (&Key, &Key),
+    size: (usize, usize),
+    each: &mut dyn FnMut(Vec<f32>) -> bool,
+) -> Result<bool, PathError> {
+    if span.codes.is_empty() {
+        return Ok(true);
+    }
+    let times = &mut StageTimes::default();
+    let planar = |k: &Key| crate::pixels::planar_sized(&k.pixels, size);
+    let (a, b) = (planar(ends.0), planar(ends.1));
+    let keys = gan::KeyResiduals::at_size(model, span, (a.data(), b.data()), size, times)?;
+    for (codes, ts) in span.codes.chunks(GAN_CHUNK).zip(span.ts.chunks(GAN_CHUNK)) {
+        for frame in keys.draw(model, codes, ts, times)? {
+            if !each(frame) {
+                return Ok(false);
+            }
         }
     }
     Ok(true)

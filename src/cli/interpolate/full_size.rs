@@ -84,8 +84,8 @@ impl Output {
 }
 
 /// Refuses, before anything is decoded, what is drawn at the model's size only so far: a
-/// method other than the default warp and detail transfer onto it (by the rule the editor's
-/// preview and export follow, [`sized::method_unsized`]).
+/// method other than the default warp, the generator's frames and detail transfer onto either
+/// (by the rule the editor's preview and export follow, [`sized::method_unsized`]).
 ///
 /// # Errors
 /// Named, with what to do instead.

@@ -188,8 +188,9 @@ pub struct InterpolateArgs {
     /// The size of the output frames: `source` (the crop's own size and shape in the video), WxH
     /// of the crop's shape, N (NxN, a square crop) or `model` (the model's square); the keys
     /// taken from the source at that size. Without it, the source's size where the method, keys
-    /// and paths can be drawn there (the default warp and detail transfer onto it, on straight
-    /// and footage paths), else the model's, with a note that says why.
+    /// and paths can be drawn there (the default warp, the generator's frames and detail
+    /// transfer onto either, on straight and footage paths), else the model's, with a note that
+    /// says why.
     #[arg(long)]
     pub size: Option<full_size::OutputSize>,
     /// The training clip, if it is not where the model file says; without --model, the video

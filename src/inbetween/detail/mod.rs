@@ -169,7 +169,8 @@ struct Choice {
     targets: Vec<Vec<f32>>,
     sources: Vec<Vec<Source>>,
     images: Vec<Vec<Vec<f32>>>,
-    /// Per in-between, per candidate: the field that aligned it (training frames only).
+    /// Per in-between, per candidate: the field that aligned it (training frames, and the keys
+    /// on γ's structure; the warp's keys are its own parts).
     fields: Vec<Vec<Option<Vec<f32>>>>,
     chosen: Vec<Source>,
 }
@@ -205,8 +206,9 @@ fn choose(model: &Model, how: &Render, span: &Span, times: &mut StageTimes) -> R
         to_align.extend(frames.iter().zip(near).map(|(im, &s)| (im.view(), model.code(s))));
         let (aligned, by) = align_images(model, &to_align, &span.codes[i], &targets[i], params, times)?;
         imgs.extend(aligned);
-        let mut us = vec![None, None];
-        us.extend(by.into_iter().skip(aligned_keys).map(Some));
+        // The keys' fields where they were aligned here (on γ's structure), the frames' always.
+        let mut us: Vec<Option<Vec<f32>>> = vec![None; 2 - aligned_keys];
+        us.extend(by.into_iter().map(Some));
         let mut from = vec![Source::KeyA, Source::KeyB];
         from.extend(near.iter().map(|&s| Source::Frame(s)));
         sources.push(from);

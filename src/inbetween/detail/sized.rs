@@ -1,19 +1,20 @@
 //! Detail transfer at the output size, coarse to fine: the choices are made at the model's
 //! size, where the nearest frames, their alignment and the min-cost path are tuned and cheap
 //! ([`choose`](super::choose)); the pixels are the output size's. The structure is the warp
-//! in-between at that size, the keys' candidates are the keys warped onto it there, a training
-//! frame's candidate is that frame cut from the source at the output size and moved by its
-//! alignment field scaled up, the trust fallback and the screened-Poisson blend run at the output
-//! size. At the model's size the frames are [`detail`](super::detail)'s.
+//! in-between at that size (or γ's frame there, [`gan::KeyResiduals::at_size`]); the keys'
+//! candidates are the keys warped onto it there (on γ's structure by their alignment fields
+//! scaled up), a training frame's candidate is that frame cut from the source at the output size
+//! and moved by its alignment field scaled up; the trust fallback and the screened-Poisson blend
+//! run at the output size. At the model's size the frames are [`detail`](super)'s.
 
 use std::borrow::Cow;
 
-use super::{align_frames, carried, choose, dissolve_weights, Choice, Source};
+use super::{align_frames, carried, choose, dissolve_weights, Choice, Source, Structure};
 use crate::image_buf::resample::upsample_field;
 use crate::image_buf::warp_cpu;
 use crate::image_buf::Planar;
-use crate::inbetween::warp::{self, WarpPart};
-use crate::inbetween::{Render, Span, StageTimes, SynthError};
+use crate::inbetween::warp;
+use crate::inbetween::{gan, Render, Span, StageTimes, SynthError, GAN_CHUNK};
 use crate::keys::Key;
 use crate::model::Model;
 use crate::synth::blend;
@@ -27,17 +28,12 @@ pub struct DetailAtSize<'a> {
 }
 
 impl<'a> DetailAtSize<'a> {
-    /// Makes the choices of `span` at the model's size (on the warp's structure only).
+    /// Makes the choices of `span` at the model's size.
     ///
     /// # Errors
-    /// [`SynthError::NeedsFrames`] without the training clip, γ's structure (it is drawn at the
-    /// model's size only), decoder failures.
+    /// [`SynthError::NeedsFrames`] without the training clip, [`SynthError::NoGenerator`] on
+    /// γ's structure for a model without γ, decoder failures.
     pub fn choose(model: &'a Model, how: &'a Render<'a>, span: &'a Span<'a>) -> Result<Self, SynthError> {
-        if how.detail.structure != super::Structure::Warp {
-            return Err(SynthError::Model(crate::model::ModelError::Data(
-                "detail transfer on the generator's frames is drawn at the model's size only".into(),
-            )));
-        }
         let choice = choose(model, how, span, &mut StageTimes::default())?;
         Ok(Self { model, how, span, choice })
     }
@@ -67,18 +63,23 @@ impl<'a> DetailAtSize<'a> {
         frame: &dyn Fn(usize) -> Option<Planar>,
         each: &mut dyn FnMut(Vec<f32>) -> bool,
     ) -> Result<bool, SynthError> {
-        let res = self.model.meta.res();
         let how = self.how;
         let plan = blend::BlendPlan::new(size.0, size.1);
+        let blended = |(source, target): (Vec<f32>, Vec<f32>)| -> Vec<f32> {
+            let spectra = blend::BlendSpectra::new(&plan, &source, &target, 3);
+            spectra.blend(&plan, how.detail.lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
+        };
+        if how.detail.structure == Structure::Gan {
+            return self.draw_onto_gan(full, size, frame, &mut |parts| each(blended(parts)));
+        }
+        let res = self.model.meta.res();
         let mut failed = None;
         let mut i = 0;
         let flow = how.warp.flow_params();
         let at = warp::AtSize { res, full, size, backend: how.backend(), opts: &how.warp, flow: &flow };
         let done = warp::parts_at_size(self.span, &at, &mut |part| {
-            let drawn = self.frame_at(i, &part, size, frame).map(|(source, target)| {
-                let spectra = blend::BlendSpectra::new(&plan, &source, &target, 3);
-                spectra.blend(&plan, how.detail.lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
-            });
+            let keys = |k: usize| Ok(Cow::Borrowed(if k == 0 { part.a.data() } else { part.b.data() }));
+            let drawn = self.frame_at(i, part.blend(), &keys, size, frame).map(&blended);
             i += 1;
             match drawn {
                 Ok(f) => each(f),
@@ -91,22 +92,56 @@ impl<'a> DetailAtSize<'a> {
         failed.map_or(Ok(done), Err)
     }
 
+    /// [`DetailAtSize::draw`] onto γ's frames at `size`: each in-between's blend source and
+    /// target, the keys moved onto it by their alignment fields scaled up.
+    fn draw_onto_gan(
+        &self,
+        full: (&Key, &Key),
+        size: (usize, usize),
+        frame: &dyn Fn(usize) -> Option<Planar>,
+        each: &mut dyn FnMut((Vec<f32>, Vec<f32>)) -> bool,
+    ) -> Result<bool, SynthError> {
+        let (model, span) = (self.model, self.span);
+        let res = model.meta.res();
+        let times = &mut StageTimes::default();
+        let keys = (crate::pixels::planar_sized(&full.0.pixels, size), crate::pixels::planar_sized(&full.1.pixels, size));
+        let structure = gan::KeyResiduals::at_size(model, span, (keys.0.data(), keys.1.data()), size, times)?;
+        let mut i = 0;
+        for (codes, ts) in span.codes.chunks(GAN_CHUNK).zip(span.ts.chunks(GAN_CHUNK)) {
+            for target in structure.draw(model, codes, ts, times)? {
+                let moved = |k: usize| -> Result<Cow<'_, [f32]>, SynthError> {
+                    let field = self.choice.fields[i].get(k).and_then(Option::as_deref).ok_or_else(|| {
+                        SynthError::Model(crate::model::ModelError::Data("a key's alignment onto γ's frame was not kept".into()))
+                    })?;
+                    let key = if k == 0 { &keys.0 } else { &keys.1 };
+                    Ok(Cow::Owned(warp_cpu(key.view(), &upsample_field(field, (res, res), size)).into_vec()))
+                };
+                let parts = self.frame_at(i, target, &moved, size, frame)?;
+                i += 1;
+                if !each(parts) {
+                    return Ok(false);
+                }
+            }
+        }
+        Ok(true)
+    }
+
     /// In-between `i`'s blend source (its chosen detail at the output size, where trusted) and
-    /// target (the warp's in-between there).
-    fn frame_at(
+    /// target (the structure there), `key(0)` and `key(1)` the keys moved onto it there.
+    fn frame_at<'k>(
         &self,
         i: usize,
-        part: &WarpPart,
+        target: Vec<f32>,
+        key: &dyn Fn(usize) -> Result<Cow<'k, [f32]>, SynthError>,
         size: (usize, usize),
         frame: &dyn Fn(usize) -> Option<Planar>,
     ) -> Result<(Vec<f32>, Vec<f32>), SynthError> {
         let (c, params) = (&self.choice, &self.how.detail);
         let res = self.model.meta.res();
-        let target = part.blend();
         let source = carried(&c.chosen, i, params, &target, size, &mut |from| {
             let j = match from {
-                Source::KeyA => return Ok(Cow::Borrowed(part.a.data())),
-                Source::KeyB => return Ok(Cow::Borrowed(part.b.data())),
+                Source::KeyA => return key(0),
+                Source::KeyB => return key(1),
                 Source::Frame(j) => j,
             };
             let found = c.sources[i].iter().position(|s| *s == from).and_then(|k| c.fields[i][k].as_deref());
