@@ -186,7 +186,7 @@ pub const LAMBDA_TRADES: &str = "left: real texture; right: the structure's look
 
 /// Said instead of the slider where λ can change nothing visible.
 pub const LAMBDA_ON_WARP: &str =
-    "λ changes nothing visible here: the warp in-between is as detailed as the real frames. Detail onto γ's frame to use it.";
+    "λ changes nothing visible here: the warp in-between is already as detailed as the real frames it would take texture from.";
 
 /// The slider's ends past 0, a decade each side of where λ moves the picture most (the
 /// decades beyond move it by a tenth as much: `docs/results.md`, "The generator γ"): at 100 the
