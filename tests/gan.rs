@@ -135,7 +135,7 @@ fn detail_transfer_limits_and_no_generator_error() -> anyhow::Result<()> {
     let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
     let (a, b) = (key(1), key(8));
     let ts = [0.3f32, 0.6];
-    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let codes = chad::inbetween::warp::line_codes(&a.code, &b.code, &ts);
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
     let with = |method: Method, detail: DetailParams| Render { method, detail, clip: Some(&clip), ..Render::default() };
     let mut times = StageTimes::default();
@@ -207,7 +207,7 @@ fn detail_onto_gan_takes_the_keys_own_detail_at_the_keys() -> anyhow::Result<()>
     a.pixels.iter_mut().for_each(|p| *p = p.saturating_add(10));
     let b = Key::from_clip(&clip, 9, model.code(9).to_vec());
     let ts = [0.0f32, 0.5, 1.0];
-    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let codes = chad::inbetween::warp::line_codes(&a.code, &b.code, &ts);
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
     let detail = DetailParams { k: 1, dissolve: 1, align: Align::Manifold, structure: Structure::Gan, ..DetailParams::default() };
     let how = Render { method: Method::Detail, detail, clip: Some(&clip), ..Render::default() };
@@ -236,7 +236,7 @@ fn gans_in_betweens_meet_their_keys_and_carry_them_in() -> anyhow::Result<()> {
     let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
     let (a, b) = (key(2), key(9));
     let ts = [0.0f32, 0.5, 1.0];
-    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let codes = chad::inbetween::warp::line_codes(&a.code, &b.code, &ts);
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
     let mut times = StageTimes::default();
     let frames = synthesize(&model, &Render::new(Method::Gan), &span, &mut times)?;
@@ -304,7 +304,7 @@ fn gan_at_another_size_meets_its_keys_there_and_is_the_models_gan_scaled_up() ->
         }
     }
     let ts = [0.0f32, 0.25, 0.5, 0.75, 1.0];
-    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let codes = chad::inbetween::warp::line_codes(&a.code, &b.code, &ts);
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
     let mut times = StageTimes::default();
     let at_model = synthesize(&model, &Render::new(Method::Gan), &span, &mut times)?;
@@ -357,7 +357,7 @@ fn detail_onto_gan_at_a_size_is_the_models_at_its_size_and_meets_its_keys_there(
     let key = |i: usize| Key::from_clip(&clip, i, model.code(i).to_vec());
     let (a, b) = (key(2), key(9));
     let ts = [0.0f32, 0.3, 0.6, 0.9];
-    let codes: Vec<Vec<f32>> = ts.iter().map(|&t| a.code.iter().zip(&b.code).map(|(p, q)| (1.0 - t) * p + t * q).collect()).collect();
+    let codes = chad::inbetween::warp::line_codes(&a.code, &b.code, &ts);
     let span = Span { a: &a, b: &b, codes: &codes, ts: &ts };
     let detail = DetailParams { k: 2, dissolve: 1, align: Align::Manifold, structure: Structure::Gan, ..DetailParams::default() };
     let how = Render { method: Method::Detail, detail, clip: Some(&clip), ..Render::default() };
