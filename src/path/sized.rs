@@ -124,6 +124,8 @@ pub enum Unsized {
     Refiner,
     #[error("{} is drawn at the model's size only so far (the default warp with the flow motion, the generator's frames, and detail transfer onto either are drawn at any size)", .0.label())]
     Method(Method),
+    #[error("detail transfer at another size takes its real frames from the model's training clip, which is not at hand (open the model with its clip, or choose the model's size)")]
+    NoFootage,
     #[error("its {kind} path is drawn at the model's size only so far ({})", reason.describe())]
     Path { kind: PathKind, reason: super::Reason },
 }
@@ -141,6 +143,9 @@ pub fn method_unsized(
 ) -> Option<Unsized> {
     if method == Method::Warp && warp.refiner && model.is_some_and(|m| m.refiner.is_some()) {
         return Some(Unsized::Refiner);
+    }
+    if method == Method::Detail && !footage && drawn_at_size(method, structure, warp, true) {
+        return Some(Unsized::NoFootage);
     }
     (!drawn_at_size(method, structure, warp, footage)).then_some(Unsized::Method(method))
 }
@@ -351,6 +356,33 @@ fn detail_span(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn what_is_drawn_at_a_size_and_why_the_rest_is_not() {
+        let flow = WarpOptions::default();
+        let manifold = WarpOptions { motion: warp::Motion::of(MotionKind::Manifold), ..flow };
+        let why = |m, s, w: &WarpOptions, footage| method_unsized((m, s), w, footage, None);
+        for (m, s) in [
+            (Method::Warp, Structure::Warp),
+            (Method::Gan, Structure::Warp),
+            (Method::Detail, Structure::Warp),
+            (Method::Detail, Structure::Gan),
+        ] {
+            assert_eq!(why(m, s, &flow, true), None, "{m:?} onto {s:?}");
+        }
+        // γ and detail onto it do not use the warp's motion; the warp and detail onto it need the flow's.
+        assert_eq!(why(Method::Gan, Structure::Warp, &manifold, true), None);
+        assert_eq!(why(Method::Detail, Structure::Gan, &manifold, true), None);
+        assert_eq!(why(Method::Warp, Structure::Warp, &manifold, true), Some(Unsized::Method(Method::Warp)));
+        assert_eq!(why(Method::Detail, Structure::Warp, &manifold, true), Some(Unsized::Method(Method::Detail)));
+        // Without the training clip, detail transfer says so, not that its method cannot be drawn.
+        assert_eq!(why(Method::Detail, Structure::Gan, &flow, false), Some(Unsized::NoFootage));
+        assert_eq!(why(Method::Detail, Structure::Warp, &flow, false), Some(Unsized::NoFootage));
+        assert_eq!(why(Method::Gan, Structure::Warp, &flow, false), None);
+        for m in [Method::Flow, Method::Crossfade] {
+            assert_eq!(why(m, Structure::Warp, &flow, true), Some(Unsized::Method(m)));
+        }
+    }
 
     #[test]
     fn sizes_parse_and_must_have_the_crops_shape() {
