@@ -15,7 +15,7 @@
 
 use candle_core::{Device, Tensor};
 
-use super::{timed, Span, StageTimes, SynthError};
+use super::{timed, Span, StageTimes, SynthError, GAN_CHUNK};
 use crate::image_buf::resample::{upsample, upsample_field};
 use crate::image_buf::{Bspline, PlanarRef};
 use crate::model::{GeneratedFrames, Model, ModelError};
@@ -44,6 +44,34 @@ pub fn between(model: &Model, span: &Span, times: &mut StageTimes) -> Result<Vec
         return Ok(Vec::new());
     }
     KeyResiduals::new(model, span, times)?.draw(model, span.codes, span.ts, times)
+}
+
+/// γ's in-betweens of `span` at `size` (`(h, w)`; the model's square too), `keys` its two keys
+/// at that size (planar), handed to `each` as they are drawn, [`GAN_CHUNK`] per forward pass, so
+/// that a long segment can stop between passes; `Ok(false)` once `each` said stop.
+///
+/// # Errors
+/// [`SynthError::NoGenerator`] for a model without γ, decoder failures, what `each` returns.
+pub fn each_at_size(
+    model: &Model,
+    span: &Span,
+    keys: (&[f32], &[f32]),
+    size: (usize, usize),
+    times: &mut StageTimes,
+    each: &mut dyn FnMut(Vec<f32>) -> Result<bool, SynthError>,
+) -> Result<bool, SynthError> {
+    if span.codes.is_empty() {
+        return Ok(true);
+    }
+    let residuals = KeyResiduals::at_size(model, span, keys, size, times)?;
+    for (codes, ts) in span.codes.chunks(GAN_CHUNK).zip(span.ts.chunks(GAN_CHUNK)) {
+        for frame in residuals.draw(model, codes, ts, times)? {
+            if !each(frame)? {
+                return Ok(false);
+            }
+        }
+    }
+    Ok(true)
 }
 
 /// What each key adds to γ's frames between them: its difference from γ's picture of it
@@ -106,8 +134,10 @@ impl KeyResiduals {
     /// Decoder failures.
     pub fn draw(&self, model: &Model, codes: &[Vec<f32>], ts: &[f32], times: &mut StageTimes) -> Result<Vec<Vec<f32>>, SynthError> {
         let res = model.meta.res();
-        let (frames, fields) = drawn(model, codes, &self.skip, times)?;
-        let mut frames: Vec<Vec<f32>> = frames.into_iter().map(|f| upsample(&f, (res, res), self.size)).collect();
+        let (mut frames, fields) = drawn(model, codes, &self.skip, times)?;
+        if self.size != (res, res) {
+            frames.iter_mut().for_each(|f| *f = upsample(f, (res, res), self.size));
+        }
         timed(&mut times.generator, || -> Result<(), ModelError> {
             for ((x, &t), frame) in fields.iter().zip(ts).zip(frames.iter_mut()) {
                 self.carry(model, x, t, frame)?;
@@ -119,15 +149,17 @@ impl KeyResiduals {
 
     /// Adds both keys' residuals, moved onto the field `x` and weighed by `t`, to `frame`.
     fn carry(&self, model: &Model, x: &[f32], t: f32, frame: &mut [f32]) -> Result<(), ModelError> {
-        let fr = model.meta.decoder.field_res;
+        let (fr, res) = (model.meta.decoder.field_res, model.meta.res());
         for (k, weight) in [1.0 - t, t].into_iter().enumerate() {
             if weight <= 0.0 {
                 continue;
             }
             let diff: Vec<f32> = x.iter().zip(&self.fields[k]).map(|(a, b)| a - b).collect();
-            let u = model.decoder.upsample(&Tensor::from_vec(diff, (1, 2, fr, fr), &Device::Cpu)?)?.flatten_all()?.to_vec1::<f32>()?;
-            let res = model.meta.res();
-            let moved = self.residuals[k].warp(&upsample_field(&u, (res, res), self.size));
+            let mut u = model.decoder.upsample(&Tensor::from_vec(diff, (1, 2, fr, fr), &Device::Cpu)?)?.flatten_all()?.to_vec1::<f32>()?;
+            if self.size != (res, res) {
+                u = upsample_field(&u, (res, res), self.size);
+            }
+            let moved = self.residuals[k].warp(&u);
             frame.iter_mut().zip(moved.iter()).for_each(|(f, r)| *f += weight * r);
         }
         frame.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));

@@ -219,15 +219,9 @@ pub fn draw_each(
             let mut one = |f: Vec<f32>| each(Frame::plain(Planar::new(f, 3, res, res)));
             Ok(timed(&mut times.warp, || warp::each(model, res, span, backend, opts, &opts.flow_params(), &mut one))?)
         }
-        (Method::Gan, Some(_)) if span.codes.is_empty() => Ok(true),
         (Method::Gan, Some(model)) => {
-            let keys = gan::KeyResiduals::new(model, span, times)?;
-            for (codes, ts) in span.codes.chunks(GAN_CHUNK).zip(span.ts.chunks(GAN_CHUNK)) {
-                if !plain(keys.draw(model, codes, ts, times)?) {
-                    return Ok(false);
-                }
-            }
-            Ok(true)
+            let keys = span.planar_keys(res);
+            gan::each_at_size(model, span, (keys.0.data(), keys.1.data()), (res, res), times, &mut |f| Ok(plain(vec![f])))
         }
         (Method::Detail, Some(model)) => {
             let backend = how.backend();

@@ -16,7 +16,7 @@ use crate::image_buf::Planar;
 use crate::inbetween::detail::DetailAtSize;
 use crate::inbetween::gan;
 use crate::inbetween::warp::{self, MotionKind, WarpOptions};
-use crate::inbetween::{Frame, Method, Span, StageTimes, Structure, GAN_CHUNK};
+use crate::inbetween::{Frame, Method, Span, StageTimes, Structure};
 use crate::keys::Key;
 use crate::model::{Model, ModelError};
 use crate::video::{self, Clip, Crop, VideoError};
@@ -132,8 +132,8 @@ pub enum Unsized {
 
 /// Why `method` (with its structure and warp settings) cannot be drawn at the output size yet,
 /// or `None` when it can: the default warp (the flow motion), the generator's frames, or detail
-/// transfer onto either with the training clip at hand (`footage`); not where the `model`'s refiner ρ blends the warp,
-/// which is drawn at the model's size only. The part of [`unsized_reason`] that needs no plan
+/// transfer onto either with the training clip at hand (`footage`); not where the `model`'s
+/// refiner ρ blends the warp, which is drawn at the model's size only. The part of [`unsized_reason`] that needs no plan
 /// (the command line checks it before anything is read).
 pub fn method_unsized(
     (method, structure): (Method, Structure),
@@ -304,7 +304,7 @@ pub(super) fn draw(
 }
 
 /// One span's generator frames at `size` (`(h, w)`): γ's frames scaled up and the keys' detail
-/// at that size carried in ([`gan::KeyResiduals::at_size`]), `ends` the span's keys there.
+/// at that size carried in ([`gan::each_at_size`]), `ends` the span's keys there.
 fn gan_span(
     model: &Model,
     span: &Span,
@@ -312,21 +312,9 @@ fn gan_span(
     size: (usize, usize),
     each: &mut dyn FnMut(Vec<f32>) -> bool,
 ) -> Result<bool, PathError> {
-    if span.codes.is_empty() {
-        return Ok(true);
-    }
-    let times = &mut StageTimes::default();
     let planar = |k: &Key| crate::pixels::planar_sized(&k.pixels, size);
     let (a, b) = (planar(ends.0), planar(ends.1));
-    let keys = gan::KeyResiduals::at_size(model, span, (a.data(), b.data()), size, times)?;
-    for (codes, ts) in span.codes.chunks(GAN_CHUNK).zip(span.ts.chunks(GAN_CHUNK)) {
-        for frame in keys.draw(model, codes, ts, times)? {
-            if !each(frame) {
-                return Ok(false);
-            }
-        }
-    }
-    Ok(true)
+    Ok(gan::each_at_size(model, span, (a.data(), b.data()), size, &mut StageTimes::default(), &mut |f| Ok(each(f)))?)
 }
 
 /// One span's detail transfer at the output size ([`DetailAtSize`]): chosen at the model's

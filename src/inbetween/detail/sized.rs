@@ -14,7 +14,7 @@ use crate::image_buf::resample::upsample_field;
 use crate::image_buf::warp_cpu;
 use crate::image_buf::Planar;
 use crate::inbetween::warp;
-use crate::inbetween::{gan, Render, Span, StageTimes, SynthError, GAN_CHUNK};
+use crate::inbetween::{gan, Render, Span, StageTimes, SynthError};
 use crate::keys::Key;
 use crate::model::Model;
 use crate::synth::blend;
@@ -105,25 +105,19 @@ impl<'a> DetailAtSize<'a> {
         let res = model.meta.res();
         let times = &mut StageTimes::default();
         let keys = (crate::pixels::planar_sized(&full.0.pixels, size), crate::pixels::planar_sized(&full.1.pixels, size));
-        let structure = gan::KeyResiduals::at_size(model, span, (keys.0.data(), keys.1.data()), size, times)?;
         let mut i = 0;
-        for (codes, ts) in span.codes.chunks(GAN_CHUNK).zip(span.ts.chunks(GAN_CHUNK)) {
-            for target in structure.draw(model, codes, ts, times)? {
-                let moved = |k: usize| -> Result<Cow<'_, [f32]>, SynthError> {
-                    let field = self.choice.fields[i].get(k).and_then(Option::as_deref).ok_or_else(|| {
-                        SynthError::Model(crate::model::ModelError::Data("a key's alignment onto γ's frame was not kept".into()))
-                    })?;
-                    let key = if k == 0 { &keys.0 } else { &keys.1 };
-                    Ok(Cow::Owned(warp_cpu(key.view(), &upsample_field(field, (res, res), size)).into_vec()))
-                };
-                let parts = self.frame_at(i, target, &moved, size, frame)?;
-                i += 1;
-                if !each(parts) {
-                    return Ok(false);
-                }
-            }
-        }
-        Ok(true)
+        gan::each_at_size(model, span, (keys.0.data(), keys.1.data()), size, times, &mut |target| {
+            let moved = |k: usize| -> Result<Cow<'_, [f32]>, SynthError> {
+                let field = self.choice.fields[i].get(k).and_then(Option::as_deref).ok_or_else(|| {
+                    SynthError::Model(crate::model::ModelError::Data("a key's alignment onto γ's frame was not kept".into()))
+                })?;
+                let key = if k == 0 { &keys.0 } else { &keys.1 };
+                Ok(Cow::Owned(warp_cpu(key.view(), &upsample_field(field, (res, res), size)).into_vec()))
+            };
+            let parts = self.frame_at(i, target, &moved, size, frame)?;
+            i += 1;
+            Ok(each(parts))
+        })
     }
 
     /// In-between `i`'s blend source (its chosen detail at the output size, where trusted) and
