@@ -161,6 +161,12 @@ fn shown(app: &EditorApp, time: u32) -> Vec<u8> {
 
 /// Detail transfer of the in-between at `time` of the two-key project, blended from scratch at `lambda`.
 fn reference(doc: &Project, time: u32, lambda: f32) -> Vec<u8> {
+    chad::pixels::Rgba::from_planar(&reference_all(doc, lambda)[(time - doc.keys[0].time - 1) as usize], 128).pixels
+}
+
+/// Detail transfer of every in-between of the two-key project, blended from scratch at `lambda`
+/// (planar, as drawn: clamped to [0, 1]).
+fn reference_all(doc: &Project, lambda: f32) -> Vec<Vec<f32>> {
     let (_, model_path) = fixture();
     let (model, _) = Model::load(model_path).unwrap();
     let clip = chad::worker::session::load_training_clip(&model, &doc.resolve(None, &doc.source), &mut |_, _| true).unwrap();
@@ -179,13 +185,27 @@ fn reference(doc: &Project, time: u32, lambda: f32) -> Vec<u8> {
         DetailParams { k: s.k, alpha: s.alpha, beta: s.beta, lambda, align: s.align, structure: s.structure, ..DetailParams::default() };
     let how = Render { method: Method::Detail, detail: params, clip: Some(&clip), warp: s.warp, ..Render::default() };
     let out = synthesize(&model, &how, &Span { a: &a, b: &b, codes: &codes, ts: &ts }, &mut StageTimes::default()).unwrap();
-    let out = &out[(time - doc.keys[0].time - 1) as usize..];
-    chad::pixels::Rgba::from_planar(&out[0], 128).pixels
+    out.into_iter().map(|f| f.into_iter().map(|v| v.clamp(0.0, 1.0)).collect()).collect()
 }
 
 fn max_diff(a: &[u8], b: &[u8]) -> u8 {
     assert_eq!(a.len(), b.len());
     a.iter().zip(b).map(|(x, y)| x.abs_diff(*y)).max().unwrap_or(0)
+}
+
+/// The segment's λ travel is the mean change between its frames blended from scratch at λ = 0
+/// and at λ = 10⁹ (the structure), and the inspector says it in one line under the slider.
+fn travel_is_measured_and_said(h: &mut Harness<'_, EditorApp>) {
+    let doc = h.state().doc.clone();
+    let (low, high) = (reference_all(&doc, 0.0), reference_all(&doc, 1e9));
+    let mad = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(p, q)| f64::from((p - q).abs())).sum::<f64>() / a.len() as f64;
+    let want = low.iter().zip(&high).map(|(a, b)| mad(a, b)).sum::<f64>() / low.len() as f64;
+    let spec = chad::project::segment_specs(&doc).into_iter().find(|s| s.contains(4)).unwrap();
+    let got = h.state().ui.segments[&spec.key].travel.expect("a detail segment's travel");
+    assert!((f64::from(got) - want).abs() < 0.02 * want, "travel {got} against the one-shot ends' {want}");
+    assert!(want > 1e-4, "the fixture's λ moves nothing ({want}): the test would not tell");
+    h.run_steps(2);
+    let _ = h.get_by_label(&chad::editor::inspector::travel_line(got));
 }
 
 #[test]
@@ -203,6 +223,9 @@ fn lambda_slider_reblends_the_visible_frame_on_cpu_and_gpu() {
         h.run_steps(1);
         let before = shown(h.state(), 4);
         assert!(max_diff(&before, &reference(&h.state().doc, 4, 0.05)) <= 2, "initial blend differs from a one-shot solve");
+        if !gpu {
+            travel_is_measured_and_said(&mut h);
+        }
         let reblends = h.state().ui.timings.lambda_ms.len();
         // Drag the slider to its right end (λ = 100).
         let slider = h.get_by_role_and_label(egui::accesskit::Role::Slider, "λ").rect();

@@ -95,7 +95,7 @@ fn opened(app: &mut EditorApp, event: Event) {
 /// In-betweens computed, failed or re-blended.
 fn segments(ui: &mut UiState, ctx: &egui::Context, event: Event) {
     match event {
-        Event::Segment { key, frames, lambda, gpu_views, route } => {
+        Event::Segment { key, frames, lambda, gpu_views, route, travel } => {
             ui.finish(Task::Render);
             let n = frames.len();
             // The same GPU textures come back after a re-blend: register them once.
@@ -103,7 +103,7 @@ fn segments(ui: &mut UiState, ctx: &egui::Context, event: Event) {
                 ui.native_pending.push((key, gpu_views));
             }
             let view_refused = ui.segments.get(&key).and_then(|s| s.view_refused.clone());
-            ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda, route, view_refused });
+            ui.segments.insert(key, SegmentFrames { frames, textures: vec![None; n], lambda, route, view_refused, travel });
             ui.status.insert(key, SegmentStatus::Ready);
         }
         Event::RenderFailed { key, error } => {

@@ -138,6 +138,11 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
             ui.end_row();
             ui.label("");
             ui.label(egui::RichText::new(LAMBDA_TRADES).small());
+            if let Some(travel) = travel_at_playhead(app) {
+                ui.end_row();
+                ui.label("");
+                ui.label(egui::RichText::new(travel_line(travel)).small()).on_hover_text(TRAVEL_TIP);
+            }
         }
     }
     ui.end_row();
@@ -187,6 +192,33 @@ pub const LAMBDA_TRADES: &str = "left: real texture; right: the structure's look
 /// Said instead of the slider where λ can change nothing visible.
 pub const LAMBDA_ON_WARP: &str =
     "λ changes nothing visible here: the warp in-between is already as detailed as the real frames it would take texture from.";
+
+/// How much λ's whole travel changes the segment at the playhead (drawn by detail transfer):
+/// the segment that holds it, or the one that starts at a key there; `None` until it is drawn.
+fn travel_at_playhead(app: &EditorApp) -> Option<f32> {
+    let at = app.ui.playhead;
+    let spec = crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(at) || s.start_time == at)?;
+    app.ui.segments.get(&spec.key)?.travel
+}
+
+/// Below this mean change (of 255 levels a pixel) λ's two ends look alike.
+pub const VISIBLE_LEVELS: f32 = 1.0;
+
+/// The measured line under the slider: how much λ's whole travel (0 to the structure's picture)
+/// changes this segment, a pixel on average.
+pub fn travel_line(travel: f32) -> String {
+    let levels = travel * 255.0;
+    if levels < VISIBLE_LEVELS {
+        format!("λ changes this segment by {levels:.1} of 255 levels: too little to see")
+    } else {
+        format!("λ changes this segment by {levels:.1} of 255 levels")
+    }
+}
+
+/// What the measured line measures (its hover text).
+const TRAVEL_TIP: &str = "Measured on the frames of the segment at the playhead: the mean change of a pixel from λ = 0 \
+     (the real frames' detail) to the structure's own picture, the slider's whole travel and a little more. Where it is under one level the slider's ends look alike: \
+     the structure is already as detailed as the real frames.";
 
 /// The slider's ends past 0, a decade each side of where λ moves the picture most (the
 /// decades beyond move it by a tenth as much: `docs/results.md`, "The generator γ"): at 100 the

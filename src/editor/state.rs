@@ -123,6 +123,8 @@ pub struct SegmentFrames {
     pub route: Option<crate::worker::Route>,
     /// Why it is shown at the model's size on the viewer (it cannot be drawn at the viewer's).
     pub view_refused: Option<String>,
+    /// How much λ's whole travel changes its frames, on average (detail transfer only; 0–1).
+    pub travel: Option<f32>,
 }
 
 /// The state of a segment on the timeline.

@@ -171,16 +171,18 @@ pub fn draw(model: Option<&Model>, res: usize, how: &Render, span: &Span, times:
 }
 
 /// One in-between as drawn: its pixels (with their size), and for detail transfer the blend
-/// they were solved from, which the editor keeps to re-blend at another λ.
+/// they were solved from, which the editor keeps to re-blend at another λ, and how much λ's
+/// whole travel changes it ([`crate::synth::blend::travel`], 0–1).
 pub struct Frame {
     pub pixels: Planar,
     pub blend: Option<crate::gpu::BlendFrame>,
+    pub travel: Option<f32>,
 }
 
 impl Frame {
     /// A frame drawn without a blend to keep.
     pub fn plain(pixels: Planar) -> Self {
-        Self { pixels, blend: None }
+        Self { pixels, blend: None, travel: None }
     }
 }
 
@@ -230,7 +232,8 @@ pub fn draw_each(
                     let blend = backend.prepare_blend(&source, &target, 3, (res, res))?;
                     let mut pixels = backend.reblend(&blend, how.detail.lambda)?;
                     pixels.iter_mut().for_each(|v| *v = v.clamp(0.0, 1.0));
-                    Ok(Frame { pixels: Planar::new(pixels, 3, res, res), blend: Some(blend) })
+                    let travel = Some(crate::synth::blend::travel(&source, &target, 3));
+                    Ok(Frame { pixels: Planar::new(pixels, 3, res, res), blend: Some(blend), travel })
                 })?;
                 if !each(blended) {
                     return Ok(false);

@@ -83,8 +83,8 @@ impl State {
             cached.size = None;
             let images = Arc::new(cached.frames.iter().map(|f| Rgba::from_planar(f, res)).collect());
             let gpu_views = gpu_views(&cached.blends);
-            let route = cached.route.clone();
-            self.emit(Event::Segment { key, frames: images, lambda, gpu_views, route });
+            let (route, travel) = (cached.route.clone(), cached.travel);
+            self.emit(Event::Segment { key, frames: images, lambda, gpu_views, route, travel });
             return;
         }
         let message = "computing in-betweens".into();
@@ -95,9 +95,9 @@ impl State {
                 let images = Arc::new(result.frames.iter().map(|f| Rgba::from_planar(f, res)).collect());
                 let lambda = result.lambda;
                 let gpu_views = gpu_views(&result.blends);
-                let route = result.route.clone();
+                let (route, travel) = (result.route.clone(), result.travel);
                 session.cache.insert(key, result);
-                self.emit(Event::Segment { key, frames: images, lambda, gpu_views, route });
+                self.emit(Event::Segment { key, frames: images, lambda, gpu_views, route, travel });
             }
             Err(super::JobError::Cancelled) => {}
             Err(error) => {

@@ -264,6 +264,8 @@ pub enum Event {
         /// What drew the segment: its path kind (`auto` resolved), why, and the source frame
         /// numbers its path passes (keys excluded; empty off the graph's paths).
         route: Option<Route>,
+        /// How much λ's whole travel changes its frames, on average (detail transfer only; 0–1).
+        travel: Option<f32>,
     },
     /// Source frames at the viewer's size (`(width, height)`), cut from the source as the
     /// in-betweens drawn at that size are: what the viewer shows on a key's own frame.

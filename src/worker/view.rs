@@ -65,12 +65,13 @@ impl State {
         let lambda = self.wanted.as_ref().map_or(0.0, |w| w.synthesis.lambda);
         match draw_at_view(session, &spec, (view, lambda), backend, &mut go_on) {
             Ok(Some((frames, keys))) => {
-                let route = session.cache.get(&spec.key).and_then(|r| r.route.clone());
+                let cached = session.cache.get(&spec.key);
+                let (route, travel) = (cached.and_then(|r| r.route.clone()), cached.and_then(|r| r.travel));
                 if let Some(r) = session.cache.get_mut(&spec.key) {
                     r.size = Some(size);
                 }
                 self.emit(Event::ViewKeys { size: view, keys: Arc::new(keys) });
-                self.emit(Event::Segment { key: spec.key, frames: Arc::new(frames), lambda, gpu_views: Vec::new(), route });
+                self.emit(Event::Segment { key: spec.key, frames: Arc::new(frames), lambda, gpu_views: Vec::new(), route, travel });
             }
             Ok(None) => {}
             Err(error) => {

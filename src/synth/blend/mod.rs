@@ -278,6 +278,27 @@ pub fn screened_poisson(source: &[f32], target: &[f32], c: usize, h: usize, w: u
     BlendSpectra::new(&plan, source, target, c).blend(&plan, lambda)
 }
 
+/// How much λ's whole travel changes the blend of `source` onto `target` (planar, `c` channels
+/// of equal size): the mean absolute difference between the blend at `λ = 0` (the source
+/// shifted, per channel, to the target's mean: [`BlendSpectra::blend`]) and at `λ = ∞` (the
+/// target), both clamped to `[0, 1]` as frames are shown. 0 for empty images.
+///
+/// # Panics
+/// If the images differ in length or it is not a multiple of `c`.
+pub fn travel(source: &[f32], target: &[f32], c: usize) -> f32 {
+    assert!(source.len() == target.len() && c > 0 && source.len().is_multiple_of(c), "travel: images of different sizes");
+    if source.is_empty() {
+        return 0.0;
+    }
+    let n = source.len() / c;
+    let mut total = 0f64;
+    for (s, t) in source.chunks_exact(n).zip(target.chunks_exact(n)) {
+        let shift = t.iter().zip(s).map(|(t, s)| f64::from(t - s)).sum::<f64>() / n as f64;
+        total += s.iter().zip(t).map(|(&s, &t)| ((f64::from(s) + shift).clamp(0.0, 1.0) - f64::from(t).clamp(0.0, 1.0)).abs()).sum::<f64>();
+    }
+    (total / source.len() as f64) as f32
+}
+
 /// `L` applied to a planar `c × h × w` image: `(L f)(p) = Σ_{q ∈ N(p)} (f(p) − f(q))` over the in-image
 /// 4-neighbours (Neumann). For residual checks, and a CPU reference for a future GPU port.
 ///

@@ -209,3 +209,22 @@ fn timing_256x256x3() {
     let reblend = time(&|l| spectra.blend(&plan, l));
     println!("256×256×3: screened_poisson {full}, with reused plan {planned}, λ re-blend {reblend}");
 }
+
+/// λ's whole travel is what the solver's two ends differ by, as frames are shown (clamped).
+#[test]
+fn travel_is_the_difference_between_the_blends_ends() {
+    let mut rng = SplitMix64::new(8);
+    let (c, h, w) = (3, 10, 12);
+    // Values past [0, 1] on both sides, so the clamp counts.
+    let (s, t) = (rng.uniform_f32s(c * h * w, -0.2, 1.1), rng.uniform_f32s(c * h * w, -0.1, 1.2));
+    let shown = |v: Vec<f32>| v.into_iter().map(|x| x.clamp(0.0, 1.0)).collect::<Vec<f32>>();
+    let (low, high) = (shown(screened_poisson(&s, &t, c, h, w, 0.0)), shown(screened_poisson(&s, &t, c, h, w, f32::INFINITY)));
+    let want = low.iter().zip(&high).map(|(a, b)| f64::from((a - b).abs())).sum::<f64>() / low.len() as f64;
+    let got = f64::from(travel(&s, &t, c));
+    assert!((got - want).abs() < 1e-5, "travel {got} against the solver's ends {want}");
+    assert!(want > 0.1, "the test images are too alike to test anything ({want})");
+    // A source that is the target shifted leaves λ nothing to trade.
+    let t01: Vec<f32> = t.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+    let shifted01: Vec<f32> = t01.iter().map(|v| v + 0.25).collect();
+    assert!(travel(&shifted01, &t01, c) < 1e-6);
+}

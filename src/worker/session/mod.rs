@@ -31,6 +31,8 @@ pub struct SegmentResult {
     pub lambda: f32,
     /// What drew the segment (`None` for a failed one).
     pub route: Option<super::types::Route>,
+    /// How much λ's whole travel changes its frames, on average (detail transfer only; 0–1).
+    pub travel: Option<f32>,
     /// `(height, width)` the segment was last sent to the viewer at, drawn at the viewer's
     /// size; `None`: only at the model's. `frames` are the model's size either way.
     pub size: Option<(usize, usize)>,
@@ -226,9 +228,11 @@ impl Session {
         let how = self.how(key, synthesis.lambda, backend);
         let d = path::Drawer { model: self.model.as_deref(), res: self.res(), how: &how };
         let mut out = SegmentResult { lambda: synthesis.lambda, ..SegmentResult::default() };
+        let mut travels = Vec::new();
         let done = path::segment(&d, (a, b), plan, path::At::Model, &mut |f| {
             out.frames.push(f.pixels.into_vec());
             out.blends.extend(f.blend);
+            travels.extend(f.travel);
             !stop.is_cancelled()
         })
         .map_err(drawing_error)?;
@@ -237,6 +241,7 @@ impl Session {
         }
         let passes = plan.passes(self.clip.len()).iter().map(|&j| self.clip.numbers[j]).collect();
         out.route = Some(super::types::Route { kind: plan.kind, reason: plan.reason, passes });
+        out.travel = (!travels.is_empty()).then(|| travels.iter().sum::<f32>() / travels.len() as f32);
         out.planned = Some(planned.clone());
         Ok(out)
     }
