@@ -345,7 +345,9 @@ fn gan_at_another_size_meets_its_keys_there_and_is_the_models_gan_scaled_up() ->
 /// Detail transfer onto γ's frames at another size than the model's: at the model's size it is
 /// the model's detail onto γ; at 48×80 its first frame (t = 0) is key A there, its own pixels
 /// (detail the model's size cannot hold included), as structure and as detail (the path's choice
-/// switching at once, so that t = 0 carries key A alone).
+/// switching at once, so that t = 0 carries key A alone). λ's travel comes with each frame at
+/// either size: at the model's the model's own, at 48×80 that of the blend there, which holds
+/// the checker the model's size cannot.
 #[test]
 fn detail_onto_gan_at_a_size_is_the_models_at_its_size_and_meets_its_keys_there() -> anyhow::Result<()> {
     use chad::image_buf::resample::upsample;
@@ -363,17 +365,27 @@ fn detail_onto_gan_at_a_size_is_the_models_at_its_size_and_meets_its_keys_there(
     let how = Render { method: Method::Detail, detail, clip: Some(&clip), ..Render::default() };
     let at_model = synthesize(&model, &how, &span, &mut StageTimes::default())?;
     let most = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0f32, f32::max);
-    let drawn = |size: (usize, usize), keys: (&Key, &Key), frame: &dyn Fn(usize) -> Option<chad::image_buf::Planar>| {
-        let mut out = Vec::new();
-        DetailAtSize::choose(&model, &how, &span)?.draw(keys, size, frame, &mut |f| {
-            out.push(f);
+    let drawn_by = |how: &Render, size: (usize, usize), keys: (&Key, &Key), frame: &dyn Fn(usize) -> Option<chad::image_buf::Planar>| {
+        let (mut out, mut travels) = (Vec::new(), Vec::new());
+        DetailAtSize::choose(&model, how, &span)?.draw(keys, size, frame, &mut |f| {
+            travels.push(f.travel.unwrap_or(f32::NAN));
+            out.push(f.pixels.into_vec());
             true
         })?;
-        anyhow::Ok(out)
+        anyhow::Ok((out, travels))
     };
+    let drawn = |size, keys, frame: &dyn Fn(usize) -> Option<chad::image_buf::Planar>| drawn_by(&how, size, keys, frame);
     let frame = |j: usize| Some(chad::pixels::planar_image(clip.frame(j), res));
-    let same = drawn((res, res), (&a, &b), &frame)?;
+    let (same, same_travel) = drawn((res, res), (&a, &b), &frame)?;
     assert_eq!(same.len(), ts.len());
+    let mut model_travel = Vec::new();
+    chad::inbetween::draw_each(Some(&model), res, &how, &span, &mut StageTimes::default(), &mut |f| {
+        model_travel.push(f.travel.unwrap_or(f32::NAN));
+        true
+    })?;
+    for (s, m) in same_travel.iter().zip(&model_travel) {
+        assert!((s - m).abs() < 1e-4, "λ's travel at the model's size {s} against the model's own {m}");
+    }
     for (i, (s, m)) in same.iter().zip(&at_model).enumerate() {
         assert!(most(s, m) < 1e-3, "in-between {i} at the model's size differs from the model's detail onto γ by {}", most(s, m));
     }
@@ -395,8 +407,16 @@ fn detail_onto_gan_at_a_size_is_the_models_at_its_size_and_meets_its_keys_there(
     let frame = |j: usize| {
         Some(chad::image_buf::Planar::new(upsample(&chad::pixels::planar(clip.frame(j), res), (res, res), size), 3, size.0, size.1))
     };
-    let sized = drawn(size, (&fa, &fb), &frame)?;
+    let (sized, sized_travel) = drawn(size, (&fa, &fb), &frame)?;
     assert_eq!(sized.len(), ts.len());
+    // Each frame's travel is the mean change between it drawn there at λ = 0 and at λ = 10⁹.
+    let at = |lambda: f32| Render { detail: DetailParams { lambda, ..how.detail.clone() }, ..how.clone() };
+    let (low, high) = (drawn_by(&at(0.0), size, (&fa, &fb), &frame)?.0, drawn_by(&at(1e9), size, (&fa, &fb), &frame)?.0);
+    for (i, ((l, h), t)) in low.iter().zip(&high).zip(&sized_travel).enumerate() {
+        let want = l.iter().zip(h).map(|(p, q)| f64::from((p - q).abs())).sum::<f64>() / l.len() as f64;
+        assert!((f64::from(*t) - want).abs() < 1e-3 * want.max(1e-3), "in-between {i} at 48×80: travel {t} against the ends' {want}");
+    }
+    assert!(sized_travel[1..].iter().any(|&t| t > 1e-3), "λ moves nothing at 48×80 ({sized_travel:?}): the test shows nothing");
     let want = chad::pixels::planar_sized(&fa.pixels, size);
     assert!(sized.iter().all(|f| f.len() == 3 * size.0 * size.1));
     assert!(most(&sized[0], &want) < 2e-3, "at t = 0 detail onto γ at 48×80 is not key A there: {}", most(&sized[0], &want));

@@ -207,7 +207,8 @@ pub const VISIBLE_LEVELS: f32 = 1.0;
 /// The measured line under the slider: how much λ's whole travel (0 to the structure's picture)
 /// changes this segment, a pixel on average.
 pub fn travel_line(travel: f32) -> String {
-    let levels = travel * 255.0;
+    // Rounded as it is written, so that the words and the figure agree.
+    let levels = (travel * 2550.0).round() / 10.0;
     if levels < VISIBLE_LEVELS {
         format!("λ changes this segment by {levels:.1} of 255 levels: too little to see")
     } else {

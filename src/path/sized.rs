@@ -266,7 +266,6 @@ pub(super) fn draw(
     }
     let codes = plan.code_rows(a.code.len());
     let (h, w) = at.size;
-    let mut emit = |f: Vec<f32>| each(Frame::plain(Planar::new(f, 3, h, w)));
     // One span from key to key, or on a footage path one per hop between real frames: the
     // path's node is key A, key B or a training frame, at full size too.
     let node = |p: usize| -> Result<&Key, PathError> {
@@ -285,8 +284,9 @@ pub(super) fn draw(
             None => at.keys,
         };
         let span = Span { a: ka, b: kb, codes: &codes[range.clone()], ts: &plan.weights[range.clone()] };
+        let mut emit = |f: Vec<f32>| each(Frame::plain(Planar::new(f, 3, h, w)));
         let going = match (how.method, d.model, clip) {
-            (Method::Detail, Some(model), Some(clip)) => detail_span(d, at, (model, clip), &span, ends, &mut emit)?,
+            (Method::Detail, Some(model), Some(clip)) => detail_span(d, at, (model, clip), &span, ends, each)?,
             (Method::Detail, None, _) => return Err(ModelError::Untrained("detail transfer").into()),
             (Method::Gan, Some(model), _) => gan_span(model, &span, ends, at.size, &mut emit)?,
             (Method::Gan, None, _) => return Err(ModelError::Untrained(Method::Gan.label()).into()),
@@ -326,7 +326,7 @@ fn detail_span(
     (model, clip): (&Model, &Clip),
     span: &Span,
     ends: (&Key, &Key),
-    each: &mut dyn FnMut(Vec<f32>) -> bool,
+    each: &mut dyn FnMut(Frame) -> bool,
 ) -> Result<bool, PathError> {
     let detail = DetailAtSize::choose(model, d.how, span)?;
     let frames = detail.frames();

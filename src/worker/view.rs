@@ -17,8 +17,8 @@ use crate::pixels::Rgba;
 use crate::project::segments::SegmentSpec;
 
 /// A segment drawn at the viewer's size: its frames and its two keys (source frame number and
-/// picture), as RGBA.
-type Drawn = (Vec<Rgba>, Vec<(u32, Rgba)>);
+/// picture), as RGBA, and how much λ's travel changes its frames there (detail transfer).
+type Drawn = (Vec<Rgba>, Vec<(u32, Rgba)>, Option<f32>);
 
 impl State {
     /// The next wanted segment shown at the model's size (or at another viewer size) not yet
@@ -64,9 +64,8 @@ impl State {
         };
         let lambda = self.wanted.as_ref().map_or(0.0, |w| w.synthesis.lambda);
         match draw_at_view(session, &spec, (view, lambda), backend, &mut go_on) {
-            Ok(Some((frames, keys))) => {
-                let cached = session.cache.get(&spec.key);
-                let (route, travel) = (cached.and_then(|r| r.route.clone()), cached.and_then(|r| r.travel));
+            Ok(Some((frames, keys, travel))) => {
+                let route = session.cache.get(&spec.key).and_then(|r| r.route.clone());
                 if let Some(r) = session.cache.get_mut(&spec.key) {
                     r.size = Some(size);
                 }
@@ -151,8 +150,10 @@ fn draw_at_view(
     let d = path::Drawer { model: session.model.as_deref(), res: session.res(), how: &how };
     let at = path::At::Size(sized::FromSource { source: &source, size, full, keys: (&key_a, &key_b) });
     let mut frames = Vec::with_capacity(spec.key.inbetweens as usize);
+    let mut travels = Vec::new();
     let done = path::segment(&d, (&planned.a, &planned.b), &planned.plan, at, &mut |f| {
         frames.push(Rgba::from_planar_sized(f.pixels.data(), size));
+        travels.extend(f.travel);
         go_on()
     })
     .map_err(super::session::drawing_error)?;
@@ -163,5 +164,6 @@ fn draw_at_view(
         .filter(|(r, _)| r.pose == 0)
         .map(|(r, k)| (r.frame, Rgba::from_rgb(&k.pixels, size.1, size.0)))
         .collect();
-    Ok(done.then_some((frames, keys)))
+    let travel = super::session::mean_travel(&travels);
+    Ok(done.then_some((frames, keys, travel)))
 }

@@ -14,7 +14,7 @@ use crate::image_buf::resample::upsample_field;
 use crate::image_buf::warp_cpu;
 use crate::image_buf::Planar;
 use crate::inbetween::warp;
-use crate::inbetween::{gan, Render, Span, StageTimes, SynthError};
+use crate::inbetween::{gan, Frame, Render, Span, StageTimes, SynthError};
 use crate::keys::Key;
 use crate::model::Model;
 use crate::synth::blend;
@@ -50,8 +50,9 @@ impl<'a> DetailAtSize<'a> {
         out
     }
 
-    /// The in-betweens at `size` (`(h, w)`), blended at λ, handed to `each` as each is drawn:
-    /// `full` the span's keys at that size, `frame(j)` training frame j at that size (planar).
+    /// The in-betweens at `size` (`(h, w)`), blended at λ, handed to `each` as each is drawn
+    /// (with λ's travel there, no blend kept): `full` the span's keys at that size, `frame(j)`
+    /// training frame j at that size (planar).
     /// `Ok(false)` once `each` said stop.
     ///
     /// # Errors
@@ -61,13 +62,14 @@ impl<'a> DetailAtSize<'a> {
         full: (&Key, &Key),
         size: (usize, usize),
         frame: &dyn Fn(usize) -> Option<Planar>,
-        each: &mut dyn FnMut(Vec<f32>) -> bool,
+        each: &mut dyn FnMut(Frame) -> bool,
     ) -> Result<bool, SynthError> {
         let how = self.how;
         let plan = blend::BlendPlan::new(size.0, size.1);
-        let blended = |(source, target): (Vec<f32>, Vec<f32>)| -> Vec<f32> {
+        let blended = |(source, target): (Vec<f32>, Vec<f32>)| -> Frame {
             let spectra = blend::BlendSpectra::new(&plan, &source, &target, 3);
-            spectra.blend(&plan, how.detail.lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect()
+            let pixels = spectra.blend(&plan, how.detail.lambda).into_iter().map(|v| v.clamp(0.0, 1.0)).collect();
+            Frame { pixels: Planar::new(pixels, 3, size.0, size.1), blend: None, travel: Some(blend::travel(&source, &target, 3)) }
         };
         if how.detail.structure == Structure::Gan {
             return self.draw_onto_gan(full, size, frame, &mut |parts| each(blended(parts)));

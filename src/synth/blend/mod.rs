@@ -284,9 +284,11 @@ pub fn screened_poisson(source: &[f32], target: &[f32], c: usize, h: usize, w: u
 /// target), both clamped to `[0, 1]` as frames are shown. 0 for empty images.
 ///
 /// # Panics
-/// If the images differ in length or it is not a multiple of `c`.
+/// If `c` is 0, the images differ in length, or it is not a multiple of `c`.
 pub fn travel(source: &[f32], target: &[f32], c: usize) -> f32 {
-    assert!(source.len() == target.len() && c > 0 && source.len().is_multiple_of(c), "travel: images of different sizes");
+    assert!(c > 0, "travel: no channels");
+    assert_eq!(source.len(), target.len(), "travel: source and target differ in size");
+    assert!(source.len().is_multiple_of(c), "travel: {} values are not {c} equal channels", source.len());
     if source.is_empty() {
         return 0.0;
     }

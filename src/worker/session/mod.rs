@@ -241,7 +241,7 @@ impl Session {
         }
         let passes = plan.passes(self.clip.len()).iter().map(|&j| self.clip.numbers[j]).collect();
         out.route = Some(super::types::Route { kind: plan.kind, reason: plan.reason, passes });
-        out.travel = (!travels.is_empty()).then(|| travels.iter().sum::<f32>() / travels.len() as f32);
+        out.travel = mean_travel(&travels);
         out.planned = Some(planned.clone());
         Ok(out)
     }
@@ -288,6 +288,12 @@ impl Session {
     pub fn shown(&self, n: u32) -> u32 {
         self.clip.shown(n)
     }
+}
+
+/// A segment's λ travel from its frames' ([`crate::synth::blend::travel`]): their mean, `None`
+/// for frames drawn without a blend.
+pub fn mean_travel(travels: &[f32]) -> Option<f32> {
+    (!travels.is_empty()).then(|| travels.iter().sum::<f32>() / travels.len() as f32)
 }
 
 /// A drawing failure as the job reports it: what needs a trained model as what waits for the
