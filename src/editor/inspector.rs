@@ -123,10 +123,17 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
     }
     ui.end_row();
     ui.label("Detail / structure");
-    if detail && s.structure == Structure::Warp {
-        // λ weighs the structure's picture against a real frame's detail; the warp in-between
-        // is as detailed as the real frames, so no setting changes what an artist sees.
+    let travel = travel_at_playhead(app).filter(|_| detail);
+    // λ weighs the structure's picture against a real frame's detail; the warp in-between is
+    // as detailed as the real frames (on the clips measured), so no setting changes what an
+    // artist sees: offered there only where the segment's own frames say otherwise.
+    if detail && s.structure == Structure::Warp && travel.is_none_or(|t| levels(t) < VISIBLE_LEVELS) {
         ui.label(LAMBDA_ON_WARP).on_hover_text(LAMBDA_TIP);
+        if let Some(travel) = travel {
+            ui.end_row();
+            ui.label("");
+            ui.label(egui::RichText::new(travel_line(travel)).small()).on_hover_text(TRAVEL_TIP);
+        }
     } else {
         let slider =
             egui::Slider::new(&mut s.lambda, 0.0..=LAMBDA_MAX).logarithmic(true).smallest_positive(f64::from(LAMBDA_MIN)).text("λ");
@@ -138,7 +145,7 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
             ui.end_row();
             ui.label("");
             ui.label(egui::RichText::new(LAMBDA_TRADES).small());
-            if let Some(travel) = travel_at_playhead(app) {
+            if let Some(travel) = travel {
                 ui.end_row();
                 ui.label("");
                 ui.label(egui::RichText::new(travel_line(travel)).small()).on_hover_text(TRAVEL_TIP);
@@ -204,11 +211,16 @@ fn travel_at_playhead(app: &EditorApp) -> Option<f32> {
 /// Below this mean change (of 255 levels a pixel) λ's two ends look alike.
 pub const VISIBLE_LEVELS: f32 = 1.0;
 
+/// λ's travel (0–1) in levels of 255, rounded as [`travel_line`] writes it, so that what the
+/// inspector decides and what it says agree.
+fn levels(travel: f32) -> f32 {
+    (travel * 2550.0).round() / 10.0
+}
+
 /// The measured line under the slider: how much λ's whole travel (0 to the structure's picture)
 /// changes this segment, a pixel on average.
 pub fn travel_line(travel: f32) -> String {
-    // Rounded as it is written, so that the words and the figure agree.
-    let levels = (travel * 2550.0).round() / 10.0;
+    let levels = levels(travel);
     if levels < VISIBLE_LEVELS {
         format!("λ changes this segment by {levels:.1} of 255 levels: too little to see")
     } else {

@@ -225,22 +225,35 @@ fn the_lambda_tooltip_stays_off_the_animation_viewer() {
 }
 
 /// On the warp in-between λ can change nothing visible: the inspector says so where the slider
-/// was, and offers the slider again once the structure is γ's frame; the line under it says
-/// what λ trades.
+/// was, with the figure measured on the segment at the playhead; a segment whose frames λ
+/// does change (by a level or more) gets the slider back, and so does γ's frame; the line
+/// under it says what λ trades.
 #[test]
 fn lambda_is_offered_only_where_it_changes_the_picture() {
+    use chad::editor::inspector::{travel_line, LAMBDA_ON_WARP};
     let mut doc = project();
     doc.synthesis.method = chad::inbetween::Method::Detail;
     let mut h = harness(&doc, egui::vec2(1200.0, 780.0));
     settle(&mut h);
     assert!(h.query_by_role_and_label(egui::accesskit::Role::Slider, "λ").is_none(), "a dead λ slider on the warp's structure");
-    let _ = h.get_by_label(chad::editor::inspector::LAMBDA_ON_WARP);
+    let _ = h.get_by_label(LAMBDA_ON_WARP);
+    // The playhead is on the first key: the segment from it, as drawn.
+    let spec = chad::project::segment_specs(&h.state().doc).into_iter().find(|s| s.start_time == 0).unwrap();
+    let measured = h.state().ui.segments[&spec.key].travel.expect("the segment's travel");
+    assert!(measured * 255.0 < 1.0, "the fixture's warp moves λ by {} levels: this case shows nothing", measured * 255.0);
+    let _ = h.get_by_label(&travel_line(measured));
+    // Footage whose warp in-betweens differ from the real frames' detail by three levels.
+    h.state_mut().ui.segments.get_mut(&spec.key).unwrap().travel = Some(3.0 / 255.0);
+    h.run_steps(2);
+    let _ = h.get_by_role_and_label(egui::accesskit::Role::Slider, "λ");
+    let _ = h.get_by_label(&travel_line(3.0 / 255.0));
+    assert!(h.query_by_label(LAMBDA_ON_WARP).is_none());
     doc.synthesis.structure = chad::inbetween::Structure::Gan;
     let mut h = harness(&doc, egui::vec2(1200.0, 780.0));
     settle(&mut h);
     let _ = h.get_by_role_and_label(egui::accesskit::Role::Slider, "λ");
     let _ = h.get_by_label(chad::editor::inspector::LAMBDA_TRADES);
-    assert!(h.query_by_label(chad::editor::inspector::LAMBDA_ON_WARP).is_none());
+    assert!(h.query_by_label(LAMBDA_ON_WARP).is_none());
 }
 
 /// A file dropped on the window, by its path.
