@@ -129,11 +129,7 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
     // artist sees: offered there only where the segment's own frames say otherwise.
     if detail && s.structure == Structure::Warp && travel.is_none_or(|t| levels(t) < VISIBLE_LEVELS) {
         ui.label(LAMBDA_ON_WARP).on_hover_text(LAMBDA_TIP);
-        if let Some(travel) = travel {
-            ui.end_row();
-            ui.label("");
-            ui.label(egui::RichText::new(travel_line(travel)).small()).on_hover_text(TRAVEL_TIP);
-        }
+        travel_row(ui, travel);
     } else {
         let slider =
             egui::Slider::new(&mut s.lambda, 0.0..=LAMBDA_MAX).logarithmic(true).smallest_positive(f64::from(LAMBDA_MIN)).text("λ");
@@ -145,11 +141,7 @@ fn detail_rows_ui(app: &mut EditorApp, ui: &mut egui::Ui, s: &mut Synthesis, has
             ui.end_row();
             ui.label("");
             ui.label(egui::RichText::new(LAMBDA_TRADES).small());
-            if let Some(travel) = travel {
-                ui.end_row();
-                ui.label("");
-                ui.label(egui::RichText::new(travel_line(travel)).small()).on_hover_text(TRAVEL_TIP);
-            }
+            travel_row(ui, travel);
         }
     }
     ui.end_row();
@@ -206,6 +198,15 @@ fn travel_at_playhead(app: &EditorApp) -> Option<f32> {
     let at = app.ui.playhead;
     let spec = crate::project::segment_specs(&app.doc).into_iter().find(|s| s.contains(at) || s.start_time == at)?;
     app.ui.segments.get(&spec.key)?.travel
+}
+
+/// The measured line, on a grid row of its own under the λ row, once the segment is drawn.
+fn travel_row(ui: &mut egui::Ui, travel: Option<f32>) {
+    if let Some(travel) = travel {
+        ui.end_row();
+        ui.label("");
+        ui.label(egui::RichText::new(travel_line(travel)).small()).on_hover_text(TRAVEL_TIP);
+    }
 }
 
 /// Below this mean change (of 255 levels a pixel) λ's two ends look alike.
